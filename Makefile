@@ -1,0 +1,54 @@
+# One entry point for every check; CI (.ci/run) calls these too.
+# Each target creates .venv and installs the project on first use.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-stamp
+PYTEST_WORKERS ?= auto
+
+.PHONY: demo serve test lint format check-migrations browser bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev,rover]'
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/marsyard demo
+
+serve: $(STAMP)
+	$(BIN)/marsyard serve
+
+# Chromium for the browser tests, from Debian's packages, where it is missing and we may install.
+browser:
+	@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
+	  || echo "chromium is not installed: the browser tests will be skipped"; }
+
+test: $(STAMP) browser
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -q
+
+lint: $(STAMP)
+	$(BIN)/ruff format --check .
+	$(BIN)/ruff check .
+	$(BIN)/mypy
+	$(BIN)/lint-imports
+	$(MAKE) --no-print-directory check-migrations
+
+# The models and the migrations must never drift: upgrade a scratch database, then compare.
+check-migrations: $(STAMP)
+	@tmp=$$(mktemp -d) && trap 'rm -rf $$tmp' EXIT && \
+	MARSYARD_DATABASE_URL=sqlite+aiosqlite:///$$tmp/check.db $(BIN)/alembic upgrade head && \
+	MARSYARD_DATABASE_URL=sqlite+aiosqlite:///$$tmp/check.db $(BIN)/alembic check
+
+format: $(STAMP)
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
+bench: $(STAMP)
+	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

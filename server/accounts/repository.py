@@ -1,0 +1,84 @@
+"""Queries of the accounts domain."""
+
+from __future__ import annotations
+
+import datetime as dt
+
+from sqlalchemy import delete, func, select
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from server.accounts.models import ApiToken, BrowserSession, LoginFailure, School, User
+
+
+async def get_user(session: AsyncSession, user_id: int) -> User | None:
+    return await session.get(User, user_id)
+
+
+async def get_user_by_username(session: AsyncSession, username: str) -> User | None:
+    return await session.scalar(select(User).where(User.username == username))
+
+
+async def list_users(
+    session: AsyncSession, *, school_id: int | None, only_id: int | None, offset: int, limit: int
+) -> tuple[list[User], int]:
+    query = select(User)
+    if school_id is not None:
+        query = query.where(User.school_id == school_id)
+    if only_id is not None:
+        query = query.where(User.id == only_id)
+    total = await session.scalar(select(func.count()).select_from(query.subquery()))
+    rows = await session.scalars(query.order_by(User.id).offset(offset).limit(limit))
+    return list(rows), int(total or 0)
+
+
+async def get_school(session: AsyncSession, school_id: int) -> School | None:
+    return await session.get(School, school_id)
+
+
+async def get_school_by_name(session: AsyncSession, name: str) -> School | None:
+    return await session.scalar(select(School).where(School.name == name))
+
+
+async def list_schools(
+    session: AsyncSession, *, only_id: int | None, offset: int, limit: int
+) -> tuple[list[School], int]:
+    query = select(School)
+    if only_id is not None:
+        query = query.where(School.id == only_id)
+    total = await session.scalar(select(func.count()).select_from(query.subquery()))
+    rows = await session.scalars(query.order_by(School.id).offset(offset).limit(limit))
+    return list(rows), int(total or 0)
+
+
+async def get_browser_session(session: AsyncSession, token_hash: str) -> BrowserSession | None:
+    return await session.scalar(
+        select(BrowserSession).where(BrowserSession.token_hash == token_hash)
+    )
+
+
+async def get_api_token(session: AsyncSession, token_hash: str) -> ApiToken | None:
+    return await session.scalar(select(ApiToken).where(ApiToken.token_hash == token_hash))
+
+
+async def recent_failures(
+    session: AsyncSession, username: str, since: dt.datetime
+) -> tuple[int, dt.datetime | None]:
+    """How many failed logins of `username` since `since`, and the latest one's time."""
+    count, latest = (
+        await session.execute(
+            select(func.count(LoginFailure.id), func.max(LoginFailure.at)).where(
+                LoginFailure.username == username, LoginFailure.at >= since
+            )
+        )
+    ).one()
+    if latest is not None and latest.tzinfo is None:
+        latest = latest.replace(tzinfo=dt.UTC)
+    return int(count), latest
+
+
+async def clear_failures(session: AsyncSession, username: str) -> None:
+    await session.execute(delete(LoginFailure).where(LoginFailure.username == username))
+
+
+async def prune_failures(session: AsyncSession, before: dt.datetime) -> None:
+    await session.execute(delete(LoginFailure).where(LoginFailure.at < before))

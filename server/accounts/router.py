@@ -1,0 +1,180 @@
+"""Accounts endpoints: logins, sessions, tokens, schools and users."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, BackgroundTasks, Depends, Request, Response, status
+from fastapi.security import OAuth2PasswordRequestForm
+
+from server.accounts import service
+from server.accounts.models import Role
+from server.accounts.schemas import (
+    LoginRequest,
+    LoginResponse,
+    SchoolCreate,
+    SchoolList,
+    SchoolPublic,
+    TokenResponse,
+    UserCreate,
+    UserList,
+    UserPublic,
+    UserUpdate,
+)
+from server.core.metrics import Metrics
+from server.core.pagination import PageDep
+from server.deps import (
+    SESSION_COOKIE,
+    CurrentAdmin,
+    CurrentPrincipal,
+    CurrentUser,
+    HasherDep,
+    SessionDep,
+    SettingsDep,
+)
+
+router = APIRouter(prefix="/api", tags=["accounts"])
+
+
+def _metrics(request: Request) -> Metrics:
+    metrics: Metrics = request.app.state.metrics
+    return metrics
+
+
+MetricsDep = Annotated[Metrics, Depends(_metrics)]
+
+
+def _remote(request: Request) -> str:
+    return request.client.host if request.client else ""
+
+
+@router.post("/auth/token", response_model=TokenResponse)
+async def issue_token(
+    form: Annotated[OAuth2PasswordRequestForm, Depends()],
+    request: Request,
+    session: SessionDep,
+    settings: SettingsDep,
+    hasher: HasherDep,
+    metrics: MetricsDep,
+) -> TokenResponse:
+    """OAuth2 password flow for programs: a bearer token for `Authorization: Bearer ...`."""
+    with metrics.count_login("token"):
+        user = await service.authenticate(
+            session, hasher, settings, form.username, form.password, _remote(request)
+        )
+    return TokenResponse(access_token=await service.issue_api_token(session, settings, user))
+
+
+@router.post("/auth/login", response_model=LoginResponse)
+async def login(
+    body: LoginRequest,
+    request: Request,
+    response: Response,
+    session: SessionDep,
+    settings: SettingsDep,
+    hasher: HasherDep,
+    metrics: MetricsDep,
+) -> LoginResponse:
+    """Browser login: sets the HttpOnly session cookie; send `csrf_token` as `X-CSRF-Token`."""
+    with metrics.count_login("session"):
+        user = await service.authenticate(
+            session, hasher, settings, body.username, body.password, _remote(request)
+        )
+    raw, browser_session = await service.open_browser_session(session, user)
+    response.set_cookie(
+        SESSION_COOKIE,
+        raw,
+        max_age=settings.session_absolute_s,
+        httponly=True,
+        samesite="lax",
+        secure=settings.cookie_secure,
+        path="/",
+    )
+    return LoginResponse(
+        user=UserPublic.model_validate(user), csrf_token=browser_session.csrf_token
+    )
+
+
+@router.post("/auth/logout", status_code=status.HTTP_204_NO_CONTENT)
+async def logout(
+    principal: CurrentPrincipal, request: Request, response: Response, background: BackgroundTasks
+) -> None:
+    """Revokes the session (or the bearer token) that made this request; its sockets close."""
+    service.revoke(principal.credential)
+    background.add_task(request.app.state.revocations.notify, principal.user.id)
+    response.delete_cookie(SESSION_COOKIE, path="/")
+
+
+@router.get("/me", response_model=UserPublic)
+async def me(user: CurrentUser) -> UserPublic:
+    return UserPublic.model_validate(user)
+
+
+@router.post("/schools", response_model=SchoolPublic, status_code=status.HTTP_201_CREATED)
+async def create_school(
+    body: SchoolCreate, session: SessionDep, admin: CurrentAdmin
+) -> SchoolPublic:
+    return SchoolPublic.model_validate(await service.create_school(session, body))
+
+
+@router.get("/schools", response_model=SchoolList)
+async def list_schools(session: SessionDep, user: CurrentUser, page: PageDep) -> SchoolList:
+    rows, total = await service.list_visible_schools(session, user, page.offset, page.limit)
+    items = [SchoolPublic.model_validate(row) for row in rows]
+    return SchoolList(items=items, total=total, offset=page.offset, limit=page.limit)
+
+
+@router.get("/schools/{school_id}", response_model=SchoolPublic)
+async def get_school(school_id: int, session: SessionDep, user: CurrentUser) -> SchoolPublic:
+    return SchoolPublic.model_validate(await service.get_visible_school(session, user, school_id))
+
+
+@router.post("/users", response_model=UserPublic, status_code=status.HTTP_201_CREATED)
+async def create_user(
+    body: UserCreate, session: SessionDep, hasher: HasherDep, user: CurrentUser
+) -> UserPublic:
+    """Admins create anyone; teachers create students and observers of their own school."""
+    return UserPublic.model_validate(await service.create_user(session, hasher, user, body))
+
+
+@router.get("/users", response_model=UserList)
+async def list_users(session: SessionDep, user: CurrentUser, page: PageDep) -> UserList:
+    rows, total = await service.list_visible_users(session, user, page.offset, page.limit)
+    items = [UserPublic.model_validate(row) for row in rows]
+    return UserList(items=items, total=total, offset=page.offset, limit=page.limit)
+
+
+@router.get("/users/{user_id}", response_model=UserPublic)
+async def get_user(user_id: int, session: SessionDep, user: CurrentUser) -> UserPublic:
+    return UserPublic.model_validate(await service.get_visible_user(session, user, user_id))
+
+
+@router.patch("/users/{user_id}", response_model=UserPublic)
+async def update_user(
+    user_id: int,
+    body: UserUpdate,
+    request: Request,
+    session: SessionDep,
+    hasher: HasherDep,
+    user: CurrentUser,
+    background: BackgroundTasks,
+) -> UserPublic:
+    updated = await service.update_user(session, hasher, user, user_id, body)
+    # after the commit: open sockets of this user re-check their credentials
+    background.add_task(request.app.state.revocations.notify, updated.id)
+    return UserPublic.model_validate(updated)
+
+
+@router.delete("/users/{user_id}", status_code=status.HTTP_204_NO_CONTENT)
+async def delete_user(
+    user_id: int,
+    request: Request,
+    session: SessionDep,
+    user: CurrentUser,
+    background: BackgroundTasks,
+) -> None:
+    await service.delete_user(session, user, user_id)
+    background.add_task(request.app.state.revocations.notify, user_id)
+
+
+__all__ = ["Role", "router"]

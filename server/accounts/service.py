@@ -1,0 +1,292 @@
+"""Rules of the accounts domain: who may create, see and change whom; logins and sessions."""
+
+from __future__ import annotations
+
+import datetime as dt
+
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from server.accounts import repository
+from server.accounts.errors import (
+    InvalidCredentials,
+    LoginThrottled,
+    SchoolNameTaken,
+    SchoolNotFound,
+    SessionExpired,
+    UsernameTaken,
+    UserNotFound,
+)
+from server.accounts.models import ApiToken, BrowserSession, LoginFailure, Role, School, User
+from server.accounts.schemas import SchoolCreate, UserCreate, UserUpdate
+from server.core.errors import Forbidden
+from server.core.security import PasswordHasher, new_token, same_secret, token_digest
+from server.core.settings import Settings
+
+# a teacher manages these roles in their own school; only admins make teachers and admins
+TEACHER_MANAGED_ROLES = frozenset({Role.student, Role.observer})
+# at most this long between two writes of a session's last-seen time
+LAST_SEEN_RESOLUTION = dt.timedelta(seconds=30)
+MAX_BACKOFF_S = 15 * 60
+
+
+def _now() -> dt.datetime:
+    return dt.datetime.now(dt.UTC)
+
+
+# --- who may do what -------------------------------------------------------------------
+
+
+def can_see_user(actor: User, target: User) -> bool:
+    if actor.role is Role.admin:
+        return True
+    if actor.role is Role.teacher:
+        return target.school_id == actor.school_id
+    return target.id == actor.id
+
+
+def can_manage_user(actor: User, target: User) -> bool:
+    """Manage: change role, activation, rover rights; reset the password; delete."""
+    if actor.role is Role.admin:
+        return True
+    return (
+        actor.role is Role.teacher
+        and target.school_id == actor.school_id
+        and target.role in TEACHER_MANAGED_ROLES
+    )
+
+
+# --- logins ----------------------------------------------------------------------------
+
+
+def _backoff_s(failures: int, settings: Settings) -> float:
+    """Seconds to wait after `failures` recent failures: doubling past the free ones."""
+    extra = failures - settings.login_failures_before_backoff
+    if extra < 0:
+        return 0.0
+    return min(settings.login_backoff_base_s * 2.0**extra, MAX_BACKOFF_S)
+
+
+async def check_login_allowed(session: AsyncSession, settings: Settings, username: str) -> None:
+    """Throttling is per account, never per address: a class logs in from one school NAT."""
+    now = _now()
+    hour_ago = now - dt.timedelta(hours=1)
+    failures, latest = await repository.recent_failures(session, username, hour_ago)
+    if failures >= settings.login_failures_per_hour:
+        assert latest is not None
+        raise LoginThrottled(
+            headers={"Retry-After": str(max(1, int(3600 - (now - latest).total_seconds())))}
+        )
+    wait = _backoff_s(failures, settings)
+    if latest is not None and wait > 0:
+        remaining = wait - (now - latest).total_seconds()
+        if remaining > 0:
+            raise LoginThrottled(headers={"Retry-After": str(max(1, round(remaining + 0.5)))})
+
+
+async def authenticate(
+    session: AsyncSession,
+    hasher: PasswordHasher,
+    settings: Settings,
+    username: str,
+    password: str,
+    remote_addr: str = "",
+) -> User:
+    await check_login_allowed(session, settings, username)
+    user = await repository.get_user_by_username(session, username)
+    valid = await hasher.verify(user.password_hash if user else None, password)
+    if user is None or not valid or not user.is_active:
+        session.add(LoginFailure(username=username, remote_addr=remote_addr[:64]))
+        await session.flush()
+        raise InvalidCredentials()
+    await repository.clear_failures(session, username)
+    return user
+
+
+async def open_browser_session(session: AsyncSession, user: User) -> tuple[str, BrowserSession]:
+    raw = new_token()
+    browser_session = BrowserSession(
+        token_hash=token_digest(raw),
+        user_id=user.id,
+        csrf_token=new_token(24),
+        auth_version=user.auth_version,
+    )
+    session.add(browser_session)
+    await session.flush()
+    return raw, browser_session
+
+
+async def resolve_browser_session(
+    session: AsyncSession, settings: Settings, raw: str
+) -> tuple[User, BrowserSession]:
+    browser_session = await repository.get_browser_session(session, token_digest(raw))
+    if browser_session is None or browser_session.revoked_at is not None:
+        raise SessionExpired()
+    now = _now()
+    idle = now - browser_session.last_seen_at
+    age = now - browser_session.created_at
+    if idle.total_seconds() > settings.session_idle_s or (
+        age.total_seconds() > settings.session_absolute_s
+    ):
+        browser_session.revoked_at = now
+        raise SessionExpired()
+    user = await repository.get_user(session, browser_session.user_id)
+    if user is None or not user.is_active or user.auth_version != browser_session.auth_version:
+        raise SessionExpired()
+    if idle > LAST_SEEN_RESOLUTION:
+        browser_session.last_seen_at = now
+    return user, browser_session
+
+
+def check_csrf(browser_session: BrowserSession, header_value: str | None) -> None:
+    if not header_value or not same_secret(header_value, browser_session.csrf_token):
+        raise Forbidden("Missing or wrong CSRF token (send the X-CSRF-Token header)")
+
+
+async def issue_api_token(session: AsyncSession, settings: Settings, user: User) -> str:
+    raw = new_token()
+    session.add(
+        ApiToken(
+            token_hash=token_digest(raw),
+            user_id=user.id,
+            auth_version=user.auth_version,
+            expires_at=_now() + dt.timedelta(seconds=settings.bearer_token_ttl_s),
+        )
+    )
+    await session.flush()
+    return raw
+
+
+async def resolve_api_token(session: AsyncSession, raw: str) -> tuple[User, ApiToken]:
+    token = await repository.get_api_token(session, token_digest(raw))
+    if token is None or token.revoked_at is not None or token.expires_at <= _now():
+        raise SessionExpired("Token expired or revoked")
+    user = await repository.get_user(session, token.user_id)
+    if user is None or not user.is_active or user.auth_version != token.auth_version:
+        raise SessionExpired("Token expired or revoked")
+    return user, token
+
+
+def revoke(credential: BrowserSession | ApiToken) -> None:
+    credential.revoked_at = _now()
+
+
+# --- schools ---------------------------------------------------------------------------
+
+
+async def create_school(session: AsyncSession, data: SchoolCreate) -> School:
+    if await repository.get_school_by_name(session, data.name):
+        raise SchoolNameTaken()
+    school = School(name=data.name)
+    session.add(school)
+    await session.flush()
+    return school
+
+
+async def get_visible_school(session: AsyncSession, actor: User, school_id: int) -> School:
+    school = await repository.get_school(session, school_id)
+    if school is None or (actor.role is not Role.admin and school.id != actor.school_id):
+        raise SchoolNotFound()
+    return school
+
+
+async def list_visible_schools(
+    session: AsyncSession, actor: User, offset: int, limit: int
+) -> tuple[list[School], int]:
+    only = None if actor.role is Role.admin else actor.school_id
+    return await repository.list_schools(session, only_id=only, offset=offset, limit=limit)
+
+
+# --- users -----------------------------------------------------------------------------
+
+
+async def create_user(
+    session: AsyncSession, hasher: PasswordHasher, actor: User | None, data: UserCreate
+) -> User:
+    """`actor` None is the command line, which may create anyone."""
+    school_id = data.school_id or (actor.school_id if actor else 1)
+    if actor is not None and actor.role is not Role.admin:
+        if actor.role is not Role.teacher or data.role not in TEACHER_MANAGED_ROLES:
+            raise Forbidden(f"Only an admin may create a user with role {data.role.value}")
+        if school_id != actor.school_id:
+            raise Forbidden("Teachers create users in their own school only")
+    if await repository.get_school(session, school_id) is None:
+        raise SchoolNotFound(f"School {school_id} not found")
+    if await repository.get_user_by_username(session, data.username):
+        raise UsernameTaken()
+    user = User(
+        school_id=school_id,
+        username=data.username,
+        display_name=data.display_name or data.username,
+        password_hash=await hasher.hash(data.password),
+        role=data.role,
+        may_own_rovers=data.may_own_rovers,
+    )
+    session.add(user)
+    try:
+        await session.flush()
+    except IntegrityError as exc:  # a concurrent create of the same name
+        raise UsernameTaken() from exc
+    return user
+
+
+async def get_visible_user(session: AsyncSession, actor: User, user_id: int) -> User:
+    user = await repository.get_user(session, user_id)
+    if user is None or not can_see_user(actor, user):
+        raise UserNotFound()
+    return user
+
+
+async def list_visible_users(
+    session: AsyncSession, actor: User, offset: int, limit: int
+) -> tuple[list[User], int]:
+    if actor.role is Role.admin:
+        return await repository.list_users(
+            session, school_id=None, only_id=None, offset=offset, limit=limit
+        )
+    if actor.role is Role.teacher:
+        return await repository.list_users(
+            session, school_id=actor.school_id, only_id=None, offset=offset, limit=limit
+        )
+    return await repository.list_users(
+        session, school_id=None, only_id=actor.id, offset=offset, limit=limit
+    )
+
+
+async def update_user(
+    session: AsyncSession, hasher: PasswordHasher, actor: User, user_id: int, data: UserUpdate
+) -> User:
+    user = await get_visible_user(session, actor, user_id)
+    changes = data.model_dump(exclude_unset=True)
+    is_self = user.id == actor.id
+    managing = can_manage_user(actor, user)
+    self_fields = {"display_name", "password"}
+    if not managing and not (is_self and set(changes) <= self_fields):
+        raise Forbidden("You may change only your own display name and password")
+    if "role" in changes and changes["role"] is not None and changes["role"] != user.role:
+        if actor.role is not Role.admin:
+            raise Forbidden("Only an admin may change a role")
+        user.role = changes["role"]
+        user.auth_version += 1
+    if changes.get("display_name") is not None:
+        user.display_name = changes["display_name"]
+    if changes.get("password") is not None:
+        user.password_hash = await hasher.hash(changes["password"])
+        user.auth_version += 1
+    if changes.get("is_active") is not None and changes["is_active"] != user.is_active:
+        user.is_active = changes["is_active"]
+        user.auth_version += 1
+    if changes.get("may_own_rovers") is not None:
+        user.may_own_rovers = changes["may_own_rovers"]
+    await session.flush()
+    return user
+
+
+async def delete_user(session: AsyncSession, actor: User, user_id: int) -> None:
+    user = await get_visible_user(session, actor, user_id)
+    if not can_manage_user(actor, user):
+        raise Forbidden("You may not delete this user")
+    if user.id == actor.id:
+        raise Forbidden("You may not delete yourself")
+    await session.delete(user)
+    await session.flush()

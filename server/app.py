@@ -1,0 +1,78 @@
+"""The application factory: `create_app(settings)` builds a fresh app (tests make their own)."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import AsyncExitStack, asynccontextmanager
+
+from fastapi import FastAPI, Request, Response
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from server.accounts.router import router as accounts_router
+from server.admin import hasher_for
+from server.core.database import Database
+from server.core.errors import install_error_handlers
+from server.core.metrics import Metrics, MetricsMiddleware
+from server.core.revocations import Revocations
+from server.core.settings import Settings
+
+API_ROUTERS = [accounts_router]
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+    metrics = Metrics()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        async with AsyncExitStack() as stack:
+            settings.data_dir.mkdir(parents=True, exist_ok=True)
+            app.state.db = Database(
+                settings.resolved_database_url, sqlite_synchronous=settings.sqlite_synchronous
+            )
+            stack.push_async_callback(app.state.db.dispose)
+            yield
+
+    app = FastAPI(
+        title="Mars Yard",
+        version="0.1.0",
+        description="Remote rover missions for schools: accounts, yards, rovers, missions, runs.",
+        openapi_url="/api/openapi.json",
+        docs_url="/api/docs",
+        redoc_url=None,
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.metrics = metrics
+    app.state.revocations = Revocations()
+    app.state.hasher = hasher_for(settings)
+    install_error_handlers(app)
+    _install_validation_handler(app)
+    app.add_middleware(MetricsMiddleware, metrics=metrics)
+    for router in API_ROUTERS:
+        app.include_router(router)
+
+    @app.get("/healthz", include_in_schema=False)
+    async def healthz() -> dict[str, str]:
+        return {"status": "ok"}
+
+    @app.get("/metrics", include_in_schema=False)
+    async def prometheus_metrics() -> Response:
+        return metrics.render()
+
+    return app
+
+
+def _install_validation_handler(app: FastAPI) -> None:
+    """422 with `detail` as a list naming each field (`loc`) and what is wrong (`msg`)."""
+
+    async def handle(request: Request, exc: Exception) -> JSONResponse:
+        assert isinstance(exc, RequestValidationError)
+        errors = [
+            {"loc": list(err.get("loc", ())), "msg": err.get("msg", ""), "type": err.get("type")}
+            for err in exc.errors()
+        ]
+        return JSONResponse(status_code=422, content={"detail": errors})
+
+    app.add_exception_handler(RequestValidationError, handle)

@@ -1,0 +1,113 @@
+"""`marsyard`: serve, demo, migrate, and the administrator's commands."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import getpass
+import sys
+from collections.abc import Sequence
+
+from server.core.settings import Settings
+
+
+def _settings() -> Settings:
+    try:
+        return Settings()
+    except ValueError as exc:
+        raise SystemExit(f"marsyard: bad settings: {exc}") from exc
+
+
+def _migrate(settings: Settings) -> None:
+    from server.core.migrate import upgrade_to_head
+
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    upgrade_to_head(settings.resolved_database_url)
+
+
+def cmd_migrate(args: argparse.Namespace) -> int:
+    settings = _settings()
+    _migrate(settings)
+    print(f"database at head: {settings.resolved_database_url}")
+    return 0
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from server.app import create_app
+
+    settings = _settings()
+    _migrate(settings)
+    app = create_app(settings)
+    uvicorn.run(app, host=args.host, port=args.port, ws_per_message_deflate=False, log_level="info")
+    return 0
+
+
+def _read_password(prompt: str) -> str:
+    if sys.stdin.isatty():
+        first = getpass.getpass(prompt)
+        if getpass.getpass("again: ") != first:
+            raise SystemExit("marsyard: the passwords differ")
+        return first
+    return sys.stdin.readline().rstrip("\n")
+
+
+def cmd_user_create(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
+
+    from server.accounts.schemas import UserCreate
+    from server.admin import create_user
+
+    settings = _settings()
+    _migrate(settings)
+    try:
+        data = UserCreate(
+            username=args.username,
+            password=_read_password("password: "),
+            role=args.role,
+            display_name=args.display_name,
+            school_id=args.school_id,
+        )
+    except ValidationError as exc:
+        fields = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        raise SystemExit(f"marsyard: {fields}") from exc
+    user = asyncio.run(create_user(settings, data))
+    print(f"created {user.role.value} {user.username} (id {user.id}, school {user.school_id})")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="marsyard", description=__doc__)
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    serve = commands.add_parser("serve", help="migrate the database to head, then serve")
+    serve.add_argument("--host", default="127.0.0.1")
+    serve.add_argument("--port", type=int, default=8000)
+    serve.set_defaults(run=cmd_serve)
+
+    migrate = commands.add_parser("migrate", help="migrate the database to head")
+    migrate.set_defaults(run=cmd_migrate)
+
+    user = commands.add_parser("user", help="manage users").add_subparsers(
+        dest="user_command", required=True
+    )
+    create = user.add_parser("create", help="create a user; the password is read from stdin")
+    create.add_argument("--username", required=True)
+    create.add_argument(
+        "--role", required=True, choices=["admin", "teacher", "student", "observer"]
+    )
+    create.add_argument("--display-name", default=None)
+    create.add_argument("--school-id", type=int, default=None)
+    create.set_defaults(run=cmd_user_create)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    code: int = args.run(args)
+    return code
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

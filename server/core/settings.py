@@ -1,0 +1,77 @@
+"""Settings of one server process, read from `MARSYARD_*` environment variables."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, SecretStr, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+PLACEHOLDER_SECRET = "change-me-development-only"
+
+
+class Settings(BaseSettings):
+    """One server's configuration.
+
+    Out of the box everything is embedded: SQLite (WAL) in `data_dir`, an in-process bus.
+    Outside development a real `secret_key` is required.
+    """
+
+    model_config = SettingsConfigDict(env_prefix="MARSYARD_", extra="ignore")
+
+    environment: Literal["development", "test", "production"] = "development"
+    data_dir: Path = Path("data")
+    database_url: str | None = Field(
+        default=None,
+        description="SQLAlchemy async URL; default SQLite in data_dir",
+    )
+    # SQLite durability: FULL survives power loss, NORMAL (in WAL) survives a process crash.
+    sqlite_synchronous: Literal["FULL", "NORMAL"] = "FULL"
+    bus_url: str = "memory://"
+    secret_key: SecretStr = SecretStr(PLACEHOLDER_SECRET)
+
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    public_url: str | None = None
+    allowed_origins: list[str] = Field(default_factory=list)
+
+    session_idle_s: int = Field(default=30 * 60, gt=0)
+    session_absolute_s: int = Field(default=12 * 3600, gt=0)
+    cookie_secure: bool = False
+    bearer_token_ttl_s: int = Field(default=12 * 3600, gt=0)
+
+    login_failures_before_backoff: int = Field(default=5, ge=1)
+    login_failures_per_hour: int = Field(default=100, ge=1)
+    login_backoff_base_s: float = Field(default=1.0, gt=0)
+
+    password_hash_concurrency: int = Field(default=2, ge=1)
+    # argon2id parameters: memory in KiB, time cost, parallelism
+    argon2_memory_kib: int = Field(default=19 * 1024, ge=8)
+    argon2_time_cost: int = Field(default=2, ge=1)
+    argon2_parallelism: int = Field(default=1, ge=1)
+
+    @model_validator(mode="after")
+    def _refuse_unsafe_defaults(self) -> Settings:
+        if self.environment == "production":
+            secret = self.secret_key.get_secret_value()
+            if secret == PLACEHOLDER_SECRET or len(secret) < 32:
+                raise ValueError(
+                    "MARSYARD_SECRET_KEY must be set to a random value of at least 32 "
+                    "characters outside development"
+                )
+        return self
+
+    @property
+    def resolved_database_url(self) -> str:
+        if self.database_url:
+            return self.database_url
+        return f"sqlite+aiosqlite:///{(self.data_dir / 'marsyard.db').as_posix()}"
+
+    @property
+    def origins(self) -> set[str]:
+        """Origins a cookie-authenticated websocket may come from."""
+        allowed = set(self.allowed_origins)
+        if self.public_url:
+            allowed.add(self.public_url.rstrip("/"))
+        return allowed

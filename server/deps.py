@@ -1,0 +1,105 @@
+"""Request dependencies as typed aliases, so a handler's signature shows what it needs.
+
+Authentication: a bearer token (`Authorization: Bearer ...`) for programs, or the session
+cookie for browsers; a cookie request that changes state must carry `X-CSRF-Token`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from typing import Annotated
+
+from fastapi import Depends, Request
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from server.accounts import service as accounts
+from server.accounts.models import ApiToken, BrowserSession, Role, User
+from server.core.errors import Forbidden, Unauthorized
+from server.core.security import PasswordHasher
+from server.core.settings import Settings
+
+SESSION_COOKIE = "marsyard_session"
+CSRF_HEADER = "X-CSRF-Token"
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+
+
+async def get_db_session(request: Request) -> AsyncIterator[AsyncSession]:
+    async with request.app.state.db.transaction() as session:
+        yield session
+
+
+def get_settings(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def get_hasher(request: Request) -> PasswordHasher:
+    hasher: PasswordHasher = request.app.state.hasher
+    return hasher
+
+
+# scope="function": commit before the response is sent, so a 2xx means it is stored
+SessionDep = Annotated[AsyncSession, Depends(get_db_session, scope="function")]
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+HasherDep = Annotated[PasswordHasher, Depends(get_hasher)]
+
+
+@dataclass
+class Principal:
+    """Who is calling, and by which credential."""
+
+    user: User
+    credential: BrowserSession | ApiToken
+
+    @property
+    def via_cookie(self) -> bool:
+        return isinstance(self.credential, BrowserSession)
+
+
+def bearer_token(request: Request) -> str | None:
+    header = request.headers.get("authorization", "")
+    scheme, _, value = header.partition(" ")
+    if scheme.lower() == "bearer" and value.strip():
+        return value.strip()
+    return None
+
+
+async def get_principal(request: Request, session: SessionDep, settings: SettingsDep) -> Principal:
+    token = bearer_token(request)
+    if token is not None:
+        user, api_token = await accounts.resolve_api_token(session, token)
+        return Principal(user, api_token)
+    cookie = request.cookies.get(SESSION_COOKIE)
+    if cookie:
+        user, browser_session = await accounts.resolve_browser_session(session, settings, cookie)
+        if request.method not in SAFE_METHODS:
+            accounts.check_csrf(browser_session, request.headers.get(CSRF_HEADER))
+        return Principal(user, browser_session)
+    raise Unauthorized()
+
+
+CurrentPrincipal = Annotated[Principal, Depends(get_principal)]
+
+
+async def get_current_user(principal: CurrentPrincipal) -> User:
+    return principal.user
+
+
+CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+async def get_current_teacher(user: CurrentUser) -> User:
+    if user.role not in (Role.teacher, Role.admin):
+        raise Forbidden("Teachers and admins only")
+    return user
+
+
+async def get_current_admin(user: CurrentUser) -> User:
+    if user.role is not Role.admin:
+        raise Forbidden("Admins only")
+    return user
+
+
+CurrentTeacher = Annotated[User, Depends(get_current_teacher)]
+CurrentAdmin = Annotated[User, Depends(get_current_admin)]

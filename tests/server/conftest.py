@@ -1,0 +1,121 @@
+"""Server fixtures: a fresh app per test on its own database, built by the real migrations.
+
+The migrations run once per test session into a template file; each test copies it, so every
+test is isolated and none pays for the migrations again.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import AsyncIterator, Awaitable, Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+import pytest
+from fastapi import FastAPI
+
+from server.accounts.models import Role, User
+from server.accounts.schemas import UserCreate
+from server.accounts.service import create_user, issue_api_token
+from server.app import create_app
+from server.core.migrate import upgrade_to_head
+from server.core.settings import Settings
+
+
+@pytest.fixture(scope="session")
+def migrated_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("template") / "marsyard.db"
+    upgrade_to_head(f"sqlite+aiosqlite:///{path}")
+    return path
+
+
+def make_settings(data_dir: Path, **overrides: object) -> Settings:
+    values: dict[str, object] = {
+        "environment": "test",
+        "data_dir": data_dir,
+        # cheap hashing in tests; production parameters are checked in test_security
+        "argon2_memory_kib": 64,
+        "argon2_time_cost": 1,
+        "sqlite_synchronous": "NORMAL",
+        "allowed_origins": ["http://testserver"],
+    }
+    values.update(overrides)
+    return Settings(**values)  # type: ignore[arg-type]
+
+
+@pytest.fixture
+def settings(tmp_path: Path, migrated_template: Path) -> Settings:
+    data_dir = tmp_path / "data"
+    data_dir.mkdir()
+    shutil.copy(migrated_template, data_dir / "marsyard.db")
+    return make_settings(data_dir)
+
+
+@pytest.fixture
+async def app(settings: Settings) -> AsyncIterator[FastAPI]:
+    application = create_app(settings)
+    async with application.router.lifespan_context(application):
+        yield application
+
+
+@pytest.fixture
+async def client(app: FastAPI) -> AsyncIterator[httpx.AsyncClient]:
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as http:
+        yield http
+
+
+@dataclass
+class Actor:
+    """A user with a bearer token, ready to call the API."""
+
+    user: User
+    token: str
+    password: str
+
+    @property
+    def headers(self) -> dict[str, str]:
+        return {"Authorization": f"Bearer {self.token}"}
+
+    @property
+    def id(self) -> int:
+        return self.user.id
+
+
+MakeActor = Callable[..., Awaitable[Actor]]
+
+
+@pytest.fixture
+def make_actor(app: FastAPI) -> MakeActor:
+    """`await make_actor("teacher", school_id=1, username=...)` -> Actor with a token."""
+    counter = 0
+
+    async def make(
+        role: str | Role,
+        *,
+        school_id: int = 1,
+        username: str | None = None,
+        may_own_rovers: bool = False,
+    ) -> Actor:
+        nonlocal counter
+        counter += 1
+        name = username or f"{Role(role).value}{counter}"
+        password = f"pw-{name}-secret"
+        async with app.state.db.transaction() as session:
+            user = await create_user(
+                session,
+                app.state.hasher,
+                None,
+                UserCreate(
+                    username=name,
+                    password=password,
+                    role=Role(role),
+                    school_id=school_id,
+                    may_own_rovers=may_own_rovers,
+                ),
+            )
+            token = await issue_api_token(session, app.state.settings, user)
+        return Actor(user=user, token=token, password=password)
+
+    return make
