@@ -23,6 +23,7 @@ from server.accounts.schemas import (
 )
 from server.core.metrics import Metrics
 from server.core.pagination import PageDep
+from server.core.params import EntityId
 from server.deps import (
     SESSION_COOKIE,
     CurrentAdmin,
@@ -125,7 +126,7 @@ async def list_schools(session: SessionDep, user: CurrentUser, page: PageDep) ->
 
 
 @router.get("/schools/{school_id}", response_model=SchoolPublic)
-async def get_school(school_id: int, session: SessionDep, user: CurrentUser) -> SchoolPublic:
+async def get_school(school_id: EntityId, session: SessionDep, user: CurrentUser) -> SchoolPublic:
     return SchoolPublic.model_validate(await service.get_visible_school(session, user, school_id))
 
 
@@ -145,13 +146,13 @@ async def list_users(session: SessionDep, user: CurrentUser, page: PageDep) -> U
 
 
 @router.get("/users/{user_id}", response_model=UserPublic)
-async def get_user(user_id: int, session: SessionDep, user: CurrentUser) -> UserPublic:
+async def get_user(user_id: EntityId, session: SessionDep, user: CurrentUser) -> UserPublic:
     return UserPublic.model_validate(await service.get_visible_user(session, user, user_id))
 
 
 @router.patch("/users/{user_id}", response_model=UserPublic)
 async def update_user(
-    user_id: int,
+    user_id: EntityId,
     body: UserUpdate,
     request: Request,
     session: SessionDep,
@@ -167,7 +168,7 @@ async def update_user(
 
 @router.delete("/users/{user_id}", status_code=status.HTTP_204_NO_CONTENT)
 async def delete_user(
-    user_id: int,
+    user_id: EntityId,
     request: Request,
     session: SessionDep,
     user: CurrentUser,
