@@ -1,0 +1,355 @@
+"""The hand-written parser: tokens to a `Program`, collecting every error it finds.
+
+Grammar (one statement a line; `{` and `}` also end a statement, so a block may be written
+`repeat 4 { forward 1 }` or with its braces on their own lines)::
+
+    block     := { NEWLINE | statement }
+    statement := operation args end | "repeat" INTEGER NEWLINE* "{" block "}" end
+    end       := NEWLINE | EOF | before "}"
+
+On an error the parser records a `ScriptIssue` and resumes at the next line; a `{` on a line
+in error still opens a block, so that its `}` does not cause a second, spurious error.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from rover_agent.script.errors import ScriptError, ScriptIssue
+from rover_agent.script.lexer import INTEGER, Kind, Token, source_lines, tokenize
+from rover_agent.script.limits import ScriptLimits
+from rover_agent.script.program import (
+    CLASSES,
+    Capture,
+    Operation,
+    Program,
+    Repeat,
+    Statement,
+    format_number,
+    statement_size,
+)
+
+Check = Callable[[float, ScriptLimits], str | None]
+
+
+@dataclass(frozen=True)
+class Arg:
+    """A numeric argument: what it is (for messages) and its range check."""
+
+    what: str
+    check: Check
+
+
+def _magnitude(limit: str, unit: str) -> Check:
+    def check(value: float, limits: ScriptLimits) -> str | None:
+        bound = getattr(limits, limit)
+        if abs(value) > bound:
+            shown = f"±{format_number(bound)} {unit}"
+            return f"{format_number(value)} {unit} is beyond the limit of {shown}"
+        return None
+
+    return check
+
+
+def _positive(limit: str, unit: str, hint: str) -> Check:
+    def check(value: float, limits: ScriptLimits) -> str | None:
+        if value <= 0:
+            return f"must be more than 0 {unit}{hint}, got {format_number(value)}"
+        bound = getattr(limits, limit)
+        if value > bound:
+            shown = f"{format_number(bound)} {unit}"
+            return f"{format_number(value)} {unit} is more than the limit of {shown}"
+        return None
+
+    return check
+
+
+def _face(value: float, limits: ScriptLimits) -> str | None:
+    return None if -360 <= value <= 360 else f"heading must be within -360..360, got {value:g}"
+
+
+def _wait(value: float, limits: ScriptLimits) -> str | None:
+    if value < 0:
+        return f"cannot wait a negative time, got {format_number(value)}"
+    if value > limits.max_wait_s:
+        return f"{format_number(value)} s is more than the limit of {limits.max_wait_s:g} s"
+    return None
+
+
+ARGS: dict[str, tuple[Arg, ...]] = {
+    "forward": (Arg("a distance in metres", _positive("max_distance_m", "m", "; use 'back'")),),
+    "back": (Arg("a distance in metres", _positive("max_distance_m", "m", "; use 'forward'")),),
+    "turn": (Arg("an angle in degrees", _magnitude("max_turn_deg", "degrees")),),
+    "goto": (
+        Arg("an x coordinate in metres", _magnitude("max_coordinate_m", "m")),
+        Arg("a y coordinate in metres", _magnitude("max_coordinate_m", "m")),
+    ),
+    "face": (Arg("a heading in degrees", _face),),
+    "speed": (Arg("a speed in metres per second", _positive("max_speed_mps", "m/s", "")),),
+    "wait": (Arg("a duration in seconds", _wait),),
+    "scan": (),
+}
+EXAMPLES = {
+    "forward": "forward 1.5",
+    "back": "back 0.5",
+    "turn": "turn 90",
+    "goto": "goto 2 3.5",
+    "face": "face 180",
+    "speed": "speed 0.2",
+    "wait": "wait 5",
+}
+KEYWORDS = (*CLASSES, "repeat")
+_ENDS = (Kind.NEWLINE, Kind.EOF, Kind.LBRACE, Kind.RBRACE)
+
+
+def parse_script(text: str, limits: ScriptLimits | None = None) -> Program:
+    """Parse a script; raise `ScriptError` listing every problem (1-based line and column)."""
+    limits = limits or ScriptLimits()
+    size = len(text.encode("utf-8", "surrogatepass"))
+    if size > limits.max_bytes:
+        message = f"script is {size} bytes long; the limit is {limits.max_bytes}"
+        raise ScriptError([ScriptIssue(1, 1, message)])
+    line_count = len(source_lines(text))
+    if line_count > limits.max_lines:
+        message = f"script has {line_count} lines; the limit is {limits.max_lines}"
+        raise ScriptError([ScriptIssue(limits.max_lines + 1, 1, message)])
+    parser = _Parser(tokenize(text), limits)
+    body = tuple(parser.block(0, None))
+    parser.check_expansion(body)
+    if not body and not parser.issues:
+        parser.issues.append(ScriptIssue(1, 1, "the script has no operations"))
+    if parser.issues:
+        raise ScriptError(parser.issues)
+    return Program(body, source=text)
+
+
+def suggest(word: str) -> str | None:
+    """The operation nearest to a misspelt one, if any is close."""
+    matches = difflib.get_close_matches(word.lower(), KEYWORDS, n=1, cutoff=0.6)
+    return matches[0] if matches else None
+
+
+class _Parser:
+    def __init__(self, tokens: list[Token], limits: ScriptLimits) -> None:
+        self.tokens = tokens
+        self.pos = 0
+        self.limits = limits
+        self.issues: list[ScriptIssue] = []
+
+    def peek(self) -> Token:
+        return self.tokens[self.pos]
+
+    def take(self) -> Token:
+        token = self.tokens[self.pos]
+        if token.kind is not Kind.EOF:
+            self.pos += 1
+        return token
+
+    def error(self, line: int, column: int, message: str) -> None:
+        self.issues.append(ScriptIssue(line, column, message))
+
+    def block(self, depth: int, opener: Token | None) -> list[Statement]:
+        """Statements up to the `}` closing `opener` (or the end, when opener is None)."""
+        statements: list[Statement] = []
+        while True:
+            token = self.peek()
+            if token.kind is Kind.NEWLINE:
+                self.take()
+            elif token.kind is Kind.EOF:
+                if opener is not None:
+                    self.error(opener.line, opener.column, "this '{' is never closed by a '}'")
+                return statements
+            elif token.kind is Kind.RBRACE:
+                self.take()
+                if opener is not None:
+                    self.expect_end("'}'", depth)
+                    return statements
+                self.error(token.line, token.column, "'}' without a matching '{'")
+            else:
+                statement = self.statement(depth)
+                if statement is not None:
+                    statements.append(statement)
+
+    def statement(self, depth: int) -> Statement | None:
+        token = self.take()
+        if token.kind is Kind.LBRACE:
+            self.error(token.line, token.column, "'{' must follow 'repeat N'")
+            self.block(depth + 1, token)
+            return None
+        name = token.text.lower()
+        if token.kind is not Kind.WORD or (name not in CLASSES and name != "repeat"):
+            self.error(token.line, token.column, self.unknown(token))
+            self.skip_line(depth)
+            return None
+        args = self.args()
+        if name == "repeat":
+            return self.repeat(token, args, depth)
+        operation = self.operation(token, name, args)
+        if self.peek().kind is Kind.LBRACE:
+            brace = self.take()
+            self.error(brace.line, brace.column, f"'{{' must follow 'repeat N', not '{name}'")
+            self.block(depth + 1, brace)
+            return None
+        return operation
+
+    def unknown(self, token: Token) -> str:
+        if token.kind is Kind.NUMBER:
+            return f"expected an operation, found the number '{token.text}'"
+        nearest = suggest(token.text)
+        hint = f"; did you mean '{nearest}'?" if nearest else f"; operations: {', '.join(KEYWORDS)}"
+        return f"unknown operation '{token.text}'{hint}"
+
+    def args(self) -> list[Token]:
+        args: list[Token] = []
+        while self.peek().kind not in _ENDS:
+            args.append(self.take())
+        return args
+
+    def skip_line(self, depth: int) -> None:
+        """Drop the rest of a line in error; a `{` on it still opens (and closes) a block."""
+        while self.peek().kind not in (Kind.NEWLINE, Kind.EOF, Kind.RBRACE):
+            token = self.take()
+            if token.kind is Kind.LBRACE:
+                self.block(depth + 1, token)
+                return
+
+    def expect_end(self, after: str, depth: int) -> None:
+        token = self.peek()
+        if token.kind not in (Kind.NEWLINE, Kind.EOF, Kind.RBRACE):
+            self.error(
+                token.line,
+                token.column,
+                f"expected end of line after {after}, found '{token.text}'",
+            )
+            self.skip_line(depth - 1)
+
+    def arity(self, keyword: Token, name: str, args: list[Token], wanted: int) -> bool:
+        if len(args) > wanted:
+            extra = args[wanted]
+            count = {0: "no argument", 1: "1 argument"}.get(wanted, f"{wanted} arguments")
+            self.error(
+                extra.line, extra.column, f"'{name}' takes {count}; unexpected '{extra.text}'"
+            )
+            return False
+        if len(args) < wanted:
+            at = args[-1] if args else keyword
+            what = ARGS[name][len(args)].what
+            example = EXAMPLES.get(name, name)
+            self.error(at.line, at.end_column, f"'{name}' needs {what}, e.g. '{example}'")
+            return False
+        return True
+
+    def number(self, token: Token, name: str, arg: Arg) -> float | None:
+        if token.kind is Kind.WORD and token.text.lower() in ("nan", "inf", "infinity"):
+            self.error(
+                token.line, token.column, f"'{token.text}' is refused: {arg.what} must be finite"
+            )
+            return None
+        if token.kind is not Kind.NUMBER:
+            self.error(
+                token.line, token.column, f"expected {arg.what} (a number), found '{token.text}'"
+            )
+            return None
+        value = float(token.text)
+        if not math.isfinite(value):
+            self.error(token.line, token.column, f"'{token.text}' is too large for {arg.what}")
+            return None
+        problem = arg.check(value, self.limits)
+        if problem is not None:
+            self.error(token.line, token.column, f"{name}: {problem}")
+            return None
+        return value
+
+    def operation(self, keyword: Token, name: str, args: list[Token]) -> Operation | None:
+        where = {"line": keyword.line, "column": keyword.column}
+        if name == "capture":
+            if not self.arity(keyword, name, args, min(len(args), 1)):
+                return None
+            if not args:
+                return Capture(None, **where)
+            camera = args[0]
+            if camera.kind is not Kind.WORD:
+                self.error(
+                    camera.line, camera.column, f"expected a camera name, found '{camera.text}'"
+                )
+                return None
+            if len(camera.text) > self.limits.max_camera_name:
+                limit = self.limits.max_camera_name
+                self.error(
+                    camera.line, camera.column, f"camera name longer than {limit} characters"
+                )
+                return None
+            return Capture(camera.text, **where)
+        specs = ARGS[name]
+        if not self.arity(keyword, name, args, len(specs)):
+            return None
+        values = [self.number(token, name, spec) for token, spec in zip(args, specs, strict=True)]
+        if any(value is None for value in values):
+            return None
+        operation: Operation = CLASSES[name](*values, **where)
+        return operation
+
+    def repeat(self, keyword: Token, args: list[Token], depth: int) -> Repeat | None:
+        count = self.repeat_count(keyword, args)
+        while self.peek().kind is Kind.NEWLINE:
+            self.take()
+        if self.peek().kind is not Kind.LBRACE:
+            at = args[-1] if args else keyword
+            self.error(at.line, at.end_column, "expected '{' after 'repeat N'")
+            return None
+        brace = self.take()
+        if depth + 1 > self.limits.max_nesting:
+            limit = self.limits.max_nesting
+            self.error(
+                keyword.line, keyword.column, f"repeat nested too deep: at most {limit} levels"
+            )
+            count = None
+        body = tuple(self.block(depth + 1, brace))
+        if count is None:
+            return None
+        return Repeat(count, body, line=keyword.line, column=keyword.column)
+
+    def repeat_count(self, keyword: Token, args: list[Token]) -> int | None:
+        if not args:
+            at = keyword.end_column
+            self.error(keyword.line, at, "'repeat' needs a count, e.g. 'repeat 4 { ... }'")
+            return None
+        if len(args) > 1:
+            extra = args[1]
+            self.error(
+                extra.line, extra.column, f"'repeat' takes 1 argument; unexpected '{extra.text}'"
+            )
+            return None
+        token = args[0]
+        if not INTEGER.fullmatch(token.text):
+            self.error(
+                token.line,
+                token.column,
+                f"repeat count must be a whole number, found '{token.text}'",
+            )
+            return None
+        count = int(token.text)
+        if not 0 <= count <= self.limits.max_repeat:
+            limit = self.limits.max_repeat
+            self.error(
+                token.line, token.column, f"repeat count must be within 0..{limit}, got {count}"
+            )
+            return None
+        return count
+
+    def check_expansion(self, body: tuple[Statement, ...]) -> None:
+        """Refuse a script whose repeats unroll to more than `limits.max_steps` steps."""
+        total = 0
+        for statement in body:
+            size = statement_size(statement)
+            total += size
+            if total > self.limits.max_steps:
+                alone = (
+                    f" (this repeat alone makes {size})" if isinstance(statement, Repeat) else ""
+                )
+                message = f"script expands to more than {self.limits.max_steps} steps{alone}"
+                self.error(statement.line, statement.column, message)
+                return
