@@ -12,7 +12,7 @@ from fastapi.responses import JSONResponse
 from server.accounts.router import router as accounts_router
 from server.admin import hasher_for
 from server.core.database import Database
-from server.core.errors import install_error_handlers
+from server.core.errors import ERROR_RESPONSES, install_error_handlers
 from server.core.metrics import Metrics, MetricsMiddleware
 from server.core.revocations import Revocations
 from server.core.settings import Settings
@@ -51,7 +51,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     _install_validation_handler(app)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     for router in API_ROUTERS:
-        app.include_router(router)
+        app.include_router(router, responses=ERROR_RESPONSES)
 
     @app.get("/healthz", include_in_schema=False)
     async def healthz() -> dict[str, str]:

@@ -6,6 +6,7 @@ from typing import Any, ClassVar
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel
 
 
 class AppError(Exception):
@@ -69,3 +70,19 @@ def install_error_handlers(app: FastAPI) -> None:
         )
 
     app.add_exception_handler(AppError, handle_app_error)
+
+
+class ErrorOut(BaseModel):
+    """Every error body: a message, or for 422 a list naming each field (`loc`) and problem."""
+
+    detail: str | list[dict[str, Any]] | dict[str, Any]
+
+
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    401: {"model": ErrorOut, "description": "Not authenticated, or the session expired"},
+    403: {"model": ErrorOut, "description": "Visible, but not yours to change"},
+    404: {"model": ErrorOut, "description": "Not found, or outside your scope"},
+    409: {"model": ErrorOut, "description": "Conflicts with the current state"},
+    422: {"model": ErrorOut, "description": "Invalid input; `detail` names each field"},
+    429: {"model": ErrorOut, "description": "Throttled; see Retry-After"},
+}
