@@ -4,6 +4,19 @@ Each domain adds its `models` module here.
 """
 
 from server.accounts import models as accounts_models
+from server.classes import models as classes_models
 from server.core.database import Base
+from server.missions import models as missions_models
+from server.rovers import models as rovers_models
+from server.runs import models as runs_models
+from server.yards import models as yards_models
 
-__all__ = ["Base", "accounts_models"]
+__all__ = [
+    "Base",
+    "accounts_models",
+    "classes_models",
+    "missions_models",
+    "rovers_models",
+    "runs_models",
+    "yards_models",
+]

@@ -1,0 +1,74 @@
+"""Queries of the classes domain."""
+
+from __future__ import annotations
+
+from collections.abc import Collection
+
+from sqlalchemy import Select, func, select
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from server.accounts.models import User
+from server.classes.models import ClassMember, SchoolClass
+
+
+async def get_class(session: AsyncSession, class_id: int) -> SchoolClass | None:
+    return await session.get(SchoolClass, class_id)
+
+
+async def get_class_by_name(session: AsyncSession, school_id: int, name: str) -> SchoolClass | None:
+    return await session.scalar(
+        select(SchoolClass).where(SchoolClass.school_id == school_id, SchoolClass.name == name)
+    )
+
+
+async def get_classes(session: AsyncSession, class_ids: Collection[int]) -> list[SchoolClass]:
+    if not class_ids:
+        return []
+    rows = await session.scalars(select(SchoolClass).where(SchoolClass.id.in_(class_ids)))
+    return list(rows)
+
+
+def member_class_ids(user_id: int) -> Select[int]:
+    """A subquery: ids of the classes `user_id` is a member of."""
+    return select(ClassMember.class_id).where(ClassMember.user_id == user_id)
+
+
+async def list_classes(
+    session: AsyncSession,
+    *,
+    school_id: int | None,
+    member_id: int | None,
+    offset: int,
+    limit: int,
+) -> tuple[list[SchoolClass], int]:
+    query = select(SchoolClass)
+    if school_id is not None:
+        query = query.where(SchoolClass.school_id == school_id)
+    if member_id is not None:
+        query = query.where(SchoolClass.id.in_(member_class_ids(member_id)))
+    total = await session.scalar(select(func.count()).select_from(query.subquery()))
+    rows = await session.scalars(query.order_by(SchoolClass.id).offset(offset).limit(limit))
+    return list(rows), int(total or 0)
+
+
+async def get_membership(session: AsyncSession, class_id: int, user_id: int) -> ClassMember | None:
+    return await session.get(ClassMember, (class_id, user_id))
+
+
+async def is_member(session: AsyncSession, class_id: int, user_id: int) -> bool:
+    return await get_membership(session, class_id, user_id) is not None
+
+
+async def list_members(
+    session: AsyncSession, class_id: int, *, offset: int, limit: int
+) -> tuple[list[tuple[ClassMember, User]], int]:
+    query = (
+        select(ClassMember, User)
+        .join(User, User.id == ClassMember.user_id)
+        .where(ClassMember.class_id == class_id)
+    )
+    total = await session.scalar(
+        select(func.count()).select_from(ClassMember).where(ClassMember.class_id == class_id)
+    )
+    rows = await session.execute(query.order_by(User.id).offset(offset).limit(limit))
+    return [(member, user) for member, user in rows.tuples()], int(total or 0)

@@ -1,0 +1,78 @@
+"""Classes and their members."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, status
+
+from server.accounts.models import User
+from server.classes import service
+from server.classes.models import ClassMember
+from server.classes.schemas import (
+    ClassCreate,
+    ClassList,
+    ClassPublic,
+    IdPath,
+    MemberAdd,
+    MemberList,
+    MemberPublic,
+)
+from server.core.pagination import PageDep
+from server.deps import CurrentTeacher, CurrentUser, SessionDep
+
+router = APIRouter(prefix="/api/classes", tags=["classes"])
+
+
+def _member(member: ClassMember, user: User) -> MemberPublic:
+    return MemberPublic(
+        user_id=user.id,
+        username=user.username,
+        display_name=user.display_name,
+        role=user.role,
+        added_at=member.added_at,
+    )
+
+
+@router.post("", response_model=ClassPublic, status_code=status.HTTP_201_CREATED)
+async def create_class(body: ClassCreate, session: SessionDep, user: CurrentTeacher) -> ClassPublic:
+    """A class in the teacher's own school; names are unique in a school (409)."""
+    return ClassPublic.model_validate(await service.create_class(session, user, body))
+
+
+@router.get("", response_model=ClassList)
+async def list_classes(session: SessionDep, user: CurrentUser, page: PageDep) -> ClassList:
+    """Teachers: their school's classes; students and observers: the classes they are in."""
+    rows, total = await service.list_visible_classes(session, user, page.offset, page.limit)
+    items = [ClassPublic.model_validate(row) for row in rows]
+    return ClassList(items=items, total=total, offset=page.offset, limit=page.limit)
+
+
+@router.get("/{class_id}", response_model=ClassPublic)
+async def get_class(class_id: IdPath, session: SessionDep, user: CurrentUser) -> ClassPublic:
+    return ClassPublic.model_validate(await service.get_visible_class(session, user, class_id))
+
+
+@router.post(
+    "/{class_id}/members", response_model=MemberPublic, status_code=status.HTTP_201_CREATED
+)
+async def add_member(
+    class_id: IdPath, body: MemberAdd, session: SessionDep, user: CurrentUser
+) -> MemberPublic:
+    """Adds a user of the class's school; 409 if already a member."""
+    member, member_user = await service.add_member(session, user, class_id, body)
+    return _member(member, member_user)
+
+
+@router.get("/{class_id}/members", response_model=MemberList)
+async def list_members(
+    class_id: IdPath, session: SessionDep, user: CurrentUser, page: PageDep
+) -> MemberList:
+    rows, total = await service.list_members(session, user, class_id, page.offset, page.limit)
+    items = [_member(member, member_user) for member, member_user in rows]
+    return MemberList(items=items, total=total, offset=page.offset, limit=page.limit)
+
+
+@router.delete("/{class_id}/members/{user_id}", status_code=status.HTTP_204_NO_CONTENT)
+async def remove_member(
+    class_id: IdPath, user_id: IdPath, session: SessionDep, user: CurrentUser
+) -> None:
+    await service.remove_member(session, user, class_id, user_id)

@@ -1,0 +1,121 @@
+"""Rules of the classes domain.
+
+Teachers manage the classes of their school, admins every class; students and observers see
+the classes they are members of. Members are users of the class's school.
+"""
+
+from __future__ import annotations
+
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from server.accounts import repository as accounts_repository
+from server.accounts.errors import UserNotFound
+from server.accounts.models import Role, User
+from server.accounts.service import can_see_user
+from server.classes import repository
+from server.classes.errors import AlreadyMember, ClassNameTaken, ClassNotFound, NotAMember
+from server.classes.models import ClassMember, SchoolClass
+from server.classes.schemas import ClassCreate, MemberAdd
+from server.core.errors import Forbidden, Unprocessable
+
+
+def can_manage_class(actor: User, school_class: SchoolClass) -> bool:
+    if actor.role is Role.admin:
+        return True
+    return actor.role is Role.teacher and actor.school_id == school_class.school_id
+
+
+async def can_see_class(session: AsyncSession, actor: User, school_class: SchoolClass) -> bool:
+    if can_manage_class(actor, school_class):
+        return True
+    return await repository.is_member(session, school_class.id, actor.id)
+
+
+async def create_class(session: AsyncSession, actor: User, data: ClassCreate) -> SchoolClass:
+    if actor.role not in (Role.teacher, Role.admin):
+        raise Forbidden("Teachers and admins only")
+    if await repository.get_class_by_name(session, actor.school_id, data.name):
+        raise ClassNameTaken()
+    school_class = SchoolClass(school_id=actor.school_id, name=data.name, created_by_id=actor.id)
+    session.add(school_class)
+    try:
+        await session.flush()
+    except IntegrityError as exc:  # a concurrent create of the same name
+        raise ClassNameTaken() from exc
+    return school_class
+
+
+async def get_visible_class(session: AsyncSession, actor: User, class_id: int) -> SchoolClass:
+    school_class = await repository.get_class(session, class_id)
+    if school_class is None or not await can_see_class(session, actor, school_class):
+        raise ClassNotFound()
+    return school_class
+
+
+async def get_managed_class(session: AsyncSession, actor: User, class_id: int) -> SchoolClass:
+    """A class the actor may change: 404 if invisible, 403 if only visible."""
+    school_class = await get_visible_class(session, actor, class_id)
+    if not can_manage_class(actor, school_class):
+        raise Forbidden("Only a teacher of this school may change this class")
+    return school_class
+
+
+async def list_visible_classes(
+    session: AsyncSession, actor: User, offset: int, limit: int
+) -> tuple[list[SchoolClass], int]:
+    if actor.role is Role.admin:
+        return await repository.list_classes(
+            session, school_id=None, member_id=None, offset=offset, limit=limit
+        )
+    if actor.role is Role.teacher:
+        return await repository.list_classes(
+            session, school_id=actor.school_id, member_id=None, offset=offset, limit=limit
+        )
+    return await repository.list_classes(
+        session, school_id=None, member_id=actor.id, offset=offset, limit=limit
+    )
+
+
+async def add_member(
+    session: AsyncSession, actor: User, class_id: int, data: MemberAdd
+) -> tuple[ClassMember, User]:
+    school_class = await get_managed_class(session, actor, class_id)
+    user = await accounts_repository.get_user(session, data.user_id)
+    if user is None or not can_see_user(actor, user):
+        raise UserNotFound()
+    if user.school_id != school_class.school_id:
+        raise Unprocessable(
+            [
+                {
+                    "loc": ["body", "user_id"],
+                    "msg": "the user is not of this class's school",
+                    "type": "value_error",
+                }
+            ]
+        )
+    if await repository.is_member(session, class_id, user.id):
+        raise AlreadyMember()
+    member = ClassMember(class_id=class_id, user_id=user.id)
+    session.add(member)
+    try:
+        await session.flush()
+    except IntegrityError as exc:
+        raise AlreadyMember() from exc
+    return member, user
+
+
+async def remove_member(session: AsyncSession, actor: User, class_id: int, user_id: int) -> None:
+    await get_managed_class(session, actor, class_id)
+    member = await repository.get_membership(session, class_id, user_id)
+    if member is None:
+        raise NotAMember()
+    await session.delete(member)
+    await session.flush()
+
+
+async def list_members(
+    session: AsyncSession, actor: User, class_id: int, offset: int, limit: int
+) -> tuple[list[tuple[ClassMember, User]], int]:
+    await get_visible_class(session, actor, class_id)
+    return await repository.list_members(session, class_id, offset=offset, limit=limit)

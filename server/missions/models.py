@@ -1,0 +1,73 @@
+"""Missions: a yard, a rover, the link's delays and windows, and the classes that take part."""
+
+from __future__ import annotations
+
+import datetime as dt
+import enum
+from typing import Any
+
+from sqlalchemy import JSON, Boolean, Enum, Float, ForeignKey, String, Text
+from sqlalchemy.orm import Mapped, mapped_column, relationship
+
+from server.core.database import Base, UTCDateTime, utcnow
+
+
+class MissionKind(enum.StrEnum):
+    teleop = "teleop"
+    script = "script"
+    teamsim = "teamsim"
+
+
+class Mission(Base):
+    __tablename__ = "missions"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    school_id: Mapped[int] = mapped_column(ForeignKey("schools.id"), index=True)
+    created_by_id: Mapped[int | None] = mapped_column(
+        ForeignKey("users.id", ondelete="SET NULL"), nullable=True, index=True
+    )
+    title: Mapped[str] = mapped_column(String(200))
+    description: Mapped[str] = mapped_column(Text, default="")
+    kind: Mapped[MissionKind] = mapped_column(Enum(MissionKind, native_enum=False, length=16))
+    yard_id: Mapped[int] = mapped_column(ForeignKey("yards.id"), index=True)
+    # None only for teamsim; a deleted rover leaves its missions without one
+    rover_id: Mapped[int | None] = mapped_column(
+        ForeignKey("rovers.id", ondelete="SET NULL"), nullable=True, index=True
+    )
+    # one-way delays [s], 0..86400
+    uplink_delay_s: Mapped[float] = mapped_column(Float)
+    downlink_delay_s: Mapped[float] = mapped_column(Float)
+    # {"up": W | None, "down": W | None}; None: always open (see missions.windows)
+    windows: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    uplink_bandwidth_bps: Mapped[float | None] = mapped_column(Float, nullable=True)
+    downlink_bandwidth_bps: Mapped[float | None] = mapped_column(Float, nullable=True)
+    message_ttl_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    params: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow, onupdate=utcnow)
+
+    class_links: Mapped[list[MissionClass]] = relationship(
+        lazy="raise", cascade="all, delete-orphan", passive_deletes=True
+    )
+
+    @property
+    def class_ids(self) -> list[int]:
+        return sorted(link.class_id for link in self.class_links if not link.observer)
+
+    @property
+    def observer_class_ids(self) -> list[int]:
+        return sorted(link.class_id for link in self.class_links if link.observer)
+
+
+class MissionClass(Base):
+    """A class assigned to a mission: its members drive, or only watch when `observer`."""
+
+    __tablename__ = "mission_classes"
+
+    mission_id: Mapped[int] = mapped_column(
+        ForeignKey("missions.id", ondelete="CASCADE"), primary_key=True
+    )
+    class_id: Mapped[int] = mapped_column(
+        ForeignKey("classes.id", ondelete="CASCADE"), primary_key=True, index=True
+    )
+    observer: Mapped[bool] = mapped_column(Boolean, default=False)

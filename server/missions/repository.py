@@ -1,0 +1,68 @@
+"""Queries of the missions domain, including who sees which mission."""
+
+from __future__ import annotations
+
+from sqlalchemy import ColumnElement, Select, func, or_, select, true
+from sqlalchemy.ext.asyncio import AsyncSession
+from sqlalchemy.orm import selectinload
+
+from server.accounts.models import Role, User
+from server.classes.repository import member_class_ids
+from server.missions.models import Mission, MissionClass
+
+
+async def get_mission(session: AsyncSession, mission_id: int) -> Mission | None:
+    return await session.scalar(
+        select(Mission)
+        .where(Mission.id == mission_id)
+        .options(selectinload(Mission.class_links))
+        .execution_options(populate_existing=True)
+    )
+
+
+def linked_mission_ids(user_id: int, *, observer_only: bool) -> Select[int]:
+    """Ids of the missions linked to a class `user_id` is a member of (only as observers
+    when `observer_only`)."""
+    query = select(MissionClass.mission_id).where(
+        MissionClass.class_id.in_(member_class_ids(user_id))
+    )
+    if observer_only:
+        query = query.where(MissionClass.observer.is_(True))
+    return query
+
+
+def visible_missions(actor: User) -> ColumnElement[bool]:
+    """The condition on `Mission` of the missions `actor` sees (see `service.mission_access`)."""
+    linked = Mission.id.in_(linked_mission_ids(actor.id, observer_only=False))
+    if actor.role is Role.admin:
+        return true()
+    if actor.role is Role.teacher:
+        return or_(Mission.school_id == actor.school_id, linked)
+    return or_(Mission.created_by_id == actor.id, linked)
+
+
+async def list_missions(
+    session: AsyncSession, actor: User, *, offset: int, limit: int
+) -> tuple[list[Mission], int]:
+    condition = visible_missions(actor)
+    total = await session.scalar(select(func.count(Mission.id)).where(condition))
+    rows = await session.scalars(
+        select(Mission)
+        .where(condition)
+        .options(selectinload(Mission.class_links))
+        .order_by(Mission.id)
+        .offset(offset)
+        .limit(limit)
+    )
+    return list(rows), int(total or 0)
+
+
+async def member_links(session: AsyncSession, mission_id: int, user_id: int) -> list[MissionClass]:
+    """The mission's class links through which `user_id` takes part."""
+    rows = await session.scalars(
+        select(MissionClass).where(
+            MissionClass.mission_id == mission_id,
+            MissionClass.class_id.in_(member_class_ids(user_id)),
+        )
+    )
+    return list(rows)

@@ -1,0 +1,53 @@
+"""Missions: what a class drives, where, with which rover, across which link."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, status
+
+from server.classes.schemas import IdPath
+from server.core.pagination import PageDep
+from server.deps import CurrentUser, SessionDep
+from server.missions import service
+from server.missions.schemas import MissionCreate, MissionList, MissionPublic, MissionUpdate
+
+router = APIRouter(prefix="/api/missions", tags=["missions"])
+
+
+@router.post("", response_model=MissionPublic, status_code=status.HTTP_201_CREATED)
+async def create_mission(
+    body: MissionCreate, session: SessionDep, user: CurrentUser
+) -> MissionPublic:
+    """Teachers and admins; students whom a teacher allowed, for missions of their own."""
+    return MissionPublic.model_validate(await service.create_mission(session, user, body))
+
+
+@router.get("", response_model=MissionList)
+async def list_missions(session: SessionDep, user: CurrentUser, page: PageDep) -> MissionList:
+    """Teachers: their school's; students: their classes' and their own; observers: the
+    missions their classes observe."""
+    rows, total = await service.list_visible_missions(session, user, page.offset, page.limit)
+    items = [MissionPublic.model_validate(row) for row in rows]
+    return MissionList(items=items, total=total, offset=page.offset, limit=page.limit)
+
+
+@router.get("/{mission_id}", response_model=MissionPublic)
+async def get_mission(mission_id: IdPath, session: SessionDep, user: CurrentUser) -> MissionPublic:
+    mission, _access = await service.get_visible_mission(session, user, mission_id)
+    return MissionPublic.model_validate(mission)
+
+
+@router.patch("/{mission_id}", response_model=MissionPublic)
+async def update_mission(
+    mission_id: IdPath, body: MissionUpdate, session: SessionDep, user: CurrentUser
+) -> MissionPublic:
+    """Only the fields sent change; `null` clears `windows`, `rover_id` (teamsim) and the
+    optional link limits."""
+    return MissionPublic.model_validate(
+        await service.update_mission(session, user, mission_id, body)
+    )
+
+
+@router.delete("/{mission_id}", status_code=status.HTTP_204_NO_CONTENT)
+async def delete_mission(mission_id: IdPath, session: SessionDep, user: CurrentUser) -> None:
+    """Refused (409) while a run is active; deletes its finished runs too."""
+    await service.delete_mission(session, user, mission_id)

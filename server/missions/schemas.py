@@ -1,0 +1,109 @@
+from __future__ import annotations
+
+import datetime as dt
+import json
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator
+
+from server.classes.schemas import Id
+from server.core.pagination import Page
+from server.missions.models import MissionKind
+from server.missions.windows import Windows
+
+MAX_DELAY_S = 86400.0
+MAX_PARAMS_CHARS = 16_384
+MAX_CLASSES = 200
+
+Title = Annotated[str, StringConstraints(min_length=1, max_length=200, strip_whitespace=True)]
+Description = Annotated[str, StringConstraints(max_length=20_000)]
+Delay = Annotated[float, Field(ge=0, le=MAX_DELAY_S, allow_inf_nan=False, description="[s]")]
+Bandwidth = Annotated[float, Field(gt=0, le=1e10, allow_inf_nan=False, description="[bit/s]")]
+Ttl = Annotated[float, Field(gt=0, le=30 * 86400, allow_inf_nan=False, description="[s]")]
+ClassIds = Annotated[list[Id], Field(max_length=MAX_CLASSES)]
+
+
+def _small_json(value: dict[str, Any] | None) -> dict[str, Any] | None:
+    if value is not None and len(json.dumps(value)) > MAX_PARAMS_CHARS:
+        raise ValueError(f"at most {MAX_PARAMS_CHARS} characters of JSON")
+    return value
+
+
+def _distinct(value: list[int] | None) -> list[int] | None:
+    if value is not None and len(set(value)) != len(value):
+        raise ValueError("ids must not repeat")
+    return value
+
+
+class MissionCreate(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    title: Title
+    description: Description = ""
+    yard_id: Id
+    rover_id: Id | None = Field(description="None only for kind teamsim")
+    kind: MissionKind
+    uplink_delay_s: Delay
+    downlink_delay_s: Delay
+    windows: Windows | None = None
+    class_ids: ClassIds
+    observer_class_ids: ClassIds = Field(
+        default_factory=list, description="classes of any school whose members observe"
+    )
+    uplink_bandwidth_bps: Bandwidth | None = None
+    downlink_bandwidth_bps: Bandwidth | None = None
+    message_ttl_s: Ttl | None = None
+    params: dict[str, Any] = Field(
+        default_factory=dict, description="kind-specific, e.g. teamsim case and seed"
+    )
+
+    _params = field_validator("params")(_small_json)
+    _ids = field_validator("class_ids", "observer_class_ids")(_distinct)
+
+
+class MissionUpdate(BaseModel):
+    """Every field optional; only the fields sent are applied."""
+
+    model_config = ConfigDict(extra="forbid")
+    title: Title | None = None
+    description: Description | None = None
+    yard_id: Id | None = None
+    rover_id: Id | None = None
+    kind: MissionKind | None = None
+    uplink_delay_s: Delay | None = None
+    downlink_delay_s: Delay | None = None
+    windows: Windows | None = None
+    class_ids: ClassIds | None = None
+    observer_class_ids: ClassIds | None = None
+    uplink_bandwidth_bps: Bandwidth | None = None
+    downlink_bandwidth_bps: Bandwidth | None = None
+    message_ttl_s: Ttl | None = None
+    params: dict[str, Any] | None = None
+
+    _params = field_validator("params")(_small_json)
+    _ids = field_validator("class_ids", "observer_class_ids")(_distinct)
+
+
+class MissionPublic(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+    id: int
+    school_id: int
+    created_by_id: int | None
+    title: str
+    description: str
+    kind: MissionKind
+    yard_id: int
+    rover_id: int | None
+    uplink_delay_s: float
+    downlink_delay_s: float
+    windows: Windows | None
+    class_ids: list[int]
+    observer_class_ids: list[int]
+    uplink_bandwidth_bps: float | None
+    downlink_bandwidth_bps: float | None
+    message_ttl_s: float | None
+    params: dict[str, Any]
+    created_at: dt.datetime
+    updated_at: dt.datetime
+
+
+MissionList = Page[MissionPublic]

@@ -1,0 +1,40 @@
+"""Queries of the rovers domain."""
+
+from __future__ import annotations
+
+from sqlalchemy import func, select
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from server.rovers.models import Rover
+
+
+async def get_rover(session: AsyncSession, rover_id: int) -> Rover | None:
+    return await session.get(Rover, rover_id)
+
+
+async def get_rover_by_token_hash(session: AsyncSession, token_hash: str) -> Rover | None:
+    return await session.scalar(select(Rover).where(Rover.token_hash == token_hash))
+
+
+async def get_rover_by_name(session: AsyncSession, school_id: int, name: str) -> Rover | None:
+    return await session.scalar(
+        select(Rover).where(Rover.school_id == school_id, Rover.name == name)
+    )
+
+
+async def list_rovers(
+    session: AsyncSession,
+    *,
+    school_id: int | None,
+    owner_id: int | None,
+    offset: int,
+    limit: int,
+) -> tuple[list[Rover], int]:
+    query = select(Rover)
+    if school_id is not None:
+        query = query.where(Rover.school_id == school_id)
+    if owner_id is not None:
+        query = query.where(Rover.owner_id == owner_id)
+    total = await session.scalar(select(func.count()).select_from(query.subquery()))
+    rows = await session.scalars(query.order_by(Rover.id).offset(offset).limit(limit))
+    return list(rows), int(total or 0)

@@ -1,0 +1,69 @@
+"""Queries of the runs domain, including who sees which run."""
+
+from __future__ import annotations
+
+from sqlalchemy import ColumnElement, and_, func, or_, select, true
+from sqlalchemy.ext.asyncio import AsyncSession
+from sqlalchemy.orm import joinedload
+
+from server.accounts.models import Role, User
+from server.missions.models import Mission
+from server.missions.repository import linked_mission_ids
+from server.runs.models import Run, RunStatus
+
+
+async def get_run(session: AsyncSession, run_id: int) -> Run | None:
+    """The run with its mission loaded (`run.mission`)."""
+    return await session.scalar(
+        select(Run).where(Run.id == run_id).options(joinedload(Run.mission))
+    )
+
+
+async def active_run_on_rover(session: AsyncSession, rover_id: int) -> Run | None:
+    return await session.scalar(
+        select(Run).where(Run.rover_id == rover_id, Run.status == RunStatus.active)
+    )
+
+
+async def active_runs_of_mission(session: AsyncSession, mission_id: int) -> int:
+    count = await session.scalar(
+        select(func.count(Run.id)).where(
+            Run.mission_id == mission_id, Run.status == RunStatus.active
+        )
+    )
+    return int(count or 0)
+
+
+def visible_runs(actor: User) -> ColumnElement[bool]:
+    """The condition on `Run` (joined to its `Mission`) of the runs `actor` sees: their own,
+    their school's as a teacher, and those of missions they observe."""
+    if actor.role is Role.admin:
+        return true()
+    observed = Mission.id.in_(
+        linked_mission_ids(actor.id, observer_only=actor.role is not Role.observer)
+    )
+    own = Run.user_id == actor.id
+    if actor.role is Role.teacher:
+        return or_(own, Mission.school_id == actor.school_id, observed)
+    return or_(own, observed)
+
+
+async def list_runs(
+    session: AsyncSession,
+    actor: User,
+    *,
+    mission_id: int | None,
+    status: RunStatus | None,
+    offset: int,
+    limit: int,
+) -> tuple[list[Run], int]:
+    conditions = [visible_runs(actor)]
+    if mission_id is not None:
+        conditions.append(Run.mission_id == mission_id)
+    if status is not None:
+        conditions.append(Run.status == status)
+    where = and_(*conditions)
+    base = select(Run).join(Mission, Mission.id == Run.mission_id).where(where)
+    total = await session.scalar(select(func.count()).select_from(base.subquery()))
+    rows = await session.scalars(base.order_by(Run.id.desc()).offset(offset).limit(limit))
+    return list(rows), int(total or 0)
