@@ -1,0 +1,94 @@
+"""Which topics and services cross the link, in which direction, and how they are treated.
+
+Commands (up) and events (down) are durable and never thinned; telemetry and camera frames pass
+the same delay lines in memory and may be thinned (newest wins) for a slow viewer.
+"""
+
+from __future__ import annotations
+
+import enum
+import re
+from dataclasses import dataclass
+
+
+class Direction(enum.StrEnum):
+    up = "up"  # Earth to rover
+    down = "down"  # rover to Earth
+
+
+class Priority(enum.StrEnum):
+    command = "command"
+    event = "event"
+    telemetry = "telemetry"
+
+    @property
+    def durable(self) -> bool:
+        return self is not Priority.telemetry
+
+
+@dataclass(frozen=True)
+class TopicRule:
+    pattern: re.Pattern[str]
+    direction: Direction
+    priority: Priority
+    type: str
+
+
+def _rule(pattern: str, direction: Direction, priority: Priority, kind: str) -> TopicRule:
+    return TopicRule(re.compile(pattern), direction, priority, kind)
+
+
+TOPIC_RULES: tuple[TopicRule, ...] = (
+    _rule(r"^/cmd_vel$", Direction.up, Priority.command, "geometry_msgs/Twist"),
+    _rule(r"^/marsyard/script$", Direction.up, Priority.command, "marsyard_msgs/Script"),
+    _rule(r"^/odom$", Direction.down, Priority.telemetry, "nav_msgs/Odometry"),
+    _rule(
+        r"^/localization/pose$",
+        Direction.down,
+        Priority.telemetry,
+        "geometry_msgs/PoseWithCovarianceStamped",
+    ),
+    _rule(
+        r"^/camera/[A-Za-z0-9_-]{1,64}/image/compressed$",
+        Direction.down,
+        Priority.telemetry,
+        "sensor_msgs/CompressedImage",
+    ),
+    _rule(r"^/marsyard/events$", Direction.down, Priority.event, "marsyard_msgs/Event"),
+    _rule(r"^/marsyard/status$", Direction.down, Priority.telemetry, "marsyard_msgs/RoverStatus"),
+)
+
+# published by the server itself, undelayed
+LINK_TOPIC = "/marsyard/link"
+LINK_TYPE = "marsyard_msgs/LinkState"
+# the emergency stop: reaches the rover at once, bypassing the delay line
+ESTOP_TOPIC = "/marsyard/estop"
+ESTOP_TYPE = "marsyard_msgs/EmergencyStop"
+# a service the server answers itself: queue a script, answered at once with its id and due time
+SEND_SCRIPT_SERVICE = "/marsyard/send_script"
+
+
+def rule_for(topic: str) -> TopicRule | None:
+    for rule in TOPIC_RULES:
+        if rule.pattern.match(topic):
+            return rule
+    return None
+
+
+def direction_of(topic: str) -> Direction | None:
+    rule = rule_for(topic)
+    return rule.direction if rule else None
+
+
+def priority_of(topic: str) -> Priority:
+    """Unknown topics (services) are treated as commands up and events down: never thinned."""
+    rule = rule_for(topic)
+    return rule.priority if rule else Priority.command
+
+
+def viewer_may_subscribe(topic: str) -> bool:
+    return topic == LINK_TOPIC or direction_of(topic) is Direction.down
+
+
+def rover_may_subscribe(topic: str) -> bool:
+    return topic == ESTOP_TOPIC or direction_of(topic) is Direction.up
