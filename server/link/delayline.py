@@ -164,10 +164,12 @@ class DelayLine:
         slot = plan(self.spec, self.run_start, sent, size_bytes, self.free_at, ttl_s)
         if slot.expired:
             return slot
-        assert slot.busy_until is not None and slot.due is not None
-        if slot.due < self.last_due:
-            slot = replace(slot, due=self.last_due)
-        self.free_at, self.last_due = slot.busy_until, slot.due
+        busy_until, due = slot.busy_until, slot.due
+        assert busy_until is not None and due is not None
+        if due < self.last_due:
+            due = self.last_due
+            slot = replace(slot, due=due)
+        self.free_at, self.last_due = busy_until, due
         return slot
 
     def with_spec(self, spec: LineSpec) -> DelayLine:
