@@ -6,6 +6,7 @@ Each domain adds its `models` module here.
 from server.accounts import models as accounts_models
 from server.classes import models as classes_models
 from server.core.database import Base
+from server.link import models as link_models
 from server.missions import models as missions_models
 from server.rovers import models as rovers_models
 from server.runs import models as runs_models
@@ -15,6 +16,7 @@ __all__ = [
     "Base",
     "accounts_models",
     "classes_models",
+    "link_models",
     "missions_models",
     "rovers_models",
     "runs_models",
