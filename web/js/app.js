@@ -1,0 +1,193 @@
+/**
+ * The page shell: who is logged in, the navigation, and a hash router (`#/classes/3`) that
+ * loads one view module per page. A view is `render(ctx)` and may return a cleanup function
+ * (the run page closes its websocket when the user leaves it).
+ */
+
+import { ApiError, describeError, get, onSessionEnded, post, setCsrfToken } from "./api.js";
+import { h, replace } from "./dom.js";
+import { linksFor } from "./roles.js";
+
+/** @typedef {{id: number, username: string, display_name: string, role: string, school_id: number, may_own_rovers: boolean}} User */
+
+/**
+ * @typedef {object} ViewContext
+ * @property {HTMLElement} main where the view draws
+ * @property {User} user the logged-in user
+ * @property {string[]} params the route's captured parts
+ * @property {URLSearchParams} query
+ * @property {(hash: string) => void} navigate
+ * @property {(text: string) => void} notify a polite notice at the top of the page
+ * @property {(title: string) => void} setTitle the document's title
+ */
+
+const ROUTES = [
+  { pattern: /^$/, load: () => import("./views/home.js") },
+  { pattern: /^classes$/, load: () => import("./views/classes.js") },
+  { pattern: /^classes\/(\d+)$/, load: () => import("./views/class-detail.js") },
+  { pattern: /^students$/, load: () => import("./views/students.js") },
+  { pattern: /^rovers$/, load: () => import("./views/rovers.js") },
+  { pattern: /^missions$/, load: () => import("./views/missions.js") },
+  { pattern: /^missions\/new$/, load: () => import("./views/mission-form.js") },
+  { pattern: /^runs$/, load: () => import("./views/runs.js") },
+  { pattern: /^runs\/(\d+)$/, load: () => import("./views/run.js") },
+];
+
+const main = /** @type {HTMLElement} */ (document.getElementById("main"));
+const nav = /** @type {HTMLElement} */ (document.getElementById("nav"));
+const who = /** @type {HTMLElement} */ (document.getElementById("who"));
+const notice = /** @type {HTMLElement} */ (document.getElementById("notice"));
+
+/** @type {User | null} */
+let user = null;
+/** @type {(() => void) | null} */
+let cleanup = null;
+let renderCount = 0;
+
+/** @param {string} text */
+function notify(text) {
+  notice.textContent = text;
+}
+
+/** @param {string} hash */
+function navigate(hash) {
+  if (location.hash === hash) route();
+  else location.hash = hash;
+}
+
+/** @param {string} title */
+function setTitle(title) {
+  document.title = title ? `${title} · Mars Yard` : "Mars Yard";
+}
+
+function parseHash() {
+  const raw = location.hash.replace(/^#\/?/, "");
+  const [path, search = ""] = raw.split("?");
+  return { path: path.replace(/\/$/, ""), query: new URLSearchParams(search) };
+}
+
+function drawShell() {
+  if (!user) {
+    replace(nav);
+    replace(who);
+    return;
+  }
+  const current = parseHash().path.split("/")[0];
+  replace(
+    nav,
+    h(
+      "ul",
+      null,
+      linksFor(user).map((link) =>
+        h("li", null, h("a", { href: `#/${link.path}`, "aria-current": link.path === current ? "page" : null }, link.label)),
+      ),
+    ),
+  );
+  replace(
+    who,
+    h("span", { class: "user" }, `${user.display_name || user.username} (${user.role})`),
+    h("button", { type: "button", class: "secondary", onclick: logout }, "Log out"),
+  );
+}
+
+async function logout() {
+  try {
+    await post("/api/auth/logout");
+  } catch (error) {
+    // a session that is already gone is logged out all the same
+    if (!(error instanceof ApiError && error.status === 401)) {
+      notify(describeError(error, "log out"));
+      return;
+    }
+  }
+  setCsrfToken(null);
+  user = null;
+  notify("You have logged out.");
+  navigate("#/login");
+}
+
+/** After a login: remember the user, go where they were going. @param {User} loggedIn @param {string} next */
+function loggedIn(loggedIn, next) {
+  user = loggedIn;
+  notify("");
+  navigate(next && next !== "#/login" ? next : "#/");
+}
+
+async function route() {
+  const count = ++renderCount;
+  if (cleanup) {
+    try {
+      cleanup();
+    } catch (error) {
+      console.error(error);
+    }
+    cleanup = null;
+  }
+  const { path, query } = parseHash();
+  if (path === "login" || !user) {
+    const next = path === "login" ? query.get("next") || "#/" : location.hash || "#/";
+    if (path !== "login") {
+      history.replaceState(null, "", `#/login?next=${encodeURIComponent(next)}`);
+    }
+    user = null;
+    drawShell();
+    const view = await import("./views/login.js");
+    if (count !== renderCount) return;
+    setTitle("Log in");
+    view.render({ main, onLoggedIn: (/** @type {User} */ u) => loggedIn(u, next), notify });
+    return;
+  }
+  drawShell();
+  const match = ROUTES.map((r) => ({ r, m: path.match(r.pattern) })).find((x) => x.m);
+  if (!match || !match.m) {
+    setTitle("Not found");
+    replace(main, h("h1", null, "Page not found"), h("p", null, "There is no page at this address. ", h("a", { href: "#/" }, "Go home")));
+    return;
+  }
+  replace(main, h("p", { class: "loading" }, "Loading…"));
+  try {
+    const view = await match.r.load();
+    if (count !== renderCount) return;
+    replace(main);
+    /** @type {ViewContext} */
+    const ctx = { main, user, params: match.m.slice(1), query, navigate, notify, setTitle };
+    const result = await view.render(ctx);
+    if (count !== renderCount) {
+      if (typeof result === "function") result();
+      return;
+    }
+    cleanup = typeof result === "function" ? result : null;
+    const heading = main.querySelector("h1");
+    if (heading) {
+      heading.setAttribute("tabindex", "-1");
+      heading.focus({ preventScroll: true });
+    }
+  } catch (error) {
+    if (count !== renderCount) return;
+    console.error(error);
+    replace(main, h("h1", null, "Something went wrong"), h("p", { role: "alert", class: "alert" }, describeError(error, "show this page")));
+  }
+}
+
+onSessionEnded(() => {
+  if (!user) return;
+  user = null;
+  setCsrfToken(null);
+  notify("Your session has ended; please log in again.");
+  route();
+});
+
+async function boot() {
+  try {
+    user = await get("/api/me");
+  } catch (error) {
+    user = null;
+    if (!(error instanceof ApiError && error.status === 401)) {
+      notify(describeError(error, "reach the server"));
+    }
+  }
+  window.addEventListener("hashchange", route);
+  await route();
+}
+
+boot();

@@ -1,0 +1,191 @@
+/**
+ * A small rosbridge v2 client over one websocket: subscribe, advertise/publish, call_service.
+ * It reconnects with backoff (1 s doubling to 30 s) and restores its subscriptions and
+ * advertisements; publishes made while disconnected are dropped (teleop must not replay a
+ * stale stream), service calls fail at once.
+ */
+
+/** @typedef {"connecting" | "open" | "closed" | "failed"} LinkSocketState */
+
+export class Rosbridge {
+  /**
+   * @param {string} url ws:// or wss:// address
+   * @param {{onState?: (state: LinkSocketState, detail: string) => void, onStatus?: (msg: any) => void}} [hooks]
+   */
+  constructor(url, hooks = {}) {
+    this.url = url;
+    this.hooks = hooks;
+    /** @type {Map<string, {type: string, callbacks: Set<(msg: any) => void>, options: object}>} */
+    this.topics = new Map();
+    /** @type {Map<string, string>} */
+    this.advertised = new Map();
+    /** @type {Map<string, {resolve: (v: any) => void, reject: (e: Error) => void, timer: number}>} */
+    this.calls = new Map();
+    this.nextId = 1;
+    this.backoffMs = 1000;
+    this.everOpened = false;
+    this.closedByUs = false;
+    /** @type {WebSocket | null} */
+    this.socket = null;
+    this.retryTimer = 0;
+  }
+
+  connect() {
+    this.closedByUs = false;
+    this.hooks.onState?.("connecting", this.url);
+    let socket;
+    try {
+      socket = new WebSocket(this.url);
+    } catch (error) {
+      this.hooks.onState?.("failed", String(error));
+      return;
+    }
+    this.socket = socket;
+    socket.addEventListener("open", () => {
+      this.everOpened = true;
+      this.backoffMs = 1000;
+      // ask for status messages, so errors come back with the offending id
+      this.send({ op: "set_level", level: "error" });
+      for (const [topic, entry] of this.topics) this.sendSubscribe(topic, entry.type, entry.options);
+      for (const [topic, type] of this.advertised) this.send({ op: "advertise", topic, type });
+      this.hooks.onState?.("open", this.url);
+    });
+    socket.addEventListener("message", (event) => this.receive(event.data));
+    socket.addEventListener("close", (event) => {
+      this.socket = null;
+      for (const [id, call] of this.calls) {
+        window.clearTimeout(call.timer);
+        call.reject(new Error("the link closed before the answer came"));
+        this.calls.delete(id);
+      }
+      if (this.closedByUs) return;
+      const why = event.reason || (event.code === 1006 ? "no connection" : `code ${event.code}`);
+      this.hooks.onState?.(this.everOpened ? "closed" : "failed", why);
+      this.retryTimer = window.setTimeout(() => this.connect(), this.backoffMs);
+      this.backoffMs = Math.min(this.backoffMs * 2, 30000);
+    });
+  }
+
+  close() {
+    this.closedByUs = true;
+    window.clearTimeout(this.retryTimer);
+    this.socket?.close(1000, "page closed");
+    this.socket = null;
+  }
+
+  get isOpen() {
+    return this.socket !== null && this.socket.readyState === WebSocket.OPEN;
+  }
+
+  /** @param {object} message */
+  send(message) {
+    if (!this.isOpen) return false;
+    /** @type {WebSocket} */ (this.socket).send(JSON.stringify(message));
+    return true;
+  }
+
+  /** @param {string} data */
+  receive(data) {
+    let message;
+    try {
+      message = JSON.parse(data);
+    } catch {
+      return;
+    }
+    if (message.op === "publish") {
+      const entry = this.topics.get(message.topic);
+      if (entry) for (const callback of entry.callbacks) callback(message.msg);
+    } else if (message.op === "service_response") {
+      const call = this.calls.get(message.id);
+      if (!call) return;
+      this.calls.delete(message.id);
+      window.clearTimeout(call.timer);
+      if (message.result === false) call.reject(new Error(typeof message.values === "string" ? message.values : JSON.stringify(message.values)));
+      else call.resolve(message.values);
+    } else if (message.op === "status") {
+      this.hooks.onStatus?.(message);
+      const call = message.id ? this.calls.get(message.id) : undefined;
+      if (call && message.level === "error") {
+        this.calls.delete(message.id);
+        window.clearTimeout(call.timer);
+        call.reject(new Error(message.msg));
+      }
+    }
+  }
+
+  /**
+   * @param {string} topic
+   * @param {string} type
+   * @param {object} options
+   */
+  sendSubscribe(topic, type, options) {
+    this.send({ op: "subscribe", id: `sub:${topic}`, topic, type, ...options });
+  }
+
+  /**
+   * Subscribe to a topic; returns a function that unsubscribes this callback.
+   * @param {string} topic
+   * @param {string} type
+   * @param {(msg: any) => void} callback
+   * @param {{throttle_rate?: number, queue_length?: number}} [options]
+   */
+  subscribe(topic, type, callback, options = {}) {
+    let entry = this.topics.get(topic);
+    if (!entry) {
+      entry = { type, callbacks: new Set(), options };
+      this.topics.set(topic, entry);
+      this.sendSubscribe(topic, type, options);
+    }
+    entry.callbacks.add(callback);
+    return () => {
+      const current = this.topics.get(topic);
+      if (!current) return;
+      current.callbacks.delete(callback);
+      if (!current.callbacks.size) {
+        this.topics.delete(topic);
+        this.send({ op: "unsubscribe", id: `sub:${topic}`, topic });
+      }
+    };
+  }
+
+  /**
+   * Publish (advertising the topic first, once). False when the link is down.
+   * @param {string} topic
+   * @param {string} type
+   * @param {object} msg
+   */
+  publish(topic, type, msg) {
+    if (!this.advertised.has(topic)) {
+      this.advertised.set(topic, type);
+      this.send({ op: "advertise", topic, type });
+    }
+    return this.send({ op: "publish", topic, msg });
+  }
+
+  /**
+   * Call a service; resolves with its `values`.
+   * @param {string} service
+   * @param {object} args
+   * @param {number} [timeoutMs]
+   */
+  callService(service, args, timeoutMs = 10000) {
+    const id = `call:${this.nextId++}`;
+    return new Promise((resolve, reject) => {
+      if (!this.send({ op: "call_service", id, service, args })) {
+        reject(new Error("the live link is not connected"));
+        return;
+      }
+      const timer = window.setTimeout(() => {
+        this.calls.delete(id);
+        reject(new Error(`no answer from ${service} within ${timeoutMs / 1000} s`));
+      }, timeoutMs);
+      this.calls.set(id, { resolve, reject, timer });
+    });
+  }
+}
+
+/** The websocket address of a path on this origin. @param {string} path */
+export function socketUrl(path) {
+  const scheme = location.protocol === "https:" ? "wss:" : "ws:";
+  return `${scheme}//${location.host}${path}`;
+}

@@ -1,0 +1,94 @@
+/** Missions: the list (a teacher's school's, a student's own), start a run, delete. */
+
+import { ApiError, describeError, del, getAll, post } from "../api.js";
+import { confirmButton, h, replace, statusBox, table } from "../dom.js";
+import { formatDelay, formatDuration } from "../format.js";
+import { isTeacher, mayOwnRovers } from "../roles.js";
+import { describeWindow } from "../windows.js";
+
+const KIND_WORDS = { teleop: "Drive (teleop)", script: "Scripts", teamsim: "Team simulation" };
+
+/**
+ * Start a run of a mission and open it; on 409 (the rover is busy) explain, and let a
+ * teacher take the rover over.
+ * @param {any} mission
+ * @param {HTMLElement} notice
+ * @param {import("../app.js").ViewContext} ctx
+ * @param {boolean} [takeOver]
+ */
+export async function startRun(mission, notice, ctx, takeOver = false) {
+  try {
+    const run = await post(`/api/missions/${mission.id}/runs`, takeOver ? { take_over: true } : {});
+    ctx.navigate(`#/runs/${run.id}`);
+  } catch (error) {
+    const text = describeError(error, `start a run of “${mission.title}”`);
+    if (error instanceof ApiError && error.status === 409 && isTeacher(ctx.user) && !takeOver) {
+      replace(notice, text, " ", h("button", { type: "button", class: "danger", onclick: () => startRun(mission, notice, ctx, true) }, `Take over the rover for “${mission.title}”`));
+    } else {
+      replace(notice, text);
+    }
+  }
+}
+
+/** @param {import("../app.js").ViewContext} ctx */
+export async function render(ctx) {
+  const { main, user, setTitle } = ctx;
+  const title = user.role === "student" ? "My missions" : "Missions";
+  setTitle(title);
+  const notice = statusBox();
+  const listArea = h("div");
+  replace(
+    main,
+    h("h1", null, title),
+    mayOwnRovers(user) ? h("p", null, h("a", { href: "#/missions/new", class: "button" }, "New mission")) : null,
+    notice,
+    h("section", { "aria-label": "Mission list" }, listArea),
+  );
+  if (ctx.query.get("created")) replace(notice, "Mission created.");
+
+  const load = async () => {
+    let missions;
+    try {
+      missions = await getAll("/api/missions");
+    } catch (error) {
+      replace(listArea, h("p", { class: "alert", role: "alert" }, describeError(error, "load the missions")));
+      return;
+    }
+    // names of yards and rovers, where this user may see them; ids otherwise
+    const [yards, rovers] = await Promise.all([
+      getAll("/api/yards").catch(() => []),
+      mayOwnRovers(user) ? getAll("/api/rovers").catch(() => []) : Promise.resolve([]),
+    ]);
+    const yardName = (/** @type {number} */ id) => yards.find((y) => y.id === id)?.title ?? `yard ${id}`;
+    const roverName = (/** @type {number | null} */ id) => (id === null || id === undefined ? "none" : rovers.find((r) => r.id === id)?.name ?? `rover ${id}`);
+    const mayStart = user.role !== "observer";
+    replace(listArea, table(title, ["Mission", "Kind", "Yard", "Rover", "Delay up / down", "Windows", ""], missions.map((m) => [
+      h("span", null, h("strong", null, m.title), m.description ? h("span", { class: "hint block" }, m.description) : null),
+      /** @type {Record<string, string>} */ (KIND_WORDS)[m.kind] || m.kind,
+      yardName(m.yard_id),
+      roverName(m.rover_id),
+      `${formatDelay(m.uplink_delay_s)} / ${formatDelay(m.downlink_delay_s)}`,
+      windowsText(m.windows),
+      h("span", { class: "actions" },
+        mayStart ? h("button", { type: "button", "aria-label": `Start run of ${m.title}`, onclick: () => startRun(m, notice, ctx) }, "Start run") : null,
+        isTeacher(user) || m.created_by_id === user.id
+          ? confirmButton("Delete", `Really delete “${m.title}”?`, async () => {
+              try {
+                await del(`/api/missions/${m.id}`);
+                replace(notice, `Deleted “${m.title}”.`);
+                await load();
+              } catch (error) {
+                replace(notice, describeError(error, "delete the mission"));
+              }
+            }, { class: "danger", "aria-label": `Delete ${m.title}` })
+          : null),
+    ]), user.role === "student" ? "No missions for your classes yet." : "No missions yet."));
+  };
+  await load();
+}
+
+/** @param {any} windows */
+function windowsText(windows) {
+  if (!windows || (!windows.up && !windows.down)) return "always open";
+  return `up: ${describeWindow(windows.up, formatDuration)}; down: ${describeWindow(windows.down, formatDuration)}`;
+}

@@ -1,0 +1,155 @@
+/**
+ * The run page: the link (delays, windows, messages in flight), the script editor and send,
+ * drive buttons for teleop, the messages with their times, the events, the latest camera
+ * picture, and the rover's path and pose on the yard map; live through `/ws/runs/{id}`.
+ */
+
+import { describeError, get, post } from "../api.js";
+import { confirmButton, h, replace, statusBox } from "../dom.js";
+import { formatDateTime } from "../format.js";
+import { isTeacher } from "../roles.js";
+import { Rosbridge, socketUrl } from "../rosbridge.js";
+import { cameraView } from "../widgets/camera.js";
+import { driveButtons } from "../widgets/drive.js";
+import { eventsLog } from "../widgets/events.js";
+import { linkStatePanel } from "../widgets/link-state.js";
+import { messagesPanel } from "../widgets/messages.js";
+import { scriptEditor } from "../widgets/script-editor.js";
+import { yardMap } from "../widgets/yard-map.js";
+import { stopButton } from "./runs.js";
+
+const ROVER_CAMERAS = ["front"];
+
+/** @param {import("../app.js").ViewContext} ctx */
+export async function render({ main, user, params, setTitle }) {
+  const runId = Number(params[0]);
+  setTitle(`Run ${runId}`);
+  const crumbs = h("p", { class: "crumbs" }, h("a", { href: "#/runs" }, user.role === "student" ? "My runs" : "Runs"), ` › Run ${runId}`);
+  let run;
+  try {
+    run = await get(`/api/runs/${runId}`);
+  } catch (error) {
+    replace(main, crumbs, h("h1", null, `Run ${runId}`), h("p", { class: "alert", role: "alert" }, describeError(error, "load this run")));
+    return;
+  }
+  const problems = h("div", { class: "alert", role: "alert" });
+  /** @type {any} */
+  let mission = null;
+  /** @type {any} */
+  let yard = null;
+  try {
+    mission = await get(`/api/missions/${run.mission_id}`);
+  } catch (error) {
+    problems.append(h("p", null, describeError(error, "load the mission")));
+  }
+  if (mission) {
+    try {
+      const answer = await get(`/api/yards/${mission.yard_id}`);
+      yard = answer.map ?? answer.document ?? answer;
+    } catch (error) {
+      problems.append(h("p", null, describeError(error, "load the yard map")));
+    }
+  }
+  mission = mission ?? { title: `mission ${run.mission_id}`, kind: "script", uplink_delay_s: null, downlink_delay_s: null, windows: null };
+  setTitle(`Run ${runId}: ${mission.title}`);
+
+  const active = run.status === "active";
+  const driving = active && run.user_id === user.id;
+  const notice = statusBox();
+  const report = (/** @type {string} */ text) => replace(notice, text);
+  const roverStatus = h("span");
+
+  const link = linkStatePanel({ mission, run });
+  const events = eventsLog();
+  const messages = messagesPanel({ runId });
+  const map = yardMap({ yard });
+  /** @type {Rosbridge | null} */
+  let socket = active ? new Rosbridge(socketUrl(run.ws_path || `/ws/runs/${runId}`), {
+    onState(state, detail) {
+      const words = {
+        connecting: "Live link: connecting…",
+        open: "Live link: connected.",
+        closed: `Live link: lost (${detail}); reconnecting…`,
+        failed: `Live link: not available (${detail}). Showing the mission's settings; retrying…`,
+      };
+      link.setSocketText(words[state]);
+      if (state === "open") {
+        socket?.callService("/rosapi/topics", {}, 5000)
+          .then((values) => camera.addTopics(values?.topics ?? []))
+          .catch(() => {}); // a server without rosapi: the listed cameras remain
+      }
+    },
+    onStatus(msg) {
+      if (msg.level === "error" || msg.level === "warning") events.add({ kind: `link ${msg.level}`, text: msg.msg });
+    },
+  }) : null;
+  const subscribe = (/** @type {string} */ topic, /** @type {string} */ type, /** @type {(m: any) => void} */ cb, options = {}) =>
+    socket ? socket.subscribe(topic, type, cb, options) : () => {};
+
+  const camera = cameraView({ names: [...ROVER_CAMERAS, ...(yard?.cameras ?? []).map((/** @type {any} */ c) => c.name)], subscribe });
+  const widgets = [link, messages, camera];
+
+  const right = [link.element];
+  if (driving && mission.kind !== "teamsim") {
+    const editor = scriptEditor({
+      runId,
+      storageKey: `marsyard.script.${run.mission_id}`,
+      onSent(answer) {
+        const id = String(answer?.message_id ?? answer?.id ?? "?");
+        link.sent(id, "script", new Date(answer?.due_at ?? Date.now()).getTime());
+        messages.load();
+      },
+    });
+    widgets.push(editor);
+    right.push(editor.element);
+  }
+  if (driving && mission.kind === "teleop") {
+    const drive = driveButtons({ publish: (topic, type, msg) => (socket ? socket.publish(topic, type, msg) : false) });
+    widgets.push(drive);
+    right.push(drive.element);
+  }
+  right.push(messages.element, events.element);
+
+  const actions = h("div", { class: "actions" },
+    active && isTeacher(user) ? stopButton(run, report) : null,
+    active && (isTeacher(user) || run.user_id === user.id)
+      ? confirmButton("End run", "Really end this run?", async () => {
+          try {
+            await post(`/api/runs/${runId}/end`);
+            report("The run has ended.");
+          } catch (error) {
+            report(describeError(error, "end the run"));
+          }
+        }, { class: "secondary" })
+      : null);
+
+  replace(main,
+    crumbs,
+    h("h1", null, `Run ${runId}: ${mission.title}`),
+    h("p", { class: "lead" },
+      `Status: ${run.status.replace("_", " ")} · started ${formatDateTime(run.started_at)}`,
+      run.ended_at ? ` · ended ${formatDateTime(run.ended_at)}` : "",
+      driving ? " · you are driving" : active ? " · you are watching" : "",
+      " ", roverStatus),
+    actions, notice, problems,
+    h("div", { class: "run-grid" },
+      h("div", { class: "column" }, map.element, camera.element),
+      h("div", { class: "column" }, right)));
+
+  subscribe("/marsyard/link", "marsyard_msgs/LinkState", (msg) => link.update(msg));
+  subscribe("/odom", "nav_msgs/Odometry", (msg) => map.addPose("odom", msg), { throttle_rate: 100 });
+  subscribe("/localization/pose", "geometry_msgs/PoseWithCovarianceStamped", (msg) => map.addPose("loc", msg));
+  subscribe("/marsyard/events", "marsyard_msgs/Event", (msg) => events.add(msg));
+  subscribe("/marsyard/status", "marsyard_msgs/RoverStatus", (msg) => {
+    const battery = msg?.battery ?? msg?.battery_percent ?? msg?.battery_level;
+    replace(roverStatus, battery !== undefined ? `· battery ${Math.round(Number(battery) <= 1 ? Number(battery) * 100 : Number(battery))}%` : "");
+  });
+  if (!active) link.setSocketText(`Live link: closed (the run is ${run.status.replace("_", " ")}).`);
+  socket?.connect();
+
+  return () => {
+    socket?.close();
+    socket = null;
+    widgets.forEach((w) => w.destroy());
+  };
+}

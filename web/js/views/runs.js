@@ -1,0 +1,73 @@
+/** Runs: the visible runs, open one; a teacher's emergency stop; end a run. */
+
+import { describeError, getAll, post } from "../api.js";
+import { confirmButton, h, replace, statusBox, table } from "../dom.js";
+import { formatDateTime } from "../format.js";
+import { isTeacher } from "../roles.js";
+
+const STATUS_WORDS = { active: "active", ended: "ended", taken_over: "taken over", stopped: "stopped (emergency)" };
+
+/**
+ * The emergency stop: bypasses the delay line, stops the rover now, and is logged.
+ * @param {any} run
+ * @param {(text: string) => void} report
+ */
+export function stopButton(run, report) {
+  return confirmButton("Emergency stop", "Really stop the rover now?", async () => {
+    try {
+      await post(`/api/runs/${run.id}/stop`);
+      report(`Emergency stop sent to run ${run.id}: it bypasses the delay.`);
+    } catch (error) {
+      report(describeError(error, "stop the rover"));
+    }
+  }, { class: "danger stop", "aria-label": `Emergency stop run ${run.id}` });
+}
+
+/** @param {import("../app.js").ViewContext} ctx */
+export async function render({ main, user, setTitle }) {
+  const title = user.role === "student" ? "My runs" : "Runs";
+  setTitle(title);
+  const notice = statusBox();
+  const listArea = h("div");
+  replace(main, h("h1", null, title), notice, h("section", { "aria-label": "Run list" }, listArea));
+  const report = (/** @type {string} */ text) => replace(notice, text);
+
+  const load = async () => {
+    let runs;
+    try {
+      runs = await getAll("/api/runs");
+    } catch (error) {
+      replace(listArea, h("p", { class: "alert", role: "alert" }, describeError(error, "load the runs")));
+      return;
+    }
+    const [missions, users] = await Promise.all([
+      getAll("/api/missions").catch(() => []),
+      isTeacher(user) ? getAll("/api/users").catch(() => []) : Promise.resolve([user]),
+    ]);
+    const missionTitle = (/** @type {number} */ id) => missions.find((m) => m.id === id)?.title ?? `mission ${id}`;
+    const userName = (/** @type {number} */ id) => users.find((u) => u.id === id)?.username ?? `user ${id}`;
+    runs.sort((a, b) => (a.status === "active" ? 0 : 1) - (b.status === "active" ? 0 : 1) || b.id - a.id);
+    replace(listArea, table(title, ["Run", "Mission", "Driver", "Status", "Started", "Ended", ""], runs.map((run) => [
+      h("a", { href: `#/runs/${run.id}` }, `Run ${run.id}`),
+      missionTitle(run.mission_id),
+      userName(run.user_id),
+      /** @type {Record<string, string>} */ (STATUS_WORDS)[run.status] || run.status,
+      formatDateTime(run.started_at),
+      run.ended_at ? formatDateTime(run.ended_at) : "–",
+      h("span", { class: "actions" },
+        run.status === "active" && isTeacher(user) ? stopButton(run, report) : null,
+        run.status === "active" && (isTeacher(user) || run.user_id === user.id)
+          ? confirmButton("End run", `Really end run ${run.id}?`, async () => {
+              try {
+                await post(`/api/runs/${run.id}/end`);
+                report(`Run ${run.id} ended.`);
+                await load();
+              } catch (error) {
+                report(describeError(error, "end the run"));
+              }
+            }, { class: "secondary", "aria-label": `End run ${run.id}` })
+          : null),
+    ]), "No runs yet."));
+  };
+  await load();
+}

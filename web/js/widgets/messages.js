@@ -1,0 +1,82 @@
+/**
+ * The run's messages through the delay lines, with their sent, departed, due and delivered
+ * times (`GET /api/runs/{id}/messages`); refreshed every few seconds and after each send.
+ */
+
+import { describeError, get } from "../api.js";
+import { h, replace } from "../dom.js";
+import { countdown, formatClock } from "../format.js";
+
+const REFRESH_MS = 5000;
+
+/** @param {any} m @param {string[]} names */
+const pick = (m, names) => names.map((n) => m?.[n]).find((v) => v !== undefined && v !== null);
+
+/** @param {any} m */
+function statusOf(m) {
+  const given = pick(m, ["status", "state"]);
+  if (given) return String(given).replace(/_/g, " ");
+  if (pick(m, ["delivered_at"])) return "delivered";
+  if (pick(m, ["departed_at"])) return "in flight";
+  return "waiting for the window";
+}
+
+/** @param {{runId: number}} args */
+export function messagesPanel({ runId }) {
+  const body = h("div");
+  const note = h("p", { class: "hint", role: "status" });
+  const refresh = h("button", { type: "button", class: "secondary" }, "Refresh messages");
+  const element = h("section", { class: "panel messages", "aria-labelledby": "messages-title" },
+    h("div", { class: "row spread" }, h("h2", { id: "messages-title" }, "Messages"), refresh), note, body);
+  let failed = false;
+  /** @type {any[]} */
+  let items = [];
+
+  function draw() {
+    if (!items.length) {
+      replace(body, h("p", { class: "empty" }, "No messages yet: what you send and what the rover sends back is listed here."));
+      return;
+    }
+    const now = Date.now();
+    const when = (/** @type {any} */ value, /** @type {boolean} */ future) => {
+      if (!value) return "–";
+      const ms = new Date(value).getTime();
+      return future && ms > now ? `${formatClock(value)} (${countdown(ms, now)})` : formatClock(value);
+    };
+    replace(body, h("table", null,
+      h("caption", null, "Messages through the delay lines"),
+      h("thead", null, h("tr", null, ["Message", "Direction", "What", "Status", "Sent", "Departed", "Due", "Delivered"].map((t) => h("th", { scope: "col" }, t)))),
+      h("tbody", null, items.map((m) => {
+        const delivered = pick(m, ["delivered_at"]);
+        return h("tr", null,
+          h("td", null, String(pick(m, ["id", "message_id"]) ?? "")),
+          h("td", null, String(pick(m, ["direction", "line"]) ?? "")),
+          h("td", null, String(pick(m, ["kind", "topic", "type"]) ?? "")),
+          h("td", null, statusOf(m)),
+          h("td", null, when(pick(m, ["sent_at", "created_at"]), false)),
+          h("td", null, when(pick(m, ["departed_at", "departs_at"]), !delivered)),
+          h("td", null, when(pick(m, ["due_at"]), !delivered)),
+          h("td", null, when(delivered, false)));
+      }))));
+  }
+
+  async function load() {
+    try {
+      const answer = await get(`/api/runs/${runId}/messages?limit=200`);
+      items = Array.isArray(answer) ? answer : answer.items ?? [];
+      items.sort((a, b) => String(pick(b, ["sent_at", "created_at"]) ?? "").localeCompare(String(pick(a, ["sent_at", "created_at"]) ?? "")));
+      failed = false;
+      replace(note);
+      draw();
+    } catch (error) {
+      if (!failed) replace(note, describeError(error, "load the messages"));
+      failed = true;
+    }
+  }
+
+  refresh.addEventListener("click", load);
+  const timer = window.setInterval(() => (failed ? null : load()), REFRESH_MS);
+  const tick = window.setInterval(() => items.length && draw(), 1000);
+  load();
+  return { element, load, destroy: () => (window.clearInterval(timer), window.clearInterval(tick)) };
+}
