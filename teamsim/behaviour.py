@@ -1,0 +1,283 @@
+"""What an agent does each tick: acting on its active command (section 2.4.4).
+
+Goto drives to a pose (recharging there if asked); Explore and Image pursue frontiers of
+the occupancy and imaging-progress grids; Transfer goes to the base and unloads pictures;
+Mule flies to a rover, asks it to Transmit over the optical link, and brings the pictures
+home; Transmit holds a rover still while a mule collects; Receive holds an agent while
+another unloads to it.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from teamsim.agent import Agent, move_along, passable, spend_energy, turn_toward
+from teamsim.commands import CANCELLED, COMPLETE, Command, activate, finish, live_for
+from teamsim.frontier import (
+    DistanceFn,
+    Pose,
+    choose,
+    frontiers,
+    imaging_frontier,
+    occupancy_frontier,
+)
+from teamsim.planner import extract_path
+from teamsim.world import World
+
+
+def navigate(w: World, agent: Agent, goal: tuple[int, int], dt: float) -> str:
+    """Drive toward ``goal``: 'arrived', 'moving' or 'unreachable' (on the known map)."""
+    b = w.building
+    if agent.cell(b) == goal:
+        return "arrived"
+    nav = agent.nav
+    if nav.goal != goal or not nav.path:
+        f = w.field(agent.mobility, agent.occ, agent.cell(b))
+        path = extract_path(f, goal)
+        if not path:
+            return "unreachable"
+        nav.goal, nav.path = goal, path[1:]
+        nav.chosen_s, nav.best_left, nav.progress_s = w.time_s, math.inf, w.time_s
+    moved = move_along(agent, b, dt, lambda: w.sense(agent))
+    agent.memo["moved"] = moved > 0
+    left = len(nav.path)
+    if left < nav.best_left:
+        nav.best_left, nav.progress_s = left, w.time_s
+    return "arrived" if agent.cell(b) == goal else "moving"
+
+
+def hold(w: World, agent: Agent) -> None:
+    agent.nav.path = []
+    agent.nav.goal = None
+
+
+def _finish(w: World, agent: Agent, cmd: Command, status: str = COMPLETE, note: str = "") -> None:
+    agent.set_pool(finish(agent.pool.data, cmd.id, agent.name, status, note))
+    w.note(event=status, agent=agent.name, command=cmd.id, kind=cmd.kind, note=note)
+    hold(w, agent)
+    agent.memo.pop("task", None)
+
+
+def explore(w: World, agent: Agent, cmd: Command, dt: float, imaging: bool) -> None:
+    """Frontier exploration of the occupancy grid, or of the imaging grid when ``imaging``."""
+    b, ex = w.building, w.config.exploration
+    known = agent.occ.data
+    ok = passable(known, agent.mobility)
+    mask = imaging_frontier(known, ok, agent.img.data) if imaging else occupancy_frontier(known, ok)
+    nav = agent.nav
+    for cell in nav.blacklist:
+        r, c = cell
+        k = max(1, int(ex.blacklist_radius_m / b.resolution_m))
+        mask[r - k : r + k + 1, c - k : c + k + 1] = False
+    goal = agent.memo.get("goal")
+    valid = goal is not None and bool(mask[goal])
+    stalled = goal is not None and w.time_s - nav.progress_s > ex.stall_timeout_s
+    if stalled and goal is not None:
+        nav.blacklist.append(goal)
+    recent = bool(nav.path) and w.time_s - nav.chosen_s < ex.replan_interval_s
+    if stalled or not (valid or recent):
+        goal = _select(w, agent, mask, cmd.kind)
+        if goal is None:
+            _finish(w, agent, cmd, COMPLETE, "no frontier left")
+            return
+        nav.goal, nav.path = None, []
+        agent.memo["goal"] = goal
+    assert goal is not None
+    state = navigate(w, agent, goal, dt)
+    if state == "unreachable":
+        nav.blacklist.append(goal)
+        agent.memo.pop("goal", None)
+    elif state == "arrived" and mask[goal]:
+        # too close to record it: look around, then give the cell up
+        looks = agent.memo.get("looks", 0) + 1
+        agent.memo["looks"] = looks
+        turn_toward(agent, agent.heading + math.pi / 2, dt, lambda: w.sense(agent))
+        if looks > 4:
+            nav.blacklist.append(goal)
+            agent.memo["looks"] = 0
+
+
+def _select(w: World, agent: Agent, mask: np.ndarray, kind: str) -> tuple[int, int] | None:
+    b, ex = w.building, w.config.exploration
+    here = agent.cell(b)
+    candidates = frontiers(mask, here, b.resolution_m, ex.max_frontier_len_m)
+    if not candidates:
+        return None
+    mine = w.field(agent.mobility, agent.occ, here)
+    others: list[tuple[Pose, DistanceFn]] = []
+    for name, st in agent.status.data.items():
+        if name == agent.name or st.get("active_kind") != kind:
+            continue
+        other = w.by_name[name]
+        pose = Pose(b.cell(st["x"], st["y"]), st["heading"])
+        others.append((pose, functools.partial(_field_for, w, agent, other.mobility)))
+    best = choose(candidates, Pose(here, agent.heading), mine, others, ex, b.resolution_m)
+    return None if best is None else best.goal
+
+
+def _field_for(w: World, agent: Agent, mobility: str, pose: Pose) -> np.ndarray:
+    return w.field(mobility, agent.occ, pose.cell)
+
+
+def goto(w: World, agent: Agent, cmd: Command, dt: float) -> None:
+    b = w.building
+    goal = w.base.cell(b) if cmd.params.get("home") else b.cell(cmd.params["x"], cmd.params["y"])
+    if cmd.params.get("recall") and agent.memo.get("recalled") != cmd.id:
+        agent.memo["recalled"] = cmd.id
+        pool = agent.pool.data
+        for c in live_for(pool, agent.name):
+            if c.id != cmd.id and c.priority < cmd.priority:
+                pool = finish(pool, c.id, agent.name, CANCELLED, "recalled")
+        agent.set_pool(pool)
+    state = navigate(w, agent, goal, dt)
+    if state == "unreachable":
+        _finish(w, agent, cmd, CANCELLED, "goal not reachable on the known map")
+    elif state == "arrived":
+        if cmd.params.get("recharge"):
+            cap = agent.spec.battery.capacity_wh
+            agent.energy_wh = min(cap, agent.energy_wh + agent.spec.battery.recharge_w * dt / 3600)
+            if agent.energy_wh < cap - 1e-6:
+                return
+        _finish(w, agent, cmd)
+
+
+def transfer(w: World, agent: Agent, cmd: Command, dt: float) -> None:
+    """Go home and stay until every picture is with the base."""
+    if agent.storage_mb <= 1e-6:
+        _finish(w, agent, cmd)
+        return
+    state = navigate(w, agent, w.base.cell(w.building), dt)
+    if state == "arrived":
+        waited = agent.memo.setdefault("unload_since", w.time_s)
+        if w.time_s - waited > w.config.mission.transmit_timeout_s and not _link(w, agent, w.base):
+            _finish(w, agent, cmd, CANCELLED, "no optical link to the base")
+    else:
+        agent.memo.pop("unload_since", None)
+
+
+def _link(w: World, a: Agent, b: Agent, channel: str = "optical") -> bool:
+    rates = w.rates.get(channel)
+    return rates is not None and bool(rates[a.index, b.index] > 0)
+
+
+def transmit(w: World, agent: Agent, cmd: Command, dt: float) -> None:
+    """Hold still while the mule collects; the mule completes the command."""
+    hold(w, agent)
+    mule = w.by_name.get(str(cmd.params.get("to")))
+    key = f"tx:{cmd.id}"
+    if mule is not None and _link(w, agent, mule):
+        agent.memo[key] = w.time_s
+    since = agent.memo.setdefault(key, w.time_s)
+    if w.time_s - since > w.config.mission.transmit_timeout_s:
+        _finish(w, agent, cmd, CANCELLED, "mule out of optical range")
+
+
+def receive(w: World, agent: Agent, cmd: Command, dt: float) -> None:
+    hold(w, agent)
+    sender = agent.status.data.get(str(cmd.params.get("from")))
+    started = agent.memo.setdefault(f"rx:{cmd.id}", w.time_s)
+    if sender is not None and sender["storage_mb"] <= w.config.mission.mule_done_mb:
+        _finish(w, agent, cmd)
+    elif w.time_s - started > w.config.mission.transmit_timeout_s:
+        _finish(w, agent, cmd, CANCELLED, "nothing received")
+
+
+def mule(w: World, agent: Agent, cmd: Command, dt: float) -> None:
+    """Collect a rover's pictures over the optical link, then bring them to the base."""
+    m, b = w.config.mission, w.building
+    target = w.by_name.get(str(cmd.params.get("target")))
+    seen = agent.status.data.get(target.name) if target else None
+    if target is None or seen is None:
+        _finish(w, agent, cmd, CANCELLED, "unknown target")
+        return
+    task = agent.memo.setdefault("task", {"id": cmd.id, "since": w.time_s, "tx": None})
+    if task["id"] != cmd.id:
+        task.update(id=cmd.id, since=w.time_s, tx=None)
+    full = agent.storage_mb >= 0.95 * agent.spec.storage_mb
+    if _link(w, target, agent):
+        if task["tx"] is None:
+            task["tx"] = w.issue(agent, "transmit", target.name, cmd.priority, to=agent.name)
+        if seen["storage_mb"] <= m.mule_done_mb or full:
+            agent.set_pool(finish(agent.pool.data, task["tx"], agent.name, COMPLETE))
+            _finish(w, agent, cmd)
+            w.issue(agent, "transfer", agent.name, max(0, cmd.priority - 1))
+            return
+        if w.distance_m(agent, target) > 1.5:
+            navigate(w, agent, _reachable_near(w, agent, b.cell(seen["x"], seen["y"])), dt)
+        else:
+            hold(w, agent)
+        return
+    if w.time_s - task["since"] > m.mule_search_timeout_s:
+        _finish(w, agent, cmd, CANCELLED, "rover not reached")
+        return
+    navigate(w, agent, _reachable_near(w, agent, b.cell(seen["x"], seen["y"])), dt)
+
+
+def _reachable_near(w: World, agent: Agent, cell: tuple[int, int]) -> tuple[int, int]:
+    """``cell`` if the agent can get there on its map, else the nearest cell it can."""
+    f = w.field(agent.mobility, agent.occ, agent.cell(w.building))
+    if np.isfinite(f[cell]):
+        return cell
+    rows, cols = np.nonzero(np.isfinite(f))
+    k = int(np.argmin((rows - cell[0]) ** 2 + (cols - cell[1]) ** 2))
+    return int(rows[k]), int(cols[k])
+
+
+EXECUTORS = {
+    "goto": goto,
+    "transfer": transfer,
+    "transmit": transmit,
+    "receive": receive,
+    "mule": mule,
+}
+
+
+def act(w: World, agent: Agent, dt: float) -> None:
+    """One tick of a mobile agent: battery watch, preemption, then its active command."""
+    _watch_battery(w, agent)
+    pool, active = activate(agent.pool.data, agent.name)
+    agent.set_pool(pool)
+    if active is not None and (agent.active is None or agent.active.id != active.id):
+        hold(w, agent)
+        agent.memo.pop("goal", None)
+    agent.active = active
+    agent.memo["camera_on"] = active is not None and active.kind == "image"
+    agent.memo["moved"] = False
+    if active is None:
+        hold(w, agent)
+    elif active.kind in ("explore", "image"):
+        if active.kind == "image" and agent.storage_mb >= agent.spec.storage_mb:
+            _finish(w, agent, active, COMPLETE, "storage full")
+        else:
+            explore(w, agent, active, dt, imaging=active.kind == "image")
+        if agent.memo.get("camera_on") and agent.spec.camera is not None:
+            mb = agent.spec.camera.data_rate_mbs * dt
+            agent.storage_mb += mb
+            agent.recorded_mb += mb
+    else:
+        EXECUTORS[active.kind](w, agent, active, dt)
+    if active is not None and active.kind == "image" and not agent.pool.data[active.id].live:
+        w.issue(agent, "transfer", agent.name, w.config.mission.priority_goto)
+    spend_energy(agent, dt, bool(agent.memo.get("moved")))
+
+
+def _watch_battery(w: World, agent: Agent) -> None:
+    if agent.mobility == "fixed":
+        return
+    spec = agent.spec
+    trip_s = w.distance_m(agent, w.base) * 1.5 / agent.speed_mps + 30.0
+    need = (
+        trip_s * spec.locomotion.move_power_w / 3600
+        + spec.battery.reserve_fraction * spec.battery.capacity_wh
+    )
+    if agent.energy_wh >= need:
+        return
+    for c in live_for(agent.pool.data, agent.name):
+        if c.kind == "goto" and c.params.get("recharge"):
+            return
+    w.issue(
+        agent, "goto", agent.name, w.config.mission.priority_low_battery, home=True, recharge=True
+    )

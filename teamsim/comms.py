@@ -1,0 +1,146 @@
+"""Communication each tick: link graphs, revision merges, picture transfers (2.4.2-2.4.3).
+
+Status and commands travel over HF (falling back to UHF, then optical), the maps over UHF
+(falling back to optical), pictures over optical only. A merge of a data set from i into j
+needs the set's size in bits to cross the i -> j edge of its channel while the edge lasts;
+each agent gets its group's share of the airtime.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from teamsim.agent import Agent
+from teamsim.commands import ACTIVE
+from teamsim.radio import airtime_share, link_rates
+from teamsim.revisions import (
+    Revision,
+    merge_grid_revisions,
+    merge_pool_revisions,
+    merge_status_revisions,
+    random_id,
+)
+from teamsim.world import World
+
+ROUTES = {
+    "status": ("hf", "uhf", "optical"),
+    "pool": ("hf", "uhf", "optical"),
+    "occ": ("uhf", "optical"),
+    "img": ("uhf", "optical"),
+}
+MERGES: dict[str, Any] = {
+    "status": merge_status_revisions,
+    "pool": merge_pool_revisions,
+    "occ": merge_grid_revisions,
+    "img": merge_grid_revisions,
+}
+
+
+def publish_status(w: World, agent: Agent) -> None:
+    """Write the agent's own entry of its status table (a new revision)."""
+    agent.seq += 1
+    active = agent.active
+    entry = {
+        "name": agent.name,
+        "kind": agent.kind,
+        "time_s": w.time_s,
+        "seq": agent.seq,
+        "x": agent.x,
+        "y": agent.y,
+        "heading": agent.heading,
+        "battery": agent.energy_fraction(),
+        "storage_mb": agent.storage_mb,
+        "active_kind": active.kind if active is not None else None,
+        "active_id": active.id if active is not None else None,
+        "revisions": {"occ": agent.occ.id, "img": agent.img.id, "pool": agent.pool.id},
+    }
+    table = dict(agent.status.data)
+    table[agent.name] = entry
+    agent.status = Revision(random_id(agent.rng), table)
+
+
+def rebuild_links(w: World) -> None:
+    """Recompute every channel's directed rate matrix and airtime shares."""
+    b = w.building
+    cells = [a.cell(b) for a in w.agents]
+    live = {c: f for c, f in w.channels.items() if c not in w.config.disabled_channels}
+    radios = {c: [c in a.spec.radios for a in w.agents] for c in live}
+    rates = link_rates(cells, radios, live, b.resolution_m)
+    for name in w.channels:
+        w.rates[name] = rates.get(name, np.zeros((len(cells), len(cells))))
+        w.shares[name] = airtime_share(w.rates[name])
+
+
+def _size_bits(w: World, ds: str, agent: Agent) -> float:
+    p = w.config.payloads
+    if ds == "status":
+        return 8 * p.status_bytes_per_agent * len(agent.status.data)
+    if ds == "pool":
+        return 8 * p.command_bytes * max(1, len(agent.pool.data))
+    if ds == "occ":
+        return 8 * p.occupancy_bytes_per_cell * float(np.count_nonzero(agent.occ.data))
+    return 8 * p.imaging_bytes_per_cell * float(np.count_nonzero(agent.img.data))
+
+
+def exchange(w: World, progress: dict[tuple[int, int, str], float], dt: float) -> None:
+    """Advance every transfer one tick and apply the merges that completed."""
+    for ds, route in ROUTES.items():
+        for i, src in enumerate(w.agents):
+            for j, dst in enumerate(w.agents):
+                if i == j:
+                    continue
+                key = (i, j, ds)
+                if getattr(src, ds).id == getattr(dst, ds).id:
+                    progress.pop(key, None)
+                    continue
+                rate = 0.0
+                for ch in route:
+                    r = w.rates[ch][i, j]
+                    if r > 0:
+                        rate = r * w.shares[ch][i]
+                        break
+                if rate <= 0:
+                    progress.pop(key, None)
+                    continue
+                sent = progress.get(key, 0.0) + rate * dt
+                if sent >= _size_bits(w, ds, src):
+                    setattr(dst, ds, MERGES[ds](getattr(dst, ds), getattr(src, ds)))
+                    progress.pop(key, None)
+                else:
+                    progress[key] = sent
+
+
+def _may_send(w: World, src: Agent, dst: Agent) -> bool:
+    """Pictures go to the base, or to a mule the holder is transmitting to."""
+    if dst is w.base:
+        return True
+    c = src.active
+    return (
+        c is not None
+        and c.kind == "transmit"
+        and c.status == ACTIVE
+        and c.params.get("to") == dst.name
+    )
+
+
+def move_pictures(w: World, dt: float) -> None:
+    """Pictures [MB] over the optical edges allowed by ``_may_send``."""
+    rates, shares = w.rates["optical"], w.shares["optical"]
+    for i, src in enumerate(w.agents):
+        if src is w.base or src.storage_mb <= 0:
+            continue
+        for j, dst in enumerate(w.agents):
+            if i == j or rates[i, j] <= 0 or not _may_send(w, src, dst):
+                continue
+            room = dst.spec.storage_mb - dst.storage_mb if dst is not w.base else np.inf
+            mb = min(src.storage_mb, rates[i, j] * shares[i] * dt / 8e6, room)
+            if mb <= 0:
+                continue
+            src.storage_mb -= mb
+            if dst is w.base:
+                w.base_mb += mb
+                w.base_received_mb += mb
+            else:
+                dst.storage_mb += mb
