@@ -29,6 +29,11 @@ class Token:
     column: int
 
     @property
+    def shown(self) -> str:
+        """The text as quoted in a message, cut short if long."""
+        return self.text if len(self.text) <= 40 else self.text[:40] + "…"
+
+    @property
     def end_column(self) -> int:
         """The column just after the token."""
         return self.column + len(self.text)

@@ -12,6 +12,8 @@ import math
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
+MAX_NESTING = 100
+
 
 class LimitsError(ValueError):
     """A limits document is malformed; the message names the field."""
@@ -32,6 +34,7 @@ class ScriptLimits:
     max_speed_mps:    `speed` [m/s]
     max_wait_s:       one `wait` [s]
     max_camera_name:  characters in a `capture` camera name
+    max_issues:       errors reported before the parser stops looking for more
     """
 
     max_bytes: int = 64 * 1024
@@ -45,6 +48,7 @@ class ScriptLimits:
     max_speed_mps: float = 1.0
     max_wait_s: float = 3600.0
     max_camera_name: int = 64
+    max_issues: int = 100
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -55,6 +59,9 @@ class ScriptLimits:
                 raise LimitsError(f"{item.name}: expected a whole number, got {value!r}")
             if not math.isfinite(value) or value <= 0:
                 raise LimitsError(f"{item.name}: must be a positive finite number, got {value!r}")
+        if self.max_nesting > MAX_NESTING:
+            # the parser recurses once per level
+            raise LimitsError(f"max_nesting: at most {MAX_NESTING}, got {self.max_nesting}")
 
     @classmethod
     def from_dict(cls, document: Any) -> ScriptLimits:

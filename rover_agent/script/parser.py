@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import difflib
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from rover_agent.script.errors import ScriptError, ScriptIssue
-from rover_agent.script.lexer import INTEGER, Kind, Token, source_lines, tokenize
+from rover_agent.script.lexer import INTEGER, NUMBER, Kind, Token, source_lines, tokenize
 from rover_agent.script.limits import ScriptLimits
 from rover_agent.script.program import (
     CLASSES,
@@ -102,6 +103,7 @@ EXAMPLES = {
     "wait": "wait 5",
 }
 KEYWORDS = (*CLASSES, "repeat")
+DECIMAL_COMMA = re.compile(r"[+-]?[0-9]+,[0-9]+")
 _ENDS = (Kind.NEWLINE, Kind.EOF, Kind.LBRACE, Kind.RBRACE)
 
 
@@ -117,8 +119,11 @@ def parse_script(text: str, limits: ScriptLimits | None = None) -> Program:
         message = f"script has {line_count} lines; the limit is {limits.max_lines}"
         raise ScriptError([ScriptIssue(limits.max_lines + 1, 1, message)])
     parser = _Parser(tokenize(text), limits)
-    body = tuple(parser.block(0, None))
-    parser.check_expansion(body)
+    try:
+        body = tuple(parser.block(0, None))
+        parser.check_expansion(body)
+    except _TooManyIssues:
+        raise ScriptError(parser.issues) from None
     if not body and not parser.issues:
         parser.issues.append(ScriptIssue(1, 1, "the script has no operations"))
     if parser.issues:
@@ -130,6 +135,20 @@ def suggest(word: str) -> str | None:
     """The operation nearest to a misspelt one, if any is close."""
     matches = difflib.get_close_matches(word.lower(), KEYWORDS, n=1, cutoff=0.6)
     return matches[0] if matches else None
+
+
+def _number_hint(text: str) -> str:
+    """A hint for the usual near-numbers: a decimal comma, a unit written after the number."""
+    if DECIMAL_COMMA.fullmatch(text):
+        return f"; write decimals with a point: '{text.replace(',', '.')}'"
+    prefix = NUMBER.match(text)
+    if prefix and prefix.end() < len(text):
+        return f"; write the number alone ('{prefix.group()}'): units are m, degrees and s"
+    return ""
+
+
+class _TooManyIssues(Exception):
+    """Raised to stop parsing once `limits.max_issues` errors have been found."""
 
 
 class _Parser:
@@ -149,7 +168,26 @@ class _Parser:
         return token
 
     def error(self, line: int, column: int, message: str) -> None:
+        if len(self.issues) >= self.limits.max_issues:
+            stop = f"too many errors; stopped after {self.limits.max_issues}"
+            self.issues.append(ScriptIssue(line, column, stop))
+            raise _TooManyIssues
         self.issues.append(ScriptIssue(line, column, message))
+
+    def nested(self, depth: int, opener: Token) -> list[Statement]:
+        """The block `opener` opens at `depth`. Past the nesting limit (an error already
+        reported) it is skipped without recursion, so deep braces cannot exhaust the stack."""
+        if depth <= self.limits.max_nesting:
+            return self.block(depth, opener)
+        balance = 1
+        while balance:
+            token = self.take()
+            if token.kind is Kind.EOF:
+                self.error(opener.line, opener.column, "this '{' is never closed by a '}'")
+                return []
+            balance += {Kind.LBRACE: 1, Kind.RBRACE: -1}.get(token.kind, 0)
+        self.expect_end("'}'")
+        return []
 
     def block(self, depth: int, opener: Token | None) -> list[Statement]:
         """Statements up to the `}` closing `opener` (or the end, when opener is None)."""
@@ -165,7 +203,7 @@ class _Parser:
             elif token.kind is Kind.RBRACE:
                 self.take()
                 if opener is not None:
-                    self.expect_end("'}'", depth)
+                    self.expect_end("'}'")
                     return statements
                 self.error(token.line, token.column, "'}' without a matching '{'")
             else:
@@ -177,7 +215,7 @@ class _Parser:
         token = self.take()
         if token.kind is Kind.LBRACE:
             self.error(token.line, token.column, "'{' must follow 'repeat N'")
-            self.block(depth + 1, token)
+            self.nested(depth + 1, token)
             return None
         name = token.text.lower()
         if token.kind is not Kind.WORD or (name not in CLASSES and name != "repeat"):
@@ -191,16 +229,16 @@ class _Parser:
         if self.peek().kind is Kind.LBRACE:
             brace = self.take()
             self.error(brace.line, brace.column, f"'{{' must follow 'repeat N', not '{name}'")
-            self.block(depth + 1, brace)
+            self.nested(depth + 1, brace)
             return None
         return operation
 
     def unknown(self, token: Token) -> str:
         if token.kind is Kind.NUMBER:
-            return f"expected an operation, found the number '{token.text}'"
+            return f"expected an operation, found the number '{token.shown}'"
         nearest = suggest(token.text)
         hint = f"; did you mean '{nearest}'?" if nearest else f"; operations: {', '.join(KEYWORDS)}"
-        return f"unknown operation '{token.text}'{hint}"
+        return f"unknown operation '{token.shown}'{hint}"
 
     def args(self) -> list[Token]:
         args: list[Token] = []
@@ -213,26 +251,28 @@ class _Parser:
         while self.peek().kind not in (Kind.NEWLINE, Kind.EOF, Kind.RBRACE):
             token = self.take()
             if token.kind is Kind.LBRACE:
-                self.block(depth + 1, token)
+                self.nested(depth + 1, token)
                 return
 
-    def expect_end(self, after: str, depth: int) -> None:
+    def expect_end(self, after: str) -> None:
+        """Report anything after `after` on its line; the caller's block goes on to parse it
+        (skipping it here could recurse once per block on a long line)."""
         token = self.peek()
         if token.kind not in (Kind.NEWLINE, Kind.EOF, Kind.RBRACE):
             self.error(
                 token.line,
                 token.column,
-                f"expected end of line after {after}, found '{token.text}'",
+                f"expected end of line after {after}, found '{token.shown}'",
             )
-            self.skip_line(depth - 1)
 
     def arity(self, keyword: Token, name: str, args: list[Token], wanted: int) -> bool:
         if len(args) > wanted:
             extra = args[wanted]
             count = {0: "no argument", 1: "1 argument"}.get(wanted, f"{wanted} arguments")
-            self.error(
-                extra.line, extra.column, f"'{name}' takes {count}; unexpected '{extra.text}'"
-            )
+            message = f"'{name}' takes {count}; unexpected '{extra.shown}'"
+            if extra.text.lower() in KEYWORDS:
+                message += f" (one operation a line: put '{extra.shown}' on a line of its own)"
+            self.error(extra.line, extra.column, message)
             return False
         if len(args) < wanted:
             at = args[-1] if args else keyword
@@ -245,17 +285,16 @@ class _Parser:
     def number(self, token: Token, name: str, arg: Arg) -> float | None:
         if token.kind is Kind.WORD and token.text.lower() in ("nan", "inf", "infinity"):
             self.error(
-                token.line, token.column, f"'{token.text}' is refused: {arg.what} must be finite"
+                token.line, token.column, f"'{token.shown}' is refused: {arg.what} must be finite"
             )
             return None
         if token.kind is not Kind.NUMBER:
-            self.error(
-                token.line, token.column, f"expected {arg.what} (a number), found '{token.text}'"
-            )
+            found = f"expected {arg.what} (a number), found '{token.shown}'"
+            self.error(token.line, token.column, found + _number_hint(token.text))
             return None
         value = float(token.text)
         if not math.isfinite(value):
-            self.error(token.line, token.column, f"'{token.text}' is too large for {arg.what}")
+            self.error(token.line, token.column, f"'{token.shown}' is too large for {arg.what}")
             return None
         problem = arg.check(value, self.limits)
         if problem is not None:
@@ -273,7 +312,7 @@ class _Parser:
             camera = args[0]
             if camera.kind is not Kind.WORD:
                 self.error(
-                    camera.line, camera.column, f"expected a camera name, found '{camera.text}'"
+                    camera.line, camera.column, f"expected a camera name, found '{camera.shown}'"
                 )
                 return None
             if len(camera.text) > self.limits.max_camera_name:
@@ -307,7 +346,7 @@ class _Parser:
                 keyword.line, keyword.column, f"repeat nested too deep: at most {limit} levels"
             )
             count = None
-        body = tuple(self.block(depth + 1, brace))
+        body = tuple(self.nested(depth + 1, brace))
         if count is None:
             return None
         return Repeat(count, body, line=keyword.line, column=keyword.column)
@@ -320,7 +359,7 @@ class _Parser:
         if len(args) > 1:
             extra = args[1]
             self.error(
-                extra.line, extra.column, f"'repeat' takes 1 argument; unexpected '{extra.text}'"
+                extra.line, extra.column, f"'repeat' takes 1 argument; unexpected '{extra.shown}'"
             )
             return None
         token = args[0]
@@ -328,14 +367,17 @@ class _Parser:
             self.error(
                 token.line,
                 token.column,
-                f"repeat count must be a whole number, found '{token.text}'",
+                f"repeat count must be a whole number, found '{token.shown}'",
             )
             return None
-        count = int(token.text)
-        if not 0 <= count <= self.limits.max_repeat:
+        # int() of thousands of digits is refused by Python itself: check the size first
+        count = int(token.text) if len(token.text) <= 20 else None
+        if count is None or not 0 <= count <= self.limits.max_repeat:
             limit = self.limits.max_repeat
             self.error(
-                token.line, token.column, f"repeat count must be within 0..{limit}, got {count}"
+                token.line,
+                token.column,
+                f"repeat count must be within 0..{limit}, got {token.shown}",
             )
             return None
         return count

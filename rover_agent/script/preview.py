@@ -54,6 +54,14 @@ class PreviewParams:
     capture_s: float = 1.0
     scan_turn_deg: float = 360.0
 
+    def __post_init__(self) -> None:
+        for name in ("speed_mps", "turn_rate_dps", "sample_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        for name in ("rover_radius_m", "capture_s", "scan_turn_deg"):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f"{name} must not be negative, got {getattr(self, name)!r}")
+
 
 @dataclass(frozen=True)
 class PreviewPoint:
@@ -130,6 +138,8 @@ def preview(
             walker.rotate(params.scan_turn_deg)
         else:
             if isinstance(op, Speed):
+                if not op.speed_mps > 0:  # only a program built in code can get here
+                    raise ValueError(f"step {step.index}: speed must be positive")
                 walker.speed = op.speed_mps
             elif isinstance(op, Wait):
                 walker.t += op.duration_s

@@ -201,3 +201,56 @@ def test_limits_load_from_json_and_refuse_bad_fields() -> None:
     ]:
         with pytest.raises(LimitsError, match=field):
             ScriptLimits.from_json(document)
+
+
+@pytest.mark.parametrize(
+    ("text", "hint"),
+    [
+        ("forward 1,5", "write decimals with a point: '1.5'"),
+        ("forward 2m", "write the number alone ('2'): units are m, degrees and s"),
+        ("turn 90°", "write the number alone ('90')"),
+        ("forward 1 turn 90", "one operation a line: put 'turn' on a line of its own"),
+    ],
+)
+def test_common_slips_get_a_hint(text: str, hint: str) -> None:
+    assert hint in only(text)[2]
+
+
+def test_anything_after_a_closing_brace_is_reported_and_still_checked() -> None:
+    found = issues("repeat 2 { scan } forwrd 1")
+    assert [(line, column) for line, column, _ in found] == [(1, 19), (1, 19)]
+    assert "expected end of line after '}'" in found[0][2]
+    assert "did you mean 'forward'" in found[1][2]
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "{" * 60_000,
+        "}" * 60_000,
+        "repeat 1 {" * 6_000,
+        "repeat 1 {\n" * 5_000,
+        "} x {" * 12_000,
+        "x" * 60_000,
+        "repeat " + "9" * 5_000 + " { scan }",
+        "forward " + "1" * 60_000,
+    ],
+    ids=["open", "close", "repeats", "repeat-lines", "junk", "word", "count", "number"],
+)
+def test_hostile_scripts_within_the_size_limit_are_refused_cleanly(text: str) -> None:
+    found = issues(text)
+    assert 1 <= len(found) <= ScriptLimits().max_issues + 1
+    assert all(len(message) < 300 for _, _, message in found)
+
+
+def test_the_number_of_issues_reported_is_bounded() -> None:
+    found = issues("fly\n" * 500, ScriptLimits(max_issues=10))
+    assert len(found) == 11
+    assert found[-1] == (11, 1, "too many errors; stopped after 10")
+
+
+def test_nesting_limits_beyond_what_the_parser_can_recurse_are_refused() -> None:
+    from rover_agent.script import LimitsError
+
+    with pytest.raises(LimitsError, match="max_nesting"):
+        ScriptLimits(max_nesting=1000)

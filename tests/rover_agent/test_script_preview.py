@@ -137,3 +137,12 @@ def test_a_parsed_yard_gives_the_same_preview_as_its_document() -> None:
     mini = yard_module.load_yard("mini")
     program = parse_script("repeat 4 { forward 2\nturn 90 }\ngoto 3 4")
     assert preview(program, mini) == preview(program, mini.to_dict())
+
+
+def test_preview_refuses_parameters_that_would_never_finish() -> None:
+    from rover_agent.script import Program, Speed
+
+    with pytest.raises(ValueError, match="speed_mps"):
+        PreviewParams(speed_mps=0.0)
+    with pytest.raises(ValueError, match="speed must be positive"):
+        preview(Program((Speed(0.0),)), yard(), None, POINT)

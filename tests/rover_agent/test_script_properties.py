@@ -114,7 +114,7 @@ WORDS = st.sampled_from(
         "-",
     ]
 )
-GRAMMARISH = st.lists(WORDS, max_size=40).map(" ".join)
+GRAMMARISH = st.lists(WORDS, max_size=120).map(" ".join)
 
 
 def _check_text(text: str) -> None:
