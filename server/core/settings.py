@@ -51,6 +51,17 @@ class Settings(BaseSettings):
     argon2_time_cost: int = Field(default=2, ge=1)
     argon2_parallelism: int = Field(default=1, ge=1)
 
+    # the link (rosbridge websockets and delay lines)
+    link_browser_max_bytes: int = Field(default=64 * 1024, ge=1024)
+    link_rover_max_bytes: int = Field(default=8 * 1024 * 1024, ge=1024)
+    link_commands_per_s: float = Field(default=50.0, gt=0)
+    link_command_burst: float = Field(default=200.0, ge=1)
+    link_reliable_queue: int = Field(default=10_000, ge=10)
+    link_thin_queue: int = Field(default=16, ge=1)
+    link_recheck_s: float = Field(default=15.0, gt=0)
+    link_late_after_s: float = Field(default=1.0, ge=0)
+    link_group_commit_rows: int = Field(default=1000, ge=1)
+
     @model_validator(mode="after")
     def _refuse_unsafe_defaults(self) -> Settings:
         if self.environment == "production":
