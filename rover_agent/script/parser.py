@@ -13,15 +13,19 @@ in error still opens a block, so that its `}` does not cause a second, spurious 
 
 from __future__ import annotations
 
-import difflib
 import math
-import re
-from collections.abc import Callable
-from dataclasses import dataclass
 
 from rover_agent.script.errors import ScriptError, ScriptIssue
-from rover_agent.script.lexer import INTEGER, NUMBER, Kind, Token, source_lines, tokenize
+from rover_agent.script.lexer import INTEGER, Kind, Token, source_lines, tokenize
 from rover_agent.script.limits import ScriptLimits
+from rover_agent.script.operations import (
+    ARGS,
+    EXAMPLES,
+    KEYWORDS,
+    Arg,
+    number_hint,
+    suggest,
+)
 from rover_agent.script.program import (
     CLASSES,
     Capture,
@@ -29,81 +33,9 @@ from rover_agent.script.program import (
     Program,
     Repeat,
     Statement,
-    format_number,
     statement_size,
 )
 
-Check = Callable[[float, ScriptLimits], str | None]
-
-
-@dataclass(frozen=True)
-class Arg:
-    """A numeric argument: what it is (for messages) and its range check."""
-
-    what: str
-    check: Check
-
-
-def _magnitude(limit: str, unit: str) -> Check:
-    def check(value: float, limits: ScriptLimits) -> str | None:
-        bound = getattr(limits, limit)
-        if abs(value) > bound:
-            shown = f"±{format_number(bound)} {unit}"
-            return f"{format_number(value)} {unit} is beyond the limit of {shown}"
-        return None
-
-    return check
-
-
-def _positive(limit: str, unit: str, hint: str) -> Check:
-    def check(value: float, limits: ScriptLimits) -> str | None:
-        if value <= 0:
-            return f"must be more than 0 {unit}{hint}, got {format_number(value)}"
-        bound = getattr(limits, limit)
-        if value > bound:
-            shown = f"{format_number(bound)} {unit}"
-            return f"{format_number(value)} {unit} is more than the limit of {shown}"
-        return None
-
-    return check
-
-
-def _face(value: float, limits: ScriptLimits) -> str | None:
-    return None if -360 <= value <= 360 else f"heading must be within -360..360, got {value:g}"
-
-
-def _wait(value: float, limits: ScriptLimits) -> str | None:
-    if value < 0:
-        return f"cannot wait a negative time, got {format_number(value)}"
-    if value > limits.max_wait_s:
-        return f"{format_number(value)} s is more than the limit of {limits.max_wait_s:g} s"
-    return None
-
-
-ARGS: dict[str, tuple[Arg, ...]] = {
-    "forward": (Arg("a distance in metres", _positive("max_distance_m", "m", "; use 'back'")),),
-    "back": (Arg("a distance in metres", _positive("max_distance_m", "m", "; use 'forward'")),),
-    "turn": (Arg("an angle in degrees", _magnitude("max_turn_deg", "degrees")),),
-    "goto": (
-        Arg("an x coordinate in metres", _magnitude("max_coordinate_m", "m")),
-        Arg("a y coordinate in metres", _magnitude("max_coordinate_m", "m")),
-    ),
-    "face": (Arg("a heading in degrees", _face),),
-    "speed": (Arg("a speed in metres per second", _positive("max_speed_mps", "m/s", "")),),
-    "wait": (Arg("a duration in seconds", _wait),),
-    "scan": (),
-}
-EXAMPLES = {
-    "forward": "forward 1.5",
-    "back": "back 0.5",
-    "turn": "turn 90",
-    "goto": "goto 2 3.5",
-    "face": "face 180",
-    "speed": "speed 0.2",
-    "wait": "wait 5",
-}
-KEYWORDS = (*CLASSES, "repeat")
-DECIMAL_COMMA = re.compile(r"[+-]?[0-9]+,[0-9]+")
 _ENDS = (Kind.NEWLINE, Kind.EOF, Kind.LBRACE, Kind.RBRACE)
 
 
@@ -131,20 +63,15 @@ def parse_script(text: str, limits: ScriptLimits | None = None) -> Program:
     return Program(body, source=text)
 
 
-def suggest(word: str) -> str | None:
-    """The operation nearest to a misspelt one, if any is close."""
-    matches = difflib.get_close_matches(word.lower(), KEYWORDS, n=1, cutoff=0.6)
-    return matches[0] if matches else None
-
-
-def _number_hint(text: str) -> str:
-    """A hint for the usual near-numbers: a decimal comma, a unit written after the number."""
-    if DECIMAL_COMMA.fullmatch(text):
-        return f"; write decimals with a point: '{text.replace(',', '.')}'"
-    prefix = NUMBER.match(text)
-    if prefix and prefix.end() < len(text):
-        return f"; write the number alone ('{prefix.group()}'): units are m, degrees and s"
-    return ""
+def unknown_message(token: Token) -> str:
+    """What to say about a token where an operation was expected."""
+    if token.kind is Kind.NUMBER:
+        return f"expected an operation, found the number '{token.shown}'"
+    nearest = suggest(token.text)
+    hint = f"; did you mean '{nearest}'?" if nearest else f"; operations: {', '.join(KEYWORDS)}"
+    if token.text.lower() == "right":
+        hint += " (left is positive: 'turn -90' turns right)"
+    return f"unknown operation '{token.shown}'{hint}"
 
 
 class _TooManyIssues(Exception):
@@ -219,7 +146,7 @@ class _Parser:
             return None
         name = token.text.lower()
         if token.kind is not Kind.WORD or (name not in CLASSES and name != "repeat"):
-            self.error(token.line, token.column, self.unknown(token))
+            self.error(token.line, token.column, unknown_message(token))
             self.skip_line(depth)
             return None
         args = self.args()
@@ -232,13 +159,6 @@ class _Parser:
             self.nested(depth + 1, brace)
             return None
         return operation
-
-    def unknown(self, token: Token) -> str:
-        if token.kind is Kind.NUMBER:
-            return f"expected an operation, found the number '{token.shown}'"
-        nearest = suggest(token.text)
-        hint = f"; did you mean '{nearest}'?" if nearest else f"; operations: {', '.join(KEYWORDS)}"
-        return f"unknown operation '{token.shown}'{hint}"
 
     def args(self) -> list[Token]:
         args: list[Token] = []
@@ -290,7 +210,7 @@ class _Parser:
             return None
         if token.kind is not Kind.NUMBER:
             found = f"expected {arg.what} (a number), found '{token.shown}'"
-            self.error(token.line, token.column, found + _number_hint(token.text))
+            self.error(token.line, token.column, found + number_hint(token.text))
             return None
         value = float(token.text)
         if not math.isfinite(value):

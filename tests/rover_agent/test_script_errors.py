@@ -30,6 +30,10 @@ def only(text: str, limits: ScriptLimits | None = None) -> tuple[int, int, str]:
         ("bakc", "back"),
         ("got", "goto"),
         ("spede", "speed"),
+        ("drive", "forward"),
+        ("photo", "capture"),
+        ("Loop", "repeat"),
+        ("pause", "wait"),
     ],
 )
 def test_a_misspelt_operation_suggests_the_nearest(typo: str, nearest: str) -> None:
@@ -37,6 +41,13 @@ def test_a_misspelt_operation_suggests_the_nearest(typo: str, nearest: str) -> N
     line, column, message = only(f"scan\n  {typo} 1\n")
     assert (line, column) == (2, 3)
     assert message == f"unknown operation '{typo}'; did you mean '{nearest}'?"
+
+
+def test_turning_right_is_explained() -> None:
+    message = only("right 90")[2]
+    assert message == (
+        "unknown operation 'right'; did you mean 'turn'? (left is positive: 'turn -90' turns right)"
+    )
 
 
 def test_an_unknown_word_far_from_any_operation_lists_them() -> None:
