@@ -292,6 +292,15 @@ class Event(MarsyardMessage):
     stamp: Time = Time()
 
 
+class EmergencyStop(MarsyardMessage):
+    """A teacher's emergency stop: the server sends it past the delay line, at once."""
+
+    ros_type: ClassVar[str] = "marsyard_msgs/EmergencyStop"
+    stamp: Time = Time()
+    reason: str = ""
+    issued_by: str = ""
+
+
 class PoolEntry(MarsyardMessage):
     ros_type: ClassVar[str] = "marsyard_msgs/PoolEntry"
     command_id: str = Field(min_length=1)
@@ -387,6 +396,8 @@ TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("/marsyard/status", "marsyard_msgs/RoverStatus", "down", RoverStatus),
     TopicSpec("/marsyard/link", "marsyard_msgs/LinkState", "link", LinkState),
 )
+# the server's own bypass for a teacher's stop (not a delayed topic, so not in the table)
+ESTOP_TOPIC = TopicSpec("/marsyard/estop", "marsyard_msgs/EmergencyStop", "up", EmergencyStop)
 MESSAGE_TYPES: dict[str, type[RosMessage]] = {
     model.ros_type: model
     for model in (
@@ -404,6 +415,7 @@ MESSAGE_TYPES: dict[str, type[RosMessage]] = {
         ScriptStep,
         Script,
         Event,
+        EmergencyStop,
         PoolEntry,
         RoverStatus,
         LinkLine,

@@ -30,3 +30,7 @@ class ScriptError(ValueError):
             raise ValueError("a ScriptError needs at least one issue")
         self.issues = sorted(issues)
         super().__init__("; ".join(str(issue) for issue in self.issues))
+
+    def to_detail(self) -> list[dict[str, Any]]:
+        """The issues as JSON, e.g. for a 422 answer's `detail`."""
+        return [issue.to_dict() for issue in self.issues]

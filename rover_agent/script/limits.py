@@ -41,7 +41,7 @@ class ScriptLimits:
     max_lines: int = 5000
     max_repeat: int = 1000
     max_nesting: int = 4
-    max_steps: int = 10_000
+    max_steps: int = 2_000  # the Script message carries every step: about 75 bytes each
     max_distance_m: float = 20.0
     max_turn_deg: float = 1080.0
     max_coordinate_m: float = 1000.0

@@ -82,6 +82,7 @@ SAMPLES: list[RosMessage] = [
         ],
     ),
     Script.from_ros(parse_script("forward 1\ncapture mast").to_message("s-1")),
+    msgs.EmergencyStop(stamp=Time(secs=5), reason="rover near the stairs", issued_by="teacher"),
 ]
 
 
@@ -181,7 +182,7 @@ def test_topic_table_matches_the_design() -> None:
         ("/marsyard/status", "marsyard_msgs/RoverStatus", "down"),
         ("/marsyard/link", "marsyard_msgs/LinkState", "link"),
     ]
-    for spec in msgs.TOPICS:
+    for spec in (*msgs.TOPICS, msgs.ESTOP_TOPIC):
         assert spec.model.ros_type == spec.type
         assert msgs.MESSAGE_TYPES[spec.type] is spec.model
 

@@ -146,10 +146,18 @@ def test_issue_is_json_ready_and_the_error_lists_all_of_them() -> None:
         parse_script("trun 1\nforward x")
     error = caught.value
     assert isinstance(error, ValueError)
-    assert [i.to_dict() for i in error.issues] == [
-        {"line": 1, "column": 1, "message": "unknown operation 'trun'; did you mean 'turn'?"},
-        {"line": 2, "column": 9, "message": "expected a distance in metres (a number), found 'x'"},
-    ]
+    assert (
+        error.to_detail()
+        == [i.to_dict() for i in error.issues]
+        == [
+            {"line": 1, "column": 1, "message": "unknown operation 'trun'; did you mean 'turn'?"},
+            {
+                "line": 2,
+                "column": 9,
+                "message": "expected a distance in metres (a number), found 'x'",
+            },
+        ]
+    )
     assert "line 1, column 1" in str(error) and "line 2, column 9" in str(error)
     assert str(ScriptIssue(3, 4, "bad")) == "line 3, column 4: bad"
 
@@ -183,7 +191,7 @@ def test_nesting_deeper_than_the_limit_is_refused_at_the_too_deep_repeat() -> No
 def test_a_repeat_that_unrolls_too_far_is_refused() -> None:
     line, column, message = only("scan\nrepeat 1000 {\n  repeat 1000 { forward 1 }\n}\n")
     assert (line, column) == (2, 1)
-    assert message == "script expands to more than 10000 steps (this repeat alone makes 1000000)"
+    assert message == "script expands to more than 2000 steps (this repeat alone makes 1000000)"
 
 
 def test_the_step_limit_counts_the_whole_script() -> None:
