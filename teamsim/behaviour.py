@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from teamsim.agent import Agent, move_along, passable, spend_energy, turn_toward
-from teamsim.commands import CANCELLED, COMPLETE, Command, activate, finish, live_for
+from teamsim.commands import ACTIVE, CANCELLED, COMPLETE, Command, activate, finish, live_for
 from teamsim.frontier import (
     DistanceFn,
     Pose,
@@ -164,8 +164,10 @@ def _link(w: World, a: Agent, b: Agent, channel: str = "optical") -> bool:
 
 
 def transmit(w: World, agent: Agent, cmd: Command, dt: float) -> None:
-    """Hold still while the mule collects; the mule completes the command."""
-    hold(w, agent)
+    """Send pictures to a mule (holding still unless in the background); the mule
+    completes the command, the sender gives up once the mule stays out of range."""
+    if not cmd.params.get("background"):
+        hold(w, agent)
     mule = w.by_name.get(str(cmd.params.get("to")))
     key = f"tx:{cmd.id}"
     if mule is not None and _link(w, agent, mule):
@@ -199,7 +201,9 @@ def mule(w: World, agent: Agent, cmd: Command, dt: float) -> None:
     full = agent.storage_mb >= 0.95 * agent.spec.storage_mb
     if _link(w, target, agent):
         if task["tx"] is None:
-            task["tx"] = w.issue(agent, "transmit", target.name, cmd.priority, to=agent.name)
+            task["tx"] = w.issue(
+                agent, "transmit", target.name, cmd.priority, to=agent.name, background=True
+            )
         if seen["storage_mb"] <= m.mule_done_mb or full:
             agent.set_pool(finish(agent.pool.data, task["tx"], agent.name, COMPLETE))
             _finish(w, agent, cmd)
@@ -244,6 +248,7 @@ def act(w: World, agent: Agent, dt: float) -> None:
         hold(w, agent)
         agent.memo.pop("goal", None)
     agent.active = active
+    _background(w, agent, dt)
     agent.memo["camera_on"] = active is not None and active.kind == "image"
     agent.memo["moved"] = False
     if active is None:
@@ -262,6 +267,17 @@ def act(w: World, agent: Agent, dt: float) -> None:
     if active is not None and active.kind == "image" and not agent.pool.data[active.id].live:
         w.issue(agent, "transfer", agent.name, w.config.mission.priority_goto)
     spend_energy(agent, dt, bool(agent.memo.get("moved")))
+
+
+def _background(w: World, agent: Agent, dt: float) -> None:
+    """Run the background commands (Transmit to a mule) beside the active one."""
+    for c in live_for(agent.pool.data, agent.name):
+        if not c.params.get("background"):
+            continue
+        if c.status != ACTIVE:
+            agent.set_pool(finish(agent.pool.data, c.id, agent.name, ACTIVE))
+            c = agent.pool.data[c.id]
+        transmit(w, agent, c, dt)
 
 
 def _watch_battery(w: World, agent: Agent) -> None:

@@ -102,8 +102,11 @@ def live_for(pool: Pool, agent: str) -> list[Command]:
 
 def activate(pool: Pool, agent: str) -> tuple[Pool, Command | None]:
     """Apply preemption for ``agent``: its best live command becomes Active, any other
-    Active one becomes Preempted. Returns the new pool and the active command."""
-    ranked = live_for(pool, agent)
+    Active one becomes Preempted. Returns the new pool and the active command.
+
+    Commands with ``params["background"]`` (a mule's Transmit: send while you work) run
+    beside the active one and take no part in preemption."""
+    ranked = [c for c in live_for(pool, agent) if not c.params.get("background")]
     if not ranked:
         return pool, None
     best = ranked[0]

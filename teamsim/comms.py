@@ -113,15 +113,15 @@ def exchange(w: World, progress: dict[tuple[int, int, str], float], dt: float) -
 
 
 def _may_send(w: World, src: Agent, dst: Agent) -> bool:
-    """Pictures go to the base, or to a mule the holder is transmitting to."""
-    if dst is w.base:
-        return True
+    """Pictures go to the base when the holder is transferring (it came home to unload),
+    or to the mule the holder is transmitting to."""
     c = src.active
-    return (
-        c is not None
-        and c.kind == "transmit"
-        and c.status == ACTIVE
-        and c.params.get("to") == dst.name
+    if dst is w.base:
+        return c is not None and c.status == ACTIVE and c.kind == "transfer"
+    return any(
+        t.kind == "transmit" and t.status == ACTIVE and t.params.get("to") == dst.name
+        for t in src.pool.data.values()
+        if t.agent == src.name
     )
 
 

@@ -45,9 +45,10 @@ def occupancy_frontier(known: np.ndarray, passable: np.ndarray) -> np.ndarray:
 
 
 def imaging_frontier(known: np.ndarray, passable: np.ndarray, imaged: np.ndarray) -> np.ndarray:
-    """Passable cells not yet imaged next to an imaged or unknown cell (bool (H, W))."""
-    todo = passable & ~imaged
-    return todo & dilate(imaged | (known == UNKNOWN))
+    """Passable cells not yet imaged next to an imaged cell, and every passable cell next to
+    an unknown one (a rover must uncover the floor before it can picture it) (bool (H, W))."""
+    unknown = known == UNKNOWN
+    return passable & ((~imaged & dilate(imaged | unknown)) | dilate(unknown))
 
 
 def contours(mask: np.ndarray) -> list[list[tuple[int, int]]]:
