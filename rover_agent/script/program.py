@@ -160,20 +160,6 @@ class Step:
         return (self.operation.camera or "") if isinstance(self.operation, Capture) else ""
 
 
-def operation_from_args(op: str, args: list[float], camera: str, line: int) -> Operation:
-    """Rebuild an operation from its message form (see `rover_agent.msgs.ScriptStep`)."""
-    names = NUMERIC_FIELDS.get(op)
-    if names is None:
-        raise ValueError(f"unknown operation {op!r}")
-    if len(args) != len(names):
-        raise ValueError(f"{op!r} takes {len(names)} argument(s), got {len(args)}")
-    cls = CLASSES[op]
-    if cls is Capture:
-        return Capture(camera or None, line=line)
-    operation: Operation = cls(*args, line=line)
-    return operation
-
-
 def format_number(value: float) -> str:
     """The shortest text that parses back to exactly `value` ("90", "0.25", "1e-07")."""
     if value.is_integer() and abs(value) < 1e15:
