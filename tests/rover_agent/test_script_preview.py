@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import cmath
 import itertools
 import math
 from typing import Any
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from rover_agent.script import PreviewParams, first_problem, parse_script, preview
 
@@ -146,3 +149,32 @@ def test_preview_refuses_parameters_that_would_never_finish() -> None:
         PreviewParams(speed_mps=0.0)
     with pytest.raises(ValueError, match="speed must be positive"):
         preview(Program((Speed(0.0),)), yard(), None, POINT)
+
+
+MOVES = st.one_of(
+    st.builds(lambda d: (f"forward {d}", d, 0.0), st.integers(1, 30).map(lambda n: n / 10)),
+    st.builds(lambda d: (f"back {d}", -d, 0.0), st.integers(1, 30).map(lambda n: n / 10)),
+    st.builds(lambda a: (f"turn {a}", 0.0, float(a)), st.integers(-720, 720)),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(MOVES, min_size=1, max_size=12))
+def test_the_end_pose_matches_an_independent_integration(moves: list) -> None:
+    # position as a complex number, heading as a unit rotation: no shared code with preview
+    position, heading = complex(3, 4), 0.0
+    for _, distance, angle in moves:
+        heading += angle
+        position += distance * cmath.exp(1j * math.radians(heading - angle))
+    text = "\n".join(line for line, _, _ in moves)
+    end = preview(parse_script(text), yard(), (3.0, 4.0, 0.0), POINT)[-1]
+    assert (end.x, end.y) == pytest.approx((position.real, position.imag), abs=1e-9)
+    assert math.cos(math.radians(end.heading_deg - heading)) == pytest.approx(1.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 60), st.integers(0, 80), st.integers(-180, 180))
+def test_goto_always_ends_on_its_point(x10: int, y10: int, heading: int) -> None:
+    x, y = x10 / 10, y10 / 10
+    end = preview(parse_script(f"goto {x} {y}\nturn 30"), yard(), (3.0, 4.0, heading), POINT)[-1]
+    assert (end.x, end.y) == (x, y)
