@@ -8,8 +8,9 @@ expired at once (and reported by the caller), never dropped in silence.
 
 Windows are given in seconds from the run's start, as in the mission contract:
 `None` (always open), `{"intervals": [[open_s, close_s], ...]}` (half-open spans, sorted,
-non-overlapping) or `{"period_s": P, "open_s": O, "offset_s": F}` (open while
-`(t - F) mod P < O`). A transmission that starts inside a window finishes even if it closes.
+non-overlapping) or `{"period_s": P, "open_s": O, "offset_s": F}` (open in
+`[F + kP, F + kP + O)` for k = 0, 1, ...). A transmission that starts inside a window
+finishes even if it closes.
 """
 
 from __future__ import annotations
@@ -70,17 +71,21 @@ class Periodic:
         return (t - self.offset_s) % self.period_s
 
     def next_open(self, t: float) -> float | None:
+        if t < self.offset_s:
+            return self.offset_s
         phase = self._phase(t)
         return t if phase < self.open_s else t + (self.period_s - phase)
 
     def next_change(self, t: float) -> float | None:
+        if t < self.offset_s:
+            return self.offset_s
         if self.open_s >= self.period_s:
             return None
         phase = self._phase(t)
         return t + (self.open_s - phase) if phase < self.open_s else t + (self.period_s - phase)
 
     def is_open(self, t: float) -> bool:
-        return self._phase(t) < self.open_s
+        return t >= self.offset_s and self._phase(t) < self.open_s
 
 
 Window = AlwaysOpen | Intervals | Periodic

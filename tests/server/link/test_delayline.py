@@ -59,6 +59,7 @@ def test_periodic_window_changes() -> None:
     window = window_from_json({"period_s": 10, "open_s": 4, "offset_s": 2})
     assert not window.is_open(1.0) and window.is_open(2.0) and not window.is_open(6.0)
     assert window.next_change(3.0) == 6.0 and window.next_change(7.0) == 12.0
+    assert window.next_open(0.0) == 2.0 and window.next_change(0.0) == 2.0
     assert isinstance(window_from_json(None), AlwaysOpen)
 
 
@@ -132,7 +133,7 @@ class LineMachine(RuleBasedStateMachine):
             return True
         if self.kind == "intervals":
             return any(a <= t < b for a, b in self.intervals)
-        return (t - self.offset) % self.period < self.open_s
+        return t >= self.offset and (t - self.offset) % self.period < self.open_s
 
     def _model_send(self, size: int) -> ModelMessage:
         self.keys += 1

@@ -1,0 +1,416 @@
+"""The hub: routes rosbridge traffic between a run's viewers and its rover through delay lines.
+
+It owns the process's scheduler and group writer, a cache of each run's link parameters, the
+connected rovers, the latest telemetry of each run (for a viewer who connects later), the
+pending service calls, and publishes `/marsyard/link` (LinkState) undelayed whenever a run's
+link changes (coalesced to at most `LINK_STATE_MIN_S` apart). Deliveries go through the `Bus`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from server.core.database import Database
+from server.core.settings import Settings
+from server.link import repository
+from server.link.bus import Bus, InProcessBus
+from server.link.delayline import LineSpec, window_from_json
+from server.link.models import LinkMessage, MessageStatus
+from server.link.protocol import StatusLevel as Level
+from server.link.protocol import encode_publish, encode_status
+from server.link.scheduler import Item, Scheduler, to_seconds
+from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
+from server.link.writer import GroupWriter
+from server.runs import repository as runs_repository
+from server.runs.models import Run, RunStatus
+
+LINK_STATE_MIN_S = 0.2
+RUN_CACHE_S = 2.0
+IN_FLIGHT_LISTED = 50
+
+
+@dataclass(frozen=True)
+class RunLink:
+    """What the link needs of a run and its mission."""
+
+    run_id: int
+    rover_id: int | None
+    user_id: int
+    status: RunStatus
+    started_at: float
+    up: LineSpec
+    down: LineSpec
+
+    @classmethod
+    def from_run(cls, run: Run) -> RunLink:
+        mission = run.mission
+        windows = mission.windows or {}
+        ttl = mission.message_ttl_s
+        return cls(
+            run_id=run.id,
+            rover_id=run.rover_id,
+            user_id=run.user_id,
+            status=run.status,
+            started_at=run.started_at.timestamp(),
+            up=LineSpec(
+                mission.uplink_delay_s,
+                window_from_json(windows.get("up")),
+                mission.uplink_bandwidth_bps,
+                ttl,
+            ),
+            down=LineSpec(
+                mission.downlink_delay_s,
+                window_from_json(windows.get("down")),
+                mission.downlink_bandwidth_bps,
+                ttl,
+            ),
+        )
+
+    def spec(self, direction: Direction) -> LineSpec:
+        return self.up if direction is Direction.up else self.down
+
+
+@dataclass
+class PendingCall:
+    run_id: int
+    reply_to: str
+    client_id: Any
+    service: str
+
+
+@dataclass
+class _RunState:
+    link: RunLink
+    loaded_at: float
+    latest: dict[str, str] = field(default_factory=dict)
+    expired: int = 0
+    state_timer: asyncio.TimerHandle | None = None
+    window_timer: asyncio.TimerHandle | None = None
+
+
+class Hub:
+    def __init__(self, db: Database, settings: Settings, bus: Bus | None = None) -> None:
+        self.db = db
+        self.settings = settings
+        self.bus: Bus = bus or InProcessBus()
+        self.writer = GroupWriter(db.engine, settings.link_group_commit_rows)
+        self.scheduler = Scheduler(
+            self.writer, self._deliver, self._notify, late_after_s=settings.link_late_after_s
+        )
+        self.runs: dict[int, _RunState] = {}
+        self.rovers: dict[int, Any] = {}  # rover id -> its connection
+        self.rover_runs: dict[int, tuple[int | None, float]] = {}  # rover -> (run, checked at)
+        self.calls: dict[str, PendingCall] = {}
+        self._lock = asyncio.Lock()
+
+    # --- life -----------------------------------------------------------------------------
+
+    async def start(self) -> None:
+        """Resume every line from the table (queued rows), then start writing."""
+        self.writer.start()
+        async with self.db.transaction() as session:
+            rows = await repository.queued_messages(session)
+            run_ids = sorted({row.run_id for row in rows})
+        for run_id in run_ids:
+            await self.ensure_run(run_id)
+
+    async def stop(self) -> None:
+        self.scheduler.stop()
+        for state in self.runs.values():
+            for timer in (state.state_timer, state.window_timer):
+                if timer is not None:
+                    timer.cancel()
+        await self.writer.stop()
+
+    # --- runs -----------------------------------------------------------------------------
+
+    async def ensure_run(self, run_id: int, refresh: bool = False) -> RunLink:
+        """The run's link parameters (cached for RUN_CACHE_S), its lines resumed from the table."""
+        state = self.runs.get(run_id)
+        now = time.monotonic()
+        if state is not None and not refresh and now - state.loaded_at < RUN_CACHE_S:
+            return state.link
+        async with self._lock, self.db.transaction() as session:
+            run = await runs_repository.get_run(session, run_id)
+            if run is None:
+                raise LookupError(f"run {run_id} not found")
+            link = RunLink.from_run(run)
+            if state is None:
+                state = self.runs[run_id] = _RunState(link, now)
+            else:
+                state.link, state.loaded_at = link, now
+            for direction in (Direction.up, Direction.down):
+                if self.scheduler.has_line(run_id, direction):
+                    continue
+                queued = [
+                    _item_from_row(row, link)
+                    for row in await repository.queued_messages(session, run_id)
+                    if row.direction is direction
+                ]
+                last = await repository.last_seq(session, run_id, direction)
+                self.scheduler.add_line(
+                    run_id, direction, link.spec(direction), link.started_at, last + 1, queued
+                )
+        return link
+
+    def cached_run(self, run_id: int) -> RunLink | None:
+        state = self.runs.get(run_id)
+        return state.link if state else None
+
+    async def active_run_of_rover(self, rover_id: int, max_age_s: float = 1.0) -> int | None:
+        """The run the rover drives now (cached for `max_age_s`)."""
+        cached = self.rover_runs.get(rover_id)
+        now = time.monotonic()
+        if cached is not None and now - cached[1] < max_age_s:
+            return cached[0]
+        async with self.db.transaction() as session:
+            run_id = await repository.active_run_id_of_rover(session, rover_id)
+        self.rover_runs[rover_id] = (run_id, now)
+        if cached is None or cached[0] != run_id:
+            for changed in {cached[0] if cached else None, run_id} - {None}:
+                assert changed is not None
+                self.touch(changed)
+        return run_id
+
+    # --- sending onto a line --------------------------------------------------------------
+
+    def submit(
+        self,
+        link: RunLink,
+        direction: Direction,
+        *,
+        topic: str,
+        op: str,
+        priority: Priority,
+        channel: str,
+        build: Callable[[str], str],
+        size_bytes: int,
+        client_id: Any = None,
+        user_id: int | None = None,
+        reply_to: str | None = None,
+    ) -> tuple[Item, asyncio.Future[None] | None]:
+        """Put one message on a line; `build(message_id)` gives the frame the receiver gets.
+
+        Returns the item and, when durable, the future of its commit (acknowledge after it).
+        """
+        line = self.scheduler.lines[(link.run_id, direction)]
+        seq, slot = self.scheduler.plan(line, size_bytes)
+        item = Item(
+            run_id=link.run_id,
+            direction=direction,
+            seq=seq,
+            topic=topic,
+            op=op,
+            priority=priority,
+            channel=channel,
+            payload="",
+            sent=slot.sent,
+            due=slot.due,
+            departed=slot.departed,
+            expires=slot.expires,
+            busy_until=slot.busy_until,
+            client_id=client_id,
+            user_id=user_id,
+            reply_to=reply_to,
+        )
+        item.payload = build(item.message_id)
+        if priority.durable:
+            future = self.scheduler.store(item)
+            self.touch(link.run_id)
+            return item, future
+        self.scheduler.send_volatile(item)
+        return item, None
+
+    async def emergency_stop(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> Item:
+        """The teacher's stop: no delay, no window; stored (bypass) and released at once."""
+        line = self.scheduler.lines[(link.run_id, Direction.up)]
+        now = time.time()
+        seq = line.next_seq
+        line.next_seq += 1
+        item = Item(
+            run_id=link.run_id,
+            direction=Direction.up,
+            seq=seq,
+            topic=ESTOP_TOPIC,
+            op="publish",
+            priority=Priority.command,
+            channel=f"rover:{link.rover_id}:estop",
+            payload="",
+            sent=now,
+            due=now,
+            departed=now,
+            busy_until=now,
+            user_id=user_id,
+            bypass=True,
+        )
+        item.payload = encode_publish(ESTOP_TOPIC, msg, item.message_id)
+        # the run no longer drives the rover: what is still on its uplink expires
+        state = self.runs.get(link.run_id)
+        if state is not None:
+            state.link = replace(state.link, status=RunStatus.stopped)
+        if link.rover_id is not None:
+            self.rover_runs[link.rover_id] = (None, time.monotonic())
+        await self.scheduler.store(item)
+        self.touch(link.run_id)
+        return item
+
+    # --- delivery (called by the scheduler) -----------------------------------------------
+
+    def _deliver(self, item: Item) -> bool | str:
+        if item.direction is Direction.up and not item.bypass:
+            link = self.cached_run(item.run_id)
+            if link is not None and link.rover_id is not None:
+                current = self.rover_runs.get(link.rover_id)
+                if current is not None and current[0] != item.run_id:
+                    return "the run ended before the message arrived"
+        if not item.durable:
+            state = self.runs.get(item.run_id)
+            if state is not None:
+                state.latest[item.topic] = item.payload
+            self.bus.publish(item.channel, item.payload, True)
+            return True
+        if self.bus.publish(item.channel, item.payload) > 0:
+            return True
+        if item.channel.startswith("conn:"):
+            return "the caller disconnected before the reply arrived"
+        return False
+
+    def _notify(self, item: Item, status: MessageStatus) -> None:
+        if status is MessageStatus.expired:
+            state = self.runs.get(item.run_id)
+            if state is not None:
+                state.expired += 1
+            if item.reply_to is not None:
+                frame = encode_status(
+                    Level.warning,
+                    f"expired: {item.topic} could not arrive within its time-to-live",
+                    item.client_id,
+                    message_id=item.message_id,
+                )
+                self.bus.publish(item.reply_to, frame)
+        if item.durable:
+            self.touch(item.run_id)
+
+    # --- LinkState ------------------------------------------------------------------------
+
+    def link_state(self, run_id: int) -> dict[str, Any]:
+        """The `/marsyard/link` message: delays, windows, rover presence, what is in flight."""
+        state = self.runs.get(run_id)
+        now = time.time()
+        if state is None:
+            return {"run_id": run_id, "stamp": now}
+        link = state.link
+        in_flight = sorted(self.scheduler.in_flight(run_id), key=lambda i: (i.due or 0, i.seq))
+        lines = {}
+        for direction in (Direction.up, Direction.down):
+            line = self.scheduler.lines.get((run_id, direction))
+            if line is None:
+                continue
+            lines[direction.value] = {
+                "delay_s": line.delay.spec.delay_s,
+                "open": line.delay.window_open(now),
+                "next_change": line.delay.next_change(now),
+                "bandwidth_bps": line.delay.spec.bandwidth_bps,
+            }
+        rover_connected = link.rover_id is not None and link.rover_id in self.rovers
+        return {
+            "run_id": run_id,
+            "run_status": link.status.value,
+            "stamp": now,
+            "uplink_delay_s": link.up.delay_s,
+            "downlink_delay_s": link.down.delay_s,
+            "ttl_s": link.up.ttl_s,
+            "lines": lines,
+            "rover_connected": rover_connected,
+            "in_flight_count": len(in_flight),
+            "in_flight": [
+                {
+                    "id": item.message_id,
+                    "direction": item.direction.value,
+                    "topic": item.topic,
+                    "sent": item.sent,
+                    "due": item.due,
+                    "waiting": item.state == "waiting",
+                }
+                for item in in_flight[:IN_FLIGHT_LISTED]
+            ],
+            "expired": state.expired,
+        }
+
+    def link_frame(self, run_id: int) -> str:
+        return encode_publish(LINK_TOPIC, self.link_state(run_id))
+
+    def touch(self, run_id: int) -> None:
+        """The run's link changed: publish LinkState soon (coalesced)."""
+        state = self.runs.get(run_id)
+        if state is None or state.state_timer is not None:
+            return
+        if self.bus.receivers(f"run:{run_id}:{LINK_TOPIC}") == 0:
+            return
+        loop = asyncio.get_running_loop()
+        state.state_timer = loop.call_later(LINK_STATE_MIN_S, self._publish_link_state, run_id)
+
+    def _publish_link_state(self, run_id: int) -> None:
+        state = self.runs.get(run_id)
+        if state is None:
+            return
+        state.state_timer = None
+        self.bus.publish(f"run:{run_id}:{LINK_TOPIC}", self.link_frame(run_id))
+        self._arm_window_change(state)
+
+    def _arm_window_change(self, state: _RunState) -> None:
+        """Publish again when a window next opens or closes (if anyone listens)."""
+        if state.window_timer is not None:
+            state.window_timer.cancel()
+            state.window_timer = None
+        now = time.time()
+        changes = []
+        for direction in (Direction.up, Direction.down):
+            line = self.scheduler.lines.get((state.link.run_id, direction))
+            change = line.delay.next_change(now) if line else None
+            if change is not None:
+                changes.append(change)
+        if not changes or min(changes) - now > 86_400:
+            return
+        loop = asyncio.get_running_loop()
+        delay = max(0.0, min(changes) - now) + 0.001
+        state.window_timer = loop.call_later(delay, self.touch, state.link.run_id)
+
+    def latest(self, run_id: int) -> dict[str, str]:
+        state = self.runs.get(run_id)
+        return state.latest if state else {}
+
+
+def _item_from_row(row: LinkMessage, link: RunLink) -> Item:
+    rover = link.rover_id
+    if row.bypass:
+        channel = f"rover:{rover}:estop"
+    elif row.direction is Direction.up:
+        prefix = "srv:" if row.op == "call_service" else ""
+        channel = f"rover:{rover}:{prefix}{row.topic}"
+    elif row.op == "service_response":
+        channel = "conn:restarted"  # the caller's connection did not survive the restart
+    else:
+        channel = f"run:{link.run_id}:{row.topic}"
+    return Item(
+        run_id=row.run_id,
+        direction=row.direction,
+        seq=row.seq,
+        topic=row.topic,
+        op=row.op,
+        priority=row.priority,
+        channel=channel,
+        payload=row.payload,
+        sent=row.sent_at.timestamp(),
+        due=to_seconds(row.due_at),
+        departed=to_seconds(row.departed_at),
+        expires=to_seconds(row.expires_at),
+        busy_until=to_seconds(row.busy_until),
+        client_id=row.client_id,
+        user_id=row.user_id,
+        bypass=row.bypass,
+    )

@@ -1,0 +1,55 @@
+"""Queries of the link: the stored lines, a run's messages, the run a rover drives."""
+
+from __future__ import annotations
+
+from sqlalchemy import func, select
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from server.link.models import LinkMessage, MessageStatus
+from server.link.topics import Direction
+from server.runs.models import Run, RunStatus
+
+
+async def queued_messages(session: AsyncSession, run_id: int | None = None) -> list[LinkMessage]:
+    """Messages still on a line (all runs, or one), in line order."""
+    query = select(LinkMessage).where(LinkMessage.status == MessageStatus.queued)
+    if run_id is not None:
+        query = query.where(LinkMessage.run_id == run_id)
+    rows = await session.scalars(
+        query.order_by(LinkMessage.run_id, LinkMessage.direction, LinkMessage.seq)
+    )
+    return list(rows)
+
+
+async def last_seq(session: AsyncSession, run_id: int, direction: Direction) -> int:
+    value = await session.scalar(
+        select(func.max(LinkMessage.seq)).where(
+            LinkMessage.run_id == run_id, LinkMessage.direction == direction
+        )
+    )
+    return int(value or 0)
+
+
+async def list_messages(
+    session: AsyncSession,
+    run_id: int,
+    *,
+    direction: Direction | None,
+    offset: int,
+    limit: int,
+) -> tuple[list[LinkMessage], int]:
+    query = select(LinkMessage).where(LinkMessage.run_id == run_id)
+    if direction is not None:
+        query = query.where(LinkMessage.direction == direction)
+    total = await session.scalar(select(func.count()).select_from(query.subquery()))
+    rows = await session.scalars(
+        query.order_by(LinkMessage.sent_at, LinkMessage.id).offset(offset).limit(limit)
+    )
+    return list(rows), int(total or 0)
+
+
+async def active_run_id_of_rover(session: AsyncSession, rover_id: int) -> int | None:
+    value = await session.scalar(
+        select(Run.id).where(Run.rover_id == rover_id, Run.status == RunStatus.active)
+    )
+    return None if value is None else int(value)

@@ -1,0 +1,185 @@
+"""The link's endpoints: the rosbridge websockets and the REST side of the delay lines."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Query, Request, WebSocket, status
+
+from server.core.pagination import PageDep
+from server.deps import CurrentUser, SessionDep
+from server.link import service
+from server.link.connection import RoverConnection, ViewerConnection
+from server.link.hub import Hub
+from server.link.schemas import LinkMessageList, QueuedMessage, ScriptSubmit, StopRequest
+from server.link.sockets import (
+    bearer,
+    may_see_undelayed,
+    pump,
+    reject,
+    resolve_viewer,
+    still_allowed_viewer,
+    viewer_credential,
+)
+from server.link.topics import Direction
+from server.rovers.service import authenticate_rover
+
+router = APIRouter(tags=["link"])
+
+
+def get_hub(request: Request) -> Hub:
+    hub: Hub = request.app.state.hub
+    return hub
+
+
+HubDep = Annotated[Hub, Depends(get_hub)]
+
+
+@router.websocket("/ws/runs/{run_id}")
+async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False) -> None:
+    """A run's rover as a rosbridge v2 server, seen through the run's delay lines.
+
+    Authentication: a bearer token (`?token=` or `Authorization: Bearer`), or the session
+    cookie from an Origin in `settings.origins`. Access is `get_run_for`'s: observers may only
+    subscribe; the driver and teachers may publish the up topics (`/cmd_vel`,
+    `/marsyard/script`) and call the rover's services. `?undelayed=true` (teachers and admins
+    only) shows the rover's topics as they leave it, without the downlink delay.
+
+    Limits: frames at most `link_browser_max_bytes` (64 KiB); commands at most
+    `link_commands_per_s` (burst `link_command_burst`), more are refused with a status error;
+    ping every 20 s, closed after 20 s without a pong; per-message deflate off. Slow client:
+    telemetry and pictures newest-wins per topic (`link_thin_queue` or the subscription's
+    `queue_length`), commands, events and replies never dropped (past `link_reliable_queue`
+    queued, closed with 1013). Closed with 1008 within a second of logout or a role change,
+    and within `link_recheck_s` of losing access otherwise. Problems are answered with a
+    `status` frame carrying the frame's id, after `set_level`.
+    """
+    app = websocket.app
+    hub: Hub = app.state.hub
+    settings = app.state.settings
+    credential = viewer_credential(websocket, settings)
+    if isinstance(credential, str):
+        await reject(websocket, credential)
+        return
+    try:
+        user, access = await resolve_viewer(app.state.db, settings, credential, run_id)
+    except Exception:
+        await reject(websocket, "not found or not allowed")
+        return
+    if undelayed and not may_see_undelayed(user, access):
+        await reject(websocket, "only teachers may watch undelayed")
+        return
+    link = await hub.ensure_run(run_id, refresh=True)
+    await websocket.accept()
+    conn = ViewerConnection(
+        hub, websocket.send_text, link=link, user_id=user.id, access=access, undelayed=undelayed
+    )
+    await pump(
+        websocket,
+        conn,
+        still_allowed=still_allowed_viewer(app.state.db, settings, credential, run_id, user),
+        recheck_s=settings.link_recheck_s,
+        subscribe_revocations=lambda callback: app.state.revocations.subscribe(user.id, callback),
+    )
+
+
+@router.websocket("/ws/rover")
+async def rover_socket(websocket: WebSocket) -> None:
+    """A rover daemon's link: its token (`Authorization: Bearer` or `?token=`) opens this
+    endpoint only, and only as that rover.
+
+    The rover advertises and publishes its down topics (`/odom`, `/localization/pose`,
+    `/camera/NAME/image/compressed`, `/marsyard/events`, `/marsyard/status`) into the downlink
+    of its active run, subscribes to its commands (`/cmd_vel`, `/marsyard/script`; the
+    emergency stop `/marsyard/estop` always reaches it) and advertises its services. Each
+    delivered command carries its line id (`"id"`); the rover executes an id at most once.
+
+    Limits: frames at most `link_rover_max_bytes`; ping every 20 s, closed after 20 s without
+    a pong; per-message deflate off; commands to the rover are never dropped (past
+    `link_reliable_queue` queued, closed with 1013, and what was not sent waits in the table);
+    a newer connection of the same rover replaces this one (closed with 4000).
+    """
+    app = websocket.app
+    hub: Hub = app.state.hub
+    token = bearer(websocket)
+    if token is None:
+        await reject(websocket, "not authenticated")
+        return
+    try:
+        async with app.state.db.transaction() as session:
+            rover = await authenticate_rover(session, token)
+    except Exception:
+        await reject(websocket, "not authenticated")
+        return
+    rover_id = rover.id
+    await websocket.accept()
+    conn = RoverConnection(hub, websocket.send_text, rover_id=rover_id)
+    conn.open()
+    run_id = await hub.active_run_of_rover(rover_id, max_age_s=0)
+    if run_id is not None:
+        hub.touch(run_id)
+
+    async def still_allowed() -> bool:
+        try:
+            async with app.state.db.transaction() as session:
+                again = await authenticate_rover(session, token)
+        except Exception:
+            return False
+        return again.id == rover_id
+
+    try:
+        await pump(
+            websocket,
+            conn,
+            still_allowed=still_allowed,
+            recheck_s=app.state.settings.link_recheck_s,
+        )
+    finally:
+        if run_id is not None:
+            hub.touch(run_id)
+
+
+@router.post(
+    "/api/runs/{run_id}/script",
+    response_model=QueuedMessage,
+    status_code=status.HTTP_202_ACCEPTED,
+)
+async def send_script(
+    run_id: int, body: ScriptSubmit, session: SessionDep, user: CurrentUser, hub: HubDep
+) -> QueuedMessage:
+    """Validate a script (422 with the line and column of each problem) and put it on the
+    uplink as `/marsyard/script`: 202 with its message id and due time, once committed."""
+    return await service.send_script(session, hub, user, run_id, body.text)
+
+
+@router.get("/api/runs/{run_id}/messages", response_model=LinkMessageList)
+async def list_messages(
+    run_id: int,
+    session: SessionDep,
+    user: CurrentUser,
+    page: PageDep,
+    direction: Annotated[Direction | None, Query()] = None,
+) -> LinkMessageList:
+    """The run's commands and events in sending order: sent, departed, due and delivered
+    times, status (`queued`, `delivered`, `late`, `expired`) and the emergency stop's bypass."""
+    items, total = await service.list_messages(
+        session, user, run_id, direction=direction, offset=page.offset, limit=page.limit
+    )
+    return LinkMessageList(items=items, total=total, offset=page.offset, limit=page.limit)
+
+
+@router.post(
+    "/api/runs/{run_id}/stop", response_model=QueuedMessage, status_code=status.HTTP_202_ACCEPTED
+)
+async def emergency_stop(
+    run_id: int,
+    session: SessionDep,
+    user: CurrentUser,
+    hub: HubDep,
+    body: StopRequest | None = None,
+) -> QueuedMessage:
+    """The teacher's emergency stop: bypasses the delay and the windows, reaches the rover at
+    once (or the moment it reconnects), is listed in the messages with `bypass` true, and the
+    run becomes `stopped` (what was still on its uplink expires)."""
+    reason = body.reason if body else ""
+    return await service.emergency_stop(session, hub, user, run_id, reason)

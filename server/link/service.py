@@ -1,0 +1,177 @@
+"""Rules of the link's REST side: scripts into the uplink, the messages list, the emergency stop."""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from rover_agent.msgs import EmergencyStop, Time
+from rover_agent.script import ScriptError, parse_script
+from server.accounts.models import Role, User
+from server.core.database import utcnow
+from server.core.errors import Unprocessable
+from server.link import repository
+from server.link.errors import NotDriving, RunHasNoRover, RunNotActive, TeachersOnly
+from server.link.hub import Hub, RunLink
+from server.link.models import LinkMessage, MessageStatus
+from server.link.protocol import encode_publish
+from server.link.scheduler import Item, to_datetime
+from server.link.schemas import LinkMessagePublic, QueuedMessage
+from server.link.topics import ESTOP_TOPIC, Direction, Priority
+from server.runs.models import RunStatus
+from server.runs.service import RunAccess, get_run_for
+
+log = logging.getLogger(__name__)
+SCRIPT_TOPIC = "/marsyard/script"
+
+
+class ScriptRefused(Unprocessable):
+    """422 with every issue of the script: `[{"line", "column", "message"}]`."""
+
+    def __init__(self, issues: list[dict[str, Any]]) -> None:
+        super().__init__(issues)
+        self.issues = issues
+
+
+def _queued(item: Item) -> dict[str, Any]:
+    return {
+        "message_id": item.message_id,
+        "seq": item.seq,
+        "sent_at": to_datetime(item.sent),
+        "due_at": to_datetime(item.due),
+        "status": MessageStatus.expired if item.due is None else MessageStatus.queued,
+    }
+
+
+async def queue_script(hub: Hub, link: RunLink, user_id: int, text: str) -> dict[str, Any]:
+    """Validate a script and put it on the uplink (committed); its id and due time.
+
+    Raises ScriptRefused with line and column of every problem.
+    """
+    try:
+        program = parse_script(text)
+    except ScriptError as exc:
+        raise ScriptRefused([issue.to_dict() for issue in exc.issues]) from exc
+    if link.rover_id is None:
+        raise RunHasNoRover()
+    holder: dict[str, Any] = {}
+
+    def build(message_id: str) -> str:
+        holder["msg"] = program.to_message(message_id)
+        return encode_publish(SCRIPT_TOPIC, holder["msg"], message_id)
+
+    item, future = hub.submit(
+        link,
+        Direction.up,
+        topic=SCRIPT_TOPIC,
+        op="publish",
+        priority=Priority.command,
+        channel=f"rover:{link.rover_id}:{SCRIPT_TOPIC}",
+        build=build,
+        size_bytes=len(text),
+        user_id=user_id,
+    )
+    if future is not None:
+        await future
+    queued = _queued(item)
+    return {**queued, "sent_at": item.sent, "due_at": item.due, "status": queued["status"].value}
+
+
+async def _link_for_driver(session: AsyncSession, hub: Hub, user: User, run_id: int) -> RunLink:
+    run, access = await get_run_for(session, user, run_id)
+    if access is RunAccess.observer:
+        raise NotDriving()
+    if run.status is not RunStatus.active:
+        raise RunNotActive(f"The run is {run.status.value}")
+    return await hub.ensure_run(run_id, refresh=True)
+
+
+async def send_script(
+    session: AsyncSession, hub: Hub, user: User, run_id: int, text: str
+) -> QueuedMessage:
+    link = await _link_for_driver(session, hub, user, run_id)
+    accepted = await queue_script(hub, link, user.id, text)
+    return QueuedMessage(
+        message_id=accepted["message_id"],
+        seq=accepted["seq"],
+        sent_at=to_datetime(accepted["sent_at"]) or utcnow(),
+        due_at=to_datetime(accepted["due_at"]),
+        status=MessageStatus(accepted["status"]),
+    )
+
+
+def public(row: LinkMessage) -> LinkMessagePublic:
+    return LinkMessagePublic(
+        id=row.id,
+        message_id=f"r{row.run_id}{row.direction.value[0]}{row.seq}",
+        run_id=row.run_id,
+        direction=row.direction,
+        seq=row.seq,
+        op=row.op,
+        topic=row.topic,
+        priority=row.priority,
+        client_id=row.client_id,
+        user_id=row.user_id,
+        size_bytes=row.size_bytes,
+        status=row.status,
+        late=row.status is MessageStatus.late,
+        expired=row.status is MessageStatus.expired,
+        bypass=row.bypass,
+        sent_at=row.sent_at,
+        departed_at=row.departed_at,
+        due_at=row.due_at,
+        delivered_at=row.delivered_at,
+        note=row.note,
+    )
+
+
+async def list_messages(
+    session: AsyncSession,
+    user: User,
+    run_id: int,
+    *,
+    direction: Direction | None,
+    offset: int,
+    limit: int,
+) -> tuple[list[LinkMessagePublic], int]:
+    await get_run_for(session, user, run_id)
+    rows, total = await repository.list_messages(
+        session, run_id, direction=direction, offset=offset, limit=limit
+    )
+    return [public(row) for row in rows], total
+
+
+async def emergency_stop(
+    session: AsyncSession, hub: Hub, user: User, run_id: int, reason: str
+) -> QueuedMessage:
+    """Past the delay and the windows, to the rover at once; the run becomes `stopped`.
+
+    Commands still on the uplink of the run are then expired, not delivered.
+    """
+    run, access = await get_run_for(session, user, run_id)
+    if access is not RunAccess.teacher and user.role not in (Role.teacher, Role.admin):
+        raise TeachersOnly()
+    if access is RunAccess.observer:
+        raise TeachersOnly()
+    if run.rover_id is None:
+        raise RunHasNoRover()
+    link = await hub.ensure_run(run_id, refresh=True)
+    if run.status is RunStatus.active:
+        run.status = RunStatus.stopped
+        run.ended_at = utcnow()
+        await session.flush()
+    log.warning("emergency stop of run %s (rover %s) by user %s", run_id, run.rover_id, user.id)
+    item = await hub.emergency_stop(link, user.id, estop_message(user, reason))
+    return QueuedMessage(**_queued(item))
+
+
+def estop_message(user: User, reason: str) -> dict[str, Any]:
+    return EmergencyStop(
+        stamp=Time.from_seconds(time.time()), reason=reason, issued_by=user.username
+    ).to_ros()
+
+
+__all__ = ["ESTOP_TOPIC", "emergency_stop", "estop_message", "list_messages", "send_script"]

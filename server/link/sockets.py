@@ -1,0 +1,181 @@
+"""Websocket shells around the link connections: authenticate, accept, pump frames, close.
+
+Limits that hold for both endpoints (stated again in each endpoint's docstring):
+- ping: the server's websocket implementation pings every 20 s and closes after 20 s without
+  a pong (uvicorn's `ws_ping_interval` / `ws_ping_timeout`); per-message deflate stays off.
+- one outgoing queue per connection: reliable frames never dropped, at most
+  `link_reliable_queue` queued (past that the client is too slow: closed with 1013);
+  telemetry and pictures at most `link_thin_queue` per topic (or the subscription's
+  `queue_length`), newest wins.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+
+from fastapi import WebSocket
+from starlette.websockets import WebSocketState
+
+from server.accounts import service as accounts
+from server.accounts.models import Role, User
+from server.core.database import Database
+from server.core.errors import AppError
+from server.core.settings import Settings
+from server.deps import SESSION_COOKIE
+from server.link.connection import LinkConnection
+from server.runs.service import RunAccess, get_run_for
+
+log = logging.getLogger(__name__)
+
+POLICY_VIOLATION = 1008
+TRY_AGAIN_LATER = 1013
+
+
+@dataclass(frozen=True)
+class Credential:
+    kind: str  # "token" | "cookie"
+    raw: str
+
+
+def bearer(websocket: WebSocket) -> str | None:
+    """A token from `Authorization: Bearer ...` or `?token=`."""
+    header = websocket.headers.get("authorization", "")
+    scheme, _, value = header.partition(" ")
+    if scheme.lower() == "bearer" and value.strip():
+        return value.strip()
+    token = websocket.query_params.get("token")
+    return token or None
+
+
+def viewer_credential(websocket: WebSocket, settings: Settings) -> Credential | str:
+    """The bearer token, else the session cookie from an allowed Origin; else why not."""
+    token = bearer(websocket)
+    if token is not None:
+        return Credential("token", token)
+    cookie = websocket.cookies.get(SESSION_COOKIE)
+    if not cookie:
+        return "not authenticated"
+    origin = websocket.headers.get("origin")
+    if origin is None or origin.rstrip("/") not in settings.origins:
+        return "origin not allowed"
+    return Credential("cookie", cookie)
+
+
+async def resolve_viewer(
+    db: Database, settings: Settings, credential: Credential, run_id: int
+) -> tuple[User, RunAccess]:
+    """Who this is and what they may do with the run (raises AppError otherwise)."""
+    async with db.transaction() as session:
+        if credential.kind == "token":
+            user, _ = await accounts.resolve_api_token(session, credential.raw)
+        else:
+            user, _ = await accounts.resolve_browser_session(session, settings, credential.raw)
+        _, access = await get_run_for(session, user, run_id)
+    return user, access
+
+
+def may_see_undelayed(user: User, access: RunAccess) -> bool:
+    return access is not RunAccess.observer and user.role in (Role.teacher, Role.admin)
+
+
+async def reject(websocket: WebSocket, reason: str) -> None:
+    """Refuse before accepting: the handshake answers 403."""
+    await websocket.close(code=POLICY_VIOLATION, reason=reason[:120])
+
+
+async def pump(
+    websocket: WebSocket,
+    conn: LinkConnection,
+    *,
+    still_allowed: Callable[[], Awaitable[bool]],
+    recheck_s: float,
+    subscribe_revocations: Callable[[Callable[[], None]], Callable[[], None]] | None = None,
+) -> None:
+    """Feed frames to `conn`, drain its outbox, and close when told, too slow or revoked."""
+    closing: asyncio.Future[tuple[int, str]] = asyncio.get_running_loop().create_future()
+
+    def close_with(code: int, reason: str) -> None:
+        if not closing.done():
+            closing.set_result((code, reason))
+
+    async def check() -> None:
+        try:
+            allowed = await still_allowed()
+        except Exception:  # the database is busy or gone: check again on the next tick
+            log.exception("link credential re-check failed")
+            return
+        if not allowed:
+            close_with(POLICY_VIOLATION, "credentials revoked or access removed")
+
+    async def periodic() -> None:
+        while True:
+            await asyncio.sleep(recheck_s)
+            await check()
+
+    checks: set[asyncio.Task[None]] = set()
+
+    def on_revocation() -> None:
+        task = asyncio.get_running_loop().create_task(check())
+        checks.add(task)
+        task.add_done_callback(checks.discard)
+
+    async def receive() -> None:
+        while True:
+            message = await websocket.receive()
+            if message["type"] == "websocket.disconnect":
+                return
+            data = message.get("text")
+            if data is None:
+                data = message.get("bytes") or b""
+            try:
+                await conn.handle(data)
+            except Exception:  # a bug must not end a healthy connection
+                log.exception("link frame handling failed")
+                conn.error("internal error handling this message")
+
+    async def send() -> None:
+        await conn.outbox.run()
+        if conn.outbox.overflowed:
+            close_with(TRY_AGAIN_LATER, "too slow: the outgoing queue is full")
+        elif conn.kicked is not None:
+            close_with(*conn.kicked)
+
+    unsubscribe = subscribe_revocations(on_revocation) if subscribe_revocations else None
+    tasks = [
+        asyncio.create_task(receive(), name=f"link-recv-{conn.conn_id}"),
+        asyncio.create_task(send(), name=f"link-send-{conn.conn_id}"),
+        asyncio.create_task(periodic(), name=f"link-check-{conn.conn_id}"),
+    ]
+    try:
+        waiting: list[asyncio.Future[object]] = [*tasks, closing]  # type: ignore[list-item]
+        await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
+    finally:
+        if unsubscribe is not None:
+            unsubscribe()
+        conn.close()
+        for task in [*tasks, *checks]:
+            task.cancel()
+        for task in tasks:
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await task
+        code, reason = closing.result() if closing.done() else (1000, "")
+        if websocket.application_state is WebSocketState.CONNECTED:
+            with contextlib.suppress(Exception):
+                await websocket.close(code=code, reason=reason)
+
+
+def still_allowed_viewer(
+    db: Database, settings: Settings, credential: Credential, run_id: int, user: User
+) -> Callable[[], Awaitable[bool]]:
+    async def check() -> bool:
+        try:
+            again, _access = await resolve_viewer(db, settings, credential, run_id)
+        except AppError:
+            return False
+        return again.id == user.id and again.role is user.role
+
+    return check

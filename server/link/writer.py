@@ -1,0 +1,134 @@
+"""Group commit: many message rows and status changes per transaction, each awaited until durable.
+
+Callers get a future that completes once the transaction holding their write has committed,
+so a message is acknowledged only after it is stored. One task drains the queue in order, so
+writes commit in the order they were submitted.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+from sqlalchemy import Table, and_, bindparam, insert, update
+from sqlalchemy.ext.asyncio import AsyncEngine
+
+from server.link.models import LinkMessage
+
+log = logging.getLogger(__name__)
+TABLE: Table = LinkMessage.__table__  # type: ignore[assignment]
+
+_MARK = (
+    update(TABLE)
+    .where(
+        and_(
+            TABLE.c.run_id == bindparam("b_run_id"),
+            TABLE.c.direction == bindparam("b_direction"),
+            TABLE.c.seq == bindparam("b_seq"),
+        )
+    )
+    .values(
+        status=bindparam("b_status"),
+        delivered_at=bindparam("b_delivered_at"),
+        note=bindparam("b_note"),
+    )
+)
+
+
+@dataclass
+class _Write:
+    inserts: list[dict[str, Any]] = field(default_factory=list)
+    marks: list[dict[str, Any]] = field(default_factory=list)
+    future: asyncio.Future[None] | None = None
+
+
+class GroupWriter:
+    """`insert(row)` and `mark(...)` return futures resolved after the commit that holds them."""
+
+    def __init__(self, engine: AsyncEngine, max_batch: int = 1000) -> None:
+        self.engine = engine
+        self.max_batch = max_batch
+        self._queue: deque[_Write] = deque()
+        self._wake = asyncio.Event()
+        self._task: asyncio.Task[None] | None = None
+        self.batches = 0
+        self.rows = 0
+
+    def start(self) -> None:
+        self._task = asyncio.create_task(self._run(), name="link-group-writer")
+
+    async def stop(self) -> None:
+        """Commits what is queued, then ends the task."""
+        if self._task is None:
+            return
+        if self._queue:
+            await self._submit(_Write())  # resolves after everything queued before it
+        self._task.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await self._task
+        self._task = None
+
+    def insert(self, row: dict[str, Any]) -> asyncio.Future[None]:
+        return self._submit(_Write(inserts=[row]))
+
+    def mark(
+        self,
+        run_id: int,
+        direction: str,
+        seq: int,
+        status: str,
+        delivered_at: Any,
+        note: str = "",
+    ) -> asyncio.Future[None]:
+        change = {
+            "b_run_id": run_id,
+            "b_direction": direction,
+            "b_seq": seq,
+            "b_status": status,
+            "b_delivered_at": delivered_at,
+            "b_note": note,
+        }
+        return self._submit(_Write(marks=[change]))
+
+    def _submit(self, write: _Write) -> asyncio.Future[None]:
+        write.future = asyncio.get_running_loop().create_future()
+        self._queue.append(write)
+        self._wake.set()
+        return write.future
+
+    async def _run(self) -> None:
+        while True:
+            if not self._queue:
+                self._wake.clear()
+                await self._wake.wait()
+                continue
+            batch: list[_Write] = []
+            while self._queue and len(batch) < self.max_batch:
+                batch.append(self._queue.popleft())
+            try:
+                await self._commit(batch)
+            except Exception as exc:  # report to every waiter; the writer itself lives on
+                log.exception("link group commit failed")
+                for write in batch:
+                    if write.future is not None and not write.future.done():
+                        write.future.set_exception(exc)
+                continue
+            for write in batch:
+                if write.future is not None and not write.future.done():
+                    write.future.set_result(None)
+
+    async def _commit(self, batch: list[_Write]) -> None:
+        inserts = [row for write in batch for row in write.inserts]
+        marks = [change for write in batch for change in write.marks]
+        async with self.engine.begin() as conn:
+            # inserts first: a row is marked in the same batch as it is stored, never before
+            if inserts:
+                await conn.execute(insert(TABLE), inserts)
+            if marks:
+                await conn.execute(_MARK, marks)
+        self.batches += 1
+        self.rows += len(inserts) + len(marks)

@@ -1,0 +1,82 @@
+"""Commands up and telemetry down through a run's 2 s delay lines, with raw rosbridge frames."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import httpx
+
+from tests.server.link.conftest import Peer, World
+
+TWIST = {"linear": {"x": 0.2, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.1}}
+
+
+async def test_command_crosses_the_uplink_after_its_delay(world: World) -> None:
+    rover = await Peer.connect(world.rover_url())
+    await rover.send(
+        {"op": "subscribe", "id": "s", "topic": "/cmd_vel", "type": "geometry_msgs/Twist"}
+    )
+    student = await Peer.connect(world.run_url(world.student))
+    await student.send({"op": "set_level", "level": "info"})
+    await student.send(
+        {"op": "advertise", "id": "a1", "topic": "/cmd_vel", "type": "geometry_msgs/Twist"}
+    )
+    sent = time.time()
+    await student.send({"op": "publish", "id": "p1", "topic": "/cmd_vel", "msg": TWIST})
+    ack = await student.recv_until(lambda f: f.get("id") == "p1")
+    assert ack["op"] == "status" and ack["level"] == "info" and ack["msg"] == "queued"
+    assert abs(ack["due"] - (sent + 2.0)) < 0.5
+    got = await rover.recv(within=5)
+    arrived = time.time()
+    assert got["op"] == "publish" and got["topic"] == "/cmd_vel" and got["msg"] == TWIST
+    assert got["id"] == ack["message_id"]
+    assert arrived >= ack["due"] - 0.01
+    assert arrived - sent >= 2.0 - 0.05
+    await rover.close()
+    await student.close()
+
+
+async def test_telemetry_reaches_every_viewer_after_the_downlink_delay(world: World) -> None:
+    viewers = [
+        await Peer.connect(world.run_url(person))
+        for person in (world.student, world.teacher, world.observer)
+    ]
+    for viewer in viewers:
+        await viewer.send({"op": "subscribe", "id": "o", "topic": "/odom"})
+    rover = await Peer.connect(world.rover_url())
+    await asyncio.sleep(0.3)  # the rover's run is looked up on its first publish
+    sent = time.time()
+    await rover.send({"op": "publish", "topic": "/odom", "msg": {"seq": 1}})
+    for viewer in viewers:
+        got = await viewer.recv(within=5)
+        assert got["topic"] == "/odom" and got["msg"] == {"seq": 1}
+        assert time.time() - sent >= 2.0 - 0.02
+    for peer in [*viewers, rover]:
+        await peer.close()
+
+
+async def test_messages_lists_times_and_status(world: World) -> None:
+    rover = await Peer.connect(world.rover_url())
+    await rover.send({"op": "subscribe", "topic": "/cmd_vel"})
+    student = await Peer.connect(world.run_url(world.student))
+    await student.send({"op": "set_level", "level": "info"})
+    await student.send({"op": "publish", "id": "p1", "topic": "/cmd_vel", "msg": TWIST})
+    await student.recv_until(lambda f: f.get("id") == "p1")
+    await rover.recv(within=5)
+    await asyncio.sleep(0.2)
+    async with httpx.AsyncClient(base_url=world.http) as http:
+        reply = await http.get(f"/api/runs/{world.run_id}/messages", headers=world.student.headers)
+        assert reply.status_code == 200, reply.text
+        body = reply.json()
+        assert body["total"] == 1
+        row = body["items"][0]
+        assert row["status"] == "delivered" and row["topic"] == "/cmd_vel"
+        assert row["client_id"] == "p1" and not row["late"] and not row["expired"]
+        assert row["sent_at"] <= row["departed_at"] < row["due_at"] <= row["delivered_at"]
+        hidden = await http.get(
+            f"/api/runs/{world.other_run_id}/messages", headers=world.student.headers
+        )
+        assert hidden.status_code == 404
+    await rover.close()
+    await student.close()
