@@ -1,0 +1,66 @@
+"""The same server on PostgreSQL, chosen by URL alone: migrations and the accounts rules."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from pathlib import Path
+
+import httpx
+import pytest
+from alembic import command
+from fastapi import FastAPI
+
+from server.app import create_app
+from server.core.migrate import alembic_config, downgrade_to_base, upgrade_to_head
+from tests.server.conftest import make_settings
+
+
+@pytest.fixture(scope="module")
+def migrated_postgres(postgres_url: str) -> str:
+    upgrade_to_head(postgres_url)
+    return postgres_url
+
+
+def test_migrations_round_trip_and_no_drift(postgres_url: str) -> None:
+    upgrade_to_head(postgres_url)
+    command.check(alembic_config(postgres_url))
+    downgrade_to_base(postgres_url)
+    upgrade_to_head(postgres_url)
+    command.check(alembic_config(postgres_url))
+
+
+@pytest.fixture
+async def pg_app(migrated_postgres: str, tmp_path: Path) -> AsyncIterator[FastAPI]:
+    app = create_app(make_settings(tmp_path, database_url=migrated_postgres))
+    async with app.router.lifespan_context(app):
+        yield app
+
+
+async def test_accounts_work_on_postgres(pg_app: FastAPI, tmp_path: Path) -> None:
+    from server.accounts.models import Role
+    from server.accounts.schemas import UserCreate
+    from server.accounts.service import create_user
+
+    name = f"pgadmin{tmp_path.name[-6:]}".replace("-", "")
+    async with pg_app.state.db.transaction() as session:
+        await create_user(
+            session,
+            pg_app.state.hasher,
+            None,
+            UserCreate(username=name, password="pg-admin-pw", role=Role.admin),
+        )
+    transport = httpx.ASGITransport(app=pg_app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as http:
+        token = await http.post(
+            "/api/auth/token", data={"username": name, "password": "pg-admin-pw"}
+        )
+        assert token.status_code == 200
+        headers = {"Authorization": f"Bearer {token.json()['access_token']}"}
+        body = {"username": f"{name}s", "password": "long-enough", "role": "student"}
+        assert (await http.post("/api/users", json=body, headers=headers)).status_code == 201
+        dup = await http.post("/api/users", json=body, headers=headers)
+        assert dup.status_code == 409
+        too_big = await http.get(f"/api/users/{2**40}", headers=headers)
+        assert too_big.status_code == 422
+        me = await http.get("/api/me", headers=headers)
+        assert me.json()["created_at"].endswith("Z") or "+00:00" in me.json()["created_at"]
