@@ -1,0 +1,93 @@
+"""The AprilTag detector: OpenCV's ArUco detector with the 36h11 dictionary, pose by PnP.
+
+Each decoded tag whose id is on the map gives one observation with a certain identity. Its
+centre comes from the tag's pose (IPPE for squares) in the camera frame; the range's standard
+deviation grows with distance over the tag's apparent side.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .camera import CameraModel
+from .detection import Observation, observation_from_ray
+from .yard import TagLandmark
+
+
+@dataclass(frozen=True)
+class TagDetectorParams:
+    """ArUco detector settings and the pixel noise assumed for the covariance."""
+
+    threshold_window_min: int = 5
+    threshold_window_max: int = 25
+    threshold_window_step: int = 10
+    min_perimeter_rate: float = 0.02
+    corner_refinement: bool = True
+    corner_sigma_px: float = 0.4
+    # ArUco's corners sit about this far inside the black square's true edge, along each axis
+    corner_offset_px: float = 0.25
+
+
+class AprilTagDetector:
+    """Detects the yard's AprilTags (family tag36h11) in BGR images."""
+
+    def __init__(
+        self, camera: CameraModel, tags: tuple[TagLandmark, ...], params: TagDetectorParams
+    ) -> None:
+        self.camera, self.params = camera, params
+        self.tags = {tag.tag_id: tag for tag in tags}
+        settings = cv2.aruco.DetectorParameters()
+        settings.adaptiveThreshWinSizeMin = params.threshold_window_min
+        settings.adaptiveThreshWinSizeMax = params.threshold_window_max
+        settings.adaptiveThreshWinSizeStep = params.threshold_window_step
+        settings.minMarkerPerimeterRate = params.min_perimeter_rate
+        if params.corner_refinement:
+            settings.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+        dictionary = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_APRILTAG_36h11)
+        self._detector = cv2.aruco.ArucoDetector(dictionary, settings)
+        self.last_timings: dict[str, float] = {}
+
+    def detect(self, image: np.ndarray, pose_hint: np.ndarray | None) -> list[Observation]:
+        """Tags seen in the BGR image (H, W, 3) uint8 as rover-frame observations."""
+        t0 = time.perf_counter()
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        corners, ids, _ = self._detector.detectMarkers(gray)
+        t1 = time.perf_counter()
+        observations = []
+        for quad, tag_id in zip(corners, [] if ids is None else ids.ravel(), strict=False):
+            tag = self.tags.get(int(tag_id))
+            if tag is not None:
+                observations.append(self._observe(quad.reshape(4, 2).astype(float) + 0.5, tag))
+        self.last_timings = {"detect": t1 - t0, "pose": time.perf_counter() - t1}
+        return observations
+
+    def _observe(self, quad: np.ndarray, tag: TagLandmark) -> Observation:
+        """One observation from the tag's corners (4, 2) [px, continuous]."""
+        cam, half = self.camera, tag.size / 2.0
+        centre = quad.mean(axis=0)
+        outward = quad - centre
+        quad = quad + outward / np.maximum(np.abs(outward), 1e-9) * self.params.corner_offset_px
+        square = np.array([[-half, half, 0], [half, half, 0], [half, -half, 0], [-half, -half, 0]])
+        _, _, tvec = cv2.solvePnP(square, quad, cam.matrix, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        centre_rover = cam.rotation @ tvec.ravel() + cam.position
+        offset = centre_rover - cam.position
+        distance = float(np.linalg.norm(offset))
+        side_px = float(np.mean(np.linalg.norm(quad - np.roll(quad, 1, axis=0), axis=1)))
+        sigma_distance = distance * self.params.corner_sigma_px / max(side_px, 1.0) + 0.005
+        centre_px = quad.mean(axis=0)
+        return observation_from_ray(
+            cam,
+            offset / distance,
+            distance,
+            sigma_distance,
+            self.params.corner_sigma_px / cam.focal_px / math.sqrt(2.0),
+            ((tag.id, 1.0),),
+            "apriltag",
+            (float(centre_px[0]), float(centre_px[1])),
+            side_px / 2,
+        )

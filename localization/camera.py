@@ -1,0 +1,130 @@
+"""Pinhole camera mounted on the rover: pixels to bearings and back.
+
+Frames: the rover frame has x forward, y left, z up, its origin on the floor midway between the
+wheels. The camera's optical frame is OpenCV's (x right, y down, z along the optical axis).
+Bearings are (azimuth, elevation) in the rover frame [rad]: azimuth counter-clockwise from the
+rover's forward axis, elevation up from the horizontal plane.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+# optical axes (x right, y down, z forward) as columns in the rover frame, camera level
+_OPTICAL_TO_ROVER = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """Resolution [px], horizontal field of view [deg] or intrinsics [px], and mounting.
+
+    Intrinsics left at 0 (fx, fy) or negative (cx, cy) follow from the field of view and the
+    image centre. The mount is the optical centre in the rover frame [m] and the pitch (up
+    positive) and yaw (left positive) of the optical axis [deg].
+    """
+
+    width: int = 640
+    height: int = 480
+    fov_deg: float = 60.0
+    fx: float = 0.0
+    fy: float = 0.0
+    cx: float = -1.0
+    cy: float = -1.0
+    x: float = 0.05
+    y: float = 0.0
+    z: float = 0.2
+    pitch_deg: float = 0.0
+    yaw_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError("width and height must be positive")
+        if not 0.0 < self.fov_deg < 179.0:
+            raise ValueError("fov_deg must be in (0, 179)")
+
+    @cached_property
+    def matrix(self) -> np.ndarray:
+        """K: (3, 3) intrinsic matrix [px]."""
+        fx = self.fx or (self.width / 2.0) / math.tan(math.radians(self.fov_deg) / 2.0)
+        fy = self.fy or fx
+        cx = self.cx if self.cx >= 0 else self.width / 2.0
+        cy = self.cy if self.cy >= 0 else self.height / 2.0
+        return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def focal_px(self) -> float:
+        return float(self.matrix[0, 0])
+
+    @cached_property
+    def rotation(self) -> np.ndarray:
+        """(3, 3) rotation taking optical-frame vectors to rover-frame vectors."""
+        pitch, yaw = math.radians(self.pitch_deg), math.radians(self.yaw_deg)
+        cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
+        yaw_m = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+        # pitch up turns the forward axis towards +z: a rotation of -pitch about y
+        pitch_m = np.array([[cp, 0.0, -sp], [0.0, 1.0, 0.0], [sp, 0.0, cp]])
+        return yaw_m @ pitch_m @ _OPTICAL_TO_ROVER
+
+    @property
+    def position(self) -> np.ndarray:
+        """(3,) optical centre in the rover frame [m]."""
+        return np.array([self.x, self.y, self.z])
+
+    def pixel_to_ray(self, uv: np.ndarray) -> np.ndarray:
+        """Unit rays in the rover frame, (N, 3), through pixels uv (N, 2) [px]."""
+        uv = np.atleast_2d(np.asarray(uv, dtype=float))
+        k = self.matrix
+        optical = np.column_stack(
+            [(uv[:, 0] - k[0, 2]) / k[0, 0], (uv[:, 1] - k[1, 2]) / k[1, 1], np.ones(len(uv))]
+        )
+        rays = optical @ self.rotation.T
+        return rays / np.linalg.norm(rays, axis=1, keepdims=True)
+
+    def rover_to_pixel(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Project rover-frame points (N, 3) [m] to pixels (N, 2) [px] and depths (N,) [m].
+
+        Depth is along the optical axis; points with depth <= 0 are behind the camera and their
+        pixels are meaningless.
+        """
+        points = np.atleast_2d(np.asarray(points, dtype=float))
+        optical = (points - self.position) @ self.rotation
+        depth = optical[:, 2]
+        safe = np.where(np.abs(depth) < 1e-9, 1e-9, depth)
+        k = self.matrix
+        uv = np.column_stack(
+            [k[0, 0] * optical[:, 0] / safe + k[0, 2], k[1, 1] * optical[:, 1] / safe + k[1, 2]]
+        )
+        return uv, depth
+
+    def pixel_to_bearing(self, uv: np.ndarray) -> np.ndarray:
+        """(azimuth, elevation) [rad], (N, 2), of the rays through pixels uv (N, 2)."""
+        rays = self.pixel_to_ray(uv)
+        azimuth = np.arctan2(rays[:, 1], rays[:, 0])
+        elevation = np.arctan2(rays[:, 2], np.hypot(rays[:, 0], rays[:, 1]))
+        return np.column_stack([azimuth, elevation])
+
+    def bearing_to_pixel(self, bearings: np.ndarray) -> np.ndarray:
+        """Pixels (N, 2) of rays of (azimuth, elevation) [rad], (N, 2) (the inverse)."""
+        bearings = np.atleast_2d(np.asarray(bearings, dtype=float))
+        az, el = bearings[:, 0], bearings[:, 1]
+        rays = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+        uv, _ = self.rover_to_pixel(rays + self.position)
+        return uv
+
+    def sphere_radius_px(self, distance: np.ndarray | float, diameter: float) -> np.ndarray:
+        """Apparent radius [px] of a ball of `diameter` [m] whose centre is `distance` [m] away.
+
+        The silhouette's angular radius is asin(R / D); its image radius is f tan of that.
+        """
+        radius = diameter / 2.0
+        d = np.maximum(np.asarray(distance, dtype=float), radius * 1.0001)
+        return self.focal_px * radius / np.sqrt(d * d - radius * radius)
+
+    def sphere_distance(self, radius_px: np.ndarray | float, diameter: float) -> np.ndarray:
+        """Distance [m] to a ball's centre from its apparent radius [px] (inverse of above)."""
+        ratio = self.focal_px / np.maximum(np.asarray(radius_px, dtype=float), 1e-6)
+        return (diameter / 2.0) * np.sqrt(1.0 + ratio * ratio)

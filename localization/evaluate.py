@@ -1,0 +1,256 @@
+"""Evaluation in the simulator: drive a set path, localize from the rendered frames, score it.
+
+    python -m localization.evaluate --yard mini --path lap --seed 1 [--detector spheres|apriltag]
+        [--laps K] [--out DIR] [--json] [--config tuning.json]
+
+`--yard` is a shipped yard's name or a yard file. The rover starts at the path's first point
+with an unknown pose (the localizer's covariance is huge) and follows the path by its true pose
+at `--speed`; the camera runs at 10 frames per second. Errors are counted from the first frame
+at which the localizer says "localized" (`first_fix_frame`); dead reckoning from the true start
+(odometry alone) is scored over the same frames. Identification compares the identities of the
+winning matches with the landmarks truly nearest each sighting. `--out` writes PNG plots.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .camera import CameraModel
+from .geometry import world_to_rover
+from .jsonconf import ConfigError
+from .localizer import Localizer, LocalizerConfig, load_config
+from .odometry import body_motion, integrate_pose
+from .sim.body import BodyParams, DiffDriveBody
+from .sim.drive import FollowerParams, PathFollower, path_start_pose
+from .sim.render import CameraRenderer, RenderParams
+from .yard import SphereLandmark, Yard, YardError, load_yard
+
+DT = 0.1  # [s] one odometry reading and one frame per step
+
+
+@dataclass
+class Trace:
+    """Per-frame records of a run, for scores and plots."""
+
+    time: list[float] = field(default_factory=list)
+    truth: list[np.ndarray] = field(default_factory=list)
+    estimate: list[np.ndarray] = field(default_factory=list)
+    cov: list[np.ndarray] = field(default_factory=list)
+    odometry: list[np.ndarray] = field(default_factory=list)
+    status: list[str] = field(default_factory=list)
+    frame_seconds: list[float] = field(default_factory=list)
+
+
+def _rmse(errors: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(errors)))) if len(errors) else float("nan")
+
+
+def run(
+    yard: Yard,
+    path: str,
+    seed: int,
+    detector: str = "spheres",
+    laps: int = 1,
+    config: LocalizerConfig | None = None,
+    speed: float | None = None,
+) -> tuple[dict[str, Any], Trace]:
+    """Drive `path` of `yard` `laps` times; the scores (JSON-ready) and the trace."""
+    if path not in yard.paths:
+        raise ValueError(f"yard {yard.name} has no path {path!r}; it has {', '.join(yard.paths)}")
+    base = config or LocalizerConfig()
+    config = LocalizerConfig(
+        camera=base.camera,
+        detector=detector,
+        spheres=base.spheres,
+        apriltags=base.apriltags,
+        memory=base.memory,
+        matcher=base.matcher,
+        filter=base.filter,
+    )
+    points = yard.paths[path]
+    body_params = BodyParams(geometry=config.filter.geometry)
+    body = DiffDriveBody(yard, body_params, path_start_pose(points), seed)
+    renderer = CameraRenderer(yard, config.camera, RenderParams(), seed + 1000)
+    follower_params = FollowerParams(speed=speed or (0.4 if max(yard.size) < 10 else 0.6))
+    follower = PathFollower(points, laps, config.filter.geometry, follower_params)
+    localizer = Localizer.for_yard(yard, config)
+    mapped = {
+        lm.id: (lm.x, lm.y)
+        for lm in yard.landmarks
+        if isinstance(lm, SphereLandmark) == (detector == "spheres")
+    }
+    names = sorted(mapped)
+    mapped_xy = np.array([mapped[n] for n in names])
+    dead_reckoning = body.pose.copy()
+    trace = Trace()
+    confusion: dict[str, dict[str, int]] = {}
+    accepted = rejected = collisions = 0
+    max_steps = int(4000 * laps * max(yard.size) / 8.0)
+    for step_index in range(max_steps):
+        command = follower.command(body.pose)
+        if command is None:
+            break
+        step = body.step(command[0], command[1], DT)
+        collisions += step.collided
+        distance, turn = body_motion(step.odometry.left, step.odometry.right, body_params.geometry)
+        dead_reckoning = integrate_pose(dead_reckoning, distance, turn)
+        localizer.on_odometry(step.odometry)
+        image = renderer.render(body.pose)
+        estimate = localizer.on_image(image)
+        trace.frame_seconds.append(sum(v for k, v in estimate.timings.items() if "." not in k))
+        if estimate.match is not None:
+            accepted += estimate.accepted
+            rejected += not estimate.accepted
+            if estimate.accepted:
+                true_rover = world_to_rover(body.pose, mapped_xy)
+                for obs, name in zip(
+                    estimate.match.observations, estimate.match.identities, strict=True
+                ):
+                    truth = names[int(np.argmin(np.linalg.norm(true_rover - obs.position, axis=1)))]
+                    row = confusion.setdefault(truth, {})
+                    row[name] = row.get(name, 0) + 1
+        trace.time.append((step_index + 1) * DT)
+        trace.truth.append(body.pose.copy())
+        trace.estimate.append(estimate.pose)
+        trace.cov.append(estimate.cov)
+        trace.odometry.append(dead_reckoning.copy())
+        trace.status.append(estimate.status)
+    return _scores(
+        yard, path, seed, detector, laps, trace, confusion, accepted, rejected, collisions
+    ), trace
+
+
+def _scores(
+    yard: Yard,
+    path: str,
+    seed: int,
+    detector: str,
+    laps: int,
+    trace: Trace,
+    confusion: dict[str, dict[str, int]],
+    accepted: int,
+    rejected: int,
+    collisions: int,
+) -> dict[str, Any]:
+    first = next((i for i, s in enumerate(trace.status) if s == "localized"), len(trace.status))
+    truth = np.array(trace.truth).reshape(-1, 3)[first:]
+    est = np.array(trace.estimate).reshape(-1, 3)[first:]
+    odo = np.array(trace.odometry).reshape(-1, 3)[first:]
+
+    def errors(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        position = np.linalg.norm(a[:, :2] - truth[:, :2], axis=1)
+        heading = np.degrees((a[:, 2] - truth[:, 2] + math.pi) % (2 * math.pi) - math.pi)
+        return position, heading
+
+    pos, head = errors(est)
+    odo_pos, odo_head = errors(odo)
+    total = sum(sum(row.values()) for row in confusion.values())
+    correct = sum(row.get(name, 0) for name, row in confusion.items())
+    position_rmse = _rmse(pos)
+    return {
+        "yard": yard.name,
+        "path": path,
+        "detector": detector,
+        "seed": seed,
+        "laps": laps,
+        "frames": len(trace.status),
+        "first_fix_frame": first,
+        "position_rmse_m": position_rmse,
+        "heading_rmse_deg": _rmse(head),
+        "max_position_error_m": float(pos.max()) if len(pos) else float("nan"),
+        "odometry_position_rmse_m": _rmse(odo_pos),
+        "odometry_heading_rmse_deg": _rmse(odo_head),
+        "improvement_over_odometry": _rmse(odo_pos) / position_rmse if position_rmse > 0 else 0.0,
+        "identification_accuracy": correct / total if total else float("nan"),
+        "identifications": total,
+        "confusion": {k: dict(sorted(v.items())) for k, v in sorted(confusion.items())},
+        "matches_accepted": accepted,
+        "matches_rejected": rejected,
+        "localized_fraction": float(np.mean([s == "localized" for s in trace.status[first:]]))
+        if first < len(trace.status)
+        else 0.0,
+        "collisions": collisions,
+        "median_frame_ms": float(np.median(trace.frame_seconds) * 1e3)
+        if trace.frame_seconds
+        else 0.0,
+    }
+
+
+def format_report(scores: dict[str, Any]) -> str:
+    """Human-readable figures and the confusion matrix."""
+    lines = [
+        f"yard {scores['yard']}  path {scores['path']}  detector {scores['detector']}  "
+        f"seed {scores['seed']}  laps {scores['laps']}  frames {scores['frames']}  "
+        f"first fix at frame {scores['first_fix_frame']}",
+        f"{'':24}{'localizer':>12}{'odometry':>12}",
+        f"{'position RMSE [m]':24}{scores['position_rmse_m']:12.3f}"
+        f"{scores['odometry_position_rmse_m']:12.3f}",
+        f"{'heading RMSE [deg]':24}{scores['heading_rmse_deg']:12.2f}"
+        f"{scores['odometry_heading_rmse_deg']:12.2f}",
+        f"improvement over odometry: {scores['improvement_over_odometry']:.1f}x   "
+        f"max position error {scores['max_position_error_m']:.3f} m   "
+        f"matches accepted/rejected {scores['matches_accepted']}/{scores['matches_rejected']}",
+        f"identification accuracy {scores['identification_accuracy']:.3f} "
+        f"({scores['identifications']} identifications)   "
+        f"median pipeline {scores['median_frame_ms']:.2f} ms/frame",
+        "confusion (rows: true landmark, columns: identified as):",
+    ]
+    confusion = scores["confusion"]
+    columns = sorted({c for row in confusion.values() for c in row} | set(confusion))
+    width = max([len(c) for c in columns] + [6]) + 1
+    lines.append(" " * width + "".join(f"{c:>{width}}" for c in columns))
+    for name in columns:
+        row = confusion.get(name, {})
+        lines.append(f"{name:<{width}}" + "".join(f"{row.get(c, 0):>{width}}" for c in columns))
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m localization.evaluate",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--yard", required=True, help="shipped yard name or yard file")
+    parser.add_argument("--path", required=True, help="a named path of the yard")
+    parser.add_argument("--seed", type=int, required=True)
+    parser.add_argument("--detector", choices=("spheres", "apriltag"), default="spheres")
+    parser.add_argument("--laps", type=int, default=1)
+    parser.add_argument("--speed", type=float, default=None, help="[m/s]")
+    parser.add_argument("--config", help="localizer tuning JSON")
+    parser.add_argument("--out", help="directory for PNG plots")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    cv2.setNumThreads(1)
+    try:
+        yard = load_yard(args.yard)
+        config = load_config(args.config) if args.config else LocalizerConfig()
+        if args.laps < 1:
+            raise ValueError("--laps must be at least 1")
+        scores, trace = run(
+            yard, args.path, args.seed, args.detector, args.laps, config, args.speed
+        )
+    except (YardError, ConfigError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    if args.out:
+        from .plots import write_plots  # matplotlib only when plotting
+
+        scores["plots"] = write_plots(yard, trace, scores, Path(args.out))
+    print(json.dumps(scores) if args.json else format_report(scores))
+    return 0
+
+
+__all__ = ["CameraModel", "Trace", "format_report", "main", "run"]
+
+if __name__ == "__main__":
+    raise SystemExit(main())

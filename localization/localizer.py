@@ -1,0 +1,157 @@
+"""The localizer: camera frames and wheel odometry in, pose with covariance and a verdict out.
+
+Feed it odometry readings as they come (`on_odometry(WheelOdometry)`: wheel angle increments
+over dt, from real encoders or the simulator) and camera frames (`on_image(bgr)`: any BGR uint8
+image from the configured camera). Each frame runs detection, memory update, map matching and
+the Kalman correction and returns an Estimate; `validation()` says "localized" or "scan".
+All tuning is one JSON document (`LocalizerConfig`, see `load_config`); the whole state saves
+and loads with `to_dict` / `from_dict`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .apriltags import AprilTagDetector, TagDetectorParams
+from .camera import CameraModel
+from .detection import Detector, Observation
+from .jsonconf import ConfigError, dataclass_from_dict, dataclass_to_dict, read_json_file
+from .kalman import FilterParams, PoseFilter
+from .matching import Match, Matcher, MatcherParams
+from .memory import LandmarkMemory, MemoryParams
+from .odometry import WheelOdometry, body_motion
+from .spheres import SphereDetector, SphereDetectorParams
+from .yard import Landmark, SphereLandmark, TagLandmark, Yard, yard_from_dict
+
+DETECTORS = ("spheres", "apriltag")
+
+
+@dataclass(frozen=True)
+class LocalizerConfig:
+    """Everything tunable, as one JSON document (every field optional)."""
+
+    camera: CameraModel = field(default_factory=CameraModel)
+    detector: str = "spheres"
+    spheres: SphereDetectorParams = field(default_factory=SphereDetectorParams)
+    apriltags: TagDetectorParams = field(default_factory=TagDetectorParams)
+    memory: MemoryParams = field(default_factory=MemoryParams)
+    matcher: MatcherParams = field(default_factory=MatcherParams)
+    filter: FilterParams = field(default_factory=FilterParams)
+
+    def __post_init__(self) -> None:
+        if self.detector not in DETECTORS:
+            raise ValueError(f"detector: expected one of {', '.join(DETECTORS)}")
+
+
+def load_config(path: str | os.PathLike[str]) -> LocalizerConfig:
+    """A LocalizerConfig from a JSON file; errors name the file and the field."""
+    return config_from_dict(read_json_file(path), os.fspath(path))
+
+
+def config_from_dict(data: Any, source: str = "<config>") -> LocalizerConfig:
+    try:
+        return dataclass_from_dict(LocalizerConfig, data, source)
+    except ConfigError:
+        raise
+    except ValueError as error:
+        raise ConfigError(source, "", str(error)) from error
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """The localizer's answer after a frame."""
+
+    pose: np.ndarray  # (3,) [m, m, rad]
+    cov: np.ndarray  # (3, 3)
+    status: str  # "localized" or "scan"
+    observations: tuple[Observation, ...]
+    match: Match | None
+    accepted: bool
+    timings: dict[str, float]
+
+
+class Localizer:
+    """Visual landmark localization of one rover (see the module docstring)."""
+
+    def __init__(
+        self, landmarks: tuple[Landmark, ...], config: LocalizerConfig, yard_doc: Any = None
+    ) -> None:
+        self.config = config
+        self.landmarks = landmarks
+        self._yard_doc = yard_doc
+        spheres = tuple(lm for lm in landmarks if isinstance(lm, SphereLandmark))
+        tags = tuple(lm for lm in landmarks if isinstance(lm, TagLandmark))
+        self.detector: Detector
+        if config.detector == "spheres":
+            self.detector = SphereDetector(config.camera, spheres, config.spheres)
+            mapped: tuple[Landmark, ...] = spheres
+        else:
+            self.detector = AprilTagDetector(config.camera, tags, config.apriltags)
+            mapped = tags
+        self.matcher = Matcher({lm.id: (lm.x, lm.y) for lm in mapped}, config.matcher)
+        self.memory = LandmarkMemory(config.memory)
+        self.filter = PoseFilter(config.filter)
+
+    @classmethod
+    def for_yard(cls, yard: Yard, config: LocalizerConfig) -> Localizer:
+        return cls(yard.landmarks, config, yard.to_dict())
+
+    def on_odometry(self, reading: WheelOdometry) -> None:
+        """Propagate the filter and the landmark memory by one odometry reading."""
+        left, right = reading.speeds
+        self.filter.predict(left, right, reading.dt)
+        distance, turn = body_motion(reading.left, reading.right, self.config.filter.geometry)
+        self.memory.propagate(distance, turn, reading.dt)
+
+    def on_image(self, image: np.ndarray) -> Estimate:
+        """Detect, remember, match and correct with one BGR frame (H, W, 3) uint8."""
+        t0 = time.perf_counter()
+        hint = self.filter.x if self.filter.validation() == "localized" else None
+        observations = self.detector.detect(image, hint)
+        t1 = time.perf_counter()
+        self.memory.add(observations)
+        t2 = time.perf_counter()
+        match = None
+        if observations:
+            match = self.matcher.match(self.memory.best(self.config.matcher.max_observations))
+        t3 = time.perf_counter()
+        accepted = match is not None and self.filter.correct(match.pose, match.cov)
+        t4 = time.perf_counter()
+        timings = {f"detect.{k}": v for k, v in self.detector.last_timings.items()}
+        timings.update({"detect": t1 - t0, "memory": t2 - t1, "match": t3 - t2, "filter": t4 - t3})
+        return Estimate(
+            self.filter.x.copy(),
+            self.filter.p.copy(),
+            self.filter.validation(),
+            tuple(observations),
+            match,
+            accepted,
+            timings,
+        )
+
+    def validation(self) -> str:
+        return self.filter.validation()
+
+    def to_dict(self) -> dict[str, Any]:
+        """Configuration, map and state as one JSON-ready document."""
+        if self._yard_doc is None:
+            raise ValueError("to_dict needs a localizer built from a yard (Localizer.for_yard)")
+        return {
+            "config": dataclass_to_dict(self.config),
+            "yard": self._yard_doc,
+            "memory": self.memory.to_dict(),
+            "filter": self.filter.to_dict(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "<localizer>") -> Localizer:
+        yard = yard_from_dict(data["yard"], f"{source}: yard")
+        localizer = cls.for_yard(yard, config_from_dict(data["config"], source))
+        localizer.memory = LandmarkMemory.from_dict(data["memory"], source)
+        localizer.filter = PoseFilter.from_dict(data["filter"], source)
+        return localizer

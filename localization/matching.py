@@ -1,0 +1,185 @@
+"""Map matching: which remembered sightings are which landmarks, and where that puts the rover.
+
+Every combination of up to `max_landmarks` observations and one candidate identity each (no
+landmark twice) is fitted to the map by a weighted rigid transform b = R a + t (Kabsch / Sorkine:
+H = sum w a' b'^T = U W V^T, R = V diag(1, det(V U^T)) U^T so a reflection is never returned,
+t = mean(b) - R mean(a), the dissertation's eq. 5.10 having a and b swapped). A combination
+survives only if every one of its landmarks agrees with the map (chi-square gate on the
+residual in the observation's covariance). Survivors rank by more landmarks, then higher
+certainty (product of the identities' certainties), then smaller residual. The fit is
+vectorized over all combinations of a size; the search is exhaustive and its answer does not
+depend on the order of the observations (they are sorted canonically first).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .detection import Observation
+
+
+@dataclass(frozen=True)
+class MatcherParams:
+    max_landmarks: int = 5
+    min_landmarks: int = 2
+    max_observations: int = 6  # the least uncertain remembered sightings considered
+    gate_chi2: float = 9.21  # per landmark, 2 dof, 99 %
+    map_sigma: float = 0.02  # landmark position uncertainty on the map [m]
+    min_spread: float = 0.3  # observations of a fit must span at least this [m]
+    cov_scale: float = 2.0  # inflation of the pose covariance (sightings are correlated)
+
+
+@dataclass(frozen=True)
+class Match:
+    """The best surviving combination: the observed pose (3,) [m, m, rad] and its covariance."""
+
+    pose: np.ndarray
+    cov: np.ndarray
+    identities: tuple[str, ...]
+    observations: tuple[Observation, ...]
+    certainty: float
+    residual: float
+    combinations: int
+    survivors: int
+
+
+def rigid_fit(
+    a: np.ndarray, b: np.ndarray, weights: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation (..., 2, 2) and translation (..., 2) with b ~ R a + t, for point sets (..., N, 2).
+
+    Batched over leading axes. Weighted least squares; never a reflection.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    w = np.ones(a.shape[:-1]) if weights is None else np.broadcast_to(weights, a.shape[:-1])
+    w = w / w.sum(axis=-1, keepdims=True)
+    a_mean = (w[..., None] * a).sum(axis=-2)
+    b_mean = (w[..., None] * b).sum(axis=-2)
+    a0, b0 = a - a_mean[..., None, :], b - b_mean[..., None, :]
+    h = (w[..., None, None] * a0[..., :, None] * b0[..., None, :]).sum(axis=-3)  # eq. 5.13
+    u, _, vt = np.linalg.svd(h)
+    v = np.swapaxes(vt, -1, -2)
+    ut = np.swapaxes(u, -1, -2)
+    sign = np.sign(np.linalg.det(v @ ut))
+    sign = np.where(sign == 0, 1.0, sign)
+    fix = np.zeros(h.shape)
+    fix[..., 0, 0] = 1.0
+    fix[..., 1, 1] = sign  # the reflection guard (eq. 5.9)
+    r = v @ fix @ ut
+    t = b_mean - (r @ a_mean[..., None])[..., 0]  # t = mean(b) - R mean(a)
+    return r, t
+
+
+def pose_covariance(
+    pose: np.ndarray, a: np.ndarray, covs: np.ndarray, map_sigma: float
+) -> np.ndarray:
+    """(3, 3) covariance of a fitted pose from its observations a (N, 2), covs (N, 2, 2).
+
+    Gauss-Newton: residual_i = R(theta) a_i + t - b_i, J_i = [I, dR/dtheta a_i], and
+    cov = (sum J_i^T (R C_i R^T + s^2 I)^-1 J_i)^-1.
+    """
+    c, s = math.cos(pose[2]), math.sin(pose[2])
+    r = np.array([[c, -s], [s, c]])
+    dr = np.array([[-s, -c], [c, -s]])
+    info = np.zeros((3, 3))
+    for point, cov in zip(a, covs, strict=True):
+        jac = np.column_stack([np.eye(2), dr @ point])
+        weight = np.linalg.inv(r @ cov @ r.T + map_sigma**2 * np.eye(2))
+        info += jac.T @ weight @ jac
+    return np.linalg.inv(info + 1e-12 * np.eye(3))
+
+
+class Matcher:
+    """Matches observations (rover frame) to map landmarks {id: (x, y)} [m]."""
+
+    def __init__(self, landmarks: dict[str, tuple[float, float]], params: MatcherParams) -> None:
+        self.landmarks, self.params = dict(landmarks), params
+        self._names = sorted(self.landmarks)
+        self._index = {name: i for i, name in enumerate(self._names)}
+        self._points = np.array([self.landmarks[n] for n in self._names], dtype=float).reshape(
+            -1, 2
+        )
+
+    def match(self, observations: list[Observation]) -> Match | None:
+        """The best surviving combination, or None if none survives."""
+        p = self.params
+        usable = [o for o in observations if any(n in self._index for n, _ in o.candidates)]
+        usable.sort(key=lambda o: float(np.trace(o.covariance)))
+        chosen = sorted(usable[: p.max_observations], key=_canonical)
+        if len(chosen) < p.min_landmarks:
+            return None
+        positions = np.array([o.position for o in chosen])
+        covs = np.array([o.covariance for o in chosen])
+        weights_inv = np.linalg.inv(covs + p.map_sigma**2 * np.eye(2))
+        fit_weight = 1.0 / np.trace(covs, axis1=1, axis2=2)
+        candidates = [
+            [(self._index[n], prob) for n, prob in o.candidates if n in self._index] for o in chosen
+        ]
+        tried = survivors = 0
+        for size in range(min(p.max_landmarks, len(chosen)), p.min_landmarks - 1, -1):
+            obs_idx, lm_idx, cert = _combinations(candidates, size)
+            if not len(obs_idx):
+                continue
+            tried += len(obs_idx)
+            a, b = positions[obs_idx], self._points[lm_idx]
+            spread = np.ptp(a, axis=1).max(axis=1)
+            r, t = rigid_fit(a, b, fit_weight[obs_idx])
+            fitted = a @ np.swapaxes(r, 1, 2) + t[:, None, :]
+            error = (fitted - b) @ r  # rows R^T e: the residual in the rover frame
+            d2 = (error * (weights_inv[obs_idx] @ error[..., None])[..., 0]).sum(axis=2)
+            ok = (d2.max(axis=1) < p.gate_chi2) & (spread >= p.min_spread)
+            if not ok.any():
+                continue
+            survivors += int(ok.sum())
+            total = d2.sum(axis=1)
+            # more landmarks rank first, so the first size with a survivor holds the winner
+            m = int(np.lexsort((np.arange(len(ok)), total, -cert, ~ok))[0])
+            rot, used = r[m], [int(i) for i in obs_idx[m]]
+            pose = np.array([t[m, 0], t[m, 1], math.atan2(rot[1, 0], rot[0, 0])])
+            cov = p.cov_scale * pose_covariance(pose, positions[used], covs[used], p.map_sigma)
+            return Match(
+                pose,
+                cov,
+                tuple(self._names[int(j)] for j in lm_idx[m]),
+                tuple(chosen[i] for i in used),
+                float(cert[m]),
+                float(total[m]),
+                tried,
+                survivors,
+            )
+        return None
+
+
+def _combinations(
+    candidates: list[list[tuple[int, float]]], size: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """All (observation subset, one identity each, no identity twice) of a size.
+
+    Returns observation indices (M, size), landmark indices (M, size), certainties (M,).
+    """
+    obs_rows, lm_rows, cert_rows = [], [], []
+    for subset in itertools.combinations(range(len(candidates)), size):
+        lists = [candidates[i] for i in subset]
+        choice = np.array(list(itertools.product(*(range(len(c)) for c in lists)))).reshape(
+            -1, size
+        )
+        ids = [np.array([c[0] for c in options]) for options in lists]
+        probs = [np.array([c[1] for c in options]) for options in lists]
+        lm = np.column_stack([ids[k][choice[:, k]] for k in range(size)])
+        prob = np.column_stack([probs[k][choice[:, k]] for k in range(size)])
+        ordered = np.sort(lm, axis=1)
+        distinct = (np.diff(ordered, axis=1) != 0).all(axis=1)
+        obs_rows.append(np.broadcast_to(subset, lm.shape)[distinct])
+        lm_rows.append(lm[distinct])
+        cert_rows.append(prob.reshape(-1, size).prod(axis=1)[distinct])
+    if not obs_rows:
+        return np.zeros((0, size), int), np.zeros((0, size), int), np.zeros(0)
+    return np.concatenate(obs_rows), np.concatenate(lm_rows), np.concatenate(cert_rows)
+
+
+def _canonical(obs: Observation) -> tuple[float, float, tuple[tuple[str, float], ...]]:
+    return (round(obs.x, 9), round(obs.y, 9), tuple(sorted(obs.candidates)))

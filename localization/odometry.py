@@ -1,0 +1,70 @@
+"""Wheel odometry: the readings a real encoder or a simulator gives, and the motion they imply.
+
+A differential-drive rover reports, per interval, the angle each wheel turned [rad] (encoder
+increments times 2 pi / ticks per turn) and the interval's length [s]. Wheel speeds are the
+increments over dt. With wheel radius r and half track d (centre to wheel):
+
+    v     = r (w_r + w_l) / 2            forward speed [m/s]
+    omega = r (w_r - w_l) / (2 d)        turn rate, counter-clockwise [rad/s]
+
+(the dissertation's eq. 5.2 has the wheels the other way round and d where 2 d belongs).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class WheelGeometry:
+    """Wheel radius and half track (rover centre to wheel contact) [m]."""
+
+    wheel_radius: float = 0.05
+    half_track: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.wheel_radius <= 0 or self.half_track <= 0:
+            raise ValueError("wheel_radius and half_track must be positive")
+
+
+@dataclass(frozen=True)
+class WheelOdometry:
+    """One odometry reading: wheel angle increments [rad] over `dt` [s]."""
+
+    dt: float
+    left: float
+    right: float
+
+    @property
+    def speeds(self) -> tuple[float, float]:
+        """Wheel angular speeds (left, right) [rad/s]."""
+        if self.dt <= 0:
+            return 0.0, 0.0
+        return self.left / self.dt, self.right / self.dt
+
+
+def body_motion(left: float, right: float, geometry: WheelGeometry) -> tuple[float, float]:
+    """Distance forward [m] and heading change [rad] from wheel angle increments [rad]."""
+    r, d = geometry.wheel_radius, geometry.half_track
+    return r * (right + left) / 2.0, r * (right - left) / (2.0 * d)
+
+
+def wheel_speeds_for(v: float, omega: float, geometry: WheelGeometry) -> tuple[float, float]:
+    """Wheel speeds (left, right) [rad/s] giving forward speed v [m/s] and turn rate omega."""
+    r, d = geometry.wheel_radius, geometry.half_track
+    return (v - omega * d) / r, (v + omega * d) / r
+
+
+def integrate_pose(pose: np.ndarray, distance: float, turn: float) -> np.ndarray:
+    """Pose (3,) after moving `distance` [m] along an arc turning by `turn` [rad].
+
+    The chord is taken along the mid-arc heading, exact for a constant-curvature step to first
+    order in the turn's chord shortening.
+    """
+    x, y, theta = (float(v) for v in pose)
+    mid = theta + turn / 2.0
+    heading = (theta + turn + math.pi) % (2.0 * math.pi) - math.pi
+    return np.array([x + distance * math.cos(mid), y + distance * math.sin(mid), heading])
