@@ -138,7 +138,7 @@ const FIELD_NAMES = {
 export function fieldName(loc) {
   const parts = loc.filter((part, i) => !(i === 0 && ["body", "query", "path"].includes(part)));
   return parts
-    .filter((part) => typeof part !== "number")
+    .filter((part, i) => typeof part !== "number" && part !== parts[i - 1]) // a union's tag repeats the field
     .map((part) => /** @type {Record<string, string>} */ (FIELD_NAMES)[part] || String(part))
     .join(" › ");
 }

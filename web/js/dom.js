@@ -25,6 +25,9 @@ export function uid(prefix = "el") {
  */
 export function h(tag, attrs, ...children) {
   const el = document.createElement(tag);
+  // forms leave checking to the server, the one judge: its answers (naming the field) appear
+  // in the form's alert region, the same way for every browser and assistive technology
+  if (el instanceof HTMLFormElement) el.noValidate = true;
   for (const [key, value] of Object.entries(attrs || {})) {
     if (value === undefined || value === null || value === false) continue;
     if (key.startsWith("on") && typeof value === "function") {

@@ -96,7 +96,7 @@ export function scriptEditor({ runId, onSent, storageKey }) {
 
   const form = /** @type {HTMLFormElement} */ (
     h("form", { class: "panel script", "aria-labelledby": "script-title" },
-      h("h2", { id: "script-title" }, "Script"),
+      h("h2", { id: "script-title" }, "Send a script"),
       h("label", { for: "script-text" }, "Script"),
       h("div", { class: "editor" }, gutter, textarea),
       issuesBox,

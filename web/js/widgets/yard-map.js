@@ -127,7 +127,11 @@ export function yardMap({ yard }) {
       }
       ctx.fillStyle = "#333";
       ctx.font = "11px system-ui, sans-serif";
-      ctx.fillText(mark.id ?? "", px(mark.x) + 8, py(mark.y) - 8);
+      const label = String(mark.id ?? "");
+      const width = ctx.measureText(label).width;
+      // labels stay inside the canvas: to the left of a landmark near the east wall
+      const lx = px(mark.x) + 8 + width > cssWidth ? px(mark.x) - 8 - width : px(mark.x) + 8;
+      ctx.fillText(label, lx, Math.max(11, py(mark.y) - 8));
     }
     for (const camera of yard?.cameras ?? []) {
       arrow({ x: camera.x, y: camera.y, heading: ((camera.heading_deg ?? 0) * Math.PI) / 180 }, "#5f3dc4", 10);

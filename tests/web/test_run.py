@@ -1,0 +1,154 @@
+"""A student's run page: start a run, the link state, a script refused at its line."""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from playwright.sync_api import Browser, Page, expect
+
+from tests.web.conftest import Person
+from tests.web.live import LiveServer, missing_routes, server_routes
+from tests.web.support import BROWSER_TESTS, save_login_state, shot
+
+pytestmark = [*BROWSER_TESTS, missing_routes("web", "/api/missions/{mission_id}/runs")]
+
+LIVE_LINK = "/ws/runs/{run_id}" in server_routes()
+
+
+@dataclass
+class Setup:
+    student: Person
+    state: Path
+    class_id: int
+    yard_id: int
+
+
+@pytest.fixture(scope="module")
+def setup(
+    browser: Browser,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    make_student: Callable[..., Person],
+    unique: Callable[[str], str],
+    tmp_path_factory: pytest.TempPathFactory,
+) -> Iterator[Setup]:
+    """A student in a class, logged in once for the module."""
+    student = make_student(display_name="Mae Jemison")
+    klass = teacher_api.post("/api/classes", json={"name": unique("Mission Control")}).json()
+    added = teacher_api.post(f"/api/classes/{klass['id']}/members", json={"user_id": student.id})
+    assert added.status_code == 201, added.text
+    yards = teacher_api.get("/api/yards").json()["items"]
+    yard_id = next(y["id"] for y in yards if y["name"] == "mini")
+    path = tmp_path_factory.mktemp("state") / "student.json"
+    save_login_state(browser, server.url, student.username, student.password, path)
+    yield Setup(student, path, klass["id"], yard_id)
+
+
+def make_mission(
+    api: httpx.Client, setup: Setup, unique: Callable[[str], str], **fields: Any
+) -> dict[str, Any]:
+    """A mission with a rover of its own (a rover drives one run at a time)."""
+    rover = api.post("/api/rovers", json={"name": unique("opportunity"), "yard_id": setup.yard_id})
+    assert rover.status_code == 201, rover.text
+    body = {
+        "title": unique("Crater rim"),
+        "kind": "script",
+        "yard_id": setup.yard_id,
+        "rover_id": rover.json()["id"],
+        "uplink_delay_s": 5,
+        "downlink_delay_s": 3,
+        "class_ids": [setup.class_id],
+        **fields,
+    }
+    mission = api.post("/api/missions", json=body)
+    assert mission.status_code == 201, mission.text
+    return dict(mission.json())
+
+
+def test_a_student_starts_a_run_and_sees_the_link_state(
+    open_page: Callable[..., Page],
+    setup: Setup,
+    teacher_api: httpx.Client,
+    unique: Callable[[str], str],
+    tmp_path: Path,
+) -> None:
+    mission = make_mission(
+        teacher_api, setup, unique,
+        windows={"up": {"period_s": 600, "open_s": 120, "offset_s": 0}, "down": None},
+    )  # fmt: skip
+    page = open_page(setup.state)
+    page.goto("/#/missions")
+    expect(page.get_by_role("heading", name="My missions")).to_be_visible()
+    page.get_by_role("button", name=f"Start run of {mission['title']}").click()
+    expect(
+        page.get_by_role("heading", name=re.compile(rf"Run \d+: {mission['title']}"))
+    ).to_be_visible()
+    expect(page.get_by_text("you are driving")).to_be_visible()
+
+    link = page.get_by_role("region", name="Link")
+    facts = link.locator("dl")
+    expect(facts).to_contain_text("Uplink delay5 s")
+    expect(facts).to_contain_text("Downlink delay3 s")
+    expect(facts).to_contain_text("Downlink windowopen · stays open")
+    # the uplink window of this mission is open for the first two minutes, counting down
+    uplink = facts.locator("dt:has-text('Uplink window') + dd")
+    expect(uplink).to_have_text(
+        re.compile(r"^open · closes in (1 min( \d+ s)?|2 min) \(at \d\d:\d\d:\d\d\)$")
+    )
+    first = uplink.inner_text()
+    expect(uplink).not_to_have_text(first, timeout=5000)
+    expect(link.get_by_role("status")).to_have_text(
+        "Live link: connected."
+        if LIVE_LINK
+        else re.compile(r"^Live link: (connecting|not available)")
+    )
+    shot(page, tmp_path, "run")
+
+    # the run is the server's, as the page says
+    run_id = int(page.url.rsplit("/", 1)[1])
+    run = teacher_api.get(f"/api/runs/{run_id}").json()
+    assert (run["status"], run["user_id"], run["mission_id"]) == (
+        "active",
+        setup.student.id,
+        mission["id"],
+    )
+
+
+@missing_routes("/api/runs/{run_id}/script")
+def test_a_script_with_a_typo_shows_the_error_at_its_line(
+    open_page: Callable[..., Page],
+    setup: Setup,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    unique: Callable[[str], str],
+    tmp_path: Path,
+) -> None:
+    mission = make_mission(teacher_api, setup, unique)
+    student_api = server.api(setup.student.username, setup.student.password)
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    page = open_page(setup.state)
+    page.goto(f"/#/runs/{run['id']}")
+
+    script = page.get_by_label("Script", exact=True)
+    script.fill("speed 0.2\nforwrd 1.0\nturn 90\n")
+    page.get_by_role("button", name="Send script").click()
+    errors = page.get_by_role("alert").filter(has_text="The server refused the script")
+    expect(errors).to_contain_text("Line 2, column 1:")
+    expect(errors).not_to_contain_text("Line 1,")
+    expect(script).to_have_attribute("aria-invalid", "true")
+    shot(page, tmp_path, "run-script-error")
+    # choosing the error puts the caret at its line
+    errors.get_by_role("button", name=re.compile("^Line 2, column 1")).click()
+    assert script.evaluate("el => el.selectionStart") == len("speed 0.2\n")
+
+    script.fill("speed 0.2\nforward 1.0\nturn 90\n")
+    page.get_by_role("button", name="Send script").click()
+    expect(page.get_by_role("status").filter(has_text="Sent as message")).to_be_visible()
+    expect(errors).to_have_count(0)
+    expect(script).not_to_have_attribute("aria-invalid", "true")
