@@ -11,13 +11,27 @@ from fastapi.responses import JSONResponse
 
 from server.accounts.router import router as accounts_router
 from server.admin import hasher_for
+from server.classes.router import router as classes_router
 from server.core.database import Database
 from server.core.errors import ERROR_RESPONSES, install_error_handlers
 from server.core.metrics import Metrics, MetricsMiddleware
 from server.core.revocations import Revocations
 from server.core.settings import Settings
+from server.missions.router import router as missions_router
+from server.rovers.router import router as rovers_router
+from server.runs.router import router as runs_router
+from server.web import mount_web
+from server.yards.router import router as yards_router
+from server.yards.service import sync_shipped_yards
 
-API_ROUTERS = [accounts_router]
+API_ROUTERS = [
+    accounts_router,
+    classes_router,
+    yards_router,
+    rovers_router,
+    missions_router,
+    runs_router,
+]
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -32,6 +46,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 settings.resolved_database_url, sqlite_synchronous=settings.sqlite_synchronous
             )
             stack.push_async_callback(app.state.db.dispose)
+            await sync_shipped_yards(app.state.db)
             yield
 
     app = FastAPI(
@@ -61,6 +76,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def prometheus_metrics() -> Response:
         return metrics.render()
 
+    mount_web(app)  # last, so that every API and websocket route above wins over the files
     return app
 
 

@@ -44,6 +44,14 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_demo(args: argparse.Namespace) -> int:
+    from server.demo import run_demo
+
+    settings = _settings()
+    _migrate(settings)
+    return asyncio.run(run_demo(settings, host=args.host, port=args.port))
+
+
 def _read_password(prompt: str) -> str:
     if sys.stdin.isatty():
         first = getpass.getpass(prompt)
@@ -85,6 +93,13 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8000)
     serve.set_defaults(run=cmd_serve)
+
+    demo = commands.add_parser(
+        "demo", help="seed a demo school with yards, rovers and missions, then serve it"
+    )
+    demo.add_argument("--host", default="127.0.0.1")
+    demo.add_argument("--port", type=int, default=8000)
+    demo.set_defaults(run=cmd_demo)
 
     migrate = commands.add_parser("migrate", help="migrate the database to head")
     migrate.set_defaults(run=cmd_migrate)

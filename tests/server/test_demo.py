@@ -1,0 +1,91 @@
+"""`marsyard demo` on the embedded default: it seeds, serves, prints working logins, and a
+second start reuses what the first made."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+from tests.server.test_cli import _env
+
+LOGIN_LINE = re.compile(r"^\s+(\w+)\s+(\S+)\s+password (\S+)$")
+URL_LINE = re.compile(r"open (http://127\.0\.0\.1:\d+)/")
+
+
+def _start_demo(data_dir: Path) -> tuple[subprocess.Popen[str], str, dict[str, str]]:
+    process = subprocess.Popen(
+        [sys.executable, "-m", "server.cli", "demo", "--port", "0"],
+        env=_env(data_dir),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert process.stdout is not None
+    url, logins = "", {}
+    deadline = time.monotonic() + 90
+    for line in process.stdout:
+        if match := URL_LINE.search(line):
+            url = match.group(1)
+        if match := LOGIN_LINE.match(line.rstrip("\n")):
+            logins[match.group(2)] = match.group(3)
+        if "api/docs" in line or time.monotonic() > deadline:
+            break
+    if not url:
+        process.kill()
+        raise AssertionError(
+            f"demo did not start: {process.stderr.read() if process.stderr else ''}"
+        )
+    return process, url, logins
+
+
+def _stop(process: subprocess.Popen[str]) -> None:
+    process.terminate()
+    try:
+        process.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
+def _token(url: str, username: str, password: str) -> dict[str, str]:
+    reply = httpx.post(f"{url}/api/auth/token", data={"username": username, "password": password})
+    assert reply.status_code == 200, (username, reply.text)
+    return {"Authorization": f"Bearer {reply.json()['access_token']}"}
+
+
+def test_demo_seeds_a_school_whose_logins_work(tmp_path: Path) -> None:
+    process, url, logins = _start_demo(tmp_path)
+    try:
+        assert {"admin", "teacher", "student1", "student2", "student3", "observer"} <= set(logins)
+        student = _token(url, "student1", logins["student1"])
+        missions = httpx.get(f"{url}/api/missions", headers=student).json()["items"]
+        kinds = {m["kind"] for m in missions}
+        assert kinds == {"teleop", "script", "teamsim"}
+        delays = sorted(m["uplink_delay_s"] for m in missions)
+        assert delays[0] == 0 and 5 in delays and 1200 in delays
+        assert any(m["windows"] for m in missions)
+        yards = httpx.get(f"{url}/api/yards", headers=student).json()["items"]
+        assert {"mini", "main"} <= {y["name"] for y in yards}
+        observer = _token(url, "observer", logins["observer"])
+        seen = httpx.get(f"{url}/api/missions", headers=observer).json()["items"]
+        assert len(seen) == len(missions)
+        page = httpx.get(f"{url}/")
+        assert page.status_code == 200 and "<html" in page.text.lower()
+    finally:
+        _stop(process)
+
+    again, url2, logins2 = _start_demo(tmp_path)
+    try:
+        assert logins2 == logins
+        teacher = _token(url2, "teacher", logins2["teacher"])
+        missions2 = httpx.get(f"{url2}/api/missions", headers=teacher).json()["items"]
+        assert len(missions2) == len(missions)
+        rovers = httpx.get(f"{url2}/api/rovers", headers=teacher).json()["items"]
+        assert sorted(r["name"] for r in rovers) == ["main-1", "mini-1"]
+    finally:
+        _stop(again)
