@@ -14,6 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from rover_agent.msgs import InFlight, LinkLine, LinkState, Time
 from server.core.database import Database
 from server.core.settings import Settings
 from server.link import repository
@@ -298,48 +299,38 @@ class Hub:
     # --- LinkState ------------------------------------------------------------------------
 
     def link_state(self, run_id: int) -> dict[str, Any]:
-        """The `/marsyard/link` message: delays, windows, rover presence, what is in flight."""
-        state = self.runs.get(run_id)
+        """The `/marsyard/link` message (marsyard_msgs/LinkState): both lines (delay, window
+        open, next change, bandwidth) and the commands and events in flight with due times."""
         now = time.time()
-        if state is None:
-            return {"run_id": run_id, "stamp": now}
-        link = state.link
-        in_flight = sorted(self.scheduler.in_flight(run_id), key=lambda i: (i.due or 0, i.seq))
         lines = {}
         for direction in (Direction.up, Direction.down):
             line = self.scheduler.lines.get((run_id, direction))
             if line is None:
+                lines[direction] = LinkLine(delay_s=0.0)
                 continue
-            lines[direction.value] = {
-                "delay_s": line.delay.spec.delay_s,
-                "open": line.delay.window_open(now),
-                "next_change": line.delay.next_change(now),
-                "bandwidth_bps": line.delay.spec.bandwidth_bps,
-            }
-        rover_connected = link.rover_id is not None and link.rover_id in self.rovers
-        return {
-            "run_id": run_id,
-            "run_status": link.status.value,
-            "stamp": now,
-            "uplink_delay_s": link.up.delay_s,
-            "downlink_delay_s": link.down.delay_s,
-            "ttl_s": link.up.ttl_s,
-            "lines": lines,
-            "rover_connected": rover_connected,
-            "in_flight_count": len(in_flight),
-            "in_flight": [
-                {
-                    "id": item.message_id,
-                    "direction": item.direction.value,
-                    "topic": item.topic,
-                    "sent": item.sent,
-                    "due": item.due,
-                    "waiting": item.state == "waiting",
-                }
+            change = line.delay.next_change(now)
+            lines[direction] = LinkLine(
+                delay_s=line.delay.spec.delay_s,
+                open=line.delay.window_open(now),
+                next_change=Time.from_seconds(change) if change is not None else Time(),
+                bandwidth_bps=line.delay.spec.bandwidth_bps or 0.0,
+            )
+        in_flight = sorted(self.scheduler.in_flight(run_id), key=lambda i: (i.due or 0, i.seq))
+        state = LinkState(
+            stamp=Time.from_seconds(now),
+            uplink=lines[Direction.up],
+            downlink=lines[Direction.down],
+            in_flight=[
+                InFlight(
+                    id=item.message_id,
+                    topic=item.topic,
+                    direction=item.direction.value,
+                    due=Time.from_seconds(item.due or now),
+                )
                 for item in in_flight[:IN_FLIGHT_LISTED]
             ],
-            "expired": state.expired,
-        }
+        )
+        return state.to_ros()
 
     def link_frame(self, run_id: int) -> str:
         return encode_publish(LINK_TOPIC, self.link_state(run_id))
