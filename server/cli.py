@@ -85,6 +85,19 @@ def cmd_user_create(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_rover_register(args: argparse.Namespace) -> int:
+    from server.rovers.admin import register_rover
+
+    settings = _settings()
+    _migrate(settings)
+    rover, token = asyncio.run(register_rover(settings, args.name, args.yard, args.school_id))
+    where = f"yard {rover.yard_id}, school {rover.school_id}"
+    print(f"registered rover {rover.name} (id {rover.id}, {where})")
+    print("its token, shown only now (give it to marsyard-rover --token-file):", file=sys.stderr)
+    print(token)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="marsyard", description=__doc__)
     commands = parser.add_subparsers(dest="command", required=True)
@@ -115,6 +128,15 @@ def build_parser() -> argparse.ArgumentParser:
     create.add_argument("--display-name", default=None)
     create.add_argument("--school-id", type=int, default=None)
     create.set_defaults(run=cmd_user_create)
+
+    rover = commands.add_parser("rover", help="manage rovers").add_subparsers(
+        dest="rover_command", required=True
+    )
+    register = rover.add_parser("register", help="register a rover; prints its token once")
+    register.add_argument("name")
+    register.add_argument("--yard", required=True, help="yard name or id")
+    register.add_argument("--school-id", type=int, default=None)
+    register.set_defaults(run=cmd_rover_register)
     return parser
 
 

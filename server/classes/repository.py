@@ -71,4 +71,4 @@ async def list_members(
         select(func.count()).select_from(ClassMember).where(ClassMember.class_id == class_id)
     )
     rows = await session.execute(query.order_by(User.id).offset(offset).limit(limit))
-    return [(member, user) for member, user in rows.tuples()], int(total or 0)
+    return [(member, user) for member, user in rows], int(total or 0)

@@ -10,6 +10,8 @@ from __future__ import annotations
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
+from server.accounts import repository as accounts_repository
+from server.accounts.errors import SchoolNotFound
 from server.accounts.models import Role, User
 from server.core.database import utcnow
 from server.core.errors import Forbidden, Unprocessable
@@ -63,6 +65,8 @@ async def register_rover(
         school_id = actor.school_id
     elif school_id is None:
         school_id = yard.school_id or 1
+    elif await accounts_repository.get_school(session, school_id) is None:
+        raise SchoolNotFound(f"School {school_id} not found")
     if yard.school_id not in (None, school_id):
         raise _field_error("yard_id", "the yard belongs to another school")
     if await repository.get_rover_by_name(session, school_id, data.name):

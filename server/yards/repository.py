@@ -31,3 +31,7 @@ async def list_yards(
     total = await session.scalar(select(func.count()).select_from(query.subquery()))
     rows = await session.scalars(query.order_by(Yard.id).offset(offset).limit(limit))
     return list(rows), int(total or 0)
+
+
+async def yard_names(session: AsyncSession) -> list[str]:
+    return list(await session.scalars(select(Yard.name).order_by(Yard.name)))

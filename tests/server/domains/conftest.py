@@ -1,0 +1,206 @@
+"""A small world of two schools for the domain tests and the authorization matrix.
+
+School 1 (First School): admin, teacher, student (class A), student2 (class B), owner (a
+student allowed to own rovers), a school-only yard `hall-1`, rovers R (driven by the
+student's run X on mission M), R2 (student2's run Y on M2), R_idle (mission M_idle, no run),
+RO (the owner's, mission MO). School 2 (Other School): teacher2, observer (class O, which
+observes M), student3 (class C2, run Z on mission M_2 with rover R_2).
+
+The world is built once per test session (through the services, on a database built by the
+migrations) and each test gets a copy of its database file, so every test starts from the
+same world and none sees another's changes.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi import FastAPI
+from sqlalchemy import select
+
+from localization.yard import load_yard
+from server.accounts.models import Role, School, User
+from server.accounts.schemas import UserCreate
+from server.accounts.service import create_user, issue_api_token
+from server.app import create_app
+from server.classes import service as classes
+from server.classes.schemas import ClassCreate, MemberAdd
+from server.core.settings import Settings
+from server.missions import service as missions
+from server.missions.schemas import MissionCreate
+from server.models import Base
+from server.rovers import service as rovers
+from server.rovers.schemas import RoverCreate
+from server.runs import service as runs
+from server.yards import service as yards
+from tests.server.conftest import Actor, make_settings
+
+ROLES = ("admin", "teacher", "student", "owner", "observer", "teacher2", "anon")
+# tables that change on reads or refusals by design (sessions seen, failed logins counted)
+VOLATILE_TABLES = frozenset({"browser_sessions", "api_tokens", "login_failures"})
+
+
+@dataclass
+class World:
+    actors: dict[str, Actor]
+    ids: dict[str, int] = field(default_factory=dict)
+
+    def headers(self, role: str) -> dict[str, str]:
+        return {} if role == "anon" else self.actors[role].headers
+
+    def user(self, role: str) -> User:
+        return self.actors[role].user
+
+
+def mission_body(
+    yard_id: int, rover_id: int | None, class_ids: list[int], **extra: Any
+) -> dict[str, Any]:
+    body: dict[str, Any] = {
+        "title": "Drive to the red ball",
+        "yard_id": yard_id,
+        "rover_id": rover_id,
+        "kind": "teleop" if rover_id is not None else "teamsim",
+        "uplink_delay_s": 2.5,
+        "downlink_delay_s": 2.5,
+        "class_ids": class_ids,
+    }
+    body.update(extra)
+    return body
+
+
+# (world name, role, school, may_own_rovers); usernames are "w-" + the world name
+PEOPLE = [
+    ("admin", Role.admin, 1, False),
+    ("teacher", Role.teacher, 1, False),
+    ("student", Role.student, 1, False),
+    ("student2", Role.student, 1, False),
+    ("owner", Role.student, 1, True),
+    ("teacher2", Role.teacher, 2, False),
+    ("observer", Role.observer, 2, False),
+    ("student3", Role.student, 2, False),
+]
+
+
+async def build_world(app: FastAPI) -> World:
+    db, hasher, settings = app.state.db, app.state.hasher, app.state.settings
+    async with db.transaction() as session:
+        session.add(School(id=2, name="Other School"))
+    actors = {}
+    async with db.transaction() as session:
+        for name, role, school_id, may_own in PEOPLE:
+            password = f"pw-{name}-secret"
+            data = UserCreate(
+                username=f"w-{name}",
+                password=password,
+                role=role,
+                school_id=school_id,
+                may_own_rovers=may_own,
+            )
+            user = await create_user(session, hasher, None, data)
+            token = await issue_api_token(session, settings, user)
+            actors[name] = Actor(user=user, token=token, password=password)
+    world = World(actors)
+    ids = world.ids
+    ids.update({name: actor.id for name, actor in actors.items()})
+    ids.update(school1=1, school2=2)
+    u = world.user
+    async with db.transaction() as session:
+        shipped = {
+            y.name: y.id for y in (await yards.list_visible_yards(session, u("admin"), 0, 9))[0]
+        }
+        ids.update(mini=shipped["mini"], main=shipped["main"])
+        hall = load_yard("mini").to_dict() | {"name": "hall-1", "title": "Hall of school 1"}
+        ids["hall1"] = (await yards.create_yard(session, hall, school_id=1)).id
+
+        async def new_class(role: str, name: str, *members: str) -> int:
+            school_class = await classes.create_class(session, u(role), ClassCreate(name=name))
+            for member in members:
+                await classes.add_member(
+                    session, u(role), school_class.id, MemberAdd(user_id=ids[member])
+                )
+            return school_class.id
+
+        ids["A"] = await new_class("teacher", "Class A", "student")
+        ids["B"] = await new_class("teacher", "Class B", "student2")
+        ids["O"] = await new_class("teacher2", "Class O", "observer")
+        ids["C2"] = await new_class("teacher2", "Class C2", "student3")
+
+        for role, name in [
+            ("teacher", "R"),
+            ("teacher", "R2"),
+            ("teacher", "R_idle"),
+            ("owner", "RO"),
+            ("teacher2", "R_2"),
+        ]:
+            rover, _token = await rovers.register_rover(
+                session, u(role), RoverCreate(name=name, yard_id=ids["mini"])
+            )
+            ids[name] = rover.id
+
+        async def new_mission(role: str, rover: str, classes_: list[str], **extra: Any) -> int:
+            body = mission_body(ids["mini"], ids[rover], [ids[c] for c in classes_], **extra)
+            return (await missions.create_mission(session, u(role), MissionCreate(**body))).id
+
+        ids["M"] = await new_mission("teacher", "R", ["A"], observer_class_ids=[ids["O"]])
+        ids["M2"] = await new_mission("teacher", "R2", ["B"])
+        ids["M_idle"] = await new_mission("teacher", "R_idle", ["A"])
+        ids["MO"] = await new_mission("owner", "RO", [])
+        ids["M_2"] = await new_mission("teacher2", "R_2", ["C2"])
+        ids["X"] = (await runs.start_run(session, u("student"), ids["M"], False)).id
+        ids["Y"] = (await runs.start_run(session, u("student2"), ids["M2"], False)).id
+        ids["Z"] = (await runs.start_run(session, u("student3"), ids["M_2"], False)).id
+    return world
+
+
+@dataclass(frozen=True)
+class WorldTemplate:
+    world: World
+    database: Path
+
+
+@pytest.fixture(scope="session")
+def world_template(
+    tmp_path_factory: pytest.TempPathFactory, migrated_template: Path
+) -> WorldTemplate:
+    data_dir = tmp_path_factory.mktemp("world")
+    shutil.copy(migrated_template, data_dir / "marsyard.db")
+
+    async def build() -> World:
+        app = create_app(make_settings(data_dir))
+        async with app.router.lifespan_context(app):
+            return await build_world(app)
+
+    world = asyncio.run(build())
+    return WorldTemplate(world, data_dir / "marsyard.db")
+
+
+@pytest.fixture
+def settings(tmp_path: Path, world_template: WorldTemplate) -> Settings:
+    """The server's settings on a fresh copy of the world's database."""
+    data_dir = tmp_path / "data"
+    data_dir.mkdir()
+    shutil.copy(world_template.database, data_dir / "marsyard.db")
+    return make_settings(data_dir)
+
+
+@pytest.fixture
+def world(world_template: WorldTemplate, app: FastAPI) -> World:
+    return world_template.world
+
+
+async def fingerprint(app: FastAPI) -> dict[str, list[tuple[Any, ...]]]:
+    """Every row of every table but the volatile ones: equal before and after means nothing
+    changed."""
+    tables = [t for t in Base.metadata.sorted_tables if t.name not in VOLATILE_TABLES]
+    async with app.state.db.engine.connect() as connection:
+        return {
+            table.name: [
+                tuple(row) for row in await connection.execute(select(table).order_by(*table.c))
+            ]
+            for table in tables
+        }
