@@ -117,11 +117,16 @@ async def pump(
             await check()
 
     checks: set[asyncio.Task[None]] = set()
+    loop = asyncio.get_running_loop()
 
-    def on_revocation() -> None:
-        task = asyncio.get_running_loop().create_task(check())
+    def start_check() -> None:
+        task = loop.create_task(check())
         checks.add(task)
         task.add_done_callback(checks.discard)
+
+    def on_revocation() -> None:
+        # notify may run in a worker thread (a sync background task): hop onto our loop
+        loop.call_soon_threadsafe(start_check)
 
     async def receive() -> None:
         while True:

@@ -1,0 +1,119 @@
+"""Who may open which socket: Origin checks, rover token scope, other runs, revocation."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import httpx
+import pytest
+import websockets
+from websockets.exceptions import ConnectionClosed, InvalidStatus
+
+from tests.server.link.conftest import Peer, World
+
+TWIST = {"linear": {"x": 0.1, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
+
+
+async def _login_cookie(world: World) -> str:
+    async with httpx.AsyncClient(base_url=world.http) as http:
+        reply = await http.post(
+            "/api/auth/login",
+            json={"username": world.student.username, "password": world.student.password},
+        )
+        assert reply.status_code == 200, reply.text
+        return str(reply.cookies["marsyard_session"])
+
+
+async def _refused(url: str, **kwargs: object) -> int:
+    with pytest.raises(InvalidStatus) as refused:
+        await websockets.connect(url, compression=None, **kwargs)  # type: ignore[arg-type]
+    return refused.value.response.status_code
+
+
+async def test_cookie_socket_checks_origin(world: World) -> None:
+    cookie = await _login_cookie(world)
+    url = world.ws(f"/ws/runs/{world.run_id}")
+    header = {"Cookie": f"marsyard_session={cookie}"}
+    assert await _refused(url, additional_headers=header, origin="http://evil.example") == 403
+    assert await _refused(url, additional_headers=header) == 403  # no Origin at all
+    allowed = await Peer.connect(url, additional_headers=header, origin="http://testserver")
+    await allowed.send({"op": "subscribe", "id": "l", "topic": "/marsyard/link"})
+    assert (await allowed.recv())["topic"] == "/marsyard/link"
+    await allowed.close()
+
+
+async def test_rover_token_opens_only_the_rover_socket(world: World) -> None:
+    assert await _refused(world.ws(f"/ws/runs/{world.run_id}?token={world.rover_token}")) == 403
+    async with httpx.AsyncClient(base_url=world.http) as http:
+        me = await http.get("/api/me", headers={"Authorization": f"Bearer {world.rover_token}"})
+        assert me.status_code == 401
+    assert await _refused(world.ws("/ws/rover?token=not-a-token")) == 403
+    assert await _refused(world.ws("/ws/rover")) == 403
+    # a user's token is not a rover's
+    assert await _refused(world.ws(f"/ws/rover?token={world.student.token}")) == 403
+
+
+async def test_rover_receives_only_its_own_runs_commands(world: World) -> None:
+    rover = await Peer.connect(world.rover_url())
+    await rover.send({"op": "subscribe", "topic": "/cmd_vel"})
+    other = await Peer.connect(world.run_url(world.other, world.other_run_id))
+    await other.send({"op": "set_level", "level": "info"})
+    await other.send({"op": "publish", "id": "o1", "topic": "/cmd_vel", "msg": TWIST})
+    assert (await other.recv())["msg"] == "queued"  # onto rover 2's line, not this one
+    with pytest.raises(TimeoutError):
+        await rover.recv(within=2.6)
+    await rover.close()
+    await other.close()
+
+
+async def test_student_cannot_open_another_students_run(world: World) -> None:
+    assert await _refused(world.run_url(world.student, world.other_run_id)) == 403
+    assert await _refused(world.run_url(world.student, 999_999)) == 403
+
+
+async def test_undelayed_view_is_for_teachers_only(world: World) -> None:
+    assert await _refused(world.run_url(world.student, undelayed="true")) == 403
+    assert await _refused(world.run_url(world.observer, undelayed="true")) == 403
+    teacher = await Peer.connect(world.run_url(world.teacher, undelayed="true"))
+    await teacher.send({"op": "subscribe", "topic": "/odom"})
+    rover = await Peer.connect(world.rover_url())
+    await asyncio.sleep(0.2)
+    sent = time.time()
+    await rover.send({"op": "publish", "topic": "/odom", "msg": {"n": 1}})
+    got = await teacher.recv(within=1.5)
+    assert got["msg"] == {"n": 1} and time.time() - sent < 1.0  # the downlink is 2 s
+    await rover.close()
+    await teacher.close()
+
+
+async def _closed_within(peer: Peer, seconds: float) -> float:
+    started = time.monotonic()
+    with pytest.raises(ConnectionClosed):
+        while True:
+            await peer.recv(within=seconds + 0.5)
+    return time.monotonic() - started
+
+
+async def test_socket_closes_within_a_second_of_logout(world_factory: object) -> None:
+    make = world_factory
+    world: World = await make(settings_overrides={"link_recheck_s": 60.0})  # type: ignore[operator]
+    student = await Peer.connect(world.run_url(world.student))
+    async with httpx.AsyncClient(base_url=world.http) as http:
+        logout = await http.post("/api/auth/logout", headers=world.student.headers)
+        assert logout.status_code == 204
+        assert await _closed_within(student, 1.0) < 1.0
+        assert student.socket.close_code == 1008
+
+
+async def test_socket_closes_within_a_second_of_a_password_change(world_factory: object) -> None:
+    world: World = await world_factory(settings_overrides={"link_recheck_s": 60.0})  # type: ignore[operator]
+    student = await Peer.connect(world.run_url(world.student))
+    async with httpx.AsyncClient(base_url=world.http) as http:
+        changed = await http.patch(
+            f"/api/users/{world.student.id}",
+            json={"password": "a-new-long-password"},
+            headers=world.student.headers,
+        )
+        assert changed.status_code == 200, changed.text
+        assert await _closed_within(student, 1.0) < 1.0
