@@ -118,7 +118,10 @@ class Localizer:
         t2 = time.perf_counter()
         match = None
         if observations:
-            match = self.matcher.match(self.memory.best(self.config.matcher.max_observations))
+            match = self.matcher.match(
+                self.memory.best(self.config.matcher.max_observations),
+                (self.filter.x, self.filter.p),
+            )
         t3 = time.perf_counter()
         accepted = match is not None and self.filter.correct(match.pose, match.cov)
         t4 = time.perf_counter()

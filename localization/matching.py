@@ -26,6 +26,9 @@ from .detection import Observation
 class MatcherParams:
     max_landmarks: int = 5
     min_landmarks: int = 2
+    min_landmarks_unprimed: int = 3  # without a prior pose known to `prior_std` [m]
+    prior_std: float = 1.0
+    prior_gate_chi2: float = 16.27  # 3 dof, 99.9 %: a fit must agree with the prior pose
     max_observations: int = 6  # the least uncertain remembered sightings considered
     gate_chi2: float = 9.21  # per landmark, 2 dof, 99 %
     map_sigma: float = 0.02  # landmark position uncertainty on the map [m]
@@ -104,13 +107,28 @@ class Matcher:
             -1, 2
         )
 
-    def match(self, observations: list[Observation]) -> Match | None:
-        """The best surviving combination, or None if none survives."""
+    def match(
+        self, observations: list[Observation], prior: tuple[np.ndarray, np.ndarray] | None = None
+    ) -> Match | None:
+        """The best surviving combination, or None if none survives.
+
+        With a prior pose (3,) and covariance (3, 3), combinations that agree with it win over
+        those that do not (the best disagreeing one is still returned when none agrees: the
+        filter's gate rejects it, and a run of such is how a kidnapped rover recovers). Without
+        a prior known to `prior_std`, a fit needs `min_landmarks_unprimed` landmarks.
+        """
         p = self.params
+        primed = (
+            prior is not None
+            and math.sqrt(max(float(np.linalg.eigvalsh(prior[1][:2, :2])[-1]), 0.0)) <= p.prior_std
+        )
+        min_landmarks = (
+            p.min_landmarks if primed else max(p.min_landmarks, p.min_landmarks_unprimed)
+        )
         usable = [o for o in observations if any(n in self._index for n, _ in o.candidates)]
-        usable.sort(key=lambda o: float(np.trace(o.covariance)))
+        usable.sort(key=lambda o: (float(np.trace(o.covariance)), _canonical(o)))
         chosen = sorted(usable[: p.max_observations], key=_canonical)
-        if len(chosen) < p.min_landmarks:
+        if len(chosen) < min_landmarks:
             return None
         positions = np.array([o.position for o in chosen])
         covs = np.array([o.covariance for o in chosen])
@@ -120,7 +138,8 @@ class Matcher:
             [(self._index[n], prob) for n, prob in o.candidates if n in self._index] for o in chosen
         ]
         tried = survivors = 0
-        for size in range(min(p.max_landmarks, len(chosen)), p.min_landmarks - 1, -1):
+        fallback: Match | None = None
+        for size in range(min(p.max_landmarks, len(chosen)), min_landmarks - 1, -1):
             obs_idx, lm_idx, cert = _combinations(candidates, size)
             if not len(obs_idx):
                 continue
@@ -136,22 +155,51 @@ class Matcher:
                 continue
             survivors += int(ok.sum())
             total = d2.sum(axis=1)
-            # more landmarks rank first, so the first size with a survivor holds the winner
-            m = int(np.lexsort((np.arange(len(ok)), total, -cert, ~ok))[0])
-            rot, used = r[m], [int(i) for i in obs_idx[m]]
-            pose = np.array([t[m, 0], t[m, 1], math.atan2(rot[1, 0], rot[0, 0])])
-            cov = p.cov_scale * pose_covariance(pose, positions[used], covs[used], p.map_sigma)
-            return Match(
-                pose,
-                cov,
-                tuple(self._names[int(j)] for j in lm_idx[m]),
-                tuple(chosen[i] for i in used),
-                float(cert[m]),
-                float(total[m]),
-                tried,
-                survivors,
-            )
-        return None
+            fit = (r, t, obs_idx, lm_idx, total, cert)
+            agrees = ok & self._agrees_with(prior, r, t) if prior is not None else ok
+            if fallback is None:
+                fallback = self._build(ok, fit, positions, covs, chosen, tried, survivors)
+            if agrees.any():
+                # more landmarks rank first: the first size with a survivor holds the winner
+                return self._build(agrees, fit, positions, covs, chosen, tried, survivors)
+        return fallback
+
+    def _agrees_with(
+        self, prior: tuple[np.ndarray, np.ndarray], r: np.ndarray, t: np.ndarray
+    ) -> np.ndarray:
+        """(M,) which fitted poses pass the chi-square gate against the prior (x, P)."""
+        x, cov = prior
+        heading = np.arctan2(r[:, 1, 0], r[:, 0, 0])
+        gap = np.column_stack([t - x[:2], (heading - x[2] + math.pi) % (2 * math.pi) - math.pi])
+        info = np.linalg.inv(cov + 1e-9 * np.eye(3))
+        return np.einsum("mi,ij,mj->m", gap, info, gap) < self.params.prior_gate_chi2
+
+    def _build(
+        self,
+        ok: np.ndarray,
+        fit: tuple[np.ndarray, ...],
+        positions: np.ndarray,
+        covs: np.ndarray,
+        chosen: list[Observation],
+        tried: int,
+        survivors: int,
+    ) -> Match:
+        """The Match of the best combination among `ok`: certainty, then residual, then index."""
+        r, t, obs_idx, lm_idx, total, cert = fit
+        m = int(np.lexsort((np.arange(len(ok)), total, -cert, ~ok))[0])
+        rot, used = r[m], [int(i) for i in obs_idx[m]]
+        pose = np.array([t[m, 0], t[m, 1], math.atan2(rot[1, 0], rot[0, 0])])
+        cov = pose_covariance(pose, positions[used], covs[used], self.params.map_sigma)
+        return Match(
+            pose,
+            self.params.cov_scale * cov,
+            tuple(self._names[int(j)] for j in lm_idx[m]),
+            tuple(chosen[i] for i in used),
+            float(cert[m]),
+            float(total[m]),
+            tried,
+            survivors,
+        )
 
 
 def _combinations(
