@@ -15,11 +15,13 @@ import math
 import numpy as np
 
 from teamsim.agent import Agent, move_along, passable, spend_energy, turn_toward
+from teamsim.building import UNKNOWN
 from teamsim.commands import ACTIVE, CANCELLED, COMPLETE, Command, activate, finish, live_for
 from teamsim.frontier import (
     DistanceFn,
     Pose,
     choose,
+    drop_specks,
     frontiers,
     imaging_frontier,
     occupancy_frontier,
@@ -66,7 +68,11 @@ def explore(w: World, agent: Agent, cmd: Command, dt: float, imaging: bool) -> N
     b, ex = w.building, w.config.exploration
     known = agent.occ.data
     ok = passable(known, agent.mobility)
-    mask = imaging_frontier(known, ok, agent.img.data) if imaging else occupancy_frontier(known, ok)
+    if imaging:
+        todo = (ok & ~agent.img.data) | (known == UNKNOWN)
+        mask = drop_specks(imaging_frontier(known, ok, agent.img.data), todo, ex.speck_cells)
+    else:
+        mask = occupancy_frontier(known, ok)
     nav = agent.nav
     for cell in nav.blacklist:
         r, c = cell

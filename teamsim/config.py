@@ -146,6 +146,7 @@ class Exploration:
     w_length: float
     w_heading: float
     max_frontier_len_m: float
+    speck_cells: int
     replan_interval_s: float
     stall_timeout_s: float
     blacklist_radius_m: float

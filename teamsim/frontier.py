@@ -51,6 +51,23 @@ def imaging_frontier(known: np.ndarray, passable: np.ndarray, imaged: np.ndarray
     return passable & ((~imaged & dilate(imaged | unknown)) | dilate(unknown))
 
 
+def box_count(mask: np.ndarray, radius: int) -> np.ndarray:
+    """Number of True cells in the (2r+1)^2 window around each cell (summed-area table)."""
+    k = 2 * radius + 1
+    padded = np.pad(mask.astype(np.int32), ((radius + 1, radius), (radius + 1, radius)))
+    sat = padded.cumsum(0).cumsum(1)
+    return sat[k:, k:] - sat[:-k, k:] - sat[k:, :-k] + sat[:-k, :-k]
+
+
+def drop_specks(mask: np.ndarray, todo: np.ndarray, max_cells: int) -> np.ndarray:
+    """``mask`` without cells whose 5x5 window holds fewer than ``max_cells`` cells still to
+    do: specks left at the edge of a sensor's cone, not worth a trip. A narrow way into a
+    large area keeps its frontier (the area's cells fill the window)."""
+    if max_cells <= 0:
+        return mask
+    return mask & (box_count(todo, 2) >= max_cells)
+
+
 def contours(mask: np.ndarray) -> list[list[tuple[int, int]]]:
     """8-connected groups of frontier cells, each in breadth-first order from one end."""
     cells = {(int(r), int(c)) for r, c in np.argwhere(mask)}
@@ -89,7 +106,10 @@ def split(contour: list[tuple[int, int]], max_cells: int) -> list[list[tuple[int
 
 
 def frontiers(
-    mask: np.ndarray, agent_cell: tuple[int, int], res_m: float, max_len_m: float
+    mask: np.ndarray,
+    agent_cell: tuple[int, int],
+    res_m: float,
+    max_len_m: float,
 ) -> list[Frontier]:
     """Goals of every contour piece: each piece's cell nearest the agent."""
     out = []

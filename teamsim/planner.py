@@ -51,7 +51,7 @@ def _sweeps(h: int, w: int) -> tuple[tuple[np.ndarray, float], ...]:
 
 
 def distance_field(
-    passable: np.ndarray, source: tuple[int, int], max_rounds: int = 60
+    passable: np.ndarray, source: tuple[int, int], max_rounds: int = 1000
 ) -> np.ndarray:
     """Octile distance [cells] from ``source`` over ``passable`` (H, W); inf where unreachable."""
     h, w = passable.shape

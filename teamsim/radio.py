@@ -55,10 +55,22 @@ def _noise_cached(key: bytes, shape: tuple[int, int], res: float, sources: tuple
 
 
 def noise_map(
-    building: Building, m: np.ndarray, sources: list[NoiseSource], channel: str
+    building: Building,
+    m: np.ndarray,
+    sources: tuple[NoiseSource, ...] | list[NoiseSource],
+    channel: str,
+    cropped: bool = False,
 ) -> np.ndarray:
-    """Received noise [W] at every cell from the sources on ``channel`` (fig. 2.4)."""
-    mine = tuple((building.cell(s.x, s.y), s.power_w) for s in sources if channel in s.channels)
+    """Received noise [W] at every cell of ``m`` from the sources on ``channel`` (fig. 2.4).
+
+    ``cropped``: ``m`` is the floor without the sensor margin."""
+    off = building.pad if cropped else 0
+    mine = tuple(
+        ((r - off, c - off), s.power_w)
+        for s in sources
+        if channel in s.channels
+        for r, c in [building.cell(s.x, s.y)]
+    )
     if not mine:
         return np.zeros(m.shape, dtype=np.float64)
     return _noise_cached(m.tobytes(), m.shape, building.resolution_m, mine)
