@@ -17,6 +17,7 @@ from server.core.errors import ERROR_RESPONSES, install_error_handlers
 from server.core.metrics import Metrics, MetricsMiddleware
 from server.core.revocations import Revocations
 from server.core.settings import Settings
+from server.link.install import install_link
 from server.missions.router import router as missions_router
 from server.rovers.router import router as rovers_router
 from server.runs.router import router as runs_router
@@ -67,6 +68,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     for router in API_ROUTERS:
         app.include_router(router, responses=ERROR_RESPONSES)
+    install_link(app)  # the link's websockets and routes; its hub starts in the lifespan
 
     @app.get("/healthz", include_in_schema=False)
     async def healthz() -> dict[str, str]:

@@ -22,11 +22,13 @@ from server.link.protocol import StatusLevel as Level
 from server.link.topics import (
     ESTOP_TOPIC,
     LINK_TOPIC,
+    PLAYED_UP_TOPICS,
     SEND_SCRIPT_SERVICE,
     Direction,
     direction_of,
     priority_of,
     rover_may_subscribe,
+    up_channel,
     viewer_may_subscribe,
 )
 from server.runs.models import RunStatus
@@ -243,13 +245,15 @@ class ViewerConnection(LinkConnection):
         if not self._check_may_publish(op.topic, op.id) or not self._allowed_now(op.id):
             return
         if self.link.rover_id is None:
-            self.error("this run has no rover", op.id)
-            return
-        try:
-            parse_topic_message(op.topic, op.msg)
-        except (MessageError, KeyError) as exc:
-            self.error(f"publish: {exc}", op.id)
-            return
+            if op.topic not in PLAYED_UP_TOPICS:
+                self.error("this run has no rover", op.id)
+                return
+        else:
+            try:
+                parse_topic_message(op.topic, op.msg)
+            except (MessageError, KeyError) as exc:
+                self.error(f"publish: {exc}", op.id)
+                return
         await self.send_up(op.topic, op.msg, op.id, len(op.raw))
 
     async def send_up(self, topic: str, msg: dict[str, Any], frame_id: p.Id, size: int) -> None:
@@ -259,7 +263,7 @@ class ViewerConnection(LinkConnection):
             topic=topic,
             op="publish",
             priority=priority_of(topic),
-            channel=f"rover:{self.link.rover_id}:{topic}",
+            channel=up_channel(self.link.rover_id, self.link.run_id, topic),
             build=lambda message_id: p.encode_publish(topic, msg, message_id),
             size_bytes=size,
             client_id=frame_id,

@@ -14,6 +14,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from sqlalchemy import event
+from sqlalchemy.ext.asyncio import AsyncSession
+
 from rover_agent.msgs import InFlight, LinkLine, LinkState, Time
 from server.core.database import Database
 from server.core.settings import Settings
@@ -24,7 +27,7 @@ from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import StatusLevel as Level
 from server.link.protocol import encode_publish, encode_status
 from server.link.scheduler import Item, Scheduler, to_seconds
-from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
+from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority, up_channel
 from server.link.writer import GroupWriter
 from server.runs import repository as runs_repository
 from server.runs.models import Run, RunStatus
@@ -193,10 +196,14 @@ class Hub:
         client_id: Any = None,
         user_id: int | None = None,
         reply_to: str | None = None,
+        session: AsyncSession | None = None,
     ) -> tuple[Item, asyncio.Future[None] | None]:
         """Put one message on a line; `build(message_id)` gives the frame the receiver gets.
 
         Returns the item and, when durable, the future of its commit (acknowledge after it).
+        With `session` (a request's unit of work) the row is written in that transaction
+        instead, and scheduled once it commits (a request never waits on the group writer
+        while it holds SQLite's write lock).
         """
         line = self.scheduler.lines[(link.run_id, direction)]
         seq, slot = self.scheduler.plan(line, size_bytes)
@@ -219,6 +226,9 @@ class Hub:
             reply_to=reply_to,
         )
         item.payload = build(item.message_id)
+        if priority.durable and session is not None:
+            self.store_in(session, item)
+            return item, None
         if priority.durable:
             future = self.scheduler.store(item)
             self.touch(link.run_id)
@@ -226,7 +236,20 @@ class Hub:
         self.scheduler.send_volatile(item)
         return item, None
 
-    async def emergency_stop(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> Item:
+    def store_in(self, session: AsyncSession, item: Item) -> None:
+        """Write the item in `session`'s transaction; schedule it after that commits."""
+        status = MessageStatus.expired if item.due is None else MessageStatus.queued
+        session.add(LinkMessage(**item.row(status)))
+
+        def committed(_session: Any) -> None:
+            self.scheduler.adopt(item)
+            self.touch(item.run_id)
+
+        event.listen(session.sync_session, "after_commit", committed, once=True)
+
+    def emergency_stop(
+        self, session: AsyncSession, link: RunLink, user_id: int, msg: dict[str, Any]
+    ) -> Item:
         """The teacher's stop: no delay, no window; stored (bypass) and released at once."""
         line = self.scheduler.lines[(link.run_id, Direction.up)]
         now = time.time()
@@ -255,8 +278,7 @@ class Hub:
             state.link = replace(state.link, status=RunStatus.stopped)
         if link.rover_id is not None:
             self.rover_runs[link.rover_id] = (None, time.monotonic())
-        await self.scheduler.store(item)
-        self.touch(link.run_id)
+        self.store_in(session, item)
         return item
 
     # --- delivery (called by the scheduler) -----------------------------------------------
@@ -382,7 +404,7 @@ def _item_from_row(row: LinkMessage, link: RunLink) -> Item:
         channel = f"rover:{rover}:estop"
     elif row.direction is Direction.up:
         prefix = "srv:" if row.op == "call_service" else ""
-        channel = f"rover:{rover}:{prefix}{row.topic}"
+        channel = up_channel(rover, link.run_id, f"{prefix}{row.topic}")
     elif row.op == "service_response":
         channel = "conn:restarted"  # the caller's connection did not survive the restart
     else:

@@ -12,13 +12,14 @@ from typing import Any
 
 from fastapi import FastAPI
 
+from server.core.errors import ERROR_RESPONSES
 from server.link.hub import Hub
 from server.link.router import router
 
 
 def install_link(app: FastAPI) -> None:
     before = len(app.router.routes)
-    app.include_router(router)
+    app.include_router(router, responses=ERROR_RESPONSES)
     added = app.router.routes[before:]
     del app.router.routes[before:]
     app.router.routes[0:0] = added  # ahead of the static files mounted at "/"

@@ -185,6 +185,15 @@ class Scheduler:
         future.add_done_callback(committed)
         return future
 
+    def adopt(self, item: Item) -> None:
+        """A durable item committed by someone else's transaction: schedule it now."""
+        if item.due is None:
+            self.notify(item, MessageStatus.expired)
+            return
+        line = self.lines[(item.run_id, item.direction)]
+        line.in_flight[item.seq] = item
+        self._push(line, item)
+
     def send_volatile(self, item: Item) -> None:
         """Telemetry: no storage; delivered inline when due now and nothing is ahead of it."""
         line = self.lines[(item.run_id, item.direction)]

@@ -46,10 +46,13 @@ def _queued(item: Item) -> dict[str, Any]:
     }
 
 
-async def queue_script(hub: Hub, link: RunLink, user_id: int, text: str) -> dict[str, Any]:
-    """Validate a script and put it on the uplink (committed); its id and due time.
+async def queue_script(
+    hub: Hub, link: RunLink, user_id: int, text: str, session: AsyncSession | None = None
+) -> dict[str, Any]:
+    """Validate a script and put it on the uplink; its id and due time.
 
-    Raises ScriptRefused with line and column of every problem.
+    Committed by the group writer before returning, or with `session` by that request's unit
+    of work (before its response). Raises ScriptRefused with line and column of each problem.
     """
     try:
         program = parse_script(text)
@@ -73,6 +76,7 @@ async def queue_script(hub: Hub, link: RunLink, user_id: int, text: str) -> dict
         build=build,
         size_bytes=len(text),
         user_id=user_id,
+        session=session,
     )
     if future is not None:
         await future
@@ -93,7 +97,7 @@ async def send_script(
     session: AsyncSession, hub: Hub, user: User, run_id: int, text: str
 ) -> QueuedMessage:
     link = await _link_for_driver(session, hub, user, run_id)
-    accepted = await queue_script(hub, link, user.id, text)
+    accepted = await queue_script(hub, link, user.id, text, session)
     return QueuedMessage(
         message_id=accepted["message_id"],
         seq=accepted["seq"],
@@ -162,9 +166,10 @@ async def emergency_stop(
     if run.status is RunStatus.active:
         run.status = RunStatus.stopped
         run.ended_at = utcnow()
-        await session.flush()
     log.warning("emergency stop of run %s (rover %s) by user %s", run_id, run.rover_id, user.id)
-    item = await hub.emergency_stop(link, user.id, estop_message(user, reason))
+    # stored in this request's transaction, released the moment it commits
+    item = hub.emergency_stop(session, link, user.id, estop_message(user, reason))
+    await session.flush()
     return QueuedMessage(**_queued(item))
 
 

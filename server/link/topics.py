@@ -56,6 +56,9 @@ TOPIC_RULES: tuple[TopicRule, ...] = (
     ),
     _rule(r"^/marsyard/events$", Direction.down, Priority.event, "marsyard_msgs/Event"),
     _rule(r"^/marsyard/status$", Direction.down, Priority.telemetry, "marsyard_msgs/RoverStatus"),
+    # the teamsim kind: a server-side simulation plays the rover (server/teamsim_host)
+    _rule(r"^/teamsim/state$", Direction.down, Priority.telemetry, "marsyard_msgs/TeamState"),
+    _rule(r"^/teamsim/command$", Direction.up, Priority.command, "marsyard_msgs/TeamCommand"),
 )
 
 # published by the server itself, undelayed
@@ -66,6 +69,16 @@ ESTOP_TOPIC = "/marsyard/estop"
 ESTOP_TYPE = "marsyard_msgs/EmergencyStop"
 # a service the server answers itself: queue a script, answered at once with its id and due time
 SEND_SCRIPT_SERVICE = "/marsyard/send_script"
+
+
+# up topics of a run without a rover, taken by the server-side player that checks them itself
+PLAYED_UP_TOPICS = frozenset({"/teamsim/command"})
+
+
+def up_channel(rover_id: int | None, run_id: int, topic: str) -> str:
+    """The bus channel an up message is delivered on: the run's rover, or for a run without
+    one (teamsim) the server-side component that plays it."""
+    return f"rover:{rover_id}:{topic}" if rover_id is not None else f"sim:{run_id}:{topic}"
 
 
 def rule_for(topic: str) -> TopicRule | None:
