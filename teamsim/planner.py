@@ -78,7 +78,11 @@ def distance_field(
             d[idx] = best
         if not np.any(d < before - 1e-6):
             break
-    return d[: h * w].reshape(h, w)
+    out = d[: h * w].reshape(h, w)
+    # a prefix minimum may carry a value past a blocked cell, but only with BIG added:
+    # anything that large was never reached
+    out[out >= _BIG / 2] = np.inf
+    return out
 
 
 def extract_path(field: np.ndarray, goal: tuple[int, int]) -> list[tuple[int, int]]:
