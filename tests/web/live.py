@@ -22,7 +22,8 @@ import pytest
 
 MARSYARD = [sys.executable, "-m", "server.cli"]
 REPO = Path(__file__).resolve().parents[2]
-STARTUP_TIMEOUT_S = 60.0
+# generous: the machine is shared, and an import of the whole server is slow under load
+STARTUP_TIMEOUT_S = 150.0
 
 
 def free_port() -> int:
@@ -146,8 +147,11 @@ def start_server(data_dir: Path, attempts: int = 3) -> LiveServer:
             except httpx.TransportError:
                 pass
             time.sleep(0.1)
+        exited = process.poll()
         server.stop()
-        failure = server.stderr()
+        failure = server.stderr() or "(nothing)"
+        if exited is None:
+            failure = f"(no answer on /healthz within {STARTUP_TIMEOUT_S:.0f} s)\n{failure}"
         if "address already in use" not in failure.lower():
             break  # another port will not help
     raise RuntimeError(f"marsyard serve did not come up; its stderr:\n{failure}")

@@ -152,3 +152,31 @@ def test_a_script_with_a_typo_shows_the_error_at_its_line(
     expect(page.get_by_role("status").filter(has_text="Sent as message")).to_be_visible()
     expect(errors).to_have_count(0)
     expect(script).not_to_have_attribute("aria-invalid", "true")
+
+
+@missing_routes("/api/runs/{run_id}/stop")
+def test_a_teacher_stops_a_run_in_an_emergency(
+    open_page: Callable[..., Page],
+    setup: Setup,
+    server: LiveServer,
+    teacher_state: Path,
+    teacher_api: httpx.Client,
+    unique: Callable[[str], str],
+    tmp_path: Path,
+) -> None:
+    mission = make_mission(teacher_api, setup, unique, uplink_delay_s=600)
+    student_api = server.api(setup.student.username, setup.student.password)
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    page = open_page(teacher_state)
+    page.goto("/#/runs")
+    stop = page.get_by_role("button", name=f"Emergency stop run {run['id']}")
+    stop.click()
+    # armed first, so a slip of the mouse does not stop a rover
+    expect(stop).to_have_text("Really stop the rover now?")
+    shot(page, tmp_path, "runs")
+    stop.click()
+    expect(
+        page.get_by_role("status").filter(has_text=f"Emergency stop sent to run {run['id']}")
+    ).to_be_visible()
+    # the stop bypassed the ten-minute uplink delay: the run is stopped now
+    assert teacher_api.get(f"/api/runs/{run['id']}").json()["status"] == "stopped"

@@ -23,10 +23,10 @@ export function formatDuration(seconds) {
   return sign + parts.join(" ");
 }
 
-/** @param {string | number | Date | null | undefined} value -> Date or null */
+/** ISO text, epoch milliseconds or a Date -> Date, or null. @param {string | number | Date | null | undefined} value */
 export function toDate(value) {
   if (value === null || value === undefined || value === "") return null;
-  const date = value instanceof Date ? value : new Date(typeof value === "number" ? value * 1000 : value);
+  const date = value instanceof Date ? value : new Date(value);
   return Number.isNaN(date.getTime()) ? null : date;
 }
 

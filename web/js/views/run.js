@@ -73,11 +73,6 @@ export async function render({ main, user, params, setTitle }) {
         failed: `Live link: not available (${detail}). Showing the mission's settings; retrying…`,
       };
       link.setSocketText(words[state]);
-      if (state === "open") {
-        socket?.callService("/rosapi/topics", {}, 5000)
-          .then((values) => camera.addTopics(values?.topics ?? []))
-          .catch(() => {}); // a server without rosapi: the listed cameras remain
-      }
     },
     onStatus(msg) {
       if (msg.level === "error" || msg.level === "warning") events.add({ kind: `link ${msg.level}`, text: msg.msg });
@@ -95,8 +90,8 @@ export async function render({ main, user, params, setTitle }) {
       runId,
       storageKey: `marsyard.script.${run.mission_id}`,
       onSent(answer) {
-        const id = String(answer?.message_id ?? answer?.id ?? "?");
-        link.sent(id, "script", new Date(answer?.due_at ?? Date.now()).getTime());
+        // no due time yet while the uplink window is closed: LinkState will tell
+        if (answer?.due_at) link.sent(String(answer.message_id ?? "?"), "/marsyard/script", new Date(answer.due_at).getTime());
         messages.load();
       },
     });
@@ -141,8 +136,11 @@ export async function render({ main, user, params, setTitle }) {
   subscribe("/localization/pose", "geometry_msgs/PoseWithCovarianceStamped", (msg) => map.addPose("loc", msg));
   subscribe("/marsyard/events", "marsyard_msgs/Event", (msg) => events.add(msg));
   subscribe("/marsyard/status", "marsyard_msgs/RoverStatus", (msg) => {
-    const battery = msg?.battery ?? msg?.battery_percent ?? msg?.battery_level;
-    replace(roverStatus, battery !== undefined ? `· battery ${Math.round(Number(battery) <= 1 ? Number(battery) * 100 : Number(battery))}%` : "");
+    const parts = [];
+    if (typeof msg?.battery_percentage === "number") parts.push(`battery ${Math.round(msg.battery_percentage)}%`);
+    if (msg?.health && msg.health !== "ok") parts.push(`${msg.health}${msg.health_message ? `: ${msg.health_message}` : ""}`);
+    if (typeof msg?.localized === "boolean") parts.push(msg.localized ? "localized" : "not localized");
+    replace(roverStatus, parts.length ? `· rover: ${parts.join(", ")}` : "");
   });
   if (!active) link.setSocketText(`Live link: closed (the run is ${run.status.replace("_", " ")}).`);
   socket?.connect();

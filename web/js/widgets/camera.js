@@ -1,11 +1,12 @@
 /**
  * The latest camera picture: `sensor_msgs/CompressedImage` (JPEG, base64 in rosbridge JSON)
- * from `/camera/NAME/image/compressed`; the camera is chosen from the rover's own and the
- * yard's fixed cameras (and any camera topic the server lists through rosapi).
+ * from `/camera/NAME/image/compressed`; the camera is chosen from the rover's own ("front")
+ * and the yard's fixed cameras.
  */
 
 import { h, replace } from "../dom.js";
 import { formatClock } from "../format.js";
+import { timeMs } from "./link-state.js";
 
 const TYPE = "sensor_msgs/CompressedImage";
 export const topicOf = (/** @type {string} */ name) => `/camera/${name}/image/compressed`;
@@ -51,8 +52,8 @@ export function cameraView({ names, subscribe }) {
     unsubscribe = subscribe(topicOf(name), TYPE, (msg) => {
       const url = imageUrl(msg);
       if (!url) return;
-      const stamp = msg.header?.stamp;
-      const when = stamp && "sec" in stamp ? new Date(stamp.sec * 1000 + (stamp.nanosec ?? 0) / 1e6) : new Date();
+      const stampMs = timeMs(msg.header?.stamp);
+      const when = Number.isFinite(stampMs) ? new Date(stampMs) : new Date();
       picture.src = url;
       picture.alt = `Latest picture from camera ${name}, taken at ${formatClock(when)}`;
       picture.hidden = false;
@@ -69,13 +70,6 @@ export function cameraView({ names, subscribe }) {
   if (names.length) watch();
   return {
     element,
-    /** Camera topics the server listed. @param {string[]} topics */
-    addTopics(topics) {
-      const fresh = topics.map((t) => t.match(/^\/camera\/([^/]+)\/image\/compressed$/)?.[1]).filter((n) => n !== undefined);
-      const hadNone = !known.size;
-      addNames(/** @type {string[]} */ (fresh));
-      if (hadNone && known.size) watch();
-    },
     destroy: () => unsubscribe(),
   };
 }

@@ -20,7 +20,12 @@ function pick(obj, names) {
 
 /** An absolute time (ISO text, epoch seconds, or a ROS {sec, nanosec}) as epoch ms. @param {any} value */
 export function timeMs(value) {
-  if (value && typeof value === "object" && "sec" in value) return value.sec * 1000 + (value.nanosec ?? value.nsec ?? 0) / 1e6;
+  if (value && typeof value === "object") {
+    // ROS 1 {secs, nsecs} (as roslibpy sends) or ROS 2 {sec, nanosec}; zero means "none"
+    const secs = value.secs ?? value.sec ?? 0;
+    const nsecs = value.nsecs ?? value.nanosec ?? 0;
+    return secs === 0 && nsecs === 0 ? NaN : secs * 1000 + nsecs / 1e6;
+  }
   const date = toDate(value);
   return date ? date.getTime() : NaN;
 }
@@ -106,7 +111,14 @@ export function linkStatePanel({ mission, run }) {
     }
     const items = [...flights.values()].sort((a, b) => a.dueMs - b.dueMs);
     replace(flightList, items.length
-      ? items.map((m) => h("li", null, `${m.direction ? `${m.direction}: ` : ""}${m.what} ${m.id} · due ${countdown(m.dueMs, now())} (at ${formatClock(m.dueMs)})`))
+      ? items.map((m) => {
+          const due = !Number.isFinite(m.dueMs)
+            ? "due when the window opens"
+            : m.dueMs < now() - 1000
+              ? `was due at ${formatClock(m.dueMs)}; waiting for the receiver`
+              : `due ${countdown(m.dueMs, now())} (at ${formatClock(m.dueMs)})`;
+          return h("li", null, `${m.direction ? `${m.direction}: ` : ""}${m.what} ${m.id} · ${due}`);
+        })
       : h("li", { class: "empty" }, "nothing in flight"));
     replace(source, live ? "Shown as the server reports it, live." : "Computed from the mission's settings until the live link reports.");
   }

@@ -8,17 +8,19 @@ import { h, replace } from "../dom.js";
 import { countdown, formatClock } from "../format.js";
 
 const REFRESH_MS = 5000;
+const PAGE = 200;
 
 /** @param {any} m @param {string[]} names */
 const pick = (m, names) => names.map((n) => m?.[n]).find((v) => v !== undefined && v !== null);
 
-/** @param {any} m */
+/** "delivered, late", "queued", "delivered, emergency stop (no delay)". @param {any} m */
 function statusOf(m) {
-  const given = pick(m, ["status", "state"]);
-  if (given) return String(given).replace(/_/g, " ");
-  if (pick(m, ["delivered_at"])) return "delivered";
-  if (pick(m, ["departed_at"])) return "in flight";
-  return "waiting for the window";
+  const words = [String(pick(m, ["status"]) ?? (m.delivered_at ? "delivered" : "queued")).replace(/_/g, " ")];
+  if (m.late && !words.includes("late")) words.push("late");
+  if (m.expired && !words.includes("expired")) words.push("expired");
+  if (m.bypass) words.push("emergency stop (no delay)");
+  if (m.note) words.push(String(m.note));
+  return words.join(", ");
 }
 
 /** @param {{runId: number}} args */
@@ -43,26 +45,30 @@ export function messagesPanel({ runId }) {
       const ms = new Date(value).getTime();
       return future && ms > now ? `${formatClock(value)} (${countdown(ms, now)})` : formatClock(value);
     };
-    replace(body, h("table", null,
+    replace(body, h("div", { class: "scroll" }, h("table", null,
       h("caption", null, "Messages through the delay lines"),
       h("thead", null, h("tr", null, ["Message", "Direction", "What", "Status", "Sent", "Departed", "Due", "Delivered"].map((t) => h("th", { scope: "col" }, t)))),
       h("tbody", null, items.map((m) => {
         const delivered = pick(m, ["delivered_at"]);
         return h("tr", null,
-          h("td", null, String(pick(m, ["id", "message_id"]) ?? "")),
+          h("td", null, String(pick(m, ["message_id", "id"]) ?? "")),
           h("td", null, String(pick(m, ["direction", "line"]) ?? "")),
-          h("td", null, String(pick(m, ["kind", "topic", "type"]) ?? "")),
+          h("td", null, String(pick(m, ["topic", "op"]) ?? "")),
           h("td", null, statusOf(m)),
           h("td", null, when(pick(m, ["sent_at", "created_at"]), false)),
           h("td", null, when(pick(m, ["departed_at", "departs_at"]), !delivered)),
           h("td", null, when(pick(m, ["due_at"]), !delivered)),
           h("td", null, when(delivered, false)));
-      }))));
+      })))));
   }
 
   async function load() {
     try {
-      const answer = await get(`/api/runs/${runId}/messages?limit=200`);
+      // the list is in sending order: show the newest page
+      let answer = await get(`/api/runs/${runId}/messages?limit=${PAGE}`);
+      if (!Array.isArray(answer) && answer.total > PAGE) {
+        answer = await get(`/api/runs/${runId}/messages?limit=${PAGE}&offset=${answer.total - PAGE}`);
+      }
       items = Array.isArray(answer) ? answer : answer.items ?? [];
       items.sort((a, b) => String(pick(b, ["sent_at", "created_at"]) ?? "").localeCompare(String(pick(a, ["sent_at", "created_at"]) ?? "")));
       failed = false;

@@ -112,10 +112,14 @@ export function scriptEditor({ runId, onSent, storageKey }) {
     try {
       const answer = await post(`/api/runs/${runId}/script`, { text: textarea.value });
       clearIssues();
-      const id = String(answer?.message_id ?? answer?.id ?? "?");
-      const dueMs = new Date(answer?.due_at ?? answer?.due ?? Date.now()).getTime();
-      lastSent = { id, dueMs };
-      drawResult();
+      const id = String(answer?.message_id ?? "?");
+      if (answer?.due_at) {
+        lastSent = { id, dueMs: new Date(answer.due_at).getTime() };
+        drawResult();
+      } else {
+        lastSent = null;
+        replace(result, `Sent as message ${id}: it waits for the uplink window to open.`);
+      }
       onSent(answer);
     } catch (error) {
       const issues = scriptIssues(error);
@@ -132,7 +136,10 @@ export function scriptEditor({ runId, onSent, storageKey }) {
 
   function drawResult() {
     if (!lastSent) return;
-    replace(result, `Sent as message ${lastSent.id}: due at the rover ${countdown(lastSent.dueMs, Date.now())} (at ${formatClock(lastSent.dueMs)}).`);
+    const { id, dueMs } = lastSent;
+    replace(result, dueMs > Date.now()
+      ? `Sent as message ${id}: due at the rover ${countdown(dueMs, Date.now())} (at ${formatClock(dueMs)}).`
+      : `Sent as message ${id}: it was due at the rover at ${formatClock(dueMs)}; watch the events.`);
   }
   const timer = window.setInterval(() => lastSent && lastSent.dueMs > Date.now() - 1000 && drawResult(), 1000);
   drawGutter();
