@@ -24,6 +24,30 @@ SMALL: dict[str, Any] = {
 }
 
 
+TINY_ROWS = [
+    "####################",
+    "#.......#..........#",
+    "#.......#..........#",
+    "#.......l..........#",
+    "#.......#..........#",
+    "#B.................#",
+    "#..................#",
+    "####################",
+]
+
+
+@pytest.fixture
+def tiny_file(tmp_path: Path) -> Path:
+    """A config whose floor is two small rooms (5 m x 2 m), for missions of a second."""
+    floor = tmp_path / "tiny_floor.json"
+    floor.write_text(json.dumps({"resolution_m": 0.25, "rows": TINY_ROWS}))
+    cfg = tmp_path / "tiny.json"
+    cfg.write_text(
+        json.dumps({"building": {"file": str(floor)}, "noise_sources": [], "max_time_s": 3000.0})
+    )
+    return cfg
+
+
 @pytest.fixture
 def small() -> dict[str, Any]:
     return json.loads(json.dumps(SMALL))

@@ -1,0 +1,86 @@
+"""Whole small missions, one per case, and what a mission says about bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from teamsim.config import ConfigError, config_from_dict, default_dict, load_config
+from teamsim.metrics import COLUMNS
+from teamsim.simulation import Simulation
+from tests.teamsim.conftest import SMALL
+
+
+@pytest.fixture(scope="module")
+def results() -> dict[str, dict[str, Any]]:
+    return {
+        case: Simulation(load_config(case, overrides=SMALL), seed=4).run()
+        for case in ("1", "2", "3")
+    }
+
+
+@pytest.mark.parametrize("case", ["1", "2", "3"])
+def test_each_case_maps_images_and_delivers_everything(results: dict, case: str) -> None:
+    r = results[case]
+    assert r["end_reason"] == "3D map complete"
+    m = r["metrics"]
+    assert all(m[c] is not None for c in COLUMNS), m
+    assert m["first_images_to_base_s"] <= m["all_images_to_base_s"] < m["map_3d_complete_s"]
+    assert m["imaging_complete_s"] <= m["all_images_to_base_s"]
+    assert r["base_received_mb"] == pytest.approx(r["recorded_mb"], rel=1e-6), "no picture lost"
+
+
+def test_the_drone_brings_the_map_and_the_first_pictures_home_sooner(results: dict) -> None:
+    one, three = results["1"]["metrics"], results["3"]["metrics"]
+    assert three["occupancy_grid_s"] < one["occupancy_grid_s"]
+    assert three["first_images_to_base_s"] < one["first_images_to_base_s"]
+    assert three["map_3d_complete_s"] < one["map_3d_complete_s"]
+
+
+def test_progress_series_and_link_graphs_are_recorded(results: dict) -> None:
+    r = results["3"]
+    assert r["series"][0]["t"] <= 10 and r["series"][-1]["t"] == r["time_s"]
+    fractions = [s["agents"]["base"]["occupancy"] for s in r["series"]]
+    assert fractions == sorted(fractions), "the base's map only grows"
+    edges = r["links"][0]["graphs"]
+    assert set(edges) == {"hf", "uhf", "optical"}
+    assert any(e["from"] == "ugv1" and e["to"] == "base" for e in edges["hf"])
+
+
+def test_a_seed_decides_everything(small: dict) -> None:
+    small["max_time_s"] = 200.0
+    a = Simulation(load_config("2", overrides=small), seed=9).run()
+    b = Simulation(load_config("2", overrides=small), seed=9).run()
+    assert a["series"] == b["series"] and a["events"] == b["events"]
+
+
+def test_an_unreachable_room_is_reported_and_the_mission_still_ends(tmp_path: Path) -> None:
+    floor = tmp_path / "sealed.json"
+    rows = ["##########", "#B...#...#", "#....#...#", "#....#...#", "##########"]
+    floor.write_text(json.dumps({"resolution_m": 0.25, "rows": rows}))
+    cfg = load_config("1", overrides={"building": {"file": str(floor)}, "noise_sources": []})
+    r = Simulation(cfg, seed=1).run()
+    assert r["end_reason"] == "3D map complete"
+    assert r["unreachable"]["cells"] == 9
+    [region] = r["unreachable"]["regions"]
+    assert region["bbox_m"] == [1.625, 0.375, 2.125, 0.875]
+
+
+def test_a_missing_or_wrong_field_is_named() -> None:
+    data = default_dict()
+    del data["channels"]["hf"]["bandwidth_hz"]
+    with pytest.raises(ConfigError, match=r"channels\.hf\.bandwidth_hz: missing field"):
+        config_from_dict(data, "1")
+    data = default_dict()
+    data["tick_s"] = "fast"
+    with pytest.raises(ConfigError, match=r"tick_s: expected a number"):
+        config_from_dict(data, "1")
+    with pytest.raises(ConfigError, match=r"cases\.9"):
+        load_config("9")
+    with pytest.raises(ConfigError, match=r"building\.typo: unknown field"):
+        load_config("1", overrides={"building": {"typo": 1}})
+    with pytest.raises(ConfigError, match=r"building\.file"):
+        Simulation(load_config("1", overrides={"building": {"file": "no/such/floor.json"}}))
