@@ -248,8 +248,11 @@ def load_config(
 
 
 def config_from_dict(data: dict[str, Any], case: int | str | None = None) -> SimConfig:
-    """Build a config from a full dict; ``case`` picks the team from ``cases``."""
+    """Build a config from a full dict; ``case`` (or the dict's own ``case``, when it has
+    no ``team``) picks the team from ``cases``."""
     data = dict(data)
+    if case is None and "team" not in data and "case" in data:
+        case = data["case"]
     cases = data.pop("cases", None)
     if case is not None:
         if not isinstance(cases, dict) or str(case) not in cases:

@@ -84,3 +84,10 @@ def test_a_missing_or_wrong_field_is_named() -> None:
         load_config("1", overrides={"building": {"typo": 1}})
     with pytest.raises(ConfigError, match=r"building\.file"):
         Simulation(load_config("1", overrides={"building": {"file": "no/such/floor.json"}}))
+
+
+def test_a_plain_dict_config_picks_its_case() -> None:
+    data = default_dict()
+    data["case"] = "2"
+    sim = Simulation(data, seed=1)
+    assert [a.kind for a in sim.world.agents] == ["base", "ugv", "ugv"]
