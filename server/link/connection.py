@@ -208,6 +208,7 @@ class ViewerConnection(LinkConnection):
         if op.topic == LINK_TOPIC:
             self.subscribe_channel(op.topic, f"run:{run_id}:{LINK_TOPIC}")
             self.outbox.put(self.hub.link_frame(run_id))
+            self.hub.watch(run_id)
             return
         kind = "live" if self.undelayed else "run"
         self.subscribe_channel(
@@ -304,8 +305,8 @@ class ViewerConnection(LinkConnection):
         if item.due is None:
             self.status(Level.warning, "expired: cannot arrive within its time-to-live", op.id)
             return
-        self.hub.calls[item.message_id] = PendingCall(
-            self.link.run_id, self.channel, op.id, service
+        self.hub.remember_call(
+            item.message_id, PendingCall(self.link.run_id, self.channel, op.id, service)
         )
 
     async def _send_script(self, op: p.CallService) -> None:

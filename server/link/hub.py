@@ -35,6 +35,8 @@ from server.runs.models import Run, RunStatus
 LINK_STATE_MIN_S = 0.2
 RUN_CACHE_S = 2.0
 IN_FLIGHT_LISTED = 50
+# service calls waiting for the rover's reply; the oldest are forgotten past this
+MAX_PENDING_CALLS = 10_000
 
 
 @dataclass(frozen=True)
@@ -391,7 +393,24 @@ class Hub:
             return
         loop = asyncio.get_running_loop()
         delay = max(0.0, min(changes) - now) + 0.001
-        state.window_timer = loop.call_later(delay, self.touch, state.link.run_id)
+        state.window_timer = loop.call_later(delay, self._window_changed, state.link.run_id)
+
+    def _window_changed(self, run_id: int) -> None:
+        state = self.runs.get(run_id)
+        if state is not None:
+            state.window_timer = None
+        self.touch(run_id)
+
+    def watch(self, run_id: int) -> None:
+        """A viewer subscribed to LinkState: publish again when a window opens or closes."""
+        state = self.runs.get(run_id)
+        if state is not None and state.window_timer is None:
+            self._arm_window_change(state)
+
+    def remember_call(self, message_id: str, call: PendingCall) -> None:
+        self.calls[message_id] = call
+        while len(self.calls) > MAX_PENDING_CALLS:
+            del self.calls[next(iter(self.calls))]
 
     def latest(self, run_id: int) -> dict[str, str]:
         state = self.runs.get(run_id)

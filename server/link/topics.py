@@ -7,6 +7,7 @@ the same delay lines in memory and may be thinned (newest wins) for a slow viewe
 from __future__ import annotations
 
 import enum
+import functools
 import re
 from dataclasses import dataclass
 
@@ -81,6 +82,7 @@ def up_channel(rover_id: int | None, run_id: int, topic: str) -> str:
     return f"rover:{rover_id}:{topic}" if rover_id is not None else f"sim:{run_id}:{topic}"
 
 
+@functools.lru_cache(maxsize=4096)
 def rule_for(topic: str) -> TopicRule | None:
     for rule in TOPIC_RULES:
         if rule.pattern.match(topic):

@@ -117,3 +117,24 @@ async def test_socket_closes_within_a_second_of_a_password_change(world_factory:
         )
         assert changed.status_code == 200, changed.text
         assert await _closed_within(student, 1.0) < 1.0
+
+
+async def test_rover_may_publish_only_down_topics(world: World) -> None:
+    rover = await Peer.connect(world.rover_url())
+    await rover.send({"op": "set_level", "level": "error"})
+    await rover.send({"op": "publish", "id": "r1", "topic": "/cmd_vel", "msg": TWIST})
+    reply = await rover.recv()
+    assert reply["id"] == "r1" and "not a topic a rover may publish" in reply["msg"]
+    await rover.send({"op": "subscribe", "id": "r2", "topic": "/odom"})
+    reply = await rover.recv()
+    assert reply["id"] == "r2" and "not a command topic" in reply["msg"]
+    await rover.close()
+
+
+async def test_a_newer_rover_connection_replaces_the_older(world: World) -> None:
+    old = await Peer.connect(world.rover_url())
+    new = await Peer.connect(world.rover_url())
+    with pytest.raises(ConnectionClosed):
+        await old.recv(within=2)
+    assert old.socket.close_code == 4000
+    await new.close()

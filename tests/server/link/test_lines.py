@@ -190,3 +190,16 @@ async def test_send_script_service_answers_at_once(world: World) -> None:
     refused = await student.recv(within=2)
     assert refused["result"] is False and refused["values"]["issues"][0]["line"] == 1
     await student.close()
+
+
+async def test_link_state_is_published_when_the_window_opens(world_factory: Any) -> None:
+    world: World = await world_factory(windows={"up": {"intervals": [[3.0, 3600.0]]}})
+    viewer = await Peer.connect(world.run_url(world.student))
+    await viewer.send({"op": "subscribe", "topic": "/marsyard/link"})
+    first = (await viewer.recv())["msg"]
+    if first["uplink"]["open"]:  # the server took long to start: nothing left to observe
+        await viewer.close()
+        return
+    opened = await viewer.recv_until(lambda f: f["msg"]["uplink"]["open"], within=6)
+    assert opened["msg"]["uplink"]["next_change"]["secs"] > first["stamp"]["secs"]
+    await viewer.close()
