@@ -179,4 +179,8 @@ def test_a_teacher_stops_a_run_in_an_emergency(
         page.get_by_role("status").filter(has_text=f"Emergency stop sent to run {run['id']}")
     ).to_be_visible()
     # the stop bypassed the ten-minute uplink delay: the run is stopped now
+    row = page.get_by_role("row").filter(
+        has=page.get_by_role("link", name=f"Run {run['id']}", exact=True)
+    )
+    expect(row).to_contain_text("stopped (emergency)")
     assert teacher_api.get(f"/api/runs/{run['id']}").json()["status"] == "stopped"

@@ -48,6 +48,27 @@ def test_a_teacher_creates_a_student_and_a_class_and_adds_the_student(
     ).to_be_visible()
     expect(page.get_by_role("cell", name=username, exact=True)).to_be_visible()
     shot(page, tmp_path, "students")
+    created = next(
+        u for u in teacher_api.get("/api/users").json()["items"] if u["username"] == username
+    )
+
+    # let the student own rovers; reset the password, then log in with the new one
+    page.get_by_label(f"{username} may own rovers").check()
+    expect(page.get_by_role("row").filter(has_text=username).get_by_role("status")).to_have_text(
+        "allowed"
+    )
+    assert teacher_api.get(f"/api/users/{created['id']}").json()["may_own_rovers"] is True
+    page.get_by_role("button", name=f"Reset password of {username}").click()
+    page.get_by_label(f"New password for {username}").fill("the-new-password-1")
+    page.get_by_role("button", name="Save password").click()
+    expect(
+        page.get_by_role("status").filter(has_text=f"New password saved for {username}.")
+    ).to_be_visible()
+    login = httpx.post(
+        f"{teacher_api.base_url}/api/auth/login",
+        json={"username": username, "password": "the-new-password-1"},
+    )
+    assert login.status_code == 200, login.text
 
     class_name = unique("Rover Club")
     page.get_by_role("navigation", name="Main").get_by_role("link", name="Classes").click()

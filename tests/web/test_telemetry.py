@@ -6,8 +6,10 @@ from __future__ import annotations
 import base64
 import json
 import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import cv2
 import httpx
@@ -65,9 +67,11 @@ class FakeRover:
         self.socket = socket
         self.jpeg = jpeg
         self.done = threading.Event()
+        self.received: list[dict[str, Any]] = []  # what reached the rover, in order
         self.thread = threading.Thread(target=self.run, daemon=True)
         for topic, kind in ROVER_TOPICS.items():
             self.send({"op": "advertise", "topic": topic, "type": kind})
+        self.send({"op": "subscribe", "topic": "/cmd_vel", "type": "geometry_msgs/Twist"})
         self.thread.start()
 
     def send(self, frame: dict[str, object]) -> None:
@@ -75,7 +79,8 @@ class FakeRover:
 
     def run(self) -> None:
         step = 0
-        while not self.done.wait(0.2):
+        while not self.done.is_set():
+            self.receive_for(0.2)
             self.send({"op": "publish", "topic": "/odom", "msg": odometry(2.5, 3.0, 1)})
             self.send({
                 "op": "publish",
@@ -86,6 +91,22 @@ class FakeRover:
                 event = {"kind": "step_done", "step": 0, "line": 1, "message": "reached the rim"}
                 self.send({"op": "publish", "topic": "/marsyard/events", "msg": event})
             step += 1
+
+    def receive_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                self.received.append(json.loads(self.socket.recv(timeout=left)))
+            except TimeoutError:
+                return
+
+    def velocities(self) -> list[tuple[float, float]]:
+        """(linear.x, angular.z) of each /cmd_vel that reached the rover."""
+        return [
+            (frame["msg"]["linear"]["x"], frame["msg"]["angular"]["z"])
+            for frame in list(self.received)
+            if frame.get("op") == "publish" and frame.get("topic") == "/cmd_vel"
+        ]
 
     def stop(self) -> None:
         self.done.set()
@@ -166,3 +187,29 @@ def test_the_run_page_shows_the_rovers_pose_picture_and_events(
     events = page.get_by_role("log", name="Events")
     expect(events).to_contain_text("step done · step 1 · line 1 · reached the rim")
     shot(page, tmp_path, "run-telemetry")
+
+
+def test_holding_a_drive_button_drives_the_rover_and_letting_go_stops_it(
+    open_page: Callable[..., Page], driving_student: tuple[Path, int, FakeRover]
+) -> None:
+    state, run_id, fake = driving_student
+    page = open_page(state)
+    page.goto(f"/#/runs/{run_id}")
+    expect(page.get_by_role("region", name="Link").get_by_role("status")).to_have_text(
+        "Live link: connected."
+    )
+    page.get_by_label("Speed (m/s)").fill("0.3")
+    page.get_by_role("button", name="Forward").hover()
+    page.mouse.down()
+    page.wait_for_timeout(700)  # held: a stream at 5 Hz
+    page.mouse.up()
+    expect(page.get_by_role("region", name="Drive").get_by_role("status")).to_contain_text(
+        "Forward:"
+    )
+    deadline = time.monotonic() + 15
+    while time.monotonic() < deadline and (0.0, 0.0) not in fake.velocities():
+        time.sleep(0.1)
+    velocities = fake.velocities()
+    assert (0.3, 0.0) in velocities, velocities
+    assert velocities.index((0.3, 0.0)) < velocities.index((0.0, 0.0)), "stop came last"
+    assert velocities.count((0.3, 0.0)) >= 2, "holding the button sends a stream"

@@ -105,13 +105,15 @@ export async function render({ main, user, params, setTitle }) {
   }
   right.push(messages.element, events.element);
 
+  const statusWord = h("span", null, run.status.replace("_", " "));
   const actions = h("div", { class: "actions" },
-    active && isTeacher(user) ? stopButton(run, report) : null,
+    active && isTeacher(user) ? stopButton(run, report, () => (statusWord.textContent = "stopped")) : null,
     active && (isTeacher(user) || run.user_id === user.id)
       ? confirmButton("End run", "Really end this run?", async () => {
           try {
             await post(`/api/runs/${runId}/end`);
             report("The run has ended.");
+            statusWord.textContent = "ended";
           } catch (error) {
             report(describeError(error, "end the run"));
           }
@@ -122,7 +124,7 @@ export async function render({ main, user, params, setTitle }) {
     crumbs,
     h("h1", null, `Run ${runId}: ${mission.title}`),
     h("p", { class: "lead" },
-      `Status: ${run.status.replace("_", " ")} · started ${formatDateTime(run.started_at)}`,
+      "Status: ", statusWord, ` · started ${formatDateTime(run.started_at)}`,
       run.ended_at ? ` · ended ${formatDateTime(run.ended_at)}` : "",
       driving ? " · you are driving" : active ? " · you are watching" : "",
       " ", roverStatus),

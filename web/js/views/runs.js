@@ -11,12 +11,14 @@ const STATUS_WORDS = { active: "active", ended: "ended", taken_over: "taken over
  * The emergency stop: bypasses the delay line, stops the rover now, and is logged.
  * @param {any} run
  * @param {(text: string) => void} report
+ * @param {() => void} [after] called once the stop is accepted (to show the run stopped)
  */
-export function stopButton(run, report) {
+export function stopButton(run, report, after) {
   return confirmButton("Emergency stop", "Really stop the rover now?", async () => {
     try {
       await post(`/api/runs/${run.id}/stop`);
       report(`Emergency stop sent to run ${run.id}: it bypasses the delay.`);
+      after?.();
     } catch (error) {
       report(describeError(error, "stop the rover"));
     }
@@ -55,7 +57,7 @@ export async function render({ main, user, setTitle }) {
       formatDateTime(run.started_at),
       run.ended_at ? formatDateTime(run.ended_at) : "–",
       h("span", { class: "actions" },
-        run.status === "active" && isTeacher(user) ? stopButton(run, report) : null,
+        run.status === "active" && isTeacher(user) ? stopButton(run, report, load) : null,
         run.status === "active" && (isTeacher(user) || run.user_id === user.id)
           ? confirmButton("End run", `Really end run ${run.id}?`, async () => {
               try {

@@ -29,7 +29,7 @@ export function messagesPanel({ runId }) {
   const note = h("p", { class: "hint", role: "status" });
   const refresh = h("button", { type: "button", class: "secondary" }, "Refresh messages");
   const element = h("section", { class: "panel messages", "aria-labelledby": "messages-title" },
-    h("div", { class: "row spread" }, h("h2", { id: "messages-title" }, "Messages"), refresh), note, body);
+    h("div", { class: "row center spread" }, h("h2", { id: "messages-title" }, "Messages"), refresh), note, body);
   let failed = false;
   /** @type {any[]} */
   let items = [];

@@ -100,7 +100,7 @@ export function scriptEditor({ runId, onSent, storageKey }) {
       h("label", { for: "script-text" }, "Script"),
       h("div", { class: "editor" }, gutter, textarea),
       issuesBox,
-      h("div", { class: "row" }, send, result),
+      h("div", { class: "row center" }, send, result),
       h("details", null, h("summary", null, "Script language"),
         h("p", null, "One operation a line, # starts a comment; metres, degrees, seconds:"),
         h("code", { class: "block" }, "forward D · back D · turn A · goto X Y · face A · speed V · wait S · capture [CAMERA] · scan · repeat N { … }")))

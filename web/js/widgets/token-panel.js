@@ -27,7 +27,7 @@ export function tokenPanel(roverName, token, onDone) {
     h("h2", { id: "token-title" }, `Token for ${roverName}`),
     h("p", { class: "warning", role: "alert" }, "Copy this token now: it is shown only once. The server keeps only a hash of it; if it is lost, make a new one."),
     h("div", { class: "field" }, h("label", { for: "rover-token" }, "Rover token"), input),
-    h("div", { class: "row" }, copy, copied),
+    h("div", { class: "row center" }, copy, copied),
     h("p", { class: "hint" }, "On the rover, save it to a file and start the daemon with ", h("code", null, `marsyard-rover --server ${location.origin} --rover ${roverName} --token-file rover.token`)),
     h("button", { type: "button", class: "secondary", onclick: onDone }, "I have saved it"),
   );
