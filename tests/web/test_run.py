@@ -184,3 +184,30 @@ def test_a_teacher_stops_a_run_in_an_emergency(
     )
     expect(row).to_contain_text("stopped (emergency)")
     assert teacher_api.get(f"/api/runs/{run['id']}").json()["status"] == "stopped"
+
+
+def test_a_teacher_takes_over_a_rover_that_a_student_is_driving(
+    open_page: Callable[..., Page],
+    setup: Setup,
+    server: LiveServer,
+    teacher_state: Path,
+    teacher_api: httpx.Client,
+    unique: Callable[[str], str],
+) -> None:
+    mission = make_mission(teacher_api, setup, unique)
+    student_api = server.api(setup.student.username, setup.student.password)
+    students_run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    page = open_page(teacher_state)
+    page.goto("/#/missions")
+    page.get_by_role("button", name=f"Start run of {mission['title']}").click()
+    # one driving run per rover: the page says so and offers the teacher the take-over
+    notice = page.get_by_role("status").filter(
+        has_text=f"Could not start a run of “{mission['title']}”"
+    )
+    expect(notice).to_be_visible()
+    notice.get_by_role("button", name=f"Take over the rover for “{mission['title']}”").click()
+    expect(
+        page.get_by_role("heading", name=re.compile(rf"Run \d+: {mission['title']}"))
+    ).to_be_visible()
+    expect(page.get_by_text("you are driving")).to_be_visible()
+    assert student_api.get(f"/api/runs/{students_run['id']}").json()["status"] == "taken_over"

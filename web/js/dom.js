@@ -132,19 +132,22 @@ export function table(caption, headings, rows, empty = "Nothing here yet.") {
 export function confirmButton(text, confirmText, action, attrs = {}) {
   let timer = 0;
   const button = h("button", { type: "button", ...attrs }, text);
+  const label = attrs["aria-label"];
+  /** @param {boolean} armed */
+  const show = (armed) => {
+    button.classList.toggle("armed", armed);
+    button.textContent = armed ? confirmText : text;
+    // the question is what a screen reader says too, with what it is about
+    if (label) button.setAttribute("aria-label", armed ? `${confirmText} (${label})` : label);
+  };
   button.addEventListener("click", async () => {
     if (!button.classList.contains("armed")) {
-      button.classList.add("armed");
-      button.textContent = confirmText;
-      timer = window.setTimeout(() => {
-        button.classList.remove("armed");
-        button.textContent = text;
-      }, 5000);
+      show(true);
+      timer = window.setTimeout(() => show(false), 5000);
       return;
     }
     window.clearTimeout(timer);
-    button.classList.remove("armed");
-    button.textContent = text;
+    show(false);
     button.disabled = true;
     try {
       await action();
