@@ -126,7 +126,9 @@ class PoseFilter:
             self.x, self.p, _ = update(self.x, self.p, z, r)
             self.rejected = []
             return True
-        self.rejected.append([float(v) for v in z] + [float(v) for v in np.diag(r)])
+        # the innovation, not z: the filter keeps predicting by odometry, so after a kidnapping
+        # the gap between where it thinks it is and where the map says stays about the same
+        self.rejected.append([float(v) for v in y] + [float(v) for v in np.diag(r)])
         if len(self.rejected) >= self.params.reset_after and self._rejections_agree():
             self.x, self.p = np.asarray(z, dtype=float).copy(), np.array(r, dtype=float)
             self.rejected = []
@@ -134,7 +136,7 @@ class PoseFilter:
         return False
 
     def _rejections_agree(self) -> bool:
-        """Do the recent rejected measurements agree with the latest one (a consistent pose)?"""
+        """Do the recent rejected innovations agree with the latest one (a consistent offset)?"""
         latest = np.array(self.rejected[-1])
         for item in self.rejected[-self.params.reset_after :]:
             past = np.array(item)

@@ -118,9 +118,11 @@ class Localizer:
         t2 = time.perf_counter()
         match = None
         if observations:
+            entries = self.memory.best(self.config.matcher.max_observations)
             match = self.matcher.match(
-                self.memory.best(self.config.matcher.max_observations),
+                [e.observation for e in entries],
                 (self.filter.x, self.filter.p),
+                [e.fresh for e in entries],
             )
         t3 = time.perf_counter()
         accepted = match is not None and self.filter.correct(match.pose, match.cov)

@@ -108,9 +108,15 @@ class Matcher:
         )
 
     def match(
-        self, observations: list[Observation], prior: tuple[np.ndarray, np.ndarray] | None = None
+        self,
+        observations: list[Observation],
+        prior: tuple[np.ndarray, np.ndarray] | None = None,
+        fresh: list[bool] | None = None,
     ) -> Match | None:
         """The best surviving combination, or None if none survives.
+
+        With `fresh` flags (one per observation), a combination must hold at least one fresh
+        sighting: a fit of old ones alone repeats what the filter already knows.
 
         With a prior pose (3,) and covariance (3, 3), combinations that agree with it win over
         those that do not (the best disagreeing one is still returned when none agrees: the
@@ -125,10 +131,17 @@ class Matcher:
         min_landmarks = (
             p.min_landmarks if primed else max(p.min_landmarks, p.min_landmarks_unprimed)
         )
-        usable = [o for o in observations if any(n in self._index for n, _ in o.candidates)]
-        usable.sort(key=lambda o: (float(np.trace(o.covariance)), _canonical(o)))
-        chosen = sorted(usable[: p.max_observations], key=_canonical)
-        if len(chosen) < min_landmarks:
+        flags = [True] * len(observations) if fresh is None else list(fresh)
+        usable = [
+            (o, f)
+            for o, f in zip(observations, flags, strict=True)
+            if any(n in self._index for n, _ in o.candidates)
+        ]
+        usable.sort(key=lambda of: (float(np.trace(of[0].covariance)), _canonical(of[0]), of[1]))
+        picked = sorted(usable[: p.max_observations], key=lambda of: (_canonical(of[0]), of[1]))
+        chosen = [o for o, _ in picked]
+        is_fresh = np.array([f for _, f in picked], dtype=bool)
+        if len(chosen) < min_landmarks or not is_fresh.any():
             return None
         positions = np.array([o.position for o in chosen])
         covs = np.array([o.covariance for o in chosen])
@@ -150,7 +163,11 @@ class Matcher:
             fitted = a @ np.swapaxes(r, 1, 2) + t[:, None, :]
             error = (fitted - b) @ r  # rows R^T e: the residual in the rover frame
             d2 = (error * (weights_inv[obs_idx] @ error[..., None])[..., 0]).sum(axis=2)
-            ok = (d2.max(axis=1) < p.gate_chi2) & (spread >= p.min_spread)
+            ok = (
+                (d2.max(axis=1) < p.gate_chi2)
+                & (spread >= p.min_spread)
+                & is_fresh[obs_idx].any(axis=1)
+            )
             if not ok.any():
                 continue
             survivors += int(ok.sum())

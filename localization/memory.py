@@ -26,12 +26,16 @@ from .jsonconf import dataclass_from_dict, dataclass_to_dict
 
 @dataclass(frozen=True)
 class MemoryParams:
-    distance_noise: float = 0.04  # std of the distance error per metre travelled
-    turn_noise: float = 0.04  # std of the turn error [rad] per radian turned
-    turn_noise_per_metre: float = 0.03  # std of the turn error [rad] per metre travelled
+    # odometry errors as random walks: std sqrt(travel) times these (wheel-radius errors make
+    # real drift grow faster than a sum of independent steps; these cover a few metres of it)
+    distance_noise: float = 0.03  # [m / sqrt(m)]
+    turn_noise: float = 0.03  # [rad / sqrt(rad)]
+    turn_noise_per_metre: float = 0.05  # [rad / sqrt(m)]
     max_std: float = 0.35  # drop an entry whose largest standard deviation passes this [m]
     max_age: float = 20.0  # drop an entry not seen for this long [s]
-    merge_chi2: float = 9.21  # a new sighting this close (2 dof, 99 %) replaces an old one
+    merge_chi2: float = 9.21  # a new sighting this close (2 dof, 99 %) replaces an old one,
+    merge_distance: float = 0.25  # and so does one this close [m], plus merge_fraction
+    merge_fraction: float = 0.08  # of the range (same-coloured balls stand metres apart)
     capacity: int = 16
 
 
@@ -72,8 +76,8 @@ class LandmarkMemory:
         p = self.params
         q = np.diag(
             [
-                (p.distance_noise * abs(distance)) ** 2,
-                (p.turn_noise * abs(turn) + p.turn_noise_per_metre * abs(distance)) ** 2,
+                p.distance_noise**2 * abs(distance),
+                p.turn_noise**2 * abs(turn) + p.turn_noise_per_metre**2 * abs(distance),
             ]
         )
         moved = []
@@ -100,6 +104,9 @@ class LandmarkMemory:
                 d2 = float(
                     gap @ np.linalg.solve(obs.covariance + entry.observation.covariance, gap)
                 )
+                near = p.merge_distance + p.merge_fraction * float(np.linalg.norm(obs.position))
+                if float(np.linalg.norm(gap)) < near:
+                    d2 = min(d2, p.merge_chi2 * float(np.linalg.norm(gap)) / near)
                 if d2 < best_d2:
                     best, best_d2 = i, d2
             if best >= 0:
@@ -122,9 +129,9 @@ class LandmarkMemory:
         kept.sort(key=lambda e: float(np.trace(e.observation.covariance)))
         self.entries = kept[: p.capacity]
 
-    def best(self, count: int) -> list[Observation]:
-        """Up to `count` remembered observations, least uncertain first."""
-        return [e.observation for e in self.entries[:count]]
+    def best(self, count: int) -> list[Entry]:
+        """Up to `count` remembered entries, least uncertain first."""
+        return self.entries[:count]
 
     def to_dict(self) -> dict[str, Any]:
         return {

@@ -45,6 +45,8 @@ class SphereDetectorParams:
     min_radius_px: float = 2.5
     edge_offset_px: float = 0.7  # blob boundary pixels lie this far inside the true edge
     radius_sigma_px: float = 0.3
+    min_coverage: float = 0.45  # of the outline seen; see SphereDetector._refine
+    occlusion_sigma: float = 0.3  # radius std added per radius per unit of outline unseen
     bearing_sigma_px: float = 0.5
     histogram: HistogramParams = field(default_factory=HistogramParams)
     sharpness: float = 4.0
@@ -189,8 +191,8 @@ class SphereDetector:
 
     def _fine_fit(
         self, image: np.ndarray, rect: Rect, coarse: list[tuple[float, float, float]]
-    ) -> list[tuple[float, float, float, np.ndarray, np.ndarray, Rect]]:
-        """Circles (x, y, r) in one region, each with the region's HSV and blob mask."""
+    ) -> list[tuple[float, float, float, float, np.ndarray, np.ndarray, Rect]]:
+        """Circles (x, y, r, coverage) in one region, each with the region's HSV and mask."""
         p, cam = self.params, self.camera
         x0, y0, x1, y1 = rect
         hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
@@ -217,25 +219,40 @@ class SphereDetector:
                     guess = (cx, cy, cr)
                     break
             circle = self._refine(points, guess)
-            if circle is not None and circle[2] >= p.min_radius_px:
+            if circle is not None and circle[2] >= p.min_radius_px and circle[3] >= p.min_coverage:
                 found.append((*circle, hsv, mask, rect))
         return found
 
     def _refine(
         self, points: np.ndarray, guess: tuple[float, float, float]
-    ) -> tuple[float, float, float] | None:
+    ) -> tuple[float, float, float, float] | None:
+        """Circle (x, y, r) through the edge points near the guess, and its coverage.
+
+        Coverage is the fraction of the circle's outline backed by edge points (an 8-connected
+        digital circle has about 4 sqrt(2) r of them): low for a ball cut by an obstacle or
+        the frame, whose fit is then less trustworthy.
+        """
         cx, cy, r = guess
-        fit: tuple[float, float, float] | None = None
+        inliers = points
         for tolerance in (max(3.0, 0.3 * r), 1.5, 1.0):
             gap = np.abs(np.hypot(points[:, 0] - cx, points[:, 1] - cy) - r)
-            fit = _fit_circle(points[gap < tolerance])
+            inliers = points[gap < tolerance]
+            fit = _fit_circle(inliers)
             if fit is None:
                 return None
             cx, cy, r = fit
-        return cx, cy, r + self.params.edge_offset_px
+        coverage = min(1.0, len(inliers) / (4.0 * math.sqrt(2.0) * max(r, 1.0)))
+        return cx, cy, r + self.params.edge_offset_px, coverage
 
     def _identify(
-        self, x: float, y: float, r: float, hsv: np.ndarray, mask: np.ndarray, rect: Rect
+        self,
+        x: float,
+        y: float,
+        r: float,
+        coverage: float,
+        hsv: np.ndarray,
+        mask: np.ndarray,
+        rect: Rect,
     ) -> Observation | None:
         p, cam = self.params, self.camera
         inside = np.zeros_like(mask)
@@ -262,7 +279,8 @@ class SphereDetector:
         candidates = tuple((self.balls[i].id, float(weights[i]) / total) for i in order)
         ray = cam.pixel_to_ray(np.array([[x, y]]))[0]
         distance = float(cam.sphere_distance(r, diameter))
-        sigma_distance = distance * p.radius_sigma_px / r + 0.005
+        sigma_px = p.radius_sigma_px + p.occlusion_sigma * (1.0 - coverage) * r
+        sigma_distance = distance * sigma_px / r + 0.005
         return observation_from_ray(
             cam,
             ray,

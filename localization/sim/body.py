@@ -29,8 +29,8 @@ class BodyParams:
     geometry: WheelGeometry = field(default_factory=WheelGeometry)
     footprint_radius: float = 0.15
     max_wheel_speed: float = 15.0
-    left_radius_scale: float = 1.004
-    right_radius_scale: float = 0.997
+    left_radius_scale: float = 1.002
+    right_radius_scale: float = 0.998
     slip_std: float = 0.03
     ticks_per_turn: int = 1440
 
