@@ -52,6 +52,8 @@ class LinkConnection:
         self.channel = f"conn:{self.conn_id}"
         self.subscriptions: dict[str, Callable[[], None]] = {}
         self._own = hub.bus.subscribe(self.channel, self._put)
+        # statuses the hub reports later (expiry): filtered by this client's level
+        self._own_status = hub.bus.subscribe(f"status:{self.conn_id}", self._put_status)
         # set when the server ends the connection: (websocket close code, reason)
         self.kicked: tuple[int, str] | None = None
 
@@ -62,6 +64,10 @@ class LinkConnection:
 
     def _put(self, frame: str, thin: bool) -> None:
         self.outbox.put(frame)
+
+    def _put_status(self, frame: str, thin: bool) -> None:
+        if self.state.wants(Level.warning):
+            self.outbox.put(frame)
 
     def status(self, level: Level, message: str, frame_id: p.Id = None, **extra: Any) -> None:
         frame = self.state.status(level, message, frame_id, **extra)
@@ -145,6 +151,7 @@ class LinkConnection:
             unsubscribe()
         self.subscriptions.clear()
         self._own()
+        self._own_status()
         self.outbox.close()
 
 
@@ -271,10 +278,8 @@ class ViewerConnection(LinkConnection):
             user_id=self.user_id,
             reply_to=self.channel,
         )
-        if item.due is None:
-            self.status(Level.warning, "expired: cannot arrive within its time-to-live", frame_id)
-            return
-        _ack(self, frame_id, future, message_id=item.message_id, due=item.due)
+        if item.due is not None:  # an expired one is reported by the hub once stored
+            _ack(self, frame_id, future, message_id=item.message_id, due=item.due)
 
     async def _call(self, op: p.CallService) -> None:
         if op.service == SEND_SCRIPT_SERVICE:
@@ -302,8 +307,7 @@ class ViewerConnection(LinkConnection):
             user_id=self.user_id,
             reply_to=self.channel,
         )
-        if item.due is None:
-            self.status(Level.warning, "expired: cannot arrive within its time-to-live", op.id)
+        if item.due is None:  # reported by the hub once stored
             return
         self.hub.remember_call(
             item.message_id, PendingCall(self.link.run_id, self.channel, op.id, service)

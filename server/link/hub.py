@@ -9,6 +9,8 @@ link changes (coalesced to at most `LINK_STATE_MIN_S` apart). Deliveries go thro
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -31,6 +33,8 @@ from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority, up_
 from server.link.writer import GroupWriter
 from server.runs import repository as runs_repository
 from server.runs.models import Run, RunStatus
+
+log = logging.getLogger(__name__)
 
 LINK_STATE_MIN_S = 0.2
 RUN_CACHE_S = 2.0
@@ -112,19 +116,39 @@ class Hub:
         self.rover_runs: dict[int, tuple[int | None, float]] = {}  # rover -> (run, checked at)
         self.calls: dict[str, PendingCall] = {}
         self._lock = asyncio.Lock()
+        self._refresher: asyncio.Task[None] | None = None
 
     # --- life -----------------------------------------------------------------------------
 
     async def start(self) -> None:
         """Resume every line from the table (queued rows), then start writing."""
         self.writer.start()
+        self._refresher = asyncio.create_task(self._refresh_forever(), name="link-refresh")
         async with self.db.transaction() as session:
             rows = await repository.queued_messages(session)
             run_ids = sorted({row.run_id for row in rows})
         for run_id in run_ids:
             await self.ensure_run(run_id)
 
+    async def _refresh_forever(self, period_s: float = 1.0) -> None:
+        """Runs end, are taken over or stopped by other requests: notice within a second, so
+        nothing more goes up an ended run and in-flight commands of it are not delivered."""
+        while True:
+            await asyncio.sleep(period_s)
+            try:
+                for rover_id in list(self.rovers):
+                    await self.active_run_of_rover(rover_id, max_age_s=0)
+                for run_id, state in list(self.runs.items()):
+                    if state.link.status is RunStatus.active:
+                        await self.ensure_run(run_id, refresh=True)
+            except Exception:  # the database is busy: try again next period
+                log.exception("link refresh failed")
+
     async def stop(self) -> None:
+        if self._refresher is not None:
+            self._refresher.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._refresher
         self.scheduler.stop()
         for state in self.runs.values():
             for timer in (state.state_timer, state.window_timer):
@@ -316,7 +340,7 @@ class Hub:
                     item.client_id,
                     message_id=item.message_id,
                 )
-                self.bus.publish(item.reply_to, frame)
+                self.bus.publish(item.reply_to.replace("conn:", "status:", 1), frame)
         if item.durable:
             self.touch(item.run_id)
 
