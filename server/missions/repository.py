@@ -44,17 +44,25 @@ def visible_missions(actor: User) -> ColumnElement[bool]:
 async def list_missions(
     session: AsyncSession, actor: User, *, offset: int, limit: int
 ) -> tuple[list[Mission], int]:
+    """One page of the missions `actor` sees, and how many there are in all.
+
+    The total comes with the page (a window count), so the hot list is one query plus the
+    class links' one."""
     condition = visible_missions(actor)
-    total = await session.scalar(select(func.count(Mission.id)).where(condition))
-    rows = await session.scalars(
-        select(Mission)
-        .where(condition)
-        .options(selectinload(Mission.class_links))
-        .order_by(Mission.id)
-        .offset(offset)
-        .limit(limit)
-    )
-    return list(rows), int(total or 0)
+    rows = (
+        await session.execute(
+            select(Mission, func.count().over())
+            .where(condition)
+            .options(selectinload(Mission.class_links))
+            .order_by(Mission.id)
+            .offset(offset)
+            .limit(limit)
+        )
+    ).all()
+    if rows:
+        return [mission for mission, _total in rows], int(rows[0][1])
+    total = await session.scalar(select(func.count(Mission.id)).where(condition)) if offset else 0
+    return [], int(total or 0)
 
 
 async def member_links(session: AsyncSession, mission_id: int, user_id: int) -> list[MissionClass]:

@@ -238,6 +238,8 @@ async def test_lists_are_paginated(client: httpx.AsyncClient, world: World) -> N
     assert first.json()["total"] == second.json()["total"] == 5
     ids = [m["id"] for m in first.json()["items"] + second.json()["items"]]
     assert len(ids) == len(set(ids)) == 4
+    beyond = await client.get("/api/missions?offset=100", headers=world.headers("admin"))
+    assert beyond.json()["items"] == [] and beyond.json()["total"] == 5
     for query in ("limit=0", "limit=501", "offset=-1", "limit=x"):
         reply = await client.get(f"/api/missions?{query}", headers=world.headers("admin"))
         assert reply.status_code == 422, query

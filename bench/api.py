@@ -1,0 +1,380 @@
+"""Benchmark of the REST API: authenticated `GET /api/missions` through a real uvicorn server.
+
+The server runs in a subprocess on loopback, on a seeded temporary database (a teacher's
+school with a few dozen missions); a load generator in another process (raw keep-alive
+HTTP/1.1 over asyncio sockets, so that the client costs little) drives it with 50 concurrent
+connections for a fixed time. A bare FastAPI endpoint returning a constant is served and
+driven the same way in the same run, and the ratio of the two is reported. Both uvicorn
+set-ups are measured: `--loop asyncio --http h11` and `--loop uvloop --http httptools`
+(what `marsyard serve` picks when they are installed, as they are here).
+
+Targets: at least 1,000 requests/s at 50 clients, p99 at most 25 ms (on 2 cores shared by
+the server and the load generator).
+
+Run: `.venv/bin/python bench/api.py [--seconds 5] [--clients 50] [--missions 40] [--json]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+BENCH_DIR = Path(__file__).resolve().parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+TARGET_RPS = 1000.0
+TARGET_P99_MS = 25.0
+SETUPS = {"asyncio+h11": ("asyncio", "h11"), "uvloop+httptools": ("uvloop", "httptools")}
+PORT_RE = re.compile(rb"running on http://127\.0\.0\.1:(\d+)")
+BARE_PATH = "/api/constant"
+MISSIONS_PATH = "/api/missions"
+
+
+def bare_app() -> Any:
+    """The comparison: a FastAPI app with one endpoint returning a constant."""
+    from fastapi import FastAPI
+
+    app = FastAPI()
+
+    @app.get(BARE_PATH)
+    async def constant() -> dict[str, str]:
+        return {"status": "ok"}
+
+    return app
+
+
+# --- seeding ---------------------------------------------------------------------------
+
+
+def _settings(data_dir: Path) -> Any:
+    from server.core.settings import Settings
+
+    return Settings(data_dir=data_dir, environment="development")
+
+
+async def _seed(data_dir: Path, missions: int) -> str:
+    """A teacher, a class, a rover and `missions` missions; returns the teacher's token."""
+    from server.accounts.models import Role
+    from server.accounts.schemas import UserCreate
+    from server.accounts.service import create_user, issue_api_token
+    from server.app import create_app
+    from server.classes import service as classes
+    from server.classes.schemas import ClassCreate
+    from server.missions import service as missions_service
+    from server.missions.schemas import MissionCreate
+    from server.rovers import service as rovers
+    from server.rovers.schemas import RoverCreate
+    from server.yards import service as yards
+
+    app = create_app(_settings(data_dir))
+    async with app.router.lifespan_context(app), app.state.db.transaction() as session:
+        teacher = await create_user(
+            session,
+            app.state.hasher,
+            None,
+            UserCreate(username="bench-teacher", password="bench-password", role=Role.teacher),
+        )
+        school_class = await classes.create_class(session, teacher, ClassCreate(name="Bench"))
+        yard = (await yards.list_visible_yards(session, teacher, 0, 1))[0][0]
+        rover, _ = await rovers.register_rover(
+            session, teacher, RoverCreate(name="bench-rover", yard_id=yard.id)
+        )
+        for i in range(missions):
+            data = MissionCreate.model_validate(
+                {
+                    "title": f"Mission {i}",
+                    "description": "Drive to the landmark and take a picture",
+                    "yard_id": yard.id,
+                    "rover_id": rover.id,
+                    "kind": "script" if i % 2 else "teleop",
+                    "uplink_delay_s": float(i),
+                    "downlink_delay_s": float(i),
+                    "windows": {"up": {"period_s": 600, "open_s": 300}} if i % 3 else None,
+                    "class_ids": [school_class.id],
+                }
+            )
+            await missions_service.create_mission(session, teacher, data)
+        return await issue_api_token(session, app.state.settings, teacher)
+
+
+def seed(data_dir: Path, missions: int) -> str:
+    from server.core.migrate import upgrade_to_head
+
+    data_dir.mkdir(parents=True, exist_ok=True)
+    upgrade_to_head(_settings(data_dir).resolved_database_url)
+    return asyncio.run(_seed(data_dir, missions))
+
+
+# --- the server ------------------------------------------------------------------------
+
+
+@dataclass
+class Server:
+    process: subprocess.Popen[bytes]
+    port: int
+
+    def stop(self) -> None:
+        self.process.terminate()
+        try:
+            self.process.wait(10)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()
+
+
+def start_server(target: str, data_dir: Path, loop: str, http: str) -> Server:
+    """uvicorn in a subprocess on a free loopback port (it binds port 0 and logs the port)."""
+    command = [
+        sys.executable,
+        "-m",
+        "uvicorn",
+        "--factory",
+        target,
+        "--app-dir",
+        str(BENCH_DIR if target.startswith("api:") else ROOT),
+        "--host",
+        "127.0.0.1",
+        "--port",
+        "0",
+        "--loop",
+        loop,
+        "--http",
+        http,
+        "--no-access-log",
+        "--log-level",
+        "info",
+    ]
+    env = os.environ | {"MARSYARD_DATA_DIR": str(data_dir), "PYTHONPATH": str(ROOT)}
+    process = subprocess.Popen(
+        command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
+    assert process.stderr is not None
+    seen = b""
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        line = process.stderr.readline()
+        if not line:
+            break
+        seen += line
+        match = PORT_RE.search(line)
+        if match:
+            # keep draining stderr so the server never blocks on a full pipe
+            subprocess.Popen(["cat"], stdin=process.stderr, stdout=subprocess.DEVNULL)
+            return Server(process, int(match.group(1)))
+    process.kill()
+    raise SystemExit(f"bench/api.py: the server did not start:\n{seen.decode(errors='replace')}")
+
+
+# --- the load generator (runs in its own process) --------------------------------------
+
+
+async def _client(
+    port: int, request: bytes, warm_until: float, deadline: float, latencies: list[float]
+) -> tuple[int, int]:
+    """One keep-alive connection sending requests back to back; returns (ok, errors)."""
+    reader, writer = await asyncio.open_connection("127.0.0.1", port)
+    ok = errors = 0
+    try:
+        while (start := time.perf_counter()) < deadline:
+            writer.write(request)
+            head = await reader.readuntil(b"\r\n\r\n")
+            length = 0
+            for line in head.split(b"\r\n")[1:]:
+                name, _, value = line.partition(b":")
+                if name.strip().lower() == b"content-length":
+                    length = int(value)
+            await reader.readexactly(length)
+            if start >= warm_until:
+                latencies.append(time.perf_counter() - start)
+                if head.startswith(b"HTTP/1.1 200"):
+                    ok += 1
+                else:
+                    errors += 1
+    finally:
+        writer.close()
+    return ok, errors
+
+
+async def _load(
+    port: int, path: str, token: str, clients: int, warmup: float, seconds: float
+) -> dict:
+    request = (
+        f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n"
+        f"Authorization: Bearer {token}\r\nAccept: application/json\r\n\r\n"
+    ).encode()
+    latencies: list[float] = []
+    begin = time.perf_counter()
+    warm_until = begin + warmup
+    deadline = warm_until + seconds
+    results = await asyncio.gather(
+        *(_client(port, request, warm_until, deadline, latencies) for _ in range(clients))
+    )
+    measured = time.perf_counter() - warm_until
+    return {
+        "ok": sum(r[0] for r in results),
+        "errors": sum(r[1] for r in results),
+        "seconds": measured,
+        "latencies_ms": [round(x * 1000, 4) for x in latencies],
+    }
+
+
+def loadgen_main(args: argparse.Namespace) -> None:
+    try:
+        import uvloop
+
+        uvloop.install()
+    except ImportError:  # the plain loop only makes the client a little dearer
+        pass
+    result = asyncio.run(
+        _load(args.port, args.path, args.token, args.clients, args.warmup, args.seconds)
+    )
+    sys.stdout.write(json.dumps(result))
+
+
+def drive(port: int, path: str, token: str, clients: int, warmup: float, seconds: float) -> dict:
+    """Runs the load generator in a subprocess against `port`; returns the figures."""
+    import numpy as np
+
+    command = [
+        sys.executable,
+        str(Path(__file__).resolve()),
+        "--loadgen",
+        "--port",
+        str(port),
+        "--path",
+        path,
+        "--token",
+        token,
+        "--clients",
+        str(clients),
+        "--warmup",
+        str(warmup),
+        "--seconds",
+        str(seconds),
+    ]
+    done = subprocess.run(command, capture_output=True, check=True, timeout=warmup + seconds + 120)
+    raw = json.loads(done.stdout)
+    latencies = np.asarray(raw["latencies_ms"])
+    count = raw["ok"] + raw["errors"]
+    p50, p99 = (float(np.percentile(latencies, q)) if count else float("nan") for q in (50, 99))
+    return {
+        "requests_per_s": round(count / raw["seconds"], 1),
+        "p50_ms": round(p50, 2),
+        "p99_ms": round(p99, 2),
+        "requests": count,
+        "errors": raw["errors"],
+    }
+
+
+# --- the run ---------------------------------------------------------------------------
+
+
+def check_answer(port: int, token: str, missions: int) -> None:
+    """The measured endpoint really answers the seeded list (a 401 or 500 is not a figure)."""
+    import httpx
+
+    reply = httpx.get(
+        f"http://127.0.0.1:{port}{MISSIONS_PATH}", headers={"Authorization": f"Bearer {token}"}
+    )
+    if reply.status_code != 200 or reply.json()["total"] != missions:
+        raise SystemExit(f"bench/api.py: GET {MISSIONS_PATH} answered {reply.status_code}")
+
+
+def measure(args: argparse.Namespace) -> dict[str, Any]:
+    figures: dict[str, Any] = {
+        "clients": args.clients,
+        "missions": args.missions,
+        "seconds": args.seconds,
+        "target_requests_per_s": TARGET_RPS,
+        "target_p99_ms": TARGET_P99_MS,
+        "setups": {},
+    }
+    with tempfile.TemporaryDirectory(prefix="marsyard-bench-") as tmp:
+        data_dir = Path(tmp) / "data"
+        token = seed(data_dir, args.missions)
+        for name, (loop, http) in SETUPS.items():
+            setup: dict[str, Any] = {}
+            for label, target, path in (
+                ("bare", "api:bare_app", BARE_PATH),
+                ("missions", "server.app:create_app", MISSIONS_PATH),
+            ):
+                server = start_server(target, data_dir, loop, http)
+                try:
+                    if label == "missions":
+                        check_answer(server.port, token, args.missions)
+                    setup[label] = drive(
+                        server.port, path, token, args.clients, args.warmup, args.seconds
+                    )
+                finally:
+                    server.stop()
+            setup["ratio"] = round(
+                setup["missions"]["requests_per_s"] / setup["bare"]["requests_per_s"], 3
+            )
+            figures["setups"][name] = setup
+    best = max(figures["setups"].values(), key=lambda s: s["missions"]["requests_per_s"])
+    figures["meets_targets"] = (
+        best["missions"]["requests_per_s"] >= TARGET_RPS
+        and best["missions"]["p99_ms"] <= TARGET_P99_MS
+        and best["missions"]["errors"] == 0
+    )
+    return figures
+
+
+def report(figures: dict[str, Any]) -> None:
+    print(
+        f"GET {MISSIONS_PATH}, {figures['missions']} missions, bearer token, "
+        f"{figures['clients']} keep-alive clients, {figures['seconds']} s each"
+    )
+    for name, setup in figures["setups"].items():
+        missions, bare = setup["missions"], setup["bare"]
+        print(f"  uvicorn {name}:")
+        print(
+            f"    missions: {missions['requests_per_s']:8.0f} req/s (target >= {TARGET_RPS:.0f})"
+            f"   p50 {missions['p50_ms']:6.2f} ms   p99 {missions['p99_ms']:6.2f} ms"
+            f" (target <= {TARGET_P99_MS:.0f})   errors {missions['errors']}"
+        )
+        print(
+            f"    bare constant: {bare['requests_per_s']:8.0f} req/s"
+            f"   p50 {bare['p50_ms']:6.2f} ms   p99 {bare['p99_ms']:6.2f} ms"
+        )
+        print(f"    ratio missions / bare: {setup['ratio']:.2f}")
+    print(f"  meets the targets: {'yes' if figures['meets_targets'] else 'no'}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--clients", type=int, default=50)
+    parser.add_argument("--seconds", type=float, default=5.0, help="measured per server")
+    parser.add_argument("--warmup", type=float, default=1.0)
+    parser.add_argument("--missions", type=int, default=40)
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    # the load generator's own arguments (it is this file, run as a subprocess)
+    parser.add_argument("--loadgen", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--port", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--path", help=argparse.SUPPRESS)
+    parser.add_argument("--token", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.loadgen:
+        loadgen_main(args)
+        return
+    figures = measure(args)
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        report(figures)
+
+
+if __name__ == "__main__":
+    main()
