@@ -67,3 +67,30 @@ def test_logout_returns_to_login_and_the_old_cookie_no_longer_works(
     # a page that needs a login sends the visitor to the login form
     page.goto("/#/missions")
     expect(page.get_by_role("heading", name="Log in to Mars Yard")).to_be_visible()
+
+
+def test_a_session_that_ends_elsewhere_sends_the_page_to_login_saying_so(
+    open_page: Callable[..., Page], make_student: Callable[..., Person], server: LiveServer
+) -> None:
+    student = make_student()
+    page = open_page()
+    page.goto("/")
+    log_in(page, student.username, student.password)
+    # the same session logged out from elsewhere (another tab, an expiry)
+    cookies = {c["name"]: c["value"] for c in page.context.cookies()}
+    csrf = page.evaluate("localStorage.getItem('marsyard.csrf')")
+    logout = httpx.post(
+        f"{server.url}/api/auth/logout", cookies=cookies, headers={"X-CSRF-Token": csrf}
+    )
+    assert logout.status_code == 204, logout.text
+    page.get_by_role("navigation", name="Main").get_by_role("link", name="My runs").click()
+    expect(page.get_by_role("heading", name="Log in to Mars Yard")).to_be_visible()
+    expect(
+        page.get_by_role("status").filter(has_text="Your session has ended; please log in again.")
+    ).to_be_visible()
+    # logging in again returns to the page that was wanted
+    log_in_again = page.get_by_role("button", name="Log in")
+    page.get_by_label("Username").fill(student.username)
+    page.get_by_label("Password").fill(student.password)
+    log_in_again.click()
+    expect(page.get_by_role("heading", name="My runs")).to_be_visible()

@@ -211,3 +211,35 @@ def test_a_teacher_takes_over_a_rover_that_a_student_is_driving(
     ).to_be_visible()
     expect(page.get_by_text("you are driving")).to_be_visible()
     assert student_api.get(f"/api/runs/{students_run['id']}").json()["status"] == "taken_over"
+
+
+def test_the_run_page_says_plainly_what_the_server_does_not_offer(
+    open_page: Callable[..., Page],
+    setup: Setup,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    unique: Callable[[str], str],
+) -> None:
+    mission = make_mission(teacher_api, setup, unique)
+    student_api = server.api(setup.student.username, setup.student.password)
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    page = open_page(setup.state)
+    # as on a server without these yet: no messages route, a yard that fails
+    page.route(
+        "**/api/runs/*/messages*",
+        lambda route: route.fulfill(status=404, json={"detail": "Not Found"}),
+    )
+    page.route(
+        "**/api/yards/*", lambda route: route.fulfill(status=500, body="Internal Server Error")
+    )
+    page.goto(f"/#/runs/{run['id']}")
+    expect(page.get_by_role("region", name="Messages")).to_contain_text(
+        f"Could not load the messages: this server does not offer it yet "
+        f"(GET /api/runs/{run['id']}/messages is not available)."
+    )
+    expect(
+        page.get_by_role("alert").filter(has_text="Could not load the yard map")
+    ).to_contain_text("the server failed (HTTP 500)")
+    # the rest of the page works
+    expect(page.get_by_role("region", name="Link").locator("dl")).to_contain_text("Uplink delay5 s")
+    expect(page.get_by_role("button", name="Send script")).to_be_enabled()

@@ -158,6 +158,7 @@ export function describeError(error, doing) {
   if (error.missingEndpoint) {
     return `${prefix}this server does not offer it yet (${error.method} ${error.path.split("?")[0]} is not available).`;
   }
+  if (status >= 500) return `${prefix}the server failed (HTTP ${status}). Try again; if it keeps failing, tell an administrator.`;
   if (status === 422 && Array.isArray(detail)) {
     const lines = detail.map((item) => {
       if (item && typeof item === "object" && "line" in item) return `line ${item.line}, column ${item.column}: ${item.message}`;
@@ -177,6 +178,5 @@ export function describeError(error, doing) {
   if (status === 401) return `${prefix}you are not logged in.`;
   if (status === 403) return `${prefix}you are not allowed to do that.`;
   if (status === 404) return `${prefix}it was not found (it may have been deleted).`;
-  if (status >= 500) return `${prefix}the server failed (HTTP ${status}). Try again; if it keeps failing, tell an administrator.`;
   return `${prefix}the server answered HTTP ${status}.`;
 }
