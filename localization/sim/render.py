@@ -209,7 +209,10 @@ class CameraRenderer:
         )
         rover = world_to_rover_3d(pose, corners)
         optical = (rover - cam.position) @ cam.rotation
-        camera_world = centre - world_to_rover_3d(pose, centre[None, :])[0] + cam.position
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        camera_world = np.array(
+            [pose[0] + c * cam.x - s * cam.y, pose[1] + s * cam.x + c * cam.y, cam.z]
+        )
         if optical[:, 2].min() < 0.1 or np.dot(normal, camera_world - centre) <= 0:
             return
         uv = self._project(optical).astype(np.float32)

@@ -1,0 +1,225 @@
+"""Benchmark of the localizer on one core: speed per frame and stage, and accuracy.
+
+    python bench/localization.py [--quick] [--json]
+
+Prints each figure of issue 3 beside its target:
+- the whole pipeline per 640x480 frame (detection, memory, matching, filter; not rendering),
+  median, with the ball detector (<= 10 ms) and with AprilTags (<= 15 ms), and per stage;
+- the two-stage ball search against a single full-resolution search on the same frames: the
+  speed-up (>= 3x) and the share of detections both find;
+- matching five observations with three candidate identities each (<= 5 ms);
+- accuracy in the simulator on every shipped path of both yards with both detectors after three
+  laps: position RMSE (<= 0.05 m), heading RMSE (<= 2 deg), and improvement over odometry
+  alone (>= 5x). `--quick` runs one lap of `lap` only.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse
+import json
+import statistics
+import time
+from typing import Any
+
+import cv2
+import numpy as np
+
+from localization import evaluate
+from localization.detection import Observation
+from localization.geometry import world_to_rover
+from localization.localizer import Localizer, LocalizerConfig
+from localization.matching import Matcher, MatcherParams
+from localization.sim import (
+    BodyParams,
+    CameraRenderer,
+    DiffDriveBody,
+    PathFollower,
+    RenderParams,
+    path_start_pose,
+)
+from localization.sim.drive import FollowerParams
+from localization.spheres import SphereDetector, SphereDetectorParams
+from localization.yard import load_yard
+
+
+def recorded_drive(yard_name: str, frames: int, seed: int = 5):
+    """Odometry readings and rendered frames of a drive along the yard's lap."""
+    yard = load_yard(yard_name)
+    config = LocalizerConfig()
+    points = yard.paths["lap"]
+    body = DiffDriveBody(yard, BodyParams(), path_start_pose(points), seed)
+    renderer = CameraRenderer(yard, config.camera, RenderParams(), seed)
+    follower = PathFollower(points, 3, config.filter.geometry, FollowerParams())
+    record = []
+    for _ in range(frames):
+        command = follower.command(body.pose) or (0.0, 0.0)
+        step = body.step(command[0], command[1], 0.1)
+        record.append((step.odometry, renderer.render(body.pose)))
+    return yard, record
+
+
+def pipeline_timings(yard, record, detector: str) -> dict[str, float]:
+    """Median milliseconds per frame of the whole pipeline and of each stage."""
+    localizer = Localizer.for_yard(yard, LocalizerConfig(detector=detector))
+    totals: list[float] = []
+    stages: dict[str, list[float]] = {}
+    for odometry, image in record:
+        start = time.perf_counter()
+        localizer.on_odometry(odometry)
+        estimate = localizer.on_image(image)
+        totals.append(time.perf_counter() - start)
+        for name, seconds in estimate.timings.items():
+            stages.setdefault(name, []).append(seconds)
+    result = {"total": statistics.median(totals) * 1e3}
+    result.update({name: statistics.median(v) * 1e3 for name, v in stages.items()})
+    return result
+
+
+def two_stage_against_full(yard, record) -> dict[str, float]:
+    """Median detection times of the two searches and the share of common detections."""
+    params = SphereDetectorParams(use_projection=False)
+    camera = LocalizerConfig().camera
+    two = SphereDetector(camera, yard.spheres(), params)
+    full = SphereDetector(
+        camera, yard.spheres(), SphereDetectorParams(coarse_scale=1, use_projection=False)
+    )
+    times: dict[str, list[float]] = {"two_stage": [], "full": []}
+    both = only_one = 0
+    for _, image in record:
+        found = {}
+        for name, detector in (("two_stage", two), ("full", full)):
+            start = time.perf_counter()
+            found[name] = detector.detect(image, None)
+            times[name].append(time.perf_counter() - start)
+        a = np.array([o.pixel for o in found["two_stage"]]).reshape(-1, 2)
+        b = np.array([o.pixel for o in found["full"]]).reshape(-1, 2)
+        for points, others in ((a, b), (b, a)):
+            for point in points:
+                close = len(others) and np.min(np.linalg.norm(others - point, axis=1)) < 2.0
+                both += bool(close)
+                only_one += not close
+    two_ms = statistics.median(times["two_stage"]) * 1e3
+    full_ms = statistics.median(times["full"]) * 1e3
+    return {
+        "two_stage_ms": two_ms,
+        "full_resolution_ms": full_ms,
+        "speedup": full_ms / two_ms,
+        "same_detections": both / max(1, both + only_one),
+    }
+
+
+def matching_time(repeats: int = 200) -> float:
+    """Median milliseconds to match five observations with three candidate identities each."""
+    rng = np.random.default_rng(0)
+    names = [f"lm{i}" for i in range(10)]
+    landmarks = {
+        n: (float(x), float(y)) for n, (x, y) in zip(names, rng.uniform(0, 8, (10, 2)), strict=True)
+    }
+    pose = np.array([3.0, 4.0, 0.5])
+    observations = []
+    for i in range(5):
+        rover = world_to_rover(pose, np.array([landmarks[names[i]]]))[0] + rng.normal(0, 0.01, 2)
+        candidates = ((names[i], 0.6), (names[(i + 4) % 10], 0.25), (names[(i + 7) % 10], 0.15))
+        observations.append(
+            Observation(float(rover[0]), float(rover[1]), ((1e-4, 0.0), (0.0, 1e-4)), candidates)
+        )
+    matcher = Matcher(landmarks, MatcherParams())
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        match = matcher.match(observations)
+        times.append(time.perf_counter() - start)
+    assert match is not None and np.allclose(match.pose[:2], pose[:2], atol=0.05)
+    return statistics.median(times) * 1e3
+
+
+def accuracy(quick: bool) -> list[dict[str, Any]]:
+    runs = []
+    for yard_name in ("mini", "main"):
+        yard = load_yard(yard_name)
+        paths = ["lap"] if quick else list(yard.paths)
+        for detector in ("spheres", "apriltag"):
+            for path in paths:
+                scores, _ = evaluate.run(yard, path, 1, detector, 1 if quick else 3)
+                keep = (
+                    "yard",
+                    "path",
+                    "detector",
+                    "laps",
+                    "frames",
+                    "position_rmse_m",
+                    "heading_rmse_deg",
+                    "odometry_position_rmse_m",
+                    "improvement_over_odometry",
+                    "identification_accuracy",
+                )
+                runs.append({k: scores[k] for k in keep})
+    return runs
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    cv2.setNumThreads(1)
+    yard, record = recorded_drive("mini", 60 if args.quick else 300)
+    figures: dict[str, Any] = {
+        "pipeline_spheres_ms": pipeline_timings(yard, record, "spheres"),
+        "pipeline_apriltag_ms": pipeline_timings(yard, record, "apriltag"),
+        "circle_search": two_stage_against_full(yard, record),
+        "matching_5x3_ms": matching_time(),
+        "accuracy": accuracy(args.quick),
+    }
+    worst = {
+        "position_rmse_m": max(r["position_rmse_m"] for r in figures["accuracy"]),
+        "heading_rmse_deg": max(r["heading_rmse_deg"] for r in figures["accuracy"]),
+        "improvement_over_odometry": min(
+            r["improvement_over_odometry"] for r in figures["accuracy"]
+        ),
+    }
+    figures["accuracy_worst"] = worst
+    if args.json:
+        print(json.dumps(figures))
+        return 0
+    sp, tag, cs = (
+        figures["pipeline_spheres_ms"],
+        figures["pipeline_apriltag_ms"],
+        figures["circle_search"],
+    )
+    print("figure                                         measured      target")
+    print(f"pipeline per frame, ball detector (median)   {sp['total']:8.2f} ms   <= 10 ms")
+    print(f"pipeline per frame, AprilTags (median)       {tag['total']:8.2f} ms   <= 15 ms")
+    for label, stages in (("balls", sp), ("tags", tag)):
+        text = ", ".join(f"{k} {v:.2f}" for k, v in stages.items() if k != "total")
+        print(f"  stages ({label}) [ms]: {text}")
+    print(
+        f"two-stage vs full-resolution circle search   {cs['speedup']:8.1f} x    >= 3 x"
+        f"  ({cs['two_stage_ms']:.2f} vs {cs['full_resolution_ms']:.2f} ms, "
+        f"{100 * cs['same_detections']:.0f} % same detections)"
+    )
+    print(
+        f"matching 5 observations x 3 candidates       {figures['matching_5x3_ms']:8.2f} ms"
+        "   <= 5 ms"
+    )
+    print("accuracy (seed 1):  yard path detector laps: position RMSE / heading RMSE / x odometry")
+    for r in figures["accuracy"]:
+        print(
+            f"  {r['yard']:5} {r['path']:9} {r['detector']:9} {r['laps']}: "
+            f"{r['position_rmse_m']:.3f} m (<= 0.05)  {r['heading_rmse_deg']:.2f} deg (<= 2)  "
+            f"{r['improvement_over_odometry']:.1f} x (>= 5)  id {r['identification_accuracy']:.3f}"
+        )
+    print(
+        f"worst: {worst['position_rmse_m']:.3f} m (<= 0.05), {worst['heading_rmse_deg']:.2f} deg "
+        f"(<= 2), {worst['improvement_over_odometry']:.1f} x (>= 5)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
