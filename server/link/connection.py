@@ -22,8 +22,10 @@ from server.link.protocol import StatusLevel as Level
 from server.link.topics import (
     ESTOP_TOPIC,
     LINK_TOPIC,
+    LINK_TYPE,
     PLAYED_UP_TOPICS,
     SEND_SCRIPT_SERVICE,
+    TOPIC_RULES,
     Direction,
     direction_of,
     priority_of,
@@ -172,6 +174,22 @@ def _ack(
         future.add_done_callback(done)
 
 
+def rosapi_reply(op: p.CallService) -> str:
+    """The few rosapi services roslibpy clients ask a rosbridge server, answered at once."""
+    if op.service == "/rosapi/topics":
+        topics = [
+            (LINK_TOPIC, LINK_TYPE),
+            *((rule.pattern.pattern.strip("^$"), rule.type) for rule in TOPIC_RULES),
+        ]
+        values = {"topics": [t for t, _ in topics], "types": [k for _, k in topics]}
+        return p.encode_service_response(op.service, values, True, op.id)
+    if op.service == "/rosapi/get_time":
+        now = time.time()
+        stamp = {"secs": int(now), "nsecs": int((now % 1) * 1e9)}
+        return p.encode_service_response(op.service, {"time": stamp}, True, op.id)
+    return p.encode_service_response(op.service, {"error": "not available here"}, False, op.id)
+
+
 class ViewerConnection(LinkConnection):
     """A student's (or teacher's, or observer's) view of a run's rover through its delay lines."""
 
@@ -284,6 +302,9 @@ class ViewerConnection(LinkConnection):
     async def _call(self, op: p.CallService) -> None:
         if op.service == SEND_SCRIPT_SERVICE:
             await self._send_script(op)
+            return
+        if op.service.startswith("/rosapi/"):
+            self.outbox.put(rosapi_reply(op))
             return
         if self.access is RunAccess.observer:
             self.error("observers may not call the rover's services", op.id)

@@ -80,3 +80,16 @@ async def test_messages_lists_times_and_status(world: World) -> None:
         assert hidden.status_code == 404
     await rover.close()
     await student.close()
+
+
+async def test_rosapi_questions_are_answered_at_once(world: World) -> None:
+    """What roslibpy's Ros.get_topics() and get_time() ask a rosbridge server."""
+    student = await Peer.connect(world.run_url(world.student))
+    await student.send({"op": "call_service", "id": "t", "service": "/rosapi/topics", "args": {}})
+    reply = await student.recv(within=1)
+    assert reply["id"] == "t" and reply["result"] is True
+    assert "/odom" in reply["values"]["topics"] and "/marsyard/link" in reply["values"]["topics"]
+    await student.send({"op": "call_service", "id": "g", "service": "/rosapi/get_time"})
+    reply = await student.recv(within=1)
+    assert abs(reply["values"]["time"]["secs"] - time.time()) < 5
+    await student.close()
