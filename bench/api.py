@@ -30,7 +30,10 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
-BENCH_DIR = Path(__file__).resolve().parent
+# run as a script, this file's folder comes first on the path, where other benchmarks' names
+# (bench/localization.py, bench/teamsim.py) would shadow the packages
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
@@ -143,7 +146,7 @@ def start_server(target: str, data_dir: Path, loop: str, http: str) -> Server:
         "--factory",
         target,
         "--app-dir",
-        str(BENCH_DIR if target.startswith("api:") else ROOT),
+        str(ROOT),
         "--host",
         "127.0.0.1",
         "--port",
@@ -307,7 +310,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         for name, (loop, http) in SETUPS.items():
             setup: dict[str, Any] = {}
             for label, target, path in (
-                ("bare", "api:bare_app", BARE_PATH),
+                ("bare", "bench.api:bare_app", BARE_PATH),
                 ("missions", "server.app:create_app", MISSIONS_PATH),
             ):
                 server = start_server(target, data_dir, loop, http)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from sqlalchemy import ColumnElement, Select, func, or_, select, true
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import selectinload
@@ -43,26 +45,42 @@ def visible_missions(actor: User) -> ColumnElement[bool]:
 
 async def list_missions(
     session: AsyncSession, actor: User, *, offset: int, limit: int
-) -> tuple[list[Mission], int]:
-    """One page of the missions `actor` sees, and how many there are in all.
+) -> tuple[list[dict[str, Any]], int]:
+    """One page of the missions `actor` sees, as plain rows (the columns of `missions` plus
+    `class_ids` and `observer_class_ids`), and how many there are in all.
 
-    The total comes with the page (a window count), so the hot list is one query plus the
-    class links' one."""
+    The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects, and
+    takes the total from a window count in the page's own query: two queries in all."""
+    table = Mission.__table__
     condition = visible_missions(actor)
-    rows = (
+    page = (
         await session.execute(
-            select(Mission, func.count().over())
+            select(table, func.count().over().label("total_count"))
             .where(condition)
-            .options(selectinload(Mission.class_links))
-            .order_by(Mission.id)
+            .order_by(table.c.id)
             .offset(offset)
             .limit(limit)
         )
-    ).all()
-    if rows:
-        return [mission for mission, _total in rows], int(rows[0][1])
-    total = await session.scalar(select(func.count(Mission.id)).where(condition)) if offset else 0
-    return [], int(total or 0)
+    ).mappings()
+    rows = [dict(row) for row in page]
+    if not rows:
+        total = (
+            await session.scalar(select(func.count(Mission.id)).where(condition)) if offset else 0
+        )
+        return [], int(total or 0)
+    total = int(rows[0]["total_count"])
+    links = await session.execute(
+        select(MissionClass.mission_id, MissionClass.class_id, MissionClass.observer)
+        .where(MissionClass.mission_id.in_([row["id"] for row in rows]))
+        .order_by(MissionClass.class_id)
+    )
+    by_mission: dict[int, tuple[list[int], list[int]]] = {row["id"]: ([], []) for row in rows}
+    for mission_id, class_id, observer in links:
+        by_mission[mission_id][1 if observer else 0].append(class_id)
+    for row in rows:
+        del row["total_count"]
+        row["class_ids"], row["observer_class_ids"] = by_mission[row["id"]]
+    return rows, total
 
 
 async def member_links(session: AsyncSession, mission_id: int, user_id: int) -> list[MissionClass]:

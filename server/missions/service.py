@@ -88,7 +88,8 @@ async def get_managed_mission(session: AsyncSession, actor: User, mission_id: in
 
 async def list_visible_missions(
     session: AsyncSession, actor: User, offset: int, limit: int
-) -> tuple[list[Mission], int]:
+) -> tuple[list[dict[str, Any]], int]:
+    """Rows with the fields of MissionPublic (see repository.list_missions)."""
     return await repository.list_missions(session, actor, offset=offset, limit=limit)
 
 
