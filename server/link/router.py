@@ -7,6 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Depends, Query, Request, WebSocket, status
 
 from server.core.pagination import PageDep
+from server.core.params import EntityId
 from server.deps import CurrentUser, SessionDep
 from server.link import service
 from server.link.connection import RoverConnection, ViewerConnection
@@ -58,6 +59,8 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     hub: Hub = app.state.hub
     settings = app.state.settings
     credential = viewer_credential(websocket, settings)
+    if not 1 <= run_id < 2**31:
+        credential = "not found"
     if isinstance(credential, str):
         await reject(websocket, credential)
         return
@@ -145,7 +148,7 @@ async def rover_socket(websocket: WebSocket) -> None:
     status_code=status.HTTP_202_ACCEPTED,
 )
 async def send_script(
-    run_id: int, body: ScriptSubmit, session: SessionDep, user: CurrentUser, hub: HubDep
+    run_id: EntityId, body: ScriptSubmit, session: SessionDep, user: CurrentUser, hub: HubDep
 ) -> QueuedMessage:
     """Validate a script (422 with the line and column of each problem) and put it on the
     uplink as `/marsyard/script`: 202 with its message id and due time, once committed."""
@@ -154,7 +157,7 @@ async def send_script(
 
 @router.get("/api/runs/{run_id}/messages", response_model=LinkMessageList)
 async def list_messages(
-    run_id: int,
+    run_id: EntityId,
     session: SessionDep,
     user: CurrentUser,
     page: PageDep,
@@ -172,7 +175,7 @@ async def list_messages(
     "/api/runs/{run_id}/stop", response_model=QueuedMessage, status_code=status.HTTP_202_ACCEPTED
 )
 async def emergency_stop(
-    run_id: int,
+    run_id: EntityId,
     session: SessionDep,
     user: CurrentUser,
     hub: HubDep,
