@@ -110,7 +110,7 @@ async function logout() {
 function loggedIn(loggedIn, next) {
   user = loggedIn;
   notify("");
-  navigate(next && next !== "#/login" ? next : "#/");
+  navigate(next && next.startsWith("#/") && !next.startsWith("#/login") ? next : "#/");
 }
 
 async function route() {
@@ -124,12 +124,18 @@ async function route() {
     cleanup = null;
   }
   const { path, query } = parseHash();
+  if (path === "login" && user) {
+    // already logged in: the login page has nothing to offer
+    const next = query.get("next") || "#/";
+    history.replaceState(null, "", next.startsWith("#/") && !next.startsWith("#/login") ? next : "#/");
+    route();
+    return;
+  }
   if (path === "login" || !user) {
     const next = path === "login" ? query.get("next") || "#/" : location.hash || "#/";
     if (path !== "login") {
       history.replaceState(null, "", `#/login?next=${encodeURIComponent(next)}`);
     }
-    user = null;
     drawShell();
     const view = await import("./views/login.js");
     if (count !== renderCount) return;
