@@ -160,6 +160,9 @@ def test_a_teacher_creates_a_mission(
     shot(page, tmp_path, "mission-form-error")
 
     page.get_by_label("Downlink open intervals (s)").fill("0-60, 300-360")
+    page.get_by_text("More link settings").click()
+    page.get_by_label("Downlink bandwidth (bit/s)").fill("20000")
+    page.get_by_label("Message time to live (s)").fill("3600")
     page.get_by_role("button", name="Create mission").click()
     expect(page.get_by_role("status").filter(has_text="Mission created.")).to_be_visible()
     row = page.get_by_role("row").filter(has_text=title)
@@ -175,4 +178,6 @@ def test_a_teacher_creates_a_mission(
     assert stored["class_ids"] == [klass["id"]]
     assert stored["windows"]["up"] == {"period_s": 600, "open_s": 120, "offset_s": 0}
     assert stored["windows"]["down"] == {"intervals": [[0, 60], [300, 360]]}
+    assert (stored["uplink_bandwidth_bps"], stored["downlink_bandwidth_bps"]) == (None, 20000)
+    assert stored["message_ttl_s"] == 3600
     assert re.fullmatch(r"\d+", str(stored["id"]))

@@ -77,6 +77,16 @@ export async function render({ main, user, setTitle, navigate }) {
   const teamCase = h("input", { type: "number", min: 1, max: 3, value: "1" });
   const seed = h("input", { type: "number", min: 0, value: "1" });
   const teamFields = h("div", { class: "row", hidden: true }, field("Team case", teamCase, "1: base + 1 rover; 2: + 2 rovers; 3: + a drone"), field("Seed", seed));
+  const upRate = h("input", { type: "number", min: 0, step: "any", placeholder: "unlimited" });
+  const downRate = h("input", { type: "number", min: 0, step: "any", placeholder: "unlimited" });
+  const ttl = h("input", { type: "number", min: 0, step: "any", placeholder: "none" });
+  const observers = h("input", { autocomplete: "off", placeholder: "e.g. 12, 40" });
+  const more = h("details", null, h("summary", null, "More link settings"),
+    h("div", { class: "row" },
+      field("Uplink bandwidth (bit/s)", upRate, "empty: unlimited"),
+      field("Downlink bandwidth (bit/s)", downRate, "large pictures take time to come down"),
+      field("Message time to live (s)", ttl, "a message that cannot arrive in time is reported expired")),
+    field("Observer class ids", observers, "classes of any school whose members may watch, by id"));
   const errors = alertBox();
 
   const fillRovers = () => {
@@ -103,6 +113,7 @@ export async function render({ main, user, setTitle, navigate }) {
         field("Uplink delay (s)", up, "Earth to rover, one way; 0 to 86400"),
         field("Downlink delay (s)", down, "rover to Earth, one way")),
       h("div", { class: "row" }, upWindow.element, downWindow.element),
+      more,
       classBoxes.length
         ? h("fieldset", null, h("legend", null, "Classes"), h("div", { class: "checks" }, classBoxes.map(({ box, name }) => h("label", { class: "check" }, box, name))))
         : h("p", { class: "hint" }, isTeacher(user) ? "No classes yet: students see a mission only through a class. " : "", isTeacher(user) ? h("a", { href: "#/classes" }, "Create a class") : ""),
@@ -129,6 +140,18 @@ export async function render({ main, user, setTitle, navigate }) {
         windows: { up: upWindow.value(), down: downWindow.value() },
         class_ids: classBoxes.filter(({ box }) => /** @type {HTMLInputElement} */ (box).checked).map(({ id }) => id),
       };
+      const optional = (/** @type {HTMLElement} */ el) => {
+        const text = /** @type {HTMLInputElement} */ (el).value.trim();
+        return text === "" ? undefined : Number(text);
+      };
+      const extras = { uplink_bandwidth_bps: optional(upRate), downlink_bandwidth_bps: optional(downRate), message_ttl_s: optional(ttl) };
+      for (const [key, value] of Object.entries(extras)) if (value !== undefined) body[key] = value;
+      const observerText = /** @type {HTMLInputElement} */ (observers).value.trim();
+      if (observerText) {
+        const ids = observerText.split(/[\s,;]+/).filter(Boolean).map(Number);
+        if (ids.some((id) => !Number.isInteger(id) || id < 1)) throw new Error("Observer class ids: whole numbers separated by commas, e.g. 12, 40");
+        body.observer_class_ids = ids;
+      }
       if (isTeam) body.params = { case: Number(/** @type {HTMLInputElement} */ (teamCase).value), seed: Number(/** @type {HTMLInputElement} */ (seed).value) };
     } catch (error) {
       replace(errors, error instanceof Error ? error.message : String(error));
