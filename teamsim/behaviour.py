@@ -159,6 +159,7 @@ def transfer(w: World, agent: Agent, cmd: Command, dt: float) -> None:
     if state == "arrived":
         waited = agent.memo.setdefault("unload_since", w.time_s)
         if w.time_s - waited > w.config.mission.transmit_timeout_s and not _link(w, agent, w.base):
+            agent.memo["unload_failed"] = True
             _finish(w, agent, cmd, CANCELLED, "no optical link to the base")
     else:
         agent.memo.pop("unload_since", None)
@@ -259,6 +260,9 @@ def act(w: World, agent: Agent, dt: float) -> None:
     agent.memo["moved"] = False
     if active is None:
         hold(w, agent)
+        if agent.storage_mb > 1e-6 and not agent.memo.get("unload_failed"):
+            # idle with pictures (say, after a recall): take them home
+            w.issue(agent, "transfer", agent.name, w.config.mission.priority_goto)
     elif active.kind in ("explore", "image"):
         if active.kind == "image" and agent.storage_mb >= agent.spec.storage_mb:
             _finish(w, agent, active, COMPLETE, "storage full")

@@ -101,6 +101,8 @@ def user_command(w: World, kind: str, priority: int | None, params: dict[str, An
     for name in names:
         if name not in mobile:
             raise ValueError(f"agent: expected one of {', '.join(mobile)}, got {name!r}")
+        if kind == "image" and w.by_name[str(name)].spec.camera is None:
+            raise ValueError(f"agent: {name} has no camera to image with")
     ids = []
     for name in names:
         assert isinstance(name, str)

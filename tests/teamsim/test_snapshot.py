@@ -54,6 +54,8 @@ def test_recall_reaches_the_rover_through_merges_and_brings_it_home() -> None:
     assert ugv.cell(b) == sim.world.base.cell(b)
     image = [c for c in ugv.pool.data.values() if c.kind == "image"]
     assert image and all(c.status == "cancelled" for c in image), "recall drops the imaging"
+    sim.run(sim.time_s + 120.0)
+    assert ugv.storage_mb == 0.0, "and unloads its pictures at the base"
 
 
 def test_bad_base_commands_name_the_field() -> None:
@@ -64,5 +66,8 @@ def test_bad_base_commands_name_the_field() -> None:
         sim.add_base_command("image", 50, agent="nobody")
     with pytest.raises(ValueError, match="agent"):
         sim.add_base_command("mule", 70, target="ugv1")  # case 1 has no drone
+    drone = Simulation(load_config("3", overrides=SMALL), seed=2)
+    with pytest.raises(ValueError, match="no camera"):
+        drone.add_base_command("image", 50, agent="uav1")
     with pytest.raises(ValueError, match="x"):
         sim.add_base_command("goto", 50, agent="ugv1", y=1.0)
