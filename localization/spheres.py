@@ -42,6 +42,7 @@ class SphereDetectorParams:
     roi_pad: int = 5
     use_projection: bool = True
     saturation_min: int = 100
+    value_min: int = 45
     min_radius_px: float = 2.5
     edge_offset_px: float = 0.7  # blob boundary pixels lie this far inside the true edge
     radius_sigma_px: float = 0.3
@@ -60,7 +61,10 @@ def _fit_circle(points: np.ndarray) -> tuple[float, float, float] | None:
         return None
     a = np.column_stack([2.0 * points, np.ones(len(points))])
     b = (points * points).sum(axis=1)
-    (cx, cy, c), *_ = np.linalg.lstsq(a, b, rcond=None)
+    try:  # the normal equations of a 3-parameter fit: much cheaper than lstsq
+        cx, cy, c = np.linalg.solve(a.T @ a, a.T @ b)
+    except np.linalg.LinAlgError:
+        return None
     r2 = c + cx * cx + cy * cy
     return (float(cx), float(cy), math.sqrt(r2)) if r2 > 0 else None
 
@@ -198,7 +202,9 @@ class SphereDetector:
         hsv = cv2.cvtColor(image[y0:y1, x0:x1], cv2.COLOR_BGR2HSV)
         saturation = hsv[:, :, 1]
         otsu, _ = cv2.threshold(saturation, 0, 255, cv2.THRESH_BINARY | cv2.THRESH_OTSU)
-        _, mask = cv2.threshold(saturation, max(otsu, p.saturation_min), 255, cv2.THRESH_BINARY)
+        # dark pixels have meaningless saturation (noise over a small value): leave them out
+        low = (0, int(max(otsu, p.saturation_min)) + 1, p.value_min)
+        mask = cv2.inRange(hsv, low, (180, 255, 255))
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         found = []
         for contour in contours:
