@@ -14,7 +14,7 @@ from playwright.sync_api import Browser, Page, expect
 
 from tests.web.conftest import Person
 from tests.web.live import LiveServer, missing_routes, server_routes
-from tests.web.support import BROWSER_TESTS, save_login_state, shot
+from tests.web.support import BROWSER_TESTS, log_in, save_login_state, shot
 
 pytestmark = [*BROWSER_TESTS, missing_routes("web", "/api/missions/{mission_id}/runs")]
 
@@ -243,3 +243,37 @@ def test_the_run_page_says_plainly_what_the_server_does_not_offer(
     # the rest of the page works
     expect(page.get_by_role("region", name="Link").locator("dl")).to_contain_text("Uplink delay5 s")
     expect(page.get_by_role("button", name="Send script")).to_be_enabled()
+
+
+def test_an_observer_watches_a_run_without_controls(
+    open_page: Callable[..., Page],
+    setup: Setup,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    unique: Callable[[str], str],
+) -> None:
+    observer = teacher_api.post(
+        "/api/users",
+        json={"username": unique("observer"), "password": "observer-pass-1", "role": "observer"},
+    ).json()
+    watchers = teacher_api.post("/api/classes", json={"name": unique("Visitors")}).json()
+    teacher_api.post(f"/api/classes/{watchers['id']}/members", json={"user_id": observer["id"]})
+    mission = make_mission(teacher_api, setup, unique, observer_class_ids=[watchers["id"]])
+    student_api = server.api(setup.student.username, setup.student.password)
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+
+    page = open_page()
+    page.goto("/")
+    log_in(page, observer["username"], "observer-pass-1")
+    nav = page.get_by_role("navigation", name="Main")
+    nav.get_by_role("link", name="Missions").click()
+    expect(page.get_by_role("cell", name=mission["title"])).to_be_visible()
+    expect(page.get_by_role("button", name=re.compile("^Start run"))).to_have_count(0)
+    nav.get_by_role("link", name="Runs").click()
+    page.get_by_role("link", name=f"Run {run['id']}", exact=True).click()
+    expect(page.get_by_text("you are watching")).to_be_visible()
+    expect(page.get_by_role("region", name="Link").locator("dl")).to_contain_text("Uplink delay5 s")
+    # read only: nothing to send, nothing to drive, nothing to stop or end
+    expect(page.get_by_role("button", name="Send script")).to_have_count(0)
+    expect(page.get_by_role("button", name="Forward")).to_have_count(0)
+    expect(page.get_by_role("button", name=re.compile("Emergency stop|End run"))).to_have_count(0)
