@@ -399,6 +399,8 @@ async def idle_viewers(
 ) -> dict[str, Any]:
     run = world["relay"]["run"]
     url = f"{base}/ws/runs/{run}?token={world['token']}"
+    warm = await asyncio.gather(*(connect(url) for _ in range(20)))  # one-time costs first
+    await asyncio.gather(*(v.close() for v in warm))
     await asyncio.sleep(0.5)
     before = server.rss()
     viewers = []
@@ -449,6 +451,8 @@ async def main(quick: bool) -> dict[str, Any]:
         try:
             port = await asyncio.to_thread(hub.wait_port)
             base = f"ws://127.0.0.1:{port}"
+            # first, on a fresh process: later tests leave freed memory the viewers would reuse
+            results["idle"] = await idle_viewers(base, world, hub, 1000)
             r = world["relay"]
             relay = Relay(
                 f"{base}/ws/rover?token={r['rover_token']}",
@@ -470,7 +474,6 @@ async def main(quick: bool) -> dict[str, Any]:
             results["durable_commands_per_s"] = await durable_commands(base, world, 5000)
             results["delay_timing"] = await delay_timing(base, world, 1000, 10 if quick else 60)
             results["fan_out"] = await fan_out(base, world, hub, 5 if quick else 10)
-            results["idle"] = await idle_viewers(base, world, hub, 1000)
         finally:
             hub.stop()
     return results

@@ -19,20 +19,20 @@ from typing import Any
 from sqlalchemy import event
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from rover_agent.msgs import InFlight, LinkLine, LinkState, Time
 from server.core.database import Database
 from server.core.settings import Settings
 from server.link import repository
 from server.link.bus import Bus, InProcessBus
-from server.link.delayline import LineSpec, window_from_json
+from server.link.linkstate import link_state
 from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import StatusLevel as Level
 from server.link.protocol import encode_publish, encode_status
-from server.link.scheduler import Item, Scheduler, to_seconds
-from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority, up_channel
+from server.link.runlink import PendingCall, RunLink, item_from_row
+from server.link.scheduler import Item, Scheduler
+from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
 from server.link.writer import GroupWriter
 from server.runs import repository as runs_repository
-from server.runs.models import Run, RunStatus
+from server.runs.models import RunStatus
 
 log = logging.getLogger(__name__)
 
@@ -41,55 +41,6 @@ RUN_CACHE_S = 2.0
 IN_FLIGHT_LISTED = 50
 # service calls waiting for the rover's reply; the oldest are forgotten past this
 MAX_PENDING_CALLS = 10_000
-
-
-@dataclass(frozen=True)
-class RunLink:
-    """What the link needs of a run and its mission."""
-
-    run_id: int
-    rover_id: int | None
-    user_id: int
-    status: RunStatus
-    started_at: float
-    up: LineSpec
-    down: LineSpec
-
-    @classmethod
-    def from_run(cls, run: Run) -> RunLink:
-        mission = run.mission
-        windows = mission.windows or {}
-        ttl = mission.message_ttl_s
-        return cls(
-            run_id=run.id,
-            rover_id=run.rover_id,
-            user_id=run.user_id,
-            status=run.status,
-            started_at=run.started_at.timestamp(),
-            up=LineSpec(
-                mission.uplink_delay_s,
-                window_from_json(windows.get("up")),
-                mission.uplink_bandwidth_bps,
-                ttl,
-            ),
-            down=LineSpec(
-                mission.downlink_delay_s,
-                window_from_json(windows.get("down")),
-                mission.downlink_bandwidth_bps,
-                ttl,
-            ),
-        )
-
-    def spec(self, direction: Direction) -> LineSpec:
-        return self.up if direction is Direction.up else self.down
-
-
-@dataclass
-class PendingCall:
-    run_id: int
-    reply_to: str
-    client_id: Any
-    service: str
 
 
 @dataclass
@@ -177,7 +128,7 @@ class Hub:
                 if self.scheduler.has_line(run_id, direction):
                     continue
                 queued = [
-                    _item_from_row(row, link)
+                    item_from_row(row, link)
                     for row in await repository.queued_messages(session, run_id)
                     if row.direction is direction
                 ]
@@ -347,38 +298,8 @@ class Hub:
     # --- LinkState ------------------------------------------------------------------------
 
     def link_state(self, run_id: int) -> dict[str, Any]:
-        """The `/marsyard/link` message (marsyard_msgs/LinkState): both lines (delay, window
-        open, next change, bandwidth) and the commands and events in flight with due times."""
-        now = time.time()
-        lines = {}
-        for direction in (Direction.up, Direction.down):
-            line = self.scheduler.lines.get((run_id, direction))
-            if line is None:
-                lines[direction] = LinkLine(delay_s=0.0)
-                continue
-            change = line.delay.next_change(now)
-            lines[direction] = LinkLine(
-                delay_s=line.delay.spec.delay_s,
-                open=line.delay.window_open(now),
-                next_change=Time.from_seconds(change) if change is not None else Time(),
-                bandwidth_bps=line.delay.spec.bandwidth_bps or 0.0,
-            )
-        in_flight = sorted(self.scheduler.in_flight(run_id), key=lambda i: (i.due or 0, i.seq))
-        state = LinkState(
-            stamp=Time.from_seconds(now),
-            uplink=lines[Direction.up],
-            downlink=lines[Direction.down],
-            in_flight=[
-                InFlight(
-                    id=item.message_id,
-                    topic=item.topic,
-                    direction=item.direction.value,
-                    due=Time.from_seconds(item.due or now),
-                )
-                for item in in_flight[:IN_FLIGHT_LISTED]
-            ],
-        )
-        return state.to_ros()
+        """The `/marsyard/link` message (marsyard_msgs/LinkState) of a run."""
+        return link_state(self.scheduler, run_id, IN_FLIGHT_LISTED)
 
     def link_frame(self, run_id: int) -> str:
         return encode_publish(LINK_TOPIC, self.link_state(run_id))
@@ -439,34 +360,3 @@ class Hub:
     def latest(self, run_id: int) -> dict[str, str]:
         state = self.runs.get(run_id)
         return state.latest if state else {}
-
-
-def _item_from_row(row: LinkMessage, link: RunLink) -> Item:
-    rover = link.rover_id
-    if row.bypass:
-        channel = f"rover:{rover}:estop"
-    elif row.direction is Direction.up:
-        prefix = "srv:" if row.op == "call_service" else ""
-        channel = up_channel(rover, link.run_id, f"{prefix}{row.topic}")
-    elif row.op == "service_response":
-        channel = "conn:restarted"  # the caller's connection did not survive the restart
-    else:
-        channel = f"run:{link.run_id}:{row.topic}"
-    return Item(
-        run_id=row.run_id,
-        direction=row.direction,
-        seq=row.seq,
-        topic=row.topic,
-        op=row.op,
-        priority=row.priority,
-        channel=channel,
-        payload=row.payload,
-        sent=row.sent_at.timestamp(),
-        due=to_seconds(row.due_at),
-        departed=to_seconds(row.departed_at),
-        expires=to_seconds(row.expires_at),
-        busy_until=to_seconds(row.busy_until),
-        client_id=row.client_id,
-        user_id=row.user_id,
-        bypass=row.bypass,
-    )

@@ -10,8 +10,8 @@ from server.core.pagination import PageDep
 from server.core.params import EntityId
 from server.deps import CurrentUser, SessionDep
 from server.link import service
-from server.link.connection import RoverConnection, ViewerConnection
 from server.link.hub import Hub
+from server.link.rover import RoverConnection
 from server.link.schemas import LinkMessageList, QueuedMessage, ScriptSubmit, StopRequest
 from server.link.sockets import (
     bearer,
@@ -23,6 +23,7 @@ from server.link.sockets import (
     viewer_credential,
 )
 from server.link.topics import Direction
+from server.link.viewer import ViewerConnection
 from server.rovers.service import authenticate_rover
 
 router = APIRouter(tags=["link"])

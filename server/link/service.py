@@ -15,9 +15,10 @@ from server.core.database import utcnow
 from server.core.errors import Unprocessable
 from server.link import repository
 from server.link.errors import NotDriving, RunHasNoRover, RunNotActive, TeachersOnly
-from server.link.hub import Hub, RunLink
+from server.link.hub import Hub
 from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import encode_publish
+from server.link.runlink import RunLink
 from server.link.scheduler import Item, to_datetime
 from server.link.schemas import LinkMessagePublic, QueuedMessage
 from server.link.topics import ESTOP_TOPIC, Direction, Priority

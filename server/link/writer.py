@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import datetime as dt
+import enum
 import logging
 from collections import deque
 from dataclasses import dataclass, field
@@ -39,6 +41,64 @@ _MARK = (
 )
 
 
+COLUMNS = (
+    "run_id",
+    "direction",
+    "seq",
+    "op",
+    "topic",
+    "priority",
+    "client_id",
+    "user_id",
+    "payload",
+    "size_bytes",
+    "status",
+    "bypass",
+    "sent_at",
+    "departed_at",
+    "due_at",
+    "busy_until",
+    "expires_at",
+    "delivered_at",
+    "note",
+)
+# SQLite: plain DBAPI executemany, parameters converted here (the ORM's per-value bind
+# processing cost more than the commit itself at a thousand rows a second)
+SQLITE_INSERT = (
+    f"INSERT INTO link_messages ({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})"
+)
+SQLITE_MARK = (
+    "UPDATE link_messages SET status = ?, delivered_at = ?, note = ? "
+    "WHERE run_id = ? AND direction = ? AND seq = ?"
+)
+
+
+def _sqlite_value(value: Any) -> Any:
+    """What SQLAlchemy would store: UTC datetimes as naive ISO text, enums by name."""
+    if isinstance(value, dt.datetime):
+        return value.astimezone(dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f")
+    if isinstance(value, enum.Enum):
+        return value.name
+    if isinstance(value, bool):
+        return int(value)
+    return value
+
+
+def _sqlite_insert_params(row: dict[str, Any]) -> tuple[Any, ...]:
+    return tuple(_sqlite_value(row[column]) for column in COLUMNS)
+
+
+def _sqlite_mark_params(change: dict[str, Any]) -> tuple[Any, ...]:
+    return (
+        change["b_status"],
+        _sqlite_value(change["b_delivered_at"]),
+        change["b_note"],
+        change["b_run_id"],
+        change["b_direction"],
+        change["b_seq"],
+    )
+
+
 @dataclass
 class _Write:
     inserts: list[dict[str, Any]] = field(default_factory=list)
@@ -51,6 +111,7 @@ class GroupWriter:
 
     def __init__(self, engine: AsyncEngine, max_batch: int = 1000) -> None:
         self.engine = engine
+        self._sqlite = engine.dialect.name == "sqlite"
         self.max_batch = max_batch
         self._queue: deque[_Write] = deque()
         self._wake = asyncio.Event()
@@ -126,9 +187,19 @@ class GroupWriter:
         marks = [change for write in batch for change in write.marks]
         async with self.engine.begin() as conn:
             # inserts first: a row is marked in the same batch as it is stored, never before
-            if inserts:
-                await conn.execute(insert(TABLE), inserts)
-            if marks:
-                await conn.execute(_MARK, marks)
+            if self._sqlite:
+                if inserts:
+                    await conn.exec_driver_sql(
+                        SQLITE_INSERT, [_sqlite_insert_params(row) for row in inserts]
+                    )
+                if marks:
+                    await conn.exec_driver_sql(
+                        SQLITE_MARK, [_sqlite_mark_params(change) for change in marks]
+                    )
+            else:
+                if inserts:
+                    await conn.execute(insert(TABLE), inserts)
+                if marks:
+                    await conn.execute(_MARK, marks)
         self.batches += 1
         self.rows += len(inserts) + len(marks)

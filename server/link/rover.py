@@ -1,0 +1,123 @@
+"""A rover daemon's side of the link: its down topics in, its commands and service calls out."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from server.link import protocol as p
+from server.link.connection import LinkConnection
+from server.link.hub import Hub
+from server.link.protocol import StatusLevel as Level
+from server.link.runlink import RunLink
+from server.link.topics import (
+    ESTOP_TOPIC,
+    Direction,
+    direction_of,
+    priority_of,
+    rover_may_subscribe,
+)
+
+
+class RoverConnection(LinkConnection):
+    """A rover daemon: publishes down topics, subscribes to its commands, serves services."""
+
+    def __init__(self, hub: Hub, send: Callable[[str], Any], *, rover_id: int) -> None:
+        super().__init__(hub, send, hub.settings.link_rover_max_bytes)
+        self.rover_id = rover_id
+        # the emergency stop reaches the rover whatever it subscribed to
+        self.subscribe_channel("\0estop", f"rover:{rover_id}:estop")
+
+    def open(self) -> None:
+        previous = self.hub.rovers.get(self.rover_id)
+        self.hub.rovers[self.rover_id] = self
+        if previous is not None and previous is not self:
+            previous.kick(4000, "replaced by a newer connection of this rover")
+        self.hub.scheduler.flush(f"rover:{self.rover_id}:estop")
+
+    def close(self) -> None:
+        if self.hub.rovers.get(self.rover_id) is self:
+            del self.hub.rovers[self.rover_id]
+        super().close()
+
+    async def _run(self, frame_id: p.Id) -> RunLink | None:
+        run_id = await self.hub.active_run_of_rover(self.rover_id)
+        if run_id is None:
+            self.status(Level.warning, "no active run: nobody receives this", frame_id)
+            return None
+        return await self.hub.ensure_run(run_id)
+
+    async def dispatch(self, op: p.Op) -> None:
+        if isinstance(op, p.Subscribe):
+            if not rover_may_subscribe(op.topic):
+                self.error(f"subscribe: {op.topic} is not a command topic", op.id)
+                return
+            channel = f"rover:{self.rover_id}:{op.topic}"
+            if op.topic == ESTOP_TOPIC:
+                return  # always subscribed
+            self.subscribe_channel(op.topic, channel)
+            self.hub.scheduler.flush(channel)
+        elif isinstance(op, p.AdvertiseService):
+            channel = f"rover:{self.rover_id}:srv:{op.service}"
+            self.subscribe_channel("srv:" + op.service, channel)
+            self.hub.scheduler.flush(channel)
+        elif isinstance(op, p.UnadvertiseService):
+            unsubscribe = self.subscriptions.pop("srv:" + op.service, None)
+            if unsubscribe is not None:
+                unsubscribe()
+        elif isinstance(op, p.Advertise):
+            if direction_of(op.topic) is not Direction.down:
+                self.error(f"{op.topic} is not a topic a rover may publish", op.id)
+        elif isinstance(op, p.Unadvertise):
+            return
+        elif isinstance(op, p.Publish):
+            await self._publish(op)
+        elif isinstance(op, p.ServiceResponse):
+            await self._service_response(op)
+        else:
+            self.error(f"a rover may not send {type(op).__name__}", op.id)
+
+    async def _publish(self, op: p.Publish) -> None:
+        if direction_of(op.topic) is not Direction.down:
+            self.error(f"{op.topic} is not a topic a rover may publish", op.id)
+            return
+        link = await self._run(op.id)
+        if link is None:
+            return
+        priority = priority_of(op.topic)
+        raw = op.raw
+        self.hub.bus.publish(f"live:{link.run_id}:{op.topic}", raw, not priority.durable)
+        self.hub.submit(
+            link,
+            Direction.down,
+            topic=op.topic,
+            op="publish",
+            priority=priority,
+            channel=f"run:{link.run_id}:{op.topic}",
+            # telemetry goes on as it came (no second encoding); events get their line id
+            build=(lambda _id: raw)
+            if not priority.durable
+            else (lambda message_id: p.encode_publish(op.topic, op.msg, message_id)),
+            size_bytes=len(raw),
+            client_id=op.id,
+            reply_to=self.channel,
+        )
+
+    async def _service_response(self, op: p.ServiceResponse) -> None:
+        call = self.hub.calls.pop(str(op.id), None) if op.id is not None else None
+        if call is None:
+            self.error("service_response: no call with this id is waiting", op.id)
+            return
+        link = await self.hub.ensure_run(call.run_id)
+        values, result, client_id, service = op.values, op.result, call.client_id, call.service
+        self.hub.submit(
+            link,
+            Direction.down,
+            topic=service,
+            op="service_response",
+            priority=priority_of("/marsyard/events"),
+            channel=call.reply_to,
+            build=lambda _id: p.encode_service_response(service, values, result, client_id),
+            size_bytes=len(str(values)),
+            client_id=op.id,
+        )

@@ -1,0 +1,214 @@
+"""A run's viewer: a student's, teacher's or observer's rosbridge view through the delay lines."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+from rover_agent.msgs import MessageError, parse_topic_message
+from server.link import protocol as p
+from server.link.connection import LinkConnection, ack
+from server.link.hub import Hub
+from server.link.runlink import PendingCall, RunLink
+from server.link.topics import (
+    LINK_TOPIC,
+    LINK_TYPE,
+    PLAYED_UP_TOPICS,
+    SEND_SCRIPT_SERVICE,
+    TOPIC_RULES,
+    Direction,
+    direction_of,
+    priority_of,
+    up_channel,
+    viewer_may_subscribe,
+)
+from server.runs.models import RunStatus
+from server.runs.service import RunAccess
+
+
+def rosapi_reply(op: p.CallService) -> str:
+    """The few rosapi services roslibpy clients ask a rosbridge server, answered at once."""
+    if op.service == "/rosapi/topics":
+        topics = [
+            (LINK_TOPIC, LINK_TYPE),
+            *((rule.pattern.pattern.strip("^$"), rule.type) for rule in TOPIC_RULES),
+        ]
+        values = {"topics": [t for t, _ in topics], "types": [k for _, k in topics]}
+        return p.encode_service_response(op.service, values, True, op.id)
+    if op.service == "/rosapi/get_time":
+        now = time.time()
+        stamp = {"secs": int(now), "nsecs": int((now % 1) * 1e9)}
+        return p.encode_service_response(op.service, {"time": stamp}, True, op.id)
+    return p.encode_service_response(op.service, {"error": "not available here"}, False, op.id)
+
+
+class ViewerConnection(LinkConnection):
+    """A student's (or teacher's, or observer's) view of a run's rover through its delay lines."""
+
+    def __init__(
+        self,
+        hub: Hub,
+        send: Callable[[str], Any],
+        *,
+        link: RunLink,
+        user_id: int,
+        access: RunAccess,
+        undelayed: bool = False,
+    ) -> None:
+        super().__init__(hub, send, hub.settings.link_browser_max_bytes)
+        self.link = link
+        self.user_id = user_id
+        self.access = access
+        self.undelayed = undelayed
+        settings = hub.settings
+        self.limiter = p.RateLimiter(settings.link_commands_per_s, settings.link_command_burst)
+
+    async def dispatch(self, op: p.Op) -> None:
+        if isinstance(op, p.Subscribe):
+            self._subscribe(op)
+        elif isinstance(op, p.Advertise):
+            self._check_may_publish(op.topic, op.id)
+        elif isinstance(op, p.Unadvertise):
+            return
+        elif isinstance(op, p.Publish):
+            await self._publish(op)
+        elif isinstance(op, p.CallService):
+            await self._call(op)
+        else:
+            self.error(f"a viewer may not send {type(op).__name__}", op.id)
+
+    def _subscribe(self, op: p.Subscribe) -> None:
+        if not viewer_may_subscribe(op.topic):
+            self.error(f"subscribe: {op.topic} is not a topic the rover sends", op.id)
+            return
+        run_id = self.link.run_id
+        if op.topic == LINK_TOPIC:
+            self.subscribe_channel(op.topic, f"run:{run_id}:{LINK_TOPIC}")
+            self.outbox.put(self.hub.link_frame(run_id))
+            self.hub.watch(run_id)
+            return
+        kind = "live" if self.undelayed else "run"
+        self.subscribe_channel(
+            op.topic, f"{kind}:{run_id}:{op.topic}", op.throttle_rate_ms, op.queue_length
+        )
+        if self.undelayed:
+            return
+        latest = self.hub.latest(run_id).get(op.topic)
+        if latest is not None:
+            self.outbox.put(latest, op.topic)
+        self.hub.scheduler.flush(f"run:{run_id}:{op.topic}")
+
+    def _check_may_publish(self, topic: str, frame_id: p.Id) -> bool:
+        self.link = self.hub.cached_run(self.link.run_id) or self.link
+        if self.access is RunAccess.observer:
+            self.error("observers may not publish", frame_id)
+            return False
+        if direction_of(topic) is not Direction.up:
+            self.error(
+                f"{topic} is not a topic you may publish (only commands to the rover)", frame_id
+            )
+            return False
+        if self.link.status is not RunStatus.active:
+            self.error(f"the run is {self.link.status.value}: nothing more goes up", frame_id)
+            return False
+        return True
+
+    def _allowed_now(self, frame_id: p.Id) -> bool:
+        if not self.limiter.allow(time.monotonic()):
+            self.error("rate limit: too many commands, this one was not sent", frame_id)
+            return False
+        return True
+
+    async def _publish(self, op: p.Publish) -> None:
+        if not self._check_may_publish(op.topic, op.id) or not self._allowed_now(op.id):
+            return
+        if self.link.rover_id is None:
+            if op.topic not in PLAYED_UP_TOPICS:
+                self.error("this run has no rover", op.id)
+                return
+        else:
+            try:
+                parse_topic_message(op.topic, op.msg)
+            except (MessageError, KeyError) as exc:
+                self.error(f"publish: {exc}", op.id)
+                return
+        await self.send_up(op.topic, op.msg, op.id, len(op.raw))
+
+    async def send_up(self, topic: str, msg: dict[str, Any], frame_id: p.Id, size: int) -> None:
+        item, future = self.hub.submit(
+            self.link,
+            Direction.up,
+            topic=topic,
+            op="publish",
+            priority=priority_of(topic),
+            channel=up_channel(self.link.rover_id, self.link.run_id, topic),
+            build=lambda message_id: p.encode_publish(topic, msg, message_id),
+            size_bytes=size,
+            client_id=frame_id,
+            user_id=self.user_id,
+            reply_to=self.channel,
+        )
+        if item.due is not None:  # an expired one is reported by the hub once stored
+            ack(self, frame_id, future, message_id=item.message_id, due=item.due)
+
+    async def _call(self, op: p.CallService) -> None:
+        if op.service == SEND_SCRIPT_SERVICE:
+            await self._send_script(op)
+            return
+        if op.service.startswith("/rosapi/"):
+            self.outbox.put(rosapi_reply(op))
+            return
+        if self.access is RunAccess.observer:
+            self.error("observers may not call the rover's services", op.id)
+            return
+        if self.link.status is not RunStatus.active or self.link.rover_id is None:
+            self.error("the run is not active", op.id)
+            return
+        if not self._allowed_now(op.id):
+            return
+        args, service = op.args, op.service
+        item, _stored = self.hub.submit(
+            self.link,
+            Direction.up,
+            topic=service,
+            op="call_service",
+            priority=priority_of(service),
+            channel=f"rover:{self.link.rover_id}:srv:{service}",
+            build=lambda message_id: p.encode_call_service(service, args, message_id),
+            size_bytes=len(str(args)),
+            client_id=op.id,
+            user_id=self.user_id,
+            reply_to=self.channel,
+        )
+        if item.due is None:  # reported by the hub once stored
+            return
+        self.hub.remember_call(
+            item.message_id, PendingCall(self.link.run_id, self.channel, op.id, service)
+        )
+
+    async def _send_script(self, op: p.CallService) -> None:
+        """The server's own service: validate and queue a script, answer at once."""
+        from server.link import service as link_service
+
+        if self.access is RunAccess.observer or self.link.status is not RunStatus.active:
+            reply = p.encode_service_response(
+                op.service, {"error": "you may not send scripts on this run"}, False, op.id
+            )
+            self.outbox.put(reply)
+            return
+        text = op.args.get("text") if isinstance(op.args, dict) else None
+        if not isinstance(text, str):
+            self.outbox.put(
+                p.encode_service_response(
+                    op.service, {"error": "args.text is missing"}, False, op.id
+                )
+            )
+            return
+        try:
+            accepted = await link_service.queue_script(self.hub, self.link, self.user_id, text)
+        except link_service.ScriptRefused as exc:
+            values: dict[str, Any] = {"issues": exc.issues}
+            self.outbox.put(p.encode_service_response(op.service, values, False, op.id))
+            return
+        self.outbox.put(p.encode_service_response(op.service, accepted, True, op.id))
