@@ -21,7 +21,7 @@ from server.link.protocol import encode_publish
 from server.link.runlink import RunLink
 from server.link.scheduler import Item, to_datetime
 from server.link.schemas import LinkMessagePublic, QueuedMessage
-from server.link.topics import ESTOP_TOPIC, Direction, Priority
+from server.link.topics import Direction, Priority
 from server.runs.models import RunStatus
 from server.runs.service import RunAccess, get_run_for
 
@@ -178,6 +178,3 @@ def estop_message(user: User, reason: str) -> dict[str, Any]:
     return EmergencyStop(
         stamp=Time.from_seconds(time.time()), reason=reason, issued_by=user.username
     ).to_ros()
-
-
-__all__ = ["ESTOP_TOPIC", "emergency_stop", "estop_message", "list_messages", "send_script"]
