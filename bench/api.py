@@ -4,7 +4,8 @@ The server runs in a subprocess on loopback, on a seeded temporary database (a t
 school with a few dozen missions); a load generator in another process (raw keep-alive
 HTTP/1.1 over asyncio sockets, so that the client costs little) drives it with 50 concurrent
 connections for a fixed time. A bare FastAPI endpoint returning a constant is served and
-driven the same way in the same run, and the ratio of the two is reported. Both uvicorn
+driven the same way in the same run, and the ratio of the two is reported; `GET /api/me`
+(authentication alone) is measured too, to show where the time goes. Both uvicorn
 set-ups are measured: `--loop asyncio --http h11` and `--loop uvloop --http httptools`
 (what `marsyard serve` picks when they are installed, as they are here).
 
@@ -43,6 +44,7 @@ SETUPS = {"asyncio+h11": ("asyncio", "h11"), "uvloop+httptools": ("uvloop", "htt
 PORT_RE = re.compile(rb"running on http://127\.0\.0\.1:(\d+)")
 BARE_PATH = "/api/constant"
 MISSIONS_PATH = "/api/missions"
+ME_PATH = "/api/me"  # authentication alone (two queries), to show where the time goes
 
 
 def bare_app() -> Any:
@@ -311,6 +313,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
             setup: dict[str, Any] = {}
             for label, target, path in (
                 ("bare", "bench.api:bare_app", BARE_PATH),
+                ("me", "server.app:create_app", ME_PATH),
                 ("missions", "server.app:create_app", MISSIONS_PATH),
             ):
                 server = start_server(target, data_dir, loop, http)
@@ -351,6 +354,11 @@ def report(figures: dict[str, Any]) -> None:
         print(
             f"    bare constant: {bare['requests_per_s']:8.0f} req/s"
             f"   p50 {bare['p50_ms']:6.2f} ms   p99 {bare['p99_ms']:6.2f} ms"
+        )
+        me = setup["me"]
+        print(
+            f"    GET {ME_PATH} (authentication alone): {me['requests_per_s']:8.0f} req/s"
+            f"   p50 {me['p50_ms']:6.2f} ms   p99 {me['p99_ms']:6.2f} ms"
         )
         print(f"    ratio missions / bare: {setup['ratio']:.2f}")
     print(f"  meets the targets: {'yes' if figures['meets_targets'] else 'no'}")

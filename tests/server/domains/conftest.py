@@ -6,7 +6,7 @@ student's run X on mission M), R2 (student2's run Y on M2), R_idle (mission M_id
 RO (the owner's, mission MO). School 2 (Other School): teacher2, observer (class O, which
 observes M), student3 (class C2, run Z on mission M_2 with rover R_2).
 
-The world is built once per test session (through the services, on a database built by the
+The world is built once per test process (through the services, on a database built by the
 migrations) and each test gets a copy of its database file, so every test starts from the
 same world and none sees another's changes.
 """
@@ -14,14 +14,16 @@ same world and none sees another's changes.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import shutil
+import sqlite3
+from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import pytest
 from fastapi import FastAPI
-from sqlalchemy import select
 
 from localization.yard import load_yard
 from server.accounts.models import Role, School, User
@@ -179,13 +181,35 @@ def world_template(
     return WorldTemplate(world, data_dir / "marsyard.db")
 
 
+@pytest.fixture(scope="session")
+def shared_app(tmp_path_factory: pytest.TempPathFactory) -> FastAPI:
+    """One app object per test process, started afresh on each test's database.
+
+    FastAPI builds each route's state on an app's first request (about half a second for the
+    thirty routes here); reusing the object pays that once. Every test still gets its own
+    copy of the world's database and its own lifespan (engine, hub)."""
+    return create_app(make_settings(tmp_path_factory.mktemp("shared-app")))
+
+
 @pytest.fixture
-def settings(tmp_path: Path, world_template: WorldTemplate) -> Settings:
-    """The server's settings on a fresh copy of the world's database."""
-    data_dir = tmp_path / "data"
-    data_dir.mkdir()
-    shutil.copy(world_template.database, data_dir / "marsyard.db")
-    return make_settings(data_dir)
+def settings(shared_app: FastAPI) -> Settings:
+    settings: Settings = shared_app.state.settings
+    return settings
+
+
+@pytest.fixture
+async def app(shared_app: FastAPI, world_template: WorldTemplate) -> AsyncIterator[FastAPI]:
+    """The shared app, its lifespan running on a fresh copy of the world's database."""
+    database = shared_app.state.settings.data_dir / "marsyard.db"
+    for leftover in (
+        database,
+        database.with_name("marsyard.db-wal"),
+        database.with_name("marsyard.db-shm"),
+    ):
+        leftover.unlink(missing_ok=True)
+    shutil.copy(world_template.database, database)
+    async with shared_app.router.lifespan_context(shared_app):
+        yield shared_app
 
 
 @pytest.fixture
@@ -195,12 +219,12 @@ def world(world_template: WorldTemplate, app: FastAPI) -> World:
 
 async def fingerprint(app: FastAPI) -> dict[str, list[tuple[Any, ...]]]:
     """Every row of every table but the volatile ones: equal before and after means nothing
-    changed."""
-    tables = [t for t in Base.metadata.sorted_tables if t.name not in VOLATILE_TABLES]
-    async with app.state.db.engine.connect() as connection:
+    changed. Read with the plain sqlite3 module on the database file (committed data only,
+    which is what a later request would see), as it is a couple of hundred rows."""
+    path = app.state.settings.data_dir / "marsyard.db"
+    tables = [t.name for t in Base.metadata.sorted_tables if t.name not in VOLATILE_TABLES]
+    with contextlib.closing(sqlite3.connect(path)) as connection:
         return {
-            table.name: [
-                tuple(row) for row in await connection.execute(select(table).order_by(*table.c))
-            ]
-            for table in tables
+            name: connection.execute(f'SELECT * FROM "{name}" ORDER BY 1, 2').fetchall()
+            for name in tables
         }
