@@ -21,6 +21,7 @@ from server.link.install import install_link
 from server.missions.router import router as missions_router
 from server.rovers.router import router as rovers_router
 from server.runs.router import router as runs_router
+from server.teamsim_host.install import install_teamsim_host
 from server.web import mount_web
 from server.yards.router import router as yards_router
 from server.yards.service import sync_shipped_yards
@@ -69,6 +70,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for router in API_ROUTERS:
         app.include_router(router, responses=ERROR_RESPONSES)
     install_link(app)  # the link's websockets and routes; its hub starts in the lifespan
+    install_teamsim_host(app)  # a worker process per active teamsim run, on the link's hub
 
     @app.get("/healthz", include_in_schema=False)
     async def healthz() -> dict[str, str]:
