@@ -51,6 +51,7 @@ export async function render({ main, user, params, setTitle }) {
     }
   }
   mission = mission ?? { title: `mission ${run.mission_id}`, kind: "script", uplink_delay_s: null, downlink_delay_s: null, windows: null };
+  if (mission.kind === "teamsim") return (await import("../teamsim/view.js")).render({ main, user, run, mission, setTitle, crumbs });
   setTitle(`Run ${runId}: ${mission.title}`);
 
   const active = run.status === "active";
