@@ -81,6 +81,7 @@ def test_a_student_starts_a_run_and_sees_the_link_state(
     mission = make_mission(
         teacher_api, setup, unique,
         windows={"up": {"period_s": 600, "open_s": 120, "offset_s": 0}, "down": None},
+        downlink_bandwidth_bps=64000,
     )  # fmt: skip
     page = open_page(setup.state)
     page.goto("/#/missions")
@@ -96,6 +97,8 @@ def test_a_student_starts_a_run_and_sees_the_link_state(
     expect(facts).to_contain_text("Uplink delay5 s")
     expect(facts).to_contain_text("Downlink delay3 s")
     expect(facts).to_contain_text("Downlink windowopen · stays open")
+    expect(facts).to_contain_text("Downlink bandwidth64.0 kbit/s")
+    expect(facts).not_to_contain_text("Uplink bandwidth")
     # the uplink window of this mission is open for the first two minutes, counting down
     uplink = facts.locator("dt:has-text('Uplink window') + dd")
     expect(uplink).to_have_text(

@@ -63,3 +63,12 @@ export function formatDelay(seconds) {
   if (seconds === null || seconds === undefined) return "–";
   return seconds === 0 ? "none" : formatDuration(seconds);
 }
+
+/** A rate for people: 950 bit/s, 64 kbit/s, 12 Mbit/s. @param {number} bps */
+export function formatRate(bps) {
+  if (!Number.isFinite(bps)) return "–";
+  if (bps >= 1e9) return `${(bps / 1e9).toFixed(1)} Gbit/s`;
+  if (bps >= 1e6) return `${(bps / 1e6).toFixed(1)} Mbit/s`;
+  if (bps >= 1e3) return `${(bps / 1e3).toFixed(1)} kbit/s`;
+  return `${Math.round(bps)} bit/s`;
+}

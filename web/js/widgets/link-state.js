@@ -6,7 +6,7 @@
  */
 
 import { h, replace } from "../dom.js";
-import { countdown, formatClock, formatDelay, formatDuration, toDate } from "../format.js";
+import { countdown, formatClock, formatDelay, formatDuration, formatRate, toDate } from "../format.js";
 import { windowState } from "../windows.js";
 
 /** @typedef {{id: string, direction: string, what: string, dueMs: number}} InFlight */
@@ -40,7 +40,8 @@ export function readLinkState(msg) {
     const open = pick(part, ["open", "is_open", "window_open"]) ?? pick(msg, [`${key}_open`, `${key}link_open`, `${key}_window_open`]);
     const next = pick(part, ["next_change", "next_change_at", "changes_at", "next_change_time"]) ?? pick(msg, [`${key}_next_change`, `${key}link_next_change`, `${key}_next_change_at`]);
     const delay = pick(part, ["delay_s", "delay"]) ?? pick(msg, [`${key}link_delay_s`, `${key}_delay_s`]);
-    return { open: open === undefined ? undefined : Boolean(open), nextMs: next === undefined ? NaN : timeMs(next), delay };
+    const bandwidth = pick(part, ["bandwidth_bps"]) ?? pick(msg, [`${key}link_bandwidth_bps`]);
+    return { open: open === undefined ? undefined : Boolean(open), nextMs: next === undefined ? NaN : timeMs(next), delay, bandwidth };
   };
   const flying = pick(msg, ["in_flight", "messages_in_flight", "messages", "pending"]) || [];
   /** @type {InFlight[]} */
@@ -92,6 +93,16 @@ export function linkStatePanel({ mission, run }) {
     return h("span", { class: open ? "open" : "closed" }, `${open ? "open" : "closed"} · ${change}`);
   }
 
+  /** Bandwidths, where a line has one (0 or none: unlimited, not shown). */
+  function bandwidthFacts() {
+    const up = live?.up.bandwidth || mission.uplink_bandwidth_bps;
+    const down = live?.down.bandwidth || mission.downlink_bandwidth_bps;
+    return [
+      up ? [h("dt", null, "Uplink bandwidth"), h("dd", null, formatRate(up))] : null,
+      down ? [h("dt", null, "Downlink bandwidth"), h("dd", null, formatRate(down))] : null,
+    ];
+  }
+
   function draw() {
     const t = (now() - startedMs) / 1000;
     const upDelay = live?.up.delay ?? mission.uplink_delay_s;
@@ -101,6 +112,7 @@ export function linkStatePanel({ mission, run }) {
       h("dt", null, "Downlink delay"), h("dd", null, formatDelay(downDelay)),
       h("dt", null, "Uplink window"), h("dd", null, windowText("Uplink", "up", t)),
       h("dt", null, "Downlink window"), h("dd", null, windowText("Downlink", "down", t)),
+      bandwidthFacts(),
       h("dt", null, "Run time"), h("dd", null, Number.isFinite(t) ? formatDuration(Math.max(0, Math.floor(t))) : "–"));
     /** @type {Map<string, InFlight>} */
     const flights = new Map();
