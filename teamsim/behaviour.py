@@ -115,7 +115,7 @@ def _select(w: World, agent: Agent, mask: np.ndarray, kind: str) -> tuple[int, i
     mine = w.field(agent.mobility, agent.occ, here)
     others: list[tuple[Pose, DistanceFn]] = []
     for name, st in agent.status.data.items():
-        if name == agent.name or st.get("active_kind") != kind:
+        if not ex.skip_others or name == agent.name or st.get("active_kind") != kind:
             continue
         other = w.by_name[name]
         pose = Pose(b.cell(st["x"], st["y"]), st["heading"])

@@ -42,6 +42,7 @@ ABLATIONS: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {
     "no optical": lambda d: deep_merge(d, {"disabled_channels": ["optical"]}),
     "jamming": _jammer,
     "smoke": _smoke,
+    "no skip rule": lambda d: deep_merge(d, {"exploration": {"skip_others": False}}),
 }
 
 
@@ -147,7 +148,9 @@ def run_one(
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="teamsim", description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="teamsim", description="Heterogeneous team exploration over intermittent links."
+    )
     sub = parser.add_subparsers(dest="cmd", required=True)
     p_run = sub.add_parser("run", help="run one mission")
     p_run.add_argument("--case", default="3", choices=("1", "2", "3"))

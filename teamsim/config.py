@@ -150,6 +150,7 @@ class Exploration:
     replan_interval_s: float
     stall_timeout_s: float
     blacklist_radius_m: float
+    skip_others: bool = True  # leave a frontier to an agent that reaches it more cheaply
 
 
 @dataclass(frozen=True)

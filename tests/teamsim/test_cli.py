@@ -58,7 +58,15 @@ def test_ablations_show_what_each_channel_buys(
     assert main(args) == 0
     obj = json.loads(capsys.readouterr().out)
     variants = obj["variants"]
-    assert set(variants) == {"baseline", "no HF", "no UHF", "no optical", "jamming", "smoke"}
+    assert set(variants) == {
+        "baseline",
+        "no HF",
+        "no UHF",
+        "no optical",
+        "jamming",
+        "smoke",
+        "no skip rule",
+    }
     assert variants["baseline"]["map_3d_complete_s"] is not None
     assert variants["no optical"]["first_images_to_base_s"] is None, "pictures need optical"
     assert variants["no optical"]["ended"] != ["3D map complete"]
