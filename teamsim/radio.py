@@ -9,7 +9,6 @@ time, so each member of a group of k gets 1/k of the airtime.
 
 from __future__ import annotations
 
-import hashlib
 import math
 from functools import lru_cache
 
@@ -180,8 +179,3 @@ def airtime_share(rates: np.ndarray) -> np.ndarray:
     label = groups(rates)
     sizes = np.bincount(label, minlength=label.size)
     return 1.0 / sizes[label]
-
-
-def digest(array: np.ndarray) -> str:
-    """A short content hash (for caches keyed by a grid)."""
-    return hashlib.blake2b(array.tobytes(), digest_size=8).hexdigest()

@@ -136,13 +136,6 @@ class World:
     def distance_m(self, a: Agent, b: Agent) -> float:
         return math.hypot(a.x - b.x, a.y - b.y)
 
-    def status_of(self, viewer: Agent, name: str) -> dict[str, Any] | None:
-        """What ``viewer`` last heard about agent ``name``."""
-        return viewer.status.data.get(name)
-
-    def fresh_grid(self, dtype: Any) -> np.ndarray:
-        return np.zeros(self.building.code.shape, dtype=dtype)
-
 
 def empty_occupancy(shape: tuple[int, int]) -> np.ndarray:
     return np.full(shape, UNKNOWN, dtype=np.int8)
