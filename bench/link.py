@@ -4,7 +4,8 @@
 2. through the hub (`marsyard serve` in a subprocess, per-message deflate off):
    telemetry relay at zero delay rover -> one viewer (throughput, latency at 1,000 msg/s),
    durable commands accepted per second (each acknowledged only after its commit),
-   delay-line timing at 5 s delay and 1,000 msg/s (`--quick`: 10 s instead of 60 s),
+   delay-line timing at 5 s delay and 1,000 msg/s, for durable commands up and for telemetry
+   down (`--quick`: 10 s instead of 60 s),
    fan-out of 10 frames/s of 30 KB to 50 viewers with one stalled, 1,000 idle viewers.
 
 Run: `.venv/bin/python bench/link.py [--quick] [--json]`. Timings are noisy on a shared
@@ -242,7 +243,7 @@ async def build_world(data_dir: Path) -> dict[str, Any]:
         session.add_all([yard, klass])
         await session.flush()
         session.add(ClassMember(class_id=klass.id, user_id=student.id))
-        for name, up, down in [("relay", 0.0, 0.0), ("timing", 5.0, 0.0), ("durable", 0.0, 0.0)]:
+        for name, up, down in [("relay", 0.0, 0.0), ("timing", 5.0, 5.0), ("durable", 0.0, 0.0)]:
             raw = new_token()
             rover = Rover(name=name, yard_id=yard.id, school_id=1, token_hash=token_digest(raw))
             session.add(rover)
@@ -334,6 +335,50 @@ async def delay_timing(
     await task
     await rover.close()
     await student.close()
+    return {
+        "received": len(lateness),
+        "sent": total,
+        "early": early,
+        "lateness_p50_ms": pct(lateness, 0.5) * 1e3,
+        "lateness_p99_ms": pct(lateness, 0.99) * 1e3,
+        "lateness_max_ms": max(lateness, default=float("nan")) * 1e3,
+    }
+
+
+async def telemetry_timing(
+    base: str, world: dict[str, Any], rate: float, seconds: float
+) -> dict[str, Any]:
+    """The same line timing for telemetry down (no commit per message: the timer alone)."""
+    run, token = world["timing"]["run"], world["timing"]["rover_token"]
+    viewer = await connect(f"{base}/ws/runs/{run}?token={world['token']}")
+    await viewer.send('{"op":"subscribe","topic":"/odom","queue_length":1000000}')
+    rover = await connect(f"{base}/ws/rover?token={token}")
+    await asyncio.sleep(0.5)
+    total = int(rate * seconds)
+    lateness: list[float] = []
+    early = 0
+
+    async def receive() -> None:
+        nonlocal early
+        with contextlib.suppress(TimeoutError):
+            while len(lateness) < total:
+                frame = orjson.loads(await asyncio.wait_for(viewer.recv(), 10))
+                now = time.time()
+                due = frame["msg"]["t"] + 5.0
+                early += now < due
+                lateness.append(now - due)
+
+    task = asyncio.create_task(receive())
+    start = time.perf_counter()
+    for n in range(total):
+        delay = start + n / rate - time.perf_counter()
+        if delay > 0:
+            await asyncio.sleep(delay)
+        frame = {"op": "publish", "topic": "/odom", "msg": {"seq": n, "t": time.time()}}
+        await rover.send(orjson.dumps(frame).decode())
+    await task
+    await rover.close()
+    await viewer.close()
     return {
         "received": len(lateness),
         "sent": total,
@@ -473,6 +518,9 @@ async def main(quick: bool) -> dict[str, Any]:
             }
             results["durable_commands_per_s"] = await durable_commands(base, world, 5000)
             results["delay_timing"] = await delay_timing(base, world, 1000, 10 if quick else 60)
+            results["telemetry_timing"] = await telemetry_timing(
+                base, world, 1000, 10 if quick else 60
+            )
             results["fan_out"] = await fan_out(base, world, hub, 5 if quick else 10)
         finally:
             hub.stop()
@@ -487,6 +535,11 @@ def report(results: dict[str, Any]) -> None:
     late = (
         f"p50 {timing['lateness_p50_ms']:.1f} ms, p99 {timing['lateness_p99_ms']:.1f} ms, "
         f"max {timing['lateness_max_ms']:.1f} ms"
+    )
+    tele = results["telemetry_timing"]
+    tele_late = (
+        f"p50 {tele['lateness_p50_ms']:.1f} ms, p99 {tele['lateness_p99_ms']:.1f} ms, "
+        f"max {tele['lateness_max_ms']:.1f} ms"
     )
     rss = (
         f"+{fan['server_rss_growth_mb']:.1f} MB (peak +{fan['server_rss_peak_growth_mb']:.1f})"
@@ -510,11 +563,17 @@ def report(results: dict[str, Any]) -> None:
             ">= 1,000 /s",
         ),
         (
-            "delay line 5 s @1k/s",
+            "command line 5 s @1k/s",
             f"{timing['received']}/{timing['sent']} received, {timing['early']} early",
             "none early",
         ),
         ("  lateness", late, "p99 <= 10 ms, max <= 50 ms"),
+        (
+            "telemetry line 5 s @1k/s",
+            f"{tele['received']}/{tele['sent']} received, {tele['early']} early",
+            "none early",
+        ),
+        ("  lateness", tele_late, "p99 <= 10 ms, max <= 50 ms"),
         (
             "fan-out 50 x 10 fps x 30 KB",
             f"healthy lost {fan['healthy_lost']} of {fan['frames']} each",
