@@ -23,9 +23,10 @@ from tests.server.teamsim_host.conftest import (
 
 
 def workers() -> list[psutil.Process]:
-    """This test process's teamsim workers still alive."""
+    """This test process's own teamsim workers still alive (not those of servers it runs
+    as subprocesses)."""
     alive = []
-    for child in psutil.Process().children(recursive=True):
+    for child in psutil.Process().children(recursive=False):
         try:
             if "teamsim.worker" in " ".join(child.cmdline()) and child.status() != "zombie":
                 alive.append(child)
