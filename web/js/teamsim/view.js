@@ -35,7 +35,8 @@ export async function render({ main, user, run, mission, setTitle, crumbs }) {
   const active = run.status === "active";
   const mayCommand = active && (run.user_id === user.id || isTeacher(user));
   const notice = statusBox();
-  const summary = h("p", { class: "teamsim-summary", role: "status", "aria-live": "off" }, "Waiting for the first state to come down the link…");
+  const summary = h("p", { class: "teamsim-summary", role: "status", "aria-live": "off" },
+    active ? "Waiting for the first state to come down the link…" : `The run is ${run.status.replace("_", " ")}: its simulation has stopped.`);
 
   const link = linkStatePanel({ mission, run });
   const events = eventsLog();
