@@ -16,6 +16,7 @@ import contextlib
 import logging
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
+from urllib.parse import urlsplit
 
 from fastapi import WebSocket
 from starlette.websockets import WebSocketState
@@ -60,9 +61,23 @@ def viewer_credential(websocket: WebSocket, settings: Settings) -> Credential | 
     if not cookie:
         return "not authenticated"
     origin = websocket.headers.get("origin")
-    if origin is None or origin.rstrip("/") not in settings.origins:
+    if origin is None or not origin_allowed(origin, websocket.headers.get("host"), settings):
         return "origin not allowed"
     return Credential("cookie", cookie)
+
+
+def origin_allowed(origin: str, host: str | None, settings: Settings) -> bool:
+    """In the allow-list, or the page's own origin (the Host it connects to): another site's
+    page can never make the browser send a matching Origin, so both are safe."""
+    origin = origin.rstrip("/")
+    if origin in settings.origins:
+        return True
+    parts = urlsplit(origin)
+    return (
+        parts.scheme in ("http", "https")
+        and host is not None
+        and parts.netloc.lower() == host.lower()
+    )
 
 
 async def resolve_viewer(

@@ -37,6 +37,9 @@ async def test_cookie_socket_checks_origin(world: World) -> None:
     header = {"Cookie": f"marsyard_session={cookie}"}
     assert await _refused(url, additional_headers=header, origin="http://evil.example") == 403
     assert await _refused(url, additional_headers=header) == 403  # no Origin at all
+    # the page's own origin (the host it connects to) is allowed without configuration
+    same = await Peer.connect(url, additional_headers=header, origin=world.http)
+    await same.close()
     allowed = await Peer.connect(url, additional_headers=header, origin="http://testserver")
     await allowed.send({"op": "subscribe", "id": "l", "topic": "/marsyard/link"})
     assert (await allowed.recv())["topic"] == "/marsyard/link"
