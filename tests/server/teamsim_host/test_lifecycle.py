@@ -136,3 +136,22 @@ async def test_a_hung_worker_is_killed_and_restarted(team_world_factory: object)
     _, state = await viewer.until(is_state)
     assert state["msg"]["restarts"] == 1
     await viewer.close()
+
+
+async def test_a_case_the_simulation_does_not_know_is_named_and_not_retried(
+    team_world_factory: object,
+) -> None:
+    assert callable(team_world_factory)
+    world: TeamWorld = await team_world_factory(params={"case": 9, "seed": 1})
+    async with world.http(world.student) as http:
+        started = await http.post(f"/api/missions/{world.mission_id}/runs")
+        world.run_id = started.json()["id"]
+    viewer = await Peer.connect(world.ws(world.student))
+    await viewer.subscribe("/marsyard/events")
+    _, said = await viewer.until(is_event("simulation_failed"))
+    assert "cases.9: unknown case (known: 1, 2, 3)" in said["msg"]["message"]
+    _, ended = await viewer.until(is_event("simulation_failed"))
+    assert "the simulation process ended (2)" in ended["msg"]["message"]
+    await asyncio.sleep(1.0)  # several restart back-offs of the test's host
+    assert len(world.host.runs[world.run_id].pids) == 1 and not workers()
+    await viewer.close()
