@@ -26,8 +26,10 @@ async def list_missions(session: SessionDep, user: CurrentUser, page: PageDep) -
     """Teachers: their school's; students: their classes' and their own; observers: the
     missions their classes observe."""
     rows, total = await service.list_visible_missions(session, user, page.offset, page.limit)
-    items = [MissionPublic.model_validate(row) for row in rows]
-    return MissionList(items=items, total=total, offset=page.offset, limit=page.limit)
+    # one validation of the whole page (the rows are plain dicts)
+    return MissionList.model_validate(
+        {"items": rows, "total": total, "offset": page.offset, "limit": page.limit}
+    )
 
 
 @router.get("/{mission_id}", response_model=MissionPublic)
