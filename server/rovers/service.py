@@ -21,6 +21,7 @@ from server.rovers.errors import BadRoverToken, RoverBusy, RoverNameTaken, Rover
 from server.rovers.models import Rover
 from server.rovers.schemas import RoverCreate
 from server.runs import repository as runs_repository
+from server.yards import repository as yards_repository
 from server.yards import service as yards
 from server.yards.errors import YardNotFound
 from server.yards.models import Yard
@@ -90,7 +91,7 @@ async def register_rover(
 async def _yard_for(session: AsyncSession, actor: User | None, yard_id: int) -> Yard:
     try:
         if actor is None:
-            yard = await session.get(Yard, yard_id)
+            yard = await yards_repository.get_yard(session, yard_id)
             if yard is None:
                 raise YardNotFound()
             return yard
