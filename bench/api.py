@@ -186,13 +186,19 @@ def start_server(target: str, data_dir: Path, loop: str, http: str) -> Server:
 
 
 async def _client(
-    port: int, request: bytes, warm_until: float, deadline: float, latencies: list[float]
+    port: int,
+    request: bytes,
+    warm_until: float,
+    deadline: float,
+    latencies: list[float],
+    counts: dict[str, int],
 ) -> tuple[int, int]:
     """One keep-alive connection sending requests back to back; returns (ok, errors)."""
     reader, writer = await asyncio.open_connection("127.0.0.1", port)
     ok = errors = 0
     try:
         while (start := time.perf_counter()) < deadline:
+            counts["all"] += 1
             writer.write(request)
             head = await reader.readuntil(b"\r\n\r\n")
             length = 0
@@ -220,17 +226,19 @@ async def _load(
         f"Authorization: Bearer {token}\r\nAccept: application/json\r\n\r\n"
     ).encode()
     latencies: list[float] = []
+    counts = {"all": 0}
     begin = time.perf_counter()
     warm_until = begin + warmup
     deadline = warm_until + seconds
     results = await asyncio.gather(
-        *(_client(port, request, warm_until, deadline, latencies) for _ in range(clients))
+        *(_client(port, request, warm_until, deadline, latencies, counts) for _ in range(clients))
     )
     measured = time.perf_counter() - warm_until
     return {
         "ok": sum(r[0] for r in results),
         "errors": sum(r[1] for r in results),
         "seconds": measured,
+        "all_requests": counts["all"],
         "latencies_ms": [round(x * 1000, 4) for x in latencies],
     }
 
@@ -248,9 +256,19 @@ def loadgen_main(args: argparse.Namespace) -> None:
     sys.stdout.write(json.dumps(result))
 
 
-def drive(port: int, path: str, token: str, clients: int, warmup: float, seconds: float) -> dict:
-    """Runs the load generator in a subprocess against `port`; returns the figures."""
+def drive(
+    server: Server, path: str, token: str, clients: int, warmup: float, seconds: float
+) -> dict:
+    """Runs the load generator in a subprocess against `server`; returns the figures.
+
+    `server_cpu_ms` is the server process's CPU time per request (warm-up included): less
+    sensitive than throughput to other load on the machine."""
     import numpy as np
+    import psutil
+
+    port = server.port
+    process = psutil.Process(server.process.pid)
+    before = process.cpu_times()
 
     command = [
         sys.executable,
@@ -270,7 +288,9 @@ def drive(port: int, path: str, token: str, clients: int, warmup: float, seconds
         str(seconds),
     ]
     done = subprocess.run(command, capture_output=True, check=True, timeout=warmup + seconds + 120)
+    after = process.cpu_times()
     raw = json.loads(done.stdout)
+    cpu_s = (after.user + after.system) - (before.user + before.system)
     latencies = np.asarray(raw["latencies_ms"])
     count = raw["ok"] + raw["errors"]
     p50, p99 = (float(np.percentile(latencies, q)) if count else float("nan") for q in (50, 99))
@@ -280,6 +300,7 @@ def drive(port: int, path: str, token: str, clients: int, warmup: float, seconds
         "p99_ms": round(p99, 2),
         "requests": count,
         "errors": raw["errors"],
+        "server_cpu_ms": round(1000 * cpu_s / max(raw["all_requests"], 1), 3),
     }
 
 
@@ -321,7 +342,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
                     if label == "missions":
                         check_answer(server.port, token, args.missions)
                     setup[label] = drive(
-                        server.port, path, token, args.clients, args.warmup, args.seconds
+                        server, path, token, args.clients, args.warmup, args.seconds
                     )
                 finally:
                     server.stop()
@@ -350,15 +371,18 @@ def report(figures: dict[str, Any]) -> None:
             f"    missions: {missions['requests_per_s']:8.0f} req/s (target >= {TARGET_RPS:.0f})"
             f"   p50 {missions['p50_ms']:6.2f} ms   p99 {missions['p99_ms']:6.2f} ms"
             f" (target <= {TARGET_P99_MS:.0f})   errors {missions['errors']}"
+            f"   server CPU {missions['server_cpu_ms']:.2f} ms/request"
         )
         print(
             f"    bare constant: {bare['requests_per_s']:8.0f} req/s"
             f"   p50 {bare['p50_ms']:6.2f} ms   p99 {bare['p99_ms']:6.2f} ms"
+            f"   server CPU {bare['server_cpu_ms']:.2f} ms/request"
         )
         me = setup["me"]
         print(
             f"    GET {ME_PATH} (authentication alone): {me['requests_per_s']:8.0f} req/s"
             f"   p50 {me['p50_ms']:6.2f} ms   p99 {me['p99_ms']:6.2f} ms"
+            f"   server CPU {me['server_cpu_ms']:.2f} ms/request"
         )
         print(f"    ratio missions / bare: {setup['ratio']:.2f}")
     print(f"  meets the targets: {'yes' if figures['meets_targets'] else 'no'}")
