@@ -42,10 +42,11 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     """A run's rover as a rosbridge v2 server, seen through the run's delay lines.
 
     Authentication: a bearer token (`?token=` or `Authorization: Bearer`), or the session
-    cookie from an Origin in `settings.origins` (or the page's own origin, matching Host). Access is `get_run_for`'s: observers may only
-    subscribe; the driver and teachers may publish the up topics (`/cmd_vel`,
-    `/marsyard/script`) and call the rover's services. `?undelayed=true` (teachers and admins
-    only) shows the rover's topics as they leave it, without the downlink delay.
+    cookie from an Origin in `settings.origins` (or the page's own origin, matching Host).
+    Access is `get_run_for`'s: observers may only subscribe; the driver and teachers may
+    publish the up topics (`/cmd_vel`, `/marsyard/script`) and call the rover's services.
+    `?undelayed=true` (teachers and admins only) shows the rover's topics as they leave it,
+    without the downlink delay.
 
     Limits: frames at most `link_browser_max_bytes` (64 KiB); commands at most
     `link_commands_per_s` (burst `link_command_burst`), more are refused with a status error;

@@ -126,11 +126,6 @@ async def pump(
         if not allowed:
             close_with(POLICY_VIOLATION, "credentials revoked or access removed")
 
-    async def periodic() -> None:
-        while True:
-            await asyncio.sleep(recheck_s)
-            await check()
-
     checks: set[asyncio.Task[None]] = set()
     loop = asyncio.get_running_loop()
 
@@ -138,6 +133,15 @@ async def pump(
         task = loop.create_task(check())
         checks.add(task)
         task.add_done_callback(checks.discard)
+
+    # a timer rather than a sleeping task per connection: idle sockets stay small
+    timer: list[asyncio.TimerHandle] = []
+
+    def tick() -> None:
+        start_check()
+        timer[0] = loop.call_later(recheck_s, tick)
+
+    timer.append(loop.call_later(recheck_s, tick))
 
     def on_revocation() -> None:
         # notify may run in a worker thread (a sync background task): hop onto our loop
@@ -168,12 +172,12 @@ async def pump(
     tasks = [
         asyncio.create_task(receive(), name=f"link-recv-{conn.conn_id}"),
         asyncio.create_task(send(), name=f"link-send-{conn.conn_id}"),
-        asyncio.create_task(periodic(), name=f"link-check-{conn.conn_id}"),
     ]
     try:
         waiting: list[asyncio.Future[object]] = [*tasks, closing]  # type: ignore[list-item]
         await asyncio.wait(waiting, return_when=asyncio.FIRST_COMPLETED)
     finally:
+        timer[0].cancel()
         if unsubscribe is not None:
             unsubscribe()
         conn.close()
