@@ -122,6 +122,14 @@ def test_a_student_starts_a_run_and_sees_the_link_state(
         mission["id"],
     )
 
+    # ending it: the controls go quiet (inert), the live link closes, the server agrees
+    page.get_by_role("button", name="End run").click()
+    page.get_by_role("button", name="Really end this run?").click()
+    expect(page.get_by_role("status").filter(has_text="The run has ended.")).to_be_visible()
+    expect(link.get_by_role("status")).to_have_text("Live link: closed (the run is ended).")
+    expect(page.get_by_role("button", name="Send script")).to_be_disabled()
+    assert teacher_api.get(f"/api/runs/{run_id}").json()["status"] == "ended"
+
 
 @missing_routes("/api/runs/{run_id}/script")
 def test_a_script_with_a_typo_shows_the_error_at_its_line(

@@ -86,6 +86,8 @@ export async function render({ main, user, params, setTitle }) {
   const widgets = [link, messages, camera];
 
   const right = [link.element];
+  /** @type {HTMLElement[]} the driver's controls, made inert once the run is over */
+  const controls = [];
   if (driving && mission.kind !== "teamsim") {
     const editor = scriptEditor({
       runId,
@@ -97,29 +99,44 @@ export async function render({ main, user, params, setTitle }) {
       },
     });
     widgets.push(editor);
+    controls.push(editor.element);
     right.push(editor.element);
   }
   if (driving && mission.kind === "teleop") {
     const drive = driveButtons({ publish: (topic, type, msg) => (socket ? socket.publish(topic, type, msg) : false) });
     widgets.push(drive);
+    controls.push(drive.element);
     right.push(drive.element);
   }
   right.push(messages.element, events.element);
 
   const statusWord = h("span", null, run.status.replace("_", " "));
   const actions = h("div", { class: "actions" },
-    active && isTeacher(user) ? stopButton(run, report, () => (statusWord.textContent = "stopped")) : null,
+    active && isTeacher(user) ? stopButton(run, report, () => finish("stopped")) : null,
     active && (isTeacher(user) || run.user_id === user.id)
       ? confirmButton("End run", "Really end this run?", async () => {
           try {
             await post(`/api/runs/${runId}/end`);
             report("The run has ended.");
-            statusWord.textContent = "ended";
+            finish("ended");
           } catch (error) {
             report(describeError(error, "end the run"));
           }
         }, { class: "secondary" })
       : null);
+
+  /** The run is over: no more controls, no more live link. @param {string} status */
+  const finish = (status) => {
+    statusWord.textContent = status;
+    actions.replaceChildren();
+    socket?.close();
+    socket = null;
+    link.setSocketText(`Live link: closed (the run is ${status}).`);
+    for (const element of controls) {
+      element.setAttribute("inert", "");
+      element.querySelectorAll("button, input, textarea, select").forEach((c) => /** @type {HTMLButtonElement} */ (c).disabled = true);
+    }
+  };
 
   replace(main,
     crumbs,
