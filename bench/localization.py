@@ -11,30 +11,42 @@ Prints each figure of issue 3 beside its target:
 - accuracy in the simulator on every shipped path of both yards with both detectors after three
   laps: position RMSE (<= 0.05 m), heading RMSE (<= 2 deg), and improvement over odometry
   alone (>= 5x). `--quick` runs one lap of `lap` only.
+
+Times are the CPU time of this (single) thread, with OpenCV and BLAS held to one thread: on a
+machine shared with others, wall-clock time mostly measures the neighbours. The per-stage
+figures come from the localizer's own wall-clock timings and are indicative.
 """
 
 from __future__ import annotations
 
 import os
+import sys
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+# run as a script, this file's folder comes first on the path and its name would shadow
+# the localization package
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+if str(_HERE.parent) not in sys.path:
+    sys.path.insert(0, str(_HERE.parent))
 
-import argparse
-import json
-import statistics
-import time
-from typing import Any
+import argparse  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import time  # noqa: E402
+from typing import Any  # noqa: E402
 
-import cv2
-import numpy as np
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
 
-from localization import evaluate
-from localization.detection import Observation
-from localization.geometry import world_to_rover
-from localization.localizer import Localizer, LocalizerConfig
-from localization.matching import Matcher, MatcherParams
-from localization.sim import (
+from localization import evaluate  # noqa: E402
+from localization.detection import Observation  # noqa: E402
+from localization.geometry import world_to_rover  # noqa: E402
+from localization.localizer import Localizer, LocalizerConfig  # noqa: E402
+from localization.matching import Matcher, MatcherParams  # noqa: E402
+from localization.sim import (  # noqa: E402
     BodyParams,
     CameraRenderer,
     DiffDriveBody,
@@ -42,9 +54,9 @@ from localization.sim import (
     RenderParams,
     path_start_pose,
 )
-from localization.sim.drive import FollowerParams
-from localization.spheres import SphereDetector, SphereDetectorParams
-from localization.yard import load_yard
+from localization.sim.drive import FollowerParams  # noqa: E402
+from localization.spheres import SphereDetector, SphereDetectorParams  # noqa: E402
+from localization.yard import load_yard  # noqa: E402
 
 
 def recorded_drive(yard_name: str, frames: int, seed: int = 5):
@@ -69,10 +81,10 @@ def pipeline_timings(yard, record, detector: str) -> dict[str, float]:
     totals: list[float] = []
     stages: dict[str, list[float]] = {}
     for odometry, image in record:
-        start = time.perf_counter()
+        start = time.thread_time()
         localizer.on_odometry(odometry)
         estimate = localizer.on_image(image)
-        totals.append(time.perf_counter() - start)
+        totals.append(time.thread_time() - start)
         for name, seconds in estimate.timings.items():
             stages.setdefault(name, []).append(seconds)
     result = {"total": statistics.median(totals) * 1e3}
@@ -93,9 +105,9 @@ def two_stage_against_full(yard, record) -> dict[str, float]:
     for _, image in record:
         found = {}
         for name, detector in (("two_stage", two), ("full", full)):
-            start = time.perf_counter()
+            start = time.thread_time()
             found[name] = detector.detect(image, None)
-            times[name].append(time.perf_counter() - start)
+            times[name].append(time.thread_time() - start)
         a = np.array([o.pixel for o in found["two_stage"]]).reshape(-1, 2)
         b = np.array([o.pixel for o in found["full"]]).reshape(-1, 2)
         for points, others in ((a, b), (b, a)):
@@ -131,9 +143,9 @@ def matching_time(repeats: int = 200) -> float:
     matcher = Matcher(landmarks, MatcherParams())
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = time.thread_time()
         match = matcher.match(observations)
-        times.append(time.perf_counter() - start)
+        times.append(time.thread_time() - start)
     assert match is not None and np.allclose(match.pose[:2], pose[:2], atol=0.05)
     return statistics.median(times) * 1e3
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
 from .yard import ColorModel
@@ -41,11 +40,14 @@ def model_histogram(model: ColorModel, params: HistogramParams) -> np.ndarray:
 
 def observed_histogram(hsv: np.ndarray, mask: np.ndarray, params: HistogramParams) -> np.ndarray:
     """Normalized hue x saturation histogram of the masked pixels of an HSV image patch."""
-    hist = cv2.calcHist(
-        [hsv], [0, 1], mask, [params.hue_bins, params.saturation_bins], [0, 180, 0, 256]
-    )
-    total = float(hist.sum())
-    return hist / total if total > 0 else hist
+    pixels = hsv[mask > 0]
+    shape = (params.hue_bins, params.saturation_bins)
+    if not len(pixels):
+        return np.zeros(shape, np.float32)
+    hue = np.minimum(pixels[:, 0].astype(np.int32) * params.hue_bins // 180, shape[0] - 1)
+    sat = pixels[:, 1].astype(np.int32) * params.saturation_bins // 256
+    counts = np.bincount(hue * shape[1] + sat, minlength=shape[0] * shape[1])
+    return (counts / len(pixels)).reshape(shape).astype(np.float32)
 
 
 def similarities(observed: np.ndarray, models: np.ndarray) -> np.ndarray:

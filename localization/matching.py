@@ -88,11 +88,12 @@ def pose_covariance(
     c, s = math.cos(pose[2]), math.sin(pose[2])
     r = np.array([[c, -s], [s, c]])
     dr = np.array([[-s, -c], [c, -s]])
-    info = np.zeros((3, 3))
-    for point, cov in zip(a, covs, strict=True):
-        jac = np.column_stack([np.eye(2), dr @ point])
-        weight = np.linalg.inv(r @ cov @ r.T + map_sigma**2 * np.eye(2))
-        info += jac.T @ weight @ jac
+    n = len(a)
+    jac = np.zeros((n, 2, 3))
+    jac[:, 0, 0] = jac[:, 1, 1] = 1.0
+    jac[:, :, 2] = a @ dr.T
+    weight = np.linalg.inv(r @ covs @ r.T + map_sigma**2 * np.eye(2))  # (N, 2, 2)
+    info = (np.swapaxes(jac, 1, 2) @ weight @ jac).sum(axis=0)
     return np.linalg.inv(info + 1e-12 * np.eye(3))
 
 
@@ -151,7 +152,7 @@ class Matcher:
             [(self._index[n], prob) for n, prob in o.candidates if n in self._index] for o in chosen
         ]
         tried = survivors = 0
-        fallback: Match | None = None
+        fallback: tuple | None = None  # the best map-consistent fit, if none agrees
         for size in range(min(p.max_landmarks, len(chosen)), min_landmarks - 1, -1):
             obs_idx, lm_idx, cert = _combinations(candidates, size)
             if not len(obs_idx):
@@ -175,11 +176,13 @@ class Matcher:
             fit = (r, t, obs_idx, lm_idx, total, cert)
             agrees = ok & self._agrees_with(prior, r, t) if prior is not None else ok
             if fallback is None:
-                fallback = self._build(ok, fit, positions, covs, chosen, tried, survivors)
+                fallback = (ok, fit)
             if agrees.any():
                 # more landmarks rank first: the first size with a survivor holds the winner
                 return self._build(agrees, fit, positions, covs, chosen, tried, survivors)
-        return fallback
+        if fallback is None:
+            return None
+        return self._build(fallback[0], fallback[1], positions, covs, chosen, tried, survivors)
 
     def _agrees_with(
         self, prior: tuple[np.ndarray, np.ndarray], r: np.ndarray, t: np.ndarray
