@@ -86,3 +86,20 @@ def test_invalid_json_names_the_file(tmp_path: Path):
     path.write_text("{")
     with pytest.raises(YardError, match=r"bad\.json"):
         load_yard(path)
+
+
+@pytest.mark.parametrize("name", ["mini", "main"])
+def test_every_shipped_path_is_drivable_without_collisions(name: str):
+    from localization.odometry import WheelGeometry
+    from localization.sim import BodyParams, DiffDriveBody, PathFollower, path_start_pose
+    from localization.sim.drive import FollowerParams
+
+    yard = load_yard(name)
+    for path, points in yard.paths.items():
+        body = DiffDriveBody(yard, BodyParams(), path_start_pose(points), seed=1)
+        follower = PathFollower(points, 1, WheelGeometry(), FollowerParams())
+        collisions = steps = 0
+        while (command := follower.command(body.pose)) is not None and steps < 5000:
+            collisions += body.step(command[0], command[1], 0.1).collided
+            steps += 1
+        assert steps < 5000 and collisions == 0, path
