@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from concurrent.futures import ThreadPoolExecutor
 
 from alembic import context
 from sqlalchemy.engine import Connection
@@ -51,4 +52,11 @@ else:
     if existing is not None:
         _run(existing)
     else:
-        asyncio.run(_run_online())
+        try:
+            asyncio.get_running_loop()
+        except RuntimeError:
+            asyncio.run(_run_online())
+        else:
+            # called from code that already runs a loop (a test, a notebook): own thread
+            with ThreadPoolExecutor(max_workers=1) as pool:
+                pool.submit(asyncio.run, _run_online()).result()

@@ -47,3 +47,10 @@ def test_history_is_linear_and_named_by_date_and_slug() -> None:
         # YYYY_MM_DD_<rev>_<slug>.py
         date, rev = name[:10], name[11:].split("_", 1)[0]
         assert date.replace("_", "").isdigit() and rev == revision.revision, name
+
+
+async def test_migrating_from_inside_a_running_event_loop(tmp_path: Path) -> None:
+    """Callers that already run a loop (async code, Playwright's sync API) can migrate too."""
+    path = tmp_path / "inloop.db"
+    upgrade_to_head(f"sqlite+aiosqlite:///{path}")
+    assert "users" in _tables(path)
