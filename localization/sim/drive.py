@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..geometry import wrap_angle
+from ..jsonconf import dataclass_from_dict, dataclass_to_dict
 from ..odometry import WheelGeometry, wheel_speeds_for
 
 
@@ -46,7 +48,6 @@ class PathFollower:
         self.waypoints = np.array(waypoints, dtype=float)
         self.geometry, self.params = geometry, params
         self.target = 1
-        self.distance = 0.0
 
     def command(self, pose: np.ndarray) -> tuple[float, float] | None:
         """Wheel speeds (left, right) [rad/s] towards the path, or None at the end."""
@@ -78,3 +79,24 @@ class PathFollower:
         along = float(np.dot(position - start, segment)) / length
         ahead = min(length, max(0.0, along) + self.params.lookahead)
         return start + segment * (ahead / length)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The whole state (waypoints, progress, tuning) as JSON-ready values."""
+        return {
+            "waypoints": self.waypoints.tolist(),
+            "target": self.target,
+            "geometry": dataclass_to_dict(self.geometry),
+            "params": dataclass_to_dict(self.params),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], source: str = "<follower>") -> PathFollower:
+        points = tuple((float(x), float(y)) for x, y in data["waypoints"])
+        follower = cls(
+            points,
+            1,
+            dataclass_from_dict(WheelGeometry, data["geometry"], source, "geometry"),
+            dataclass_from_dict(FollowerParams, data["params"], source, "params"),
+        )
+        follower.target = int(data["target"])
+        return follower

@@ -71,6 +71,25 @@ def test_the_renderer_round_trips_exactly(mini):
     assert np.array_equal(renderer.render(pose), copy.render(pose))
 
 
+def test_the_path_follower_round_trips_exactly(mini):
+    from localization.odometry import WheelGeometry
+    from localization.sim import PathFollower, path_start_pose
+    from localization.sim.drive import FollowerParams
+
+    points = mini.paths["lap"]
+    body = DiffDriveBody(mini, BodyParams(), path_start_pose(points), seed=8)
+    follower = PathFollower(points, 2, WheelGeometry(), FollowerParams())
+    for _ in range(150):
+        command = follower.command(body.pose)
+        assert command is not None
+        body.step(*command, 0.1)
+    copy = PathFollower.from_dict(_through_json(follower.to_dict()))
+    for _ in range(50):
+        command = follower.command(body.pose)
+        assert command is not None and copy.command(body.pose) == command
+        body.step(*command, 0.1)
+
+
 def _drive(localizer, body, renderer, steps):
     estimates = []
     for _ in range(steps):
