@@ -1,10 +1,17 @@
-"""`mount_web`: the pages served with their security and caching headers, behind the API."""
+"""`mount_web`: the pages served with their security and caching headers, behind the API.
+
+Plain functions, not asyncio tests: in a worker that also drives Chromium, Playwright's sync
+API owns the main thread's event loop, so each ASGI call runs in a thread of its own.
+"""
 
 from __future__ import annotations
 
+import asyncio
 import re
-from collections.abc import AsyncIterator
+from collections.abc import Coroutine
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any, TypeVar
 
 import httpx
 import pytest
@@ -13,28 +20,39 @@ from starlette.types import Message
 
 from server.web import CONTENT_SECURITY_POLICY, DEFAULT_WEB_DIR, WebFiles, mount_web
 
+T = TypeVar("T")
 
-def client_of(app: FastAPI) -> httpx.AsyncClient:
-    return httpx.AsyncClient(transport=httpx.ASGITransport(app=app), base_url="http://testserver")
+
+def in_thread(coroutine: Coroutine[Any, Any, T]) -> T:
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        return pool.submit(asyncio.run, coroutine).result()
+
+
+def get(app: FastAPI, path: str, headers: dict[str, str] | None = None) -> httpx.Response:
+    async def call() -> httpx.Response:
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as http:
+            response = await http.get(path, headers=headers)
+            await response.aread()
+            return response
+
+    return in_thread(call())
 
 
 @pytest.fixture
-async def client() -> AsyncIterator[httpx.AsyncClient]:
-    app = FastAPI()
+def app() -> FastAPI:
+    application = FastAPI()
 
-    @app.get("/api/ping")
+    @application.get("/api/ping")
     async def ping() -> dict[str, str]:
         return {"pong": "yes"}
 
-    assert mount_web(app)
-    async with client_of(app) as http:
-        yield http
+    assert mount_web(application)
+    return application
 
 
-async def test_the_page_is_served_at_the_root_with_a_strict_policy(
-    client: httpx.AsyncClient,
-) -> None:
-    page = await client.get("/")
+def test_the_page_is_served_at_the_root_with_a_strict_policy(app: FastAPI) -> None:
+    page = get(app, "/")
     assert page.status_code == 200
     assert page.headers["content-type"].startswith("text/html")
     assert '<script type="module" src="/js/app.js">' in page.text
@@ -45,29 +63,24 @@ async def test_the_page_is_served_at_the_root_with_a_strict_policy(
     assert page.headers["x-content-type-options"] == "nosniff"
 
 
-async def test_modules_are_javascript_and_revalidated_on_every_load(
-    client: httpx.AsyncClient,
-) -> None:
-    module = await client.get("/js/app.js")
+def test_modules_are_javascript_and_revalidated_on_every_load(app: FastAPI) -> None:
+    module = get(app, "/js/app.js")
     assert module.status_code == 200
-    assert module.headers["content-type"].split(";")[0] in {
-        "text/javascript",
-        "application/javascript",
-    }
+    kind = module.headers["content-type"].split(";")[0]
+    assert kind in {"text/javascript", "application/javascript"}
     assert module.headers["cache-control"] == "no-cache"
     # unchanged since: a cheap 304
-    again = await client.get("/js/app.js", headers={"If-None-Match": module.headers["etag"]})
-    assert again.status_code == 304
+    assert get(app, "/js/app.js", {"If-None-Match": module.headers["etag"]}).status_code == 304
 
 
-async def test_the_api_wins_and_unknown_paths_answer_json(client: httpx.AsyncClient) -> None:
-    assert (await client.get("/api/ping")).json() == {"pong": "yes"}
-    missing = await client.get("/api/not-there")
+def test_the_api_wins_and_unknown_paths_answer_json(app: FastAPI) -> None:
+    assert get(app, "/api/ping").json() == {"pong": "yes"}
+    missing = get(app, "/api/not-there")
     assert missing.status_code == 404
     assert missing.json() == {"detail": "Not Found"}
 
 
-async def test_a_websocket_to_no_route_is_refused() -> None:
+def test_a_websocket_to_no_route_is_refused() -> None:
     sent: list[Message] = []
 
     async def receive() -> Message:
@@ -77,7 +90,7 @@ async def test_a_websocket_to_no_route_is_refused() -> None:
         sent.append(message)
 
     scope = {"type": "websocket", "path": "/ws/nowhere", "headers": [], "query_string": b""}
-    await WebFiles(directory=DEFAULT_WEB_DIR, html=True)(scope, receive, send)
+    in_thread(WebFiles(directory=DEFAULT_WEB_DIR, html=True)(scope, receive, send))
     assert sent == [{"type": "websocket.close", "code": 1008}]
 
 
@@ -89,8 +102,7 @@ def test_every_module_the_page_imports_is_there() -> None:
             assert (module.parent / target).resolve().is_file(), f"{module}: {target}"
 
 
-async def test_a_missing_front_end_leaves_the_api_serving(tmp_path: Path) -> None:
-    app = FastAPI()
-    assert not mount_web(app, tmp_path / "nothing-here")
-    async with client_of(app) as http:
-        assert (await http.get("/")).status_code == 404
+def test_a_missing_front_end_leaves_the_api_serving(tmp_path: Path) -> None:
+    bare = FastAPI()
+    assert not mount_web(bare, tmp_path / "nothing-here")
+    assert get(bare, "/").status_code == 404
