@@ -63,40 +63,68 @@ def _finish(w: World, agent: Agent, cmd: Command, status: str = COMPLETE, note: 
     agent.memo.pop("task", None)
 
 
-def explore(w: World, agent: Agent, cmd: Command, dt: float, imaging: bool) -> None:
-    """Frontier exploration of the occupancy grid, or of the imaging grid when ``imaging``."""
-    b, ex = w.building, w.config.exploration
-    known = agent.occ.data
+def frontier_mask(
+    w: World,
+    agent: Agent,
+    imaging: bool,
+    blacklist: list[tuple[int, int]],
+    window: tuple[slice, slice] | None = None,
+) -> np.ndarray:
+    """The agent's frontier cells (over ``window`` only, if given), without specks and
+    without cells near ``blacklist``ed goals."""
+    ex = w.config.exploration
+    sl = window or (slice(None), slice(None))
+    known = agent.occ.data[sl]
     ok = passable(known, agent.mobility)
     if imaging:
-        todo = (ok & ~agent.img.data) | (known == UNKNOWN)
-        mask = drop_specks(imaging_frontier(known, ok, agent.img.data), todo, ex.speck_cells)
+        imaged = agent.img.data[sl]
+        todo = (ok & ~imaged) | (known == UNKNOWN)
+        mask = drop_specks(imaging_frontier(known, ok, imaged), todo, ex.speck_cells)
     else:
         mask = occupancy_frontier(known, ok)
+    k = max(1, int(ex.blacklist_radius_m / w.building.resolution_m))
+    r0, c0 = sl[0].start or 0, sl[1].start or 0
+    for r, c in blacklist:
+        rows = slice(max(0, r - k - r0), max(0, r + k + 1 - r0))
+        mask[rows, max(0, c - k - c0) : max(0, c + k + 1 - c0)] = False
+    return mask
+
+
+def _is_frontier(
+    w: World, agent: Agent, imaging: bool, blacklist: list[tuple[int, int]], cell: tuple[int, int]
+) -> bool:
+    """Is ``cell`` a frontier cell? Decided on the 5x5 window around it (the reach of the
+    speck test), which gives the same answer as the whole grid at a fraction of the cost."""
+    r, c = cell
+    window = (slice(r - 2, r + 3), slice(c - 2, c + 3))
+    return bool(frontier_mask(w, agent, imaging, blacklist, window)[2, 2])
+
+
+def explore(w: World, agent: Agent, cmd: Command, dt: float, imaging: bool) -> None:
+    """Frontier exploration of the occupancy grid, or of the imaging grid when ``imaging``."""
+    ex = w.config.exploration
     nav = agent.nav
-    for cell in nav.blacklist:
-        r, c = cell
-        k = max(1, int(ex.blacklist_radius_m / b.resolution_m))
-        mask[r - k : r + k + 1, c - k : c + k + 1] = False
+    listed = list(nav.blacklist)  # the goals given up before this tick
     goal = agent.memo.get("goal")
-    valid = goal is not None and bool(mask[goal])
+    valid = goal is not None and _is_frontier(w, agent, imaging, listed, goal)
     stalled = goal is not None and w.time_s - nav.progress_s > ex.stall_timeout_s
     if stalled and goal is not None:
         nav.blacklist.append(goal)
     recent = bool(nav.path) and w.time_s - nav.chosen_s < ex.replan_interval_s
     if stalled or not (valid or recent):
-        goal = _select(w, agent, mask, cmd.kind)
+        goal = _select(w, agent, frontier_mask(w, agent, imaging, listed), cmd.kind)
         if goal is None:
             _finish(w, agent, cmd, COMPLETE, "no frontier left")
             return
         nav.goal, nav.path = None, []
         agent.memo["goal"] = goal
+        valid = True  # chosen from this tick's frontier
     assert goal is not None
     state = navigate(w, agent, goal, dt)
     if state == "unreachable":
         nav.blacklist.append(goal)
         agent.memo.pop("goal", None)
-    elif state == "arrived" and mask[goal]:
+    elif state == "arrived" and valid:
         # too close to record it: look around, then give the cell up
         looks = agent.memo.get("looks", 0) + 1
         agent.memo["looks"] = looks
