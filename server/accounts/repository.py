@@ -50,14 +50,32 @@ async def list_schools(
     return list(rows), int(total or 0)
 
 
-async def get_browser_session(session: AsyncSession, token_hash: str) -> BrowserSession | None:
-    return await session.scalar(
-        select(BrowserSession).where(BrowserSession.token_hash == token_hash)
-    )
+async def get_browser_session_with_user(
+    session: AsyncSession, token_hash: str
+) -> tuple[BrowserSession, User] | None:
+    """The session and its user in one round trip: this runs on every browser request."""
+    row = (
+        await session.execute(
+            select(BrowserSession, User)
+            .join(User, User.id == BrowserSession.user_id)
+            .where(BrowserSession.token_hash == token_hash)
+        )
+    ).first()
+    return (row[0], row[1]) if row else None
 
 
-async def get_api_token(session: AsyncSession, token_hash: str) -> ApiToken | None:
-    return await session.scalar(select(ApiToken).where(ApiToken.token_hash == token_hash))
+async def get_api_token_with_user(
+    session: AsyncSession, token_hash: str
+) -> tuple[ApiToken, User] | None:
+    """The token and its user in one round trip: this runs on every program's request."""
+    row = (
+        await session.execute(
+            select(ApiToken, User)
+            .join(User, User.id == ApiToken.user_id)
+            .where(ApiToken.token_hash == token_hash)
+        )
+    ).first()
+    return (row[0], row[1]) if row else None
 
 
 async def recent_failures(

@@ -119,9 +119,10 @@ async def open_browser_session(session: AsyncSession, user: User) -> tuple[str, 
 async def resolve_browser_session(
     session: AsyncSession, settings: Settings, raw: str
 ) -> tuple[User, BrowserSession]:
-    browser_session = await repository.get_browser_session(session, token_digest(raw))
-    if browser_session is None or browser_session.revoked_at is not None:
+    found = await repository.get_browser_session_with_user(session, token_digest(raw))
+    if found is None or found[0].revoked_at is not None:
         raise SessionExpired()
+    browser_session, user = found
     now = _now()
     idle = now - browser_session.last_seen_at
     age = now - browser_session.created_at
@@ -130,8 +131,7 @@ async def resolve_browser_session(
     ):
         browser_session.revoked_at = now
         raise SessionExpired()
-    user = await repository.get_user(session, browser_session.user_id)
-    if user is None or not user.is_active or user.auth_version != browser_session.auth_version:
+    if not user.is_active or user.auth_version != browser_session.auth_version:
         raise SessionExpired()
     if idle > LAST_SEEN_RESOLUTION:
         browser_session.last_seen_at = now
@@ -158,11 +158,13 @@ async def issue_api_token(session: AsyncSession, settings: Settings, user: User)
 
 
 async def resolve_api_token(session: AsyncSession, raw: str) -> tuple[User, ApiToken]:
-    token = await repository.get_api_token(session, token_digest(raw))
-    if token is None or token.revoked_at is not None or token.expires_at <= _now():
+    found = await repository.get_api_token_with_user(session, token_digest(raw))
+    if found is None:
         raise SessionExpired("Token expired or revoked")
-    user = await repository.get_user(session, token.user_id)
-    if user is None or not user.is_active or user.auth_version != token.auth_version:
+    token, user = found
+    if token.revoked_at is not None or token.expires_at <= _now():
+        raise SessionExpired("Token expired or revoked")
+    if not user.is_active or user.auth_version != token.auth_version:
         raise SessionExpired("Token expired or revoked")
     return user, token
 
