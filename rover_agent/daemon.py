@@ -118,7 +118,8 @@ class Brain:
     def __init__(self, config: DaemonConfig, wall: Callable[[], float] = time.time) -> None:
         self.config = config
         self.wall = wall
-        self.seen = SeenIds()
+        self.seen_frames = SeenIds()  # the link's message ids (teleop fills this one fast)
+        self.seen_scripts = SeenIds()  # scripts' own ids, kept apart so they are not crowded out
         self.refusing = False
         self.teleop: tuple[float, float] = (0.0, 0.0)
         self.teleop_at = -math.inf
@@ -136,7 +137,7 @@ class Brain:
 
     def on_inbound(self, item: Inbound, now: float) -> list[Event]:
         """Take a command received at `now` [s, rover clock]; events to publish."""
-        if item.frame_id and not self.seen.first_time("frame:" + item.frame_id):
+        if item.frame_id and not self.seen_frames.first_time(item.frame_id):
             return []  # the link delivered this frame again: already done
         message = item.message
         if isinstance(message, EmergencyStop):
@@ -146,7 +147,7 @@ class Brain:
         if isinstance(message, Twist):
             return self._teleop(message, now)
         if isinstance(message, Script):
-            if not self.seen.first_time("script:" + message.id):
+            if not self.seen_scripts.first_time(message.id):
                 return [self.event("refused", message.id, message="already executed")]
             self.queue.append(message)
         return []
@@ -181,7 +182,9 @@ class Brain:
 
     # ---- control ----
 
-    def tick(self, now: float, pose: np.ndarray, collided: bool) -> tuple[float, float, list]:
+    def tick(
+        self, now: float, pose: np.ndarray, collided: bool
+    ) -> tuple[float, float, list[Event]]:
         """The velocity (v [m/s], omega [rad/s]) for the next period, and events."""
         events: list[Event] = []
         if self.run is None and self.queue:
