@@ -38,6 +38,7 @@ from rover_agent.msgs import (
     Time,
     Twist,
 )
+from rover_agent.script import LimitsError, Program, ScriptError, ScriptLimits
 
 log = logging.getLogger(__name__)
 
@@ -149,6 +150,12 @@ class Brain:
         if isinstance(message, Script):
             if not self.seen_scripts.first_time(message.id):
                 return [self.event("refused", message.id, message="already executed")]
+            # checked again on board, against this rover's own limits, before anything moves
+            limits = ScriptLimits(max_speed_mps=self.config.max_speed_mps)
+            try:
+                Program.from_message(message.to_ros(), limits)
+            except (ScriptError, LimitsError) as error:
+                return [self.event("refused", message.id, message=f"script refused: {error}")]
             self.queue.append(message)
         return []
 

@@ -13,7 +13,7 @@ from localization.yard import load_yard
 from rover_agent.cli import main, read_config
 from rover_agent.daemon import Brain, DaemonConfig, SimBackend
 from rover_agent.link import Inbound, LinkCore, Outbox, Problem, rover_url
-from rover_agent.msgs import Event, Odometry, Twist
+from rover_agent.msgs import Event, Odometry, Script, Twist
 from rover_agent.script import ScriptLimits, parse_script
 
 TWIST = {"linear": {"x": 0.2, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.1}}
@@ -163,13 +163,37 @@ def test_script_steps_are_bounded_moves_with_events() -> None:
     assert heading == pytest.approx(math.pi / 2, abs=0.03)
 
 
-def test_speed_above_the_limit_is_refused_with_a_clear_event() -> None:
+def test_a_script_beyond_the_rovers_limits_is_refused_before_anything_moves() -> None:
     brain = Brain(DaemonConfig(max_speed_mps=0.3))
-    brain.on_inbound(script_inbound("speed 0.5\nforward 1", "s3"), 0.0)
-    events, backend = run_brain(brain, 1.0)
-    assert [e.kind for e in events][-2:] == ["step_failed", "script_failed"]
-    assert "above this rover's limit 0.3" in events[-1].message
+    refused = brain.on_inbound(script_inbound("forward 0.5\nspeed 0.5\nforward 1", "s3"), 0.0)
+    assert [e.kind for e in refused] == ["refused"] and refused[0].command_id == "s3"
+    assert "line 2" in refused[0].message and "0.3" in refused[0].message
+    events, backend = run_brain(brain, 2.0)
+    assert events == []
     assert float(backend.odom_pose[0]) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_a_script_whose_steps_do_not_match_its_text_is_refused() -> None:
+    item = script_inbound("forward 0.5", "s6")
+    assert isinstance(item.message, Script)
+    forged = item.message.model_copy(update={"text": "forward 5"})
+    refused = Brain(DaemonConfig()).on_inbound(Inbound(item.topic, forged, ""), 0.0)
+    assert [e.kind for e in refused] == ["refused"] and "does not match" in refused[0].message
+
+
+def test_emergency_stop_cancels_the_script_at_once() -> None:
+    brain = Brain(DaemonConfig())
+    brain.on_inbound(script_inbound("forward 2", "s7"), 0.0)
+    run_brain(brain, 1.0)
+    frame = json.dumps(
+        {"op": "publish", "topic": "/marsyard/estop", "msg": {"reason": "wall", "issued_by": "t"}}
+    )
+    item = LinkCore().receive(frame)
+    assert isinstance(item, Inbound)
+    events = brain.on_inbound(item, 1.0)
+    assert [e.kind for e in events] == ["emergency_stop", "step_failed", "script_failed"]
+    assert "wall" in events[0].message
+    assert brain.tick(1.1, np.zeros(3), False)[:2] == (0.0, 0.0)
 
 
 def test_stop_cancels_the_script_and_refuses_new_commands() -> None:
