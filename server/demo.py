@@ -7,15 +7,21 @@ prints the same logins, kept in `<data_dir>/demo-logins.json` (readable by its o
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import json
 import os
 import secrets
+import signal
+import subprocess
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import httpx
+import uvicorn
 from fastapi import FastAPI
 
 from server.accounts import repository as accounts_repository
@@ -216,6 +222,76 @@ async def seed_demo(app: FastAPI, logins: DemoLogins) -> None:
                 _ok(await http.post("/api/missions", json=body, headers=teacher), mission["title"])
 
 
+def start_simulated_rovers(
+    logins: DemoLogins, data_dir: Path, url: str
+) -> list[subprocess.Popen[bytes]]:
+    """One `marsyard-rover --backend sim` per demo rover, connecting over loopback exactly as
+    a real rover does; their logs go to `<data_dir>/rovers/NAME.log`."""
+    folder = data_dir / "rovers"
+    folder.mkdir(parents=True, exist_ok=True)
+    daemons = []
+    for name, yard in DEMO_ROVERS:
+        token = logins.rover_tokens.get(name)
+        if not token:
+            print(
+                f"marsyard demo: no token kept for rover {name}; not starting it", file=sys.stderr
+            )
+            continue
+        token_file = folder / f"{name}.token"
+        token_file.write_text(token + "\n")
+        os.chmod(token_file, 0o600)
+        config_file = folder / f"{name}.json"
+        config_file.write_text(json.dumps({"yard": yard}, indent=2) + "\n")
+        log = (folder / f"{name}.log").open("ab")
+        command = [
+            sys.executable, "-m", "rover_agent.cli", "--server", url, "--rover", name,
+            "--token-file", str(token_file), "--backend", "sim", "--config", str(config_file),
+        ]  # fmt: skip
+        daemons.append(
+            subprocess.Popen(
+                command, stdout=log, stderr=subprocess.STDOUT, preexec_fn=_die_with_parent
+            )
+        )
+        log.close()
+    return daemons
+
+
+def _die_with_parent() -> None:
+    """In the child: on Linux, get SIGTERM when the demo dies, even by SIGKILL."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+
+
+class _DemoServer(uvicorn.Server):
+    """uvicorn re-raises SIGINT/SIGTERM after serving, which would end the process before
+    the demo stops its rovers; here a signal just asks the server to exit."""
+
+    @contextlib.contextmanager
+    def capture_signals(self) -> Iterator[None]:
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, self.handle_exit, sig, None)
+        try:
+            yield
+        finally:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                loop.remove_signal_handler(sig)
+
+
+def stop_daemons(daemons: list[subprocess.Popen[bytes]]) -> None:
+    for daemon in daemons:
+        daemon.terminate()
+    for daemon in daemons:
+        try:
+            daemon.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            daemon.kill()
+            daemon.wait()
+
+
 def print_logins(logins: DemoLogins, url: str) -> None:
     print("\nMars Yard demo")
     print(f"  open {url}/ in a browser and log in as one of:")
@@ -227,17 +303,13 @@ def print_logins(logins: DemoLogins, url: str) -> None:
 
 async def run_demo(settings: Settings, *, host: str, port: int) -> int:
     """Serve the app, seed it once it is up, print the logins; returns the exit code."""
-    import asyncio
-
-    import uvicorn
-
     from server.app import create_app
 
     app = create_app(settings)
     config = uvicorn.Config(
         app, host=host, port=port, ws_per_message_deflate=False, log_level="warning"
     )
-    server = uvicorn.Server(config)
+    server = _DemoServer(config)
     serving = asyncio.create_task(server.serve())
     while not server.started:
         if serving.done():
@@ -254,6 +326,11 @@ async def run_demo(settings: Settings, *, host: str, port: int) -> int:
         return 1
     logins.save(logins_path)
     bound = server.servers[0].sockets[0].getsockname()
-    print_logins(logins, f"http://{bound[0]}:{bound[1]}")
-    await serving
+    url = f"http://{bound[0]}:{bound[1]}"
+    daemons = start_simulated_rovers(logins, settings.data_dir, url)
+    print_logins(logins, url)
+    try:
+        await serving
+    finally:
+        stop_daemons(daemons)
     return 0

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import httpx
+import psutil
 
 from tests.server.test_cli import _env
 
@@ -76,8 +77,22 @@ def test_demo_seeds_a_school_whose_logins_work(tmp_path: Path) -> None:
         assert len(seen) == len(missions)
         page = httpx.get(f"{url}/")
         assert page.status_code == 200 and "<html" in page.text.lower()
+        # the simulated rovers are real daemons that connect over loopback with their tokens
+        teacher = _token(url, "teacher", logins["teacher"])
+        deadline = time.monotonic() + 60
+        while True:
+            rovers = httpx.get(f"{url}/api/rovers", headers=teacher).json()["items"]
+            if all(r["last_seen_at"] for r in rovers) or time.monotonic() > deadline:
+                break
+            time.sleep(0.5)
+        assert {r["name"] for r in rovers if r["last_seen_at"]} == {"mini-1", "main-1"}
+        daemons = psutil.Process(process.pid).children(recursive=True)
+        assert len(daemons) == 2
     finally:
         _stop(process)
+    # stopping the demo stops its rovers too
+    _gone, alive = psutil.wait_procs(daemons, timeout=15)
+    assert alive == []
 
     again, url2, logins2 = _start_demo(tmp_path)
     try:
