@@ -118,8 +118,11 @@ class PoseFilter:
         if dt > 0:
             self.x, self.p = predict(self.x, self.p, np.array([left, right]), dt, self.params)
 
-    def correct(self, z: np.ndarray, r: np.ndarray) -> bool:
-        """Fuse a pose measurement; False if the gate rejected it."""
+    def correct(self, z: np.ndarray, r: np.ndarray, may_reset: bool = True) -> bool:
+        """Fuse a pose measurement; False if the gate rejected it.
+
+        Only measurements with `may_reset` (strong ones) count towards a kidnap reset.
+        """
         y = innovation(self.x, z)
         nis = float(y @ np.linalg.solve(self.p + r, y))
         if nis <= self.params.gate_chi2:
@@ -128,6 +131,8 @@ class PoseFilter:
             return True
         # the innovation, not z: the filter keeps predicting by odometry, so after a kidnapping
         # the gap between where it thinks it is and where the map says stays about the same
+        if not may_reset:
+            return False
         self.rejected.append([float(v) for v in y] + [float(v) for v in np.diag(r)])
         if len(self.rejected) >= self.params.reset_after and self._rejections_agree():
             self.x, self.p = np.asarray(z, dtype=float).copy(), np.array(r, dtype=float)

@@ -125,7 +125,11 @@ class Localizer:
                 [e.fresh for e in entries],
             )
         t3 = time.perf_counter()
-        accepted = match is not None and self.filter.correct(match.pose, match.cov)
+        # a two-landmark fit may be a same-coloured twin pair: it never restarts the filter
+        strong = match is not None and (
+            len(match.identities) >= self.config.matcher.min_landmarks_unprimed
+        )
+        accepted = match is not None and self.filter.correct(match.pose, match.cov, strong)
         t4 = time.perf_counter()
         timings = {f"detect.{k}": v for k, v in self.detector.last_timings.items()}
         timings.update({"detect": t1 - t0, "memory": t2 - t1, "match": t3 - t2, "filter": t4 - t3})
