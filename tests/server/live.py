@@ -13,6 +13,13 @@ import uvicorn
 from fastapi import FastAPI
 
 
+def free_port() -> int:
+    """A loopback port free right now (for servers started in another process)."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
 @contextmanager
 def live_server(app: FastAPI, *, startup_timeout_s: float = 20.0) -> Iterator[str]:
     """Serve `app` (lifespan included) on 127.0.0.1:<free port>; yields the base URL."""

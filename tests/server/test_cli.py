@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -12,6 +11,8 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
+
+from tests.server.live import free_port
 
 MARSYARD = [sys.executable, "-m", "server.cli"]
 
@@ -38,15 +39,9 @@ def _run(data_dir: Path, *args: str, stdin: str = "") -> subprocess.CompletedPro
     )
 
 
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
 @contextmanager
 def serving(data_dir: Path, *args: str) -> Iterator[tuple[str, subprocess.Popen[str]]]:
-    port = _free_port()
+    port = free_port()
     process = subprocess.Popen(
         [*MARSYARD, *args, "--host", "127.0.0.1", "--port", str(port)],
         env=_env(data_dir),

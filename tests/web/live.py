@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
 import sys
 import time
@@ -20,16 +19,12 @@ from typing import Any
 import httpx
 import pytest
 
+from tests.server.live import free_port
+
 MARSYARD = [sys.executable, "-m", "server.cli"]
 REPO = Path(__file__).resolve().parents[2]
 # generous: the machine is shared, and an import of the whole server is slow under load
 STARTUP_TIMEOUT_S = 150.0
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def server_env(data_dir: Path, port: int) -> dict[str, str]:
