@@ -300,6 +300,18 @@ async def durable_commands(base: str, world: dict[str, Any], count: int) -> floa
     return count / elapsed
 
 
+def lateness_report(lateness: list[float], *, sent: int, early: int) -> dict[str, Any]:
+    """What a delay-line timing run reports: counts and lateness percentiles [ms]."""
+    return {
+        "received": len(lateness),
+        "sent": sent,
+        "early": early,
+        "lateness_p50_ms": pct(lateness, 0.5) * 1e3,
+        "lateness_p99_ms": pct(lateness, 0.99) * 1e3,
+        "lateness_max_ms": max(lateness, default=float("nan")) * 1e3,
+    }
+
+
 async def delay_timing(
     base: str, world: dict[str, Any], rate: float, seconds: float
 ) -> dict[str, Any]:
@@ -335,14 +347,7 @@ async def delay_timing(
     await task
     await rover.close()
     await student.close()
-    return {
-        "received": len(lateness),
-        "sent": total,
-        "early": early,
-        "lateness_p50_ms": pct(lateness, 0.5) * 1e3,
-        "lateness_p99_ms": pct(lateness, 0.99) * 1e3,
-        "lateness_max_ms": max(lateness, default=float("nan")) * 1e3,
-    }
+    return lateness_report(lateness, sent=total, early=early)
 
 
 async def telemetry_timing(
@@ -379,14 +384,7 @@ async def telemetry_timing(
     await task
     await rover.close()
     await viewer.close()
-    return {
-        "received": len(lateness),
-        "sent": total,
-        "early": early,
-        "lateness_p50_ms": pct(lateness, 0.5) * 1e3,
-        "lateness_p99_ms": pct(lateness, 0.99) * 1e3,
-        "lateness_max_ms": max(lateness, default=float("nan")) * 1e3,
-    }
+    return lateness_report(lateness, sent=total, early=early)
 
 
 async def fan_out(base: str, world: dict[str, Any], server: Proc, seconds: float) -> dict[str, Any]:
