@@ -148,8 +148,7 @@ async def _ensure_admin(app: FastAPI, password: str) -> None:
 
 
 async def _items(http: httpx.AsyncClient, path: str, headers: dict[str, str]) -> list[Any]:
-    reply = _ok(await http.get(path, params={"limit": 500}, headers=headers), path)
-    return list(reply["items"] if isinstance(reply, dict) else reply)
+    return list(_ok(await http.get(path, params={"limit": 500}, headers=headers), path)["items"])
 
 
 async def seed_demo(app: FastAPI, logins: DemoLogins) -> None:
@@ -196,7 +195,7 @@ async def seed_demo(app: FastAPI, logins: DemoLogins) -> None:
                 made = await http.post("/api/classes", json={"name": class_name}, headers=teacher)
                 classes[class_name] = _ok(made, class_name)["id"]
             path = f"/api/classes/{classes[class_name]}/members"
-            member_ids = {m.get("user_id", m.get("id")) for m in await _items(http, path, teacher)}
+            member_ids = {m["user_id"] for m in await _items(http, path, teacher)}
             for username in usernames:
                 if users[username] not in member_ids:
                     made = await http.post(path, json={"user_id": users[username]}, headers=teacher)
