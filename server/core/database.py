@@ -7,10 +7,11 @@ request dependency commits or rolls back; services only flush.
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 from typing import Any
 
+import orjson
 from sqlalchemy import DateTime, MetaData, event
 from sqlalchemy.engine import Dialect
 from sqlalchemy.ext.asyncio import (
@@ -22,6 +23,7 @@ from sqlalchemy.ext.asyncio import (
 from sqlalchemy.orm import DeclarativeBase
 from sqlalchemy.types import TypeDecorator
 
+from server.core.changes import CHANGES_KEY, ChangeTrackingSession, TableChanges, take_changed
 from server.core.errors import AppError
 
 NAMING_CONVENTION = {
@@ -73,9 +75,18 @@ def _configure_sqlite(engine: AsyncEngine, synchronous: str) -> None:
         cursor.close()
 
 
+def _json_dumps(value: Any) -> str:
+    return orjson.dumps(value).decode()
+
+
 def make_engine(url: str, *, sqlite_synchronous: str = "FULL", echo: bool = False) -> AsyncEngine:
     is_sqlite = url.startswith("sqlite")
-    kwargs: dict[str, Any] = {"echo": echo}
+    # JSON columns through orjson: several times faster than json, on every mission row
+    kwargs: dict[str, Any] = {
+        "echo": echo,
+        "json_serializer": _json_dumps,
+        "json_deserializer": orjson.loads,
+    }
     if not is_sqlite:
         kwargs["pool_pre_ping"] = True
     engine = create_async_engine(url, **kwargs)
@@ -84,13 +95,43 @@ def make_engine(url: str, *, sqlite_synchronous: str = "FULL", echo: bool = Fals
     return engine
 
 
+AFTER_COMMIT = "marsyard.after_commit"
+
+
+def after_commit(session: AsyncSession, callback: Callable[[], None]) -> None:
+    """Runs `callback` right after `session`'s unit of work commits (in `Database.transaction`,
+    so before a request's response is sent); never if it rolls back."""
+    session.info.setdefault(AFTER_COMMIT, []).append(callback)
+
+
+async def _commit(session: AsyncSession, changes: TableChanges) -> None:
+    # a request answered from caches never began a transaction: skip the commit's round trip
+    if session.in_transaction() or session.new or session.dirty or session.deleted:
+        await session.commit()
+    changes.record(take_changed(session.sync_session))
+    for callback in session.info.pop(AFTER_COMMIT, ()):
+        callback()
+
+
+async def _rollback(session: AsyncSession) -> None:
+    session.info.pop(AFTER_COMMIT, None)
+    take_changed(session.sync_session)
+    await session.rollback()
+
+
 class Database:
     """The engine and session factory of one app; built in the app's lifespan."""
 
     def __init__(self, url: str, *, sqlite_synchronous: str = "FULL") -> None:
         self.url = url
         self.engine = make_engine(url, sqlite_synchronous=sqlite_synchronous)
-        self.sessionmaker = async_sessionmaker(self.engine, expire_on_commit=False)
+        self.changes = TableChanges()
+        self.sessionmaker = async_sessionmaker(
+            self.engine,
+            expire_on_commit=False,
+            sync_session_class=ChangeTrackingSession,
+            info={CHANGES_KEY: self.changes},
+        )
 
     @asynccontextmanager
     async def transaction(self) -> AsyncIterator[AsyncSession]:
@@ -98,12 +139,15 @@ class Database:
         async with self.sessionmaker() as session:
             try:
                 yield session
-                await session.commit()
+                await _commit(session, self.changes)
             except AppError as exc:
-                await (session.commit() if exc.keeps_changes else session.rollback())
+                if exc.keeps_changes:
+                    await _commit(session, self.changes)
+                else:
+                    await _rollback(session)
                 raise
             except BaseException:
-                await session.rollback()
+                await _rollback(session)
                 raise
 
     async def dispose(self) -> None:

@@ -1,7 +1,12 @@
-"""Tells open websockets that a user's credentials may have changed (logout, role change).
+"""Tells whoever holds a user's credentials that they may have changed (logout, role change).
 
-In-process only; a listener re-checks its credential against the database and closes its
-socket if it no longer holds. Sockets also re-check on a timer, which covers other processes.
+In-process only. `notify` runs once the change has committed and before its response is sent,
+so nothing this process answers afterwards rests on the old credentials:
+- an open socket's listener re-checks its credential against the database and closes the
+  socket if it no longer holds;
+- a cached credential (see `server.accounts.credential_cache`) read before the change is
+  dropped.
+Other processes learn of a change by their timers: sockets re-check, caches expire.
 """
 
 from __future__ import annotations
@@ -15,6 +20,9 @@ Listener = Callable[[], None]
 class Revocations:
     def __init__(self) -> None:
         self._listeners: defaultdict[int, set[Listener]] = defaultdict(set)
+        # a clock that ticks on every notify, and the tick of each user's latest change
+        self._clock = 0
+        self._changed_at: dict[int, int] = {}
 
     def subscribe(self, user_id: int, listener: Listener) -> Callable[[], None]:
         """Calls `listener` whenever `user_id` changes; returns the unsubscribe function."""
@@ -29,6 +37,16 @@ class Revocations:
 
         return unsubscribe
 
+    def mark(self) -> int:
+        """Take before reading credentials; `changed_since(user_id, mark)` then tells whether
+        what was read may already be out of date."""
+        return self._clock
+
+    def changed_since(self, user_id: int, mark: int) -> bool:
+        return self._changed_at.get(user_id, 0) > mark
+
     def notify(self, user_id: int) -> None:
+        self._clock += 1
+        self._changed_at[user_id] = self._clock
         for listener in list(self._listeners.get(user_id, ())):
             listener()

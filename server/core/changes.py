@@ -1,0 +1,124 @@
+"""Which tables this process's commits changed, so that a cached read knows when it is stale.
+
+A logical clock ticks on every commit that changed anything; each table remembers the tick
+of its latest change. A reader takes `mark()` when its transaction begins (every commit it
+cannot see comes after that) and later asks `changed_since(tables, mark)`.
+
+Changes are collected per session: objects flushed (new, changed, deleted) and ORM-enabled
+`insert`/`update`/`delete` statements name their tables, and a table whose rows the database
+itself deletes or nulls through a foreign key (`ondelete`) counts as changed with the table
+it points at. They are recorded once the commit has succeeded (`Database.transaction`).
+Writes outside a session (the link's group writer, to its own message table) and writes by
+other processes are not seen here: caches also expire by time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from functools import cache
+from typing import Any
+
+from sqlalchemy import MetaData, event, inspect
+from sqlalchemy.orm import ORMExecuteState, Session, UOWTransaction
+
+CHANGES_KEY = "marsyard.changes"  # Session.info: the TableChanges of the session's database
+CHANGED_KEY = "marsyard.changed_tables"  # Session.info: tables changed in this transaction
+MARK_KEY = "marsyard.begin_mark"  # Session.info: TableChanges.mark() as the transaction began
+
+
+class TableChanges:
+    def __init__(self) -> None:
+        self._clock = 0
+        self._changed_at: dict[str, int] = {}
+
+    def mark(self) -> int:
+        return self._clock
+
+    def version(self, tables: Iterable[str]) -> int:
+        """The tick of the latest change to any of `tables` (0: none seen)."""
+        changed_at = self._changed_at
+        return max((changed_at.get(table, 0) for table in tables), default=0)
+
+    def changed_since(self, tables: Iterable[str], mark: int) -> bool:
+        changed_at = self._changed_at
+        return any(changed_at.get(table, 0) > mark for table in tables)
+
+    def record(self, tables: Iterable[str]) -> None:
+        tables = list(tables)
+        if tables:
+            self._clock += 1
+            for table in tables:
+                self._changed_at[table] = self._clock
+
+
+@cache
+def _dependents(metadata: MetaData, _tables: int) -> dict[str, frozenset[str]]:
+    """For each table, the tables the database changes when its rows go (`ondelete`),
+    transitively. (`_tables`, the number of tables, is there to recompute once more are
+    defined.)"""
+    direct: dict[str, set[str]] = {name: set() for name in metadata.tables}
+    for table in metadata.tables.values():
+        for key in table.foreign_keys:
+            if key.ondelete:
+                direct[key.column.table.name].add(table.name)
+    closed: dict[str, frozenset[str]] = {}
+    for name in direct:
+        seen, todo = {name}, [name]
+        while todo:
+            for child in direct[todo.pop()]:
+                if child not in seen:
+                    seen.add(child)
+                    todo.append(child)
+        closed[name] = frozenset(seen)
+    return closed
+
+
+def _note(session: Session, metadata: MetaData, tables: Iterable[str]) -> None:
+    changed: set[str] = session.info.setdefault(CHANGED_KEY, set())
+    dependents = _dependents(metadata, len(metadata.tables))
+    for table in tables:
+        changed |= dependents.get(table, frozenset({table}))
+
+
+class ChangeTrackingSession(Session):
+    """The sessions of a `Database`: they note the tables they change (see the module)."""
+
+
+@event.listens_for(ChangeTrackingSession, "after_begin")
+def _on_begin(session: Session, _transaction: Any, _connection: Any) -> None:
+    changes: TableChanges | None = session.info.get(CHANGES_KEY)
+    if changes is not None:
+        session.info[MARK_KEY] = changes.mark()
+
+
+@event.listens_for(ChangeTrackingSession, "after_flush")
+def _on_flush(session: Session, _flush: UOWTransaction) -> None:
+    for row in (*session.new, *session.dirty, *session.deleted):
+        mapper = inspect(row).mapper
+        _note(session, mapper.local_table.metadata, (table.name for table in mapper.tables))
+
+
+@event.listens_for(ChangeTrackingSession, "do_orm_execute")
+def _on_execute(state: ORMExecuteState) -> None:
+    if state.is_insert or state.is_update or state.is_delete:
+        table = state.statement.table  # type: ignore[attr-defined]
+        _note(state.session, table.metadata, [table.name])
+
+
+def take_changed(session: Session) -> set[str]:
+    """The tables changed in `session`'s transaction, forgotten by it (commit or rollback)."""
+    changed: set[str] = session.info.pop(CHANGED_KEY, set())
+    session.info.pop(MARK_KEY, None)
+    return changed
+
+
+def changed_in(session: Session) -> set[str]:
+    """The tables `session`'s transaction has changed so far."""
+    changed: set[str] = session.info.get(CHANGED_KEY, set())
+    return changed
+
+
+def begin_mark(session: Session) -> int | None:
+    """`TableChanges.mark()` as `session`'s transaction began; None before it has begun."""
+    mark: int | None = session.info.get(MARK_KEY)
+    return mark

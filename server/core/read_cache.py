@@ -1,0 +1,94 @@
+"""Answers to reads kept until a table they were read from changes, or `ttl_s` has passed.
+
+An entry is stored with the tables it was read from and the `TableChanges` mark taken when its
+transaction began; it is served while none of those tables has changed since (as this process
+sees it: see `server.core.changes`) and for at most `ttl_s`, which bounds how late changes
+made by other processes show. The key must name everything else the answer depends on, such
+as who asks and which page.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from collections.abc import Awaitable, Callable, Hashable
+from dataclasses import dataclass
+
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from server.core.changes import begin_mark, changed_in
+from server.core.database import Database
+from server.core.single_flight import SingleFlight
+
+Read = Callable[[AsyncSession], Awaitable[bytes]]
+
+
+@dataclass(frozen=True, slots=True)
+class _Entry:
+    value: bytes
+    tables: frozenset[str]
+    mark: int
+    stored_at: float
+
+
+class ReadCache:
+    def __init__(self, db: Database, ttl_s: float, max_entries: int = 10_000) -> None:
+        self._db = db
+        self._changes = db.changes
+        self._ttl_s = ttl_s
+        self._max_entries = max_entries
+        self._entries: OrderedDict[Hashable, _Entry] = OrderedDict()
+        self._flights: SingleFlight[bytes] = SingleFlight()
+        self.hits = self.misses = 0
+
+    async def fetch(
+        self,
+        key: Hashable,
+        tables: frozenset[str],
+        read: Read,
+    ) -> bytes:
+        """The cached answer for `key`, else `read(session)` in a unit of work of its own,
+        stored. Concurrent misses share one read, but only one that began after the latest
+        change to `tables`: whoever has seen a change never gets an answer from before it."""
+        value = self.get(key)
+        if value is not None:
+            return value
+        flight = (key, self._changes.version(tables))
+        return await self._flights.run(flight, lambda: self._read(key, tables, read))
+
+    async def _read(self, key: Hashable, tables: frozenset[str], read: Read) -> bytes:
+        async with self._db.transaction() as session:
+            value = await read(session)
+            self.put(session, key, tables, value)
+        return value
+
+    def get(self, key: Hashable) -> bytes | None:
+        entry = self._entries.get(key)
+        if entry is not None:
+            fresh = time.monotonic() - entry.stored_at <= self._ttl_s
+            if fresh and not self._changes.changed_since(entry.tables, entry.mark):
+                self.hits += 1
+                return entry.value
+            del self._entries[key]
+        self.misses += 1
+        return None
+
+    def put(
+        self, session: AsyncSession, key: Hashable, tables: frozenset[str], value: bytes
+    ) -> None:
+        """Keeps `value`, read in `session`'s current transaction from `tables`."""
+        mark = begin_mark(session.sync_session)
+        if self._ttl_s <= 0 or mark is None or self._changes.changed_since(tables, mark):
+            return
+        if tables & changed_in(session.sync_session):  # read its own, uncommitted, writes
+            return
+        self._entries[key] = _Entry(value, tables, mark, time.monotonic())
+        self._entries.move_to_end(key)
+        while len(self._entries) > self._max_entries:
+            self._entries.popitem(last=False)
+
+    def clear(self) -> None:
+        self._entries.clear()
+
+    def __len__(self) -> int:
+        return len(self._entries)

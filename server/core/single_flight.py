@@ -1,0 +1,40 @@
+"""Concurrent requests for the same thing share one run of the work that produces it.
+
+When a cached answer expires under load, every request in flight misses at once; without
+this, each would run the same query (fifty at a time in bench/api.py), and the tail latency
+would be theirs added up.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import Awaitable, Callable, Hashable
+from typing import Generic, TypeVar
+
+V = TypeVar("V")
+
+
+class SingleFlight(Generic[V]):
+    def __init__(self) -> None:
+        self._running: dict[Hashable, asyncio.Future[V]] = {}
+
+    async def run(self, key: Hashable, work: Callable[[], Awaitable[V]]) -> V:
+        """The result of `work()`, or of the run already going for `key` (its exception too).
+
+        The work runs in a task of its own, so a caller that is cancelled (its client went
+        away) cancels neither the work nor the others waiting for it."""
+        running = self._running.get(key)
+        if running is None:
+            running = asyncio.ensure_future(work())
+            self._running[key] = running
+            running.add_done_callback(lambda done: self._finished(key, done))
+        return await asyncio.shield(running)
+
+    def _finished(self, key: Hashable, done: asyncio.Future[V]) -> None:
+        if self._running.get(key) is done:
+            del self._running[key]
+        if not done.cancelled():
+            done.exception()  # retrieved: if every caller was cancelled, nobody else would
+
+    def __len__(self) -> int:
+        return len(self._running)
