@@ -2,6 +2,9 @@
 
 Authentication: a bearer token (`Authorization: Bearer ...`) for programs, or the session
 cookie for browsers; a cookie request that changes state must carry `X-CSRF-Token`.
+
+Every dependency here (and in the routers) is `async def`, even when it awaits nothing:
+FastAPI runs a plain `def` dependency in a worker thread, a handoff dearer than the work.
 """
 
 from __future__ import annotations
@@ -14,8 +17,11 @@ from fastapi import Depends, Request
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts import service as accounts
+from server.accounts.credential_cache import CredentialCache
 from server.accounts.models import ApiToken, BrowserSession, Role, User
+from server.core.database import Database
 from server.core.errors import Forbidden, Unauthorized
+from server.core.read_cache import ReadCache
 from server.core.security import PasswordHasher
 from server.core.settings import Settings
 
@@ -29,25 +35,40 @@ async def get_db_session(request: Request) -> AsyncIterator[AsyncSession]:
         yield session
 
 
-def get_settings(request: Request) -> Settings:
+async def get_database(request: Request) -> Database:
+    db: Database = request.app.state.db
+    return db
+
+
+async def get_settings(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
 
 
-def get_hasher(request: Request) -> PasswordHasher:
+async def get_hasher(request: Request) -> PasswordHasher:
     hasher: PasswordHasher = request.app.state.hasher
     return hasher
 
 
+async def get_read_cache(request: Request) -> ReadCache:
+    read_cache: ReadCache = request.app.state.read_cache
+    return read_cache
+
+
 # scope="function": commit before the response is sent, so a 2xx means it is stored
 SessionDep = Annotated[AsyncSession, Depends(get_db_session, scope="function")]
+DatabaseDep = Annotated[Database, Depends(get_database)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 HasherDep = Annotated[PasswordHasher, Depends(get_hasher)]
+ReadCacheDep = Annotated[ReadCache, Depends(get_read_cache)]
 
 
 @dataclass
 class Principal:
-    """Who is calling, and by which credential."""
+    """Who is calling, and by which credential.
+
+    Both are read in a unit of work of their own (or come from the credential cache), so
+    they are detached: a handler that changes them adds them to its session first."""
 
     user: User
     credential: BrowserSession | ApiToken
@@ -65,25 +86,64 @@ def bearer_token(request: Request) -> str | None:
     return None
 
 
-async def get_principal(request: Request, session: SessionDep, settings: SettingsDep) -> Principal:
+async def resolve_principal(request: Request) -> Principal:
+    """Who is calling (resolved once per request). `get_principal` and `get_current_user`
+    call this rather than depend on each other: each level of dependencies costs a request
+    more than a cached credential does."""
+    principal: Principal | None = getattr(request.state, "principal", None)
+    if principal is None:
+        principal = request.state.principal = await _resolve_principal(request)
+    return principal
+
+
+async def _resolve_principal(request: Request) -> Principal:
+    settings: Settings = request.app.state.settings
     token = bearer_token(request)
+    cookie = None if token is not None else request.cookies.get(SESSION_COOKIE)
+    if token is None and not cookie:
+        raise Unauthorized()
+    # reads may be answered from the credential cache; a change always reads the rows afresh
+    safe = request.method in SAFE_METHODS
+    cache: CredentialCache | None = request.app.state.credential_cache if safe else None
+    db: Database = request.app.state.db
     if token is not None:
-        user, api_token = await accounts.resolve_api_token(session, token)
-        return Principal(user, api_token)
-    cookie = request.cookies.get(SESSION_COOKIE)
-    if cookie:
-        user, browser_session = await accounts.resolve_browser_session(session, settings, cookie)
-        if request.method not in SAFE_METHODS:
-            accounts.check_csrf(browser_session, request.headers.get(CSRF_HEADER))
-        return Principal(user, browser_session)
-    raise Unauthorized()
+        found_token = accounts.cached_api_token(cache, token) if cache is not None else None
+        if found_token is None:
+
+            async def read_token() -> tuple[User, ApiToken]:
+                async with db.transaction() as session:
+                    return await accounts.resolve_api_token(session, token, cache)
+
+            found_token = await (
+                cache.coalesce(token, read_token) if cache is not None else read_token()
+            )
+        return Principal(*found_token)
+    assert cookie is not None
+    found = accounts.cached_browser_session(cache, settings, cookie) if cache is not None else None
+    if found is None:
+
+        async def read_session() -> tuple[User, BrowserSession]:
+            async with db.transaction() as session:
+                return await accounts.resolve_browser_session(session, settings, cookie, cache)
+
+        found = await (
+            cache.coalesce(cookie, read_session) if cache is not None else read_session()
+        )
+    user, browser_session = found
+    if not safe:
+        accounts.check_csrf(browser_session, request.headers.get(CSRF_HEADER))
+    return Principal(user, browser_session)
+
+
+async def get_principal(request: Request) -> Principal:
+    return await resolve_principal(request)
 
 
 CurrentPrincipal = Annotated[Principal, Depends(get_principal)]
 
 
-async def get_current_user(principal: CurrentPrincipal) -> User:
-    return principal.user
+async def get_current_user(request: Request) -> User:
+    return (await resolve_principal(request)).user
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]

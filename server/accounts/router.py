@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Annotated
 
-from fastapi import APIRouter, BackgroundTasks, Depends, Request, Response, status
+from fastapi import APIRouter, Depends, Request, Response, status
 from fastapi.security import OAuth2PasswordRequestForm
+from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts import service
 from server.accounts.models import Role
@@ -21,6 +23,7 @@ from server.accounts.schemas import (
     UserPublic,
     UserUpdate,
 )
+from server.core.database import after_commit
 from server.core.metrics import Metrics
 from server.core.pagination import PageDep
 from server.core.params import EntityId
@@ -37,7 +40,7 @@ from server.deps import (
 router = APIRouter(prefix="/api", tags=["accounts"])
 
 
-def _metrics(request: Request) -> Metrics:
+async def _metrics(request: Request) -> Metrics:
     metrics: Metrics = request.app.state.metrics
     return metrics
 
@@ -96,13 +99,20 @@ async def login(
     )
 
 
+def _notify_after_commit(request: Request, session: AsyncSession, user_id: int) -> None:
+    """Once the change is stored, and before the response: open sockets of this user re-check
+    their credentials and cached credentials are dropped."""
+    after_commit(session, partial(request.app.state.revocations.notify, user_id))
+
+
 @router.post("/auth/logout", status_code=status.HTTP_204_NO_CONTENT)
 async def logout(
-    principal: CurrentPrincipal, request: Request, response: Response, background: BackgroundTasks
+    principal: CurrentPrincipal, request: Request, response: Response, session: SessionDep
 ) -> None:
     """Revokes the session (or the bearer token) that made this request; its sockets close."""
+    session.add(principal.credential)
     service.revoke(principal.credential)
-    background.add_task(request.app.state.revocations.notify, principal.user.id)
+    _notify_after_commit(request, session, principal.user.id)
     response.delete_cookie(SESSION_COOKIE, path="/")
 
 
@@ -158,11 +168,9 @@ async def update_user(
     session: SessionDep,
     hasher: HasherDep,
     user: CurrentUser,
-    background: BackgroundTasks,
 ) -> UserPublic:
     updated = await service.update_user(session, hasher, user, user_id, body)
-    # after the commit: open sockets of this user re-check their credentials
-    background.add_task(request.app.state.revocations.notify, updated.id)
+    _notify_after_commit(request, session, updated.id)
     return UserPublic.model_validate(updated)
 
 
@@ -172,10 +180,9 @@ async def delete_user(
     request: Request,
     session: SessionDep,
     user: CurrentUser,
-    background: BackgroundTasks,
 ) -> None:
     await service.delete_user(session, user, user_id)
-    background.add_task(request.app.state.revocations.notify, user_id)
+    _notify_after_commit(request, session, user_id)
 
 
 __all__ = ["Role", "router"]

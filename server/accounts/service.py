@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import datetime as dt
+from functools import partial
 
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts import repository
+from server.accounts.credential_cache import CredentialCache
 from server.accounts.errors import (
     InvalidCredentials,
     LoginThrottled,
@@ -19,6 +21,7 @@ from server.accounts.errors import (
 )
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, Role, School, User
 from server.accounts.schemas import SchoolCreate, UserCreate, UserUpdate
+from server.core.database import after_commit
 from server.core.errors import Forbidden
 from server.core.security import PasswordHasher, new_token, same_secret, token_digest
 from server.core.settings import Settings
@@ -116,14 +119,44 @@ async def open_browser_session(session: AsyncSession, user: User) -> tuple[str, 
     return raw, browser_session
 
 
+def _browser_session_fresh(
+    settings: Settings, browser_session: BrowserSession, user: User, now: dt.datetime
+) -> bool:
+    """Whether a cached session still holds with nothing to write (its last-seen time is
+    recent enough); anything else goes to the database, which also records an expiry."""
+    idle = now - browser_session.last_seen_at
+    age = now - browser_session.created_at
+    return (
+        browser_session.revoked_at is None
+        and idle <= min(LAST_SEEN_RESOLUTION, dt.timedelta(seconds=settings.session_idle_s))
+        and age.total_seconds() <= settings.session_absolute_s
+        and user.is_active
+        and user.auth_version == browser_session.auth_version
+    )
+
+
+def cached_browser_session(
+    cache: CredentialCache, settings: Settings, raw: str
+) -> tuple[User, BrowserSession] | None:
+    """The user behind a session cookie, if the cache knows and it needs no write."""
+    hit = cache.get(token_digest(raw), BrowserSession)
+    if hit is not None and _browser_session_fresh(settings, hit[1], hit[0], _now()):
+        return hit
+    return None
+
+
 async def resolve_browser_session(
-    session: AsyncSession, settings: Settings, raw: str
+    session: AsyncSession, settings: Settings, raw: str, cache: CredentialCache | None = None
 ) -> tuple[User, BrowserSession]:
-    found = await repository.get_browser_session_with_user(session, token_digest(raw))
+    """The user behind a session cookie, from the database; with `cache` (reads only), the
+    answer is stored in it once `session` commits."""
+    digest = token_digest(raw)
+    now = _now()
+    mark = cache.mark() if cache is not None else 0
+    found = await repository.get_browser_session_with_user(session, digest)
     if found is None or found[0].revoked_at is not None:
         raise SessionExpired()
     browser_session, user = found
-    now = _now()
     idle = now - browser_session.last_seen_at
     age = now - browser_session.created_at
     if idle.total_seconds() > settings.session_idle_s or (
@@ -135,6 +168,8 @@ async def resolve_browser_session(
         raise SessionExpired()
     if idle > LAST_SEEN_RESOLUTION:
         browser_session.last_seen_at = now
+    if cache is not None:
+        after_commit(session, partial(cache.put, digest, user, browser_session, mark))
     return user, browser_session
 
 
@@ -157,15 +192,37 @@ async def issue_api_token(session: AsyncSession, settings: Settings, user: User)
     return raw
 
 
-async def resolve_api_token(session: AsyncSession, raw: str) -> tuple[User, ApiToken]:
-    found = await repository.get_api_token_with_user(session, token_digest(raw))
-    if found is None:
+def _api_token_holds(token: ApiToken, user: User, now: dt.datetime) -> bool:
+    return (
+        token.revoked_at is None
+        and token.expires_at > now
+        and user.is_active
+        and user.auth_version == token.auth_version
+    )
+
+
+def cached_api_token(cache: CredentialCache, raw: str) -> tuple[User, ApiToken] | None:
+    """The user behind a bearer token, if the cache knows."""
+    hit = cache.get(token_digest(raw), ApiToken)
+    if hit is not None and _api_token_holds(hit[1], hit[0], _now()):
+        return hit
+    return None
+
+
+async def resolve_api_token(
+    session: AsyncSession, raw: str, cache: CredentialCache | None = None
+) -> tuple[User, ApiToken]:
+    """The user behind a bearer token, from the database; `cache` as in
+    `resolve_browser_session`."""
+    digest = token_digest(raw)
+    now = _now()
+    mark = cache.mark() if cache is not None else 0
+    found = await repository.get_api_token_with_user(session, digest)
+    if found is None or not _api_token_holds(found[0], found[1], now):
         raise SessionExpired("Token expired or revoked")
     token, user = found
-    if token.revoked_at is not None or token.expires_at <= _now():
-        raise SessionExpired("Token expired or revoked")
-    if not user.is_active or user.auth_version != token.auth_version:
-        raise SessionExpired("Token expired or revoked")
+    if cache is not None:
+        after_commit(session, partial(cache.put, digest, user, token, mark))
     return user, token
 
 

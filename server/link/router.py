@@ -29,7 +29,7 @@ from server.rovers.service import authenticate_rover
 router = APIRouter(tags=["link"])
 
 
-def get_hub(request: Request) -> Hub:
+async def get_hub(request: Request) -> Hub:
     hub: Hub = request.app.state.hub
     return hub
 

@@ -39,6 +39,8 @@ def make_settings(data_dir: Path, **overrides: object) -> Settings:
         "argon2_time_cost": 1,
         "sqlite_synchronous": "NORMAL",
         "allowed_origins": ["http://testserver"],
+        # many apps in one process: freezing each one's objects would keep them all
+        "gc_freeze_on_start": False,
     }
     values.update(overrides)
     return Settings(**values)  # type: ignore[arg-type]

@@ -1,0 +1,110 @@
+"""Recently resolved credentials, so that a read need not look its caller up again.
+
+Every request names its caller by a token or cookie; resolving it is a database query, the
+dearest part of a small request. For reads (GET, HEAD) this cache answers instead, for at most
+`ttl_s` after the rows were read, and only while `Revocations` says the user has not changed
+since: every change to a user's credentials in this process (logout, role, password,
+deactivation, deletion) notifies it after its commit and before its response, so this process
+never serves a read on credentials it has revoked. Changes made elsewhere (another server, the
+command line) show within `ttl_s`. Requests that change state always read the rows afresh.
+
+Entries hold the rows' column values; each hit builds its own detached ORM objects, so no two
+requests share an instance.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+from sqlalchemy import inspect
+from sqlalchemy.orm import make_transient_to_detached
+from sqlalchemy.orm.attributes import instance_state
+from sqlalchemy.orm.instrumentation import manager_of_class
+
+from server.accounts.models import ApiToken, BrowserSession, User
+from server.core.database import Base
+from server.core.revocations import Revocations
+from server.core.single_flight import SingleFlight
+
+Credential = BrowserSession | ApiToken
+ModelT = TypeVar("ModelT", bound=Base)
+
+
+def _columns(row: Base) -> dict[str, Any]:
+    return {attr.key: getattr(row, attr.key) for attr in inspect(type(row)).column_attrs}
+
+
+def _detached(model: type[ModelT], values: dict[str, Any]) -> ModelT:
+    """A detached object with `values` as loaded state, as a query would have left it: no
+    constructor, no change history (a third of the cost of `model(**values)`)."""
+    row: ModelT = manager_of_class(model).new_instance()
+    instance_state(row).dict.update(values)
+    make_transient_to_detached(row)
+    return row
+
+
+@dataclass(frozen=True, slots=True)
+class _Entry:
+    user: dict[str, Any]
+    credential: dict[str, Any]
+    kind: type[BrowserSession] | type[ApiToken]
+    mark: int  # Revocations.mark() taken before the rows were read
+    stored_at: float
+
+
+class CredentialCache:
+    def __init__(self, revocations: Revocations, ttl_s: float, max_entries: int = 10_000) -> None:
+        self._revocations = revocations
+        self._ttl_s = ttl_s
+        self._max_entries = max_entries
+        self._entries: OrderedDict[str, _Entry] = OrderedDict()
+        self._flights: SingleFlight[tuple[User, Any]] = SingleFlight()
+
+    @property
+    def enabled(self) -> bool:
+        return self._ttl_s > 0
+
+    def mark(self) -> int:
+        """Take before reading the rows that `put` will store."""
+        return self._revocations.mark()
+
+    async def coalesce(
+        self, raw: str, read: Callable[[], Awaitable[tuple[User, ModelT]]]
+    ) -> tuple[User, ModelT]:
+        """`read()` of the credential `raw`, shared by the requests that miss at once (when an
+        entry expires under load), unless a credential changed since that read began."""
+        found = await self._flights.run((raw, self.mark()), read)
+        return found[0], found[1]
+
+    def put(self, digest: str, user: User, credential: Credential, mark: int) -> None:
+        if not self.enabled or self._revocations.changed_since(user.id, mark):
+            return
+        self._entries[digest] = _Entry(
+            _columns(user), _columns(credential), type(credential), mark, time.monotonic()
+        )
+        self._entries.move_to_end(digest)
+        while len(self._entries) > self._max_entries:
+            self._entries.popitem(last=False)
+
+    def get(self, digest: str, kind: type[ModelT]) -> tuple[User, ModelT] | None:
+        """The user and credential stored under `digest`, as fresh detached objects, or None
+        when there is no current entry of that kind."""
+        entry = self._entries.get(digest)
+        if entry is None or entry.kind is not kind:
+            return None
+        user_id = entry.user["id"]
+        expired = time.monotonic() - entry.stored_at > self._ttl_s
+        if expired or self._revocations.changed_since(user_id, entry.mark):
+            del self._entries[digest]
+            return None
+        return _detached(User, entry.user), _detached(kind, entry.credential)
+
+    def clear(self) -> None:
+        self._entries.clear()
+
+    def __len__(self) -> int:
+        return len(self._entries)

@@ -1,0 +1,153 @@
+"""The credential cache: reads trust a recent lookup, but never past a logout, a role or
+password change, a deactivation or a deletion made through this server, and never longer
+than its lifetime for changes made elsewhere; changes always look the caller up afresh."""
+
+from __future__ import annotations
+
+import asyncio
+import datetime as dt
+import sqlite3
+from collections.abc import AsyncIterator
+from typing import Any
+
+import httpx
+import pytest
+from fastapi import FastAPI
+from sqlalchemy import event
+
+from server.app import create_app
+from server.core.settings import Settings
+from server.deps import CSRF_HEADER, SESSION_COOKIE
+from tests.server.conftest import Actor, MakeActor, make_settings
+
+
+async def me_twice(client: httpx.AsyncClient, app: FastAPI, headers: dict[str, str]) -> None:
+    """Two reads, the second from the cache (so the tests below start from a cached entry)."""
+    assert (await client.get("/api/me", headers=headers)).status_code == 200
+    assert (await client.get("/api/me", headers=headers)).status_code == 200
+    assert len(app.state.credential_cache) >= 1
+
+
+async def test_logout_is_final_at_once_for_a_cached_token(
+    app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor
+) -> None:
+    teacher = await make_actor("teacher")
+    await me_twice(client, app, teacher.headers)
+    assert (await client.post("/api/auth/logout", headers=teacher.headers)).status_code == 204
+    assert (await client.get("/api/me", headers=teacher.headers)).status_code == 401
+
+
+async def test_logout_is_final_at_once_for_a_cached_cookie(
+    app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor
+) -> None:
+    student = await make_actor("student")
+    login = await client.post(
+        "/api/auth/login", json={"username": student.user.username, "password": student.password}
+    )
+    csrf, cookie = login.json()["csrf_token"], client.cookies.get(SESSION_COOKIE)
+    assert cookie
+    await me_twice(client, app, {})
+    assert (await client.post("/api/auth/logout", headers={CSRF_HEADER: csrf})).status_code == 204
+    client.cookies.set(SESSION_COOKIE, cookie)
+    assert (await client.get("/api/me")).status_code == 401
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{"role": "observer"}, {"is_active": False}, {"password": "an-entirely-new-one"}],
+    ids=["role", "deactivation", "password"],
+)
+async def test_a_change_to_the_user_revokes_cached_credentials_at_once(
+    app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor, change: dict[str, Any]
+) -> None:
+    admin = await make_actor("admin")
+    student = await make_actor("student")
+    await me_twice(client, app, student.headers)
+    changed = await client.patch(f"/api/users/{student.id}", json=change, headers=admin.headers)
+    assert changed.status_code == 200, changed.text
+    assert (await client.get("/api/me", headers=student.headers)).status_code == 401
+
+
+async def test_a_deleted_user_is_refused_at_once(
+    app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor
+) -> None:
+    teacher = await make_actor("teacher")
+    student = await make_actor("student")
+    await me_twice(client, app, student.headers)
+    gone = await client.delete(f"/api/users/{student.id}", headers=teacher.headers)
+    assert gone.status_code == 204
+    assert (await client.get("/api/me", headers=student.headers)).status_code == 401
+
+
+async def test_a_changed_display_name_shows_in_the_next_read(
+    app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor
+) -> None:
+    student = await make_actor("student")
+    await me_twice(client, app, student.headers)
+    renamed = await client.patch(
+        f"/api/users/{student.id}", json={"display_name": "Ada"}, headers=student.headers
+    )
+    assert renamed.status_code == 200
+    assert (await client.get("/api/me", headers=student.headers)).json()["display_name"] == "Ada"
+
+
+def revoke_behind_the_servers_back(settings: Settings, actor: Actor) -> None:
+    """As another process would: straight into the database file."""
+    with sqlite3.connect(settings.data_dir / "marsyard.db") as other_process:
+        other_process.execute(
+            "UPDATE api_tokens SET revoked_at = ? WHERE user_id = ?",
+            (dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f"), actor.id),
+        )
+
+
+@pytest.fixture
+async def short_lived_cache(settings: Settings) -> AsyncIterator[FastAPI]:
+    app = create_app(make_settings(settings.data_dir, credential_cache_s=0.3))
+    async with app.router.lifespan_context(app):
+        yield app
+
+
+async def test_a_revocation_made_elsewhere_shows_within_the_cache_lifetime(
+    short_lived_cache: FastAPI, make_actor: MakeActor
+) -> None:
+    teacher = await make_actor("teacher")
+    transport = httpx.ASGITransport(app=short_lived_cache)
+    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as client:
+        await me_twice(client, short_lived_cache, teacher.headers)
+        revoke_behind_the_servers_back(short_lived_cache.state.settings, teacher)
+        # a change never trusts the cache: refused at once
+        refused = await client.post(
+            "/api/classes", json={"name": "Not now"}, headers=teacher.headers
+        )
+        assert refused.status_code == 401
+        await asyncio.sleep(0.35)
+        assert (await client.get("/api/me", headers=teacher.headers)).status_code == 401
+
+
+async def test_concurrent_misses_share_one_lookup(
+    app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor
+) -> None:
+    teacher = await make_actor("teacher")
+    lookups: list[str] = []
+
+    def count(_conn: Any, _cursor: Any, statement: str, *_args: Any) -> None:
+        if "FROM api_tokens" in statement:
+            lookups.append(statement)
+
+    engine = app.state.db.engine.sync_engine
+    event.listen(engine, "before_cursor_execute", count)
+    try:
+        replies = await asyncio.gather(
+            *(client.get("/api/me", headers=teacher.headers) for _ in range(20))
+        )
+    finally:
+        event.remove(engine, "before_cursor_execute", count)
+    assert {reply.status_code for reply in replies} == {200}
+    assert len(lookups) == 1, lookups
+
+
+async def test_a_garbage_token_is_never_cached(app: FastAPI, client: httpx.AsyncClient) -> None:
+    for _ in range(3):
+        reply = await client.get("/api/me", headers={"Authorization": "Bearer nothing-at-all"})
+        assert reply.status_code == 401
+    assert len(app.state.credential_cache) == 0
