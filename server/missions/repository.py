@@ -9,6 +9,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import selectinload
 
 from server.accounts.models import Role, User
+from server.classes.models import ClassMember
 from server.classes.repository import member_class_ids
 from server.missions.models import Mission, MissionClass
 
@@ -41,6 +42,12 @@ def visible_missions(actor: User) -> ColumnElement[bool]:
     if actor.role is Role.teacher:
         return or_(Mission.school_id == actor.school_id, linked)
     return or_(Mission.created_by_id == actor.id, linked)
+
+
+# the tables list_missions reads (visible_missions included)
+LIST_TABLES = frozenset(
+    {Mission.__tablename__, MissionClass.__tablename__, ClassMember.__tablename__}
+)
 
 
 async def list_missions(

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, status
+from fastapi import APIRouter, Response, status
+from pydantic import TypeAdapter
+from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.classes.schemas import IdPath
 from server.core.pagination import PageDep
-from server.deps import CurrentUser, SessionDep
+from server.deps import CurrentUser, ReadCacheDep, SessionDep
 from server.missions import service
 from server.missions.schemas import MissionCreate, MissionList, MissionPublic, MissionUpdate
 
 router = APIRouter(prefix="/api/missions", tags=["missions"])
+_MISSION_LIST = TypeAdapter(MissionList)
 
 
 @router.post("", response_model=MissionPublic, status_code=status.HTTP_201_CREATED)
@@ -22,14 +25,22 @@ async def create_mission(
 
 
 @router.get("", response_model=MissionList)
-async def list_missions(session: SessionDep, user: CurrentUser, page: PageDep) -> MissionList:
+async def list_missions(user: CurrentUser, page: PageDep, read_cache: ReadCacheDep) -> Response:
     """Teachers: their school's; students: their classes' and their own; observers: the
     missions their classes observe."""
-    rows, total = await service.list_visible_missions(session, user, page.offset, page.limit)
-    # one validation of the whole page (the rows are plain dicts)
-    return MissionList.model_validate(
-        {"items": rows, "total": total, "offset": page.offset, "limit": page.limit}
-    )
+
+    async def read(session: AsyncSession) -> bytes:
+        rows, total = await service.list_visible_missions(session, user, page.offset, page.limit)
+        # one validation of the whole page (the rows are plain dicts), one serialization
+        listed = {"items": rows, "total": total, "offset": page.offset, "limit": page.limit}
+        return _MISSION_LIST.dump_json(_MISSION_LIST.validate_python(listed))
+
+    # the busiest read of the API (the missions and runs views load it, a whole class at once;
+    # see bench/api.py): answered from the read cache until a table it comes from changes;
+    # only a miss opens a session
+    key = ("missions", user.id, user.role, user.school_id, page.offset, page.limit)
+    body = await read_cache.fetch(key, service.MISSION_LIST_TABLES, read)
+    return Response(body, media_type="application/json")
 
 
 @router.get("/{mission_id}", response_model=MissionPublic)

@@ -86,6 +86,10 @@ async def get_managed_mission(session: AsyncSession, actor: User, mission_id: in
     return mission
 
 
+# what list_visible_missions reads, for caches of its answers
+MISSION_LIST_TABLES = repository.LIST_TABLES
+
+
 async def list_visible_missions(
     session: AsyncSession, actor: User, offset: int, limit: int
 ) -> tuple[list[dict[str, Any]], int]:
