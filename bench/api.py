@@ -1,13 +1,19 @@
 """Benchmark of the REST API: authenticated `GET /api/missions` through a real uvicorn server.
 
-The server runs in a subprocess on loopback, on a seeded temporary database (a teacher's
-school with a few dozen missions); a load generator in another process (raw keep-alive
-HTTP/1.1 over asyncio sockets, so that the client costs little) drives it with 50 concurrent
-connections for a fixed time. A bare FastAPI endpoint returning a constant is served and
-driven the same way in the same run, and the ratio of the two is reported; `GET /api/me`
-(authentication alone) is measured too, to show where the time goes. Both uvicorn
-set-ups are measured: `--loop asyncio --http h11` and `--loop uvloop --http httptools`
-(what `marsyard serve` picks when they are installed, as they are here).
+The server runs in a subprocess on loopback, on a seeded temporary database (a class of 50
+students and the few dozen missions of their teacher); a load generator in another process
+(raw keep-alive HTTP/1.1 over asyncio sockets, so that the client costs little) drives it
+with 50 concurrent connections for a fixed time, each connection a different student (so
+no two share a cached answer or a lookup). A bare FastAPI endpoint returning a constant is
+served and driven the same way in the same run, and the ratio of the two is reported.
+Measured too, to show where the time goes: `GET /api/me` (authentication alone), and the
+mission list with the read and credential caches turned off (every request queries the
+database). Both uvicorn set-ups are measured: `--loop asyncio --http h11` and `--loop
+uvloop --http httptools` (what `marsyard serve` picks when they are installed, as here).
+
+With 50 clients each sending its next request when the last is answered, the mean latency
+is 50 / throughput: a p99 of 25 ms needs more than 2,000 requests/s. The report prints that
+floor beside each p99.
 
 Targets: at least 1,000 requests/s at 50 clients, p99 at most 25 ms (on 2 cores shared by
 the server and the load generator).
@@ -44,7 +50,9 @@ SETUPS = {"asyncio+h11": ("asyncio", "h11"), "uvloop+httptools": ("uvloop", "htt
 PORT_RE = re.compile(rb"running on http://127\.0\.0\.1:(\d+)")
 BARE_PATH = "/api/constant"
 MISSIONS_PATH = "/api/missions"
-ME_PATH = "/api/me"  # authentication alone (two queries), to show where the time goes
+ME_PATH = "/api/me"  # authentication alone, to show where the time goes
+# the same server with its caches off: what a request costs that queries the database
+UNCACHED = {"MARSYARD_READ_CACHE_S": "0", "MARSYARD_CREDENTIAL_CACHE_S": "0"}
 
 
 def bare_app() -> Any:
@@ -69,14 +77,15 @@ def _settings(data_dir: Path) -> Any:
     return Settings(data_dir=data_dir, environment="development")
 
 
-async def _seed(data_dir: Path, missions: int) -> str:
-    """A teacher, a class, a rover and `missions` missions; returns the teacher's token."""
+async def _seed(data_dir: Path, missions: int, students: int) -> list[str]:
+    """A teacher, a class of `students`, a rover and `missions` missions for the class;
+    returns the students' bearer tokens."""
     from server.accounts.models import Role
     from server.accounts.schemas import UserCreate
     from server.accounts.service import create_user, issue_api_token
     from server.app import create_app
     from server.classes import service as classes
-    from server.classes.schemas import ClassCreate
+    from server.classes.schemas import ClassCreate, MemberAdd
     from server.missions import service as missions_service
     from server.missions.schemas import MissionCreate
     from server.rovers import service as rovers
@@ -85,13 +94,20 @@ async def _seed(data_dir: Path, missions: int) -> str:
 
     app = create_app(_settings(data_dir))
     async with app.router.lifespan_context(app), app.state.db.transaction() as session:
-        teacher = await create_user(
-            session,
-            app.state.hasher,
-            None,
-            UserCreate(username="bench-teacher", password="bench-password", role=Role.teacher),
-        )
+
+        async def new_user(name: str, role: Role) -> Any:
+            data = UserCreate(username=name, password="bench-password", role=role)
+            return await create_user(session, app.state.hasher, None, data)
+
+        teacher = await new_user("bench-teacher", Role.teacher)
         school_class = await classes.create_class(session, teacher, ClassCreate(name="Bench"))
+        tokens = []
+        for i in range(students):
+            student = await new_user(f"bench-student-{i}", Role.student)
+            await classes.add_member(
+                session, teacher, school_class.id, MemberAdd(user_id=student.id)
+            )
+            tokens.append(await issue_api_token(session, app.state.settings, student))
         yard = (await yards.list_visible_yards(session, teacher, 0, 1))[0][0]
         rover, _ = await rovers.register_rover(
             session, teacher, RoverCreate(name="bench-rover", yard_id=yard.id)
@@ -111,15 +127,15 @@ async def _seed(data_dir: Path, missions: int) -> str:
                 }
             )
             await missions_service.create_mission(session, teacher, data)
-        return await issue_api_token(session, app.state.settings, teacher)
+        return tokens
 
 
-def seed(data_dir: Path, missions: int) -> str:
+def seed(data_dir: Path, missions: int, students: int) -> list[str]:
     from server.core.migrate import upgrade_to_head
 
     data_dir.mkdir(parents=True, exist_ok=True)
     upgrade_to_head(_settings(data_dir).resolved_database_url)
-    return asyncio.run(_seed(data_dir, missions))
+    return asyncio.run(_seed(data_dir, missions, students))
 
 
 # --- the server ------------------------------------------------------------------------
@@ -139,7 +155,9 @@ class Server:
             self.process.wait()
 
 
-def start_server(target: str, data_dir: Path, loop: str, http: str) -> Server:
+def start_server(
+    target: str, data_dir: Path, loop: str, http: str, extra_env: dict[str, str] | None = None
+) -> Server:
     """uvicorn in a subprocess on a free loopback port (it binds port 0 and logs the port)."""
     command = [
         sys.executable,
@@ -162,6 +180,7 @@ def start_server(target: str, data_dir: Path, loop: str, http: str) -> Server:
         "info",
     ]
     env = os.environ | {"MARSYARD_DATA_DIR": str(data_dir), "PYTHONPATH": str(ROOT)}
+    env |= extra_env or {}
     process = subprocess.Popen(
         command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
@@ -219,19 +238,25 @@ async def _client(
 
 
 async def _load(
-    port: int, path: str, token: str, clients: int, warmup: float, seconds: float
+    port: int, path: str, tokens: list[str], clients: int, warmup: float, seconds: float
 ) -> dict:
-    request = (
-        f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n"
-        f"Authorization: Bearer {token}\r\nAccept: application/json\r\n\r\n"
-    ).encode()
+    requests = [
+        (
+            f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n"
+            f"Authorization: Bearer {token}\r\nAccept: application/json\r\n\r\n"
+        ).encode()
+        for token in tokens
+    ]
     latencies: list[float] = []
     counts = {"all": 0}
     begin = time.perf_counter()
     warm_until = begin + warmup
     deadline = warm_until + seconds
     results = await asyncio.gather(
-        *(_client(port, request, warm_until, deadline, latencies, counts) for _ in range(clients))
+        *(
+            _client(port, requests[i % len(requests)], warm_until, deadline, latencies, counts)
+            for i in range(clients)
+        )
     )
     measured = time.perf_counter() - warm_until
     return {
@@ -251,13 +276,13 @@ def loadgen_main(args: argparse.Namespace) -> None:
     except ImportError:  # the plain loop only makes the client a little dearer
         pass
     result = asyncio.run(
-        _load(args.port, args.path, args.token, args.clients, args.warmup, args.seconds)
+        _load(args.port, args.path, args.tokens.split(","), args.clients, args.warmup, args.seconds)
     )
     sys.stdout.write(json.dumps(result))
 
 
 def drive(
-    server: Server, path: str, token: str, clients: int, warmup: float, seconds: float
+    server: Server, path: str, tokens: list[str], clients: int, warmup: float, seconds: float
 ) -> dict:
     """Runs the load generator in a subprocess against `server`; returns the figures.
 
@@ -278,8 +303,8 @@ def drive(
         str(port),
         "--path",
         path,
-        "--token",
-        token,
+        "--tokens",
+        ",".join(tokens),
         "--clients",
         str(clients),
         "--warmup",
@@ -294,10 +319,13 @@ def drive(
     latencies = np.asarray(raw["latencies_ms"])
     count = raw["ok"] + raw["errors"]
     p50, p99 = (float(np.percentile(latencies, q)) if count else float("nan") for q in (50, 99))
+    requests_per_s = count / raw["seconds"]
     return {
-        "requests_per_s": round(count / raw["seconds"], 1),
+        "requests_per_s": round(requests_per_s, 1),
         "p50_ms": round(p50, 2),
         "p99_ms": round(p99, 2),
+        # closed loop: the mean latency can be no less than clients / throughput
+        "latency_floor_ms": round(1000 * clients / requests_per_s, 2) if count else None,
         "requests": count,
         "errors": raw["errors"],
         "server_cpu_ms": round(1000 * cpu_s / max(raw["all_requests"], 1), 3),
@@ -329,20 +357,21 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     }
     with tempfile.TemporaryDirectory(prefix="marsyard-bench-") as tmp:
         data_dir = Path(tmp) / "data"
-        token = seed(data_dir, args.missions)
+        tokens = seed(data_dir, args.missions, args.clients)
         for name, (loop, http) in SETUPS.items():
             setup: dict[str, Any] = {}
-            for label, target, path in (
-                ("bare", "bench.api:bare_app", BARE_PATH),
-                ("me", "server.app:create_app", ME_PATH),
-                ("missions", "server.app:create_app", MISSIONS_PATH),
+            for label, target, path, extra_env in (
+                ("bare", "bench.api:bare_app", BARE_PATH, None),
+                ("me", "server.app:create_app", ME_PATH, None),
+                ("missions", "server.app:create_app", MISSIONS_PATH, None),
+                ("missions_uncached", "server.app:create_app", MISSIONS_PATH, UNCACHED),
             ):
-                server = start_server(target, data_dir, loop, http)
+                server = start_server(target, data_dir, loop, http, extra_env)
                 try:
-                    if label == "missions":
-                        check_answer(server.port, token, args.missions)
+                    if label.startswith("missions"):
+                        check_answer(server.port, tokens[0], args.missions)
                     setup[label] = drive(
-                        server, path, token, args.clients, args.warmup, args.seconds
+                        server, path, tokens, args.clients, args.warmup, args.seconds
                     )
                 finally:
                     server.stop()
@@ -361,29 +390,30 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
 
 def report(figures: dict[str, Any]) -> None:
     print(
-        f"GET {MISSIONS_PATH}, {figures['missions']} missions, bearer token, "
-        f"{figures['clients']} keep-alive clients, {figures['seconds']} s each"
+        f"GET {MISSIONS_PATH}, {figures['missions']} missions, {figures['clients']} keep-alive"
+        f" clients, each a student with a bearer token of their own, {figures['seconds']} s each"
     )
     for name, setup in figures["setups"].items():
-        missions, bare = setup["missions"], setup["bare"]
+        missions = setup["missions"]
         print(f"  uvicorn {name}:")
         print(
             f"    missions: {missions['requests_per_s']:8.0f} req/s (target >= {TARGET_RPS:.0f})"
             f"   p50 {missions['p50_ms']:6.2f} ms   p99 {missions['p99_ms']:6.2f} ms"
-            f" (target <= {TARGET_P99_MS:.0f})   errors {missions['errors']}"
+            f" (target <= {TARGET_P99_MS:.0f}; mean floor {missions['latency_floor_ms']:.1f})"
+            f"   errors {missions['errors']}"
             f"   server CPU {missions['server_cpu_ms']:.2f} ms/request"
         )
-        print(
-            f"    bare constant: {bare['requests_per_s']:8.0f} req/s"
-            f"   p50 {bare['p50_ms']:6.2f} ms   p99 {bare['p99_ms']:6.2f} ms"
-            f"   server CPU {bare['server_cpu_ms']:.2f} ms/request"
-        )
-        me = setup["me"]
-        print(
-            f"    GET {ME_PATH} (authentication alone): {me['requests_per_s']:8.0f} req/s"
-            f"   p50 {me['p50_ms']:6.2f} ms   p99 {me['p99_ms']:6.2f} ms"
-            f"   server CPU {me['server_cpu_ms']:.2f} ms/request"
-        )
+        for label, title in (
+            ("missions_uncached", "missions, caches off"),
+            ("me", f"GET {ME_PATH} (authentication alone)"),
+            ("bare", "bare constant"),
+        ):
+            figure = setup[label]
+            print(
+                f"    {title}: {figure['requests_per_s']:8.0f} req/s"
+                f"   p50 {figure['p50_ms']:6.2f} ms   p99 {figure['p99_ms']:6.2f} ms"
+                f"   server CPU {figure['server_cpu_ms']:.2f} ms/request"
+            )
         print(f"    ratio missions / bare: {setup['ratio']:.2f}")
     print(f"  meets the targets: {'yes' if figures['meets_targets'] else 'no'}")
 
@@ -399,7 +429,7 @@ def main() -> None:
     parser.add_argument("--loadgen", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--port", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--path", help=argparse.SUPPRESS)
-    parser.add_argument("--token", help=argparse.SUPPRESS)
+    parser.add_argument("--tokens", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.loadgen:
         loadgen_main(args)
