@@ -107,28 +107,9 @@ async def _resolve_principal(request: Request) -> Principal:
     cache: CredentialCache | None = request.app.state.credential_cache if safe else None
     db: Database = request.app.state.db
     if token is not None:
-        found_token = accounts.cached_api_token(cache, token) if cache is not None else None
-        if found_token is None:
-
-            async def read_token() -> tuple[User, ApiToken]:
-                async with db.transaction() as session:
-                    return await accounts.resolve_api_token(session, token, cache)
-
-            found_token = await (
-                cache.coalesce(token, read_token) if cache is not None else read_token()
-            )
-        return Principal(*found_token)
+        return Principal(*await accounts.lookup_api_token(db, cache, token))
     assert cookie is not None
-    found = accounts.cached_browser_session(cache, settings, cookie) if cache is not None else None
-    if found is None:
-
-        async def read_session() -> tuple[User, BrowserSession]:
-            async with db.transaction() as session:
-                return await accounts.resolve_browser_session(session, settings, cookie, cache)
-
-        found = await (
-            cache.coalesce(cookie, read_session) if cache is not None else read_session()
-        )
+    found = await accounts.lookup_browser_session(db, cache, settings, cookie)
     user, browser_session = found
     if not safe:
         accounts.check_csrf(browser_session, request.headers.get(CSRF_HEADER))

@@ -1,12 +1,13 @@
 """Recently resolved credentials, so that a read need not look its caller up again.
 
 Every request names its caller by a token or cookie; resolving it is a database query, the
-dearest part of a small request. For reads (GET, HEAD) this cache answers instead, for at most
-`ttl_s` after the rows were read, and only while `Revocations` says the user has not changed
-since: every change to a user's credentials in this process (logout, role, password,
-deactivation, deletion) notifies it after its commit and before its response, so this process
-never serves a read on credentials it has revoked. Changes made elsewhere (another server, the
-command line) show within `ttl_s`. Requests that change state always read the rows afresh.
+dearest part of a small request. For reads (GET, HEAD) this cache answers instead, and only
+while `Revocations` says the user has not changed since the rows were read: every change to a
+user's credentials in this process (logout, role, password, deactivation, deletion) notifies
+it after its commit and before its response, so this process never serves a read on
+credentials it has revoked. Changes made elsewhere (another server, the command line) show
+within `ttl_s`, or twice that while the entry is being refreshed. Requests that change state
+always read the rows afresh.
 
 Entries hold the rows' column values; each hit builds its own detached ORM objects, so no two
 requests share an instance.
@@ -14,6 +15,7 @@ requests share an instance.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections import OrderedDict
 from collections.abc import Awaitable, Callable
@@ -27,10 +29,12 @@ from sqlalchemy.orm.instrumentation import manager_of_class
 
 from server.accounts.models import ApiToken, BrowserSession, User
 from server.core.database import Base
+from server.core.errors import AppError
 from server.core.revocations import Revocations
 from server.core.single_flight import SingleFlight
 
 Credential = BrowserSession | ApiToken
+log = logging.getLogger(__name__)
 ModelT = TypeVar("ModelT", bound=Base)
 
 
@@ -72,13 +76,49 @@ class CredentialCache:
         """Take before reading the rows that `put` will store."""
         return self._revocations.mark()
 
-    async def coalesce(
-        self, raw: str, read: Callable[[], Awaitable[tuple[User, ModelT]]]
+    async def lookup(
+        self,
+        digest: str,
+        kind: type[ModelT],
+        holds: Callable[[User, ModelT], bool],
+        read: Callable[[], Awaitable[tuple[User, ModelT]]],
     ) -> tuple[User, ModelT]:
-        """`read()` of the credential `raw`, shared by the requests that miss at once (when an
-        entry expires under load), unless a credential changed since that read began."""
-        found = await self._flights.run((raw, self.mark()), read)
+        """The user and credential stored under `digest`, as fresh detached objects, while
+        they hold; else `read()`, shared by the requests that miss at once unless a credential
+        changed since that read began. An entry past its lifetime is still answered with
+        while a read refreshes it behind the request; one past twice that is not."""
+        flight = (digest, self.mark())
+        cached = self._cached(digest, kind)
+        if cached is not None:
+            user, credential, stale = cached
+            if holds(user, credential):
+                if stale:
+                    self._flights.start(flight, lambda: self._refresh(digest, read))
+                return user, credential
+        found = await self._flights.run(flight, read)
         return found[0], found[1]
+
+    def _cached(self, digest: str, kind: type[ModelT]) -> tuple[User, ModelT, bool] | None:
+        entry = self._entries.get(digest)
+        if entry is None or entry.kind is not kind:
+            return None
+        age = time.monotonic() - entry.stored_at
+        if age > 2 * self._ttl_s or self._revocations.changed_since(entry.user["id"], entry.mark):
+            del self._entries[digest]
+            return None
+        user, credential = _detached(User, entry.user), _detached(kind, entry.credential)
+        return user, credential, age > self._ttl_s
+
+    async def _refresh(
+        self, digest: str, read: Callable[[], Awaitable[tuple[User, ModelT]]]
+    ) -> tuple[User, ModelT]:
+        try:
+            return await read()
+        except Exception as exc:
+            self._entries.pop(digest, None)  # revoked elsewhere, or the database failed
+            if not isinstance(exc, AppError):
+                log.warning("refreshing a cached credential failed", exc_info=True)
+            raise
 
     def put(self, digest: str, user: User, credential: Credential, mark: int) -> None:
         if not self.enabled or self._revocations.changed_since(user.id, mark):
@@ -89,19 +129,6 @@ class CredentialCache:
         self._entries.move_to_end(digest)
         while len(self._entries) > self._max_entries:
             self._entries.popitem(last=False)
-
-    def get(self, digest: str, kind: type[ModelT]) -> tuple[User, ModelT] | None:
-        """The user and credential stored under `digest`, as fresh detached objects, or None
-        when there is no current entry of that kind."""
-        entry = self._entries.get(digest)
-        if entry is None or entry.kind is not kind:
-            return None
-        user_id = entry.user["id"]
-        expired = time.monotonic() - entry.stored_at > self._ttl_s
-        if expired or self._revocations.changed_since(user_id, entry.mark):
-            del self._entries[digest]
-            return None
-        return _detached(User, entry.user), _detached(kind, entry.credential)
 
     def clear(self) -> None:
         self._entries.clear()

@@ -21,7 +21,7 @@ from server.accounts.errors import (
 )
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, Role, School, User
 from server.accounts.schemas import SchoolCreate, UserCreate, UserUpdate
-from server.core.database import after_commit
+from server.core.database import Database, after_commit
 from server.core.errors import Forbidden
 from server.core.security import PasswordHasher, new_token, same_secret, token_digest
 from server.core.settings import Settings
@@ -135,14 +135,26 @@ def _browser_session_fresh(
     )
 
 
-def cached_browser_session(
-    cache: CredentialCache, settings: Settings, raw: str
-) -> tuple[User, BrowserSession] | None:
-    """The user behind a session cookie, if the cache knows and it needs no write."""
-    hit = cache.get(token_digest(raw), BrowserSession)
-    if hit is not None and _browser_session_fresh(settings, hit[1], hit[0], _now()):
-        return hit
-    return None
+async def lookup_browser_session(
+    db: Database, cache: CredentialCache | None, settings: Settings, raw: str
+) -> tuple[User, BrowserSession]:
+    """The user behind a session cookie: from `cache` (reads only) while it holds with nothing
+    to write, else from the database in a unit of work of its own."""
+
+    async def read() -> tuple[User, BrowserSession]:
+        async with db.transaction() as session:
+            return await resolve_browser_session(session, settings, raw, cache)
+
+    if cache is None:
+        return await read()
+    return await cache.lookup(
+        token_digest(raw),
+        BrowserSession,
+        lambda user, browser_session: _browser_session_fresh(
+            settings, browser_session, user, _now()
+        ),
+        read,
+    )
 
 
 async def resolve_browser_session(
@@ -201,12 +213,21 @@ def _api_token_holds(token: ApiToken, user: User, now: dt.datetime) -> bool:
     )
 
 
-def cached_api_token(cache: CredentialCache, raw: str) -> tuple[User, ApiToken] | None:
-    """The user behind a bearer token, if the cache knows."""
-    hit = cache.get(token_digest(raw), ApiToken)
-    if hit is not None and _api_token_holds(hit[1], hit[0], _now()):
-        return hit
-    return None
+async def lookup_api_token(
+    db: Database, cache: CredentialCache | None, raw: str
+) -> tuple[User, ApiToken]:
+    """The user behind a bearer token: from `cache` (reads only) while it holds, else from
+    the database in a unit of work of its own."""
+
+    async def read() -> tuple[User, ApiToken]:
+        async with db.transaction() as session:
+            return await resolve_api_token(session, raw, cache)
+
+    if cache is None:
+        return await read()
+    return await cache.lookup(
+        token_digest(raw), ApiToken, lambda user, token: _api_token_holds(token, user, _now()), read
+    )
 
 
 async def resolve_api_token(

@@ -2,13 +2,16 @@
 
 An entry is stored with the tables it was read from and the `TableChanges` mark taken when its
 transaction began; it is served while none of those tables has changed since (as this process
-sees it: see `server.core.changes`) and for at most `ttl_s`, which bounds how late changes
-made by other processes show. The key must name everything else the answer depends on, such
-as who asks and which page.
+sees it: see `server.core.changes`). Its lifetime, `ttl_s`, bounds how late changes made by
+other processes show: an entry older than that is served while a read refreshes it behind the
+request (so expiry never makes a caller wait), and one older than twice that is not served at
+all. The key must name everything else the answer depends on, such as who asks and which
+page.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from collections import OrderedDict
 from collections.abc import Awaitable, Callable, Hashable
@@ -21,6 +24,7 @@ from server.core.database import Database
 from server.core.single_flight import SingleFlight
 
 Read = Callable[[AsyncSession], Awaitable[bytes]]
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,10 +54,17 @@ class ReadCache:
         """The cached answer for `key`, else `read(session)` in a unit of work of its own,
         stored. Concurrent misses share one read, but only one that began after the latest
         change to `tables`: whoever has seen a change never gets an answer from before it."""
-        value = self.get(key)
-        if value is not None:
-            return value
         flight = (key, self._changes.version(tables))
+        entry = self._entries.get(key)
+        if entry is not None and not self._changes.changed_since(entry.tables, entry.mark):
+            age = time.monotonic() - entry.stored_at
+            if age <= 2 * self._ttl_s:
+                self.hits += 1
+                if age > self._ttl_s:
+                    self._flights.start(flight, lambda: self._refresh(key, tables, read))
+                return entry.value
+        self._entries.pop(key, None)
+        self.misses += 1
         return await self._flights.run(flight, lambda: self._read(key, tables, read))
 
     async def _read(self, key: Hashable, tables: frozenset[str], read: Read) -> bytes:
@@ -62,16 +73,13 @@ class ReadCache:
             self.put(session, key, tables, value)
         return value
 
-    def get(self, key: Hashable) -> bytes | None:
-        entry = self._entries.get(key)
-        if entry is not None:
-            fresh = time.monotonic() - entry.stored_at <= self._ttl_s
-            if fresh and not self._changes.changed_since(entry.tables, entry.mark):
-                self.hits += 1
-                return entry.value
-            del self._entries[key]
-        self.misses += 1
-        return None
+    async def _refresh(self, key: Hashable, tables: frozenset[str], read: Read) -> bytes:
+        try:
+            return await self._read(key, tables, read)
+        except Exception:
+            log.warning("refreshing a cached read failed; dropped it", exc_info=True)
+            self._entries.pop(key, None)
+            raise
 
     def put(
         self, session: AsyncSession, key: Hashable, tables: frozenset[str], value: bytes

@@ -23,12 +23,16 @@ class SingleFlight(Generic[V]):
 
         The work runs in a task of its own, so a caller that is cancelled (its client went
         away) cancels neither the work nor the others waiting for it."""
+        return await asyncio.shield(self.start(key, work))
+
+    def start(self, key: Hashable, work: Callable[[], Awaitable[V]]) -> asyncio.Future[V]:
+        """Starts `work()` for `key` unless a run is going; returns that run, not awaited."""
         running = self._running.get(key)
         if running is None:
             running = asyncio.ensure_future(work())
             self._running[key] = running
             running.add_done_callback(lambda done: self._finished(key, done))
-        return await asyncio.shield(running)
+        return running
 
     def _finished(self, key: Hashable, done: asyncio.Future[V]) -> None:
         if self._running.get(key) is done:

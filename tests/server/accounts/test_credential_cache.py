@@ -1,6 +1,7 @@
 """The credential cache: reads trust a recent lookup, but never past a logout, a role or
-password change, a deactivation or a deletion made through this server, and never longer
-than its lifetime for changes made elsewhere; changes always look the caller up afresh."""
+password change, a deactivation or a deletion made through this server, and for changes made
+elsewhere no longer than its lifetime and one refresh; changes always look the caller up
+afresh."""
 
 from __future__ import annotations
 
@@ -120,7 +121,10 @@ async def test_a_revocation_made_elsewhere_shows_within_the_cache_lifetime(
             "/api/classes", json={"name": "Not now"}, headers=teacher.headers
         )
         assert refused.status_code == 401
+        # past its lifetime the entry is answered with once more, and read again behind
         await asyncio.sleep(0.35)
+        await client.get("/api/me", headers=teacher.headers)
+        await asyncio.sleep(0.1)
         assert (await client.get("/api/me", headers=teacher.headers)).status_code == 401
 
 

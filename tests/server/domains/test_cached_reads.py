@@ -1,6 +1,6 @@
 """The mission list is served from the read cache; every change made through the API shows in
-the very next read, changes made behind its back within the cache's lifetime, and concurrent
-misses share one query."""
+the very next read, changes made behind its back once the cache's lifetime has passed and the
+entry has been read again, and concurrent misses share one query."""
 
 from __future__ import annotations
 
@@ -117,7 +117,11 @@ async def test_a_change_made_elsewhere_shows_within_the_cache_lifetime(
             other_process.execute(
                 "UPDATE missions SET title = 'Changed elsewhere' WHERE id = ?", (mission,)
             )
+        assert (await listed(client, world, "teacher"))[mission]["title"] != "Changed elsewhere"
+        # past its lifetime the entry is answered with once more, and read again behind
         await asyncio.sleep(0.35)
+        await listed(client, world, "teacher")
+        await asyncio.sleep(0.1)
         assert (await listed(client, world, "teacher"))[mission]["title"] == "Changed elsewhere"
 
 
@@ -155,3 +159,19 @@ async def test_each_caller_gets_their_own_answer(
         assert set(await listed(client, world, "observer")) == {ids["M"]}
     paged = await client.get("/api/missions?limit=1", headers=world.headers("teacher"))
     assert len(paged.json()["items"]) == 1
+
+
+async def test_an_entry_past_twice_its_lifetime_is_never_answered_with(
+    short_lived_app: FastAPI, world: World
+) -> None:
+    transport = httpx.ASGITransport(app=short_lived_app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as client:
+        mission = world.ids["M2"]
+        await cached_listing(short_lived_app, client, world, "teacher")
+        database = short_lived_app.state.settings.data_dir / "marsyard.db"
+        with sqlite3.connect(database) as other_process:
+            other_process.execute(
+                "UPDATE missions SET title = 'Much later' WHERE id = ?", (mission,)
+            )
+        await asyncio.sleep(0.65)
+        assert (await listed(client, world, "teacher"))[mission]["title"] == "Much later"
