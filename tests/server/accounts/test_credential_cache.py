@@ -14,9 +14,13 @@ from typing import Any
 import httpx
 import pytest
 from fastapi import FastAPI
-from sqlalchemy import event
+from sqlalchemy import event, inspect
 
+from server.accounts.credential_cache import CredentialCache
+from server.accounts.models import ApiToken
+from server.accounts.service import lookup_api_token
 from server.app import create_app
+from server.core.revocations import Revocations
 from server.core.settings import Settings
 from server.deps import CSRF_HEADER, SESSION_COOKIE
 from tests.server.conftest import Actor, MakeActor, make_settings
@@ -155,3 +159,26 @@ async def test_a_garbage_token_is_never_cached(app: FastAPI, client: httpx.Async
         reply = await client.get("/api/me", headers={"Authorization": "Bearer nothing-at-all"})
         assert reply.status_code == 401
     assert len(app.state.credential_cache) == 0
+
+
+async def test_each_hit_is_its_own_detached_object_a_session_can_take(
+    app: FastAPI, make_actor: MakeActor
+) -> None:
+    teacher = await make_actor("teacher")
+    cache = CredentialCache(Revocations(), ttl_s=60)
+    db = app.state.db
+    first = await lookup_api_token(db, cache, teacher.token)  # a miss: read and stored
+    hits = [await lookup_api_token(db, cache, teacher.token) for _ in range(2)]
+    assert hits[0][0] is not hits[1][0] and hits[0][1] is not hits[1][1]
+    for user, token in hits:
+        assert inspect(user).detached and inspect(user).identity == (teacher.id,)
+        assert user.username == first[0].username and user.role is first[0].role
+        assert inspect(token).detached and token.id == first[1].id
+    # a session takes a hit as the persistent row it is: a change to it is written
+    user, token = hits[0]
+    async with db.transaction() as session:
+        session.add(token)
+        token.revoked_at = dt.datetime.now(dt.UTC)
+    async with db.transaction() as session:
+        stored = await session.get(ApiToken, token.id)
+        assert stored is not None and stored.revoked_at is not None
