@@ -54,17 +54,18 @@ class ReadCache:
         """The cached answer for `key`, else `read(session)` in a unit of work of its own,
         stored. Concurrent misses share one read, but only one that began after the latest
         change to `tables`: whoever has seen a change never gets an answer from before it."""
-        flight = (key, self._changes.version(tables))
         entry = self._entries.get(key)
         if entry is not None and not self._changes.changed_since(entry.tables, entry.mark):
             age = time.monotonic() - entry.stored_at
             if age <= 2 * self._ttl_s:
                 self.hits += 1
                 if age > self._ttl_s:
+                    flight = (key, self._changes.version(tables))
                     self._flights.start(flight, lambda: self._refresh(key, tables, read))
                 return entry.value
         self._entries.pop(key, None)
         self.misses += 1
+        flight = (key, self._changes.version(tables))
         return await self._flights.run(flight, lambda: self._read(key, tables, read))
 
     async def _read(self, key: Hashable, tables: frozenset[str], read: Read) -> bytes:
