@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import logging
 import time
-from collections import OrderedDict
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from typing import Any, TypeVar
@@ -28,6 +27,7 @@ from sqlalchemy.orm.attributes import instance_state
 from sqlalchemy.orm.instrumentation import manager_of_class
 
 from server.accounts.models import ApiToken, BrowserSession, User
+from server.core.bounded import BoundedDict
 from server.core.database import Base
 from server.core.errors import AppError
 from server.core.revocations import Revocations
@@ -64,8 +64,7 @@ class CredentialCache:
     def __init__(self, revocations: Revocations, ttl_s: float, max_entries: int = 10_000) -> None:
         self._revocations = revocations
         self._ttl_s = ttl_s
-        self._max_entries = max_entries
-        self._entries: OrderedDict[str, _Entry] = OrderedDict()
+        self._entries: BoundedDict[str, _Entry] = BoundedDict(max_entries)
         self._flights: SingleFlight[tuple[User, Any]] = SingleFlight()
 
     @property
@@ -123,12 +122,10 @@ class CredentialCache:
     def put(self, digest: str, user: User, credential: Credential, mark: int) -> None:
         if not self.enabled or self._revocations.changed_since(user.id, mark):
             return
-        self._entries[digest] = _Entry(
-            _columns(user), _columns(credential), type(credential), mark, time.monotonic()
+        self._entries.store(
+            digest,
+            _Entry(_columns(user), _columns(credential), type(credential), mark, time.monotonic()),
         )
-        self._entries.move_to_end(digest)
-        while len(self._entries) > self._max_entries:
-            self._entries.popitem(last=False)
 
     def clear(self) -> None:
         self._entries.clear()

@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import logging
 import time
-from collections import OrderedDict
 from collections.abc import Awaitable, Callable, Hashable
 from dataclasses import dataclass
 
 from sqlalchemy.ext.asyncio import AsyncSession
 
+from server.core.bounded import BoundedDict
 from server.core.changes import begin_mark, changed_in
 from server.core.database import Database
 from server.core.single_flight import SingleFlight
@@ -40,8 +40,7 @@ class ReadCache:
         self._db = db
         self._changes = db.changes
         self._ttl_s = ttl_s
-        self._max_entries = max_entries
-        self._entries: OrderedDict[Hashable, _Entry] = OrderedDict()
+        self._entries: BoundedDict[Hashable, _Entry] = BoundedDict(max_entries)
         self._flights: SingleFlight[bytes] = SingleFlight()
         self.hits = self.misses = 0
 
@@ -91,10 +90,7 @@ class ReadCache:
             return
         if tables & changed_in(session.sync_session):  # read its own, uncommitted, writes
             return
-        self._entries[key] = _Entry(value, tables, mark, time.monotonic())
-        self._entries.move_to_end(key)
-        while len(self._entries) > self._max_entries:
-            self._entries.popitem(last=False)
+        self._entries.store(key, _Entry(value, tables, mark, time.monotonic()))
 
     def clear(self) -> None:
         self._entries.clear()

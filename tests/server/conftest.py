@@ -7,13 +7,16 @@ test is isolated and none pays for the migrations again.
 from __future__ import annotations
 
 import shutil
-from collections.abc import AsyncIterator, Awaitable, Callable
+import sqlite3
+from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
 import pytest
 from fastapi import FastAPI
+from sqlalchemy import event
 
 from server.accounts.models import Role, User
 from server.accounts.schemas import UserCreate
@@ -121,3 +124,26 @@ def make_actor(app: FastAPI) -> MakeActor:
         return Actor(user=user, token=token, password=password)
 
     return make
+
+
+@contextmanager
+def selects_run(app: FastAPI, from_table: str) -> Iterator[list[str]]:
+    """The SELECT statements reading `from_table` that `app` runs inside the block."""
+    statements: list[str] = []
+
+    def note(_conn: object, _cursor: object, statement: str, *_args: object) -> None:
+        if statement.lstrip().upper().startswith("SELECT") and f"FROM {from_table}" in statement:
+            statements.append(statement)
+
+    engine = app.state.db.engine.sync_engine
+    event.listen(engine, "before_cursor_execute", note)
+    try:
+        yield statements
+    finally:
+        event.remove(engine, "before_cursor_execute", note)
+
+
+def write_elsewhere(app: FastAPI, sql: str, *params: object) -> None:
+    """Writes `app`'s database file as another process would, behind the app's back."""
+    with sqlite3.connect(app.state.settings.data_dir / "marsyard.db") as other_process:
+        other_process.execute(sql, params)

@@ -7,14 +7,13 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
-import sqlite3
 from collections.abc import AsyncIterator
 from typing import Any
 
 import httpx
 import pytest
 from fastapi import FastAPI
-from sqlalchemy import event, inspect
+from sqlalchemy import inspect
 
 from server.accounts.credential_cache import CredentialCache
 from server.accounts.models import ApiToken
@@ -23,7 +22,7 @@ from server.app import create_app
 from server.core.revocations import Revocations
 from server.core.settings import Settings
 from server.deps import CSRF_HEADER, SESSION_COOKIE
-from tests.server.conftest import Actor, MakeActor, make_settings
+from tests.server.conftest import MakeActor, make_settings, selects_run, write_elsewhere
 
 
 async def me_twice(client: httpx.AsyncClient, app: FastAPI, headers: dict[str, str]) -> None:
@@ -96,15 +95,6 @@ async def test_a_changed_display_name_shows_in_the_next_read(
     assert (await client.get("/api/me", headers=student.headers)).json()["display_name"] == "Ada"
 
 
-def revoke_behind_the_servers_back(settings: Settings, actor: Actor) -> None:
-    """As another process would: straight into the database file."""
-    with sqlite3.connect(settings.data_dir / "marsyard.db") as other_process:
-        other_process.execute(
-            "UPDATE api_tokens SET revoked_at = ? WHERE user_id = ?",
-            (dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f"), actor.id),
-        )
-
-
 @pytest.fixture
 async def short_lived_cache(settings: Settings) -> AsyncIterator[FastAPI]:
     app = create_app(make_settings(settings.data_dir, credential_cache_s=0.3))
@@ -119,7 +109,13 @@ async def test_a_revocation_made_elsewhere_shows_within_the_cache_lifetime(
     transport = httpx.ASGITransport(app=short_lived_cache)
     async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as client:
         await me_twice(client, short_lived_cache, teacher.headers)
-        revoke_behind_the_servers_back(short_lived_cache.state.settings, teacher)
+        now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f")
+        write_elsewhere(
+            short_lived_cache,
+            "UPDATE api_tokens SET revoked_at = ? WHERE user_id = ?",
+            now,
+            teacher.id,
+        )
         # a change never trusts the cache: refused at once
         refused = await client.post(
             "/api/classes", json={"name": "Not now"}, headers=teacher.headers
@@ -136,20 +132,10 @@ async def test_concurrent_misses_share_one_lookup(
     app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor
 ) -> None:
     teacher = await make_actor("teacher")
-    lookups: list[str] = []
-
-    def count(_conn: Any, _cursor: Any, statement: str, *_args: Any) -> None:
-        if "FROM api_tokens" in statement:
-            lookups.append(statement)
-
-    engine = app.state.db.engine.sync_engine
-    event.listen(engine, "before_cursor_execute", count)
-    try:
+    with selects_run(app, "api_tokens") as lookups:
         replies = await asyncio.gather(
             *(client.get("/api/me", headers=teacher.headers) for _ in range(20))
         )
-    finally:
-        event.remove(engine, "before_cursor_execute", count)
     assert {reply.status_code for reply in replies} == {200}
     assert len(lookups) == 1, lookups
 

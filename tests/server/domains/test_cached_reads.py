@@ -5,17 +5,15 @@ entry has been read again, and concurrent misses share one query."""
 from __future__ import annotations
 
 import asyncio
-import sqlite3
 from collections.abc import AsyncIterator
 from typing import Any
 
 import httpx
 import pytest
 from fastapi import FastAPI
-from sqlalchemy import event
 
 from server.app import create_app
-from tests.server.conftest import make_settings
+from tests.server.conftest import make_settings, selects_run, write_elsewhere
 from tests.server.domains.conftest import World, mission_body
 
 
@@ -112,11 +110,9 @@ async def test_a_change_made_elsewhere_shows_within_the_cache_lifetime(
             "title"
         ] == "Drive to the red ball"
         # another process (another server, a script) writes the database directly
-        database = short_lived_app.state.settings.data_dir / "marsyard.db"
-        with sqlite3.connect(database) as other_process:
-            other_process.execute(
-                "UPDATE missions SET title = 'Changed elsewhere' WHERE id = ?", (mission,)
-            )
+        write_elsewhere(
+            short_lived_app, "UPDATE missions SET title = 'Changed elsewhere' WHERE id = ?", mission
+        )
         assert (await listed(client, world, "teacher"))[mission]["title"] != "Changed elsewhere"
         # past its lifetime the entry is answered with once more, and read again behind
         await asyncio.sleep(0.35)
@@ -128,20 +124,10 @@ async def test_a_change_made_elsewhere_shows_within_the_cache_lifetime(
 async def test_concurrent_misses_share_one_query(
     app: FastAPI, client: httpx.AsyncClient, world: World
 ) -> None:
-    queries: list[str] = []
-
-    def count(_conn: Any, _cursor: Any, statement: str, *_args: Any) -> None:
-        if statement.lstrip().upper().startswith("SELECT") and "FROM missions" in statement:
-            queries.append(statement)
-
-    engine = app.state.db.engine.sync_engine
-    event.listen(engine, "before_cursor_execute", count)
-    try:
+    with selects_run(app, "missions") as queries:
         replies = await asyncio.gather(
             *(client.get("/api/missions", headers=world.headers("teacher")) for _ in range(20))
         )
-    finally:
-        event.remove(engine, "before_cursor_execute", count)
     assert {reply.status_code for reply in replies} == {200}
     assert len({reply.content for reply in replies}) == 1
     assert len(queries) == 1, queries
@@ -168,10 +154,8 @@ async def test_an_entry_past_twice_its_lifetime_is_never_answered_with(
     async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as client:
         mission = world.ids["M2"]
         await cached_listing(short_lived_app, client, world, "teacher")
-        database = short_lived_app.state.settings.data_dir / "marsyard.db"
-        with sqlite3.connect(database) as other_process:
-            other_process.execute(
-                "UPDATE missions SET title = 'Much later' WHERE id = ?", (mission,)
-            )
+        write_elsewhere(
+            short_lived_app, "UPDATE missions SET title = 'Much later' WHERE id = ?", mission
+        )
         await asyncio.sleep(0.65)
         assert (await listed(client, world, "teacher"))[mission]["title"] == "Much later"
