@@ -21,7 +21,6 @@ from server.accounts.credential_cache import CredentialCache
 from server.accounts.models import ApiToken, BrowserSession, Role, User
 from server.core.database import Database
 from server.core.errors import Forbidden, Unauthorized
-from server.core.read_cache import ReadCache
 from server.core.security import PasswordHasher
 from server.core.settings import Settings
 
@@ -35,11 +34,6 @@ async def get_db_session(request: Request) -> AsyncIterator[AsyncSession]:
         yield session
 
 
-async def get_database(request: Request) -> Database:
-    db: Database = request.app.state.db
-    return db
-
-
 async def get_settings(request: Request) -> Settings:
     settings: Settings = request.app.state.settings
     return settings
@@ -50,17 +44,10 @@ async def get_hasher(request: Request) -> PasswordHasher:
     return hasher
 
 
-async def get_read_cache(request: Request) -> ReadCache:
-    read_cache: ReadCache = request.app.state.read_cache
-    return read_cache
-
-
 # scope="function": commit before the response is sent, so a 2xx means it is stored
 SessionDep = Annotated[AsyncSession, Depends(get_db_session, scope="function")]
-DatabaseDep = Annotated[Database, Depends(get_database)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 HasherDep = Annotated[PasswordHasher, Depends(get_hasher)]
-ReadCacheDep = Annotated[ReadCache, Depends(get_read_cache)]
 
 
 @dataclass

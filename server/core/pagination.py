@@ -15,10 +15,11 @@ class PageParams(BaseModel):
     limit: int = 50
 
 
-async def page_params(
-    offset: Annotated[int, Query(ge=0, le=1_000_000)] = 0,
-    limit: Annotated[int, Query(ge=1, le=500)] = 50,
-) -> PageParams:
+Offset = Annotated[int, Query(ge=0, le=1_000_000)]
+Limit = Annotated[int, Query(ge=1, le=500)]
+
+
+async def page_params(offset: Offset = 0, limit: Limit = 50) -> PageParams:
     return PageParams(offset=offset, limit=limit)
 
 

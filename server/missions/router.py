@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response, status
+from fastapi import APIRouter, Request, Response, status
 from pydantic import TypeAdapter
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.classes.schemas import IdPath
-from server.core.pagination import PageDep
-from server.deps import CurrentUser, ReadCacheDep, SessionDep
+from server.core.pagination import Limit, Offset
+from server.core.read_cache import ReadCache
+from server.deps import CurrentUser, SessionDep, resolve_principal
 from server.missions import service
 from server.missions.schemas import MissionCreate, MissionList, MissionPublic, MissionUpdate
 
@@ -25,20 +26,24 @@ async def create_mission(
 
 
 @router.get("", response_model=MissionList)
-async def list_missions(user: CurrentUser, page: PageDep, read_cache: ReadCacheDep) -> Response:
+async def list_missions(request: Request, offset: Offset = 0, limit: Limit = 50) -> Response:
     """Teachers: their school's; students: their classes' and their own; observers: the
     missions their classes observe."""
+    # the busiest read of the API (the missions and runs views load it, a whole class at
+    # once; see bench/api.py). FastAPI spends about 30 us on each dependency, more than the
+    # cached answer costs, so this one resolves its caller and cache itself: same checks.
+    user = (await resolve_principal(request)).user
+    read_cache: ReadCache = request.app.state.read_cache
 
     async def read(session: AsyncSession) -> bytes:
-        rows, total = await service.list_visible_missions(session, user, page.offset, page.limit)
+        rows, total = await service.list_visible_missions(session, user, offset, limit)
         # one validation of the whole page (the rows are plain dicts), one serialization
-        listed = {"items": rows, "total": total, "offset": page.offset, "limit": page.limit}
+        listed = {"items": rows, "total": total, "offset": offset, "limit": limit}
         return _MISSION_LIST.dump_json(_MISSION_LIST.validate_python(listed))
 
-    # the busiest read of the API (the missions and runs views load it, a whole class at once;
-    # see bench/api.py): answered from the read cache until a table it comes from changes;
-    # only a miss opens a session
-    key = ("missions", user.id, user.role, user.school_id, page.offset, page.limit)
+    # answered from the read cache until a table it comes from changes; only a miss opens a
+    # session
+    key = ("missions", user.id, user.role, user.school_id, offset, limit)
     body = await read_cache.fetch(key, service.MISSION_LIST_TABLES, read)
     return Response(body, media_type="application/json")
 
