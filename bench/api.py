@@ -15,6 +15,10 @@ With 50 clients each sending its next request when the last is answered, the mea
 is 50 / throughput: a p99 of 25 ms needs more than 2,000 requests/s. The report prints that
 floor beside each p99.
 
+Last, the server's own cost of one request, steadier than anything over loopback on a shared
+machine: the app called directly as ASGI (no sockets, no HTTP parsing), in CPU microseconds
+per cached mission list, beside the bare endpoint's.
+
 Targets: at least 1,000 requests/s at 50 clients, p99 at most 25 ms (on 2 cores shared by
 the server and the load generator).
 
@@ -332,6 +336,76 @@ def drive(
     }
 
 
+# --- the cost of one request, in process ------------------------------------------------
+
+
+def _asgi_scope(path: str, token: str) -> dict[str, Any]:
+    return {
+        "type": "http",
+        "asgi": {"version": "3.0"},
+        "http_version": "1.1",
+        "method": "GET",
+        "scheme": "http",
+        "path": path,
+        "raw_path": path.encode(),
+        "query_string": b"",
+        "root_path": "",
+        "headers": [(b"host", b"bench"), (b"authorization", f"Bearer {token}".encode())],
+        "client": ("127.0.0.1", 1),
+        "server": ("127.0.0.1", 80),
+        "state": {},
+    }
+
+
+async def _asgi_cost(app: Any, path: str, token: str, requests: int) -> float:
+    """Median CPU microseconds per request of `app`, called directly (no sockets, no HTTP
+    parsing), over five rounds of `requests`."""
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    statuses: list[int] = []
+
+    async def send(message: dict[str, Any]) -> None:
+        if message["type"] == "http.response.start":
+            statuses.append(message["status"])
+
+    scope = _asgi_scope(path, token)
+    rounds = []
+    for _ in range(6):  # the first round warms the caches up
+        start = time.process_time()
+        for _ in range(requests):
+            await app(dict(scope), receive, send)
+        rounds.append((time.process_time() - start) / requests * 1e6)
+    if set(statuses) != {200}:
+        raise SystemExit(f"bench/api.py: {path} answered {sorted(set(statuses))}")
+    return float(sorted(rounds[1:])[2])
+
+
+async def _asgi_costs(data_dir: Path, token: str, requests: int) -> dict[str, float]:
+    from server.app import create_app
+
+    app = create_app(_settings(data_dir))
+    async with app.router.lifespan_context(app):
+        missions = await _asgi_cost(app, MISSIONS_PATH, token, requests)
+        bare = await _asgi_cost(bare_app(), BARE_PATH, token, requests)
+    return {"missions_us": round(missions, 1), "bare_us": round(bare, 1)}
+
+
+def asgi_costs(data_dir: Path, token: str, requests: int = 2000) -> dict[str, float]:
+    """What one cached mission list costs the server beside the bare endpoint, in process:
+    steadier than the figures over loopback on a shared machine."""
+    try:
+        import uvloop
+
+        runner = uvloop.run
+    except ImportError:
+        runner = asyncio.run
+    costs = runner(_asgi_costs(data_dir, token, requests))
+    costs["ratio"] = round(costs["missions_us"] / costs["bare_us"], 2)
+    return costs
+
+
 # --- the run ---------------------------------------------------------------------------
 
 
@@ -379,6 +453,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
                 setup["missions"]["requests_per_s"] / setup["bare"]["requests_per_s"], 3
             )
             figures["setups"][name] = setup
+        figures["in_process"] = asgi_costs(data_dir, tokens[0])
     best = max(figures["setups"].values(), key=lambda s: s["missions"]["requests_per_s"])
     figures["meets_targets"] = (
         best["missions"]["requests_per_s"] >= TARGET_RPS
@@ -415,6 +490,11 @@ def report(figures: dict[str, Any]) -> None:
                 f"   server CPU {figure['server_cpu_ms']:.2f} ms/request"
             )
         print(f"    ratio missions / bare: {setup['ratio']:.2f}")
+    costs = figures["in_process"]
+    print(
+        f"  in process, CPU per request: cached mission list {costs['missions_us']:.0f} us,"
+        f" bare constant {costs['bare_us']:.0f} us (x{costs['ratio']:.2f})"
+    )
     print(f"  meets the targets: {'yes' if figures['meets_targets'] else 'no'}")
 
 
