@@ -16,39 +16,50 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 from functools import cache
-from typing import Any
+from typing import Any, Generic, TypeVar
 
 from sqlalchemy import MetaData, event, inspect
 from sqlalchemy.orm import ORMExecuteState, Session, UOWTransaction
+
+K = TypeVar("K")
 
 CHANGES_KEY = "marsyard.changes"  # Session.info: the TableChanges of the session's database
 CHANGED_KEY = "marsyard.changed_tables"  # Session.info: tables changed in this transaction
 MARK_KEY = "marsyard.begin_mark"  # Session.info: TableChanges.mark() as the transaction began
 
 
-class TableChanges:
+class ChangeClock(Generic[K]):
+    """A logical clock that ticks on every change, and the tick of each key's latest change:
+    a reader takes `mark()` before it reads, and `changed_since(keys, mark)` later tells it
+    whether what it read may be out of date."""
+
     def __init__(self) -> None:
         self._clock = 0
-        self._changed_at: dict[str, int] = {}
+        self._changed_at: dict[K, int] = {}
 
     def mark(self) -> int:
         return self._clock
 
-    def version(self, tables: Iterable[str]) -> int:
-        """The tick of the latest change to any of `tables` (0: none seen)."""
+    def version(self, keys: Iterable[K]) -> int:
+        """The tick of the latest change to any of `keys` (0: none seen)."""
         changed_at = self._changed_at
-        return max((changed_at.get(table, 0) for table in tables), default=0)
+        return max((changed_at.get(key, 0) for key in keys), default=0)
 
-    def changed_since(self, tables: Iterable[str], mark: int) -> bool:
+    def changed_since(self, keys: Iterable[K], mark: int) -> bool:
         changed_at = self._changed_at
-        return any(changed_at.get(table, 0) > mark for table in tables)
+        return any(changed_at.get(key, 0) > mark for key in keys)
 
-    def record(self, tables: Iterable[str]) -> None:
-        tables = list(tables)
-        if tables:
+    def record(self, keys: Iterable[K]) -> None:
+        """One tick for all of `keys` (none: no tick)."""
+        keys = list(keys)
+        if keys:
             self._clock += 1
-            for table in tables:
-                self._changed_at[table] = self._clock
+            for key in keys:
+                self._changed_at[key] = self._clock
+
+
+class TableChanges(ChangeClock[str]):
+    """The change clock of one database's tables (see the module)."""
 
 
 @cache

@@ -14,15 +14,15 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Callable
 
+from server.core.changes import ChangeClock
+
 Listener = Callable[[], None]
 
 
 class Revocations:
     def __init__(self) -> None:
         self._listeners: defaultdict[int, set[Listener]] = defaultdict(set)
-        # a clock that ticks on every notify, and the tick of each user's latest change
-        self._clock = 0
-        self._changed_at: dict[int, int] = {}
+        self._changes: ChangeClock[int] = ChangeClock()  # by user id
 
     def subscribe(self, user_id: int, listener: Listener) -> Callable[[], None]:
         """Calls `listener` whenever `user_id` changes; returns the unsubscribe function."""
@@ -40,13 +40,12 @@ class Revocations:
     def mark(self) -> int:
         """Take before reading credentials; `changed_since(user_id, mark)` then tells whether
         what was read may already be out of date."""
-        return self._clock
+        return self._changes.mark()
 
     def changed_since(self, user_id: int, mark: int) -> bool:
-        return self._changed_at.get(user_id, 0) > mark
+        return self._changes.changed_since((user_id,), mark)
 
     def notify(self, user_id: int) -> None:
-        self._clock += 1
-        self._changed_at[user_id] = self._clock
+        self._changes.record((user_id,))
         for listener in list(self._listeners.get(user_id, ())):
             listener()
