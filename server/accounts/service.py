@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Awaitable, Callable
 from functools import partial
+from typing import TypeVar
 
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
@@ -31,6 +33,7 @@ TEACHER_MANAGED_ROLES = frozenset({Role.student, Role.observer})
 # at most this long between two writes of a session's last-seen time
 LAST_SEEN_RESOLUTION = dt.timedelta(seconds=30)
 MAX_BACKOFF_S = 15 * 60
+CredentialT = TypeVar("CredentialT", BrowserSession, ApiToken)
 
 
 def _now() -> dt.datetime:
@@ -119,20 +122,51 @@ async def open_browser_session(session: AsyncSession, user: User) -> tuple[str, 
     return raw, browser_session
 
 
+def _outlived(settings: Settings, browser_session: BrowserSession, now: dt.datetime) -> bool:
+    """Past the idle or the absolute limit."""
+    idle = now - browser_session.last_seen_at
+    age = now - browser_session.created_at
+    return (
+        idle.total_seconds() > settings.session_idle_s
+        or age.total_seconds() > settings.session_absolute_s
+    )
+
+
+def _still_the_users(credential: BrowserSession | ApiToken, user: User) -> bool:
+    """The user is active and has not changed role or password since `credential` was made."""
+    return user.is_active and user.auth_version == credential.auth_version
+
+
 def _browser_session_fresh(
     settings: Settings, browser_session: BrowserSession, user: User, now: dt.datetime
 ) -> bool:
     """Whether a cached session still holds with nothing to write (its last-seen time is
     recent enough); anything else goes to the database, which also records an expiry."""
-    idle = now - browser_session.last_seen_at
-    age = now - browser_session.created_at
     return (
         browser_session.revoked_at is None
-        and idle <= min(LAST_SEEN_RESOLUTION, dt.timedelta(seconds=settings.session_idle_s))
-        and age.total_seconds() <= settings.session_absolute_s
-        and user.is_active
-        and user.auth_version == browser_session.auth_version
+        and not _outlived(settings, browser_session, now)
+        and _still_the_users(browser_session, user)
+        and now - browser_session.last_seen_at <= LAST_SEEN_RESOLUTION
     )
+
+
+async def _lookup(
+    db: Database,
+    cache: CredentialCache | None,
+    raw: str,
+    kind: type[CredentialT],
+    holds: Callable[[User, CredentialT], bool],
+    resolve: Callable[[AsyncSession], Awaitable[tuple[User, CredentialT]]],
+) -> tuple[User, CredentialT]:
+    """From `cache` while `holds`, else `resolve(session)` in a unit of work of its own."""
+
+    async def read() -> tuple[User, CredentialT]:
+        async with db.transaction() as session:
+            return await resolve(session)
+
+    if cache is None:
+        return await read()
+    return await cache.lookup(token_digest(raw), kind, holds, read)
 
 
 async def lookup_browser_session(
@@ -140,20 +174,15 @@ async def lookup_browser_session(
 ) -> tuple[User, BrowserSession]:
     """The user behind a session cookie: from `cache` (reads only) while it holds with nothing
     to write, else from the database in a unit of work of its own."""
-
-    async def read() -> tuple[User, BrowserSession]:
-        async with db.transaction() as session:
-            return await resolve_browser_session(session, settings, raw, cache)
-
-    if cache is None:
-        return await read()
-    return await cache.lookup(
-        token_digest(raw),
+    return await _lookup(
+        db,
+        cache,
+        raw,
         BrowserSession,
         lambda user, browser_session: _browser_session_fresh(
             settings, browser_session, user, _now()
         ),
-        read,
+        lambda session: resolve_browser_session(session, settings, raw, cache),
     )
 
 
@@ -169,16 +198,12 @@ async def resolve_browser_session(
     if found is None or found[0].revoked_at is not None:
         raise SessionExpired()
     browser_session, user = found
-    idle = now - browser_session.last_seen_at
-    age = now - browser_session.created_at
-    if idle.total_seconds() > settings.session_idle_s or (
-        age.total_seconds() > settings.session_absolute_s
-    ):
+    if _outlived(settings, browser_session, now):
         browser_session.revoked_at = now
         raise SessionExpired()
-    if not user.is_active or user.auth_version != browser_session.auth_version:
+    if not _still_the_users(browser_session, user):
         raise SessionExpired()
-    if idle > LAST_SEEN_RESOLUTION:
+    if now - browser_session.last_seen_at > LAST_SEEN_RESOLUTION:
         browser_session.last_seen_at = now
     if cache is not None:
         after_commit(session, partial(cache.put, digest, user, browser_session, mark))
@@ -205,12 +230,7 @@ async def issue_api_token(session: AsyncSession, settings: Settings, user: User)
 
 
 def _api_token_holds(token: ApiToken, user: User, now: dt.datetime) -> bool:
-    return (
-        token.revoked_at is None
-        and token.expires_at > now
-        and user.is_active
-        and user.auth_version == token.auth_version
-    )
+    return token.revoked_at is None and token.expires_at > now and _still_the_users(token, user)
 
 
 async def lookup_api_token(
@@ -218,15 +238,13 @@ async def lookup_api_token(
 ) -> tuple[User, ApiToken]:
     """The user behind a bearer token: from `cache` (reads only) while it holds, else from
     the database in a unit of work of its own."""
-
-    async def read() -> tuple[User, ApiToken]:
-        async with db.transaction() as session:
-            return await resolve_api_token(session, raw, cache)
-
-    if cache is None:
-        return await read()
-    return await cache.lookup(
-        token_digest(raw), ApiToken, lambda user, token: _api_token_holds(token, user, _now()), read
+    return await _lookup(
+        db,
+        cache,
+        raw,
+        ApiToken,
+        lambda user, token: _api_token_holds(token, user, _now()),
+        lambda session: resolve_api_token(session, raw, cache),
     )
 
 
