@@ -96,8 +96,7 @@ async def _resolve_principal(request: Request) -> Principal:
     if token is not None:
         return Principal(*await accounts.lookup_api_token(db, cache, token))
     assert cookie is not None
-    found = await accounts.lookup_browser_session(db, cache, settings, cookie)
-    user, browser_session = found
+    user, browser_session = await accounts.lookup_browser_session(db, cache, settings, cookie)
     if not safe:
         accounts.check_csrf(browser_session, request.headers.get(CSRF_HEADER))
     return Principal(user, browser_session)

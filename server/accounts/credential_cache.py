@@ -86,15 +86,14 @@ class CredentialCache:
         they hold; else `read()`, shared by the requests that miss at once unless a credential
         changed since that read began. An entry past its lifetime is still answered with
         while a read refreshes it behind the request; one past twice that is not."""
-        flight = (digest, self.mark())
         cached = self._cached(digest, kind)
         if cached is not None:
             user, credential, stale = cached
             if holds(user, credential):
                 if stale:
-                    self._flights.start(flight, lambda: self._refresh(digest, read))
+                    self._flights.start((digest, self.mark()), lambda: self._refresh(digest, read))
                 return user, credential
-        found = await self._flights.run(flight, read)
+        found = await self._flights.run((digest, self.mark()), read)
         return found[0], found[1]
 
     def _cached(self, digest: str, kind: type[ModelT]) -> tuple[User, ModelT, bool] | None:
