@@ -312,14 +312,17 @@ def lateness_report(lateness: list[float], *, sent: int, early: int) -> dict[str
     }
 
 
-async def delay_timing(
-    base: str, world: dict[str, Any], rate: float, seconds: float
+async def _line_timing(
+    sender: Any,
+    receiver: Any,
+    topic: str,
+    message: Callable[[int, float], dict[str, Any]],
+    sent_at: Callable[[dict[str, Any]], float],
+    rate: float,
+    seconds: float,
 ) -> dict[str, Any]:
-    run, token = world["timing"]["run"], world["timing"]["rover_token"]
-    rover = await connect(f"{base}/ws/rover?token={token}")
-    await rover.send('{"op":"subscribe","topic":"/cmd_vel"}')
-    student = await connect(f"{base}/ws/runs/{run}?token={world['token']}")
-    await asyncio.sleep(0.5)
+    """Publishes `message(n, now)` on `topic` from `sender` at `rate` for `seconds`; reports
+    how late each reached `receiver` against its 5 s delay (`sent_at` reads the send time)."""
     total = int(rate * seconds)
     lateness: list[float] = []
     early = 0
@@ -328,9 +331,9 @@ async def delay_timing(
         nonlocal early
         with contextlib.suppress(TimeoutError):
             while len(lateness) < total:
-                frame = orjson.loads(await asyncio.wait_for(rover.recv(), 10))
+                frame = orjson.loads(await asyncio.wait_for(receiver.recv(), 10))
                 now = time.time()
-                due = frame["msg"]["linear"]["z"] + 5.0
+                due = sent_at(frame["msg"]) + 5.0
                 early += now < due
                 lateness.append(now - due)
 
@@ -340,14 +343,34 @@ async def delay_timing(
         delay = start + n / rate - time.perf_counter()
         if delay > 0:
             await asyncio.sleep(delay)
-        msg = {"linear": {"x": 0.1, "y": 0.0, "z": time.time()}, "angular": TWIST["angular"]}
-        await student.send(
-            orjson.dumps({"op": "publish", "topic": "/cmd_vel", "msg": msg}).decode()
-        )
+        frame = {"op": "publish", "topic": topic, "msg": message(n, time.time())}
+        await sender.send(orjson.dumps(frame).decode())
     await task
+    return lateness_report(lateness, sent=total, early=early)
+
+
+async def delay_timing(
+    base: str, world: dict[str, Any], rate: float, seconds: float
+) -> dict[str, Any]:
+    """Commands up a 5 s line (each committed before it is acknowledged)."""
+    run, token = world["timing"]["run"], world["timing"]["rover_token"]
+    rover = await connect(f"{base}/ws/rover?token={token}")
+    await rover.send('{"op":"subscribe","topic":"/cmd_vel"}')
+    student = await connect(f"{base}/ws/runs/{run}?token={world['token']}")
+    await asyncio.sleep(0.5)
+    report = await _line_timing(
+        student,
+        rover,
+        "/cmd_vel",
+        # the send time rides in linear.z, which the rover ignores
+        lambda _n, now: {"linear": {"x": 0.1, "y": 0.0, "z": now}, "angular": TWIST["angular"]},
+        lambda msg: float(msg["linear"]["z"]),
+        rate,
+        seconds,
+    )
     await rover.close()
     await student.close()
-    return lateness_report(lateness, sent=total, early=early)
+    return report
 
 
 async def telemetry_timing(
@@ -359,32 +382,18 @@ async def telemetry_timing(
     await viewer.send('{"op":"subscribe","topic":"/odom","queue_length":1000000}')
     rover = await connect(f"{base}/ws/rover?token={token}")
     await asyncio.sleep(0.5)
-    total = int(rate * seconds)
-    lateness: list[float] = []
-    early = 0
-
-    async def receive() -> None:
-        nonlocal early
-        with contextlib.suppress(TimeoutError):
-            while len(lateness) < total:
-                frame = orjson.loads(await asyncio.wait_for(viewer.recv(), 10))
-                now = time.time()
-                due = frame["msg"]["t"] + 5.0
-                early += now < due
-                lateness.append(now - due)
-
-    task = asyncio.create_task(receive())
-    start = time.perf_counter()
-    for n in range(total):
-        delay = start + n / rate - time.perf_counter()
-        if delay > 0:
-            await asyncio.sleep(delay)
-        frame = {"op": "publish", "topic": "/odom", "msg": {"seq": n, "t": time.time()}}
-        await rover.send(orjson.dumps(frame).decode())
-    await task
+    report = await _line_timing(
+        rover,
+        viewer,
+        "/odom",
+        lambda n, now: {"seq": n, "t": now},
+        lambda msg: float(msg["t"]),
+        rate,
+        seconds,
+    )
     await rover.close()
     await viewer.close()
-    return lateness_report(lateness, sent=total, early=early)
+    return report
 
 
 async def fan_out(base: str, world: dict[str, Any], server: Proc, seconds: float) -> dict[str, Any]:
