@@ -54,7 +54,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 settings.resolved_database_url, sqlite_synchronous=settings.sqlite_synchronous
             )
             stack.push_async_callback(app.state.db.dispose)
+            # the caches belong to this database, and their refreshes stop before it closes
             app.state.read_cache = ReadCache(app.state.db, ttl_s=settings.read_cache_s)
+            app.state.credential_cache = CredentialCache(
+                app.state.revocations, ttl_s=settings.credential_cache_s
+            )
+            stack.push_async_callback(app.state.read_cache.aclose)
+            stack.push_async_callback(app.state.credential_cache.aclose)
             await sync_shipped_yards(app.state.db)
             if settings.gc_freeze_on_start:
                 gc.collect()
@@ -73,9 +79,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.metrics = metrics
     app.state.revocations = Revocations()
-    app.state.credential_cache = CredentialCache(
-        app.state.revocations, ttl_s=settings.credential_cache_s
-    )
     app.state.hasher = hasher_for(settings)
     install_error_handlers(app)
     _install_validation_handler(app)

@@ -95,5 +95,9 @@ class ReadCache:
     def clear(self) -> None:
         self._entries.clear()
 
+    async def aclose(self) -> None:
+        """Stops the reads still going (refreshes behind requests): the app is stopping."""
+        await self._flights.aclose()
+
     def __len__(self) -> int:
         return len(self._entries)

@@ -34,6 +34,13 @@ class SingleFlight(Generic[V]):
             running.add_done_callback(lambda done: self._finished(key, done))
         return running
 
+    async def aclose(self) -> None:
+        """Cancels the runs still going and waits for them (before what they use goes away)."""
+        running = list(self._running.values())
+        for future in running:
+            future.cancel()
+        await asyncio.gather(*running, return_exceptions=True)
+
     def _finished(self, key: Hashable, done: asyncio.Future[V]) -> None:
         if self._running.get(key) is done:
             del self._running[key]

@@ -116,3 +116,18 @@ async def test_a_cancelled_caller_cancels_neither_the_work_nor_the_others() -> N
     release.set()
     assert await stayer == "done"
     assert leaver.cancelled()
+
+
+async def test_closing_cancels_the_runs_still_going() -> None:
+    flights: SingleFlight[str] = SingleFlight()
+    started = asyncio.Event()
+
+    async def forever() -> str:
+        started.set()
+        await asyncio.Event().wait()
+        return "never"
+
+    running = flights.start("key", forever)
+    await started.wait()
+    await flights.aclose()
+    assert running.cancelled() and len(flights) == 0

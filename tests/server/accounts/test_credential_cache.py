@@ -168,3 +168,18 @@ async def test_each_hit_is_its_own_detached_object_a_session_can_take(
     async with db.transaction() as session:
         stored = await session.get(ApiToken, token.id)
         assert stored is not None and stored.revoked_at is not None
+
+
+async def test_each_start_of_the_app_begins_with_empty_caches(
+    settings: Settings, make_actor: MakeActor
+) -> None:
+    """The caches belong to the lifespan's database: an app object started again (as the
+    shared test app is, on a fresh database) trusts nothing it cached before."""
+    teacher = await make_actor("teacher")
+    app = create_app(settings)
+    for _ in range(2):
+        async with app.router.lifespan_context(app):
+            assert len(app.state.credential_cache) == 0 and len(app.state.read_cache) == 0
+            transport = httpx.ASGITransport(app=app)
+            async with httpx.AsyncClient(transport=transport, base_url="http://t") as client:
+                await me_twice(client, app, teacher.headers)
