@@ -11,16 +11,21 @@ mission list with the read and credential caches turned off (every request queri
 database). Both uvicorn set-ups are measured: `--loop asyncio --http h11` and `--loop
 uvloop --http httptools` (what `marsyard serve` picks when they are installed, as here).
 
-With 50 clients each sending its next request when the last is answered, the mean latency
-is 50 / throughput: a p99 of 25 ms needs more than 2,000 requests/s. The report prints that
-floor beside each p99.
+The mission list is driven two ways. Flat out, each client sends its next request as soon as
+the last is answered: that measures the most the server can answer, but its latencies are
+all queueing (the mean is 50 / throughput, so a p99 of 25 ms would need more than 2,000
+requests/s; the report prints that floor beside the p99). At the target rate, the 50 clients
+together offer 1,000 requests/s, each on a schedule, and each latency counts from when its
+request was due, so a stall also counts against every request it held up: the latency a
+class sees at that load.
 
 Last, the server's own cost of one request, steadier than anything over loopback on a shared
 machine: the app called directly as ASGI (no sockets, no HTTP parsing), in CPU microseconds
 per cached mission list, beside the bare endpoint's.
 
-Targets: at least 1,000 requests/s at 50 clients, p99 at most 25 ms (on 2 cores shared by
-the server and the load generator).
+Targets: at least 1,000 requests/s at 50 clients flat out, and a p99 of at most 25 ms with
+50 clients offering 1,000 requests/s (on 2 cores shared by the server and the load
+generator).
 
 Run: `.venv/bin/python bench/api.py [--seconds 5] [--clients 50] [--missions 40] [--json]`.
 """
@@ -215,12 +220,25 @@ async def _client(
     deadline: float,
     latencies: list[float],
     counts: dict[str, int],
+    interval: float | None,
+    first_due: float,
 ) -> tuple[int, int]:
-    """One keep-alive connection sending requests back to back; returns (ok, errors)."""
+    """One keep-alive connection; returns (ok, errors). With no `interval` it sends each
+    request as soon as the last is answered; with one, a request every `interval` seconds
+    from `first_due`, and each latency counts from when its request was due, so a slow answer
+    also counts against the requests it held up (no coordinated omission)."""
     reader, writer = await asyncio.open_connection("127.0.0.1", port)
     ok = errors = 0
+    due = first_due
     try:
-        while (start := time.perf_counter()) < deadline:
+        while True:
+            start = time.perf_counter()
+            if interval is not None:
+                if due > start:
+                    await asyncio.sleep(due - start)
+                start, due = due, due + interval
+            if start >= deadline:
+                break
             counts["all"] += 1
             writer.write(request)
             head = await reader.readuntil(b"\r\n\r\n")
@@ -242,7 +260,13 @@ async def _client(
 
 
 async def _load(
-    port: int, path: str, tokens: list[str], clients: int, warmup: float, seconds: float
+    port: int,
+    path: str,
+    tokens: list[str],
+    clients: int,
+    warmup: float,
+    seconds: float,
+    rate: float | None,
 ) -> dict:
     requests = [
         (
@@ -256,9 +280,21 @@ async def _load(
     begin = time.perf_counter()
     warm_until = begin + warmup
     deadline = warm_until + seconds
+    # at a rate, each client sends rate / clients requests a second, the clients evenly
+    # staggered
+    interval = clients / rate if rate else None
     results = await asyncio.gather(
         *(
-            _client(port, requests[i % len(requests)], warm_until, deadline, latencies, counts)
+            _client(
+                port,
+                requests[i % len(requests)],
+                warm_until,
+                deadline,
+                latencies,
+                counts,
+                interval,
+                begin + (interval or 0.0) * i / clients,
+            )
             for i in range(clients)
         )
     )
@@ -280,15 +316,31 @@ def loadgen_main(args: argparse.Namespace) -> None:
     except ImportError:  # the plain loop only makes the client a little dearer
         pass
     result = asyncio.run(
-        _load(args.port, args.path, args.tokens.split(","), args.clients, args.warmup, args.seconds)
+        _load(
+            args.port,
+            args.path,
+            args.tokens.split(","),
+            args.clients,
+            args.warmup,
+            args.seconds,
+            args.rate,
+        )
     )
     sys.stdout.write(json.dumps(result))
 
 
 def drive(
-    server: Server, path: str, tokens: list[str], clients: int, warmup: float, seconds: float
+    server: Server,
+    path: str,
+    tokens: list[str],
+    clients: int,
+    warmup: float,
+    seconds: float,
+    rate: float | None = None,
 ) -> dict:
-    """Runs the load generator in a subprocess against `server`; returns the figures.
+    """Runs the load generator in a subprocess against `server`, its clients as fast as
+    they are answered or, with `rate`, sending that many requests a second in all; returns
+    the figures.
 
     `server_cpu_ms` is the server process's CPU time per request (warm-up included): less
     sensitive than throughput to other load on the machine."""
@@ -316,6 +368,8 @@ def drive(
         "--seconds",
         str(seconds),
     ]
+    if rate:
+        command += ["--rate", str(rate)]
     done = subprocess.run(command, capture_output=True, check=True, timeout=warmup + seconds + 120)
     after = process.cpu_times()
     raw = json.loads(done.stdout)
@@ -329,7 +383,9 @@ def drive(
         "p50_ms": round(p50, 2),
         "p99_ms": round(p99, 2),
         # closed loop: the mean latency can be no less than clients / throughput
-        "latency_floor_ms": round(1000 * clients / requests_per_s, 2) if count else None,
+        "latency_floor_ms": (
+            round(1000 * clients / requests_per_s, 2) if count and not rate else None
+        ),
         "requests": count,
         "errors": raw["errors"],
         "server_cpu_ms": round(1000 * cpu_s / max(raw["all_requests"], 1), 3),
@@ -434,18 +490,19 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         tokens = seed(data_dir, args.missions, args.clients)
         for name, (loop, http) in SETUPS.items():
             setup: dict[str, Any] = {}
-            for label, target, path, extra_env in (
-                ("bare", "bench.api:bare_app", BARE_PATH, None),
-                ("me", "server.app:create_app", ME_PATH, None),
-                ("missions", "server.app:create_app", MISSIONS_PATH, None),
-                ("missions_uncached", "server.app:create_app", MISSIONS_PATH, UNCACHED),
+            for label, target, path, extra_env, rate in (
+                ("bare", "bench.api:bare_app", BARE_PATH, None, None),
+                ("me", "server.app:create_app", ME_PATH, None, None),
+                ("missions", "server.app:create_app", MISSIONS_PATH, None, None),
+                ("missions_at_rate", "server.app:create_app", MISSIONS_PATH, None, TARGET_RPS),
+                ("missions_uncached", "server.app:create_app", MISSIONS_PATH, UNCACHED, None),
             ):
                 server = start_server(target, data_dir, loop, http, extra_env)
                 try:
                     if label.startswith("missions"):
                         check_answer(server.port, tokens[0], args.missions)
                     setup[label] = drive(
-                        server, path, tokens, args.clients, args.warmup, args.seconds
+                        server, path, tokens, args.clients, args.warmup, args.seconds, rate
                     )
                 finally:
                     server.stop()
@@ -454,13 +511,20 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
             )
             figures["setups"][name] = setup
         figures["in_process"] = asgi_costs(data_dir, tokens[0])
-    best = max(figures["setups"].values(), key=lambda s: s["missions"]["requests_per_s"])
-    figures["meets_targets"] = (
-        best["missions"]["requests_per_s"] >= TARGET_RPS
-        and best["missions"]["p99_ms"] <= TARGET_P99_MS
-        and best["missions"]["errors"] == 0
-    )
+    figures["meets_targets"] = any(meets_targets(setup) for setup in figures["setups"].values())
     return figures
+
+
+def meets_targets(setup: dict[str, Any]) -> bool:
+    """At least 1,000 requests/s with clients as fast as they are answered, and a p99 of at
+    most 25 ms with 1,000 requests/s offered (all answered, in time, without errors)."""
+    flat_out, at_rate = setup["missions"], setup["missions_at_rate"]
+    return (
+        flat_out["requests_per_s"] >= TARGET_RPS
+        and at_rate["requests_per_s"] >= 0.98 * TARGET_RPS
+        and at_rate["p99_ms"] <= TARGET_P99_MS
+        and flat_out["errors"] == at_rate["errors"] == 0
+    )
 
 
 def report(figures: dict[str, Any]) -> None:
@@ -469,14 +533,20 @@ def report(figures: dict[str, Any]) -> None:
         f" clients, each a student with a bearer token of their own, {figures['seconds']} s each"
     )
     for name, setup in figures["setups"].items():
-        missions = setup["missions"]
+        missions, at_rate = setup["missions"], setup["missions_at_rate"]
         print(f"  uvicorn {name}:")
         print(
-            f"    missions: {missions['requests_per_s']:8.0f} req/s (target >= {TARGET_RPS:.0f})"
-            f"   p50 {missions['p50_ms']:6.2f} ms   p99 {missions['p99_ms']:6.2f} ms"
-            f" (target <= {TARGET_P99_MS:.0f}; mean floor {missions['latency_floor_ms']:.1f})"
+            f"    missions, clients flat out: {missions['requests_per_s']:8.0f} req/s"
+            f" (target >= {TARGET_RPS:.0f})   p50 {missions['p50_ms']:6.2f} ms"
+            f"   p99 {missions['p99_ms']:6.2f} ms (mean floor {missions['latency_floor_ms']:.1f})"
             f"   errors {missions['errors']}"
             f"   server CPU {missions['server_cpu_ms']:.2f} ms/request"
+        )
+        print(
+            f"    missions, {TARGET_RPS:.0f} req/s offered: {at_rate['requests_per_s']:8.0f} req/s"
+            f"   p50 {at_rate['p50_ms']:6.2f} ms   p99 {at_rate['p99_ms']:6.2f} ms"
+            f" (target <= {TARGET_P99_MS:.0f})   errors {at_rate['errors']}"
+            f"   server CPU {at_rate['server_cpu_ms']:.2f} ms/request"
         )
         for label, title in (
             ("missions_uncached", "missions, caches off"),
@@ -510,6 +580,7 @@ def main() -> None:
     parser.add_argument("--port", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--path", help=argparse.SUPPRESS)
     parser.add_argument("--tokens", help=argparse.SUPPRESS)
+    parser.add_argument("--rate", type=float, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.loadgen:
         loadgen_main(args)
