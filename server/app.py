@@ -16,11 +16,13 @@ from server.admin import hasher_for
 from server.classes.router import router as classes_router
 from server.core.database import Database
 from server.core.errors import ERROR_RESPONSES, install_error_handlers
+from server.core.fast_reads import FastReadsMiddleware
 from server.core.metrics import Metrics, MetricsMiddleware
 from server.core.read_cache import ReadCache
 from server.core.revocations import Revocations
 from server.core.settings import Settings
 from server.link.install import install_link
+from server.missions.router import FAST_READS as MISSION_FAST_READS
 from server.missions.router import router as missions_router
 from server.rovers.router import router as rovers_router
 from server.runs.router import router as runs_router
@@ -82,6 +84,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.hasher = hasher_for(settings)
     install_error_handlers(app)
     _install_validation_handler(app)
+    # the last added is the outermost: metrics count what the fast reads answer too
+    app.add_middleware(FastReadsMiddleware, reads=MISSION_FAST_READS, metrics=metrics)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     for router in API_ROUTERS:
         app.include_router(router, responses=ERROR_RESPONSES)

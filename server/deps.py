@@ -102,6 +102,26 @@ async def _resolve_principal(request: Request) -> Principal:
     return Principal(user, browser_session)
 
 
+def cached_principal(request: Request) -> Principal | None:
+    """The caller of a read from the credential cache alone, or None when the cache cannot
+    answer (no credential, unknown, expired, revoked): then `resolve_principal` must, with
+    its 401. For reads answered before routing (`server.core.fast_reads`)."""
+    if request.method not in SAFE_METHODS:
+        return None
+    cache: CredentialCache = request.app.state.credential_cache
+    db: Database = request.app.state.db
+    token = bearer_token(request)
+    if token is not None:
+        found = accounts.lookup_api_token_cached(db, cache, token)
+        return None if found is None else Principal(*found)
+    cookie = request.cookies.get(SESSION_COOKIE)
+    if not cookie:
+        return None
+    settings: Settings = request.app.state.settings
+    in_session = accounts.lookup_browser_session_cached(db, cache, settings, cookie)
+    return None if in_session is None else Principal(*in_session)
+
+
 async def get_principal(request: Request) -> Principal:
     return await resolve_principal(request)
 

@@ -86,15 +86,29 @@ class CredentialCache:
         they hold; else `read()`, shared by the requests that miss at once unless a credential
         changed since that read began. An entry past its lifetime is still answered with
         while a read refreshes it behind the request; one past twice that is not."""
-        cached = self._cached(digest, kind)
-        if cached is not None:
-            user, credential, stale = cached
-            if holds(user, credential):
-                if stale:
-                    self._flights.start((digest, self.mark()), lambda: self._refresh(digest, read))
-                return user, credential
-        found = await self._flights.run((digest, self.mark()), read)
+        found = self.lookup_cached(digest, kind, holds, read)
+        if found is None:
+            found = await self._flights.run((digest, self.mark()), read)
         return found[0], found[1]
+
+    def lookup_cached(
+        self,
+        digest: str,
+        kind: type[ModelT],
+        holds: Callable[[User, ModelT], bool],
+        read: Callable[[], Awaitable[tuple[User, ModelT]]],
+    ) -> tuple[User, ModelT] | None:
+        """`lookup` from the cache alone: what it would answer without waiting (refreshing
+        an entry past its lifetime behind the caller), else None."""
+        cached = self._cached(digest, kind)
+        if cached is None:
+            return None
+        user, credential, stale = cached
+        if not holds(user, credential):
+            return None
+        if stale:
+            self._flights.start((digest, self.mark()), lambda: self._refresh(digest, read))
+        return user, credential
 
     def _cached(self, digest: str, kind: type[ModelT]) -> tuple[User, ModelT, bool] | None:
         entry = self._entries.get(digest)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import datetime as dt
 from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
 from functools import partial
-from typing import TypeVar
+from typing import Generic, TypeVar
 
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
@@ -150,23 +151,40 @@ def _browser_session_fresh(
     )
 
 
-async def _lookup(
-    db: Database,
-    cache: CredentialCache | None,
-    raw: str,
-    kind: type[CredentialT],
-    holds: Callable[[User, CredentialT], bool],
-    resolve: Callable[[AsyncSession], Awaitable[tuple[User, CredentialT]]],
-) -> tuple[User, CredentialT]:
-    """From `cache` while `holds`, else `resolve(session)` in a unit of work of its own."""
+@dataclass(frozen=True, slots=True)
+class _Lookup(Generic[CredentialT]):
+    """How to find the user behind one credential: in `CredentialCache` under its digest
+    while `holds`, else by `resolve` in a unit of work of its own."""
 
-    async def read() -> tuple[User, CredentialT]:
-        async with db.transaction() as session:
-            return await resolve(session)
+    db: Database
+    raw: str
+    kind: type[CredentialT]
+    holds: Callable[[User, CredentialT], bool]
+    resolve: Callable[[AsyncSession], Awaitable[tuple[User, CredentialT]]]
 
-    if cache is None:
-        return await read()
-    return await cache.lookup(token_digest(raw), kind, holds, read)
+    async def read(self) -> tuple[User, CredentialT]:
+        async with self.db.transaction() as session:
+            return await self.resolve(session)
+
+    async def run(self, cache: CredentialCache | None) -> tuple[User, CredentialT]:
+        if cache is None:
+            return await self.read()
+        return await cache.lookup(token_digest(self.raw), self.kind, self.holds, self.read)
+
+    def run_cached(self, cache: CredentialCache) -> tuple[User, CredentialT] | None:
+        return cache.lookup_cached(token_digest(self.raw), self.kind, self.holds, self.read)
+
+
+def _browser_session_lookup(
+    db: Database, cache: CredentialCache | None, settings: Settings, raw: str
+) -> _Lookup[BrowserSession]:
+    return _Lookup(
+        db,
+        raw,
+        BrowserSession,
+        partial(_browser_session_holds, settings),
+        lambda session: resolve_browser_session(session, settings, raw, cache),
+    )
 
 
 async def lookup_browser_session(
@@ -174,16 +192,19 @@ async def lookup_browser_session(
 ) -> tuple[User, BrowserSession]:
     """The user behind a session cookie: from `cache` (reads only) while it holds with nothing
     to write, else from the database in a unit of work of its own."""
-    return await _lookup(
-        db,
-        cache,
-        raw,
-        BrowserSession,
-        lambda user, browser_session: _browser_session_fresh(
-            settings, browser_session, user, _now()
-        ),
-        lambda session: resolve_browser_session(session, settings, raw, cache),
-    )
+    return await _browser_session_lookup(db, cache, settings, raw).run(cache)
+
+
+def lookup_browser_session_cached(
+    db: Database, cache: CredentialCache, settings: Settings, raw: str
+) -> tuple[User, BrowserSession] | None:
+    """`lookup_browser_session` from `cache` alone, else None (for reads answered before
+    routing, `server.core.fast_reads`)."""
+    return _browser_session_lookup(db, cache, settings, raw).run_cached(cache)
+
+
+def _browser_session_holds(settings: Settings, user: User, browser_session: BrowserSession) -> bool:
+    return _browser_session_fresh(settings, browser_session, user, _now())
 
 
 async def resolve_browser_session(
@@ -233,19 +254,33 @@ def _api_token_holds(token: ApiToken, user: User, now: dt.datetime) -> bool:
     return token.revoked_at is None and token.expires_at > now and _still_the_users(token, user)
 
 
+def _api_token_lookup(db: Database, cache: CredentialCache | None, raw: str) -> _Lookup[ApiToken]:
+    return _Lookup(
+        db,
+        raw,
+        ApiToken,
+        _api_token_holds_now,
+        lambda session: resolve_api_token(session, raw, cache),
+    )
+
+
 async def lookup_api_token(
     db: Database, cache: CredentialCache | None, raw: str
 ) -> tuple[User, ApiToken]:
     """The user behind a bearer token: from `cache` (reads only) while it holds, else from
     the database in a unit of work of its own."""
-    return await _lookup(
-        db,
-        cache,
-        raw,
-        ApiToken,
-        lambda user, token: _api_token_holds(token, user, _now()),
-        lambda session: resolve_api_token(session, raw, cache),
-    )
+    return await _api_token_lookup(db, cache, raw).run(cache)
+
+
+def lookup_api_token_cached(
+    db: Database, cache: CredentialCache, raw: str
+) -> tuple[User, ApiToken] | None:
+    """`lookup_api_token` from `cache` alone: see `lookup_browser_session_cached`."""
+    return _api_token_lookup(db, cache, raw).run_cached(cache)
+
+
+def _api_token_holds_now(user: User, token: ApiToken) -> bool:
+    return _api_token_holds(token, user, _now())
 
 
 async def resolve_api_token(

@@ -53,19 +53,37 @@ class ReadCache:
         """The cached answer for `key`, else `read(session)` in a unit of work of its own,
         stored. Concurrent misses share one read, but only one that began after the latest
         change to `tables`: whoever has seen a change never gets an answer from before it."""
-        entry = self._entries.get(key)
-        if entry is not None and not self._changes.changed_since(entry.tables, entry.mark):
-            age = time.monotonic() - entry.stored_at
-            if age <= 2 * self._ttl_s:
-                self.hits += 1
-                if age > self._ttl_s:
-                    flight = (key, self._changes.version(tables))
-                    self._flights.start(flight, lambda: self._refresh(key, tables, read))
-                return entry.value
-        self._entries.pop(key, None)
+        value = self.fetch_cached(key, tables, read)
+        if value is not None:
+            return value
         self.misses += 1
         flight = (key, self._changes.version(tables))
         return await self._flights.run(flight, lambda: self._read(key, tables, read))
+
+    def fetch_cached(self, key: Hashable, tables: frozenset[str], read: Read) -> bytes | None:
+        """`fetch` from the cache alone: the answer it would serve without waiting (while
+        `read` refreshes it behind the caller when past its lifetime), else None."""
+        cached = self._cached(key)
+        if cached is None:
+            return None
+        value, stale = cached
+        self.hits += 1
+        if stale:
+            flight = (key, self._changes.version(tables))
+            self._flights.start(flight, lambda: self._refresh(key, tables, read))
+        return value
+
+    def _cached(self, key: Hashable) -> tuple[bytes, bool] | None:
+        """(answer, stale) while none of its tables changed and it is younger than twice
+        its lifetime (stale past once); else None, and the entry is dropped."""
+        entry = self._entries.get(key)
+        if entry is None:
+            return None
+        age = time.monotonic() - entry.stored_at
+        if age > 2 * self._ttl_s or self._changes.changed_since(entry.tables, entry.mark):
+            del self._entries[key]
+            return None
+        return entry.value, age > self._ttl_s
 
     async def _read(self, key: Hashable, tables: frozenset[str], read: Read) -> bytes:
         async with self._db.transaction() as session:
