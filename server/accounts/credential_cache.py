@@ -6,7 +6,8 @@ while `Revocations` says the user has not changed since the rows were read: ever
 user's credentials in this process (logout, role, password, deactivation, deletion) notifies
 it after its commit and before its response, so this process never serves a read on
 credentials it has revoked. Changes made elsewhere (another server, the command line) show
-within `ttl_s`, or twice that while the entry is being refreshed. Requests that change state
+within `ttl_s` (see `server.core.lifetimes`), or twice that while the entry is being
+refreshed. Requests that change state
 always read the rows afresh.
 
 Entries hold the rows' column values; each hit builds its own detached ORM objects, so no two
@@ -30,6 +31,7 @@ from server.accounts.models import ApiToken, BrowserSession, User
 from server.core.bounded import BoundedDict
 from server.core.database import Base
 from server.core.errors import AppError
+from server.core.lifetimes import Lifetime
 from server.core.revocations import Revocations
 from server.core.single_flight import SingleFlight
 
@@ -57,7 +59,7 @@ class _Entry:
     credential: dict[str, Any]
     kind: type[BrowserSession] | type[ApiToken]
     mark: int  # Revocations.mark() taken before the rows were read
-    stored_at: float
+    lifetime: Lifetime
 
 
 class CredentialCache:
@@ -114,12 +116,14 @@ class CredentialCache:
         entry = self._entries.get(digest)
         if entry is None or entry.kind is not kind:
             return None
-        age = time.monotonic() - entry.stored_at
-        if age > 2 * self._ttl_s or self._revocations.changed_since(entry.user["id"], entry.mark):
+        now = time.monotonic()
+        if now > entry.lifetime.expires_at or self._revocations.changed_since(
+            entry.user["id"], entry.mark
+        ):
             del self._entries[digest]
             return None
         user, credential = _detached(User, entry.user), _detached(kind, entry.credential)
-        return user, credential, age > self._ttl_s
+        return user, credential, now > entry.lifetime.stale_at
 
     async def _refresh(
         self, digest: str, read: Callable[[], Awaitable[tuple[User, ModelT]]]
@@ -137,7 +141,13 @@ class CredentialCache:
             return
         self._entries.store(
             digest,
-            _Entry(_columns(user), _columns(credential), type(credential), mark, time.monotonic()),
+            _Entry(
+                _columns(user),
+                _columns(credential),
+                type(credential),
+                mark,
+                Lifetime.starting(time.monotonic(), self._ttl_s),
+            ),
         )
 
     def clear(self) -> None:

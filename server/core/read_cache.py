@@ -3,10 +3,10 @@
 An entry is stored with the tables it was read from and the `TableChanges` mark taken when its
 transaction began; it is served while none of those tables has changed since (as this process
 sees it: see `server.core.changes`). Its lifetime, `ttl_s`, bounds how late changes made by
-other processes show: an entry older than that is served while a read refreshes it behind the
-request (so expiry never makes a caller wait), and one older than twice that is not served at
-all. The key must name everything else the answer depends on, such as who asks and which
-page.
+other processes show: an entry older than that (or a little younger, see
+`server.core.lifetimes`) is served while a read refreshes it behind the request (so expiry
+never makes a caller wait), and one older than twice that is not served at all. The key
+must name everything else the answer depends on, such as who asks and which page.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from server.core.bounded import BoundedDict
 from server.core.changes import begin_mark, changed_in
 from server.core.database import Database
+from server.core.lifetimes import Lifetime
 from server.core.single_flight import SingleFlight
 
 Read = Callable[[AsyncSession], Awaitable[bytes]]
@@ -32,7 +33,7 @@ class _Entry:
     value: bytes
     tables: frozenset[str]
     mark: int
-    stored_at: float
+    lifetime: Lifetime
 
 
 class ReadCache:
@@ -79,11 +80,11 @@ class ReadCache:
         entry = self._entries.get(key)
         if entry is None:
             return None
-        age = time.monotonic() - entry.stored_at
-        if age > 2 * self._ttl_s or self._changes.changed_since(entry.tables, entry.mark):
+        now = time.monotonic()
+        if now > entry.lifetime.expires_at or self._changes.changed_since(entry.tables, entry.mark):
             del self._entries[key]
             return None
-        return entry.value, age > self._ttl_s
+        return entry.value, now > entry.lifetime.stale_at
 
     async def _read(self, key: Hashable, tables: frozenset[str], read: Read) -> bytes:
         async with self._db.transaction() as session:
@@ -108,7 +109,9 @@ class ReadCache:
             return
         if tables & changed_in(session.sync_session):  # read its own, uncommitted, writes
             return
-        self._entries.store(key, _Entry(value, tables, mark, time.monotonic()))
+        self._entries.store(
+            key, _Entry(value, tables, mark, Lifetime.starting(time.monotonic(), self._ttl_s))
+        )
 
     def clear(self) -> None:
         self._entries.clear()
