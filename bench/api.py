@@ -326,7 +326,9 @@ def loadgen_main(args: argparse.Namespace) -> None:
             args.rate,
         )
     )
-    sys.stdout.write(json.dumps(result))
+    # to a file: a run's latencies come to a few hundred kilobytes, and through a pipe they
+    # once arrived cut off at 64 KiB
+    Path(args.out).write_text(json.dumps(result))
 
 
 def drive(
@@ -370,9 +372,11 @@ def drive(
     ]
     if rate:
         command += ["--rate", str(rate)]
-    done = subprocess.run(command, capture_output=True, check=True, timeout=warmup + seconds + 120)
-    after = process.cpu_times()
-    raw = json.loads(done.stdout)
+    with tempfile.TemporaryDirectory(prefix="marsyard-loadgen-") as tmp:
+        out = Path(tmp) / "figures.json"
+        subprocess.run([*command, "--out", str(out)], check=True, timeout=warmup + seconds + 120)
+        after = process.cpu_times()
+        raw = json.loads(out.read_text())
     cpu_s = (after.user + after.system) - (before.user + before.system)
     latencies = np.asarray(raw["latencies_ms"])
     count = raw["ok"] + raw["errors"]
@@ -581,6 +585,7 @@ def main() -> None:
     parser.add_argument("--path", help=argparse.SUPPRESS)
     parser.add_argument("--tokens", help=argparse.SUPPRESS)
     parser.add_argument("--rate", type=float, help=argparse.SUPPRESS)
+    parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.loadgen:
         loadgen_main(args)
