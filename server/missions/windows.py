@@ -64,7 +64,8 @@ class PeriodicWindow(BaseModel):
 def _window_tag(value: Any) -> Literal["intervals", "periodic"]:
     if isinstance(value, dict):
         return "intervals" if "intervals" in value else "periodic"
-    return "intervals" if hasattr(value, "intervals") else "periodic"
+    # not hasattr: a pydantic model's __getattr__ builds an error for each field it lacks
+    return "intervals" if isinstance(value, IntervalWindow) else "periodic"
 
 
 Window = Annotated[
