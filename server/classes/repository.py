@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Collection
 
-from sqlalchemy import Select, func, select
+from sqlalchemy import ColumnElement, Select, func, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import User
@@ -28,8 +28,8 @@ async def get_classes(session: AsyncSession, class_ids: Collection[int]) -> list
     return list(rows)
 
 
-def member_class_ids(user_id: int) -> Select[int]:
-    """A subquery: ids of the classes `user_id` is a member of."""
+def member_class_ids(user_id: int | ColumnElement[int]) -> Select[int]:
+    """A subquery: ids of the classes `user_id` (or a bind parameter) is a member of."""
     return select(ClassMember.class_id).where(ClassMember.user_id == user_id)
 
 

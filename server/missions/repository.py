@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from functools import cache
 from typing import Any
 
-from sqlalchemy import ColumnElement, Select, func, or_, select, true
+from sqlalchemy import ColumnElement, Integer, Select, bindparam, func, or_, select, true
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import selectinload
 
@@ -23,9 +24,9 @@ async def get_mission(session: AsyncSession, mission_id: int) -> Mission | None:
     )
 
 
-def linked_mission_ids(user_id: int, *, observer_only: bool) -> Select[int]:
-    """Ids of the missions linked to a class `user_id` is a member of (only as observers
-    when `observer_only`)."""
+def linked_mission_ids(user_id: int | ColumnElement[int], *, observer_only: bool) -> Select[int]:
+    """Ids of the missions linked to a class `user_id` (or a bind parameter) is a member of
+    (only as observers when `observer_only`)."""
     query = select(MissionClass.mission_id).where(
         MissionClass.class_id.in_(member_class_ids(user_id))
     )
@@ -34,19 +35,51 @@ def linked_mission_ids(user_id: int, *, observer_only: bool) -> Select[int]:
     return query
 
 
-def visible_missions(actor: User) -> ColumnElement[bool]:
-    """The condition on `Mission` of the missions `actor` sees (see `service.mission_access`)."""
-    linked = Mission.id.in_(linked_mission_ids(actor.id, observer_only=False))
-    if actor.role is Role.admin:
+# who asks, in the statements of `list_missions`
+ACTOR_ID = bindparam("actor_id", type_=Integer)
+SCHOOL_ID = bindparam("school_id", type_=Integer)
+
+
+def visible_missions(role: Role) -> ColumnElement[bool]:
+    """The condition on `Mission` of the missions an actor of `role` sees, the actor being
+    `ACTOR_ID` of `SCHOOL_ID` (see `service.mission_access`)."""
+    linked = Mission.id.in_(linked_mission_ids(ACTOR_ID, observer_only=False))
+    if role is Role.admin:
         return true()
-    if actor.role is Role.teacher:
-        return or_(Mission.school_id == actor.school_id, linked)
-    return or_(Mission.created_by_id == actor.id, linked)
+    if role is Role.teacher:
+        return or_(Mission.school_id == SCHOOL_ID, linked)
+    return or_(Mission.created_by_id == ACTOR_ID, linked)
 
 
 # the tables list_missions reads (visible_missions included)
 LIST_TABLES = frozenset(
     {Mission.__tablename__, MissionClass.__tablename__, ClassMember.__tablename__}
+)
+
+
+# list_missions' statements are built once per role and bound at each call: building them
+# cost more than running them
+@cache
+def _page_of_missions(role: Role) -> Select[Any]:
+    table = Mission.__table__
+    return (
+        select(table, func.count().over().label("total_count"))
+        .where(visible_missions(role))
+        .order_by(table.c.id)
+        .offset(bindparam("offset", type_=Integer))
+        .limit(bindparam("limit", type_=Integer))
+    )
+
+
+@cache
+def _count_of_missions(role: Role) -> Select[int]:
+    return select(func.count(Mission.id)).where(visible_missions(role))
+
+
+_CLASS_LINKS = (
+    select(MissionClass.mission_id, MissionClass.class_id, MissionClass.observer)
+    .where(MissionClass.mission_id.in_(bindparam("mission_ids", expanding=True)))
+    .order_by(MissionClass.class_id)
 )
 
 
@@ -58,29 +91,18 @@ async def list_missions(
 
     The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects, and
     takes the total from a window count in the page's own query: two queries in all."""
-    table = Mission.__table__
-    condition = visible_missions(actor)
-    page = (
-        await session.execute(
-            select(table, func.count().over().label("total_count"))
-            .where(condition)
-            .order_by(table.c.id)
-            .offset(offset)
-            .limit(limit)
-        )
-    ).mappings()
-    rows = [dict(row) for row in page]
+    who = {ACTOR_ID.key: actor.id, SCHOOL_ID.key: actor.school_id}
+    page = await session.execute(
+        _page_of_missions(actor.role), {**who, "offset": offset, "limit": limit}
+    )
+    columns = list(page.keys())
+    # not Row._asdict(), which builds a mapping view of each row first
+    rows = [dict(zip(columns, row, strict=True)) for row in page]
     if not rows:
-        total = (
-            await session.scalar(select(func.count(Mission.id)).where(condition)) if offset else 0
-        )
+        total = await session.scalar(_count_of_missions(actor.role), who) if offset else 0
         return [], int(total or 0)
     total = int(rows[0]["total_count"])
-    links = await session.execute(
-        select(MissionClass.mission_id, MissionClass.class_id, MissionClass.observer)
-        .where(MissionClass.mission_id.in_([row["id"] for row in rows]))
-        .order_by(MissionClass.class_id)
-    )
+    links = await session.execute(_CLASS_LINKS, {"mission_ids": [row["id"] for row in rows]})
     by_mission: dict[int, tuple[list[int], list[int]]] = {row["id"]: ([], []) for row in rows}
     for mission_id, class_id, observer in links:
         by_mission[mission_id][1 if observer else 0].append(class_id)

@@ -64,3 +64,72 @@ async def test_accounts_work_on_postgres(pg_app: FastAPI, tmp_path: Path) -> Non
         assert too_big.status_code == 422
         me = await http.get("/api/me", headers=headers)
         assert me.json()["created_at"].endswith("Z") or "+00:00" in me.json()["created_at"]
+
+
+async def test_the_mission_list_pages_on_postgres(pg_app: FastAPI, tmp_path: Path) -> None:
+    """Its statements are built once with bind parameters for who asks and which page."""
+    from server.accounts.models import Role
+    from server.accounts.schemas import UserCreate
+    from server.accounts.service import create_user
+
+    name = f"pgteacher{tmp_path.name[-6:]}".replace("-", "")
+    async with pg_app.state.db.transaction() as session:
+        await create_user(
+            session,
+            pg_app.state.hasher,
+            None,
+            UserCreate(username=name, password="pg-teacher-pw", role=Role.teacher),
+        )
+    transport = httpx.ASGITransport(app=pg_app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as http:
+
+        async def token_for(username: str, password: str) -> dict[str, str]:
+            form = {"username": username, "password": password}
+            reply = await http.post("/api/auth/token", data=form)
+            assert reply.status_code == 200, reply.text
+            return {"Authorization": f"Bearer {reply.json()['access_token']}"}
+
+        async def created(path: str, body: dict[str, object], headers: dict[str, str]) -> int:
+            reply = await http.post(path, json=body, headers=headers)
+            assert reply.status_code == 201, reply.text
+            return int(reply.json()["id"])
+
+        teacher = await token_for(name, "pg-teacher-pw")
+        student_body = {"username": f"{name}s", "password": "long-enough", "role": "student"}
+        student_id = await created("/api/users", student_body, teacher)
+        class_id = await created("/api/classes", {"name": f"{name} class"}, teacher)
+        member = {"user_id": student_id}
+        assert (
+            await http.post(f"/api/classes/{class_id}/members", json=member, headers=teacher)
+        ).is_success
+        yard_id = (await http.get("/api/yards", headers=teacher)).json()["items"][0]["id"]
+        rover = {"name": f"{name}-rover", "yard_id": yard_id}
+        rover_id = await created("/api/rovers", rover, teacher)
+        missions = [
+            await created(
+                "/api/missions",
+                {
+                    "title": f"Mission {i}",
+                    "yard_id": yard_id,
+                    "rover_id": rover_id,
+                    "kind": "script",
+                    "uplink_delay_s": 1.0,
+                    "downlink_delay_s": 1.0,
+                    "class_ids": [class_id] if i < 3 else [],
+                },
+                teacher,
+            )
+            for i in range(4)
+        ]
+        student = await token_for(f"{name}s", "long-enough")
+
+        async def page(headers: dict[str, str], query: str) -> tuple[list[int], int]:
+            reply = await http.get(f"/api/missions{query}", headers=headers)
+            assert reply.status_code == 200, reply.text
+            return [item["id"] for item in reply.json()["items"]], reply.json()["total"]
+
+        assert await page(student, "?limit=2") == (missions[:2], 3)
+        assert await page(student, "?offset=2&limit=2") == (missions[2:3], 3)
+        assert await page(student, "?offset=5") == ([], 3)
+        listed, total = await page(teacher, "?limit=500")
+        assert set(missions) <= set(listed) and total >= 4
