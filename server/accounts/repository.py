@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 
-from sqlalchemy import delete, func, select
+from sqlalchemy import bindparam, delete, func, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, School, User
@@ -50,31 +50,33 @@ async def list_schools(
     return list(rows), int(total or 0)
 
 
+# a credential and its user, looked up on every request the credential cache cannot answer:
+# built once, bound to the digest at each call (building them cost more than running them)
+_BROWSER_SESSION_WITH_USER = (
+    select(BrowserSession, User)
+    .join(User, User.id == BrowserSession.user_id)
+    .where(BrowserSession.token_hash == bindparam("token_hash"))
+)
+_API_TOKEN_WITH_USER = (
+    select(ApiToken, User)
+    .join(User, User.id == ApiToken.user_id)
+    .where(ApiToken.token_hash == bindparam("token_hash"))
+)
+
+
 async def get_browser_session_with_user(
     session: AsyncSession, token_hash: str
 ) -> tuple[BrowserSession, User] | None:
-    """The session and its user in one round trip: this runs on every browser request."""
-    row = (
-        await session.execute(
-            select(BrowserSession, User)
-            .join(User, User.id == BrowserSession.user_id)
-            .where(BrowserSession.token_hash == token_hash)
-        )
-    ).first()
+    """The session and its user in one round trip."""
+    row = (await session.execute(_BROWSER_SESSION_WITH_USER, {"token_hash": token_hash})).first()
     return (row[0], row[1]) if row else None
 
 
 async def get_api_token_with_user(
     session: AsyncSession, token_hash: str
 ) -> tuple[ApiToken, User] | None:
-    """The token and its user in one round trip: this runs on every program's request."""
-    row = (
-        await session.execute(
-            select(ApiToken, User)
-            .join(User, User.id == ApiToken.user_id)
-            .where(ApiToken.token_hash == token_hash)
-        )
-    ).first()
+    """The token and its user in one round trip."""
+    row = (await session.execute(_API_TOKEN_WITH_USER, {"token_hash": token_hash})).first()
     return (row[0], row[1]) if row else None
 
 
