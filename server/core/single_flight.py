@@ -34,10 +34,15 @@ class SingleFlight(Generic[V]):
             running.add_done_callback(lambda done: self._finished(key, done))
         return running
 
-    async def aclose(self) -> None:
-        """Cancels the runs still going and waits for them (before what they use goes away)."""
+    async def aclose(self, grace_s: float = 1.0) -> None:
+        """Waits up to `grace_s` for the runs still going (a refresh takes milliseconds), then
+        cancels the rest and waits for them: before what they use goes away. (A read cut off
+        mid-query leaves its connection to be reset, and the pool logs that as an error.)"""
         running = list(self._running.values())
-        for future in running:
+        if not running:
+            return
+        _done, pending = await asyncio.wait(running, timeout=grace_s)
+        for future in pending:
             future.cancel()
         await asyncio.gather(*running, return_exceptions=True)
 

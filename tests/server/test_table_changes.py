@@ -118,7 +118,7 @@ async def test_a_cancelled_caller_cancels_neither_the_work_nor_the_others() -> N
     assert leaver.cancelled()
 
 
-async def test_closing_cancels_the_runs_still_going() -> None:
+async def test_closing_lets_short_runs_finish_and_cancels_the_rest() -> None:
     flights: SingleFlight[str] = SingleFlight()
     started = asyncio.Event()
 
@@ -127,7 +127,13 @@ async def test_closing_cancels_the_runs_still_going() -> None:
         await asyncio.Event().wait()
         return "never"
 
-    running = flights.start("key", forever)
+    async def short() -> str:
+        await asyncio.sleep(0.01)
+        return "done"
+
+    stuck = flights.start("stuck", forever)
+    finishing = flights.start("short", short)
     await started.wait()
-    await flights.aclose()
-    assert running.cancelled() and len(flights) == 0
+    await flights.aclose(grace_s=0.2)
+    assert finishing.result() == "done"
+    assert stuck.cancelled() and len(flights) == 0
