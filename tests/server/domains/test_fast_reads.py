@@ -4,12 +4,18 @@ when the caller's credential is revoked."""
 
 from __future__ import annotations
 
+import asyncio
+import datetime as dt
+from collections.abc import AsyncIterator
+
 import httpx
 import pytest
 from fastapi import FastAPI
 
+from server.app import create_app
 from server.core.pagination import plain_page
 from server.deps import CSRF_HEADER, SESSION_COOKIE
+from tests.server.conftest import make_settings, write_elsewhere
 from tests.server.domains.conftest import World
 
 PATH = "/api/missions"
@@ -136,6 +142,40 @@ async def test_a_change_to_the_student_refuses_their_next_read_at_once(
     )
     assert changed.status_code == 200, changed.text
     assert (await client.get(PATH, headers=student)).status_code == 401
+
+
+@pytest.fixture
+async def short_lived_credentials(app: FastAPI) -> AsyncIterator[FastAPI]:
+    """A second app on the same database, whose credential cache trusts a lookup 0.3 s."""
+    other = create_app(make_settings(app.state.settings.data_dir, credential_cache_s=0.3))
+    async with other.router.lifespan_context(other):
+        yield other
+
+
+async def test_a_token_revoked_elsewhere_is_refused_within_the_cache_lifetime(
+    short_lived_credentials: FastAPI, world: World
+) -> None:
+    app = short_lived_credentials
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as client:
+        student = world.headers("student")
+        await get_twice(app, client, PATH, student)
+        now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f")
+        write_elsewhere(
+            app, "UPDATE api_tokens SET revoked_at = ? WHERE user_id = ?", now, world.ids["student"]
+        )
+        assert (await client.get(PATH, headers=student)).status_code == 200  # not seen yet
+        # past its lifetime the entry is answered with once more, and looked up again behind
+        await asyncio.sleep(0.35)
+        before = fast_reads(app)
+        assert (await client.get(PATH, headers=student)).status_code == 200
+        assert fast_reads(app) == before + 1
+        # refused once that lookup is done; by twice the lifetime at the latest
+        deadline = asyncio.get_running_loop().time() + 0.3
+        while (reply := await client.get(PATH, headers=student)).status_code == 200:
+            assert asyncio.get_running_loop().time() < deadline
+            await asyncio.sleep(0.01)
+        assert reply.status_code == 401
 
 
 async def test_only_a_get_is_answered(
