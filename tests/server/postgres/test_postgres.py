@@ -36,19 +36,20 @@ async def pg_app(migrated_postgres: str, tmp_path: Path) -> AsyncIterator[FastAP
         yield app
 
 
-async def test_accounts_work_on_postgres(pg_app: FastAPI, tmp_path: Path) -> None:
+async def create_first_user(app: FastAPI, username: str, password: str, role: str) -> None:
+    """A user made straight in the database, as `marsyard user create` does."""
     from server.accounts.models import Role
     from server.accounts.schemas import UserCreate
     from server.accounts.service import create_user
 
+    async with app.state.db.transaction() as session:
+        data = UserCreate(username=username, password=password, role=Role(role))
+        await create_user(session, app.state.hasher, None, data)
+
+
+async def test_accounts_work_on_postgres(pg_app: FastAPI, tmp_path: Path) -> None:
     name = f"pgadmin{tmp_path.name[-6:]}".replace("-", "")
-    async with pg_app.state.db.transaction() as session:
-        await create_user(
-            session,
-            pg_app.state.hasher,
-            None,
-            UserCreate(username=name, password="pg-admin-pw", role=Role.admin),
-        )
+    await create_first_user(pg_app, name, "pg-admin-pw", "admin")
     transport = httpx.ASGITransport(app=pg_app)
     async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as http:
         token = await http.post(
@@ -68,18 +69,8 @@ async def test_accounts_work_on_postgres(pg_app: FastAPI, tmp_path: Path) -> Non
 
 async def test_the_mission_list_pages_on_postgres(pg_app: FastAPI, tmp_path: Path) -> None:
     """Its statements are built once with bind parameters for who asks and which page."""
-    from server.accounts.models import Role
-    from server.accounts.schemas import UserCreate
-    from server.accounts.service import create_user
-
     name = f"pgteacher{tmp_path.name[-6:]}".replace("-", "")
-    async with pg_app.state.db.transaction() as session:
-        await create_user(
-            session,
-            pg_app.state.hasher,
-            None,
-            UserCreate(username=name, password="pg-teacher-pw", role=Role.teacher),
-        )
+    await create_first_user(pg_app, name, "pg-teacher-pw", "teacher")
     transport = httpx.ASGITransport(app=pg_app)
     async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as http:
 
