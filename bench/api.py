@@ -361,8 +361,9 @@ def drive(
         str(port),
         "--path",
         path,
-        "--tokens",
-        ",".join(tokens),
+        # one argument with "=": a token may begin with "-", which argparse would take for
+        # an option
+        "--tokens=" + ",".join(tokens),
         "--clients",
         str(clients),
         "--warmup",
