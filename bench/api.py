@@ -232,11 +232,12 @@ async def _client(
     due = first_due
     try:
         while True:
-            start = time.perf_counter()
-            if interval is not None:
-                if due > start:
-                    await asyncio.sleep(due - start)
+            if interval is None:
+                start = time.perf_counter()
+            else:
                 start, due = due, due + interval
+                if start < deadline and start > time.perf_counter():
+                    await asyncio.sleep(start - time.perf_counter())
             if start >= deadline:
                 break
             counts["all"] += 1
