@@ -23,6 +23,8 @@ from starlette.types import ASGIApp, Receive, Scope, Send
 
 from server.core.metrics import Metrics
 
+JSON = b"application/json"
+
 
 @dataclass(frozen=True)
 class FastRead:
@@ -52,9 +54,8 @@ class FastReadsMiddleware:
         await send({"type": "http.response.body", "body": body})
 
     def _read_for(self, scope: Scope) -> FastRead | None:
+        # served under a root path (behind a proxy), paths are matched within it: the
+        # routes do that, so those requests go to them
         if scope["type"] != "http" or scope["method"] != "GET" or scope.get("root_path"):
             return None
         return self.reads.get(scope["path"])
-
-
-JSON = b"application/json"
