@@ -15,6 +15,7 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 from sqlalchemy.ext.asyncio import AsyncSession
+from starlette.requests import HTTPConnection
 
 from server.accounts import service as accounts
 from server.accounts.credential_cache import CredentialCache
@@ -65,12 +66,22 @@ class Principal:
         return isinstance(self.credential, BrowserSession)
 
 
-def bearer_token(request: Request) -> str | None:
-    header = request.headers.get("authorization", "")
+def bearer_token(connection: HTTPConnection) -> str | None:
+    """The token of an `Authorization: Bearer ...` header (requests and websockets)."""
+    header = connection.headers.get("authorization", "")
     scheme, _, value = header.partition(" ")
     if scheme.lower() == "bearer" and value.strip():
         return value.strip()
     return None
+
+
+def _presented(request: Request) -> tuple[str | None, str | None]:
+    """The (bearer token, session cookie) a request names its caller by: a bearer token
+    wins, and then the cookie is not looked at."""
+    token = bearer_token(request)
+    if token is not None:
+        return token, None
+    return None, request.cookies.get(SESSION_COOKIE) or None
 
 
 async def resolve_principal(request: Request) -> Principal:
@@ -85,9 +96,8 @@ async def resolve_principal(request: Request) -> Principal:
 
 async def _resolve_principal(request: Request) -> Principal:
     settings: Settings = request.app.state.settings
-    token = bearer_token(request)
-    cookie = None if token is not None else request.cookies.get(SESSION_COOKIE)
-    if token is None and not cookie:
+    token, cookie = _presented(request)
+    if token is None and cookie is None:
         raise Unauthorized()
     # reads may be answered from the credential cache; a change always reads the rows afresh
     safe = request.method in SAFE_METHODS
@@ -110,12 +120,11 @@ def cached_principal(request: Request) -> Principal | None:
         return None
     cache: CredentialCache = request.app.state.credential_cache
     db: Database = request.app.state.db
-    token = bearer_token(request)
+    token, cookie = _presented(request)
     if token is not None:
         found = accounts.lookup_api_token_cached(db, cache, token)
         return None if found is None else Principal(*found)
-    cookie = request.cookies.get(SESSION_COOKIE)
-    if not cookie:
+    if cookie is None:
         return None
     settings: Settings = request.app.state.settings
     in_session = accounts.lookup_browser_session_cached(db, cache, settings, cookie)

@@ -26,7 +26,7 @@ from server.accounts.models import Role, User
 from server.core.database import Database
 from server.core.errors import AppError
 from server.core.settings import Settings
-from server.deps import SESSION_COOKIE
+from server.deps import SESSION_COOKIE, bearer_token
 from server.link.connection import LinkConnection
 from server.runs.service import RunAccess, get_run_for
 
@@ -44,12 +44,7 @@ class Credential:
 
 def bearer(websocket: WebSocket) -> str | None:
     """A token from `Authorization: Bearer ...` or `?token=`."""
-    header = websocket.headers.get("authorization", "")
-    scheme, _, value = header.partition(" ")
-    if scheme.lower() == "bearer" and value.strip():
-        return value.strip()
-    token = websocket.query_params.get("token")
-    return token or None
+    return bearer_token(websocket) or websocket.query_params.get("token") or None
 
 
 def viewer_credential(websocket: WebSocket, settings: Settings) -> Credential | str:
