@@ -7,8 +7,7 @@ user's credentials in this process (logout, role, password, deactivation, deleti
 it after its commit and before its response, so this process never serves a read on
 credentials it has revoked. Changes made elsewhere (another server, the command line) show
 within `ttl_s` (see `server.core.lifetimes`), or twice that while the entry is being
-refreshed. Requests that change state
-always read the rows afresh.
+refreshed. Requests that change state always read the rows afresh.
 
 Entries hold the rows' column values; each hit builds its own detached ORM objects, so no two
 requests share an instance.
