@@ -6,10 +6,11 @@ test is isolated and none pays for the migrations again.
 
 from __future__ import annotations
 
+import datetime as dt
 import shutil
 import sqlite3
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
-from contextlib import contextmanager
+from contextlib import asynccontextmanager, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -64,11 +65,27 @@ async def app(settings: Settings) -> AsyncIterator[FastAPI]:
         yield application
 
 
-@pytest.fixture
-async def client(app: FastAPI) -> AsyncIterator[httpx.AsyncClient]:
+@asynccontextmanager
+async def client_for(app: FastAPI) -> AsyncIterator[httpx.AsyncClient]:
+    """An HTTP client that calls `app` in process."""
     transport = httpx.ASGITransport(app=app)
     async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as http:
         yield http
+
+
+@pytest.fixture
+async def client(app: FastAPI) -> AsyncIterator[httpx.AsyncClient]:
+    async with client_for(app) as http:
+        yield http
+
+
+@asynccontextmanager
+async def second_app(app: FastAPI, **overrides: object) -> AsyncIterator[FastAPI]:
+    """Another app, started, on `app`'s database file (as a second server would be), with
+    settings `overrides` (short cache lifetimes, say)."""
+    other = create_app(make_settings(app.state.settings.data_dir, **overrides))
+    async with other.router.lifespan_context(other):
+        yield other
 
 
 @dataclass
@@ -147,3 +164,9 @@ def write_elsewhere(app: FastAPI, sql: str, *params: object) -> None:
     """Writes `app`'s database file as another process would, behind the app's back."""
     with sqlite3.connect(app.state.settings.data_dir / "marsyard.db") as other_process:
         other_process.execute(sql, params)
+
+
+def revoke_tokens_elsewhere(app: FastAPI, user_id: int) -> None:
+    """Revokes `user_id`'s bearer tokens as another process would (the command line, say)."""
+    now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f")
+    write_elsewhere(app, "UPDATE api_tokens SET revoked_at = ? WHERE user_id = ?", now, user_id)

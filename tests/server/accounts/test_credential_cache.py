@@ -22,7 +22,13 @@ from server.app import create_app
 from server.core.revocations import Revocations
 from server.core.settings import Settings
 from server.deps import CSRF_HEADER, SESSION_COOKIE
-from tests.server.conftest import MakeActor, make_settings, selects_run, write_elsewhere
+from tests.server.conftest import (
+    MakeActor,
+    client_for,
+    revoke_tokens_elsewhere,
+    second_app,
+    selects_run,
+)
 
 
 async def me_twice(client: httpx.AsyncClient, app: FastAPI, headers: dict[str, str]) -> None:
@@ -96,26 +102,18 @@ async def test_a_changed_display_name_shows_in_the_next_read(
 
 
 @pytest.fixture
-async def short_lived_cache(settings: Settings) -> AsyncIterator[FastAPI]:
-    app = create_app(make_settings(settings.data_dir, credential_cache_s=0.3))
-    async with app.router.lifespan_context(app):
-        yield app
+async def short_lived_cache(app: FastAPI) -> AsyncIterator[FastAPI]:
+    async with second_app(app, credential_cache_s=0.3) as other:
+        yield other
 
 
 async def test_a_revocation_made_elsewhere_shows_within_the_cache_lifetime(
     short_lived_cache: FastAPI, make_actor: MakeActor
 ) -> None:
     teacher = await make_actor("teacher")
-    transport = httpx.ASGITransport(app=short_lived_cache)
-    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as client:
+    async with client_for(short_lived_cache) as client:
         await me_twice(client, short_lived_cache, teacher.headers)
-        now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f")
-        write_elsewhere(
-            short_lived_cache,
-            "UPDATE api_tokens SET revoked_at = ? WHERE user_id = ?",
-            now,
-            teacher.id,
-        )
+        revoke_tokens_elsewhere(short_lived_cache, teacher.id)
         # a change never trusts the cache: refused at once
         refused = await client.post(
             "/api/classes", json={"name": "Not now"}, headers=teacher.headers
@@ -180,6 +178,5 @@ async def test_each_start_of_the_app_begins_with_empty_caches(
     for _ in range(2):
         async with app.router.lifespan_context(app):
             assert len(app.state.credential_cache) == 0 and len(app.state.read_cache) == 0
-            transport = httpx.ASGITransport(app=app)
-            async with httpx.AsyncClient(transport=transport, base_url="http://t") as client:
+            async with client_for(app) as client:
                 await me_twice(client, app, teacher.headers)

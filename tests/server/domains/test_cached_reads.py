@@ -12,8 +12,12 @@ import httpx
 import pytest
 from fastapi import FastAPI
 
-from server.app import create_app
-from tests.server.conftest import make_settings, selects_run, write_elsewhere
+from tests.server.conftest import (
+    client_for,
+    second_app,
+    selects_run,
+    write_elsewhere,
+)
 from tests.server.domains.conftest import World, mission_body
 
 
@@ -94,17 +98,14 @@ async def test_rows_the_database_changes_by_itself_count_as_changed(
 @pytest.fixture
 async def short_lived_app(app: FastAPI) -> AsyncIterator[FastAPI]:
     """A second app on the same database file, whose read cache keeps answers 0.3 s."""
-    settings = app.state.settings
-    other = create_app(make_settings(settings.data_dir, read_cache_s=0.3))
-    async with other.router.lifespan_context(other):
+    async with second_app(app, read_cache_s=0.3) as other:
         yield other
 
 
 async def test_a_change_made_elsewhere_shows_within_the_cache_lifetime(
     short_lived_app: FastAPI, world: World
 ) -> None:
-    transport = httpx.ASGITransport(app=short_lived_app)
-    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as client:
+    async with client_for(short_lived_app) as client:
         mission = world.ids["M2"]
         assert (await cached_listing(short_lived_app, client, world, "teacher"))[mission][
             "title"
@@ -150,8 +151,7 @@ async def test_each_caller_gets_their_own_answer(
 async def test_an_entry_past_twice_its_lifetime_is_never_answered_with(
     short_lived_app: FastAPI, world: World
 ) -> None:
-    transport = httpx.ASGITransport(app=short_lived_app)
-    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as client:
+    async with client_for(short_lived_app) as client:
         mission = world.ids["M2"]
         await cached_listing(short_lived_app, client, world, "teacher")
         write_elsewhere(

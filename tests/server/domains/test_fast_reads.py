@@ -5,17 +5,15 @@ when the caller's credential is revoked."""
 from __future__ import annotations
 
 import asyncio
-import datetime as dt
 from collections.abc import AsyncIterator
 
 import httpx
 import pytest
 from fastapi import FastAPI
 
-from server.app import create_app
 from server.core.pagination import plain_page
 from server.deps import CSRF_HEADER, SESSION_COOKIE
-from tests.server.conftest import make_settings, write_elsewhere
+from tests.server.conftest import client_for, revoke_tokens_elsewhere, second_app
 from tests.server.domains.conftest import World
 
 PATH = "/api/missions"
@@ -147,8 +145,7 @@ async def test_a_change_to_the_student_refuses_their_next_read_at_once(
 @pytest.fixture
 async def short_lived_credentials(app: FastAPI) -> AsyncIterator[FastAPI]:
     """A second app on the same database, whose credential cache trusts a lookup 0.3 s."""
-    other = create_app(make_settings(app.state.settings.data_dir, credential_cache_s=0.3))
-    async with other.router.lifespan_context(other):
+    async with second_app(app, credential_cache_s=0.3) as other:
         yield other
 
 
@@ -156,14 +153,10 @@ async def test_a_token_revoked_elsewhere_is_refused_within_the_cache_lifetime(
     short_lived_credentials: FastAPI, world: World
 ) -> None:
     app = short_lived_credentials
-    transport = httpx.ASGITransport(app=app)
-    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as client:
+    async with client_for(app) as client:
         student = world.headers("student")
         await get_twice(app, client, PATH, student)
-        now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f")
-        write_elsewhere(
-            app, "UPDATE api_tokens SET revoked_at = ? WHERE user_id = ?", now, world.ids["student"]
-        )
+        revoke_tokens_elsewhere(app, world.ids["student"])
         assert (await client.get(PATH, headers=student)).status_code == 200  # not seen yet
         # past its lifetime the entry is answered with once more, and looked up again behind
         await asyncio.sleep(0.35)

@@ -5,14 +5,13 @@ from __future__ import annotations
 from collections.abc import AsyncIterator
 from pathlib import Path
 
-import httpx
 import pytest
 from alembic import command
 from fastapi import FastAPI
 
 from server.app import create_app
 from server.core.migrate import alembic_config, downgrade_to_base, upgrade_to_head
-from tests.server.conftest import make_settings
+from tests.server.conftest import client_for, make_settings
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +49,7 @@ async def create_first_user(app: FastAPI, username: str, password: str, role: st
 async def test_accounts_work_on_postgres(pg_app: FastAPI, tmp_path: Path) -> None:
     name = f"pgadmin{tmp_path.name[-6:]}".replace("-", "")
     await create_first_user(pg_app, name, "pg-admin-pw", "admin")
-    transport = httpx.ASGITransport(app=pg_app)
-    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as http:
+    async with client_for(pg_app) as http:
         token = await http.post(
             "/api/auth/token", data={"username": name, "password": "pg-admin-pw"}
         )
@@ -71,8 +69,7 @@ async def test_the_mission_list_pages_on_postgres(pg_app: FastAPI, tmp_path: Pat
     """Its statements are built once with bind parameters for who asks and which page."""
     name = f"pgteacher{tmp_path.name[-6:]}".replace("-", "")
     await create_first_user(pg_app, name, "pg-teacher-pw", "teacher")
-    transport = httpx.ASGITransport(app=pg_app)
-    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as http:
+    async with client_for(pg_app) as http:
 
         async def token_for(username: str, password: str) -> dict[str, str]:
             form = {"username": username, "password": password}
