@@ -149,6 +149,21 @@ class Pose(RosMessage):
     orientation: Quaternion = Quaternion()
 
 
+class PoseStamped(RosMessage):
+    ros_type: ClassVar[str] = "geometry_msgs/PoseStamped"
+    header: Header = Header()
+    pose: Pose = Pose()
+
+
+class Pose2D(RosMessage):
+    """A planar pose: x, y [m] and theta [rad, counter-clockwise from east]."""
+
+    ros_type: ClassVar[str] = "geometry_msgs/Pose2D"
+    x: float = 0.0
+    y: float = 0.0
+    theta: float = 0.0
+
+
 Covariance = list[float]
 
 
@@ -252,12 +267,19 @@ class ScriptStep(MarsyardMessage):
 
 
 class Script(MarsyardMessage):
-    """A script for the rover: its id, its text and the text's expansion into steps."""
+    """A script for the rover: its id, its text and the text's expansion into steps.
+
+    priority 0..100 places it in the rover's command pool (a higher one preempts a running
+    script); preempt says what becomes of the scripts it preempts: "resume" them when it is
+    done, or "cancel" them (a priority-100 script with no steps and "cancel" is a stop).
+    """
 
     ros_type: ClassVar[str] = "marsyard_msgs/Script"
     id: str = Field(min_length=1, max_length=128)
     text: str
     steps: list[ScriptStep] = Field(default_factory=list)
+    priority: int = Field(default=50, ge=0, le=100)
+    preempt: Literal["resume", "cancel"] = "resume"
 
 
 EventKind = Literal[
@@ -270,6 +292,7 @@ EventKind = Literal[
     "pool_changed",
     "refused",
     "emergency_stop",
+    "capture",
 ]
 PoolStatus = Literal["pending", "active", "preempted", "complete", "cancelled"]
 
@@ -278,7 +301,9 @@ class Event(MarsyardMessage):
     """Something the rover did: a step started/done/failed, a pool change, a refusal.
 
     step is the 0-based step index (-1: not about a step), line the script line (0: none);
-    status is the command's pool status after a `pool_changed` ("" otherwise).
+    status is the command's pool status after a `pool_changed` ("" otherwise); camera names
+    the camera of a `capture` (whose picture goes out on that camera's topic); pose is the
+    rover's own best estimate when the event happened (zeros when it has none).
     """
 
     ros_type: ClassVar[str] = "marsyard_msgs/Event"
@@ -290,6 +315,8 @@ class Event(MarsyardMessage):
     status: PoolStatus | Literal[""] = ""
     priority: int = Field(default=0, ge=0, le=100)
     stamp: Time = Time()
+    camera: str = ""
+    pose: Pose2D = Pose2D()
 
 
 class EmergencyStop(MarsyardMessage):
@@ -395,6 +422,8 @@ TOPICS: tuple[TopicSpec, ...] = (
     TopicSpec("/marsyard/events", "marsyard_msgs/Event", "down", Event),
     TopicSpec("/marsyard/status", "marsyard_msgs/RoverStatus", "down", RoverStatus),
     TopicSpec("/marsyard/link", "marsyard_msgs/LinkState", "link", LinkState),
+    # a simulated rover's true pose: for teachers and tests, never fed to the localizer
+    TopicSpec("/sim/ground_truth", "geometry_msgs/PoseStamped", "down", PoseStamped),
 )
 # the server's own bypass for a teacher's stop (not a delayed topic, so not in the table)
 ESTOP_TOPIC = TopicSpec("/marsyard/estop", "marsyard_msgs/EmergencyStop", "up", EmergencyStop)
@@ -407,6 +436,8 @@ MESSAGE_TYPES: dict[str, type[RosMessage]] = {
         Point,
         Quaternion,
         Pose,
+        PoseStamped,
+        Pose2D,
         PoseWithCovariance,
         TwistWithCovariance,
         PoseWithCovarianceStamped,

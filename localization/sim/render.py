@@ -143,7 +143,8 @@ class CameraRenderer:
         """Ceiling above the horizon and floor below it, (H, W, 3) float32."""
         cam, p = self.camera, self.params
         image = np.empty((cam.height, cam.width, 3), np.float32)
-        horizon = cam.matrix[1, 2] - cam.focal_px * math.tan(math.radians(cam.pitch_deg))
+        # the camera tilted down by p sees the horizon p above the image centre
+        horizon = cam.matrix[1, 2] + cam.focal_px * math.tan(math.radians(cam.pitch_deg))
         row = int(np.clip(round(horizon), 0, cam.height))
         image[:row] = p.ceiling_bgr
         image[row:] = p.floor_bgr

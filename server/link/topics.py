@@ -57,6 +57,7 @@ TOPIC_RULES: tuple[TopicRule, ...] = (
     ),
     _rule(r"^/marsyard/events$", Direction.down, Priority.event, "marsyard_msgs/Event"),
     _rule(r"^/marsyard/status$", Direction.down, Priority.telemetry, "marsyard_msgs/RoverStatus"),
+    _rule(r"^/sim/ground_truth$", Direction.down, Priority.telemetry, "geometry_msgs/PoseStamped"),
     # the teamsim kind: a server-side simulation plays the rover (server/teamsim_host)
     _rule(r"^/teamsim/state$", Direction.down, Priority.telemetry, "marsyard_msgs/TeamState"),
     _rule(r"^/teamsim/command$", Direction.up, Priority.command, "marsyard_msgs/TeamCommand"),
@@ -71,6 +72,9 @@ ESTOP_TYPE = "marsyard_msgs/EmergencyStop"
 # a service the server answers itself: queue a script, answered at once with its id and due time
 SEND_SCRIPT_SERVICE = "/marsyard/send_script"
 
+
+# what a simulated rover knows that a real one cannot: for the run's teachers only
+TEACHER_ONLY_TOPICS = frozenset({"/sim/ground_truth"})
 
 # up topics of a run without a rover, taken by the server-side player that checks them itself
 PLAYED_UP_TOPICS = frozenset({"/teamsim/command"})

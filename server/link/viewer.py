@@ -16,6 +16,7 @@ from server.link.topics import (
     LINK_TYPE,
     PLAYED_UP_TOPICS,
     SEND_SCRIPT_SERVICE,
+    TEACHER_ONLY_TOPICS,
     TOPIC_RULES,
     Direction,
     direction_of,
@@ -81,6 +82,9 @@ class ViewerConnection(LinkConnection):
     def _subscribe(self, op: p.Subscribe) -> None:
         if not viewer_may_subscribe(op.topic):
             self.error(f"subscribe: {op.topic} is not a topic the rover sends", op.id)
+            return
+        if op.topic in TEACHER_ONLY_TOPICS and self.access is not RunAccess.teacher:
+            self.error(f"subscribe: {op.topic} is for the run's teachers only", op.id)
             return
         run_id = self.link.run_id
         if op.topic == LINK_TOPIC:

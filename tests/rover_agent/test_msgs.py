@@ -181,6 +181,7 @@ def test_topic_table_matches_the_design() -> None:
         ("/marsyard/events", "marsyard_msgs/Event", "down"),
         ("/marsyard/status", "marsyard_msgs/RoverStatus", "down"),
         ("/marsyard/link", "marsyard_msgs/LinkState", "link"),
+        ("/sim/ground_truth", "geometry_msgs/PoseStamped", "down"),
     ]
     for spec in (*msgs.TOPICS, msgs.ESTOP_TOPIC):
         assert spec.model.ros_type == spec.type
