@@ -1,32 +1,37 @@
 """`marsyard-rover`: run the rover daemon against a Mars Yard server.
 
-    marsyard-rover --server URL --rover NAME --token-file F --backend sim|serial:PORT
-                   [--camera sim|v4l2:N|picamera2] [--config rover.json]
+    marsyard-rover --server URL --rover NAME --token-file F [--backend sim|none|serial:PORT]
+                   [--camera sim|v4l2:N|picamera2|none] [--config rover.json] [--state-file F]
 
-Only `--backend sim` is built so far; the others answer with a clear error. rover.json holds
-any of: "yard" (a shipped yard name or a path), "start" ([x m, y m, heading deg]),
-"max_speed_mps", "default_speed_mps", "turn_rate_dps", "deadman_s", "odom_hz", "seed".
-SIGINT/SIGTERM stop it in order (exit 0); a second signal forces an exit (1).
+The backend and the camera come from the command line or rover.json ("backend",
+"camera.source"); the command line wins. A fixed yard camera is `--backend none --camera sim`
+with "fixed_camera" in rover.json. The state (executed command ids, unacknowledged events, the
+localizer) is kept in `--state-file`, by default NAME.state.json beside rover.json (or in the
+current folder). SIGINT/SIGTERM stop it in order (exit 0); a second signal forces an exit (1).
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
-import json
+import dataclasses
 import logging
-import math
 import os
 import signal
 import sys
-from collections.abc import Sequence
-from dataclasses import fields, replace
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from localization.yard import YardError, load_yard
-from rover_agent.daemon import Daemon, DaemonConfig, SimBackend
-from rover_agent.link import LinkClient, rover_url
+from localization.jsonconf import ConfigError as TuningError
+from localization.localizer import Localizer, LocalizerConfig, load_config
+from localization.yard import Yard, YardError, load_yard
+from rover_agent.backends import BackendContext, BackendError, DriveBackend, make_backend
+from rover_agent.cameras import Camera, CameraContext, CameraError, make_camera
+from rover_agent.config import ConfigError, RoverConfig, read_config
+from rover_agent.daemon import Daemon
+from rover_agent.link import LinkClient, LinkCore, rover_url
+from rover_agent.state import StateStore
 
 log = logging.getLogger("marsyard-rover")
 
@@ -45,60 +50,86 @@ def read_token(path: Path) -> str:
     return token
 
 
-def _number(source: str, key: str, value: Any, positive: bool = True) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise CliError(f"{source}: field '{key}': expected a number, got {value!r}")
-    if positive and value <= 0:
-        raise CliError(f"{source}: field '{key}': must be greater than 0, got {value!r}")
-    return float(value)
-
-
-def read_config(path: Path | None) -> DaemonConfig:
-    """rover.json as a DaemonConfig; every error names the file and the field."""
-    config = DaemonConfig()
-    if path is None:
-        return config
-    source = str(path)
-    try:
-        document = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as error:
-        raise CliError(f"--config {source}: cannot read it ({error.strerror})") from None
-    except ValueError as error:
-        raise CliError(f"--config {source}: not valid JSON ({error})") from None
-    if not isinstance(document, dict):
-        raise CliError(f"{source}: expected a JSON object")
-    known = {f.name for f in fields(DaemonConfig)}
-    values: dict[str, Any] = {}
-    for key, value in document.items():
-        if key not in known:
-            raise CliError(f"{source}: field '{key}': unknown (known: {', '.join(sorted(known))})")
-        if key == "yard":
-            if not isinstance(value, str) or not value:
-                raise CliError(f"{source}: field 'yard': expected a yard name, got {value!r}")
-            values[key] = value
-        elif key == "start":
-            if not isinstance(value, list) or len(value) != 3:
-                raise CliError(f"{source}: field 'start': expected [x, y, heading_deg]")
-            values[key] = tuple(_number(source, key, v, positive=False) for v in value)
-        elif key == "seed":
-            if isinstance(value, bool) or not isinstance(value, int):
-                raise CliError(f"{source}: field 'seed': expected an integer, got {value!r}")
-            values[key] = value
-        else:
-            values[key] = _number(source, key, value)
-    return replace(config, **values)
-
-
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="marsyard-rover", description=__doc__.split("\n")[0])
     parser.add_argument("--server", required=True, help="the server's base URL, http(s)://...")
     parser.add_argument("--rover", required=True, help="this rover's registered name")
     parser.add_argument("--token-file", required=True, type=Path, help="file with the token")
-    parser.add_argument("--backend", required=True, help="sim | serial:PORT")
-    parser.add_argument("--camera", default=None, help="sim | v4l2:N | picamera2")
+    parser.add_argument("--backend", default=None, help="sim | none | serial:PORT")
+    parser.add_argument("--camera", default=None, help="sim | v4l2:N | picamera2 | none")
     parser.add_argument("--config", type=Path, default=None, help="rover.json")
+    parser.add_argument("--state-file", type=Path, default=None, help="where state is kept")
     parser.add_argument("--log-level", default="INFO")
     return parser.parse_args(argv)
+
+
+def build_localizer(
+    config: RoverConfig, yard: Yard, camera: Camera | None, backend: DriveBackend
+) -> Localizer | None:
+    """The on-board localizer, reading the rover's own camera with its model and the
+    backend's wheel geometry; None without a camera on the rover."""
+    if camera is None or camera.fixed_pose is not None or not config.localizer.enabled:
+        return None
+    settings = config.localizer
+    try:
+        tuning = load_config(settings.tuning) if settings.tuning else LocalizerConfig()
+    except (TuningError, OSError) as error:
+        raise CliError(f"field 'localizer.tuning': {error}") from None
+    tuning = dataclasses.replace(
+        tuning,
+        camera=camera.model,
+        detector=settings.detector,
+        filter=dataclasses.replace(tuning.filter, geometry=backend.geometry),
+    )
+    return Localizer.for_yard(yard, tuning)
+
+
+def build(args: argparse.Namespace) -> Daemon:
+    """Everything the daemon needs, every problem a CliError that names its source."""
+    token = read_token(args.token_file)
+    try:
+        config = read_config(args.config)
+    except ConfigError as error:
+        raise CliError(str(error)) from None
+    source = str(args.config or "rover.json")
+    try:
+        url = rover_url(args.server)
+    except ValueError as error:
+        raise CliError(f"--server: {error}") from None
+    try:
+        yard = load_yard(config.yard)
+    except (YardError, OSError) as error:
+        raise CliError(f"{source}: field 'yard': {error}") from None
+    backend_spec = args.backend or config.backend
+    if not backend_spec:
+        raise CliError('--backend is required (or "backend" in rover.json): sim, none, serial:PORT')
+    try:
+        backend = make_backend(backend_spec, BackendContext(yard, config))
+    except BackendError as error:
+        raise CliError(f"--backend: {error}") from None
+    camera_spec = args.camera or config.camera.source or "none"
+    camera = None
+    if camera_spec != "none":
+        try:
+            camera = make_camera(camera_spec, CameraContext(yard, config, backend))
+        except CameraError as error:
+            raise CliError(f"--camera: {error}") from None
+    elif config.fixed_camera is not None:
+        raise CliError(f"{source}: field 'fixed_camera': a fixed camera needs --camera")
+    localizer = build_localizer(config, yard, camera, backend)
+    folder = args.config.parent if args.config else Path.cwd()
+    state_path = args.state_file or folder / f"{args.rover}.state.json"
+
+    def client(
+        on_inbound: Callable[..., Any], topics: list[str], on_acked: Callable[[], None]
+    ) -> LinkClient:
+        return LinkClient(url, token, on_inbound, core=LinkCore(topics), on_acked=on_acked)
+
+    log.info(
+        "rover %s on %s, yard %s, backend %s, camera %s, localizer %s",
+        args.rover, url, yard.name, backend_spec, camera_spec, "on" if localizer else "off",
+    )  # fmt: skip
+    return Daemon(config, yard, backend, camera, localizer, client, StateStore(state_path))
 
 
 async def _serve(daemon: Daemon) -> int:
@@ -115,8 +146,11 @@ async def _serve(daemon: Daemon) -> int:
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, on_signal)
-    await daemon.run()
-    return 0
+    try:
+        return await daemon.run()
+    except BackendError as error:
+        log.error("the backend failed: %s", error)
+        return 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -125,29 +159,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
     try:
-        if args.backend != "sim":
-            kind = args.backend.split(":")[0]
-            raise CliError(
-                f"--backend {args.backend}: the {kind!r} backend is not built yet; use 'sim'"
-            )
-        if args.camera not in (None, "sim"):
-            raise CliError(f"--camera {args.camera}: only 'sim' (or none) is built yet")
-        token = read_token(args.token_file)
-        config = read_config(args.config)
-        try:
-            url = rover_url(args.server)
-        except ValueError as error:
-            raise CliError(f"--server: {error}") from None
-        try:
-            yard = load_yard(config.yard)
-        except (YardError, OSError) as error:
-            raise CliError(f"{args.config or 'config'}: field 'yard': {error}") from None
+        daemon = build(args)
     except CliError as error:
         print(f"marsyard-rover: error: {error}", file=sys.stderr)
         return 2
-    backend = SimBackend(yard, config)
-    daemon = Daemon(config, backend, lambda on_inbound: LinkClient(url, token, on_inbound))
-    log.info("rover %s on %s, yard %s, backend sim", args.rover, url, yard.name)
     return asyncio.run(_serve(daemon))
 
 

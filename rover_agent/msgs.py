@@ -457,10 +457,14 @@ MESSAGE_TYPES: dict[str, type[RosMessage]] = {
 
 
 def camera_topic(camera: str) -> str:
-    """The compressed-image topic of a camera ("front" -> "/camera/front/image/compressed")."""
+    """The compressed-image topic of a camera ("front" -> "/camera/front/image/compressed").
+
+    A ROS name holds no '-', so a yard camera named "north-east" is on
+    /camera/north_east/image/compressed.
+    """
     if not CAMERA_NAME.fullmatch(camera):
         raise ValueError(f"invalid camera name {camera!r}")
-    return f"/camera/{camera}/image/compressed"
+    return f"/camera/{camera.replace('-', '_')}/image/compressed"
 
 
 def topic_spec(topic: str) -> TopicSpec | None:

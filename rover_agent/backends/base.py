@@ -19,6 +19,8 @@ if TYPE_CHECKING:
     from rover_agent.config import RoverConfig
 
 Health = Literal["ok", "warning", "error"]
+# the rover's battery: two lithium-ion cells, full to empty
+BATTERY_FULL_V, BATTERY_EMPTY_V = 8.4, 6.6
 
 
 class BackendError(Exception):

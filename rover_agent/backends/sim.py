@@ -7,16 +7,23 @@ only ever sees the encoder readings, exactly as from real wheels.
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 import numpy as np
 
 from localization.odometry import wheel_speeds_for
 from localization.sim import BodyParams, DiffDriveBody
-from rover_agent.backends.base import BackendContext, BackendError, DriveReading
+from rover_agent.backends.base import (
+    BATTERY_EMPTY_V,
+    BATTERY_FULL_V,
+    BackendContext,
+    BackendError,
+    DriveReading,
+)
 
-# a simulated battery: full at start, draining with the distance driven
-BATTERY_FULL_V, BATTERY_EMPTY_V, BATTERY_WH_PER_M = 8.4, 6.6, 0.01
+# a simulated battery: full at start, empty after 100 m driven
+BATTERY_SHARE_PER_M = 0.01
 
 
 class SimBackend:
@@ -34,6 +41,9 @@ class SimBackend:
             pose = np.array([x, y, math.radians(heading_deg)])
             self.body = DiffDriveBody(context.yard, self.params, pose, seed=config.seed)
         self.driven_m = 0.0
+        # (wall clock [s], pose): where the body is and since when, replaced in one piece
+        # so that the camera's thread reads a consistent pair
+        self.stamped_truth = (time.time(), self.body.pose.copy())
 
     async def start(self) -> None:
         return None
@@ -43,13 +53,14 @@ class SimBackend:
         before = self.body.pose[:2].copy()
         step = self.body.step(left, right, dt)
         self.driven_m += float(np.hypot(*(self.body.pose[:2] - before)))
+        self.stamped_truth = (time.time(), self.body.pose.copy())
         return DriveReading(
             odometry=step.odometry, collided=step.collided, battery_voltage=self.battery_voltage
         )
 
     @property
     def battery_voltage(self) -> float:
-        used = min(1.0, self.driven_m * BATTERY_WH_PER_M)
+        used = min(1.0, self.driven_m * BATTERY_SHARE_PER_M)
         return BATTERY_FULL_V - used * (BATTERY_FULL_V - BATTERY_EMPTY_V)
 
     async def stop_motors(self) -> None:
@@ -59,13 +70,14 @@ class SimBackend:
         return None
 
     def true_pose(self) -> np.ndarray | None:
-        return self.body.pose.copy()
+        return self.stamped_truth[1].copy()
 
     def to_dict(self) -> dict[str, Any] | None:
         return {"body": self.body.to_dict(), "driven_m": self.driven_m}
 
     def load_dict(self, data: dict[str, Any]) -> None:
         self.body = DiffDriveBody.from_dict(self.yard, data["body"], "state: backend.body")
+        self.stamped_truth = (time.time(), self.body.pose.copy())
         self.driven_m = float(data.get("driven_m", 0.0))
 
 

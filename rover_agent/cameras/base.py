@@ -30,9 +30,14 @@ class Camera(Protocol):
     name: str  # the part of /camera/NAME/image/compressed
     model: CameraModel  # intrinsics and mounting, for the localizer
     fixed_pose: np.ndarray | None  # (3,) world pose of a fixed yard camera; None on a rover
+    taken: float  # wall clock [s] when the last picture grab() returned was taken
+
+    def trigger(self) -> None:
+        """Called on the daemon's loop at the instant the next picture is due, with the
+        odometry read so far (a camera that streams on its own may ignore it)."""
 
     def grab(self) -> np.ndarray:
-        """A BGR picture (H, W, 3) uint8; CameraError when there is none."""
+        """A BGR picture (H, W, 3) uint8, and `taken` set; CameraError when there is none."""
 
     def close(self) -> None: ...
 

@@ -7,6 +7,7 @@ On a rover the pose is the simulated body's (the backend must be `sim`); on a fi
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -29,20 +30,40 @@ class SimCamera:
         self.name, self.model, self.renderer = name, model, renderer
         self._context = pose_source
         self.fixed_pose = fixed_pose
+        self.taken = 0.0
+        self._due: tuple[float, np.ndarray] | None = None
+
+    def trigger(self) -> None:
+        # the body's pose is read here, on the loop that moves it, so the picture shows the
+        # body exactly as the odometry handed over with it left it
+        if self.fixed_pose is not None:
+            self._due = (time.time(), self.fixed_pose)
+        else:
+            self._due = self._stamped_pose()
 
     def grab(self) -> np.ndarray:
-        pose = self.fixed_pose if self.fixed_pose is not None else self._pose()
+        due, self._due = self._due, None
+        if due is None:
+            due = (
+                (time.time(), self.fixed_pose)
+                if self.fixed_pose is not None
+                else self._stamped_pose()
+            )
+        self.taken, pose = due
         try:
             return self.renderer.render(pose)
         except Exception as error:  # a renderer bug must not stop the rover driving
             raise CameraError(f"the simulated camera failed to render: {error!r}") from error
 
-    def _pose(self) -> np.ndarray:
+    def _stamped_pose(self) -> tuple[float, np.ndarray]:
+        """The body's pose, stamped when its last step put it there (it moves in steps)."""
         assert self._context is not None
-        pose = self._context.backend.true_pose()
-        if pose is None:
+        stamped: tuple[float, np.ndarray] | None = getattr(
+            self._context.backend, "stamped_truth", None
+        )
+        if stamped is None:
             raise CameraError("the sim camera needs the sim backend (or a fixed_camera)")
-        return pose
+        return stamped
 
     def close(self) -> None:
         return None

@@ -122,7 +122,7 @@ def preview(
     params = params or PreviewParams()
     size, obstacles, start = _yard_parts(yard)
     pose = _as_pose(start_pose) if start_pose is not None else start
-    walker = _Walker(pose, params, _Checker(size, obstacles, params.rover_radius_m))
+    walker = _Walker(pose, params, FootprintChecker(size, obstacles, params.rover_radius_m))
     for step in program.expand():
         walker.step, walker.line = step.index, step.line
         op = step.operation
@@ -157,7 +157,7 @@ def first_problem(points: Iterable[PreviewPoint]) -> PreviewPoint | None:
 class _Walker:
     """Moves a pose through the steps and records the points."""
 
-    def __init__(self, start: Pose, params: PreviewParams, checker: _Checker) -> None:
+    def __init__(self, start: Pose, params: PreviewParams, checker: FootprintChecker) -> None:
         self.pose, self.params, self.checker = start, params, checker
         self.speed, self.t, self.step, self.line = params.speed_mps, 0.0, -1, 0
         self.points: list[PreviewPoint] = []
@@ -202,8 +202,13 @@ class _Walker:
         self.pose = Pose(x, y, start.heading_deg)
 
 
-class _Checker:
+class FootprintChecker:
     """Tests a disc of radius r at a point, or swept along a segment, against the yard."""
+
+    @classmethod
+    def for_yard(cls, yard: Yard | Mapping[str, Any], radius: float) -> FootprintChecker:
+        size, obstacles, _start = _yard_parts(yard)
+        return cls(size, obstacles, radius)
 
     def __init__(self, size: Point, obstacles: list[Polygon], radius: float) -> None:
         self.size, self.obstacles, self.radius = size, obstacles, radius

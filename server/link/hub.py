@@ -12,6 +12,7 @@ import asyncio
 import contextlib
 import logging
 import time
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -31,6 +32,7 @@ from server.link.runlink import PendingCall, RunLink, item_from_row
 from server.link.scheduler import Item, Scheduler
 from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
 from server.link.writer import GroupWriter
+from server.link.yard_cameras import YardCameraRoutes
 from server.runs import repository as runs_repository
 from server.runs.models import RunStatus
 
@@ -66,6 +68,9 @@ class Hub:
         self.rovers: dict[int, Any] = {}  # rover id -> its connection
         self.rover_runs: dict[int, tuple[int | None, float]] = {}  # rover -> (run, checked at)
         self.calls: dict[str, PendingCall] = {}
+        # ids of the events each rover sent lately, so a resent one is not stored twice
+        self.rover_event_ids: dict[int, OrderedDict[str, None]] = {}
+        self.yard_cameras = YardCameraRoutes(db)
         self._lock = asyncio.Lock()
         self._refresher: asyncio.Task[None] | None = None
 

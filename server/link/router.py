@@ -154,7 +154,7 @@ async def send_script(
 ) -> QueuedMessage:
     """Validate a script (422 with the line and column of each problem) and put it on the
     uplink as `/marsyard/script`: 202 with its message id and due time, once committed."""
-    return await service.send_script(session, hub, user, run_id, body.text)
+    return await service.send_script(session, hub, user, run_id, body)
 
 
 @router.get("/api/runs/{run_id}/messages", response_model=LinkMessageList)

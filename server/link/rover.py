@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
 from server.link import protocol as p
-from server.link.connection import LinkConnection
+from server.link.connection import LinkConnection, ack
 from server.link.hub import Hub
 from server.link.protocol import StatusLevel as Level
 from server.link.runlink import RunLink
@@ -18,13 +19,24 @@ from server.link.topics import (
     rover_may_subscribe,
 )
 
+# a rover resends an event it saw no acknowledgement for: ids remembered per rover
+SEEN_EVENT_IDS = 1000
+
 
 class RoverConnection(LinkConnection):
-    """A rover daemon: publishes down topics, subscribes to its commands, serves services."""
+    """A rover daemon: publishes down topics, subscribes to its commands, serves services.
+
+    An event (a durable publish) that carries an id is acknowledged with a `queued` status
+    once stored; the same id published again (a resend after a reconnect) is acknowledged
+    again and not stored twice.
+    """
 
     def __init__(self, hub: Hub, send: Callable[[str], Any], *, rover_id: int) -> None:
         super().__init__(hub, send, hub.settings.link_rover_max_bytes)
         self.rover_id = rover_id
+        seen = hub.rover_event_ids.setdefault(rover_id, OrderedDict())
+        self.seen_events: OrderedDict[str, None] = seen
+        self._idle_warned: set[str] = set()
         # the emergency stop reaches the rover whatever it subscribed to
         self.subscribe_channel("\0estop", f"rover:{rover_id}:estop")
 
@@ -39,13 +51,6 @@ class RoverConnection(LinkConnection):
         if self.hub.rovers.get(self.rover_id) is self:
             del self.hub.rovers[self.rover_id]
         super().close()
-
-    async def _run(self, frame_id: p.Id) -> RunLink | None:
-        run_id = await self.hub.active_run_of_rover(self.rover_id)
-        if run_id is None:
-            self.status(Level.warning, "no active run: nobody receives this", frame_id)
-            return None
-        return await self.hub.ensure_run(run_id)
 
     async def dispatch(self, op: p.Op) -> None:
         if isinstance(op, p.Subscribe):
@@ -81,13 +86,32 @@ class RoverConnection(LinkConnection):
         if direction_of(op.topic) is not Direction.down:
             self.error(f"{op.topic} is not a topic a rover may publish", op.id)
             return
-        link = await self._run(op.id)
-        if link is None:
+        run_id = await self.hub.active_run_of_rover(self.rover_id)
+        if run_id is not None:
+            self._idle_warned.clear()
+            await self._send_down(await self.hub.ensure_run(run_id), op)
             return
+        # a fixed yard camera drives no run: its pictures go to every run in its yard
+        run_ids = await self.hub.yard_cameras.runs_for(self.rover_id, op.topic)
+        for camera_run in run_ids:
+            await self._send_down(await self.hub.ensure_run(camera_run), op)
+        if run_ids:
+            return
+        # said once per topic while idle (a telemetry stream would repeat it for ever), and
+        # always for an event, whose sender waits for an answer about it
+        if op.id is not None or op.topic not in self._idle_warned:
+            self._idle_warned.add(op.topic)
+            self.status(Level.warning, "no active run: nobody receives this", op.id)
+
+    async def _send_down(self, link: RunLink, op: p.Publish) -> None:
         priority = priority_of(op.topic)
+        event_id = str(op.id) if priority.durable and op.id is not None else None
+        if event_id is not None and event_id in self.seen_events:
+            self.status(Level.info, "queued", op.id)  # a resend: stored already
+            return
         raw = op.raw
         self.hub.bus.publish(f"live:{link.run_id}:{op.topic}", raw, not priority.durable)
-        self.hub.submit(
+        _item, stored = self.hub.submit(
             link,
             Direction.down,
             topic=op.topic,
@@ -102,6 +126,11 @@ class RoverConnection(LinkConnection):
             client_id=op.id,
             reply_to=self.channel,
         )
+        if event_id is not None:
+            self.seen_events[event_id] = None
+            if len(self.seen_events) > SEEN_EVENT_IDS:
+                self.seen_events.popitem(last=False)
+            ack(self, op.id, stored)
 
     async def _service_response(self, op: p.ServiceResponse) -> None:
         call = self.hub.calls.pop(str(op.id), None) if op.id is not None else None

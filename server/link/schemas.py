@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -12,7 +13,12 @@ from server.link.topics import Direction, Priority
 
 
 class ScriptSubmit(BaseModel):
+    """A script and its place in the rover's command pool: a higher priority preempts a
+    running script, which resumes afterwards or, with `preempt: "cancel"`, is cancelled."""
+
     text: str = Field(max_length=256 * 1024)
+    priority: int = Field(default=50, ge=0, le=100)
+    preempt: Literal["resume", "cancel"] = "resume"
 
 
 class QueuedMessage(BaseModel):

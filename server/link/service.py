@@ -20,7 +20,7 @@ from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import encode_publish
 from server.link.runlink import RunLink
 from server.link.scheduler import Item, to_datetime
-from server.link.schemas import LinkMessagePublic, QueuedMessage
+from server.link.schemas import LinkMessagePublic, QueuedMessage, ScriptSubmit
 from server.link.topics import Direction, Priority
 from server.runs.models import RunStatus
 from server.runs.service import RunAccess, get_run_for
@@ -48,7 +48,14 @@ def _queued(item: Item) -> dict[str, Any]:
 
 
 async def queue_script(
-    hub: Hub, link: RunLink, user_id: int, text: str, session: AsyncSession | None = None
+    hub: Hub,
+    link: RunLink,
+    user_id: int,
+    text: str,
+    session: AsyncSession | None = None,
+    *,
+    priority: int = 50,
+    preempt: str = "resume",
 ) -> dict[str, Any]:
     """Validate a script and put it on the uplink; its id and due time.
 
@@ -64,7 +71,7 @@ async def queue_script(
     holder: dict[str, Any] = {}
 
     def build(message_id: str) -> str:
-        holder["msg"] = program.to_message(message_id)
+        holder["msg"] = {**program.to_message(message_id), "priority": priority, "preempt": preempt}
         return encode_publish(SCRIPT_TOPIC, holder["msg"], message_id)
 
     item, future = hub.submit(
@@ -95,10 +102,18 @@ async def _link_for_driver(session: AsyncSession, hub: Hub, user: User, run_id: 
 
 
 async def send_script(
-    session: AsyncSession, hub: Hub, user: User, run_id: int, text: str
+    session: AsyncSession, hub: Hub, user: User, run_id: int, submitted: ScriptSubmit
 ) -> QueuedMessage:
     link = await _link_for_driver(session, hub, user, run_id)
-    accepted = await queue_script(hub, link, user.id, text, session)
+    accepted = await queue_script(
+        hub,
+        link,
+        user.id,
+        submitted.text,
+        session,
+        priority=submitted.priority,
+        preempt=submitted.preempt,
+    )
     return QueuedMessage(
         message_id=accepted["message_id"],
         seq=accepted["seq"],

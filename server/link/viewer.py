@@ -6,11 +6,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from pydantic import ValidationError
+
 from rover_agent.msgs import MessageError, parse_topic_message
 from server.link import protocol as p
 from server.link.connection import LinkConnection, ack
 from server.link.hub import Hub
 from server.link.runlink import PendingCall, RunLink
+from server.link.schemas import ScriptSubmit
 from server.link.topics import (
     LINK_TOPIC,
     LINK_TYPE,
@@ -210,7 +213,24 @@ class ViewerConnection(LinkConnection):
             )
             return
         try:
-            accepted = await link_service.queue_script(self.hub, self.link, self.user_id, text)
+            submitted = ScriptSubmit.model_validate(op.args)
+        except ValidationError as exc:
+            problems = "; ".join(
+                f"args.{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()
+            )
+            self.outbox.put(
+                p.encode_service_response(op.service, {"error": problems}, False, op.id)
+            )
+            return
+        try:
+            accepted = await link_service.queue_script(
+                self.hub,
+                self.link,
+                self.user_id,
+                text,
+                priority=submitted.priority,
+                preempt=submitted.preempt,
+            )
         except link_service.ScriptRefused as exc:
             values: dict[str, Any] = {"issues": exc.issues}
             self.outbox.put(p.encode_service_response(op.service, values, False, op.id))

@@ -49,6 +49,7 @@ def start_daemon(world: World, tmp_path: Path) -> subprocess.Popen[bytes]:
     token.write_text(world.rover_token + "\n")
     argv = [sys.executable, "-m", "rover_agent.cli", "--server", world.http, "--rover"]
     argv += ["link-rover", "--token-file", str(token), "--backend", "sim"]
+    argv += ["--state-file", str(tmp_path / "rover.state.json")]
     log = (tmp_path / "daemon.log").open("wb")
     return subprocess.Popen(argv, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
 
@@ -93,7 +94,7 @@ async def test_a_script_drives_the_sim_rover_through_a_delayed_run(
             if frame.get("topic") == "/odom":
                 last = frame
 
-        kinds = [(e["kind"], e["step"]) for e in events]
+        kinds = [(e["kind"], e["step"]) for e in events if e["kind"] != "pool_changed"]
         assert kinds == [
             ("script_started", -1),
             ("step_started", 0),

@@ -1,4 +1,9 @@
-"""The link's websocket shell against a local websockets server: reconnect and buffer."""
+"""The link's websocket shell against a local websockets server: reconnect, buffer, resend.
+
+The server here plays a rosbridge peer that acknowledges events as Mars Yard's does (a
+`queued` status with the event's id), so the client's at-least-once resend with ids that the
+server recognises can be watched frame by frame.
+"""
 
 from __future__ import annotations
 
@@ -11,9 +16,14 @@ import websockets
 from rover_agent.link import Backoff, Inbound, LinkClient
 
 TWIST = {"linear": {"x": 0.1, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
+HELLO = 6  # set_level, 3 advertise, 2 subscribe
 
 
-async def test_client_reconnects_and_sends_what_it_buffered_while_down() -> None:
+def queued(frame_id: str) -> str:
+    return json.dumps({"op": "status", "level": "info", "msg": "queued", "id": frame_id})
+
+
+async def test_client_reconnects_resends_unacknowledged_events_and_sends_the_buffer() -> None:
     sessions: list[list[dict[str, Any]]] = []
     second_session = asyncio.Event()
     inbound: list[Inbound] = []
@@ -24,15 +34,20 @@ async def test_client_reconnects_and_sends_what_it_buffered_while_down() -> None
         assert socket.request is not None
         assert socket.request.headers["Authorization"] == "Bearer tok"
         if len(sessions) == 1:
-            for _ in range(6):  # the hello: 3 advertise, 2 subscribe, then one publish
+            for _ in range(HELLO + 2):  # the hello, then two events
                 frames.append(json.loads(await socket.recv()))
+            await socket.send(queued("ev-0"))  # the first is acknowledged, the second is not
+            await asyncio.sleep(0.1)
             await socket.close()  # the link goes down
             return
         await socket.send(
             json.dumps({"op": "publish", "id": "m1", "topic": "/cmd_vel", "msg": TWIST})
         )
         async for text in socket:
-            frames.append(json.loads(text))
+            frame = json.loads(text)
+            frames.append(frame)
+            if frame.get("op") == "publish" and frame["topic"] == "/marsyard/events":
+                await socket.send(queued(frame["id"]))
             if sum(f["op"] == "publish" for f in frames) == 3:
                 second_session.set()
 
@@ -42,21 +57,51 @@ async def test_client_reconnects_and_sends_what_it_buffered_while_down() -> None
             f"ws://127.0.0.1:{port}/ws/rover", "tok", inbound.append, Backoff(first_s=0.05)
         )
         runner = asyncio.create_task(client.run())
-        client.publish("/marsyard/events", {"n": 0}, durable=True)
+        client.publish("/marsyard/events", {"n": 0}, "event", "ev-0")
+        client.publish("/marsyard/events", {"n": 1}, "event", "ev-1")
         await asyncio.wait_for(client.connected.wait(), 5)
-        # wait until the client itself has seen the drop (it has no "down" event to await)
-        while client.connected.is_set():  # noqa: ASYNC110
+        while client.connected.is_set():  # noqa: ASYNC110 (no "down" event to await)
             await asyncio.sleep(0.01)
-        for n in (1, 2):  # published while down: buffered
-            client.publish("/marsyard/events", {"n": n}, durable=True)
-        client.publish("/odom", {"n": 3}, durable=False)
+        client.publish("/marsyard/events", {"n": 2}, "event", "ev-2")  # while down: buffered
+        client.publish("/odom", {"n": 3}, "telemetry")
         await asyncio.wait_for(second_session.wait(), 10)
+        assert await client.flush(5)  # every event acknowledged
         await client.close()
         await asyncio.wait_for(runner, 5)
 
     first, second = sessions
-    assert [f["op"] for f in first[:5]] == ["advertise"] * 3 + ["subscribe"] * 2
-    assert first[5] == {"op": "publish", "topic": "/marsyard/events", "msg": {"n": 0}}
-    assert [f["op"] for f in second[:5]] == ["advertise"] * 3 + ["subscribe"] * 2  # hello again
-    assert [f["msg"]["n"] for f in second[5:]] == [1, 2, 3]
+    assert first[0] == {"op": "set_level", "level": "info"}
+    assert [f["op"] for f in first[1:HELLO]] == ["advertise"] * 3 + ["subscribe"] * 2
+    assert [f["id"] for f in first[HELLO:]] == ["ev-0", "ev-1"]
+    assert [f["op"] for f in second[1:HELLO]] == ["advertise"] * 3 + ["subscribe"] * 2
+    published = [f for f in second[HELLO:] if f["op"] == "publish"]
+    # ev-1 was sent but never acknowledged: sent again, first, with the same id
+    assert [(f.get("id"), f["msg"]["n"]) for f in published] == [
+        ("ev-1", 1),
+        ("ev-2", 2),
+        (None, 3),
+    ]
     assert [(i.topic, i.frame_id) for i in inbound] == [("/cmd_vel", "m1")]
+
+
+async def test_a_refused_token_is_retried_slowly_not_in_a_loop() -> None:
+    attempts = 0
+
+    async def refuse(connection: Any, request: Any) -> Any:
+        nonlocal attempts
+        attempts += 1
+        return connection.respond(403, "bad token\n")
+
+    async with websockets.serve(
+        lambda s: s.close(), "127.0.0.1", 0, process_request=refuse
+    ) as server:
+        port = server.sockets[0].getsockname()[1]
+        client = LinkClient(
+            f"ws://127.0.0.1:{port}/ws/rover", "wrong", lambda _: None, Backoff(0.01, 0.5)
+        )
+        runner = asyncio.create_task(client.run())
+        await asyncio.sleep(1.2)
+        assert client.state == "refused" and "403" in client.last_error
+        await client.close()
+        await asyncio.wait_for(runner, 5)
+    assert 2 <= attempts <= 3  # at the longest backoff (0.5 s), not every 10 ms
