@@ -41,6 +41,8 @@ DEMO_USERS = [
     ("observer", Role.observer, "Visiting parent"),
 ]
 DEMO_ROVERS = [("mini-1", "mini"), ("main-1", "main")]
+# one fixed camera per yard: a rover registration that drives nothing (--backend none)
+DEMO_YARD_CAMERAS = [("mini-cam", "mini", "north-east"), ("main-cam", "main", "north-east")]
 
 
 def demo_missions(rover_ids: dict[str, int], yard_ids: dict[str, int]) -> list[dict[str, Any]]:
@@ -203,7 +205,7 @@ async def seed_demo(app: FastAPI, logins: DemoLogins) -> None:
 
         yard_ids = {y["name"]: y["id"] for y in await _items(http, "/api/yards", teacher)}
         rovers = {r["name"]: r["id"] for r in await _items(http, "/api/rovers", teacher)}
-        for name, yard in DEMO_ROVERS:
+        for name, yard in [*DEMO_ROVERS, *((n, y) for n, y, _ in DEMO_YARD_CAMERAS)]:
             if name not in rovers:
                 body = {"name": name, "yard_id": yard_ids[yard]}
                 made = _ok(await http.post("/api/rovers", json=body, headers=teacher), name)
@@ -224,12 +226,24 @@ async def seed_demo(app: FastAPI, logins: DemoLogins) -> None:
 def start_simulated_rovers(
     logins: DemoLogins, data_dir: Path, url: str
 ) -> list[subprocess.Popen[bytes]]:
-    """One `marsyard-rover --backend sim` per demo rover, connecting over loopback exactly as
-    a real rover does; their logs go to `<data_dir>/rovers/NAME.log`."""
+    """One `marsyard-rover` per demo rover (sim body, camera, localizer) and per yard camera
+    (`--backend none --camera sim`), connecting over loopback exactly as real ones do; their
+    files and logs are in `<data_dir>/rovers/`."""
     folder = data_dir / "rovers"
     folder.mkdir(parents=True, exist_ok=True)
     daemons = []
-    for name, yard in DEMO_ROVERS:
+    plans: list[tuple[str, dict[str, Any], str]] = [
+        (name, {"yard": yard, "camera": {"source": "sim"}}, "sim") for name, yard in DEMO_ROVERS
+    ]
+    plans += [
+        (
+            name,
+            {"yard": yard, "fixed_camera": camera, "camera": {"source": "sim", "fps": 2}},
+            "none",
+        )
+        for name, yard, camera in DEMO_YARD_CAMERAS
+    ]
+    for name, config, backend in plans:
         token = logins.rover_tokens.get(name)
         if not token:
             print(
@@ -240,11 +254,11 @@ def start_simulated_rovers(
         token_file.write_text(token + "\n")
         os.chmod(token_file, 0o600)
         config_file = folder / f"{name}.json"
-        config_file.write_text(json.dumps({"yard": yard}, indent=2) + "\n")
+        config_file.write_text(json.dumps(config, indent=2) + "\n")
         log = (folder / f"{name}.log").open("ab")
         command = [
             sys.executable, "-m", "rover_agent.cli", "--server", url, "--rover", name,
-            "--token-file", str(token_file), "--backend", "sim", "--config", str(config_file),
+            "--token-file", str(token_file), "--backend", backend, "--config", str(config_file),
         ]  # fmt: skip
         daemons.append(
             subprocess.Popen(

@@ -3,6 +3,9 @@ second start reuses what the first made."""
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
+import json
 import re
 import subprocess
 import sys
@@ -11,9 +14,17 @@ from pathlib import Path
 
 import httpx
 import psutil
+import websockets
 
 from tests.server.test_cli import _env
 
+ROVERS = ("mini-1", "main-1", "mini-cam", "main-cam")
+WATCHED = (
+    "/camera/front/image/compressed",
+    "/camera/north_east/image/compressed",
+    "/localization/pose",
+    "/odom",
+)
 LOGIN_LINE = re.compile(r"^\s+(\w+)\s+(\S+)\s+password (\S+)$")
 URL_LINE = re.compile(r"open (http://127\.0\.0\.1:\d+)/")
 
@@ -42,6 +53,20 @@ def _start_demo(data_dir: Path) -> tuple[subprocess.Popen[str], str, dict[str, s
             f"demo did not start: {process.stderr.read() if process.stderr else ''}"
         )
     return process, url, logins
+
+
+async def _topics_seen(url: str, topics: tuple[str, ...], within: float) -> set[str]:
+    seen: set[str] = set()
+    async with websockets.connect(url, compression=None, max_size=2**22) as socket:
+        for topic in topics:
+            await socket.send(json.dumps({"op": "subscribe", "topic": topic}))
+        deadline = time.monotonic() + within
+        while seen != set(topics) and time.monotonic() < deadline:
+            with contextlib.suppress(TimeoutError):
+                frame = json.loads(await asyncio.wait_for(socket.recv(), 1.0))
+                if frame.get("op") == "publish":
+                    seen.add(frame["topic"])
+    return seen
 
 
 def _stop(process: subprocess.Popen[str]) -> None:
@@ -85,9 +110,17 @@ def test_demo_seeds_a_school_whose_logins_work(tmp_path: Path) -> None:
             if all(r["last_seen_at"] for r in rovers) or time.monotonic() > deadline:
                 break
             time.sleep(0.5)
-        assert {r["name"] for r in rovers if r["last_seen_at"]} == {"mini-1", "main-1"}
+        assert {r["name"] for r in rovers if r["last_seen_at"]} == set(ROVERS)
         daemons = psutil.Process(process.pid).children(recursive=True)
-        assert len(daemons) == 2
+        assert len(daemons) == 4
+        # a student's run sees the rover's camera, its localizer and the yard's fixed camera
+        first_drive = next(m for m in missions if m["title"].startswith("First drive"))
+        started = httpx.post(f"{url}/api/missions/{first_drive['id']}/runs", headers=student)
+        assert started.status_code == 201, started.text
+        token = student["Authorization"].split()[1]
+        ws_url = url.replace("http://", "ws://") + started.json()["ws_path"] + f"?token={token}"
+        seen = asyncio.run(_topics_seen(ws_url, WATCHED, within=40))
+        assert seen == set(WATCHED), f"nothing on {set(WATCHED) - seen}"
     finally:
         _stop(process)
     # stopping the demo stops its rovers too
@@ -101,6 +134,6 @@ def test_demo_seeds_a_school_whose_logins_work(tmp_path: Path) -> None:
         missions2 = httpx.get(f"{url2}/api/missions", headers=teacher).json()["items"]
         assert len(missions2) == len(missions)
         rovers = httpx.get(f"{url2}/api/rovers", headers=teacher).json()["items"]
-        assert sorted(r["name"] for r in rovers) == ["main-1", "mini-1"]
+        assert sorted(r["name"] for r in rovers) == sorted(ROVERS)
     finally:
         _stop(again)
