@@ -220,9 +220,9 @@ class Daemon:
             if reading.odometry is not None:  # a fixed camera has no wheels to tell of
                 message = odometry(self.odom_pose, self.velocity, stamp, self._seq)
                 self.client.publish("/odom", message, "telemetry")
-            stamped = getattr(self.backend, "stamped_truth", None)
-            if stamped is not None:
-                message = ground_truth(stamped[1], stamped[0], self._seq)
+            truth = self.backend.true_pose()
+            if truth is not None:  # where the body is from now until its next step
+                message = ground_truth(truth, stamp, self._seq)
                 self.client.publish("/sim/ground_truth", message, "telemetry")
             next_tick += period
             if next_tick < self.clock() - 1.0:

@@ -7,7 +7,6 @@ only ever sees the encoder readings, exactly as from real wheels.
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 import numpy as np
@@ -41,9 +40,6 @@ class SimBackend:
             pose = np.array([x, y, math.radians(heading_deg)])
             self.body = DiffDriveBody(context.yard, self.params, pose, seed=config.seed)
         self.driven_m = 0.0
-        # (wall clock [s], pose): where the body is and since when, replaced in one piece
-        # so that the camera's thread reads a consistent pair
-        self.stamped_truth = (time.time(), self.body.pose.copy())
 
     async def start(self) -> None:
         return None
@@ -53,7 +49,6 @@ class SimBackend:
         before = self.body.pose[:2].copy()
         step = self.body.step(left, right, dt)
         self.driven_m += float(np.hypot(*(self.body.pose[:2] - before)))
-        self.stamped_truth = (time.time(), self.body.pose.copy())
         return DriveReading(
             odometry=step.odometry, collided=step.collided, battery_voltage=self.battery_voltage
         )
@@ -70,14 +65,13 @@ class SimBackend:
         return None
 
     def true_pose(self) -> np.ndarray | None:
-        return self.stamped_truth[1].copy()
+        return self.body.pose.copy()
 
     def to_dict(self) -> dict[str, Any] | None:
         return {"body": self.body.to_dict(), "driven_m": self.driven_m}
 
     def load_dict(self, data: dict[str, Any]) -> None:
         self.body = DiffDriveBody.from_dict(self.yard, data["body"], "state: backend.body")
-        self.stamped_truth = (time.time(), self.body.pose.copy())
         self.driven_m = float(data.get("driven_m", 0.0))
 
 

@@ -35,35 +35,26 @@ class SimCamera:
 
     def trigger(self) -> None:
         # the body's pose is read here, on the loop that moves it, so the picture shows the
-        # body exactly as the odometry handed over with it left it
-        if self.fixed_pose is not None:
-            self._due = (time.time(), self.fixed_pose)
-        else:
-            self._due = self._stamped_pose()
+        # body exactly where the odometry handed over with it left it; the body moves in
+        # steps, so that is where it is at this instant too
+        self._due = (time.time(), self._pose())
 
     def grab(self) -> np.ndarray:
         due, self._due = self._due, None
-        if due is None:
-            due = (
-                (time.time(), self.fixed_pose)
-                if self.fixed_pose is not None
-                else self._stamped_pose()
-            )
-        self.taken, pose = due
+        self.taken, pose = due if due is not None else (time.time(), self._pose())
         try:
             return self.renderer.render(pose)
         except Exception as error:  # a renderer bug must not stop the rover driving
             raise CameraError(f"the simulated camera failed to render: {error!r}") from error
 
-    def _stamped_pose(self) -> tuple[float, np.ndarray]:
-        """The body's pose, stamped when its last step put it there (it moves in steps)."""
+    def _pose(self) -> np.ndarray:
+        if self.fixed_pose is not None:
+            return self.fixed_pose
         assert self._context is not None
-        stamped: tuple[float, np.ndarray] | None = getattr(
-            self._context.backend, "stamped_truth", None
-        )
-        if stamped is None:
+        pose = self._context.backend.true_pose()
+        if pose is None:
             raise CameraError("the sim camera needs the sim backend (or a fixed_camera)")
-        return stamped
+        return pose
 
     def close(self) -> None:
         return None
