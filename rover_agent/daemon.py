@@ -149,10 +149,8 @@ class Daemon:
         events = self.brain.on_inbound(item, self.clock())
         if isinstance(item.message, Script):
             self.save()  # its id is on disk before it can move anything
-        for event in events:
+        for event in events:  # (a stop zeroes the brain's velocity: the next tick stops)
             self._publish_event(event)
-        if any(event.kind == "emergency_stop" for event in events):
-            asyncio.get_running_loop().create_task(self.backend.stop_motors())
 
     def _publish_event(self, event: Event) -> None:
         self._events += 1
