@@ -24,6 +24,8 @@ from server.core.settings import Settings
 from server.link.install import install_link
 from server.missions.router import FAST_READS as MISSION_FAST_READS
 from server.missions.router import router as missions_router
+from server.objectives.install import install_objectives
+from server.objectives.router import router as objectives_router
 from server.rovers.router import router as rovers_router
 from server.runs.router import router as runs_router
 from server.teamsim_host.install import install_teamsim_host
@@ -41,6 +43,7 @@ API_ROUTERS = [
     classes_router,
     yards_router,
     rovers_router,
+    objectives_router,
 ]
 
 
@@ -91,6 +94,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(router, responses=ERROR_RESPONSES)
     install_link(app)  # the link's websockets and routes; its hub starts in the lifespan
     install_teamsim_host(app)  # a worker process per active teamsim run, on the link's hub
+    install_objectives(app)  # records the poses of runs for their objectives, on the hub
 
     @app.get("/healthz", include_in_schema=False)
     async def healthz() -> dict[str, str]:

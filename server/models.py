@@ -8,6 +8,7 @@ from server.classes import models as classes_models
 from server.core.database import Base
 from server.link import models as link_models
 from server.missions import models as missions_models
+from server.objectives import models as objectives_models
 from server.rovers import models as rovers_models
 from server.runs import models as runs_models
 from server.yards import models as yards_models
@@ -18,6 +19,7 @@ __all__ = [
     "classes_models",
     "link_models",
     "missions_models",
+    "objectives_models",
     "rovers_models",
     "runs_models",
     "yards_models",

@@ -43,6 +43,10 @@ class Mission(Base):
     downlink_bandwidth_bps: Mapped[float | None] = mapped_column(Float, nullable=True)
     message_ttl_s: Mapped[float | None] = mapped_column(Float, nullable=True)
     params: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    # what the server checks of each run (server.objectives.language), as JSON objects
+    objectives: Mapped[list[dict[str, Any]]] = mapped_column(JSON, default=list)
+    # the shipped template it was made from (server.objectives.templates), if any
+    template: Mapped[str | None] = mapped_column(String(64), nullable=True)
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
     updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow, onupdate=utcnow)
 

@@ -4,12 +4,21 @@ import datetime as dt
 import json
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    StringConstraints,
+    field_validator,
+    model_validator,
+)
 
 from server.classes.schemas import Id
 from server.core.pagination import Page
 from server.missions.models import MissionKind
 from server.missions.windows import Windows
+from server.objectives.language import Objectives
+from server.objectives.templates import BY_SLUG, TemplateSlug
 
 MAX_DELAY_S = 86400.0
 MAX_PARAMS_CHARS = 16_384
@@ -36,7 +45,12 @@ def _distinct(value: list[int] | None) -> list[int] | None:
 
 
 class MissionCreate(BaseModel):
+    """With `template`, the shipped template fills every field the request leaves out."""
+
     model_config = ConfigDict(extra="forbid")
+    template: TemplateSlug | None = Field(
+        default=None, description="a slug of GET /api/mission-templates"
+    )
     title: Title
     description: Description = ""
     yard_id: Id
@@ -55,9 +69,21 @@ class MissionCreate(BaseModel):
     params: dict[str, Any] = Field(
         default_factory=dict, description="kind-specific, e.g. teamsim case and seed"
     )
+    objectives: Objectives = Field(
+        default_factory=list, description="what the server checks of each run (docs/objectives.md)"
+    )
 
     _params = field_validator("params")(_small_json)
     _ids = field_validator("class_ids", "observer_class_ids")(_distinct)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _from_template(cls, data: Any) -> Any:
+        if isinstance(data, dict) and isinstance(data.get("template"), str):
+            template = BY_SLUG.get(data["template"])
+            if template is not None:  # an unknown slug is refused by the field's type
+                return {**template.mission_fields(), **data}
+        return data
 
 
 class MissionUpdate(BaseModel):
@@ -78,6 +104,7 @@ class MissionUpdate(BaseModel):
     downlink_bandwidth_bps: Bandwidth | None = None
     message_ttl_s: Ttl | None = None
     params: dict[str, Any] | None = None
+    objectives: Objectives | None = None
 
     _params = field_validator("params")(_small_json)
     _ids = field_validator("class_ids", "observer_class_ids")(_distinct)
@@ -102,6 +129,8 @@ class MissionPublic(BaseModel):
     downlink_bandwidth_bps: float | None
     message_ttl_s: float | None
     params: dict[str, Any]
+    objectives: list[dict[str, Any]]
+    template: str | None
     created_at: dt.datetime
     updated_at: dt.datetime
 

@@ -23,6 +23,9 @@ from server.missions import repository
 from server.missions.errors import MissionBusy, MissionNotFound
 from server.missions.models import Mission, MissionClass, MissionKind
 from server.missions.schemas import MissionCreate, MissionUpdate
+from server.objectives.language import Objective, parse_objectives
+from server.objectives.validate import objective_errors
+from server.objectives.yardmap import yard_map
 from server.rovers import repository as rovers_repository
 from server.rovers.service import can_manage_rover
 from server.runs import repository as runs_repository
@@ -32,7 +35,7 @@ from server.yards.service import can_see_yard
 # fields that have a value always: sending null for them in a PATCH is a 422
 REQUIRED_FIELDS = frozenset(
     {"title", "description", "yard_id", "kind", "uplink_delay_s", "downlink_delay_s"}
-    | {"class_ids", "observer_class_ids", "params"}
+    | {"class_ids", "observer_class_ids", "params", "objectives"}
 )
 
 
@@ -153,6 +156,18 @@ async def _check_classes(
         raise _field_error("observer_class_ids", f"no classes {sorted(missing)}")
 
 
+async def _check_objectives(
+    session: AsyncSession, yard_id: int, kind: MissionKind, objectives: list[Objective]
+) -> list[dict[str, Any]]:
+    """The objectives as stored JSON, once they fit the yard's map and the mission's kind."""
+    yard = await yards_repository.get_yard(session, yard_id)
+    assert yard is not None  # checked by _check_yard, or the mission's own
+    errors = objective_errors(objectives, yard_map(yard.document), kind.value)
+    if errors:
+        raise Unprocessable(errors)
+    return [o.model_dump(mode="json", exclude_none=True) for o in objectives]
+
+
 def _links(class_ids: list[int], observer_class_ids: list[int]) -> list[MissionClass]:
     return [MissionClass(class_id=c, observer=False) for c in class_ids] + [
         MissionClass(class_id=c, observer=True) for c in observer_class_ids
@@ -170,6 +185,7 @@ async def create_mission(session: AsyncSession, actor: User, data: MissionCreate
     await _check_yard(session, actor, school_id, data.yard_id)
     await _check_rover(session, actor, school_id, data.kind, data.yard_id, data.rover_id)
     await _check_classes(session, actor, school_id, data.class_ids, data.observer_class_ids)
+    objectives = await _check_objectives(session, data.yard_id, data.kind, data.objectives)
     mission = Mission(
         school_id=school_id,
         created_by_id=actor.id,
@@ -185,6 +201,8 @@ async def create_mission(session: AsyncSession, actor: User, data: MissionCreate
         downlink_bandwidth_bps=data.downlink_bandwidth_bps,
         message_ttl_s=data.message_ttl_s,
         params=data.params,
+        objectives=objectives,
+        template=data.template,
         class_links=_links(data.class_ids, data.observer_class_ids),
     )
     session.add(mission)
@@ -206,6 +224,11 @@ async def update_mission(
         await _check_yard(session, actor, mission.school_id, yard_id)
     if {"kind", "yard_id", "rover_id"} & set(changes):
         await _check_rover(session, actor, mission.school_id, kind, yard_id, rover_id)
+    if {"kind", "yard_id", "objectives"} & set(changes):
+        objectives = data.objectives
+        if objectives is None:
+            objectives = parse_objectives(mission.objectives)
+        mission.objectives = await _check_objectives(session, yard_id, kind, objectives)
     if {"class_ids", "observer_class_ids"} & set(changes):
         class_ids = changes.get("class_ids", mission.class_ids)
         observer_class_ids = changes.get("observer_class_ids", mission.observer_class_ids)

@@ -1,0 +1,179 @@
+"""Queries of the objectives domain: a run's record (poses, events, uplinks) and a class's runs.
+
+Records are read in bulk (three queries for any number of runs), as rows, not ORM objects:
+recomputing a class's results reads hundreds of thousands of them (see bench/objectives.py).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import orjson
+from sqlalchemy import select
+from sqlalchemy.ext.asyncio import AsyncSession
+
+from server.accounts.models import Role, User
+from server.classes.models import ClassMember
+from server.link.models import LinkMessage
+from server.link.topics import Direction
+from server.missions.models import Mission, MissionClass
+from server.objectives.models import RunPose
+from server.objectives.record import PoseSample, PoseSource, RoverEvent, RunRecord, Uplink
+from server.runs.models import Run, RunStatus
+from server.yards.models import Yard
+
+EVENTS_TOPIC = "/marsyard/events"
+UPLINK_TOPICS = ("/marsyard/script", "/cmd_vel", "/teamsim/command")
+
+
+@dataclass(frozen=True)
+class RunRow:
+    id: int
+    mission_id: int
+    user_id: int
+    status: RunStatus
+    started_at: dt.datetime
+    ended_at: dt.datetime | None
+
+
+def message_ref(run_id: int, direction: Direction, seq: int) -> str:
+    """The message id the link gives a message (see GET /api/runs/{id}/messages)."""
+    return f"r{run_id}{direction.value[0]}{seq}"
+
+
+def _event(run_id: int, seq: int, sent_at: dt.datetime, payload: str) -> RoverEvent:
+    try:
+        msg = orjson.loads(payload).get("msg") or {}
+    except (orjson.JSONDecodeError, AttributeError):
+        msg = {}
+    pose = msg.get("pose") if isinstance(msg, dict) else None
+    at = None
+    if isinstance(pose, dict):
+        try:
+            at = (float(pose["x"]), float(pose["y"]), float(pose["theta"]))
+        except (KeyError, TypeError, ValueError):
+            at = None
+    return RoverEvent(
+        t=sent_at.timestamp(),
+        ref=message_ref(run_id, Direction.down, seq),
+        kind=str(msg.get("kind", "")) if isinstance(msg, dict) else "",
+        message=str(msg.get("message", "")) if isinstance(msg, dict) else "",
+        camera=str(msg.get("camera", "")) if isinstance(msg, dict) else "",
+        pose=at,
+    )
+
+
+async def load_records(
+    session: AsyncSession, runs: Sequence[RunRow], simulated: dict[int, bool]
+) -> dict[int, RunRecord]:
+    """The records of `runs`; `simulated` says per run whether its rover is simulated."""
+    records = {
+        run.id: RunRecord(
+            run.id,
+            run.started_at.timestamp(),
+            None
+            if run.status is RunStatus.active
+            else (run.ended_at or run.started_at).timestamp(),
+            simulated.get(run.id, False),
+        )
+        for run in runs
+    }
+    if not records:
+        return records
+    ids = list(records)
+    poses = await session.execute(
+        select(
+            RunPose.run_id,
+            RunPose.id,
+            RunPose.t,
+            RunPose.source,
+            RunPose.x,
+            RunPose.y,
+            RunPose.theta,
+            RunPose.sigma_xy,
+            RunPose.sigma_theta,
+        )
+        .where(RunPose.run_id.in_(ids))
+        .order_by(RunPose.run_id, RunPose.t, RunPose.id)
+    )
+    sources = {source.value: source for source in PoseSource}
+    for run_id, pose_id, t, source, x, y, theta, sigma_xy, sigma_theta in poses:
+        records[run_id].poses.append(
+            PoseSample(t, x, y, theta, sources[source], f"pose:{pose_id}", sigma_xy, sigma_theta)
+        )
+    messages = await session.execute(
+        select(
+            LinkMessage.run_id,
+            LinkMessage.direction,
+            LinkMessage.seq,
+            LinkMessage.sent_at,
+            LinkMessage.topic,
+            LinkMessage.payload,
+        )
+        .where(
+            LinkMessage.run_id.in_(ids),
+            LinkMessage.op == "publish",
+            LinkMessage.bypass.is_(False),
+            LinkMessage.topic.in_((EVENTS_TOPIC, *UPLINK_TOPICS)),
+        )
+        .order_by(LinkMessage.run_id, LinkMessage.sent_at, LinkMessage.id)
+    )
+    for run_id, direction, seq, sent_at, topic, payload in messages:
+        record = records[run_id]
+        if direction is Direction.down and topic == EVENTS_TOPIC:
+            record.events.append(_event(run_id, seq, sent_at, payload))
+        elif direction is Direction.up:
+            ref = message_ref(run_id, direction, seq)
+            record.uplinks.append(Uplink(sent_at.timestamp(), ref, topic))
+    return records
+
+
+async def mission_yards(
+    session: AsyncSession, mission_ids: Sequence[int]
+) -> dict[int, tuple[Mission, Yard]]:
+    rows = await session.execute(
+        select(Mission, Yard)
+        .join(Yard, Yard.id == Mission.yard_id)
+        .where(Mission.id.in_(list(mission_ids)))
+    )
+    return {mission.id: (mission, yard) for mission, yard in rows.tuples()}
+
+
+async def class_missions(session: AsyncSession, class_id: int) -> list[int]:
+    """The missions the class drives (not those it only observes), by id."""
+    rows = await session.scalars(
+        select(MissionClass.mission_id)
+        .where(MissionClass.class_id == class_id, MissionClass.observer.is_(False))
+        .order_by(MissionClass.mission_id)
+    )
+    return list(rows)
+
+
+async def class_students(session: AsyncSession, class_id: int) -> list[tuple[int, str]]:
+    rows = await session.execute(
+        select(User.id, User.username)
+        .join(ClassMember, ClassMember.user_id == User.id)
+        .where(ClassMember.class_id == class_id, User.role == Role.student)
+        .order_by(User.username)
+    )
+    return [(int(user_id), str(name)) for user_id, name in rows]
+
+
+async def runs_of(
+    session: AsyncSession, mission_ids: Sequence[int], user_ids: Sequence[int]
+) -> list[RunRow]:
+    if not mission_ids or not user_ids:
+        return []
+    rows = await session.execute(
+        select(Run.id, Run.mission_id, Run.user_id, Run.status, Run.started_at, Run.ended_at)
+        .where(Run.mission_id.in_(list(mission_ids)), Run.user_id.in_(list(user_ids)))
+        .order_by(Run.id)
+    )
+    return [RunRow(*row) for row in rows]
+
+
+def run_row(run: Any) -> RunRow:
+    return RunRow(run.id, run.mission_id, run.user_id, run.status, run.started_at, run.ended_at)
