@@ -139,7 +139,7 @@ async def mission_yards(
         .join(Yard, Yard.id == Mission.yard_id)
         .where(Mission.id.in_(list(mission_ids)))
     )
-    return {mission.id: (mission, yard) for mission, yard in rows.tuples()}
+    return {mission.id: (mission, yard) for mission, yard in rows}
 
 
 async def class_missions(session: AsyncSession, class_id: int) -> list[int]:
