@@ -179,7 +179,9 @@ async def test_the_class_table_its_csv_and_who_sees_it(
     assert table.status_code == 200, table.text
     rows = {row["username"]: row for row in table.json()["items"]}
     assert rows["stu1"]["attempts"] == 2 and rows["stu1"]["best"] == 2 and rows["stu1"]["complete"]
-    assert rows["stu2"]["attempts"] == 1 and rows["stu2"]["best"] == 1 and not rows["stu2"]["complete"]
+    assert (
+        rows["stu2"]["attempts"] == 1 and rows["stu2"]["best"] == 1 and not rows["stu2"]["complete"]
+    )
     assert rows["stu1"]["time_s"] is not None and rows["stu1"]["scripts"] == 0
 
     sheet = await client.get(
