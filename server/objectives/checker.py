@@ -14,9 +14,9 @@ position counts only if it holds `sigma_margin` standard deviations inside the r
 
 from __future__ import annotations
 
-import enum
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 from server.objectives import language as lang
 from server.objectives.evaluators import Evaluator, Region, evaluator_for
@@ -29,33 +29,14 @@ from server.objectives.record import (
     RunRecord,
     Uplink,
 )
+from server.objectives.verdicts import Status, Verdict
 from server.objectives.yardmap import YardMap
 
-
-class Status(enum.StrEnum):
-    pending = "pending"
-    met = "met"
-    failed = "failed"
-
-
-@dataclass
-class Verdict:
-    index: int
-    kind: str
-    title: str
-    status: Status = Status.pending
-    at: float | None = None  # when it was decided [s since the epoch]
-    evidence: list[str] = field(default_factory=list)
-    reason: str | None = None
-
-    def meet(self, at: float, evidence: Iterable[str]) -> None:
-        if self.status is Status.pending:
-            self.status, self.at, self.evidence = Status.met, at, list(evidence)
-
-    def fail(self, at: float, reason: str, evidence: Iterable[str] = ()) -> None:
-        if self.status is Status.pending:
-            self.status, self.at, self.reason = Status.failed, at, reason
-            self.evidence = list(evidence)
+PENDING, FAILED, TRUTH = (
+    Status.pending,
+    Status.failed,
+    PoseSource.truth,
+)  # looked up once: enum members are slow to reach
 
 
 @dataclass(frozen=True)
@@ -93,6 +74,7 @@ class Checker:
             else:
                 self._goals.append(verdict)
                 self._evaluators.append(evaluator_for(objective, verdict, yard, self))
+        self._open_goals = list(self._goals)
         self.yard = yard
         self.uplinks = 0
         self.scripts = 0
@@ -101,32 +83,53 @@ class Checker:
         # the latest sample of each source, for pictures
         self.latest: dict[PoseSource, PoseSample] = {}
         self._touch = Region.touching(yard, self.params.rover_radius_m)
+        self._watch_touch = bool(self._collision)
+        # the earliest `within` deadline: past it, `advance` has something to decide
+        self._deadline = min(
+            (
+                started + o.seconds
+                for o, _v in self._budgets
+                if isinstance(o, lang.Within) and o.seconds is not None
+            ),
+            default=math.inf,
+        )
 
     # --- feeding --------------------------------------------------------------------------
 
     def feed(self, entry: Entry) -> None:
-        self.advance(entry.t)
-        if isinstance(entry, PoseSample):
+        # the busiest call of the domain (every entry of every run a results table grades):
+        # plain type checks, the deadline test inline, budgets looked at only after a goal
+        t = entry.t
+        if t > self.now:
+            self.now = t
+            if t > self._deadline:
+                self.advance(t)
+        kind = type(entry)
+        if kind is PoseSample:
+            assert isinstance(entry, PoseSample)
             self.latest[entry.source] = entry
             if entry.source is not self.pose_source:
                 return
             for evaluator in self._evaluators:
                 evaluator.on_pose(entry)
-            if entry.source is PoseSource.truth and self._collision and self._touch(entry):
+            if self._watch_touch and entry.source is TRUTH and self._touch(entry):
                 where = f"at ({entry.x:.2f}, {entry.y:.2f})"
                 for verdict in self._collision:
-                    verdict.fail(entry.t, f"the rover touched an obstacle {where}", [entry.ref])
-        elif isinstance(entry, RoverEvent):
+                    verdict.fail(t, f"the rover touched an obstacle {where}", [entry.ref])
+        elif kind is RoverEvent:
+            assert isinstance(entry, RoverEvent)
             for evaluator in self._evaluators:
                 evaluator.on_event(entry)
             if entry.kind == "collision" or (
                 entry.kind == "step_failed" and "hit an obstacle" in entry.message
             ):
                 for verdict in self._collision:
-                    verdict.fail(entry.t, f"the rover reported: {entry.message}", [entry.ref])
+                    verdict.fail(t, f"the rover reported: {entry.message}", [entry.ref])
         else:
+            assert isinstance(entry, Uplink)
             self._on_uplink(entry)
-        self._decide_budgets(entry.t)
+            return
+        self._decide_budgets(t)
 
     def _on_uplink(self, uplink: Uplink) -> None:
         if self.goals_met_at is not None:
@@ -161,13 +164,20 @@ class Checker:
                     verdict.fail(deadline, f"not all met within {objective.seconds:g} s")
 
     def _decide_budgets(self, t: float) -> None:
+        # only when a goal was decided since the last entry (this runs for every entry)
         if self.goals_met_at is not None or not self._goals:
             return
-        if any(v.status is not Status.met for v in self._goals):
-            if any(v.status is Status.failed for v in self._goals):
-                at = max(v.at or t for v in self._goals if v.status is Status.failed)
-                for _objective, verdict in self._budgets:
-                    verdict.fail(at, "another objective failed")
+        still_open = [v for v in self._open_goals if v.status is PENDING]
+        if len(still_open) == len(self._open_goals):
+            return
+        self._open_goals = still_open
+        failed = [v for v in self._goals if v.status is FAILED]
+        if failed:
+            at = max(v.at or t for v in failed)
+            for _objective, verdict in self._budgets:
+                verdict.fail(at, "another objective failed")
+            return
+        if still_open:
             return
         self.goals_met_at = met_at = max(v.at or t for v in self._goals)
         evidence = [ref for v in self._goals for ref in v.evidence[-1:]]

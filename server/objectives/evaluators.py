@@ -20,10 +20,13 @@ from server.objectives.geometry import (
     wrap,
 )
 from server.objectives.record import PoseSample, PoseSource, RoverEvent
+from server.objectives.verdicts import Status, Verdict
 from server.objectives.yardmap import Landmark, YardMap
 
 if TYPE_CHECKING:
-    from server.objectives.checker import Checker, Verdict
+    from server.objectives.checker import Checker
+
+PENDING = Status.pending
 
 # an AprilTag reads from at most this far off its face
 TAG_VIEW_LIMIT = math.radians(75.0)
@@ -56,19 +59,27 @@ class Region:
     def touching(yard: YardMap, radius: float) -> Callable[[PoseSample], bool]:
         """Whether the rover's disc at a sample touches an obstacle or a wall of `yard`."""
         width, height = yard.size
+        # each obstacle's bounding box grown by the radius: most samples are far from all
+        boxes = [
+            (
+                min(x for x, _ in o.polygon) - radius,
+                min(y for _, y in o.polygon) - radius,
+                max(x for x, _ in o.polygon) + radius,
+                max(y for _, y in o.polygon) + radius,
+                o.polygon,
+            )
+            for o in yard.obstacles
+        ]
+        walled = width > 0 and height > 0
 
         def touches(sample: PoseSample) -> bool:
-            if (
-                width > 0
-                and height > 0
-                and not (
-                    radius <= sample.x <= width - radius and radius <= sample.y <= height - radius
-                )
-            ):
+            x, y = sample.x, sample.y
+            if walled and not (radius <= x <= width - radius and radius <= y <= height - radius):
                 return True
-            return any(
-                distance_to_polygon(sample.x, sample.y, o.polygon) < radius for o in yard.obstacles
-            )
+            for x0, y0, x1, y1, polygon in boxes:
+                if x0 < x < x1 and y0 < y < y1 and distance_to_polygon(x, y, polygon) < radius:
+                    return True
+            return False
 
         return touches
 
@@ -102,7 +113,7 @@ class ReachEvaluator:
         self.closest = math.inf
 
     def on_pose(self, sample: PoseSample) -> None:
-        if self.verdict.status != "pending":
+        if self.verdict.status is not PENDING:
             return
         if self.region.zone is None:
             self.closest = min(
@@ -137,7 +148,7 @@ class WaypointsEvaluator:
         self.visited: list[str] = []
 
     def on_pose(self, sample: PoseSample) -> None:
-        if self.verdict.status != "pending":
+        if self.verdict.status is not PENDING:
             return
         region = self.regions[len(self.visited)]
         if region.holds(sample, _margin(self.checker, sample)):
@@ -184,7 +195,7 @@ class PhotographEvaluator:
         return
 
     def on_event(self, event: RoverEvent) -> None:
-        if event.kind != "capture" or self.verdict.status != "pending":
+        if event.kind != "capture" or self.verdict.status is not PENDING:
             return
         if self.objective.camera is not None and event.camera != self.objective.camera:
             return

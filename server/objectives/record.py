@@ -24,9 +24,14 @@ class PoseSample:
     y: float
     theta: float  # [rad]
     source: PoseSource
-    ref: str
+    id: int  # the stored sample's id
     sigma_xy: float = 0.0  # [m], the larger standard deviation of x and y
     sigma_theta: float = 0.0  # [rad]
+
+    @property
+    def ref(self) -> str:
+        """The sample as evidence (made only when a verdict names it)."""
+        return f"pose:{self.id}"
 
 
 @dataclass(frozen=True, slots=True)

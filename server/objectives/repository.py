@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import orjson
-from sqlalchemy import select
+from sqlalchemy import and_, or_, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import Role, User
@@ -27,6 +27,8 @@ from server.yards.models import Yard
 
 EVENTS_TOPIC = "/marsyard/events"
 UPLINK_TOPICS = ("/marsyard/script", "/cmd_vel", "/teamsim/command")
+# the event kinds the checker reads (see checker and evaluators)
+EVENT_KINDS = ("capture", "step_failed", "collision", "mission_phase")
 
 
 @dataclass(frozen=True)
@@ -84,42 +86,51 @@ async def load_records(
     if not records:
         return records
     ids = list(records)
+    # Core statements over the tables, not the ORM entities: no ORM loading per row
+    pose = RunPose.__table__.c
     poses = await session.execute(
         select(
-            RunPose.run_id,
-            RunPose.id,
-            RunPose.t,
-            RunPose.source,
-            RunPose.x,
-            RunPose.y,
-            RunPose.theta,
-            RunPose.sigma_xy,
-            RunPose.sigma_theta,
+            pose.run_id,
+            pose.id,
+            pose.t,
+            pose.source,
+            pose.x,
+            pose.y,
+            pose.theta,
+            pose.sigma_xy,
+            pose.sigma_theta,
         )
-        .where(RunPose.run_id.in_(ids))
-        .order_by(RunPose.run_id, RunPose.t, RunPose.id)
+        .where(pose.run_id.in_(ids))
+        .order_by(pose.run_id, pose.t, pose.id)
     )
     sources = {source.value: source for source in PoseSource}
     for run_id, pose_id, t, source, x, y, theta, sigma_xy, sigma_theta in poses:
         records[run_id].poses.append(
-            PoseSample(t, x, y, theta, sources[source], f"pose:{pose_id}", sigma_xy, sigma_theta)
+            PoseSample(t, x, y, theta, sources[source], pose_id, sigma_xy, sigma_theta)
         )
+    message = LinkMessage.__table__.c
+    # of the events, only the kinds an objective reads (most are step and pool changes); the
+    # link stores frames as compact JSON (orjson), so a kind reads `"kind":"capture"`
+    wanted_event = or_(*(message.payload.contains(f'"kind":"{kind}"') for kind in EVENT_KINDS))
     messages = await session.execute(
         select(
-            LinkMessage.run_id,
-            LinkMessage.direction,
-            LinkMessage.seq,
-            LinkMessage.sent_at,
-            LinkMessage.topic,
-            LinkMessage.payload,
+            message.run_id,
+            message.direction,
+            message.seq,
+            message.sent_at,
+            message.topic,
+            message.payload,
         )
         .where(
-            LinkMessage.run_id.in_(ids),
-            LinkMessage.op == "publish",
-            LinkMessage.bypass.is_(False),
-            LinkMessage.topic.in_((EVENTS_TOPIC, *UPLINK_TOPICS)),
+            message.run_id.in_(ids),
+            message.op == "publish",
+            message.bypass.is_(False),
+            or_(
+                and_(message.topic == EVENTS_TOPIC, wanted_event),
+                message.topic.in_(UPLINK_TOPICS),
+            ),
         )
-        .order_by(LinkMessage.run_id, LinkMessage.sent_at, LinkMessage.id)
+        .order_by(message.run_id, message.sent_at, message.id)
     )
     for run_id, direction, seq, sent_at, topic, payload in messages:
         record = records[run_id]

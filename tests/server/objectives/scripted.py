@@ -51,7 +51,7 @@ def drive(
                     point.y,
                     math.radians(point.heading_deg),
                     PoseSource.truth,
-                    f"pose:{len(record.poses) + 1}",
+                    len(record.poses) + 1,
                 )
             )
         if point.in_obstacle:

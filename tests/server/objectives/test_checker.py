@@ -28,7 +28,7 @@ def pose(
     sigma: float = 0.0,
     sigma_theta: float = 0.0,
 ) -> PoseSample:
-    return PoseSample(T0 + t, x, y, theta, source, f"pose:{int(t * 10)}", sigma, sigma_theta)
+    return PoseSample(T0 + t, x, y, theta, source, int(t * 10), sigma, sigma_theta)
 
 
 def capture(t: float, x: float, y: float, theta: float, camera: str = "front") -> RoverEvent:
