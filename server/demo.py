@@ -29,6 +29,7 @@ from server.accounts import service as accounts
 from server.accounts.models import Role
 from server.accounts.schemas import UserCreate
 from server.core.settings import Settings
+from server.objectives.templates import TEMPLATES
 
 DEMO_SCHOOL = "Mars Yard Demo School"
 DEMO_CLASS = "Rover Team A"
@@ -219,6 +220,17 @@ async def seed_demo(app: FastAPI, logins: DemoLogins) -> None:
                     "observer_class_ids": [classes[DEMO_OBSERVERS]],
                 }
                 _ok(await http.post("/api/missions", json=body, headers=teacher), mission["title"])
+        # the curriculum: the ten shipped missions, in the classroom yard
+        for template in TEMPLATES:
+            if template.title not in titles:
+                body = {
+                    "template": template.slug,
+                    "yard_id": yard_ids[template.yard],
+                    "rover_id": None if template.kind == "teamsim" else rovers["mini-1"],
+                    "class_ids": [classes[DEMO_CLASS]],
+                    "observer_class_ids": [classes[DEMO_OBSERVERS]],
+                }
+                _ok(await http.post("/api/missions", json=body, headers=teacher), template.slug)
 
 
 def start_simulated_rovers(

@@ -70,6 +70,9 @@ def test_demo_seeds_a_school_whose_logins_work(tmp_path: Path) -> None:
         delays = sorted(m["uplink_delay_s"] for m in missions)
         assert delays[0] == 0 and 5 in delays and 1200 in delays
         assert any(m["windows"] for m in missions)
+        # the curriculum's ten missions, each with its objectives
+        templated = [m for m in missions if m["template"]]
+        assert len(templated) == 10 and all(m["objectives"] for m in templated)
         yards = httpx.get(f"{url}/api/yards", headers=student).json()["items"]
         assert {"mini", "main"} <= {y["name"] for y in yards}
         observer = _token(url, "observer", logins["observer"])
