@@ -353,6 +353,33 @@ ROWS: list[Row] = [
         args={"run_id": "X"},
     ),
     Row("POST", "/api/runs/{run_id}/end", ex(404, admin=200, teacher=200), args={"run_id": "Y"}),
+    # --- objectives and results (server/objectives/) ---------------------------------------
+    Row("GET", "/api/mission-templates", ex(200)),
+    Row(
+        "GET",
+        "/api/runs/{run_id}/objectives",
+        ex(404, admin=200, teacher=200, student=200, observer=200),
+        args={"run_id": "X"},
+    ),
+    Row(
+        "GET",
+        "/api/runs/{run_id}/objectives",
+        ex(404, admin=200, teacher=200),
+        args={"run_id": "Y"},
+    ),
+    Row(
+        "GET",
+        "/api/classes/{class_id}/results",
+        ex(404, admin=200, teacher=200, student=200),
+        args={"class_id": "A"},
+    ),
+    # another school's class: its teacher and its member (an observer) see it, no one else
+    Row(
+        "GET",
+        "/api/classes/{class_id}/results",
+        ex(404, admin=200, teacher2=200, observer=200),
+        args={"class_id": "O"},
+    ),
     # --- the link's run endpoints (rows run once the routes exist; see PENDING) -----------
     Row(
         "POST",
