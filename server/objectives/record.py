@@ -57,6 +57,15 @@ SCRIPT_TOPICS = frozenset({"/marsyard/script", "/teamsim/command"})
 Entry = PoseSample | RoverEvent | Uplink
 
 
+def trusted_source(present: set[PoseSource], simulated: bool) -> PoseSource | None:
+    """The source the checker trusts of those recorded: the truth on a simulated rover, else
+    the localizer's estimate, else odometry."""
+    order = [PoseSource.truth, PoseSource.estimate, PoseSource.odom]
+    if not simulated:
+        order.remove(PoseSource.truth)
+    return next((source for source in order if source in present), None)
+
+
 @dataclass
 class RunRecord:
     """Everything the checker needs of one run."""
@@ -70,13 +79,7 @@ class RunRecord:
     uplinks: list[Uplink] = field(default_factory=list)
 
     def pose_source(self) -> PoseSource | None:
-        """The source the checker trusts: the truth on a simulated rover if it was recorded,
-        else the localizer's estimate, else odometry."""
-        present = {sample.source for sample in self.poses}
-        order = [PoseSource.truth, PoseSource.estimate, PoseSource.odom]
-        if not self.simulated:
-            order.remove(PoseSource.truth)
-        return next((source for source in order if source in present), None)
+        return trusted_source({sample.source for sample in self.poses}, self.simulated)
 
     def entries(self) -> list[Entry]:
         """Every entry in time order (stable: poses, then events, then uplinks at one time)."""

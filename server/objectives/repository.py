@@ -12,16 +12,22 @@ from dataclasses import dataclass
 from typing import Any
 
 import orjson
-from sqlalchemy import and_, or_, select
+from sqlalchemy import String, and_, false, or_, select, type_coerce
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import Role, User
 from server.classes.models import ClassMember
 from server.link.models import LinkMessage
-from server.link.topics import Direction
 from server.missions.models import Mission, MissionClass
 from server.objectives.models import RunPose
-from server.objectives.record import PoseSample, PoseSource, RoverEvent, RunRecord, Uplink
+from server.objectives.record import (
+    PoseSample,
+    PoseSource,
+    RoverEvent,
+    RunRecord,
+    Uplink,
+    trusted_source,
+)
 from server.runs.models import Run, RunStatus
 from server.yards.models import Yard
 
@@ -41,12 +47,17 @@ class RunRow:
     ended_at: dt.datetime | None
 
 
-def message_ref(run_id: int, direction: Direction, seq: int) -> str:
-    """The message id the link gives a message (see GET /api/runs/{id}/messages)."""
-    return f"r{run_id}{direction.value[0]}{seq}"
+def _seconds(value: str | dt.datetime) -> float:
+    """A stored UTC time as seconds since the epoch: SQLite hands back its text (read raw,
+    without the column type's parsing, the costliest part of a row), PostgreSQL a datetime."""
+    if isinstance(value, str):
+        value = dt.datetime.fromisoformat(value)
+    if value.tzinfo is None:
+        value = value.replace(tzinfo=dt.UTC)
+    return value.timestamp()
 
 
-def _event(run_id: int, seq: int, sent_at: dt.datetime, payload: str) -> RoverEvent:
+def _event(run_id: int, seq: int, sent_at: float, payload: str) -> RoverEvent:
     try:
         msg = orjson.loads(payload).get("msg") or {}
     except (orjson.JSONDecodeError, AttributeError):
@@ -59,8 +70,8 @@ def _event(run_id: int, seq: int, sent_at: dt.datetime, payload: str) -> RoverEv
         except (KeyError, TypeError, ValueError):
             at = None
     return RoverEvent(
-        t=sent_at.timestamp(),
-        ref=message_ref(run_id, Direction.down, seq),
+        t=sent_at,
+        ref=f"r{run_id}d{seq}",
         kind=str(msg.get("kind", "")) if isinstance(msg, dict) else "",
         message=str(msg.get("message", "")) if isinstance(msg, dict) else "",
         camera=str(msg.get("camera", "")) if isinstance(msg, dict) else "",
@@ -88,6 +99,23 @@ async def load_records(
     ids = list(records)
     # Core statements over the tables, not the ORM entities: no ORM loading per row
     pose = RunPose.__table__.c
+    sources = {source.value: source for source in PoseSource}
+    # only the samples of the source the checker trusts for each run (see trusted_source)
+    present: dict[int, set[PoseSource]] = {}
+    recorded = await session.execute(
+        select(pose.run_id, pose.source).where(pose.run_id.in_(ids)).distinct()
+    )
+    for run_id, source in recorded:
+        present.setdefault(run_id, set()).add(sources[source])
+    by_source: dict[PoseSource, list[int]] = {}
+    for run_id, kinds in present.items():
+        trusted = trusted_source(kinds, records[run_id].simulated)
+        if trusted is not None:
+            by_source.setdefault(trusted, []).append(run_id)
+    wanted_pose = or_(
+        false(),
+        *(and_(pose.run_id.in_(runs), pose.source == s.value) for s, runs in by_source.items()),
+    )
     poses = await session.execute(
         select(
             pose.run_id,
@@ -100,10 +128,9 @@ async def load_records(
             pose.sigma_xy,
             pose.sigma_theta,
         )
-        .where(pose.run_id.in_(ids))
+        .where(wanted_pose)
         .order_by(pose.run_id, pose.t, pose.id)
     )
-    sources = {source.value: source for source in PoseSource}
     for run_id, pose_id, t, source, x, y, theta, sigma_xy, sigma_theta in poses:
         records[run_id].poses.append(
             PoseSample(t, x, y, theta, sources[source], pose_id, sigma_xy, sigma_theta)
@@ -115,9 +142,9 @@ async def load_records(
     messages = await session.execute(
         select(
             message.run_id,
-            message.direction,
+            type_coerce(message.direction, String),
             message.seq,
-            message.sent_at,
+            type_coerce(message.sent_at, String),
             message.topic,
             message.payload,
         )
@@ -134,11 +161,10 @@ async def load_records(
     )
     for run_id, direction, seq, sent_at, topic, payload in messages:
         record = records[run_id]
-        if direction is Direction.down and topic == EVENTS_TOPIC:
-            record.events.append(_event(run_id, seq, sent_at, payload))
-        elif direction is Direction.up:
-            ref = message_ref(run_id, direction, seq)
-            record.uplinks.append(Uplink(sent_at.timestamp(), ref, topic))
+        if direction == "down" and topic == EVENTS_TOPIC:
+            record.events.append(_event(run_id, seq, _seconds(sent_at), payload))
+        elif direction == "up":
+            record.uplinks.append(Uplink(_seconds(sent_at), f"r{run_id}u{seq}", topic))
     return records
 
 
