@@ -131,6 +131,35 @@ def test_a_student_starts_a_run_and_sees_the_link_state(
     assert teacher_api.get(f"/api/runs/{run_id}").json()["status"] == "ended"
 
 
+@missing_routes("/api/runs/{run_id}/objectives")
+def test_a_student_sees_the_objectives_decided_when_the_run_ends(
+    open_page: Callable[..., Page],
+    setup: Setup,
+    teacher_api: httpx.Client,
+    unique: Callable[[str], str],
+) -> None:
+    objectives = [
+        {"kind": "reach", "landmark": "red-1", "radius_m": 0.8, "title": "Park by red-1"},
+        {"kind": "no_collision"},
+    ]
+    mission = make_mission(teacher_api, setup, unique, objectives=objectives)
+    page = open_page(setup.state)
+    page.goto("/#/missions")
+    page.get_by_role("button", name=f"Start run of {mission['title']}").click()
+    panel = page.get_by_role("region", name="Objectives")
+    expect(panel).to_contain_text("0 of 2 met")
+    expect(panel.get_by_role("listitem").first).to_have_text("Pending · Park by red-1")
+    page.get_by_role("button", name="End run").click()
+    page.get_by_role("button", name="Really end this run?").click()
+    # nothing moved: the region was never reached; nothing was touched either
+    expect(panel.get_by_role("listitem").first).to_contain_text(
+        "Failed · Park by red-1 at", timeout=10_000
+    )
+    expect(panel.get_by_role("listitem").first).to_contain_text("never reached the region")
+    expect(panel.get_by_role("listitem").nth(1)).to_contain_text("Met · no collision at")
+    expect(panel).to_contain_text("1 of 2 met")
+
+
 @missing_routes("/api/runs/{run_id}/script")
 def test_a_script_with_a_typo_shows_the_error_at_its_line(
     open_page: Callable[..., Page],

@@ -14,6 +14,7 @@ import { driveButtons } from "../widgets/drive.js";
 import { eventsLog } from "../widgets/events.js";
 import { linkStatePanel } from "../widgets/link-state.js";
 import { messagesPanel } from "../widgets/messages.js";
+import { objectivesPanel } from "../widgets/objectives.js";
 import { scriptEditor } from "../widgets/script-editor.js";
 import { yardMap } from "../widgets/yard-map.js";
 import { stopButton } from "./runs.js";
@@ -63,6 +64,7 @@ export async function render({ main, user, params, setTitle }) {
   const link = linkStatePanel({ mission, run });
   const events = eventsLog();
   const messages = messagesPanel({ runId });
+  const objectives = objectivesPanel({ runId });
   const map = yardMap({ yard });
   /** @type {Rosbridge | null} */
   let socket = active ? new Rosbridge(socketUrl(run.ws_path || `/ws/runs/${runId}`), {
@@ -83,9 +85,9 @@ export async function render({ main, user, params, setTitle }) {
     socket ? socket.subscribe(topic, type, cb, options) : () => {};
 
   const camera = cameraView({ names: [...ROVER_CAMERAS, ...(yard?.cameras ?? []).map((/** @type {any} */ c) => c.name)], subscribe });
-  const widgets = [link, messages, camera];
+  const widgets = [link, messages, objectives, camera];
 
-  const right = [link.element];
+  const right = [link.element, objectives.element];
   /** @type {HTMLElement[]} the driver's controls, made inert once the run is over */
   const controls = [];
   if (driving && mission.kind !== "teamsim") {
@@ -132,6 +134,7 @@ export async function render({ main, user, params, setTitle }) {
     socket?.close();
     socket = null;
     link.setSocketText(`Live link: closed (the run is ${status}).`);
+    objectives.load(); // an ended run has every objective decided
     for (const element of controls) {
       element.setAttribute("inert", "");
       element.querySelectorAll("button, input, textarea, select").forEach((c) => /** @type {HTMLButtonElement} */ (c).disabled = true);
