@@ -12,6 +12,8 @@ from tests.server.domains.conftest import World, fingerprint, mission_body
 
 FULL_FIELDS = {
     "id",
+    "objectives",
+    "template",
     "school_id",
     "created_by_id",
     "title",
@@ -56,6 +58,7 @@ async def test_a_mission_keeps_everything_it_was_given(
         downlink_bandwidth_bps=250000,
         message_ttl_s=7200,
         params={"note": "conjunction"},
+        objectives=[{"kind": "no_collision", "title": "Touch nothing"}],
     )
     reply = await client.post("/api/missions", json=body, headers=world.headers("teacher"))
     assert reply.status_code == 201, reply.text

@@ -111,7 +111,7 @@ def statuses(body: dict[str, Any]) -> list[str]:
 
 @pytest.mark.slow
 async def test_objectives_met_then_failed_on_a_delayed_run(world: World) -> None:
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=30) as http:
         patched = await http.patch(
             f"/api/missions/{world.mission_id}",
             json={"objectives": OBJECTIVES},
@@ -179,7 +179,7 @@ async def test_objectives_met_then_failed_on_a_delayed_run(world: World) -> None
 
 @pytest.mark.slow
 async def test_an_ended_run_decides_what_is_pending(world: World) -> None:
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=30) as http:
         await http.patch(
             f"/api/missions/{world.mission_id}",
             json={"objectives": OBJECTIVES},

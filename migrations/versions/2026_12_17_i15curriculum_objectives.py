@@ -1,6 +1,6 @@
 """objectives: mission objectives and templates, and the pose samples of runs
 
-Revision ID: i15_curriculum_objectives
+Revision ID: i15curriculum
 Revises: 0003
 Create Date: 2026-12-17 03:00:00
 """
@@ -10,7 +10,7 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-revision: str = "i15_curriculum_objectives"
+revision: str = "i15curriculum"
 down_revision: str | None = "0003"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
