@@ -69,7 +69,9 @@ async def test_the_daemon_drives_to_the_landmark_and_the_objectives_are_met(
     objectives = BY_SLUG["drive-to-landmark"].objectives
     daemon = start_daemon(world, tmp_path)
     try:
-        async with httpx.AsyncClient(base_url=world.http, headers=world.student.headers, timeout=30) as http:
+        async with httpx.AsyncClient(
+            base_url=world.http, headers=world.student.headers, timeout=30
+        ) as http:
             patched = await http.patch(
                 f"/api/missions/{world.mission_id}",
                 json={"objectives": objectives},
