@@ -58,7 +58,7 @@ from server.yards.service import sync_shipped_yards  # noqa: E402
 PER_MESSAGE_TARGET_US = 50.0
 CLASS_TARGET_S = 5.0
 T0 = 1_800_000_000.0
-CHECKED = [
+CHECKED: list[dict[str, Any]] = [
     {"kind": "reach", "x": 4.5, "y": 2.5, "radius_m": 0.3, "stay_s": 1},
     {"kind": "photograph", "landmark": "green-1"},
     {"kind": "waypoints", "points": [[2, 1], [3, 2], [4, 3], [4.5, 2.5]], "radius_m": 0.2},
@@ -68,9 +68,13 @@ CHECKED = [
 ]
 
 
-def synthetic_entries(run_id: int, messages: int) -> tuple[list[dict[str, Any]], ...]:
+def synthetic_entries(
+    run_id: int, messages: int
+) -> tuple[list[dict[str, Any]], list[tuple[float, str]], list[float]]:
     """Rows of one run: poses wandering the yard's south half, events, uplinks (in time)."""
-    poses, events, uplinks = [], [], []
+    poses: list[dict[str, Any]] = []
+    events: list[tuple[float, str]] = []
+    uplinks: list[float] = []
     for n in range(messages):
         t = T0 + 0.2 * n
         kind = n % 20
@@ -94,7 +98,7 @@ def synthetic_entries(run_id: int, messages: int) -> tuple[list[dict[str, Any]],
             events.append((t, what))
         else:
             uplinks.append(t)
-    return poses, events, uplinks  # type: ignore[return-value]
+    return poses, events, uplinks
 
 
 def record_of(run_id: int, messages: int) -> RunRecord:
@@ -254,27 +258,28 @@ def _message(
 
 async def class_recompute_s(
     students: int, missions: int, messages: int, repeats: int = 3
-) -> tuple[float, int]:
+) -> tuple[float, float, int]:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / "marsyard.db"
         url = f"sqlite+aiosqlite:///{path}"
         upgrade_to_head(url)
         settings = Settings(
             environment="test", data_dir=Path(folder), argon2_memory_kib=64, argon2_time_cost=1
-        )  # type: ignore[call-arg]
+        )
         db = Database(url, sqlite_synchronous="NORMAL")
         try:
             teacher, class_id = await seed(db, settings, students, missions, messages)
-            times, rows = [], 0
+            times, cpu, rows = [], [], 0
             for _ in range(repeats):
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.process_time()
                 async with db.transaction() as session:
                     results = await service.class_results(session, teacher, class_id)
                 times.append(time.perf_counter() - start)
+                cpu.append(time.process_time() - start_cpu)
                 rows = results.total
         finally:
             await db.dispose()
-    return min(times), rows
+    return min(times), min(cpu), rows
 
 
 def main() -> None:
@@ -285,12 +290,17 @@ def main() -> None:
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     per_message = per_message_us(args.messages)
-    recompute, rows = asyncio.run(class_recompute_s(args.students, args.missions, args.messages))
+    recompute, recompute_cpu, rows = asyncio.run(
+        class_recompute_s(args.students, args.missions, args.messages)
+    )
     figures = {
         "per_message_us": round(per_message, 2),
         "per_message_target_us": PER_MESSAGE_TARGET_US,
         "class_recompute_s": round(recompute, 3),
         "class_recompute_target_s": CLASS_TARGET_S,
+        # this process's CPU time (the database's thread included): on a shared machine the
+        # wall clock also counts the waits for a core
+        "class_recompute_cpu_s": round(recompute_cpu, 3),
         "class_rows": rows,
         "runs": args.students * args.missions,
         "messages_per_run": args.messages,
