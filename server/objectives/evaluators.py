@@ -263,7 +263,8 @@ class PhotographEvaluator:
         if self.pictures == 0:
             self.verdict.fail(ended, "no picture was taken" + self._which())
         else:
-            self.verdict.fail(ended, f"{self.pictures} pictures, none in view: {self.miss}")
+            count = f"{self.pictures} picture" + ("s" if self.pictures != 1 else "")
+            self.verdict.fail(ended, f"{count}, none in view: {self.miss}")
 
     def _which(self) -> str:
         return f" with camera {self.objective.camera}" if self.objective.camera else ""
