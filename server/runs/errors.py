@@ -13,3 +13,7 @@ class RunNotActive(Conflict):
 
 class MissionHasNoRover(Conflict):
     default_detail = "The mission has no rover; a teacher must give it one"
+
+
+class RunRecordTooLarge(Conflict):
+    default_detail = "The run's record is too large to read at once"

@@ -7,6 +7,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import joinedload
 
 from server.accounts.models import Role, User
+from server.link.models import LinkMessage
 from server.missions.models import Mission
 from server.missions.repository import linked_mission_ids
 from server.runs.models import Run, RunStatus
@@ -67,3 +68,14 @@ async def list_runs(
     total = await session.scalar(select(func.count()).select_from(base.subquery()))
     rows = await session.scalars(base.order_by(Run.id.desc()).offset(offset).limit(limit))
     return list(rows), int(total or 0)
+
+
+async def link_messages_of_run(session: AsyncSession, run_id: int, limit: int) -> list[LinkMessage]:
+    """The run's stored messages (commands up, events down) in sending order, at most `limit`."""
+    rows = await session.scalars(
+        select(LinkMessage)
+        .where(LinkMessage.run_id == run_id)
+        .order_by(LinkMessage.sent_at, LinkMessage.id)
+        .limit(limit)
+    )
+    return list(rows)

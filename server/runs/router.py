@@ -1,17 +1,18 @@
-"""Runs: start one on a mission, see them, end them. The link adds /script, /messages, /stop."""
+"""Runs: start one on a mission, see them, end them, read and download their record, preview
+a script in their yard. The link adds /script, /messages, /stop."""
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
-from fastapi import APIRouter, Body, Query, status
+from fastapi import APIRouter, Body, Query, Response, status
 
 from server.classes.schemas import ID_MAX, IdPath
 from server.core.pagination import PageDep
 from server.deps import CurrentUser, SessionDep
-from server.runs import service
+from server.runs import export, results, service
 from server.runs.models import RunStatus
-from server.runs.schemas import RunList, RunPublic, RunStart
+from server.runs.schemas import PreviewAnswer, PreviewRequest, RunList, RunPublic, RunStart
 
 router = APIRouter(prefix="/api", tags=["runs"])
 
@@ -58,3 +59,44 @@ async def get_run(run_id: IdPath, session: SessionDep, user: CurrentUser) -> Run
 async def end_run(run_id: IdPath, session: SessionDep, user: CurrentUser) -> RunPublic:
     """The driver or a teacher ends the run; 409 if it has already ended."""
     return RunPublic.model_validate(await service.end_run(session, user, run_id))
+
+
+@router.get("/runs/{run_id}/record")
+async def get_record(run_id: IdPath, session: SessionDep, user: CurrentUser) -> Response:
+    """Everything the run's link carried and kept: `run`, `messages` (commands up and events
+    down, each with sent, departed, due and delivered times and its decoded `msg`), `events`,
+    `path` (the rover's pose at each event), `final_pose` and `captures`. The console and the
+    results page are drawn from it, so a reload loses nothing."""
+    record = await results.run_record(session, user, run_id)
+    return Response(export.to_json(record), media_type="application/json")
+
+
+EXPORT_TYPES = {"json": "application/json", "csv": "text/csv", "mcap": "application/octet-stream"}
+
+
+@router.get("/runs/{run_id}/export")
+async def export_record(
+    run_id: IdPath,
+    session: SessionDep,
+    user: CurrentUser,
+    format: Annotated[Literal["json", "csv", "mcap"], Query()] = "json",
+) -> Response:
+    """The record as a download: `json` (as `/record`), `csv` (one row a message) or `mcap`
+    (one JSON channel a topic, with schemas; opens in Foxglove)."""
+    record = await results.run_record(session, user, run_id)
+    body = {"json": export.to_json, "csv": export.to_csv, "mcap": export.to_mcap}[format](record)
+    return Response(
+        body,
+        media_type=EXPORT_TYPES[format],
+        headers={"Content-Disposition": f'attachment; filename="run-{run_id}.{format}"'},
+    )
+
+
+@router.post("/runs/{run_id}/script/preview", response_model=PreviewAnswer)
+async def preview_script(
+    run_id: IdPath, body: PreviewRequest, session: SessionDep, user: CurrentUser
+) -> PreviewAnswer:
+    """The expected path of a script in the run's yard (no noise, no physics), sampled every
+    0.1 m, with the first point that would leave the yard or touch an obstacle; 422 with the
+    line and column of each problem if it does not parse. Sends nothing."""
+    return await results.preview_script(session, user, run_id, body.text, body.start)

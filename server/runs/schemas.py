@@ -29,3 +29,37 @@ class RunPublic(BaseModel):
 
 
 RunList = Page[RunPublic]
+
+
+class PreviewStart(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    x: float = Field(ge=-1000, le=1000, description="m, east")
+    y: float = Field(ge=-1000, le=1000, description="m, north")
+    heading_deg: float = Field(ge=-3600, le=3600, description="deg, counter-clockwise from east")
+
+
+class PreviewRequest(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    text: str = Field(max_length=256 * 1024)
+    start: PreviewStart | None = Field(
+        default=None, description="where the rover is; by default the yard's start"
+    )
+
+
+class PreviewPoint(BaseModel):
+    x: float
+    y: float
+    heading_deg: float
+    t: float = Field(description="expected seconds since the script starts")
+    step: int = Field(description="0-based step; -1 is the start")
+    line: int
+    outside: bool = Field(description="the way to this point leaves the yard")
+    in_obstacle: bool = Field(description="the way to this point touches an obstacle")
+
+
+class PreviewAnswer(BaseModel):
+    points: list[PreviewPoint]
+    duration_s: float
+    first_problem: PreviewPoint | None = Field(
+        description="the first point that leaves the yard or touches an obstacle"
+    )

@@ -84,6 +84,8 @@ async def start_run(session: AsyncSession, actor: User, mission_id: int, take_ov
     if mission.rover_id is not None:
         current = await repository.active_run_on_rover(session, mission.rover_id)
         if current is not None:
+            if not take_over and current.user_id == actor.id:
+                raise RoverBusy(f"You are already driving this rover in run {current.id}")
             if not take_over:
                 raise RoverBusy("The rover is driven by another run; a teacher may take it over")
             if not _teaches(actor, mission):

@@ -126,7 +126,10 @@ def test_a_student_starts_a_run_and_sees_the_link_state(
     page.get_by_role("button", name="End run").click()
     page.get_by_role("button", name="Really end this run?").click()
     expect(page.get_by_role("status").filter(has_text="The run has ended.")).to_be_visible()
-    expect(link.get_by_role("status")).to_have_text("Live link: closed (the run is ended).")
+    # the link stays open for what is still on its way down, then closes
+    expect(link.get_by_role("status")).to_have_text(
+        re.compile(r"^Live link: (open for what is still on its way|closed) \(the run is ended\)\.$")
+    )
     expect(page.get_by_role("button", name="Send script")).to_be_disabled()
     assert teacher_api.get(f"/api/runs/{run_id}").json()["status"] == "ended"
 
@@ -181,10 +184,8 @@ def test_a_teacher_stops_a_run_in_an_emergency(
     page = open_page(teacher_state)
     page.goto("/#/runs")
     stop = page.get_by_role("button", name=f"Emergency stop run {run['id']}")
-    stop.click()
-    # armed first, so a slip of the mouse does not stop a rover
-    expect(stop).to_have_text("Really stop the rover now?")
     shot(page, tmp_path, "runs")
+    # one deliberate press, no confirm step
     stop.click()
     expect(
         page.get_by_role("status").filter(has_text=f"Emergency stop sent to run {run['id']}")

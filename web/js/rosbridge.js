@@ -2,7 +2,8 @@
  * A small rosbridge v2 client over one websocket: subscribe, advertise/publish, call_service.
  * It reconnects with backoff (1 s doubling to 30 s) and restores its subscriptions and
  * advertisements; publishes made while disconnected are dropped (teleop must not replay a
- * stale stream), service calls fail at once.
+ * stale stream), service calls fail at once. It keeps each topic's message rate and latest
+ * message (`stats`) for the topic list and the inspector.
  */
 
 /** @typedef {"connecting" | "open" | "closed" | "failed"} LinkSocketState */
@@ -15,7 +16,7 @@ export class Rosbridge {
   constructor(url, hooks = {}) {
     this.url = url;
     this.hooks = hooks;
-    /** @type {Map<string, {type: string, callbacks: Set<(msg: any) => void>, options: object}>} */
+    /** @type {Map<string, {type: string, callbacks: Set<(msg: any, frame?: any) => void>, options: object}>} */
     this.topics = new Map();
     /** @type {Map<string, string>} */
     this.advertised = new Map();
@@ -28,6 +29,7 @@ export class Rosbridge {
     /** @type {WebSocket | null} */
     this.socket = null;
     this.retryTimer = 0;
+    this.stats = new TopicStats();
   }
 
   connect() {
@@ -93,8 +95,10 @@ export class Rosbridge {
       return;
     }
     if (message.op === "publish") {
+      this.stats.record(message.topic, message.msg, data.length);
       const entry = this.topics.get(message.topic);
-      if (entry) for (const callback of entry.callbacks) callback(message.msg);
+      // the frame too: a durable message's id (its line id) lets a page tell it from a recorded one
+      if (entry) for (const callback of entry.callbacks) callback(message.msg, message);
     } else if (message.op === "service_response") {
       const call = this.calls.get(message.id);
       if (!call) return;
@@ -126,7 +130,7 @@ export class Rosbridge {
    * Subscribe to a topic; returns a function that unsubscribes this callback.
    * @param {string} topic
    * @param {string} type
-   * @param {(msg: any) => void} callback
+   * @param {(msg: any, frame?: any) => void} callback
    * @param {{throttle_rate?: number, queue_length?: number}} [options]
    */
   subscribe(topic, type, callback, options = {}) {
@@ -188,4 +192,38 @@ export class Rosbridge {
 export function socketUrl(path) {
   const scheme = location.protocol === "https:" ? "wss:" : "ws:";
   return `${scheme}//${location.host}${path}`;
+}
+
+const RATE_WINDOW_MS = 5000;
+
+/** Per topic: arrival times over the last few seconds (the rate), the latest message, bytes. */
+export class TopicStats {
+  constructor() {
+    /** @type {Map<string, {times: number[], last: any, lastAt: number, firstAt: number, count: number, bytes: number}>} */
+    this.topics = new Map();
+  }
+
+  /** @param {string} topic @param {any} msg @param {number} bytes */
+  record(topic, msg, bytes) {
+    let entry = this.topics.get(topic);
+    if (!entry) this.topics.set(topic, (entry = { times: [], last: null, lastAt: 0, firstAt: performance.now(), count: 0, bytes: 0 }));
+    const now = performance.now();
+    entry.times.push(now);
+    while (entry.times.length && entry.times[0] < now - RATE_WINDOW_MS) entry.times.shift();
+    entry.last = msg;
+    entry.lastAt = Date.now();
+    entry.count += 1;
+    entry.bytes += bytes;
+  }
+
+  /** Messages per second over the last few seconds. @param {string} topic */
+  rate(topic) {
+    const entry = this.topics.get(topic);
+    if (!entry) return 0;
+    const now = performance.now();
+    const recent = entry.times.filter((t) => t >= now - RATE_WINDOW_MS).length;
+    // over the window, or since the topic was first seen if that is more recent
+    const span = Math.min(RATE_WINDOW_MS, now - entry.firstAt) / 1000;
+    return span < 1 ? recent : recent / span;
+  }
 }

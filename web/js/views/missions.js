@@ -19,14 +19,33 @@ const KIND_WORDS = { teleop: "Drive (teleop)", script: "Scripts", teamsim: "Team
 export async function startRun(mission, notice, ctx, takeOver = false) {
   try {
     const run = await post(`/api/missions/${mission.id}/runs`, takeOver ? { take_over: true } : {});
+    notice.classList.remove("alert");
     ctx.navigate(`#/runs/${run.id}`);
   } catch (error) {
     const text = describeError(error, `start a run of “${mission.title}”`);
-    if (error instanceof ApiError && error.status === 409 && isTeacher(ctx.user) && !takeOver) {
+    // a refusal is an error, said where the person looks (the notice takes focus)
+    notice.classList.add("alert");
+    notice.setAttribute("tabindex", "-1");
+    const own = error instanceof ApiError && error.status === 409 ? await ownActiveRun(mission, ctx.user) : null;
+    if (own) {
+      replace(notice, `Could not start a new run of “${mission.title}”: your own run ${own.id} is still driving this rover. `,
+        h("a", { href: `#/runs/${own.id}`, class: "button" }, `Open your run ${own.id}`));
+    } else if (error instanceof ApiError && error.status === 409 && isTeacher(ctx.user) && !takeOver) {
       replace(notice, text, " ", h("button", { type: "button", class: "danger", onclick: () => startRun(mission, notice, ctx, true) }, `Take over the rover for “${mission.title}”`));
     } else {
       replace(notice, text);
     }
+    notice.focus();
+  }
+}
+
+/** The caller's own active run on the mission's rover, if that is what holds it. @param {any} mission @param {any} user */
+async function ownActiveRun(mission, user) {
+  try {
+    const runs = await getAll("/api/runs?status=active");
+    return runs.find((r) => r.user_id === user.id && r.rover_id === mission.rover_id) ?? null;
+  } catch {
+    return null;
   }
 }
 

@@ -1,24 +1,30 @@
 /**
- * The run page: the link (delays, windows, messages in flight), the script editor and send,
- * drive buttons for teleop, the messages with their times, the events, the latest camera
- * picture, and the rover's path and pose on the yard map; live through `/ws/runs/{id}`.
+ * The run page, the console: map, camera and drive pad together; the link (delays, windows,
+ * messages in flight), the script editor with its preview, the messages with their times, the
+ * events, topics and plots; live through `/ws/runs/{id}`. The page is drawn first from the
+ * server's record of the run (its messages and events), so a reload loses nothing, and an
+ * ended run shows its results and a replay.
  */
 
 import { describeError, get, post } from "../api.js";
 import { confirmButton, h, replace, statusBox } from "../dom.js";
-import { formatDateTime } from "../format.js";
+import { formatClock, formatDateTime } from "../format.js";
 import { isTeacher } from "../roles.js";
 import { Rosbridge, socketUrl } from "../rosbridge.js";
+import { watchRunStatus } from "../console/run-status.js";
 import { cameraView } from "../widgets/camera.js";
 import { driveButtons } from "../widgets/drive.js";
 import { eventsLog } from "../widgets/events.js";
 import { linkStatePanel } from "../widgets/link-state.js";
 import { messagesPanel } from "../widgets/messages.js";
+import { plotsPanel } from "../widgets/plots.js";
 import { scriptEditor } from "../widgets/script-editor.js";
-import { yardMap } from "../widgets/yard-map.js";
-import { stopButton } from "./runs.js";
+import { topicsPanel } from "../widgets/topics.js";
+import { poseOf, yardMap } from "../widgets/yard-map.js";
+import { STATUS_WORDS, stopButton } from "./runs.js";
 
 const ROVER_CAMERAS = ["front"];
+const TRUTH_TOPIC = "/sim/ground_truth";
 
 /** @param {import("../app.js").ViewContext} ctx */
 export async function render({ main, user, params, setTitle }) {
@@ -42,28 +48,25 @@ export async function render({ main, user, params, setTitle }) {
   } catch (error) {
     problems.append(h("p", null, describeError(error, "load the mission")));
   }
-  if (mission) {
-    try {
-      const answer = await get(`/api/yards/${mission.yard_id}`);
-      yard = answer.map ?? answer.document ?? answer;
-    } catch (error) {
-      problems.append(h("p", null, describeError(error, "load the yard map")));
-    }
-  }
+  const [yardAnswer, record] = await Promise.all([
+    mission ? get(`/api/yards/${mission.yard_id}`).catch((error) => (problems.append(h("p", null, describeError(error, "load the yard map"))), null)) : null,
+    get(`/api/runs/${runId}/record`).catch((error) => (problems.append(h("p", null, describeError(error, "load the run's record"))), null)),
+  ]);
+  if (yardAnswer) yard = yardAnswer.map ?? yardAnswer.document ?? yardAnswer;
   mission = mission ?? { title: `mission ${run.mission_id}`, kind: "script", uplink_delay_s: null, downlink_delay_s: null, windows: null };
   if (mission.kind === "teamsim") return (await import("../teamsim/view.js")).render({ main, user, run, mission, setTitle, crumbs });
   setTitle(`Run ${runId}: ${mission.title}`);
 
-  const active = run.status === "active";
+  let active = run.status === "active";
+  const teacher = isTeacher(user);
   const driving = active && run.user_id === user.id;
   const notice = statusBox();
-  const report = (/** @type {string} */ text) => replace(notice, text);
+  const report = (/** @type {string} */ text, bad = false) => (replace(notice, text), notice.classList.toggle("alert", bad));
+  // what stops the person from acting, shown above the map, camera and pad: link loss, a stop
+  const banner = h("div", { class: "console-banner", role: "alert", id: "console-banner" });
+  const linkNotice = h("p", { class: "link-notice", hidden: true });
   const roverStatus = h("span");
 
-  const link = linkStatePanel({ mission, run });
-  const events = eventsLog();
-  const messages = messagesPanel({ runId });
-  const map = yardMap({ yard });
   /** @type {Rosbridge | null} */
   let socket = active ? new Rosbridge(socketUrl(run.ws_path || `/ws/runs/${runId}`), {
     onState(state, detail) {
@@ -71,90 +74,195 @@ export async function render({ main, user, params, setTitle }) {
         connecting: "Live link: connecting…",
         open: "Live link: connected.",
         closed: `Live link: lost (${detail}); reconnecting…`,
-        failed: `Live link: not available (${detail}). Showing the mission's settings; retrying…`,
+        failed: `Live link: not available (${detail}); retrying…`,
       };
       link.setSocketText(words[state]);
+      const down = state === "closed" || state === "failed";
+      if (state === "open") {
+        // notices that were true while it was down are not true now
+        linkNotice.hidden = true;
+        replace(linkNotice);
+        if (banner.classList.contains("lost")) (replace(banner), (banner.className = "console-banner"));
+        if (active) drive?.setEnabled(true);
+        topics.refreshList();
+      } else if (down && active) {
+        replace(banner, `Live link lost (${detail}): reconnecting… Driving is off until it is back; a script can still be sent.`);
+        banner.className = "console-banner lost";
+        drive?.setEnabled(false, "The live link is down: the drive buttons are off until it is back.");
+      }
     },
     onStatus(msg) {
-      if (msg.level === "error" || msg.level === "warning") events.add({ kind: `link ${msg.level}`, text: msg.msg });
+      if (msg.level !== "error" && msg.level !== "warning") return;
+      linkNotice.hidden = false;
+      replace(linkNotice, `The link says: ${msg.msg}`);
+      events.add({ kind: `link ${msg.level}`, message: msg.msg });
     },
   }) : null;
-  const subscribe = (/** @type {string} */ topic, /** @type {string} */ type, /** @type {(m: any) => void} */ cb, options = {}) =>
+  const subscribe = (/** @type {string} */ topic, /** @type {string} */ type, /** @type {(m: any, f?: any) => void} */ cb, options = {}) =>
     socket ? socket.subscribe(topic, type, cb, options) : () => {};
 
-  const camera = cameraView({ names: [...ROVER_CAMERAS, ...(yard?.cameras ?? []).map((/** @type {any} */ c) => c.name)], subscribe });
-  const widgets = [link, messages, camera];
+  const link = linkStatePanel({ mission, run });
+  const events = eventsLog();
+  const messages = messagesPanel({ runId });
+  /** @type {ReturnType<typeof scriptEditor> | null} */
+  let editor = null;
+  const map = yardMap({ yard, onPick: driving ? (x, y) => editor?.addLine(`goto ${x.toFixed(2)} ${y.toFixed(2)}`) : undefined });
+  const cameraNames = [...ROVER_CAMERAS, ...(yard?.cameras ?? []).map((/** @type {any} */ c) => c.name)];
+  const camera = cameraView({ names: cameraNames, subscribe });
+  const plots = plotsPanel({ truth: teacher });
+  const topics = topicsPanel({
+    stats: () => socket?.stats ?? null,
+    listTopics: () => (socket ? /** @type {Promise<any>} */ (socket.callService("/rosapi/topics", {})) : Promise.reject(new Error("no link"))),
+    watch: (topic, type) => subscribe(topic, type, () => {}),
+  });
+  /** @type {{destroy: () => void}[]} */
+  const widgets = [link, messages, camera, map, topics];
 
-  const right = [link.element];
   /** @type {HTMLElement[]} the driver's controls, made inert once the run is over */
   const controls = [];
-  if (driving && mission.kind !== "teamsim") {
-    const editor = scriptEditor({
+  const controlsColumn = [];
+  if (driving) {
+    editor = scriptEditor({
       runId,
       storageKey: `marsyard.script.${run.mission_id}`,
       onSent(answer) {
         // no due time yet while the uplink window is closed: LinkState will tell
         if (answer?.due_at) link.sent(String(answer.message_id ?? "?"), "/marsyard/script", new Date(answer.due_at).getTime());
+        map.setGhost(null);
         messages.load();
       },
+      onPreview: (answer) => map.setGhost(answer ? { points: answer.points, problem: answer.first_problem } : null),
+      startPose: () => map.lastPose(),
     });
     widgets.push(editor);
     controls.push(editor.element);
-    right.push(editor.element);
   }
+  /** @type {ReturnType<typeof driveButtons> | null} */
+  let drive = null;
   if (driving && mission.kind === "teleop") {
-    const drive = driveButtons({ publish: (topic, type, msg) => (socket ? socket.publish(topic, type, msg) : false) });
+    drive = driveButtons({ publish: (topic, type, msg) => (socket ? socket.publish(topic, type, msg) : false) });
+    drive.setEnabled(false, "Waiting for the live link…");
     widgets.push(drive);
     controls.push(drive.element);
-    right.push(drive.element);
+    controlsColumn.push(drive.element);
   }
-  right.push(messages.element, events.element);
+  if (editor) controlsColumn.push(editor.element);
 
-  const statusWord = h("span", null, run.status.replace("_", " "));
+  const statusWord = h("span", { id: "run-status" }, STATUS_WORDS[run.status] ?? run.status);
   const actions = h("div", { class: "actions" },
-    active && isTeacher(user) ? stopButton(run, report, () => finish("stopped")) : null,
-    active && (isTeacher(user) || run.user_id === user.id)
+    active && teacher ? stopButton(run, (text, bad) => report(text, bad), () => finish("stopped", new Date().toISOString(), true)) : null,
+    active && (teacher || run.user_id === user.id)
       ? confirmButton("End run", "Really end this run?", async () => {
           try {
-            await post(`/api/runs/${runId}/end`);
+            const ended = await post(`/api/runs/${runId}/end`);
             report("The run has ended.");
-            finish("ended");
+            finish("ended", ended?.ended_at);
           } catch (error) {
-            report(describeError(error, "end the run"));
+            report(describeError(error, "end the run"), true);
           }
         }, { class: "secondary" })
       : null);
 
-  /** The run is over: no more controls, no more live link. @param {string} status */
-  const finish = (status) => {
-    statusWord.textContent = status;
+  const resultsArea = h("div", { class: "results-area" });
+  /** @type {{destroy: () => void} | null} */
+  let results = null;
+  async function showResults(/** @type {any} */ given) {
+    const data = given ?? (await get(`/api/runs/${runId}/record`).catch(() => null));
+    if (!data) return;
+    const { resultsPanel } = await import("../console/results.js");
+    results?.destroy();
+    results = resultsPanel({ runId, record: data, map });
+    replace(resultsArea, results.element);
+  }
+
+  /** @type {() => void} */
+  let stopWatching = () => {};
+  let closeTimer = 0;
+  /**
+   * The run is over: controls off, the clock stopped; the live link stays open, so what is
+   * still on its way down arrives. @param {string} status @param {any} endedAt @param {boolean} [byMe]
+   */
+  const finish = (status, endedAt, byMe = false) => {
+    if (!active) return;
+    active = false;
+    stopWatching();
+    statusWord.textContent = STATUS_WORDS[status] ?? status;
     actions.replaceChildren();
-    socket?.close();
-    socket = null;
-    link.setSocketText(`Live link: closed (the run is ${status}).`);
+    link.ended(endedAt ?? Date.now());
     for (const element of controls) {
       element.setAttribute("inert", "");
       element.querySelectorAll("button, input, textarea, select").forEach((c) => /** @type {HTMLButtonElement} */ (c).disabled = true);
     }
+    drive?.setEnabled(false, `The run is ${STATUS_WORDS[status] ?? status}: driving is over.`);
+    const when = formatClock(endedAt ? new Date(endedAt) : new Date());
+    replace(banner, status === "stopped"
+      ? `Emergency stop at ${when}: ${byMe ? "you stopped" : "a teacher stopped"} the rover. What was already on its way down still arrives here.`
+      : `The run is ${STATUS_WORDS[status] ?? status} (at ${when}). What was already on its way down still arrives here.`);
+    banner.className = `console-banner ${status === "stopped" ? "stopped" : "over"}`;
+    if (socket) {
+      link.setSocketText(`Live link: open for what is still on its way (the run is ${STATUS_WORDS[status] ?? status}).`);
+      // what was sent before the end arrives within one downlink delay (a closed window: the
+      // record shows it later); then the link closes
+      const lingerMs = (Number(mission.downlink_delay_s) || 0) * 1000 + 10000;
+      closeTimer = window.setTimeout(() => {
+        socket?.close();
+        socket = null;
+        link.setSocketText(`Live link: closed (the run is ${STATUS_WORDS[status] ?? status}).`);
+      }, lingerMs);
+    }
+    // the record has what came in before the end; what is still in flight arrives live
+    window.setTimeout(() => showResults(null), 1500);
   };
 
-  replace(main,
-    crumbs,
+  const head = h("div", { class: "console-head" },
     h("h1", null, `Run ${runId}: ${mission.title}`),
     h("p", { class: "lead" },
       "Status: ", statusWord, ` · started ${formatDateTime(run.started_at)}`,
       run.ended_at ? ` · ended ${formatDateTime(run.ended_at)}` : "",
       driving ? " · you are driving" : active ? " · you are watching" : "",
       " ", roverStatus),
-    actions, notice, problems,
-    h("div", { class: "run-grid" },
-      h("div", { class: "column" }, map.element, camera.element),
-      h("div", { class: "column" }, right)));
+    actions);
+  replace(main,
+    crumbs, head, notice, problems, banner, linkNotice,
+    h("div", { class: "console", id: "console" },
+      h("div", { class: "console-map" }, map.element),
+      h("div", { class: "console-camera" }, camera.element, ...controlsColumn),
+      h("div", { class: "console-side" }, link.element, messages.element, events.element),
+      h("div", { class: "console-more" }, plots.element, topics.element)),
+    resultsArea);
+  main.classList.add("console-page");
+  map.attach();
+
+  // the record first: the path, the last known pose and the events this tab did not see
+  if (record) {
+    map.setRecordPath(record.path ?? []);
+    for (const event of record.events ?? []) events.add(event, { id: event.message_id, at: event.at });
+  }
+  if (!active) {
+    link.setSocketText(`Live link: closed (the run is ${STATUS_WORDS[run.status] ?? run.status}).`);
+    if (run.status === "stopped") (replace(banner, `Emergency stop at ${formatClock(run.ended_at)}: a teacher stopped the rover.`), (banner.className = "console-banner stopped"));
+    if (record) await showResults(record);
+  } else {
+    // a stop or an end by someone else shows at once, not after a reload
+    stopWatching = watchRunStatus(runId, (fresh) => finish(fresh.status, fresh.ended_at));
+  }
 
   subscribe("/marsyard/link", "marsyard_msgs/LinkState", (msg) => link.update(msg));
-  subscribe("/odom", "nav_msgs/Odometry", (msg) => map.addPose("odom", msg), { throttle_rate: 100 });
-  subscribe("/localization/pose", "geometry_msgs/PoseWithCovarianceStamped", (msg) => map.addPose("loc", msg));
-  subscribe("/marsyard/events", "marsyard_msgs/Event", (msg) => events.add(msg));
+  subscribe("/odom", "nav_msgs/Odometry", (msg) => {
+    map.addPose("odom", msg);
+    plots.odometry(msg, poseOf(msg));
+  }, { throttle_rate: 100 });
+  subscribe("/localization/pose", "geometry_msgs/PoseWithCovarianceStamped", (msg) => {
+    map.addPose("loc", msg);
+    plots.localized(poseOf(msg));
+  });
+  if (teacher) {
+    subscribe(TRUTH_TOPIC, "geometry_msgs/PoseStamped", (msg) => {
+      map.addPose("truth", msg);
+      plots.truth(poseOf(msg));
+    }, { throttle_rate: 100 });
+  }
+  subscribe("/marsyard/events", "marsyard_msgs/Event", (msg, frame) => events.add(msg, { id: frame?.id }));
   subscribe("/marsyard/status", "marsyard_msgs/RoverStatus", (msg) => {
     const parts = [];
     if (typeof msg?.battery_percentage === "number") parts.push(`battery ${Math.round(msg.battery_percentage)}%`);
@@ -162,12 +270,15 @@ export async function render({ main, user, params, setTitle }) {
     if (typeof msg?.localized === "boolean") parts.push(msg.localized ? "localized" : "not localized");
     replace(roverStatus, parts.length ? `· rover: ${parts.join(", ")}` : "");
   });
-  if (!active) link.setSocketText(`Live link: closed (the run is ${run.status.replace("_", " ")}).`);
   socket?.connect();
 
   return () => {
+    stopWatching();
+    window.clearTimeout(closeTimer);
     socket?.close();
     socket = null;
+    results?.destroy();
+    main.classList.remove("console-page");
     widgets.forEach((w) => w.destroy());
   };
 }

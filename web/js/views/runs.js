@@ -5,24 +5,34 @@ import { confirmButton, h, replace, statusBox, table } from "../dom.js";
 import { formatDateTime } from "../format.js";
 import { isTeacher } from "../roles.js";
 
-const STATUS_WORDS = { active: "active", ended: "ended", taken_over: "taken over", stopped: "stopped (emergency)" };
+/** @type {Record<string, string>} */
+export const STATUS_WORDS = { active: "active", ended: "ended", taken_over: "taken over", stopped: "stopped (emergency)" };
 
 /**
- * The emergency stop: bypasses the delay line, stops the rover now, and is logged.
+ * The emergency stop: bypasses the delay line, stops the rover now, and is logged. One
+ * deliberate press does it (no confirm step: in an emergency a second question costs time);
+ * the button is large and red, and it cannot be pressed twice while the stop is on its way.
  * @param {any} run
- * @param {(text: string) => void} report
+ * @param {(text: string, bad?: boolean) => void} report
  * @param {() => void} [after] called once the stop is accepted (to show the run stopped)
  */
 export function stopButton(run, report, after) {
-  return confirmButton("Emergency stop", "Really stop the rover now?", async () => {
+  const button = /** @type {HTMLButtonElement} */ (h("button", { type: "button", class: "danger stop", "aria-label": `Emergency stop run ${run.id}` }, "Emergency stop"));
+  button.addEventListener("click", async () => {
+    button.disabled = true;
+    button.textContent = "Stopping…";
     try {
       await post(`/api/runs/${run.id}/stop`);
       report(`Emergency stop sent to run ${run.id}: it bypasses the delay.`);
+      button.textContent = "Stopped";
       after?.();
     } catch (error) {
-      report(describeError(error, "stop the rover"));
+      report(describeError(error, "stop the rover"), true);
+      button.disabled = false;
+      button.textContent = "Emergency stop";
     }
-  }, { class: "danger stop", "aria-label": `Emergency stop run ${run.id}` });
+  });
+  return button;
 }
 
 /** @param {import("../app.js").ViewContext} ctx */
@@ -32,7 +42,7 @@ export async function render({ main, user, setTitle }) {
   const notice = statusBox();
   const listArea = h("div");
   replace(main, h("h1", null, title), notice, h("section", { "aria-label": "Run list" }, listArea));
-  const report = (/** @type {string} */ text) => replace(notice, text);
+  const report = (/** @type {string} */ text, bad = false) => (replace(notice, text), notice.classList.toggle("alert", bad));
 
   const load = async () => {
     let runs;
@@ -53,7 +63,7 @@ export async function render({ main, user, setTitle }) {
       h("a", { href: `#/runs/${run.id}` }, `Run ${run.id}`),
       missionTitle(run.mission_id),
       userName(run.user_id),
-      /** @type {Record<string, string>} */ (STATUS_WORDS)[run.status] || run.status,
+      STATUS_WORDS[run.status] || run.status,
       formatDateTime(run.started_at),
       run.ended_at ? formatDateTime(run.ended_at) : "–",
       h("span", { class: "actions" },
@@ -65,7 +75,7 @@ export async function render({ main, user, setTitle }) {
                 report(`Run ${run.id} ended.`);
                 await load();
               } catch (error) {
-                report(describeError(error, "end the run"));
+                report(describeError(error, "end the run"), true);
               }
             }, { class: "secondary", "aria-label": `End run ${run.id}` })
           : null),

@@ -1,7 +1,8 @@
 /**
  * The latest camera picture: `sensor_msgs/CompressedImage` (JPEG, base64 in rosbridge JSON)
  * from `/camera/NAME/image/compressed`; the camera is chosen from the rover's own ("front")
- * and the yard's fixed cameras.
+ * and the yard's fixed cameras. Pictures are painted newest-wins (one decoding at a time), and
+ * the full-quality pictures a `capture` step takes are kept below it.
  */
 
 import { h, replace } from "../dom.js";
@@ -34,6 +35,7 @@ export function cameraView({ names, subscribe }) {
   /** @type {() => void} */
   let unsubscribe = () => {};
   const known = new Set();
+  const captures = h("ul", { class: "captures", "aria-label": "Pictures taken", hidden: true });
 
   /** @param {string[]} more */
   function addNames(more) {
@@ -54,11 +56,40 @@ export function cameraView({ names, subscribe }) {
       if (!url) return;
       const stampMs = timeMs(msg.header?.stamp);
       const when = Number.isFinite(stampMs) ? new Date(stampMs) : new Date();
-      picture.src = url;
-      picture.alt = `Latest picture from camera ${name}, taken at ${formatClock(when)}`;
-      picture.hidden = false;
-      replace(caption, `${name} · taken ${formatClock(when)} · received ${formatClock(new Date())}`);
+      const frame = String(msg.header?.frame_id ?? "");
+      if (frame.startsWith("capture:")) addCapture(name, url, when);
+      // newest wins: a frame that arrives while the last one decodes replaces it
+      latest = { url, name, when };
+      if (!painting) paint();
     });
+  }
+
+  /** @type {{url: string, name: string, when: Date} | null} */
+  let latest = null;
+  let painting = false;
+  let painted = 0;
+  function paint() {
+    const next = latest;
+    latest = null;
+    if (!next) return;
+    painting = true;
+    picture.src = next.url;
+    picture.alt = `Latest picture from camera ${next.name}, taken at ${formatClock(next.when)}`;
+    picture.hidden = false;
+    replace(caption, `${next.name} · taken ${formatClock(next.when)} · received ${formatClock(new Date())}`);
+    picture.decode().catch(() => {}).finally(() => {
+      painted += 1;
+      picture.dataset.painted = String(painted);
+      painting = false;
+      if (latest) requestAnimationFrame(paint);
+    });
+  }
+
+  /** A full-quality picture the rover took (`capture`): kept in the strip below. @param {string} name @param {string} url @param {Date} when */
+  function addCapture(name, url, when) {
+    captures.hidden = false;
+    captures.prepend(h("li", null, h("a", { href: url, download: `capture-${name}-${when.getTime()}.jpg` },
+      h("img", { src: url, alt: `Picture taken by ${name} at ${formatClock(when)}`, class: "capture" })), h("span", null, `${name} ${formatClock(when)}`)));
   }
 
   addNames(names);
@@ -66,10 +97,12 @@ export function cameraView({ names, subscribe }) {
   const element = h("section", { class: "panel camera-panel", "aria-labelledby": "camera-title" },
     h("h2", { id: "camera-title" }, "Camera"),
     h("div", { class: "field" }, h("label", { for: "camera-choice" }, "Camera"), choice),
-    h("figure", null, picture, caption));
+    h("figure", null, h("div", { class: "camera-frame" }, picture), caption),
+    captures);
   if (names.length) watch();
   return {
     element,
+    addNames,
     destroy: () => unsubscribe(),
   };
 }

@@ -60,9 +60,11 @@ export function readLinkState(msg) {
  */
 export function linkStatePanel({ mission, run }) {
   const startedMs = timeMs(run.started_at);
+  let endedMs = timeMs(run.ended_at); // the run clock stops when the run ends
   const socketLine = h("p", { class: "socket", role: "status" }, "Live link: connecting…");
   const list = h("dl", { class: "facts" });
-  const flightList = h("ul", { class: "in-flight", "aria-label": "Messages in flight" });
+  // a box of its own height: a growing list never moves what is below it
+  const flightList = h("ul", { class: "in-flight", "aria-label": "Messages in flight", tabindex: "0" });
   const source = h("p", { class: "hint" });
   const element = h("section", { class: "panel link", "aria-labelledby": "link-title" },
     h("h2", { id: "link-title" }, "Link"), socketLine, list, h("h3", null, "In flight"), flightList, source);
@@ -104,7 +106,7 @@ export function linkStatePanel({ mission, run }) {
   }
 
   function draw() {
-    const t = (now() - startedMs) / 1000;
+    const t = ((Number.isFinite(endedMs) ? endedMs : now()) - startedMs) / 1000;
     const upDelay = live?.up.delay ?? mission.uplink_delay_s;
     const downDelay = live?.down.delay ?? mission.downlink_delay_s;
     replace(list,
@@ -149,6 +151,12 @@ export function linkStatePanel({ mission, run }) {
     /** A message this page sent. @param {string} id @param {string} what @param {number} dueMs */
     sent(id, what, dueMs) {
       sentHere.set(id, { id, what, direction: "up", dueMs });
+      draw();
+    },
+    /** The run ended at this time (ISO text or epoch ms): the clock stops. @param {any} at */
+    ended(at) {
+      const ms = typeof at === "number" ? at : timeMs(at);
+      endedMs = Number.isFinite(ms) ? ms : now();
       draw();
     },
     /** @param {string} text */

@@ -1,7 +1,9 @@
 /**
  * The script editor: a text area with line numbers, "Send script", and each validation error
  * the server answers (422, every issue with its 1-based line and column) shown in a list and
- * marked at its line; choosing an error puts the caret there.
+ * marked at its line; choosing an error puts the caret there, and focus goes to the list when a
+ * script is refused. "Preview" asks the server for the expected path (drawn on the map as a
+ * ghost) and marks the first step that would hit an obstacle or leave the yard at its line.
  */
 
 import { ApiError, describeError, post } from "../api.js";
@@ -41,13 +43,16 @@ export function offsetOf(text, line, column) {
 }
 
 /**
- * @param {{runId: number, onSent: (answer: any) => void, storageKey: string}} args
+ * @param {{runId: number, onSent: (answer: any) => void, storageKey: string,
+ *   onPreview?: (answer: any | null) => void, startPose?: () => ({x: number, y: number, heading: number} | null)}} args
  */
-export function scriptEditor({ runId, onSent, storageKey }) {
+export function scriptEditor({ runId, onSent, storageKey, onPreview, startPose }) {
   const textarea = /** @type {HTMLTextAreaElement} */ (h("textarea", { id: "script-text", class: "code", rows: 12, spellcheck: "false", autocapitalize: "none", wrap: "off" }));
   textarea.value = localStorage.getItem(storageKey) ?? EXAMPLE;
   const gutter = h("div", { class: "gutter", "aria-hidden": "true" });
-  const issuesBox = h("div", { class: "alert issues", role: "alert" });
+  const issuesBox = h("div", { class: "alert issues", role: "alert", tabindex: "-1", id: "script-issues" });
+  const previewButton = /** @type {HTMLButtonElement} */ (h("button", { type: "button", class: "secondary" }, "Preview"));
+  const previewNote = h("p", { class: "status", role: "status", id: "preview-note" });
   const result = h("p", { class: "status", role: "status" });
   const send = /** @type {HTMLButtonElement} */ (h("button", { type: "submit" }, "Send script"));
   /** @type {Set<number>} */
@@ -79,6 +84,7 @@ export function scriptEditor({ runId, onSent, storageKey }) {
         },
       }, `Line ${issue.line}, column ${issue.column}: ${issue.message}`)))));
     drawGutter();
+    issuesBox.focus(); // the person reads the problems next, not the page body
   }
 
   function clearIssues() {
@@ -91,6 +97,46 @@ export function scriptEditor({ runId, onSent, storageKey }) {
   textarea.addEventListener("input", () => {
     localStorage.setItem(storageKey, textarea.value);
     drawGutter();
+    if (previewed) clearPreview();
+  });
+
+  let previewed = false;
+  function clearPreview() {
+    previewed = false;
+    replace(previewNote);
+    previewNote.classList.remove("bad");
+    onPreview?.(null);
+  }
+
+  previewButton.addEventListener("click", async () => {
+    previewButton.disabled = true;
+    replace(previewNote, "Previewing…");
+    const pose = startPose?.();
+    const start = pose ? { x: pose.x, y: pose.y, heading_deg: (pose.heading * 180) / Math.PI } : undefined;
+    try {
+      const answer = await post(`/api/runs/${runId}/script/preview`, start ? { text: textarea.value, start } : { text: textarea.value });
+      clearIssues();
+      previewed = true;
+      onPreview?.(answer);
+      const problem = answer.first_problem;
+      const seconds = Math.round(answer.duration_s);
+      if (problem) {
+        badLines = new Set([problem.line]);
+        drawGutter();
+        previewNote.classList.add("bad");
+        replace(previewNote, `Line ${problem.line} (step ${problem.step + 1}) would ${problem.in_obstacle ? "hit an obstacle" : "leave the yard"} at x ${problem.x.toFixed(2)} m, y ${problem.y.toFixed(2)} m.`);
+      } else {
+        previewNote.classList.remove("bad");
+        replace(previewNote, `Preview: the dashed path on the map, about ${seconds} s of driving; no step hits a wall or leaves the yard.`);
+      }
+    } catch (error) {
+      const issues = scriptIssues(error);
+      onPreview?.(null);
+      if (issues) showIssues(issues);
+      else replace(previewNote, describeError(error, "preview the script"));
+    } finally {
+      previewButton.disabled = false;
+    }
   });
   textarea.addEventListener("scroll", () => (gutter.scrollTop = textarea.scrollTop));
 
@@ -100,7 +146,8 @@ export function scriptEditor({ runId, onSent, storageKey }) {
       h("label", { for: "script-text" }, "Script"),
       h("div", { class: "editor" }, gutter, textarea),
       issuesBox,
-      h("div", { class: "row center" }, send, result),
+      h("div", { class: "row center" }, send, previewButton, result),
+      previewNote,
       h("details", null, h("summary", null, "Script language"),
         h("p", null, "One operation a line, # starts a comment; metres, degrees, seconds:"),
         h("code", { class: "block" }, "forward D · back D · turn A · goto X Y · face A · speed V · wait S · capture [CAMERA] · scan · repeat N { … }")))
@@ -112,6 +159,7 @@ export function scriptEditor({ runId, onSent, storageKey }) {
     try {
       const answer = await post(`/api/runs/${runId}/script`, { text: textarea.value });
       clearIssues();
+      result.classList.remove("bad");
       const id = String(answer?.message_id ?? "?");
       if (answer?.due_at) {
         lastSent = { id, dueMs: new Date(answer.due_at).getTime() };
@@ -123,6 +171,7 @@ export function scriptEditor({ runId, onSent, storageKey }) {
       onSent(answer);
     } catch (error) {
       const issues = scriptIssues(error);
+      result.classList.add("bad");
       if (issues) {
         showIssues(issues);
         replace(result, "Not sent: fix the script and send again.");
@@ -131,6 +180,8 @@ export function scriptEditor({ runId, onSent, storageKey }) {
       }
     } finally {
       send.disabled = false;
+      // disabling the button dropped focus to the body: give it back
+      if (document.activeElement === document.body) send.focus();
     }
   });
 
@@ -143,5 +194,15 @@ export function scriptEditor({ runId, onSent, storageKey }) {
   }
   const timer = window.setInterval(() => lastSent && lastSent.dueMs > Date.now() - 1000 && drawResult(), 1000);
   drawGutter();
-  return { element: form, destroy: () => window.clearInterval(timer) };
+  return {
+    element: form,
+    /** Append a step (a "goto" picked on the map) as a new line. @param {string} line */
+    addLine(line) {
+      const text = textarea.value.replace(/\n*$/, "");
+      textarea.value = `${text}${text ? "\n" : ""}${line}\n`;
+      textarea.dispatchEvent(new Event("input"));
+      replace(previewNote, `Added “${line}” to the script.`);
+    },
+    destroy: () => window.clearInterval(timer),
+  };
 }

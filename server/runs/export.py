@@ -1,0 +1,98 @@
+"""A run's record as a download: JSON (the record itself), CSV (one row a message) and MCAP.
+
+MCAP is written with the `mcap` package (the format's reference library, so Foxglove and
+Lichtblick open the file as they open their own): one JSON-encoded channel per topic, each
+with the JSON schema of its message type, and every message logged at its delivery time
+(its due or sent time if it never arrived) and published at its sent time.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import io
+from functools import cache
+from typing import Any
+
+import orjson
+from mcap.writer import CompressionType, Writer
+
+from rover_agent.msgs import ESTOP_TOPIC, topic_spec
+
+CSV_COLUMNS = (
+    "message_id",
+    "direction",
+    "topic",
+    "op",
+    "status",
+    "bypass",
+    "sent_at",
+    "departed_at",
+    "due_at",
+    "delivered_at",
+    "note",
+    "msg",
+)
+
+
+def to_json(record: dict[str, Any]) -> bytes:
+    return orjson.dumps(record, option=orjson.OPT_INDENT_2)
+
+
+def to_csv(record: dict[str, Any]) -> str:
+    """One row a message, its decoded message as JSON text in the last column."""
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(CSV_COLUMNS)
+    for message in record["messages"]:
+        row = [message.get(column) for column in CSV_COLUMNS[:-1]]
+        row = ["" if value is None else value for value in row]
+        writer.writerow([*row, orjson.dumps(message.get("msg")).decode()])
+    return out.getvalue()
+
+
+@cache
+def _type_and_schema(topic: str) -> tuple[str, bytes]:
+    spec = ESTOP_TOPIC if topic == ESTOP_TOPIC.name else topic_spec(topic)
+    if spec is None:  # a service call or reply: no fixed type
+        return "marsyard_msgs/Unknown", b'{"type": "object"}'
+    return spec.type, orjson.dumps(spec.model.model_json_schema())
+
+
+def _ns(value: str | None) -> int | None:
+    if not value:
+        return None
+    return int(dt.datetime.fromisoformat(value).timestamp() * 1e9)
+
+
+def to_mcap(record: dict[str, Any]) -> bytes:
+    out = io.BytesIO()
+    writer = Writer(out, compression=CompressionType.NONE)
+    writer.start(profile="", library="marsyard")
+    run = record["run"]
+    writer.add_metadata("marsyard.run", {k: str(v) for k, v in run.items()})
+    channels: dict[str, int] = {}
+    for sequence, message in enumerate(record["messages"]):
+        topic = message["topic"]
+        if topic not in channels:
+            type_name, schema = _type_and_schema(topic)
+            schema_id = writer.register_schema(
+                name=type_name, encoding="jsonschema", data=schema
+            )
+            channels[topic] = writer.register_channel(
+                topic=topic,
+                message_encoding="json",
+                schema_id=schema_id,
+                metadata={"direction": message["direction"]},
+            )
+        sent = _ns(message["sent_at"]) or 0
+        logged = _ns(message["delivered_at"]) or _ns(message["due_at"]) or sent
+        writer.add_message(
+            channel_id=channels[topic],
+            log_time=logged,
+            publish_time=sent,
+            sequence=sequence,
+            data=orjson.dumps(message["msg"] if message["msg"] is not None else {}),
+        )
+    writer.finish()
+    return out.getvalue()

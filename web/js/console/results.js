@@ -1,0 +1,119 @@
+/**
+ * An ended run's results, from its record: the downloads (JSON, CSV, MCAP for Foxglove), the
+ * final pose, the pictures taken, every message with its times (a page at a time, so a record
+ * of ten thousand messages opens at once), and a replay of the path on a timeline with play,
+ * pause and speed.
+ */
+
+import { h, replace } from "../dom.js";
+import { formatClock, formatDuration } from "../format.js";
+import { timeMs } from "../widgets/link-state.js";
+
+const PAGE = 100;
+const SPEEDS = [1, 2, 5, 10, 60];
+const TICK_MS = 100;
+
+/** The replayable poses of a record: [epoch ms, {x, y, theta}] in time order. @param {any} record */
+export function replayPoses(record) {
+  const poses = [];
+  for (const event of record.events ?? []) {
+    const pose = event.pose;
+    if (!pose || (pose.x === 0 && pose.y === 0 && pose.theta === 0)) continue;
+    const stamp = timeMs(event.stamp);
+    const ms = Number.isFinite(stamp) ? stamp : timeMs(event.at);
+    if (Number.isFinite(ms)) poses.push({ ms, x: pose.x, y: pose.y, theta: pose.theta, kind: event.kind });
+  }
+  return poses.sort((a, b) => a.ms - b.ms);
+}
+
+/** @param {any} m a record message */
+function messageRow(m) {
+  const when = (/** @type {any} */ v) => (v ? formatClock(v) : "–");
+  return h("tr", null,
+    h("td", null, m.message_id), h("td", null, m.direction), h("td", null, h("code", null, m.topic)),
+    h("td", null, `${m.status}${m.bypass ? ", emergency stop (no delay)" : ""}${m.note ? `, ${m.note}` : ""}`),
+    h("td", null, when(m.sent_at)), h("td", null, when(m.departed_at)), h("td", null, when(m.due_at)), h("td", null, when(m.delivered_at)));
+}
+
+/**
+ * @param {{runId: number, record: any, map: ReturnType<typeof import("../widgets/yard-map.js").yardMap>}} args
+ */
+export function resultsPanel({ runId, record, map }) {
+  const messages = record.messages ?? [];
+  const final = record.final_pose;
+  const captures = record.captures ?? [];
+  const download = (/** @type {string} */ format, /** @type {string} */ label) =>
+    h("a", { class: "button secondary", href: `/api/runs/${runId}/export?format=${format}`, download: `run-${runId}.${format}` }, label);
+
+  // every message, a page at a time
+  let page = Math.max(0, Math.ceil(messages.length / PAGE) - 1);
+  const body = h("tbody");
+  const pageNote = h("span", { role: "status" });
+  const prev = /** @type {HTMLButtonElement} */ (h("button", { type: "button", class: "secondary small" }, "Older"));
+  const next = /** @type {HTMLButtonElement} */ (h("button", { type: "button", class: "secondary small" }, "Newer"));
+  function drawPage() {
+    const pages = Math.max(1, Math.ceil(messages.length / PAGE));
+    page = Math.min(Math.max(0, page), pages - 1);
+    replace(body, messages.slice(page * PAGE, (page + 1) * PAGE).map(messageRow));
+    replace(pageNote, messages.length ? `Messages ${page * PAGE + 1}–${Math.min(messages.length, (page + 1) * PAGE)} of ${messages.length}` : "No messages.");
+    prev.disabled = page === 0;
+    next.disabled = page >= pages - 1;
+  }
+  prev.addEventListener("click", () => ((page -= 1), drawPage()));
+  next.addEventListener("click", () => ((page += 1), drawPage()));
+
+  // the replay: the recorded path up to the timeline's time
+  const poses = replayPoses(record);
+  const startMs = timeMs(record.run?.started_at);
+  const endMs = Math.max(timeMs(record.run?.ended_at) || 0, poses.length ? poses[poses.length - 1].ms : 0, startMs);
+  const span = Math.max(1, endMs - startMs);
+  const slider = /** @type {HTMLInputElement} */ (h("input", { id: "replay-time", type: "range", min: 0, max: span, step: 100, value: String(span) }));
+  const play = /** @type {HTMLButtonElement} */ (h("button", { type: "button" }, "Play"));
+  const speed = /** @type {HTMLSelectElement} */ (h("select", { id: "replay-speed" }, SPEEDS.map((s) => h("option", { value: String(s) }, `${s}×`))));
+  const clock = h("span", { class: "replay-clock", role: "status" });
+  let timer = 0;
+  function show() {
+    const at = startMs + Number(slider.value);
+    map.setRecordPath(poses.filter((p) => p.ms <= at));
+    const last = [...poses].reverse().find((p) => p.ms <= at);
+    replace(clock, `${formatDuration(Math.round(Number(slider.value) / 1000))} of ${formatDuration(Math.round(span / 1000))}${last ? ` · ${last.kind.replace(/_/g, " ")} at x ${last.x.toFixed(2)} m, y ${last.y.toFixed(2)} m` : ""}`);
+  }
+  function pause() {
+    window.clearInterval(timer);
+    timer = 0;
+    play.textContent = "Play";
+  }
+  play.addEventListener("click", () => {
+    if (timer) return pause();
+    if (Number(slider.value) >= span) slider.value = "0";
+    play.textContent = "Pause";
+    timer = window.setInterval(() => {
+      slider.value = String(Math.min(span, Number(slider.value) + TICK_MS * Number(speed.value)));
+      show();
+      if (Number(slider.value) >= span) pause();
+    }, TICK_MS);
+  });
+  slider.addEventListener("input", show);
+
+  const element = h("section", { class: "panel results-panel", "aria-labelledby": "results-title" },
+    h("h2", { id: "results-title" }, "Results"),
+    h("p", { class: "row center" }, "Download the record: ", download("json", "JSON"), download("csv", "CSV"), download("mcap", "MCAP (Foxglove)")),
+    h("dl", { class: "facts" },
+      h("dt", null, "Final pose"), h("dd", null, final ? `x ${final.x.toFixed(2)} m, y ${final.y.toFixed(2)} m, heading ${Math.round((((final.theta * 180) / Math.PI) % 360 + 360) % 360)}°` : "not reported"),
+      h("dt", null, "Events"), h("dd", null, String(record.events?.length ?? 0)),
+      h("dt", null, "Messages"), h("dd", null, String(messages.length)),
+      h("dt", null, "Pictures taken"), h("dd", null, captures.length
+        ? h("ul", { class: "plain" }, captures.map((c) => h("li", null, `${c.camera || "camera"} at ${formatClock(timeMs(c.stamp) || c.at)}${c.pose ? `, x ${Number(c.pose.x).toFixed(2)} m, y ${Number(c.pose.y).toFixed(2)} m` : ""}`)))
+        : "none")),
+    h("h3", null, "Replay"),
+    h("div", { class: "replay row center" }, play, h("label", { for: "replay-time" }, "Time"), slider, h("label", { for: "replay-speed" }, "Speed"), speed, clock),
+    h("h3", null, "Every message"),
+    h("div", { class: "row center" }, prev, next, pageNote),
+    h("div", { class: "scroll", tabindex: "0", role: "region", "aria-label": "Every message of the run" }, h("table", null,
+      h("caption", null, "Every message of the run with its times"),
+      h("thead", null, h("tr", null, ["Message", "Direction", "Topic", "Status", "Sent", "Departed", "Due", "Delivered"].map((t) => h("th", { scope: "col" }, t)))),
+      body)));
+  drawPage();
+  show();
+  return { element, destroy: pause };
+}
