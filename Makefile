@@ -27,7 +27,16 @@ browser:
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
 	  || echo "chromium is not installed: the browser tests will be skipped"; }
 
-test: $(STAMP) browser
+# axe-core for the browser tests' accessibility checks, from the npm registry at a pinned version.
+AXE_VERSION := 4.10.2
+AXE := tests/web/vendor/axe-core-$(AXE_VERSION)/axe.min.js
+$(AXE):
+	@mkdir -p $(dir $@) && tmp=$$(mktemp -d) && trap 'rm -rf $$tmp' EXIT && \
+	( cd $$tmp && npm pack --silent axe-core@$(AXE_VERSION) >/dev/null && tar xzf axe-core-$(AXE_VERSION).tgz ) && \
+	cp $$tmp/package/axe.min.js $$tmp/package/LICENSE $(dir $@) \
+	|| echo "axe-core could not be fetched: the accessibility checks will be skipped"
+
+test: $(STAMP) browser $(AXE)
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -q
 
 lint: $(STAMP)

@@ -76,9 +76,7 @@ def to_mcap(record: dict[str, Any]) -> bytes:
         topic = message["topic"]
         if topic not in channels:
             type_name, schema = _type_and_schema(topic)
-            schema_id = writer.register_schema(
-                name=type_name, encoding="jsonschema", data=schema
-            )
+            schema_id = writer.register_schema(name=type_name, encoding="jsonschema", data=schema)
             channels[topic] = writer.register_channel(
                 topic=topic,
                 message_encoding="json",

@@ -353,6 +353,22 @@ ROWS: list[Row] = [
         args={"run_id": "X"},
     ),
     Row("POST", "/api/runs/{run_id}/end", ex(404, admin=200, teacher=200), args={"run_id": "Y"}),
+    # a run's record, its downloads and a script's preview: whoever sees the run
+    *(
+        Row(
+            method,
+            route,
+            ex(404, admin=200, teacher=200, student=200, observer=200),
+            args={"run_id": "X"},
+            body=body,
+        )
+        for method, route, body in (
+            ("GET", "/api/runs/{run_id}/record", None),
+            ("GET", "/api/runs/{run_id}/export", None),
+            ("POST", "/api/runs/{run_id}/script/preview", {"text": "forward 0.5\n"}),
+        )
+    ),
+    Row("GET", "/api/runs/{run_id}/record", ex(404, admin=200, teacher=200), args={"run_id": "Y"}),
     # --- the link's run endpoints (rows run once the routes exist; see PENDING) -----------
     Row(
         "POST",
