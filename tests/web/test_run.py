@@ -128,7 +128,9 @@ def test_a_student_starts_a_run_and_sees_the_link_state(
     expect(page.get_by_role("status").filter(has_text="The run has ended.")).to_be_visible()
     # the link stays open for what is still on its way down, then closes
     expect(link.get_by_role("status")).to_have_text(
-        re.compile(r"^Live link: (open for what is still on its way|closed) \(the run is ended\)\.$")
+        re.compile(
+            r"^Live link: (open for what is still on its way|closed) \(the run is ended\)\.$"
+        )
     )
     expect(page.get_by_role("button", name="Send script")).to_be_disabled()
     assert teacher_api.get(f"/api/runs/{run_id}").json()["status"] == "ended"

@@ -1,0 +1,251 @@
+"""The console as a student drives by it: hold to drive (mouse, touch, keyboard) on the real
+sim rover, the emergency stop seen on both pages at once, a lost link, a refused second run,
+focus after a refused script."""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+from playwright.sync_api import Browser, Page, expect
+
+from tests.web.conftest import Person
+from tests.web.console_support import (
+    LinkCutter,
+    World,
+    make_mission,
+    make_world,
+    publishing_rover,
+    sim_rover,
+)
+from tests.web.live import LiveServer
+from tests.web.support import BROWSER_TESTS, save_login_state
+
+pytestmark = BROWSER_TESTS
+ROVER_TOPICS = {"/odom": "nav_msgs/Odometry", "/marsyard/events": "marsyard_msgs/Event"}
+
+
+@pytest.fixture(scope="module")
+def world(
+    teacher_api: httpx.Client, make_student: Callable[..., Person], unique: Callable[[str], str]
+) -> World:
+    return make_world(teacher_api, make_student(display_name="Sally Ride"), unique)
+
+
+@pytest.fixture(scope="module")
+def student_state(
+    browser: Browser, server: LiveServer, world: World, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    path = tmp_path_factory.mktemp("state") / "student.json"
+    return save_login_state(
+        browser, server.url, world.student.username, world.student.password, path
+    )
+
+
+@pytest.fixture
+def student_api(server: LiveServer, world: World) -> httpx.Client:
+    return server.api(world.student.username, world.student.password)
+
+
+def heading_deg(page: Page) -> float:
+    text = page.locator("#pose-readout").inner_text()
+    found = re.search(r"Odometry: x [-\d.]+ m, y [-\d.]+ m, heading (\d+)°", text)
+    assert found, text
+    return float(found.group(1))
+
+
+def connected(page: Page) -> None:
+    expect(page.get_by_role("region", name="Link").get_by_role("status")).to_have_text(
+        "Live link: connected."
+    )
+
+
+@pytest.fixture
+def sim_run(
+    server: LiveServer, teacher_api: httpx.Client, student_api: httpx.Client, world: World,
+    unique: Callable[[str], str], tmp_path: Path,
+) -> Iterator[int]:  # fmt: skip
+    """A teleop run of the student's on a rover driven by the real sim daemon."""
+    mission, rover = make_mission(teacher_api, world, unique)
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    with sim_rover(server, rover, tmp_path):
+        yield run["id"]
+
+
+@pytest.mark.slow
+def test_holding_turn_left_turns_the_sim_rover_and_the_pad_stays_put(
+    open_page: Callable[..., Page], student_state: Path, sim_run: int
+) -> None:
+    page = open_page(student_state)
+    page.goto(f"/#/runs/{sim_run}")
+    connected(page)
+    expect(page.locator("#pose-readout")).to_contain_text("Odometry:", timeout=30_000)
+    before = heading_deg(page)
+    turn = page.get_by_role("button", name="Turn left")
+    box = turn.bounding_box()
+    assert box is not None
+    turn.hover()
+    page.mouse.down()
+    page.wait_for_timeout(1000)
+    during = turn.bounding_box()
+    page.wait_for_timeout(1000)
+    page.mouse.up()
+    # the layout did not move under the pressed button, and the press counted its own commands
+    assert during is not None and (during["x"], during["y"]) == (box["x"], box["y"])
+    status = page.get_by_role("region", name="Drive").get_by_role("status")
+    expect(status).to_contain_text(re.compile(r"Turn left: (9|1\d) commands sent in that press"))
+    page.wait_for_timeout(1500)  # the last commands arrive and the rover settles
+    turned = (heading_deg(page) - before) % 360
+    # 2 s at the sim's 45°/s is about 90°; the broken pad gave 18°
+    assert 60 <= turned <= 120, (before, turned)
+
+    # the next press counts from zero
+    page.keyboard.down("ArrowUp")
+    page.wait_for_timeout(500)
+    page.keyboard.up("ArrowUp")
+    expect(status).to_contain_text(re.compile(r"Forward: [2-4] commands sent in that press"))
+
+
+def test_touch_and_keys_hold_to_drive_and_letting_go_stops(
+    open_page: Callable[..., Page], student_state: Path, server: LiveServer,
+    teacher_api: httpx.Client, student_api: httpx.Client, world: World,
+    unique: Callable[[str], str],
+) -> None:  # fmt: skip
+    mission, rover = make_mission(teacher_api, world, unique)
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    with publishing_rover(server, rover["token"], lambda _tick: [], ROVER_TOPICS) as fake:
+        page = open_page(student_state, has_touch=True)
+        page.goto(f"/#/runs/{run['id']}")
+        connected(page)
+        back = page.get_by_role("button", name="Back")
+        box = back.bounding_box()
+        assert box is not None
+        cdp = page.context.new_cdp_session(page)
+        point = {"x": box["x"] + box["width"] / 2, "y": box["y"] + box["height"] / 2}
+        cdp.send("Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": [point]})
+        page.wait_for_timeout(1200)
+        cdp.send("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
+        status = page.get_by_role("region", name="Drive").get_by_role("status")
+        expect(status).to_contain_text(re.compile(r"Back: ([5-9]) commands sent in that press"))
+
+        # W on the page (not in a text field) drives forward while held
+        page.locator("h1").click()
+        page.keyboard.down("w")
+        page.wait_for_timeout(700)
+        page.keyboard.up("w")
+        expect(status).to_contain_text(re.compile(r"Forward: [3-5] commands sent in that press"))
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and fake.velocities()[-1:] != [(0.0, 0.0)]:
+            time.sleep(0.1)
+        velocities = fake.velocities()
+        assert velocities.count((-0.2, 0.0)) >= 5, velocities
+        assert velocities.count((0.2, 0.0)) >= 3, velocities
+        assert velocities[-1] == (0.0, 0.0), "letting go sends a stop"
+        # typing in the script does not drive
+        sent = len(velocities)
+        page.get_by_label("Script", exact=True).press("w")
+        page.wait_for_timeout(400)
+        assert len(fake.velocities()) == sent
+
+
+def test_the_emergency_stop_shows_on_both_pages_at_once_and_what_is_in_flight_arrives(
+    open_page: Callable[..., Page], student_state: Path, teacher_state: Path,
+    server: LiveServer, teacher_api: httpx.Client, student_api: httpx.Client, world: World,
+    unique: Callable[[str], str],
+) -> None:  # fmt: skip
+    mission, rover = make_mission(teacher_api, world, unique, downlink_delay_s=4)
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    with publishing_rover(server, rover["token"], lambda _tick: [], ROVER_TOPICS) as fake:
+        student = open_page(student_state)
+        student.goto(f"/#/runs/{run['id']}")
+        connected(student)
+        teacher = open_page(teacher_state)
+        teacher.goto(f"/#/runs/{run['id']}")
+        connected(teacher)
+        # an event leaves the rover just before the stop: four seconds on its way down
+        fake.publish("/marsyard/events", {"kind": "step_done", "message": "last words"})
+        teacher.get_by_role("button", name=f"Emergency stop run {run['id']}").click()
+        started = time.monotonic()
+        for page in (teacher, student):
+            expect(page.locator("#console-banner")).to_contain_text(
+                "Emergency stop at", timeout=3000
+            )
+            expect(page.locator("#run-status")).to_have_text("stopped (emergency)")
+        assert time.monotonic() - started < 3.5
+        expect(student.get_by_role("button", name="Forward")).to_be_disabled()
+        expect(teacher.get_by_role("button", name=re.compile("Emergency stop"))).to_have_count(0)
+        # the links stayed open: what was on its way down still arrives, on both pages
+        for page in (teacher, student):
+            expect(page.get_by_role("log", name="Events")).to_contain_text(
+                "last words", timeout=8000
+            )
+    assert teacher_api.get(f"/api/runs/{run['id']}").json()["status"] == "stopped"
+
+
+def test_a_lost_link_shows_at_the_pad_disables_it_and_clears_when_back(
+    open_page: Callable[..., Page], student_state: Path, server: LiveServer,
+    teacher_api: httpx.Client, student_api: httpx.Client, world: World,
+    unique: Callable[[str], str],
+) -> None:  # fmt: skip
+    mission, rover = make_mission(teacher_api, world, unique)
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    with publishing_rover(server, rover["token"], lambda _tick: [], ROVER_TOPICS):
+        page = open_page(student_state)
+        cutter = LinkCutter(page)
+        page.goto(f"/#/runs/{run['id']}")
+        connected(page)
+        forward = page.get_by_role("button", name="Forward")
+        expect(forward).to_be_enabled()
+        cutter.cut()
+        banner = page.locator("#console-banner")
+        expect(banner).to_contain_text("Live link lost")
+        expect(forward).to_be_disabled()
+        status = page.get_by_role("region", name="Drive").get_by_role("status")
+        expect(status).to_have_text(re.compile("live link is down"))
+        expect(status).to_have_class(re.compile(r"\bbad\b"))
+        # the notice is where the person looks: above the pad, in view
+        assert banner.bounding_box()["y"] < forward.bounding_box()["y"]  # type: ignore[index]
+        cutter.restore()
+        connected(page)  # the client retries after a second
+        expect(banner).to_be_empty()
+        expect(forward).to_be_enabled()
+        expect(status).to_have_text("Ready.")
+
+
+def test_a_second_run_of_ones_own_rover_is_an_error_that_offers_the_run(
+    open_page: Callable[..., Page], student_state: Path, teacher_api: httpx.Client,
+    student_api: httpx.Client, world: World, unique: Callable[[str], str],
+) -> None:  # fmt: skip
+    mission, _rover = make_mission(teacher_api, world, unique)
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    page = open_page(student_state)
+    page.goto("/#/missions")
+    page.get_by_role("button", name=f"Start run of {mission['title']}").click()
+    notice = page.get_by_text(f"your own run {run['id']} is still driving this rover")
+    expect(notice).to_be_visible()
+    expect(notice).to_have_class(re.compile(r"\balert\b"))
+    expect(notice).to_be_focused()
+    notice.get_by_role("link", name=f"Open your run {run['id']}").click()
+    expect(page).to_have_url(re.compile(rf"#/runs/{run['id']}$"))
+    expect(page.get_by_text("you are driving")).to_be_visible()
+
+
+def test_focus_goes_to_the_error_list_after_a_refused_script(
+    open_page: Callable[..., Page], student_state: Path, teacher_api: httpx.Client,
+    student_api: httpx.Client, world: World, unique: Callable[[str], str],
+) -> None:  # fmt: skip
+    mission, _rover = make_mission(teacher_api, world, unique, kind="script")
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    page = open_page(student_state)
+    page.goto(f"/#/runs/{run['id']}")
+    page.get_by_label("Script", exact=True).fill("forward 1\nspeeed 2\n")
+    page.get_by_role("button", name="Send script").click()
+    issues = page.locator("#script-issues")
+    expect(issues).to_contain_text("Line 2, column 1")
+    expect(issues).to_be_focused()
+    page.keyboard.press("Tab")  # the next stop is the first error's button
+    expect(issues.get_by_role("button", name=re.compile("^Line 2"))).to_be_focused()
