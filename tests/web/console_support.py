@@ -43,10 +43,12 @@ def axe_problems(page: Page) -> list[str]:
     """Critical and serious axe-core violations of the page as it is now, one line each."""
     if AXE is None:
         pytest.skip("axe-core is missing: `make test` fetches it (tests/web/vendor/)")
-    page.add_script_tag(content=AXE.read_text(encoding="utf-8"))
+    # evaluated as the test's own script: the page's CSP forbids inline scripts, rightly
+    page.evaluate(f"{AXE.read_text(encoding='utf-8')};\n0")
     result = page.evaluate("async () => (await axe.run(document)).violations")
     return [
-        f"{v['id']} ({v['impact']}): {v['help']} — {[n['target'] for n in v['nodes']][:3]}"
+        f"{v['id']} ({v['impact']}): {v['help']} — "
+        f"{[(n['target'], n['html'][:120]) for n in v['nodes']][:3]}"
         for v in result
         if v["impact"] in ("critical", "serious")
     ]

@@ -66,7 +66,8 @@ export function resultsPanel({ runId, record, map }) {
   const poses = replayPoses(record);
   const startMs = timeMs(record.run?.started_at);
   const endMs = Math.max(timeMs(record.run?.ended_at) || 0, poses.length ? poses[poses.length - 1].ms : 0, startMs);
-  const span = Math.max(1, endMs - startMs);
+  // whole steps of the slider, so its end can be reached
+  const span = Math.max(100, Math.ceil((endMs - startMs) / 100) * 100);
   const slider = /** @type {HTMLInputElement} */ (h("input", { id: "replay-time", type: "range", min: 0, max: span, step: 100, value: String(span) }));
   const play = /** @type {HTMLButtonElement} */ (h("button", { type: "button" }, "Play"));
   const speed = /** @type {HTMLSelectElement} */ (h("select", { id: "replay-speed" }, SPEEDS.map((s) => h("option", { value: String(s) }, `${s}×`))));
@@ -106,7 +107,7 @@ export function resultsPanel({ runId, record, map }) {
         ? h("ul", { class: "plain" }, captures.map((c) => h("li", null, `${c.camera || "camera"} at ${formatClock(timeMs(c.stamp) || c.at)}${c.pose ? `, x ${Number(c.pose.x).toFixed(2)} m, y ${Number(c.pose.y).toFixed(2)} m` : ""}`)))
         : "none")),
     h("h3", null, "Replay"),
-    h("div", { class: "replay row center" }, play, h("label", { for: "replay-time" }, "Time"), slider, h("label", { for: "replay-speed" }, "Speed"), speed, clock),
+    h("div", { class: "replay row center" }, play, h("label", { for: "replay-time" }, "Replay time"), slider, h("label", { for: "replay-speed" }, "Replay speed"), speed, clock),
     h("h3", null, "Every message"),
     h("div", { class: "row center" }, prev, next, pageNote),
     h("div", { class: "scroll", tabindex: "0", role: "region", "aria-label": "Every message of the run" }, h("table", null,

@@ -95,8 +95,8 @@ export function cameraView({ names, subscribe }) {
   addNames(names);
   choice.addEventListener("change", watch);
   const element = h("section", { class: "panel camera-panel", "aria-labelledby": "camera-title" },
-    h("h2", { id: "camera-title" }, "Camera"),
-    h("div", { class: "field" }, h("label", { for: "camera-choice" }, "Camera"), choice),
+    h("div", { class: "row center spread" }, h("h2", { id: "camera-title" }, "Camera"),
+      h("span", { class: "camera-choice" }, h("label", { for: "camera-choice" }, "Camera"), " ", choice)),
     h("figure", null, h("div", { class: "camera-frame" }, picture), caption),
     captures);
   if (names.length) watch();

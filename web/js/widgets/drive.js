@@ -152,13 +152,12 @@ export function driveButtons({ publish }) {
 
   const element = h("section", { class: "panel drive-panel", "aria-labelledby": "drive-title" },
     h("h2", { id: "drive-title" }, "Drive"),
-    h("p", { class: "hint" }, "Hold a button, an arrow key or W A S D to drive; let go to stop. A gamepad's stick drives too."),
+    h("p", { class: "hint" }, "Hold a button, an arrow key or W A S D (or a gamepad's stick) to drive; let go to stop."),
     h("div", { class: "pad" },
       h("span"), button("Forward", 1, 0, "ArrowUp W"), h("span"),
       button("Turn left", 0, 1, "ArrowLeft A"), stopButton, button("Turn right", 0, -1, "ArrowRight D"),
       h("span"), button("Back", -1, 0, "ArrowDown S"), h("span")),
-    h("div", { class: "field" }, h("label", { for: "drive-speed" }, "Speed (m/s)"), speed),
-    status);
+    h("div", { class: "drive-row" }, h("span", { class: "drive-speed" }, h("label", { for: "drive-speed" }, "Speed (m/s)"), " ", speed), status));
 
   return {
     element,

@@ -45,7 +45,7 @@ export function messagesPanel({ runId }) {
       const ms = new Date(value).getTime();
       return future && ms > now ? `${formatClock(value)} (${countdown(ms, now)})` : formatClock(value);
     };
-    replace(body, h("div", { class: "scroll" }, h("table", null,
+    replace(body, h("div", { class: "scroll", tabindex: "0", role: "region", "aria-label": "Messages through the delay lines" }, h("table", null,
       h("caption", null, "Messages through the delay lines"),
       h("thead", null, h("tr", null, ["Message", "Direction", "What", "Status", "Sent", "Departed", "Due", "Delivered"].map((t) => h("th", { scope: "col" }, t)))),
       h("tbody", null, items.map((m) => {

@@ -73,7 +73,8 @@ export function topicsPanel({ stats, listTopics, watch }) {
     async refreshList() {
       try {
         const answer = await listTopics();
-        answer.topics.forEach((topic, i) => know(topic, answer.types[i] ?? ""));
+        // a pattern (the cameras' topics) is not a topic one can pick
+        answer.topics.forEach((topic, i) => /^[\w/-]+$/.test(topic) && know(topic, answer.types[i] ?? ""));
         draw();
       } catch {
         // the list is a nicety: the topics that arrive are listed anyway

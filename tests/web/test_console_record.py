@@ -1,0 +1,187 @@
+"""The console from the run's record: an ended run rebuilt on reload (events, last pose, a
+stopped clock), its results, downloads and replay; the camera, topics and inspector; the
+script preview as a ghost path and a goto picked on the map."""
+
+from __future__ import annotations
+
+import io
+import json
+import re
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from mcap.reader import make_reader
+from playwright.sync_api import Browser, Page, expect
+
+from tests.web.conftest import Person
+from tests.web.console_support import (
+    World,
+    artifact,
+    make_mission,
+    make_world,
+    publishing_rover,
+    sample_jpeg,
+)
+from tests.web.live import LiveServer
+from tests.web.support import BROWSER_TESTS, save_login_state
+
+pytestmark = BROWSER_TESTS
+TOPICS = {
+    "/odom": "nav_msgs/Odometry",
+    "/localization/pose": "geometry_msgs/PoseWithCovarianceStamped",
+    "/camera/front/image/compressed": "sensor_msgs/CompressedImage",
+    "/marsyard/events": "marsyard_msgs/Event",
+}
+
+
+@pytest.fixture(scope="module")
+def world(
+    teacher_api: httpx.Client, make_student: Callable[..., Person], unique: Callable[[str], str]
+) -> World:
+    return make_world(teacher_api, make_student(display_name="Valentina Tereshkova"), unique)
+
+
+@pytest.fixture(scope="module")
+def student_state(
+    browser: Browser, server: LiveServer, world: World, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    path = tmp_path_factory.mktemp("state") / "student.json"
+    return save_login_state(
+        browser, server.url, world.student.username, world.student.password, path
+    )
+
+
+def pose_msg(x: float, y: float, var: float) -> dict[str, Any]:
+    covariance = [0.0] * 36
+    covariance[0], covariance[7], covariance[35] = var, var / 4, 0.01
+    return {
+        "header": {"frame_id": "map"},
+        "pose": {
+            "pose": {"position": {"x": x, "y": y, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+            "covariance": covariance,
+        },
+    }  # fmt: skip
+
+
+def event(kind: str, x: float, y: float, **more: Any) -> dict[str, Any]:
+    return {"kind": kind, "step": 0, "line": 2, "pose": {"x": x, "y": y, "theta": 0.0}, **more}
+
+
+def frames(jpeg: str) -> Callable[[int], list[tuple[str, Any]]]:
+    def at(tick: int) -> list[tuple[str, Any]]:
+        out: list[tuple[str, Any]] = [
+            ("/localization/pose", pose_msg(1.4, 0.9, 0.04)),
+            ("/camera/front/image/compressed", {"header": {"frame_id": "front"}, "format": "jpeg", "data": jpeg}),
+        ]  # fmt: skip
+        if tick == 2:
+            out.append(("/marsyard/events", event("step_done", 1.2, 0.8, message="at the rock")))
+        if tick == 4:
+            out.append(("/marsyard/events", event("capture", 1.5, 1.0, camera="front")))
+        return out
+
+    return at
+
+
+def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
+    open_page: Callable[..., Page], student_state: Path, server: LiveServer,
+    teacher_api: httpx.Client, world: World, unique: Callable[[str], str],
+) -> None:  # fmt: skip
+    student_api = server.api(world.student.username, world.student.password)
+    mission, rover = make_mission(teacher_api, world, unique, kind="script")
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    page = open_page(student_state)
+    with publishing_rover(server, rover["token"], frames(sample_jpeg()), TOPICS):
+        page.goto(f"/#/runs/{run['id']}")
+        events = page.get_by_role("log", name="Events")
+        expect(events).to_contain_text("capture · step 1 · line 2 · camera front")
+        expect(page.locator("#pose-readout")).to_contain_text("Localization: x 1.40 m, y 0.90 m")
+        # the camera, the topic list with rates, the inspector
+        expect(
+            page.get_by_role("img", name=re.compile("Latest picture from camera front"))
+        ).to_be_visible()
+        topics = page.get_by_role("region", name="Topic list")
+        expect(topics.get_by_role("row").filter(has_text="/camera/front/image/compressed")).to_contain_text(
+            re.compile(r"[3-6]\.\d/s")
+        )  # fmt: skip
+        page.get_by_label("Inspect topic").select_option("/localization/pose")
+        expect(page.get_by_label("Latest message")).to_contain_text('"covariance"')
+    ended = student_api.post(f"/api/runs/{run['id']}/end")
+    assert ended.status_code == 200, ended.text
+
+    page.reload()  # nothing of this tab's is kept: all from the record
+    expect(events).to_contain_text("step done · step 1 · line 2 · at the rock")
+    expect(events).to_contain_text("capture · step 1 · line 2 · camera front")
+    expect(page.locator("#pose-readout")).to_contain_text(
+        "Last known pose: x 1.50 m, y 1.00 m, heading 0°"
+    )
+    clock = page.get_by_role("region", name="Link").locator("dt:has-text('Run time') + dd")
+    first = clock.inner_text()
+    page.wait_for_timeout(2100)
+    assert clock.inner_text() == first, "the clock of an ended run stands still"
+
+    results = page.get_by_role("region", name="Results")
+    expect(results).to_contain_text("Final posex 1.50 m, y 1.00 m, heading 0°")
+    expect(results).to_contain_text("front at")
+    expect(results.get_by_role("region", name="Every message of the run")).to_contain_text(
+        "/marsyard/events"
+    )
+    artifact(page, "console-results")
+    with page.expect_download() as info:
+        results.get_by_role("link", name="MCAP (Foxglove)").click()
+    data = Path(info.value.path()).read_bytes()
+    reader = make_reader(io.BytesIO(data))
+    kinds = [
+        json.loads(m.data).get("kind")
+        for _s, c, m in reader.iter_messages()
+        if c.topic == "/marsyard/events"
+    ]
+    assert kinds == ["step_done", "capture"]
+
+    # the replay: back to the start, then play at 60x to the end
+    slider = page.get_by_label("Replay time")
+    slider.fill("0")
+    replay = page.locator(".replay-clock")
+    expect(replay).to_have_text(re.compile(r"^0 s of"))
+    page.get_by_label("Replay speed").select_option("60")
+    page.get_by_role("button", name="Play").click()
+    expect(replay).to_contain_text("capture at x 1.50 m, y 1.00 m", timeout=10_000)
+    expect(page.get_by_role("button", name="Play")).to_be_visible()  # it stops at the end
+
+
+def test_a_preview_draws_the_path_and_flags_the_step_that_leaves_the_yard(
+    open_page: Callable[..., Page], student_state: Path, server: LiveServer,
+    teacher_api: httpx.Client, world: World, unique: Callable[[str], str],
+) -> None:  # fmt: skip
+    student_api = server.api(world.student.username, world.student.password)
+    mission, _rover = make_mission(teacher_api, world, unique, kind="script")
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    page = open_page(student_state)
+    page.goto(f"/#/runs/{run['id']}")
+    script = page.get_by_label("Script", exact=True)
+    script.fill("speed 0.2\n")
+    # a click on the map adds a goto there: at (2 m, 2 m) of the 6 m x 8 m yard, fitted with
+    # a 24 px margin and centred
+    canvas = page.locator("canvas.map")
+    box = canvas.bounding_box()
+    assert box is not None
+    scale = min((box["width"] - 48) / 6, (box["height"] - 48) / 8)
+    at = {"x": box["width"] / 2 + (2 - 3) * scale, "y": box["height"] / 2 - (2 - 4) * scale}
+    canvas.click(position=at)
+    expect(script).to_have_value(
+        re.compile(r"^speed 0\.2\ngoto (1\.9\d|2\.0\d) (1\.9\d|2\.0\d)\n$")
+    )
+    page.get_by_role("button", name="Preview").click()
+    note = page.locator("#preview-note")
+    expect(note).to_contain_text("no step hits a wall or leaves the yard")
+    ghost = canvas.evaluate("c => c.toDataURL()")
+
+    script.fill("speed 0.2\nforward 0.5\nforward 15\n")
+    expect(note).to_be_empty()  # an edit clears the old preview
+    page.get_by_role("button", name="Preview").click()
+    expect(note).to_contain_text(re.compile(r"^Line 3 \(step 3\) would leave the yard at x"))
+    expect(page.locator(".gutter .bad")).to_have_text("! 3")
+    assert canvas.evaluate("c => c.toDataURL()") != ghost, "the ghost path was drawn anew"
+    artifact(page, "console-preview")
