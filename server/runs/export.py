@@ -36,7 +36,7 @@ CSV_COLUMNS = (
 
 
 def to_json(record: dict[str, Any]) -> bytes:
-    return orjson.dumps(record, option=orjson.OPT_INDENT_2)
+    return orjson.dumps(record)
 
 
 def to_csv(record: dict[str, Any]) -> str:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from sqlalchemy import ColumnElement, and_, func, or_, select, true
+from typing import Any
+
+from sqlalchemy import ColumnElement, Row, and_, func, or_, select, true
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import joinedload
 
@@ -70,12 +72,14 @@ async def list_runs(
     return list(rows), int(total or 0)
 
 
-async def link_messages_of_run(session: AsyncSession, run_id: int, limit: int) -> list[LinkMessage]:
-    """The run's stored messages (commands up, events down) in sending order, at most `limit`."""
-    rows = await session.scalars(
-        select(LinkMessage)
+async def link_messages_of_run(session: AsyncSession, run_id: int, limit: int) -> list[Row[Any]]:
+    """The run's stored messages (commands up, events down) in sending order, at most `limit`:
+    plain rows with the table's columns, not ORM objects (a record may hold many thousands)."""
+    columns = LinkMessage.__table__.columns
+    result = await session.execute(
+        select(*columns)
         .where(LinkMessage.run_id == run_id)
         .order_by(LinkMessage.sent_at, LinkMessage.id)
         .limit(limit)
     )
-    return list(rows)
+    return list(result.all())

@@ -236,7 +236,7 @@ export async function render({ main, user, params, setTitle }) {
   // the record first: the path, the last known pose and the events this tab did not see
   if (record) {
     map.setRecordPath(record.path ?? []);
-    for (const event of record.events ?? []) events.add(event, { id: event.message_id, at: event.at });
+    events.addMany((record.events ?? []).map((/** @type {any} */ event) => ({ event, id: event.message_id, at: event.at })));
   }
   if (!active) {
     link.setSocketText(`Live link: closed (the run is ${STATUS_WORDS[run.status] ?? run.status}).`);

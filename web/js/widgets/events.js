@@ -50,6 +50,15 @@ export function eventsLog() {
         h("time", null, formatClock(when)), " ", how.source ? `${how.source}: ` : "", eventText(event)));
       while (list.children.length > MAX_EVENTS) list.lastElementChild?.remove();
     },
+    /**
+     * Many at once (a run's record), oldest first: only the newest that the log keeps are drawn.
+     * @param {{event: any, id?: string, at?: any}[]} items
+     */
+    addMany(items) {
+      const fresh = items.filter((item) => !item.id || !seen.has(item.id));
+      for (const item of fresh) if (item.id) seen.add(item.id);
+      for (const item of fresh.slice(-MAX_EVENTS)) this.add(item.event, { at: item.at });
+    },
     clear() {
       seen.clear();
       list.replaceChildren();

@@ -1,0 +1,249 @@
+"""Benchmark of the console in Chromium, each figure beside its target (`--json`: one object).
+
+Against `marsyard serve` in a subprocess with a rover on /ws/rover, in Debian's Chromium:
+1. login to a working console: from pressing "Log in" to the run page with its live link
+   connected and the rover's first picture painted (target <= 1 s);
+2. camera frames per second the console paints while the rover sends 640x480 JPEGs at
+   10 frames/s (target: all 10);
+3. input to paint on an ended run with 10,000 messages in its record: a click (the messages'
+   pager, the map's zoom) or a replay scrub until the next frame is painted (target <= 100 ms);
+4. page weight: the bytes of the HTML, CSS and modules the console loads (target < 300 KB).
+
+Run: `.venv/bin/python bench/web.py [--quick] [--json]`. Timings are noisy on a shared machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+from playwright.sync_api import Page, sync_playwright
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from tests.web.console_support import publishing_rover, sample_jpeg  # noqa: E402
+from tests.web.live import LiveServer, start_server  # noqa: E402
+from tests.web.support import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
+
+TEACHER = ("bench-teacher", "bench-teacher-pass")
+STUDENT = ("bench-student", "bench-student-pass")
+CAMERA = "/camera/front/image/compressed"
+TOPICS = {CAMERA: "sensor_msgs/CompressedImage", "/marsyard/events": "marsyard_msgs/Event"}
+PAINT = "async (start) => { await new Promise(r => requestAnimationFrame(() => setTimeout(r, 0))); return performance.now() - start; }"
+
+
+def seed(
+    server: LiveServer, kind: str = "teleop"
+) -> tuple[httpx.Client, dict[str, Any], dict[str, Any]]:
+    """A class, the student in it, a rover and a mission; (student api, rover, run)."""
+    teacher = server.api(*TEACHER)
+    student = teacher.post(
+        "/api/users",
+        json={"username": f"{STUDENT[0]}-{kind}", "password": STUDENT[1], "role": "student"},
+    ).json()
+    klass = teacher.post("/api/classes", json={"name": f"Bench {kind}"}).json()
+    teacher.post(f"/api/classes/{klass['id']}/members", json={"user_id": student["id"]})
+    yard = next(y for y in teacher.get("/api/yards").json()["items"] if y["name"] == "mini")
+    rover = teacher.post(
+        "/api/rovers", json={"name": f"bench-{kind}", "yard_id": yard["id"]}
+    ).json()
+    mission = teacher.post("/api/missions", json={
+        "title": f"Bench {kind}", "kind": kind, "yard_id": yard["id"], "rover_id": rover["id"],
+        "uplink_delay_s": 0, "downlink_delay_s": 0, "class_ids": [klass["id"]],
+    }).json()  # fmt: skip
+    api = server.api(student["username"], STUDENT[1])
+    run = api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    return api, rover, run
+
+
+def log_in(page: Page, username: str) -> None:
+    page.get_by_label("Username").fill(username)
+    page.get_by_label("Password").fill(STUDENT[1])
+
+
+def login_to_console(page: Page, username: str, run_id: int) -> float:
+    page.goto("/")
+    log_in(page, username)
+    start = time.perf_counter()
+    page.get_by_role("button", name="Log in").click()
+    page.get_by_role("heading", name="What you can do").wait_for()
+    page.goto(f"/#/runs/{run_id}")
+    page.get_by_text("Live link: connected.").wait_for()
+    page.wait_for_function(
+        "() => Number(document.querySelector('img.camera')?.dataset.painted) > 0"
+    )
+    return time.perf_counter() - start
+
+
+def frames_per_second(page: Page, seconds: float) -> float:
+    painted = "() => Number(document.querySelector('img.camera').dataset.painted)"
+    first = page.evaluate(painted)
+    time.sleep(seconds)
+    return (page.evaluate(painted) - first) / seconds
+
+
+def page_weight(page: Page) -> int:
+    return int(
+        page.evaluate("""() => {
+        const nav = performance.getEntriesByType('navigation')[0];
+        const files = performance.getEntriesByType('resource').filter(r => !r.name.includes('/api/'));
+        return (nav ? nav.decodedBodySize : 0) + files.reduce((n, r) => n + r.decodedBodySize, 0);
+    }""")
+    )
+
+
+def input_to_paint(page: Page, rounds: int) -> list[float]:
+    """Milliseconds from an input to the next painted frame, over several kinds of input."""
+    times = []
+    inputs = [
+        "document.querySelector('.results-panel .row button')",  # the messages' pager: Older
+        "[...document.querySelectorAll('.results-panel .row button')][1]",  # Newer
+        "document.querySelector('[aria-label=\"Zoom in\"]')",
+        "document.querySelector('[aria-label=\"Zoom out\"]')",
+    ]
+    for i in range(rounds):
+        target = inputs[i % len(inputs)]
+        times.append(
+            page.evaluate(
+                f"async () => {{ const s = performance.now(); {target}.click(); return await ({PAINT})(s); }}"
+            )
+        )
+        times.append(
+            page.evaluate(f"""async () => {{
+            const slider = document.querySelector('#replay-time'); const s = performance.now();
+            slider.value = String(Math.round(Number(slider.max) * {(i % 10) / 10}));
+            slider.dispatchEvent(new Event('input')); return await ({PAINT})(s); }}""")
+        )
+    return times
+
+
+def main(quick: bool) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory() as folder:
+        server = start_server(Path(folder))
+        try:
+            server.cli(
+                "user",
+                "create",
+                "--username",
+                TEACHER[0],
+                "--role",
+                "teacher",
+                stdin=f"{TEACHER[1]}\n",
+            )
+            api, rover, run = seed(server)
+            jpeg = sample_jpeg(640, 480)
+            picture = {"header": {"frame_id": "front"}, "format": "jpeg", "data": jpeg}
+            with sync_playwright() as p:
+                browser = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+                page = browser.new_page(
+                    base_url=server.url, viewport={"width": 1366, "height": 768}
+                )
+                with publishing_rover(
+                    server, rover["token"], lambda _t: [(CAMERA, picture)], TOPICS, period_s=0.1
+                ):
+                    logins = [login_to_console(page, f"{STUDENT[0]}-teleop", run["id"])]
+                    weight = page_weight(page)
+                    fps = frames_per_second(page, 4 if quick else 10)
+                    for _ in range(1 if quick else 2):
+                        page.context.clear_cookies()
+                        page.goto("about:blank")
+                        page = browser.new_page(
+                            base_url=server.url, viewport={"width": 1366, "height": 768}
+                        )
+                        logins.append(login_to_console(page, f"{STUDENT[0]}-teleop", run["id"]))
+
+                # an ended run with 10,000 events in its record
+                api2, rover2, run2 = seed(server, "script")
+                count = 10_000
+                sent = 0
+
+                def burst(_tick: int) -> list[tuple[str, Any]]:
+                    nonlocal sent
+                    batch = min(500, count - sent)
+                    sent += batch
+                    return [("/marsyard/events", {"kind": "step_done", "step": 0, "line": 1, "message": f"e{sent - batch + i}",
+                             "pose": {"x": 1 + (sent - batch + i) % 400 / 100, "y": 1.0, "theta": 0.0}}) for i in range(batch)]  # fmt: skip
+
+                with publishing_rover(server, rover2["token"], burst, TOPICS, period_s=0.05):
+                    deadline = time.monotonic() + 120
+                    while time.monotonic() < deadline:
+                        total = api2.get(f"/api/runs/{run2['id']}/messages?limit=1").json()["total"]
+                        if total >= count:
+                            break
+                        time.sleep(0.5)
+                api2.post(f"/api/runs/{run2['id']}/end")
+                page = browser.new_page(
+                    base_url=server.url, viewport={"width": 1366, "height": 768}
+                )
+                page.goto("/")
+                log_in(page, f"{STUDENT[0]}-script")
+                page.get_by_role("button", name="Log in").click()
+                page.get_by_role("heading", name="What you can do").wait_for()
+                opened = time.perf_counter()
+                page.goto(f"/#/runs/{run2['id']}")
+                page.get_by_role("region", name="Results").wait_for()
+                open_s = time.perf_counter() - opened
+                paints = input_to_paint(page, 10 if quick else 30)
+                browser.close()
+        finally:
+            server.stop()
+    return {
+        "login_to_console_s": statistics.median(logins),
+        "login_to_console_max_s": max(logins),
+        "camera_fps_at_10_sent": fps,
+        "record_messages": total,
+        "ended_run_open_s": open_s,
+        "input_to_paint_median_ms": statistics.median(paints),
+        "input_to_paint_p95_ms": sorted(paints)[int(0.95 * (len(paints) - 1))],
+        "page_weight_kb": weight / 1000,
+    }
+
+
+def report(figures: dict[str, Any]) -> None:
+    rows = [
+        ("login to a working console (median)", f"{figures['login_to_console_s']:.2f} s", "<= 1 s"),
+        (
+            "login to a working console (max)",
+            f"{figures['login_to_console_max_s']:.2f} s",
+            "<= 1 s",
+        ),
+        (
+            "camera frames painted at 10 sent",
+            f"{figures['camera_fps_at_10_sent']:.1f} /s",
+            "10 /s (all)",
+        ),
+        ("messages in the ended run's record", str(figures["record_messages"]), ">= 10,000"),
+        (
+            "ended run page open (10,000 messages)",
+            f"{figures['ended_run_open_s']:.2f} s",
+            "(reported)",
+        ),
+        ("input to paint (median)", f"{figures['input_to_paint_median_ms']:.1f} ms", "<= 100 ms"),
+        ("input to paint (p95)", f"{figures['input_to_paint_p95_ms']:.1f} ms", "<= 100 ms"),
+        ("page weight", f"{figures['page_weight_kb']:.0f} KB", "< 300 KB"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    for name, value, target in rows:
+        print(f"{name:<{width}}  {value:<12}  target {target}")
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="shorter runs")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args()
+    if not CHROMIUM.exists():
+        sys.exit(f"{CHROMIUM} is missing (apt-get install chromium)")
+    figures = main(args.quick)
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        report(figures)
