@@ -37,7 +37,11 @@ TEACHER = ("bench-teacher", "bench-teacher-pass")
 STUDENT = ("bench-student", "bench-student-pass")
 CAMERA = "/camera/front/image/compressed"
 TOPICS = {CAMERA: "sensor_msgs/CompressedImage", "/marsyard/events": "marsyard_msgs/Event"}
-PAINT = "async (start) => { await new Promise(r => requestAnimationFrame(() => setTimeout(r, 0))); return performance.now() - start; }"
+# milliseconds since `start` once the next frame has been painted
+PAINT = (
+    "async (start) => { await new Promise(r => requestAnimationFrame(() => setTimeout(r, 0)));"
+    " return performance.now() - start; }"
+)
 
 
 def seed(
@@ -55,10 +59,18 @@ def seed(
     rover = teacher.post(
         "/api/rovers", json={"name": f"bench-{kind}", "yard_id": yard["id"]}
     ).json()
-    mission = teacher.post("/api/missions", json={
-        "title": f"Bench {kind}", "kind": kind, "yard_id": yard["id"], "rover_id": rover["id"],
-        "uplink_delay_s": 0, "downlink_delay_s": 0, "class_ids": [klass["id"]],
-    }).json()  # fmt: skip
+    mission = teacher.post(
+        "/api/missions",
+        json={
+            "title": f"Bench {kind}",
+            "kind": kind,
+            "yard_id": yard["id"],
+            "rover_id": rover["id"],
+            "uplink_delay_s": 0,
+            "downlink_delay_s": 0,
+            "class_ids": [klass["id"]],
+        },
+    ).json()
     api = server.api(student["username"], STUDENT[1])
     run = api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
     return api, rover, run
@@ -94,15 +106,17 @@ def page_weight(page: Page) -> int:
     return int(
         page.evaluate("""() => {
         const nav = performance.getEntriesByType('navigation')[0];
-        const files = performance.getEntriesByType('resource').filter(r => !r.name.includes('/api/'));
+        const files = performance.getEntriesByType('resource')
+            .filter(r => !r.name.includes('/api/'));
         return (nav ? nav.decodedBodySize : 0) + files.reduce((n, r) => n + r.decodedBodySize, 0);
     }""")
     )
 
 
-def input_to_paint(page: Page, rounds: int) -> list[float]:
-    """Milliseconds from an input to the next painted frame, over several kinds of input."""
-    times = []
+def input_to_paint(page: Page, rounds: int) -> tuple[list[float], list[float]]:
+    """Milliseconds from an input to the next painted frame: (clicks, replay scrubs)."""
+    times: list[float] = []
+    scrubs: list[float] = []
     inputs = [
         "document.querySelector('.results-panel .row button')",  # the messages' pager: Older
         "[...document.querySelectorAll('.results-panel .row button')][1]",  # Newer
@@ -113,16 +127,17 @@ def input_to_paint(page: Page, rounds: int) -> list[float]:
         target = inputs[i % len(inputs)]
         times.append(
             page.evaluate(
-                f"async () => {{ const s = performance.now(); {target}.click(); return await ({PAINT})(s); }}"
+                f"async () => {{ const s = performance.now(); {target}.click();"
+                f" return await ({PAINT})(s); }}"
             )
         )
-        times.append(
+        scrubs.append(
             page.evaluate(f"""async () => {{
             const slider = document.querySelector('#replay-time'); const s = performance.now();
             slider.value = String(Math.round(Number(slider.max) * {(i % 10) / 10}));
             slider.dispatchEvent(new Event('input')); return await ({PAINT})(s); }}""")
         )
-    return times
+    return times, scrubs
 
 
 def main(quick: bool) -> dict[str, Any]:
@@ -138,7 +153,7 @@ def main(quick: bool) -> dict[str, Any]:
                 "teacher",
                 stdin=f"{TEACHER[1]}\n",
             )
-            api, rover, run = seed(server)
+            _api, rover, run = seed(server)
             jpeg = sample_jpeg(640, 480)
             picture = {"header": {"frame_id": "front"}, "format": "jpeg", "data": jpeg}
             with sync_playwright() as p:
@@ -169,8 +184,23 @@ def main(quick: bool) -> dict[str, Any]:
                     nonlocal sent
                     batch = min(500, count - sent)
                     sent += batch
-                    return [("/marsyard/events", {"kind": "step_done", "step": 0, "line": 1, "message": f"e{sent - batch + i}",
-                             "pose": {"x": 1 + (sent - batch + i) % 400 / 100, "y": 1.0, "theta": 0.0}}) for i in range(batch)]  # fmt: skip
+                    return [
+                        (
+                            "/marsyard/events",
+                            {
+                                "kind": "step_done",
+                                "step": 0,
+                                "line": 1,
+                                "message": f"e{sent - batch + i}",
+                                "pose": {
+                                    "x": 1 + (sent - batch + i) % 400 / 100,
+                                    "y": 1.0,
+                                    "theta": 0.0,
+                                },
+                            },
+                        )
+                        for i in range(batch)
+                    ]
 
                 with publishing_rover(server, rover2["token"], burst, TOPICS, period_s=0.05):
                     deadline = time.monotonic() + 120
@@ -191,7 +221,8 @@ def main(quick: bool) -> dict[str, Any]:
                 page.goto(f"/#/runs/{run2['id']}")
                 page.get_by_role("region", name="Results").wait_for()
                 open_s = time.perf_counter() - opened
-                paints = input_to_paint(page, 10 if quick else 30)
+                clicks, scrubs = input_to_paint(page, 10 if quick else 30)
+                paints = clicks + scrubs
                 browser.close()
         finally:
             server.stop()
@@ -203,6 +234,8 @@ def main(quick: bool) -> dict[str, Any]:
         "ended_run_open_s": open_s,
         "input_to_paint_median_ms": statistics.median(paints),
         "input_to_paint_p95_ms": sorted(paints)[int(0.95 * (len(paints) - 1))],
+        "click_to_paint_max_ms": max(clicks),
+        "scrub_to_paint_max_ms": max(scrubs),
         "page_weight_kb": weight / 1000,
     }
 
@@ -228,6 +261,8 @@ def report(figures: dict[str, Any]) -> None:
         ),
         ("input to paint (median)", f"{figures['input_to_paint_median_ms']:.1f} ms", "<= 100 ms"),
         ("input to paint (p95)", f"{figures['input_to_paint_p95_ms']:.1f} ms", "<= 100 ms"),
+        ("click to paint (max)", f"{figures['click_to_paint_max_ms']:.1f} ms", "<= 100 ms"),
+        ("replay scrub to paint (max)", f"{figures['scrub_to_paint_max_ms']:.1f} ms", "<= 100 ms"),
         ("page weight", f"{figures['page_weight_kb']:.0f} KB", "< 300 KB"),
     ]
     width = max(len(r[0]) for r in rows)

@@ -95,10 +95,15 @@ def make_mission(
     rover = api.post("/api/rovers", json={"name": unique("rover"), "yard_id": world.yard_id})
     assert rover.status_code == 201, rover.text
     body = {
-        "title": unique("Crater"), "kind": "teleop", "yard_id": world.yard_id,
-        "rover_id": rover.json()["id"], "uplink_delay_s": 0, "downlink_delay_s": 0.3,
-        "class_ids": [world.class_id], **fields,
-    }  # fmt: skip
+        "title": unique("Crater"),
+        "kind": "teleop",
+        "yard_id": world.yard_id,
+        "rover_id": rover.json()["id"],
+        "uplink_delay_s": 0,
+        "downlink_delay_s": 0.3,
+        "class_ids": [world.class_id],
+        **fields,
+    }
     mission = api.post("/api/missions", json=body)
     assert mission.status_code == 201, mission.text
     return dict(mission.json()), dict(rover.json())
@@ -111,9 +116,12 @@ class TestRover:
     __test__ = False
 
     def __init__(
-        self, socket: ClientConnection, frames: Callable[[int], list[tuple[str, Any]]],
-        topics: dict[str, str], period_s: float = 0.2,
-    ) -> None:  # fmt: skip
+        self,
+        socket: ClientConnection,
+        frames: Callable[[int], list[tuple[str, Any]]],
+        topics: dict[str, str],
+        period_s: float = 0.2,
+    ) -> None:
         self.socket, self.frames, self.period_s = socket, frames, period_s
         self.received: list[dict[str, Any]] = []
         self.done = threading.Event()
@@ -160,9 +168,12 @@ class TestRover:
 
 @contextmanager
 def publishing_rover(
-    server: LiveServer, token: str, frames: Callable[[int], list[tuple[str, Any]]],
-    topics: dict[str, str], period_s: float = 0.2,
-) -> Iterator[TestRover]:  # fmt: skip
+    server: LiveServer,
+    token: str,
+    frames: Callable[[int], list[tuple[str, Any]]],
+    topics: dict[str, str],
+    period_s: float = 0.2,
+) -> Iterator[TestRover]:
     url = f"{server.url.replace('http', 'ws', 1)}/ws/rover"
     with connect(url, additional_headers={"Authorization": f"Bearer {token}"}) as socket:
         rover = TestRover(socket, frames, topics, period_s)
@@ -178,8 +189,19 @@ def sim_rover(server: LiveServer, rover: dict[str, Any], folder: Path) -> Iterat
     token = folder / f"{rover['name']}.token"
     token.write_text(rover["token"])
     log = folder / f"{rover['name']}.log"
-    argv = [sys.executable, "-m", "rover_agent.cli", "--server", server.url,
-            "--rover", rover["name"], "--token-file", str(token), "--backend", "sim"]  # fmt: skip
+    argv = [
+        sys.executable,
+        "-m",
+        "rover_agent.cli",
+        "--server",
+        server.url,
+        "--rover",
+        rover["name"],
+        "--token-file",
+        str(token),
+        "--backend",
+        "sim",
+    ]
     with log.open("wb") as out:
         process = subprocess.Popen(argv, cwd=REPO, stdout=out, stderr=subprocess.STDOUT)
     try:

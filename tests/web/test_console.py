@@ -66,9 +66,13 @@ def connected(page: Page) -> None:
 
 @pytest.fixture
 def sim_run(
-    server: LiveServer, teacher_api: httpx.Client, student_api: httpx.Client, world: World,
-    unique: Callable[[str], str], tmp_path: Path,
-) -> Iterator[int]:  # fmt: skip
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    student_api: httpx.Client,
+    world: World,
+    unique: Callable[[str], str],
+    tmp_path: Path,
+) -> Iterator[int]:
     """A teleop run of the student's on a rover driven by the real sim daemon."""
     mission, rover = make_mission(teacher_api, world, unique)
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
@@ -111,10 +115,14 @@ def test_holding_turn_left_turns_the_sim_rover_and_the_pad_stays_put(
 
 
 def test_touch_and_keys_hold_to_drive_and_letting_go_stops(
-    open_page: Callable[..., Page], student_state: Path, server: LiveServer,
-    teacher_api: httpx.Client, student_api: httpx.Client, world: World,
+    open_page: Callable[..., Page],
+    student_state: Path,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    student_api: httpx.Client,
+    world: World,
     unique: Callable[[str], str],
-) -> None:  # fmt: skip
+) -> None:
     mission, rover = make_mission(teacher_api, world, unique)
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
     with publishing_rover(server, rover["token"], lambda _tick: [], ROVER_TOPICS) as fake:
@@ -153,10 +161,15 @@ def test_touch_and_keys_hold_to_drive_and_letting_go_stops(
 
 
 def test_the_emergency_stop_shows_on_both_pages_at_once_and_what_is_in_flight_arrives(
-    open_page: Callable[..., Page], student_state: Path, teacher_state: Path,
-    server: LiveServer, teacher_api: httpx.Client, student_api: httpx.Client, world: World,
+    open_page: Callable[..., Page],
+    student_state: Path,
+    teacher_state: Path,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    student_api: httpx.Client,
+    world: World,
     unique: Callable[[str], str],
-) -> None:  # fmt: skip
+) -> None:
     mission, rover = make_mission(teacher_api, world, unique, downlink_delay_s=4)
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
     with publishing_rover(server, rover["token"], lambda _tick: [], ROVER_TOPICS) as fake:
@@ -187,10 +200,14 @@ def test_the_emergency_stop_shows_on_both_pages_at_once_and_what_is_in_flight_ar
 
 
 def test_a_lost_link_shows_at_the_pad_disables_it_and_clears_when_back(
-    open_page: Callable[..., Page], student_state: Path, server: LiveServer,
-    teacher_api: httpx.Client, student_api: httpx.Client, world: World,
+    open_page: Callable[..., Page],
+    student_state: Path,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    student_api: httpx.Client,
+    world: World,
     unique: Callable[[str], str],
-) -> None:  # fmt: skip
+) -> None:
     mission, rover = make_mission(teacher_api, world, unique)
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
     with publishing_rover(server, rover["token"], lambda _tick: [], ROVER_TOPICS):
@@ -217,9 +234,13 @@ def test_a_lost_link_shows_at_the_pad_disables_it_and_clears_when_back(
 
 
 def test_a_second_run_of_ones_own_rover_is_an_error_that_offers_the_run(
-    open_page: Callable[..., Page], student_state: Path, teacher_api: httpx.Client,
-    student_api: httpx.Client, world: World, unique: Callable[[str], str],
-) -> None:  # fmt: skip
+    open_page: Callable[..., Page],
+    student_state: Path,
+    teacher_api: httpx.Client,
+    student_api: httpx.Client,
+    world: World,
+    unique: Callable[[str], str],
+) -> None:
     mission, _rover = make_mission(teacher_api, world, unique)
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
     page = open_page(student_state)
@@ -235,9 +256,13 @@ def test_a_second_run_of_ones_own_rover_is_an_error_that_offers_the_run(
 
 
 def test_focus_goes_to_the_error_list_after_a_refused_script(
-    open_page: Callable[..., Page], student_state: Path, teacher_api: httpx.Client,
-    student_api: httpx.Client, world: World, unique: Callable[[str], str],
-) -> None:  # fmt: skip
+    open_page: Callable[..., Page],
+    student_state: Path,
+    teacher_api: httpx.Client,
+    student_api: httpx.Client,
+    world: World,
+    unique: Callable[[str], str],
+) -> None:
     mission, _rover = make_mission(teacher_api, world, unique, kind="script")
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
     page = open_page(student_state)

@@ -119,9 +119,13 @@ def test_the_teachers_emergency_stop_is_in_view(
 
 
 def test_an_ended_runs_results_pass_axe(
-    open_page: Callable[..., Page], student_state: Path, server: LiveServer,
-    teacher_api: httpx.Client, world: World, unique: Callable[[str], str],
-) -> None:  # fmt: skip
+    open_page: Callable[..., Page],
+    student_state: Path,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    world: World,
+    unique: Callable[[str], str],
+) -> None:
     student_api = server.api(world.student.username, world.student.password)
     mission, _rover = make_mission(teacher_api, world, unique, kind="script")
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()

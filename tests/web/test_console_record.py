@@ -60,10 +60,13 @@ def pose_msg(x: float, y: float, var: float) -> dict[str, Any]:
     return {
         "header": {"frame_id": "map"},
         "pose": {
-            "pose": {"position": {"x": x, "y": y, "z": 0.0}, "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}},
+            "pose": {
+                "position": {"x": x, "y": y, "z": 0.0},
+                "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+            },
             "covariance": covariance,
         },
-    }  # fmt: skip
+    }
 
 
 def event(kind: str, x: float, y: float, **more: Any) -> dict[str, Any]:
@@ -74,8 +77,11 @@ def frames(jpeg: str) -> Callable[[int], list[tuple[str, Any]]]:
     def at(tick: int) -> list[tuple[str, Any]]:
         out: list[tuple[str, Any]] = [
             ("/localization/pose", pose_msg(1.4, 0.9, 0.04)),
-            ("/camera/front/image/compressed", {"header": {"frame_id": "front"}, "format": "jpeg", "data": jpeg}),
-        ]  # fmt: skip
+            (
+                "/camera/front/image/compressed",
+                {"header": {"frame_id": "front"}, "format": "jpeg", "data": jpeg},
+            ),
+        ]
         if tick == 2:
             out.append(("/marsyard/events", event("step_done", 1.2, 0.8, message="at the rock")))
         if tick == 4:
@@ -86,9 +92,13 @@ def frames(jpeg: str) -> Callable[[int], list[tuple[str, Any]]]:
 
 
 def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
-    open_page: Callable[..., Page], student_state: Path, server: LiveServer,
-    teacher_api: httpx.Client, world: World, unique: Callable[[str], str],
-) -> None:  # fmt: skip
+    open_page: Callable[..., Page],
+    student_state: Path,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    world: World,
+    unique: Callable[[str], str],
+) -> None:
     student_api = server.api(world.student.username, world.student.password)
     mission, rover = make_mission(teacher_api, world, unique, kind="script")
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
@@ -103,9 +113,9 @@ def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
             page.get_by_role("img", name=re.compile("Latest picture from camera front"))
         ).to_be_visible()
         topics = page.get_by_role("region", name="Topic list")
-        expect(topics.get_by_role("row").filter(has_text="/camera/front/image/compressed")).to_contain_text(
-            re.compile(r"[3-6]\.\d/s")
-        )  # fmt: skip
+        expect(
+            topics.get_by_role("row").filter(has_text="/camera/front/image/compressed")
+        ).to_contain_text(re.compile(r"[3-6]\.\d/s"))
         page.get_by_label("Inspect topic").select_option("/localization/pose")
         expect(page.get_by_label("Latest message")).to_contain_text('"covariance"')
     ended = student_api.post(f"/api/runs/{run['id']}/end")
@@ -152,9 +162,13 @@ def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
 
 
 def test_a_preview_draws_the_path_and_flags_the_step_that_leaves_the_yard(
-    open_page: Callable[..., Page], student_state: Path, server: LiveServer,
-    teacher_api: httpx.Client, world: World, unique: Callable[[str], str],
-) -> None:  # fmt: skip
+    open_page: Callable[..., Page],
+    student_state: Path,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    world: World,
+    unique: Callable[[str], str],
+) -> None:
     student_api = server.api(world.student.username, world.student.password)
     mission, _rover = make_mission(teacher_api, world, unique, kind="script")
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()

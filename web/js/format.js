@@ -30,11 +30,14 @@ export function toDate(value) {
   return Number.isNaN(date.getTime()) ? null : date;
 }
 
+// one formatter for every call: toLocaleTimeString builds a new one each time (about 0.5 ms)
+const CLOCK = new Intl.DateTimeFormat([], { hour: "2-digit", minute: "2-digit", second: "2-digit", hour12: false });
+
 /** Local wall-clock time, "14:05:09". @param {string | number | Date | null | undefined} value */
 export function formatClock(value) {
   const date = toDate(value);
   if (!date) return "–";
-  return date.toLocaleTimeString([], { hour: "2-digit", minute: "2-digit", second: "2-digit", hour12: false });
+  return CLOCK.format(date);
 }
 
 /** Local date and time, "2026-12-13 14:05:09". @param {string | number | Date | null | undefined} value */

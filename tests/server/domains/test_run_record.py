@@ -25,12 +25,22 @@ def _row(
     sent = T0 + dt.timedelta(seconds=at_s)
     payload = orjson.dumps({"op": "publish", "topic": topic, "msg": msg}).decode()
     return LinkMessage(
-        run_id=run_id, direction=direction, seq=seq, op="publish", topic=topic,
+        run_id=run_id,
+        direction=direction,
+        seq=seq,
+        op="publish",
+        topic=topic,
         priority=Priority.event if direction is Direction.down else Priority.command,
-        payload=payload, size_bytes=len(payload), status=MessageStatus.delivered, bypass=False,
-        sent_at=sent, departed_at=sent, due_at=sent + dt.timedelta(seconds=2),
-        delivered_at=sent + dt.timedelta(seconds=2), note="",
-    )  # fmt: skip
+        payload=payload,
+        size_bytes=len(payload),
+        status=MessageStatus.delivered,
+        bypass=False,
+        sent_at=sent,
+        departed_at=sent,
+        due_at=sent + dt.timedelta(seconds=2),
+        delivered_at=sent + dt.timedelta(seconds=2),
+        note="",
+    )
 
 
 def _event(kind: str, x: float, y: float, **more: object) -> dict:
@@ -39,13 +49,31 @@ def _event(kind: str, x: float, y: float, **more: object) -> dict:
 
 async def _store(app: FastAPI, run_id: int) -> None:
     async with app.state.db.transaction() as session:
-        session.add_all([
-            _row(run_id, Direction.up, 1, "/marsyard/script", {"id": "r1u1", "steps": []}, 0),
-            _row(run_id, Direction.down, 1, "/marsyard/events", _event("step_started", 1.0, 1.0), 1),
-            _row(run_id, Direction.down, 2, "/marsyard/events", {"kind": "script_started"}, 2),
-            _row(run_id, Direction.down, 3, "/marsyard/events", _event("capture", 1.5, 1.2, camera="front"), 3),
-            _row(run_id, Direction.down, 4, "/marsyard/events", _event("step_done", 2.0, 1.4), 4),
-        ])  # fmt: skip
+        session.add_all(
+            [
+                _row(run_id, Direction.up, 1, "/marsyard/script", {"id": "r1u1", "steps": []}, 0),
+                _row(
+                    run_id,
+                    Direction.down,
+                    1,
+                    "/marsyard/events",
+                    _event("step_started", 1.0, 1.0),
+                    1,
+                ),
+                _row(run_id, Direction.down, 2, "/marsyard/events", {"kind": "script_started"}, 2),
+                _row(
+                    run_id,
+                    Direction.down,
+                    3,
+                    "/marsyard/events",
+                    _event("capture", 1.5, 1.2, camera="front"),
+                    3,
+                ),
+                _row(
+                    run_id, Direction.down, 4, "/marsyard/events", _event("step_done", 2.0, 1.4), 4
+                ),
+            ]
+        )
 
 
 async def test_the_record_has_every_message_the_events_and_the_path(
@@ -60,8 +88,11 @@ async def test_the_record_has_every_message_the_events_and_the_path(
     assert [m["topic"] for m in record["messages"]][:2] == ["/marsyard/script", "/marsyard/events"]
     assert record["messages"][1]["delivered_at"].startswith("2026-12-17T09:00:03")
     assert [e["kind"] for e in record["events"]] == [
-        "step_started", "script_started", "capture", "step_done",
-    ]  # fmt: skip
+        "step_started",
+        "script_started",
+        "capture",
+        "step_done",
+    ]
     # an event without a pose adds no point to the path
     assert [(p["x"], p["y"]) for p in record["path"]] == [(1.0, 1.0), (1.5, 1.2), (2.0, 1.4)]
     assert record["final_pose"] == {**record["path"][-1]}
@@ -120,9 +151,10 @@ async def test_a_preview_flags_the_first_step_that_leaves_the_yard(
     assert answer["duration_s"] > 75  # 15 m at 0.2 m/s
 
     fine = await client.post(
-        f"/api/runs/{run_id}/script/preview", json={"text": "forward 0.5\n", "start": start},
+        f"/api/runs/{run_id}/script/preview",
+        json={"text": "forward 0.5\n", "start": start},
         headers=headers,
-    )  # fmt: skip
+    )
     assert fine.json()["first_problem"] is None
     assert abs(fine.json()["points"][-1]["x"] - 1.5) < 1e-9
 

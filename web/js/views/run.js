@@ -84,7 +84,8 @@ export async function render({ main, user, params, setTitle }) {
         replace(linkNotice);
         if (banner.classList.contains("lost")) (replace(banner), (banner.className = "console-banner"));
         if (active) drive?.setEnabled(true);
-        topics.refreshList();
+        // the true pose only where the server offers it (teachers; simulated rovers)
+        topics.refreshList().then((names) => teacher && names.includes(TRUTH_TOPIC) && watchTruth());
       } else if (down && active) {
         replace(banner, `Live link lost (${detail}): reconnecting… Driving is off until it is back; a script can still be sent.`);
         banner.className = "console-banner lost";
@@ -103,7 +104,7 @@ export async function render({ main, user, params, setTitle }) {
 
   const link = linkStatePanel({ mission, run });
   const events = eventsLog();
-  const messages = messagesPanel({ runId });
+  const messages = messagesPanel({ runId, live: active });
   /** @type {ReturnType<typeof scriptEditor> | null} */
   let editor = null;
   const map = yardMap({ yard, onPick: driving ? (x, y) => editor?.addLine(`goto ${x.toFixed(2)} ${y.toFixed(2)}`) : undefined });
@@ -256,7 +257,10 @@ export async function render({ main, user, params, setTitle }) {
     map.addPose("loc", msg);
     plots.localized(poseOf(msg));
   });
-  if (teacher) {
+  let truthWatched = false;
+  function watchTruth() {
+    if (truthWatched) return;
+    truthWatched = true;
     subscribe(TRUTH_TOPIC, "geometry_msgs/PoseStamped", (msg) => {
       map.addPose("truth", msg);
       plots.truth(poseOf(msg));

@@ -23,8 +23,8 @@ function statusOf(m) {
   return words.join(", ");
 }
 
-/** @param {{runId: number}} args */
-export function messagesPanel({ runId }) {
+/** @param {{runId: number, live?: boolean}} args live: refresh while the run goes on */
+export function messagesPanel({ runId, live = true }) {
   const body = h("div");
   const note = h("p", { class: "hint", role: "status" });
   const refresh = h("button", { type: "button", class: "secondary" }, "Refresh messages");
@@ -81,8 +81,9 @@ export function messagesPanel({ runId }) {
   }
 
   refresh.addEventListener("click", load);
-  const timer = window.setInterval(() => (failed ? null : load()), REFRESH_MS);
-  const tick = window.setInterval(() => items.length && draw(), 1000);
+  const timer = live ? window.setInterval(() => (failed ? null : load()), REFRESH_MS) : 0;
+  // redrawn each second only while something counts down to its departure or due time
+  const tick = window.setInterval(() => items.some((m) => !pick(m, ["delivered_at"]) && m.status === "queued") && draw(), 1000);
   load();
   return { element, load, destroy: () => (window.clearInterval(timer), window.clearInterval(tick)) };
 }

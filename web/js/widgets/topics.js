@@ -69,15 +69,16 @@ export function topicsPanel({ stats, listTopics, watch }) {
 
   return {
     element,
-    /** Ask the link for its topic list (when it is open). */
+    /** Ask the link for its topic list (when it is open); the names it gave. @returns {Promise<string[]>} */
     async refreshList() {
       try {
         const answer = await listTopics();
         // a pattern (the cameras' topics) is not a topic one can pick
         answer.topics.forEach((topic, i) => /^[\w/-]+$/.test(topic) && know(topic, answer.types[i] ?? ""));
         draw();
+        return answer.topics;
       } catch {
-        // the list is a nicety: the topics that arrive are listed anyway
+        return []; // the list is a nicety: the topics that arrive are listed anyway
       }
     },
     know,
