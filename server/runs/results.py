@@ -32,7 +32,7 @@ async def run_record(session: AsyncSession, user: User, run_id: int) -> dict[str
             "read them page by page from /api/runs/{id}/messages"
         )
     public = RunPublic.model_validate(run).model_dump(mode="json")
-    return build_record(public, rows)  # type: ignore[arg-type]  # rows carry the columns
+    return build_record(public, rows)  # the rows carry the columns StoredMessage names
 
 
 async def preview_script(
