@@ -104,8 +104,9 @@ def test_holding_turn_left_turns_the_sim_rover_and_the_pad_stays_put(
     expect(status).to_contain_text(re.compile(r"Turn left: (9|1\d) commands sent in that press"))
     page.wait_for_timeout(1500)  # the last commands arrive and the rover settles
     turned = (heading_deg(page) - before) % 360
-    # 2 s at the sim's 45°/s is about 90°; the broken pad gave 18°
-    assert 60 <= turned <= 120, (before, turned)
+    # 2 s at the sim's 45°/s is about 90° (more on a loaded machine, whose press lasts
+    # longer, and with the deadman's last half second); the broken pad gave 18°
+    assert 60 <= turned <= 160, (before, turned)
 
     # the next press counts from zero
     page.keyboard.down("ArrowUp")
@@ -274,3 +275,42 @@ def test_focus_goes_to_the_error_list_after_a_refused_script(
     expect(issues).to_be_focused()
     page.keyboard.press("Tab")  # the next stop is the first error's button
     expect(issues.get_by_role("button", name=re.compile("^Line 2"))).to_be_focused()
+
+
+# Headless Chromium has no gamepad: the page's Gamepad API is given one whose stick the test
+# pushes (only `navigator.getGamepads` is replaced; the console's own code reads it as usual).
+FAKE_GAMEPAD = """
+window.__stick = [0, 0];
+navigator.getGamepads = () => [{ connected: true, axes: window.__stick, buttons: [] }];
+"""
+
+
+def test_a_gamepad_stick_drives_while_pushed(
+    open_page: Callable[..., Page],
+    student_state: Path,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    student_api: httpx.Client,
+    world: World,
+    unique: Callable[[str], str],
+) -> None:
+    mission, rover = make_mission(teacher_api, world, unique)
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    with publishing_rover(server, rover["token"], lambda _tick: [], ROVER_TOPICS) as fake:
+        page = open_page(student_state)
+        page.add_init_script(FAKE_GAMEPAD)
+        page.goto(f"/#/runs/{run['id']}")
+        connected(page)
+        page.evaluate(
+            "() => { window.__stick = [0, -1]; dispatchEvent(new Event('gamepadconnected')); }"
+        )
+        page.wait_for_timeout(800)
+        page.evaluate("() => { window.__stick = [0, 0]; }")
+        status = page.get_by_role("region", name="Drive").get_by_role("status")
+        expect(status).to_contain_text(re.compile(r"Forward: [3-6] commands sent in that press"))
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and fake.velocities()[-1:] != [(0.0, 0.0)]:
+            time.sleep(0.1)
+        velocities = fake.velocities()
+        assert velocities.count((0.2, 0.0)) >= 3, velocities
+        assert velocities[-1] == (0.0, 0.0), "letting the stick go sends a stop"

@@ -43,14 +43,16 @@ export async function render({ main, user, params, setTitle }) {
   let mission = null;
   /** @type {any} */
   let yard = null;
-  try {
-    mission = await get(`/api/missions/${run.mission_id}`);
-  } catch (error) {
-    problems.append(h("p", null, describeError(error, "load the mission")));
-  }
+  const failed = (/** @type {string} */ doing) => (/** @type {unknown} */ error) => (problems.append(h("p", null, describeError(error, doing))), null);
+  // the record does not wait for the mission and its yard: one round trip fewer
   const [yardAnswer, record] = await Promise.all([
-    mission ? get(`/api/yards/${mission.yard_id}`).catch((error) => (problems.append(h("p", null, describeError(error, "load the yard map"))), null)) : null,
-    get(`/api/runs/${runId}/record`).catch((error) => (problems.append(h("p", null, describeError(error, "load the run's record"))), null)),
+    get(`/api/missions/${run.mission_id}`)
+      .then((found) => {
+        mission = found;
+        return get(`/api/yards/${found.yard_id}`).catch(failed("load the yard map"));
+      })
+      .catch(failed("load the mission")),
+    get(`/api/runs/${runId}/record`).catch(failed("load the run's record")),
   ]);
   if (yardAnswer) yard = yardAnswer.map ?? yardAnswer.document ?? yardAnswer;
   mission = mission ?? { title: `mission ${run.mission_id}`, kind: "script", uplink_delay_s: null, downlink_delay_s: null, windows: null };
@@ -229,7 +231,8 @@ export async function render({ main, user, params, setTitle }) {
       h("div", { class: "console-map" }, map.element),
       h("div", { class: "console-camera" }, camera.element, ...controlsColumn),
       h("div", { class: "console-side" }, link.element, messages.element, events.element),
-      h("div", { class: "console-more" }, plots.element, topics.element)),
+      // live panels: an ended run has no live topics to plot or list
+      active ? h("div", { class: "console-more" }, plots.element, topics.element) : null),
     resultsArea);
   main.classList.add("console-page");
   map.attach();
