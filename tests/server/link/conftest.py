@@ -30,7 +30,6 @@ from server.classes.models import ClassMember, SchoolClass
 from server.core.database import Database
 from server.core.security import new_token, token_digest
 from server.core.settings import Settings
-from server.link.install import install_link
 from server.missions.models import Mission, MissionClass, MissionKind
 from server.rovers.models import Rover
 from server.runs.models import Run
@@ -175,10 +174,8 @@ async def build_world(settings: Settings, **mission: Any) -> World:
 
 
 def link_app(settings: Settings) -> FastAPI:
-    app = create_app(settings)
-    if not any(getattr(route, "path", "") == "/ws/rover" for route in app.router.routes):
-        install_link(app)
-    return app
+    """The app with its link (create_app installs it: one hub, one scheduler)."""
+    return create_app(settings)
 
 
 class ThreadServer:
