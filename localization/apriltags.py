@@ -73,7 +73,9 @@ class AprilTagDetector:
         outward = quad - centre
         quad = quad + outward / np.maximum(np.abs(outward), 1e-9) * self.params.corner_offset_px
         square = np.array([[-half, half, 0], [half, half, 0], [half, -half, 0], [-half, -half, 0]])
-        _, _, tvec = cv2.solvePnP(square, quad, cam.matrix, None, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+        _, _, tvec = cv2.solvePnP(
+            square, quad, cam.matrix, cam.distortion, flags=cv2.SOLVEPNP_IPPE_SQUARE
+        )
         centre_rover = cam.rotation @ tvec.ravel() + cam.position
         offset = centre_rover - cam.position
         distance = float(np.linalg.norm(offset))

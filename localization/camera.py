@@ -4,6 +4,10 @@ Frames: the rover frame has x forward, y left, z up, its origin on the floor mid
 wheels. The camera's optical frame is OpenCV's (x right, y down, z along the optical axis).
 Bearings are (azimuth, elevation) in the rover frame [rad]: azimuth counter-clockwise from the
 rover's forward axis, elevation up from the horizontal plane.
+
+Lens distortion is OpenCV's radial model: a normalized point (x, y) at r^2 = x^2 + y^2 is seen
+at (x, y) (1 + k1 r^2 + k2 r^4). The model holds what a calibration says; the simulator's
+realistic camera differs from it a little (`sim.realism`).
 """
 
 from __future__ import annotations
@@ -39,6 +43,8 @@ class CameraModel:
     z: float = 0.2
     pitch_deg: float = 0.0
     yaw_deg: float = 0.0
+    k1: float = -0.08  # a mild barrel, as a calibration of a small wide lens gives
+    k2: float = 0.01
 
     def __post_init__(self) -> None:
         if self.width <= 0 or self.height <= 0:
@@ -54,6 +60,26 @@ class CameraModel:
         cx = self.cx if self.cx >= 0 else self.width / 2.0
         cy = self.cy if self.cy >= 0 else self.height / 2.0
         return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+    @property
+    def distortion(self) -> np.ndarray:
+        """OpenCV's distortion coefficients (k1, k2, p1, p2)."""
+        return np.array([self.k1, self.k2, 0.0, 0.0])
+
+    def distort(self, normalized: np.ndarray) -> np.ndarray:
+        """Normalized image points (N, 2) as the lens bends them."""
+        r2 = (normalized * normalized).sum(axis=1, keepdims=True)
+        return normalized * (1.0 + self.k1 * r2 + self.k2 * r2 * r2)
+
+    def undistort(self, normalized: np.ndarray) -> np.ndarray:
+        """The inverse of `distort` (fixed-point iteration; the lens is mild)."""
+        if self.k1 == 0.0 and self.k2 == 0.0:
+            return normalized
+        points = normalized.copy()
+        for _ in range(20):
+            r2 = (points * points).sum(axis=1, keepdims=True)
+            points = normalized / (1.0 + self.k1 * r2 + self.k2 * r2 * r2)
+        return points
 
     @property
     def focal_px(self) -> float:
@@ -78,9 +104,8 @@ class CameraModel:
         """Unit rays in the rover frame, (N, 3), through pixels uv (N, 2) [px]."""
         uv = np.atleast_2d(np.asarray(uv, dtype=float))
         k = self.matrix
-        optical = np.column_stack(
-            [(uv[:, 0] - k[0, 2]) / k[0, 0], (uv[:, 1] - k[1, 2]) / k[1, 1], np.ones(len(uv))]
-        )
+        seen = np.column_stack([(uv[:, 0] - k[0, 2]) / k[0, 0], (uv[:, 1] - k[1, 2]) / k[1, 1]])
+        optical = np.column_stack([self.undistort(seen), np.ones(len(uv))])
         rays = optical @ self.rotation.T
         return rays / np.linalg.norm(rays, axis=1, keepdims=True)
 
@@ -95,9 +120,8 @@ class CameraModel:
         depth = optical[:, 2]
         safe = np.where(np.abs(depth) < 1e-9, 1e-9, depth)
         k = self.matrix
-        uv = np.column_stack(
-            [k[0, 0] * optical[:, 0] / safe + k[0, 2], k[1, 1] * optical[:, 1] / safe + k[1, 2]]
-        )
+        seen = self.distort(optical[:, :2] / safe[:, None])
+        uv = np.column_stack([k[0, 0] * seen[:, 0] + k[0, 2], k[1, 1] * seen[:, 1] + k[1, 2]])
         return uv, depth
 
     def pixel_to_bearing(self, uv: np.ndarray) -> np.ndarray:
@@ -114,6 +138,16 @@ class CameraModel:
         rays = np.column_stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
         uv, _ = self.rover_to_pixel(rays + self.position)
         return uv
+
+    def undistorted_radius_px(self, centre: np.ndarray, radius_px: float) -> float:
+        """A circle's radius [px] seen at `centre` (2,), as it would be without the lens."""
+        k = self.matrix
+        ring = np.asarray(centre, dtype=float) + radius_px * np.array(
+            [[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]]
+        )
+        seen = np.column_stack([(ring[:, 0] - k[0, 2]) / k[0, 0], (ring[:, 1] - k[1, 2]) / k[1, 1]])
+        straight = self.undistort(seen)
+        return float(np.linalg.norm(straight[1:] - straight[0], axis=1).mean() * k[0, 0])
 
     def sphere_radius_px(self, distance: np.ndarray | float, diameter: float) -> np.ndarray:
         """Apparent radius [px] of a ball of `diameter` [m] whose centre is `distance` [m] away.

@@ -1,13 +1,20 @@
 """Evaluation in the simulator: drive a set path, localize from the rendered frames, score it.
 
     python -m localization.evaluate --yard mini --path lap --seed 1 [--detector spheres|apriltag]
-        [--laps K] [--out DIR] [--json] [--config tuning.json]
+        [--render ideal|realistic] [--odom-hz 10|50] [--laps K] [--out DIR] [--json]
+        [--config tuning.json]
 
 `--yard` is a shipped yard's name or a yard file. The rover starts at the path's first point
 with an unknown pose (the localizer's covariance is huge) and follows the path by its true pose
-at `--speed`; the camera runs at 10 frames per second. Errors are counted from the first frame
+at `--speed`; the encoders report at `--odom-hz` and the camera runs at 10 frames per second.
+`--render realistic` (the default) renders through a camera whose lens, mount, lighting and
+motion differ from what the localizer is told (see `sim.realism`); `ideal` renders exactly the
+localizer's camera model. Errors are counted from the first frame
 at which the localizer says "localized" (`first_fix_frame`); dead reckoning from the true start
-(odometry alone) is scored over the same frames. Identification compares the identities of the
+(odometry alone) is scored over the same frames. Consistency: the normalized estimation error
+squared e^T P^-1 e of the pose (3 dof; about 3 on average for an honest filter) per frame,
+its mean (`nees_mean`) and the share of frames inside the 99 % bound (`inside_99_share`).
+Identification compares the identities of the
 winning matches with the landmarks truly nearest each sighting. `--out` writes PNG plots.
 """
 
@@ -34,7 +41,9 @@ from .sim.drive import FollowerParams, PathFollower, path_start_pose
 from .sim.render import CameraRenderer, RenderParams
 from .yard import SphereLandmark, Yard, YardError, load_yard
 
-DT = 0.1  # [s] one odometry reading and one frame per step
+FRAME_DT = 0.1  # [s] between camera frames
+CHI2_3DOF_99 = 11.345
+RENDER_MODES = ("ideal", "realistic")
 
 
 @dataclass
@@ -62,16 +71,25 @@ def run(
     laps: int = 1,
     config: LocalizerConfig | None = None,
     speed: float | None = None,
+    render: str = "realistic",
+    odom_hz: int = 10,
 ) -> tuple[dict[str, Any], Trace]:
     """Drive `path` of `yard` `laps` times; the scores (JSON-ready) and the trace."""
     if path not in yard.paths:
         raise ValueError(f"yard {yard.name} has no path {path!r}; it has {', '.join(yard.paths)}")
+    if render not in RENDER_MODES:
+        raise ValueError(f"render must be one of {', '.join(RENDER_MODES)}, not {render!r}")
+    if odom_hz < 10 or odom_hz % 10:
+        raise ValueError(f"--odom-hz must be a multiple of the camera's 10 Hz, not {odom_hz}")
+    per_frame = odom_hz // 10
+    dt = FRAME_DT / per_frame
     base = config or LocalizerConfig()
     config = LocalizerConfig(
         camera=base.camera,
         detector=detector,
         spheres=base.spheres,
         apriltags=base.apriltags,
+        odometry=base.odometry,
         memory=base.memory,
         matcher=base.matcher,
         filter=base.filter,
@@ -79,7 +97,9 @@ def run(
     points = yard.paths[path]
     body_params = BodyParams(geometry=config.filter.geometry)
     body = DiffDriveBody(yard, body_params, path_start_pose(points), seed)
-    renderer = CameraRenderer(yard, config.camera, RenderParams(), seed + 1000)
+    renderer = CameraRenderer(
+        yard, config.camera, RenderParams(realistic=render == "realistic"), seed + 1000
+    )
     follower_params = FollowerParams(speed=speed or (0.4 if max(yard.size) < 10 else 0.6))
     follower = PathFollower(points, laps, config.filter.geometry, follower_params)
     localizer = Localizer.for_yard(yard, config)
@@ -94,16 +114,19 @@ def run(
     trace = Trace()
     confusion: dict[str, dict[str, int]] = {}
     accepted = rejected = collisions = 0
-    max_steps = int(4000 * laps * max(yard.size) / 8.0)
-    for step_index in range(max_steps):
+    max_frames = int(4000 * laps * max(yard.size) / 8.0)
+    for step_index in range(max_frames):
         command = follower.command(body.pose)
         if command is None:
             break
-        step = body.step(command[0], command[1], DT)
-        collisions += step.collided
-        distance, turn = body_motion(step.odometry.left, step.odometry.right, body_params.geometry)
-        dead_reckoning = integrate_pose(dead_reckoning, distance, turn)
-        localizer.on_odometry(step.odometry)
+        for _ in range(per_frame):
+            step = body.step(command[0], command[1], dt)
+            collisions += step.collided
+            distance, turn = body_motion(
+                step.odometry.left, step.odometry.right, body_params.geometry
+            )
+            dead_reckoning = integrate_pose(dead_reckoning, distance, turn)
+            localizer.on_odometry(step.odometry)
         image = renderer.render(body.pose)
         estimate = localizer.on_image(image)
         trace.frame_seconds.append(sum(v for k, v in estimate.timings.items() if "." not in k))
@@ -118,15 +141,24 @@ def run(
                     truth = names[int(np.argmin(np.linalg.norm(true_rover - obs.position, axis=1)))]
                     row = confusion.setdefault(truth, {})
                     row[name] = row.get(name, 0) + 1
-        trace.time.append((step_index + 1) * DT)
+        trace.time.append((step_index + 1) * FRAME_DT)
         trace.truth.append(body.pose.copy())
         trace.estimate.append(estimate.pose)
         trace.cov.append(estimate.cov)
         trace.odometry.append(dead_reckoning.copy())
         trace.status.append(estimate.status)
-    return _scores(
+    scores = _scores(
         yard, path, seed, detector, laps, trace, confusion, accepted, rejected, collisions
-    ), trace
+    )
+    scores.update(render=render, odom_hz=odom_hz)
+    return scores, trace
+
+
+def nees(truth: np.ndarray, estimate: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """(N,) e^T P^-1 e of pose errors e = estimate - truth (heading wrapped), covs (N, 3, 3)."""
+    error = np.asarray(estimate, dtype=float) - truth
+    error[:, 2] = (error[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    return np.einsum("ni,ni->n", error, np.linalg.solve(cov, error[..., None])[..., 0])
 
 
 def _scores(
@@ -152,6 +184,8 @@ def _scores(
         return position, heading
 
     pos, head = errors(est)
+    covs = np.array(trace.cov).reshape(-1, 3, 3)[first:]
+    consistency = nees(truth, est, covs) if len(truth) else np.zeros(0)
     odo_pos, odo_head = errors(odo)
     total = sum(sum(row.values()) for row in confusion.values())
     correct = sum(row.get(name, 0) for name, row in confusion.items())
@@ -166,6 +200,8 @@ def _scores(
         "first_fix_frame": first,
         "position_rmse_m": position_rmse,
         "heading_rmse_deg": _rmse(head),
+        "nees_mean": float(consistency.mean()) if len(consistency) else float("nan"),
+        "inside_99_share": float(np.mean(consistency <= CHI2_3DOF_99)) if len(consistency) else 0.0,
         "max_position_error_m": float(pos.max()) if len(pos) else float("nan"),
         "odometry_position_rmse_m": _rmse(odo_pos),
         "odometry_heading_rmse_deg": _rmse(odo_head),
@@ -189,7 +225,8 @@ def format_report(scores: dict[str, Any]) -> str:
     """Human-readable figures and the confusion matrix."""
     lines = [
         f"yard {scores['yard']}  path {scores['path']}  detector {scores['detector']}  "
-        f"seed {scores['seed']}  laps {scores['laps']}  frames {scores['frames']}  "
+        f"seed {scores['seed']}  laps {scores['laps']}  render {scores['render']}  "
+        f"odometry {scores['odom_hz']} Hz  frames {scores['frames']}  "
         f"first fix at frame {scores['first_fix_frame']}",
         f"{'':24}{'localizer':>12}{'odometry':>12}",
         f"{'position RMSE [m]':24}{scores['position_rmse_m']:12.3f}"
@@ -199,6 +236,8 @@ def format_report(scores: dict[str, Any]) -> str:
         f"improvement over odometry: {scores['improvement_over_odometry']:.1f}x   "
         f"max position error {scores['max_position_error_m']:.3f} m   "
         f"matches accepted/rejected {scores['matches_accepted']}/{scores['matches_rejected']}",
+        f"mean NEES {scores['nees_mean']:.2f} (1.5 to 4.5)   inside the 99 % bound "
+        f"{100 * scores['inside_99_share']:.1f} % (>= 90 %)",
         f"identification accuracy {scores['identification_accuracy']:.3f} "
         f"({scores['identifications']} identifications)   "
         f"median pipeline {scores['median_frame_ms']:.2f} ms/frame",
@@ -224,6 +263,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--path", required=True, help="a named path of the yard")
     parser.add_argument("--seed", type=int, required=True)
     parser.add_argument("--detector", choices=("spheres", "apriltag"), default="spheres")
+    parser.add_argument("--render", choices=RENDER_MODES, default="realistic")
+    parser.add_argument("--odom-hz", type=int, choices=(10, 50), default=10)
     parser.add_argument("--laps", type=int, default=1)
     parser.add_argument("--speed", type=float, default=None, help="[m/s]")
     parser.add_argument("--config", help="localizer tuning JSON")
@@ -237,7 +278,15 @@ def main(argv: list[str] | None = None) -> int:
         if args.laps < 1:
             raise ValueError("--laps must be at least 1")
         scores, trace = run(
-            yard, args.path, args.seed, args.detector, args.laps, config, args.speed
+            yard,
+            args.path,
+            args.seed,
+            args.detector,
+            args.laps,
+            config,
+            args.speed,
+            args.render,
+            args.odom_hz,
         )
     except (YardError, ConfigError, ValueError) as error:
         print(f"error: {error}", file=sys.stderr)

@@ -1,15 +1,26 @@
-"""Extended Kalman filter over the pose (x, y, heading) [m, m, rad], wheel speeds as control.
+"""Extended Kalman filter over the pose and the camera mount's calibration error.
 
-Motion (midpoint heading, heading counter-clockwise from east; the dissertation's eq. 5.19 has
-sin and cos swapped because it measures azimuth from north, and r / 2d where r / (2 d) is meant):
+State s = (x, y, theta, mount_yaw, mount_dx, mount_dy) [m, m, rad, rad, m, m]: the rover's pose
+(heading counter-clockwise from east) and how far the camera truly sits from where its
+calibration says (yaw about the vertical, offset on the floor plane). The mount error is not
+told to the localizer: it starts at zero with the calibration's stated uncertainty and stays
+constant; keeping it in the state is what stops the filter from claiming a heading more exact
+than the calibration it rests on (a yaw error of the mount and one of the rover look the same
+to every bearing).
 
-    v = r (w_l + w_r) / 2,  omega = r (w_r - w_l) / (2 d),  m = theta + omega dt / 2
-    x' = x + v dt cos m,  y' = y + v dt sin m,  theta' = wrap(theta + omega dt)
+Motion, per odometry reading of `distance` [m] and `turn` [rad] (`odometry.integrate_pose`,
+midpoint heading; the dissertation's eq. 5.19 has sin and cos swapped as it measures azimuth
+from north, and r / 2d where r / (2 d) is meant), with the shared `OdometryNoise` as the
+process noise: Q = G diag(var distance, var turn) G^T grows with the distance and the angle,
+not with the number of readings.
 
-The measurement is a full pose from map matching (H = I) with its covariance; the heading
-innovation is wrapped. A measurement whose Mahalanobis distance fails the gate is rejected,
-unless `reset_after` of them in a row agree with one another: then the rover was moved without
-odometry ("kidnapped") and the filter restarts from the measurement.
+Measurements:
+- one landmark at map position m seen at rover-frame point z (the detector's answer through
+  the nominal camera c): h(s) = c + R(-yaw) (R(-theta) (m - p) - c - delta) (`landmark_model`);
+- a full pose fitted by the matcher (H = [I 0]), used while the filter is lost.
+Each is gated on its innovation covariance S = H P H^T + R. A pose fit rejected by the gate is
+remembered; `reset_after` of them in a row that agree with one another mean the rover was moved
+without odometry ("kidnapped"), and the filter restarts from the latest.
 """
 
 from __future__ import annotations
@@ -22,101 +33,160 @@ import numpy as np
 
 from .geometry import wrap_angle
 from .jsonconf import dataclass_from_dict, dataclass_to_dict
-from .odometry import WheelGeometry
+from .odometry import OdometryNoise, WheelGeometry, integrate_pose, pose_jacobians
+
+STATE = 6  # x, y, theta, mount yaw, mount dx, mount dy
 
 
 @dataclass(frozen=True)
 class FilterParams:
     geometry: WheelGeometry = field(default_factory=WheelGeometry)
-    wheel_speed_noise: float = 0.05  # std of each wheel's speed, relative to the speed
-    wheel_speed_floor: float = 0.02  # std of each wheel's speed at standstill [rad/s]
     initial_std: tuple[float, float, float] = (100.0, 100.0, 3.2)  # [m, m, rad]
-    gate_chi2: float = 16.27  # 3 dof, 99.9 %
+    mount_yaw_std_deg: float = 1.0  # how well the camera's yaw is calibrated [deg]
+    mount_offset_std: float = 0.01  # and its position on the floor plane [m]
+    gate_chi2: float = 16.27  # a pose fit: 3 dof, 99.9 %
+    landmark_gate_chi2: float = 13.82  # one landmark: 2 dof, 99.9 %
     reset_after: int = 6
     localized_position_std: float = 0.15  # [m]
     localized_heading_std: float = 0.09  # [rad]
 
 
-def motion_model(x: np.ndarray, u: np.ndarray, dt: float, g: WheelGeometry) -> np.ndarray:
-    """Pose (3,) after wheel speeds u = (w_l, w_r) [rad/s] for dt [s]."""
-    v = g.wheel_radius * (u[0] + u[1]) / 2.0
-    omega = g.wheel_radius * (u[1] - u[0]) / (2.0 * g.half_track)
-    mid = x[2] + omega * dt / 2.0
-    return np.array(
-        [
-            x[0] + v * dt * math.cos(mid),
-            x[1] + v * dt * math.sin(mid),
-            wrap_angle(x[2] + omega * dt),
-        ]
-    )
+def _rot(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s], [s, c]])
 
 
-def motion_jacobians(
-    x: np.ndarray, u: np.ndarray, dt: float, g: WheelGeometry
+def _drot(angle: float) -> np.ndarray:
+    """d R(angle) / d angle."""
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[-s, -c], [c, -s]])
+
+
+def landmark_model(
+    s: np.ndarray, landmark: np.ndarray, camera_xy: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """F = d motion / d x (3, 3) and G = d motion / d u (3, 2)."""
-    r, d = g.wheel_radius, g.half_track
-    v = r * (u[0] + u[1]) / 2.0
-    omega = r * (u[1] - u[0]) / (2.0 * d)
-    mid = x[2] + omega * dt / 2.0
-    c, s = math.cos(mid), math.sin(mid)
-    f = np.array([[1.0, 0.0, -v * dt * s], [0.0, 1.0, v * dt * c], [0.0, 0.0, 1.0]])
-    dv = np.array([r / 2.0, r / 2.0])
-    domega = np.array([-r / (2.0 * d), r / (2.0 * d)])
-    dmid = domega * dt / 2.0
-    gx = dv * dt * c - v * dt * s * dmid
-    gy = dv * dt * s + v * dt * c * dmid
-    return f, np.vstack([gx, gy, domega * dt])
+    """Predicted rover-frame point (2,) of a landmark (2,) and its Jacobian H (2, 6)."""
+    p, theta, yaw, delta = s[:2], float(s[2]), float(s[3]), s[4:6]
+    gap = np.asarray(landmark, dtype=float) - p
+    q = _rot(-theta) @ gap  # the landmark in the rover's true frame
+    u = q - camera_xy - delta  # from the true camera
+    back = _rot(-yaw)
+    h = camera_xy + back @ u
+    jac = np.zeros((2, STATE))
+    jac[:, 0:2] = -back @ _rot(-theta)
+    jac[:, 2] = back @ (-_drot(-theta) @ gap)
+    jac[:, 3] = -_drot(-yaw) @ u
+    jac[:, 4:6] = -back
+    return h, jac
 
 
 def predict(
-    x: np.ndarray, p: np.ndarray, u: np.ndarray, dt: float, params: FilterParams
+    s: np.ndarray, cov: np.ndarray, distance: float, turn: float, noise: OdometryNoise
 ) -> tuple[np.ndarray, np.ndarray]:
-    """EKF prediction: (x, P) after wheel speeds u (2,) [rad/s] for dt [s]."""
-    f, g = motion_jacobians(x, u, dt, params.geometry)
-    sd = params.wheel_speed_noise * np.abs(u) + params.wheel_speed_floor
-    q = g @ np.diag(sd**2) @ g.T
-    return motion_model(x, u, dt, params.geometry), f @ p @ f.T + q
+    """EKF prediction: (s, cov) after the rover moved `distance` [m] turning by `turn` [rad]."""
+    f3, g3 = pose_jacobians(s, distance, turn)
+    f = np.eye(STATE)
+    f[:3, :3] = f3
+    g = np.zeros((STATE, 2))
+    g[:3] = g3
+    new = s.copy()
+    new[:3] = integrate_pose(s[:3], distance, turn)
+    return new, f @ cov @ f.T + g @ noise.covariance(distance, turn) @ g.T
 
 
 def innovation(x: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """z - x (3,) with the heading difference wrapped."""
+    """z - x (3,) of two poses with the heading difference wrapped."""
     y = np.asarray(z, dtype=float) - x
     y[2] = wrap_angle(float(y[2]))
     return y
 
 
 def update(
-    x: np.ndarray, p: np.ndarray, z: np.ndarray, r: np.ndarray
+    s: np.ndarray, cov: np.ndarray, y: np.ndarray, h: np.ndarray, r: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, float]:
-    """EKF update with a pose measurement z (3,), covariance r (3, 3); H = I.
+    """EKF update with innovation y, Jacobian h and measurement covariance r.
 
-    Returns the new (x, P) and the innovation's squared Mahalanobis distance.
+    Returns the new (s, cov) and the innovation's squared Mahalanobis distance in S = H P H^T + R.
     """
-    y = innovation(x, z)
-    s = p + r
-    k = p @ np.linalg.inv(s)
-    nis = float(y @ np.linalg.solve(s, y))
-    x_new = x + k @ y
-    x_new[2] = wrap_angle(float(x_new[2]))
-    i_k = np.eye(3) - k
-    p_new = i_k @ p @ i_k.T + k @ r @ k.T  # Joseph form keeps P symmetric positive
-    return x_new, 0.5 * (p_new + p_new.T), nis
+    innovation_cov = h @ cov @ h.T + r
+    gain = np.linalg.solve(innovation_cov, h @ cov).T
+    nis = float(y @ np.linalg.solve(innovation_cov, y))
+    new = s + gain @ y
+    new[2] = wrap_angle(float(new[2]))
+    i_k = np.eye(len(s)) - gain @ h
+    new_cov = i_k @ cov @ i_k.T + gain @ r @ gain.T  # Joseph form: symmetric positive
+    return new, 0.5 * (new_cov + new_cov.T), nis
+
+
+_POSE_H = np.hstack([np.eye(3), np.zeros((3, STATE - 3))])
 
 
 class PoseFilter:
-    """The filter's state and its rules: predict, correct with gating and kidnap recovery."""
+    """The filter's state and its rules: predict, correct with gating and kidnap recovery.
 
-    def __init__(self, params: FilterParams, x0: np.ndarray | None = None) -> None:
+    `x` (3,) and `p` (3, 3) are the pose and its covariance; `state` and `cov` the whole.
+    """
+
+    def __init__(self, params: FilterParams, noise: OdometryNoise | None = None) -> None:
         self.params = params
-        self.x = np.zeros(3) if x0 is None else np.asarray(x0, dtype=float).copy()
-        self.p = np.diag(np.square(params.initial_std))
-        self.rejected: list[list[float]] = []  # the recent run of rejected measurements
+        self.noise = noise or OdometryNoise()
+        self.state = np.zeros(STATE)
+        self.cov = np.zeros((STATE, STATE))
+        self.restart(np.zeros(3), np.diag(np.square(params.initial_std)))
+        self.rejected: list[list[float]] = []  # the recent run of rejected pose fits
 
-    def predict(self, left: float, right: float, dt: float) -> None:
-        """Advance by wheel speeds (left, right) [rad/s] over dt [s]."""
-        if dt > 0:
-            self.x, self.p = predict(self.x, self.p, np.array([left, right]), dt, self.params)
+    def restart(self, pose: np.ndarray, pose_cov: np.ndarray) -> None:
+        """Forget everything but the calibration's prior; the pose is (pose, pose_cov)."""
+        p = self.params
+        self.state = np.zeros(STATE)
+        self.state[:3] = pose
+        self.cov = np.diag(
+            [1.0, 1.0, 1.0, math.radians(p.mount_yaw_std_deg) ** 2] + [p.mount_offset_std**2] * 2
+        )
+        self.cov[:3, :3] = pose_cov
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.state[:3]
+
+    @x.setter
+    def x(self, pose: np.ndarray) -> None:
+        self.state[:3] = pose
+
+    @property
+    def p(self) -> np.ndarray:
+        return self.cov[:3, :3]
+
+    @p.setter
+    def p(self, pose_cov: np.ndarray) -> None:
+        self.cov[:3, :3] = pose_cov
+
+    def predict(self, distance: float, turn: float) -> None:
+        """Advance by one odometry reading: `distance` [m] forward, `turn` [rad]."""
+        self.state, self.cov = predict(self.state, self.cov, distance, turn, self.noise)
+
+    def correct_landmark(
+        self, z: np.ndarray, r: np.ndarray, landmark: np.ndarray, camera_xy: np.ndarray
+    ) -> bool:
+        """Fuse one landmark (map (2,)) seen at rover-frame z (2,), covariance r (2, 2)."""
+        h, jac = landmark_model(self.state, landmark, camera_xy)
+        y = np.asarray(z, dtype=float) - h
+        if self.landmark_nis(z, r, landmark, camera_xy) > self.params.landmark_gate_chi2:
+            return False
+        self.state, self.cov, _ = update(self.state, self.cov, y, jac, r)
+        return True
+
+    def landmark_nis(
+        self, z: np.ndarray, r: np.ndarray, landmark: np.ndarray, camera_xy: np.ndarray
+    ) -> float:
+        """Squared Mahalanobis distance of a landmark sighting in its innovation covariance."""
+        h, jac = landmark_model(self.state, landmark, camera_xy)
+        y = np.asarray(z, dtype=float) - h
+        return float(y @ np.linalg.solve(jac @ self.cov @ jac.T + r, y))
+
+    def pose_nis(self, z: np.ndarray, r: np.ndarray) -> float:
+        y = innovation(self.x, z)
+        return float(y @ np.linalg.solve(self.p + r, y))
 
     def correct(self, z: np.ndarray, r: np.ndarray, may_reset: bool = True) -> bool:
         """Fuse a pose measurement; False if the gate rejected it.
@@ -124,9 +194,8 @@ class PoseFilter:
         Only measurements with `may_reset` (strong ones) count towards a kidnap reset.
         """
         y = innovation(self.x, z)
-        nis = float(y @ np.linalg.solve(self.p + r, y))
-        if nis <= self.params.gate_chi2:
-            self.x, self.p, _ = update(self.x, self.p, z, r)
+        if self.pose_nis(z, r) <= self.params.gate_chi2:
+            self.state, self.cov, _ = update(self.state, self.cov, y, _POSE_H, r)
             self.rejected = []
             return True
         # the innovation, not z: the filter keeps predicting by odometry, so after a kidnapping
@@ -135,7 +204,7 @@ class PoseFilter:
             return False
         self.rejected.append([float(v) for v in y] + [float(v) for v in np.diag(r)])
         if len(self.rejected) >= self.params.reset_after and self._rejections_agree():
-            self.x, self.p = np.asarray(z, dtype=float).copy(), np.array(r, dtype=float)
+            self.restart(np.asarray(z, dtype=float), np.array(r, dtype=float))
             self.rejected = []
             return True
         return False
@@ -171,15 +240,21 @@ class PoseFilter:
     def to_dict(self) -> dict[str, Any]:
         return {
             "params": dataclass_to_dict(self.params),
-            "x": [float(v) for v in self.x],
-            "p": [[float(v) for v in row] for row in self.p],
+            "noise": dataclass_to_dict(self.noise),
+            "state": [float(v) for v in self.state],
+            "cov": [[float(v) for v in row] for row in self.cov],
             "rejected": self.rejected,
         }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<filter>") -> PoseFilter:
-        pose_filter = cls(dataclass_from_dict(FilterParams, data["params"], source, "params"))
-        pose_filter.x = np.array(data["x"], dtype=float)
-        pose_filter.p = np.array(data["p"], dtype=float)
+        pose_filter = cls(
+            dataclass_from_dict(FilterParams, data["params"], source, "params"),
+            dataclass_from_dict(OdometryNoise, data["noise"], source, "noise"),
+        )
+        state, cov = np.array(data["state"], dtype=float), np.array(data["cov"], dtype=float)
+        if state.shape != (STATE,) or cov.shape != (STATE, STATE):
+            raise ValueError(f"{source}: filter state must be {STATE} long, cov {STATE}x{STATE}")
+        pose_filter.state, pose_filter.cov = state, cov
         pose_filter.rejected = [list(map(float, item)) for item in data["rejected"]]
         return pose_filter

@@ -4,6 +4,12 @@ Feed it odometry readings as they come (`on_odometry(WheelOdometry)`: wheel angl
 over dt, from real encoders or the simulator) and camera frames (`on_image(bgr)`: any BGR uint8
 image from the configured camera). Each frame runs detection, memory update, map matching and
 the Kalman correction and returns an Estimate; `validation()` says "localized" or "scan".
+
+Each sighting is fused once, in the frame it was seen. The remembered (odometry-propagated)
+sightings only help to tell which landmark a new one is: while the filter is lost, a map fit of
+at least `min_landmarks_unprimed` of them starts it; once it knows its pose, every new sighting
+whose identity the map fit (or, alone, the gate) settles is one range-bearing update, so a
+single landmark in view corrects the pose.
 All tuning is one JSON document (`LocalizerConfig`, see `load_config`); the whole state saves
 and loads with `to_dict` / `from_dict`.
 """
@@ -24,7 +30,7 @@ from .jsonconf import ConfigError, dataclass_from_dict, dataclass_to_dict, read_
 from .kalman import FilterParams, PoseFilter
 from .matching import Match, Matcher, MatcherParams
 from .memory import LandmarkMemory, MemoryParams
-from .odometry import WheelOdometry, body_motion
+from .odometry import OdometryNoise, WheelOdometry, body_motion
 from .spheres import SphereDetector, SphereDetectorParams
 from .yard import Landmark, SphereLandmark, TagLandmark, Yard, yard_from_dict
 
@@ -39,6 +45,7 @@ class LocalizerConfig:
     detector: str = "spheres"
     spheres: SphereDetectorParams = field(default_factory=SphereDetectorParams)
     apriltags: TagDetectorParams = field(default_factory=TagDetectorParams)
+    odometry: OdometryNoise = field(default_factory=OdometryNoise)  # memory's and filter's
     memory: MemoryParams = field(default_factory=MemoryParams)
     matcher: MatcherParams = field(default_factory=MatcherParams)
     filter: FilterParams = field(default_factory=FilterParams)
@@ -94,8 +101,10 @@ class Localizer:
             self.detector = AprilTagDetector(config.camera, tags, config.apriltags)
             mapped = tags
         self.matcher = Matcher({lm.id: (lm.x, lm.y) for lm in mapped}, config.matcher)
-        self.memory = LandmarkMemory(config.memory)
-        self.filter = PoseFilter(config.filter)
+        self._mapped = {lm.id: np.array([lm.x, lm.y]) for lm in mapped}
+        self._camera_xy = np.array([config.camera.x, config.camera.y])
+        self.memory = LandmarkMemory(config.memory, config.odometry)
+        self.filter = PoseFilter(config.filter, config.odometry)
 
     @classmethod
     def for_yard(cls, yard: Yard, config: LocalizerConfig) -> Localizer:
@@ -103,9 +112,8 @@ class Localizer:
 
     def on_odometry(self, reading: WheelOdometry) -> None:
         """Propagate the filter and the landmark memory by one odometry reading."""
-        left, right = reading.speeds
-        self.filter.predict(left, right, reading.dt)
         distance, turn = body_motion(reading.left, reading.right, self.config.filter.geometry)
+        self.filter.predict(distance, turn)
         self.memory.propagate(distance, turn, reading.dt)
 
     def on_image(self, image: np.ndarray) -> Estimate:
@@ -125,11 +133,8 @@ class Localizer:
                 [e.fresh for e in entries],
             )
         t3 = time.perf_counter()
-        # a two-landmark fit may be a same-coloured twin pair: it never restarts the filter
-        strong = match is not None and (
-            len(match.identities) >= self.config.matcher.min_landmarks_unprimed
-        )
-        accepted = match is not None and self.filter.correct(match.pose, match.cov, strong)
+        fresh = [e.observation for e in self.memory.entries if e.fresh]
+        accepted = self._correct(match, fresh)
         t4 = time.perf_counter()
         timings = {f"detect.{k}": v for k, v in self.detector.last_timings.items()}
         timings.update({"detect": t1 - t0, "memory": t2 - t1, "match": t3 - t2, "filter": t4 - t3})
@@ -142,6 +147,49 @@ class Localizer:
             accepted,
             timings,
         )
+
+    def _primed(self) -> bool:
+        return self.filter.position_std() <= self.config.matcher.prior_std
+
+    def _correct(self, match: Match | None, fresh: list[Observation]) -> bool:
+        """Fuse this frame's sightings (see the module docstring); True if any was."""
+        if not self._primed():
+            if match is None:
+                return False
+            # a two-landmark fit may be a same-coloured twin pair: it never restarts the filter
+            strong = len(match.identities) >= self.config.matcher.min_landmarks_unprimed
+            return self.filter.correct(match.pose, match.cov, strong)
+        identities: dict[int, str] = {}
+        if match is not None:
+            if self.filter.pose_nis(match.pose, match.cov) <= self.config.filter.gate_chi2:
+                identities = {id(o): n for o, n in zip(match.observations, match.identities)}
+                self.filter.rejected = []
+            elif self.filter.correct(match.pose, match.cov, True):
+                return True  # a run of disagreeing fits: the rover was moved, start again
+        fused = False
+        for obs in fresh:
+            name = identities.get(id(obs)) or self._associate(obs)
+            if name is not None:
+                fused |= self.filter.correct_landmark(
+                    obs.position, self._noise(obs), self._mapped[name], self._camera_xy
+                )
+        return fused
+
+    def _noise(self, obs: Observation) -> np.ndarray:
+        return obs.covariance + self.config.matcher.map_sigma**2 * np.eye(2)
+
+    def _associate(self, obs: Observation) -> str | None:
+        """The one candidate identity of a lone sighting that passes the gate, if just one does."""
+        passing = [
+            name
+            for name, _ in obs.candidates
+            if name in self._mapped
+            and self.filter.landmark_nis(
+                obs.position, self._noise(obs), self._mapped[name], self._camera_xy
+            )
+            <= self.config.filter.landmark_gate_chi2
+        ]
+        return passing[0] if len(passing) == 1 else None
 
     def validation(self) -> str:
         return self.filter.validation()

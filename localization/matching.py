@@ -5,7 +5,8 @@ landmark twice) is fitted to the map by a weighted rigid transform b = R a + t (
 H = sum w a' b'^T = U W V^T, R = V diag(1, det(V U^T)) U^T so a reflection is never returned,
 t = mean(b) - R mean(a), the dissertation's eq. 5.10 having a and b swapped). A combination
 survives only if every one of its landmarks agrees with the map (chi-square gate on the
-residual in the observation's covariance). Survivors rank by more landmarks, then higher
+residual in the observation's covariance) and, given a prior pose, agrees with it in the
+innovation covariance P + R (the prior's and the fit's). Survivors rank by more landmarks, then higher
 certainty (product of the identities' certainties), then smaller residual. The fit is
 vectorized over all combinations of a size; the search is exhaustive and its answer does not
 depend on the order of the observations (they are sorted canonically first).
@@ -33,7 +34,6 @@ class MatcherParams:
     gate_chi2: float = 9.21  # per landmark, 2 dof, 99 %
     map_sigma: float = 0.02  # landmark position uncertainty on the map [m]
     min_spread: float = 0.3  # observations of a fit must span at least this [m]
-    cov_scale: float = 2.0  # inflation of the pose covariance (sightings are correlated)
 
 
 @dataclass(frozen=True)
@@ -77,24 +77,31 @@ def rigid_fit(
     return r, t
 
 
-def pose_covariance(
-    pose: np.ndarray, a: np.ndarray, covs: np.ndarray, map_sigma: float
+def pose_covariances(
+    heading: np.ndarray, a: np.ndarray, covs: np.ndarray, map_sigma: float
 ) -> np.ndarray:
-    """(3, 3) covariance of a fitted pose from its observations a (N, 2), covs (N, 2, 2).
+    """(M, 3, 3) covariances of M fitted poses from their observations a (M, N, 2), covs (M, N, 2, 2).
 
     Gauss-Newton: residual_i = R(theta) a_i + t - b_i, J_i = [I, dR/dtheta a_i], and
     cov = (sum J_i^T (R C_i R^T + s^2 I)^-1 J_i)^-1.
     """
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    r = np.array([[c, -s], [s, c]])
-    dr = np.array([[-s, -c], [c, -s]])
-    n = len(a)
-    jac = np.zeros((n, 2, 3))
-    jac[:, 0, 0] = jac[:, 1, 1] = 1.0
-    jac[:, :, 2] = a @ dr.T
-    weight = np.linalg.inv(r @ covs @ r.T + map_sigma**2 * np.eye(2))  # (N, 2, 2)
-    info = (np.swapaxes(jac, 1, 2) @ weight @ jac).sum(axis=0)
+    c, s = np.cos(heading), np.sin(heading)
+    r = np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)[:, None]  # (M, 1, 2, 2)
+    dr = np.stack([np.stack([-s, -c], -1), np.stack([c, -s], -1)], -2)[:, None]
+    m, n = a.shape[:2]
+    jac = np.zeros((m, n, 2, 3))
+    jac[..., 0, 0] = jac[..., 1, 1] = 1.0
+    jac[..., :, 2] = (dr @ a[..., None])[..., 0]
+    weight = np.linalg.inv(r @ covs @ np.swapaxes(r, -1, -2) + map_sigma**2 * np.eye(2))
+    info = (np.swapaxes(jac, -1, -2) @ weight @ jac).sum(axis=1)
     return np.linalg.inv(info + 1e-12 * np.eye(3))
+
+
+def pose_covariance(
+    pose: np.ndarray, a: np.ndarray, covs: np.ndarray, map_sigma: float
+) -> np.ndarray:
+    """(3, 3) covariance of one fitted pose (3,) from a (N, 2), covs (N, 2, 2); see above."""
+    return pose_covariances(np.array([pose[2]]), a[None], covs[None], map_sigma)[0]
 
 
 class Matcher:
@@ -174,7 +181,9 @@ class Matcher:
             survivors += int(ok.sum())
             total = d2.sum(axis=1)
             fit = (r, t, obs_idx, lm_idx, total, cert)
-            agrees = ok & self._agrees_with(prior, r, t) if prior is not None else ok
+            agrees = (
+                ok & self._agrees_with(prior, r, t, a, covs[obs_idx]) if prior is not None else ok
+            )
             if fallback is None:
                 fallback = (ok, fit)
             if agrees.any():
@@ -185,14 +194,20 @@ class Matcher:
         return self._build(fallback[0], fallback[1], positions, covs, chosen, tried, survivors)
 
     def _agrees_with(
-        self, prior: tuple[np.ndarray, np.ndarray], r: np.ndarray, t: np.ndarray
+        self,
+        prior: tuple[np.ndarray, np.ndarray],
+        r: np.ndarray,
+        t: np.ndarray,
+        a: np.ndarray,
+        covs: np.ndarray,
     ) -> np.ndarray:
-        """(M,) which fitted poses pass the chi-square gate against the prior (x, P)."""
+        """(M,) which fitted poses pass the chi-square gate in P + R against the prior (x, P)."""
         x, cov = prior
         heading = np.arctan2(r[:, 1, 0], r[:, 0, 0])
         gap = np.column_stack([t - x[:2], (heading - x[2] + math.pi) % (2 * math.pi) - math.pi])
-        info = np.linalg.inv(cov + 1e-9 * np.eye(3))
-        return np.einsum("mi,ij,mj->m", gap, info, gap) < self.params.prior_gate_chi2
+        fit_cov = pose_covariances(heading, a, covs, self.params.map_sigma)
+        info = np.linalg.inv(cov + fit_cov + 1e-9 * np.eye(3))
+        return np.einsum("mi,mij,mj->m", gap, info, gap) < self.params.prior_gate_chi2
 
     def _build(
         self,
@@ -212,7 +227,7 @@ class Matcher:
         cov = pose_covariance(pose, positions[used], covs[used], self.params.map_sigma)
         return Match(
             pose,
-            self.params.cov_scale * cov,
+            cov,
             tuple(self._names[int(j)] for j in lm_idx[m]),
             tuple(chosen[i] for i in used),
             float(cert[m]),

@@ -8,7 +8,8 @@ remembered point p becomes
 
 (the chord c of the arc, then the frame's rotation; the dissertation's eqs. 5.5-5.6 shift after
 rotating and in the wrong axis). Its covariance becomes F C F^T + G Q G^T with F = dp'/dp,
-G = dp'/d(distance, turn) and Q the odometry's variance, so it only grows until the point is
+G = dp'/d(distance, turn) and Q the odometry's variance (`OdometryNoise`, the same model the
+Kalman filter predicts with), so it only grows until the point is
 seen again. Entries whose largest standard deviation passes `max_std` are dropped.
 """
 
@@ -22,15 +23,11 @@ import numpy as np
 
 from .detection import Observation
 from .jsonconf import dataclass_from_dict, dataclass_to_dict
+from .odometry import OdometryNoise
 
 
 @dataclass(frozen=True)
 class MemoryParams:
-    # odometry errors as random walks: std sqrt(travel) times these (wheel-radius errors make
-    # real drift grow faster than a sum of independent steps; these cover a few metres of it)
-    distance_noise: float = 0.03  # [m / sqrt(m)]
-    turn_noise: float = 0.03  # [rad / sqrt(rad)]
-    turn_noise_per_metre: float = 0.05  # [rad / sqrt(m)]
     max_std: float = 0.35  # drop an entry whose largest standard deviation passes this [m]
     max_age: float = 20.0  # drop an entry not seen for this long [s]
     merge_chi2: float = 9.21  # a new sighting this close (2 dof, 99 %) replaces an old one,
@@ -67,19 +64,14 @@ class Entry:
 class LandmarkMemory:
     """The remembered sightings; see the module docstring."""
 
-    def __init__(self, params: MemoryParams) -> None:
+    def __init__(self, params: MemoryParams, noise: OdometryNoise | None = None) -> None:
         self.params = params
+        self.noise = noise or OdometryNoise()
         self.entries: list[Entry] = []
 
     def propagate(self, distance: float, turn: float, dt: float) -> None:
         """Move every entry by the rover's motion (distance [m], turn [rad]) over dt [s]."""
-        p = self.params
-        q = np.diag(
-            [
-                p.distance_noise**2 * abs(distance),
-                p.turn_noise**2 * abs(turn) + p.turn_noise_per_metre**2 * abs(distance),
-            ]
-        )
+        q = self.noise.covariance(distance, turn)
         moved = []
         for entry in self.entries:
             obs = entry.observation
@@ -136,6 +128,7 @@ class LandmarkMemory:
     def to_dict(self) -> dict[str, Any]:
         return {
             "params": dataclass_to_dict(self.params),
+            "noise": dataclass_to_dict(self.noise),
             "entries": [
                 {"observation": e.observation.to_dict(), "age": e.age, "fresh": e.fresh}
                 for e in self.entries
@@ -144,7 +137,10 @@ class LandmarkMemory:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], source: str = "<memory>") -> LandmarkMemory:
-        memory = cls(dataclass_from_dict(MemoryParams, data["params"], source, "params"))
+        memory = cls(
+            dataclass_from_dict(MemoryParams, data["params"], source, "params"),
+            dataclass_from_dict(OdometryNoise, data["noise"], source, "noise"),
+        )
         memory.entries = [
             Entry(Observation.from_dict(e["observation"]), float(e["age"]), bool(e["fresh"]))
             for e in data["entries"]

@@ -8,6 +8,10 @@ increments over dt. With wheel radius r and half track d (centre to wheel):
     omega = r (w_r - w_l) / (2 d)        turn rate, counter-clockwise [rad/s]
 
 (the dissertation's eq. 5.2 has the wheels the other way round and d where 2 d belongs).
+
+`OdometryNoise` is the one model of how wrong that motion is, shared by the landmark memory
+and the Kalman filter: errors grow as random walks in the distance driven and the angle
+turned, so the variance after a path does not depend on how often the encoders report.
 """
 
 from __future__ import annotations
@@ -46,6 +50,34 @@ class WheelOdometry:
         return self.left / self.dt, self.right / self.dt
 
 
+@dataclass(frozen=True)
+class OdometryNoise:
+    """Odometry errors as random walks per distance driven and angle turned.
+
+    The variances of one step of `distance` [m] and `turn` [rad] are
+    distance_noise^2 |distance| and turn_noise^2 |turn| + turn_noise_per_metre^2 |distance|
+    (wheel-radius errors make real drift grow faster than a sum of independent steps; these
+    cover a few metres of it).
+    """
+
+    distance_noise: float = 0.03  # [m / sqrt(m)]
+    turn_noise: float = 0.03  # [rad / sqrt(rad)]
+    turn_noise_per_metre: float = 0.05  # [rad / sqrt(m)]
+
+    def __post_init__(self) -> None:
+        if min(self.distance_noise, self.turn_noise, self.turn_noise_per_metre) < 0:
+            raise ValueError("odometry noise must not be negative")
+
+    def covariance(self, distance: float, turn: float) -> np.ndarray:
+        """(2, 2) covariance of one step's (distance, turn)."""
+        return np.diag(
+            [
+                self.distance_noise**2 * abs(distance),
+                self.turn_noise**2 * abs(turn) + self.turn_noise_per_metre**2 * abs(distance),
+            ]
+        )
+
+
 def body_motion(left: float, right: float, geometry: WheelGeometry) -> tuple[float, float]:
     """Distance forward [m] and heading change [rad] from wheel angle increments [rad]."""
     r, d = geometry.wheel_radius, geometry.half_track
@@ -68,3 +100,12 @@ def integrate_pose(pose: np.ndarray, distance: float, turn: float) -> np.ndarray
     mid = theta + turn / 2.0
     heading = (theta + turn + math.pi) % (2.0 * math.pi) - math.pi
     return np.array([x + distance * math.cos(mid), y + distance * math.sin(mid), heading])
+
+
+def pose_jacobians(pose: np.ndarray, distance: float, turn: float) -> tuple[np.ndarray, np.ndarray]:
+    """Of `integrate_pose`: F = d pose' / d pose (3, 3) and G = d pose' / d(distance, turn)."""
+    mid = float(pose[2]) + turn / 2.0
+    c, s = math.cos(mid), math.sin(mid)
+    f = np.array([[1.0, 0.0, -distance * s], [0.0, 1.0, distance * c], [0.0, 0.0, 1.0]])
+    g = np.array([[c, -distance * s / 2.0], [s, distance * c / 2.0], [0.0, 1.0]])
+    return f, g

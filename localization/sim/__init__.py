@@ -16,6 +16,7 @@ How to drive it (what `rover_agent`'s simulated backend does)::
     step.collided      # True if a wall or an obstacle stopped the body
     body.pose          # true (x, y, heading) [m, m, rad], the ground truth
     image = camera.render(body.pose)   # BGR uint8 (480, 640, 3), noisy
+    # RenderParams(realistic=True): a true camera, light and motion the localizer is not told
 
 Wheel speeds for a forward speed v [m/s] and a turn rate omega [rad/s] come from
 `localization.odometry.wheel_speeds_for(v, omega, BodyParams().geometry)`. The localizer takes
@@ -36,6 +37,7 @@ from ..camera import CameraModel
 from ..yard import YardCamera
 from .body import BodyParams, DiffDriveBody, StepResult
 from .drive import PathFollower, path_start_pose
+from .realism import RealismParams
 from .render import CameraRenderer, RenderParams
 
 
@@ -49,6 +51,8 @@ def yard_camera_model(camera: YardCamera) -> tuple[CameraModel, np.ndarray]:
         y=0.0,
         z=camera.z,
         pitch_deg=camera.pitch_deg,
+        k1=0.0,
+        k2=0.0,
     )
     return model, np.array([camera.x, camera.y, math.radians(camera.heading_deg)])
 
@@ -58,6 +62,7 @@ __all__ = [
     "CameraRenderer",
     "DiffDriveBody",
     "PathFollower",
+    "RealismParams",
     "RenderParams",
     "StepResult",
     "path_start_pose",

@@ -31,7 +31,7 @@ class BodyParams:
     max_wheel_speed: float = 15.0
     left_radius_scale: float = 1.002
     right_radius_scale: float = 0.998
-    slip_std: float = 0.03
+    slip_std: float = 0.03  # per 0.1 s step, scaled by sqrt(0.1 / dt) for other steps
     ticks_per_turn: int = 1440
 
 
@@ -104,7 +104,10 @@ class DiffDriveBody:
         p = self.params
         limit = p.max_wheel_speed
         turned = np.clip(np.array([left, right], dtype=float), -limit, limit) * dt
-        slip = 1.0 + p.slip_std * self.rng.standard_normal(2)
+        # slip is the ground's, not the encoder's: its random walk per metre must not depend
+        # on how often the encoders report, so a shorter step slips more per unit turned
+        scale = math.sqrt(0.1 / dt) if dt > 0 else 0.0
+        slip = 1.0 + p.slip_std * scale * self.rng.standard_normal(2)
         ground = turned * np.array([p.left_radius_scale, p.right_radius_scale]) * slip
         distance, turn = body_motion(float(ground[0]), float(ground[1]), p.geometry)
         moved = integrate_pose(self.pose, distance, turn)
