@@ -8,9 +8,12 @@ Prints each figure of issue 3 beside its target:
 - the two-stage ball search against a single full-resolution search on the same frames: the
   speed-up (>= 3x) and the share of detections both find;
 - matching five observations with three candidate identities each (<= 5 ms);
-- accuracy in the simulator on every shipped path of both yards with both detectors after three
-  laps: position RMSE (<= 0.05 m), heading RMSE (<= 2 deg), and improvement over odometry
-  alone (>= 5x). `--quick` runs one lap of `lap` only.
+- accuracy and consistency in the simulator (issue 14) on every shipped path of both yards,
+  both detectors, seeds 1 to 3, on the realistic render, with the encoders at 10 Hz and at
+  50 Hz: position RMSE (<= 0.05 m), heading RMSE (<= 2 deg), mean NEES (1.5 to 4.5), share
+  of frames inside the 99 % bound (>= 90 %), and each figure at 50 Hz within 10 % of the same
+  run at 10 Hz; the improvement over odometry alone is printed beside. `--quick` runs the
+  mini yard's `lap` with seed 1 only; `--jobs N` runs N simulations at once.
 
 Times are the CPU time of this (single) thread, with OpenCV and BLAS held to one thread: on a
 machine shared with others, wall-clock time mostly measures the neighbours. The per-stage
@@ -150,34 +153,74 @@ def matching_time(repeats: int = 200) -> float:
     return statistics.median(times) * 1e3
 
 
-def accuracy(quick: bool) -> list[dict[str, Any]]:
-    runs = []
+ACCURACY_KEYS = (
+    "yard",
+    "path",
+    "detector",
+    "seed",
+    "odom_hz",
+    "frames",
+    "position_rmse_m",
+    "heading_rmse_deg",
+    "nees_mean",
+    "inside_99_share",
+    "odometry_position_rmse_m",
+    "improvement_over_odometry",
+    "identification_accuracy",
+)
+RATE_KEYS = ("position_rmse_m", "heading_rmse_deg", "nees_mean", "inside_99_share")
+
+
+def _one_run(job: tuple[str, str, str, int, int]) -> dict[str, Any]:
+    yard_name, path, detector, seed, odom_hz = job
+    cv2.setNumThreads(1)
+    scores, _ = evaluate.run(
+        load_yard(yard_name), path, seed, detector, render="realistic", odom_hz=odom_hz
+    )
+    return {k: scores[k] for k in ACCURACY_KEYS}
+
+
+def accuracy(quick: bool, jobs: int) -> list[dict[str, Any]]:
+    """Every (yard, path, detector, seed) at 10 and 50 Hz, with the 50 Hz drift beside."""
+    work = []
     for yard_name in ("mini", "main"):
-        yard = load_yard(yard_name)
-        paths = ["lap"] if quick else list(yard.paths)
+        paths = ["lap"] if quick else list(load_yard(yard_name).paths)
         for detector in ("spheres", "apriltag"):
             for path in paths:
-                scores, _ = evaluate.run(yard, path, 1, detector, 1 if quick else 3)
-                keep = (
-                    "yard",
-                    "path",
-                    "detector",
-                    "laps",
-                    "frames",
-                    "position_rmse_m",
-                    "heading_rmse_deg",
-                    "odometry_position_rmse_m",
-                    "improvement_over_odometry",
-                    "identification_accuracy",
-                )
-                runs.append({k: scores[k] for k in keep})
+                for seed in (1,) if quick else (1, 2, 3):
+                    work += [(yard_name, path, detector, seed, hz) for hz in (10, 50)]
+    if jobs > 1:
+        from multiprocessing import Pool
+
+        with Pool(jobs) as pool:
+            results = pool.map(_one_run, work, chunksize=1)
+    else:
+        results = [_one_run(job) for job in work]
+    runs = []
+    for slow, fast in zip(results[::2], results[1::2], strict=True):
+        row = dict(slow)
+        row["at_50_hz"] = {k: fast[k] for k in RATE_KEYS}
+        row["rate_drift"] = {k: abs(fast[k] - slow[k]) / max(abs(slow[k]), 1e-9) for k in RATE_KEYS}
+        runs.append(row)
     return runs
+
+
+def _meets(row: dict[str, Any]) -> dict[str, bool]:
+    checks = {}
+    for label, figures in (("10 Hz", row), ("50 Hz", row["at_50_hz"])):
+        checks[f"position {label}"] = figures["position_rmse_m"] <= 0.05
+        checks[f"heading {label}"] = figures["heading_rmse_deg"] <= 2.0
+        checks[f"NEES {label}"] = 1.5 <= figures["nees_mean"] <= 4.5
+        checks[f"inside 99 % {label}"] = figures["inside_99_share"] >= 0.9
+    checks["50 Hz within 10 %"] = max(row["rate_drift"].values()) <= 0.10
+    return checks
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--jobs", type=int, default=1, help="simulations at once (accuracy)")
     args = parser.parse_args()
     cv2.setNumThreads(1)
     yard, record = recorded_drive("mini", 60 if args.quick else 300)
@@ -186,16 +229,28 @@ def main() -> int:
         "pipeline_apriltag_ms": pipeline_timings(yard, record, "apriltag"),
         "circle_search": two_stage_against_full(yard, record),
         "matching_5x3_ms": matching_time(),
-        "accuracy": accuracy(args.quick),
+        "accuracy": accuracy(args.quick, args.jobs),
     }
+    rows = figures["accuracy"]
+    both = rows + [r["at_50_hz"] for r in rows]
     worst = {
-        "position_rmse_m": max(r["position_rmse_m"] for r in figures["accuracy"]),
-        "heading_rmse_deg": max(r["heading_rmse_deg"] for r in figures["accuracy"]),
-        "improvement_over_odometry": min(
-            r["improvement_over_odometry"] for r in figures["accuracy"]
-        ),
+        "position_rmse_m": max(r["position_rmse_m"] for r in both),
+        "heading_rmse_deg": max(r["heading_rmse_deg"] for r in both),
+        "nees_mean_low": min(r["nees_mean"] for r in both),
+        "nees_mean_high": max(r["nees_mean"] for r in both),
+        "inside_99_share": min(r["inside_99_share"] for r in both),
+        "rate_drift": max(max(r["rate_drift"].values()) for r in rows),
+        "improvement_over_odometry": min(r["improvement_over_odometry"] for r in rows),
+    }
+    failing = {
+        f"{r['yard']} {r['path']} {r['detector']} seed {r['seed']}": [
+            name for name, ok in _meets(r).items() if not ok
+        ]
+        for r in rows
     }
     figures["accuracy_worst"] = worst
+    figures["accuracy_failing"] = {k: v for k, v in failing.items() if v}
+    figures["accuracy_targets_met"] = not figures["accuracy_failing"]
     if args.json:
         print(json.dumps(figures))
         return 0
@@ -219,17 +274,31 @@ def main() -> int:
         f"matching 5 observations x 3 candidates       {figures['matching_5x3_ms']:8.2f} ms"
         "   <= 5 ms"
     )
-    print("accuracy (seed 1):  yard path detector laps: position RMSE / heading RMSE / x odometry")
-    for r in figures["accuracy"]:
+    print(
+        "accuracy, realistic render (yard path detector seed): position RMSE / heading RMSE / "
+        "mean NEES / inside 99 % at 10 Hz | the same at 50 Hz | largest drift 10 -> 50 Hz"
+    )
+    for r in rows:
+        f = r["at_50_hz"]
         print(
-            f"  {r['yard']:5} {r['path']:9} {r['detector']:9} {r['laps']}: "
-            f"{r['position_rmse_m']:.3f} m (<= 0.05)  {r['heading_rmse_deg']:.2f} deg (<= 2)  "
-            f"{r['improvement_over_odometry']:.1f} x (>= 5)  id {r['identification_accuracy']:.3f}"
+            f"  {r['yard']:5} {r['path']:9} {r['detector']:9} {r['seed']}: "
+            f"{r['position_rmse_m']:.3f} m  {r['heading_rmse_deg']:.2f} deg  "
+            f"{r['nees_mean']:.2f}  {100 * r['inside_99_share']:.0f} % | "
+            f"{f['position_rmse_m']:.3f} m  {f['heading_rmse_deg']:.2f} deg  "
+            f"{f['nees_mean']:.2f}  {100 * f['inside_99_share']:.0f} % | "
+            f"{100 * max(r['rate_drift'].values()):.0f} %  "
+            f"({r['improvement_over_odometry']:.1f} x odometry)"
         )
     print(
-        f"worst: {worst['position_rmse_m']:.3f} m (<= 0.05), {worst['heading_rmse_deg']:.2f} deg "
-        f"(<= 2), {worst['improvement_over_odometry']:.1f} x (>= 5)"
+        f"worst: position {worst['position_rmse_m']:.3f} m (<= 0.05), heading "
+        f"{worst['heading_rmse_deg']:.2f} deg (<= 2), mean NEES {worst['nees_mean_low']:.2f} to "
+        f"{worst['nees_mean_high']:.2f} (1.5 to 4.5), inside 99 % "
+        f"{100 * worst['inside_99_share']:.1f} % (>= 90 %), 10 -> 50 Hz drift "
+        f"{100 * worst['rate_drift']:.0f} % (<= 10 %)"
     )
+    for run, missed in figures["accuracy_failing"].items():
+        print(f"  short of target: {run}: {', '.join(missed)}")
+    print("all accuracy targets met" if figures["accuracy_targets_met"] else "targets not all met")
     return 0
 
 

@@ -45,6 +45,10 @@ class CameraModel:
     yaw_deg: float = 0.0
     k1: float = -0.08  # a mild barrel, as a calibration of a small wide lens gives
     k2: float = 0.01
+    # how far the calibration itself may be off, as errors every sighting carries: the scale
+    # of ranges (focal length) and bearings (lens residuals) [relative, px]
+    range_error_rel: float = 0.01
+    bearing_error_px: float = 1.0
 
     def __post_init__(self) -> None:
         if self.width <= 0 or self.height <= 0:

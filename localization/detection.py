@@ -89,8 +89,11 @@ def observation_from_ray(
     """An Observation `distance` [m] from the camera along unit rover-frame `ray` (3,).
 
     The covariance is that of (range, bearing) on the floor plane about the camera, with
-    standard deviations sigma_distance [m] and sigma_bearing [rad].
+    standard deviations sigma_distance [m] and sigma_bearing [rad] and the camera
+    calibration's own errors (`range_error_rel`, `bearing_error_px`) beside them.
     """
+    sigma_distance = math.hypot(sigma_distance, camera.range_error_rel * distance)
+    sigma_bearing = math.hypot(sigma_bearing, camera.bearing_error_px / camera.focal_px)
     point = camera.position + distance * ray
     dx, dy = point[0] - camera.x, point[1] - camera.y
     rho, bearing = math.hypot(dx, dy), math.atan2(dy, dx)

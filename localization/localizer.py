@@ -162,7 +162,9 @@ class Localizer:
         identities: dict[int, str] = {}
         if match is not None:
             if self.filter.pose_nis(match.pose, match.cov) <= self.config.filter.gate_chi2:
-                identities = {id(o): n for o, n in zip(match.observations, match.identities)}
+                identities = {
+                    id(o): n for o, n in zip(match.observations, match.identities, strict=True)
+                }
                 self.filter.rejected = []
             elif self.filter.correct(match.pose, match.cov, True):
                 return True  # a run of disagreeing fits: the rover was moved, start again

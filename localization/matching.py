@@ -6,8 +6,8 @@ H = sum w a' b'^T = U W V^T, R = V diag(1, det(V U^T)) U^T so a reflection is ne
 t = mean(b) - R mean(a), the dissertation's eq. 5.10 having a and b swapped). A combination
 survives only if every one of its landmarks agrees with the map (chi-square gate on the
 residual in the observation's covariance) and, given a prior pose, agrees with it in the
-innovation covariance P + R (the prior's and the fit's). Survivors rank by more landmarks, then higher
-certainty (product of the identities' certainties), then smaller residual. The fit is
+innovation covariance P + R (the prior's and the fit's). Survivors rank by more landmarks,
+then higher certainty (product of the identities' certainties), then smaller residual. The fit is
 vectorized over all combinations of a size; the search is exhaustive and its answer does not
 depend on the order of the observations (they are sorted canonically first).
 """
@@ -80,7 +80,7 @@ def rigid_fit(
 def pose_covariances(
     heading: np.ndarray, a: np.ndarray, covs: np.ndarray, map_sigma: float
 ) -> np.ndarray:
-    """(M, 3, 3) covariances of M fitted poses from their observations a (M, N, 2), covs (M, N, 2, 2).
+    """(M, 3, 3) covariances of M fitted poses from observations a (M, N, 2), covs (M, N, 2, 2).
 
     Gauss-Newton: residual_i = R(theta) a_i + t - b_i, J_i = [I, dR/dtheta a_i], and
     cov = (sum J_i^T (R C_i R^T + s^2 I)^-1 J_i)^-1.

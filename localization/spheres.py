@@ -284,7 +284,9 @@ class SphereDetector:
         total = float(sum(weights[i] for i in order))
         candidates = tuple((self.balls[i].id, float(weights[i]) / total) for i in order)
         ray = cam.pixel_to_ray(np.array([[x, y]]))[0]
-        distance = float(cam.sphere_distance(cam.undistorted_radius_px((x, y), r), diameter))
+        distance = float(
+            cam.sphere_distance(cam.undistorted_radius_px(np.array([x, y]), r), diameter)
+        )
         sigma_px = p.radius_sigma_px + p.occlusion_sigma * (1.0 - coverage) * r
         sigma_distance = distance * sigma_px / r + 0.005
         return observation_from_ray(

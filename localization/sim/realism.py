@@ -107,7 +107,7 @@ def blur_kernel(length_px: float) -> np.ndarray | None:
     """A horizontal box of `length_px` (fractional ends), or None if under a pixel."""
     if length_px < 1.0:
         return None
-    full = int(math.floor(length_px))
+    full = math.floor(length_px)
     size = full + 2 if full % 2 else full + 1
     kernel = np.zeros((1, size), np.float32)
     centre = size // 2

@@ -35,7 +35,7 @@ def test_centre_pixel_looks_along_the_optical_axis():
 
 
 def test_left_of_the_image_is_positive_azimuth_and_top_is_up():
-    camera = CameraModel()
+    camera = CameraModel(k1=0.0, k2=0.0)  # a pinhole: the corner is half the field of view
     az, el = camera.pixel_to_bearing(np.array([[0.0, 0.0]]))[0]
     assert math.degrees(az) == pytest.approx(30.0)  # half the horizontal field of view
     assert el > 0
@@ -62,3 +62,19 @@ def test_ball_distance_inverts_apparent_radius():
 def test_bad_camera_is_refused():
     with pytest.raises(ValueError, match="fov_deg"):
         CameraModel(fov_deg=0.0)
+
+
+def test_lens_distortion_round_trips_and_bends_towards_the_centre():
+    camera = CameraModel(k1=-0.08, k2=0.01)
+    rng = np.random.default_rng(4)
+    normalized = rng.uniform(-0.7, 0.7, (50, 2))
+    bent = camera.distort(normalized)
+    assert np.allclose(camera.undistort(bent), normalized, atol=1e-9)
+    assert (np.linalg.norm(bent, axis=1) < np.linalg.norm(normalized, axis=1)).all()  # barrel
+
+
+def test_distorted_projection_lands_on_the_pixels_its_rays_came_from():
+    camera = CameraModel(k1=-0.08, k2=0.01, pitch_deg=3.0)
+    uv = np.random.default_rng(5).uniform([0, 0], [640, 480], (30, 2))
+    projected, _ = camera.rover_to_pixel(camera.position + 2.0 * camera.pixel_to_ray(uv))
+    assert np.allclose(projected, uv, atol=1e-6)

@@ -15,11 +15,15 @@ from localization.sim import BodyParams, CameraRenderer, DiffDriveBody, RenderPa
 
 
 @pytest.mark.slow
-def test_a_lap_of_the_mini_yard_stays_within_bounds(mini):
-    # looser than the benchmark's 0.05 m / 2 degrees, which are for three laps and all paths
+def test_a_lap_of_the_mini_yard_is_accurate_and_honest_about_it(mini):
+    # the realistic render: a camera, light and motion the localizer is not told about
     scores, _ = evaluate.run(mini, "lap", seed=7, detector="spheres", laps=1)
-    assert scores["position_rmse_m"] < 0.08
-    assert scores["heading_rmse_deg"] < 4.0
+    assert scores["render"] == "realistic"
+    assert scores["position_rmse_m"] < 0.06
+    assert scores["heading_rmse_deg"] < 3.0
+    # consistency: the errors are about as large as the covariance says (3 for 3 dof)
+    assert 1.0 < scores["nees_mean"] < 6.0
+    assert scores["inside_99_share"] > 0.85
     assert scores["position_rmse_m"] * 3 < scores["odometry_position_rmse_m"]
     assert scores["identification_accuracy"] > 0.9
     assert scores["first_fix_frame"] < 150
@@ -36,6 +40,10 @@ def test_the_command_prints_json_and_writes_plots(tmp_path: Path, capsys):
             "3",
             "--detector",
             "apriltag",
+            "--render",
+            "ideal",
+            "--odom-hz",
+            "50",
             "--json",
             "--out",
             str(tmp_path),
@@ -50,9 +58,12 @@ def test_the_command_prints_json_and_writes_plots(tmp_path: Path, capsys):
         "odometry_heading_rmse_deg",
         "identification_accuracy",
         "frames",
+        "nees_mean",
+        "inside_99_share",
     ):
         assert math.isfinite(scores[key])
     assert scores["frames"] > 100
+    assert (scores["render"], scores["odom_hz"]) == ("ideal", 50)
     assert scores["position_rmse_m"] < 0.2
     assert len(list(tmp_path.glob("*.png"))) == 2
 

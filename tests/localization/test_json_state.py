@@ -63,12 +63,14 @@ def test_the_body_round_trips_exactly(mini):
     assert np.array_equal(body.pose, copy.pose)
 
 
-def test_the_renderer_round_trips_exactly(mini):
-    renderer = CameraRenderer(mini, CameraModel(), RenderParams(), seed=4)
+@pytest.mark.parametrize("realistic", [False, True])
+def test_the_renderer_round_trips_exactly(mini, realistic: bool):
+    renderer = CameraRenderer(mini, CameraModel(), RenderParams(realistic=realistic), seed=4)
     pose = np.array([1.0, 1.0, 0.0])
     renderer.render(pose)
     copy = CameraRenderer.from_dict(mini, _through_json(renderer.to_dict()))
-    assert np.array_equal(renderer.render(pose), copy.render(pose))
+    turned = pose + np.array([0.0, 0.0, 0.1])  # the blur needs the last pose too
+    assert np.array_equal(renderer.render(turned), copy.render(turned))
 
 
 def test_the_path_follower_round_trips_exactly(mini):
@@ -104,7 +106,7 @@ def test_the_localizer_round_trips_exactly(mini, detector: str):
     config = LocalizerConfig(detector=detector)
     localizer = Localizer.for_yard(mini, config)
     body = DiffDriveBody(mini, BodyParams(), np.array([1.0, 1.0, 0.3]), seed=5)
-    renderer = CameraRenderer(mini, config.camera, RenderParams(), seed=6)
+    renderer = CameraRenderer(mini, config.camera, RenderParams(realistic=True), seed=6)
     _drive(localizer, body, renderer, 8)
     copy = Localizer.from_dict(_through_json(localizer.to_dict()))
     body_copy = DiffDriveBody.from_dict(mini, _through_json(body.to_dict()))

@@ -1,4 +1,4 @@
-"""Kalman filter: motion equations, Jacobians, wrap, gating, kidnap recovery, validation."""
+"""Kalman filter: motion, Jacobians, wrap, per-landmark updates, gating, kidnap recovery."""
 
 from __future__ import annotations
 
@@ -7,16 +7,17 @@ import math
 import numpy as np
 import pytest
 
-from localization.kalman import (
-    FilterParams,
-    PoseFilter,
-    motion_jacobians,
-    motion_model,
-    update,
+from localization.kalman import STATE, FilterParams, PoseFilter, landmark_model, predict, update
+from localization.odometry import (
+    OdometryNoise,
+    WheelGeometry,
+    body_motion,
+    integrate_pose,
+    pose_jacobians,
 )
-from localization.odometry import WheelGeometry, body_motion, wheel_speeds_for
 
 GEOMETRY = WheelGeometry(wheel_radius=0.05, half_track=0.1)
+CAMERA_XY = np.array([0.05, 0.0])
 
 
 def _numerical(fn, at: np.ndarray, eps: float = 1e-6) -> np.ndarray:
@@ -28,46 +29,107 @@ def _numerical(fn, at: np.ndarray, eps: float = 1e-6) -> np.ndarray:
     return np.column_stack(columns)
 
 
-def test_straight_drive_moves_along_the_heading():
-    x = np.array([1.0, 2.0, math.radians(30)])
-    u = np.array(wheel_speeds_for(0.5, 0.0, GEOMETRY))
-    moved = motion_model(x, u, 2.0, GEOMETRY)
-    assert np.allclose(moved, [1.0 + math.cos(x[2]), 2.0 + math.sin(x[2]), x[2]])
-
-
 def test_turn_rate_uses_the_half_track():
     # right wheel faster turns left: omega = r (w_r - w_l) / (2 d)
-    moved = motion_model(np.zeros(3), np.array([-2.0, 2.0]), 0.5, GEOMETRY)
-    assert moved[:2] == pytest.approx([0.0, 0.0])
-    assert moved[2] == pytest.approx(0.05 * 4.0 / (2 * 0.1) * 0.5)
     distance, turn = body_motion(-1.0, 1.0, GEOMETRY)
     assert (distance, turn) == pytest.approx((0.0, 0.05 * 2.0 / (2 * 0.1)))
 
 
 def test_heading_wraps():
-    moved = motion_model(np.array([0.0, 0.0, 3.1]), np.array([-4.0, 4.0]), 0.5, GEOMETRY)
+    moved = integrate_pose(np.array([0.0, 0.0, 3.1]), 0.0, 1.0)
     assert -math.pi <= moved[2] < math.pi
     assert moved[2] == pytest.approx(3.1 + 1.0 - 2 * math.pi)
 
 
-def test_analytic_jacobians_match_numerical_ones():
+def test_analytic_motion_jacobians_match_numerical_ones():
     rng = np.random.default_rng(0)
     for _ in range(10):
         x = np.array([*rng.uniform(-5, 5, 2), rng.uniform(-3, 3)])
-        u = rng.uniform(-8, 8, 2)
-        f, g = motion_jacobians(x, u, 0.1, GEOMETRY)
-        f_num = _numerical(lambda s, u=u: motion_model(s, u, 0.1, GEOMETRY), x)
-        g_num = _numerical(lambda w, x=x: motion_model(x, w, 0.1, GEOMETRY), u)
+        u = np.array([rng.uniform(-0.3, 0.3), rng.uniform(-0.4, 0.4)])
+        f, g = pose_jacobians(x, u[0], u[1])
+        f_num = _numerical(lambda s, u=u: integrate_pose(s, u[0], u[1]), x)
+        g_num = _numerical(lambda w, x=x: integrate_pose(x, w[0], w[1]), u)
         assert np.allclose(f, f_num, atol=1e-6)
         assert np.allclose(g, g_num, atol=1e-6)
 
 
+def test_analytic_landmark_jacobian_matches_the_numerical_one():
+    rng = np.random.default_rng(1)
+    for _ in range(10):
+        s = np.array([*rng.uniform(-5, 5, 2), rng.uniform(-3, 3), *rng.normal(0, 0.02, 3)])
+        landmark = rng.uniform(-5, 5, 2)
+        _, jac = landmark_model(s, landmark, CAMERA_XY)
+        numerical = _numerical(lambda v, m=landmark: landmark_model(v, m, CAMERA_XY)[0], s)
+        assert np.allclose(jac, numerical, atol=1e-6)
+
+
+def test_landmark_model_without_mount_error_is_the_rover_frame_point():
+    s = np.array([1.0, 2.0, math.radians(90), 0.0, 0.0, 0.0])
+    h, _ = landmark_model(s, np.array([1.0, 5.0]), CAMERA_XY)
+    assert h == pytest.approx([3.0, 0.0])  # 3 m straight ahead
+
+
+def test_process_noise_depends_on_the_path_not_on_the_encoder_rate():
+    noise = OdometryNoise()
+    covs = []
+    for steps in (10, 50):
+        s, cov = np.zeros(STATE), np.diag([1e-6] * STATE)
+        for _ in range(steps):
+            s, cov = predict(s, cov, 2.0 / steps, 0.5 / steps, noise)
+        covs.append(cov[:3, :3])
+    assert np.allclose(covs[0], covs[1], rtol=0.03, atol=1e-7)
+
+
 def test_update_wraps_the_heading_innovation():
-    x, p = np.array([0.0, 0.0, 3.1]), np.eye(3) * 0.1
-    z = np.array([0.0, 0.0, -3.1])  # 0.083 rad away across the wrap, not 6.2
-    new, _, nis = update(x, p, z, np.eye(3) * 0.1)
-    assert nis < 1.0
-    assert abs(abs(new[2]) - math.pi) < 0.05
+    pose_filter = PoseFilter(FilterParams())
+    pose_filter.x, pose_filter.p = np.array([0.0, 0.0, 3.1]), np.eye(3) * 0.1
+    assert pose_filter.pose_nis(np.array([0.0, 0.0, -3.1]), np.eye(3) * 0.1) < 1.0
+    assert pose_filter.correct(np.array([0.0, 0.0, -3.1]), np.eye(3) * 0.1)
+    assert abs(abs(pose_filter.x[2]) - math.pi) < 0.05
+
+
+def test_one_landmark_corrects_the_pose_along_its_line_of_sight():
+    pose_filter = PoseFilter(FilterParams())
+    pose_filter.x, pose_filter.p = np.array([0.0, 0.0, 0.0]), np.diag([0.04, 0.04, 0.01])
+    landmark = np.array([3.0, 0.0])
+    # seen 2.8 m ahead: the rover is 0.2 m further along x than it thinks
+    z, r = np.array([2.8, 0.0]), np.diag([1e-4, 1e-4])
+    assert pose_filter.correct_landmark(z, r, landmark, np.zeros(2))
+    assert pose_filter.x[0] == pytest.approx(0.2, abs=0.01)
+    assert pose_filter.p[0, 0] < 0.01 < pose_filter.p[1, 1] + 0.03
+
+
+def test_landmark_gate_uses_the_innovation_covariance():
+    pose_filter = PoseFilter(FilterParams())
+    pose_filter.x, pose_filter.p = np.zeros(3), np.diag([1e-6, 1e-6, 1e-8])
+    landmark = np.array([3.0, 0.0])
+    # 0.15 m off: far outside P alone (1 mm) but inside P + R with R of 10 cm
+    z = np.array([2.85, 0.0])
+    assert pose_filter.correct_landmark(z, np.diag([0.01, 0.01]), landmark, np.zeros(2))
+    assert not pose_filter.correct_landmark(z, np.diag([1e-4, 1e-4]), landmark, np.zeros(2))
+
+
+def test_joseph_update_keeps_the_covariance_symmetric_positive():
+    rng = np.random.default_rng(2)
+    s, cov = np.zeros(STATE), np.diag([0.1, 0.1, 0.05, 3e-4, 1e-4, 1e-4])
+    for _ in range(50):
+        landmark = rng.uniform(-4, 4, 2)
+        h, jac = landmark_model(s, landmark, CAMERA_XY)
+        s, cov, _ = update(s, cov, rng.normal(0, 0.01, 2), jac, np.eye(2) * 1e-4)
+    assert np.allclose(cov, cov.T)
+    assert np.linalg.eigvalsh(cov).min() > 0
+
+
+def test_the_calibration_bounds_how_sure_the_heading_gets():
+    pose_filter = PoseFilter(FilterParams(mount_yaw_std_deg=1.0))
+    pose_filter.x, pose_filter.p = np.zeros(3), np.diag([0.01, 0.01, 0.01])
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        landmark = rng.uniform(-4, 4, 2)
+        h, _ = landmark_model(pose_filter.state, landmark, CAMERA_XY)
+        pose_filter.correct_landmark(h, np.eye(2) * 1e-4, landmark, CAMERA_XY)
+    # a rover's yaw and its camera's yaw look alike to every bearing
+    assert math.degrees(pose_filter.heading_std()) > 0.9
 
 
 def test_covariance_grows_without_landmarks_and_validation_says_scan():
@@ -76,7 +138,7 @@ def test_covariance_grows_without_landmarks_and_validation_says_scan():
     assert pose_filter.validation() == "localized"
     before = np.trace(pose_filter.p)
     for _ in range(400):
-        pose_filter.predict(8.0, 8.5, 0.1)
+        pose_filter.predict(0.04, 0.002)
     assert np.trace(pose_filter.p) > before
     assert pose_filter.validation() == "scan"
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -76,3 +77,71 @@ def test_a_fixed_yard_camera_renders(mini):
     model, pose = yard_camera_model(mini.cameras[0])
     image = CameraRenderer(mini, model, RenderParams(), seed=4).render(pose)
     assert image.shape == (model.height, model.width, 3)
+
+
+def test_the_realistic_camera_is_not_the_model_and_its_draw_is_seeded(mini):
+    model = CameraModel()
+    realistic = RenderParams(realistic=True)
+    one = CameraRenderer(mini, model, realistic, seed=5)
+    again = CameraRenderer(mini, model, realistic, seed=5)
+    true = one.true_camera
+    assert true == again.true_camera
+    # off by a degree and a centimetre, the lens and the intrinsics a little off too
+    assert abs(true.yaw_deg - model.yaw_deg) == pytest.approx(1.0)
+    assert math.hypot(true.x - model.x, true.y - model.y) == pytest.approx(0.01)
+    assert true.k1 != model.k1 and true.focal_px != model.focal_px
+    assert CameraRenderer(mini, model, RenderParams(), seed=5).true_camera == model
+    pose = np.array([1.0, 1.0, 0.3])
+    assert np.array_equal(one.render(pose), again.render(pose))
+
+
+def test_the_light_drifts_over_time_in_the_realistic_render(mini):
+    renderer = CameraRenderer(mini, CameraModel(), RenderParams(realistic=True), seed=6)
+    pose = np.array([1.0, 1.0, 0.0])
+    first = renderer.render(pose).astype(float)
+    for _ in range(200):  # 20 s later
+        renderer.render(pose)
+    later = renderer.render(pose).astype(float)
+    assert abs(first.mean() - later.mean()) > 1.0
+
+
+def test_turning_blurs_the_realistic_render(mini):
+    params = RenderParams(realistic=True, noise_std=0.0)
+    still = CameraRenderer(mini, CameraModel(), params, seed=7)
+    turning = CameraRenderer(mini, CameraModel(), params, seed=7)
+    pose = np.array([1.0, 1.0, 0.3])
+    still.render(pose)
+    turning.render(pose - np.array([0.0, 0.0, 0.15]))
+    sharp, smeared = still.render(pose), turning.render(pose)
+
+    def edges(image: np.ndarray) -> float:
+        return float(np.abs(np.diff(image.astype(float), axis=1)).mean())
+
+    assert edges(smeared) < 0.8 * edges(sharp)
+
+
+def test_a_wall_hides_the_landmarks_behind_it(mini):
+    pose = np.array([1.0, 1.5, 0.0])  # looking east along y = 1.5 at red-1 (5.75, 1.5)
+    wall = ((3.0, 0.2), (3.0, 3.6))
+    walled = dataclasses.replace(mini, walls=(*mini.walls, wall))
+    params = RenderParams(noise_std=0.0)
+    open_view = CameraRenderer(mini, CameraModel(), params, seed=8).render(pose)
+    hidden = CameraRenderer(walled, CameraModel(), params, seed=8).render(pose)
+
+    def coloured(image: np.ndarray) -> int:
+        return int(((image.max(axis=2).astype(int) - image.min(axis=2)) > 80).sum())
+
+    assert coloured(open_view) > 20 and coloured(hidden) == 0
+
+
+def test_slip_per_metre_does_not_depend_on_the_encoder_rate(mini):
+    spreads = []
+    for dt in (0.1, 0.02):
+        ends = []
+        for seed in range(40):
+            body = DiffDriveBody(mini, BodyParams(), np.array([1.0, 4.0, 0.0]), seed)
+            for _ in range(round(2.0 / dt)):
+                body.step(6.0, 6.0, dt)
+            ends.append(body.pose[0])
+        spreads.append(float(np.std(ends)))
+    assert spreads[1] == pytest.approx(spreads[0], rel=0.35)
