@@ -49,6 +49,9 @@ class CameraModel:
     # of ranges (focal length) and bearings (lens residuals) [relative, px]
     range_error_rel: float = 0.01
     bearing_error_px: float = 1.0
+    # the exposure the localizer assumes [s]: turning at omega smears the picture by about
+    # f omega exposure pixels, which widens what the detectors see
+    exposure_s: float = 0.03
 
     def __post_init__(self) -> None:
         if self.width <= 0 or self.height <= 0:

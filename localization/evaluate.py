@@ -228,11 +228,11 @@ def format_report(scores: dict[str, Any]) -> str:
         f"seed {scores['seed']}  laps {scores['laps']}  render {scores['render']}  "
         f"odometry {scores['odom_hz']} Hz  frames {scores['frames']}  "
         f"first fix at frame {scores['first_fix_frame']}",
-        f"{'':24}{'localizer':>12}{'odometry':>12}",
+        f"{'':24}{'localizer':>12}{'odometry':>12}{'target':>12}",
         f"{'position RMSE [m]':24}{scores['position_rmse_m']:12.3f}"
-        f"{scores['odometry_position_rmse_m']:12.3f}",
+        f"{scores['odometry_position_rmse_m']:12.3f}{'<= 0.05':>12}",
         f"{'heading RMSE [deg]':24}{scores['heading_rmse_deg']:12.2f}"
-        f"{scores['odometry_heading_rmse_deg']:12.2f}",
+        f"{scores['odometry_heading_rmse_deg']:12.2f}{'<= 2':>12}",
         f"improvement over odometry: {scores['improvement_over_odometry']:.1f}x   "
         f"max position error {scores['max_position_error_m']:.3f} m   "
         f"matches accepted/rejected {scores['matches_accepted']}/{scores['matches_rejected']}",

@@ -46,6 +46,10 @@ class FilterParams:
     mount_offset_std: float = 0.01  # and its position on the floor plane [m]
     gate_chi2: float = 16.27  # a pose fit: 3 dof, 99.9 %
     landmark_gate_chi2: float = 13.82  # one landmark: 2 dof, 99.9 %
+    # a landmark is fused again only once the view has changed this much since its last
+    # update: the same view repeats the same errors (calibration, lighting), not new ones
+    refuse_distance: float = 0.1  # [m] driven
+    refuse_turn_deg: float = 2.5  # [deg] turned
     reset_after: int = 6
     localized_position_std: float = 0.15  # [m]
     localized_heading_std: float = 0.09  # [rad]

@@ -16,6 +16,7 @@ and loads with `to_dict` / `from_dict`.
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -105,6 +106,9 @@ class Localizer:
         self._camera_xy = np.array([config.camera.x, config.camera.y])
         self.memory = LandmarkMemory(config.memory, config.odometry)
         self.filter = PoseFilter(config.filter, config.odometry)
+        self.turn_rate = 0.0  # of the latest odometry reading [rad/s]
+        self.odometer = [0.0, 0.0]  # distance driven [m] and angle turned [rad], both unsigned
+        self.last_fused: dict[str, list[float]] = {}  # landmark -> odometer at its last update
 
     @classmethod
     def for_yard(cls, yard: Yard, config: LocalizerConfig) -> Localizer:
@@ -115,6 +119,8 @@ class Localizer:
         distance, turn = body_motion(reading.left, reading.right, self.config.filter.geometry)
         self.filter.predict(distance, turn)
         self.memory.propagate(distance, turn, reading.dt)
+        self.odometer = [self.odometer[0] + abs(distance), self.odometer[1] + abs(turn)]
+        self.turn_rate = abs(turn) / reading.dt if reading.dt > 0 else 0.0
 
     def on_image(self, image: np.ndarray) -> Estimate:
         """Detect, remember, match and correct with one BGR frame (H, W, 3) uint8."""
@@ -171,14 +177,44 @@ class Localizer:
         fused = False
         for obs in fresh:
             name = identities.get(id(obs)) or self._associate(obs)
-            if name is not None:
-                fused |= self.filter.correct_landmark(
-                    obs.position, self._noise(obs), self._mapped[name], self._camera_xy
-                )
+            if name is None or not self._view_changed(name):
+                continue
+            if self.filter.correct_landmark(
+                obs.position, self._noise(obs), self._mapped[name], self._camera_xy
+            ):
+                self.last_fused[name] = list(self.odometer)
+                fused = True
         return fused
 
+    def _view_changed(self, name: str) -> bool:
+        """Has the rover moved or turned enough since this landmark's last update?"""
+        last = self.last_fused.get(name)
+        if last is None:
+            return True
+        p = self.config.filter
+        return (
+            self.odometer[0] - last[0] >= p.refuse_distance
+            or math.degrees(self.odometer[1] - last[1]) >= p.refuse_turn_deg
+        )
+
     def _noise(self, obs: Observation) -> np.ndarray:
-        return obs.covariance + self.config.matcher.map_sigma**2 * np.eye(2)
+        """A sighting's covariance with the map's and the motion blur's errors beside it.
+
+        A smear of s pixels while turning widens the blob or the tag by about s, so the range
+        from its size may be off by range s / (2 r) and the bearing by s / sqrt(12) pixels.
+        """
+        cam = self.config.camera
+        cov = obs.covariance + self.config.matcher.map_sigma**2 * np.eye(2)
+        smear = cam.focal_px * self.turn_rate * cam.exposure_s
+        if smear > 0 and obs.radius_px > 0:
+            offset = obs.position - self._camera_xy
+            distance = float(np.linalg.norm(offset))
+            along = offset / max(distance, 1e-9)
+            across = np.array([-along[1], along[0]])
+            var_range = (distance * smear / (2.0 * obs.radius_px)) ** 2
+            var_across = (distance * smear / math.sqrt(12.0) / cam.focal_px) ** 2
+            cov = cov + var_range * np.outer(along, along) + var_across * np.outer(across, across)
+        return cov
 
     def _associate(self, obs: Observation) -> str | None:
         """The one candidate identity of a lone sighting that passes the gate, if just one does."""
@@ -205,6 +241,9 @@ class Localizer:
             "yard": self._yard_doc,
             "memory": self.memory.to_dict(),
             "filter": self.filter.to_dict(),
+            "odometer": list(self.odometer),
+            "turn_rate": self.turn_rate,
+            "last_fused": self.last_fused,
         }
 
     @classmethod
@@ -213,4 +252,9 @@ class Localizer:
         localizer = cls.for_yard(yard, config_from_dict(data["config"], source))
         localizer.memory = LandmarkMemory.from_dict(data["memory"], source)
         localizer.filter = PoseFilter.from_dict(data["filter"], source)
+        localizer.odometer = [float(v) for v in data["odometer"]]
+        localizer.turn_rate = float(data["turn_rate"])
+        localizer.last_fused = {
+            str(k): [float(v) for v in item] for k, item in data["last_fused"].items()
+        }
         return localizer

@@ -114,7 +114,7 @@ def test_joseph_update_keeps_the_covariance_symmetric_positive():
     s, cov = np.zeros(STATE), np.diag([0.1, 0.1, 0.05, 3e-4, 1e-4, 1e-4])
     for _ in range(50):
         landmark = rng.uniform(-4, 4, 2)
-        h, jac = landmark_model(s, landmark, CAMERA_XY)
+        _, jac = landmark_model(s, landmark, CAMERA_XY)
         s, cov, _ = update(s, cov, rng.normal(0, 0.01, 2), jac, np.eye(2) * 1e-4)
     assert np.allclose(cov, cov.T)
     assert np.linalg.eigvalsh(cov).min() > 0
@@ -166,3 +166,37 @@ def test_inconsistent_outliers_do_not_reset_the_filter():
     for z in ([4.0, 5.0, 1.0], [0.0, 6.0, -2.0], [5.0, 1.0, 2.0], [2.0, 7.0, 0.5]):
         assert not pose_filter.correct(np.array(z), np.eye(3) * 1e-3)
     assert np.allclose(pose_filter.x, [1.0, 1.0, 0.0])
+
+
+def test_the_filter_is_consistent_when_its_models_hold():
+    # Monte Carlo: motion with the odometry noise the filter assumes, a mount error drawn from
+    # the calibration's prior, sightings with the noise they claim: mean NEES about 3 (3 dof)
+    noise, params = OdometryNoise(), FilterParams()
+    rng = np.random.default_rng(8)
+    landmarks = rng.uniform(-4, 4, (6, 2))
+    values = []
+    for _ in range(30):
+        pose_filter = PoseFilter(params, noise)
+        pose_filter.x, pose_filter.p = np.zeros(3), np.diag([0.01, 0.01, 0.003])
+        truth = np.zeros(6)
+        truth[:3] = rng.multivariate_normal(np.zeros(3), pose_filter.p)
+        truth[3:] = rng.normal(0, [math.radians(params.mount_yaw_std_deg)] + [0.01] * 2)
+        r = np.diag([0.02**2, 0.02**2])
+        for step in range(120):
+            distance, turn = 0.04, 0.03 * math.sin(step / 10)
+            true_d, true_a = rng.multivariate_normal(
+                [distance, turn], noise.covariance(distance, turn)
+            )
+            truth[:3] = integrate_pose(truth[:3], true_d, true_a)
+            pose_filter.predict(distance, turn)
+            if step % 3 == 0:
+                landmark = landmarks[step % len(landmarks)]
+                seen, _ = landmark_model(truth, landmark, CAMERA_XY)
+                z = seen + rng.multivariate_normal(np.zeros(2), r)
+                pose_filter.correct_landmark(z, r, landmark, CAMERA_XY)
+            if step > 30:
+                error = pose_filter.x - truth[:3]
+                error[2] = (error[2] + math.pi) % (2 * math.pi) - math.pi
+                values.append(float(error @ np.linalg.solve(pose_filter.p, error)))
+    assert 2.4 < np.mean(values) < 3.6
+    assert np.mean(np.array(values) <= 11.345) > 0.97
