@@ -12,8 +12,8 @@ Prints each figure of issue 3 beside its target:
   both detectors, seeds 1 to 3, on the realistic render, with the encoders at 10 Hz and at
   50 Hz: position RMSE (<= 0.05 m), heading RMSE (<= 2 deg), mean NEES (1.5 to 4.5), share
   of frames inside the 99 % bound (>= 90 %), and each figure at 50 Hz within 10 % of the same
-  run at 10 Hz; the improvement over odometry alone is printed beside. `--quick` runs the
-  mini yard's `lap` with seed 1 only; `--jobs N` runs N simulations at once.
+  run at 10 Hz; the improvement over odometry alone is printed beside. `--quick` runs each
+  yard's `lap` with seed 1 only; `--jobs N` runs N simulations at once.
 
 Times are the CPU time of this (single) thread, with OpenCV and BLAS held to one thread: on a
 machine shared with others, wall-clock time mostly measures the neighbours. The per-stage
