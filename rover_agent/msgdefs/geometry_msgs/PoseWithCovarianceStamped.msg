@@ -1,0 +1,3 @@
+# An estimated pose with a reference frame and time stamp.
+Header header
+PoseWithCovariance pose

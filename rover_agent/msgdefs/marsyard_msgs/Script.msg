@@ -1,0 +1,6 @@
+# A script for the rover: its id, its text and the text's expansion into steps.
+string id
+string text
+ScriptStep[] steps
+# 0..100 (default 50); a priority-100 script preempts what runs
+uint8 priority
