@@ -26,7 +26,7 @@ _ids = itertools.count(1)
 class LinkConnection:
     """What both peers share: protocol state, outbox, subscriptions, status replies."""
 
-    def __init__(self, hub: Hub, send: Callable[[str], Any], max_bytes: int) -> None:
+    def __init__(self, hub: Hub, send: Callable[[str | bytes], Any], max_bytes: int) -> None:
         settings = hub.settings
         self.hub = hub
         self.max_bytes = max_bytes
@@ -84,29 +84,40 @@ class LinkConnection:
         raise NotImplementedError
 
     def subscribe_channel(
-        self, key: str, channel: str, throttle_ms: int = 0, queue_length: int = 0
+        self,
+        key: str,
+        channel: str,
+        throttle_ms: int = 0,
+        queue_length: int = 0,
+        encode: Callable[[str], str | bytes] | None = None,
     ) -> None:
+        """Deliver `channel` to this client; `encode` gives each frame the client's form."""
         previous = self.subscriptions.pop(key, None)
         if previous is not None:
             previous()
-        self.subscriptions[key] = self.hub.bus.subscribe(
-            channel, self._handler(key, throttle_ms, queue_length)
-        )
+        handler = self._handler(key, throttle_ms, queue_length)
+        if encode is not None:
+            plain = handler
+
+            def handler(frame: str | bytes, thin: bool) -> None:
+                plain(encode(frame) if isinstance(frame, str) else frame, thin)
+
+        self.subscriptions[key] = self.hub.bus.subscribe(channel, handler)
 
     def _handler(
         self, key: str, throttle_ms: int, queue_length: int
-    ) -> Callable[[str, bool], None]:
+    ) -> Callable[[str | bytes, bool], None]:
         outbox = self.outbox
         thin_max = queue_length or None
         if throttle_ms <= 0:
 
-            def put(frame: str, thin: bool) -> None:
+            def put(frame: str | bytes, thin: bool) -> None:
                 outbox.put(frame, key if thin else None, thin_max)
 
             return put
         interval = throttle_ms / 1000.0
         last = [0.0]
-        pending: list[str | None] = [None]
+        pending: list[str | bytes | None] = [None]
 
         def flush_pending() -> None:
             frame = pending[0]
@@ -115,7 +126,7 @@ class LinkConnection:
                 last[0] = time.monotonic()
                 outbox.put(frame, key, thin_max)
 
-        def throttled(frame: str, thin: bool) -> None:
+        def throttled(frame: str | bytes, thin: bool) -> None:
             if not thin:  # commands and events are never throttled away
                 outbox.put(frame)
                 return

@@ -2,8 +2,9 @@
 
 It owns the process's scheduler and group writer, a cache of each run's link parameters, the
 connected rovers, the latest telemetry of each run (for a viewer who connects later), the
-pending service calls, and publishes `/marsyard/link` (LinkState) undelayed whenever a run's
-link changes (coalesced to at most `LINK_STATE_MIN_S` apart). Deliveries go through the `Bus`.
+pending service calls, the frame encoder (each frame in a viewer's form, once), and publishes
+`/marsyard/link` (LinkState) undelayed whenever a run's link changes (coalesced to at most
+`LINK_STATE_MIN_S` apart). Deliveries go through the `Bus`.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from server.core.database import Database
 from server.core.settings import Settings
 from server.link import repository
 from server.link.bus import Bus, InProcessBus
+from server.link.encodings import FrameEncoder
 from server.link.linkstate import link_state
 from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import StatusLevel as Level
@@ -66,6 +68,7 @@ class Hub:
         self.rovers: dict[int, Any] = {}  # rover id -> its connection
         self.rover_runs: dict[int, tuple[int | None, float]] = {}  # rover -> (run, checked at)
         self.calls: dict[str, PendingCall] = {}
+        self.encoder = FrameEncoder()  # each frame in a viewer's form, once (cbor, cbor-raw)
         self._lock = asyncio.Lock()
         self._refresher: asyncio.Task[None] | None = None
 

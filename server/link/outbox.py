@@ -5,6 +5,7 @@ dropped: past `reliable_max` queued the connection is declared too slow and clos
 missed stays in the table). Thinnable frames (telemetry, pictures) keep at most `thin_max`
 per topic: the oldest queued one of that topic is dropped when a newer one comes (newest
 wins), so a stalled viewer holds bounded memory and never slows the others.
+Frames are text (JSON) or bytes (a subscription's CBOR form).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from collections.abc import Awaitable, Callable
 class _Entry:
     __slots__ = ("alive", "frame", "key")
 
-    def __init__(self, frame: str, key: str | None) -> None:
+    def __init__(self, frame: str | bytes, key: str | None) -> None:
         self.frame = frame
         self.key = key
         self.alive = True
@@ -26,7 +27,7 @@ class _Entry:
 class Outbox:
     def __init__(
         self,
-        send: Callable[[str], Awaitable[None]],
+        send: Callable[[str | bytes], Awaitable[None]],
         *,
         reliable_max: int = 10_000,
         thin_max: int = 16,
@@ -43,7 +44,9 @@ class Outbox:
         self.sent = 0
         self.thinned = 0
 
-    def put(self, frame: str, thin_key: str | None = None, thin_max: int | None = None) -> None:
+    def put(
+        self, frame: str | bytes, thin_key: str | None = None, thin_max: int | None = None
+    ) -> None:
         """Queue a frame (never blocks). `thin_key` (a topic) makes it thinnable."""
         if self.closed:
             return

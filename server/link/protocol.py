@@ -6,7 +6,8 @@ be read), so the shell can answer with a `status` message. `StatusLevel` and `Pr
 hold what `set_level` changed; `encode_*` build the frames the server sends.
 
 Shapes follow the rosbridge v2 specification: `{"op": "publish", "id"?, "topic", "msg"}`,
-`{"op": "subscribe", "id"?, "topic", "type"?, "throttle_rate"? [ms], "queue_length"?}`,
+`{"op": "subscribe", "id"?, "topic", "type"?, "throttle_rate"? [ms], "queue_length"?,
+"compression"? ("none", "cbor", "cbor-raw")}`,
 `{"op": "call_service", "id"?, "service", "args"?}`, `{"op": "service_response", "id"?,
 "service", "values"?, "result"}`, `{"op": "status", "id"?, "level", "msg"}`, ...
 """
@@ -28,6 +29,8 @@ NAME_RE = re.compile(r"^/?[A-Za-z~][A-Za-z0-9_/~]{0,254}$")
 ID_PEEK_RE = re.compile(r'"id"\s*:\s*("(?:[^"\\]|\\.){0,256}"|-?\d{1,20})')
 ID_PEEK_CHARS = 4096
 MAX_ID_CHARS = 256
+# the forms a subscription may take (rosbridge's `compression`; see encodings.py)
+COMPRESSIONS = ("none", "cbor", "cbor-raw")
 
 
 class StatusLevel(enum.IntEnum):
@@ -80,6 +83,7 @@ class Subscribe:
     type: str | None = None
     throttle_rate_ms: int = 0
     queue_length: int = 0
+    compression: str = "none"
 
 
 @dataclass(frozen=True, slots=True)
@@ -223,7 +227,13 @@ def _build(op: str, data: dict[str, Any], frame_id: Id, raw: str) -> Op:
         kind = _field(data, "type", str, None)
         throttle = _non_negative_int(data, "throttle_rate")
         queue = _non_negative_int(data, "queue_length")
-        return Subscribe(_name(data, "topic"), frame_id, kind, throttle, queue)
+        compression = _field(data, "compression", str, "none")
+        if compression not in COMPRESSIONS:
+            raise _Invalid(
+                f"field 'compression' must be one of {', '.join(COMPRESSIONS)}, "
+                f"got {compression[:40]!r}"
+            )
+        return Subscribe(_name(data, "topic"), frame_id, kind, throttle, queue, compression)
     if op == "unsubscribe":
         return Unsubscribe(_name(data, "topic"), frame_id)
     if op == "advertise":

@@ -15,6 +15,7 @@ from server.link.rover import RoverConnection
 from server.link.schemas import LinkMessageList, QueuedMessage, ScriptSubmit, StopRequest
 from server.link.sockets import (
     bearer,
+    frame_sender,
     may_see_undelayed,
     pump,
     reject,
@@ -48,6 +49,11 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     `?undelayed=true` (teachers and admins only) shows the rover's topics as they leave it,
     without the downlink delay.
 
+    Subscriptions take rosbridge's `compression`: `none` (JSON text), `cbor` and `cbor-raw`
+    (binary frames, ROS 1 serialized messages); rosapi (`/rosapi/topics_and_raw_types`, ...)
+    answers with the run's real topics and full definitions, so Foxglove and Lichtblick open
+    a run by this URL.
+
     Limits: frames at most `link_browser_max_bytes` (64 KiB); commands at most
     `link_commands_per_s` (burst `link_command_burst`), more are refused with a status error;
     ping every 20 s, closed after 20 s without a pong; per-message deflate off. Slow client:
@@ -77,7 +83,12 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     link = await hub.ensure_run(run_id, refresh=True)
     await websocket.accept()
     conn = ViewerConnection(
-        hub, websocket.send_text, link=link, user_id=user.id, access=access, undelayed=undelayed
+        hub,
+        frame_sender(websocket),
+        link=link,
+        user_id=user.id,
+        access=access,
+        undelayed=undelayed,
     )
     await pump(
         websocket,
@@ -118,7 +129,7 @@ async def rover_socket(websocket: WebSocket) -> None:
         return
     rover_id = rover.id
     await websocket.accept()
-    conn = RoverConnection(hub, websocket.send_text, rover_id=rover_id)
+    conn = RoverConnection(hub, frame_sender(websocket), rover_id=rover_id)
     conn.open()
     run_id = await hub.active_run_of_rover(rover_id, max_age_s=0)
     if run_id is not None:

@@ -18,13 +18,19 @@ from server.link.topics import (
     rover_may_subscribe,
 )
 
+# topics one rover connection may advertise (cameras are the only open-ended kind)
+MAX_ADVERTISED = 64
+
 
 class RoverConnection(LinkConnection):
     """A rover daemon: publishes down topics, subscribes to its commands, serves services."""
 
-    def __init__(self, hub: Hub, send: Callable[[str], Any], *, rover_id: int) -> None:
+    def __init__(self, hub: Hub, send: Callable[[str | bytes], Any], *, rover_id: int) -> None:
         super().__init__(hub, send, hub.settings.link_rover_max_bytes)
         self.rover_id = rover_id
+        # what the rover said it publishes and serves (topic or service -> type), for rosapi
+        self.advertised: dict[str, str] = {}
+        self.services: dict[str, str] = {}
         # the emergency stop reaches the rover whatever it subscribed to
         self.subscribe_channel("\0estop", f"rover:{rover_id}:estop")
 
@@ -60,16 +66,22 @@ class RoverConnection(LinkConnection):
         elif isinstance(op, p.AdvertiseService):
             channel = f"rover:{self.rover_id}:srv:{op.service}"
             self.subscribe_channel("srv:" + op.service, channel)
+            self.services[op.service] = op.type
             self.hub.scheduler.flush(channel)
         elif isinstance(op, p.UnadvertiseService):
             unsubscribe = self.subscriptions.pop("srv:" + op.service, None)
+            self.services.pop(op.service, None)
             if unsubscribe is not None:
                 unsubscribe()
         elif isinstance(op, p.Advertise):
             if direction_of(op.topic) is not Direction.down:
                 self.error(f"{op.topic} is not a topic a rover may publish", op.id)
+            elif op.topic in self.advertised or len(self.advertised) < MAX_ADVERTISED:
+                self.advertised[op.topic] = op.type
+            else:
+                self.error(f"advertise: at most {MAX_ADVERTISED} topics", op.id)
         elif isinstance(op, p.Unadvertise):
-            return
+            self.advertised.pop(op.topic, None)
         elif isinstance(op, p.Publish):
             await self._publish(op)
         elif isinstance(op, p.ServiceResponse):

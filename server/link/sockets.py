@@ -92,6 +92,19 @@ def may_see_undelayed(user: User, access: RunAccess) -> bool:
     return access is not RunAccess.observer and user.role in (Role.teacher, Role.admin)
 
 
+def frame_sender(websocket: WebSocket) -> Callable[[str | bytes], Awaitable[None]]:
+    """Text frames for JSON, binary frames for a subscription's CBOR form."""
+    send_text, send_bytes = websocket.send_text, websocket.send_bytes
+
+    async def send(frame: str | bytes) -> None:
+        if isinstance(frame, str):
+            await send_text(frame)
+        else:
+            await send_bytes(frame)
+
+    return send
+
+
 async def reject(websocket: WebSocket, reason: str) -> None:
     """Refuse before accepting: the handshake answers 403."""
     await websocket.close(code=POLICY_VIOLATION, reason=reason[:120])

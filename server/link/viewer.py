@@ -8,15 +8,15 @@ from typing import Any
 
 from rover_agent.msgs import MessageError, parse_topic_message
 from server.link import protocol as p
+from server.link import rosapi
 from server.link.connection import LinkConnection, ack
+from server.link.encodings import Compression, Failure, subscriber_encoding
 from server.link.hub import Hub
 from server.link.runlink import PendingCall, RunLink
 from server.link.topics import (
     LINK_TOPIC,
-    LINK_TYPE,
     PLAYED_UP_TOPICS,
     SEND_SCRIPT_SERVICE,
-    TOPIC_RULES,
     Direction,
     direction_of,
     priority_of,
@@ -27,29 +27,13 @@ from server.runs.models import RunStatus
 from server.runs.service import RunAccess
 
 
-def rosapi_reply(op: p.CallService) -> str:
-    """The few rosapi services roslibpy clients ask a rosbridge server, answered at once."""
-    if op.service == "/rosapi/topics":
-        topics = [
-            (LINK_TOPIC, LINK_TYPE),
-            *((rule.pattern.pattern.strip("^$"), rule.type) for rule in TOPIC_RULES),
-        ]
-        values = {"topics": [t for t, _ in topics], "types": [k for _, k in topics]}
-        return p.encode_service_response(op.service, values, True, op.id)
-    if op.service == "/rosapi/get_time":
-        now = time.time()
-        stamp = {"secs": int(now), "nsecs": int((now % 1) * 1e9)}
-        return p.encode_service_response(op.service, {"time": stamp}, True, op.id)
-    return p.encode_service_response(op.service, {"error": "not available here"}, False, op.id)
-
-
 class ViewerConnection(LinkConnection):
     """A student's (or teacher's, or observer's) view of a run's rover through its delay lines."""
 
     def __init__(
         self,
         hub: Hub,
-        send: Callable[[str], Any],
+        send: Callable[[str | bytes], Any],
         *,
         link: RunLink,
         user_id: int,
@@ -79,25 +63,49 @@ class ViewerConnection(LinkConnection):
             self.error(f"a viewer may not send {type(op).__name__}", op.id)
 
     def _subscribe(self, op: p.Subscribe) -> None:
+        run_id = self.link.run_id
+        if op.topic == rosapi.ROSOUT_TOPIC:  # listed as rosbridge lists it; nothing on it yet
+            self.subscribe_channel(op.topic, f"run:{run_id}:{op.topic}")
+            return
         if not viewer_may_subscribe(op.topic):
             self.error(f"subscribe: {op.topic} is not a topic the rover sends", op.id)
             return
-        run_id = self.link.run_id
+        kind = "live" if self.undelayed and op.topic != LINK_TOPIC else "run"
+        channel = f"{kind}:{run_id}:{op.topic}"
+        encode = self._encoding(op, channel)
         if op.topic == LINK_TOPIC:
-            self.subscribe_channel(op.topic, f"run:{run_id}:{LINK_TOPIC}")
-            self.outbox.put(self.hub.link_frame(run_id))
+            self.subscribe_channel(op.topic, channel, encode=encode)
+            frame = self.hub.link_frame(run_id)
+            self.outbox.put(encode(frame) if encode else frame)
             self.hub.watch(run_id)
             return
-        kind = "live" if self.undelayed else "run"
-        self.subscribe_channel(
-            op.topic, f"{kind}:{run_id}:{op.topic}", op.throttle_rate_ms, op.queue_length
-        )
+        self.subscribe_channel(op.topic, channel, op.throttle_rate_ms, op.queue_length, encode)
         if self.undelayed:
             return
         latest = self.hub.latest(run_id).get(op.topic)
         if latest is not None:
-            self.outbox.put(latest, op.topic)
-        self.hub.scheduler.flush(f"run:{run_id}:{op.topic}")
+            self.outbox.put(encode(latest) if encode else latest, op.topic)
+        self.hub.scheduler.flush(channel)
+
+    def _encoding(self, op: p.Subscribe, channel: str) -> Callable[[str], str | bytes] | None:
+        """The subscription's form (`compression`); a frame that cannot take it comes as
+        JSON, and the client hears why once (a status warning)."""
+        form = Compression(op.compression)
+        if form is Compression.none:
+            return None
+        ros_type = rosapi.topic_type(self.hub, self.link, op.topic)
+        warned: list[bool] = []
+
+        def failed(problem: Failure) -> None:
+            if not warned:
+                warned.append(True)
+                self.status(
+                    p.StatusLevel.warning,
+                    f"{op.topic} comes as JSON, not {form.value}: {problem}",
+                    op.id,
+                )
+
+        return subscriber_encoding(self.hub.encoder, channel, ros_type, form, failed)
 
     def _check_may_publish(self, topic: str, frame_id: p.Id) -> bool:
         self.link = self.hub.cached_run(self.link.run_id) or self.link
@@ -157,7 +165,8 @@ class ViewerConnection(LinkConnection):
             await self._send_script(op)
             return
         if op.service.startswith("/rosapi/"):
-            self.outbox.put(rosapi_reply(op))
+            graph = rosapi.run_graph(self.hub, self.link)
+            self.outbox.put(rosapi.answer(op, graph, time.time()))
             return
         if self.access is RunAccess.observer:
             self.error("observers may not call the rover's services", op.id)

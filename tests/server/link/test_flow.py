@@ -88,7 +88,8 @@ async def test_rosapi_questions_are_answered_at_once(world: World) -> None:
     await student.send({"op": "call_service", "id": "t", "service": "/rosapi/topics", "args": {}})
     reply = await student.recv(within=1)
     assert reply["id"] == "t" and reply["result"] is True
-    assert "/odom" in reply["values"]["topics"] and "/marsyard/link" in reply["values"]["topics"]
+    # no rover has connected: only the server's own topics, real names (no patterns)
+    assert reply["values"]["topics"] == ["/marsyard/link", "/rosout"]
     await student.send({"op": "call_service", "id": "g", "service": "/rosapi/get_time"})
     reply = await student.recv(within=1)
     assert abs(reply["values"]["time"]["secs"] - time.time()) < 5
