@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 PYTEST_WORKERS ?= auto
 
-.PHONY: demo serve test lint format check-migrations browser bench clean
+.PHONY: demo serve test lint format check-migrations browser node-packages bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,7 +27,13 @@ browser:
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
 	  || echo "chromium is not installed: the browser tests will be skipped"; }
 
-test: $(STAMP) browser
+# Lichtblick's rosbridge libraries, pinned in tests/node, for the Foxglove/Lichtblick tests.
+node-packages:
+	@test -f tests/node/node_modules/@lichtblick/roslibjs/package.json || \
+	  { command -v npm >/dev/null 2>&1 && (cd tests/node && npm ci --no-audit --no-fund --silent) \
+	  || echo "node or npm is missing: the Foxglove/Lichtblick tests will be skipped"; }
+
+test: $(STAMP) browser node-packages
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -q
 
 lint: $(STAMP)
