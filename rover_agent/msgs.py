@@ -149,6 +149,21 @@ class Pose(RosMessage):
     orientation: Quaternion = Quaternion()
 
 
+class Pose2D(RosMessage):
+    """A pose in the plane: x, y [m], theta [rad, counter-clockwise from x]."""
+
+    ros_type: ClassVar[str] = "geometry_msgs/Pose2D"
+    x: float = 0.0
+    y: float = 0.0
+    theta: float = 0.0
+
+
+class PoseStamped(RosMessage):
+    ros_type: ClassVar[str] = "geometry_msgs/PoseStamped"
+    header: Header = Header()
+    pose: Pose = Pose()
+
+
 Covariance = list[float]
 
 
@@ -258,6 +273,7 @@ class Script(MarsyardMessage):
     id: str = Field(min_length=1, max_length=128)
     text: str
     steps: list[ScriptStep] = Field(default_factory=list)
+    priority: int = Field(default=50, ge=0, le=100)  # 100 preempts what runs
 
 
 EventKind = Literal[
@@ -270,6 +286,7 @@ EventKind = Literal[
     "pool_changed",
     "refused",
     "emergency_stop",
+    "capture",
 ]
 PoolStatus = Literal["pending", "active", "preempted", "complete", "cancelled"]
 
@@ -290,6 +307,8 @@ class Event(MarsyardMessage):
     status: PoolStatus | Literal[""] = ""
     priority: int = Field(default=0, ge=0, le=100)
     stamp: Time = Time()
+    camera: str = ""  # a capture's camera
+    pose: Pose2D = Pose2D()  # the rover's own best pose at the event (zeros: unknown)
 
 
 class EmergencyStop(MarsyardMessage):
@@ -407,6 +426,8 @@ MESSAGE_TYPES: dict[str, type[RosMessage]] = {
         Point,
         Quaternion,
         Pose,
+        Pose2D,
+        PoseStamped,
         PoseWithCovariance,
         TwistWithCovariance,
         PoseWithCovarianceStamped,
