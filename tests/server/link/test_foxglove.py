@@ -87,6 +87,7 @@ class FakeRover:
         self.peer = peer
         self.sent: list[tuple[float, str, dict[str, Any]]] = []
         self.commands: list[tuple[float, dict[str, Any]]] = []
+        self.commanded = asyncio.Event()
 
     async def start(self) -> None:
         for topic, kind in [
@@ -95,7 +96,9 @@ class FakeRover:
             (CAMERA, "sensor_msgs/CompressedImage"),
         ]:
             await self.peer.send({"op": "advertise", "topic": topic, "type": kind})
-        await self.peer.send({"op": "subscribe", "topic": "/cmd_vel", "type": "geometry_msgs/Twist"})
+        await self.peer.send(
+            {"op": "subscribe", "topic": "/cmd_vel", "type": "geometry_msgs/Twist"}
+        )
 
     async def publish_forever(self) -> None:
         seq = 0
@@ -112,6 +115,7 @@ class FakeRover:
             frame = await self.peer.recv(within=3600)
             if frame.get("topic") == "/cmd_vel":
                 self.commands.append((time.time(), frame["msg"]))
+                self.commanded.set()
 
 
 @contextlib.asynccontextmanager
@@ -187,14 +191,13 @@ async def test_lichtblick_opens_a_delayed_run_and_decodes_cbor_raw(
         options = {
             "url": world.run_url(world.student),
             "topics": topics,
-            "count": 3,
+            "count": 4,
             "within_ms": 20_000,
             "publish": {"topic": "/cmd_vel", "type": "geometry_msgs/Twist", "msg": TWIST},
         }
         player = await run_player(options)
-        deadline = time.monotonic() + 10
-        while not rover.commands and time.monotonic() < deadline:
-            await asyncio.sleep(0.05)
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(rover.commanded.wait(), 10)
 
     assert player["outcome"] == "done", player["decoded"]
     listing = player["listing"]
@@ -216,15 +219,19 @@ async def test_lichtblick_opens_a_delayed_run_and_decodes_cbor_raw(
     sent_at = {(topic, msg["header"]["seq"]): at for at, topic, msg in rover.sent}
     for topic in topics:
         decoded = player["decoded"][topic]
-        assert len(decoded) == 3, decoded
+        assert len(decoded) == 4, decoded
+        compared = 0
         for item in decoded:
             message = as_json(item["message"])
             seq = message["header"]["seq"]
-            carried = find(player["carried"][topic], lambda m: m["header"]["seq"], seq)
-            assert carried is not None, f"{topic} #{seq} did not come as JSON too"
-            assert same_numbers(message, carried["message"]), topic
             # through the delay, like every other client
             assert item["at"] / 1000 >= sent_at[(topic, seq)] + DELAY_S - 0.05
+            carried = find(player["carried"][topic], lambda m: m["header"]["seq"], seq)
+            if carried is None:  # came before the JSON connection had subscribed
+                continue
+            assert same_numbers(message, carried["message"]), topic
+            compared += 1
+        assert compared >= 2, f"{topic}: too few messages came both ways"
     picture = base64.b64decode(as_json(player["decoded"][CAMERA][0]["message"])["data"])
     assert cv2.imdecode(np.frombuffer(picture, np.uint8), cv2.IMREAD_COLOR).shape == (120, 160, 3)
 
@@ -233,3 +240,61 @@ async def test_lichtblick_opens_a_delayed_run_and_decodes_cbor_raw(
     arrived, command = rover.commands[0]
     assert command == TWIST
     assert arrived >= player["publishedAt"] / 1000 + DELAY_S - 0.05
+
+
+async def test_a_bad_compression_is_a_status_error_and_the_socket_lives(world: World) -> None:
+    student = await Peer.connect(world.run_url(world.student))
+    await student.send({"op": "set_level", "level": "error"})
+    await student.send({"op": "subscribe", "id": "s1", "topic": "/odom", "compression": "png"})
+    status = await student.recv()
+    assert status["op"] == "status" and status["level"] == "error" and status["id"] == "s1"
+    assert "compression" in status["msg"] and "cbor-raw" in status["msg"]
+    await student.send({"op": "call_service", "id": "t", "service": "/rosapi/get_time"})
+    assert (await student.recv())["values"]["time"]["secs"] > 0
+    await student.close()
+
+
+async def test_rosapi_answers_with_what_the_rover_advertised(world: World) -> None:
+    rover = await Peer.connect(world.rover_url())
+    await rover.send({"op": "advertise", "topic": "/odom", "type": "nav_msgs/Odometry"})
+    await rover.send({"op": "advertise", "topic": "/camera/arm/image/compressed",
+                      "type": "acme_msgs/Picture"})  # fmt: skip
+    await rover.send({"op": "subscribe", "topic": "/cmd_vel", "type": "geometry_msgs/Twist"})
+    await rover.send({"op": "advertise_service", "service": "/dock", "type": "std_srvs/Trigger"})
+    await asyncio.sleep(0.2)
+    student = await Peer.connect(world.run_url(world.student))
+
+    async def ask(name: str, **args: Any) -> dict[str, Any]:
+        await student.send({"op": "call_service", "id": name, "service": name, "args": args})
+        reply = await student.recv_until(lambda f: f.get("id") == name)
+        assert reply["result"] is True, reply
+        values: dict[str, Any] = reply["values"]
+        return values
+
+    listing = await ask("/rosapi/topics_and_raw_types")
+    listed = dict(zip(listing["topics"], listing["typedefs_full_text"], strict=True))
+    assert set(listed) == {
+        "/camera/arm/image/compressed", "/cmd_vel", "/marsyard/link", "/odom", "/rosout"
+    }  # fmt: skip
+    assert listed["/camera/arm/image/compressed"] == ""  # no definition: none invented
+    assert listed["/odom"].startswith("# An estimate of a pose")
+    assert (await ask("/rosapi/topic_type", topic="/odom"))["type"] == "nav_msgs/Odometry"
+    details = (await ask("/rosapi/message_details", type="geometry_msgs/Twist"))["typedefs"]
+    assert [d["type"] for d in details] == ["geometry_msgs/Twist", "geometry_msgs/Vector3"]
+    assert details[0]["fieldnames"] == ["linear", "angular"]
+    assert (await ask("/rosapi/service_type", service="/dock"))["type"] == "std_srvs/Trigger"
+    rover_node = await ask("/rosapi/node_details", node="/rover")
+    assert rover_node["subscribing"] == ["/cmd_vel"] and rover_node["services"] == ["/dock"]
+    assert "/rosapi/topics_and_raw_types" in (await ask("/rosapi/services"))["services"]
+
+    # cbor-raw of a type without definition comes as JSON, with one warning saying why
+    await student.send({"op": "set_level", "level": "warning"})
+    arm = "/camera/arm/image/compressed"
+    await student.send({"op": "subscribe", "id": "arm", "topic": arm, "compression": "cbor-raw"})
+    await rover.send({"op": "publish", "topic": arm, "msg": {"format": "jpeg", "data": ""}})
+    warning = await student.recv_until(lambda f: f.get("op") == "status", within=6)
+    assert warning["id"] == "arm" and "acme_msgs/Picture" in warning["msg"]
+    frame = await student.recv_until(lambda f: f.get("op") == "publish", within=6)
+    assert frame["msg"]["format"] == "jpeg"
+    await student.close()
+    await rover.close()
