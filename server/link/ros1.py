@@ -135,7 +135,7 @@ def _scalar(kind: str) -> Convert:
         if value is None:
             return 0
         if not _is_int(value) or not low <= value <= high:
-            raise EncodeError("", f"expected a {kind} ({low}..{high}), got {value!r}")
+            raise EncodeError("", f"expected an integer {kind} ({low}..{high}), got {value!r}")
         return int(value)
 
     return integer

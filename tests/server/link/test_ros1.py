@@ -32,8 +32,7 @@ def codec() -> Ros1Codec:
 
 def test_every_type_the_link_carries_has_a_definition() -> None:
     carried = {rule.type for rule in TOPIC_RULES} | {spec.type for spec in TOPICS}
-    missing = carried - set(definitions.known_types()) - {"marsyard_msgs/TeamState"}
-    assert missing == set()
+    assert carried - set(definitions.known_types()) == set()
 
 
 @pytest.mark.parametrize("ros_type", sorted(MESSAGE_TYPES))
@@ -102,6 +101,22 @@ def test_a_message_that_does_not_fit_names_the_field(
     with pytest.raises(EncodeError) as caught:
         codec.serialize("nav_msgs/Odometry", msg)
     assert caught.value.field.startswith(field), caught.value
+
+
+def test_a_team_simulation_snapshot_serializes_its_named_parts(codec: Ros1Codec) -> None:
+    from teamsim.config import load_config
+    from teamsim.simulation import Simulation
+
+    sim = Simulation(load_config("3"), seed=1)
+    sim.run(10.0)
+    state = {**sim.snapshot(), "run_id": 4, "speed": 10.0, "restarts": 0, "history": {}}
+    back = codec.deserialize("marsyard_msgs/TeamState", codec.serialize(
+        "marsyard_msgs/TeamState", state
+    ))  # fmt: skip
+    assert back.case == "3" and back.time_s == state["time_s"] and back.run_id == 4
+    assert [a.name for a in back.agents] == [a["name"] for a in state["agents"]]
+    assert back.agents[1].pose.x == state["agents"][1]["pose"]["x"]
+    assert back.progress.imaged_truth == state["progress"]["imaged_truth"]
 
 
 def test_each_frame_is_encoded_once_per_form_however_many_viewers() -> None:
