@@ -6,7 +6,9 @@
    durable commands accepted per second (each acknowledged only after its commit),
    delay-line timing at 5 s delay and 1,000 msg/s, for durable commands up and for telemetry
    down (`--quick`: 10 s instead of 60 s),
-   fan-out of 10 frames/s of 30 KB to 50 viewers with one stalled, 1,000 idle viewers.
+   fan-out of 10 frames/s of 30 KB to 50 viewers with one stalled, 1,000 idle viewers,
+   and the same camera to 50 viewers with JSON beside 50 with `cbor-raw` (Foxglove's form),
+   the server's CPU for each.
 
 Run: `.venv/bin/python bench/link.py [--quick] [--json]`. Timings are noisy on a shared
 machine; the bare relay is measured in the same run so the ratio is fair.
@@ -446,6 +448,53 @@ async def fan_out(base: str, world: dict[str, Any], server: Proc, seconds: float
     }
 
 
+async def camera_cpu(
+    base: str, world: dict[str, Any], server: Proc, compression: str, seconds: float
+) -> dict[str, Any]:
+    """50 viewers of a 10 frames/s, 30 KB camera in one form: the server's CPU meanwhile."""
+    run, token = world["relay"]["run"], world["relay"]["rover_token"]
+    topic = "/camera/front/image/compressed"
+    subscribe = {"op": "subscribe", "topic": topic, "compression": compression}
+    url = f"{base}/ws/runs/{run}?token={world['token']}"
+    viewers = [await connect(url) for _ in range(50)]
+    for viewer in viewers:
+        await viewer.send(orjson.dumps(subscribe).decode())
+    rover = await connect(f"{base}/ws/rover?token={token}")
+    await asyncio.sleep(1.0)
+    data = base64.b64encode(os.urandom(22_500)).decode()  # 30 KB of base64
+    frames = int(10 * seconds)
+    counts = [0] * len(viewers)
+    wrong_kind = [0]
+
+    async def count(index: int, viewer: websockets.ClientConnection) -> None:
+        with contextlib.suppress(TimeoutError):
+            while counts[index] < frames:
+                frame = await asyncio.wait_for(viewer.recv(), 5)
+                wrong_kind[0] += isinstance(frame, str) != (compression == "none")
+                counts[index] += 1
+
+    tasks = [asyncio.create_task(count(i, v)) for i, v in enumerate(viewers)]
+    cpu_before, wall_before = server.cpu(), time.perf_counter()
+    for n in range(frames):
+        delay = wall_before + n / 10 - time.perf_counter()
+        if delay > 0:
+            await asyncio.sleep(delay)
+        header = {"seq": n, "stamp": {"secs": int(time.time()), "nsecs": 0}, "frame_id": "front"}
+        msg = {"header": header, "format": "jpeg", "data": data}
+        await rover.send(orjson.dumps({"op": "publish", "topic": topic, "msg": msg}).decode())
+    await asyncio.gather(*tasks)
+    cpu = (server.cpu() - cpu_before) / (time.perf_counter() - wall_before)
+    for viewer in [*viewers, rover]:
+        await viewer.close()
+    await asyncio.sleep(0.5)
+    return {
+        "frames": frames,
+        "lost": sum(frames - c for c in counts),
+        "wrong_kind": wrong_kind[0],
+        "server_cpu_percent": cpu * 100,
+    }
+
+
 async def idle_viewers(
     base: str, world: dict[str, Any], server: Proc, count: int
 ) -> dict[str, Any]:
@@ -529,6 +578,13 @@ async def main(quick: bool) -> dict[str, Any]:
                 base, world, 1000, 10 if quick else 60
             )
             results["fan_out"] = await fan_out(base, world, hub, 5 if quick else 10)
+            seconds = 5 if quick else 10
+            forms = {form: await camera_cpu(base, world, hub, form, seconds)
+                     for form in ("none", "cbor-raw")}  # fmt: skip
+            forms["cbor_raw_over_json"] = (
+                forms["cbor-raw"]["server_cpu_percent"] / forms["none"]["server_cpu_percent"]
+            )
+            results["camera_forms"] = forms
         finally:
             hub.stop()
     return results
@@ -537,6 +593,7 @@ async def main(quick: bool) -> dict[str, Any]:
 def report(results: dict[str, Any]) -> None:
     bare, relay = results["bare"], results["hub_relay"]
     timing, fan, idle = results["delay_timing"], results["fan_out"], results["idle"]
+    forms = results["camera_forms"]
     lat = f"p50 {relay['p50_ms']:.2f} ms, p99 {relay['p99_ms']:.2f} ms"
     added = f"p50 {relay['added_p50_ms']:.2f} ms, p99 {relay['added_p99_ms']:.2f} ms"
     late = (
@@ -588,6 +645,17 @@ def report(results: dict[str, Any]) -> None:
         ),
         ("  stalled viewer: server RSS", rss, "bounded"),
         ("  server CPU", f"{fan['server_cpu_percent']:.1f}% of a core", "reported"),
+        (
+            "camera 50 JSON viewers",
+            f"{forms['none']['server_cpu_percent']:.1f}% of a core, lost {forms['none']['lost']}",
+            "reported (the peer of the row below)",
+        ),
+        (
+            "camera 50 cbor-raw viewers",
+            f"{forms['cbor-raw']['server_cpu_percent']:.1f}% of a core, "
+            f"lost {forms['cbor-raw']['lost']}, {forms['cbor_raw_over_json']:.2f}x JSON",
+            "<= 1.5x JSON (goal < 1x), 0 lost",
+        ),
         (
             "1,000 idle viewers",
             f"{idle['kib_per_connection']:.1f} KiB each, process {idle['process_mb']:.0f} MB",
