@@ -5,8 +5,8 @@
 //
 // It calls /rosapi/topics_and_raw_types, parses every definition with @lichtblick/rosmsg,
 // builds a ROS 1 MessageReader per type, calls /rosapi/nodes and /rosapi/node_details, then
-// subscribes to each topic twice, on two connections: with compression "cbor-raw" (decoded
-// with the reader, as the player does) and as plain JSON; optionally advertises and publishes
+// subscribes to each topic twice, on two connections: as plain JSON, then (once JSON came)
+// with compression "cbor-raw", decoded with the reader as the player does; optionally advertises and publishes
 // one message (the teleop panel). It prints one JSON object: what it listed, what it decoded
 // and what the JSON carried, each message with the time it arrived (ms since the epoch).
 import { createRequire } from "node:module";
@@ -77,28 +77,35 @@ for (const name of options.topics) {
   carried[name] = [];
   const type = listing.types[listing.topics.indexOf(name)];
   const reader = readers[type];
-  done.push(
-    new Promise((resolve) => {
-      if (!reader) {
-        decoded[name].push({ error: `no reader for ${name} (${type})` });
-        resolve();
-        return;
-      }
-      new roslib.Topic({ ros: raw, name, compression: "cbor-raw" }).subscribe((message) => {
-        if (decoded[name].length >= options.count) return;
-        const bytes = new Uint8Array(message.bytes);
-        decoded[name].push({
-          at: Date.now(),
-          secs: message.secs,
-          message: plain(reader.readMessage(bytes)),
-        });
-        if (decoded[name].length === options.count) resolve();
-      });
-    }),
-  );
-  new roslib.Topic({ ros: json, name }).subscribe((message) => {
-    if (carried[name].length < options.count * 4) carried[name].push({ at: Date.now(), message });
+  // JSON first: every message cbor-raw then decodes has come (or is coming) as JSON too
+  const heard = new Promise((resolve) => {
+    new roslib.Topic({ ros: json, name }).subscribe((message) => {
+      if (carried[name].length < options.count * 4) carried[name].push({ at: Date.now(), message });
+      resolve();
+    });
   });
+  done.push(
+    heard.then(
+      () =>
+        new Promise((resolve) => {
+          if (!reader) {
+            decoded[name].push({ error: `no reader for ${name} (${type})` });
+            resolve();
+            return;
+          }
+          new roslib.Topic({ ros: raw, name, compression: "cbor-raw" }).subscribe((message) => {
+            if (decoded[name].length >= options.count) return;
+            const bytes = new Uint8Array(message.bytes);
+            decoded[name].push({
+              at: Date.now(),
+              secs: message.secs,
+              message: plain(reader.readMessage(bytes)),
+            });
+            if (decoded[name].length === options.count) resolve();
+          });
+        }),
+    ),
+  );
 }
 
 let publishedAt = null;

@@ -220,18 +220,14 @@ async def test_lichtblick_opens_a_delayed_run_and_decodes_cbor_raw(
     for topic in topics:
         decoded = player["decoded"][topic]
         assert len(decoded) == 4, decoded
-        compared = 0
         for item in decoded:
             message = as_json(item["message"])
             seq = message["header"]["seq"]
             # through the delay, like every other client
             assert item["at"] / 1000 >= sent_at[(topic, seq)] + DELAY_S - 0.05
             carried = find(player["carried"][topic], lambda m: m["header"]["seq"], seq)
-            if carried is None:  # came before the JSON connection had subscribed
-                continue
+            assert carried is not None, f"{topic} #{seq} did not come as JSON too"
             assert same_numbers(message, carried["message"]), topic
-            compared += 1
-        assert compared >= 2, f"{topic}: too few messages came both ways"
     picture = base64.b64decode(as_json(player["decoded"][CAMERA][0]["message"])["data"])
     assert cv2.imdecode(np.frombuffer(picture, np.uint8), cv2.IMREAD_COLOR).shape == (120, 160, 3)
 

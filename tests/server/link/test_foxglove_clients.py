@@ -59,15 +59,12 @@ async def test_lichtblick_reads_the_sim_rover_daemon(
     assert listed["/marsyard/events"] == "marsyard_msgs/Event"
     assert listed["/marsyard/status"] == "marsyard_msgs/RoverStatus"
     assert player["parseErrors"] == [] and all(listing["typedefs_full_text"])
-    compared = 0
     for item in player["decoded"]["/odom"]:
         message = as_json(item["message"])
         carried = find(player["carried"]["/odom"], lambda m: m["header"]["stamp"],
                        message["header"]["stamp"])  # fmt: skip
-        if carried is not None:
-            assert same_numbers(message, carried["message"])
-            compared += 1
-    assert compared >= 2
+        assert carried is not None, "a decoded /odom did not come as JSON too"
+        assert same_numbers(message, carried["message"])
 
 
 BROWSER_SCRIPT = """async ({url, topics}) => {
@@ -95,14 +92,20 @@ BROWSER_SCRIPT = """async ({url, topics}) => {
   const cbor = await connect();
   const json = await connect();
   const got = {};
-  await Promise.all(topics.map((name) => new Promise((resolve) => {
+  await Promise.all(topics.map(async (name) => {
     got[name] = {cbor: [], json: []};
-    new ROSLIB.Topic({ros: json, name}).subscribe((m) => got[name].json.push(m));
-    new ROSLIB.Topic({ros: cbor, name, compression: "cbor"}).subscribe((m) => {
-      got[name].cbor.push(plain(m));
-      if (got[name].cbor.length === 4) resolve();
+    // JSON first, so that every message the cbor subscription takes comes as JSON too
+    await new Promise((heard) => new ROSLIB.Topic({ros: json, name}).subscribe((m) => {
+      got[name].json.push(m);
+      heard();
+    }));
+    await new Promise((resolve) => {
+      new ROSLIB.Topic({ros: cbor, name, compression: "cbor"}).subscribe((m) => {
+        got[name].cbor.push(plain(m));
+        if (got[name].cbor.length === 4) resolve();
+      });
     });
-  })));
+  }));
   await new Promise((resolve) => setTimeout(resolve, 300));
   cbor.close();
   json.close();
@@ -148,11 +151,8 @@ async def test_roslibjs_in_chromium_reads_cbor(world_factory: Callable[..., Any]
     assert set(picture["data"]) == {"base64"}  # a Uint8Array, not base64 text
     assert base64.b64decode(picture["data"]["base64"])[:2] == b"\xff\xd8"  # a JPEG
     for topic in topics:
-        compared = 0
         for message in got[topic]["cbor"]:
             seq = message["header"]["seq"]
             carried = next((m for m in got[topic]["json"] if m["header"]["seq"] == seq), None)
-            if carried is not None:
-                assert same_numbers(untyped(message), carried), topic
-                compared += 1
-        assert compared >= 2, topic
+            assert carried is not None, f"{topic} #{seq} did not come as JSON too"
+            assert same_numbers(untyped(message), carried), topic
