@@ -4,7 +4,8 @@
 packages (@lichtblick/roslibjs, @lichtblick/rosmsg, @lichtblick/rosmsg-serialization): list
 the topics with their full definitions, parse every one, read `cbor-raw` with the ROS 1
 MessageReader, and publish teleop on `/cmd_vel`. A rover over the real `/ws/rover` socket
-publishes /odom, a camera's JPEG and /localization/pose through the run's delay lines; each
+publishes /odom, a camera's JPEG, /localization/pose and capture events (with the contract's
+new camera and pose fields) through the run's delay lines; each
 decoded message must equal the JSON the same message carries, and arrive a delay after it left.
 """
 
@@ -30,6 +31,7 @@ NODE_DIR = Path(__file__).resolve().parents[2] / "node"
 PACKAGES = ("@lichtblick/roslibjs", "@lichtblick/rosmsg", "@lichtblick/rosmsg-serialization")
 DELAY_S = 1.0
 CAMERA = "/camera/front/image/compressed"
+EVENTS = "/marsyard/events"
 TWIST = {"linear": {"x": 0.25, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.5}}
 
 
@@ -77,7 +79,24 @@ def rover_messages(seq: int, now: float) -> dict[str, dict[str, Any]]:
             "pose": {"pose": pose, "covariance": covariance},
         },
         CAMERA: {"header": {**header, "frame_id": "front"}, "format": "jpeg", "data": jpeg(seq)},
+        EVENTS: {
+            "kind": "capture",
+            "command_id": "c1",
+            "step": seq,
+            "line": seq,
+            "message": f"picture {seq} taken",
+            "status": "",
+            "priority": 50,
+            "stamp": stamp(now),
+            "camera": "front",
+            "pose": {"x": 0.1 * seq, "y": 1.5, "theta": 0.785},
+        },
     }
+
+
+def seq_of(message: dict[str, Any]) -> int:
+    """The rover's sequence number in a message: its header's, or an event's line."""
+    return int(message["header"]["seq"] if "header" in message else message["line"])
 
 
 class FakeRover:
@@ -94,6 +113,7 @@ class FakeRover:
             ("/odom", "nav_msgs/Odometry"),
             ("/localization/pose", "geometry_msgs/PoseWithCovarianceStamped"),
             (CAMERA, "sensor_msgs/CompressedImage"),
+            (EVENTS, "marsyard_msgs/Event"),
         ]:
             await self.peer.send({"op": "advertise", "topic": topic, "type": kind})
         await self.peer.send(
@@ -185,7 +205,7 @@ async def test_lichtblick_opens_a_delayed_run_and_decodes_cbor_raw(
     world_factory: Callable[..., Any],
 ) -> None:
     world: World = await world_factory(uplink_delay_s=DELAY_S, downlink_delay_s=DELAY_S)
-    topics = ["/odom", CAMERA, "/localization/pose"]
+    topics = ["/odom", CAMERA, "/localization/pose", EVENTS]
     async with fake_rover(world) as rover:
         await asyncio.sleep(0.3)  # its advertisements are in
         options = {
@@ -207,6 +227,7 @@ async def test_lichtblick_opens_a_delayed_run_and_decodes_cbor_raw(
     assert listed[CAMERA] == "sensor_msgs/CompressedImage"
     assert listed["/localization/pose"] == "geometry_msgs/PoseWithCovarianceStamped"
     assert listed["/marsyard/link"] == "marsyard_msgs/LinkState"
+    assert listed[EVENTS] == "marsyard_msgs/Event"
     assert listed["/cmd_vel"] == "geometry_msgs/Twist"  # the rover subscribed to it
     assert player["parseErrors"] == []
     assert all(listing["typedefs_full_text"]), "every listed type has its definition"
@@ -216,16 +237,16 @@ async def test_lichtblick_opens_a_delayed_run_and_decodes_cbor_raw(
     assert CAMERA in player["details"]["/rover"]["publishing"]
     assert "/cmd_vel" in player["details"]["/rover"]["subscribing"]
 
-    sent_at = {(topic, msg["header"]["seq"]): at for at, topic, msg in rover.sent}
+    sent_at = {(topic, seq_of(msg)): at for at, topic, msg in rover.sent}
     for topic in topics:
         decoded = player["decoded"][topic]
         assert len(decoded) == 4, decoded
         for item in decoded:
             message = as_json(item["message"])
-            seq = message["header"]["seq"]
+            seq = seq_of(message)
             # through the delay, like every other client
             assert item["at"] / 1000 >= sent_at[(topic, seq)] + DELAY_S - 0.05
-            carried = find(player["carried"][topic], lambda m: m["header"]["seq"], seq)
+            carried = find(player["carried"][topic], seq_of, seq)
             assert carried is not None, f"{topic} #{seq} did not come as JSON too"
             assert same_numbers(message, carried["message"]), topic
     picture = base64.b64decode(as_json(player["decoded"][CAMERA][0]["message"])["data"])
