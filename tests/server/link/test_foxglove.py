@@ -5,8 +5,8 @@ packages (@lichtblick/roslibjs, @lichtblick/rosmsg, @lichtblick/rosmsg-serializa
 the topics with their full definitions, parse every one, read `cbor-raw` with the ROS 1
 MessageReader, and publish teleop on `/cmd_vel`. A rover over the real `/ws/rover` socket
 publishes /odom, a camera's JPEG, /localization/pose and capture events (with the contract's
-new camera and pose fields) through the run's delay lines; each
-decoded message must equal the JSON the same message carries, and arrive a delay after it left.
+new camera and pose fields) through the run's delay lines; each decoded message must equal
+the JSON the same message carries, and arrive a delay after it left.
 """
 
 from __future__ import annotations
