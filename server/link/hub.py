@@ -2,8 +2,9 @@
 
 It owns the process's scheduler and group writer, a cache of each run's link parameters, the
 connected rovers, the latest telemetry of each run (for a viewer who connects later), the
-pending service calls, and publishes `/marsyard/link` (LinkState) undelayed whenever a run's
-link changes (coalesced to at most `LINK_STATE_MIN_S` apart). Deliveries go through the `Bus`.
+pending service calls, the frame encoder (each frame in a viewer's form, once), and publishes
+`/marsyard/link` (LinkState) undelayed whenever a run's link changes (coalesced to at most
+`LINK_STATE_MIN_S` apart). Deliveries go through the `Bus`.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from server.core.database import Database
 from server.core.settings import Settings
 from server.link import repository
 from server.link.bus import Bus, InProcessBus
+from server.link.encodings import FrameEncoder
 from server.link.linkstate import link_state
 from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import StatusLevel as Level
@@ -71,6 +73,7 @@ class Hub:
         # ids of the events each rover sent lately, so a resent one is not stored twice
         self.rover_event_ids: dict[int, OrderedDict[str, None]] = {}
         self.yard_cameras = YardCameraRoutes(db)
+        self.encoder = FrameEncoder()  # each frame in a viewer's form, once (cbor, cbor-raw)
         self._lock = asyncio.Lock()
         self._refresher: asyncio.Task[None] | None = None
 

@@ -21,6 +21,8 @@ from server.link.topics import (
 
 # a rover resends an event it saw no acknowledgement for: ids remembered per rover
 SEEN_EVENT_IDS = 1000
+# topics one rover connection may advertise (cameras are the only open-ended kind)
+MAX_ADVERTISED = 64
 
 
 class RoverConnection(LinkConnection):
@@ -31,12 +33,15 @@ class RoverConnection(LinkConnection):
     again and not stored twice.
     """
 
-    def __init__(self, hub: Hub, send: Callable[[str], Any], *, rover_id: int) -> None:
+    def __init__(self, hub: Hub, send: Callable[[str | bytes], Any], *, rover_id: int) -> None:
         super().__init__(hub, send, hub.settings.link_rover_max_bytes)
         self.rover_id = rover_id
         seen = hub.rover_event_ids.setdefault(rover_id, OrderedDict())
         self.seen_events: OrderedDict[str, None] = seen
         self._idle_warned: set[str] = set()
+        # what the rover said it publishes and serves (topic or service -> type), for rosapi
+        self.advertised: dict[str, str] = {}
+        self.services: dict[str, str] = {}
         # the emergency stop reaches the rover whatever it subscribed to
         self.subscribe_channel("\0estop", f"rover:{rover_id}:estop")
 
@@ -65,16 +70,22 @@ class RoverConnection(LinkConnection):
         elif isinstance(op, p.AdvertiseService):
             channel = f"rover:{self.rover_id}:srv:{op.service}"
             self.subscribe_channel("srv:" + op.service, channel)
+            self.services[op.service] = op.type
             self.hub.scheduler.flush(channel)
         elif isinstance(op, p.UnadvertiseService):
             unsubscribe = self.subscriptions.pop("srv:" + op.service, None)
+            self.services.pop(op.service, None)
             if unsubscribe is not None:
                 unsubscribe()
         elif isinstance(op, p.Advertise):
             if direction_of(op.topic) is not Direction.down:
                 self.error(f"{op.topic} is not a topic a rover may publish", op.id)
+            elif op.topic in self.advertised or len(self.advertised) < MAX_ADVERTISED:
+                self.advertised[op.topic] = op.type
+            else:
+                self.error(f"advertise: at most {MAX_ADVERTISED} topics", op.id)
         elif isinstance(op, p.Unadvertise):
-            return
+            self.advertised.pop(op.topic, None)
         elif isinstance(op, p.Publish):
             await self._publish(op)
         elif isinstance(op, p.ServiceResponse):
