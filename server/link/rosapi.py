@@ -82,9 +82,10 @@ def _type_of(topic: str) -> str:
     return rule.type if rule else ""
 
 
-def run_graph(hub: Hub, link: RunLink) -> RunGraph:
+def run_graph(hub: Hub, link: RunLink, hidden: frozenset[str] = frozenset()) -> RunGraph:
     """What the run carries now, from the hub's state (the rover's advertisements, the
-    telemetry that came off the delay line)."""
+    telemetry that came off the delay line), less the `hidden` topics (those this viewer may
+    not subscribe to)."""
     server = Node(
         publishing={LINK_TOPIC: LINK_TYPE, ROSOUT_TOPIC: ROSOUT_TYPE}, services=dict(SERVICES)
     )
@@ -106,6 +107,8 @@ def run_graph(hub: Hub, link: RunLink) -> RunGraph:
         for key in connection.subscriptions:
             if key.startswith("/"):  # its command topics (not the estop, not its services)
                 rover.subscribing[key] = _type_of(key)
+    for topic in hidden:
+        rover.publishing.pop(topic, None)
     nodes[ROVER_NODE] = rover
     return RunGraph(nodes)
 

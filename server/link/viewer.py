@@ -172,7 +172,9 @@ class ViewerConnection(LinkConnection):
             await self._send_script(op)
             return
         if op.service.startswith("/rosapi/"):
-            graph = rosapi.run_graph(self.hub, self.link)
+            teacher = self.access is RunAccess.teacher
+            hidden = frozenset() if teacher else TEACHER_ONLY_TOPICS
+            graph = rosapi.run_graph(self.hub, self.link, hidden)
             self.outbox.put(rosapi.answer(op, graph, time.time()))
             return
         if self.access is RunAccess.observer:
