@@ -32,7 +32,10 @@ class LinkConnection:
         self.max_bytes = max_bytes
         self.state = p.ProtocolState()
         self.outbox = Outbox(
-            send, reliable_max=settings.link_reliable_queue, thin_max=settings.link_thin_queue
+            send,
+            reliable_max=settings.link_reliable_queue,
+            thin_max=settings.link_thin_queue,
+            max_bytes=settings.link_outbox_max_bytes,
         )
         self.conn_id = next(_ids)
         self.channel = f"conn:{self.conn_id}"
