@@ -81,23 +81,28 @@ async def get_api_token_with_user(
 
 
 async def recent_failures(
-    session: AsyncSession, username: str, since: dt.datetime
+    session: AsyncSession, username: str, since: dt.datetime, remote_addr: str | None = None
 ) -> tuple[int, dt.datetime | None]:
-    """How many failed logins of `username` since `since`, and the latest one's time."""
-    count, latest = (
-        await session.execute(
-            select(func.count(LoginFailure.id), func.max(LoginFailure.at)).where(
-                LoginFailure.username == username, LoginFailure.at >= since
-            )
-        )
-    ).one()
+    """How many failed logins of `username` since `since` (from `remote_addr`, or from any
+    address), and the latest one's time."""
+    query = select(func.count(LoginFailure.id), func.max(LoginFailure.at)).where(
+        LoginFailure.username == username, LoginFailure.at >= since
+    )
+    if remote_addr is not None:
+        query = query.where(LoginFailure.remote_addr == remote_addr)
+    count, latest = (await session.execute(query)).one()
     if latest is not None and latest.tzinfo is None:
         latest = latest.replace(tzinfo=dt.UTC)
     return int(count), latest
 
 
-async def clear_failures(session: AsyncSession, username: str) -> None:
-    await session.execute(delete(LoginFailure).where(LoginFailure.username == username))
+async def clear_failures(session: AsyncSession, username: str, remote_addr: str) -> None:
+    """After a login from `remote_addr`: its own failures go, those of other addresses stay."""
+    await session.execute(
+        delete(LoginFailure).where(
+            LoginFailure.username == username, LoginFailure.remote_addr == remote_addr
+        )
+    )
 
 
 async def prune_failures(session: AsyncSession, before: dt.datetime) -> None:

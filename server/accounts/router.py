@@ -91,7 +91,7 @@ async def login(
         max_age=settings.session_absolute_s,
         httponly=True,
         samesite="lax",
-        secure=settings.cookie_secure,
+        secure=settings.secure_cookie,
         path="/",
     )
     return LoginResponse(

@@ -74,21 +74,36 @@ def _backoff_s(failures: int, settings: Settings) -> float:
     return min(settings.login_backoff_base_s * 2.0**extra, MAX_BACKOFF_S)
 
 
-async def check_login_allowed(session: AsyncSession, settings: Settings, username: str) -> None:
-    """Throttling is per account, never per address: a class logs in from one school NAT."""
+def _waiting(failures: int, latest: dt.datetime | None, now: dt.datetime, settings: Settings) -> float:
+    """Seconds still to wait after `failures` recent failures, the latest at `latest`."""
+    if latest is None:
+        return 0.0
+    if failures >= settings.login_failures_per_hour:
+        return 3600 - (now - latest).total_seconds()
+    return _backoff_s(failures, settings) - (now - latest).total_seconds()
+
+
+async def check_login_allowed(
+    session: AsyncSession, settings: Settings, username: str, remote_addr: str = ""
+) -> None:
+    """Throttling per account and address (OWASP's authentication cheat sheet): an address
+    guessing an account's password backs off (and stops for the hour past the hourly cap);
+    once the account as a whole is being guessed, every address that has failed on it waits
+    the account's back-off too. An address that has not failed on the account is never
+    refused: nobody can lock a student out by guessing wrong, and a class behind one school
+    address is not blocked by one student's typos."""
     now = _now()
     hour_ago = now - dt.timedelta(hours=1)
-    failures, latest = await repository.recent_failures(session, username, hour_ago)
-    if failures >= settings.login_failures_per_hour:
-        assert latest is not None
-        raise LoginThrottled(
-            headers={"Retry-After": str(max(1, int(3600 - (now - latest).total_seconds())))}
-        )
-    wait = _backoff_s(failures, settings)
-    if latest is not None and wait > 0:
-        remaining = wait - (now - latest).total_seconds()
-        if remaining > 0:
-            raise LoginThrottled(headers={"Retry-After": str(max(1, round(remaining + 0.5)))})
+    here, latest_here = await repository.recent_failures(session, username, hour_ago, remote_addr)
+    if here == 0:
+        return
+    wait = _waiting(here, latest_here, now, settings)
+    if here < settings.login_failures_per_hour:
+        everywhere, latest = await repository.recent_failures(session, username, hour_ago)
+        wait = max(wait, _waiting(min(everywhere, settings.login_failures_per_hour - 1),
+                                  latest, now, settings))
+    if wait > 0:
+        raise LoginThrottled(headers={"Retry-After": str(max(1, round(wait + 0.5)))})
 
 
 async def authenticate(
@@ -99,14 +114,14 @@ async def authenticate(
     password: str,
     remote_addr: str = "",
 ) -> User:
-    await check_login_allowed(session, settings, username)
+    await check_login_allowed(session, settings, username, remote_addr[:64])
     user = await repository.get_user_by_username(session, username)
     valid = await hasher.verify(user.password_hash if user else None, password)
     if user is None or not valid or not user.is_active:
         session.add(LoginFailure(username=username, remote_addr=remote_addr[:64]))
         await session.flush()
         raise InvalidCredentials()
-    await repository.clear_failures(session, username)
+    await repository.clear_failures(session, username, remote_addr[:64])
     return user
 
 

@@ -71,7 +71,10 @@ async def test_hourly_cap(app: FastAPI, client: httpx.AsyncClient, make_actor: M
     student = await make_actor("student")
     old = dt.datetime.now(dt.UTC) - dt.timedelta(minutes=30)
     async with app.state.db.transaction() as session:
-        session.add_all(LoginFailure(username=student.user.username, at=old) for _ in range(100))
+        session.add_all(
+            LoginFailure(username=student.user.username, remote_addr="127.0.0.1", at=old)
+            for _ in range(100)
+        )
     reply = await _token(client, student.user.username, student.password)
     assert reply.status_code == 429
     # the cap lifts an hour after the latest failure: about 30 minutes from now
