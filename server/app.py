@@ -17,8 +17,12 @@ from server.classes.router import router as classes_router
 from server.core.database import Database
 from server.core.errors import ERROR_RESPONSES, install_error_handlers
 from server.core.fast_reads import FastReadsMiddleware
+from server.core.files import private_data_dir
+from server.core.guards import BodyLimitMiddleware, SecurityHeadersMiddleware
 from server.core.metrics import Metrics, MetricsMiddleware
+from server.exposed import install_exposed
 from server.core.read_cache import ReadCache
+from server.core.redact import install_log_redaction
 from server.core.revocations import Revocations
 from server.core.settings import Settings
 from server.link.install import install_link
@@ -47,11 +51,12 @@ API_ROUTERS = [
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
     metrics = Metrics()
+    install_log_redaction()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         async with AsyncExitStack() as stack:
-            settings.data_dir.mkdir(parents=True, exist_ok=True)
+            private_data_dir(settings)
             app.state.db = Database(
                 settings.resolved_database_url, sqlite_synchronous=settings.sqlite_synchronous
             )
@@ -73,8 +78,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         title="Mars Yard",
         version="0.1.0",
         description="Remote rover missions for schools: accounts, yards, rovers, missions, runs.",
-        openapi_url="/api/openapi.json",
-        docs_url="/api/docs",
+        # "login" serves them below, behind a login
+        openapi_url="/api/openapi.json" if settings.exposure("api_docs") == "public" else None,
+        docs_url="/api/docs" if settings.exposure("api_docs") == "public" else None,
         redoc_url=None,
         lifespan=lifespan,
     )
@@ -87,6 +93,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # the last added is the outermost: metrics count what the fast reads answer too
     app.add_middleware(FastReadsMiddleware, reads=MISSION_FAST_READS, metrics=metrics)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
+    app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
+    app.add_middleware(SecurityHeadersMiddleware)
     for router in API_ROUTERS:
         app.include_router(router, responses=ERROR_RESPONSES)
     install_link(app)  # the link's websockets and routes; its hub starts in the lifespan
@@ -96,9 +104,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def healthz() -> dict[str, str]:
         return {"status": "ok"}
 
-    @app.get("/metrics", include_in_schema=False)
-    async def prometheus_metrics() -> Response:
-        return metrics.render()
+    install_exposed(app, metrics)
 
     mount_web(app)  # last, so that every API and websocket route above wins over the files
     return app

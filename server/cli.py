@@ -19,9 +19,10 @@ def _settings() -> Settings:
 
 
 def _migrate(settings: Settings) -> None:
+    from server.core.files import private_data_dir
     from server.core.migrate import upgrade_to_head
 
-    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    private_data_dir(settings)
     upgrade_to_head(settings.resolved_database_url)
 
 

@@ -38,7 +38,8 @@ class Settings(BaseSettings):
 
     session_idle_s: int = Field(default=30 * 60, gt=0)
     session_absolute_s: int = Field(default=12 * 3600, gt=0)
-    cookie_secure: bool = False
+    # the session cookie's Secure flag (None: on in production, off otherwise)
+    cookie_secure: bool | None = None
     bearer_token_ttl_s: int = Field(default=12 * 3600, gt=0)
     # how long a read may trust a credential resolved before (0: never); changes made in this
     # process take effect at once, those of other processes within this
@@ -73,6 +74,32 @@ class Settings(BaseSettings):
     link_late_after_s: float = Field(default=1.0, ge=0)
     link_group_commit_rows: int = Field(default=1000, ge=1)
 
+    # limits no client may pass (the README's production section lists them)
+    # what one socket's outgoing queue may hold (a stalled viewer): characters of frames
+    link_outbox_max_bytes: int = Field(default=8 * 1024 * 1024, ge=64 * 1024)
+    # a person's commands over all their sockets, and a run's over all its viewers
+    link_user_commands_per_s: float = Field(default=50.0, gt=0)
+    link_user_command_burst: float = Field(default=200.0, ge=1)
+    link_run_commands_per_s: float = Field(default=100.0, gt=0)
+    link_run_command_burst: float = Field(default=400.0, ge=1)
+    # bytes of commands on their way (stored, not yet delivered), per person and per run
+    link_user_bytes_in_flight: int = Field(default=4 * 1024 * 1024, ge=1024)
+    link_run_bytes_in_flight: int = Field(default=8 * 1024 * 1024, ge=1024)
+    link_user_sockets: int = Field(default=8, ge=1)
+    # service calls waiting for the rover's reply, per run
+    link_run_pending_calls: int = Field(default=100, ge=1)
+    # a rover: frames of any kind, and stored events, per second
+    link_rover_frames_per_s: float = Field(default=400.0, gt=0)
+    link_rover_frame_burst: float = Field(default=800.0, ge=1)
+    link_rover_events_per_s: float = Field(default=50.0, gt=0)
+    link_rover_event_burst: float = Field(default=200.0, ge=1)
+    # request bodies: JSON at most this, refused with 413 before they are read
+    max_body_bytes: int = Field(default=256 * 1024, ge=1024)
+    # /api/docs and /api/openapi.json; /metrics: "public", "login" (any signed-in user for the
+    # docs, an admin for the metrics) or "off"; None: public in development, off in production
+    api_docs: Literal["public", "login", "off"] | None = None
+    metrics_access: Literal["public", "login", "off"] | None = None
+
     @model_validator(mode="after")
     def _refuse_unsafe_defaults(self) -> Settings:
         if self.environment == "production":
@@ -89,6 +116,19 @@ class Settings(BaseSettings):
         if self.database_url:
             return self.database_url
         return f"sqlite+aiosqlite:///{(self.data_dir / 'marsyard.db').as_posix()}"
+
+    @property
+    def secure_cookie(self) -> bool:
+        if self.cookie_secure is None:
+            return self.environment == "production"
+        return self.cookie_secure
+
+    def exposure(self, what: Literal["api_docs", "metrics_access"]) -> str:
+        """Who may read the docs or the metrics: "public", "login" or "off"."""
+        value = getattr(self, what)
+        if value is None:
+            return "off" if self.environment == "production" else "public"
+        return str(value)
 
     @property
     def origins(self) -> set[str]:
