@@ -12,6 +12,7 @@ import asyncio
 import contextlib
 import logging
 import time
+from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -66,6 +67,7 @@ class Hub:
         self.rovers: dict[int, Any] = {}  # rover id -> its connection
         self.rover_runs: dict[int, tuple[int | None, float]] = {}  # rover -> (run, checked at)
         self.calls: dict[str, PendingCall] = {}
+        self.calls_per_run: Counter[int] = Counter()
         self._lock = asyncio.Lock()
         self._refresher: asyncio.Task[None] | None = None
 
@@ -352,10 +354,29 @@ class Hub:
         if state is not None and state.window_timer is None:
             self._arm_window_change(state)
 
-    def remember_call(self, message_id: str, call: PendingCall) -> None:
-        self.calls[message_id] = call
+    def remember_call(self, call_id: str, call: PendingCall) -> None:
+        self.calls[call_id] = call
+        self.calls_per_run[call.run_id] += 1
         while len(self.calls) > MAX_PENDING_CALLS:
-            del self.calls[next(iter(self.calls))]
+            self._forget_call(next(iter(self.calls)))
+
+    def pending_calls(self, run_id: int) -> int:
+        return self.calls_per_run[run_id]
+
+    def take_call(self, call_id: str, rover_id: int) -> PendingCall | None:
+        """The call `call_id` if it went to `rover_id` (another rover's reply is refused, and
+        the call goes on waiting for its own)."""
+        call = self.calls.get(call_id)
+        if call is None or call.rover_id != rover_id:
+            return None
+        self._forget_call(call_id)
+        return call
+
+    def _forget_call(self, call_id: str) -> None:
+        call = self.calls.pop(call_id)
+        self.calls_per_run[call.run_id] -= 1
+        if self.calls_per_run[call.run_id] <= 0:
+            del self.calls_per_run[call.run_id]
 
     def latest(self, run_id: int) -> dict[str, str]:
         state = self.runs.get(run_id)

@@ -104,7 +104,7 @@ class RoverConnection(LinkConnection):
         )
 
     async def _service_response(self, op: p.ServiceResponse) -> None:
-        call = self.hub.calls.pop(str(op.id), None) if op.id is not None else None
+        call = self.hub.take_call(str(op.id), self.rover_id) if op.id is not None else None
         if call is None:
             self.error("service_response: no call with this id is waiting", op.id)
             return

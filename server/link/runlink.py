@@ -59,6 +59,7 @@ class PendingCall:
     reply_to: str
     client_id: Any
     service: str
+    rover_id: int | None = None  # only this rover's reply is taken
 
 
 def item_from_row(row: LinkMessage, link: RunLink) -> Item:

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 from rover_agent.msgs import MessageError, parse_topic_message
+from server.core.security import new_token
 from server.link import protocol as p
 from server.link.connection import LinkConnection, ack
 from server.link.hub import Hub
@@ -167,7 +168,12 @@ class ViewerConnection(LinkConnection):
             return
         if not self._allowed_now(op.id):
             return
+        if self.hub.pending_calls(self.link.run_id) >= self.hub.settings.link_run_pending_calls:
+            self.error("too many service calls of this run wait for the rover's reply", op.id)
+            return
         args, service = op.args, op.service
+        # the rover answers this id: unguessable, so that no other rover can answer for it
+        nonce = new_token(12)
         item, _stored = self.hub.submit(
             self.link,
             Direction.up,
@@ -175,7 +181,7 @@ class ViewerConnection(LinkConnection):
             op="call_service",
             priority=priority_of(service),
             channel=f"rover:{self.link.rover_id}:srv:{service}",
-            build=lambda message_id: p.encode_call_service(service, args, message_id),
+            build=lambda message_id: p.encode_call_service(service, args, f"{message_id}.{nonce}"),
             size_bytes=len(str(args)),
             client_id=op.id,
             user_id=self.user_id,
@@ -184,7 +190,8 @@ class ViewerConnection(LinkConnection):
         if item.due is None:  # reported by the hub once stored
             return
         self.hub.remember_call(
-            item.message_id, PendingCall(self.link.run_id, self.channel, op.id, service)
+            f"{item.message_id}.{nonce}",
+            PendingCall(self.link.run_id, self.channel, op.id, service, self.link.rover_id),
         )
 
     async def _send_script(self, op: p.CallService) -> None:
