@@ -7,6 +7,7 @@ import asyncio
 import getpass
 import sys
 from collections.abc import Sequence
+from typing import IO
 
 from server.core.settings import Settings
 
@@ -26,6 +27,17 @@ def _migrate(settings: Settings) -> None:
     upgrade_to_head(settings.resolved_database_url)
 
 
+def _single_server(settings: Settings, port: int) -> IO[str] | None:
+    from server.core.files import private_data_dir
+    from server.core.single_server import AlreadyServing, hold_single_server_lock
+
+    private_data_dir(settings)
+    try:
+        return hold_single_server_lock(settings.resolved_database_url, port)
+    except AlreadyServing as exc:
+        raise SystemExit(f"marsyard: {exc}") from exc
+
+
 def cmd_migrate(args: argparse.Namespace) -> int:
     settings = _settings()
     _migrate(settings)
@@ -39,6 +51,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from server.app import create_app
 
     settings = _settings()
+    _lock = _single_server(settings, args.port)
     _migrate(settings)
     app = create_app(settings)
     uvicorn.run(app, host=args.host, port=args.port, ws_per_message_deflate=False, log_level="info")
@@ -49,6 +62,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from server.demo import run_demo
 
     settings = _settings()
+    _lock = _single_server(settings, args.port)
     _migrate(settings)
     return asyncio.run(run_demo(settings, host=args.host, port=args.port))
 
