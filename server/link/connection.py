@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from server.core.errors import AppError
 from server.link import protocol as p
 from server.link.hub import Hub
 from server.link.outbox import Outbox
@@ -81,7 +82,10 @@ class LinkConnection:
             if unsubscribe is not None:
                 unsubscribe()
             return
-        await self.dispatch(op)
+        try:
+            await self.dispatch(op)
+        except AppError as exc:  # a limit or a refusal: the sender hears why, nothing was sent
+            self.error(str(exc.detail), getattr(op, "id", None))
 
     async def dispatch(self, op: p.Op) -> None:
         raise NotImplementedError

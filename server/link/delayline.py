@@ -20,6 +20,8 @@ import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+from server.link.errors import LineSaturated
+
 INF = math.inf
 
 
@@ -151,6 +153,11 @@ def plan(
     return Slot(sent, departed, due, expires, expired=False, busy_until=busy_until)
 
 
+# a due time further ahead is refused: it says the line is saturated, and past year 9999 it
+# could not even be stored
+MAX_AHEAD_S = 366 * 86400.0
+
+
 @dataclass
 class DelayLine:
     """One line's running state: when it is next free. `plan` is the pure step.
@@ -166,9 +173,13 @@ class DelayLine:
     last_due: float = -INF
 
     def send(self, sent: float, size_bytes: int, ttl_s: float | None = None) -> Slot:
+        """The slot of a message sent at `sent`; the line moves on only when it is taken
+        (a message that would arrive past MAX_AHEAD_S raises LineSaturated, line unchanged)."""
         slot = plan(self.spec, self.run_start, sent, size_bytes, self.free_at, ttl_s)
         if slot.expired:
             return slot
+        if slot.due is not None and slot.due - sent > MAX_AHEAD_S:
+            raise LineSaturated()
         busy_until, due = slot.busy_until, slot.due
         assert busy_until is not None and due is not None
         if due < self.last_due:

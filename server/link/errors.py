@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from server.core.errors import Conflict, Forbidden
+from server.core.errors import AppError, Conflict, Forbidden
 
 
 class NotDriving(Forbidden):
@@ -19,3 +19,18 @@ class RunNotActive(Conflict):
 
 class RunHasNoRover(Conflict):
     default_detail = "The run has no rover"
+
+
+class LinkLimit(AppError):
+    """A bound of the link was reached: the message was not sent (429 over REST, a status
+    error on a websocket)."""
+
+    status_code = 429
+    default_detail = "A limit of the link was reached: not sent"
+
+
+class LineSaturated(LinkLimit):
+    default_detail = (
+        "The line is saturated: at its bandwidth this message would arrive more than a year "
+        "from now; not sent"
+    )

@@ -29,7 +29,7 @@ from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import StatusLevel as Level
 from server.link.protocol import encode_publish, encode_status
 from server.link.runlink import PendingCall, RunLink, item_from_row
-from server.link.scheduler import Item, Scheduler
+from server.link.scheduler import Item, Scheduler, message_id_of
 from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
 from server.link.writer import GroupWriter
 from server.runs import repository as runs_repository
@@ -185,6 +185,8 @@ class Hub:
         while it holds SQLite's write lock).
         """
         line = self.scheduler.lines[(link.run_id, direction)]
+        # the frame first: a message that cannot be built leaves the line as it was
+        payload = build(message_id_of(link.run_id, direction, line.next_seq))
         seq, slot = self.scheduler.plan(line, size_bytes)
         item = Item(
             run_id=link.run_id,
@@ -194,7 +196,7 @@ class Hub:
             op=op,
             priority=priority,
             channel=channel,
-            payload="",
+            payload=payload,
             sent=slot.sent,
             due=slot.due,
             departed=slot.departed,
@@ -204,7 +206,6 @@ class Hub:
             user_id=user_id,
             reply_to=reply_to,
         )
-        item.payload = build(item.message_id)
         if priority.durable and session is not None:
             self.store_in(session, item)
             return item, None

@@ -36,6 +36,10 @@ def to_seconds(value: dt.datetime | None) -> float | None:
     return None if value is None else value.timestamp()
 
 
+def message_id_of(run_id: int, direction: Direction, seq: int) -> str:
+    return f"r{run_id}{direction.value[0]}{seq}"
+
+
 @dataclass(slots=True, eq=False)
 class Item:
     """One message on a line. `channel` is where it is delivered; `payload` what is sent."""
@@ -66,7 +70,7 @@ class Item:
     @property
     def message_id(self) -> str:
         """Globally unique; the rover executes an id at most once."""
-        return f"r{self.run_id}{self.direction.value[0]}{self.seq}"
+        return message_id_of(self.run_id, self.direction, self.seq)
 
     def row(self, status: MessageStatus, note: str = "") -> dict[str, Any]:
         return {

@@ -1,8 +1,9 @@
 from __future__ import annotations
 
 import datetime as dt
-import json
 from typing import Annotated, Any
+
+import orjson
 
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator
 
@@ -18,13 +19,41 @@ MAX_CLASSES = 200
 Title = Annotated[str, StringConstraints(min_length=1, max_length=200, strip_whitespace=True)]
 Description = Annotated[str, StringConstraints(max_length=20_000)]
 Delay = Annotated[float, Field(ge=0, le=MAX_DELAY_S, allow_inf_nan=False, description="[s]")]
-Bandwidth = Annotated[float, Field(gt=0, le=1e10, allow_inf_nan=False, description="[bit/s]")]
+# below this, one frame of the largest size a line takes (a rover's 8 MiB picture) would need
+# longer than a month to cross: a due time the line could not keep
+MIN_BANDWIDTH_BPS = 100.0
+MAX_PARAMS_DEPTH = 32
+Bandwidth = Annotated[
+    float,
+    Field(ge=MIN_BANDWIDTH_BPS, le=1e10, allow_inf_nan=False, description="[bit/s], at least 100"),
+]
 Ttl = Annotated[float, Field(gt=0, le=30 * 86400, allow_inf_nan=False, description="[s]")]
 ClassIds = Annotated[list[Id], Field(max_length=MAX_CLASSES)]
 
 
+def _depth(value: Any, limit: int) -> int:
+    """How deep `value` nests (lists and objects), counting no further than `limit` + 1."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict | list) and depth <= limit + 1:
+            deepest = max(deepest, depth)
+            children = item.values() if isinstance(item, dict) else item
+            stack.extend((child, depth + 1) for child in children)
+    return deepest
+
+
 def _small_json(value: dict[str, Any] | None) -> dict[str, Any] | None:
-    if value is not None and len(json.dumps(value)) > MAX_PARAMS_CHARS:
+    """Storable JSON: UTF-8 text (no lone surrogate), not too deep, not too long."""
+    if value is None:
+        return value
+    if _depth(value, MAX_PARAMS_DEPTH) > MAX_PARAMS_DEPTH:
+        raise ValueError(f"nests deeper than {MAX_PARAMS_DEPTH} levels")
+    try:
+        text = orjson.dumps(value)
+    except orjson.JSONEncodeError as exc:
+        raise ValueError(f"is not storable JSON ({exc}); text must be valid UTF-8") from None
+    if len(text) > MAX_PARAMS_CHARS:
         raise ValueError(f"at most {MAX_PARAMS_CHARS} characters of JSON")
     return value
 
