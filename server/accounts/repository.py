@@ -107,3 +107,15 @@ async def clear_failures(session: AsyncSession, username: str, remote_addr: str)
 
 async def prune_failures(session: AsyncSession, before: dt.datetime) -> None:
     await session.execute(delete(LoginFailure).where(LoginFailure.at < before))
+
+
+async def has_history(session: AsyncSession, user_id: int) -> bool:
+    """Whether the user has runs or sent messages on a link (what deleting would erase)."""
+    from server.link.models import LinkMessage  # the domains above accounts, read only here
+    from server.runs.models import Run
+
+    for model in (Run, LinkMessage):
+        found = await session.scalar(select(model.id).where(model.user_id == user_id).limit(1))
+        if found is not None:
+            return True
+    return False

@@ -181,6 +181,8 @@ async def delete_user(
     session: SessionDep,
     user: CurrentUser,
 ) -> None:
+    """Deletes a user with nothing on record. One with runs or sent commands is deactivated
+    instead (signed out, unable to log in, `is_active` false), and their runs are kept."""
     await service.delete_user(session, user, user_id)
     _notify_after_commit(request, session, user_id)
 

@@ -431,10 +431,17 @@ async def update_user(
 
 
 async def delete_user(session: AsyncSession, actor: User, user_id: int) -> None:
+    """Deletes a user who has nothing on record; one with runs or sent commands is
+    deactivated instead (signed out everywhere, unable to log in, runs kept), never erased."""
     user = await get_visible_user(session, actor, user_id)
     if not can_manage_user(actor, user):
         raise Forbidden("You may not delete this user")
     if user.id == actor.id:
         raise Forbidden("You may not delete yourself")
-    await session.delete(user)
+    if await repository.has_history(session, user.id):
+        # their runs and commands are the school's record: keep them, close the account
+        user.is_active = False
+        user.auth_version += 1
+    else:
+        await session.delete(user)
     await session.flush()
