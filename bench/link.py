@@ -498,6 +498,24 @@ async def main(quick: bool) -> dict[str, Any]:
             "MARSYARD_LINK_COMMANDS_PER_S": "1000000",
             "MARSYARD_LINK_COMMAND_BURST": "1000000",
             "MARSYARD_LINK_RELIABLE_QUEUE": "1000000",
+            # throughput is measured here, the limits in bench/abuse.py: lift them all
+            **{
+                f"MARSYARD_LINK_{name}": "1000000"
+                for name in (
+                    "USER_COMMANDS_PER_S",
+                    "USER_COMMAND_BURST",
+                    "RUN_COMMANDS_PER_S",
+                    "RUN_COMMAND_BURST",
+                    "ROVER_FRAMES_PER_S",
+                    "ROVER_FRAME_BURST",
+                    "ROVER_EVENTS_PER_S",
+                    "ROVER_EVENT_BURST",
+                )
+            },
+            "MARSYARD_LINK_USER_BYTES_IN_FLIGHT": str(1 << 30),
+            "MARSYARD_LINK_RUN_BYTES_IN_FLIGHT": str(1 << 30),
+            "MARSYARD_LINK_OUTBOX_MAX_BYTES": str(1 << 30),
+            "MARSYARD_LINK_USER_SOCKETS": "10000",
         }
         hub = Proc([sys.executable, "-m", "server.cli", "serve", "--port", "0"], env=env)
         try:

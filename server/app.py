@@ -6,7 +6,7 @@ import gc
 from collections.abc import AsyncIterator
 from contextlib import AsyncExitStack, asynccontextmanager
 
-from fastapi import FastAPI, Request, Response
+from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
@@ -20,11 +20,11 @@ from server.core.fast_reads import FastReadsMiddleware
 from server.core.files import private_data_dir
 from server.core.guards import BodyLimitMiddleware, SecurityHeadersMiddleware
 from server.core.metrics import Metrics, MetricsMiddleware
-from server.exposed import install_exposed
 from server.core.read_cache import ReadCache
 from server.core.redact import install_log_redaction
 from server.core.revocations import Revocations
 from server.core.settings import Settings
+from server.exposed import install_exposed
 from server.link.install import install_link
 from server.missions.router import FAST_READS as MISSION_FAST_READS
 from server.missions.router import router as missions_router

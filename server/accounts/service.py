@@ -74,7 +74,9 @@ def _backoff_s(failures: int, settings: Settings) -> float:
     return min(settings.login_backoff_base_s * 2.0**extra, MAX_BACKOFF_S)
 
 
-def _waiting(failures: int, latest: dt.datetime | None, now: dt.datetime, settings: Settings) -> float:
+def _waiting(
+    failures: int, latest: dt.datetime | None, now: dt.datetime, settings: Settings
+) -> float:
     """Seconds still to wait after `failures` recent failures, the latest at `latest`."""
     if latest is None:
         return 0.0
@@ -100,8 +102,10 @@ async def check_login_allowed(
     wait = _waiting(here, latest_here, now, settings)
     if here < settings.login_failures_per_hour:
         everywhere, latest = await repository.recent_failures(session, username, hour_ago)
-        wait = max(wait, _waiting(min(everywhere, settings.login_failures_per_hour - 1),
-                                  latest, now, settings))
+        wait = max(
+            wait,
+            _waiting(min(everywhere, settings.login_failures_per_hour - 1), latest, now, settings),
+        )
     if wait > 0:
         raise LoginThrottled(headers={"Retry-After": str(max(1, round(wait + 0.5)))})
 

@@ -28,6 +28,7 @@ from server.link.linkstate import link_state
 from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import StatusLevel as Level
 from server.link.protocol import encode_publish, encode_status
+from server.link.quotas import Quotas
 from server.link.runlink import PendingCall, RunLink, item_from_row
 from server.link.scheduler import Item, Scheduler, message_id_of
 from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
@@ -68,6 +69,7 @@ class Hub:
         self.rover_runs: dict[int, tuple[int | None, float]] = {}  # rover -> (run, checked at)
         self.calls: dict[str, PendingCall] = {}
         self.calls_per_run: Counter[int] = Counter()
+        self.quotas = Quotas(settings, time.monotonic)
         self._lock = asyncio.Lock()
         self._refresher: asyncio.Task[None] | None = None
 
@@ -78,8 +80,9 @@ class Hub:
         self.writer.start()
         self._refresher = asyncio.create_task(self._refresh_forever(), name="link-refresh")
         async with self.db.transaction() as session:
-            rows = await repository.queued_messages(session)
-            run_ids = sorted({row.run_id for row in rows})
+            # what waited on the lines of runs that ended is not resumed: it expires here
+            await repository.expire_ended_runs(session)
+            run_ids = await repository.runs_with_queued(session)
         for run_id in run_ids:
             await self.ensure_run(run_id)
 
@@ -122,9 +125,14 @@ class Hub:
             if run is None:
                 raise LookupError(f"run {run_id} not found")
             link = RunLink.from_run(run)
+            ended = link.status is not RunStatus.active
             if state is None:
                 state = self.runs[run_id] = _RunState(link, now)
+                if ended:  # it ended while nobody here held it
+                    await repository.expire_ended_runs(session, run_id)
             else:
+                if ended and state.link.status is RunStatus.active:
+                    self.end_run(run_id)
                 state.link, state.loaded_at = link, now
             for direction in (Direction.up, Direction.down):
                 if self.scheduler.has_line(run_id, direction):
@@ -139,6 +147,14 @@ class Hub:
                     run_id, direction, link.spec(direction), link.started_at, last + 1, queued
                 )
         return link
+
+    def end_run(self, run_id: int) -> None:
+        """The run ended: what is still on its lines expires now (each sender is told), and
+        its service calls stop waiting."""
+        for direction in (Direction.up, Direction.down):
+            self.scheduler.expire_line(run_id, direction, repository.RUN_ENDED_NOTE)
+        for call_id in [cid for cid, call in self.calls.items() if call.run_id == run_id]:
+            self._forget_call(call_id)
 
     def cached_run(self, run_id: int) -> RunLink | None:
         state = self.runs.get(run_id)
@@ -187,7 +203,15 @@ class Hub:
         line = self.scheduler.lines[(link.run_id, direction)]
         # the frame first: a message that cannot be built leaves the line as it was
         payload = build(message_id_of(link.run_id, direction, line.next_seq))
-        seq, slot = self.scheduler.plan(line, size_bytes)
+        charge = None
+        if direction is Direction.up and priority.durable:  # a person's stored command
+            charge = self.quotas.charge(user_id, link.run_id, len(payload))
+        try:
+            seq, slot = self.scheduler.plan(line, size_bytes)
+        except BaseException:
+            if charge is not None:
+                self.quotas.settle(charge)
+            raise
         item = Item(
             run_id=link.run_id,
             direction=direction,
@@ -205,12 +229,15 @@ class Hub:
             client_id=client_id,
             user_id=user_id,
             reply_to=reply_to,
+            charge=charge,
         )
         if priority.durable and session is not None:
             self.store_in(session, item)
             return item, None
         if priority.durable:
             future = self.scheduler.store(item)
+            if charge is not None:
+                future.add_done_callback(lambda done: self._settle_if_failed(item, done))
             self.touch(link.run_id)
             return item, future
         self.scheduler.send_volatile(item)
@@ -256,6 +283,7 @@ class Hub:
         state = self.runs.get(link.run_id)
         if state is not None:
             state.link = replace(state.link, status=RunStatus.stopped)
+            self.end_run(link.run_id)
         if link.rover_id is not None:
             self.rover_runs[link.rover_id] = (None, time.monotonic())
         self.store_in(session, item)
@@ -282,7 +310,15 @@ class Hub:
             return "the caller disconnected before the reply arrived"
         return False
 
+    def _settle_if_failed(self, item: Item, done: asyncio.Future[None]) -> None:
+        if (done.cancelled() or done.exception() is not None) and item.charge is not None:
+            self.quotas.settle(item.charge)
+            item.charge = None
+
     def _notify(self, item: Item, status: MessageStatus) -> None:
+        if item.charge is not None and status is not MessageStatus.queued:
+            self.quotas.settle(item.charge)
+            item.charge = None
         if status is MessageStatus.expired:
             state = self.runs.get(item.run_id)
             if state is not None:

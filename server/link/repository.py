@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.link.models import LinkMessage, MessageStatus
 from server.link.topics import Direction
 from server.runs.models import Run, RunStatus
+
+
+async def runs_with_queued(session: AsyncSession) -> list[int]:
+    rows = await session.scalars(
+        select(LinkMessage.run_id).where(LinkMessage.status == MessageStatus.queued).distinct()
+    )
+    return sorted(int(r) for r in rows)
 
 
 async def queued_messages(session: AsyncSession, run_id: int | None = None) -> list[LinkMessage]:
@@ -53,3 +60,25 @@ async def active_run_id_of_rover(session: AsyncSession, rover_id: int) -> int | 
         select(Run.id).where(Run.rover_id == rover_id, Run.status == RunStatus.active)
     )
     return None if value is None else int(value)
+
+
+RUN_ENDED_NOTE = "the run ended before it arrived"
+
+
+async def expire_ended_runs(session: AsyncSession, run_id: int | None = None) -> int:
+    """Messages still queued on the lines of a run that is no longer active (all such runs,
+    or one) are expired, never loaded again; the emergency stop is kept (it still goes)."""
+    ended = select(Run.id).where(Run.status != RunStatus.active)
+    if run_id is not None:
+        ended = ended.where(Run.id == run_id)
+    result = await session.execute(
+        update(LinkMessage)
+        .where(
+            LinkMessage.status == MessageStatus.queued,
+            LinkMessage.bypass.is_(False),
+            LinkMessage.run_id.in_(ended),
+        )
+        .values(status=MessageStatus.expired, note=RUN_ENDED_NOTE)
+        .execution_options(synchronize_session=False)
+    )
+    return int(getattr(result, "rowcount", 0) or 0)

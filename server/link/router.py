@@ -14,6 +14,7 @@ from server.link.hub import Hub
 from server.link.rover import RoverConnection
 from server.link.schemas import LinkMessageList, QueuedMessage, ScriptSubmit, StopRequest
 from server.link.sockets import (
+    TRY_AGAIN_LATER,
     bearer,
     may_see_undelayed,
     pump,
@@ -49,7 +50,11 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     without the downlink delay.
 
     Limits: frames at most `link_browser_max_bytes` (64 KiB); commands at most
-    `link_commands_per_s` (burst `link_command_burst`), more are refused with a status error;
+    `link_commands_per_s` (burst `link_command_burst`) per socket, `link_user_commands_per_s`
+    per person over all sockets and `link_run_commands_per_s` per run, and at most
+    `link_user_bytes_in_flight` / `link_run_bytes_in_flight` of them stored and not yet
+    delivered; more are refused with a status error. At most `link_user_sockets` sockets per
+    person (more are closed with 1013); the outgoing queue at most `link_outbox_max_bytes`;
     ping every 20 s, closed after 20 s without a pong; per-message deflate off. Slow client:
     telemetry and pictures newest-wins per topic (`link_thin_queue` or the subscription's
     `queue_length`), commands, events and replies never dropped (past `link_reliable_queue`
@@ -76,16 +81,30 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
         return
     link = await hub.ensure_run(run_id, refresh=True)
     await websocket.accept()
-    conn = ViewerConnection(
-        hub, websocket.send_text, link=link, user_id=user.id, access=access, undelayed=undelayed
-    )
-    await pump(
-        websocket,
-        conn,
-        still_allowed=still_allowed_viewer(app.state.db, settings, credential, run_id, user),
-        recheck_s=settings.link_recheck_s,
-        subscribe_revocations=lambda callback: app.state.revocations.subscribe(user.id, callback),
-    )
+    if not hub.quotas.open_socket(user.id):
+        limit = settings.link_user_sockets
+        await websocket.close(TRY_AGAIN_LATER, f"at most {limit} open connections per person")
+        return
+    try:
+        conn = ViewerConnection(
+            hub,
+            websocket.send_text,
+            link=link,
+            user_id=user.id,
+            access=access,
+            undelayed=undelayed,
+        )
+        await pump(
+            websocket,
+            conn,
+            still_allowed=still_allowed_viewer(app.state.db, settings, credential, run_id, user),
+            recheck_s=settings.link_recheck_s,
+            subscribe_revocations=lambda callback: app.state.revocations.subscribe(
+                user.id, callback
+            ),
+        )
+    finally:
+        hub.quotas.close_socket(user.id)
 
 
 @router.websocket("/ws/rover")
@@ -99,7 +118,10 @@ async def rover_socket(websocket: WebSocket) -> None:
     emergency stop `/marsyard/estop` always reaches it) and advertises its services. Each
     delivered command carries its line id (`"id"`); the rover executes an id at most once.
 
-    Limits: frames at most `link_rover_max_bytes`; ping every 20 s, closed after 20 s without
+    Limits: frames at most `link_rover_max_bytes`, at most `link_rover_frames_per_s` (burst
+    `link_rover_frame_burst`) and stored events at most `link_rover_events_per_s` (burst
+    `link_rover_event_burst`), more refused with a status error and a sustained flood closed
+    with 1008; ping every 20 s, closed after 20 s without
     a pong; per-message deflate off; commands to the rover are never dropped (past
     `link_reliable_queue` queued, closed with 1013, and what was not sent waits in the table);
     a newer connection of the same rover replaces this one (closed with 4000).

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -25,6 +26,16 @@ class RoverConnection(LinkConnection):
     def __init__(self, hub: Hub, send: Callable[[str], Any], *, rover_id: int) -> None:
         super().__init__(hub, send, hub.settings.link_rover_max_bytes)
         self.rover_id = rover_id
+        settings = hub.settings
+        self.frames = p.RateLimiter(
+            settings.link_rover_frames_per_s, settings.link_rover_frame_burst
+        )
+        self.events = p.RateLimiter(
+            settings.link_rover_events_per_s, settings.link_rover_event_burst
+        )
+        # refused in a row past this: a flood, not a burst; the connection is closed
+        self.flood_after = int(4 * settings.link_rover_frame_burst)
+        self.refused_in_row = 0
         # the emergency stop reaches the rover whatever it subscribed to
         self.subscribe_channel("\0estop", f"rover:{rover_id}:estop")
 
@@ -39,6 +50,18 @@ class RoverConnection(LinkConnection):
         if self.hub.rovers.get(self.rover_id) is self:
             del self.hub.rovers[self.rover_id]
         super().close()
+
+    async def handle(self, text: str | bytes) -> None:
+        """Rate-limited before anything is parsed: one rover's flood costs the others little."""
+        if not self.frames.allow(time.monotonic()):
+            self.refused_in_row += 1
+            if self.refused_in_row > self.flood_after:
+                self.kick(1008, "flooding: far past the rover's frame rate limit")
+            elif self.refused_in_row == 1:
+                self.error("rate limit: too many frames, these are dropped")
+            return
+        self.refused_in_row = 0
+        await super().handle(text)
 
     async def _run(self, frame_id: p.Id) -> RunLink | None:
         run_id = await self.hub.active_run_of_rover(self.rover_id)
@@ -81,10 +104,13 @@ class RoverConnection(LinkConnection):
         if direction_of(op.topic) is not Direction.down:
             self.error(f"{op.topic} is not a topic a rover may publish", op.id)
             return
+        priority = priority_of(op.topic)
+        if priority.durable and not self.events.allow(time.monotonic()):
+            self.error("rate limit: too many events, this one was not stored", op.id)
+            return
         link = await self._run(op.id)
         if link is None:
             return
-        priority = priority_of(op.topic)
         raw = op.raw
         self.hub.bus.publish(f"live:{link.run_id}:{op.topic}", raw, not priority.durable)
         self.hub.submit(

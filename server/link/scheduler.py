@@ -62,6 +62,7 @@ class Item:
     reply_to: str | None = None  # a connection channel told of expiry
     bypass: bool = False
     state: str = "scheduled"  # scheduled | waiting | done
+    charge: Any = None  # its share of its sender's quotas, until it settles
 
     @property
     def durable(self) -> bool:
@@ -298,6 +299,29 @@ class Scheduler:
     def expire(self, item: Item, note: str) -> None:
         """Give up on an item (e.g. its run ended before it arrived)."""
         self._finish(item, self.clock(), MessageStatus.expired, note)
+
+    def expire_line(self, run_id: int, direction: Direction, note: str) -> int:
+        """Give up on everything still on a line (its run ended): each is marked expired and
+        reported to its sender. The emergency stop is kept: it still reaches the rover."""
+        line = self.lines.get((run_id, direction))
+        if line is None:
+            return 0
+        now = self.clock()
+        expired = 0
+        for item in sorted(line.in_flight.values(), key=lambda i: i.seq):
+            if item.bypass:
+                continue
+            if item.state == "waiting":
+                waiting = self.waiting.get(item.channel)
+                if waiting is not None and item in waiting:
+                    waiting.remove(item)
+                    if not waiting:
+                        del self.waiting[item.channel]
+            elif item.state == "scheduled":
+                line.pending -= 1  # its heap entry is skipped once it is done
+            self._finish(item, now, MessageStatus.expired, note)
+            expired += 1
+        return expired
 
     def flush(self, channel: str) -> int:
         """A receiver of `channel` appeared: deliver what waits for it, in order."""

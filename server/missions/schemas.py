@@ -4,7 +4,6 @@ import datetime as dt
 from typing import Annotated, Any
 
 import orjson
-
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, field_validator
 
 from server.classes.schemas import Id

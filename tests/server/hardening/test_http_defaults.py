@@ -13,6 +13,8 @@ from pathlib import Path
 
 import httpx
 import pytest
+import websockets
+import websockets.sync.client as ws
 from fastapi import FastAPI
 
 from server.app import create_app
@@ -28,9 +30,7 @@ async def production(tmp_path: Path, migrated_template: Path) -> AsyncIterator[F
     data_dir = tmp_path / "prod"
     data_dir.mkdir()
     shutil.copy(migrated_template, data_dir / "marsyard.db")
-    application = create_app(
-        make_settings(data_dir, environment="production", secret_key=SECRET)
-    )
+    application = create_app(make_settings(data_dir, environment="production", secret_key=SECRET))
     async with application.router.lifespan_context(application):
         yield application
 
@@ -42,7 +42,7 @@ def test_a_huge_login_body_is_refused_with_413_before_it_is_sent(app: FastAPI) -
             started = time.monotonic()
             sock.sendall(
                 b"POST /api/auth/login HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
-                b"Content-Length: 300000000\r\n\r\n{\"username\": \""
+                b'Content-Length: 300000000\r\n\r\n{"username": "'
             )
             answer = sock.recv(4096)
             assert answer.startswith(b"HTTP/1.1 413"), answer[:80]
@@ -107,7 +107,10 @@ async def test_docs_and_metrics_behind_a_login_when_set(
     data_dir.mkdir()
     shutil.copy(migrated_template, data_dir / "marsyard.db")
     settings = make_settings(
-        data_dir, environment="production", secret_key=SECRET, api_docs="login",
+        data_dir,
+        environment="production",
+        secret_key=SECRET,
+        api_docs="login",
         metrics_access="login",
     )
     application = create_app(settings)
@@ -145,9 +148,8 @@ def test_no_token_reaches_the_access_log(app: FastAPI, make_actor: MakeActor) ->
                 logger.setLevel(logging.INFO)
             httpx.get(f"{url}/api/me?token={secret}")
             httpx.get(f"{url}/api/me", headers={"Authorization": f"Bearer {secret}"})
-            with pytest.raises(Exception):  # a websocket refused: uvicorn logs its path too
-                import websockets.sync.client as ws
-
+            # a websocket refused: uvicorn logs its path too
+            with pytest.raises(websockets.exceptions.InvalidStatus):
                 ws.connect(url.replace("http", "ws") + f"/ws/rover?token={secret}").close()
     finally:
         for logger, level in zip(loggers, levels, strict=True):

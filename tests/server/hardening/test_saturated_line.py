@@ -16,11 +16,12 @@ RUN_START = 1_800_000_000.0
 
 def test_a_saturated_line_refuses_and_does_not_move() -> None:
     line = DelayLine(LineSpec(delay_s=1.0, bandwidth_bps=100.0), RUN_START)
-    sent = 0
+    taken = 0
     with pytest.raises(LineSaturated):
-        for sent in range(1000):  # 8 MiB pictures, about 7.8 days each on the wire
+        while taken < 1000:  # 8 MiB pictures, about 7.8 days each on the wire
             line.send(RUN_START, size_bytes=8 * 1024 * 1024)
-    assert 40 < sent < 60
+            taken += 1
+    assert 40 < taken < 60
     before = (line.free_at, line.last_due)
     with pytest.raises(LineSaturated):
         line.send(RUN_START, size_bytes=8 * 1024 * 1024)
@@ -50,8 +51,6 @@ async def test_a_mission_stored_with_a_tiny_bandwidth_refuses_clearly(world_fact
             headers=world.student.headers,
         )
         assert reply.status_code == 429 and "saturated" in reply.json()["detail"]
-        listed = await http.get(
-            f"/api/runs/{world.run_id}/messages", headers=world.student.headers
-        )
+        listed = await http.get(f"/api/runs/{world.run_id}/messages", headers=world.student.headers)
         assert listed.status_code == 200 and listed.json()["total"] == 0
     await student.close()

@@ -19,9 +19,9 @@ async def second_rover_url(world: World) -> str:
     try:
         async with db.transaction() as session:
             await session.execute(
-                update(Rover).where(Rover.name == "link-rover-2").values(
-                    token_hash=token_digest(token)
-                )
+                update(Rover)
+                .where(Rover.name == "link-rover-2")
+                .values(token_hash=token_digest(token))
             )
     finally:
         await db.dispose()

@@ -1,0 +1,101 @@
+"""What one person and one run may have the link hold: commands per second, bytes in flight,
+open sockets. No I/O; the hub asks before it stores a command and tells when one settles.
+
+A socket's own rate limit (`link_commands_per_s`) stops one tab; these stop ten: the rate
+and the bytes of commands stored but not yet delivered are counted per person over all
+their sockets, and per run over all its viewers. A command counts from the moment it is
+stored until it is delivered or expires (on a run's end at the latest).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from server.core.settings import Settings
+from server.link.errors import LinkLimit
+from server.link.protocol import RateLimiter
+
+
+@dataclass(frozen=True)
+class Charge:
+    """One stored command's share of its sender's and its run's bytes in flight."""
+
+    user_id: int | None
+    run_id: int
+    size: int
+
+
+class Quotas:
+    def __init__(self, settings: Settings, clock: Callable[[], float]) -> None:
+        self.settings = settings
+        self.clock = clock
+        self._user_rate: dict[int, RateLimiter] = {}
+        self._run_rate: dict[int, RateLimiter] = {}
+        self.user_bytes: Counter[int] = Counter()
+        self.run_bytes: Counter[int] = Counter()
+        self.user_sockets: Counter[int] = Counter()
+
+    def charge(self, user_id: int | None, run_id: int, size: int) -> Charge:
+        """Admit one command (raises LinkLimit saying which bound it passed)."""
+        s = self.settings
+        now = self.clock()
+        if user_id is not None and self.user_bytes[user_id] + size > s.link_user_bytes_in_flight:
+            raise LinkLimit(
+                f"limit: your commands on their way hold {s.link_user_bytes_in_flight} "
+                "bytes already; wait for some to arrive"
+            )
+        if self.run_bytes[run_id] + size > s.link_run_bytes_in_flight:
+            raise LinkLimit(
+                f"limit: this run's commands on their way hold {s.link_run_bytes_in_flight} "
+                "bytes already; wait for some to arrive"
+            )
+        if user_id is not None:
+            limiter = self._user_rate.get(user_id)
+            if limiter is None:
+                limiter = self._user_rate[user_id] = RateLimiter(
+                    s.link_user_commands_per_s, s.link_user_command_burst
+                )
+            if not limiter.allow(now):
+                raise LinkLimit(
+                    f"rate limit: at most {s.link_user_commands_per_s:g} commands a second "
+                    "over all your connections; this one was not sent"
+                )
+        run_limiter = self._run_rate.get(run_id)
+        if run_limiter is None:
+            run_limiter = self._run_rate[run_id] = RateLimiter(
+                s.link_run_commands_per_s, s.link_run_command_burst
+            )
+        if not run_limiter.allow(now):
+            raise LinkLimit(
+                f"rate limit: at most {s.link_run_commands_per_s:g} commands a second on this "
+                "run; this one was not sent"
+            )
+        if user_id is not None:
+            self.user_bytes[user_id] += size
+        self.run_bytes[run_id] += size
+        return Charge(user_id, run_id, size)
+
+    def settle(self, charge: Charge) -> None:
+        """The command arrived or expired: its bytes are free again."""
+        if charge.user_id is not None:
+            _take(self.user_bytes, charge.user_id, charge.size)
+        _take(self.run_bytes, charge.run_id, charge.size)
+
+    def open_socket(self, user_id: int) -> bool:
+        if self.user_sockets[user_id] >= self.settings.link_user_sockets:
+            return False
+        self.user_sockets[user_id] += 1
+        return True
+
+    def close_socket(self, user_id: int) -> None:
+        _take(self.user_sockets, user_id, 1)
+
+
+def _take(counter: Counter[int], key: int, amount: int) -> None:
+    left = counter[key] - amount
+    if left > 0:
+        counter[key] = left
+    else:
+        del counter[key]

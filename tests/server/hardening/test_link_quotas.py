@@ -1,0 +1,174 @@
+"""Stored commands are bounded per person and per run; a rover's frames and events too; what
+is still queued when a run ends expires, is reported, and is not loaded again."""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+import httpx
+import pytest
+import websockets
+from sqlalchemy import update
+
+from server.core.database import Database
+from server.runs.models import Run, RunStatus
+from tests.server.link.conftest import Peer, ThreadServer, World, link_app
+
+TWIST = {"linear": {"x": 0.1, "y": 0, "z": 0}, "angular": {"x": 0, "y": 0, "z": 0}}
+
+
+async def _stored(world: World) -> list[dict[str, Any]]:
+    async with httpx.AsyncClient(base_url=world.http) as http:
+        reply = await http.get(
+            f"/api/runs/{world.run_id}/messages?limit=500", headers=world.teacher.headers
+        )
+    items: list[dict[str, Any]] = reply.json()["items"]
+    return items
+
+
+async def _statuses(peer: Peer, count: int) -> dict[str, dict[str, Any]]:
+    replies = [await peer.recv_until(lambda f: f.get("op") == "status") for _ in range(count)]
+    return {r["id"]: r for r in replies}
+
+
+async def _end_run(world: World) -> None:
+    db = Database(world.settings.resolved_database_url)
+    try:
+        async with db.transaction() as session:
+            await session.execute(
+                update(Run).where(Run.id == world.run_id).values(status=RunStatus.ended)
+            )
+    finally:
+        await db.dispose()
+
+
+async def test_a_person_s_rate_is_shared_by_all_their_sockets(world_factory: Any) -> None:
+    world: World = await world_factory(
+        settings_overrides={"link_user_commands_per_s": 0.5, "link_user_command_burst": 6.0}
+    )
+    tabs = [await Peer.connect(world.run_url(world.student)) for _ in range(3)]
+    for tab in tabs:
+        await tab.send({"op": "set_level", "level": "info"})
+    for n in range(12):
+        await tabs[n % 3].send({"op": "publish", "id": f"c{n}", "topic": "/cmd_vel", "msg": TWIST})
+    replies: dict[str, dict[str, Any]] = {}
+    for tab in tabs:
+        replies |= await _statuses(tab, 4)
+    accepted = [n for n in range(12) if replies[f"c{n}"]["level"] == "info"]
+    assert len(accepted) == 6
+    refused = [replies[f"c{n}"]["msg"] for n in range(12) if n not in accepted]
+    assert all("over all your connections" in msg for msg in refused)
+    assert len(await _stored(world)) == 6
+    for tab in tabs:
+        await tab.close()
+
+
+async def test_bytes_in_flight_are_bounded_per_person(world_factory: Any) -> None:
+    world: World = await world_factory(
+        uplink_delay_s=60.0, settings_overrides={"link_user_bytes_in_flight": 4000}
+    )
+    student = await Peer.connect(world.run_url(world.student))
+    await student.send({"op": "set_level", "level": "info"})
+    for n in range(40):  # about 200 bytes each: 20 fit
+        await student.send({"op": "publish", "id": f"c{n}", "topic": "/cmd_vel", "msg": TWIST})
+    replies = await _statuses(student, 40)
+    accepted = [n for n in range(40) if replies[f"c{n}"]["level"] == "info"]
+    assert 10 <= len(accepted) < 40
+    assert accepted == list(range(len(accepted)))
+    assert "on their way" in replies["c39"]["msg"]
+    async with httpx.AsyncClient(base_url=world.http) as http:
+        script = await http.post(
+            f"/api/runs/{world.run_id}/script",
+            json={"text": "forward 1\n" * 50},
+            headers=world.student.headers,
+        )
+    assert script.status_code == 429 and "on their way" in script.json()["detail"]
+    await student.close()
+
+
+async def test_sockets_per_person_are_bounded(world_factory: Any) -> None:
+    world: World = await world_factory(settings_overrides={"link_user_sockets": 2})
+    open_tabs = [await Peer.connect(world.run_url(world.student)) for _ in range(2)]
+    third = await Peer.connect(world.run_url(world.student))
+    with pytest.raises(websockets.ConnectionClosed) as closed:
+        await third.recv(within=3)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 1013
+    assert "at most 2" in closed.value.rcvd.reason
+    await open_tabs[0].close()
+    await asyncio.sleep(0.2)
+    again = await Peer.connect(world.run_url(world.student))  # a freed place is free again
+    await again.send({"op": "subscribe", "topic": "/marsyard/link"})
+    assert (await again.recv())["topic"] == "/marsyard/link"
+    for tab in [open_tabs[1], again]:
+        await tab.close()
+
+
+async def test_what_waits_when_a_run_ends_expires_and_is_reported(world_factory: Any) -> None:
+    world: World = await world_factory(uplink_delay_s=0.0, downlink_delay_s=0.0)
+    student = await Peer.connect(world.run_url(world.student))
+    await student.send({"op": "set_level", "level": "warning"})
+    # a service no rover offers: the call waits for its receiver
+    await student.send({"op": "call_service", "id": "never", "service": "/nobody", "args": {}})
+    await asyncio.sleep(0.3)
+    assert [m["status"] for m in await _stored(world)] == ["queued"]
+    await _end_run(world)  # ended by another request or process
+    report = await student.recv_until(lambda f: f.get("op") == "status", within=5)
+    assert report["id"] == "never" and "expired" in report["msg"]
+    await asyncio.sleep(0.3)
+    rows = await _stored(world)
+    assert [(m["status"], m["note"]) for m in rows] == [
+        ("expired", "the run ended before it arrived")
+    ]
+    await student.close()
+
+
+async def test_queued_commands_of_an_ended_run_are_not_reloaded(world_factory: Any) -> None:
+    world: World = await world_factory(uplink_delay_s=0.0)
+    async with httpx.AsyncClient(base_url=world.http) as http:
+        for _ in range(3):  # no rover connected: they wait for it
+            sent = await http.post(
+                f"/api/runs/{world.run_id}/script",
+                json={"text": "forward 1\n"},
+                headers=world.student.headers,
+            )
+            assert sent.status_code == 202
+    world.extra["server"].stop()
+    await _end_run(world)  # it ended while the server was down
+    app = link_app(world.settings)
+    server = ThreadServer(app)
+    world.port = await asyncio.to_thread(server.start)
+    try:
+        assert app.state.hub.scheduler.in_flight(world.run_id) == []
+        rows = await _stored(world)
+        assert [m["status"] for m in rows] == ["expired"] * 3
+        assert {m["note"] for m in rows} == {"the run ended before it arrived"}
+    finally:
+        server.stop()
+
+
+async def test_a_rover_s_events_and_frames_are_rate_limited(world_factory: Any) -> None:
+    world: World = await world_factory(
+        uplink_delay_s=0.0,
+        downlink_delay_s=0.0,
+        settings_overrides={
+            "link_rover_events_per_s": 1.0,
+            "link_rover_event_burst": 10.0,
+            "link_rover_frames_per_s": 1.0,
+            "link_rover_frame_burst": 50.0,
+        },
+    )
+    rover = await Peer.connect(world.rover_url())
+    event = {"op": "publish", "topic": "/marsyard/events", "msg": {"kind": "log", "text": "x"}}
+    for _ in range(30):
+        await rover.send(event)
+    await asyncio.sleep(0.5)
+    events = [m for m in await _stored(world) if m["topic"] == "/marsyard/events"]
+    assert 8 <= len(events) <= 12
+    with pytest.raises(websockets.ConnectionClosed) as closed:  # a flood ends the connection
+        for _ in range(2000):
+            await rover.send(event)
+            await asyncio.sleep(0)
+        await rover.recv(within=3)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
+    assert len([m for m in await _stored(world) if m["topic"] == "/marsyard/events"]) <= 14
