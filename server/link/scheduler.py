@@ -105,6 +105,9 @@ class Line:
     next_seq: int
     pending: int = 0  # items of this line in the heap
     in_flight: dict[int, Item] = field(default_factory=dict)  # durable, not yet delivered
+    # commands to the rover waiting for it, in line order: whatever their topic, none is
+    # delivered before those sent earlier (a script before the cmd_vel that followed it)
+    held: deque[Item] = field(default_factory=deque)
 
 
 # deliver(item) -> True when a receiver took it; False: keep it waiting for one; a string:
@@ -249,7 +252,18 @@ class Scheduler:
 
     # --- delivery -------------------------------------------------------------------------
 
+    @staticmethod
+    def _in_line_order(item: Item) -> bool:
+        """Published commands to the rover keep their order across topics; service calls
+        (to services the rover may never offer) and the emergency stop do not wait on them."""
+        return item.direction is Direction.up and item.op == "publish" and not item.bypass
+
     def _release(self, item: Item, now: float) -> None:
+        if self._in_line_order(item):
+            line = self.lines.get((item.run_id, item.direction))
+            if (line is not None and line.held) or not self._try_deliver(item, now):
+                self._wait(item)
+            return
         waiting = self.waiting.get(item.channel)
         if waiting or not self._try_deliver(item, now):
             self._wait(item)
@@ -257,6 +271,10 @@ class Scheduler:
     def _wait(self, item: Item) -> None:
         item.state = "waiting"
         self.waiting.setdefault(item.channel, deque()).append(item)
+        if self._in_line_order(item):
+            line = self.lines.get((item.run_id, item.direction))
+            if line is not None:
+                line.held.append(item)
         if item.expires is not None:
             self._heap.push(item.expires, item)
             if item.expires < self._timer_at:
@@ -290,11 +308,25 @@ class Scheduler:
             )
         self.notify(item, status)
 
-    def _expire_waiting(self, item: Item, now: float) -> None:
+    def _unwait(self, item: Item) -> bool:
+        """Take a waiting item off its channel (and its line's held order)."""
         waiting = self.waiting.get(item.channel)
-        if waiting is not None and item in waiting:
-            waiting.remove(item)
+        if waiting is None or item not in waiting:
+            return False
+        waiting.remove(item)
+        if not waiting:
+            del self.waiting[item.channel]
+        line = self.lines.get((item.run_id, item.direction))
+        if line is not None and item in line.held:
+            line.held.remove(item)
+        return True
+
+    def _expire_waiting(self, item: Item, now: float) -> None:
+        if self._unwait(item):
             self._finish(item, now, MessageStatus.expired, "expired while its receiver was away")
+            line = self.lines.get((item.run_id, item.direction))
+            if line is not None and line.held:  # those behind it may go now
+                self._flush_held(line, now)
 
     def expire(self, item: Item, note: str) -> None:
         """Give up on an item (e.g. its run ended before it arrived)."""
@@ -312,16 +344,24 @@ class Scheduler:
             if item.bypass:
                 continue
             if item.state == "waiting":
-                waiting = self.waiting.get(item.channel)
-                if waiting is not None and item in waiting:
-                    waiting.remove(item)
-                    if not waiting:
-                        del self.waiting[item.channel]
+                self._unwait(item)
             elif item.state == "scheduled":
                 line.pending -= 1  # its heap entry is skipped once it is done
             self._finish(item, now, MessageStatus.expired, note)
             expired += 1
         return expired
+
+    def _flush_held(self, line: Line, now: float) -> int:
+        """Deliver the line's held commands in line order, up to the first whose receiver is
+        still away."""
+        count = 0
+        while line.held:
+            item = line.held[0]
+            if not self._try_deliver(item, now):
+                break
+            self._unwait(item)
+            count += 1
+        return count
 
     def flush(self, channel: str) -> int:
         """A receiver of `channel` appeared: deliver what waits for it, in order."""
@@ -329,6 +369,10 @@ class Scheduler:
         if not waiting:
             return 0
         now = self.clock()
+        if self._in_line_order(waiting[0]):
+            keys = {(item.run_id, item.direction) for item in waiting}
+            lines = [self.lines[key] for key in sorted(keys, key=str) if key in self.lines]
+            return sum(self._flush_held(line, now) for line in lines)
         count = 0
         while waiting:
             item = waiting[0]
