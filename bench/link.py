@@ -510,6 +510,8 @@ async def main(quick: bool) -> dict[str, Any]:
                     "ROVER_FRAME_BURST",
                     "ROVER_EVENTS_PER_S",
                     "ROVER_EVENT_BURST",
+                    "VIEWER_FRAMES_PER_S",
+                    "VIEWER_FRAME_BURST",
                 )
             },
             "MARSYARD_LINK_USER_BYTES_IN_FLIGHT": str(1 << 30),

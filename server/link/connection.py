@@ -46,6 +46,9 @@ class LinkConnection:
         self._own_status = hub.bus.subscribe(f"status:{self.conn_id}", self._put_status)
         # set when the server ends the connection: (websocket close code, reason)
         self.kicked: tuple[int, str] | None = None
+        self._frames: p.RateLimiter | None = None
+        self._flood_after = 0
+        self._refused_in_row = 0
 
     def kick(self, code: int, reason: str) -> None:
         """End the connection from the server side (the shell closes the socket)."""
@@ -67,7 +70,22 @@ class LinkConnection:
     def error(self, message: str, frame_id: p.Id = None) -> None:
         self.status(Level.error, message, frame_id)
 
+    def limit_frames(self, per_s: float, burst: float) -> None:
+        """At most `per_s` frames a second (`burst` at once), counted before anything is
+        parsed: one client's flood costs the others little. Refused in a row past four
+        bursts is a flood, not a burst: the connection is closed (1008)."""
+        self._frames = p.RateLimiter(per_s, burst)
+        self._flood_after = int(4 * burst)
+
     async def handle(self, text: str | bytes) -> None:
+        if self._frames is not None and not self._frames.allow(time.monotonic()):
+            self._refused_in_row += 1
+            if self._refused_in_row > self._flood_after:
+                self.kick(1008, "flooding: far past the frame rate limit")
+            elif self._refused_in_row == 1:
+                self.error("rate limit: too many frames, these are dropped")
+            return
+        self._refused_in_row = 0
         op = p.parse_frame(text, self.max_bytes)
         if isinstance(op, p.ProtocolError):
             self.status(op.level, op.message, op.id)

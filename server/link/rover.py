@@ -27,15 +27,10 @@ class RoverConnection(LinkConnection):
         super().__init__(hub, send, hub.settings.link_rover_max_bytes)
         self.rover_id = rover_id
         settings = hub.settings
-        self.frames = p.RateLimiter(
-            settings.link_rover_frames_per_s, settings.link_rover_frame_burst
-        )
+        self.limit_frames(settings.link_rover_frames_per_s, settings.link_rover_frame_burst)
         self.events = p.RateLimiter(
             settings.link_rover_events_per_s, settings.link_rover_event_burst
         )
-        # refused in a row past this: a flood, not a burst; the connection is closed
-        self.flood_after = int(4 * settings.link_rover_frame_burst)
-        self.refused_in_row = 0
         # the emergency stop reaches the rover whatever it subscribed to
         self.subscribe_channel("\0estop", f"rover:{rover_id}:estop")
 
@@ -50,18 +45,6 @@ class RoverConnection(LinkConnection):
         if self.hub.rovers.get(self.rover_id) is self:
             del self.hub.rovers[self.rover_id]
         super().close()
-
-    async def handle(self, text: str | bytes) -> None:
-        """Rate-limited before anything is parsed: one rover's flood costs the others little."""
-        if not self.frames.allow(time.monotonic()):
-            self.refused_in_row += 1
-            if self.refused_in_row > self.flood_after:
-                self.kick(1008, "flooding: far past the rover's frame rate limit")
-            elif self.refused_in_row == 1:
-                self.error("rate limit: too many frames, these are dropped")
-            return
-        self.refused_in_row = 0
-        await super().handle(text)
 
     async def _run(self, frame_id: p.Id) -> RunLink | None:
         run_id = await self.hub.active_run_of_rover(self.rover_id)

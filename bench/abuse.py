@@ -1,0 +1,335 @@
+"""Abuse benchmark: a legitimate student's round trip while one attack at a time runs.
+
+`marsyard serve` in a subprocess with its default limits. A legitimate student drives run A:
+ten times a second a /cmd_vel goes up to rover A, which answers each with an /odom carrying
+the command's send time, seen by the student (round trip p50 and p99). Meanwhile, one after
+another for `--seconds` each (10 s), an attacker with run B and rover B of their own runs:
+
+1. a stalled camera viewer: rover B sends 4 MB/s of pictures to a viewer that reads none;
+2. a body flood: three parallel 300 MB bodies to `POST /api/auth/login`, again and again;
+3. a ten-socket command flood: ten sockets of one student sending /cmd_vel flat out;
+4. a rover event flood: rover B publishing /marsyard/events flat out.
+
+For each: the legitimate p50 / p99 beside the quiet ones, the server's memory growth (peak
+RSS over the start) and the database's growth (file and WAL). Targets: p99 within 2x of quiet,
+memory under 50 MB, database under 10 MB per attack.
+
+Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--json]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import multiprocessing
+import os
+import socket
+import sys
+import tempfile
+import time
+from collections.abc import Awaitable, Callable
+from pathlib import Path
+from typing import Any
+
+import orjson
+import websockets
+
+BENCH = Path(__file__).resolve().parent
+sys.path.insert(0, str(BENCH.parent))
+sys.path.insert(0, str(BENCH))
+
+from link import Proc, connect, pct  # noqa: E402  (the link benchmark's helpers)
+
+TWIST = {"linear": {"x": 0.1, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
+CAMERA = "/camera/front/image/compressed"
+PICTURE = "x" * 100_000  # 100 KB, 40 a second: 4 MB/s
+
+
+async def build_world(data_dir: Path) -> dict[str, Any]:
+    from server.accounts.models import Role
+    from server.accounts.schemas import UserCreate
+    from server.accounts.service import create_user, issue_api_token
+    from server.admin import hasher_for
+    from server.classes.models import ClassMember, SchoolClass
+    from server.core.database import Database
+    from server.core.files import private_data_dir
+    from server.core.migrate import upgrade_to_head
+    from server.core.security import new_token, token_digest
+    from server.core.settings import Settings
+    from server.missions.models import Mission, MissionClass, MissionKind
+    from server.rovers.models import Rover
+    from server.runs.models import Run
+    from server.yards.models import Yard
+
+    settings = Settings(
+        environment="test", data_dir=data_dir, argon2_memory_kib=64, argon2_time_cost=1
+    )
+    private_data_dir(settings)
+    await asyncio.to_thread(upgrade_to_head, settings.resolved_database_url)
+    db = Database(settings.resolved_database_url)
+    world: dict[str, Any] = {}
+    async with db.transaction() as session:
+        yard = Yard(name="abuse-yard", kind="virtual", title="Abuse", document={})
+        klass = SchoolClass(school_id=1, name="abuse")
+        session.add_all([yard, klass])
+        await session.flush()
+        for side in ("legit", "attacker"):
+            user = await create_user(
+                session,
+                hasher_for(settings),
+                None,
+                UserCreate(username=f"abuse-{side}", password="x" * 12, role=Role.student),
+            )
+            session.add(ClassMember(class_id=klass.id, user_id=user.id))
+            raw = new_token()
+            rover = Rover(name=side, yard_id=yard.id, school_id=1, token_hash=token_digest(raw))
+            session.add(rover)
+            await session.flush()
+            mission = Mission(
+                school_id=1,
+                title=side,
+                kind=MissionKind.teleop,
+                yard_id=yard.id,
+                rover_id=rover.id,
+                uplink_delay_s=0.0,
+                downlink_delay_s=0.0,
+                params={},
+            )
+            session.add(mission)
+            await session.flush()
+            session.add(MissionClass(mission_id=mission.id, class_id=klass.id, observer=False))
+            run = Run(mission_id=mission.id, rover_id=rover.id, user_id=user.id)
+            session.add(run)
+            await session.flush()
+            world[side] = {
+                "run": run.id,
+                "rover_token": raw,
+                "token": await issue_api_token(session, settings, user),
+            }
+    await db.dispose()
+    return world
+
+
+class Legit:
+    """The legitimate student and their rover: a round trip every 100 ms."""
+
+    def __init__(self, base: str, side: dict[str, Any]) -> None:
+        self.base, self.side = base, side
+        self.rtts: list[float] = []
+        self.lost = 0
+        self._tasks: list[asyncio.Task[None]] = []
+
+    async def start(self) -> None:
+        self.rover = await connect(f"{self.base}/ws/rover?token={self.side['rover_token']}")
+        await self.rover.send(orjson.dumps({"op": "subscribe", "topic": "/cmd_vel"}).decode())
+        url = f"{self.base}/ws/runs/{self.side['run']}?token={self.side['token']}"
+        self.student = await connect(url)
+        await self.student.send(orjson.dumps({"op": "subscribe", "topic": "/odom"}).decode())
+        await asyncio.sleep(0.5)
+        self._tasks = [asyncio.create_task(self._echo()), asyncio.create_task(self._drive())]
+
+    async def _echo(self) -> None:
+        async for frame in self.rover:
+            msg = orjson.loads(frame)
+            if msg.get("topic") == "/cmd_vel":
+                odom = {"op": "publish", "topic": "/odom", "msg": {"t": msg["msg"]["t"]}}
+                await self.rover.send(orjson.dumps(odom).decode())
+
+    async def _drive(self) -> None:
+        while True:
+            sent = time.perf_counter()
+            twist = {**TWIST, "t": sent}
+            frame = {"op": "publish", "topic": "/cmd_vel", "msg": twist}
+            await self.student.send(orjson.dumps(frame).decode())
+            try:
+                while True:
+                    got = orjson.loads(await asyncio.wait_for(self.student.recv(), 2.0))
+                    if got.get("topic") == "/odom" and got["msg"].get("t") == sent:
+                        self.rtts.append(time.perf_counter() - sent)
+                        break
+            except TimeoutError:
+                self.lost += 1
+            await asyncio.sleep(max(0.0, 0.1 - (time.perf_counter() - sent)))
+
+    def take(self) -> list[float]:
+        taken, self.rtts = self.rtts, []
+        return taken
+
+    async def stop(self) -> None:
+        for task in self._tasks:
+            task.cancel()
+        for peer in (self.student, self.rover):
+            await peer.close()
+
+
+# --- the attacks: each runs until cancelled ------------------------------------------------
+
+
+async def stalled_viewer(base: str, side: dict[str, Any]) -> None:
+    url = f"{base}/ws/runs/{side['run']}?token={side['token']}"
+    viewer = await connect(url, max_queue=1)  # and never read: the server's queue fills
+    await viewer.send(orjson.dumps({"op": "subscribe", "topic": CAMERA}).decode())
+    rover = await connect(f"{base}/ws/rover?token={side['rover_token']}")
+    try:
+        n = 0
+        while True:
+            frame = {"op": "publish", "topic": CAMERA, "msg": {"n": n, "data": PICTURE}}
+            await rover.send(orjson.dumps(frame).decode())
+            n += 1
+            await asyncio.sleep(1 / 40)
+    finally:
+        await rover.close()
+        viewer.transport.abort()
+
+
+async def body_flood(port: int) -> None:
+    chunk = b"a" * 65536
+
+    def one() -> None:
+        with socket.create_connection(("127.0.0.1", port), timeout=5) as sock:
+            sock.sendall(
+                b"POST /api/auth/login HTTP/1.1\r\nHost: x\r\nContent-Type: application/json"
+                b"\r\nContent-Length: 300000000\r\n\r\n"
+            )
+            with contextlib.suppress(OSError):
+                for _ in range(300_000_000 // len(chunk)):
+                    sock.sendall(chunk)
+
+    while True:
+        await asyncio.gather(*(asyncio.to_thread(one) for _ in range(3)))
+
+
+async def command_flood(base: str, side: dict[str, Any]) -> None:
+    url = f"{base}/ws/runs/{side['run']}?token={side['token']}"
+    frame = orjson.dumps({"op": "publish", "topic": "/cmd_vel", "msg": TWIST}).decode()
+
+    async def one() -> None:
+        with contextlib.suppress(websockets.ConnectionClosed, OSError):
+            socket_ = await connect(url)
+            while True:
+                await socket_.send(frame)
+                await asyncio.sleep(0)
+
+    await asyncio.gather(*(one() for _ in range(10)))
+
+
+async def event_flood(base: str, side: dict[str, Any]) -> None:
+    event = {"op": "publish", "topic": "/marsyard/events", "msg": {"kind": "log", "text": "x"}}
+    frame = orjson.dumps(event).decode()
+    while True:  # closed for flooding: it reconnects, as a daemon would
+        with contextlib.suppress(websockets.ConnectionClosed, OSError):
+            rover = await connect(f"{base}/ws/rover?token={side['rover_token']}")
+            while True:
+                await rover.send(frame)
+                await asyncio.sleep(0)
+
+
+def run_attack(name: str, base: str, port: int, side: dict[str, Any]) -> None:
+    """In a process of its own: the attacker's loops must not slow the legitimate client."""
+    attacks: dict[str, Callable[[], Awaitable[None]]] = {
+        "stalled camera viewer": lambda: stalled_viewer(base, side),
+        "body flood": lambda: body_flood(port),
+        "ten-socket command flood": lambda: command_flood(base, side),
+        "rover event flood": lambda: event_flood(base, side),
+    }
+    with contextlib.suppress(KeyboardInterrupt):
+        asyncio.run(attacks[name]())
+
+
+def db_bytes(data_dir: Path) -> int:
+    return sum(
+        p.stat().st_size for p in data_dir.glob("marsyard.db*") if not p.name.endswith(".lock")
+    )
+
+
+async def measure(
+    hub: Proc, legit: Legit, data_dir: Path, attack: tuple[Any, ...] | None, seconds: float
+) -> dict[str, Any]:
+    legit.take()
+    rss0, db0 = hub.rss(), db_bytes(data_dir)
+    peak = rss0
+    attacker = None
+    if attack is not None:
+        attacker = multiprocessing.get_context("spawn").Process(target=run_attack, args=attack)
+        attacker.start()
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        await asyncio.sleep(0.25)
+        peak = max(peak, hub.rss())
+    if attacker is not None:
+        attacker.terminate()
+        attacker.join(10)
+    await asyncio.sleep(1.0)  # the group writer's last commits
+    rtts = legit.take()
+    return {
+        "rtt_p50_ms": pct(rtts, 0.5) * 1e3,
+        "rtt_p99_ms": pct(rtts, 0.99) * 1e3,
+        "round_trips": len(rtts),
+        "memory_growth_mb": (peak - rss0) / 1e6,
+        "db_growth_mb": (db_bytes(data_dir) - db0) / 1e6,
+    }
+
+
+async def main(seconds: float) -> dict[str, Any]:
+    results: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory(prefix="marsyard-abuse-") as tmp:
+        data_dir = Path(tmp) / "data"
+        world = await build_world(data_dir)
+        env = {**os.environ, "MARSYARD_ENVIRONMENT": "test", "MARSYARD_DATA_DIR": str(data_dir)}
+        hub = Proc([sys.executable, "-m", "server.cli", "serve", "--port", "0"], env=env)
+        try:
+            port = await asyncio.to_thread(hub.wait_port)
+            base = f"ws://127.0.0.1:{port}"
+            legit = Legit(base, world["legit"])
+            await legit.start()
+            attacker = world["attacker"]
+            names = [
+                "stalled camera viewer",
+                "body flood",
+                "ten-socket command flood",
+                "rover event flood",
+            ]
+            results["quiet"] = await measure(hub, legit, data_dir, None, seconds)
+            for name in names:
+                attack = (name, base, port, attacker)
+                results[name] = await measure(hub, legit, data_dir, attack, seconds)
+            results["legit_lost"] = legit.lost
+            await legit.stop()
+        finally:
+            hub.stop()
+    return results
+
+
+def report(results: dict[str, Any]) -> None:
+    quiet = results["quiet"]
+    print(
+        f"quiet: round trip p50 {quiet['rtt_p50_ms']:.1f} ms, p99 {quiet['rtt_p99_ms']:.1f} ms "
+        f"({quiet['round_trips']} round trips)"
+    )
+    print(
+        f"{'attack':<26} {'p50 ms':>8} {'p99 ms':>8}  {'p99 target':<12} "
+        f"{'memory MB':>10} {'target':<7} {'db MB':>7} {'target':<7}"
+    )
+    for name, r in results.items():
+        if name in ("quiet", "legit_lost"):
+            continue
+        print(
+            f"{name:<26} {r['rtt_p50_ms']:8.1f} {r['rtt_p99_ms']:8.1f}  "
+            f"<= {2 * quiet['rtt_p99_ms']:<9.1f} {r['memory_growth_mb']:10.1f} {'< 50':<7} "
+            f"{r['db_growth_mb']:7.2f} {'< 10':<7}"
+        )
+    print(f"legitimate round trips lost (2 s without an answer): {results['legit_lost']}")
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="how long each attack runs")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args()
+    figures = asyncio.run(main(args.seconds))
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        report(figures)
