@@ -86,6 +86,9 @@ class Settings(BaseSettings):
     link_user_bytes_in_flight: int = Field(default=4 * 1024 * 1024, ge=1024)
     link_run_bytes_in_flight: int = Field(default=8 * 1024 * 1024, ge=1024)
     link_user_sockets: int = Field(default=8, ge=1)
+    link_run_sockets: int = Field(default=64, ge=1)
+    # telemetry and pictures on their way down a delayed line (held in memory), per run
+    link_run_telemetry_bytes_in_flight: int = Field(default=32 * 1024 * 1024, ge=64 * 1024)
     # service calls waiting for the rover's reply, per run
     link_run_pending_calls: int = Field(default=100, ge=1)
     # a viewer's frames of any kind (commands are limited on their own, above)

@@ -206,6 +206,10 @@ class Hub:
         charge = None
         if direction is Direction.up and priority.durable:  # a person's stored command
             charge = self.quotas.charge(user_id, link.run_id, len(payload))
+        elif not priority.durable:
+            charge = self.quotas.charge_telemetry(link.run_id, len(payload))
+            if charge is None:  # the run's telemetry in flight is at its budget: thinned
+                return self._thinned(link, direction, topic, op, priority, channel), None
         try:
             seq, slot = self.scheduler.plan(line, size_bytes)
         except BaseException:
@@ -242,6 +246,30 @@ class Hub:
             return item, future
         self.scheduler.send_volatile(item)
         return item, None
+
+    def _thinned(
+        self,
+        link: RunLink,
+        direction: Direction,
+        topic: str,
+        op: str,
+        priority: Priority,
+        channel: str,
+    ) -> Item:
+        """What a dropped telemetry frame is: never on the line, never delivered."""
+        return Item(
+            run_id=link.run_id,
+            direction=direction,
+            seq=0,
+            topic=topic,
+            op=op,
+            priority=priority,
+            channel=channel,
+            payload="",
+            sent=time.time(),
+            due=None,
+            state="done",
+        )
 
     def store_in(self, session: AsyncSession, item: Item) -> None:
         """Write the item in `session`'s transaction; schedule it after that commits."""
@@ -292,6 +320,9 @@ class Hub:
     # --- delivery (called by the scheduler) -----------------------------------------------
 
     def _deliver(self, item: Item) -> bool | str:
+        if item.charge is not None and not item.durable:  # telemetry leaves memory now
+            self.quotas.settle(item.charge)
+            item.charge = None
         if item.direction is Direction.up and not item.bypass:
             link = self.cached_run(item.run_id)
             if link is not None and link.rover_id is not None:

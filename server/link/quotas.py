@@ -1,5 +1,6 @@
 """What one person and one run may have the link hold: commands per second, bytes in flight,
-open sockets. No I/O; the hub asks before it stores a command and tells when one settles.
+open sockets, telemetry on its way down. No I/O; the hub asks before it stores a command and
+tells when one settles.
 
 A socket's own rate limit (`link_commands_per_s`) stops one tab; these stop ten: the rate
 and the bytes of commands stored but not yet delivered are counted per person over all
@@ -20,11 +21,13 @@ from server.link.protocol import RateLimiter
 
 @dataclass(frozen=True)
 class Charge:
-    """One stored command's share of its sender's and its run's bytes in flight."""
+    """One message's share of the bytes in flight: a stored command's of its sender's and its
+    run's, or (`telemetry`) a picture's or pose's of its run's downlink."""
 
     user_id: int | None
     run_id: int
     size: int
+    telemetry: bool = False
 
 
 class Quotas:
@@ -36,6 +39,8 @@ class Quotas:
         self.user_bytes: Counter[int] = Counter()
         self.run_bytes: Counter[int] = Counter()
         self.user_sockets: Counter[int] = Counter()
+        self.run_sockets: Counter[int] = Counter()
+        self.telemetry_bytes: Counter[int] = Counter()
 
     def charge(self, user_id: int | None, run_id: int, size: int) -> Charge:
         """Admit one command (raises LinkLimit saying which bound it passed)."""
@@ -77,20 +82,37 @@ class Quotas:
         self.run_bytes[run_id] += size
         return Charge(user_id, run_id, size)
 
+    def charge_telemetry(self, run_id: int, size: int) -> Charge | None:
+        """Telemetry on its way down a delayed line is held in memory: past the run's budget
+        a frame is thinned (None), as a slow viewer's are; newer ones follow."""
+        if self.telemetry_bytes[run_id] + size > self.settings.link_run_telemetry_bytes_in_flight:
+            return None
+        self.telemetry_bytes[run_id] += size
+        return Charge(None, run_id, size, telemetry=True)
+
     def settle(self, charge: Charge) -> None:
-        """The command arrived or expired: its bytes are free again."""
+        """The message arrived or expired: its bytes are free again."""
+        if charge.telemetry:
+            _take(self.telemetry_bytes, charge.run_id, charge.size)
+            return
         if charge.user_id is not None:
             _take(self.user_bytes, charge.user_id, charge.size)
         _take(self.run_bytes, charge.run_id, charge.size)
 
-    def open_socket(self, user_id: int) -> bool:
-        if self.user_sockets[user_id] >= self.settings.link_user_sockets:
-            return False
+    def open_socket(self, user_id: int, run_id: int) -> str | None:
+        """Count a new viewer socket in; or say which bound it would pass."""
+        s = self.settings
+        if self.user_sockets[user_id] >= s.link_user_sockets:
+            return f"at most {s.link_user_sockets} open connections per person"
+        if self.run_sockets[run_id] >= s.link_run_sockets:
+            return f"at most {s.link_run_sockets} open connections per run"
         self.user_sockets[user_id] += 1
-        return True
+        self.run_sockets[run_id] += 1
+        return None
 
-    def close_socket(self, user_id: int) -> None:
+    def close_socket(self, user_id: int, run_id: int) -> None:
         _take(self.user_sockets, user_id, 1)
+        _take(self.run_sockets, run_id, 1)
 
 
 def _take(counter: Counter[int], key: int, amount: int) -> None:

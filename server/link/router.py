@@ -54,7 +54,8 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     per person over all sockets and `link_run_commands_per_s` per run, and at most
     `link_user_bytes_in_flight` / `link_run_bytes_in_flight` of them stored and not yet
     delivered; more are refused with a status error. At most `link_user_sockets` sockets per
-    person (more are closed with 1013); the outgoing queue at most `link_outbox_max_bytes`;
+    person and `link_run_sockets` per run (more are closed with 1013); the outgoing queue
+    at most `link_outbox_max_bytes`;
     ping every 20 s, closed after 20 s without a pong; per-message deflate off. Slow client:
     telemetry and pictures newest-wins per topic (`link_thin_queue` or the subscription's
     `queue_length`), commands, events and replies never dropped (past `link_reliable_queue`
@@ -81,9 +82,9 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
         return
     link = await hub.ensure_run(run_id, refresh=True)
     await websocket.accept()
-    if not hub.quotas.open_socket(user.id):
-        limit = settings.link_user_sockets
-        await websocket.close(TRY_AGAIN_LATER, f"at most {limit} open connections per person")
+    refused = hub.quotas.open_socket(user.id, run_id)
+    if refused is not None:
+        await websocket.close(TRY_AGAIN_LATER, refused)
         return
     try:
         conn = ViewerConnection(
@@ -104,7 +105,7 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
             ),
         )
     finally:
-        hub.quotas.close_socket(user.id)
+        hub.quotas.close_socket(user.id, run_id)
 
 
 @router.websocket("/ws/rover")

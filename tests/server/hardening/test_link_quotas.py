@@ -172,3 +172,27 @@ async def test_a_rover_s_events_and_frames_are_rate_limited(world_factory: Any) 
         await rover.recv(within=3)
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
     assert len([m for m in await _stored(world) if m["topic"] == "/marsyard/events"]) <= 14
+
+
+async def test_telemetry_on_a_delayed_downlink_is_held_within_a_budget(
+    world_factory: Any,
+) -> None:
+    world: World = await world_factory(
+        downlink_delay_s=60.0,
+        settings_overrides={"link_run_telemetry_bytes_in_flight": 1_000_000},
+    )
+    rover = await Peer.connect(world.rover_url())
+    picture = "x" * 100_000
+    for n in range(40):  # 4 MB of pictures, a minute from arriving
+        await rover.send(
+            {
+                "op": "publish",
+                "topic": "/camera/front/image/compressed",
+                "msg": {"n": n, "data": picture},
+            }
+        )
+    await asyncio.sleep(0.5)
+    app = world.extra["server"].app
+    held = app.state.hub.quotas.telemetry_bytes[world.run_id]
+    assert 0 < held <= 1_000_000
+    await rover.close()
