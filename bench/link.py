@@ -519,6 +519,7 @@ async def main(quick: bool) -> dict[str, Any]:
             "MARSYARD_LINK_OUTBOX_MAX_BYTES": str(1 << 30),
             "MARSYARD_LINK_USER_SOCKETS": "10000",
             "MARSYARD_LINK_RUN_SOCKETS": "10000",
+            "MARSYARD_LINK_FLOOD_BAN_S": "0",
             "MARSYARD_LINK_RUN_TELEMETRY_BYTES_IN_FLIGHT": str(1 << 30),
         }
         hub = Proc([sys.executable, "-m", "server.cli", "serve", "--port", "0"], env=env)

@@ -92,8 +92,10 @@ class Settings(BaseSettings):
     # service calls waiting for the rover's reply, per run
     link_run_pending_calls: int = Field(default=100, ge=1)
     # a viewer's frames of any kind (commands are limited on their own, above)
-    link_viewer_frames_per_s: float = Field(default=200.0, gt=0)
-    link_viewer_frame_burst: float = Field(default=800.0, ge=1)
+    link_viewer_frames_per_s: float = Field(default=100.0, gt=0)
+    link_viewer_frame_burst: float = Field(default=200.0, ge=1)
+    # a socket closed for flooding: its person or rover may not connect again for this long
+    link_flood_ban_s: float = Field(default=10.0, ge=0)
     # a rover: frames of any kind, and stored events, per second
     link_rover_frames_per_s: float = Field(default=400.0, gt=0)
     link_rover_frame_burst: float = Field(default=800.0, ge=1)

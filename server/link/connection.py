@@ -47,6 +47,7 @@ class LinkConnection:
         # set when the server ends the connection: (websocket close code, reason)
         self.kicked: tuple[int, str] | None = None
         self._frames: p.RateLimiter | None = None
+        self.flood_key: str | None = None  # who is kept out for a while after a flood
         self._flood_after = 0
         self._refused_in_row = 0
 
@@ -72,16 +73,19 @@ class LinkConnection:
 
     def limit_frames(self, per_s: float, burst: float) -> None:
         """At most `per_s` frames a second (`burst` at once), counted before anything is
-        parsed: one client's flood costs the others little. Refused in a row past four
-        bursts is a flood, not a burst: the connection is closed (1008)."""
+        parsed: one client's flood costs the others little. Refused in a row past two
+        bursts is a flood, not a burst: the connection is closed (1008), and the same client
+        may not connect again for `link_flood_ban_s`."""
         self._frames = p.RateLimiter(per_s, burst)
-        self._flood_after = int(4 * burst)
+        self._flood_after = int(2 * burst)
 
     async def handle(self, text: str | bytes) -> None:
         if self._frames is not None and not self._frames.allow(time.monotonic()):
             self._refused_in_row += 1
-            if self._refused_in_row > self._flood_after:
+            if self._refused_in_row > self._flood_after and self.kicked is None:
                 self.kick(1008, "flooding: far past the frame rate limit")
+                if self.flood_key is not None:
+                    self.hub.ban(self.flood_key)
             elif self._refused_in_row == 1:
                 self.error("rate limit: too many frames, these are dropped")
             return

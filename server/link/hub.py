@@ -70,6 +70,7 @@ class Hub:
         self.calls: dict[str, PendingCall] = {}
         self.calls_per_run: Counter[int] = Counter()
         self.quotas = Quotas(settings, time.monotonic)
+        self.banned: dict[str, float] = {}  # flooders kept out until (monotonic)
         self._lock = asyncio.Lock()
         self._refresher: asyncio.Task[None] | None = None
 
@@ -421,6 +422,17 @@ class Hub:
         state = self.runs.get(run_id)
         if state is not None and state.window_timer is None:
             self._arm_window_change(state)
+
+    def ban(self, key: str) -> None:
+        """`key` ("user:ID", "rover:ID") flooded: it may not connect for link_flood_ban_s."""
+        self.banned[key] = time.monotonic() + self.settings.link_flood_ban_s
+        if len(self.banned) > 10_000:  # forget the expired ones
+            now = time.monotonic()
+            self.banned = {k: until for k, until in self.banned.items() if until > now}
+
+    def banned_for(self, key: str) -> float:
+        """Seconds before `key` may connect again (0: now)."""
+        return max(0.0, self.banned.get(key, 0.0) - time.monotonic())
 
     def remember_call(self, call_id: str, call: PendingCall) -> None:
         self.calls[call_id] = call

@@ -14,6 +14,7 @@ from server.link.hub import Hub
 from server.link.rover import RoverConnection
 from server.link.schemas import LinkMessageList, QueuedMessage, ScriptSubmit, StopRequest
 from server.link.sockets import (
+    POLICY_VIOLATION,
     TRY_AGAIN_LATER,
     bearer,
     may_see_undelayed,
@@ -82,7 +83,15 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
         return
     link = await hub.ensure_run(run_id, refresh=True)
     await websocket.accept()
-    refused = hub.quotas.open_socket(user.id, run_id)
+    wait = hub.banned_for(f"user:{user.id}")
+    refused = (
+        f"flooding: connect again in {wait:.0f} s"
+        if wait > 0
+        else hub.quotas.open_socket(user.id, run_id)
+    )
+    if wait > 0 and refused is not None:
+        await websocket.close(POLICY_VIOLATION, refused)
+        return
     if refused is not None:
         await websocket.close(TRY_AGAIN_LATER, refused)
         return
@@ -121,8 +130,8 @@ async def rover_socket(websocket: WebSocket) -> None:
 
     Limits: frames at most `link_rover_max_bytes`, at most `link_rover_frames_per_s` (burst
     `link_rover_frame_burst`) and stored events at most `link_rover_events_per_s` (burst
-    `link_rover_event_burst`), more refused with a status error and a sustained flood closed
-    with 1008; ping every 20 s, closed after 20 s without
+    `link_rover_event_burst`), more refused with a status error; a sustained flood is closed
+    with 1008 and kept out for `link_flood_ban_s`; ping every 20 s, closed after 20 s without
     a pong; per-message deflate off; commands to the rover are never dropped (past
     `link_reliable_queue` queued, closed with 1013, and what was not sent waits in the table);
     a newer connection of the same rover replaces this one (closed with 4000).
@@ -141,6 +150,10 @@ async def rover_socket(websocket: WebSocket) -> None:
         return
     rover_id = rover.id
     await websocket.accept()
+    wait = hub.banned_for(f"rover:{rover_id}")
+    if wait > 0:
+        await websocket.close(POLICY_VIOLATION, f"flooding: connect again in {wait:.0f} s")
+        return
     conn = RoverConnection(hub, websocket.send_text, rover_id=rover_id)
     conn.open()
     run_id = await hub.active_run_of_rover(rover_id, max_age_s=0)

@@ -172,6 +172,31 @@ async def test_a_rover_s_events_and_frames_are_rate_limited(world_factory: Any) 
         await rover.recv(within=3)
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
     assert len([m for m in await _stored(world) if m["topic"] == "/marsyard/events"]) <= 14
+    again = await Peer.connect(world.rover_url())  # kept out for a while
+    with pytest.raises(websockets.ConnectionClosed) as kept_out:
+        await again.recv(within=3)
+    assert kept_out.value.rcvd is not None and "connect again in" in kept_out.value.rcvd.reason
+
+
+async def test_a_flooding_viewer_is_closed_and_kept_out(world_factory: Any) -> None:
+    world: World = await world_factory(
+        settings_overrides={"link_viewer_frames_per_s": 1.0, "link_viewer_frame_burst": 20.0}
+    )
+    student = await Peer.connect(world.run_url(world.student))
+    with pytest.raises(websockets.ConnectionClosed) as closed:
+        for n in range(2000):
+            await student.send({"op": "subscribe", "id": f"s{n}", "topic": "/odom"})
+            await asyncio.sleep(0)
+        await student.recv(within=3)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
+    again = await Peer.connect(world.run_url(world.student))
+    with pytest.raises(websockets.ConnectionClosed) as kept_out:
+        await again.recv(within=3)
+    assert kept_out.value.rcvd is not None and "connect again in" in kept_out.value.rcvd.reason
+    other = await Peer.connect(world.run_url(world.teacher))  # nobody else is kept out
+    await other.send({"op": "subscribe", "topic": "/marsyard/link"})
+    assert (await other.recv())["topic"] == "/marsyard/link"
+    await other.close()
 
 
 async def test_telemetry_on_a_delayed_downlink_is_held_within_a_budget(
