@@ -47,7 +47,9 @@ class LinkConnection:
         # set when the server ends the connection: (websocket close code, reason)
         self.kicked: tuple[int, str] | None = None
         self._frames: p.RateLimiter | None = None
-        self.flood_key: str | None = None  # who is kept out for a while after a flood
+        # who is kept out for a while after a flood: the person or rover, and the credential
+        # (checked before the database is asked who it is)
+        self.flood_keys: list[str] = []
         self._flood_after = 0
         self._refused_in_row = 0
 
@@ -84,8 +86,8 @@ class LinkConnection:
             self._refused_in_row += 1
             if self._refused_in_row > self._flood_after and self.kicked is None:
                 self.kick(1008, "flooding: far past the frame rate limit")
-                if self.flood_key is not None:
-                    self.hub.ban(self.flood_key)
+                for key in self.flood_keys:
+                    self.hub.ban(key)
             elif self._refused_in_row == 1:
                 self.error("rate limit: too many frames, these are dropped")
             return

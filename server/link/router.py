@@ -8,6 +8,7 @@ from fastapi import APIRouter, Depends, Query, Request, WebSocket, status
 
 from server.core.pagination import PageDep
 from server.core.params import EntityId
+from server.core.security import token_digest
 from server.deps import CurrentUser, SessionDep
 from server.link import service
 from server.link.hub import Hub
@@ -73,6 +74,10 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     if isinstance(credential, str):
         await reject(websocket, credential)
         return
+    flood_key = f"credential:{token_digest(credential.raw)}"
+    if hub.banned_for(flood_key) > 0:  # before the database is asked who this is
+        await reject(websocket, "flooding: connect again later")
+        return
     try:
         user, access = await resolve_viewer(app.state.db, settings, credential, run_id)
     except Exception:
@@ -104,6 +109,7 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
             access=access,
             undelayed=undelayed,
         )
+        conn.flood_keys.append(flood_key)
         await pump(
             websocket,
             conn,
@@ -142,6 +148,10 @@ async def rover_socket(websocket: WebSocket) -> None:
     if token is None:
         await reject(websocket, "not authenticated")
         return
+    flood_key = f"credential:{token_digest(token)}"
+    if hub.banned_for(flood_key) > 0:  # before the database is asked who this is
+        await reject(websocket, "flooding: connect again later")
+        return
     try:
         async with app.state.db.transaction() as session:
             rover = await authenticate_rover(session, token)
@@ -155,6 +165,7 @@ async def rover_socket(websocket: WebSocket) -> None:
         await websocket.close(POLICY_VIOLATION, f"flooding: connect again in {wait:.0f} s")
         return
     conn = RoverConnection(hub, websocket.send_text, rover_id=rover_id)
+    conn.flood_keys.append(flood_key)
     conn.open()
     run_id = await hub.active_run_of_rover(rover_id, max_age_s=0)
     if run_id is not None:

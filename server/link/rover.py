@@ -28,7 +28,7 @@ class RoverConnection(LinkConnection):
         self.rover_id = rover_id
         settings = hub.settings
         self.limit_frames(settings.link_rover_frames_per_s, settings.link_rover_frame_burst)
-        self.flood_key = f"rover:{rover_id}"
+        self.flood_keys.append(f"rover:{rover_id}")
         self.events = p.RateLimiter(
             settings.link_rover_events_per_s, settings.link_rover_event_burst
         )

@@ -65,7 +65,7 @@ class ViewerConnection(LinkConnection):
         settings = hub.settings
         self.limiter = p.RateLimiter(settings.link_commands_per_s, settings.link_command_burst)
         self.limit_frames(settings.link_viewer_frames_per_s, settings.link_viewer_frame_burst)
-        self.flood_key = f"user:{user_id}"
+        self.flood_keys.append(f"user:{user_id}")
 
     async def dispatch(self, op: p.Op) -> None:
         if isinstance(op, p.Subscribe):

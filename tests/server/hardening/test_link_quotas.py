@@ -172,10 +172,8 @@ async def test_a_rover_s_events_and_frames_are_rate_limited(world_factory: Any) 
         await rover.recv(within=3)
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
     assert len([m for m in await _stored(world) if m["topic"] == "/marsyard/events"]) <= 14
-    again = await Peer.connect(world.rover_url())  # kept out for a while
-    with pytest.raises(websockets.ConnectionClosed) as kept_out:
-        await again.recv(within=3)
-    assert kept_out.value.rcvd is not None and "connect again in" in kept_out.value.rcvd.reason
+    with pytest.raises(websockets.InvalidStatus):  # kept out a while, before any lookup
+        await Peer.connect(world.rover_url())
 
 
 async def test_a_flooding_viewer_is_closed_and_kept_out(world_factory: Any) -> None:
@@ -189,10 +187,8 @@ async def test_a_flooding_viewer_is_closed_and_kept_out(world_factory: Any) -> N
             await asyncio.sleep(0)
         await student.recv(within=3)
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
-    again = await Peer.connect(world.run_url(world.student))
-    with pytest.raises(websockets.ConnectionClosed) as kept_out:
-        await again.recv(within=3)
-    assert kept_out.value.rcvd is not None and "connect again in" in kept_out.value.rcvd.reason
+    with pytest.raises(websockets.InvalidStatus):  # the same token: refused before any lookup
+        await Peer.connect(world.run_url(world.student))
     other = await Peer.connect(world.run_url(world.teacher))  # nobody else is kept out
     await other.send({"op": "subscribe", "topic": "/marsyard/link"})
     assert (await other.recv())["topic"] == "/marsyard/link"
