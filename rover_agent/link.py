@@ -34,6 +34,7 @@ DOWN_TOPICS = ("/odom", "/marsyard/events", "/marsyard/status")
 REFUSED_CODES = frozenset({1008, 4001, 4003})
 # every event's frame id starts so, which tells its acknowledgement from other statuses
 EVENT_ID_PREFIX = "ev-"
+RATE_LIMITED_RETRY_S = 1.0
 
 Kind = Literal["event", "telemetry", "frame"]
 
@@ -183,6 +184,14 @@ class Outbox:
     def ack(self, key: str) -> bool:
         return self.unacked.pop(key, None) is not None
 
+    def retry(self, key: str) -> bool:
+        """An event the server refused for now (a rate limit) goes back to the queue's front."""
+        frame = self.unacked.pop(key, None)
+        if frame is None:
+            return False
+        self.queue.appendleft(_Entry("event", frame, key))
+        return True
+
     def resend_unacked(self) -> None:
         """After a reconnect: what was sent but never acknowledged goes first, in order."""
         for key, frame in reversed(self.unacked.items()):
@@ -318,6 +327,10 @@ class LinkClient:
             item = self.core.receive(text)
             if isinstance(item, Inbound):
                 self.on_inbound(item)
+            elif isinstance(item, Acked) and "rate limit" in item.refusal:
+                # not refused for what it is but for when: sent again, in order, in a while
+                loop = asyncio.get_running_loop()
+                loop.call_later(RATE_LIMITED_RETRY_S, self._retry, item.frame_id)
             elif isinstance(item, Acked):
                 if item.refusal:
                     log.warning("event %s refused by the server: %s", item.frame_id, item.refusal)
@@ -325,6 +338,10 @@ class LinkClient:
                     self.on_acked()
             elif isinstance(item, Problem):
                 log.warning("%s", item.text)
+
+    def _retry(self, frame_id: str) -> None:
+        if self.outbox.retry(frame_id):
+            self._wake.set()
 
     async def flush(self, timeout_s: float) -> bool:
         """Wait until the outbox is sent and every event acknowledged, or `timeout_s`."""

@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from server.core.errors import AppError
 from server.link import protocol as p
 from server.link.hub import Hub
 from server.link.outbox import Outbox
@@ -32,7 +33,10 @@ class LinkConnection:
         self.max_bytes = max_bytes
         self.state = p.ProtocolState()
         self.outbox = Outbox(
-            send, reliable_max=settings.link_reliable_queue, thin_max=settings.link_thin_queue
+            send,
+            reliable_max=settings.link_reliable_queue,
+            thin_max=settings.link_thin_queue,
+            max_bytes=settings.link_outbox_max_bytes,
         )
         self.conn_id = next(_ids)
         self.channel = f"conn:{self.conn_id}"
@@ -42,6 +46,12 @@ class LinkConnection:
         self._own_status = hub.bus.subscribe(f"status:{self.conn_id}", self._put_status)
         # set when the server ends the connection: (websocket close code, reason)
         self.kicked: tuple[int, str] | None = None
+        self._frames: p.RateLimiter | None = None
+        # who is kept out for a while after a flood: the person or rover, and the credential
+        # (checked before the database is asked who it is)
+        self.flood_keys: list[str] = []
+        self._flood_after = 0
+        self._refused_in_row = 0
 
     def kick(self, code: int, reason: str) -> None:
         """End the connection from the server side (the shell closes the socket)."""
@@ -63,7 +73,25 @@ class LinkConnection:
     def error(self, message: str, frame_id: p.Id = None) -> None:
         self.status(Level.error, message, frame_id)
 
+    def limit_frames(self, per_s: float, burst: float) -> None:
+        """At most `per_s` frames a second (`burst` at once), counted before anything is
+        parsed: one client's flood costs the others little. Refused in a row past two
+        bursts is a flood, not a burst: the connection is closed (1008), and the same client
+        may not connect again for `link_flood_ban_s`."""
+        self._frames = p.RateLimiter(per_s, burst)
+        self._flood_after = int(2 * burst)
+
     async def handle(self, text: str | bytes) -> None:
+        if self._frames is not None and not self._frames.allow(time.monotonic()):
+            self._refused_in_row += 1
+            if self._refused_in_row > self._flood_after and self.kicked is None:
+                self.kick(1008, "flooding: far past the frame rate limit")
+                for key in self.flood_keys:
+                    self.hub.ban(key)
+            elif self._refused_in_row == 1:
+                self.error("rate limit: too many frames, these are dropped")
+            return
+        self._refused_in_row = 0
         op = p.parse_frame(text, self.max_bytes)
         if isinstance(op, p.ProtocolError):
             self.status(op.level, op.message, op.id)
@@ -78,7 +106,10 @@ class LinkConnection:
             if unsubscribe is not None:
                 unsubscribe()
             return
-        await self.dispatch(op)
+        try:
+            await self.dispatch(op)
+        except AppError as exc:  # a limit or a refusal: the sender hears why, nothing was sent
+            self.error(str(exc.detail), getattr(op, "id", None))
 
     async def dispatch(self, op: p.Op) -> None:
         raise NotImplementedError

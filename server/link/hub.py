@@ -13,7 +13,7 @@ import asyncio
 import contextlib
 import logging
 import time
-from collections import OrderedDict
+from collections import Counter, OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -30,8 +30,9 @@ from server.link.linkstate import link_state
 from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import StatusLevel as Level
 from server.link.protocol import encode_publish, encode_status
+from server.link.quotas import Quotas
 from server.link.runlink import PendingCall, RunLink, item_from_row
-from server.link.scheduler import Item, Scheduler
+from server.link.scheduler import Item, Scheduler, message_id_of
 from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
 from server.link.writer import GroupWriter
 from server.link.yard_cameras import YardCameraRoutes
@@ -74,6 +75,9 @@ class Hub:
         self.rover_event_ids: dict[int, OrderedDict[str, None]] = {}
         self.yard_cameras = YardCameraRoutes(db)
         self.encoder = FrameEncoder()  # each frame in a viewer's form, once (cbor, cbor-raw)
+        self.calls_per_run: Counter[int] = Counter()
+        self.quotas = Quotas(settings, time.monotonic)
+        self.banned: dict[str, float] = {}  # flooders kept out until (monotonic)
         self._lock = asyncio.Lock()
         self._refresher: asyncio.Task[None] | None = None
 
@@ -84,8 +88,9 @@ class Hub:
         self.writer.start()
         self._refresher = asyncio.create_task(self._refresh_forever(), name="link-refresh")
         async with self.db.transaction() as session:
-            rows = await repository.queued_messages(session)
-            run_ids = sorted({row.run_id for row in rows})
+            # what waited on the lines of runs that ended is not resumed: it expires here
+            await repository.expire_ended_runs(session)
+            run_ids = await repository.runs_with_queued(session)
         for run_id in run_ids:
             await self.ensure_run(run_id)
 
@@ -128,9 +133,14 @@ class Hub:
             if run is None:
                 raise LookupError(f"run {run_id} not found")
             link = RunLink.from_run(run)
+            ended = link.status is not RunStatus.active
             if state is None:
                 state = self.runs[run_id] = _RunState(link, now)
+                if ended:  # it ended while nobody here held it
+                    await repository.expire_ended_runs(session, run_id)
             else:
+                if ended and state.link.status is RunStatus.active:
+                    self.end_run(run_id)
                 state.link, state.loaded_at = link, now
             for direction in (Direction.up, Direction.down):
                 if self.scheduler.has_line(run_id, direction):
@@ -145,6 +155,14 @@ class Hub:
                     run_id, direction, link.spec(direction), link.started_at, last + 1, queued
                 )
         return link
+
+    def end_run(self, run_id: int) -> None:
+        """The run ended: what is still on its lines expires now (each sender is told), and
+        its service calls stop waiting."""
+        for direction in (Direction.up, Direction.down):
+            self.scheduler.expire_line(run_id, direction, repository.RUN_ENDED_NOTE)
+        for call_id in [cid for cid, call in self.calls.items() if call.run_id == run_id]:
+            self._forget_call(call_id)
 
     def cached_run(self, run_id: int) -> RunLink | None:
         state = self.runs.get(run_id)
@@ -191,7 +209,21 @@ class Hub:
         while it holds SQLite's write lock).
         """
         line = self.scheduler.lines[(link.run_id, direction)]
-        seq, slot = self.scheduler.plan(line, size_bytes)
+        # the frame first: a message that cannot be built leaves the line as it was
+        payload = build(message_id_of(link.run_id, direction, line.next_seq))
+        charge = None
+        if direction is Direction.up and priority.durable:  # a person's stored command
+            charge = self.quotas.charge(user_id, link.run_id, len(payload))
+        elif not priority.durable:
+            charge = self.quotas.charge_telemetry(link.run_id, len(payload))
+            if charge is None:  # the run's telemetry in flight is at its budget: thinned
+                return self._thinned(link, direction, topic, op, priority, channel), None
+        try:
+            seq, slot = self.scheduler.plan(line, size_bytes)
+        except BaseException:
+            if charge is not None:
+                self.quotas.settle(charge)
+            raise
         item = Item(
             run_id=link.run_id,
             direction=direction,
@@ -200,7 +232,7 @@ class Hub:
             op=op,
             priority=priority,
             channel=channel,
-            payload="",
+            payload=payload,
             sent=slot.sent,
             due=slot.due,
             departed=slot.departed,
@@ -209,17 +241,43 @@ class Hub:
             client_id=client_id,
             user_id=user_id,
             reply_to=reply_to,
+            charge=charge,
         )
-        item.payload = build(item.message_id)
         if priority.durable and session is not None:
             self.store_in(session, item)
             return item, None
         if priority.durable:
             future = self.scheduler.store(item)
+            if charge is not None:
+                future.add_done_callback(lambda done: self._settle_if_failed(item, done))
             self.touch(link.run_id)
             return item, future
         self.scheduler.send_volatile(item)
         return item, None
+
+    def _thinned(
+        self,
+        link: RunLink,
+        direction: Direction,
+        topic: str,
+        op: str,
+        priority: Priority,
+        channel: str,
+    ) -> Item:
+        """What a dropped telemetry frame is: never on the line, never delivered."""
+        return Item(
+            run_id=link.run_id,
+            direction=direction,
+            seq=0,
+            topic=topic,
+            op=op,
+            priority=priority,
+            channel=channel,
+            payload="",
+            sent=time.time(),
+            due=None,
+            state="done",
+        )
 
     def store_in(self, session: AsyncSession, item: Item) -> None:
         """Write the item in `session`'s transaction; schedule it after that commits."""
@@ -261,6 +319,7 @@ class Hub:
         state = self.runs.get(link.run_id)
         if state is not None:
             state.link = replace(state.link, status=RunStatus.stopped)
+            self.end_run(link.run_id)
         if link.rover_id is not None:
             self.rover_runs[link.rover_id] = (None, time.monotonic())
         self.store_in(session, item)
@@ -269,6 +328,9 @@ class Hub:
     # --- delivery (called by the scheduler) -----------------------------------------------
 
     def _deliver(self, item: Item) -> bool | str:
+        if item.charge is not None and not item.durable:  # telemetry leaves memory now
+            self.quotas.settle(item.charge)
+            item.charge = None
         if item.direction is Direction.up and not item.bypass:
             link = self.cached_run(item.run_id)
             if link is not None and link.rover_id is not None:
@@ -287,7 +349,15 @@ class Hub:
             return "the caller disconnected before the reply arrived"
         return False
 
+    def _settle_if_failed(self, item: Item, done: asyncio.Future[None]) -> None:
+        if (done.cancelled() or done.exception() is not None) and item.charge is not None:
+            self.quotas.settle(item.charge)
+            item.charge = None
+
     def _notify(self, item: Item, status: MessageStatus) -> None:
+        if item.charge is not None and status is not MessageStatus.queued:
+            self.quotas.settle(item.charge)
+            item.charge = None
         if status is MessageStatus.expired:
             state = self.runs.get(item.run_id)
             if state is not None:
@@ -360,10 +430,40 @@ class Hub:
         if state is not None and state.window_timer is None:
             self._arm_window_change(state)
 
-    def remember_call(self, message_id: str, call: PendingCall) -> None:
-        self.calls[message_id] = call
+    def ban(self, key: str) -> None:
+        """`key` ("user:ID", "rover:ID") flooded: it may not connect for link_flood_ban_s."""
+        self.banned[key] = time.monotonic() + self.settings.link_flood_ban_s
+        if len(self.banned) > 10_000:  # forget the expired ones
+            now = time.monotonic()
+            self.banned = {k: until for k, until in self.banned.items() if until > now}
+
+    def banned_for(self, key: str) -> float:
+        """Seconds before `key` may connect again (0: now)."""
+        return max(0.0, self.banned.get(key, 0.0) - time.monotonic())
+
+    def remember_call(self, call_id: str, call: PendingCall) -> None:
+        self.calls[call_id] = call
+        self.calls_per_run[call.run_id] += 1
         while len(self.calls) > MAX_PENDING_CALLS:
-            del self.calls[next(iter(self.calls))]
+            self._forget_call(next(iter(self.calls)))
+
+    def pending_calls(self, run_id: int) -> int:
+        return self.calls_per_run[run_id]
+
+    def take_call(self, call_id: str, rover_id: int) -> PendingCall | None:
+        """The call `call_id` if it went to `rover_id` (another rover's reply is refused, and
+        the call goes on waiting for its own)."""
+        call = self.calls.get(call_id)
+        if call is None or call.rover_id != rover_id:
+            return None
+        self._forget_call(call_id)
+        return call
+
+    def _forget_call(self, call_id: str) -> None:
+        call = self.calls.pop(call_id)
+        self.calls_per_run[call.run_id] -= 1
+        if self.calls_per_run[call.run_id] <= 0:
+            del self.calls_per_run[call.run_id]
 
     def latest(self, run_id: int) -> dict[str, str]:
         state = self.runs.get(run_id)

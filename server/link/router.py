@@ -8,12 +8,15 @@ from fastapi import APIRouter, Depends, Query, Request, WebSocket, status
 
 from server.core.pagination import PageDep
 from server.core.params import EntityId
+from server.core.security import token_digest
 from server.deps import CurrentUser, SessionDep
 from server.link import service
 from server.link.hub import Hub
 from server.link.rover import RoverConnection
 from server.link.schemas import LinkMessageList, QueuedMessage, ScriptSubmit, StopRequest
 from server.link.sockets import (
+    POLICY_VIOLATION,
+    TRY_AGAIN_LATER,
     bearer,
     frame_sender,
     may_see_undelayed,
@@ -55,7 +58,12 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     a run by this URL.
 
     Limits: frames at most `link_browser_max_bytes` (64 KiB); commands at most
-    `link_commands_per_s` (burst `link_command_burst`), more are refused with a status error;
+    `link_commands_per_s` (burst `link_command_burst`) per socket, `link_user_commands_per_s`
+    per person over all sockets and `link_run_commands_per_s` per run, and at most
+    `link_user_bytes_in_flight` / `link_run_bytes_in_flight` of them stored and not yet
+    delivered; more are refused with a status error. At most `link_user_sockets` sockets per
+    person and `link_run_sockets` per run (more are closed with 1013); the outgoing queue
+    at most `link_outbox_max_bytes`;
     ping every 20 s, closed after 20 s without a pong; per-message deflate off. Slow client:
     telemetry and pictures newest-wins per topic (`link_thin_queue` or the subscription's
     `queue_length`), commands, events and replies never dropped (past `link_reliable_queue`
@@ -72,6 +80,10 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     if isinstance(credential, str):
         await reject(websocket, credential)
         return
+    flood_key = f"credential:{token_digest(credential.raw)}"
+    if hub.banned_for(flood_key) > 0:  # before the database is asked who this is
+        await reject(websocket, "flooding: connect again later")
+        return
     try:
         user, access = await resolve_viewer(app.state.db, settings, credential, run_id)
     except Exception:
@@ -82,21 +94,39 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
         return
     link = await hub.ensure_run(run_id, refresh=True)
     await websocket.accept()
-    conn = ViewerConnection(
-        hub,
-        frame_sender(websocket),
-        link=link,
-        user_id=user.id,
-        access=access,
-        undelayed=undelayed,
+    wait = hub.banned_for(f"user:{user.id}")
+    refused = (
+        f"flooding: connect again in {wait:.0f} s"
+        if wait > 0
+        else hub.quotas.open_socket(user.id, run_id)
     )
-    await pump(
-        websocket,
-        conn,
-        still_allowed=still_allowed_viewer(app.state.db, settings, credential, run_id, user),
-        recheck_s=settings.link_recheck_s,
-        subscribe_revocations=lambda callback: app.state.revocations.subscribe(user.id, callback),
-    )
+    if wait > 0 and refused is not None:
+        await websocket.close(POLICY_VIOLATION, refused)
+        return
+    if refused is not None:
+        await websocket.close(TRY_AGAIN_LATER, refused)
+        return
+    try:
+        conn = ViewerConnection(
+            hub,
+            frame_sender(websocket),
+            link=link,
+            user_id=user.id,
+            access=access,
+            undelayed=undelayed,
+        )
+        conn.flood_keys.append(flood_key)
+        await pump(
+            websocket,
+            conn,
+            still_allowed=still_allowed_viewer(app.state.db, settings, credential, run_id, user),
+            recheck_s=settings.link_recheck_s,
+            subscribe_revocations=lambda callback: app.state.revocations.subscribe(
+                user.id, callback
+            ),
+        )
+    finally:
+        hub.quotas.close_socket(user.id, run_id)
 
 
 @router.websocket("/ws/rover")
@@ -110,7 +140,10 @@ async def rover_socket(websocket: WebSocket) -> None:
     emergency stop `/marsyard/estop` always reaches it) and advertises its services. Each
     delivered command carries its line id (`"id"`); the rover executes an id at most once.
 
-    Limits: frames at most `link_rover_max_bytes`; ping every 20 s, closed after 20 s without
+    Limits: frames at most `link_rover_max_bytes`, at most `link_rover_frames_per_s` (burst
+    `link_rover_frame_burst`) and stored events at most `link_rover_events_per_s` (burst
+    `link_rover_event_burst`), more refused with a status error; a sustained flood is closed
+    with 1008 and kept out for `link_flood_ban_s`; ping every 20 s, closed after 20 s without
     a pong; per-message deflate off; commands to the rover are never dropped (past
     `link_reliable_queue` queued, closed with 1013, and what was not sent waits in the table);
     a newer connection of the same rover replaces this one (closed with 4000).
@@ -121,6 +154,10 @@ async def rover_socket(websocket: WebSocket) -> None:
     if token is None:
         await reject(websocket, "not authenticated")
         return
+    flood_key = f"credential:{token_digest(token)}"
+    if hub.banned_for(flood_key) > 0:  # before the database is asked who this is
+        await reject(websocket, "flooding: connect again later")
+        return
     try:
         async with app.state.db.transaction() as session:
             rover = await authenticate_rover(session, token)
@@ -129,7 +166,12 @@ async def rover_socket(websocket: WebSocket) -> None:
         return
     rover_id = rover.id
     await websocket.accept()
+    wait = hub.banned_for(f"rover:{rover_id}")
+    if wait > 0:
+        await websocket.close(POLICY_VIOLATION, f"flooding: connect again in {wait:.0f} s")
+        return
     conn = RoverConnection(hub, frame_sender(websocket), rover_id=rover_id)
+    conn.flood_keys.append(flood_key)
     conn.open()
     run_id = await hub.active_run_of_rover(rover_id, max_age_s=0)
     if run_id is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
@@ -42,6 +43,12 @@ class RoverConnection(LinkConnection):
         # what the rover said it publishes and serves (topic or service -> type), for rosapi
         self.advertised: dict[str, str] = {}
         self.services: dict[str, str] = {}
+        settings = hub.settings
+        self.limit_frames(settings.link_rover_frames_per_s, settings.link_rover_frame_burst)
+        self.flood_keys.append(f"rover:{rover_id}")
+        self.events = p.RateLimiter(
+            settings.link_rover_events_per_s, settings.link_rover_event_burst
+        )
         # the emergency stop reaches the rover whatever it subscribed to
         self.subscribe_channel("\0estop", f"rover:{rover_id}:estop")
 
@@ -97,6 +104,10 @@ class RoverConnection(LinkConnection):
         if direction_of(op.topic) is not Direction.down:
             self.error(f"{op.topic} is not a topic a rover may publish", op.id)
             return
+        priority = priority_of(op.topic)
+        if priority.durable and not self.events.allow(time.monotonic()):
+            self.error("rate limit: too many events, this one was not stored", op.id)
+            return
         run_id = await self.hub.active_run_of_rover(self.rover_id)
         if run_id is not None:
             self._idle_warned.clear()
@@ -144,7 +155,7 @@ class RoverConnection(LinkConnection):
             ack(self, op.id, stored)
 
     async def _service_response(self, op: p.ServiceResponse) -> None:
-        call = self.hub.calls.pop(str(op.id), None) if op.id is not None else None
+        call = self.hub.take_call(str(op.id), self.rover_id) if op.id is not None else None
         if call is None:
             self.error("service_response: no call with this id is waiting", op.id)
             return
