@@ -17,6 +17,7 @@ import numpy as np
 from teamsim.agent import Agent, move_along, passable, spend_energy, turn_toward
 from teamsim.building import UNKNOWN
 from teamsim.commands import ACTIVE, CANCELLED, COMPLETE, Command, activate, finish, live_for
+from teamsim.comms import picture_link
 from teamsim.frontier import (
     DistanceFn,
     Pose,
@@ -37,7 +38,7 @@ def navigate(w: World, agent: Agent, goal: tuple[int, int], dt: float) -> str:
         return "arrived"
     nav = agent.nav
     if nav.goal != goal or not nav.path:
-        f = w.field(agent.mobility, agent.occ, agent.cell(b))
+        f = w.field(agent.mobility, agent.occ, agent.cell(b), agent.name)
         path = extract_path(f, goal)
         if not path:
             return "unreachable"
@@ -140,7 +141,7 @@ def _select(w: World, agent: Agent, mask: np.ndarray, kind: str) -> tuple[int, i
     candidates = frontiers(mask, here, b.resolution_m, ex.max_frontier_len_m)
     if not candidates:
         return None
-    mine = w.field(agent.mobility, agent.occ, here)
+    mine = w.field(agent.mobility, agent.occ, here, agent.name)
     others: list[tuple[Pose, DistanceFn]] = []
     for name, st in agent.status.data.items():
         if not ex.skip_others or name == agent.name or st.get("active_kind") != kind:
@@ -153,7 +154,7 @@ def _select(w: World, agent: Agent, mask: np.ndarray, kind: str) -> tuple[int, i
 
 
 def _field_for(w: World, agent: Agent, mobility: str, pose: Pose) -> np.ndarray:
-    return w.field(mobility, agent.occ, pose.cell)
+    return w.field(mobility, agent.occ, pose.cell, agent.name)
 
 
 def goto(w: World, agent: Agent, cmd: Command, dt: float) -> None:
@@ -186,9 +187,10 @@ def transfer(w: World, agent: Agent, cmd: Command, dt: float) -> None:
     state = navigate(w, agent, w.base.cell(w.building), dt)
     if state == "arrived":
         waited = agent.memo.setdefault("unload_since", w.time_s)
-        if w.time_s - waited > w.config.mission.transmit_timeout_s and not _link(w, agent, w.base):
+        linked = picture_link(w, agent.index, w.base.index) is not None
+        if w.time_s - waited > w.config.mission.transmit_timeout_s and not linked:
             agent.memo["unload_failed"] = True
-            _finish(w, agent, cmd, CANCELLED, "no optical link to the base")
+            _finish(w, agent, cmd, CANCELLED, "no optical or WiFi link to the base")
     else:
         agent.memo.pop("unload_since", None)
 
@@ -242,7 +244,8 @@ def mule(w: World, agent: Agent, cmd: Command, dt: float) -> None:
         if seen["storage_mb"] <= m.mule_done_mb or full:
             agent.set_pool(finish(agent.pool.data, task["tx"], agent.name, COMPLETE))
             _finish(w, agent, cmd)
-            w.issue(agent, "transfer", agent.name, max(0, cmd.priority - 1))
+            # collect, return to the base, then the next rover (section 2.4.4)
+            w.issue(agent, "transfer", agent.name, cmd.priority + 1)
             return
         if w.distance_m(agent, target) > 1.5:
             navigate(w, agent, _reachable_near(w, agent, b.cell(seen["x"], seen["y"])), dt)
@@ -257,7 +260,7 @@ def mule(w: World, agent: Agent, cmd: Command, dt: float) -> None:
 
 def _reachable_near(w: World, agent: Agent, cell: tuple[int, int]) -> tuple[int, int]:
     """``cell`` if the agent can get there on its map, else the nearest cell it can."""
-    f = w.field(agent.mobility, agent.occ, agent.cell(w.building))
+    f = w.field(agent.mobility, agent.occ, agent.cell(w.building), agent.name)
     if np.isfinite(f[cell]):
         return cell
     rows, cols = np.nonzero(np.isfinite(f))

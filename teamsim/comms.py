@@ -1,9 +1,11 @@
 """Communication each tick: link graphs, revision merges, picture transfers (2.4.2-2.4.3).
 
 Status and commands travel over HF (falling back to UHF, then optical), the maps over UHF
-(falling back to optical), pictures over optical only. A merge of a data set from i into j
-needs the set's size in bits to cross the i -> j edge of its channel while the edge lasts;
-each agent gets its group's share of the airtime.
+(falling back to optical), pictures over optical, or, where no optical link exists, over the
+rovers' WiFi at its 11 Mbps (section 2.4.7: possible, but slow), wherever the UHF band
+reaches; the receiver's WiFi is shared by everyone sending to it. A merge of a data set
+from i into j needs the set's size in bits to cross the i -> j edge of its channel while the
+edge lasts; each agent gets its group's share of the airtime.
 """
 
 from __future__ import annotations
@@ -125,22 +127,44 @@ def _may_send(w: World, src: Agent, dst: Agent) -> bool:
     )
 
 
+def picture_link(w: World, i: int, j: int) -> str | None:
+    """The way pictures go from agent i to j: 'optical', 'wifi' (no optical edge, but the
+    UHF band reaches) or None."""
+    if w.rates["optical"][i, j] > 0:
+        return "optical"
+    if w.config.mission.wifi_picture_bps > 0 and w.rates["uhf"][i, j] > 0:
+        return "wifi"
+    return None
+
+
 def move_pictures(w: World, dt: float) -> None:
-    """Pictures [MB] over the optical edges allowed by ``_may_send``."""
+    """Pictures [MB] over the links allowed by ``_may_send``: optical at the edge's rate and
+    airtime share, WiFi at its fixed rate split among the senders to one receiver."""
     rates, shares = w.rates["optical"], w.shares["optical"]
+    sends = []
     for i, src in enumerate(w.agents):
         if src is w.base or src.storage_mb <= 0:
             continue
         for j, dst in enumerate(w.agents):
-            if i == j or rates[i, j] <= 0 or not _may_send(w, src, dst):
-                continue
-            room = dst.spec.storage_mb - dst.storage_mb if dst is not w.base else np.inf
-            mb = min(src.storage_mb, rates[i, j] * shares[i] * dt / 8e6, room)
-            if mb <= 0:
-                continue
-            src.storage_mb -= mb
-            if dst is w.base:
-                w.base_mb += mb
-                w.base_received_mb += mb
-            else:
-                dst.storage_mb += mb
+            if i != j and _may_send(w, src, dst):
+                way = picture_link(w, i, j)
+                if way is not None:
+                    sends.append((i, j, way))
+    wifi = [j for _, j, way in sends if way == "wifi"]
+    wifi_senders = np.bincount(wifi, minlength=len(w.agents))
+    for i, j, way in sends:
+        src, dst = w.agents[i], w.agents[j]
+        if way == "optical":
+            bps = rates[i, j] * shares[i]
+        else:
+            bps = w.config.mission.wifi_picture_bps / wifi_senders[j]
+        room = dst.spec.storage_mb - dst.storage_mb if dst is not w.base else np.inf
+        mb = min(src.storage_mb, bps * dt / 8e6, room)
+        if mb <= 0:
+            continue
+        src.storage_mb -= mb
+        if dst is w.base:
+            w.base_mb += mb
+            w.base_received_mb += mb
+        else:
+            dst.storage_mb += mb

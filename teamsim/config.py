@@ -1,10 +1,7 @@
 """Simulation parameters as frozen dataclasses, loaded from ``defaults.json``.
 
-The defaults are the dissertation's: exploration weights of its table 2.4, sensor ranges,
-angles and speeds of its table 2.5, 3.3 MB/s of video per imaging rover, 50 MB cloud blocks
-processed in 300 s each (section 2.5). Radio figures the paper leaves open (bandwidths,
-powers, noise floors, minimum rates) are chosen so that HF reaches the whole floor at a low
-rate, UHF a few rooms through walls, and optical a few metres in line of sight.
+Where each default comes from (the paper, derived from it, or invented and why) is listed
+by ``teamsim.provenance`` and printed by ``teamsim params``.
 """
 
 from __future__ import annotations
@@ -161,6 +158,7 @@ class Cloud:
     block_mb: float
     block_process_s: float
     instances: int
+    paper_processing_s: float = 1000.0  # the paper's rule: map done this long after first data
 
 
 @dataclass(frozen=True)
@@ -187,6 +185,9 @@ class Mission:
     mule_search_timeout_s: float
     start_spread_m: float
     speed_jitter: float
+    wifi_picture_bps: float = 11e6  # pictures over WiFi where no optical link exists (2.4.7)
+    mules: bool = True  # may the base send drones as data mules
+    mule_after_occupancy: bool = True  # mules only once the base's grid is complete (2.4.4)
 
 
 @dataclass(frozen=True)

@@ -1,9 +1,10 @@
 """The base's part of the mission flow (section 2.4.4), and the commands a user adds.
 
 At the start the base sends each agent to a frontier it sees (Goto), then to work: drones
-Explore, ground rovers Image. Once a drone has no occupancy frontier left, the base sends it
-as a data mule to each rover that holds enough pictures, again and again, until the rovers
-come home. Everything the base decides goes into its own command pool; the agents learn of
+Explore, ground rovers Image. Once a drone has no occupancy frontier left and the base's own
+occupancy grid has none either (section 2.4.4: mules follow the end of exploration), the base
+sends it as a data mule to each rover that holds enough pictures, again and again, until the
+rovers come home. Everything the base decides goes into its own command pool; the agents learn of
 it only through merges.
 """
 
@@ -12,7 +13,8 @@ from __future__ import annotations
 from typing import Any
 
 from teamsim.agent import Agent, passable
-from teamsim.frontier import frontiers, occupancy_frontier
+from teamsim.building import UNKNOWN
+from teamsim.frontier import drop_specks, frontiers, occupancy_frontier
 from teamsim.world import World
 
 USER_KINDS = ("recall", "mule", "explore", "image", "goto", "transfer", "cancel")
@@ -25,7 +27,7 @@ def coordinate(w: World, base: Agent) -> None:
         _dispatch(w, base)
         return
     drones = [a for a in w.agents if a.kind == "uav"]
-    if not drones:
+    if not drones or not m.mules or (m.mule_after_occupancy and not _grid_complete(w, base)):
         return
     pool = base.pool.data
     for drone in drones:
@@ -47,6 +49,20 @@ def coordinate(w: World, base: Agent) -> None:
             if not pending:
                 w.issue(base, "mule", drone.name, m.priority_mule, target=name)
                 pool = base.pool.data
+
+
+def _grid_complete(w: World, base: Agent) -> bool:
+    """Has the base's occupancy grid no frontier a ground rover could still explore (specks
+    at the edge of a sensor's cone aside)? Cached per revision: it is asked every tick."""
+    memo = base.memo.get("grid_complete")
+    if memo is None or memo[0] != base.occ.id:
+        known = base.occ.data
+        mask = occupancy_frontier(known, passable(known, "ground"))
+        mask = drop_specks(mask, known == UNKNOWN, w.config.exploration.speck_cells)
+        done = not mask.any()
+        memo = (base.occ.id, done)
+        base.memo["grid_complete"] = memo
+    return bool(memo[1])
 
 
 def _dispatch(w: World, base: Agent) -> None:

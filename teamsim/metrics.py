@@ -1,5 +1,11 @@
 """Mission metrics: the five columns of table 2.6, progress over time (figures 2.8-2.10)
-and link graphs over time."""
+and link graphs over time.
+
+The last column follows the paper's own rule (section 2.5): the cloud is not simulated there,
+the 3D map is taken as done ``paper_processing_s`` (1000 s) after the first pictures reach
+the cloud, and never before the last pictures have reached the base. Our block-processing
+model of the cloud is kept beside it as a second, labelled figure (``map_3d_blocks_s``).
+"""
 
 from __future__ import annotations
 
@@ -18,6 +24,7 @@ COLUMNS = (
     "all_images_to_base_s",
     "map_3d_complete_s",
 )
+BLOCKS = "map_3d_blocks_s"  # the 3D map by our block-processing cloud model
 PAPER = {
     "1": {"occupancy_grid_s": 2000, "imaging_complete_s": 2400, "first_images_to_base_s": 2400,
           "all_images_to_base_s": 2400, "map_3d_complete_s": 3400},
@@ -32,7 +39,9 @@ PAPER = {
 class Recorder:
     """Milestones (first time each column's condition holds) and sampled series."""
 
-    milestones: dict[str, float | None] = field(default_factory=lambda: dict.fromkeys(COLUMNS))
+    milestones: dict[str, float | None] = field(
+        default_factory=lambda: dict.fromkeys((*COLUMNS, BLOCKS))
+    )
     series: list[dict[str, Any]] = field(default_factory=list)
     links: list[dict[str, Any]] = field(default_factory=list)
 
@@ -52,13 +61,14 @@ class Recorder:
             held = sum(a.storage_mb for a in w.agents if a is not w.base)
             if held < 1.0 and not any(a.memo.get("camera_on") for a in w.agents):
                 ms["all_images_to_base_s"] = t
-        if (
-            ms["map_3d_complete_s"] is None
-            and ms["all_images_to_base_s"] is not None
-            and w.base_mb < 1e-9
-            and w.cloud.idle()
-        ):
-            ms["map_3d_complete_s"] = t
+        delivered = ms["all_images_to_base_s"] is not None and w.base_mb < 1e-9
+        first = w.cloud.first_upload_s
+        if ms["map_3d_complete_s"] is None and delivered and first is not None:
+            due = max(first + w.config.cloud.paper_processing_s, ms["all_images_to_base_s"])
+            if t >= due:
+                ms["map_3d_complete_s"] = due
+        if ms[BLOCKS] is None and delivered and w.cloud.idle():
+            ms[BLOCKS] = t
 
     def sample(self, w: World) -> None:
         target = w.target

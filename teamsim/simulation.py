@@ -22,7 +22,7 @@ from teamsim.agent import Agent
 from teamsim.building import FREE, load
 from teamsim.cloud import CloudState
 from teamsim.config import SimConfig, config_from_dict
-from teamsim.metrics import Recorder
+from teamsim.metrics import BLOCKS, Recorder
 from teamsim.radio import channel_field
 from teamsim.revisions import Revision, random_id
 from teamsim.snapshot import build_snapshot
@@ -139,7 +139,7 @@ class Simulation:
         for a in w.agents:
             if a is not w.base:
                 behaviour.act(w, a, dt)
-        moved = w.cloud.upload(w.base_mb, dt, w.time_s)
+        moved = w.cloud.upload(w.base_mb, dt, w.time_s + dt)  # arrived by the tick's end
         w.base_mb -= moved
         w.time_s += dt
         final = self.recorder.milestones["all_images_to_base_s"] is not None and w.base_mb < 1e-9
@@ -152,7 +152,8 @@ class Simulation:
 
     def _check_end(self) -> None:
         w = self.world
-        if self.recorder.milestones["map_3d_complete_s"] is not None:
+        ms = self.recorder.milestones
+        if ms["map_3d_complete_s"] is not None and ms[BLOCKS] is not None:
             self.end_reason = "3D map complete"
         elif w.time_s >= self.config.max_time_s:
             self.end_reason = "time limit reached"

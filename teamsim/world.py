@@ -43,7 +43,7 @@ class World:
     _fields: dict[tuple[str, str, tuple[int, int]], tuple[float, np.ndarray]] = field(
         default_factory=dict
     )
-    _recent: dict[tuple[str, tuple[int, int]], tuple[float, np.ndarray]] = field(
+    _recent: dict[tuple[str, str, tuple[int, int]], tuple[float, np.ndarray]] = field(
         default_factory=dict
     )
 
@@ -90,17 +90,20 @@ class World:
 
     # -- planning ------------------------------------------------------------------------
 
-    def field(self, mobility: str, occ: Revision[np.ndarray], cell: tuple[int, int]) -> np.ndarray:
-        """Distance field [cells] from ``cell`` on the map ``occ``.
+    def field(
+        self, mobility: str, occ: Revision[np.ndarray], cell: tuple[int, int], owner: str = ""
+    ) -> np.ndarray:
+        """Distance field [cells] from ``cell`` on the map ``occ`` (``owner``'s map).
 
-        Cached per map revision; a field from the same cell on an older map is reused for
-        ``field_reuse_s`` (the map only grows, so it errs by leaving new cells unreached).
+        Cached per map revision; a field from the same cell on an older map of the same
+        owner is reused for ``field_reuse_s`` (that map only grows, so it errs by leaving new
+        cells unreached). Another agent's map may not know the cell's surroundings at all.
         Planning runs on the floor plus a one-cell rim, not on the sensor margin.
         """
         key = (mobility, occ.id, cell)
         hit = self._fields.get(key)
         if hit is None:
-            hit = self._recent.get((mobility, cell))
+            hit = self._recent.get((owner, mobility, cell))
             if hit is not None and self.time_s - hit[0] <= self.field_reuse_s:
                 return hit[1]
         else:
@@ -113,7 +116,7 @@ class World:
             self._fields.clear()
             self._recent.clear()
         self._fields[key] = (self.time_s, f)
-        self._recent[(mobility, cell)] = (self.time_s, f)
+        self._recent[(owner, mobility, cell)] = (self.time_s, f)
         return f
 
     # -- commands ------------------------------------------------------------------------
