@@ -1,14 +1,14 @@
-"""Benchmark of the team simulation against the dissertation's table 2.6.
+"""Benchmark of the team simulation against the dissertation's table 2.6 and its claims.
 
-    python bench/teamsim.py [--runs 5] [--jobs 2] [--json]
+    python bench/teamsim.py [--runs 10] [--jobs 2] [--json]
 
-Figures, each printed beside its target:
-- reproduction: over the seeds, every column orders case 3 < case 2 < case 1 (the paper
-  has every pair apart by more than 5 %), and "3D map complete" case 1 / case 3 lies within
-  30 % of the paper's 3400 / 1750;
-- speed: one case-3 mission at least 100 times faster than simulated time on one core
-  (measured on this process's CPU time, and on the wall clock), and the five-run table
-  (15 missions) in under five minutes of wall clock.
+Figures, each printed beside its target (issue 14):
+- cells: each of the table's 15 cells (mean over the seeds) within 25 % of the paper's
+  (goal 15 %);
+- orders: in every column, case 3 < case 2 < case 1 on at least 8 of 10 seeds (goal 10);
+- ablations: every claim resolved (its interval excludes zero) or reported as not resolved;
+- speed: the 10-seed table and ablations together in under 10 minutes of wall clock, and
+  one case-3 mission at least 100 times faster than simulated time.
 """
 
 from __future__ import annotations
@@ -24,12 +24,12 @@ from pathlib import Path
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
-from teamsim.cli import table  # noqa: E402
+from teamsim.cli import ablations, table  # noqa: E402
 from teamsim.config import load_config  # noqa: E402
 from teamsim.metrics import COLUMNS, PAPER  # noqa: E402
 from teamsim.simulation import Simulation  # noqa: E402
 
-PAPER_RATIO = PAPER["1"]["map_3d_complete_s"] / PAPER["3"]["map_3d_complete_s"]
+TOLERANCE, GOAL = 0.25, 0.15
 
 
 def speed(seed: int = 1) -> dict[str, float]:
@@ -37,70 +37,72 @@ def speed(seed: int = 1) -> dict[str, float]:
     wall0, cpu0 = time.perf_counter(), time.process_time()
     sim.run()
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-    return {
-        "case3_sim_s": sim.time_s,
-        "case3_wall_s": wall,
-        "case3_cpu_s": cpu,
-        "case3_speedup_cpu": sim.time_s / cpu,
-        "case3_speedup_wall": sim.time_s / wall,
-    }
+    return {"case3_sim_s": sim.time_s, "case3_speedup_cpu": sim.time_s / cpu,
+            "case3_speedup_wall": sim.time_s / wall}  # fmt: skip
 
 
-def apart(a: float, b: float) -> bool:
-    return abs(a - b) > 0.05 * max(a, b)
-
-
-def reproduction(obj: dict) -> dict[str, object]:
-    cases = obj["cases"]
-    orders = {}
-    for col in COLUMNS:
-        ours = [cases[c][col] for c in ("1", "2", "3")]
-        paper = [PAPER[c][col] for c in ("1", "2", "3")]
-        ok = all(v is not None for v in ours)
-        for hi, lo in ((0, 1), (1, 2)):
-            if ok and apart(paper[hi], paper[lo]):
-                ok = ours[lo] < ours[hi]
-        orders[col] = ok
-    c1, c3 = cases["1"]["map_3d_complete_s"], cases["3"]["map_3d_complete_s"]
-    ratio = None if not c1 or not c3 else c1 / c3
-    return {
-        "orders": orders,
-        "all_columns_order": all(orders.values()),
-        "map3d_ratio": ratio,
-        "map3d_ratio_paper": PAPER_RATIO,
-        "map3d_ratio_within_30pct": ratio is not None and abs(ratio / PAPER_RATIO - 1) <= 0.30,
-    }
+def cells(obj: dict) -> list[dict[str, object]]:
+    out = []
+    for case, row in obj["cases"].items():
+        for col in COLUMNS:
+            ours, paper = row[col], PAPER[case][col]
+            off = None if ours is None else ours / paper - 1
+            out.append({"case": case, "column": col, "ours": ours, "paper": paper, "off": off,
+                        "ci95": row[col + "_ci95"],
+                        "within_25pct": off is not None and abs(off) <= TOLERANCE,
+                        "within_15pct": off is not None and abs(off) <= GOAL})  # fmt: skip
+    return out
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--runs", type=int, default=5)
+    parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    fast = speed()
     t0 = time.perf_counter()
-    obj = table(args.runs, args.jobs, None)
-    table_s = time.perf_counter() - t0
-    rep = reproduction(obj)
-    figures = {**fast, "table_wall_s": table_s, "table_runs": args.runs, "table_jobs": args.jobs,
-               **rep, "cases": obj["cases"]}  # fmt: skip
+    tab = table(args.runs, args.jobs, None)
+    abl = ablations(args.runs, "3", args.jobs, None)
+    batch_s = time.perf_counter() - t0
+    fast = speed()
+    rows = cells(tab)
+    need = -(-8 * args.runs // 10)  # 8 of 10, scaled to the seeds run
+    orders = {c: tab["orders"][c]["held"] for c in COLUMNS}
+    claims = {n: v["verdict"] for n, v in abl["variants"].items() if "verdict" in v}
+    figures = {
+        "runs": args.runs, "jobs": args.jobs, "batch_wall_s": batch_s, **fast,
+        "cells": rows, "cells_within_25pct": sum(bool(r["within_25pct"]) for r in rows),
+        "cells_within_15pct": sum(bool(r["within_15pct"]) for r in rows),
+        "orders_held": orders, "orders_needed": need,
+        "orders_ok": sum(v >= need for v in orders.values()),
+        "claims": claims,
+        "claims_resolved": sum(v != "not resolved at this N" for v in claims.values()),
+    }  # fmt: skip
     if args.json:
         print(json.dumps(figures))
         return
-    print(f"{'figure':<44}{'ours':>12}{'target':>16}")
-    for col in COLUMNS:
-        row = [obj["cases"][c][col] for c in ("1", "2", "3")]
-        shown = "/".join("-" if v is None else f"{v:.0f}" for v in row)
-        paper = "/".join(str(PAPER[c][col]) for c in ("1", "2", "3"))
-        verdict = "ok" if rep["orders"][col] else "MISSES"  # type: ignore[index]
-        print(f"{col + ' case 1/2/3 [s]':<44}{shown:>18}  paper {paper}  order 3<2<1: {verdict}")
-    ratio = rep["map3d_ratio"]
-    print(f"{'3D map case1/case3':<44}{(ratio or 0):>12.2f}{f'{PAPER_RATIO:.2f} +-30%':>16}")
+    print(f"{'cell (mean of ' + str(args.runs) + ' seeds) [s]':<40}{'ours':>8}{'paper':>8}"
+          f"{'off':>8}  target +-25% (goal 15%)")  # fmt: skip
+    for r in rows:
+        ours = "-" if r["ours"] is None else f"{r['ours']:.0f}"
+        off = "-" if r["off"] is None else f"{100 * r['off']:+.0f}%"  # type: ignore[operator]
+        mark = "ok" if r["within_25pct"] else "MISSES"
+        print(f"{'case ' + str(r['case']) + ' ' + str(r['column']):<40}{ours:>8}"
+              f"{r['paper']:>8}{off:>8}  {mark}")  # fmt: skip
+    print(f"{'cells within 25%':<40}{figures['cells_within_25pct']:>8}{'15 of 15':>16}")
+    print(f"{'cells within 15% (goal)':<40}{figures['cells_within_15pct']:>8}{'15 of 15':>16}")
+    for col, held in orders.items():
+        mark = "ok" if held >= need else "MISSES"
+        print(f"{'order 3<2<1, ' + col:<40}{held:>5} of {args.runs}"
+              f"{'>= ' + str(need):>10}  {mark}")  # fmt: skip
+    for name, v in claims.items():
+        print(f"{'claim: ' + name:<40}{v:>24}")
+    print(f"{'claims resolved':<40}{figures['claims_resolved']:>8} of {len(claims)}"
+          f"   target: resolved or reported not resolved")  # fmt: skip
+    print(f"{'table + ablations, wall clock [s]':<40}{batch_s:>8.0f}{'< 600':>16}")
     for key, label in (("cpu", "CPU time"), ("wall", "wall clock")):
-        figure = fast[f"case3_speedup_{key}"]
-        print(f"{f'case-3 speed-up, {label} (x real time)':<44}{figure:>12.0f}{'>= 100':>16}")
-    print(f"{'five-run table, wall clock [s]':<44}{table_s:>12.0f}{'< 300':>16}")
+        print(f"{'case-3 speed-up, ' + label + ' (x)':<40}"
+              f"{fast['case3_speedup_' + key]:>8.0f}{'>= 100':>16}")  # fmt: skip
 
 
 if __name__ == "__main__":

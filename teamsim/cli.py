@@ -1,8 +1,9 @@
 """``teamsim``: run a mission, print the paper's table beside ours, run the ablations.
 
 teamsim run --case 3 --seed 1 --out runs/c3   # metrics.json, PNG plots, replay.jsonl.gz
-teamsim table --runs 5 [--json] [--jobs 2]    # our table 2.6 beside the paper's
-teamsim ablations --runs 2 [--case 3]         # without HF / UHF / optical, jamming, smoke
+teamsim table --runs 10 [--json] [--jobs 2]   # our table 2.6 beside the paper's, 95% intervals
+teamsim ablations --runs 10 [--case 3]        # each claim tested: difference and verdict
+teamsim params [--json]                       # every parameter and where it comes from
 """
 
 from __future__ import annotations
@@ -11,39 +12,14 @@ import argparse
 import gzip
 import json
 import sys
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
+from teamsim import report
 from teamsim.config import ConfigError, default_dict, load_config
 from teamsim.configload import deep_merge
-from teamsim.metrics import COLUMNS, PAPER, column_means
+from teamsim.provenance import floor_area_m2, provenance
 from teamsim.simulation import Simulation
-
-HEADERS = ("occupancy grid", "imaging complete", "first images", "all images", "3D map")
-
-
-def _jammer(data: dict[str, Any]) -> dict[str, Any]:
-    jam = {"x": 9.0, "y": 6.0, "channels": ["hf", "uhf"], "power_w": 1e-2}
-    return deep_merge(data, {"noise_sources": [*data["noise_sources"], jam]})
-
-
-def _smoke(data: dict[str, Any]) -> dict[str, Any]:
-    return deep_merge(
-        data, {"building": {"smoke_rooms": 5}, "transmissivity": {"optical": {"smoke": 0.7}}}
-    )
-
-
-ABLATIONS: dict[str, Callable[[dict[str, Any]], dict[str, Any]]] = {
-    "baseline": lambda d: d,
-    "no HF": lambda d: deep_merge(d, {"disabled_channels": ["hf"]}),
-    "no UHF": lambda d: deep_merge(d, {"disabled_channels": ["uhf"]}),
-    "no optical": lambda d: deep_merge(d, {"disabled_channels": ["optical"]}),
-    "jamming": _jammer,
-    "smoke": _smoke,
-    "no skip rule": lambda d: deep_merge(d, {"exploration": {"skip_others": False}}),
-}
 
 
 def _config_dict(path: str | None) -> dict[str, Any]:
@@ -53,67 +29,25 @@ def _config_dict(path: str | None) -> dict[str, Any]:
     return data
 
 
-def run_mission(job: tuple[dict[str, Any], str, int]) -> dict[str, Any]:
-    """Run one mission to its end; returns its result without the bulky series."""
-    from teamsim.config import config_from_dict
-
-    data, case, seed = job
-    result = Simulation(config_from_dict(data, case), seed).run()
-    return {k: v for k, v in result.items() if k not in ("series", "links", "events")}
-
-
-def _run_all(jobs: list[tuple[dict[str, Any], str, int]], workers: int) -> list[dict[str, Any]]:
-    if workers <= 1:
-        return [run_mission(j) for j in jobs]
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(run_mission, jobs))
-
-
-def _fmt(v: float | None) -> str:
-    return "   -  " if v is None else f"{v:6.0f}"
-
-
 def table(runs: int, workers: int, config: str | None) -> dict[str, Any]:
-    """Means over seeds 1..runs of each case, beside the paper's table 2.6."""
-    data = _config_dict(config)
-    jobs = [(data, case, seed) for case in ("1", "2", "3") for seed in range(1, runs + 1)]
-    results = _run_all(jobs, workers)
-    cases = {}
-    for case in ("1", "2", "3"):
-        mine = [r for r in results if r["case"] == case]
-        cases[case] = {**column_means(mine), "runs": len(mine)}
-    return {"cases": cases, "paper": PAPER}
-
-
-def print_table(obj: dict[str, Any]) -> None:
-    print("case  " + "  ".join(f"{h:>22}" for h in HEADERS))
-    print("      " + "  ".join(f"{'ours':>10} {'paper':>11}" for _ in HEADERS))
-    for case, row in obj["cases"].items():
-        cells = [f"{_fmt(row[c]):>10} {PAPER[case][c]:>11}" for c in COLUMNS]
-        print(f"{case:<6}" + "  ".join(cells))
+    """Our table 2.6 over seeds 1..runs (see ``report.table``)."""
+    return report.table(runs, workers, _config_dict(config))
 
 
 def ablations(runs: int, case: str, workers: int, config: str | None) -> dict[str, Any]:
-    base = _config_dict(config)
-    jobs = [(fn(base), case, seed) for fn in ABLATIONS.values() for seed in range(1, runs + 1)]
-    results = _run_all(jobs, workers)
-    out = {}
-    for k, name in enumerate(ABLATIONS):
-        mine = results[k * runs : (k + 1) * runs]
-        out[name] = {**column_means(mine), "ended": sorted({str(r["end_reason"]) for r in mine})}
-    return {"case": case, "runs": runs, "variants": out}
+    """The ablations over seeds 1..runs (see ``report.ablations``)."""
+    return report.ablations(runs, case, workers, _config_dict(config))
 
 
-def print_ablations(obj: dict[str, Any]) -> None:
-    print(f"ablations, case {obj['case']}, mean of {obj['runs']} runs (s; - = never reached)")
-    print(f"{'variant':<12}" + "".join(f"{h:>18}" for h in HEADERS) + "  ended")
-    for name, row in obj["variants"].items():
-        print(
-            f"{name:<12}"
-            + "".join(f"{_fmt(row[c]):>18}" for c in COLUMNS)
-            + "  "
-            + "; ".join(row["ended"])
-        )
+def print_params(config: str | None) -> None:
+    rows = provenance(_config_dict(config))
+    for kind in ("paper", "derived", "invented", "unlisted"):
+        mine = [r for r in rows if r["source"] == kind]
+        if mine:
+            print(f"{kind} ({len(mine)})")
+        for r in mine:
+            print(f"  {r['parameter']:<38} {json.dumps(r['value']):<14} {r['how']}")
+    print(f"floor area by eq. 2.5: {floor_area_m2():.0f} m^2 of reachable floor")
 
 
 def run_one(
@@ -158,14 +92,16 @@ def main(argv: list[str] | None = None) -> int:
     p_run.add_argument("--out", type=Path)
     p_run.add_argument("--replay-every", type=float, default=20.0, help="simulated s per frame")
     p_tab = sub.add_parser("table", help="our table 2.6 beside the paper's")
-    p_tab.add_argument("--runs", type=int, default=5)
+    p_tab.add_argument("--runs", type=int, default=10)
     p_tab.add_argument("--json", action="store_true")
     p_tab.add_argument("--ablations", action="store_true", help="the ablation table instead")
     p_abl = sub.add_parser("ablations", help="the effect of losing a channel, jamming, smoke")
-    p_abl.add_argument("--runs", type=int, default=2)
+    p_abl.add_argument("--runs", type=int, default=10)
     p_abl.add_argument("--case", default="3", choices=("1", "2", "3"))
     p_abl.add_argument("--json", action="store_true")
-    for p in (p_run, p_tab, p_abl):
+    p_par = sub.add_parser("params", help="every parameter and where it comes from")
+    p_par.add_argument("--json", action="store_true")
+    for p in (p_run, p_tab, p_abl, p_par):
         p.add_argument("--config", help="JSON file merged over the defaults")
     for p in (p_tab, p_abl):
         p.add_argument("--jobs", type=int, default=1, help="worker processes")
@@ -175,13 +111,19 @@ def main(argv: list[str] | None = None) -> int:
             result = run_one(args.case, args.seed, args.out, args.config, args.replay_every)
             print(json.dumps({"metrics": result["metrics"], "end_reason": result["end_reason"],
                               "unreachable": result["unreachable"]}, indent=1))  # fmt: skip
+        elif args.cmd == "params":
+            if args.json:
+                rows = provenance(_config_dict(args.config))
+                print(json.dumps({"parameters": rows, "floor_area_m2": floor_area_m2()}))
+            else:
+                print_params(args.config)
         elif args.cmd == "ablations" or args.ablations:
             obj = ablations(args.runs, getattr(args, "case", "3"), args.jobs, args.config)
-            print(json.dumps(obj)) if args.json else print_ablations(obj)
+            print(json.dumps(obj)) if args.json else report.print_ablations(obj)
         else:
             obj = table(args.runs, args.jobs, args.config)
-            print(json.dumps(obj)) if args.json else print_table(obj)
-    except (ConfigError, OSError, json.JSONDecodeError) as exc:
+            print(json.dumps(obj)) if args.json else report.print_table(obj)
+    except (ConfigError, OSError, json.JSONDecodeError, ValueError) as exc:
         print(f"teamsim: {exc}", file=sys.stderr)
         return 2
     return 0

@@ -159,7 +159,9 @@ class Simulation:
             self.end_reason = "time limit reached"
         else:
             busy = any(a.active is not None for a in w.agents if a is not w.base)
-            if busy or not w.cloud.idle() or w.base_mb > 0:
+            # the cloud still "processing" by the paper's rule: not idle
+            due = ms["all_images_to_base_s"] is not None and ms["map_3d_complete_s"] is None
+            if busy or due or not w.cloud.idle() or w.base_mb > 0:
                 self._idle_since = None
             elif self._idle_since is None:
                 self._idle_since = w.time_s

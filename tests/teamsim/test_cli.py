@@ -34,14 +34,29 @@ def test_run_writes_metrics_plots_and_a_replay(
 def test_table_json_has_the_issues_shape(
     tiny_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(["table", "--runs", "1", "--json", "--config", str(tiny_file)]) == 0
+    assert main(["table", "--runs", "2", "--json", "--config", str(tiny_file)]) == 0
     obj = json.loads(capsys.readouterr().out)
-    assert set(obj) == {"cases", "paper"}
+    assert set(obj) == {"cases", "paper", "orders", "runs"}
     assert set(obj["cases"]) == {"1", "2", "3"} and set(obj["paper"]) == {"1", "2", "3"}
     for case in obj["cases"].values():
         assert set(COLUMNS) <= set(case)
-        assert all(isinstance(case[c], float) for c in COLUMNS)
+        for c in COLUMNS:  # today's key keeps the mean; the interval sits beside it
+            assert case[c] == pytest.approx(sum(case["per_seed"][c]) / 2)
+            lo, hi = case[c + "_ci95"]
+            assert lo <= case[c] <= hi
+        assert case["map_3d_blocks_s"] is not None, "the block model is reported beside"
     assert obj["paper"]["1"]["map_3d_complete_s"] == 3400
+    for col in COLUMNS:
+        assert 0 <= obj["orders"][col]["held"] <= obj["orders"][col]["of"] == 2
+
+
+def test_table_prints_intervals_and_orders(
+    tiny_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["table", "--runs", "2", "--config", str(tiny_file)]) == 0
+    out = capsys.readouterr().out
+    assert "95% interval" in out and "seeds holding it" in out
+    assert "3D map, blocks*" in out and "paper's rule" in out
 
 
 def test_a_bad_config_file_is_reported(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -63,10 +78,34 @@ def test_ablations_show_what_each_channel_buys(
         "no HF",
         "no UHF",
         "no optical",
+        "no mules",
         "jamming",
         "smoke",
         "no skip rule",
     }
     assert variants["baseline"]["map_3d_complete_s"] is not None
-    assert variants["no optical"]["first_images_to_base_s"] is None, "pictures need optical"
-    assert variants["no optical"]["ended"] != ["3D map complete"]
+    # without optical the pictures still arrive, over WiFi, and later
+    assert variants["no optical"]["ended"] == ["3D map complete"]
+    slow = variants["no optical"]["all_images_to_base_s"]
+    assert slow > variants["baseline"]["all_images_to_base_s"]
+    for name, row in variants.items():
+        if name == "baseline":
+            continue
+        assert row["section"] and row["claim"] and row["metric"] in COLUMNS
+        # one seed gives no interval: a difference claim cannot be resolved
+        expected = {"later": {"not resolved at this N"}, "completes": {"holds", "does not hold"}}
+        assert row["verdict"] in expected[row["expect"]], name
+
+
+def test_params_lists_every_parameter_with_its_source(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["params", "--json"]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    rows = {r["parameter"]: r for r in obj["parameters"]}
+    assert {r["source"] for r in rows.values()} <= {"paper", "derived", "invented"}
+    assert rows["kinds.ugv.camera.data_rate_mbs"]["source"] == "paper"
+    assert rows["building.width_m"]["source"] == "derived"
+    assert obj["floor_area_m2"] == pytest.approx(150.0)
+    assert main(["params"]) == 0
+    assert "invented (" in capsys.readouterr().out

@@ -6,11 +6,14 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from teamsim.config import ConfigError, config_from_dict, default_dict, load_config
 from teamsim.metrics import COLUMNS
+from teamsim.revisions import Revision
 from teamsim.simulation import Simulation
+from teamsim.world import empty_occupancy
 from tests.teamsim.conftest import SMALL
 
 
@@ -30,6 +33,11 @@ def test_each_case_maps_images_and_delivers_everything(results: dict, case: str)
     assert all(m[c] is not None for c in COLUMNS), m
     assert m["first_images_to_base_s"] <= m["all_images_to_base_s"] < m["map_3d_complete_s"]
     assert m["imaging_complete_s"] <= m["all_images_to_base_s"]
+    # the paper's rule (section 2.5): 1000 s after the first pictures reach the cloud, and
+    # not before the last ones have; our block model is the second figure
+    rule = max(m["first_images_to_base_s"] + 1000.0, m["all_images_to_base_s"])
+    assert m["map_3d_complete_s"] == rule
+    assert m["map_3d_blocks_s"] > m["all_images_to_base_s"]
     assert r["base_received_mb"] == pytest.approx(r["recorded_mb"], rel=1e-6), "no picture lost"
 
 
@@ -91,3 +99,46 @@ def test_a_plain_dict_config_picks_its_case() -> None:
     data["case"] = "2"
     sim = Simulation(data, seed=1)
     assert [a.kind for a in sim.world.agents] == ["base", "ugv", "ugv"]
+
+
+def test_without_optical_pictures_go_over_wifi_at_11_mbps(tiny_file: Path) -> None:
+    cfg = load_config("1", path=tiny_file, overrides={"disabled_channels": ["optical"]})
+    r = Simulation(cfg, seed=1).run()
+    assert r["end_reason"] == "3D map complete"
+    assert r["base_received_mb"] == pytest.approx(r["recorded_mb"], rel=1e-6)
+    m = r["metrics"]
+    # one rover unloads everything at the end: the transfer lasts its size over 11 Mbps
+    wifi_s = r["recorded_mb"] * 8e6 / 11e6
+    took = m["all_images_to_base_s"] - m["first_images_to_base_s"]
+    assert wifi_s - 2.0 <= took <= 1.2 * wifi_s + 5.0
+
+
+def test_without_mules_no_drone_is_sent_and_pictures_come_home_with_the_rovers(
+    small: dict,
+) -> None:
+    small["mission"] = {"mules": False}
+    r = Simulation(load_config("3", overrides=small), seed=4).run()
+    kinds = {e["command"]["kind"] for e in r["events"] if e["event"] == "issued"}
+    assert "mule" not in kinds and r["end_reason"] == "3D map complete"
+
+
+def test_the_mules_start_once_the_base_has_the_whole_grid(results: dict) -> None:
+    r = results["3"]
+    mules = [
+        e["t"] for e in r["events"] if e["event"] == "issued" and e["command"]["kind"] == "mule"
+    ]
+    assert mules, "the drone is sent as a mule"
+    assert min(mules) >= r["metrics"]["occupancy_grid_s"] - 1.0
+
+
+def test_a_reused_distance_field_is_the_asking_agents_own(small: dict) -> None:
+    """A field from a cell on another agent's map (which may not know the cell's
+    surroundings) must not be reused for this agent's map."""
+    sim = Simulation(load_config("2", overrides=small), seed=1)
+    sim.run(30.0)
+    w = sim.world
+    rover = w.by_name["ugv1"]
+    here = rover.cell(w.building)
+    blank = Revision("blank", empty_occupancy(rover.occ.data.shape))
+    assert np.isfinite(w.field("ground", blank, here, "ugv2")).sum() == 1
+    assert np.isfinite(w.field("ground", rover.occ, here, "ugv1")).sum() > 10
