@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import sys
 import time
 from pathlib import Path
@@ -24,12 +25,20 @@ from pathlib import Path
 _HERE = Path(__file__).resolve().parent
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 
+from teamsim import report  # noqa: E402
 from teamsim.cli import ablations, table  # noqa: E402
 from teamsim.config import load_config  # noqa: E402
 from teamsim.metrics import COLUMNS, PAPER  # noqa: E402
 from teamsim.simulation import Simulation  # noqa: E402
 
 TOLERANCE, GOAL = 0.25, 0.15
+
+
+def _cpu() -> float:
+    """CPU seconds of this process and its finished workers: on a machine others share,
+    the wall clock says as much about them as about us."""
+    me, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN))
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def speed(seed: int = 1) -> dict[str, float]:
@@ -59,18 +68,20 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=10)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--full", action="store_true", help="also print the table and ablations")
     args = parser.parse_args()
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), _cpu()
     tab = table(args.runs, args.jobs, None)
     abl = ablations(args.runs, "3", args.jobs, None)
-    batch_s = time.perf_counter() - t0
+    batch_s, batch_cpu_s = time.perf_counter() - t0, _cpu() - cpu0
     fast = speed()
     rows = cells(tab)
     need = -(-8 * args.runs // 10)  # 8 of 10, scaled to the seeds run
     orders = {c: tab["orders"][c]["held"] for c in COLUMNS}
     claims = {n: v["verdict"] for n, v in abl["variants"].items() if "verdict" in v}
     figures = {
-        "runs": args.runs, "jobs": args.jobs, "batch_wall_s": batch_s, **fast,
+        "runs": args.runs, "jobs": args.jobs, "batch_wall_s": batch_s,
+        "batch_cpu_s": batch_cpu_s, **fast,
         "cells": rows, "cells_within_25pct": sum(bool(r["within_25pct"]) for r in rows),
         "cells_within_15pct": sum(bool(r["within_15pct"]) for r in rows),
         "orders_held": orders, "orders_needed": need,
@@ -81,6 +92,10 @@ def main() -> None:
     if args.json:
         print(json.dumps(figures))
         return
+    if args.full:
+        report.print_table(tab)
+        report.print_ablations(abl)
+        print()
     print(f"{'cell (mean of ' + str(args.runs) + ' seeds) [s]':<40}{'ours':>8}{'paper':>8}"
           f"{'off':>8}  target +-25% (goal 15%)")  # fmt: skip
     for r in rows:
@@ -100,6 +115,10 @@ def main() -> None:
     print(f"{'claims resolved':<40}{figures['claims_resolved']:>8} of {len(claims)}"
           f"   target: resolved or reported not resolved")  # fmt: skip
     print(f"{'table + ablations, wall clock [s]':<40}{batch_s:>8.0f}{'< 600':>16}")
+    print(
+        f"{'table + ablations, CPU time [s]':<40}{batch_cpu_s:>8.0f}"
+        f"{'< ' + str(600 * args.jobs):>16}  (the wall target on {args.jobs} free cores)"
+    )
     for key, label in (("cpu", "CPU time"), ("wall", "wall clock")):
         print(f"{'case-3 speed-up, ' + label + ' (x)':<40}"
               f"{fast['case3_speedup_' + key]:>8.0f}{'>= 100':>16}")  # fmt: skip
