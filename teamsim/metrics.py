@@ -61,10 +61,11 @@ class Recorder:
             held = sum(a.storage_mb for a in w.agents if a is not w.base)
             if held < 1.0 and not any(a.memo.get("camera_on") for a in w.agents):
                 ms["all_images_to_base_s"] = t
-        delivered = ms["all_images_to_base_s"] is not None and w.base_mb < 1e-9
+        last = ms["all_images_to_base_s"]
+        delivered = last is not None and w.base_mb < 1e-9
         first = w.cloud.first_upload_s
-        if ms["map_3d_complete_s"] is None and delivered and first is not None:
-            due = max(first + w.config.cloud.paper_processing_s, ms["all_images_to_base_s"])
+        if ms["map_3d_complete_s"] is None and delivered and last is not None and first is not None:
+            due = max(first + w.config.cloud.paper_processing_s, last)
             if t >= due:
                 ms["map_3d_complete_s"] = due
         if ms[BLOCKS] is None and delivered and w.cloud.idle():

@@ -31,7 +31,7 @@ def test_run_writes_metrics_plots_and_a_replay(
     assert frames[0]["time_s"] == 0 and frames[-1]["done"]
 
 
-def test_table_json_has_the_issues_shape(
+def test_table_json_has_the_issues_shape_and_the_print_its_intervals(
     tiny_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert main(["table", "--runs", "2", "--json", "--config", str(tiny_file)]) == 0
@@ -48,11 +48,7 @@ def test_table_json_has_the_issues_shape(
     assert obj["paper"]["1"]["map_3d_complete_s"] == 3400
     for col in COLUMNS:
         assert 0 <= obj["orders"][col]["held"] <= obj["orders"][col]["of"] == 2
-
-
-def test_table_prints_intervals_and_orders(
-    tiny_file: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+    # the same missions again (computed once per process), printed for a reader
     assert main(["table", "--runs", "2", "--config", str(tiny_file)]) == 0
     out = capsys.readouterr().out
     assert "95% interval" in out and "seeds holding it" in out
