@@ -67,6 +67,18 @@ class LocalizerSettings(_Strict):
     tuning: str | None = None  # a localization tuning JSON file (localization/config/)
 
 
+class SerialSettings(_Strict):
+    """The Arduino of `--backend serial:PORT`: the wheels, the encoders, the link's pace."""
+
+    baud: int = Field(default=115200, gt=0)
+    wheel_radius_m: PositiveFloat = 0.05
+    half_track_m: PositiveFloat = 0.1
+    encoder_ticks_per_rev: PositiveFloat = 360.0  # quadrature edges a wheel revolution
+    max_wheel_rad_s: PositiveFloat = 12.0  # a wheel's speed at full PWM
+    report_hz: int = Field(default=50, ge=1, le=100)
+    handshake_timeout_s: PositiveFloat = 5.0
+
+
 class RoverConfig(_Strict):
     yard: str = Field(default="mini", min_length=1)
     start: tuple[float, float, float] | None = None  # x [m], y [m], heading [deg]; None: yard's
@@ -74,6 +86,7 @@ class RoverConfig(_Strict):
     fixed_camera: str | None = None
     camera: CameraSettings = CameraSettings()
     localizer: LocalizerSettings = LocalizerSettings()
+    serial: SerialSettings = SerialSettings()
     max_speed_mps: PositiveFloat = 0.5
     default_speed_mps: PositiveFloat = 0.2
     turn_rate_dps: PositiveFloat = 45.0

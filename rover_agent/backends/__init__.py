@@ -10,9 +10,10 @@ from rover_agent.backends.base import (
     DriveReading,
 )
 from rover_agent.backends.none import make_none
+from rover_agent.backends.serial_backend import make_serial
 from rover_agent.backends.sim import make_sim
 
-BACKENDS: dict[str, BackendFactory] = {"sim": make_sim, "none": make_none}
+BACKENDS: dict[str, BackendFactory] = {"sim": make_sim, "none": make_none, "serial": make_serial}
 
 
 def make_backend(spec: str, context: BackendContext) -> DriveBackend:
