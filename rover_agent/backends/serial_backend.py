@@ -116,10 +116,11 @@ class SerialBackend:
         return self._reading(dt)
 
     def _reading(self, dt: float) -> DriveReading:
-        span = self._ms / 1000.0 if self._ms > 0 else dt
+        # over the firmware's own clock; no report since the last call is no motion in no time
         odometry = WheelOdometry(
-            span, self._ticks[0] * self.rad_per_tick, self._ticks[1] * self.rad_per_tick
-        )
+            self._ms / 1000.0, self._ticks[0] * self.rad_per_tick,
+            self._ticks[1] * self.rad_per_tick,
+        )  # fmt: skip
         self._ticks, self._ms = [0, 0], 0
         health: Health = "ok"
         message = ""

@@ -227,6 +227,7 @@ class SerialProtocol:
         self._seq = 0
         self._pending: OrderedDict[int, str] = OrderedDict()
         self._expected_rx: int | None = None
+        self._joining = False  # just opened: the first line may be the tail of one
 
     # ---- commands (host to firmware) ----
 
@@ -265,16 +266,24 @@ class SerialProtocol:
         return self._command("P")
 
     def reset_link(self) -> None:
-        """The port was closed (cable pulled): forget what was in flight, shake hands again."""
+        """The port was (re)opened: forget what was in flight, shake hands again, and skip
+        the partial line the port may open in the middle of."""
         self.state = State.HANDSHAKING
         self._reader = LineReader()
         self._pending.clear()
         self._expected_rx = None
+        self._joining = True
 
     # ---- what the firmware sends ----
 
     def receive(self, data: bytes) -> list[Event]:
         events: list[Event] = []
+        if self._joining:
+            # A port opened mid-line: drop everything up to the first newline, uncounted.
+            newline = data.find(b"\n")
+            if newline < 0:
+                return events
+            data, self._joining = data[newline + 1 :], False
         for line in self._reader.feed(data):
             frame = line if isinstance(line, LineError) else parse_line(line)
             if isinstance(frame, LineError):

@@ -8,6 +8,7 @@ back" makes a new pty behind the same path.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import os
 import pty
@@ -134,7 +135,7 @@ def simavr_missing() -> str | None:
     for tool, package in (("avr-gcc", "gcc-avr"), ("cc", "gcc")):
         if shutil.which(tool) is None:
             return f"{tool} is not installed (Debian package {package})"
-    if not Path("/usr/include/avr/io.h").exists():
+    if not Path("/usr/lib/avr/include/avr/io.h").exists():
         return "avr-libc is not installed (Debian package avr-libc)"
     if not Path("/usr/include/simavr/sim_avr.h").exists():
         return "simavr's headers are not installed (Debian package libsimavr-dev)"
@@ -160,7 +161,11 @@ class EmulatedRover:
             stderr=subprocess.DEVNULL, text=True, bufsize=1,
         )  # fmt: skip
         assert self.process.stdout is not None
-        first = self.process.stdout.readline()
+        first = ""
+        for _ in range(20):  # simavr says a few things of its own first
+            first = self.process.stdout.readline()
+            if first.startswith("PTY ") or not first:
+                break
         if not first.startswith("PTY "):
             self.close()
             raise RuntimeError(f"the simavr harness did not start: {first!r}")
@@ -185,12 +190,12 @@ class EmulatedRover:
         self.process.stdin.write(text + "\n")
         self.process.stdin.flush()
 
-    def wait_motors(self, predicate, timeout: float) -> bool:  # type: ignore[no-untyped-def]
+    async def wait_motors(self, predicate, timeout: float) -> bool:  # type: ignore[no-untyped-def]
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             if predicate(self.motors):
                 return True
-            time.sleep(0.005)
+            await asyncio.sleep(0.005)
         return predicate(self.motors)
 
     def close(self) -> None:

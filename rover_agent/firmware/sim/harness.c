@@ -110,8 +110,11 @@ static avr_cycle_count_t world_step(avr_t *a, avr_cycle_count_t when, void *para
     return when + avr_usec_to_cycles(a, STEP_US);
 }
 
+static int range_now, battery_now;
+
 static void set_range(int mm)
 {
+    range_now = mm;
     /* The Sharp sensor's curve as the firmware reads it: about 27 cm per volt. */
     int millivolts = mm <= 0 ? 100 : 270000 / mm;
     avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC2), millivolts);
@@ -119,7 +122,17 @@ static void set_range(int mm)
 
 static void set_battery(int millivolts)
 {
+    battery_now = millivolts;
     avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_ADC_GETIRQ, ADC_IRQ_ADC3), millivolts / 3);
+}
+
+static void press_reset(void)
+{
+    /* simavr's reset also drops its cycle timers and the analog inputs: put them back. */
+    avr_reset(avr);
+    avr_cycle_timer_register_usec(avr, STEP_US, world_step, NULL);
+    set_range(range_now);
+    set_battery(battery_now);
 }
 
 /* Returns 0 to stop. */
@@ -145,7 +158,7 @@ static int read_commands(void)
         else if (sscanf(line, "battery %d", &value) == 1)
             set_battery(value);
         else if (strcmp(line, "reset") == 0)
-            avr_reset(avr);
+            press_reset();
         else if (strcmp(line, "quit") == 0)
             return 0;
         else

@@ -1,0 +1,119 @@
+"""The real firmware, built with avr-gcc, in simavr with its UART on a pseudo-terminal,
+driven by the real serial backend."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import pytest
+
+from rover_agent.backends.serial_backend import SerialBackend, pwm_for
+from rover_agent.config import SerialSettings
+from tests.rover_agent.serial_support import EmulatedRover, build_firmware, simavr_missing
+
+pytestmark = pytest.mark.slow
+
+MISSING = simavr_missing()
+SETTINGS = SerialSettings(handshake_timeout_s=3.0)
+
+
+@pytest.fixture(scope="module")
+def images(tmp_path_factory):
+    if MISSING:
+        pytest.skip(f"the firmware cannot be emulated here: {MISSING} (.ci/run installs it)")
+    return build_firmware(tmp_path_factory.mktemp("firmware"))
+
+
+@pytest.fixture
+async def rover(images, tmp_path):
+    elf, harness = images
+    emulated = EmulatedRover(elf, harness, tmp_path / "ttyACM0")
+    backend = SerialBackend(str(emulated.link), SETTINGS)
+    await backend.start()
+    yield emulated, backend
+    await backend.close()
+    emulated.close()
+
+
+async def drive_for(backend: SerialBackend, v: float, omega: float, seconds: float):
+    readings = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        readings.append(await backend.drive(v, omega, 0.1))
+        await asyncio.sleep(0.1)
+    return readings
+
+
+async def test_handshake_then_motors_follow_commands_and_encoders_count(rover):
+    emulated, backend = rover
+    assert backend.link.protocol.firmware == "1.0"
+    readings = await drive_for(backend, 0.3, 0.0, 1.0)
+    wheel = 0.3 / SETTINGS.wheel_radius_m
+    pwm = pwm_for(wheel, SETTINGS.max_wheel_rad_s)
+    assert emulated.motors == (pwm, pwm)
+    # the harness turns a wheel at PWM/255 of 12 rad/s; the encoders tell the backend
+    steady = [r.odometry for r in readings[4:] if r.odometry and r.odometry.dt > 0]
+    left = sum(o.left for o in steady) / sum(o.dt for o in steady)
+    assert left == pytest.approx(pwm / 255 * 12.0, rel=0.1)
+    assert readings[-1].health == "ok" and readings[-1].battery_voltage == pytest.approx(7.4, 0.05)
+    await drive_for(backend, 0.0, 0.5, 0.3)
+    left_pwm, right_pwm = emulated.motors
+    assert left_pwm < 0 < right_pwm
+    await backend.stop_motors()
+    assert await emulated.wait_motors(lambda m: m == (0, 0), 0.5)
+
+
+async def test_the_watchdog_stops_the_motors_when_commands_stop(rover):
+    emulated, backend = rover
+    await drive_for(backend, 0.3, 0.0, 0.5)
+    silent_from = time.monotonic()  # as if the cable were pulled: nothing more is sent
+    assert emulated.motors != (0, 0)
+    assert await emulated.wait_motors(lambda m: m == (0, 0), 1.5)
+    stopped_after = emulated.history[-1][0] - silent_from
+    assert 0.35 < stopped_after < 0.75, stopped_after  # 500 ms after the last command
+    deadline = time.monotonic() + 1
+    while backend.stops_by_watchdog == 0 and time.monotonic() < deadline:
+        await asyncio.sleep(0.02)
+    reading = await backend.drive(0.0, 0.0, 0.1)
+    assert reading.health == "warning" and "watchdog" in reading.health_message
+
+
+async def test_corrupted_lines_are_refused_and_nothing_is_acted_on(rover):
+    emulated, backend = rover
+    protocol = backend.link.protocol
+    good = protocol.motors(200, 200)[1]
+    backend.link._write(good[:-3] + b"00\n")  # checksum broken
+    backend.link._write(b"M 9 200 200\n")  # no checksum
+    backend.link._write(b"M " + b"9" * 200 + b"\n")  # over-long
+    backend.link._write(b"\x01\x02\x03\n")  # garbage
+    deadline = time.monotonic() + 2
+    kinds = ("checksum", "syntax", "too_long", "garbage")
+    while time.monotonic() < deadline:
+        if all(protocol.counts[f"firmware_refused_{k}"] for k in kinds):
+            break
+        await asyncio.sleep(0.02)
+    assert {k: protocol.counts[f"firmware_refused_{k}"] for k in kinds} == dict.fromkeys(kinds, 1)
+    assert emulated.motors == (0, 0)
+
+
+async def test_a_firmware_reset_is_reported_and_the_handshake_redone(rover):
+    emulated, backend = rover
+    await drive_for(backend, 0.2, 0.0, 0.3)
+    emulated.command("reset")
+    assert await emulated.wait_motors(lambda m: m == (0, 0), 1.0)
+    readings = await drive_for(backend, 0.2, 0.0, 1.0)
+    assert backend.link.protocol.counts["resets"] == 1
+    assert any("restarted" in r.health_message for r in readings)
+    assert emulated.motors != (0, 0)  # driving again after the new handshake
+
+
+async def test_the_range_sensor_stops_forward_motion(rover):
+    emulated, backend = rover
+    emulated.command("range 100")
+    readings = await drive_for(backend, 0.2, 0.0, 0.6)
+    assert emulated.motors == (0, 0)
+    assert readings[-1].collided and readings[-1].range_m == pytest.approx(0.1, abs=0.01)
+    emulated.command("range 0")
+    await drive_for(backend, 0.2, 0.0, 0.4)
+    assert emulated.motors != (0, 0)
