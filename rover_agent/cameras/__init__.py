@@ -3,9 +3,15 @@
 from __future__ import annotations
 
 from rover_agent.cameras.base import Camera, CameraContext, CameraError, CameraFactory
+from rover_agent.cameras.picamera2 import make_picamera2_camera
 from rover_agent.cameras.sim import make_sim_camera
+from rover_agent.cameras.v4l2 import make_v4l2_camera
 
-CAMERAS: dict[str, CameraFactory] = {"sim": make_sim_camera}
+CAMERAS: dict[str, CameraFactory] = {
+    "sim": make_sim_camera,
+    "v4l2": make_v4l2_camera,
+    "picamera2": make_picamera2_camera,
+}
 
 
 def make_camera(spec: str, context: CameraContext) -> Camera:
