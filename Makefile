@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 PYTEST_WORKERS ?= auto
 
-.PHONY: demo serve test lint format check-migrations browser bench clean
+.PHONY: demo serve test lint format check-migrations browser bench clean firmware
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -49,6 +49,11 @@ format: $(STAMP)
 
 bench: $(STAMP)
 	@for b in bench/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+# The rover's Arduino firmware (gcc-avr and avr-libc): rover_agent/firmware/build/rover.hex.
+# Flash it with: make -C rover_agent/firmware flash PORT=/dev/ttyACM0
+firmware:
+	$(MAKE) -C rover_agent/firmware
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
