@@ -62,7 +62,7 @@ async def measure(seconds: float) -> dict[str, float]:
             start = time.monotonic()
             while time.monotonic() - start < seconds:
                 sent = time.perf_counter()
-                await link.request(link.protocol.ping(), timeout=1.0)
+                await link.request(link.protocol.ping(), answer_within_s=1.0)
                 trips.append((time.perf_counter() - sent) * 1000.0)
                 await asyncio.sleep(0.02)
             elapsed = time.monotonic() - start
@@ -105,8 +105,11 @@ def main() -> int:
         ("command round trip p99", f"{figures['round_trip_p99_ms']:.2f} ms", "target < 20 ms"),
         ("round trips measured", f"{figures['round_trips']}", ""),
         ("sensor reports (wall clock)", f"{figures['reports_per_s_wall']:.1f} /s", "target 50"),
-        ("sensor reports (firmware clock)", f"{figures['reports_per_s_firmware_clock']:.1f} /s",
-         "target 50"),  # fmt: skip
+        (
+            "sensor reports (firmware clock)",
+            f"{figures['reports_per_s_firmware_clock']:.1f} /s",
+            "target 50",
+        ),
         ("report lines lost", f"{figures['report_lines_lost']}", "target 0"),
         ("lines refused (corrupted)", f"{figures['lines_refused']}", "target 0"),
     ]

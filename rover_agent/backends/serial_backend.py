@@ -63,6 +63,7 @@ class SerialBackend:
         self._state_message = ""
         self._notice, self._notice_until = "", 0.0
         self.stops_by_watchdog = 0
+        self.watchdog_silent_ms: int | None = None  # the last stop's, by the firmware's clock
 
     async def start(self) -> None:
         try:
@@ -91,6 +92,7 @@ class SerialBackend:
             self._warn(f"the firmware restarted ({cause}); shaking hands again")
         elif isinstance(event, WatchdogStopped):
             self.stops_by_watchdog += 1
+            self.watchdog_silent_ms = event.silent_ms
             self._warn(f"the firmware's watchdog stopped the motors ({event.silent_ms} ms silent)")
         elif isinstance(event, LineRefused | FirmwareRefusedLine | LinesLost):
             counts = self.link.protocol.counts

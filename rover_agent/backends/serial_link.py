@@ -195,7 +195,7 @@ class SerialLink:
         """Write a command from `self.protocol`; False when the port is down."""
         return self.connected and self._write(packet[1])
 
-    async def request(self, packet: tuple[int, bytes], timeout: float = 0.5) -> Event:
+    async def request(self, packet: tuple[int, bytes], answer_within_s: float = 0.5) -> Event:
         """Write a command and wait for its answer (Acked or Refused); LinkError on none."""
         if not self.connected:
             raise LinkError(f"serial port {self.port} is not connected")
@@ -206,9 +206,10 @@ class SerialLink:
             self._waiters.pop(seq, None)
             raise LinkError(f"serial port {self.port} lost")
         try:
-            return await asyncio.wait_for(waiter, timeout)
+            return await asyncio.wait_for(waiter, answer_within_s)
         except TimeoutError:
-            raise LinkError(f"serial port {self.port}: no answer in {timeout:g} s") from None
+            message = f"serial port {self.port}: no answer in {answer_within_s:g} s"
+            raise LinkError(message) from None
         finally:
             self._waiters.pop(seq, None)
 

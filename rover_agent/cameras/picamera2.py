@@ -22,7 +22,7 @@ class Picamera2Camera:
         self.name, self.model = name, model
         if camera is None:
             try:
-                from picamera2 import Picamera2  # type: ignore[import-not-found]
+                from picamera2 import Picamera2
             except ImportError:
                 raise CameraError(
                     "camera picamera2: the picamera2 library is not installed (on Raspberry "

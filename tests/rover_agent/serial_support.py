@@ -17,6 +17,7 @@ import subprocess
 import threading
 import time
 import tty
+from collections.abc import Callable
 from pathlib import Path
 
 from rover_agent.backends.serial_protocol import LineReader, encode, parse_line
@@ -130,6 +131,17 @@ class FakeFirmware:
             time.sleep(0.002)
 
 
+async def eventually(predicate: Callable[[], bool], within_s: float = 3.0) -> bool:
+    """Whether `predicate` comes true within `within_s` seconds (checked every 5 ms)."""
+    deadline = time.monotonic() + within_s
+    while True:
+        if predicate():
+            return True
+        if time.monotonic() > deadline:
+            return False
+        await asyncio.sleep(0.005)
+
+
 def simavr_missing() -> str | None:
     """Why the real firmware cannot run here, or None."""
     for tool, package in (("avr-gcc", "gcc-avr"), ("cc", "gcc")):
@@ -173,7 +185,7 @@ class EmulatedRover:
             link.unlink()
         link.symlink_to(first.split()[1])
         self.motors = (0, 0)
-        self.history: list[tuple[float, tuple[int, int]]] = []  # (wall time, motors)
+        self.history: list[tuple[float, tuple[int, int]]] = []  # (firmware ms, motors)
         self._thread = threading.Thread(target=self._watch, daemon=True)
         self._thread.start()
 
@@ -183,20 +195,17 @@ class EmulatedRover:
             parts = line.split()
             if parts and parts[0] == "MOTOR":
                 self.motors = (int(parts[2]), int(parts[3]))
-                self.history.append((time.monotonic(), self.motors))
+                self.history.append((float(parts[1]), self.motors))
 
     def command(self, text: str) -> None:
         assert self.process.stdin is not None
         self.process.stdin.write(text + "\n")
         self.process.stdin.flush()
 
-    async def wait_motors(self, predicate, timeout: float) -> bool:  # type: ignore[no-untyped-def]
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate(self.motors):
-                return True
-            await asyncio.sleep(0.005)
-        return predicate(self.motors)
+    async def wait_motors(
+        self, predicate: Callable[[tuple[int, int]], bool], within_s: float
+    ) -> bool:
+        return await eventually(lambda: predicate(self.motors), within_s)
 
     def close(self) -> None:
         with contextlib.suppress(Exception):

@@ -10,7 +10,12 @@ import pytest
 
 from rover_agent.backends.serial_backend import SerialBackend, pwm_for
 from rover_agent.config import SerialSettings
-from tests.rover_agent.serial_support import EmulatedRover, build_firmware, simavr_missing
+from tests.rover_agent.serial_support import (
+    EmulatedRover,
+    build_firmware,
+    eventually,
+    simavr_missing,
+)
 
 pytestmark = pytest.mark.slow
 
@@ -67,14 +72,16 @@ async def test_handshake_then_motors_follow_commands_and_encoders_count(rover):
 async def test_the_watchdog_stops_the_motors_when_commands_stop(rover):
     emulated, backend = rover
     await drive_for(backend, 0.3, 0.0, 0.5)
-    silent_from = time.monotonic()  # as if the cable were pulled: nothing more is sent
+    assert backend.latest is not None
+    last_seen_ms = backend.latest.ms  # a report from after the last command was sent
     assert emulated.motors != (0, 0)
-    assert await emulated.wait_motors(lambda m: m == (0, 0), 1.5)
-    stopped_after = emulated.history[-1][0] - silent_from
-    assert 0.35 < stopped_after < 0.75, stopped_after  # 500 ms after the last command
-    deadline = time.monotonic() + 1
-    while backend.stops_by_watchdog == 0 and time.monotonic() < deadline:
-        await asyncio.sleep(0.02)
+    # as if the cable were pulled: nothing more is sent. Timed on the emulated chip's clock,
+    # which runs slower than the wall's on a loaded machine.
+    assert await emulated.wait_motors(lambda m: m == (0, 0), 5.0)
+    stopped_at_ms = emulated.history[-1][0]
+    assert stopped_at_ms - last_seen_ms < 500 + 60  # within the watchdog (and a report period)
+    assert await eventually(lambda: backend.stops_by_watchdog == 1, 2.0)
+    assert 500 <= (backend.watchdog_silent_ms or 0) <= 510
     reading = await backend.drive(0.0, 0.0, 0.1)
     assert reading.health == "warning" and "watchdog" in reading.health_message
 
@@ -101,7 +108,7 @@ async def test_a_firmware_reset_is_reported_and_the_handshake_redone(rover):
     emulated, backend = rover
     await drive_for(backend, 0.2, 0.0, 0.3)
     emulated.command("reset")
-    assert await emulated.wait_motors(lambda m: m == (0, 0), 1.0)
+    assert await emulated.wait_motors(lambda m: m == (0, 0), 3.0)
     readings = await drive_for(backend, 0.2, 0.0, 1.0)
     assert backend.link.protocol.counts["resets"] == 1
     assert any("restarted" in r.health_message for r in readings)

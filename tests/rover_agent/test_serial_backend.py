@@ -10,18 +10,9 @@ import pytest
 from rover_agent.backends.base import BackendError
 from rover_agent.backends.serial_backend import SerialBackend, pwm_for
 from rover_agent.config import SerialSettings
-from tests.rover_agent.serial_support import FakeFirmware
+from tests.rover_agent.serial_support import FakeFirmware, eventually
 
 SETTINGS = SerialSettings(handshake_timeout_s=1.0)
-
-
-async def eventually(predicate, timeout: float = 3.0) -> bool:
-    deadline = asyncio.get_running_loop().time() + timeout
-    while asyncio.get_running_loop().time() < deadline:
-        if predicate():
-            return True
-        await asyncio.sleep(0.01)
-    return predicate()
 
 
 @pytest.fixture
@@ -77,7 +68,7 @@ async def test_a_pulled_cable_is_reported_and_the_link_recovers(firmware):
         assert reading.health == "error" and "lost" in reading.health_message
         assert reading.battery_voltage is None
         firmware.plug()  # a new pty behind the same path, as udev gives it
-        assert await eventually(lambda: backend.link.connected, timeout=5)
+        assert await eventually(lambda: backend.link.connected, within_s=5)
         await backend.drive(0.2, 0.0, 0.1)
         assert await eventually(lambda: firmware.motors != (0, 0))
         assert (await backend.drive(0.2, 0.0, 0.1)).health != "error"
@@ -92,7 +83,7 @@ async def test_the_fake_firmware_watchdog_stops_a_silent_host(firmware):
     try:
         await backend.drive(0.2, 0.0, 0.1)
         assert await eventually(lambda: firmware.motors != (0, 0))
-        assert await eventually(lambda: backend.stops_by_watchdog == 1, timeout=2)
+        assert await eventually(lambda: backend.stops_by_watchdog == 1, within_s=2)
         reading = await backend.drive(0.0, 0.0, 0.1)
         assert reading.health == "warning" and "watchdog" in reading.health_message
     finally:
