@@ -21,6 +21,7 @@ from localization.odometry import WheelGeometry, WheelOdometry, wheel_speeds_for
 from rover_agent.backends.base import BackendContext, BackendError, DriveReading, Health
 from rover_agent.backends.serial_link import LinkError, SerialLink
 from rover_agent.backends.serial_protocol import (
+    Acked,
     Booted,
     Event,
     FirmwareRefusedLine,
@@ -139,6 +140,15 @@ class SerialBackend:
             health=health,
             health_message=message,
         )
+
+    async def set_gripper(self, degrees: int) -> None:
+        """Turn the gripper servo to `degrees` (0..180); BackendError when it is not done."""
+        try:
+            answer = await self.link.request(self.link.protocol.gripper(degrees))
+        except (LinkError, ValueError) as error:
+            raise BackendError(f"gripper: {error}") from None
+        if not isinstance(answer, Acked):
+            raise BackendError(f"gripper: the firmware refused {degrees} degrees ({answer})")
 
     async def stop_motors(self) -> None:
         self.link.send(self.link.protocol.stop())

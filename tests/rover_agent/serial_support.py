@@ -185,6 +185,7 @@ class EmulatedRover:
             link.unlink()
         link.symlink_to(first.split()[1])
         self.motors = (0, 0)
+        self.servo_us = 0
         self.history: list[tuple[float, tuple[int, int]]] = []  # (firmware ms, motors)
         self._thread = threading.Thread(target=self._watch, daemon=True)
         self._thread.start()
@@ -196,6 +197,8 @@ class EmulatedRover:
             if parts and parts[0] == "MOTOR":
                 self.motors = (int(parts[2]), int(parts[3]))
                 self.history.append((float(parts[1]), self.motors))
+            elif parts and parts[0] == "SERVO":
+                self.servo_us = int(parts[2])
 
     def command(self, text: str) -> None:
         assert self.process.stdin is not None

@@ -124,3 +124,12 @@ async def test_the_range_sensor_stops_forward_motion(rover):
     emulated.command("range 0")
     await drive_for(backend, 0.2, 0.0, 0.4)
     assert emulated.motors != (0, 0)
+
+
+async def test_the_gripper_servo_follows_its_command(rover):
+    emulated, backend = rover
+    assert await eventually(lambda: emulated.servo_us == 1500)  # centred at boot
+    await backend.set_gripper(180)
+    assert await eventually(lambda: emulated.servo_us == 2000)  # a 2 ms pulse
+    await backend.set_gripper(0)
+    assert await eventually(lambda: emulated.servo_us == 1000)

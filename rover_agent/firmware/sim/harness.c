@@ -28,7 +28,7 @@
 
 #define MAX_WHEEL_RAD_S 12.0
 #define ENCODER_TICKS 360.0
-#define STEP_US 100
+#define STEP_US 250
 
 /* Data-space addresses on the ATmega328P. */
 #define REG_PORTB 0x25
@@ -182,7 +182,7 @@ static void on_sleep(avr_t *a, avr_cycle_count_t how_long)
     /* The firmware sleeps until its next interrupt; simavr skips the cycles, we wait them. */
     (void)a;
     (void)how_long;
-    keep_real_time(0.2);
+    keep_real_time(1.0);
 }
 
 int main(int argc, char **argv)
