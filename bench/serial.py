@@ -6,6 +6,10 @@
 2. sensor reports: the firmware set to 50 Hz, reports received per second over the run and
    lines lost (gaps in the firmware's numbering) or refused.
 
+The emulator is held to real time but cannot go faster than the machine lets it: its speed
+(the chip's clock over the wall's) is printed too. Below 1.00 the wall-clock figures measure
+the emulator, and the round trip scaled to the chip's clock estimates what a real Uno gives.
+
 Needs gcc-avr, avr-libc and libsimavr-dev (.ci/run installs them). Run:
 `.venv/bin/python bench/serial.py [--seconds S] [--json]`. The emulator is held to real time;
 on a loaded machine it falls behind, which shows as a report rate below 50 Hz.
@@ -73,6 +77,7 @@ async def measure(seconds: float) -> dict[str, float]:
                 n - counts_before.get(key, 0) for key, n in counts.items() if "refused" in key
             )
             firmware_s = ((window[-1][1].ms - window[0][1].ms) % 2**32) / 1000.0
+            speed = firmware_s / (window[-1][0] - window[0][0])
         finally:
             await link.close()
             rover.close()
@@ -80,6 +85,8 @@ async def measure(seconds: float) -> dict[str, float]:
         "round_trip_p50_ms": percentile(trips, 0.50),
         "round_trip_p99_ms": percentile(trips, 0.99),
         "round_trips": len(trips),
+        "emulator_speed": speed,
+        "round_trip_p99_chip_ms": percentile(trips, 0.99) * speed,
         "reports_per_s_wall": len(window) / elapsed,
         "reports_per_s_firmware_clock": (len(window) - 1) / firmware_s if firmware_s else 0.0,
         "report_lines_lost": lost,
@@ -104,6 +111,12 @@ def main() -> int:
         ("command round trip p50", f"{figures['round_trip_p50_ms']:.2f} ms", ""),
         ("command round trip p99", f"{figures['round_trip_p99_ms']:.2f} ms", "target < 20 ms"),
         ("round trips measured", f"{figures['round_trips']}", ""),
+        ("emulator speed (chip clock / wall clock)", f"{figures['emulator_speed']:.2f}", "1.00"),
+        (
+            "round trip p99 on the chip's clock (estimate)",
+            f"{figures['round_trip_p99_chip_ms']:.2f} ms",
+            "target < 20 ms",
+        ),
         ("sensor reports (wall clock)", f"{figures['reports_per_s_wall']:.1f} /s", "target 50"),
         (
             "sensor reports (firmware clock)",
