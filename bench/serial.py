@@ -31,7 +31,7 @@ sys.path[0] = str(ROOT)
 
 from rover_agent.backends.serial_link import SerialLink  # noqa: E402
 from rover_agent.backends.serial_protocol import Report  # noqa: E402
-from tests.rover_agent.serial_support import (  # noqa: E402
+from rover_agent.firmware.emulator import (  # noqa: E402
     EmulatedRover,
     build_firmware,
     simavr_missing,

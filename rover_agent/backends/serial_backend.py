@@ -28,6 +28,7 @@ from rover_agent.backends.serial_protocol import (
     LineRefused,
     LinesLost,
     Report,
+    ResetDetected,
     State,
     WatchdogStopped,
     tick_delta,
@@ -72,7 +73,6 @@ class SerialBackend:
         except LinkError as error:
             await self.link.close()
             raise BackendError(str(error)) from None
-        self.link.send(self.link.protocol.report_rate(self.settings.report_hz))
 
     def _on_state(self, state: str, message: str) -> None:
         log.warning("%s", message) if state != "connected" else log.info("%s", message)
@@ -91,6 +91,8 @@ class SerialBackend:
         elif isinstance(event, Booted) and event.was_ready:
             cause = BOOT_CAUSES.get(event.cause, f"cause {event.cause}")
             self._warn(f"the firmware restarted ({cause}); shaking hands again")
+        elif isinstance(event, ResetDetected):
+            self._warn(f"the firmware restarted ({event.reason}); shaking hands again")
         elif isinstance(event, WatchdogStopped):
             self.stops_by_watchdog += 1
             self.watchdog_silent_ms = event.silent_ms

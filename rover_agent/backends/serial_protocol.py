@@ -133,6 +133,13 @@ class Booted:
 
 
 @dataclass(frozen=True)
+class ResetDetected:
+    """The firmware forgot our handshake without a boot banner reaching us (it was lost)."""
+
+    reason: str
+
+
+@dataclass(frozen=True)
 class Handshaken:
     protocol: int
     firmware: str
@@ -208,8 +215,8 @@ class LinesLost:
 
 
 Event = (
-    Booted | Handshaken | VersionMismatch | Acked | Refused | Report | WatchdogStopped
-    | FirmwareRefusedLine | LineRefused | LinesLost
+    Booted | ResetDetected | Handshaken | VersionMismatch | Acked | Refused | Report
+    | WatchdogStopped | FirmwareRefusedLine | LineRefused | LinesLost
 )  # fmt: skip
 
 _SHAPES = {"B": 4, "V": 5, "A": 1, "N": 2, "T": 6, "W": 1, "E": 2}
@@ -302,8 +309,9 @@ class SerialProtocol:
             self._expected_rx = None  # the firmware numbers its lines from 0 again
         elif self._expected_rx is not None and frame.seq != self._expected_rx:
             lost = (frame.seq - self._expected_rx) % SEQ_MODULO
-            self.counts["lines_lost"] += lost
-            yield LinesLost(lost)
+            if lost < SEQ_MODULO // 2:  # backwards: the numbering restarted, nothing was lost
+                self.counts["lines_lost"] += lost
+                yield LinesLost(lost)
         self._expected_rx = (frame.seq + 1) % SEQ_MODULO
         a = frame.args
         if frame.verb == "B":
@@ -333,6 +341,11 @@ class SerialProtocol:
                 yield Refused(a[0], verb, a[1])
         elif frame.verb == "T":
             flags = a[5]
+            if self.state is State.READY and not flags & 4:
+                self.state = State.HANDSHAKING
+                self._pending.clear()
+                self.counts["resets"] += 1
+                yield ResetDetected("a report says the firmware is not handshaken")
             yield Report(a[0], a[1], a[2], a[3], a[4], bool(flags & 1), bool(flags & 2),
                          bool(flags & 4))  # fmt: skip
         elif frame.verb == "W":

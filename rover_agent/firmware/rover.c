@@ -222,6 +222,8 @@ static void refuse_line(enum frame_error kind)
     send('E', args, 2);
 }
 
+static uint8_t obstacle_near(void) { return range_mm != 0 && range_mm < OBSTACLE_MM; }
+
 static int in_range(int32_t value, int32_t low, int32_t high)
 {
     return value >= low && value <= high;
@@ -253,7 +255,12 @@ static void on_command(const frame_t *frame, uint32_t now)
             return;
         }
         watchdog_tripped = 0;
-        motor_apply((int16_t)a[0], (int16_t)a[1]);
+        if (obstacle_near() && a[0] + a[1] > 0) {
+            motor_apply(0, 0); /* not even a moment forwards into it */
+            obstacle_stop = 1;
+        } else {
+            motor_apply((int16_t)a[0], (int16_t)a[1]);
+        }
         break;
     case 'X':
         if (frame->argc != 0) {
@@ -313,7 +320,7 @@ static void safety(uint32_t now)
         send('W', args, 1);
     }
     /* Forward motion into something near stops; turning and reversing away stay allowed. */
-    uint8_t near = range_mm != 0 && range_mm < OBSTACLE_MM;
+    uint8_t near = obstacle_near();
     if (near && motor_left + motor_right > 0) {
         motor_apply(0, 0);
         obstacle_stop = 1;
@@ -385,6 +392,9 @@ int main(void)
     wdt_enable(WDTO_250MS);
     sei();
     {
+        /* A reset may have cut a line in the middle: end it, so that the banner arrives whole. */
+        send_line("\n", 1);
+        tx_seq = 0;
         int32_t args[4] = {PROTOCOL_VERSION, FIRMWARE_MAJOR, FIRMWARE_MINOR, boot_cause};
         send('B', args, 4); /* announces a (re)start: the host must shake hands again */
     }

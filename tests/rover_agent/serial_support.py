@@ -1,28 +1,22 @@
-"""Test support for the serial backend: a fake firmware in Python behind a pseudo-terminal,
-and the real firmware in simavr (rover_agent/firmware/sim/harness.c).
+"""Test support for the serial backend: a fake firmware in Python behind a pseudo-terminal
+(the real firmware in simavr is rover_agent.firmware.emulator).
 
-Both give the backend a port path that is a symlink to the current pty, as udev gives
+The fake gives the backend a port path that is a symlink to its current pty, as udev gives
 /dev/serial/by-id/...: "pulling the cable" closes the pty and removes the link, "plugging it
 back" makes a new pty behind the same path.
 """
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import os
 import pty
-import shutil
-import subprocess
 import threading
 import time
 import tty
-from collections.abc import Callable
 from pathlib import Path
 
 from rover_agent.backends.serial_protocol import LineReader, encode, parse_line
-
-FIRMWARE_DIR = Path(__file__).resolve().parents[2] / "rover_agent" / "firmware"
 
 
 class FakeFirmware:
@@ -129,94 +123,3 @@ class FakeFirmware:
                 send("T", ms, self.ticks[0], self.ticks[1], 0, 7400, 4 if handshaken else 0)
                 next_report += dt
             time.sleep(0.002)
-
-
-async def eventually(predicate: Callable[[], bool], within_s: float = 3.0) -> bool:
-    """Whether `predicate` comes true within `within_s` seconds (checked every 5 ms)."""
-    deadline = time.monotonic() + within_s
-    while True:
-        if predicate():
-            return True
-        if time.monotonic() > deadline:
-            return False
-        await asyncio.sleep(0.005)
-
-
-def simavr_missing() -> str | None:
-    """Why the real firmware cannot run here, or None."""
-    for tool, package in (("avr-gcc", "gcc-avr"), ("cc", "gcc")):
-        if shutil.which(tool) is None:
-            return f"{tool} is not installed (Debian package {package})"
-    if not Path("/usr/lib/avr/include/avr/io.h").exists():
-        return "avr-libc is not installed (Debian package avr-libc)"
-    if not Path("/usr/include/simavr/sim_avr.h").exists():
-        return "simavr's headers are not installed (Debian package libsimavr-dev)"
-    return None
-
-
-def build_firmware(build: Path) -> tuple[Path, Path]:
-    """The firmware image and the simavr harness, built into `build`."""
-    subprocess.run(
-        ["make", "-s", "-C", str(FIRMWARE_DIR), f"BUILD={build}", "all", "harness"],
-        check=True, capture_output=True,
-    )  # fmt: skip
-    return build / "rover.elf", build / "harness"
-
-
-class EmulatedRover:
-    """The real firmware in simavr; `motors` follows what the harness reports."""
-
-    def __init__(self, elf: Path, harness: Path, link: Path) -> None:
-        self.link = link
-        self.process = subprocess.Popen(
-            [str(harness), str(elf)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL, text=True, bufsize=1,
-        )  # fmt: skip
-        assert self.process.stdout is not None
-        first = ""
-        for _ in range(20):  # simavr says a few things of its own first
-            first = self.process.stdout.readline()
-            if first.startswith("PTY ") or not first:
-                break
-        if not first.startswith("PTY "):
-            self.close()
-            raise RuntimeError(f"the simavr harness did not start: {first!r}")
-        with contextlib.suppress(FileNotFoundError):
-            link.unlink()
-        link.symlink_to(first.split()[1])
-        self.motors = (0, 0)
-        self.servo_us = 0
-        self.history: list[tuple[float, tuple[int, int]]] = []  # (firmware ms, motors)
-        self._thread = threading.Thread(target=self._watch, daemon=True)
-        self._thread.start()
-
-    def _watch(self) -> None:
-        assert self.process.stdout is not None
-        for line in self.process.stdout:
-            parts = line.split()
-            if parts and parts[0] == "MOTOR":
-                self.motors = (int(parts[2]), int(parts[3]))
-                self.history.append((float(parts[1]), self.motors))
-            elif parts and parts[0] == "SERVO":
-                self.servo_us = int(parts[2])
-
-    def command(self, text: str) -> None:
-        assert self.process.stdin is not None
-        self.process.stdin.write(text + "\n")
-        self.process.stdin.flush()
-
-    async def wait_motors(
-        self, predicate: Callable[[tuple[int, int]], bool], within_s: float
-    ) -> bool:
-        return await eventually(lambda: predicate(self.motors), within_s)
-
-    def close(self) -> None:
-        with contextlib.suppress(Exception):
-            self.command("quit")
-        try:
-            self.process.wait(3)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait()
-        with contextlib.suppress(FileNotFoundError):
-            self.link.unlink()

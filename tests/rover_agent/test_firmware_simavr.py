@@ -10,7 +10,7 @@ import pytest
 
 from rover_agent.backends.serial_backend import SerialBackend, pwm_for
 from rover_agent.config import SerialSettings
-from tests.rover_agent.serial_support import (
+from rover_agent.firmware.emulator import (
     EmulatedRover,
     build_firmware,
     eventually,

@@ -10,7 +10,8 @@ import pytest
 from rover_agent.backends.base import BackendError
 from rover_agent.backends.serial_backend import SerialBackend, pwm_for
 from rover_agent.config import SerialSettings
-from tests.rover_agent.serial_support import FakeFirmware, eventually
+from rover_agent.firmware.emulator import eventually
+from tests.rover_agent.serial_support import FakeFirmware
 
 SETTINGS = SerialSettings(handshake_timeout_s=1.0)
 

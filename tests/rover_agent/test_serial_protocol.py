@@ -18,6 +18,7 @@ from rover_agent.backends.serial_protocol import (
     LineRefused,
     LinesLost,
     Report,
+    ResetDetected,
     SerialProtocol,
     State,
     VersionMismatch,
@@ -133,6 +134,17 @@ def test_handshake_then_a_reset_restarts_it():
     events = answer(protocol, "B", 0, 1, 1, 0, 8)
     assert events == [Booted(1, "1.0", 8, was_ready=True)]
     assert protocol.state is State.HANDSHAKING and protocol.counts["resets"] == 1
+
+
+def test_a_reset_whose_banner_was_lost_is_detected_from_the_reports():
+    protocol = SerialProtocol()
+    seq, _ = protocol.hello()
+    answer(protocol, "V", 7, seq, 1, 1, 0, 1)
+    answer(protocol, "T", 8, 20, 0, 0, 0, 7400, 4)
+    events = answer(protocol, "T", 1, 20, 0, 0, 0, 7400, 0)  # numbering restarted, no banner
+    assert events[0] == ResetDetected("a report says the firmware is not handshaken")
+    assert protocol.state is State.HANDSHAKING
+    assert protocol.counts["resets"] == 1 and protocol.counts["lines_lost"] == 0
 
 
 def test_a_wrong_firmware_version_is_refused_naming_the_versions_that_fit():
