@@ -1,0 +1,134 @@
+"""End to end on the real firmware: a real server, `marsyard-rover --backend serial:PORT` as a
+subprocess, the firmware built with avr-gcc running in simavr behind the port, a student's run.
+
+The same daemon and the same script as the simulated rover's end-to-end test: `forward 0.3`
+turns the emulated wheels, the firmware's encoder counts come back as /odom, and the rover
+stops when odometry says 0.3 m; /marsyard/status carries the battery the firmware measured.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+
+from rover_agent.firmware.emulator import EmulatedRover, build_firmware, simavr_missing
+from server.core.migrate import upgrade_to_head
+from server.core.settings import Settings
+from tests.server.conftest import make_settings
+from tests.server.link.conftest import Peer, ThreadServer, World, build_world, link_app
+
+REPO = Path(__file__).resolve().parents[2]
+MISSING = simavr_missing()
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(
+        MISSING is not None, reason=f"the firmware cannot be emulated here: {MISSING}"
+    ),
+]
+
+
+@pytest.fixture
+def settings(tmp_path: Path) -> Settings:
+    data_dir = tmp_path / "data"
+    data_dir.mkdir()
+    upgrade_to_head(f"sqlite+aiosqlite:///{data_dir / 'marsyard.db'}")
+    return make_settings(data_dir, link_recheck_s=0.5)
+
+
+@pytest.fixture
+def served(settings: Settings) -> Iterator[ThreadServer]:
+    server = ThreadServer(link_app(settings))
+    yield server
+    server.stop()
+
+
+@pytest.fixture
+def emulated(tmp_path: Path) -> Iterator[EmulatedRover]:
+    elf, harness = build_firmware(tmp_path / "firmware")
+    rover = EmulatedRover(elf, harness, tmp_path / "ttyACM0")
+    yield rover
+    rover.close()
+
+
+def start_daemon(world: World, tmp_path: Path, port: Path) -> subprocess.Popen[bytes]:
+    (tmp_path / "rover.token").write_text(world.rover_token + "\n")
+    # a little faster than the default, so the move's time limit leaves room for an emulator
+    # that runs slower than real time on a loaded machine
+    (tmp_path / "rover.json").write_text(json.dumps({"default_speed_mps": 0.3}))
+    argv = [sys.executable, "-m", "rover_agent.cli", "--server", world.http, "--rover"]
+    argv += ["link-rover", "--token-file", str(tmp_path / "rover.token")]
+    argv += ["--backend", f"serial:{port}", "--camera", "none"]
+    argv += ["--config", str(tmp_path / "rover.json")]
+    argv += ["--state-file", str(tmp_path / "rover.state.json")]
+    log = (tmp_path / "daemon.log").open("wb")
+    return subprocess.Popen(argv, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
+
+
+def position(frame: dict[str, Any]) -> tuple[float, float]:
+    point = frame["msg"]["pose"]["pose"]["position"]
+    return float(point["x"]), float(point["y"])
+
+
+async def test_a_script_drives_the_emulated_firmware_through_the_daemon(
+    settings: Settings, served: ThreadServer, emulated: EmulatedRover, tmp_path: Path
+) -> None:
+    world = await build_world(settings, uplink_delay_s=0.0, downlink_delay_s=0.0)
+    world.port = await asyncio.to_thread(served.start)
+    daemon = start_daemon(world, tmp_path, emulated.link)
+    student = await Peer.connect(world.run_url(world.student))
+    log = tmp_path / "daemon.log"
+    try:
+        for topic in ("/odom", "/marsyard/events", "/marsyard/status"):
+            await student.send({"op": "subscribe", "id": topic, "topic": topic})
+        status = await student.recv_until(lambda f: f.get("topic") == "/marsyard/status", within=30)
+        assert status["msg"]["battery_voltage"] == pytest.approx(7.4, abs=0.1), log.read_text()
+        first = await student.recv_until(lambda f: f.get("topic") == "/odom", within=10)
+        start = position(first)
+
+        async with httpx.AsyncClient(base_url=world.http, headers=world.student.headers) as http:
+            reply = await http.post(
+                f"/api/runs/{world.run_id}/script", json={"text": "forward 0.3"}
+            )
+        assert reply.status_code == 202, reply.text
+
+        events: list[dict[str, Any]] = []
+        last, moving_seen = first, False
+        deadline = time.monotonic() + 30
+        while not any(e["kind"] in ("script_done", "script_failed") for e in events):
+            frame = await student.recv(within=max(0.1, deadline - time.monotonic()))
+            moving_seen = moving_seen or emulated.motors[0] > 0
+            if frame.get("topic") == "/marsyard/events":
+                events.append(frame["msg"])
+            elif frame.get("topic") == "/odom":
+                last = frame
+        kinds = [e["kind"] for e in events if e["kind"] != "pool_changed"]
+        assert kinds[-1] == "script_done", (events, log.read_text())
+        assert moving_seen
+        assert await emulated.wait_motors(lambda m: m == (0, 0), 3.0)
+        settle = time.monotonic() + 1.0
+        while time.monotonic() < settle:
+            frame = await student.recv(within=2)
+            if frame.get("topic") == "/odom":
+                last = frame
+        assert math.dist(start, position(last)) == pytest.approx(0.3, abs=0.05)
+
+        daemon.send_signal(signal.SIGTERM)
+        assert daemon.wait(timeout=20) == 0, log.read_text()
+        assert emulated.motors == (0, 0)
+    finally:
+        await student.close()
+        if daemon.poll() is None:
+            daemon.kill()
+            daemon.wait()
