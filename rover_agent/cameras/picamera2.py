@@ -7,16 +7,19 @@ refuses to start with a message that says so.
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
 
 from localization.camera import CameraModel
 from rover_agent.cameras.base import CameraContext, CameraError
+from rover_agent.cameras.v4l2 import taken_at
 
 
 class Picamera2Camera:
     fixed_pose: np.ndarray | None = None
+    taken = 0.0
 
     def __init__(self, name: str, model: CameraModel, fps: float, camera: Any = None) -> None:
         self.name, self.model = name, model
@@ -41,12 +44,22 @@ class Picamera2Camera:
                 raise CameraError(f"camera picamera2: cannot start it ({error})") from error
         self._camera = camera
 
+    def trigger(self) -> None:
+        return None  # libcamera streams at the configured rate; grab() takes the next frame
+
     def grab(self) -> np.ndarray:
         try:
-            # "RGB888" is libcamera's name for B, G, R bytes in memory: OpenCV's order
-            frame = self._camera.capture_array("main")
+            request = self._camera.capture_request()
+            try:
+                # "RGB888" is libcamera's name for B, G, R bytes in memory: OpenCV's order
+                frame = request.make_array("main")
+                stamp_ns = request.get_metadata().get("SensorTimestamp")
+            finally:
+                request.release()
         except Exception as error:
             raise CameraError(f"camera picamera2: no picture ({error})") from error
+        # libcamera stamps the sensor's exposure on CLOCK_MONOTONIC [ns]
+        self.taken = taken_at(stamp_ns / 1e9) if stamp_ns else time.time()
         frame = np.asarray(frame)
         if frame.ndim != 3 or frame.shape[2] < 3:
             raise CameraError(f"camera picamera2: unexpected picture shape {frame.shape}")

@@ -7,6 +7,7 @@ the localizer) expects. `grab` blocks until the next frame, in the daemon's work
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
@@ -17,6 +18,7 @@ from rover_agent.cameras.base import CameraContext, CameraError
 
 class V4l2Camera:
     fixed_pose: np.ndarray | None = None
+    taken = 0.0
 
     def __init__(self, device: int | str, name: str, model: CameraModel, fps: float,
                  capture: Any = None) -> None:  # fmt: skip
@@ -32,14 +34,27 @@ class V4l2Camera:
         self._capture.set(cv2.CAP_PROP_FPS, fps)
         self._capture.set(cv2.CAP_PROP_BUFFERSIZE, 1)  # the newest frame, not a stale one
 
+    def trigger(self) -> None:
+        return None  # the camera streams at its own rate; grab() takes the newest frame
+
     def grab(self) -> np.ndarray:
         ok, frame = self._capture.read()
         if not ok or frame is None:
             raise CameraError(f"camera v4l2:{self.device}: no picture (unplugged?)")
+        self.taken = taken_at(self._capture.get(self._cv2.CAP_PROP_POS_MSEC) / 1000.0)
         return fit(frame, self.model, self._cv2)
 
     def close(self) -> None:
         self._capture.release()
+
+
+def taken_at(stamp_s: float, now_wall: float | None = None, now_mono: float | None = None) -> float:
+    """Wall-clock time of a frame from the driver's buffer stamp (V4L2: CLOCK_MONOTONIC [s]);
+    the moment of reading where the stamp is missing or implausible (a file, a bad driver)."""
+    wall = time.time() if now_wall is None else now_wall
+    mono = time.monotonic() if now_mono is None else now_mono
+    age = mono - stamp_s
+    return wall - age if 0.0 <= age < 2.0 else wall
 
 
 def fit(frame: np.ndarray, model: CameraModel, cv2: Any) -> np.ndarray:

@@ -4,6 +4,7 @@ has no camera), and `picamera2`'s refusal where the library is missing."""
 from __future__ import annotations
 
 import importlib.util
+import time
 
 import cv2
 import numpy as np
@@ -12,7 +13,7 @@ import pytest
 from localization.camera import CameraModel
 from rover_agent.cameras.base import CameraError
 from rover_agent.cameras.picamera2 import Picamera2Camera
-from rover_agent.cameras.v4l2 import V4l2Camera
+from rover_agent.cameras.v4l2 import V4l2Camera, taken_at
 
 
 def test_v4l2_gives_bgr_pictures_of_the_configured_size(tmp_path):
@@ -25,7 +26,9 @@ def test_v4l2_gives_bgr_pictures_of_the_configured_size(tmp_path):
     writer.release()
     model = CameraModel(width=640, height=480)
     camera = V4l2Camera(0, "front", model, 10, capture=cv2.VideoCapture(path))
+    before = time.time()
     picture = camera.grab()
+    assert before <= camera.taken <= time.time()  # a file has no driver stamp: when read
     assert picture.shape == (480, 640, 3) and picture.dtype == np.uint8
     assert picture[..., 2].mean() > 150 and picture[..., 0].mean() < 50
     camera.grab(), camera.grab()
@@ -45,3 +48,9 @@ def test_v4l2_device_that_is_not_there_is_a_clear_error():
 def test_picamera2_missing_says_how_to_install_it():
     with pytest.raises(CameraError, match="apt install python3-picamera2"):
         Picamera2Camera("front", CameraModel(), 10)
+
+
+def test_a_driver_stamp_dates_the_frame_and_a_bad_one_is_ignored():
+    assert taken_at(99.9, now_wall=1000.0, now_mono=100.0) == pytest.approx(999.9)
+    assert taken_at(0.0, now_wall=1000.0, now_mono=100.0) == 1000.0  # no stamp
+    assert taken_at(101.0, now_wall=1000.0, now_mono=100.0) == 1000.0  # from the future
