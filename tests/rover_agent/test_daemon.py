@@ -408,7 +408,7 @@ def test_cli_refuses_an_unknown_backend_naming_the_ones_that_exist(
 ) -> None:
     assert main([*cli_args(tmp_path), "--backend", "lego"]) == 2
     err = capsys.readouterr().err
-    assert "unknown backend 'lego'" in err and "none, sim" in err
+    assert "unknown backend 'lego'" in err and "none, serial, sim" in err
     assert main([*cli_args(tmp_path), "--backend", "sim", "--camera", "webcam"]) == 2
     assert "unknown camera 'webcam'" in capsys.readouterr().err
     assert main(cli_args(tmp_path)) == 2

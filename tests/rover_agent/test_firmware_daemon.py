@@ -92,7 +92,11 @@ async def test_a_script_drives_the_emulated_firmware_through_the_daemon(
     try:
         for topic in ("/odom", "/marsyard/events", "/marsyard/status"):
             await student.send({"op": "subscribe", "id": topic, "topic": topic})
-        status = await student.recv_until(lambda f: f.get("topic") == "/marsyard/status", within=30)
+        # the first status may go out before the firmware's first report has come in
+        status = await student.recv_until(
+            lambda f: f.get("topic") == "/marsyard/status" and f["msg"]["battery_voltage"] > 0,
+            within=30,
+        )
         assert status["msg"]["battery_voltage"] == pytest.approx(7.4, abs=0.1), log.read_text()
         first = await student.recv_until(lambda f: f.get("topic") == "/odom", within=10)
         start = position(first)
