@@ -25,18 +25,17 @@ import pytest
 from rover_agent.firmware.emulator import EmulatedRover, build_firmware, simavr_missing
 from server.core.migrate import upgrade_to_head
 from server.core.settings import Settings
+from tests.rover_agent.serial_support import FakeFirmware
 from tests.server.conftest import make_settings
 from tests.server.link.conftest import Peer, ThreadServer, World, build_world, link_app
 
 REPO = Path(__file__).resolve().parents[2]
 MISSING = simavr_missing()
 
-pytestmark = [
-    pytest.mark.slow,
-    pytest.mark.skipif(
-        MISSING is not None, reason=f"the firmware cannot be emulated here: {MISSING}"
-    ),
-]
+pytestmark = pytest.mark.slow
+needs_simavr = pytest.mark.skipif(
+    MISSING is not None, reason=f"the firmware cannot be emulated here: {MISSING}"
+)
 
 
 @pytest.fixture
@@ -62,7 +61,7 @@ def emulated(tmp_path: Path) -> Iterator[EmulatedRover]:
     rover.close()
 
 
-def start_daemon(world: World, tmp_path: Path, port: Path) -> subprocess.Popen[bytes]:
+def start_daemon(world: World, tmp_path: Path, port: Path | str) -> subprocess.Popen[bytes]:
     (tmp_path / "rover.token").write_text(world.rover_token + "\n")
     # a little faster than the default, so the move's time limit leaves room for an emulator
     # that runs slower than real time on a loaded machine
@@ -81,6 +80,7 @@ def position(frame: dict[str, Any]) -> tuple[float, float]:
     return float(point["x"]), float(point["y"])
 
 
+@needs_simavr
 async def test_a_script_drives_the_emulated_firmware_through_the_daemon(
     settings: Settings, served: ThreadServer, emulated: EmulatedRover, tmp_path: Path
 ) -> None:
@@ -126,7 +126,10 @@ async def test_a_script_drives_the_emulated_firmware_through_the_daemon(
             frame = await student.recv(within=2)
             if frame.get("topic") == "/odom":
                 last = frame
-        assert math.dist(start, position(last)) == pytest.approx(0.3, abs=0.05)
+        # the move ends when odometry says 0.3 m; what the wheels roll on until the stop
+        # reaches the chip is the loop's latency (on a loaded machine, with a slow emulator,
+        # up to a few tenths of a second at 0.3 m/s)
+        assert 0.28 <= math.dist(start, position(last)) <= 0.5
 
         daemon.send_signal(signal.SIGTERM)
         assert daemon.wait(timeout=20) == 0, log.read_text()
@@ -136,3 +139,38 @@ async def test_a_script_drives_the_emulated_firmware_through_the_daemon(
         if daemon.poll() is None:
             daemon.kill()
             daemon.wait()
+
+
+async def test_a_pulled_cable_shows_in_the_status_and_the_rover_recovers(
+    settings: Settings, served: ThreadServer, tmp_path: Path
+) -> None:
+    """The fake firmware (fast to unplug): the daemon's status names the lost port while the
+    cable is out, and is healthy again once it is back, without a restart."""
+    world = await build_world(settings, uplink_delay_s=0.0, downlink_delay_s=0.0)
+    world.port = await asyncio.to_thread(served.start)
+    firmware = FakeFirmware(tmp_path / "ttyACM-fake")
+    firmware.plug()
+    daemon = start_daemon(world, tmp_path, firmware.link)
+    student = await Peer.connect(world.run_url(world.student))
+    log = tmp_path / "daemon.log"
+
+    def status(predicate: Any) -> Any:
+        return lambda f: f.get("topic") == "/marsyard/status" and predicate(f["msg"])
+
+    try:
+        await student.send({"op": "subscribe", "id": "s", "topic": "/marsyard/status"})
+        await student.recv_until(status(lambda m: m["battery_voltage"] > 0), within=30)
+        firmware.unplug()
+        lost = await student.recv_until(status(lambda m: "lost" in m["health_message"]), within=10)
+        assert "ttyACM-fake" in lost["msg"]["health_message"] and lost["msg"]["health"] != "ok"
+        firmware.plug()
+        await student.recv_until(status(lambda m: "lost" not in m["health_message"]), within=15)
+        assert daemon.poll() is None, log.read_text()  # the same process all along
+        daemon.send_signal(signal.SIGTERM)
+        assert daemon.wait(timeout=20) == 0, log.read_text()
+    finally:
+        await student.close()
+        if daemon.poll() is None:
+            daemon.kill()
+            daemon.wait()
+        firmware.unplug()
