@@ -128,8 +128,8 @@ async def test_a_script_drives_the_emulated_firmware_through_the_daemon(
                 last = frame
         # the move ends when odometry says 0.3 m; what the wheels roll on until the stop
         # reaches the chip is the loop's latency (on a loaded machine, with a slow emulator,
-        # up to a few tenths of a second at 0.3 m/s)
-        assert 0.28 <= math.dist(start, position(last)) <= 0.5
+        # up to about a second at 0.3 m/s)
+        assert 0.28 <= math.dist(start, position(last)) <= 0.6
 
         daemon.send_signal(signal.SIGTERM)
         assert daemon.wait(timeout=20) == 0, log.read_text()

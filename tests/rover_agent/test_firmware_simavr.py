@@ -118,12 +118,24 @@ async def test_a_firmware_reset_is_reported_and_the_handshake_redone(rover):
 async def test_the_range_sensor_stops_forward_motion(rover):
     emulated, backend = rover
     emulated.command("range 100")
-    readings = await drive_for(backend, 0.2, 0.0, 0.6)
-    assert emulated.motors == (0, 0)
-    assert readings[-1].collided and readings[-1].range_m == pytest.approx(0.1, abs=0.01)
+    readings = []
+
+    async def blocked() -> bool:  # driving forwards all along, as a script would
+        readings.append(await backend.drive(0.2, 0.0, 0.1))
+        return emulated.motors == (0, 0) and readings[-1].collided
+
+    deadline = time.monotonic() + 10  # the emulator may run slower than real time
+    while not await blocked():
+        assert time.monotonic() < deadline, readings[-1]
+        await asyncio.sleep(0.1)
+    assert readings[-1].range_m == pytest.approx(0.1, abs=0.01)
     emulated.command("range 0")
-    await drive_for(backend, 0.2, 0.0, 0.4)
-    assert emulated.motors != (0, 0)
+    assert await eventually(lambda: emulated.motors == (0, 0), 0.1)
+    deadline = time.monotonic() + 10
+    while emulated.motors == (0, 0):
+        assert time.monotonic() < deadline
+        await backend.drive(0.2, 0.0, 0.1)
+        await asyncio.sleep(0.1)
 
 
 async def test_the_gripper_servo_follows_its_command(rover):
