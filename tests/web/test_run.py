@@ -126,9 +126,43 @@ def test_a_student_starts_a_run_and_sees_the_link_state(
     page.get_by_role("button", name="End run").click()
     page.get_by_role("button", name="Really end this run?").click()
     expect(page.get_by_role("status").filter(has_text="The run has ended.")).to_be_visible()
-    expect(link.get_by_role("status")).to_have_text("Live link: closed (the run is ended).")
+    # the link stays open for what is still on its way down, then closes
+    expect(link.get_by_role("status")).to_have_text(
+        re.compile(
+            r"^Live link: (open for what is still on its way|closed) \(the run is ended\)\.$"
+        )
+    )
     expect(page.get_by_role("button", name="Send script")).to_be_disabled()
     assert teacher_api.get(f"/api/runs/{run_id}").json()["status"] == "ended"
+
+
+@missing_routes("/api/runs/{run_id}/objectives")
+def test_a_student_sees_the_objectives_decided_when_the_run_ends(
+    open_page: Callable[..., Page],
+    setup: Setup,
+    teacher_api: httpx.Client,
+    unique: Callable[[str], str],
+) -> None:
+    objectives = [
+        {"kind": "reach", "landmark": "red-1", "radius_m": 0.8, "title": "Park by red-1"},
+        {"kind": "no_collision"},
+    ]
+    mission = make_mission(teacher_api, setup, unique, objectives=objectives)
+    page = open_page(setup.state)
+    page.goto("/#/missions")
+    page.get_by_role("button", name=f"Start run of {mission['title']}").click()
+    panel = page.get_by_role("region", name="Objectives")
+    expect(panel).to_contain_text("0 of 2 met")
+    expect(panel.get_by_role("listitem").first).to_have_text("Pending · Park by red-1")
+    page.get_by_role("button", name="End run").click()
+    page.get_by_role("button", name="Really end this run?").click()
+    # nothing moved: the region was never reached; nothing was touched either
+    expect(panel.get_by_role("listitem").first).to_contain_text(
+        "Failed · Park by red-1 at", timeout=10_000
+    )
+    expect(panel.get_by_role("listitem").first).to_contain_text("never reached the region")
+    expect(panel.get_by_role("listitem").nth(1)).to_contain_text("Met · no collision at")
+    expect(panel).to_contain_text("1 of 2 met")
 
 
 @missing_routes("/api/runs/{run_id}/script")
@@ -181,10 +215,8 @@ def test_a_teacher_stops_a_run_in_an_emergency(
     page = open_page(teacher_state)
     page.goto("/#/runs")
     stop = page.get_by_role("button", name=f"Emergency stop run {run['id']}")
-    stop.click()
-    # armed first, so a slip of the mouse does not stop a rover
-    expect(stop).to_have_text("Really stop the rover now?")
     shot(page, tmp_path, "runs")
+    # one deliberate press, no confirm step
     stop.click()
     expect(
         page.get_by_role("status").filter(has_text=f"Emergency stop sent to run {run['id']}")
