@@ -7,7 +7,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-stamp
 PYTEST_WORKERS ?= auto
 
-.PHONY: demo serve test lint format check-migrations browser bench clean
+.PHONY: demo serve test lint format check-migrations browser axe bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,7 +27,17 @@ browser:
 	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
 	  || echo "chromium is not installed: the browser tests will be skipped"; }
 
-test: $(STAMP) browser
+# axe-core for the browser tests' accessibility checks, from the npm registry at a pinned version.
+AXE_VERSION := 4.10.2
+AXE := tests/web/vendor/node_modules/axe-core/axe.min.js
+axe: $(AXE)
+$(AXE):
+	@command -v npm >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && \
+	  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq npm >/dev/null); } || true
+	npm install --silent --no-save --no-audit --no-fund --prefix tests/web/vendor axe-core@$(AXE_VERSION) \
+	  || echo "axe-core could not be installed: the accessibility tests will be skipped"
+
+test: $(STAMP) browser axe
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -q
 
 lint: $(STAMP)

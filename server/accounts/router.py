@@ -9,9 +9,11 @@ from fastapi import APIRouter, Depends, Request, Response, status
 from fastapi.security import OAuth2PasswordRequestForm
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from server.accounts import service
+from server.accounts import bulk, service
 from server.accounts.models import Role
 from server.accounts.schemas import (
+    BulkUserCreate,
+    BulkUserCreated,
     LoginRequest,
     LoginResponse,
     SchoolCreate,
@@ -22,6 +24,7 @@ from server.accounts.schemas import (
     UserList,
     UserPublic,
     UserUpdate,
+    UserWithPassword,
 )
 from server.core.database import after_commit
 from server.core.metrics import Metrics
@@ -148,6 +151,21 @@ async def create_user(
     return UserPublic.model_validate(await service.create_user(session, hasher, user, body))
 
 
+@router.post("/users/bulk", response_model=BulkUserCreated, status_code=status.HTTP_201_CREATED)
+async def create_users_in_bulk(
+    body: BulkUserCreate, session: SessionDep, hasher: HasherDep, user: CurrentUser
+) -> BulkUserCreated:
+    """A class list at once, each with a generated password shown only in this answer; a
+    taken or repeated username refuses the whole list (422, naming each)."""
+    made = await bulk.create_many(session, hasher, user, body)
+    return BulkUserCreated(
+        items=[
+            UserWithPassword(user=UserPublic.model_validate(person), password=password)
+            for person, password in made
+        ]
+    )
+
+
 @router.get("/users", response_model=UserList)
 async def list_users(session: SessionDep, user: CurrentUser, page: PageDep) -> UserList:
     rows, total = await service.list_visible_users(session, user, page.offset, page.limit)
@@ -172,6 +190,20 @@ async def update_user(
     updated = await service.update_user(session, hasher, user, user_id, body)
     _notify_after_commit(request, session, updated.id)
     return UserPublic.model_validate(updated)
+
+
+@router.post("/users/{user_id}/password", response_model=UserWithPassword)
+async def reset_password(
+    user_id: EntityId,
+    request: Request,
+    session: SessionDep,
+    hasher: HasherDep,
+    user: CurrentUser,
+) -> UserWithPassword:
+    """A generated password, shown only in this answer; the user's sessions end."""
+    target, password = await bulk.reset_password(session, hasher, user, user_id)
+    _notify_after_commit(request, session, target.id)
+    return UserWithPassword(user=UserPublic.model_validate(target), password=password)
 
 
 @router.delete("/users/{user_id}", status_code=status.HTTP_204_NO_CONTENT)

@@ -81,3 +81,35 @@ class LoginResponse(BaseModel):
 class TokenResponse(BaseModel):
     access_token: str
     token_type: str = "bearer"
+
+
+# --- many students at once, generated passwords ---------------------------------------
+
+MAX_BULK_USERS = 100
+
+
+class BulkPerson(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    username: Username
+    display_name: DisplayName | None = None
+
+
+class BulkUserCreate(BaseModel):
+    """A class list: every account is made with a generated password, or none is."""
+
+    model_config = ConfigDict(extra="forbid")
+    people: Annotated[list[BulkPerson], Field(min_length=1, max_length=MAX_BULK_USERS)]
+    role: Role = Role.student
+    class_id: int | None = Field(default=None, ge=1, le=2**31 - 1, description="join this class")
+    school_id: int | None = Field(default=None, ge=1, le=2**31 - 1, description="admins only")
+
+
+class UserWithPassword(BaseModel):
+    """An account and its generated password, shown in this answer only."""
+
+    user: UserPublic
+    password: str
+
+
+class BulkUserCreated(BaseModel):
+    items: list[UserWithPassword]

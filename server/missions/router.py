@@ -97,6 +97,16 @@ async def update_mission(
     )
 
 
+@router.post(
+    "/{mission_id}/duplicate", response_model=MissionPublic, status_code=status.HTTP_201_CREATED
+)
+async def duplicate_mission(
+    mission_id: IdPath, session: SessionDep, user: CurrentUser
+) -> MissionPublic:
+    """Those who may change a mission may copy it (403 for its drivers and observers)."""
+    return MissionPublic.model_validate(await service.duplicate_mission(session, user, mission_id))
+
+
 @router.delete("/{mission_id}", status_code=status.HTTP_204_NO_CONTENT)
 async def delete_mission(mission_id: IdPath, session: SessionDep, user: CurrentUser) -> None:
     """Refused (409) while a run is active; deletes its finished runs too."""

@@ -239,3 +239,29 @@ async def delete_mission(session: AsyncSession, actor: User, mission_id: int) ->
         raise MissionBusy()
     await session.delete(mission)
     await session.flush()
+
+
+async def duplicate_mission(session: AsyncSession, actor: User, mission_id: int) -> Mission:
+    """A copy of a mission the actor manages, titled "… (copy)", with the same classes; the
+    copy has no runs (a teacher edits it for the next lesson)."""
+    mission = await get_managed_mission(session, actor, mission_id)
+    copy = Mission(
+        school_id=mission.school_id,
+        created_by_id=actor.id,
+        title=f"{mission.title} (copy)"[:200],
+        description=mission.description,
+        kind=mission.kind,
+        yard_id=mission.yard_id,
+        rover_id=mission.rover_id,
+        uplink_delay_s=mission.uplink_delay_s,
+        downlink_delay_s=mission.downlink_delay_s,
+        windows=mission.windows,
+        uplink_bandwidth_bps=mission.uplink_bandwidth_bps,
+        downlink_bandwidth_bps=mission.downlink_bandwidth_bps,
+        message_ttl_s=mission.message_ttl_s,
+        params=dict(mission.params),
+        class_links=_links(mission.class_ids, mission.observer_class_ids),
+    )
+    session.add(copy)
+    await session.flush()
+    return copy

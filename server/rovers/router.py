@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, status
+from fastapi import APIRouter, Request, status
 
 from server.classes.schemas import IdPath
 from server.core.pagination import PageDep
@@ -12,6 +12,13 @@ from server.rovers.models import Rover
 from server.rovers.schemas import RoverCreate, RoverList, RoverPublic, RoverWithToken
 
 router = APIRouter(prefix="/api/rovers", tags=["rovers"])
+
+
+def _public(request: Request, rover: Rover) -> RoverPublic:
+    """The rover with whether its daemon holds a link to this server right now."""
+    hub = getattr(request.app.state, "hub", None)
+    online = hub is not None and rover.id in hub.rovers
+    return RoverPublic.model_validate(rover).model_copy(update={"online": online})
 
 
 def _with_token(rover: Rover, token: str) -> RoverWithToken:
@@ -29,16 +36,20 @@ async def register_rover(
 
 
 @router.get("", response_model=RoverList)
-async def list_rovers(session: SessionDep, user: CurrentUser, page: PageDep) -> RoverList:
+async def list_rovers(
+    request: Request, session: SessionDep, user: CurrentUser, page: PageDep
+) -> RoverList:
     """Teachers: their school's rovers; students: the rovers they own."""
     rows, total = await service.list_visible_rovers(session, user, page.offset, page.limit)
-    items = [RoverPublic.model_validate(row) for row in rows]
+    items = [_public(request, row) for row in rows]
     return RoverList(items=items, total=total, offset=page.offset, limit=page.limit)
 
 
 @router.get("/{rover_id}", response_model=RoverPublic)
-async def get_rover(rover_id: IdPath, session: SessionDep, user: CurrentUser) -> RoverPublic:
-    return RoverPublic.model_validate(await service.get_visible_rover(session, user, rover_id))
+async def get_rover(
+    rover_id: IdPath, request: Request, session: SessionDep, user: CurrentUser
+) -> RoverPublic:
+    return _public(request, await service.get_visible_rover(session, user, rover_id))
 
 
 @router.post("/{rover_id}/token", response_model=RoverWithToken)

@@ -29,6 +29,7 @@ class RoverPublic(BaseModel):
     owner_id: int | None
     created_at: dt.datetime
     last_seen_at: dt.datetime | None
+    online: bool = Field(default=False, description="its daemon is connected to this server now")
 
 
 RoverList = Page[RoverPublic]

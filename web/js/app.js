@@ -7,6 +7,7 @@
 import { ApiError, describeError, get, onSessionEnded, post, setCsrfToken } from "./api.js";
 import { h, replace } from "./dom.js";
 import { linksFor } from "./roles.js";
+import { deskLinks } from "./views/desk-links.js";
 
 /** @typedef {{id: number, username: string, display_name: string, role: string, school_id: number, may_own_rovers: boolean}} User */
 
@@ -29,6 +30,9 @@ const ROUTES = [
   { pattern: /^rovers$/, load: () => import("./views/rovers.js") },
   { pattern: /^missions$/, load: () => import("./views/missions.js") },
   { pattern: /^missions\/new$/, load: () => import("./views/mission-form.js") },
+  { pattern: /^missions\/(\d+)\/edit$/, load: () => import("./views/mission-form.js") },
+  { pattern: /^overview$/, load: () => import("./views/overview.js") },
+  { pattern: /^admin$/, load: () => import("./views/admin.js") },
   { pattern: /^runs$/, load: () => import("./views/runs.js") },
   { pattern: /^runs\/(\d+)$/, load: () => import("./views/run.js") },
 ];
@@ -78,7 +82,7 @@ function drawShell() {
     h(
       "ul",
       null,
-      linksFor(user).map((link) =>
+      [...linksFor(user), ...deskLinks(user)].map((link) =>
         h("li", null, h("a", { href: `#/${link.path}`, "aria-current": link.path === current ? "page" : null }, link.label)),
       ),
     ),
@@ -183,7 +187,18 @@ onSessionEnded(() => {
   route();
 });
 
+/** The skip link moves focus to the content without touching the hash the router reads. */
+function wireSkipLink() {
+  const skip = document.querySelector(".skip-link");
+  skip?.addEventListener("click", (event) => {
+    event.preventDefault();
+    main.focus();
+    main.scrollIntoView();
+  });
+}
+
 async function boot() {
+  wireSkipLink();
   try {
     user = await get("/api/me");
   } catch (error) {

@@ -111,13 +111,18 @@ export function statusBox() {
  */
 export function table(caption, headings, rows, empty = "Nothing here yet.") {
   if (!rows.length) return h("p", { class: "empty" }, empty);
-  return h(
+  // a heading left empty (a column of buttons) still says what the column is, to a reader
+  const heading = (/** @type {string} */ text) => h("th", { scope: "col" }, text || h("span", { class: "sr-only" }, "Actions"));
+  const element = h(
     "table",
     null,
     h("caption", null, caption),
-    h("thead", null, h("tr", null, headings.map((text) => h("th", { scope: "col" }, text)))),
+    h("thead", null, h("tr", null, headings.map(heading))),
     h("tbody", null, rows.map((cells) => h("tr", null, cells.map((cell) => h("td", null, cell))))),
   );
+  // wide tables scroll inside the page on a phone; a region that scrolls takes focus, so a
+  // keyboard can scroll it too
+  return h("div", { class: "table-wrap", role: "region", "aria-label": caption, tabindex: "0" }, element);
 }
 
 /**

@@ -137,6 +137,25 @@ ROWS: list[Row] = [
         body={"display_name": "Renamed"},
     ),
     Row(
+        "POST",
+        "/api/users/bulk",
+        ex(403, admin=201, teacher=201, teacher2=201),
+        body={"people": [{"username": "bulkkid1"}, {"username": "bulkkid2"}]},
+    ),
+    Row(
+        "POST",
+        "/api/users/bulk",
+        ex(403, admin=201, teacher=201, teacher2=404),  # class A is school 1's
+        args={},
+        body=lambda world, role: {"people": [{"username": "bulkkid3"}], "class_id": world.ids["A"]},
+    ),
+    Row(
+        "POST",
+        "/api/users/{user_id}/password",
+        ex(404, admin=200, teacher=200, student=403),
+        args={"user_id": "student"},
+    ),
+    Row(
         "DELETE",
         "/api/users/{user_id}",
         ex(404, admin=204, teacher=204),
@@ -292,6 +311,18 @@ ROWS: list[Row] = [
         ex(404, admin=200, teacher=200, owner=200),
         args={"mission_id": "MO"},
         body={"uplink_delay_s": 60},
+    ),
+    Row(
+        "POST",
+        "/api/missions/{mission_id}/duplicate",
+        ex(404, admin=201, teacher=201, student=403, observer=403),
+        args={"mission_id": "M"},
+    ),
+    Row(
+        "POST",
+        "/api/missions/{mission_id}/duplicate",
+        ex(404, admin=201, teacher=201, owner=201),
+        args={"mission_id": "MO"},
     ),
     Row(
         "DELETE",

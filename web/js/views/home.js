@@ -2,6 +2,7 @@
 
 import { h, replace } from "../dom.js";
 import { linksFor } from "../roles.js";
+import { deskLinks } from "./desk-links.js";
 
 const ROLE_WORDS = {
   admin: "You are an administrator: you manage every school's classes, people, rovers and missions.",
@@ -24,7 +25,7 @@ export function render({ main, user, setTitle }) {
       h(
         "ul",
         { class: "cards" },
-        linksFor(user).map((link) => h("li", { class: "card" }, h("h3", null, h("a", { href: `#/${link.path}` }, link.label)), h("p", null, link.text))),
+        [...linksFor(user), ...deskLinks(user)].map((link) => h("li", { class: "card" }, h("h3", null, h("a", { href: `#/${link.path}` }, link.label)), h("p", null, link.text))),
       ),
     ),
   );
