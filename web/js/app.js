@@ -119,6 +119,7 @@ function loggedIn(loggedIn, next) {
 
 async function route() {
   const count = ++renderCount;
+  const firstLoad = count === 1;
   if (cleanup) {
     try {
       cleanup();
@@ -168,7 +169,9 @@ async function route() {
     }
     cleanup = typeof result === "function" ? result : null;
     const heading = main.querySelector("h1");
-    if (heading) {
+    // after a navigation focus goes to the new page's heading; on a fresh load it stays at
+    // the top, where the first Tab reaches the skip link
+    if (heading && !firstLoad) {
       heading.setAttribute("tabindex", "-1");
       heading.focus({ preventScroll: true });
     }

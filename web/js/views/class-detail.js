@@ -1,8 +1,9 @@
 /** One class: its members, add a student or observer, remove one. */
 
-import { describeError, del, get, getAll, post } from "../api.js";
+import { ApiError, describeError, del, get, getAll, post } from "../api.js";
 import { alertBox, busy, confirmButton, field, h, replace, select, statusBox, table } from "../dom.js";
 import { isTeacher } from "../roles.js";
+import { personName } from "./students.js";
 
 /** @param {import("../app.js").ViewContext} ctx */
 export async function render({ main, user, params, setTitle }) {
@@ -19,6 +20,7 @@ export async function render({ main, user, params, setTitle }) {
   const notice = statusBox();
   const membersArea = h("div");
   const addArea = h("div");
+  const resultsArea = h("div");
   replace(
     main,
     h("p", { class: "crumbs" }, h("a", { href: "#/classes" }, "Classes"), " › ", klass.name),
@@ -26,6 +28,7 @@ export async function render({ main, user, params, setTitle }) {
     notice,
     h("section", { "aria-labelledby": "members-title" }, h("h2", { id: "members-title" }, "Members"), membersArea),
     addArea,
+    isTeacher(user) ? h("section", { "aria-labelledby": "results-title" }, h("h2", { id: "results-title" }, "Results"), resultsArea) : null,
   );
 
   async function load() {
@@ -39,9 +42,9 @@ export async function render({ main, user, params, setTitle }) {
     // a member entry may be the user itself or a membership carrying `user` / `user_id`
     const people = members.map((m) => m.user || m);
     const memberIds = new Set(people.map((p) => p.user_id ?? p.id));
-    replace(membersArea, table(`Members of ${klass.name}`, ["Username", "Name", "Role", ""], people.map((p) => [
-      p.username ?? `user ${p.user_id ?? p.id}`,
+    replace(membersArea, table(`Members of ${klass.name}`, ["Name", "Username", "Role", ""], people.map((p) => [
       p.display_name ?? "",
+      p.username ?? `user ${p.user_id ?? p.id}`,
       p.role ?? "",
       isTeacher(user)
         ? confirmButton("Remove", `Really remove ${p.username ?? "this member"}?`, async () => {
@@ -67,7 +70,7 @@ export async function render({ main, user, params, setTitle }) {
       replace(addArea, h("p", { class: "alert", role: "alert" }, describeError(error, "load the students")));
       return;
     }
-    const choice = select({ name: "user_id", required: true }, [["", "Choose a student…"], ...candidates.map((u) => /** @type {[number, string]} */ ([u.id, `${u.display_name || u.username} (${u.username}, ${u.role})`]))], "");
+    const choice = select({ name: "user_id", required: true }, [["", "Choose a student…"], ...candidates.map((u) => /** @type {[number, string]} */ ([u.id, `${personName(u)}, ${u.role}`]))], "");
     const errors = alertBox();
     const form = /** @type {HTMLFormElement} */ (
       h("form", { class: "card", "aria-labelledby": "add-member" },
@@ -97,5 +100,25 @@ export async function render({ main, user, params, setTitle }) {
     replace(addArea, form);
   }
 
+  /** Each student's results, where the server has them (GET /api/classes/{id}/results). */
+  async function loadResults() {
+    let answer;
+    try {
+      answer = await get(`/api/classes/${classId}/results`);
+    } catch (error) {
+      if (error instanceof ApiError && (error.missingEndpoint || error.status === 404)) {
+        replace(resultsArea, h("p", { class: "empty" }, "No results yet. Each student's runs are listed on the ", h("a", { href: "#/runs" }, "runs page"), "."));
+      } else {
+        replace(resultsArea, h("p", { class: "alert", role: "alert" }, describeError(error, "load the results")));
+      }
+      return;
+    }
+    const rows = Array.isArray(answer) ? answer : answer?.items ?? [];
+    const headings = rows.length ? Object.keys(rows[0]).filter((k) => !k.endsWith("_id") && k !== "id") : [];
+    const show = (/** @type {any} */ v) => (v === null || v === undefined ? "" : typeof v === "object" ? JSON.stringify(v) : String(v));
+    replace(resultsArea, table(`Results of ${klass.name}`, headings.map((k) => k.replace(/_/g, " ")), rows.map((row) => headings.map((k) => show(row[k]))), "No results yet."));
+  }
+
   await load();
+  if (isTeacher(user)) await loadResults();
 }

@@ -1,9 +1,15 @@
-/** New mission: kind, yard, rover, one-way delays, communication windows, classes. */
+/**
+ * A new mission, or an edit of one (`#/missions/7/edit`): kind, yard, rover, one-way delays
+ * (with presets, "Mars today" computed for today's date), communication windows with a
+ * timeline preview, drive and observer classes picked by name.
+ */
 
-import { describeError, getAll, post } from "../api.js";
+import { describeError, get, getAll, patch, post } from "../api.js";
 import { alertBox, busy, field, h, replace, select } from "../dom.js";
 import { isTeacher } from "../roles.js";
 import { parseIntervals } from "../windows.js";
+import { delayPresets } from "./light-time.js";
+import { drawTimeline } from "./timeline.js";
 
 const KINDS = /** @type {Array<[string, string]>} */ ([
   ["script", "Scripts (send a script, wait, study what came back)"],
@@ -30,8 +36,21 @@ function windowControls(word) {
     listed.hidden = value !== "intervals";
   });
   const num = (/** @type {HTMLElement} */ el) => Number(/** @type {HTMLInputElement} */ (el).value);
+  const setInput = (/** @type {HTMLElement} */ el, /** @type {any} */ v) => { /** @type {HTMLInputElement} */ (el).value = String(v); };
   return {
     element: h("fieldset", null, h("legend", null, `${word} window`), field(`${word} schedule`, mode), periodic, listed),
+    /** Show a stored window. @param {any} window */
+    set(window) {
+      const value = !window ? "always" : "intervals" in window ? "intervals" : "periodic";
+      /** @type {HTMLSelectElement} */ (mode).value = value;
+      if (value === "periodic") {
+        setInput(period, window.period_s);
+        setInput(openFor, window.open_s);
+        setInput(offset, window.offset_s || 0);
+      }
+      if (value === "intervals") setInput(intervals, window.intervals.map((/** @type {number[]} */ [a, b]) => `${a}-${b}`).join(", "));
+      mode.dispatchEvent(new Event("change"));
+    },
     /** @returns {object | null} the contract's window, null for always open */
     value() {
       const value = /** @type {HTMLSelectElement} */ (mode).value;
@@ -49,18 +68,23 @@ function windowControls(word) {
 }
 
 /** @param {import("../app.js").ViewContext} ctx */
-export async function render({ main, user, setTitle, navigate }) {
-  setTitle("New mission");
-  const header = [h("p", { class: "crumbs" }, h("a", { href: "#/missions" }, "Missions"), " › New"), h("h1", null, "New mission")];
+export async function render({ main, user, params, setTitle, navigate }) {
+  const editId = params[0] ? Number(params[0]) : null;
+  const heading = editId ? "Edit mission" : "New mission";
+  setTitle(heading);
+  const header = [h("p", { class: "crumbs" }, h("a", { href: "#/missions" }, "Missions"), editId ? " › Edit" : " › New"), h("h1", null, heading)];
   let yards, rovers, classes;
+  /** @type {any} */
+  let editing = null;
   try {
-    [yards, rovers, classes] = await Promise.all([
+    [yards, rovers, classes, editing] = await Promise.all([
       getAll("/api/yards"),
       getAll("/api/rovers"),
       isTeacher(user) ? getAll("/api/classes") : Promise.resolve([]),
+      editId ? get(`/api/missions/${editId}`) : Promise.resolve(null),
     ]);
   } catch (error) {
-    replace(main, ...header, h("p", { class: "alert", role: "alert" }, describeError(error, "load the yards, rovers and classes")));
+    replace(main, ...header, h("p", { class: "alert", role: "alert" }, describeError(error, editId ? "load the mission" : "load the yards, rovers and classes")));
     return;
   }
 
@@ -74,6 +98,10 @@ export async function render({ main, user, setTitle, navigate }) {
   const upWindow = windowControls("Uplink");
   const downWindow = windowControls("Downlink");
   const classBoxes = classes.map((c) => ({ id: c.id, box: h("input", { type: "checkbox", value: String(c.id) }), name: c.name }));
+  const observerBoxes = classes.map((c) => ({ id: c.id, box: h("input", { type: "checkbox", value: String(c.id), "aria-label": `${c.name} observes` }), name: c.name }));
+  const presets = delayPresets(new Date());
+  const preset = select({ name: "delay-preset" }, [["custom", "Custom (type the delays)"], ...presets.map((p) => /** @type {[string, string]} */ ([p.id, p.label]))], "custom");
+  const timelineArea = h("div", { class: "timeline-area" });
   const teamCase = h("input", { type: "number", min: 1, max: 3, value: "1" });
   const seed = h("input", { type: "number", min: 0, value: "1" });
   const teamFields = h("div", { class: "row", hidden: true }, field("Team case", teamCase, "1: base + 1 rover; 2: + 2 rovers; 3: + a drone"), field("Seed", seed));
@@ -81,12 +109,16 @@ export async function render({ main, user, setTitle, navigate }) {
   const downRate = h("input", { type: "number", min: 0, step: "any", placeholder: "unlimited" });
   const ttl = h("input", { type: "number", min: 0, step: "any", placeholder: "none" });
   const observers = h("input", { autocomplete: "off", placeholder: "e.g. 12, 40" });
+  const observerFieldset = observerBoxes.length
+    ? h("fieldset", null, h("legend", null, "Observer classes (watch, read only)"), h("div", { class: "checks" }, observerBoxes.map(({ box, name }) => h("label", { class: "check" }, box, name))))
+    : null;
   const more = h("details", null, h("summary", null, "More link settings"),
     h("div", { class: "row" },
       field("Uplink bandwidth (bit/s)", upRate, "empty: unlimited"),
       field("Downlink bandwidth (bit/s)", downRate, "large pictures take time to come down"),
       field("Message time to live (s)", ttl, "a message that cannot arrive in time is reported expired")),
-    field("Observer class ids", observers, "classes of any school whose members may watch, by id"));
+    observerFieldset,
+    field("Observer classes of other schools (ids)", observers, "a class of another school, by the id its teacher gives you"));
   const errors = alertBox();
 
   const fillRovers = () => {
@@ -110,16 +142,68 @@ export async function render({ main, user, setTitle, navigate }) {
       h("div", { class: "row" }, field("Kind", kind), field("Yard", yard), field("Rover", rover)),
       teamFields,
       h("div", { class: "row" },
+        field("Delay preset", preset, "sets both delays; Mars today is the light time for today's date"),
         field("Uplink delay (s)", up, "Earth to rover, one way; 0 to 86400"),
         field("Downlink delay (s)", down, "rover to Earth, one way")),
       h("div", { class: "row" }, upWindow.element, downWindow.element),
+      h("section", { "aria-labelledby": "timeline-title" }, h("h3", { id: "timeline-title" }, "When the link is open"), timelineArea),
       more,
       classBoxes.length
         ? h("fieldset", null, h("legend", null, "Classes"), h("div", { class: "checks" }, classBoxes.map(({ box, name }) => h("label", { class: "check" }, box, name))))
         : h("p", { class: "hint" }, isTeacher(user) ? "No classes yet: students see a mission only through a class. " : "", isTeacher(user) ? h("a", { href: "#/classes" }, "Create a class") : ""),
       errors,
-      h("button", { type: "submit" }, "Create mission"))
+      h("button", { type: "submit" }, editId ? "Save mission" : "Create mission"))
   );
+  preset.addEventListener("change", () => {
+    const chosen = presets.find((p) => p.id === /** @type {HTMLSelectElement} */ (preset).value);
+    if (!chosen) return;
+    /** @type {HTMLInputElement} */ (up).value = String(chosen.seconds);
+    /** @type {HTMLInputElement} */ (down).value = String(chosen.seconds);
+  });
+  for (const delay of [up, down]) {
+    delay.addEventListener("input", () => { /** @type {HTMLSelectElement} */ (preset).value = "custom"; });
+  }
+  const redrawTimeline = () => {
+    try {
+      drawTimeline(timelineArea, { up: upWindow.value(), down: downWindow.value() });
+    } catch (error) {
+      replace(timelineArea, h("p", { class: "hint" }, error instanceof Error ? error.message : String(error)));
+    }
+  };
+  for (const fieldset of [upWindow.element, downWindow.element]) {
+    fieldset.addEventListener("input", redrawTimeline);
+    fieldset.addEventListener("change", redrawTimeline);
+  }
+  if (editing) fill(editing);
+  redrawTimeline();
+
+  /** Show a stored mission in the form. @param {any} m */
+  function fill(m) {
+    const set = (/** @type {HTMLElement} */ el, /** @type {any} */ v) => { /** @type {HTMLInputElement} */ (el).value = v === null || v === undefined ? "" : String(v); };
+    set(titleInput, m.title);
+    set(description, m.description);
+    set(kind, m.kind);
+    set(yard, m.yard_id);
+    fillRovers();
+    if (m.rover_id) set(rover, m.rover_id);
+    set(up, m.uplink_delay_s);
+    set(down, m.downlink_delay_s);
+    const same = presets.find((p) => p.seconds === m.uplink_delay_s && p.seconds === m.downlink_delay_s);
+    if (same) set(preset, same.id);
+    upWindow.set(m.windows?.up ?? null);
+    downWindow.set(m.windows?.down ?? null);
+    set(upRate, m.uplink_bandwidth_bps);
+    set(downRate, m.downlink_bandwidth_bps);
+    set(ttl, m.message_ttl_s);
+    for (const { id, box } of classBoxes) /** @type {HTMLInputElement} */ (box).checked = m.class_ids.includes(id);
+    for (const { id, box } of observerBoxes) /** @type {HTMLInputElement} */ (box).checked = m.observer_class_ids.includes(id);
+    const known = new Set(observerBoxes.map(({ id }) => id));
+    set(observers, m.observer_class_ids.filter((/** @type {number} */ id) => !known.has(id)).join(", "));
+    if (m.kind === "teamsim") {
+      set(teamCase, m.params?.case ?? 1);
+      set(seed, m.params?.seed ?? 1);
+    }
+  }
   form.addEventListener("submit", (event) => {
     event.preventDefault();
     replace(errors);
@@ -147,10 +231,16 @@ export async function render({ main, user, setTitle, navigate }) {
       const extras = { uplink_bandwidth_bps: optional(upRate), downlink_bandwidth_bps: optional(downRate), message_ttl_s: optional(ttl) };
       for (const [key, value] of Object.entries(extras)) if (value !== undefined) body[key] = value;
       const observerText = /** @type {HTMLInputElement} */ (observers).value.trim();
+      const observerIds = observerBoxes.filter(({ box }) => /** @type {HTMLInputElement} */ (box).checked).map(({ id }) => id);
       if (observerText) {
         const ids = observerText.split(/[\s,;]+/).filter(Boolean).map(Number);
-        if (ids.some((id) => !Number.isInteger(id) || id < 1)) throw new Error("Observer class ids: whole numbers separated by commas, e.g. 12, 40");
-        body.observer_class_ids = ids;
+        if (ids.some((id) => !Number.isInteger(id) || id < 1)) throw new Error("Observer classes of other schools: whole numbers separated by commas, e.g. 12, 40");
+        observerIds.push(...ids.filter((id) => !observerIds.includes(id)));
+      }
+      if (observerIds.length || editing) body.observer_class_ids = observerIds;
+      if (editing) {
+        // a PATCH leaves out what is not set: an empty optional field clears its limit
+        for (const key of ["uplink_bandwidth_bps", "downlink_bandwidth_bps", "message_ttl_s"]) if (!(key in body)) body[key] = null;
       }
       if (isTeam) body.params = { case: Number(/** @type {HTMLInputElement} */ (teamCase).value), seed: Number(/** @type {HTMLInputElement} */ (seed).value) };
     } catch (error) {
@@ -159,10 +249,15 @@ export async function render({ main, user, setTitle, navigate }) {
     }
     busy(form, async () => {
       try {
-        const mission = await post("/api/missions", body);
-        navigate(`#/missions?created=${mission.id}`);
+        if (editing) {
+          await patch(`/api/missions/${editing.id}`, body);
+          navigate(`#/missions?saved=${editing.id}`);
+        } else {
+          const mission = await post("/api/missions", body);
+          navigate(`#/missions?created=${mission.id}`);
+        }
       } catch (error) {
-        replace(errors, describeError(error, "create the mission"));
+        replace(errors, describeError(error, editing ? "save the mission" : "create the mission"));
       }
     });
   });

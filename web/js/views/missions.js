@@ -45,6 +45,7 @@ export async function render(ctx) {
     h("section", { "aria-label": "Mission list" }, listArea),
   );
   if (ctx.query.get("created")) replace(notice, "Mission created.");
+  if (ctx.query.get("saved")) replace(notice, "Mission saved.");
 
   const load = async () => {
     let missions;
@@ -62,6 +63,15 @@ export async function render(ctx) {
     const yardName = (/** @type {number} */ id) => yards.find((y) => y.id === id)?.title ?? `yard ${id}`;
     const roverName = (/** @type {number | null} */ id) => (id === null || id === undefined ? "none" : rovers.find((r) => r.id === id)?.name ?? `rover ${id}`);
     const mayStart = user.role !== "observer";
+    const manages = (/** @type {any} */ m) => isTeacher(user) || (m.created_by_id === user.id && mayOwnRovers(user));
+    const duplicate = async (/** @type {any} */ m) => {
+      try {
+        const copy = await post(`/api/missions/${m.id}/duplicate`);
+        ctx.navigate(`#/missions/${copy.id}/edit`);
+      } catch (error) {
+        replace(notice, h("span", { class: "alert", role: "alert" }, describeError(error, `duplicate “${m.title}”`)));
+      }
+    };
     replace(listArea, table(title, ["Mission", "Kind", "Yard", "Rover", "Delay up / down", "Windows", ""], missions.map((m) => [
       h("span", null, h("strong", null, m.title), m.description ? h("span", { class: "hint block" }, m.description) : null),
       /** @type {Record<string, string>} */ (KIND_WORDS)[m.kind] || m.kind,
@@ -71,7 +81,9 @@ export async function render(ctx) {
       windowsText(m.windows),
       h("span", { class: "actions" },
         mayStart ? h("button", { type: "button", "aria-label": `Start run of ${m.title}`, onclick: () => startRun(m, notice, ctx) }, "Start run") : null,
-        isTeacher(user) || m.created_by_id === user.id
+        manages(m) ? h("a", { class: "button secondary", href: `#/missions/${m.id}/edit`, "aria-label": `Edit ${m.title}` }, "Edit") : null,
+        manages(m) ? h("button", { type: "button", class: "secondary", "aria-label": `Duplicate ${m.title}`, onclick: () => duplicate(m) }, "Duplicate") : null,
+        manages(m)
           ? confirmButton("Delete", `Really delete “${m.title}”?`, async () => {
               try {
                 await del(`/api/missions/${m.id}`);
