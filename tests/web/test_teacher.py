@@ -44,7 +44,7 @@ def test_a_teacher_creates_a_student_and_a_class_and_adds_the_student(
     page.get_by_label("Password", exact=True).fill("a-long-enough-password")
     page.get_by_role("button", name="Create student").click()
     expect(
-        page.get_by_role("status").filter(has_text=f"Created student {username}.")
+        page.get_by_role("status").filter(has_text=f"Created student Grace Hopper ({username}).")
     ).to_be_visible()
     expect(page.get_by_role("cell", name=username, exact=True)).to_be_visible()
     shot(page, tmp_path, "students")
@@ -58,15 +58,17 @@ def test_a_teacher_creates_a_student_and_a_class_and_adds_the_student(
         "allowed"
     )
     assert teacher_api.get(f"/api/users/{created['id']}").json()["may_own_rovers"] is True
-    page.get_by_role("button", name=f"Reset password of {username}").click()
-    page.get_by_label(f"New password for {username}").fill("the-new-password-1")
-    page.get_by_role("button", name="Save password").click()
-    expect(
-        page.get_by_role("status").filter(has_text=f"New password saved for {username}.")
-    ).to_be_visible()
+    # a reset gives a generated password, after one deliberate second press
+    reset = page.get_by_role("button", name=f"Reset password of {username}")
+    reset.click()
+    reset = page.get_by_role("button", name=re.compile(f"Really give a new password.*{username}"))
+    reset.click()
+    shown = page.get_by_role("status").filter(has_text=f"New password for {username}: ")
+    expect(shown).to_be_visible()
+    fresh = shown.locator("strong").inner_text()
     login = httpx.post(
         f"{teacher_api.base_url}/api/auth/login",
-        json={"username": username, "password": "the-new-password-1"},
+        json={"username": username, "password": fresh},
     )
     assert login.status_code == 200, login.text
 
@@ -77,7 +79,7 @@ def test_a_teacher_creates_a_student_and_a_class_and_adds_the_student(
     expect(page.get_by_role("heading", name=class_name, level=1)).to_be_visible()
     expect(page.get_by_text("No members yet.")).to_be_visible()
     page.get_by_label("Student", exact=True).select_option(
-        label=f"Grace Hopper ({username}, student)"
+        label=f"Grace Hopper ({username}), student"
     )
     page.get_by_role("button", name="Add to class").click()
     expect(
@@ -152,7 +154,7 @@ def test_a_teacher_creates_a_mission(
     page.get_by_label("Uplink open for (s)").fill("120")
     page.get_by_label("Downlink schedule").select_option(label="Open at listed times")
     page.get_by_label("Downlink open intervals (s)").fill("300-60")
-    page.get_by_label(klass["name"]).check()
+    page.get_by_label(klass["name"], exact=True).check()
     page.get_by_role("button", name="Create mission").click()
     # the server refuses the backwards interval, and the page says which field is wrong
     alert = page.get_by_role("alert").filter(has_text="Could not create the mission")
