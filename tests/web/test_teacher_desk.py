@@ -79,10 +79,10 @@ def test_a_list_with_a_taken_name_creates_nobody_and_names_it(
     page = open_page(teacher_state)
     page.goto("/#/students")
     # a CSV file chosen instead of pasting fills the list
+    csv = f"{fresh},Fresh Face\nms-rivera,Taken Name\nbad name!,Some One\n"
     page.get_by_label("Or a CSV file").set_input_files(
-        files=[{"name": "class.csv", "mimeType": "text/csv",
-                "buffer": f"{fresh},Fresh Face\nms-rivera,Taken Name\nbad name!,Some One\n".encode()}]
-    )  # fmt: skip
+        files=[{"name": "class.csv", "mimeType": "text/csv", "buffer": csv.encode()}]
+    )
     expect(page.get_by_label("People, one a line")).to_have_value(re.compile(fresh))
     page.get_by_role("button", name="Create accounts").click()
     alert = page.get_by_role("alert").filter(has_text="Nothing was created")
@@ -108,7 +108,8 @@ def test_mars_today_is_the_light_time_of_the_date(
             const lt = await import("/js/views/light-time.js");
             const days = ["2003-08-27T10:00:00Z", "2018-07-31T08:00:00Z",
                           "2020-10-06T14:00:00Z", "2021-10-08T00:00:00Z"];
-            return days.map((d) => [lt.earthMarsDistanceAu(new Date(d)), lt.marsLightTimeS(new Date(d))]);
+            return days.map((d) => new Date(d))
+                .map((d) => [lt.earthMarsDistanceAu(d), lt.marsLightTimeS(d)]);
         }"""
     )
     for (au, seconds), expected in zip(distances, [0.3727, 0.3850, 0.4149, 2.63], strict=True):
@@ -144,7 +145,8 @@ def test_a_teacher_makes_a_mars_today_mission_previews_its_windows_edits_and_dup
     preset.select_option("mars-today")
     assert next(o for o in options if o.startswith("Mars today"))
     today_s = page.evaluate(
-        "async () => Math.round((await import('/js/views/light-time.js')).marsLightTimeS(new Date()))"
+        """async () => Math.round(
+            (await import('/js/views/light-time.js')).marsLightTimeS(new Date()))"""
     )
     assert 180 <= today_s <= 1340
     expect(page.get_by_label("Uplink delay (s)")).to_have_value(str(today_s))
