@@ -156,6 +156,10 @@ def _field_for(w: World, agent: Agent, mobility: str, pose: Pose) -> np.ndarray:
     return w.field(mobility, agent.occ, pose.cell)
 
 
+# at the edge of its map with no way on for this long [s], an agent gives a goto up
+GOTO_PATIENCE_S = 30.0
+
+
 def goto(w: World, agent: Agent, cmd: Command, dt: float) -> None:
     b = w.building
     goal = w.base.cell(b) if cmd.params.get("home") else b.cell(cmd.params["x"], cmd.params["y"])
@@ -166,9 +170,22 @@ def goto(w: World, agent: Agent, cmd: Command, dt: float) -> None:
             if c.id != cmd.id and c.priority < cmd.priority:
                 pool = finish(pool, c.id, agent.name, CANCELLED, "recalled")
         agent.set_pool(pool)
-    state = navigate(w, agent, goal, dt)
+    # a goal beyond the agent's map is not refused: it drives to the nearest cell it can
+    # reach and looks further, until the map opens a way there (a rover without a drone
+    # knows only the rooms it has seen, and most goals a person picks lie beyond them)
+    reach = w.field(agent.mobility, agent.occ, agent.cell(b))
+    target = goal if np.isfinite(reach[goal]) else _reachable_near(w, agent, goal)
+    state = navigate(w, agent, target, dt)
     if state == "unreachable":
         _finish(w, agent, cmd, CANCELLED, "goal not reachable on the known map")
+    elif state == "arrived" and target != goal:
+        edge = agent.memo.get("goto_edge")
+        if edge is None or edge[0] != cmd.id:
+            agent.memo["goto_edge"] = edge = (cmd.id, w.time_s)
+        if w.time_s - edge[1] > GOTO_PATIENCE_S:
+            _finish(w, agent, cmd, CANCELLED, "goal not reachable: no way found beyond the map")
+        else:
+            hold(w, agent)
     elif state == "arrived":
         if cmd.params.get("recharge"):
             cap = agent.spec.battery.capacity_wh

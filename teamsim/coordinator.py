@@ -109,9 +109,16 @@ def user_command(w: World, kind: str, priority: int | None, params: dict[str, An
         if kind == "recall":
             ids.append(w.issue(base, "goto", name, prio, home=True, recall=True))
         elif kind == "goto":
+            height, width = w.building.floor_shape
+            extent = {"x": width * w.building.resolution_m, "y": height * w.building.resolution_m}
             for key in ("x", "y"):
-                if not isinstance(params.get(key), int | float):
+                value = params.get(key)
+                if isinstance(value, bool) or not isinstance(value, int | float):
                     raise ValueError(f"{key}: expected a number [m]")
+                if not 0 <= value < extent[key]:
+                    raise ValueError(
+                        f"{key}: expected 0 to {extent[key]:g} m (the floor), got {value}"
+                    )
             ids.append(
                 w.issue(base, "goto", name, prio, x=float(params["x"]), y=float(params["y"]))
             )

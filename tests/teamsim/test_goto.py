@@ -1,0 +1,62 @@
+"""A goto a person adds to the base's pool is carried out, even to a place the rover has not
+mapped yet (the bug: a rover without a drone refused almost every such goto at once, "goal
+not reachable on the known map", so a click on the map seemed to do nothing)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from teamsim.building import WALL
+from teamsim.config import load_config
+from teamsim.simulation import Simulation
+
+
+def _rover_goto(case: str, seed: int, at_s: float, x: float, y: float) -> tuple[Simulation, str]:
+    sim = Simulation(load_config(case), seed)
+    sim.run(until_s=at_s)
+    rover = next(a for a in sim.world.agents if a.kind == "ugv")
+    return sim, sim.add_base_command("goto", agent=rover.name, x=x, y=y)[0]
+
+
+@pytest.mark.parametrize(("case", "seed"), [("1", 1), ("2", 2)])
+def test_a_goto_beyond_the_rovers_map_is_carried_out_within_five_minutes(
+    case: str, seed: int
+) -> None:
+    sim, cid = _rover_goto(case, seed, 60.0, 4.0, 3.5)
+    w = sim.world
+    rover = next(a for a in w.agents if a.kind == "ugv")
+    assert not np.isfinite(
+        w.field(rover.mobility, rover.occ, rover.cell(w.building))[w.building.cell(4.0, 3.5)]
+    ), "the goal should lie beyond the rover's map when the goto is given"
+    for _ in range(300):
+        sim.run(until_s=sim.time_s + 1.0)
+        if w.base.pool.data[cid].status == "complete":
+            break
+    command = w.base.pool.data[cid]
+    assert command.status == "complete", command
+    assert sim.time_s <= 60.0 + 300.0
+
+
+def test_a_goto_into_a_wall_gives_up_saying_so() -> None:
+    sim = Simulation(load_config("1"), 1)
+    b = sim.world.building
+    rows, cols = np.nonzero(b.code[b.pad : -b.pad, b.pad : -b.pad] == WALL)
+    x, y = b.centre((int(rows[len(rows) // 2]) + b.pad, int(cols[len(cols) // 2]) + b.pad))
+    rover = next(a for a in sim.world.agents if a.kind == "ugv")
+    cid = sim.add_base_command("goto", agent=rover.name, x=x, y=y)[0]
+    sim.run(until_s=300.0)
+    command = sim.world.base.pool.data[cid]
+    assert command.status == "cancelled"
+    assert "not reachable" in command.note
+
+
+def test_a_goto_off_the_floor_is_refused_naming_the_field() -> None:
+    sim = Simulation(load_config("1"), 1)
+    height, width = sim.world.building.floor_shape
+    with pytest.raises(ValueError, match=r"^x: expected 0 to .* m \(the floor\)"):
+        sim.add_base_command("goto", agent="ugv1", x=width * 10.0, y=1.0)
+    with pytest.raises(ValueError, match=r"^y: "):
+        sim.add_base_command("goto", agent="ugv1", x=1.0, y=-math.inf)
