@@ -55,7 +55,7 @@ def test_a_goto_into_a_wall_gives_up_saying_so() -> None:
 
 def test_a_goto_off_the_floor_is_refused_naming_the_field() -> None:
     sim = Simulation(load_config("1"), 1)
-    height, width = sim.world.building.floor_shape
+    _height, width = sim.world.building.floor_shape
     with pytest.raises(ValueError, match=r"^x: expected 0 to .* m \(the floor\)"):
         sim.add_base_command("goto", agent="ugv1", x=width * 10.0, y=1.0)
     with pytest.raises(ValueError, match=r"^y: "):
