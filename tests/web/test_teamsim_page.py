@@ -10,6 +10,7 @@ import httpx
 import psutil
 from playwright.sync_api import Browser, Page, expect
 
+from tests.web.axe import AXE, keep_shot, serious_violations
 from tests.web.conftest import Person
 from tests.web.live import LiveServer, missing_routes
 from tests.web.support import BROWSER_TESTS, save_login_state, shot
@@ -57,24 +58,57 @@ def test_a_student_watches_and_steers_a_team_mission(
         browser, server.url, student.username, student.password, tmp_path / "s.json"
     )
 
-    page = open_page(state)
+    page = open_page(state, bypass_csp=True)  # axe-core goes in as an inline script
     page.goto("/#/missions")
     page.get_by_role("button", name=f"Start run of {title}").click()
     expect(page.get_by_role("heading", name=re.compile(rf"Run \d+: {title}"))).to_be_visible()
     expect(page.get_by_text("you command the base")).to_be_visible()
     run_id = int(page.url.rsplit("/", 1)[1])
 
-    # the state comes down the link: maps of each agent, link graphs, progress
+    # the state comes down the link: one team map with layers and a legend of the agents
     expect(page.get_by_text(re.compile(r"Simulated time .* \(case 1, seed 2"))).to_be_visible(
         timeout=STATE_WAIT_MS
     )
-    expect(page.get_by_role("img", name=re.compile(r"^Maps of ugv1: knows \d+%"))).to_be_visible()
-    expect(page.get_by_role("img", name=re.compile(r"^Maps of base"))).to_be_visible()
+    assert teamsim_workers(server), "the run has a worker while it is active"
+    team_map = page.get_by_role("img", name=re.compile(r"^Team map of the whole team: base at"))
+    expect(team_map).to_be_visible()
+    legend = page.get_by_role("list", name="Agents on the map")
+    expect(legend.get_by_role("listitem")).to_have_count(2)
+    expect(legend).to_contain_text("ugv1 (ugv)")
+    page.get_by_label("Map of", exact=True).select_option("ugv1")
+    expect(page.get_by_role("img", name=re.compile(r"^Team map of ugv1"))).to_be_visible()
+    # the map, the command form and the pool fit one desktop screen
+    page.set_viewport_size({"width": 1366, "height": 900})
+    for role, name in (
+        ("region", "Team map"),
+        ("form", "Command the team"),
+        ("region", "Commands in the base's pool"),
+    ):
+        box = page.get_by_role(role, name=name).bounding_box()  # type: ignore[arg-type]
+        assert box is not None and box["y"] < 900, f"{name} is below the screen: {box}"
+    canvas = page.locator("canvas.teamsim-map").bounding_box()
+    assert canvas is not None and canvas["y"] + canvas["height"] <= 900 + 1
+    page.get_by_text("Link graphs, progress plots and events").click()
     expect(page.get_by_role("table", name="HF links and their rates", exact=True)).to_contain_text(
         "bit/s"
     )
     expect(
         page.get_by_role("img", name=re.compile(r"^Floor known, per agent, up to \d+ s"))
+    ).to_be_visible()
+
+    # a click on the map fills a goto; its status in the pool changes as the rover acts
+    page.locator("canvas.teamsim-map").click(
+        position={"x": canvas["width"] * 0.5, "y": canvas["height"] * 0.5}
+    )
+    expect(page.get_by_label("Command", exact=True)).to_have_value("goto")
+    assert float(page.get_by_label("x [m]").input_value()) > 0
+    page.get_by_label("Agent", exact=True).select_option("ugv1")
+    page.get_by_role("button", name="Send command").click()
+    pool = page.get_by_role("table", name="Commands, newest first")
+    goto_row = pool.get_by_role("row").filter(has_text=re.compile(r"goto to [\d.]+, [\d.]+ m"))
+    expect(goto_row.first).to_contain_text(re.compile("active|complete"), timeout=STATE_WAIT_MS)
+    expect(
+        page.get_by_role("status").filter(has_text=re.compile("goto for ugv1: "))
     ).to_be_visible()
     facts = page.get_by_role("region", name="Link").locator("dl")
     expect(facts).to_contain_text("Uplink delay1 s")
@@ -94,7 +128,9 @@ def test_a_student_watches_and_steers_a_team_mission(
         "command refused: priority: expected an integer 0..100, got 150", timeout=20_000
     )
     shot(page, tmp_path, "teamsim")
-    assert teamsim_workers(server), "the run has a worker while it is active"
+    keep_shot(page, "student-teamsim-desktop")
+    if AXE.exists():
+        assert not serious_violations(page)
 
     page.get_by_role("button", name="End run").click()
     page.get_by_role("button", name="Really end this run?").click()

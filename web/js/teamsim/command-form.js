@@ -103,6 +103,14 @@ export function commandForm({ send }) {
       if (rovers.some((a) => a.name === keepTarget)) target.value = keepTarget;
       show();
     },
+    /** A goto to this point [m] (a click on the map): the form is filled, the agent is kept. @param {number} px @param {number} py */
+    setGoto(px, py) {
+      kind.value = "goto";
+      kind.dispatchEvent(new Event("change"));
+      /** @type {HTMLInputElement} */ (x).value = String(px);
+      /** @type {HTMLInputElement} */ (y).value = String(py);
+      agent.focus();
+    },
     /** @param {boolean} enabled */
     setEnabled(enabled) {
       form.querySelectorAll("button, input, select").forEach((el) => (/** @type {HTMLInputElement} */ (el).disabled = !enabled));

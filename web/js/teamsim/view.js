@@ -15,7 +15,9 @@ import { eventsLog } from "../widgets/events.js";
 import { linkStatePanel } from "../widgets/link-state.js";
 import { commandForm } from "./command-form.js";
 import { CHANNELS, linkGraphs } from "./graph.js";
-import { AGENT_COLOURS, agentMaps } from "./grids.js";
+import { commandList } from "./commands.js";
+import { AGENT_COLOURS } from "./grids.js";
+import { layeredMap } from "./layers.js";
 import { linePlot } from "./plots.js";
 
 const STYLESHEET = "/js/teamsim/teamsim.css";
@@ -40,9 +42,7 @@ export async function render({ main, user, run, mission, setTitle, crumbs }) {
 
   const link = linkStatePanel({ mission, run });
   const events = eventsLog();
-  /** @type {Map<string, ReturnType<typeof agentMaps>>} */
-  const maps = new Map();
-  const mapsGrid = h("div", { class: "teamsim-maps" });
+  const pool = commandList();
   const graphs = linkGraphs();
   const coverage = linePlot({ title: "Floor known, per agent", unit: "%", max: 100 });
   const imaged = linePlot({ title: "Floor imaged", unit: "%", max: 100 });
@@ -71,6 +71,7 @@ export async function render({ main, user, run, mission, setTitle, crumbs }) {
     send: (msg) => (socket ? socket.publish("/teamsim/command", "marsyard_msgs/TeamCommand", msg) : false),
   });
   if (!mayCommand) form.setEnabled(false);
+  const map = layeredMap({ onPick: (x, y) => { if (mayCommand) form.setGoto(x, y); } });
 
   let knownAgents = "";
   /** @param {any} state a TeamState message */
@@ -79,12 +80,10 @@ export async function render({ main, user, run, mission, setTitle, crumbs }) {
     const names = agents.map((a) => `${a.name}:${a.kind}`).join(",");
     if (names !== knownAgents) {
       knownAgents = names;
-      maps.clear();
-      agents.forEach((a, k) => maps.set(a.name, agentMaps({ name: a.name, kind: a.kind, colour: AGENT_COLOURS[k % AGENT_COLOURS.length] })));
-      replace(mapsGrid, [...maps.values()].map((m) => m.element));
       form.setAgents(agents);
     }
-    for (const a of agents) maps.get(a.name)?.draw(a, agents, state.resolution_m);
+    map.draw(state);
+    pool.update(state.base_pool ?? []);
     graphs.draw(state);
     const history = state.history ?? { t: [], agents: {}, team: {}, links: {} };
     const pct = (/** @type {number[]} */ values) => (values ?? []).map((v) => 100 * v);
@@ -137,18 +136,18 @@ export async function render({ main, user, run, mission, setTitle, crumbs }) {
       mayCommand ? " · you command the base" : active ? " · you are watching" : ""),
     actions, notice, summary,
     h("div", { class: "teamsim-layout" },
-      h("div", { class: "column" },
-        h("section", { class: "panel", "aria-labelledby": "teamsim-maps-title" },
-          h("h2", { id: "teamsim-maps-title" }, "Maps of each agent"),
-          h("p", { class: "hint" }, "Grey: unknown · white: free · tan: low passage (ground rovers only) · dark: wall · green: imaged. Dots: the agents."),
-          mapsGrid),
-        h("section", { class: "panel", "aria-labelledby": "teamsim-links-title" },
-          h("h2", { id: "teamsim-links-title" }, "Link graphs"), graphs.element),
-        h("section", { class: "panel", "aria-labelledby": "teamsim-progress-title" },
-          h("h2", { id: "teamsim-progress-title" }, "Progress"),
-          milestones,
-          h("div", { class: "teamsim-plots" }, coverage.element, imaged.element, data.element, linkCounts.element))),
-      h("div", { class: "column" }, link.element, h("section", { class: "panel" }, form.element), events.element)));
+      h("div", { class: "column" }, map.element),
+      h("div", { class: "column" }, h("section", { class: "panel" }, form.element), pool.element, link.element)),
+    // the rest of the figures, one click away, so the map, the form and the pool fit a screen
+    h("details", { class: "panel teamsim-more" },
+      h("summary", null, "Link graphs, progress plots and events"),
+      h("section", { "aria-labelledby": "teamsim-links-title" },
+        h("h2", { id: "teamsim-links-title" }, "Link graphs"), graphs.element),
+      h("section", { "aria-labelledby": "teamsim-progress-title" },
+        h("h2", { id: "teamsim-progress-title" }, "Progress"),
+        milestones,
+        h("div", { class: "teamsim-plots" }, coverage.element, imaged.element, data.element, linkCounts.element)),
+      events.element));
 
   const subscribe = (/** @type {string} */ topic, /** @type {string} */ type, /** @type {(m: any) => void} */ cb) =>
     socket ? socket.subscribe(topic, type, cb) : () => {};
