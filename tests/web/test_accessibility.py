@@ -189,3 +189,31 @@ def test_the_check_itself_finds_the_old_green_and_an_unfocusable_scroller(
     )
     found = {v["id"] for v in serious_violations(page)}
     assert {"color-contrast", "scrollable-region-focusable"} <= found, found
+
+
+def test_a_class_list_and_a_password_reset_work_from_the_keyboard_alone(
+    open_page: Callable[..., Page], teacher_state: Path, unique: Callable[[str], str]
+) -> None:
+    username = unique("keys")
+    page = open_page(teacher_state)
+    page.goto("/#/students")
+    page.get_by_label("People, one a line").focus()
+    page.keyboard.type(f"{username}, Kay Board")
+    create = page.get_by_role("button", name="Create accounts")
+    for _ in range(12):  # Tab on through the file picker and the selects to the button
+        page.keyboard.press("Tab")
+        if create.evaluate("el => el === document.activeElement"):
+            break
+    expect(create).to_be_focused()
+    page.keyboard.press("Enter")
+    sheet = page.get_by_role("region", name="Logins")
+    expect(sheet.get_by_role("listitem")).to_have_count(1)
+    expect(page.get_by_role("heading", name="Logins")).to_be_focused()
+
+    reset = page.get_by_role("button", name=f"Reset password of {username}")
+    reset.focus()
+    page.keyboard.press("Enter")
+    page.keyboard.press("Enter")  # the armed button keeps the focus: a second press confirms
+    expect(
+        page.get_by_role("status").filter(has_text=f"New password for {username}: ")
+    ).to_be_visible()
