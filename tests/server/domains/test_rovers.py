@@ -15,7 +15,9 @@ from server.rovers.models import Rover
 from server.rovers.service import authenticate_rover
 from tests.server.domains.conftest import World, fingerprint
 
-PUBLIC_FIELDS = {"id", "name", "yard_id", "school_id", "owner_id", "created_at", "last_seen_at"}
+PUBLIC_FIELDS = {
+    "id", "name", "yard_id", "school_id", "owner_id", "created_at", "last_seen_at", "online",
+}  # fmt: skip
 
 
 async def _authenticate(app: FastAPI, token: str) -> Rover:

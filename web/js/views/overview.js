@@ -46,13 +46,12 @@ export async function render(ctx) {
 
   async function load() {
     try {
-      [runs, yards, missions, rovers, people] = await Promise.all([
-        getAll("/api/runs").then((all) => all.filter((r) => r.status === "active")),
-        getAll("/api/yards"),
-        getAll("/api/missions"),
-        getAll("/api/rovers"),
-        getAll("/api/users"),
-      ]);
+      runs = await getAll("/api/runs?status=active", 500);
+      // the names are read again only when a run names something not yet known
+      const unknown = runs.some((r) => !missions.some((m) => m.id === r.mission_id) || (r.rover_id && !rovers.some((v) => v.id === r.rover_id)) || !people.some((p) => p.id === r.user_id));
+      if (unknown || !yards.length) {
+        [yards, missions, rovers, people] = await Promise.all([getAll("/api/yards"), getAll("/api/missions"), getAll("/api/rovers"), getAll("/api/users")]);
+      }
     } catch (error) {
       replace(notice, h("span", { class: "alert", role: "alert" }, describeError(error, "load the active runs")));
       return;
