@@ -6,16 +6,20 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from pydantic import ValidationError
+
 from rover_agent.msgs import MessageError, parse_topic_message
 from server.link import protocol as p
 from server.link.connection import LinkConnection, ack
 from server.link.hub import Hub
 from server.link.runlink import PendingCall, RunLink
+from server.link.schemas import ScriptSubmit
 from server.link.topics import (
     LINK_TOPIC,
     LINK_TYPE,
     PLAYED_UP_TOPICS,
     SEND_SCRIPT_SERVICE,
+    TEACHER_ONLY_TOPICS,
     TOPIC_RULES,
     Direction,
     direction_of,
@@ -81,6 +85,9 @@ class ViewerConnection(LinkConnection):
     def _subscribe(self, op: p.Subscribe) -> None:
         if not viewer_may_subscribe(op.topic):
             self.error(f"subscribe: {op.topic} is not a topic the rover sends", op.id)
+            return
+        if op.topic in TEACHER_ONLY_TOPICS and self.access is not RunAccess.teacher:
+            self.error(f"subscribe: {op.topic} is for the run's teachers only", op.id)
             return
         run_id = self.link.run_id
         if op.topic == LINK_TOPIC:
@@ -206,7 +213,24 @@ class ViewerConnection(LinkConnection):
             )
             return
         try:
-            accepted = await link_service.queue_script(self.hub, self.link, self.user_id, text)
+            submitted = ScriptSubmit.model_validate(op.args)
+        except ValidationError as exc:
+            problems = "; ".join(
+                f"args.{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()
+            )
+            self.outbox.put(
+                p.encode_service_response(op.service, {"error": problems}, False, op.id)
+            )
+            return
+        try:
+            accepted = await link_service.queue_script(
+                self.hub,
+                self.link,
+                self.user_id,
+                text,
+                priority=submitted.priority,
+                preempt=submitted.preempt,
+            )
         except link_service.ScriptRefused as exc:
             values: dict[str, Any] = {"issues": exc.issues}
             self.outbox.put(p.encode_service_response(op.service, values, False, op.id))

@@ -1,4 +1,4 @@
-"""axe-core in the page (fetched by `make axe` at a pinned version), and the other checks every
+"""axe-core in the page (fetched by `make test` at a pinned version), and the other checks every
 view of the desk gets: no page wider than the screen, a screenshot kept for CI."""
 
 from __future__ import annotations
@@ -12,12 +12,16 @@ from playwright.sync_api import Page
 
 from tests.web.live import REPO
 
-AXE = REPO / "tests" / "web" / "vendor" / "node_modules" / "axe-core" / "axe.min.js"
+# `make test` fetches it (the Makefile pins the version)
+AXE = next(
+    iter(sorted((REPO / "tests" / "web" / "vendor").glob("axe-core-*/axe.min.js"))),
+    REPO / "tests" / "web" / "vendor" / "axe-core" / "axe.min.js",
+)
 # CI keeps this folder (ignored by git); MARSYARD_ARTIFACTS moves it
 ARTIFACTS = Path(os.environ.get("MARSYARD_ARTIFACTS", REPO / "artifacts")) / "screenshots"
 SIZES = {"phone": (390, 844), "tablet": (820, 1180), "desktop": (1366, 900)}
 
-needs_axe = pytest.mark.skipif(not AXE.exists(), reason=f"{AXE} is missing (make axe)")
+needs_axe = pytest.mark.skipif(not AXE.exists(), reason=f"{AXE} is missing (make test fetches it)")
 
 
 def serious_violations(page: Page) -> list[dict[str, Any]]:

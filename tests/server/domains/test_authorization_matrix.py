@@ -384,6 +384,49 @@ ROWS: list[Row] = [
         args={"run_id": "X"},
     ),
     Row("POST", "/api/runs/{run_id}/end", ex(404, admin=200, teacher=200), args={"run_id": "Y"}),
+    # --- objectives and results (server/objectives/) ---------------------------------------
+    Row("GET", "/api/mission-templates", ex(200)),
+    Row(
+        "GET",
+        "/api/runs/{run_id}/objectives",
+        ex(404, admin=200, teacher=200, student=200, observer=200),
+        args={"run_id": "X"},
+    ),
+    Row(
+        "GET",
+        "/api/runs/{run_id}/objectives",
+        ex(404, admin=200, teacher=200),
+        args={"run_id": "Y"},
+    ),
+    Row(
+        "GET",
+        "/api/classes/{class_id}/results",
+        ex(404, admin=200, teacher=200, student=200),
+        args={"class_id": "A"},
+    ),
+    # another school's class: its teacher and its member (an observer) see it, no one else
+    Row(
+        "GET",
+        "/api/classes/{class_id}/results",
+        ex(404, admin=200, teacher2=200, observer=200),
+        args={"class_id": "O"},
+    ),
+    # a run's record, its downloads and a script's preview: whoever sees the run
+    *(
+        Row(
+            method,
+            route,
+            ex(404, admin=200, teacher=200, student=200, observer=200),
+            args={"run_id": "X"},
+            body=body,
+        )
+        for method, route, body in (
+            ("GET", "/api/runs/{run_id}/record", None),
+            ("GET", "/api/runs/{run_id}/export", None),
+            ("POST", "/api/runs/{run_id}/script/preview", {"text": "forward 0.5\n"}),
+        )
+    ),
+    Row("GET", "/api/runs/{run_id}/record", ex(404, admin=200, teacher=200), args={"run_id": "Y"}),
     # --- the link's run endpoints (rows run once the routes exist; see PENDING) -----------
     Row(
         "POST",
