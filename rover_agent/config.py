@@ -51,6 +51,9 @@ class CameraSettings(_Strict):
     fov_deg: float = Field(default=60.0, gt=0, lt=179)
     jpeg_quality: int = Field(default=70, ge=1, le=100)
     capture_quality: int = Field(default=95, ge=1, le=100)
+    # a simulated camera's pictures: as a real lens, light and mount would spoil them, in ways
+    # the localizer is not told (localization's realistic render), or ideal
+    realistic: bool = False
     mount: Mount = Mount()
 
     def model(self) -> CameraModel:

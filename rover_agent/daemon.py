@@ -119,8 +119,12 @@ class Daemon:
         if backend_state is not None:
             self.backend.load_dict(backend_state)
         if self.localizer is not None and document.get("localizer"):
-            state = Localizer.from_dict(document["localizer"], "state: localizer")
-            self.localizer.memory, self.localizer.filter = state.memory, state.filter
+            try:
+                state = Localizer.from_dict(document["localizer"], "state: localizer")
+                self.localizer.memory, self.localizer.filter = state.memory, state.filter
+            except (KeyError, TypeError, ValueError) as error:
+                # a state saved by another version: the rover localizes again from scratch
+                log.warning("the saved localizer state is not usable (%s): starting afresh", error)
         for event in self.brain.interrupted(document.get("unfinished", [])):
             self._publish_event(event)
         self.save()

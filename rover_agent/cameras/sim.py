@@ -83,5 +83,5 @@ def make_sim_camera(arg: str, context: CameraContext) -> SimCamera:
         renderer = CameraRenderer(yard, model, RenderParams(), seed)
         return SimCamera(fixed.name, model, renderer, None, pose)
     model = config.camera.model()
-    renderer = CameraRenderer(yard, model, RenderParams(), seed)
+    renderer = CameraRenderer(yard, model, RenderParams(realistic=config.camera.realistic), seed)
     return SimCamera(config.camera.name, model, renderer, context, None)
