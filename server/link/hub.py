@@ -157,10 +157,10 @@ class Hub:
         return link
 
     def end_run(self, run_id: int) -> None:
-        """The run ended: what is still on its lines expires now (each sender is told), and
-        its service calls stop waiting."""
-        for direction in (Direction.up, Direction.down):
-            self.scheduler.expire_line(run_id, direction, repository.RUN_ENDED_NOTE)
+        """The run ended: what is still on its uplink expires now (each sender is told), and
+        its service calls stop waiting. Its downlink goes on: what the rover sent before the
+        end is still on its way, and still arrives (within one delay, then the line is empty)."""
+        self.scheduler.expire_line(run_id, Direction.up, repository.RUN_ENDED_NOTE)
         for call_id in [cid for cid, call in self.calls.items() if call.run_id == run_id]:
             self._forget_call(call_id)
 

@@ -60,11 +60,13 @@ class Student:
         self.frames: list[tuple[float, dict[str, Any]]] = []
         self.poses: list[dict[str, Any]] = []
         self.events: list[dict[str, Any]] = []
+        self.statuses: list[dict[str, Any]] = []
         self.lock = threading.Lock()
         for topic, kind, sink in [
             ("/camera/front/image/compressed", "sensor_msgs/CompressedImage", self.frames),
             ("/localization/pose", "geometry_msgs/PoseWithCovarianceStamped", self.poses),
             ("/marsyard/events", "marsyard_msgs/Event", self.events),
+            ("/marsyard/status", "marsyard_msgs/RoverStatus", self.statuses),
         ]:
             roslibpy.Topic(self.ros, topic, kind).subscribe(self._sink(sink, topic))
 
@@ -152,12 +154,19 @@ async def test_student_drives_by_the_camera_and_the_estimate_follows_the_truth(
         assert rover.terminate() == 0, rover.log()
         assert fixed.terminate() == 0, fixed.log()
 
-    # the estimate against the truth at the same instant, from the first "localized" frame on
+    # the estimate against the truth at the same instant, once the rover says it is localized
+    fixed_at = min(
+        (
+            s["stamp"]["secs"] + s["stamp"]["nsecs"] * 1e-9
+            for s in student.statuses
+            if s["localized"]
+        ),
+        default=math.inf,
+    )
     truth_times = [stamp(m) for m in truth]
     errors, heading_errors = [], []
     for message in student.poses:
-        cov = message["pose"]["covariance"]
-        if cov[0] > 0.05**2 * 9:  # not localized yet (the filter's own say)
+        if stamp(message) < fixed_at:
             continue
         # the simulated body moves in steps: at time t it is where its last step left it
         i = bisect.bisect_right(truth_times, stamp(message)) - 1

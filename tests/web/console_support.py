@@ -201,6 +201,8 @@ def sim_rover(server: LiveServer, rover: dict[str, Any], folder: Path) -> Iterat
         str(token),
         "--backend",
         "sim",
+        "--state-file",
+        str(folder / f"{rover['name']}.state.json"),
     ]
     with log.open("wb") as out:
         process = subprocess.Popen(argv, cwd=REPO, stdout=out, stderr=subprocess.STDOUT)
