@@ -13,7 +13,8 @@ from rover_agent.service import install, main, parse_args, unit_text
 
 # what `pip install 'marsyard[server]'` adds and a rover must do without
 SERVER_ONLY = ["fastapi", "uvicorn", "sqlalchemy", "aiosqlite", "alembic", "pydantic_settings",
-               "argon2", "multipart", "prometheus_client", "matplotlib", "orjson", "mcap"]  # fmt: skip
+               "argon2", "multipart", "prometheus_client", "matplotlib", "orjson",
+               "mcap"]  # fmt: skip
 
 
 def test_the_rover_imports_nothing_of_the_server_extra():
