@@ -94,6 +94,7 @@ class Daemon:
         self.velocity = (0.0, 0.0)
         self.battery_v: float | None = None
         self.health: dict[str, str] = {}  # part -> problem, for /marsyard/status
+        self.drive_health = "ok"  # the backend's own level: a lost cable is an error
         self.frames_sent = 0
         self.exit_code = 0
         self._boot = secrets.token_hex(4)
@@ -235,8 +236,10 @@ class Daemon:
         self.battery_v = reading.battery_voltage
         if reading.health != "ok":
             self.health["drive"] = reading.health_message or reading.health
+            self.drive_health = reading.health
         else:
             self.health.pop("drive", None)
+            self.drive_health = "ok"
         if reading.odometry is None:
             return
         odo = reading.odometry
@@ -338,7 +341,7 @@ class Daemon:
         period = 1.0 / self.config.status_hz
         while not self._stopping.is_set():
             _best_pose, verdict = self.best
-            health = "warning" if self.health else "ok"
+            health = "error" if self.drive_health == "error" else "warning" if self.health else "ok"
             active = self.brain.pool.active
             message = rover_status(
                 battery_voltage=self.battery_v,

@@ -162,7 +162,7 @@ async def test_a_pulled_cable_shows_in_the_status_and_the_rover_recovers(
         await student.recv_until(status(lambda m: m["battery_voltage"] > 0), within=30)
         firmware.unplug()
         lost = await student.recv_until(status(lambda m: "lost" in m["health_message"]), within=10)
-        assert "ttyACM-fake" in lost["msg"]["health_message"] and lost["msg"]["health"] != "ok"
+        assert "ttyACM-fake" in lost["msg"]["health_message"] and lost["msg"]["health"] == "error"
         firmware.plug()
         await student.recv_until(status(lambda m: "lost" not in m["health_message"]), within=15)
         assert daemon.poll() is None, log.read_text()  # the same process all along
