@@ -48,6 +48,7 @@ def start_daemon(world: World, tmp_path: Path) -> subprocess.Popen[bytes]:
     token.write_text(world.rover_token + "\n")
     argv = [sys.executable, "-m", "rover_agent.cli", "--server", world.http, "--rover"]
     argv += ["link-rover", "--token-file", str(token), "--backend", "sim"]
+    argv += ["--state-file", str(tmp_path / "rover.state.json")]
     log = (tmp_path / "daemon.log").open("wb")
     return subprocess.Popen(argv, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
 
