@@ -35,7 +35,8 @@ FPS = 10
 
 
 async def build_world(data_dir: Path, rovers: int) -> dict[str, Any]:
-    """A student with one zero-delay run per rover (the rover tokens and run ids)."""
+    """One student and one zero-delay run per rover (as many sockets as a class would hold;
+    the server allows each person 8)."""
     from server.accounts.models import Role
     from server.accounts.schemas import UserCreate
     from server.accounts.service import create_user, issue_api_token
@@ -57,19 +58,19 @@ async def build_world(data_dir: Path, rovers: int) -> dict[str, Any]:
     db = Database(settings.resolved_database_url)
     world: dict[str, Any] = {"rovers": []}
     async with db.transaction() as session:
-        student = await create_user(
-            session,
-            hasher_for(settings),
-            None,
-            UserCreate(username="bench-s", password="x" * 12, role=Role.student),
-        )
-        world["token"] = await issue_api_token(session, settings, student)
         yard = Yard(name="bench-yard", kind="virtual", title="Bench", document={})
         klass = SchoolClass(school_id=1, name="bench")
         session.add_all([yard, klass])
         await session.flush()
-        session.add(ClassMember(class_id=klass.id, user_id=student.id))
         for n in range(rovers):
+            student = await create_user(
+                session,
+                hasher_for(settings),
+                None,
+                UserCreate(username=f"bench-s{n}", password="x" * 12, role=Role.student),
+            )
+            session.add(ClassMember(class_id=klass.id, user_id=student.id))
+            viewer_token = await issue_api_token(session, settings, student)
             raw = new_token()
             rover = Rover(name=f"r{n}", yard_id=yard.id, school_id=1, token_hash=token_digest(raw))
             session.add(rover)
@@ -84,7 +85,9 @@ async def build_world(data_dir: Path, rovers: int) -> dict[str, Any]:
             run = Run(mission_id=mission.id, rover_id=rover.id, user_id=student.id)
             session.add(run)
             await session.flush()
-            world["rovers"].append({"name": rover.name, "token": raw, "run": run.id})
+            world["rovers"].append(
+                {"name": rover.name, "token": raw, "run": run.id, "viewer_token": viewer_token}
+            )
     await db.dispose()
     return world
 
@@ -123,9 +126,10 @@ class Viewer:
         self.lags: list[float] = []
         self.frames = 0
         self.task: asyncio.Task[None] | None = None
+        self.socket: Any = None
 
     async def start(self, url: str) -> None:
-        socket = await connect(url)
+        socket = self.socket = await connect(url)
         topic = "/camera/front/image/compressed"
         await socket.send(json.dumps({"op": "subscribe", "topic": topic}))
         self.task = asyncio.create_task(self._read(socket))
@@ -145,9 +149,12 @@ class Viewer:
         self.lags.clear()
         self.frames = 0
 
-    def stop(self) -> None:
+    async def stop(self) -> None:
+        """Close the socket too: the server holds at most 8 per person."""
         if self.task is not None:
             self.task.cancel()
+        if self.socket is not None:
+            await self.socket.close()
 
 
 async def measure(
@@ -158,7 +165,7 @@ async def measure(
     rovers = world["rovers"][:count]
     viewers = [Viewer() for _ in rovers]
     for viewer, rover in zip(viewers, rovers, strict=True):
-        await viewer.start(f"{base}/ws/runs/{rover['run']}?token={world['token']}")
+        await viewer.start(f"{base}/ws/runs/{rover['run']}?token={rover['viewer_token']}")
     daemons = [
         Daemon(folder / f"{rover['name']}-{count}-{localizer}", http, rover, localizer)
         for rover in rovers
@@ -181,7 +188,7 @@ async def measure(
         for daemon in daemons:
             daemon.stop()
         for viewer in viewers:
-            viewer.stop()
+            await viewer.stop()
     return {
         "rovers": count,
         "cpu_percent_each": [c * 100 for c in cpu],

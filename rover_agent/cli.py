@@ -23,6 +23,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+import cv2
+
 from localization.jsonconf import ConfigError as TuningError
 from localization.localizer import Localizer, LocalizerConfig, load_config
 from localization.yard import Yard, YardError, load_yard
@@ -158,6 +160,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     logging.basicConfig(
         level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s"
     )
+    # one rover, one core's worth of work: OpenCV's own threads would only spread the same
+    # work over the cores the other rovers and the server need
+    cv2.setNumThreads(1)
     try:
         daemon = build(args)
     except CliError as error:

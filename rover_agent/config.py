@@ -54,13 +54,16 @@ class CameraSettings(_Strict):
     # a simulated camera's pictures: as a real lens, light and mount would spoil them, in ways
     # the localizer is not told (localization's realistic render), or ideal
     realistic: bool = False
+    # the lens' radial distortion as its calibration gives it (a simulated camera: none)
+    k1: float = Field(default=0.0, ge=-1, le=1)
+    k2: float = Field(default=0.0, ge=-1, le=1)
     mount: Mount = Mount()
 
     def model(self) -> CameraModel:
         m = self.mount
         return CameraModel(
             width=self.width, height=self.height, fov_deg=self.fov_deg,
-            x=m.x, y=m.y, z=m.z, pitch_deg=m.pitch_deg, yaw_deg=m.yaw_deg,
+            x=m.x, y=m.y, z=m.z, pitch_deg=m.pitch_deg, yaw_deg=m.yaw_deg, k1=self.k1, k2=self.k2,
         )  # fmt: skip
 
 
