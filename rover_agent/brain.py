@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from localization.geometry import wrap_angle
 from rover_agent.msgs import (
     EmergencyStop,
     Event,
@@ -46,11 +47,6 @@ GOTO_STEER_GAIN = 2.0  # turn rate per heading error [1/s]
 TELEOP_LOOKAHEAD_S = 0.4  # teleop stops this far (in time) before the boundary
 CAPTURE_TIMEOUT_S = 10.0
 SCAN_TURN_RAD = 2.0 * math.pi
-
-
-def wrap(angle: float) -> float:
-    """An angle [rad] in -pi..pi."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 class SeenIds:
@@ -91,6 +87,10 @@ class Progress:
     started: float
     turned: float = 0.0
     last_heading: float = 0.0
+
+
+def capture_key(command_id: str, step: int) -> str:
+    return f"{command_id}:{step}"
 
 
 @dataclass(frozen=True)
@@ -414,7 +414,7 @@ class Brain:
                 if segment.measure == "capture":
                     step = run.step
                     camera = step.camera or self.config.camera.name
-                    key = f"{run.script.id}:{step.index}"
+                    key = capture_key(run.script.id, step.index)
                     self.captured.pop(key, None)
                     request = CaptureRequest(key, run.script.id, step.index, step.line, camera)
                     self.capture_requests.append(request)
@@ -445,10 +445,10 @@ class Brain:
         elif op == "turn":
             run.segments.append(Segment("turn", math.radians(args[0])))
         elif op == "face":
-            run.segments.append(Segment("turn", wrap(math.radians(args[0]) - heading)))
+            run.segments.append(Segment("turn", wrap_angle(math.radians(args[0]) - heading)))
         elif op == "goto":
             dx, dy = args[0] - float(pose[0]), args[1] - float(pose[1])
-            run.segments.append(Segment("turn", wrap(math.atan2(dy, dx) - heading)))
+            run.segments.append(Segment("turn", wrap_angle(math.atan2(dy, dx) - heading)))
             run.segments.append(Segment("approach", math.hypot(dx, dy), (args[0], args[1])))
         elif op == "wait":
             run.segments.append(Segment("time", args[0]))
@@ -475,14 +475,14 @@ class Brain:
     ) -> tuple[tuple[float, float] | None, str]:
         """(velocity, "") while moving, (None, "") when done, (None, reason) on failure."""
         segment, dt = progress.segment, 1.0 / self.config.odom_hz
-        progress.turned += wrap(float(pose[2]) - progress.last_heading)
+        progress.turned += wrap_angle(float(pose[2]) - progress.last_heading)
         progress.last_heading = float(pose[2])
         elapsed = now - progress.started
         rate = math.radians(self.config.turn_rate_dps)
         if segment.measure == "time":
             return (None if elapsed >= segment.amount else (0.0, 0.0)), ""
         if segment.measure == "capture":
-            key = f"{run.script.id}:{run.step.index}"
+            key = capture_key(run.script.id, run.step.index)
             if key in self.captured:
                 problem = self.captured.pop(key)
                 return None, (f"capture failed: {problem}" if problem else "")
@@ -529,7 +529,7 @@ class Brain:
             return None, "blocked: the rover hit an obstacle"
         if elapsed > 2.0 * segment.amount / run.speed + 5.0:
             return None, "timed out before reaching the point"
-        error = wrap(math.atan2(dy, dx) - float(pose[2]))
+        error = wrap_angle(math.atan2(dy, dx) - float(pose[2]))
         rate = math.radians(self.config.turn_rate_dps)
         omega = max(-rate, min(rate, GOTO_STEER_GAIN * error))
         dt = 1.0 / self.config.odom_hz

@@ -25,11 +25,12 @@ from typing import Any
 import cv2
 import numpy as np
 
+from localization.geometry import wrap_angle
 from localization.localizer import Localizer
 from localization.odometry import WheelOdometry, body_motion, integrate_pose
 from localization.yard import Yard
-from rover_agent.backends import DriveBackend
-from rover_agent.brain import Brain, CaptureRequest, wrap
+from rover_agent.backends import DriveBackend, DriveReading
+from rover_agent.brain import Brain, CaptureRequest, SeenIds
 from rover_agent.cameras import Camera, CameraError
 from rover_agent.config import RoverConfig
 from rover_agent.link import Inbound, LinkClient
@@ -111,7 +112,7 @@ class Daemon:
         document = self.store.load() if self.store is not None else None
         if document is None:
             return
-        self.brain.seen_scripts = type(self.brain.seen_scripts)(ids=document.get("executed", []))
+        self.brain.seen_scripts = SeenIds(ids=document.get("executed", []))
         for event_id, frame in document.get("events", []):
             self.client.outbox.put("event", frame, event_id)
         if document.get("odom_pose"):
@@ -232,7 +233,7 @@ class Daemon:
                 next_tick = self.clock()  # far behind (a stall): do not race to catch up
             await self._sleep_until(next_tick)
 
-    def _take_reading(self, reading: Any) -> None:
+    def _take_reading(self, reading: DriveReading) -> None:
         self.battery_v = reading.battery_voltage
         if reading.health != "ok":
             self.health["drive"] = reading.health_message or reading.health
@@ -385,13 +386,15 @@ def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Pose b (3,) in the frame of pose a: the motion from a to b."""
     c, s = math.cos(a[2]), math.sin(a[2])
     dx, dy = b[0] - a[0], b[1] - a[1]
-    return np.array([c * dx + s * dy, -s * dx + c * dy, wrap(b[2] - a[2])])
+    return np.array([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[2] - a[2])])
 
 
 def compose(a: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Pose a (3,) moved on by the motion d (3,) in its own frame."""
     c, s = math.cos(a[2]), math.sin(a[2])
-    return np.array([a[0] + c * d[0] - s * d[1], a[1] + s * d[0] + c * d[1], wrap(a[2] + d[2])])
+    return np.array(
+        [a[0] + c * d[0] - s * d[1], a[1] + s * d[0] + c * d[1], wrap_angle(a[2] + d[2])]
+    )
 
 
 def _encode(image: np.ndarray, quality: int) -> bytes:
