@@ -72,8 +72,9 @@ async def test_a_crashed_worker_is_restarted_and_ending_the_run_kills_it(team: T
     async with team.http(team.student) as http:
         ended = await http.post(f"/api/runs/{team.run_id}/end")
         assert ended.status_code == 200, ended.text
-    await wait_for(lambda: team.run_id not in team.host.runs and not workers())
-    assert gone(run.pids[1])
+    # a dying worker's cmdline empties before it is reaped, so wait on its pid, not the list
+    last = run.pids[1]
+    await wait_for(lambda: team.run_id not in team.host.runs and gone(last) and not workers())
     await viewer.close()
 
 
