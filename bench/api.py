@@ -99,14 +99,15 @@ async def _seed(data_dir: Path, missions: int, students: int) -> list[str]:
     from server.missions.schemas import MissionCreate
     from server.rovers import service as rovers
     from server.rovers.schemas import RoverCreate
+    from server.runtime import runtime_of
     from server.yards import service as yards
 
     app = create_app(_settings(data_dir))
-    async with app.router.lifespan_context(app), app.state.db.transaction() as session:
+    async with app.router.lifespan_context(app), runtime_of(app).db.transaction() as session:
 
         async def new_user(name: str, role: Role) -> Any:
             data = UserCreate(username=name, password="bench-password", role=role)
-            return await create_user(session, app.state.hasher, None, data)
+            return await create_user(session, runtime_of(app).hasher, None, data)
 
         teacher = await new_user("bench-teacher", Role.teacher)
         school_class = await classes.create_class(session, teacher, ClassCreate(name="Bench"))
@@ -116,7 +117,7 @@ async def _seed(data_dir: Path, missions: int, students: int) -> list[str]:
             await classes.add_member(
                 session, teacher, school_class.id, MemberAdd(user_id=student.id)
             )
-            tokens.append(await issue_api_token(session, app.state.settings, student))
+            tokens.append(await issue_api_token(session, runtime_of(app).settings, student))
         yard = (await yards.list_visible_yards(session, teacher, 0, 1))[0][0]
         rover, _ = await rovers.register_rover(
             session, teacher, RoverCreate(name="bench-rover", yard_id=yard.id)

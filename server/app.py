@@ -14,6 +14,7 @@ from server.accounts.credential_cache import CredentialCache
 from server.accounts.router import router as accounts_router
 from server.admin import hasher_for
 from server.classes.router import router as classes_router
+from server.core.change_events import ChangeFeed
 from server.core.database import Database
 from server.core.errors import ERROR_RESPONSES, install_error_handlers
 from server.core.fast_reads import FastReadsMiddleware
@@ -22,25 +23,28 @@ from server.core.guards import BodyLimitMiddleware, SecurityHeadersMiddleware
 from server.core.metrics import Metrics, MetricsMiddleware
 from server.core.read_cache import ReadCache
 from server.core.redact import install_log_redaction
-from server.core.revocations import Revocations
 from server.core.settings import Settings
 from server.exposed import install_exposed
-from server.link.install import install_link
+from server.link.bus import InProcessBus
+from server.link.hub import Hub
+from server.link.router import router as link_router
 from server.missions.router import FAST_READS as MISSION_FAST_READS
 from server.missions.router import router as missions_router
-from server.objectives.install import install_objectives
+from server.objectives.recorder import PoseRecorder
 from server.objectives.router import router as objectives_router
 from server.rovers.router import router as rovers_router
 from server.runs.router import router as runs_router
-from server.teamsim_host.install import install_teamsim_host
+from server.runtime import Runtime
+from server.teamsim_host.host import TeamsimHost
 from server.web import mount_web
 from server.yards.router import router as yards_router
 from server.yards.service import sync_shipped_yards
 
-# matched in this order, one route after another: the busiest come first (the mission list,
-# which the missions and runs views load; a run page polls its messages), which saves a
-# request to them about a fifth of its time
+# matched in this order, one route after another: the busiest come first (a run page polls
+# its messages, on the link's router; the missions and runs views load the mission list),
+# which saves a request to them about a fifth of its time. The web's files come after all.
 API_ROUTERS = [
+    link_router,  # the websockets and the REST side of the delay lines
     missions_router,
     runs_router,
     accounts_router,
@@ -53,28 +57,48 @@ API_ROUTERS = [
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
-    metrics = Metrics()
     install_log_redaction()
+    runtime = Runtime(settings=settings, metrics=Metrics(), hasher=hasher_for(settings))
 
     @asynccontextmanager
-    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        # each part starts after what it uses and stops before it (the stack unwinds)
         async with AsyncExitStack() as stack:
             private_data_dir(settings)
-            app.state.db = Database(
+            db = runtime.db = Database(
                 settings.resolved_database_url, sqlite_synchronous=settings.sqlite_synchronous
             )
-            stack.push_async_callback(app.state.db.dispose)
+            stack.push_async_callback(db.dispose)
             # the caches belong to this database, and their refreshes stop before it closes
-            app.state.read_cache = ReadCache(app.state.db, ttl_s=settings.read_cache_s)
-            app.state.credential_cache = CredentialCache(
-                app.state.revocations, ttl_s=settings.credential_cache_s
+            runtime.read_cache = ReadCache(db, ttl_s=settings.read_cache_s)
+            stack.push_async_callback(runtime.read_cache.aclose)
+            runtime.credential_cache = CredentialCache(
+                runtime.revocations, ttl_s=settings.credential_cache_s
             )
-            stack.push_async_callback(app.state.read_cache.aclose)
-            stack.push_async_callback(app.state.credential_cache.aclose)
-            await sync_shipped_yards(app.state.db)
+            stack.push_async_callback(runtime.credential_cache.aclose)
+            await sync_shipped_yards(db)
+            bus = runtime.bus = InProcessBus()
+            # from here on, what a commit changes is an event on the bus (see change_events)
+            runtime.change_feed = ChangeFeed(db, bus)
+            stack.callback(runtime.change_feed.close)
+            runtime.hub = Hub(db, settings, bus)
+            await runtime.hub.start()
+            stack.push_async_callback(runtime.hub.stop)
+            # a worker process per active teamsim run, on the link's hub
+            runtime.teamsim_host = TeamsimHost(
+                db, runtime.hub, runtime.teamsim_config, fallback_s=settings.changes_fallback_s
+            )
+            await runtime.teamsim_host.start()
+            stack.push_async_callback(runtime.teamsim_host.stop)
+            # records the poses of runs for their objectives, on the hub
+            runtime.pose_recorder = PoseRecorder(db, runtime.hub, runtime.recorder_config)
+            await runtime.pose_recorder.start()
+            stack.push_async_callback(runtime.pose_recorder.stop)
             if settings.gc_freeze_on_start:
                 gc.collect()
                 gc.freeze()
+            runtime.running = True
+            stack.callback(setattr, runtime, "running", False)
             yield
 
     app = FastAPI(
@@ -87,10 +111,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         redoc_url=None,
         lifespan=lifespan,
     )
-    app.state.settings = settings
-    app.state.metrics = metrics
-    app.state.revocations = Revocations()
-    app.state.hasher = hasher_for(settings)
+    app.state.runtime = runtime
+    metrics = runtime.metrics
     install_error_handlers(app)
     _install_validation_handler(app)
     # the last added is the outermost: metrics count what the fast reads answer too
@@ -100,15 +122,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(SecurityHeadersMiddleware)
     for router in API_ROUTERS:
         app.include_router(router, responses=ERROR_RESPONSES)
-    install_link(app)  # the link's websockets and routes; its hub starts in the lifespan
-    install_teamsim_host(app)  # a worker process per active teamsim run, on the link's hub
-    install_objectives(app)  # records the poses of runs for their objectives, on the hub
 
     @app.get("/healthz", include_in_schema=False)
     async def healthz() -> dict[str, str]:
         return {"status": "ok"}
 
-    install_exposed(app, metrics)
+    install_exposed(app, settings, metrics)
 
     mount_web(app)  # last, so that every API and websocket route above wins over the files
     return app

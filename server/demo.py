@@ -30,6 +30,7 @@ from server.accounts.models import Role
 from server.accounts.schemas import UserCreate
 from server.core.settings import Settings
 from server.objectives.templates import TEMPLATES
+from server.runtime import runtime_of
 
 DEMO_SCHOOL = "Mars Yard Demo School"
 DEMO_CLASS = "Rover Team A"
@@ -138,11 +139,11 @@ def _ok(reply: httpx.Response, what: str) -> Any:
 
 
 async def _ensure_admin(app: FastAPI, password: str) -> None:
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         if await accounts_repository.get_user_by_username(session, "admin") is None:
             await accounts.create_user(
                 session,
-                app.state.hasher,
+                runtime_of(app).hasher,
                 None,
                 UserCreate(
                     username="admin", password=password, role=Role.admin, display_name="Admin"

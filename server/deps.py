@@ -20,10 +20,10 @@ from starlette.requests import HTTPConnection
 from server.accounts import service as accounts
 from server.accounts.credential_cache import CredentialCache
 from server.accounts.models import ApiToken, BrowserSession, Role, User
-from server.core.database import Database
 from server.core.errors import Forbidden, Unauthorized
 from server.core.security import PasswordHasher
 from server.core.settings import Settings
+from server.runtime import Runtime, runtime_of
 
 SESSION_COOKIE = "marsyard_session"
 CSRF_HEADER = "X-CSRF-Token"
@@ -31,24 +31,27 @@ SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 
 
 async def get_db_session(request: Request) -> AsyncIterator[AsyncSession]:
-    async with request.app.state.db.transaction() as session:
+    async with runtime_of(request).db.transaction() as session:
         yield session
 
 
 async def get_settings(request: Request) -> Settings:
-    settings: Settings = request.app.state.settings
-    return settings
+    return runtime_of(request).settings
 
 
 async def get_hasher(request: Request) -> PasswordHasher:
-    hasher: PasswordHasher = request.app.state.hasher
-    return hasher
+    return runtime_of(request).hasher
+
+
+async def get_runtime(request: Request) -> Runtime:
+    return runtime_of(request)
 
 
 # scope="function": commit before the response is sent, so a 2xx means it is stored
 SessionDep = Annotated[AsyncSession, Depends(get_db_session, scope="function")]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 HasherDep = Annotated[PasswordHasher, Depends(get_hasher)]
+RuntimeDep = Annotated[Runtime, Depends(get_runtime)]
 
 
 @dataclass
@@ -95,14 +98,14 @@ async def resolve_principal(request: Request) -> Principal:
 
 
 async def _resolve_principal(request: Request) -> Principal:
-    settings: Settings = request.app.state.settings
+    runtime = runtime_of(request)
+    settings, db = runtime.settings, runtime.db
     token, cookie = _presented(request)
     if token is None and cookie is None:
         raise Unauthorized()
     # reads may be answered from the credential cache; a change always reads the rows afresh
     safe = request.method in SAFE_METHODS
-    cache: CredentialCache | None = request.app.state.credential_cache if safe else None
-    db: Database = request.app.state.db
+    cache: CredentialCache | None = runtime.credential_cache if safe else None
     if token is not None:
         return Principal(*await accounts.lookup_api_token(db, cache, token))
     assert cookie is not None
@@ -118,16 +121,15 @@ def cached_principal(request: Request) -> Principal | None:
     its 401. For reads answered before routing (`server.core.fast_reads`)."""
     if request.method not in SAFE_METHODS:
         return None
-    cache: CredentialCache = request.app.state.credential_cache
-    db: Database = request.app.state.db
+    runtime = runtime_of(request)
+    cache, db = runtime.credential_cache, runtime.db
     token, cookie = _presented(request)
     if token is not None:
         found = accounts.lookup_api_token_cached(db, cache, token)
         return None if found is None else Principal(*found)
     if cookie is None:
         return None
-    settings: Settings = request.app.state.settings
-    in_session = accounts.lookup_browser_session_cached(db, cache, settings, cookie)
+    in_session = accounts.lookup_browser_session_cached(db, cache, runtime.settings, cookie)
     return None if in_session is None else Principal(*in_session)
 
 

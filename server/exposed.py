@@ -12,11 +12,11 @@ from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import HTMLResponse, JSONResponse
 
 from server.core.metrics import Metrics
+from server.core.settings import Settings
 from server.deps import CurrentAdmin, CurrentUser
 
 
-def install_exposed(app: FastAPI, metrics: Metrics) -> None:
-    settings = app.state.settings
+def install_exposed(app: FastAPI, settings: Settings, metrics: Metrics) -> None:
     metrics_access = settings.exposure("metrics_access")
     if metrics_access == "public":
 

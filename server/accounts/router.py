@@ -39,13 +39,13 @@ from server.deps import (
     SessionDep,
     SettingsDep,
 )
+from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api", tags=["accounts"])
 
 
 async def _metrics(request: Request) -> Metrics:
-    metrics: Metrics = request.app.state.metrics
-    return metrics
+    return runtime_of(request).metrics
 
 
 MetricsDep = Annotated[Metrics, Depends(_metrics)]
@@ -105,7 +105,7 @@ async def login(
 def _notify_after_commit(request: Request, session: AsyncSession, user_id: int) -> None:
     """Once the change is stored, and before the response: open sockets of this user re-check
     their credentials and cached credentials are dropped."""
-    after_commit(session, partial(request.app.state.revocations.notify, user_id))
+    after_commit(session, partial(runtime_of(request).revocations.notify, user_id))
 
 
 @router.post("/auth/logout", status_code=status.HTTP_204_NO_CONTENT)

@@ -47,6 +47,10 @@ class Settings(BaseSettings):
     # how long a cached answer to a busy read (the mission list) may be served (0: never);
     # as above, changes made in this process show at once, those of others within this
     read_cache_s: float = Field(default=5.0, ge=0)
+    # changes made through this server (runs, rovers, missions, users) are events on the bus,
+    # followed at once; whoever follows them also re-reads them this often, for a change made
+    # behind the server's back (the command line, plain SQL) [s]
+    changes_fallback_s: float = Field(default=15.0, gt=0)
     # after start-up, move what was built so far out of the garbage collector's way
     # (gc.freeze): its full collections then scan only what requests make, and stop being
     # pauses of tens of milliseconds that every request in flight waits on. Tests that build

@@ -1,10 +1,15 @@
 """The hub: routes rosbridge traffic between a run's viewers and its rover through delay lines.
 
-It owns the process's scheduler and group writer, a cache of each run's link parameters, the
-connected rovers, the latest telemetry of each run (for a viewer who connects later), the
-pending service calls, the frame encoder (each frame in a viewer's form, once), and publishes
-`/marsyard/link` (LinkState) undelayed whenever a run's link changes (coalesced to at most
-`LINK_STATE_MIN_S` apart). Deliveries go through the `Bus`.
+It owns the process's scheduler and group writer, a cache of each run's link parameters and
+of the run each rover drives, the connected rovers, the latest telemetry of each run (for a
+viewer who connects later), the pending service calls, the frame encoder (each frame in a
+viewer's form, once), and publishes `/marsyard/link` (LinkState) undelayed whenever a run's
+link changes (coalesced to at most `LINK_STATE_MIN_S` apart). Deliveries go through the `Bus`.
+
+The caches are kept until a change event on the bus (a run, its mission, a rover or a yard
+changed through the server: see `server.core.change_events`) reads again what it touches;
+with no event for `changes_fallback_s`, all of it is read again, for a change made behind
+the server's back.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from typing import Any
 from sqlalchemy import event
 from sqlalchemy.ext.asyncio import AsyncSession
 
+from server.core.change_events import ChangeWaiter
 from server.core.database import Database
 from server.core.settings import Settings
 from server.link import repository
@@ -42,7 +48,9 @@ from server.runs.models import RunStatus
 log = logging.getLogger(__name__)
 
 LINK_STATE_MIN_S = 0.2
-RUN_CACHE_S = 2.0
+# what a change of these tables may change here: the runs' links, the rovers' runs, the routes
+# of the yard cameras
+FOLLOWED_TABLES = ("runs", "missions", "rovers", "yards")
 IN_FLIGHT_LISTED = 50
 # service calls waiting for the rover's reply; the oldest are forgotten past this
 MAX_PENDING_CALLS = 10_000
@@ -51,6 +59,7 @@ MAX_PENDING_CALLS = 10_000
 @dataclass
 class _RunState:
     link: RunLink
+    mission_id: int
     loaded_at: float
     latest: dict[str, str] = field(default_factory=dict)
     expired: int = 0
@@ -73,12 +82,13 @@ class Hub:
         self.calls: dict[str, PendingCall] = {}
         # ids of the events each rover sent lately, so a resent one is not stored twice
         self.rover_event_ids: dict[int, OrderedDict[str, None]] = {}
-        self.yard_cameras = YardCameraRoutes(db)
+        self.yard_cameras = YardCameraRoutes(db, max_age_s=settings.changes_fallback_s)
         self.encoder = FrameEncoder()  # each frame in a viewer's form, once (cbor, cbor-raw)
         self.calls_per_run: Counter[int] = Counter()
         self.quotas = Quotas(settings, time.monotonic)
         self.banned: dict[str, float] = {}  # flooders kept out until (monotonic)
         self._lock = asyncio.Lock()
+        self._changes: ChangeWaiter | None = None
         self._refresher: asyncio.Task[None] | None = None
 
     # --- life -----------------------------------------------------------------------------
@@ -86,7 +96,9 @@ class Hub:
     async def start(self) -> None:
         """Resume every line from the table (queued rows), then start writing."""
         self.writer.start()
-        self._refresher = asyncio.create_task(self._refresh_forever(), name="link-refresh")
+        # subscribed before the lines are resumed: no change from now on goes unseen
+        self._changes = ChangeWaiter(self.bus, FOLLOWED_TABLES)
+        self._refresher = asyncio.create_task(self._follow_changes(), name="link-refresh")
         async with self.db.transaction() as session:
             # what waited on the lines of runs that ended is not resumed: it expires here
             await repository.expire_ended_runs(session)
@@ -94,21 +106,56 @@ class Hub:
         for run_id in run_ids:
             await self.ensure_run(run_id)
 
-    async def _refresh_forever(self, period_s: float = 1.0) -> None:
-        """Runs end, are taken over or stopped by other requests: notice within a second, so
-        nothing more goes up an ended run and in-flight commands of it are not delivered."""
+    async def _follow_changes(self) -> None:
+        """Runs start, end, are taken over or stopped by other requests, missions and rovers
+        change: each is an event on the bus, and the links it touches are read again at once,
+        so nothing more goes up an ended run and in-flight commands of it are not delivered.
+        With no event for `changes_fallback_s`, everything held is read again (a change
+        made behind the server's back)."""
+        assert self._changes is not None
+        changes = self._changes
         while True:
-            await asyncio.sleep(period_s)
+            changed = await changes.wait(self.settings.changes_fallback_s)
             try:
-                for rover_id in list(self.rovers):
-                    await self.active_run_of_rover(rover_id, max_age_s=0)
-                for run_id, state in list(self.runs.items()):
-                    if state.link.status is RunStatus.active:
-                        await self.ensure_run(run_id, refresh=True)
-            except Exception:  # the database is busy: try again next period
+                if changed:
+                    await self._apply(changes.take())
+                else:
+                    await self._refresh_all()
+            except Exception:  # the database is busy: try again on the next change or period
                 log.exception("link refresh failed")
 
+    async def _refresh_all(self) -> None:
+        self.yard_cameras.forget_all()
+        for rover_id in list(self.rovers):
+            await self.active_run_of_rover(rover_id, max_age_s=0)
+        for run_id, state in list(self.runs.items()):
+            if state.link.status is RunStatus.active:
+                await self.ensure_run(run_id, refresh=True)
+
+    async def _apply(self, changes: dict[str, set[int] | None]) -> None:
+        """Read again what `changes` (table -> changed ids, None: unknown rows) may touch."""
+        runs = changes.get("runs", set())
+        missions = changes.get("missions", set())
+        if runs is None or missions is None:
+            await self._refresh_all()
+            return
+        self.yard_cameras.forget_all()  # cheap to read again, and rarely asked
+        if runs:
+            # the rovers of the changed runs (a new run, an ended one), and those that drove them
+            async with self.db.transaction() as session:
+                rovers = await repository.rovers_of_runs(session, runs)
+            rovers |= {rover for rover, (run, _) in self.rover_runs.items() if run in runs}
+            for rover_id in rovers & (set(self.rovers) | set(self.rover_runs)):
+                await self.active_run_of_rover(rover_id, max_age_s=0)
+        for run_id, state in list(self.runs.items()):
+            if state.link.status is RunStatus.active and (
+                run_id in runs or state.mission_id in missions
+            ):
+                await self.ensure_run(run_id, refresh=True)
+
     async def stop(self) -> None:
+        if self._changes is not None:
+            self._changes.close()
         if self._refresher is not None:
             self._refresher.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -123,10 +170,11 @@ class Hub:
     # --- runs -----------------------------------------------------------------------------
 
     async def ensure_run(self, run_id: int, refresh: bool = False) -> RunLink:
-        """The run's link parameters (cached for RUN_CACHE_S), its lines resumed from the table."""
+        """The run's link parameters, its lines resumed from the table. Held until a change
+        of the run or its mission (or the fallback period) reads them again, or `refresh`."""
         state = self.runs.get(run_id)
         now = time.monotonic()
-        if state is not None and not refresh and now - state.loaded_at < RUN_CACHE_S:
+        if state is not None and not refresh:
             return state.link
         async with self._lock, self.db.transaction() as session:
             run = await runs_repository.get_run(session, run_id)
@@ -135,7 +183,7 @@ class Hub:
             link = RunLink.from_run(run)
             ended = link.status is not RunStatus.active
             if state is None:
-                state = self.runs[run_id] = _RunState(link, now)
+                state = self.runs[run_id] = _RunState(link, run.mission_id, now)
                 if ended:  # it ended while nobody here held it
                     await repository.expire_ended_runs(session, run_id)
             else:
@@ -168,11 +216,14 @@ class Hub:
         state = self.runs.get(run_id)
         return state.link if state else None
 
-    async def active_run_of_rover(self, rover_id: int, max_age_s: float = 1.0) -> int | None:
-        """The run the rover drives now (cached for `max_age_s`)."""
+    async def active_run_of_rover(
+        self, rover_id: int, max_age_s: float | None = None
+    ) -> int | None:
+        """The run the rover drives now: read again if older than `max_age_s`, else as last
+        read (None: kept until a change of its runs, or the fallback period, reads it again)."""
         cached = self.rover_runs.get(rover_id)
         now = time.monotonic()
-        if cached is not None and now - cached[1] < max_age_s:
+        if cached is not None and (max_age_s is None or now - cached[1] < max_age_s):
             return cached[0]
         async with self.db.transaction() as session:
             run_id = await repository.active_run_id_of_rover(session, rover_id)

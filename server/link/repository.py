@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
 from sqlalchemy import func, select, update
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -60,6 +62,14 @@ async def active_run_id_of_rover(session: AsyncSession, rover_id: int) -> int | 
         select(Run.id).where(Run.rover_id == rover_id, Run.status == RunStatus.active)
     )
     return None if value is None else int(value)
+
+
+async def rovers_of_runs(session: AsyncSession, run_ids: Iterable[int]) -> set[int]:
+    """The rovers that the runs `run_ids` drive or drove."""
+    rows = await session.scalars(
+        select(Run.rover_id).where(Run.id.in_(list(run_ids)), Run.rover_id.is_not(None))
+    )
+    return {int(rover_id) for rover_id in rows if rover_id is not None}
 
 
 RUN_ENDED_NOTE = "the run ended before it arrived"

@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request, WebSocket, status
 
+from server.core.change_events import follow_row
 from server.core.pagination import PageDep
 from server.core.params import EntityId
 from server.core.security import token_digest
@@ -29,13 +30,13 @@ from server.link.sockets import (
 from server.link.topics import Direction
 from server.link.viewer import ViewerConnection
 from server.rovers.service import authenticate_rover
+from server.runtime import runtime_of
 
 router = APIRouter(tags=["link"])
 
 
 async def get_hub(request: Request) -> Hub:
-    hub: Hub = request.app.state.hub
-    return hub
+    return runtime_of(request).hub
 
 
 HubDep = Annotated[Hub, Depends(get_hub)]
@@ -71,9 +72,8 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     and within `link_recheck_s` of losing access otherwise. Problems are answered with a
     `status` frame carrying the frame's id, after `set_level`.
     """
-    app = websocket.app
-    hub: Hub = app.state.hub
-    settings = app.state.settings
+    runtime = runtime_of(websocket)
+    hub, settings, db = runtime.hub, runtime.settings, runtime.db
     credential = viewer_credential(websocket, settings)
     if not 1 <= run_id < 2**31:
         credential = "not found"
@@ -85,7 +85,7 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
         await reject(websocket, "flooding: connect again later")
         return
     try:
-        user, access = await resolve_viewer(app.state.db, settings, credential, run_id)
+        user, access = await resolve_viewer(db, settings, credential, run_id)
     except Exception:
         await reject(websocket, "not found or not allowed")
         return
@@ -119,11 +119,9 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
         await pump(
             websocket,
             conn,
-            still_allowed=still_allowed_viewer(app.state.db, settings, credential, run_id, user),
+            still_allowed=still_allowed_viewer(db, settings, credential, run_id, user),
             recheck_s=settings.link_recheck_s,
-            subscribe_revocations=lambda callback: app.state.revocations.subscribe(
-                user.id, callback
-            ),
+            subscribe_revocations=lambda callback: runtime.revocations.subscribe(user.id, callback),
         )
     finally:
         hub.quotas.close_socket(user.id, run_id)
@@ -146,10 +144,12 @@ async def rover_socket(websocket: WebSocket) -> None:
     with 1008 and kept out for `link_flood_ban_s`; ping every 20 s, closed after 20 s without
     a pong; per-message deflate off; commands to the rover are never dropped (past
     `link_reliable_queue` queued, closed with 1013, and what was not sent waits in the table);
-    a newer connection of the same rover replaces this one (closed with 4000).
+    a newer connection of the same rover replaces this one (closed with 4000). Closed with 1008
+    at once when the rover is deleted or its token rotated through the server, and within
+    `link_recheck_s` when that is done behind its back.
     """
-    app = websocket.app
-    hub: Hub = app.state.hub
+    runtime = runtime_of(websocket)
+    hub = runtime.hub
     token = bearer(websocket)
     if token is None:
         await reject(websocket, "not authenticated")
@@ -159,7 +159,7 @@ async def rover_socket(websocket: WebSocket) -> None:
         await reject(websocket, "flooding: connect again later")
         return
     try:
-        async with app.state.db.transaction() as session:
+        async with runtime.db.transaction() as session:
             rover = await authenticate_rover(session, token)
     except Exception:
         await reject(websocket, "not authenticated")
@@ -179,7 +179,7 @@ async def rover_socket(websocket: WebSocket) -> None:
 
     async def still_allowed() -> bool:
         try:
-            async with app.state.db.transaction() as session:
+            async with runtime.db.transaction() as session:
                 again = await authenticate_rover(session, token)
         except Exception:
             return False
@@ -190,7 +190,11 @@ async def rover_socket(websocket: WebSocket) -> None:
             websocket,
             conn,
             still_allowed=still_allowed,
-            recheck_s=app.state.settings.link_recheck_s,
+            recheck_s=runtime.settings.link_recheck_s,
+            # the rover deleted or its token rotated through the server: re-checked at once
+            subscribe_revocations=lambda callback: follow_row(
+                runtime.bus, "rovers", rover_id, callback
+            ),
         )
     finally:
         if run_id is not None:

@@ -4,7 +4,8 @@ A fixed camera is a rover connection (`marsyard-rover --backend none --camera si
 no run of its own; a camera topic it publishes whose name is one of its yard's cameras (the
 yard document's "cameras") is sent down the delay line of each active run of a mission in that
 yard and school, so each viewer sees it through their own run's delay. The routes are read
-from the database at most once per `max_age_s` per rover.
+from the database once per rover, then again after `forget_all` (the hub calls it when a run,
+mission, rover or yard changes) or once they are older than `max_age_s`.
 """
 
 from __future__ import annotations
@@ -38,6 +39,9 @@ class YardCameraRoutes:
 
     def forget(self, rover_id: int) -> None:
         self._routes.pop(rover_id, None)
+
+    def forget_all(self) -> None:
+        self._routes.clear()
 
     async def runs_for(self, rover_id: int, topic: str) -> tuple[int, ...]:
         """The runs that see this rover's `topic` as a yard camera's (none if it is not one)."""

@@ -12,10 +12,11 @@ from server.accounts.models import User
 from server.classes.schemas import IdPath
 from server.core.fast_reads import FastRead
 from server.core.pagination import DEFAULT_LIMIT, Limit, Offset, plain_page
-from server.core.read_cache import Read, ReadCache
+from server.core.read_cache import Read
 from server.deps import CurrentUser, SessionDep, cached_principal, resolve_principal
 from server.missions import service
 from server.missions.schemas import MissionCreate, MissionList, MissionPublic, MissionUpdate
+from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api/missions", tags=["missions"])
 _MISSION_LIST = TypeAdapter(MissionList)
@@ -40,7 +41,7 @@ async def list_missions(
     # `cached_mission_list` before routing. FastAPI spends about 30 us on each dependency,
     # more than the cached answer costs, so this one resolves its caller and cache itself.
     user = (await resolve_principal(request)).user
-    read_cache: ReadCache = request.app.state.read_cache
+    read_cache = runtime_of(request).read_cache
     # answered from the read cache until a table it comes from changes; only a miss opens a
     # session
     key, read = _mission_list_read(user, offset, limit)
@@ -55,7 +56,7 @@ def cached_mission_list(request: Request) -> bytes | None:
     principal = None if page is None else cached_principal(request)
     if page is None or principal is None:
         return None
-    read_cache: ReadCache = request.app.state.read_cache
+    read_cache = runtime_of(request).read_cache
     key, read = _mission_list_read(principal.user, *page)
     return read_cache.fetch_cached(key, service.MISSION_LIST_TABLES, read)
 

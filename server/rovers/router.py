@@ -10,14 +10,14 @@ from server.deps import CurrentUser, SessionDep
 from server.rovers import service
 from server.rovers.models import Rover
 from server.rovers.schemas import RoverCreate, RoverList, RoverPublic, RoverWithToken
+from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api/rovers", tags=["rovers"])
 
 
 def _public(request: Request, rover: Rover) -> RoverPublic:
     """The rover with whether its daemon holds a link to this server right now."""
-    hub = getattr(request.app.state, "hub", None)
-    online = hub is not None and rover.id in hub.rovers
+    online = rover.id in runtime_of(request).hub.rovers
     return RoverPublic.model_validate(rover).model_copy(update={"online": online})
 
 

@@ -7,7 +7,8 @@ down the run's downlink as `/teamsim/state` (telemetry: thinnable, newest wins),
 thinned), and `/teamsim/command` messages that viewers publish reach the worker's stdin after
 the uplink delay, checked first.
 
-- `install.install_teamsim_host(app)`: wires it into an app (after the link).
-- `host.TeamsimHost`: follows the active teamsim runs, one `session.TeamRun` each.
+- `host.TeamsimHost`: started by the app (`server.app`) after the link's hub; follows the
+  active teamsim runs (change events on the bus, a slow poll as fallback), one
+  `session.TeamRun` each.
 - `attach.VirtualRover`: the seam on the link's hub for a run without a rover.
 """

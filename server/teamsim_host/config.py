@@ -8,8 +8,7 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class HostConfig:
-    """poll_s: how often the active teamsim runs are looked up [s] (a run's worker starts and
-    stops within about this long of the run); max_line_bytes: the longest worker line taken;
+    """max_line_bytes: the longest worker line taken;
     stop_grace_s: how long a worker gets to stop, then to terminate, before it is killed [s];
     restart_backoff_s .. restart_backoff_max_s: the wait before a crashed worker is started
     again, doubling [s]; max_failures: crashes in a row before giving up; healthy_after_s: a
@@ -17,7 +16,6 @@ class HostConfig:
     this long (or three snapshot intervals, if longer) is taken as hung, killed and restarted
     [s]; max_points: points per progress series."""
 
-    poll_s: float = 0.5
     max_line_bytes: int = 1 << 20
     stop_grace_s: float = 2.0
     restart_backoff_s: float = 1.0

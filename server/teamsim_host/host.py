@@ -1,8 +1,9 @@
 """The host: one `TeamRun` for every active run of a teamsim mission, and none other.
 
-It follows the runs by looking them up every `poll_s` (a cheap indexed query), so a run
-started or ended by any path (the API, a take-over, a teacher's stop, a restart of the server
-with runs still active) gets its worker started or ended within about that long.
+It looks the active runs up (a cheap indexed query) when it starts, whenever a run or a
+mission changes (a change event on the hub's bus: a run started, ended, taken over or stopped
+through the server), and, as the fallback for a change made behind the server's back (the
+command line, plain SQL), when none came for `fallback_s`.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import asyncio
 import contextlib
 import logging
 
+from server.core.change_events import ChangeWaiter
 from server.core.database import Database
 from server.link.hub import Hub
 from server.teamsim_host import repository
@@ -22,24 +24,38 @@ log = logging.getLogger(__name__)
 
 
 class TeamsimHost:
-    def __init__(self, db: Database, hub: Hub, config: HostConfig | None = None) -> None:
+    def __init__(
+        self,
+        db: Database,
+        hub: Hub,
+        config: HostConfig | None = None,
+        *,
+        fallback_s: float = 15.0,
+    ) -> None:
         self.db = db
         self.hub = hub
         self.config = config or HostConfig()
+        self.fallback_s = fallback_s
         self.runs: dict[int, TeamRun] = {}
         self._task: asyncio.Task[None] | None = None
-        self._stopping = asyncio.Event()
+        self._changes: ChangeWaiter | None = None
+        self._stopping = False
 
     async def start(self) -> None:
-        self._stopping = asyncio.Event()
+        self._stopping = False
+        # subscribed before the first look-up: a run started meanwhile is not missed
+        self._changes = ChangeWaiter(self.hub.bus, ("runs", "missions"))
         await self.reconcile()
-        self._task = asyncio.create_task(self._follow(), name="teamsim-host")
+        self._task = asyncio.create_task(self._follow(self._changes), name="teamsim-host")
 
     async def stop(self) -> None:
-        if self._task is not None:
+        if self._changes is not None:
+            self._changes.close()
+        if self._task is not None and self._changes is not None:
             # let a look-up in progress finish: a query cancelled midway would answer its
             # database thread after the loop is gone
-            self._stopping.set()
+            self._stopping = True
+            self._changes.wake()
             try:
                 await asyncio.wait_for(asyncio.shield(self._task), 10.0)
             except TimeoutError:
@@ -49,12 +65,12 @@ class TeamsimHost:
         runs, self.runs = list(self.runs.values()), {}
         await asyncio.gather(*(run.stop() for run in runs), return_exceptions=True)
 
-    async def _follow(self) -> None:
+    async def _follow(self, changes: ChangeWaiter) -> None:
         while True:
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._stopping.wait(), self.config.poll_s)
-            if self._stopping.is_set():
+            await changes.wait(self.fallback_s)
+            if self._stopping:
                 return
+            changes.take()  # which rows does not matter: one look-up finds every active run
             try:
                 await self.reconcile()
             except Exception:  # the database is busy or gone: try again on the next tick

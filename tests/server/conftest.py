@@ -25,6 +25,7 @@ from server.accounts.service import create_user, issue_api_token
 from server.app import create_app
 from server.core.migrate import upgrade_to_head
 from server.core.settings import Settings
+from server.runtime import runtime_of
 
 
 @pytest.fixture(scope="session")
@@ -83,7 +84,7 @@ async def client(app: FastAPI) -> AsyncIterator[httpx.AsyncClient]:
 async def second_app(app: FastAPI, **overrides: object) -> AsyncIterator[FastAPI]:
     """Another app, started, on `app`'s database file (as a second server would be), with
     settings `overrides` (short cache lifetimes, say)."""
-    other = create_app(make_settings(app.state.settings.data_dir, **overrides))
+    other = create_app(make_settings(runtime_of(app).settings.data_dir, **overrides))
     async with other.router.lifespan_context(other):
         yield other
 
@@ -124,10 +125,10 @@ def make_actor(app: FastAPI) -> MakeActor:
         counter += 1
         name = username or f"{Role(role).value}{counter}"
         password = f"pw-{name}-secret"
-        async with app.state.db.transaction() as session:
+        async with runtime_of(app).db.transaction() as session:
             user = await create_user(
                 session,
-                app.state.hasher,
+                runtime_of(app).hasher,
                 None,
                 UserCreate(
                     username=name,
@@ -137,7 +138,7 @@ def make_actor(app: FastAPI) -> MakeActor:
                     may_own_rovers=may_own_rovers,
                 ),
             )
-            token = await issue_api_token(session, app.state.settings, user)
+            token = await issue_api_token(session, runtime_of(app).settings, user)
         return Actor(user=user, token=token, password=password)
 
     return make
@@ -152,7 +153,7 @@ def selects_run(app: FastAPI, from_table: str) -> Iterator[list[str]]:
         if statement.lstrip().upper().startswith("SELECT") and f"FROM {from_table}" in statement:
             statements.append(statement)
 
-    engine = app.state.db.engine.sync_engine
+    engine = runtime_of(app).db.engine.sync_engine
     event.listen(engine, "before_cursor_execute", note)
     try:
         yield statements
@@ -162,7 +163,7 @@ def selects_run(app: FastAPI, from_table: str) -> Iterator[list[str]]:
 
 def write_elsewhere(app: FastAPI, sql: str, *params: object) -> None:
     """Writes `app`'s database file as another process would, behind the app's back."""
-    with sqlite3.connect(app.state.settings.data_dir / "marsyard.db") as other_process:
+    with sqlite3.connect(runtime_of(app).settings.data_dir / "marsyard.db") as other_process:
         other_process.execute(sql, params)
 
 

@@ -15,11 +15,12 @@ from server.core.changes import begin_mark
 from server.core.database import Database
 from server.core.errors import NotFound
 from server.core.single_flight import SingleFlight
+from server.runtime import runtime_of
 
 
 @pytest.fixture
 def db(app: FastAPI) -> Database:
-    database: Database = app.state.db
+    database: Database = runtime_of(app).db
     return database
 
 

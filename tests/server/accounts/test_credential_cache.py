@@ -22,6 +22,7 @@ from server.app import create_app
 from server.core.revocations import Revocations
 from server.core.settings import Settings
 from server.deps import CSRF_HEADER, SESSION_COOKIE
+from server.runtime import runtime_of
 from tests.server.conftest import (
     MakeActor,
     client_for,
@@ -35,7 +36,7 @@ async def me_twice(client: httpx.AsyncClient, app: FastAPI, headers: dict[str, s
     """Two reads, the second from the cache (so the tests below start from a cached entry)."""
     assert (await client.get("/api/me", headers=headers)).status_code == 200
     assert (await client.get("/api/me", headers=headers)).status_code == 200
-    assert len(app.state.credential_cache) >= 1
+    assert len(runtime_of(app).credential_cache) >= 1
 
 
 async def test_logout_is_final_at_once_for_a_cached_token(
@@ -142,7 +143,7 @@ async def test_a_garbage_token_is_never_cached(app: FastAPI, client: httpx.Async
     for _ in range(3):
         reply = await client.get("/api/me", headers={"Authorization": "Bearer nothing-at-all"})
         assert reply.status_code == 401
-    assert len(app.state.credential_cache) == 0
+    assert len(runtime_of(app).credential_cache) == 0
 
 
 async def test_each_hit_is_its_own_detached_object_a_session_can_take(
@@ -150,7 +151,7 @@ async def test_each_hit_is_its_own_detached_object_a_session_can_take(
 ) -> None:
     teacher = await make_actor("teacher")
     cache = CredentialCache(Revocations(), ttl_s=60)
-    db = app.state.db
+    db = runtime_of(app).db
     first = await lookup_api_token(db, cache, teacher.token)  # a miss: read and stored
     hits = [await lookup_api_token(db, cache, teacher.token) for _ in range(2)]
     assert hits[0][0] is not hits[1][0] and hits[0][1] is not hits[1][1]
@@ -177,6 +178,8 @@ async def test_each_start_of_the_app_begins_with_empty_caches(
     app = create_app(settings)
     for _ in range(2):
         async with app.router.lifespan_context(app):
-            assert len(app.state.credential_cache) == 0 and len(app.state.read_cache) == 0
+            assert (
+                len(runtime_of(app).credential_cache) == 0 and len(runtime_of(app).read_cache) == 0
+            )
             async with client_for(app) as client:
                 await me_twice(client, app, teacher.headers)

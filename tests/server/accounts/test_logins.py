@@ -9,6 +9,7 @@ from fastapi import FastAPI
 from sqlalchemy import func, select, update
 
 from server.accounts.models import LoginFailure
+from server.runtime import runtime_of
 from tests.server.conftest import MakeActor
 
 
@@ -44,13 +45,13 @@ async def test_throttle_after_five_failures_with_growing_backoff(
     first_wait = int(throttled.headers["Retry-After"])
     assert first_wait >= 1
     # the throttled attempt itself is not counted as a failure
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         count = await session.scalar(
             select(func.count()).select_from(LoginFailure).where(LoginFailure.username == name)
         )
     assert count == 5
     # once the back-off has passed, one more failure makes the next wait longer
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         await session.execute(
             update(LoginFailure).values(at=dt.datetime.now(dt.UTC) - dt.timedelta(minutes=5))
         )
@@ -59,7 +60,7 @@ async def test_throttle_after_five_failures_with_growing_backoff(
     assert again.status_code == 429
     assert int(again.headers["Retry-After"]) > first_wait
     # after the wait a correct password works and clears the record
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         await session.execute(
             update(LoginFailure).values(at=dt.datetime.now(dt.UTC) - dt.timedelta(minutes=5))
         )
@@ -70,7 +71,7 @@ async def test_throttle_after_five_failures_with_growing_backoff(
 async def test_hourly_cap(app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor) -> None:
     student = await make_actor("student")
     old = dt.datetime.now(dt.UTC) - dt.timedelta(minutes=30)
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         session.add_all(
             LoginFailure(username=student.user.username, remote_addr="127.0.0.1", at=old)
             for _ in range(100)

@@ -10,6 +10,7 @@ from sqlalchemy import update
 
 from server.accounts.models import BrowserSession
 from server.deps import CSRF_HEADER, SESSION_COOKIE
+from server.runtime import runtime_of
 from tests.server.conftest import MakeActor
 
 
@@ -21,13 +22,13 @@ async def _login(client: httpx.AsyncClient, username: str, password: str) -> str
 
 async def _age_sessions(app: FastAPI, *, idle: dt.timedelta, age: dt.timedelta) -> None:
     now = dt.datetime.now(dt.UTC)
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         await session.execute(
             update(BrowserSession).values(last_seen_at=now - idle, created_at=now - age)
         )
     # written behind the API's back, as another process would: the cache would not know for
     # up to its lifetime, so forget it as that lifetime passing would
-    app.state.credential_cache.clear()
+    runtime_of(app).credential_cache.clear()
 
 
 async def test_login_sets_httponly_samesite_cookie(

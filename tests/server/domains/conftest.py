@@ -39,6 +39,7 @@ from server.models import Base
 from server.rovers import service as rovers
 from server.rovers.schemas import RoverCreate
 from server.runs import service as runs
+from server.runtime import runtime_of
 from server.yards import service as yards
 from tests.server.conftest import Actor, make_settings
 
@@ -89,7 +90,7 @@ PEOPLE = [
 
 
 async def build_world(app: FastAPI) -> World:
-    db, hasher, settings = app.state.db, app.state.hasher, app.state.settings
+    db, hasher, settings = runtime_of(app).db, runtime_of(app).hasher, runtime_of(app).settings
     async with db.transaction() as session:
         session.add(School(id=2, name="Other School"))
     actors = {}
@@ -193,14 +194,14 @@ def shared_app(tmp_path_factory: pytest.TempPathFactory) -> FastAPI:
 
 @pytest.fixture
 def settings(shared_app: FastAPI) -> Settings:
-    settings: Settings = shared_app.state.settings
+    settings: Settings = runtime_of(shared_app).settings
     return settings
 
 
 @pytest.fixture
 async def app(shared_app: FastAPI, world_template: WorldTemplate) -> AsyncIterator[FastAPI]:
     """The shared app, its lifespan running on a fresh copy of the world's database."""
-    database = shared_app.state.settings.data_dir / "marsyard.db"
+    database = runtime_of(shared_app).settings.data_dir / "marsyard.db"
     for leftover in (
         database,
         database.with_name("marsyard.db-wal"),
@@ -221,7 +222,7 @@ async def fingerprint(app: FastAPI) -> dict[str, list[tuple[Any, ...]]]:
     """Every row of every table but the volatile ones: equal before and after means nothing
     changed. Read with the plain sqlite3 module on the database file (committed data only,
     which is what a later request would see), as it is a couple of hundred rows."""
-    path = app.state.settings.data_dir / "marsyard.db"
+    path = runtime_of(app).settings.data_dir / "marsyard.db"
     tables = [t.name for t in Base.metadata.sorted_tables if t.name not in VOLATILE_TABLES]
     with contextlib.closing(sqlite3.connect(path)) as connection:
         return {

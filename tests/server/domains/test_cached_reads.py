@@ -12,6 +12,7 @@ import httpx
 import pytest
 from fastapi import FastAPI
 
+from server.runtime import runtime_of
 from tests.server.conftest import (
     client_for,
     second_app,
@@ -32,9 +33,9 @@ async def cached_listing(
 ) -> dict[int, dict[str, Any]]:
     """Lists twice and checks that the second answer came from the cache."""
     first = await listed(client, world, role)
-    hits = app.state.read_cache.hits
+    hits = runtime_of(app).read_cache.hits
     assert await listed(client, world, role) == first
-    assert app.state.read_cache.hits == hits + 1
+    assert runtime_of(app).read_cache.hits == hits + 1
     return first
 
 

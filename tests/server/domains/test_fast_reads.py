@@ -13,6 +13,7 @@ from fastapi import FastAPI
 
 from server.core.pagination import plain_page
 from server.deps import CSRF_HEADER, SESSION_COOKIE
+from server.runtime import runtime_of
 from tests.server.conftest import client_for, revoke_tokens_elsewhere, second_app
 from tests.server.domains.conftest import World
 
@@ -21,7 +22,7 @@ PATH = "/api/missions"
 
 def fast_reads(app: FastAPI) -> float:
     """How many requests the shortcut has answered."""
-    return app.state.metrics.fast_reads.labels(PATH)._value.get()
+    return runtime_of(app).metrics.fast_reads.labels(PATH)._value.get()
 
 
 async def get_twice(
@@ -186,7 +187,7 @@ async def test_metrics_count_the_shortcuts_answers_under_the_route(
     app: FastAPI, client: httpx.AsyncClient, world: World
 ) -> None:
     def served() -> float:
-        return app.state.metrics.requests.labels("GET", PATH, "200")._value.get()
+        return runtime_of(app).metrics.requests.labels("GET", PATH, "200")._value.get()
 
     before = served()
     await get_twice(app, client, PATH, world.headers("teacher"))

@@ -13,6 +13,7 @@ from server.core.security import token_digest
 from server.rovers.errors import BadRoverToken
 from server.rovers.models import Rover
 from server.rovers.service import authenticate_rover
+from server.runtime import runtime_of
 from tests.server.domains.conftest import World, fingerprint
 
 PUBLIC_FIELDS = {
@@ -21,7 +22,7 @@ PUBLIC_FIELDS = {
 
 
 async def _authenticate(app: FastAPI, token: str) -> Rover:
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         return await authenticate_rover(session, token)
 
 
@@ -40,7 +41,7 @@ async def test_the_token_is_shown_once_and_stored_hashed(
     assert body["owner_id"] == world.ids["teacher"] and body["school_id"] == 1
     later = await client.get(f"/api/rovers/{body['id']}", headers=world.headers("teacher"))
     assert set(later.json()) == PUBLIC_FIELDS
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         stored = await session.get(Rover, body["id"])
         assert stored is not None
         assert stored.token_hash == token_digest(token) != token

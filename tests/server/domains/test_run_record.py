@@ -14,6 +14,7 @@ from mcap.reader import make_reader
 
 from server.link.models import LinkMessage, MessageStatus
 from server.link.topics import Direction, Priority
+from server.runtime import runtime_of
 from tests.server.domains.conftest import World
 
 T0 = dt.datetime(2026, 12, 17, 9, 0, tzinfo=dt.UTC)
@@ -48,7 +49,7 @@ def _event(kind: str, x: float, y: float, **more: object) -> dict:
 
 
 async def _store(app: FastAPI, run_id: int) -> None:
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         session.add_all(
             [
                 _row(run_id, Direction.up, 1, "/marsyard/script", {"id": "r1u1", "steps": []}, 0),

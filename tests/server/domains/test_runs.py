@@ -10,12 +10,13 @@ from fastapi import FastAPI
 
 from server.core.errors import NotFound
 from server.runs.service import RunAccess, get_run_for
+from server.runtime import runtime_of
 from tests.server.domains.conftest import World, fingerprint, mission_body
 
 
 async def _access(app: FastAPI, world: World, role: str, run: str | int) -> RunAccess:
     run_id = world.ids[run] if isinstance(run, str) else run
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         found, access = await get_run_for(session, world.user(role), run_id)
         assert found.id == run_id and found.mission.id == found.mission_id
         return access

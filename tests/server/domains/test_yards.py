@@ -8,6 +8,7 @@ from fastapi import FastAPI
 from sqlalchemy import func, select
 
 from localization.yard import load_yard, shipped_yard_names
+from server.runtime import runtime_of
 from server.yards.models import Yard
 from server.yards.service import sync_shipped_yards
 from tests.server.domains.conftest import World, fingerprint
@@ -30,13 +31,13 @@ async def test_shipped_yards_with_their_maps(client: httpx.AsyncClient, world: W
 async def test_the_sync_is_idempotent_and_refreshes_changed_maps(
     app: FastAPI, world: World
 ) -> None:
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         mini = await session.scalar(select(Yard).where(Yard.name == "mini"))
         assert mini is not None
         mini.document = {"stale": True}
-    await sync_shipped_yards(app.state.db)
-    await sync_shipped_yards(app.state.db)
-    async with app.state.db.transaction() as session:
+    await sync_shipped_yards(runtime_of(app).db)
+    await sync_shipped_yards(runtime_of(app).db)
+    async with runtime_of(app).db.transaction() as session:
         count = await session.scalar(select(func.count(Yard.id)).where(Yard.school_id.is_(None)))
         mini = await session.scalar(select(Yard).where(Yard.name == "mini"))
     assert count == len(shipped_yard_names())

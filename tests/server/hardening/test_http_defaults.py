@@ -19,6 +19,7 @@ from fastapi import FastAPI
 
 from server.app import create_app
 from server.cli import _migrate
+from server.runtime import runtime_of
 from tests.server.conftest import MakeActor, client_for, make_settings
 from tests.server.live import live_server
 
@@ -75,10 +76,10 @@ async def test_production_defaults(production: FastAPI, make_actor: MakeActor) -
     from server.accounts.schemas import UserCreate
     from server.accounts.service import create_user
 
-    async with production.state.db.transaction() as session:
+    async with runtime_of(production).db.transaction() as session:
         await create_user(
             session,
-            production.state.hasher,
+            runtime_of(production).hasher,
             None,
             UserCreate(username="prod-student", password="a-long-password", role=Role.student),
         )

@@ -13,6 +13,7 @@ from sqlalchemy import update
 
 from server.core.database import Database
 from server.runs.models import Run, RunStatus
+from server.runtime import runtime_of
 from tests.server.link.conftest import Peer, ThreadServer, World, link_app
 
 TWIST = {"linear": {"x": 0.1, "y": 0, "z": 0}, "angular": {"x": 0, "y": 0, "z": 0}}
@@ -105,7 +106,10 @@ async def test_sockets_per_person_are_bounded(world_factory: Any) -> None:
 
 
 async def test_what_waits_when_a_run_ends_expires_and_is_reported(world_factory: Any) -> None:
-    world: World = await world_factory(uplink_delay_s=0.0, downlink_delay_s=0.0)
+    # ended behind the server's back, so noticed by the fallback re-read: a short one
+    world: World = await world_factory(
+        {"changes_fallback_s": 0.5}, uplink_delay_s=0.0, downlink_delay_s=0.0
+    )
     student = await Peer.connect(world.run_url(world.student))
     await student.send({"op": "set_level", "level": "warning"})
     # a service no rover offers: the call waits for its receiver
@@ -139,7 +143,7 @@ async def test_queued_commands_of_an_ended_run_are_not_reloaded(world_factory: A
     server = ThreadServer(app)
     world.port = await asyncio.to_thread(server.start)
     try:
-        assert app.state.hub.scheduler.in_flight(world.run_id) == []
+        assert runtime_of(app).hub.scheduler.in_flight(world.run_id) == []
         rows = await _stored(world)
         assert [m["status"] for m in rows] == ["expired"] * 3
         assert {m["note"] for m in rows} == {"the run ended before it arrived"}
@@ -214,6 +218,6 @@ async def test_telemetry_on_a_delayed_downlink_is_held_within_a_budget(
         )
     await asyncio.sleep(0.5)
     app = world.extra["server"].app
-    held = app.state.hub.quotas.telemetry_bytes[world.run_id]
+    held = runtime_of(app).hub.quotas.telemetry_bytes[world.run_id]
     assert 0 < held <= 1_000_000
     await rover.close()

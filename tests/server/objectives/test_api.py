@@ -14,6 +14,7 @@ from sqlalchemy import insert
 
 from server.accounts.models import School
 from server.objectives.models import RunPose
+from server.runtime import runtime_of
 from tests.server.conftest import Actor, MakeActor
 
 
@@ -130,7 +131,7 @@ async def _run(client: httpx.AsyncClient, mission_id: int, student: Actor) -> in
 
 async def _poses(app: FastAPI, run_id: int, points: list[tuple[float, float]]) -> None:
     now = time.time()
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         await session.execute(
             insert(RunPose),
             [
@@ -207,6 +208,6 @@ async def test_the_class_table_its_csv_and_who_sees_it(
 
 
 async def _second_school(app: FastAPI) -> int:
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         session.add(School(id=2, name="Other School"))
     return 2

@@ -11,6 +11,7 @@ from fastapi import FastAPI
 
 from server.app import create_app
 from server.core.migrate import alembic_config, downgrade_to_base, upgrade_to_head
+from server.runtime import runtime_of
 from tests.server.conftest import client_for, make_settings
 
 
@@ -41,9 +42,9 @@ async def create_first_user(app: FastAPI, username: str, password: str, role: st
     from server.accounts.schemas import UserCreate
     from server.accounts.service import create_user
 
-    async with app.state.db.transaction() as session:
+    async with runtime_of(app).db.transaction() as session:
         data = UserCreate(username=username, password=password, role=Role(role))
-        await create_user(session, app.state.hasher, None, data)
+        await create_user(session, runtime_of(app).hasher, None, data)
 
 
 async def test_accounts_work_on_postgres(pg_app: FastAPI, tmp_path: Path) -> None:

@@ -25,6 +25,7 @@ from server.admin import hasher_for
 from server.app import create_app
 from server.core.database import Database
 from server.core.settings import Settings
+from server.runtime import runtime_of
 from server.teamsim_host.config import HostConfig
 from server.teamsim_host.host import TeamsimHost
 from tests.server.live import live_server
@@ -32,7 +33,7 @@ from tests.server.live import live_server
 DELAY_S = 1.0
 # case 1 (a base and one ground rover) at 40x real time, a snapshot every 10 simulated s
 FAST = {"case": 1, "seed": 3, "speed": 40, "interval_s": 10}
-TEST_HOST = HostConfig(poll_s=0.2, stop_grace_s=2.0, restart_backoff_s=0.2)
+TEST_HOST = HostConfig(stop_grace_s=2.0, restart_backoff_s=0.2)
 
 
 @dataclass
@@ -62,7 +63,7 @@ class TeamWorld:
 
     @property
     def host(self) -> TeamsimHost:
-        host: TeamsimHost = self.app.state.teamsim_host
+        host: TeamsimHost = runtime_of(self.app).teamsim_host
         return host
 
     def http(self, person: Person) -> httpx.AsyncClient:
@@ -72,7 +73,7 @@ class TeamWorld:
 def team_app(settings: Settings) -> FastAPI:
     """The app as `marsyard serve` builds it (link and host included), quick to poll."""
     app = create_app(settings)
-    app.state.teamsim_config = TEST_HOST
+    runtime_of(app).teamsim_config = TEST_HOST
     return app
 
 

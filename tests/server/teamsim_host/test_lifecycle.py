@@ -11,6 +11,7 @@ from dataclasses import replace
 import psutil
 
 from server.core.settings import Settings
+from server.runtime import runtime_of
 from tests.server.live import live_server
 from tests.server.teamsim_host.conftest import (
     TEST_HOST,
@@ -120,7 +121,7 @@ async def test_a_server_restarted_with_the_run_active_simulates_it_again(
 async def test_a_hung_worker_is_killed_and_restarted(team_world_factory: object) -> None:
     assert callable(team_world_factory)
     world: TeamWorld = await team_world_factory()
-    world.app.state.teamsim_host.config = replace(TEST_HOST, silent_s=2.0)
+    runtime_of(world.app).teamsim_host.config = replace(TEST_HOST, silent_s=2.0)
     async with world.http(world.student) as http:
         started = await http.post(f"/api/missions/{world.mission_id}/runs")
         world.run_id = started.json()["id"]

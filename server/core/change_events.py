@@ -1,0 +1,232 @@
+"""Change events: each commit through a `Database` that changed watched rows tells the bus.
+
+The tables others follow (`WATCHED`: runs, rovers, missions, users) each have a channel,
+`changes:{table}`, whose frames are JSON `{"table": "runs", "ids": [3, 5]}`: the rows of that
+table the commit inserted, updated or deleted. `"ids": null` means "some rows, unknown
+which" (an ORM `update()` or `delete()` statement), and a receiver reloads all it holds.
+
+The rows are collected per session as they are flushed (as `server.core.changes` collects
+tables) and published once the commit has succeeded; a rollback forgets them. A write made
+behind the server's back (the command line, another process on a bus that does not reach
+this one, plain SQL) is not seen: whoever follows a table also re-reads it now and then, on a
+slow fallback period.
+
+Receivers are called as the bus calls them (synchronously, in-process): they must only note
+the change and wake a task of their own (`ChangeWaiter` does that).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import orjson
+from sqlalchemy import event, inspect
+from sqlalchemy.orm import ORMExecuteState, Session, UOWTransaction
+
+from server.core.changes import ChangeTrackingSession
+from server.core.database import Database
+
+if TYPE_CHECKING:
+    from server.link.bus import Bus
+
+log = logging.getLogger(__name__)
+
+WATCHED = frozenset({"runs", "rovers", "missions", "users"})
+FEED_KEY = "marsyard.change_feed"  # Session.info: the ChangeFeed of the session's database
+ROWS_KEY = "marsyard.changed_rows"  # Session.info: table -> changed ids (None: unknown)
+
+
+def channel_of(table: str) -> str:
+    return f"changes:{table}"
+
+
+@dataclass(frozen=True)
+class Change:
+    """One commit's changes to one table: the ids of its rows, or None (unknown rows)."""
+
+    table: str
+    ids: frozenset[int] | None
+
+    def frame(self) -> str:
+        ids = None if self.ids is None else sorted(self.ids)
+        return orjson.dumps({"table": self.table, "ids": ids}).decode()
+
+    @classmethod
+    def parse(cls, frame: str) -> Change:
+        """The change of a frame; ValueError names what is wrong with a malformed one."""
+        try:
+            value = orjson.loads(frame)
+        except orjson.JSONDecodeError as exc:
+            raise ValueError(f"a change frame is not JSON: {exc}") from None
+        if not isinstance(value, dict) or not isinstance(value.get("table"), str):
+            raise ValueError("a change frame names no table")
+        ids = value.get("ids")
+        if ids is None:
+            return cls(value["table"], None)
+        if not isinstance(ids, list) or not all(type(i) is int for i in ids):
+            raise ValueError("a change frame's ids are not a list of integers")
+        return cls(value["table"], frozenset(ids))
+
+
+class ChangeFeed:
+    """Publishes the watched changes of `db`'s commits on `bus` (see the module)."""
+
+    def __init__(self, db: Database, bus: Bus) -> None:
+        self.bus = bus
+        self._db = db
+        # every session of `db` carries this feed in its info, as it carries its TableChanges
+        info = dict(db.sessionmaker.kw.get("info") or {})
+        info[FEED_KEY] = self
+        db.sessionmaker.configure(info=info)
+
+    def close(self) -> None:
+        """Sessions of `db` opened from now on publish nothing."""
+        info = dict(self._db.sessionmaker.kw.get("info") or {})
+        if info.get(FEED_KEY) is self:
+            del info[FEED_KEY]
+            self._db.sessionmaker.configure(info=info)
+
+    def publish(self, changes: Iterable[Change]) -> None:
+        for change in changes:
+            try:
+                self.bus.publish(channel_of(change.table), change.frame())
+            except Exception:  # a receiver's fault must not undo a committed change's answer
+                log.exception("publishing a change of %s failed", change.table)
+
+
+def _rows(session: Session) -> dict[str, set[int] | None] | None:
+    if FEED_KEY not in session.info:
+        return None  # not a session of a database with a feed
+    rows: dict[str, set[int] | None] = session.info.setdefault(ROWS_KEY, {})
+    return rows
+
+
+@event.listens_for(ChangeTrackingSession, "after_flush")
+def _on_flush(session: Session, _flush: UOWTransaction) -> None:
+    rows = _rows(session)
+    if rows is None:
+        return
+    for row in (*session.new, *session.dirty, *session.deleted):
+        mapper = inspect(row).mapper
+        table = mapper.local_table.name
+        if table not in WATCHED:
+            continue
+        ids = rows.setdefault(table, set())
+        if ids is None:
+            continue  # already "unknown rows"
+        key = mapper.primary_key_from_instance(row)
+        if len(key) == 1 and isinstance(key[0], int):
+            ids.add(key[0])
+        else:
+            rows[table] = None
+
+
+@event.listens_for(ChangeTrackingSession, "do_orm_execute")
+def _on_execute(state: ORMExecuteState) -> None:
+    if not (state.is_insert or state.is_update or state.is_delete):
+        return
+    table = state.statement.table.name  # type: ignore[attr-defined]
+    rows = _rows(state.session)
+    if rows is not None and table in WATCHED:
+        rows[table] = None  # a statement names no rows we could list
+
+
+@event.listens_for(ChangeTrackingSession, "after_commit")
+def _on_commit(session: Session) -> None:
+    rows: dict[str, set[int] | None] = session.info.pop(ROWS_KEY, {})
+    feed: ChangeFeed | None = session.info.get(FEED_KEY)
+    if feed is None or not rows:
+        return
+    feed.publish(
+        Change(table, None if ids is None else frozenset(ids))
+        for table, ids in rows.items()
+        if ids is None or ids
+    )
+
+
+@event.listens_for(ChangeTrackingSession, "after_rollback")
+def _on_rollback(session: Session) -> None:
+    session.info.pop(ROWS_KEY, None)
+
+
+class ChangeWaiter:
+    """What changed in some tables since a task last looked, for a task that follows them:
+    `subscribe` it to their channels, then `await wait(timeout_s)` and `take()`.
+
+    `take()` gives, per table, the ids that changed (None: unknown rows, reload all)."""
+
+    def __init__(self, bus: Bus, tables: Iterable[str]) -> None:
+        self._loop = asyncio.get_running_loop()
+        self._pending: dict[str, set[int] | None] = {}
+        self._woken = asyncio.Event()
+        self._unsubscribe = [
+            bus.subscribe(channel_of(table), self._on_frame) for table in sorted(set(tables))
+        ]
+
+    def _on_frame(self, frame: str, _thin: bool) -> None:
+        try:
+            change = Change.parse(frame)
+        except ValueError:
+            log.warning("ignored a malformed change frame: %.200s", frame)
+            return
+        try:
+            here = asyncio.get_running_loop() is self._loop
+        except RuntimeError:
+            here = False
+        if here:
+            self._note(change)
+        else:  # committed in a worker thread: note it on our loop
+            self._loop.call_soon_threadsafe(self._note, change)
+
+    def _note(self, change: Change) -> None:
+        if change.ids is None:
+            self._pending[change.table] = None
+        else:
+            ids = self._pending.setdefault(change.table, set())
+            if ids is not None:
+                ids |= change.ids
+        self._woken.set()
+
+    async def wait(self, timeout_s: float) -> bool:
+        """Until something changed (True) or `timeout_s` passed (False)."""
+        try:
+            await asyncio.wait_for(self._woken.wait(), timeout_s)
+        except TimeoutError:
+            return False
+        return True
+
+    def take(self) -> dict[str, set[int] | None]:
+        pending, self._pending = self._pending, {}
+        self._woken.clear()
+        return pending
+
+    def wake(self) -> None:
+        """Wake the waiting task without a change (it is asked to stop, say)."""
+        self._woken.set()
+
+    def close(self) -> None:
+        for unsubscribe in self._unsubscribe:
+            unsubscribe()
+        self._unsubscribe = []
+
+
+def follow_row(
+    bus: Bus, table: str, row_id: int, callback: Callable[[], None]
+) -> Callable[[], None]:
+    """Calls `callback()` whenever a change of `table` may have changed row `row_id` (it must
+    not block, and may be called from a worker thread); returns the function that stops."""
+
+    def on_frame(frame: str, _thin: bool) -> None:
+        try:
+            change = Change.parse(frame)
+        except ValueError:
+            log.warning("ignored a malformed change frame: %.200s", frame)
+            return
+        if change.ids is None or row_id in change.ids:
+            callback()
+
+    return bus.subscribe(channel_of(table), on_frame)
