@@ -1,6 +1,6 @@
 """Change events: each commit through a `Database` that changed watched rows tells the bus.
 
-The tables others follow (`WATCHED`: runs, rovers, missions, users) each have a channel,
+The tables others follow (`WATCHED`: runs, rovers, missions, yards, users) each have a channel,
 `changes:{table}`, whose frames are JSON `{"table": "runs", "ids": [3, 5]}`: the rows of that
 table the commit inserted, updated or deleted. `"ids": null` means "some rows, unknown
 which" (an ORM `update()` or `delete()` statement), and a receiver reloads all it holds.
@@ -35,7 +35,7 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-WATCHED = frozenset({"runs", "rovers", "missions", "users"})
+WATCHED = frozenset({"runs", "rovers", "missions", "yards", "users"})
 FEED_KEY = "marsyard.change_feed"  # Session.info: the ChangeFeed of the session's database
 ROWS_KEY = "marsyard.changed_rows"  # Session.info: table -> changed ids (None: unknown)
 

@@ -130,7 +130,17 @@ class Hub:
             await self.active_run_of_rover(rover_id, max_age_s=0)
         for run_id, state in list(self.runs.items()):
             if state.link.status is RunStatus.active:
-                await self.ensure_run(run_id, refresh=True)
+                await self._reread(run_id)
+
+    async def _reread(self, run_id: int) -> None:
+        try:
+            await self.ensure_run(run_id, refresh=True)
+        except LookupError:  # deleted (with its mission, say): the others are read still
+            log.info("run %s is gone: its link is no longer refreshed", run_id)
+            self.end_run(run_id)
+            state = self.runs.get(run_id)
+            if state is not None:
+                state.link = replace(state.link, status=RunStatus.ended)
 
     async def _apply(self, changes: dict[str, set[int] | None]) -> None:
         """Read again what `changes` (table -> changed ids, None: unknown rows) may touch."""
@@ -151,7 +161,7 @@ class Hub:
             if state.link.status is RunStatus.active and (
                 run_id in runs or state.mission_id in missions
             ):
-                await self.ensure_run(run_id, refresh=True)
+                await self._reread(run_id)
 
     async def stop(self) -> None:
         if self._changes is not None:
