@@ -222,6 +222,10 @@ class Hub:
         for call_id in [cid for cid, call in self.calls.items() if call.run_id == run_id]:
             self._forget_call(call_id)
 
+    def mission_of(self, run_id: int) -> int | None:
+        state = self.runs.get(run_id)
+        return state.mission_id if state else None
+
     def cached_run(self, run_id: int) -> RunLink | None:
         state = self.runs.get(run_id)
         return state.link if state else None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request, WebSocket, status
@@ -30,7 +31,7 @@ from server.link.sockets import (
 from server.link.topics import Direction
 from server.link.viewer import ViewerConnection
 from server.rovers.service import authenticate_rover
-from server.runtime import runtime_of
+from server.runtime import Runtime, runtime_of
 
 router = APIRouter(tags=["link"])
 
@@ -68,9 +69,10 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     ping every 20 s, closed after 20 s without a pong; per-message deflate off. Slow client:
     telemetry and pictures newest-wins per topic (`link_thin_queue` or the subscription's
     `queue_length`), commands, events and replies never dropped (past `link_reliable_queue`
-    queued, closed with 1013). Closed with 1008 within a second of logout or a role change,
-    and within `link_recheck_s` of losing access otherwise. Problems are answered with a
-    `status` frame carrying the frame's id, after `set_level`.
+    queued, closed with 1013). Closed with 1008 within a second of logout, a role change or a
+    change to the run's mission that takes the viewer's access away, and within
+    `link_recheck_s` of losing access otherwise. Problems are answered with a `status` frame
+    carrying the frame's id, after `set_level`.
     """
     runtime = runtime_of(websocket)
     hub, settings, db = runtime.hub, runtime.settings, runtime.db
@@ -121,10 +123,29 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
             conn,
             still_allowed=still_allowed_viewer(db, settings, credential, run_id, user),
             recheck_s=settings.link_recheck_s,
-            subscribe_revocations=lambda callback: runtime.revocations.subscribe(user.id, callback),
+            subscribe_revocations=lambda callback: _follow_access(
+                runtime, user.id, hub.mission_of(run_id), callback
+            ),
         )
     finally:
         hub.quotas.close_socket(user.id, run_id)
+
+
+def _follow_access(
+    runtime: Runtime, user_id: int, mission_id: int | None, callback: Callable[[], None]
+) -> Callable[[], None]:
+    """Calls `callback` when a viewer's access may have changed: their credentials (logout,
+    role), or the run's mission (the classes that may drive or watch it). Returns the
+    function that stops."""
+    stops = [runtime.revocations.subscribe(user_id, callback)]
+    if mission_id is not None:
+        stops.append(follow_row(runtime.bus, "missions", mission_id, callback))
+
+    def stop() -> None:
+        for each in stops:
+            each()
+
+    return stop
 
 
 @router.websocket("/ws/rover")

@@ -114,3 +114,30 @@ async def test_a_rovers_socket_closes_at_once_when_its_token_is_rotated(
         assert rover.socket.close_code == 1008
     finally:
         await rover.close()
+
+
+async def test_an_observers_socket_closes_at_once_when_the_mission_drops_their_class(
+    world_factory: Callable[..., Any],
+) -> None:
+    world: World = await world_factory({"changes_fallback_s": NEVER_S, "link_recheck_s": NEVER_S})
+    observer = await Peer.connect(world.run_url(world.observer))
+    driver = await Peer.connect(world.run_url(world.student))
+    try:
+        hub = hub_of(world)
+        await until(lambda: hub.mission_of(world.run_id) == world.mission_id, "the run is held")
+        async with httpx.AsyncClient(base_url=world.http, timeout=15) as http:
+            changed = await http.patch(
+                f"/api/missions/{world.mission_id}",
+                json={"observer_class_ids": []},
+                headers=world.teacher.headers,
+            )
+            assert changed.status_code == 200, changed.text
+        await asyncio.wait_for(observer.socket.wait_closed(), DEADLINE_S)
+        assert observer.socket.close_code == 1008
+        # the driver was re-checked too, and keeps watching: their access did not change
+        await driver.send({"op": "call_service", "id": "t", "service": "/rosapi/get_time"})
+        reply = await driver.recv_until(lambda f: f.get("op") == "service_response")
+        assert reply["id"] == "t" and reply["result"] is True
+    finally:
+        await observer.close()
+        await driver.close()
