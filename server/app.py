@@ -14,7 +14,7 @@ from server.accounts.credential_cache import CredentialCache
 from server.accounts.router import router as accounts_router
 from server.admin import hasher_for
 from server.classes.router import router as classes_router
-from server.core.change_events import ChangeFeed
+from server.core.change_events import ChangeFeed, RowFollowers
 from server.core.database import Database
 from server.core.errors import ERROR_RESPONSES, install_error_handlers
 from server.core.fast_reads import FastReadsMiddleware
@@ -81,6 +81,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             # from here on, what a commit changes is an event on the bus (see change_events)
             runtime.change_feed = ChangeFeed(db, bus)
             stack.callback(runtime.change_feed.close)
+            # an open socket follows its rover, or its run's mission: re-checked when it changes
+            runtime.row_followers = RowFollowers(bus, ("missions", "rovers"))
+            stack.callback(runtime.row_followers.close)
             runtime.hub = Hub(db, settings, bus)
             await runtime.hub.start()
             stack.push_async_callback(runtime.hub.stop)

@@ -3,9 +3,10 @@
 `create_app` builds it with the parts that need nothing running (settings, metrics, the
 password hasher, revocations, the tuning of the team-sim host and the pose recorder: a test
 may replace those before the app starts). The app's lifespan (`server.app`) sets the rest,
-in this order, and closes them in the reverse one: the database, its caches, the bus and the
-change feed on it, the link's hub, the team-sim host, the pose recorder. Reading one of those
-before the app has started raises AttributeError.
+in this order, and closes them in the reverse one: the database, its caches, the bus, the
+change feed on it and the followers of single rows (open sockets), the link's hub, the
+team-sim host, the pose recorder. Reading one of those before the app has started raises
+AttributeError.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from server.teamsim_host.config import HostConfig
 
 if TYPE_CHECKING:
     from server.accounts.credential_cache import CredentialCache
-    from server.core.change_events import ChangeFeed
+    from server.core.change_events import ChangeFeed, RowFollowers
     from server.core.database import Database
     from server.core.read_cache import ReadCache
     from server.link.bus import Bus
@@ -49,6 +50,7 @@ class Runtime:
     credential_cache: CredentialCache = field(init=False)
     bus: Bus = field(init=False)
     change_feed: ChangeFeed = field(init=False)
+    row_followers: RowFollowers = field(init=False)  # open sockets follow their rows here
     hub: Hub = field(init=False)
     teamsim_host: TeamsimHost = field(init=False)
     pose_recorder: PoseRecorder = field(init=False)

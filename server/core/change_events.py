@@ -214,19 +214,59 @@ class ChangeWaiter:
         self._unsubscribe = []
 
 
-def follow_row(
-    bus: Bus, table: str, row_id: int, callback: Callable[[], None]
-) -> Callable[[], None]:
-    """Calls `callback()` whenever a change of `table` may have changed row `row_id` (it must
-    not block, and may be called from a worker thread); returns the function that stops."""
+class RowFollowers:
+    """Calls back whoever follows one row of a table (an open socket, its rover or its run's
+    mission) when a change may have changed that row: one subscription per table on the bus,
+    each frame parsed once, whatever the number of followers.
 
-    def on_frame(frame: str, _thin: bool) -> None:
+    Callbacks must not block, and may be called from a worker thread."""
+
+    def __init__(self, bus: Bus, tables: Iterable[str]) -> None:
+        self._followers: dict[str, dict[int, list[Callable[[], None]]]] = {}
+        self._unsubscribe: list[Callable[[], None]] = []
+        for table in sorted(set(tables)):
+            self._followers[table] = {}
+            self._unsubscribe.append(bus.subscribe(channel_of(table), self._on_frame))
+
+    def follow(self, table: str, row_id: int, callback: Callable[[], None]) -> Callable[[], None]:
+        """Calls `callback()` on each change that may have changed row `row_id` of `table`;
+        returns the function that stops."""
+        by_row = self._followers[table]  # KeyError: a table this object does not follow
+        # copy on write: a callback may stop following while a change is being told
+        by_row[row_id] = [*by_row.get(row_id, ()), callback]
+
+        def stop() -> None:
+            left = [each for each in by_row.get(row_id, ()) if each is not callback]
+            if left:
+                by_row[row_id] = left
+            else:
+                by_row.pop(row_id, None)
+
+        return stop
+
+    def followers(self, table: str) -> int:
+        return sum(len(callbacks) for callbacks in self._followers.get(table, {}).values())
+
+    def _on_frame(self, frame: str, _thin: bool) -> None:
         try:
             change = Change.parse(frame)
         except ValueError:
             log.warning("ignored a malformed change frame: %.200s", frame)
             return
-        if change.ids is None or row_id in change.ids:
-            callback()
+        by_row = self._followers.get(change.table)
+        if not by_row:
+            return
+        if change.ids is None:
+            told = [callback for callbacks in list(by_row.values()) for callback in callbacks]
+        else:
+            told = [callback for row_id in change.ids for callback in by_row.get(row_id, ())]
+        for callback in told:
+            try:
+                callback()
+            except Exception:  # one follower's fault must not keep the change from the others
+                log.exception("a follower of %s failed", change.table)
 
-    return bus.subscribe(channel_of(table), on_frame)
+    def close(self) -> None:
+        for unsubscribe in self._unsubscribe:
+            unsubscribe()
+        self._unsubscribe = []

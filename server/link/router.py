@@ -7,7 +7,6 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request, WebSocket, status
 
-from server.core.change_events import follow_row
 from server.core.pagination import PageDep
 from server.core.params import EntityId
 from server.core.security import token_digest
@@ -139,7 +138,7 @@ def _follow_access(
     function that stops."""
     stops = [runtime.revocations.subscribe(user_id, callback)]
     if mission_id is not None:
-        stops.append(follow_row(runtime.bus, "missions", mission_id, callback))
+        stops.append(runtime.row_followers.follow("missions", mission_id, callback))
 
     def stop() -> None:
         for each in stops:
@@ -213,8 +212,8 @@ async def rover_socket(websocket: WebSocket) -> None:
             still_allowed=still_allowed,
             recheck_s=runtime.settings.link_recheck_s,
             # the rover deleted or its token rotated through the server: re-checked at once
-            subscribe_revocations=lambda callback: follow_row(
-                runtime.bus, "rovers", rover_id, callback
+            subscribe_revocations=lambda callback: runtime.row_followers.follow(
+                "rovers", rover_id, callback
             ),
         )
     finally:

@@ -96,3 +96,21 @@ def test_a_malformed_frame_is_named() -> None:
         Change.parse('{"table": "runs", "ids": ["1"]}')
     with pytest.raises(ValueError, match="not JSON"):
         Change.parse("{")
+
+
+async def test_followers_of_a_row_are_told_of_its_changes_only(app: FastAPI) -> None:
+    runtime = runtime_of(app)
+    bus, followers = runtime.bus, runtime.row_followers
+    told: list[str] = []
+    stop_three = followers.follow("rovers", 3, lambda: told.append("three"))
+    followers.follow("rovers", 4, lambda: told.append("four"))
+    bus.publish("changes:rovers", Change("rovers", frozenset({3, 5})).frame())
+    assert told == ["three"]
+    told.clear()
+    bus.publish("changes:rovers", Change("rovers", None).frame())  # unknown rows: all told
+    assert sorted(told) == ["four", "three"]
+    told.clear()
+    stop_three()
+    bus.publish("changes:rovers", Change("rovers", frozenset({3})).frame())
+    assert told == []
+    assert followers.followers("rovers") == 1
