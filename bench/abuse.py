@@ -218,8 +218,8 @@ async def command_flood(base: str, side: dict[str, Any]) -> None:
 async def event_flood(base: str, side: dict[str, Any]) -> None:
     event = {"op": "publish", "topic": "/marsyard/events", "msg": {"kind": "log", "text": "x"}}
     frame = orjson.dumps(event).decode()
-    while True:  # closed for flooding: it reconnects, as a daemon would
-        with contextlib.suppress(websockets.ConnectionClosed, OSError):
+    while True:  # closed for flooding, or refused while banned: it reconnects at once
+        with contextlib.suppress(websockets.WebSocketException, OSError):
             rover = await connect(f"{base}/ws/rover?token={side['rover_token']}")
             while True:
                 await rover.send(frame)
@@ -272,7 +272,10 @@ async def measure(
     }
 
 
-async def main(seconds: float) -> dict[str, Any]:
+ATTACKS = ["stalled camera viewer", "body flood", "ten-socket command flood", "rover event flood"]
+
+
+async def main(seconds: float, names: list[str]) -> dict[str, Any]:
     results: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="marsyard-abuse-") as tmp:
         data_dir = Path(tmp) / "data"
@@ -285,12 +288,6 @@ async def main(seconds: float) -> dict[str, Any]:
             legit = Legit(base, world["legit"])
             await legit.start()
             attacker = world["attacker"]
-            names = [
-                "stalled camera viewer",
-                "body flood",
-                "ten-socket command flood",
-                "rover event flood",
-            ]
             results["quiet"] = await measure(hub, legit, data_dir, None, seconds)
             for name in names:
                 attack = (name, base, port, attacker)
@@ -327,8 +324,14 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="how long each attack runs")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument(
+        "--attack",
+        action="append",
+        choices=ATTACKS,
+        help="run only this attack (repeatable; default: all four)",
+    )
     args = parser.parse_args()
-    figures = asyncio.run(main(args.seconds))
+    figures = asyncio.run(main(args.seconds, args.attack or ATTACKS))
     if args.json:
         print(json.dumps(figures))
     else:

@@ -50,8 +50,9 @@ class LinkConnection:
         # who is kept out for a while after a flood: the person or rover, and the credential
         # (checked before the database is asked who it is)
         self.flood_keys: list[str] = []
-        self._flood_after = 0
-        self._refused_in_row = 0
+        # refused frames a client may send before it counts as flooding (see limit_frames)
+        self._refusals: p.RateLimiter | None = None
+        self._refused_since_notice = 0
 
     def kick(self, code: int, reason: str) -> None:
         """End the connection from the server side (the shell closes the socket)."""
@@ -75,23 +76,28 @@ class LinkConnection:
 
     def limit_frames(self, per_s: float, burst: float) -> None:
         """At most `per_s` frames a second (`burst` at once), counted before anything is
-        parsed: one client's flood costs the others little. Refused in a row past two
-        bursts is a flood, not a burst: the connection is closed (1008), and the same client
-        may not connect again for `link_flood_ban_s`."""
+        parsed: one client's flood costs the others little. Past the limit, refusals are
+        counted in a bucket of their own (two bursts, refilled at `per_s`): a client that
+        keeps sending at more than about twice the limit empties it and is flooding, not
+        bursting. The connection is then closed (1008), and the same client may not connect
+        again for `link_flood_ban_s`. (Counting refusals in a row instead misses a flood that
+        lets a frame through now and then, which every flood faster than the limit does.)"""
         self._frames = p.RateLimiter(per_s, burst)
-        self._flood_after = int(2 * burst)
+        self._refusals = p.RateLimiter(per_s, 2 * burst)
 
     async def handle(self, text: str | bytes) -> None:
-        if self._frames is not None and not self._frames.allow(time.monotonic()):
-            self._refused_in_row += 1
-            if self._refused_in_row > self._flood_after and self.kicked is None:
-                self.kick(1008, "flooding: far past the frame rate limit")
-                for key in self.flood_keys:
-                    self.hub.ban(key)
-            elif self._refused_in_row == 1:
+        if self._frames is not None and not self._frames.allow(now := time.monotonic()):
+            assert self._refusals is not None
+            if not self._refusals.allow(now):
+                if self.kicked is None:
+                    self.kick(1008, "flooding: far past the frame rate limit")
+                    for key in self.flood_keys:
+                        self.hub.ban(key)
+            elif self._refused_since_notice == 0:
                 self.error("rate limit: too many frames, these are dropped")
+            self._refused_since_notice += 1
             return
-        self._refused_in_row = 0
+        self._refused_since_notice = 0
         op = p.parse_frame(text, self.max_bytes)
         if isinstance(op, p.ProtocolError):
             self.status(op.level, op.message, op.id)

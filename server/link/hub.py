@@ -42,6 +42,10 @@ from server.runs.models import RunStatus
 log = logging.getLogger(__name__)
 
 LINK_STATE_MIN_S = 0.2
+# a banned client's connection attempts are held this long before the refusal, a few at once
+HOLD_BACK_S = 1.0
+HOLD_BACK_PER_KEY = 2
+HOLD_BACK_KEYS = 256
 RUN_CACHE_S = 2.0
 IN_FLIGHT_LISTED = 50
 # service calls waiting for the rover's reply; the oldest are forgotten past this
@@ -78,6 +82,7 @@ class Hub:
         self.calls_per_run: Counter[int] = Counter()
         self.quotas = Quotas(settings, time.monotonic)
         self.banned: dict[str, float] = {}  # flooders kept out until (monotonic)
+        self._held_back: dict[str, int] = {}  # banned connection attempts waiting, per key
         self._lock = asyncio.Lock()
         self._refresher: asyncio.Task[None] | None = None
 
@@ -440,6 +445,24 @@ class Hub:
     def banned_for(self, key: str) -> float:
         """Seconds before `key` may connect again (0: now)."""
         return max(0.0, self.banned.get(key, 0.0) - time.monotonic())
+
+    async def hold_back(self, key: str) -> None:
+        """Keep a banned client's connection attempt waiting (up to a second) before it is
+        refused, so that a client reconnecting in a loop tries once a second, not hundreds
+        of times. Only a few attempts are held per key and in all (a held socket is a
+        resource too); past that they are refused at once."""
+        wait = min(self.banned_for(key), HOLD_BACK_S)
+        held = self._held_back.get(key, 0)
+        if wait <= 0 or held >= HOLD_BACK_PER_KEY or len(self._held_back) >= HOLD_BACK_KEYS:
+            return
+        self._held_back[key] = held + 1
+        try:
+            await asyncio.sleep(wait)
+        finally:
+            if self._held_back[key] <= 1:
+                del self._held_back[key]
+            else:
+                self._held_back[key] -= 1
 
     def remember_call(self, call_id: str, call: PendingCall) -> None:
         self.calls[call_id] = call

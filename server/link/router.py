@@ -82,6 +82,7 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
         return
     flood_key = f"credential:{token_digest(credential.raw)}"
     if hub.banned_for(flood_key) > 0:  # before the database is asked who this is
+        await hub.hold_back(flood_key)
         await reject(websocket, "flooding: connect again later")
         return
     try:
@@ -156,6 +157,7 @@ async def rover_socket(websocket: WebSocket) -> None:
         return
     flood_key = f"credential:{token_digest(token)}"
     if hub.banned_for(flood_key) > 0:  # before the database is asked who this is
+        await hub.hold_back(flood_key)
         await reject(websocket, "flooding: connect again later")
         return
     try:

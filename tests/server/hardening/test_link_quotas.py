@@ -176,6 +176,52 @@ async def test_a_rover_s_events_and_frames_are_rate_limited(world_factory: Any) 
         await Peer.connect(world.rover_url())
 
 
+async def test_a_flood_that_lets_a_frame_through_now_and_then_is_still_closed(
+    world_factory: Any,
+) -> None:
+    # at up to 20 frames a second against a limit of 2 (a burst of 20), one frame in ten is
+    # allowed: refusals in a row never pass two bursts, yet the client sends ten times its
+    # limit
+    world: World = await world_factory(
+        settings_overrides={"link_rover_frames_per_s": 2.0, "link_rover_frame_burst": 20.0}
+    )
+    rover = await Peer.connect(world.rover_url())
+    status = {"op": "publish", "topic": "/marsyard/status", "msg": {"state": "ok"}}
+    with pytest.raises(websockets.ConnectionClosed) as closed:
+        for _ in range(400):  # 20 s at most; closed after a few seconds
+            await rover.send(status)
+            await asyncio.sleep(0.05)
+        await rover.recv(within=3)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
+    with pytest.raises(websockets.InvalidStatus):  # and kept out, like any flooder
+        await Peer.connect(world.rover_url())
+
+
+async def test_a_rover_over_its_frame_limit_for_a_moment_is_slowed_not_closed(
+    world_factory: Any,
+) -> None:
+    world: World = await world_factory(
+        uplink_delay_s=0.0,
+        downlink_delay_s=0.0,
+        settings_overrides={"link_rover_frames_per_s": 10.0, "link_rover_frame_burst": 5.0},
+    )
+    rover = await Peer.connect(world.rover_url())
+    await rover.send({"op": "set_level", "level": "error"})
+    await rover.send({"op": "subscribe", "topic": "/cmd_vel"})
+    status = {"op": "publish", "topic": "/marsyard/status", "msg": {"state": "ok"}}
+    for _ in range(10):  # at once: about 7 past the burst, fewer than the 10 a flood takes
+        await rover.send(status)
+    # some were dropped, and said so; the rover is still connected and gets its commands
+    notice = await rover.recv_until(lambda f: f.get("op") == "status")
+    assert "rate limit: too many frames" in notice["msg"]
+    student = await Peer.connect(world.run_url(world.student))
+    await student.send({"op": "publish", "id": "c1", "topic": "/cmd_vel", "msg": TWIST})
+    command = await rover.recv_until(lambda f: f.get("topic") == "/cmd_vel", within=10)
+    assert command["msg"]["linear"] == TWIST["linear"]
+    await student.close()
+    await rover.close()
+
+
 async def test_a_flooding_viewer_is_closed_and_kept_out(world_factory: Any) -> None:
     world: World = await world_factory(
         settings_overrides={"link_viewer_frames_per_s": 1.0, "link_viewer_frame_burst": 20.0}
