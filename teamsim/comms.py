@@ -5,7 +5,8 @@ Status and commands travel over HF (falling back to UHF, then optical), the maps
 rovers' WiFi at its 11 Mbps (section 2.4.7: possible, but slow), wherever the UHF band
 reaches; the receiver's WiFi is shared by everyone sending to it. A merge of a data set
 from i into j needs the set's size in bits to cross the i -> j edge of its channel while the
-edge lasts; each agent gets its group's share of the airtime.
+edge lasts; on the radios each agent gets its group's share of the airtime, while optical
+beams, being directional, all send at once (section 2.2.2).
 """
 
 from __future__ import annotations
@@ -72,7 +73,12 @@ def rebuild_links(w: World) -> None:
     rates = link_rates(cells, radios, live, b.resolution_m)
     for name in w.channels:
         w.rates[name] = rates.get(name, np.zeros((len(cells), len(cells))))
-        w.shares[name] = airtime_share(w.rates[name])
+        if name == "optical":
+            # directional beams do not interfere: every optical link may send at once
+            # (sections 2.2.2 and 2.3.4); only the radios take turns within a group
+            w.shares[name] = np.ones(len(cells))
+        else:
+            w.shares[name] = airtime_share(w.rates[name])
 
 
 def _size_bits(w: World, ds: str, agent: Agent) -> float:

@@ -188,6 +188,7 @@ class Mission:
     wifi_picture_bps: float = 11e6  # pictures over WiFi where no optical link exists (2.4.7)
     mules: bool = True  # may the base send drones as data mules
     mule_after_occupancy: bool = True  # mules only once the base's grid is complete (2.4.4)
+    recall_when_imaged: bool = True  # the base recalls the rovers once imaging is done (2.4.4)
 
 
 @dataclass(frozen=True)

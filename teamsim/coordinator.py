@@ -2,7 +2,8 @@
 
 At the start the base sends each agent to a frontier it sees (Goto), then to work: drones
 Explore, ground rovers Image. Once a drone has no occupancy frontier left and the base's own
-occupancy grid has none either (section 2.4.4: mules follow the end of exploration), the base
+occupancy grid is complete by the table's rule (section 2.4.4: mules follow the end of
+exploration), the base
 sends it as a data mule to each rover that holds enough pictures, again and again, until the
 rovers come home. Everything the base decides goes into its own command pool; the agents learn of
 it only through merges.
@@ -13,8 +14,7 @@ from __future__ import annotations
 from typing import Any
 
 from teamsim.agent import Agent, passable
-from teamsim.building import UNKNOWN
-from teamsim.frontier import drop_specks, frontiers, occupancy_frontier
+from teamsim.frontier import frontiers, occupancy_frontier
 from teamsim.world import World
 
 USER_KINDS = ("recall", "mule", "explore", "image", "goto", "transfer", "cancel")
@@ -26,6 +26,13 @@ def coordinate(w: World, base: Agent) -> None:
         base.memo["dispatched"] = True
         _dispatch(w, base)
         return
+    if m.recall_when_imaged and not base.memo.get("recalled") and _imaging_complete(w, base):
+        # section 2.4.4: the rovers come home "when recalled by the Base if it determines
+        # the imaging is complete", by the same rule as the table's imaging column
+        base.memo["recalled"] = True
+        for st in base.status.data.values():
+            if st["kind"] == "ugv" and st.get("active_kind") == "image":
+                w.issue(base, "goto", st["name"], m.priority_recall, home=True, recall=True)
     drones = [a for a in w.agents if a.kind == "uav"]
     if not drones or not m.mules or (m.mule_after_occupancy and not _grid_complete(w, base)):
         return
@@ -52,16 +59,32 @@ def coordinate(w: World, base: Agent) -> None:
 
 
 def _grid_complete(w: World, base: Agent) -> bool:
-    """Has the base's occupancy grid no frontier a ground rover could still explore (specks
-    at the edge of a sensor's cone aside)? Cached per revision: it is asked every tick."""
+    """Is the base's occupancy grid complete by the rule the table's column uses: the floor
+    it knows covers ``complete_fraction`` of A, the area to be searched?
+
+    The paper's occupancy column and its mule trigger are one event (section 2.4.4: mules
+    once exploration is done; table 2.6, case 3: grid at 600 s, first pictures at 750 s).
+    The base is told A, as eq. 2.5 takes it, not where that floor lies. A stricter "no
+    frontier cell left" waits for every wall cell along the floor's edge to be sighted,
+    which comes hundreds of seconds after the floor itself is known (case 3, seed 3: floor
+    known at 726 s, last wall cell at 933 s). Cached per revision: asked every tick."""
     memo = base.memo.get("grid_complete")
     if memo is None or memo[0] != base.occ.id:
-        known = base.occ.data
-        mask = occupancy_frontier(known, passable(known, "ground"))
-        mask = drop_specks(mask, known == UNKNOWN, w.config.exploration.speck_cells)
-        done = not mask.any()
+        known = int(passable(base.occ.data, "ground").sum())
+        done = known >= w.config.complete_fraction * w.search_area_cells
         memo = (base.occ.id, done)
         base.memo["grid_complete"] = memo
+    return bool(memo[1])
+
+
+def _imaging_complete(w: World, base: Agent) -> bool:
+    """Do the pictures the base knows of cover ``complete_fraction`` of A? (Its imaging
+    grid as merged so far; cached per revision.)"""
+    memo = base.memo.get("imaging_complete")
+    if memo is None or memo[0] != base.img.id:
+        imaged = int((base.img.data & passable(base.occ.data, "ground")).sum())
+        memo = (base.img.id, imaged >= w.config.complete_fraction * w.search_area_cells)
+        base.memo["imaging_complete"] = memo
     return bool(memo[1])
 
 

@@ -42,7 +42,8 @@ SOURCES: dict[str, tuple[str, str]] = {
     "complete_fraction": (
         INVENTED,
         "97 % of the reachable floor counts as complete, so that "
-        "specks at the edge of a sensor's cone do not decide a column",
+        "specks at the edge of a sensor's cone do not decide a column; the base uses the "
+        "same rule (against A, eq. 2.5) to decide that the grid or the imaging is complete",
     ),
     "channels.hf.bandwidth_hz": (INVENTED, _RADIO + "HF is low-rate (table 2.1)"),
     "channels.hf.tx_power_w": (INVENTED, _RADIO + "HF reaches the whole floor (table 2.1)"),
@@ -189,7 +190,17 @@ SOURCES: dict[str, tuple[str, str]] = {
     "mission.speed_jitter": (INVENTED, "+-5 % speed per agent, so that seeds differ"),
     "mission.wifi_picture_bps": (PAPER, "section 2.4.7: the testbed rovers' WiFi, 11 Mbps"),
     "mission.mules": (PAPER, "section 2.4.4: the base sends drones as data mules"),
-    "mission.mule_after_occupancy": (PAPER, "section 2.4.4: mules once exploration is done"),
+    "mission.mule_after_occupancy": (
+        PAPER,
+        "section 2.4.4: mules once exploration is done; done by the table's own rule (the "
+        "base's known floor covers complete_fraction of A), since in table 2.6 the grid "
+        "column and the mules' start are one event",
+    ),
+    "mission.recall_when_imaged": (
+        PAPER,
+        "section 2.4.4: rovers return when recalled by the base once it determines the "
+        "imaging is complete (its imaging grid covers complete_fraction of A)",
+    ),
 }
 
 

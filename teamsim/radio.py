@@ -4,7 +4,8 @@ Received power (eq. 2.1): ``P_rx = P_tx / d^2 * prod(M[c] for c in supercover)``
 Capacity (eq. 2.2, Shannon-Hartley): ``BR = B log2(1 + P_rx / P_N)``, with ``P_N`` the
 channel's noise floor plus the noise map at the receiver. A directed edge exists where the
 capacity reaches the channel's minimum rate; one agent per connected group transmits at a
-time, so each member of a group of k gets 1/k of the airtime.
+time, so each member of a group of k gets 1/k of the airtime (the radios; optical beams
+do not interfere, section 2.2.2, and ``comms`` gives them all the time).
 """
 
 from __future__ import annotations

@@ -58,6 +58,9 @@ class World:
         self._floor_flat = ((code == FREE) | (code == LOW)).ravel()
         self.by_name = {a.name: a for a in self.agents}
         self.base = next(a for a in self.agents if a.kind == "base")
+        # A of eq. 2.5, the area to be searched [cells]: the base is told its size (the
+        # building is seen from outside), never where the floor lies
+        self.search_area_cells = max(1, int(self.target.sum()))
 
     # -- sensing -------------------------------------------------------------------------
 

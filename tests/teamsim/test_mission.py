@@ -122,13 +122,35 @@ def test_without_mules_no_drone_is_sent_and_pictures_come_home_with_the_rovers(
     assert "mule" not in kinds and r["end_reason"] == "3D map complete"
 
 
-def test_the_mules_start_once_the_base_has_the_whole_grid(results: dict) -> None:
+def test_the_mules_start_when_the_base_has_the_grid_one_event_as_in_the_paper(
+    results: dict,
+) -> None:
+    """Table 2.6's grid column and the mules' start are one event (section 2.4.4): the
+    base issues the first mule the tick its grid is complete by the column's rule."""
     r = results["3"]
     mules = [
         e["t"] for e in r["events"] if e["event"] == "issued" and e["command"]["kind"] == "mule"
     ]
     assert mules, "the drone is sent as a mule"
-    assert min(mules) >= r["metrics"]["occupancy_grid_s"] - 1.0
+    grid = r["metrics"]["occupancy_grid_s"]
+    assert grid - 1.0 <= min(mules) <= grid + 1.0
+
+
+def test_the_base_recalls_the_rovers_once_it_knows_the_imaging_is_complete(
+    results: dict,
+) -> None:
+    """Section 2.4.4: the rovers come home when recalled by the base once it determines the
+    imaging is complete; the base's imaging grid lags the truth, never leads it."""
+    for case in ("1", "2", "3"):
+        r = results[case]
+        recalls = [
+            e for e in r["events"]
+            if e["event"] == "issued" and e["command"]["kind"] == "goto"
+            and e["command"]["params"].get("recall")
+        ]  # fmt: skip
+        rovers = {e["command"]["agent"] for e in recalls}
+        assert rovers <= {"ugv1", "ugv2"} and recalls, case
+        assert min(e["t"] for e in recalls) >= r["metrics"]["imaging_complete_s"] - 1.0, case
 
 
 def test_a_reused_distance_field_is_the_asking_agents_own(small: dict) -> None:
@@ -142,3 +164,15 @@ def test_a_reused_distance_field_is_the_asking_agents_own(small: dict) -> None:
     blank = Revision("blank", empty_occupancy(rover.occ.data.shape))
     assert np.isfinite(w.field("ground", blank, here, "ugv2")).sum() == 1
     assert np.isfinite(w.field("ground", rover.occ, here, "ugv1")).sum() > 10
+
+
+def test_optical_beams_send_at_once_while_the_radios_take_turns(small: dict) -> None:
+    """Sections 2.2.2 and 2.3.4: one transmitter per connected group on a radio, but
+    directional optical beams do not interfere, so a rover unloading at the base is not
+    slowed by the team standing beside it."""
+    sim = Simulation(load_config("3", overrides=small), seed=4)
+    sim.step()  # the team starts around the base: every channel is one group of four
+    w = sim.world
+    assert np.count_nonzero(w.rates["optical"]) >= 2
+    assert list(w.shares["optical"]) == [1.0] * len(w.agents)
+    assert list(w.shares["uhf"]) == pytest.approx([1 / len(w.agents)] * len(w.agents))
