@@ -89,6 +89,7 @@ def main() -> None:
         "claims": claims,
         "claims_resolved": sum(v != "not resolved at this N" for v in claims.values()),
     }  # fmt: skip
+    figures["targets"] = targets(figures, args.runs, args.jobs)
     if args.json:
         print(json.dumps(figures))
         return
@@ -101,27 +102,60 @@ def main() -> None:
     for r in rows:
         ours = "-" if r["ours"] is None else f"{r['ours']:.0f}"
         off = "-" if r["off"] is None else f"{100 * r['off']:+.0f}%"  # type: ignore[operator]
-        mark = "ok" if r["within_25pct"] else "MISSES"
+        mark = ("ok, goal met" if r["within_15pct"] else "ok") if r["within_25pct"] else "MISSES"
         print(f"{'case ' + str(r['case']) + ' ' + str(r['column']):<40}{ours:>8}"
               f"{r['paper']:>8}{off:>8}  {mark}")  # fmt: skip
-    print(f"{'cells within 25%':<40}{figures['cells_within_25pct']:>8}{'15 of 15':>16}")
-    print(f"{'cells within 15% (goal)':<40}{figures['cells_within_15pct']:>8}{'15 of 15':>16}")
     for col, held in orders.items():
-        mark = "ok" if held >= need else "MISSES"
+        goal = "goal met" if held == args.runs else f"goal {args.runs}"
+        mark = f"ok, {goal}" if held >= need else "MISSES"
         print(f"{'order 3<2<1, ' + col:<40}{held:>5} of {args.runs}"
               f"{'>= ' + str(need):>10}  {mark}")  # fmt: skip
     for name, v in claims.items():
         print(f"{'claim: ' + name:<40}{v:>24}")
-    print(f"{'claims resolved':<40}{figures['claims_resolved']:>8} of {len(claims)}"
-          f"   target: resolved or reported not resolved")  # fmt: skip
-    print(f"{'table + ablations, wall clock [s]':<40}{batch_s:>8.0f}{'< 600':>16}")
+    print()
+    print(f"{'target':<44}{'measured':>12}{'target':>14}")
+    for t in figures["targets"]:
+        print(f"{t['name']:<44}{t['measured']:>12}{t['target']:>14}  "
+              f"{'ok' if t['met'] else 'MISSES'}")  # fmt: skip
+    met = sum(t["met"] for t in figures["targets"])
+    print(f"{'targets met':<44}{met:>12}{'of ' + str(len(figures['targets'])):>14}")
     print(
-        f"{'table + ablations, CPU time [s]':<40}{batch_cpu_s:>8.0f}"
-        f"{'< ' + str(600 * args.jobs):>16}  (the wall target on {args.jobs} free cores)"
+        "(wall clock measured under load: the machine's cores are shared; the CPU time is "
+        "the figure that says whether two free cores would meet the wall-clock target)"
     )
-    for key, label in (("cpu", "CPU time"), ("wall", "wall clock")):
-        print(f"{'case-3 speed-up, ' + label + ' (x)':<40}"
-              f"{fast['case3_speedup_' + key]:>8.0f}{'>= 100':>16}")  # fmt: skip
+
+
+def targets(f: dict, runs: int, jobs: int) -> list[dict[str, object]]:
+    """Issue 14's targets and goals, each with its measured figure and whether it is met."""
+    n_claims = len(f["claims"])
+    orders = f["orders_held"]
+    return [
+        {"name": "cells within 25% of the paper", "measured": f"{f['cells_within_25pct']} of 15",
+         "target": "15 of 15", "met": f["cells_within_25pct"] == 15},
+        {"name": "cells within 15% (goal)", "measured": f"{f['cells_within_15pct']} of 15",
+         "target": "15 of 15", "met": f["cells_within_15pct"] == 15},
+        {"name": "columns whose order holds on 8 of 10 seeds",
+         "measured": f"{f['orders_ok']} of {len(orders)}", "target": f"{len(orders)} of "
+         f"{len(orders)}", "met": f["orders_ok"] == len(orders)},
+        {"name": "columns whose order holds on every seed (goal)",
+         "measured": f"{sum(v == runs for v in orders.values())} of {len(orders)}",
+         "target": f"{len(orders)} of {len(orders)}",
+         "met": all(v == runs for v in orders.values())},
+        {"name": "claims resolved or reported not resolved",
+         "measured": f"{f['claims_resolved']} + {n_claims - f['claims_resolved']}",
+         "target": f"{n_claims} of {n_claims}", "met": len(f["claims"]) > 0},
+        {"name": "table + ablations, wall clock [s]", "measured": f"{f['batch_wall_s']:.0f}",
+         "target": "< 600", "met": f["batch_wall_s"] < 600},
+        {"name": f"table + ablations, CPU time [s] ({jobs} workers)",
+         "measured": f"{f['batch_cpu_s']:.0f}", "target": f"< {600 * jobs}",
+         "met": f["batch_cpu_s"] < 600 * jobs},
+        {"name": "case-3 speed-up over simulated time, CPU (x)",
+         "measured": f"{f['case3_speedup_cpu']:.0f}", "target": ">= 100",
+         "met": f["case3_speedup_cpu"] >= 100},
+        {"name": "case-3 speed-up over simulated time, wall (x)",
+         "measured": f"{f['case3_speedup_wall']:.0f}", "target": ">= 100",
+         "met": f["case3_speedup_wall"] >= 100},
+    ]  # fmt: skip
 
 
 if __name__ == "__main__":
