@@ -113,12 +113,12 @@ def main() -> None:
     for name, v in claims.items():
         print(f"{'claim: ' + name:<40}{v:>24}")
     print()
-    print(f"{'target':<44}{'measured':>12}{'target':>14}")
+    print(f"{'target':<50}{'measured':>12}{'target':>14}")
     for t in figures["targets"]:
-        print(f"{t['name']:<44}{t['measured']:>12}{t['target']:>14}  "
+        print(f"{t['name']:<50}{t['measured']:>12}{t['target']:>14}  "
               f"{'ok' if t['met'] else 'MISSES'}")  # fmt: skip
     met = sum(t["met"] for t in figures["targets"])
-    print(f"{'targets met':<44}{met:>12}{'of ' + str(len(figures['targets'])):>14}")
+    print(f"{'targets met':<50}{met:>12}{'of ' + str(len(figures['targets'])):>14}")
     print(
         "(wall clock measured under load: the machine's cores are shared; the CPU time is "
         "the figure that says whether two free cores would meet the wall-clock target)"
