@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Collection
 
-from sqlalchemy import ColumnElement, Select, func, select
+from sqlalchemy import ColumnElement, Select, func, or_, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from server.accounts.models import User
+from server.accounts.models import School, User
 from server.classes.models import ClassMember, SchoolClass
 
 
@@ -72,3 +72,31 @@ async def list_members(
     )
     rows = await session.execute(query.order_by(User.id).offset(offset).limit(limit))
     return [(member, user) for member, user in rows], int(total or 0)
+
+
+async def list_observable_classes(
+    session: AsyncSession, name_contains: str, ids: list[int] | None, offset: int, limit: int
+) -> tuple[list[tuple[int, str, int, str]], int]:
+    """Every school's classes whose name (or school's name) contains `name_contains` (any
+    case), only `ids` if given, by school and name: rows of (id, name, school_id,
+    school_name), and how many match in all."""
+    query = select(SchoolClass.id, SchoolClass.name, School.id, School.name).join(
+        School, School.id == SchoolClass.school_id
+    )
+    if name_contains:
+        pattern = (
+            "%" + name_contains.replace("\\", "\\\\").replace("%", "\\%").replace("_", "\\_") + "%"
+        )
+        query = query.where(
+            or_(
+                SchoolClass.name.ilike(pattern, escape="\\"),
+                School.name.ilike(pattern, escape="\\"),
+            )
+        )
+    if ids is not None:
+        query = query.where(SchoolClass.id.in_(ids))
+    total = await session.scalar(select(func.count()).select_from(query.subquery()))
+    rows = await session.execute(
+        query.order_by(School.name, SchoolClass.name, SchoolClass.id).offset(offset).limit(limit)
+    )
+    return [tuple(row) for row in rows.all()], int(total or 0)  # type: ignore[misc]

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, status
+from typing import Annotated
+
+from fastapi import APIRouter, Query, status
 
 from server.accounts.models import User
-from server.classes import service
+from server.classes import repository, service
 from server.classes.models import ClassMember
 from server.classes.schemas import (
     ClassCreate,
@@ -15,6 +17,8 @@ from server.classes.schemas import (
     MemberAdd,
     MemberList,
     MemberPublic,
+    ObservableClass,
+    ObservableClassList,
 )
 from server.core.pagination import PageDep
 from server.deps import CurrentTeacher, CurrentUser, SessionDep
@@ -44,6 +48,29 @@ async def list_classes(session: SessionDep, user: CurrentUser, page: PageDep) ->
     rows, total = await service.list_visible_classes(session, user, page.offset, page.limit)
     items = [ClassPublic.model_validate(row) for row in rows]
     return ClassList(items=items, total=total, offset=page.offset, limit=page.limit)
+
+
+@router.get("/observable", response_model=ObservableClassList)
+async def list_observable_classes(
+    session: SessionDep,
+    user: CurrentTeacher,
+    page: PageDep,
+    q: Annotated[str, Query(max_length=100, description="part of a class's or school's name")] = "",
+    ids: Annotated[
+        list[int] | None,
+        Query(alias="id", max_length=100, description="only these classes (to name chosen ones)"),
+    ] = None,
+) -> ObservableClassList:
+    """Teachers and admins: the classes of every school that a mission may have as observer
+    classes (read only), each with its school's name, so that they are picked by name."""
+    rows, total = await repository.list_observable_classes(
+        session, q.strip(), ids, page.offset, page.limit
+    )
+    items = [
+        ObservableClass(id=i, name=name, school_id=school_id, school_name=school)
+        for i, name, school_id, school in rows
+    ]
+    return ObservableClassList(items=items, total=total, offset=page.offset, limit=page.limit)
 
 
 @router.get("/{class_id}", response_model=ClassPublic)

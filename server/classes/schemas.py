@@ -33,6 +33,18 @@ class ClassPublic(BaseModel):
 ClassList = Page[ClassPublic]
 
 
+class ObservableClass(BaseModel):
+    """A class a teacher may make an observer of a mission, named with its school."""
+
+    id: int
+    name: str
+    school_id: int
+    school_name: str
+
+
+ObservableClassList = Page[ObservableClass]
+
+
 class MemberAdd(BaseModel):
     model_config = ConfigDict(extra="forbid")
     user_id: Id

@@ -13,6 +13,7 @@ import pytest
 from playwright.sync_api import Page, expect
 
 from tests.web.axe import keep_shot
+from tests.web.live import LiveServer
 from tests.web.support import BROWSER_TESTS
 
 pytestmark = BROWSER_TESTS
@@ -201,3 +202,69 @@ def test_a_teacher_makes_a_mars_today_mission_previews_its_windows_edits_and_dup
         if m["title"] == f"{title} (copy)"
     ]
     assert len(copies) == 1 and copies[0]["uplink_delay_s"] == 1.3
+
+
+def test_observer_classes_of_other_schools_are_found_and_kept_by_name(
+    open_page: Callable[..., Page],
+    teacher_state: Path,
+    teacher_api: httpx.Client,
+    server: LiveServer,
+    unique: Callable[[str], str],
+) -> None:
+    admin = (unique("admin"), "admin-pass-observers")
+    server.cli("user", "create", "--username", admin[0], "--role", "admin", stdin=f"{admin[1]}\n")
+    admin_api = server.api(*admin)
+    school = admin_api.post("/api/schools", json={"name": unique("Hill School")}).json()
+    other = (unique("hill-teacher"), "hill-teacher-pass-1")
+    made = admin_api.post(
+        "/api/users",
+        json={"username": other[0], "password": other[1], "role": "teacher",
+              "school_id": school["id"]},
+    )  # fmt: skip
+    assert made.status_code == 201, made.text
+    watchers = server.api(*other).post("/api/classes", json={"name": unique("Year 8")}).json()
+    drivers = teacher_api.post("/api/classes", json={"name": unique("Drivers")}).json()
+    yard_id = next(
+        y["id"] for y in teacher_api.get("/api/yards").json()["items"] if y["name"] == "mini"
+    )
+    rover = teacher_api.post(
+        "/api/rovers", json={"name": unique("rover"), "yard_id": yard_id}
+    ).json()
+    title = unique("Watched by the Hill")
+
+    page = open_page(teacher_state)
+    page.goto("/#/missions/new")
+    page.get_by_label("Title", exact=True).fill(title)
+    page.get_by_label("Yard", exact=True).select_option(label="Mini Mars Yard (virtual)")
+    page.get_by_label("Rover", exact=True).select_option(label=rover["name"])
+    page.get_by_label(drivers["name"], exact=True).check()
+    page.get_by_text("More link settings").click()
+    # found by its school's name, shown with it; Enter searches, it does not send the form
+    page.get_by_label("Class or school name").fill(school["name"])
+    page.get_by_label("Class or school name").press("Enter")
+    found = page.get_by_role("list", name="Classes found")
+    label = f"{watchers['name']} ({school['name']})"
+    expect(found).to_contain_text(label)
+    page.get_by_role("button", name=f"Add {label}").click()
+    expect(page.get_by_role("list", name="Observer classes of other schools")).to_contain_text(
+        label
+    )
+    page.get_by_role("button", name="Create mission").click()
+    expect(page.get_by_role("status").filter(has_text="Mission created.")).to_be_visible()
+    stored = next(
+        m for m in teacher_api.get("/api/missions?limit=500").json()["items"] if m["title"] == title
+    )
+    assert stored["observer_class_ids"] == [watchers["id"]]
+
+    # the edit form names it again (no id anywhere), and removing it is saved
+    page.get_by_role("link", name=f"Edit {title}").click()
+    page.get_by_text("More link settings").click()
+    chosen = page.get_by_role("list", name="Observer classes of other schools")
+    expect(chosen).to_contain_text(label)
+    page.get_by_role("button", name=f"Remove {label}").click()
+    expect(chosen).to_contain_text("None chosen.")
+    page.get_by_role("button", name="Save mission").click()
+    expect(page.get_by_role("status").filter(has_text="Mission saved.")).to_be_visible()
+    assert teacher_api.get(f"/api/missions/{stored['id']}").json()["observer_class_ids"] == []
+    # only teachers and admins list other schools' classes
+    assert server.api(*other).get("/api/classes/observable").status_code == 200

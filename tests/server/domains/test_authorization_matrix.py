@@ -404,6 +404,13 @@ ROWS: list[Row] = [
         ex(404, admin=200, teacher=200, student=200),
         args={"class_id": "A"},
     ),
+    # the classes a mission may have as observers: every school's, for teachers only
+    Row(
+        "GET",
+        "/api/classes/observable",
+        ex(403, admin=200, teacher=200, teacher2=200),
+        sees={role: {"A", "B", "O", "C2"} for role in ("admin", "teacher", "teacher2")},
+    ),
     # another school's class: its teacher and its member (an observer) see it, no one else
     Row(
         "GET",

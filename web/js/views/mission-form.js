@@ -10,6 +10,7 @@ import { isTeacher } from "../roles.js";
 import { parseIntervals } from "../windows.js";
 import { delayPresets } from "./light-time.js";
 import { drawTimeline } from "./timeline.js";
+import { classPicker } from "../widgets/class-picker.js";
 
 const KINDS = /** @type {Array<[string, string]>} */ ([
   ["script", "Scripts (send a script, wait, study what came back)"],
@@ -108,7 +109,7 @@ export async function render({ main, user, params, setTitle, navigate }) {
   const upRate = h("input", { type: "number", min: 0, step: "any", placeholder: "unlimited" });
   const downRate = h("input", { type: "number", min: 0, step: "any", placeholder: "unlimited" });
   const ttl = h("input", { type: "number", min: 0, step: "any", placeholder: "none" });
-  const observers = h("input", { autocomplete: "off", placeholder: "e.g. 12, 40" });
+  const otherObservers = classPicker({ exclude: new Set(classes.map((c) => c.id)) });
   const observerFieldset = observerBoxes.length
     ? h("fieldset", null, h("legend", null, "Observer classes (watch, read only)"), h("div", { class: "checks" }, observerBoxes.map(({ box, name }) => h("label", { class: "check" }, box, name))))
     : null;
@@ -118,7 +119,7 @@ export async function render({ main, user, params, setTitle, navigate }) {
       field("Downlink bandwidth (bit/s)", downRate, "large pictures take time to come down"),
       field("Message time to live (s)", ttl, "a message that cannot arrive in time is reported expired")),
     observerFieldset,
-    field("Observer classes of other schools (ids)", observers, "a class of another school, by the id its teacher gives you"));
+    otherObservers.element);
   const errors = alertBox();
 
   const fillRovers = () => {
@@ -198,7 +199,7 @@ export async function render({ main, user, params, setTitle, navigate }) {
     for (const { id, box } of classBoxes) /** @type {HTMLInputElement} */ (box).checked = m.class_ids.includes(id);
     for (const { id, box } of observerBoxes) /** @type {HTMLInputElement} */ (box).checked = m.observer_class_ids.includes(id);
     const known = new Set(observerBoxes.map(({ id }) => id));
-    set(observers, m.observer_class_ids.filter((/** @type {number} */ id) => !known.has(id)).join(", "));
+    otherObservers.set(m.observer_class_ids.filter((/** @type {number} */ id) => !known.has(id))).catch((error) => errors.append(h("p", null, describeError(error, "name the observer classes"))));
     if (m.kind === "teamsim") {
       set(teamCase, m.params?.case ?? 1);
       set(seed, m.params?.seed ?? 1);
@@ -230,13 +231,8 @@ export async function render({ main, user, params, setTitle, navigate }) {
       };
       const extras = { uplink_bandwidth_bps: optional(upRate), downlink_bandwidth_bps: optional(downRate), message_ttl_s: optional(ttl) };
       for (const [key, value] of Object.entries(extras)) if (value !== undefined) body[key] = value;
-      const observerText = /** @type {HTMLInputElement} */ (observers).value.trim();
       const observerIds = observerBoxes.filter(({ box }) => /** @type {HTMLInputElement} */ (box).checked).map(({ id }) => id);
-      if (observerText) {
-        const ids = observerText.split(/[\s,;]+/).filter(Boolean).map(Number);
-        if (ids.some((id) => !Number.isInteger(id) || id < 1)) throw new Error("Observer classes of other schools: whole numbers separated by commas, e.g. 12, 40");
-        observerIds.push(...ids.filter((id) => !observerIds.includes(id)));
-      }
+      observerIds.push(...otherObservers.ids().filter((id) => !observerIds.includes(id)));
       if (observerIds.length || editing) body.observer_class_ids = observerIds;
       if (editing) {
         // a PATCH leaves out what is not set: an empty optional field clears its limit
