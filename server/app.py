@@ -31,6 +31,7 @@ from server.missions.router import router as missions_router
 from server.objectives.install import install_objectives
 from server.objectives.router import router as objectives_router
 from server.rovers.router import router as rovers_router
+from server.runs.install import install_pictures
 from server.runs.router import router as runs_router
 from server.teamsim_host.install import install_teamsim_host
 from server.web import mount_web
@@ -103,6 +104,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_link(app)  # the link's websockets and routes; its hub starts in the lifespan
     install_teamsim_host(app)  # a worker process per active teamsim run, on the link's hub
     install_objectives(app)  # records the poses of runs for their objectives, on the hub
+    install_pictures(app)  # keeps the pictures runs take, on the hub
 
     @app.get("/healthz", include_in_schema=False)
     async def healthz() -> dict[str, str]:

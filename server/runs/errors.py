@@ -17,3 +17,7 @@ class MissionHasNoRover(Conflict):
 
 class RunRecordTooLarge(Conflict):
     default_detail = "The run's record is too large to read at once"
+
+
+class PictureNotFound(NotFound):
+    default_detail = "Picture not found"

@@ -3,11 +3,14 @@
 MCAP is written with the `mcap` package (the format's reference library, so Foxglove and
 Lichtblick open the file as they open their own): one JSON-encoded channel per topic, each
 with the JSON schema of its message type, and every message logged at its delivery time
-(its due or sent time if it never arrived) and published at its sent time.
+(its due or sent time if it never arrived) and published at its sent time. The pictures the
+run took are on `/marsyard/pictures` as `foxglove.CompressedImage` (the JPEG base64 in JSON,
+as Foxglove's image panel reads it), logged when they reached the server.
 """
 
 from __future__ import annotations
 
+import base64
 import csv
 import datetime as dt
 import io
@@ -65,7 +68,55 @@ def _ns(value: str | None) -> int | None:
     return int(dt.datetime.fromisoformat(value).timestamp() * 1e9)
 
 
-def to_mcap(record: dict[str, Any]) -> bytes:
+PICTURES_TOPIC = "/marsyard/pictures"
+# Foxglove's well-known image schema, as JSON Schema (bytes as base64 text)
+COMPRESSED_IMAGE_SCHEMA = {
+    "title": "foxglove.CompressedImage",
+    "type": "object",
+    "properties": {
+        "timestamp": {
+            "type": "object",
+            "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+        },
+        "frame_id": {"type": "string"},
+        "data": {"type": "string", "contentEncoding": "base64"},
+        "format": {"type": "string"},
+    },
+}
+
+
+def _add_pictures(writer: Writer, pictures: list[tuple[dict[str, Any], bytes]]) -> None:
+    if not pictures:
+        return
+    schema_id = writer.register_schema(
+        name="foxglove.CompressedImage",
+        encoding="jsonschema",
+        data=orjson.dumps(COMPRESSED_IMAGE_SCHEMA),
+    )
+    channel = writer.register_channel(
+        topic=PICTURES_TOPIC, message_encoding="json", schema_id=schema_id
+    )
+    for sequence, (picture, jpeg) in enumerate(pictures):
+        received = _ns(picture["received_at"]) or 0
+        taken = int((picture.get("stamp") or 0) * 1e9) or received
+        message = {
+            "timestamp": {"sec": taken // 1_000_000_000, "nsec": taken % 1_000_000_000},
+            "frame_id": picture.get("camera", ""),
+            "data": base64.b64encode(jpeg).decode("ascii"),
+            "format": "jpeg",
+        }
+        writer.add_message(
+            channel_id=channel,
+            log_time=received,
+            publish_time=taken,
+            sequence=sequence,
+            data=orjson.dumps(message),
+        )
+
+
+def to_mcap(
+    record: dict[str, Any], pictures: list[tuple[dict[str, Any], bytes]] | None = None
+) -> bytes:
     out = io.BytesIO()
     writer = Writer(out, compression=CompressionType.NONE)
     writer.start(profile="", library="marsyard")
@@ -92,5 +143,6 @@ def to_mcap(record: dict[str, Any]) -> bytes:
             sequence=sequence,
             data=orjson.dumps(message["msg"] if message["msg"] is not None else {}),
         )
+    _add_pictures(writer, pictures or [])
     writer.finish()
     return out.getvalue()

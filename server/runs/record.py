@@ -1,9 +1,12 @@
 """A run's record as the console, the results page and the exports read it: every message
 that crossed its link (commands up, events down) with its times and its decoded message, and
-what follows from the events (the path through their poses, the final pose, the captures).
+what follows from the events (the final pose, the captures and their pictures), and the track
+of the rover's pose telemetry (odometry, localization; the true pose for teachers) that the
+pose recorder kept, thinned.
 
-A core that does no I/O: stored rows in, plain values out. Telemetry and camera frames are
-not stored by the link (they may be thinned), so the path is that of the events' poses.
+A core that does no I/O: stored rows in, plain values out. A message on its way down is in
+the record once it is due at the viewer's end (its time to arrive, windows included): before
+that its content is not shown (a delayed rover is not seen early by reading the record).
 """
 
 from __future__ import annotations
@@ -69,9 +72,24 @@ def decoded(payload: str) -> Any:
     return frame.get("msg", frame.get("values", frame.get("args")))
 
 
-def message_entry(row: StoredMessage) -> dict[str, Any]:
-    """One message of the record: the list's fields and the decoded message."""
+def arrived(row: StoredMessage, now: dt.datetime) -> bool:
+    """Whether a message has reached the viewer's end by `now` (commands up always have:
+    their sender sent them)."""
+    if _value(row.direction) != "down" or row.delivered_at is not None:
+        return True
+    due = row.due_at
+    if due is None:
+        return False
+    if due.tzinfo is None:
+        due = due.replace(tzinfo=dt.UTC)
+    return due <= now
+
+
+def message_entry(row: StoredMessage, now: dt.datetime | None = None) -> dict[str, Any]:
+    """One message of the record: the list's fields and the decoded message (None for a
+    message still on its way down at `now`)."""
     direction = _value(row.direction)
+    shown = now is None or arrived(row, now)
     return {
         "message_id": f"r{row.run_id}{direction[0]}{row.seq}",
         "direction": direction,
@@ -86,7 +104,8 @@ def message_entry(row: StoredMessage) -> dict[str, Any]:
         "due_at": _iso(row.due_at),
         "delivered_at": _iso(row.delivered_at),
         "note": row.note,
-        "msg": decoded(row.payload),
+        "msg": decoded(row.payload) if shown else None,
+        "arrived": shown,
     }
 
 
@@ -115,26 +134,64 @@ def event_pose(event: Any) -> tuple[float, float, float] | None:
     return x, y, theta
 
 
-def build_record(run: dict[str, Any], rows: Iterable[StoredMessage]) -> dict[str, Any]:
+def thinned(points: list[Any], most: int) -> list[Any]:
+    """At most `most` of `points`, evenly spaced, always with the last one."""
+    if len(points) <= most:
+        return points
+    step = len(points) / most
+    kept = [points[int(i * step)] for i in range(most - 1)]
+    return [*kept, points[-1]]
+
+
+def capture_key(event: dict[str, Any]) -> str:
+    """The rover's key of a capture event's picture (`{command_id}:{step}`)."""
+    return f"{event.get('command_id', '')}:{event.get('step', '')}"
+
+
+def build_record(
+    run: dict[str, Any],
+    rows: Iterable[StoredMessage],
+    *,
+    now: dt.datetime | None = None,
+    track: dict[str, list[list[float]]] | None = None,
+    pictures: list[dict[str, Any]] | None = None,
+) -> dict[str, Any]:
     """The whole record of a run: `run` (its public fields), `messages` in sending order,
-    `events` (the rover's, each with its delivery time), `path`, `final_pose`, `captures`."""
-    messages = [message_entry(row) for row in rows]
+    `events` (the rover's that have arrived, each with its delivery time), `path` (the poses
+    of the events), `track` (source -> [[t, x, y, theta, sigma_xy, sigma_theta]...], the
+    recorded telemetry), `final_pose` (the track's last, else the events'), `captures` (each
+    with its `picture` once it is kept) and `pictures`."""
+    messages = [message_entry(row, now) for row in rows]
     events: list[dict[str, Any]] = []
     path: list[PathPoint] = []
     for entry in messages:
         if entry["direction"] != "down" or entry["topic"] != "/marsyard/events":
+            continue
+        if not entry["arrived"]:
             continue
         event = entry["msg"] if isinstance(entry["msg"], dict) else {}
         events.append({**event, "message_id": entry["message_id"], "at": entry["delivered_at"]})
         pose = event_pose(event)
         if pose is not None:
             path.append(PathPoint(*pose, stamp_seconds(event.get("stamp")), str(event.get("kind"))))
-    captures = [e for e in events if e.get("kind") == "capture"]
+    by_key = {p["key"]: p for p in pictures or []}
+    captures = [
+        {**e, "picture": by_key.get(capture_key(e))} for e in events if e.get("kind") == "capture"
+    ]
+    shown = [c["picture"] for c in captures if c["picture"] is not None]
+    track = track or {}
+    final = path[-1].to_dict() if path else None
+    latest = track.get("estimate") or track.get("odom")
+    if latest:
+        t, x, y, theta = latest[-1][:4]
+        final = {"x": x, "y": y, "theta": theta, "t": t, "kind": "telemetry"}
     return {
         "run": run,
         "messages": messages,
         "events": events,
         "path": [point.to_dict() for point in path],
-        "final_pose": path[-1].to_dict() if path else None,
+        "track": track,
+        "final_pose": final,
         "captures": captures,
+        "pictures": shown,
     }

@@ -12,6 +12,8 @@ from server.accounts.models import Role, User
 from server.link.models import LinkMessage
 from server.missions.models import Mission
 from server.missions.repository import linked_mission_ids
+from server.objectives.models import RunPose
+from server.rovers.models import Rover
 from server.runs.models import Run, RunStatus
 
 
@@ -83,3 +85,42 @@ async def link_messages_of_run(session: AsyncSession, run_id: int, limit: int) -
         .limit(limit)
     )
     return list(result.all())
+
+
+async def run_poses(
+    session: AsyncSession, run_id: int, sources: list[str], until: float
+) -> list[tuple[str, float, float, float, float, float, float]]:
+    """The pose recorder's samples of the run from `sources` up to `until` [s, epoch], in time
+    order: rows of (source, t, x, y, theta, sigma_xy, sigma_theta)."""
+    result = await session.execute(
+        select(
+            RunPose.source,
+            RunPose.t,
+            RunPose.x,
+            RunPose.y,
+            RunPose.theta,
+            RunPose.sigma_xy,
+            RunPose.sigma_theta,
+        )
+        .where(RunPose.run_id == run_id, RunPose.source.in_(sources), RunPose.t <= until)
+        .order_by(RunPose.t, RunPose.id)
+    )
+    return [tuple(row) for row in result.all()]  # type: ignore[misc]
+
+
+async def names_of_runs(
+    session: AsyncSession, runs: list[Run]
+) -> tuple[dict[int, str], dict[int, str]]:
+    """The display names (else usernames) of the runs' drivers and the names of their
+    rovers: ({user id: name}, {rover id: name}), two queries."""
+    user_ids = {run.user_id for run in runs}
+    rover_ids = {run.rover_id for run in runs if run.rover_id is not None}
+    users = await session.execute(
+        select(User.id, User.display_name, User.username).where(User.id.in_(user_ids))
+    )
+    drivers = {uid: display or username for uid, display, username in users.all()}
+    rovers: dict[int, str] = {}
+    if rover_ids:
+        found = await session.execute(select(Rover.id, Rover.name).where(Rover.id.in_(rover_ids)))
+        rovers = {rid: name for rid, name in found.all()}
+    return drivers, rovers

@@ -3,6 +3,9 @@ of a script in the run's yard before it is sent."""
 
 from __future__ import annotations
 
+import asyncio
+import datetime as dt
+import time
 from typing import Any
 
 from sqlalchemy.ext.asyncio import AsyncSession
@@ -12,27 +15,81 @@ from rover_agent.script.preview import Pose, first_problem, preview
 from server.accounts.models import User
 from server.core.errors import Unprocessable
 from server.runs import repository
-from server.runs.errors import RunRecordTooLarge
-from server.runs.record import build_record
-from server.runs.schemas import PreviewAnswer, PreviewStart, RunPublic
-from server.runs.service import get_run_for
+from server.runs.errors import PictureNotFound, RunRecordTooLarge
+from server.runs.models import Run
+from server.runs.pictures import Picture, PictureStore
+from server.runs.record import build_record, thinned
+from server.runs.schemas import PreviewAnswer, PreviewStart
+from server.runs.service import RunAccess, get_run_for, public_run
 from server.yards.repository import get_yard
 
 # a run's record is read whole: past this many messages the download is refused, not cut
 MAX_RECORD_MESSAGES = 200_000
+# the recorded pose telemetry a record carries, per source (thinned evenly past this)
+MAX_TRACK_POINTS = 3_000
+# which of the pose recorder's sources a record names, and as what
+TRACK_SOURCES = {"odom": "odom", "estimate": "estimate", "truth": "truth"}
 
 
-async def run_record(session: AsyncSession, user: User, run_id: int) -> dict[str, Any]:
+def _arrival_cutoff(run: Run, access: RunAccess) -> float:
+    """Telemetry recorded up to this time [s, epoch] has reached the viewer: a driver or an
+    observer sees the rover one downlink delay late, a teacher as it is."""
+    if access is RunAccess.teacher:
+        return time.time()
+    return time.time() - float(run.mission.downlink_delay_s or 0.0)
+
+
+async def recorded_track(
+    session: AsyncSession, run: Run, access: RunAccess
+) -> dict[str, list[list[float]]]:
+    """The run's recorded poses by source: [[t, x, y, theta, sigma_xy, sigma_theta], ...];
+    the true pose only for teachers."""
+    sources = [s for s in TRACK_SOURCES if s != "truth" or access is RunAccess.teacher]
+    rows = await repository.run_poses(session, run.id, sources, _arrival_cutoff(run, access))
+    track: dict[str, list[list[float]]] = {}
+    for source, *values in rows:
+        track.setdefault(TRACK_SOURCES[source], []).append([round(float(v), 4) for v in values])
+    return {source: thinned(points, MAX_TRACK_POINTS) for source, points in track.items()}
+
+
+async def run_pictures(store: PictureStore | None, run: Run, access: RunAccess) -> list[Picture]:
+    """The pictures of the run that have reached the viewer (one downlink delay after they
+    reached the server, for all but teachers)."""
+    if store is None:
+        return []
+    cutoff = _arrival_cutoff(run, access)
+    kept = await asyncio.to_thread(store.pictures, run.id)
+    return [p for p in kept if p.received <= cutoff]
+
+
+async def run_record(
+    session: AsyncSession, user: User, run_id: int, store: PictureStore | None = None
+) -> dict[str, Any]:
     """The record of a run the user sees (404 otherwise): see `record.build_record`."""
-    run, _access = await get_run_for(session, user, run_id)
+    run, access = await get_run_for(session, user, run_id)
     rows = await repository.link_messages_of_run(session, run_id, MAX_RECORD_MESSAGES + 1)
     if len(rows) > MAX_RECORD_MESSAGES:
         raise RunRecordTooLarge(
             f"Run {run_id} has more than {MAX_RECORD_MESSAGES} messages; "
             "read them page by page from /api/runs/{id}/messages"
         )
-    public = RunPublic.model_validate(run).model_dump(mode="json")
-    return build_record(public, rows)  # the rows carry the columns StoredMessage names
+    public = (await public_run(session, run)).model_dump(mode="json")
+    track = await recorded_track(session, run, access)
+    pictures = [p.to_dict() for p in await run_pictures(store, run, access)]
+    # the rows carry the columns StoredMessage names
+    return build_record(public, rows, now=dt.datetime.now(dt.UTC), track=track, pictures=pictures)
+
+
+async def picture_of_run(
+    session: AsyncSession, user: User, run_id: int, name: str, store: PictureStore | None
+) -> bytes:
+    """The JPEG of one of the run's pictures the user may see; 404 otherwise."""
+    run, access = await get_run_for(session, user, run_id)
+    shown = {p.name for p in await run_pictures(store, run, access)}
+    data = store.read(run_id, name) if store is not None and name in shown else None
+    if data is None:
+        raise PictureNotFound()
+    return data
 
 
 async def preview_script(
@@ -58,3 +115,18 @@ async def preview_script(
             "first_problem": problem.to_dict() if problem is not None else None,
         }
     )
+
+
+async def picture_bytes(
+    record: dict[str, Any], store: PictureStore | None
+) -> list[tuple[dict[str, Any], bytes]]:
+    """The record's pictures with their JPEGs (for the MCAP download)."""
+    if store is None:
+        return []
+    run_id = int(record["run"]["id"])
+    found = []
+    for picture in record.get("pictures", []):
+        data = await asyncio.to_thread(store.read, run_id, picture["name"])
+        if data is not None:
+            found.append((picture, data))
+    return found

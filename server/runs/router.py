@@ -5,16 +5,24 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Body, Query, Response, status
+from fastapi import APIRouter, Body, Depends, Path, Query, Request, Response, status
 
 from server.classes.schemas import ID_MAX, IdPath
 from server.core.pagination import PageDep
 from server.deps import CurrentUser, SessionDep
 from server.runs import export, results, service
 from server.runs.models import RunStatus
+from server.runs.pictures import PictureStore
 from server.runs.schemas import PreviewAnswer, PreviewRequest, RunList, RunPublic, RunStart
 
 router = APIRouter(prefix="/api", tags=["runs"])
+
+
+def get_picture_store(request: Request) -> PictureStore | None:
+    return getattr(request.app.state, "picture_store", None)
+
+
+PictureStoreDep = Annotated[PictureStore | None, Depends(get_picture_store)]
 
 
 @router.post(
@@ -29,7 +37,8 @@ async def start_run(
     """Starts driving the mission's rover; connect to `ws_path` next. 409 if another run
     drives the rover, unless a teacher sends `take_over: true`."""
     take_over = body.take_over if body else False
-    return RunPublic.model_validate(await service.start_run(session, user, mission_id, take_over))
+    run = await service.start_run(session, user, mission_id, take_over)
+    return await service.public_run(session, run)
 
 
 @router.get("/runs", response_model=RunList)
@@ -45,29 +54,33 @@ async def list_runs(
     rows, total = await service.list_visible_runs(
         session, user, mission_id=mission_id, status=status, offset=page.offset, limit=page.limit
     )
-    items = [RunPublic.model_validate(row) for row in rows]
+    items = await service.public_runs(session, rows)
     return RunList(items=items, total=total, offset=page.offset, limit=page.limit)
 
 
 @router.get("/runs/{run_id}", response_model=RunPublic)
 async def get_run(run_id: IdPath, session: SessionDep, user: CurrentUser) -> RunPublic:
     run, _access = await service.get_run_for(session, user, run_id)
-    return RunPublic.model_validate(run)
+    return await service.public_run(session, run)
 
 
 @router.post("/runs/{run_id}/end", response_model=RunPublic)
 async def end_run(run_id: IdPath, session: SessionDep, user: CurrentUser) -> RunPublic:
     """The driver or a teacher ends the run; 409 if it has already ended."""
-    return RunPublic.model_validate(await service.end_run(session, user, run_id))
+    return await service.public_run(session, await service.end_run(session, user, run_id))
 
 
 @router.get("/runs/{run_id}/record")
-async def get_record(run_id: IdPath, session: SessionDep, user: CurrentUser) -> Response:
+async def get_record(
+    run_id: IdPath, session: SessionDep, user: CurrentUser, store: PictureStoreDep
+) -> Response:
     """Everything the run's link carried and kept: `run`, `messages` (commands up and events
     down, each with sent, departed, due and delivered times and its decoded `msg`), `events`,
-    `path` (the rover's pose at each event), `final_pose` and `captures`. The console and the
-    results page are drawn from it, so a reload loses nothing."""
-    record = await results.run_record(session, user, run_id)
+    `path` (the rover's pose at each event), `track` (the recorded odometry and localization,
+    thinned; the true pose for teachers), `final_pose`, `captures` and `pictures` (each with
+    its `url`). What is still on its way down is not in it yet. The console and the results
+    page are drawn from it, so a reload loses nothing."""
+    record = await results.run_record(session, user, run_id, store)
     return Response(export.to_json(record), media_type="application/json")
 
 
@@ -79,16 +92,43 @@ async def export_record(
     run_id: IdPath,
     session: SessionDep,
     user: CurrentUser,
+    store: PictureStoreDep,
     format: Annotated[Literal["json", "csv", "mcap"], Query()] = "json",
 ) -> Response:
     """The record as a download: `json` (as `/record`), `csv` (one row a message) or `mcap`
-    (one JSON channel a topic, with schemas; opens in Foxglove)."""
-    record = await results.run_record(session, user, run_id)
-    body = {"json": export.to_json, "csv": export.to_csv, "mcap": export.to_mcap}[format](record)
+    (one JSON channel a topic, with schemas, and the pictures taken on `/marsyard/pictures`
+    as foxglove.CompressedImage; opens in Foxglove)."""
+    record = await results.run_record(session, user, run_id, store)
+    body: bytes | str
+    if format == "mcap":
+        body = export.to_mcap(record, await results.picture_bytes(record, store))
+    elif format == "csv":
+        body = export.to_csv(record)
+    else:
+        body = export.to_json(record)
     return Response(
         body,
         media_type=EXPORT_TYPES[format],
         headers={"Content-Disposition": f'attachment; filename="run-{run_id}.{format}"'},
+    )
+
+
+PictureName = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="a picture's name")]
+
+
+@router.get("/runs/{run_id}/pictures/{name}", response_class=Response)
+async def get_picture(
+    run_id: IdPath,
+    name: PictureName,
+    session: SessionDep,
+    user: CurrentUser,
+    store: PictureStoreDep,
+) -> Response:
+    """One picture the run's script took (`capture`), the JPEG the rover sent at full
+    quality; its name is in the record's `pictures`. 404 before it reaches the viewer."""
+    data = await results.picture_of_run(session, user, run_id, name, store)
+    return Response(
+        data, media_type="image/jpeg", headers={"Cache-Control": "private, max-age=3600"}
     )
 
 

@@ -26,6 +26,9 @@ class RunPublic(BaseModel):
     started_at: dt.datetime
     ended_at: dt.datetime | None
     ws_path: str = Field(description="the run's websocket, /ws/runs/{id}")
+    # one name per thing, for everyone who sees the run (an observer may list no users)
+    driver_name: str | None = Field(default=None, description="the driver's display name")
+    rover_name: str | None = Field(default=None, description="the rover's name")
 
 
 RunList = Page[RunPublic]

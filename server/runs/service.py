@@ -24,6 +24,7 @@ from server.rovers.errors import RoverBusy
 from server.runs import repository
 from server.runs.errors import MissionHasNoRover, RunNotActive, RunNotFound
 from server.runs.models import Run, RunStatus
+from server.runs.schemas import RunPublic
 
 
 class RunAccess(enum.StrEnum):
@@ -114,3 +115,21 @@ async def end_run(session: AsyncSession, actor: User, run_id: int) -> Run:
     run.ended_at = utcnow()
     await session.flush()
     return run
+
+
+async def public_runs(session: AsyncSession, runs: list[Run]) -> list[RunPublic]:
+    """The runs as the API shows them, each with its driver's and its rover's name."""
+    drivers, rovers = await repository.names_of_runs(session, runs)
+    return [
+        RunPublic.model_validate(run).model_copy(
+            update={
+                "driver_name": drivers.get(run.user_id),
+                "rover_name": rovers.get(run.rover_id) if run.rover_id is not None else None,
+            }
+        )
+        for run in runs
+    ]
+
+
+async def public_run(session: AsyncSession, run: Run) -> RunPublic:
+    return (await public_runs(session, [run]))[0]

@@ -23,16 +23,18 @@ import pytest
 from playwright.sync_api import Page, WebSocketRoute
 from websockets.sync.client import ClientConnection, connect
 
+from tests.web.axe import ARTIFACTS as SCREENSHOTS
 from tests.web.conftest import Person
 from tests.web.live import REPO, LiveServer
 
-ARTIFACTS = REPO / "artifacts" / "web"
+# one folder of screenshots for every browser test (`artifacts/screenshots`, kept by CI)
+ARTIFACTS = SCREENSHOTS
 AXE = next(iter(sorted((REPO / "tests" / "web" / "vendor").glob("axe-core-*/axe.min.js"))), None)
 SCREENS = {"phone": (390, 844), "tablet": (820, 1180), "laptop": (1366, 768)}
 
 
 def artifact(page: Page, name: str) -> Path:
-    """A screenshot of the view where CI keeps artifacts (artifacts/web/NAME.png)."""
+    """A screenshot of the view where CI keeps artifacts (artifacts/screenshots/NAME.png)."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     path = ARTIFACTS / f"{name}.png"
     page.screenshot(path=path, full_page=True)

@@ -117,13 +117,16 @@ def missing_routes(*paths: str) -> pytest.MarkDecorator:
     return pytest.mark.skipif(bool(missing), reason=f"the server has no {', '.join(missing)} yet")
 
 
-def start_server(data_dir: Path, attempts: int = 3) -> LiveServer:
-    """Start `marsyard serve` and wait for /healthz; raise with its stderr if it fails."""
+def start_server(
+    data_dir: Path, attempts: int = 3, extra_env: dict[str, str] | None = None
+) -> LiveServer:
+    """Start `marsyard serve` (with `extra_env` settings) and wait for /healthz; raise with
+    its stderr if it fails."""
     data_dir.mkdir(parents=True, exist_ok=True)
     failure = ""
     for attempt in range(attempts):
         port = free_port()
-        env = server_env(data_dir, port)
+        env = server_env(data_dir, port) | (extra_env or {})
         stderr_path = data_dir / f"server-{attempt}.stderr"
         with stderr_path.open("wb") as stderr:
             process = subprocess.Popen(

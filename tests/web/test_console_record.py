@@ -7,6 +7,7 @@ from __future__ import annotations
 import io
 import json
 import re
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -73,10 +74,18 @@ def event(kind: str, x: float, y: float, **more: Any) -> dict[str, Any]:
     return {"kind": kind, "step": 0, "line": 2, "pose": {"x": x, "y": y, "theta": 0.0}, **more}
 
 
-def frames(jpeg: str) -> Callable[[int], list[tuple[str, Any]]]:
+CAPTURE_KEY = "r9u1:0"  # the script's id and the step that took the picture
+
+
+def frames(jpeg: str, capture: str) -> Callable[[int], list[tuple[str, Any]]]:
+    """The rover drives along y = 0.9 from x 1.0, 0.1 m a tick, to x 1.4; it takes a picture
+    at tick 4 (the full-quality JPEG, then the event), and sends the picture again every ten
+    ticks (the same key: kept once), so that a server slow to listen still keeps it."""
+
     def at(tick: int) -> list[tuple[str, Any]]:
+        x = 1.0 + min(tick, 4) / 10
         out: list[tuple[str, Any]] = [
-            ("/localization/pose", pose_msg(1.4, 0.9, 0.04)),
+            ("/localization/pose", pose_msg(x, 0.9, 0.04)),
             (
                 "/camera/front/image/compressed",
                 {"header": {"frame_id": "front"}, "format": "jpeg", "data": jpeg},
@@ -84,11 +93,27 @@ def frames(jpeg: str) -> Callable[[int], list[tuple[str, Any]]]:
         ]
         if tick == 2:
             out.append(("/marsyard/events", event("step_done", 1.2, 0.8, message="at the rock")))
+        if tick % 10 == 4:
+            header = {"frame_id": f"capture:{CAPTURE_KEY}", "stamp": {"sec": 1, "nanosec": 0}}
+            picture = {"header": header, "format": "jpeg", "data": capture}
+            out.append(("/camera/front/image/compressed", picture))
         if tick == 4:
-            out.append(("/marsyard/events", event("capture", 1.5, 1.0, camera="front")))
+            capture_event = event("capture", 1.5, 1.0, camera="front", command_id="r9u1")
+            out.append(("/marsyard/events", capture_event))
         return out
 
     return at
+
+
+def wait_for_picture(api: httpx.Client, run_id: int) -> dict[str, Any]:
+    """The record's first picture, once the server has kept it (within a generous deadline)."""
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        record = api.get(f"/api/runs/{run_id}/record").json()
+        if record["pictures"]:
+            return record["pictures"][0]
+        time.sleep(0.2)
+    raise AssertionError("the server kept no picture of the capture within 30 s")
 
 
 def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
@@ -103,7 +128,8 @@ def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
     mission, rover = make_mission(teacher_api, world, unique, kind="script")
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
     page = open_page(student_state)
-    with publishing_rover(server, rover["token"], frames(sample_jpeg()), TOPICS):
+    capture = sample_jpeg(640, 480)
+    with publishing_rover(server, rover["token"], frames(sample_jpeg(), capture), TOPICS):
         page.goto(f"/#/runs/{run['id']}")
         events = page.get_by_role("log", name="Events")
         expect(events).to_contain_text("capture · step 1 · line 2 · camera front")
@@ -115,17 +141,27 @@ def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
         topics = page.get_by_role("region", name="Topic list")
         expect(
             topics.get_by_role("row").filter(has_text="/camera/front/image/compressed")
-        ).to_contain_text(re.compile(r"[3-6]\.\d/s"))
+        ).to_contain_text(re.compile(r"[3-7]\.\d/s"))  # 5 a second, and a picture taken
         page.get_by_label("Inspect topic").select_option("/localization/pose")
         expect(page.get_by_label("Latest message")).to_contain_text('"covariance"')
+        picture = wait_for_picture(student_api, run["id"])
+        # the pose recorder keeps 5 samples a second: wait until it has the rover at rest
+        deadline = time.monotonic() + 30
+        while True:
+            track = student_api.get(f"/api/runs/{run['id']}/record").json()["track"]
+            if track.get("estimate") and track["estimate"][-1][1] == pytest.approx(1.4):
+                break
+            assert time.monotonic() < deadline, f"no pose at rest recorded in 30 s: {track}"
+            time.sleep(0.2)
     ended = student_api.post(f"/api/runs/{run['id']}/end")
     assert ended.status_code == 200, ended.text
 
     page.reload()  # nothing of this tab's is kept: all from the record
     expect(events).to_contain_text("step done · step 1 · line 2 · at the rock")
     expect(events).to_contain_text("capture · step 1 · line 2 · camera front")
+    # the last pose is the recorded localization's, not an event's
     expect(page.locator("#pose-readout")).to_contain_text(
-        "Last known pose: x 1.50 m, y 1.00 m, heading 0°"
+        "Last known pose: x 1.40 m, y 0.90 m, heading 0°"
     )
     clock = page.get_by_role("region", name="Link").locator("dt:has-text('Run time') + dd")
     first = clock.inner_text()
@@ -133,8 +169,14 @@ def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
     assert clock.inner_text() == first, "the clock of an ended run stands still"
 
     results = page.get_by_role("region", name="Results")
-    expect(results).to_contain_text("Final posex 1.50 m, y 1.00 m, heading 0°")
-    expect(results).to_contain_text("front at")
+    expect(results).to_contain_text("Final posex 1.40 m, y 0.90 m, heading 0°")
+    # the picture the script took, as the rover sent it (640 x 480, full quality)
+    shown = results.get_by_role("img", name=re.compile("Picture by camera front at"))
+    expect(shown).to_be_visible()
+    expect(shown).to_have_attribute("src", picture["url"])
+    page.wait_for_function(
+        "img => img.complete && img.naturalWidth === 640", arg=shown.element_handle()
+    )
     expect(results.get_by_role("region", name="Every message of the run")).to_contain_text(
         "/marsyard/events"
     )
@@ -149,6 +191,9 @@ def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
         if c.topic == "/marsyard/events"
     ]
     assert kinds == ["step_done", "capture"]
+    pictures = [m for _s, c, m in reader.iter_messages() if c.topic == "/marsyard/pictures"]
+    assert len(pictures) == 1
+    assert json.loads(pictures[0].data)["data"] == capture
 
     # the replay: back to the start, then play at 60x to the end
     slider = page.get_by_label("Replay time")
@@ -157,7 +202,8 @@ def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
     expect(replay).to_have_text(re.compile(r"^0 s of"))
     page.get_by_label("Replay speed").select_option("60")
     page.get_by_role("button", name="Play").click()
-    expect(replay).to_contain_text("capture at x 1.50 m, y 1.00 m", timeout=10_000)
+    # along the recorded localization, not from event to event
+    expect(replay).to_contain_text("localization at x 1.40 m, y 0.90 m", timeout=10_000)
     expect(page.get_by_role("button", name="Play")).to_be_visible()  # it stops at the end
 
 

@@ -313,8 +313,14 @@ def test_an_observer_watches_a_run_without_controls(
     expect(page.get_by_role("cell", name=mission["title"])).to_be_visible()
     expect(page.get_by_role("button", name=re.compile("^Start run"))).to_have_count(0)
     nav.get_by_role("link", name="Runs").click()
+    # one name per thing: the driver by name and the rover by its name, not "user 3"
+    row = page.get_by_role("row").filter(has_text=f"Run {run['id']}")
+    expect(row).to_contain_text("Mae Jemison")
+    rover_name = teacher_api.get(f"/api/rovers/{mission['rover_id']}").json()["name"]
+    expect(row).to_contain_text(rover_name)
     page.get_by_role("link", name=f"Run {run['id']}", exact=True).click()
     expect(page.get_by_text("you are watching")).to_be_visible()
+    expect(page.get_by_text("driven by Mae Jemison")).to_be_visible()
     expect(page.get_by_role("region", name="Link").locator("dl")).to_contain_text("Uplink delay5 s")
     # read only: nothing to send, nothing to drive, nothing to stop or end
     expect(page.get_by_role("button", name="Send script")).to_have_count(0)

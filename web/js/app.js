@@ -8,6 +8,8 @@ import { ApiError, describeError, get, onSessionEnded, post, setCsrfToken } from
 import { h, replace } from "./dom.js";
 import { linksFor } from "./roles.js";
 import { deskLinks } from "./views/desk-links.js";
+// static, so that a run's data and live link are asked for before its view's modules
+import { loadRunData } from "./console/run-data.js";
 
 /** @typedef {{id: number, username: string, display_name: string, role: string, school_id: number, may_own_rovers: boolean}} User */
 
@@ -20,6 +22,7 @@ import { deskLinks } from "./views/desk-links.js";
  * @property {(hash: string) => void} navigate
  * @property {(text: string) => void} notify a polite notice at the top of the page
  * @property {(title: string) => void} setTitle the document's title
+ * @property {any} [prefetched] what the route asked for while the view loaded
  */
 
 const ROUTES = [
@@ -34,7 +37,12 @@ const ROUTES = [
   { pattern: /^overview$/, load: () => import("./views/overview.js") },
   { pattern: /^admin$/, load: () => import("./views/admin.js") },
   { pattern: /^runs$/, load: () => import("./views/runs.js") },
-  { pattern: /^runs\/(\d+)$/, load: () => import("./views/run.js") },
+  // the run's data and live link are asked for while its modules load
+  {
+    pattern: /^runs\/(\d+)$/,
+    load: () => import("./views/run.js"),
+    prefetch: (/** @type {string[]} */ params) => loadRunData(Number(params[0])),
+  },
 ];
 
 const main = /** @type {HTMLElement} */ (document.getElementById("main"));
@@ -117,6 +125,19 @@ function loggedIn(loggedIn, next) {
   navigate(next && next.startsWith("#/") && !next.startsWith("#/login") ? next : "#/");
 }
 
+let consoleWarmed = false;
+/**
+ * Once a logged-in page has drawn, load the console's modules while the browser is idle: the
+ * run page a person opens next then waits only for its data and its live link.
+ */
+function warmConsole() {
+  if (consoleWarmed) return;
+  consoleWarmed = true;
+  const warm = () => import("./views/run.js").catch(() => (consoleWarmed = false));
+  if ("requestIdleCallback" in window) window.requestIdleCallback(warm, { timeout: 1000 });
+  else window.setTimeout(warm, 200);
+}
+
 async function route() {
   const count = ++renderCount;
   const firstLoad = count === 1;
@@ -156,18 +177,24 @@ async function route() {
     return;
   }
   replace(main, h("p", { class: "loading" }, "Loading…"));
+  const params = match.m.slice(1);
+  const prefetched = "prefetch" in match.r ? match.r.prefetch(params) : null;
   try {
     const view = await match.r.load();
-    if (count !== renderCount) return;
+    if (count !== renderCount) {
+      prefetched?.abandon();
+      return;
+    }
     replace(main);
     /** @type {ViewContext} */
-    const ctx = { main, user, params: match.m.slice(1), query, navigate, notify, setTitle };
+    const ctx = { main, user, params, query, navigate, notify, setTitle, prefetched };
     const result = await view.render(ctx);
     if (count !== renderCount) {
       if (typeof result === "function") result();
       return;
     }
     cleanup = typeof result === "function" ? result : null;
+    warmConsole();
     const heading = main.querySelector("h1");
     // after a navigation focus goes to the new page's heading; on a fresh load it stays at
     // the top, where the first Tab reaches the skip link

@@ -30,16 +30,33 @@ export class Rosbridge {
     this.socket = null;
     this.retryTimer = 0;
     this.stats = new TopicStats();
+    /** @type {[LinkSocketState, string] | null} the last state, for hooks set later */
+    this.lastState = null;
+  }
+
+  /**
+   * Hooks set after `connect()` (a page that opened its link while its modules loaded): the
+   * state so far is told at once. @param {{onState?: (state: LinkSocketState, detail: string) => void, onStatus?: (msg: any) => void}} hooks
+   */
+  setHooks(hooks) {
+    this.hooks = hooks;
+    if (this.lastState) hooks.onState?.(...this.lastState);
+  }
+
+  /** @param {LinkSocketState} state @param {string} detail */
+  tell(state, detail) {
+    this.lastState = [state, detail];
+    this.hooks.onState?.(state, detail);
   }
 
   connect() {
     this.closedByUs = false;
-    this.hooks.onState?.("connecting", this.url);
+    this.tell("connecting", this.url);
     let socket;
     try {
       socket = new WebSocket(this.url);
     } catch (error) {
-      this.hooks.onState?.("failed", String(error));
+      this.tell("failed", String(error));
       return;
     }
     this.socket = socket;
@@ -50,7 +67,7 @@ export class Rosbridge {
       this.send({ op: "set_level", level: "error" });
       for (const [topic, entry] of this.topics) this.sendSubscribe(topic, entry.type, entry.options);
       for (const [topic, type] of this.advertised) this.send({ op: "advertise", topic, type });
-      this.hooks.onState?.("open", this.url);
+      this.tell("open", this.url);
     });
     socket.addEventListener("message", (event) => this.receive(event.data));
     socket.addEventListener("close", (event) => {
@@ -62,7 +79,7 @@ export class Rosbridge {
       }
       if (this.closedByUs) return;
       const why = event.reason || (event.code === 1006 ? "no connection" : `code ${event.code}`);
-      this.hooks.onState?.(this.everOpened ? "closed" : "failed", why);
+      this.tell(this.everOpened ? "closed" : "failed", why);
       this.retryTimer = window.setTimeout(() => this.connect(), this.backoffMs);
       this.backoffMs = Math.min(this.backoffMs * 2, 30000);
     });

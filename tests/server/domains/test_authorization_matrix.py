@@ -41,7 +41,8 @@ class Row:
     method: str
     route: str
     expect: dict[str, Expect]
-    args: dict[str, str] = field(default_factory=dict)  # route parameter -> world name
+    # route parameter -> world name (or the value itself, for a parameter that is no id)
+    args: dict[str, str] = field(default_factory=dict)
     body: Body = None
     form: bool = False
     # for lists: role -> names (in the world) of exactly the items it sees
@@ -49,7 +50,8 @@ class Row:
     id_key: str = "id"
 
     def path(self, world: World) -> str:
-        return self.route.format(**{param: world.ids[name] for param, name in self.args.items()})
+        values = {param: world.ids.get(name, name) for param, name in self.args.items()}
+        return self.route.format(**values)
 
     @property
     def label(self) -> str:
@@ -434,6 +436,13 @@ ROWS: list[Row] = [
         )
     ),
     Row("GET", "/api/runs/{run_id}/record", ex(404, admin=200, teacher=200), args={"run_id": "Y"}),
+    # a picture the run did not take: not found, for those who see the run and the others
+    Row(
+        "GET",
+        "/api/runs/{run_id}/pictures/{name}",
+        ex(404),
+        args={"run_id": "X", "name": "0123456789abcdef"},
+    ),
     # --- the link's run endpoints (rows run once the routes exist; see PENDING) -----------
     Row(
         "POST",

@@ -16,7 +16,8 @@ from server.link.models import LinkMessage, MessageStatus
 from server.link.topics import Direction, Priority
 from tests.server.domains.conftest import World
 
-T0 = dt.datetime(2026, 12, 17, 9, 0, tzinfo=dt.UTC)
+# an hour ago: every message of the record has arrived (a record hides what has not yet)
+T0 = (dt.datetime.now(dt.UTC) - dt.timedelta(hours=1)).replace(second=0, microsecond=0)
 
 
 def _row(
@@ -86,7 +87,8 @@ async def test_the_record_has_every_message_the_events_and_the_path(
     record = reply.json()
     assert record["run"]["id"] == run_id
     assert [m["topic"] for m in record["messages"]][:2] == ["/marsyard/script", "/marsyard/events"]
-    assert record["messages"][1]["delivered_at"].startswith("2026-12-17T09:00:03")
+    delivered = dt.datetime.fromisoformat(record["messages"][1]["delivered_at"])
+    assert delivered == T0 + dt.timedelta(seconds=3)
     assert [e["kind"] for e in record["events"]] == [
         "step_started",
         "script_started",
@@ -163,3 +165,14 @@ async def test_a_preview_flags_the_first_step_that_leaves_the_yard(
     )
     assert typo.status_code == 422
     assert typo.json()["detail"][0]["line"] == 1
+
+
+async def test_a_run_names_its_driver_and_rover_for_whoever_sees_it(
+    client: httpx.AsyncClient, world: World
+) -> None:
+    run_id = world.ids["X"]
+    for role in ("student", "teacher", "admin"):
+        run = (await client.get(f"/api/runs/{run_id}", headers=world.headers(role))).json()
+        assert (run["driver_name"], run["rover_name"]) == ("w-student", "R"), role
+    listed = (await client.get("/api/runs", headers=world.headers("teacher"))).json()["items"]
+    assert {r["id"]: r["rover_name"] for r in listed}[world.ids["Y"]] == "R2"

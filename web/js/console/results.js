@@ -13,8 +13,16 @@ const PAGE = 100;
 const SPEEDS = [1, 2, 5, 10, 60];
 const TICK_MS = 100;
 
-/** The replayable poses of a record: [epoch ms, {x, y, theta}] in time order. @param {any} record */
+/**
+ * The replayable poses of a record in time order: its recorded telemetry (localization, else
+ * odometry) where it has some, else the poses of its events. @param {any} record
+ */
 export function replayPoses(record) {
+  const track = record.track?.estimate?.length ? record.track.estimate : record.track?.odom;
+  if (Array.isArray(track) && track.length) {
+    const named = record.track?.estimate?.length ? "localization" : "odometry";
+    return track.map(([t, x, y, theta]) => ({ ms: t * 1000, x, y, theta, kind: named }));
+  }
   const poses = [];
   for (const event of record.events ?? []) {
     const pose = event.pose;
@@ -33,6 +41,18 @@ function messageRow(m) {
     h("td", null, m.message_id), h("td", null, m.direction), h("td", null, h("code", null, m.topic)),
     h("td", null, `${m.status}${m.bypass ? ", emergency stop (no delay)" : ""}${m.note ? `, ${m.note}` : ""}`),
     h("td", null, when(m.sent_at)), h("td", null, when(m.departed_at)), h("td", null, when(m.due_at)), h("td", null, when(m.delivered_at)));
+}
+
+/** One picture the run took: the full picture (a link to it) and when and where. @param {any} capture */
+function pictureItem(capture) {
+  const where = capture.pose ? `, x ${Number(capture.pose.x).toFixed(2)} m, y ${Number(capture.pose.y).toFixed(2)} m` : "";
+  const words = `${capture.camera || "camera"} at ${formatClock(timeMs(capture.stamp) || capture.at)}${where}${capture.line ? `, line ${capture.line}` : ""}`;
+  const picture = capture.picture;
+  return h("li", null, h("figure", null,
+    picture
+      ? h("a", { href: picture.url, target: "_blank", rel: "noopener" }, h("img", { src: picture.url, alt: `Picture by camera ${words}`, loading: "lazy", width: 320, height: 240 }))
+      : h("p", { class: "hint" }, "The picture did not reach the server."),
+    h("figcaption", null, words)));
 }
 
 /**
@@ -64,6 +84,7 @@ export function resultsPanel({ runId, record, map }) {
 
   // the replay: the recorded path up to the timeline's time
   const poses = replayPoses(record);
+  map.clearLive(); // the replay draws the path up to its time
   const startMs = timeMs(record.run?.started_at);
   const endMs = Math.max(timeMs(record.run?.ended_at) || 0, poses.length ? poses[poses.length - 1].ms : 0, startMs);
   // whole steps of the slider, so its end can be reached
@@ -103,9 +124,8 @@ export function resultsPanel({ runId, record, map }) {
       h("dt", null, "Final pose"), h("dd", null, final ? `x ${final.x.toFixed(2)} m, y ${final.y.toFixed(2)} m, heading ${Math.round((((final.theta * 180) / Math.PI) % 360 + 360) % 360)}°` : "not reported"),
       h("dt", null, "Events"), h("dd", null, String(record.events?.length ?? 0)),
       h("dt", null, "Messages"), h("dd", null, String(messages.length)),
-      h("dt", null, "Pictures taken"), h("dd", null, captures.length
-        ? h("ul", { class: "plain" }, captures.map((c) => h("li", null, `${c.camera || "camera"} at ${formatClock(timeMs(c.stamp) || c.at)}${c.pose ? `, x ${Number(c.pose.x).toFixed(2)} m, y ${Number(c.pose.y).toFixed(2)} m` : ""}`)))
-        : "none")),
+      h("dt", null, "Pictures taken"), h("dd", null, captures.length ? `${captures.length}` : "none")),
+    captures.length ? h("ul", { class: "pictures plain", "aria-label": "Pictures taken" }, captures.map(pictureItem)) : null,
     h("h3", null, "Replay"),
     h("div", { class: "replay row center" }, play, h("label", { for: "replay-time" }, "Replay time"), slider, h("label", { for: "replay-speed" }, "Replay speed"), speed, clock),
     h("h3", null, "Every message"),

@@ -101,10 +101,10 @@ export async function render(ctx) {
   }
 
   const missionOf = (/** @type {any} */ run) => missions.find((m) => m.id === run.mission_id);
-  const roverName = (/** @type {any} */ run) => rovers.find((r) => r.id === run.rover_id)?.name ?? (run.rover_id ? `rover ${run.rover_id}` : "none (team simulation)");
+  const roverName = (/** @type {any} */ run) => run.rover_name ?? rovers.find((r) => r.id === run.rover_id)?.name ?? (run.rover_id ? "a rover of another school" : "none (team simulation)");
   const driverName = (/** @type {any} */ run) => {
     const person = people.find((p) => p.id === run.user_id);
-    return person ? personName(person) : "someone of another school";
+    return person ? personName(person) : run.driver_name ?? "someone of another school";
   };
 
   function linkWords(/** @type {any} */ entry) {

@@ -10,7 +10,7 @@ import { describeError, get, post } from "../api.js";
 import { confirmButton, h, replace, statusBox } from "../dom.js";
 import { formatClock, formatDateTime } from "../format.js";
 import { isTeacher } from "../roles.js";
-import { Rosbridge, socketUrl } from "../rosbridge.js";
+import { loadRunData } from "../console/run-data.js";
 import { watchRunStatus } from "../console/run-status.js";
 import { cameraView } from "../widgets/camera.js";
 import { driveButtons } from "../widgets/drive.js";
@@ -28,13 +28,15 @@ const ROVER_CAMERAS = ["front"];
 const TRUTH_TOPIC = "/sim/ground_truth";
 
 /** @param {import("../app.js").ViewContext} ctx */
-export async function render({ main, user, params, setTitle }) {
+export async function render({ main, user, params, setTitle, prefetched }) {
   const runId = Number(params[0]);
   setTitle(`Run ${runId}`);
   const crumbs = h("p", { class: "crumbs" }, h("a", { href: "#/runs" }, user.role === "student" ? "My runs" : "Runs"), ` › Run ${runId}`);
+  // asked for while this module loaded (the router's prefetch), or now
+  const data = prefetched ?? loadRunData(runId);
   let run;
   try {
-    run = await get(`/api/runs/${runId}`);
+    run = await data.run;
   } catch (error) {
     replace(main, crumbs, h("h1", null, `Run ${runId}`), h("p", { class: "alert", role: "alert" }, describeError(error, "load this run")));
     return;
@@ -45,18 +47,16 @@ export async function render({ main, user, params, setTitle }) {
   /** @type {any} */
   let yard = null;
   const failed = (/** @type {string} */ doing) => (/** @type {unknown} */ error) => (problems.append(h("p", null, describeError(error, doing))), null);
-  // the record does not wait for the mission and its yard: one round trip fewer
-  const [yardAnswer, record] = await Promise.all([
-    get(`/api/missions/${run.mission_id}`)
-      .then((found) => {
-        mission = found;
-        return get(`/api/yards/${found.yard_id}`).catch(failed("load the yard map"));
-      })
-      .catch(failed("load the mission")),
-    get(`/api/runs/${runId}/record`).catch(failed("load the run's record")),
+  const [missionAnswer, yardAnswer, record] = await Promise.all([
+    data.mission.catch(failed("load the mission")),
+    // a yard that failed because its mission did is told once, as the mission
+    data.yard.catch((/** @type {unknown} */ error) => data.mission.then(() => failed("load the yard map")(error), () => null)),
+    data.record.catch(failed("load the run's record")),
   ]);
+  mission = missionAnswer;
   if (yardAnswer) yard = yardAnswer.map ?? yardAnswer.document ?? yardAnswer;
   mission = mission ?? { title: `mission ${run.mission_id}`, kind: "script", uplink_delay_s: null, downlink_delay_s: null, windows: null };
+  if (mission.kind === "teamsim") data.abandon();
   if (mission.kind === "teamsim") return (await import("../teamsim/view.js")).render({ main, user, run, mission, setTitle, crumbs });
   setTitle(`Run ${runId}: ${mission.title}`);
 
@@ -70,9 +70,10 @@ export async function render({ main, user, params, setTitle }) {
   const linkNotice = h("p", { class: "link-notice", hidden: true });
   const roverStatus = h("span");
 
-  /** @type {Rosbridge | null} */
-  let socket = active ? new Rosbridge(socketUrl(run.ws_path || `/ws/runs/${runId}`), {
-    onState(state, detail) {
+  /** @type {import("../rosbridge.js").Rosbridge | null} opened while the page loaded */
+  let socket = active ? await data.socket : null;
+  const socketHooks = {
+    onState(/** @type {import("../rosbridge.js").LinkSocketState} */ state, /** @type {string} */ detail) {
       const words = {
         connecting: "Live link: connecting…",
         open: "Live link: connected.",
@@ -95,13 +96,13 @@ export async function render({ main, user, params, setTitle }) {
         drive?.setEnabled(false, "The live link is down: the drive buttons are off until it is back.");
       }
     },
-    onStatus(msg) {
+    onStatus(/** @type {any} */ msg) {
       if (msg.level !== "error" && msg.level !== "warning") return;
       linkNotice.hidden = false;
       replace(linkNotice, `The link says: ${msg.msg}`);
       events.add({ kind: `link ${msg.level}`, message: msg.msg });
     },
-  }) : null;
+  };
   const subscribe = (/** @type {string} */ topic, /** @type {string} */ type, /** @type {(m: any, f?: any) => void} */ cb, options = {}) =>
     socket ? socket.subscribe(topic, type, cb, options) : () => {};
 
@@ -225,7 +226,9 @@ export async function render({ main, user, params, setTitle }) {
     h("p", { class: "lead" },
       "Status: ", statusWord, ` · started ${formatDateTime(run.started_at)}`,
       run.ended_at ? ` · ended ${formatDateTime(run.ended_at)}` : "",
-      driving ? " · you are driving" : active ? " · you are watching" : "",
+      run.rover_name ? ` · rover ${run.rover_name}` : "",
+      driving ? " · you are driving" : run.driver_name ? ` · driven by ${run.driver_name}` : "",
+      active && !driving ? " · you are watching" : "",
       " ", roverStatus),
     actions);
   replace(main,
@@ -243,6 +246,7 @@ export async function render({ main, user, params, setTitle }) {
   // the record first: the path, the last known pose and the events this tab did not see
   if (record) {
     map.setRecordPath(record.path ?? []);
+    map.setTrack(record.track ?? {});
     events.addMany((record.events ?? []).map((/** @type {any} */ event) => ({ event, id: event.message_id, at: event.at })));
   }
   if (!active) {
@@ -280,7 +284,8 @@ export async function render({ main, user, params, setTitle }) {
     if (typeof msg?.localized === "boolean") parts.push(msg.localized ? "localized" : "not localized");
     replace(roverStatus, parts.length ? `· rover: ${parts.join(", ")}` : "");
   });
-  socket?.connect();
+  // the link has been connecting since the page began to load: its state so far shows now
+  socket?.setHooks(socketHooks);
 
   return () => {
     stopWatching();

@@ -52,17 +52,16 @@ export async function render({ main, user, setTitle }) {
       replace(listArea, h("p", { class: "alert", role: "alert" }, describeError(error, "load the runs")));
       return;
     }
-    const [missions, users] = await Promise.all([
-      getAll("/api/missions").catch(() => []),
-      isTeacher(user) ? getAll("/api/users").catch(() => []) : Promise.resolve([user]),
-    ]);
+    const missions = await getAll("/api/missions").catch(() => []);
     const missionTitle = (/** @type {number} */ id) => missions.find((m) => m.id === id)?.title ?? `mission ${id}`;
-    const userName = (/** @type {number} */ id) => users.find((u) => u.id === id)?.username ?? `user ${id}`;
+    // the server names the driver and the rover of every run: one name, for everyone
+    const driverName = (/** @type {any} */ run) => run.driver_name ?? "someone";
     runs.sort((a, b) => (a.status === "active" ? 0 : 1) - (b.status === "active" ? 0 : 1) || b.id - a.id);
-    replace(listArea, table(title, ["Run", "Mission", "Driver", "Status", "Started", "Ended", ""], runs.map((run) => [
+    replace(listArea, table(title, ["Run", "Mission", "Rover", "Driver", "Status", "Started", "Ended", ""], runs.map((run) => [
       h("a", { href: `#/runs/${run.id}` }, `Run ${run.id}`),
       missionTitle(run.mission_id),
-      userName(run.user_id),
+      run.rover_name ?? "none (team simulation)",
+      driverName(run),
       STATUS_WORDS[run.status] || run.status,
       formatDateTime(run.started_at),
       run.ended_at ? formatDateTime(run.ended_at) : "–",

@@ -352,6 +352,28 @@ export function yardMap({ yard, onPick }) {
       }
       schedule();
     },
+    /**
+     * The recorded telemetry of the run (the record's `track`: source -> [[t, x, y, theta,
+     * sigma_xy, sigma_theta], ...]), drawn as the live tracks so far; live poses go on from it.
+     * @param {Record<string, number[][]>} track
+     */
+    setTrack(track) {
+      for (const [source, which] of [["odom", "odom"], ["estimate", "loc"], ["truth", "truth"]]) {
+        const points = track?.[source];
+        if (!Array.isArray(points) || !points.length) continue;
+        tracks[which].points = [];
+        for (const [, x, y, theta] of points) addPoint(which, { x, y, heading: theta });
+        const last = points[points.length - 1];
+        if (which === "loc") {
+          const cov = new Array(36).fill(0);
+          [cov[0], cov[7], cov[35]] = [last[4] ** 2, last[4] ** 2, last[5] ** 2];
+          tracks.loc.cov = cov;
+        }
+        describe(which, /** @type {Pose2} */ (tracks[which].pose));
+      }
+      if (tracks.odom.pose || tracks.loc.pose) readouts.record.textContent = "";
+      schedule();
+    },
     /** Clear the live tracks (a replay draws them anew). */
     clearLive() {
       for (const key of ["odom", "loc", "truth"]) (tracks[key].points = [], (tracks[key].pose = null));

@@ -1,0 +1,43 @@
+/**
+ * What a run's page starts from, asked for while its modules load (the router calls this
+ * before it loads the run view's modules): the run, its mission and yard, its record and its live
+ * link, already connecting (kept for an active run). Nothing waits for more than it needs:
+ * the record and the link do not wait for the run, the yard waits for the mission only.
+ */
+
+import { get } from "../api.js";
+import { Rosbridge, socketUrl } from "../rosbridge.js";
+
+/** @param {Promise<any>} promise a promise whose failure the page handles later */
+const quiet = (promise) => (promise.catch(() => {}), promise);
+
+/**
+ * @param {number} runId
+ * @returns {{run: Promise<any>, mission: Promise<any>, yard: Promise<any>, record: Promise<any>, socket: Promise<Rosbridge | null>, abandon: () => void}}
+ */
+export function loadRunData(runId) {
+  const run = quiet(get(`/api/runs/${runId}`));
+  const record = quiet(get(`/api/runs/${runId}/record`));
+  const mission = quiet(run.then((r) => get(`/api/missions/${r.mission_id}`)));
+  const yard = quiet(mission.then((m) => (m.kind === "teamsim" ? null : get(`/api/yards/${m.yard_id}`))));
+  // the link opens at once, beside the run's own request (its handshake is the slowest
+  // part of opening a console); closed again if the run turns out not to be live
+  let link = /** @type {Rosbridge | null} */ (new Rosbridge(socketUrl(`/ws/runs/${runId}`)));
+  link.connect();
+  const socket = run.then(
+    (r) => {
+      // a team simulation (no rover) opens its own link, on its own page
+      if (link && (r.status !== "active" || r.rover_id == null)) (link.close(), (link = null));
+      return link;
+    },
+    () => (link?.close(), (link = null)),
+  );
+  return {
+    run, mission, yard, record, socket,
+    /** The page was left before it drew: close the link it opened. */
+    abandon() {
+      link?.close();
+      link = null;
+    },
+  };
+}
