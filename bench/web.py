@@ -9,6 +9,13 @@ Against `marsyard serve` in a subprocess with a rover on /ws/rover, in Debian's 
    pager, the map's zoom) or a replay scrub until the next frame is painted (target <= 100 ms);
 4. page weight: the bytes of the HTML, CSS and modules the console loads (target < 300 KB).
 
+The ended run's 10,000 events are sent by a test rover as fast as the server takes them: the
+server is started with a rover event and frame rate of 2,000/s (the default, 50 events/s,
+would take minutes to fill the record, and a backlog read at once after a stall on a loaded
+machine would pass the frame burst); the rover sends until the record has them all. Nothing
+else differs from `marsyard serve`, and the page reads the record
+through the same endpoints. `--quick` fills 2,000 messages and measures fewer rounds.
+
 Run: `.venv/bin/python bench/web.py [--quick] [--json]`. Timings are noisy on a shared machine.
 """
 
@@ -142,7 +149,14 @@ def input_to_paint(page: Page, rounds: int) -> tuple[list[float], list[float]]:
 
 def main(quick: bool) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as folder:
-        server = start_server(Path(folder))
+        # the events of the ended run's record come fast (see the docstring)
+        fast_events = {
+            "MARSYARD_LINK_ROVER_EVENTS_PER_S": "2000",
+            "MARSYARD_LINK_ROVER_EVENT_BURST": "4000",
+            "MARSYARD_LINK_ROVER_FRAMES_PER_S": "2000",
+            "MARSYARD_LINK_ROVER_FRAME_BURST": "4000",
+        }
+        server = start_server(Path(folder), extra_env=fast_events)
         try:
             server.cli(
                 "user",
@@ -177,12 +191,13 @@ def main(quick: bool) -> dict[str, Any]:
 
                 # an ended run with 10,000 events in its record
                 api2, rover2, run2 = seed(server, "script")
-                count = 10_000
-                sent = 0
+                count = 2_000 if quick else 10_000
+                total = sent = 0
 
                 def burst(_tick: int) -> list[tuple[str, Any]]:
+                    # until the record has them all: one the server refused is sent again
                     nonlocal sent
-                    batch = min(500, count - sent)
+                    batch = 150 if total < count else 0  # 300 a second
                     sent += batch
                     return [
                         (
@@ -202,13 +217,11 @@ def main(quick: bool) -> dict[str, Any]:
                         for i in range(batch)
                     ]
 
-                with publishing_rover(server, rover2["token"], burst, TOPICS, period_s=0.05):
-                    deadline = time.monotonic() + 120
-                    while time.monotonic() < deadline:
-                        total = api2.get(f"/api/runs/{run2['id']}/messages?limit=1").json()["total"]
-                        if total >= count:
-                            break
+                with publishing_rover(server, rover2["token"], burst, TOPICS, period_s=0.5):
+                    deadline = time.monotonic() + 600
+                    while time.monotonic() < deadline and total < count:
                         time.sleep(0.5)
+                        total = api2.get(f"/api/runs/{run2['id']}/messages?limit=1").json()["total"]
                 api2.post(f"/api/runs/{run2['id']}/end")
                 page = browser.new_page(
                     base_url=server.url, viewport={"width": 1366, "height": 768}
@@ -255,7 +268,7 @@ def report(figures: dict[str, Any]) -> None:
         ),
         ("messages in the ended run's record", str(figures["record_messages"]), ">= 10,000"),
         (
-            "ended run page open (10,000 messages)",
+            "ended run page open (the record above)",
             f"{figures['ended_run_open_s']:.2f} s",
             "(reported)",
         ),
