@@ -33,6 +33,8 @@ from server.missions.router import router as missions_router
 from server.objectives.recorder import PoseRecorder
 from server.objectives.router import router as objectives_router
 from server.rovers.router import router as rovers_router
+from server.runs.picture_recorder import PictureRecorder
+from server.runs.pictures import PictureStore
 from server.runs.router import router as runs_router
 from server.runtime import Runtime
 from server.teamsim_host.host import TeamsimHost
@@ -97,6 +99,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             runtime.pose_recorder = PoseRecorder(db, runtime.hub, runtime.recorder_config)
             await runtime.pose_recorder.start()
             stack.push_async_callback(runtime.pose_recorder.stop)
+            # keeps the pictures runs take (under the data directory), on the hub
+            runtime.picture_store = PictureStore(
+                settings.data_dir / "pictures", runtime.picture_limits
+            )
+            runtime.picture_recorder = PictureRecorder(db, runtime.hub, runtime.picture_store)
+            await runtime.picture_recorder.start()
+            stack.push_async_callback(runtime.picture_recorder.stop)
             if settings.gc_freeze_on_start:
                 gc.collect()
                 gc.freeze()

@@ -1,11 +1,11 @@
 """What one app owns, as one typed object: `runtime_of(app)` (or `RuntimeDep` in a handler).
 
 `create_app` builds it with the parts that need nothing running (settings, metrics, the
-password hasher, revocations, the tuning of the team-sim host and the pose recorder: a test
+password hasher, revocations, the tuning of the team-sim host, the pose recorder and the picture store: a test
 may replace those before the app starts). The app's lifespan (`server.app`) sets the rest,
 in this order, and closes them in the reverse one: the database, its caches, the bus, the
 change feed on it and the followers of single rows (open sockets), the link's hub, the
-team-sim host, the pose recorder. Reading one of those before the app has started raises
+team-sim host, the pose and picture recorders. Reading one of those before the app has started raises
 AttributeError.
 """
 
@@ -22,6 +22,7 @@ from server.core.revocations import Revocations
 from server.core.security import PasswordHasher
 from server.core.settings import Settings
 from server.objectives.recorder import RecorderConfig
+from server.runs.pictures import PictureLimits
 from server.teamsim_host.config import HostConfig
 
 if TYPE_CHECKING:
@@ -32,6 +33,8 @@ if TYPE_CHECKING:
     from server.link.bus import Bus
     from server.link.hub import Hub
     from server.objectives.recorder import PoseRecorder
+    from server.runs.picture_recorder import PictureRecorder
+    from server.runs.pictures import PictureStore
     from server.teamsim_host.host import TeamsimHost
 
 
@@ -43,6 +46,7 @@ class Runtime:
     revocations: Revocations = field(default_factory=Revocations)
     teamsim_config: HostConfig = field(default_factory=HostConfig)
     recorder_config: RecorderConfig = field(default_factory=RecorderConfig)
+    picture_limits: PictureLimits = field(default_factory=PictureLimits)
 
     # while the app runs (set by its lifespan)
     db: Database = field(init=False)
@@ -54,6 +58,8 @@ class Runtime:
     hub: Hub = field(init=False)
     teamsim_host: TeamsimHost = field(init=False)
     pose_recorder: PoseRecorder = field(init=False)
+    picture_store: PictureStore = field(init=False)
+    picture_recorder: PictureRecorder = field(init=False)
     running: bool = field(default=False, init=False)  # between start-up and shut-down
 
 
