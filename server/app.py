@@ -10,23 +10,20 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from server.accounts.credential_cache import CredentialCache
+from server.accounts.revoking import watch_credentials
 from server.accounts.router import router as accounts_router
 from server.admin import hasher_for
 from server.classes.router import router as classes_router
 from server.core.database import Database
 from server.core.errors import ERROR_RESPONSES, install_error_handlers
-from server.core.fast_reads import FastReadsMiddleware
 from server.core.files import private_data_dir
 from server.core.guards import BodyLimitMiddleware, SecurityHeadersMiddleware
 from server.core.metrics import Metrics, MetricsMiddleware
-from server.core.read_cache import ReadCache
 from server.core.redact import install_log_redaction
 from server.core.revocations import Revocations
 from server.core.settings import Settings
 from server.exposed import install_exposed
 from server.link.install import install_link
-from server.missions.router import FAST_READS as MISSION_FAST_READS
 from server.missions.router import router as missions_router
 from server.objectives.install import install_objectives
 from server.objectives.router import router as objectives_router
@@ -64,13 +61,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 settings.resolved_database_url, sqlite_synchronous=settings.sqlite_synchronous
             )
             stack.push_async_callback(app.state.db.dispose)
-            # the caches belong to this database, and their refreshes stop before it closes
-            app.state.read_cache = ReadCache(app.state.db, ttl_s=settings.read_cache_s)
-            app.state.credential_cache = CredentialCache(
-                app.state.revocations, ttl_s=settings.credential_cache_s
-            )
-            stack.push_async_callback(app.state.read_cache.aclose)
-            stack.push_async_callback(app.state.credential_cache.aclose)
+            # a commit that changed a user or a credential tells `revocations`
+            watch_credentials(app.state.db, app.state.revocations)
             await sync_shipped_yards(app.state.db)
             if settings.gc_freeze_on_start:
                 gc.collect()
@@ -93,8 +85,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.hasher = hasher_for(settings)
     install_error_handlers(app)
     _install_validation_handler(app)
-    # the last added is the outermost: metrics count what the fast reads answer too
-    app.add_middleware(FastReadsMiddleware, reads=MISSION_FAST_READS, metrics=metrics)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
     app.add_middleware(SecurityHeadersMiddleware)

@@ -18,9 +18,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from starlette.requests import HTTPConnection
 
 from server.accounts import service as accounts
-from server.accounts.credential_cache import CredentialCache
 from server.accounts.models import ApiToken, BrowserSession, Role, User
-from server.core.database import Database
 from server.core.errors import Forbidden, Unauthorized
 from server.core.security import PasswordHasher
 from server.core.settings import Settings
@@ -53,10 +51,7 @@ HasherDep = Annotated[PasswordHasher, Depends(get_hasher)]
 
 @dataclass
 class Principal:
-    """Who is calling, and by which credential.
-
-    Both are read in a unit of work of their own (or come from the credential cache), so
-    they are detached: a handler that changes them adds them to its session first."""
+    """Who is calling, and by which credential: both read in the request's own session."""
 
     user: User
     credential: BrowserSession | ApiToken
@@ -75,71 +70,27 @@ def bearer_token(connection: HTTPConnection) -> str | None:
     return None
 
 
-def _presented(request: Request) -> tuple[str | None, str | None]:
-    """The (bearer token, session cookie) a request names its caller by: a bearer token
-    wins, and then the cookie is not looked at."""
+async def get_principal(request: Request, session: SessionDep) -> Principal:
+    """Who is calling, read in the request's session (the one its handler uses: one unit of
+    work a request). A bearer token wins; then the cookie is not looked at."""
     token = bearer_token(request)
     if token is not None:
-        return token, None
-    return None, request.cookies.get(SESSION_COOKIE) or None
-
-
-async def resolve_principal(request: Request) -> Principal:
-    """Who is calling (resolved once per request). `get_principal` and `get_current_user`
-    call this rather than depend on each other: each level of dependencies costs a request
-    more than a cached credential does."""
-    principal: Principal | None = getattr(request.state, "principal", None)
-    if principal is None:
-        principal = request.state.principal = await _resolve_principal(request)
-    return principal
-
-
-async def _resolve_principal(request: Request) -> Principal:
-    settings: Settings = request.app.state.settings
-    token, cookie = _presented(request)
-    if token is None and cookie is None:
+        return Principal(*await accounts.resolve_api_token(session, token))
+    cookie = request.cookies.get(SESSION_COOKIE)
+    if not cookie:
         raise Unauthorized()
-    # reads may be answered from the credential cache; a change always reads the rows afresh
-    safe = request.method in SAFE_METHODS
-    cache: CredentialCache | None = request.app.state.credential_cache if safe else None
-    db: Database = request.app.state.db
-    if token is not None:
-        return Principal(*await accounts.lookup_api_token(db, cache, token))
-    assert cookie is not None
-    user, browser_session = await accounts.lookup_browser_session(db, cache, settings, cookie)
-    if not safe:
+    settings: Settings = request.app.state.settings
+    user, browser_session = await accounts.resolve_browser_session(session, settings, cookie)
+    if request.method not in SAFE_METHODS:
         accounts.check_csrf(browser_session, request.headers.get(CSRF_HEADER))
     return Principal(user, browser_session)
-
-
-def cached_principal(request: Request) -> Principal | None:
-    """The caller of a read from the credential cache alone, or None when the cache cannot
-    answer (no credential, unknown, expired, revoked): then `resolve_principal` must, with
-    its 401. For reads answered before routing (`server.core.fast_reads`)."""
-    if request.method not in SAFE_METHODS:
-        return None
-    cache: CredentialCache = request.app.state.credential_cache
-    db: Database = request.app.state.db
-    token, cookie = _presented(request)
-    if token is not None:
-        found = accounts.lookup_api_token_cached(db, cache, token)
-        return None if found is None else Principal(*found)
-    if cookie is None:
-        return None
-    settings: Settings = request.app.state.settings
-    in_session = accounts.lookup_browser_session_cached(db, cache, settings, cookie)
-    return None if in_session is None else Principal(*in_session)
-
-
-async def get_principal(request: Request) -> Principal:
-    return await resolve_principal(request)
 
 
 CurrentPrincipal = Annotated[Principal, Depends(get_principal)]
 
 
-async def get_current_user(request: Request) -> User:
-    return (await resolve_principal(request)).user
+async def get_current_user(principal: CurrentPrincipal) -> User:
+    return principal.user
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]

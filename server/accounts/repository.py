@@ -50,7 +50,7 @@ async def list_schools(
     return list(rows), int(total or 0)
 
 
-# a credential and its user, looked up on every request the credential cache cannot answer:
+# a credential and its user, looked up by every authenticated request (in its own session):
 # built once, bound to the digest at each call (building them cost more than running them)
 _BROWSER_SESSION_WITH_USER = (
     select(BrowserSession, User)

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from functools import partial
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Request, Response, status
 from fastapi.security import OAuth2PasswordRequestForm
-from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts import bulk, service
 from server.accounts.models import Role
@@ -26,7 +24,6 @@ from server.accounts.schemas import (
     UserUpdate,
     UserWithPassword,
 )
-from server.core.database import after_commit
 from server.core.metrics import Metrics
 from server.core.pagination import PageDep
 from server.core.params import EntityId
@@ -102,20 +99,11 @@ async def login(
     )
 
 
-def _notify_after_commit(request: Request, session: AsyncSession, user_id: int) -> None:
-    """Once the change is stored, and before the response: open sockets of this user re-check
-    their credentials and cached credentials are dropped."""
-    after_commit(session, partial(request.app.state.revocations.notify, user_id))
-
-
 @router.post("/auth/logout", status_code=status.HTTP_204_NO_CONTENT)
-async def logout(
-    principal: CurrentPrincipal, request: Request, response: Response, session: SessionDep
-) -> None:
-    """Revokes the session (or the bearer token) that made this request; its sockets close."""
-    session.add(principal.credential)
-    service.revoke(principal.credential)
-    _notify_after_commit(request, session, principal.user.id)
+async def logout(principal: CurrentPrincipal, response: Response) -> None:
+    """Revokes the session (or the bearer token) that made this request; its sockets close
+    (`server.accounts.revoking`)."""
+    service.revoke(principal.credential)  # read in the request's session: stored with it
     response.delete_cookie(SESSION_COOKIE, path="/")
 
 
@@ -182,41 +170,35 @@ async def get_user(user_id: EntityId, session: SessionDep, user: CurrentUser) ->
 async def update_user(
     user_id: EntityId,
     body: UserUpdate,
-    request: Request,
     session: SessionDep,
     hasher: HasherDep,
     user: CurrentUser,
 ) -> UserPublic:
     updated = await service.update_user(session, hasher, user, user_id, body)
-    _notify_after_commit(request, session, updated.id)
     return UserPublic.model_validate(updated)
 
 
 @router.post("/users/{user_id}/password", response_model=UserWithPassword)
 async def reset_password(
     user_id: EntityId,
-    request: Request,
     session: SessionDep,
     hasher: HasherDep,
     user: CurrentUser,
 ) -> UserWithPassword:
     """A generated password, shown only in this answer; the user's sessions end."""
     target, password = await bulk.reset_password(session, hasher, user, user_id)
-    _notify_after_commit(request, session, target.id)
     return UserWithPassword(user=UserPublic.model_validate(target), password=password)
 
 
 @router.delete("/users/{user_id}", status_code=status.HTTP_204_NO_CONTENT)
 async def delete_user(
     user_id: EntityId,
-    request: Request,
     session: SessionDep,
     user: CurrentUser,
 ) -> None:
     """Deletes a user with nothing on record. One with runs or sent commands is deactivated
     instead (signed out, unable to log in, `is_active` false), and their runs are kept."""
     await service.delete_user(session, user, user_id)
-    _notify_after_commit(request, session, user_id)
 
 
 __all__ = ["Role", "router"]

@@ -3,16 +3,11 @@
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Awaitable, Callable
-from dataclasses import dataclass
-from functools import partial
-from typing import Generic, TypeVar
 
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts import repository
-from server.accounts.credential_cache import CredentialCache
 from server.accounts.errors import (
     InvalidCredentials,
     LoginThrottled,
@@ -24,7 +19,6 @@ from server.accounts.errors import (
 )
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, Role, School, User
 from server.accounts.schemas import SchoolCreate, UserCreate, UserUpdate
-from server.core.database import Database, after_commit
 from server.core.errors import Forbidden
 from server.core.security import PasswordHasher, new_token, same_secret, token_digest
 from server.core.settings import Settings
@@ -34,7 +28,6 @@ TEACHER_MANAGED_ROLES = frozenset({Role.student, Role.observer})
 # at most this long between two writes of a session's last-seen time
 LAST_SEEN_RESOLUTION = dt.timedelta(seconds=30)
 MAX_BACKOFF_S = 15 * 60
-CredentialT = TypeVar("CredentialT", BrowserSession, ApiToken)
 
 
 def _now() -> dt.datetime:
@@ -157,84 +150,13 @@ def _still_the_users(credential: BrowserSession | ApiToken, user: User) -> bool:
     return user.is_active and user.auth_version == credential.auth_version
 
 
-def _browser_session_fresh(
-    settings: Settings, browser_session: BrowserSession, user: User, now: dt.datetime
-) -> bool:
-    """Whether a cached session still holds with nothing to write (its last-seen time is
-    recent enough); anything else goes to the database, which also records an expiry."""
-    return (
-        browser_session.revoked_at is None
-        and not _outlived(settings, browser_session, now)
-        and _still_the_users(browser_session, user)
-        and now - browser_session.last_seen_at <= LAST_SEEN_RESOLUTION
-    )
-
-
-@dataclass(frozen=True, slots=True)
-class _Lookup(Generic[CredentialT]):
-    """How to find the user behind one credential: in `CredentialCache` under its digest
-    while `holds`, else by `resolve` in a unit of work of its own."""
-
-    db: Database
-    raw: str
-    kind: type[CredentialT]
-    holds: Callable[[User, CredentialT], bool]
-    resolve: Callable[[AsyncSession], Awaitable[tuple[User, CredentialT]]]
-
-    async def read(self) -> tuple[User, CredentialT]:
-        async with self.db.transaction() as session:
-            return await self.resolve(session)
-
-    async def run(self, cache: CredentialCache | None) -> tuple[User, CredentialT]:
-        if cache is None:
-            return await self.read()
-        return await cache.lookup(token_digest(self.raw), self.kind, self.holds, self.read)
-
-    def run_cached(self, cache: CredentialCache) -> tuple[User, CredentialT] | None:
-        return cache.lookup_cached(token_digest(self.raw), self.kind, self.holds, self.read)
-
-
-def _browser_session_lookup(
-    db: Database, cache: CredentialCache | None, settings: Settings, raw: str
-) -> _Lookup[BrowserSession]:
-    return _Lookup(
-        db,
-        raw,
-        BrowserSession,
-        partial(_browser_session_holds, settings),
-        lambda session: resolve_browser_session(session, settings, raw, cache),
-    )
-
-
-async def lookup_browser_session(
-    db: Database, cache: CredentialCache | None, settings: Settings, raw: str
-) -> tuple[User, BrowserSession]:
-    """The user behind a session cookie: from `cache` (reads only) while it holds with nothing
-    to write, else from the database in a unit of work of its own."""
-    return await _browser_session_lookup(db, cache, settings, raw).run(cache)
-
-
-def lookup_browser_session_cached(
-    db: Database, cache: CredentialCache, settings: Settings, raw: str
-) -> tuple[User, BrowserSession] | None:
-    """`lookup_browser_session` from `cache` alone, else None (for reads answered before
-    routing, `server.core.fast_reads`)."""
-    return _browser_session_lookup(db, cache, settings, raw).run_cached(cache)
-
-
-def _browser_session_holds(settings: Settings, user: User, browser_session: BrowserSession) -> bool:
-    return _browser_session_fresh(settings, browser_session, user, _now())
-
-
 async def resolve_browser_session(
-    session: AsyncSession, settings: Settings, raw: str, cache: CredentialCache | None = None
+    session: AsyncSession, settings: Settings, raw: str
 ) -> tuple[User, BrowserSession]:
-    """The user behind a session cookie, from the database; with `cache` (reads only), the
-    answer is stored in it once `session` commits."""
-    digest = token_digest(raw)
+    """The user behind a session cookie, from the database (one query); its last-seen time
+    is written at most every `LAST_SEEN_RESOLUTION`."""
     now = _now()
-    mark = cache.mark() if cache is not None else 0
-    found = await repository.get_browser_session_with_user(session, digest)
+    found = await repository.get_browser_session_with_user(session, token_digest(raw))
     if found is None or found[0].revoked_at is not None:
         raise SessionExpired()
     browser_session, user = found
@@ -245,8 +167,6 @@ async def resolve_browser_session(
         raise SessionExpired()
     if now - browser_session.last_seen_at > LAST_SEEN_RESOLUTION:
         browser_session.last_seen_at = now
-    if cache is not None:
-        after_commit(session, partial(cache.put, digest, user, browser_session, mark))
     return user, browser_session
 
 
@@ -273,49 +193,12 @@ def _api_token_holds(token: ApiToken, user: User, now: dt.datetime) -> bool:
     return token.revoked_at is None and token.expires_at > now and _still_the_users(token, user)
 
 
-def _api_token_lookup(db: Database, cache: CredentialCache | None, raw: str) -> _Lookup[ApiToken]:
-    return _Lookup(
-        db,
-        raw,
-        ApiToken,
-        _api_token_holds_now,
-        lambda session: resolve_api_token(session, raw, cache),
-    )
-
-
-async def lookup_api_token(
-    db: Database, cache: CredentialCache | None, raw: str
-) -> tuple[User, ApiToken]:
-    """The user behind a bearer token: from `cache` (reads only) while it holds, else from
-    the database in a unit of work of its own."""
-    return await _api_token_lookup(db, cache, raw).run(cache)
-
-
-def lookup_api_token_cached(
-    db: Database, cache: CredentialCache, raw: str
-) -> tuple[User, ApiToken] | None:
-    """`lookup_api_token` from `cache` alone: see `lookup_browser_session_cached`."""
-    return _api_token_lookup(db, cache, raw).run_cached(cache)
-
-
-def _api_token_holds_now(user: User, token: ApiToken) -> bool:
-    return _api_token_holds(token, user, _now())
-
-
-async def resolve_api_token(
-    session: AsyncSession, raw: str, cache: CredentialCache | None = None
-) -> tuple[User, ApiToken]:
-    """The user behind a bearer token, from the database; `cache` as in
-    `resolve_browser_session`."""
-    digest = token_digest(raw)
-    now = _now()
-    mark = cache.mark() if cache is not None else 0
-    found = await repository.get_api_token_with_user(session, digest)
-    if found is None or not _api_token_holds(found[0], found[1], now):
+async def resolve_api_token(session: AsyncSession, raw: str) -> tuple[User, ApiToken]:
+    """The user behind a bearer token, from the database (one query)."""
+    found = await repository.get_api_token_with_user(session, token_digest(raw))
+    if found is None or not _api_token_holds(found[0], found[1], _now()):
         raise SessionExpired("Token expired or revoked")
     token, user = found
-    if cache is not None:
-        after_commit(session, partial(cache.put, digest, user, token, mark))
     return user, token
 
 

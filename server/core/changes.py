@@ -15,6 +15,7 @@ other processes are not seen here: caches also expire by time.
 from __future__ import annotations
 
 from collections.abc import Iterable
+from dataclasses import dataclass
 from functools import cache
 from typing import Any, Generic, TypeVar
 
@@ -26,6 +27,17 @@ K = TypeVar("K")
 CHANGES_KEY = "marsyard.changes"  # Session.info: the TableChanges of the session's database
 CHANGED_KEY = "marsyard.changed_tables"  # Session.info: tables changed in this transaction
 MARK_KEY = "marsyard.begin_mark"  # Session.info: TableChanges.mark() as the transaction began
+ROWS_KEY = "marsyard.changed_rows"  # Session.info: the ChangedRows flushed in this transaction
+
+
+@dataclass(frozen=True, slots=True)
+class ChangedRow:
+    """One object a flush wrote: `new`, `deleted`, or changed in the attributes `keys`."""
+
+    row: object
+    keys: frozenset[str] = frozenset()
+    new: bool = False
+    deleted: bool = False
 
 
 class ChangeClock(Generic[K]):
@@ -104,9 +116,18 @@ def _on_begin(session: Session, _transaction: Any, _connection: Any) -> None:
 
 @event.listens_for(ChangeTrackingSession, "after_flush")
 def _on_flush(session: Session, _flush: UOWTransaction) -> None:
+    rows: list[ChangedRow] = session.info.setdefault(ROWS_KEY, [])
     for row in (*session.new, *session.dirty, *session.deleted):
-        mapper = inspect(row).mapper
+        state = inspect(row)
+        mapper = state.mapper
         _note(session, mapper.local_table.metadata, (table.name for table in mapper.tables))
+        if row in session.deleted:
+            rows.append(ChangedRow(row, deleted=True))
+        elif row in session.new:
+            rows.append(ChangedRow(row, new=True))
+        else:
+            changed = (attr.key for attr in state.attrs if attr.history.has_changes())
+            rows.append(ChangedRow(row, frozenset(changed)))
 
 
 @event.listens_for(ChangeTrackingSession, "do_orm_execute")
@@ -117,10 +138,17 @@ def _on_execute(state: ORMExecuteState) -> None:
 
 
 def take_changed(session: Session) -> set[str]:
-    """The tables changed in `session`'s transaction, forgotten by it (commit or rollback)."""
+    """The tables changed in `session`'s transaction, forgotten by it (commit or rollback),
+    with its rows (`take_rows`)."""
     changed: set[str] = session.info.pop(CHANGED_KEY, set())
     session.info.pop(MARK_KEY, None)
     return changed
+
+
+def take_rows(session: Session) -> list[ChangedRow]:
+    """The rows flushed in `session`'s transaction, forgotten by it (commit or rollback)."""
+    rows: list[ChangedRow] = session.info.pop(ROWS_KEY, [])
+    return rows
 
 
 def changed_in(session: Session) -> set[str]:

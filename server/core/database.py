@@ -23,7 +23,14 @@ from sqlalchemy.ext.asyncio import (
 from sqlalchemy.orm import DeclarativeBase
 from sqlalchemy.types import TypeDecorator
 
-from server.core.changes import CHANGES_KEY, ChangeTrackingSession, TableChanges, take_changed
+from server.core.changes import (
+    CHANGES_KEY,
+    ChangedRow,
+    ChangeTrackingSession,
+    TableChanges,
+    take_changed,
+    take_rows,
+)
 from server.core.errors import AppError
 
 NAMING_CONVENTION = {
@@ -96,6 +103,7 @@ def make_engine(url: str, *, sqlite_synchronous: str = "FULL", echo: bool = Fals
 
 
 AFTER_COMMIT = "marsyard.after_commit"
+CommitListener = Callable[[list[ChangedRow]], None]
 
 
 def after_commit(session: AsyncSession, callback: Callable[[], None]) -> None:
@@ -104,18 +112,10 @@ def after_commit(session: AsyncSession, callback: Callable[[], None]) -> None:
     session.info.setdefault(AFTER_COMMIT, []).append(callback)
 
 
-async def _commit(session: AsyncSession, changes: TableChanges) -> None:
-    # a request answered from caches never began a transaction: skip the commit's round trip
-    if session.in_transaction() or session.new or session.dirty or session.deleted:
-        await session.commit()
-    changes.record(take_changed(session.sync_session))
-    for callback in session.info.pop(AFTER_COMMIT, ()):
-        callback()
-
-
 async def _rollback(session: AsyncSession) -> None:
     session.info.pop(AFTER_COMMIT, None)
     take_changed(session.sync_session)
+    take_rows(session.sync_session)
     await session.rollback()
 
 
@@ -132,6 +132,25 @@ class Database:
             sync_session_class=ChangeTrackingSession,
             info={CHANGES_KEY: self.changes},
         )
+        self._commit_listeners: list[CommitListener] = []
+
+    def on_commit(self, listener: CommitListener) -> None:
+        """Calls `listener` with the rows of every unit of work that committed, right after
+        its commit and before its response: where a change is recorded, whichever path made
+        it (a router, a service, the command line's own `Database`)."""
+        self._commit_listeners.append(listener)
+
+    async def _commit(self, session: AsyncSession) -> None:
+        # a unit of work that never began a transaction: skip the commit's round trip
+        if session.in_transaction() or session.new or session.dirty or session.deleted:
+            await session.commit()
+        self.changes.record(take_changed(session.sync_session))
+        rows = take_rows(session.sync_session)
+        if rows:
+            for listener in self._commit_listeners:
+                listener(rows)
+        for callback in session.info.pop(AFTER_COMMIT, ()):
+            callback()
 
     @asynccontextmanager
     async def transaction(self) -> AsyncIterator[AsyncSession]:
@@ -139,10 +158,10 @@ class Database:
         async with self.sessionmaker() as session:
             try:
                 yield session
-                await _commit(session, self.changes)
+                await self._commit(session)
             except AppError as exc:
                 if exc.keeps_changes:
-                    await _commit(session, self.changes)
+                    await self._commit(session)
                 else:
                     await _rollback(session)
                 raise

@@ -41,12 +41,6 @@ class Metrics:
             ["kind", "result"],
             registry=self.registry,
         )
-        self.fast_reads = Counter(
-            "marsyard_fast_reads",
-            "Reads answered from the caches before routing, by path",
-            ["path"],
-            registry=self.registry,
-        )
         self.failures = Counter(
             "marsyard_http_failures",
             "Responses with status 5xx by route",

@@ -41,12 +41,6 @@ class Settings(BaseSettings):
     # the session cookie's Secure flag (None: on in production, off otherwise)
     cookie_secure: bool | None = None
     bearer_token_ttl_s: int = Field(default=12 * 3600, gt=0)
-    # how long a read may trust a credential resolved before (0: never); changes made in this
-    # process take effect at once, those of other processes within this
-    credential_cache_s: float = Field(default=5.0, ge=0)
-    # how long a cached answer to a busy read (the mission list) may be served (0: never);
-    # as above, changes made in this process show at once, those of others within this
-    read_cache_s: float = Field(default=5.0, ge=0)
     # after start-up, move what was built so far out of the garbage collector's way
     # (gc.freeze): its full collections then scan only what requests make, and stop being
     # pauses of tens of milliseconds that every request in flight waits on. Tests that build

@@ -82,7 +82,7 @@ async def client(app: FastAPI) -> AsyncIterator[httpx.AsyncClient]:
 @asynccontextmanager
 async def second_app(app: FastAPI, **overrides: object) -> AsyncIterator[FastAPI]:
     """Another app, started, on `app`'s database file (as a second server would be), with
-    settings `overrides` (short cache lifetimes, say)."""
+    settings `overrides`."""
     other = create_app(make_settings(app.state.settings.data_dir, **overrides))
     async with other.router.lifespan_context(other):
         yield other

@@ -1,9 +1,6 @@
-"""What `Database.transaction` records of the tables a unit of work changed, and when; and
-the single flights that concurrent misses share."""
+"""What `Database.transaction` records of the tables a unit of work changed, and when."""
 
 from __future__ import annotations
-
-import asyncio
 
 import pytest
 from fastapi import FastAPI
@@ -14,7 +11,6 @@ from server.classes.models import SchoolClass
 from server.core.changes import begin_mark
 from server.core.database import Database
 from server.core.errors import NotFound
-from server.core.single_flight import SingleFlight
 
 
 @pytest.fixture
@@ -70,70 +66,3 @@ async def test_the_mark_is_taken_when_the_transaction_begins(db: Database) -> No
         # the session's mark stays what it was: whatever it read may predate that commit
         assert begin_mark(session.sync_session) == began
         assert db.changes.changed_since({"classes"}, began or 0)
-
-
-async def test_single_flight_shares_one_run_and_its_failure() -> None:
-    flights: SingleFlight[int] = SingleFlight()
-    runs = 0
-    release = asyncio.Event()
-
-    async def work() -> int:
-        nonlocal runs
-        runs += 1
-        await release.wait()
-        return 42
-
-    waiting = [asyncio.create_task(flights.run("key", work)) for _ in range(5)]
-    await asyncio.sleep(0)
-    release.set()
-    assert await asyncio.gather(*waiting) == [42] * 5
-    assert runs == 1 and len(flights) == 0
-
-    async def fail() -> int:
-        raise ValueError("broken")
-
-    failing = [asyncio.create_task(flights.run("key", fail)) for _ in range(3)]
-    results = await asyncio.gather(*failing, return_exceptions=True)
-    assert all(isinstance(result, ValueError) for result in results)
-    # a later call runs afresh
-    release.set()
-    assert await flights.run("key", work) == 42 and runs == 2
-
-
-async def test_a_cancelled_caller_cancels_neither_the_work_nor_the_others() -> None:
-    flights: SingleFlight[str] = SingleFlight()
-    release = asyncio.Event()
-
-    async def work() -> str:
-        await release.wait()
-        return "done"
-
-    leaver = asyncio.create_task(flights.run("key", work))
-    stayer = asyncio.create_task(flights.run("key", work))
-    await asyncio.sleep(0)
-    leaver.cancel()
-    await asyncio.sleep(0)
-    release.set()
-    assert await stayer == "done"
-    assert leaver.cancelled()
-
-
-async def test_closing_lets_short_runs_finish_and_cancels_the_rest() -> None:
-    flights: SingleFlight[str] = SingleFlight()
-    started = asyncio.Event()
-
-    async def forever() -> str:
-        started.set()
-        await asyncio.Event().wait()
-        return "never"
-
-    async def short() -> str:
-        await asyncio.sleep(0.01)
-        return "done"
-
-    stuck = flights.start("stuck", forever)
-    finishing = flights.start("short", short)
-    await started.wait()
-    await flights.aclose(grace_s=0.2)
-    assert finishing.result() == "done"
-    assert stuck.cancelled() and len(flights) == 0

@@ -25,9 +25,6 @@ async def _age_sessions(app: FastAPI, *, idle: dt.timedelta, age: dt.timedelta) 
         await session.execute(
             update(BrowserSession).values(last_seen_at=now - idle, created_at=now - age)
         )
-    # written behind the API's back, as another process would: the cache would not know for
-    # up to its lifetime, so forget it as that lifetime passing would
-    app.state.credential_cache.clear()
 
 
 async def test_login_sets_httponly_samesite_cookie(

@@ -1,21 +1,15 @@
-"""The mission list is served from the read cache; every change made through the API shows in
-the very next read, changes made behind its back once the cache's lifetime has passed and the
-entry has been read again, and concurrent misses share one query."""
+"""The mission list is read afresh by every request (no answer is cached): every change shows
+in the very next read, whether made through the API, by the database itself (a foreign key)
+or behind the server's back (another process)."""
 
 from __future__ import annotations
 
-import asyncio
-from collections.abc import AsyncIterator
 from typing import Any
 
 import httpx
-import pytest
 from fastapi import FastAPI
 
 from tests.server.conftest import (
-    client_for,
-    second_app,
-    selects_run,
     write_elsewhere,
 )
 from tests.server.domains.conftest import World, mission_body
@@ -27,14 +21,12 @@ async def listed(client: httpx.AsyncClient, world: World, role: str) -> dict[int
     return {item["id"]: item for item in reply.json()["items"]}
 
 
-async def cached_listing(
+async def listed_twice(
     app: FastAPI, client: httpx.AsyncClient, world: World, role: str
 ) -> dict[int, dict[str, Any]]:
-    """Lists twice and checks that the second answer came from the cache."""
+    """Lists twice: a read changes nothing, so the two answers are the same."""
     first = await listed(client, world, role)
-    hits = app.state.read_cache.hits
     assert await listed(client, world, role) == first
-    assert app.state.read_cache.hits == hits + 1
     return first
 
 
@@ -42,18 +34,18 @@ async def test_changes_through_the_api_show_in_the_next_read(
     app: FastAPI, client: httpx.AsyncClient, world: World
 ) -> None:
     teacher, ids = world.headers("teacher"), world.ids
-    before = await cached_listing(app, client, world, "teacher")
+    before = await listed_twice(app, client, world, "teacher")
 
     body = mission_body(ids["mini"], ids["R_idle"], [ids["A"]], title="A new one")
     created = await client.post("/api/missions", json=body, headers=teacher)
     assert created.status_code == 201, created.text
     new_id = created.json()["id"]
-    after_create = await cached_listing(app, client, world, "teacher")
+    after_create = await listed_twice(app, client, world, "teacher")
     assert set(after_create) == set(before) | {new_id}
 
     path = f"/api/missions/{new_id}"
     assert (await client.patch(path, json={"title": "Renamed"}, headers=teacher)).is_success
-    assert (await cached_listing(app, client, world, "teacher"))[new_id]["title"] == "Renamed"
+    assert (await listed_twice(app, client, world, "teacher"))[new_id]["title"] == "Renamed"
 
     assert (await client.delete(path, headers=teacher)).status_code == 204
     assert set(await listed(client, world, "teacher")) == set(before)
@@ -63,8 +55,8 @@ async def test_class_links_and_memberships_move_missions_at_once(
     app: FastAPI, client: httpx.AsyncClient, world: World
 ) -> None:
     ids, teacher = world.ids, world.headers("teacher")
-    assert ids["M_idle"] in await cached_listing(app, client, world, "student")
-    assert ids["M_idle"] not in await cached_listing(app, client, world, "student2")
+    assert ids["M_idle"] in await listed_twice(app, client, world, "student")
+    assert ids["M_idle"] not in await listed_twice(app, client, world, "student2")
 
     moved = await client.patch(
         f"/api/missions/{ids['M_idle']}", json={"class_ids": [ids["B"]]}, headers=teacher
@@ -75,7 +67,7 @@ async def test_class_links_and_memberships_move_missions_at_once(
     assert student2_sees[ids["M_idle"]]["class_ids"] == [ids["B"]]
 
     # leaving class A takes M (A's) out of the student's list
-    assert ids["M"] in await cached_listing(app, client, world, "student")
+    assert ids["M"] in await listed_twice(app, client, world, "student")
     left = await client.delete(f"/api/classes/{ids['A']}/members/{ids['student']}", headers=teacher)
     assert left.status_code == 204, left.text
     assert ids["M"] not in await listed(client, world, "student")
@@ -87,7 +79,7 @@ async def test_rows_the_database_changes_by_itself_count_as_changed(
     """Deleting a user nulls `created_by_id` of their missions through the foreign key
     (ON DELETE SET NULL), with no statement on `missions` at all."""
     ids = world.ids
-    assert (await cached_listing(app, client, world, "teacher"))[ids["MO"]]["created_by_id"] == ids[
+    assert (await listed_twice(app, client, world, "teacher"))[ids["MO"]]["created_by_id"] == ids[
         "owner"
     ]
     gone = await client.delete(f"/api/users/{ids['owner']}", headers=world.headers("teacher"))
@@ -95,49 +87,21 @@ async def test_rows_the_database_changes_by_itself_count_as_changed(
     assert (await listed(client, world, "teacher"))[ids["MO"]]["created_by_id"] is None
 
 
-@pytest.fixture
-async def short_lived_app(app: FastAPI) -> AsyncIterator[FastAPI]:
-    """A second app on the same database file, whose read cache keeps answers 0.3 s."""
-    async with second_app(app, read_cache_s=0.3) as other:
-        yield other
-
-
-async def test_a_change_made_elsewhere_shows_within_the_cache_lifetime(
-    short_lived_app: FastAPI, world: World
-) -> None:
-    async with client_for(short_lived_app) as client:
-        mission = world.ids["M2"]
-        assert (await cached_listing(short_lived_app, client, world, "teacher"))[mission][
-            "title"
-        ] == "Drive to the red ball"
-        # another process (another server, a script) writes the database directly
-        write_elsewhere(
-            short_lived_app, "UPDATE missions SET title = 'Changed elsewhere' WHERE id = ?", mission
-        )
-        assert (await listed(client, world, "teacher"))[mission]["title"] != "Changed elsewhere"
-        # past its lifetime the entry is answered with once more, and read again behind
-        await asyncio.sleep(0.35)
-        await listed(client, world, "teacher")
-        await asyncio.sleep(0.1)
-        assert (await listed(client, world, "teacher"))[mission]["title"] == "Changed elsewhere"
-
-
-async def test_concurrent_misses_share_one_query(
+async def test_a_change_made_elsewhere_shows_in_the_next_read(
     app: FastAPI, client: httpx.AsyncClient, world: World
 ) -> None:
-    with selects_run(app, "missions") as queries:
-        replies = await asyncio.gather(
-            *(client.get("/api/missions", headers=world.headers("teacher")) for _ in range(20))
-        )
-    assert {reply.status_code for reply in replies} == {200}
-    assert len({reply.content for reply in replies}) == 1
-    assert len(queries) == 1, queries
+    mission = world.ids["M2"]
+    listing = await listed_twice(app, client, world, "teacher")
+    assert listing[mission]["title"] == "Drive to the red ball"
+    # another process (another server, a script) writes the database directly
+    write_elsewhere(app, "UPDATE missions SET title = 'Changed elsewhere' WHERE id = ?", mission)
+    assert (await listed(client, world, "teacher"))[mission]["title"] == "Changed elsewhere"
 
 
 async def test_each_caller_gets_their_own_answer(
     app: FastAPI, client: httpx.AsyncClient, world: World
 ) -> None:
-    """The cache key names who asks: one list never leaks into another's."""
+    """One list never leaks into another's."""
     ids = world.ids
     for _ in range(2):
         assert set(await listed(client, world, "student")) == {ids["M"], ids["M_idle"]}
@@ -146,16 +110,3 @@ async def test_each_caller_gets_their_own_answer(
         assert set(await listed(client, world, "observer")) == {ids["M"]}
     paged = await client.get("/api/missions?limit=1", headers=world.headers("teacher"))
     assert len(paged.json()["items"]) == 1
-
-
-async def test_an_entry_past_twice_its_lifetime_is_never_answered_with(
-    short_lived_app: FastAPI, world: World
-) -> None:
-    async with client_for(short_lived_app) as client:
-        mission = world.ids["M2"]
-        await cached_listing(short_lived_app, client, world, "teacher")
-        write_elsewhere(
-            short_lived_app, "UPDATE missions SET title = 'Much later' WHERE id = ?", mission
-        )
-        await asyncio.sleep(0.65)
-        assert (await listed(client, world, "teacher"))[mission]["title"] == "Much later"
