@@ -1,42 +1,41 @@
-"""Benchmark of the REST API: authenticated `GET /api/missions` through a real uvicorn server.
+"""Benchmark of the REST API as a class uses it: every read a page loads and a write mix,
+each beside `/healthz` in the same server, driven from outside.
 
-The server runs in a subprocess on loopback, on a seeded temporary database (a class of 50
-students and the few dozen missions of their teacher); a load generator in another process
-(raw keep-alive HTTP/1.1 over asyncio sockets, so that the client costs little) drives it
-with 50 concurrent connections for a fixed time, each connection a different student (so
-no two share a cached answer or a lookup). A bare FastAPI endpoint returning a constant is
-served and driven the same way in the same run, and the ratio of the two is reported.
-Measured too, to show where the time goes: `GET /api/me` (authentication alone), and the
-mission list with the read and credential caches turned off (every request queries the
-database). Both uvicorn set-ups are measured: `--loop asyncio --http h11` and `--loop
-uvloop --http httptools` (what `marsyard serve` picks when they are installed, as here).
+One `marsyard` server (uvicorn, one process, as `marsyard serve` runs it: uvloop and httptools
+when installed) on a seeded temporary SQLite database: a teacher, a class of 30 students, 40
+missions for the class, a rover, and one student's run with 20 scripts on its link. The server
+holds no response cache (there is none to turn off). The student's bearer token is sent on
+every request.
 
-The mission list is driven two ways. Flat out, each client sends its next request as soon as
-the last is answered: that measures the most the server can answer, but its latencies are
-all queueing (the mean is 50 / throughput, so a p99 of 25 ms would need more than 2,000
-requests/s; the report prints that floor beside the p99). At the target rate, the 50 clients
-together offer 1,000 requests/s, each on a schedule, and each latency counts from when its
-request was due, so a stall also counts against every request it held up: the latency a
-class sees at that load.
+Reads: wrk (Debian's `wrk`), 50 connections on 2 threads, `--seconds` each; each endpoint is
+driven right after `/healthz` is, so that the ratio of the two compares like with like on a
+machine whose other load comes and goes. The endpoints: `/api/me`, `/api/missions`,
+`/api/classes`, a class's members, `/api/users`, `/api/rovers`, `/api/yards`, `/api/runs`,
+one run, its messages. Without wrk the reads are driven by this file's own asyncio client in
+another process, and the report says so (its figures are lower: the client costs more).
 
-Last, the server's own cost of one request, steadier than anything over loopback on a shared
-machine: the app called directly as ASGI (no sockets, no HTTP parsing), in CPU microseconds
-per cached mission list, beside the bare endpoint's.
+Writes: wrk cannot keep a connection's state (which run it started), so the write mix is
+driven by the asyncio client in another process: 50 connections, each on a mission of its
+own with a rover of its own, starting a run, uploading three scripts to it and ending it,
+over and over (five writes a cycle, each a committed unit of work). Beside it: how many
+one-row commits a bare SQLite makes on the same disk at that moment, with the server's
+durability (FULL: an fsync each), since no write can beat that.
 
-Targets: at least 1,000 requests/s at 50 clients flat out, and a p99 of at most 25 ms with
-50 clients offering 1,000 requests/s (on 2 cores shared by the server and the load
-generator).
+Targets (issue 12): every read at 50 connections at least 30% of `/healthz`'s rate (goal
+50%), with a p99 of at most 25 ms; writes at least 500 a second.
 
-Run: `.venv/bin/python bench/api.py [--seconds 5] [--clients 50] [--missions 40] [--json]`.
+Run: `.venv/bin/python bench/api.py [--seconds 4] [--connections 50] [--json]`.
 """
 
 from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -53,28 +52,14 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-TARGET_RPS = 1000.0
+TARGET_SHARE = 0.30
+GOAL_SHARE = 0.50
 TARGET_P99_MS = 25.0
-SETUPS = {"asyncio+h11": ("asyncio", "h11"), "uvloop+httptools": ("uvloop", "httptools")}
+TARGET_WRITES_PER_S = 500.0
+HEALTHZ = "/healthz"
 PORT_RE = re.compile(rb"running on http://127\.0\.0\.1:(\d+)")
-BARE_PATH = "/api/constant"
-MISSIONS_PATH = "/api/missions"
-ME_PATH = "/api/me"  # authentication alone, to show where the time goes
-# the same server with its caches off: what a request costs that queries the database
-UNCACHED = {"MARSYARD_READ_CACHE_S": "0", "MARSYARD_CREDENTIAL_CACHE_S": "0"}
-
-
-def bare_app() -> Any:
-    """The comparison: a FastAPI app with one endpoint returning a constant."""
-    from fastapi import FastAPI
-
-    app = FastAPI()
-
-    @app.get(BARE_PATH)
-    async def constant() -> dict[str, str]:
-        return {"status": "ok"}
-
-    return app
+SCRIPT = "goto 3 1\nface 10\ncapture"
+SCRIPTS_PER_RUN = 3
 
 
 # --- seeding ---------------------------------------------------------------------------
@@ -86,9 +71,15 @@ def _settings(data_dir: Path) -> Any:
     return Settings(data_dir=data_dir, environment="development")
 
 
-async def _seed(data_dir: Path, missions: int, students: int) -> list[str]:
-    """A teacher, a class of `students`, a rover and `missions` missions for the class;
-    returns the students' bearer tokens."""
+@dataclass
+class World:
+    token: str  # the student's
+    class_id: int
+    read_mission_id: int  # the mission of the run whose page is read
+    write_mission_ids: list[int]  # one a connection, each with a rover of its own
+
+
+async def _seed(data_dir: Path, missions: int, classmates: int, writers: int) -> World:
     from server.accounts.models import Role
     from server.accounts.schemas import UserCreate
     from server.accounts.service import create_user, issue_api_token
@@ -110,41 +101,89 @@ async def _seed(data_dir: Path, missions: int, students: int) -> list[str]:
 
         teacher = await new_user("bench-teacher", Role.teacher)
         school_class = await classes.create_class(session, teacher, ClassCreate(name="Bench"))
-        tokens = []
-        for i in range(students):
-            student = await new_user(f"bench-student-{i}", Role.student)
+        students = [await new_user(f"bench-student-{i}", Role.student) for i in range(classmates)]
+        for student in students:
             await classes.add_member(
                 session, teacher, school_class.id, MemberAdd(user_id=student.id)
             )
-            tokens.append(await issue_api_token(session, app.state.settings, student))
         yard = (await yards.list_visible_yards(session, teacher, 0, 1))[0][0]
-        rover, _ = await rovers.register_rover(
-            session, teacher, RoverCreate(name="bench-rover", yard_id=yard.id)
-        )
-        for i in range(missions):
+
+        async def new_rover(name: str) -> int:
+            rover, _ = await rovers.register_rover(
+                session, teacher, RoverCreate(name=name, yard_id=yard.id)
+            )
+            return int(rover.id)
+
+        async def new_mission(title: str, rover_id: int, i: int, kind: str = "script") -> int:
             data = MissionCreate.model_validate(
                 {
-                    "title": f"Mission {i}",
+                    "title": title,
                     "description": "Drive to the landmark and take a picture",
                     "yard_id": yard.id,
-                    "rover_id": rover.id,
-                    "kind": "script" if i % 2 else "teleop",
-                    "uplink_delay_s": float(i),
-                    "downlink_delay_s": float(i),
+                    "rover_id": rover_id,
+                    "kind": kind,
+                    "uplink_delay_s": float(i % 10),
+                    "downlink_delay_s": float(i % 10),
                     "windows": {"up": {"period_s": 600, "open_s": 300}} if i % 3 else None,
                     "class_ids": [school_class.id],
                 }
             )
-            await missions_service.create_mission(session, teacher, data)
-        return tokens
+            return int((await missions_service.create_mission(session, teacher, data)).id)
+
+        # the listed missions share one rover; the run that is read is on the first
+        shared_rover = await new_rover("bench-rover")
+        read_mission = await new_mission("Mission 0", shared_rover, 0)
+        for i in range(1, missions):
+            await new_mission(f"Mission {i}", shared_rover, i, "teleop" if i % 2 else "script")
+        write_missions = [
+            await new_mission(f"Writing {i}", await new_rover(f"bench-writer-{i}"), i)
+            for i in range(writers)
+        ]
+        token = await issue_api_token(session, app.state.settings, students[0])
+        return World(token, school_class.id, read_mission, write_missions)
 
 
-def seed(data_dir: Path, missions: int, students: int) -> list[str]:
+def seed(data_dir: Path, missions: int = 40, classmates: int = 30, writers: int = 50) -> World:
     from server.core.migrate import upgrade_to_head
 
     data_dir.mkdir(parents=True, exist_ok=True)
     upgrade_to_head(_settings(data_dir).resolved_database_url)
-    return asyncio.run(_seed(data_dir, missions, students))
+    return asyncio.run(_seed(data_dir, missions, classmates, writers))
+
+
+def start_read_run(port: int, world: World, scripts: int = 20) -> int:
+    """The student's run whose page is read, with `scripts` scripts on its uplink."""
+    import httpx
+
+    headers = {"Authorization": f"Bearer {world.token}"}
+    with httpx.Client(base_url=f"http://127.0.0.1:{port}", headers=headers) as client:
+        started = client.post(f"/api/missions/{world.read_mission_id}/runs")
+        started.raise_for_status()
+        run_id = int(started.json()["id"])
+        for _ in range(scripts):
+            client.post(f"/api/runs/{run_id}/script", json={"text": SCRIPT}).raise_for_status()
+        deadline = time.monotonic() + 30  # the link's group writer stores them in a moment
+        while time.monotonic() < deadline:
+            listed = client.get(f"/api/runs/{run_id}/messages").json()
+            if listed["total"] >= scripts:
+                return run_id
+            time.sleep(0.05)
+    raise SystemExit("bench/api.py: the run's scripts were never listed")
+
+
+def read_paths(world: World, run_id: int) -> dict[str, str]:
+    return {
+        "me": "/api/me",
+        "missions": "/api/missions",
+        "classes": "/api/classes",
+        "class members": f"/api/classes/{world.class_id}/members",
+        "users": "/api/users",
+        "rovers": "/api/rovers",
+        "yards": "/api/yards",
+        "runs": "/api/runs",
+        "a run": f"/api/runs/{run_id}",
+        "its messages": f"/api/runs/{run_id}/messages",
+    }
 
 
 # --- the server ------------------------------------------------------------------------
@@ -164,32 +203,26 @@ class Server:
             self.process.wait()
 
 
-def start_server(
-    target: str, data_dir: Path, loop: str, http: str, extra_env: dict[str, str] | None = None
-) -> Server:
+def start_server(data_dir: Path) -> Server:
     """uvicorn in a subprocess on a free loopback port (it binds port 0 and logs the port)."""
     command = [
         sys.executable,
         "-m",
         "uvicorn",
         "--factory",
-        target,
+        "server.app:create_app",
         "--app-dir",
         str(ROOT),
         "--host",
         "127.0.0.1",
         "--port",
         "0",
-        "--loop",
-        loop,
-        "--http",
-        http,
         "--no-access-log",
         "--log-level",
         "info",
     ]
     env = os.environ | {"MARSYARD_DATA_DIR": str(data_dir), "PYTHONPATH": str(ROOT)}
-    env |= extra_env or {}
+    env |= {"MARSYARD_ENVIRONMENT": "development"}
     process = subprocess.Popen(
         command, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
@@ -210,102 +243,145 @@ def start_server(
     raise SystemExit(f"bench/api.py: the server did not start:\n{seen.decode(errors='replace')}")
 
 
-# --- the load generator (runs in its own process) --------------------------------------
+# --- reads with wrk --------------------------------------------------------------------
+
+_WRK_RATE = re.compile(r"Requests/sec:\s+([\d.]+)")
+_WRK_P = re.compile(r"^\s+(50|99)%\s+([\d.]+)(us|ms|s)\s*$", re.MULTILINE)
+_WRK_NON_2XX = re.compile(r"Non-2xx or 3xx responses:\s+(\d+)")
+_WRK_ERRORS = re.compile(r"Socket errors:.*?(\d+), write (\d+), timeout (\d+)")
+_WRK_TOTAL = re.compile(r"(\d+) requests in")
+_UNIT_MS = {"us": 0.001, "ms": 1.0, "s": 1000.0}
 
 
-async def _client(
-    port: int,
-    request: bytes,
-    warm_until: float,
-    deadline: float,
-    latencies: list[float],
-    counts: dict[str, int],
-    interval: float | None,
-    first_due: float,
-) -> tuple[int, int]:
-    """One keep-alive connection; returns (ok, errors). With no `interval` it sends each
-    request as soon as the last is answered; with one, a request every `interval` seconds
-    from `first_due`, and each latency counts from when its request was due, so a slow answer
-    also counts against the requests it held up (no coordinated omission)."""
+def wrk(port: int, path: str, token: str, connections: int, seconds: float) -> dict[str, Any]:
+    command = [
+        "wrk",
+        "-t2",
+        f"-c{connections}",
+        f"-d{max(1, round(seconds))}s",
+        "--latency",
+        "-H",
+        f"Authorization: Bearer {token}",
+        f"http://127.0.0.1:{port}{path}",
+    ]
+    out = subprocess.run(command, capture_output=True, text=True, check=True, timeout=120).stdout
+    rate = _WRK_RATE.search(out)
+    percentiles = {p: float(v) * _UNIT_MS[unit] for p, v, unit in _WRK_P.findall(out)}
+    if rate is None or "99" not in percentiles:
+        raise SystemExit(f"bench/api.py: could not read wrk's report:\n{out}")
+    non_2xx = _WRK_NON_2XX.search(out)
+    socket_errors = _WRK_ERRORS.search(out)
+    total = _WRK_TOTAL.search(out)
+    return {
+        "requests_per_s": round(float(rate.group(1)), 1),
+        "p50_ms": round(percentiles["50"], 2),
+        "p99_ms": round(percentiles["99"], 2),
+        "requests": int(total.group(1)) if total else 0,
+        "errors": (int(non_2xx.group(1)) if non_2xx else 0)
+        + (sum(int(n) for n in socket_errors.groups()) if socket_errors else 0),
+    }
+
+
+# --- the asyncio load generator (runs in its own process) ------------------------------
+
+
+def _request(method: str, path: str, port: int, token: str, body: bytes = b"") -> bytes:
+    head = (
+        f"{method} {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n"
+        f"Authorization: Bearer {token}\r\nAccept: application/json\r\n"
+    )
+    if method != "GET":
+        head += f"Content-Type: application/json\r\nContent-Length: {len(body)}\r\n"
+    return (head + "\r\n").encode() + body
+
+
+async def _exchange(
+    reader: asyncio.StreamReader, writer: asyncio.StreamWriter, request: bytes
+) -> tuple[int, bytes]:
+    writer.write(request)
+    head = await reader.readuntil(b"\r\n\r\n")
+    length = 0
+    for line in head.split(b"\r\n")[1:]:
+        name, _, value = line.partition(b":")
+        if name.strip().lower() == b"content-length":
+            length = int(value)
+    return int(head[9:12]), await reader.readexactly(length)
+
+
+class _Tally:
+    def __init__(self, warm_until: float) -> None:
+        self.warm_until = warm_until
+        self.latencies: list[float] = []
+        self.ok = self.errors = 0
+
+    def note(self, start: float, status: int) -> None:
+        if start < self.warm_until:
+            return
+        self.latencies.append(time.perf_counter() - start)
+        if 200 <= status < 300:
+            self.ok += 1
+        else:
+            self.errors += 1
+
+
+async def _reader_client(port: int, request: bytes, tally: _Tally, deadline: float) -> None:
     reader, writer = await asyncio.open_connection("127.0.0.1", port)
-    ok = errors = 0
-    due = first_due
     try:
-        while True:
-            if interval is None:
-                start = time.perf_counter()
-            else:
-                start, due = due, due + interval
-                if start < deadline and start > time.perf_counter():
-                    await asyncio.sleep(start - time.perf_counter())
-            if start >= deadline:
-                break
-            counts["all"] += 1
-            writer.write(request)
-            head = await reader.readuntil(b"\r\n\r\n")
-            length = 0
-            for line in head.split(b"\r\n")[1:]:
-                name, _, value = line.partition(b":")
-                if name.strip().lower() == b"content-length":
-                    length = int(value)
-            await reader.readexactly(length)
-            if start >= warm_until:
-                latencies.append(time.perf_counter() - start)
-                if head.startswith(b"HTTP/1.1 200"):
-                    ok += 1
-                else:
-                    errors += 1
+        while (start := time.perf_counter()) < deadline:
+            status, _ = await _exchange(reader, writer, request)
+            tally.note(start, status)
     finally:
         writer.close()
-    return ok, errors
 
 
-async def _load(
-    port: int,
-    path: str,
-    tokens: list[str],
-    clients: int,
-    warmup: float,
-    seconds: float,
-    rate: float | None,
-) -> dict:
-    requests = [
-        (
-            f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n"
-            f"Authorization: Bearer {token}\r\nAccept: application/json\r\n\r\n"
-        ).encode()
-        for token in tokens
-    ]
-    latencies: list[float] = []
-    counts = {"all": 0}
+async def _writer_client(
+    port: int, token: str, mission_id: int, tally: _Tally, deadline: float
+) -> None:
+    """Start a run on the connection's own mission, upload scripts to it, end it; again."""
+    reader, writer = await asyncio.open_connection("127.0.0.1", port)
+    script = json.dumps({"text": SCRIPT}).encode()
+    try:
+        while time.perf_counter() < deadline:
+            start = time.perf_counter()
+            start_run = _request("POST", f"/api/missions/{mission_id}/runs", port, token, b"{}")
+            status, body = await _exchange(reader, writer, start_run)
+            tally.note(start, status)
+            if status != 201:
+                raise SystemExit(f"bench/api.py: starting a run answered {status}: {body!r}")
+            run_id = json.loads(body)["id"]
+            for _ in range(SCRIPTS_PER_RUN):
+                start = time.perf_counter()
+                upload = _request("POST", f"/api/runs/{run_id}/script", port, token, script)
+                status, _ = await _exchange(reader, writer, upload)
+                tally.note(start, status)
+            start = time.perf_counter()
+            end = _request("POST", f"/api/runs/{run_id}/end", port, token, b"")
+            status, _ = await _exchange(reader, writer, end)
+            tally.note(start, status)
+    finally:
+        writer.close()
+
+
+async def _load(args: argparse.Namespace) -> dict[str, Any]:
     begin = time.perf_counter()
-    warm_until = begin + warmup
-    deadline = warm_until + seconds
-    # at a rate, each client sends rate / clients requests a second, the clients evenly
-    # staggered
-    interval = clients / rate if rate else None
-    results = await asyncio.gather(
-        *(
-            _client(
-                port,
-                requests[i % len(requests)],
-                warm_until,
-                deadline,
-                latencies,
-                counts,
-                interval,
-                begin + (interval or 0.0) * i / clients,
-            )
-            for i in range(clients)
-        )
-    )
-    measured = time.perf_counter() - warm_until
+    tally = _Tally(begin + args.warmup)
+    deadline = tally.warm_until + args.seconds
+    if args.mission_ids:
+        missions = [int(m) for m in args.mission_ids.split(",")]
+        clients = [
+            _writer_client(args.port, args.token, mission, tally, deadline) for mission in missions
+        ]
+    else:
+        request = _request("GET", args.path, args.port, args.token)
+        clients = [
+            _reader_client(args.port, request, tally, deadline) for _ in range(args.connections)
+        ]
+    await asyncio.gather(*clients)
     return {
-        "ok": sum(r[0] for r in results),
-        "errors": sum(r[1] for r in results),
-        "seconds": measured,
-        "all_requests": counts["all"],
-        "latencies_ms": [round(x * 1000, 4) for x in latencies],
+        "ok": tally.ok,
+        "errors": tally.errors,
+        "seconds": time.perf_counter() - tally.warm_until,
+        "latencies_ms": [round(x * 1000, 4) for x in tally.latencies],
     }
 
 
@@ -316,277 +392,196 @@ def loadgen_main(args: argparse.Namespace) -> None:
         uvloop.install()
     except ImportError:  # the plain loop only makes the client a little dearer
         pass
-    result = asyncio.run(
-        _load(
-            args.port,
-            args.path,
-            args.tokens.split(","),
-            args.clients,
-            args.warmup,
-            args.seconds,
-            args.rate,
-        )
-    )
-    # to a file: a run's latencies come to a few hundred kilobytes, and through a pipe they
-    # once arrived cut off at 64 KiB
-    Path(args.out).write_text(json.dumps(result))
+    # to a file: a run's latencies come to a few hundred kilobytes
+    Path(args.out).write_text(json.dumps(asyncio.run(_load(args))))
 
 
 def drive(
-    server: Server,
-    path: str,
-    tokens: list[str],
-    clients: int,
-    warmup: float,
+    port: int,
+    token: str,
     seconds: float,
-    rate: float | None = None,
-) -> dict:
-    """Runs the load generator in a subprocess against `server`, its clients as fast as
-    they are answered or, with `rate`, sending that many requests a second in all; returns
-    the figures.
-
-    `server_cpu_ms` is the server process's CPU time per request (warm-up included): less
-    sensitive than throughput to other load on the machine."""
+    *,
+    path: str | None = None,
+    connections: int = 50,
+    mission_ids: list[int] | None = None,
+) -> dict[str, Any]:
+    """The asyncio load generator in a subprocess: reads of `path` on `connections`
+    connections, or the write mix, a connection for each of `mission_ids`."""
     import numpy as np
-    import psutil
-
-    port = server.port
-    process = psutil.Process(server.process.pid)
-    before = process.cpu_times()
 
     command = [
         sys.executable,
         str(Path(__file__).resolve()),
         "--loadgen",
-        "--port",
-        str(port),
-        "--path",
-        path,
-        # one argument with "=": a token may begin with "-", which argparse would take for
-        # an option
-        "--tokens=" + ",".join(tokens),
-        "--clients",
-        str(clients),
-        "--warmup",
-        str(warmup),
-        "--seconds",
-        str(seconds),
+        f"--port={port}",
+        f"--token={token}",  # with "=": a token may begin with "-"
+        f"--seconds={seconds}",
+        f"--connections={connections}",
+        "--warmup=1",
     ]
-    if rate:
-        command += ["--rate", str(rate)]
+    command += [f"--path={path}"] if path else []
+    command += ["--mission-ids=" + ",".join(map(str, mission_ids))] if mission_ids else []
     with tempfile.TemporaryDirectory(prefix="marsyard-loadgen-") as tmp:
         out = Path(tmp) / "figures.json"
-        subprocess.run([*command, "--out", str(out)], check=True, timeout=warmup + seconds + 120)
-        after = process.cpu_times()
+        subprocess.run([*command, f"--out={out}"], check=True, timeout=seconds + 120)
         raw = json.loads(out.read_text())
-    cpu_s = (after.user + after.system) - (before.user + before.system)
     latencies = np.asarray(raw["latencies_ms"])
     count = raw["ok"] + raw["errors"]
     p50, p99 = (float(np.percentile(latencies, q)) if count else float("nan") for q in (50, 99))
-    requests_per_s = count / raw["seconds"]
     return {
-        "requests_per_s": round(requests_per_s, 1),
+        "requests_per_s": round(count / raw["seconds"], 1),
         "p50_ms": round(p50, 2),
         "p99_ms": round(p99, 2),
-        # closed loop: the mean latency can be no less than clients / throughput
-        "latency_floor_ms": (
-            round(1000 * clients / requests_per_s, 2) if count and not rate else None
-        ),
         "requests": count,
         "errors": raw["errors"],
-        "server_cpu_ms": round(1000 * cpu_s / max(raw["all_requests"], 1), 3),
     }
-
-
-# --- the cost of one request, in process ------------------------------------------------
-
-
-def _asgi_scope(path: str, token: str) -> dict[str, Any]:
-    return {
-        "type": "http",
-        "asgi": {"version": "3.0"},
-        "http_version": "1.1",
-        "method": "GET",
-        "scheme": "http",
-        "path": path,
-        "raw_path": path.encode(),
-        "query_string": b"",
-        "root_path": "",
-        "headers": [(b"host", b"bench"), (b"authorization", f"Bearer {token}".encode())],
-        "client": ("127.0.0.1", 1),
-        "server": ("127.0.0.1", 80),
-        "state": {},
-    }
-
-
-async def _asgi_cost(app: Any, path: str, token: str, requests: int) -> float:
-    """Median CPU microseconds per request of `app`, called directly (no sockets, no HTTP
-    parsing), over five rounds of `requests`."""
-
-    async def receive() -> dict[str, Any]:
-        return {"type": "http.request", "body": b"", "more_body": False}
-
-    statuses: list[int] = []
-
-    async def send(message: dict[str, Any]) -> None:
-        if message["type"] == "http.response.start":
-            statuses.append(message["status"])
-
-    scope = _asgi_scope(path, token)
-    rounds = []
-    for _ in range(6):  # the first round warms the caches up
-        start = time.process_time()
-        for _ in range(requests):
-            await app(dict(scope), receive, send)
-        rounds.append((time.process_time() - start) / requests * 1e6)
-    if set(statuses) != {200}:
-        raise SystemExit(f"bench/api.py: {path} answered {sorted(set(statuses))}")
-    return float(sorted(rounds[1:])[2])
-
-
-async def _asgi_costs(data_dir: Path, token: str, requests: int) -> dict[str, float]:
-    from server.app import create_app
-
-    app = create_app(_settings(data_dir))
-    async with app.router.lifespan_context(app):
-        missions = await _asgi_cost(app, MISSIONS_PATH, token, requests)
-        bare = await _asgi_cost(bare_app(), BARE_PATH, token, requests)
-    return {"missions_us": round(missions, 1), "bare_us": round(bare, 1)}
-
-
-def asgi_costs(data_dir: Path, token: str, requests: int = 2000) -> dict[str, float]:
-    """What one cached mission list costs the server beside the bare endpoint, in process:
-    steadier than the figures over loopback on a shared machine."""
-    try:
-        import uvloop
-
-        runner = uvloop.run
-    except ImportError:
-        runner = asyncio.run
-    costs = runner(_asgi_costs(data_dir, token, requests))
-    costs["ratio"] = round(costs["missions_us"] / costs["bare_us"], 2)
-    return costs
 
 
 # --- the run ---------------------------------------------------------------------------
 
 
-def check_answer(port: int, token: str, missions: int) -> None:
-    """The measured endpoint really answers the seeded list (a 401 or 500 is not a figure)."""
-    import httpx
+def disk_commits_per_s(data_dir: Path, commits: int = 200) -> dict[str, Any]:
+    """How many one-row commits a second SQLite makes in `data_dir` now, with the server's
+    durability (`sqlite_synchronous`, FULL by default: an fsync a commit). Every write is at
+    least one commit, so this bounds the write mix on this disk at this moment."""
+    import sqlite3
 
-    reply = httpx.get(
-        f"http://127.0.0.1:{port}{MISSIONS_PATH}", headers={"Authorization": f"Bearer {token}"}
-    )
-    if reply.status_code != 200 or reply.json()["total"] != missions:
-        raise SystemExit(f"bench/api.py: GET {MISSIONS_PATH} answered {reply.status_code}")
+    synchronous = _settings(data_dir).sqlite_synchronous
+    path = data_dir / "disk-check.db"
+    with contextlib.closing(sqlite3.connect(path, isolation_level=None)) as conn:
+        conn.execute("PRAGMA journal_mode=WAL")
+        conn.execute(f"PRAGMA synchronous={synchronous}")
+        conn.execute("CREATE TABLE t (x INTEGER)")
+        start = time.perf_counter()
+        for i in range(commits):
+            conn.execute("BEGIN")
+            conn.execute("INSERT INTO t VALUES (?)", (i,))
+            conn.execute("COMMIT")
+        elapsed = time.perf_counter() - start
+    for leftover in data_dir.glob("disk-check.db*"):
+        leftover.unlink()
+    return {"synchronous": synchronous, "commits_per_s": round(commits / elapsed, 1)}
+
+
+def _share(figure: dict[str, Any], healthz: dict[str, Any]) -> float:
+    """`figure`'s rate as a share of `/healthz`'s (0 if /healthz answered nothing at all)."""
+    if healthz["requests_per_s"] <= 0:
+        return 0.0
+    return round(figure["requests_per_s"] / healthz["requests_per_s"], 3)
 
 
 def measure(args: argparse.Namespace) -> dict[str, Any]:
+    generator = "wrk" if shutil.which("wrk") else "asyncio"
     figures: dict[str, Any] = {
-        "clients": args.clients,
-        "missions": args.missions,
+        "connections": args.connections,
         "seconds": args.seconds,
-        "target_requests_per_s": TARGET_RPS,
-        "target_p99_ms": TARGET_P99_MS,
-        "setups": {},
+        "read_generator": generator,
+        "write_generator": "asyncio",
+        "targets": {
+            "share_of_healthz": TARGET_SHARE,
+            "goal_share_of_healthz": GOAL_SHARE,
+            "p99_ms": TARGET_P99_MS,
+            "writes_per_s": TARGET_WRITES_PER_S,
+        },
+        "reads": {},
     }
     with tempfile.TemporaryDirectory(prefix="marsyard-bench-") as tmp:
         data_dir = Path(tmp) / "data"
-        tokens = seed(data_dir, args.missions, args.clients)
-        for name, (loop, http) in SETUPS.items():
-            setup: dict[str, Any] = {}
-            for label, target, path, extra_env, rate in (
-                ("bare", "bench.api:bare_app", BARE_PATH, None, None),
-                ("me", "server.app:create_app", ME_PATH, None, None),
-                ("missions", "server.app:create_app", MISSIONS_PATH, None, None),
-                ("missions_at_rate", "server.app:create_app", MISSIONS_PATH, None, TARGET_RPS),
-                ("missions_uncached", "server.app:create_app", MISSIONS_PATH, UNCACHED, None),
-            ):
-                server = start_server(target, data_dir, loop, http, extra_env)
-                try:
-                    if label.startswith("missions"):
-                        check_answer(server.port, tokens[0], args.missions)
-                    setup[label] = drive(
-                        server, path, tokens, args.clients, args.warmup, args.seconds, rate
-                    )
-                finally:
-                    server.stop()
-            setup["ratio"] = round(
-                setup["missions"]["requests_per_s"] / setup["bare"]["requests_per_s"], 3
+        world = seed(data_dir, writers=args.connections)
+        server = start_server(data_dir)
+        try:
+            run_id = start_read_run(server.port, world)
+
+            def load(path: str) -> dict[str, Any]:
+                if generator == "wrk":
+                    return wrk(server.port, path, world.token, args.connections, args.seconds)
+                return drive(
+                    server.port, world.token, args.seconds, path=path, connections=args.connections
+                )
+
+            load(HEALTHZ)  # warm-up: the server's first requests build what later ones reuse
+            for name, path in read_paths(world, run_id).items():
+                healthz, read = load(HEALTHZ), load(path)
+                read["path"] = path
+                read["healthz_per_s"] = healthz["requests_per_s"]
+                read["share"] = _share(read, healthz)
+                read["meets_target"] = (
+                    read["share"] >= TARGET_SHARE
+                    and read["p99_ms"] <= TARGET_P99_MS
+                    and read["errors"] == 0
+                )
+                figures["reads"][name] = read
+            healthz = load(HEALTHZ)
+            writes = drive(
+                server.port, world.token, args.seconds, mission_ids=world.write_mission_ids
             )
-            figures["setups"][name] = setup
-        figures["in_process"] = asgi_costs(data_dir, tokens[0])
-    figures["meets_targets"] = any(meets_targets(setup) for setup in figures["setups"].values())
-    return figures
-
-
-def meets_targets(setup: dict[str, Any]) -> bool:
-    """At least 1,000 requests/s with clients as fast as they are answered, and a p99 of at
-    most 25 ms with 1,000 requests/s offered (all answered, in time, without errors)."""
-    flat_out, at_rate = setup["missions"], setup["missions_at_rate"]
-    return (
-        flat_out["requests_per_s"] >= TARGET_RPS
-        and at_rate["requests_per_s"] >= 0.98 * TARGET_RPS
-        and at_rate["p99_ms"] <= TARGET_P99_MS
-        and flat_out["errors"] == at_rate["errors"] == 0
+            writes["healthz_per_s"] = healthz["requests_per_s"]
+            writes["share"] = _share(writes, healthz)
+            writes["meets_target"] = (
+                writes["requests_per_s"] >= TARGET_WRITES_PER_S and writes["errors"] == 0
+            )
+            figures["writes"] = writes
+            figures["disk"] = disk_commits_per_s(data_dir)
+        finally:
+            server.stop()
+    figures["meets_targets"] = figures["writes"]["meets_target"] and all(
+        read["meets_target"] for read in figures["reads"].values()
     )
+    return figures
 
 
 def report(figures: dict[str, Any]) -> None:
     print(
-        f"GET {MISSIONS_PATH}, {figures['missions']} missions, {figures['clients']} keep-alive"
-        f" clients, each a student with a bearer token of their own, {figures['seconds']} s each"
+        f"one server process, SQLite, no response cache; {figures['connections']} connections,"
+        f" one student's bearer token, {figures['seconds']} s each"
     )
-    for name, setup in figures["setups"].items():
-        missions, at_rate = setup["missions"], setup["missions_at_rate"]
-        print(f"  uvicorn {name}:")
+    if figures["read_generator"] != "wrk":
         print(
-            f"    missions, clients flat out: {missions['requests_per_s']:8.0f} req/s"
-            f" (target >= {TARGET_RPS:.0f})   p50 {missions['p50_ms']:6.2f} ms"
-            f"   p99 {missions['p99_ms']:6.2f} ms (mean floor {missions['latency_floor_ms']:.1f})"
-            f"   errors {missions['errors']}"
-            f"   server CPU {missions['server_cpu_ms']:.2f} ms/request"
+            "  wrk is not installed (Debian: apt-get install wrk): the reads are driven by this"
+            " file's asyncio client instead, which costs more than wrk"
         )
-        print(
-            f"    missions, {TARGET_RPS:.0f} req/s offered: {at_rate['requests_per_s']:8.0f} req/s"
-            f"   p50 {at_rate['p50_ms']:6.2f} ms   p99 {at_rate['p99_ms']:6.2f} ms"
-            f" (target <= {TARGET_P99_MS:.0f})   errors {at_rate['errors']}"
-            f"   server CPU {at_rate['server_cpu_ms']:.2f} ms/request"
-        )
-        for label, title in (
-            ("missions_uncached", "missions, caches off"),
-            ("me", f"GET {ME_PATH} (authentication alone)"),
-            ("bare", "bare constant"),
-        ):
-            figure = setup[label]
-            print(
-                f"    {title}: {figure['requests_per_s']:8.0f} req/s"
-                f"   p50 {figure['p50_ms']:6.2f} ms   p99 {figure['p99_ms']:6.2f} ms"
-                f"   server CPU {figure['server_cpu_ms']:.2f} ms/request"
-            )
-        print(f"    ratio missions / bare: {setup['ratio']:.2f}")
-    costs = figures["in_process"]
     print(
-        f"  in process, CPU per request: cached mission list {costs['missions_us']:.0f} us,"
-        f" bare constant {costs['bare_us']:.0f} us (x{costs['ratio']:.2f})"
+        f"  reads by {figures['read_generator']}; each after /healthz, with its share of"
+        f" /healthz's rate (target >= {TARGET_SHARE:.0%}, goal {GOAL_SHARE:.0%}) and its p99"
+        f" (target <= {TARGET_P99_MS:.0f} ms)"
+    )
+    for name, read in figures["reads"].items():
+        mark = "ok " if read["meets_target"] else "SHORT"
+        print(
+            f"  {mark} {name:13s} {read['requests_per_s']:8.0f} req/s"
+            f"  share {read['share']:5.2f} (/healthz {read['healthz_per_s']:6.0f})"
+            f"  p50 {read['p50_ms']:6.2f} ms  p99 {read['p99_ms']:6.2f} ms"
+            f"  errors {read['errors']}"
+        )
+    writes = figures["writes"]
+    mark = "ok " if writes["meets_target"] else "SHORT"
+    print(
+        f"  {mark} writes (run start, {SCRIPTS_PER_RUN} script uploads, run end; asyncio client)"
+        f" {writes['requests_per_s']:6.0f}/s (target >= {TARGET_WRITES_PER_S:.0f})"
+        f"  share {writes['share']:5.2f} (/healthz {writes['healthz_per_s']:6.0f})"
+        f"  p50 {writes['p50_ms']:6.2f} ms  p99 {writes['p99_ms']:6.2f} ms"
+        f"  errors {writes['errors']}"
+    )
+    disk = figures["disk"]
+    print(
+        f"  the disk, meanwhile: {disk['commits_per_s']:.0f} one-row commits/s by one bare"
+        f" SQLite writer (synchronous {disk['synchronous']}), the ceiling of any write"
     )
     print(f"  meets the targets: {'yes' if figures['meets_targets'] else 'no'}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--clients", type=int, default=50)
-    parser.add_argument("--seconds", type=float, default=5.0, help="measured per server")
-    parser.add_argument("--warmup", type=float, default=1.0)
-    parser.add_argument("--missions", type=int, default=40)
+    parser.add_argument("--connections", type=int, default=50)
+    parser.add_argument("--seconds", type=float, default=4.0, help="measured per endpoint")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     # the load generator's own arguments (it is this file, run as a subprocess)
     parser.add_argument("--loadgen", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--port", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--path", help=argparse.SUPPRESS)
-    parser.add_argument("--tokens", help=argparse.SUPPRESS)
-    parser.add_argument("--rate", type=float, help=argparse.SUPPRESS)
+    parser.add_argument("--token", help=argparse.SUPPRESS)
+    parser.add_argument("--mission-ids", help=argparse.SUPPRESS)
+    parser.add_argument("--warmup", type=float, default=1.0, help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.loadgen:

@@ -9,10 +9,10 @@ from __future__ import annotations
 import datetime as dt
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
-from typing import Any
+from typing import Any, Literal
 
 import orjson
-from sqlalchemy import DateTime, MetaData, event
+from sqlalchemy import DateTime, MetaData, event, make_url
 from sqlalchemy.engine import Dialect
 from sqlalchemy.ext.asyncio import (
     AsyncEngine,
@@ -23,6 +23,7 @@ from sqlalchemy.ext.asyncio import (
 from sqlalchemy.orm import DeclarativeBase
 from sqlalchemy.types import TypeDecorator
 
+from server.core import sqlite_driver as sqlite_driver_module
 from server.core.changes import (
     CHANGES_KEY,
     ChangedRow,
@@ -71,6 +72,9 @@ def utcnow() -> dt.datetime:
     return dt.datetime.now(dt.UTC)
 
 
+SQLITE_BUSY_TIMEOUT_MS = 5000
+
+
 def _configure_sqlite(engine: AsyncEngine, synchronous: str) -> None:
     @event.listens_for(engine.sync_engine, "connect")
     def _on_connect(dbapi_connection: Any, _record: Any) -> None:
@@ -78,7 +82,7 @@ def _configure_sqlite(engine: AsyncEngine, synchronous: str) -> None:
         cursor.execute("PRAGMA journal_mode=WAL")
         cursor.execute(f"PRAGMA synchronous={synchronous}")
         cursor.execute("PRAGMA foreign_keys=ON")
-        cursor.execute("PRAGMA busy_timeout=5000")
+        cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
         cursor.close()
 
 
@@ -86,7 +90,21 @@ def _json_dumps(value: Any) -> str:
     return orjson.dumps(value).decode()
 
 
-def make_engine(url: str, *, sqlite_synchronous: str = "FULL", echo: bool = False) -> AsyncEngine:
+SqliteDriver = Literal["inline", "aiosqlite"]
+SQLITE_POOL_SIZE = 32
+SQLITE_POOL_MAX = 256
+
+
+def make_engine(
+    url: str,
+    *,
+    sqlite_synchronous: str = "FULL",
+    sqlite_driver: SqliteDriver = "inline",
+    echo: bool = False,
+) -> AsyncEngine:
+    """The async engine for `url`. SQLite goes through `server.core.sqlite_driver` (reads on
+    the event loop, no thread hand-off), or with `sqlite_driver="aiosqlite"` through aiosqlite
+    itself (a hand-off on every call: bench/db_paths.py compares the two)."""
     is_sqlite = url.startswith("sqlite")
     # JSON columns through orjson: several times faster than json, on every mission row
     kwargs: dict[str, Any] = {
@@ -94,8 +112,22 @@ def make_engine(url: str, *, sqlite_synchronous: str = "FULL", echo: bool = Fals
         "json_serializer": _json_dumps,
         "json_deserializer": orjson.loads,
     }
+    database = make_url(url).database
     if not is_sqlite:
         kwargs["pool_pre_ping"] = True
+    elif database and database != ":memory:":  # (in memory: one connection, shared)
+        # a request holds its connection from its credential to its commit, and some take a
+        # second for a unit of work of their own (the link's hub): a pool of 5 + 10 ran dry
+        # at 50 concurrent writes and every request waited on it. A SQLite connection costs a
+        # file handle (and, used for a write, a thread), so many are kept and more allowed
+        kwargs["pool_size"] = SQLITE_POOL_SIZE
+        kwargs["max_overflow"] = SQLITE_POOL_MAX - SQLITE_POOL_SIZE
+    if is_sqlite and sqlite_driver == "inline":
+        kwargs["async_creator"] = sqlite_driver_module.connector(
+            database or ":memory:",
+            uri=make_url(url).query.get("uri") == "true",
+            busy_timeout_s=SQLITE_BUSY_TIMEOUT_MS / 1000,
+        )
     engine = create_async_engine(url, **kwargs)
     if is_sqlite:
         _configure_sqlite(engine, sqlite_synchronous)

@@ -2,11 +2,9 @@
 
 In-process only. `notify` runs once the change has committed and before its response is sent,
 so nothing this process answers afterwards rests on the old credentials:
-- an open socket's listener re-checks its credential against the database and closes the
-  socket if it no longer holds;
-- a cached credential (see `server.accounts.credential_cache`) read before the change is
-  dropped.
-Other processes learn of a change by their timers: sockets re-check, caches expire.
+an open socket's listener re-checks its credential against the database and closes the
+socket if it no longer holds. `server.accounts.revoking` notifies from the commit itself.
+Other processes learn of a change by their timers: sockets re-check.
 """
 
 from __future__ import annotations
