@@ -437,6 +437,69 @@ def drive(
     }
 
 
+# --- the cost of one request, in process ------------------------------------------------
+
+
+def _asgi_scope(path: str, token: str) -> dict[str, Any]:
+    return {
+        "type": "http",
+        "asgi": {"version": "3.0"},
+        "http_version": "1.1",
+        "method": "GET",
+        "scheme": "http",
+        "path": path,
+        "raw_path": path.encode(),
+        "query_string": b"",
+        "root_path": "",
+        "headers": [(b"host", b"bench"), (b"authorization", f"Bearer {token}".encode())],
+        "client": ("127.0.0.1", 1),
+        "server": ("127.0.0.1", 80),
+        "state": {},
+    }
+
+
+async def _asgi_costs(data_dir: Path, token: str, paths: dict[str, str], requests: int) -> dict:
+    from server.app import create_app
+
+    async def receive() -> dict[str, Any]:
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    statuses: list[int] = []
+
+    async def send(message: dict[str, Any]) -> None:
+        if message["type"] == "http.response.start":
+            statuses.append(message["status"])
+
+    app = create_app(_settings(data_dir))
+    costs: dict[str, float] = {}
+    async with app.router.lifespan_context(app):
+        for name, path in {"healthz": HEALTHZ, **paths}.items():
+            statuses.clear()
+            rounds = []
+            for _ in range(4):  # the first round warms up
+                start = time.process_time()
+                for _ in range(requests):
+                    await app(_asgi_scope(path, token), receive, send)
+                rounds.append((time.process_time() - start) / requests * 1e6)
+            if set(statuses) != {200}:
+                raise SystemExit(f"bench/api.py: {path} answered {sorted(set(statuses))}")
+            costs[name] = round(sorted(rounds[1:])[1], 1)
+    return costs
+
+
+def asgi_costs(data_dir: Path, token: str, paths: dict[str, str], requests: int = 200) -> dict:
+    """CPU microseconds per request of each read, the app called directly (no sockets, no
+    HTTP parsing), median of three rounds: steadier than anything over loopback on a shared
+    machine, and it shows where the time goes. Run after the server has stopped."""
+    try:
+        import uvloop
+
+        runner = uvloop.run
+    except ImportError:
+        runner = asyncio.run
+    return runner(_asgi_costs(data_dir, token, paths, requests))
+
+
 # --- the run ---------------------------------------------------------------------------
 
 
@@ -524,6 +587,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
             figures["disk"] = disk_commits_per_s(data_dir)
         finally:
             server.stop()
+        figures["in_process_cpu_us"] = asgi_costs(data_dir, world.token, read_paths(world, run_id))
     figures["meets_targets"] = figures["writes"]["meets_target"] and all(
         read["meets_target"] for read in figures["reads"].values()
     )
@@ -562,6 +626,14 @@ def report(figures: dict[str, Any]) -> None:
         f"  p50 {writes['p50_ms']:6.2f} ms  p99 {writes['p99_ms']:6.2f} ms"
         f"  errors {writes['errors']}"
     )
+    costs = figures["in_process_cpu_us"]
+    print("  in process, CPU per request (no sockets), beside /healthz's:")
+    for name, cost in costs.items():
+        if name != "healthz":
+            print(
+                f"    {name:13s} {cost:7.0f} us  (/healthz {costs['healthz']:.0f} us:"
+                f" a share of {costs['healthz'] / cost:.2f})"
+            )
     disk = figures["disk"]
     print(
         f"  the disk, meanwhile: {disk['commits_per_s']:.0f} one-row commits/s by one bare"
