@@ -10,25 +10,22 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from server.accounts.credential_cache import CredentialCache
+from server.accounts.revoking import watch_credentials
 from server.accounts.router import router as accounts_router
 from server.admin import hasher_for
 from server.classes.router import router as classes_router
 from server.core.change_events import ChangeFeed, RowFollowers
 from server.core.database import Database
 from server.core.errors import ERROR_RESPONSES, install_error_handlers
-from server.core.fast_reads import FastReadsMiddleware
 from server.core.files import private_data_dir
 from server.core.guards import BodyLimitMiddleware, SecurityHeadersMiddleware
 from server.core.metrics import Metrics, MetricsMiddleware
-from server.core.read_cache import ReadCache
 from server.core.redact import install_log_redaction
 from server.core.settings import Settings
 from server.exposed import install_exposed
 from server.link.bus import InProcessBus
 from server.link.hub import Hub
 from server.link.router import router as link_router
-from server.missions.router import FAST_READS as MISSION_FAST_READS
 from server.missions.router import router as missions_router
 from server.objectives.recorder import PoseRecorder
 from server.objectives.router import router as objectives_router
@@ -71,13 +68,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 settings.resolved_database_url, sqlite_synchronous=settings.sqlite_synchronous
             )
             stack.push_async_callback(db.dispose)
-            # the caches belong to this database, and their refreshes stop before it closes
-            runtime.read_cache = ReadCache(db, ttl_s=settings.read_cache_s)
-            stack.push_async_callback(runtime.read_cache.aclose)
-            runtime.credential_cache = CredentialCache(
-                runtime.revocations, ttl_s=settings.credential_cache_s
-            )
-            stack.push_async_callback(runtime.credential_cache.aclose)
+            # a commit that changed a user or a credential tells `revocations`
+            watch_credentials(db, runtime.revocations)
             await sync_shipped_yards(db)
             bus = runtime.bus = InProcessBus()
             # from here on, what a commit changes is an event on the bus (see change_events)
@@ -127,8 +119,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     metrics = runtime.metrics
     install_error_handlers(app)
     _install_validation_handler(app)
-    # the last added is the outermost: metrics count what the fast reads answer too
-    app.add_middleware(FastReadsMiddleware, reads=MISSION_FAST_READS, metrics=metrics)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
     app.add_middleware(SecurityHeadersMiddleware)

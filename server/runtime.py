@@ -1,12 +1,12 @@
 """What one app owns, as one typed object: `runtime_of(app)` (or `RuntimeDep` in a handler).
 
 `create_app` builds it with the parts that need nothing running (settings, metrics, the
-password hasher, revocations, the tuning of the team-sim host, the pose recorder and the picture store: a test
-may replace those before the app starts). The app's lifespan (`server.app`) sets the rest,
-in this order, and closes them in the reverse one: the database, its caches, the bus, the
-change feed on it and the followers of single rows (open sockets), the link's hub, the
-team-sim host, the pose and picture recorders. Reading one of those before the app has started raises
-AttributeError.
+password hasher, revocations, the tuning of the team-sim host, the pose recorder and the
+picture store: a test may replace those before the app starts). The app's lifespan
+(`server.app`) sets the rest, in this order, and closes them in the reverse one: the
+database, the bus, the change feed on it and the followers of single rows (open sockets),
+the link's hub, the team-sim host, the pose and picture recorders. Reading one of those
+before the app has started raises AttributeError.
 """
 
 from __future__ import annotations
@@ -26,10 +26,8 @@ from server.runs.pictures import PictureLimits
 from server.teamsim_host.config import HostConfig
 
 if TYPE_CHECKING:
-    from server.accounts.credential_cache import CredentialCache
     from server.core.change_events import ChangeFeed, RowFollowers
     from server.core.database import Database
-    from server.core.read_cache import ReadCache
     from server.link.bus import Bus
     from server.link.hub import Hub
     from server.objectives.recorder import PoseRecorder
@@ -50,8 +48,6 @@ class Runtime:
 
     # while the app runs (set by its lifespan)
     db: Database = field(init=False)
-    read_cache: ReadCache = field(init=False)
-    credential_cache: CredentialCache = field(init=False)
     bus: Bus = field(init=False)
     change_feed: ChangeFeed = field(init=False)
     row_followers: RowFollowers = field(init=False)  # open sockets follow their rows here

@@ -9,10 +9,10 @@ from __future__ import annotations
 import datetime as dt
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
-from typing import Any
+from typing import Any, Literal
 
 import orjson
-from sqlalchemy import DateTime, MetaData, event
+from sqlalchemy import DateTime, MetaData, event, make_url
 from sqlalchemy.engine import Dialect
 from sqlalchemy.ext.asyncio import (
     AsyncEngine,
@@ -23,7 +23,15 @@ from sqlalchemy.ext.asyncio import (
 from sqlalchemy.orm import DeclarativeBase
 from sqlalchemy.types import TypeDecorator
 
-from server.core.changes import CHANGES_KEY, ChangeTrackingSession, TableChanges, take_changed
+from server.core import sqlite_driver as sqlite_driver_module
+from server.core.changes import (
+    CHANGES_KEY,
+    ChangedRow,
+    ChangeTrackingSession,
+    TableChanges,
+    take_changed,
+    take_rows,
+)
 from server.core.errors import AppError
 
 NAMING_CONVENTION = {
@@ -64,6 +72,9 @@ def utcnow() -> dt.datetime:
     return dt.datetime.now(dt.UTC)
 
 
+SQLITE_BUSY_TIMEOUT_MS = 5000
+
+
 def _configure_sqlite(engine: AsyncEngine, synchronous: str) -> None:
     @event.listens_for(engine.sync_engine, "connect")
     def _on_connect(dbapi_connection: Any, _record: Any) -> None:
@@ -71,7 +82,7 @@ def _configure_sqlite(engine: AsyncEngine, synchronous: str) -> None:
         cursor.execute("PRAGMA journal_mode=WAL")
         cursor.execute(f"PRAGMA synchronous={synchronous}")
         cursor.execute("PRAGMA foreign_keys=ON")
-        cursor.execute("PRAGMA busy_timeout=5000")
+        cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
         cursor.close()
 
 
@@ -79,7 +90,21 @@ def _json_dumps(value: Any) -> str:
     return orjson.dumps(value).decode()
 
 
-def make_engine(url: str, *, sqlite_synchronous: str = "FULL", echo: bool = False) -> AsyncEngine:
+SqliteDriver = Literal["inline", "aiosqlite"]
+SQLITE_POOL_SIZE = 32
+SQLITE_POOL_MAX = 256
+
+
+def make_engine(
+    url: str,
+    *,
+    sqlite_synchronous: str = "FULL",
+    sqlite_driver: SqliteDriver = "inline",
+    echo: bool = False,
+) -> AsyncEngine:
+    """The async engine for `url`. SQLite goes through `server.core.sqlite_driver` (reads on
+    the event loop, no thread hand-off), or with `sqlite_driver="aiosqlite"` through aiosqlite
+    itself (a hand-off on every call: bench/db_paths.py compares the two)."""
     is_sqlite = url.startswith("sqlite")
     # JSON columns through orjson: several times faster than json, on every mission row
     kwargs: dict[str, Any] = {
@@ -87,8 +112,22 @@ def make_engine(url: str, *, sqlite_synchronous: str = "FULL", echo: bool = Fals
         "json_serializer": _json_dumps,
         "json_deserializer": orjson.loads,
     }
+    database = make_url(url).database
     if not is_sqlite:
         kwargs["pool_pre_ping"] = True
+    elif database and database != ":memory:":  # (in memory: one connection, shared)
+        # a request holds its connection from its credential to its commit, and some take a
+        # second for a unit of work of their own (the link's hub): a pool of 5 + 10 ran dry
+        # at 50 concurrent writes and every request waited on it. A SQLite connection costs a
+        # file handle (and, used for a write, a thread), so many are kept and more allowed
+        kwargs["pool_size"] = SQLITE_POOL_SIZE
+        kwargs["max_overflow"] = SQLITE_POOL_MAX - SQLITE_POOL_SIZE
+    if is_sqlite and sqlite_driver == "inline":
+        kwargs["async_creator"] = sqlite_driver_module.connector(
+            database or ":memory:",
+            uri=make_url(url).query.get("uri") == "true",
+            busy_timeout_s=SQLITE_BUSY_TIMEOUT_MS / 1000,
+        )
     engine = create_async_engine(url, **kwargs)
     if is_sqlite:
         _configure_sqlite(engine, sqlite_synchronous)
@@ -96,6 +135,7 @@ def make_engine(url: str, *, sqlite_synchronous: str = "FULL", echo: bool = Fals
 
 
 AFTER_COMMIT = "marsyard.after_commit"
+CommitListener = Callable[[list[ChangedRow]], None]
 
 
 def after_commit(session: AsyncSession, callback: Callable[[], None]) -> None:
@@ -104,18 +144,10 @@ def after_commit(session: AsyncSession, callback: Callable[[], None]) -> None:
     session.info.setdefault(AFTER_COMMIT, []).append(callback)
 
 
-async def _commit(session: AsyncSession, changes: TableChanges) -> None:
-    # a request answered from caches never began a transaction: skip the commit's round trip
-    if session.in_transaction() or session.new or session.dirty or session.deleted:
-        await session.commit()
-    changes.record(take_changed(session.sync_session))
-    for callback in session.info.pop(AFTER_COMMIT, ()):
-        callback()
-
-
 async def _rollback(session: AsyncSession) -> None:
     session.info.pop(AFTER_COMMIT, None)
     take_changed(session.sync_session)
+    take_rows(session.sync_session)
     await session.rollback()
 
 
@@ -132,6 +164,25 @@ class Database:
             sync_session_class=ChangeTrackingSession,
             info={CHANGES_KEY: self.changes},
         )
+        self._commit_listeners: list[CommitListener] = []
+
+    def on_commit(self, listener: CommitListener) -> None:
+        """Calls `listener` with the rows of every unit of work that committed, right after
+        its commit and before its response: where a change is recorded, whichever path made
+        it (a router, a service, the command line's own `Database`)."""
+        self._commit_listeners.append(listener)
+
+    async def _commit(self, session: AsyncSession) -> None:
+        # a unit of work that never began a transaction: skip the commit's round trip
+        if session.in_transaction() or session.new or session.dirty or session.deleted:
+            await session.commit()
+        self.changes.record(take_changed(session.sync_session))
+        rows = take_rows(session.sync_session)
+        if rows:
+            for listener in self._commit_listeners:
+                listener(rows)
+        for callback in session.info.pop(AFTER_COMMIT, ()):
+            callback()
 
     @asynccontextmanager
     async def transaction(self) -> AsyncIterator[AsyncSession]:
@@ -139,10 +190,10 @@ class Database:
         async with self.sessionmaker() as session:
             try:
                 yield session
-                await _commit(session, self.changes)
+                await self._commit(session)
             except AppError as exc:
                 if exc.keeps_changes:
-                    await _commit(session, self.changes)
+                    await self._commit(session)
                 else:
                     await _rollback(session)
                 raise

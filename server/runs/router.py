@@ -13,8 +13,8 @@ from server.deps import CurrentUser, SessionDep
 from server.runs import export, results, service
 from server.runs.models import RunStatus
 from server.runs.pictures import PictureStore
-from server.runtime import runtime_of
 from server.runs.schemas import PreviewAnswer, PreviewRequest, RunList, RunPublic, RunStart
+from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api", tags=["runs"])
 

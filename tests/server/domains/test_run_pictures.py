@@ -21,8 +21,8 @@ from server.link.models import LinkMessage, MessageStatus
 from server.link.topics import Direction, Priority
 from server.objectives.models import RunPose
 from server.runs.picture_recorder import capture_of
-from server.runtime import runtime_of
 from server.runs.pictures import PictureLimits, PictureRefused, PictureStore, picture_name
+from server.runtime import runtime_of
 from tests.server.domains.conftest import World
 
 JPEG = b"\xff\xd8\xff\xe0" + bytes(range(256)) * 8 + b"\xff\xd9"
