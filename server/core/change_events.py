@@ -37,7 +37,7 @@ log = logging.getLogger(__name__)
 
 WATCHED = frozenset({"runs", "rovers", "missions", "yards", "users"})
 FEED_KEY = "marsyard.change_feed"  # Session.info: the ChangeFeed of the session's database
-ROWS_KEY = "marsyard.changed_rows"  # Session.info: table -> changed ids (None: unknown)
+ROWS_KEY = "marsyard.change_event_rows"  # Session.info: table -> changed ids (None: unknown)
 
 
 def channel_of(table: str) -> str:
