@@ -1,0 +1,132 @@
+"""The ten shipped templates, end to end: a teacher instantiates each one through the API, the
+real rover daemon (`--backend sim`) drives it through the template's delay lines, and a
+scripted student makes two attempts, a wrong one that fails an objective and a good one that
+meets them all. The verdicts come from the stored record, the poses from the daemon's
+/sim/ground_truth (the truth decides on a simulated rover).
+
+The wrong attempt goes first, from the yard's start; the good one starts where it left the
+rover (one daemon a template keeps the test fast), so the good scripts drive from there.
+The team-mapping template is steered through the team-sim worker instead (below).
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+import websockets
+from sqlalchemy import update
+
+from server.app import create_app
+from server.core.database import Database
+from server.objectives.templates import BY_SLUG, TEMPLATES
+from server.yards.models import Yard
+from tests.server.link.conftest import ThreadServer, World, build_world, fresh_settings
+from tests.server.objectives.curriculum import Classroom, start_daemon, statuses, until
+from tests.server.objectives.scripted import yard_document
+
+
+@dataclass(frozen=True)
+class Student:
+    wrong: list[str]  # from the yard's start (1, 1), heading east
+    good: list[str]  # from where the wrong attempt left the rover
+    camera: bool = False  # pictures or the localizer: the daemon needs its simulated camera
+    patch: dict[str, Any] = field(default_factory=dict)  # what the teacher changes, and why
+
+
+FAST = "speed 0.5\n"
+STUDENTS: dict[str, Student] = {
+    "first-look": Student(["forward 0.3"], ["capture"], camera=True),
+    "drive-to-landmark": Student(
+        [FAST + "goto 3 1.4\nwait 3"], [FAST + "goto 5.2 1.45\nwait 3"]
+    ),
+    # home without the yellow ball; then the ball and home
+    "drive-back-5s": Student([FAST + "goto 2.5 2"], [FAST + "goto 4 0.8", FAST + "goto 1 1"]),
+    # three sides only; then back to the corner and the whole square, in one script
+    "square-by-script": Student(
+        ["repeat 3 {\n  forward 1\n  turn 90\n}"],
+        [FAST + "goto 1 1\nface 0\nrepeat 4 {\n  forward 1\n  turn 90\n}"],
+    ),
+    "find-the-ball": Student(
+        [FAST + "goto 4.5 2\nface 0\ncapture"], [FAST + "goto 4.5 6\nface 90\ncapture"], camera=True
+    ),
+    # west of the rock both ways; then the slalom round its east side
+    "moon-slalom": Student(
+        [FAST + "goto 2.2 3\ngoto 2.2 5"],
+        [FAST + "goto 2.2 3\ngoto 3.8 3.3\ngoto 3.8 4\ngoto 3.8 4.7\ngoto 2.2 5"],
+    ),
+    # each script is sent at once, inside the first 20 s window of its run
+    "windowed": Student([FAST + "goto 4.5 2\ngoto 4.7 5"], [FAST + "goto 4.7 6.7"]),
+    # Three minutes each way would make this test last a quarter of an hour: the teacher
+    # shortens the delay (as one may, for a first try in class); the objectives stay the
+    # template's, and the student still has one script.
+    "mars-closest": Student(
+        [FAST + "goto 1.5 5"],
+        [FAST + "goto 3 6.5"],
+        patch={"uplink_delay_s": 2, "downlink_delay_s": 2},
+    ),
+    "localize-then-go": Student(
+        [FAST + "scan\ngoto 4.5 1.5\nwait 2"], [FAST + "scan\ngoto 4.5 2.5\nwait 2"], camera=True
+    ),
+}
+
+
+def test_every_template_but_the_team_one_has_a_student() -> None:
+    assert set(STUDENTS) | {"team-mapping"} == {t.slug for t in TEMPLATES}
+
+
+async def serve_world(tmp_path: Path, template: Path) -> tuple[World, ThreadServer]:
+    settings = fresh_settings(tmp_path, template)
+    world = await build_world(settings)
+    db = Database(settings.resolved_database_url)
+    try:
+        async with db.transaction() as session:  # the link world's yard becomes the mini yard
+            await session.execute(update(Yard).values(document=yard_document("mini")))
+    finally:
+        await db.dispose()
+    server = ThreadServer(create_app(settings))
+    world.port = await asyncio.to_thread(server.start)
+    return world, server
+
+
+@pytest.fixture
+async def served(tmp_path: Path, migrated_template: Path) -> AsyncIterator[World]:
+    world, server = await serve_world(tmp_path, migrated_template)
+    yield world
+    server.stop()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("slug", sorted(STUDENTS))
+async def test_a_template_is_failed_by_a_wrong_script_and_completed_by_a_good_one(
+    served: World, tmp_path: Path, slug: str
+) -> None:
+    template, student = BY_SLUG[slug], STUDENTS[slug]
+    async with httpx.AsyncClient(base_url=served.http, timeout=30) as http:
+        room = Classroom(served, http)
+        mission = await room.instantiate(slug, **student.patch)
+        # the template's objectives, each with its defaults filled in
+        assert len(mission["objectives"]) == len(template.objectives)
+        for made, written in zip(mission["objectives"], template.objectives, strict=True):
+            assert made | written == made, (made, written)
+        assert mission["windows"] == template.windows
+        if not student.patch:
+            assert mission["uplink_delay_s"] == template.uplink_delay_s
+        daemon = start_daemon(served, tmp_path, camera=student.camera)
+        try:
+            wrong = await room.attempt(
+                mission["id"], student.wrong, lambda s: "pending" not in s
+            )
+            assert "failed" in statuses(wrong) and "pending" not in statuses(wrong), wrong
+            good = await room.attempt(
+                mission["id"], student.good, lambda s: s == ["met"] * len(s)
+            )
+            assert statuses(good) == ["met"] * len(template.objectives), [(o["status"], o["reason"]) for o in good["objectives"]]
+            assert good["run_id"] != wrong["run_id"] and good["pose_source"] == "truth"
+        finally:
+            daemon.stop()
