@@ -101,7 +101,9 @@ class Classroom:
         }
         mission: dict[str, Any] = await self.call("POST", "/api/missions", teacher, json=body)
         if patch:
-            mission = await self.call("PATCH", f"/api/missions/{mission['id']}", teacher, json=patch)
+            mission = await self.call(
+                "PATCH", f"/api/missions/{mission['id']}", teacher, json=patch
+            )
         await self.call("POST", f"/api/runs/{self.world.run_id}/end", teacher)
         return mission
 

@@ -12,6 +12,7 @@ The team-mapping template is steered through the team-sim worker instead (below)
 from __future__ import annotations
 
 import asyncio
+import json
 from collections.abc import AsyncIterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,11 +25,20 @@ from sqlalchemy import update
 
 from server.app import create_app
 from server.core.database import Database
+from server.core.settings import Settings
 from server.objectives.templates import BY_SLUG, TEMPLATES
 from server.yards.models import Yard
 from tests.server.link.conftest import ThreadServer, World, build_world, fresh_settings
-from tests.server.objectives.curriculum import Classroom, start_daemon, statuses, until
+from tests.server.live import live_server
+from tests.server.objectives.curriculum import (
+    DEADLINE_S,
+    Classroom,
+    start_daemon,
+    statuses,
+    until,
+)
 from tests.server.objectives.scripted import yard_document
+from tests.server.teamsim_host.conftest import make_people, team_app
 
 
 @dataclass(frozen=True)
@@ -42,9 +52,7 @@ class Student:
 FAST = "speed 0.5\n"
 STUDENTS: dict[str, Student] = {
     "first-look": Student(["forward 0.3"], ["capture"], camera=True),
-    "drive-to-landmark": Student(
-        [FAST + "goto 3 1.4\nwait 3"], [FAST + "goto 5.2 1.45\nwait 3"]
-    ),
+    "drive-to-landmark": Student([FAST + "goto 3 1.4\nwait 3"], [FAST + "goto 5.2 1.45\nwait 3"]),
     # home without the yellow ball; then the ball and home
     "drive-back-5s": Student([FAST + "goto 2.5 2"], [FAST + "goto 4 0.8", FAST + "goto 1 1"]),
     # three sides only; then back to the corner and the whole square, in one script
@@ -119,14 +127,111 @@ async def test_a_template_is_failed_by_a_wrong_script_and_completed_by_a_good_on
             assert mission["uplink_delay_s"] == template.uplink_delay_s
         daemon = start_daemon(served, tmp_path, camera=student.camera)
         try:
-            wrong = await room.attempt(
-                mission["id"], student.wrong, lambda s: "pending" not in s
-            )
+            wrong = await room.attempt(mission["id"], student.wrong, lambda s: "pending" not in s)
             assert "failed" in statuses(wrong) and "pending" not in statuses(wrong), wrong
-            good = await room.attempt(
-                mission["id"], student.good, lambda s: s == ["met"] * len(s)
-            )
-            assert statuses(good) == ["met"] * len(template.objectives), [(o["status"], o["reason"]) for o in good["objectives"]]
+            good = await room.attempt(mission["id"], student.good, lambda s: s == ["met"] * len(s))
+            assert statuses(good) == ["met"] * len(template.objectives), [
+                (o["status"], o["reason"]) for o in good["objectives"]
+            ]
             assert good["run_id"] != wrong["run_id"] and good["pose_source"] == "truth"
         finally:
             daemon.stop()
+
+
+# The team-sim worker at the template's case and seed, as fast as this machine runs it (a
+# 2,000-simulated-second mission would take over three minutes at the template's 10x): the
+# teacher may speed a simulation up; the objectives stay the template's.
+TEAM_PARAMS = {"case": 3, "seed": 1, "speed": 1000, "interval_s": 50}
+
+
+async def team_attempt(
+    url: str, http: httpx.AsyncClient, student: Any, mission_id: int, command: dict[str, Any]
+) -> int:
+    """A run of the team mission with one command to the base, answered by the worker."""
+    run = await http.post(f"/api/missions/{mission_id}/runs", headers=student.headers)
+    assert run.status_code == 201, run.text
+    run_id: int = run.json()["id"]
+    socket_url = url.replace("http://", "ws://") + f"/ws/runs/{run_id}?token={student.token}"
+    async with websockets.connect(socket_url, compression=None, max_size=None) as socket:
+        await socket.send(json.dumps({"op": "subscribe", "topic": "/marsyard/events"}))
+        frame = {"op": "publish", "id": "c1", "topic": "/teamsim/command", "msg": command}
+        await socket.send(json.dumps(frame))
+
+        async def answered() -> dict[str, Any]:
+            while True:
+                reply = json.loads(await socket.recv())
+                msg = reply.get("msg")
+                if isinstance(msg, dict) and msg.get("kind") in ("pool_changed", "refused"):
+                    return msg
+
+        answer = await asyncio.wait_for(answered(), DEADLINE_S)
+        assert answer["kind"] == "pool_changed", answer
+    return run_id
+
+
+@pytest.mark.slow
+async def test_team_mapping_is_completed_by_steering_the_base_and_failed_by_a_recall(
+    settings: Settings,
+) -> None:
+    template = BY_SLUG["team-mapping"]
+    people = await make_people(settings)
+    teacher, student = people["teacher"], people["student"]
+    with live_server(team_app(settings)) as url:
+        async with httpx.AsyncClient(base_url=url, timeout=30) as http:
+            room = await http.post(
+                "/api/classes", json={"name": "team-class"}, headers=teacher.headers
+            )
+            class_id = room.json()["id"]
+            await http.post(
+                f"/api/classes/{class_id}/members",
+                json={"user_id": student.id},
+                headers=teacher.headers,
+            )
+            yards = (await http.get("/api/yards", headers=teacher.headers)).json()["items"]
+            made = await http.post(
+                "/api/missions",
+                json={
+                    "template": "team-mapping",
+                    "yard_id": next(y["id"] for y in yards if y["name"] == template.yard),
+                    "rover_id": None,
+                    "class_ids": [class_id],
+                },
+                headers=teacher.headers,
+            )
+            assert made.status_code == 201, made.text
+            mission_id = made.json()["id"]
+            assert made.json()["kind"] == "teamsim" and made.json()["params"] == template.params
+            patched = await http.patch(
+                f"/api/missions/{mission_id}",
+                json={"params": TEAM_PARAMS},
+                headers=teacher.headers,
+            )
+            assert patched.status_code == 200, patched.text
+
+            async def verdicts(run_id: int) -> dict[str, Any]:
+                reply = await http.get(f"/api/runs/{run_id}/objectives", headers=student.headers)
+                body: dict[str, Any] = reply.json()
+                return body
+
+            # wrong: every agent recalled home at once, and the run ended before the map
+            wrong_id = await team_attempt(
+                url, http, student, mission_id, {"kind": "recall", "priority": 100}
+            )
+            ended = await http.post(f"/api/runs/{wrong_id}/end", headers=student.headers)
+            assert ended.status_code == 200, ended.text
+            wrong = await verdicts(wrong_id)
+            assert statuses(wrong) == ["failed", "failed"], wrong  # a budget fails with the goals
+            assert "3D map complete" in wrong["objectives"][0]["reason"]
+
+            # good: the drone sent to explore, then the base left to map until the 3D map is done
+            good_id = await team_attempt(
+                url, http, student, mission_id, {"kind": "explore", "agent": "uav1", "priority": 80}
+            )
+            body = await until(
+                lambda: verdicts(good_id), lambda b: statuses(b)[0] == "met", DEADLINE_S * 3
+            )
+            assert statuses(body)[0] == "met", body
+            assert body["scripts"] == 1
+            ended = await http.post(f"/api/runs/{good_id}/end", headers=student.headers)
+            assert ended.status_code == 200, ended.text
+            assert statuses(await verdicts(good_id)) == ["met", "met"]
