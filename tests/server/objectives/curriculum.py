@@ -113,6 +113,20 @@ class Classroom:
         )
         return body
 
+    async def send_and_wait(self, run_id: int, text: str) -> dict[str, Any]:
+        """The student sends a script; the run's record once the rover says it is over."""
+        sent = await self.call(
+            "POST", f"/api/runs/{run_id}/script", self.world.student, json={"text": text}
+        )
+        command_id = sent["message_id"]
+        record: dict[str, Any] = await until(
+            lambda: self.call("GET", f"/api/runs/{run_id}/record", self.world.teacher),
+            lambda r: bool(finished(r, command_id)),
+            within_s=DEADLINE_S * 2,
+        )
+        assert finished(record, command_id), f"{command_id} did not finish: {record['events']}"
+        return record
+
     async def attempt(
         self, mission_id: int, scripts: list[str], wanted: Callable[[list[str]], bool]
     ) -> dict[str, Any]:
@@ -125,17 +139,19 @@ class Classroom:
         # the daemon is connected and the recorder keeps the run's poses
         body = await until(lambda: self.objectives(run_id), lambda b: b["pose_source"] is not None)
         assert body["pose_source"] == "truth", body
-        for n, text in enumerate(scripts, start=1):
-            await self.call("POST", f"/api/runs/{run_id}/script", student, json={"text": text})
-            record = await until(
-                lambda: self.call("GET", f"/api/runs/{run_id}/record", self.world.teacher),
-                lambda r, n=n: sum(e.get("kind") in DONE_KINDS for e in r["events"]) >= n,
-                within_s=DEADLINE_S * 2,
-            )
-            finished = [e for e in record["events"] if e.get("kind") in DONE_KINDS]
-            assert len(finished) >= n, f"script {n} did not finish: {record['events']}"
+        for text in scripts:
+            await self.send_and_wait(run_id, text)
         await self.call("POST", f"/api/runs/{run_id}/end", student)
         return await until(lambda: self.objectives(run_id), lambda b: wanted(statuses(b)))
+
+
+def finished(record: dict[str, Any], command_id: str) -> list[dict[str, Any]]:
+    """The events of `record` that say command `command_id` is over (done, failed, refused)."""
+    return [
+        e
+        for e in record["events"]
+        if e.get("command_id") == command_id and e.get("kind") in DONE_KINDS
+    ]
 
 
 def statuses(body: dict[str, Any]) -> list[str]:
