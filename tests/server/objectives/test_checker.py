@@ -109,6 +109,25 @@ def test_photograph_with_the_true_pose_at_the_capture() -> None:
     assert statuses(goal, truth, capture(5, 4.0, 1.5, 0.0)) == [Status.failed]
 
 
+def test_photograph_on_a_physical_rover_by_the_estimate_and_its_uncertainty() -> None:
+    goal = [{"kind": "photograph", "landmark": "red-1"}]  # red-1 at (5.75, 1.5); 60 deg wide
+    # from (4, 1.5) turned 22 deg off red-1: inside the half-width of 30 deg when the rover is
+    # sure of its heading, not when its uncertainty (10 deg) could put red-1 outside it
+    off = math.radians(22)
+
+    def estimate(sigma_theta: float) -> PoseSample:
+        return pose(4.9, 4.0, 1.5, off, PoseSource.estimate, 0.02, sigma_theta)
+
+    sure, unsure = estimate(math.radians(1)), estimate(math.radians(10))
+    picture = capture(5, 4.0, 1.5, off)
+    assert statuses(goal, sure, picture, simulated=False) == [Status.met]
+    assert statuses(goal, unsure, picture, simulated=False) == [Status.failed]
+    # a true pose recorded on a physical rover is not trusted: the estimate decides
+    truth_north = pose(4.95, 4.0, 1.5, math.pi / 2)
+    assert statuses(goal, sure, truth_north, picture, simulated=False) == [Status.met]
+    assert statuses(goal, sure, truth_north, picture, simulated=True) == [Status.failed]
+
+
 def test_waypoints_in_order() -> None:
     goal = [{"kind": "waypoints", "points": [[2, 1], [3, 1]], "radius_m": 0.2}]
     assert statuses(goal, pose(1, 2, 1), pose(2, 3, 1)) == [Status.met]
