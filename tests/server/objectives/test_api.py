@@ -210,3 +210,53 @@ async def _second_school(app: FastAPI) -> int:
     async with app.state.db.transaction() as session:
         session.add(School(id=2, name="Other School"))
     return 2
+
+
+async def test_a_fixed_objective_regrades_the_stored_runs_and_attempts_stay_apart(
+    app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor
+) -> None:
+    ctx = await _setup(client, make_actor)
+    teacher, (student, _) = ctx["teacher"], ctx["students"]
+    too_tight = [{"kind": "reach", "x": 3.0, "y": 1.0, "radius_m": 0.1}]
+    mission = (
+        await client.post(
+            "/api/missions",
+            json=_mission(
+                ctx,
+                title="Reach",
+                kind="script",
+                uplink_delay_s=0,
+                downlink_delay_s=0,
+                objectives=too_tight,
+            ),
+            headers=teacher.headers,
+        )
+    ).json()
+    # two attempts: the first stops 0.25 m short of the point, the second far from it
+    runs = []
+    for points in ([(2.75, 1.0)] * 5, [(1.0, 1.0)] * 5):
+        run_id = await _run(client, mission["id"], student)
+        await _poses(app, run_id, points)
+        ended = await client.post(f"/api/runs/{run_id}/end", headers=student.headers)
+        assert ended.status_code == 200, ended.text
+        runs.append(run_id)
+
+    async def verdict(run_id: int) -> dict[str, Any]:
+        reply = await client.get(f"/api/runs/{run_id}/objectives", headers=student.headers)
+        assert reply.status_code == 200, reply.text
+        body: dict[str, Any] = reply.json()["objectives"][0]
+        return body
+
+    assert (await verdict(runs[0]))["status"] == "failed"
+    # the teacher finds the radius too tight and fixes it: the stored runs are graded again
+    fixed = [{"kind": "reach", "x": 3.0, "y": 1.0, "radius_m": 0.3}]
+    patched = await client.patch(
+        f"/api/missions/{mission['id']}", json={"objectives": fixed}, headers=teacher.headers
+    )
+    assert patched.status_code == 200, patched.text
+    first, second = await verdict(runs[0]), await verdict(runs[1])
+    assert first["status"] == "met" and first["evidence"][0].startswith("pose:")
+    assert second["status"] == "failed" and "closest 2.00 m" in second["reason"]
+    table = await client.get(f"/api/classes/{ctx['class_id']}/results", headers=teacher.headers)
+    row = next(r for r in table.json()["items"] if r["username"] == "stu1")
+    assert row["attempts"] == 2 and row["best"] == 1 and row["best_run_id"] == runs[0]
