@@ -92,3 +92,59 @@ async def test_a_picture_is_placed_by_the_truth_or_by_the_estimate(
             assert final["objectives"][0]["evidence"] == [captures[1]["message_id"]]
         finally:
             daemon.stop()
+
+
+FAILING = [
+    {"kind": "reach", "x": 5.0, "y": 7.0, "radius_m": 0.3},
+    {"kind": "max_scripts", "count": 1},
+    {"kind": "within", "seconds": 20},
+]
+
+
+@pytest.fixture
+async def served(tmp_path: Path, migrated_template: Path) -> AsyncIterator[World]:
+    world, server = await serve_world(tmp_path, migrated_template)
+    yield world
+    server.stop()
+
+
+@pytest.mark.slow
+async def test_a_script_too_many_and_a_slow_run_fail_on_the_real_daemon(
+    served: World, tmp_path: Path
+) -> None:
+    """The budgets a good template run does not fail, failed on the real daemon: a second
+    script, and a run slower than its limit. (no_collision cannot be failed by this daemon: it
+    refuses a script that would hit a known obstacle and stops a joystick short of one; its
+    failure is checked in test_runs.py and test_checker.py.)"""
+    world = served
+    async with httpx.AsyncClient(base_url=world.http, timeout=30) as http:
+        room = Classroom(world, http)
+        await room.call(
+            "PATCH",
+            f"/api/missions/{world.mission_id}",
+            world.teacher,
+            json={"objectives": FAILING},
+        )
+        daemon = start_daemon(world, tmp_path, camera=False)
+        try:
+            run_id = world.run_id
+            body = await until(
+                lambda: room.objectives(run_id), lambda b: b["pose_source"] is not None
+            )
+            assert body["pose_source"] == "truth", (body, daemon.tail())
+            await room.send_and_wait(run_id, "speed 0.5\ngoto 2.0 4.0\nface 0")
+            await room.send_and_wait(run_id, "wait 1")  # a second script: one too many
+            body = await room.objectives(run_id)
+            assert body["objectives"][1]["status"] == "failed", body
+            assert body["objectives"][1]["reason"] == "script 2 sent, at most 1"
+
+            body = await until(
+                lambda: room.objectives(run_id), lambda b: b["objectives"][2]["status"] == "failed"
+            )
+            assert body["objectives"][2]["status"] == "failed", body
+            await room.call("POST", f"/api/runs/{run_id}/end", world.student)
+            final = await room.objectives(run_id)
+            assert [o["status"] for o in final["objectives"]] == ["failed"] * 3, final
+            assert "never reached" in final["objectives"][0]["reason"]
+        finally:
+            daemon.stop()
