@@ -106,6 +106,10 @@ def run_mission(page: Page, title: str, script: str, camera: str | None, met: st
     expect(
         page.get_by_role("heading", name=re.compile(rf"Run \d+: {re.escape(title)}"))
     ).to_be_visible()
+    # the rover reports on this run's live link before the student sends anything (as a
+    # student waits for the rover's status; a script sent at once may still find the rover
+    # on the run just ended)
+    expect(page.locator("p.lead")).to_contain_text("rover: battery", timeout=RUN_TIMEOUT_MS)
     if camera is not None:
         page.locator("#camera-choice").select_option(camera)
         expect(page.locator("img.camera")).to_be_visible(timeout=RUN_TIMEOUT_MS)
