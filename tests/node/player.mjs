@@ -80,7 +80,7 @@ for (const name of options.topics) {
   // JSON first: every message cbor-raw then decodes has come (or is coming) as JSON too
   const heard = new Promise((resolve) => {
     new roslib.Topic({ ros: json, name }).subscribe((message) => {
-      if (carried[name].length < options.count * 4) carried[name].push({ at: Date.now(), message });
+      carried[name].push({ at: Date.now(), message });
       resolve();
     });
   });
@@ -117,10 +117,32 @@ if (options.publish) {
   publishedAt = Date.now();
 }
 
+// A message's stamp (its header's, or an event's own) names it on both connections.
+const stampOf = (message) => {
+  const stamp = message?.header?.stamp ?? message?.stamp;
+  return stamp === undefined ? undefined : `${stamp.secs}.${stamp.nsecs}`;
+};
+const deadline = Date.now() + options.within_ms;
 const timeout = new Promise((resolve) => setTimeout(() => resolve("timeout"), options.within_ms));
 const outcome = await Promise.race([Promise.all(done).then(() => "done"), timeout]);
-// the JSON connection sees the same messages; give it a moment to catch the last ones
-await new Promise((resolve) => setTimeout(resolve, 300));
+// The JSON connection is another socket: it may be behind. Wait (to the deadline) until it
+// has carried every decoded message, then report only those it carried (pictures are big).
+const wanted = (name) =>
+  new Set(decoded[name].filter((item) => !item.error).map((item) => stampOf(item.message)));
+const caughtUp = () =>
+  options.topics.every((name) => {
+    const have = new Set(carried[name].map((item) => stampOf(item.message)));
+    return [...wanted(name)].every((stamp) => have.has(stamp));
+  });
+while (!caughtUp() && Date.now() < deadline) {
+  await new Promise((resolve) => setTimeout(resolve, 50));
+}
+for (const name of options.topics) {
+  const keep = wanted(name);
+  if (!keep.has(undefined)) {
+    carried[name] = carried[name].filter((item) => keep.has(stampOf(item.message)));
+  }
+}
 const report = { outcome, listing, parseErrors, nodes, details, decoded, carried, publishedAt };
 raw.close();
 json.close();

@@ -35,6 +35,7 @@ from server.rovers.models import Rover
 from server.runs.models import Run
 from server.yards.models import Yard
 from tests.server.conftest import make_settings
+from tests.waiting import eventually
 
 
 @dataclass
@@ -236,6 +237,11 @@ async def world(world_factory: Callable[..., Any]) -> AsyncIterator[World]:
     yield await world_factory()
 
 
+# how long a test waits for a frame it expects: generous, since the machine may be loaded (a
+# test that expects silence passes its own, shorter, `within`)
+RECV_S = 20.0
+
+
 class Peer:
     """A raw rosbridge client over the websockets library, for exact frames."""
 
@@ -252,13 +258,13 @@ class Peer:
             message if isinstance(message, str) else orjson.dumps(message).decode()
         )
 
-    async def recv(self, within: float = 5.0) -> dict[str, Any]:
+    async def recv(self, within: float = RECV_S) -> dict[str, Any]:
         frame = await asyncio.wait_for(self.socket.recv(), within)
         result: dict[str, Any] = orjson.loads(frame)
         return result
 
     async def recv_until(
-        self, predicate: Callable[[dict[str, Any]], bool], within: float = 5.0
+        self, predicate: Callable[[dict[str, Any]], bool], within: float = RECV_S
     ) -> dict[str, Any]:
         deadline = time.monotonic() + within
         while True:
@@ -271,3 +277,23 @@ class Peer:
 
     async def close(self) -> None:
         await self.socket.close()
+
+
+async def until_advertised(world: World, *topics: str) -> None:
+    """Wait until the run's topic list (what a viewer's /rosapi/topics says) has `topics`:
+    the rover's advertisements have reached the server."""
+    viewer = await Peer.connect(world.run_url(world.teacher))
+    asked = 0
+
+    async def listed() -> bool:
+        nonlocal asked
+        asked += 1
+        name = f"until-advertised-{asked}"
+        await viewer.send({"op": "call_service", "id": name, "service": "/rosapi/topics"})
+        reply = await viewer.recv_until(lambda f: f.get("id") == name)
+        return set(topics) <= set(reply["values"]["topics"])
+
+    try:
+        await eventually(listed, what=f"the rover advertised {', '.join(topics)}")
+    finally:
+        await viewer.close()

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import asyncio
 import time
+from typing import Any
 
 import httpx
 import pytest
@@ -75,17 +75,17 @@ async def test_student_cannot_open_another_students_run(world: World) -> None:
     assert await _refused(world.run_url(world.student, 999_999)) == 403
 
 
-async def test_undelayed_view_is_for_teachers_only(world: World) -> None:
+async def test_undelayed_view_is_for_teachers_only(world_factory: Any) -> None:
+    world: World = await world_factory(downlink_delay_s=30.0)
     assert await _refused(world.run_url(world.student, undelayed="true")) == 403
     assert await _refused(world.run_url(world.observer, undelayed="true")) == 403
     teacher = await Peer.connect(world.run_url(world.teacher, undelayed="true"))
     await teacher.send({"op": "subscribe", "topic": "/odom"})
     rover = await Peer.connect(world.rover_url())
-    await asyncio.sleep(0.2)
     sent = time.time()
     await rover.send({"op": "publish", "topic": "/odom", "msg": {"n": 1}})
-    got = await teacher.recv(within=1.5)
-    assert got["msg"] == {"n": 1} and time.time() - sent < 1.0  # the downlink is 2 s
+    got = await teacher.recv()
+    assert got["msg"] == {"n": 1} and time.time() - sent < 15.0  # the downlink is 30 s
     await rover.close()
     await teacher.close()
 
@@ -98,18 +98,20 @@ async def _closed_within(peer: Peer, seconds: float) -> float:
     return time.monotonic() - started
 
 
-async def test_socket_closes_within_a_second_of_logout(world_factory: object) -> None:
+# The sockets close on the change itself, not at the next periodic recheck (a minute away
+# here); how fast is for bench/, not for a test on a shared machine.
+async def test_socket_closes_on_logout(world_factory: object) -> None:
     make = world_factory
     world: World = await make(settings_overrides={"link_recheck_s": 60.0})  # type: ignore[operator]
     student = await Peer.connect(world.run_url(world.student))
     async with httpx.AsyncClient(base_url=world.http) as http:
         logout = await http.post("/api/auth/logout", headers=world.student.headers)
         assert logout.status_code == 204
-        assert await _closed_within(student, 1.0) < 1.0
+        assert await _closed_within(student, 20.0) < 20.0
         assert student.socket.close_code == 1008
 
 
-async def test_socket_closes_within_a_second_of_a_password_change(world_factory: object) -> None:
+async def test_socket_closes_on_a_password_change(world_factory: object) -> None:
     world: World = await world_factory(settings_overrides={"link_recheck_s": 60.0})  # type: ignore[operator]
     student = await Peer.connect(world.run_url(world.student))
     async with httpx.AsyncClient(base_url=world.http) as http:
@@ -119,7 +121,7 @@ async def test_socket_closes_within_a_second_of_a_password_change(world_factory:
             headers=world.student.headers,
         )
         assert changed.status_code == 200, changed.text
-        assert await _closed_within(student, 1.0) < 1.0
+        assert await _closed_within(student, 20.0) < 20.0
 
 
 async def test_rover_may_publish_only_down_topics(world: World) -> None:
@@ -138,6 +140,6 @@ async def test_a_newer_rover_connection_replaces_the_older(world: World) -> None
     old = await Peer.connect(world.rover_url())
     new = await Peer.connect(world.rover_url())
     with pytest.raises(ConnectionClosed):
-        await old.recv(within=2)
+        await old.recv()
     assert old.socket.close_code == 4000
     await new.close()

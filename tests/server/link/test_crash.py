@@ -22,6 +22,7 @@ import pytest
 
 from server.core.settings import Settings
 from tests.server.link.conftest import Peer, World, build_world, fresh_settings
+from tests.waiting import eventually
 
 TWIST = {"linear": {"x": 0.1, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
 ACKED = 1000
@@ -107,8 +108,24 @@ async def _send_and_kill(world: World, server: ServerProcess) -> list[dict[str, 
     return acks
 
 
-async def _collect(peer: Peer, quiet_s: float) -> list[dict[str, Any]]:
-    got: list[dict[str, Any]] = []
+async def _stored(world: World) -> list[dict[str, Any]]:
+    async with httpx.AsyncClient(base_url=world.http) as http:
+        rows: list[dict[str, Any]] = []
+        while True:
+            page = await http.get(
+                f"/api/runs/{world.run_id}/messages",
+                params={"offset": len(rows), "limit": 500},
+                headers=world.teacher.headers,
+            )
+            rows.extend(page.json()["items"])
+            if len(rows) >= page.json()["total"]:
+                return rows
+
+
+async def _collect(peer: Peer, count: int, quiet_s: float) -> list[dict[str, Any]]:
+    """The `count` frames expected (each given the usual generous wait), then any more that
+    come before `quiet_s` of silence: duplicates would."""
+    got = [await peer.recv() for _ in range(count)]
     while True:
         try:
             got.append(await peer.recv(within=quiet_s))
@@ -131,9 +148,12 @@ async def test_kill_9_loses_duplicates_and_reorders_nothing(
 
         second = ServerProcess(settings)
         world.port = await asyncio.to_thread(second.wait_port)
+        # what the first server committed before it died, all of which must now arrive
+        stored = len(await _stored(world))
+        assert stored >= ACKED
         rover = await Peer.connect(world.rover_url())
         await rover.send({"op": "subscribe", "topic": "/cmd_vel"})
-        delivered = await _collect(rover, quiet_s=5.0)
+        delivered = await _collect(rover, stored, quiet_s=5.0)
         await rover.close()
 
         ids = [frame["id"] for frame in delivered]
@@ -145,17 +165,11 @@ async def test_kill_9_loses_duplicates_and_reorders_nothing(
         assert seqs == list(range(seqs[0], seqs[0] + len(seqs)))
         assert len(ids) <= SENT
 
-        async with httpx.AsyncClient(base_url=world.http) as http:
-            rows: list[dict[str, Any]] = []
-            while True:
-                page = await http.get(
-                    f"/api/runs/{world.run_id}/messages",
-                    params={"offset": len(rows), "limit": 500},
-                    headers=world.teacher.headers,
-                )
-                rows.extend(page.json()["items"])
-                if len(rows) >= page.json()["total"]:
-                    break
+        async def marked() -> list[dict[str, Any]] | None:
+            rows = await _stored(world)
+            return rows if all(r["status"] != "queued" for r in rows) else None
+
+        rows = await eventually(marked, what="every delivery is written")
         assert [r["message_id"] for r in rows] == ids  # the table agrees, message by message
         assert {r["status"] for r in rows} <= {"delivered", "late"}
         assert all(r["delivered_at"] is not None for r in rows)

@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.server.link.conftest import Peer, World
+from tests.server.link.conftest import Peer, World, until_advertised
 
 NODE_DIR = Path(__file__).resolve().parents[2] / "node"
 PACKAGES = ("@lichtblick/roslibjs", "@lichtblick/rosmsg", "@lichtblick/rosmsg-serialization")
@@ -154,7 +154,7 @@ async def fake_rover(world: World) -> AsyncIterator[FakeRover]:
         await rover.peer.close()
 
 
-async def run_player(options: dict[str, Any], within_s: float = 60) -> dict[str, Any]:
+async def run_player(options: dict[str, Any], within_s: float = 180) -> dict[str, Any]:
     process = await asyncio.create_subprocess_exec(
         "node",
         str(NODE_DIR / "player.mjs"),
@@ -207,17 +207,17 @@ async def test_lichtblick_opens_a_delayed_run_and_decodes_cbor_raw(
     world: World = await world_factory(uplink_delay_s=DELAY_S, downlink_delay_s=DELAY_S)
     topics = ["/odom", CAMERA, "/localization/pose", EVENTS]
     async with fake_rover(world) as rover:
-        await asyncio.sleep(0.3)  # its advertisements are in
+        await until_advertised(world, *topics, "/cmd_vel")
         options = {
             "url": world.run_url(world.student),
             "topics": topics,
             "count": 4,
-            "within_ms": 20_000,
+            "within_ms": 90_000,
             "publish": {"topic": "/cmd_vel", "type": "geometry_msgs/Twist", "msg": TWIST},
         }
         player = await run_player(options)
         with contextlib.suppress(TimeoutError):
-            await asyncio.wait_for(rover.commanded.wait(), 10)
+            await asyncio.wait_for(rover.commanded.wait(), 30)
 
     assert player["outcome"] == "done", player["decoded"]
     listing = player["listing"]
@@ -276,9 +276,10 @@ async def test_rosapi_answers_with_what_the_rover_advertised(world: World) -> No
     await rover.send({"op": "advertise", "topic": "/odom", "type": "nav_msgs/Odometry"})
     await rover.send({"op": "advertise", "topic": "/camera/arm/image/compressed",
                       "type": "acme_msgs/Picture"})  # fmt: skip
-    await rover.send({"op": "subscribe", "topic": "/cmd_vel", "type": "geometry_msgs/Twist"})
     await rover.send({"op": "advertise_service", "service": "/dock", "type": "std_srvs/Trigger"})
-    await asyncio.sleep(0.2)
+    await rover.send({"op": "subscribe", "topic": "/cmd_vel", "type": "geometry_msgs/Twist"})
+    # the rover's frames are taken in order: with its last one in, the service is in too
+    await until_advertised(world, "/odom", "/camera/arm/image/compressed", "/cmd_vel")
     student = await Peer.connect(world.run_url(world.student))
 
     async def ask(name: str, **args: Any) -> dict[str, Any]:
@@ -309,9 +310,9 @@ async def test_rosapi_answers_with_what_the_rover_advertised(world: World) -> No
     arm = "/camera/arm/image/compressed"
     await student.send({"op": "subscribe", "id": "arm", "topic": arm, "compression": "cbor-raw"})
     await rover.send({"op": "publish", "topic": arm, "msg": {"format": "jpeg", "data": ""}})
-    warning = await student.recv_until(lambda f: f.get("op") == "status", within=6)
+    warning = await student.recv_until(lambda f: f.get("op") == "status")
     assert warning["id"] == "arm" and "acme_msgs/Picture" in warning["msg"]
-    frame = await student.recv_until(lambda f: f.get("op") == "publish", within=6)
+    frame = await student.recv_until(lambda f: f.get("op") == "publish")
     assert frame["msg"]["format"] == "jpeg"
     await student.close()
     await rover.close()

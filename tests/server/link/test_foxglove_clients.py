@@ -45,7 +45,7 @@ async def test_lichtblick_reads_the_sim_rover_daemon(
         options = {"url": world.run_url(world.student), "topics": ["/odom"], "count": 4}
         player: dict[str, Any] = {}
         for _attempt in range(30):  # until the daemon has connected and advertised
-            player = await run_player({**options, "within_ms": 20_000})
+            player = await run_player({**options, "within_ms": 60_000})
             if "/odom" in player["listing"]["topics"]:
                 break
             await asyncio.sleep(0.5)
@@ -106,7 +106,11 @@ BROWSER_SCRIPT = """async ({url, topics}) => {
       });
     });
   }));
-  await new Promise((resolve) => setTimeout(resolve, 300));
+  // the JSON connection is another socket and may be behind: wait until it has carried
+  // every message the cbor one took (the test's own deadline bounds this)
+  const caughtUp = () => topics.every((name) => got[name].cbor.every(
+    (m) => got[name].json.some((j) => j.header.seq === m.header.seq)));
+  while (!caughtUp()) await new Promise((resolve) => setTimeout(resolve, 50));
   cbor.close();
   json.close();
   return got;
@@ -141,7 +145,7 @@ async def test_roslibjs_in_chromium_reads_cbor(world_factory: Callable[..., Any]
             await page.add_script_tag(path=str(ROSLIB_BUILD))
             url = world.run_url(world.student)
             got = await asyncio.wait_for(
-                page.evaluate(BROWSER_SCRIPT, {"url": url, "topics": topics}), 30
+                page.evaluate(BROWSER_SCRIPT, {"url": url, "topics": topics}), 120
             )
         finally:
             await browser.close()

@@ -11,6 +11,7 @@ from typing import Any
 import httpx
 
 from tests.server.link.conftest import Peer, World
+from tests.waiting import eventually
 
 TWIST = {"linear": {"x": 0.1, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
 
@@ -33,10 +34,14 @@ async def test_command_waits_for_an_offline_rover_and_is_marked_late(world: Worl
     await asyncio.sleep(due - time.time() + 1.5)  # due, and past the late threshold
     rover = await Peer.connect(world.rover_url())
     await rover.send({"op": "subscribe", "topic": "/cmd_vel"})
-    got = [await rover.recv(within=3) for _ in range(3)]
+    got = [await rover.recv() for _ in range(3)]
     assert [g["id"] for g in got] == [a["message_id"] for a in acks]  # in order, once each
-    await asyncio.sleep(0.2)
-    rows = await _messages(world)
+
+    async def marked() -> list[dict[str, Any]] | None:
+        rows = await _messages(world)
+        return rows if all(r["status"] != "queued" for r in rows) else None
+
+    rows = await eventually(marked, what="the deliveries are written")
     assert [r["status"] for r in rows] == ["late"] * 3 and all(r["late"] for r in rows)
     await rover.close()
     await student.close()
@@ -44,10 +49,18 @@ async def test_command_waits_for_an_offline_rover_and_is_marked_late(world: Worl
 
 async def test_events_and_latest_telemetry_wait_for_a_later_viewer(world: World) -> None:
     rover = await Peer.connect(world.rover_url())
-    await rover.send({"op": "publish", "topic": "/marsyard/events", "msg": {"kind": "step_done"}})
     for n in range(3):
         await rover.send({"op": "publish", "topic": "/odom", "msg": {"n": n}})
-    await asyncio.sleep(2.5)  # arrived on Earth with nobody watching
+    # last on the line: once it has arrived on Earth (and waits, nobody watching), so has the
+    # odometry sent before it
+    await rover.send({"op": "publish", "topic": "/marsyard/events", "msg": {"kind": "step_done"}})
+    scheduler = world.extra["server"].app.state.hub.scheduler
+
+    def event_waits() -> bool:
+        waiting = [item for queue in list(scheduler.waiting.values()) for item in list(queue)]
+        return any(item.topic == "/marsyard/events" for item in waiting)
+
+    await eventually(event_waits, what="the event arrived on Earth and waits for a viewer")
     viewer = await Peer.connect(world.run_url(world.student))
     await viewer.send({"op": "subscribe", "topic": "/marsyard/events"})
     await viewer.send({"op": "subscribe", "topic": "/odom"})
@@ -77,7 +90,11 @@ async def test_ttl_expiry_is_reported(world_factory: Any) -> None:
 
 async def test_command_departs_when_the_window_opens(world_factory: Any) -> None:
     world: World = await world_factory(
-        uplink_delay_s=0.5, downlink_delay_s=0.5, windows={"up": {"intervals": [[4.0, 3600.0]]}}
+        # the window opens a minute after the run started: closed still, however slow the
+        # server was to start
+        uplink_delay_s=0.5,
+        downlink_delay_s=0.5,
+        windows={"up": {"intervals": [[60.0, 3600.0]]}},
     )
     student = await Peer.connect(world.run_url(world.student))
     await student.send({"op": "set_level", "level": "info"})
@@ -117,16 +134,19 @@ async def test_emergency_stop_bypasses_the_delay(world_factory: Any) -> None:
             f"/api/runs/{world.run_id}/stop", json={"reason": "wall"}, headers=world.teacher.headers
         )
         assert stop.status_code == 202, stop.text
-        got = await rover.recv(within=2)
-        assert time.time() - started < 1.0
+        got = await rover.recv()
+        assert time.time() - started < 10.0  # not after the uplink's 30 s
         assert got["topic"] == "/marsyard/estop" and got["msg"]["reason"] == "wall"
         assert got["id"] == stop.json()["message_id"]
         run = await http.get(f"/api/runs/{world.run_id}", headers=world.teacher.headers)
         if run.status_code == 200:
             assert run.json()["status"] == "stopped"
-    await asyncio.sleep(0.2)
-    rows = await _messages(world)
-    stops = [r for r in rows if r["bypass"]]
+
+    async def stops_written() -> list[dict[str, Any]] | None:
+        stops = [r for r in await _messages(world) if r["bypass"]]
+        return stops if stops and stops[0]["status"] != "queued" else None
+
+    stops = await eventually(stops_written, what="the stop's delivery is written")
     assert len(stops) == 1 and stops[0]["status"] == "delivered"
     assert stops[0]["sent_at"] == stops[0]["due_at"]
     # the run is stopped: more commands are refused
@@ -159,7 +179,7 @@ async def test_script_endpoint_validates_then_queues(world: World) -> None:
             url, json={"text": "forward 1\n"}, headers=world.observer.headers
         )
         assert observer.status_code == 403
-    got = await rover.recv(within=5)
+    got = await rover.recv()
     assert time.time() - sent >= 2.0 - 0.05
     assert got["topic"] == "/marsyard/script" and got["id"] == body["message_id"]
     assert got["msg"]["id"] == body["message_id"] and len(got["msg"]["steps"]) == 2
@@ -168,6 +188,7 @@ async def test_script_endpoint_validates_then_queues(world: World) -> None:
 
 async def test_send_script_service_answers_at_once(world: World) -> None:
     student = await Peer.connect(world.run_url(world.student))
+    asked = time.time()
     await student.send(
         {
             "op": "call_service",
@@ -176,9 +197,9 @@ async def test_send_script_service_answers_at_once(world: World) -> None:
             "args": {"text": "wait 1\n"},
         }
     )
-    reply = await student.recv(within=2)
+    reply = await student.recv()
     assert reply["op"] == "service_response" and reply["id"] == "s1" and reply["result"] is True
-    assert reply["values"]["due_at"] > time.time() + 1.0
+    assert reply["values"]["due_at"] >= asked + 2.0 - 0.05  # queued behind the 2 s uplink
     await student.send(
         {
             "op": "call_service",
@@ -187,7 +208,7 @@ async def test_send_script_service_answers_at_once(world: World) -> None:
             "args": {"text": "jump\n"},
         }
     )
-    refused = await student.recv(within=2)
+    refused = await student.recv()
     assert refused["result"] is False and refused["values"]["issues"][0]["line"] == 1
     await student.close()
 
@@ -200,6 +221,6 @@ async def test_link_state_is_published_when_the_window_opens(world_factory: Any)
     if first["uplink"]["open"]:  # the server took long to start: nothing left to observe
         await viewer.close()
         return
-    opened = await viewer.recv_until(lambda f: f["msg"]["uplink"]["open"], within=6)
+    opened = await viewer.recv_until(lambda f: f["msg"]["uplink"]["open"])
     assert opened["msg"]["uplink"]["next_change"]["secs"] > first["stamp"]["secs"]
     await viewer.close()

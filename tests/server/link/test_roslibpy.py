@@ -16,7 +16,7 @@ DELAY_S = 2.0
 
 def _connect(url: str, headers: dict[str, str] | None = None) -> roslibpy.Ros:
     ros = roslibpy.Ros(url, headers=headers, transport="asyncio")
-    ros.run(timeout=10)
+    ros.run(timeout=30)
     return ros
 
 
@@ -62,11 +62,11 @@ def _scenario(world: World) -> dict[str, Any]:
                 }
             )
         )
-        assert got_odom.wait(10) and got_cmd.wait(10)
+        assert got_odom.wait(30) and got_cmd.wait(30)
 
         seen["call_sent"] = time.time()
         service = roslibpy.Service(student, "/rover/ping", "std_srvs/Trigger")
-        seen["reply"] = dict(service.call(roslibpy.ServiceRequest({"n": 7}), timeout=15))
+        seen["reply"] = dict(service.call(roslibpy.ServiceRequest({"n": 7}), timeout=30))
         seen["reply_at"] = time.time()
     finally:
         rover.close()
