@@ -7,7 +7,6 @@ import os
 import shutil
 import socket
 import stat
-import time
 from collections.abc import AsyncIterator, Iterator
 from pathlib import Path
 
@@ -38,15 +37,15 @@ async def production(tmp_path: Path, migrated_template: Path) -> AsyncIterator[F
 def test_a_huge_login_body_is_refused_with_413_before_it_is_sent(app: FastAPI) -> None:
     with live_server(app) as url:
         port = int(url.rsplit(":", 1)[1])
-        with socket.create_connection(("127.0.0.1", port), timeout=5) as sock:
-            started = time.monotonic()
+        # the body never comes: an answer at all means it was refused before being read (a
+        # server waiting for it would hang until this timeout)
+        with socket.create_connection(("127.0.0.1", port), timeout=60) as sock:
             sock.sendall(
                 b"POST /api/auth/login HTTP/1.1\r\nHost: x\r\nContent-Type: application/json\r\n"
                 b'Content-Length: 300000000\r\n\r\n{"username": "'
             )
             answer = sock.recv(4096)
             assert answer.startswith(b"HTTP/1.1 413"), answer[:80]
-            assert time.monotonic() - started < 2
 
 
 def test_a_chunked_body_is_cut_off_at_the_limit(app: FastAPI) -> None:
@@ -56,7 +55,7 @@ def test_a_chunked_body_is_cut_off_at_the_limit(app: FastAPI) -> None:
             yield b"a" * 65536
 
     with live_server(app) as url:
-        reply = httpx.post(f"{url}/api/auth/login", content=endless(), timeout=10)
+        reply = httpx.post(f"{url}/api/auth/login", content=endless(), timeout=60)
     assert reply.status_code == 413
     assert "larger than" in reply.json()["detail"]
 

@@ -4,6 +4,7 @@ is still queued when a run ends expires, is reported, and is not loaded again.""
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Awaitable
 from typing import Any
 
 import httpx
@@ -14,6 +15,7 @@ from sqlalchemy import update
 from server.core.database import Database
 from server.runs.models import Run, RunStatus
 from tests.server.link.conftest import Peer, ThreadServer, World, link_app
+from tests.waiting import eventually
 
 TWIST = {"linear": {"x": 0.1, "y": 0, "z": 0}, "angular": {"x": 0, "y": 0, "z": 0}}
 
@@ -32,6 +34,10 @@ async def _statuses(peer: Peer, count: int) -> dict[str, dict[str, Any]]:
     return {r["id"]: r for r in replies}
 
 
+async def _at_least(count: int, counted: Awaitable[int]) -> bool:
+    return await counted >= count
+
+
 async def _end_run(world: World) -> None:
     db = Database(world.settings.resolved_database_url)
     try:
@@ -45,7 +51,7 @@ async def _end_run(world: World) -> None:
 
 async def test_a_person_s_rate_is_shared_by_all_their_sockets(world_factory: Any) -> None:
     world: World = await world_factory(
-        settings_overrides={"link_user_commands_per_s": 0.5, "link_user_command_burst": 6.0}
+        settings_overrides={"link_user_commands_per_s": 0.01, "link_user_command_burst": 6.0}
     )
     tabs = [await Peer.connect(world.run_url(world.student)) for _ in range(3)]
     for tab in tabs:
@@ -92,14 +98,22 @@ async def test_sockets_per_person_are_bounded(world_factory: Any) -> None:
     open_tabs = [await Peer.connect(world.run_url(world.student)) for _ in range(2)]
     third = await Peer.connect(world.run_url(world.student))
     with pytest.raises(websockets.ConnectionClosed) as closed:
-        await third.recv(within=3)
+        await third.recv()
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1013
     assert "at most 2" in closed.value.rcvd.reason
     await open_tabs[0].close()
-    await asyncio.sleep(0.2)
-    again = await Peer.connect(world.run_url(world.student))  # a freed place is free again
-    await again.send({"op": "subscribe", "topic": "/marsyard/link"})
-    assert (await again.recv())["topic"] == "/marsyard/link"
+
+    async def a_place_is_free() -> Peer | None:  # once the server has seen the tab go
+        tab = await Peer.connect(world.run_url(world.student))
+        await tab.send({"op": "subscribe", "topic": "/marsyard/link"})
+        try:
+            assert (await tab.recv())["topic"] == "/marsyard/link"
+        except websockets.ConnectionClosed as refused:
+            assert refused.rcvd is not None and refused.rcvd.code == 1013
+            return None
+        return tab
+
+    again = await eventually(a_place_is_free, what="a freed place is free again", every_s=0.2)
     for tab in [open_tabs[1], again]:
         await tab.close()
 
@@ -110,13 +124,20 @@ async def test_what_waits_when_a_run_ends_expires_and_is_reported(world_factory:
     await student.send({"op": "set_level", "level": "warning"})
     # a service no rover offers: the call waits for its receiver
     await student.send({"op": "call_service", "id": "never", "service": "/nobody", "args": {}})
-    await asyncio.sleep(0.3)
-    assert [m["status"] for m in await _stored(world)] == ["queued"]
+
+    async def stored_statuses() -> list[str]:
+        return [m["status"] for m in await _stored(world)]
+
+    assert await eventually(stored_statuses, what="the call is stored") == ["queued"]
     await _end_run(world)  # ended by another request or process
-    report = await student.recv_until(lambda f: f.get("op") == "status", within=5)
+    report = await student.recv_until(lambda f: f.get("op") == "status")
     assert report["id"] == "never" and "expired" in report["msg"]
-    await asyncio.sleep(0.3)
-    rows = await _stored(world)
+
+    async def marked() -> list[dict[str, Any]] | None:
+        rows = await _stored(world)
+        return rows if rows and rows[0]["status"] != "queued" else None
+
+    rows = await eventually(marked, what="the expiry is written")
     assert [(m["status"], m["note"]) for m in rows] == [
         ("expired", "the run ended before it arrived")
     ]
@@ -152,7 +173,8 @@ async def test_a_rover_s_events_and_frames_are_rate_limited(world_factory: Any) 
         uplink_delay_s=0.0,
         downlink_delay_s=0.0,
         settings_overrides={
-            "link_rover_events_per_s": 1.0,
+            # a slow refill: what is stored is the burst, however long the sends take
+            "link_rover_events_per_s": 0.01,
             "link_rover_event_burst": 10.0,
             "link_rover_frames_per_s": 1.0,
             "link_rover_frame_burst": 50.0,
@@ -162,16 +184,19 @@ async def test_a_rover_s_events_and_frames_are_rate_limited(world_factory: Any) 
     event = {"op": "publish", "topic": "/marsyard/events", "msg": {"kind": "log", "text": "x"}}
     for _ in range(30):
         await rover.send(event)
-    await asyncio.sleep(0.5)
-    events = [m for m in await _stored(world) if m["topic"] == "/marsyard/events"]
-    assert 8 <= len(events) <= 12
+
+    async def stored_events() -> int:
+        return len([m for m in await _stored(world) if m["topic"] == "/marsyard/events"])
+
+    await eventually(lambda: _at_least(8, stored_events()), what="the burst of events is stored")
+    assert await stored_events() <= 12
     with pytest.raises(websockets.ConnectionClosed) as closed:  # a flood ends the connection
         for _ in range(2000):
             await rover.send(event)
             await asyncio.sleep(0)
-        await rover.recv(within=3)
+        await rover.recv()
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
-    assert len([m for m in await _stored(world) if m["topic"] == "/marsyard/events"]) <= 14
+    assert await stored_events() <= 14
     with pytest.raises(websockets.InvalidStatus):  # kept out a while, before any lookup
         await Peer.connect(world.rover_url())
 
@@ -185,7 +210,7 @@ async def test_a_flooding_viewer_is_closed_and_kept_out(world_factory: Any) -> N
         for n in range(2000):
             await student.send({"op": "subscribe", "id": f"s{n}", "topic": "/odom"})
             await asyncio.sleep(0)
-        await student.recv(within=3)
+        await student.recv()
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
     with pytest.raises(websockets.InvalidStatus):  # the same token: refused before any lookup
         await Peer.connect(world.run_url(world.student))
@@ -212,8 +237,13 @@ async def test_telemetry_on_a_delayed_downlink_is_held_within_a_budget(
                 "msg": {"n": n, "data": picture},
             }
         )
-    await asyncio.sleep(0.5)
-    app = world.extra["server"].app
-    held = app.state.hub.quotas.telemetry_bytes[world.run_id]
+    # the rover's frames are taken in order: once this refusal comes, all 40 were
+    await rover.send({"op": "set_level", "level": "error"})
+    await rover.send({"op": "subscribe", "id": "barrier", "topic": "/odom"})
+    await rover.recv_until(lambda f: f.get("id") == "barrier")
+    quotas = world.extra["server"].app.state.hub.quotas
+    held = await eventually(
+        lambda: quotas.telemetry_bytes.get(world.run_id, 0), what="pictures are held"
+    )
     assert 0 < held <= 1_000_000
     await rover.close()

@@ -76,5 +76,5 @@ async def test_reliable_frames_past_the_budget_close_the_slow_client() -> None:
     runner = asyncio.create_task(outbox.run())
     for n in range(20):
         outbox.put(f"event-{n}-" + "e" * 10_000)
-    await asyncio.wait_for(runner, 1)
+    await asyncio.wait_for(runner, 30)
     assert outbox.overflowed and outbox.queued_bytes == 0

@@ -121,7 +121,7 @@ async def test_observer_may_not_publish(world: World) -> None:
 
 async def test_flood_is_refused_message_by_message(world_factory: Any) -> None:
     world: World = await world_factory(
-        settings_overrides={"link_commands_per_s": 1.0, "link_command_burst": 5.0}
+        settings_overrides={"link_commands_per_s": 0.01, "link_command_burst": 5.0}
     )
     student = await Peer.connect(world.run_url(world.student))
     await student.send({"op": "set_level", "level": "info"})

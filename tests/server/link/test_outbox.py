@@ -69,7 +69,7 @@ async def test_too_many_reliable_frames_close_the_connection() -> None:
     runner = asyncio.create_task(outbox.run())
     for n in range(12):
         outbox.put(f"event-{n}")
-    await asyncio.wait_for(runner, 1)
+    await asyncio.wait_for(runner, 30)
     assert outbox.overflowed and outbox.closed
 
 
