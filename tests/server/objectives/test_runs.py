@@ -8,16 +8,18 @@ from __future__ import annotations
 
 import asyncio
 import math
+import time
 from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
-from sqlalchemy import update
+from sqlalchemy import func, select, update
 
 from server.app import create_app
 from server.core.database import Database
+from server.objectives.models import RunPose
 from server.yards.models import Yard
 from tests.server.link.conftest import (
     Peer,
@@ -27,6 +29,7 @@ from tests.server.link.conftest import (
     fresh_settings,
 )
 from tests.server.objectives.scripted import yard_document
+from tests.waiting import eventually
 
 DELAY_S = 1.0
 OBJECTIVES = [
@@ -88,12 +91,54 @@ def event(kind: str, command_id: str, **fields: Any) -> dict[str, Any]:
     }
 
 
-async def drive_east(rover: Peer, start_x: float, end_x: float, steps: int) -> None:
-    """The rover's localizer reports it driving east along y = 1."""
+async def recorded_at(world: World, x: float, since: float) -> bool:
+    """Whether the recorder has written a pose at `x` that reached the server after `since`."""
+    db = Database(world.settings.resolved_database_url)
+    try:
+        async with db.transaction() as session:
+            found = await session.scalar(
+                select(func.count())
+                .select_from(RunPose)
+                .where(RunPose.run_id == world.run_id, RunPose.t >= since)
+                .where(func.abs(RunPose.x - x) < 1e-6)
+            )
+    finally:
+        await db.dispose()
+    return bool(found)
+
+
+async def drive_east(world: World, rover: Peer, start_x: float, end_x: float, steps: int) -> None:
+    """The rover's localizer reports it driving east along y = 1, then parked at `end_x`
+    until the recorder has that pose: it keeps one sample per 0.2 s as they reach the server,
+    and a loaded machine may hand it the last two together."""
+    started = time.time()
     for n in range(steps + 1):
         x = start_x + (end_x - start_x) * n / steps
         await rover.send({"op": "publish", "topic": "/localization/pose", "msg": estimate(x, 1.0)})
         await asyncio.sleep(0.25)
+
+    async def parked() -> bool:
+        if await recorded_at(world, end_x, started):
+            return True
+        await rover.send(
+            {"op": "publish", "topic": "/localization/pose", "msg": estimate(end_x, 1.0)}
+        )
+        return False
+
+    await eventually(parked, what=f"the recorder has the pose at x = {end_x}", every_s=0.3)
+
+
+async def statuses_become(
+    http: httpx.AsyncClient, world: World, wanted: list[str], person: Any = None
+) -> dict[str, Any]:
+    """The run's objectives once their statuses are `wanted` (the verdicts follow the record,
+    which follows the link)."""
+
+    async def reached() -> dict[str, Any] | None:
+        body = await objectives(http, world, person)
+        return body if statuses(body) == wanted else None
+
+    return await eventually(reached, what=f"the objectives become {wanted}")
 
 
 async def objectives(http: httpx.AsyncClient, world: World, person: Any = None) -> dict[str, Any]:
@@ -120,7 +165,7 @@ async def test_objectives_met_then_failed_on_a_delayed_run(world: World) -> None
         assert patched.status_code == 200, patched.text
         rover = await Peer.connect(world.rover_url())
         await rover.send({"op": "subscribe", "topic": "/marsyard/script"})
-        await drive_east(rover, 1.0, 1.0, 4)  # parked at the start: the recorder finds the run
+        await drive_east(world, rover, 1.0, 1.0, 4)  # parked at the start: the recorder has the run
         assert statuses(await objectives(http, world)) == ["pending"] * 5
 
         sent = await http.post(
@@ -129,11 +174,11 @@ async def test_objectives_met_then_failed_on_a_delayed_run(world: World) -> None
             headers=world.student.headers,
         )
         assert sent.status_code == 202, sent.text
-        script = await rover.recv(within=5)
+        script = await rover.recv()
         assert script["topic"] == "/marsyard/script"
         command_id = script.get("id", "")
         await rover.send(event("script_started", command_id))
-        await drive_east(rover, 1.0, 3.0, 8)
+        await drive_east(world, rover, 1.0, 3.0, 8)
         await rover.send(
             event(
                 "capture",
@@ -143,10 +188,8 @@ async def test_objectives_met_then_failed_on_a_delayed_run(world: World) -> None
             )
         )
         await rover.send(event("script_done", command_id))
-        await asyncio.sleep(1.0)  # the recorder writes twice a second
 
-        body = await objectives(http, world)
-        assert statuses(body) == ["met", "met", "pending", "met", "met"], str(body)
+        body = await statuses_become(http, world, ["met", "met", "pending", "met", "met"])
         assert body["pose_source"] == "estimate" and body["scripts"] == 1
         reach, photo = body["objectives"][0], body["objectives"][1]
         assert reach["evidence"][0].startswith("pose:") and reach["at"] is not None
@@ -165,11 +208,10 @@ async def test_objectives_met_then_failed_on_a_delayed_run(world: World) -> None
             headers=world.student.headers,
         )
         assert again.status_code == 202
-        await rover.recv(within=5)
+        await rover.recv()
         await rover.send(event("step_failed", "c2", message="blocked: the rover hit an obstacle"))
-        await asyncio.sleep(0.5)
-        body = await objectives(http, world, world.teacher)
-        assert statuses(body) == ["met", "met", "failed", "met", "met"]
+        wanted = ["met", "met", "failed", "met", "met"]
+        body = await statuses_become(http, world, wanted, world.teacher)
         assert "hit an obstacle" in body["objectives"][2]["reason"]
 
         hidden = await http.get(f"/api/runs/{world.run_id}/objectives", headers=world.other.headers)
@@ -194,16 +236,9 @@ async def test_an_ended_run_decides_what_is_pending(world: World) -> None:
                 headers=world.student.headers,
             )
             assert reply.status_code == 202
-            await rover.recv(within=5)
-        await drive_east(rover, 1.0, 2.5, 6)  # short of the target
-        await asyncio.sleep(0.8)
-        assert statuses(await objectives(http, world)) == [
-            "pending",
-            "pending",
-            "pending",
-            "failed",
-            "pending",
-        ]
+            await rover.recv()
+        await drive_east(world, rover, 1.0, 2.5, 6)  # short of the target
+        await statuses_become(http, world, ["pending", "pending", "pending", "failed", "pending"])
         ended = await http.post(f"/api/runs/{world.run_id}/end", headers=world.student.headers)
         assert ended.status_code == 200
         body = await objectives(http, world)
