@@ -9,6 +9,8 @@ from __future__ import annotations
 import datetime as dt
 import shutil
 import sqlite3
+import time
+import types
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
 from contextlib import asynccontextmanager, contextmanager
 from dataclasses import dataclass
@@ -19,10 +21,12 @@ import pytest
 from fastapi import FastAPI
 from sqlalchemy import event
 
+from server.accounts import credential_cache
 from server.accounts.models import Role, User
 from server.accounts.schemas import UserCreate
 from server.accounts.service import create_user, issue_api_token
 from server.app import create_app
+from server.core import read_cache
 from server.core.migrate import upgrade_to_head
 from server.core.settings import Settings
 
@@ -32,6 +36,30 @@ def migrated_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("template") / "marsyard.db"
     upgrade_to_head(f"sqlite+aiosqlite:///{path}")
     return path
+
+
+@dataclass
+class CacheClock:
+    """The caches' monotonic clock, stopped: an entry ages only when the test says so."""
+
+    now: float
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def advance(self, seconds: float) -> None:
+        self.now += seconds
+
+
+@pytest.fixture
+def cache_clock(monkeypatch: pytest.MonkeyPatch) -> CacheClock:
+    """Stops the read and credential caches' clock: a lifetime test then says how old an
+    entry is, instead of sleeping and hoping the machine was not slower than the lifetime."""
+    clock = CacheClock(time.monotonic())  # what is already cached keeps its age
+    stopped = types.SimpleNamespace(monotonic=clock.monotonic)
+    monkeypatch.setattr(read_cache, "time", stopped)
+    monkeypatch.setattr(credential_cache, "time", stopped)
+    return clock
 
 
 def make_settings(data_dir: Path, **overrides: object) -> Settings:

@@ -23,12 +23,14 @@ from server.core.revocations import Revocations
 from server.core.settings import Settings
 from server.deps import CSRF_HEADER, SESSION_COOKIE
 from tests.server.conftest import (
+    CacheClock,
     MakeActor,
     client_for,
     revoke_tokens_elsewhere,
     second_app,
     selects_run,
 )
+from tests.waiting import eventually
 
 
 async def me_twice(client: httpx.AsyncClient, app: FastAPI, headers: dict[str, str]) -> None:
@@ -108,7 +110,7 @@ async def short_lived_cache(app: FastAPI) -> AsyncIterator[FastAPI]:
 
 
 async def test_a_revocation_made_elsewhere_shows_within_the_cache_lifetime(
-    short_lived_cache: FastAPI, make_actor: MakeActor
+    short_lived_cache: FastAPI, make_actor: MakeActor, cache_clock: CacheClock
 ) -> None:
     teacher = await make_actor("teacher")
     async with client_for(short_lived_cache) as client:
@@ -120,10 +122,13 @@ async def test_a_revocation_made_elsewhere_shows_within_the_cache_lifetime(
         )
         assert refused.status_code == 401
         # past its lifetime the entry is answered with once more, and read again behind
-        await asyncio.sleep(0.35)
-        await client.get("/api/me", headers=teacher.headers)
-        await asyncio.sleep(0.1)
-        assert (await client.get("/api/me", headers=teacher.headers)).status_code == 401
+        cache_clock.advance(0.35)
+        assert (await client.get("/api/me", headers=teacher.headers)).status_code == 200
+
+        async def refused() -> bool:
+            return (await client.get("/api/me", headers=teacher.headers)).status_code == 401
+
+        await eventually(refused, what="the lookup behind the request refuses the token")
 
 
 async def test_concurrent_misses_share_one_lookup(

@@ -13,12 +13,14 @@ import pytest
 from fastapi import FastAPI
 
 from tests.server.conftest import (
+    CacheClock,
     client_for,
     second_app,
     selects_run,
     write_elsewhere,
 )
 from tests.server.domains.conftest import World, mission_body
+from tests.waiting import eventually
 
 
 async def listed(client: httpx.AsyncClient, world: World, role: str) -> dict[int, dict[str, Any]]:
@@ -103,7 +105,7 @@ async def short_lived_app(app: FastAPI) -> AsyncIterator[FastAPI]:
 
 
 async def test_a_change_made_elsewhere_shows_within_the_cache_lifetime(
-    short_lived_app: FastAPI, world: World
+    short_lived_app: FastAPI, world: World, cache_clock: CacheClock
 ) -> None:
     async with client_for(short_lived_app) as client:
         mission = world.ids["M2"]
@@ -116,10 +118,13 @@ async def test_a_change_made_elsewhere_shows_within_the_cache_lifetime(
         )
         assert (await listed(client, world, "teacher"))[mission]["title"] != "Changed elsewhere"
         # past its lifetime the entry is answered with once more, and read again behind
-        await asyncio.sleep(0.35)
-        await listed(client, world, "teacher")
-        await asyncio.sleep(0.1)
-        assert (await listed(client, world, "teacher"))[mission]["title"] == "Changed elsewhere"
+        cache_clock.advance(0.35)
+        assert (await listed(client, world, "teacher"))[mission]["title"] != "Changed elsewhere"
+
+        async def fresh() -> bool:
+            return (await listed(client, world, "teacher"))[mission]["title"] == "Changed elsewhere"
+
+        await eventually(fresh, what="the read behind the request brings the change")
 
 
 async def test_concurrent_misses_share_one_query(
@@ -149,7 +154,7 @@ async def test_each_caller_gets_their_own_answer(
 
 
 async def test_an_entry_past_twice_its_lifetime_is_never_answered_with(
-    short_lived_app: FastAPI, world: World
+    short_lived_app: FastAPI, world: World, cache_clock: CacheClock
 ) -> None:
     async with client_for(short_lived_app) as client:
         mission = world.ids["M2"]
@@ -157,5 +162,5 @@ async def test_an_entry_past_twice_its_lifetime_is_never_answered_with(
         write_elsewhere(
             short_lived_app, "UPDATE missions SET title = 'Much later' WHERE id = ?", mission
         )
-        await asyncio.sleep(0.65)
+        cache_clock.advance(0.65)
         assert (await listed(client, world, "teacher"))[mission]["title"] == "Much later"

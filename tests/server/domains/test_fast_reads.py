@@ -4,7 +4,6 @@ when the caller's credential is revoked."""
 
 from __future__ import annotations
 
-import asyncio
 from collections.abc import AsyncIterator
 
 import httpx
@@ -13,8 +12,9 @@ from fastapi import FastAPI
 
 from server.core.pagination import plain_page
 from server.deps import CSRF_HEADER, SESSION_COOKIE
-from tests.server.conftest import client_for, revoke_tokens_elsewhere, second_app
+from tests.server.conftest import CacheClock, client_for, revoke_tokens_elsewhere, second_app
 from tests.server.domains.conftest import World
+from tests.waiting import eventually
 
 PATH = "/api/missions"
 
@@ -150,7 +150,7 @@ async def short_lived_credentials(app: FastAPI) -> AsyncIterator[FastAPI]:
 
 
 async def test_a_token_revoked_elsewhere_is_refused_within_the_cache_lifetime(
-    short_lived_credentials: FastAPI, world: World
+    short_lived_credentials: FastAPI, world: World, cache_clock: CacheClock
 ) -> None:
     app = short_lived_credentials
     async with client_for(app) as client:
@@ -159,16 +159,17 @@ async def test_a_token_revoked_elsewhere_is_refused_within_the_cache_lifetime(
         revoke_tokens_elsewhere(app, world.ids["student"])
         assert (await client.get(PATH, headers=student)).status_code == 200  # not seen yet
         # past its lifetime the entry is answered with once more, and looked up again behind
-        await asyncio.sleep(0.35)
+        cache_clock.advance(0.35)
         before = fast_reads(app)
         assert (await client.get(PATH, headers=student)).status_code == 200
         assert fast_reads(app) == before + 1
-        # refused once that lookup is done; by twice the lifetime at the latest
-        deadline = asyncio.get_running_loop().time() + 0.3
-        while (reply := await client.get(PATH, headers=student)).status_code == 200:
-            assert asyncio.get_running_loop().time() < deadline
-            await asyncio.sleep(0.01)
-        assert reply.status_code == 401
+
+        # refused once that lookup is done (while the clock stands still, before twice the
+        # lifetime: the lookup behind the request did it, not the expiry)
+        async def refused() -> bool:
+            return (await client.get(PATH, headers=student)).status_code == 401
+
+        await eventually(refused, what="the lookup behind the request refuses the token")
 
 
 async def test_only_a_get_is_answered(
