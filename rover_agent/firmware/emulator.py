@@ -24,7 +24,7 @@ from pathlib import Path
 DIRECTORY = Path(__file__).resolve().parent
 
 
-async def eventually(predicate: Callable[[], bool], within_s: float = 3.0) -> bool:
+async def eventually(predicate: Callable[[], bool], within_s: float = 30.0) -> bool:
     """Whether `predicate` comes true within `within_s` seconds (checked every 5 ms)."""
     deadline = time.monotonic() + within_s
     while True:

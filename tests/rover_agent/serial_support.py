@@ -71,7 +71,7 @@ class FakeFirmware:
     def _run(self) -> None:
         reader, tx, handshaken = LineReader(), 0, False
         started = time.monotonic()
-        last_command = next_report = started
+        last_command = next_report = last_report = started
         os.set_blocking(self._master, False)
 
         def send(verb: str, *args: int) -> None:
@@ -116,10 +116,13 @@ class FakeFirmware:
                 self.watchdog_stops += 1
                 send("W", int((now - last_command) * 1000))
             if self.report_hz and now >= next_report:
-                dt = 1.0 / self.report_hz
+                # the wheels turned for the time that really passed since the last report: a
+                # thread starved on a loaded machine reports late, never a burst of reports
+                # whose ticks outrun their stamps
+                dt, last_report = now - last_report, now
                 for i in (0, 1):  # 12 rad/s at full PWM, 360 ticks a revolution
                     self.ticks[i] += round(self.motors[i] / 255 * 12 * 360 / 6.283 * dt)
                 ms = int((now - started) * 1000)
                 send("T", ms, self.ticks[0], self.ticks[1], 0, 7400, 4 if handshaken else 0)
-                next_report += dt
+                next_report = max(next_report + 1.0 / self.report_hz, now)
             time.sleep(0.002)

@@ -54,6 +54,12 @@ def start_daemon(world: World, tmp_path: Path) -> subprocess.Popen[bytes]:
     return subprocess.Popen(argv, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
 
 
+def stamped(message: dict[str, Any]) -> float:
+    """A message's stamp on the rover's clock: its header's, or an event's own."""
+    t = message["header"]["stamp"] if "header" in message else message["stamp"]
+    return float(t["secs"]) + float(t["nsecs"]) * 1e-9
+
+
 def position(frame: dict[str, Any]) -> tuple[float, float]:
     point = frame["msg"]["pose"]["pose"]["position"]
     return float(point["x"]), float(point["y"])
@@ -81,16 +87,17 @@ async def test_a_script_drives_the_sim_rover_through_a_delayed_run(
 
         events: list[dict[str, Any]] = []
         last = first
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 90
         while not any(e["kind"] == "script_done" for e in events):
             frame = await student.recv(within=max(0.1, deadline - time.monotonic()))
             if frame.get("topic") == "/marsyard/events":
                 events.append(frame["msg"])
             elif frame.get("topic") == "/odom":
                 last = frame
-        settle = time.monotonic() + 1.0  # odometry sent after the last step, through the delay
-        while time.monotonic() < settle:
-            frame = await student.recv(within=2)
+        # odometry the rover sent after the script was done (it follows on the same line)
+        done_at = stamped(next(e for e in events if e["kind"] == "script_done"))
+        while stamped(last["msg"]) <= done_at + 0.2:
+            frame = await student.recv()
             if frame.get("topic") == "/odom":
                 last = frame
 

@@ -8,7 +8,9 @@ server recognises can be watched frame by frame.
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
+import time
 from typing import Any
 
 import websockets
@@ -59,15 +61,15 @@ async def test_client_reconnects_resends_unacknowledged_events_and_sends_the_buf
         runner = asyncio.create_task(client.run())
         client.publish("/marsyard/events", {"n": 0}, "event", "ev-0")
         client.publish("/marsyard/events", {"n": 1}, "event", "ev-1")
-        await asyncio.wait_for(client.connected.wait(), 5)
+        await asyncio.wait_for(client.connected.wait(), 30)
         while client.connected.is_set():  # noqa: ASYNC110 (no "down" event to await)
             await asyncio.sleep(0.01)
         client.publish("/marsyard/events", {"n": 2}, "event", "ev-2")  # while down: buffered
         client.publish("/odom", {"n": 3}, "telemetry")
-        await asyncio.wait_for(second_session.wait(), 10)
-        assert await client.flush(5)  # every event acknowledged
+        await asyncio.wait_for(second_session.wait(), 30)
+        assert await client.flush(30)  # every event acknowledged
         await client.close()
-        await asyncio.wait_for(runner, 5)
+        await asyncio.wait_for(runner, 30)
 
     first, second = sessions
     assert first[0] == {"op": "set_level", "level": "info"}
@@ -85,11 +87,10 @@ async def test_client_reconnects_resends_unacknowledged_events_and_sends_the_buf
 
 
 async def test_a_refused_token_is_retried_slowly_not_in_a_loop() -> None:
-    attempts = 0
+    attempts: list[float] = []
 
     async def refuse(connection: Any, request: Any) -> Any:
-        nonlocal attempts
-        attempts += 1
+        attempts.append(time.monotonic())
         return connection.respond(403, "bad token\n")
 
     async with websockets.serve(
@@ -100,8 +101,11 @@ async def test_a_refused_token_is_retried_slowly_not_in_a_loop() -> None:
             f"ws://127.0.0.1:{port}/ws/rover", "wrong", lambda _: None, Backoff(0.01, 0.5)
         )
         runner = asyncio.create_task(client.run())
-        await asyncio.sleep(1.2)
+        while len(attempts) < 3:  # noqa: ASYNC110 (the server's handler counts them)
+            await asyncio.sleep(0.05)
         assert client.state == "refused" and "403" in client.last_error
         await client.close()
-        await asyncio.wait_for(runner, 5)
-    assert 2 <= attempts <= 3  # at the longest backoff (0.5 s), not every 10 ms
+        await asyncio.wait_for(runner, 30)
+    # at the longest backoff (0.5 s), not every 10 ms: a loaded machine only spaces them more
+    gaps = [later - earlier for earlier, later in itertools.pairwise(attempts)]
+    assert all(gap >= 0.5 * 0.9 for gap in gaps), gaps

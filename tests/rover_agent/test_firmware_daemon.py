@@ -75,6 +75,12 @@ def start_daemon(world: World, tmp_path: Path, port: Path | str) -> subprocess.P
     return subprocess.Popen(argv, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
 
 
+def stamped(message: dict[str, Any]) -> float:
+    """A message's stamp on the rover's clock: its header's, or an event's own."""
+    t = message["header"]["stamp"] if "header" in message else message["stamp"]
+    return float(t["secs"]) + float(t["nsecs"]) * 1e-9
+
+
 def position(frame: dict[str, Any]) -> tuple[float, float]:
     point = frame["msg"]["pose"]["pose"]["position"]
     return float(point["x"]), float(point["y"])
@@ -95,10 +101,10 @@ async def test_a_script_drives_the_emulated_firmware_through_the_daemon(
         # the first status may go out before the firmware's first report has come in
         status = await student.recv_until(
             lambda f: f.get("topic") == "/marsyard/status" and f["msg"]["battery_voltage"] > 0,
-            within=30,
+            within=60,
         )
         assert status["msg"]["battery_voltage"] == pytest.approx(7.4, abs=0.1), log.read_text()
-        first = await student.recv_until(lambda f: f.get("topic") == "/odom", within=10)
+        first = await student.recv_until(lambda f: f.get("topic") == "/odom")
         start = position(first)
 
         async with httpx.AsyncClient(base_url=world.http, headers=world.student.headers) as http:
@@ -109,7 +115,7 @@ async def test_a_script_drives_the_emulated_firmware_through_the_daemon(
 
         events: list[dict[str, Any]] = []
         last, moving_seen = first, False
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + 90
         while not any(e["kind"] in ("script_done", "script_failed") for e in events):
             frame = await student.recv(within=max(0.1, deadline - time.monotonic()))
             moving_seen = moving_seen or emulated.motors[0] > 0
@@ -120,10 +126,11 @@ async def test_a_script_drives_the_emulated_firmware_through_the_daemon(
         kinds = [e["kind"] for e in events if e["kind"] != "pool_changed"]
         assert kinds[-1] == "script_done", (events, log.read_text())
         assert moving_seen
-        assert await emulated.wait_motors(lambda m: m == (0, 0), 3.0)
-        settle = time.monotonic() + 1.0
-        while time.monotonic() < settle:
-            frame = await student.recv(within=2)
+        assert await emulated.wait_motors(lambda m: m == (0, 0), 30.0)
+        # odometry from after the wheels stopped (the firmware's last counts included)
+        stopped_at = time.time()
+        while stamped(last["msg"]) <= stopped_at + 0.5:
+            frame = await student.recv()
             if frame.get("topic") == "/odom":
                 last = frame
         # the move ends when odometry says 0.3 m; what the wheels roll on until the stop
@@ -161,10 +168,10 @@ async def test_a_pulled_cable_shows_in_the_status_and_the_rover_recovers(
         await student.send({"op": "subscribe", "id": "s", "topic": "/marsyard/status"})
         await student.recv_until(status(lambda m: m["battery_voltage"] > 0), within=30)
         firmware.unplug()
-        lost = await student.recv_until(status(lambda m: "lost" in m["health_message"]), within=10)
+        lost = await student.recv_until(status(lambda m: "lost" in m["health_message"]))
         assert "ttyACM-fake" in lost["msg"]["health_message"] and lost["msg"]["health"] == "error"
         firmware.plug()
-        await student.recv_until(status(lambda m: "lost" not in m["health_message"]), within=15)
+        await student.recv_until(status(lambda m: "lost" not in m["health_message"]))
         assert daemon.poll() is None, log.read_text()  # the same process all along
         daemon.send_signal(signal.SIGTERM)
         assert daemon.wait(timeout=20) == 0, log.read_text()

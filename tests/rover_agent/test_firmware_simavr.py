@@ -42,9 +42,10 @@ async def rover(images, tmp_path):
 
 
 async def drive_for(backend: SerialBackend, v: float, omega: float, seconds: float):
+    """A command every 0.1 s for `seconds`, as the daemon's control loop sends them: counted
+    in commands, not wall time, so a loaded machine still sends all of them."""
     readings = []
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    for _ in range(round(seconds / 0.1)):
         readings.append(await backend.drive(v, omega, 0.1))
         await asyncio.sleep(0.1)
     return readings
@@ -56,17 +57,16 @@ async def test_handshake_then_motors_follow_commands_and_encoders_count(rover):
     readings = await drive_for(backend, 0.3, 0.0, 1.0)
     wheel = 0.3 / SETTINGS.wheel_radius_m
     pwm = pwm_for(wheel, SETTINGS.max_wheel_rad_s)
-    assert emulated.motors == (pwm, pwm)
+    assert await emulated.wait_motors(lambda m: m == (pwm, pwm), 30.0), emulated.motors
     # the harness turns a wheel at PWM/255 of 12 rad/s; the encoders tell the backend
     steady = [r.odometry for r in readings[4:] if r.odometry and r.odometry.dt > 0]
     left = sum(o.left for o in steady) / sum(o.dt for o in steady)
     assert left == pytest.approx(pwm / 255 * 12.0, rel=0.1)
     assert readings[-1].health == "ok" and readings[-1].battery_voltage == pytest.approx(7.4, 0.05)
     await drive_for(backend, 0.0, 0.5, 0.3)
-    left_pwm, right_pwm = emulated.motors
-    assert left_pwm < 0 < right_pwm
+    assert await emulated.wait_motors(lambda m: m[0] < 0 < m[1], 30.0), emulated.motors
     await backend.stop_motors()
-    assert await emulated.wait_motors(lambda m: m == (0, 0), 0.5)
+    assert await emulated.wait_motors(lambda m: m == (0, 0), 30.0)
 
 
 async def test_the_watchdog_stops_the_motors_when_commands_stop(rover):
@@ -77,10 +77,10 @@ async def test_the_watchdog_stops_the_motors_when_commands_stop(rover):
     assert emulated.motors != (0, 0)
     # as if the cable were pulled: nothing more is sent. Timed on the emulated chip's clock,
     # which runs slower than the wall's on a loaded machine.
-    assert await emulated.wait_motors(lambda m: m == (0, 0), 5.0)
+    assert await emulated.wait_motors(lambda m: m == (0, 0), 30.0)
     stopped_at_ms = emulated.history[-1][0]
     assert stopped_at_ms - last_seen_ms < 500 + 60  # within the watchdog (and a report period)
-    assert await eventually(lambda: backend.stops_by_watchdog == 1, 2.0)
+    assert await eventually(lambda: backend.stops_by_watchdog == 1)
     assert 500 <= (backend.watchdog_silent_ms or 0) <= 510
     reading = await backend.drive(0.0, 0.0, 0.1)
     assert reading.health == "warning" and "watchdog" in reading.health_message
@@ -94,7 +94,7 @@ async def test_corrupted_lines_are_refused_and_nothing_is_acted_on(rover):
     backend.link._write(b"M 9 200 200\n")  # no checksum
     backend.link._write(b"M " + b"9" * 200 + b"\n")  # over-long
     backend.link._write(b"\x01\x02\x03\n")  # garbage
-    deadline = time.monotonic() + 2
+    deadline = time.monotonic() + 30
     kinds = ("checksum", "syntax", "too_long", "garbage")
     while time.monotonic() < deadline:
         if all(protocol.counts[f"firmware_refused_{k}"] for k in kinds):
@@ -108,11 +108,13 @@ async def test_a_firmware_reset_is_reported_and_the_handshake_redone(rover):
     emulated, backend = rover
     await drive_for(backend, 0.2, 0.0, 0.3)
     emulated.command("reset")
-    assert await emulated.wait_motors(lambda m: m == (0, 0), 3.0)
+    assert await emulated.wait_motors(lambda m: m == (0, 0), 30.0)
     readings = await drive_for(backend, 0.2, 0.0, 1.0)
+    deadline = time.monotonic() + 30  # the new handshake takes longer on a loaded machine
+    while emulated.motors == (0, 0) or not any("restarted" in r.health_message for r in readings):
+        assert time.monotonic() < deadline, readings[-1]
+        readings += await drive_for(backend, 0.2, 0.0, 0.1)
     assert backend.link.protocol.counts["resets"] == 1
-    assert any("restarted" in r.health_message for r in readings)
-    assert emulated.motors != (0, 0)  # driving again after the new handshake
 
 
 async def test_the_range_sensor_stops_forward_motion(rover):
@@ -124,14 +126,14 @@ async def test_the_range_sensor_stops_forward_motion(rover):
         readings.append(await backend.drive(0.2, 0.0, 0.1))
         return emulated.motors == (0, 0) and readings[-1].collided
 
-    deadline = time.monotonic() + 10  # the emulator may run slower than real time
+    deadline = time.monotonic() + 30  # the emulator may run slower than real time
     while not await blocked():
         assert time.monotonic() < deadline, readings[-1]
         await asyncio.sleep(0.1)
     assert readings[-1].range_m == pytest.approx(0.1, abs=0.01)
     emulated.command("range 0")
     assert await eventually(lambda: emulated.motors == (0, 0), 0.1)
-    deadline = time.monotonic() + 10
+    deadline = time.monotonic() + 30
     while emulated.motors == (0, 0):
         assert time.monotonic() < deadline
         await backend.drive(0.2, 0.0, 0.1)

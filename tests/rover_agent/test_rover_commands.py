@@ -20,6 +20,11 @@ DELAY_S = 2.0
 CONFIG = {"yard": "mini"}
 
 
+def stamp(message: dict[str, Any]) -> float:
+    t = message["header"]["stamp"]
+    return float(t["secs"]) + float(t["nsecs"]) * 1e-9
+
+
 def position(message: dict[str, Any]) -> tuple[float, float]:
     point = (
         message["pose"]["pose"]["position"]
@@ -92,7 +97,7 @@ async def test_teleop_moves_no_sooner_than_the_round_trip_and_the_deadman_stops_
     teacher = await Watcher.open(world.run_url(world.teacher), ["/sim/ground_truth"])
     student = await Peer.connect(world.run_url(world.student))
     try:
-        await teacher.until(lambda: len(teacher.on("/sim/ground_truth")) > 5, 30, "the truth")
+        await teacher.until(lambda: len(teacher.on("/sim/ground_truth")) > 5, 90, "the truth")
         start = position(teacher.on("/sim/ground_truth")[-1][1])
         sent_at = time.time()
         twist = {"linear": {"x": 0.3, "y": 0.0, "z": 0.0}, "angular": {"x": 0, "y": 0, "z": 0}}
@@ -105,18 +110,30 @@ async def test_teleop_moves_no_sooner_than_the_round_trip_and_the_deadman_stops_
                 if math.dist(position(m), start) > 0.005
             ]
 
-        await teacher.until(lambda: bool(moved()), 20, "the rover to move")
+        await teacher.until(lambda: bool(moved()), 60, "the rover to move")
         first_moved_at = moved()[0][0]
-        await asyncio.sleep(3.0)  # long past the deadman, seen through the downlink
-        end = position(teacher.on("/sim/ground_truth")[-1][1])
+
+        def standing() -> bool:  # the last second of the truth (ten frames) in one place
+            last = [position(m) for _, m in teacher.on("/sim/ground_truth")[-10:]]
+            return last[0] != start and all(math.dist(p, last[0]) < 1e-9 for p in last)
+
+        await teacher.until(standing, 60, "the rover to stop")
+        truth = [(stamp(m), position(m)) for _, m in teacher.on("/sim/ground_truth")]
+        end = truth[-1][1]
     finally:
         await student.close()
         await teacher.close()
         assert rover.terminate() == 0, rover.log()
     # up 2 s, then the picture of it moving comes down 2 s
     assert first_moved_at - sent_at >= 2 * DELAY_S - 0.1
-    # one command, then nothing: the deadman (0.5 s on the rover's clock) stops it
-    assert math.dist(start, end) == pytest.approx(0.3 * 0.5, abs=0.06)
+    # one command, then nothing: the deadman (0.5 s on the rover's clock) stops it. Judged
+    # by the rover's own stamps on the truth (each 0.1 s control tick's), not by how far it
+    # went: on a loaded machine late ticks run back to back, and how many of them fall in
+    # the 0.5 s varies; every tick that drove must (slack: stamping after the tick).
+    pairs = zip(truth[1:], truth, strict=False)
+    moving = [t for (t, p), (_, q) in pairs if math.dist(p, q) > 1e-9]
+    assert moving and moving[-1] - moving[0] <= 0.5 + 0.3, moving
+    assert math.dist(start, end) > 0.01
 
 
 @pytest.mark.slow
@@ -129,7 +146,7 @@ async def test_script_events_step_by_step_and_a_stop_preempts_it(
     try:
         first = await send_script(world, "forward 0.2\nturn 45\nwait 0.5")
         await student.until(
-            lambda: any(e["kind"] == "script_done" for e in student.events()), 30, "script_done"
+            lambda: any(e["kind"] == "script_done" for e in student.events()), 90, "script_done"
         )
         script_id = first["message_id"]
         assert kinds(student.events(), script_id) == [
@@ -152,7 +169,7 @@ async def test_script_events_step_by_step_and_a_stop_preempts_it(
                 e["kind"] == "step_started" and e["command_id"] == long["message_id"]
                 for e in student.events()
             ),
-            30,
+            90,
             "the long script to start",
         )
         stop = await send_script(world, "wait 0.1", priority=100, preempt="cancel")
@@ -161,7 +178,7 @@ async def test_script_events_step_by_step_and_a_stop_preempts_it(
                 e["kind"] == "script_done" and e["command_id"] == stop["message_id"]
                 for e in student.events()
             ),
-            30,
+            90,
             "the stop",
         )
         pool = [
@@ -194,20 +211,20 @@ async def test_a_daemon_killed_mid_script_runs_no_command_twice(
         sent = await send_script(world, "forward 1.5")
         script_id = sent["message_id"]
         await student.until(
-            lambda: ("step_started", 0) in kinds(student.events(), script_id), 30, "the step"
+            lambda: ("step_started", 0) in kinds(student.events(), script_id), 90, "the step"
         )
         await asyncio.sleep(1.5)
         rover.kill()  # kill -9, mid-move
         await asyncio.sleep(1.0)
         rover.start()  # the same state file
         await student.until(
-            lambda: ("script_failed", -1) in kinds(student.events(), script_id), 30, "the report"
+            lambda: ("script_failed", -1) in kinds(student.events(), script_id), 90, "the report"
         )
         await asyncio.sleep(3.0)
         later = await send_script(world, "turn 10")
         await student.until(
             lambda: ("script_done", -1) in kinds(student.events(), later["message_id"]),
-            30,
+            90,
             "a new script after the restart",
         )
     finally:

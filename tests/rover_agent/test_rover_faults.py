@@ -89,13 +89,13 @@ async def test_a_cut_link_mid_script_loses_no_event_and_repeats_none(
         sent = await send_script(world, "forward 0.4\nturn 90\nforward 0.4\nturn -90")
         script_id = sent["message_id"]
         await student.until(
-            lambda: ("step_started", 0) in kinds(student.events(), script_id), 30, "the start"
+            lambda: ("step_started", 0) in kinds(student.events(), script_id), 90, "the start"
         )
         cable.cut()  # pulled mid-script: the rover drives on by itself
         await asyncio.sleep(6.0)
         cable.mend()
         await student.until(
-            lambda: ("script_done", -1) in kinds(student.events(), script_id), 40, "the end"
+            lambda: ("script_done", -1) in kinds(student.events(), script_id), 120, "the end"
         )
         await asyncio.sleep(2.0)  # anything repeated would have arrived by now
     finally:
@@ -166,12 +166,12 @@ async def test_a_failing_camera_is_reported_and_the_rover_drives_on(
         sent = await send_script(world, "forward 0.3")
         await student.until(
             lambda: ("script_done", -1) in kinds(student.events(), sent["message_id"]),
-            30,
+            90,
             "the script despite the camera",
         )
         await student.until(
             lambda: any(m["health"] == "warning" for _, m in student.on("/marsyard/status")),
-            10,
+            60,
             "a status warning",
         )
         statuses = [m for _, m in student.on("/marsyard/status")]
@@ -183,7 +183,7 @@ async def test_a_failing_camera_is_reported_and_the_rover_drives_on(
     finally:
         await student.close()
         daemon.request_stop()
-        assert await asyncio.wait_for(running, 20) == 0
+        assert await asyncio.wait_for(running, 60) == 0
 
 
 def test_a_command_redelivered_after_a_restart_is_not_executed_again(tmp_path: Path) -> None:

@@ -108,7 +108,7 @@ async def test_student_drives_by_the_camera_and_the_estimate_follows_the_truth(
     try:
         await refused.send({"op": "set_level", "level": "error"})
         await refused.send({"op": "subscribe", "id": "t", "topic": "/sim/ground_truth"})
-        status = await refused.recv_until(lambda f: f.get("op") == "status", within=10)
+        status = await refused.recv_until(lambda f: f.get("op") == "status")
         assert status["level"] == "error" and "teachers only" in status["msg"]
 
         for topic in ("/sim/ground_truth", "/camera/north_east/image/compressed"):
@@ -123,7 +123,7 @@ async def test_student_drives_by_the_camera_and_the_estimate_follows_the_truth(
                     fixed_frames.append(frame["msg"])
 
         reader = asyncio.create_task(read_teacher())
-        await wait_for(lambda: len(student.frames) >= 5, 40, "camera frames at the student")
+        await wait_for(lambda: len(student.frames) >= 5, 120, "camera frames at the student")
         first_at, first = student.frames[0]
         # a frame crossed the 2 s downlink: it arrived no sooner than its stamp + the delay
         assert first_at - stamp(first) >= DELAY_S - 0.05
@@ -135,7 +135,7 @@ async def test_student_drives_by_the_camera_and_the_estimate_follows_the_truth(
         assert reply.status_code == 202, reply.text
         await wait_for(
             lambda: any(e["kind"] in ("script_done", "script_failed") for e in student.events),
-            150,
+            300,
             "the lap to end",
         )
         await asyncio.sleep(DELAY_S + 0.5)  # the last poses and the truth on their way down

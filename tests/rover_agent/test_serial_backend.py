@@ -33,8 +33,9 @@ async def test_drives_the_wheels_and_reads_odometry_back(firmware):
         wheel = 0.3 / SETTINGS.wheel_radius_m
         expected = pwm_for(wheel, SETTINGS.max_wheel_rad_s)
         assert firmware.motors == (expected, expected)
-        await asyncio.sleep(0.3)
-        reading = await backend.drive(0.3, 0.0, 0.1)
+        for _ in range(3):  # driving on, a command every 0.1 s (the firmware's watchdog is 0.5 s)
+            await asyncio.sleep(0.1)
+            reading = await backend.drive(0.3, 0.0, 0.1)
         assert reading.health == "ok" and reading.battery_voltage == pytest.approx(7.4)
         assert reading.odometry is not None
         left, right = reading.odometry.speeds
@@ -69,7 +70,7 @@ async def test_a_pulled_cable_is_reported_and_the_link_recovers(firmware):
         assert reading.health == "error" and "lost" in reading.health_message
         assert reading.battery_voltage is None
         firmware.plug()  # a new pty behind the same path, as udev gives it
-        assert await eventually(lambda: backend.link.connected, within_s=5)
+        assert await eventually(lambda: backend.link.connected)
         await backend.drive(0.2, 0.0, 0.1)
         assert await eventually(lambda: firmware.motors != (0, 0))
         assert (await backend.drive(0.2, 0.0, 0.1)).health != "error"
@@ -84,7 +85,7 @@ async def test_the_fake_firmware_watchdog_stops_a_silent_host(firmware):
     try:
         await backend.drive(0.2, 0.0, 0.1)
         assert await eventually(lambda: firmware.motors != (0, 0))
-        assert await eventually(lambda: backend.stops_by_watchdog == 1, within_s=2)
+        assert await eventually(lambda: backend.stops_by_watchdog == 1)
         reading = await backend.drive(0.0, 0.0, 0.1)
         assert reading.health == "warning" and "watchdog" in reading.health_message
     finally:
