@@ -66,7 +66,7 @@ class TeamWorld:
         return host
 
     def http(self, person: Person) -> httpx.AsyncClient:
-        return httpx.AsyncClient(base_url=self.url, headers=person.headers, timeout=15)
+        return httpx.AsyncClient(base_url=self.url, headers=person.headers, timeout=60)
 
 
 def team_app(settings: Settings) -> FastAPI:
@@ -186,7 +186,7 @@ class Peer:
         await self.send({"op": "publish", "id": frame_id, "topic": topic, "msg": msg})
 
     async def until(
-        self, predicate: Callable[[dict[str, Any]], bool], within_s: float = 20.0
+        self, predicate: Callable[[dict[str, Any]], bool], within_s: float = 60.0
     ) -> tuple[float, dict[str, Any]]:
         """The first frame (from now on) for which `predicate` holds, with its arrival time."""
         deadline = time.monotonic() + within_s

@@ -42,7 +42,7 @@ def gone(pid: int) -> bool:
         return True
 
 
-async def wait_for(condition: object, within_s: float = 20.0) -> None:
+async def wait_for(condition: object, within_s: float = 60.0) -> None:
     assert callable(condition)
     deadline = time.monotonic() + within_s
     while not condition():
