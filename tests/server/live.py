@@ -9,15 +9,30 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+import psutil
 import uvicorn
 from fastapi import FastAPI
 
 
 def free_port() -> int:
-    """A loopback port free right now (for servers started in another process)."""
+    """A loopback port free right now (for servers started in another process: check with
+    `listens_on` that the one answering there is yours)."""
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])
+
+
+def listens_on(pid: int, port: int) -> bool:
+    """Whether process `pid` holds the listening socket on `port`. A port picked free may be
+    taken by another test's server before this one binds it (this one then fails to start):
+    an answer on the port is only this server's if it listens there."""
+    try:
+        return any(
+            c.laddr and c.laddr.port == port and c.status == psutil.CONN_LISTEN
+            for c in psutil.Process(pid).net_connections("tcp")
+        )
+    except psutil.NoSuchProcess:
+        return False
 
 
 @contextmanager

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import httpx
 
-from tests.server.live import free_port
+from tests.server.live import free_port, listens_on
 
 MARSYARD = [sys.executable, "-m", "server.cli"]
 
@@ -41,30 +41,8 @@ def _run(data_dir: Path, *args: str, stdin: str = "") -> subprocess.CompletedPro
 
 @contextmanager
 def serving(data_dir: Path, *args: str) -> Iterator[tuple[str, subprocess.Popen[str]]]:
-    port = free_port()
-    process = subprocess.Popen(
-        [*MARSYARD, *args, "--host", "127.0.0.1", "--port", str(port)],
-        env=_env(data_dir),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    url = f"http://127.0.0.1:{port}"
+    process, url = _start_serving(data_dir, *args)
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            if process.poll() is not None:
-                raise AssertionError(
-                    f"server exited: {process.stderr.read() if process.stderr else ''}"
-                )
-            try:
-                if httpx.get(f"{url}/healthz", timeout=1).status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            if time.monotonic() > deadline:
-                raise AssertionError("server did not come up in 60 s")
-            time.sleep(0.1)
         yield url, process
     finally:
         process.terminate()
@@ -73,6 +51,40 @@ def serving(data_dir: Path, *args: str) -> Iterator[tuple[str, subprocess.Popen[
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
+
+
+def _start_serving(
+    data_dir: Path, *args: str, attempts: int = 3
+) -> tuple[subprocess.Popen[str], str]:
+    """The server up on a free port. The port is picked before the server binds it, so another
+    test may take it meanwhile: then another port is tried."""
+    for _attempt in range(attempts):
+        port = free_port()
+        process = subprocess.Popen(
+            [*MARSYARD, *args, "--host", "127.0.0.1", "--port", str(port)],
+            env=_env(data_dir),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        url = f"http://127.0.0.1:{port}"
+        deadline = time.monotonic() + 150  # an import of the whole server is slow under load
+        while process.poll() is None:
+            try:
+                answered = httpx.get(f"{url}/healthz", timeout=1).status_code == 200
+                if answered and listens_on(process.pid, port):  # not another test's server
+                    return process, url
+            except httpx.TransportError:
+                pass
+            if time.monotonic() > deadline:
+                process.kill()
+                process.wait()
+                raise AssertionError("server did not come up in 150 s")
+            time.sleep(0.1)
+        stderr = process.stderr.read() if process.stderr else ""
+        if "address already in use" not in stderr.lower():
+            raise AssertionError(f"server exited: {stderr}")
+    raise AssertionError(f"server found no free port in {attempts} attempts")
 
 
 def test_user_create_reads_password_from_stdin(tmp_path: Path) -> None:

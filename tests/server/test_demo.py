@@ -72,7 +72,7 @@ async def _topics_seen(url: str, topics: tuple[str, ...], within: float) -> set[
 def _stop(process: subprocess.Popen[str]) -> None:
     process.terminate()
     try:
-        process.wait(timeout=20)
+        process.wait(timeout=60)
     except subprocess.TimeoutExpired:
         process.kill()
         process.wait()
@@ -107,7 +107,7 @@ def test_demo_seeds_a_school_whose_logins_work(tmp_path: Path) -> None:
         assert page.status_code == 200 and "<html" in page.text.lower()
         # the simulated rovers are real daemons that connect over loopback with their tokens
         teacher = _token(url, "teacher", logins["teacher"])
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 120
         while True:
             rovers = httpx.get(f"{url}/api/rovers", headers=teacher).json()["items"]
             if all(r["last_seen_at"] for r in rovers) or time.monotonic() > deadline:
@@ -122,12 +122,12 @@ def test_demo_seeds_a_school_whose_logins_work(tmp_path: Path) -> None:
         assert started.status_code == 201, started.text
         token = student["Authorization"].split()[1]
         ws_url = url.replace("http://", "ws://") + started.json()["ws_path"] + f"?token={token}"
-        seen = asyncio.run(_topics_seen(ws_url, WATCHED, within=40))
+        seen = asyncio.run(_topics_seen(ws_url, WATCHED, within=90))
         assert seen == set(WATCHED), f"nothing on {set(WATCHED) - seen}"
     finally:
         _stop(process)
     # stopping the demo stops its rovers too
-    _gone, alive = psutil.wait_procs(daemons, timeout=15)
+    _gone, alive = psutil.wait_procs(daemons, timeout=60)
     assert alive == []
 
     again, url2, logins2 = _start_demo(tmp_path)

@@ -134,6 +134,6 @@ async def test_closing_lets_short_runs_finish_and_cancels_the_rest() -> None:
     stuck = flights.start("stuck", forever)
     finishing = flights.start("short", short)
     await started.wait()
-    await flights.aclose(grace_s=0.2)
+    await flights.aclose(grace_s=2.0)  # long: a stalled machine must not cut the short one
     assert finishing.result() == "done"
     assert stuck.cancelled() and len(flights) == 0

@@ -19,7 +19,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.server.live import free_port
+from tests.server.live import free_port, listens_on
 
 MARSYARD = [sys.executable, "-m", "server.cli"]
 REPO = Path(__file__).resolve().parents[2]
@@ -137,7 +137,8 @@ def start_server(data_dir: Path, attempts: int = 3) -> LiveServer:
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
         while time.monotonic() < deadline and process.poll() is None:
             try:
-                if httpx.get(f"{server.url}/healthz", timeout=1).status_code == 200:
+                answered = httpx.get(f"{server.url}/healthz", timeout=1).status_code == 200
+                if answered and listens_on(process.pid, port):
                     return server
             except httpx.TransportError:
                 pass

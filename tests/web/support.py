@@ -24,7 +24,11 @@ BROWSER_TESTS = [
         not CHROMIUM.exists(), reason=f"{CHROMIUM} is missing (apt-get install chromium)"
     ),
 ]
-TIMEOUT_MS = 15_000
+# How long a page action or an `expect` waits for what it expects: generous, since the machine
+# is shared and two test workers each drive a Chromium and a server (Playwright's own default
+# for `expect` is 5 s).
+TIMEOUT_MS = 30_000
+expect.set_options(timeout=TIMEOUT_MS)
 
 
 def log_in(page: Page, username: str, password: str) -> None:
@@ -54,3 +58,20 @@ def shot(page: Page, directory: Path, name: str) -> Path:
     path = directory / f"{name}.png"
     page.screenshot(path=path, full_page=True)
     return path
+
+
+def hold_until_sent(page: Page, label: str, count: int) -> None:
+    """Wait, the press held, until the page has sent `count` commands in it. A press is held
+    for a number of commands, not of milliseconds: a loaded machine runs the page's 5 Hz
+    timer late, and would send fewer in a fixed time."""
+    page.wait_for_function(
+        """([label, count]) => {
+            const text = document.querySelector(".drive-status")?.textContent ?? "";
+            const prefix = `${label}: `;
+            if (!text.startsWith(prefix) || !text.includes("commands sent in this press")) {
+                return false;
+            }
+            return Number.parseInt(text.slice(prefix.length), 10) >= count;
+        }""",
+        arg=[label, count],
+    )

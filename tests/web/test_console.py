@@ -23,7 +23,7 @@ from tests.web.console_support import (
     sim_rover,
 )
 from tests.web.live import LiveServer
-from tests.web.support import BROWSER_TESTS, save_login_state
+from tests.web.support import BROWSER_TESTS, hold_until_sent, save_login_state
 
 pytestmark = BROWSER_TESTS
 ROVER_TOPICS = {"/odom": "nav_msgs/Odometry", "/marsyard/events": "marsyard_msgs/Event"}
@@ -56,6 +56,32 @@ def heading_deg(page: Page) -> float:
     found = re.search(r"Odometry: x [-\d.]+ m, y [-\d.]+ m, heading (\d+)°", text)
     assert found, text
     return float(found.group(1))
+
+
+def sent_in_the_press(page: Page, label: str, at_least: int) -> int:
+    """The commands the page says the press that ended sent: the `at_least` it was held for,
+    and the few more a loaded machine sends before the release reaches the page."""
+    status = page.get_by_role("region", name="Drive").get_by_role("status")
+    expect(status).to_contain_text(f"{label}: ")
+    expect(status).to_contain_text("commands sent in that press")
+    found = re.search(rf"{label}: (\d+) commands sent in that press", status.inner_text())
+    assert found, status.inner_text()
+    sent = int(found.group(1))
+    assert at_least <= sent <= at_least + 8, status.inner_text()  # from zero, each press
+    return sent
+
+
+def settled_heading(page: Page) -> float:
+    """The heading once the odometry shows the rover standing still (a second unchanged)."""
+    deadline = time.monotonic() + 60
+    last = heading_deg(page)
+    while True:
+        page.wait_for_timeout(1000)
+        now = heading_deg(page)
+        if now == last:
+            return now
+        assert time.monotonic() < deadline, "the rover did not come to rest"
+        last = now
 
 
 def connected(page: Page) -> None:
@@ -94,25 +120,23 @@ def test_holding_turn_left_turns_the_sim_rover_and_the_pad_stays_put(
     assert box is not None
     turn.hover()
     page.mouse.down()
-    page.wait_for_timeout(1000)
+    hold_until_sent(page, "Turn left", 5)
     during = turn.bounding_box()
-    page.wait_for_timeout(1000)
+    hold_until_sent(page, "Turn left", 10)
     page.mouse.up()
     # the layout did not move under the pressed button, and the press counted its own commands
     assert during is not None and (during["x"], during["y"]) == (box["x"], box["y"])
-    status = page.get_by_role("region", name="Drive").get_by_role("status")
-    expect(status).to_contain_text(re.compile(r"Turn left: (9|1\d) commands sent in that press"))
-    page.wait_for_timeout(1500)  # the last commands arrive and the rover settles
-    turned = (heading_deg(page) - before) % 360
-    # 2 s at the sim's 45°/s is about 90° (more on a loaded machine, whose press lasts
-    # longer, and with the deadman's last half second); the broken pad gave 18°
-    assert 60 <= turned <= 160, (before, turned)
+    sent = sent_in_the_press(page, "Turn left", 10)
+    turned = (settled_heading(page) - before) % 360
+    # each command is 0.2 s of turning at the sim's 45°/s, and the deadman's last half second
+    # follows the last one: 10 commands are about 90°; the broken pad gave 18°
+    assert 60 <= turned <= (sent * 0.2 + 0.5) * 45 + 20, (before, turned, sent)
 
     # the next press counts from zero
     page.keyboard.down("ArrowUp")
-    page.wait_for_timeout(500)
+    hold_until_sent(page, "Forward", 3)
     page.keyboard.up("ArrowUp")
-    expect(status).to_contain_text(re.compile(r"Forward: [2-4] commands sent in that press"))
+    sent_in_the_press(page, "Forward", 3)
 
 
 def test_touch_and_keys_hold_to_drive_and_letting_go_stops(
@@ -136,18 +160,17 @@ def test_touch_and_keys_hold_to_drive_and_letting_go_stops(
         cdp = page.context.new_cdp_session(page)
         point = {"x": box["x"] + box["width"] / 2, "y": box["y"] + box["height"] / 2}
         cdp.send("Input.dispatchTouchEvent", {"type": "touchStart", "touchPoints": [point]})
-        page.wait_for_timeout(1200)
+        hold_until_sent(page, "Back", 6)
         cdp.send("Input.dispatchTouchEvent", {"type": "touchEnd", "touchPoints": []})
-        status = page.get_by_role("region", name="Drive").get_by_role("status")
-        expect(status).to_contain_text(re.compile(r"Back: ([5-9]) commands sent in that press"))
+        sent_in_the_press(page, "Back", 6)
 
         # W on the page (not in a text field) drives forward while held
         page.locator("h1").click()
         page.keyboard.down("w")
-        page.wait_for_timeout(700)
+        hold_until_sent(page, "Forward", 4)
         page.keyboard.up("w")
-        expect(status).to_contain_text(re.compile(r"Forward: [3-5] commands sent in that press"))
-        deadline = time.monotonic() + 10
+        sent_in_the_press(page, "Forward", 4)
+        deadline = time.monotonic() + 30
         while time.monotonic() < deadline and fake.velocities()[-1:] != [(0.0, 0.0)]:
             time.sleep(0.1)
         velocities = fake.velocities()
@@ -171,7 +194,8 @@ def test_the_emergency_stop_shows_on_both_pages_at_once_and_what_is_in_flight_ar
     world: World,
     unique: Callable[[str], str],
 ) -> None:
-    mission, rover = make_mission(teacher_api, world, unique, downlink_delay_s=4)
+    # the stop's page changes must show long before anything can cross the 12 s downlink
+    mission, rover = make_mission(teacher_api, world, unique, downlink_delay_s=12)
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
     with publishing_rover(server, rover["token"], lambda _tick: [], ROVER_TOPICS) as fake:
         student = open_page(student_state)
@@ -180,22 +204,22 @@ def test_the_emergency_stop_shows_on_both_pages_at_once_and_what_is_in_flight_ar
         teacher = open_page(teacher_state)
         teacher.goto(f"/#/runs/{run['id']}")
         connected(teacher)
-        # an event leaves the rover just before the stop: four seconds on its way down
+        # an event leaves the rover just before the stop: twelve seconds on its way down
         fake.publish("/marsyard/events", {"kind": "step_done", "message": "last words"})
         teacher.get_by_role("button", name=f"Emergency stop run {run['id']}").click()
         started = time.monotonic()
         for page in (teacher, student):
             expect(page.locator("#console-banner")).to_contain_text(
-                "Emergency stop at", timeout=3000
+                "Emergency stop at", timeout=8000
             )
             expect(page.locator("#run-status")).to_have_text("stopped (emergency)")
-        assert time.monotonic() - started < 3.5
+        assert time.monotonic() - started < 8.0  # at once, not through the downlink
         expect(student.get_by_role("button", name="Forward")).to_be_disabled()
         expect(teacher.get_by_role("button", name=re.compile("Emergency stop"))).to_have_count(0)
         # the links stayed open: what was on its way down still arrives, on both pages
         for page in (teacher, student):
             expect(page.get_by_role("log", name="Events")).to_contain_text(
-                "last words", timeout=8000
+                "last words", timeout=60_000
             )
     assert teacher_api.get(f"/api/runs/{run['id']}").json()["status"] == "stopped"
 
@@ -304,11 +328,10 @@ def test_a_gamepad_stick_drives_while_pushed(
         page.evaluate(
             "() => { window.__stick = [0, -1]; dispatchEvent(new Event('gamepadconnected')); }"
         )
-        page.wait_for_timeout(800)
+        hold_until_sent(page, "Forward", 4)
         page.evaluate("() => { window.__stick = [0, 0]; }")
-        status = page.get_by_role("region", name="Drive").get_by_role("status")
-        expect(status).to_contain_text(re.compile(r"Forward: [3-6] commands sent in that press"))
-        deadline = time.monotonic() + 10
+        sent_in_the_press(page, "Forward", 4)
+        deadline = time.monotonic() + 30
         while time.monotonic() < deadline and fake.velocities()[-1:] != [(0.0, 0.0)]:
             time.sleep(0.1)
         velocities = fake.velocities()

@@ -157,7 +157,7 @@ def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
     expect(replay).to_have_text(re.compile(r"^0 s of"))
     page.get_by_label("Replay speed").select_option("60")
     page.get_by_role("button", name="Play").click()
-    expect(replay).to_contain_text("capture at x 1.50 m, y 1.00 m", timeout=10_000)
+    expect(replay).to_contain_text("capture at x 1.50 m, y 1.00 m", timeout=60_000)
     expect(page.get_by_role("button", name="Play")).to_be_visible()  # it stops at the end
 
 

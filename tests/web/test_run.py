@@ -105,7 +105,7 @@ def test_a_student_starts_a_run_and_sees_the_link_state(
         re.compile(r"^open · closes in (1 min( \d+ s)?|2 min) \(at \d\d:\d\d:\d\d\)$")
     )
     first = uplink.inner_text()
-    expect(uplink).not_to_have_text(first, timeout=5000)
+    expect(uplink).not_to_have_text(first)  # it counts down
     expect(link.get_by_role("status")).to_have_text(
         "Live link: connected."
         if LIVE_LINK
@@ -158,7 +158,7 @@ def test_a_student_sees_the_objectives_decided_when_the_run_ends(
     page.get_by_role("button", name="Really end this run?").click()
     # nothing moved: the region was never reached; nothing was touched either
     expect(panel.get_by_role("listitem").first).to_contain_text(
-        "Failed · Park by red-1 at", timeout=10_000
+        "Failed · Park by red-1 at", timeout=60_000
     )
     expect(panel.get_by_role("listitem").first).to_contain_text("never reached the region")
     expect(panel.get_by_role("listitem").nth(1)).to_contain_text("Met · no collision at")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -17,12 +18,22 @@ from tests.web.support import BROWSER_TESTS, save_login_state, shot
 
 pytestmark = [*BROWSER_TESTS, missing_routes("web", "/ws/runs/{run_id}")]
 
-STATE_WAIT_MS = 45_000  # the worker starts, then the first state crosses the downlink
+STATE_WAIT_MS = 90_000  # the worker starts, then the first state crosses the downlink
 
 
 def teamsim_workers(server: LiveServer) -> list[psutil.Process]:
-    children = psutil.Process(server.process.pid).children(recursive=True)
-    return [c for c in children if "teamsim.worker" in " ".join(c.cmdline())]
+    """The server's teamsim workers still running. One may exit between being listed and
+    being asked its command line; a dying one's is empty, and a zombie is not running."""
+    alive = []
+    for child in psutil.Process(server.process.pid).children(recursive=True):
+        try:
+            if "teamsim.worker" in " ".join(child.cmdline()) and (
+                child.status() != psutil.STATUS_ZOMBIE
+            ):
+                alive.append(child)
+        except psutil.NoSuchProcess:
+            continue
+    return alive
 
 
 def test_a_student_watches_and_steers_a_team_mission(
@@ -120,12 +131,12 @@ def test_a_student_watches_and_steers_a_team_mission(
     page.get_by_label("Priority", exact=True).fill("95")
     page.get_by_role("button", name="Send command").click()
     expect(page.get_by_role("status").filter(has_text="Sent: recall for ugv1")).to_be_visible()
-    expect(events).to_contain_text("recall accepted into the base's pool", timeout=20_000)
+    expect(events).to_contain_text("recall accepted into the base's pool", timeout=60_000)
     # a bad priority is refused by the server, naming the field
     page.get_by_label("Priority", exact=True).fill("150")
     page.get_by_role("button", name="Send command").click()
     expect(events).to_contain_text(
-        "command refused: priority: expected an integer 0..100, got 150", timeout=20_000
+        "command refused: priority: expected an integer 0..100, got 150", timeout=60_000
     )
     shot(page, tmp_path, "teamsim")
     keep_shot(page, "student-teamsim-desktop")
@@ -136,5 +147,8 @@ def test_a_student_watches_and_steers_a_team_mission(
     page.get_by_role("button", name="Really end this run?").click()
     expect(page.get_by_role("status").filter(has_text="The run has ended")).to_be_visible()
     assert teacher_api.get(f"/api/runs/{run_id}").json()["status"] == "ended"
-    psutil.wait_procs(teamsim_workers(server), timeout=10)
-    assert not [p for p in teamsim_workers(server) if p.status() != psutil.STATUS_ZOMBIE]
+    # the server stops it (asks, terminates after 2 s, kills after 2 more): wait for that
+    deadline = time.monotonic() + 60
+    while teamsim_workers(server):
+        assert time.monotonic() < deadline, "a worker outlived its run"
+        time.sleep(0.1)

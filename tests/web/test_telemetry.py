@@ -20,7 +20,7 @@ from websockets.sync.client import ClientConnection, connect
 
 from tests.web.conftest import Person
 from tests.web.live import LiveServer, missing_routes
-from tests.web.support import BROWSER_TESTS, save_login_state, shot
+from tests.web.support import BROWSER_TESTS, hold_until_sent, save_login_state, shot
 
 pytestmark = [*BROWSER_TESTS, missing_routes("web", "/ws/rover", "/ws/runs/{run_id}")]
 
@@ -201,12 +201,12 @@ def test_holding_a_drive_button_drives_the_rover_and_letting_go_stops_it(
     page.get_by_label("Speed (m/s)").fill("0.3")
     page.get_by_role("button", name="Forward").hover()
     page.mouse.down()
-    page.wait_for_timeout(700)  # held: a stream at 5 Hz
+    hold_until_sent(page, "Forward", 3)  # held: a stream at 5 Hz
     page.mouse.up()
     expect(page.get_by_role("region", name="Drive").get_by_role("status")).to_contain_text(
         "Forward:"
     )
-    deadline = time.monotonic() + 15
+    deadline = time.monotonic() + 30
     while time.monotonic() < deadline and (0.0, 0.0) not in fake.velocities():
         time.sleep(0.1)
     velocities = fake.velocities()
