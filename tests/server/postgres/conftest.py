@@ -39,6 +39,52 @@ def _as_postgres_user() -> list[str]:
     return [runuser, "-u", "postgres", "--"]
 
 
+def _start_postgres(
+    prefix: list[str], bindir: Path, data: Path, sockets: Path, attempts: int = 3
+) -> tuple[subprocess.Popen[bytes], int]:
+    """The cluster's server on a free loopback port. Readiness is asked over the cluster's
+    own socket folder, so another test worker's server on the same port cannot answer for it;
+    if the port was taken between picking and binding it, the server exits and another port
+    is tried."""
+    output = ""
+    for _attempt in range(attempts):
+        port = free_port()
+        server = subprocess.Popen(
+            [
+                *prefix,
+                str(bindir / "postgres"),
+                "-D",
+                str(data),
+                "-k",
+                str(sockets),
+                "-h",
+                "127.0.0.1",
+                "-p",
+                str(port),
+                "-c",
+                "fsync=off",
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+        )
+        deadline = time.monotonic() + 90
+        while server.poll() is None and time.monotonic() < deadline:
+            ready = subprocess.run(
+                [str(bindir / "pg_isready"), "-h", str(sockets), "-p", str(port)],
+                capture_output=True,
+            )
+            if ready.returncode == 0:
+                return server, port
+            time.sleep(0.2)
+        if server.poll() is None:
+            server.kill()
+            server.wait()
+        output = server.stdout.read().decode() if server.stdout else ""
+        if "could not bind" not in output and "already in use" not in output:
+            break
+    raise RuntimeError(f"PostgreSQL did not start:\n{output}")
+
+
 @pytest.fixture(scope="session")
 def postgres_url() -> Iterator[str]:
     bindir = _postgres_bin()
@@ -67,43 +113,13 @@ def postgres_url() -> Iterator[str]:
         check=True,
         capture_output=True,
     )
-    port = free_port()
-    server = subprocess.Popen(
-        [
-            *prefix,
-            str(bindir / "postgres"),
-            "-D",
-            str(data),
-            "-k",
-            str(sockets),
-            "-h",
-            "127.0.0.1",
-            "-p",
-            str(port),
-            "-c",
-            "fsync=off",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-    )
+    server, port = _start_postgres(prefix, bindir, data, sockets)
     try:
-        deadline = time.monotonic() + 30
-        while True:
-            ready = subprocess.run(
-                [str(bindir / "pg_isready"), "-h", "127.0.0.1", "-p", str(port)],
-                capture_output=True,
-            )
-            if ready.returncode == 0:
-                break
-            if server.poll() is not None or time.monotonic() > deadline:
-                output = server.stdout.read().decode() if server.stdout else ""
-                raise RuntimeError(f"PostgreSQL did not start:\n{output}")
-            time.sleep(0.2)
         subprocess.run(
             [
                 str(bindir / "createdb"),
                 "-h",
-                "127.0.0.1",
+                str(sockets),
                 "-p",
                 str(port),
                 "-U",
