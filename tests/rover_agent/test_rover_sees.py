@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import base64
 import bisect
+import itertools
 import math
 import threading
 import time
@@ -164,7 +165,7 @@ async def test_student_drives_by_the_camera_and_the_estimate_follows_the_truth(
         default=math.inf,
     )
     truth_times = [stamp(m) for m in truth]
-    errors, heading_errors = [], []
+    errors, heading_errors, along = [], [], []
     for message in student.poses:
         if stamp(message) < fixed_at:
             continue
@@ -174,11 +175,19 @@ async def test_student_drives_by_the_camera_and_the_estimate_follows_the_truth(
             continue
         true_pose = truth[i]["pose"]
         true_xy = np.array([true_pose["position"]["x"], true_pose["position"]["y"]])
+        along.append(true_xy)
         p = message["pose"]["pose"]
         errors.append(
             float(np.hypot(p["position"]["x"] - true_xy[0], p["position"]["y"] - true_xy[1]))
         )
         heading_errors.append(abs(math.remainder(yaw(p) - yaw(true_pose), math.tau)))
-    assert len(errors) > 200, f"only {len(errors)} localized poses over the lap"
+    # compared all along the 20 m lap: how many poses that makes is the camera's frame rate,
+    # which a loaded machine lowers (192 at load 20 on 2 cores, ~500 idle), so the test asks
+    # for coverage instead: no stretch of more than 1.5 m without a compared pose, over at
+    # least half the lap (the first fix may take a few metres)
+    steps = [float(np.hypot(*(b - a))) for a, b in itertools.pairwise(along)]
+    assert len(errors) >= 40, f"only {len(errors)} localized poses over the lap"
+    assert max(steps) <= 1.5, f"{max(steps):.2f} m of the lap without a compared pose"
+    assert sum(steps) >= 10.0, f"poses compared over only {sum(steps):.1f} m of the lap"
     assert max(errors) < 0.10, f"max error {max(errors):.3f} m"
     assert math.degrees(max(heading_errors)) < 10.0

@@ -5,6 +5,7 @@ Screenshots of each go to artifacts/web/."""
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -12,6 +13,7 @@ from typing import Any
 import httpx
 import pytest
 from playwright.sync_api import Browser, Page, expect
+from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
 
 from tests.web.conftest import Person
 from tests.web.console_support import (
@@ -90,7 +92,12 @@ def test_the_console_fits_the_screen_with_map_camera_and_pad(
     expect(
         page.get_by_role("img", name="Latest picture from camera front", exact=False)
     ).to_be_visible()
-    page.wait_for_timeout(300)  # the map has sized itself to its column
+    # the map sizes itself to its column once laid out (on a loaded machine, not within a
+    # fixed 300 ms): a page that never stops scrolling sideways times out here
+    with contextlib.suppress(PlaywrightTimeoutError):
+        page.wait_for_function(
+            "() => document.documentElement.scrollWidth <= innerWidth", timeout=10_000
+        )
     no_sideways_scroll(page, width)
     artifact(page, f"console-{screen}")
     if screen != "phone":
