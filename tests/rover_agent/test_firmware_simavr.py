@@ -54,12 +54,15 @@ async def drive_for(backend: SerialBackend, v: float, omega: float, seconds: flo
 async def test_handshake_then_motors_follow_commands_and_encoders_count(rover):
     emulated, backend = rover
     assert backend.link.protocol.firmware == "1.0"
-    readings = await drive_for(backend, 0.3, 0.0, 1.0)
+    await drive_for(backend, 0.3, 0.0, 0.5)
     wheel = 0.3 / SETTINGS.wheel_radius_m
     pwm = pwm_for(wheel, SETTINGS.max_wheel_rad_s)
     assert await emulated.wait_motors(lambda m: m == (pwm, pwm), 30.0), emulated.motors
-    # the harness turns a wheel at PWM/255 of 12 rad/s; the encoders tell the backend
-    steady = [r.odometry for r in readings[4:] if r.odometry and r.odometry.dt > 0]
+    # the harness turns a wheel at PWM/255 of 12 rad/s; the encoders tell the backend. Measured
+    # once the chip has the speed (a loaded machine's slow emulator takes the first commands
+    # late, so the first readings of a fixed count may still be spinning up)
+    readings = await drive_for(backend, 0.3, 0.0, 1.0)
+    steady = [r.odometry for r in readings[1:] if r.odometry and r.odometry.dt > 0]
     left = sum(o.left for o in steady) / sum(o.dt for o in steady)
     assert left == pytest.approx(pwm / 255 * 12.0, rel=0.1)
     assert readings[-1].health == "ok" and readings[-1].battery_voltage == pytest.approx(7.4, 0.05)
