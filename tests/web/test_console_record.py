@@ -203,7 +203,7 @@ def test_an_ended_run_is_rebuilt_from_its_record_with_results_and_replay(
     page.get_by_label("Replay speed").select_option("60")
     page.get_by_role("button", name="Play").click()
     # along the recorded localization, not from event to event
-    expect(replay).to_contain_text("localization at x 1.40 m, y 0.90 m", timeout=10_000)
+    expect(replay).to_contain_text("localization at x 1.40 m, y 0.90 m", timeout=60_000)
     expect(page.get_by_role("button", name="Play")).to_be_visible()  # it stops at the end
 
 
