@@ -180,22 +180,38 @@ def _one_run(job: tuple[str, str, str, int, int]) -> dict[str, Any]:
     return {k: scores[k] for k in ACCURACY_KEYS}
 
 
-def accuracy(quick: bool, jobs: int) -> list[dict[str, Any]]:
-    """Every (yard, path, detector, seed) at 10 and 50 Hz, with the 50 Hz drift beside."""
+def accuracy(quick: bool, jobs: int, seeds: tuple[int, ...]) -> list[dict[str, Any]]:
+    """Every (yard, path, detector, seed) at 10 and 50 Hz, with the 50 Hz drift beside.
+
+    Each cell is printed to stderr as it finishes, so a long run shows its progress.
+    """
     work = []
     for yard_name in ("mini", "main"):
         paths = ["lap"] if quick else list(load_yard(yard_name).paths)
         for detector in ("spheres", "apriltag"):
             for path in paths:
-                for seed in (1,) if quick else (1, 2, 3):
+                for seed in (1,) if quick else seeds:
                     work += [(yard_name, path, detector, seed, hz) for hz in (10, 50)]
+    start = time.monotonic()
+    results: list[dict[str, Any]] = []
+
+    def progress(result: dict[str, Any]) -> None:
+        results.append(result)
+        print(
+            f"[{len(results)}/{len(work)} {time.monotonic() - start:5.0f} s] {_cell_line(result)}",
+            file=sys.stderr,
+            flush=True,
+        )
+
     if jobs > 1:
         from multiprocessing import Pool
 
         with Pool(jobs) as pool:
-            results = pool.map(_one_run, work, chunksize=1)
+            for result in pool.imap(_one_run, work, chunksize=1):
+                progress(result)
     else:
-        results = [_one_run(job) for job in work]
+        for job in work:
+            progress(_one_run(job))
     runs = []
     for slow, fast in zip(results[::2], results[1::2], strict=True):
         row = dict(slow)
@@ -205,32 +221,85 @@ def accuracy(quick: bool, jobs: int) -> list[dict[str, Any]]:
     return runs
 
 
+TARGETS = {
+    "position_rmse_m": ("<= 0.05 m", lambda v: v <= 0.05),
+    "heading_rmse_deg": ("<= 2 deg", lambda v: v <= 2.0),
+    "nees_mean": ("1.5 to 4.5", lambda v: 1.5 <= v <= 4.5),
+    "inside_99_share": (">= 90 %", lambda v: v >= 0.9),
+}
+
+
+def _figures(figures: dict[str, Any]) -> str:
+    """One run's four figures, each marked short of its target with a '!'."""
+    marks = {k: " " if ok(figures[k]) else "!" for k, (_, ok) in TARGETS.items()}
+    return (
+        f"{figures['position_rmse_m']:6.3f}{marks['position_rmse_m']} "
+        f"{figures['heading_rmse_deg']:5.2f}{marks['heading_rmse_deg']} "
+        f"{figures['nees_mean']:5.2f}{marks['nees_mean']} "
+        f"{100 * figures['inside_99_share']:5.1f}{marks['inside_99_share']}"
+    )
+
+
+def _cell_line(result: dict[str, Any]) -> str:
+    return (
+        f"{result['yard']:5} {result['path']:9} {result['detector']:9} seed {result['seed']} "
+        f"{result['odom_hz']:2} Hz: {_figures(result)}"
+    )
+
+
 def _meets(row: dict[str, Any]) -> dict[str, bool]:
     checks = {}
     for label, figures in (("10 Hz", row), ("50 Hz", row["at_50_hz"])):
-        checks[f"position {label}"] = figures["position_rmse_m"] <= 0.05
-        checks[f"heading {label}"] = figures["heading_rmse_deg"] <= 2.0
-        checks[f"NEES {label}"] = 1.5 <= figures["nees_mean"] <= 4.5
-        checks[f"inside 99 % {label}"] = figures["inside_99_share"] >= 0.9
+        for key, (_, ok) in TARGETS.items():
+            checks[f"{key} {label}"] = ok(figures[key])
     checks["50 Hz within 10 %"] = max(row["rate_drift"].values()) <= 0.10
     return checks
+
+
+def _print_timings(figures: dict[str, Any]) -> None:
+    sp, tag, cs = (
+        figures["pipeline_spheres_ms"],
+        figures["pipeline_apriltag_ms"],
+        figures["circle_search"],
+    )
+    print("figure                                         measured      target")
+    print(f"pipeline per frame, ball detector (median)   {sp['total']:8.2f} ms   <= 10 ms")
+    print(f"pipeline per frame, AprilTags (median)       {tag['total']:8.2f} ms   <= 15 ms")
+    for label, stages in (("balls", sp), ("tags", tag)):
+        text = ", ".join(f"{k} {v:.2f}" for k, v in stages.items() if k != "total")
+        print(f"  stages ({label}) [ms]: {text}")
+    print(
+        f"two-stage vs full-resolution circle search   {cs['speedup']:8.1f} x    >= 3 x"
+        f"  ({cs['two_stage_ms']:.2f} vs {cs['full_resolution_ms']:.2f} ms, "
+        f"{100 * cs['same_detections']:.0f} % same detections)"
+    )
+    print(
+        f"matching 5 observations x 3 candidates       {figures['matching_5x3_ms']:8.2f} ms"
+        "   <= 5 ms"
+    )
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--json", action="store_true")
-    parser.add_argument("--jobs", type=int, default=1, help="simulations at once (accuracy)")
+    parser.add_argument(
+        "--jobs", type=int, default=min(2, os.cpu_count() or 1), help="simulations at once"
+    )
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    parser.add_argument("--accuracy-only", action="store_true", help="skip the timings")
     args = parser.parse_args()
     cv2.setNumThreads(1)
-    yard, record = recorded_drive("mini", 60 if args.quick else 300)
-    figures: dict[str, Any] = {
-        "pipeline_spheres_ms": pipeline_timings(yard, record, "spheres"),
-        "pipeline_apriltag_ms": pipeline_timings(yard, record, "apriltag"),
-        "circle_search": two_stage_against_full(yard, record),
-        "matching_5x3_ms": matching_time(),
-        "accuracy": accuracy(args.quick, args.jobs),
-    }
+    figures: dict[str, Any] = {}
+    if not args.accuracy_only:
+        yard, record = recorded_drive("mini", 60 if args.quick else 300)
+        figures.update(
+            pipeline_spheres_ms=pipeline_timings(yard, record, "spheres"),
+            pipeline_apriltag_ms=pipeline_timings(yard, record, "apriltag"),
+            circle_search=two_stage_against_full(yard, record),
+            matching_5x3_ms=matching_time(),
+        )
+    figures["accuracy"] = accuracy(args.quick, args.jobs, tuple(args.seeds))
     rows = figures["accuracy"]
     both = rows + [r["at_50_hz"] for r in rows]
     worst = {
@@ -254,40 +323,25 @@ def main() -> int:
     if args.json:
         print(json.dumps(figures))
         return 0
-    sp, tag, cs = (
-        figures["pipeline_spheres_ms"],
-        figures["pipeline_apriltag_ms"],
-        figures["circle_search"],
-    )
-    print("figure                                         measured      target")
-    print(f"pipeline per frame, ball detector (median)   {sp['total']:8.2f} ms   <= 10 ms")
-    print(f"pipeline per frame, AprilTags (median)       {tag['total']:8.2f} ms   <= 15 ms")
-    for label, stages in (("balls", sp), ("tags", tag)):
-        text = ", ".join(f"{k} {v:.2f}" for k, v in stages.items() if k != "total")
-        print(f"  stages ({label}) [ms]: {text}")
+    if not args.accuracy_only:
+        _print_timings(figures)
     print(
-        f"two-stage vs full-resolution circle search   {cs['speedup']:8.1f} x    >= 3 x"
-        f"  ({cs['two_stage_ms']:.2f} vs {cs['full_resolution_ms']:.2f} ms, "
-        f"{100 * cs['same_detections']:.0f} % same detections)"
+        "accuracy, realistic render: position RMSE [m], heading RMSE [deg], mean NEES, "
+        "inside the 99 % bound [%] ('!' marks a figure short of its target)"
     )
     print(
-        f"matching 5 observations x 3 candidates       {figures['matching_5x3_ms']:8.2f} ms"
-        "   <= 5 ms"
+        f"{'yard':5} {'path':9} {'detector':9} {'seed':4} | {'10 Hz':28} | {'50 Hz':28} | "
+        "drift  odometry"
     )
-    print(
-        "accuracy, realistic render (yard path detector seed): position RMSE / heading RMSE / "
-        "mean NEES / inside 99 % at 10 Hz | the same at 50 Hz | largest drift 10 -> 50 Hz"
-    )
+    targets = "  ".join(label for label, _ in TARGETS.values())
+    print(f"{'targets':31} | {targets} (each rate) | <= 10 %")
     for r in rows:
-        f = r["at_50_hz"]
+        drift = max(r["rate_drift"].values())
         print(
-            f"  {r['yard']:5} {r['path']:9} {r['detector']:9} {r['seed']}: "
-            f"{r['position_rmse_m']:.3f} m  {r['heading_rmse_deg']:.2f} deg  "
-            f"{r['nees_mean']:.2f}  {100 * r['inside_99_share']:.0f} % | "
-            f"{f['position_rmse_m']:.3f} m  {f['heading_rmse_deg']:.2f} deg  "
-            f"{f['nees_mean']:.2f}  {100 * f['inside_99_share']:.0f} % | "
-            f"{100 * max(r['rate_drift'].values()):.0f} %  "
-            f"({r['improvement_over_odometry']:.1f} x odometry)"
+            f"{r['yard']:5} {r['path']:9} {r['detector']:9} {r['seed']:4} | "
+            f"{_figures(r)} | {_figures(r['at_50_hz'])} | "
+            f"{100 * drift:4.0f} %{' ' if drift <= 0.1 else '!'} "
+            f"{r['improvement_over_odometry']:5.1f} x"
         )
     print(
         f"worst: position {worst['position_rmse_m']:.3f} m (<= 0.05), heading "

@@ -45,9 +45,10 @@ class CameraModel:
     yaw_deg: float = 0.0
     k1: float = -0.08  # a mild barrel, as a calibration of a small wide lens gives
     k2: float = 0.01
-    # how far the calibration itself may be off, as errors every sighting carries: the scale
-    # of ranges (focal length) and bearings (lens residuals) [relative, px]
-    range_error_rel: float = 0.01
+    # how far the calibration itself may be off, as errors each sighting carries on its own
+    # (lens residuals that change as a landmark crosses the image) [relative, px]; the part
+    # every sighting shares (the ranges' scale, the mount) is the filter's to estimate
+    range_error_rel: float = 0.003
     bearing_error_px: float = 1.0
     # the exposure the localizer assumes [s]: turning at omega smears the picture by about
     # f omega exposure pixels, which widens what the detectors see

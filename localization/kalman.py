@@ -1,12 +1,18 @@
-"""Extended Kalman filter over the pose and the camera mount's calibration error.
+"""Extended Kalman filter over the pose and the camera's calibration errors.
 
-State s = (x, y, theta, mount_yaw, mount_dx, mount_dy) [m, m, rad, rad, m, m]: the rover's pose
-(heading counter-clockwise from east) and how far the camera truly sits from where its
-calibration says (yaw about the vertical, offset on the floor plane). The mount error is not
-told to the localizer: it starts at zero with the calibration's stated uncertainty and stays
-constant; keeping it in the state is what stops the filter from claiming a heading more exact
-than the calibration it rests on (a yaw error of the mount and one of the rover look the same
-to every bearing).
+State s = (x, y, theta, mount_yaw, mount_dx, mount_dy, range_scale, size_bias) [m, m, rad, rad,
+m, m, 1, px]: the rover's pose (heading counter-clockwise from east), how far the camera truly
+sits from where its calibration says (yaw about the vertical, offset on the floor plane), and
+how the ranges the detectors give are off: a scale error (the focal length's) and a bias of
+the apparent size in pixels (where the detector puts a blob's or a tag's edge under this
+lens, blur and light), so a range seen at size r px is (1 + range_scale + size_bias / r) times
+the true one. None of them is told to the localizer: each starts at zero with the stated
+uncertainty of the calibration; the mount stays constant, the range errors wander slowly with
+the distance driven (the light changes across a yard). Keeping them in the state is what stops
+the filter from claiming a pose more exact than the calibration it rests on: these errors
+repeat in every sighting, and fused as independent noise they would average away in the
+filter's covariance but not in its estimate (a yaw error of the mount and one of the rover
+look the same to every bearing; a range scale looks like the rover being nearer or farther).
 
 Motion, per odometry reading of `distance` [m] and `turn` [rad] (`odometry.integrate_pose`,
 midpoint heading; the dissertation's eq. 5.19 has sin and cos swapped as it measures azimuth
@@ -16,7 +22,8 @@ not with the number of readings.
 
 Measurements:
 - one landmark at map position m seen at rover-frame point z (the detector's answer through
-  the nominal camera c): h(s) = c + R(-yaw) (R(-theta) (m - p) - c - delta) (`landmark_model`);
+  the nominal camera c) at apparent size r px:
+  h(s) = c + (1 + k + b / r) R(-yaw) (R(-theta) (m - p) - c - delta) (`landmark_model`);
 - a full pose fitted by the matcher (H = [I 0]), used while the filter is lost.
 Each is gated on its innovation covariance S = H P H^T + R. A pose fit rejected by the gate is
 remembered; `reset_after` of them in a row that agree with one another mean the rover was moved
@@ -35,7 +42,7 @@ from .geometry import wrap_angle
 from .jsonconf import dataclass_from_dict, dataclass_to_dict
 from .odometry import OdometryNoise, WheelGeometry, integrate_pose, pose_jacobians
 
-STATE = 6  # x, y, theta, mount yaw, mount dx, mount dy
+STATE = 8  # x, y, theta, mount yaw, mount dx, mount dy, range scale, size bias
 
 
 @dataclass(frozen=True)
@@ -44,6 +51,12 @@ class FilterParams:
     initial_std: tuple[float, float, float] = (100.0, 100.0, 3.2)  # [m, m, rad]
     mount_yaw_std_deg: float = 1.0  # how well the camera's yaw is calibrated [deg]
     mount_offset_std: float = 0.01  # and its position on the floor plane [m]
+    range_scale_std: float = 0.01  # how well the ranges' scale is known (the focal length's)
+    size_bias_std_px: float = 0.5  # and where a detector puts an edge [px]
+    # the light changes across a yard and with it where the edges fall: the range errors
+    # wander as random walks per metre driven
+    range_scale_walk: float = 0.002  # [1 / sqrt(m)]
+    size_bias_walk_px: float = 0.05  # [px / sqrt(m)]
     gate_chi2: float = 16.27  # a pose fit: 3 dof, 99.9 %
     landmark_gate_chi2: float = 13.82  # one landmark: 2 dof, 99.9 %
     # a landmark is fused again only once the view has changed this much since its last
@@ -67,27 +80,45 @@ def _drot(angle: float) -> np.ndarray:
 
 
 def landmark_model(
-    s: np.ndarray, landmark: np.ndarray, camera_xy: np.ndarray
+    s: np.ndarray, landmark: np.ndarray, camera_xy: np.ndarray, size_px: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted rover-frame point (2,) of a landmark (2,) and its Jacobian H (2, 6)."""
+    """Predicted rover-frame point (2,) of a landmark (2,) and its Jacobian H (2, STATE).
+
+    `size_px` is the sighting's apparent radius (a ball's, half a tag's side) [px]; 0 if
+    unknown, when the size bias does not apply.
+    """
     p, theta, yaw, delta = s[:2], float(s[2]), float(s[3]), s[4:6]
+    per_px = 1.0 / size_px if size_px > 0 else 0.0
+    scale = 1.0 + float(s[6]) + float(s[7]) * per_px
     gap = np.asarray(landmark, dtype=float) - p
     q = _rot(-theta) @ gap  # the landmark in the rover's true frame
     u = q - camera_xy - delta  # from the true camera
     back = _rot(-yaw)
-    h = camera_xy + back @ u
+    seen = back @ u  # from the camera, in its frame
+    h = camera_xy + scale * seen
     jac = np.zeros((2, STATE))
-    jac[:, 0:2] = -back @ _rot(-theta)
-    jac[:, 2] = back @ (-_drot(-theta) @ gap)
-    jac[:, 3] = -_drot(-yaw) @ u
-    jac[:, 4:6] = -back
+    jac[:, 0:2] = -scale * back @ _rot(-theta)
+    jac[:, 2] = scale * back @ (-_drot(-theta) @ gap)
+    jac[:, 3] = -scale * _drot(-yaw) @ u
+    jac[:, 4:6] = -scale * back
+    jac[:, 6] = seen
+    jac[:, 7] = seen * per_px
     return h, jac
 
 
 def predict(
-    s: np.ndarray, cov: np.ndarray, distance: float, turn: float, noise: OdometryNoise
+    s: np.ndarray,
+    cov: np.ndarray,
+    distance: float,
+    turn: float,
+    noise: OdometryNoise,
+    drift: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """EKF prediction: (s, cov) after the rover moved `distance` [m] turning by `turn` [rad]."""
+    """EKF prediction: (s, cov) after the rover moved `distance` [m] turning by `turn` [rad].
+
+    `drift` (STATE,) is the variance per metre of the random walk of each state (zero for the
+    pose, whose noise is the odometry's).
+    """
     f3, g3 = pose_jacobians(s, distance, turn)
     f = np.eye(STATE)
     f[:3, :3] = f3
@@ -95,7 +126,10 @@ def predict(
     g[:3] = g3
     new = s.copy()
     new[:3] = integrate_pose(s[:3], distance, turn)
-    return new, f @ cov @ f.T + g @ noise.covariance(distance, turn) @ g.T
+    new_cov = f @ cov @ f.T + g @ noise.covariance(distance, turn) @ g.T
+    if drift is not None:
+        new_cov += np.diag(drift * abs(distance))
+    return new, new_cov
 
 
 def innovation(x: np.ndarray, z: np.ndarray) -> np.ndarray:
@@ -138,6 +172,8 @@ class PoseFilter:
         self.cov = np.zeros((STATE, STATE))
         self.restart(np.zeros(3), np.diag(np.square(params.initial_std)))
         self.rejected: list[list[float]] = []  # the recent run of rejected pose fits
+        self.drift = np.zeros(STATE)
+        self.drift[6:] = [params.range_scale_walk**2, params.size_bias_walk_px**2]
 
     def restart(self, pose: np.ndarray, pose_cov: np.ndarray) -> None:
         """Forget everything but the calibration's prior; the pose is (pose, pose_cov)."""
@@ -145,7 +181,9 @@ class PoseFilter:
         self.state = np.zeros(STATE)
         self.state[:3] = pose
         self.cov = np.diag(
-            [1.0, 1.0, 1.0, math.radians(p.mount_yaw_std_deg) ** 2] + [p.mount_offset_std**2] * 2
+            [1.0, 1.0, 1.0, math.radians(p.mount_yaw_std_deg) ** 2]
+            + [p.mount_offset_std**2] * 2
+            + [p.range_scale_std**2, p.size_bias_std_px**2]
         )
         self.cov[:3, :3] = pose_cov
 
@@ -167,24 +205,37 @@ class PoseFilter:
 
     def predict(self, distance: float, turn: float) -> None:
         """Advance by one odometry reading: `distance` [m] forward, `turn` [rad]."""
-        self.state, self.cov = predict(self.state, self.cov, distance, turn, self.noise)
+        self.state, self.cov = predict(self.state, self.cov, distance, turn, self.noise, self.drift)
 
     def correct_landmark(
-        self, z: np.ndarray, r: np.ndarray, landmark: np.ndarray, camera_xy: np.ndarray
+        self,
+        z: np.ndarray,
+        r: np.ndarray,
+        landmark: np.ndarray,
+        camera_xy: np.ndarray,
+        size_px: float = 0.0,
     ) -> bool:
-        """Fuse one landmark (map (2,)) seen at rover-frame z (2,), covariance r (2, 2)."""
-        h, jac = landmark_model(self.state, landmark, camera_xy)
+        """Fuse one landmark (map (2,)) seen at rover-frame z (2,), covariance r (2, 2).
+
+        `size_px`: the sighting's apparent radius [px] (see `landmark_model`).
+        """
+        h, jac = landmark_model(self.state, landmark, camera_xy, size_px)
         y = np.asarray(z, dtype=float) - h
-        if self.landmark_nis(z, r, landmark, camera_xy) > self.params.landmark_gate_chi2:
+        if self.landmark_nis(z, r, landmark, camera_xy, size_px) > self.params.landmark_gate_chi2:
             return False
         self.state, self.cov, _ = update(self.state, self.cov, y, jac, r)
         return True
 
     def landmark_nis(
-        self, z: np.ndarray, r: np.ndarray, landmark: np.ndarray, camera_xy: np.ndarray
+        self,
+        z: np.ndarray,
+        r: np.ndarray,
+        landmark: np.ndarray,
+        camera_xy: np.ndarray,
+        size_px: float = 0.0,
     ) -> float:
         """Squared Mahalanobis distance of a landmark sighting in its innovation covariance."""
-        h, jac = landmark_model(self.state, landmark, camera_xy)
+        h, jac = landmark_model(self.state, landmark, camera_xy, size_px)
         y = np.asarray(z, dtype=float) - h
         return float(y @ np.linalg.solve(jac @ self.cov @ jac.T + r, y))
 

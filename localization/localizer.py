@@ -180,7 +180,7 @@ class Localizer:
             if name is None or not self._view_changed(name):
                 continue
             if self.filter.correct_landmark(
-                obs.position, self._noise(obs), self._mapped[name], self._camera_xy
+                obs.position, self._noise(obs), self._mapped[name], self._camera_xy, obs.radius_px
             ):
                 self.last_fused[name] = list(self.odometer)
                 fused = True
@@ -223,7 +223,7 @@ class Localizer:
             for name, _ in obs.candidates
             if name in self._mapped
             and self.filter.landmark_nis(
-                obs.position, self._noise(obs), self._mapped[name], self._camera_xy
+                obs.position, self._noise(obs), self._mapped[name], self._camera_xy, obs.radius_px
             )
             <= self.config.filter.landmark_gate_chi2
         ]

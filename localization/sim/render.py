@@ -96,6 +96,13 @@ class CameraRenderer:
         self._tags = {tag.id: self._tag_texture(tag) for tag in yard.tags()}
         self._colors = {s.id: _hsv_to_bgr(s.color.hsv) for s in yard.spheres()}
         self._faces = self._static_faces()
+        # every face's corners in one array, so a frame moves them all at once
+        self._face_corners = np.concatenate([corners for corners, _, _ in self._faces]).reshape(
+            -1, 3
+        )
+        self._face_ends = np.cumsum([len(corners) for corners, _, _ in self._faces])
+        self._face_middles = [corners.mean(axis=0) for corners, _, _ in self._faces]
+        self._backdrop: np.ndarray | None = None
 
     def _canvas(
         self, true: CameraModel
@@ -170,11 +177,12 @@ class CameraRenderer:
         image = self._background()
         to_optical = cam.rotation  # rover = R optical  ->  optical = rover @ R
         items: list[tuple[float, Any]] = []
-        for corners, bgr, is_wall in self._faces:
-            optical = (world_to_rover_3d(pose, corners) - cam.position) @ to_optical
+        moved = (world_to_rover_3d(pose, self._face_corners) - cam.position) @ to_optical
+        for (_, bgr, is_wall), optical, middle in zip(
+            self._faces, np.split(moved, self._face_ends[:-1]), self._face_middles, strict=True
+        ):
             distance = float(np.linalg.norm(optical.mean(axis=0)))
             if self.scene is not None:
-                middle = corners.mean(axis=0)
                 bgr = bgr * illumination(self.scene, p.realism, middle[0], middle[1], time)
             items.append((distance + (1000.0 if is_wall else 0.0), ("face", optical, bgr)))
         camera_xy = rover_to_world_xy(pose, cam.position[:2])
@@ -202,7 +210,7 @@ class CameraRenderer:
         """The colour cast and the smear of turning during the exposure."""
         assert self.scene is not None
         realism = self.params.realism
-        image = image * colour_cast(self.scene, realism, self.frames * realism.frame_interval_s)
+        image *= colour_cast(self.scene, realism, self.frames * realism.frame_interval_s)
         if self.last_pose is not None:
             turned = abs(float(pose[2] - self.last_pose[2] + math.pi) % (2 * math.pi) - math.pi)
             length = self.true_camera.focal_px * turned * realism.exposure_s
@@ -212,7 +220,12 @@ class CameraRenderer:
         return image
 
     def _background(self) -> np.ndarray:
-        """Ceiling above the horizon and floor below it, (H, W, 3) float32."""
+        """Ceiling above the horizon and floor below it, (H, W, 3) float32 (a fresh copy)."""
+        if self._backdrop is None:
+            self._backdrop = self._draw_background()
+        return self._backdrop.copy()
+
+    def _draw_background(self) -> np.ndarray:
         cam, p = self._view, self.params
         image = np.empty((cam.height, cam.width, 3), np.float32)
         # the camera tilted down by p sees the horizon p above the image centre

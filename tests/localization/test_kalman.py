@@ -56,17 +56,30 @@ def test_analytic_motion_jacobians_match_numerical_ones():
 def test_analytic_landmark_jacobian_matches_the_numerical_one():
     rng = np.random.default_rng(1)
     for _ in range(10):
-        s = np.array([*rng.uniform(-5, 5, 2), rng.uniform(-3, 3), *rng.normal(0, 0.02, 3)])
+        s = np.array(
+            [*rng.uniform(-5, 5, 2), rng.uniform(-3, 3), *rng.normal(0, 0.02, 4), rng.normal()]
+        )
         landmark = rng.uniform(-5, 5, 2)
-        _, jac = landmark_model(s, landmark, CAMERA_XY)
-        numerical = _numerical(lambda v, m=landmark: landmark_model(v, m, CAMERA_XY)[0], s)
-        assert np.allclose(jac, numerical, atol=1e-6)
+        for size_px in (0.0, rng.uniform(3, 40)):
+            _, jac = landmark_model(s, landmark, CAMERA_XY, size_px)
+            numerical = _numerical(
+                lambda v, m=landmark, r=size_px: landmark_model(v, m, CAMERA_XY, r)[0], s
+            )
+            assert np.allclose(jac, numerical, atol=1e-6)
 
 
 def test_landmark_model_without_mount_error_is_the_rover_frame_point():
-    s = np.array([1.0, 2.0, math.radians(90), 0.0, 0.0, 0.0])
-    h, _ = landmark_model(s, np.array([1.0, 5.0]), CAMERA_XY)
+    s = np.zeros(STATE)
+    s[:3] = [1.0, 2.0, math.radians(90)]
+    h, _ = landmark_model(s, np.array([1.0, 5.0]), CAMERA_XY, 20.0)
     assert h == pytest.approx([3.0, 0.0])  # 3 m straight ahead
+
+
+def test_range_errors_scale_the_distance_from_the_camera():
+    s = np.zeros(STATE)
+    s[6:] = [0.01, 0.2]  # ranges 1 % long, and sizes 0.2 px short: 2 % more at 10 px
+    h, _ = landmark_model(s, np.array([3.05, 0.0]), CAMERA_XY, 10.0)
+    assert h == pytest.approx([0.05 + 3.0 * 1.03, 0.0])
 
 
 def test_process_noise_depends_on_the_path_not_on_the_encoder_rate():
@@ -111,7 +124,7 @@ def test_landmark_gate_uses_the_innovation_covariance():
 
 def test_joseph_update_keeps_the_covariance_symmetric_positive():
     rng = np.random.default_rng(2)
-    s, cov = np.zeros(STATE), np.diag([0.1, 0.1, 0.05, 3e-4, 1e-4, 1e-4])
+    s, cov = np.zeros(STATE), np.diag([0.1, 0.1, 0.05, 3e-4, 1e-4, 1e-4, 1e-4, 0.25])
     for _ in range(50):
         landmark = rng.uniform(-4, 4, 2)
         _, jac = landmark_model(s, landmark, CAMERA_XY)
@@ -130,6 +143,27 @@ def test_the_calibration_bounds_how_sure_the_heading_gets():
         pose_filter.correct_landmark(h, np.eye(2) * 1e-4, landmark, CAMERA_XY)
     # a rover's yaw and its camera's yaw look alike to every bearing
     assert math.degrees(pose_filter.heading_std()) > 0.9
+
+
+def test_a_range_error_every_sighting_shares_is_learned_not_averaged_away():
+    # every range 2 % long: fused as independent noise the pose would settle, sure of itself,
+    # where the long ranges put it; with the scale in the state the pose stays honest
+    truth = np.zeros(STATE)
+    truth[6] = 0.02
+    rng = np.random.default_rng(4)
+    pose_filter = PoseFilter(FilterParams(range_scale_std=0.02))
+    pose_filter.x, pose_filter.p = np.zeros(3), np.diag([0.01, 0.01, 0.001])
+    fused = 0
+    for _ in range(300):
+        landmark = rng.uniform(-6, 6, 2)
+        size_px = float(rng.uniform(5, 40))
+        seen, _ = landmark_model(truth, landmark, CAMERA_XY, size_px)
+        z = seen + rng.normal(0, 0.01, 2)
+        fused += pose_filter.correct_landmark(z, np.eye(2) * 1e-4, landmark, CAMERA_XY, size_px)
+    assert fused > 290  # the gate passes all but the rare outlier of the noise
+    assert pose_filter.state[6] == pytest.approx(0.02, abs=3 * math.sqrt(pose_filter.cov[6, 6]))
+    error = pose_filter.x - truth[:3]
+    assert error @ np.linalg.solve(pose_filter.p, error) < 11.34  # inside its 99 % bound
 
 
 def test_covariance_grows_without_landmarks_and_validation_says_scan():
@@ -169,8 +203,9 @@ def test_inconsistent_outliers_do_not_reset_the_filter():
 
 
 def test_the_filter_is_consistent_when_its_models_hold():
-    # Monte Carlo: motion with the odometry noise the filter assumes, a mount error drawn from
-    # the calibration's prior, sightings with the noise they claim: mean NEES about 3 (3 dof)
+    # Monte Carlo: motion with the odometry noise the filter assumes, calibration errors (the
+    # mount's, the ranges') drawn from their priors, sightings with the noise they claim: mean
+    # NEES about 3 (3 dof)
     noise, params = OdometryNoise(), FilterParams()
     rng = np.random.default_rng(8)
     landmarks = rng.uniform(-4, 4, (6, 2))
@@ -178,9 +213,9 @@ def test_the_filter_is_consistent_when_its_models_hold():
     for _ in range(30):
         pose_filter = PoseFilter(params, noise)
         pose_filter.x, pose_filter.p = np.zeros(3), np.diag([0.01, 0.01, 0.003])
-        truth = np.zeros(6)
+        truth = np.zeros(STATE)
         truth[:3] = rng.multivariate_normal(np.zeros(3), pose_filter.p)
-        truth[3:] = rng.normal(0, [math.radians(params.mount_yaw_std_deg)] + [0.01] * 2)
+        truth[3:] = rng.normal(0, np.sqrt(np.diag(pose_filter.cov)[3:]))
         r = np.diag([0.02**2, 0.02**2])
         for step in range(120):
             distance, turn = 0.04, 0.03 * math.sin(step / 10)
@@ -188,12 +223,14 @@ def test_the_filter_is_consistent_when_its_models_hold():
                 [distance, turn], noise.covariance(distance, turn)
             )
             truth[:3] = integrate_pose(truth[:3], true_d, true_a)
+            truth += rng.normal(0, np.sqrt(pose_filter.drift * distance))  # the range errors
             pose_filter.predict(distance, turn)
             if step % 3 == 0:
                 landmark = landmarks[step % len(landmarks)]
-                seen, _ = landmark_model(truth, landmark, CAMERA_XY)
+                size_px = float(rng.uniform(5, 40))
+                seen, _ = landmark_model(truth, landmark, CAMERA_XY, size_px)
                 z = seen + rng.multivariate_normal(np.zeros(2), r)
-                pose_filter.correct_landmark(z, r, landmark, CAMERA_XY)
+                pose_filter.correct_landmark(z, r, landmark, CAMERA_XY, size_px)
             if step > 30:
                 error = pose_filter.x - truth[:3]
                 error[2] = (error[2] + math.pi) % (2 * math.pi) - math.pi
