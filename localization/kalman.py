@@ -159,6 +159,15 @@ def update(
 _POSE_H = np.hstack([np.eye(3), np.zeros((3, STATE - 3))])
 
 
+def _pose_jacobian(range_jac: np.ndarray | None) -> np.ndarray:
+    """H (3, STATE) of a pose fit: the pose, and the range errors the fit saw through."""
+    if range_jac is None:
+        return _POSE_H
+    h = _POSE_H.copy()
+    h[:, 6:8] = range_jac
+    return h
+
+
 class PoseFilter:
     """The filter's state and its rules: predict, correct with gating and kidnap recovery.
 
@@ -239,18 +248,31 @@ class PoseFilter:
         y = np.asarray(z, dtype=float) - h
         return float(y @ np.linalg.solve(jac @ self.cov @ jac.T + r, y))
 
-    def pose_nis(self, z: np.ndarray, r: np.ndarray) -> float:
+    def pose_nis(self, z: np.ndarray, r: np.ndarray, range_jac: np.ndarray | None = None) -> float:
+        """Squared Mahalanobis distance of a pose fit in H P H^T + R (see `correct`)."""
         y = innovation(self.x, z)
-        return float(y @ np.linalg.solve(self.p + r, y))
+        h = _pose_jacobian(range_jac)
+        return float(y @ np.linalg.solve(h @ self.cov @ h.T + r, y))
 
-    def correct(self, z: np.ndarray, r: np.ndarray, may_reset: bool = True) -> bool:
+    def correct(
+        self,
+        z: np.ndarray,
+        r: np.ndarray,
+        may_reset: bool = True,
+        range_jac: np.ndarray | None = None,
+    ) -> bool:
         """Fuse a pose measurement; False if the gate rejected it.
 
+        `range_jac` (3, 2) is how the fitted pose moves with the range scale and the size bias
+        (a fit of ranges 1 % long puts the rover 1 % of their length off): with it, the fit is
+        a measurement of the pose and those errors together, and a fit seen through biased
+        ranges neither claims more than it knows nor pulls the pose where they put it.
         Only measurements with `may_reset` (strong ones) count towards a kidnap reset.
         """
         y = innovation(self.x, z)
-        if self.pose_nis(z, r) <= self.params.gate_chi2:
-            self.state, self.cov, _ = update(self.state, self.cov, y, _POSE_H, r)
+        if self.pose_nis(z, r, range_jac) <= self.params.gate_chi2:
+            h = _pose_jacobian(range_jac)
+            self.state, self.cov, _ = update(self.state, self.cov, y, h, r)
             self.rejected = []
             return True
         # the innovation, not z: the filter keeps predicting by odometry, so after a kidnapping
@@ -259,7 +281,12 @@ class PoseFilter:
             return False
         self.rejected.append([float(v) for v in y] + [float(v) for v in np.diag(r)])
         if len(self.rejected) >= self.params.reset_after and self._rejections_agree():
-            self.restart(np.asarray(z, dtype=float), np.array(r, dtype=float))
+            # from nothing known, then the fit as a measurement: the pose where it says, with
+            # its covariance and its correlation with the range errors
+            self.restart(np.asarray(z, dtype=float), np.diag(np.square(self.params.initial_std)))
+            self.state, self.cov, _ = update(
+                self.state, self.cov, np.zeros(3), _pose_jacobian(range_jac), r
+            )
             self.rejected = []
             return True
         return False

@@ -29,7 +29,7 @@ from .camera import CameraModel
 from .detection import Detector, Observation
 from .jsonconf import ConfigError, dataclass_from_dict, dataclass_to_dict, read_json_file
 from .kalman import FilterParams, PoseFilter
-from .matching import Match, Matcher, MatcherParams
+from .matching import Match, Matcher, MatcherParams, rigid_fit
 from .memory import LandmarkMemory, MemoryParams
 from .odometry import OdometryNoise, WheelOdometry, body_motion
 from .spheres import SphereDetector, SphereDetectorParams
@@ -159,20 +159,22 @@ class Localizer:
 
     def _correct(self, match: Match | None, fresh: list[Observation]) -> bool:
         """Fuse this frame's sightings (see the module docstring); True if any was."""
+        range_jac = None if match is None else self._fit_range_jacobian(match)
         if not self._primed():
             if match is None:
                 return False
             # a two-landmark fit may be a same-coloured twin pair: it never restarts the filter
             strong = len(match.identities) >= self.config.matcher.min_landmarks_unprimed
-            return self.filter.correct(match.pose, match.cov, strong)
+            return self.filter.correct(match.pose, match.cov, strong, range_jac)
         identities: dict[int, str] = {}
         if match is not None:
-            if self.filter.pose_nis(match.pose, match.cov) <= self.config.filter.gate_chi2:
+            nis = self.filter.pose_nis(match.pose, match.cov, range_jac)
+            if nis <= self.config.filter.gate_chi2:
                 identities = {
                     id(o): n for o, n in zip(match.observations, match.identities, strict=True)
                 }
                 self.filter.rejected = []
-            elif self.filter.correct(match.pose, match.cov, True):
+            elif self.filter.correct(match.pose, match.cov, True, range_jac):
                 return True  # a run of disagreeing fits: the rover was moved, start again
         fused = False
         for obs in fresh:
@@ -185,6 +187,28 @@ class Localizer:
                 self.last_fused[name] = list(self.odometer)
                 fused = True
         return fused
+
+    def _fit_range_jacobian(self, match: Match, step: float = 1e-3) -> np.ndarray:
+        """(3, 2) how a map fit's pose moves with the range scale and the size bias.
+
+        Each sighting's range is stretched as the filter's range errors would stretch it
+        (by 1 + k + b / r about the camera) and the fit repeated: the difference per unit.
+        """
+        points = np.array([o.position for o in match.observations])
+        mapped = np.array([self._mapped[n] for n in match.identities])
+        weights = 1.0 / np.array([np.trace(o.covariance) for o in match.observations])
+        sizes = np.array([o.radius_px for o in match.observations])
+        per_px = np.where(sizes > 0, 1.0 / np.maximum(sizes, 1e-9), 0.0)
+        offsets = points - self._camera_xy
+        stretched = np.stack(
+            [points, points + step * offsets, points + step * per_px[:, None] * offsets]
+        )
+        rot, shift = rigid_fit(stretched, np.broadcast_to(mapped, stretched.shape), weights)
+        poses = np.column_stack([shift, np.arctan2(rot[:, 1, 0], rot[:, 0, 0])])
+        # a fit of ranges stretched by (k, b) reports the pose x + J (k, b)
+        change = poses[1:] - poses[0]
+        change[:, 2] = (change[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        return change.T / step
 
     def _view_changed(self, name: str) -> bool:
         """Has the rover moved or turned enough since this landmark's last update?"""
