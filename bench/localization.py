@@ -13,7 +13,8 @@ Prints each figure of issue 3 beside its target:
   50 Hz: position RMSE (<= 0.05 m), heading RMSE (<= 2 deg), mean NEES (1.5 to 4.5), share
   of frames inside the 99 % bound (>= 90 %), and each figure at 50 Hz within 10 % of the same
   run at 10 Hz; the improvement over odometry alone is printed beside. `--quick` runs each
-  yard's `lap` with seed 1 only; `--jobs N` runs N simulations at once.
+  yard's `lap` with seed 1 only; `--jobs N` runs N simulations at once (2 by default),
+  `--seeds` and `--yards` choose a part of the table, `--accuracy-only` skips the timings.
 
 Times are the CPU time of this (single) thread, with OpenCV and BLAS held to one thread: on a
 machine shared with others, wall-clock time mostly measures the neighbours. The per-stage
@@ -180,13 +181,15 @@ def _one_run(job: tuple[str, str, str, int, int]) -> dict[str, Any]:
     return {k: scores[k] for k in ACCURACY_KEYS}
 
 
-def accuracy(quick: bool, jobs: int, seeds: tuple[int, ...]) -> list[dict[str, Any]]:
+def accuracy(
+    quick: bool, jobs: int, seeds: tuple[int, ...], yards: tuple[str, ...] = ("mini", "main")
+) -> list[dict[str, Any]]:
     """Every (yard, path, detector, seed) at 10 and 50 Hz, with the 50 Hz drift beside.
 
     Each cell is printed to stderr as it finishes, so a long run shows its progress.
     """
     work = []
-    for yard_name in ("mini", "main"):
+    for yard_name in yards:
         paths = ["lap"] if quick else list(load_yard(yard_name).paths)
         for detector in ("spheres", "apriltag"):
             for path in paths:
@@ -287,6 +290,7 @@ def main() -> int:
         "--jobs", type=int, default=min(2, os.cpu_count() or 1), help="simulations at once"
     )
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    parser.add_argument("--yards", nargs="+", default=["mini", "main"], help="shipped yards")
     parser.add_argument("--accuracy-only", action="store_true", help="skip the timings")
     args = parser.parse_args()
     cv2.setNumThreads(1)
@@ -299,7 +303,7 @@ def main() -> int:
             circle_search=two_stage_against_full(yard, record),
             matching_5x3_ms=matching_time(),
         )
-    figures["accuracy"] = accuracy(args.quick, args.jobs, tuple(args.seeds))
+    figures["accuracy"] = accuracy(args.quick, args.jobs, tuple(args.seeds), tuple(args.yards))
     rows = figures["accuracy"]
     both = rows + [r["at_50_hz"] for r in rows]
     worst = {
