@@ -237,3 +237,18 @@ def test_the_filter_is_consistent_when_its_models_hold():
                 values.append(float(error @ np.linalg.solve(pose_filter.p, error)))
     assert 2.4 < np.mean(values) < 3.6
     assert np.mean(np.array(values) <= 11.345) > 0.97
+
+
+def test_a_first_fix_claims_no_more_than_its_ranges_support():
+    # a map fit that moves 3 m per unit of range scale: its pose is uncertain by 3 m times the
+    # scale's prior beside its own covariance, and the pose and the scale become correlated
+    params = FilterParams(range_scale_std=0.01)
+    pose_filter = PoseFilter(params)
+    range_jac = np.array([[3.0, 0.1], [0.0, 0.0], [0.0, 0.0]])
+    fit_cov = np.diag([1e-4, 1e-4, 1e-5])
+    assert pose_filter.correct(np.array([2.0, 1.0, 0.3]), fit_cov, True, range_jac)
+    assert pose_filter.x == pytest.approx([2.0, 1.0, 0.3])
+    expected = 1e-4 + 9.0 * 0.01**2 + 0.01 * params.size_bias_std_px**2
+    assert pose_filter.p[0, 0] == pytest.approx(expected, rel=1e-3)
+    # z = x + J k: were the ranges long (k > 0), the rover is short of where the fit says
+    assert pose_filter.cov[0, 6] == pytest.approx(-3.0 * 0.01**2, rel=1e-3)
