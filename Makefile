@@ -12,7 +12,7 @@ PYTEST_WORKERS ?= auto
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[server,dev,rover,postgres]'
+	$(BIN)/python -m pip install --quiet -e '.[server,dev,rover,postgres,redis]'
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -24,7 +24,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from server.core.database import Database
 from server.core.settings import Settings
 from server.link import repository
-from server.link.bus import Bus, InProcessBus
+from server.link.bus import Bus, bus_from_url
 from server.link.encodings import FrameEncoder
 from server.link.linkstate import link_state
 from server.link.models import LinkMessage, MessageStatus
@@ -62,7 +62,8 @@ class Hub:
     def __init__(self, db: Database, settings: Settings, bus: Bus | None = None) -> None:
         self.db = db
         self.settings = settings
-        self.bus: Bus = bus or InProcessBus()
+        self.bus: Bus = bus or bus_from_url(settings.bus_url)
+        self._unlisten: Callable[[], None] | None = None
         self.writer = GroupWriter(db.engine, settings.link_group_commit_rows)
         self.scheduler = Scheduler(
             self.writer, self._deliver, self._notify, late_after_s=settings.link_late_after_s
@@ -85,6 +86,9 @@ class Hub:
 
     async def start(self) -> None:
         """Resume every line from the table (queued rows), then start writing."""
+        await self.bus.start()
+        # a receiver appeared on another process: what waits for it goes now
+        self._unlisten = self.bus.on_receiver(self._receiver_appeared)
         self.writer.start()
         self._refresher = asyncio.create_task(self._refresh_forever(), name="link-refresh")
         async with self.db.transaction() as session:
@@ -105,8 +109,19 @@ class Hub:
                 for run_id, state in list(self.runs.items()):
                     if state.link.status is RunStatus.active:
                         await self.ensure_run(run_id, refresh=True)
+                self._retry_remote_deliveries()
             except Exception:  # the database is busy: try again next period
                 log.exception("link refresh failed")
+
+    def _receiver_appeared(self, channel: str) -> None:
+        self.scheduler.flush(channel)
+
+    def _retry_remote_deliveries(self) -> None:
+        """On a bus across processes a receiver's "took it" may be lost, or its arrival go
+        unheard: what waits for a receiver that may be elsewhere is tried again."""
+        for channel in list(self.scheduler.waiting):
+            if self.bus.receivers(channel) == 0 and self.bus.may_have_receivers(channel):
+                self.scheduler.flush(channel)
 
     async def stop(self) -> None:
         if self._refresher is not None:
@@ -119,6 +134,9 @@ class Hub:
                 if timer is not None:
                     timer.cancel()
         await self.writer.stop()
+        if self._unlisten is not None:
+            self._unlisten()
+        await self.bus.stop()
 
     # --- runs -----------------------------------------------------------------------------
 
@@ -327,7 +345,7 @@ class Hub:
 
     # --- delivery (called by the scheduler) -----------------------------------------------
 
-    def _deliver(self, item: Item) -> bool | str:
+    def _deliver(self, item: Item) -> bool | str | None:
         if item.charge is not None and not item.durable:  # telemetry leaves memory now
             self.quotas.settle(item.charge)
             item.charge = None
@@ -343,7 +361,25 @@ class Hub:
                 state.latest[item.topic] = item.payload
             self.bus.publish(item.channel, item.payload, True)
             return True
-        if self.bus.publish(item.channel, item.payload) > 0:
+        # whether it arrived is the receiver's to say: at once (in process) or later
+        answer: list[bool] = []
+        handed_on = False
+
+        def confirm(took: bool) -> None:
+            if handed_on:
+                self.scheduler.confirmed(item, self._delivery_result(item, took))
+            else:
+                answer.append(took)
+
+        self.bus.deliver(item.channel, item.payload, confirm)
+        if not answer:
+            handed_on = True
+            return None
+        return self._delivery_result(item, answer[0])
+
+    @staticmethod
+    def _delivery_result(item: Item, took: bool) -> bool | str:
+        if took:
             return True
         if item.channel.startswith("conn:"):
             return "the caller disconnected before the reply arrived"
@@ -387,7 +423,7 @@ class Hub:
         state = self.runs.get(run_id)
         if state is None or state.state_timer is not None:
             return
-        if self.bus.receivers(f"run:{run_id}:{LINK_TOPIC}") == 0:
+        if not self.bus.may_have_receivers(f"run:{run_id}:{LINK_TOPIC}"):
             return
         loop = asyncio.get_running_loop()
         state.state_timer = loop.call_later(LINK_STATE_MIN_S, self._publish_link_state, run_id)

@@ -7,6 +7,10 @@ normal path (marked delivered after it was handed to its receiver), in order per
 whose receiver is away waits for it (store and forward) and is delivered, marked `late`, when
 it comes back. On start, the `queued` rows of the table are scheduled again: overdue ones go
 at once, marked `late`. Telemetry passes the same lines in memory only.
+
+A delivery may be confirmed later (a receiver on another process, over the bus): the item is
+then `sending`, and what must come after it (its line's commands, its channel's messages)
+waits until `confirmed` says whether it was taken (done) or not (back first in the wait).
 """
 
 from __future__ import annotations
@@ -61,8 +65,9 @@ class Item:
     user_id: int | None = None
     reply_to: str | None = None  # a connection channel told of expiry
     bypass: bool = False
-    state: str = "scheduled"  # scheduled | waiting | done
+    state: str = "scheduled"  # scheduled | waiting | sending | done
     charge: Any = None  # its share of its sender's quotas, until it settles
+    expiry_armed: bool = False  # its expiry check is in the heap
 
     @property
     def durable(self) -> bool:
@@ -111,8 +116,9 @@ class Line:
 
 
 # deliver(item) -> True when a receiver took it; False: keep it waiting for one; a string:
-# it can never be delivered (the run ended...), expire it with that note
-Deliver = Callable[[Item], bool | str]
+# it can never be delivered (the run ended...), expire it with that note; None: handed on,
+# `Scheduler.confirmed` tells later
+Deliver = Callable[[Item], bool | str | None]
 # notified when an item is delivered or expired (LinkState, the sender's status)
 Notify = Callable[[Item, MessageStatus], None]
 
@@ -134,6 +140,8 @@ class Scheduler:
         self.clock = clock
         self.lines: dict[tuple[int, Direction], Line] = {}
         self.waiting: dict[str, deque[Item]] = {}
+        # the item awaiting its receiver's confirmation, by what must wait behind it
+        self.sending: dict[Any, Item] = {}
         self._heap = DueQueue()
         self._timer: asyncio.TimerHandle | None = None
         self._timer_at = float("inf")
@@ -241,6 +249,8 @@ class Scheduler:
                 self._release(item, now)
             elif item.state == "waiting":  # its expiry check came due
                 self._expire_waiting(item, now)
+            elif item.state == "sending":  # checked again if it comes back to wait
+                item.expiry_armed = False
         upcoming = self._heap.next_due
         if upcoming is not None:
             self._arm(upcoming)
@@ -258,24 +268,36 @@ class Scheduler:
         (to services the rover may never offer) and the emergency stop do not wait on them."""
         return item.direction is Direction.up and item.op == "publish" and not item.bypass
 
+    def _order_key(self, item: Item) -> Any:
+        """What an unconfirmed delivery holds back: its line's commands, or its channel."""
+        if self._in_line_order(item):
+            return (item.run_id, item.direction)
+        return item.channel
+
     def _release(self, item: Item, now: float) -> None:
         if self._in_line_order(item):
             line = self.lines.get((item.run_id, item.direction))
-            if (line is not None and line.held) or not self._try_deliver(item, now):
+            if (
+                (line is not None and line.held)
+                or (item.run_id, item.direction) in self.sending
+                or not self._try_deliver(item, now)
+            ):
                 self._wait(item)
             return
         waiting = self.waiting.get(item.channel)
-        if waiting or not self._try_deliver(item, now):
+        if waiting or item.channel in self.sending or not self._try_deliver(item, now):
             self._wait(item)
 
-    def _wait(self, item: Item) -> None:
+    def _wait(self, item: Item, first: bool = False) -> None:
         item.state = "waiting"
-        self.waiting.setdefault(item.channel, deque()).append(item)
+        waiting = self.waiting.setdefault(item.channel, deque())
+        waiting.appendleft(item) if first else waiting.append(item)
         if self._in_line_order(item):
             line = self.lines.get((item.run_id, item.direction))
             if line is not None:
-                line.held.append(item)
-        if item.expires is not None:
+                line.held.appendleft(item) if first else line.held.append(item)
+        if item.expires is not None and not item.expiry_armed:
+            item.expiry_armed = True  # once: a refused delivery waits again on the same entry
             self._heap.push(item.expires, item)
             if item.expires < self._timer_at:
                 self._arm(item.expires)
@@ -285,6 +307,13 @@ class Scheduler:
             self._finish(item, now, MessageStatus.expired, "expired while its receiver was away")
             return True
         result = self.deliver(item)
+        if result is None:  # handed on; `confirmed` says later
+            item.state = "sending"
+            self.sending[self._order_key(item)] = item
+            return True
+        return self._settle(item, now, result)
+
+    def _settle(self, item: Item, now: float, result: bool | str) -> bool:
         if result is False:
             return False
         if isinstance(result, str):
@@ -296,6 +325,26 @@ class Scheduler:
         else:
             item.state = "done"
         return True
+
+    def confirmed(self, item: Item, result: bool | str) -> None:
+        """The receiver's answer about an item handed on (True: taken; False: nobody took
+        it, it waits first in line; a string: it never can be, expired with that note)."""
+        key = self._order_key(item)
+        if self.sending.get(key) is item:
+            del self.sending[key]
+        if item.state != "sending":  # given up meanwhile (its run ended)
+            return
+        now = self.clock()
+        if not self._settle(item, now, result):
+            self._wait(item, first=True)
+            return
+        # what waited behind it may go now
+        if self._in_line_order(item):
+            line = self.lines.get(key)
+            if line is not None:
+                self._flush_held(line, now)
+        else:
+            self.flush(item.channel)
 
     def _finish(self, item: Item, now: float, status: MessageStatus, note: str = "") -> None:
         item.state = "done"
@@ -355,11 +404,11 @@ class Scheduler:
         """Deliver the line's held commands in line order, up to the first whose receiver is
         still away."""
         count = 0
-        while line.held:
+        while line.held and (line.run_id, line.direction) not in self.sending:
             item = line.held[0]
             if not self._try_deliver(item, now):
                 break
-            self._unwait(item)
+            self._unwait(item)  # delivered, expired, or handed on (back first if refused)
             count += 1
         return count
 
@@ -374,13 +423,13 @@ class Scheduler:
             lines = [self.lines[key] for key in sorted(keys, key=str) if key in self.lines]
             return sum(self._flush_held(line, now) for line in lines)
         count = 0
-        while waiting:
+        while waiting and channel not in self.sending:
             item = waiting[0]
             if not self._try_deliver(item, now):
                 break
             waiting.popleft()
             count += 1
-        if not waiting:
+        if not waiting and self.waiting.get(channel) is waiting:
             self.waiting.pop(channel, None)
         return count
 

@@ -73,12 +73,16 @@ async def test_too_many_reliable_frames_close_the_connection() -> None:
     assert outbox.overflowed and outbox.closed
 
 
-async def test_bus_counts_receivers_and_unsubscribes() -> None:
+async def test_bus_delivers_to_receivers_and_unsubscribes() -> None:
     bus = InProcessBus()
     got: list[tuple[str, bool]] = []
     unsubscribe = bus.subscribe("run:1:/odom", lambda frame, thin: got.append((frame, thin)))
-    assert bus.publish("run:1:/odom", "a", True) == 1
-    assert bus.publish("run:2:/odom", "b") == 0
+    bus.publish("run:1:/odom", "a", True)
+    bus.publish("run:2:/odom", "b")
+    confirmed: list[bool] = []
+    bus.deliver("run:1:/odom", "d", confirmed.append)  # the receiver took it
     unsubscribe()
-    assert bus.publish("run:1:/odom", "c") == 0
-    assert got == [("a", True)]
+    bus.publish("run:1:/odom", "c")
+    bus.deliver("run:1:/odom", "e", confirmed.append)  # nobody did
+    assert got == [("a", True), ("d", False)]
+    assert confirmed == [True, False]

@@ -1,0 +1,204 @@
+"""Real backplanes for the many-process tests: Debian's `redis-server` on a free port with
+its own data folder, and the PostgreSQL of `tests/server/postgres` (one database per test).
+
+Where `redis-server` is not installed the tests skip, saying so; CI installs it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from collections.abc import AsyncIterator, Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import httpx
+import pytest
+import redis
+from sqlalchemy.engine import make_url
+
+from server.core.migrate import upgrade_to_head
+from tests.server.conftest import make_settings
+from tests.server.link.conftest import World, build_world
+from tests.server.live import free_port
+from tests.server.postgres.conftest import postgres_url
+
+__all__ = ["postgres_url"]
+
+
+@pytest.fixture(scope="session")
+def redis_url() -> Iterator[str]:
+    binary = shutil.which("redis-server")
+    if binary is None:
+        pytest.skip("redis-server is not installed (apt-get install redis-server; CI does)")
+    root = Path(tempfile.mkdtemp(prefix="marsyard-redis-"))
+    port = free_port()
+    server = subprocess.Popen(
+        [
+            binary,
+            "--port",
+            str(port),
+            "--bind",
+            "127.0.0.1",
+            "--dir",
+            str(root),
+            "--save",
+            "",
+            "--appendonly",
+            "no",
+            "--daemonize",
+            "no",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+    )
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                if redis.Redis(host="127.0.0.1", port=port).ping():
+                    break
+            except redis.ConnectionError:
+                pass
+            if server.poll() is not None or time.monotonic() > deadline:
+                output = server.stdout.read().decode() if server.stdout else ""
+                raise RuntimeError(f"redis-server did not start:\n{output}")
+            time.sleep(0.1)
+        yield f"redis://127.0.0.1:{port}/0"
+    finally:
+        server.terminate()
+        try:
+            server.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
+        shutil.rmtree(root, ignore_errors=True)
+
+
+@pytest.fixture
+def fresh_postgres(postgres_url: str) -> Iterator[str]:
+    """A database of its own on the session's PostgreSQL, dropped after the test."""
+    import psycopg
+
+    name = f"t_{uuid.uuid4().hex[:12]}"
+    admin = make_url(postgres_url).set(drivername="postgresql", database="postgres")
+    dsn = admin.render_as_string(hide_password=False)
+    with psycopg.connect(dsn, autocommit=True) as conn:
+        conn.execute(f'CREATE DATABASE "{name}"')
+    try:
+        yield make_url(postgres_url).set(database=name).render_as_string(hide_password=False)
+    finally:
+        with psycopg.connect(dsn, autocommit=True) as conn:
+            conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+async def wait_for(
+    condition: Callable[[], bool], within_s: float = 20.0, what: str = "the condition"
+) -> None:
+    """Polls `condition()` until true; fails naming `what` after `within_s`."""
+    deadline = time.monotonic() + within_s
+    while not condition():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{what} did not happen within {within_s} s")
+        await asyncio.sleep(0.02)
+
+
+MARSYARD = [sys.executable, "-m", "server.cli"]
+
+
+@dataclass
+class Process:
+    """One `marsyard serve` of the cluster."""
+
+    port: int
+    popen: subprocess.Popen[bytes]
+    log: Path
+
+    @property
+    def http(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def ws(self, path: str) -> str:
+        return f"ws://127.0.0.1:{self.port}{path}"
+
+    def output(self) -> str:
+        return self.log.read_text(errors="replace")[-4000:]
+
+
+@dataclass
+class Cluster:
+    world: World
+    processes: list[Process] = field(default_factory=list)
+
+
+def _serve(env: dict[str, str], folder: Path, index: int) -> Process:
+    port = free_port()
+    log = folder / f"serve-{index}.log"
+    with log.open("wb") as out:
+        popen = subprocess.Popen(
+            [*MARSYARD, "serve", "--host", "127.0.0.1", "--port", str(port)],
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
+    return Process(port, popen, log)
+
+
+def _wait_healthy(process: Process, within_s: float = 90.0) -> None:
+    deadline = time.monotonic() + within_s
+    while True:
+        if process.popen.poll() is not None:
+            raise AssertionError(f"marsyard serve exited:\n{process.output()}")
+        try:
+            if httpx.get(f"{process.http}/healthz", timeout=2).status_code == 200:
+                return
+        except httpx.TransportError:
+            pass
+        if time.monotonic() > deadline:
+            raise AssertionError(f"marsyard serve did not come up:\n{process.output()}")
+        time.sleep(0.1)
+
+
+def stop(process: Process) -> None:
+    if process.popen.poll() is None:
+        process.popen.terminate()
+        try:
+            process.popen.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            process.popen.kill()
+            process.popen.wait()
+
+
+@pytest.fixture
+async def cluster(fresh_postgres: str, redis_url: str, tmp_path: Path) -> AsyncIterator[Cluster]:
+    """Three `marsyard serve` on one PostgreSQL database and one Redis, a world in it."""
+    data_dir = tmp_path / "data"
+    data_dir.mkdir()
+    await asyncio.to_thread(upgrade_to_head, fresh_postgres)
+    settings = make_settings(data_dir, database_url=fresh_postgres)
+    world = await build_world(settings)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MARSYARD_")}
+    env.update(
+        MARSYARD_DATA_DIR=str(data_dir),
+        MARSYARD_DATABASE_URL=fresh_postgres,
+        MARSYARD_BUS_URL=redis_url,
+        MARSYARD_ARGON2_MEMORY_KIB="64",
+        MARSYARD_ARGON2_TIME_COST="1",
+        MARSYARD_LINK_RECHECK_S="0.5",
+    )
+    made = Cluster(world)
+    try:
+        for index in range(3):
+            made.processes.append(_serve(env, tmp_path, index + 1))
+        for process in made.processes:
+            await asyncio.to_thread(_wait_healthy, process)
+        yield made
+    finally:
+        for process in made.processes:
+            stop(process)

@@ -1,0 +1,75 @@
+"""The Redis bus between two processes' hubs (two buses here, one Redis): frames cross,
+deliveries are confirmed by the receiving side, and a receiver's arrival is heard."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+
+import pytest
+
+from server.link.redis_bus import RedisBus
+from tests.cluster.conftest import wait_for
+
+
+@pytest.fixture
+async def two_buses(redis_url: str) -> AsyncIterator[tuple[RedisBus, RedisBus]]:
+    one, two = RedisBus(redis_url, ack_timeout_s=5.0), RedisBus(redis_url, ack_timeout_s=5.0)
+    await one.start()
+    await two.start()
+    try:
+        yield one, two
+    finally:
+        await one.stop()
+        await two.stop()
+
+
+async def test_frames_cross_in_order_and_not_back(two_buses: tuple[RedisBus, RedisBus]) -> None:
+    one, two = two_buses
+    here: list[str] = []
+    there: list[tuple[str, bool]] = []
+    appeared: list[str] = []
+    one.on_receiver(appeared.append)
+    one.subscribe("run:1:/odom", lambda frame, thin: here.append(frame))
+    two.subscribe("run:1:/odom", lambda frame, thin: there.append((frame, thin)))
+    await wait_for(lambda: "run:1:/odom" in appeared, what="the other process's receiver")
+    for n in range(200):
+        one.publish("run:1:/odom", f"odom {n}", True)
+    await wait_for(lambda: len(there) == 200, what="200 frames across")
+    assert there == [(f"odom {n}", True) for n in range(200)]
+    assert here == [f"odom {n}" for n in range(200)]  # once: its own copy is skipped
+
+
+async def test_a_delivery_is_confirmed_by_the_receiving_process(
+    two_buses: tuple[RedisBus, RedisBus],
+) -> None:
+    one, two = two_buses
+    answers: list[bool] = []
+    one.deliver("rover:5:/cmd_vel", "nobody listens", answers.append)
+    await wait_for(lambda: answers == [False], what="a 'no' with nobody listening")
+
+    got: list[str] = []
+    appeared: list[str] = []
+    one.on_receiver(appeared.append)
+    unsubscribe = two.subscribe("rover:5:/cmd_vel", lambda frame, thin: got.append(frame))
+    await wait_for(lambda: "rover:5:/cmd_vel" in appeared, what="the receiver's arrival")
+    one.deliver("rover:5:/cmd_vel", "go", answers.append)
+    await wait_for(lambda: len(answers) == 2, what="the receiver's answer")
+    assert answers == [False, True] and got == ["go"]
+
+    # gone, but Redis still routes to its process for a moment: that process says no
+    unsubscribe()
+    one.deliver("rover:5:/cmd_vel", "stop", answers.append)
+    await wait_for(lambda: len(answers) == 3, what="the answer after it left")
+    assert answers[2] is False and got == ["go"]
+
+
+async def test_connection_channels_stay_in_their_process(
+    two_buses: tuple[RedisBus, RedisBus],
+) -> None:
+    one, two = two_buses
+    there: list[str] = []
+    two.subscribe("conn:1", lambda frame, thin: there.append(frame))
+    answers: list[bool] = []
+    one.deliver("conn:1", "a reply for process one's connection 1", answers.append)
+    assert answers == [False]  # connection ids are per process: never crosses
+    assert there == []
