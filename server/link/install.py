@@ -32,9 +32,12 @@ def install_link(app: FastAPI) -> None:
             hub = Hub(application.state.db, application.state.settings)
             await hub.start()
             application.state.hub = hub
+            # a logout or role change here reaches the sockets and caches of every process
+            disconnect = application.state.revocations.connect(hub.bus)
             try:
                 yield state
             finally:
+                disconnect()
                 await hub.stop()
 
     app.router.lifespan_context = lifespan

@@ -27,6 +27,7 @@ import asyncio
 import contextlib
 import itertools
 import logging
+import threading
 import uuid
 from collections import deque
 from collections.abc import Callable
@@ -73,6 +74,8 @@ class RedisBus:
         self._client: Any = None
         self._pubsub: Any = None
         self.refused = 0  # frames refused while Redis was away
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._thread = threading.get_ident()
 
     # --- life -----------------------------------------------------------------------------
 
@@ -84,6 +87,8 @@ class RedisBus:
                 "MARSYARD_BUS_URL is a redis:// URL but the `redis` package is missing "
                 "(pip install 'marsyard[redis]')"
             ) from exc
+        self._loop = asyncio.get_running_loop()
+        self._thread = threading.get_ident()
         self._client = Redis.from_url(self.url, decode_responses=False)
         await self._client.ping()  # a wrong URL fails the start, naming the cause
         self._pubsub = self._client.pubsub()
@@ -125,6 +130,10 @@ class RedisBus:
         return len(handlers)
 
     def publish(self, channel: str, frame: str, thin: bool = False) -> None:
+        if threading.get_ident() != self._thread and self._loop is not None:
+            # a worker thread (a sync background task): onto the bus's loop
+            self._loop.call_soon_threadsafe(self.publish, channel, frame, thin)
+            return
         self._hand(channel, frame, thin)
         if not channel.startswith(LOCAL_ONLY):
             self._enqueue(channel, "t" if thin else "r", "-", frame)

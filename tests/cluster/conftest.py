@@ -190,7 +190,8 @@ async def cluster(fresh_postgres: str, redis_url: str, tmp_path: Path) -> AsyncI
         MARSYARD_BUS_URL=redis_url,
         MARSYARD_ARGON2_MEMORY_KIB="64",
         MARSYARD_ARGON2_TIME_COST="1",
-        MARSYARD_LINK_RECHECK_S="0.5",
+        # only a broadcast, not the periodic re-check, closes a revoked socket in a test
+        MARSYARD_LINK_RECHECK_S="600",
     )
     made = Cluster(world)
     try:
