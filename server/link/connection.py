@@ -12,6 +12,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 import time
+import uuid
 from collections.abc import Callable
 from typing import Any
 
@@ -22,6 +23,9 @@ from server.link.outbox import Outbox
 from server.link.protocol import StatusLevel as Level
 
 _ids = itertools.count(1)
+# connection ids are unique across processes: a reply or status addressed to one crosses the
+# bus to whichever process holds it
+_PROCESS = uuid.uuid4().hex[:10]
 
 
 class LinkConnection:
@@ -38,7 +42,7 @@ class LinkConnection:
             thin_max=settings.link_thin_queue,
             max_bytes=settings.link_outbox_max_bytes,
         )
-        self.conn_id = next(_ids)
+        self.conn_id = f"{_PROCESS}.{next(_ids)}"
         self.channel = f"conn:{self.conn_id}"
         self.subscriptions: dict[str, Callable[[], None]] = {}
         self._own = hub.bus.subscribe(self.channel, self._put)

@@ -11,21 +11,26 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import itertools
 import logging
 import time
+import uuid
 from collections import Counter, OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import orjson
 from sqlalchemy import event
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.core.database import Database
+from server.core.errors import AppError
 from server.core.settings import Settings
 from server.link import repository
-from server.link.bus import Bus, bus_from_url
+from server.link.bus import Bus, InProcessBus, bus_from_url
 from server.link.encodings import FrameEncoder
+from server.link.lease import leases_for
 from server.link.linkstate import link_state
 from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import StatusLevel as Level
@@ -41,11 +46,26 @@ from server.runs.models import RunStatus
 
 log = logging.getLogger(__name__)
 
+
+def _dumps(value: dict[str, Any]) -> str:
+    return orjson.dumps(value).decode()
+
+
 LINK_STATE_MIN_S = 0.2
 RUN_CACHE_S = 2.0
 IN_FLIGHT_LISTED = 50
 # service calls waiting for the rover's reply; the oldest are forgotten past this
 MAX_PENDING_CALLS = 10_000
+# where a forwarded message's id goes: the owner numbers it (ASCII, never escaped in JSON)
+ID_MARK = "@@marsyard-message-id@@"
+# a message for a run whose owner is moving (a take-over) is retried this long
+FORWARD_WITHIN_S = 10.0
+
+
+class ForwardFailed(AppError):
+    """The run's owner did not take a forwarded message (the sender is told why)."""
+
+    status_code = 503
 
 
 @dataclass
@@ -81,6 +101,16 @@ class Hub:
         self.banned: dict[str, float] = {}  # flooders kept out until (monotonic)
         self._lock = asyncio.Lock()
         self._refresher: asyncio.Task[None] | None = None
+        # many processes: each run's lines live in the one process holding its lease; the
+        # others forward what goes onto them (`send`) and hear the owner's reply
+        self.leases = leases_for(
+            settings.resolved_database_url, not isinstance(self.bus, InProcessBus)
+        )
+        self.node = uuid.uuid4().hex[:12]
+        self._replies: dict[str, asyncio.Future[dict[str, Any]]] = {}
+        self._tokens = itertools.count(1)
+        self._owned_subscriptions: dict[int, Callable[[], None]] = {}
+        self._own_replies: Callable[[], None] | None = None
 
     # --- life -----------------------------------------------------------------------------
 
@@ -89,12 +119,18 @@ class Hub:
         await self.bus.start()
         # a receiver appeared on another process: what waits for it goes now
         self._unlisten = self.bus.on_receiver(self._receiver_appeared)
+        await self.leases.start(self._leases_lost)
+        if self.leases.shared:
+            self._own_replies = self.bus.subscribe(f"fwd:{self.node}", self._on_reply)
         self.writer.start()
         self._refresher = asyncio.create_task(self._refresh_forever(), name="link-refresh")
         async with self.db.transaction() as session:
             # what waited on the lines of runs that ended is not resumed: it expires here
             await repository.expire_ended_runs(session)
             run_ids = await repository.runs_with_queued(session)
+        if self.leases.shared:
+            await self._claim_runs(run_ids)
+            return
         for run_id in run_ids:
             await self.ensure_run(run_id)
 
@@ -109,6 +145,8 @@ class Hub:
                 for run_id, state in list(self.runs.items()):
                     if state.link.status is RunStatus.active:
                         await self.ensure_run(run_id, refresh=True)
+                if self.leases.shared:
+                    await self._claim_runs()
                 self._retry_remote_deliveries()
             except Exception:  # the database is busy: try again next period
                 log.exception("link refresh failed")
@@ -123,6 +161,175 @@ class Hub:
             if self.bus.receivers(channel) == 0 and self.bus.may_have_receivers(channel):
                 self.scheduler.flush(channel)
 
+    # --- owning runs (many processes) -----------------------------------------------------
+
+    async def _claim_runs(self, also: list[int] | None = None) -> None:
+        """Own the active runs nobody owns (the owner died: take its lines over), and give
+        back those that ended (their lines are empty within one delay)."""
+        async with self.db.transaction() as session:
+            active = await repository.active_run_ids(session)
+        for run_id in await self.leases.claim([*active, *(also or [])]):
+            await self._take(run_id)
+        for run_id in list(self._owned_subscriptions):
+            if run_id not in active and not self.scheduler.in_flight(run_id):
+                self._give_up(run_id)
+                await self.leases.release(run_id)
+
+    async def _take(self, run_id: int) -> None:
+        """This process owns the run now: its lines are resumed from the table."""
+        log.info("link: taking over the lines of run %s", run_id)
+        self._owned_subscriptions[run_id] = self.bus.subscribe(f"lines:{run_id}", self._on_forward)
+        try:
+            await self.ensure_run(run_id, refresh=True)
+        except LookupError:
+            self._give_up(run_id)
+
+    def _give_up(self, run_id: int) -> None:
+        unsubscribe = self._owned_subscriptions.pop(run_id, None)
+        if unsubscribe is not None:
+            unsubscribe()
+        for direction in (Direction.up, Direction.down):
+            self.scheduler.drop_line(run_id, direction)
+
+    def _leases_lost(self, run_ids: list[int]) -> None:
+        for run_id in run_ids:
+            log.warning("link: lost the lease of run %s; its lines go to another process", run_id)
+            self._give_up(run_id)
+
+    async def send(
+        self, link: RunLink, direction: Direction, **message: Any
+    ) -> tuple[Item, asyncio.Future[None] | None]:
+        """`submit` on this process if it owns the run's lines, else on the owner's (the
+        returned future is then already done: the owner stored the message)."""
+        if self.leases.owns(link.run_id) or not self.leases.shared:
+            return self.submit(link, direction, **message)
+        message.pop("session", None)  # the owner stores it in its own unit of work
+        build: Callable[[str], str] = message.pop("build")
+        priority: Priority = message["priority"]
+        request = {
+            **message,
+            "run_id": link.run_id,
+            "direction": direction.value,
+            "priority": priority.value,
+            "payload": build(ID_MARK),
+        }
+        deadline = time.monotonic() + FORWARD_WITHIN_S
+        while True:
+            if not priority.durable:  # telemetry: on its way, or lost like any frame
+                self.bus.publish(f"lines:{link.run_id}", _dumps(request), True)
+                return self._placeholder(link, direction, message), None
+            try:
+                reply = await self._forward(link.run_id, request, deadline)
+            except ForwardFailed:
+                if self.leases.owns(link.run_id) or (
+                    await self.leases.claim([link.run_id]) and await self._took(link.run_id)
+                ):  # nobody owned it: this process does now
+                    return self.submit(link, direction, build=build, **message)
+                if time.monotonic() > deadline:
+                    raise
+                await asyncio.sleep(0.2)
+                continue
+            item = self._placeholder(link, direction, message)
+            for key in ("seq", "sent", "due", "departed", "expires", "busy_until"):
+                setattr(item, key, reply[key])
+            done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+            done.set_result(None)
+            return item, done
+
+    async def _took(self, run_id: int) -> bool:
+        await self._take(run_id)
+        return True
+
+    @staticmethod
+    def _placeholder(link: RunLink, direction: Direction, message: dict[str, Any]) -> Item:
+        return Item(
+            run_id=link.run_id,
+            direction=direction,
+            seq=0,
+            topic=message["topic"],
+            op=message["op"],
+            priority=message["priority"],
+            channel=message["channel"],
+            payload="",
+            sent=time.time(),
+            due=time.time(),
+        )
+
+    async def _forward(
+        self, run_id: int, request: dict[str, Any], deadline: float
+    ) -> dict[str, Any]:
+        token = f"{self.node}.{next(self._tokens)}"
+        reply: asyncio.Future[dict[str, Any]] = asyncio.get_running_loop().create_future()
+        self._replies[token] = reply
+        taken: asyncio.Future[bool] = asyncio.get_running_loop().create_future()
+
+        def confirm(took: bool) -> None:
+            if not taken.done():
+                taken.set_result(took)
+
+        try:
+            frame = _dumps({**request, "token": token, "reply": f"fwd:{self.node}"})
+            self.bus.deliver(f"lines:{run_id}", frame, confirm)
+            if not await taken:
+                raise ForwardFailed("no process owns the run's lines")
+            within = max(1.0, deadline - time.monotonic())
+            try:
+                answer = await asyncio.wait_for(reply, within)
+            except TimeoutError:
+                raise ForwardFailed("the run's owner did not answer") from None
+            if answer.get("error"):
+                raise ForwardFailed(str(answer["error"]))
+            return answer
+        finally:
+            self._replies.pop(token, None)
+
+    def _on_reply(self, frame: str, _thin: bool) -> None:
+        answer = orjson.loads(frame)
+        reply = self._replies.get(str(answer.get("token")))
+        if reply is not None and not reply.done():
+            reply.set_result(answer)
+
+    def _on_forward(self, frame: str, _thin: bool) -> None:
+        """A message another process sends onto a line this process owns."""
+        request = orjson.loads(frame)
+        token, reply_channel = request.pop("token", None), request.pop("reply", None)
+
+        def answer(**values: Any) -> None:
+            if reply_channel is not None:
+                self.bus.publish(reply_channel, _dumps({"token": token, **values}))
+
+        run_id = int(request.pop("run_id"))
+        state = self.runs.get(run_id)
+        if not self.leases.owns(run_id) or state is None:
+            answer(error="this process does not own the run's lines")
+            return
+        payload: str = request.pop("payload")
+        direction = Direction(request.pop("direction"))
+        request["priority"] = Priority(request["priority"])
+        try:
+            item, stored = self.submit(
+                state.link,
+                direction,
+                build=lambda message_id: payload.replace(ID_MARK, message_id),
+                **request,
+            )
+        except Exception as exc:  # a saturated line, a quota: the sender hears why
+            answer(error=getattr(exc, "detail", None) or str(exc) or type(exc).__name__)
+            return
+        values = {k: getattr(item, k) for k in ("seq", "sent", "due", "departed", "expires")}
+        values["busy_until"] = item.busy_until
+
+        def committed(done: asyncio.Future[None]) -> None:
+            if done.cancelled() or done.exception() is not None:
+                answer(error="not stored: the server could not commit it")
+            else:
+                answer(**values)
+
+        if stored is None:
+            answer(**values)
+        else:
+            stored.add_done_callback(committed)
+
     async def stop(self) -> None:
         if self._refresher is not None:
             self._refresher.cancel()
@@ -136,6 +343,9 @@ class Hub:
         await self.writer.stop()
         if self._unlisten is not None:
             self._unlisten()
+        if self._own_replies is not None:
+            self._own_replies()
+        await self.leases.stop()
         await self.bus.stop()
 
     # --- runs -----------------------------------------------------------------------------
@@ -161,7 +371,7 @@ class Hub:
                     self.end_run(run_id)
                 state.link, state.loaded_at = link, now
             for direction in (Direction.up, Direction.down):
-                if self.scheduler.has_line(run_id, direction):
+                if self.scheduler.has_line(run_id, direction) or not self.leases.owns(run_id):
                     continue
                 queued = [
                     item_from_row(row, link)
@@ -312,8 +522,22 @@ class Hub:
         self, session: AsyncSession, link: RunLink, user_id: int, msg: dict[str, Any]
     ) -> Item:
         """The teacher's stop: no delay, no window; stored (bypass) and released at once."""
-        line = self.scheduler.lines[(link.run_id, Direction.up)]
         now = time.time()
+        line = self.scheduler.lines.get((link.run_id, Direction.up))
+        if line is None:  # another process owns the lines: straight to the rover, wherever
+            item = self._placeholder(
+                link,
+                Direction.up,
+                {
+                    "topic": ESTOP_TOPIC,
+                    "op": "publish",
+                    "priority": Priority.command,
+                    "channel": f"rover:{link.rover_id}:estop",
+                },
+            )
+            payload = encode_publish(ESTOP_TOPIC, msg, f"r{link.run_id}estop{int(now * 1000)}")
+            self.bus.publish(item.channel, payload)
+            return item
         seq = line.next_seq
         line.next_seq += 1
         item = Item(

@@ -14,8 +14,8 @@ listening, all saying no, or no answer within `ack_timeout_s`, is a "no". A fram
 confirmation was lost is delivered again later, under the same message id (the rover runs
 an id at most once).
 
-`conn:` and `status:` channels (one connection's replies) stay in their process: connection
-ids are numbered per process.
+`conn:` and `status:` channels have one receiver (one connection, its id unique across
+processes): a frame taken here does not go to Redis.
 
 On the wire a frame is `{kind} {node} {token}\\n{frame}`: kind `t` (thinnable), `r`
 (reliable) or `d` (reliable, confirm to `node` under `token`).
@@ -43,7 +43,7 @@ PRESENCE = "marsyard!presence"
 # frames waiting to go to Redis; past it (Redis is away) new ones are refused, not queued
 MAX_OUTGOING = 100_000
 BATCH = 512
-LOCAL_ONLY = ("conn:", "status:")
+SINGLE = ("conn:", "status:")  # one receiver, somewhere
 
 
 @dataclass
@@ -134,17 +134,15 @@ class RedisBus:
             # a worker thread (a sync background task): onto the bus's loop
             self._loop.call_soon_threadsafe(self.publish, channel, frame, thin)
             return
-        self._hand(channel, frame, thin)
-        if not channel.startswith(LOCAL_ONLY):
-            self._enqueue(channel, "t" if thin else "r", "-", frame)
+        if self._hand(channel, frame, thin) and channel.startswith(SINGLE):
+            return
+        self._enqueue(channel, "t" if thin else "r", "-", frame)
 
     def deliver(self, channel: str, frame: str, confirm: Confirm) -> None:
         took = self._hand(channel, frame, False)
-        if channel.startswith(LOCAL_ONLY):
-            confirm(took > 0)
-            return
         if took:  # confirmed here; the other processes' receivers get it too
-            self._enqueue(channel, "r", "-", frame)
+            if not channel.startswith(SINGLE):
+                self._enqueue(channel, "r", "-", frame)
             confirm(True)
             return
         token = str(next(self._tokens))
@@ -154,8 +152,7 @@ class RedisBus:
 
     def subscribe(self, channel: str, handler: Handler) -> Callable[[], None]:
         self._handlers[channel] = [*self._handlers.get(channel, ()), handler]
-        if not channel.startswith(LOCAL_ONLY):
-            self._mark_dirty(channel)
+        self._mark_dirty(channel)
 
         def unsubscribe() -> None:
             handlers = [h for h in self._handlers.get(channel, ()) if h is not handler]
@@ -163,8 +160,7 @@ class RedisBus:
                 self._handlers[channel] = handlers
             else:
                 self._handlers.pop(channel, None)
-                if not channel.startswith(LOCAL_ONLY):
-                    self._mark_dirty(channel)
+                self._mark_dirty(channel)
 
         return unsubscribe
 

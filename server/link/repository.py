@@ -55,6 +55,11 @@ async def list_messages(
     return list(rows), int(total or 0)
 
 
+async def active_run_ids(session: AsyncSession) -> list[int]:
+    rows = await session.scalars(select(Run.id).where(Run.status == RunStatus.active))
+    return sorted(int(r) for r in rows)
+
+
 async def active_run_id_of_rover(session: AsyncSession, rover_id: int) -> int | None:
     value = await session.scalar(
         select(Run.id).where(Run.rover_id == rover_id, Run.status == RunStatus.active)

@@ -133,7 +133,7 @@ class RoverConnection(LinkConnection):
             return
         raw = op.raw
         self.hub.bus.publish(f"live:{link.run_id}:{op.topic}", raw, not priority.durable)
-        _item, stored = self.hub.submit(
+        _item, stored = await self.hub.send(
             link,
             Direction.down,
             topic=op.topic,
@@ -161,7 +161,7 @@ class RoverConnection(LinkConnection):
             return
         link = await self.hub.ensure_run(call.run_id)
         values, result, client_id, service = op.values, op.result, call.client_id, call.service
-        self.hub.submit(
+        await self.hub.send(
             link,
             Direction.down,
             topic=service,

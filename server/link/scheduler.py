@@ -433,6 +433,20 @@ class Scheduler:
             self.waiting.pop(channel, None)
         return count
 
+    def drop_line(self, run_id: int, direction: Direction) -> None:
+        """Forget a line without touching its rows (another process owns it now): nothing of
+        it is delivered or marked from here any more."""
+        line = self.lines.pop((run_id, direction), None)
+        if line is None:
+            return
+        for item in line.in_flight.values():
+            if item.state == "waiting":
+                self._unwait(item)
+            item.state = "done"  # its heap entries are skipped
+        for key, item in list(self.sending.items()):
+            if item.run_id == run_id and item.direction is direction:
+                del self.sending[key]
+
     def in_flight(self, run_id: int) -> list[Item]:
         items: list[Item] = []
         for direction in (Direction.up, Direction.down):

@@ -74,7 +74,7 @@ async def queue_script(
         holder["msg"] = {**program.to_message(message_id), "priority": priority, "preempt": preempt}
         return encode_publish(SCRIPT_TOPIC, holder["msg"], message_id)
 
-    item, future = hub.submit(
+    item, future = await hub.send(
         link,
         Direction.up,
         topic=SCRIPT_TOPIC,

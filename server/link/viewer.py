@@ -154,7 +154,7 @@ class ViewerConnection(LinkConnection):
         await self.send_up(op.topic, op.msg, op.id, len(op.raw))
 
     async def send_up(self, topic: str, msg: dict[str, Any], frame_id: p.Id, size: int) -> None:
-        item, future = self.hub.submit(
+        item, future = await self.hub.send(
             self.link,
             Direction.up,
             topic=topic,
@@ -194,7 +194,7 @@ class ViewerConnection(LinkConnection):
         args, service = op.args, op.service
         # the rover answers this id: unguessable, so that no other rover can answer for it
         nonce = new_token(12)
-        item, _stored = self.hub.submit(
+        item, _stored = await self.hub.send(
             self.link,
             Direction.up,
             topic=service,

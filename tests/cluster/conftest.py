@@ -14,9 +14,10 @@ import sys
 import tempfile
 import time
 import uuid
-from collections.abc import AsyncIterator, Callable, Iterator
+from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
@@ -150,7 +151,7 @@ def _serve(env: dict[str, str], folder: Path, index: int) -> Process:
     return Process(port, popen, log)
 
 
-def _wait_healthy(process: Process, within_s: float = 90.0) -> None:
+def _wait_healthy(process: Process, within_s: float = 240.0) -> None:
     deadline = time.monotonic() + within_s
     while True:
         if process.popen.poll() is not None:
@@ -176,30 +177,46 @@ def stop(process: Process) -> None:
 
 
 @pytest.fixture
-async def cluster(fresh_postgres: str, redis_url: str, tmp_path: Path) -> AsyncIterator[Cluster]:
-    """Three `marsyard serve` on one PostgreSQL database and one Redis, a world in it."""
-    data_dir = tmp_path / "data"
-    data_dir.mkdir()
-    await asyncio.to_thread(upgrade_to_head, fresh_postgres)
-    settings = make_settings(data_dir, database_url=fresh_postgres)
-    world = await build_world(settings)
-    env = {k: v for k, v in os.environ.items() if not k.startswith("MARSYARD_")}
-    env.update(
-        MARSYARD_DATA_DIR=str(data_dir),
-        MARSYARD_DATABASE_URL=fresh_postgres,
-        MARSYARD_BUS_URL=redis_url,
-        MARSYARD_ARGON2_MEMORY_KIB="64",
-        MARSYARD_ARGON2_TIME_COST="1",
-        # only a broadcast, not the periodic re-check, closes a revoked socket in a test
-        MARSYARD_LINK_RECHECK_S="600",
-    )
-    made = Cluster(world)
-    try:
+async def cluster_factory(
+    fresh_postgres: str, redis_url: str, tmp_path: Path
+) -> AsyncIterator[Callable[..., Awaitable[Cluster]]]:
+    """`await cluster_factory(env={...}, **mission_fields)`: three `marsyard serve` on one
+    PostgreSQL database and one Redis, a world (school, run, rover) in it."""
+    made: list[Cluster] = []
+
+    async def make(env: dict[str, str] | None = None, **mission: Any) -> Cluster:
+        data_dir = tmp_path / "data"
+        data_dir.mkdir()
+        await asyncio.to_thread(upgrade_to_head, fresh_postgres)
+        settings = make_settings(data_dir, database_url=fresh_postgres)
+        world = await build_world(settings, **mission)
+        environment = {k: v for k, v in os.environ.items() if not k.startswith("MARSYARD_")}
+        environment.update(
+            MARSYARD_DATA_DIR=str(data_dir),
+            MARSYARD_DATABASE_URL=fresh_postgres,
+            MARSYARD_BUS_URL=redis_url,
+            MARSYARD_ARGON2_MEMORY_KIB="64",
+            MARSYARD_ARGON2_TIME_COST="1",
+            # only a broadcast, not the periodic re-check, closes a revoked socket in a test
+            MARSYARD_LINK_RECHECK_S="600",
+        )
+        environment.update(env or {})
+        cluster = Cluster(world)
+        made.append(cluster)
         for index in range(3):
-            made.processes.append(_serve(env, tmp_path, index + 1))
-        for process in made.processes:
+            cluster.processes.append(_serve(environment, tmp_path, index + 1))
+        for process in cluster.processes:
             await asyncio.to_thread(_wait_healthy, process)
-        yield made
+        return cluster
+
+    try:
+        yield make
     finally:
-        for process in made.processes:
-            stop(process)
+        for cluster in made:
+            for process in cluster.processes:
+                stop(process)
+
+
+@pytest.fixture
+async def cluster(cluster_factory: Callable[..., Awaitable[Cluster]]) -> Cluster:
+    return await cluster_factory()

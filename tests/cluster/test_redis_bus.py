@@ -63,13 +63,16 @@ async def test_a_delivery_is_confirmed_by_the_receiving_process(
     assert answers[2] is False and got == ["go"]
 
 
-async def test_connection_channels_stay_in_their_process(
+async def test_a_connection_channel_reaches_its_one_receiver_anywhere(
     two_buses: tuple[RedisBus, RedisBus],
 ) -> None:
     one, two = two_buses
     there: list[str] = []
-    two.subscribe("conn:1", lambda frame, thin: there.append(frame))
+    appeared: list[str] = []
+    one.on_receiver(appeared.append)
+    two.subscribe("conn:b.1", lambda frame, thin: there.append(frame))
+    await wait_for(lambda: "conn:b.1" in appeared, what="the connection's channel")
     answers: list[bool] = []
-    one.deliver("conn:1", "a reply for process one's connection 1", answers.append)
-    assert answers == [False]  # connection ids are per process: never crosses
-    assert there == []
+    one.deliver("conn:b.1", "a reply for process two's connection", answers.append)
+    await wait_for(lambda: answers == [True], what="the connection's process answering")
+    assert there == ["a reply for process two's connection"]
