@@ -45,14 +45,43 @@ def cmd_migrate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _many_processes_problem(settings: Settings) -> str | None:
+    """Why this configuration cannot run as several processes (None: it can)."""
+    from sqlalchemy.engine import make_url
+
+    backend = make_url(settings.resolved_database_url).get_backend_name()
+    if not backend.startswith("postgresql"):
+        return "they need PostgreSQL (MARSYARD_DATABASE_URL=postgresql+asyncpg://...)"
+    if not settings.bus_url.startswith(("redis://", "rediss://", "unix://")):
+        return "they need a Redis bus (MARSYARD_BUS_URL=redis://host:6379/0)"
+    return None
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from server.app import create_app
 
     settings = _settings()
+    if args.workers < 1:
+        raise SystemExit("marsyard: --workers must be at least 1")
+    if args.workers > 1:
+        problem = _many_processes_problem(settings)
+        if problem is not None:
+            raise SystemExit(f"marsyard: --workers {args.workers}: {problem}")
     _lock = _single_server(settings, args.port)
     _migrate(settings)
+    if args.workers > 1:  # each worker builds its app from the same environment
+        uvicorn.run(
+            "server.app:create_app",
+            factory=True,
+            workers=args.workers,
+            host=args.host,
+            port=args.port,
+            ws_per_message_deflate=False,
+            log_level="info",
+        )
+        return 0
     app = create_app(settings)
     uvicorn.run(app, host=args.host, port=args.port, ws_per_message_deflate=False, log_level="info")
     return 0
@@ -120,6 +149,12 @@ def build_parser() -> argparse.ArgumentParser:
     serve = commands.add_parser("serve", help="migrate the database to head, then serve")
     serve.add_argument("--host", default="127.0.0.1")
     serve.add_argument("--port", type=int, default=8000)
+    serve.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="server processes on this port (more than 1 needs PostgreSQL and a Redis bus)",
+    )
     serve.set_defaults(run=cmd_serve)
 
     demo = commands.add_parser(
