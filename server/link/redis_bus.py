@@ -56,7 +56,9 @@ class _Waiting:
 
 
 class RedisBus:
-    def __init__(self, url: str, *, ack_timeout_s: float = 2.0) -> None:
+    # long: a "no" usually comes at once (nobody listening, or an answer), and a wait that
+    # ends without an answer is a delivery tried again (a duplicate if it did arrive)
+    def __init__(self, url: str, *, ack_timeout_s: float = 10.0) -> None:
         self.url = url
         self.ack_timeout_s = ack_timeout_s
         self.node = uuid.uuid4().hex[:12]
