@@ -34,7 +34,7 @@ from server.link.lease import leases_for
 from server.link.linkstate import link_state
 from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import StatusLevel as Level
-from server.link.protocol import encode_publish, encode_status
+from server.link.protocol import encode_publish, encode_service_response, encode_status
 from server.link.quotas import Quotas
 from server.link.runlink import PendingCall, RunLink, item_from_row
 from server.link.scheduler import Item, Scheduler, message_id_of
@@ -60,6 +60,8 @@ MAX_PENDING_CALLS = 10_000
 ID_MARK = "@@marsyard-message-id@@"
 # a message for a run whose owner is moving (a take-over) is retried this long
 FORWARD_WITHIN_S = 10.0
+# a rover's answer to a service call another process is waiting for
+CALL_ANSWERS = "call-answers"
 
 
 class ForwardFailed(AppError):
@@ -111,6 +113,8 @@ class Hub:
         self._tokens = itertools.count(1)
         self._owned_subscriptions: dict[int, Callable[[], None]] = {}
         self._own_replies: Callable[[], None] | None = None
+        self._call_answers: Callable[[], None] | None = None
+        self._answering: set[asyncio.Task[None]] = set()
 
     # --- life -----------------------------------------------------------------------------
 
@@ -122,6 +126,7 @@ class Hub:
         await self.leases.start(self._leases_lost)
         if self.leases.shared:
             self._own_replies = self.bus.subscribe(f"fwd:{self.node}", self._on_reply)
+            self._call_answers = self.bus.subscribe(CALL_ANSWERS, self._on_call_answer)
         self.writer.start()
         self._refresher = asyncio.create_task(self._refresh_forever(), name="link-refresh")
         async with self.db.transaction() as session:
@@ -345,6 +350,8 @@ class Hub:
             self._unlisten()
         if self._own_replies is not None:
             self._own_replies()
+        if self._call_answers is not None:
+            self._call_answers()
         await self.leases.stop()
         await self.bus.stop()
 
@@ -709,6 +716,49 @@ class Hub:
 
     def pending_calls(self, run_id: int) -> int:
         return self.calls_per_run[run_id]
+
+    async def reply_to_call(
+        self, call: PendingCall, values: Any, result: Any, answer_id: Any
+    ) -> None:
+        """The rover's answer goes down the run's line to the caller's connection."""
+        link = await self.ensure_run(call.run_id)
+        client_id, service = call.client_id, call.service
+        await self.send(
+            link,
+            Direction.down,
+            topic=service,
+            op="service_response",
+            priority=Priority.event,
+            channel=call.reply_to,
+            build=lambda _id: encode_service_response(service, values, result, client_id),
+            size_bytes=len(str(values)),
+            client_id=answer_id,
+        )
+
+    def answer_call_elsewhere(self, call_id: str, rover_id: int, values: Any, result: Any) -> bool:
+        """Many processes: the call may wait on another one; the answer goes to all (only
+        the one waiting for `call_id` from this rover takes it). False with one process."""
+        if not self.leases.shared:
+            return False
+        answer = {"call": call_id, "rover": rover_id, "values": values, "result": result}
+        self.bus.publish(CALL_ANSWERS, _dumps(answer))
+        return True
+
+    def _on_call_answer(self, frame: str, _thin: bool) -> None:
+        answer = orjson.loads(frame)
+        call = self.take_call(str(answer["call"]), int(answer["rover"]))
+        if call is None:
+            return
+        task = asyncio.create_task(
+            self.reply_to_call(call, answer["values"], answer["result"], answer["call"])
+        )
+        self._answering.add(task)
+        task.add_done_callback(self._answered)
+
+    def _answered(self, task: asyncio.Task[None]) -> None:
+        self._answering.discard(task)
+        if not task.cancelled() and task.exception() is not None:
+            log.error("a service call's answer could not be sent", exc_info=task.exception())
 
     def take_call(self, call_id: str, rover_id: int) -> PendingCall | None:
         """The call `call_id` if it went to `rover_id` (another rover's reply is refused, and

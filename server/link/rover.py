@@ -157,18 +157,10 @@ class RoverConnection(LinkConnection):
     async def _service_response(self, op: p.ServiceResponse) -> None:
         call = self.hub.take_call(str(op.id), self.rover_id) if op.id is not None else None
         if call is None:
+            if op.id is not None and self.hub.answer_call_elsewhere(
+                str(op.id), self.rover_id, op.values, op.result
+            ):
+                return  # another process may be waiting for it
             self.error("service_response: no call with this id is waiting", op.id)
             return
-        link = await self.hub.ensure_run(call.run_id)
-        values, result, client_id, service = op.values, op.result, call.client_id, call.service
-        await self.hub.send(
-            link,
-            Direction.down,
-            topic=service,
-            op="service_response",
-            priority=priority_of("/marsyard/events"),
-            channel=call.reply_to,
-            build=lambda _id: p.encode_service_response(service, values, result, client_id),
-            size_bytes=len(str(values)),
-            client_id=op.id,
-        )
+        await self.hub.reply_to_call(call, op.values, op.result, op.id)

@@ -1,5 +1,6 @@
 """Three `marsyard serve` on one PostgreSQL and one Redis: a roslibpy rover on process 1 and
-a roslibpy student on process 3 drive one run through its 2 s delay, both ways."""
+a roslibpy student on process 3 drive one run through its 2 s delay, both ways: a command up,
+odometry down, and a service call up with its answer down."""
 
 from __future__ import annotations
 
@@ -40,7 +41,13 @@ def _across(cluster: Cluster) -> dict[str, Any]:
                 seen["odom"] = message
             got_odom.set()
 
+        def ping(request: dict[str, Any], response: dict[str, Any]) -> bool:
+            response["success"] = True
+            response["message"] = f"pong {request.get('n')}"
+            return True
+
         roslibpy.Topic(rover, "/cmd_vel", "geometry_msgs/Twist").subscribe(on_cmd)
+        roslibpy.Service(rover, "/rover/ping", "std_srvs/Trigger").advertise(ping)
         roslibpy.Topic(student, "/odom", "nav_msgs/Odometry").subscribe(on_odom)
 
         # the command is stored: it waits on the line for the rover wherever it is
@@ -58,6 +65,12 @@ def _across(cluster: Cluster) -> dict[str, Any]:
             got_odom.wait(0.2)
         assert got_odom.is_set(), "no odometry reached the student on process 3 in 60 s"
         assert got_cmd.wait(60), "the command did not reach the rover on process 1 in 60 s"
+
+        # a service call crosses up to the rover's process and its answer comes back down
+        seen["call_sent"] = time.time()
+        service = roslibpy.Service(student, "/rover/ping", "std_srvs/Trigger")
+        seen["reply"] = dict(service.call(roslibpy.ServiceRequest({"n": 7}), timeout=60))
+        seen["reply_at"] = time.time()
     finally:
         rover.close()
         student.close()
@@ -72,3 +85,5 @@ async def test_rover_on_one_process_student_on_another(cluster: Cluster) -> None
     assert seen["cmd_at"] - seen["cmd_sent"] >= DELAY_S - 0.02
     sent_at = seen["odom"]["pose"]["pose"]["position"]["x"]
     assert seen["odom_at"] - sent_at >= DELAY_S - 0.02
+    assert seen["reply"] == {"success": True, "message": "pong 7"}
+    assert seen["reply_at"] - seen["call_sent"] >= 2 * DELAY_S - 0.05
