@@ -3,11 +3,11 @@
 Starts its own PostgreSQL (initdb in a temporary folder) and Debian's `redis-server`, each on a
 free loopback port, and three `marsyard serve` processes on them (the README's recipe), then:
 
-1. relay throughput, rover to viewer, through the run's delay line: rover and viewer both on
+1. relay throughput, rover to viewer, through the run's delay line (zero delay): both on
    the process that owns the run's lines (one process), beside the rover on the owner and the
    viewer on another (across two processes), and both on processes that do not own the run
    (the rover's frames are forwarded to the owner, and its output crosses again);
-   frames a second the viewer receives while the rover publishes flat out for `--seconds`;
+   frames a second the viewer receives while the rover publishes `--rate` a second;
 2. take-over time after `kill -9` of the owning process: until another process holds the
    run's lease, and until a command sent at the kill reaches the rover (target <= 5 s);
 3. idle viewers held by the three processes: `--viewers` per process (target 3 x 1,000), each
@@ -251,8 +251,9 @@ async def connect(url: str, **kwargs: Any) -> websockets.ClientConnection:
 # --- measurements -------------------------------------------------------------------------
 
 
-async def relay(rover_url: str, viewer_url: str, token: str, seconds: float) -> float:
-    """Frames a second the viewer receives while the rover publishes /odom flat out."""
+async def relay(rover_url: str, viewer_url: str, token: str, seconds: float, rate: float) -> float:
+    """Frames a second the viewer receives while the rover publishes /odom at `rate`/s
+    (flat out, the server spends itself reading the rover and thins the viewer's stream)."""
     rover = await connect(rover_url, additional_headers={"Authorization": f"Bearer {token}"})
     viewer = await connect(viewer_url)
     await viewer.send('{"op": "subscribe", "topic": "/odom"}')
@@ -275,12 +276,13 @@ async def relay(rover_url: str, viewer_url: str, token: str, seconds: float) -> 
             await asyncio.sleep(0.01)
         received = 0
         started = time.perf_counter()
-        while time.perf_counter() - started < seconds:
-            for _ in range(50):
-                await rover.send(odom)
-            await asyncio.sleep(0)
+        for n in range(int(rate * seconds)):
+            ahead = started + n / rate - time.perf_counter()
+            if ahead > 0:
+                await asyncio.sleep(ahead)
+            await rover.send(odom)
         await asyncio.sleep(1.0)  # what is still on the line and the bus arrives
-        return received / (time.perf_counter() - started)
+        return received / (time.perf_counter() - started - 1.0)
     finally:
         counting.cancel()
         await rover.close()
@@ -360,7 +362,7 @@ async def main(args: argparse.Namespace) -> dict[str, Any]:
     from tests.server.conftest import make_settings
     from tests.server.link.conftest import build_world
 
-    figures: dict[str, Any] = {}
+    figures: dict[str, Any] = {"relay_offered_per_s": round(args.rate)}
     with postgres() as database_url, redis_server() as bus_url:
         root = Path(tempfile.mkdtemp(prefix="marsyard-bench-cluster-"))
         await asyncio.to_thread(upgrade_to_head, database_url)
@@ -392,7 +394,11 @@ async def main(args: argparse.Namespace) -> dict[str, Any]:
             }
             for name, (rover_at, viewer_at) in pairs.items():
                 rate = await relay(
-                    rover_at.ws("/ws/rover"), viewer_at.ws(viewer_path), token, args.seconds
+                    rover_at.ws("/ws/rover"),
+                    viewer_at.ws(viewer_path),
+                    token,
+                    args.seconds,
+                    args.rate,
                 )
                 figures[f"relay_{name}_per_s"] = round(rate)
             held, got = await idle_viewers(
@@ -416,7 +422,7 @@ async def main(args: argparse.Namespace) -> dict[str, Any]:
 
 def report(figures: dict[str, Any], viewers: int) -> None:
     one = figures["relay_one_process_per_s"]
-    print("relay rover -> viewer (frames/s, measured under load):")
+    print(f"relay rover -> viewer, the rover at {figures['relay_offered_per_s']}/s (frames/s):")
     print(f"  both on the owning process       {one:>8}")
     for name, label in (("two_processes", "across two processes"), ("neither_owns", "neither")):
         rate = figures[f"relay_{name}_per_s"]
@@ -437,6 +443,7 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=5.0)
     parser.add_argument("--viewers", type=int, default=1000, help="idle viewers per process")
+    parser.add_argument("--rate", type=float, default=500.0, help="rover frames a second")
     parser.add_argument("--json", action="store_true")
     arguments = parser.parse_args()
     result = asyncio.run(main(arguments))
