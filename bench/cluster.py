@@ -295,13 +295,23 @@ async def idle_viewers(
     """(viewers held, viewers that got one frame)."""
     sockets: list[websockets.ClientConnection] = []
     got = 0
+
+    async def viewer(url: str) -> websockets.ClientConnection | None:
+        for attempt in range(5):  # a refused handshake (a busy database) is tried again
+            try:
+                return await connect(url)
+            except (OSError, websockets.InvalidStatus, TimeoutError) as exc:
+                print(f"viewer connect failed ({exc}); attempt {attempt + 1}", file=sys.stderr)
+                await asyncio.sleep(1.0)
+        return None
+
     try:
         for process in processes:
-            for start in range(0, per_process, 100):
+            for start in range(0, per_process, 25):
                 batch = [
-                    connect(process.ws(viewer_path)) for _ in range(min(100, per_process - start))
+                    viewer(process.ws(viewer_path)) for _ in range(min(25, per_process - start))
                 ]
-                sockets.extend(await asyncio.gather(*batch))
+                sockets.extend(s for s in await asyncio.gather(*batch) if s is not None)
         for socket in sockets:
             await socket.send('{"op": "subscribe", "topic": "/odom"}')
         rover = await connect(rover_url, additional_headers={"Authorization": f"Bearer {token}"})
@@ -413,10 +423,14 @@ async def main(args: argparse.Namespace) -> dict[str, Any]:
             )
             figures["takeover_lease_s"] = round(leased, 2)
             figures["takeover_command_s"] = round(arrived, 2)
+        except BaseException:
+            print(f"the servers' logs are kept in {root}", file=sys.stderr)
+            raise
+        else:
+            shutil.rmtree(root, ignore_errors=True)
         finally:
             for process in processes:
                 process.stop()
-            shutil.rmtree(root, ignore_errors=True)
     return figures
 
 

@@ -19,7 +19,8 @@ from server.link.lease import LEASE_NAMESPACE
 from tests.cluster.conftest import Cluster, Process, wait_for
 
 COMMANDS = 500
-UPLINK_S = 20.0  # long enough that all 500 are accepted before the first is due
+UPLINK_S = 30.0  # long enough that all 500 are accepted before the first is due
+ACCEPTED_WITHIN_S = 20.0
 FAST = {  # 500 commands at once are within every limit here
     f"MARSYARD_LINK_{name}": "5000"
     for name in (
@@ -104,7 +105,7 @@ async def test_kill_9_of_the_owner_loses_no_command_and_repeats_none(
             frame = {"op": "publish", "topic": "/cmd_vel", "msg": twist, "id": f"c{n}"}
             await student.send(orjson.dumps(frame).decode())
         acknowledged: set[str] = set()
-        async with asyncio.timeout(UPLINK_S):  # all accepted before the first is due
+        async with asyncio.timeout(ACCEPTED_WITHIN_S):  # all accepted well before any is due
             while len(acknowledged) < COMMANDS:
                 status = orjson.loads(await student.recv())
                 if status.get("op") == "status":
