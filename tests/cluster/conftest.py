@@ -21,7 +21,6 @@ from typing import Any
 
 import httpx
 import pytest
-import redis
 from sqlalchemy.engine import make_url
 
 from server.core.migrate import upgrade_to_head
@@ -38,6 +37,10 @@ def redis_url() -> Iterator[str]:
     binary = shutil.which("redis-server")
     if binary is None:
         pytest.skip("redis-server is not installed (apt-get install redis-server; CI does)")
+    try:
+        import redis
+    except ImportError:
+        pytest.skip("the redis package is missing (pip install -e '.[redis]'; make does)")
     root = Path(tempfile.mkdtemp(prefix="marsyard-redis-"))
     port = free_port()
     server = subprocess.Popen(
