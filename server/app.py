@@ -23,7 +23,7 @@ from server.core.metrics import Metrics, MetricsMiddleware
 from server.core.redact import install_log_redaction
 from server.core.settings import Settings
 from server.exposed import install_exposed
-from server.link.bus import InProcessBus
+from server.link.bus import bus_from_url
 from server.link.hub import Hub
 from server.link.router import router as link_router
 from server.missions.router import router as missions_router
@@ -71,7 +71,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             # a commit that changed a user or a credential tells `revocations`
             watch_credentials(db, runtime.revocations)
             await sync_shipped_yards(db)
-            bus = runtime.bus = InProcessBus()
+            # in-process, or Redis across processes (`bus_url`); the hub starts and stops it
+            bus = runtime.bus = bus_from_url(settings.bus_url)
             # from here on, what a commit changes is an event on the bus (see change_events)
             runtime.change_feed = ChangeFeed(db, bus)
             stack.callback(runtime.change_feed.close)
@@ -81,6 +82,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             runtime.hub = Hub(db, settings, bus)
             await runtime.hub.start()
             stack.push_async_callback(runtime.hub.stop)
+            # a logout or role change here reaches the sockets of every process
+            stack.callback(runtime.revocations.connect(bus))
             # a worker process per active teamsim run, on the link's hub
             runtime.teamsim_host = TeamsimHost(
                 db, runtime.hub, runtime.teamsim_config, fallback_s=settings.changes_fallback_s
