@@ -130,7 +130,8 @@ class Hub:
         self._owned_subscriptions: dict[int, Callable[[], None]] = {}
         self._own_replies: Callable[[], None] | None = None
         self._call_answers: Callable[[], None] | None = None
-        self._answering: set[asyncio.Task[None]] = set()
+        self._answering: set[asyncio.Task[None]] = set()  # short tasks, each logged if it fails
+        self._rechecking: set[int] = set()  # rovers whose run is being read again
 
     # --- life -----------------------------------------------------------------------------
 
@@ -415,6 +416,8 @@ class Hub:
                 task.cancel()
                 with contextlib.suppress(asyncio.CancelledError):
                     await task
+        for task in list(self._answering):
+            task.cancel()
         self.scheduler.stop()
         for state in self.runs.values():
             for timer in (state.state_timer, state.window_timer):
@@ -668,7 +671,12 @@ class Hub:
             if link is not None and link.rover_id is not None:
                 current = self.rover_runs.get(link.rover_id)
                 if current is not None and current[0] != item.run_id:
-                    return "the run ended before the message arrived"
+                    if link.status is not RunStatus.active:
+                        return "the run ended before the message arrived"
+                    # the run is active, yet the rover was last seen on another: a run just
+                    # started whose change is still on its way. It waits until read again.
+                    self._recheck_rover(link.rover_id, item)
+                    return False
         if not item.durable:
             state = self.runs.get(item.run_id)
             if state is not None:
@@ -851,15 +859,37 @@ class Hub:
         if call is None:
             return
         task = asyncio.create_task(
-            self.reply_to_call(call, answer["values"], answer["result"], answer["call"])
+            self.reply_to_call(call, answer["values"], answer["result"], answer["call"]),
+            name="a service call's answer",
         )
+        self._answering.add(task)
+        task.add_done_callback(self._answered)
+
+    def _recheck_rover(self, rover_id: int, item: Item) -> None:
+        """Read again which run the rover drives; if it is `item`'s, what waits for the rover
+        on that channel goes. If not, the run's own record is read again (ended: its uplink
+        expires), and otherwise the message waits for its time-to-live."""
+        if rover_id in self._rechecking:
+            return
+        self._rechecking.add(rover_id)
+
+        async def recheck() -> None:
+            try:
+                if await self.active_run_of_rover(rover_id, max_age_s=0) == item.run_id:
+                    self.scheduler.flush(item.channel)
+                else:
+                    await self._reread(item.run_id)
+            finally:
+                self._rechecking.discard(rover_id)
+
+        task = asyncio.get_running_loop().create_task(recheck(), name="link-recheck-rover")
         self._answering.add(task)
         task.add_done_callback(self._answered)
 
     def _answered(self, task: asyncio.Task[None]) -> None:
         self._answering.discard(task)
         if not task.cancelled() and task.exception() is not None:
-            log.error("a service call's answer could not be sent", exc_info=task.exception())
+            log.error("%s failed", task.get_name(), exc_info=task.exception())
 
     def take_call(self, call_id: str, rover_id: int) -> PendingCall | None:
         """The call `call_id` if it went to `rover_id` (another rover's reply is refused, and

@@ -80,6 +80,43 @@ async def test_a_run_ended_and_started_through_the_api_reaches_the_hub_at_once(
         await rover.close()
 
 
+async def test_a_command_on_a_new_run_waits_for_the_rover_not_for_the_old_run_s_end(
+    world_factory: Callable[..., Any],
+) -> None:
+    """A command sent the moment a new run starts, while the hub still holds the rover as
+    driving its previous run (the change is on its way), is delivered, not expired."""
+    world: World = await world_factory(
+        {"changes_fallback_s": NEVER_S}, uplink_delay_s=0.0, downlink_delay_s=0.0
+    )
+    hub = hub_of(world)
+    rover, viewer = await connected(world)
+    await rover.send({"op": "subscribe", "topic": "/cmd_vel"})
+    await viewer.close()
+    try:
+        async with httpx.AsyncClient(base_url=world.http, timeout=15) as http:
+            ended = await http.post(f"/api/runs/{world.run_id}/end", headers=world.student.headers)
+            assert ended.status_code == 200, ended.text
+            await until(lambda: drives(hub, world.rover_id) is None, "the rover drives nothing")
+            started = await http.post(
+                f"/api/missions/{world.mission_id}/runs", headers=world.student.headers
+            )
+            assert started.status_code == 201, started.text
+            new_run = started.json()["id"]
+            await until(lambda: drives(hub, world.rover_id) == new_run, "the rover drives it")
+        # as if the change had not arrived yet: the hub last saw the rover on the old run
+        hub.rover_runs[world.rover_id] = (world.run_id, time.monotonic())
+        student = await Peer.connect(world.run_url(world.student, new_run))
+        await student.send({"op": "set_level", "level": "info"})
+        twist = {"linear": {"x": 0.2, "y": 0.0, "z": 0.0}, "angular": {"x": 0, "y": 0, "z": 0}}
+        await student.send({"op": "publish", "id": "c1", "topic": "/cmd_vel", "msg": twist})
+        command = await rover.recv_until(lambda f: f.get("topic") == "/cmd_vel", within=20)
+        assert command["msg"]["linear"]["x"] == 0.2
+        assert drives(hub, world.rover_id) == new_run
+        await student.close()
+    finally:
+        await rover.close()
+
+
 async def test_the_fallback_catches_a_run_ended_behind_the_servers_back(
     world_factory: Callable[..., Any],
 ) -> None:
