@@ -46,7 +46,13 @@ BENCH = Path(__file__).resolve().parent
 sys.path.insert(0, str(BENCH.parent))
 
 from server.link.lease import LEASE_NAMESPACE  # noqa: E402
+from tests.cluster.conftest import running_redis  # noqa: E402
 from tests.server.live import free_port  # noqa: E402
+from tests.server.postgres.conftest import (  # noqa: E402
+    _as_postgres_user,
+    _postgres_bin,
+    running_postgres,
+)
 
 TWIST = {"linear": {"x": 0.1, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
 LIMITS = {
@@ -62,117 +68,24 @@ LIMITS = {
 # --- the backplanes -----------------------------------------------------------------------
 
 
-def _as_postgres() -> list[str]:
-    return ["runuser", "-u", "postgres", "--"] if os.geteuid() == 0 else []
-
-
 @contextlib.contextmanager
 def postgres() -> Iterator[str]:
-    initdb = shutil.which("initdb")
-    if initdb is None:
+    """The tests' private PostgreSQL cluster, with room for three servers' pools."""
+    bindir = _postgres_bin()
+    if bindir is None:
         raise SystemExit("bench/cluster.py needs PostgreSQL's server binaries (initdb)")
-    bindir = Path(initdb).resolve().parent
-    root = Path(tempfile.mkdtemp(prefix="marsyard-bench-pg-"))
-    (root / "sock").mkdir()
-    if os.geteuid() == 0:
-        shutil.chown(root, "postgres")
-        shutil.chown(root / "sock", "postgres")
-    subprocess.run(
-        [
-            *_as_postgres(),
-            str(bindir / "initdb"),
-            "-D",
-            str(root / "data"),
-            "-U",
-            "marsyard",
-            "-A",
-            "trust",
-            "--no-sync",
-        ],
-        check=True,
-        capture_output=True,
-    )
-    port = free_port()
-    server = subprocess.Popen(
-        [
-            *_as_postgres(),
-            str(bindir / "postgres"),
-            "-D",
-            str(root / "data"),
-            "-k",
-            str(root / "sock"),
-            "-h",
-            "127.0.0.1",
-            "-p",
-            str(port),
-            "-c",
-            "fsync=off",
-            "-c",
-            "max_connections=200",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    try:
-        ready = [str(bindir / "pg_isready"), "-h", "127.0.0.1", "-p", str(port)]
-        while subprocess.run(ready, capture_output=True).returncode != 0:
-            time.sleep(0.2)
-        subprocess.run(
-            [
-                str(bindir / "createdb"),
-                "-h",
-                "127.0.0.1",
-                "-p",
-                str(port),
-                "-U",
-                "marsyard",
-                "marsyard",
-            ],
-            check=True,
-        )
-        yield f"postgresql+asyncpg://marsyard@127.0.0.1:{port}/marsyard"
-    finally:
-        server.terminate()
-        server.wait(timeout=30)
-        shutil.rmtree(root, ignore_errors=True)
+    with running_postgres(bindir, _as_postgres_user(), ["max_connections=200"]) as url:
+        yield url
 
 
 @contextlib.contextmanager
 def redis_server() -> Iterator[str]:
-    import redis
-
+    """The tests' redis-server on a free port."""
     binary = shutil.which("redis-server")
     if binary is None:
         raise SystemExit("bench/cluster.py needs redis-server (apt-get install redis-server)")
-    root = Path(tempfile.mkdtemp(prefix="marsyard-bench-redis-"))
-    port = free_port()
-    server = subprocess.Popen(
-        [
-            binary,
-            "--port",
-            str(port),
-            "--bind",
-            "127.0.0.1",
-            "--dir",
-            str(root),
-            "--save",
-            "",
-            "--appendonly",
-            "no",
-        ],
-        stdout=subprocess.DEVNULL,
-    )
-    try:
-        while True:
-            with contextlib.suppress(redis.ConnectionError):
-                if redis.Redis(port=port).ping():
-                    break
-            time.sleep(0.1)
-        yield f"redis://127.0.0.1:{port}/0"
-    finally:
-        server.terminate()
-        server.wait(timeout=30)
-        shutil.rmtree(root, ignore_errors=True)
+    with running_redis(binary) as url:
+        yield url
 
 
 # --- the cluster --------------------------------------------------------------------------

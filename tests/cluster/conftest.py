@@ -15,6 +15,7 @@ import tempfile
 import time
 import uuid
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,15 +33,12 @@ from tests.server.postgres.conftest import postgres_url
 __all__ = ["postgres_url"]
 
 
-@pytest.fixture(scope="session")
-def redis_url() -> Iterator[str]:
-    binary = shutil.which("redis-server")
-    if binary is None:
-        pytest.skip("redis-server is not installed (apt-get install redis-server; CI does)")
-    try:
-        import redis
-    except ImportError:
-        pytest.skip("the redis package is missing (pip install -e '.[redis]'; make does)")
+@contextmanager
+def running_redis(binary: str) -> Iterator[str]:
+    """`binary` (a redis-server) on a free loopback port with a data folder of its own and
+    nothing saved; its URL. Stopped and deleted on leaving."""
+    import redis
+
     root = Path(tempfile.mkdtemp(prefix="marsyard-redis-"))
     port = free_port()
     server = subprocess.Popen(
@@ -83,6 +81,19 @@ def redis_url() -> Iterator[str]:
             server.kill()
             server.wait()
         shutil.rmtree(root, ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def redis_url() -> Iterator[str]:
+    binary = shutil.which("redis-server")
+    if binary is None:
+        pytest.skip("redis-server is not installed (apt-get install redis-server; CI does)")
+    try:
+        import redis  # noqa: F401
+    except ImportError:
+        pytest.skip("the redis package is missing (pip install -e '.[redis]'; make does)")
+    with running_redis(binary) as url:
+        yield url
 
 
 @pytest.fixture

@@ -14,6 +14,7 @@ import subprocess
 import tempfile
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -40,7 +41,12 @@ def _as_postgres_user() -> list[str]:
 
 
 def _start_postgres(
-    prefix: list[str], bindir: Path, data: Path, sockets: Path, attempts: int = 3
+    prefix: list[str],
+    bindir: Path,
+    data: Path,
+    sockets: Path,
+    settings: list[str],
+    attempts: int = 3,
 ) -> tuple[subprocess.Popen[bytes], int]:
     """The cluster's server on a free loopback port. Readiness is asked over the cluster's
     own socket folder, so another test worker's server on the same port cannot answer for it;
@@ -63,6 +69,7 @@ def _start_postgres(
                 str(port),
                 "-c",
                 "fsync=off",
+                *(arg for setting in settings for arg in ("-c", setting)),
             ],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
@@ -85,16 +92,15 @@ def _start_postgres(
     raise RuntimeError(f"PostgreSQL did not start:\n{output}")
 
 
-@pytest.fixture(scope="session")
-def postgres_url() -> Iterator[str]:
-    bindir = _postgres_bin()
-    if bindir is None:
-        pytest.skip("PostgreSQL server binaries (initdb, postgres) are not installed")
+@contextmanager
+def running_postgres(bindir: Path, prefix: list[str], settings: list[str]) -> Iterator[str]:
+    """A private cluster (user and database `marsyard`) with the server `settings` beside
+    fsync=off, run through `prefix` (see `_as_postgres_user`); its URL for asyncpg. Stopped
+    and deleted on leaving."""
     # not under pytest's tmp folder: that is private to root, and the server runs as postgres
     root = Path(tempfile.mkdtemp(prefix="marsyard-pg-"))
     data, sockets = root / "data", root / "sock"
     sockets.mkdir()
-    prefix = _as_postgres_user()
     if prefix:
         shutil.chown(root, "postgres")
         shutil.chown(sockets, "postgres")
@@ -113,7 +119,7 @@ def postgres_url() -> Iterator[str]:
         check=True,
         capture_output=True,
     )
-    server, port = _start_postgres(prefix, bindir, data, sockets)
+    server, port = _start_postgres(prefix, bindir, data, sockets, settings)
     try:
         subprocess.run(
             [
@@ -138,3 +144,12 @@ def postgres_url() -> Iterator[str]:
             server.kill()
             server.wait()
         shutil.rmtree(root, ignore_errors=True)
+
+
+@pytest.fixture(scope="session")
+def postgres_url() -> Iterator[str]:
+    bindir = _postgres_bin()
+    if bindir is None:
+        pytest.skip("PostgreSQL server binaries (initdb, postgres) are not installed")
+    with running_postgres(bindir, _as_postgres_user(), []) as url:
+        yield url
