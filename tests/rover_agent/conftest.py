@@ -15,11 +15,18 @@ from sqlalchemy import select, update
 
 from localization.yard import load_yard
 from server.core.database import Database
+from server.core.migrate import upgrade_to_head
 from server.core.security import new_token, token_digest
+from server.core.settings import Settings
 from server.rovers.models import Rover
 from server.yards.models import Yard
-from tests.server.conftest import migrated_template  # noqa: F401 (a fixture)
-from tests.server.link.conftest import World, world_factory  # noqa: F401 (a fixture)
+from tests.server.conftest import make_settings, migrated_template  # noqa: F401 (a fixture)
+from tests.server.link.conftest import (  # noqa: F401 (a fixture)
+    ThreadServer,
+    World,
+    link_app,
+    world_factory,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -96,3 +103,19 @@ def rover_daemon(tmp_path: Path) -> Iterator[Callable[..., RoverProcess]]:
     yield start
     for daemon in started:
         daemon.kill()
+
+
+@pytest.fixture
+def settings(tmp_path: Path) -> Settings:
+    """A migrated data folder of its own, for a link served by `served`."""
+    data_dir = tmp_path / "data"
+    data_dir.mkdir()
+    upgrade_to_head(f"sqlite+aiosqlite:///{data_dir / 'marsyard.db'}")
+    return make_settings(data_dir, link_recheck_s=0.5)
+
+
+@pytest.fixture
+def served(settings: Settings) -> Iterator[ThreadServer]:
+    server = ThreadServer(link_app(settings))
+    yield server
+    server.stop()

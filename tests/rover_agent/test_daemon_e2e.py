@@ -11,58 +11,22 @@ import asyncio
 import math
 import signal
 import subprocess
-import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
 
-from server.core.migrate import upgrade_to_head
 from server.core.settings import Settings
-from tests.server.conftest import make_settings
-from tests.server.link.conftest import Peer, ThreadServer, World, build_world, link_app
+from tests.rover_agent.link_daemon import position, stamped, start_link_daemon
+from tests.server.link.conftest import Peer, ThreadServer, World, build_world
 
-REPO = Path(__file__).resolve().parents[2]
 DELAY_S = 1.0
 
 
-@pytest.fixture
-def settings(tmp_path: Path) -> Settings:
-    data_dir = tmp_path / "data"
-    data_dir.mkdir()
-    upgrade_to_head(f"sqlite+aiosqlite:///{data_dir / 'marsyard.db'}")
-    return make_settings(data_dir, link_recheck_s=0.5)
-
-
-@pytest.fixture
-def served(settings: Settings) -> Iterator[ThreadServer]:
-    server = ThreadServer(link_app(settings))
-    yield server
-    server.stop()
-
-
 def start_daemon(world: World, tmp_path: Path) -> subprocess.Popen[bytes]:
-    token = tmp_path / "rover.token"
-    token.write_text(world.rover_token + "\n")
-    argv = [sys.executable, "-m", "rover_agent.cli", "--server", world.http, "--rover"]
-    argv += ["link-rover", "--token-file", str(token), "--backend", "sim"]
-    argv += ["--state-file", str(tmp_path / "rover.state.json")]
-    log = (tmp_path / "daemon.log").open("wb")
-    return subprocess.Popen(argv, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
-
-
-def stamped(message: dict[str, Any]) -> float:
-    """A message's stamp on the rover's clock: its header's, or an event's own."""
-    t = message["header"]["stamp"] if "header" in message else message["stamp"]
-    return float(t["secs"]) + float(t["nsecs"]) * 1e-9
-
-
-def position(frame: dict[str, Any]) -> tuple[float, float]:
-    point = frame["msg"]["pose"]["pose"]["position"]
-    return float(point["x"]), float(point["y"])
+    return start_link_daemon(world, tmp_path, "--backend", "sim")
 
 
 @pytest.mark.slow

@@ -13,7 +13,6 @@ import json
 import math
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -23,34 +22,17 @@ import httpx
 import pytest
 
 from rover_agent.firmware.emulator import EmulatedRover, build_firmware, simavr_missing
-from server.core.migrate import upgrade_to_head
 from server.core.settings import Settings
+from tests.rover_agent.link_daemon import position, stamped, start_link_daemon
 from tests.rover_agent.serial_support import FakeFirmware
-from tests.server.conftest import make_settings
-from tests.server.link.conftest import Peer, ThreadServer, World, build_world, link_app
+from tests.server.link.conftest import Peer, ThreadServer, World, build_world
 
-REPO = Path(__file__).resolve().parents[2]
 MISSING = simavr_missing()
 
 pytestmark = pytest.mark.slow
 needs_simavr = pytest.mark.skipif(
     MISSING is not None, reason=f"the firmware cannot be emulated here: {MISSING}"
 )
-
-
-@pytest.fixture
-def settings(tmp_path: Path) -> Settings:
-    data_dir = tmp_path / "data"
-    data_dir.mkdir()
-    upgrade_to_head(f"sqlite+aiosqlite:///{data_dir / 'marsyard.db'}")
-    return make_settings(data_dir, link_recheck_s=0.5)
-
-
-@pytest.fixture
-def served(settings: Settings) -> Iterator[ThreadServer]:
-    server = ThreadServer(link_app(settings))
-    yield server
-    server.stop()
 
 
 @pytest.fixture
@@ -62,28 +44,11 @@ def emulated(tmp_path: Path) -> Iterator[EmulatedRover]:
 
 
 def start_daemon(world: World, tmp_path: Path, port: Path | str) -> subprocess.Popen[bytes]:
-    (tmp_path / "rover.token").write_text(world.rover_token + "\n")
     # a little faster than the default, so the move's time limit leaves room for an emulator
     # that runs slower than real time on a loaded machine
     (tmp_path / "rover.json").write_text(json.dumps({"default_speed_mps": 0.3}))
-    argv = [sys.executable, "-m", "rover_agent.cli", "--server", world.http, "--rover"]
-    argv += ["link-rover", "--token-file", str(tmp_path / "rover.token")]
-    argv += ["--backend", f"serial:{port}", "--camera", "none"]
-    argv += ["--config", str(tmp_path / "rover.json")]
-    argv += ["--state-file", str(tmp_path / "rover.state.json")]
-    log = (tmp_path / "daemon.log").open("wb")
-    return subprocess.Popen(argv, cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
-
-
-def stamped(message: dict[str, Any]) -> float:
-    """A message's stamp on the rover's clock: its header's, or an event's own."""
-    t = message["header"]["stamp"] if "header" in message else message["stamp"]
-    return float(t["secs"]) + float(t["nsecs"]) * 1e-9
-
-
-def position(frame: dict[str, Any]) -> tuple[float, float]:
-    point = frame["msg"]["pose"]["pose"]["position"]
-    return float(point["x"]), float(point["y"])
+    backend = ("--backend", f"serial:{port}", "--camera", "none")
+    return start_link_daemon(world, tmp_path, *backend, "--config", str(tmp_path / "rover.json"))
 
 
 @needs_simavr
