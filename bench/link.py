@@ -211,63 +211,14 @@ def odom_frame(n: int, t: float) -> str:
 
 
 async def build_world(data_dir: Path) -> dict[str, Any]:
-    from server.accounts.models import Role
-    from server.accounts.schemas import UserCreate
-    from server.accounts.service import create_user, issue_api_token
-    from server.admin import hasher_for
-    from server.classes.models import ClassMember, SchoolClass
-    from server.core.database import Database
-    from server.core.migrate import upgrade_to_head
-    from server.core.security import new_token, token_digest
-    from server.core.settings import Settings
-    from server.missions.models import Mission, MissionClass, MissionKind
-    from server.rovers.models import Rover
-    from server.runs.models import Run
-    from server.yards.models import Yard
+    """One student with a zero-delay relay run, a 5 s timing run and a zero-delay durable run."""
+    from worlds import seeding  # bench/worlds.py, beside this file
 
-    settings = Settings(
-        environment="test", data_dir=data_dir, argon2_memory_kib=64, argon2_time_cost=1
-    )
-    await asyncio.to_thread(upgrade_to_head, settings.resolved_database_url)
-    db = Database(settings.resolved_database_url)
     world: dict[str, Any] = {}
-    async with db.transaction() as session:
-        hasher = hasher_for(settings)
-        student = await create_user(
-            session,
-            hasher,
-            None,
-            UserCreate(username="bench-s", password="x" * 12, role=Role.student),
-        )
-        world["token"] = await issue_api_token(session, settings, student)
-        yard = Yard(name="bench-yard", kind="virtual", title="Bench", document={})
-        klass = SchoolClass(school_id=1, name="bench")
-        session.add_all([yard, klass])
-        await session.flush()
-        session.add(ClassMember(class_id=klass.id, user_id=student.id))
+    async with seeding(data_dir) as seed:
+        student, world["token"] = await seed.student("bench-s")
         for name, up, down in [("relay", 0.0, 0.0), ("timing", 5.0, 5.0), ("durable", 0.0, 0.0)]:
-            raw = new_token()
-            rover = Rover(name=name, yard_id=yard.id, school_id=1, token_hash=token_digest(raw))
-            session.add(rover)
-            await session.flush()
-            mission = Mission(
-                school_id=1,
-                title=name,
-                kind=MissionKind.teleop,
-                yard_id=yard.id,
-                rover_id=rover.id,
-                uplink_delay_s=up,
-                downlink_delay_s=down,
-                params={},
-            )
-            session.add(mission)
-            await session.flush()
-            session.add(MissionClass(mission_id=mission.id, class_id=klass.id, observer=False))
-            run = Run(mission_id=mission.id, rover_id=rover.id, user_id=student.id)
-            session.add(run)
-            await session.flush()
-            world[name] = {"run": run.id, "rover_token": raw}
-    await db.dispose()
+            world[name] = await seed.run(name, student, up, down)
     return world
 
 

@@ -30,6 +30,7 @@ import psutil
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from link import Proc, connect, pct  # bench/link.py, beside this file
+from worlds import seeding  # bench/worlds.py
 
 FPS = 10
 
@@ -37,58 +38,15 @@ FPS = 10
 async def build_world(data_dir: Path, rovers: int) -> dict[str, Any]:
     """One student and one zero-delay run per rover (as many sockets as a class would hold;
     the server allows each person 8)."""
-    from server.accounts.models import Role
-    from server.accounts.schemas import UserCreate
-    from server.accounts.service import create_user, issue_api_token
-    from server.admin import hasher_for
-    from server.classes.models import ClassMember, SchoolClass
-    from server.core.database import Database
-    from server.core.migrate import upgrade_to_head
-    from server.core.security import new_token, token_digest
-    from server.core.settings import Settings
-    from server.missions.models import Mission, MissionClass, MissionKind
-    from server.rovers.models import Rover
-    from server.runs.models import Run
-    from server.yards.models import Yard
-
-    settings = Settings(
-        environment="test", data_dir=data_dir, argon2_memory_kib=64, argon2_time_cost=1
-    )
-    await asyncio.to_thread(upgrade_to_head, settings.resolved_database_url)
-    db = Database(settings.resolved_database_url)
     world: dict[str, Any] = {"rovers": []}
-    async with db.transaction() as session:
-        yard = Yard(name="bench-yard", kind="virtual", title="Bench", document={})
-        klass = SchoolClass(school_id=1, name="bench")
-        session.add_all([yard, klass])
-        await session.flush()
+    async with seeding(data_dir) as seed:
         for n in range(rovers):
-            student = await create_user(
-                session,
-                hasher_for(settings),
-                None,
-                UserCreate(username=f"bench-s{n}", password="x" * 12, role=Role.student),
-            )
-            session.add(ClassMember(class_id=klass.id, user_id=student.id))
-            viewer_token = await issue_api_token(session, settings, student)
-            raw = new_token()
-            rover = Rover(name=f"r{n}", yard_id=yard.id, school_id=1, token_hash=token_digest(raw))
-            session.add(rover)
-            await session.flush()
-            mission = Mission(
-                school_id=1, title=f"m{n}", kind=MissionKind.teleop, yard_id=yard.id,
-                rover_id=rover.id, uplink_delay_s=0.0, downlink_delay_s=0.0, params={},
-            )  # fmt: skip
-            session.add(mission)
-            await session.flush()
-            session.add(MissionClass(mission_id=mission.id, class_id=klass.id, observer=False))
-            run = Run(mission_id=mission.id, rover_id=rover.id, user_id=student.id)
-            session.add(run)
-            await session.flush()
+            student, viewer_token = await seed.student(f"bench-s{n}")
+            run = await seed.run(f"r{n}", student)
             world["rovers"].append(
-                {"name": rover.name, "token": raw, "run": run.id, "viewer_token": viewer_token}
-            )
-    await db.dispose()
+                {"name": f"r{n}", "token": run["rover_token"], "run": run["run"],
+                 "viewer_token": viewer_token}
+            )  # fmt: skip
     return world
 
 
