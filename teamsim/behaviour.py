@@ -27,7 +27,7 @@ from teamsim.frontier import (
     imaging_frontier,
     occupancy_frontier,
 )
-from teamsim.planner import extract_path
+from teamsim.planner import distance_field, extract_path
 from teamsim.world import World
 
 
@@ -157,8 +157,11 @@ def _field_for(w: World, agent: Agent, mobility: str, pose: Pose) -> np.ndarray:
     return w.field(mobility, agent.occ, pose.cell, agent.name)
 
 
-# at the edge of its map with no way on for this long [s], an agent gives a goto up
+# at a frontier with no way on for this long [s] (it looks about, nothing opens), an agent
+# gives a goto up
 GOTO_PATIENCE_S = 30.0
+# looks about at a frontier cell that shows nothing new before the cell is given up
+GOTO_LOOKS = 4
 
 
 def goto(w: World, agent: Agent, cmd: Command, dt: float) -> None:
@@ -171,29 +174,105 @@ def goto(w: World, agent: Agent, cmd: Command, dt: float) -> None:
             if c.id != cmd.id and c.priority < cmd.priority:
                 pool = finish(pool, c.id, agent.name, CANCELLED, "recalled")
         agent.set_pool(pool)
-    # a goal beyond the agent's map is not refused: it drives to the nearest cell it can
-    # reach and looks further, until the map opens a way there (a rover without a drone
-    # knows only the rooms it has seen, and most goals a person picks lie beyond them)
     reach = w.field(agent.mobility, agent.occ, agent.cell(b))
-    target = goal if np.isfinite(reach[goal]) else _reachable_near(w, agent, goal)
-    state = navigate(w, agent, target, dt)
-    if state == "unreachable":
-        _finish(w, agent, cmd, CANCELLED, "goal not reachable on the known map")
-    elif state == "arrived" and target != goal:
-        edge = agent.memo.get("goto_edge")
-        if edge is None or edge[0] != cmd.id:
-            agent.memo["goto_edge"] = edge = (cmd.id, w.time_s)
-        if w.time_s - edge[1] > GOTO_PATIENCE_S:
-            _finish(w, agent, cmd, CANCELLED, "goal not reachable: no way found beyond the map")
-        else:
-            hold(w, agent)
-    elif state == "arrived":
-        if cmd.params.get("recharge"):
-            cap = agent.spec.battery.capacity_wh
-            agent.energy_wh = min(cap, agent.energy_wh + agent.spec.battery.recharge_w * dt / 3600)
-            if agent.energy_wh < cap - 1e-6:
+    if np.isfinite(reach[goal]):
+        agent.memo.pop("goto_way", None)
+        state = navigate(w, agent, goal, dt)
+        if state == "unreachable":
+            _finish(w, agent, cmd, CANCELLED, "goal not reachable on the known map")
+        elif state == "arrived":
+            if cmd.params.get("recharge"):
+                cap = agent.spec.battery.capacity_wh
+                charge = agent.spec.battery.recharge_w * dt / 3600
+                agent.energy_wh = min(cap, agent.energy_wh + charge)
+                if agent.energy_wh < cap - 1e-6:
+                    return
+            _finish(w, agent, cmd)
+        return
+    _goto_beyond_the_map(w, agent, cmd, goal, reach, dt)
+
+
+def _goto_beyond_the_map(
+    w: World, agent: Agent, cmd: Command, goal: tuple[int, int], reach: np.ndarray, dt: float
+) -> None:
+    """A goal beyond the agent's map: drive to the frontier cell on the way there, look, and
+    go on as the map opens, until the goal is on the map or no way to it is left.
+
+    "On the way" assumes the unknown is open (the free-space assumption of planners that
+    explore toward a goal): the frontier cell ``f`` that minimises the known way to ``f``
+    plus the way from ``f`` to the goal through cells not known to be walls. The old rule,
+    the reachable cell nearest the goal as the crow flies, often lay behind a wall from it:
+    the rover waited there, saw nothing new, and gave the goto up (a goto a person clicks
+    mostly lies in rooms a rover without a drone has not seen). The agent drives only on
+    its known map; the unknown is only assumed for choosing where to go next."""
+    b = w.building
+    way = agent.memo.get("goto_way")
+    if way is None or way["id"] != cmd.id:
+        way = {"id": cmd.id, "target": None, "given_up": [], "looks": 0, "since": w.time_s}
+        agent.memo["goto_way"] = way
+    target = way["target"]
+    known = agent.occ.data
+    if target is None or agent.cell(b) == target or not _touches_unknown(known, target):
+        if target is not None and agent.cell(b) == target:
+            if _touches_unknown(known, target) and way["looks"] < GOTO_LOOKS:
+                # at the frontier cell: look about before giving it up
+                way["looks"] += 1
+                turn_toward(agent, agent.heading + math.pi / 2, dt, lambda: w.sense(agent))
                 return
-        _finish(w, agent, cmd)
+            way["given_up"].append(target)
+        target = _frontier_toward(w, agent, goal, reach, way["given_up"])
+        way.update(target=target, looks=0)
+        if target is None:
+            wall = not _open_or_unknown(known, agent.mobility)[goal]
+            why = "it is a wall" if wall else "known walls close every way to it"
+            _finish(w, agent, cmd, CANCELLED, f"goal not reachable: {why}")
+            return
+    state = navigate(w, agent, target, dt)
+    if agent.memo.get("moved"):
+        way["since"] = w.time_s
+    if state == "unreachable":
+        way["given_up"].append(target)
+        way["target"] = None
+    if w.time_s - way["since"] > GOTO_PATIENCE_S:
+        _finish(w, agent, cmd, CANCELLED, "goal not reachable: no way found beyond the map")
+
+
+def _open_or_unknown(known: np.ndarray, mobility: str) -> np.ndarray:
+    return passable(known, mobility) | (known == UNKNOWN)
+
+
+def _touches_unknown(known: np.ndarray, cell: tuple[int, int]) -> bool:
+    """Has ``cell`` an unknown 4-neighbour (is it still a frontier cell)?"""
+    r, c = cell
+    return any(known[r + dr, c + dc] == UNKNOWN for dr, dc in ((1, 0), (-1, 0), (0, 1), (0, -1)))
+
+
+def _frontier_toward(
+    w: World,
+    agent: Agent,
+    goal: tuple[int, int],
+    reach: np.ndarray,
+    given_up: list[tuple[int, int]],
+) -> tuple[int, int] | None:
+    """The reachable frontier cell on the shortest way to ``goal`` if the unknown is open,
+    skipping cells ``given_up``; None when no such way is left."""
+    b = w.building
+    known = agent.occ.data
+    open_ = _open_or_unknown(known, agent.mobility)
+    if not open_[goal]:
+        return None
+    k = b.pad
+    rest = np.full(known.shape, np.inf)  # the way from each cell to the goal [cells]
+    rest[k:-k, k:-k] = distance_field(open_[k:-k, k:-k], (goal[0] - k, goal[1] - k))
+    cost = reach + rest
+    cost[~occupancy_frontier(known, passable(known, agent.mobility))] = np.inf
+    r = max(1, int(w.config.exploration.blacklist_radius_m / b.resolution_m))
+    for gr, gc in given_up:
+        cost[max(0, gr - r) : gr + r + 1, max(0, gc - r) : gc + r + 1] = np.inf
+    best = np.unravel_index(int(np.argmin(cost)), cost.shape)
+    if not np.isfinite(cost[best]):
+        return None
+    return int(best[0]), int(best[1])
 
 
 def transfer(w: World, agent: Agent, cmd: Command, dt: float) -> None:

@@ -1,6 +1,8 @@
 """A goto a person adds to the base's pool is carried out, even to a place the rover has not
-mapped yet (the bug: a rover without a drone refused almost every such goto at once, "goal
-not reachable on the known map", so a click on the map seemed to do nothing)."""
+mapped yet (the bugs: a rover without a drone refused almost every such goto at once, "goal
+not reachable on the known map", so a click on the map seemed to do nothing; then it drove to
+the reachable cell nearest the goal as the crow flies, which mostly lay behind a wall from
+it, waited there seeing nothing new, and gave the goto up)."""
 
 from __future__ import annotations
 
@@ -11,6 +13,7 @@ import pytest
 
 from teamsim.building import WALL
 from teamsim.config import load_config
+from teamsim.geometry import supercover
 from teamsim.simulation import Simulation
 
 
@@ -38,6 +41,34 @@ def test_a_goto_beyond_the_rovers_map_is_carried_out_within_five_minutes(
     command = w.base.pool.data[cid]
     assert command.status == "complete", command
     assert sim.time_s <= 60.0 + 300.0
+
+
+@pytest.mark.parametrize(("x", "y"), [(10.2, 2.9), (9.7, 7.8), (8.7, 10.1)])
+def test_a_goto_behind_a_wall_is_carried_out_within_five_minutes(x: float, y: float) -> None:
+    """Case 1, seed 2, a minute in: the reachable cell nearest each goal lies across a wall
+    from it, so the rover must find the way round through rooms it has not seen."""
+    sim, cid = _rover_goto("1", 2, 60.0, x, y)
+    w, b = sim.world, sim.world.building
+    rover = next(a for a in w.agents if a.kind == "ugv")
+    goal = b.cell(x, y)
+    reach = w.field(rover.mobility, rover.occ, rover.cell(b))
+    assert not np.isfinite(reach[goal]), "the goal should lie beyond the rover's map"
+    rows, cols = np.nonzero(np.isfinite(reach))
+    k = int(np.argmin((rows - goal[0]) ** 2 + (cols - goal[1]) ** 2))
+    dr, dc = goal[0] - int(rows[k]), goal[1] - int(cols[k])
+    line_r, line_c = supercover(dr, dc)
+    assert (b.code[line_r + int(rows[k]), line_c + int(cols[k])] == WALL).any(), (
+        "the nearest reachable cell should lie across a wall from the goal"
+    )
+    statuses = []
+    while sim.time_s < 60.0 + 300.0 and w.base.pool.data[cid].live:
+        sim.run(until_s=sim.time_s + 5.0)
+        status = w.base.pool.data[cid].status  # as the base hears it, over the radio
+        if not statuses or statuses[-1] != status:
+            statuses.append(status)
+    command = w.base.pool.data[cid]
+    assert command.status == "complete", command
+    assert statuses == ["active", "complete"]
 
 
 def test_a_goto_into_a_wall_gives_up_saying_so() -> None:
