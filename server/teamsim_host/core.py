@@ -9,7 +9,7 @@ command line with exactly one `ack` or `error`.
 from __future__ import annotations
 
 import time
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -22,6 +22,9 @@ STATE_TYPE = "marsyard_msgs/TeamState"
 COMMAND_TOPIC = "/teamsim/command"
 COMMAND_TYPE = "marsyard_msgs/TeamCommand"
 EVENTS_TOPIC = "/marsyard/events"
+
+# user commands whose status the host follows (the pool keeps the newest 40 in its snapshot)
+MAX_FOLLOWED = 200
 
 MILESTONES = {
     "occupancy_grid_s": "occupancy grid complete",
@@ -67,6 +70,8 @@ class TeamRunCore:
         self.clock = clock
         self.history = ProgressHistory(max_points)
         self.pending: deque[Pending] = deque()
+        # pool command id -> (the uplink message it came in, its status as last told)
+        self.followed: OrderedDict[str, tuple[str, str]] = OrderedDict()
         self.milestones: dict[str, float] = {}
         self.sim_time_s = 0.0
         self.restarts = 0
@@ -150,11 +155,13 @@ class TeamRunCore:
     def _snapshot(self, data: dict[str, Any]) -> list[Out]:
         self.sim_time_s = float(data.get("time_s", 0.0))
         self.history.add(data)
+        pool, changes = self._follow(data.get("base_pool"))
         out = [
             Out(
                 STATE_TOPIC,
                 {
                     **data,
+                    "base_pool": pool,
                     "run_id": self.run_id,
                     "speed": self.params.speed,
                     "restarts": self.restarts,
@@ -169,13 +176,50 @@ class TeamRunCore:
             if value is not None and key not in self.milestones:
                 self.milestones[key] = float(value)
                 out.append(self.event("mission_phase", f"{words} at {float(value):g} s"))
-        return out
+        return out + changes
+
+    def _follow(self, pool: Any) -> tuple[list[Any], list[Out]]:
+        """The base's pool with each user command's `message_id` (the uplink message it came
+        in), and a `pool_changed` event for each status that changed since the last state:
+        a command's life (active, complete, cancelled and why) comes down the link as it
+        happens, as the base hears it from the agent."""
+        if not isinstance(pool, list):
+            return [], []
+        marked, changes = [], []
+        for entry in pool:
+            followed = self.followed.get(entry.get("id")) if isinstance(entry, dict) else None
+            if followed is None:
+                marked.append(entry)
+                continue
+            message_id, told = followed
+            marked.append({**entry, "message_id": message_id})
+            status = str(entry.get("status", ""))
+            if status == told:
+                continue
+            self.followed[entry["id"]] = (message_id, status)
+            note = entry.get("note") or ""
+            changes.append(
+                self.event(
+                    "pool_changed",
+                    f"{entry.get('kind')} for {entry.get('agent')} ({entry['id']}): {status}"
+                    f"{f' ({note})' if note else ''} at {self.sim_time_s:g} s",
+                    command_id=message_id,
+                    status=status,
+                    priority=int(entry.get("priority", 0)),
+                )
+            )
+        return marked, changes
 
     def _ack(self, obj: dict[str, Any]) -> list[Out]:
         sent = self.pending.popleft() if self.pending else None
         ids = [str(i) for i in obj.get("ids", [])]
         kind = str(obj.get("kind", sent.kind if sent else "command"))
         at = float(obj.get("time_s", self.sim_time_s))
+        if sent is not None:
+            for cid in ids:
+                self.followed[cid] = (sent.message_id, "pending")
+            while len(self.followed) > MAX_FOLLOWED:
+                self.followed.popitem(last=False)
         return [
             self.event(
                 "pool_changed",
@@ -212,6 +256,7 @@ class TeamRunCore:
     def restarting(self) -> list[Out]:
         self.restarts += 1
         self.milestones.clear()
+        self.followed.clear()
         self.sim_time_s = 0.0
         return [
             self.event(

@@ -162,3 +162,31 @@ def test_a_crash_refuses_what_was_unanswered_and_a_restart_starts_afresh() -> No
     [restart] = c.restarting()
     assert restart.msg["kind"] == "simulation_restarted" and c.restarts == 1
     assert c.milestones == {} and c.sim_time_s == 0.0
+
+
+def test_a_user_commands_status_comes_down_as_it_changes_with_its_message_id() -> None:
+    c = core()
+    c.command({"kind": "goto", "agent": "ugv1", "x": 4.0, "y": 3.5}, "r7u9")
+    c.worker_line({"op": "ack", "kind": "goto", "ids": ["g1"], "time_s": 40.0})
+
+    def pool_state(t: float, status: str, note: str = "") -> list:
+        data = snapshot(t)
+        data["base_pool"] = [
+            {"id": "b0", "kind": "image", "agent": "ugv1", "priority": 50, "status": "active"},
+            {"id": "g1", "kind": "goto", "agent": "ugv1", "priority": 80, "status": status,
+             "note": note},
+        ]  # fmt: skip
+        return c.worker_line({"op": "snapshot", "data": data})
+
+    [state] = pool_state(45.0, "pending")  # accepted, not yet heard of from the rover
+    base_pool = state.msg["base_pool"]
+    assert "message_id" not in base_pool[0] and base_pool[1]["message_id"] == "r7u9"
+    told = [out.msg for out in pool_state(50.0, "active")[1:]]
+    assert [(e["kind"], e["status"], e["command_id"]) for e in told] == [
+        ("pool_changed", "active", "r7u9")
+    ]
+    assert told[0]["message"] == "goto for ugv1 (g1): active at 50 s"
+    assert pool_state(55.0, "active")[1:] == []  # told once
+    [_, cancelled] = pool_state(60.0, "cancelled", "goal not reachable: it is a wall")
+    assert cancelled.msg["status"] == "cancelled"
+    assert "(goal not reachable: it is a wall)" in cancelled.msg["message"]

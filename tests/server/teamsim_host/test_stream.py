@@ -84,6 +84,13 @@ async def test_bad_and_unauthorised_commands_are_refused(team: TeamWorld) -> Non
     _, taken = await student.until(is_event("pool_changed"))
     assert "recall accepted" in taken["msg"]["message"]
     kinds = [f["msg"]["kind"] for _, f in student.frames if f.get("topic") == "/marsyard/events"]
-    assert kinds.count("refused") == 2 and kinds.count("pool_changed") == 1
+    accepted = [
+        f["msg"]
+        for _, f in student.frames
+        if f.get("topic") == "/marsyard/events" and f["msg"]["kind"] == "pool_changed"
+    ]
+    # one command accepted (its later statuses come as pool_changed too, with its own id)
+    assert kinds.count("refused") == 2
+    assert {e["command_id"] for e in accepted} == {taken["msg"]["command_id"]}
     await student.close()
     await observer.close()
