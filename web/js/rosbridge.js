@@ -12,10 +12,13 @@ export class Rosbridge {
   /**
    * @param {string} url ws:// or wss:// address
    * @param {{onState?: (state: LinkSocketState, detail: string) => void, onStatus?: (msg: any) => void}} [hooks]
+   * @param {{statusLevel?: "error" | "warning" | "info"}} [options] which status frames to ask for
+   *   ("info" adds the server's "queued" answer to each publish, with its message id and due time)
    */
-  constructor(url, hooks = {}) {
+  constructor(url, hooks = {}, { statusLevel = "error" } = {}) {
     this.url = url;
     this.hooks = hooks;
+    this.statusLevel = statusLevel;
     /** @type {Map<string, {type: string, callbacks: Set<(msg: any, frame?: any) => void>, options: object}>} */
     this.topics = new Map();
     /** @type {Map<string, string>} */
@@ -64,7 +67,7 @@ export class Rosbridge {
       this.everOpened = true;
       this.backoffMs = 1000;
       // ask for status messages, so errors come back with the offending id
-      this.send({ op: "set_level", level: "error" });
+      this.send({ op: "set_level", level: this.statusLevel });
       for (const [topic, entry] of this.topics) this.sendSubscribe(topic, entry.type, entry.options);
       for (const [topic, type] of this.advertised) this.send({ op: "advertise", topic, type });
       this.tell("open", this.url);
@@ -174,13 +177,14 @@ export class Rosbridge {
    * @param {string} topic
    * @param {string} type
    * @param {object} msg
+   * @param {string} [id] the frame's id, which the server's status answers (queued, refused) carry
    */
-  publish(topic, type, msg) {
+  publish(topic, type, msg, id) {
     if (!this.advertised.has(topic)) {
       this.advertised.set(topic, type);
       this.send({ op: "advertise", topic, type });
     }
-    return this.send({ op: "publish", topic, msg });
+    return this.send(id ? { op: "publish", id, topic, msg } : { op: "publish", topic, msg });
   }
 
   /**

@@ -53,6 +53,7 @@ export function commandForm({ send }) {
     field("Priority", priority, "0 to 100; a higher priority preempts the agent's current work"),
     Object.values(inputs),
     h("button", { type: "submit" }, "Send command"),
+    h("p", { class: "hint teamsim-form-hint" }, "Priority 0 to 100: a higher one preempts the agent's current work."),
     result));
 
   function show() {

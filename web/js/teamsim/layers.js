@@ -1,8 +1,8 @@
 /**
  * One map of the team mission with layers: whose knowledge (the whole team's, merged as the
  * simulation merges it, by the cell-wise maximum, or one agent's), the cells imaged, and the
- * agents with their names. A click on the map asks for a goto there; its marker stays until
- * the next click.
+ * agents with their names, and the gotos in the base's pool. A click on the map (or the arrow
+ * keys and Enter, on the focused map) asks for a goto there; its marker stays until the next.
  */
 
 import { h, uid } from "../dom.js";
@@ -31,38 +31,73 @@ export function mergeGrids(grids) {
  * @param {{onPick: (x: number, y: number) => void}} args called with the clicked point [m]
  */
 export function layeredMap({ onPick }) {
-  const canvas = /** @type {HTMLCanvasElement} */ (h("canvas", { class: "teamsim-map", role: "img", "aria-label": "Team map: no state yet" }));
+  const help = h("p", { class: "hint", id: uid("map-help") },
+    "Click the map to send an agent there (a goto); or focus the map, move the marker with the arrow keys (Shift: 2 m a step) and press Enter.");
+  const canvas = /** @type {HTMLCanvasElement} */ (h("canvas", {
+    class: "teamsim-map", role: "img", tabindex: "0", "aria-label": "Team map: no state yet", "aria-describedby": help.id,
+  }));
   const whose = h("select", { id: uid("whose") }, h("option", { value: "" }, "the whole team"));
   const imagedBox = h("input", { type: "checkbox", checked: true });
   const agentsBox = h("input", { type: "checkbox", checked: true });
+  const gotosBox = h("input", { type: "checkbox", checked: true });
   const legend = h("ul", { class: "teamsim-legend", "aria-label": "Agents on the map" });
-  const picked = h("p", { class: "hint", role: "status" }, "Click the map to send an agent there (a goto).");
+  const picked = h("p", { class: "hint", role: "status" });
   const element = h("section", { class: "panel teamsim-map-panel", "aria-labelledby": "teamsim-map-title" },
-    h("h2", { id: "teamsim-map-title" }, "Team map"),
     h("div", { class: "row center teamsim-layers" },
+      h("h2", { id: "teamsim-map-title" }, "Team map"),
       h("label", { for: whose.id }, "Map of"), whose,
       h("label", { class: "check" }, imagedBox, "pictures taken"),
-      h("label", { class: "check" }, agentsBox, "agents")),
-    canvas,
-    h("p", { class: "hint" }, "Grey: unknown · white: free · tan: low passage (ground rovers only) · dark: wall · green: imaged · ✕: your goto."),
-    legend,
+      h("label", { class: "check" }, agentsBox, "agents"),
+      h("label", { class: "check" }, gotosBox, "gotos")),
+    h("div", { class: "teamsim-map-row" },
+      canvas,
+      h("div", { class: "teamsim-map-side" },
+        legend,
+        h("p", { class: "hint" }, "Grey: unknown · white: free · tan: low passage (ground rovers only) · dark: wall · green: imaged · ✕ in an agent's colour: its goto · red ✕: the point you picked."))),
+    help,
     picked);
   const ctx = /** @type {CanvasRenderingContext2D} */ (canvas.getContext("2d"));
   /** @type {any} */ let last = null;
   /** @type {[number, number] | null} */ let goal = null;
   let perMetre = 1;
 
+  /** @param {number} x @param {number} y [m], kept on the floor */
+  function pick(x, y) {
+    const [rows, cols] = last.floor_shape ?? [1, 1];
+    const clamp = (/** @type {number} */ v, /** @type {number} */ top) => Math.min(Math.max(v, 0), top - 0.05);
+    goal = [Math.round(clamp(x, cols * last.resolution_m) * 10) / 10, Math.round(clamp(y, rows * last.resolution_m) * 10) / 10];
+    redraw();
+  }
+
   canvas.addEventListener("click", (event) => {
     if (!last) return;
     const box = canvas.getBoundingClientRect();
     const x = ((event.clientX - box.left) * (canvas.width / box.width)) / perMetre;
     const y = (canvas.height - (event.clientY - box.top) * (canvas.height / box.height)) / perMetre;
-    goal = [Math.round(x * 10) / 10, Math.round(y * 10) / 10];
-    picked.textContent = `Goto at x ${goal[0]} m, y ${goal[1]} m: choose the agent in the form and send it.`;
-    redraw();
-    onPick(goal[0], goal[1]);
+    pick(x, y);
+    send();
   });
-  for (const control of [whose, imagedBox, agentsBox]) control.addEventListener("change", redraw);
+  canvas.addEventListener("keydown", (event) => {
+    if (!last) return;
+    const step = event.shiftKey ? 2 : 0.5;
+    const moves = /** @type {Record<string, [number, number]>} */ ({ ArrowLeft: [-step, 0], ArrowRight: [step, 0], ArrowUp: [0, step], ArrowDown: [0, -step] });
+    if (moves[event.key]) {
+      event.preventDefault();
+      const agent = last.agents?.find((/** @type {any} */ a) => a.kind !== "base") ?? last.agents?.[0];
+      const [x, y] = goal ?? [agent?.pose.x ?? 0, agent?.pose.y ?? 0];
+      pick(x + moves[event.key][0], y + moves[event.key][1]);
+      picked.textContent = `Marker at x ${goal?.[0]} m, y ${goal?.[1]} m: press Enter to make it a goto.`;
+    } else if ((event.key === "Enter" || event.key === " ") && goal) {
+      event.preventDefault();
+      send();
+    }
+  });
+  function send() {
+    if (!goal) return;
+    picked.textContent = `Goto at x ${goal[0]} m, y ${goal[1]} m: choose the agent in the form and send it.`;
+    onPick(goal[0], goal[1]);
+  }
+  for (const control of [whose, imagedBox, agentsBox, gotosBox]) control.addEventListener("change", redraw);
 
   /** @param {any} state a TeamState message */
   function draw(state) {
@@ -125,17 +160,15 @@ export function layeredMap({ onPick }) {
         ctx.fillText(agent.name, x + 8, y - 8);
       });
     }
-    if (goal) {
-      const [gx, gy] = [goal[0] * perMetre, canvas.height - goal[1] * perMetre];
-      ctx.strokeStyle = "#c92a2a";
-      ctx.lineWidth = 3;
-      ctx.beginPath();
-      ctx.moveTo(gx - 7, gy - 7);
-      ctx.lineTo(gx + 7, gy + 7);
-      ctx.moveTo(gx + 7, gy - 7);
-      ctx.lineTo(gx - 7, gy + 7);
-      ctx.stroke();
+    if (/** @type {HTMLInputElement} */ (gotosBox).checked) {
+      const live = /** @type {any[]} */ (state.base_pool ?? []).filter((c) =>
+        c.kind === "goto" && c.params?.x !== undefined && ["pending", "active", "preempted"].includes(c.status));
+      for (const c of live) {
+        const k = Math.max(0, agents.findIndex((a) => a.name === c.agent));
+        cross(c.params.x * perMetre, canvas.height - c.params.y * perMetre, AGENT_COLOURS[k % AGENT_COLOURS.length], 2, 5);
+      }
     }
+    if (goal) cross(goal[0] * perMetre, canvas.height - goal[1] * perMetre, "#c92a2a", 3, 7);
     const pct = (/** @type {number} */ v) => `${Math.round(100 * v)}%`;
     legend.replaceChildren(...agents.map((agent, k) => {
       const dot = h("span", { class: "teamsim-dot" });
@@ -144,6 +177,18 @@ export function layeredMap({ onPick }) {
       return h("li", { "data-agent": agent.name }, dot, " ", h("strong", null, agent.name), ` (${agent.kind}): ${active} · battery ${pct(agent.battery)} · knows ${pct(agent.occupancy_known)}`);
     }));
     canvas.setAttribute("aria-label", `Team map of ${chosen || "the whole team"}: ${agents.map((a) => `${a.name} at x ${a.pose.x.toFixed(1)} m, y ${a.pose.y.toFixed(1)} m`).join("; ")}`);
+  }
+
+  /** An ✕ at (x, y) [px]. @param {number} x @param {number} y @param {string} colour @param {number} width @param {number} size */
+  function cross(x, y, colour, width, size) {
+    ctx.strokeStyle = colour;
+    ctx.lineWidth = width;
+    ctx.beginPath();
+    ctx.moveTo(x - size, y - size);
+    ctx.lineTo(x + size, y + size);
+    ctx.moveTo(x + size, y - size);
+    ctx.lineTo(x - size, y + size);
+    ctx.stroke();
   }
 
   return { element, draw };

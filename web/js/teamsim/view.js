@@ -64,11 +64,19 @@ export async function render({ main, user, run, mission, setTitle, crumbs }) {
     onStatus(msg) {
       if (msg.level === "error" || msg.level === "warning") events.add({ kind: `link ${msg.level}`, message: msg.msg });
       else if (msg.msg === "queued" && msg.message_id) link.sent(String(msg.message_id), "/teamsim/command", Number(msg.due) * 1000);
+      pool.status(msg);
     },
-  }) : null;
+  }, { statusLevel: "info" }) : null;
 
+  let sentCount = 0;
   const form = commandForm({
-    send: (msg) => (socket ? socket.publish("/teamsim/command", "marsyard_msgs/TeamCommand", msg) : false),
+    send: (msg) => {
+      // the publish carries an id, so the link's answer (queued, or refused) names it
+      const op = `teamsim-command:${(sentCount += 1)}`;
+      const sent = socket ? socket.publish("/teamsim/command", "marsyard_msgs/TeamCommand", msg, op) : false;
+      if (sent) pool.sent(op, msg);
+      return sent;
+    },
   });
   if (!mayCommand) form.setEnabled(false);
   const map = layeredMap({ onPick: (x, y) => { if (mayCommand) form.setGoto(x, y); } });
@@ -134,7 +142,7 @@ export async function render({ main, user, run, mission, setTitle, crumbs }) {
       `Team simulation · status: ${run.status.replace("_", " ")} · started ${formatDateTime(run.started_at)}`,
       run.ended_at ? ` · ended ${formatDateTime(run.ended_at)}` : "",
       mayCommand ? " · you command the base" : active ? " · you are watching" : ""),
-    actions, notice, summary,
+    h("div", { class: "row center teamsim-top" }, actions, summary), notice,
     h("div", { class: "teamsim-layout" },
       h("div", { class: "column" }, map.element),
       h("div", { class: "column" }, h("section", { class: "panel" }, form.element), pool.element, link.element)),
@@ -160,7 +168,10 @@ export async function render({ main, user, run, mission, setTitle, crumbs }) {
       replace(notice, "A state message could not be shown.");
     }
   });
-  subscribe("/marsyard/events", "marsyard_msgs/Event", (msg) => events.add(msg));
+  subscribe("/marsyard/events", "marsyard_msgs/Event", (msg) => {
+    events.add(msg);
+    pool.event(msg);
+  });
   if (!active) link.setSocketText(`Live link: closed (the run is ${run.status.replace("_", " ")}).`);
   socket?.connect();
 
