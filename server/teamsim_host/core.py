@@ -187,7 +187,7 @@ class TeamRunCore:
             return [], []
         marked, changes = [], []
         for entry in pool:
-            followed = self.followed.get(entry.get("id")) if isinstance(entry, dict) else None
+            followed = self.followed.get(str(entry.get("id"))) if isinstance(entry, dict) else None
             if followed is None:
                 marked.append(entry)
                 continue
