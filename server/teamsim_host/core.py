@@ -198,10 +198,12 @@ class TeamRunCore:
                 continue
             self.followed[entry["id"]] = (message_id, status)
             note = entry.get("note") or ""
+            params = entry.get("params") if isinstance(entry.get("params"), dict) else {}
+            kind = "recall" if params.get("recall") else entry.get("kind")
             changes.append(
                 self.event(
                     "pool_changed",
-                    f"{entry.get('kind')} for {entry.get('agent')} ({entry['id']}): {status}"
+                    f"{kind} for {entry.get('agent')} ({entry['id']}): {status}"
                     f"{f' ({note})' if note else ''} at {self.sim_time_s:g} s",
                     command_id=message_id,
                     status=status,

@@ -190,3 +190,23 @@ def test_a_user_commands_status_comes_down_as_it_changes_with_its_message_id() -
     [_, cancelled] = pool_state(60.0, "cancelled", "goal not reachable: it is a wall")
     assert cancelled.msg["status"] == "cancelled"
     assert "(goal not reachable: it is a wall)" in cancelled.msg["message"]
+
+
+def test_a_recall_of_every_agent_is_followed_per_agent_and_told_as_a_recall() -> None:
+    c = core()
+    c.command({"kind": "recall", "priority": 90}, "r7u4")
+    c.worker_line({"op": "ack", "kind": "recall", "ids": ["h1", "h2"], "time_s": 10.0})
+    data = snapshot(20.0)
+    home = {"home": True, "recall": True}
+    data["base_pool"] = [
+        {"id": "h1", "kind": "goto", "agent": "ugv1", "priority": 90, "status": "active",
+         "params": home},
+        {"id": "h2", "kind": "goto", "agent": "uav1", "priority": 90, "status": "pending",
+         "params": home},
+    ]  # fmt: skip
+    [state, told] = c.worker_line({"op": "snapshot", "data": data})
+    assert [e["message_id"] for e in state.msg["base_pool"]] == ["r7u4", "r7u4"]
+    assert told.msg["message"] == "recall for ugv1 (h1): active at 20 s"
+    c.restarting()  # a restarted simulation knows none of them
+    [again] = c.worker_line({"op": "snapshot", "data": data})
+    assert all("message_id" not in e for e in again.msg["base_pool"])

@@ -13,7 +13,12 @@ import { formatClock } from "../format.js";
 const MAX_ROWS = 15;
 const MAX_TRACKED = 50;
 
-/** @typedef {{op: string, kind: string, agent: string, what: string, messageId: string, steps: string[], note: string, sentMs: number}} Tracked */
+/**
+ * A command sent from this page: its steps before the pool (sent, queued, accepted or
+ * refused), then, per pool command it became (a recall of every agent becomes one per agent),
+ * the statuses the base heard.
+ * @typedef {{op: string, kind: string, agent: string, what: string, messageId: string, steps: string[], note: string, sentMs: number, inPool: Map<string, string[]>}} Tracked
+ */
 
 /** "goto to 4.0, 3.5 m" for a command's kind and parameters. @param {string} kind @param {any} params */
 function describe(kind, params) {
@@ -39,42 +44,50 @@ export function commandList() {
   /** @param {(t: Tracked) => boolean} test */
   const find = (test) => tracked.find(test);
 
-  /** Record a step of a command's life; announce it. @param {Tracked} t @param {string} step @param {string} [note] */
-  function step(t, step, note = "") {
-    if (t.steps[t.steps.length - 1] === step && (!note || note === t.note)) return;
-    if (t.steps[t.steps.length - 1] !== step) t.steps.push(step);
-    if (note) t.note = note;
-    changes.textContent = `${t.what} for ${t.agent}: ${step}${note ? ` (${note})` : ""}`;
+  /** The last of a list. @param {string[]} list */
+  const lastOf = (list) => list[list.length - 1];
+
+  /**
+   * Record a step of a command's life (of one of its pool commands, given `poolId`); announce it.
+   * @param {Tracked} t @param {string} step @param {{note?: string, poolId?: string, agent?: string}} [more]
+   */
+  function step(t, step, { note = "", poolId = "", agent = "" } = {}) {
+    let steps = t.steps;
+    if (poolId) {
+      steps = t.inPool.get(poolId) ?? [];
+      t.inPool.set(poolId, steps);
+    }
+    if (lastOf(steps) === step) return;
+    steps.push(step);
+    if (note && !poolId) t.note = note;
+    changes.textContent = `${t.what} for ${agent || t.agent}: ${step}${note ? ` (${note})` : ""}`;
   }
+
+  /** The status cell: the status, its note, and the steps so far. @param {string} status @param {string} note @param {string[]} steps */
+  const statusCell = (status, note, steps) => h("span", { class: `pool-${status}` }, status,
+    note ? h("span", { class: "hint block" }, note) : null,
+    steps.length ? h("span", { class: "hint block teamsim-steps" }, steps.join(" → ")) : null);
 
   function render() {
     /** @type {Map<string, Tracked>} */
     const byMessage = new Map(tracked.filter((t) => t.messageId).map((t) => [t.messageId, t]));
     const inPool = new Set(pool.map((c) => c.message_id).filter(Boolean));
     // sent from here and not in the pool yet (on the uplink, or refused): on top
-    const waiting = tracked.filter((t) => !inPool.has(t.messageId)).reverse().map((t) => ({
-      sortKey: Infinity,
-      cells: [
-        h("span", null, t.what, h("span", { class: "hint block" }, `sent at ${formatClock(t.sentMs)}`)),
-        t.agent,
-        h("span", { class: `pool-${t.steps[t.steps.length - 1].split(" ")[0]}` }, t.steps[t.steps.length - 1],
-          t.note ? h("span", { class: "hint block" }, t.note) : null,
-          h("span", { class: "hint block teamsim-steps" }, t.steps.join(" → "))),
-      ],
-    }));
+    const waiting = tracked.filter((t) => !inPool.has(t.messageId)).reverse().map((t) => [
+      h("span", null, t.what, h("span", { class: "hint block" }, `sent at ${formatClock(t.sentMs)}`)),
+      t.agent,
+      statusCell(lastOf(t.steps), t.note, t.steps),
+    ]);
     const listed = [...pool].sort((a, b) => b.created_s - a.created_s).map((c) => {
       const mine = c.message_id ? byMessage.get(c.message_id) : undefined;
-      return {
-        sortKey: c.created_s,
-        cells: [
-          h("span", null, describe(c.kind, c.params), h("span", { class: "hint block" }, `priority ${c.priority} · ${c.id}`)),
-          c.agent,
-          h("span", { class: `pool-${c.status}` }, c.status, c.note ? h("span", { class: "hint block" }, c.note) : null,
-            mine ? h("span", { class: "hint block teamsim-steps" }, mine.steps.join(" → ")) : null),
-        ],
-      };
+      const steps = mine ? [...mine.steps, ...(mine.inPool.get(c.id) ?? [])] : [];
+      return [
+        h("span", null, describe(c.kind, c.params), h("span", { class: "hint block" }, `priority ${c.priority} · ${c.id}`)),
+        c.agent,
+        statusCell(c.status, c.note, steps),
+      ];
     });
-    const rows = [...waiting, ...listed].slice(0, MAX_ROWS).map((r) => r.cells);
+    const rows = [...waiting, ...listed].slice(0, MAX_ROWS);
     replace(tableArea, table("Commands, newest first", ["Command", "Agent", "Status"], rows, "No commands yet."));
   }
 
@@ -87,7 +100,7 @@ export function commandList() {
     sent(op, msg) {
       const agent = msg.agent ?? (msg.kind === "recall" ? "every agent" : "");
       const what = msg.kind === "recall" ? "recall" : describe(msg.kind, msg);
-      tracked.push({ op, kind: msg.kind, agent, what, messageId: "", steps: ["sent"], note: "", sentMs: Date.now() });
+      tracked.push({ op, kind: msg.kind, agent, what, messageId: "", steps: ["sent"], note: "", sentMs: Date.now(), inPool: new Map() });
       if (tracked.length > MAX_TRACKED) tracked.shift();
       render();
     },
@@ -102,9 +115,9 @@ export function commandList() {
       if (status.msg === "queued" && status.message_id) {
         t.messageId = String(status.message_id);
         const due = Number(status.due);
-        step(t, "queued", Number.isFinite(due) ? `on the uplink, due ${formatClock(due * 1000)}` : "on the uplink");
+        step(t, "queued", { note: Number.isFinite(due) ? `on the uplink, due ${formatClock(due * 1000)}` : "on the uplink" });
       } else if (status.level === "error") {
-        step(t, "refused", String(status.msg));
+        step(t, "refused", { note: String(status.msg) });
       }
       render();
     },
@@ -113,15 +126,13 @@ export function commandList() {
       const t = event?.command_id ? find((x) => x.messageId === String(event.command_id)) : undefined;
       if (!t) return;
       if (event.kind === "refused") {
-        step(t, "refused", String(event.message ?? "").replace(/^command refused: /, ""));
+        step(t, "refused", { note: String(event.message ?? "").replace(/^command refused: /, "") });
       } else if (event.kind === "pool_changed") {
         const status = String(event.status || "pending");
-        if (status === "pending") step(t, "accepted", "in the base's pool");
-        else {
-          if (!t.steps.includes("accepted")) t.steps.push("accepted");
-          const note = /\((?<note>[^()]*)\) at [\d.]+ s$/.exec(String(event.message ?? ""))?.groups?.note ?? "";
-          step(t, status, note);
-        }
+        if (!t.steps.includes("accepted")) step(t, "accepted", { note: "in the base's pool" });
+        // "goto for ugv1 (2332323d4773): cancelled (why) at 75 s" (the host's words)
+        const said = /for (?<agent>\S+) \((?<id>\w+)\): \w+(?: \((?<note>.*)\))? at [\d.]+ s$/.exec(String(event.message ?? ""))?.groups;
+        if (status !== "pending" && said) step(t, status, { note: said.note ?? "", poolId: said.id, agent: said.agent });
       }
       render();
     },
@@ -133,7 +144,7 @@ export function commandList() {
         const mine = c.message_id ? find((x) => x.messageId === c.message_id) : undefined;
         if (mine) {
           if (!mine.steps.includes("accepted")) mine.steps.push("accepted");
-          if (c.status !== "pending") step(mine, c.status, c.note);
+          if (c.status !== "pending") step(mine, c.status, { note: c.note, poolId: c.id, agent: c.agent });
         } else if (!first && before !== c.status) {
           changes.textContent = `${describe(c.kind, c.params)} for ${c.agent}: ${c.status}${c.note ? ` (${c.note})` : ""}`;
         }
