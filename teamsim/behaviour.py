@@ -15,7 +15,7 @@ import math
 import numpy as np
 
 from teamsim.agent import Agent, move_along, passable, spend_energy, turn_toward
-from teamsim.building import UNKNOWN
+from teamsim.building import LOW, UNKNOWN, WALL
 from teamsim.commands import ACTIVE, CANCELLED, COMPLETE, Command, activate, finish, live_for
 from teamsim.comms import picture_link
 from teamsim.frontier import (
@@ -223,9 +223,7 @@ def _goto_beyond_the_map(
         target = _frontier_toward(w, agent, goal, reach, way["given_up"])
         way.update(target=target, looks=0)
         if target is None:
-            wall = not _open_or_unknown(known, agent.mobility)[goal]
-            why = "it is a wall" if wall else "known walls close every way to it"
-            _finish(w, agent, cmd, CANCELLED, f"goal not reachable: {why}")
+            _finish(w, agent, cmd, CANCELLED, f"goal not reachable: {_why_not(agent, goal)}")
             return
     state = navigate(w, agent, target, dt)
     if agent.memo.get("moved"):
@@ -235,6 +233,18 @@ def _goto_beyond_the_map(
         way["target"] = None
     if w.time_s - way["since"] > GOTO_PATIENCE_S:
         _finish(w, agent, cmd, CANCELLED, "goal not reachable: no way found beyond the map")
+
+
+def _why_not(agent: Agent, goal: tuple[int, int]) -> str:
+    code = agent.occ.data[goal]
+    drone = agent.mobility != "ground"
+    if code == WALL:
+        return "it is a wall"
+    if code == LOW and drone:
+        return "it is a low passage, which a drone cannot fly through"
+    if drone:
+        return "known walls and low passages (no way for a drone) close every way to it"
+    return "known walls close every way to it"
 
 
 def _open_or_unknown(known: np.ndarray, mobility: str) -> np.ndarray:

@@ -91,3 +91,19 @@ def test_a_goto_off_the_floor_is_refused_naming_the_field() -> None:
         sim.add_base_command("goto", agent="ugv1", x=width * 10.0, y=1.0)
     with pytest.raises(ValueError, match=r"^y: "):
         sim.add_base_command("goto", agent="ugv1", x=1.0, y=-math.inf)
+
+
+def test_a_drones_goto_where_only_low_passages_lead_is_cancelled_saying_so() -> None:
+    """Case 3, seed 1, two minutes in: the drone knows the room at (0.6, 10.1) m, which only
+    a ground rover can reach (through a low passage); the drone says so at once."""
+    sim = Simulation(load_config("3"), 1)
+    sim.run(until_s=120.0)
+    drone = next(a for a in sim.world.agents if a.kind == "uav")
+    cid = sim.add_base_command("goto", agent=drone.name, x=0.6, y=10.1)[0]
+    sim.run(until_s=180.0)
+    command = sim.world.base.pool.data[cid]
+    assert command.status == "cancelled"
+    assert command.note == (
+        "goal not reachable: known walls and low passages (no way for a drone) close every way"
+        " to it"
+    )
