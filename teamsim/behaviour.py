@@ -107,13 +107,21 @@ def explore(w: World, agent: Agent, cmd: Command, dt: float, imaging: bool) -> N
     nav = agent.nav
     listed = list(nav.blacklist)  # the goals given up before this tick
     goal = agent.memo.get("goal")
-    valid = goal is not None and _is_frontier(w, agent, imaging, listed, goal)
+    # a goal stays valid by the grid it was chosen on (see ``_mapping_first``)
+    on_images = imaging and not agent.memo.get("goal_on_grid")
+    valid = goal is not None and _is_frontier(w, agent, on_images, listed, goal)
     stalled = goal is not None and w.time_s - nav.progress_s > ex.stall_timeout_s
     if stalled and goal is not None:
         nav.blacklist.append(goal)
     recent = bool(nav.path) and w.time_s - nav.chosen_s < ex.replan_interval_s
     if stalled or not (valid or recent):
-        goal = _select(w, agent, frontier_mask(w, agent, imaging, listed), cmd.kind)
+        goal, on_grid = None, False
+        if imaging and _mapping_first(w, agent):
+            goal = _select(w, agent, frontier_mask(w, agent, False, listed), cmd.kind)
+            on_grid = goal is not None
+        if goal is None:
+            goal = _select(w, agent, frontier_mask(w, agent, imaging, listed), cmd.kind)
+        agent.memo["goal_on_grid"] = on_grid
         if goal is None:
             _finish(w, agent, cmd, COMPLETE, "no frontier left")
             return
@@ -133,6 +141,33 @@ def explore(w: World, agent: Agent, cmd: Command, dt: float, imaging: bool) -> N
         if looks > 4:
             nav.blacklist.append(goal)
             agent.memo["looks"] = 0
+
+
+def _mapping_first(w: World, agent: Agent) -> bool:
+    """Does this imaging rover take unknown floor before floor it knows but has not yet
+    pictured?
+
+    Section 2.4.2: "The first priority of exploration is to develop the occupancy grid
+    [...] The fastest agents are initially dedicated to this task", and once it is known
+    they "collect images themselves (if possible)". With no faster agent on the team (no
+    drone: cases 1 and 2) the rovers are the fastest, so they map first, camera on. Until
+    the floor the rover knows covers ``complete_fraction`` of A, the table's rule for a
+    complete grid (the wall cells along the floor's edge come long after the floor).
+    Cached per map revision: asked at every replan."""
+    if not w.config.exploration.grid_first_when_fastest:
+        return False
+    memo = agent.memo.get("mapping_first")
+    if memo is None or memo[0] != agent.occ.id:
+        kinds = w.config.kinds
+        mine = agent.spec.locomotion.speed_mps
+        faster = any(
+            kinds[st["kind"]].locomotion.speed_mps > mine for st in agent.status.data.values()
+        )
+        known = int(passable(agent.occ.data, "ground").sum())
+        grid_done = known >= w.config.complete_fraction * w.search_area_cells
+        memo = (agent.occ.id, not faster and not grid_done)
+        agent.memo["mapping_first"] = memo
+    return bool(memo[1])
 
 
 def _select(w: World, agent: Agent, mask: np.ndarray, kind: str) -> tuple[int, int] | None:

@@ -148,6 +148,12 @@ class Exploration:
     stall_timeout_s: float
     blacklist_radius_m: float
     skip_others: bool = True  # leave a frontier to an agent that reaches it more cheaply
+    # section 2.4.2 read literally: the fastest agents map first, so a rover with no faster
+    # teammate takes unknown floor before known floor not yet pictured (off: see docs)
+    grid_first_when_fastest: bool = False
+    # eq. 2.3's theta toward the point this far along the planned path; 0 (the default):
+    # toward the goal's straight bearing (the other reading; see docs)
+    heading_reach_m: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -136,6 +136,46 @@ def heading_change(pose: Pose, goal: tuple[int, int]) -> float:
     return abs(wrap_angle(bearing - pose.heading))
 
 
+def waypoints(field: np.ndarray, goals: list[tuple[int, int]], reach: float) -> np.ndarray:
+    """For each goal, the cell where its planned path (steepest descent on ``field``, the
+    distance [cells] from the agent) is ``reach`` cells from the agent: where the agent
+    heads first to move toward the goal (cells (K, 2); a goal nearer than that: itself)."""
+    h, w = field.shape
+    padded = np.pad(field, 1, constant_values=np.inf)
+    best = field.copy()
+    parent = np.arange(h * w).reshape(h, w)
+    rows, cols = np.mgrid[0:h, 0:w]
+    for dr in (-1, 0, 1):
+        for dc in (-1, 0, 1):
+            if not (dr or dc):
+                continue
+            near = padded[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w]
+            better = near < best
+            best = np.where(better, near, best)
+            parent = np.where(better, (rows + dr) * w + (cols + dc), parent)
+    flat_field, flat_parent = field.ravel(), parent.ravel()
+    cur = np.array([r * w + c for r, c in goals], dtype=np.int64)
+    for _ in range(h * w):
+        far = flat_field[cur] > reach
+        step = flat_parent[cur]
+        if not np.any(far & (step != cur)):
+            break
+        cur = np.where(far, step, cur)
+    return np.stack([cur // w, cur % w], axis=1)
+
+
+def path_heading_changes(
+    pose: Pose, field: np.ndarray, goals: list[tuple[int, int]], reach: float
+) -> list[float]:
+    """|dtheta| [rad] to move toward each goal along its planned path: the turn to face the
+    path's point ``reach`` cells on (section 2.4.5: theta, like d, comes from the known
+    grid, which is why both "may not be accurate")."""
+    if not goals:
+        return []
+    points = waypoints(field, goals, reach)
+    return [heading_change(pose, (int(r), int(c))) for r, c in points]
+
+
 DistanceFn = Callable[[Pose], np.ndarray]
 
 
@@ -153,15 +193,21 @@ def choose(
     a function giving its distance field (called lazily, only when needed). If every goal
     is someone else's, the cheapest of all is taken: the paths diverge again later.
     """
-    scored = []
-    for f in candidates:
-        d = my_field[f.goal]
-        if np.isfinite(d):
-            scored.append(
-                (cost(weights, d * res_m, f.length_m, heading_change(me, f.goal)), f.goal, f)
-            )
-    if not scored:
+    reach = weights.heading_reach_m / res_m
+
+    def turns(pose: Pose, field: np.ndarray, goals: list[tuple[int, int]]) -> list[float]:
+        if weights.heading_reach_m > 0:
+            return path_heading_changes(pose, field, goals, reach)
+        return [heading_change(pose, g) for g in goals]
+
+    reachable = [f for f in candidates if np.isfinite(my_field[f.goal])]
+    if not reachable:
         return None
+    my_turns = turns(me, my_field, [f.goal for f in reachable])
+    scored = [
+        (cost(weights, my_field[f.goal] * res_m, f.length_m, t), f.goal, f)
+        for f, t in zip(reachable, my_turns, strict=True)
+    ]
     scored.sort(key=lambda t: (t[0], t[1]))
     fields: dict[int, np.ndarray] = {}
     for mine, _, f in scored:
@@ -171,7 +217,8 @@ def choose(
                 fields[k] = field_of(pose)
             d = fields[k][f.goal]
             if np.isfinite(d):
-                theirs = cost(weights, d * res_m, f.length_m, heading_change(pose, f.goal))
+                turn = turns(pose, fields[k], [f.goal])[0]
+                theirs = cost(weights, d * res_m, f.length_m, turn)
                 if theirs < mine:
                     taken = True
                     break

@@ -167,6 +167,18 @@ SOURCES: dict[str, tuple[str, str]] = {
     "exploration.replan_interval_s": (INVENTED, "re-choose a goal every 2 s"),
     "exploration.stall_timeout_s": (INVENTED, "give a goal up after 40 s without progress"),
     "exploration.blacklist_radius_m": (INVENTED, "cells near a given-up goal given up too"),
+    "exploration.grid_first_when_fastest": (
+        INVENTED,
+        "off: section 2.4.2's 'the fastest agents are initially dedicated' to the grid, read "
+        "for rovers with no drone, was measured (10 seeds, docs): case 1 grid +40% -> +15%, "
+        "but case 2 then images before case 3 on 7 of 10 seeds",
+    ),
+    "exploration.heading_reach_m": (
+        INVENTED,
+        "0: eq. 2.3's theta as the turn to the goal's straight bearing; theta along the "
+        "planned path (1 m or 3 m on) was measured (10 seeds, docs): every case 17-44% "
+        "faster than table 2.6 on this floor, which would need re-deriving",
+    ),
     "cloud.uplink_mbps": (INVENTED, "the base's uplink is not the limit (section 2.4.4)"),
     "cloud.block_mb": (PAPER, "section 2.5: 50 MB blocks"),
     "cloud.block_process_s": (PAPER, "section 2.5: about 300 s per block"),

@@ -83,20 +83,38 @@ def _interval(ci: list[float] | None) -> str:
     return "" if ci is None else f" [{ci[0]:.0f}, {ci[1]:.0f}]"
 
 
+# issue 14's targets: each cell's mean within 25 % of the paper's (goal 15 %); each
+# column's order case 3 < 2 < 1 on at least 8 of 10 seeds (goal: all)
+CELL_TARGET, CELL_GOAL, ORDER_SHARE = 0.25, 0.15, 0.8
+
+
+def _cell_mark(ours: float | None, paper: float) -> str:
+    if ours is None:
+        return "MISSES (never reached)"
+    off = ours / paper - 1
+    if abs(off) > CELL_TARGET:
+        return f"{100 * off:+.0f}%  MISSES target 25%"
+    return f"{100 * off:+.0f}%  ok" + (", goal 15% met" if abs(off) <= CELL_GOAL else "")
+
+
 def print_table(obj: dict[str, Any]) -> None:
     n = obj["runs"]
     print(f"table 2.6: mean of {n} seeds [95% interval] beside the paper's (s; - = never)")
+    print(f"  {'':<18}{'ours':>24}   {'paper':>11}   off, target +-25% (goal 15%)")
     for c, row in obj["cases"].items():
         print(f"case {c}")
         for col, head in zip(COLUMNS, HEADERS, strict=True):
             ours = _num(row[col]) + _interval(row[col + "_ci95"])
-            print(f"  {head:<18}{ours:>24}   paper {PAPER[c][col]:>5}")
+            mark = _cell_mark(row[col], PAPER[c][col])
+            print(f"  {head:<18}{ours:>24}   paper {PAPER[c][col]:>5}   {mark}")
         blocks = _num(row[BLOCKS]) + _interval(row[BLOCKS + "_ci95"])
         print(f"  {'3D map, blocks*':<18}{blocks:>24}   (our cloud model, not the paper's)")
-    print("order case 3 < 2 < 1, seeds holding it:")
+    need = -(-int(ORDER_SHARE * 10) * n // 10)
+    print(f"order case 3 < 2 < 1, seeds holding it (target {need} of {n}, goal {n}):")
     for col, head in zip(COLUMNS, HEADERS, strict=True):
         o = obj["orders"][col]
-        print(f"  {head:<18}{o['held']:>3} of {o['of']}")
+        mark = "MISSES" if o["held"] < need else "ok" + (", goal met" if o["held"] == n else "")
+        print(f"  {head:<18}{o['held']:>3} of {o['of']}   {mark}")
     print("* 50 MB blocks, 300 s each, 50 instances (section 2.5); the table's column uses")
     print("  the paper's rule instead: first pictures at the cloud + 1000 s.")
 

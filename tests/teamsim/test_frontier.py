@@ -17,7 +17,9 @@ from teamsim.frontier import (
     frontiers,
     imaging_frontier,
     occupancy_frontier,
+    path_heading_changes,
     split,
+    waypoints,
 )
 from teamsim.planner import distance_field
 
@@ -102,3 +104,41 @@ def test_unreachable_frontiers_are_not_chosen() -> None:
     known = grid(["..#..", "..#.."])
     field = distance_field(known == FREE, (0, 0))
     assert choose([Frontier((0, 4), 1, 0.25)], Pose((0, 0), 0.0), field, [], WEIGHTS, 0.25) is None
+
+
+def test_the_path_reading_of_theta_turns_toward_where_the_planned_path_goes() -> None:
+    """Eq. 2.3's theta read along the planned path (``heading_reach_m`` > 0): a goal
+    straight ahead behind a wall is reached by going round it, so the turn is large."""
+    known = grid([
+        ".......",
+        ".......",
+        "...#...",
+        "...#...",
+        "...#...",
+    ])  # fmt: skip
+    field = distance_field(known == FREE, (4, 0))
+    me = Pose((4, 0), 0.0)  # facing +x (along the row), the wall between it and the goal
+    goal = (4, 6)
+    (point,) = waypoints(field, [goal], 2.0)
+    assert field[tuple(point)] <= 2.0 and point[0] < 4, "the path's first cells go round"
+    (turn,) = path_heading_changes(me, field, [goal], 2.0)
+    assert turn > math.radians(30)
+    near = (4, 1)  # nearer than the reach: the turn is to the goal itself
+    assert path_heading_changes(me, field, [near], 2.0) == [0.0]
+
+
+def test_the_path_reading_changes_the_choice_the_bearing_reading_makes() -> None:
+    known = grid([
+        ".......",
+        "..#....",
+        "..#....",
+        "..#....",
+        "..#....",
+    ])  # fmt: skip
+    field = distance_field(known == FREE, (4, 0))
+    me = Pose((4, 0), 0.0)
+    behind_wall, up = Frontier((4, 6), 1, 0.25), Frontier((2, 1), 1, 0.25)
+    bearing = choose([behind_wall, up], me, field, [], WEIGHTS, 0.25)
+    assert bearing == behind_wall, "straight ahead by bearing, though a wall is in the way"
+    path_weights = Exploration(1.0, 0.0, 100.0, 2.0, 4, 2.0, 40.0, 0.5, heading_reach_m=1.0)
+    assert choose([behind_wall, up], me, field, [], path_weights, 0.25) == up

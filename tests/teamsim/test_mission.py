@@ -176,3 +176,19 @@ def test_optical_beams_send_at_once_while_the_radios_take_turns(small: dict) -> 
     assert np.count_nonzero(w.rates["optical"]) >= 2
     assert list(w.shares["optical"]) == [1.0] * len(w.agents)
     assert list(w.shares["uhf"]) == pytest.approx([1 / len(w.agents)] * len(w.agents))
+
+
+def test_mapping_first_only_for_rovers_with_no_faster_teammate(small: dict) -> None:
+    """Section 2.4.2's "the fastest agents" map first (``grid_first_when_fastest``, off by
+    default): with no drone a rover takes unknown floor first; beside a drone it images."""
+    from teamsim.behaviour import _mapping_first
+
+    small["exploration"] = {"grid_first_when_fastest": True}
+    for case, expect in (("2", True), ("3", False)):
+        sim = Simulation(load_config(case, overrides=small), seed=1)
+        sim.run(5.0)
+        assert _mapping_first(sim.world, sim.world.by_name["ugv1"]) is expect, case
+    sim = Simulation(load_config("2", overrides=small), seed=1)
+    sim.run()  # once its grid is complete a rover images what is left
+    assert not _mapping_first(sim.world, sim.world.by_name["ugv1"])
+    assert sim.result()["end_reason"] == "3D map complete"
