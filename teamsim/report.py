@@ -7,6 +7,7 @@ Missions run in worker processes; each (config, case, seed) is simulated once pe
 from __future__ import annotations
 
 import json
+import math
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -133,6 +134,19 @@ def verdict(expect: str, diffs: list[float], completed: int, runs: int) -> str:
     return "not resolved at this N"
 
 
+def seeds_needed(diffs: list[float]) -> int | None:
+    """About how many paired seeds would make the interval of the mean difference exclude
+    zero, if the mean and spread stay as measured: (1.96 sd / |mean|)^2. None without a
+    spread or with a mean of zero."""
+    if len(diffs) < 2:
+        return None
+    mean = math.fsum(diffs) / len(diffs)
+    sd = math.sqrt(math.fsum((d - mean) ** 2 for d in diffs) / (len(diffs) - 1))
+    if mean == 0 or sd == 0:
+        return None
+    return math.ceil((1.96 * sd / abs(mean)) ** 2)
+
+
 def ablations(runs: int, case: str, workers: int, data: dict[str, Any]) -> dict[str, Any]:
     """Each variant over seeds 1..runs: its columns, and the difference from the baseline
     (paired by seed) in the column its claim speaks of, with the verdict."""
@@ -153,6 +167,7 @@ def ablations(runs: int, case: str, workers: int, data: dict[str, Any]) -> dict[
             diffs = [a - b for a, b in pairs if a is not None and b is not None]
             completed = sum(r["metrics"]["map_3d_complete_s"] is not None for r in mine)
             mean, lo, hi = mean_ci(diffs) if diffs else (None, None, None)
+            row["seeds_needed"] = seeds_needed(diffs)
             row.update(
                 claim=v.claim, section=v.section, metric=v.metric, expect=v.expect,
                 diff_s=mean, diff_ci95=None if lo is None else [lo, hi],
@@ -180,3 +195,6 @@ def print_ablations(obj: dict[str, Any]) -> None:
             f"{row['paired_runs']} paired runs; completed {row['completed']} of {n}; "
             f"expect {row['expect']} -> {row['verdict'].upper()}"
         )
+        need = row.get("seeds_needed")
+        if row["verdict"] == "not resolved at this N" and need is not None:
+            print(f"    at this mean and spread, about {need} paired seeds would resolve it")

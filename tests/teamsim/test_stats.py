@@ -41,3 +41,13 @@ def test_a_verdict_needs_an_interval_that_excludes_zero() -> None:
     assert verdict("later", [10.0], 1, 1) == "not resolved at this N"
     assert verdict("completes", [], 3, 3) == "holds"
     assert verdict("completes", [], 2, 3) == "does not hold"
+
+
+def test_the_seeds_a_claim_would_need_follow_its_mean_and_spread() -> None:
+    from teamsim.report import seeds_needed
+
+    # mean 10, sd 20: (1.96 * 20 / 10)^2 = 15.4, so 16 seeds
+    diffs = [-10.0, 30.0, -10.0, 30.0, 10.0]
+    assert seeds_needed(diffs) == 16
+    assert seeds_needed([5.0, -5.0]) is None, "a mean of zero is never resolved"
+    assert seeds_needed([5.0]) is None and seeds_needed([3.0, 3.0]) is None
