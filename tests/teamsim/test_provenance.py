@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -41,3 +42,13 @@ def test_the_table_2_5_values_are_the_defaults() -> None:
     assert (ugv.ranger.range_m, ugv.camera.range_m, uav.ranger.range_m) == (1.0, 1.0, 5.0)
     assert ugv.camera.fov_rad == pytest.approx(math.pi / 4)
     assert ugv.ranger.fov_rad == pytest.approx(math.pi / 2) == uav.ranger.fov_rad
+
+
+def test_the_docs_list_every_parameter_with_its_source() -> None:
+    """docs/teamsim.md carries the provenance table (``teamsim params``), row for row."""
+    docs = (Path(__file__).resolve().parents[2] / "docs" / "teamsim.md").read_text()
+    for row in provenance(default_dict()):
+        line = f"| `{row['parameter']}` |"
+        assert line in docs, f"{row['parameter']} missing from docs/teamsim.md"
+        mine = next(ln for ln in docs.splitlines() if ln.startswith(line))
+        assert f"| {row['source']} |" in mine, f"{row['parameter']}: source differs"
