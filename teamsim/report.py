@@ -101,7 +101,7 @@ def _cell_mark(ours: float | None, paper: float) -> str:
 def print_table(obj: dict[str, Any]) -> None:
     n = obj["runs"]
     print(f"table 2.6: mean of {n} seeds [95% interval] beside the paper's (s; - = never)")
-    print(f"  {'':<18}{'ours':>24}   {'paper':>11}   off, target +-25% (goal 15%)")
+    print(f"  {'':<18}{'ours':>24}   {'paper':>11}   off, target 25% (goal 15%)")
     for c, row in obj["cases"].items():
         print(f"case {c}")
         for col, head in zip(COLUMNS, HEADERS, strict=True):
@@ -110,6 +110,14 @@ def print_table(obj: dict[str, Any]) -> None:
             print(f"  {head:<18}{ours:>24}   paper {PAPER[c][col]:>5}   {mark}")
         blocks = _num(row[BLOCKS]) + _interval(row[BLOCKS + "_ci95"])
         print(f"  {'3D map, blocks*':<18}{blocks:>24}   (our cloud model, not the paper's)")
+    offs = [
+        abs(row[col] / PAPER[c][col] - 1) if row[col] is not None else math.inf
+        for c, row in obj["cases"].items()
+        for col in COLUMNS
+    ]
+    within = sum(o <= CELL_TARGET for o in offs)
+    print(f"cells within 25% of the paper's: {within} of {len(offs)} (target {len(offs)}); "
+          f"within 15%: {sum(o <= CELL_GOAL for o in offs)} (goal {len(offs)})")  # fmt: skip
     need = -(-int(ORDER_SHARE * 10) * n // 10)
     print(f"order case 3 < 2 < 1, seeds holding it (target {need} of {n}, goal {n}):")
     for col, head in zip(COLUMNS, HEADERS, strict=True):

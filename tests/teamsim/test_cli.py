@@ -52,7 +52,8 @@ def test_table_json_has_the_issues_shape_and_the_print_its_intervals(
     assert main(["table", "--runs", "2", "--config", str(tiny_file)]) == 0
     out = capsys.readouterr().out
     assert "95% interval" in out and "seeds holding it" in out
-    assert "target +-25% (goal 15%)" in out and "(target 2 of 2, goal 2)" in out
+    assert "target 25% (goal 15%)" in out and "(target 2 of 2, goal 2)" in out
+    assert "cells within 25% of the paper's:" in out
     assert "%  ok" in out or "MISSES target 25%" in out, "each cell's distance and verdict"
     assert "3D map, blocks*" in out and "paper's rule" in out
 
