@@ -7,6 +7,7 @@ Missions run in worker processes; each (config, case, seed) is simulated once pe
 from __future__ import annotations
 
 import json
+import math
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -83,20 +84,46 @@ def _interval(ci: list[float] | None) -> str:
     return "" if ci is None else f" [{ci[0]:.0f}, {ci[1]:.0f}]"
 
 
+# issue 14's targets: each cell's mean within 25 % of the paper's (goal 15 %); each
+# column's order case 3 < 2 < 1 on at least 8 of 10 seeds (goal: all)
+CELL_TARGET, CELL_GOAL, ORDER_SHARE = 0.25, 0.15, 0.8
+
+
+def _cell_mark(ours: float | None, paper: float) -> str:
+    if ours is None:
+        return "MISSES (never reached)"
+    off = ours / paper - 1
+    if abs(off) > CELL_TARGET:
+        return f"{100 * off:+.0f}%  MISSES target 25%"
+    return f"{100 * off:+.0f}%  ok" + (", goal 15% met" if abs(off) <= CELL_GOAL else "")
+
+
 def print_table(obj: dict[str, Any]) -> None:
     n = obj["runs"]
     print(f"table 2.6: mean of {n} seeds [95% interval] beside the paper's (s; - = never)")
+    print(f"  {'':<18}{'ours':>24}   {'paper':>11}   off, target 25% (goal 15%)")
     for c, row in obj["cases"].items():
         print(f"case {c}")
         for col, head in zip(COLUMNS, HEADERS, strict=True):
             ours = _num(row[col]) + _interval(row[col + "_ci95"])
-            print(f"  {head:<18}{ours:>24}   paper {PAPER[c][col]:>5}")
+            mark = _cell_mark(row[col], PAPER[c][col])
+            print(f"  {head:<18}{ours:>24}   paper {PAPER[c][col]:>5}   {mark}")
         blocks = _num(row[BLOCKS]) + _interval(row[BLOCKS + "_ci95"])
         print(f"  {'3D map, blocks*':<18}{blocks:>24}   (our cloud model, not the paper's)")
-    print("order case 3 < 2 < 1, seeds holding it:")
+    offs = [
+        abs(row[col] / PAPER[c][col] - 1) if row[col] is not None else math.inf
+        for c, row in obj["cases"].items()
+        for col in COLUMNS
+    ]
+    within = sum(o <= CELL_TARGET for o in offs)
+    print(f"cells within 25% of the paper's: {within} of {len(offs)} (target {len(offs)}); "
+          f"within 15%: {sum(o <= CELL_GOAL for o in offs)} (goal {len(offs)})")  # fmt: skip
+    need = -(-int(ORDER_SHARE * 10) * n // 10)
+    print(f"order case 3 < 2 < 1, seeds holding it (target {need} of {n}, goal {n}):")
     for col, head in zip(COLUMNS, HEADERS, strict=True):
         o = obj["orders"][col]
-        print(f"  {head:<18}{o['held']:>3} of {o['of']}")
+        mark = "MISSES" if o["held"] < need else "ok" + (", goal met" if o["held"] == n else "")
+        print(f"  {head:<18}{o['held']:>3} of {o['of']}   {mark}")
     print("* 50 MB blocks, 300 s each, 50 instances (section 2.5); the table's column uses")
     print("  the paper's rule instead: first pictures at the cloud + 1000 s.")
 
@@ -113,6 +140,19 @@ def verdict(expect: str, diffs: list[float], completed: int, runs: int) -> str:
     if hi < 0:
         return "does not hold"
     return "not resolved at this N"
+
+
+def seeds_needed(diffs: list[float]) -> int | None:
+    """About how many paired seeds would make the interval of the mean difference exclude
+    zero, if the mean and spread stay as measured: (1.96 sd / |mean|)^2. None without a
+    spread or with a mean of zero."""
+    if len(diffs) < 2:
+        return None
+    mean = math.fsum(diffs) / len(diffs)
+    sd = math.sqrt(math.fsum((d - mean) ** 2 for d in diffs) / (len(diffs) - 1))
+    if mean == 0 or sd == 0:
+        return None
+    return math.ceil((1.96 * sd / abs(mean)) ** 2)
 
 
 def ablations(runs: int, case: str, workers: int, data: dict[str, Any]) -> dict[str, Any]:
@@ -135,6 +175,7 @@ def ablations(runs: int, case: str, workers: int, data: dict[str, Any]) -> dict[
             diffs = [a - b for a, b in pairs if a is not None and b is not None]
             completed = sum(r["metrics"]["map_3d_complete_s"] is not None for r in mine)
             mean, lo, hi = mean_ci(diffs) if diffs else (None, None, None)
+            row["seeds_needed"] = seeds_needed(diffs)
             row.update(
                 claim=v.claim, section=v.section, metric=v.metric, expect=v.expect,
                 diff_s=mean, diff_ci95=None if lo is None else [lo, hi],
@@ -162,3 +203,6 @@ def print_ablations(obj: dict[str, Any]) -> None:
             f"{row['paired_runs']} paired runs; completed {row['completed']} of {n}; "
             f"expect {row['expect']} -> {row['verdict'].upper()}"
         )
+        need = row.get("seeds_needed")
+        if row["verdict"] == "not resolved at this N" and need is not None:
+            print(f"    at this mean and spread, about {need} paired seeds would resolve it")
