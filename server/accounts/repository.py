@@ -8,6 +8,7 @@ from sqlalchemy import bindparam, delete, func, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, School, User
+from server.core.pagination import fetch_page
 
 
 async def get_user(session: AsyncSession, user_id: int) -> User | None:
@@ -26,9 +27,7 @@ async def list_users(
         query = query.where(User.school_id == school_id)
     if only_id is not None:
         query = query.where(User.id == only_id)
-    total = await session.scalar(select(func.count()).select_from(query.subquery()))
-    rows = await session.scalars(query.order_by(User.id).offset(offset).limit(limit))
-    return list(rows), int(total or 0)
+    return await fetch_page(session, query.order_by(User.id), offset=offset, limit=limit)
 
 
 async def get_school(session: AsyncSession, school_id: int) -> School | None:
@@ -45,9 +44,7 @@ async def list_schools(
     query = select(School)
     if only_id is not None:
         query = query.where(School.id == only_id)
-    total = await session.scalar(select(func.count()).select_from(query.subquery()))
-    rows = await session.scalars(query.order_by(School.id).offset(offset).limit(limit))
-    return list(rows), int(total or 0)
+    return await fetch_page(session, query.order_by(School.id), offset=offset, limit=limit)
 
 
 # a credential and its user, looked up by every authenticated request (in its own session):

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from collections.abc import Collection
 
-from sqlalchemy import ColumnElement, Select, func, or_, select
+from sqlalchemy import ColumnElement, Select, or_, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import School, User
 from server.classes.models import ClassMember, SchoolClass
+from server.core.pagination import fetch_page
 
 
 async def get_class(session: AsyncSession, class_id: int) -> SchoolClass | None:
@@ -46,9 +47,7 @@ async def list_classes(
         query = query.where(SchoolClass.school_id == school_id)
     if member_id is not None:
         query = query.where(SchoolClass.id.in_(member_class_ids(member_id)))
-    total = await session.scalar(select(func.count()).select_from(query.subquery()))
-    rows = await session.scalars(query.order_by(SchoolClass.id).offset(offset).limit(limit))
-    return list(rows), int(total or 0)
+    return await fetch_page(session, query.order_by(SchoolClass.id), offset=offset, limit=limit)
 
 
 async def get_membership(session: AsyncSession, class_id: int, user_id: int) -> ClassMember | None:
@@ -67,11 +66,10 @@ async def list_members(
         .join(User, User.id == ClassMember.user_id)
         .where(ClassMember.class_id == class_id)
     )
-    total = await session.scalar(
-        select(func.count()).select_from(ClassMember).where(ClassMember.class_id == class_id)
+    rows, total = await fetch_page(
+        session, query.order_by(User.id), offset=offset, limit=limit, scalars=False
     )
-    rows = await session.execute(query.order_by(User.id).offset(offset).limit(limit))
-    return [(member, user) for member, user in rows], int(total or 0)
+    return [(member, user) for member, user in rows], total
 
 
 async def list_observable_classes(
@@ -95,8 +93,5 @@ async def list_observable_classes(
         )
     if ids is not None:
         query = query.where(SchoolClass.id.in_(ids))
-    total = await session.scalar(select(func.count()).select_from(query.subquery()))
-    rows = await session.execute(
-        query.order_by(School.name, SchoolClass.name, SchoolClass.id).offset(offset).limit(limit)
-    )
-    return [tuple(row) for row in rows.all()], int(total or 0)  # type: ignore[misc]
+    ordered = query.order_by(School.name, SchoolClass.name, SchoolClass.id)
+    return await fetch_page(session, ordered, offset=offset, limit=limit, scalars=False)

@@ -7,6 +7,7 @@ from collections.abc import Iterable
 from sqlalchemy import func, select, update
 from sqlalchemy.ext.asyncio import AsyncSession
 
+from server.core.pagination import fetch_page
 from server.link.models import LinkMessage, MessageStatus
 from server.link.topics import Direction
 from server.runs.models import Run, RunStatus
@@ -50,11 +51,8 @@ async def list_messages(
     query = select(LinkMessage).where(LinkMessage.run_id == run_id)
     if direction is not None:
         query = query.where(LinkMessage.direction == direction)
-    total = await session.scalar(select(func.count()).select_from(query.subquery()))
-    rows = await session.scalars(
-        query.order_by(LinkMessage.sent_at, LinkMessage.id).offset(offset).limit(limit)
-    )
-    return list(rows), int(total or 0)
+    ordered = query.order_by(LinkMessage.sent_at, LinkMessage.id)
+    return await fetch_page(session, ordered, offset=offset, limit=limit)
 
 
 async def active_run_ids(session: AsyncSession) -> list[int]:

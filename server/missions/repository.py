@@ -12,6 +12,7 @@ from sqlalchemy.orm import selectinload
 from server.accounts.models import Role, User
 from server.classes.models import ClassMember
 from server.classes.repository import member_class_ids
+from server.core.pagination import implied_total
 from server.missions.models import Mission, MissionClass
 
 
@@ -63,7 +64,7 @@ LIST_TABLES = frozenset(
 def _page_of_missions(role: Role) -> Select[Any]:
     table = Mission.__table__
     return (
-        select(table, func.count().over().label("total_count"))
+        select(table)
         .where(visible_missions(role))
         .order_by(table.c.id)
         .offset(bindparam("offset", type_=Integer))
@@ -89,8 +90,10 @@ async def list_missions(
     """One page of the missions `actor` sees, as plain rows (the columns of `missions` plus
     `class_ids` and `observer_class_ids`), and how many there are in all.
 
-    The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects, and
-    takes the total from a window count in the page's own query: two queries in all."""
+    The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects: two
+    statements (the page, its class links), a third (a count) only for a full page. (A
+    window count in the page's query made SQLite sort every row it kept: it cost more than
+    the page.)"""
     who = {ACTOR_ID.key: actor.id, SCHOOL_ID.key: actor.school_id}
     page = await session.execute(
         _page_of_missions(actor.role), {**who, "offset": offset, "limit": limit}
@@ -98,16 +101,16 @@ async def list_missions(
     columns = list(page.keys())
     # not Row._asdict(), which builds a mapping view of each row first
     rows = [dict(zip(columns, row, strict=True)) for row in page]
+    total = implied_total(offset, limit, len(rows))
+    if total is None:
+        total = int(await session.scalar(_count_of_missions(actor.role), who) or 0)
     if not rows:
-        total = await session.scalar(_count_of_missions(actor.role), who) if offset else 0
-        return [], int(total or 0)
-    total = int(rows[0]["total_count"])
+        return [], total
     links = await session.execute(_CLASS_LINKS, {"mission_ids": [row["id"] for row in rows]})
     by_mission: dict[int, tuple[list[int], list[int]]] = {row["id"]: ([], []) for row in rows}
     for mission_id, class_id, observer in links:
         by_mission[mission_id][1 if observer else 0].append(class_id)
     for row in rows:
-        del row["total_count"]
         row["class_ids"], row["observer_class_ids"] = by_mission[row["id"]]
     return rows, total
 

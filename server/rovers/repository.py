@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from sqlalchemy import func, select
+from sqlalchemy import select
 from sqlalchemy.ext.asyncio import AsyncSession
 
+from server.core.pagination import fetch_page
 from server.rovers.models import Rover
 
 
@@ -35,6 +36,4 @@ async def list_rovers(
         query = query.where(Rover.school_id == school_id)
     if owner_id is not None:
         query = query.where(Rover.owner_id == owner_id)
-    total = await session.scalar(select(func.count()).select_from(query.subquery()))
-    rows = await session.scalars(query.order_by(Rover.id).offset(offset).limit(limit))
-    return list(rows), int(total or 0)
+    return await fetch_page(session, query.order_by(Rover.id), offset=offset, limit=limit)

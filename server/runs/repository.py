@@ -9,6 +9,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import joinedload
 
 from server.accounts.models import Role, User
+from server.core.pagination import fetch_page
 from server.link.models import LinkMessage
 from server.missions.models import Mission
 from server.missions.repository import linked_mission_ids
@@ -69,9 +70,7 @@ async def list_runs(
         conditions.append(Run.status == status)
     where = and_(*conditions)
     base = select(Run).join(Mission, Mission.id == Run.mission_id).where(where)
-    total = await session.scalar(select(func.count()).select_from(base.subquery()))
-    rows = await session.scalars(base.order_by(Run.id.desc()).offset(offset).limit(limit))
-    return list(rows), int(total or 0)
+    return await fetch_page(session, base.order_by(Run.id.desc()), offset=offset, limit=limit)
 
 
 async def link_messages_of_run(session: AsyncSession, run_id: int, limit: int) -> list[Row[Any]]:

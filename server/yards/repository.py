@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-from sqlalchemy import func, or_, select
+from sqlalchemy import or_, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
+from server.core.pagination import fetch_page
 from server.yards.models import Yard
 
 
@@ -28,9 +29,7 @@ async def list_yards(
     query = select(Yard)
     if not everything:
         query = query.where(or_(Yard.school_id.is_(None), Yard.school_id == school_id))
-    total = await session.scalar(select(func.count()).select_from(query.subquery()))
-    rows = await session.scalars(query.order_by(Yard.id).offset(offset).limit(limit))
-    return list(rows), int(total or 0)
+    return await fetch_page(session, query.order_by(Yard.id), offset=offset, limit=limit)
 
 
 async def yard_names(session: AsyncSession) -> list[str]:
