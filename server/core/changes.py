@@ -20,6 +20,7 @@ from functools import cache
 from typing import Any, Generic, TypeVar
 
 from sqlalchemy import MetaData, event, inspect
+from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import ORMExecuteState, Session, UOWTransaction
 
 K = TypeVar("K")
@@ -28,6 +29,7 @@ CHANGES_KEY = "marsyard.changes"  # Session.info: the TableChanges of the sessio
 CHANGED_KEY = "marsyard.changed_tables"  # Session.info: tables changed in this transaction
 MARK_KEY = "marsyard.begin_mark"  # Session.info: TableChanges.mark() as the transaction began
 ROWS_KEY = "marsyard.changed_rows"  # Session.info: the ChangedRows flushed in this transaction
+WROTE_KEY = "marsyard.wrote"  # Session.info: a statement other than a SELECT ran
 
 
 @dataclass(frozen=True, slots=True)
@@ -132,6 +134,8 @@ def _on_flush(session: Session, _flush: UOWTransaction) -> None:
 
 @event.listens_for(ChangeTrackingSession, "do_orm_execute")
 def _on_execute(state: ORMExecuteState) -> None:
+    if not state.is_select:  # plain SQL too: whatever is not a SELECT may have written
+        state.session.info[WROTE_KEY] = True
     if state.is_insert or state.is_update or state.is_delete:
         table = state.statement.table  # type: ignore[attr-defined]
         _note(state.session, table.metadata, [table.name])
@@ -142,7 +146,23 @@ def take_changed(session: Session) -> set[str]:
     with its rows (`take_rows`)."""
     changed: set[str] = session.info.pop(CHANGED_KEY, set())
     session.info.pop(MARK_KEY, None)
+    session.info.pop(WROTE_KEY, None)
     return changed
+
+
+def wrote(session: Session | AsyncSession) -> bool:
+    """Whether `session`'s transaction has written or has something to write: objects to
+    flush, a flush, or a statement other than a SELECT through the session. (Its commit is
+    then needed; one that only read may end by closing.)"""
+    info = session.info
+    return bool(
+        WROTE_KEY in info
+        or ROWS_KEY in info
+        or CHANGED_KEY in info
+        or session.new
+        or session.dirty
+        or session.deleted
+    )
 
 
 def take_rows(session: Session) -> list[ChangedRow]:

@@ -31,6 +31,7 @@ from server.core.changes import (
     TableChanges,
     take_changed,
     take_rows,
+    wrote,
 )
 from server.core.errors import AppError
 
@@ -173,8 +174,9 @@ class Database:
         self._commit_listeners.append(listener)
 
     async def _commit(self, session: AsyncSession) -> None:
-        # a unit of work that never began a transaction: skip the commit's round trip
-        if session.in_transaction() or session.new or session.dirty or session.deleted:
+        # a unit of work that only read has nothing to commit: it ends as the session
+        # closes (the pool rolls its connection back), which costs a read a third less
+        if wrote(session):
             await session.commit()
         self.changes.record(take_changed(session.sync_session))
         rows = take_rows(session.sync_session)

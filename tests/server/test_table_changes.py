@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 from fastapi import FastAPI
-from sqlalchemy import delete, select, update
+from sqlalchemy import delete, event, select, text, update
 
 from server.accounts.models import LoginFailure, School
 from server.classes.models import SchoolClass
@@ -67,3 +67,37 @@ async def test_the_mark_is_taken_when_the_transaction_begins(db: Database) -> No
         # the session's mark stays what it was: whatever it read may predate that commit
         assert begin_mark(session.sync_session) == began
         assert db.changes.changed_since({"classes"}, began or 0)
+
+
+async def test_a_read_ends_without_a_commit_and_every_write_is_committed(db: Database) -> None:
+    """A unit of work that only read closes instead of committing (a read's cheapest end);
+    whatever wrote is committed, plain SQL through the session included."""
+    commits: list[object] = []
+
+    def on_commit(connection: object) -> None:
+        commits.append(connection)
+
+    event.listen(db.engine.sync_engine, "commit", on_commit)
+    try:
+        async with db.transaction() as session:
+            await session.execute(select(School))
+        assert commits == []
+        writes = [
+            update(School).where(School.id == 1).values(name="By statement"),
+            text("UPDATE schools SET name = 'By plain SQL' WHERE id = 1"),
+        ]
+        for write in writes:
+            async with db.transaction() as session:
+                await session.execute(write)
+            async with db.transaction() as session:
+                name = await session.scalar(select(School.name).where(School.id == 1))
+            assert name == ("By statement" if write is writes[0] else "By plain SQL")
+        async with db.transaction() as session:
+            school = await session.get(School, 1)
+            assert school is not None
+            school.name = "By flush"
+        async with db.transaction() as session:
+            assert await session.scalar(select(School.name).where(School.id == 1)) == "By flush"
+        assert len(commits) == 3
+    finally:
+        event.remove(db.engine.sync_engine, "commit", on_commit)
