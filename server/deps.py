@@ -27,6 +27,7 @@ from server.runtime import Runtime, runtime_of
 SESSION_COOKIE = "marsyard_session"
 CSRF_HEADER = "X-CSRF-Token"
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+_PRINCIPAL_KEY = "marsyard.principal"  # the request's scope: (session, its Principal)
 
 
 async def get_db_session(request: Request) -> AsyncIterator[AsyncSession]:
@@ -74,9 +75,19 @@ def bearer_token(connection: HTTPConnection) -> str | None:
     return None
 
 
-async def get_principal(request: Request, session: SessionDep) -> Principal:
+async def resolve_principal(request: Request, session: AsyncSession) -> Principal:
     """Who is calling, read in the request's session (the one its handler uses: one unit of
-    work a request). A bearer token wins; then the cookie is not looked at."""
+    work a request), once however many dependencies ask. A bearer token wins; then the
+    cookie is not looked at."""
+    known = request.scope.get(_PRINCIPAL_KEY)
+    if known is not None and known[0] is session:
+        return known[1]
+    principal = await _read_principal(request, session)
+    request.scope[_PRINCIPAL_KEY] = (session, principal)
+    return principal
+
+
+async def _read_principal(request: Request, session: AsyncSession) -> Principal:
     token = bearer_token(request)
     if token is not None:
         return Principal(*await accounts.resolve_api_token(session, token))
@@ -90,23 +101,31 @@ async def get_principal(request: Request, session: SessionDep) -> Principal:
     return Principal(user, browser_session)
 
 
+# each of these depends on the session itself, not on one another: a level of dependencies
+# less for FastAPI to solve on every request
+async def get_principal(request: Request, session: SessionDep) -> Principal:
+    return await resolve_principal(request, session)
+
+
 CurrentPrincipal = Annotated[Principal, Depends(get_principal)]
 
 
-async def get_current_user(principal: CurrentPrincipal) -> User:
-    return principal.user
+async def get_current_user(request: Request, session: SessionDep) -> User:
+    return (await resolve_principal(request, session)).user
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]
 
 
-async def get_current_teacher(user: CurrentUser) -> User:
+async def get_current_teacher(request: Request, session: SessionDep) -> User:
+    user = (await resolve_principal(request, session)).user
     if user.role not in (Role.teacher, Role.admin):
         raise Forbidden("Teachers and admins only")
     return user
 
 
-async def get_current_admin(user: CurrentUser) -> User:
+async def get_current_admin(request: Request, session: SessionDep) -> User:
+    user = (await resolve_principal(request, session)).user
     if user.role is not Role.admin:
         raise Forbidden("Admins only")
     return user

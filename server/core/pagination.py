@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Annotated, Any, Generic, TypeVar
 
 from fastapi import Depends, Query
@@ -12,7 +13,11 @@ from sqlalchemy.ext.asyncio import AsyncSession
 T = TypeVar("T")
 
 
-class PageParams(BaseModel):
+@dataclass(frozen=True, slots=True)
+class PageParams:
+    """`?offset=&limit=`, checked by their `Query` bounds (a dataclass: nothing to validate
+    twice)."""
+
     offset: int = 0
     limit: int = 50
 
