@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import ColumnElement, Row, and_, func, or_, select, true
+from sqlalchemy import ColumnElement, Row, and_, func, literal, or_, select, true, union_all
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import joinedload
 
@@ -111,15 +111,16 @@ async def names_of_runs(
     session: AsyncSession, runs: list[Run]
 ) -> tuple[dict[int, str], dict[int, str]]:
     """The display names (else usernames) of the runs' drivers and the names of their
-    rovers: ({user id: name}, {rover id: name}), two queries."""
+    rovers: ({user id: name}, {rover id: name}), in one statement whatever the runs."""
     user_ids = {run.user_id for run in runs}
     rover_ids = {run.rover_id for run in runs if run.rover_id is not None}
-    users = await session.execute(
-        select(User.id, User.display_name, User.username).where(User.id.in_(user_ids))
-    )
-    drivers = {uid: display or username for uid, display, username in users.all()}
-    rovers: dict[int, str] = {}
-    if rover_ids:
-        found = await session.execute(select(Rover.id, Rover.name).where(Rover.id.in_(rover_ids)))
-        rovers = {rid: name for rid, name in found.all()}
-    return drivers, rovers
+    if not user_ids:
+        return {}, {}
+    drivers = select(
+        literal("user"), User.id, func.coalesce(func.nullif(User.display_name, ""), User.username)
+    ).where(User.id.in_(user_ids))
+    rovers = select(literal("rover"), Rover.id, Rover.name).where(Rover.id.in_(rover_ids))
+    names: dict[str, dict[int, str]] = {"user": {}, "rover": {}}
+    for kind, key, name in await session.execute(union_all(drivers, rovers)):
+        names[kind][key] = name
+    return names["user"], names["rover"]
