@@ -460,7 +460,10 @@ def _asgi_scope(path: str, token: str) -> dict[str, Any]:
 
 
 async def _asgi_costs(data_dir: Path, token: str, paths: dict[str, str], requests: int) -> dict:
+    from sqlalchemy import event
+
     from server.app import create_app
+    from server.runtime import runtime_of
 
     async def receive() -> dict[str, Any]:
         return {"type": "http.request", "body": b"", "more_body": False}
@@ -473,9 +476,19 @@ async def _asgi_costs(data_dir: Path, token: str, paths: dict[str, str], request
 
     app = create_app(_settings(data_dir))
     costs: dict[str, float] = {}
+    statements: dict[str, int] = {}
+    seen: list[str] = []
+
+    def note(*args: Any) -> None:
+        seen.append(args[2])  # (conn, cursor, statement, parameters, context, executemany)
+
     async with app.router.lifespan_context(app):
+        event.listen(runtime_of(app).db.engine.sync_engine, "before_cursor_execute", note)
         for name, path in {"healthz": HEALTHZ, **paths}.items():
             statuses.clear()
+            seen.clear()
+            await app(_asgi_scope(path, token), receive, send)
+            statements[name] = len(seen)
             rounds = []
             for _ in range(4):  # the first round warms up
                 start = time.process_time()
@@ -485,13 +498,15 @@ async def _asgi_costs(data_dir: Path, token: str, paths: dict[str, str], request
             if set(statuses) != {200}:
                 raise SystemExit(f"bench/api.py: {path} answered {sorted(set(statuses))}")
             costs[name] = round(sorted(rounds[1:])[1], 1)
-    return costs
+        event.remove(runtime_of(app).db.engine.sync_engine, "before_cursor_execute", note)
+    return {"cpu_us": costs, "statements": statements}
 
 
 def asgi_costs(data_dir: Path, token: str, paths: dict[str, str], requests: int = 200) -> dict:
     """CPU microseconds per request of each read, the app called directly (no sockets, no
     HTTP parsing), median of three rounds: steadier than anything over loopback on a shared
-    machine, and it shows where the time goes. Run after the server has stopped."""
+    machine, and it shows where the time goes; and the SQL statements each answers with.
+    Run after the server has stopped."""
     try:
         import uvloop
 
@@ -588,7 +603,9 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
             figures["disk"] = disk_commits_per_s(data_dir)
         finally:
             server.stop()
-        figures["in_process_cpu_us"] = asgi_costs(data_dir, world.token, read_paths(world, run_id))
+        in_process = asgi_costs(data_dir, world.token, read_paths(world, run_id))
+        figures["in_process_cpu_us"] = in_process["cpu_us"]
+        figures["statements_per_request"] = in_process["statements"]
     figures["meets_targets"] = figures["writes"]["meets_target"] and all(
         read["meets_target"] for read in figures["reads"].values()
     )
@@ -627,13 +644,13 @@ def report(figures: dict[str, Any]) -> None:
         f"  p50 {writes['p50_ms']:6.2f} ms  p99 {writes['p99_ms']:6.2f} ms"
         f"  errors {writes['errors']}"
     )
-    costs = figures["in_process_cpu_us"]
-    print("  in process, CPU per request (no sockets), beside /healthz's:")
+    costs, statements = figures["in_process_cpu_us"], figures["statements_per_request"]
+    print("  in process, CPU per request (no sockets), beside /healthz's, and SQL statements:")
     for name, cost in costs.items():
         if name != "healthz":
             print(
                 f"    {name:13s} {cost:7.0f} us  (/healthz {costs['healthz']:.0f} us:"
-                f" a share of {costs['healthz'] / cost:.2f})"
+                f" a share of {costs['healthz'] / cost:.2f})  {statements[name]} statements"
             )
     disk = figures["disk"]
     print(

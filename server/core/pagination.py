@@ -52,7 +52,12 @@ def implied_total(offset: int, limit: int, count: int) -> int | None:
 
 
 async def fetch_page(
-    session: AsyncSession, query: Select[Any], *, offset: int, limit: int, scalars: bool = True
+    session: AsyncSession,
+    query: Select[*tuple[Any, ...]],
+    *,
+    offset: int,
+    limit: int,
+    scalars: bool = True,
 ) -> tuple[list[Any], int]:
     """A page of `query` (ordered) and the length of the whole list: one statement for a
     page that is not full (most are), a second, a count, only for a full page or one past
