@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import ColumnElement, Row, and_, func, or_, select, true
+from sqlalchemy import ColumnElement, Row, and_, func, literal, or_, select, true, union_all
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import joinedload
 
 from server.accounts.models import Role, User
+from server.core.pagination import fetch_page
 from server.link.models import LinkMessage
 from server.missions.models import Mission
 from server.missions.repository import linked_mission_ids
@@ -69,9 +70,7 @@ async def list_runs(
         conditions.append(Run.status == status)
     where = and_(*conditions)
     base = select(Run).join(Mission, Mission.id == Run.mission_id).where(where)
-    total = await session.scalar(select(func.count()).select_from(base.subquery()))
-    rows = await session.scalars(base.order_by(Run.id.desc()).offset(offset).limit(limit))
-    return list(rows), int(total or 0)
+    return await fetch_page(session, base.order_by(Run.id.desc()), offset=offset, limit=limit)
 
 
 async def link_messages_of_run(session: AsyncSession, run_id: int, limit: int) -> list[Row[Any]]:
@@ -112,15 +111,16 @@ async def names_of_runs(
     session: AsyncSession, runs: list[Run]
 ) -> tuple[dict[int, str], dict[int, str]]:
     """The display names (else usernames) of the runs' drivers and the names of their
-    rovers: ({user id: name}, {rover id: name}), two queries."""
+    rovers: ({user id: name}, {rover id: name}), in one statement whatever the runs."""
     user_ids = {run.user_id for run in runs}
     rover_ids = {run.rover_id for run in runs if run.rover_id is not None}
-    users = await session.execute(
-        select(User.id, User.display_name, User.username).where(User.id.in_(user_ids))
-    )
-    drivers = {uid: display or username for uid, display, username in users.all()}
-    rovers: dict[int, str] = {}
-    if rover_ids:
-        found = await session.execute(select(Rover.id, Rover.name).where(Rover.id.in_(rover_ids)))
-        rovers = {rid: name for rid, name in found.all()}
-    return drivers, rovers
+    if not user_ids:
+        return {}, {}
+    drivers = select(
+        literal("user"), User.id, func.coalesce(func.nullif(User.display_name, ""), User.username)
+    ).where(User.id.in_(user_ids))
+    rovers = select(literal("rover"), Rover.id, Rover.name).where(Rover.id.in_(rover_ids))
+    names: dict[str, dict[int, str]] = {"user": {}, "rover": {}}
+    for kind, key, name in await session.execute(union_all(drivers, rovers)):
+        names[kind][key] = name
+    return names["user"], names["rover"]
