@@ -28,7 +28,9 @@ class TagDetectorParams:
     threshold_window_step: int = 10
     min_perimeter_rate: float = 0.02
     corner_refinement: bool = True
-    corner_sigma_px: float = 0.8  # a real picture's corners, lit unevenly and smeared
+    # a real picture's corners, lit unevenly: the tags' apparent size scatters by 0.3 px on
+    # the realistic render (docs/localization.md), which four corners of 0.45 px give
+    corner_sigma_px: float = 0.5
     # ArUco's corners sit about this far inside the black square's true edge, along each axis
     corner_offset_px: float = 0.25
 

@@ -50,18 +50,32 @@ class FilterParams:
     geometry: WheelGeometry = field(default_factory=WheelGeometry)
     initial_std: tuple[float, float, float] = (100.0, 100.0, 3.2)  # [m, m, rad]
     mount_yaw_std_deg: float = 1.0  # how well the camera's yaw is calibrated [deg]
-    mount_offset_std: float = 0.01  # and its position on the floor plane [m]
+    # and its position on the floor plane, per axis [m]: a camera placed to within a
+    # centimetre (the length of the offset) is off by 1 / sqrt(2) cm along each axis
+    mount_offset_std: float = 0.007
     range_scale_std: float = 0.01  # how well the ranges' scale is known (the focal length's)
     size_bias_std_px: float = 0.5  # and where a detector puts an edge [px]
     # the light changes across a yard and with it where the edges fall: the range errors
     # wander as random walks per metre driven
     range_scale_walk: float = 0.002  # [1 / sqrt(m)]
     size_bias_walk_px: float = 0.05  # [px / sqrt(m)]
+    # where the map puts a landmark, as noise of each sighting of it [m]: the shipped yards'
+    # files are the map the renderer draws, so this is only a landmark's placement (a ball on
+    # its stand, a tag on its post, about 5 mm); a real survey's error repeats in every
+    # sighting of the landmark and would belong in the state, not here
+    landmark_sigma: float = 0.005
+    # motion blur while turning at omega smears a landmark by s = f omega exposure pixels;
+    # measured with the detectors on the realistic render (docs/localization.md), a
+    # sighting's apparent size moves by up to 0.07 px and its centre by up to 0.04 px per
+    # pixel of smear: these are twice that
+    blur_size_px_per_px: float = 0.15
+    blur_bearing_px_per_px: float = 0.08
     gate_chi2: float = 16.27  # a pose fit: 3 dof, 99.9 %
     landmark_gate_chi2: float = 13.82  # one landmark: 2 dof, 99.9 %
     # a landmark is fused again only once the view has changed this much since its last
     # update: the same view repeats the same errors (calibration, lighting), not new ones
     refuse_distance: float = 0.1  # [m] driven
+    refuse_range_fraction: float = 0.05  # or this fraction of the landmark's range, if more
     refuse_turn_deg: float = 2.5  # [deg] turned
     reset_after: int = 6
     localized_position_std: float = 0.15  # [m]
@@ -160,11 +174,15 @@ _POSE_H = np.hstack([np.eye(3), np.zeros((3, STATE - 3))])
 
 
 def _pose_jacobian(range_jac: np.ndarray | None) -> np.ndarray:
-    """H (3, STATE) of a pose fit: the pose, and the range errors the fit saw through."""
+    """H (3, STATE) of a pose fit: the pose, and the calibration errors the fit saw through.
+
+    `range_jac` is (3, 2) for the range errors alone (range scale, size bias) or (3, 5) for
+    the mount's too (yaw, dx, dy, then the range errors).
+    """
     if range_jac is None:
         return _POSE_H
     h = _POSE_H.copy()
-    h[:, 6:8] = range_jac
+    h[:, 8 - range_jac.shape[1] :] = range_jac
     return h
 
 
@@ -264,9 +282,11 @@ class PoseFilter:
         """Fuse a pose measurement; False if the gate rejected it.
 
         `range_jac` (3, 2) is how the fitted pose moves with the range scale and the size bias
-        (a fit of ranges 1 % long puts the rover 1 % of their length off): with it, the fit is
-        a measurement of the pose and those errors together, and a fit seen through biased
-        ranges neither claims more than it knows nor pulls the pose where they put it.
+        (a fit of ranges 1 % long puts the rover 1 % of their length off), or (3, 5) with the
+        mount's yaw and offset before them (a camera turned by a degree turns the fitted
+        heading by a degree): with it, the fit is a measurement of the pose and those errors
+        together, and a fit seen through a biased camera neither claims more than it knows nor
+        pulls the pose where the bias puts it.
         Only measurements with `may_reset` (strong ones) count towards a kidnap reset.
         """
         y = innovation(self.x, z)

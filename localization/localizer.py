@@ -159,7 +159,7 @@ class Localizer:
 
     def _correct(self, match: Match | None, fresh: list[Observation]) -> bool:
         """Fuse this frame's sightings (see the module docstring); True if any was."""
-        range_jac = None if match is None else self._fit_range_jacobian(match)
+        range_jac = None if match is None else self._fit_jacobian(match)
         if not self._primed():
             if match is None:
                 return False
@@ -179,7 +179,7 @@ class Localizer:
         fused = False
         for obs in fresh:
             name = identities.get(id(obs)) or self._associate(obs)
-            if name is None or not self._view_changed(name):
+            if name is None or not self._view_changed(name, obs):
                 continue
             if self.filter.correct_landmark(
                 obs.position, self._noise(obs), self._mapped[name], self._camera_xy, obs.radius_px
@@ -188,11 +188,15 @@ class Localizer:
                 fused = True
         return fused
 
-    def _fit_range_jacobian(self, match: Match, step: float = 1e-3) -> np.ndarray:
-        """(3, 2) how a map fit's pose moves with the range scale and the size bias.
+    def _fit_jacobian(self, match: Match, step: float = 1e-3) -> np.ndarray:
+        """(3, 5) how a map fit's pose moves with the calibration errors in the state.
 
-        Each sighting's range is stretched as the filter's range errors would stretch it
-        (by 1 + k + b / r about the camera) and the fit repeated: the difference per unit.
+        Each sighting is moved as the filter's measurement model says those errors move it
+        (`kalman.landmark_model`): turned by the mount's yaw about the camera, shifted by its
+        offset, its range stretched by 1 + k + b / r about the camera; the fit is repeated for
+        each and the difference taken per unit. A camera turned by a degree turns the fitted
+        heading by a degree, so a fit measures the heading and the mount's yaw together, not
+        the heading alone.
         """
         points = np.array([o.position for o in match.observations])
         mapped = np.array([self._mapped[n] for n in match.identities])
@@ -200,43 +204,59 @@ class Localizer:
         sizes = np.array([o.radius_px for o in match.observations])
         per_px = np.where(sizes > 0, 1.0 / np.maximum(sizes, 1e-9), 0.0)
         offsets = points - self._camera_xy
+        turned = offsets @ np.array([[1.0, -step], [step, 1.0]])  # R(-step) applied to rows
         stretched = np.stack(
-            [points, points + step * offsets, points + step * per_px[:, None] * offsets]
+            [
+                points,
+                self._camera_xy + turned,
+                points - [step, 0.0],
+                points - [0.0, step],
+                points + step * offsets,
+                points + step * per_px[:, None] * offsets,
+            ]
         )
         rot, shift = rigid_fit(stretched, np.broadcast_to(mapped, stretched.shape), weights)
         poses = np.column_stack([shift, np.arctan2(rot[:, 1, 0], rot[:, 0, 0])])
-        # a fit of ranges stretched by (k, b) reports the pose x + J (k, b)
+        # a fit of sightings moved by the errors e reports the pose x + J e
         change = poses[1:] - poses[0]
         change[:, 2] = (change[:, 2] + math.pi) % (2 * math.pi) - math.pi
         return change.T / step
 
-    def _view_changed(self, name: str) -> bool:
-        """Has the rover moved or turned enough since this landmark's last update?"""
+    def _view_changed(self, name: str, obs: Observation) -> bool:
+        """Has the rover moved or turned enough since this landmark's last update?
+
+        Moved: by `refuse_distance`, or by `refuse_range_fraction` of the landmark's range if
+        that is more; a landmark 10 m away looks the same from 10 cm further on (its light,
+        what hides part of it, where its edge falls), so its errors are the same too.
+        """
         last = self.last_fused.get(name)
         if last is None:
             return True
         p = self.config.filter
+        distance = float(np.linalg.norm(obs.position - self._camera_xy))
         return (
-            self.odometer[0] - last[0] >= p.refuse_distance
+            self.odometer[0] - last[0] >= max(p.refuse_distance, p.refuse_range_fraction * distance)
             or math.degrees(self.odometer[1] - last[1]) >= p.refuse_turn_deg
         )
 
     def _noise(self, obs: Observation) -> np.ndarray:
         """A sighting's covariance with the map's and the motion blur's errors beside it.
 
-        A smear of s pixels while turning widens the blob or the tag by about s, so the range
-        from its size may be off by range s / (2 r) and the bearing by s / sqrt(12) pixels.
+        A smear of s pixels while turning moves the apparent size of a blob or a tag by about
+        `blur_size_px_per_px` s pixels and its centre by `blur_bearing_px_per_px` s, so the
+        range may be off by range c s / r and the bearing by c' s pixels (c, c' measured with
+        the detectors on blurred renders, see FilterParams).
         """
-        cam = self.config.camera
-        cov = obs.covariance + self.config.matcher.map_sigma**2 * np.eye(2)
+        cam, p = self.config.camera, self.config.filter
+        cov = obs.covariance + p.landmark_sigma**2 * np.eye(2)
         smear = cam.focal_px * self.turn_rate * cam.exposure_s
         if smear > 0 and obs.radius_px > 0:
             offset = obs.position - self._camera_xy
             distance = float(np.linalg.norm(offset))
             along = offset / max(distance, 1e-9)
             across = np.array([-along[1], along[0]])
-            var_range = (distance * smear / (2.0 * obs.radius_px)) ** 2
-            var_across = (distance * smear / math.sqrt(12.0) / cam.focal_px) ** 2
+            var_range = (distance * p.blur_size_px_per_px * smear / obs.radius_px) ** 2
+            var_across = (distance * p.blur_bearing_px_per_px * smear / cam.focal_px) ** 2
             cov = cov + var_range * np.outer(along, along) + var_across * np.outer(across, across)
         return cov
 

@@ -61,7 +61,7 @@ class OdometryNoise:
     """
 
     distance_noise: float = 0.03  # [m / sqrt(m)]
-    turn_noise: float = 0.03  # [rad / sqrt(rad)]
+    turn_noise: float = 0.01  # [rad / sqrt(rad)]
     turn_noise_per_metre: float = 0.05  # [rad / sqrt(m)]
 
     def __post_init__(self) -> None:
