@@ -53,7 +53,9 @@ class FilterParams:
     # and its position on the floor plane, per axis [m]: a camera placed to within a
     # centimetre (the length of the offset) is off by 1 / sqrt(2) cm along each axis
     mount_offset_std: float = 0.007
-    range_scale_std: float = 0.01  # how well the ranges' scale is known (the focal length's)
+    # how well the ranges' scale is known: a checkerboard calibration's focal length is good
+    # to a few tenths of a percent
+    range_scale_std: float = 0.005
     size_bias_std_px: float = 0.5  # and where a detector puts an edge [px]
     # the light changes across a yard and with it where the edges fall: the range errors
     # wander as random walks per metre driven

@@ -45,7 +45,7 @@ class SphereDetectorParams:
     value_min: int = 45
     min_radius_px: float = 2.5
     edge_offset_px: float = 0.7  # blob boundary pixels lie this far inside the true edge
-    radius_sigma_px: float = 0.3
+    radius_sigma_px: float = 0.2  # measured on the realistic render: 0.15 to 0.17 px
     min_coverage: float = 0.45  # of the outline seen; see SphereDetector._refine
     occlusion_sigma: float = 0.3  # radius std added per radius per unit of outline unseen
     bearing_sigma_px: float = 0.5
