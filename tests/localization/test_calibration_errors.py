@@ -1,0 +1,94 @@
+"""What the camera's calibration errors do to a map fit, and when a landmark is fused again."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from localization.detection import Observation
+from localization.kalman import STATE, landmark_model
+from localization.localizer import Localizer, LocalizerConfig
+from localization.matching import Match
+
+
+def _seen_through(localizer: Localizer, truth: np.ndarray, names: list[str]) -> list[Observation]:
+    """Noise-free sightings of the named landmarks from the calibration errors in `truth`."""
+    camera_xy = np.array([localizer.config.camera.x, localizer.config.camera.y])
+    sightings = []
+    for name in names:
+        point, _ = landmark_model(truth, localizer._mapped[name], camera_xy, 20.0)
+        sightings.append(
+            Observation(
+                float(point[0]),
+                float(point[1]),
+                ((1e-4, 0.0), (0.0, 1e-4)),
+                ((name, 1.0),),
+                radius_px=20.0,
+            )
+        )
+    return sightings
+
+
+def _fit(localizer: Localizer, truth: np.ndarray, names: list[str]) -> Match:
+    match = localizer.matcher.match(_seen_through(localizer, truth, names))
+    assert match is not None and sorted(match.identities) == sorted(names)
+    return match
+
+
+def _rover_in_view(localizer: Localizer) -> tuple[np.ndarray, list[str]]:
+    """A pose in the middle of the yard facing the landmarks ahead, and those landmarks."""
+    points = np.array(list(localizer._mapped.values()))
+    centre = points.mean(axis=0)
+    names = sorted(localizer._mapped)
+    ahead = [n for n in names if localizer._mapped[n][0] > centre[0]][:4]
+    return np.array([centre[0] - 0.5, centre[1], 0.0]), ahead
+
+
+def test_a_fit_through_a_turned_camera_turns_the_heading_as_much(mini):
+    localizer = Localizer.for_yard(mini, LocalizerConfig())
+    pose, names = _rover_in_view(localizer)
+    truth = np.zeros(STATE)
+    truth[:3] = pose
+    truth[3] = math.radians(1.0)  # the camera turned left by a degree
+    match = _fit(localizer, truth, names)
+    # the fit takes the turn for the rover's: its heading is off by the degree ...
+    assert match.pose[2] - pose[2] == pytest.approx(math.radians(1.0), abs=1e-3)
+    # ... and the localizer's Jacobian of the fit says so, one for one
+    jac = localizer._fit_jacobian(match)
+    assert jac.shape == (3, 5)
+    assert jac[2, 0] == pytest.approx(1.0, abs=0.02)
+    # the offset of the mount moves the fitted rover by as much (heading 0: the frames agree)
+    assert jac[:2, 1:3] == pytest.approx(np.eye(2), abs=0.02)
+
+
+def test_a_first_fix_leaves_the_heading_as_uncertain_as_the_mount(mini):
+    # a fit measures the heading plus the mount's yaw: the filter it starts cannot know the
+    # heading better than the calibration knows the yaw, and it knows the two are tied
+    config = LocalizerConfig()
+    localizer = Localizer.for_yard(mini, config)
+    pose, names = _rover_in_view(localizer)
+    truth = np.zeros(STATE)
+    truth[:3] = pose
+    match = _fit(localizer, truth, names)
+    assert localizer._correct(match, [])
+    yaw_std = math.radians(config.filter.mount_yaw_std_deg)
+    assert localizer.filter.heading_std() >= 0.9 * yaw_std
+    cov = localizer.filter.cov
+    correlation = cov[2, 3] / math.sqrt(cov[2, 2] * cov[3, 3])
+    assert correlation < -0.8
+
+
+def test_a_far_landmark_is_fused_again_only_after_a_share_of_its_range(mini):
+    config = LocalizerConfig()
+    localizer = Localizer.for_yard(mini, config)
+    name = sorted(localizer._mapped)[0]
+    near = Observation(2.0, 0.0, ((1e-4, 0.0), (0.0, 1e-4)), ((name, 1.0),))
+    far = Observation(10.0, 0.0, ((1e-4, 0.0), (0.0, 1e-4)), ((name, 1.0),))
+    localizer.last_fused[name] = [0.0, 0.0]
+    localizer.odometer = [0.2, 0.0]  # driven 0.2 m since its last update, not turned
+    assert localizer._view_changed(name, near)
+    assert not localizer._view_changed(name, far)  # 10 m away: 0.5 m before it looks new
+    localizer.odometer = [0.6, 0.0]
+    assert localizer._view_changed(name, far)
