@@ -45,7 +45,10 @@ class SphereDetectorParams:
     value_min: int = 45
     min_radius_px: float = 2.5
     edge_offset_px: float = 0.7  # blob boundary pixels lie this far inside the true edge
-    radius_sigma_px: float = 0.2  # measured on the realistic render: 0.15 to 0.17 px
+    # a ball's radius scatters by 0.15 to 0.17 px between frames on the realistic render, but a
+    # far ball's light moves its edge by up to 0.4 px for tens of frames: 0.2 took main crater
+    # balls seed 2 from 0.036 to 0.184 m (docs/localization.md)
+    radius_sigma_px: float = 0.3
     min_coverage: float = 0.45  # of the outline seen; see SphereDetector._refine
     occlusion_sigma: float = 0.3  # radius std added per radius per unit of outline unseen
     bearing_sigma_px: float = 0.5
