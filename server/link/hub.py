@@ -132,6 +132,10 @@ class Hub:
         self._call_answers: Callable[[], None] | None = None
         self._answering: set[asyncio.Task[None]] = set()  # short tasks, each logged if it fails
         self._rechecking: set[int] = set()  # rovers whose run is being read again
+        self._reading: dict[int, asyncio.Future[RunLink]] = {}  # runs being read, shared
+        # told when this process starts or stops owning runs' lines (the team-sim host runs
+        # a simulation where its lines are)
+        self._ownership_listeners: list[Callable[[], None]] = []
 
     # --- life -----------------------------------------------------------------------------
 
@@ -261,6 +265,8 @@ class Hub:
             await self.ensure_run(run_id, refresh=True)
         except LookupError:
             self._give_up(run_id)
+            return
+        self._ownership_changed()
 
     def _give_up(self, run_id: int) -> None:
         unsubscribe = self._owned_subscriptions.pop(run_id, None)
@@ -268,6 +274,24 @@ class Hub:
             unsubscribe()
         for direction in (Direction.up, Direction.down):
             self.scheduler.drop_line(run_id, direction)
+        self._ownership_changed()
+
+    def owns(self, run_id: int) -> bool:
+        """Whether this process holds the run's lines (always, with one process)."""
+        return not self.leases.shared or self.leases.owns(run_id)
+
+    def on_ownership_change(self, listener: Callable[[], None]) -> Callable[[], None]:
+        """Calls `listener()` when this process starts or stops owning some run's lines;
+        returns the function that stops."""
+        self._ownership_listeners.append(listener)
+        return lambda: self._ownership_listeners.remove(listener)
+
+    def _ownership_changed(self) -> None:
+        for listener in list(self._ownership_listeners):
+            try:
+                listener()
+            except Exception:
+                log.exception("an ownership listener failed")
 
     def _leases_lost(self, run_ids: list[int]) -> None:
         for run_id in run_ids:
@@ -437,12 +461,32 @@ class Hub:
 
     async def ensure_run(self, run_id: int, refresh: bool = False) -> RunLink:
         """The run's link parameters, its lines resumed from the table. Held until a change
-        of the run or its mission (or the fallback period) reads them again, or `refresh`."""
+        of the run or its mission (or the fallback period) reads them again, or `refresh`.
+        A caller joins a read of the run still waiting for its turn (a class of viewers
+        connecting at once makes one read, not thirty): it reads after the call began."""
         state = self.runs.get(run_id)
-        now = time.monotonic()
         if state is not None and not refresh:
             return state.link
-        async with self._lock, self.db.transaction() as session:
+        waiting = self._reading.get(run_id)
+        if waiting is None:
+            waiting = self._reading[run_id] = asyncio.ensure_future(self._read_run(run_id))
+        return await asyncio.shield(waiting)
+
+    async def _read_run(self, run_id: int) -> RunLink:
+        try:
+            await self._lock.acquire()
+        finally:  # from here on, a new caller waits for a read of its own
+            if self._reading.get(run_id) is asyncio.current_task():
+                del self._reading[run_id]
+        try:
+            return await self._read_run_locked(run_id)
+        finally:
+            self._lock.release()
+
+    async def _read_run_locked(self, run_id: int) -> RunLink:
+        now = time.monotonic()
+        async with self.db.transaction() as session:
+            state = self.runs.get(run_id)
             run = await runs_repository.get_run(session, run_id)
             if run is None:
                 raise LookupError(f"run {run_id} not found")

@@ -4,6 +4,10 @@ It looks the active runs up (a cheap indexed query) when it starts, whenever a r
 mission changes (a change event on the hub's bus: a run started, ended, taken over or stopped
 through the server), and, as the fallback for a change made behind the server's back (the
 command line, plain SQL), when none came for `fallback_s`.
+
+With many processes, a run's simulation runs on the process that owns the run's lines (its
+virtual rover writes straight onto them): the host looks again whenever this process takes a
+run over or gives one up, so a simulation moves with its lines when their owner dies.
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from collections.abc import Callable
 
 from server.core.change_events import ChangeWaiter
 from server.core.database import Database
@@ -40,15 +45,20 @@ class TeamsimHost:
         self._task: asyncio.Task[None] | None = None
         self._changes: ChangeWaiter | None = None
         self._stopping = False
+        self._unfollow_ownership: Callable[[], None] | None = None
 
     async def start(self) -> None:
         self._stopping = False
         # subscribed before the first look-up: a run started meanwhile is not missed
         self._changes = ChangeWaiter(self.hub.bus, ("runs", "missions"))
+        self._unfollow_ownership = self.hub.on_ownership_change(self._changes.wake)
         await self.reconcile()
         self._task = asyncio.create_task(self._follow(self._changes), name="teamsim-host")
 
     async def stop(self) -> None:
+        if self._unfollow_ownership is not None:
+            self._unfollow_ownership()
+            self._unfollow_ownership = None
         if self._changes is not None:
             self._changes.close()
         if self._task is not None and self._changes is not None:
@@ -77,9 +87,11 @@ class TeamsimHost:
                 log.exception("looking up the active teamsim runs failed")
 
     async def reconcile(self) -> None:
-        """Start a worker for each new active teamsim run; stop those of runs that ended."""
+        """Start a worker for each new active teamsim run whose lines this process owns; stop
+        those of runs that ended or moved to another process."""
         async with self.db.transaction() as session:
             active = await repository.active_teamsim_runs(session)
+        active = {run_id: params for run_id, params in active.items() if self.hub.owns(run_id)}
         ended = [self.runs.pop(run_id) for run_id in list(self.runs) if run_id not in active]
         for run_id, params in active.items():
             if run_id not in self.runs:
