@@ -35,6 +35,7 @@ from server.core.errors import AppError
 from server.core.settings import Settings
 from server.link import repository
 from server.link.bus import Bus, InProcessBus, bus_from_url
+from server.link.delayline import DelayLine
 from server.link.encodings import FrameEncoder
 from server.link.lease import leases_for
 from server.link.linkstate import link_state
@@ -404,6 +405,9 @@ class Hub:
         state = self.runs.get(run_id)
         if not self.leases.owns(run_id) or state is None:
             answer(error="this process does not own the run's lines")
+            return
+        if request.get("link_state"):  # a viewer elsewhere asks for the run's LinkState
+            self.touch(run_id)
             return
         payload: str = request.pop("payload")
         direction = Direction(request.pop("direction"))
@@ -778,8 +782,17 @@ class Hub:
     # --- LinkState ------------------------------------------------------------------------
 
     def link_state(self, run_id: int) -> dict[str, Any]:
-        """The `/marsyard/link` message (marsyard_msgs/LinkState) of a run."""
-        return link_state(self.scheduler, run_id, IN_FLIGHT_LISTED)
+        """The `/marsyard/link` message (marsyard_msgs/LinkState) of a run. On a process
+        that does not own the run's lines: their delays and windows, from the run's
+        parameters (what is in flight comes in the owner's next one, see `watch`)."""
+        elsewhere = None
+        link = self.cached_run(run_id)
+        if link is not None and not self.owns(run_id):
+            elsewhere = {
+                direction: DelayLine(link.spec(direction), link.started_at)
+                for direction in (Direction.up, Direction.down)
+            }
+        return link_state(self.scheduler, run_id, IN_FLIGHT_LISTED, elsewhere)
 
     def link_frame(self, run_id: int) -> str:
         return encode_publish(LINK_TOPIC, self.link_state(run_id))
@@ -827,7 +840,12 @@ class Hub:
         self.touch(run_id)
 
     def watch(self, run_id: int) -> None:
-        """A viewer subscribed to LinkState: publish again when a window opens or closes."""
+        """A viewer subscribed to LinkState: publish again when a window opens or closes.
+        Another process owns the lines: it is asked for a LinkState now (with what is in
+        flight), which reaches this viewer on the bus."""
+        if not self.owns(run_id):
+            self.bus.publish(f"lines:{run_id}", _dumps({"run_id": run_id, "link_state": True}))
+            return
         state = self.runs.get(run_id)
         if state is not None and state.window_timer is None:
             self._arm_window_change(state)
