@@ -42,8 +42,15 @@ node-packages:
 	  { command -v npm >/dev/null 2>&1 && (cd tests/node && npm ci --no-audit --no-fund --silent) \
 	  || echo "node or npm is missing: the Foxglove/Lichtblick tests will be skipped"; }
 
+# A few of the tests marked `backends` again on PostgreSQL and the Redis bus (tests/backends.py):
+# the whole marked pass is `pytest --backend=postgres-redis` (README, "Many processes").
+BACKEND_TESTS := tests/server/accounts/test_users.py tests/server/accounts/test_sessions.py \
+  tests/server/domains/test_smoke_runs.py \
+  tests/server/link/test_flow.py::test_command_crosses_the_uplink_after_its_delay
+
 test: $(STAMP) browser $(AXE) node-packages
 	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -q
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -q --backend=postgres-redis $(BACKEND_TESTS)
 
 lint: $(STAMP)
 	$(BIN)/ruff format --check .

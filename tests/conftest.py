@@ -3,8 +3,19 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
 
+import pytest
 from hypothesis import HealthCheck, settings
+
+from tests.backends import (
+    BACKENDS,
+    EMBEDDED,
+    MARKER,
+    PostgresDatabases,
+    redis_binary,
+    running_redis,
+)
 
 # the tests build their own settings; nothing from the developer's environment leaks in
 for _name in list(os.environ):
@@ -23,3 +34,60 @@ settings.register_profile(
     suppress_health_check=[HealthCheck.too_slow],
 )
 settings.load_profile("suite")
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--backend",
+        choices=BACKENDS,
+        default=EMBEDDED,
+        help="the database and bus of the shared server fixtures (tests/backends.py); "
+        f"on anything but {EMBEDDED}, only the tests marked `{MARKER}` run",
+    )
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    config.addinivalue_line(
+        "markers",
+        f"{MARKER}: passes on every --backend (PostgreSQL and the Redis bus too)",
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if config.getoption("--backend") == EMBEDDED:
+        return
+    kept = [item for item in items if item.get_closest_marker(MARKER)]
+    dropped = [item for item in items if not item.get_closest_marker(MARKER)]
+    if dropped:
+        config.hook.pytest_deselected(items=dropped)
+        items[:] = kept
+
+
+@pytest.fixture(scope="session")
+def backend(request: pytest.FixtureRequest) -> str:
+    """The --backend this run gives the server fixtures."""
+    return str(request.config.getoption("--backend"))
+
+
+@pytest.fixture(scope="session")
+def redis_url() -> Iterator[str]:
+    """A private redis-server for this test process (skips, saying why, where missing)."""
+    with running_redis(redis_binary()) as url:
+        yield url
+
+
+@pytest.fixture(scope="session")
+def postgres_url() -> Iterator[str]:
+    """A private PostgreSQL server for this test process (skips, saying why, where missing)."""
+    from tests.server.postgres.conftest import _as_postgres_user, _postgres_bin, running_postgres
+
+    bindir = _postgres_bin()
+    if bindir is None:
+        pytest.skip("PostgreSQL server binaries (initdb, postgres) are not installed")
+    with running_postgres(bindir, _as_postgres_user(), []) as url:
+        yield url
+
+
+@pytest.fixture(scope="session")
+def postgres_databases(postgres_url: str) -> PostgresDatabases:
+    return PostgresDatabases(postgres_url)

@@ -40,10 +40,9 @@ def upgrade() -> None:
         sa.PrimaryKeyConstraint("id", name=op.f("pk_schools")),
         sa.UniqueConstraint("name", name=op.f("uq_schools_name")),
     )
-    # a first school exists from the first start
-    op.bulk_insert(
-        schools, [{"id": 1, "name": "First School", "created_at": dt.datetime.now(dt.UTC)}]
-    )
+    # a first school exists from the first start; its id (1) comes from the table's own
+    # sequence, so that on PostgreSQL the next school gets 2 rather than a duplicate key
+    op.bulk_insert(schools, [{"name": "First School", "created_at": dt.datetime.now(dt.UTC)}])
     op.create_table(
         "users",
         sa.Column("id", sa.Integer(), nullable=False),

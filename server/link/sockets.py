@@ -14,6 +14,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import random
+import weakref
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from urllib.parse import urlsplit
@@ -34,6 +36,21 @@ log = logging.getLogger(__name__)
 
 POLICY_VIOLATION = 1008
 TRY_AGAIN_LATER = 1013
+# periodic credential re-checks running at once in one process: past it they wait their turn,
+# so that thousands of idle sockets never take the database pool from new handshakes (a
+# revocation made through the server reaches the sockets at once on the bus anyway)
+RECHECKS_AT_ONCE = 4
+_recheck_limits: weakref.WeakKeyDictionary[asyncio.AbstractEventLoop, asyncio.Semaphore] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _recheck_limit() -> asyncio.Semaphore:
+    loop = asyncio.get_running_loop()
+    limit = _recheck_limits.get(loop)
+    if limit is None:
+        limit = _recheck_limits[loop] = asyncio.Semaphore(RECHECKS_AT_ONCE)
+    return limit
 
 
 @dataclass(frozen=True)
@@ -127,7 +144,8 @@ async def pump(
 
     async def check() -> None:
         try:
-            allowed = await still_allowed()
+            async with _recheck_limit():
+                allowed = await still_allowed()
         except Exception:  # the database is busy or gone: check again on the next tick
             log.exception("link credential re-check failed")
             return
@@ -149,7 +167,9 @@ async def pump(
         start_check()
         timer[0] = loop.call_later(recheck_s, tick)
 
-    timer.append(loop.call_later(recheck_s, tick))
+    # the first at a random point of the period: sockets opened together (a class joining,
+    # a server restarting) are not all re-checked in the same instant, period after period
+    timer.append(loop.call_later(recheck_s * random.uniform(0.05, 1.0), tick))
 
     def on_revocation() -> None:
         # notify may run in a worker thread (a sync background task): hop onto our loop

@@ -1,5 +1,6 @@
 """Real backplanes for the many-process tests: Debian's `redis-server` on a free port with
-its own data folder, and the PostgreSQL of `tests/server/postgres` (one database per test).
+its own data folder, and the PostgreSQL of `tests/server/postgres` (one database per test);
+both session fixtures (`redis_url`, `postgres_url`) are in tests/conftest.py.
 
 Where `redis-server` is not installed the tests skip, saying so; CI installs it.
 """
@@ -8,14 +9,11 @@ from __future__ import annotations
 
 import asyncio
 import os
-import shutil
 import subprocess
 import sys
-import tempfile
 import time
 import uuid
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,75 +23,12 @@ import pytest
 from sqlalchemy.engine import make_url
 
 from server.core.migrate import upgrade_to_head
+from tests.backends import running_redis
 from tests.server.conftest import make_settings
 from tests.server.link.conftest import World, build_world
 from tests.server.live import free_port
-from tests.server.postgres.conftest import postgres_url
 
-__all__ = ["postgres_url"]
-
-
-@contextmanager
-def running_redis(binary: str) -> Iterator[str]:
-    """`binary` (a redis-server) on a free loopback port with a data folder of its own and
-    nothing saved; its URL. Stopped and deleted on leaving."""
-    import redis
-
-    root = Path(tempfile.mkdtemp(prefix="marsyard-redis-"))
-    port = free_port()
-    server = subprocess.Popen(
-        [
-            binary,
-            "--port",
-            str(port),
-            "--bind",
-            "127.0.0.1",
-            "--dir",
-            str(root),
-            "--save",
-            "",
-            "--appendonly",
-            "no",
-            "--daemonize",
-            "no",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-    )
-    try:
-        deadline = time.monotonic() + 30
-        while True:
-            try:
-                if redis.Redis(host="127.0.0.1", port=port).ping():
-                    break
-            except redis.ConnectionError:
-                pass
-            if server.poll() is not None or time.monotonic() > deadline:
-                output = server.stdout.read().decode() if server.stdout else ""
-                raise RuntimeError(f"redis-server did not start:\n{output}")
-            time.sleep(0.1)
-        yield f"redis://127.0.0.1:{port}/0"
-    finally:
-        server.terminate()
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
-        shutil.rmtree(root, ignore_errors=True)
-
-
-@pytest.fixture(scope="session")
-def redis_url() -> Iterator[str]:
-    binary = shutil.which("redis-server")
-    if binary is None:
-        pytest.skip("redis-server is not installed (apt-get install redis-server; CI does)")
-    try:
-        import redis  # noqa: F401
-    except ImportError:
-        pytest.skip("the redis package is missing (pip install -e '.[redis]'; make does)")
-    with running_redis(binary) as url:
-        yield url
+__all__ = ["running_redis"]
 
 
 @pytest.fixture

@@ -1,7 +1,9 @@
 """Server fixtures: a fresh app per test on its own database, built by the real migrations.
 
 The migrations run once per test session into a template file; each test copies it, so every
-test is isolated and none pays for the migrations again.
+test is isolated and none pays for the migrations again. With `--backend=postgres-redis`
+(tests/backends.py) the template is a PostgreSQL database, each test gets a clone of it, and
+the app's bus is Redis.
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 import datetime as dt
 import shutil
 import sqlite3
+import uuid
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterator
 from contextlib import asynccontextmanager, contextmanager
 from dataclasses import dataclass
@@ -26,6 +29,7 @@ from server.app import create_app
 from server.core.migrate import upgrade_to_head
 from server.core.settings import Settings
 from server.runtime import runtime_of
+from tests.backends import EMBEDDED, PostgresDatabases, migrated_postgres
 
 
 @pytest.fixture(scope="session")
@@ -51,12 +55,24 @@ def make_settings(data_dir: Path, **overrides: object) -> Settings:
     return Settings(**values)  # type: ignore[arg-type]
 
 
+def own_database(request: pytest.FixtureRequest, data_dir: Path) -> dict[str, object]:
+    """A migrated database of the test's own on the run's --backend: settings overrides (none
+    on the embedded default: the SQLite file is put in `data_dir`)."""
+    if request.config.getoption("--backend") == EMBEDDED:
+        shutil.copy(request.getfixturevalue("migrated_template"), data_dir / "marsyard.db")
+        return {}
+    databases: PostgresDatabases = request.getfixturevalue("postgres_databases")
+    name = f"t_{uuid.uuid4().hex[:12]}"
+    url = databases.copy(migrated_postgres(databases), name)
+    request.addfinalizer(lambda: databases.drop(name))
+    return {"database_url": url, "bus_url": request.getfixturevalue("redis_url")}
+
+
 @pytest.fixture
-def settings(tmp_path: Path, migrated_template: Path) -> Settings:
+def settings(tmp_path: Path, request: pytest.FixtureRequest) -> Settings:
     data_dir = tmp_path / "data"
     data_dir.mkdir()
-    shutil.copy(migrated_template, data_dir / "marsyard.db")
-    return make_settings(data_dir)
+    return make_settings(data_dir, **own_database(request, data_dir))
 
 
 @pytest.fixture
@@ -82,9 +98,11 @@ async def client(app: FastAPI) -> AsyncIterator[httpx.AsyncClient]:
 
 @asynccontextmanager
 async def second_app(app: FastAPI, **overrides: object) -> AsyncIterator[FastAPI]:
-    """Another app, started, on `app`'s database file (as a second server would be), with
+    """Another app, started, on `app`'s database (as a second server would be), with
     settings `overrides`."""
-    other = create_app(make_settings(runtime_of(app).settings.data_dir, **overrides))
+    first = runtime_of(app).settings
+    shared = {"database_url": first.database_url, "bus_url": first.bus_url}
+    other = create_app(make_settings(first.data_dir, **(shared | overrides)))
     async with other.router.lifespan_context(other):
         yield other
 

@@ -5,12 +5,16 @@ from __future__ import annotations
 import datetime as dt
 
 import httpx
+import pytest
 from fastapi import FastAPI
 from sqlalchemy import func, select, update
 
 from server.accounts.models import LoginFailure
 from server.runtime import runtime_of
 from tests.server.conftest import MakeActor
+
+# runs on PostgreSQL and the Redis bus too: `pytest --backend=postgres-redis`
+pytestmark = pytest.mark.backends
 
 
 async def _token(client: httpx.AsyncClient, username: str, password: str) -> httpx.Response:

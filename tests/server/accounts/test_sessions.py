@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime as dt
 
 import httpx
+import pytest
 from fastapi import FastAPI
 from sqlalchemy import update
 
@@ -12,6 +13,9 @@ from server.accounts.models import BrowserSession
 from server.deps import CSRF_HEADER, SESSION_COOKIE
 from server.runtime import runtime_of
 from tests.server.conftest import MakeActor
+
+# runs on PostgreSQL and the Redis bus too: `pytest --backend=postgres-redis`
+pytestmark = pytest.mark.backends
 
 
 async def _login(client: httpx.AsyncClient, username: str, password: str) -> str:

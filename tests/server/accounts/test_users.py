@@ -7,6 +7,9 @@ import pytest
 
 from tests.server.conftest import MakeActor
 
+# runs on PostgreSQL and the Redis bus too: `pytest --backend=postgres-redis`
+pytestmark = pytest.mark.backends
+
 
 async def test_admin_creates_school_and_teacher_in_it(
     client: httpx.AsyncClient, make_actor: MakeActor

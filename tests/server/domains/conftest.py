@@ -41,6 +41,7 @@ from server.rovers.schemas import RoverCreate
 from server.runs import service as runs
 from server.runtime import runtime_of
 from server.yards import service as yards
+from tests.backends import EMBEDDED, PostgresDatabases, migrated_postgres
 from tests.server.conftest import Actor, make_settings
 
 ROLES = ("admin", "teacher", "student", "owner", "observer", "teacher2", "anon")
@@ -92,7 +93,8 @@ PEOPLE = [
 async def build_world(app: FastAPI) -> World:
     db, hasher, settings = runtime_of(app).db, runtime_of(app).hasher, runtime_of(app).settings
     async with db.transaction() as session:
-        session.add(School(id=2, name="Other School"))
+        other_school = School(name="Other School")
+        session.add(other_school)
     actors = {}
     async with db.transaction() as session:
         for name, role, school_id, may_own in PEOPLE:
@@ -110,7 +112,7 @@ async def build_world(app: FastAPI) -> World:
     world = World(actors)
     ids = world.ids
     ids.update({name: actor.id for name, actor in actors.items()})
-    ids.update(school1=1, school2=2)
+    ids.update(school1=1, school2=other_school.id)
     u = world.user
     async with db.transaction() as session:
         shipped = {
@@ -163,33 +165,55 @@ async def build_world(app: FastAPI) -> World:
 @dataclass(frozen=True)
 class WorldTemplate:
     world: World
-    database: Path
+    database: Path  # the SQLite file (embedded)
+    postgres: PostgresDatabases | None = None  # else the template database `WORLD_DATABASE`
+
+
+WORLD_DATABASE = "world_template"
+APP_DATABASE = "shared_app"  # --backend=postgres-redis: the world's copy each test runs on
+
+
+def _postgres(request: pytest.FixtureRequest) -> PostgresDatabases | None:
+    if request.config.getoption("--backend") == EMBEDDED:
+        return None
+    databases: PostgresDatabases = request.getfixturevalue("postgres_databases")
+    return databases
 
 
 @pytest.fixture(scope="session")
 def world_template(
-    tmp_path_factory: pytest.TempPathFactory, migrated_template: Path
+    tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureRequest
 ) -> WorldTemplate:
     data_dir = tmp_path_factory.mktemp("world")
-    shutil.copy(migrated_template, data_dir / "marsyard.db")
+    databases = _postgres(request)
+    overrides: dict[str, Any] = {}
+    if databases is None:
+        shutil.copy(request.getfixturevalue("migrated_template"), data_dir / "marsyard.db")
+    else:
+        overrides["database_url"] = databases.copy(migrated_postgres(databases), WORLD_DATABASE)
 
     async def build() -> World:
-        app = create_app(make_settings(data_dir))
+        app = create_app(make_settings(data_dir, **overrides))
         async with app.router.lifespan_context(app):
             return await build_world(app)
 
     world = asyncio.run(build())
-    return WorldTemplate(world, data_dir / "marsyard.db")
+    return WorldTemplate(world, data_dir / "marsyard.db", databases)
 
 
 @pytest.fixture(scope="session")
-def shared_app(tmp_path_factory: pytest.TempPathFactory) -> FastAPI:
+def shared_app(tmp_path_factory: pytest.TempPathFactory, request: pytest.FixtureRequest) -> FastAPI:
     """One app object per test process, started afresh on each test's database.
 
     FastAPI builds each route's state on an app's first request (about half a second for the
     thirty routes here); reusing the object pays that once. Every test still gets its own
     copy of the world's database and its own lifespan (engine, hub)."""
-    return create_app(make_settings(tmp_path_factory.mktemp("shared-app")))
+    databases = _postgres(request)
+    overrides: dict[str, Any] = {}
+    if databases is not None:
+        overrides["database_url"] = databases.url(APP_DATABASE)
+        overrides["bus_url"] = request.getfixturevalue("redis_url")
+    return create_app(make_settings(tmp_path_factory.mktemp("shared-app"), **overrides))
 
 
 @pytest.fixture
@@ -201,6 +225,11 @@ def settings(shared_app: FastAPI) -> Settings:
 @pytest.fixture
 async def app(shared_app: FastAPI, world_template: WorldTemplate) -> AsyncIterator[FastAPI]:
     """The shared app, its lifespan running on a fresh copy of the world's database."""
+    if world_template.postgres is not None:
+        world_template.postgres.copy(WORLD_DATABASE, APP_DATABASE)
+        async with shared_app.router.lifespan_context(shared_app):
+            yield shared_app
+        return
     database = runtime_of(shared_app).settings.data_dir / "marsyard.db"
     for leftover in (
         database,

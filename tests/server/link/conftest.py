@@ -34,7 +34,7 @@ from server.missions.models import Mission, MissionClass, MissionKind
 from server.rovers.models import Rover
 from server.runs.models import Run
 from server.yards.models import Yard
-from tests.server.conftest import make_settings
+from tests.server.conftest import make_settings, own_database
 from tests.waiting import eventually
 
 
@@ -214,12 +214,16 @@ def fresh_settings(tmp_path: Path, template: Path, **overrides: Any) -> Settings
 
 
 @pytest.fixture
-def world_factory(tmp_path: Path, migrated_template: Path) -> Iterator[Callable[..., Any]]:
-    """`await world_factory(settings_overrides={...}, **mission_fields)` -> World, served."""
+def world_factory(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Callable[..., Any]]:
+    """`await world_factory(settings_overrides={...}, **mission_fields)` -> World, served, on
+    the run's --backend (tests/backends.py)."""
     servers: list[ThreadServer] = []
 
     async def make(settings_overrides: dict[str, Any] | None = None, **mission: Any) -> World:
-        settings = fresh_settings(tmp_path, migrated_template, **(settings_overrides or {}))
+        data_dir = tmp_path / "data"
+        data_dir.mkdir(exist_ok=True)
+        values: dict[str, Any] = {"link_recheck_s": 0.5, **own_database(request, data_dir)}
+        settings = make_settings(data_dir, **(values | (settings_overrides or {})))
         world = await build_world(settings, **mission)
         server = ThreadServer(link_app(settings))
         servers.append(server)

@@ -5,8 +5,12 @@ from __future__ import annotations
 from typing import Any
 
 import httpx
+import pytest
 
 from tests.server.link.conftest import Peer, World
+
+# runs on PostgreSQL and the Redis bus too: `pytest --backend=postgres-redis`
+pytestmark = pytest.mark.backends
 
 TWIST = {"linear": {"x": 0.1, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
 

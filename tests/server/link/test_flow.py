@@ -7,9 +7,13 @@ import time
 from typing import Any
 
 import httpx
+import pytest
 
 from tests.server.link.conftest import Peer, World
 from tests.waiting import eventually
+
+# runs on PostgreSQL and the Redis bus too: `pytest --backend=postgres-redis`
+pytestmark = pytest.mark.backends
 
 TWIST = {"linear": {"x": 0.2, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.1}}
 

@@ -27,6 +27,9 @@ import pytest
 
 from tests.server.link.conftest import Peer, World, until_advertised
 
+# runs on PostgreSQL and the Redis bus too: `pytest --backend=postgres-redis`
+pytestmark = pytest.mark.backends
+
 NODE_DIR = Path(__file__).resolve().parents[2] / "node"
 PACKAGES = ("@lichtblick/roslibjs", "@lichtblick/rosmsg", "@lichtblick/rosmsg-serialization")
 DELAY_S = 1.0

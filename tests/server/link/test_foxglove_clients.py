@@ -31,6 +31,9 @@ from tests.server.link.test_foxglove import (
 )
 from tests.web.support import CHROMIUM, CHROMIUM_ARGS
 
+# runs on PostgreSQL and the Redis bus too: `pytest --backend=postgres-redis`
+pytestmark = pytest.mark.backends
+
 ROSLIB_BUILD = NODE_DIR / "node_modules" / "@lichtblick" / "roslibjs" / "build" / "roslib.js"
 
 

@@ -7,9 +7,13 @@ import threading
 import time
 from typing import Any
 
+import pytest
 import roslibpy
 
 from tests.server.link.conftest import World
+
+# runs on PostgreSQL and the Redis bus too: `pytest --backend=postgres-redis`
+pytestmark = pytest.mark.backends
 
 DELAY_S = 2.0
 

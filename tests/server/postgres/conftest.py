@@ -1,8 +1,8 @@
 """A throwaway PostgreSQL server for the tests that check "PostgreSQL by URL".
 
 It starts a private cluster (initdb in a temporary folder, a free loopback port) and stops it
-after the session. Where the PostgreSQL server binaries are not installed the tests skip,
-saying so; CI installs them.
+after the session (the `postgres_url` fixture, in tests/conftest.py). Where the PostgreSQL
+server binaries are not installed the tests skip, saying so; CI installs them.
 """
 
 from __future__ import annotations
@@ -144,12 +144,3 @@ def running_postgres(bindir: Path, prefix: list[str], settings: list[str]) -> It
             server.kill()
             server.wait()
         shutil.rmtree(root, ignore_errors=True)
-
-
-@pytest.fixture(scope="session")
-def postgres_url() -> Iterator[str]:
-    bindir = _postgres_bin()
-    if bindir is None:
-        pytest.skip("PostgreSQL server binaries (initdb, postgres) are not installed")
-    with running_postgres(bindir, _as_postgres_user(), []) as url:
-        yield url
