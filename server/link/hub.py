@@ -73,6 +73,9 @@ MAX_PENDING_CALLS = 10_000
 ID_MARK = "@@marsyard-message-id@@"
 # a message for a run whose owner is moving (a take-over) is retried this long
 FORWARD_WITHIN_S = 10.0
+# an emergency stop through a process that does not own the run waits this long for the owner
+# to store it, then goes to the rover unstored
+ESTOP_FORWARD_S = 2.0
 # a rover's answer to a service call another process is waiting for
 CALL_ANSWERS = "call-answers"
 
@@ -409,6 +412,23 @@ class Hub:
         if request.get("link_state"):  # a viewer elsewhere asks for the run's LinkState
             self.touch(run_id)
             return
+        if "estop" in request:  # a teacher's stop through another process: stored here
+
+            def report(task: asyncio.Task[None]) -> None:
+                if task.cancelled() or task.exception() is not None:
+                    answer(error="not stored: the server could not commit it")
+                else:
+                    answer(stored=True)
+
+            user_id = int(request["user_id"])
+            task = asyncio.get_running_loop().create_task(
+                self._store_stop(state.link, user_id, request["estop"]),
+                name="an emergency stop from another process",
+            )
+            self._answering.add(task)
+            task.add_done_callback(self._answered)
+            task.add_done_callback(report)
+            return
         payload: str = request.pop("payload")
         direction = Direction(request.pop("direction"))
         request["priority"] = Priority(request["priority"])
@@ -665,7 +685,7 @@ class Hub:
         """The teacher's stop: no delay, no window; stored (bypass) and released at once."""
         now = time.time()
         line = self.scheduler.lines.get((link.run_id, Direction.up))
-        if line is None:  # another process owns the lines: straight to the rover, wherever
+        if line is None:  # another process owns the lines: it stores the stop and sends it
             item = self._placeholder(
                 link,
                 Direction.up,
@@ -676,8 +696,12 @@ class Hub:
                     "channel": f"rover:{link.rover_id}:estop",
                 },
             )
-            payload = encode_publish(ESTOP_TOPIC, msg, f"r{link.run_id}estop{int(now * 1000)}")
-            self.bus.publish(item.channel, payload)
+            task = asyncio.get_running_loop().create_task(
+                self._stop_elsewhere(link, user_id, msg, item.channel),
+                name="an emergency stop sent to the run's owner",
+            )
+            self._answering.add(task)
+            task.add_done_callback(self._answered)
             return item
         seq = line.next_seq
         line.next_seq += 1
@@ -707,6 +731,24 @@ class Hub:
             self.rover_runs[link.rover_id] = (None, time.monotonic())
         self.store_in(session, item)
         return item
+
+    async def _stop_elsewhere(
+        self, link: RunLink, user_id: int, msg: dict[str, Any], channel: str
+    ) -> None:
+        """The owner of the run's lines stores the stop (a bypass row, as its own would be)
+        and releases it at once. With no owner answering within `ESTOP_FORWARD_S`, the stop
+        goes straight to the rover, wherever it is, unstored (logged): a stop never waits."""
+        request = {"run_id": link.run_id, "estop": msg, "user_id": user_id}
+        try:
+            await self._forward(link.run_id, request, time.monotonic() + ESTOP_FORWARD_S)
+        except ForwardFailed as failed:
+            log.warning("run %s: emergency stop sent unstored (%s)", link.run_id, failed)
+            frame_id = f"r{link.run_id}estop{int(time.time() * 1000)}"
+            self.bus.publish(channel, encode_publish(ESTOP_TOPIC, msg, frame_id))
+
+    async def _store_stop(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> None:
+        async with self.db.transaction() as session:
+            self.emergency_stop(session, link, user_id, msg)
 
     # --- delivery (called by the scheduler) -----------------------------------------------
 

@@ -1,0 +1,74 @@
+"""A teacher's emergency stop sent through a process that does not own the run's lines (two
+servers on one PostgreSQL and one Redis): it reaches the rover at once, past the delay, and
+is stored as a bypass row of the run's uplink, as on the owner."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from server.core.migrate import upgrade_to_head
+from server.runtime import runtime_of
+from tests.server.conftest import make_settings
+from tests.server.link.conftest import Peer, ThreadServer, build_world, link_app
+from tests.waiting import eventually
+
+UPLINK_S = 60.0
+
+
+async def test_a_stop_through_a_process_that_does_not_own_the_run_is_stored(
+    fresh_postgres: str, redis_url: str, tmp_path: Path
+) -> None:
+    await asyncio.to_thread(upgrade_to_head, fresh_postgres)
+
+    def settings(name: str) -> Any:
+        data_dir = tmp_path / name
+        data_dir.mkdir()
+        return make_settings(data_dir, database_url=fresh_postgres, bus_url=redis_url)
+
+    world = await build_world(settings("world"), uplink_delay_s=UPLINK_S)
+    servers = [ThreadServer(link_app(settings(name))) for name in ("first", "second")]
+    ports: list[int] = []
+    try:
+        for server in servers:
+            ports.append(await asyncio.to_thread(server.start))
+        hubs = [runtime_of(server.app).hub for server in servers]
+        owner = await eventually(
+            lambda: next((n + 1 for n, hub in enumerate(hubs) if hub.owns(world.run_id)), 0),
+            within_s=30,
+            what="a process owns the run's lines",
+        )
+        other = 2 - owner  # the index of the process that does not own them
+        base = f"http://127.0.0.1:{ports[other]}"
+        rover = await Peer.connect(
+            f"ws://127.0.0.1:{ports[other]}/ws/rover?token={world.rover_token}"
+        )
+        try:
+            await rover.send({"op": "subscribe", "topic": "/cmd_vel"})
+            async with httpx.AsyncClient(base_url=base, headers=world.teacher.headers) as http:
+                started = time.monotonic()
+                stop = await http.post(f"/api/runs/{world.run_id}/stop", json={"reason": "wall"})
+                assert stop.status_code == 202, stop.text
+                got = await rover.recv_until(lambda f: f.get("topic") == "/marsyard/estop")
+                assert time.monotonic() - started < UPLINK_S / 2  # not through the delay
+                assert got["msg"]["reason"] == "wall"
+
+                async def stored() -> list[dict[str, Any]] | None:
+                    reply = await http.get(f"/api/runs/{world.run_id}/messages")
+                    assert reply.status_code == 200, reply.text
+                    rows = [row for row in reply.json()["items"] if row["bypass"]]
+                    return rows if rows and rows[0]["status"] != "queued" else None
+
+                rows = await eventually(stored, within_s=30, what="the stop is stored as a row")
+            assert len(rows) == 1 and rows[0]["status"] == "delivered"
+            assert rows[0]["topic"] == "/marsyard/estop"
+            assert rows[0]["message_id"] == got["id"]
+        finally:
+            await rover.close()
+    finally:
+        for server in servers[: len(ports)]:
+            await asyncio.to_thread(server.stop)
