@@ -3,6 +3,7 @@ deliveries are confirmed by the receiving side, and a receiver's arrival is hear
 
 from __future__ import annotations
 
+import json
 from collections.abc import AsyncIterator
 
 import pytest
@@ -76,3 +77,54 @@ async def test_a_connection_channel_reaches_its_one_receiver_anywhere(
     one.deliver("conn:b.1", "a reply for process two's connection", answers.append)
     await wait_for(lambda: answers == [True], what="the connection's process answering")
     assert there == ["a reply for process two's connection"]
+
+
+async def test_a_delivery_whose_confirmation_is_lost_is_resent_and_run_once(
+    redis_url: str,
+) -> None:
+    """The owner's "took it" from the rover's process is lost: after `ack_timeout_s` the
+    delivery counts as not taken and the hub sends it again, under the same message id. The
+    rover (its real link core and brain) runs that id once: exactly once, end to end."""
+    from localization.yard import load_yard
+    from rover_agent.brain import Brain
+    from rover_agent.config import RoverConfig
+    from rover_agent.link import Inbound, LinkCore
+    from rover_agent.script import ScriptLimits, parse_script
+
+    owner, rovers_process = RedisBus(redis_url, ack_timeout_s=0.5), RedisBus(redis_url)
+    await owner.start()
+    await rovers_process.start()
+    try:
+        brain = Brain(RoverConfig.model_validate({}), load_yard("mini"), wall=lambda: 1000.0)
+        core = LinkCore()
+        answers: list[list[str]] = []
+
+        def rover(frame: str, _thin: bool) -> None:
+            item = core.receive(frame)
+            assert isinstance(item, Inbound)
+            answers.append([event.kind for event in brain.on_inbound(item, 0.0)])
+
+        channel = "rover:1:/marsyard/script"
+        appeared: list[str] = []
+        owner.on_receiver(appeared.append)
+        rovers_process.subscribe(channel, rover)
+        await wait_for(lambda: channel in appeared, what="the rover's process subscribed")
+        # the owner no longer hears confirmations: each one is lost on the way back
+        await owner._pubsub.unsubscribe(owner._ack_channel)
+
+        script = parse_script("forward 0.2", ScriptLimits()).to_message("s1")
+        frame = json.dumps(
+            {"op": "publish", "id": "r1u7", "topic": "/marsyard/script", "msg": script}
+        )
+        confirmed: list[bool] = []
+        for attempt in (1, 2):  # the first try, and the hub's resend after a "no"
+            owner.deliver(channel, frame, confirmed.append)
+            await wait_for(lambda n=attempt: len(confirmed) == n, what=f"try {attempt} confirmed")
+        await wait_for(lambda: len(answers) == 2, what="both tries reach the rover")
+        assert confirmed == [False, False]  # as far as the owner knows, nothing arrived
+        assert "pool_changed" in answers[0]
+        assert answers[1] == []  # the same id again: already done, nothing runs twice
+        assert len(brain.pool.commands) == 1
+    finally:
+        await owner.stop()
+        await rovers_process.stop()
