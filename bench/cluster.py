@@ -10,8 +10,13 @@ free loopback port, and three `marsyard serve` processes on them (the README's r
    frames a second the viewer receives while the rover publishes `--rate` a second;
 2. take-over time after `kill -9` of the owning process: until another process holds the
    run's lease, and until a command sent at the kill reaches the rover (target <= 5 s);
-3. idle viewers held by the three processes: `--viewers` per process (target 3 x 1,000), each
-   subscribed, then one frame reaches every one of them; the RSS of each process.
+3. idle viewers held by the three processes: `--viewers` per process (target 3 x 1,000),
+   opened in a ramp (`--ramp` at once, each batch waited for), each subscribed, then one frame
+   reaches every one of them; the RSS of each process, and its growth per viewer held.
+
+File descriptors: this process holds every viewer's socket and each server one per viewer,
+so the soft RLIMIT_NOFILE is raised towards the hard limit where it is lower than needed (the
+servers inherit it); what it was and what it is now is printed.
 
 The rover's frame-rate limit and the per-user and per-run socket limits are raised for the
 benchmark (one test rover and one test user play what many would); nothing else differs from
@@ -27,6 +32,7 @@ import asyncio
 import contextlib
 import json
 import os
+import resource
 import shutil
 import signal
 import subprocess
@@ -46,7 +52,7 @@ BENCH = Path(__file__).resolve().parent
 sys.path.insert(0, str(BENCH.parent))
 
 from server.link.lease import LEASE_NAMESPACE  # noqa: E402
-from tests.cluster.conftest import running_redis  # noqa: E402
+from tests.backends import running_redis  # noqa: E402
 from tests.server.live import free_port  # noqa: E402
 from tests.server.postgres.conftest import (  # noqa: E402
     _as_postgres_user,
@@ -161,6 +167,13 @@ async def connect(url: str, **kwargs: Any) -> websockets.ClientConnection:
     )
 
 
+async def connect_idle(url: str) -> websockets.ClientConnection:
+    """An idle viewer: the server pings it (and closes it if it does not answer); it does not
+    ping the server itself, so that thousands of them on one loaded client do not time
+    out their own pings."""
+    return await connect(url, ping_interval=None)
+
+
 # --- measurements -------------------------------------------------------------------------
 
 
@@ -202,31 +215,52 @@ async def relay(rover_url: str, viewer_url: str, token: str, seconds: float, rat
         await viewer.close()
 
 
+def raise_fd_limit(needed: int) -> tuple[int, int]:
+    """The soft RLIMIT_NOFILE raised to `needed` (at most the hard limit): (before, after)."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    target = needed if hard == resource.RLIM_INFINITY else min(needed, hard)
+    if soft != resource.RLIM_INFINITY and soft < target:
+        resource.setrlimit(resource.RLIMIT_NOFILE, (target, hard))
+    return soft, resource.getrlimit(resource.RLIMIT_NOFILE)[0]
+
+
 async def idle_viewers(
-    processes: list[Serve], viewer_path: str, rover_url: str, token: str, per_process: int
-) -> tuple[int, int]:
-    """(viewers held, viewers that got one frame)."""
+    processes: list[Serve],
+    viewer_path: str,
+    rover_url: str,
+    token: str,
+    per_process: int,
+    ramp: int,
+) -> tuple[int, int, list[float]]:
+    """(viewers held, viewers that got one frame, RSS growth per viewer [KiB] per process)."""
     sockets: list[websockets.ClientConnection] = []
     got = 0
 
     async def viewer(url: str) -> websockets.ClientConnection | None:
         for attempt in range(5):  # a refused handshake (a busy database) is tried again
             try:
-                return await connect(url)
+                return await connect_idle(url)
             except (OSError, websockets.InvalidStatus, TimeoutError) as exc:
                 print(f"viewer connect failed ({exc}); attempt {attempt + 1}", file=sys.stderr)
                 await asyncio.sleep(1.0)
         return None
 
+    before = [p.rss_mb() for p in processes]
     try:
         for process in processes:
-            for start in range(0, per_process, 25):
+            for start in range(0, per_process, ramp):
                 batch = [
-                    viewer(process.ws(viewer_path)) for _ in range(min(25, per_process - start))
+                    viewer(process.ws(viewer_path)) for _ in range(min(ramp, per_process - start))
                 ]
                 sockets.extend(s for s in await asyncio.gather(*batch) if s is not None)
-        for socket in sockets:
-            await socket.send('{"op": "subscribe", "topic": "/odom"}')
+            print(f"  {len(sockets)} viewers open", file=sys.stderr)
+        grown = [
+            (p.rss_mb() - was) * 1e6 / 1024 / max(1, per_process)
+            for p, was in zip(processes, before, strict=True)
+        ]
+        for socket in sockets:  # one closed meanwhile is counted below as not held
+            with contextlib.suppress(websockets.ConnectionClosed):
+                await socket.send('{"op": "subscribe", "topic": "/odom"}')
         rover = await connect(rover_url, additional_headers={"Authorization": f"Bearer {token}"})
         odom = orjson.dumps({"op": "publish", "topic": "/odom", "msg": {"x": 2.0}}).decode()
 
@@ -245,7 +279,7 @@ async def idle_viewers(
         got = sum(w.result() for w in waiting)
         await rover.close()
         held = sum(1 for s in sockets if s.state is websockets.protocol.State.OPEN)
-        return held, got
+        return held, got, grown
     finally:
         await asyncio.gather(*(s.close() for s in sockets), return_exceptions=True)
 
@@ -286,6 +320,9 @@ async def main(args: argparse.Namespace) -> dict[str, Any]:
     from tests.server.link.conftest import build_world
 
     figures: dict[str, Any] = {"relay_offered_per_s": round(args.rate)}
+    # each viewer: a socket here and one in a server; and room for the rest
+    was, now = raise_fd_limit(3 * args.viewers + 1024)
+    figures["fd_limit"] = {"before": was, "after": now}
     with postgres() as database_url, redis_server() as bus_url:
         root = Path(tempfile.mkdtemp(prefix="marsyard-bench-cluster-"))
         await asyncio.to_thread(upgrade_to_head, database_url)
@@ -324,11 +361,12 @@ async def main(args: argparse.Namespace) -> dict[str, Any]:
                     args.rate,
                 )
                 figures[f"relay_{name}_per_s"] = round(rate)
-            held, got = await idle_viewers(
-                processes, viewer_path, own.ws("/ws/rover"), token, args.viewers
+            held, got, grown = await idle_viewers(
+                processes, viewer_path, own.ws("/ws/rover"), token, args.viewers, args.ramp
             )
             figures["idle_viewers_held"] = held
             figures["idle_viewers_reached"] = got
+            figures["rss_kib_per_viewer"] = [round(g, 1) for g in grown]
             figures["rss_mb"] = [round(p.rss_mb()) for p in processes]
             student_url = f"ws://127.0.0.1:PORT/ws/runs/{world.run_id}?token={world.student.token}"
             leased, arrived = await takeover(
@@ -355,10 +393,12 @@ def report(figures: dict[str, Any], viewers: int) -> None:
         rate = figures[f"relay_{name}_per_s"]
         share = rate / one if one else float("nan")
         print(f"  {label:<32} {rate:>8}  ({share:.2f} of one process)")
+    limit = figures["fd_limit"]
+    print(f"open files limit (RLIMIT_NOFILE, soft): {limit['before']} -> {limit['after']}")
     print(
         f"idle viewers held: {figures['idle_viewers_held']} of 3 x {viewers} "
         f"(target 3 x 1,000), {figures['idle_viewers_reached']} reached by one frame; "
-        f"RSS MB {figures['rss_mb']}"
+        f"RSS MB {figures['rss_mb']}, KiB per viewer {figures['rss_kib_per_viewer']}"
     )
     print(
         f"take-over after kill -9: lease {figures['takeover_lease_s']} s, "
@@ -371,8 +411,11 @@ if __name__ == "__main__":
     parser.add_argument("--seconds", type=float, default=5.0)
     parser.add_argument("--viewers", type=int, default=1000, help="idle viewers per process")
     parser.add_argument("--rate", type=float, default=500.0, help="rover frames a second")
+    parser.add_argument("--ramp", type=int, default=10, help="viewers opened at once")
     parser.add_argument("--json", action="store_true")
     arguments = parser.parse_args()
+    # a `timeout` or a Ctrl-C stops the servers, PostgreSQL and Redis on the way out
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     result = asyncio.run(main(arguments))
     if arguments.json:
         print(json.dumps(result))
