@@ -35,6 +35,7 @@ from server.core.errors import AppError
 from server.core.settings import Settings
 from server.link import repository
 from server.link.bus import Bus, InProcessBus, bus_from_url
+from server.link.delayline import DelayLine
 from server.link.encodings import FrameEncoder
 from server.link.lease import leases_for
 from server.link.linkstate import link_state
@@ -72,6 +73,9 @@ MAX_PENDING_CALLS = 10_000
 ID_MARK = "@@marsyard-message-id@@"
 # a message for a run whose owner is moving (a take-over) is retried this long
 FORWARD_WITHIN_S = 10.0
+# an emergency stop through a process that does not own the run waits this long for the owner
+# to store it, then goes to the rover unstored
+ESTOP_FORWARD_S = 2.0
 # a rover's answer to a service call another process is waiting for
 CALL_ANSWERS = "call-answers"
 
@@ -132,6 +136,10 @@ class Hub:
         self._call_answers: Callable[[], None] | None = None
         self._answering: set[asyncio.Task[None]] = set()  # short tasks, each logged if it fails
         self._rechecking: set[int] = set()  # rovers whose run is being read again
+        self._reading: dict[int, asyncio.Future[RunLink]] = {}  # runs being read, shared
+        # told when this process starts or stops owning runs' lines (the team-sim host runs
+        # a simulation where its lines are)
+        self._ownership_listeners: list[Callable[[], None]] = []
 
     # --- life -----------------------------------------------------------------------------
 
@@ -261,6 +269,8 @@ class Hub:
             await self.ensure_run(run_id, refresh=True)
         except LookupError:
             self._give_up(run_id)
+            return
+        self._ownership_changed()
 
     def _give_up(self, run_id: int) -> None:
         unsubscribe = self._owned_subscriptions.pop(run_id, None)
@@ -268,6 +278,24 @@ class Hub:
             unsubscribe()
         for direction in (Direction.up, Direction.down):
             self.scheduler.drop_line(run_id, direction)
+        self._ownership_changed()
+
+    def owns(self, run_id: int) -> bool:
+        """Whether this process holds the run's lines (always, with one process)."""
+        return not self.leases.shared or self.leases.owns(run_id)
+
+    def on_ownership_change(self, listener: Callable[[], None]) -> Callable[[], None]:
+        """Calls `listener()` when this process starts or stops owning some run's lines;
+        returns the function that stops."""
+        self._ownership_listeners.append(listener)
+        return lambda: self._ownership_listeners.remove(listener)
+
+    def _ownership_changed(self) -> None:
+        for listener in list(self._ownership_listeners):
+            try:
+                listener()
+            except Exception:
+                log.exception("an ownership listener failed")
 
     def _leases_lost(self, run_ids: list[int]) -> None:
         for run_id in run_ids:
@@ -381,6 +409,26 @@ class Hub:
         if not self.leases.owns(run_id) or state is None:
             answer(error="this process does not own the run's lines")
             return
+        if request.get("link_state"):  # a viewer elsewhere asks for the run's LinkState
+            self.touch(run_id)
+            return
+        if "estop" in request:  # a teacher's stop through another process: stored here
+
+            def report(task: asyncio.Task[None]) -> None:
+                if task.cancelled() or task.exception() is not None:
+                    answer(error="not stored: the server could not commit it")
+                else:
+                    answer(stored=True)
+
+            user_id = int(request["user_id"])
+            task = asyncio.get_running_loop().create_task(
+                self._store_stop(state.link, user_id, request["estop"]),
+                name="an emergency stop from another process",
+            )
+            self._answering.add(task)
+            task.add_done_callback(self._answered)
+            task.add_done_callback(report)
+            return
         payload: str = request.pop("payload")
         direction = Direction(request.pop("direction"))
         request["priority"] = Priority(request["priority"])
@@ -437,12 +485,32 @@ class Hub:
 
     async def ensure_run(self, run_id: int, refresh: bool = False) -> RunLink:
         """The run's link parameters, its lines resumed from the table. Held until a change
-        of the run or its mission (or the fallback period) reads them again, or `refresh`."""
+        of the run or its mission (or the fallback period) reads them again, or `refresh`.
+        A caller joins a read of the run still waiting for its turn (a class of viewers
+        connecting at once makes one read, not thirty): it reads after the call began."""
         state = self.runs.get(run_id)
-        now = time.monotonic()
         if state is not None and not refresh:
             return state.link
-        async with self._lock, self.db.transaction() as session:
+        waiting = self._reading.get(run_id)
+        if waiting is None:
+            waiting = self._reading[run_id] = asyncio.ensure_future(self._read_run(run_id))
+        return await asyncio.shield(waiting)
+
+    async def _read_run(self, run_id: int) -> RunLink:
+        try:
+            await self._lock.acquire()
+        finally:  # from here on, a new caller waits for a read of its own
+            if self._reading.get(run_id) is asyncio.current_task():
+                del self._reading[run_id]
+        try:
+            return await self._read_run_locked(run_id)
+        finally:
+            self._lock.release()
+
+    async def _read_run_locked(self, run_id: int) -> RunLink:
+        now = time.monotonic()
+        async with self.db.transaction() as session:
+            state = self.runs.get(run_id)
             run = await runs_repository.get_run(session, run_id)
             if run is None:
                 raise LookupError(f"run {run_id} not found")
@@ -617,7 +685,7 @@ class Hub:
         """The teacher's stop: no delay, no window; stored (bypass) and released at once."""
         now = time.time()
         line = self.scheduler.lines.get((link.run_id, Direction.up))
-        if line is None:  # another process owns the lines: straight to the rover, wherever
+        if line is None:  # another process owns the lines: it stores the stop and sends it
             item = self._placeholder(
                 link,
                 Direction.up,
@@ -628,8 +696,12 @@ class Hub:
                     "channel": f"rover:{link.rover_id}:estop",
                 },
             )
-            payload = encode_publish(ESTOP_TOPIC, msg, f"r{link.run_id}estop{int(now * 1000)}")
-            self.bus.publish(item.channel, payload)
+            task = asyncio.get_running_loop().create_task(
+                self._stop_elsewhere(link, user_id, msg, item.channel),
+                name="an emergency stop sent to the run's owner",
+            )
+            self._answering.add(task)
+            task.add_done_callback(self._answered)
             return item
         seq = line.next_seq
         line.next_seq += 1
@@ -659,6 +731,24 @@ class Hub:
             self.rover_runs[link.rover_id] = (None, time.monotonic())
         self.store_in(session, item)
         return item
+
+    async def _stop_elsewhere(
+        self, link: RunLink, user_id: int, msg: dict[str, Any], channel: str
+    ) -> None:
+        """The owner of the run's lines stores the stop (a bypass row, as its own would be)
+        and releases it at once. With no owner answering within `ESTOP_FORWARD_S`, the stop
+        goes straight to the rover, wherever it is, unstored (logged): a stop never waits."""
+        request = {"run_id": link.run_id, "estop": msg, "user_id": user_id}
+        try:
+            await self._forward(link.run_id, request, time.monotonic() + ESTOP_FORWARD_S)
+        except ForwardFailed as failed:
+            log.warning("run %s: emergency stop sent unstored (%s)", link.run_id, failed)
+            frame_id = f"r{link.run_id}estop{int(time.time() * 1000)}"
+            self.bus.publish(channel, encode_publish(ESTOP_TOPIC, msg, frame_id))
+
+    async def _store_stop(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> None:
+        async with self.db.transaction() as session:
+            self.emergency_stop(session, link, user_id, msg)
 
     # --- delivery (called by the scheduler) -----------------------------------------------
 
@@ -734,8 +824,17 @@ class Hub:
     # --- LinkState ------------------------------------------------------------------------
 
     def link_state(self, run_id: int) -> dict[str, Any]:
-        """The `/marsyard/link` message (marsyard_msgs/LinkState) of a run."""
-        return link_state(self.scheduler, run_id, IN_FLIGHT_LISTED)
+        """The `/marsyard/link` message (marsyard_msgs/LinkState) of a run. On a process
+        that does not own the run's lines: their delays and windows, from the run's
+        parameters (what is in flight comes in the owner's next one, see `watch`)."""
+        elsewhere = None
+        link = self.cached_run(run_id)
+        if link is not None and not self.owns(run_id):
+            elsewhere = {
+                direction: DelayLine(link.spec(direction), link.started_at)
+                for direction in (Direction.up, Direction.down)
+            }
+        return link_state(self.scheduler, run_id, IN_FLIGHT_LISTED, elsewhere)
 
     def link_frame(self, run_id: int) -> str:
         return encode_publish(LINK_TOPIC, self.link_state(run_id))
@@ -783,7 +882,12 @@ class Hub:
         self.touch(run_id)
 
     def watch(self, run_id: int) -> None:
-        """A viewer subscribed to LinkState: publish again when a window opens or closes."""
+        """A viewer subscribed to LinkState: publish again when a window opens or closes.
+        Another process owns the lines: it is asked for a LinkState now (with what is in
+        flight), which reaches this viewer on the bus."""
+        if not self.owns(run_id):
+            self.bus.publish(f"lines:{run_id}", _dumps({"run_id": run_id, "link_state": True}))
+            return
         state = self.runs.get(run_id)
         if state is not None and state.window_timer is None:
             self._arm_window_change(state)
