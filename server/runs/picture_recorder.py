@@ -7,6 +7,11 @@ it is decoded and queued (at most `max_queued`; past that it is dropped and logg
 watched task writes the queue to the `PictureStore` in a thread. Ordinary frames cost one
 substring test. What a student may see of them is decided where they are read
 (`results.run_pictures`), not here.
+
+The pictures go with their run: every `sweep_s` the folders of runs whose rows are gone
+(deleted with their mission or their driver, or by a retention job, in any process, by the
+database's cascades as much as by the ORM) are removed, so no path that deletes runs has to
+remember the files.
 """
 
 from __future__ import annotations
@@ -33,6 +38,7 @@ from server.runs.record import stamp_seconds
 log = logging.getLogger(__name__)
 
 DEFAULT_CAMERA_TOPIC = "/camera/front/image/compressed"
+SWEEP_BATCH = 500  # run ids a sweep looks up in one query
 CAMERA_TOPIC = re.compile(r"^/camera/([A-Za-z0-9_\-]{1,64})/image/compressed$")
 
 
@@ -40,6 +46,7 @@ CAMERA_TOPIC = re.compile(r"^/camera/([A-Za-z0-9_\-]{1,64})/image/compressed$")
 class PictureRecorderConfig:
     sync_s: float = 0.25
     max_queued: int = 16
+    sweep_s: float = 5.0  # how soon the pictures of a deleted run are deleted
 
 
 @dataclass
@@ -97,6 +104,7 @@ class PictureRecorder:
         self._tasks = [
             asyncio.create_task(self._sync_forever(), name="picture-sync"),
             asyncio.create_task(self._write_forever(), name="picture-writer"),
+            asyncio.create_task(self._sweep_forever(), name="picture-sweeper"),
         ]
 
     async def stop(self) -> None:
@@ -117,6 +125,30 @@ class PictureRecorder:
                 self.sync()
             except Exception:
                 log.exception("the picture recorder could not follow the runs; retrying")
+
+    async def _sweep_forever(self) -> None:
+        while True:
+            await asyncio.sleep(self.config.sweep_s)
+            try:
+                await self.sweep()
+            except Exception:
+                log.exception("the pictures of deleted runs could not be removed; retrying")
+
+    async def sweep(self) -> list[int]:
+        """Remove the pictures of the runs that no longer exist; returns their ids."""
+        kept = await asyncio.to_thread(self.store.run_ids)
+        gone: list[int] = []
+        for start in range(0, len(kept), SWEEP_BATCH):
+            batch = kept[start : start + SWEEP_BATCH]
+            async with self.db.transaction() as session:
+                found = set(await session.scalars(select(Run.id).where(Run.id.in_(batch))))
+            gone += [run_id for run_id in batch if run_id not in found]
+        for run_id in gone:
+            await asyncio.to_thread(self.store.remove_run, run_id)
+        if gone:
+            log.info("removed the pictures of %d deleted runs", len(gone))
+            self.user_bytes.clear()  # counted again from what is left
+        return gone
 
     def sync(self) -> None:
         """Listen to the camera topics of the active runs' rovers; stop for the others."""

@@ -158,5 +158,13 @@ class PictureStore:
             os.replace(partial, folder / f"{name}{suffix}")
         return Picture(run_id=run_id, name=name, **meta)
 
+    def run_ids(self) -> list[int]:
+        """The runs that have pictures here (their folders), in id order."""
+        try:
+            names = [entry.name for entry in os.scandir(self.root) if entry.is_dir()]
+        except FileNotFoundError:
+            return []
+        return sorted(int(name) for name in names if name.isdigit())
+
     def remove_run(self, run_id: int) -> None:
         shutil.rmtree(self.run_dir(run_id), ignore_errors=True)

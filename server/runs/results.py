@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
+import math
 import time
 from typing import Any
 
@@ -14,6 +15,7 @@ from rover_agent.script import ScriptError, parse_script
 from rover_agent.script.preview import Pose, first_problem, preview
 from server.accounts.models import User
 from server.core.errors import Unprocessable
+from server.link.delayline import Intervals, Periodic, Window, window_from_json
 from server.runs import repository
 from server.runs.errors import PictureNotFound, RunRecordTooLarge
 from server.runs.models import Run
@@ -31,12 +33,48 @@ MAX_TRACK_POINTS = 3_000
 TRACK_SOURCES = {"odom": "odom", "estimate": "estimate", "truth": "truth"}
 
 
-def _arrival_cutoff(run: Run, access: RunAccess) -> float:
-    """Telemetry recorded up to this time [s, epoch] has reached the viewer: a driver or an
-    observer sees the rover one downlink delay late, a teacher as it is."""
+def sent_by_now(window: Window, run_start: float, delay_s: float, now: float) -> float:
+    """The latest send time [s, epoch] of a downlink message that has arrived by `now`.
+
+    A message sent at t departs at the window's first open instant at or after t and arrives
+    one delay later (`server.link.delayline.plan`), so it has arrived iff the window was open
+    at some instant in [t, now - delay]: the cutoff is the last such open instant. A window
+    that has not opened yet gives -inf (nothing has come down)."""
+    latest = now - delay_s - run_start  # seconds from the run's start, as windows are
+    if isinstance(window, Periodic):
+        if latest < window.offset_s:
+            return -math.inf
+        phase = (latest - window.offset_s) % window.period_s
+        open_until = latest if phase < window.open_s else latest - phase + window.open_s
+        return run_start + open_until
+    if isinstance(window, Intervals):
+        cutoff = -math.inf
+        for start, end in window.spans:
+            if start > latest:
+                break
+            cutoff = min(latest, end)
+        return run_start + cutoff
+    return run_start + latest
+
+
+def _down_line(run: Run) -> tuple[Window, float]:
+    """The run's downlink window and one-way delay [s], from its mission."""
+    mission = run.mission
+    window = window_from_json((mission.windows or {}).get("down"))
+    return window, float(mission.downlink_delay_s or 0.0)
+
+
+def _arrival_cutoff(run: Run, access: RunAccess, transmission_s: float = 0.0) -> float:
+    """Downlink sent up to this time [s, epoch] has reached the viewer: a driver or an observer
+    sees the rover through the mission's downlink (held while its window is closed, then one
+    delay late), a teacher as it is. `transmission_s`: the time the message itself takes to
+    send at the line's bandwidth."""
+    now = time.time()
     if access is RunAccess.teacher:
-        return time.time()
-    return time.time() - float(run.mission.downlink_delay_s or 0.0)
+        return now
+    window, delay_s = _down_line(run)
+    # never before the epoch: the cutoff is also a bound in a query
+    return max(0.0, sent_by_now(window, run.started_at.timestamp(), delay_s + transmission_s, now))
 
 
 async def recorded_track(
@@ -53,13 +91,17 @@ async def recorded_track(
 
 
 async def run_pictures(store: PictureStore | None, run: Run, access: RunAccess) -> list[Picture]:
-    """The pictures of the run that have reached the viewer (one downlink delay after they
-    reached the server, for all but teachers)."""
+    """The pictures of the run that have reached the viewer: for all but teachers, a picture
+    comes down as any downlink message does (held while the window is closed, then one delay
+    and its own transmission time late)."""
     if store is None:
         return []
-    cutoff = _arrival_cutoff(run, access)
     kept = await asyncio.to_thread(store.pictures, run.id)
-    return [p for p in kept if p.received <= cutoff]
+    if access is RunAccess.teacher:
+        return kept
+    bandwidth = run.mission.downlink_bandwidth_bps
+    sending = (lambda size: size * 8.0 / bandwidth) if bandwidth else (lambda _size: 0.0)
+    return [p for p in kept if p.received <= _arrival_cutoff(run, access, sending(p.size_bytes))]
 
 
 async def run_record(
@@ -78,6 +120,15 @@ async def run_record(
     pictures = [p.to_dict() for p in await run_pictures(store, run, access)]
     # the rows carry the columns StoredMessage names
     return build_record(public, rows, now=dt.datetime.now(dt.UTC), track=track, pictures=pictures)
+
+
+async def pictures_of_run(
+    session: AsyncSession, user: User, run_id: int, store: PictureStore | None
+) -> list[dict[str, Any]]:
+    """The run's pictures that have reached the user, in the order they came (404 if the user
+    may not see the run): what the console shows as each capture event comes down."""
+    run, access = await get_run_for(session, user, run_id)
+    return [p.to_dict() for p in await run_pictures(store, run, access)]
 
 
 async def picture_of_run(

@@ -3,7 +3,7 @@ a script in their yard. The link adds /script, /messages, /stop."""
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Depends, Path, Query, Request, Response, status
 
@@ -115,6 +115,16 @@ async def export_record(
 
 
 PictureName = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="a picture's name")]
+
+
+@router.get("/runs/{run_id}/pictures")
+async def list_pictures(
+    run_id: IdPath, session: SessionDep, user: CurrentUser, store: PictureStoreDep
+) -> dict[str, list[dict[str, Any]]]:
+    """The pictures the run's script took that have reached you (`items`, as the record's
+    `pictures`): a picture comes down the mission's downlink like any message, held while
+    its window is closed. Bounded by the store's pictures per run."""
+    return {"items": await results.pictures_of_run(session, user, run_id, store)}
 
 
 @router.get("/runs/{run_id}/pictures/{name}", response_class=Response)

@@ -432,6 +432,7 @@ ROWS: list[Row] = [
         for method, route, body in (
             ("GET", "/api/runs/{run_id}/record", None),
             ("GET", "/api/runs/{run_id}/export", None),
+            ("GET", "/api/runs/{run_id}/pictures", None),
             ("POST", "/api/runs/{run_id}/script/preview", {"text": "forward 0.5\n"}),
         )
     ),
