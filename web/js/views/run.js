@@ -11,6 +11,7 @@ import { confirmButton, h, replace, statusBox } from "../dom.js";
 import { formatClock, formatDateTime } from "../format.js";
 import { isTeacher } from "../roles.js";
 import { loadRunData } from "../console/run-data.js";
+import { picturesFeed } from "../console/pictures.js";
 import { watchRunStatus } from "../console/run-status.js";
 import { cameraView } from "../widgets/camera.js";
 import { driveButtons } from "../widgets/drive.js";
@@ -115,6 +116,7 @@ export async function render({ main, user, params, setTitle, prefetched }) {
   const map = yardMap({ yard, onPick: driving ? (x, y) => editor?.addLine(`goto ${x.toFixed(2)} ${y.toFixed(2)}`) : undefined });
   const cameraNames = [...ROVER_CAMERAS, ...(yard?.cameras ?? []).map((/** @type {any} */ c) => c.name)];
   const camera = cameraView({ names: cameraNames, subscribe });
+  const pictures = picturesFeed({ runId, show: camera.addPicture });
   const plots = plotsPanel({ truth: teacher });
   const topics = topicsPanel({
     stats: () => socket?.stats ?? null,
@@ -122,7 +124,7 @@ export async function render({ main, user, params, setTitle, prefetched }) {
     watch: (topic, type) => subscribe(topic, type, () => {}),
   });
   /** @type {{destroy: () => void}[]} */
-  const widgets = [link, messages, objectives, camera, map, topics];
+  const widgets = [link, messages, objectives, camera, pictures, map, topics];
 
   /** @type {HTMLElement[]} the driver's controls, made inert once the run is over */
   const controls = [];
@@ -248,6 +250,7 @@ export async function render({ main, user, params, setTitle, prefetched }) {
     map.setRecordPath(record.path ?? []);
     map.setTrack(record.track ?? {});
     events.addMany((record.events ?? []).map((/** @type {any} */ event) => ({ event, id: event.message_id, at: event.at })));
+    pictures.seed(record.pictures ?? []);
   }
   if (!active) {
     link.setSocketText(`Live link: closed (the run is ${STATUS_WORDS[run.status] ?? run.status}).`);
@@ -276,7 +279,10 @@ export async function render({ main, user, params, setTitle, prefetched }) {
       plots.truth(poseOf(msg));
     }, { throttle_rate: 100 });
   }
-  subscribe("/marsyard/events", "marsyard_msgs/Event", (msg, frame) => events.add(msg, { id: frame?.id }));
+  subscribe("/marsyard/events", "marsyard_msgs/Event", (msg, frame) => {
+    events.add(msg, { id: frame?.id });
+    if (msg?.kind === "capture") pictures.captured(msg);
+  });
   subscribe("/marsyard/status", "marsyard_msgs/RoverStatus", (msg) => {
     const parts = [];
     if (typeof msg?.battery_percentage === "number") parts.push(`battery ${Math.round(msg.battery_percentage)}%`);

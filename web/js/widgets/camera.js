@@ -2,7 +2,8 @@
  * The latest camera picture: `sensor_msgs/CompressedImage` (JPEG, base64 in rosbridge JSON)
  * from `/camera/NAME/image/compressed`; the camera is chosen from the rover's own ("front")
  * and the yard's fixed cameras. Pictures are painted newest-wins (one decoding at a time), and
- * the full-quality pictures a `capture` step takes are kept below it.
+ * the full-quality pictures a `capture` step takes are kept below it (`addPicture`: the
+ * server's stored picture, once it has come down the mission's downlink).
  */
 
 import { h, replace } from "../dom.js";
@@ -57,8 +58,6 @@ export function cameraView({ names, subscribe }) {
       if (!url) return;
       const stampMs = timeMs(msg.header?.stamp);
       const when = Number.isFinite(stampMs) ? new Date(stampMs) : new Date();
-      const frame = String(msg.header?.frame_id ?? "");
-      if (frame.startsWith("capture:")) addCapture(name, url, when);
       // newest wins: a frame that arrives while the last one decodes replaces it
       latest = { url, name, when };
       if (!painting) paint();
@@ -86,11 +85,20 @@ export function cameraView({ names, subscribe }) {
     });
   }
 
-  /** A full-quality picture the rover took (`capture`): kept in the strip below. @param {string} name @param {string} url @param {Date} when */
-  function addCapture(name, url, when) {
+  const shown = new Set();
+  /**
+   * A full-quality picture the rover took (`capture`), as the server keeps it: in the strip
+   * below, newest first, each a link to the whole picture.
+   * @param {{name: string, url: string, camera: string, stamp: number | null, received_at: string}} kept
+   */
+  function addPicture(kept) {
+    if (shown.has(kept.name)) return;
+    shown.add(kept.name);
+    const when = new Date(kept.stamp ? kept.stamp * 1000 : kept.received_at);
     captures.hidden = false;
-    captures.prepend(h("li", null, h("a", { href: url, download: `capture-${name}-${when.getTime()}.jpg` },
-      h("img", { src: url, alt: `Picture taken by ${name} at ${formatClock(when)}`, class: "capture" })), h("span", null, `${name} ${formatClock(when)}`)));
+    captures.prepend(h("li", null, h("a", { href: kept.url, download: `capture-${kept.camera}-${kept.name}.jpg` },
+      h("img", { src: kept.url, alt: `Picture taken by ${kept.camera} at ${formatClock(when)}`, class: "capture", width: 160, height: 120 })),
+      h("span", null, `${kept.camera} ${formatClock(when)}`)));
   }
 
   addNames(names);
@@ -104,6 +112,7 @@ export function cameraView({ names, subscribe }) {
   return {
     element,
     addNames,
+    addPicture,
     destroy: () => unsubscribe(),
   };
 }
