@@ -9,10 +9,21 @@ from server.classes.schemas import IdPath
 from server.core.pagination import PageDep
 from server.deps import CurrentUser, SessionDep
 from server.missions import service
+from server.missions.models import Mission
 from server.missions.schemas import MissionCreate, MissionList, MissionPublic, MissionUpdate
+from server.rovers import repository as rovers_repository
 
 router = APIRouter(prefix="/api/missions", tags=["missions"])
 _MISSION_LIST = TypeAdapter(MissionList)
+
+
+async def _public(session: SessionDep, mission: Mission) -> MissionPublic:
+    """The mission as the API shows it, with its rover's name (as in the list)."""
+    public = MissionPublic.model_validate(mission)
+    if mission.rover_id is not None:
+        names = await rovers_repository.names_of_rovers(session, {mission.rover_id})
+        public.rover_name = names.get(mission.rover_id)
+    return public
 
 
 @router.post("", response_model=MissionPublic, status_code=status.HTTP_201_CREATED)
@@ -20,7 +31,7 @@ async def create_mission(
     body: MissionCreate, session: SessionDep, user: CurrentUser
 ) -> MissionPublic:
     """Teachers and admins; students whom a teacher allowed, for missions of their own."""
-    return MissionPublic.model_validate(await service.create_mission(session, user, body))
+    return await _public(session, await service.create_mission(session, user, body))
 
 
 @router.get("", response_model=MissionList)
@@ -38,7 +49,7 @@ async def list_missions(session: SessionDep, user: CurrentUser, page: PageDep) -
 @router.get("/{mission_id}", response_model=MissionPublic)
 async def get_mission(mission_id: IdPath, session: SessionDep, user: CurrentUser) -> MissionPublic:
     mission, _access = await service.get_visible_mission(session, user, mission_id)
-    return MissionPublic.model_validate(mission)
+    return await _public(session, mission)
 
 
 @router.patch("/{mission_id}", response_model=MissionPublic)
@@ -47,9 +58,7 @@ async def update_mission(
 ) -> MissionPublic:
     """Only the fields sent change; `null` clears `windows`, `rover_id` (teamsim) and the
     optional link limits."""
-    return MissionPublic.model_validate(
-        await service.update_mission(session, user, mission_id, body)
-    )
+    return await _public(session, await service.update_mission(session, user, mission_id, body))
 
 
 @router.post(
@@ -59,7 +68,7 @@ async def duplicate_mission(
     mission_id: IdPath, session: SessionDep, user: CurrentUser
 ) -> MissionPublic:
     """Those who may change a mission may copy it (403 for its drivers and observers)."""
-    return MissionPublic.model_validate(await service.duplicate_mission(session, user, mission_id))
+    return await _public(session, await service.duplicate_mission(session, user, mission_id))
 
 
 @router.delete("/{mission_id}", status_code=status.HTTP_204_NO_CONTENT)

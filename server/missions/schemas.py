@@ -148,6 +148,8 @@ class MissionPublic(BaseModel):
     kind: MissionKind
     yard_id: int
     rover_id: int | None
+    # in lists: one name for everyone (students and observers may list no rovers)
+    rover_name: str | None = Field(default=None, description="the rover's name (in lists)")
     uplink_delay_s: float
     downlink_delay_s: float
     windows: Windows | None

@@ -96,8 +96,14 @@ MISSION_LIST_TABLES = repository.LIST_TABLES
 async def list_visible_missions(
     session: AsyncSession, actor: User, offset: int, limit: int
 ) -> tuple[list[dict[str, Any]], int]:
-    """Rows with the fields of MissionPublic (see repository.list_missions)."""
-    return await repository.list_missions(session, actor, offset=offset, limit=limit)
+    """Rows with the fields of MissionPublic (see repository.list_missions), each with its
+    rover's name: one name for everyone, and students and observers may list no rovers."""
+    rows, total = await repository.list_missions(session, actor, offset=offset, limit=limit)
+    rover_ids = {row["rover_id"] for row in rows if row["rover_id"] is not None}
+    names = await rovers_repository.names_of_rovers(session, rover_ids)
+    for row in rows:
+        row["rover_name"] = names.get(row["rover_id"])
+    return rows, total
 
 
 def _field_error(field: str, message: str) -> Unprocessable:

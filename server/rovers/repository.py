@@ -12,6 +12,14 @@ async def get_rover(session: AsyncSession, rover_id: int) -> Rover | None:
     return await session.get(Rover, rover_id)
 
 
+async def names_of_rovers(session: AsyncSession, rover_ids: set[int]) -> dict[int, str]:
+    """{rover id: name} of these rovers (one query; none for an empty set)."""
+    if not rover_ids:
+        return {}
+    found = await session.execute(select(Rover.id, Rover.name).where(Rover.id.in_(rover_ids)))
+    return {rover_id: name for rover_id, name in found.all()}
+
+
 async def get_rover_by_token_hash(session: AsyncSession, token_hash: str) -> Rover | None:
     return await session.scalar(select(Rover).where(Rover.token_hash == token_hash))
 

@@ -12,6 +12,7 @@ from tests.server.domains.conftest import World, fingerprint, mission_body
 
 FULL_FIELDS = {
     "id",
+    "rover_name",
     "objectives",
     "template",
     "school_id",
@@ -64,6 +65,7 @@ async def test_a_mission_keeps_everything_it_was_given(
     assert reply.status_code == 201, reply.text
     mission = reply.json()
     assert set(mission) == FULL_FIELDS
+    assert mission["rover_name"] == "R_idle"  # one name for everyone, students too
     for key, value in body.items():
         assert mission[key] == value, key
     assert mission["school_id"] == 1 and mission["created_by_id"] == world.ids["teacher"]
@@ -246,3 +248,15 @@ async def test_lists_are_paginated(client: httpx.AsyncClient, world: World) -> N
     for query in ("limit=0", "limit=501", "offset=-1", "limit=x"):
         reply = await client.get(f"/api/missions?{query}", headers=world.headers("admin"))
         assert reply.status_code == 422, query
+
+
+async def test_every_viewer_reads_a_missions_rover_by_its_name(
+    client: httpx.AsyncClient, world: World
+) -> None:
+    """Students and observers may list no rovers: the mission names its rover for them."""
+    for role in ("student", "observer", "teacher"):
+        listed = await client.get("/api/missions", headers=world.headers(role))
+        mission = next(m for m in listed.json()["items"] if m["id"] == world.ids["M"])
+        assert mission["rover_name"] == "R", role
+        one = await client.get(f"/api/missions/{world.ids['M']}", headers=world.headers(role))
+        assert one.json()["rover_name"] == "R", role

@@ -92,7 +92,7 @@ export async function render({ main, user, setTitle }) {
       replace(notice, h("span", { class: "alert", role: "alert" }, describeError(error, "load the admin pages")));
       return;
     }
-    const schoolName = (/** @type {number | null} */ id) => (id === null ? "every school" : schools.find((s) => s.id === id)?.name ?? `school ${id}`);
+    const schoolName = (/** @type {number | null} */ id) => (id === null ? "every school" : schools.find((s) => s.id === id)?.name ?? "a school no longer listed");
     const chosen = /** @type {HTMLSelectElement} */ (teacherSchool).value;
     replace(teacherSchool, [...select({}, schools.map((s) => [s.id, s.name]), chosen || schools[0]?.id).childNodes]);
     const count = (/** @type {number} */ schoolId, /** @type {string} */ role) => users.filter((u) => u.school_id === schoolId && u.role === role).length;
@@ -106,7 +106,7 @@ export async function render({ main, user, setTitle }) {
     replace(yardsArea, table("Yards", ["Yard", "Name", "Kind", "Size", "School"], yards.map((y) => [
       y.title, y.name, y.kind, y.map?.size ? `${y.map.size[0]} × ${y.map.size[1]} m` : "", schoolName(y.school_id),
     ]), "No yards."));
-    const yardTitle = (/** @type {number} */ id) => yards.find((y) => y.id === id)?.title ?? `yard ${id}`;
+    const yardTitle = (/** @type {number} */ id) => yards.find((y) => y.id === id)?.title ?? "a yard no longer listed";
     replace(roversArea, table("Every rover", ["Rover", "School", "Yard", "Status"], rovers.map((r) => [
       r.name, schoolName(r.school_id), yardTitle(r.yard_id), roverStatus(r),
     ]), "No rovers registered yet."));

@@ -44,7 +44,7 @@ export async function render({ main, user, params, setTitle }) {
     const memberIds = new Set(people.map((p) => p.user_id ?? p.id));
     replace(membersArea, table(`Members of ${klass.name}`, ["Name", "Username", "Role", ""], people.map((p) => [
       p.display_name ?? "",
-      p.username ?? `user ${p.user_id ?? p.id}`,
+      p.username ?? "(account removed)",
       p.role ?? "",
       isTeacher(user)
         ? confirmButton("Remove", `Really remove ${p.username ?? "this member"}?`, async () => {

@@ -74,13 +74,14 @@ export async function render(ctx) {
       replace(listArea, h("p", { class: "alert", role: "alert" }, describeError(error, "load the missions")));
       return;
     }
-    // names of yards and rovers, where this user may see them; ids otherwise
+    // names of yards (everyone may list them); the rovers' come with the missions
     const [yards, rovers] = await Promise.all([
       getAll("/api/yards").catch(() => []),
       mayOwnRovers(user) ? getAll("/api/rovers").catch(() => []) : Promise.resolve([]),
     ]);
-    const yardName = (/** @type {number} */ id) => yards.find((y) => y.id === id)?.title ?? `yard ${id}`;
-    const roverName = (/** @type {number | null} */ id) => (id === null || id === undefined ? "none" : rovers.find((r) => r.id === id)?.name ?? `rover ${id}`);
+    const yardName = (/** @type {number} */ id) => yards.find((y) => y.id === id)?.title ?? "a yard you cannot see";
+    // the server names each mission's rover: one name, for everyone
+    const roverName = (/** @type {any} */ m) => (m.rover_id == null ? "none (team simulation)" : m.rover_name ?? rovers.find((r) => r.id === m.rover_id)?.name ?? "a rover no longer registered");
     const mayStart = user.role !== "observer";
     const manages = (/** @type {any} */ m) => isTeacher(user) || (m.created_by_id === user.id && mayOwnRovers(user));
     const duplicate = async (/** @type {any} */ m) => {
@@ -95,7 +96,7 @@ export async function render(ctx) {
       h("span", null, h("strong", null, m.title), m.description ? h("span", { class: "hint block" }, m.description) : null),
       /** @type {Record<string, string>} */ (KIND_WORDS)[m.kind] || m.kind,
       yardName(m.yard_id),
-      roverName(m.rover_id),
+      roverName(m),
       `${formatDelay(m.uplink_delay_s)} / ${formatDelay(m.downlink_delay_s)}`,
       windowsText(m.windows),
       h("span", { class: "actions" },

@@ -102,9 +102,11 @@ export async function render(ctx) {
 
   const missionOf = (/** @type {any} */ run) => missions.find((m) => m.id === run.mission_id);
   const roverName = (/** @type {any} */ run) => run.rover_name ?? rovers.find((r) => r.id === run.rover_id)?.name ?? (run.rover_id ? "a rover of another school" : "none (team simulation)");
+  // the server names every run's driver: the same name as on the runs and run pages
   const driverName = (/** @type {any} */ run) => {
+    if (run.driver_name) return run.driver_name;
     const person = people.find((p) => p.id === run.user_id);
-    return person ? personName(person) : run.driver_name ?? "someone of another school";
+    return person ? personName(person) : "someone of another school";
   };
 
   function linkWords(/** @type {any} */ entry) {

@@ -82,7 +82,7 @@ export async function render({ main, setTitle }) {
     replace(formArea, h("p", { class: "alert", role: "alert" }, describeError(error, "load the yards")));
   }
   const yardOf = (/** @type {number} */ id) => yards.find((y) => y.id === id);
-  const yardName = (/** @type {number} */ id) => yardOf(id)?.title || yardOf(id)?.name || `yard ${id}`;
+  const yardName = (/** @type {number} */ id) => yardOf(id)?.title || yardOf(id)?.name || "a yard no longer listed";
 
   /** @param {any} rover @param {string} token */
   function showToken(rover, token) {
