@@ -49,7 +49,12 @@ def world(
         },
     )
     assert mission.status_code == 201, mission.text
-    return {"class": klass["id"], "mission": mission.json()["id"]}
+    # a run the observer watches
+    run = server.api(student.username, student.password).post(
+        f"/api/missions/{mission.json()['id']}/runs", json={}
+    )
+    assert run.status_code == 201, run.text
+    return {"class": klass["id"], "mission": mission.json()["id"], "run": run.json()["id"]}
 
 
 @pytest.fixture(scope="module")
@@ -103,6 +108,8 @@ def check_view(page: Page, route: str, name: str) -> None:
     expect(page.locator("main h1")).to_be_visible()
     expect(page.locator("main .loading")).to_have_count(0)
     page.wait_for_load_state("networkidle")
+    # a view that failed to draw shows this heading (and passes axe)
+    expect(page.get_by_role("heading", name="Something went wrong")).to_have_count(0)
     violations = serious_violations(page)
     assert not violations, f"#/{route}: {violations}"
     assert overflow_px(page) == 0, f"#/{route} is {overflow_px(page)} px wider than the screen"
@@ -121,7 +128,7 @@ def test_every_teacher_view_passes_axe_and_fits(
         check_view(page, resolved, f"teacher-{(route or 'home').replace('/', '-')}-{size}")
 
 
-@pytest.mark.parametrize("size", ["phone", "desktop"])
+@pytest.mark.parametrize("size", list(SIZES))
 def test_the_admin_pages_pass_axe_and_fit(
     open_page: Callable[..., Page], admin_state: Path, size: str
 ) -> None:
@@ -132,12 +139,16 @@ def test_the_admin_pages_pass_axe_and_fit(
         check_view(page, route, f"admin-{route}-{size}")
 
 
-def test_the_observer_views_pass_axe(open_page: Callable[..., Page], observer_state: Path) -> None:
-    width, height = SIZES["phone"]
+@pytest.mark.parametrize("size", list(SIZES))
+def test_the_observer_views_pass_axe_and_fit(
+    open_page: Callable[..., Page], observer_state: Path, world: dict[str, int], size: str
+) -> None:
+    width, height = SIZES[size]
     page = open_page(observer_state, bypass_csp=True)
     page.set_viewport_size({"width": width, "height": height})
-    for route in ("", "missions"):
-        check_view(page, route, f"observer-{route or 'home'}-phone")
+    for route in ("", "missions", "runs", "runs/{run}"):
+        name = route.replace("/{run}", "-run") or "home"
+        check_view(page, route.format(**world), f"observer-{name}-{size}")
 
 
 def test_the_login_page_passes_axe(open_page: Callable[..., Page]) -> None:

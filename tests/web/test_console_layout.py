@@ -109,7 +109,7 @@ def test_the_console_fits_the_screen_with_map_camera_and_pad(
     assert axe_problems(page) == []
 
 
-@pytest.mark.parametrize("screen", ["phone", "laptop"])
+@pytest.mark.parametrize("screen", list(SCREENS))
 def test_the_teachers_emergency_stop_is_in_view(
     open_page: Callable[..., Page], teacher_state: Path, live_run: int, screen: str
 ) -> None:
@@ -125,24 +125,30 @@ def test_the_teachers_emergency_stop_is_in_view(
     assert axe_problems(page) == []
 
 
-def test_an_ended_runs_results_pass_axe(
-    open_page: Callable[..., Page],
-    student_state: Path,
-    server: LiveServer,
-    teacher_api: httpx.Client,
-    world: World,
-    unique: Callable[[str], str],
-) -> None:
+@pytest.fixture(scope="module")
+def ended_run(
+    server: LiveServer, teacher_api: httpx.Client, world: World, unique: Callable[[str], str]
+) -> int:
+    """An ended script run with a script in its record, for every screen of the module."""
     student_api = server.api(world.student.username, world.student.password)
     mission, _rover = make_mission(teacher_api, world, unique, kind="script")
     run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
     sent = student_api.post(f"/api/runs/{run['id']}/script", json={"text": "forward 0.5\n"})
     assert sent.status_code == 202, sent.text
     student_api.post(f"/api/runs/{run['id']}/end")
+    return int(run["id"])
+
+
+@pytest.mark.parametrize("screen", list(SCREENS))
+def test_an_ended_runs_results_and_replay_fit_and_pass_axe(
+    open_page: Callable[..., Page], student_state: Path, ended_run: int, screen: str
+) -> None:
+    width, height = SCREENS[screen]
     page = open_page(student_state)
-    page.set_viewport_size({"width": 820, "height": 1180})
-    page.goto(f"/#/runs/{run['id']}")
+    page.set_viewport_size({"width": width, "height": height})
+    page.goto(f"/#/runs/{ended_run}")
     expect(page.get_by_role("region", name="Results")).to_contain_text("Messages1")
-    no_sideways_scroll(page, 820)
-    artifact(page, "console-ended")
+    expect(page.get_by_label("Replay time")).to_be_visible()
+    no_sideways_scroll(page, width)
+    artifact(page, f"results-{screen}")
     assert axe_problems(page) == []

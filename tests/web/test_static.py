@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import asyncio
 import re
+import shutil
+import subprocess
 from collections.abc import Coroutine
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -19,6 +21,8 @@ from fastapi import FastAPI
 from starlette.types import Message
 
 from server.web import CONTENT_SECURITY_POLICY, DEFAULT_WEB_DIR, WebFiles, mount_web
+from tests.web.axe import ARTIFACTS
+from tests.web.live import REPO
 
 T = TypeVar("T")
 
@@ -106,3 +110,52 @@ def test_a_missing_front_end_leaves_the_api_serving(tmp_path: Path) -> None:
     bare = FastAPI()
     assert not mount_web(bare, tmp_path / "nothing-here")
     assert get(bare, "/").status_code == 404
+
+
+IMPORT = re.compile(r'^\s*import\s[^;]*?from\s+"(\.[^"]+)"|^\s*import\s+"(\.[^"]+)"', re.M)
+
+
+def static_imports(start: Path) -> set[Path]:
+    """The module and every module it imports statically, at any depth."""
+    seen: set[Path] = set()
+    todo = [start.resolve()]
+    while todo:
+        module = todo.pop()
+        if module in seen:
+            continue
+        seen.add(module)
+        for found in IMPORT.finditer(module.read_text(encoding="utf-8")):
+            todo.append((module.parent / (found.group(1) or found.group(2))).resolve())
+    return seen
+
+
+def test_the_shell_preloads_every_module_of_the_console() -> None:
+    """app.js asks for the login, home and console modules all at once while the person logs
+    in: the list must be their whole import graph (beyond the shell's own), or the console
+    waits for a round of imports after the login."""
+    js = DEFAULT_WEB_DIR / "js"
+    text = (js / "app.js").read_text(encoding="utf-8")
+    listed = re.search(r"PRELOADED_MODULES = \[(.*?)\];", text, re.S)
+    assert listed is not None
+    preloaded = {(js / name).resolve() for name in re.findall(r'"([^"]+)"', listed.group(1))}
+    views = ("login.js", "home.js", "run.js")
+    needed = set().union(*(static_imports(js / "views" / view) for view in views))
+    needed -= static_imports(js / "app.js")
+    assert preloaded == needed, {
+        "missing": sorted(str(p.relative_to(js)) for p in needed - preloaded),
+        "not needed": sorted(str(p.relative_to(js)) for p in preloaded - needed),
+    }
+
+
+def test_the_screenshots_folder_is_ignored_by_git() -> None:
+    """The browser tests write their screenshots to artifacts/screenshots/ (CI keeps them):
+    never committed by accident."""
+    if shutil.which("git") is None or not (REPO / ".git").exists():
+        pytest.skip("not a git checkout")
+    if not ARTIFACTS.is_relative_to(REPO):
+        pytest.skip(f"MARSYARD_ARTIFACTS moved the screenshots out of the checkout: {ARTIFACTS}")
+    shot = ARTIFACTS / "console-phone.png"
+    ignored = subprocess.run(
+        ["git", "check-ignore", "-q", str(shot.relative_to(REPO))], cwd=REPO, check=False
+    )
+    assert ignored.returncode == 0, f"{shot} is not ignored by git"

@@ -125,17 +125,30 @@ function loggedIn(loggedIn, next) {
   navigate(next && next.startsWith("#/") && !next.startsWith("#/login") ? next : "#/");
 }
 
-let consoleWarmed = false;
 /**
- * Once a logged-in page has drawn, load the console's modules while the browser is idle: the
- * run page a person opens next then waits only for its data and its live link.
+ * The login and home pages, and every module of the console (the static imports of
+ * views/run.js, beyond the shell's own; tests/web/test_static.py keeps this list whole).
+ * Asked for all at once, they load in one round instead of one round per level of imports.
  */
-function warmConsole() {
-  if (consoleWarmed) return;
-  consoleWarmed = true;
-  const warm = () => import("./views/run.js").catch(() => (consoleWarmed = false));
-  if ("requestIdleCallback" in window) window.requestIdleCallback(warm, { timeout: 1000 });
-  else window.setTimeout(warm, 200);
+export const PRELOADED_MODULES = [
+  "views/login.js", "views/home.js", "views/run.js", "format.js", "console/pictures.js", "console/run-status.js", "widgets/camera.js",
+  "widgets/drive.js", "widgets/events.js", "widgets/link-state.js", "widgets/messages.js",
+  "widgets/objectives.js", "widgets/plots.js", "widgets/script-editor.js", "widgets/topics.js",
+  "widgets/yard-map.js", "views/runs.js", "widgets/gamepad.js", "windows.js", "widgets/geometry.js",
+];
+
+let consolePreloaded = false;
+/**
+ * Fetch and compile the console's modules (without running them) while the person logs in
+ * or reads an earlier page: the run page they open next then waits only for its data and its
+ * live link.
+ */
+function preloadConsole() {
+  if (consolePreloaded) return;
+  consolePreloaded = true;
+  for (const path of PRELOADED_MODULES) {
+    document.head.append(h("link", { rel: "modulepreload", href: `/js/${path}` }));
+  }
 }
 
 async function route() {
@@ -194,7 +207,6 @@ async function route() {
       return;
     }
     cleanup = typeof result === "function" ? result : null;
-    warmConsole();
     const heading = main.querySelector("h1");
     // after a navigation focus goes to the new page's heading; on a fresh load it stays at
     // the top, where the first Tab reaches the skip link
@@ -229,8 +241,11 @@ function wireSkipLink() {
 
 async function boot() {
   wireSkipLink();
+  const me = get("/api/me"); // first: the page waits on it
+  // every role opens runs, most often straight after logging in
+  preloadConsole();
   try {
-    user = await get("/api/me");
+    user = await me;
   } catch (error) {
     user = null;
     if (!(error instanceof ApiError && error.status === 401)) {

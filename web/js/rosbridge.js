@@ -148,16 +148,21 @@ export class Rosbridge {
    * @param {string} topic
    * @param {string} type
    * @param {(msg: any, frame?: any) => void} callback
-   * @param {{throttle_rate?: number, queue_length?: number}} [options]
+   * `replay`: hand this callback the topic's latest message at once, if one came already (a
+   * picture asked for while the page loaded).
+   * @param {{throttle_rate?: number, queue_length?: number, replay?: boolean}} [options]
    */
   subscribe(topic, type, callback, options = {}) {
+    const { replay = false, ...wire } = options;
     let entry = this.topics.get(topic);
     if (!entry) {
-      entry = { type, callbacks: new Set(), options };
+      entry = { type, callbacks: new Set(), options: wire };
       this.topics.set(topic, entry);
-      this.sendSubscribe(topic, type, options);
+      this.sendSubscribe(topic, type, wire);
     }
     entry.callbacks.add(callback);
+    const latest = replay ? this.stats.topics.get(topic)?.last : undefined;
+    if (latest !== undefined && latest !== null) queueMicrotask(() => entry?.callbacks.has(callback) && callback(latest));
     return () => {
       const current = this.topics.get(topic);
       if (!current) return;

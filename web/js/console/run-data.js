@@ -8,12 +8,14 @@
 import { get } from "../api.js";
 import { Rosbridge, socketUrl } from "../rosbridge.js";
 
+export const FIRST_CAMERA = "/camera/front/image/compressed";
+
 /** @param {Promise<any>} promise a promise whose failure the page handles later */
 const quiet = (promise) => (promise.catch(() => {}), promise);
 
 /**
  * @param {number} runId
- * @returns {{run: Promise<any>, mission: Promise<any>, yard: Promise<any>, record: Promise<any>, socket: Promise<Rosbridge | null>, abandon: () => void}}
+ * @returns {{run: Promise<any>, mission: Promise<any>, yard: Promise<any>, record: Promise<any>, socket: Promise<Rosbridge | null>, release: () => void, abandon: () => void}}
  */
 export function loadRunData(runId) {
   const run = quiet(get(`/api/runs/${runId}`));
@@ -24,6 +26,9 @@ export function loadRunData(runId) {
   // part of opening a console); closed again if the run turns out not to be live
   let link = /** @type {Rosbridge | null} */ (new Rosbridge(socketUrl(`/ws/runs/${runId}`)));
   link.connect();
+  // the console's first camera, asked for at once: its first picture is on its way while the
+  // page loads (the camera view takes it with `replay`); let go once the view has subscribed
+  const early = [link.subscribe(FIRST_CAMERA, "sensor_msgs/CompressedImage", () => {})];
   const socket = run.then(
     (r) => {
       // a team simulation (no rover) opens its own link, on its own page
@@ -34,6 +39,10 @@ export function loadRunData(runId) {
   );
   return {
     run, mission, yard, record, socket,
+    /** The view has subscribed what it shows: the early subscriptions may go. */
+    release() {
+      early.splice(0).forEach((unsubscribe) => unsubscribe());
+    },
     /** The page was left before it drew: close the link it opened. */
     abandon() {
       link?.close();

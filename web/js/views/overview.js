@@ -120,7 +120,8 @@ export async function render(ctx) {
 
   function draw() {
     // the yard of the first run (a school's runs mostly share one); others are listed
-    const yard = yards.find((y) => y.id === missionOf(runs[0])?.yard_id) ?? yards.find((y) => y.name === "mini");
+    const first = runs.length ? missionOf(runs[0]) : null; // no run yet: the map is still drawn
+    const yard = yards.find((y) => y.id === first?.yard_id) ?? yards.find((y) => y.name === "mini");
     const [width, height] = yard?.map?.size ?? [6, 8];
     replace(yardTitle, yard ? `Yard map: ${yard.title}` : "Yard map");
     const scale = Math.min(canvas.width / width, canvas.height / height);

@@ -292,6 +292,7 @@ export async function render({ main, user, params, setTitle, prefetched }) {
   });
   // the link has been connecting since the page began to load: its state so far shows now
   socket?.setHooks(socketHooks);
+  data.release?.();
 
   return () => {
     stopWatching();

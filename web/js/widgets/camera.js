@@ -28,7 +28,7 @@ export function imageUrl(msg) {
 }
 
 /**
- * @param {{names: string[], subscribe: (topic: string, type: string, cb: (msg: any) => void) => () => void}} args
+ * @param {{names: string[], subscribe: (topic: string, type: string, cb: (msg: any) => void, options?: {replay?: boolean}) => () => void}} args
  */
 export function cameraView({ names, subscribe }) {
   const choice = /** @type {HTMLSelectElement} */ (h("select", { id: "camera-choice" }));
@@ -61,7 +61,7 @@ export function cameraView({ names, subscribe }) {
       // newest wins: a frame that arrives while the last one decodes replaces it
       latest = { url, name, when };
       if (!painting) paint();
-    });
+    }, { replay: true });
   }
 
   /** @type {{url: string, name: string, when: Date} | null} */
