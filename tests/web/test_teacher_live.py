@@ -108,7 +108,9 @@ def test_the_printed_command_starts_the_rover_and_the_overview_follows_its_run(
     expect(line).to_contain_text(f"Valentina Tereshkova ({student.username})")
     expect(line).to_contain_text(re.compile(r"up open, down open"), timeout=ONLINE_WAIT_MS)
     expect(line).to_contain_text(re.compile(r"(true pose|odometry): \d"), timeout=ONLINE_WAIT_MS)
-    expect(page.get_by_role("img", name="Yard map with every active rover")).to_be_visible()
+    expect(
+        page.get_by_role("img", name="Map of Mini Mars Yard with its active rovers")
+    ).to_be_visible()
     legend = page.get_by_role("region", name="Yard map: Mini Mars Yard")
     expect(legend).to_contain_text(name)
     keep_shot(page, "teacher-overview")

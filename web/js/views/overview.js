@@ -25,15 +25,29 @@ export async function render(ctx) {
   setTitle("Live runs");
   const notice = statusBox();
   const tableArea = h("div");
-  const canvas = /** @type {HTMLCanvasElement} */ (h("canvas", { class: "overview-map", width: 600, height: 600, role: "img", "aria-label": "Yard map with every active rover" }));
-  const legend = h("ul", { class: "legend plain" });
-  const yardTitle = h("h2", { id: "overview-map-title" }, "Yard map");
+  // one map per yard with an active run: a rover is drawn on its own yard's map only
+  const mapsArea = h("div", { class: "overview-maps" });
+  /** @type {Map<number, {section: HTMLElement, canvas: HTMLCanvasElement, legend: HTMLElement}>} */
+  const maps = new Map();
   replace(main,
     h("h1", null, "Live runs"),
     notice,
     h("div", { class: "overview" },
-      h("section", { "aria-labelledby": "overview-map-title" }, yardTitle, canvas, legend),
+      mapsArea,
       h("section", { "aria-label": "Active runs" }, tableArea)));
+
+  /** The map of a yard, made once. @param {any} yard */
+  function mapOf(yard) {
+    let map = maps.get(yard.id);
+    if (!map) {
+      const canvas = /** @type {HTMLCanvasElement} */ (h("canvas", { class: "overview-map", width: 600, height: 600, role: "img", "aria-label": `Map of ${yard.title} with its active rovers` }));
+      const legend = h("ul", { class: "legend plain" });
+      const title = h("h2", { id: `overview-map-${yard.id}` }, `Yard map: ${yard.title}`);
+      map = { section: h("section", { "aria-labelledby": title.id }, title, canvas, legend), canvas, legend };
+      maps.set(yard.id, map);
+    }
+    return map;
+  }
 
   /** @type {Map<number, {bridge: Rosbridge, socket: string, up: boolean | null, down: boolean | null, pose: {x: number, y: number, theta: number} | null, source: string}>} */
   const live = new Map();
@@ -118,12 +132,30 @@ export async function render(ctx) {
       h("span", { class: entry.down ? "link-up" : "link-down" }, `down ${entry.down ? "open" : "closed"}`));
   }
 
+  const yardOfRun = (/** @type {any} */ run) => yards.find((y) => y.id === missionOf(run)?.yard_id);
+
   function draw() {
-    // the yard of the first run (a school's runs mostly share one); others are listed
-    const first = runs.length ? missionOf(runs[0]) : null; // no run yet: the map is still drawn
-    const yard = yards.find((y) => y.id === first?.yard_id) ?? yards.find((y) => y.name === "mini");
+    const watched = runs.slice(0, MAX_WATCHED);
+    const shown = [...new Set(watched.map(yardOfRun).filter(Boolean))];
+    // no run yet: the school's first yard, empty
+    if (!shown.length && yards.length) shown.push(yards.find((y) => y.name === "mini") ?? yards[0]);
+    for (const [id, map] of maps) if (!shown.some((y) => y.id === id)) (map.section.remove(), maps.delete(id));
+    replace(mapsArea, ...shown.map((yard) => mapOf(yard).section));
+    for (const yard of shown) {
+      const here = watched.filter((run) => yardOfRun(run)?.id === yard.id);
+      drawYard(yard, mapOf(yard), here.map((run) => ({ run, colour: COLOURS[watched.indexOf(run) % COLOURS.length] })));
+    }
+    if (!tableArea.contains(document.activeElement) && !tableArea.querySelector(".armed")) drawTable();
+  }
+
+  /**
+   * One yard's map: its obstacles, and each of its runs' rovers where it was last seen.
+   * @param {any} yard
+   * @param {{canvas: HTMLCanvasElement, legend: HTMLElement}} map
+   * @param {{run: any, colour: string}[]} here
+   */
+  function drawYard(yard, { canvas, legend }, here) {
     const [width, height] = yard?.map?.size ?? [6, 8];
-    replace(yardTitle, yard ? `Yard map: ${yard.title}` : "Yard map");
     const scale = Math.min(canvas.width / width, canvas.height / height);
     const g = /** @type {CanvasRenderingContext2D} */ (canvas.getContext("2d"));
     g.clearRect(0, 0, canvas.width, canvas.height);
@@ -138,11 +170,10 @@ export async function render(ctx) {
       g.fill();
     }
     const items = [];
-    runs.slice(0, MAX_WATCHED).forEach((run, index) => {
+    for (const { run, colour } of here) {
       const entry = live.get(run.id);
-      const colour = COLOURS[index % COLOURS.length];
       items.push(h("li", null, h("span", { class: "dot", "data-colour": colour }), ` ${roverName(run)} (${driverName(run)}): `, entry?.pose ? `${entry.source}, x ${entry.pose.x.toFixed(2)} m, y ${entry.pose.y.toFixed(2)} m` : "no pose yet"));
-      if (!entry?.pose) return;
+      if (!entry?.pose) continue;
       const [cx, cy] = px(entry.pose.x, entry.pose.y);
       g.fillStyle = colour;
       g.beginPath();
@@ -157,10 +188,9 @@ export async function render(ctx) {
       g.fillStyle = "#222";
       g.font = "12px system-ui";
       g.fillText(roverName(run), cx + 9, cy - 9);
-    });
+    }
     replace(legend, items.length ? items : h("li", null, "No active runs."));
     for (const dot of legend.querySelectorAll(".dot")) /** @type {HTMLElement} */ (dot).style.background = /** @type {HTMLElement} */ (dot).dataset.colour || "";
-    if (!tableArea.contains(document.activeElement) && !tableArea.querySelector(".armed")) drawTable();
   }
 
   function drawTable() {
