@@ -1,6 +1,6 @@
 """One name per thing, everywhere: every page, as a student, a teacher, an admin and an
 observer, names a rover, a driver, a yard and a class by its name, never by a number, and by
-the same name on every page."""
+the same name on every page (and passes axe-core)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import pytest
 from playwright.sync_api import Browser, Page, expect
 
 from tests.web.conftest import Person
+from tests.web.console_support import axe_problems
 from tests.web.live import LiveServer
 from tests.web.support import BROWSER_TESTS, save_login_state
 
@@ -171,4 +172,5 @@ def test_every_page_names_things_by_their_one_name(
         text = page_text(page)
         for found in sorted({m.group(0) for m in BY_NUMBER.finditer(text)}):
             problems.append(f"#/{path} says {found!r}")
+        problems += [f"#/{path}: {problem}" for problem in axe_problems(page)]
     assert not problems, f"as {role}:\n" + "\n".join(problems)

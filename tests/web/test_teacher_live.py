@@ -105,7 +105,8 @@ def test_the_printed_command_starts_the_rover_and_the_overview_follows_its_run(
     page.get_by_role("navigation", name="Main").get_by_role("link", name="Live").click()
     runs = page.get_by_role("table", name="Active runs")
     line = runs.get_by_role("row").filter(has_text=name)
-    expect(line).to_contain_text(f"Valentina Tereshkova ({student.username})")
+    # the driver by the one name the runs pages use too
+    expect(line.get_by_role("cell", name="Valentina Tereshkova", exact=True)).to_be_visible()
     expect(line).to_contain_text(re.compile(r"up open, down open"), timeout=ONLINE_WAIT_MS)
     expect(line).to_contain_text(re.compile(r"(true pose|odometry): \d"), timeout=ONLINE_WAIT_MS)
     expect(
