@@ -122,3 +122,34 @@ async def test_the_mission_list_pages_on_postgres(pg_app: FastAPI, tmp_path: Pat
         assert await page(student, "?offset=5") == ([], 3)
         listed, total = await page(teacher, "?limit=500")
         assert set(missions) <= set(listed) and total >= 4
+
+
+async def test_a_database_whose_school_sequence_lagged_creates_schools_after_upgrade(
+    postgres_url: str,
+) -> None:
+    """Before 0001 let the sequence number school 1, a PostgreSQL database had its sequence
+    behind the rows; 0004 moves it on, so the next school gets a fresh id."""
+    import sqlalchemy as sa
+    from sqlalchemy.ext.asyncio import create_async_engine
+
+    upgrade_to_head(postgres_url)
+    command.downgrade(alembic_config(postgres_url), "i15curriculum")
+    engine = create_async_engine(postgres_url)
+    try:
+        async with engine.begin() as connection:
+            await connection.execute(sa.text("DELETE FROM schools WHERE id > 1"))
+            # as an old database has it: school 1 there, the sequence never used
+            await connection.execute(
+                sa.text("SELECT setval(pg_get_serial_sequence('schools', 'id'), 1, false)")
+            )
+        upgrade_to_head(postgres_url)
+        async with engine.begin() as connection:
+            await connection.execute(
+                sa.text("INSERT INTO schools (name, created_at) VALUES ('Second', now())")
+            )
+            ids = (await connection.execute(sa.text("SELECT id FROM schools ORDER BY id"))).all()
+        assert [row.id for row in ids][:2] == [1, 2]
+    finally:
+        async with engine.begin() as connection:
+            await connection.execute(sa.text("DELETE FROM schools WHERE name = 'Second'"))
+        await engine.dispose()
