@@ -24,6 +24,10 @@ durability (FULL: an fsync each), since no write can beat that.
 Targets (issue 12): every read at 50 connections at least 30% of `/healthz`'s rate (goal
 50%), with a p99 of at most 25 ms; writes at least 500 a second.
 
+In process (the app called directly, after the server has stopped): each read's CPU per
+request, and the write mix's CPU, SQL statements and commits per write, one at a time and
+with every connection writing at once (how many writes share a commit).
+
 Run: `.venv/bin/python bench/api.py [--seconds 4] [--connections 50] [--json]`.
 """
 
@@ -488,6 +492,120 @@ async def _asgi_costs(data_dir: Path, token: str, paths: dict[str, str], request
     return costs
 
 
+async def _asgi_write_costs(
+    data_dir: Path, token: str, mission_ids: list[int], cycles: int
+) -> dict:
+    """The write mix called directly, one request at a time: CPU, statements and commits."""
+    from sqlalchemy import event
+
+    from server.app import create_app
+    from server.core.sqlite_driver import writer_of
+    from server.runtime import runtime_of
+
+    app = create_app(_settings(data_dir))
+    answers: list[tuple[int, bytes]] = []
+
+    async def call(method: str, path: str, body: bytes) -> tuple[int, bytes]:
+        scope = _asgi_scope(path, token) | {"method": method}
+        scope["headers"] = [*scope["headers"], (b"content-type", b"application/json")]
+        sent = [False]
+
+        async def receive() -> dict[str, Any]:
+            if sent[0]:
+                await asyncio.Event().wait()  # (the client never hangs up)
+            sent[0] = True
+            return {"type": "http.request", "body": body, "more_body": False}
+
+        reply: list[Any] = [0, b""]
+
+        async def send(message: dict[str, Any]) -> None:
+            if message["type"] == "http.response.start":
+                reply[0] = message["status"]
+            elif message["type"] == "http.response.body":
+                reply[1] += message.get("body", b"")
+
+        await app(scope, receive, send)
+        return reply[0], reply[1]
+
+    statements = [0]
+    script = json.dumps({"text": SCRIPT}).encode()
+    async with app.router.lifespan_context(app):
+        engine = runtime_of(app).db.engine
+        writer = writer_of(engine)
+
+        @event.listens_for(engine.sync_engine, "before_cursor_execute")
+        def _count(*_args: Any) -> None:
+            statements[0] += 1
+
+        by_kind: dict[str, float] = {"start": 0.0, "script": 0.0, "end": 0.0}
+
+        async def timed(kind: str, method: str, path: str, body: bytes) -> tuple[int, bytes]:
+            start = time.process_time()
+            answer = await call(method, path, body)
+            by_kind[kind] += time.process_time() - start
+            answers.append(answer)
+            return answer
+
+        async def cycle(mission_id: int) -> None:
+            _, body = await timed("start", "POST", f"/api/missions/{mission_id}/runs", b"{}")
+            run_id = json.loads(body)["id"]
+            for _ in range(SCRIPTS_PER_RUN):
+                await timed("script", "POST", f"/api/runs/{run_id}/script", script)
+            await timed("end", "POST", f"/api/runs/{run_id}/end", b"")
+
+        for mission_id in mission_ids[:5]:  # warm-up
+            await cycle(mission_id)
+        answers.clear()
+        by_kind.update(start=0.0, script=0.0, end=0.0)
+        statements[0] = 0
+        commits0 = writer.commits if writer is not None else 0
+        start = time.process_time()
+        for i in range(cycles):
+            await cycle(mission_ids[i % len(mission_ids)])
+        cpu = time.process_time() - start
+        commits = (writer.commits if writer is not None else 0) - commits0
+        # then all connections at once, as the load does: how many writes share a commit
+        ops_alone, statements_alone, cpu_by_kind = len(answers), statements[0], dict(by_kind)
+        commits0 = writer.commits if writer is not None else 0
+
+        async def connection(mission_id: int) -> None:
+            for _ in range(2):
+                await cycle(mission_id)
+
+        await asyncio.gather(*(connection(m) for m in mission_ids))
+        commits_at_once = (writer.commits if writer is not None else 0) - commits0
+        ops_at_once = len(answers) - ops_alone
+    bad = sorted({status for status, _ in answers} - {200, 201, 202})
+    if bad:
+        raise SystemExit(f"bench/api.py: the write mix answered {bad}")
+    ops = ops_alone
+    return {
+        "cpu_us_per_write": round(cpu / ops * 1e6, 1),
+        "statements_per_write": round(statements_alone / ops, 2),
+        "commits_per_write": round(commits / ops, 2),
+        "writes_at_once": len(mission_ids),
+        "commits_per_write_at_once": round(commits_at_once / ops_at_once, 3),
+        "cpu_us_by_kind": {
+            "run start": round(cpu_by_kind["start"] / cycles * 1e6, 1),
+            "script upload": round(cpu_by_kind["script"] / cycles / SCRIPTS_PER_RUN * 1e6, 1),
+            "run end": round(cpu_by_kind["end"] / cycles * 1e6, 1),
+        },
+    }
+
+
+def asgi_write_costs(data_dir: Path, token: str, mission_ids: list[int], cycles: int = 60) -> dict:
+    """CPU microseconds, SQL statements and commits per write of the write mix, the app
+    called directly, one request at a time (so no two share a commit): where a write's time
+    goes, apart from the disk and the event loop's queue. Run after the server has stopped."""
+    try:
+        import uvloop
+
+        runner = uvloop.run
+    except ImportError:
+        runner = asyncio.run
+    return runner(_asgi_write_costs(data_dir, token, mission_ids, cycles))
+
+
 def asgi_costs(data_dir: Path, token: str, paths: dict[str, str], requests: int = 200) -> dict:
     """CPU microseconds per request of each read, the app called directly (no sockets, no
     HTTP parsing), median of three rounds: steadier than anything over loopback on a shared
@@ -564,7 +682,8 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
                 )
 
             load(HEALTHZ)  # warm-up: the server's first requests build what later ones reuse
-            for name, path in read_paths(world, run_id).items():
+            reads = {} if args.writes_only else read_paths(world, run_id)
+            for name, path in reads.items():
                 healthz, read = load(HEALTHZ), load(path)
                 read["path"] = path
                 read["healthz_per_s"] = healthz["requests_per_s"]
@@ -588,7 +707,10 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
             figures["disk"] = disk_commits_per_s(data_dir)
         finally:
             server.stop()
-        figures["in_process_cpu_us"] = asgi_costs(data_dir, world.token, read_paths(world, run_id))
+        figures["in_process_cpu_us"] = asgi_costs(data_dir, world.token, reads)
+        figures["in_process_writes"] = asgi_write_costs(
+            data_dir, world.token, world.write_mission_ids
+        )
     figures["meets_targets"] = figures["writes"]["meets_target"] and all(
         read["meets_target"] for read in figures["reads"].values()
     )
@@ -635,6 +757,14 @@ def report(figures: dict[str, Any]) -> None:
                 f"    {name:13s} {cost:7.0f} us  (/healthz {costs['healthz']:.0f} us:"
                 f" a share of {costs['healthz'] / cost:.2f})"
             )
+    w = figures["in_process_writes"]
+    kinds = ", ".join(f"{kind} {us:.0f} us" for kind, us in w["cpu_us_by_kind"].items())
+    print(
+        f"  in process, the write mix one at a time: CPU {w['cpu_us_per_write']:.0f} us a write"
+        f" ({kinds}), {w['statements_per_write']:.1f} SQL statements and"
+        f" {w['commits_per_write']:.2f} commits a write; {w['writes_at_once']} connections at"
+        f" once: {w['commits_per_write_at_once']:.3f} commits a write (group commit)"
+    )
     disk = figures["disk"]
     print(
         f"  the disk, meanwhile: {disk['commits_per_s']:.0f} one-row commits/s by one bare"
@@ -648,6 +778,7 @@ def main() -> None:
     parser.add_argument("--connections", type=int, default=50)
     parser.add_argument("--seconds", type=float, default=4.0, help="measured per endpoint")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--writes-only", action="store_true", help="skip the reads")
     # the load generator's own arguments (it is this file, run as a subprocess)
     parser.add_argument("--loadgen", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--port", type=int, help=argparse.SUPPRESS)

@@ -122,13 +122,18 @@ def make_engine(
         # file handle (and, used for a write, a thread), so many are kept and more allowed
         kwargs["pool_size"] = SQLITE_POOL_SIZE
         kwargs["max_overflow"] = SQLITE_POOL_MAX - SQLITE_POOL_SIZE
+    writer = None
     if is_sqlite and sqlite_driver == "inline":
-        kwargs["async_creator"] = sqlite_driver_module.connector(
+        kwargs["async_creator"], writer = sqlite_driver_module.connector(
             database or ":memory:",
             uri=make_url(url).query.get("uri") == "true",
             busy_timeout_s=SQLITE_BUSY_TIMEOUT_MS / 1000,
+            synchronous=sqlite_synchronous,
         )
     engine = create_async_engine(url, **kwargs)
+    if writer is not None:  # the engine's writer connection goes with its pool
+        sqlite_driver_module.register_writer(engine, writer)
+        event.listen(engine.sync_engine, "engine_disposed", lambda _engine: writer.close_now())
     if is_sqlite:
         _configure_sqlite(engine, sqlite_synchronous)
     return engine

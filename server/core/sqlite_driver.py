@@ -1,4 +1,4 @@
-"""SQLite for the async engine without a thread hand-off on every call.
+"""SQLite for the async engine: reads on the event loop, writes committed in groups.
 
 aiosqlite runs each call (a cursor, an execute, a fetch, a close) on a thread of its own and
 wakes the event loop with the result: four hand-offs a statement, each dearer than a small
@@ -6,33 +6,47 @@ query itself, and under load the threads fight the event loop for the GIL (measu
 bench/db_paths.py: the hand-offs, not the queries, were most of a read's cost).
 
 This connection speaks the part of aiosqlite's interface that SQLAlchemy's aiosqlite dialect
-uses, but runs on the event loop whatever cannot wait: reads (in WAL mode a reader never waits
-for a writer) and the statements of a transaction that already holds the write lock. What may
-wait goes to the connection's own thread: the statement that takes the write lock (it may wait
-`busy_timeout` for another connection or process), batches (`executemany`), and the commit of a
-transaction that wrote (its fsync). So a read costs no hand-off and a write two, and the loop
-never sleeps on a lock. Calls on one connection never overlap: SQLAlchemy awaits each.
+uses. Reads run on the event loop, on the connection's own `sqlite3` connection (in WAL mode
+a reader never waits for a writer).
 
-The writers of one engine take their turns in order (`WriteTurns`) before they ask SQLite for
-its lock: fifty requests asking SQLite at once starve one another (its busy handler sleeps up
-to 100 ms between tries, and some passed the 5 s `busy_timeout`), while waiting in line on the
-loop costs nothing. SQLite's own lock still guards against other processes. A turn not had
-within `busy_timeout` fails as SQLite would ("database is locked"), so a unit of work that waits
-on a second one of its own (which no code should) fails instead of hanging.
+Writes go to the engine's one writer (`WriteGroups`): a connection of its own whose
+transaction holds the writes of several units of work, each in a savepoint of its own, and
+commits them together, with one fsync. A unit of work's first write takes the writer's turn
+and opens its savepoint; from then on its statements (reads too, so it reads what it wrote)
+run on the writer, on the loop; its commit releases the savepoint (an error in it rolls back
+only that savepoint: each unit of work has its own errors) and waits until the group's COMMIT
+has returned from the writer's thread. So what a caller is told is committed is on disk as
+`synchronous` says (FULL: fsynced), as before; what changed is that fifty requests wait for
+one fsync instead of fifty in a row. (One a commit, each request held SQLite's lock across
+two wake-ups of a busy event loop and its own fsync: on a loaded machine a request waited
+seconds for its turn and some passed the 5 s `busy_timeout`.)
+
+What may wait runs on the writer's thread: the BEGIN that takes SQLite's lock when another
+process holds it (tried on the loop first, without waiting), batches (`executemany`), and the
+COMMIT (its fsync). Turns are had in the order asked for; a turn not had within
+`busy_timeout` fails as SQLite would ("database is locked"), so a unit of work that waits on
+a second one of its own (which no code should) fails instead of hanging.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import itertools
+import logging
 import sqlite3
+import weakref
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, TypeVar
 
 T = TypeVar("T")
+log = logging.getLogger(__name__)
+# group commits between two WAL checkpoints (SQLite's own default: every 1000 pages)
+CHECKPOINT_EVERY = 200
 
-# statements that only read: run on the loop (anything else that starts a transaction, such
-# as an INSERT, a SAVEPOINT or a WITH ... DELETE, takes the lock on the thread)
+# statements that only read: run on the reading connection (anything else that starts a
+# transaction, such as an INSERT, a SAVEPOINT or a WITH ... DELETE, goes to the writer)
 _READS = ("SELECT", "PRAGMA", "EXPLAIN")
 
 
@@ -40,14 +54,258 @@ def _reads_only(operation: str) -> bool:
     return operation.lstrip()[:7].upper().startswith(_READS)
 
 
-class Connection:
-    """What SQLAlchemy's aiosqlite adapter calls, over one `sqlite3.Connection`."""
+def _busy(exc: sqlite3.OperationalError) -> bool:
+    return "locked" in str(exc) or "busy" in str(exc)
 
-    def __init__(self, connection: sqlite3.Connection, turns: WriteTurns) -> None:
-        self._conn = connection
-        self._turns = turns
-        self._has_turn = False
+
+async def _finish(future: asyncio.Future[T]) -> T:
+    """`future`'s result; if the caller is cancelled meanwhile, the future still finishes
+    before the cancellation goes on (what it does to a connection is never left half done)."""
+    try:
+        return await asyncio.shield(future)
+    except asyncio.CancelledError:
+        await asyncio.wait([future])
+        raise
+
+
+class _Turn:
+    """The writer's turn: a lock whose waiters are all woken when it comes free.
+
+    A unit of work holds the turn without giving the loop a chance to run anything else
+    (its statements run on the loop): woken together after a COMMIT, the units waiting take
+    it one after another within one pass of the event loop. (An `asyncio.Lock` wakes one
+    waiter a release: fifty waiting units took fifty passes of a loop busy with fifty
+    requests, and a group's commit waited for all of them.) Woken in the order they asked.
+    """
+
+    def __init__(self) -> None:
+        self._held = False
+        self._waiters: list[asyncio.Future[None]] = []
+
+    def locked(self) -> bool:
+        return self._held
+
+    async def acquire(self) -> None:
+        while self._held:
+            waiter = asyncio.get_running_loop().create_future()
+            self._waiters.append(waiter)
+            await waiter
+        self._held = True
+
+    def release(self) -> None:
+        self._held = False
+        waiters, self._waiters = self._waiters, []
+        for waiter in waiters:
+            if not waiter.done():
+                waiter.set_result(None)
+
+
+class WriteGroups:
+    """One engine's writer connection and its group commits (see the module)."""
+
+    def __init__(
+        self,
+        connect: Callable[[], sqlite3.Connection],
+        timeout_s: float,
+        *,
+        shared: bool,
+        checkpoint: Callable[[], None] | None = None,
+    ) -> None:
+        self._connect = connect
+        self._checkpoint_with = checkpoint
+        self._checkpoint_thread: ThreadPoolExecutor | None = None
+        self._checkpointing: Future[None] | None = None
+        self._since_checkpoint = 0
+        self._timeout_s = timeout_s
+        self.shared = shared  # in memory: the one connection reads and writes
+        self._conn: sqlite3.Connection | None = None
         self._thread: ThreadPoolExecutor | None = None
+        self._turn = _Turn()
+        self._names = itertools.count(1)
+        self._waiting: list[asyncio.Future[None]] = []  # released units of the open group
+        self._committer: asyncio.Task[None] | None = None
+        self._functions: dict[str, tuple[tuple[Any, ...], dict[str, Any]]] = {}
+        self.commits = 0  # group COMMITs made, and the units of work they held
+        self.units = 0
+
+    @property
+    def connection(self) -> sqlite3.Connection:
+        if self._conn is None:
+            self._conn = self._connect()
+            self._conn.isolation_level = None  # transactions are begun and ended here
+            for name, (args, kwargs) in self._functions.items():
+                self._conn.create_function(name, *args, **kwargs)
+        return self._conn
+
+    def add_function(self, name: str, *args: Any, **kwargs: Any) -> None:
+        """A SQL function the reading connections have: the writer has it too (registered
+        once, when no statement of it is running: SQLite refuses it then)."""
+        if name in self._functions:
+            return
+        self._functions[name] = (args, kwargs)
+        if self._conn is not None:
+            self._conn.create_function(name, *args, **kwargs)
+
+    async def _on_thread(self, call: Callable[..., T], *args: Any) -> T:
+        if self._thread is None:
+            self._thread = ThreadPoolExecutor(1, thread_name_prefix="sqlite-writer")
+        return await _finish(asyncio.get_running_loop().run_in_executor(self._thread, call, *args))
+
+    async def _take_turn(self) -> None:
+        try:
+            # (asyncio.timeout, not wait_for: in 3.11 wait_for may time out a granted lock)
+            async with asyncio.timeout(self._timeout_s):
+                await self._turn.acquire()
+        except TimeoutError:
+            raise sqlite3.OperationalError("database is locked") from None
+
+    async def enter(self) -> str:
+        """Take the writer's turn and open a unit of work's savepoint; its name."""
+        await self._take_turn()
+        try:
+            conn = self.connection
+            if not conn.in_transaction:
+                await self._begin(conn)
+            name = f"unit{next(self._names)}"
+            conn.execute(f"SAVEPOINT {name}")
+        except BaseException:
+            self._turn.release()
+            raise
+        return name
+
+    async def _begin(self, conn: sqlite3.Connection) -> None:
+        try:  # on the loop, not waiting: another process rarely holds the lock
+            conn.execute("PRAGMA busy_timeout=0")
+            conn.execute("BEGIN IMMEDIATE")
+        except sqlite3.OperationalError as exc:
+            if not _busy(exc):
+                raise
+            await self._on_thread(self._begin_waiting, conn)
+
+    def _begin_waiting(self, conn: sqlite3.Connection) -> None:
+        conn.execute(f"PRAGMA busy_timeout={int(self._timeout_s * 1000)}")
+        conn.execute("BEGIN IMMEDIATE")
+
+    def release(self, name: str) -> asyncio.Future[None]:
+        """The unit of work is done: its savepoint joins the group, and its turn ends. The
+        future completes when the group's COMMIT has returned."""
+        try:
+            self.connection.execute(f"RELEASE {name}")
+        except BaseException:
+            self.abandon(name)
+            raise
+        done = asyncio.get_running_loop().create_future()
+        self._waiting.append(done)
+        self.units += 1
+        if self._committer is None:
+            self._committer = asyncio.get_running_loop().create_task(
+                self._commit(), name="sqlite-group-commit"
+            )
+        self._turn.release()
+        return done
+
+    def abandon(self, name: str) -> None:
+        """Roll the unit of work back to its savepoint; its turn ends."""
+        try:
+            conn = self.connection
+            if conn.in_transaction:
+                conn.execute(f"ROLLBACK TO {name}")
+                conn.execute(f"RELEASE {name}")
+        finally:
+            self._turn.release()
+
+    def check_group(self, error: BaseException) -> None:
+        """After a failed statement: if SQLite rolled the whole transaction back (a full
+        disk, an I/O error), the units already released in it are lost, and say so."""
+        if self._conn is not None and not self._conn.in_transaction:
+            self._fail_waiting(error)
+
+    def _fail_waiting(self, error: BaseException) -> None:
+        waiting, self._waiting = self._waiting, []
+        for done in waiting:
+            if not done.done():
+                done.set_exception(
+                    sqlite3.OperationalError(f"not committed: the group commit failed: {error}")
+                )
+
+    async def _commit(self) -> None:
+        """Queued behind the units that asked for a turn before it: they join this group,
+        later ones the next."""
+        try:
+            await self._turn.acquire()
+        except BaseException:
+            self._committer = None
+            raise
+        try:
+            self._committer = None
+            waiting, self._waiting = self._waiting, []
+            conn = self.connection
+            if not waiting or not conn.in_transaction:
+                return
+            try:
+                await self._on_thread(conn.execute, "COMMIT")
+            except BaseException as exc:
+                if conn.in_transaction:
+                    conn.rollback()
+                self._waiting = waiting
+                self._fail_waiting(exc)
+                if not isinstance(exc, Exception):
+                    raise
+                return
+            self.commits += 1
+            self._checkpoint_now_and_then()
+            for done in waiting:
+                if not done.done():
+                    done.set_result(None)
+        finally:
+            self._turn.release()
+
+    def _checkpoint_now_and_then(self) -> None:
+        """Copy the WAL into the database every `CHECKPOINT_EVERY` commits, on a thread and a
+        connection of its own. (SQLite's own checkpoint runs inside the COMMIT that passes
+        1000 pages, with an fsync of the database file: every unit of work in that group,
+        and every one queued behind it, waited for it.) PASSIVE: it never waits for, nor
+        holds up, a reader or the writer; what it could not copy is copied next time."""
+        if self._checkpoint_with is None:
+            return
+        self._since_checkpoint += 1
+        if self._since_checkpoint < CHECKPOINT_EVERY or self._checkpointing is not None:
+            return
+        self._since_checkpoint = 0
+        if self._checkpoint_thread is None:
+            self._checkpoint_thread = ThreadPoolExecutor(1, thread_name_prefix="sqlite-wal")
+        self._checkpointing = self._checkpoint_thread.submit(self._checkpoint_with)
+        self._checkpointing.add_done_callback(self._checkpointed)
+
+    def _checkpointed(self, done: Future[None]) -> None:
+        self._checkpointing = None
+        if not done.cancelled() and done.exception() is not None:
+            log.warning("WAL checkpoint failed: %s", done.exception())
+
+    def close_now(self) -> None:
+        """The engine is disposed: close the writer unless a unit of work or a commit is
+        using it (it opens again when next needed)."""
+        if self._turn.locked() or self._committer is not None:
+            return
+        if self._conn is not None and not self.shared:
+            if self._conn.in_transaction:  # (nothing released waits: no committer)
+                self._conn.rollback()
+            self._conn.close()
+            self._conn = None
+        for thread in (self._thread, self._checkpoint_thread):
+            if thread is not None:
+                thread.shutdown(wait=False)
+        self._thread = self._checkpoint_thread = None
+
+
+class Connection:
+    """What SQLAlchemy's aiosqlite adapter calls, over one reading `sqlite3.Connection` and
+    the engine's writer."""
+
+    def __init__(self, connection: sqlite3.Connection, groups: WriteGroups) -> None:
+        self._conn = connection
+        self._groups = groups
+        self._unit: str | None = None  # the savepoint of this connection's unit of work
         self._tx = _Immediate()  # the adapter's isolation-level setter queues a call here
         self._closed = False
 
@@ -58,43 +316,26 @@ class Connection:
 
     @property
     def in_transaction(self) -> bool:
-        return self._conn.in_transaction
+        return self._unit is not None
 
     @property
     def isolation_level(self) -> str | None:
         return self._conn.isolation_level
 
-    async def _waiting(self, call: Callable[..., T], *args: Any) -> T:
-        """`call(*args)` on this connection's thread. If the caller is cancelled meanwhile,
-        the call still finishes before the connection is used again (SQLAlchemy then closes
-        it)."""
-        if self._thread is None:
-            self._thread = ThreadPoolExecutor(1, thread_name_prefix="sqlite")
-        future = asyncio.get_running_loop().run_in_executor(self._thread, call, *args)
-        try:
-            return await asyncio.shield(future)
-        except asyncio.CancelledError:
-            await asyncio.wait([future])
-            raise
+    def _target(self) -> sqlite3.Connection:
+        """The connection a statement runs on: the writer within a unit of work."""
+        return self._groups.connection if self._unit is not None else self._conn
 
-    async def _write(self, call: Callable[..., T], *args: Any) -> T:
-        """`call(*args)`, a statement that takes SQLite's write lock, in this engine's turn."""
-        if not self._has_turn:
-            await self._turns.take()
-            self._has_turn = True
-        try:
-            return await self._waiting(call, *args)
-        finally:
-            if not self._conn.in_transaction:  # failed, or wrote in autocommit: done
-                self._end_turn()
+    async def _enter_unit(self) -> None:
+        if self._unit is None:
+            self._unit = await self._groups.enter()
 
-    def _end_turn(self) -> None:
-        if self._has_turn:
-            self._has_turn = False
-            self._turns.give_back()
+    def _failed(self, error: BaseException) -> None:
+        if self._unit is not None:
+            self._groups.check_group(error)
 
     def cursor(self) -> Cursor:
-        return Cursor(self, self._conn.cursor())
+        return Cursor(self)
 
     async def execute(self, operation: str, parameters: Sequence[Any] = ()) -> Cursor:
         cursor = self.cursor()
@@ -102,43 +343,42 @@ class Connection:
         return cursor
 
     async def commit(self) -> None:
-        try:
-            if self._conn.in_transaction:
-                await self._waiting(self._conn.commit)
-        finally:
-            self._end_turn()
+        if self._unit is None:
+            return
+        name, self._unit = self._unit, None
+        await _finish(self._groups.release(name))
 
     async def rollback(self) -> None:
-        # no fsync and no lock to wait for: a rollback drops what the transaction wrote
-        try:
-            self._conn.rollback()
-        finally:
-            self._end_turn()
+        # no fsync and no lock to wait for: a rollback drops what the unit of work wrote
+        if self._unit is not None:
+            name, self._unit = self._unit, None
+            self._groups.abandon(name)
 
-    async def create_function(self, *args: Any, **kwargs: Any) -> None:
-        self._conn.create_function(*args, **kwargs)
+    async def create_function(self, name: str, *args: Any, **kwargs: Any) -> None:
+        self._conn.create_function(name, *args, **kwargs)
+        if not self._groups.shared:
+            self._groups.add_function(name, *args, **kwargs)
 
     async def close(self) -> None:
         try:
-            if self._conn.in_transaction:
-                await self._waiting(self._conn.rollback)
-            self._conn.close()
+            await self.rollback()
+            if not self._groups.shared:
+                self._conn.close()
         finally:
             self._closed = True
-            self.stop()
 
     def stop(self) -> None:
         """The adapter's forced close (a connection being thrown away)."""
-        self._end_turn()
-        if self._thread is not None:
-            self._thread.shutdown(wait=False)
-            self._thread = None
+        if self._unit is not None:
+            name, self._unit = self._unit, None
+            self._groups.abandon(name)
 
 
 class Cursor:
-    def __init__(self, connection: Connection, cursor: sqlite3.Cursor) -> None:
+    def __init__(self, connection: Connection) -> None:
         self._connection = connection
-        self._cursor = cursor
+        self._cursor: sqlite3.Cursor | None = None
+        self._arraysize = 1
 
     async def __aenter__(self) -> Cursor:
         return self
@@ -146,71 +386,73 @@ class Cursor:
     async def __aexit__(self, *_exc: object) -> None:
         await self.close()
 
+    def _on(self, target: sqlite3.Connection) -> sqlite3.Cursor:
+        if self._cursor is None or self._cursor.connection is not target:
+            if self._cursor is not None:
+                self._cursor.close()
+            self._cursor = target.cursor()
+            self._cursor.arraysize = self._arraysize
+        return self._cursor
+
     @property
     def description(self) -> Any:
-        return self._cursor.description
+        return None if self._cursor is None else self._cursor.description
 
     @property
     def rowcount(self) -> int:
-        return self._cursor.rowcount
+        return -1 if self._cursor is None else self._cursor.rowcount
 
     @property
     def lastrowid(self) -> int | None:
-        return self._cursor.lastrowid
+        return None if self._cursor is None else self._cursor.lastrowid
 
     @property
     def arraysize(self) -> int:
-        return self._cursor.arraysize
+        return self._arraysize
 
     @arraysize.setter
     def arraysize(self, value: int) -> None:
-        self._cursor.arraysize = value
+        self._arraysize = value
+        if self._cursor is not None:
+            self._cursor.arraysize = value
 
     async def execute(self, operation: str, parameters: Sequence[Any] = ()) -> Cursor:
-        if self._connection.in_transaction or _reads_only(operation):
-            self._cursor.execute(operation, parameters)
-        else:
-            await self._connection._write(self._cursor.execute, operation, parameters)
+        connection = self._connection
+        if not _reads_only(operation):
+            await connection._enter_unit()
+        cursor = self._on(connection._target())
+        try:
+            cursor.execute(operation, parameters)
+        except Exception as exc:
+            connection._failed(exc)
+            raise
         return self
 
     async def executemany(self, operation: str, rows: Iterable[Sequence[Any]]) -> Cursor:
-        if self._connection.in_transaction:
-            await self._connection._waiting(self._cursor.executemany, operation, rows)
-        else:
-            await self._connection._write(self._cursor.executemany, operation, rows)
+        connection = self._connection
+        await connection._enter_unit()
+        cursor = self._on(connection._target())
+        try:  # a batch may be long: off the loop (the unit holds the writer meanwhile)
+            await connection._groups._on_thread(cursor.executemany, operation, rows)
+        except Exception as exc:
+            connection._failed(exc)
+            raise
         return self
 
     async def fetchall(self) -> list[Any]:
-        return self._cursor.fetchall()
+        return [] if self._cursor is None else self._cursor.fetchall()
 
     async def fetchone(self) -> Any:
-        return self._cursor.fetchone()
+        return None if self._cursor is None else self._cursor.fetchone()
 
     async def fetchmany(self, size: int | None = None) -> list[Any]:
-        return self._cursor.fetchmany(self._cursor.arraysize if size is None else size)
+        if self._cursor is None:
+            return []
+        return self._cursor.fetchmany(self._arraysize if size is None else size)
 
     async def close(self) -> None:
-        self._cursor.close()
-
-
-class WriteTurns:
-    """The order in which one engine's connections take SQLite's write lock (see the
-    module)."""
-
-    def __init__(self, timeout_s: float) -> None:
-        self._lock = asyncio.Lock()  # fair: turns are had in the order asked for
-        self._timeout_s = timeout_s
-
-    async def take(self) -> None:
-        try:
-            # (asyncio.timeout, not wait_for: in 3.11 wait_for may time out a granted lock)
-            async with asyncio.timeout(self._timeout_s):
-                await self._lock.acquire()
-        except TimeoutError:
-            raise sqlite3.OperationalError("database is locked") from None
-
-    def give_back(self) -> None:
-        self._lock.release()
+        if self._cursor is not None:
+            self._cursor.close()
 
 
 class _Immediate:
@@ -224,13 +466,60 @@ class _Immediate:
             future.set_exception(exc)
 
 
-def connector(database: str, *, uri: bool = False, busy_timeout_s: float) -> Callable[[], Any]:
-    """The engine's `async_creator`: a new connection to `database`, taking its turn to
-    write with the engine's other connections."""
-    turns = WriteTurns(busy_timeout_s)
+_WRITERS: weakref.WeakKeyDictionary[Any, WriteGroups] = weakref.WeakKeyDictionary()
+
+
+def writer_of(engine: Any) -> WriteGroups | None:
+    """The writer of an engine made with this driver (its counts: `commits`, `units`)."""
+    return _WRITERS.get(getattr(engine, "sync_engine", engine))
+
+
+def register_writer(engine: Any, groups: WriteGroups) -> None:
+    _WRITERS[getattr(engine, "sync_engine", engine)] = groups
+
+
+def connector(
+    database: str,
+    *,
+    uri: bool = False,
+    busy_timeout_s: float,
+    synchronous: str = "FULL",
+) -> tuple[Callable[[], Any], WriteGroups]:
+    """The engine's `async_creator` (a new reading connection to `database`) and the writer
+    the engine's connections share."""
+    in_memory = database == ":memory:" or "mode=memory" in database
+
+    def open_connection() -> sqlite3.Connection:
+        # a connection's calls never overlap, but they run on two threads (loop, writer)
+        return sqlite3.connect(database, uri=uri, check_same_thread=False)
+
+    def open_writer() -> sqlite3.Connection:
+        conn = open_connection()
+        conn.execute("PRAGMA journal_mode=WAL")
+        conn.execute(f"PRAGMA synchronous={synchronous}")
+        conn.execute("PRAGMA foreign_keys=ON")
+        conn.execute("PRAGMA wal_autocheckpoint=0")  # checkpoints run off its path (below)
+        return conn
+
+    def checkpoint() -> None:
+        with contextlib.closing(open_connection()) as conn:
+            conn.execute(f"PRAGMA busy_timeout={int(busy_timeout_s * 1000)}")
+            conn.execute(f"PRAGMA synchronous={synchronous}")
+            conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchall()
+
+    shared: list[sqlite3.Connection] = []
+    groups = WriteGroups(
+        lambda: shared[0] if in_memory else open_writer(),
+        busy_timeout_s,
+        shared=in_memory,
+        checkpoint=None if in_memory else checkpoint,
+    )
 
     async def connect() -> Connection:
-        # the calls of one connection never overlap, but they run on two threads
-        return Connection(sqlite3.connect(database, uri=uri, check_same_thread=False), turns)
+        if in_memory:  # one database a connection: the one connection reads and writes
+            if not shared:
+                shared.append(open_connection())
+            return Connection(shared[0], groups)
+        return Connection(open_connection(), groups)
 
-    return connect
+    return connect, groups

@@ -48,7 +48,7 @@ from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
 from server.link.writer import GroupWriter
 from server.link.yard_cameras import YardCameraRoutes
 from server.runs import repository as runs_repository
-from server.runs.models import RunStatus
+from server.runs.models import Run, RunStatus
 
 log = logging.getLogger(__name__)
 
@@ -204,7 +204,7 @@ class Hub:
             await self._refresh_all()
             return
         self.yard_cameras.forget_all()  # cheap to read again, and rarely asked
-        if runs:
+        if runs and (self.rovers or self.rover_runs):  # (no rover known here: none to read)
             # the rovers of the changed runs (a new run, an ended one), and those that drove them
             async with self.db.transaction() as session:
                 rovers = await repository.rovers_of_runs(session, runs)
@@ -468,6 +468,22 @@ class Hub:
                 self.scheduler.add_line(
                     run_id, direction, link.spec(direction), link.started_at, last + 1, queued
                 )
+        return link
+
+    async def link_of(self, run: Run) -> RunLink:
+        """`ensure_run(run.id, refresh=True)` with the run (and its mission) a request has
+        just read in its own unit of work: as fresh, without reading it again. (A script
+        upload read it twice, the second time in a unit of work of its own.)"""
+        state = self.runs.get(run.id)
+        if state is None or any(
+            not self.scheduler.has_line(run.id, d) and self.leases.owns(run.id)
+            for d in (Direction.up, Direction.down)
+        ):
+            return await self.ensure_run(run.id, refresh=True)  # its lines are loaded there
+        link = RunLink.from_run(run)
+        if link.status is not RunStatus.active and state.link.status is RunStatus.active:
+            self.end_run(run.id)
+        state.link, state.loaded_at = link, time.monotonic()
         return link
 
     def end_run(self, run_id: int) -> None:

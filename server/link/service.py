@@ -98,7 +98,7 @@ async def _link_for_driver(session: AsyncSession, hub: Hub, user: User, run_id: 
         raise NotDriving()
     if run.status is not RunStatus.active:
         raise RunNotActive(f"The run is {run.status.value}")
-    return await hub.ensure_run(run_id, refresh=True)
+    return await hub.link_of(run)
 
 
 async def send_script(

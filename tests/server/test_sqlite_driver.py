@@ -17,6 +17,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncEngine
 
 from server.core.database import make_engine
+from server.core.sqlite_driver import writer_of
 
 
 @pytest.fixture
@@ -52,16 +53,89 @@ async def test_what_is_written_is_read_back_and_what_is_rolled_back_is_not(
     assert bodies == ["a", "b", "c"]
 
 
-async def test_reads_run_on_the_loop_and_a_write_takes_its_lock_on_a_thread(
+async def test_reads_run_on_the_loop_and_a_commit_on_the_writers_thread(
     engine: AsyncEngine,
 ) -> None:
+    """A read costs no hand-off; the COMMIT (its fsync) never runs on the loop."""
     loop_thread = threading.get_ident()
+    committed_on: list[int] = []
+    writer = writer_of(engine)
+    assert writer is not None
+    original = writer._on_thread
+
+    async def spy(call: Any, *args: Any) -> Any:
+        def on_thread() -> Any:
+            committed_on.append(threading.get_ident())
+            return call(*args)
+
+        return await original(on_thread)
+
+    writer._on_thread = spy  # type: ignore[method-assign]
     async with engine.begin() as conn:
         read_on = (await conn.execute(text("SELECT thread_of()"))).scalar_one()
-        await conn.execute(text("INSERT INTO notes (body) VALUES (thread_of())"))
-        written_on = (await conn.execute(text("SELECT body FROM notes"))).scalar_one()
+        await conn.execute(text("INSERT INTO notes (body) VALUES ('y')"))
     assert read_on == loop_thread, "a read was handed to a thread"
-    assert int(written_on) != loop_thread, "a write waited for its lock on the event loop"
+    assert committed_on and loop_thread not in committed_on, "a commit ran on the event loop"
+
+
+async def test_units_of_work_at_once_share_a_commit_and_each_has_its_own_error(
+    engine: AsyncEngine,
+) -> None:
+    """Twenty requests writing at once: one of them breaks a unique constraint. It alone
+    fails, with its own IntegrityError; the others commit, in fewer commits than units."""
+    writer = writer_of(engine)
+    assert writer is not None
+    async with engine.begin() as conn:
+        await conn.execute(text("INSERT INTO notes (body) VALUES ('taken')"))
+    commits_before = writer.commits
+
+    async def write(n: int) -> None:
+        async with engine.begin() as conn:
+            await conn.execute(text("INSERT INTO notes (body) VALUES (:b)"), {"b": f"n{n}"})
+            body = "taken" if n == 7 else f"m{n}"
+            await conn.execute(text("INSERT INTO notes (body) VALUES (:b)"), {"b": body})
+
+    results = await asyncio.gather(*(write(n) for n in range(20)), return_exceptions=True)
+    failed = [n for n, result in enumerate(results) if isinstance(result, BaseException)]
+    assert failed == [7]
+    assert isinstance(results[7], IntegrityError)
+    async with engine.connect() as conn:
+        bodies = set((await conn.execute(text("SELECT body FROM notes"))).scalars().all())
+    expected = {"taken"} | {f"n{n}" for n in range(20) if n != 7}
+    expected |= {f"m{n}" for n in range(20) if n != 7}
+    assert bodies == expected  # n7's first insert went with its savepoint
+    assert writer.commits - commits_before < 19, "every unit of work had a commit of its own"
+
+
+async def test_a_failed_group_commit_fails_every_unit_in_it_and_the_next_group_works(
+    engine: AsyncEngine,
+) -> None:
+    """No unit of work hears "committed" from a COMMIT that failed. (A deferred foreign
+    key is checked only at COMMIT: one that is broken makes the group's COMMIT fail.)"""
+    async with engine.begin() as conn:
+        await conn.execute(
+            text(
+                "CREATE TABLE refs (id INTEGER PRIMARY KEY, note_id INTEGER REFERENCES notes(id)"
+                " DEFERRABLE INITIALLY DEFERRED)"
+            )
+        )
+
+    async def write(body: str, note_id: int | None = None) -> None:
+        async with engine.begin() as conn:
+            await conn.execute(text("INSERT INTO notes (body) VALUES (:b)"), {"b": body})
+            if note_id is not None:
+                await conn.execute(text("INSERT INTO refs (note_id) VALUES (:n)"), {"n": note_id})
+
+    results = await asyncio.gather(
+        write("a"), write("broken", note_id=999), write("c"), return_exceptions=True
+    )
+    assert all(isinstance(result, Exception) for result in results), results
+    async with engine.connect() as conn:
+        assert (await conn.execute(text("SELECT count(*) FROM notes"))).scalar_one() == 0
+    await write("after")
+    async with engine.connect() as conn:
+        bodies = (await conn.execute(text("SELECT body FROM notes"))).scalars().all()
+    assert bodies == ["after"]
 
 
 async def test_a_write_held_up_by_another_process_does_not_stall_reads(
