@@ -1,8 +1,10 @@
 """Abuse benchmark: a legitimate student's round trip while one attack at a time runs.
 
 `marsyard serve` in a subprocess with its default limits. A legitimate student drives run A:
-ten times a second a /cmd_vel goes up to rover A, which answers each with an /odom carrying
-the command's send time, seen by the student (round trip p50 and p99). Meanwhile, one after
+every `--interval` (25 ms, within the per-person limit of 50 commands a second) a /cmd_vel
+goes up to rover A, which answers each with an /odom carrying the command's send time, seen by
+the student (round trip p50 and p99; about 400 round trips in 10 s, so that the p99 is not
+the largest one or two of a hundred). Meanwhile, one after
 another for `--seconds` each (10 s), an attacker with run B and rover B of their own runs:
 
 1. a stalled camera viewer: rover B sends 4 MB/s of pictures to a viewer that reads none;
@@ -113,10 +115,11 @@ async def build_world(data_dir: Path) -> dict[str, Any]:
 
 
 class Legit:
-    """The legitimate student and their rover: a round trip every 100 ms."""
+    """The legitimate student and their rover: a round trip every `interval_s`."""
 
-    def __init__(self, base: str, side: dict[str, Any]) -> None:
+    def __init__(self, base: str, side: dict[str, Any], interval_s: float) -> None:
         self.base, self.side = base, side
+        self.interval_s = interval_s
         self.rtts: list[float] = []
         self.lost = 0
         self._tasks: list[asyncio.Task[None]] = []
@@ -151,7 +154,7 @@ class Legit:
                         break
             except TimeoutError:
                 self.lost += 1
-            await asyncio.sleep(max(0.0, 0.1 - (time.perf_counter() - sent)))
+            await asyncio.sleep(max(0.0, self.interval_s - (time.perf_counter() - sent)))
 
     def take(self) -> list[float]:
         taken, self.rtts = self.rtts, []
@@ -275,8 +278,8 @@ async def measure(
 ATTACKS = ["stalled camera viewer", "body flood", "ten-socket command flood", "rover event flood"]
 
 
-async def main(seconds: float, names: list[str]) -> dict[str, Any]:
-    results: dict[str, Any] = {}
+async def main(seconds: float, names: list[str], interval_s: float) -> dict[str, Any]:
+    results: dict[str, Any] = {"seconds": seconds, "interval_ms": interval_s * 1e3}
     with tempfile.TemporaryDirectory(prefix="marsyard-abuse-") as tmp:
         data_dir = Path(tmp) / "data"
         world = await build_world(data_dir)
@@ -285,7 +288,7 @@ async def main(seconds: float, names: list[str]) -> dict[str, Any]:
         try:
             port = await asyncio.to_thread(hub.wait_port)
             base = f"ws://127.0.0.1:{port}"
-            legit = Legit(base, world["legit"])
+            legit = Legit(base, world["legit"], interval_s)
             await legit.start()
             attacker = world["attacker"]
             results["quiet"] = await measure(hub, legit, data_dir, None, seconds)
@@ -302,18 +305,25 @@ async def main(seconds: float, names: list[str]) -> dict[str, Any]:
 def report(results: dict[str, Any]) -> None:
     quiet = results["quiet"]
     print(
+        f"legitimate student: a round trip every {results['interval_ms']:.0f} ms, each attack"
+        f" {results['seconds']:.0f} s"
+    )
+    print(
         f"quiet: round trip p50 {quiet['rtt_p50_ms']:.1f} ms, p99 {quiet['rtt_p99_ms']:.1f} ms "
         f"({quiet['round_trips']} round trips)"
     )
     print(
-        f"{'attack':<26} {'p50 ms':>8} {'p99 ms':>8}  {'p99 target':<12} "
+        f"    {'attack':<26} {'trips':>5} {'p50 ms':>8} {'p99 ms':>8}  {'p99 target':<12} "
         f"{'memory MB':>10} {'target':<7} {'db MB':>7} {'target':<7}"
     )
     for name, r in results.items():
-        if name in ("quiet", "legit_lost"):
+        if name in ("quiet", "legit_lost", "seconds", "interval_ms"):
             continue
+        mark = "ok " if r["rtt_p99_ms"] <= 2 * quiet["rtt_p99_ms"] else "SHORT"
+        mark = mark if r["memory_growth_mb"] < 50 and r["db_growth_mb"] < 10 else "SHORT"
         print(
-            f"{name:<26} {r['rtt_p50_ms']:8.1f} {r['rtt_p99_ms']:8.1f}  "
+            f"{mark} {name:<26} {r['round_trips']:5d} {r['rtt_p50_ms']:8.1f}"
+            f" {r['rtt_p99_ms']:8.1f}  "
             f"<= {2 * quiet['rtt_p99_ms']:<9.1f} {r['memory_growth_mb']:10.1f} {'< 50':<7} "
             f"{r['db_growth_mb']:7.2f} {'< 10':<7}"
         )
@@ -323,6 +333,9 @@ def report(results: dict[str, Any]) -> None:
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="how long each attack runs")
+    parser.add_argument(
+        "--interval", type=float, default=0.025, help="seconds between legitimate round trips"
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--attack",
@@ -331,7 +344,7 @@ if __name__ == "__main__":
         help="run only this attack (repeatable; default: all four)",
     )
     args = parser.parse_args()
-    figures = asyncio.run(main(args.seconds, args.attack or ATTACKS))
+    figures = asyncio.run(main(args.seconds, args.attack or ATTACKS, args.interval))
     if args.json:
         print(json.dumps(figures))
     else:

@@ -42,8 +42,11 @@ from typing import Any, TypeVar
 
 T = TypeVar("T")
 log = logging.getLogger(__name__)
-# group commits between two WAL checkpoints (SQLite's own default: every 1000 pages)
-CHECKPOINT_EVERY = 200
+# group commits between two WAL checkpoints (a group of the link's writer holds up to a
+# thousand rows: SQLite's own default, every 1000 pages, comes about as often), and what the
+# WAL file is cut back to once it has been copied
+CHECKPOINT_EVERY = 50
+WAL_SIZE_LIMIT = 4 * 1024 * 1024
 
 # statements that only read: run on the reading connection (anything else that starts a
 # transaction, such as an INSERT, a SAVEPOINT or a WITH ... DELETE, goes to the writer)
@@ -499,6 +502,7 @@ def connector(
         conn.execute(f"PRAGMA synchronous={synchronous}")
         conn.execute("PRAGMA foreign_keys=ON")
         conn.execute("PRAGMA wal_autocheckpoint=0")  # checkpoints run off its path (below)
+        conn.execute(f"PRAGMA journal_size_limit={WAL_SIZE_LIMIT}")
         return conn
 
     def checkpoint() -> None:

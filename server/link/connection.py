@@ -90,6 +90,15 @@ class LinkConnection:
         self._refusals = p.RateLimiter(per_s, 2 * burst)
 
     async def handle(self, text: str | bytes) -> None:
+        try:
+            await self._handle(text)
+        finally:
+            # the socket's next frame may be buffered already, and reading it does not give
+            # the loop a turn: a flood of them (ten sockets' worth, each a burst) would be
+            # handled back to back while every other socket's frames waited behind
+            await asyncio.sleep(0)
+
+    async def _handle(self, text: str | bytes) -> None:
         if self._frames is not None and not self._frames.allow(now := time.monotonic()):
             assert self._refusals is not None
             if not self._refusals.allow(now):

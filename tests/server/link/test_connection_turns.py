@@ -1,0 +1,51 @@
+"""A socket's frames are handled one at a time with the event loop's other work between them:
+a burst already buffered on one socket (a flood, ten sockets of it) does not hold back the
+frames of everyone else until it has all been handled."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+from server.core.database import Database
+from server.core.settings import Settings
+from server.link import protocol as p
+from server.link.connection import LinkConnection
+from server.link.hub import Hub
+
+FRAME = '{"op": "publish", "topic": "/cmd_vel", "msg": {}}'
+
+
+async def test_a_burst_on_one_socket_lets_another_sockets_frame_in_between(
+    tmp_path: Path,
+) -> None:
+    settings = Settings(environment="test", data_dir=tmp_path)
+    db = Database(settings.resolved_database_url)
+    hub = Hub(db, settings)
+    handled: list[str] = []
+
+    async def send(_frame: str | bytes) -> None:
+        return None
+
+    class Recording(LinkConnection):
+        def __init__(self, name: str) -> None:
+            super().__init__(hub, send, 64 * 1024)
+            self.name = name
+
+        async def dispatch(self, op: p.Op) -> None:
+            handled.append(self.name)
+
+    flood, student = Recording("flood"), Recording("student")
+
+    async def burst() -> None:  # frames that were all buffered at once
+        for _ in range(50):
+            await flood.handle(FRAME)
+
+    try:
+        await asyncio.gather(burst(), student.handle(FRAME))
+    finally:
+        flood.close()
+        student.close()
+        await db.dispose()
+    assert handled.count("flood") == 50
+    assert handled.index("student") <= 2, "the student's frame waited for the whole burst"
