@@ -23,9 +23,10 @@ seconds for its turn and some passed the 5 s `busy_timeout`.)
 
 What may wait runs on the writer's thread: the BEGIN that takes SQLite's lock when another
 process holds it (tried on the loop first, without waiting), batches (`executemany`), and the
-COMMIT (its fsync). Turns are had in the order asked for; a turn not had within
-`busy_timeout` fails as SQLite would ("database is locked"), so a unit of work that waits on
-a second one of its own (which no code should) fails instead of hanging.
+COMMIT (its fsync). Turns are had in the order asked for; a turn that does not change hands
+within `busy_timeout` fails as SQLite would ("database is locked"), so a unit of work that
+waits on a second one of its own (which no code should) fails instead of hanging, while a
+queue that moves, however slowly on a loaded machine, is waited for.
 """
 
 from __future__ import annotations
@@ -88,11 +89,22 @@ class _Turn:
     def locked(self) -> bool:
         return self._held
 
-    async def acquire(self) -> None:
+    async def acquire(self, timeout_s: float | None = None) -> None:
+        """Take the turn; if it does not change hands for `timeout_s` (whoever holds it is
+        waiting on something that waits on this), fail as SQLite would. A turn that moves
+        on, however slowly on a loaded machine, is waited for."""
         while self._held:
             waiter = asyncio.get_running_loop().create_future()
             self._waiters.append(waiter)
-            await waiter
+            try:
+                # (asyncio.timeout, not wait_for: in 3.11 wait_for may lose a wake-up)
+                async with asyncio.timeout(timeout_s):
+                    await waiter
+            except TimeoutError:
+                raise sqlite3.OperationalError("database is locked") from None
+            finally:
+                if waiter in self._waiters:
+                    self._waiters.remove(waiter)
         self._held = True
 
     def release(self) -> None:
@@ -155,12 +167,7 @@ class WriteGroups:
         return await _finish(asyncio.get_running_loop().run_in_executor(self._thread, call, *args))
 
     async def _take_turn(self) -> None:
-        try:
-            # (asyncio.timeout, not wait_for: in 3.11 wait_for may time out a granted lock)
-            async with asyncio.timeout(self._timeout_s):
-                await self._turn.acquire()
-        except TimeoutError:
-            raise sqlite3.OperationalError("database is locked") from None
+        await self._turn.acquire(self._timeout_s)
 
     async def enter(self) -> str:
         """Take the writer's turn and open a unit of work's savepoint; its name."""

@@ -183,3 +183,32 @@ async def test_many_writers_at_once_each_get_their_turn(engine: AsyncEngine) -> 
             await conn.execute(text("SELECT count(*) FROM notes WHERE body LIKE '%!'"))
         ).scalar_one()
     assert count == 50
+
+
+async def test_a_unit_of_work_waiting_on_its_own_second_one_fails_instead_of_hanging(
+    tmp_path: Path,
+) -> None:
+    """Which no code should do: the second unit of work cannot have the writer's turn while
+    the first holds it, and says so ("database is locked") once the turn has not moved for
+    the busy timeout, instead of waiting for ever."""
+    from server.core import sqlite_driver
+
+    connect, writer = sqlite_driver.connector(
+        str(tmp_path / "turns.db"), busy_timeout_s=0.5, synchronous="FULL"
+    )
+    first, second = await connect(), await connect()
+    try:
+        await first.execute("CREATE TABLE t (x INTEGER)")
+        await first.commit()
+        await first.execute("INSERT INTO t VALUES (1)")  # holds the turn
+        with pytest.raises(sqlite3.OperationalError, match="locked"):
+            await asyncio.wait_for(second.execute("INSERT INTO t VALUES (2)"), timeout=30)
+        await first.commit()
+        await second.execute("INSERT INTO t VALUES (3)")  # the turn moved on: had at once
+        await second.commit()
+        rows = (await first.execute("SELECT x FROM t ORDER BY x")).fetchall
+        assert await rows() == [(1,), (3,)]
+    finally:
+        await first.close()
+        await second.close()
+        writer.close_now()
