@@ -14,6 +14,7 @@ from server.classes.models import ClassMember
 from server.classes.repository import member_class_ids
 from server.core.pagination import implied_total
 from server.missions.models import Mission, MissionClass
+from server.rovers.models import Rover
 
 
 async def get_mission(session: AsyncSession, mission_id: int) -> Mission | None:
@@ -64,7 +65,9 @@ LIST_TABLES = frozenset(
 def _page_of_missions(role: Role) -> Select[Any]:
     table = Mission.__table__
     return (
-        select(table)
+        # the rover's name comes with the page: students and observers may list no rovers
+        select(table, Rover.name.label("rover_name"))
+        .outerjoin(Rover, Rover.id == table.c.rover_id)
         .where(visible_missions(role))
         .order_by(table.c.id)
         .offset(bindparam("offset", type_=Integer))
@@ -88,7 +91,7 @@ async def list_missions(
     session: AsyncSession, actor: User, *, offset: int, limit: int
 ) -> tuple[list[dict[str, Any]], int]:
     """One page of the missions `actor` sees, as plain rows (the columns of `missions` plus
-    `class_ids` and `observer_class_ids`), and how many there are in all.
+    `rover_name`, `class_ids` and `observer_class_ids`), and how many there are in all.
 
     The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects: two
     statements (the page, its class links), a third (a count) only for a full page. (A
