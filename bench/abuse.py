@@ -43,6 +43,7 @@ sys.path.insert(0, str(BENCH.parent))
 sys.path.insert(0, str(BENCH))
 
 from link import Proc, connect, pct  # noqa: E402  (the link benchmark's helpers)
+from worlds import seeding  # noqa: E402  (bench/worlds.py)
 
 TWIST = {"linear": {"x": 0.1, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
 CAMERA = "/camera/front/image/compressed"
@@ -50,67 +51,12 @@ PICTURE = "x" * 100_000  # 100 KB, 40 a second: 4 MB/s
 
 
 async def build_world(data_dir: Path) -> dict[str, Any]:
-    from server.accounts.models import Role
-    from server.accounts.schemas import UserCreate
-    from server.accounts.service import create_user, issue_api_token
-    from server.admin import hasher_for
-    from server.classes.models import ClassMember, SchoolClass
-    from server.core.database import Database
-    from server.core.files import private_data_dir
-    from server.core.migrate import upgrade_to_head
-    from server.core.security import new_token, token_digest
-    from server.core.settings import Settings
-    from server.missions.models import Mission, MissionClass, MissionKind
-    from server.rovers.models import Rover
-    from server.runs.models import Run
-    from server.yards.models import Yard
-
-    settings = Settings(
-        environment="test", data_dir=data_dir, argon2_memory_kib=64, argon2_time_cost=1
-    )
-    private_data_dir(settings)
-    await asyncio.to_thread(upgrade_to_head, settings.resolved_database_url)
-    db = Database(settings.resolved_database_url)
+    """A legitimate student and an attacking one, each with a zero-delay run of their own."""
     world: dict[str, Any] = {}
-    async with db.transaction() as session:
-        yard = Yard(name="abuse-yard", kind="virtual", title="Abuse", document={})
-        klass = SchoolClass(school_id=1, name="abuse")
-        session.add_all([yard, klass])
-        await session.flush()
+    async with seeding(data_dir, "abuse") as seed:
         for side in ("legit", "attacker"):
-            user = await create_user(
-                session,
-                hasher_for(settings),
-                None,
-                UserCreate(username=f"abuse-{side}", password="x" * 12, role=Role.student),
-            )
-            session.add(ClassMember(class_id=klass.id, user_id=user.id))
-            raw = new_token()
-            rover = Rover(name=side, yard_id=yard.id, school_id=1, token_hash=token_digest(raw))
-            session.add(rover)
-            await session.flush()
-            mission = Mission(
-                school_id=1,
-                title=side,
-                kind=MissionKind.teleop,
-                yard_id=yard.id,
-                rover_id=rover.id,
-                uplink_delay_s=0.0,
-                downlink_delay_s=0.0,
-                params={},
-            )
-            session.add(mission)
-            await session.flush()
-            session.add(MissionClass(mission_id=mission.id, class_id=klass.id, observer=False))
-            run = Run(mission_id=mission.id, rover_id=rover.id, user_id=user.id)
-            session.add(run)
-            await session.flush()
-            world[side] = {
-                "run": run.id,
-                "rover_token": raw,
-                "token": await issue_api_token(session, settings, user),
-            }
-    await db.dispose()
+            student, token = await seed.student(f"abuse-{side}")
+            world[side] = {**await seed.run(side, student), "token": token}
     return world
 
 

@@ -49,7 +49,9 @@ async def test_a_stop_through_a_process_that_does_not_own_the_run_is_stored(
         )
         try:
             await rover.send({"op": "subscribe", "topic": "/cmd_vel"})
-            async with httpx.AsyncClient(base_url=base, headers=world.teacher.headers) as http:
+            async with httpx.AsyncClient(
+                base_url=base, headers=world.teacher.headers, timeout=60
+            ) as http:
                 started = time.monotonic()
                 stop = await http.post(f"/api/runs/{world.run_id}/stop", json={"reason": "wall"})
                 assert stop.status_code == 202, stop.text

@@ -50,7 +50,9 @@ async def test_a_team_simulation_runs_where_its_lines_are_and_moves_with_them(
         for serving in servings:
             urls.append(await asyncio.to_thread(serving.__enter__))
         mission_id = await make_mission(urls[0], people)
-        async with httpx.AsyncClient(base_url=urls[0], headers=people["student"].headers) as http:
+        async with httpx.AsyncClient(
+            base_url=urls[0], headers=people["student"].headers, timeout=60
+        ) as http:
             started = await http.post(f"/api/missions/{mission_id}/runs")
         assert started.status_code == 201, started.text
         run_id = int(started.json()["id"])

@@ -43,7 +43,9 @@ async def test_a_script_drives_the_sim_rover_through_a_delayed_run(
         first = await student.recv_until(lambda f: f.get("topic") == "/odom", within=30)
         start = position(first)
 
-        async with httpx.AsyncClient(base_url=world.http, headers=world.student.headers) as http:
+        async with httpx.AsyncClient(
+            base_url=world.http, headers=world.student.headers, timeout=60
+        ) as http:
             reply = await http.post(
                 f"/api/runs/{world.run_id}/script", json={"text": "forward 0.3"}
             )

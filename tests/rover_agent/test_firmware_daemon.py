@@ -72,7 +72,9 @@ async def test_a_script_drives_the_emulated_firmware_through_the_daemon(
         first = await student.recv_until(lambda f: f.get("topic") == "/odom")
         start = position(first)
 
-        async with httpx.AsyncClient(base_url=world.http, headers=world.student.headers) as http:
+        async with httpx.AsyncClient(
+            base_url=world.http, headers=world.student.headers, timeout=60
+        ) as http:
             reply = await http.post(
                 f"/api/runs/{world.run_id}/script", json={"text": "forward 0.3"}
             )

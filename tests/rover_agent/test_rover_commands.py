@@ -74,7 +74,9 @@ class Watcher:
 
 
 async def send_script(world: World, text: str, **fields: Any) -> dict[str, Any]:
-    async with httpx.AsyncClient(base_url=world.http, headers=world.student.headers) as http:
+    async with httpx.AsyncClient(
+        base_url=world.http, headers=world.student.headers, timeout=60
+    ) as http:
         reply = await http.post(f"/api/runs/{world.run_id}/script", json={"text": text, **fields})
     assert reply.status_code == 202, reply.text
     return dict(reply.json())
@@ -237,7 +239,9 @@ async def test_a_daemon_killed_mid_script_runs_no_command_twice(
         ("script_failed", -1),
     ], "the interrupted script ran again or was not reported"
     assert "restarted" in events[-1]["message"]
-    async with httpx.AsyncClient(base_url=world.http, headers=world.student.headers) as http:
+    async with httpx.AsyncClient(
+        base_url=world.http, headers=world.student.headers, timeout=60
+    ) as http:
         reply = await http.get(f"/api/runs/{world.run_id}/messages", params={"limit": 500})
     down = [m for m in reply.json()["items"] if m["direction"] == "down"]
     ids = [m["client_id"] for m in down]

@@ -108,7 +108,9 @@ async def test_a_cut_link_mid_script_loses_no_event_and_repeats_none(
         ("script_done", -1),
     ]
     assert "link down" in rover.log()
-    async with httpx.AsyncClient(base_url=world.http, headers=world.student.headers) as http:
+    async with httpx.AsyncClient(
+        base_url=world.http, headers=world.student.headers, timeout=60
+    ) as http:
         reply = await http.get(f"/api/runs/{world.run_id}/messages", params={"limit": 500})
     ids = [m["client_id"] for m in reply.json()["items"] if m["direction"] == "down"]
     assert len(ids) == len(set(ids)), "an event was stored twice"

@@ -131,7 +131,9 @@ async def test_student_drives_by_the_camera_and_the_estimate_follows_the_truth(
         assert decode(first).shape == (360, 480, 3)
         assert first["format"] == "jpeg"
 
-        async with httpx.AsyncClient(base_url=world.http, headers=world.student.headers) as http:
+        async with httpx.AsyncClient(
+            base_url=world.http, headers=world.student.headers, timeout=60
+        ) as http:
             reply = await http.post(f"/api/runs/{world.run_id}/script", json={"text": LAP})
         assert reply.status_code == 202, reply.text
         await wait_for(

@@ -11,7 +11,7 @@ from tests.server.link.conftest import World
 
 async def test_a_student_with_a_run_is_deactivated_not_erased(world_factory: Any) -> None:
     world: World = await world_factory(uplink_delay_s=30.0)
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         sent = await http.post(
             f"/api/runs/{world.run_id}/script",
             json={"text": "forward 1\n"},

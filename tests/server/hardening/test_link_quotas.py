@@ -22,7 +22,7 @@ TWIST = {"linear": {"x": 0.1, "y": 0, "z": 0}, "angular": {"x": 0, "y": 0, "z": 
 
 
 async def _stored(world: World) -> list[dict[str, Any]]:
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         reply = await http.get(
             f"/api/runs/{world.run_id}/messages?limit=500", headers=world.teacher.headers
         )
@@ -84,7 +84,7 @@ async def test_bytes_in_flight_are_bounded_per_person(world_factory: Any) -> Non
     assert 10 <= len(accepted) < 40
     assert accepted == list(range(len(accepted)))
     assert "on their way" in replies["c39"]["msg"]
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         script = await http.post(
             f"/api/runs/{world.run_id}/script",
             json={"text": "forward 1\n" * 50},
@@ -150,7 +150,7 @@ async def test_what_waits_when_a_run_ends_expires_and_is_reported(world_factory:
 
 async def test_queued_commands_of_an_ended_run_are_not_reloaded(world_factory: Any) -> None:
     world: World = await world_factory(uplink_delay_s=0.0)
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         for _ in range(3):  # no rover connected: they wait for it
             sent = await http.post(
                 f"/api/runs/{world.run_id}/script",

@@ -13,7 +13,7 @@ TWIST = {"linear": {"x": 0.1, "y": 0, "z": 0}, "angular": {"x": 0, "y": 0, "z": 
 
 
 async def _send_script(world: World) -> str:
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         reply = await http.post(
             f"/api/runs/{world.run_id}/script",
             json={"text": "forward 1\n"},

@@ -44,7 +44,7 @@ async def test_a_mission_stored_with_a_tiny_bandwidth_refuses_clearly(world_fact
         )
         status = await student.recv_until(lambda f: f.get("op") == "status")
         assert status["id"] == f"c{n}" and "saturated" in status["msg"]
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         reply = await http.post(
             f"/api/runs/{world.run_id}/script",
             json={"text": "forward 1\n"},

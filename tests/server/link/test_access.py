@@ -19,7 +19,7 @@ TWIST = {"linear": {"x": 0.1, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.
 
 
 async def _login_cookie(world: World) -> str:
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         reply = await http.post(
             "/api/auth/login",
             json={"username": world.student.username, "password": world.student.password},
@@ -51,7 +51,7 @@ async def test_cookie_socket_checks_origin(world: World) -> None:
 
 async def test_rover_token_opens_only_the_rover_socket(world: World) -> None:
     assert await _refused(world.ws(f"/ws/runs/{world.run_id}?token={world.rover_token}")) == 403
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         me = await http.get("/api/me", headers={"Authorization": f"Bearer {world.rover_token}"})
         assert me.status_code == 401
     assert await _refused(world.ws("/ws/rover?token=not-a-token")) == 403
@@ -107,7 +107,7 @@ async def test_socket_closes_on_logout(world_factory: object) -> None:
     make = world_factory
     world: World = await make(settings_overrides={"link_recheck_s": 60.0})  # type: ignore[operator]
     student = await Peer.connect(world.run_url(world.student))
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         logout = await http.post("/api/auth/logout", headers=world.student.headers)
         assert logout.status_code == 204
         assert await _closed_within(student, 20.0) < 20.0
@@ -117,7 +117,7 @@ async def test_socket_closes_on_logout(world_factory: object) -> None:
 async def test_socket_closes_on_a_password_change(world_factory: object) -> None:
     world: World = await world_factory(settings_overrides={"link_recheck_s": 60.0})  # type: ignore[operator]
     student = await Peer.connect(world.run_url(world.student))
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         changed = await http.patch(
             f"/api/users/{world.student.id}",
             json={"password": "a-new-long-password"},

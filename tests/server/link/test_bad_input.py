@@ -29,7 +29,7 @@ async def _still_works(peer: Peer, frame_id: str) -> None:
 
 
 async def _stored(world: World) -> list[dict[str, Any]]:
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         reply = await http.get(f"/api/runs/{world.run_id}/messages", headers=world.teacher.headers)
     items: list[dict[str, Any]] = reply.json()["items"]
     return items

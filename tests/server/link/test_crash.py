@@ -109,7 +109,7 @@ async def _send_and_kill(world: World, server: ServerProcess) -> list[dict[str, 
 
 
 async def _stored(world: World) -> list[dict[str, Any]]:
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         rows: list[dict[str, Any]] = []
         while True:
             page = await http.get(

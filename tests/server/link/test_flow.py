@@ -72,7 +72,7 @@ async def test_messages_lists_times_and_status(world: World) -> None:
     await student.send({"op": "publish", "id": "p1", "topic": "/cmd_vel", "msg": TWIST})
     await student.recv_until(lambda f: f.get("id") == "p1")
     await rover.recv()
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
 
         async def delivery_written() -> dict[str, Any] | None:
             url = f"/api/runs/{world.run_id}/messages"

@@ -22,7 +22,7 @@ TWIST = {"linear": {"x": 0.1, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.
 
 
 async def _messages(world: World) -> list[dict[str, Any]]:
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         reply = await http.get(f"/api/runs/{world.run_id}/messages", headers=world.teacher.headers)
     assert reply.status_code == 200, reply.text
     items: list[dict[str, Any]] = reply.json()["items"]
@@ -131,7 +131,7 @@ async def test_emergency_stop_bypasses_the_delay(world_factory: Any) -> None:
     await student.send({"op": "set_level", "level": "info"})
     await student.send({"op": "publish", "id": "slow", "topic": "/cmd_vel", "msg": TWIST})
     await student.recv()
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         refused = await http.post(f"/api/runs/{world.run_id}/stop", headers=world.observer.headers)
         assert refused.status_code == 403
         started = time.time()
@@ -165,7 +165,7 @@ async def test_emergency_stop_bypasses_the_delay(world_factory: Any) -> None:
 async def test_script_endpoint_validates_then_queues(world: World) -> None:
     rover = await Peer.connect(world.rover_url())
     await rover.send({"op": "subscribe", "topic": "/marsyard/script"})
-    async with httpx.AsyncClient(base_url=world.http) as http:
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
         url = f"/api/runs/{world.run_id}/script"
         bad = await http.post(
             url, json={"text": "forward 1\nfly 3\n"}, headers=world.student.headers

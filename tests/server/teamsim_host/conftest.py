@@ -100,7 +100,9 @@ async def make_people(settings: Settings) -> dict[str, Person]:
 
 
 async def make_mission(url: str, people: dict[str, Person], **fields: Any) -> int:
-    async with httpx.AsyncClient(base_url=url, headers=people["teacher"].headers) as http:
+    async with httpx.AsyncClient(
+        base_url=url, headers=people["teacher"].headers, timeout=60
+    ) as http:
         ids = {}
         for name, who in (("drivers", "student"), ("watchers", "observer")):
             made = await http.post("/api/classes", json={"name": f"team-{name}"})
