@@ -169,3 +169,16 @@ async def cluster_factory(
 @pytest.fixture
 async def cluster(cluster_factory: Callable[..., Awaitable[Cluster]]) -> Cluster:
     return await cluster_factory()
+
+
+@pytest.fixture
+def process_settings(fresh_postgres: str, redis_url: str, tmp_path: Path) -> Callable[[str], Any]:
+    """`process_settings(name)` -> settings of one in-thread server process on the shared
+    PostgreSQL database and Redis bus, with a data folder of its own."""
+
+    def settings(name: str) -> Any:
+        data_dir = tmp_path / name
+        data_dir.mkdir()
+        return make_settings(data_dir, database_url=fresh_postgres, bus_url=redis_url)
+
+    return settings

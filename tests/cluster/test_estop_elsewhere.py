@@ -6,14 +6,13 @@ from __future__ import annotations
 
 import asyncio
 import time
-from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import httpx
 
 from server.core.migrate import upgrade_to_head
 from server.runtime import runtime_of
-from tests.server.conftest import make_settings
 from tests.server.link.conftest import Peer, ThreadServer, build_world, link_app
 from tests.waiting import eventually
 
@@ -21,14 +20,11 @@ UPLINK_S = 60.0
 
 
 async def test_a_stop_through_a_process_that_does_not_own_the_run_is_stored(
-    fresh_postgres: str, redis_url: str, tmp_path: Path
+    fresh_postgres: str, process_settings: Callable[[str], Any]
 ) -> None:
     await asyncio.to_thread(upgrade_to_head, fresh_postgres)
 
-    def settings(name: str) -> Any:
-        data_dir = tmp_path / name
-        data_dir.mkdir()
-        return make_settings(data_dir, database_url=fresh_postgres, bus_url=redis_url)
+    settings = process_settings
 
     world = await build_world(settings("world"), uplink_delay_s=UPLINK_S)
     servers = [ThreadServer(link_app(settings(name))) for name in ("first", "second")]

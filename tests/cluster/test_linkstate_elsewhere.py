@@ -6,12 +6,11 @@ waiting for the link to change."""
 from __future__ import annotations
 
 import asyncio
-from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 from server.core.migrate import upgrade_to_head
 from server.runtime import runtime_of
-from tests.server.conftest import make_settings
 from tests.server.link.conftest import Peer, ThreadServer, build_world, link_app
 from tests.waiting import eventually
 
@@ -25,14 +24,11 @@ def _is_link(frame: dict[str, Any]) -> bool:
 
 
 async def test_a_viewer_elsewhere_gets_the_runs_delays_first_and_what_is_in_flight(
-    fresh_postgres: str, redis_url: str, tmp_path: Path
+    fresh_postgres: str, process_settings: Callable[[str], Any]
 ) -> None:
     await asyncio.to_thread(upgrade_to_head, fresh_postgres)
 
-    def settings(name: str) -> Any:
-        data_dir = tmp_path / name
-        data_dir.mkdir()
-        return make_settings(data_dir, database_url=fresh_postgres, bus_url=redis_url)
+    settings = process_settings
 
     world = await build_world(
         settings("world"), uplink_delay_s=UPLINK_S, downlink_delay_s=DOWNLINK_S

@@ -6,7 +6,7 @@ the owner stops, the other takes the lines over and the simulation with them."""
 from __future__ import annotations
 
 import asyncio
-from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 import httpx
@@ -14,7 +14,6 @@ from fastapi import FastAPI
 
 from server.core.migrate import upgrade_to_head
 from server.runtime import runtime_of
-from tests.server.conftest import make_settings
 from tests.server.live import live_server
 from tests.server.teamsim_host.conftest import (
     Peer,
@@ -32,14 +31,11 @@ def _runs_it(app: FastAPI, run_id: int) -> bool:
 
 
 async def test_a_team_simulation_runs_where_its_lines_are_and_moves_with_them(
-    fresh_postgres: str, redis_url: str, tmp_path: Path
+    fresh_postgres: str, process_settings: Callable[[str], Any]
 ) -> None:
     await asyncio.to_thread(upgrade_to_head, fresh_postgres)
 
-    def settings(name: str) -> Any:
-        data_dir = tmp_path / name
-        data_dir.mkdir()
-        return make_settings(data_dir, database_url=fresh_postgres, bus_url=redis_url)
+    settings = process_settings
 
     people = await make_people(settings("people"))
     apps = [team_app(settings("first")), team_app(settings("second"))]
