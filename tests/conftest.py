@@ -54,6 +54,7 @@ def pytest_configure(config: pytest.Config) -> None:
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    run_long_modules_first(items)
     if config.getoption("--backend") == EMBEDDED:
         return
     kept = [item for item in items if item.get_closest_marker(MARKER)]
@@ -61,6 +62,19 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     if dropped:
         config.hook.pytest_deselected(items=dropped)
         items[:] = kept
+
+
+def run_long_modules_first(items: list[pytest.Item]) -> None:
+    """Moves the modules with a slow or browser test to the front, each module's tests kept
+    together and in order (its module fixtures are set up once). pytest-xdist hands tests out
+    in this order, so the long ones start early on both workers and the short ones fill the
+    end, instead of one worker finishing a browser module alone while the other waits."""
+
+    def long(item: pytest.Item) -> bool:
+        return item.get_closest_marker("slow") is not None or "browser" in item.fixturenames
+
+    long_modules = {item.nodeid.split("::")[0] for item in items if long(item)}
+    items.sort(key=lambda item: item.nodeid.split("::")[0] not in long_modules)
 
 
 @pytest.fixture(scope="session")

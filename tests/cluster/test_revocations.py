@@ -12,6 +12,7 @@ import websockets
 from tests.cluster.conftest import Cluster
 
 
+@pytest.mark.slow
 async def test_a_logout_on_process_2_closes_the_socket_on_process_3(cluster: Cluster) -> None:
     world = cluster.world
     second, third = cluster.processes[1], cluster.processes[2]

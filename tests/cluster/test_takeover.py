@@ -12,6 +12,7 @@ from typing import Any
 
 import orjson
 import psycopg
+import pytest
 import websockets
 from sqlalchemy.engine import make_url
 
@@ -61,6 +62,7 @@ def delivered_rows(database_url: str, run_id: int) -> int:
     return int(row[0]) if row else 0
 
 
+@pytest.mark.slow
 async def test_kill_9_of_the_owner_loses_no_command_and_repeats_none(
     cluster_factory: Callable[..., Awaitable[Cluster]], fresh_postgres: str
 ) -> None:

@@ -10,6 +10,7 @@ from collections.abc import Callable
 from typing import Any
 
 import httpx
+import pytest
 from fastapi import FastAPI
 
 from server.core.migrate import upgrade_to_head
@@ -30,6 +31,7 @@ def _runs_it(app: FastAPI, run_id: int) -> bool:
     return runtime.hub.owns(run_id) and run_id in runtime.teamsim_host.runs
 
 
+@pytest.mark.slow
 async def test_a_team_simulation_runs_where_its_lines_are_and_moves_with_them(
     fresh_postgres: str, process_settings: Callable[[str], Any]
 ) -> None:

@@ -8,6 +8,7 @@ import threading
 import time
 from typing import Any
 
+import pytest
 import roslibpy
 
 from tests.cluster.conftest import Cluster
@@ -77,6 +78,7 @@ def _across(cluster: Cluster) -> dict[str, Any]:
     return seen
 
 
+@pytest.mark.slow
 async def test_rover_on_one_process_student_on_another(cluster: Cluster) -> None:
     import asyncio
 

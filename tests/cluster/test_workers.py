@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import httpx
+import pytest
 
 from tests.server.live import free_port
 
@@ -22,6 +23,7 @@ def _env(data_dir: Path, **values: str) -> dict[str, str]:
     return env
 
 
+@pytest.mark.slow
 def test_workers_on_sqlite_are_refused_naming_what_is_needed(tmp_path: Path) -> None:
     refused = subprocess.run(
         [*MARSYARD, "serve", "--workers", "3", "--port", str(free_port())],
@@ -35,6 +37,7 @@ def test_workers_on_sqlite_are_refused_naming_what_is_needed(tmp_path: Path) -> 
     assert "--workers 3" in refused.stderr and "PostgreSQL" in refused.stderr
 
 
+@pytest.mark.slow
 def test_workers_on_postgres_without_redis_are_refused(tmp_path: Path) -> None:
     url = "postgresql+asyncpg://nobody@127.0.0.1:1/none"
     refused = subprocess.run(
@@ -48,6 +51,7 @@ def test_workers_on_postgres_without_redis_are_refused(tmp_path: Path) -> None:
     assert refused.returncode != 0 and "MARSYARD_BUS_URL=redis://" in refused.stderr
 
 
+@pytest.mark.slow
 def test_two_workers_serve_one_port(fresh_postgres: str, redis_url: str, tmp_path: Path) -> None:
     port = free_port()
     log = tmp_path / "serve.log"

@@ -29,6 +29,7 @@ def test_a_lap_of_the_mini_yard_is_accurate_and_honest_about_it(mini):
     assert scores["first_fix_frame"] < 150
 
 
+@pytest.mark.slow
 def test_the_command_prints_json_and_writes_plots(tmp_path: Path, capsys):
     code = evaluate.main(
         [
@@ -90,6 +91,7 @@ def _spin(localizer, body, renderer, steps: int):
     return estimates
 
 
+@pytest.mark.slow
 def test_a_kidnapped_rover_recovers(mini):
     localizer, body, renderer = _localized_run(mini, 0, seed=11)
     _spin(localizer, body, renderer, 40)

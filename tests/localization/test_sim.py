@@ -95,6 +95,7 @@ def test_the_realistic_camera_is_not_the_model_and_its_draw_is_seeded(mini):
     assert np.array_equal(one.render(pose), again.render(pose))
 
 
+@pytest.mark.slow
 def test_the_light_drifts_over_time_in_the_realistic_render(mini):
     renderer = CameraRenderer(mini, CameraModel(), RenderParams(realistic=True), seed=6)
     pose = np.array([1.0, 1.0, 0.0])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -62,6 +63,7 @@ PROGRAMS = st.lists(statements(LIMITS.max_nesting), min_size=1, max_size=8).map(
 )
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(PROGRAMS)
 def test_any_program_printed_back_parses_to_the_same_program(program: Program) -> None:

@@ -11,6 +11,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import httpx
+import pytest
 
 from tests.server.live import free_port, listens_on
 
@@ -87,6 +88,7 @@ def _start_serving(
     raise AssertionError(f"server found no free port in {attempts} attempts")
 
 
+@pytest.mark.slow
 def test_user_create_reads_password_from_stdin(tmp_path: Path) -> None:
     made = _run(
         tmp_path,
@@ -114,6 +116,7 @@ def test_user_create_reads_password_from_stdin(tmp_path: Path) -> None:
     assert "Username already exists" in again.stderr
 
 
+@pytest.mark.slow
 def test_user_create_bad_input_is_named(tmp_path: Path) -> None:
     short = _run(
         tmp_path, "user", "create", "--username", "shorty", "--role", "teacher", stdin="abc\n"
@@ -125,6 +128,7 @@ def test_user_create_bad_input_is_named(tmp_path: Path) -> None:
     assert role.returncode != 0 and "--role" in role.stderr
 
 
+@pytest.mark.slow
 def test_migrate_is_idempotent(tmp_path: Path) -> None:
     for _ in range(2):
         done = _run(tmp_path, "migrate")
@@ -143,6 +147,7 @@ def test_bad_settings_fail_with_a_clear_message(tmp_path: Path) -> None:
     assert "Traceback" not in done.stderr
 
 
+@pytest.mark.slow
 def test_serve_migrates_and_answers(tmp_path: Path) -> None:
     assert (
         _run(

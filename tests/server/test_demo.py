@@ -14,6 +14,7 @@ from pathlib import Path
 
 import httpx
 import psutil
+import pytest
 import websockets
 
 from tests.server.test_cli import _env
@@ -84,6 +85,7 @@ def _token(url: str, username: str, password: str) -> dict[str, str]:
     return {"Authorization": f"Bearer {reply.json()['access_token']}"}
 
 
+@pytest.mark.slow
 def test_demo_seeds_a_school_whose_logins_work(tmp_path: Path) -> None:
     process, url, logins = _start_demo(tmp_path)
     try:

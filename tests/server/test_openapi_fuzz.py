@@ -65,6 +65,7 @@ OPERATIONS = {op.label: op for op in (result.ok() for result in SCHEMA.get_all_o
 CHECKS = [not_a_server_error, response_schema_conformance, content_type_conformance]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("label", sorted(OPERATIONS))
 def test_no_server_errors_and_responses_match_schema(label: str, served: tuple[str, str]) -> None:
     url, token = served

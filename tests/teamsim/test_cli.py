@@ -12,6 +12,7 @@ from teamsim.cli import main
 from teamsim.metrics import COLUMNS
 
 
+@pytest.mark.slow
 def test_run_writes_metrics_plots_and_a_replay(
     tiny_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -31,6 +32,7 @@ def test_run_writes_metrics_plots_and_a_replay(
     assert frames[0]["time_s"] == 0 and frames[-1]["done"]
 
 
+@pytest.mark.slow
 def test_table_json_has_the_issues_shape_and_the_print_its_intervals(
     tiny_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -65,6 +67,7 @@ def test_a_bad_config_file_is_reported(tmp_path: Path, capsys: pytest.CaptureFix
     assert "cloud.instances" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_ablations_show_what_each_channel_buys(
     tiny_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

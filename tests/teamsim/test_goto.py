@@ -93,6 +93,7 @@ def test_a_goto_off_the_floor_is_refused_naming_the_field() -> None:
         sim.add_base_command("goto", agent="ugv1", x=1.0, y=-math.inf)
 
 
+@pytest.mark.slow
 def test_a_drones_goto_where_only_low_passages_lead_is_cancelled_saying_so() -> None:
     """Case 3, seed 1, two minutes in: the drone knows the room at (0.6, 10.1) m, which only
     a ground rover can reach (through a low passage); the drone says so at once."""

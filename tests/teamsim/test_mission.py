@@ -25,6 +25,7 @@ def results() -> dict[str, dict[str, Any]]:
     }
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["1", "2", "3"])
 def test_each_case_maps_images_and_delivers_everything(results: dict, case: str) -> None:
     r = results[case]
@@ -58,6 +59,7 @@ def test_progress_series_and_link_graphs_are_recorded(results: dict) -> None:
     assert any(e["from"] == "ugv1" and e["to"] == "base" for e in edges["hf"])
 
 
+@pytest.mark.slow
 def test_a_seed_decides_everything(small: dict) -> None:
     small["max_time_s"] = 200.0
     a = Simulation(load_config("2", overrides=small), seed=9).run()
@@ -113,6 +115,7 @@ def test_without_optical_pictures_go_over_wifi_at_11_mbps(tiny_file: Path) -> No
     assert wifi_s - 2.0 <= took <= 1.2 * wifi_s + 5.0
 
 
+@pytest.mark.slow
 def test_without_mules_no_drone_is_sent_and_pictures_come_home_with_the_rovers(
     small: dict,
 ) -> None:
@@ -178,6 +181,7 @@ def test_optical_beams_send_at_once_while_the_radios_take_turns(small: dict) -> 
     assert list(w.shares["uhf"]) == pytest.approx([1 / len(w.agents)] * len(w.agents))
 
 
+@pytest.mark.slow
 def test_mapping_first_only_for_rovers_with_no_faster_teammate(small: dict) -> None:
     """Section 2.4.2's "the fastest agents" map first (``grid_first_when_fastest``, off by
     default): with no drone a rover takes unknown floor first; beside a drone it images."""
