@@ -83,6 +83,10 @@ class Settings(BaseSettings):
     # bytes of commands on their way (stored, not yet delivered), per person and per run
     link_user_bytes_in_flight: int = Field(default=4 * 1024 * 1024, ge=1024)
     link_run_bytes_in_flight: int = Field(default=8 * 1024 * 1024, ge=1024)
+    # bytes of commands stored per person a second (burst: at once, and the largest command):
+    # what one person can add to the database in 10 s, flat out, is at most about 3.5 MiB
+    link_user_stored_bytes_per_s: float = Field(default=256 * 1024, gt=0)
+    link_user_stored_bytes_burst: float = Field(default=1024 * 1024, ge=1024)
     link_user_sockets: int = Field(default=8, ge=1)
     link_run_sockets: int = Field(default=64, ge=1)
     # telemetry and pictures on their way down a delayed line (held in memory), per run
@@ -99,6 +103,9 @@ class Settings(BaseSettings):
     link_rover_frame_burst: float = Field(default=800.0, ge=1)
     link_rover_events_per_s: float = Field(default=50.0, gt=0)
     link_rover_event_burst: float = Field(default=200.0, ge=1)
+    # a rover's stored events, counted per rover (a reconnect starts no new burst), in bytes
+    link_rover_event_bytes_per_s: float = Field(default=256 * 1024, gt=0)
+    link_rover_event_bytes_burst: float = Field(default=1024 * 1024, ge=1024)
     # request bodies: JSON at most this, refused with 413 before they are read
     max_body_bytes: int = Field(default=256 * 1024, ge=1024)
     # /api/docs and /api/openapi.json; /metrics: "public", "login" (any signed-in user for the

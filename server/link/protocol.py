@@ -361,12 +361,13 @@ class RateLimiter:
     tokens: float = -1.0
     updated_at: float = 0.0
 
-    def allow(self, now: float) -> bool:
+    def allow(self, now: float, cost: float = 1.0) -> bool:
+        """Take `cost` tokens (1: one message; or its bytes) if the bucket holds them."""
         if self.tokens < 0:
             self.tokens, self.updated_at = self.burst, now
         self.tokens = min(self.burst, self.tokens + (now - self.updated_at) * self.rate_per_s)
         self.updated_at = now
-        if self.tokens >= 1.0:
-            self.tokens -= 1.0
+        if self.tokens >= cost:
+            self.tokens -= cost
             return True
         return False

@@ -5,7 +5,13 @@ tells when one settles.
 A socket's own rate limit (`link_commands_per_s`) stops one tab; these stop ten: the rate
 and the bytes of commands stored but not yet delivered are counted per person over all
 their sockets, and per run over all its viewers. A command counts from the moment it is
-stored until it is delivered or expires (on a run's end at the latest).
+stored until it is delivered or expires (on a run's end at the latest). What a person may
+store is also bounded in bytes a second (`link_user_stored_bytes_per_s`): commands that are
+delivered at once leave nothing in flight, yet each is a row, and the rate in messages alone
+let one person add 700 frames of 64 KB (45 MB) to the database in 10 s.
+
+A rover's stored events are counted per rover, in events and in bytes a second: a rover that
+reconnects starts no new burst.
 """
 
 from __future__ import annotations
@@ -36,6 +42,8 @@ class Quotas:
         self.clock = clock
         self._user_rate: dict[int, RateLimiter] = {}
         self._run_rate: dict[int, RateLimiter] = {}
+        self._user_stored: dict[int, RateLimiter] = {}
+        self._rover_events: dict[int, tuple[RateLimiter, RateLimiter]] = {}
         self.user_bytes: Counter[int] = Counter()
         self.run_bytes: Counter[int] = Counter()
         self.user_sockets: Counter[int] = Counter()
@@ -78,9 +86,39 @@ class Quotas:
                 "run; this one was not sent"
             )
         if user_id is not None:
+            stored = self._user_stored.get(user_id)
+            if stored is None:
+                stored = self._user_stored[user_id] = RateLimiter(
+                    s.link_user_stored_bytes_per_s, s.link_user_stored_bytes_burst
+                )
+            if not stored.allow(now, size):
+                raise LinkLimit(
+                    f"rate limit: at most {s.link_user_stored_bytes_per_s:g} bytes of commands "
+                    "a second over all your connections; this one was not sent"
+                )
+        if user_id is not None:
             self.user_bytes[user_id] += size
         self.run_bytes[run_id] += size
         return Charge(user_id, run_id, size)
+
+    def allow_event(self, rover_id: int, size: int) -> str | None:
+        """Admit one event of `size` bytes from the rover; or say which limit it passed."""
+        s = self.settings
+        limiters = self._rover_events.get(rover_id)
+        if limiters is None:
+            limiters = self._rover_events[rover_id] = (
+                RateLimiter(s.link_rover_events_per_s, s.link_rover_event_burst),
+                RateLimiter(s.link_rover_event_bytes_per_s, s.link_rover_event_bytes_burst),
+            )
+        if size > s.link_rover_event_bytes_burst:
+            return f"an event holds at most {s.link_rover_event_bytes_burst:g} bytes"
+        count, size_rate = limiters
+        now = self.clock()
+        if not count.allow(now):
+            return f"at most {s.link_rover_events_per_s:g} events a second"
+        if not size_rate.allow(now, size):
+            return f"at most {s.link_rover_event_bytes_per_s:g} bytes of events a second"
+        return None
 
     def charge_telemetry(self, run_id: int, size: int) -> Charge | None:
         """Telemetry on its way down a delayed line is held in memory: past the run's budget

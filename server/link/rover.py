@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
@@ -46,9 +45,6 @@ class RoverConnection(LinkConnection):
         settings = hub.settings
         self.limit_frames(settings.link_rover_frames_per_s, settings.link_rover_frame_burst)
         self.flood_keys.append(f"rover:{rover_id}")
-        self.events = p.RateLimiter(
-            settings.link_rover_events_per_s, settings.link_rover_event_burst
-        )
         # the emergency stop reaches the rover whatever it subscribed to
         self.subscribe_channel("\0estop", f"rover:{rover_id}:estop")
 
@@ -105,9 +101,11 @@ class RoverConnection(LinkConnection):
             self.error(f"{op.topic} is not a topic a rover may publish", op.id)
             return
         priority = priority_of(op.topic)
-        if priority.durable and not self.events.allow(time.monotonic()):
-            self.error("rate limit: too many events, this one was not stored", op.id)
-            return
+        if priority.durable:
+            refused = self.hub.quotas.allow_event(self.rover_id, len(op.raw))
+            if refused is not None:
+                self.error(f"rate limit: {refused}; this one was not stored", op.id)
+                return
         run_id = await self.hub.active_run_of_rover(self.rover_id)
         if run_id is not None:
             self._idle_warned.clear()

@@ -1,8 +1,11 @@
 """Group commit: many message rows and status changes per transaction, each awaited until durable.
 
 Callers get a future that completes once the transaction holding their write has committed,
-so a message is acknowledged only after it is stored. One task drains the queue in order, so
-writes commit in the order they were submitted.
+so a message is acknowledged only after it is stored. One task drains the queues: each line
+(a run's uplink or downlink) has its own, committed in the order its writes were submitted,
+and a group takes at most `per_line` writes of one line, the lines in turn. So a flood on one
+run's line (a rover's events, a person's ten sockets) fills at most that share of a group:
+another run's command waits for one such group at most, not for the flood's backlog.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import datetime as dt
 import enum
 import logging
 from collections import deque
+from collections.abc import Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -99,21 +103,31 @@ def _sqlite_mark_params(change: dict[str, Any]) -> tuple[Any, ...]:
     )
 
 
+# a group's share of one line's writes: far above what any line's limits let it send (a
+# group commits in milliseconds), yet a small part of a group
+PER_LINE = 32
+
+
 @dataclass
 class _Write:
     inserts: list[dict[str, Any]] = field(default_factory=list)
     marks: list[dict[str, Any]] = field(default_factory=list)
     future: asyncio.Future[None] | None = None
+    line: Hashable = None  # (run_id, direction); what commits in order with it
 
 
 class GroupWriter:
     """`insert(row)` and `mark(...)` return futures resolved after the commit that holds them."""
 
-    def __init__(self, engine: AsyncEngine, max_batch: int = 1000) -> None:
+    def __init__(
+        self, engine: AsyncEngine, max_batch: int = 1000, per_line: int = PER_LINE
+    ) -> None:
         self.engine = engine
         self._sqlite = engine.dialect.name == "sqlite"
         self.max_batch = max_batch
-        self._queue: deque[_Write] = deque()
+        self.per_line = max(1, min(per_line, max_batch))
+        # each line's writes in order; the lines in the order they are next served
+        self._lines: dict[Hashable, deque[_Write]] = {}
         self._wake = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
         self.batches = 0
@@ -126,15 +140,15 @@ class GroupWriter:
         """Commits what is queued, then ends the task."""
         if self._task is None:
             return
-        if self._queue:
-            await self._submit(_Write())  # resolves after everything queued before it
+        while self._lines:  # what is queued is committed first
+            await self._submit(_Write(line=("stop",)))
         self._task.cancel()
         with contextlib.suppress(asyncio.CancelledError):
             await self._task
         self._task = None
 
     def insert(self, row: dict[str, Any]) -> asyncio.Future[None]:
-        return self._submit(_Write(inserts=[row]))
+        return self._submit(_Write(inserts=[row], line=(row["run_id"], row["direction"])))
 
     def mark(
         self,
@@ -153,23 +167,42 @@ class GroupWriter:
             "b_delivered_at": delivered_at,
             "b_note": note,
         }
-        return self._submit(_Write(marks=[change]))
+        return self._submit(_Write(marks=[change], line=(run_id, direction)))
 
     def _submit(self, write: _Write) -> asyncio.Future[None]:
         write.future = asyncio.get_running_loop().create_future()
-        self._queue.append(write)
+        queue = self._lines.get(write.line)
+        if queue is None:
+            queue = self._lines[write.line] = deque()
+        queue.append(write)
         self._wake.set()
         return write.future
 
+    @property
+    def queued(self) -> int:
+        return sum(len(queue) for queue in self._lines.values())
+
+    def _next_group(self) -> list[_Write]:
+        """Up to `per_line` writes of each line, the lines in turn, up to `max_batch`. A line
+        with writes left goes to the back: the next group serves the others first."""
+        batch: list[_Write] = []
+        for line in list(self._lines):
+            if len(batch) >= self.max_batch:
+                break
+            queue = self._lines.pop(line)
+            for _ in range(min(self.per_line, self.max_batch - len(batch), len(queue))):
+                batch.append(queue.popleft())
+            if queue:
+                self._lines[line] = queue  # to the back
+        return batch
+
     async def _run(self) -> None:
         while True:
-            if not self._queue:
+            if not self._lines:
                 self._wake.clear()
                 await self._wake.wait()
                 continue
-            batch: list[_Write] = []
-            while self._queue and len(batch) < self.max_batch:
-                batch.append(self._queue.popleft())
+            batch = self._next_group()
             try:
                 await self._commit(batch)
             except Exception as exc:  # report to every waiter; the writer itself lives on
