@@ -13,8 +13,10 @@ another for `--seconds` each (10 s), an attacker with run B and rover B of their
 4. a rover event flood: rover B publishing /marsyard/events flat out.
 
 For each: the legitimate p50 / p99 beside the quiet ones, the server's memory growth (peak
-RSS over the start) and the database's growth (file and WAL). Targets: p99 within 2x of quiet,
-memory under 50 MB, database under 10 MB per attack.
+RSS over the start) and the database's growth (its pages as SQLite counts them, with what the
+WAL holds; beside it the files' growth, which the WAL's size at the two moments sways by a
+few MB either way), and the rows and payload bytes the attacker's run stored. Targets: p99
+within 2x of quiet, memory under 50 MB, database under 10 MB per attack.
 
 Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--json]`.
 """
@@ -28,6 +30,7 @@ import json
 import multiprocessing
 import os
 import socket
+import sqlite3
 import sys
 import tempfile
 import time
@@ -188,16 +191,47 @@ def run_attack(name: str, base: str, port: int, side: dict[str, Any]) -> None:
 
 
 def db_bytes(data_dir: Path) -> int:
+    """The database's size as SQLite counts it (its pages, with what the WAL holds committed):
+    what rows took. The files on disk (`file_bytes`) add the WAL, which checkpoints copy back
+    and cut to 4 MB: its size at one moment or the next says little about what was stored."""
+    with contextlib.closing(
+        sqlite3.connect(f"file:{data_dir / 'marsyard.db'}?mode=ro", uri=True)
+    ) as db:
+        (pages,) = db.execute("PRAGMA page_count").fetchone()
+        (page_size,) = db.execute("PRAGMA page_size").fetchone()
+    return int(pages * page_size)
+
+
+def file_bytes(data_dir: Path) -> int:
     return sum(
         p.stat().st_size for p in data_dir.glob("marsyard.db*") if not p.name.endswith(".lock")
     )
 
 
+def stored_by(data_dir: Path, run_id: int) -> tuple[int, int]:
+    """Rows of the run's messages and the bytes of their payloads."""
+    with contextlib.closing(
+        sqlite3.connect(f"file:{data_dir / 'marsyard.db'}?mode=ro", uri=True)
+    ) as db:
+        rows, size = db.execute(
+            "SELECT count(*), coalesce(sum(length(payload)), 0) FROM link_messages "
+            "WHERE run_id = ?",
+            (run_id,),
+        ).fetchone()
+    return int(rows), int(size)
+
+
 async def measure(
-    hub: Proc, legit: Legit, data_dir: Path, attack: tuple[Any, ...] | None, seconds: float
+    hub: Proc,
+    legit: Legit,
+    data_dir: Path,
+    attack: tuple[Any, ...] | None,
+    seconds: float,
+    attacker_run: int,
 ) -> dict[str, Any]:
     legit.take()
-    rss0, db0 = hub.rss(), db_bytes(data_dir)
+    rss0, db0, files0 = hub.rss(), db_bytes(data_dir), file_bytes(data_dir)
+    rows0, payload0 = stored_by(data_dir, attacker_run)
     peak = rss0
     attacker = None
     if attack is not None:
@@ -212,12 +246,16 @@ async def measure(
         attacker.join(10)
     await asyncio.sleep(1.0)  # the group writer's last commits
     rtts = legit.take()
+    rows1, payload1 = stored_by(data_dir, attacker_run)
     return {
         "rtt_p50_ms": pct(rtts, 0.5) * 1e3,
         "rtt_p99_ms": pct(rtts, 0.99) * 1e3,
         "round_trips": len(rtts),
         "memory_growth_mb": (peak - rss0) / 1e6,
         "db_growth_mb": (db_bytes(data_dir) - db0) / 1e6,
+        "db_files_growth_mb": (file_bytes(data_dir) - files0) / 1e6,
+        "attacker_rows": rows1 - rows0,
+        "attacker_payload_mb": (payload1 - payload0) / 1e6,
     }
 
 
@@ -237,10 +275,11 @@ async def main(seconds: float, names: list[str], interval_s: float) -> dict[str,
             legit = Legit(base, world["legit"], interval_s)
             await legit.start()
             attacker = world["attacker"]
-            results["quiet"] = await measure(hub, legit, data_dir, None, seconds)
+            run_b = attacker["run"]
+            results["quiet"] = await measure(hub, legit, data_dir, None, seconds, run_b)
             for name in names:
                 attack = (name, base, port, attacker)
-                results[name] = await measure(hub, legit, data_dir, attack, seconds)
+                results[name] = await measure(hub, legit, data_dir, attack, seconds, run_b)
             results["legit_lost"] = legit.lost
             await legit.stop()
         finally:
@@ -260,7 +299,8 @@ def report(results: dict[str, Any]) -> None:
     )
     print(
         f"    {'attack':<26} {'trips':>5} {'p50 ms':>8} {'p99 ms':>8}  {'p99 target':<12} "
-        f"{'memory MB':>10} {'target':<7} {'db MB':>7} {'target':<7}"
+        f"{'memory MB':>10} {'target':<7} {'db MB':>7} {'target':<7} {'files MB':>8} "
+        f"{'rows':>6} {'payload MB':>10}"
     )
     for name, r in results.items():
         if name in ("quiet", "legit_lost", "seconds", "interval_ms"):
@@ -271,7 +311,8 @@ def report(results: dict[str, Any]) -> None:
             f"{mark} {name:<26} {r['round_trips']:5d} {r['rtt_p50_ms']:8.1f}"
             f" {r['rtt_p99_ms']:8.1f}  "
             f"<= {2 * quiet['rtt_p99_ms']:<9.1f} {r['memory_growth_mb']:10.1f} {'< 50':<7} "
-            f"{r['db_growth_mb']:7.2f} {'< 10':<7}"
+            f"{r['db_growth_mb']:7.2f} {'< 10':<7} {r['db_files_growth_mb']:8.2f} "
+            f"{r['attacker_rows']:6d} {r['attacker_payload_mb']:10.2f}"
         )
     print(f"legitimate round trips lost (2 s without an answer): {results['legit_lost']}")
 
