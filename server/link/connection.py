@@ -13,6 +13,7 @@ import asyncio
 import itertools
 import time
 import uuid
+import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -26,6 +27,9 @@ _ids = itertools.count(1)
 # connection ids are unique across processes: a reply or status addressed to one crosses the
 # bus to whichever process holds it
 _PROCESS = uuid.uuid4().hex[:10]
+# this process's open connections: a flood closes every one of its sender's, not only the
+# socket that flooded (ten sockets of one person each had two bursts to spend before)
+_open: weakref.WeakSet[LinkConnection] = weakref.WeakSet()
 
 
 class LinkConnection:
@@ -57,6 +61,7 @@ class LinkConnection:
         # refused frames a client may send before it counts as flooding (see limit_frames)
         self._refusals: p.RateLimiter | None = None
         self._refused_since_notice = 0
+        _open.add(self)
 
     def kick(self, code: int, reason: str) -> None:
         """End the connection from the server side (the shell closes the socket)."""
@@ -98,14 +103,23 @@ class LinkConnection:
             # handled back to back while every other socket's frames waited behind
             await asyncio.sleep(0)
 
+    def _flooded(self) -> None:
+        """Close this connection and every other one of the same person or rover (or
+        credential), and keep them out for `link_flood_ban_s`."""
+        self.kick(1008, "flooding: far past the frame rate limit")
+        keys = set(self.flood_keys)
+        for key in keys:
+            self.hub.ban(key)
+        for other in list(_open):
+            if other.hub is self.hub and other.kicked is None and keys & set(other.flood_keys):
+                other.kick(1008, "flooding: another connection of yours flooded")
+
     async def _handle(self, text: str | bytes) -> None:
         if self._frames is not None and not self._frames.allow(now := time.monotonic()):
             assert self._refusals is not None
             if not self._refusals.allow(now):
                 if self.kicked is None:
-                    self.kick(1008, "flooding: far past the frame rate limit")
-                    for key in self.flood_keys:
-                        self.hub.ban(key)
+                    self._flooded()
             elif self._refused_since_notice == 0:
                 self.error("rate limit: too many frames, these are dropped")
             self._refused_since_notice += 1
@@ -200,6 +214,7 @@ class LinkConnection:
         self._own()
         self._own_status()
         self.outbox.close()
+        _open.discard(self)
 
 
 def ack(
