@@ -14,6 +14,7 @@ import asyncio
 import contextlib
 import datetime as dt
 import enum
+import functools
 import logging
 from collections import deque
 from collections.abc import Hashable
@@ -66,11 +67,22 @@ COLUMNS = (
     "delivered_at",
     "note",
 )
-# SQLite: plain DBAPI executemany, parameters converted here (the ORM's per-value bind
-# processing cost more than the commit itself at a thousand rows a second)
-SQLITE_INSERT = (
-    f"INSERT INTO link_messages ({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})"
-)
+# SQLite: plain DBAPI statements, parameters converted here (the ORM's per-value bind
+# processing cost more than the commit itself at a thousand rows a second). Rows go in
+# statements of many rows each, on the event loop: an `executemany` runs on the writer's
+# thread, which takes the GIL back after every row's step, and while a flood keeps the loop
+# busy each take waits out the switch interval (5 ms): 60 rows waited 300 ms for the GIL,
+# not for SQLite. A statement of 64 rows (1216 parameters: SQLite allows 32766) is about a
+# millisecond on the loop; the loop runs others between two of them.
+ROWS_A_STATEMENT = 64
+_ROW = f"({', '.join('?' * len(COLUMNS))})"
+
+
+@functools.lru_cache(maxsize=ROWS_A_STATEMENT)
+def _sqlite_insert(rows: int) -> str:
+    return f"INSERT INTO link_messages ({', '.join(COLUMNS)}) VALUES {', '.join([_ROW] * rows)}"
+
+
 SQLITE_MARK = (
     "UPDATE link_messages SET status = ?, delivered_at = ?, note = ? "
     "WHERE run_id = ? AND direction = ? AND seq = ?"
@@ -221,14 +233,17 @@ class GroupWriter:
         async with self.engine.begin() as conn:
             # inserts first: a row is marked in the same batch as it is stored, never before
             if self._sqlite:
-                if inserts:
-                    await conn.exec_driver_sql(
-                        SQLITE_INSERT, [_sqlite_insert_params(row) for row in inserts]
-                    )
-                if marks:
-                    await conn.exec_driver_sql(
-                        SQLITE_MARK, [_sqlite_mark_params(change) for change in marks]
-                    )
+                for start in range(0, len(inserts), ROWS_A_STATEMENT):
+                    if start:
+                        await asyncio.sleep(0)
+                    chunk = inserts[start : start + ROWS_A_STATEMENT]
+                    params = [v for row in chunk for v in _sqlite_insert_params(row)]
+                    await conn.exec_driver_sql(_sqlite_insert(len(chunk)), tuple(params))
+                # one statement a change, in order (a later change of a row wins)
+                for n, change in enumerate(marks, 1):
+                    await conn.exec_driver_sql(SQLITE_MARK, _sqlite_mark_params(change))
+                    if n % ROWS_A_STATEMENT == 0:
+                        await asyncio.sleep(0)
             else:
                 if inserts:
                     await conn.execute(insert(TABLE), inserts)

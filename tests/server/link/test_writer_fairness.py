@@ -1,16 +1,24 @@
 """A group commit holds at most a share of one line's writes: a flood on one run's line (a
 rover's events, a person's ten sockets) does not fill the group another run's command waits
-for, and each line's writes still commit in the order they were submitted."""
+for, and each line's writes still commit in the order they were submitted. A group's rows
+are written on the event loop, not on the writer's thread, where each row waited for the GIL
+while a flood kept the loop busy."""
 
 from __future__ import annotations
 
 import asyncio
 import datetime as dt
+import threading
+import time
 from pathlib import Path
 
 from server.core.database import Database
+from server.core.sqlite_driver import writer_of
+from server.link.models import MessageStatus
+from server.link.scheduler import Item
+from server.link.topics import Direction, Priority
 from server.link.writer import GroupWriter
-from tests.server.link.conftest import fresh_settings
+from tests.server.link.conftest import build_world, fresh_settings
 
 FLOOD = 500
 
@@ -58,3 +66,55 @@ async def test_stop_commits_every_line_s_backlog(tmp_path: Path, migrated_templa
         assert all(f.done() and f.exception() is None for f in futures)
     finally:
         await db.dispose()
+
+
+async def test_a_group_s_rows_are_written_on_the_event_loop(
+    tmp_path: Path, migrated_template: Path
+) -> None:
+    settings = fresh_settings(tmp_path, migrated_template)
+    world = await build_world(settings)
+    db = Database(settings.resolved_database_url)
+    writer = GroupWriter(db.engine)
+    groups = writer_of(db.engine)
+    assert groups is not None
+    threads: dict[str, set[int]] = {"INSERT": set(), "UPDATE": set()}
+
+    def traced(statement: str) -> None:  # called on the thread that runs the statement
+        verb = statement.lstrip()[:6]
+        if verb in threads and "link_messages" in statement:
+            threads[verb].add(threading.get_ident())
+
+    groups.connection.set_trace_callback(traced)
+    now = time.time()
+    rows = [
+        Item(
+            run_id=world.run_id,
+            direction=Direction.up,
+            seq=seq,
+            topic="/cmd_vel",
+            op="publish",
+            priority=Priority.command,
+            channel="rover:1:/cmd_vel",
+            payload="{}",
+            sent=now,
+            due=now,
+        ).row(MessageStatus.queued)
+        for seq in range(1, 151)  # more than one statement's worth
+    ]
+    try:
+        writer.start()
+        await asyncio.gather(*(writer.insert(row) for row in rows))
+        marked = dt.datetime.now(dt.UTC)
+        await asyncio.gather(
+            *(writer.mark(world.run_id, "up", seq, "delivered", marked) for seq in range(1, 151))
+        )
+        async with db.engine.connect() as conn:
+            stored = await conn.exec_driver_sql(
+                "SELECT seq, status FROM link_messages WHERE run_id = ? ORDER BY seq",
+                (world.run_id,),
+            )
+            assert [tuple(r) for r in stored] == [(seq, "delivered") for seq in range(1, 151)]
+    finally:
+        await writer.stop()
+        await db.dispose()
+    assert threads == {"INSERT": {threading.get_ident()}, "UPDATE": {threading.get_ident()}}
