@@ -60,9 +60,11 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
 
     Limits: frames at most `link_browser_max_bytes` (64 KiB); commands at most
     `link_commands_per_s` (burst `link_command_burst`) per socket, `link_user_commands_per_s`
-    per person over all sockets and `link_run_commands_per_s` per run, and at most
+    per person over all sockets and `link_run_commands_per_s` per run, at most
+    `link_user_stored_bytes_per_s` bytes of them stored a second per person, and at most
     `link_user_bytes_in_flight` / `link_run_bytes_in_flight` of them stored and not yet
-    delivered; more are refused with a status error. At most `link_user_sockets` sockets per
+    delivered; more are refused with a status error. A flood closes every socket of its
+    person (1008) and keeps them out for `link_flood_ban_s`. At most `link_user_sockets` sockets per
     person and `link_run_sockets` per run (more are closed with 1013); the outgoing queue
     at most `link_outbox_max_bytes`;
     ping every 20 s, closed after 20 s without a pong; per-message deflate off. Slow client:
@@ -161,7 +163,8 @@ async def rover_socket(websocket: WebSocket) -> None:
 
     Limits: frames at most `link_rover_max_bytes`, at most `link_rover_frames_per_s` (burst
     `link_rover_frame_burst`) and stored events at most `link_rover_events_per_s` (burst
-    `link_rover_event_burst`), more refused with a status error; a sustained flood is closed
+    `link_rover_event_burst`) and `link_rover_event_bytes_per_s` bytes a second, counted per
+    rover across its connections, more refused with a status error; a sustained flood is closed
     with 1008 and kept out for `link_flood_ban_s`; ping every 20 s, closed after 20 s without
     a pong; per-message deflate off; commands to the rover are never dropped (past
     `link_reliable_queue` queued, closed with 1013, and what was not sent waits in the table);
