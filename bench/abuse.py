@@ -16,7 +16,9 @@ For each: the legitimate p50 / p99 beside the quiet ones, the server's memory gr
 RSS over the start) and the database's growth (its pages as SQLite counts them, with what the
 WAL holds; beside it the files' growth, which the WAL's size at the two moments sways by a
 few MB either way), and the rows and payload bytes the attacker's run stored. Targets: p99
-within 2x of quiet, memory under 50 MB, database under 10 MB per attack.
+within 2x of quiet, memory under 50 MB, database under 10 MB per attack. The server's CPU
+seconds in each phase are printed too (`cpu s`): what the attack cost the server, which a
+loaded machine sways far less than a latency.
 
 Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--json]`.
 """
@@ -231,6 +233,7 @@ async def measure(
 ) -> dict[str, Any]:
     legit.take()
     rss0, db0, files0 = hub.rss(), db_bytes(data_dir), file_bytes(data_dir)
+    cpu0 = hub.cpu()
     rows0, payload0 = stored_by(data_dir, attacker_run)
     peak = rss0
     attacker = None
@@ -241,6 +244,7 @@ async def measure(
     while time.monotonic() < deadline:
         await asyncio.sleep(0.25)
         peak = max(peak, hub.rss())
+    cpu = hub.cpu() - cpu0  # the server's CPU seconds while the attack ran
     if attacker is not None:
         attacker.terminate()
         attacker.join(10)
@@ -251,6 +255,7 @@ async def measure(
         "rtt_p50_ms": pct(rtts, 0.5) * 1e3,
         "rtt_p99_ms": pct(rtts, 0.99) * 1e3,
         "round_trips": len(rtts),
+        "server_cpu_s": cpu,
         "memory_growth_mb": (peak - rss0) / 1e6,
         "db_growth_mb": (db_bytes(data_dir) - db0) / 1e6,
         "db_files_growth_mb": (file_bytes(data_dir) - files0) / 1e6,
@@ -295,11 +300,11 @@ def report(results: dict[str, Any]) -> None:
     )
     print(
         f"quiet: round trip p50 {quiet['rtt_p50_ms']:.1f} ms, p99 {quiet['rtt_p99_ms']:.1f} ms "
-        f"({quiet['round_trips']} round trips)"
+        f"({quiet['round_trips']} round trips), server CPU {quiet['server_cpu_s']:.1f} s"
     )
     print(
         f"    {'attack':<26} {'trips':>5} {'p50 ms':>8} {'p99 ms':>8}  {'p99 target':<12} "
-        f"{'memory MB':>10} {'target':<7} {'db MB':>7} {'target':<7} {'files MB':>8} "
+        f"{'cpu s':>5} {'memory MB':>10} {'target':<7} {'db MB':>7} {'target':<7} {'files MB':>8} "
         f"{'rows':>6} {'payload MB':>10}"
     )
     for name, r in results.items():
@@ -310,7 +315,8 @@ def report(results: dict[str, Any]) -> None:
         print(
             f"{mark} {name:<26} {r['round_trips']:5d} {r['rtt_p50_ms']:8.1f}"
             f" {r['rtt_p99_ms']:8.1f}  "
-            f"<= {2 * quiet['rtt_p99_ms']:<9.1f} {r['memory_growth_mb']:10.1f} {'< 50':<7} "
+            f"<= {2 * quiet['rtt_p99_ms']:<9.1f} {r['server_cpu_s']:5.1f} "
+            f"{r['memory_growth_mb']:10.1f} {'< 50':<7} "
             f"{r['db_growth_mb']:7.2f} {'< 10':<7} {r['db_files_growth_mb']:8.2f} "
             f"{r['attacker_rows']:6d} {r['attacker_payload_mb']:10.2f}"
         )
