@@ -190,10 +190,6 @@ class GroupWriter:
         self._wake.set()
         return write.future
 
-    @property
-    def queued(self) -> int:
-        return sum(len(queue) for queue in self._lines.values())
-
     def _next_group(self) -> list[_Write]:
         """Up to `per_line` writes of each line, the lines in turn, up to `max_batch`. A line
         with writes left goes to the back: the next group serves the others first."""
