@@ -18,7 +18,8 @@ WAL holds; beside it the files' growth, which the WAL's size at the two moments 
 few MB either way), and the rows and payload bytes the attacker's run stored. Targets: p99
 within 2x of quiet, memory under 50 MB, database under 10 MB per attack. The server's CPU
 seconds in each phase are printed too (`cpu s`): what the attack cost the server, which a
-loaded machine sways far less than a latency.
+loaded machine sways far less than a latency; and the attacker's (`attacker cpu s`), which
+runs on the same cores here.
 
 Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--json]`.
 """
@@ -41,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 import orjson
+import psutil
 import websockets
 
 BENCH = Path(__file__).resolve().parent
@@ -245,7 +247,11 @@ async def measure(
         await asyncio.sleep(0.25)
         peak = max(peak, hub.rss())
     cpu = hub.cpu() - cpu0  # the server's CPU seconds while the attack ran
+    attacker_cpu = 0.0  # and the attacker's, on the same cores
     if attacker is not None:
+        with contextlib.suppress(psutil.Error):
+            times = psutil.Process(attacker.pid).cpu_times()
+            attacker_cpu = times.user + times.system
         attacker.terminate()
         attacker.join(10)
     await asyncio.sleep(1.0)  # the group writer's last commits
@@ -256,6 +262,7 @@ async def measure(
         "rtt_p99_ms": pct(rtts, 0.99) * 1e3,
         "round_trips": len(rtts),
         "server_cpu_s": cpu,
+        "attacker_cpu_s": attacker_cpu,
         "memory_growth_mb": (peak - rss0) / 1e6,
         "db_growth_mb": (db_bytes(data_dir) - db0) / 1e6,
         "db_files_growth_mb": (file_bytes(data_dir) - files0) / 1e6,
@@ -304,7 +311,8 @@ def report(results: dict[str, Any]) -> None:
     )
     print(
         f"    {'attack':<26} {'trips':>5} {'p50 ms':>8} {'p99 ms':>8}  {'p99 target':<12} "
-        f"{'cpu s':>5} {'memory MB':>10} {'target':<7} {'db MB':>7} {'target':<7} {'files MB':>8} "
+        f"{'cpu s':>5} {'attacker cpu s':>14} {'memory MB':>10} {'target':<7} "
+        f"{'db MB':>7} {'target':<7} {'files MB':>8} "
         f"{'rows':>6} {'payload MB':>10}"
     )
     for name, r in results.items():
@@ -316,6 +324,7 @@ def report(results: dict[str, Any]) -> None:
             f"{mark} {name:<26} {r['round_trips']:5d} {r['rtt_p50_ms']:8.1f}"
             f" {r['rtt_p99_ms']:8.1f}  "
             f"<= {2 * quiet['rtt_p99_ms']:<9.1f} {r['server_cpu_s']:5.1f} "
+            f"{r['attacker_cpu_s']:14.1f} "
             f"{r['memory_growth_mb']:10.1f} {'< 50':<7} "
             f"{r['db_growth_mb']:7.2f} {'< 10':<7} {r['db_files_growth_mb']:8.2f} "
             f"{r['attacker_rows']:6d} {r['attacker_payload_mb']:10.2f}"
