@@ -21,6 +21,13 @@ seconds in each phase are printed too (`cpu s`): what the attack cost the server
 loaded machine sways far less than a latency; and the attacker's (`attacker cpu s`), which
 runs on the same cores here.
 
+Where the round trip waits (profiled stage by stage): each /cmd_vel is stored before it goes,
+so a round trip holds one group commit (its fsync) and, at 25 ms, often the one before it;
+the rest is the event loop's turn to read the frame and to fire the delivery. Parsing and
+planning a command take 0.2 ms. On a 2-core machine the attacker runs on the same cores as the
+server and the student: the floods barely raise the server's CPU (`cpu s`), and what is left
+of their effect on the p99 is the cores and the disk they share.
+
 Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--json]`.
 """
 
