@@ -13,7 +13,14 @@ from server.deps import CurrentUser, SessionDep
 from server.runs import export, results, service
 from server.runs.models import RunStatus
 from server.runs.pictures import PictureStore
-from server.runs.schemas import PreviewAnswer, PreviewRequest, RunList, RunPublic, RunStart
+from server.runs.schemas import (
+    PreviewAnswer,
+    PreviewRequest,
+    RunDetail,
+    RunList,
+    RunPublic,
+    RunStart,
+)
 from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api", tags=["runs"])
@@ -59,10 +66,13 @@ async def list_runs(
     return RunList(items=items, total=total, offset=page.offset, limit=page.limit)
 
 
-@router.get("/runs/{run_id}", response_model=RunPublic)
-async def get_run(run_id: IdPath, session: SessionDep, user: CurrentUser) -> RunPublic:
+@router.get("/runs/{run_id}", response_model=RunDetail)
+async def get_run(run_id: IdPath, session: SessionDep, user: CurrentUser) -> RunDetail:
+    """The run with its mission's `yard_id` (the mission is loaded with the run): the console
+    asks for the mission and its yard side by side, not one after the other."""
     run, _access = await service.get_run_for(session, user, run_id)
-    return await service.public_run(session, run)
+    public = await service.public_run(session, run)
+    return RunDetail(**public.model_dump(), yard_id=run.mission.yard_id)
 
 
 @router.post("/runs/{run_id}/end", response_model=RunPublic)

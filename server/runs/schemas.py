@@ -34,6 +34,12 @@ class RunPublic(BaseModel):
 RunList = Page[RunPublic]
 
 
+class RunDetail(RunPublic):
+    """One run, with its mission's yard: the console asks for the mission and the yard at once."""
+
+    yard_id: int = Field(description="the yard of the run's mission")
+
+
 class PreviewStart(BaseModel):
     model_config = ConfigDict(extra="forbid")
     x: float = Field(ge=-1000, le=1000, description="m, east")

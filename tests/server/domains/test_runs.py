@@ -33,7 +33,8 @@ async def test_a_run_answers_with_its_socket(client: httpx.AsyncClient, world: W
     assert run["mission_id"] == world.ids["M_idle"] and run["rover_id"] == world.ids["R_idle"]
     assert run["user_id"] == world.ids["student"]
     again = await client.get(f"/api/runs/{run['id']}", headers=world.headers("student"))
-    assert again.json() == run
+    # one run's answer also names its mission's yard (the console asks for it beside the mission)
+    assert again.json() == {**run, "yard_id": world.ids["mini"]}
 
 
 async def test_one_driving_run_per_rover(

@@ -2,7 +2,8 @@
  * What a run's page starts from, asked for while its modules load (the router calls this
  * before it loads the run view's modules): the run, its mission and yard, its record and its live
  * link, already connecting (kept for an active run). Nothing waits for more than it needs:
- * the record and the link do not wait for the run, the yard waits for the mission only.
+ * the record and the link do not wait for the run; the mission and its yard wait for the run
+ * only (the run names its mission's yard).
  */
 
 import { get } from "../api.js";
@@ -21,7 +22,10 @@ export function loadRunData(runId) {
   const run = quiet(get(`/api/runs/${runId}`));
   const record = quiet(get(`/api/runs/${runId}/record`));
   const mission = quiet(run.then((r) => get(`/api/missions/${r.mission_id}`)));
-  const yard = quiet(mission.then((m) => (m.kind === "teamsim" ? null : get(`/api/yards/${m.yard_id}`))));
+  // the run names its mission's yard, so the yard is asked for beside the mission, not after
+  // it; a team simulation (no rover) draws its yard on its own page
+  const yardOf = (/** @type {any} */ r) => (r.yard_id != null ? Promise.resolve(r.yard_id) : mission.then((m) => m.yard_id));
+  const yard = quiet(run.then((r) => (r.rover_id == null ? null : yardOf(r).then((id) => get(`/api/yards/${id}`)))));
   // the link opens at once, beside the run's own request (its handshake is the slowest
   // part of opening a console); closed again if the run turns out not to be live
   let link = /** @type {Rosbridge | null} */ (new Rosbridge(socketUrl(`/ws/runs/${runId}`)));
