@@ -36,7 +36,7 @@ from playwright.sync_api import Page, sync_playwright
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from tests.web.console_support import publishing_rover, sample_jpeg  # noqa: E402
+from tests.web.console_support import TestRover, publishing_rover, sample_jpeg  # noqa: E402
 from tests.web.live import LiveServer, start_server  # noqa: E402
 from tests.web.support import CHROMIUM, CHROMIUM_ARGS  # noqa: E402
 
@@ -44,6 +44,11 @@ TEACHER = ("bench-teacher", "bench-teacher-pass")
 STUDENT = ("bench-student", "bench-student-pass")
 CAMERA = "/camera/front/image/compressed"
 TOPICS = {CAMERA: "sensor_msgs/CompressedImage", "/marsyard/events": "marsyard_msgs/Event"}
+# a button of the results panel, by its words
+BUTTON = (
+    "((words) => [...document.querySelectorAll('.results-panel button')]"
+    ".find(b => b.textContent === words))"
+)
 # milliseconds since `start` once the next frame has been painted
 PAINT = (
     "async (start) => { await new Promise(r => requestAnimationFrame(() => setTimeout(r, 0)));"
@@ -88,25 +93,52 @@ def log_in(page: Page, username: str) -> None:
     page.get_by_label("Password").fill(STUDENT[1])
 
 
+# the console works: its live link is connected and the rover's first picture is painted
+WORKING = (
+    "() => document.querySelector('#console') && document.body.textContent.includes("
+    "'Live link: connected.') && Number(document.querySelector('img.camera')?.dataset.painted) > 0"
+)
+
+
 def login_to_console(page: Page, username: str, run_id: int) -> float:
+    """Seconds from the click on "Log in" to the frame that shows a working console, measured
+    in the page (Playwright's own round trips are not the page's): the student opens the link
+    to the run, is asked to log in first, and lands on the console."""
+    page.goto(f"/#/runs/{run_id}")
+    log_in(page, username)
+    button = page.get_by_role("button", name="Log in")
+    button.evaluate(
+        "b => b.addEventListener('click', () => { window.__loginAt = performance.now(); },"
+        " { once: true, capture: true })"
+    )
+    button.click()
+    # polled once a frame: the first frame in which the console works
+    elapsed = page.wait_for_function(f"() => ({WORKING})() && performance.now() - window.__loginAt")
+    return float(elapsed.json_value()) / 1000
+
+
+def login_via_home(page: Page, username: str, run_id: int) -> float:
+    """Seconds, on the test's clock, from "Log in" to a working console by way of the home
+    page (the figure before the in-page measure; it includes Playwright's round trips)."""
     page.goto("/")
     log_in(page, username)
     start = time.perf_counter()
     page.get_by_role("button", name="Log in").click()
     page.get_by_role("heading", name="What you can do").wait_for()
     page.goto(f"/#/runs/{run_id}")
-    page.get_by_text("Live link: connected.").wait_for()
-    page.wait_for_function(
-        "() => Number(document.querySelector('img.camera')?.dataset.painted) > 0"
-    )
+    page.wait_for_function(WORKING)
     return time.perf_counter() - start
 
 
-def frames_per_second(page: Page, seconds: float) -> float:
+def frames_per_second(page: Page, rover: TestRover, seconds: float) -> tuple[float, float]:
+    """(frames painted, frames the rover sent) per second over `seconds`."""
     painted = "() => Number(document.querySelector('img.camera').dataset.painted)"
-    first = page.evaluate(painted)
+    first, sent = page.evaluate(painted), rover.published
+    start = time.monotonic()
     time.sleep(seconds)
-    return (page.evaluate(painted) - first) / seconds
+    painted_now, sent_now = page.evaluate(painted), rover.published
+    elapsed = time.monotonic() - start
+    return (painted_now - first) / elapsed, (sent_now - sent) / elapsed
 
 
 def page_weight(page: Page) -> int:
@@ -125,8 +157,9 @@ def input_to_paint(page: Page, rounds: int) -> tuple[list[float], list[float]]:
     times: list[float] = []
     scrubs: list[float] = []
     inputs = [
-        "document.querySelector('.results-panel .row button')",  # the messages' pager: Older
-        "[...document.querySelectorAll('.results-panel .row button')][1]",  # Newer
+        # the messages' pager (by its words: the replay's Play is a button of the panel too)
+        f"{BUTTON}('Older')",
+        f"{BUTTON}('Newer')",
         "document.querySelector('[aria-label=\"Zoom in\"]')",
         "document.querySelector('[aria-label=\"Zoom out\"]')",
     ]
@@ -177,17 +210,22 @@ def main(quick: bool) -> dict[str, Any]:
                 )
                 with publishing_rover(
                     server, rover["token"], lambda _t: [(CAMERA, picture)], TOPICS, period_s=0.1
-                ):
+                ) as camera_rover:
                     logins = [login_to_console(page, f"{STUDENT[0]}-teleop", run["id"])]
                     weight = page_weight(page)
-                    fps = frames_per_second(page, 4 if quick else 10)
-                    for _ in range(1 if quick else 2):
-                        page.context.clear_cookies()
-                        page.goto("about:blank")
+                    fps, fps_sent = frames_per_second(page, camera_rover, 4 if quick else 10)
+                    via_home: list[float] = []
+                    for _ in range(2 if quick else 4):
+                        page.close()
                         page = browser.new_page(
                             base_url=server.url, viewport={"width": 1366, "height": 768}
                         )
                         logins.append(login_to_console(page, f"{STUDENT[0]}-teleop", run["id"]))
+                        page.close()
+                        page = browser.new_page(
+                            base_url=server.url, viewport={"width": 1366, "height": 768}
+                        )
+                        via_home.append(login_via_home(page, f"{STUDENT[0]}-teleop", run["id"]))
 
                 # an ended run with 10,000 events in its record
                 api2, rover2, run2 = seed(server, "script")
@@ -242,7 +280,9 @@ def main(quick: bool) -> dict[str, Any]:
     return {
         "login_to_console_s": statistics.median(logins),
         "login_to_console_max_s": max(logins),
+        "login_via_home_s": statistics.median(via_home),
         "camera_fps_at_10_sent": fps,
+        "camera_fps_sent": fps_sent,
         "record_messages": total,
         "ended_run_open_s": open_s,
         "input_to_paint_median_ms": statistics.median(paints),
@@ -262,10 +302,16 @@ def report(figures: dict[str, Any]) -> None:
             "<= 1 s",
         ),
         (
+            "  by way of home, test's clock (median)",
+            f"{figures['login_via_home_s']:.2f} s",
+            "(reported)",
+        ),
+        (
             "camera frames painted at 10 sent",
             f"{figures['camera_fps_at_10_sent']:.1f} /s",
             "10 /s (all)",
         ),
+        ("  frames the rover sent", f"{figures['camera_fps_sent']:.1f} /s", "10 /s"),
         ("messages in the ended run's record", str(figures["record_messages"]), ">= 10,000"),
         (
             "ended run page open (the record above)",

@@ -12,16 +12,20 @@ import { timeMs } from "../widgets/link-state.js";
 const PAGE = 100;
 const SPEEDS = [1, 2, 5, 10, 60];
 const TICK_MS = 100;
+// before its first fix a rover reports its localization at (0, 0) with a standard deviation of 100 m
+const NO_FIX_STD_M = 50;
 
 /**
  * The replayable poses of a record in time order: its recorded telemetry (localization, else
  * odometry) where it has some, else the poses of its events. @param {any} record
  */
 export function replayPoses(record) {
-  const track = record.track?.estimate?.length ? record.track.estimate : record.track?.odom;
+  // localizations without a fix (a standard deviation as large as a yard) are not replayed
+  const estimate = (record.track?.estimate ?? []).filter((/** @type {number[]} */ p) => !(p[4] >= NO_FIX_STD_M));
+  const track = estimate.length ? estimate : record.track?.odom;
   if (Array.isArray(track) && track.length) {
-    const named = record.track?.estimate?.length ? "localization" : "odometry";
-    return track.map(([t, x, y, theta]) => ({ ms: t * 1000, x, y, theta, kind: named }));
+    const named = estimate.length ? "localization" : "odometry";
+    return track.map(([t, x, y, theta]) => ({ ms: t * 1000, x, y, theta, kind: named })).sort((a, b) => a.ms - b.ms);
   }
   const poses = [];
   for (const event of record.events ?? []) {
@@ -34,13 +38,41 @@ export function replayPoses(record) {
   return poses.sort((a, b) => a.ms - b.ms);
 }
 
-/** @param {any} m a record message */
-function messageRow(m) {
+/** How many of the poses (in time order) are at or before `ms`. @param {{ms: number}[]} poses @param {number} ms */
+function countUpTo(poses, ms) {
+  let low = 0;
+  let high = poses.length;
+  while (low < high) {
+    const mid = (low + high) >> 1;
+    if (poses[mid].ms <= ms) low = mid + 1;
+    else high = mid;
+  }
+  return low;
+}
+
+/** The cells of a message's row. @param {any} m a record message */
+function messageCells(m) {
   const when = (/** @type {any} */ v) => (v ? formatClock(v) : "–");
-  return h("tr", null,
-    h("td", null, m.message_id), h("td", null, m.direction), h("td", null, h("code", null, m.topic)),
-    h("td", null, `${m.status}${m.bypass ? ", emergency stop (no delay)" : ""}${m.note ? `, ${m.note}` : ""}`),
-    h("td", null, when(m.sent_at)), h("td", null, when(m.departed_at)), h("td", null, when(m.due_at)), h("td", null, when(m.delivered_at)));
+  return [String(m.message_id ?? ""), String(m.direction ?? ""), String(m.topic ?? ""),
+    `${m.status}${m.bypass ? ", emergency stop (no delay)" : ""}${m.note ? `, ${m.note}` : ""}`,
+    when(m.sent_at), when(m.departed_at), when(m.due_at), when(m.delivered_at)];
+}
+
+/** One row of the messages' table, kept and refilled page after page (no new elements). */
+function messageRow() {
+  const cells = Array.from({ length: 8 }, (_, i) => (i === 2 ? h("code") : h("td")));
+  const row = h("tr", null, cells.map((cell, i) => (i === 2 ? h("td", null, cell) : cell)));
+  return {
+    row,
+    /** @param {any} m */
+    fill(m) {
+      row.hidden = !m;
+      if (!m) return;
+      messageCells(m).forEach((text, i) => {
+        if (cells[i].textContent !== text) cells[i].textContent = text;
+      });
+    },
+  };
 }
 
 /** One picture the run took: the full picture (a link to it) and when and where. @param {any} capture */
@@ -67,14 +99,16 @@ export function resultsPanel({ runId, record, map }) {
 
   // every message, a page at a time
   let page = Math.max(0, Math.ceil(messages.length / PAGE) - 1);
-  const body = h("tbody");
+  // the rows of a page, made once: a page turn only changes their text
+  const rows = Array.from({ length: Math.min(PAGE, messages.length) }, messageRow);
+  const body = h("tbody", null, rows.map((r) => r.row));
   const pageNote = h("span", { role: "status" });
   const prev = /** @type {HTMLButtonElement} */ (h("button", { type: "button", class: "secondary small" }, "Older"));
   const next = /** @type {HTMLButtonElement} */ (h("button", { type: "button", class: "secondary small" }, "Newer"));
   function drawPage() {
     const pages = Math.max(1, Math.ceil(messages.length / PAGE));
     page = Math.min(Math.max(0, page), pages - 1);
-    replace(body, messages.slice(page * PAGE, (page + 1) * PAGE).map(messageRow));
+    rows.forEach((r, i) => r.fill(messages[page * PAGE + i]));
     replace(pageNote, messages.length ? `Messages ${page * PAGE + 1}–${Math.min(messages.length, (page + 1) * PAGE)} of ${messages.length}` : "No messages.");
     prev.disabled = page === 0;
     next.disabled = page >= pages - 1;
@@ -96,8 +130,10 @@ export function resultsPanel({ runId, record, map }) {
   let timer = 0;
   function show() {
     const at = startMs + Number(slider.value);
-    map.setRecordPath(poses.filter((p) => p.ms <= at));
-    const last = [...poses].reverse().find((p) => p.ms <= at);
+    // the poses are in time order: those up to `at` are a prefix
+    const shown = poses.slice(0, countUpTo(poses, at));
+    map.setRecordPath(shown);
+    const last = shown[shown.length - 1];
     replace(clock, `${formatDuration(Math.round(Number(slider.value) / 1000))} of ${formatDuration(Math.round(span / 1000))}${last ? ` · ${last.kind.replace(/_/g, " ")} at x ${last.x.toFixed(2)} m, y ${last.y.toFixed(2)} m` : ""}`);
   }
   function pause() {
@@ -130,7 +166,7 @@ export function resultsPanel({ runId, record, map }) {
     h("div", { class: "replay row center" }, play, h("label", { for: "replay-time" }, "Replay time"), slider, h("label", { for: "replay-speed" }, "Replay speed"), speed, clock),
     h("h3", null, "Every message"),
     h("div", { class: "row center" }, prev, next, pageNote),
-    h("div", { class: "scroll", tabindex: "0", role: "region", "aria-label": "Every message of the run" }, h("table", null,
+    h("div", { class: messages.length > PAGE ? "scroll paged" : "scroll", tabindex: "0", role: "region", "aria-label": "Every message of the run" }, h("table", null,
       h("caption", null, "Every message of the run with its times"),
       h("thead", null, h("tr", null, ["Message", "Direction", "Topic", "Status", "Sent", "Departed", "Due", "Delivered"].map((t) => h("th", { scope: "col" }, t)))),
       body)));

@@ -56,6 +56,8 @@ export function cameraView({ names, subscribe }) {
     unsubscribe = subscribe(topicOf(name), TYPE, (msg) => {
       const url = imageUrl(msg);
       if (!url) return;
+      received += 1;
+      picture.dataset.received = String(received);
       const stampMs = timeMs(msg.header?.stamp);
       const when = Number.isFinite(stampMs) ? new Date(stampMs) : new Date();
       // newest wins: a frame that arrives while the last one decodes replaces it
@@ -68,6 +70,7 @@ export function cameraView({ names, subscribe }) {
   let latest = null;
   let painting = false;
   let painted = 0;
+  let received = 0; // pictures that came, painted or passed over by a newer one
   function paint() {
     const next = latest;
     latest = null;
@@ -81,7 +84,9 @@ export function cameraView({ names, subscribe }) {
       painted += 1;
       picture.dataset.painted = String(painted);
       painting = false;
-      if (latest) requestAnimationFrame(paint);
+      // at once, not a frame later: a frame's wait is long enough on a busy machine for the
+      // next picture to replace this one unseen
+      if (latest) paint();
     });
   }
 
