@@ -126,6 +126,7 @@ class TestRover:
     ) -> None:
         self.socket, self.frames, self.period_s = socket, frames, period_s
         self.received: list[dict[str, Any]] = []
+        self.published = 0  # frames sent, all topics
         self.done = threading.Event()
         self.lock = threading.Lock()
         for topic, kind in topics.items():
@@ -140,11 +141,14 @@ class TestRover:
 
     def publish(self, topic: str, msg: Any) -> None:
         self.send({"op": "publish", "topic": topic, "msg": msg})
+        self.published += 1
 
     def run(self) -> None:
         tick = 0
+        # on a fixed schedule, so that the rate is 1 / period_s however long a tick takes
+        deadline = time.monotonic()
         while not self.done.is_set():
-            deadline = time.monotonic() + self.period_s
+            deadline = max(deadline + self.period_s, time.monotonic() - self.period_s)
             while (left := deadline - time.monotonic()) > 0:
                 try:
                     self.received.append(json.loads(self.socket.recv(timeout=left)))
