@@ -267,8 +267,8 @@ export async function render({ main, user, params, setTitle, prefetched }) {
     plots.odometry(msg, poseOf(msg));
   }, { throttle_rate: 100 });
   subscribe("/localization/pose", "geometry_msgs/PoseWithCovarianceStamped", (msg) => {
-    map.addPose("loc", msg);
-    plots.localized(poseOf(msg));
+    // a localization without a fix (yet) is not plotted: the map says so and keeps the last one
+    if (map.addPose("loc", msg)) plots.localized(poseOf(msg));
   });
   let truthWatched = false;
   function watchTruth() {

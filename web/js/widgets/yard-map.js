@@ -41,6 +41,16 @@ export function poseOf(msg) {
   return { x: Number(pose.position.x), y: Number(pose.position.y), heading: yawOf(q) };
 }
 
+/**
+ * The position's standard deviation (m) of a PoseWithCovarianceStamped, or 0 where it has no
+ * covariance. @param {any} msg
+ */
+export function positionStd(msg) {
+  const cov = msg?.pose?.covariance;
+  if (!Array.isArray(cov) || cov.length < 8) return 0;
+  return Math.sqrt(Math.max(Number(cov[0]) || 0, Number(cov[7]) || 0));
+}
+
 /** A "nice" scale bar length (1, 2 or 5 times a power of ten) near `metres`. @param {number} metres */
 export function niceLength(metres) {
   const power = 10 ** Math.floor(Math.log10(metres));
@@ -68,6 +78,9 @@ export function yardMap({ yard, onPick }) {
     onPick ? h("p", { class: "hint" }, "Click the map to add a “goto” step to the script there.") : null);
 
   const size = Array.isArray(yard?.size) ? yard.size : [10, 10];
+  // a localization as uncertain as the whole yard is no fix: before its first one the rover
+  // reports (0, 0) with a standard deviation of 100 m
+  const noFixStd = Math.max(size[0], size[1]);
   const ctx = /** @type {CanvasRenderingContext2D} */ (canvas.getContext("2d"));
   let cssWidth = 400;
   let cssHeight = 400;
@@ -331,15 +344,26 @@ export function yardMap({ yard, onPick }) {
       resize();
       draw();
     },
-    /** A live pose message. @param {"odom" | "loc" | "truth"} which @param {any} msg */
+    /**
+     * A live pose message; false if it was not taken (no pose, or a localization without a
+     * fix: the last fix stays on the map). @param {"odom" | "loc" | "truth"} which @param {any} msg
+     */
     addPose(which, msg) {
       const pose = poseOf(msg);
-      if (!pose || !Number.isFinite(pose.x) || !Number.isFinite(pose.y)) return;
+      if (!pose || !Number.isFinite(pose.x) || !Number.isFinite(pose.y)) return false;
+      if (which === "loc" && positionStd(msg) > noFixStd) {
+        const last = tracks.loc.pose;
+        readouts.loc.textContent = last
+          ? `Localization: no fix now (last fix x ${last.x.toFixed(2)} m, y ${last.y.toFixed(2)} m).`
+          : "Localization: no fix yet (looking for landmarks).";
+        return false;
+      }
       addPoint(which, pose);
       if (which === "loc") tracks.loc.cov = Array.isArray(msg?.pose?.covariance) ? msg.pose.covariance : null;
       if (which === "odom" && !readouts.odom.textContent?.startsWith("Odometry")) readouts.odom.textContent = "";
       describe(which, pose);
       schedule();
+      return true;
     },
     /** The recorded path (poses of the run's events, {x, y, theta}), replacing what was drawn. @param {any[]} points */
     setRecordPath(points) {
@@ -359,7 +383,8 @@ export function yardMap({ yard, onPick }) {
      */
     setTrack(track) {
       for (const [source, which] of [["odom", "odom"], ["estimate", "loc"], ["truth", "truth"]]) {
-        const points = track?.[source];
+        // [t, x, y, theta, sigma_xy, sigma_theta]: localizations without a fix are left out
+        const points = track?.[source]?.filter((/** @type {number[]} */ p) => !(p[4] > noFixStd));
         if (!Array.isArray(points) || !points.length) continue;
         tracks[which].points = [];
         for (const [, x, y, theta] of points) addPoint(which, { x, y, heading: theta });
