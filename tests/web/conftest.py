@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -16,17 +15,13 @@ import httpx
 import pytest
 from playwright.sync_api import Browser, BrowserContext, Page, Playwright, sync_playwright
 
+from tests.web.console_support import World, make_world
 from tests.web.live import LiveServer, start_server
-from tests.web.support import CHROMIUM, CHROMIUM_ARGS, TIMEOUT_MS, save_login_state
+from tests.web.support import CHROMIUM, CHROMIUM_ARGS, TIMEOUT_MS, Person, save_login_state
+
+__all__ = ["Person"]  # imported from here by the test modules
 
 TEACHER = ("ms-rivera", "teacher-pass-1")
-
-
-@dataclass
-class Person:
-    username: str
-    password: str
-    id: int
 
 
 @pytest.fixture(scope="session")
@@ -103,6 +98,30 @@ def teacher_state(
     """The teacher logged in once per module; contexts start from this saved state."""
     path = tmp_path_factory.mktemp("state") / "teacher.json"
     return save_login_state(browser, server.url, *TEACHER, path)
+
+
+@pytest.fixture(scope="module")
+def world(
+    teacher_api: httpx.Client,
+    make_student: Callable[..., Person],
+    unique: Callable[[str], str],
+    request: pytest.FixtureRequest,
+) -> World:
+    """The module's student (named by the module's `STUDENT_NAME`) in a class of their own,
+    and the mini yard: what the console's tests drive in."""
+    name = getattr(request.module, "STUDENT_NAME", "Sally Ride")
+    return make_world(teacher_api, make_student(display_name=name), unique)
+
+
+@pytest.fixture(scope="module")
+def student_state(
+    browser: Browser, server: LiveServer, world: World, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    """The module's student logged in once; contexts start from this saved state."""
+    path = tmp_path_factory.mktemp("state") / "student.json"
+    return save_login_state(
+        browser, server.url, world.student.username, world.student.password, path
+    )
 
 
 @pytest.fixture

@@ -24,8 +24,8 @@ from playwright.sync_api import Page, WebSocketRoute
 from websockets.sync.client import ClientConnection, connect
 
 from tests.web.axe import ARTIFACTS as SCREENSHOTS
-from tests.web.conftest import Person
 from tests.web.live import REPO, LiveServer
+from tests.web.support import Person
 
 # one folder of screenshots for every browser test (`artifacts/screenshots`, kept by CI)
 ARTIFACTS = SCREENSHOTS

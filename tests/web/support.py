@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
@@ -17,6 +18,15 @@ CHROMIUM_ARGS = [
     "--no-first-run",
     "--disable-quic",
 ]
+
+
+@dataclass
+class Person:
+    username: str
+    password: str
+    id: int
+
+
 # every test module: `pytestmark = BROWSER_TESTS`
 BROWSER_TESTS = [
     pytest.mark.browser,

@@ -11,39 +11,21 @@ from pathlib import Path
 
 import httpx
 import pytest
-from playwright.sync_api import Browser, Page, expect
+from playwright.sync_api import Page, expect
 
-from tests.web.conftest import Person
 from tests.web.console_support import (
     LinkCutter,
     World,
     make_mission,
-    make_world,
     publishing_rover,
     sim_rover,
 )
 from tests.web.live import LiveServer
-from tests.web.support import BROWSER_TESTS, hold_until_sent, save_login_state
+from tests.web.support import BROWSER_TESTS, hold_until_sent
 
 pytestmark = BROWSER_TESTS
+STUDENT_NAME = "Sally Ride"  # the student of the shared `world` fixture
 ROVER_TOPICS = {"/odom": "nav_msgs/Odometry", "/marsyard/events": "marsyard_msgs/Event"}
-
-
-@pytest.fixture(scope="module")
-def world(
-    teacher_api: httpx.Client, make_student: Callable[..., Person], unique: Callable[[str], str]
-) -> World:
-    return make_world(teacher_api, make_student(display_name="Sally Ride"), unique)
-
-
-@pytest.fixture(scope="module")
-def student_state(
-    browser: Browser, server: LiveServer, world: World, tmp_path_factory: pytest.TempPathFactory
-) -> Path:
-    path = tmp_path_factory.mktemp("state") / "student.json"
-    return save_login_state(
-        browser, server.url, world.student.username, world.student.password, path
-    )
 
 
 @pytest.fixture

@@ -12,10 +12,9 @@ from typing import Any
 
 import httpx
 import pytest
-from playwright.sync_api import Browser, Page, expect
+from playwright.sync_api import Page, expect
 from playwright.sync_api import TimeoutError as PlaywrightTimeoutError
 
-from tests.web.conftest import Person
 from tests.web.console_support import (
     SCREENS,
     World,
@@ -23,36 +22,19 @@ from tests.web.console_support import (
     axe_problems,
     in_view,
     make_mission,
-    make_world,
     publishing_rover,
     sample_jpeg,
 )
 from tests.web.live import LiveServer
-from tests.web.support import BROWSER_TESTS, save_login_state
+from tests.web.support import BROWSER_TESTS
 
 pytestmark = BROWSER_TESTS
+STUDENT_NAME = "Mae Carol Jemison"  # the student of the shared `world` fixture
 TOPICS = {
     "/odom": "nav_msgs/Odometry",
     "/camera/front/image/compressed": "sensor_msgs/CompressedImage",
     "/marsyard/events": "marsyard_msgs/Event",
 }
-
-
-@pytest.fixture(scope="module")
-def world(
-    teacher_api: httpx.Client, make_student: Callable[..., Person], unique: Callable[[str], str]
-) -> World:
-    return make_world(teacher_api, make_student(display_name="Mae Carol Jemison"), unique)
-
-
-@pytest.fixture(scope="module")
-def student_state(
-    browser: Browser, server: LiveServer, world: World, tmp_path_factory: pytest.TempPathFactory
-) -> Path:
-    path = tmp_path_factory.mktemp("state") / "student.json"
-    return save_login_state(
-        browser, server.url, world.student.username, world.student.password, path
-    )
 
 
 @pytest.fixture(scope="module")

@@ -12,24 +12,22 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-import pytest
-from playwright.sync_api import Browser, Page, expect
+from playwright.sync_api import Page, expect
 
 from server.runs.pictures import picture_name
-from tests.web.conftest import Person
 from tests.web.console_support import (
     World,
     artifact,
     axe_problems,
     make_mission,
-    make_world,
     publishing_rover,
     sample_jpeg,
 )
 from tests.web.live import LiveServer
-from tests.web.support import BROWSER_TESTS, save_login_state
+from tests.web.support import BROWSER_TESTS
 
 pytestmark = BROWSER_TESTS
+STUDENT_NAME = "Sally Ride"  # the student of the shared `world` fixture
 TOPICS = {
     "/camera/front/image/compressed": "sensor_msgs/CompressedImage",
     "/marsyard/events": "marsyard_msgs/Event",
@@ -37,23 +35,6 @@ TOPICS = {
 CLOSED_S = 15.0  # the downlink is closed for the run's first seconds, then open
 DELAY_S = 1.0
 KEY = "r5u1:0"
-
-
-@pytest.fixture(scope="module")
-def world(
-    teacher_api: httpx.Client, make_student: Callable[..., Person], unique: Callable[[str], str]
-) -> World:
-    return make_world(teacher_api, make_student(display_name="Sally Ride"), unique)
-
-
-@pytest.fixture(scope="module")
-def student_state(
-    browser: Browser, server: LiveServer, world: World, tmp_path_factory: pytest.TempPathFactory
-) -> Path:
-    path = tmp_path_factory.mktemp("state") / "student.json"
-    return save_login_state(
-        browser, server.url, world.student.username, world.student.password, path
-    )
 
 
 def capture_frames(capture: str) -> Callable[[int], list[tuple[str, Any]]]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import io
 import json
 import re
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -15,44 +16,26 @@ from typing import Any
 import httpx
 import pytest
 from mcap.reader import make_reader
-from playwright.sync_api import Browser, Page, expect
+from playwright.sync_api import Page, expect
 
-from tests.web.conftest import Person
 from tests.web.console_support import (
     World,
     artifact,
     make_mission,
-    make_world,
     publishing_rover,
     sample_jpeg,
 )
 from tests.web.live import LiveServer
-from tests.web.support import BROWSER_TESTS, save_login_state
+from tests.web.support import BROWSER_TESTS
 
 pytestmark = BROWSER_TESTS
+STUDENT_NAME = "Valentina Tereshkova"  # the student of the shared `world` fixture
 TOPICS = {
     "/odom": "nav_msgs/Odometry",
     "/localization/pose": "geometry_msgs/PoseWithCovarianceStamped",
     "/camera/front/image/compressed": "sensor_msgs/CompressedImage",
     "/marsyard/events": "marsyard_msgs/Event",
 }
-
-
-@pytest.fixture(scope="module")
-def world(
-    teacher_api: httpx.Client, make_student: Callable[..., Person], unique: Callable[[str], str]
-) -> World:
-    return make_world(teacher_api, make_student(display_name="Valentina Tereshkova"), unique)
-
-
-@pytest.fixture(scope="module")
-def student_state(
-    browser: Browser, server: LiveServer, world: World, tmp_path_factory: pytest.TempPathFactory
-) -> Path:
-    path = tmp_path_factory.mktemp("state") / "student.json"
-    return save_login_state(
-        browser, server.url, world.student.username, world.student.password, path
-    )
 
 
 def pose_msg(x: float, y: float, var: float) -> dict[str, Any]:
@@ -245,3 +228,35 @@ def test_a_preview_draws_the_path_and_flags_the_step_that_leaves_the_yard(
     expect(page.locator(".gutter .bad")).to_have_text("! 3")
     assert canvas.evaluate("c => c.toDataURL()") != ghost, "the ghost path was drawn anew"
     artifact(page, "console-preview")
+
+
+def test_before_the_first_fix_the_map_says_no_fix_and_a_lost_fix_keeps_the_last_one(
+    open_page: Callable[..., Page],
+    student_state: Path,
+    server: LiveServer,
+    teacher_api: httpx.Client,
+    world: World,
+    unique: Callable[[str], str],
+) -> None:
+    """Before its first fix a rover reports its localization at (0, 0) with a standard
+    deviation of 100 m: the console says there is no fix yet, not that the rover is at 0, 0;
+    a fix lost later leaves the last one on the map."""
+    student_api = server.api(world.student.username, world.student.password)
+    mission, rover = make_mission(teacher_api, world, unique)
+    run = student_api.post(f"/api/missions/{mission['id']}/runs", json={}).json()
+    fixed = threading.Event()  # set by the test only after it has seen the page say so
+
+    def at(_tick: int) -> list[tuple[str, Any]]:
+        pose = pose_msg(1.2, 0.9, 0.04) if fixed.is_set() else pose_msg(0.0, 0.0, 100.0**2)
+        return [("/localization/pose", pose)]
+
+    with publishing_rover(server, rover["token"], at, TOPICS, period_s=0.2):
+        page = open_page(student_state)
+        page.goto(f"/#/runs/{run['id']}")
+        readout = page.locator("#pose-readout")
+        expect(readout).to_contain_text("Localization: no fix yet")
+        expect(readout).not_to_contain_text("x 0.00 m")
+        fixed.set()
+        expect(readout).to_contain_text("Localization: x 1.20 m, y 0.90 m")
+        fixed.clear()
+        expect(readout).to_contain_text("Localization: no fix now (last fix x 1.20 m, y 0.90 m)")
