@@ -1,10 +1,12 @@
 """Benchmark of the console in Chromium, each figure beside its target (`--json`: one object).
 
 Against `marsyard serve` in a subprocess with a rover on /ws/rover, in Debian's Chromium:
-1. login to a working console: from pressing "Log in" to the run page with its live link
-   connected and the rover's first picture painted (target <= 1 s);
+1. login to a working console: the student opens the link to their run, is asked to log in,
+   and lands on the console; from the click on "Log in" to the first frame with the live link
+   connected and the rover's first picture painted, on the page's clock (target <= 1 s). The
+   way by the home page, on the test's clock (Playwright's round trips in it), is beside it;
 2. camera frames per second the console paints while the rover sends 640x480 JPEGs at
-   10 frames/s (target: all 10);
+   10 frames/s (target: all 10), beside those that reached the page and those sent;
 3. input to paint on an ended run with 10,000 messages in its record: a click (the messages'
    pager, the map's zoom) or a replay scrub until the next frame is painted (target <= 100 ms);
 4. page weight: the bytes of the HTML, CSS and modules the console loads (target < 300 KB).
@@ -130,15 +132,23 @@ def login_via_home(page: Page, username: str, run_id: int) -> float:
     return time.perf_counter() - start
 
 
-def frames_per_second(page: Page, rover: TestRover, seconds: float) -> tuple[float, float]:
-    """(frames painted, frames the rover sent) per second over `seconds`."""
-    painted = "() => Number(document.querySelector('img.camera').dataset.painted)"
-    first, sent = page.evaluate(painted), rover.published
+def frames_per_second(page: Page, rover: TestRover, seconds: float) -> tuple[float, float, float]:
+    """(frames painted, frames that reached the page, frames the rover sent) per second over
+    `seconds`."""
+    counts = (
+        "() => { const d = document.querySelector('img.camera').dataset;"
+        " return [Number(d.painted), Number(d.received)]; }"
+    )
+    (painted, received), sent = page.evaluate(counts), rover.published
     start = time.monotonic()
     time.sleep(seconds)
-    painted_now, sent_now = page.evaluate(painted), rover.published
+    (painted_now, received_now), sent_now = page.evaluate(counts), rover.published
     elapsed = time.monotonic() - start
-    return (painted_now - first) / elapsed, (sent_now - sent) / elapsed
+    return (
+        (painted_now - painted) / elapsed,
+        (received_now - received) / elapsed,
+        (sent_now - sent) / elapsed,
+    )
 
 
 def page_weight(page: Page) -> int:
@@ -213,7 +223,9 @@ def main(quick: bool) -> dict[str, Any]:
                 ) as camera_rover:
                     logins = [login_to_console(page, f"{STUDENT[0]}-teleop", run["id"])]
                     weight = page_weight(page)
-                    fps, fps_sent = frames_per_second(page, camera_rover, 4 if quick else 10)
+                    fps, fps_received, fps_sent = frames_per_second(
+                        page, camera_rover, 4 if quick else 10
+                    )
                     via_home: list[float] = []
                     for _ in range(2 if quick else 4):
                         page.close()
@@ -282,6 +294,7 @@ def main(quick: bool) -> dict[str, Any]:
         "login_to_console_max_s": max(logins),
         "login_via_home_s": statistics.median(via_home),
         "camera_fps_at_10_sent": fps,
+        "camera_fps_received": fps_received,
         "camera_fps_sent": fps_sent,
         "record_messages": total,
         "ended_run_open_s": open_s,
@@ -311,6 +324,7 @@ def report(figures: dict[str, Any]) -> None:
             f"{figures['camera_fps_at_10_sent']:.1f} /s",
             "10 /s (all)",
         ),
+        ("  frames that reached the page", f"{figures['camera_fps_received']:.1f} /s", "10 /s"),
         ("  frames the rover sent", f"{figures['camera_fps_sent']:.1f} /s", "10 /s"),
         ("messages in the ended run's record", str(figures["record_messages"]), ">= 10,000"),
         (
