@@ -126,7 +126,11 @@ SOURCES: dict[str, tuple[str, str]] = {
     "kinds.ugv.battery.recharge_w": (INVENTED, "half an hour to recharge"),
     "kinds.ugv.storage_mb": (INVENTED, "more than a mission's video (section 2.4.7: 7 GB)"),
     "kinds.ugv.radios": (PAPER, "section 2.4.4"),
-    "kinds.ugv.ranger.range_m": (PAPER, "table 2.5"),
+    "kinds.ugv.ranger.range_m": (
+        PAPER,
+        "table 2.5: r_range = 1 m, the camera's r_images too; the text calls the sensor a "
+        "laser range finder (2.2) or scanner (2.4.5) and gives no other reach (docs)",
+    ),
     "kinds.ugv.ranger.fov_rad": (PAPER, "table 2.5"),
     "kinds.ugv.camera.range_m": (PAPER, "table 2.5"),
     "kinds.ugv.camera.fov_rad": (PAPER, "table 2.5"),
