@@ -5,8 +5,8 @@ The tables others follow (`WATCHED`: runs, rovers, missions, yards, users) each 
 table the commit inserted, updated or deleted. `"ids": null` means "some rows, unknown
 which" (an ORM `update()` or `delete()` statement), and a receiver reloads all it holds.
 
-The rows are collected per session as they are flushed (as `server.core.changes` collects
-tables) and published once the commit has succeeded; a rollback forgets them. A write made
+The rows are collected per session as they are flushed (`server.core.changes`, the one
+collector) and published once the commit has succeeded; a rollback forgets them. A write made
 behind the server's back (the command line, another process on a bus that does not reach
 this one, plain SQL) is not seen: whoever follows a table also re-reads it now and then, on a
 slow fallback period.
@@ -24,10 +24,8 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import orjson
-from sqlalchemy import event, inspect
-from sqlalchemy.orm import ORMExecuteState, Session, UOWTransaction
 
-from server.core.changes import ChangeTrackingSession
+from server.core.changes import Collected
 from server.core.database import Database
 
 if TYPE_CHECKING:
@@ -36,8 +34,6 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 WATCHED = frozenset({"runs", "rovers", "missions", "yards", "users"})
-FEED_KEY = "marsyard.change_feed"  # Session.info: the ChangeFeed of the session's database
-ROWS_KEY = "marsyard.change_event_rows"  # Session.info: table -> changed ids (None: unknown)
 
 
 def channel_of(table: str) -> str:
@@ -77,18 +73,15 @@ class ChangeFeed:
 
     def __init__(self, db: Database, bus: Bus) -> None:
         self.bus = bus
-        self._db = db
-        # every session of `db` carries this feed in its info, as it carries its TableChanges
-        info = dict(db.sessionmaker.kw.get("info") or {})
-        info[FEED_KEY] = self
-        db.sessionmaker.configure(info=info)
+        self._stop = db.on_change(self._committed)
 
     def close(self) -> None:
-        """Sessions of `db` opened from now on publish nothing."""
-        info = dict(self._db.sessionmaker.kw.get("info") or {})
-        if info.get(FEED_KEY) is self:
-            del info[FEED_KEY]
-            self._db.sessionmaker.configure(info=info)
+        """Commits from now on publish nothing."""
+        self._stop()
+        self._stop = lambda: None
+
+    def _committed(self, collected: Collected) -> None:
+        self.publish(Change(table, ids) for table, ids in collected.ids(WATCHED).items())
 
     def publish(self, changes: Iterable[Change]) -> None:
         for change in changes:
@@ -96,61 +89,6 @@ class ChangeFeed:
                 self.bus.publish(channel_of(change.table), change.frame())
             except Exception:  # a receiver's fault must not undo a committed change's answer
                 log.exception("publishing a change of %s failed", change.table)
-
-
-def _rows(session: Session) -> dict[str, set[int] | None] | None:
-    if FEED_KEY not in session.info:
-        return None  # not a session of a database with a feed
-    rows: dict[str, set[int] | None] = session.info.setdefault(ROWS_KEY, {})
-    return rows
-
-
-@event.listens_for(ChangeTrackingSession, "after_flush")
-def _on_flush(session: Session, _flush: UOWTransaction) -> None:
-    rows = _rows(session)
-    if rows is None:
-        return
-    for row in (*session.new, *session.dirty, *session.deleted):
-        mapper = inspect(row).mapper
-        table = mapper.local_table.name
-        if table not in WATCHED:
-            continue
-        ids = rows.setdefault(table, set())
-        if ids is None:
-            continue  # already "unknown rows"
-        key = mapper.primary_key_from_instance(row)
-        if len(key) == 1 and isinstance(key[0], int):
-            ids.add(key[0])
-        else:
-            rows[table] = None
-
-
-@event.listens_for(ChangeTrackingSession, "do_orm_execute")
-def _on_execute(state: ORMExecuteState) -> None:
-    if not (state.is_insert or state.is_update or state.is_delete):
-        return
-    table = state.statement.table.name  # type: ignore[attr-defined]
-    rows = _rows(state.session)
-    if rows is not None and table in WATCHED:
-        rows[table] = None  # a statement names no rows we could list
-
-
-@event.listens_for(ChangeTrackingSession, "after_commit")
-def _on_commit(session: Session) -> None:
-    rows: dict[str, set[int] | None] = session.info.pop(ROWS_KEY, {})
-    feed: ChangeFeed | None = session.info.get(FEED_KEY)
-    if feed is None or not rows:
-        return
-    feed.publish(
-        Change(table, None if ids is None else frozenset(ids))
-        for table, ids in rows.items()
-        if ids is None or ids
-    )
-
-
-@event.listens_for(ChangeTrackingSession, "after_rollback")
-def _on_rollback(session: Session) -> None:
-    session.info.pop(ROWS_KEY, None)
 
 
 class ChangeWaiter:

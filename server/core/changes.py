@@ -1,13 +1,19 @@
-"""Which tables this process's commits changed, so that a cached read knows when it is stale.
+"""What a unit of work changed, collected once per session: one set of session hooks.
+
+Per session, as its transaction goes (`Collected`, in `Session.info`): the tables it wrote,
+the objects it flushed (`ChangedRow`: new, changed in some attributes, deleted, with their
+primary keys), the tables written by ORM-enabled `insert`/`update`/`delete` statements (rows
+unknown), and whether any statement other than a SELECT ran (`wrote`). A table whose rows the
+database itself deletes or nulls through a foreign key (`ondelete`) counts as changed with
+the table it points at. Once the commit has succeeded, `Database.transaction` takes it
+(`take`) and tells: its logical clock (`TableChanges`: a cached read knows it is stale), its
+commit listeners (the rows: revocations), and the change feed (`server.core.change_events`:
+the changed ids of watched tables, on the bus). A rollback forgets it.
 
 A logical clock ticks on every commit that changed anything; each table remembers the tick
 of its latest change. A reader takes `mark()` when its transaction begins (every commit it
 cannot see comes after that) and later asks `changed_since(tables, mark)`.
 
-Changes are collected per session: objects flushed (new, changed, deleted) and ORM-enabled
-`insert`/`update`/`delete` statements name their tables, and a table whose rows the database
-itself deletes or nulls through a foreign key (`ondelete`) counts as changed with the table
-it points at. They are recorded once the commit has succeeded (`Database.transaction`).
 Writes outside a session (the link's group writer, to its own message table) and writes by
 other processes are not seen here: caches also expire by time.
 """
@@ -15,7 +21,7 @@ other processes are not seen here: caches also expire by time.
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache
 from typing import Any, Generic, TypeVar
 
@@ -26,20 +32,49 @@ from sqlalchemy.orm import ORMExecuteState, Session, UOWTransaction
 K = TypeVar("K")
 
 CHANGES_KEY = "marsyard.changes"  # Session.info: the TableChanges of the session's database
-CHANGED_KEY = "marsyard.changed_tables"  # Session.info: tables changed in this transaction
-MARK_KEY = "marsyard.begin_mark"  # Session.info: TableChanges.mark() as the transaction began
-ROWS_KEY = "marsyard.changed_rows"  # Session.info: the ChangedRows flushed in this transaction
-WROTE_KEY = "marsyard.wrote"  # Session.info: a statement other than a SELECT ran
+COLLECTED_KEY = "marsyard.collected"  # Session.info: the Collected of this transaction
 
 
 @dataclass(frozen=True, slots=True)
 class ChangedRow:
-    """One object a flush wrote: `new`, `deleted`, or changed in the attributes `keys`."""
+    """One object a flush wrote: `new`, `deleted`, or changed in the attributes `keys`; of
+    `table`, with primary key `identity` (None: not known)."""
 
     row: object
     keys: frozenset[str] = frozenset()
     new: bool = False
     deleted: bool = False
+    table: str = ""
+    identity: tuple[Any, ...] | None = None
+
+
+@dataclass(slots=True)
+class Collected:
+    """What one transaction of a session has changed so far (see the module)."""
+
+    mark: int | None = None  # TableChanges.mark() as the transaction began
+    tables: set[str] = field(default_factory=set)
+    rows: list[ChangedRow] = field(default_factory=list)
+    by_statement: set[str] = field(default_factory=set)  # tables written, rows unknown
+    wrote: bool = False  # a statement other than a SELECT ran
+
+    def ids(self, tables: Iterable[str]) -> dict[str, frozenset[int] | None]:
+        """Of `tables`, those changed, each with the ids of its rows changed (None: some
+        rows, unknown which: a statement, or a key that is not one integer)."""
+        wanted = set(tables) & (self.by_statement | {row.table for row in self.rows})
+        ids: dict[str, set[int] | None] = {table: set() for table in wanted}
+        for table in wanted & self.by_statement:
+            ids[table] = None
+        for row in self.rows:
+            known = ids.get(row.table)
+            if known is None:
+                continue
+            key = row.identity
+            if key is not None and len(key) == 1 and isinstance(key[0], int):
+                known.add(key[0])
+            else:
+                ids[row.table] = None
+        return {table: None if each is None else frozenset(each) for table, each in ids.items()}
 
 
 class ChangeClock(Generic[K]):
@@ -98,86 +133,87 @@ def _dependents(metadata: MetaData, _tables: int) -> dict[str, frozenset[str]]:
     return closed
 
 
-def _note(session: Session, metadata: MetaData, tables: Iterable[str]) -> None:
-    changed: set[str] = session.info.setdefault(CHANGED_KEY, set())
+def _collected(session: Session) -> Collected:
+    collected: Collected | None = session.info.get(COLLECTED_KEY)
+    if collected is None:
+        collected = session.info[COLLECTED_KEY] = Collected()
+    return collected
+
+
+def _note(collected: Collected, metadata: MetaData, tables: Iterable[str]) -> None:
     dependents = _dependents(metadata, len(metadata.tables))
     for table in tables:
-        changed |= dependents.get(table, frozenset({table}))
+        collected.tables |= dependents.get(table, frozenset({table}))
 
 
 class ChangeTrackingSession(Session):
-    """The sessions of a `Database`: they note the tables they change (see the module)."""
+    """The sessions of a `Database`: they collect what they change (see the module)."""
 
 
 @event.listens_for(ChangeTrackingSession, "after_begin")
 def _on_begin(session: Session, _transaction: Any, _connection: Any) -> None:
     changes: TableChanges | None = session.info.get(CHANGES_KEY)
     if changes is not None:
-        session.info[MARK_KEY] = changes.mark()
+        _collected(session).mark = changes.mark()
 
 
 @event.listens_for(ChangeTrackingSession, "after_flush")
 def _on_flush(session: Session, _flush: UOWTransaction) -> None:
-    rows: list[ChangedRow] = session.info.setdefault(ROWS_KEY, [])
+    collected = _collected(session)
+    rows = collected.rows
     for row in (*session.new, *session.dirty, *session.deleted):
         state = inspect(row)
         mapper = state.mapper
-        _note(session, mapper.local_table.metadata, (table.name for table in mapper.tables))
+        _note(collected, mapper.local_table.metadata, (table.name for table in mapper.tables))
+        table = mapper.local_table.name
+        identity = tuple(mapper.primary_key_from_instance(row))
         if row in session.deleted:
-            rows.append(ChangedRow(row, deleted=True))
+            rows.append(ChangedRow(row, deleted=True, table=table, identity=identity))
         elif row in session.new:
-            rows.append(ChangedRow(row, new=True))
+            rows.append(ChangedRow(row, new=True, table=table, identity=identity))
         else:
-            changed = (attr.key for attr in state.attrs if attr.history.has_changes())
-            rows.append(ChangedRow(row, frozenset(changed)))
+            changed = frozenset(attr.key for attr in state.attrs if attr.history.has_changes())
+            rows.append(ChangedRow(row, changed, table=table, identity=identity))
 
 
 @event.listens_for(ChangeTrackingSession, "do_orm_execute")
 def _on_execute(state: ORMExecuteState) -> None:
-    if not state.is_select:  # plain SQL too: whatever is not a SELECT may have written
-        state.session.info[WROTE_KEY] = True
+    if state.is_select:
+        return
+    collected = _collected(state.session)
+    collected.wrote = True  # plain SQL too: whatever is not a SELECT may have written
     if state.is_insert or state.is_update or state.is_delete:
         table = state.statement.table  # type: ignore[attr-defined]
-        _note(state.session, table.metadata, [table.name])
+        _note(collected, table.metadata, [table.name])
+        collected.by_statement.add(table.name)
 
 
-def take_changed(session: Session) -> set[str]:
-    """The tables changed in `session`'s transaction, forgotten by it (commit or rollback),
-    with its rows (`take_rows`)."""
-    changed: set[str] = session.info.pop(CHANGED_KEY, set())
-    session.info.pop(MARK_KEY, None)
-    session.info.pop(WROTE_KEY, None)
-    return changed
+def take(session: Session) -> Collected:
+    """What `session`'s transaction changed, forgotten by it (after its commit or rollback)."""
+    collected: Collected | None = session.info.pop(COLLECTED_KEY, None)
+    return collected if collected is not None else Collected()
 
 
 def wrote(session: Session | AsyncSession) -> bool:
     """Whether `session`'s transaction has written or has something to write: objects to
     flush, a flush, or a statement other than a SELECT through the session. (Its commit is
     then needed; one that only read may end by closing.)"""
-    info = session.info
+    collected: Collected | None = session.info.get(COLLECTED_KEY)
     return bool(
-        WROTE_KEY in info
-        or ROWS_KEY in info
-        or CHANGED_KEY in info
+        (collected is not None and (collected.wrote or collected.rows or collected.tables))
         or session.new
         or session.dirty
         or session.deleted
     )
 
 
-def take_rows(session: Session) -> list[ChangedRow]:
-    """The rows flushed in `session`'s transaction, forgotten by it (commit or rollback)."""
-    rows: list[ChangedRow] = session.info.pop(ROWS_KEY, [])
-    return rows
-
-
 def changed_in(session: Session) -> set[str]:
     """The tables `session`'s transaction has changed so far."""
-    changed: set[str] = session.info.get(CHANGED_KEY, set())
-    return changed
+    collected: Collected | None = session.info.get(COLLECTED_KEY)
+    return set() if collected is None else collected.tables
 
 
 def begin_mark(session: Session) -> int | None:
     """`TableChanges.mark()` as `session`'s transaction began; None before it has begun."""
-    mark: int | None = session.info.get(MARK_KEY)
-    return mark
+    collected: Collected | None = session.info.get(COLLECTED_KEY)
+    return None if collected is None else collected.mark

@@ -28,9 +28,9 @@ from server.core.changes import (
     CHANGES_KEY,
     ChangedRow,
     ChangeTrackingSession,
+    Collected,
     TableChanges,
-    take_changed,
-    take_rows,
+    take,
     wrote,
 )
 from server.core.errors import AppError
@@ -142,6 +142,7 @@ def make_engine(
 
 AFTER_COMMIT = "marsyard.after_commit"
 CommitListener = Callable[[list[ChangedRow]], None]
+ChangeListener = Callable[[Collected], None]
 
 
 def after_commit(session: AsyncSession, callback: Callable[[], None]) -> None:
@@ -152,8 +153,7 @@ def after_commit(session: AsyncSession, callback: Callable[[], None]) -> None:
 
 async def _rollback(session: AsyncSession) -> None:
     session.info.pop(AFTER_COMMIT, None)
-    take_changed(session.sync_session)
-    take_rows(session.sync_session)
+    take(session.sync_session)
     await session.rollback()
 
 
@@ -170,24 +170,36 @@ class Database:
             sync_session_class=ChangeTrackingSession,
             info={CHANGES_KEY: self.changes},
         )
-        self._commit_listeners: list[CommitListener] = []
+        self._change_listeners: list[ChangeListener] = []
+
+    def on_change(self, listener: ChangeListener) -> Callable[[], None]:
+        """Calls `listener` with what every unit of work that changed something collected
+        (`server.core.changes.Collected`), right after its commit and before its response:
+        where a change is recorded, whichever path made it (a router, a service, the command
+        line's own `Database`). Returns the function that stops."""
+        self._change_listeners.append(listener)
+        return lambda: self._change_listeners.remove(listener)
 
     def on_commit(self, listener: CommitListener) -> None:
-        """Calls `listener` with the rows of every unit of work that committed, right after
-        its commit and before its response: where a change is recorded, whichever path made
-        it (a router, a service, the command line's own `Database`)."""
-        self._commit_listeners.append(listener)
+        """Calls `listener` with the rows flushed by every unit of work that committed some
+        (see `on_change`)."""
+
+        def rows_of(collected: Collected) -> None:
+            if collected.rows:
+                listener(collected.rows)
+
+        self.on_change(rows_of)
 
     async def _commit(self, session: AsyncSession) -> None:
         # a unit of work that only read has nothing to commit: it ends as the session
         # closes (the pool rolls its connection back), which costs a read a third less
         if wrote(session):
             await session.commit()
-        self.changes.record(take_changed(session.sync_session))
-        rows = take_rows(session.sync_session)
-        if rows:
-            for listener in self._commit_listeners:
-                listener(rows)
+        collected = take(session.sync_session)
+        self.changes.record(collected.tables)
+        if collected.tables or collected.rows:
+            for listener in list(self._change_listeners):
+                listener(collected)
         for callback in session.info.pop(AFTER_COMMIT, ()):
             callback()
 
