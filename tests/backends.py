@@ -31,55 +31,71 @@ BACKENDS = (EMBEDDED, POSTGRES_REDIS)
 MARKER = "backends"
 
 
+def start_on_free_port(
+    command: Callable[[int], list[str]],
+    ready: Callable[[int], bool],
+    what: str,
+    *,
+    within_s: float = 90.0,
+    attempts: int = 3,
+) -> tuple[subprocess.Popen[bytes], int]:
+    """A server `command(port)` on a free loopback port, once `ready(port)`; its process and
+    port. If the port was taken between picking and binding it, the server exits and another
+    port is tried; any other failure raises, with the server's output."""
+    from tests.server.live import free_port
+
+    output = ""
+    for _attempt in range(attempts):
+        port = free_port()
+        server = subprocess.Popen(command(port), stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        deadline = time.monotonic() + within_s
+        while server.poll() is None and time.monotonic() < deadline:
+            if ready(port):
+                return server, port
+            time.sleep(0.1)
+        if server.poll() is None:
+            server.kill()
+        server.wait()
+        output = server.stdout.read().decode() if server.stdout else ""
+        if not any(sign in output for sign in ("could not bind", "already in use")):
+            break
+    raise RuntimeError(f"{what} did not start:\n{output}")
+
+
+def stop(server: subprocess.Popen[bytes]) -> None:
+    """Ask the server to stop (SIGTERM); kill it if it has not within 20 s."""
+    server.terminate()
+    try:
+        server.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        server.kill()
+        server.wait()
+
+
 @contextmanager
 def running_redis(binary: str) -> Iterator[str]:
     """`binary` (a redis-server) on a free loopback port with a data folder of its own and
     nothing saved; its URL. Stopped and deleted on leaving."""
     import redis
 
-    from tests.server.live import free_port
+    def ready(port: int) -> bool:
+        try:
+            return bool(redis.Redis(host="127.0.0.1", port=port).ping())
+        except redis.ConnectionError:
+            return False
 
     root = Path(tempfile.mkdtemp(prefix="marsyard-redis-"))
-    port = free_port()
-    server = subprocess.Popen(
-        [
-            binary,
-            "--port",
-            str(port),
-            "--bind",
-            "127.0.0.1",
-            "--dir",
-            str(root),
-            "--save",
-            "",
-            "--appendonly",
-            "no",
-            "--daemonize",
-            "no",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-    )
+    command = [binary, "--bind", "127.0.0.1", "--dir", str(root), "--save", ""]
+    command += ["--appendonly", "no", "--daemonize", "no"]
     try:
-        deadline = time.monotonic() + 30
-        while True:
-            try:
-                if redis.Redis(host="127.0.0.1", port=port).ping():
-                    break
-            except redis.ConnectionError:
-                pass
-            if server.poll() is not None or time.monotonic() > deadline:
-                output = server.stdout.read().decode() if server.stdout else ""
-                raise RuntimeError(f"redis-server did not start:\n{output}")
-            time.sleep(0.1)
-        yield f"redis://127.0.0.1:{port}/0"
-    finally:
-        server.terminate()
+        server, port = start_on_free_port(
+            lambda port: [*command, "--port", str(port)], ready, "redis-server", within_s=30
+        )
         try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
+            yield f"redis://127.0.0.1:{port}/0"
+        finally:
+            stop(server)
+    finally:
         shutil.rmtree(root, ignore_errors=True)
 
 

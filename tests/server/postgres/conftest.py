@@ -12,14 +12,13 @@ import os
 import shutil
 import subprocess
 import tempfile
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
 
-from tests.server.live import free_port
+from tests.backends import start_on_free_port, stop
 
 
 def _postgres_bin() -> Path | None:
@@ -41,55 +40,25 @@ def _as_postgres_user() -> list[str]:
 
 
 def _start_postgres(
-    prefix: list[str],
-    bindir: Path,
-    data: Path,
-    sockets: Path,
-    settings: list[str],
-    attempts: int = 3,
+    prefix: list[str], bindir: Path, data: Path, sockets: Path, settings: list[str]
 ) -> tuple[subprocess.Popen[bytes], int]:
     """The cluster's server on a free loopback port. Readiness is asked over the cluster's
-    own socket folder, so another test worker's server on the same port cannot answer for it;
-    if the port was taken between picking and binding it, the server exits and another port
-    is tried."""
-    output = ""
-    for _attempt in range(attempts):
-        port = free_port()
-        server = subprocess.Popen(
-            [
-                *prefix,
-                str(bindir / "postgres"),
-                "-D",
-                str(data),
-                "-k",
-                str(sockets),
-                "-h",
-                "127.0.0.1",
-                "-p",
-                str(port),
-                "-c",
-                "fsync=off",
-                *(arg for setting in settings for arg in ("-c", setting)),
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT,
-        )
-        deadline = time.monotonic() + 90
-        while server.poll() is None and time.monotonic() < deadline:
-            ready = subprocess.run(
-                [str(bindir / "pg_isready"), "-h", str(sockets), "-p", str(port)],
-                capture_output=True,
-            )
-            if ready.returncode == 0:
-                return server, port
-            time.sleep(0.2)
-        if server.poll() is None:
-            server.kill()
-            server.wait()
-        output = server.stdout.read().decode() if server.stdout else ""
-        if "could not bind" not in output and "already in use" not in output:
-            break
-    raise RuntimeError(f"PostgreSQL did not start:\n{output}")
+    own socket folder, so another test worker's server on the same port cannot answer for it."""
+
+    def command(port: int) -> list[str]:
+        return [
+            *prefix,
+            str(bindir / "postgres"),
+            *("-D", str(data), "-k", str(sockets), "-h", "127.0.0.1", "-p", str(port)),
+            *("-c", "fsync=off"),
+            *(arg for setting in settings for arg in ("-c", setting)),
+        ]
+
+    def ready(port: int) -> bool:
+        asked = [str(bindir / "pg_isready"), "-h", str(sockets), "-p", str(port)]
+        return subprocess.run(asked, capture_output=True).returncode == 0
+
+    return start_on_free_port(command, ready, "PostgreSQL")
 
 
 @contextmanager
@@ -137,10 +106,5 @@ def running_postgres(bindir: Path, prefix: list[str], settings: list[str]) -> It
         )
         yield f"postgresql+asyncpg://marsyard@127.0.0.1:{port}/marsyard"
     finally:
-        server.terminate()
-        try:
-            server.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            server.wait()
+        stop(server)
         shutil.rmtree(root, ignore_errors=True)
