@@ -33,9 +33,11 @@ class Bus(Protocol):
         """Hands `frame` to every receiver of `channel`, wherever it is (fire-and-forget)."""
         ...
 
-    def deliver(self, channel: str, frame: str, confirm: Confirm) -> None:
+    def deliver(self, channel: str, frame: str, confirm: Confirm, key: str | None = None) -> None:
         """Hands `frame` on like `publish`; `confirm` is called once, with whether some
-        receiver took it (possibly before this returns)."""
+        receiver took it (possibly before this returns). A frame delivered again under the
+        same `key` (its message id: a delivery whose confirmation was lost is tried again)
+        reaches a receiver that took it once only, and is confirmed as taken."""
         ...
 
     def subscribe(self, channel: str, handler: Handler) -> Callable[[], None]:
@@ -77,7 +79,8 @@ class InProcessBus:
     def publish(self, channel: str, frame: str, thin: bool = False) -> None:
         self._hand(channel, frame, thin)
 
-    def deliver(self, channel: str, frame: str, confirm: Confirm) -> None:
+    def deliver(self, channel: str, frame: str, confirm: Confirm, key: str | None = None) -> None:
+        # confirmed before this returns: a confirmation is never lost, nothing comes twice
         confirm(self._hand(channel, frame, False) > 0)
 
     def subscribe(self, channel: str, handler: Handler) -> Callable[[], None]:

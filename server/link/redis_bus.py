@@ -12,13 +12,15 @@ own. `deliver` asks for a confirmation: PUBLISH says how many processes listen, 
 answers whether a receiver there took the frame, and the first "took it" confirms; none
 listening, all saying no, or no answer within `ack_timeout_s`, is a "no". A frame whose
 confirmation was lost is delivered again later, under the same message id (the rover runs
-an id at most once).
+an id at most once, and a process whose receivers took a frame under its key, the message
+id, skips it when it comes again: a viewer sees it once).
 
 `conn:` and `status:` channels have one receiver (one connection, its id unique across
 processes): a frame taken here does not go to Redis.
 
-On the wire a frame is `{kind} {node} {token}\\n{frame}`: kind `t` (thinnable), `r`
-(reliable) or `d` (reliable, confirm to `node` under `token`).
+On the wire a frame is `{kind} {node} {token} {key}\\n{frame}`: kind `t` (thinnable), `r`
+(reliable) or `d` (reliable, confirm to `node` under `token`; `key`, or `-`, names the
+message for a receiver that may see it again).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import itertools
 import logging
 import threading
 import uuid
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -44,6 +46,10 @@ PRESENCE = "marsyard!presence"
 MAX_OUTGOING = 100_000
 BATCH = 512
 SINGLE = ("conn:", "status:")  # one receiver, somewhere
+# keys of the deliveries this process's receivers took lately: one coming again is skipped
+# (a resend whose first confirmation was lost comes within `ack_timeout_s` and a few retries)
+DELIVERED_KEYS = 20_000
+STOP_WAIT_S = 2.0
 
 
 @dataclass
@@ -69,6 +75,7 @@ class RedisBus:
         self._wake = asyncio.Event()
         self._tokens = itertools.count(1)
         self._waiting: dict[str, _Waiting] = {}
+        self._delivered: OrderedDict[tuple[str, str], None] = OrderedDict()
         self._dirty: set[str] = set()  # channels whose Redis subscription may be out of date
         self._dirty_wake = asyncio.Event()
         self._subscribed: set[str] = set()
@@ -78,6 +85,7 @@ class RedisBus:
         self.refused = 0  # frames refused while Redis was away
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread = threading.get_ident()
+        self._stopping = False
 
     # --- life -----------------------------------------------------------------------------
 
@@ -105,11 +113,19 @@ class RedisBus:
             self._tasks.append(task)
 
     async def stop(self) -> None:
+        # redis-py may swallow a cancellation inside a (un)subscribe, and the task then goes
+        # on waiting for its next wake-up: each loop also ends when it sees `_stopping`,
+        # woken here, and a task that still has not ended within STOP_WAIT_S is left behind
+        # (logged) rather than holding the shutdown
+        self._stopping = True
+        self._wake.set()
+        self._dirty_wake.set()
         for task in self._tasks:
             task.cancel()
-        for task in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
+        if self._tasks:
+            _done, pending = await asyncio.wait(self._tasks, timeout=STOP_WAIT_S)
+            for task in pending:
+                log.warning("bus: %s did not stop within %.0f s", task.get_name(), STOP_WAIT_S)
         self._tasks.clear()
         for waiting in list(self._waiting.values()):
             self._resolve(waiting, False)
@@ -140,17 +156,29 @@ class RedisBus:
             return
         self._enqueue(channel, "t" if thin else "r", "-", frame)
 
-    def deliver(self, channel: str, frame: str, confirm: Confirm) -> None:
+    def deliver(self, channel: str, frame: str, confirm: Confirm, key: str | None = None) -> None:
+        if key is not None and (" " in key or "\n" in key or not key):
+            raise ValueError(f"a delivery key has no spaces or newlines: {key!r}")
+        if key is not None and (channel, key) in self._delivered:
+            confirm(True)  # taken here before
+            return
         took = self._hand(channel, frame, False)
         if took:  # confirmed here; the other processes' receivers get it too
+            if key is not None:
+                self._remember(channel, key)
             if not channel.startswith(SINGLE):
-                self._enqueue(channel, "r", "-", frame)
+                self._enqueue(channel, "r", "-", frame, key)
             confirm(True)
             return
         token = str(next(self._tokens))
         waiting = self._waiting[token] = _Waiting(token, confirm)
-        if not self._enqueue(channel, "d", token, frame):
+        if not self._enqueue(channel, "d", token, frame, key):
             self._resolve(waiting, False)
+
+    def _remember(self, channel: str, key: str) -> None:
+        self._delivered[(channel, key)] = None
+        if len(self._delivered) > DELIVERED_KEYS:
+            self._delivered.popitem(last=False)
 
     def subscribe(self, channel: str, handler: Handler) -> Callable[[], None]:
         self._handlers[channel] = [*self._handlers.get(channel, ()), handler]
@@ -178,20 +206,22 @@ class RedisBus:
 
     # --- sending --------------------------------------------------------------------------
 
-    def _enqueue(self, channel: str, kind: str, token: str, frame: str) -> bool:
+    def _enqueue(
+        self, channel: str, kind: str, token: str, frame: str, key: str | None = None
+    ) -> bool:
         if len(self._out) >= MAX_OUTGOING:
             self.refused += 1
             if self.refused % 10_000 == 1:
                 log.warning("bus: Redis is not keeping up, %d frames refused", self.refused)
             return False
-        data = f"{kind} {self.node} {token}\n{frame}".encode()
+        data = f"{kind} {self.node} {token} {key or '-'}\n{frame}".encode()
         self._out.append((PREFIX + channel, data, token if kind == "d" else None))
         self._wake.set()
         return True
 
     async def _send_forever(self) -> None:
         out = self._out
-        while True:
+        while not self._stopping:
             if not out:
                 self._wake.clear()
                 await self._wake.wait()
@@ -251,7 +281,7 @@ class RedisBus:
     # --- receiving ------------------------------------------------------------------------
 
     async def _listen_forever(self) -> None:
-        while True:
+        while not self._stopping:
             try:
                 message = await self._pubsub.get_message(timeout=1.0)
             except asyncio.CancelledError:
@@ -290,10 +320,16 @@ class RedisBus:
                     listener(name)
             return
         header, _, body = data.partition(b"\n")
-        frame_kind, node, token = header.decode().split(" ")
+        frame_kind, node, token, key = header.decode().split(" ")
         if node == self.node:
             return
-        handed = self._hand(channel[len(PREFIX) :], body.decode(), frame_kind == "t")
+        name = channel[len(PREFIX) :]
+        if key != "-" and (name, key) in self._delivered:
+            handed = 1  # a delivery again (its confirmation was lost): taken here before
+        else:
+            handed = self._hand(name, body.decode(), frame_kind == "t")
+            if handed and key != "-":
+                self._remember(name, key)
         if frame_kind == "d":
             reply = f"{token} {1 if handed else 0}".encode()
             self._out.append((f"marsyard!ack:{node}", reply, None))
@@ -306,7 +342,7 @@ class RedisBus:
         self._dirty_wake.set()
 
     async def _subscriptions_forever(self) -> None:
-        while True:
+        while not self._stopping:
             if not self._dirty:
                 self._dirty_wake.clear()
                 await self._dirty_wake.wait()

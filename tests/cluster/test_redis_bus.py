@@ -3,6 +3,8 @@ deliveries are confirmed by the receiving side, and a receiver's arrival is hear
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import json
 from collections.abc import AsyncIterator
 
@@ -128,3 +130,62 @@ async def test_a_delivery_whose_confirmation_is_lost_is_resent_and_run_once(
     finally:
         await owner.stop()
         await rovers_process.stop()
+
+
+async def test_the_bus_stops_at_once_while_a_subscription_change_is_on_its_way(
+    redis_url: str,
+) -> None:
+    """A server stops its bus right after its last receivers left (their unsubscribe still
+    going to Redis): redis-py swallows the cancellation of that call, and the bus's tasks
+    must end anyway, not wait for a wake-up that never comes (a stop took 15 s and more)."""
+    for yields in range(3):  # the stop comes at a few points of the unsubscribe
+        bus = RedisBus(redis_url)
+        await bus.start()
+        unsubscribe = bus.subscribe("run:1:/odom", lambda frame, thin: None)
+        await wait_for(lambda b=bus: "run:1:/odom" in b._subscribed, what="subscribed in Redis")
+        unsubscribe()
+        for _ in range(yields):
+            await asyncio.sleep(0)
+        tasks = list(bus._tasks)
+        with contextlib.suppress(TimeoutError):
+            await asyncio.wait_for(bus.stop(), 15)
+        assert [task.get_name() for task in tasks if not task.done()] == []
+
+
+async def test_a_resent_delivery_reaches_a_viewer_elsewhere_once(redis_url: str) -> None:
+    """The owner delivers a run's event to a viewer on another process, and the "took it"
+    is lost: the hub sends it again under the same message id (its key). The viewer's
+    process took that key once: it confirms again and does not hand the frame on twice."""
+    owner, viewers_process = RedisBus(redis_url, ack_timeout_s=0.5), RedisBus(redis_url)
+    await owner.start()
+    await viewers_process.start()
+    try:
+        channel = "run:1:/marsyard/event"
+        seen: list[str] = []
+        appeared: list[str] = []
+        owner.on_receiver(appeared.append)
+        viewers_process.subscribe(channel, lambda frame, _thin: seen.append(frame))
+        await wait_for(lambda: channel in appeared, what="the viewer's process subscribed")
+        await owner._pubsub.unsubscribe(owner._ack_channel)  # confirmations lost on the way
+
+        frame = json.dumps({"op": "publish", "id": "r1d4", "topic": "/marsyard/event"})
+        confirmed: list[bool] = []
+        for attempt in (1, 2):  # the first try, and the hub's resend after a "no"
+            owner.deliver(channel, frame, confirmed.append, "r1d4")
+            await wait_for(lambda n=attempt: len(confirmed) == n, what=f"try {attempt} answered")
+        await owner._pubsub.subscribe(owner._ack_channel)  # confirmations heard again
+        while True not in confirmed:  # the hub tries until one is confirmed
+            tries = len(confirmed) + 1
+            owner.deliver(channel, frame, confirmed.append, "r1d4")
+            await wait_for(lambda n=tries: len(confirmed) == n, what=f"try {tries} answered")
+        assert seen == [frame]  # the viewer saw it once, however many tries
+
+        # another message on the channel is not taken for the one before
+        other = json.dumps({"op": "publish", "id": "r1d5", "topic": "/marsyard/event"})
+        answers: list[bool] = []
+        owner.deliver(channel, other, answers.append, "r1d5")
+        await wait_for(lambda: len(answers) == 1, what="the next message answered")
+        assert answers == [True] and seen == [frame, other]
+    finally:
+        await owner.stop()
+        await viewers_process.stop()
