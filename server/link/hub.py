@@ -134,7 +134,7 @@ class Hub:
         self._owned_subscriptions: dict[int, Callable[[], None]] = {}
         self._own_replies: Callable[[], None] | None = None
         self._call_answers: Callable[[], None] | None = None
-        self._answering: set[asyncio.Task[None]] = set()  # short tasks, each logged if it fails
+        self._answering: set[asyncio.Task[Any]] = set()  # short tasks, each logged if it fails
         self._rechecking: set[int] = set()  # rovers whose run is being read again
         self._reading: dict[int, asyncio.Future[RunLink]] = {}  # runs being read, shared
         # told when this process starts or stops owning runs' lines (the team-sim host runs
@@ -414,11 +414,13 @@ class Hub:
             return
         if "estop" in request:  # a teacher's stop through another process: stored here
 
-            def report(task: asyncio.Task[None]) -> None:
+            def report(task: asyncio.Task[Item]) -> None:
                 if task.cancelled() or task.exception() is not None:
                     answer(error="not stored: the server could not commit it")
-                else:
-                    answer(stored=True)
+                    return
+                item = task.result()
+                keys = ("seq", "sent", "due", "departed", "expires", "busy_until")
+                answer(stored=True, **{key: getattr(item, key) for key in keys})
 
             user_id = int(request["user_id"])
             task = asyncio.get_running_loop().create_task(
@@ -524,6 +526,7 @@ class Hub:
                 if ended and state.link.status is RunStatus.active:
                     self.end_run(run_id)
                 state.link, state.loaded_at = link, now
+            self._respec(link)
             for direction in (Direction.up, Direction.down):
                 if self.scheduler.has_line(run_id, direction) or not self.leases.owns(run_id):
                     continue
@@ -552,7 +555,20 @@ class Hub:
         if link.status is not RunStatus.active and state.link.status is RunStatus.active:
             self.end_run(run.id)
         state.link, state.loaded_at = link, time.monotonic()
+        self._respec(link)
         return link
+
+    def _respec(self, link: RunLink) -> None:
+        """The run's mission may have been edited (its delays, windows, bandwidths, TTL): the
+        lines held here take the new parameters for what is sent from now on (what is in
+        flight keeps its due time, see `Scheduler.respec`), and LinkState says so."""
+        changed = [
+            self.scheduler.respec(link.run_id, direction, link.spec(direction))
+            for direction in (Direction.up, Direction.down)
+        ]
+        if any(changed):
+            log.info("run %s: its lines' parameters changed", link.run_id)
+            self.touch(link.run_id)
 
     def end_run(self, run_id: int) -> None:
         """The run ended: what is still on its uplink expires now (each sender is told), and
@@ -695,30 +711,32 @@ class Hub:
 
         event.listen(session.sync_session, "after_commit", committed, once=True)
 
-    def emergency_stop(
+    async def emergency_stop(
         self, session: AsyncSession, link: RunLink, user_id: int, msg: dict[str, Any]
     ) -> Item:
-        """The teacher's stop: no delay, no window; stored (bypass) and released at once."""
-        now = time.time()
-        line = self.scheduler.lines.get((link.run_id, Direction.up))
-        if line is None:  # another process owns the lines: it stores the stop and sends it
-            item = self._placeholder(
-                link,
-                Direction.up,
-                {
-                    "topic": ESTOP_TOPIC,
-                    "op": "publish",
-                    "priority": Priority.command,
-                    "channel": f"rover:{link.rover_id}:estop",
-                },
-            )
+        """The teacher's stop: no delay, no window; stored (bypass) and released at once.
+
+        Through a process that does not own the run's lines, the owner stores it and the
+        item returned is the owner's (its real message id), waited for at most
+        `ESTOP_FORWARD_S`; past that the stop goes to the rover unstored, under an id of its
+        own (see `_stop_elsewhere`)."""
+        if self.scheduler.lines.get((link.run_id, Direction.up)) is None:
+            # another process owns the lines: it stores the stop and sends it. In a task of
+            # its own, so that the stop goes on even if the request is cancelled
             task = asyncio.get_running_loop().create_task(
-                self._stop_elsewhere(link, user_id, msg, item.channel),
+                self._stop_elsewhere(link, user_id, msg),
                 name="an emergency stop sent to the run's owner",
             )
             self._answering.add(task)
             task.add_done_callback(self._answered)
-            return item
+            return await asyncio.shield(task)
+        return self._stop_here(session, link, user_id, msg)
+
+    def _stop_here(
+        self, session: AsyncSession, link: RunLink, user_id: int, msg: dict[str, Any]
+    ) -> Item:
+        line = self.scheduler.lines[(link.run_id, Direction.up)]
+        now = time.time()
         seq = line.next_seq
         line.next_seq += 1
         item = Item(
@@ -748,23 +766,41 @@ class Hub:
         self.store_in(session, item)
         return item
 
-    async def _stop_elsewhere(
-        self, link: RunLink, user_id: int, msg: dict[str, Any], channel: str
-    ) -> None:
+    async def _stop_elsewhere(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> Item:
         """The owner of the run's lines stores the stop (a bypass row, as its own would be)
-        and releases it at once. With no owner answering within `ESTOP_FORWARD_S`, the stop
-        goes straight to the rover, wherever it is, unstored (logged): a stop never waits."""
+        and releases it at once; the item is the owner's. With no owner answering within
+        `ESTOP_FORWARD_S`, the stop goes straight to the rover, wherever it is, unstored
+        (logged), under an id of its own: a stop never waits."""
+        item = self._placeholder(
+            link,
+            Direction.up,
+            {
+                "topic": ESTOP_TOPIC,
+                "op": "publish",
+                "priority": Priority.command,
+                "channel": f"rover:{link.rover_id}:estop",
+            },
+        )
+        item.bypass, item.user_id = True, user_id
         request = {"run_id": link.run_id, "estop": msg, "user_id": user_id}
         try:
-            await self._forward(link.run_id, request, time.monotonic() + ESTOP_FORWARD_S)
-        except ForwardFailed as failed:
+            # the owner's "took it" may itself be slow to come: bounded as a whole
+            reply = await asyncio.wait_for(
+                self._forward(link.run_id, request, time.monotonic() + ESTOP_FORWARD_S),
+                ESTOP_FORWARD_S + 1.0,
+            )
+        except (ForwardFailed, TimeoutError) as failed:
             log.warning("run %s: emergency stop sent unstored (%s)", link.run_id, failed)
-            frame_id = f"r{link.run_id}estop{int(time.time() * 1000)}"
-            self.bus.publish(channel, encode_publish(ESTOP_TOPIC, msg, frame_id))
+            item.frame_id = f"r{link.run_id}estop{int(time.time() * 1000)}"
+            self.bus.publish(item.channel, encode_publish(ESTOP_TOPIC, msg, item.frame_id))
+            return item
+        for key in ("seq", "sent", "due", "departed", "expires", "busy_until"):
+            setattr(item, key, reply[key])
+        return item
 
-    async def _store_stop(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> None:
+    async def _store_stop(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> Item:
         async with self.db.transaction() as session:
-            self.emergency_stop(session, link, user_id, msg)
+            return self._stop_here(session, link, user_id, msg)
 
     # --- delivery (called by the scheduler) -----------------------------------------------
 
@@ -799,7 +835,8 @@ class Hub:
             else:
                 answer.append(took)
 
-        self.bus.deliver(item.channel, item.payload, confirm)
+        # under its id: a delivery tried again reaches each receiver once
+        self.bus.deliver(item.channel, item.payload, confirm, item.message_id)
         if not answer:
             handed_on = True
             return None
@@ -1006,7 +1043,7 @@ class Hub:
         self._answering.add(task)
         task.add_done_callback(self._answered)
 
-    def _answered(self, task: asyncio.Task[None]) -> None:
+    def _answered(self, task: asyncio.Task[Any]) -> None:
         self._answering.discard(task)
         if not task.cancelled() and task.exception() is not None:
             log.error("%s failed", task.get_name(), exc_info=task.exception())

@@ -68,6 +68,7 @@ class Item:
     state: str = "scheduled"  # scheduled | waiting | sending | done
     charge: Any = None  # its share of its sender's quotas, until it settles
     expiry_armed: bool = False  # its expiry check is in the heap
+    frame_id: str | None = None  # the id of a frame sent off the line (an unstored stop)
 
     @property
     def durable(self) -> bool:
@@ -76,6 +77,8 @@ class Item:
     @property
     def message_id(self) -> str:
         """Globally unique; the rover executes an id at most once."""
+        if self.frame_id is not None:
+            return self.frame_id
         return message_id_of(self.run_id, self.direction, self.seq)
 
     def row(self, status: MessageStatus, note: str = "") -> dict[str, Any]:
@@ -168,6 +171,17 @@ class Scheduler:
             line.in_flight[item.seq] = item
             self._push(line, item)
         return line
+
+    def respec(self, run_id: int, direction: Direction, spec: LineSpec) -> bool:
+        """The line's delay, window, bandwidth or time-to-live changed (its mission was
+        edited mid-run): what is already on the line keeps its slot (due time, expiry), what
+        is sent from now on is planned under `spec`, and never due before a message sent
+        earlier (a shortened delay does not overtake). False: no such line, or no change."""
+        line = self.lines.get((run_id, direction))
+        if line is None or line.delay.spec == spec:
+            return False
+        line.delay = line.delay.with_spec(spec)
+        return True
 
     # --- sending --------------------------------------------------------------------------
 

@@ -184,7 +184,7 @@ async def emergency_stop(
         run.ended_at = utcnow()
     log.warning("emergency stop of run %s (rover %s) by user %s", run_id, run.rover_id, user.id)
     # stored in this request's transaction, released the moment it commits
-    item = hub.emergency_stop(session, link, user.id, estop_message(user, reason))
+    item = await hub.emergency_stop(session, link, user.id, estop_message(user, reason))
     await session.flush()
     return QueuedMessage(**_queued(item))
 

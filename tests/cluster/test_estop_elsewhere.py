@@ -1,6 +1,6 @@
 """A teacher's emergency stop sent through a process that does not own the run's lines (two
 servers on one PostgreSQL and one Redis): it reaches the rover at once, past the delay, and
-is stored as a bypass row of the run's uplink, as on the owner."""
+is stored as a bypass row of the run's uplink, as on the owner, and the reply names it."""
 
 from __future__ import annotations
 
@@ -65,6 +65,9 @@ async def test_a_stop_through_a_process_that_does_not_own_the_run_is_stored(
             assert len(rows) == 1 and rows[0]["status"] == "delivered"
             assert rows[0]["topic"] == "/marsyard/estop"
             assert rows[0]["message_id"] == got["id"]
+            # the reply through the other process names the message the owner stored
+            assert stop.json()["message_id"] == got["id"]
+            assert stop.json()["seq"] == rows[0]["seq"]
         finally:
             await rover.close()
     finally:
