@@ -11,6 +11,10 @@ Windows are given in seconds from the run's start, as in the mission contract:
 non-overlapping) or `{"period_s": P, "open_s": O, "offset_s": F}` (open in
 `[F + kP, F + kP + O)` for k = 0, 1, ...). A transmission that starts inside a window
 finishes even if it closes.
+
+A line's parameters may change mid-run (its mission edited: `DelayLine.with_spec`): messages
+already planned keep their slots, later ones are planned under the new spec, and none is due
+before one sent ahead of it (`last_due`), so a shortened delay never reorders the line.
 """
 
 from __future__ import annotations
@@ -189,7 +193,8 @@ class DelayLine:
         return slot
 
     def with_spec(self, spec: LineSpec) -> DelayLine:
-        """The same line under new windows or delay (already planned messages keep their slots)."""
+        """The same line under new parameters: already planned messages keep their slots (and
+        the line's order: nothing later is due before them)."""
         return replace(self, spec=spec)
 
     @classmethod
