@@ -78,6 +78,13 @@ FORWARD_WITHIN_S = 10.0
 ESTOP_FORWARD_S = 2.0
 # a rover's answer to a service call another process is waiting for
 CALL_ANSWERS = "call-answers"
+# events a rover sent down a run, by its id, kept where the run's lines are: a resend (its
+# acknowledgement was lost, perhaps through another process) is acknowledged, not stored twice
+SEEN_DOWN_EVENTS = 1000
+
+
+# an item on a line and the future of its commit (None: committed)
+_Stored = tuple[Item, asyncio.Future[None] | None]
 
 
 class ForwardFailed(AppError):
@@ -113,6 +120,8 @@ class Hub:
         self.calls: dict[str, PendingCall] = {}
         # ids of the events each rover sent lately, so a resent one is not stored twice
         self.rover_event_ids: dict[int, OrderedDict[str, None]] = {}
+        # ... and, where the run's lines are, each event stored, by run and sender's id
+        self._down_events: dict[int, OrderedDict[str, _Stored]] = {}
         self.yard_cameras = YardCameraRoutes(db, max_age_s=settings.changes_fallback_s)
         self.encoder = FrameEncoder()  # each frame in a viewer's form, once (cbor, cbor-raw)
         self.calls_per_run: Counter[int] = Counter()
@@ -278,6 +287,7 @@ class Hub:
             unsubscribe()
         for direction in (Direction.up, Direction.down):
             self.scheduler.drop_line(run_id, direction)
+        self._down_events.pop(run_id, None)
         self._ownership_changed()
 
     def owns(self, run_id: int) -> bool:
@@ -535,6 +545,11 @@ class Hub:
                     for row in await repository.queued_messages(session, run_id)
                     if row.direction is direction
                 ]
+                if direction is Direction.down:  # the events it stored, from the table
+                    recent = await repository.recent_events(session, run_id, SEEN_DOWN_EVENTS)
+                    for row in reversed(recent):
+                        assert row.client_id is not None
+                        self._remember_event(item_from_row(row, link), row.client_id, None)
                 last = await repository.last_seq(session, run_id, direction)
                 self.scheduler.add_line(
                     run_id, direction, link.spec(direction), link.started_at, last + 1, queued
@@ -629,6 +644,14 @@ class Hub:
         instead, and scheduled once it commits (a request never waits on the group writer
         while it holds SQLite's write lock).
         """
+        event_id = None
+        if direction is Direction.down and op == "publish" and priority.durable:
+            event_id = None if client_id is None else str(client_id)[:256]
+        if event_id is not None:
+            seen = self._down_events.get(link.run_id)
+            earlier = seen.get(event_id) if seen is not None else None
+            if earlier is not None:  # a resend: stored (or being stored), acknowledged again
+                return earlier
         line = self.scheduler.lines[(link.run_id, direction)]
         # the frame first: a message that cannot be built leaves the line as it was
         payload = build(message_id_of(link.run_id, direction, line.next_seq))
@@ -671,6 +694,9 @@ class Hub:
             future = self.scheduler.store(item)
             if charge is not None:
                 future.add_done_callback(lambda done: self._settle_if_failed(item, done))
+            if event_id is not None:
+                self._remember_event(item, event_id, future)
+                future.add_done_callback(lambda done: self._forget_if_failed(item, event_id, done))
             self.touch(link.run_id)
             return item, future
         self.scheduler.send_volatile(item)
@@ -849,6 +875,21 @@ class Hub:
         if item.channel.startswith("conn:"):
             return "the caller disconnected before the reply arrived"
         return False
+
+    def _remember_event(
+        self, item: Item, event_id: str, stored: asyncio.Future[None] | None
+    ) -> None:
+        seen = self._down_events.setdefault(item.run_id, OrderedDict())
+        seen[event_id] = (item, stored)
+        if len(seen) > SEEN_DOWN_EVENTS:
+            seen.popitem(last=False)
+
+    def _forget_if_failed(self, item: Item, event_id: str, done: asyncio.Future[None]) -> None:
+        """Not stored: a resend is stored then."""
+        if done.cancelled() or done.exception() is not None:
+            seen = self._down_events.get(item.run_id)
+            if seen is not None and event_id in seen and seen[event_id][0] is item:
+                del seen[event_id]
 
     def _settle_if_failed(self, item: Item, done: asyncio.Future[None]) -> None:
         if (done.cancelled() or done.exception() is not None) and item.charge is not None:

@@ -31,6 +31,23 @@ async def queued_messages(session: AsyncSession, run_id: int | None = None) -> l
     return list(rows)
 
 
+async def recent_events(session: AsyncSession, run_id: int, limit: int) -> list[LinkMessage]:
+    """The run's latest events sent down under a sender's id (a rover's events), newest
+    first: a resend of one of them is not stored again."""
+    rows = await session.scalars(
+        select(LinkMessage)
+        .where(
+            LinkMessage.run_id == run_id,
+            LinkMessage.direction == Direction.down,
+            LinkMessage.op == "publish",
+            LinkMessage.client_id.is_not(None),
+        )
+        .order_by(LinkMessage.seq.desc())
+        .limit(limit)
+    )
+    return list(rows)
+
+
 async def last_seq(session: AsyncSession, run_id: int, direction: Direction) -> int:
     value = await session.scalar(
         select(func.max(LinkMessage.seq)).where(
