@@ -124,6 +124,11 @@ class Serve:
                 raise SystemExit("marsyard serve did not come up in 300 s")
             time.sleep(0.2)
 
+    def cpu_s(self) -> float:
+        """CPU seconds (user and system) the process has used so far."""
+        times = psutil.Process(self.proc.pid).cpu_times()
+        return float(times.user + times.system)
+
     def rss_mb(self) -> float:
         return float(psutil.Process(self.proc.pid).memory_info().rss) / 1e6
 
@@ -177,9 +182,12 @@ async def connect_idle(url: str) -> websockets.ClientConnection:
 # --- measurements -------------------------------------------------------------------------
 
 
-async def relay(rover_url: str, viewer_url: str, token: str, seconds: float, rate: float) -> float:
+async def relay(
+    rover_url: str, viewer_url: str, token: str, seconds: float, rate: float
+) -> tuple[float, int]:
     """Frames a second the viewer receives while the rover publishes /odom at `rate`/s
-    (flat out, the server spends itself reading the rover and thins the viewer's stream)."""
+    (flat out, the server spends itself reading the rover and thins the viewer's stream),
+    and how many it received."""
     rover = await connect(rover_url, additional_headers={"Authorization": f"Bearer {token}"})
     viewer = await connect(viewer_url)
     await viewer.send('{"op": "subscribe", "topic": "/odom"}')
@@ -208,7 +216,7 @@ async def relay(rover_url: str, viewer_url: str, token: str, seconds: float, rat
                 await asyncio.sleep(ahead)
             await rover.send(odom)
         await asyncio.sleep(1.0)  # what is still on the line and the bus arrives
-        return received / (time.perf_counter() - started - 1.0)
+        return received / (time.perf_counter() - started - 1.0), received
     finally:
         counting.cancel()
         await rover.close()
@@ -353,14 +361,19 @@ async def main(args: argparse.Namespace) -> dict[str, Any]:
                 "neither_owns": (others[0], others[1]),
             }
             for name, (rover_at, viewer_at) in pairs.items():
-                rate = await relay(
+                # the servers' CPU per frame received: what the path costs, whatever share
+                # of the machine the servers got (a loaded machine lowers the rate, not this)
+                cpu_before = sum(p.cpu_s() for p in processes)
+                rate, received = await relay(
                     rover_at.ws("/ws/rover"),
                     viewer_at.ws(viewer_path),
                     token,
                     args.seconds,
                     args.rate,
                 )
+                cpu = sum(p.cpu_s() for p in processes) - cpu_before
                 figures[f"relay_{name}_per_s"] = round(rate)
+                figures[f"relay_{name}_cpu_us_per_frame"] = round(cpu / max(received, 1) * 1e6)
             held, got, grown = await idle_viewers(
                 processes, viewer_path, own.ws("/ws/rover"), token, args.viewers, args.ramp
             )
@@ -388,11 +401,13 @@ async def main(args: argparse.Namespace) -> dict[str, Any]:
 def report(figures: dict[str, Any], viewers: int) -> None:
     one = figures["relay_one_process_per_s"]
     print(f"relay rover -> viewer, the rover at {figures['relay_offered_per_s']}/s (frames/s):")
-    print(f"  both on the owning process       {one:>8}")
+    cpu = figures["relay_one_process_cpu_us_per_frame"]
+    print(f"  both on the owning process       {one:>8}  servers' CPU {cpu} us/frame")
     for name, label in (("two_processes", "across two processes"), ("neither_owns", "neither")):
         rate = figures[f"relay_{name}_per_s"]
         share = rate / one if one else float("nan")
-        print(f"  {label:<32} {rate:>8}  ({share:.2f} of one process)")
+        cpu = figures[f"relay_{name}_cpu_us_per_frame"]
+        print(f"  {label:<32} {rate:>8}  ({share:.2f} of one process)  servers' CPU {cpu} us/frame")
     limit = figures["fd_limit"]
     print(f"open files limit (RLIMIT_NOFILE, soft): {limit['before']} -> {limit['after']}")
     print(
