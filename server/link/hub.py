@@ -78,6 +78,13 @@ FORWARD_WITHIN_S = 10.0
 ESTOP_FORWARD_S = 2.0
 # a rover's answer to a service call another process is waiting for
 CALL_ANSWERS = "call-answers"
+# events a rover sent down a run, by its id, kept where the run's lines are: a resend (its
+# acknowledgement was lost, perhaps through another process) is acknowledged, not stored twice
+SEEN_DOWN_EVENTS = 1000
+
+
+# an item on a line and the future of its commit (None: committed)
+_Stored = tuple[Item, asyncio.Future[None] | None]
 
 
 class ForwardFailed(AppError):
@@ -113,6 +120,8 @@ class Hub:
         self.calls: dict[str, PendingCall] = {}
         # ids of the events each rover sent lately, so a resent one is not stored twice
         self.rover_event_ids: dict[int, OrderedDict[str, None]] = {}
+        # ... and, where the run's lines are, each event stored, by run and sender's id
+        self._down_events: dict[int, OrderedDict[str, _Stored]] = {}
         self.yard_cameras = YardCameraRoutes(db, max_age_s=settings.changes_fallback_s)
         self.encoder = FrameEncoder()  # each frame in a viewer's form, once (cbor, cbor-raw)
         self.calls_per_run: Counter[int] = Counter()
@@ -134,7 +143,7 @@ class Hub:
         self._owned_subscriptions: dict[int, Callable[[], None]] = {}
         self._own_replies: Callable[[], None] | None = None
         self._call_answers: Callable[[], None] | None = None
-        self._answering: set[asyncio.Task[None]] = set()  # short tasks, each logged if it fails
+        self._answering: set[asyncio.Task[Any]] = set()  # short tasks, each logged if it fails
         self._rechecking: set[int] = set()  # rovers whose run is being read again
         self._reading: dict[int, asyncio.Future[RunLink]] = {}  # runs being read, shared
         # told when this process starts or stops owning runs' lines (the team-sim host runs
@@ -278,6 +287,7 @@ class Hub:
             unsubscribe()
         for direction in (Direction.up, Direction.down):
             self.scheduler.drop_line(run_id, direction)
+        self._down_events.pop(run_id, None)
         self._ownership_changed()
 
     def owns(self, run_id: int) -> bool:
@@ -414,11 +424,13 @@ class Hub:
             return
         if "estop" in request:  # a teacher's stop through another process: stored here
 
-            def report(task: asyncio.Task[None]) -> None:
+            def report(task: asyncio.Task[Item]) -> None:
                 if task.cancelled() or task.exception() is not None:
                     answer(error="not stored: the server could not commit it")
-                else:
-                    answer(stored=True)
+                    return
+                item = task.result()
+                keys = ("seq", "sent", "due", "departed", "expires", "busy_until")
+                answer(stored=True, **{key: getattr(item, key) for key in keys})
 
             user_id = int(request["user_id"])
             task = asyncio.get_running_loop().create_task(
@@ -524,6 +536,7 @@ class Hub:
                 if ended and state.link.status is RunStatus.active:
                     self.end_run(run_id)
                 state.link, state.loaded_at = link, now
+            self._respec(link)
             for direction in (Direction.up, Direction.down):
                 if self.scheduler.has_line(run_id, direction) or not self.leases.owns(run_id):
                     continue
@@ -532,6 +545,11 @@ class Hub:
                     for row in await repository.queued_messages(session, run_id)
                     if row.direction is direction
                 ]
+                if direction is Direction.down:  # the events it stored, from the table
+                    recent = await repository.recent_events(session, run_id, SEEN_DOWN_EVENTS)
+                    for row in reversed(recent):
+                        assert row.client_id is not None
+                        self._remember_event(item_from_row(row, link), row.client_id, None)
                 last = await repository.last_seq(session, run_id, direction)
                 self.scheduler.add_line(
                     run_id, direction, link.spec(direction), link.started_at, last + 1, queued
@@ -552,7 +570,20 @@ class Hub:
         if link.status is not RunStatus.active and state.link.status is RunStatus.active:
             self.end_run(run.id)
         state.link, state.loaded_at = link, time.monotonic()
+        self._respec(link)
         return link
+
+    def _respec(self, link: RunLink) -> None:
+        """The run's mission may have been edited (its delays, windows, bandwidths, TTL): the
+        lines held here take the new parameters for what is sent from now on (what is in
+        flight keeps its due time, see `Scheduler.respec`), and LinkState says so."""
+        changed = [
+            self.scheduler.respec(link.run_id, direction, link.spec(direction))
+            for direction in (Direction.up, Direction.down)
+        ]
+        if any(changed):
+            log.info("run %s: its lines' parameters changed", link.run_id)
+            self.touch(link.run_id)
 
     def end_run(self, run_id: int) -> None:
         """The run ended: what is still on its uplink expires now (each sender is told), and
@@ -613,6 +644,14 @@ class Hub:
         instead, and scheduled once it commits (a request never waits on the group writer
         while it holds SQLite's write lock).
         """
+        event_id = None
+        if direction is Direction.down and op == "publish" and priority.durable:
+            event_id = None if client_id is None else str(client_id)[:256]
+        if event_id is not None:
+            seen = self._down_events.get(link.run_id)
+            earlier = seen.get(event_id) if seen is not None else None
+            if earlier is not None:  # a resend: stored (or being stored), acknowledged again
+                return earlier
         line = self.scheduler.lines[(link.run_id, direction)]
         # the frame first: a message that cannot be built leaves the line as it was
         payload = build(message_id_of(link.run_id, direction, line.next_seq))
@@ -655,6 +694,9 @@ class Hub:
             future = self.scheduler.store(item)
             if charge is not None:
                 future.add_done_callback(lambda done: self._settle_if_failed(item, done))
+            if event_id is not None:
+                self._remember_event(item, event_id, future)
+                future.add_done_callback(lambda done: self._forget_if_failed(item, event_id, done))
             self.touch(link.run_id)
             return item, future
         self.scheduler.send_volatile(item)
@@ -695,30 +737,32 @@ class Hub:
 
         event.listen(session.sync_session, "after_commit", committed, once=True)
 
-    def emergency_stop(
+    async def emergency_stop(
         self, session: AsyncSession, link: RunLink, user_id: int, msg: dict[str, Any]
     ) -> Item:
-        """The teacher's stop: no delay, no window; stored (bypass) and released at once."""
-        now = time.time()
-        line = self.scheduler.lines.get((link.run_id, Direction.up))
-        if line is None:  # another process owns the lines: it stores the stop and sends it
-            item = self._placeholder(
-                link,
-                Direction.up,
-                {
-                    "topic": ESTOP_TOPIC,
-                    "op": "publish",
-                    "priority": Priority.command,
-                    "channel": f"rover:{link.rover_id}:estop",
-                },
-            )
+        """The teacher's stop: no delay, no window; stored (bypass) and released at once.
+
+        Through a process that does not own the run's lines, the owner stores it and the
+        item returned is the owner's (its real message id), waited for at most
+        `ESTOP_FORWARD_S`; past that the stop goes to the rover unstored, under an id of its
+        own (see `_stop_elsewhere`)."""
+        if self.scheduler.lines.get((link.run_id, Direction.up)) is None:
+            # another process owns the lines: it stores the stop and sends it. In a task of
+            # its own, so that the stop goes on even if the request is cancelled
             task = asyncio.get_running_loop().create_task(
-                self._stop_elsewhere(link, user_id, msg, item.channel),
+                self._stop_elsewhere(link, user_id, msg),
                 name="an emergency stop sent to the run's owner",
             )
             self._answering.add(task)
             task.add_done_callback(self._answered)
-            return item
+            return await asyncio.shield(task)
+        return self._stop_here(session, link, user_id, msg)
+
+    def _stop_here(
+        self, session: AsyncSession, link: RunLink, user_id: int, msg: dict[str, Any]
+    ) -> Item:
+        line = self.scheduler.lines[(link.run_id, Direction.up)]
+        now = time.time()
         seq = line.next_seq
         line.next_seq += 1
         item = Item(
@@ -748,23 +792,41 @@ class Hub:
         self.store_in(session, item)
         return item
 
-    async def _stop_elsewhere(
-        self, link: RunLink, user_id: int, msg: dict[str, Any], channel: str
-    ) -> None:
+    async def _stop_elsewhere(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> Item:
         """The owner of the run's lines stores the stop (a bypass row, as its own would be)
-        and releases it at once. With no owner answering within `ESTOP_FORWARD_S`, the stop
-        goes straight to the rover, wherever it is, unstored (logged): a stop never waits."""
+        and releases it at once; the item is the owner's. With no owner answering within
+        `ESTOP_FORWARD_S`, the stop goes straight to the rover, wherever it is, unstored
+        (logged), under an id of its own: a stop never waits."""
+        item = self._placeholder(
+            link,
+            Direction.up,
+            {
+                "topic": ESTOP_TOPIC,
+                "op": "publish",
+                "priority": Priority.command,
+                "channel": f"rover:{link.rover_id}:estop",
+            },
+        )
+        item.bypass, item.user_id = True, user_id
         request = {"run_id": link.run_id, "estop": msg, "user_id": user_id}
         try:
-            await self._forward(link.run_id, request, time.monotonic() + ESTOP_FORWARD_S)
-        except ForwardFailed as failed:
+            # the owner's "took it" may itself be slow to come: bounded as a whole
+            reply = await asyncio.wait_for(
+                self._forward(link.run_id, request, time.monotonic() + ESTOP_FORWARD_S),
+                ESTOP_FORWARD_S + 1.0,
+            )
+        except (ForwardFailed, TimeoutError) as failed:
             log.warning("run %s: emergency stop sent unstored (%s)", link.run_id, failed)
-            frame_id = f"r{link.run_id}estop{int(time.time() * 1000)}"
-            self.bus.publish(channel, encode_publish(ESTOP_TOPIC, msg, frame_id))
+            item.frame_id = f"r{link.run_id}estop{int(time.time() * 1000)}"
+            self.bus.publish(item.channel, encode_publish(ESTOP_TOPIC, msg, item.frame_id))
+            return item
+        for key in ("seq", "sent", "due", "departed", "expires", "busy_until"):
+            setattr(item, key, reply[key])
+        return item
 
-    async def _store_stop(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> None:
+    async def _store_stop(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> Item:
         async with self.db.transaction() as session:
-            self.emergency_stop(session, link, user_id, msg)
+            return self._stop_here(session, link, user_id, msg)
 
     # --- delivery (called by the scheduler) -----------------------------------------------
 
@@ -799,7 +861,8 @@ class Hub:
             else:
                 answer.append(took)
 
-        self.bus.deliver(item.channel, item.payload, confirm)
+        # under its id: a delivery tried again reaches each receiver once
+        self.bus.deliver(item.channel, item.payload, confirm, item.message_id)
         if not answer:
             handed_on = True
             return None
@@ -812,6 +875,21 @@ class Hub:
         if item.channel.startswith("conn:"):
             return "the caller disconnected before the reply arrived"
         return False
+
+    def _remember_event(
+        self, item: Item, event_id: str, stored: asyncio.Future[None] | None
+    ) -> None:
+        seen = self._down_events.setdefault(item.run_id, OrderedDict())
+        seen[event_id] = (item, stored)
+        if len(seen) > SEEN_DOWN_EVENTS:
+            seen.popitem(last=False)
+
+    def _forget_if_failed(self, item: Item, event_id: str, done: asyncio.Future[None]) -> None:
+        """Not stored: a resend is stored then."""
+        if done.cancelled() or done.exception() is not None:
+            seen = self._down_events.get(item.run_id)
+            if seen is not None and event_id in seen and seen[event_id][0] is item:
+                del seen[event_id]
 
     def _settle_if_failed(self, item: Item, done: asyncio.Future[None]) -> None:
         if (done.cancelled() or done.exception() is not None) and item.charge is not None:
@@ -1006,7 +1084,7 @@ class Hub:
         self._answering.add(task)
         task.add_done_callback(self._answered)
 
-    def _answered(self, task: asyncio.Task[None]) -> None:
+    def _answered(self, task: asyncio.Task[Any]) -> None:
         self._answering.discard(task)
         if not task.cancelled() and task.exception() is not None:
             log.error("%s failed", task.get_name(), exc_info=task.exception())
