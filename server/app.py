@@ -6,9 +6,10 @@ import gc
 from collections.abc import AsyncIterator
 from contextlib import AsyncExitStack, asynccontextmanager
 
-from fastapi import FastAPI, Request
+from fastapi import APIRouter, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi.routing import APIRoute
 
 from server.accounts.revoking import watch_credentials
 from server.accounts.router import router as accounts_router
@@ -125,8 +126,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
     app.add_middleware(SecurityHeadersMiddleware)
-    for router in API_ROUTERS:
-        app.include_router(router, responses=ERROR_RESPONSES)
+    _add_routes(app, API_ROUTERS)
 
     @app.get("/healthz", include_in_schema=False)
     async def healthz() -> dict[str, str]:
@@ -136,6 +136,52 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     mount_web(app)  # last, so that every API and websocket route above wins over the files
     return app
+
+
+def _add_routes(app: FastAPI, routers: list[APIRouter]) -> None:
+    """Every route of `routers` in the app's own table, in order, with the error responses
+    in its OpenAPI entry. (Not `include_router`: FastAPI keeps an included router as one
+    entry that matches a request by trying its routes, then tries them again to handle it;
+    one flat table tries each route once.)"""
+    for router in routers:
+        for route in router.routes:
+            if isinstance(route, APIRoute):
+                app.router.routes.append(_with_error_responses(route))
+            else:  # the link's websockets
+                app.router.routes.append(route)
+
+
+def _with_error_responses(route: APIRoute) -> APIRoute:
+    """A copy of `route` whose OpenAPI entry lists `ERROR_RESPONSES` (the route's own win)."""
+    return APIRoute(
+        route.path,
+        route.endpoint,
+        response_model=route.response_model,
+        status_code=route.status_code,
+        tags=route.tags,
+        dependencies=route.dependencies,
+        summary=route.summary,
+        description=route.description,
+        response_description=route.response_description,
+        responses={**ERROR_RESPONSES, **route.responses},
+        deprecated=route.deprecated,
+        name=route.name,
+        methods=route.methods,
+        operation_id=route.operation_id,
+        response_model_include=route.response_model_include,
+        response_model_exclude=route.response_model_exclude,
+        response_model_by_alias=route.response_model_by_alias,
+        response_model_exclude_unset=route.response_model_exclude_unset,
+        response_model_exclude_defaults=route.response_model_exclude_defaults,
+        response_model_exclude_none=route.response_model_exclude_none,
+        include_in_schema=route.include_in_schema,
+        response_class=route.response_class,
+        dependency_overrides_provider=route.dependency_overrides_provider,
+        callbacks=route.callbacks,
+        openapi_extra=route.openapi_extra,
+        generate_unique_id_function=route.generate_unique_id_function,
+        strict_content_type=route.strict_content_type,
+    )
 
 
 def _install_validation_handler(app: FastAPI) -> None:
