@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import datetime as dt
+from functools import cache
+from typing import Any
 
-from sqlalchemy import bindparam, delete, func, select
+from sqlalchemy import Integer, Row, Select, bindparam, delete, func, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, School, User
-from server.core.pagination import fetch_page
+from server.core.pagination import count_of, fetch_page, paged, read_page
 
 
 async def get_user(session: AsyncSession, user_id: int) -> User | None:
@@ -19,15 +21,37 @@ async def get_user_by_username(session: AsyncSession, username: str) -> User | N
     return await session.scalar(select(User).where(User.username == username))
 
 
+# what a list of users shows (never the password's hash)
+USER_LIST_COLUMNS = (
+    User.id,
+    User.username,
+    User.display_name,
+    User.role,
+    User.school_id,
+    User.is_active,
+    User.may_own_rovers,
+    User.created_at,
+)
+
+
+# the statements of `list_users`, built once for each filter and bound at each call
+@cache
+def _users(by_school: bool, by_id: bool) -> tuple[Select[*tuple[Any, ...]], Select[int]]:
+    query = select(*USER_LIST_COLUMNS)
+    if by_school:
+        query = query.where(User.school_id == bindparam("school_id", type_=Integer))
+    if by_id:
+        query = query.where(User.id == bindparam("only_id", type_=Integer))
+    return paged(query.order_by(User.id)), count_of(query)
+
+
 async def list_users(
     session: AsyncSession, *, school_id: int | None, only_id: int | None, offset: int, limit: int
-) -> tuple[list[User], int]:
-    query = select(User)
-    if school_id is not None:
-        query = query.where(User.school_id == school_id)
-    if only_id is not None:
-        query = query.where(User.id == only_id)
-    return await fetch_page(session, query.order_by(User.id), offset=offset, limit=limit)
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """A page of users as rows of `USER_LIST_COLUMNS`: of `school_id`, or only `only_id`."""
+    page, count = _users(school_id is not None, only_id is not None)
+    params = {"school_id": school_id, "only_id": only_id}
+    return await read_page(session, page, count, params, offset=offset, limit=limit)
 
 
 async def get_school(session: AsyncSession, school_id: int) -> School | None:

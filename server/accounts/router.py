@@ -6,6 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Request, Response, status
 from fastapi.security import OAuth2PasswordRequestForm
+from pydantic import TypeAdapter
 
 from server.accounts import bulk, service
 from server.accounts.models import Role
@@ -25,7 +26,7 @@ from server.accounts.schemas import (
     UserWithPassword,
 )
 from server.core.metrics import Metrics
-from server.core.pagination import PageDep
+from server.core.pagination import PageDep, page_response
 from server.core.params import EntityId
 from server.deps import (
     SESSION_COOKIE,
@@ -39,6 +40,7 @@ from server.deps import (
 from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api", tags=["accounts"])
+_USER_LIST = TypeAdapter(UserList)
 
 
 async def _metrics(request: Request) -> Metrics:
@@ -155,10 +157,9 @@ async def create_users_in_bulk(
 
 
 @router.get("/users", response_model=UserList)
-async def list_users(session: SessionDep, user: CurrentUser, page: PageDep) -> UserList:
+async def list_users(session: SessionDep, user: CurrentUser, page: PageDep) -> Response:
     rows, total = await service.list_visible_users(session, user, page.offset, page.limit)
-    items = [UserPublic.model_validate(row) for row in rows]
-    return UserList(items=items, total=total, offset=page.offset, limit=page.limit)
+    return page_response(_USER_LIST, rows, total, page)
 
 
 @router.get("/users/{user_id}", response_model=UserPublic)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import datetime as dt
+from typing import Any
 
+from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -274,7 +276,8 @@ async def get_visible_user(session: AsyncSession, actor: User, user_id: int) -> 
 
 async def list_visible_users(
     session: AsyncSession, actor: User, offset: int, limit: int
-) -> tuple[list[User], int]:
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """A page of the users `actor` sees, as rows (`repository.USER_LIST_COLUMNS`)."""
     if actor.role is Role.admin:
         return await repository.list_users(
             session, school_id=None, only_id=None, offset=offset, limit=limit

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Collection
+from functools import cache
+from typing import Any
 
-from sqlalchemy import ColumnElement, Select, or_, select
+from sqlalchemy import ColumnElement, Integer, Row, Select, bindparam, or_, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import School, User
 from server.classes.models import ClassMember, SchoolClass
-from server.core.pagination import fetch_page
+from server.core.pagination import count_of, fetch_page, paged, read_page
 
 
 async def get_class(session: AsyncSession, class_id: int) -> SchoolClass | None:
@@ -34,6 +36,18 @@ def member_class_ids(user_id: int | ColumnElement[int]) -> Select[int]:
     return select(ClassMember.class_id).where(ClassMember.user_id == user_id)
 
 
+# the statements of `list_classes`, built once for each filter and bound at each call
+@cache
+def _classes(by_school: bool, by_member: bool) -> tuple[Select[*tuple[Any, ...]], Select[int]]:
+    query = select(*SchoolClass.__table__.columns)
+    if by_school:
+        query = query.where(SchoolClass.school_id == bindparam("school_id", type_=Integer))
+    if by_member:
+        member = bindparam("member_id", type_=Integer)
+        query = query.where(SchoolClass.id.in_(member_class_ids(member)))
+    return paged(query.order_by(SchoolClass.id)), count_of(query)
+
+
 async def list_classes(
     session: AsyncSession,
     *,
@@ -41,13 +55,12 @@ async def list_classes(
     member_id: int | None,
     offset: int,
     limit: int,
-) -> tuple[list[SchoolClass], int]:
-    query = select(SchoolClass)
-    if school_id is not None:
-        query = query.where(SchoolClass.school_id == school_id)
-    if member_id is not None:
-        query = query.where(SchoolClass.id.in_(member_class_ids(member_id)))
-    return await fetch_page(session, query.order_by(SchoolClass.id), offset=offset, limit=limit)
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """A page of classes as rows (the columns of `classes`), those of `school_id` and those
+    `member_id` is a member of, if given."""
+    page, count = _classes(school_id is not None, member_id is not None)
+    params = {"school_id": school_id, "member_id": member_id}
+    return await read_page(session, page, count, params, offset=offset, limit=limit)
 
 
 async def get_membership(session: AsyncSession, class_id: int, user_id: int) -> ClassMember | None:
@@ -58,18 +71,34 @@ async def is_member(session: AsyncSession, class_id: int, user_id: int) -> bool:
     return await get_membership(session, class_id, user_id) is not None
 
 
+def _members_query() -> Select[*tuple[Any, ...]]:
+    return (
+        select(
+            ClassMember.user_id,
+            User.username,
+            User.display_name,
+            User.role,
+            ClassMember.added_at,
+        )
+        .join(User, User.id == ClassMember.user_id)
+        .where(ClassMember.class_id == bindparam("class_id", type_=Integer))
+    )
+
+
+# built once, bound at each call
+_MEMBERS_PAGE = paged(_members_query().order_by(User.id))
+_MEMBERS_COUNT = count_of(_members_query())
+
+
 async def list_members(
     session: AsyncSession, class_id: int, *, offset: int, limit: int
-) -> tuple[list[tuple[ClassMember, User]], int]:
-    query = (
-        select(ClassMember, User)
-        .join(User, User.id == ClassMember.user_id)
-        .where(ClassMember.class_id == class_id)
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """A page of the class's members as rows of (user_id, username, display_name, role,
+    added_at)."""
+    params = {"class_id": class_id}
+    return await read_page(
+        session, _MEMBERS_PAGE, _MEMBERS_COUNT, params, offset=offset, limit=limit
     )
-    rows, total = await fetch_page(
-        session, query.order_by(User.id), offset=offset, limit=limit, scalars=False
-    )
-    return [(member, user) for member, user in rows], total
 
 
 async def list_observable_classes(

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, status
+from fastapi import APIRouter, Query, Response, status
+from pydantic import TypeAdapter
 
 from server.accounts.models import User
 from server.classes import repository, service
@@ -20,10 +21,12 @@ from server.classes.schemas import (
     ObservableClass,
     ObservableClassList,
 )
-from server.core.pagination import PageDep
+from server.core.pagination import PageDep, page_response
 from server.deps import CurrentTeacher, CurrentUser, SessionDep
 
 router = APIRouter(prefix="/api/classes", tags=["classes"])
+_CLASS_LIST = TypeAdapter(ClassList)
+_MEMBER_LIST = TypeAdapter(MemberList)
 
 
 def _member(member: ClassMember, user: User) -> MemberPublic:
@@ -43,11 +46,10 @@ async def create_class(body: ClassCreate, session: SessionDep, user: CurrentTeac
 
 
 @router.get("", response_model=ClassList)
-async def list_classes(session: SessionDep, user: CurrentUser, page: PageDep) -> ClassList:
+async def list_classes(session: SessionDep, user: CurrentUser, page: PageDep) -> Response:
     """Teachers: their school's classes; students and observers: the classes they are in."""
     rows, total = await service.list_visible_classes(session, user, page.offset, page.limit)
-    items = [ClassPublic.model_validate(row) for row in rows]
-    return ClassList(items=items, total=total, offset=page.offset, limit=page.limit)
+    return page_response(_CLASS_LIST, rows, total, page)
 
 
 @router.get("/observable", response_model=ObservableClassList)
@@ -92,10 +94,9 @@ async def add_member(
 @router.get("/{class_id}/members", response_model=MemberList)
 async def list_members(
     class_id: IdPath, session: SessionDep, user: CurrentUser, page: PageDep
-) -> MemberList:
+) -> Response:
     rows, total = await service.list_members(session, user, class_id, page.offset, page.limit)
-    items = [_member(member, member_user) for member, member_user in rows]
-    return MemberList(items=items, total=total, offset=page.offset, limit=page.limit)
+    return page_response(_MEMBER_LIST, rows, total, page)
 
 
 @router.delete("/{class_id}/members/{user_id}", status_code=status.HTTP_204_NO_CONTENT)

@@ -6,6 +6,9 @@ the classes they are members of. Members are users of the class's school.
 
 from __future__ import annotations
 
+from typing import Any
+
+from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -63,7 +66,8 @@ async def get_managed_class(session: AsyncSession, actor: User, class_id: int) -
 
 async def list_visible_classes(
     session: AsyncSession, actor: User, offset: int, limit: int
-) -> tuple[list[SchoolClass], int]:
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """A page of the classes `actor` sees, as rows with the columns of `classes`."""
     if actor.role is Role.admin:
         return await repository.list_classes(
             session, school_id=None, member_id=None, offset=offset, limit=limit
@@ -116,6 +120,6 @@ async def remove_member(session: AsyncSession, actor: User, class_id: int, user_
 
 async def list_members(
     session: AsyncSession, actor: User, class_id: int, offset: int, limit: int
-) -> tuple[list[tuple[ClassMember, User]], int]:
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
     await get_visible_class(session, actor, class_id)
     return await repository.list_members(session, class_id, offset=offset, limit=limit)

@@ -12,7 +12,7 @@ from contextlib import asynccontextmanager
 from typing import Any, Literal
 
 import orjson
-from sqlalchemy import DateTime, MetaData, event, make_url
+from sqlalchemy import DateTime, Executable, MetaData, Row, event, make_url
 from sqlalchemy.engine import Dialect
 from sqlalchemy.ext.asyncio import (
     AsyncEngine,
@@ -20,7 +20,7 @@ from sqlalchemy.ext.asyncio import (
     async_sessionmaker,
     create_async_engine,
 )
-from sqlalchemy.orm import DeclarativeBase
+from sqlalchemy.orm import DeclarativeBase, Session
 from sqlalchemy.types import TypeDecorator
 
 from server.core import sqlite_driver as sqlite_driver_module
@@ -71,6 +71,22 @@ class UTCDateTime(TypeDecorator[dt.datetime]):
 
 def utcnow() -> dt.datetime:
     return dt.datetime.now(dt.UTC)
+
+
+async def read_rows(
+    session: AsyncSession, statement: Executable, params: dict[str, Any] | None = None
+) -> list[Row[*tuple[Any, ...]]]:
+    """The rows of a read-only Core `statement` (best built once, with bind parameters), run
+    on `session`'s connection below the ORM: in its transaction, so it sees what the unit of
+    work wrote, without the ORM's per-statement work or objects (several times dearer than a
+    small query itself)."""
+    return await session.run_sync(_read_rows, statement, params or {})
+
+
+def _read_rows(
+    session: Session, statement: Executable, params: dict[str, Any]
+) -> list[Row[*tuple[Any, ...]]]:
+    return list(session.connection().execute(statement, params).all())
 
 
 SQLITE_BUSY_TIMEOUT_MS = 5000

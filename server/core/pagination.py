@@ -5,10 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated, Any, Generic, TypeVar
 
-from fastapi import Depends, Query
-from pydantic import BaseModel
-from sqlalchemy import Select, func, select
+from fastapi import Depends, Query, Response
+from pydantic import BaseModel, TypeAdapter
+from sqlalchemy import Integer, Row, Select, bindparam, func, select
 from sqlalchemy.ext.asyncio import AsyncSession
+from sqlalchemy.orm import Session
 
 T = TypeVar("T")
 
@@ -72,3 +73,63 @@ async def fetch_page(
         counted = select(func.count()).select_from(query.order_by(None).subquery())
         total = int(await session.scalar(counted) or 0)
     return rows, total
+
+
+# the bind parameters of a page's statement built once (`paged`): bound at each call
+OFFSET = bindparam("offset", type_=Integer)
+LIMIT = bindparam("limit", type_=Integer)
+
+
+def paged(query: Select[*tuple[Any, ...]]) -> Select[*tuple[Any, ...]]:
+    """`query` (ordered) cut to the page `read_page` binds: for statements built once."""
+    return query.offset(OFFSET).limit(LIMIT)
+
+
+def count_of(query: Select[*tuple[Any, ...]]) -> Select[int]:
+    """How many rows `query` has (its order dropped): `read_page`'s count, built once too."""
+    return select(func.count()).select_from(query.order_by(None).subquery())
+
+
+async def read_page(
+    session: AsyncSession,
+    page: Select[*tuple[Any, ...]],
+    count: Select[int],
+    params: dict[str, Any],
+    *,
+    offset: int,
+    limit: int,
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """A page of plain rows (no ORM objects) of the statement `page` (built once with
+    `paged`, the rest of its parameters in `params`) and the list's length, `count` run only
+    for a full page (as `fetch_page`). Run on the session's connection below the ORM, both
+    statements in one call into it: a statement built once skips building and hashing it,
+    and rows skip the ORM's objects, which cost more than the query on a short list."""
+    return await session.run_sync(_read_page, page, count, params, offset, limit)
+
+
+def _read_page(
+    session: Session,
+    page: Select[*tuple[Any, ...]],
+    count: Select[int],
+    params: dict[str, Any],
+    offset: int,
+    limit: int,
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    connection = session.connection()
+    rows = connection.execute(page, {**params, "offset": offset, "limit": limit}).all()
+    total = implied_total(offset, limit, len(rows))
+    if total is None:
+        total = int(connection.execute(count, params).scalar() or 0)
+    return list(rows), total
+
+
+def page_response(
+    adapter: TypeAdapter[Any], items: list[Any], total: int, page: PageParams
+) -> Response:
+    """The JSON of a page whose `items` are rows (or objects) with the fields of the page's
+    item schema: one validation of the whole page against `adapter` (a `Page[...]`, which the
+    route names as its `response_model`), one serialization, instead of a model built per
+    item and the page validated again by FastAPI."""
+    listed = {"items": items, "total": total, "offset": page.offset, "limit": page.limit}
+    body = adapter.dump_json(adapter.validate_python(listed, from_attributes=True))
+    return Response(body, media_type="application/json")

@@ -2,11 +2,25 @@
 
 from __future__ import annotations
 
-from sqlalchemy import select
+from functools import cache
+from typing import Any
+
+from sqlalchemy import Integer, Row, Select, bindparam, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from server.core.pagination import fetch_page
+from server.core.pagination import count_of, paged, read_page
 from server.rovers.models import Rover
+
+# what a list of rovers shows (never the token's hash)
+ROVER_LIST_COLUMNS = (
+    Rover.id,
+    Rover.name,
+    Rover.yard_id,
+    Rover.school_id,
+    Rover.owner_id,
+    Rover.created_at,
+    Rover.last_seen_at,
+)
 
 
 async def get_rover(session: AsyncSession, rover_id: int) -> Rover | None:
@@ -31,6 +45,17 @@ async def get_rover_by_name(session: AsyncSession, school_id: int, name: str) ->
     )
 
 
+# the statements of `list_rovers`, built once for each filter and bound at each call
+@cache
+def _rovers(by_school: bool, by_owner: bool) -> tuple[Select[*tuple[Any, ...]], Select[int]]:
+    query = select(*ROVER_LIST_COLUMNS)
+    if by_school:
+        query = query.where(Rover.school_id == bindparam("school_id", type_=Integer))
+    if by_owner:
+        query = query.where(Rover.owner_id == bindparam("owner_id", type_=Integer))
+    return paged(query.order_by(Rover.id)), count_of(query)
+
+
 async def list_rovers(
     session: AsyncSession,
     *,
@@ -38,10 +63,8 @@ async def list_rovers(
     owner_id: int | None,
     offset: int,
     limit: int,
-) -> tuple[list[Rover], int]:
-    query = select(Rover)
-    if school_id is not None:
-        query = query.where(Rover.school_id == school_id)
-    if owner_id is not None:
-        query = query.where(Rover.owner_id == owner_id)
-    return await fetch_page(session, query.order_by(Rover.id), offset=offset, limit=limit)
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """A page of rovers as rows of `ROVER_LIST_COLUMNS`: of `school_id`, of `owner_id`."""
+    page, count = _rovers(school_id is not None, owner_id is not None)
+    params = {"school_id": school_id, "owner_id": owner_id}
+    return await read_page(session, page, count, params, offset=offset, limit=limit)

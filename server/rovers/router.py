@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Request, status
+from fastapi import APIRouter, Request, Response, status
+from pydantic import TypeAdapter
 
 from server.classes.schemas import IdPath
-from server.core.pagination import PageDep
+from server.core.pagination import PageDep, page_response
 from server.deps import CurrentUser, SessionDep
 from server.rovers import service
 from server.rovers.models import Rover
@@ -13,6 +14,7 @@ from server.rovers.schemas import RoverCreate, RoverList, RoverPublic, RoverWith
 from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api/rovers", tags=["rovers"])
+_ROVER_LIST = TypeAdapter(RoverList)
 
 
 def _public(request: Request, rover: Rover) -> RoverPublic:
@@ -38,11 +40,12 @@ async def register_rover(
 @router.get("", response_model=RoverList)
 async def list_rovers(
     request: Request, session: SessionDep, user: CurrentUser, page: PageDep
-) -> RoverList:
+) -> Response:
     """Teachers: their school's rovers; students: the rovers they own."""
     rows, total = await service.list_visible_rovers(session, user, page.offset, page.limit)
-    items = [_public(request, row) for row in rows]
-    return RoverList(items=items, total=total, offset=page.offset, limit=page.limit)
+    online = runtime_of(request).hub.rovers
+    items = [{**row._mapping, "online": row.id in online} for row in rows]
+    return page_response(_ROVER_LIST, items, total, page)
 
 
 @router.get("/{rover_id}", response_model=RoverPublic)

@@ -7,6 +7,9 @@ and stored as its SHA-256; it opens nothing but `/ws/rover`.
 
 from __future__ import annotations
 
+from typing import Any
+
+from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -116,7 +119,8 @@ async def get_managed_rover(session: AsyncSession, actor: User, rover_id: int) -
 
 async def list_visible_rovers(
     session: AsyncSession, actor: User, offset: int, limit: int
-) -> tuple[list[Rover], int]:
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """A page of the rovers `actor` sees, as rows (`repository.ROVER_LIST_COLUMNS`)."""
     if actor.role is Role.admin:
         return await repository.list_rovers(
             session, school_id=None, owner_id=None, offset=offset, limit=limit

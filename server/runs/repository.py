@@ -2,14 +2,30 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from functools import cache
 from typing import Any
 
-from sqlalchemy import ColumnElement, Row, and_, func, literal, or_, select, true, union_all
+from sqlalchemy import (
+    ColumnElement,
+    Integer,
+    Row,
+    Select,
+    String,
+    bindparam,
+    func,
+    literal,
+    or_,
+    select,
+    true,
+    union_all,
+)
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import joinedload
 
 from server.accounts.models import Role, User
-from server.core.pagination import fetch_page
+from server.core.database import read_rows
+from server.core.pagination import count_of, paged, read_page
 from server.link.models import LinkMessage
 from server.missions.models import Mission
 from server.missions.repository import linked_mission_ids
@@ -40,18 +56,39 @@ async def active_runs_of_mission(session: AsyncSession, mission_id: int) -> int:
     return int(count or 0)
 
 
-def visible_runs(actor: User) -> ColumnElement[bool]:
-    """The condition on `Run` (joined to its `Mission`) of the runs `actor` sees: their own,
-    their school's as a teacher, and those of missions they observe."""
-    if actor.role is Role.admin:
+# who asks, in the statements of `list_runs`
+ACTOR_ID = bindparam("actor_id", type_=Integer)
+SCHOOL_ID = bindparam("school_id", type_=Integer)
+
+
+def visible_runs(role: Role) -> ColumnElement[bool]:
+    """The condition on `Run` (joined to its `Mission`) of the runs an actor of `role` sees,
+    the actor being `ACTOR_ID` of `SCHOOL_ID`: their own, their school's as a teacher, and
+    those of missions they observe."""
+    if role is Role.admin:
         return true()
-    observed = Mission.id.in_(
-        linked_mission_ids(actor.id, observer_only=actor.role is not Role.observer)
-    )
-    own = Run.user_id == actor.id
-    if actor.role is Role.teacher:
-        return or_(own, Mission.school_id == actor.school_id, observed)
+    observed = Mission.id.in_(linked_mission_ids(ACTOR_ID, observer_only=role is not Role.observer))
+    own = Run.user_id == ACTOR_ID
+    if role is Role.teacher:
+        return or_(own, Mission.school_id == SCHOOL_ID, observed)
     return or_(own, observed)
+
+
+# the statements of `list_runs`, built once for each role and filter and bound at each call
+@cache
+def _runs(
+    role: Role, by_mission: bool, by_status: bool
+) -> tuple[Select[*tuple[Any, ...]], Select[int]]:
+    query = (
+        select(*Run.__table__.columns)
+        .join(Mission, Mission.id == Run.mission_id)
+        .where(visible_runs(role))
+    )
+    if by_mission:
+        query = query.where(Run.mission_id == bindparam("mission_id", type_=Integer))
+    if by_status:
+        query = query.where(Run.status == bindparam("status", type_=Run.__table__.c.status.type))
+    return paged(query.order_by(Run.id.desc())), count_of(query)
 
 
 async def list_runs(
@@ -62,18 +99,21 @@ async def list_runs(
     status: RunStatus | None,
     offset: int,
     limit: int,
-) -> tuple[list[Run], int]:
-    conditions = [visible_runs(actor)]
-    if mission_id is not None:
-        conditions.append(Run.mission_id == mission_id)
-    if status is not None:
-        conditions.append(Run.status == status)
-    where = and_(*conditions)
-    base = select(Run).join(Mission, Mission.id == Run.mission_id).where(where)
-    return await fetch_page(session, base.order_by(Run.id.desc()), offset=offset, limit=limit)
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """A page of the runs `actor` sees, newest first, as rows with the columns of `runs`."""
+    page, count = _runs(actor.role, mission_id is not None, status is not None)
+    params = {
+        ACTOR_ID.key: actor.id,
+        SCHOOL_ID.key: actor.school_id,
+        "mission_id": mission_id,
+        "status": status,
+    }
+    return await read_page(session, page, count, params, offset=offset, limit=limit)
 
 
-async def link_messages_of_run(session: AsyncSession, run_id: int, limit: int) -> list[Row[Any]]:
+async def link_messages_of_run(
+    session: AsyncSession, run_id: int, limit: int
+) -> list[Row[*tuple[Any, ...]]]:
     """The run's stored messages (commands up, events down) in sending order, at most `limit`:
     plain rows with the table's columns, not ORM objects (a record may hold many thousands)."""
     columns = LinkMessage.__table__.columns
@@ -107,20 +147,31 @@ async def run_poses(
     return [tuple(row) for row in result.all()]  # type: ignore[misc]
 
 
+# built once, bound at each call
+_NAMES_OF_RUNS = union_all(
+    select(
+        literal("user", String),
+        User.id,
+        func.coalesce(func.nullif(User.display_name, ""), User.username),
+    ).where(User.id.in_(bindparam("user_ids", expanding=True))),
+    select(literal("rover", String), Rover.id, Rover.name).where(
+        Rover.id.in_(bindparam("rover_ids", expanding=True))
+    ),
+)
+
+
 async def names_of_runs(
-    session: AsyncSession, runs: list[Run]
+    session: AsyncSession, runs: Sequence[Any]
 ) -> tuple[dict[int, str], dict[int, str]]:
     """The display names (else usernames) of the runs' drivers and the names of their
-    rovers: ({user id: name}, {rover id: name}), in one statement whatever the runs."""
-    user_ids = {run.user_id for run in runs}
-    rover_ids = {run.rover_id for run in runs if run.rover_id is not None}
+    rovers: ({user id: name}, {rover id: name}), in one statement whatever the runs (runs
+    or rows with their `user_id` and `rover_id`)."""
+    user_ids = sorted({run.user_id for run in runs})
+    rover_ids = sorted({run.rover_id for run in runs if run.rover_id is not None})
     if not user_ids:
         return {}, {}
-    drivers = select(
-        literal("user"), User.id, func.coalesce(func.nullif(User.display_name, ""), User.username)
-    ).where(User.id.in_(user_ids))
-    rovers = select(literal("rover"), Rover.id, Rover.name).where(Rover.id.in_(rover_ids))
     names: dict[str, dict[int, str]] = {"user": {}, "rover": {}}
-    for kind, key, name in await session.execute(union_all(drivers, rovers)):
+    params = {"user_ids": user_ids, "rover_ids": rover_ids}
+    for kind, key, name in await read_rows(session, _NAMES_OF_RUNS, params):
         names[kind][key] = name
     return names["user"], names["rover"]

@@ -6,9 +6,10 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Depends, Path, Query, Request, Response, status
+from pydantic import TypeAdapter
 
 from server.classes.schemas import ID_MAX, IdPath
-from server.core.pagination import PageDep
+from server.core.pagination import PageDep, page_response
 from server.deps import CurrentUser, SessionDep
 from server.runs import export, results, service
 from server.runs.models import RunStatus
@@ -17,6 +18,7 @@ from server.runs.schemas import PreviewAnswer, PreviewRequest, RunList, RunPubli
 from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api", tags=["runs"])
+_RUN_LIST = TypeAdapter(RunList)
 
 
 def get_picture_store(request: Request) -> PictureStore:
@@ -49,14 +51,13 @@ async def list_runs(
     page: PageDep,
     mission_id: Annotated[int | None, Query(ge=1, le=ID_MAX)] = None,
     status: RunStatus | None = None,
-) -> RunList:
+) -> Response:
     """The runs the caller sees, newest first: their own, their school's (teachers), those of
     missions they observe."""
     rows, total = await service.list_visible_runs(
         session, user, mission_id=mission_id, status=status, offset=page.offset, limit=page.limit
     )
-    items = await service.public_runs(session, rows)
-    return RunList(items=items, total=total, offset=page.offset, limit=page.limit)
+    return page_response(_RUN_LIST, await service.public_runs(session, rows), total, page)
 
 
 @router.get("/runs/{run_id}", response_model=RunPublic)

@@ -9,7 +9,10 @@ so two racing starts cannot both win.
 from __future__ import annotations
 
 import enum
+from collections.abc import Sequence
+from typing import Any
 
+from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -70,7 +73,8 @@ async def list_visible_runs(
     status: RunStatus | None,
     offset: int,
     limit: int,
-) -> tuple[list[Run], int]:
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """A page of the runs `actor` sees, as rows with the columns of `runs`."""
     return await repository.list_runs(
         session, actor, mission_id=mission_id, status=status, offset=offset, limit=limit
     )
@@ -117,19 +121,23 @@ async def end_run(session: AsyncSession, actor: User, run_id: int) -> Run:
     return run
 
 
-async def public_runs(session: AsyncSession, runs: list[Run]) -> list[RunPublic]:
-    """The runs as the API shows them, each with its driver's and its rover's name."""
+async def public_runs(session: AsyncSession, runs: Sequence[Any]) -> list[dict[str, Any]]:
+    """The runs (or rows of `runs`) as the API shows them (the fields of `RunPublic`), each
+    with its websocket and its driver's and rover's name."""
     drivers, rovers = await repository.names_of_runs(session, runs)
     return [
-        RunPublic.model_validate(run).model_copy(
-            update={
-                "driver_name": drivers.get(run.user_id),
-                "rover_name": rovers.get(run.rover_id) if run.rover_id is not None else None,
-            }
-        )
+        {
+            **{name: getattr(run, name) for name in _RUN_COLUMNS},
+            "ws_path": f"/ws/runs/{run.id}",
+            "driver_name": drivers.get(run.user_id),
+            "rover_name": rovers.get(run.rover_id) if run.rover_id is not None else None,
+        }
         for run in runs
     ]
 
 
+_RUN_COLUMNS = ("id", "mission_id", "rover_id", "user_id", "status", "started_at", "ended_at")
+
+
 async def public_run(session: AsyncSession, run: Run) -> RunPublic:
-    return (await public_runs(session, [run]))[0]
+    return RunPublic.model_validate((await public_runs(session, [run]))[0])

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
-from sqlalchemy import or_, select
+from typing import Any
+
+from sqlalchemy import Integer, Row, bindparam, or_, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from server.core.pagination import fetch_page
+from server.core.pagination import count_of, paged, read_page
 from server.yards.models import Yard
 
 
@@ -22,14 +24,25 @@ async def yards_by_name(session: AsyncSession, names: list[str]) -> dict[str, Ya
     return {yard.name: yard for yard in rows}
 
 
+# the statements of `list_yards` (every yard; the shared ones and a school's), built once
+_ALL_YARDS = select(*Yard.__table__.columns)
+_SCHOOL_YARDS = _ALL_YARDS.where(
+    or_(Yard.school_id.is_(None), Yard.school_id == bindparam("school_id", type_=Integer))
+)
+_YARDS = {
+    everything: (paged(query.order_by(Yard.id)), count_of(query))
+    for everything, query in ((True, _ALL_YARDS), (False, _SCHOOL_YARDS))
+}
+
+
 async def list_yards(
     session: AsyncSession, *, school_id: int | None, everything: bool, offset: int, limit: int
-) -> tuple[list[Yard], int]:
-    """Shared yards and those of `school_id`; every yard when `everything`."""
-    query = select(Yard)
-    if not everything:
-        query = query.where(or_(Yard.school_id.is_(None), Yard.school_id == school_id))
-    return await fetch_page(session, query.order_by(Yard.id), offset=offset, limit=limit)
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """Shared yards and those of `school_id`; every yard when `everything`: rows with the
+    columns of `yards`."""
+    page, count = _YARDS[everything]
+    params = {"school_id": school_id}
+    return await read_page(session, page, count, params, offset=offset, limit=limit)
 
 
 async def yard_names(session: AsyncSession) -> list[str]:

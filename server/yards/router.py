@@ -4,15 +4,17 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Body, Query, status
+from fastapi import APIRouter, Body, Query, Response, status
+from pydantic import TypeAdapter
 
 from server.classes.schemas import ID_MAX, IdPath
-from server.core.pagination import PageDep
+from server.core.pagination import PageDep, page_response
 from server.deps import CurrentAdmin, CurrentUser, SessionDep
 from server.yards import service
 from server.yards.schemas import YardList, YardPublic
 
 router = APIRouter(prefix="/api/yards", tags=["yards"])
+_YARD_LIST = TypeAdapter(YardList)
 
 YARD_EXAMPLE = {
     "name": "hall",
@@ -27,11 +29,10 @@ YARD_EXAMPLE = {
 
 
 @router.get("", response_model=YardList)
-async def list_yards(session: SessionDep, user: CurrentUser, page: PageDep) -> YardList:
+async def list_yards(session: SessionDep, user: CurrentUser, page: PageDep) -> Response:
     """The shared yards and the caller's school's own, each with its map."""
     rows, total = await service.list_visible_yards(session, user, page.offset, page.limit)
-    items = [YardPublic.model_validate(row) for row in rows]
-    return YardList(items=items, total=total, offset=page.offset, limit=page.limit)
+    return page_response(_YARD_LIST, rows, total, page)
 
 
 @router.get("/{yard_id}", response_model=YardPublic)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -39,7 +40,8 @@ async def get_visible_yard(session: AsyncSession, actor: User, yard_id: int) -> 
 
 async def list_visible_yards(
     session: AsyncSession, actor: User, offset: int, limit: int
-) -> tuple[list[Yard], int]:
+) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    """A page of the yards `actor` sees, as rows with the columns of `yards`."""
     return await repository.list_yards(
         session,
         school_id=actor.school_id,
