@@ -1,22 +1,29 @@
 """Extended Kalman filter over the pose and the camera's calibration errors.
 
-State s = (x, y, theta, mount_yaw, mount_dx, mount_dy, range_scale, size_bias) [m, m, rad, rad,
-m, m, 1, px]: the rover's pose (heading counter-clockwise from east), how far the camera truly
-sits from where its calibration says (yaw about the vertical, offset on the floor plane), and
-how the ranges the detectors give are off: a scale error (the focal length's) and a bias of
-the apparent size in pixels (where the detector puts a blob's or a tag's edge under this
-lens, blur and light), so a range seen at size r px is (1 + range_scale + size_bias / r) times
-the true one. None of them is told to the localizer: each starts at zero with the stated
-uncertainty of the calibration; the mount stays constant, the range errors wander slowly with
-the distance driven (the light changes across a yard). Keeping them in the state is what stops
-the filter from claiming a pose more exact than the calibration it rests on: these errors
-repeat in every sighting, and fused as independent noise they would average away in the
-filter's covariance but not in its estimate (a yaw error of the mount and one of the rover
-look the same to every bearing; a range scale looks like the rover being nearer or farther).
+State s = (x, y, theta, mount_yaw, mount_dx, mount_dy, range_scale, size_bias, turn_per_metre)
+[m, m, rad, rad, m, m, 1, px, rad / m]: the rover's pose (heading counter-clockwise from east),
+how far the camera truly sits from where its calibration says (yaw about the vertical, offset
+on the floor plane), how the ranges the detectors give are off (a scale error, the focal
+length's, and a bias of the apparent size in pixels, where the detector puts a blob's or a
+tag's edge under this lens, blur and light), so that a range seen at size r px is (1 +
+range_scale + size_bias / r) times the true one. None of them is told to the localizer: each
+starts at zero with the stated uncertainty of the calibration; the mount stays constant, the
+range errors wander slowly with the distance driven (the light changes across a yard). Keeping
+them in the state is what stops the filter from claiming a pose more exact than the calibration
+it rests on: these errors repeat in every sighting, and fused as independent noise they would
+average away in the filter's covariance but not in its estimate (a yaw error of the mount and
+one of the rover look the same to every bearing; a range scale looks like the rover being
+nearer or farther). The last is the odometry's own systematic error: wheels whose effective
+radii differ by a fraction e turn the rover by e / (2 half_track) radians per metre that the
+encoders do not see (Borenstein's "unequal wheel diameters"); as noise it would grow as the
+square root of the distance where it truly grows in proportion, so it is a constant of the
+state too, and a long stretch without landmarks is predicted with the drift the filter has
+learned.
 
 Motion, per odometry reading of `distance` [m] and `turn` [rad] (`odometry.integrate_pose`,
 midpoint heading; the dissertation's eq. 5.19 has sin and cos swapped as it measures azimuth
-from north, and r / 2d where r / (2 d) is meant), with the shared `OdometryNoise` as the
+from north, and r / 2d where r / (2 d) is meant), the turn corrected by turn_per_metre times
+the distance, with the shared `OdometryNoise` as the
 process noise: Q = G diag(var distance, var turn) G^T grows with the distance and the angle,
 not with the number of readings.
 
@@ -42,7 +49,8 @@ from .geometry import wrap_angle
 from .jsonconf import dataclass_from_dict, dataclass_to_dict
 from .odometry import OdometryNoise, WheelGeometry, integrate_pose, pose_jacobians
 
-STATE = 8  # x, y, theta, mount yaw, mount dx, mount dy, range scale, size bias
+STATE = 9  # x, y, theta, mount yaw, mount dx, mount dy, range scale, size bias, turn per metre
+TURN_BIAS = 8  # the index of the odometry's turn per metre driven [rad / m]
 
 
 @dataclass(frozen=True)
@@ -61,6 +69,10 @@ class FilterParams:
     # wander as random walks per metre driven
     range_scale_walk: float = 0.002  # [1 / sqrt(m)]
     size_bias_walk_px: float = 0.05  # [px / sqrt(m)]
+    # how well the two wheels' effective radii are known relative to each other: a tyre's
+    # radius under load and its wear, about half a percent; with the half track this is the
+    # prior of the turn per metre the encoders do not see
+    wheel_ratio_std: float = 0.005
     # where the map puts a landmark, as noise of each sighting of it [m]: the shipped yards'
     # files are the map the renderer draws, so this is only a landmark's placement (a ball on
     # its stand, a tag on its post, about 5 mm); a real survey's error repeats in every
@@ -132,16 +144,19 @@ def predict(
 ) -> tuple[np.ndarray, np.ndarray]:
     """EKF prediction: (s, cov) after the rover moved `distance` [m] turning by `turn` [rad].
 
+    `turn` is what the encoders say; the state's turn per metre is added to it.
     `drift` (STATE,) is the variance per metre of the random walk of each state (zero for the
     pose, whose noise is the odometry's).
     """
-    f3, g3 = pose_jacobians(s, distance, turn)
+    true_turn = turn + float(s[TURN_BIAS]) * distance
+    f3, g3 = pose_jacobians(s, distance, true_turn)
     f = np.eye(STATE)
     f[:3, :3] = f3
+    f[:3, TURN_BIAS] = g3[:, 1] * distance
     g = np.zeros((STATE, 2))
     g[:3] = g3
     new = s.copy()
-    new[:3] = integrate_pose(s[:3], distance, turn)
+    new[:3] = integrate_pose(s[:3], distance, true_turn)
     new_cov = f @ cov @ f.T + g @ noise.covariance(distance, turn) @ g.T
     if drift is not None:
         new_cov += np.diag(drift * abs(distance))
@@ -184,7 +199,7 @@ def _pose_jacobian(range_jac: np.ndarray | None) -> np.ndarray:
     if range_jac is None:
         return _POSE_H
     h = _POSE_H.copy()
-    h[:, 8 - range_jac.shape[1] :] = range_jac
+    h[:, 8 - range_jac.shape[1] : 8] = range_jac
     return h
 
 
@@ -202,7 +217,7 @@ class PoseFilter:
         self.restart(np.zeros(3), np.diag(np.square(params.initial_std)))
         self.rejected: list[list[float]] = []  # the recent run of rejected pose fits
         self.drift = np.zeros(STATE)
-        self.drift[6:] = [params.range_scale_walk**2, params.size_bias_walk_px**2]
+        self.drift[6:8] = [params.range_scale_walk**2, params.size_bias_walk_px**2]
 
     def restart(self, pose: np.ndarray, pose_cov: np.ndarray) -> None:
         """Forget everything but the calibration's prior; the pose is (pose, pose_cov)."""
@@ -213,6 +228,7 @@ class PoseFilter:
             [1.0, 1.0, 1.0, math.radians(p.mount_yaw_std_deg) ** 2]
             + [p.mount_offset_std**2] * 2
             + [p.range_scale_std**2, p.size_bias_std_px**2]
+            + [(p.wheel_ratio_std / (2.0 * p.geometry.half_track)) ** 2]
         )
         self.cov[:3, :3] = pose_cov
 
@@ -233,8 +249,12 @@ class PoseFilter:
         self.cov[:3, :3] = pose_cov
 
     def predict(self, distance: float, turn: float) -> None:
-        """Advance by one odometry reading: `distance` [m] forward, `turn` [rad]."""
+        """Advance by one odometry reading: `distance` [m] forward, `turn` [rad] (encoders')."""
         self.state, self.cov = predict(self.state, self.cov, distance, turn, self.noise, self.drift)
+
+    def true_turn(self, distance: float, turn: float) -> float:
+        """The encoders' `turn` corrected by the turn per metre the filter has learned."""
+        return turn + float(self.state[TURN_BIAS]) * distance
 
     def correct_landmark(
         self,

@@ -117,8 +117,9 @@ class Localizer:
     def on_odometry(self, reading: WheelOdometry) -> None:
         """Propagate the filter and the landmark memory by one odometry reading."""
         distance, turn = body_motion(reading.left, reading.right, self.config.filter.geometry)
+        # the memory moves with the turn the filter believes, its wheels' drift included
+        self.memory.propagate(distance, self.filter.true_turn(distance, turn), reading.dt)
         self.filter.predict(distance, turn)
-        self.memory.propagate(distance, turn, reading.dt)
         self.odometer = [self.odometer[0] + abs(distance), self.odometer[1] + abs(turn)]
         self.turn_rate = abs(turn) / reading.dt if reading.dt > 0 else 0.0
 

@@ -60,7 +60,9 @@ class OdometryNoise:
     cover a few metres of it).
     """
 
-    distance_noise: float = 0.03  # [m / sqrt(m)]
+    # a calibration drive against the true pose (docs/localization.md) shows 0.0045 to 0.0055
+    # m / sqrt(m) along the track; twice that, as the other measured noise figures
+    distance_noise: float = 0.01  # [m / sqrt(m)]
     turn_noise: float = 0.01  # [rad / sqrt(rad)]
     turn_noise_per_metre: float = 0.05  # [rad / sqrt(m)]
 

@@ -7,7 +7,16 @@ import math
 import numpy as np
 import pytest
 
-from localization.kalman import STATE, FilterParams, PoseFilter, landmark_model, predict, update
+from localization.geometry import wrap_angle
+from localization.kalman import (
+    STATE,
+    TURN_BIAS,
+    FilterParams,
+    PoseFilter,
+    landmark_model,
+    predict,
+    update,
+)
 from localization.odometry import (
     OdometryNoise,
     WheelGeometry,
@@ -57,7 +66,13 @@ def test_analytic_landmark_jacobian_matches_the_numerical_one():
     rng = np.random.default_rng(1)
     for _ in range(10):
         s = np.array(
-            [*rng.uniform(-5, 5, 2), rng.uniform(-3, 3), *rng.normal(0, 0.02, 4), rng.normal()]
+            [
+                *rng.uniform(-5, 5, 2),
+                rng.uniform(-3, 3),
+                *rng.normal(0, 0.02, 4),
+                rng.normal(),
+                rng.normal(0, 0.02),
+            ]
         )
         landmark = rng.uniform(-5, 5, 2)
         for size_px in (0.0, rng.uniform(3, 40)):
@@ -77,7 +92,7 @@ def test_landmark_model_without_mount_error_is_the_rover_frame_point():
 
 def test_range_errors_scale_the_distance_from_the_camera():
     s = np.zeros(STATE)
-    s[6:] = [0.01, 0.2]  # ranges 1 % long, and sizes 0.2 px short: 2 % more at 10 px
+    s[6:8] = [0.01, 0.2]  # ranges 1 % long, and sizes 0.2 px short: 2 % more at 10 px
     h, _ = landmark_model(s, np.array([3.05, 0.0]), CAMERA_XY, 10.0)
     assert h == pytest.approx([0.05 + 3.0 * 1.03, 0.0])
 
@@ -124,7 +139,7 @@ def test_landmark_gate_uses_the_innovation_covariance():
 
 def test_joseph_update_keeps_the_covariance_symmetric_positive():
     rng = np.random.default_rng(2)
-    s, cov = np.zeros(STATE), np.diag([0.1, 0.1, 0.05, 3e-4, 1e-4, 1e-4, 1e-4, 0.25])
+    s, cov = np.zeros(STATE), np.diag([0.1, 0.1, 0.05, 3e-4, 1e-4, 1e-4, 1e-4, 0.25, 6e-4])
     for _ in range(50):
         landmark = rng.uniform(-4, 4, 2)
         _, jac = landmark_model(s, landmark, CAMERA_XY)
@@ -252,3 +267,32 @@ def test_a_first_fix_claims_no_more_than_its_ranges_support():
     assert pose_filter.p[0, 0] == pytest.approx(expected, rel=1e-3)
     # z = x + J k: were the ranges long (k > 0), the rover is short of where the fit says
     assert pose_filter.cov[0, 6] == pytest.approx(-3.0 * 0.01**2, rel=1e-3)
+
+
+def test_the_wheels_steady_drift_is_learned_and_predicted_through_a_dark_stretch():
+    # wheels 0.4 % apart turn the rover by 0.02 rad per metre that the encoders do not see
+    drift_per_metre = 0.02
+    truth = np.zeros(STATE)
+    # odometry otherwise good (a steady drift hides in a large random walk of the heading)
+    pose_filter = PoseFilter(FilterParams(), OdometryNoise(turn_noise_per_metre=0.01))
+    pose_filter.x, pose_filter.p = np.zeros(3), np.diag([1e-4, 1e-4, 1e-4])
+    rng = np.random.default_rng(6)
+    step = 0.04  # [m] per odometry reading
+    for i in range(500):  # 20 m along a gentle circle, a landmark every fourth reading
+        truth[:3] = integrate_pose(truth[:3], step, 0.01 + drift_per_metre * step)
+        pose_filter.predict(step, 0.01)
+        if i < 250 and i % 4 == 0:  # then 10 m without a landmark
+            bearing = truth[2] + rng.uniform(-0.4, 0.4)
+            landmark = truth[:2] + rng.uniform(1.0, 4.0) * np.array(
+                [math.cos(bearing), math.sin(bearing)]
+            )
+            seen, _ = landmark_model(truth, landmark, CAMERA_XY)
+            z = seen + rng.normal(0, 0.005, 2)
+            pose_filter.correct_landmark(z, np.eye(2) * 0.005**2, landmark, CAMERA_XY)
+    learned, std = pose_filter.state[TURN_BIAS], math.sqrt(pose_filter.cov[TURN_BIAS, TURN_BIAS])
+    assert learned == pytest.approx(drift_per_metre, abs=max(3 * std, 0.004))
+    # 10 m of the unseen drift would be 0.2 rad of heading off
+    assert abs(wrap_angle(pose_filter.x[2] - truth[2])) < 0.04
+    error = pose_filter.x - truth[:3]
+    error[2] = wrap_angle(error[2])
+    assert error @ np.linalg.solve(pose_filter.p, error) < 11.34
