@@ -31,15 +31,8 @@ class BodyParams:
     max_wheel_speed: float = 15.0
     left_radius_scale: float = 1.002
     right_radius_scale: float = 0.998
-    slip_std: float = 0.03  # per 0.1 s of motion, scaled by sqrt(0.1 / dt) for other steps
+    slip_std: float = 0.03  # per 0.1 s step, scaled by sqrt(0.1 / dt) for other steps
     ticks_per_turn: int = 1440
-    # the ground's time step: the slip is drawn once per physics step, whatever the encoder
-    # rate, so 10 Hz and 50 Hz readings describe the same drive
-    physics_dt: float = 0.02
-
-    def __post_init__(self) -> None:
-        if self.physics_dt <= 0:
-            raise ValueError("physics_dt must be positive")
 
 
 @dataclass(frozen=True)
@@ -107,26 +100,12 @@ class DiffDriveBody:
         return any(_inside(position, obstacle.polygon) for obstacle in self.yard.obstacles)
 
     def step(self, left: float, right: float, dt: float) -> StepResult:
-        """Turn the wheels at (left, right) [rad/s] for dt [s]; move the body unless blocked.
-
-        The motion is made in physics steps of about `physics_dt` (see the module docstring);
-        the encoders are read once, at the end.
-        """
+        """Turn the wheels at (left, right) [rad/s] for dt [s]; move the body unless blocked."""
         p = self.params
         limit = p.max_wheel_speed
-        speeds = np.clip(np.array([left, right], dtype=float), -limit, limit)
-        count = max(1, round(dt / p.physics_dt)) if dt > 0 else 1
-        sub = dt / count
-        collided = False
-        for _ in range(count):
-            collided |= self._move(speeds * sub, sub)
-        return StepResult(self._read_encoders(speeds * dt, dt), collided)
-
-    def _move(self, turned: np.ndarray, dt: float) -> bool:
-        """One physics step of the wheels turning by `turned` [rad]; True if blocked."""
-        p = self.params
+        turned = np.clip(np.array([left, right], dtype=float), -limit, limit) * dt
         # slip is the ground's, not the encoder's: its random walk per metre must not depend
-        # on the step, so a shorter step slips more per unit turned
+        # on how often the encoders report, so a shorter step slips more per unit turned
         scale = math.sqrt(0.1 / dt) if dt > 0 else 0.0
         slip = 1.0 + p.slip_std * scale * self.rng.standard_normal(2)
         ground = turned * np.array([p.left_radius_scale, p.right_radius_scale]) * slip
@@ -138,7 +117,7 @@ class DiffDriveBody:
             self.pose[2] = moved[2] if not self.collides(self.pose[:2]) else self.pose[2]
         else:
             self.pose = moved
-        return collided
+        return StepResult(self._read_encoders(turned, dt), collided)
 
     def _read_encoders(self, turned: np.ndarray, dt: float) -> WheelOdometry:
         """Quantize the wheel rotation to encoder ticks, carrying the remainder."""

@@ -45,19 +45,6 @@ def test_encoders_report_the_wheels_and_odometry_drifts_from_the_truth(mini):
     assert body.pose[0] - 1.0 != pytest.approx(travelled, abs=1e-4)  # the ground slipped
 
 
-def test_the_encoder_rate_does_not_change_the_drive(mini):
-    """Same seed, same commands: 10 Hz and 50 Hz readings describe one and the same drive."""
-    slow = DiffDriveBody(mini, BodyParams(), np.array([1.0, 1.0, 0.0]), seed=4)
-    fast = DiffDriveBody(mini, BodyParams(), np.array([1.0, 1.0, 0.0]), seed=4)
-    for left, right in [(8.0, 8.0)] * 10 + [(4.0, 9.0)] * 10:
-        reading = slow.step(left, right, 0.1).odometry
-        parts = [fast.step(left, right, 0.02).odometry for _ in range(5)]
-        assert reading.left == pytest.approx(sum(r.left for r in parts), abs=1e-9)
-        assert reading.right == pytest.approx(sum(r.right for r in parts), abs=1e-9)
-        assert slow.pose == pytest.approx(fast.pose, abs=1e-9)
-    assert slow.pose[0] != pytest.approx(1.0 + 10 * 8.0 * 0.05 * 0.1, abs=1e-4)  # it slipped
-
-
 def test_a_wall_stops_the_body_and_is_reported(mini):
     body = DiffDriveBody(mini, EXACT, np.array([5.5, 1.0, 0.0]), seed=2)
     hits = [body.step(10.0, 10.0, 0.1).collided for _ in range(30)]
