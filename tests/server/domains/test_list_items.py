@@ -38,7 +38,9 @@ async def test_each_listed_item_is_the_item_as_read_alone(
         assert page["offset"] == 0 and page["limit"] == 50
         assert page["total"] == len(page["items"])  # (no list here fills a page)
         for item in page["items"]:
-            assert item == await _get(client, world, role, item_path.format(id=item["id"]))
+            alone = await _get(client, world, role, item_path.format(id=item["id"]))
+            # the single read may carry more (a run names its yard); what the list shows agrees
+            assert item == {key: alone.get(key) for key in item}
             compared += 1
     assert compared > 0, f"{list_path} listed nothing for any role"
 
