@@ -5,7 +5,10 @@ Lichtblick open the file as they open their own): one JSON-encoded channel per t
 with the JSON schema of its message type, and every message logged at its delivery time
 (its due or sent time if it never arrived) and published at its sent time. The pictures the
 run took are on `/marsyard/pictures` as `foxglove.CompressedImage` (the JPEG base64 in JSON,
-as Foxglove's image panel reads it), logged when they reached the server.
+as Foxglove's image panel reads it), logged when they reached the server. The recorded track
+(odometry, the estimate, and for teachers the truth) is on `/marsyard/track/<source>` as
+`foxglove.PoseInFrame` in the yard's frame, one message a sample at its time, so the 3D and
+plot panels draw the path the record's `track` holds.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import base64
 import csv
 import datetime as dt
 import io
+import math
 from functools import cache
 from typing import Any
 
@@ -85,6 +89,71 @@ COMPRESSED_IMAGE_SCHEMA = {
 }
 
 
+TRACK_TOPIC = "/marsyard/track/{source}"
+_TIME = {
+    "type": "object",
+    "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+}
+_VECTOR = {"type": "object", "properties": {a: {"type": "number"} for a in ("x", "y", "z")}}
+_QUATERNION = {
+    "type": "object",
+    "properties": {a: {"type": "number"} for a in ("x", "y", "z", "w")},
+}
+# Foxglove's well-known pose schema, as JSON Schema
+POSE_IN_FRAME_SCHEMA = {
+    "title": "foxglove.PoseInFrame",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "pose": {
+            "type": "object",
+            "properties": {"position": _VECTOR, "orientation": _QUATERNION},
+        },
+    },
+}
+
+
+def _add_track(writer: Writer, track: dict[str, list[list[float]]]) -> None:
+    """Each source's samples [t, x, y, theta, ...] as poses in the yard's frame."""
+    if not any(track.values()):
+        return
+    schema_id = writer.register_schema(
+        name="foxglove.PoseInFrame",
+        encoding="jsonschema",
+        data=orjson.dumps(POSE_IN_FRAME_SCHEMA),
+    )
+    for source, samples in sorted(track.items()):
+        if not samples:
+            continue
+        channel = writer.register_channel(
+            topic=TRACK_TOPIC.format(source=source), message_encoding="json", schema_id=schema_id
+        )
+        for sequence, (t, x, y, theta, *_sigmas) in enumerate(samples):
+            at = int(t * 1e9)
+            message = {
+                "timestamp": {"sec": at // 1_000_000_000, "nsec": at % 1_000_000_000},
+                "frame_id": "yard",
+                "pose": {
+                    "position": {"x": x, "y": y, "z": 0.0},
+                    # a turn of theta about the vertical axis
+                    "orientation": {
+                        "x": 0.0,
+                        "y": 0.0,
+                        "z": math.sin(theta / 2),
+                        "w": math.cos(theta / 2),
+                    },
+                },
+            }
+            writer.add_message(
+                channel_id=channel,
+                log_time=at,
+                publish_time=at,
+                sequence=sequence,
+                data=orjson.dumps(message),
+            )
+
+
 def _add_pictures(writer: Writer, pictures: list[tuple[dict[str, Any], bytes]]) -> None:
     if not pictures:
         return
@@ -144,5 +213,6 @@ def to_mcap(
             data=orjson.dumps(message["msg"] if message["msg"] is not None else {}),
         )
     _add_pictures(writer, pictures or [])
+    _add_track(writer, record.get("track") or {})
     writer.finish()
     return out.getvalue()

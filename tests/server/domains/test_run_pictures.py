@@ -8,8 +8,10 @@ import base64
 import datetime as dt
 import io
 import json
+import math
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 import orjson
@@ -163,6 +165,22 @@ async def test_the_record_has_the_recorded_odometry_track_up_to_what_has_arrived
     ).json()
     assert set(teacher["track"]) == {"odom", "estimate", "truth"}
     assert teacher["track"]["odom"][-1][1] == pytest.approx(9.0)
+
+    # the download carries the same track, as poses Foxglove draws, logged at their times
+    mcap = await client.get(
+        f"/api/runs/{run_id}/export?format=mcap", headers=world.headers("student")
+    )
+    poses: dict[str, list[tuple[int, dict[str, Any]]]] = {}
+    for schema, channel, message in make_reader(io.BytesIO(mcap.content)).iter_messages():
+        if channel.topic.startswith("/marsyard/track/"):
+            assert schema.name == "foxglove.PoseInFrame"
+            poses.setdefault(channel.topic, []).append((message.log_time, json.loads(message.data)))
+    assert set(poses) == {"/marsyard/track/odom", "/marsyard/track/estimate"}
+    odom = poses["/marsyard/track/odom"]
+    assert [at for at, _pose in odom] == [int(sample[0] * 1e9) for sample in track["odom"]]
+    assert len(odom) == 30 and odom[-1][1]["pose"]["position"]["x"] == pytest.approx(3.9)
+    turn = odom[0][1]["pose"]["orientation"]
+    assert 2 * math.atan2(turn["z"], turn["w"]) == pytest.approx(0.1)
 
 
 def test_the_store_keeps_its_bounds(tmp_path: Path) -> None:
