@@ -48,9 +48,11 @@ BACKEND_TESTS := tests/server/accounts/test_users.py tests/server/accounts/test_
   tests/server/domains/test_smoke_runs.py \
   tests/server/link/test_flow.py::test_command_crosses_the_uplink_after_its_delay
 
+# worksteal: a worker that runs out takes tests from the other, so the long modules (run first,
+# tests/conftest.py) do not leave one worker finishing alone
 test: $(STAMP) browser $(AXE) node-packages
-	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -q
-	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) -q --backend=postgres-redis $(BACKEND_TESTS)
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist worksteal -q
+	$(BIN)/python -m pytest -n $(PYTEST_WORKERS) --dist worksteal -q --backend=postgres-redis $(BACKEND_TESTS)
 
 lint: $(STAMP)
 	$(BIN)/ruff format --check .
