@@ -8,6 +8,7 @@ Where `redis-server` is not installed the tests skip, saying so; CI installs it.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import subprocess
 import sys
@@ -23,9 +24,11 @@ import pytest
 from sqlalchemy.engine import make_url
 
 from server.core.migrate import upgrade_to_head
+from server.link.hub import Hub
+from server.runtime import runtime_of
 from tests.backends import running_redis
 from tests.server.conftest import make_settings
-from tests.server.link.conftest import World, build_world
+from tests.server.link.conftest import ThreadServer, World, build_world, link_app
 from tests.server.live import free_port
 
 __all__ = ["running_redis"]
@@ -182,3 +185,28 @@ def process_settings(fresh_postgres: str, redis_url: str, tmp_path: Path) -> Cal
         return make_settings(data_dir, database_url=fresh_postgres, bus_url=redis_url)
 
     return settings
+
+
+@pytest.fixture
+def two_processes(
+    fresh_postgres: str, process_settings: Callable[[str], Any]
+) -> Callable[..., contextlib.AbstractAsyncContextManager[tuple[World, list[int], list[Hub]]]]:
+    """`async with two_processes(**delays) as (world, ports, hubs)`: the link world (its
+    mission's delays as given) served by two in-thread server processes on the shared
+    PostgreSQL and Redis, stopped at the end."""
+
+    @contextlib.asynccontextmanager
+    async def serve(**delays: float) -> AsyncIterator[tuple[World, list[int], list[Hub]]]:
+        await asyncio.to_thread(upgrade_to_head, fresh_postgres)
+        world = await build_world(process_settings("world"), **delays)
+        servers = [ThreadServer(link_app(process_settings(name))) for name in ("first", "second")]
+        ports: list[int] = []
+        try:
+            for server in servers:
+                ports.append(await asyncio.to_thread(server.start))
+            yield world, ports, [runtime_of(server.app).hub for server in servers]
+        finally:
+            for server in servers[: len(ports)]:
+                await asyncio.to_thread(server.stop)
+
+    return serve

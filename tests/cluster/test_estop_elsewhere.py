@@ -4,35 +4,22 @@ is stored as a bypass row of the run's uplink, as on the owner, and the reply na
 
 from __future__ import annotations
 
-import asyncio
 import time
 from collections.abc import Callable
 from typing import Any
 
 import httpx
 
-from server.core.migrate import upgrade_to_head
-from server.runtime import runtime_of
-from tests.server.link.conftest import Peer, ThreadServer, build_world, link_app
+from tests.server.link.conftest import Peer
 from tests.waiting import eventually
 
 UPLINK_S = 60.0
 
 
 async def test_a_stop_through_a_process_that_does_not_own_the_run_is_stored(
-    fresh_postgres: str, process_settings: Callable[[str], Any]
+    two_processes: Callable[..., Any],
 ) -> None:
-    await asyncio.to_thread(upgrade_to_head, fresh_postgres)
-
-    settings = process_settings
-
-    world = await build_world(settings("world"), uplink_delay_s=UPLINK_S)
-    servers = [ThreadServer(link_app(settings(name))) for name in ("first", "second")]
-    ports: list[int] = []
-    try:
-        for server in servers:
-            ports.append(await asyncio.to_thread(server.start))
-        hubs = [runtime_of(server.app).hub for server in servers]
+    async with two_processes(uplink_delay_s=UPLINK_S) as (world, ports, hubs):
         owner = await eventually(
             lambda: next((n + 1 for n, hub in enumerate(hubs) if hub.owns(world.run_id)), 0),
             within_s=30,
@@ -70,6 +57,3 @@ async def test_a_stop_through_a_process_that_does_not_own_the_run_is_stored(
             assert stop.json()["seq"] == rows[0]["seq"]
         finally:
             await rover.close()
-    finally:
-        for server in servers[: len(ports)]:
-            await asyncio.to_thread(server.stop)

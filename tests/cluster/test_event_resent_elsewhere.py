@@ -4,29 +4,19 @@ Redis): the process that owns the run's lines stored it once, so the viewers see
 
 from __future__ import annotations
 
-import asyncio
 from collections.abc import Callable
 from typing import Any
 
-from server.core.migrate import upgrade_to_head
-from server.runtime import runtime_of
-from tests.server.link.conftest import Peer, ThreadServer, build_world, link_app
+from tests.server.link.conftest import Peer
 from tests.waiting import eventually
 
 EVENTS = "/marsyard/events"
 
 
 async def test_an_event_resent_through_another_process_reaches_viewers_once(
-    fresh_postgres: str, process_settings: Callable[[str], Any]
+    two_processes: Callable[..., Any],
 ) -> None:
-    await asyncio.to_thread(upgrade_to_head, fresh_postgres)
-    world = await build_world(process_settings("world"), downlink_delay_s=0.5)
-    servers = [ThreadServer(link_app(process_settings(name))) for name in ("first", "second")]
-    ports: list[int] = []
-    try:
-        for server in servers:
-            ports.append(await asyncio.to_thread(server.start))
-        hubs = [runtime_of(server.app).hub for server in servers]
+    async with two_processes(downlink_delay_s=0.5) as (world, ports, hubs):
         await eventually(
             lambda: any(hub.owns(world.run_id) for hub in hubs),
             within_s=30,
@@ -65,6 +55,3 @@ async def test_an_event_resent_through_another_process_reaches_viewers_once(
             assert kinds == ["found", "done"]
         finally:
             await viewer.close()
-    finally:
-        for server in servers[: len(ports)]:
-            await asyncio.to_thread(server.stop)

@@ -5,13 +5,10 @@ waiting for the link to change."""
 
 from __future__ import annotations
 
-import asyncio
 from collections.abc import Callable
 from typing import Any
 
-from server.core.migrate import upgrade_to_head
-from server.runtime import runtime_of
-from tests.server.link.conftest import Peer, ThreadServer, build_world, link_app
+from tests.server.link.conftest import Peer
 from tests.waiting import eventually
 
 UPLINK_S = 60.0  # the command stays in flight for the whole test
@@ -24,21 +21,13 @@ def _is_link(frame: dict[str, Any]) -> bool:
 
 
 async def test_a_viewer_elsewhere_gets_the_runs_delays_first_and_what_is_in_flight(
-    fresh_postgres: str, process_settings: Callable[[str], Any]
+    two_processes: Callable[..., Any],
 ) -> None:
-    await asyncio.to_thread(upgrade_to_head, fresh_postgres)
-
-    settings = process_settings
-
-    world = await build_world(
-        settings("world"), uplink_delay_s=UPLINK_S, downlink_delay_s=DOWNLINK_S
-    )
-    servers = [ThreadServer(link_app(settings(name))) for name in ("first", "second")]
-    ports: list[int] = []
-    try:
-        for server in servers:
-            ports.append(await asyncio.to_thread(server.start))
-        hubs = [runtime_of(server.app).hub for server in servers]
+    async with two_processes(uplink_delay_s=UPLINK_S, downlink_delay_s=DOWNLINK_S) as (
+        world,
+        ports,
+        hubs,
+    ):
 
         def owner() -> int | None:
             owning = [n for n, hub in enumerate(hubs) if hub.owns(world.run_id)]
@@ -76,6 +65,3 @@ async def test_a_viewer_elsewhere_gets_the_runs_delays_first_and_what_is_in_flig
             await student.close()
             if viewer is not None:
                 await viewer.close()
-    finally:
-        for server in servers[: len(ports)]:
-            await asyncio.to_thread(server.stop)

@@ -5,17 +5,14 @@ due time."""
 
 from __future__ import annotations
 
-import asyncio
 import time
 from collections.abc import Callable
 from typing import Any
 
 import httpx
 
-from server.core.migrate import upgrade_to_head
 from server.link.topics import Direction
-from server.runtime import runtime_of
-from tests.server.link.conftest import Peer, ThreadServer, build_world, link_app
+from tests.server.link.conftest import Peer
 from tests.waiting import eventually
 
 TWIST = {"linear": {"x": 0.2, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
@@ -23,16 +20,9 @@ NEW_DELAY_S = 60.0
 
 
 async def test_an_edit_through_another_process_reaches_the_owners_lines(
-    fresh_postgres: str, process_settings: Callable[[str], Any]
+    two_processes: Callable[..., Any],
 ) -> None:
-    await asyncio.to_thread(upgrade_to_head, fresh_postgres)
-    world = await build_world(process_settings("world"), uplink_delay_s=1.0)
-    servers = [ThreadServer(link_app(process_settings(name))) for name in ("first", "second")]
-    ports: list[int] = []
-    try:
-        for server in servers:
-            ports.append(await asyncio.to_thread(server.start))
-        hubs = [runtime_of(server.app).hub for server in servers]
+    async with two_processes(uplink_delay_s=1.0) as (world, ports, hubs):
         owner = await eventually(
             lambda: next((n + 1 for n, hub in enumerate(hubs) if hub.owns(world.run_id)), 0),
             within_s=30,
@@ -76,6 +66,3 @@ async def test_an_edit_through_another_process_reaches_the_owners_lines(
             assert after["message_id"] != before["message_id"]
         finally:
             await student.close()
-    finally:
-        for server in servers[: len(ports)]:
-            await asyncio.to_thread(server.stop)
