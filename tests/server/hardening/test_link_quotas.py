@@ -15,19 +15,10 @@ from sqlalchemy import update
 from server.core.database import Database
 from server.runs.models import Run, RunStatus
 from server.runtime import runtime_of
-from tests.server.link.conftest import Peer, ThreadServer, World, link_app
+from tests.server.link.conftest import Peer, ThreadServer, World, link_app, stored_messages
 from tests.waiting import eventually
 
 TWIST = {"linear": {"x": 0.1, "y": 0, "z": 0}, "angular": {"x": 0, "y": 0, "z": 0}}
-
-
-async def _stored(world: World) -> list[dict[str, Any]]:
-    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
-        reply = await http.get(
-            f"/api/runs/{world.run_id}/messages?limit=500", headers=world.teacher.headers
-        )
-    items: list[dict[str, Any]] = reply.json()["items"]
-    return items
 
 
 async def _statuses(peer: Peer, count: int) -> dict[str, dict[str, Any]]:
@@ -66,7 +57,7 @@ async def test_a_person_s_rate_is_shared_by_all_their_sockets(world_factory: Any
     assert len(accepted) == 6
     refused = [replies[f"c{n}"]["msg"] for n in range(12) if n not in accepted]
     assert all("over all your connections" in msg for msg in refused)
-    assert len(await _stored(world)) == 6
+    assert len(await stored_messages(world)) == 6
     for tab in tabs:
         await tab.close()
 
@@ -130,7 +121,7 @@ async def test_what_waits_when_a_run_ends_expires_and_is_reported(world_factory:
     await student.send({"op": "call_service", "id": "never", "service": "/nobody", "args": {}})
 
     async def stored_statuses() -> list[str]:
-        return [m["status"] for m in await _stored(world)]
+        return [m["status"] for m in await stored_messages(world)]
 
     assert await eventually(stored_statuses, what="the call is stored") == ["queued"]
     await _end_run(world)  # ended by another request or process
@@ -138,7 +129,7 @@ async def test_what_waits_when_a_run_ends_expires_and_is_reported(world_factory:
     assert report["id"] == "never" and "expired" in report["msg"]
 
     async def marked() -> list[dict[str, Any]] | None:
-        rows = await _stored(world)
+        rows = await stored_messages(world)
         return rows if rows and rows[0]["status"] != "queued" else None
 
     rows = await eventually(marked, what="the expiry is written")
@@ -165,7 +156,7 @@ async def test_queued_commands_of_an_ended_run_are_not_reloaded(world_factory: A
     world.port = await asyncio.to_thread(server.start)
     try:
         assert runtime_of(app).hub.scheduler.in_flight(world.run_id) == []
-        rows = await _stored(world)
+        rows = await stored_messages(world)
         assert [m["status"] for m in rows] == ["expired"] * 3
         assert {m["note"] for m in rows} == {"the run ended before it arrived"}
     finally:
@@ -190,7 +181,7 @@ async def test_a_rover_s_events_and_frames_are_rate_limited(world_factory: Any) 
         await rover.send(event)
 
     async def stored_events() -> int:
-        return len([m for m in await _stored(world) if m["topic"] == "/marsyard/events"])
+        return len([m for m in await stored_messages(world) if m["topic"] == "/marsyard/events"])
 
     await eventually(lambda: _at_least(8, stored_events()), what="the burst of events is stored")
     assert await stored_events() <= 12

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import httpx
 import orjson
 import pytest
 import uvicorn
@@ -301,3 +302,13 @@ async def until_advertised(world: World, *topics: str) -> None:
         await eventually(listed, what=f"the rover advertised {', '.join(topics)}")
     finally:
         await viewer.close()
+
+
+async def stored_messages(world: World) -> list[dict[str, Any]]:
+    """The run's stored messages (the first 500), as its teacher lists them."""
+    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
+        reply = await http.get(
+            f"/api/runs/{world.run_id}/messages?limit=500", headers=world.teacher.headers
+        )
+    items: list[dict[str, Any]] = reply.json()["items"]
+    return items

@@ -5,22 +5,11 @@ from __future__ import annotations
 
 from typing import Any
 
-import httpx
-
-from tests.server.link.conftest import Peer, World
+from tests.server.link.conftest import Peer, World, stored_messages
 from tests.waiting import eventually
 
 TWIST = {"linear": {"x": 0.1, "y": 0, "z": 0}, "angular": {"x": 0, "y": 0, "z": 0}}
 EVENT = {"op": "publish", "topic": "/marsyard/events", "msg": {"kind": "log", "text": "x"}}
-
-
-async def _stored(world: World) -> list[dict[str, Any]]:
-    async with httpx.AsyncClient(base_url=world.http, timeout=60) as http:
-        reply = await http.get(
-            f"/api/runs/{world.run_id}/messages?limit=500", headers=world.teacher.headers
-        )
-    items: list[dict[str, Any]] = reply.json()["items"]
-    return items
 
 
 async def test_a_person_s_stored_bytes_a_second_are_bounded(world_factory: Any) -> None:
@@ -45,7 +34,7 @@ async def test_a_person_s_stored_bytes_a_second_are_bounded(world_factory: Any) 
     assert 3 <= len(accepted) <= 5
     assert accepted == list(range(len(accepted)))
     assert "bytes of commands a second" in by_id["c19"]["msg"]
-    assert len(await _stored(world)) == len(accepted)
+    assert len(await stored_messages(world)) == len(accepted)
     await student.close()
     await rover.close()
 
@@ -58,7 +47,7 @@ async def test_a_rover_that_reconnects_starts_no_new_burst_of_events(world_facto
     )
 
     async def events_stored() -> int:
-        return len([m for m in await _stored(world) if m["topic"] == "/marsyard/events"])
+        return len([m for m in await stored_messages(world) if m["topic"] == "/marsyard/events"])
 
     async def burst_stored() -> bool:
         return await events_stored() >= 5
@@ -100,10 +89,10 @@ async def test_a_rover_s_event_bytes_a_second_are_bounded(world_factory: Any) ->
     assert "an event holds at most" in refusal["msg"]
 
     async def three_stored() -> bool:
-        rows = await _stored(world)
+        rows = await stored_messages(world)
         return len([m for m in rows if m["topic"] == "/marsyard/events"]) >= 3
 
     await eventually(three_stored, what="the events within the bytes budget are stored")
-    rows = [m for m in await _stored(world) if m["topic"] == "/marsyard/events"]
+    rows = [m for m in await stored_messages(world) if m["topic"] == "/marsyard/events"]
     assert len(rows) == 3
     await rover.close()
