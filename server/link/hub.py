@@ -81,6 +81,8 @@ CALL_ANSWERS = "call-answers"
 # events a rover sent down a run, by its id, kept where the run's lines are: a resend (its
 # acknowledgement was lost, perhaps through another process) is acknowledged, not stored twice
 SEEN_DOWN_EVENTS = 1000
+# where an item stands on its line: what the owner of the lines tells another process
+TIMING = ("seq", "sent", "due", "departed", "expires", "busy_until")
 
 
 # an item on a line and the future of its commit (None: committed)
@@ -346,7 +348,7 @@ class Hub:
                 await asyncio.sleep(0.2)
                 continue
             item = self._placeholder(link, direction, message)
-            for key in ("seq", "sent", "due", "departed", "expires", "busy_until"):
+            for key in TIMING:
                 setattr(item, key, reply[key])
             done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
             done.set_result(None)
@@ -429,8 +431,7 @@ class Hub:
                     answer(error="not stored: the server could not commit it")
                     return
                 item = task.result()
-                keys = ("seq", "sent", "due", "departed", "expires", "busy_until")
-                answer(stored=True, **{key: getattr(item, key) for key in keys})
+                answer(stored=True, **{key: getattr(item, key) for key in TIMING})
 
             user_id = int(request["user_id"])
             task = asyncio.get_running_loop().create_task(
@@ -454,8 +455,7 @@ class Hub:
         except Exception as exc:  # a saturated line, a quota: the sender hears why
             answer(error=getattr(exc, "detail", None) or str(exc) or type(exc).__name__)
             return
-        values = {k: getattr(item, k) for k in ("seq", "sent", "due", "departed", "expires")}
-        values["busy_until"] = item.busy_until
+        values = {key: getattr(item, key) for key in TIMING}
 
         def committed(done: asyncio.Future[None]) -> None:
             if done.cancelled() or done.exception() is not None:
@@ -820,7 +820,7 @@ class Hub:
             item.frame_id = f"r{link.run_id}estop{int(time.time() * 1000)}"
             self.bus.publish(item.channel, encode_publish(ESTOP_TOPIC, msg, item.frame_id))
             return item
-        for key in ("seq", "sent", "due", "departed", "expires", "busy_until"):
+        for key in TIMING:
             setattr(item, key, reply[key])
         return item
 
