@@ -90,9 +90,8 @@ def test_a_picture_comes_down_when_the_window_opens_and_goes_with_its_run(
         picture = strip.get_by_role("img", name=re.compile("Picture taken by front at"))
         expect(picture).to_be_visible(timeout=60_000)
         assert time.time() >= opens + DELAY_S, "the picture came before the window opened"
-        page.wait_for_function(
-            "img => img.complete && img.naturalWidth === 320", arg=picture.element_handle()
-        )
+        # through the locator, not a handle: the strip may redraw the img meanwhile
+        expect(picture).to_have_js_property("naturalWidth", 320)
         expect(page.get_by_role("log", name="Events")).to_contain_text("capture")
     assert not axe_problems(page)
     artifact(page, "console-picture-taken")
