@@ -24,6 +24,8 @@ class Variant:
     claim: str = ""
     metric: str = ""
     expect: str = ""  # "later", "completes" or "" for the baseline
+    # ``World.usage`` counters showing what the variant takes away (baseline beside variant)
+    exercise: tuple[str, ...] = ()
 
 
 def _jammer(data: dict[str, Any]) -> dict[str, Any]:
@@ -56,6 +58,7 @@ VARIANTS: dict[str, Variant] = {
         "pictures reach the base later",
         "all_images_to_base_s",
         "later",
+        ("status_merges_hf_sole",),
     ),
     "no UHF": Variant(
         _off(disabled_channels=["uhf"]),
@@ -64,6 +67,7 @@ VARIANTS: dict[str, Variant] = {
         "synchronising the occupancy grid with the base takes longer",
         "occupancy_grid_s",
         "later",
+        ("map_merges_uhf_sole", "map_merges_uhf_sole_to_base"),
     ),
     "no optical": Variant(
         _off(disabled_channels=["optical"]),
@@ -72,6 +76,7 @@ VARIANTS: dict[str, Variant] = {
         "completes, but the transfer alone takes far longer (about 106 min for 7 GB)",
         "all_images_to_base_s",
         "later",
+        ("picture_optical_s",),
     ),
     "no mules": Variant(
         _off(mission={"mules": False}),
@@ -96,6 +101,7 @@ VARIANTS: dict[str, Variant] = {
         "bandwidth, so pictures reach the base later",
         "all_images_to_base_s",
         "later",
+        ("picture_optical_s", "picture_smoke_s", "picture_smoke_mb"),
     ),
     "jamming": Variant(
         _jammer,

@@ -17,6 +17,7 @@ import numpy as np
 
 from teamsim.agent import Agent
 from teamsim.commands import ACTIVE
+from teamsim.geometry import line_cells
 from teamsim.radio import airtime_share, link_rates
 from teamsim.revisions import (
     Revision,
@@ -39,6 +40,24 @@ MERGES: dict[str, Any] = {
     "occ": merge_grid_revisions,
     "img": merge_grid_revisions,
 }
+
+
+# Counters in ``World.usage``, each per mission, for the ablations to show that a variant
+# removes something the baseline used (a direct edge only: a merge may also arrive
+# relayed through a third agent, so these are upper bounds on what removal costs):
+USAGE = {
+    "status_merges_hf_sole": "status or command merges over an HF edge with no UHF or "
+    "optical edge beside it",
+    "map_merges_uhf_sole": "map merges over a UHF edge with no optical edge beside it",
+    "map_merges_uhf_sole_to_base": "of those, merges into the base",
+    "picture_optical_s": "sender-seconds of pictures moving over optical edges",
+    "picture_smoke_s": "of those, over an edge whose line of sight crosses smoke",
+    "picture_smoke_mb": "pictures [MB] moved over such edges",
+}
+
+
+def _count(w: World, key: str, amount: float = 1.0) -> None:
+    w.usage[key] = w.usage.get(key, 0.0) + amount
 
 
 def publish_status(w: World, agent: Agent) -> None:
@@ -103,11 +122,11 @@ def exchange(w: World, progress: dict[tuple[int, int, str], float], dt: float) -
                 if getattr(src, ds).id == getattr(dst, ds).id:
                     progress.pop(key, None)
                     continue
-                rate = 0.0
+                rate, used = 0.0, ""
                 for ch in route:
                     r = w.rates[ch][i, j]
                     if r > 0:
-                        rate = r * w.shares[ch][i]
+                        rate, used = r * w.shares[ch][i], ch
                         break
                 if rate <= 0:
                     progress.pop(key, None)
@@ -116,8 +135,21 @@ def exchange(w: World, progress: dict[tuple[int, int, str], float], dt: float) -
                 if sent >= _size_bits(w, ds, src):
                     setattr(dst, ds, MERGES[ds](getattr(dst, ds), getattr(src, ds)))
                     progress.pop(key, None)
+                    _count_merge(w, ds, used, i, j)
                 else:
                     progress[key] = sent
+
+
+def _count_merge(w: World, ds: str, used: str, i: int, j: int) -> None:
+    others = [c for c in ("hf", "uhf", "optical") if c != used]
+    if any(w.rates[c][i, j] > 0 for c in others if c in ROUTES[ds]):
+        return
+    if ds in ("status", "pool") and used == "hf":
+        _count(w, "status_merges_hf_sole")
+    elif ds in ("occ", "img") and used == "uhf":
+        _count(w, "map_merges_uhf_sole")
+        if w.agents[j] is w.base:
+            _count(w, "map_merges_uhf_sole_to_base")
 
 
 def _may_send(w: World, src: Agent, dst: Agent) -> bool:
@@ -168,6 +200,12 @@ def move_pictures(w: World, dt: float) -> None:
         mb = min(src.storage_mb, bps * dt / 8e6, room)
         if mb <= 0:
             continue
+        if way == "optical":
+            _count(w, "picture_optical_s", dt)
+            rows, cols = line_cells(src.cell(w.building), dst.cell(w.building))
+            if w.building.smoke[rows, cols].any():
+                _count(w, "picture_smoke_s", dt)
+                _count(w, "picture_smoke_mb", mb)
         src.storage_mb -= mb
         if dst is w.base:
             w.base_mb += mb

@@ -54,8 +54,13 @@ def imaging_frontier(known: np.ndarray, passable: np.ndarray, imaged: np.ndarray
 def box_count(mask: np.ndarray, radius: int) -> np.ndarray:
     """Number of True cells in the (2r+1)^2 window around each cell (summed-area table)."""
     k = 2 * radius + 1
-    padded = np.pad(mask.astype(np.int32), ((radius + 1, radius), (radius + 1, radius)))
-    sat = padded.cumsum(0).cumsum(1)
+    h, w = mask.shape
+    # zero-padded by radius + 1 above and left, radius below and right; filled in place,
+    # as np.pad costs more than the sums themselves on a grid this size
+    sat = np.zeros((h + k, w + k), dtype=np.int32)
+    sat[radius + 1 : radius + 1 + h, radius + 1 : radius + 1 + w] = mask
+    np.cumsum(sat, axis=0, out=sat)
+    np.cumsum(sat, axis=1, out=sat)
     return sat[k:, k:] - sat[:-k, k:] - sat[k:, :-k] + sat[:-k, :-k]
 
 

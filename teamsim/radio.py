@@ -136,15 +136,15 @@ def link_rates(
     """
     n = len(cells)
     names = list(fields)
-    stack = np.stack([fields[c].transmissivity for c in names])
+    maps = [fields[c].transmissivity for c in names]
     out = {c: np.zeros((n, n), dtype=np.float64) for c in names}
     for i in range(n):
         for j in range(i + 1, n):
             if cells[i] == cells[j]:
-                through = stack[:, cells[i][0], cells[i][1]]
+                through = [float(m[cells[i]]) for m in maps]
             else:
                 rows, cols = line_cells(cells[i], cells[j])
-                through = np.prod(stack[:, rows, cols], axis=1)
+                through = [float(np.prod(m[rows, cols])) for m in maps]
             d = math.hypot(cells[i][0] - cells[j][0], cells[i][1] - cells[j][1]) * res_m
             for k, c in enumerate(names):
                 if through[k] <= 0.0 or not (radios[c][i] and radios[c][j]):

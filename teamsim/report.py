@@ -30,16 +30,36 @@ def run_mission(job: Job) -> dict[str, Any]:
     return {k: v for k, v in result.items() if k not in ("series", "links", "events")}
 
 
+def _expected_cost(job: Job) -> float:
+    """Rough simulated length of a mission, relative to case 3's: pictures over WiFi take
+    about five times as long, one rover alone about twice."""
+    data, case, _ = job
+    cost = {"1": 2.0, "2": 1.2}.get(case, 1.0)
+    return cost * (5.0 if "optical" in data.get("disabled_channels", []) else 1.0)
+
+
 def run_all(jobs: list[Job], workers: int) -> list[dict[str, Any]]:
+    """Each job's result, in order; a job run before in this process is not run again.
+    The longest missions start first, so that no worker is left alone with one at the end."""
     keys = [json.dumps(j, sort_keys=True) for j in jobs]
     todo = {k: j for k, j in zip(keys, jobs, strict=True) if k not in _DONE}
+    order = sorted(todo, key=lambda k: -_expected_cost(todo[k]))
     if workers <= 1 or len(todo) <= 1:
-        done = [run_mission(j) for j in todo.values()]
+        done = [run_mission(todo[k]) for k in order]
     else:
         with ProcessPoolExecutor(max_workers=min(workers, len(todo))) as pool:
-            done = list(pool.map(run_mission, todo.values()))
-    _DONE.update(zip(todo, done, strict=True))
+            done = list(pool.map(run_mission, [todo[k] for k in order]))
+    _DONE.update(zip(order, done, strict=True))
     return [_DONE[k] for k in keys]
+
+
+def table_jobs(runs: int, data: dict[str, Any]) -> list[Job]:
+    return [(data, c, s) for c in CASES for s in range(1, runs + 1)]
+
+
+def ablation_jobs(runs: int, case: str, data: dict[str, Any]) -> list[Job]:
+    seeds = range(1, runs + 1)
+    return [(v.transform(data), case, s) for v in VARIANTS.values() for s in seeds]
 
 
 def cell(values: list[float | None]) -> dict[str, Any]:
@@ -57,7 +77,7 @@ def table(runs: int, workers: int, data: dict[str, Any]) -> dict[str, Any]:
     ``cases[c][col]`` is the mean (today's key), ``cases[c][col + "_ci95"]`` its interval;
     ``orders[col]`` says on how many seeds case 3 < case 2 < case 1 holds."""
     seeds = range(1, runs + 1)
-    results = run_all([(data, c, s) for c in CASES for s in seeds], workers)
+    results = run_all(table_jobs(runs, data), workers)
     by = {(r["case"], r["seed"]): r["metrics"] for r in results}
     cases: dict[str, Any] = {}
     for c in CASES:
@@ -158,9 +178,7 @@ def seeds_needed(diffs: list[float]) -> int | None:
 def ablations(runs: int, case: str, workers: int, data: dict[str, Any]) -> dict[str, Any]:
     """Each variant over seeds 1..runs: its columns, and the difference from the baseline
     (paired by seed) in the column its claim speaks of, with the verdict."""
-    seeds = list(range(1, runs + 1))
-    jobs = [(v.transform(data), case, s) for v in VARIANTS.values() for s in seeds]
-    results = run_all(jobs, workers)
+    results = run_all(ablation_jobs(runs, case, data), workers)
     per = {name: results[k * runs : (k + 1) * runs] for k, name in enumerate(VARIANTS)}
     base = per["baseline"]
     out: dict[str, Any] = {}
@@ -169,6 +187,10 @@ def ablations(runs: int, case: str, workers: int, data: dict[str, Any]) -> dict[
         row: dict[str, Any] = {col: cell([r["metrics"][col] for r in mine])["mean"]
                                for col in COLUMNS}  # fmt: skip
         row["ended"] = sorted({str(r["end_reason"]) for r in mine})
+        row["usage"] = {k: math.fsum(r["usage"][k] for r in mine) / len(mine)
+                        for k in mine[0]["usage"]}  # fmt: skip
+        if v.exercise:
+            row["exercise"] = list(v.exercise)
         if v.expect:
             pairs = [(r["metrics"][v.metric], b["metrics"][v.metric])
                      for r, b in zip(mine, base, strict=True)]  # fmt: skip
@@ -203,6 +225,12 @@ def print_ablations(obj: dict[str, Any]) -> None:
             f"{row['paired_runs']} paired runs; completed {row['completed']} of {n}; "
             f"expect {row['expect']} -> {row['verdict'].upper()}"
         )
+        base_use = obj["variants"]["baseline"]["usage"]
+        for key in row.get("exercise", []):
+            print(
+                f"    exercised, per mission: {key} {base_use[key]:.0f} in the baseline, "
+                f"{row['usage'][key]:.0f} here"
+            )
         need = row.get("seeds_needed")
         if row["verdict"] == "not resolved at this N" and need is not None:
             print(f"    at this mean and spread, about {need} paired seeds would resolve it")

@@ -197,6 +197,7 @@ class Simulation:
             "unreachable": self.unreachable,
             "recorded_mb": sum(a.recorded_mb for a in w.agents),
             "base_received_mb": w.base_received_mb,
+            "usage": {k: float(w.usage.get(k, 0.0)) for k in comms.USAGE},
             "series": self.recorder.series,
             "links": self.recorder.links,
             "events": w.events,

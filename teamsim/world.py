@@ -39,6 +39,9 @@ class World:
     base_mb: float = 0.0  # pictures at the base, not yet uploaded
     base_received_mb: float = 0.0
     events: list[dict[str, Any]] = field(default_factory=list)
+    # how much of the mission leaned on each channel where nothing else reached (see
+    # ``comms.USAGE``): what an ablation removing it could change at most
+    usage: dict[str, float] = field(default_factory=dict)
     field_reuse_s: float = 3.0
     _fields: dict[tuple[str, str, tuple[int, int]], tuple[float, np.ndarray]] = field(
         default_factory=dict

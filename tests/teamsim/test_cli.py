@@ -90,6 +90,15 @@ def test_ablations_show_what_each_channel_buys(
     assert variants["no optical"]["ended"] == ["3D map complete"]
     slow = variants["no optical"]["all_images_to_base_s"]
     assert slow > variants["baseline"]["all_images_to_base_s"]
+    # what each channel's variant takes away was used in the baseline, and is gone
+    assert variants["baseline"]["usage"]["picture_optical_s"] > 0
+    assert variants["no optical"]["usage"]["picture_optical_s"] == 0
+    assert variants["no HF"]["usage"]["status_merges_hf_sole"] == 0
+    assert variants["smoke"]["exercise"] == [
+        "picture_optical_s",
+        "picture_smoke_s",
+        "picture_smoke_mb",
+    ]
     for name, row in variants.items():
         if name == "baseline":
             continue

@@ -196,3 +196,19 @@ def test_mapping_first_only_for_rovers_with_no_faster_teammate(small: dict) -> N
     sim.run()  # once its grid is complete a rover images what is left
     assert not _mapping_first(sim.world, sim.world.by_name["ugv1"])
     assert sim.result()["end_reason"] == "3D map complete"
+
+
+def test_usage_counts_what_each_channel_carried_where_nothing_else_reached(
+    results: dict, small: dict
+) -> None:
+    """The ablations show that a variant takes away something the baseline used: the
+    counters say how often a channel was the only edge, and removing it zeroes its own."""
+    used = results["3"]["usage"]
+    assert used["status_merges_hf_sole"] > 0, "the rovers leave UHF reach, HF still carries"
+    assert used["picture_optical_s"] > 0
+    assert used["picture_smoke_s"] <= used["picture_optical_s"]
+    assert used["map_merges_uhf_sole_to_base"] <= used["map_merges_uhf_sole"]
+    small["disabled_channels"] = ["hf"]
+    small["max_time_s"] = 300.0
+    without = Simulation(load_config("3", overrides=small), seed=4).run()["usage"]
+    assert without["status_merges_hf_sole"] == 0
