@@ -88,7 +88,8 @@ def generate(params: BuildingParams, pad: int) -> Building:
 
     Every room opens onto the corridor by a door, some rooms also into a neighbour;
     ``ground_only_rooms`` rooms open only through a low passage (drones stay out), and
-    ``smoke_rooms`` rooms are filled with smoke (optical links fade there).
+    ``smoke_rooms`` rooms are filled with smoke (optical links fade there), and so is the
+    corridor's first ``smoke_entrance_m`` from the entrance, where the base stands.
     """
     rng = np.random.default_rng(params.seed)
     res = params.resolution_m
@@ -132,6 +133,8 @@ def generate(params: BuildingParams, pad: int) -> Building:
         if shares_wall and i not in ground_only and nxt not in ground_only and rng.random() < 0.5:
             y = int(rng.integers(r0 + 1, max(r0 + 2, r1 - door)))
             code[y : y + door, x1] = FREE
+    reach = round(params.smoke_entrance_m / res)
+    smoke[c0:c1, :reach] = code[c0:c1, :reach] != WALL
     code_p, smoke_p = _pad(code, smoke, pad)
     base = (c0 + cw // 2 + pad, 1 + pad)
     return Building(code_p, smoke_p, res, pad, base)

@@ -44,6 +44,16 @@ def _smoke(data: dict[str, Any]) -> dict[str, Any]:
     )
 
 
+def _smoke_at_entrance(data: dict[str, Any]) -> dict[str, Any]:
+    """The corridor's first 6 m from the entrance filled with smoke as dense (0.7 per cell),
+    the rooms as in the baseline (invented: smoke where the pictures are handed over, by
+    the base, so that the claim is tested where optical links carry them)."""
+    return deep_merge(
+        data,
+        {"building": {"smoke_entrance_m": 6.0}, "transmissivity": {"optical": {"smoke": 0.7}}},
+    )
+
+
 def _off(**part: Any) -> Transform:
     return lambda d: deep_merge(d, part)
 
@@ -99,6 +109,16 @@ VARIANTS: dict[str, Variant] = {
         "2.2.2 (Optical Wireless)",
         "smoke, fog or dust in the air jams optical links and cuts their usable "
         "bandwidth, so pictures reach the base later",
+        "all_images_to_base_s",
+        "later",
+        ("picture_optical_s", "picture_smoke_s", "picture_smoke_mb"),
+    ),
+    "smoke at base": Variant(
+        _smoke_at_entrance,
+        "2.2.2 (Optical Wireless)",
+        "smoke, fog or dust in the air jams optical links and cuts their usable "
+        "bandwidth, so pictures reach the base later (tested with the smoke where the "
+        "pictures are handed over)",
         "all_images_to_base_s",
         "later",
         ("picture_optical_s", "picture_smoke_s", "picture_smoke_mb"),

@@ -98,6 +98,31 @@ def rebuild_links(w: World) -> None:
             w.shares[name] = np.ones(len(cells))
         else:
             w.shares[name] = airtime_share(w.rates[name])
+    w.routes = {ds: _route_table(w, route) for ds, route in ROUTES.items()}
+
+
+def _route_table(w: World, route: tuple[str, ...]) -> list[list[tuple[float, str, bool]]]:
+    """Per pair (i, j): the rate a data set moves at (its route's first channel with an
+    edge, times the sender's airtime share), that channel, and whether it was the only
+    edge among all three. Rates and shares change only here, so ``exchange`` reads this
+    table every tick instead of searching the matrices."""
+    n = len(w.agents)
+    table = []
+    for i in range(n):
+        row = []
+        for j in range(n):
+            rate, used = 0.0, ""
+            for ch in route:
+                r = float(w.rates[ch][i, j])
+                if r > 0:
+                    rate, used = r * float(w.shares[ch][i]), ch
+                    break
+            sole = used != "" and not any(
+                w.rates[c][i, j] > 0 for c in ("hf", "uhf", "optical") if c != used and c in route
+            )
+            row.append((rate, used, sole))
+        table.append(row)
+    return table
 
 
 def _size_bits(w: World, ds: str, agent: Agent) -> float:
@@ -113,7 +138,8 @@ def _size_bits(w: World, ds: str, agent: Agent) -> float:
 
 def exchange(w: World, progress: dict[tuple[int, int, str], float], dt: float) -> None:
     """Advance every transfer one tick and apply the merges that completed."""
-    for ds, route in ROUTES.items():
+    for ds in ROUTES:
+        table = w.routes[ds]
         for i, src in enumerate(w.agents):
             for j, dst in enumerate(w.agents):
                 if i == j:
@@ -122,12 +148,7 @@ def exchange(w: World, progress: dict[tuple[int, int, str], float], dt: float) -
                 if getattr(src, ds).id == getattr(dst, ds).id:
                     progress.pop(key, None)
                     continue
-                rate, used = 0.0, ""
-                for ch in route:
-                    r = w.rates[ch][i, j]
-                    if r > 0:
-                        rate, used = r * w.shares[ch][i], ch
-                        break
+                rate, used, sole = table[i][j]
                 if rate <= 0:
                     progress.pop(key, None)
                     continue
@@ -135,15 +156,14 @@ def exchange(w: World, progress: dict[tuple[int, int, str], float], dt: float) -
                 if sent >= _size_bits(w, ds, src):
                     setattr(dst, ds, MERGES[ds](getattr(dst, ds), getattr(src, ds)))
                     progress.pop(key, None)
-                    _count_merge(w, ds, used, i, j)
+                    if sole:
+                        _count_merge(w, ds, used, j)
                 else:
                     progress[key] = sent
 
 
-def _count_merge(w: World, ds: str, used: str, i: int, j: int) -> None:
-    others = [c for c in ("hf", "uhf", "optical") if c != used]
-    if any(w.rates[c][i, j] > 0 for c in others if c in ROUTES[ds]):
-        return
+def _count_merge(w: World, ds: str, used: str, j: int) -> None:
+    """A merge into agent j over ``used``, the only edge of the data set's route."""
     if ds in ("status", "pool") and used == "hf":
         _count(w, "status_merges_hf_sole")
     elif ds in ("occ", "img") and used == "uhf":

@@ -79,6 +79,7 @@ class BuildingParams:
     low_passage_width_m: float
     ground_only_rooms: int
     smoke_rooms: int
+    smoke_entrance_m: float = 0.0
     file: str | None = None
 
 

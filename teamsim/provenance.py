@@ -103,6 +103,11 @@ SOURCES: dict[str, tuple[str, str]] = {
         "keep drones out of areas small rovers can reach",
     ),
     "building.smoke_rooms": (PAPER, "section 2.3.1 / figure 2.3(b): one partly opaque area"),
+    "building.smoke_entrance_m": (
+        INVENTED,
+        "0: no smoke by the base; the 'smoke at the entrance' ablation fills the corridor's "
+        "first 6 m, where the pictures are handed over",
+    ),
     "building.file": (INVENTED, "none: the generated floor"),
     "kinds.base.locomotion.speed_mps": (PAPER, "section 2.4.4: the base does not move"),
     "kinds.base.locomotion.turn_rate_rps": (PAPER, "the base does not move"),

@@ -36,6 +36,8 @@ class World:
     time_s: float = 0.0
     rates: dict[str, np.ndarray] = field(default_factory=dict)
     shares: dict[str, np.ndarray] = field(default_factory=dict)
+    # per data set, per pair: (rate [bit/s], channel, only edge?), from ``comms.rebuild_links``
+    routes: dict[str, list[list[tuple[float, str, bool]]]] = field(default_factory=dict)
     base_mb: float = 0.0  # pictures at the base, not yet uploaded
     base_received_mb: float = 0.0
     events: list[dict[str, Any]] = field(default_factory=list)

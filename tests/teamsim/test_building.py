@@ -38,3 +38,21 @@ def test_image_and_text_floors_agree(tmp_path: Path) -> None:
     assert np.array_equal(a.code, b.code) and np.array_equal(a.smoke, b.smoke)
     assert a.base_cell == b.base_cell == (2, 2)
     assert a.code[2, 3] == FREE and a.code[2, 4] == LOW
+
+
+def test_smoke_at_the_entrance_fills_the_corridor_by_the_base_and_nothing_else() -> None:
+    """The 'smoke at base' ablation: the corridor's first metres, where the base stands and
+    the pictures are handed over; the floor plan and the rooms' smoke stay as they were."""
+    import dataclasses
+
+    params = load_config("3").building
+    plain = generate(params, pad=3)
+    smoky = generate(dataclasses.replace(params, smoke_entrance_m=6.0), pad=3)
+    assert np.array_equal(plain.code, smoky.code)
+    assert not plain.smoke[plain.base_cell] and smoky.smoke[smoky.base_cell]
+    added = smoky.smoke & ~plain.smoke
+    res = params.resolution_m
+    cols = np.nonzero(added.any(axis=0))[0] - smoky.pad
+    assert cols.min() == 0 and (cols.max() + 1) * res == 6.0
+    assert not (added & (smoky.code == WALL)).any()
+    assert (smoky.smoke >= plain.smoke).all(), "the rooms' smoke is kept"

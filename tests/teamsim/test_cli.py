@@ -83,6 +83,7 @@ def test_ablations_show_what_each_channel_buys(
         "no mules",
         "jamming",
         "smoke",
+        "smoke at base",
         "no skip rule",
     }
     assert variants["baseline"]["map_3d_complete_s"] is not None
