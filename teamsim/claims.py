@@ -24,6 +24,8 @@ class Variant:
     claim: str = ""
     metric: str = ""
     expect: str = ""  # "later", "completes" or "" for the baseline
+    # ``World.usage`` counters showing what the variant takes away (baseline beside variant)
+    exercise: tuple[str, ...] = ()
 
 
 def _jammer(data: dict[str, Any]) -> dict[str, Any]:
@@ -42,6 +44,16 @@ def _smoke(data: dict[str, Any]) -> dict[str, Any]:
     )
 
 
+def _smoke_at_entrance(data: dict[str, Any]) -> dict[str, Any]:
+    """The corridor's first 6 m from the entrance filled with smoke as dense (0.7 per cell),
+    the rooms as in the baseline (invented: smoke where the pictures are handed over, by
+    the base, so that the claim is tested where optical links carry them)."""
+    return deep_merge(
+        data,
+        {"building": {"smoke_entrance_m": 6.0}, "transmissivity": {"optical": {"smoke": 0.7}}},
+    )
+
+
 def _off(**part: Any) -> Transform:
     return lambda d: deep_merge(d, part)
 
@@ -56,6 +68,7 @@ VARIANTS: dict[str, Variant] = {
         "pictures reach the base later",
         "all_images_to_base_s",
         "later",
+        ("status_merges_hf_sole",),
     ),
     "no UHF": Variant(
         _off(disabled_channels=["uhf"]),
@@ -64,6 +77,7 @@ VARIANTS: dict[str, Variant] = {
         "synchronising the occupancy grid with the base takes longer",
         "occupancy_grid_s",
         "later",
+        ("map_merges_uhf_sole", "map_merges_uhf_sole_to_base"),
     ),
     "no optical": Variant(
         _off(disabled_channels=["optical"]),
@@ -72,6 +86,7 @@ VARIANTS: dict[str, Variant] = {
         "completes, but the transfer alone takes far longer (about 106 min for 7 GB)",
         "all_images_to_base_s",
         "later",
+        ("picture_optical_s",),
     ),
     "no mules": Variant(
         _off(mission={"mules": False}),
@@ -96,6 +111,17 @@ VARIANTS: dict[str, Variant] = {
         "bandwidth, so pictures reach the base later",
         "all_images_to_base_s",
         "later",
+        ("picture_optical_s", "picture_smoke_s", "picture_smoke_mb"),
+    ),
+    "smoke at base": Variant(
+        _smoke_at_entrance,
+        "2.2.2 (Optical Wireless)",
+        "smoke, fog or dust in the air jams optical links and cuts their usable "
+        "bandwidth, so pictures reach the base later (tested with the smoke where the "
+        "pictures are handed over)",
+        "all_images_to_base_s",
+        "later",
+        ("picture_optical_s", "picture_smoke_s", "picture_smoke_mb"),
     ),
     "jamming": Variant(
         _jammer,
