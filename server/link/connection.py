@@ -13,7 +13,6 @@ import asyncio
 import itertools
 import time
 import uuid
-import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -27,9 +26,6 @@ _ids = itertools.count(1)
 # connection ids are unique across processes: a reply or status addressed to one crosses the
 # bus to whichever process holds it
 _PROCESS = uuid.uuid4().hex[:10]
-# this process's open connections: a flood closes every one of its sender's, not only the
-# socket that flooded (ten sockets of one person each had two bursts to spend before)
-_open: weakref.WeakSet[LinkConnection] = weakref.WeakSet()
 
 
 class LinkConnection:
@@ -56,12 +52,21 @@ class LinkConnection:
         self.kicked: tuple[int, str] | None = None
         self._frames: p.RateLimiter | None = None
         # who is kept out for a while after a flood: the person or rover, and the credential
-        # (checked before the database is asked who it is)
+        # (checked before the database is asked who it is); a flood closes every connection
+        # of the same keys (`hub.senders` files this one under them while it is pumped)
         self.flood_keys: list[str] = []
+        self._filed_under: tuple[str, ...] = ()
         # refused frames a client may send before it counts as flooding (see limit_frames)
         self._refusals: p.RateLimiter | None = None
-        self._refused_since_notice = 0
-        _open.add(self)
+        # the client was told its frames are being dropped (once, until one is accepted)
+        self._told_dropping = False
+
+    def file_under_flood_keys(self) -> None:
+        """From now on a flood of any of `flood_keys` closes this connection too (ten sockets
+        of one person each had two bursts to spend before)."""
+        self.hub.senders.discard(self, self._filed_under)
+        self._filed_under = tuple(self.flood_keys)
+        self.hub.senders.add(self, self._filed_under)
 
     def kick(self, code: int, reason: str) -> None:
         """End the connection from the server side (the shell closes the socket)."""
@@ -107,24 +112,24 @@ class LinkConnection:
         """Close this connection and every other one of the same person or rover (or
         credential), and keep them out for `link_flood_ban_s`."""
         self.kick(1008, "flooding: far past the frame rate limit")
-        keys = set(self.flood_keys)
-        for key in keys:
+        for key in self.flood_keys:
             self.hub.ban(key)
-        for other in list(_open):
-            if other.hub is self.hub and other.kicked is None and keys & set(other.flood_keys):
+        for other in self.hub.senders.under(self.flood_keys):
+            if other.kicked is None:
                 other.kick(1008, "flooding: another connection of yours flooded")
 
     async def _handle(self, text: str | bytes) -> None:
+        if self.kicked is not None:  # closing: what it still sends is dropped unread
+            return
         if self._frames is not None and not self._frames.allow(now := time.monotonic()):
             assert self._refusals is not None
             if not self._refusals.allow(now):
-                if self.kicked is None:
-                    self._flooded()
-            elif self._refused_since_notice == 0:
+                self._flooded()
+            elif not self._told_dropping:
+                self._told_dropping = True
                 self.error("rate limit: too many frames, these are dropped")
-            self._refused_since_notice += 1
             return
-        self._refused_since_notice = 0
+        self._told_dropping = False
         op = p.parse_frame(text, self.max_bytes)
         if isinstance(op, p.ProtocolError):
             self.status(op.level, op.message, op.id)
@@ -214,7 +219,8 @@ class LinkConnection:
         self._own()
         self._own_status()
         self.outbox.close()
-        _open.discard(self)
+        self.hub.senders.discard(self, self._filed_under)
+        self._filed_under = ()
 
 
 def ack(

@@ -45,6 +45,7 @@ from server.link.protocol import encode_publish, encode_service_response, encode
 from server.link.quotas import Quotas
 from server.link.runlink import PendingCall, RunLink, item_from_row
 from server.link.scheduler import Item, Scheduler, message_id_of
+from server.link.senders import Senders
 from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
 from server.link.writer import GroupWriter
 from server.link.yard_cameras import YardCameraRoutes
@@ -129,6 +130,7 @@ class Hub:
         self.calls_per_run: Counter[int] = Counter()
         self.quotas = Quotas(settings, time.monotonic)
         self.banned: dict[str, float] = {}  # flooders kept out until (monotonic)
+        self.senders: Senders[Any] = Senders()  # open connections, by their flood keys
         self._held_back: dict[str, int] = {}  # banned connection attempts waiting, per key
         self._lock = asyncio.Lock()
         self._changes: ChangeWaiter | None = None

@@ -363,11 +363,15 @@ class RateLimiter:
 
     def allow(self, now: float, cost: float = 1.0) -> bool:
         """Take `cost` tokens (1: one message; or its bytes) if the bucket holds them."""
+        if self.holds(now, cost):
+            self.tokens -= cost
+            return True
+        return False
+
+    def holds(self, now: float, cost: float = 1.0) -> bool:
+        """Whether `allow(now, cost)` would take them (and take nothing)."""
         if self.tokens < 0:
             self.tokens, self.updated_at = self.burst, now
         self.tokens = min(self.burst, self.tokens + (now - self.updated_at) * self.rate_per_s)
         self.updated_at = now
-        if self.tokens >= cost:
-            self.tokens -= cost
-            return True
-        return False
+        return self.tokens >= cost

@@ -52,15 +52,30 @@ class Quotas:
 
     def charge(self, user_id: int | None, run_id: int, size: int) -> Charge:
         """Admit one command (raises LinkLimit saying which bound it passed)."""
+        refused = self._admit(user_id, run_id, size, take=True)
+        if refused is not None:
+            raise LinkLimit(refused)
+        if user_id is not None:
+            self.user_bytes[user_id] += size
+        self.run_bytes[run_id] += size
+        return Charge(user_id, run_id, size)
+
+    def refusal(self, user_id: int | None, run_id: int, size: int) -> str | None:
+        """Why a command of `size` bytes would be refused now (None: `charge` would admit
+        it), taking nothing. Asked before a command is validated and encoded: a flood past
+        these limits costs a look-up a frame, not a parse."""
+        return self._admit(user_id, run_id, size, take=False)
+
+    def _admit(self, user_id: int | None, run_id: int, size: int, *, take: bool) -> str | None:
         s = self.settings
         now = self.clock()
         if user_id is not None and self.user_bytes[user_id] + size > s.link_user_bytes_in_flight:
-            raise LinkLimit(
+            return (
                 f"limit: your commands on their way hold {s.link_user_bytes_in_flight} "
                 "bytes already; wait for some to arrive"
             )
         if self.run_bytes[run_id] + size > s.link_run_bytes_in_flight:
-            raise LinkLimit(
+            return (
                 f"limit: this run's commands on their way hold {s.link_run_bytes_in_flight} "
                 "bytes already; wait for some to arrive"
             )
@@ -70,8 +85,8 @@ class Quotas:
                 limiter = self._user_rate[user_id] = RateLimiter(
                     s.link_user_commands_per_s, s.link_user_command_burst
                 )
-            if not limiter.allow(now):
-                raise LinkLimit(
+            if not (limiter.allow(now) if take else limiter.holds(now)):
+                return (
                     f"rate limit: at most {s.link_user_commands_per_s:g} commands a second "
                     "over all your connections; this one was not sent"
                 )
@@ -80,8 +95,8 @@ class Quotas:
             run_limiter = self._run_rate[run_id] = RateLimiter(
                 s.link_run_commands_per_s, s.link_run_command_burst
             )
-        if not run_limiter.allow(now):
-            raise LinkLimit(
+        if not (run_limiter.allow(now) if take else run_limiter.holds(now)):
+            return (
                 f"rate limit: at most {s.link_run_commands_per_s:g} commands a second on this "
                 "run; this one was not sent"
             )
@@ -91,15 +106,12 @@ class Quotas:
                 stored = self._user_stored[user_id] = RateLimiter(
                     s.link_user_stored_bytes_per_s, s.link_user_stored_bytes_burst
                 )
-            if not stored.allow(now, size):
-                raise LinkLimit(
+            if not (stored.allow(now, size) if take else stored.holds(now, size)):
+                return (
                     f"rate limit: at most {s.link_user_stored_bytes_per_s:g} bytes of commands "
                     "a second over all your connections; this one was not sent"
                 )
-        if user_id is not None:
-            self.user_bytes[user_id] += size
-        self.run_bytes[run_id] += size
-        return Charge(user_id, run_id, size)
+        return None
 
     def allow_event(self, rover_id: int, size: int) -> str | None:
         """Admit one event of `size` bytes from the rover; or say which limit it passed."""

@@ -135,7 +135,9 @@ async def pump(
     recheck_s: float,
     subscribe_revocations: Callable[[Callable[[], None]], Callable[[], None]] | None = None,
 ) -> None:
-    """Feed frames to `conn`, drain its outbox, and close when told, too slow or revoked."""
+    """Feed frames to `conn`, drain its outbox, and close when told, too slow or revoked.
+    Meanwhile a flood of any of its sender's keys closes it too (`conn.flood_keys`)."""
+    conn.file_under_flood_keys()
     closing: asyncio.Future[tuple[int, str]] = asyncio.get_running_loop().create_future()
 
     def close_with(code: int, reason: str) -> None:

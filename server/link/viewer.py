@@ -141,6 +141,12 @@ class ViewerConnection(LinkConnection):
     async def _publish(self, op: p.Publish) -> None:
         if not self._check_may_publish(op.topic, op.id) or not self._allowed_now(op.id):
             return
+        # past the person's or the run's limits: refused before the message is validated and
+        # encoded (ten sockets of one person spend a look-up a frame, not a parse)
+        refused = self.hub.quotas.refusal(self.user_id, self.link.run_id, len(op.raw))
+        if refused is not None:
+            self.error(refused, op.id)
+            return
         if self.link.rover_id is None:
             if op.topic not in PLAYED_UP_TOPICS:
                 self.error("this run has no rover", op.id)

@@ -1,0 +1,149 @@
+"""What a flood costs the server: frames past a socket's limit are refused unread (no parse),
+a connection closed for flooding drops what it still sends, and closing a flooder's other
+connections is a look-up of its keys in the hub's registry (which closed connections leave)."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator
+from pathlib import Path
+from typing import Any
+
+import orjson
+import pytest
+
+from server.core.database import Database
+from server.core.settings import Settings
+from server.link import protocol as p
+from server.link.connection import LinkConnection
+from server.link.errors import LinkLimit
+from server.link.hub import Hub
+from server.link.quotas import Quotas
+
+FRAME = '{"op": "publish", "topic": "/cmd_vel", "msg": {}}'
+MALFORMED = '{"op": "publish", "topic": '  # answered "malformed JSON" if it is ever parsed
+
+
+class Recording(LinkConnection):
+    """A connection whose sent frames and dispatched ops are kept for the test to read."""
+
+    def __init__(self, hub: Hub, *keys: str) -> None:
+        self.sent: list[dict[str, Any]] = []
+        self.dispatched = 0
+        super().__init__(hub, self._send, 64 * 1024)
+        self.flood_keys.extend(keys)
+
+    async def _send(self, frame: str | bytes) -> None:
+        self.sent.append(orjson.loads(frame))
+
+    async def dispatch(self, op: p.Op) -> None:
+        self.dispatched += 1
+
+    async def statuses(self) -> list[str]:
+        """The status messages its socket would have sent by now."""
+        writing = asyncio.create_task(self.outbox.run())
+        await asyncio.sleep(0)  # one turn: the outbox writes all it holds, then waits
+        writing.cancel()
+        return [f["msg"] for f in self.sent if f.get("op") == "status"]
+
+
+@pytest.fixture
+async def hub(tmp_path: Path) -> AsyncIterator[Hub]:
+    settings = Settings(environment="test", data_dir=tmp_path, link_flood_ban_s=60.0)
+    db = Database(settings.resolved_database_url)
+    try:
+        yield Hub(db, settings)
+    finally:
+        await db.dispose()
+
+
+async def test_frames_past_a_socket_s_limit_are_refused_unparsed(hub: Hub) -> None:
+    conn = Recording(hub, "user:1")
+    conn.limit_frames(per_s=1e-6, burst=4)  # four frames, then refusals: two bursts' worth
+    await conn.handle('{"op": "set_level", "level": "error"}')
+    for _ in range(3):
+        await conn.handle(FRAME)
+    for _ in range(8):  # refused: not one of them is parsed (none is malformed JSON to us)
+        await conn.handle(MALFORMED)
+    statuses = await conn.statuses()
+    assert conn.dispatched == 3
+    assert statuses == ["rate limit: too many frames, these are dropped"]  # said once
+    assert conn.kicked is None  # two bursts of refusals, not more: not yet a flood
+    conn.close()
+
+
+async def test_the_notice_of_dropped_frames_comes_again_after_a_frame_is_accepted(
+    hub: Hub,
+) -> None:
+    conn = Recording(hub, "user:1")
+    conn.limit_frames(per_s=1e-6, burst=2)
+    await conn.handle('{"op": "set_level", "level": "error"}')
+    await conn.handle(FRAME)
+    await conn.handle(FRAME)  # refused: noticed
+    await conn.handle(FRAME)  # refused: already told
+    assert conn._frames is not None
+    conn._frames.tokens = 1.0  # a second later, say: the next one is accepted
+    await conn.handle(FRAME)
+    await conn.handle(FRAME)  # refused again: told again
+    assert await conn.statuses() == ["rate limit: too many frames, these are dropped"] * 2
+    assert conn.dispatched == 2
+    conn.close()
+
+
+async def test_a_connection_closed_for_flooding_drops_what_it_still_sends(hub: Hub) -> None:
+    conn = Recording(hub, "user:1")
+    conn.file_under_flood_keys()
+    conn.limit_frames(per_s=1e-6, burst=2)
+    for _ in range(2 + 4):  # two accepted, then two bursts of refusals
+        await conn.handle(FRAME)
+    assert conn.kicked is None
+    await conn.handle(FRAME)
+    assert conn.kicked == (1008, "flooding: far past the frame rate limit")
+    assert hub.banned_for("user:1") > 0
+    ban = hub.banned["user:1"]
+    assert conn._frames is not None
+    conn._frames.tokens = 100.0  # within the rate again, say: still nothing is handled
+    for _ in range(100):  # buffered before the close: neither handled nor counted again
+        await conn.handle(FRAME)
+    assert conn.dispatched == 2
+    assert hub.banned["user:1"] == ban
+    conn.close()
+
+
+async def test_a_flood_closes_the_sender_s_connections_and_no_one_else_s(hub: Hub) -> None:
+    flooding = Recording(hub, "user:1", "credential:a")
+    same_person = Recording(hub, "user:1", "credential:b")
+    same_token = Recording(hub, "user:9", "credential:a")
+    someone_else = Recording(hub, "user:2", "credential:c")
+    for conn in (flooding, same_person, same_token, someone_else):
+        conn.file_under_flood_keys()
+    flooding.limit_frames(per_s=1e-6, burst=1)
+    for _ in range(1 + 2 + 1):
+        await flooding.handle(FRAME)
+    assert flooding.kicked is not None
+    for other in (same_person, same_token):
+        assert other.kicked == (1008, "flooding: another connection of yours flooded")
+    assert someone_else.kicked is None
+    for conn in (flooding, same_person, same_token, someone_else):
+        conn.close()
+    assert hub.senders.keys() == 0  # closed connections leave nothing in the registry
+
+
+def test_a_refusal_asked_in_advance_takes_nothing(tmp_path: Path) -> None:
+    settings = Settings(
+        environment="test",
+        data_dir=tmp_path,
+        link_user_commands_per_s=0.001,
+        link_user_command_burst=3,
+    )
+    quotas = Quotas(settings, clock=lambda: 100.0)
+    for _ in range(10):
+        assert quotas.refusal(1, 7, 100) is None
+    for _ in range(3):
+        quotas.charge(1, 7, 100)
+    refused = quotas.refusal(1, 7, 100)
+    assert refused is not None and "over all your connections" in refused
+    with pytest.raises(LinkLimit) as raised:
+        quotas.charge(1, 7, 100)
+    assert raised.value.detail == refused  # the same words, whichever asked
+    assert quotas.user_bytes[1] == 300  # only what was charged is in flight
