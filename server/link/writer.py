@@ -17,7 +17,7 @@ import enum
 import functools
 import logging
 from collections import deque
-from collections.abc import Hashable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -89,10 +89,16 @@ SQLITE_MARK = (
 )
 
 
+def _sqlite_time(value: dt.datetime) -> str:
+    """A UTC datetime as SQLAlchemy stores it in SQLite: naive ISO text with microseconds
+    (isoformat writes it several times faster than strftime)."""
+    return value.astimezone(dt.UTC).replace(tzinfo=None).isoformat(" ", "microseconds")
+
+
 def _sqlite_value(value: Any) -> Any:
     """What SQLAlchemy would store: UTC datetimes as naive ISO text, enums by name."""
     if isinstance(value, dt.datetime):
-        return value.astimezone(dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f")
+        return _sqlite_time(value)
     if isinstance(value, enum.Enum):
         return value.name
     if isinstance(value, bool):
@@ -100,8 +106,37 @@ def _sqlite_value(value: Any) -> Any:
     return value
 
 
-def _sqlite_insert_params(row: dict[str, Any]) -> tuple[Any, ...]:
-    return tuple(_sqlite_value(row[column]) for column in COLUMNS)
+def _enum_name(value: enum.Enum) -> str:
+    return value.name
+
+
+# each column's conversion, known from the table (no type tests a value): a 64-row statement
+# is built on the event loop, between other sockets' frames
+_CONVERSIONS: dict[str, Callable[[Any], Any]] = {
+    "direction": _enum_name,
+    "priority": _enum_name,
+    "status": _enum_name,
+    "bypass": int,
+    **{
+        column: _sqlite_time
+        for column in (
+            "sent_at",
+            "departed_at",
+            "due_at",
+            "busy_until",
+            "expires_at",
+            "delivered_at",
+        )
+    },
+}
+_INSERT_CONVERSIONS = tuple((column, _CONVERSIONS.get(column)) for column in COLUMNS)
+
+
+def _sqlite_insert_params(row: dict[str, Any], into: list[Any]) -> None:
+    """Append the row's values, in `COLUMNS` order, as `_sqlite_value` gives them."""
+    for column, convert in _INSERT_CONVERSIONS:
+        value = row[column]
+        into.append(value if convert is None or value is None else convert(value))
 
 
 def _sqlite_mark_params(change: dict[str, Any]) -> tuple[Any, ...]:
@@ -233,7 +268,9 @@ class GroupWriter:
                     if start:
                         await asyncio.sleep(0)
                     chunk = inserts[start : start + ROWS_A_STATEMENT]
-                    params = [v for row in chunk for v in _sqlite_insert_params(row)]
+                    params: list[Any] = []
+                    for row in chunk:
+                        _sqlite_insert_params(row, params)
                     await conn.exec_driver_sql(_sqlite_insert(len(chunk)), tuple(params))
                 # one statement a change, in order (a later change of a row wins)
                 for n, change in enumerate(marks, 1):
