@@ -19,7 +19,10 @@ few MB either way), and the rows and payload bytes the attacker's run stored. Ta
 within 2x of quiet, memory under 50 MB, database under 10 MB per attack. The server's CPU
 seconds in each phase are printed too (`cpu s`): what the attack cost the server, which a
 loaded machine sways far less than a latency; and the attacker's (`attacker cpu s`), which
-runs on the same cores here.
+runs on the same cores here. `sent`: the frames (body flood: requests) the attacker got onto
+its sockets; most of a flood's never reach the server's handler before its sockets are closed.
+What each kind of refused or accepted frame costs the server's CPU, which a shared machine
+sways less still, is bench/flood_cpu.py's figure.
 
 Where the round trip waits (profiled stage by stage): each /cmd_vel is stored before it goes,
 so a round trip holds one group commit (its fsync) and, at 25 ms, often the one before it;
@@ -130,7 +133,7 @@ class Legit:
 # --- the attacks: each runs until cancelled ------------------------------------------------
 
 
-async def stalled_viewer(base: str, side: dict[str, Any]) -> None:
+async def stalled_viewer(base: str, side: dict[str, Any], sent: Any) -> None:
     url = f"{base}/ws/runs/{side['run']}?token={side['token']}"
     viewer = await connect(url, max_queue=1)  # and never read: the server's queue fills
     await viewer.send(orjson.dumps({"op": "subscribe", "topic": CAMERA}).decode())
@@ -141,16 +144,18 @@ async def stalled_viewer(base: str, side: dict[str, Any]) -> None:
             frame = {"op": "publish", "topic": CAMERA, "msg": {"n": n, "data": PICTURE}}
             await rover.send(orjson.dumps(frame).decode())
             n += 1
+            sent.value += 1
             await asyncio.sleep(1 / 40)
     finally:
         await rover.close()
         viewer.transport.abort()
 
 
-async def body_flood(port: int) -> None:
+async def body_flood(port: int, sent: Any) -> None:
     chunk = b"a" * 65536
 
     def one() -> None:
+        sent.value += 1  # requests (each a connection of its own)
         with socket.create_connection(("127.0.0.1", port), timeout=5) as sock:
             sock.sendall(
                 b"POST /api/auth/login HTTP/1.1\r\nHost: x\r\nContent-Type: application/json"
@@ -164,7 +169,7 @@ async def body_flood(port: int) -> None:
         await asyncio.gather(*(asyncio.to_thread(one) for _ in range(3)))
 
 
-async def command_flood(base: str, side: dict[str, Any]) -> None:
+async def command_flood(base: str, side: dict[str, Any], sent: Any) -> None:
     url = f"{base}/ws/runs/{side['run']}?token={side['token']}"
     frame = orjson.dumps({"op": "publish", "topic": "/cmd_vel", "msg": TWIST}).decode()
 
@@ -173,12 +178,13 @@ async def command_flood(base: str, side: dict[str, Any]) -> None:
             socket_ = await connect(url)
             while True:
                 await socket_.send(frame)
+                sent.value += 1
                 await asyncio.sleep(0)
 
     await asyncio.gather(*(one() for _ in range(10)))
 
 
-async def event_flood(base: str, side: dict[str, Any]) -> None:
+async def event_flood(base: str, side: dict[str, Any], sent: Any) -> None:
     event = {"op": "publish", "topic": "/marsyard/events", "msg": {"kind": "log", "text": "x"}}
     frame = orjson.dumps(event).decode()
     while True:  # closed for flooding, or refused while banned: it reconnects at once
@@ -186,16 +192,18 @@ async def event_flood(base: str, side: dict[str, Any]) -> None:
             rover = await connect(f"{base}/ws/rover?token={side['rover_token']}")
             while True:
                 await rover.send(frame)
+                sent.value += 1
                 await asyncio.sleep(0)
 
 
-def run_attack(name: str, base: str, port: int, side: dict[str, Any]) -> None:
-    """In a process of its own: the attacker's loops must not slow the legitimate client."""
+def run_attack(name: str, base: str, port: int, side: dict[str, Any], sent: Any) -> None:
+    """In a process of its own: the attacker's loops must not slow the legitimate client.
+    `sent` counts the frames (body flood: requests) it sent."""
     attacks: dict[str, Callable[[], Awaitable[None]]] = {
-        "stalled camera viewer": lambda: stalled_viewer(base, side),
-        "body flood": lambda: body_flood(port),
-        "ten-socket command flood": lambda: command_flood(base, side),
-        "rover event flood": lambda: event_flood(base, side),
+        "stalled camera viewer": lambda: stalled_viewer(base, side, sent),
+        "body flood": lambda: body_flood(port, sent),
+        "ten-socket command flood": lambda: command_flood(base, side, sent),
+        "rover event flood": lambda: event_flood(base, side, sent),
     }
     with contextlib.suppress(KeyboardInterrupt):
         asyncio.run(attacks[name]())
@@ -246,8 +254,10 @@ async def measure(
     rows0, payload0 = stored_by(data_dir, attacker_run)
     peak = rss0
     attacker = None
+    context = multiprocessing.get_context("spawn")
+    sent = context.Value("q", 0, lock=False)
     if attack is not None:
-        attacker = multiprocessing.get_context("spawn").Process(target=run_attack, args=attack)
+        attacker = context.Process(target=run_attack, args=(*attack, sent))
         attacker.start()
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
@@ -275,6 +285,7 @@ async def measure(
         "db_files_growth_mb": (file_bytes(data_dir) - files0) / 1e6,
         "attacker_rows": rows1 - rows0,
         "attacker_payload_mb": (payload1 - payload0) / 1e6,
+        "attacker_frames": int(sent.value),
     }
 
 
@@ -320,7 +331,7 @@ def report(results: dict[str, Any]) -> None:
         f"    {'attack':<26} {'trips':>5} {'p50 ms':>8} {'p99 ms':>8}  {'p99 target':<12} "
         f"{'cpu s':>5} {'attacker cpu s':>14} {'memory MB':>10} {'target':<7} "
         f"{'db MB':>7} {'target':<7} {'files MB':>8} "
-        f"{'rows':>6} {'payload MB':>10}"
+        f"{'rows':>6} {'payload MB':>10} {'sent':>7}"
     )
     for name, r in results.items():
         if name in ("quiet", "legit_lost", "seconds", "interval_ms"):
@@ -334,7 +345,7 @@ def report(results: dict[str, Any]) -> None:
             f"{r['attacker_cpu_s']:14.1f} "
             f"{r['memory_growth_mb']:10.1f} {'< 50':<7} "
             f"{r['db_growth_mb']:7.2f} {'< 10':<7} {r['db_files_growth_mb']:8.2f} "
-            f"{r['attacker_rows']:6d} {r['attacker_payload_mb']:10.2f}"
+            f"{r['attacker_rows']:6d} {r['attacker_payload_mb']:10.2f} {r['attacker_frames']:7d}"
         )
     print(f"legitimate round trips lost (2 s without an answer): {results['legit_lost']}")
 

@@ -1,0 +1,146 @@
+"""In-process CPU of a flood's frames, class by class: what the server spends on each.
+
+bench/abuse.py measures a legitimate student's round trip while floods run; on a shared
+machine its latencies swing with everyone's load. This one counts CPU (`time.process_time`)
+in one process, on the path a websocket frame takes once read (`LinkConnection.handle`, the
+hub, the group writer and its commits on a real SQLite file), with no socket: the frames a
+flooder sends are fed to its connection as its socket would, and each kind is timed apart:
+
+- a viewer's /cmd_vel refused by the person's command limit (parsed, checked, refused);
+- a viewer's frame refused by the socket's frame limit (before parsing);
+- a frame arriving after its connection was closed for flooding;
+- a rover's event refused by the rover's event limit;
+- an accepted command, stored (its share of the group commit included).
+
+Run: `.venv/bin/python bench/flood_cpu.py [--frames 4000] [--json]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import json
+import sys
+import tempfile
+import time
+from collections.abc import Awaitable, Callable
+from pathlib import Path
+
+import orjson
+
+BENCH = Path(__file__).resolve().parent
+sys.path.insert(0, str(BENCH.parent))
+sys.path.append(str(BENCH))  # after the project: bench/localization.py is no package
+
+from worlds import bench_settings, seeding  # noqa: E402  (bench/worlds.py)
+
+TWIST = {"linear": {"x": 0.1, "y": 0.0, "z": 0.0}, "angular": {"x": 0.0, "y": 0.0, "z": 0.0}}
+COMMAND = orjson.dumps({"op": "publish", "topic": "/cmd_vel", "msg": TWIST}).decode()
+EVENT = orjson.dumps(
+    {"op": "publish", "topic": "/marsyard/events", "msg": {"kind": "log", "text": "x"}}
+).decode()
+
+
+async def _nothing(_frame: str | bytes) -> None:
+    return None
+
+
+async def _cpu_per_frame(handle: Callable[[str], Awaitable[None]], frame: str, n: int) -> float:
+    """Microseconds of this process's CPU per frame handled."""
+    start = time.process_time()
+    for _ in range(n):
+        await handle(frame)
+    return (time.process_time() - start) / n * 1e6
+
+
+async def main(frames: int) -> dict[str, float]:
+    from server.app import create_app
+    from server.link.rover import RoverConnection
+    from server.link.viewer import ViewerConnection
+    from server.runs.service import RunAccess
+    from server.runtime import runtime_of
+
+    results: dict[str, float] = {"frames": frames}
+    with tempfile.TemporaryDirectory(prefix="marsyard-flood-cpu-") as tmp:
+        data_dir = Path(tmp) / "data"
+        async with seeding(data_dir, "flood") as seed:
+            student, _token = await seed.student("flood-student")
+            side = await seed.run("flood", student)
+        app = create_app(bench_settings(data_dir))
+        async with app.router.lifespan_context(app):
+            hub = runtime_of(app).hub
+            link = await hub.ensure_run(side["run"])
+
+            def viewer() -> ViewerConnection:
+                return ViewerConnection(
+                    hub, _nothing, link=link, user_id=student.id, access=RunAccess.driver
+                )
+
+            # accepted: a fresh person's burst, each stored and committed
+            accepting = viewer()
+            burst = int(hub.settings.link_user_command_burst)
+            start = time.process_time()
+            for _ in range(burst):
+                await accepting.handle(COMMAND)
+            await hub.writer.stop()  # commits what is queued: their commits are their cost
+            hub.writer.start()
+            results["accepted_stored_us"] = (time.process_time() - start) / burst * 1e6
+            accepting.close()
+
+            # past the person's limit: parsed, checked, refused (a fresh socket each burst)
+            per_socket = int(hub.settings.link_viewer_frame_burst) // 2
+            total, spent = 0, 0.0
+            while total < frames:
+                conn = viewer()
+                spent += await _cpu_per_frame(conn.handle, COMMAND, per_socket) * per_socket
+                total += per_socket
+                conn.close()
+            results["refused_by_person_limit_us"] = spent / total
+
+            # past the socket's frame limit: refused before parsing (not yet a flood)
+            conn = viewer()
+            conn.limit_frames(1e-9, 1.0)
+            if conn._refusals is not None:
+                conn._refusals.burst = float("inf")  # counted, never closed: only refusals
+            results["refused_by_frame_limit_us"] = await _cpu_per_frame(
+                conn.handle, COMMAND, frames
+            )
+            conn.close()
+
+            # after the connection was closed for flooding: what its buffered frames cost
+            conn = viewer()
+            conn.limit_frames(1e-9, 1.0)
+            for _ in range(10):
+                await conn.handle(COMMAND)
+            assert conn.kicked is not None, "the flood was not noticed"
+            results["after_flood_close_us"] = await _cpu_per_frame(conn.handle, COMMAND, frames)
+            conn.close()
+            hub.banned.clear()
+
+            # a rover's events past its event limit: parsed, refused
+            rover = RoverConnection(hub, _nothing, rover_id=link.rover_id or 0)
+            rover.open()
+            with contextlib.suppress(Exception):
+                for _ in range(int(hub.settings.link_rover_event_burst) + 1):
+                    await rover.handle(EVENT)
+            results["event_refused_by_rover_limit_us"] = await _cpu_per_frame(
+                rover.handle, EVENT, min(frames, int(hub.settings.link_rover_frame_burst) // 2)
+            )
+            rover.close()
+    return results
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=4000, help="frames timed of each kind")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args()
+    figures = asyncio.run(main(args.frames))
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        print(f"in-process CPU per frame ({args.frames} of each kind), microseconds:")
+        for name, value in figures.items():
+            if name != "frames":
+                print(f"    {name:<34} {value:8.1f}")
