@@ -26,6 +26,9 @@ _ids = itertools.count(1)
 # connection ids are unique across processes: a reply or status addressed to one crosses the
 # bus to whichever process holds it
 _PROCESS = uuid.uuid4().hex[:10]
+# frames dropped unread in a row between two turns of the event loop (see `handle`): about
+# a tenth of a millisecond of them
+DROPPED_A_TURN = 32
 
 
 class LinkConnection:
@@ -60,6 +63,7 @@ class LinkConnection:
         self._refusals: p.RateLimiter | None = None
         # the client was told its frames are being dropped (once, until one is accepted)
         self._told_dropping = False
+        self._dropped_in_a_row = 0
 
     def file_under_flood_keys(self) -> None:
         """From now on a flood of any of `flood_keys` closes this connection too (ten sockets
@@ -100,6 +104,17 @@ class LinkConnection:
         self._refusals = p.RateLimiter(per_s, 2 * burst)
 
     async def handle(self, text: str | bytes) -> None:
+        if self._dropped_unread():
+            # a few microseconds each: a run of them gives the loop a turn every
+            # DROPPED_A_TURN, so that a flood buffered behind a busy server spends its
+            # refusals at once and is closed, rather than at the pace of the loop's turns
+            # (one a frame, as a handled frame gets, let a flood processed at less than
+            # twice the limit, by a loaded server, go on for ever)
+            self._dropped_in_a_row += 1
+            if self._dropped_in_a_row % DROPPED_A_TURN == 0:
+                await asyncio.sleep(0)
+            return
+        self._dropped_in_a_row = 0
         try:
             await self._handle(text)
         finally:
@@ -118,18 +133,23 @@ class LinkConnection:
             if other.kicked is None:
                 other.kick(1008, "flooding: another connection of yours flooded")
 
+    def _dropped_unread(self) -> bool:
+        """Whether the frame is dropped before it is read: its connection is closing, or it
+        is past the frame rate limit (counted towards a flood, see `limit_frames`)."""
+        if self.kicked is not None:
+            return True
+        if self._frames is None or self._frames.allow(now := time.monotonic()):
+            self._told_dropping = False
+            return False
+        assert self._refusals is not None
+        if not self._refusals.allow(now):
+            self._flooded()
+        elif not self._told_dropping:
+            self._told_dropping = True
+            self.error("rate limit: too many frames, these are dropped")
+        return True
+
     async def _handle(self, text: str | bytes) -> None:
-        if self.kicked is not None:  # closing: what it still sends is dropped unread
-            return
-        if self._frames is not None and not self._frames.allow(now := time.monotonic()):
-            assert self._refusals is not None
-            if not self._refusals.allow(now):
-                self._flooded()
-            elif not self._told_dropping:
-                self._told_dropping = True
-                self.error("rate limit: too many frames, these are dropped")
-            return
-        self._told_dropping = False
         op = p.parse_frame(text, self.max_bytes)
         if isinstance(op, p.ProtocolError):
             self.status(op.level, op.message, op.id)

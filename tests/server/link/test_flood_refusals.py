@@ -147,3 +147,33 @@ def test_a_refusal_asked_in_advance_takes_nothing(tmp_path: Path) -> None:
         quotas.charge(1, 7, 100)
     assert raised.value.detail == refused  # the same words, whichever asked
     assert quotas.user_bytes[1] == 300  # only what was charged is in flight
+
+
+async def test_a_buffered_flood_is_closed_within_a_few_turns_of_the_loop(hub: Hub) -> None:
+    """Frames dropped unread give the loop a turn only every so often: a flood already
+    buffered is closed after its two bursts of refusals however busy the loop (one turn a
+    frame let a loaded server handle a flood slower than the flood threshold, for ever),
+    and the loop still gets turns while it is being refused."""
+    conn = Recording(hub, "user:1")
+    conn.limit_frames(per_s=1e-6, burst=20)  # 20 handled, then 40 refused, then a flood
+    turns = 0
+    done = False
+
+    async def ticker() -> None:  # counts the loop's turns while the flood is handled
+        nonlocal turns
+        while not done:
+            turns += 1
+            await asyncio.sleep(0)
+
+    async def flood() -> None:
+        nonlocal done
+        for _ in range(20 + 40 + 1 + 500):
+            await conn.handle(FRAME)
+        done = True
+
+    await asyncio.gather(ticker(), flood())
+    assert conn.kicked is not None and conn.dispatched == 20
+    dropped = 40 + 1 + 500
+    assert turns < 20 + dropped // 4, "each dropped frame took a turn of the loop"
+    assert turns >= 20 + dropped // 64, "dropped frames never let the loop run"
+    conn.close()
