@@ -24,12 +24,18 @@ its sockets; most of a flood's never reach the server's handler before its socke
 What each kind of refused or accepted frame costs the server's CPU, which a shared machine
 sways less still, is bench/flood_cpu.py's figure.
 
-Where the round trip waits (profiled stage by stage): each /cmd_vel is stored before it goes,
-so a round trip holds one group commit (its fsync) and, at 25 ms, often the one before it;
-the rest is the event loop's turn to read the frame and to fire the delivery. Parsing and
-planning a command take 0.2 ms. On a 2-core machine the attacker runs on the same cores as the
-server and the student: the floods barely raise the server's CPU (`cpu s`), and what is left
-of their effect on the p99 is the cores and the disk they share.
+Where the round trip waits (profiled stage by stage, and with py-spy during the floods):
+each /cmd_vel is stored before it goes, so a round trip holds one group commit (its fsync)
+and, at 25 ms, often the one before it; the rest is the event loop's turn to read the frame
+and to fire the delivery. Parsing and planning a command take 0.2 ms. During the ten-socket
+flood the server's event loop was idle 80% of the samples and the writer's thread in its
+COMMIT a third of them, as in quiet: what the attacker may store (its burst of 200 commands,
+then 50 a second, the per-person limit) keeps the writer busy, so the student's command
+waits for the commit in progress and then its own, two fsyncs instead of one; a fsync's tail
+on a disk shared with others is most of the p99. A flood's refused frames cost a few
+microseconds each (bench/flood_cpu.py). On a 2-core machine the attacker runs on the same
+cores as the server and the student: the floods barely raise the server's CPU (`cpu s`),
+and what is left of their effect on the p99 is the cores and the disk they share.
 
 Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--json]`.
 """
