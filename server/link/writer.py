@@ -5,7 +5,9 @@ so a message is acknowledged only after it is stored. One task drains the queues
 (a run's uplink or downlink) has its own, committed in the order its writes were submitted,
 and a group takes at most `per_line` writes of one line, the lines in turn. So a flood on one
 run's line (a rover's events, a person's ten sockets) fills at most that share of a group:
-another run's command waits for one such group at most, not for the flood's backlog.
+another run's command waits for one such group at most, not for the flood's backlog. A line
+whose writes are the only ones waiting takes a larger share (`per_line_alone`): fewer
+commits, each a fsync that another line's write arriving meanwhile would wait for.
 """
 
 from __future__ import annotations
@@ -153,6 +155,11 @@ def _sqlite_mark_params(change: dict[str, Any]) -> tuple[Any, ...]:
 # a group's share of one line's writes: far above what any line's limits let it send (a
 # group commits in milliseconds), yet a small part of a group
 PER_LINE = 32
+# ... and of a line whose writes are the only ones waiting: two statements' worth. A burst of
+# one line (a person's 200 commands, a rover's 200 events) goes in two or three commits, not
+# seven: each commit is a fsync, and a write of another line that comes meanwhile waits for
+# the one in progress (one fsync, whatever its rows) before its own
+PER_LINE_ALONE = 2 * ROWS_A_STATEMENT
 
 
 @dataclass
@@ -173,6 +180,7 @@ class GroupWriter:
         self._sqlite = engine.dialect.name == "sqlite"
         self.max_batch = max_batch
         self.per_line = max(1, min(per_line, max_batch))
+        self.per_line_alone = max(self.per_line, min(PER_LINE_ALONE, max_batch))
         # each line's writes in order; the lines in the order they are next served
         self._lines: dict[Hashable, deque[_Write]] = {}
         self._wake = asyncio.Event()
@@ -226,14 +234,16 @@ class GroupWriter:
         return write.future
 
     def _next_group(self) -> list[_Write]:
-        """Up to `per_line` writes of each line, the lines in turn, up to `max_batch`. A line
-        with writes left goes to the back: the next group serves the others first."""
+        """Up to `per_line` writes of each line, the lines in turn, up to `max_batch` (a line
+        alone, up to `per_line_alone`). A line with writes left goes to the back: the next
+        group serves the others first."""
         batch: list[_Write] = []
+        share = self.per_line_alone if len(self._lines) == 1 else self.per_line
         for line in list(self._lines):
             if len(batch) >= self.max_batch:
                 break
             queue = self._lines.pop(line)
-            for _ in range(min(self.per_line, self.max_batch - len(batch), len(queue))):
+            for _ in range(min(share, self.max_batch - len(batch), len(queue))):
                 batch.append(queue.popleft())
             if queue:
                 self._lines[line] = queue  # to the back

@@ -49,7 +49,27 @@ async def test_another_line_s_write_is_in_the_first_group_behind_a_flood(
         await db.dispose()
     assert committed.index("student") <= 32, "the student's write waited for the flood"
     assert [n for n in committed if n != "student"] == [f"flood{s}" for s in range(FLOOD)]
-    assert writer.batches >= FLOOD // 32  # the flood went in shares, group after group
+    # the flood went in shares, group after group: 32 beside the student, then alone
+    assert writer.batches >= 1 + (FLOOD - 32) // writer.per_line_alone
+    assert writer.per_line_alone < FLOOD
+
+
+async def test_a_line_alone_goes_in_fewer_larger_groups(
+    tmp_path: Path, migrated_template: Path
+) -> None:
+    settings = fresh_settings(tmp_path, migrated_template)
+    db = Database(settings.resolved_database_url)
+    writer = GroupWriter(db.engine, max_batch=1000, per_line=32)
+    now = dt.datetime.now(dt.UTC)
+    try:
+        writer.start()
+        # a burst of one line with no other waiting: a commit (a fsync) per share of it
+        burst = [writer.mark(1, "down", seq, "delivered", now) for seq in range(200)]
+        await asyncio.gather(*burst)
+    finally:
+        await writer.stop()
+        await db.dispose()
+    assert writer.batches <= -(-200 // writer.per_line_alone) < -(-200 // 32)
 
 
 async def test_stop_commits_every_line_s_backlog(tmp_path: Path, migrated_template: Path) -> None:
