@@ -5,7 +5,9 @@ so a message is acknowledged only after it is stored. One task drains the queues
 (a run's uplink or downlink) has its own, committed in the order its writes were submitted,
 and a group takes at most `per_line` writes of one line, the lines in turn. So a flood on one
 run's line (a rover's events, a person's ten sockets) fills at most that share of a group:
-another run's command waits for one such group at most, not for the flood's backlog.
+another run's command waits for one such group at most, not for the flood's backlog. A line
+whose writes are the only ones waiting takes a larger share (`per_line_alone`): fewer
+commits, each a fsync that another line's write arriving meanwhile would wait for.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import enum
 import functools
 import logging
 from collections import deque
-from collections.abc import Hashable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -89,10 +91,16 @@ SQLITE_MARK = (
 )
 
 
+def _sqlite_time(value: dt.datetime) -> str:
+    """A UTC datetime as SQLAlchemy stores it in SQLite: naive ISO text with microseconds
+    (isoformat writes it several times faster than strftime)."""
+    return value.astimezone(dt.UTC).replace(tzinfo=None).isoformat(" ", "microseconds")
+
+
 def _sqlite_value(value: Any) -> Any:
     """What SQLAlchemy would store: UTC datetimes as naive ISO text, enums by name."""
     if isinstance(value, dt.datetime):
-        return value.astimezone(dt.UTC).strftime("%Y-%m-%d %H:%M:%S.%f")
+        return _sqlite_time(value)
     if isinstance(value, enum.Enum):
         return value.name
     if isinstance(value, bool):
@@ -100,8 +108,37 @@ def _sqlite_value(value: Any) -> Any:
     return value
 
 
-def _sqlite_insert_params(row: dict[str, Any]) -> tuple[Any, ...]:
-    return tuple(_sqlite_value(row[column]) for column in COLUMNS)
+def _enum_name(value: enum.Enum) -> str:
+    return value.name
+
+
+# each column's conversion, known from the table (no type tests a value): a 64-row statement
+# is built on the event loop, between other sockets' frames
+_CONVERSIONS: dict[str, Callable[[Any], Any]] = {
+    "direction": _enum_name,
+    "priority": _enum_name,
+    "status": _enum_name,
+    "bypass": int,
+    **{
+        column: _sqlite_time
+        for column in (
+            "sent_at",
+            "departed_at",
+            "due_at",
+            "busy_until",
+            "expires_at",
+            "delivered_at",
+        )
+    },
+}
+_INSERT_CONVERSIONS = tuple((column, _CONVERSIONS.get(column)) for column in COLUMNS)
+
+
+def _sqlite_insert_params(row: dict[str, Any], into: list[Any]) -> None:
+    """Append the row's values, in `COLUMNS` order, as `_sqlite_value` gives them."""
+    for column, convert in _INSERT_CONVERSIONS:
+        value = row[column]
+        into.append(value if convert is None or value is None else convert(value))
 
 
 def _sqlite_mark_params(change: dict[str, Any]) -> tuple[Any, ...]:
@@ -118,6 +155,11 @@ def _sqlite_mark_params(change: dict[str, Any]) -> tuple[Any, ...]:
 # a group's share of one line's writes: far above what any line's limits let it send (a
 # group commits in milliseconds), yet a small part of a group
 PER_LINE = 32
+# ... and of a line whose writes are the only ones waiting: two statements' worth. A burst of
+# one line (a person's 200 commands, a rover's 200 events) goes in two or three commits, not
+# seven: each commit is a fsync, and a write of another line that comes meanwhile waits for
+# the one in progress (one fsync, whatever its rows) before its own
+PER_LINE_ALONE = 2 * ROWS_A_STATEMENT
 
 
 @dataclass
@@ -138,6 +180,7 @@ class GroupWriter:
         self._sqlite = engine.dialect.name == "sqlite"
         self.max_batch = max_batch
         self.per_line = max(1, min(per_line, max_batch))
+        self.per_line_alone = max(self.per_line, min(PER_LINE_ALONE, max_batch))
         # each line's writes in order; the lines in the order they are next served
         self._lines: dict[Hashable, deque[_Write]] = {}
         self._wake = asyncio.Event()
@@ -191,14 +234,16 @@ class GroupWriter:
         return write.future
 
     def _next_group(self) -> list[_Write]:
-        """Up to `per_line` writes of each line, the lines in turn, up to `max_batch`. A line
-        with writes left goes to the back: the next group serves the others first."""
+        """Up to `per_line` writes of each line, the lines in turn, up to `max_batch` (a line
+        alone, up to `per_line_alone`). A line with writes left goes to the back: the next
+        group serves the others first."""
         batch: list[_Write] = []
+        share = self.per_line_alone if len(self._lines) == 1 else self.per_line
         for line in list(self._lines):
             if len(batch) >= self.max_batch:
                 break
             queue = self._lines.pop(line)
-            for _ in range(min(self.per_line, self.max_batch - len(batch), len(queue))):
+            for _ in range(min(share, self.max_batch - len(batch), len(queue))):
                 batch.append(queue.popleft())
             if queue:
                 self._lines[line] = queue  # to the back
@@ -233,7 +278,9 @@ class GroupWriter:
                     if start:
                         await asyncio.sleep(0)
                     chunk = inserts[start : start + ROWS_A_STATEMENT]
-                    params = [v for row in chunk for v in _sqlite_insert_params(row)]
+                    params: list[Any] = []
+                    for row in chunk:
+                        _sqlite_insert_params(row, params)
                     await conn.exec_driver_sql(_sqlite_insert(len(chunk)), tuple(params))
                 # one statement a change, in order (a later change of a row wins)
                 for n, change in enumerate(marks, 1):
