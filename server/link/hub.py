@@ -26,11 +26,10 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import orjson
-from sqlalchemy import event
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.core.change_events import ChangeWaiter
-from server.core.database import Database
+from server.core.database import Database, after_commit
 from server.core.errors import AppError
 from server.core.settings import Settings
 from server.link import repository
@@ -49,7 +48,7 @@ from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
 from server.link.writer import GroupWriter
 from server.link.yard_cameras import YardCameraRoutes
 from server.runs import repository as runs_repository
-from server.runs.models import Run, RunStatus
+from server.runs.models import RunStatus
 
 log = logging.getLogger(__name__)
 
@@ -508,28 +507,27 @@ class Hub:
             waiting = self._reading[run_id] = asyncio.ensure_future(self._read_run(run_id))
         return await asyncio.shield(waiting)
 
-    async def _read_run(self, run_id: int) -> RunLink:
+    async def _read_run(self, run_id: int, known: RunLink | None = None) -> RunLink:
         try:
             await self._lock.acquire()
         finally:  # from here on, a new caller waits for a read of its own
             if self._reading.get(run_id) is asyncio.current_task():
                 del self._reading[run_id]
         try:
-            return await self._read_run_locked(run_id)
+            return await self._read_run_locked(run_id, known)
         finally:
             self._lock.release()
 
-    async def _read_run_locked(self, run_id: int) -> RunLink:
+    async def _read_run_locked(self, run_id: int, known: RunLink | None = None) -> RunLink:
+        """Read the run (unless `known`: just read by the caller's own unit of work) and
+        resume its lines that are not held yet from the table."""
         now = time.monotonic()
         async with self.db.transaction() as session:
             state = self.runs.get(run_id)
-            run = await runs_repository.get_run(session, run_id)
-            if run is None:
-                raise LookupError(f"run {run_id} not found")
-            link = RunLink.from_run(run)
+            link = known or await self._read_link(session, run_id)
             ended = link.status is not RunStatus.active
             if state is None:
-                state = self.runs[run_id] = _RunState(link, run.mission_id, now)
+                state = self.runs[run_id] = _RunState(link, link.mission_id, now)
                 if ended:  # it ended while nobody here held it
                     await repository.expire_ended_runs(session, run_id)
             else:
@@ -537,38 +535,60 @@ class Hub:
                     self.end_run(run_id)
                 state.link, state.loaded_at = link, now
             self._respec(link)
-            for direction in (Direction.up, Direction.down):
-                if self.scheduler.has_line(run_id, direction) or not self.leases.owns(run_id):
-                    continue
-                queued = [
-                    item_from_row(row, link)
-                    for row in await repository.queued_messages(session, run_id)
-                    if row.direction is direction
-                ]
-                if direction is Direction.down:  # the events it stored, from the table
-                    recent = await repository.recent_events(session, run_id, SEEN_DOWN_EVENTS)
-                    for row in reversed(recent):
-                        assert row.client_id is not None
-                        self._remember_event(item_from_row(row, link), row.client_id, None)
-                last = await repository.last_seq(session, run_id, direction)
-                self.scheduler.add_line(
-                    run_id, direction, link.spec(direction), link.started_at, last + 1, queued
-                )
+            directions = [
+                direction
+                for direction in (Direction.up, Direction.down)
+                if not self.scheduler.has_line(run_id, direction) and self.leases.owns(run_id)
+            ]
+            if directions:
+                await self._resume_lines(session, link, directions)
         return link
 
-    async def link_of(self, run: Run) -> RunLink:
-        """`ensure_run(run.id, refresh=True)` with the run (and its mission) a request has
-        just read in its own unit of work: as fresh, without reading it again. (A script
-        upload read it twice, the second time in a unit of work of its own.)"""
-        state = self.runs.get(run.id)
+    @staticmethod
+    async def _read_link(session: AsyncSession, run_id: int) -> RunLink:
+        run = await runs_repository.get_run(session, run_id)
+        if run is None:
+            raise LookupError(f"run {run_id} not found")
+        return RunLink.from_run(run)
+
+    async def _resume_lines(
+        self, session: AsyncSession, link: RunLink, directions: list[Direction]
+    ) -> None:
+        """The run's lines in `directions`, from the table: what is still queued on them,
+        the events stored lately (a resend is not stored twice), the next seq. A line
+        that never carried a message (a run just started) costs one statement."""
+        run_id = link.run_id
+        lines = await repository.line_totals(session, run_id)
+        queued: list[LinkMessage] = []
+        if any(lines.get(direction, (0, 0))[1] for direction in directions):
+            queued = await repository.queued_messages(session, run_id)
+        for direction in directions:
+            last, _ = lines.get(direction, (0, 0))
+            if direction is Direction.down and last:  # the events it stored, from the table
+                recent = await repository.recent_events(session, run_id, SEEN_DOWN_EVENTS)
+                for row in reversed(recent):
+                    assert row.client_id is not None
+                    self._remember_event(item_from_row(row, link), row.client_id, None)
+            items = [item_from_row(row, link) for row in queued if row.direction is direction]
+            self.scheduler.add_line(
+                run_id, direction, link.spec(direction), link.started_at, last + 1, items
+            )
+
+    async def link_of(self, link: RunLink) -> RunLink:
+        """`ensure_run(link.run_id, refresh=True)` with the run (and its mission) a request
+        has just read in its own unit of work: as fresh, without reading it again. (A script
+        upload read it twice, the second time in a unit of work of its own.) The lines of a
+        run not held here yet are resumed from the table."""
+        run_id = link.run_id
+        state = self.runs.get(run_id)
         if state is None or any(
-            not self.scheduler.has_line(run.id, d) and self.leases.owns(run.id)
+            not self.scheduler.has_line(run_id, d) and self.leases.owns(run_id)
             for d in (Direction.up, Direction.down)
         ):
-            return await self.ensure_run(run.id, refresh=True)  # its lines are loaded there
-        link = RunLink.from_run(run)
+            async with self._lock:
+                return await self._read_run_locked(run_id, link)
         if link.status is not RunStatus.active and state.link.status is RunStatus.active:
-            self.end_run(run.id)
+            self.end_run(run_id)
         state.link, state.loaded_at = link, time.monotonic()
         self._respec(link)
         return link
@@ -592,6 +612,20 @@ class Hub:
         self.scheduler.expire_line(run_id, Direction.up, repository.RUN_ENDED_NOTE)
         for call_id in [cid for cid, call in self.calls.items() if call.run_id == run_id]:
             self._forget_call(call_id)
+
+    def run_ended(self, run_id: int, status: RunStatus = RunStatus.ended) -> None:
+        """A unit of work of this process has just ended the run (committed): the link held
+        here takes `status` at once, and `end_run` follows, instead of reading the run
+        again when the change event comes (an ended run's link is never read again). The
+        run's rover, if known here, drives nothing now."""
+        state = self.runs.get(run_id)
+        if state is None:
+            return
+        state.link = replace(state.link, status=status)
+        self.end_run(run_id)
+        rover_id = state.link.rover_id
+        if rover_id is not None and self.rover_runs.get(rover_id, (None, 0.0))[0] == run_id:
+            self.rover_runs[rover_id] = (None, time.monotonic())
 
     def mission_of(self, run_id: int) -> int | None:
         state = self.runs.get(run_id)
@@ -731,11 +765,12 @@ class Hub:
         status = MessageStatus.expired if item.due is None else MessageStatus.queued
         session.add(LinkMessage(**item.row(status)))
 
-        def committed(_session: Any) -> None:
+        def committed() -> None:
             self.scheduler.adopt(item)
             self.touch(item.run_id)
 
-        event.listen(session.sync_session, "after_commit", committed, once=True)
+        # (the unit of work's own hook: a listener on the session was dearer than the row)
+        after_commit(session, committed)
 
     async def emergency_stop(
         self, session: AsyncSession, link: RunLink, user_id: int, msg: dict[str, Any]
@@ -783,10 +818,7 @@ class Hub:
         )
         item.payload = encode_publish(ESTOP_TOPIC, msg, item.message_id)
         # the run no longer drives the rover: what is still on its uplink expires
-        state = self.runs.get(link.run_id)
-        if state is not None:
-            state.link = replace(state.link, status=RunStatus.stopped)
-            self.end_run(link.run_id)
+        self.run_ended(link.run_id, RunStatus.stopped)
         if link.rover_id is not None:
             self.rover_runs[link.rover_id] = (None, time.monotonic())
         self.store_in(session, item)

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from sqlalchemy import func, select, update
+from sqlalchemy import Integer, bindparam, func, select, update
 from sqlalchemy.ext.asyncio import AsyncSession
 
+from server.core.database import read_rows
 from server.core.pagination import fetch_page
 from server.link.models import LinkMessage, MessageStatus
 from server.link.topics import Direction
@@ -48,13 +49,23 @@ async def recent_events(session: AsyncSession, run_id: int, limit: int) -> list[
     return list(rows)
 
 
-async def last_seq(session: AsyncSession, run_id: int, direction: Direction) -> int:
-    value = await session.scalar(
-        select(func.max(LinkMessage.seq)).where(
-            LinkMessage.run_id == run_id, LinkMessage.direction == direction
-        )
+# built once, bound at each call
+_LINE_TOTALS = (
+    select(
+        LinkMessage.direction,
+        func.max(LinkMessage.seq),
+        func.count().filter(LinkMessage.status == MessageStatus.queued),
     )
-    return int(value or 0)
+    .where(LinkMessage.run_id == bindparam("run_id", type_=Integer))
+    .group_by(LinkMessage.direction)
+)
+
+
+async def line_totals(session: AsyncSession, run_id: int) -> dict[Direction, tuple[int, int]]:
+    """Each of the run's lines that carried a message: (its last seq, how many of its
+    messages are still queued), in one statement (none for a run just started)."""
+    rows = await read_rows(session, _LINE_TOTALS, {"run_id": run_id})
+    return {Direction(direction): (int(last), int(queued)) for direction, last, queued in rows}
 
 
 async def list_messages(

@@ -2,14 +2,26 @@
 
 from __future__ import annotations
 
+import datetime as dt
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 from server.link.delayline import LineSpec, window_from_json
 from server.link.models import LinkMessage
 from server.link.scheduler import Item, to_seconds
 from server.link.topics import Direction, up_channel
 from server.runs.models import Run, RunStatus
+
+
+class LinkParameters(Protocol):
+    """A mission's link parameters: the `Mission` itself, or a row with its columns."""
+
+    uplink_delay_s: float
+    downlink_delay_s: float
+    windows: dict[str, Any] | None
+    uplink_bandwidth_bps: float | None
+    downlink_bandwidth_bps: float | None
+    message_ttl_s: float | None
 
 
 @dataclass(frozen=True)
@@ -23,18 +35,36 @@ class RunLink:
     started_at: float
     up: LineSpec
     down: LineSpec
+    mission_id: int
 
     @classmethod
     def from_run(cls, run: Run) -> RunLink:
-        mission = run.mission
+        return cls.of(
+            run.id, run.mission_id, run.rover_id, run.user_id, run.status, run.started_at,
+            run.mission,
+        )  # fmt: skip
+
+    @classmethod
+    def of(
+        cls,
+        run_id: int,
+        mission_id: int,
+        rover_id: int | None,
+        user_id: int,
+        status: RunStatus,
+        started_at: dt.datetime,
+        mission: LinkParameters,
+    ) -> RunLink:
+        """The link of a run from its columns and its mission's parameters (an ORM mission
+        or a plain row of its columns: a request that read them without the ORM)."""
         windows = mission.windows or {}
         ttl = mission.message_ttl_s
         return cls(
-            run_id=run.id,
-            rover_id=run.rover_id,
-            user_id=run.user_id,
-            status=run.status,
-            started_at=run.started_at.timestamp(),
+            run_id=run_id,
+            rover_id=rover_id,
+            user_id=user_id,
+            status=status,
+            started_at=started_at.timestamp(),
             up=LineSpec(
                 mission.uplink_delay_s,
                 window_from_json(windows.get("up")),
@@ -47,6 +77,7 @@ class RunLink:
                 mission.downlink_bandwidth_bps,
                 ttl,
             ),
+            mission_id=mission_id,
         )
 
     def spec(self, direction: Direction) -> LineSpec:

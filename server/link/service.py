@@ -23,7 +23,7 @@ from server.link.scheduler import Item, to_datetime
 from server.link.schemas import LinkMessagePublic, QueuedMessage, ScriptSubmit
 from server.link.topics import Direction, Priority
 from server.runs.models import RunStatus
-from server.runs.service import RunAccess, get_run_for
+from server.runs.service import RunAccess, get_run_for, get_run_row_for
 
 log = logging.getLogger(__name__)
 SCRIPT_TOPIC = "/marsyard/script"
@@ -93,12 +93,17 @@ async def queue_script(
 
 
 async def _link_for_driver(session: AsyncSession, hub: Hub, user: User, run_id: int) -> RunLink:
-    run, access = await get_run_for(session, user, run_id)
+    """The run's link, for its driver or a teacher: read once, as one plain row, in the
+    request's unit of work (the hub takes it as read, see `Hub.link_of`)."""
+    run, access = await get_run_row_for(session, user, run_id)
     if access is RunAccess.observer:
         raise NotDriving()
     if run.status is not RunStatus.active:
         raise RunNotActive(f"The run is {run.status.value}")
-    return await hub.link_of(run)
+    link = RunLink.of(
+        run.id, run.mission_id, run.rover_id, run.user_id, run.status, run.started_at, run
+    )
+    return await hub.link_of(link)
 
 
 async def send_script(

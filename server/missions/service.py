@@ -12,7 +12,7 @@ Anyone else gets 404.
 from __future__ import annotations
 
 import enum
-from typing import Any
+from typing import Any, Protocol
 
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -51,7 +51,14 @@ def may_create_missions(actor: User) -> bool:
     )
 
 
-def _manages(actor: User, mission: Mission) -> bool:
+class MissionOwners(Protocol):
+    """Whose a mission is: the `Mission`, or a row with these columns."""
+
+    school_id: int
+    created_by_id: int | None
+
+
+def _manages(actor: User, mission: MissionOwners) -> bool:
     if actor.role is Role.admin:
         return True
     if actor.role is Role.teacher:
@@ -65,9 +72,19 @@ async def mission_access(
     if _manages(actor, mission):
         return MissionAccess.manage
     links = await repository.member_links(session, mission.id, actor.id)
-    if actor.role is Role.student and any(not link.observer for link in links):
+    return access_through(actor, mission, [link.observer for link in links])
+
+
+def access_through(
+    actor: User, mission: MissionOwners, observer_links: list[bool]
+) -> MissionAccess | None:
+    """`mission_access` from what was read: the mission's owners and, for each of its class
+    links through which `actor` takes part, whether it is an observer link."""
+    if _manages(actor, mission):
+        return MissionAccess.manage
+    if actor.role is Role.student and any(not observer for observer in observer_links):
         return MissionAccess.drive
-    if links or mission.created_by_id == actor.id:
+    if observer_links or mission.created_by_id == actor.id:
         return MissionAccess.observe
     return None
 

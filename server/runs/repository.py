@@ -13,6 +13,7 @@ from sqlalchemy import (
     Select,
     String,
     bindparam,
+    exists,
     func,
     literal,
     or_,
@@ -24,10 +25,11 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import joinedload
 
 from server.accounts.models import Role, User
+from server.classes.repository import member_class_ids
 from server.core.database import read_rows
 from server.core.pagination import count_of, paged, read_page
 from server.link.models import LinkMessage
-from server.missions.models import Mission
+from server.missions.models import Mission, MissionClass
 from server.missions.repository import linked_mission_ids
 from server.objectives.models import RunPose
 from server.rovers.models import Rover
@@ -39,6 +41,73 @@ async def get_run(session: AsyncSession, run_id: int) -> Run | None:
     return await session.scalar(
         select(Run).where(Run.id == run_id).options(joinedload(Run.mission))
     )
+
+
+# built once, bound at each call: a run's columns with its mission's school and link
+# parameters (what `RunLink.of` takes)
+_RUN_ROW = (
+    select(
+        *Run.__table__.columns,
+        Mission.school_id,
+        Mission.uplink_delay_s,
+        Mission.downlink_delay_s,
+        Mission.windows,
+        Mission.uplink_bandwidth_bps,
+        Mission.downlink_bandwidth_bps,
+        Mission.message_ttl_s,
+    )
+    .join(Mission, Mission.id == Run.mission_id)
+    .where(Run.id == bindparam("run_id", type_=Integer))
+)
+
+
+async def run_row(session: AsyncSession, run_id: int) -> Row[*tuple[Any, ...]] | None:
+    """The run's columns, its mission's `school_id` and link parameters, as one plain row
+    (None: no such run)."""
+    rows = await read_rows(session, _RUN_ROW, {"run_id": run_id})
+    return rows[0] if rows else None
+
+
+# built once, bound at each call: what starting a run on a mission needs to know, for one
+# actor (see `start_facts`)
+_START_ACTOR = bindparam("actor_id", type_=Integer)
+_ACTOR_LINKS = select(MissionClass.mission_id).where(
+    MissionClass.mission_id == Mission.id,
+    MissionClass.class_id.in_(member_class_ids(_START_ACTOR)),
+)
+_ACTIVE_ON_ROVER = select(Run.id, Run.user_id).where(
+    Run.rover_id == Mission.rover_id, Run.status == RunStatus.active
+)
+_START_FACTS = (
+    select(
+        Mission.id,
+        Mission.school_id,
+        Mission.created_by_id,
+        Mission.kind,
+        Mission.rover_id,
+        Rover.name.label("rover_name"),
+        exists(_ACTOR_LINKS).label("linked"),
+        exists(_ACTOR_LINKS.where(MissionClass.observer.is_(False))).label("drive_linked"),
+        _ACTIVE_ON_ROVER.with_only_columns(Run.id).scalar_subquery().label("active_run_id"),
+        _ACTIVE_ON_ROVER.with_only_columns(Run.user_id).scalar_subquery().label("active_user_id"),
+    )
+    .outerjoin(Rover, Rover.id == Mission.rover_id)
+    .where(Mission.id == bindparam("mission_id", type_=Integer))
+)
+
+
+async def start_facts(
+    session: AsyncSession, mission_id: int, actor_id: int
+) -> Row[*tuple[Any, ...]] | None:
+    """In one statement, what a start of a run on the mission by `actor_id` rests on: the
+    mission's `id`, `school_id`, `created_by_id`, `kind`, `rover_id` and `rover_name`;
+    whether the actor takes part through one of its classes (`linked`) and through a class
+    that is not an observer class (`drive_linked`); and the run driving its rover now
+    (`active_run_id`, `active_user_id`, None: none). None: no such mission."""
+    rows = await read_rows(
+        session, _START_FACTS, {"mission_id": mission_id, _START_ACTOR.key: actor_id}
+    )
+    return rows[0] if rows else None
 
 
 async def active_run_on_rover(session: AsyncSession, rover_id: int) -> Run | None:

@@ -10,7 +10,7 @@ from pydantic import TypeAdapter
 
 from server.classes.schemas import ID_MAX, IdPath
 from server.core.pagination import PageDep, page_response
-from server.deps import CurrentUser, SessionDep
+from server.deps import CurrentUser, RuntimeDep, SessionDep
 from server.runs import export, results, service
 from server.runs.models import RunStatus
 from server.runs.pictures import PictureStore
@@ -47,8 +47,8 @@ async def start_run(
     """Starts driving the mission's rover; connect to `ws_path` next. 409 if another run
     drives the rover, unless a teacher sends `take_over: true`."""
     take_over = body.take_over if body else False
-    run = await service.start_run(session, user, mission_id, take_over)
-    return await service.public_run(session, run)
+    run, rover_name = await service.start(session, user, mission_id, take_over)
+    return service.public_started(run, user, rover_name)
 
 
 @router.get("/runs", response_model=RunList)
@@ -77,9 +77,12 @@ async def get_run(run_id: IdPath, session: SessionDep, user: CurrentUser) -> Run
 
 
 @router.post("/runs/{run_id}/end", response_model=RunPublic)
-async def end_run(run_id: IdPath, session: SessionDep, user: CurrentUser) -> RunPublic:
+async def end_run(
+    run_id: IdPath, session: SessionDep, user: CurrentUser, runtime: RuntimeDep
+) -> RunPublic:
     """The driver or a teacher ends the run; 409 if it has already ended."""
-    return await service.public_run(session, await service.end_run(session, user, run_id))
+    run = await service.end_run(session, user, run_id, ended=runtime.hub.run_ended)
+    return await service.public_run(session, run)
 
 
 @router.get("/runs/{run_id}/record")

@@ -9,7 +9,7 @@ so two racing starts cannot both win.
 from __future__ import annotations
 
 import enum
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 from sqlalchemy import Row
@@ -17,9 +17,10 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import Role, User
-from server.core.database import utcnow
+from server.core.database import after_commit, utcnow
 from server.core.errors import Forbidden
 from server.missions import service as missions
+from server.missions.errors import MissionNotFound
 from server.missions.models import Mission, MissionKind
 from server.missions.repository import member_links
 from server.missions.service import MissionAccess
@@ -37,14 +38,30 @@ class RunAccess(enum.StrEnum):
 
 
 def _teaches(actor: User, mission: Mission) -> bool:
-    return actor.role is Role.admin or (
-        actor.role is Role.teacher and actor.school_id == mission.school_id
-    )
+    return _teaches_school(actor, mission.school_id)
 
 
-async def _observes(session: AsyncSession, actor: User, mission: Mission) -> bool:
-    links = await member_links(session, mission.id, actor.id)
+def _teaches_school(actor: User, school_id: int) -> bool:
+    return actor.role is Role.admin or (actor.role is Role.teacher and actor.school_id == school_id)
+
+
+async def _observes(session: AsyncSession, actor: User, mission_id: int) -> bool:
+    links = await member_links(session, mission_id, actor.id)
     return any(link.observer or actor.role is Role.observer for link in links)
+
+
+async def _access(
+    session: AsyncSession, user: User, driver_id: int, mission_id: int, school_id: int
+) -> RunAccess:
+    """What `user` may do with a run of `driver_id` on the mission; NotFound if the run is
+    outside their scope."""
+    if driver_id == user.id:
+        return RunAccess.driver
+    if _teaches_school(user, school_id):
+        return RunAccess.teacher
+    if await _observes(session, user, mission_id):
+        return RunAccess.observer
+    raise RunNotFound()
 
 
 async def get_run_for(session: AsyncSession, user: User, run_id: int) -> tuple[Run, RunAccess]:
@@ -56,13 +73,19 @@ async def get_run_for(session: AsyncSession, user: User, run_id: int) -> tuple[R
     run = await repository.get_run(session, run_id)
     if run is None:
         raise RunNotFound()
-    if run.user_id == user.id:
-        return run, RunAccess.driver
-    if _teaches(user, run.mission):
-        return run, RunAccess.teacher
-    if await _observes(session, user, run.mission):
-        return run, RunAccess.observer
-    raise RunNotFound()
+    return run, await _access(session, user, run.user_id, run.mission_id, run.mission.school_id)
+
+
+async def get_run_row_for(
+    session: AsyncSession, user: User, run_id: int
+) -> tuple[Row[*tuple[Any, ...]], RunAccess]:
+    """As `get_run_for`, the run as one plain row: its columns, its mission's `school_id`
+    and link parameters (see `repository.run_row`). For a request that only needs those
+    (a script upload): one Core statement, no ORM objects."""
+    row = await repository.run_row(session, run_id)
+    if row is None:
+        raise RunNotFound()
+    return row, await _access(session, user, row.user_id, row.mission_id, row.school_id)
 
 
 async def list_visible_runs(
@@ -81,35 +104,54 @@ async def list_visible_runs(
 
 
 async def start_run(session: AsyncSession, actor: User, mission_id: int, take_over: bool) -> Run:
-    mission, access = await missions.get_visible_mission(session, actor, mission_id)
+    return (await start(session, actor, mission_id, take_over))[0]
+
+
+async def start(
+    session: AsyncSession, actor: User, mission_id: int, take_over: bool
+) -> tuple[Run, str | None]:
+    """Start a run of `actor` on the mission: the run and its rover's name. What it rests
+    on (the mission, the actor's access to it, the run driving its rover) is read in one
+    statement; the access is the missions domain's rule (`missions.access_through`)."""
+    facts = await repository.start_facts(session, mission_id, actor.id)
+    links = [] if facts is None else [not facts.drive_linked] if facts.linked else []
+    access = None if facts is None else missions.access_through(actor, facts, links)
+    if facts is None or access is None:
+        raise MissionNotFound()
     if access is MissionAccess.observe:
         raise Forbidden("Observers watch runs; they do not start them")
-    if mission.rover_id is None and mission.kind is not MissionKind.teamsim:
+    if facts.rover_id is None and facts.kind is not MissionKind.teamsim:
         raise MissionHasNoRover()
-    if mission.rover_id is not None:
-        current = await repository.active_run_on_rover(session, mission.rover_id)
+    if facts.active_run_id is not None:
+        if not take_over and facts.active_user_id == actor.id:
+            raise RoverBusy(f"You are already driving this rover in run {facts.active_run_id}")
+        if not take_over:
+            raise RoverBusy("The rover is driven by another run; a teacher may take it over")
+        if not _teaches_school(actor, facts.school_id):
+            raise Forbidden("Only a teacher of this school may take over a run")
+        current = await session.get(Run, facts.active_run_id)
         if current is not None:
-            if not take_over and current.user_id == actor.id:
-                raise RoverBusy(f"You are already driving this rover in run {current.id}")
-            if not take_over:
-                raise RoverBusy("The rover is driven by another run; a teacher may take it over")
-            if not _teaches(actor, mission):
-                raise Forbidden("Only a teacher of this school may take over a run")
             current.status = RunStatus.taken_over
             current.ended_at = utcnow()
             await session.flush()
-    run = Run(mission_id=mission.id, rover_id=mission.rover_id, user_id=actor.id)
-    run.mission = mission
+    run = Run(mission_id=facts.id, rover_id=facts.rover_id, user_id=actor.id)
     session.add(run)
     try:
         await session.flush()
     except IntegrityError as exc:  # another start won the race for this rover
         raise RoverBusy() from exc
-    return run
+    return run, facts.rover_name
 
 
-async def end_run(session: AsyncSession, actor: User, run_id: int) -> Run:
-    """The driver or a teacher ends an active run (status `ended`)."""
+async def end_run(
+    session: AsyncSession,
+    actor: User,
+    run_id: int,
+    ended: Callable[[int], None] | None = None,
+) -> Run:
+    """The driver or a teacher ends an active run (status `ended`). `ended(run_id)` is
+    called once that has committed (the link's hub of this process: it need not read the
+    run again when the change event comes)."""
     run, access = await get_run_for(session, actor, run_id)
     if access is RunAccess.observer:
         raise Forbidden("Observers may not end a run")
@@ -118,6 +160,8 @@ async def end_run(session: AsyncSession, actor: User, run_id: int) -> Run:
     run.status = RunStatus.ended
     run.ended_at = utcnow()
     await session.flush()
+    if ended is not None:
+        after_commit(session, lambda: ended(run.id))
     return run
 
 
@@ -137,6 +181,18 @@ async def public_runs(session: AsyncSession, runs: Sequence[Any]) -> list[dict[s
 
 
 _RUN_COLUMNS = ("id", "mission_id", "rover_id", "user_id", "status", "started_at", "ended_at")
+
+
+def public_started(run: Run, driver: User, rover_name: str | None) -> RunPublic:
+    """`public_run` of a run `driver` has just started, the names known: no statement."""
+    return RunPublic.model_validate(
+        {
+            **{name: getattr(run, name) for name in _RUN_COLUMNS},
+            "ws_path": f"/ws/runs/{run.id}",
+            "driver_name": driver.display_name or driver.username,
+            "rover_name": rover_name,
+        }
+    )
 
 
 async def public_run(session: AsyncSession, run: Run) -> RunPublic:
