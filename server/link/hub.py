@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import orjson
+from sqlalchemy import insert
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.core.change_events import ChangeWaiter
@@ -84,6 +85,8 @@ SEEN_DOWN_EVENTS = 1000
 TIMING = ("seq", "sent", "due", "departed", "expires", "busy_until")
 
 
+# a message's row, written in a request's unit of work (`Hub.store_in`)
+_INSERT_MESSAGE = insert(LinkMessage.__table__)  # type: ignore[arg-type]
 # an item on a line and the future of its commit (None: committed)
 _Stored = tuple[Item, asyncio.Future[None] | None]
 
@@ -318,9 +321,17 @@ class Hub:
     ) -> tuple[Item, asyncio.Future[None] | None]:
         """`submit` on this process if it owns the run's lines, else on the owner's (the
         returned future is then already done: the owner stored the message)."""
+        session: AsyncSession | None = message.pop("session", None)
         if self.leases.owns(link.run_id) or not self.leases.shared:
-            return self.submit(link, direction, **message)
-        message.pop("session", None)  # the owner stores it in its own unit of work
+            if session is None or not message["priority"].durable:
+                return self.submit(link, direction, **message)
+            next_seq = self.scheduler.lines[(link.run_id, direction)].next_seq
+            item, stored = self.submit(link, direction, **message, deferred=True)
+            if item.seq != next_seq:  # a resend, stored (or being stored) before
+                return item, stored
+            await self.store_in(session, item)
+            return item, None
+        # (another process owns the lines: it stores the message in its own unit of work)
         build: Callable[[str], str] = message.pop("build")
         priority: Priority = message["priority"]
         request = {
@@ -669,14 +680,15 @@ class Hub:
         client_id: Any = None,
         user_id: int | None = None,
         reply_to: str | None = None,
-        session: AsyncSession | None = None,
+        deferred: bool = False,
     ) -> tuple[Item, asyncio.Future[None] | None]:
         """Put one message on a line; `build(message_id)` gives the frame the receiver gets.
 
         Returns the item and, when durable, the future of its commit (acknowledge after it).
-        With `session` (a request's unit of work) the row is written in that transaction
-        instead, and scheduled once it commits (a request never waits on the group writer
-        while it holds SQLite's write lock).
+        With `deferred`, a durable item is planned but neither stored nor scheduled: the
+        caller writes it in its own unit of work (`store_in`), which schedules it once that
+        commits (a request never waits on the group writer while it holds SQLite's write
+        lock; `send` with a request's `session` does that).
         """
         event_id = None
         if direction is Direction.down and op == "publish" and priority.durable:
@@ -721,8 +733,7 @@ class Hub:
             reply_to=reply_to,
             charge=charge,
         )
-        if priority.durable and session is not None:
-            self.store_in(session, item)
+        if priority.durable and deferred:
             return item, None
         if priority.durable:
             future = self.scheduler.store(item)
@@ -760,10 +771,12 @@ class Hub:
             state="done",
         )
 
-    def store_in(self, session: AsyncSession, item: Item) -> None:
-        """Write the item in `session`'s transaction; schedule it after that commits."""
+    async def store_in(self, session: AsyncSession, item: Item) -> None:
+        """Write the item in `session`'s transaction; schedule it after that commits. (One
+        INSERT through the session, noted by its change collector like any statement: an ORM
+        object and its flush cost more than the row.)"""
         status = MessageStatus.expired if item.due is None else MessageStatus.queued
-        session.add(LinkMessage(**item.row(status)))
+        await session.execute(_INSERT_MESSAGE, item.row(status))
 
         def committed() -> None:
             self.scheduler.adopt(item)
@@ -791,9 +804,9 @@ class Hub:
             self._answering.add(task)
             task.add_done_callback(self._answered)
             return await asyncio.shield(task)
-        return self._stop_here(session, link, user_id, msg)
+        return await self._stop_here(session, link, user_id, msg)
 
-    def _stop_here(
+    async def _stop_here(
         self, session: AsyncSession, link: RunLink, user_id: int, msg: dict[str, Any]
     ) -> Item:
         line = self.scheduler.lines[(link.run_id, Direction.up)]
@@ -821,7 +834,7 @@ class Hub:
         self.run_ended(link.run_id, RunStatus.stopped)
         if link.rover_id is not None:
             self.rover_runs[link.rover_id] = (None, time.monotonic())
-        self.store_in(session, item)
+        await self.store_in(session, item)
         return item
 
     async def _stop_elsewhere(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> Item:
@@ -858,7 +871,7 @@ class Hub:
 
     async def _store_stop(self, link: RunLink, user_id: int, msg: dict[str, Any]) -> Item:
         async with self.db.transaction() as session:
-            return self._stop_here(session, link, user_id, msg)
+            return await self._stop_here(session, link, user_id, msg)
 
     # --- delivery (called by the scheduler) -----------------------------------------------
 

@@ -44,7 +44,7 @@ async def get_run(session: AsyncSession, run_id: int) -> Run | None:
 
 
 # built once, bound at each call: a run's columns with its mission's school and link
-# parameters (what `RunLink.of` takes)
+# parameters (what `RunLink.of` takes), and the names its answer shows
 _RUN_ROW = (
     select(
         *Run.__table__.columns,
@@ -55,15 +55,20 @@ _RUN_ROW = (
         Mission.uplink_bandwidth_bps,
         Mission.downlink_bandwidth_bps,
         Mission.message_ttl_s,
+        func.coalesce(func.nullif(User.display_name, ""), User.username).label("driver_name"),
+        Rover.name.label("rover_name"),
     )
     .join(Mission, Mission.id == Run.mission_id)
+    .join(User, User.id == Run.user_id)
+    .outerjoin(Rover, Rover.id == Run.rover_id)
     .where(Run.id == bindparam("run_id", type_=Integer))
 )
 
 
 async def run_row(session: AsyncSession, run_id: int) -> Row[*tuple[Any, ...]] | None:
-    """The run's columns, its mission's `school_id` and link parameters, as one plain row
-    (None: no such run)."""
+    """The run's columns, its mission's `school_id` and link parameters, its driver's
+    display name (else username) as `driver_name` and its rover's `rover_name`, as one plain
+    row (None: no such run)."""
     rows = await read_rows(session, _RUN_ROW, {"run_id": run_id})
     return rows[0] if rows else None
 

@@ -81,8 +81,7 @@ async def end_run(
     run_id: IdPath, session: SessionDep, user: CurrentUser, runtime: RuntimeDep
 ) -> RunPublic:
     """The driver or a teacher ends the run; 409 if it has already ended."""
-    run = await service.end_run(session, user, run_id, ended=runtime.hub.run_ended)
-    return await service.public_run(session, run)
+    return await service.end_run(session, user, run_id, ended=runtime.hub.run_ended)
 
 
 @router.get("/runs/{run_id}/record")

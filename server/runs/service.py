@@ -15,6 +15,8 @@ from typing import Any
 from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
+from sqlalchemy.orm import make_transient_to_detached
+from sqlalchemy.orm.util import identity_key
 
 from server.accounts.models import Role, User
 from server.core.database import after_commit, utcnow
@@ -148,20 +150,43 @@ async def end_run(
     actor: User,
     run_id: int,
     ended: Callable[[int], None] | None = None,
-) -> Run:
-    """The driver or a teacher ends an active run (status `ended`). `ended(run_id)` is
-    called once that has committed (the link's hub of this process: it need not read the
-    run again when the change event comes)."""
-    run, access = await get_run_for(session, actor, run_id)
+) -> RunPublic:
+    """The driver or a teacher ends an active run (status `ended`); the run as the API
+    shows it. `ended(run_id)` is called once that has committed (the link's hub of this
+    process: it need not read the run again when the change event comes).
+
+    The run is read as one plain row and changed through the ORM without loading it again
+    (`_persistent_run`): its flush is what the change collector sees, as for any run."""
+    row, access = await get_run_row_for(session, actor, run_id)
     if access is RunAccess.observer:
         raise Forbidden("Observers may not end a run")
-    if run.status is not RunStatus.active:
-        raise RunNotActive(f"The run is already {run.status.value}")
+    if row.status is not RunStatus.active:
+        raise RunNotActive(f"The run is already {row.status.value}")
+    run = _persistent_run(session, row)
     run.status = RunStatus.ended
     run.ended_at = utcnow()
     await session.flush()
     if ended is not None:
         after_commit(session, lambda: ended(run.id))
+    return RunPublic.model_validate(
+        {
+            **{name: getattr(run, name) for name in _RUN_COLUMNS},
+            "ws_path": f"/ws/runs/{run.id}",
+            "driver_name": row.driver_name,
+            "rover_name": row.rover_name,
+        }
+    )
+
+
+def _persistent_run(session: AsyncSession, row: Row[*tuple[Any, ...]]) -> Run:
+    """The `Run` of `row` (its columns), in `session` as if loaded by it: the one it holds
+    already, else one made from the row (SQLAlchemy's `make_transient_to_detached`)."""
+    held = session.sync_session.identity_map.get(identity_key(Run, row.id))
+    if isinstance(held, Run):
+        return held
+    run = Run(**{name: getattr(row, name) for name in _RUN_COLUMNS})
+    make_transient_to_detached(run)
+    session.add(run)
     return run
 
 
