@@ -18,7 +18,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from starlette.requests import HTTPConnection
 
 from server.accounts import service as accounts
-from server.accounts.models import ApiToken, BrowserSession, Role, User
+from server.accounts.models import BrowserSession, Role, User
 from server.core.errors import Forbidden, Unauthorized
 from server.core.security import PasswordHasher
 from server.core.settings import Settings
@@ -56,14 +56,15 @@ RuntimeDep = Annotated[Runtime, Depends(get_runtime)]
 
 @dataclass
 class Principal:
-    """Who is calling, and by which credential: both read in the request's own session."""
+    """Who is calling, and by which credential: both read in the request's own session (the
+    user as a detached `User`: `session.get` reads it afresh)."""
 
     user: User
-    credential: BrowserSession | ApiToken
+    credential: accounts.Credential
 
     @property
     def via_cookie(self) -> bool:
-        return isinstance(self.credential, BrowserSession)
+        return self.credential.kind is BrowserSession
 
 
 def bearer_token(connection: HTTPConnection) -> str | None:

@@ -3,13 +3,17 @@
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
 from sqlalchemy import Integer, Row, Select, bindparam, delete, func, select
 from sqlalchemy.ext.asyncio import AsyncSession
+from sqlalchemy.orm import make_transient_to_detached
 
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, School, User
+from server.core.database import read_rows
 from server.core.pagination import count_of, fetch_page, paged, read_page
 
 
@@ -72,33 +76,92 @@ async def list_schools(
 
 
 # a credential and its user, looked up by every authenticated request (in its own session):
-# built once, bound to the digest at each call (building them cost more than running them)
+# Core statements built once, bound to the digest at each call, whose rows skip the ORM's
+# loading (which cost more than the query); the user becomes a detached `User` (`_user_of`)
+_USERS = User.__table__
+_USER_COLUMNS = tuple(column.key for column in _USERS.columns)
+_BROWSER_SESSION_COLUMNS = (
+    BrowserSession.id,
+    BrowserSession.csrf_token,
+    BrowserSession.auth_version,
+    BrowserSession.created_at,
+    BrowserSession.last_seen_at,
+    BrowserSession.revoked_at,
+)
+_API_TOKEN_COLUMNS = (
+    ApiToken.id,
+    ApiToken.auth_version,
+    ApiToken.expires_at,
+    ApiToken.revoked_at,
+)
 _BROWSER_SESSION_WITH_USER = (
-    select(BrowserSession, User)
-    .join(User, User.id == BrowserSession.user_id)
+    select(*_BROWSER_SESSION_COLUMNS, *_USERS.columns)
+    .join_from(BrowserSession, _USERS, _USERS.c.id == BrowserSession.user_id)
     .where(BrowserSession.token_hash == bindparam("token_hash"))
 )
 _API_TOKEN_WITH_USER = (
-    select(ApiToken, User)
-    .join(User, User.id == ApiToken.user_id)
+    select(*_API_TOKEN_COLUMNS, *_USERS.columns)
+    .join_from(ApiToken, _USERS, _USERS.c.id == ApiToken.user_id)
     .where(ApiToken.token_hash == bindparam("token_hash"))
 )
 
 
+@dataclass(frozen=True, slots=True)
+class CredentialRow:
+    """A credential as a request's lookup reads it: what decides whether it still holds."""
+
+    id: int
+    auth_version: int
+    revoked_at: dt.datetime | None
+    expires_at: dt.datetime | None = None  # bearer tokens
+    created_at: dt.datetime | None = None  # browser sessions, and these two
+    last_seen_at: dt.datetime | None = None
+    csrf_token: str = ""
+
+
+def _user_of(values: Sequence[Any]) -> User:
+    """A detached `User` of the columns of `users` in table order: loaded as a query would
+    load it (no pending changes; `session.get` in the same session reads it afresh)."""
+    user = User(**dict(zip(_USER_COLUMNS, values, strict=True)))
+    make_transient_to_detached(user)
+    return user
+
+
 async def get_browser_session_with_user(
     session: AsyncSession, token_hash: str
-) -> tuple[BrowserSession, User] | None:
-    """The session and its user in one round trip."""
-    row = (await session.execute(_BROWSER_SESSION_WITH_USER, {"token_hash": token_hash})).first()
-    return (row[0], row[1]) if row else None
+) -> tuple[CredentialRow, User] | None:
+    """The session and its user in one round trip, in `session`'s transaction."""
+    rows = await read_rows(session, _BROWSER_SESSION_WITH_USER, {"token_hash": token_hash})
+    if not rows:
+        return None
+    row = rows[0]
+    n = len(_BROWSER_SESSION_COLUMNS)
+    id_, csrf, version, created, seen, revoked = row[:n]
+    credential = CredentialRow(
+        id_, version, revoked, created_at=created, last_seen_at=seen, csrf_token=csrf
+    )
+    return credential, _user_of(row[n:])
 
 
 async def get_api_token_with_user(
     session: AsyncSession, token_hash: str
-) -> tuple[ApiToken, User] | None:
-    """The token and its user in one round trip."""
-    row = (await session.execute(_API_TOKEN_WITH_USER, {"token_hash": token_hash})).first()
-    return (row[0], row[1]) if row else None
+) -> tuple[CredentialRow, User] | None:
+    """The token and its user in one round trip, in `session`'s transaction."""
+    rows = await read_rows(session, _API_TOKEN_WITH_USER, {"token_hash": token_hash})
+    if not rows:
+        return None
+    row = rows[0]
+    n = len(_API_TOKEN_COLUMNS)
+    id_, version, expires, revoked = row[:n]
+    return CredentialRow(id_, version, revoked, expires_at=expires), _user_of(row[n:])
+
+
+async def get_browser_session(session: AsyncSession, session_id: int) -> BrowserSession | None:
+    return await session.get(BrowserSession, session_id)
+
+
+async def get_api_token(session: AsyncSession, token_id: int) -> ApiToken | None:
+    return await session.get(ApiToken, token_id)
 
 
 async def recent_failures(

@@ -102,10 +102,10 @@ async def login(
 
 
 @router.post("/auth/logout", status_code=status.HTTP_204_NO_CONTENT)
-async def logout(principal: CurrentPrincipal, response: Response) -> None:
+async def logout(principal: CurrentPrincipal, session: SessionDep, response: Response) -> None:
     """Revokes the session (or the bearer token) that made this request; its sockets close
     (`server.accounts.revoking`)."""
-    service.revoke(principal.credential)  # read in the request's session: stored with it
+    await service.revoke_credential(session, principal.credential)
     response.delete_cookie(SESSION_COOKIE, path="/")
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as dt
+from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy import Row
@@ -20,6 +21,7 @@ from server.accounts.errors import (
     UserNotFound,
 )
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, Role, School, User
+from server.accounts.repository import CredentialRow
 from server.accounts.schemas import SchoolCreate, UserCreate, UserUpdate
 from server.core.errors import Forbidden
 from server.core.security import PasswordHasher, new_token, same_secret, token_digest
@@ -30,6 +32,16 @@ TEACHER_MANAGED_ROLES = frozenset({Role.student, Role.observer})
 # at most this long between two writes of a session's last-seen time
 LAST_SEEN_RESOLUTION = dt.timedelta(seconds=30)
 MAX_BACKOFF_S = 15 * 60
+
+
+@dataclass(frozen=True, slots=True)
+class Credential:
+    """The credential a request came with, as its lookup read it (a row, not an ORM object:
+    every request reads one): a browser session or a bearer token, by id."""
+
+    kind: type[BrowserSession] | type[ApiToken]
+    id: int
+    csrf_token: str = ""  # browser sessions
 
 
 def _now() -> dt.datetime:
@@ -137,43 +149,55 @@ async def open_browser_session(session: AsyncSession, user: User) -> tuple[str, 
     return raw, browser_session
 
 
-def _outlived(settings: Settings, browser_session: BrowserSession, now: dt.datetime) -> bool:
-    """Past the idle or the absolute limit."""
-    idle = now - browser_session.last_seen_at
-    age = now - browser_session.created_at
+def _outlived(settings: Settings, credential: CredentialRow, now: dt.datetime) -> bool:
+    """A browser session past the idle or the absolute limit."""
+    assert credential.last_seen_at is not None and credential.created_at is not None
+    idle = now - credential.last_seen_at
+    age = now - credential.created_at
     return (
         idle.total_seconds() > settings.session_idle_s
         or age.total_seconds() > settings.session_absolute_s
     )
 
 
-def _still_the_users(credential: BrowserSession | ApiToken, user: User) -> bool:
+def _still_the_users(credential: CredentialRow, user: User) -> bool:
     """The user is active and has not changed role or password since `credential` was made."""
     return user.is_active and user.auth_version == credential.auth_version
 
 
 async def resolve_browser_session(
     session: AsyncSession, settings: Settings, raw: str
-) -> tuple[User, BrowserSession]:
-    """The user behind a session cookie, from the database (one query); its last-seen time
-    is written at most every `LAST_SEEN_RESOLUTION`."""
+) -> tuple[User, Credential]:
+    """The user behind a session cookie, read in `session` (one query; the user is detached,
+    see `repository.get_browser_session_with_user`); its last-seen time is written at most
+    every `LAST_SEEN_RESOLUTION`, and one past its limits is marked revoked."""
     now = _now()
     found = await repository.get_browser_session_with_user(session, token_digest(raw))
     if found is None or found[0].revoked_at is not None:
         raise SessionExpired()
-    browser_session, user = found
-    if _outlived(settings, browser_session, now):
-        browser_session.revoked_at = now
+    row, user = found
+    if _outlived(settings, row, now):
+        await _mark_browser_session(session, row.id, revoked_at=now)
         raise SessionExpired()
-    if not _still_the_users(browser_session, user):
+    if not _still_the_users(row, user):
         raise SessionExpired()
-    if now - browser_session.last_seen_at > LAST_SEEN_RESOLUTION:
-        browser_session.last_seen_at = now
-    return user, browser_session
+    assert row.last_seen_at is not None
+    if now - row.last_seen_at > LAST_SEEN_RESOLUTION:
+        await _mark_browser_session(session, row.id, last_seen_at=now)
+    return user, Credential(BrowserSession, row.id, row.csrf_token)
 
 
-def check_csrf(browser_session: BrowserSession, header_value: str | None) -> None:
-    if not header_value or not same_secret(header_value, browser_session.csrf_token):
+async def _mark_browser_session(session: AsyncSession, session_id: int, **values: Any) -> None:
+    """Set `values` on the stored browser session, through the ORM (a change the session's
+    flush records, as every change to a credential is: `server.accounts.revoking`)."""
+    browser_session = await repository.get_browser_session(session, session_id)
+    if browser_session is not None:
+        for key, value in values.items():
+            setattr(browser_session, key, value)
+
+
+def check_csrf(credential: Credential, header_value: str | None) -> None:
+    if not header_value or not same_secret(header_value, credential.csrf_token):
         raise Forbidden("Missing or wrong CSRF token (send the X-CSRF-Token header)")
 
 
@@ -191,21 +215,36 @@ async def issue_api_token(session: AsyncSession, settings: Settings, user: User)
     return raw
 
 
-def _api_token_holds(token: ApiToken, user: User, now: dt.datetime) -> bool:
+def _api_token_holds(token: CredentialRow, user: User, now: dt.datetime) -> bool:
+    assert token.expires_at is not None
     return token.revoked_at is None and token.expires_at > now and _still_the_users(token, user)
 
 
-async def resolve_api_token(session: AsyncSession, raw: str) -> tuple[User, ApiToken]:
-    """The user behind a bearer token, from the database (one query)."""
+async def resolve_api_token(session: AsyncSession, raw: str) -> tuple[User, Credential]:
+    """The user behind a bearer token, read in `session` (one query; the user is detached,
+    see `repository.get_api_token_with_user`)."""
     found = await repository.get_api_token_with_user(session, token_digest(raw))
     if found is None or not _api_token_holds(found[0], found[1], _now()):
         raise SessionExpired("Token expired or revoked")
-    token, user = found
-    return user, token
+    row, user = found
+    return user, Credential(ApiToken, row.id)
 
 
 def revoke(credential: BrowserSession | ApiToken) -> None:
     credential.revoked_at = _now()
+
+
+async def revoke_credential(session: AsyncSession, credential: Credential) -> None:
+    """Revoke the stored credential (through the ORM: the flush records it, and its sockets
+    close, see `server.accounts.revoking`)."""
+    if credential.kind is BrowserSession:
+        stored: BrowserSession | ApiToken | None = await repository.get_browser_session(
+            session, credential.id
+        )
+    else:
+        stored = await repository.get_api_token(session, credential.id)
+    if stored is not None:
+        revoke(stored)
 
 
 # --- schools ---------------------------------------------------------------------------

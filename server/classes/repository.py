@@ -11,6 +11,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import School, User
 from server.classes.models import ClassMember, SchoolClass
+from server.core.database import read_rows
 from server.core.pagination import count_of, fetch_page, paged, read_page
 
 
@@ -69,6 +70,28 @@ async def get_membership(session: AsyncSession, class_id: int, user_id: int) -> 
 
 async def is_member(session: AsyncSession, class_id: int, user_id: int) -> bool:
     return await get_membership(session, class_id, user_id) is not None
+
+
+# a class's school and whether a user is one of its members, in one statement
+_SCHOOL_AND_MEMBERSHIP = select(
+    SchoolClass.school_id,
+    select(ClassMember.user_id)
+    .where(
+        ClassMember.class_id == SchoolClass.id,
+        ClassMember.user_id == bindparam("user_id", type_=Integer),
+    )
+    .exists(),
+).where(SchoolClass.id == bindparam("class_id", type_=Integer))
+
+
+async def school_and_membership(
+    session: AsyncSession, class_id: int, user_id: int
+) -> tuple[int, bool] | None:
+    """The class's school and whether `user_id` is a member (None: no such class)."""
+    rows = await read_rows(
+        session, _SCHOOL_AND_MEMBERSHIP, {"class_id": class_id, "user_id": user_id}
+    )
+    return (rows[0][0], bool(rows[0][1])) if rows else None
 
 
 def _members_query() -> Select[*tuple[Any, ...]]:

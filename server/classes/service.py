@@ -24,9 +24,13 @@ from server.core.errors import Forbidden, Unprocessable
 
 
 def can_manage_class(actor: User, school_class: SchoolClass) -> bool:
+    return _manages_school_class(actor, school_class.school_id)
+
+
+def _manages_school_class(actor: User, school_id: int) -> bool:
     if actor.role is Role.admin:
         return True
-    return actor.role is Role.teacher and actor.school_id == school_class.school_id
+    return actor.role is Role.teacher and actor.school_id == school_id
 
 
 async def can_see_class(session: AsyncSession, actor: User, school_class: SchoolClass) -> bool:
@@ -121,5 +125,8 @@ async def remove_member(session: AsyncSession, actor: User, class_id: int, user_
 async def list_members(
     session: AsyncSession, actor: User, class_id: int, offset: int, limit: int
 ) -> tuple[list[Row[*tuple[Any, ...]]], int]:
-    await get_visible_class(session, actor, class_id)
+    # who may see the class (as `get_visible_class`), read in one statement: a busy list
+    found = await repository.school_and_membership(session, class_id, actor.id)
+    if found is None or not (_manages_school_class(actor, found[0]) or found[1]):
+        raise ClassNotFound()
     return await repository.list_members(session, class_id, offset=offset, limit=limit)

@@ -6,6 +6,7 @@ request dependency commits or rolls back; services only flush.
 
 from __future__ import annotations
 
+import asyncio
 import datetime as dt
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
@@ -147,6 +148,7 @@ def make_engine(
             busy_timeout_s=SQLITE_BUSY_TIMEOUT_MS / 1000,
             synchronous=sqlite_synchronous,
         )
+        kwargs["module"] = sqlite_driver_module.dbapi()
     engine = create_async_engine(url, **kwargs)
     if writer is not None:  # the engine's writer connection goes with its pool
         sqlite_driver_module.register_writer(engine, writer)
@@ -187,6 +189,7 @@ class Database:
             info={CHANGES_KEY: self.changes},
         )
         self._change_listeners: list[ChangeListener] = []
+        self.closes_at_once = sqlite_driver_module.writer_of(self.engine) is not None
 
     def on_change(self, listener: ChangeListener) -> Callable[[], None]:
         """Calls `listener` with what every unit of work that changed something collected
@@ -222,19 +225,31 @@ class Database:
     @asynccontextmanager
     async def transaction(self) -> AsyncIterator[AsyncSession]:
         """A unit of work: commit on success, roll back on any error."""
-        async with self.sessionmaker() as session:
-            try:
-                yield session
+        session = self.sessionmaker()
+        try:
+            yield session
+            await self._commit(session)
+        except AppError as exc:
+            if exc.keeps_changes:
                 await self._commit(session)
-            except AppError as exc:
-                if exc.keeps_changes:
-                    await self._commit(session)
-                else:
-                    await _rollback(session)
-                raise
-            except BaseException:
+            else:
                 await _rollback(session)
-                raise
+            raise
+        except BaseException:
+            await _rollback(session)
+            raise
+        finally:
+            await self._close(session)
+
+    async def _close(self, session: AsyncSession) -> None:
+        """Close `session`, its connection back to the pool. On the inline SQLite driver a
+        close never waits, so it is awaited here; on another driver it may, and runs in a
+        task of its own that a cancellation cannot interrupt (as `AsyncSession.__aexit__`
+        does, a task a unit of work: on a read, dearer than its query)."""
+        if self.closes_at_once:
+            await session.close()
+        else:
+            await sqlite_driver_module.finish(asyncio.ensure_future(session.close()))
 
     async def dispose(self) -> None:
         await self.engine.dispose()

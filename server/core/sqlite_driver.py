@@ -32,6 +32,7 @@ queue that moves, however slowly on a loaded machine, is waited for.
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import itertools
 import logging
@@ -40,6 +41,14 @@ import weakref
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, TypeVar
+
+from sqlalchemy.dialects.sqlite.aiosqlite import (
+    AsyncAdapt_aiosqlite_connection,
+    AsyncAdapt_aiosqlite_cursor,
+    AsyncAdapt_aiosqlite_dbapi,
+)
+from sqlalchemy.util import EMPTY_DICT
+from sqlalchemy.util.concurrency import await_
 
 T = TypeVar("T")
 log = logging.getLogger(__name__)
@@ -62,7 +71,7 @@ def _busy(exc: sqlite3.OperationalError) -> bool:
     return "locked" in str(exc) or "busy" in str(exc)
 
 
-async def _finish(future: asyncio.Future[T]) -> T:
+async def finish(future: asyncio.Future[T]) -> T:
     """`future`'s result; if the caller is cancelled meanwhile, the future still finishes
     before the cancellation goes on (what it does to a connection is never left half done)."""
     try:
@@ -164,7 +173,7 @@ class WriteGroups:
     async def _on_thread(self, call: Callable[..., T], *args: Any) -> T:
         if self._thread is None:
             self._thread = ThreadPoolExecutor(1, thread_name_prefix="sqlite-writer")
-        return await _finish(asyncio.get_running_loop().run_in_executor(self._thread, call, *args))
+        return await finish(asyncio.get_running_loop().run_in_executor(self._thread, call, *args))
 
     async def _take_turn(self) -> None:
         await self._turn.acquire(self._timeout_s)
@@ -356,9 +365,12 @@ class Connection:
         if self._unit is None:
             return
         name, self._unit = self._unit, None
-        await _finish(self._groups.release(name))
+        await finish(self._groups.release(name))
 
     async def rollback(self) -> None:
+        self.rollback_now()
+
+    def rollback_now(self) -> None:
         # no fsync and no lock to wait for: a rollback drops what the unit of work wrote
         if self._unit is not None:
             name, self._unit = self._unit, None
@@ -461,6 +473,9 @@ class Cursor:
         return self._cursor.fetchmany(self._arraysize if size is None else size)
 
     async def close(self) -> None:
+        self.close_now()
+
+    def close_now(self) -> None:
         if self._cursor is not None:
             self._cursor.close()
 
@@ -474,6 +489,61 @@ class _Immediate:
             future.set_result(function())
         except Exception as exc:
             future.set_exception(exc)
+
+
+class _NowCursor(AsyncAdapt_aiosqlite_cursor):
+    """SQLAlchemy's cursor over a `Connection`. Making and closing one never waits, so they
+    run right here, in the caller's greenlet on the event loop's thread, instead of each
+    being handed to the loop through a greenlet switch (SQLAlchemy's `await_`, dearer than a
+    small read). A statement keeps its one hand-off: SQLAlchemy's `AsyncConnection.execute`
+    requires one (it refuses a driver that never awaits)."""
+
+    __slots__ = ()
+
+    def __init__(self, adapt_connection: _NowConnection) -> None:
+        connection: Any = adapt_connection._connection  # (a `Connection`)
+        self._adapt_connection = adapt_connection
+        self._connection = connection
+        self._cursor = connection.cursor()  # (its __aenter__ returns it)
+        self._soft_closed_memoized = EMPTY_DICT
+        self._rows = collections.deque()
+
+    def close(self) -> None:
+        self._rows.clear()
+        cursor: Any = self._cursor  # (a `Cursor`)
+        cursor.close_now()
+
+
+class _NowConnection(AsyncAdapt_aiosqlite_connection):
+    """SQLAlchemy's connection over a `Connection` (see `_NowCursor`): its rollback never
+    waits, and a commit of a connection that wrote nothing has nothing to wait for."""
+
+    __slots__ = ()
+    _cursor_cls = _NowCursor  # type: ignore[assignment]
+    _connection: Connection  # type: ignore[assignment]
+
+    def rollback(self) -> None:
+        if self._connection._connection is not None:
+            self._connection.rollback_now()
+
+    def commit(self) -> None:
+        if self._connection.in_transaction:
+            super().commit()
+
+
+class _NowDBAPI(AsyncAdapt_aiosqlite_dbapi):
+    """The DB-API module SQLAlchemy's aiosqlite dialect is given (`module=`): connections
+    made by the engine's `async_creator`, wrapped in `_NowConnection`."""
+
+    def connect(self, *_args: Any, **kwargs: Any) -> _NowConnection:
+        return _NowConnection(self, await_(kwargs["async_creator_fn"]()))
+
+
+def dbapi() -> Any:
+    """The `module` for `create_async_engine` of an engine made with `connector`."""
+    import aiosqlite
+
+    return _NowDBAPI(aiosqlite, sqlite3)
 
 
 _WRITERS: weakref.WeakKeyDictionary[Any, WriteGroups] = weakref.WeakKeyDictionary()

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Iterable
+from functools import cache
+from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import Integer, Select, bindparam, func, select, update
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from server.core.pagination import fetch_page
+from server.core.pagination import count_of, paged, read_page
 from server.link.models import LinkMessage, MessageStatus
 from server.link.topics import Direction
 from server.runs.models import Run, RunStatus
@@ -57,6 +59,18 @@ async def last_seq(session: AsyncSession, run_id: int, direction: Direction) -> 
     return int(value or 0)
 
 
+# the statements of `list_messages`, built once for each filter and bound at each call
+@cache
+def _messages(by_direction: bool) -> tuple[Select[*tuple[Any, ...]], Select[int]]:
+    query = select(*LinkMessage.__table__.columns).where(
+        LinkMessage.run_id == bindparam("run_id", type_=Integer)
+    )
+    if by_direction:
+        direction_type = LinkMessage.__table__.c.direction.type
+        query = query.where(LinkMessage.direction == bindparam("direction", type_=direction_type))
+    return paged(query.order_by(LinkMessage.sent_at, LinkMessage.id)), count_of(query)
+
+
 async def list_messages(
     session: AsyncSession,
     run_id: int,
@@ -64,12 +78,12 @@ async def list_messages(
     direction: Direction | None,
     offset: int,
     limit: int,
-) -> tuple[list[LinkMessage], int]:
-    query = select(LinkMessage).where(LinkMessage.run_id == run_id)
-    if direction is not None:
-        query = query.where(LinkMessage.direction == direction)
-    ordered = query.order_by(LinkMessage.sent_at, LinkMessage.id)
-    return await fetch_page(session, ordered, offset=offset, limit=limit)
+) -> tuple[list[Any], int]:
+    """A page of the run's messages in sending order, as plain rows with the attributes of
+    `LinkMessage` (a run page polls this: no ORM objects), and how many there are."""
+    page, count = _messages(direction is not None)
+    params = {"run_id": run_id, "direction": direction}
+    return await read_page(session, page, count, params, offset=offset, limit=limit)
 
 
 async def active_run_ids(session: AsyncSession) -> list[int]:

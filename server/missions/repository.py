@@ -7,7 +7,7 @@ from typing import Any
 
 from sqlalchemy import ColumnElement, Integer, Select, bindparam, func, or_, select, true
 from sqlalchemy.ext.asyncio import AsyncSession
-from sqlalchemy.orm import selectinload
+from sqlalchemy.orm import Session, selectinload
 
 from server.accounts.models import Role, User
 from server.classes.models import ClassMember
@@ -98,18 +98,24 @@ async def list_missions(
     window count in the page's query made SQLite sort every row it kept: it cost more than
     the page.)"""
     who = {ACTOR_ID.key: actor.id, SCHOOL_ID.key: actor.school_id}
-    page = await session.execute(
-        _page_of_missions(actor.role), {**who, "offset": offset, "limit": limit}
-    )
+    return await session.run_sync(_list_missions, actor.role, who, offset, limit)
+
+
+def _list_missions(
+    session: Session, role: Role, who: dict[str, Any], offset: int, limit: int
+) -> tuple[list[dict[str, Any]], int]:
+    # on the session's connection below the ORM, in one call into it (see `read_rows`)
+    connection = session.connection()
+    page = connection.execute(_page_of_missions(role), {**who, "offset": offset, "limit": limit})
     columns = list(page.keys())
     # not Row._asdict(), which builds a mapping view of each row first
     rows = [dict(zip(columns, row, strict=True)) for row in page]
     total = implied_total(offset, limit, len(rows))
     if total is None:
-        total = int(await session.scalar(_count_of_missions(actor.role), who) or 0)
+        total = int(connection.execute(_count_of_missions(role), who).scalar() or 0)
     if not rows:
         return [], total
-    links = await session.execute(_CLASS_LINKS, {"mission_ids": [row["id"] for row in rows]})
+    links = connection.execute(_CLASS_LINKS, {"mission_ids": [row["id"] for row in rows]})
     by_mission: dict[int, tuple[list[int], list[int]]] = {row["id"]: ([], []) for row in rows}
     for mission_id, class_id, observer in links:
         by_mission[mission_id][1 if observer else 0].append(class_id)
