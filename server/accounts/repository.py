@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from functools import cache
 from typing import Any
 
-from sqlalchemy import Integer, Row, Select, bindparam, delete, func, select
+from sqlalchemy import Integer, Row, Select, bindparam, delete, func, inspect, select
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import make_transient_to_detached
 
@@ -80,6 +80,7 @@ async def list_schools(
 # loading (which cost more than the query); the user becomes a detached `User` (`_user_of`)
 _USERS = User.__table__
 _USER_COLUMNS = tuple(column.key for column in _USERS.columns)
+_USER_MANAGER = inspect(User).class_manager
 _BROWSER_SESSION_COLUMNS = (
     BrowserSession.id,
     BrowserSession.csrf_token,
@@ -122,7 +123,10 @@ class CredentialRow:
 def _user_of(values: Sequence[Any]) -> User:
     """A detached `User` of the columns of `users` in table order: loaded as a query would
     load it (no pending changes; `session.get` in the same session reads it afresh)."""
-    user = User(**dict(zip(_USER_COLUMNS, values, strict=True)))
+    # (not User(**values): its instrumented constructor records each value as a change,
+    # which make_transient_to_detached then forgets; three times dearer than this)
+    user: User = _USER_MANAGER.new_instance()
+    user.__dict__.update(zip(_USER_COLUMNS, values, strict=True))
     make_transient_to_detached(user)
     return user
 
