@@ -189,7 +189,11 @@ async function route() {
     replace(main, h("h1", null, "Page not found"), h("p", null, "There is no page at this address. ", h("a", { href: "#/" }, "Go home")));
     return;
   }
-  replace(main, h("p", { class: "loading" }, "Loading…"));
+  // "Loading…" stays until the view draws: a view replaces `main` once it has what it shows
+  // (its data may be slow under load), so the page is never blank while it waits
+  const loading = h("p", { class: "loading", role: "status" }, "Loading…");
+  replace(main, loading);
+  main.setAttribute("aria-busy", "true");
   const params = match.m.slice(1);
   const prefetched = "prefetch" in match.r ? match.r.prefetch(params) : null;
   try {
@@ -198,7 +202,6 @@ async function route() {
       prefetched?.abandon();
       return;
     }
-    replace(main);
     /** @type {ViewContext} */
     const ctx = { main, user, params, query, navigate, notify, setTitle, prefetched };
     const result = await view.render(ctx);
@@ -206,6 +209,7 @@ async function route() {
       if (typeof result === "function") result();
       return;
     }
+    loading.remove(); // (a view that drew nothing leaves no "Loading…" behind)
     cleanup = typeof result === "function" ? result : null;
     const heading = main.querySelector("h1");
     // after a navigation focus goes to the new page's heading; on a fresh load it stays at
@@ -217,8 +221,20 @@ async function route() {
   } catch (error) {
     if (count !== renderCount) return;
     console.error(error);
-    replace(main, h("h1", null, "Something went wrong"), h("p", { role: "alert", class: "alert" }, describeError(error, "show this page")));
+    replace(main, h("h1", null, "Something went wrong"), h("p", { role: "alert", class: "alert" }, failureOf(error)));
+  } finally {
+    if (count === renderCount) main.removeAttribute("aria-busy");
   }
+}
+
+/**
+ * What failed, in words: the request (method and path) or the module that did not load.
+ * @param {unknown} error
+ */
+function failureOf(error) {
+  const said = describeError(error, "show this page");
+  if (error instanceof ApiError) return `${said} (${error.method} ${error.path.split("?")[0]})`;
+  return said; // a module that did not load is named in the browser's message
 }
 
 onSessionEnded(() => {
