@@ -101,10 +101,14 @@ TEMPLATES: tuple[Template, ...] = (
         2,
         2,
         [
+            # forward and turn are measured on the wheels, which slip: a correct script, from
+            # the corner, misses the last one by 7 to 10 cm typically and by up to 26 cm in
+            # 1 of 100 slip draws; 0.2 m failed 1 good student in 15. 0.3 m, as lesson 9 asks
+            # of a rover driving by its camera's estimate, still fails a square a side short.
             {
                 "kind": "waypoints",
                 "points": [[2, 1], [2, 2], [1, 2], [1, 1]],
-                "radius_m": 0.2,
+                "radius_m": 0.3,
                 "title": "The square's corners in order",
             },
             {"kind": "max_scripts", "count": 1, "title": "One script"},

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -24,6 +25,9 @@ REPO = Path(__file__).resolve().parents[3]
 DONE_KINDS = frozenset({"script_done", "script_failed", "refused"})
 # a loaded 2-core machine: the daemon may take long to start, a run long to finish
 DEADLINE_S = 120.0
+# the simulated body's seed (its wheel slip); the curriculum must pass on any, so a robustness
+# run sets MARSYARD_TEST_ROVER_SEED to each of several (the recorded runs are in the commit)
+ROVER_SEED = int(os.environ.get("MARSYARD_TEST_ROVER_SEED", "1"))
 
 
 async def until(
@@ -56,13 +60,15 @@ class Daemon:
         return self.log.read_text(errors="replace")[-3000:]
 
 
-def start_daemon(world: World, folder: Path, *, camera: bool) -> Daemon:
-    """The simulated rover of the link world, its state and log in `folder`. With `camera`, a
-    small simulated camera (pictures and the localizer); without, only wheels and the truth."""
+def start_daemon(world: World, folder: Path, *, camera: bool, seed: int = ROVER_SEED) -> Daemon:
+    """The simulated rover of the link world, its state and log in `folder`, its wheels
+    slipping as `seed` draws. With `camera`, a small simulated camera (pictures and the
+    localizer, as on the demo's rovers); without, only wheels (dead reckoning) and the truth."""
     token = folder / "rover.token"
     token.write_text(world.rover_token + "\n")
     config = folder / "rover.json"
     document: dict[str, Any] = {"yard": "mini", "backend": "sim", "max_speed_mps": 0.5}
+    document["seed"] = seed
     if camera:
         document["camera"] = {"source": "sim", "fps": 5, "width": 320, "height": 240}
     config.write_text(json.dumps(document))

@@ -45,41 +45,49 @@ from tests.server.teamsim_host.conftest import make_people, team_app
 class Student:
     wrong: list[str]  # from the yard's start (1, 1), heading east
     good: list[str]  # from where the wrong attempt left the rover
-    camera: bool = False  # pictures or the localizer: the daemon needs its simulated camera
     patch: dict[str, Any] = field(default_factory=dict)  # what the teacher changes, and why
 
 
 FAST = "speed 0.5\n"
+# The rover's wheels slip: by dead reckoning alone a goto misses by tens of centimetres after a
+# few metres, by as much as the slip's draw decides. The demo's rovers drive with their
+# camera's localizer, and so does this one (a goto steers on the estimate). A good attempt
+# starts where the wrong one left the rover, so it scans first (lesson 9's `scan`: turn until
+# localized), as a student at the joystick looks at the picture before driving on.
 STUDENTS: dict[str, Student] = {
-    "first-look": Student(["forward 0.3"], ["capture"], camera=True),
-    "drive-to-landmark": Student([FAST + "goto 3 1.4\nwait 3"], [FAST + "goto 5.2 1.45\nwait 3"]),
+    "first-look": Student(["forward 0.3"], ["capture"]),
+    "drive-to-landmark": Student(
+        [FAST + "goto 3 1.4\nwait 3"], [FAST + "scan\ngoto 5.2 1.45\nwait 3"]
+    ),
     # home without the yellow ball; then the ball and home
-    "drive-back-5s": Student([FAST + "goto 2.5 2"], [FAST + "goto 4 0.8", FAST + "goto 1 1"]),
-    # three sides only; then back to the corner and the whole square, in one script
+    "drive-back-5s": Student([FAST + "goto 2.5 2"], [FAST + "scan\ngoto 4 0.8", FAST + "goto 1 1"]),
+    # three sides only; then back to the corner by the estimate, and the whole square in one
+    # script: forward and turn are measured on the wheels, so it drives at the default speed,
+    # where they slip least
     "square-by-script": Student(
         ["repeat 3 {\n  forward 1\n  turn 90\n}"],
-        [FAST + "goto 1 1\nface 0\nrepeat 4 {\n  forward 1\n  turn 90\n}"],
+        [FAST + "scan\ngoto 1 1\nface 0\nspeed 0.2\nrepeat 4 {\n  forward 1\n  turn 90\n}"],
     ),
     "find-the-ball": Student(
-        [FAST + "goto 4.5 2\nface 0\ncapture"], [FAST + "goto 4.5 6\nface 90\ncapture"], camera=True
+        [FAST + "goto 4.5 2\nface 0\ncapture"], [FAST + "goto 4.5 6\nface 90\ncapture"]
     ),
     # west of the rock both ways; then the slalom round its east side
     "moon-slalom": Student(
         [FAST + "goto 2.2 3\ngoto 2.2 5"],
-        [FAST + "goto 2.2 3\ngoto 3.8 3.3\ngoto 3.8 4\ngoto 3.8 4.7\ngoto 2.2 5"],
+        [FAST + "scan\ngoto 2.2 3\ngoto 3.8 3.3\ngoto 3.8 4\ngoto 3.8 4.7\ngoto 2.2 5"],
     ),
     # each script is sent at once, inside the first 20 s window of its run
-    "windowed": Student([FAST + "goto 4.5 2\ngoto 4.7 5"], [FAST + "goto 4.7 6.7"]),
+    "windowed": Student([FAST + "goto 4.5 2\ngoto 4.7 5"], [FAST + "scan\ngoto 4.7 6.7"]),
     # Three minutes each way would make this test last a quarter of an hour: the teacher
     # shortens the delay (as one may, for a first try in class); the objectives stay the
     # template's, and the student still has one script.
     "mars-closest": Student(
         [FAST + "goto 1.5 5"],
-        [FAST + "goto 3 6.5"],
+        [FAST + "scan\ngoto 3 6.5"],
         patch={"uplink_delay_s": 2, "downlink_delay_s": 2},
     ),
     "localize-then-go": Student(
-        [FAST + "scan\ngoto 4.5 1.5\nwait 2"], [FAST + "scan\ngoto 4.5 2.5\nwait 2"], camera=True
+        [FAST + "scan\ngoto 4.5 1.5\nwait 2"], [FAST + "scan\ngoto 4.5 2.5\nwait 2"]
     ),
 }
 
@@ -125,7 +133,7 @@ async def test_a_template_is_failed_by_a_wrong_script_and_completed_by_a_good_on
         assert mission["windows"] == template.windows
         if not student.patch:
             assert mission["uplink_delay_s"] == template.uplink_delay_s
-        daemon = start_daemon(served, tmp_path, camera=student.camera)
+        daemon = start_daemon(served, tmp_path, camera=True)
         try:
             wrong = await room.attempt(mission["id"], student.wrong, lambda s: "pending" not in s)
             assert "failed" in statuses(wrong) and "pending" not in statuses(wrong), wrong
