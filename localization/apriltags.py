@@ -82,7 +82,8 @@ class AprilTagDetector:
         offset = centre_rover - cam.position
         distance = float(np.linalg.norm(offset))
         side_px = float(np.mean(np.linalg.norm(quad - np.roll(quad, 1, axis=0), axis=1)))
-        sigma_distance = distance * self.params.corner_sigma_px / max(side_px, 1.0) + 0.005
+        # no floor in metres (the tag's placement is the filter's landmark_sigma)
+        sigma_distance = distance * self.params.corner_sigma_px / max(side_px, 1.0)
         centre_px = quad.mean(axis=0)
         return observation_from_ray(
             cam,

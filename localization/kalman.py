@@ -65,14 +65,23 @@ class FilterParams:
     # to a few tenths of a percent
     range_scale_std: float = 0.005
     size_bias_std_px: float = 0.5  # and where a detector puts an edge [px]
-    # the light changes across a yard and with it where the edges fall: the range errors
-    # wander as random walks per metre driven
-    range_scale_walk: float = 0.002  # [1 / sqrt(m)]
+    # the light changes across a yard and with it where the edges fall: the shared size bias
+    # wanders as a random walk per metre driven; a focal length does not (0: its scale is a
+    # constant of the camera)
+    range_scale_walk: float = 0.0  # [1 / sqrt(m)]
     size_bias_walk_px: float = 0.05  # [px / sqrt(m)]
     # how well the two wheels' effective radii are known relative to each other: a tyre's
     # radius under load and its wear, about half a percent; with the half track this is the
     # prior of the turn per metre the encoders do not see
     wheel_ratio_std: float = 0.005
+    # where a detector puts one landmark's edge, beside the shared size bias: its own light and
+    # what lies behind it, the same in every sighting of it from about the same place. Against
+    # the truth on the realistic render (docs/localization.md) the balls' mean apparent-size
+    # errors spread by 0.1 to 0.3 px from ball to ball while consecutive sightings of one ball
+    # differ by 0.03 to 0.2 px: a state per landmark, not white noise. It changes as the view
+    # does: a Gauss-Markov process over the distance driven.
+    landmark_bias_std_px: float = 0.25  # [px]
+    landmark_bias_length: float = 5.0  # [m] driven
     # where the map puts a landmark, as noise of each sighting of it [m]: the shipped yards'
     # files are the map the renderer draws, so this is only a landmark's placement (a ball on
     # its stand, a tag on its post, about 5 mm); a real survey's error repeats in every
@@ -108,29 +117,37 @@ def _drot(angle: float) -> np.ndarray:
 
 
 def landmark_model(
-    s: np.ndarray, landmark: np.ndarray, camera_xy: np.ndarray, size_px: float = 0.0
+    s: np.ndarray,
+    landmark: np.ndarray,
+    camera_xy: np.ndarray,
+    size_px: float = 0.0,
+    bias_index: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Predicted rover-frame point (2,) of a landmark (2,) and its Jacobian H (2, STATE).
+    """Predicted rover-frame point (2,) of a landmark (2,) and its Jacobian H (2, len(s)).
 
     `size_px` is the sighting's apparent radius (a ball's, half a tag's side) [px]; 0 if
-    unknown, when the size bias does not apply.
+    unknown, when the size bias does not apply. `bias_index` is where the state holds this
+    landmark's own size bias (added to the shared one), None if it has none.
     """
     p, theta, yaw, delta = s[:2], float(s[2]), float(s[3]), s[4:6]
     per_px = 1.0 / size_px if size_px > 0 else 0.0
-    scale = 1.0 + float(s[6]) + float(s[7]) * per_px
+    bias = float(s[7]) + (float(s[bias_index]) if bias_index is not None else 0.0)
+    scale = 1.0 + float(s[6]) + bias * per_px
     gap = np.asarray(landmark, dtype=float) - p
     q = _rot(-theta) @ gap  # the landmark in the rover's true frame
     u = q - camera_xy - delta  # from the true camera
     back = _rot(-yaw)
     seen = back @ u  # from the camera, in its frame
     h = camera_xy + scale * seen
-    jac = np.zeros((2, STATE))
+    jac = np.zeros((2, len(s)))
     jac[:, 0:2] = -scale * back @ _rot(-theta)
     jac[:, 2] = scale * back @ (-_drot(-theta) @ gap)
     jac[:, 3] = -scale * _drot(-yaw) @ u
     jac[:, 4:6] = -scale * back
     jac[:, 6] = seen
     jac[:, 7] = seen * per_px
+    if bias_index is not None:
+        jac[:, bias_index] = seen * per_px
     return h, jac
 
 
@@ -141,25 +158,38 @@ def predict(
     turn: float,
     noise: OdometryNoise,
     drift: np.ndarray | None = None,
+    landmark_bias: tuple[float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """EKF prediction: (s, cov) after the rover moved `distance` [m] turning by `turn` [rad].
 
     `turn` is what the encoders say; the state's turn per metre is added to it.
-    `drift` (STATE,) is the variance per metre of the random walk of each state (zero for the
-    pose, whose noise is the odometry's).
+    `drift` (len(s),) is the variance per metre of the random walk of each state (zero for the
+    pose, whose noise is the odometry's). `landmark_bias` (std [px], length [m]): the states
+    after the first STATE are the landmarks' own size biases, Gauss-Markov over the distance
+    driven (each decays by exp(-|distance| / length) and is refilled to keep its std).
     """
+    n = len(s)
     true_turn = turn + float(s[TURN_BIAS]) * distance
     f3, g3 = pose_jacobians(s, distance, true_turn)
-    f = np.eye(STATE)
+    f = np.eye(n)
     f[:3, :3] = f3
     f[:3, TURN_BIAS] = g3[:, 1] * distance
-    g = np.zeros((STATE, 2))
+    g = np.zeros((n, 2))
     g[:3] = g3
     new = s.copy()
     new[:3] = integrate_pose(s[:3], distance, true_turn)
+    refill = 0.0
+    if landmark_bias is not None and n > STATE:
+        std, length = landmark_bias
+        keep = math.exp(-abs(distance) / length) if length > 0 else 1.0
+        f[STATE:, STATE:] *= keep
+        new[STATE:] *= keep
+        refill = std * std * (1.0 - keep * keep)
     new_cov = f @ cov @ f.T + g @ noise.covariance(distance, turn) @ g.T
     if drift is not None:
-        new_cov += np.diag(drift * abs(distance))
+        new_cov[np.diag_indices(len(drift))] += drift * abs(distance)
+    if refill:
+        new_cov[np.arange(STATE, n), np.arange(STATE, n)] += refill
     return new, new_cov
 
 
@@ -190,16 +220,18 @@ def update(
 _POSE_H = np.hstack([np.eye(3), np.zeros((3, STATE - 3))])
 
 
-def _pose_jacobian(range_jac: np.ndarray | None) -> np.ndarray:
-    """H (3, STATE) of a pose fit: the pose, and the calibration errors the fit saw through.
+def _pose_jacobian(range_jac: np.ndarray | None, size: int = STATE) -> np.ndarray:
+    """H (3, size) of a pose fit: the pose, and the calibration errors the fit saw through.
 
     `range_jac` is (3, 2) for the range errors alone (range scale, size bias) or (3, 5) for
-    the mount's too (yaw, dx, dy, then the range errors).
+    the mount's too (yaw, dx, dy, then the range errors). The landmarks' own size biases
+    (states after STATE) are left out: a fit is used to start the filter, when they are at
+    their prior.
     """
-    if range_jac is None:
-        return _POSE_H
-    h = _POSE_H.copy()
-    h[:, 8 - range_jac.shape[1] : 8] = range_jac
+    h = np.zeros((3, size))
+    h[:, :STATE] = _POSE_H
+    if range_jac is not None:
+        h[:, 8 - range_jac.shape[1] : 8] = range_jac
     return h
 
 
@@ -207,13 +239,18 @@ class PoseFilter:
     """The filter's state and its rules: predict, correct with gating and kidnap recovery.
 
     `x` (3,) and `p` (3, 3) are the pose and its covariance; `state` and `cov` the whole.
+    `landmarks` is how many landmarks have a size bias of their own (states STATE onwards,
+    in the order the caller numbers them).
     """
 
-    def __init__(self, params: FilterParams, noise: OdometryNoise | None = None) -> None:
+    def __init__(
+        self, params: FilterParams, noise: OdometryNoise | None = None, landmarks: int = 0
+    ) -> None:
         self.params = params
         self.noise = noise or OdometryNoise()
-        self.state = np.zeros(STATE)
-        self.cov = np.zeros((STATE, STATE))
+        self.size = STATE + landmarks
+        self.state = np.zeros(self.size)
+        self.cov = np.zeros((self.size, self.size))
         self.restart(np.zeros(3), np.diag(np.square(params.initial_std)))
         self.rejected: list[list[float]] = []  # the recent run of rejected pose fits
         self.drift = np.zeros(STATE)
@@ -222,13 +259,14 @@ class PoseFilter:
     def restart(self, pose: np.ndarray, pose_cov: np.ndarray) -> None:
         """Forget everything but the calibration's prior; the pose is (pose, pose_cov)."""
         p = self.params
-        self.state = np.zeros(STATE)
+        self.state = np.zeros(self.size)
         self.state[:3] = pose
         self.cov = np.diag(
             [1.0, 1.0, 1.0, math.radians(p.mount_yaw_std_deg) ** 2]
             + [p.mount_offset_std**2] * 2
             + [p.range_scale_std**2, p.size_bias_std_px**2]
             + [(p.wheel_ratio_std / (2.0 * p.geometry.half_track)) ** 2]
+            + [p.landmark_bias_std_px**2] * (self.size - STATE)
         )
         self.cov[:3, :3] = pose_cov
 
@@ -250,7 +288,16 @@ class PoseFilter:
 
     def predict(self, distance: float, turn: float) -> None:
         """Advance by one odometry reading: `distance` [m] forward, `turn` [rad] (encoders')."""
-        self.state, self.cov = predict(self.state, self.cov, distance, turn, self.noise, self.drift)
+        p = self.params
+        self.state, self.cov = predict(
+            self.state,
+            self.cov,
+            distance,
+            turn,
+            self.noise,
+            self.drift,
+            (p.landmark_bias_std_px, p.landmark_bias_length),
+        )
 
     def true_turn(self, distance: float, turn: float) -> float:
         """The encoders' `turn` corrected by the turn per metre the filter has learned."""
@@ -263,14 +310,17 @@ class PoseFilter:
         landmark: np.ndarray,
         camera_xy: np.ndarray,
         size_px: float = 0.0,
+        bias_index: int | None = None,
     ) -> bool:
         """Fuse one landmark (map (2,)) seen at rover-frame z (2,), covariance r (2, 2).
 
-        `size_px`: the sighting's apparent radius [px] (see `landmark_model`).
+        `size_px`: the sighting's apparent radius [px]; `bias_index`: where the state holds
+        this landmark's own size bias (see `landmark_model`).
         """
-        h, jac = landmark_model(self.state, landmark, camera_xy, size_px)
+        h, jac = landmark_model(self.state, landmark, camera_xy, size_px, bias_index)
         y = np.asarray(z, dtype=float) - h
-        if self.landmark_nis(z, r, landmark, camera_xy, size_px) > self.params.landmark_gate_chi2:
+        nis = self.landmark_nis(z, r, landmark, camera_xy, size_px, bias_index)
+        if nis > self.params.landmark_gate_chi2:
             return False
         self.state, self.cov, _ = update(self.state, self.cov, y, jac, r)
         return True
@@ -282,16 +332,17 @@ class PoseFilter:
         landmark: np.ndarray,
         camera_xy: np.ndarray,
         size_px: float = 0.0,
+        bias_index: int | None = None,
     ) -> float:
         """Squared Mahalanobis distance of a landmark sighting in its innovation covariance."""
-        h, jac = landmark_model(self.state, landmark, camera_xy, size_px)
+        h, jac = landmark_model(self.state, landmark, camera_xy, size_px, bias_index)
         y = np.asarray(z, dtype=float) - h
         return float(y @ np.linalg.solve(jac @ self.cov @ jac.T + r, y))
 
     def pose_nis(self, z: np.ndarray, r: np.ndarray, range_jac: np.ndarray | None = None) -> float:
         """Squared Mahalanobis distance of a pose fit in H P H^T + R (see `correct`)."""
         y = innovation(self.x, z)
-        h = _pose_jacobian(range_jac)
+        h = _pose_jacobian(range_jac, self.size)
         return float(y @ np.linalg.solve(h @ self.cov @ h.T + r, y))
 
     def correct(
@@ -313,7 +364,7 @@ class PoseFilter:
         """
         y = innovation(self.x, z)
         if self.pose_nis(z, r, range_jac) <= self.params.gate_chi2:
-            h = _pose_jacobian(range_jac)
+            h = _pose_jacobian(range_jac, self.size)
             self.state, self.cov, _ = update(self.state, self.cov, y, h, r)
             self.rejected = []
             return True
@@ -327,7 +378,7 @@ class PoseFilter:
             # its covariance and its correlation with the range errors
             self.restart(np.asarray(z, dtype=float), np.diag(np.square(self.params.initial_std)))
             self.state, self.cov, _ = update(
-                self.state, self.cov, np.zeros(3), _pose_jacobian(range_jac), r
+                self.state, self.cov, np.zeros(3), _pose_jacobian(range_jac, self.size), r
             )
             self.rejected = []
             return True
@@ -371,14 +422,24 @@ class PoseFilter:
         }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "<filter>") -> PoseFilter:
+    def from_dict(
+        cls, data: dict[str, Any], source: str = "<filter>", landmarks: int | None = None
+    ) -> PoseFilter:
+        """The filter `to_dict` saved; with `landmarks`, a state saved without the landmarks'
+        own size biases (an older file) gets them at their prior."""
+        state, cov = np.array(data["state"], dtype=float), np.array(data["cov"], dtype=float)
+        n = len(state) if state.ndim == 1 else -1
+        expected = n if landmarks is None else STATE + landmarks
+        if n not in (STATE, expected) or cov.shape != (n, n):
+            raise ValueError(
+                f"{source}: filter state must be {expected} long (or {STATE}), cov square"
+            )
         pose_filter = cls(
             dataclass_from_dict(FilterParams, data["params"], source, "params"),
             dataclass_from_dict(OdometryNoise, data["noise"], source, "noise"),
+            expected - STATE,
         )
-        state, cov = np.array(data["state"], dtype=float), np.array(data["cov"], dtype=float)
-        if state.shape != (STATE,) or cov.shape != (STATE, STATE):
-            raise ValueError(f"{source}: filter state must be {STATE} long, cov {STATE}x{STATE}")
-        pose_filter.state, pose_filter.cov = state, cov
+        pose_filter.state[:n] = state
+        pose_filter.cov[:n, :n] = cov
         pose_filter.rejected = [list(map(float, item)) for item in data["rejected"]]
         return pose_filter

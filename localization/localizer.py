@@ -28,7 +28,7 @@ from .apriltags import AprilTagDetector, TagDetectorParams
 from .camera import CameraModel
 from .detection import Detector, Observation
 from .jsonconf import ConfigError, dataclass_from_dict, dataclass_to_dict, read_json_file
-from .kalman import FilterParams, PoseFilter
+from .kalman import STATE, FilterParams, PoseFilter
 from .matching import Match, Matcher, MatcherParams, rigid_fit
 from .memory import LandmarkMemory, MemoryParams
 from .odometry import OdometryNoise, WheelOdometry, body_motion
@@ -105,7 +105,9 @@ class Localizer:
         self._mapped = {lm.id: np.array([lm.x, lm.y]) for lm in mapped}
         self._camera_xy = np.array([config.camera.x, config.camera.y])
         self.memory = LandmarkMemory(config.memory, config.odometry)
-        self.filter = PoseFilter(config.filter, config.odometry)
+        # each mapped landmark's own size bias is a state of the filter (see FilterParams)
+        self._bias_index = {lm.id: STATE + i for i, lm in enumerate(mapped)}
+        self.filter = PoseFilter(config.filter, config.odometry, len(mapped))
         self.turn_rate = 0.0  # of the latest odometry reading [rad/s]
         self.odometer = [0.0, 0.0]  # distance driven [m] and angle turned [rad], both unsigned
         self.last_fused: dict[str, list[float]] = {}  # landmark -> odometer at its last update
@@ -183,7 +185,12 @@ class Localizer:
             if name is None or not self._view_changed(name, obs):
                 continue
             if self.filter.correct_landmark(
-                obs.position, self._noise(obs), self._mapped[name], self._camera_xy, obs.radius_px
+                obs.position,
+                self._noise(obs),
+                self._mapped[name],
+                self._camera_xy,
+                obs.radius_px,
+                self._bias_index[name],
             ):
                 self.last_fused[name] = list(self.odometer)
                 fused = True
@@ -268,7 +275,12 @@ class Localizer:
             for name, _ in obs.candidates
             if name in self._mapped
             and self.filter.landmark_nis(
-                obs.position, self._noise(obs), self._mapped[name], self._camera_xy, obs.radius_px
+                obs.position,
+                self._noise(obs),
+                self._mapped[name],
+                self._camera_xy,
+                obs.radius_px,
+                self._bias_index[name],
             )
             <= self.config.filter.landmark_gate_chi2
         ]
@@ -296,7 +308,7 @@ class Localizer:
         yard = yard_from_dict(data["yard"], f"{source}: yard")
         localizer = cls.for_yard(yard, config_from_dict(data["config"], source))
         localizer.memory = LandmarkMemory.from_dict(data["memory"], source)
-        localizer.filter = PoseFilter.from_dict(data["filter"], source)
+        localizer.filter = PoseFilter.from_dict(data["filter"], source, len(localizer._bias_index))
         localizer.odometer = [float(v) for v in data["odometer"]]
         localizer.turn_rate = float(data["turn_rate"])
         localizer.last_fused = {

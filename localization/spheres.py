@@ -45,10 +45,10 @@ class SphereDetectorParams:
     value_min: int = 45
     min_radius_px: float = 2.5
     edge_offset_px: float = 0.7  # blob boundary pixels lie this far inside the true edge
-    # a ball's radius scatters by 0.15 to 0.17 px between frames on the realistic render, but a
-    # far ball's light moves its edge by up to 0.4 px for tens of frames: 0.2 took main crater
-    # balls seed 2 from 0.036 to 0.184 m (docs/localization.md)
-    radius_sigma_px: float = 0.3
+    # a ball's radius scatters by 0.15 to 0.17 px between frames on the realistic render
+    # (docs/localization.md); what lasts (a ball's light, what lies behind it, up to 0.4 px
+    # for tens of frames) is the filter's, a state per landmark (FilterParams)
+    radius_sigma_px: float = 0.2
     min_coverage: float = 0.45  # of the outline seen; see SphereDetector._refine
     occlusion_sigma: float = 0.3  # radius std added per radius per unit of outline unseen
     bearing_sigma_px: float = 0.5
@@ -291,7 +291,9 @@ class SphereDetector:
             cam.sphere_distance(cam.undistorted_radius_px(np.array([x, y]), r), diameter)
         )
         sigma_px = p.radius_sigma_px + p.occlusion_sigma * (1.0 - coverage) * r
-        sigma_distance = distance * sigma_px / r + 0.005
+        # no floor in metres: a size in pixels has none; the ball's placement is the filter's
+        # landmark_sigma
+        sigma_distance = distance * sigma_px / r
         return observation_from_ray(
             cam,
             ray,

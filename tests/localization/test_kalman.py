@@ -296,3 +296,81 @@ def test_the_wheels_steady_drift_is_learned_and_predicted_through_a_dark_stretch
     error = pose_filter.x - truth[:3]
     error[2] = wrap_angle(error[2])
     assert error @ np.linalg.solve(pose_filter.p, error) < 11.34
+
+
+def _biased_sightings(pose_filter: PoseFilter, truth: np.ndarray, seed: int) -> int:
+    """400 sightings of eight landmarks from a rover standing still; the first one's edge is
+    placed 1 px off in every sighting (its light), the others' are right. How many of the
+    first one's the filter fused."""
+    rng = np.random.default_rng(seed)
+    fused = 0
+    landmarks = np.array(
+        [
+            [4.0, 0.5],
+            [3.0, -1.5],
+            [5.0, 2.0],
+            [2.5, 1.0],
+            [6.0, -2.5],
+            [3.5, 2.5],
+            [5.5, -0.5],
+            [2.0, -0.8],
+        ]
+    )
+    for i in range(400):
+        k = i % len(landmarks)
+        seen, _ = landmark_model(truth, landmarks[k], CAMERA_XY, 12.0, STATE + k)
+        z = seen + rng.normal(0, 0.002, 2)
+        ok = pose_filter.correct_landmark(
+            z, np.eye(2) * 0.002**2, landmarks[k], CAMERA_XY, 12.0, STATE + k
+        )
+        fused += ok and k == 0
+    return fused
+
+
+def test_a_landmarks_own_edge_bias_is_learned_as_its_own():
+    # one landmark's apparent size 1 px off in every sighting (8 % of its range), the others'
+    # right: the filter puts the error on that landmark's own bias, keeps fusing it and stays
+    # honest about its pose
+    params = FilterParams(landmark_bias_std_px=1.0)
+    truth = np.zeros(STATE + 8)
+    truth[STATE] = 1.0
+    pose_filter = PoseFilter(params, landmarks=8)
+    pose_filter.x, pose_filter.p = np.zeros(3), np.diag([0.01, 0.01, 0.001])
+    assert _biased_sightings(pose_filter, truth, seed=3) >= 48  # of 50
+    own = pose_filter.state[STATE:]
+    assert own[0] == pytest.approx(1.0, abs=3 * math.sqrt(pose_filter.cov[STATE, STATE]))
+    assert own[0] > 3 * max(abs(own[1:]))
+    error = pose_filter.x - truth[:3]
+    assert error @ np.linalg.solve(pose_filter.p, error) < 11.34  # inside its 99 % bound
+
+
+def test_landmark_biases_are_forgotten_by_distance_not_by_reading():
+    # a Gauss-Markov process over the distance driven: after one correlation length the
+    # bias is 1 / e of what it was and its variance back near the prior, at any encoder rate
+    params = FilterParams(landmark_bias_std_px=0.3, landmark_bias_length=2.0)
+    results = []
+    for readings in (10, 50):
+        pose_filter = PoseFilter(params, landmarks=2)
+        pose_filter.state[STATE:] = [0.5, -0.2]
+        pose_filter.cov[STATE:, STATE:] = np.diag([0.01, 0.02])
+        for _ in range(readings):
+            pose_filter.predict(2.0 / readings, 0.0)
+        results.append((pose_filter.state[STATE:].copy(), np.diag(pose_filter.cov)[STATE:]))
+    (mean_10, var_10), (mean_50, var_50) = results
+    assert mean_10 == pytest.approx(mean_50)
+    assert mean_10 == pytest.approx(np.array([0.5, -0.2]) / math.e)
+    assert var_10 == pytest.approx(var_50)
+    expected = np.array([0.01, 0.02]) / math.e**2 + 0.3**2 * (1 - 1 / math.e**2)
+    assert var_10 == pytest.approx(expected)
+
+
+def test_a_saved_filter_without_landmark_biases_loads_with_them_at_their_prior():
+    params = FilterParams()
+    older = PoseFilter(params)
+    older.x = np.array([1.0, 2.0, 0.3])
+    loaded = PoseFilter.from_dict(older.to_dict(), landmarks=3)
+    assert loaded.state.shape == (STATE + 3,)
+    assert loaded.x == pytest.approx([1.0, 2.0, 0.3])
+    assert np.diag(loaded.cov)[STATE:] == pytest.approx([params.landmark_bias_std_px**2] * 3)
+    with pytest.raises(ValueError, match="filter state"):
+        PoseFilter.from_dict({**older.to_dict(), "state": [0.0] * 5}, landmarks=3)
