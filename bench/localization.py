@@ -188,13 +188,20 @@ def accuracy(
 
     Each cell is printed to stderr as it finishes, so a long run shows its progress.
     """
-    work = []
+    work, length = [], {}
     for yard_name in yards:
-        paths = ["lap"] if quick else list(load_yard(yard_name).paths)
+        yard = load_yard(yard_name)
+        paths = ["lap"] if quick else list(yard.paths)
+        for path in paths:
+            points = np.asarray(yard.paths[path], dtype=float)
+            length[yard_name, path] = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
         for detector in ("spheres", "apriltag"):
             for path in paths:
                 for seed in (1,) if quick else seeds:
                     work += [(yard_name, path, detector, seed, hz) for hz in (10, 50)]
+    # the longest drives first, so that the last minutes are not one long run alone (each
+    # pair of rates stays together: the rows below pair them up)
+    work.sort(key=lambda job: -length[job[0], job[1]])
     start = time.monotonic()
     results: list[dict[str, Any]] = []
 
