@@ -105,9 +105,11 @@ class Localizer:
         self._mapped = {lm.id: np.array([lm.x, lm.y]) for lm in mapped}
         self._camera_xy = np.array([config.camera.x, config.camera.y])
         self.memory = LandmarkMemory(config.memory, config.odometry)
-        # each mapped landmark's own size bias is a state of the filter (see FilterParams)
-        self._bias_index = {lm.id: STATE + i for i, lm in enumerate(mapped)}
-        self.filter = PoseFilter(config.filter, config.odometry, len(mapped))
+        # each ball's own size bias is a state of the filter (see FilterParams): measured on
+        # the balls; the tags' corners were not measured per tag, and they have none
+        own = mapped if config.detector == "spheres" else ()
+        self._bias_index = {lm.id: STATE + i for i, lm in enumerate(own)}
+        self.filter = PoseFilter(config.filter, config.odometry, len(own))
         self.turn_rate = 0.0  # of the latest odometry reading [rad/s]
         self.odometer = [0.0, 0.0]  # distance driven [m] and angle turned [rad], both unsigned
         self.last_fused: dict[str, list[float]] = {}  # landmark -> odometer at its last update
@@ -190,7 +192,7 @@ class Localizer:
                 self._mapped[name],
                 self._camera_xy,
                 obs.radius_px,
-                self._bias_index[name],
+                self._bias_index.get(name),
             ):
                 self.last_fused[name] = list(self.odometer)
                 fused = True
@@ -280,7 +282,7 @@ class Localizer:
                 self._mapped[name],
                 self._camera_xy,
                 obs.radius_px,
-                self._bias_index[name],
+                self._bias_index.get(name),
             )
             <= self.config.filter.landmark_gate_chi2
         ]
