@@ -15,8 +15,10 @@ one run, its messages. Without wrk the reads are driven by this file's own async
 another process, and the report says so (its figures are lower: the client costs more).
 
 Writes: wrk cannot keep a connection's state (which run it started), so the write mix is
-driven by the asyncio client in another process: 50 connections, each on a mission of its
-own with a rover of its own, starting a run, uploading three scripts to it and ending it,
+driven by the asyncio client in another process: 50 connections, each a student of the
+class with a token of their own (a person's commands are rate-limited, issue 17: one token
+writing 500 a second would be refused, as it should be), each on a mission of its own with a
+rover of its own, starting a run, uploading three scripts to it and ending it,
 over and over (five writes a cycle, each a committed unit of work). Beside it: how many
 one-row commits a bare SQLite makes on the same disk at that moment, with the server's
 durability (FULL: an fsync each), since no write can beat that.
@@ -80,7 +82,9 @@ class World:
     token: str  # the student's
     class_id: int
     read_mission_id: int  # the mission of the run whose page is read
-    write_mission_ids: list[int]  # one a connection, each with a rover of its own
+    # one a connection: (a mission with a rover of its own, its writer's token), each writer
+    # a student of their own, as a class writes (one person's commands are rate-limited)
+    writers: list[tuple[int, str]]
 
 
 async def _seed(data_dir: Path, missions: int, classmates: int, writers: int) -> World:
@@ -140,12 +144,17 @@ async def _seed(data_dir: Path, missions: int, classmates: int, writers: int) ->
         read_mission = await new_mission("Mission 0", shared_rover, 0)
         for i in range(1, missions):
             await new_mission(f"Mission {i}", shared_rover, i, "teleop" if i % 2 else "script")
-        write_missions = [
-            await new_mission(f"Writing {i}", await new_rover(f"bench-writer-{i}"), i)
-            for i in range(writers)
-        ]
-        token = await issue_api_token(session, runtime_of(app).settings, students[0])
-        return World(token, school_class.id, read_mission, write_missions)
+        settings = runtime_of(app).settings
+        writing = []
+        for i in range(writers):
+            writer = await new_user(f"bench-writer-{i}", Role.student)
+            await classes.add_member(
+                session, teacher, school_class.id, MemberAdd(user_id=writer.id)
+            )
+            mission = await new_mission(f"Writing {i}", await new_rover(f"bench-writer-{i}"), i)
+            writing.append((mission, await issue_api_token(session, settings, writer)))
+        token = await issue_api_token(session, settings, students[0])
+        return World(token, school_class.id, read_mission, writing)
 
 
 def seed(data_dir: Path, missions: int = 40, classmates: int = 30, writers: int = 50) -> World:
@@ -371,10 +380,11 @@ async def _load(args: argparse.Namespace) -> dict[str, Any]:
     begin = time.perf_counter()
     tally = _Tally(begin + args.warmup)
     deadline = tally.warm_until + args.seconds
-    if args.mission_ids:
-        missions = [int(m) for m in args.mission_ids.split(",")]
+    if args.writers:
+        writers = [pair.split(":", 1) for pair in args.writers.split(",")]
         clients = [
-            _writer_client(args.port, args.token, mission, tally, deadline) for mission in missions
+            _writer_client(args.port, token, int(mission), tally, deadline)
+            for mission, token in writers
         ]
     else:
         request = _request("GET", args.path, args.port, args.token)
@@ -408,10 +418,10 @@ def drive(
     *,
     path: str | None = None,
     connections: int = 50,
-    mission_ids: list[int] | None = None,
+    writers: list[tuple[int, str]] | None = None,
 ) -> dict[str, Any]:
     """The asyncio load generator in a subprocess: reads of `path` on `connections`
-    connections, or the write mix, a connection for each of `mission_ids`."""
+    connections with `token`, or the write mix, a connection for each of `writers`."""
     import numpy as np
 
     command = [
@@ -425,7 +435,8 @@ def drive(
         "--warmup=1",
     ]
     command += [f"--path={path}"] if path else []
-    command += ["--mission-ids=" + ",".join(map(str, mission_ids))] if mission_ids else []
+    # (tokens are URL-safe base64: no ":" or ",")
+    command += ["--writers=" + ",".join(f"{m}:{t}" for m, t in writers)] if writers else []
     with tempfile.TemporaryDirectory(prefix="marsyard-loadgen-") as tmp:
         out = Path(tmp) / "figures.json"
         subprocess.run([*command, f"--out={out}"], check=True, timeout=seconds + 120)
@@ -506,9 +517,7 @@ async def _asgi_costs(data_dir: Path, token: str, paths: dict[str, str], request
     return {"cpu_us": costs, "statements": statements}
 
 
-async def _asgi_write_costs(
-    data_dir: Path, token: str, mission_ids: list[int], cycles: int
-) -> dict:
+async def _asgi_write_costs(data_dir: Path, writers: list[tuple[int, str]], cycles: int) -> dict:
     """The write mix called directly, one request at a time: CPU, statements and commits."""
     from sqlalchemy import event
 
@@ -519,7 +528,7 @@ async def _asgi_write_costs(
     app = create_app(_settings(data_dir))
     answers: list[tuple[int, bytes]] = []
 
-    async def call(method: str, path: str, body: bytes) -> tuple[int, bytes]:
+    async def call(token: str, method: str, path: str, body: bytes) -> tuple[int, bytes]:
         scope = _asgi_scope(path, token) | {"method": method}
         scope["headers"] = [*scope["headers"], (b"content-type", b"application/json")]
         sent = [False]
@@ -553,40 +562,43 @@ async def _asgi_write_costs(
 
         by_kind: dict[str, float] = {"start": 0.0, "script": 0.0, "end": 0.0}
 
-        async def timed(kind: str, method: str, path: str, body: bytes) -> tuple[int, bytes]:
+        async def timed(
+            kind: str, token: str, method: str, path: str, body: bytes
+        ) -> tuple[int, bytes]:
             start = time.process_time()
-            answer = await call(method, path, body)
+            answer = await call(token, method, path, body)
             by_kind[kind] += time.process_time() - start
             answers.append(answer)
             return answer
 
-        async def cycle(mission_id: int) -> None:
-            _, body = await timed("start", "POST", f"/api/missions/{mission_id}/runs", b"{}")
+        async def cycle(mission_id: int, token: str) -> None:
+            start_path = f"/api/missions/{mission_id}/runs"
+            _, body = await timed("start", token, "POST", start_path, b"{}")
             run_id = json.loads(body)["id"]
             for _ in range(SCRIPTS_PER_RUN):
-                await timed("script", "POST", f"/api/runs/{run_id}/script", script)
-            await timed("end", "POST", f"/api/runs/{run_id}/end", b"")
+                await timed("script", token, "POST", f"/api/runs/{run_id}/script", script)
+            await timed("end", token, "POST", f"/api/runs/{run_id}/end", b"")
 
-        for mission_id in mission_ids[:5]:  # warm-up
-            await cycle(mission_id)
+        for mission_id, token in writers[:5]:  # warm-up
+            await cycle(mission_id, token)
         answers.clear()
         by_kind.update(start=0.0, script=0.0, end=0.0)
         statements[0] = 0
         commits0 = writer.commits if writer is not None else 0
         start = time.process_time()
         for i in range(cycles):
-            await cycle(mission_ids[i % len(mission_ids)])
+            await cycle(*writers[i % len(writers)])
         cpu = time.process_time() - start
         commits = (writer.commits if writer is not None else 0) - commits0
         # then all connections at once, as the load does: how many writes share a commit
         ops_alone, statements_alone, cpu_by_kind = len(answers), statements[0], dict(by_kind)
         commits0 = writer.commits if writer is not None else 0
 
-        async def connection(mission_id: int) -> None:
+        async def connection(mission_id: int, token: str) -> None:
             for _ in range(2):
-                await cycle(mission_id)
+                await cycle(mission_id, token)
 
-        await asyncio.gather(*(connection(m) for m in mission_ids))
+        await asyncio.gather(*(connection(m, t) for m, t in writers))
         commits_at_once = (writer.commits if writer is not None else 0) - commits0
         ops_at_once = len(answers) - ops_alone
     bad = sorted({status for status, _ in answers} - {200, 201, 202})
@@ -597,7 +609,7 @@ async def _asgi_write_costs(
         "cpu_us_per_write": round(cpu / ops * 1e6, 1),
         "statements_per_write": round(statements_alone / ops, 2),
         "commits_per_write": round(commits / ops, 2),
-        "writes_at_once": len(mission_ids),
+        "writes_at_once": len(writers),
         "commits_per_write_at_once": round(commits_at_once / ops_at_once, 3),
         "cpu_us_by_kind": {
             "run start": round(cpu_by_kind["start"] / cycles * 1e6, 1),
@@ -607,7 +619,7 @@ async def _asgi_write_costs(
     }
 
 
-def asgi_write_costs(data_dir: Path, token: str, mission_ids: list[int], cycles: int = 60) -> dict:
+def asgi_write_costs(data_dir: Path, writers: list[tuple[int, str]], cycles: int = 60) -> dict:
     """CPU microseconds, SQL statements and commits per write of the write mix, the app
     called directly, one request at a time (so no two share a commit): where a write's time
     goes, apart from the disk and the event loop's queue. Run after the server has stopped."""
@@ -617,7 +629,7 @@ def asgi_write_costs(data_dir: Path, token: str, mission_ids: list[int], cycles:
         runner = uvloop.run
     except ImportError:
         runner = asyncio.run
-    return runner(_asgi_write_costs(data_dir, token, mission_ids, cycles))
+    return runner(_asgi_write_costs(data_dir, writers, cycles))
 
 
 def asgi_costs(data_dir: Path, token: str, paths: dict[str, str], requests: int = 200) -> dict:
@@ -710,9 +722,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
                 )
                 figures["reads"][name] = read
             healthz = load(HEALTHZ)
-            writes = drive(
-                server.port, world.token, args.seconds, mission_ids=world.write_mission_ids
-            )
+            writes = drive(server.port, world.token, args.seconds, writers=world.writers)
             writes["healthz_per_s"] = healthz["requests_per_s"]
             writes["share"] = _share(writes, healthz)
             writes["meets_target"] = (
@@ -725,9 +735,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
         in_process = asgi_costs(data_dir, world.token, reads)
         figures["in_process_cpu_us"] = in_process["cpu_us"]
         figures["statements_per_request"] = in_process["statements"]
-        figures["in_process_writes"] = asgi_write_costs(
-            data_dir, world.token, world.write_mission_ids
-        )
+        figures["in_process_writes"] = asgi_write_costs(data_dir, world.writers)
     figures["meets_targets"] = figures["writes"]["meets_target"] and all(
         read["meets_target"] for read in figures["reads"].values()
     )
@@ -737,7 +745,8 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
 def report(figures: dict[str, Any]) -> None:
     print(
         f"one server process, SQLite, no response cache; {figures['connections']} connections,"
-        f" one student's bearer token, {figures['seconds']} s each"
+        f" reads by one student's token, writes by a student a connection,"
+        f" {figures['seconds']} s each"
     )
     if figures["read_generator"] != "wrk":
         print(
@@ -801,7 +810,7 @@ def main() -> None:
     parser.add_argument("--port", type=int, help=argparse.SUPPRESS)
     parser.add_argument("--path", help=argparse.SUPPRESS)
     parser.add_argument("--token", help=argparse.SUPPRESS)
-    parser.add_argument("--mission-ids", help=argparse.SUPPRESS)
+    parser.add_argument("--writers", help=argparse.SUPPRESS)
     parser.add_argument("--warmup", type=float, default=1.0, help=argparse.SUPPRESS)
     parser.add_argument("--out", help=argparse.SUPPRESS)
     args = parser.parse_args()
