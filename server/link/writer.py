@@ -23,9 +23,10 @@ from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
-from sqlalchemy import Table, and_, bindparam, insert, update
+from sqlalchemy import Boolean, Enum, Table, and_, bindparam, insert, update
 from sqlalchemy.ext.asyncio import AsyncEngine
 
+from server.core.database import UTCDateTime
 from server.link.models import LinkMessage
 
 log = logging.getLogger(__name__)
@@ -112,26 +113,22 @@ def _enum_name(value: enum.Enum) -> str:
     return value.name
 
 
-# each column's conversion, known from the table (no type tests a value): a 64-row statement
-# is built on the event loop, between other sockets' frames
-_CONVERSIONS: dict[str, Callable[[Any], Any]] = {
-    "direction": _enum_name,
-    "priority": _enum_name,
-    "status": _enum_name,
-    "bypass": int,
-    **{
-        column: _sqlite_time
-        for column in (
-            "sent_at",
-            "departed_at",
-            "due_at",
-            "busy_until",
-            "expires_at",
-            "delivered_at",
-        )
-    },
-}
-_INSERT_CONVERSIONS = tuple((column, _CONVERSIONS.get(column)) for column in COLUMNS)
+def _conversion(column: str) -> Callable[[Any], Any] | None:
+    """How a value of `column` is stored, from its type in the table: enums by name, flags
+    as 0/1, times as `_sqlite_time`; None for what SQLite takes as it is."""
+    column_type = TABLE.c[column].type
+    if isinstance(column_type, UTCDateTime):
+        return _sqlite_time
+    if isinstance(column_type, Enum):
+        return _enum_name
+    if isinstance(column_type, Boolean):
+        return int
+    return None
+
+
+# each column's conversion, read from the table once (no type tests a value): a 64-row
+# statement is built on the event loop, between other sockets' frames
+_INSERT_CONVERSIONS = tuple((column, _conversion(column)) for column in COLUMNS)
 
 
 def _sqlite_insert_params(row: dict[str, Any], into: list[Any]) -> None:
