@@ -186,14 +186,7 @@ class Localizer:
             name = identities.get(id(obs)) or self._associate(obs)
             if name is None or not self._view_changed(name, obs):
                 continue
-            if self.filter.correct_landmark(
-                obs.position,
-                self._noise(obs),
-                self._mapped[name],
-                self._camera_xy,
-                obs.radius_px,
-                self._bias_index.get(name),
-            ):
+            if self.filter.correct_landmark(*self._as_landmark(obs, name)):
                 self.last_fused[name] = list(self.odometer)
                 fused = True
         return fused
@@ -276,17 +269,24 @@ class Localizer:
             name
             for name, _ in obs.candidates
             if name in self._mapped
-            and self.filter.landmark_nis(
-                obs.position,
-                self._noise(obs),
-                self._mapped[name],
-                self._camera_xy,
-                obs.radius_px,
-                self._bias_index.get(name),
-            )
+            and self.filter.landmark_nis(*self._as_landmark(obs, name))
             <= self.config.filter.landmark_gate_chi2
         ]
         return passing[0] if len(passing) == 1 else None
+
+    def _as_landmark(
+        self, obs: Observation, name: str
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, int | None]:
+        """A sighting of the mapped landmark `name` as the filter's landmark update and its
+        gate both take it."""
+        return (
+            obs.position,
+            self._noise(obs),
+            self._mapped[name],
+            self._camera_xy,
+            obs.radius_px,
+            self._bias_index.get(name),
+        )
 
     def validation(self) -> str:
         return self.filter.validation()
