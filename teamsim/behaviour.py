@@ -24,6 +24,7 @@ from teamsim.frontier import (
     choose,
     drop_specks,
     frontiers,
+    heading_change,
     imaging_frontier,
     occupancy_frontier,
 )
@@ -185,6 +186,16 @@ def _select(w: World, agent: Agent, mask: np.ndarray, kind: str) -> tuple[int, i
         pose = Pose(b.cell(st["x"], st["y"]), st["heading"])
         others.append((pose, functools.partial(_field_for, w, agent, other.mobility)))
     best = choose(candidates, Pose(here, agent.heading), mine, others, ex, b.resolution_m)
+    if best is not None:
+        # what the choice cost against the nearest goal on offer (read by ``teamsim.tail``)
+        nearest = min(float(mine[f.goal]) for f in candidates)
+        agent.memo["pick"] = {
+            "t": w.time_s,
+            "goal": best.goal,
+            "d_m": float(mine[best.goal]) * b.resolution_m,
+            "nearest_m": nearest * b.resolution_m,
+            "turn_rad": heading_change(Pose(here, agent.heading), best.goal),
+        }
     return None if best is None else best.goal
 
 

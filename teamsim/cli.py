@@ -4,6 +4,7 @@ teamsim run --case 3 --seed 1 --out runs/c3   # metrics.json, PNG plots, replay.
 teamsim table --runs 10 [--json] [--jobs 2]   # our table 2.6 beside the paper's, 95% intervals
 teamsim ablations --runs 10 [--case 3]        # each claim tested: difference and verdict
 teamsim params [--json]                       # every parameter and where it comes from
+teamsim tail --case 1 --seed 7 [--json]       # where a run's time goes before its grid
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from teamsim import report
+from teamsim import report, tail
 from teamsim.config import ConfigError, default_dict, load_config
 from teamsim.configload import deep_merge
 from teamsim.provenance import floor_area_m2, provenance
@@ -101,7 +102,12 @@ def main(argv: list[str] | None = None) -> int:
     p_abl.add_argument("--json", action="store_true")
     p_par = sub.add_parser("params", help="every parameter and where it comes from")
     p_par.add_argument("--json", action="store_true")
-    for p in (p_run, p_tab, p_abl, p_par):
+    p_tail = sub.add_parser("tail", help="where one run's time goes before its grid is complete")
+    p_tail.add_argument("--case", default="1", choices=("1", "2", "3"))
+    p_tail.add_argument("--seed", type=int, default=1)
+    p_tail.add_argument("--window", type=float, default=800.0, help="s before the grid column")
+    p_tail.add_argument("--json", action="store_true")
+    for p in (p_run, p_tab, p_abl, p_par, p_tail):
         p.add_argument("--config", help="JSON file merged over the defaults")
     for p in (p_tab, p_abl):
         p.add_argument("--jobs", type=int, default=1, help="worker processes")
@@ -111,6 +117,9 @@ def main(argv: list[str] | None = None) -> int:
             result = run_one(args.case, args.seed, args.out, args.config, args.replay_every)
             print(json.dumps({"metrics": result["metrics"], "end_reason": result["end_reason"],
                               "unreachable": result["unreachable"]}, indent=1))  # fmt: skip
+        elif args.cmd == "tail":
+            obj = tail.analyse(load_config(args.case, path=args.config), args.seed, args.window)
+            print(json.dumps(obj)) if args.json else tail.print_tail(obj)
         elif args.cmd == "params":
             if args.json:
                 rows = provenance(_config_dict(args.config))
