@@ -1,19 +1,54 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import Path
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints
+from fastapi import Path, Response
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, TypeAdapter
+from typing_extensions import TypedDict
 
 from server.accounts.models import Role
-from server.core.pagination import Page
+from server.core.pagination import Page, PageParams
 
 ClassName = Annotated[str, StringConstraints(min_length=1, max_length=200, strip_whitespace=True)]
 # ids fit a 32-bit integer column; larger ones are refused (422) before any query
 ID_MAX = 2**31 - 1
 Id = Annotated[int, Field(ge=1, le=ID_MAX)]
 IdPath = Annotated[int, Path(ge=1, le=ID_MAX)]
+
+
+# (shared by the domains' read endpoints, as `Id` is)
+def _row_type(model: type[BaseModel]) -> Any:
+    fields = {name: field.annotation for name, field in model.model_fields.items()}
+    return TypedDict(f"{model.__name__}Row", fields)  # type: ignore[operator]
+
+
+def row_serializer(model: type[BaseModel]) -> TypeAdapter[Any]:
+    """A serializer of dicts with the fields of `model`, in its order, to the JSON `model`
+    gives (the same field types, so the same formats), with no validation pass: for rows
+    read from typed columns, already of those types. A value of another type is an error
+    (`dump_json(..., warnings="error")`), never a silently different answer."""
+    return TypeAdapter(_row_type(model))
+
+
+def page_serializer(model: type[BaseModel]) -> TypeAdapter[Any]:
+    """`row_serializer` of a page (`Page[model]`'s JSON) of such dicts."""
+    page = {"items": list[_row_type(model)], "total": int, "offset": int, "limit": int}  # type: ignore[misc]
+    return TypeAdapter(TypedDict(f"{model.__name__}RowPage", page))  # type: ignore[operator]
+
+
+def json_response(serializer: TypeAdapter[Any], value: Any) -> Response:
+    """`value` (of `serializer`'s dicts) as a JSON response; a value of a type other than
+    its field's is an error, not an answer."""
+    return Response(serializer.dump_json(value, warnings="error"), media_type="application/json")
+
+
+def page_json(
+    serializer: TypeAdapter[Any], items: list[dict[str, Any]], total: int, page: PageParams
+) -> Response:
+    """A page of `items` (dicts of `page_serializer`'s model) as a JSON response."""
+    listed = {"items": items, "total": total, "offset": page.offset, "limit": page.limit}
+    return json_response(serializer, listed)
 
 
 class ClassCreate(BaseModel):

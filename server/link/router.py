@@ -5,8 +5,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Annotated
 
-from fastapi import APIRouter, Depends, Query, Request, WebSocket, status
+from fastapi import APIRouter, Depends, Query, Request, Response, WebSocket, status
 
+from server.classes.schemas import page_json, page_serializer
 from server.core.pagination import PageDep
 from server.core.params import EntityId
 from server.core.security import token_digest
@@ -14,7 +15,13 @@ from server.deps import CurrentUser, SessionDep
 from server.link import service
 from server.link.hub import Hub
 from server.link.rover import RoverConnection
-from server.link.schemas import LinkMessageList, QueuedMessage, ScriptSubmit, StopRequest
+from server.link.schemas import (
+    LinkMessageList,
+    LinkMessagePublic,
+    QueuedMessage,
+    ScriptSubmit,
+    StopRequest,
+)
 from server.link.sockets import (
     POLICY_VIOLATION,
     TRY_AGAIN_LATER,
@@ -33,6 +40,8 @@ from server.rovers.service import authenticate_rover
 from server.runtime import Runtime, runtime_of
 
 router = APIRouter(tags=["link"])
+# the JSON of `LinkMessageList`, of rows already of their fields' types
+_MESSAGE_PAGE = page_serializer(LinkMessagePublic)
 
 
 async def get_hub(request: Request) -> Hub:
@@ -246,13 +255,13 @@ async def list_messages(
     user: CurrentUser,
     page: PageDep,
     direction: Annotated[Direction | None, Query()] = None,
-) -> LinkMessageList:
+) -> Response:
     """The run's commands and events in sending order: sent, departed, due and delivered
     times, status (`queued`, `delivered`, `late`, `expired`) and the emergency stop's bypass."""
     items, total = await service.list_messages(
         session, user, run_id, direction=direction, offset=page.offset, limit=page.limit
     )
-    return LinkMessageList(items=items, total=total, offset=page.offset, limit=page.limit)
+    return page_json(_MESSAGE_PAGE, items, total, page)
 
 
 @router.post(

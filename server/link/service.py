@@ -16,14 +16,14 @@ from server.core.errors import Unprocessable
 from server.link import repository
 from server.link.errors import NotDriving, RunHasNoRover, RunNotActive, TeachersOnly
 from server.link.hub import Hub
-from server.link.models import LinkMessage, MessageStatus
+from server.link.models import MessageStatus
 from server.link.protocol import encode_publish
 from server.link.runlink import RunLink
 from server.link.scheduler import Item, to_datetime
-from server.link.schemas import LinkMessagePublic, QueuedMessage, ScriptSubmit
+from server.link.schemas import QueuedMessage, ScriptSubmit
 from server.link.topics import Direction, Priority
 from server.runs.models import RunStatus
-from server.runs.service import RunAccess, get_run_for, get_run_row_for
+from server.runs.service import RunAccess, get_run_for, get_run_row_for, run_access_for
 
 log = logging.getLogger(__name__)
 SCRIPT_TOPIC = "/marsyard/script"
@@ -128,29 +128,32 @@ async def send_script(
     )
 
 
-def public(row: LinkMessage) -> LinkMessagePublic:
-    return LinkMessagePublic(
-        id=row.id,
-        message_id=f"r{row.run_id}{row.direction.value[0]}{row.seq}",
-        run_id=row.run_id,
-        direction=row.direction,
-        seq=row.seq,
-        op=row.op,
-        topic=row.topic,
-        priority=row.priority,
-        client_id=row.client_id,
-        user_id=row.user_id,
-        size_bytes=row.size_bytes,
-        status=row.status,
-        late=row.status is MessageStatus.late,
-        expired=row.status is MessageStatus.expired,
-        bypass=row.bypass,
-        sent_at=row.sent_at,
-        departed_at=row.departed_at,
-        due_at=row.due_at,
-        delivered_at=row.delivered_at,
-        note=row.note,
-    )
+def public(row: Any) -> dict[str, Any]:
+    """A stored message (a row with the columns of `link_messages`) as the API shows it:
+    the fields of `schemas.LinkMessagePublic`, in order, of their types (serialized as they are)."""
+    status = row.status
+    return {
+        "id": row.id,
+        "message_id": f"r{row.run_id}{row.direction.value[0]}{row.seq}",
+        "run_id": row.run_id,
+        "direction": row.direction,
+        "seq": row.seq,
+        "op": row.op,
+        "topic": row.topic,
+        "priority": row.priority,
+        "client_id": row.client_id,
+        "user_id": row.user_id,
+        "size_bytes": row.size_bytes,
+        "status": status,
+        "late": status is MessageStatus.late,
+        "expired": status is MessageStatus.expired,
+        "bypass": row.bypass,
+        "sent_at": row.sent_at,
+        "departed_at": row.departed_at,
+        "due_at": row.due_at,
+        "delivered_at": row.delivered_at,
+        "note": row.note,
+    }
 
 
 async def list_messages(
@@ -161,8 +164,10 @@ async def list_messages(
     direction: Direction | None,
     offset: int,
     limit: int,
-) -> tuple[list[LinkMessagePublic], int]:
-    await get_run_for(session, user, run_id)
+) -> tuple[list[dict[str, Any]], int]:
+    """A page of the run's messages as the API shows them (`public`), if `user` may see
+    the run."""
+    await run_access_for(session, user, run_id)
     rows, total = await repository.list_messages(
         session, run_id, direction=direction, offset=offset, limit=limit
     )

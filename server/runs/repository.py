@@ -65,6 +65,45 @@ _RUN_ROW = (
 )
 
 
+# built once, bound at each call: what `GET /api/runs/{id}` shows (the fields of
+# `RunDetail`) and what who-sees-it rests on (`school_id`), in one statement
+_RUN_DETAIL = (
+    select(
+        *Run.__table__.columns,
+        Mission.school_id,
+        Mission.yard_id,
+        func.coalesce(func.nullif(User.display_name, ""), User.username).label("driver_name"),
+        Rover.name.label("rover_name"),
+    )
+    .join(Mission, Mission.id == Run.mission_id)
+    .join(User, User.id == Run.user_id)
+    .outerjoin(Rover, Rover.id == Run.rover_id)
+    .where(Run.id == bindparam("run_id", type_=Integer))
+)
+
+
+async def run_detail_row(session: AsyncSession, run_id: int) -> Row[*tuple[Any, ...]] | None:
+    """The run's columns, its mission's `school_id` and `yard_id`, its driver's display
+    name (else username) as `driver_name` and its rover's `rover_name`, as one plain row
+    (None: no such run)."""
+    rows = await read_rows(session, _RUN_DETAIL, {"run_id": run_id})
+    return rows[0] if rows else None
+
+
+# built once: who a run is of (what `service.run_access_for` rests on)
+_RUN_OWNERS = (
+    select(Run.user_id, Run.mission_id, Mission.school_id)
+    .join(Mission, Mission.id == Run.mission_id)
+    .where(Run.id == bindparam("run_id", type_=Integer))
+)
+
+
+async def run_owners(session: AsyncSession, run_id: int) -> Row[*tuple[Any, ...]] | None:
+    """The run's `user_id`, `mission_id` and its mission's `school_id` (None: no such run)."""
+    rows = await read_rows(session, _RUN_OWNERS, {"run_id": run_id})
+    return rows[0] if rows else None
+
+
 async def run_row(session: AsyncSession, run_id: int) -> Row[*tuple[Any, ...]] | None:
     """The run's columns, its mission's `school_id` and link parameters, its driver's
     display name (else username) as `driver_name` and its rover's `rover_name`, as one plain
@@ -162,7 +201,17 @@ def _runs(
         query = query.where(Run.mission_id == bindparam("mission_id", type_=Integer))
     if by_status:
         query = query.where(Run.status == bindparam("status", type_=Run.__table__.c.status.type))
-    return paged(query.order_by(Run.id.desc())), count_of(query)
+    # the names each run shows come with the page (one statement, not a second for names);
+    # the count needs none of them
+    named = (
+        query.add_columns(
+            func.coalesce(func.nullif(User.display_name, ""), User.username).label("driver_name"),
+            Rover.name.label("rover_name"),
+        )
+        .join(User, User.id == Run.user_id)
+        .outerjoin(Rover, Rover.id == Run.rover_id)
+    )
+    return paged(named.order_by(Run.id.desc())), count_of(query)
 
 
 async def list_runs(
@@ -174,7 +223,8 @@ async def list_runs(
     offset: int,
     limit: int,
 ) -> tuple[list[Row[*tuple[Any, ...]]], int]:
-    """A page of the runs `actor` sees, newest first, as rows with the columns of `runs`."""
+    """A page of the runs `actor` sees, newest first, as rows with the columns of `runs`,
+    `driver_name` (the display name, else the username) and `rover_name`."""
     page, count = _runs(actor.role, mission_id is not None, status is not None)
     params = {
         ACTOR_ID.key: actor.id,

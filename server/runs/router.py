@@ -6,10 +6,16 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Depends, Path, Query, Request, Response, status
-from pydantic import TypeAdapter
 
-from server.classes.schemas import ID_MAX, IdPath
-from server.core.pagination import PageDep, page_response
+from server.classes.schemas import (
+    ID_MAX,
+    IdPath,
+    json_response,
+    page_json,
+    page_serializer,
+    row_serializer,
+)
+from server.core.pagination import PageDep
 from server.deps import CurrentUser, RuntimeDep, SessionDep
 from server.runs import export, results, service
 from server.runs.models import RunStatus
@@ -25,7 +31,9 @@ from server.runs.schemas import (
 from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api", tags=["runs"])
-_RUN_LIST = TypeAdapter(RunList)
+# the JSON of `RunList` and `RunDetail`, of rows already of their fields' types
+_RUN_PAGE = page_serializer(RunPublic)
+_RUN_DETAIL = row_serializer(RunDetail)
 
 
 def get_picture_store(request: Request) -> PictureStore:
@@ -61,19 +69,17 @@ async def list_runs(
 ) -> Response:
     """The runs the caller sees, newest first: their own, their school's (teachers), those of
     missions they observe."""
-    rows, total = await service.list_visible_runs(
+    items, total = await service.list_visible_runs(
         session, user, mission_id=mission_id, status=status, offset=page.offset, limit=page.limit
     )
-    return page_response(_RUN_LIST, await service.public_runs(session, rows), total, page)
+    return page_json(_RUN_PAGE, items, total, page)
 
 
 @router.get("/runs/{run_id}", response_model=RunDetail)
-async def get_run(run_id: IdPath, session: SessionDep, user: CurrentUser) -> RunDetail:
-    """The run with its mission's `yard_id` (the mission is loaded with the run): the console
-    asks for the mission and its yard side by side, not one after the other."""
-    run, _access = await service.get_run_for(session, user, run_id)
-    public = await service.public_run(session, run)
-    return RunDetail(**public.model_dump(), yard_id=run.mission.yard_id)
+async def get_run(run_id: IdPath, session: SessionDep, user: CurrentUser) -> Response:
+    """The run with its mission's `yard_id` (read with the run): the console asks for the
+    mission and its yard side by side, not one after the other."""
+    return json_response(_RUN_DETAIL, await service.run_detail_for(session, user, run_id))
 
 
 @router.post("/runs/{run_id}/end", response_model=RunPublic)

@@ -90,6 +90,43 @@ async def get_run_row_for(
     return row, await _access(session, user, row.user_id, row.mission_id, row.school_id)
 
 
+async def run_access_for(session: AsyncSession, user: User, run_id: int) -> RunAccess:
+    """What `user` may do with the run (as `get_run_for`), for a request that needs no
+    more of it: one small Core statement, no ORM objects. NotFound as `get_run_for`."""
+    row = await repository.run_owners(session, run_id)
+    if row is None:
+        raise RunNotFound()
+    return await _access(session, user, row.user_id, row.mission_id, row.school_id)
+
+
+async def run_detail_for(session: AsyncSession, user: User, run_id: int) -> dict[str, Any]:
+    """The run as `GET /api/runs/{id}` shows it (the fields of `RunDetail`, in order), if
+    `user` may see it (NotFound as `get_run_for`): one statement with the names and the
+    mission's yard, for a driver or a teacher; an observer's links are read too."""
+    row = await repository.run_detail_row(session, run_id)
+    if row is None:
+        raise RunNotFound()
+    await _access(session, user, row.user_id, row.mission_id, row.school_id)
+    return {**_public_of_row(row), "yard_id": row.yard_id}
+
+
+def _public_of_row(row: Any) -> dict[str, Any]:
+    """The fields of `RunPublic`, in order, of a row with the run's columns and its
+    `driver_name` and `rover_name`."""
+    return {
+        "id": row.id,
+        "mission_id": row.mission_id,
+        "rover_id": row.rover_id,
+        "user_id": row.user_id,
+        "status": row.status,
+        "started_at": row.started_at,
+        "ended_at": row.ended_at,
+        "ws_path": f"/ws/runs/{row.id}",
+        "driver_name": row.driver_name,
+        "rover_name": row.rover_name,
+    }
+
+
 async def list_visible_runs(
     session: AsyncSession,
     actor: User,
@@ -98,11 +135,13 @@ async def list_visible_runs(
     status: RunStatus | None,
     offset: int,
     limit: int,
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
-    """A page of the runs `actor` sees, as rows with the columns of `runs`."""
-    return await repository.list_runs(
+) -> tuple[list[dict[str, Any]], int]:
+    """A page of the runs `actor` sees, as the API shows them (the fields of `RunPublic`, in
+    order, each with its websocket and its driver's and rover's name)."""
+    rows, total = await repository.list_runs(
         session, actor, mission_id=mission_id, status=status, offset=offset, limit=limit
     )
+    return [_public_of_row(row) for row in rows], total
 
 
 async def start_run(session: AsyncSession, actor: User, mission_id: int, take_over: bool) -> Run:
