@@ -5,7 +5,18 @@ from __future__ import annotations
 from functools import cache
 from typing import Any
 
-from sqlalchemy import ColumnElement, Integer, Select, bindparam, func, or_, select, true
+from sqlalchemy import (
+    ColumnElement,
+    Integer,
+    Select,
+    String,
+    bindparam,
+    cast,
+    func,
+    or_,
+    select,
+    true,
+)
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import Session, selectinload
 
@@ -59,14 +70,31 @@ LIST_TABLES = frozenset(
 )
 
 
+def _class_ids(observer: bool) -> Any:
+    """The ids of the mission's class links (observer ones or not) as one text, "3,7"
+    (None: none): the page brings them along, not a second statement."""
+    return (
+        select(func.aggregate_strings(cast(MissionClass.class_id, String), ","))
+        .where(MissionClass.mission_id == Mission.id, MissionClass.observer.is_(observer))
+        .scalar_subquery()
+    )
+
+
 # list_missions' statements are built once per role and bound at each call: building them
-# cost more than running them
+# cost more than running them. The page's columns come in `MissionPublic`'s order.
 @cache
 def _page_of_missions(role: Role) -> Select[Any]:
     table = Mission.__table__
     return (
-        # the rover's name comes with the page: students and observers may list no rovers
-        select(table, Rover.name.label("rover_name"))
+        select(
+            *(table.c[name] for name in _BEFORE_ROVER_NAME),
+            # one name for everyone: students and observers may list no rovers
+            Rover.name.label("rover_name"),
+            *(table.c[name] for name in _BEFORE_CLASS_IDS),
+            _class_ids(observer=False).label("class_ids"),
+            _class_ids(observer=True).label("observer_class_ids"),
+            *(table.c[name] for name in _LAST),
+        )
         .outerjoin(Rover, Rover.id == table.c.rover_id)
         .where(visible_missions(role))
         .order_by(table.c.id)
@@ -75,30 +103,52 @@ def _page_of_missions(role: Role) -> Select[Any]:
     )
 
 
+_BEFORE_ROVER_NAME = (
+    "id",
+    "school_id",
+    "created_by_id",
+    "title",
+    "description",
+    "kind",
+    "yard_id",
+    "rover_id",
+)
+_BEFORE_CLASS_IDS = ("uplink_delay_s", "downlink_delay_s", "windows")
+_LAST = (
+    "uplink_bandwidth_bps",
+    "downlink_bandwidth_bps",
+    "message_ttl_s",
+    "params",
+    "objectives",
+    "template",
+    "created_at",
+    "updated_at",
+)
+
+
 @cache
 def _count_of_missions(role: Role) -> Select[int]:
     return select(func.count(Mission.id)).where(visible_missions(role))
 
 
-_CLASS_LINKS = (
-    select(MissionClass.mission_id, MissionClass.class_id, MissionClass.observer)
-    .where(MissionClass.mission_id.in_(bindparam("mission_ids", expanding=True)))
-    .order_by(MissionClass.class_id)
-)
-
-
 async def list_missions(
     session: AsyncSession, actor: User, *, offset: int, limit: int
 ) -> tuple[list[dict[str, Any]], int]:
-    """One page of the missions `actor` sees, as plain rows (the columns of `missions` plus
-    `rover_name`, `class_ids` and `observer_class_ids`), and how many there are in all.
+    """One page of the missions `actor` sees, as plain rows with the fields of
+    `MissionPublic` in its order (the columns of `missions` plus `rover_name`, `class_ids`
+    and `observer_class_ids`), and how many there are in all.
 
-    The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects: two
-    statements (the page, its class links), a third (a count) only for a full page. (A
+    The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects: one
+    statement (the page, with its class links), a second (a count) only for a full page. (A
     window count in the page's query made SQLite sort every row it kept: it cost more than
     the page.)"""
     who = {ACTOR_ID.key: actor.id, SCHOOL_ID.key: actor.school_id}
     return await session.run_sync(_list_missions, actor.role, who, offset, limit)
+
+
+def _ids(text: str | None) -> list[int]:
+    """Class ids as `_class_ids` writes them, in ascending order."""
+    return [] if text is None else sorted(int(part) for part in text.split(","))
 
 
 def _list_missions(
@@ -109,18 +159,13 @@ def _list_missions(
     page = connection.execute(_page_of_missions(role), {**who, "offset": offset, "limit": limit})
     columns = list(page.keys())
     # not Row._asdict(), which builds a mapping view of each row first
-    rows = [dict(zip(columns, row, strict=True)) for row in page]
+    rows = [dict(zip(columns, row, strict=True)) for row in page.all()]
+    for row in rows:
+        row["class_ids"] = _ids(row["class_ids"])
+        row["observer_class_ids"] = _ids(row["observer_class_ids"])
     total = implied_total(offset, limit, len(rows))
     if total is None:
         total = int(connection.execute(_count_of_missions(role), who).scalar() or 0)
-    if not rows:
-        return [], total
-    links = connection.execute(_CLASS_LINKS, {"mission_ids": [row["id"] for row in rows]})
-    by_mission: dict[int, tuple[list[int], list[int]]] = {row["id"]: ([], []) for row in rows}
-    for mission_id, class_id, observer in links:
-        by_mission[mission_id][1 if observer else 0].append(class_id)
-    for row in rows:
-        row["class_ids"], row["observer_class_ids"] = by_mission[row["id"]]
     return rows, total
 
 

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Response, status
-from pydantic import TypeAdapter
 
-from server.classes.schemas import IdPath
+from server.classes.schemas import IdPath, page_json, page_serializer
 from server.core.pagination import PageDep
 from server.deps import CurrentUser, SessionDep
 from server.missions import service
@@ -14,7 +13,8 @@ from server.missions.schemas import MissionCreate, MissionList, MissionPublic, M
 from server.rovers import repository as rovers_repository
 
 router = APIRouter(prefix="/api/missions", tags=["missions"])
-_MISSION_LIST = TypeAdapter(MissionList)
+# the JSON of `MissionList`, of rows already of their fields' types
+_MISSION_PAGE = page_serializer(MissionPublic)
 
 
 async def _public(session: SessionDep, mission: Mission) -> MissionPublic:
@@ -39,11 +39,9 @@ async def list_missions(session: SessionDep, user: CurrentUser, page: PageDep) -
     """Teachers: their school's; students: their classes' and their own; observers: the
     missions their classes observe."""
     rows, total = await service.list_visible_missions(session, user, page.offset, page.limit)
-    # the rows are plain dicts: one validation of the whole page, one serialization (the
+    # the rows are dicts of the schema's fields: one serialization of the whole page (the
     # busiest read of the API: the missions and runs views load it, a whole class at once)
-    listed = {"items": rows, "total": total, "offset": page.offset, "limit": page.limit}
-    body = _MISSION_LIST.dump_json(_MISSION_LIST.validate_python(listed))
-    return Response(body, media_type="application/json")
+    return page_json(_MISSION_PAGE, rows, total, page)
 
 
 @router.get("/{mission_id}", response_model=MissionPublic)

@@ -23,6 +23,7 @@ from server.missions import repository
 from server.missions.errors import MissionBusy, MissionNotFound
 from server.missions.models import Mission, MissionClass, MissionKind
 from server.missions.schemas import MissionCreate, MissionUpdate
+from server.missions.windows import Windows
 from server.objectives.language import Objective, parse_objectives
 from server.objectives.validate import objective_errors
 from server.objectives.yardmap import yard_map
@@ -113,9 +114,15 @@ MISSION_LIST_TABLES = repository.LIST_TABLES
 async def list_visible_missions(
     session: AsyncSession, actor: User, offset: int, limit: int
 ) -> tuple[list[dict[str, Any]], int]:
-    """Rows with the fields of MissionPublic (see repository.list_missions), each with its
-    rover's name: one name for everyone, and students and observers may list no rovers."""
-    return await repository.list_missions(session, actor, offset=offset, limit=limit)
+    """Dicts with the fields of MissionPublic in its order, of their types (see
+    repository.list_missions), each with its rover's name: one name for everyone, and
+    students and observers may list no rovers. Stored windows are checked and shown as the
+    schema has them (both lines; seconds as floats)."""
+    rows, total = await repository.list_missions(session, actor, offset=offset, limit=limit)
+    for row in rows:
+        if row["windows"] is not None:
+            row["windows"] = Windows.model_validate(row["windows"])
+    return rows, total
 
 
 def _field_error(field: str, message: str) -> Unprocessable:

@@ -22,6 +22,9 @@ from server.runs.schemas import RunDetail, RunList
 from server.yards.schemas import YardList
 from tests.server.domains.conftest import World
 
+# the lists gather their rows' class links in SQL: on both backends
+pytestmark = pytest.mark.backends
+
 ROLES = ("admin", "teacher", "student", "owner", "observer", "teacher2")
 
 # (the read, with "{name}" for an id of the world, and its schema)
