@@ -108,20 +108,43 @@ def _members_query() -> Select[*tuple[Any, ...]]:
     )
 
 
-# built once, bound at each call
-_MEMBERS_PAGE = paged(_members_query().order_by(User.id))
+# built once, bound at each call. Each row of the page carries who may see the class (its
+# school and whether the asker is a member, subqueries SQLite runs once): a page that is
+# not empty needs no statement of its own for that.
+_CLASS_SCHOOL = (
+    select(SchoolClass.school_id)
+    .where(SchoolClass.id == bindparam("class_id", type_=Integer))
+    .scalar_subquery()
+)
+_ASKER_IS_MEMBER = (
+    select(ClassMember.user_id)
+    .where(
+        ClassMember.class_id == bindparam("class_id", type_=Integer),
+        ClassMember.user_id == bindparam("user_id", type_=Integer),
+    )
+    .exists()
+)
+_MEMBERS_PAGE = paged(
+    _members_query()
+    .add_columns(_CLASS_SCHOOL.label("class_school_id"), _ASKER_IS_MEMBER.label("asker_is_member"))
+    .order_by(User.id)
+)
 _MEMBERS_COUNT = count_of(_members_query())
 
 
 async def list_members(
-    session: AsyncSession, class_id: int, *, offset: int, limit: int
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+    session: AsyncSession, class_id: int, asker_id: int, *, offset: int, limit: int
+) -> tuple[list[Row[*tuple[Any, ...]]], int, tuple[int, bool] | None]:
     """A page of the class's members as rows of (user_id, username, display_name, role,
-    added_at)."""
-    params = {"class_id": class_id}
-    return await read_page(
+    added_at, ...), how many there are, and what `school_and_membership(class_id,
+    asker_id)` answers (read with the page; by a second statement if the page is empty)."""
+    params = {"class_id": class_id, "user_id": asker_id}
+    rows, total = await read_page(
         session, _MEMBERS_PAGE, _MEMBERS_COUNT, params, offset=offset, limit=limit
     )
+    if rows:
+        return rows, total, (rows[0].class_school_id, bool(rows[0].asker_is_member))
+    return rows, total, await school_and_membership(session, class_id, asker_id)
 
 
 async def list_observable_classes(

@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Response, status
-from pydantic import TypeAdapter
 
 from server.accounts.models import User
 from server.classes import repository, service
@@ -20,13 +19,17 @@ from server.classes.schemas import (
     MemberPublic,
     ObservableClass,
     ObservableClassList,
+    as_dicts,
+    page_json,
+    page_serializer,
 )
-from server.core.pagination import PageDep, page_response
+from server.core.pagination import PageDep
 from server.deps import CurrentTeacher, CurrentUser, SessionDep
 
 router = APIRouter(prefix="/api/classes", tags=["classes"])
-_CLASS_LIST = TypeAdapter(ClassList)
-_MEMBER_LIST = TypeAdapter(MemberList)
+# the JSON of `ClassList` and `MemberList`, of rows already of their fields' types
+_CLASS_PAGE = page_serializer(ClassPublic)
+_MEMBER_PAGE = page_serializer(MemberPublic)
 
 
 def _member(member: ClassMember, user: User) -> MemberPublic:
@@ -49,7 +52,7 @@ async def create_class(body: ClassCreate, session: SessionDep, user: CurrentTeac
 async def list_classes(session: SessionDep, user: CurrentUser, page: PageDep) -> Response:
     """Teachers: their school's classes; students and observers: the classes they are in."""
     rows, total = await service.list_visible_classes(session, user, page.offset, page.limit)
-    return page_response(_CLASS_LIST, rows, total, page)
+    return page_json(_CLASS_PAGE, as_dicts(rows, ClassPublic), total, page)
 
 
 @router.get("/observable", response_model=ObservableClassList)
@@ -96,7 +99,7 @@ async def list_members(
     class_id: IdPath, session: SessionDep, user: CurrentUser, page: PageDep
 ) -> Response:
     rows, total = await service.list_members(session, user, class_id, page.offset, page.limit)
-    return page_response(_MEMBER_LIST, rows, total, page)
+    return page_json(_MEMBER_PAGE, as_dicts(rows, MemberPublic), total, page)
 
 
 @router.delete("/{class_id}/members/{user_id}", status_code=status.HTTP_204_NO_CONTENT)

@@ -1,10 +1,12 @@
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Mapping, Sequence
 from typing import Annotated, Any
 
 from fastapi import Path, Response
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, TypeAdapter
+from sqlalchemy import Row
 from typing_extensions import TypedDict
 
 from server.accounts.models import Role
@@ -35,6 +37,22 @@ def page_serializer(model: type[BaseModel]) -> TypeAdapter[Any]:
     """`row_serializer` of a page (`Page[model]`'s JSON) of such dicts."""
     page = {"items": list[_row_type(model)], "total": int, "offset": int, "limit": int}  # type: ignore[misc]
     return TypeAdapter(TypedDict(f"{model.__name__}RowPage", page))  # type: ignore[operator]
+
+
+def as_dicts(
+    rows: Sequence[Row[*tuple[Any, ...]]],
+    model: type[BaseModel],
+    renamed: Mapping[str, str] | None = None,
+) -> list[dict[str, Any]]:
+    """Rows as dicts of `model`'s fields in its order (for `row_serializer`), each field
+    from the row's column of its name (or of the name `renamed` gives it)."""
+    if not rows:
+        return []
+    columns = rows[0]._fields
+    renamed = renamed or {}
+    fields = [name for name in model.model_fields if renamed.get(name, name) in columns]
+    at = [columns.index(renamed.get(name, name)) for name in fields]
+    return [{name: row[i] for name, i in zip(fields, at, strict=True)} for row in rows]
 
 
 def json_response(serializer: TypeAdapter[Any], value: Any) -> Response:

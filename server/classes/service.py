@@ -125,8 +125,11 @@ async def remove_member(session: AsyncSession, actor: User, class_id: int, user_
 async def list_members(
     session: AsyncSession, actor: User, class_id: int, offset: int, limit: int
 ) -> tuple[list[Row[*tuple[Any, ...]]], int]:
-    # who may see the class (as `get_visible_class`), read in one statement: a busy list
-    found = await repository.school_and_membership(session, class_id, actor.id)
+    # who may see the class (as `get_visible_class`), read with the page: a busy list. The
+    # rows of a class the actor may not see are read, and dropped unseen.
+    rows, total, found = await repository.list_members(
+        session, class_id, actor.id, offset=offset, limit=limit
+    )
     if found is None or not (_manages_school_class(actor, found[0]) or found[1]):
         raise ClassNotFound()
-    return await repository.list_members(session, class_id, offset=offset, limit=limit)
+    return rows, total

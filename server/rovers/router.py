@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 from fastapi import APIRouter, Request, Response, status
-from pydantic import TypeAdapter
 
-from server.classes.schemas import IdPath
-from server.core.pagination import PageDep, page_response
+from server.classes.schemas import IdPath, as_dicts, page_json, page_serializer
+from server.core.pagination import PageDep
 from server.deps import CurrentUser, SessionDep
 from server.rovers import service
 from server.rovers.models import Rover
@@ -14,7 +13,8 @@ from server.rovers.schemas import RoverCreate, RoverList, RoverPublic, RoverWith
 from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api/rovers", tags=["rovers"])
-_ROVER_LIST = TypeAdapter(RoverList)
+# the JSON of `RoverList`, of rows already of their fields' types
+_ROVER_PAGE = page_serializer(RoverPublic)
 
 
 def _public(request: Request, rover: Rover) -> RoverPublic:
@@ -44,8 +44,10 @@ async def list_rovers(
     """Teachers: their school's rovers; students: the rovers they own."""
     rows, total = await service.list_visible_rovers(session, user, page.offset, page.limit)
     online = runtime_of(request).hub.rovers
-    items = [{**row._mapping, "online": row.id in online} for row in rows]
-    return page_response(_ROVER_LIST, items, total, page)
+    items = as_dicts(rows, RoverPublic)
+    for item in items:
+        item["online"] = item["id"] in online  # (the schema's last field)
+    return page_json(_ROVER_PAGE, items, total, page)
 
 
 @router.get("/{rover_id}", response_model=RoverPublic)

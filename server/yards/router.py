@@ -5,16 +5,16 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Query, Response, status
-from pydantic import TypeAdapter
 
-from server.classes.schemas import ID_MAX, IdPath
-from server.core.pagination import PageDep, page_response
+from server.classes.schemas import ID_MAX, IdPath, as_dicts, page_json, page_serializer
+from server.core.pagination import PageDep
 from server.deps import CurrentAdmin, CurrentUser, SessionDep
 from server.yards import service
 from server.yards.schemas import YardList, YardPublic
 
 router = APIRouter(prefix="/api/yards", tags=["yards"])
-_YARD_LIST = TypeAdapter(YardList)
+# the JSON of `YardList`, of rows already of their fields' types
+_YARD_PAGE = page_serializer(YardPublic)
 
 YARD_EXAMPLE = {
     "name": "hall",
@@ -32,7 +32,8 @@ YARD_EXAMPLE = {
 async def list_yards(session: SessionDep, user: CurrentUser, page: PageDep) -> Response:
     """The shared yards and the caller's school's own, each with its map."""
     rows, total = await service.list_visible_yards(session, user, page.offset, page.limit)
-    return page_response(_YARD_LIST, rows, total, page)
+    items = as_dicts(rows, YardPublic, renamed={"map": "document"})
+    return page_json(_YARD_PAGE, items, total, page)
 
 
 @router.get("/{yard_id}", response_model=YardPublic)

@@ -157,3 +157,38 @@ def test_the_schemas_pinned_here_are_the_routes_response_models(app: FastAPI) ->
     for path, schema in READS:
         route_path = path.replace("{A}", "{class_id}").replace("{X}", "{run_id}")
         assert models[route_path] is schema, route_path
+
+
+async def test_class_members_are_shown_to_those_who_see_the_class_only(
+    client: httpx.AsyncClient, world: World
+) -> None:
+    """Who may see the class is read with its page of members: an empty page (an empty
+    class, or past the end) must decide the same as a full one."""
+    ids = world.ids
+    members_of_a = f"/api/classes/{ids['A']}/members"
+
+    async def status(role: str, path: str) -> int:
+        return (await client.get(path, headers=world.headers(role))).status_code
+
+    # class A has members: its teacher and its student see them, others of no standing not
+    assert await status("teacher", members_of_a) == 200
+    assert await status("student", members_of_a) == 200
+    assert await status("teacher2", members_of_a) == 404
+    assert await status("observer", members_of_a) == 404
+    # past the end: the same answer, and the whole list's length
+    past = await client.get(f"{members_of_a}?offset=1000", headers=world.headers("student"))
+    assert past.status_code == 200
+    assert past.json()["items"] == [] and past.json()["total"] > 0
+    assert await status("teacher2", f"{members_of_a}?offset=1000") == 404
+    # an empty class: its teacher sees an empty list, another school's teacher nothing
+    made = await client.post(
+        "/api/classes", json={"name": "Empty class"}, headers=world.headers("teacher")
+    )
+    assert made.status_code == 201, made.text
+    members_of_empty = f"/api/classes/{made.json()['id']}/members"
+    empty = await client.get(members_of_empty, headers=world.headers("teacher"))
+    assert empty.status_code == 200
+    assert empty.json() == {"items": [], "total": 0, "offset": 0, "limit": 50}
+    assert await status("teacher2", members_of_empty) == 404
+    assert await status("student", members_of_empty) == 404
+    assert await status("teacher", f"/api/classes/{2**31 - 1}/members") == 404
