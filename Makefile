@@ -45,7 +45,8 @@ node-packages:
 # A few of the tests marked `backends` again on PostgreSQL and the Redis bus (tests/backends.py):
 # the whole marked pass is `pytest --backend=postgres-redis` (README, "Many processes").
 BACKEND_TESTS := tests/server/accounts/test_users.py tests/server/accounts/test_sessions.py \
-  tests/server/domains/test_smoke_runs.py tests/server/link/test_mission_edits.py \
+  tests/server/domains/test_smoke_runs.py tests/server/domains/test_read_answers.py \
+  tests/server/link/test_mission_edits.py \
   tests/server/link/test_flow.py::test_command_crosses_the_uplink_after_its_delay
 
 # worksteal: a worker that runs out takes tests from the other, so the long modules (run first,
