@@ -18,13 +18,36 @@ WAL holds; beside it the files' growth, which the WAL's size at the two moments 
 few MB either way), and the rows and payload bytes the attacker's run stored. Targets: p99
 within 2x of quiet, memory under 50 MB, database under 10 MB per attack. The server's CPU
 seconds in each phase are printed too (`cpu s`): what the attack cost the server, which a
-loaded machine sways far less than a latency; and the attacker's (`attacker cpu s`), which
-runs on the same cores here. `sent`: the frames (body flood: requests) the attacker got onto
+loaded machine sways far less than a latency; and the attack's (`attacker cpu s`), which
+runs on the same cores here.
+
+The harness: the attacker runs in a process of its own (the student and their rover share
+the benchmark's process and event loop, never the attacker's), at full speed over real
+sockets, on the same cores as the server, at the same priority unless `--nice` (0-19) says
+otherwise. Its process is started, and has imported what it needs, before the attack's window
+opens, and attacks when the window opens: until s22 it was spawned inside the window, and
+its start (imports of the project's modules: 0.25 CPU s, 0.7 to 2 s of wall time on the
+shared 2-core machine) slowed the student's first half second of every attack, which no
+attacker on another machine does. Its start is left out of `attacker cpu s` too.
+
+`sent`: the frames (body flood: requests) the attacker got onto
 its sockets; most of a flood's never reach the server's handler before its sockets are closed.
 What each kind of refused or accepted frame costs the server's CPU, which a shared machine
 sways less still, is bench/flood_cpu.py's figure.
 
-Where the round trip waits (profiled stage by stage, and with py-spy during the floods):
+Where the round trip waits (s22: each legitimate round trip timed stage by stage, in the
+server and in the clients, on one clock; every process's CPU sampled from /proc): in quiet, the
+writer's wait for the commit in progress and its own commit (COMMIT's fsync on its thread,
+p50 3-5 ms, and the hand-offs to and from that thread) are most of it. In the floods the
+student's slow round trips all fall between the attacker's first frame and the moment its
+connections are closed for flooding, 0.6 to 1.5 s. In that window the server's event loop
+was late by 20 to 160 ms again and again while its own CPU was 14 to 34% of a core: it was
+not busy but waiting for a core. The machine's two cores were fully used (by others' tests
+and benchmarks, 80% and more of them), and the attack's extra work (its frames read, parsed
+and refused, its burst of commands stored) and the attacker's own client (16 to 18% of a
+core in that window) had to queue for them, as did every stage of the student's round trip
+(the writer's hand-offs to its thread took 35 ms at the median, 190 ms at most, against 1 ms
+in quiet; the COMMIT itself was no slower). The earlier findings, with py-spy during the floods:
 each /cmd_vel is stored before it goes, so a round trip holds one group commit (its fsync)
 and, at 25 ms, often the one before it; the rest is the event loop's turn to read the frame
 and to fire the delivery. Parsing and planning a command take 0.2 ms. During the ten-socket
@@ -202,9 +225,17 @@ async def event_flood(base: str, side: dict[str, Any], sent: Any) -> None:
                 await asyncio.sleep(0)
 
 
-def run_attack(name: str, base: str, port: int, side: dict[str, Any], sent: Any) -> None:
+def run_attack(
+    name: str, base: str, port: int, side: dict[str, Any], sent: Any, ready: Any, go: Any, nice: int
+) -> None:
     """In a process of its own: the attacker's loops must not slow the legitimate client.
-    `sent` counts the frames (body flood: requests) it sent."""
+    `sent` counts the frames (body flood: requests) it sent. The process has started and
+    imported what it needs (`ready`) before the attack's window opens, and attacks once `go`
+    is set, at the scheduling priority `nice` (0 unless `--nice`)."""
+    if nice:
+        os.nice(nice)
+    ready.set()
+    go.wait()
     attacks: dict[str, Callable[[], Awaitable[None]]] = {
         "stalled camera viewer": lambda: stalled_viewer(base, side, sent),
         "body flood": lambda: body_flood(port, sent),
@@ -246,6 +277,13 @@ def stored_by(data_dir: Path, run_id: int) -> tuple[int, int]:
     return int(rows), int(size)
 
 
+def _cpu_of(pid: int | None) -> float:
+    with contextlib.suppress(psutil.Error):
+        times = psutil.Process(pid).cpu_times()
+        return float(times.user + times.system)
+    return 0.0
+
+
 async def measure(
     hub: Proc,
     legit: Legit,
@@ -253,28 +291,36 @@ async def measure(
     attack: tuple[Any, ...] | None,
     seconds: float,
     attacker_run: int,
+    nice: int = 0,
 ) -> dict[str, Any]:
+    attacker = None
+    context = multiprocessing.get_context("spawn")
+    sent = context.Value("q", 0, lock=False)
+    go = context.Event()
+    attacker_cpu0 = 0.0
+    if attack is not None:
+        # started before the window opens: a Python process's start and imports (a second
+        # and more of a loaded machine's cores) are no part of an attack from elsewhere
+        ready = context.Event()
+        attacker = context.Process(target=run_attack, args=(*attack, sent, ready, go, nice))
+        attacker.start()
+        if not await asyncio.to_thread(ready.wait, 60):
+            raise RuntimeError(f"{attack[0]}: the attacker's process did not start")
+        attacker_cpu0 = _cpu_of(attacker.pid)
     legit.take()
     rss0, db0, files0 = hub.rss(), db_bytes(data_dir), file_bytes(data_dir)
     cpu0 = hub.cpu()
     rows0, payload0 = stored_by(data_dir, attacker_run)
     peak = rss0
-    attacker = None
-    context = multiprocessing.get_context("spawn")
-    sent = context.Value("q", 0, lock=False)
-    if attack is not None:
-        attacker = context.Process(target=run_attack, args=(*attack, sent))
-        attacker.start()
+    go.set()
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         await asyncio.sleep(0.25)
         peak = max(peak, hub.rss())
     cpu = hub.cpu() - cpu0  # the server's CPU seconds while the attack ran
-    attacker_cpu = 0.0  # and the attacker's, on the same cores
+    attacker_cpu = 0.0  # and the attack's (its process's start left out), on the same cores
     if attacker is not None:
-        with contextlib.suppress(psutil.Error):
-            times = psutil.Process(attacker.pid).cpu_times()
-            attacker_cpu = times.user + times.system
+        attacker_cpu = _cpu_of(attacker.pid) - attacker_cpu0
         attacker.terminate()
         attacker.join(10)
     await asyncio.sleep(1.0)  # the group writer's last commits
@@ -298,8 +344,14 @@ async def measure(
 ATTACKS = ["stalled camera viewer", "body flood", "ten-socket command flood", "rover event flood"]
 
 
-async def main(seconds: float, names: list[str], interval_s: float) -> dict[str, Any]:
-    results: dict[str, Any] = {"seconds": seconds, "interval_ms": interval_s * 1e3}
+async def main(
+    seconds: float, names: list[str], interval_s: float, nice: int = 0
+) -> dict[str, Any]:
+    results: dict[str, Any] = {
+        "seconds": seconds,
+        "interval_ms": interval_s * 1e3,
+        "attacker_nice": nice,
+    }
     with tempfile.TemporaryDirectory(prefix="marsyard-abuse-") as tmp:
         data_dir = Path(tmp) / "data"
         world = await build_world(data_dir)
@@ -315,7 +367,7 @@ async def main(seconds: float, names: list[str], interval_s: float) -> dict[str,
             results["quiet"] = await measure(hub, legit, data_dir, None, seconds, run_b)
             for name in names:
                 attack = (name, base, port, attacker)
-                results[name] = await measure(hub, legit, data_dir, attack, seconds, run_b)
+                results[name] = await measure(hub, legit, data_dir, attack, seconds, run_b, nice)
             results["legit_lost"] = legit.lost
             await legit.stop()
         finally:
@@ -340,7 +392,7 @@ def report(results: dict[str, Any]) -> None:
         f"{'rows':>6} {'payload MB':>10} {'sent':>7}"
     )
     for name, r in results.items():
-        if name in ("quiet", "legit_lost", "seconds", "interval_ms"):
+        if name in ("quiet", "legit_lost", "seconds", "interval_ms", "attacker_nice"):
             continue
         mark = "ok " if r["rtt_p99_ms"] <= 2 * quiet["rtt_p99_ms"] else "SHORT"
         mark = mark if r["memory_growth_mb"] < 50 and r["db_growth_mb"] < 10 else "SHORT"
@@ -354,6 +406,10 @@ def report(results: dict[str, Any]) -> None:
             f"{r['attacker_rows']:6d} {r['attacker_payload_mb']:10.2f} {r['attacker_frames']:7d}"
         )
     print(f"legitimate round trips lost (2 s without an answer): {results['legit_lost']}")
+    print(
+        "harness: the attacker's process is started before each window and attacks at full"
+        f" speed from it, on the same cores as the server, niceness {results['attacker_nice']}"
+    )
 
 
 if __name__ == "__main__":
@@ -361,6 +417,15 @@ if __name__ == "__main__":
     parser.add_argument("--seconds", type=float, default=10.0, help="how long each attack runs")
     parser.add_argument(
         "--interval", type=float, default=0.025, help="seconds between legitimate round trips"
+    )
+    parser.add_argument(
+        "--nice",
+        type=int,
+        default=0,
+        choices=range(20),
+        metavar="0-19",
+        help="the attacker's process's niceness (default 0: it competes for the cores as the"
+        " server does)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
@@ -370,7 +435,7 @@ if __name__ == "__main__":
         help="run only this attack (repeatable; default: all four)",
     )
     args = parser.parse_args()
-    figures = asyncio.run(main(args.seconds, args.attack or ATTACKS, args.interval))
+    figures = asyncio.run(main(args.seconds, args.attack or ATTACKS, args.interval, args.nice))
     if args.json:
         print(json.dumps(figures))
     else:
