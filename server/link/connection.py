@@ -21,6 +21,7 @@ from server.link import protocol as p
 from server.link.hub import Hub
 from server.link.outbox import Outbox
 from server.link.protocol import StatusLevel as Level
+from server.link.senders import SenderFrames
 
 _ids = itertools.count(1)
 # connection ids are unique across processes: a reply or status addressed to one crosses the
@@ -61,6 +62,10 @@ class LinkConnection:
         self._filed_under: tuple[str, ...] = ()
         # refused frames a client may send before it counts as flooding (see limit_frames)
         self._refusals: p.RateLimiter | None = None
+        # the frame limits given, and (once filed under its keys) what the sender's
+        # connections share: its frames and its refusals
+        self._frame_limits: tuple[float, float] | None = None
+        self._sender: SenderFrames | None = None
         # the client was told its frames are being dropped (once, until one is accepted)
         self._told_dropping = False
         self._dropped_in_a_row = 0
@@ -71,6 +76,12 @@ class LinkConnection:
         self.hub.senders.discard(self, self._filed_under)
         self._filed_under = tuple(self.flood_keys)
         self.hub.senders.add(self, self._filed_under)
+        self._share_frames()
+
+    def _share_frames(self) -> None:
+        """Count this connection's frames in its sender's shared allowance too."""
+        if self._frame_limits is not None and self._filed_under:
+            self._sender = self.hub.senders.frames_of(self._filed_under[0], *self._frame_limits)
 
     def kick(self, code: int, reason: str) -> None:
         """End the connection from the server side (the shell closes the socket)."""
@@ -99,9 +110,19 @@ class LinkConnection:
         keeps sending at more than about twice the limit empties it and is flooding, not
         bursting. The connection is then closed (1008), and the same client may not connect
         again for `link_flood_ban_s`. (Counting refusals in a row instead misses a flood that
-        lets a frame through now and then, which every flood faster than the limit does.)"""
+        lets a frame through now and then, which every flood faster than the limit does.)
+
+        Once filed under its flood keys, a frame also takes from its sender's allowance
+        (`senders.SenderFrames`: twice one connection's), and refusals are counted in the
+        sender's one budget: ten sockets of a person are closed after two bursts of refusals
+        in all, not two each, and together have two connections' frames parsed, not ten
+        (measured in bench/abuse.py: the ten-socket flood was read and parsed for a second
+        and more of a loaded machine's time, while the student's round trips waited for a
+        core)."""
         self._frames = p.RateLimiter(per_s, burst)
         self._refusals = p.RateLimiter(per_s, 2 * burst)
+        self._frame_limits = (per_s, burst)
+        self._share_frames()
 
     async def handle(self, text: str | bytes) -> None:
         if self._dropped_unread():
@@ -138,11 +159,16 @@ class LinkConnection:
         is past the frame rate limit (counted towards a flood, see `limit_frames`)."""
         if self.kicked is not None:
             return True
-        if self._frames is None or self._frames.allow(now := time.monotonic()):
+        if self._frames is None:
+            return False
+        now = time.monotonic()
+        sender = self._sender
+        if self._frames.allow(now) and (sender is None or sender.frames.allow(now)):
             self._told_dropping = False
             return False
-        assert self._refusals is not None
-        if not self._refusals.allow(now):
+        refusals = self._refusals if sender is None else sender.refusals
+        assert refusals is not None
+        if not refusals.allow(now):
             self._flooded()
         elif not self._told_dropping:
             self._told_dropping = True
@@ -241,6 +267,7 @@ class LinkConnection:
         self.outbox.close()
         self.hub.senders.discard(self, self._filed_under)
         self._filed_under = ()
+        self._sender = None
 
 
 def ack(

@@ -177,3 +177,60 @@ async def test_a_buffered_flood_is_closed_within_a_few_turns_of_the_loop(hub: Hu
     assert turns < 20 + dropped // 4, "each dropped frame took a turn of the loop"
     assert turns >= 20 + dropped // 64, "dropped frames never let the loop run"
     conn.close()
+
+
+async def test_a_sender_s_connections_share_one_allowance_of_frames(hub: Hub) -> None:
+    """Each socket within its own burst, yet past what the person's sockets may send
+    together (two sockets' worth): the third socket's frame is refused unparsed."""
+    first, second, third = (Recording(hub, "user:1") for _ in range(3))
+    someone_else = Recording(hub, "user:2")
+    for conn in (first, second, third, someone_else):
+        conn.file_under_flood_keys()
+        conn.limit_frames(per_s=1e-6, burst=4)
+    await third.handle('{"op": "set_level", "level": "error"}')  # one of the eight
+    for conn, frames in ((first, 4), (second, 3)):
+        for _ in range(frames):
+            await conn.handle(FRAME)
+    await third.handle(MALFORMED)  # refused before it is read: never "malformed JSON"
+    await someone_else.handle(FRAME)  # another person's allowance is their own
+    assert [first.dispatched, second.dispatched, third.dispatched] == [4, 3, 0]
+    assert await third.statuses() == ["rate limit: too many frames, these are dropped"]
+    assert someone_else.dispatched == 1
+    for conn in (first, second, third, someone_else):
+        conn.close()
+
+
+async def test_a_sender_s_connections_spend_one_budget_of_refusals(hub: Hub) -> None:
+    """Refusals on two sockets of one person add up: once they pass two bursts in all, the
+    next refused frame, on any of them, is a flood that closes them all (each socket's
+    refusals alone are within its two bursts)."""
+    first, second, third = (Recording(hub, "user:1") for _ in range(3))
+    for conn in (first, second, third):
+        conn.file_under_flood_keys()
+        conn.limit_frames(per_s=1e-6, burst=4)
+    for conn in (first, second):
+        for _ in range(4 + 4):  # its burst accepted, then one burst refused
+            await conn.handle(FRAME)
+    assert all(conn.kicked is None for conn in (first, second, third))
+    await third.handle(FRAME)
+    assert third.kicked == (1008, "flooding: far past the frame rate limit")
+    for other in (first, second):
+        assert other.kicked == (1008, "flooding: another connection of yours flooded")
+    for conn in (first, second, third):
+        conn.close()
+
+
+async def test_a_sender_s_shared_allowance_goes_with_its_last_connection(hub: Hub) -> None:
+    conn = Recording(hub, "user:1")
+    conn.file_under_flood_keys()
+    conn.limit_frames(per_s=1e-6, burst=2)
+    for _ in range(2):
+        await conn.handle(FRAME)
+    conn.close()
+    assert hub.senders.keys() == 0
+    again = Recording(hub, "user:1")
+    again.file_under_flood_keys()
+    again.limit_frames(per_s=1e-6, burst=2)
+    await again.handle(FRAME)
+    assert again.dispatched == 1  # the registry keeps nothing of a sender who has gone
+    again.close()
