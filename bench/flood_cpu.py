@@ -10,7 +10,11 @@ flooder sends are fed to its connection as its socket would, and each kind is ti
 - a viewer's frame refused by the socket's frame limit (before parsing);
 - a frame arriving after its connection was closed for flooding;
 - a rover's event refused by the rover's event limit;
-- an accepted command, stored (its share of the group commit included).
+- an accepted command, stored (its share of the group commit included);
+- a whole ten-socket flood, as bench/abuse.py sends it (the person's eight sockets the server
+  lets open, round robin, each filed under its flood keys as the socket's pump files it):
+  the frames handled until every one is closed, how many of them were parsed, and the CPU
+  of it all (its burst of stored commands and their commits included).
 
 Run: `.venv/bin/python bench/flood_cpu.py [--frames 4000] [--json]`.
 """
@@ -56,6 +60,8 @@ async def _cpu_per_frame(handle: Callable[[str], Awaitable[None]], frame: str, n
 
 async def main(frames: int) -> dict[str, float]:
     from server.app import create_app
+    from server.link.connection import LinkConnection
+    from server.link.quotas import Quotas
     from server.link.rover import RoverConnection
     from server.link.viewer import ViewerConnection
     from server.runs.service import RunAccess
@@ -76,6 +82,36 @@ async def main(frames: int) -> dict[str, float]:
                 return ViewerConnection(
                     hub, _nothing, link=link, user_id=student.id, access=RunAccess.driver
                 )
+
+            # a whole flood of one person's sockets, until the server has closed them all
+            sockets = [viewer() for _ in range(int(hub.settings.link_user_sockets))]
+            for conn in sockets:
+                conn.file_under_flood_keys()
+            parsed = 0
+            real_handle = ViewerConnection._handle
+
+            async def counted(self: LinkConnection, text: str | bytes) -> None:
+                nonlocal parsed
+                parsed += 1
+                await real_handle(self, text)
+
+            ViewerConnection._handle = counted  # type: ignore[method-assign]
+            handled = 0
+            start = time.process_time()
+            while any(conn.kicked is None for conn in sockets) and handled < 10**6:
+                for conn in sockets:
+                    await conn.handle(COMMAND)
+                    handled += 1
+            await hub.writer.stop()
+            hub.writer.start()
+            results["ten_socket_flood_frames_until_closed"] = handled
+            results["ten_socket_flood_frames_parsed"] = parsed
+            results["ten_socket_flood_cpu_ms"] = (time.process_time() - start) * 1e3
+            ViewerConnection._handle = real_handle  # type: ignore[method-assign]
+            for conn in sockets:
+                conn.close()
+            hub.banned.clear()
+            hub.quotas = Quotas(hub.settings, hub.quotas.clock)  # a fresh person's limits
 
             # accepted: a fresh person's burst, each stored and committed
             accepting = viewer()
@@ -142,5 +178,11 @@ if __name__ == "__main__":
     else:
         print(f"in-process CPU per frame ({args.frames} of each kind), microseconds:")
         for name, value in figures.items():
-            if name != "frames":
+            if name != "frames" and name.endswith("_us"):
                 print(f"    {name:<34} {value:8.1f}")
+        print(
+            "a ten-socket flood until all its sockets are closed:"
+            f" {figures['ten_socket_flood_frames_until_closed']:.0f} frames handled,"
+            f" {figures['ten_socket_flood_frames_parsed']:.0f} of them parsed,"
+            f" {figures['ten_socket_flood_cpu_ms']:.0f} ms of CPU"
+        )
