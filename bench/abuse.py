@@ -47,7 +47,16 @@ and benchmarks, 80% and more of them), and the attack's extra work (its frames r
 and refused, its burst of commands stored) and the attacker's own client (16 to 18% of a
 core in that window) had to queue for them, as did every stage of the student's round trip
 (the writer's hand-offs to its thread took 35 ms at the median, 190 ms at most, against 1 ms
-in quiet; the COMMIT itself was no slower). The earlier findings, with py-spy during the floods:
+in quiet; the COMMIT itself was no slower). The student's commands did not wait behind the
+attacker's rows in the writer's queue (a group held the student's row alone at the median,
+with at most 32 of the attacker's beside it); what they waited for was the core. So what the
+server can do is have less to do in that window: since s22 a person's (or rover's)
+connections share one frame allowance and one refusal budget
+(`LinkConnection.limit_frames`), and the ten sockets are closed after 824 frames handled,
+417 of them parsed, 64 ms of CPU (bench/flood_cpu.py, in process), where it was 5952, 2494
+and 129 ms; the window from its first frame to its close took 0.5 to 0.7 s in four runs,
+where it took 0.6 to 2.2 s (median 1.1) in seven. The rover's event flood is one socket: its
+window (0.5 to 1.8 s) is as it was. The earlier findings, with py-spy during the floods:
 each /cmd_vel is stored before it goes, so a round trip holds one group commit (its fsync)
 and, at 25 ms, often the one before it; the rest is the event loop's turn to read the frame
 and to fire the delivery. Parsing and planning a command take 0.2 ms. During the ten-socket
