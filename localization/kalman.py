@@ -220,18 +220,25 @@ def update(
 _POSE_H = np.hstack([np.eye(3), np.zeros((3, STATE - 3))])
 
 
-def _pose_jacobian(range_jac: np.ndarray | None, size: int = STATE) -> np.ndarray:
+def _pose_jacobian(
+    range_jac: np.ndarray | None,
+    size: int = STATE,
+    own: dict[int, np.ndarray] | None = None,
+) -> np.ndarray:
     """H (3, size) of a pose fit: the pose, and the calibration errors the fit saw through.
 
     `range_jac` is (3, 2) for the range errors alone (range scale, size bias) or (3, 5) for
-    the mount's too (yaw, dx, dy, then the range errors). The landmarks' own size biases
-    (states after STATE) are left out: a fit is used to start the filter, when they are at
-    their prior.
+    the mount's too (yaw, dx, dy, then the range errors). `own` maps the state index of a
+    fitted landmark's own size bias (states after STATE) to its (3,) column: each such bias
+    stretches that landmark's range alone, in the fit as in its later sightings, so the fit
+    is a measurement of it too and a later sighting of that landmark is not taken as news.
     """
     h = np.zeros((3, size))
     h[:, :STATE] = _POSE_H
     if range_jac is not None:
         h[:, 8 - range_jac.shape[1] : 8] = range_jac
+    for index, column in (own or {}).items():
+        h[:, index] = column
     return h
 
 
@@ -339,10 +346,16 @@ class PoseFilter:
         y = np.asarray(z, dtype=float) - h
         return float(y @ np.linalg.solve(jac @ self.cov @ jac.T + r, y))
 
-    def pose_nis(self, z: np.ndarray, r: np.ndarray, range_jac: np.ndarray | None = None) -> float:
+    def pose_nis(
+        self,
+        z: np.ndarray,
+        r: np.ndarray,
+        range_jac: np.ndarray | None = None,
+        own: dict[int, np.ndarray] | None = None,
+    ) -> float:
         """Squared Mahalanobis distance of a pose fit in H P H^T + R (see `correct`)."""
         y = innovation(self.x, z)
-        h = _pose_jacobian(range_jac, self.size)
+        h = _pose_jacobian(range_jac, self.size, own)
         return float(y @ np.linalg.solve(h @ self.cov @ h.T + r, y))
 
     def correct(
@@ -351,6 +364,7 @@ class PoseFilter:
         r: np.ndarray,
         may_reset: bool = True,
         range_jac: np.ndarray | None = None,
+        own: dict[int, np.ndarray] | None = None,
     ) -> bool:
         """Fuse a pose measurement; False if the gate rejected it.
 
@@ -360,11 +374,12 @@ class PoseFilter:
         heading by a degree): with it, the fit is a measurement of the pose and those errors
         together, and a fit seen through a biased camera neither claims more than it knows nor
         pulls the pose where the bias puts it.
+        `own`: the columns of the fitted landmarks' own size biases (see `_pose_jacobian`).
         Only measurements with `may_reset` (strong ones) count towards a kidnap reset.
         """
         y = innovation(self.x, z)
-        if self.pose_nis(z, r, range_jac) <= self.params.gate_chi2:
-            h = _pose_jacobian(range_jac, self.size)
+        if self.pose_nis(z, r, range_jac, own) <= self.params.gate_chi2:
+            h = _pose_jacobian(range_jac, self.size, own)
             self.state, self.cov, _ = update(self.state, self.cov, y, h, r)
             self.rejected = []
             return True
@@ -378,7 +393,7 @@ class PoseFilter:
             # its covariance and its correlation with the range errors
             self.restart(np.asarray(z, dtype=float), np.diag(np.square(self.params.initial_std)))
             self.state, self.cov, _ = update(
-                self.state, self.cov, np.zeros(3), _pose_jacobian(range_jac, self.size), r
+                self.state, self.cov, np.zeros(3), _pose_jacobian(range_jac, self.size, own), r
             )
             self.rejected = []
             return True

@@ -164,22 +164,22 @@ class Localizer:
 
     def _correct(self, match: Match | None, fresh: list[Observation]) -> bool:
         """Fuse this frame's sightings (see the module docstring); True if any was."""
-        range_jac = None if match is None else self._fit_jacobian(match)
+        range_jac, own = (None, None) if match is None else self._fit_jacobian(match)
         if not self._primed():
             if match is None:
                 return False
             # a two-landmark fit may be a same-coloured twin pair: it never restarts the filter
             strong = len(match.identities) >= self.config.matcher.min_landmarks_unprimed
-            return self.filter.correct(match.pose, match.cov, strong, range_jac)
+            return self.filter.correct(match.pose, match.cov, strong, range_jac, own)
         identities: dict[int, str] = {}
         if match is not None:
-            nis = self.filter.pose_nis(match.pose, match.cov, range_jac)
+            nis = self.filter.pose_nis(match.pose, match.cov, range_jac, own)
             if nis <= self.config.filter.gate_chi2:
                 identities = {
                     id(o): n for o, n in zip(match.observations, match.identities, strict=True)
                 }
                 self.filter.rejected = []
-            elif self.filter.correct(match.pose, match.cov, True, range_jac):
+            elif self.filter.correct(match.pose, match.cov, True, range_jac, own):
                 return True  # a run of disagreeing fits: the rover was moved, start again
         fused = False
         for obs in fresh:
@@ -191,15 +191,21 @@ class Localizer:
                 fused = True
         return fused
 
-    def _fit_jacobian(self, match: Match, step: float = 1e-3) -> np.ndarray:
-        """(3, 5) how a map fit's pose moves with the calibration errors in the state.
+    def _fit_jacobian(
+        self, match: Match, step: float = 1e-3
+    ) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+        """How a map fit's pose moves with the calibration errors in the state.
 
-        Each sighting is moved as the filter's measurement model says those errors move it
-        (`kalman.landmark_model`): turned by the mount's yaw about the camera, shifted by its
-        offset, its range stretched by 1 + k + b / r about the camera; the fit is repeated for
-        each and the difference taken per unit. A camera turned by a degree turns the fitted
+        Returns (3, 5) for the shared errors (the mount's yaw, dx, dy, the range scale, the
+        size bias) and, per fitted landmark with a size bias of its own, its state index and
+        (3,) column. Each sighting is moved as the filter's measurement model says those
+        errors move it (`kalman.landmark_model`): turned by the mount's yaw about the camera,
+        shifted by its offset, its range stretched by 1 + k + b / r about the camera (and by
+        b_i / r for landmark i's own bias, that sighting alone); the fit is repeated for each
+        and the difference taken per unit. A camera turned by a degree turns the fitted
         heading by a degree, so a fit measures the heading and the mount's yaw together, not
-        the heading alone.
+        the heading alone; a fit of three far balls whose own edges put each one a few
+        percent long is as far off as those biases say, and the filter knows which.
         """
         points = np.array([o.position for o in match.observations])
         mapped = np.array([self._mapped[n] for n in match.identities])
@@ -208,22 +214,29 @@ class Localizer:
         per_px = np.where(sizes > 0, 1.0 / np.maximum(sizes, 1e-9), 0.0)
         offsets = points - self._camera_xy
         turned = offsets @ np.array([[1.0, -step], [step, 1.0]])  # R(-step) applied to rows
-        stretched = np.stack(
-            [
-                points,
-                self._camera_xy + turned,
-                points - [step, 0.0],
-                points - [0.0, step],
-                points + step * offsets,
-                points + step * per_px[:, None] * offsets,
-            ]
-        )
-        rot, shift = rigid_fit(stretched, np.broadcast_to(mapped, stretched.shape), weights)
+        stretched = [
+            points,
+            self._camera_xy + turned,
+            points - [step, 0.0],
+            points - [0.0, step],
+            points + step * offsets,
+            points + step * per_px[:, None] * offsets,
+        ]
+        indices = [self._bias_index.get(n) for n in match.identities]
+        owners = [i for i, index in enumerate(indices) if index is not None and per_px[i] > 0]
+        for i in owners:
+            alone = points.copy()
+            alone[i] += step * per_px[i] * offsets[i]
+            stretched.append(alone)
+        moved = np.stack(stretched)
+        rot, shift = rigid_fit(moved, np.broadcast_to(mapped, moved.shape), weights)
         poses = np.column_stack([shift, np.arctan2(rot[:, 1, 0], rot[:, 0, 0])])
         # a fit of sightings moved by the errors e reports the pose x + J e
         change = poses[1:] - poses[0]
         change[:, 2] = (change[:, 2] + math.pi) % (2 * math.pi) - math.pi
-        return change.T / step
+        columns = change / step
+        own = {int(indices[i]): columns[5 + k] for k, i in enumerate(owners)}  # type: ignore[arg-type]
+        return columns[:5].T, own
 
     def _view_changed(self, name: str, obs: Observation) -> bool:
         """Has the rover moved or turned enough since this landmark's last update?

@@ -61,8 +61,10 @@ class OdometryNoise:
     """
 
     # a calibration drive against the true pose (docs/localization.md) shows 0.0045 to 0.0055
-    # m / sqrt(m) along the track; twice that, as the other measured noise figures
-    distance_noise: float = 0.01  # [m / sqrt(m)]
+    # m / sqrt(m) along the track: the larger. It was twice that while the wheels' steady
+    # drift and each ball's own edge bias were noise; both are states of the filter now, and
+    # slack on top of a measured random walk only makes the filter claim less than it knows
+    distance_noise: float = 0.0055  # [m / sqrt(m)]
     turn_noise: float = 0.01  # [rad / sqrt(rad)]
     turn_noise_per_metre: float = 0.05  # [rad / sqrt(m)]
 

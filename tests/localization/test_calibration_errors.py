@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from localization.detection import Observation
-from localization.kalman import STATE, landmark_model
+from localization.kalman import landmark_model
 from localization.localizer import Localizer, LocalizerConfig
 from localization.matching import Match
 
@@ -18,7 +18,8 @@ def _seen_through(localizer: Localizer, truth: np.ndarray, names: list[str]) -> 
     camera_xy = np.array([localizer.config.camera.x, localizer.config.camera.y])
     sightings = []
     for name in names:
-        point, _ = landmark_model(truth, localizer._mapped[name], camera_xy, 20.0)
+        own = localizer._bias_index.get(name)
+        point, _ = landmark_model(truth, localizer._mapped[name], camera_xy, 20.0, own)
         sightings.append(
             Observation(
                 float(point[0]),
@@ -49,18 +50,44 @@ def _rover_in_view(localizer: Localizer) -> tuple[np.ndarray, list[str]]:
 def test_a_fit_through_a_turned_camera_turns_the_heading_as_much(mini):
     localizer = Localizer.for_yard(mini, LocalizerConfig())
     pose, names = _rover_in_view(localizer)
-    truth = np.zeros(STATE)
+    truth = np.zeros(localizer.filter.size)
     truth[:3] = pose
     truth[3] = math.radians(1.0)  # the camera turned left by a degree
     match = _fit(localizer, truth, names)
     # the fit takes the turn for the rover's: its heading is off by the degree ...
     assert match.pose[2] - pose[2] == pytest.approx(math.radians(1.0), abs=1e-3)
     # ... and the localizer's Jacobian of the fit says so, one for one
-    jac = localizer._fit_jacobian(match)
+    jac, _ = localizer._fit_jacobian(match)
     assert jac.shape == (3, 5)
     assert jac[2, 0] == pytest.approx(1.0, abs=0.02)
     # the offset of the mount moves the fitted rover by as much (heading 0: the frames agree)
     assert jac[:2, 1:3] == pytest.approx(np.eye(2), abs=0.02)
+
+
+def test_a_fit_knows_how_each_balls_own_size_bias_moves_it(mini):
+    # one ball's edge put 0.1 px inside its outline makes that ball alone look 0.5 % farther
+    # (20 px): the fit moves, and the localizer's Jacobian says by how much and through which
+    # ball, so the filter it starts knows the fit and that ball's later sightings share it
+    localizer = Localizer.for_yard(mini, LocalizerConfig())
+    pose, names = _rover_in_view(localizer)
+    truth = np.zeros(localizer.filter.size)
+    truth[:3] = pose
+    exact = _fit(localizer, truth, names)
+    biased_ball = names[0]
+    index = localizer._bias_index[biased_ball]
+    truth[index] = 0.1  # [px]
+    biased = _fit(localizer, truth, names)
+    _, own = localizer._fit_jacobian(biased)
+    assert sorted(own) == sorted(localizer._bias_index[n] for n in names)
+    moved = biased.pose - exact.pose
+    assert np.linalg.norm(moved[:2]) > 0.001  # the ball's 0.5 % moved the fit by millimetres
+    assert moved == pytest.approx(0.1 * own[index], abs=0.01 * np.linalg.norm(own[index]))
+    # a first fix from it leaves the pose tied to that ball's bias
+    assert localizer._correct(biased, [])
+    cov = localizer.filter.cov
+    assert np.linalg.norm(cov[:3, index]) > 1e-4
+    sigma = math.sqrt(cov[index, index])
+    assert sigma < localizer.config.filter.landmark_bias_std_px  # the fit told it something
 
 
 def test_a_first_fix_leaves_the_heading_as_uncertain_as_the_mount(mini):
@@ -69,7 +96,7 @@ def test_a_first_fix_leaves_the_heading_as_uncertain_as_the_mount(mini):
     config = LocalizerConfig()
     localizer = Localizer.for_yard(mini, config)
     pose, names = _rover_in_view(localizer)
-    truth = np.zeros(STATE)
+    truth = np.zeros(localizer.filter.size)
     truth[:3] = pose
     match = _fit(localizer, truth, names)
     assert localizer._correct(match, [])
