@@ -46,10 +46,14 @@ class CameraModel:
     k1: float = -0.08  # a mild barrel, as a calibration of a small wide lens gives
     k2: float = 0.01
     # how far the calibration itself may be off, as errors each sighting carries on its own
-    # (lens residuals that change as a landmark crosses the image) [relative, px]; the part
-    # every sighting shares (the ranges' scale, the mount) is the filter's to estimate
-    range_error_rel: float = 0.003
-    bearing_error_px: float = 1.0
+    # [relative, px]. Most of the lens's residual is not such an error: the same part of the
+    # image bends every sighting there the same way, so the filter holds it as one state, the
+    # lens's k1 error (`FilterParams.lens_k1_std`), as it holds the ranges' scale and the
+    # mount. What one k1 leaves (k2, the image centre that the distortion turns about) is
+    # left here: with the detectors' own 0.5 px, 0.5 px more makes the 0.7 px that bearings
+    # scatter by at most against the truth on the realistic render (docs/localization.md)
+    range_error_rel: float = 0.0
+    bearing_error_px: float = 0.5
     # the exposure the localizer assumes [s]: turning at omega smears the picture by about
     # f omega exposure pixels, which widens what the detectors see
     exposure_s: float = 0.03

@@ -1,11 +1,11 @@
 """Extended Kalman filter over the pose and the camera's calibration errors.
 
-State s = (x, y, theta, mount_yaw, mount_dx, mount_dy, range_scale, size_bias, turn_per_metre)
-[m, m, rad, rad, m, m, 1, px, rad / m]: the rover's pose (heading counter-clockwise from east),
-how far the camera truly sits from where its calibration says (yaw about the vertical, offset
-on the floor plane), how the ranges the detectors give are off (a scale error, the focal
-length's, and a bias of the apparent size in pixels, where the detector puts a blob's or a
-tag's edge under this lens, blur and light), so that a range seen at size r px is (1 +
+State s = (x, y, theta, mount_yaw, mount_dx, mount_dy, range_scale, size_bias, turn_per_metre,
+lens_k1) [m, m, rad, rad, m, m, 1, px, rad / m, 1]: the rover's pose (heading counter-clockwise
+from east), how far the camera truly sits from where its calibration says (yaw about the
+vertical, offset on the floor plane), how the ranges the detectors give are off (a scale
+error, the focal length's, and a bias of the apparent size in pixels, where the detector puts
+a blob's or a tag's edge under this lens, blur and light), so that a range seen at size r px is (1 +
 range_scale + size_bias / r) times the true one. None of them is told to the localizer: each
 starts at zero with the stated uncertainty of the calibration; the mount stays constant, the
 range errors wander slowly with the distance driven (the light changes across a yard). Keeping
@@ -13,12 +13,17 @@ them in the state is what stops the filter from claiming a pose more exact than 
 it rests on: these errors repeat in every sighting, and fused as independent noise they would
 average away in the filter's covariance but not in its estimate (a yaw error of the mount and
 one of the rover look the same to every bearing; a range scale looks like the rover being
-nearer or farther). The last is the odometry's own systematic error: wheels whose effective
+nearer or farther). The next is the odometry's own systematic error: wheels whose effective
 radii differ by a fraction e turn the rover by e / (2 half_track) radians per metre that the
 encoders do not see (Borenstein's "unequal wheel diameters"); as noise it would grow as the
 square root of the distance where it truly grows in proportion, so it is a constant of the
 state too, and a long stretch without landmarks is predicted with the drift the filter has
-learned.
+learned. The last of all is the lens: how far the true radial distortion k1 is from the
+calibration's. It bends every sighting by an amount set by where in the image it falls (a
+sighting near the side edge is turned and its size changed most, one at the centre not at
+all), the same every time a landmark crosses the same part of the image: a constant of the
+camera, so a state, not the white noise per sighting it was (`CameraModel.bearing_error_px`,
+`range_error_rel`). Each sighting brings its own sensitivity to it (`lens`, from its pixel).
 
 Motion, per odometry reading of `distance` [m] and `turn` [rad] (`odometry.integrate_pose`,
 midpoint heading; the dissertation's eq. 5.19 has sin and cos swapped as it measures azimuth
@@ -29,8 +34,9 @@ not with the number of readings.
 
 Measurements:
 - one landmark at map position m seen at rover-frame point z (the detector's answer through
-  the nominal camera c) at apparent size r px:
-  h(s) = c + (1 + k + b / r) R(-yaw) (R(-theta) (m - p) - c - delta) (`landmark_model`);
+  the nominal camera c) at apparent size r px, with lens sensitivities (g_r, g_a):
+  h(s) = c + (1 + k + b / r) (1 + g_r k1) R(g_a k1) R(-yaw) (R(-theta) (m - p) - c - delta)
+  (`landmark_model`);
 - a full pose fitted by the matcher (H = [I 0]), used while the filter is lost.
 Each is gated on its innovation covariance S = H P H^T + R. A pose fit rejected by the gate is
 remembered; `reset_after` of them in a row that agree with one another mean the rover was moved
@@ -49,8 +55,10 @@ from .geometry import wrap_angle
 from .jsonconf import dataclass_from_dict, dataclass_to_dict
 from .odometry import OdometryNoise, WheelGeometry, integrate_pose, pose_jacobians
 
-STATE = 9  # x, y, theta, mount yaw, mount dx, mount dy, range scale, size bias, turn per metre
+STATE = 10  # x, y, theta, mount yaw, mount dx, mount dy, range scale, size bias, turn per
+# metre, lens k1
 TURN_BIAS = 8  # the index of the odometry's turn per metre driven [rad / m]
+LENS = 9  # the index of the lens's radial distortion error (k1, normalized image units)
 
 
 @dataclass(frozen=True)
@@ -74,6 +82,10 @@ class FilterParams:
     # radius under load and its wear, about half a percent; with the half track this is the
     # prior of the turn per metre the encoders do not see
     wheel_ratio_std: float = 0.005
+    # how well the lens's radial distortion k1 is known: the calibration's stated residual, a
+    # pixel at the side edge of the image (what `CameraModel.bearing_error_px` said as noise),
+    # is 0.01 of k1 there (f x r^2 = 554 px x 0.58 x 0.33 per unit of k1)
+    lens_k1_std: float = 0.01
     # where a detector puts one landmark's edge, beside the shared size bias: its own light and
     # what lies behind it, the same in every sighting of it from about the same place. Against
     # the truth on the realistic render (docs/localization.md) the balls' mean apparent-size
@@ -122,32 +134,41 @@ def landmark_model(
     camera_xy: np.ndarray,
     size_px: float = 0.0,
     bias_index: int | None = None,
+    lens: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[np.ndarray, np.ndarray]:
     """Predicted rover-frame point (2,) of a landmark (2,) and its Jacobian H (2, len(s)).
 
     `size_px` is the sighting's apparent radius (a ball's, half a tag's side) [px]; 0 if
     unknown, when the size bias does not apply. `bias_index` is where the state holds this
-    landmark's own size bias (added to the shared one), None if it has none.
+    landmark's own size bias (added to the shared one), None if it has none. `lens` is how
+    the sighting's range (relative) and bearing [rad] move per unit of the lens's k1 error,
+    from where it falls in the image (`Localizer._lens`).
     """
     p, theta, yaw, delta = s[:2], float(s[2]), float(s[3]), s[4:6]
     per_px = 1.0 / size_px if size_px > 0 else 0.0
     bias = float(s[7]) + (float(s[bias_index]) if bias_index is not None else 0.0)
     scale = 1.0 + float(s[6]) + bias * per_px
+    k1 = float(s[LENS])
+    bend = (1.0 + lens[0] * k1) * _rot(lens[1] * k1)  # what the lens's error does to it
     gap = np.asarray(landmark, dtype=float) - p
     q = _rot(-theta) @ gap  # the landmark in the rover's true frame
     u = q - camera_xy - delta  # from the true camera
-    back = _rot(-yaw)
-    seen = back @ u  # from the camera, in its frame
-    h = camera_xy + scale * seen
+    back = bend @ _rot(-yaw)
+    seen = _rot(-yaw) @ u  # from the camera, in its frame
+    h = camera_xy + scale * bend @ seen
     jac = np.zeros((2, len(s)))
     jac[:, 0:2] = -scale * back @ _rot(-theta)
     jac[:, 2] = scale * back @ (-_drot(-theta) @ gap)
-    jac[:, 3] = -scale * _drot(-yaw) @ u
+    jac[:, 3] = -scale * bend @ _drot(-yaw) @ u
     jac[:, 4:6] = -scale * back
-    jac[:, 6] = seen
-    jac[:, 7] = seen * per_px
+    jac[:, 6] = bend @ seen
+    jac[:, 7] = bend @ seen * per_px
+    turned = np.array([-seen[1], seen[0]])
+    jac[:, LENS] = (
+        scale * _rot(lens[1] * k1) @ (lens[0] * seen + (1.0 + lens[0] * k1) * lens[1] * turned)
+    )
     if bias_index is not None:
-        jac[:, bias_index] = seen * per_px
+        jac[:, bias_index] = bend @ seen * per_px
     return h, jac
 
 
@@ -228,10 +249,11 @@ def _pose_jacobian(
     """H (3, size) of a pose fit: the pose, and the calibration errors the fit saw through.
 
     `range_jac` is (3, 2) for the range errors alone (range scale, size bias) or (3, 5) for
-    the mount's too (yaw, dx, dy, then the range errors). `own` maps the state index of a
-    fitted landmark's own size bias (states after STATE) to its (3,) column: each such bias
-    stretches that landmark's range alone, in the fit as in its later sightings, so the fit
-    is a measurement of it too and a later sighting of that landmark is not taken as news.
+    the mount's too (yaw, dx, dy, then the range errors). `own` maps the index of any other
+    state the fit saw through to its (3,) column: the lens's k1, and a fitted landmark's own
+    size bias (states after STATE), which stretches that landmark's range alone, in the fit as
+    in its later sightings, so the fit is a measurement of it too and a later sighting of that
+    landmark is not taken as news.
     """
     h = np.zeros((3, size))
     h[:, :STATE] = _POSE_H
@@ -272,7 +294,7 @@ class PoseFilter:
             [1.0, 1.0, 1.0, math.radians(p.mount_yaw_std_deg) ** 2]
             + [p.mount_offset_std**2] * 2
             + [p.range_scale_std**2, p.size_bias_std_px**2]
-            + [(p.wheel_ratio_std / (2.0 * p.geometry.half_track)) ** 2]
+            + [(p.wheel_ratio_std / (2.0 * p.geometry.half_track)) ** 2, p.lens_k1_std**2]
             + [p.landmark_bias_std_px**2] * (self.size - STATE)
         )
         self.cov[:3, :3] = pose_cov
@@ -318,15 +340,17 @@ class PoseFilter:
         camera_xy: np.ndarray,
         size_px: float = 0.0,
         bias_index: int | None = None,
+        lens: tuple[float, float] = (0.0, 0.0),
     ) -> bool:
         """Fuse one landmark (map (2,)) seen at rover-frame z (2,), covariance r (2, 2).
 
         `size_px`: the sighting's apparent radius [px]; `bias_index`: where the state holds
-        this landmark's own size bias (see `landmark_model`).
+        this landmark's own size bias; `lens`: its sensitivity to the lens's error (see
+        `landmark_model`).
         """
-        h, jac = landmark_model(self.state, landmark, camera_xy, size_px, bias_index)
+        h, jac = landmark_model(self.state, landmark, camera_xy, size_px, bias_index, lens)
         y = np.asarray(z, dtype=float) - h
-        nis = self.landmark_nis(z, r, landmark, camera_xy, size_px, bias_index)
+        nis = self.landmark_nis(z, r, landmark, camera_xy, size_px, bias_index, lens)
         if nis > self.params.landmark_gate_chi2:
             return False
         self.state, self.cov, _ = update(self.state, self.cov, y, jac, r)
@@ -340,9 +364,10 @@ class PoseFilter:
         camera_xy: np.ndarray,
         size_px: float = 0.0,
         bias_index: int | None = None,
+        lens: tuple[float, float] = (0.0, 0.0),
     ) -> float:
         """Squared Mahalanobis distance of a landmark sighting in its innovation covariance."""
-        h, jac = landmark_model(self.state, landmark, camera_xy, size_px, bias_index)
+        h, jac = landmark_model(self.state, landmark, camera_xy, size_px, bias_index, lens)
         y = np.asarray(z, dtype=float) - h
         return float(y @ np.linalg.solve(jac @ self.cov @ jac.T + r, y))
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -28,7 +28,7 @@ from .apriltags import AprilTagDetector, TagDetectorParams
 from .camera import CameraModel
 from .detection import Detector, Observation
 from .jsonconf import ConfigError, dataclass_from_dict, dataclass_to_dict, read_json_file
-from .kalman import STATE, FilterParams, PoseFilter
+from .kalman import LENS, STATE, FilterParams, PoseFilter
 from .matching import Match, Matcher, MatcherParams, rigid_fit
 from .memory import LandmarkMemory, MemoryParams
 from .odometry import OdometryNoise, WheelOdometry, body_motion
@@ -104,6 +104,9 @@ class Localizer:
         self.matcher = Matcher({lm.id: (lm.x, lm.y) for lm in mapped}, config.matcher)
         self._mapped = {lm.id: np.array([lm.x, lm.y]) for lm in mapped}
         self._camera_xy = np.array([config.camera.x, config.camera.y])
+        # the same camera with its k1 a step off, to see what the lens's error does where
+        self._lens_step = 1e-3
+        self._bent_camera = replace(config.camera, k1=config.camera.k1 + self._lens_step)
         self.memory = LandmarkMemory(config.memory, config.odometry)
         # each ball's own size bias is a state of the filter (see FilterParams): measured on
         # the balls; the tags' corners were not measured per tag, and they have none
@@ -222,6 +225,11 @@ class Localizer:
             points + step * offsets,
             points + step * per_px[:, None] * offsets,
         ]
+        lens = np.array([self._lens(o) for o in match.observations])
+        bent = 1.0 + step * lens[:, :1]
+        angle = step * lens[:, 1:]
+        turned_by_lens = bent * (offsets + angle * np.column_stack([-offsets[:, 1], offsets[:, 0]]))
+        stretched.append(self._camera_xy + turned_by_lens)
         indices = [self._bias_index.get(n) for n in match.identities]
         owners = [i for i, index in enumerate(indices) if index is not None and per_px[i] > 0]
         for i in owners:
@@ -235,7 +243,8 @@ class Localizer:
         change = poses[1:] - poses[0]
         change[:, 2] = (change[:, 2] + math.pi) % (2 * math.pi) - math.pi
         columns = change / step
-        own = {int(indices[i]): columns[5 + k] for k, i in enumerate(owners)}  # type: ignore[arg-type]
+        own = {LENS: columns[5]}
+        own.update({int(indices[i]): columns[6 + k] for k, i in enumerate(owners)})  # type: ignore[arg-type]
         return columns[:5].T, own
 
     def _view_changed(self, name: str, obs: Observation) -> bool:
@@ -276,6 +285,22 @@ class Localizer:
             cov = cov + var_range * np.outer(along, along) + var_across * np.outer(across, across)
         return cov
 
+    def _lens(self, obs: Observation) -> tuple[float, float]:
+        """How a sighting's range (relative) and bearing [rad] move per unit of the lens's k1
+        error, from its pixel: the detector undid the calibration's k1 there; had the lens's
+        been higher by the step, the true direction and size would be those the bent camera
+        gives for the same pixel, and the sighting is off from them by the difference."""
+        if obs.radius_px <= 0:
+            return (0.0, 0.0)
+        pixel = np.array([obs.pixel], dtype=float)
+        nominal, bent = self.config.camera, self._bent_camera
+        rays = np.vstack([nominal.pixel_to_ray(pixel), bent.pixel_to_ray(pixel)])
+        bearing = float(np.arctan2(rays[0, 1], rays[0, 0]) - np.arctan2(rays[1, 1], rays[1, 0]))
+        size = nominal.undistorted_radius_px(pixel[0], obs.radius_px)
+        true_size = bent.undistorted_radius_px(pixel[0], obs.radius_px)
+        # a range from a size goes as 1 / size: the sighting's range is true_size / size of it
+        return ((true_size / size - 1.0) / self._lens_step, bearing / self._lens_step)
+
     def _associate(self, obs: Observation) -> str | None:
         """The one candidate identity of a lone sighting that passes the gate, if just one does."""
         passing = [
@@ -289,7 +314,9 @@ class Localizer:
 
     def _as_landmark(
         self, obs: Observation, name: str
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, int | None]:
+    ) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, int | None, tuple[float, float]
+    ]:
         """A sighting of the mapped landmark `name` as the filter's landmark update and its
         gate both take it."""
         return (
@@ -299,6 +326,7 @@ class Localizer:
             self._camera_xy,
             obs.radius_px,
             self._bias_index.get(name),
+            self._lens(obs),
         )
 
     def validation(self) -> str:

@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from localization.detection import Observation
-from localization.kalman import landmark_model
+from localization.kalman import LENS, landmark_model
 from localization.localizer import Localizer, LocalizerConfig
 from localization.matching import Match
 
@@ -78,7 +79,7 @@ def test_a_fit_knows_how_each_balls_own_size_bias_moves_it(mini):
     truth[index] = 0.1  # [px]
     biased = _fit(localizer, truth, names)
     _, own = localizer._fit_jacobian(biased)
-    assert sorted(own) == sorted(localizer._bias_index[n] for n in names)
+    assert sorted(own) == sorted([LENS] + [localizer._bias_index[n] for n in names])
     moved = biased.pose - exact.pose
     assert np.linalg.norm(moved[:2]) > 0.001  # the ball's 0.5 % moved the fit by millimetres
     assert moved == pytest.approx(0.1 * own[index], abs=0.01 * np.linalg.norm(own[index]))
@@ -119,3 +120,31 @@ def test_a_far_landmark_is_fused_again_only_after_a_share_of_its_range(mini):
     assert not localizer._view_changed(name, far)  # 10 m away: 0.5 m before it looks new
     localizer.odometer = [0.6, 0.0]
     assert localizer._view_changed(name, far)
+
+
+def test_the_lens_sensitivity_of_a_sighting_is_what_a_lens_off_by_that_much_does(mini):
+    # a lens whose k1 is 0.01 higher than the calibration's draws a landmark at the image's
+    # side edge elsewhere than the localizer's camera expects: the sighting's bearing and
+    # size are off by 0.01 times the sensitivity the localizer takes from its pixel
+    localizer = Localizer.for_yard(mini, LocalizerConfig())
+    camera = localizer.config.camera
+    truer = replace(camera, k1=camera.k1 + 0.01)
+    point = np.array([[3.0, -1.5, camera.z]])  # 27 degrees right of ahead, at the camera's height
+    pixel, _ = truer.rover_to_pixel(point)
+    true_bearing = math.atan2(point[0, 1] - camera.y, point[0, 0] - camera.x)
+    ray = camera.pixel_to_ray(pixel)[0]
+    radius = 20.0
+    obs = Observation(
+        0.0, 0.0, ((1e-4, 0.0), (0.0, 1e-4)), (), pixel=tuple(pixel[0]), radius_px=radius
+    )
+    range_per_k1, bearing_per_k1 = localizer._lens(obs)
+    seen_bearing = math.atan2(ray[1], ray[0])
+    assert abs(seen_bearing - true_bearing) > 1e-3  # a visible error: a pixel or more
+    assert seen_bearing - true_bearing == pytest.approx(0.01 * bearing_per_k1, rel=0.1)
+    size_ratio = truer.undistorted_radius_px(pixel[0], radius) / camera.undistorted_radius_px(
+        pixel[0], radius
+    )
+    assert 0.01 * range_per_k1 == pytest.approx(size_ratio - 1.0, rel=0.1)
+    # a milder barrel than calibrated: the localizer undoes more than there is, so sizes at the
+    # edge read large and ranges short
+    assert range_per_k1 < 0

@@ -72,13 +72,18 @@ def test_analytic_landmark_jacobian_matches_the_numerical_one():
                 *rng.normal(0, 0.02, 4),
                 rng.normal(),
                 rng.normal(0, 0.02),
+                rng.normal(0, 0.01),  # the lens's k1 error
             ]
         )
         landmark = rng.uniform(-5, 5, 2)
+        lens = (float(rng.normal(0, 0.3)), float(rng.normal(0, 0.2)))  # as at the image's side
         for size_px in (0.0, rng.uniform(3, 40)):
-            _, jac = landmark_model(s, landmark, CAMERA_XY, size_px)
+            _, jac = landmark_model(s, landmark, CAMERA_XY, size_px, None, lens)
             numerical = _numerical(
-                lambda v, m=landmark, r=size_px: landmark_model(v, m, CAMERA_XY, r)[0], s
+                lambda v, m=landmark, r=size_px, g=lens: landmark_model(
+                    v, m, CAMERA_XY, r, None, g
+                )[0],
+                s,
             )
             assert np.allclose(jac, numerical, atol=1e-6)
 
@@ -139,7 +144,7 @@ def test_landmark_gate_uses_the_innovation_covariance():
 
 def test_joseph_update_keeps_the_covariance_symmetric_positive():
     rng = np.random.default_rng(2)
-    s, cov = np.zeros(STATE), np.diag([0.1, 0.1, 0.05, 3e-4, 1e-4, 1e-4, 1e-4, 0.25, 6e-4])
+    s, cov = np.zeros(STATE), np.diag([0.1, 0.1, 0.05, 3e-4, 1e-4, 1e-4, 1e-4, 0.25, 6e-4, 1e-4])
     for _ in range(50):
         landmark = rng.uniform(-4, 4, 2)
         _, jac = landmark_model(s, landmark, CAMERA_XY)
