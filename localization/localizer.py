@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -28,7 +28,7 @@ from .apriltags import AprilTagDetector, TagDetectorParams
 from .camera import CameraModel
 from .detection import Detector, Observation
 from .jsonconf import ConfigError, dataclass_from_dict, dataclass_to_dict, read_json_file
-from .kalman import STATE, FilterParams, PoseFilter
+from .kalman import LENS, STATE, FilterParams, PoseFilter
 from .matching import Match, Matcher, MatcherParams, rigid_fit
 from .memory import LandmarkMemory, MemoryParams
 from .odometry import OdometryNoise, WheelOdometry, body_motion
@@ -104,6 +104,9 @@ class Localizer:
         self.matcher = Matcher({lm.id: (lm.x, lm.y) for lm in mapped}, config.matcher)
         self._mapped = {lm.id: np.array([lm.x, lm.y]) for lm in mapped}
         self._camera_xy = np.array([config.camera.x, config.camera.y])
+        # the same camera with its k1 a step off, to see what the lens's error does where
+        self._lens_step = 1e-3
+        self._bent_camera = replace(config.camera, k1=config.camera.k1 + self._lens_step)
         self.memory = LandmarkMemory(config.memory, config.odometry)
         # each ball's own size bias is a state of the filter (see FilterParams): measured on
         # the balls; the tags' corners were not measured per tag, and they have none
@@ -164,22 +167,22 @@ class Localizer:
 
     def _correct(self, match: Match | None, fresh: list[Observation]) -> bool:
         """Fuse this frame's sightings (see the module docstring); True if any was."""
-        range_jac = None if match is None else self._fit_jacobian(match)
+        range_jac, own = (None, None) if match is None else self._fit_jacobian(match)
         if not self._primed():
             if match is None:
                 return False
             # a two-landmark fit may be a same-coloured twin pair: it never restarts the filter
             strong = len(match.identities) >= self.config.matcher.min_landmarks_unprimed
-            return self.filter.correct(match.pose, match.cov, strong, range_jac)
+            return self.filter.correct(match.pose, match.cov, strong, range_jac, own)
         identities: dict[int, str] = {}
         if match is not None:
-            nis = self.filter.pose_nis(match.pose, match.cov, range_jac)
+            nis = self.filter.pose_nis(match.pose, match.cov, range_jac, own)
             if nis <= self.config.filter.gate_chi2:
                 identities = {
                     id(o): n for o, n in zip(match.observations, match.identities, strict=True)
                 }
                 self.filter.rejected = []
-            elif self.filter.correct(match.pose, match.cov, True, range_jac):
+            elif self.filter.correct(match.pose, match.cov, True, range_jac, own):
                 return True  # a run of disagreeing fits: the rover was moved, start again
         fused = False
         for obs in fresh:
@@ -191,15 +194,21 @@ class Localizer:
                 fused = True
         return fused
 
-    def _fit_jacobian(self, match: Match, step: float = 1e-3) -> np.ndarray:
-        """(3, 5) how a map fit's pose moves with the calibration errors in the state.
+    def _fit_jacobian(
+        self, match: Match, step: float = 1e-3
+    ) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+        """How a map fit's pose moves with the calibration errors in the state.
 
-        Each sighting is moved as the filter's measurement model says those errors move it
-        (`kalman.landmark_model`): turned by the mount's yaw about the camera, shifted by its
-        offset, its range stretched by 1 + k + b / r about the camera; the fit is repeated for
-        each and the difference taken per unit. A camera turned by a degree turns the fitted
+        Returns (3, 5) for the shared errors (the mount's yaw, dx, dy, the range scale, the
+        size bias) and, per fitted landmark with a size bias of its own, its state index and
+        (3,) column. Each sighting is moved as the filter's measurement model says those
+        errors move it (`kalman.landmark_model`): turned by the mount's yaw about the camera,
+        shifted by its offset, its range stretched by 1 + k + b / r about the camera (and by
+        b_i / r for landmark i's own bias, that sighting alone); the fit is repeated for each
+        and the difference taken per unit. A camera turned by a degree turns the fitted
         heading by a degree, so a fit measures the heading and the mount's yaw together, not
-        the heading alone.
+        the heading alone; a fit of three far balls whose own edges put each one a few
+        percent long is as far off as those biases say, and the filter knows which.
         """
         points = np.array([o.position for o in match.observations])
         mapped = np.array([self._mapped[n] for n in match.identities])
@@ -208,22 +217,35 @@ class Localizer:
         per_px = np.where(sizes > 0, 1.0 / np.maximum(sizes, 1e-9), 0.0)
         offsets = points - self._camera_xy
         turned = offsets @ np.array([[1.0, -step], [step, 1.0]])  # R(-step) applied to rows
-        stretched = np.stack(
-            [
-                points,
-                self._camera_xy + turned,
-                points - [step, 0.0],
-                points - [0.0, step],
-                points + step * offsets,
-                points + step * per_px[:, None] * offsets,
-            ]
-        )
-        rot, shift = rigid_fit(stretched, np.broadcast_to(mapped, stretched.shape), weights)
+        stretched = [
+            points,
+            self._camera_xy + turned,
+            points - [step, 0.0],
+            points - [0.0, step],
+            points + step * offsets,
+            points + step * per_px[:, None] * offsets,
+        ]
+        lens = np.array([self._lens(o) for o in match.observations])
+        bent = 1.0 + step * lens[:, :1]
+        angle = step * lens[:, 1:]
+        turned_by_lens = bent * (offsets + angle * np.column_stack([-offsets[:, 1], offsets[:, 0]]))
+        stretched.append(self._camera_xy + turned_by_lens)
+        indices = [self._bias_index.get(n) for n in match.identities]
+        owners = [i for i, index in enumerate(indices) if index is not None and per_px[i] > 0]
+        for i in owners:
+            alone = points.copy()
+            alone[i] += step * per_px[i] * offsets[i]
+            stretched.append(alone)
+        moved = np.stack(stretched)
+        rot, shift = rigid_fit(moved, np.broadcast_to(mapped, moved.shape), weights)
         poses = np.column_stack([shift, np.arctan2(rot[:, 1, 0], rot[:, 0, 0])])
         # a fit of sightings moved by the errors e reports the pose x + J e
         change = poses[1:] - poses[0]
         change[:, 2] = (change[:, 2] + math.pi) % (2 * math.pi) - math.pi
-        return change.T / step
+        columns = change / step
+        own = {LENS: columns[5]}
+        own.update({int(indices[i]): columns[6 + k] for k, i in enumerate(owners)})  # type: ignore[arg-type]
+        return columns[:5].T, own
 
     def _view_changed(self, name: str, obs: Observation) -> bool:
         """Has the rover moved or turned enough since this landmark's last update?
@@ -263,6 +285,22 @@ class Localizer:
             cov = cov + var_range * np.outer(along, along) + var_across * np.outer(across, across)
         return cov
 
+    def _lens(self, obs: Observation) -> tuple[float, float]:
+        """How a sighting's range (relative) and bearing [rad] move per unit of the lens's k1
+        error, from its pixel: the detector undid the calibration's k1 there; had the lens's
+        been higher by the step, the true direction and size would be those the bent camera
+        gives for the same pixel, and the sighting is off from them by the difference."""
+        if obs.radius_px <= 0:
+            return (0.0, 0.0)
+        pixel = np.array([obs.pixel], dtype=float)
+        nominal, bent = self.config.camera, self._bent_camera
+        rays = np.vstack([nominal.pixel_to_ray(pixel), bent.pixel_to_ray(pixel)])
+        bearing = float(np.arctan2(rays[0, 1], rays[0, 0]) - np.arctan2(rays[1, 1], rays[1, 0]))
+        size = nominal.undistorted_radius_px(pixel[0], obs.radius_px)
+        true_size = bent.undistorted_radius_px(pixel[0], obs.radius_px)
+        # a range from a size goes as 1 / size: the sighting's range is true_size / size of it
+        return ((true_size / size - 1.0) / self._lens_step, bearing / self._lens_step)
+
     def _associate(self, obs: Observation) -> str | None:
         """The one candidate identity of a lone sighting that passes the gate, if just one does."""
         passing = [
@@ -276,7 +314,9 @@ class Localizer:
 
     def _as_landmark(
         self, obs: Observation, name: str
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, int | None]:
+    ) -> tuple[
+        np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, int | None, tuple[float, float]
+    ]:
         """A sighting of the mapped landmark `name` as the filter's landmark update and its
         gate both take it."""
         return (
@@ -286,6 +326,7 @@ class Localizer:
             self._camera_xy,
             obs.radius_px,
             self._bias_index.get(name),
+            self._lens(obs),
         )
 
     def validation(self) -> str:
