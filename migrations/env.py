@@ -8,7 +8,7 @@ from concurrent.futures import ThreadPoolExecutor
 from alembic import context
 from sqlalchemy.engine import Connection
 
-from server.core.database import make_engine
+from server.core.database import dispose_engine, make_engine
 from server.core.settings import Settings
 from server.models import Base
 
@@ -40,7 +40,7 @@ async def _run_online() -> None:
             await connection.run_sync(_run)
             await connection.commit()
     finally:
-        await engine.dispose()
+        await dispose_engine(engine)  # (and the SQLite writer: its WAL is then copied in)
 
 
 if context.is_offline_mode():

@@ -150,12 +150,21 @@ def make_engine(
         )
         kwargs["module"] = sqlite_driver_module.dbapi()
     engine = create_async_engine(url, **kwargs)
-    if writer is not None:  # the engine's writer connection goes with its pool
+    if writer is not None:  # closed with the engine's pool: `dispose_engine`
         sqlite_driver_module.register_writer(engine, writer)
-        event.listen(engine.sync_engine, "engine_disposed", lambda _engine: writer.close_now())
     if is_sqlite:
         _configure_sqlite(engine, sqlite_synchronous)
+    # (no listener of the engine's own events, such as `engine_disposed`: with one, every
+    # connection dispatches each of a statement's events, a third of a small read's cost)
     return engine
+
+
+async def dispose_engine(engine: AsyncEngine) -> None:
+    """Close `engine`'s pool, and the writer of the inline SQLite driver with it."""
+    await engine.dispose()
+    writer = sqlite_driver_module.writer_of(engine)
+    if writer is not None:
+        writer.close_now()
 
 
 AFTER_COMMIT = "marsyard.after_commit"
@@ -252,4 +261,4 @@ class Database:
             await sqlite_driver_module.finish(asyncio.ensure_future(session.close()))
 
     async def dispose(self) -> None:
-        await self.engine.dispose()
+        await dispose_engine(self.engine)

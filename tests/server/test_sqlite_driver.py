@@ -16,7 +16,7 @@ from sqlalchemy import event, text
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncEngine
 
-from server.core.database import make_engine
+from server.core.database import dispose_engine, make_engine
 from server.core.sqlite_driver import writer_of
 
 
@@ -32,7 +32,7 @@ async def engine(tmp_path: Path) -> AsyncIterator[AsyncEngine]:
     async with engine.begin() as conn:
         await conn.execute(text("CREATE TABLE notes (id INTEGER PRIMARY KEY, body TEXT UNIQUE)"))
     yield engine
-    await engine.dispose()
+    await dispose_engine(engine)
 
 
 async def test_what_is_written_is_read_back_and_what_is_rolled_back_is_not(
