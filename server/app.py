@@ -23,6 +23,7 @@ from server.core.guards import BodyLimitMiddleware, SecurityHeadersMiddleware
 from server.core.metrics import Metrics, MetricsMiddleware
 from server.core.redact import install_log_redaction
 from server.core.settings import Settings
+from server.deps import UnitOfWorkRoute
 from server.exposed import install_exposed
 from server.link.bus import bus_from_url
 from server.link.hub import Hub
@@ -120,6 +121,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.state.runtime = runtime
+    app.router.route_class = UnitOfWorkRoute  # (the routes of `app.get` and the like)
     metrics = runtime.metrics
     install_error_handlers(app)
     _install_validation_handler(app)
@@ -152,8 +154,9 @@ def _add_routes(app: FastAPI, routers: list[APIRouter]) -> None:
 
 
 def _with_error_responses(route: APIRoute) -> APIRoute:
-    """A copy of `route` whose OpenAPI entry lists `ERROR_RESPONSES` (the route's own win)."""
-    return APIRoute(
+    """A copy of `route` whose OpenAPI entry lists `ERROR_RESPONSES` (the route's own win),
+    whose request's unit of work ends with its handler (`UnitOfWorkRoute`)."""
+    return UnitOfWorkRoute(
         route.path,
         route.endpoint,
         response_model=route.response_model,

@@ -9,11 +9,13 @@ FastAPI runs a plain `def` dependency in a worker thread, a handoff dearer than 
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
+from collections.abc import Callable, Coroutine
+from contextlib import AbstractAsyncContextManager
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import Depends, Request
+from fastapi import Depends, Request, Response
+from fastapi.routing import APIRoute
 from sqlalchemy.ext.asyncio import AsyncSession
 from starlette.requests import HTTPConnection
 
@@ -28,11 +30,52 @@ SESSION_COOKIE = "marsyard_session"
 CSRF_HEADER = "X-CSRF-Token"
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 _PRINCIPAL_KEY = "marsyard.principal"  # the request's scope: (session, its Principal)
+_UNIT_KEY = "marsyard.unit"  # the request's scope: (its unit of work, the session), once open
+
+_Unit = tuple[AbstractAsyncContextManager[AsyncSession], AsyncSession]
 
 
-async def get_db_session(request: Request) -> AsyncIterator[AsyncSession]:
-    async with runtime_of(request).db.transaction() as session:
-        yield session
+class UnitOfWorkRoute(APIRoute):
+    """A route whose request's unit of work (`SessionDep`, opened by the first dependency
+    that asks for it) ends as the route's handler returns, before the response is sent: a
+    2xx means it is stored; any error rolls it back (`Database.transaction`). The route's
+    dependencies, validation and handler all run as on any route.
+
+    (What a `yield` dependency of scope "function" does, without FastAPI's wrapping of one:
+    two context managers, an exit stack's entry and a cancel scope a request, dearer than
+    the unit of work itself on a small read.)"""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+
+        async def handle(request: Request) -> Response:
+            scope = request.scope
+            scope[_UNIT_KEY] = None
+            try:
+                response = await handler(request)
+            except BaseException as exc:
+                unit: _Unit | None = scope.pop(_UNIT_KEY, None)
+                if unit is not None:  # rolls back (or commits, `keeps_changes`), re-raises
+                    await unit[0].__aexit__(type(exc), exc, exc.__traceback__)
+                raise
+            unit = scope.pop(_UNIT_KEY, None)
+            if unit is not None:
+                await unit[0].__aexit__(None, None, None)
+            return response
+
+        return handle
+
+
+async def get_db_session(request: Request) -> AsyncSession:
+    """The request's unit of work, opened here; its route (`UnitOfWorkRoute`) ends it."""
+    scope = request.scope
+    if _UNIT_KEY not in scope:  # (a route of another class would never end it)
+        raise RuntimeError(f"{scope.get('path')}: SessionDep needs a UnitOfWorkRoute")
+    unit: _Unit | None = scope[_UNIT_KEY]
+    if unit is None:
+        transaction = runtime_of(request).db.transaction()
+        unit = scope[_UNIT_KEY] = (transaction, await transaction.__aenter__())
+    return unit[1]
 
 
 async def get_settings(request: Request) -> Settings:
@@ -47,8 +90,8 @@ async def get_runtime(request: Request) -> Runtime:
     return runtime_of(request)
 
 
-# scope="function": commit before the response is sent, so a 2xx means it is stored
-SessionDep = Annotated[AsyncSession, Depends(get_db_session, scope="function")]
+# committed before the response is sent, so a 2xx means it is stored (`UnitOfWorkRoute`)
+SessionDep = Annotated[AsyncSession, Depends(get_db_session)]
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 HasherDep = Annotated[PasswordHasher, Depends(get_hasher)]
 RuntimeDep = Annotated[Runtime, Depends(get_runtime)]
@@ -102,31 +145,32 @@ async def _read_principal(request: Request, session: AsyncSession) -> Principal:
     return Principal(user, browser_session)
 
 
-# each of these depends on the session itself, not on one another: a level of dependencies
-# less for FastAPI to solve on every request
-async def get_principal(request: Request, session: SessionDep) -> Principal:
-    return await resolve_principal(request, session)
+# each of these takes the request's session from the request itself (`get_db_session`: the
+# one unit of work), not as a dependency of its own: a node less for FastAPI to solve on
+# every request
+async def get_principal(request: Request) -> Principal:
+    return await resolve_principal(request, await get_db_session(request))
 
 
 CurrentPrincipal = Annotated[Principal, Depends(get_principal)]
 
 
-async def get_current_user(request: Request, session: SessionDep) -> User:
-    return (await resolve_principal(request, session)).user
+async def get_current_user(request: Request) -> User:
+    return (await resolve_principal(request, await get_db_session(request))).user
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]
 
 
-async def get_current_teacher(request: Request, session: SessionDep) -> User:
-    user = (await resolve_principal(request, session)).user
+async def get_current_teacher(request: Request) -> User:
+    user = (await resolve_principal(request, await get_db_session(request))).user
     if user.role not in (Role.teacher, Role.admin):
         raise Forbidden("Teachers and admins only")
     return user
 
 
-async def get_current_admin(request: Request, session: SessionDep) -> User:
-    user = (await resolve_principal(request, session)).user
+async def get_current_admin(request: Request) -> User:
+    user = (await resolve_principal(request, await get_db_session(request))).user
     if user.role is not Role.admin:
         raise Forbidden("Admins only")
     return user
