@@ -5,6 +5,7 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import Any
 
 from fastapi import Response
 from prometheus_client import (
@@ -68,6 +69,21 @@ class MetricsMiddleware:
     def __init__(self, app: ASGIApp, metrics: Metrics) -> None:
         self.app = app
         self.metrics = metrics
+        # each (method, route, status)'s children of the counters, as `labels` returns them:
+        # the same objects, without its lock and label checks on every request
+        self._children: dict[tuple[str, str, int], tuple[Any, Any, Any]] = {}
+
+    def _children_of(self, method: str, route: str, status: int) -> tuple[Any, Any, Any]:
+        key = (method, route, status)
+        children = self._children.get(key)
+        if children is None:
+            metrics = self.metrics
+            children = self._children[key] = (
+                metrics.requests.labels(method, route, str(status)),
+                metrics.latency.labels(method, route),
+                metrics.failures.labels(route) if status >= 500 else None,
+            )
+        return children
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -86,8 +102,8 @@ class MetricsMiddleware:
             await self.app(scope, receive, send_wrapper)
         finally:
             route = getattr(scope.get("route"), "path", None) or "unmatched"
-            method = scope["method"]
-            self.metrics.requests.labels(method, route, str(status_code)).inc()
-            self.metrics.latency.labels(method, route).observe(time.perf_counter() - start)
-            if status_code >= 500:
-                self.metrics.failures.labels(route).inc()
+            requests, latency, failures = self._children_of(scope["method"], route, status_code)
+            requests.inc()
+            latency.observe(time.perf_counter() - start)
+            if failures is not None:
+                failures.inc()
