@@ -69,6 +69,25 @@ class UTCDateTime(TypeDecorator[dt.datetime]):
             return value.replace(tzinfo=dt.UTC)
         return value.astimezone(dt.UTC)
 
+    def result_processor(
+        self, dialect: Dialect, coltype: Any
+    ) -> Callable[[Any], dt.datetime | None]:
+        """`process_result_value` after the dialect's own parsing, as one function (the
+        decorator's would be two calls more a value, on every datetime of every row)."""
+        parse = self.impl_instance.result_processor(dialect, coltype)
+        utc = dt.UTC
+
+        def process(value: Any) -> dt.datetime | None:
+            if parse is not None:
+                value = parse(value)
+            if value is None:
+                return None
+            if value.tzinfo is None:
+                return value.replace(tzinfo=utc)
+            return value.astimezone(utc)
+
+        return process
+
 
 def utcnow() -> dt.datetime:
     return dt.datetime.now(dt.UTC)
