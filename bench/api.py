@@ -498,11 +498,15 @@ async def _asgi_costs(data_dir: Path, token: str, paths: dict[str, str], request
         seen.append(args[2])  # (conn, cursor, statement, parameters, context, executemany)
 
     async with app.router.lifespan_context(app):
-        event.listen(runtime_of(app).db.engine.sync_engine, "before_cursor_execute", note)
+        sync_engine = runtime_of(app).db.engine.sync_engine
         for name, path in {"healthz": HEALTHZ, **paths}.items():
             statuses.clear()
             seen.clear()
+            # statements counted on one request, apart: a listener attached while timing would
+            # switch on SQLAlchemy's event dispatch for every statement and be timed with them
+            event.listen(sync_engine, "before_cursor_execute", note)
             await app(_asgi_scope(path, token), receive, send)
+            event.remove(sync_engine, "before_cursor_execute", note)
             statements[name] = len(seen)
             rounds = []
             for _ in range(4):  # the first round warms up
@@ -513,7 +517,6 @@ async def _asgi_costs(data_dir: Path, token: str, paths: dict[str, str], request
             if set(statuses) != {200}:
                 raise SystemExit(f"bench/api.py: {path} answered {sorted(set(statuses))}")
             costs[name] = round(sorted(rounds[1:])[1], 1)
-        event.remove(runtime_of(app).db.engine.sync_engine, "before_cursor_execute", note)
     return {"cpu_us": costs, "statements": statements}
 
 
@@ -556,7 +559,6 @@ async def _asgi_write_costs(data_dir: Path, writers: list[tuple[int, str]], cycl
         engine = runtime_of(app).db.engine
         writer = writer_of(engine)
 
-        @event.listens_for(engine.sync_engine, "before_cursor_execute")
         def _count(*_args: Any) -> None:
             statements[0] += 1
 
@@ -590,8 +592,17 @@ async def _asgi_write_costs(data_dir: Path, writers: list[tuple[int, str]], cycl
             await cycle(*writers[i % len(writers)])
         cpu = time.process_time() - start
         commits = (writer.commits if writer is not None else 0) - commits0
+        ops_alone, cpu_by_kind = len(answers), dict(by_kind)
+        # statements counted on cycles of their own, after the timed ones (a listener attached
+        # while timing would switch on SQLAlchemy's event dispatch and be timed with them)
+        counted = min(cycles, 10)
+        event.listen(engine.sync_engine, "before_cursor_execute", _count)
+        for i in range(counted):
+            await cycle(*writers[(cycles + i) % len(writers)])
+        event.remove(engine.sync_engine, "before_cursor_execute", _count)
+        statements_per_write = statements[0] / (len(answers) - ops_alone)
         # then all connections at once, as the load does: how many writes share a commit
-        ops_alone, statements_alone, cpu_by_kind = len(answers), statements[0], dict(by_kind)
+        ops_alone = len(answers)
         commits0 = writer.commits if writer is not None else 0
 
         async def connection(mission_id: int, token: str) -> None:
@@ -604,10 +615,10 @@ async def _asgi_write_costs(data_dir: Path, writers: list[tuple[int, str]], cycl
     bad = sorted({status for status, _ in answers} - {200, 201, 202})
     if bad:
         raise SystemExit(f"bench/api.py: the write mix answered {bad}")
-    ops = ops_alone
+    ops = cycles * (SCRIPTS_PER_RUN + 2)
     return {
         "cpu_us_per_write": round(cpu / ops * 1e6, 1),
-        "statements_per_write": round(statements_alone / ops, 2),
+        "statements_per_write": round(statements_per_write, 2),
         "commits_per_write": round(commits / ops, 2),
         "writes_at_once": len(writers),
         "commits_per_write_at_once": round(commits_at_once / ops_at_once, 3),
