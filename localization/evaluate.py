@@ -24,6 +24,7 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,7 +36,7 @@ from .camera import CameraModel
 from .geometry import world_to_rover
 from .jsonconf import ConfigError
 from .localizer import Localizer, LocalizerConfig, load_config
-from .odometry import body_motion, integrate_pose
+from .odometry import WheelOdometry, body_motion, integrate_pose
 from .sim.body import BodyParams, DiffDriveBody
 from .sim.drive import FollowerParams, PathFollower, path_start_pose
 from .sim.render import CameraRenderer, RenderParams
@@ -59,6 +60,88 @@ class Trace:
     frame_seconds: list[float] = field(default_factory=list)
 
 
+@dataclass
+class Frame:
+    """One camera frame of a drive: the encoder readings since the last, the truth, the image."""
+
+    time: float  # [s] since the start
+    readings: list[WheelOdometry]
+    truth: np.ndarray  # (3,) the true pose when the frame was taken
+    image: np.ndarray
+
+
+# Each random process of a drive has its own generator, seeded from the run's seed, so that
+# one consuming more numbers cannot shift another: the ground's slip (drawn per slip interval
+# of the body's clock, whatever the encoder rate, see sim.body) and the camera (its true lens
+# and mount, its light, its per-frame gain and pixel noise: drawn per frame). The encoders draw
+# nothing: their only error is the tick, whose remainder they carry, so their count at any rate
+# is the wheels' turning to within half a tick. The path follower steers by the true pose and
+# the detectors are deterministic, so the same seed is the same drive, the same frames and the
+# same detections at 10 Hz and at 50 Hz.
+GROUND_SEED_OFFSET = 0
+CAMERA_SEED_OFFSET = 1000
+
+
+class Drive:
+    """A set path driven in the simulator, frame by frame, without any localizer.
+
+    `frames()` yields a Frame per camera frame (every FRAME_DT of the body's clock) with the
+    `odom_hz` encoder readings of the interval before it.
+    """
+
+    def __init__(
+        self,
+        yard: Yard,
+        path: str,
+        seed: int,
+        config: LocalizerConfig,
+        laps: int = 1,
+        speed: float | None = None,
+        render: str = "realistic",
+        odom_hz: int = 10,
+    ) -> None:
+        if path not in yard.paths:
+            raise ValueError(
+                f"yard {yard.name} has no path {path!r}; it has {', '.join(yard.paths)}"
+            )
+        if render not in RENDER_MODES:
+            raise ValueError(f"render must be one of {', '.join(RENDER_MODES)}, not {render!r}")
+        if odom_hz < 10 or odom_hz % 10:
+            raise ValueError(f"--odom-hz must be a multiple of the camera's 10 Hz, not {odom_hz}")
+        self.per_frame = odom_hz // 10
+        points = yard.paths[path]
+        self.body = DiffDriveBody(
+            yard,
+            BodyParams(geometry=config.filter.geometry),
+            path_start_pose(points),
+            seed + GROUND_SEED_OFFSET,
+        )
+        self.renderer = CameraRenderer(
+            yard,
+            config.camera,
+            RenderParams(realistic=render == "realistic"),
+            seed + CAMERA_SEED_OFFSET,
+        )
+        follower_params = FollowerParams(speed=speed or (0.4 if max(yard.size) < 10 else 0.6))
+        self.follower = PathFollower(points, laps, config.filter.geometry, follower_params)
+        self.max_frames = int(4000 * laps * max(yard.size) / 8.0)
+        self.collisions = 0
+
+    def frames(self) -> Iterator[Frame]:
+        dt = FRAME_DT / self.per_frame
+        for index in range(self.max_frames):
+            command = self.follower.command(self.body.pose)
+            if command is None:
+                return
+            readings = []
+            for _ in range(self.per_frame):
+                step = self.body.step(command[0], command[1], dt)
+                self.collisions += step.collided
+                readings.append(step.odometry)
+            image = self.renderer.render(self.body.pose)
+            yield Frame((index + 1) * FRAME_DT, readings, self.body.pose.copy(), image)
+
+
 def _rmse(errors: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(errors)))) if len(errors) else float("nan")
 
@@ -75,14 +158,6 @@ def run(
     odom_hz: int = 10,
 ) -> tuple[dict[str, Any], Trace]:
     """Drive `path` of `yard` `laps` times; the scores (JSON-ready) and the trace."""
-    if path not in yard.paths:
-        raise ValueError(f"yard {yard.name} has no path {path!r}; it has {', '.join(yard.paths)}")
-    if render not in RENDER_MODES:
-        raise ValueError(f"render must be one of {', '.join(RENDER_MODES)}, not {render!r}")
-    if odom_hz < 10 or odom_hz % 10:
-        raise ValueError(f"--odom-hz must be a multiple of the camera's 10 Hz, not {odom_hz}")
-    per_frame = odom_hz // 10
-    dt = FRAME_DT / per_frame
     base = config or LocalizerConfig()
     config = LocalizerConfig(
         camera=base.camera,
@@ -94,14 +169,7 @@ def run(
         matcher=base.matcher,
         filter=base.filter,
     )
-    points = yard.paths[path]
-    body_params = BodyParams(geometry=config.filter.geometry)
-    body = DiffDriveBody(yard, body_params, path_start_pose(points), seed)
-    renderer = CameraRenderer(
-        yard, config.camera, RenderParams(realistic=render == "realistic"), seed + 1000
-    )
-    follower_params = FollowerParams(speed=speed or (0.4 if max(yard.size) < 10 else 0.6))
-    follower = PathFollower(points, laps, config.filter.geometry, follower_params)
+    drive = Drive(yard, path, seed, config, laps, speed, render, odom_hz)
     localizer = Localizer.for_yard(yard, config)
     mapped = {
         lm.id: (lm.x, lm.y)
@@ -110,43 +178,35 @@ def run(
     }
     names = sorted(mapped)
     mapped_xy = np.array([mapped[n] for n in names])
-    dead_reckoning = body.pose.copy()
+    dead_reckoning = drive.body.pose.copy()
     trace = Trace()
     confusion: dict[str, dict[str, int]] = {}
-    accepted = rejected = collisions = 0
-    max_frames = int(4000 * laps * max(yard.size) / 8.0)
-    for step_index in range(max_frames):
-        command = follower.command(body.pose)
-        if command is None:
-            break
-        for _ in range(per_frame):
-            step = body.step(command[0], command[1], dt)
-            collisions += step.collided
-            distance, turn = body_motion(
-                step.odometry.left, step.odometry.right, body_params.geometry
-            )
+    accepted = rejected = 0
+    for frame in drive.frames():
+        for reading in frame.readings:
+            distance, turn = body_motion(reading.left, reading.right, drive.body.params.geometry)
             dead_reckoning = integrate_pose(dead_reckoning, distance, turn)
-            localizer.on_odometry(step.odometry)
-        image = renderer.render(body.pose)
-        estimate = localizer.on_image(image)
+            localizer.on_odometry(reading)
+        estimate = localizer.on_image(frame.image)
         trace.frame_seconds.append(sum(v for k, v in estimate.timings.items() if "." not in k))
         if estimate.match is not None:
             accepted += estimate.accepted
             rejected += not estimate.accepted
             if estimate.accepted:
-                true_rover = world_to_rover(body.pose, mapped_xy)
+                true_rover = world_to_rover(frame.truth, mapped_xy)
                 for obs, name in zip(
                     estimate.match.observations, estimate.match.identities, strict=True
                 ):
                     truth = names[int(np.argmin(np.linalg.norm(true_rover - obs.position, axis=1)))]
                     row = confusion.setdefault(truth, {})
                     row[name] = row.get(name, 0) + 1
-        trace.time.append((step_index + 1) * FRAME_DT)
-        trace.truth.append(body.pose.copy())
+        trace.time.append(frame.time)
+        trace.truth.append(frame.truth)
         trace.estimate.append(estimate.pose)
         trace.cov.append(estimate.cov)
         trace.odometry.append(dead_reckoning.copy())
         trace.status.append(estimate.status)
+    collisions = drive.collisions
     scores = _scores(
         yard, path, seed, detector, laps, trace, confusion, accepted, rejected, collisions
     )
@@ -299,7 +359,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-__all__ = ["CameraModel", "Trace", "format_report", "main", "run"]
+__all__ = ["CameraModel", "Drive", "Frame", "Trace", "format_report", "main", "run"]
 
 if __name__ == "__main__":
     raise SystemExit(main())

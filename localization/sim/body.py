@@ -2,10 +2,19 @@
 
 The wheels turn at the commanded speeds (clipped to the limit); the body moves as if its wheel
 radii were slightly off the nominal ones (a fixed scale per wheel) and the ground slipped a
-little (noise per step). The encoders count the wheel's turning, quantized to ticks, so the
-odometry is what a real encoder would say: right about the wheels, wrong about the ground. A
-step that would overlap a wall or an obstacle leaves the body where it was (the wheels spin)
-and reports a collision.
+little. The encoders count the wheel's turning, quantized to ticks, so the odometry is what a
+real encoder would say: right about the wheels, wrong about the ground. A step that would
+overlap a wall or an obstacle leaves the body where it was (the wheels spin) and reports a
+collision.
+
+The slip is the ground's, so it must not depend on how often the encoders are read: it is a
+random factor per wheel held for `slip_interval` seconds of the body's own clock (one draw
+from the body's seed per interval, whatever the steps), and the pose within an interval is
+the interval's start moved by the ground motion so far. Five 0.02 s steps then end where one
+0.1 s step does, on the same draws (as long as nothing is hit: a step is checked for
+collisions at its end), and the encoders' count is the same too (ticks carry their remainder),
+so a drive read at 10 Hz and at 50 Hz is one drive. With 0.1 s steps every step is one
+interval, as before this rule (seeded drives at 10 Hz are unchanged).
 """
 
 from __future__ import annotations
@@ -21,6 +30,8 @@ from ..jsonconf import dataclass_from_dict, dataclass_to_dict
 from ..odometry import WheelGeometry, WheelOdometry, body_motion, integrate_pose
 from ..yard import Yard
 
+_TIME_EPS = 1e-9  # [s] steps that sum to an interval within rounding end it
+
 
 @dataclass(frozen=True)
 class BodyParams:
@@ -31,8 +42,13 @@ class BodyParams:
     max_wheel_speed: float = 15.0
     left_radius_scale: float = 1.002
     right_radius_scale: float = 0.998
-    slip_std: float = 0.03  # per 0.1 s step, scaled by sqrt(0.1 / dt) for other steps
+    slip_std: float = 0.03  # of each wheel's slip factor, held for slip_interval
+    slip_interval: float = 0.1  # [s] of the body's clock, whatever the encoder rate
     ticks_per_turn: int = 1440
+
+    def __post_init__(self) -> None:
+        if self.slip_interval <= 0:
+            raise ValueError("slip_interval must be positive")
 
 
 @dataclass(frozen=True)
@@ -78,6 +94,12 @@ class DiffDriveBody:
         self.rng = np.random.default_rng(seed)
         self._edges = _segments(yard)
         self._encoder = np.zeros(2)  # untransmitted fractions of a tick, left and right [rad]
+        # the current slip interval: its factors, the time left in it [s], the pose it began
+        # at and the ground motion (distance, turn) since
+        self._slip = np.ones(2)
+        self._slip_left = 0.0
+        self._interval_start = self.pose.copy()
+        self._interval_motion = np.zeros(2)
 
     @classmethod
     def at_start(cls, yard: Yard, params: BodyParams, seed: int) -> DiffDriveBody:
@@ -101,23 +123,43 @@ class DiffDriveBody:
 
     def step(self, left: float, right: float, dt: float) -> StepResult:
         """Turn the wheels at (left, right) [rad/s] for dt [s]; move the body unless blocked."""
+        limit = self.params.max_wheel_speed
+        speeds = np.clip(np.array([left, right], dtype=float), -limit, limit)
+        collided = False
+        remaining = max(dt, 0.0)
+        while remaining > _TIME_EPS:
+            if self._slip_left <= _TIME_EPS:
+                self._new_interval()
+            # a step ends an interval if it ends within rounding of it
+            piece = self._slip_left if remaining >= self._slip_left - _TIME_EPS else remaining
+            collided |= self._move(speeds * piece)
+            remaining -= piece
+            self._slip_left -= piece
+        return StepResult(self._read_encoders(speeds * max(dt, 0.0), dt), collided)
+
+    def _new_interval(self) -> None:
         p = self.params
-        limit = p.max_wheel_speed
-        turned = np.clip(np.array([left, right], dtype=float), -limit, limit) * dt
-        # slip is the ground's, not the encoder's: its random walk per metre must not depend
-        # on how often the encoders report, so a shorter step slips more per unit turned
-        scale = math.sqrt(0.1 / dt) if dt > 0 else 0.0
-        slip = 1.0 + p.slip_std * scale * self.rng.standard_normal(2)
-        ground = turned * np.array([p.left_radius_scale, p.right_radius_scale]) * slip
-        distance, turn = body_motion(float(ground[0]), float(ground[1]), p.geometry)
-        moved = integrate_pose(self.pose, distance, turn)
+        self._slip = 1.0 + p.slip_std * self.rng.standard_normal(2)
+        self._slip_left = p.slip_interval
+        self._interval_start = self.pose.copy()
+        self._interval_motion = np.zeros(2)
+
+    def _move(self, turned: np.ndarray) -> bool:
+        """The wheels turn by `turned` (2,) [rad] within the interval; True if blocked."""
+        p = self.params
+        ground = turned * np.array([p.left_radius_scale, p.right_radius_scale]) * self._slip
+        motion = self._interval_motion + body_motion(float(ground[0]), float(ground[1]), p.geometry)
+        moved = integrate_pose(self._interval_start, float(motion[0]), float(motion[1]))
         collided = self.collides(moved[:2])
         if collided:
             # wheels spin on the spot; allow turning in place if that is free
             self.pose[2] = moved[2] if not self.collides(self.pose[:2]) else self.pose[2]
+            self._interval_start = self.pose.copy()
+            self._interval_motion = np.zeros(2)
         else:
             self.pose = moved
-        return StepResult(self._read_encoders(turned, dt), collided)
+            self._interval_motion = motion
+        return collided
 
     def _read_encoders(self, turned: np.ndarray, dt: float) -> WheelOdometry:
         """Quantize the wheel rotation to encoder ticks, carrying the remainder."""
@@ -129,6 +171,8 @@ class DiffDriveBody:
 
     def teleport(self, pose: np.ndarray) -> None:
         self.pose = np.asarray(pose, dtype=float).copy()
+        self._interval_start = self.pose.copy()
+        self._interval_motion = np.zeros(2)
 
     def to_dict(self) -> dict[str, Any]:
         """The whole state as JSON-ready values (the yard is referenced by name)."""
@@ -137,6 +181,10 @@ class DiffDriveBody:
             "pose": [float(v) for v in self.pose],
             "encoder": [float(v) for v in self._encoder],
             "rng": self.rng.bit_generator.state,
+            "slip": [float(v) for v in self._slip],
+            "slip_left": self._slip_left,
+            "interval_start": [float(v) for v in self._interval_start],
+            "interval_motion": [float(v) for v in self._interval_motion],
         }
 
     @classmethod
@@ -149,4 +197,9 @@ class DiffDriveBody:
         )
         body._encoder = np.array(data["encoder"], dtype=float)
         body.rng.bit_generator.state = data["rng"]
+        # a state saved before slip intervals starts a new interval at its next step
+        body._slip = np.array(data.get("slip", [1.0, 1.0]), dtype=float)
+        body._slip_left = float(data.get("slip_left", 0.0))
+        body._interval_start = np.array(data.get("interval_start", data["pose"]), dtype=float)
+        body._interval_motion = np.array(data.get("interval_motion", [0.0, 0.0]), dtype=float)
         return body

@@ -45,6 +45,41 @@ def test_encoders_report_the_wheels_and_odometry_drifts_from_the_truth(mini):
     assert body.pose[0] - 1.0 != pytest.approx(travelled, abs=1e-4)  # the ground slipped
 
 
+def test_the_encoder_rate_does_not_change_the_drive(mini):
+    """Same seed, same commands: 10, 30 and 50 Hz readings describe one and the same drive."""
+    commands = [(8.0, 8.0)] * 10 + [(4.0, 9.0)] * 10 + [(-3.0, 3.0)] * 5
+    bodies = {
+        hz: DiffDriveBody(mini, BodyParams(), np.array([1.0, 1.0, 0.0]), seed=4)
+        for hz in (10, 30, 50)
+    }
+    counted = {hz: np.zeros(2) for hz in bodies}
+    for left, right in commands:  # a command per 0.1 s, as the camera's frames
+        for hz, body in bodies.items():
+            for _ in range(hz // 10):
+                reading = body.step(left, right, 1.0 / hz).odometry
+                counted[hz] += [reading.left, reading.right]
+        for hz in (30, 50):
+            assert bodies[hz].pose == pytest.approx(bodies[10].pose, abs=1e-9)
+            # the ticks counted so far differ by at most the one in flight
+            tick = 2.0 * math.pi / BodyParams().ticks_per_turn
+            assert np.abs(counted[hz] - counted[10]).max() <= tick + 1e-9
+    assert bodies[10].pose[0] != pytest.approx(1.0 + 10 * 8.0 * 0.05 * 0.1, abs=1e-4)  # slipped
+
+
+def test_the_slip_holds_for_its_interval_whatever_the_step(mini):
+    # a 0.1 s interval read as 0.07 + 0.03 s: the second step continues the first's slip, the
+    # third (a new interval) draws anew, exactly as one 0.1 s step and another would
+    split = DiffDriveBody(mini, BodyParams(), np.array([1.0, 1.0, 0.0]), seed=9)
+    whole = DiffDriveBody(mini, BodyParams(), np.array([1.0, 1.0, 0.0]), seed=9)
+    for dt in (0.07, 0.03, 0.1):
+        split.step(8.0, 7.0, dt)
+    for _ in range(2):
+        whole.step(8.0, 7.0, 0.1)
+    assert split.pose == pytest.approx(whole.pose, abs=1e-12)
+    with pytest.raises(ValueError, match="slip_interval"):
+        BodyParams(slip_interval=0.0)
+
+
 def test_a_wall_stops_the_body_and_is_reported(mini):
     body = DiffDriveBody(mini, EXACT, np.array([5.5, 1.0, 0.0]), seed=2)
     hits = [body.step(10.0, 10.0, 0.1).collided for _ in range(30)]
