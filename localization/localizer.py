@@ -2,8 +2,10 @@
 
 Feed it odometry readings as they come (`on_odometry(WheelOdometry)`: wheel angle increments
 over dt, from real encoders or the simulator) and camera frames (`on_image(bgr)`: any BGR uint8
-image from the configured camera). Each frame runs detection, memory update, map matching and
-the Kalman correction and returns an Estimate; `validation()` says "localized" or "scan".
+image from the configured camera); readings are propagated in steps of ODOMETRY_STEP_S (and
+up to each frame), so the encoders' rate does not change the filter. Each frame runs
+detection, memory update, map matching and the Kalman correction and returns an Estimate;
+`validation()` says "localized" or "scan".
 
 Each sighting is fused once, in the frame it was seen. The remembered (odometry-propagated)
 sightings only help to tell which landmark a new one is: while the filter is lost, a map fit of
@@ -36,6 +38,12 @@ from .spheres import SphereDetector, SphereDetectorParams
 from .yard import Landmark, SphereLandmark, TagLandmark, Yard, yard_from_dict
 
 DETECTORS = ("spheres", "apriltag")
+# odometry is propagated in steps of at least this long (the camera's frame interval): the
+# encoders' information is their count, and a 50 Hz reading of a few ticks would add nothing
+# but its rounding, which counts as driving and turning (process noise, the odometer) and as
+# a turn rate that blurs the picture; summed, the same drive is the same filter at any rate
+ODOMETRY_STEP_S = 0.1
+_TIE = 1e-9  # [m] or [deg]: sums of the same ticks that differ by their rounding are equal
 
 
 @dataclass(frozen=True)
@@ -110,7 +118,8 @@ class Localizer:
         own = mapped if config.detector == "spheres" else ()
         self._bias_index = {lm.id: STATE + i for i, lm in enumerate(own)}
         self.filter = PoseFilter(config.filter, config.odometry, len(own))
-        self.turn_rate = 0.0  # of the latest odometry reading [rad/s]
+        self.turn_rate = 0.0  # of the latest odometry step [rad/s]
+        self.pending = [0.0, 0.0, 0.0]  # readings not yet propagated: dt [s], left, right [rad]
         self.odometer = [0.0, 0.0]  # distance driven [m] and angle turned [rad], both unsigned
         self.last_fused: dict[str, list[float]] = {}  # landmark -> odometer at its last update
 
@@ -119,16 +128,30 @@ class Localizer:
         return cls(yard.landmarks, config, yard.to_dict())
 
     def on_odometry(self, reading: WheelOdometry) -> None:
-        """Propagate the filter and the landmark memory by one odometry reading."""
-        distance, turn = body_motion(reading.left, reading.right, self.config.filter.geometry)
+        """Take one odometry reading; propagate once ODOMETRY_STEP_S of them have come."""
+        self.pending = [
+            self.pending[0] + reading.dt,
+            self.pending[1] + reading.left,
+            self.pending[2] + reading.right,
+        ]
+        if self.pending[0] >= ODOMETRY_STEP_S - 1e-9:
+            self._propagate()
+
+    def _propagate(self) -> None:
+        """Move the filter and the landmark memory by the pending readings, as one."""
+        dt, left, right = self.pending
+        self.pending = [0.0, 0.0, 0.0]
+        distance, turn = body_motion(left, right, self.config.filter.geometry)
         # the memory moves with the turn the filter believes, its wheels' drift included
-        self.memory.propagate(distance, self.filter.true_turn(distance, turn), reading.dt)
+        self.memory.propagate(distance, self.filter.true_turn(distance, turn), dt)
         self.filter.predict(distance, turn)
         self.odometer = [self.odometer[0] + abs(distance), self.odometer[1] + abs(turn)]
-        self.turn_rate = abs(turn) / reading.dt if reading.dt > 0 else 0.0
+        self.turn_rate = abs(turn) / dt if dt > 0 else 0.0
 
     def on_image(self, image: np.ndarray) -> Estimate:
         """Detect, remember, match and correct with one BGR frame (H, W, 3) uint8."""
+        if self.pending[0] > 0:
+            self._propagate()  # a frame between steps: the motion up to it
         t0 = time.perf_counter()
         hint = self.filter.x if self.filter.validation() == "localized" else None
         observations = self.detector.detect(image, hint)
@@ -237,9 +260,12 @@ class Localizer:
             return True
         p = self.config.filter
         distance = float(np.linalg.norm(obs.position - self._camera_xy))
+        # the encoders' ticks make the angle turned a multiple of a small one, and 2.5 degrees
+        # is one: a turn of exactly the threshold must not be decided by the rounding of sums
         return (
-            self.odometer[0] - last[0] >= max(p.refuse_distance, p.refuse_range_fraction * distance)
-            or math.degrees(self.odometer[1] - last[1]) >= p.refuse_turn_deg
+            self.odometer[0] - last[0]
+            >= max(p.refuse_distance, p.refuse_range_fraction * distance) - _TIE
+            or math.degrees(self.odometer[1] - last[1]) >= p.refuse_turn_deg - _TIE
         )
 
     def _noise(self, obs: Observation) -> np.ndarray:
@@ -302,6 +328,7 @@ class Localizer:
             "filter": self.filter.to_dict(),
             "odometer": list(self.odometer),
             "turn_rate": self.turn_rate,
+            "pending_odometry": self.pending,
             "last_fused": self.last_fused,
         }
 
@@ -313,6 +340,8 @@ class Localizer:
         localizer.filter = PoseFilter.from_dict(data["filter"], source, len(localizer._bias_index))
         localizer.odometer = [float(v) for v in data["odometer"]]
         localizer.turn_rate = float(data["turn_rate"])
+        pending = data.get("pending_odometry", [0.0, 0.0, 0.0])
+        localizer.pending = [float(v) for v in pending]
         localizer.last_fused = {
             str(k): [float(v) for v in item] for k, item in data["last_fused"].items()
         }

@@ -45,3 +45,30 @@ def test_a_drive_is_reproducible_from_its_seed_and_differs_between_seeds(mini):
     assert all(np.array_equal(a.image, b.image) for a, b in zip(first, again, strict=True))
     assert [f.truth.tolist() for f in first] == [f.truth.tolist() for f in again]
     assert first[-1].truth.tolist() != other[-1].truth.tolist()
+
+
+def test_the_localizer_is_the_same_filter_whatever_the_encoder_rate(mini):
+    """The same drive read at 10 Hz and at 50 Hz: the same estimate and covariance per frame.
+
+    A 50 Hz reading is a few ticks; taken as a motion of its own, its rounding would count as
+    driving and turning (process noise, the odometer that decides when to fuse a landmark again)
+    and as a turn rate that blurs the picture.
+    """
+    localizers = {hz: Localizer.for_yard(mini, LocalizerConfig()) for hz in (10, 50)}
+    drives = {hz: _frames(mini, 2, hz, "ideal") for hz in localizers}
+    for slow, fast in zip(drives[10], drives[50], strict=True):
+        estimates = []
+        for hz, frame in ((10, slow), (50, fast)):
+            for reading in frame.readings:
+                localizers[hz].on_odometry(reading)
+            estimates.append(localizers[hz].on_image(frame.image))
+        assert estimates[1].pose == pytest.approx(estimates[0].pose, abs=1e-9)
+        assert estimates[1].cov == pytest.approx(estimates[0].cov, rel=1e-9, abs=1e-12)
+        assert estimates[1].status == estimates[0].status
+    assert localizers[10].odometer == pytest.approx(localizers[50].odometer, abs=1e-12)
+    # a frame between two steps is localized with the motion up to it
+    localizer = localizers[50]
+    localizer.on_odometry(drives[50][0].readings[0])
+    assert localizer.pending[0] > 0
+    localizer.on_image(drives[50][0].image)
+    assert localizer.pending == [0.0, 0.0, 0.0]
