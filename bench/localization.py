@@ -12,9 +12,15 @@ Prints each figure of issue 3 beside its target:
   both detectors, seeds 1 to 3, on the realistic render, with the encoders at 10 Hz and at
   50 Hz: position RMSE (<= 0.05 m), heading RMSE (<= 2 deg), mean NEES (1.5 to 4.5), share
   of frames inside the 99 % bound (>= 90 %), and each figure at 50 Hz within 10 % of the same
-  run at 10 Hz; the improvement over odometry alone is printed beside. `--quick` runs each
-  yard's `lap` with seed 1 only; `--jobs N` runs N simulations at once (2 by default),
-  `--seeds` and `--yards` choose a part of the table, `--accuracy-only` skips the timings.
+  run at 10 Hz; the improvement over odometry alone is printed beside. The two rates are one
+  drive (the same true path, slip and frames: `evaluate.Drive`), so the rate check is paired:
+  each figure's relative difference |f50 - f10| / f10, with no absolute floor (a 3 mm against
+  3.5 mm RMSE on the same drive is a 17 % effect of the rate, not noise). Beside it, the
+  figure's seed-to-seed spread (the standard deviation over the seeds at 10 Hz), the scale of
+  how much the figure moves between drives, is printed for comparison, not used to pass.
+  `--quick` runs each yard's `lap` with seed 1 only; `--jobs N` runs N simulations at once (2
+  by default), `--seeds` and `--yards` choose a part of the table, `--accuracy-only` skips the
+  timings.
 
 Times are the CPU time of this (single) thread, with OpenCV and BLAS held to one thread: on a
 machine shared with others, wall-clock time mostly measures the neighbours. The per-stage
@@ -222,12 +228,33 @@ def accuracy(
     else:
         for job in work:
             progress(_one_run(job))
+    return pair_rates(results)
+
+
+def pair_rates(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Rows of (10 Hz, 50 Hz) runs of one drive, with the rate check's figures beside.
+
+    `rate_drift`: each figure's |f50 - f10| / |f10|; `rate_difference`: |f50 - f10|;
+    `seed_spread`: the figure's standard deviation over the seeds of the same yard, path and
+    detector at 10 Hz (absent with one seed).
+    """
     runs = []
     for slow, fast in zip(results[::2], results[1::2], strict=True):
+        if (slow["odom_hz"], fast["odom_hz"]) != (10, 50):
+            raise ValueError("results must come as (10 Hz, 50 Hz) pairs of one drive")
         row = dict(slow)
         row["at_50_hz"] = {k: fast[k] for k in RATE_KEYS}
+        row["rate_difference"] = {k: abs(fast[k] - slow[k]) for k in RATE_KEYS}
         row["rate_drift"] = {k: abs(fast[k] - slow[k]) / max(abs(slow[k]), 1e-9) for k in RATE_KEYS}
         runs.append(row)
+    groups: dict[tuple[str, str, str], list[dict[str, Any]]] = {}
+    for row in runs:
+        groups.setdefault((row["yard"], row["path"], row["detector"]), []).append(row)
+    for rows in groups.values():
+        if len(rows) > 1:
+            spread = {k: statistics.stdev(r[k] for r in rows) for k in RATE_KEYS}
+            for row in rows:
+                row["seed_spread"] = spread
     return runs
 
 
@@ -320,6 +347,8 @@ def main() -> int:
         "nees_mean_high": max(r["nees_mean"] for r in both),
         "inside_99_share": min(r["inside_99_share"] for r in both),
         "rate_drift": max(max(r["rate_drift"].values()) for r in rows),
+        "rate_pairs_within_10_percent": sum(max(r["rate_drift"].values()) <= 0.10 for r in rows),
+        "rate_pairs": len(rows),
         "improvement_over_odometry": min(r["improvement_over_odometry"] for r in rows),
     }
     failing = {
@@ -342,24 +371,39 @@ def main() -> int:
     )
     print(
         f"{'yard':5} {'path':9} {'detector':9} {'seed':4} | {'10 Hz':28} | {'50 Hz':28} | "
-        "drift  odometry"
+        "drift (position, heading, NEES, inside 99 %)  odometry"
     )
     targets = "  ".join(label for label, _ in TARGETS.values())
-    print(f"{'targets':31} | {targets} (each rate) | <= 10 %")
+    print(f"{'targets':31} | {targets} (each rate) | each <= 10 %")
     for r in rows:
         drift = max(r["rate_drift"].values())
+        each = " ".join(f"{100 * r['rate_drift'][k]:5.1f}" for k in RATE_KEYS)
         print(
             f"{r['yard']:5} {r['path']:9} {r['detector']:9} {r['seed']:4} | "
             f"{_figures(r)} | {_figures(r['at_50_hz'])} | "
-            f"{100 * drift:4.0f} %{' ' if drift <= 0.1 else '!'} "
+            f"{each} %{' ' if drift <= 0.1 else '!'} "
             f"{r['improvement_over_odometry']:5.1f} x"
         )
+    spreads = [r for r in rows if "seed_spread" in r]
+    if spreads:
+        print(
+            "10 -> 50 Hz difference against the seed-to-seed spread (std over seeds at 10 Hz), "
+            "largest per figure:"
+        )
+        for key in RATE_KEYS:
+            worst_row = max(spreads, key=lambda r: r["rate_difference"][key])
+            print(
+                f"  {key:18} difference {worst_row['rate_difference'][key]:.4g} "
+                f"({worst_row['yard']} {worst_row['path']} {worst_row['detector']} seed "
+                f"{worst_row['seed']}), seed spread there {worst_row['seed_spread'][key]:.4g}"
+            )
     print(
         f"worst: position {worst['position_rmse_m']:.3f} m (<= 0.05), heading "
         f"{worst['heading_rmse_deg']:.2f} deg (<= 2), mean NEES {worst['nees_mean_low']:.2f} to "
         f"{worst['nees_mean_high']:.2f} (1.5 to 4.5), inside 99 % "
         f"{100 * worst['inside_99_share']:.1f} % (>= 90 %), 10 -> 50 Hz drift "
-        f"{100 * worst['rate_drift']:.0f} % (<= 10 %)"
+        f"{100 * worst['rate_drift']:.0f} % (<= 10 %; {worst['rate_pairs_within_10_percent']} of "
+        f"{worst['rate_pairs']} pairs within)"
     )
     for run, missed in figures["accuracy_failing"].items():
         print(f"  short of target: {run}: {', '.join(missed)}")
