@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from functools import cache
 from typing import Any, Generic, TypeVar
 
-from sqlalchemy import MetaData, event, inspect
+from sqlalchemy import MetaData, Table, event, inspect
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import ORMExecuteState, Session, UOWTransaction
 
@@ -38,7 +38,8 @@ COLLECTED_KEY = "marsyard.collected"  # Session.info: the Collected of this tran
 @dataclass(frozen=True, slots=True)
 class ChangedRow:
     """One object a flush wrote: `new`, `deleted`, or changed in the attributes `keys`; of
-    `table`, with primary key `identity` (None: not known)."""
+    `table`, with primary key `identity` (None: not known). `row` is None for a row written
+    by a statement below the ORM (`note_write`)."""
 
     row: object
     keys: frozenset[str] = frozenset()
@@ -186,6 +187,30 @@ def _on_execute(state: ORMExecuteState) -> None:
         table = state.statement.table  # type: ignore[attr-defined]
         _note(collected, table.metadata, [table.name])
         collected.by_statement.add(table.name)
+
+
+def note_write(
+    session: Session,
+    table: Table,
+    ids: Iterable[Any] | None = None,
+    *,
+    new: bool = False,
+    keys: Iterable[str] = (),
+) -> None:
+    """A statement run below the ORM (on `session`'s connection, which the hooks above do
+    not see) wrote `table`: noted as they would have noted it. `ids`: the primary keys of
+    the rows written (a key of one column), each `new` or changed in `keys`; None: rows
+    unknown, as an ORM `insert`/`update`/`delete` statement. (A write's own statement costs
+    a third of the ORM's flush of the same row, or of its ORM-enabled statement.)"""
+    collected = _collected(session)
+    collected.wrote = True
+    _note(collected, table.metadata, [table.name])
+    if ids is None:
+        collected.by_statement.add(table.name)
+        return
+    changed = frozenset(keys)
+    for key in ids:
+        collected.rows.append(ChangedRow(None, changed, new=new, table=table.name, identity=(key,)))
 
 
 def take(session: Session) -> Collected:

@@ -26,10 +26,12 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import orjson
-from sqlalchemy import insert
+from sqlalchemy import Table, insert
 from sqlalchemy.ext.asyncio import AsyncSession
+from sqlalchemy.orm import Session
 
 from server.core.change_events import ChangeWaiter
+from server.core.changes import note_write
 from server.core.database import Database, after_commit
 from server.core.errors import AppError
 from server.core.settings import Settings
@@ -43,14 +45,13 @@ from server.link.models import LinkMessage, MessageStatus
 from server.link.protocol import StatusLevel as Level
 from server.link.protocol import encode_publish, encode_service_response, encode_status
 from server.link.quotas import Quotas
-from server.link.runlink import PendingCall, RunLink, item_from_row
+from server.link.runlink import LinkParameters, PendingCall, RunLink, item_from_row
 from server.link.scheduler import Item, Scheduler, message_id_of
 from server.link.senders import Senders
 from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
 from server.link.writer import GroupWriter
 from server.link.yard_cameras import YardCameraRoutes
-from server.runs import repository as runs_repository
-from server.runs.models import RunStatus
+from server.runs.models import Run, RunStatus
 
 log = logging.getLogger(__name__)
 
@@ -87,7 +88,15 @@ TIMING = ("seq", "sent", "due", "departed", "expires", "busy_until")
 
 
 # a message's row, written in a request's unit of work (`Hub.store_in`)
-_INSERT_MESSAGE = insert(LinkMessage.__table__)  # type: ignore[arg-type]
+_MESSAGES: Table = LinkMessage.__table__  # type: ignore[assignment]
+_INSERT_MESSAGE = insert(_MESSAGES)
+
+
+def _insert_message(session: Session, row: dict[str, Any]) -> None:
+    session.connection().execute(_INSERT_MESSAGE, row)
+    note_write(session, _MESSAGES)
+
+
 # an item on a line and the future of its commit (None: committed)
 _Stored = tuple[Item, asyncio.Future[None] | None]
 
@@ -203,21 +212,49 @@ class Hub:
 
     async def _refresh_all(self) -> None:
         self.yard_cameras.forget_all()
-        for rover_id in list(self.rovers):
-            await self.active_run_of_rover(rover_id, max_age_s=0)
-        for run_id, state in list(self.runs.items()):
-            if state.link.status is RunStatus.active:
-                await self._reread(run_id)
+        await self._recheck_rovers(set(self.rovers))
+        await self._reread_all(
+            [run_id for run_id, state in self.runs.items() if state.link.status is RunStatus.active]
+        )
 
     async def _reread(self, run_id: int) -> None:
         try:
             await self.ensure_run(run_id, refresh=True)
         except LookupError:  # deleted (with its mission, say): the others are read still
-            log.info("run %s is gone: its link is no longer refreshed", run_id)
-            self.end_run(run_id)
-            state = self.runs.get(run_id)
-            if state is not None:
-                state.link = replace(state.link, status=RunStatus.ended)
+            self._gone(run_id)
+
+    async def _reread_all(self, run_ids: list[int]) -> None:
+        """`_reread` of each of `run_ids`, read in one statement (a change event may name
+        many runs: a class starting at once)."""
+        if not run_ids:
+            return
+        async with self.db.transaction() as session:
+            links = await repository.run_links(session, run_ids)
+        for run_id in run_ids:
+            link = links.get(run_id)
+            if link is None:
+                self._gone(run_id)
+            else:
+                await self.link_of(link)
+
+    def _gone(self, run_id: int) -> None:
+        """The run was deleted (with its mission, say): held as ended, never read again."""
+        log.info("run %s is gone: its link is no longer refreshed", run_id)
+        self.end_run(run_id)
+        state = self.runs.get(run_id)
+        if state is not None:
+            state.link = replace(state.link, status=RunStatus.ended)
+
+    async def _recheck_rovers(self, rover_ids: set[int]) -> None:
+        """`active_run_of_rover(rover_id, max_age_s=0)` of each of `rover_ids`, read in one
+        statement."""
+        if not rover_ids:
+            return
+        now = time.monotonic()
+        async with self.db.transaction() as session:
+            driving = await repository.active_runs_of_rovers(session, rover_ids)
+        for rover_id in rover_ids:
+            self._rover_drives(rover_id, driving.get(rover_id), now)
 
     async def _apply(self, changes: dict[str, set[int] | None]) -> None:
         """Read again what `changes` (table -> changed ids, None: unknown rows) may touch."""
@@ -227,18 +264,26 @@ class Hub:
             await self._refresh_all()
             return
         self.yard_cameras.forget_all()  # cheap to read again, and rarely asked
-        if runs and (self.rovers or self.rover_runs):  # (no rover known here: none to read)
-            # the rovers of the changed runs (a new run, an ended one), and those that drove them
+        known_rovers = set(self.rovers) | set(self.rover_runs)
+        if runs and known_rovers:  # (no rover known here: none to read)
+            # the rovers of the changed runs (a new run, an ended one), and those that drove
+            # them: which run each drives now, read in the same unit of work
+            now = time.monotonic()
             async with self.db.transaction() as session:
                 rovers = await repository.rovers_of_runs(session, runs)
-            rovers |= {rover for rover, (run, _) in self.rover_runs.items() if run in runs}
-            for rover_id in rovers & (set(self.rovers) | set(self.rover_runs)):
-                await self.active_run_of_rover(rover_id, max_age_s=0)
-        for run_id, state in list(self.runs.items()):
-            if state.link.status is RunStatus.active and (
-                run_id in runs or state.mission_id in missions
-            ):
-                await self._reread(run_id)
+                rovers |= {rover for rover, (run, _) in self.rover_runs.items() if run in runs}
+                rovers &= known_rovers
+                driving = await repository.active_runs_of_rovers(session, rovers)
+            for rover_id in rovers:
+                self._rover_drives(rover_id, driving.get(rover_id), now)
+        await self._reread_all(
+            [
+                run_id
+                for run_id, state in self.runs.items()
+                if state.link.status is RunStatus.active
+                and (run_id in runs or state.mission_id in missions)
+            ]
+        )
 
     async def _own_forever(self, period_s: float = 1.0) -> None:
         """Many processes: claim the active runs nobody owns (their owner died) every
@@ -559,10 +604,10 @@ class Hub:
 
     @staticmethod
     async def _read_link(session: AsyncSession, run_id: int) -> RunLink:
-        run = await runs_repository.get_run(session, run_id)
-        if run is None:
+        link = (await repository.run_links(session, [run_id])).get(run_id)
+        if link is None:
             raise LookupError(f"run {run_id} not found")
-        return RunLink.from_run(run)
+        return link
 
     async def _resume_lines(
         self, session: AsyncSession, link: RunLink, directions: list[Direction]
@@ -626,6 +671,26 @@ class Hub:
         for call_id in [cid for cid, call in self.calls.items() if call.run_id == run_id]:
             self._forget_call(call_id)
 
+    def run_started(self, run: Run, mission: LinkParameters) -> None:
+        """A unit of work of this process has just started `run` on a mission of these
+        link parameters (committed): its link is held at once, with empty lines where this
+        process owns them (a run just made has carried nothing: its first message need not
+        read it, nor its lines, again). A run held or being read already is left to that
+        read."""
+        run_id = run.id
+        if run_id in self.runs or run_id in self._reading:
+            return
+        link = RunLink.of(
+            run_id, run.mission_id, run.rover_id, run.user_id, run.status, run.started_at, mission
+        )
+        self.runs[run_id] = _RunState(link, link.mission_id, time.monotonic())
+        if self.leases.owns(run_id):
+            for direction in (Direction.up, Direction.down):
+                if not self.scheduler.has_line(run_id, direction):
+                    self.scheduler.add_line(
+                        run_id, direction, link.spec(direction), link.started_at, 1, []
+                    )
+
     def run_ended(self, run_id: int, status: RunStatus = RunStatus.ended) -> None:
         """A unit of work of this process has just ended the run (committed): the link held
         here takes `status` at once, and `end_run` follows, instead of reading the run
@@ -659,12 +724,18 @@ class Hub:
             return cached[0]
         async with self.db.transaction() as session:
             run_id = await repository.active_run_id_of_rover(session, rover_id)
-        self.rover_runs[rover_id] = (run_id, now)
+        self._rover_drives(rover_id, run_id, now)
+        return run_id
+
+    def _rover_drives(self, rover_id: int, run_id: int | None, read_at: float) -> None:
+        """The rover drives `run_id` (None: no run), as read at `read_at`: the runs it
+        drove and drives now publish LinkState."""
+        cached = self.rover_runs.get(rover_id)
+        self.rover_runs[rover_id] = (run_id, read_at)
         if cached is None or cached[0] != run_id:
             for changed in {cached[0] if cached else None, run_id} - {None}:
                 assert changed is not None
                 self.touch(changed)
-        return run_id
 
     # --- sending onto a line --------------------------------------------------------------
 
@@ -775,10 +846,11 @@ class Hub:
 
     async def store_in(self, session: AsyncSession, item: Item) -> None:
         """Write the item in `session`'s transaction; schedule it after that commits. (One
-        INSERT through the session, noted by its change collector like any statement: an ORM
-        object and its flush cost more than the row.)"""
+        INSERT on the session's connection, noted by its change collector as an ORM
+        statement would be (`note_write`): an ORM object and its flush, or an ORM-enabled
+        statement, cost more than the row.)"""
         status = MessageStatus.expired if item.due is None else MessageStatus.queued
-        await session.execute(_INSERT_MESSAGE, item.row(status))
+        await session.run_sync(_insert_message, item.row(status))
 
         def committed() -> None:
             self.scheduler.adopt(item)

@@ -12,8 +12,42 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from server.core.database import read_rows
 from server.core.pagination import count_of, paged, read_page
 from server.link.models import LinkMessage, MessageStatus
+from server.link.runlink import RunLink
 from server.link.topics import Direction
+from server.missions.models import Mission
 from server.runs.models import Run, RunStatus
+
+# built once, bound at each call: what the link keeps of runs (`RunLink.of`), a row a run
+_RUN_LINKS = (
+    select(
+        Run.id,
+        Run.mission_id,
+        Run.rover_id,
+        Run.user_id,
+        Run.status,
+        Run.started_at,
+        Mission.uplink_delay_s,
+        Mission.downlink_delay_s,
+        Mission.windows,
+        Mission.uplink_bandwidth_bps,
+        Mission.downlink_bandwidth_bps,
+        Mission.message_ttl_s,
+    )
+    .join(Mission, Mission.id == Run.mission_id)
+    .where(Run.id.in_(bindparam("run_ids", expanding=True)))
+)
+
+
+async def run_links(session: AsyncSession, run_ids: Iterable[int]) -> dict[int, RunLink]:
+    """The links of the runs `run_ids` that exist, by run id, in one statement whatever
+    their number (a change event may name many runs)."""
+    rows = await read_rows(session, _RUN_LINKS, {"run_ids": sorted(set(run_ids))})
+    return {
+        row.id: RunLink.of(
+            row.id, row.mission_id, row.rover_id, row.user_id, row.status, row.started_at, row
+        )
+        for row in rows
+    }
 
 
 async def runs_with_queued(session: AsyncSession) -> list[int]:
@@ -109,12 +143,26 @@ async def active_run_id_of_rover(session: AsyncSession, rover_id: int) -> int | 
     return None if value is None else int(value)
 
 
+# built once, bound at each call
+_ROVERS_OF_RUNS = select(Run.rover_id).where(
+    Run.id.in_(bindparam("run_ids", expanding=True)), Run.rover_id.is_not(None)
+)
+_ACTIVE_RUNS_OF_ROVERS = select(Run.rover_id, Run.id).where(
+    Run.rover_id.in_(bindparam("rover_ids", expanding=True)), Run.status == RunStatus.active
+)
+
+
 async def rovers_of_runs(session: AsyncSession, run_ids: Iterable[int]) -> set[int]:
     """The rovers that the runs `run_ids` drive or drove."""
-    rows = await session.scalars(
-        select(Run.rover_id).where(Run.id.in_(list(run_ids)), Run.rover_id.is_not(None))
-    )
-    return {int(rover_id) for rover_id in rows if rover_id is not None}
+    rows = await read_rows(session, _ROVERS_OF_RUNS, {"run_ids": sorted(set(run_ids))})
+    return {int(rover_id) for (rover_id,) in rows}
+
+
+async def active_runs_of_rovers(session: AsyncSession, rover_ids: Iterable[int]) -> dict[int, int]:
+    """Rover id -> the run it drives now, of those of `rover_ids` that drive one, in one
+    statement."""
+    rows = await read_rows(session, _ACTIVE_RUNS_OF_ROVERS, {"rover_ids": sorted(set(rover_ids))})
+    return {int(rover_id): int(run_id) for rover_id, run_id in rows}
 
 
 RUN_ENDED_NOTE = "the run ended before it arrived"

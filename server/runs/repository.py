@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as dt
 from collections.abc import Sequence
 from functools import cache
 from typing import Any
@@ -12,20 +13,24 @@ from sqlalchemy import (
     Row,
     Select,
     String,
+    Table,
     bindparam,
     exists,
     func,
+    insert,
     literal,
     or_,
     select,
     true,
     union_all,
+    update,
 )
 from sqlalchemy.ext.asyncio import AsyncSession
-from sqlalchemy.orm import joinedload
+from sqlalchemy.orm import Session, joinedload
 
 from server.accounts.models import Role, User
 from server.classes.repository import member_class_ids
+from server.core.changes import note_write
 from server.core.database import read_rows
 from server.core.pagination import count_of, paged, read_page
 from server.link.models import LinkMessage
@@ -90,6 +95,12 @@ _START_FACTS = (
         Mission.created_by_id,
         Mission.kind,
         Mission.rover_id,
+        Mission.uplink_delay_s,
+        Mission.downlink_delay_s,
+        Mission.windows,
+        Mission.uplink_bandwidth_bps,
+        Mission.downlink_bandwidth_bps,
+        Mission.message_ttl_s,
         Rover.name.label("rover_name"),
         exists(_ACTOR_LINKS).label("linked"),
         exists(_ACTOR_LINKS.where(MissionClass.observer.is_(False))).label("drive_linked"),
@@ -105,14 +116,67 @@ async def start_facts(
     session: AsyncSession, mission_id: int, actor_id: int
 ) -> Row[*tuple[Any, ...]] | None:
     """In one statement, what a start of a run on the mission by `actor_id` rests on: the
-    mission's `id`, `school_id`, `created_by_id`, `kind`, `rover_id` and `rover_name`;
-    whether the actor takes part through one of its classes (`linked`) and through a class
-    that is not an observer class (`drive_linked`); and the run driving its rover now
-    (`active_run_id`, `active_user_id`, None: none). None: no such mission."""
+    mission's `id`, `school_id`, `created_by_id`, `kind`, `rover_id` and `rover_name`, and
+    its link parameters (what `RunLink.of` takes: the new run's lines); whether the actor
+    takes part through one of its classes (`linked`) and through a class that is not an
+    observer class (`drive_linked`); and the run driving its rover now (`active_run_id`,
+    `active_user_id`, None: none). None: no such mission."""
     rows = await read_rows(
         session, _START_FACTS, {"mission_id": mission_id, _START_ACTOR.key: actor_id}
     )
     return rows[0] if rows else None
+
+
+RUNS: Table = Run.__table__  # type: ignore[assignment]
+# a run's row written by one statement on the unit of work's connection, noted for the change
+# feed as the ORM's flush of it would be (`note_write`): the flush cost three times as much
+_INSERT_RUN = insert(RUNS).returning(RUNS.c.id)
+_END_RUN = (
+    update(RUNS)
+    .where(RUNS.c.id == bindparam("b_id", type_=Integer), RUNS.c.status == RunStatus.active)
+    .values(status=bindparam("b_status"), ended_at=bindparam("b_ended_at"))
+)
+
+
+async def insert_run(
+    session: AsyncSession,
+    *,
+    mission_id: int,
+    rover_id: int | None,
+    user_id: int,
+    started_at: dt.datetime,
+) -> int:
+    """A new active run: its id. Raises IntegrityError if another run drives the rover."""
+    params = {
+        "mission_id": mission_id,
+        "rover_id": rover_id,
+        "user_id": user_id,
+        "status": RunStatus.active,
+        "started_at": started_at,
+        "ended_at": None,
+    }
+    return await session.run_sync(_insert_run, params)
+
+
+def _insert_run(session: Session, params: dict[str, Any]) -> int:
+    run_id = int(session.connection().execute(_INSERT_RUN, params).scalar_one())
+    note_write(session, RUNS, [run_id], new=True)
+    return run_id
+
+
+async def end_active_run(
+    session: AsyncSession, run_id: int, status: RunStatus, ended_at: dt.datetime
+) -> bool:
+    """The run, if still active, takes `status` and `ended_at`; False: it was not active."""
+    params = {"b_id": run_id, "b_status": status, "b_ended_at": ended_at}
+    return await session.run_sync(_end_active_run, params)
+
+
+def _end_active_run(session: Session, params: dict[str, Any]) -> bool:
+    ended = session.connection().execute(_END_RUN, params).rowcount == 1
+    if ended:
+        note_write(session, RUNS, [params["b_id"]], keys=("status", "ended_at"))
+    return ended
 
 
 async def active_run_on_rover(session: AsyncSession, rover_id: int) -> Run | None:

@@ -42,12 +42,15 @@ async def start_run(
     mission_id: IdPath,
     session: SessionDep,
     user: CurrentUser,
+    runtime: RuntimeDep,
     body: Annotated[RunStart | None, Body()] = None,
 ) -> RunPublic:
     """Starts driving the mission's rover; connect to `ws_path` next. 409 if another run
     drives the rover, unless a teacher sends `take_over: true`."""
     take_over = body.take_over if body else False
-    run, rover_name = await service.start(session, user, mission_id, take_over)
+    run, rover_name = await service.start(
+        session, user, mission_id, take_over, started=runtime.hub.run_started
+    )
     return service.public_started(run, user, rover_name)
 
 

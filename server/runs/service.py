@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Callable, Sequence
+from types import SimpleNamespace
 from typing import Any
 
 from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import make_transient_to_detached
+from sqlalchemy.orm.attributes import set_committed_value
 from sqlalchemy.orm.util import identity_key
 
 from server.accounts.models import Role, User
@@ -110,11 +112,21 @@ async def start_run(session: AsyncSession, actor: User, mission_id: int, take_ov
 
 
 async def start(
-    session: AsyncSession, actor: User, mission_id: int, take_over: bool
+    session: AsyncSession,
+    actor: User,
+    mission_id: int,
+    take_over: bool,
+    started: Callable[[Run, Row[*tuple[Any, ...]]], None] | None = None,
 ) -> tuple[Run, str | None]:
     """Start a run of `actor` on the mission: the run and its rover's name. What it rests
     on (the mission, the actor's access to it, the run driving its rover) is read in one
-    statement; the access is the missions domain's rule (`missions.access_through`)."""
+    statement; the access is the missions domain's rule (`missions.access_through`).
+    `started(run, mission)` is called once that has committed, `mission` a row of the
+    mission's link parameters (the link's hub of this process: it holds the new run's
+    lines at once, instead of reading them on its first message).
+
+    The run is written by one INSERT (`repository.insert_run`), noted for the change feed
+    as the ORM's flush of it would be."""
     facts = await repository.start_facts(session, mission_id, actor.id)
     links = [] if facts is None else [not facts.drive_linked] if facts.linked else []
     access = None if facts is None else missions.access_through(actor, facts, links)
@@ -136,12 +148,22 @@ async def start(
             current.status = RunStatus.taken_over
             current.ended_at = utcnow()
             await session.flush()
-    run = Run(mission_id=facts.id, rover_id=facts.rover_id, user_id=actor.id)
-    session.add(run)
+    columns = {
+        "mission_id": facts.id,
+        "rover_id": facts.rover_id,
+        "user_id": actor.id,
+        "started_at": utcnow(),
+    }
     try:
-        await session.flush()
+        run_id = await repository.insert_run(session, **columns)
     except IntegrityError as exc:  # another start won the race for this rover
         raise RoverBusy() from exc
+    run = _persistent_run(
+        session,
+        SimpleNamespace(id=run_id, status=RunStatus.active, ended_at=None, **columns),
+    )
+    if started is not None:
+        after_commit(session, lambda: started(run, facts))
     return run, facts.rover_name
 
 
@@ -155,32 +177,39 @@ async def end_run(
     shows it. `ended(run_id)` is called once that has committed (the link's hub of this
     process: it need not read the run again when the change event comes).
 
-    The run is read as one plain row and changed through the ORM without loading it again
-    (`_persistent_run`): its flush is what the change collector sees, as for any run."""
+    The run is read as one plain row and ended by one UPDATE that only an active run takes
+    (`repository.end_active_run`: a second end racing this one answers 409), noted for the
+    change feed as the ORM's flush of it would be."""
     row, access = await get_run_row_for(session, actor, run_id)
     if access is RunAccess.observer:
         raise Forbidden("Observers may not end a run")
     if row.status is not RunStatus.active:
         raise RunNotActive(f"The run is already {row.status.value}")
-    run = _persistent_run(session, row)
-    run.status = RunStatus.ended
-    run.ended_at = utcnow()
-    await session.flush()
+    ended_at = utcnow()
+    if not await repository.end_active_run(session, row.id, RunStatus.ended, ended_at):
+        raise RunNotActive("The run has already ended")
+    held = session.sync_session.identity_map.get(identity_key(Run, row.id))
+    if isinstance(held, Run):  # the session holds the run: it sees it ended, as stored
+        set_committed_value(held, "status", RunStatus.ended)
+        set_committed_value(held, "ended_at", ended_at)
     if ended is not None:
-        after_commit(session, lambda: ended(run.id))
+        after_commit(session, lambda: ended(row.id))
     return RunPublic.model_validate(
         {
-            **{name: getattr(run, name) for name in _RUN_COLUMNS},
-            "ws_path": f"/ws/runs/{run.id}",
+            **{name: getattr(row, name) for name in _RUN_COLUMNS},
+            "status": RunStatus.ended,
+            "ended_at": ended_at,
+            "ws_path": f"/ws/runs/{row.id}",
             "driver_name": row.driver_name,
             "rover_name": row.rover_name,
         }
     )
 
 
-def _persistent_run(session: AsyncSession, row: Row[*tuple[Any, ...]]) -> Run:
-    """The `Run` of `row` (its columns), in `session` as if loaded by it: the one it holds
-    already, else one made from the row (SQLAlchemy's `make_transient_to_detached`)."""
+def _persistent_run(session: AsyncSession, row: Any) -> Run:
+    """The `Run` of `row` (a row or an object with its columns), in `session` as if loaded
+    by it: the one it holds already, else one made from the row (SQLAlchemy's
+    `make_transient_to_detached`)."""
     held = session.sync_session.identity_map.get(identity_key(Run, row.id))
     if isinstance(held, Run):
         return held

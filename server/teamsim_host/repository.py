@@ -7,15 +7,20 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.ext.asyncio import AsyncSession
 
+from server.core.database import read_rows
 from server.missions.models import Mission, MissionKind
 from server.runs.models import Run, RunStatus
+
+# built once: the host asks on every change of a run (each start and end of any run), and
+# the ORM's statement building and execution cost three times the query itself
+_ACTIVE_TEAMSIM_RUNS = (
+    select(Run.id, Mission.params)
+    .join(Mission, Mission.id == Run.mission_id)
+    .where(Run.status == RunStatus.active, Mission.kind == MissionKind.teamsim)
+)
 
 
 async def active_teamsim_runs(session: AsyncSession) -> dict[int, dict[str, Any]]:
     """Run id -> its mission's params, for every active run of a teamsim mission."""
-    rows = await session.execute(
-        select(Run.id, Mission.params)
-        .join(Mission, Mission.id == Run.mission_id)
-        .where(Run.status == RunStatus.active, Mission.kind == MissionKind.teamsim)
-    )
-    return {run_id: dict(params or {}) for run_id, params in rows.all()}
+    rows = await read_rows(session, _ACTIVE_TEAMSIM_RUNS)
+    return {run_id: dict(params or {}) for run_id, params in rows}

@@ -1,7 +1,9 @@
 """The write path of a run, as the REST API takes it: a script upload reads its run once (the
 hub takes the link the request read, and a run's lines that never carried a message are
-resumed with one statement), and a run ended through the API is ended in the hub before the
-answer (its uplink expires at once, not when the change event comes)."""
+resumed with one statement), a run started through the API is held by the hub with its empty
+lines before the answer (its first script reads no lines), and a run ended through the API is
+ended in the hub before the answer (its uplink expires at once, not when the change event
+comes). Start and end write their row below the ORM: their change events still name it."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ from typing import Any
 import httpx
 from sqlalchemy import event
 
+from server.core.change_events import Change, channel_of
 from server.link.models import MessageStatus
 from server.link.topics import Direction
 from server.runs.models import RunStatus
@@ -95,6 +98,58 @@ async def test_a_run_ended_through_the_api_is_ended_in_the_hub_before_the_answer
             reply = await http.get(
                 f"/api/runs/{world.run_id}/messages", headers=world.student.headers
             )
+            return [m["status"] for m in reply.json()["items"]] == ["expired"]
+
+        await eventually(expired, what="the script is stored as expired")
+
+
+async def test_a_run_started_through_the_api_is_held_with_empty_lines_before_the_answer(
+    world_factory: Callable[..., Any],
+) -> None:
+    world: World = await world_factory({"changes_fallback_s": NEVER_S}, uplink_delay_s=60.0)
+    hub = hub_of(world)
+    changes: list[Change] = []
+    hub.bus.subscribe(
+        channel_of("runs"), lambda frame, _thin: changes.append(Change.parse(frame))
+    )
+    async with httpx.AsyncClient(base_url=world.http, timeout=15) as http:
+        ended = await http.post(f"/api/runs/{world.run_id}/end", headers=world.student.headers)
+        assert ended.status_code == 200, ended.text
+        await eventually(
+            lambda: Change("runs", frozenset({world.run_id})) in changes,
+            what="the end's change event names the run",
+        )
+
+        started = await http.post(
+            f"/api/missions/{world.mission_id}/runs", headers=world.student.headers
+        )
+        assert started.status_code == 201, started.text
+        run_id = started.json()["id"]
+        assert started.json()["status"] == RunStatus.active.value
+        # held from the request itself, its lines too: no waiting for the change event
+        assert status_of(hub, run_id) is RunStatus.active
+        assert hub.scheduler.has_line(run_id, Direction.up)
+        assert hub.scheduler.has_line(run_id, Direction.down)
+        await eventually(
+            lambda: Change("runs", frozenset({run_id})) in changes,
+            what="the start's change event names the run",
+        )
+
+        path = f"/api/runs/{run_id}/script"
+        with statements(world) as seen:
+            first = await http.post(path, json=SCRIPT, headers=world.student.headers)
+        assert first.status_code == 202, first.text
+        assert first.json()["seq"] == 1
+        assert reads_of(seen, "link_messages") == [], seen  # its lines were held already
+
+        again = await http.post(f"/api/runs/{run_id}/end", headers=world.student.headers)
+        assert again.status_code == 200, again.text
+        assert status_of(hub, run_id) is RunStatus.ended
+        twice = await http.post(f"/api/runs/{run_id}/end", headers=world.student.headers)
+        assert twice.status_code == 409, twice.text
+
+        async def expired() -> bool:
+            reply = await http.get(f"/api/runs/{run_id}/messages", headers=world.student.headers)
             return [m["status"] for m in reply.json()["items"]] == ["expired"]
 
         await eventually(expired, what="the script is stored as expired")
