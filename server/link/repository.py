@@ -15,7 +15,7 @@ from server.link.models import LinkMessage, MessageStatus
 from server.link.runlink import RunLink
 from server.link.topics import Direction
 from server.missions.models import Mission
-from server.runs.models import Run, RunStatus
+from server.runs.models import IS_ACTIVE, Run
 
 # built once, bound at each call: what the link keeps of runs (`RunLink.of`), a row a run
 _RUN_LINKS = (
@@ -132,13 +132,13 @@ async def list_messages(
 
 
 async def active_run_ids(session: AsyncSession) -> list[int]:
-    rows = await session.scalars(select(Run.id).where(Run.status == RunStatus.active))
+    rows = await session.scalars(select(Run.id).where(Run.status == IS_ACTIVE))
     return sorted(int(r) for r in rows)
 
 
 async def active_run_id_of_rover(session: AsyncSession, rover_id: int) -> int | None:
     value = await session.scalar(
-        select(Run.id).where(Run.rover_id == rover_id, Run.status == RunStatus.active)
+        select(Run.id).where(Run.rover_id == rover_id, Run.status == IS_ACTIVE)
     )
     return None if value is None else int(value)
 
@@ -148,7 +148,7 @@ _ROVERS_OF_RUNS = select(Run.rover_id).where(
     Run.id.in_(bindparam("run_ids", expanding=True)), Run.rover_id.is_not(None)
 )
 _ACTIVE_RUNS_OF_ROVERS = select(Run.rover_id, Run.id).where(
-    Run.rover_id.in_(bindparam("rover_ids", expanding=True)), Run.status == RunStatus.active
+    Run.rover_id.in_(bindparam("rover_ids", expanding=True)), Run.status == IS_ACTIVE
 )
 
 
@@ -171,7 +171,7 @@ RUN_ENDED_NOTE = "the run ended before it arrived"
 async def expire_ended_runs(session: AsyncSession, run_id: int | None = None) -> int:
     """Messages still queued on the lines of a run that is no longer active (all such runs,
     or one) are expired, never loaded again; the emergency stop is kept (it still goes)."""
-    ended = select(Run.id).where(Run.status != RunStatus.active)
+    ended = select(Run.id).where(Run.status != IS_ACTIVE)
     if run_id is not None:
         ended = ended.where(Run.id == run_id)
     result = await session.execute(

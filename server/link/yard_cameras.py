@@ -19,7 +19,7 @@ from sqlalchemy import select
 from server.core.database import Database
 from server.missions.models import Mission
 from server.rovers.models import Rover
-from server.runs.models import Run, RunStatus
+from server.runs.models import IS_ACTIVE, Run
 from server.yards.models import Yard
 
 CAMERA_TOPIC = re.compile(r"^/camera/([A-Za-z0-9_-]{1,64})/image/compressed$")
@@ -78,7 +78,7 @@ class YardCameraRoutes:
                 .where(
                     Mission.yard_id == yard_id,
                     Mission.school_id == school_id,
-                    Run.status == RunStatus.active,
+                    Run.status == IS_ACTIVE,
                 )
                 .order_by(Run.id)
             )

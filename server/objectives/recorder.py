@@ -19,15 +19,22 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import orjson
-from sqlalchemy import func, insert, select
+from sqlalchemy import bindparam, func, insert, select
 
-from server.core.database import Database
+from server.core.database import Database, read_rows
 from server.link.hub import Hub
 from server.objectives.models import RunPose
 from server.objectives.poses import POSE_TOPICS, pose_of
 from server.runs.models import RunStatus
 
 log = logging.getLogger(__name__)
+
+# built once, bound at each call: the samples stored of each of some runs
+_STORED_BY_RUN = (
+    select(RunPose.run_id, func.count(RunPose.id))
+    .where(RunPose.run_id.in_(bindparam("run_ids", expanding=True)))
+    .group_by(RunPose.run_id)
+)
 
 
 @dataclass(frozen=True)
@@ -90,12 +97,14 @@ class PoseRecorder:
         for run_id in set(self.tracks) - active:
             for unsubscribe in self.tracks.pop(run_id).unsubscribe:
                 unsubscribe()
-        for run_id in active - set(self.tracks):
-            async with self.db.transaction() as session:
-                stored = await session.scalar(
-                    select(func.count(RunPose.id)).where(RunPose.run_id == run_id)
-                )
-            track = self.tracks[run_id] = _Track(count=int(stored or 0))
+        new = active - set(self.tracks)
+        if not new:
+            return
+        # what each new run has stored already, in one statement (a class starts at once)
+        async with self.db.transaction() as session:
+            stored = dict(await read_rows(session, _STORED_BY_RUN, {"run_ids": sorted(new)}))
+        for run_id in new:
+            track = self.tracks[run_id] = _Track(count=int(stored.get(run_id, 0)))
             for topic in POSE_TOPICS:
                 track.unsubscribe.append(
                     self.hub.bus.subscribe(f"live:{run_id}:{topic}", self._handler(run_id, topic))

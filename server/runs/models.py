@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import datetime as dt
 import enum
+from typing import Any
 
-from sqlalchemy import Enum, ForeignKey, Index, text
+from sqlalchemy import Enum, ForeignKey, Index, literal_column, text
 from sqlalchemy.orm import Mapped, mapped_column, relationship
+from sqlalchemy.sql.elements import ColumnClause
 
 from server.core.database import Base, UTCDateTime, utcnow
 from server.missions.models import Mission
@@ -17,6 +19,13 @@ class RunStatus(enum.StrEnum):
     ended = "ended"
     taken_over = "taken_over"  # a teacher started a run on the same rover
     stopped = "stopped"  # a teacher's emergency stop
+
+
+# "a run that drives its rover" in a statement: SQL text, never a bound parameter. The partial
+# index below makes SQLite prepare a statement on `runs` again at every execution whose
+# `status = ?` it cannot see the value of (measured: a run start's statement took 7 times
+# as long with the status bound as with it written out).
+IS_ACTIVE: ColumnClause[Any] = literal_column(f"'{RunStatus.active.name}'")
 
 
 class Run(Base):

@@ -38,7 +38,7 @@ from server.missions.models import Mission, MissionClass
 from server.missions.repository import linked_mission_ids
 from server.objectives.models import RunPose
 from server.rovers.models import Rover
-from server.runs.models import Run, RunStatus
+from server.runs.models import IS_ACTIVE, Run, RunStatus
 
 
 async def get_run(session: AsyncSession, run_id: int) -> Run | None:
@@ -86,7 +86,7 @@ _ACTOR_LINKS = select(MissionClass.mission_id).where(
     MissionClass.class_id.in_(member_class_ids(_START_ACTOR)),
 )
 _ACTIVE_ON_ROVER = select(Run.id, Run.user_id).where(
-    Run.rover_id == Mission.rover_id, Run.status == RunStatus.active
+    Run.rover_id == Mission.rover_id, Run.status == IS_ACTIVE
 )
 _START_FACTS = (
     select(
@@ -133,7 +133,7 @@ RUNS: Table = Run.__table__  # type: ignore[assignment]
 _INSERT_RUN = insert(RUNS).returning(RUNS.c.id)
 _END_RUN = (
     update(RUNS)
-    .where(RUNS.c.id == bindparam("b_id", type_=Integer), RUNS.c.status == RunStatus.active)
+    .where(RUNS.c.id == bindparam("b_id", type_=Integer), RUNS.c.status == IS_ACTIVE)
     .values(status=bindparam("b_status"), ended_at=bindparam("b_ended_at"))
 )
 
@@ -181,15 +181,13 @@ def _end_active_run(session: Session, params: dict[str, Any]) -> bool:
 
 async def active_run_on_rover(session: AsyncSession, rover_id: int) -> Run | None:
     return await session.scalar(
-        select(Run).where(Run.rover_id == rover_id, Run.status == RunStatus.active)
+        select(Run).where(Run.rover_id == rover_id, Run.status == IS_ACTIVE)
     )
 
 
 async def active_runs_of_mission(session: AsyncSession, mission_id: int) -> int:
     count = await session.scalar(
-        select(func.count(Run.id)).where(
-            Run.mission_id == mission_id, Run.status == RunStatus.active
-        )
+        select(func.count(Run.id)).where(Run.mission_id == mission_id, Run.status == IS_ACTIVE)
     )
     return int(count or 0)
 

@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import enum
 from collections.abc import Callable, Sequence
-from types import SimpleNamespace
 from typing import Any
 
 from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
-from sqlalchemy.orm import make_transient_to_detached
 from sqlalchemy.orm.attributes import set_committed_value
 from sqlalchemy.orm.util import identity_key
 
@@ -118,9 +116,10 @@ async def start(
     take_over: bool,
     started: Callable[[Run, Row[*tuple[Any, ...]]], None] | None = None,
 ) -> tuple[Run, str | None]:
-    """Start a run of `actor` on the mission: the run and its rover's name. What it rests
-    on (the mission, the actor's access to it, the run driving its rover) is read in one
-    statement; the access is the missions domain's rule (`missions.access_through`).
+    """Start a run of `actor` on the mission: the run (as written, not held by `session`)
+    and its rover's name. What it rests on (the mission, the actor's access to it, the run
+    driving its rover) is read in one statement; the access is the missions domain's rule
+    (`missions.access_through`).
     `started(run, mission)` is called once that has committed, `mission` a row of the
     mission's link parameters (the link's hub of this process: it holds the new run's
     lines at once, instead of reading them on its first message).
@@ -158,10 +157,8 @@ async def start(
         run_id = await repository.insert_run(session, **columns)
     except IntegrityError as exc:  # another start won the race for this rover
         raise RoverBusy() from exc
-    run = _persistent_run(
-        session,
-        SimpleNamespace(id=run_id, status=RunStatus.active, ended_at=None, **columns),
-    )
+    # the run as written, not held by the session (attaching it cost more than the INSERT)
+    run = Run(id=run_id, status=RunStatus.active, ended_at=None, **columns)
     if started is not None:
         after_commit(session, lambda: started(run, facts))
     return run, facts.rover_name
@@ -204,19 +201,6 @@ async def end_run(
             "rover_name": row.rover_name,
         }
     )
-
-
-def _persistent_run(session: AsyncSession, row: Any) -> Run:
-    """The `Run` of `row` (a row or an object with its columns), in `session` as if loaded
-    by it: the one it holds already, else one made from the row (SQLAlchemy's
-    `make_transient_to_detached`)."""
-    held = session.sync_session.identity_map.get(identity_key(Run, row.id))
-    if isinstance(held, Run):
-        return held
-    run = Run(**{name: getattr(row, name) for name in _RUN_COLUMNS})
-    make_transient_to_detached(run)
-    session.add(run)
-    return run
 
 
 async def public_runs(session: AsyncSession, runs: Sequence[Any]) -> list[dict[str, Any]]:

@@ -9,14 +9,14 @@ from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.core.database import read_rows
 from server.missions.models import Mission, MissionKind
-from server.runs.models import Run, RunStatus
+from server.runs.models import IS_ACTIVE, Run
 
 # built once: the host asks on every change of a run (each start and end of any run), and
 # the ORM's statement building and execution cost three times the query itself
 _ACTIVE_TEAMSIM_RUNS = (
     select(Run.id, Mission.params)
     .join(Mission, Mission.id == Run.mission_id)
-    .where(Run.status == RunStatus.active, Mission.kind == MissionKind.teamsim)
+    .where(Run.status == IS_ACTIVE, Mission.kind == MissionKind.teamsim)
 )
 
 

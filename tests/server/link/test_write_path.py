@@ -109,9 +109,7 @@ async def test_a_run_started_through_the_api_is_held_with_empty_lines_before_the
     world: World = await world_factory({"changes_fallback_s": NEVER_S}, uplink_delay_s=60.0)
     hub = hub_of(world)
     changes: list[Change] = []
-    hub.bus.subscribe(
-        channel_of("runs"), lambda frame, _thin: changes.append(Change.parse(frame))
-    )
+    hub.bus.subscribe(channel_of("runs"), lambda frame, _thin: changes.append(Change.parse(frame)))
     async with httpx.AsyncClient(base_url=world.http, timeout=15) as http:
         ended = await http.post(f"/api/runs/{world.run_id}/end", headers=world.student.headers)
         assert ended.status_code == 200, ended.text
@@ -120,12 +118,16 @@ async def test_a_run_started_through_the_api_is_held_with_empty_lines_before_the
             what="the end's change event names the run",
         )
 
-        started = await http.post(
-            f"/api/missions/{world.mission_id}/runs", headers=world.student.headers
-        )
+        with statements(world) as seen:
+            started = await http.post(
+                f"/api/missions/{world.mission_id}/runs", headers=world.student.headers
+            )
         assert started.status_code == 201, started.text
         run_id = started.json()["id"]
         assert started.json()["status"] == RunStatus.active.value
+        # SQLite prepares a statement on runs again at each execution where a bound status
+        # could decide the partial index: the status is written out in it
+        assert not [s for s in seen if "runs.status = ?" in s or "status != ?" in s], seen
         # held from the request itself, its lines too: no waiting for the change event
         assert status_of(hub, run_id) is RunStatus.active
         assert hub.scheduler.has_line(run_id, Direction.up)
