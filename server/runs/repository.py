@@ -19,6 +19,7 @@ from sqlalchemy import (
     func,
     insert,
     literal,
+    literal_column,
     or_,
     select,
     true,
@@ -252,7 +253,7 @@ def visible_runs(role: Role) -> ColumnElement[bool]:
 # the statements of `list_runs`, built once for each role and filter and bound at each call
 @cache
 def _runs(
-    role: Role, by_mission: bool, by_status: bool
+    role: Role, by_mission: bool, status: RunStatus | None
 ) -> tuple[Select[*tuple[Any, ...]], Select[int]]:
     query = (
         select(*Run.__table__.columns)
@@ -261,8 +262,10 @@ def _runs(
     )
     if by_mission:
         query = query.where(Run.mission_id == bindparam("mission_id", type_=Integer))
-    if by_status:
-        query = query.where(Run.status == bindparam("status", type_=Run.__table__.c.status.type))
+    if status is not None:
+        # written into the SQL, as IS_ACTIVE is (a bound status is prepared again each time on
+        # SQLite); four statuses, so four statements at most per role and mission filter
+        query = query.where(Run.status == literal_column(f"'{RunStatus(status).name}'"))
     # the names each run shows come with the page (one statement, not a second for names);
     # the count needs none of them
     named = (
@@ -287,13 +290,8 @@ async def list_runs(
 ) -> tuple[list[Row[*tuple[Any, ...]]], int]:
     """A page of the runs `actor` sees, newest first, as rows with the columns of `runs`,
     `driver_name` (the display name, else the username) and `rover_name`."""
-    page, count = _runs(actor.role, mission_id is not None, status is not None)
-    params = {
-        ACTOR_ID.key: actor.id,
-        SCHOOL_ID.key: actor.school_id,
-        "mission_id": mission_id,
-        "status": status,
-    }
+    page, count = _runs(actor.role, mission_id is not None, status)
+    params = {ACTOR_ID.key: actor.id, SCHOOL_ID.key: actor.school_id, "mission_id": mission_id}
     return await read_page(session, page, count, params, offset=offset, limit=limit)
 
 
