@@ -14,7 +14,7 @@ from server.core.pagination import count_of, paged, read_page
 from server.link.models import LinkMessage, MessageStatus
 from server.link.runlink import RunLink
 from server.link.topics import Direction
-from server.missions.models import Mission
+from server.missions.models import LINK_COLUMNS, Mission
 from server.runs.models import IS_ACTIVE, Run
 
 # built once, bound at each call: what the link keeps of runs (`RunLink.of`), a row a run
@@ -26,12 +26,7 @@ _RUN_LINKS = (
         Run.user_id,
         Run.status,
         Run.started_at,
-        Mission.uplink_delay_s,
-        Mission.downlink_delay_s,
-        Mission.windows,
-        Mission.uplink_bandwidth_bps,
-        Mission.downlink_bandwidth_bps,
-        Mission.message_ttl_s,
+        *LINK_COLUMNS,
     )
     .join(Mission, Mission.id == Run.mission_id)
     .where(Run.id.in_(bindparam("run_ids", expanding=True)))

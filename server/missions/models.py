@@ -63,6 +63,18 @@ class Mission(Base):
         return sorted(link.class_id for link in self.class_links if link.observer)
 
 
+# a mission's link parameters as columns, in the order of `LinkParameters` (what the link
+# reads of a run's mission with the run's own row)
+LINK_COLUMNS = (
+    Mission.uplink_delay_s,
+    Mission.downlink_delay_s,
+    Mission.windows,
+    Mission.uplink_bandwidth_bps,
+    Mission.downlink_bandwidth_bps,
+    Mission.message_ttl_s,
+)
+
+
 class MissionClass(Base):
     """A class assigned to a mission: its members drive, or only watch when `observer`."""
 

@@ -35,7 +35,7 @@ from server.core.changes import note_write
 from server.core.database import read_rows
 from server.core.pagination import count_of, paged, read_page
 from server.link.models import LinkMessage
-from server.missions.models import Mission, MissionClass
+from server.missions.models import LINK_COLUMNS, Mission, MissionClass
 from server.missions.repository import linked_mission_ids
 from server.objectives.models import RunPose
 from server.rovers.models import Rover
@@ -49,43 +49,32 @@ async def get_run(session: AsyncSession, run_id: int) -> Run | None:
     )
 
 
-# built once, bound at each call: a run's columns with its mission's school and link
-# parameters (what `RunLink.of` takes), and the names its answer shows
-_RUN_ROW = (
-    select(
-        *Run.__table__.columns,
-        Mission.school_id,
-        Mission.uplink_delay_s,
-        Mission.downlink_delay_s,
-        Mission.windows,
-        Mission.uplink_bandwidth_bps,
-        Mission.downlink_bandwidth_bps,
-        Mission.message_ttl_s,
-        func.coalesce(func.nullif(User.display_name, ""), User.username).label("driver_name"),
-        Rover.name.label("rover_name"),
-    )
-    .join(Mission, Mission.id == Run.mission_id)
-    .join(User, User.id == Run.user_id)
-    .outerjoin(Rover, Rover.id == Run.rover_id)
-    .where(Run.id == bindparam("run_id", type_=Integer))
-)
+# a person as runs show them: the display name, else the username
+SHOWN_NAME = func.coalesce(func.nullif(User.display_name, ""), User.username)
 
 
-# built once, bound at each call: what `GET /api/runs/{id}` shows (the fields of
-# `RunDetail`) and what who-sees-it rests on (`school_id`), in one statement
-_RUN_DETAIL = (
-    select(
-        *Run.__table__.columns,
-        Mission.school_id,
-        Mission.yard_id,
-        func.coalesce(func.nullif(User.display_name, ""), User.username).label("driver_name"),
-        Rover.name.label("rover_name"),
+def _one_run(*columns: Any) -> Select[*tuple[Any, ...]]:
+    """A run's columns, its mission's `school_id`, `columns`, and the names its answer shows
+    (`driver_name`, `rover_name`), for the run bound as `run_id`."""
+    return (
+        select(
+            *Run.__table__.columns,
+            Mission.school_id,
+            *columns,
+            SHOWN_NAME.label("driver_name"),
+            Rover.name.label("rover_name"),
+        )
+        .join(Mission, Mission.id == Run.mission_id)
+        .join(User, User.id == Run.user_id)
+        .outerjoin(Rover, Rover.id == Run.rover_id)
+        .where(Run.id == bindparam("run_id", type_=Integer))
     )
-    .join(Mission, Mission.id == Run.mission_id)
-    .join(User, User.id == Run.user_id)
-    .outerjoin(Rover, Rover.id == Run.rover_id)
-    .where(Run.id == bindparam("run_id", type_=Integer))
-)
+
+
+# built once, bound at each call: with its mission's link parameters (what `RunLink.of` takes)
+_RUN_ROW = _one_run(*LINK_COLUMNS)
+# what `GET /api/runs/{id}` shows (the fields of `RunDetail`) and who-sees-it rests on
+_RUN_DETAIL = _one_run(Mission.yard_id)
 
 
 async def run_detail_row(session: AsyncSession, run_id: int) -> Row[*tuple[Any, ...]] | None:
@@ -270,7 +259,7 @@ def _runs(
     # the count needs none of them
     named = (
         query.add_columns(
-            func.coalesce(func.nullif(User.display_name, ""), User.username).label("driver_name"),
+            SHOWN_NAME.label("driver_name"),
             Rover.name.label("rover_name"),
         )
         .join(User, User.id == Run.user_id)
@@ -336,7 +325,7 @@ _NAMES_OF_RUNS = union_all(
     select(
         literal("user", String),
         User.id,
-        func.coalesce(func.nullif(User.display_name, ""), User.username),
+        SHOWN_NAME,
     ).where(User.id.in_(bindparam("user_ids", expanding=True))),
     select(literal("rover", String), Rover.id, Rover.name).where(
         Rover.id.in_(bindparam("rover_ids", expanding=True))
