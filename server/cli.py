@@ -61,6 +61,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from server.app import create_app
+    from server.core.serving import UVICORN_LOOP
 
     settings = _settings()
     if args.workers < 1:
@@ -78,12 +79,21 @@ def cmd_serve(args: argparse.Namespace) -> int:
             workers=args.workers,
             host=args.host,
             port=args.port,
+            loop=UVICORN_LOOP,
             ws_per_message_deflate=False,
             log_level="info",
         )
         return 0
     app = create_app(settings)
-    uvicorn.run(app, host=args.host, port=args.port, ws_per_message_deflate=False, log_level="info")
+    # uvloop, accepting every waiting connection at once (see server.core.serving)
+    uvicorn.run(
+        app,
+        host=args.host,
+        port=args.port,
+        loop=UVICORN_LOOP,
+        ws_per_message_deflate=False,
+        log_level="info",
+    )
     return 0
 
 
