@@ -82,6 +82,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
             loop=UVICORN_LOOP,
             ws_per_message_deflate=False,
             log_level="info",
+            access_log=args.access_log,
         )
         return 0
     app = create_app(settings)
@@ -93,6 +94,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
         loop=UVICORN_LOOP,
         ws_per_message_deflate=False,
         log_level="info",
+        access_log=args.access_log,
     )
     return 0
 
@@ -164,6 +166,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         default=1,
         help="server processes on this port (more than 1 needs PostgreSQL and a Redis bus)",
+    )
+    serve.add_argument(
+        "--no-access-log",
+        dest="access_log",
+        action="store_false",
+        # a line a request, formatted and written on the event loop: about a fifth of what
+        # /healthz costs, and a stalled stderr would stall every connection
+        help="do not log each request (/metrics still counts them by route and status)",
     )
     serve.set_defaults(run=cmd_serve)
 

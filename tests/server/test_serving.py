@@ -99,3 +99,10 @@ def test_uvicorn_serves_on_the_loop_and_stops() -> None:
         answers = runner.run(serve_a_crowd())
     assert len(answers) == CROWD
     assert all(a.startswith(b"HTTP/1.1 200 ") and a.endswith(b"ok") for a in answers)
+
+
+def test_serve_logs_each_request_unless_told_not_to() -> None:
+    from server.cli import build_parser
+
+    assert build_parser().parse_args(["serve"]).access_log is True
+    assert build_parser().parse_args(["serve", "--no-access-log"]).access_log is False
