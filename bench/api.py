@@ -1,9 +1,10 @@
 """Benchmark of the REST API as a class uses it: every read a page loads and a write mix,
 each beside `/healthz` in the same server, driven from outside.
 
-One `marsyard` server (uvicorn, one process, as `marsyard serve` runs it: uvloop and httptools
-when installed) on a seeded temporary SQLite database: a teacher, a class of 30 students, 40
-missions for the class, a rover, and one student's run with 20 scripts on its link. The server
+One `marsyard` server (uvicorn, one process, as `marsyard serve` runs it: httptools, and
+uvloop with `server.core.serving`'s accepting) on a seeded temporary SQLite database: a
+teacher, a class of 30 students, 40 missions for the class, a rover, and one student's run
+with 20 scripts on its link. The server
 holds no response cache (there is none to turn off). The student's bearer token is sent on
 every request.
 
@@ -22,6 +23,9 @@ rover of its own, starting a run, uploading three scripts to it and ending it,
 over and over (five writes a cycle, each a committed unit of work). Beside it: how many
 one-row commits a bare SQLite makes on the same disk at that moment, with the server's
 durability (FULL: an fsync each), since no write can beat that.
+
+Each load's latency is reported as its p50, p90, p99, p99.9 and slowest request (wrk's own
+histogram, through `bench/wrk_report.lua`), with the requests wrk gave up on after 2 s.
 
 Targets (issue 12): every read at 50 connections at least 30% of `/healthz`'s rate (goal
 50%), with a p99 of at most 25 ms; writes at least 500 a second.
@@ -219,6 +223,8 @@ class Server:
 
 def start_server(data_dir: Path) -> Server:
     """uvicorn in a subprocess on a free loopback port (it binds port 0 and logs the port)."""
+    from server.core.serving import UVICORN_LOOP
+
     command = [
         sys.executable,
         "-m",
@@ -231,6 +237,9 @@ def start_server(data_dir: Path) -> Server:
         "127.0.0.1",
         "--port",
         "0",
+        # the loop `marsyard serve` runs on (uvloop, accepting every waiting connection)
+        "--loop",
+        UVICORN_LOOP,
         "--no-access-log",
         "--log-level",
         "info",
@@ -260,11 +269,14 @@ def start_server(data_dir: Path) -> Server:
 # --- reads with wrk --------------------------------------------------------------------
 
 _WRK_RATE = re.compile(r"Requests/sec:\s+([\d.]+)")
-_WRK_P = re.compile(r"^\s+(50|99)%\s+([\d.]+)(us|ms|s)\s*$", re.MULTILINE)
+_WRK_PERCENTILE = re.compile(r"^PERCENTILE (\S+) (\d+)$", re.MULTILINE)
+_WRK_TIMEOUTS = re.compile(r"^TIMEOUTS (\d+)$", re.MULTILINE)
 _WRK_NON_2XX = re.compile(r"Non-2xx or 3xx responses:\s+(\d+)")
 _WRK_ERRORS = re.compile(r"Socket errors:.*?(\d+), write (\d+), timeout (\d+)")
 _WRK_TOTAL = re.compile(r"(\d+) requests in")
-_UNIT_MS = {"us": 0.001, "ms": 1.0, "s": 1000.0}
+WRK_REPORT = Path(__file__).resolve().parent / "wrk_report.lua"
+# the latency figures of a load: percentiles, and the slowest request
+LATENCY_KEYS = {"50": "p50_ms", "90": "p90_ms", "99": "p99_ms", "99.9": "p999_ms", "max": "max_ms"}
 
 
 def wrk(port: int, path: str, token: str, connections: int, seconds: float) -> dict[str, Any]:
@@ -273,24 +285,27 @@ def wrk(port: int, path: str, token: str, connections: int, seconds: float) -> d
         "-t2",
         f"-c{connections}",
         f"-d{max(1, round(seconds))}s",
-        "--latency",
+        "-s",
+        str(WRK_REPORT),
         "-H",
         f"Authorization: Bearer {token}",
         f"http://127.0.0.1:{port}{path}",
     ]
     out = subprocess.run(command, capture_output=True, text=True, check=True, timeout=120).stdout
     rate = _WRK_RATE.search(out)
-    percentiles = {p: float(v) * _UNIT_MS[unit] for p, v, unit in _WRK_P.findall(out)}
-    if rate is None or "99" not in percentiles:
+    latency_us = dict(_WRK_PERCENTILE.findall(out))
+    if rate is None or set(latency_us) != set(LATENCY_KEYS):
         raise SystemExit(f"bench/api.py: could not read wrk's report:\n{out}")
     non_2xx = _WRK_NON_2XX.search(out)
     socket_errors = _WRK_ERRORS.search(out)
     total = _WRK_TOTAL.search(out)
-    return {
-        "requests_per_s": round(float(rate.group(1)), 1),
-        "p50_ms": round(percentiles["50"], 2),
-        "p99_ms": round(percentiles["99"], 2),
+    timeouts = _WRK_TIMEOUTS.search(out)
+    figure: dict[str, Any] = {"requests_per_s": round(float(rate.group(1)), 1)}
+    figure |= {key: round(int(latency_us[p]) / 1000, 2) for p, key in LATENCY_KEYS.items()}
+    return figure | {
         "requests": int(total.group(1)) if total else 0,
+        # (wrk counts a request unanswered after 2 s as a timeout, and keeps waiting for it)
+        "timeouts": int(timeouts.group(1)) if timeouts else 0,
         "errors": (int(non_2xx.group(1)) if non_2xx else 0)
         + (sum(int(n) for n in socket_errors.groups()) if socket_errors else 0),
     }
@@ -443,14 +458,11 @@ def drive(
         raw = json.loads(out.read_text())
     latencies = np.asarray(raw["latencies_ms"])
     count = raw["ok"] + raw["errors"]
-    p50, p99 = (float(np.percentile(latencies, q)) if count else float("nan") for q in (50, 99))
-    return {
-        "requests_per_s": round(count / raw["seconds"], 1),
-        "p50_ms": round(p50, 2),
-        "p99_ms": round(p99, 2),
-        "requests": count,
-        "errors": raw["errors"],
-    }
+    figure: dict[str, Any] = {"requests_per_s": round(count / raw["seconds"], 1)}
+    for p, key in LATENCY_KEYS.items():
+        q = 100.0 if p == "max" else float(p)
+        figure[key] = round(float(np.percentile(latencies, q)), 2) if count else float("nan")
+    return figure | {"requests": count, "timeouts": 0, "errors": raw["errors"]}
 
 
 # --- the cost of one request, in process ------------------------------------------------
@@ -753,6 +765,15 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
     return figures
 
 
+def _latencies(figure: dict[str, Any]) -> str:
+    """A load's latency distribution, in ms, and how many requests wrk gave up on (2 s)."""
+    line = (
+        f"p50 {figure['p50_ms']:6.2f}  p90 {figure['p90_ms']:6.2f}  p99 {figure['p99_ms']:6.2f}"
+        f"  p99.9 {figure['p999_ms']:6.1f}  max {figure['max_ms']:6.1f} ms"
+    )
+    return line + (f"  timeouts {figure['timeouts']}" if figure.get("timeouts") else "")
+
+
 def report(figures: dict[str, Any]) -> None:
     print(
         f"one server process, SQLite, no response cache; {figures['connections']} connections,"
@@ -774,8 +795,7 @@ def report(figures: dict[str, Any]) -> None:
         print(
             f"  {mark} {name:13s} {read['requests_per_s']:8.0f} req/s"
             f"  share {read['share']:5.2f} (/healthz {read['healthz_per_s']:6.0f})"
-            f"  p50 {read['p50_ms']:6.2f} ms  p99 {read['p99_ms']:6.2f} ms"
-            f"  errors {read['errors']}"
+            f"  {_latencies(read)}  errors {read['errors']}"
         )
     writes = figures["writes"]
     mark = "ok " if writes["meets_target"] else "SHORT"
@@ -783,8 +803,7 @@ def report(figures: dict[str, Any]) -> None:
         f"  {mark} writes (run start, {SCRIPTS_PER_RUN} script uploads, run end; asyncio client)"
         f" {writes['requests_per_s']:6.0f}/s (target >= {TARGET_WRITES_PER_S:.0f})"
         f"  share {writes['share']:5.2f} (/healthz {writes['healthz_per_s']:6.0f})"
-        f"  p50 {writes['p50_ms']:6.2f} ms  p99 {writes['p99_ms']:6.2f} ms"
-        f"  errors {writes['errors']}"
+        f"  {_latencies(writes)}  errors {writes['errors']}"
     )
     costs, statements = figures["in_process_cpu_us"], figures["statements_per_request"]
     print("  in process, CPU per request (no sockets), beside /healthz's, and SQL statements:")
