@@ -1,14 +1,14 @@
 """The event loop `marsyard serve` runs on: uvloop, whose servers take every waiting
 connection at once.
 
-libuv (since 1.45, in uvloop 0.18 and later) accepts one connection a turn of the event loop
-(libuv/libuv#3696). On a busy server a turn handles every request that is ready, so fifty
-clients that connect at once are let in one a turn: at 50 connections and 900 requests a
-second the last one waited two seconds in the kernel's accept queue before its first request
-was read (bench/api.py's p99 of 0.8-1.5 s on every read, and wrk's 2 s timeouts, were these
-first requests; once in, no connection waited more than a turn). The stdlib's loop accepts
-every waiting connection when the socket is ready, but its transports cost a quarter of the
-throughput. So: uvloop's transports, and the stdlib's way of accepting.
+The libuv that uvloop bundles (1.53 here; since 1.45, libuv/libuv#3696) accepts one
+connection a turn of the event loop. On a busy server a turn serves every request that is
+ready, so fifty clients that connect at once are let in one a turn: at 50 connections the
+last waited 0.7 to 4.6 s in the kernel's accept queue (measured under load), and those first
+requests were bench/api.py's p99 of 0.8-1.5 s on every read and wrk's 2 s timeouts; once in,
+no connection waited more than two turns. The stdlib's loop accepts every waiting connection
+when the socket is ready, but served /healthz 20-35% slower. So: uvloop's transports, and the
+stdlib's way of accepting (a few microseconds more a new connection, none a request).
 """
 
 from __future__ import annotations
@@ -116,6 +116,9 @@ class EagerAcceptServer(asyncio.AbstractServer):
             await self._loop.connect_accepted_socket(self._protocol_factory, conn)
         except OSError as exc:  # the client has gone already: nothing to serve
             log.debug("an accepted connection failed to open: %s", exc)
+            conn.close()
+        except Exception:  # (its server goes on accepting the others)
+            log.exception("an accepted connection could not be served")
             conn.close()
 
 
