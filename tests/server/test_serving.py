@@ -4,13 +4,33 @@ from __future__ import annotations
 
 import asyncio
 import socket
+import struct
+import sys
+import time
 
+import pytest
 import uvicorn
 
 from server.core.serving import UVICORN_LOOP, EagerAcceptServer, new_event_loop
 from tests.waiting import eventually
 
 CROWD = 50
+
+
+def _waiting_to_be_accepted(listening: socket.socket) -> int:
+    """How many connections the kernel holds for `listening` (Linux: a listening socket's
+    `tcpi_unacked`, its accept queue)."""
+    info = listening.getsockopt(socket.IPPROTO_TCP, socket.TCP_INFO, 104)
+    return int(struct.unpack_from("I", info, 24)[0])
+
+
+def _until_all_queued(listening: socket.socket, count: int) -> None:
+    """Blocks (the loop does not turn meanwhile) until `count` connections wait to be
+    accepted: loopback queues them at once, a loaded machine may take a moment."""
+    deadline = time.monotonic() + 30
+    while _waiting_to_be_accepted(listening) < count:
+        assert time.monotonic() < deadline, "the kernel never queued the connections"
+        time.sleep(0.01)
 
 
 class _Counted(asyncio.Protocol):
@@ -23,6 +43,7 @@ class _Counted(asyncio.Protocol):
         self.made.append(self.turn[0])
 
 
+@pytest.mark.skipif(sys.platform != "linux", reason="reads the accept queue as Linux shows it")
 def test_a_crowd_waiting_to_connect_is_let_in_within_a_few_turns() -> None:
     """Fifty connections waiting in the kernel's queue are all accepted when the listening
     socket is next ready, not one a turn of the loop (libuv's way: on a busy server a turn
@@ -39,8 +60,8 @@ def test_a_crowd_waiting_to_connect_is_let_in_within_a_few_turns() -> None:
         server = await loop.create_server(lambda: _Counted(made, turn), "127.0.0.1", 0)
         assert isinstance(server, EagerAcceptServer)
         port = server.sockets[0].getsockname()[1]
-        # a blocking connect on loopback returns once the kernel has queued the connection
         clients = [socket.create_connection(("127.0.0.1", port)) for _ in range(CROWD)]
+        _until_all_queued(server.sockets[0], CROWD)
         first_turn = turn[0]
         try:
             await eventually(lambda: len(made) == CROWD, what=f"{CROWD} connections made")
