@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
-from collections.abc import AsyncIterator, Callable
-from contextlib import asynccontextmanager
-from typing import Any, Literal
+import sys
+import threading
+from collections.abc import Callable
+from typing import Any, Literal, TypeVar, cast
 
+import greenlet
 import orjson
 from sqlalchemy import DateTime, Executable, MetaData, Row, event, make_url
 from sqlalchemy.engine import Dialect
@@ -35,6 +37,8 @@ from server.core.changes import (
     wrote,
 )
 from server.core.errors import AppError
+
+T = TypeVar("T")
 
 NAMING_CONVENTION = {
     "ix": "ix_%(column_0_label)s",
@@ -93,6 +97,68 @@ def utcnow() -> dt.datetime:
     return dt.datetime.now(dt.UTC)
 
 
+class _Worker(greenlet.greenlet):
+    """A greenlet that runs one synchronous call after another, each as SQLAlchemy's
+    `greenlet_spawn` runs it (an `await_` in it hands its awaitable to the caller)."""
+
+    __sqlalchemy_greenlet_provider__ = True  # (what `await_` asks of the greenlet it is in)
+
+
+class _Done:
+    __slots__ = ("error", "value")
+
+    def __init__(self, value: Any, error: BaseException | None) -> None:
+        self.value = value
+        self.error = error
+
+
+def _work(call: Callable[..., Any], args: tuple[Any, ...]) -> None:
+    while True:
+        try:
+            done = _Done(call(*args), None)
+        except greenlet.GreenletExit:
+            raise
+        except BaseException as error:
+            done = _Done(None, error)
+        call = args = None  # type: ignore[assignment]  # (held by no idle worker)
+        parent = greenlet.getcurrent().parent
+        assert parent is not None
+        call, args = parent.switch(done)
+
+
+_IDLE_WORKERS = 64  # kept a thread, at most (more are made while that many wait at once)
+_idle = threading.local()
+
+
+async def run_sync(call: Callable[..., T], *args: Any) -> T:
+    """`call(*args)` as `AsyncSession.run_sync` runs it (SQLAlchemy's `greenlet_spawn`), on a
+    greenlet kept for the next call instead of one made and thrown away a call: making one
+    costs more than a small read's query."""
+    idle: list[_Worker] | None = getattr(_idle, "workers", None)
+    if idle is None:
+        idle = _idle.workers = []
+    worker = idle.pop() if idle else _Worker(_work)
+    here = greenlet.getcurrent()
+    worker.parent = here
+    worker.gr_context = here.gr_context  # (the task's context variables, as spawn does)
+    result: Any = worker.switch(call, args)
+    while type(result) is not _Done:  # an awaitable, from `await_`
+        try:
+            value = await result
+        except BaseException:
+            result = worker.throw(*sys.exc_info())
+        else:
+            result = worker.switch(value)
+    if not worker.dead and len(idle) < _IDLE_WORKERS:
+        worker.gr_context = None
+        idle.append(worker)
+    error, value = result.error, result.value
+    result.error = result.value = None  # (the idle worker's last frame still holds it)
+    if error is not None:
+        raise error
+    return cast(T, value)
+
+
 async def read_rows(
     session: AsyncSession, statement: Executable, params: dict[str, Any] | None = None
 ) -> list[Row[*tuple[Any, ...]]]:
@@ -100,13 +166,16 @@ async def read_rows(
     on `session`'s connection below the ORM: in its transaction, so it sees what the unit of
     work wrote, without the ORM's per-statement work or objects (several times dearer than a
     small query itself)."""
-    return await session.run_sync(_read_rows, statement, params or {})
+    return await run_sync(_read_rows, session.sync_session, statement, params or {})
 
 
 def _read_rows(
     session: Session, statement: Executable, params: dict[str, Any]
 ) -> list[Row[*tuple[Any, ...]]]:
-    return list(session.connection().execute(statement, params).all())
+    connection = session.connection()
+    return sqlite_driver_module.run_inline(
+        connection, lambda: list(connection.execute(statement, params).all())
+    )
 
 
 SQLITE_BUSY_TIMEOUT_MS = 5000
@@ -203,6 +272,28 @@ async def _rollback(session: AsyncSession) -> None:
     await session.rollback()
 
 
+class UnitOfWork:
+    """`async with db.transaction() as session:` a unit of work, committed as the block ends,
+    rolled back if it raises (an `AppError` that `keeps_changes` is committed, and raised).
+    (A class, not an `asynccontextmanager`: a generator and its wrapper a request, on every
+    read.)"""
+
+    __slots__ = ("_db", "_session")
+
+    def __init__(self, db: Database) -> None:
+        self._db = db
+        self._session: AsyncSession | None = None
+
+    async def __aenter__(self) -> AsyncSession:
+        session = self._session = self._db.sessionmaker()
+        return session
+
+    async def __aexit__(self, _type: Any, error: BaseException | None, _tb: Any) -> None:
+        session, self._session = self._session, None
+        assert session is not None
+        await self._db._end(session, error)  # (an error goes on: None is not a "handled")
+
+
 class Database:
     """The engine and session factory of one app; built in the app's lifespan."""
 
@@ -250,32 +341,40 @@ class Database:
         for callback in session.info.pop(AFTER_COMMIT, ()):
             callback()
 
-    @asynccontextmanager
-    async def transaction(self) -> AsyncIterator[AsyncSession]:
-        """A unit of work: commit on success, roll back on any error."""
-        session = self.sessionmaker()
+    def transaction(self) -> UnitOfWork:
+        """A unit of work: commit on success, roll back on any error (`UnitOfWork`)."""
+        return UnitOfWork(self)
+
+    async def _end(self, session: AsyncSession, error: BaseException | None) -> None:
+        """End `session`'s unit of work: committed if `error` is None, or an `AppError` that
+        keeps its changes; rolled back otherwise, or if its commit fails. Then closed."""
         try:
-            yield session
-            await self._commit(session)
-        except AppError as exc:
-            if exc.keeps_changes:
-                await self._commit(session)
+            if error is None:
+                try:
+                    await self._commit(session)
+                except BaseException as failed:
+                    await self._failed(session, failed)
+                    raise
             else:
-                await _rollback(session)
-            raise
-        except BaseException:
-            await _rollback(session)
-            raise
+                await self._failed(session, error)
         finally:
             await self._close(session)
 
+    async def _failed(self, session: AsyncSession, error: BaseException) -> None:
+        if isinstance(error, AppError) and error.keeps_changes:
+            await self._commit(session)
+        else:
+            await _rollback(session)
+
     async def _close(self, session: AsyncSession) -> None:
         """Close `session`, its connection back to the pool. On the inline SQLite driver a
-        close never waits, so it is awaited here; on another driver it may, and runs in a
-        task of its own that a cancellation cannot interrupt (as `AsyncSession.__aexit__`
-        does, a task a unit of work: on a read, dearer than its query)."""
+        close never waits, so it runs right here, without the greenlet `AsyncSession.close`
+        starts (dearer than the rest of a read's close); on another driver it may wait, and
+        runs in a task of its own that a cancellation cannot interrupt (as
+        `AsyncSession.__aexit__` does, a task a unit of work: on a read, dearer than its
+        query)."""
         if self.closes_at_once:
-            await session.close()
+            session.sync_session.close()
         else:
             await sqlite_driver_module.finish(asyncio.ensure_future(session.close()))
 

@@ -11,6 +11,9 @@ from sqlalchemy import Integer, Row, Select, bindparam, func, select
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import Session
 
+from server.core.database import run_sync
+from server.core.sqlite_driver import run_inline
+
 T = TypeVar("T")
 
 
@@ -104,7 +107,7 @@ async def read_page(
     for a full page (as `fetch_page`). Run on the session's connection below the ORM, both
     statements in one call into it: a statement built once skips building and hashing it,
     and rows skip the ORM's objects, which cost more than the query on a short list."""
-    return await session.run_sync(_read_page, page, count, params, offset, limit)
+    return await run_sync(_read_page, session.sync_session, page, count, params, offset, limit)
 
 
 def _read_page(
@@ -116,11 +119,16 @@ def _read_page(
     limit: int,
 ) -> tuple[list[Row[*tuple[Any, ...]]], int]:
     connection = session.connection()
-    rows = connection.execute(page, {**params, "offset": offset, "limit": limit}).all()
-    total = implied_total(offset, limit, len(rows))
-    if total is None:
-        total = int(connection.execute(count, params).scalar() or 0)
-    return list(rows), total
+
+    def both() -> tuple[list[Row[*tuple[Any, ...]]], int]:
+        rows = connection.execute(page, {**params, "offset": offset, "limit": limit}).all()
+        total = implied_total(offset, limit, len(rows))
+        if total is None:
+            total = int(connection.execute(count, params).scalar() or 0)
+        return list(rows), total
+
+    # (no hand-off to the loop a statement, on the inline SQLite driver)
+    return run_inline(connection, both)
 
 
 def page_response(

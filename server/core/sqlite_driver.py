@@ -327,6 +327,7 @@ class Connection:
         self._unit: str | None = None  # the savepoint of this connection's unit of work
         self._tx = _Immediate()  # the adapter's isolation-level setter queues a call here
         self._closed = False
+        self.inline = False  # statements run in the caller's greenlet (`run_inline`)
 
     @property
     def _connection(self) -> sqlite3.Connection | None:
@@ -348,6 +349,10 @@ class Connection:
     async def _enter_unit(self) -> None:
         if self._unit is None:
             self._unit = await self._groups.enter()
+
+    def needs_no_turn(self, operation: str) -> bool:
+        """Whether `operation` runs at once, without waiting for the writer's turn."""
+        return self._unit is not None or _reads_only(operation)
 
     def _failed(self, error: BaseException) -> None:
         if self._unit is not None:
@@ -382,8 +387,11 @@ class Connection:
             self._groups.add_function(name, *args, **kwargs)
 
     async def close(self) -> None:
+        self.close_now()
+
+    def close_now(self) -> None:
         try:
-            await self.rollback()
+            self.rollback_now()
             if not self._groups.shared:
                 self._conn.close()
         finally:
@@ -442,13 +450,19 @@ class Cursor:
         connection = self._connection
         if not _reads_only(operation):
             await connection._enter_unit()
+        self.execute_now(operation, parameters)
+        return self
+
+    def execute_now(self, operation: str, parameters: Sequence[Any]) -> None:
+        """`execute`, for a statement that needs no turn of the writer: a read, or any
+        statement of a unit of work that holds it already (`Connection.needs_no_turn`)."""
+        connection = self._connection
         cursor = self._on(connection._target())
         try:
             cursor.execute(operation, parameters)
         except Exception as exc:
             connection._failed(exc)
             raise
-        return self
 
     async def executemany(self, operation: str, rows: Iterable[Sequence[Any]]) -> Cursor:
         connection = self._connection
@@ -462,6 +476,9 @@ class Cursor:
         return self
 
     async def fetchall(self) -> list[Any]:
+        return self.fetchall_now()
+
+    def fetchall_now(self) -> list[Any]:
         return [] if self._cursor is None else self._cursor.fetchall()
 
     async def fetchone(self) -> Any:
@@ -513,10 +530,31 @@ class _NowCursor(AsyncAdapt_aiosqlite_cursor):
         cursor: Any = self._cursor  # (a `Cursor`)
         cursor.close_now()
 
+    def execute(self, operation: Any, parameters: Any = None) -> Any:
+        """A statement run inside `run_inline` that needs no turn of the writer runs right
+        here, its rows fetched, with no hand-off to the loop (the adapter's two greenlet
+        switches, its lock and three coroutines, most of a small read's driver cost).
+        Anything else (a unit of work's first write) goes through the adapter, which waits."""
+        connection: Any = self._connection  # (a `Connection`)
+        if not (connection.inline and connection.needs_no_turn(operation)):
+            return super().execute(operation, parameters)
+        cursor: Any = self._cursor  # (a `Cursor`)
+        try:
+            cursor.execute_now(operation, () if parameters is None else parameters)
+            if cursor.description:
+                self._rows = collections.deque(cursor.fetchall_now())
+        except BaseException as error:
+            self._handle_execute_exception(error)
+            if not isinstance(error, Exception):
+                raise
+            self._adapt_connection._handle_exception(error)
+        return None
+
 
 class _NowConnection(AsyncAdapt_aiosqlite_connection):
-    """SQLAlchemy's connection over a `Connection` (see `_NowCursor`): its rollback never
-    waits, and a commit of a connection that wrote nothing has nothing to wait for."""
+    """SQLAlchemy's connection over a `Connection` (see `_NowCursor`): its rollback and its
+    close never wait, and a commit of a connection that wrote nothing has nothing to wait
+    for."""
 
     __slots__ = ()
     _cursor_cls = _NowCursor  # type: ignore[assignment]
@@ -529,6 +567,11 @@ class _NowConnection(AsyncAdapt_aiosqlite_connection):
     def commit(self) -> None:
         if self._connection.in_transaction:
             super().commit()
+
+    def close(self) -> None:
+        # never waits either: so a session's close, which may close a connection the pool
+        # has no room for, needs no greenlet (`Database._close`)
+        self._connection.close_now()
 
 
 class _NowDBAPI(AsyncAdapt_aiosqlite_dbapi):
@@ -552,6 +595,25 @@ _WRITERS: weakref.WeakKeyDictionary[Any, WriteGroups] = weakref.WeakKeyDictionar
 def writer_of(engine: Any) -> WriteGroups | None:
     """The writer of an engine made with this driver (its counts: `commits`, `units`)."""
     return _WRITERS.get(getattr(engine, "sync_engine", engine))
+
+
+def run_inline(connection: Any, call: Callable[[], T]) -> T:
+    """`call()`, whose statements run on SQLAlchemy's (sync) `connection`, each without a
+    hand-off to the event loop where it needs none (`_NowCursor.execute`), if `connection`
+    is one of this driver's; otherwise just `call()`.
+
+    Only for a caller that runs inside `AsyncSession.run_sync` (or the like): SQLAlchemy's
+    `AsyncConnection.execute` refuses a statement that never hands off, as it would from a
+    driver that is not async, so the connection runs inline only for the call's duration."""
+    dbapi_connection = connection.connection.dbapi_connection
+    if not isinstance(dbapi_connection, _NowConnection):
+        return call()
+    inner = dbapi_connection._connection
+    inner.inline = True
+    try:
+        return call()
+    finally:
+        inner.inline = False
 
 
 def register_writer(engine: Any, groups: WriteGroups) -> None:

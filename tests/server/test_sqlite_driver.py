@@ -13,11 +13,12 @@ from typing import Any
 
 import pytest
 from sqlalchemy import event, text
-from sqlalchemy.exc import IntegrityError
-from sqlalchemy.ext.asyncio import AsyncEngine
+from sqlalchemy.exc import IntegrityError, OperationalError
+from sqlalchemy.ext.asyncio import AsyncEngine, async_sessionmaker
+from sqlalchemy.orm import Session
 
-from server.core.database import dispose_engine, make_engine
-from server.core.sqlite_driver import writer_of
+from server.core.database import dispose_engine, make_engine, read_rows
+from server.core.sqlite_driver import run_inline, writer_of
 
 
 @pytest.fixture
@@ -76,6 +77,32 @@ async def test_reads_run_on_the_loop_and_a_commit_on_the_writers_thread(
         await conn.execute(text("INSERT INTO notes (body) VALUES ('y')"))
     assert read_on == loop_thread, "a read was handed to a thread"
     assert committed_on and loop_thread not in committed_on, "a commit ran on the event loop"
+
+
+async def test_a_units_statements_run_inline_see_its_own_writes_and_fail_as_sql_does(
+    engine: AsyncEngine,
+) -> None:
+    """`read_rows` runs its statement without a hand-off (`run_inline`): a unit of work's
+    first write there still takes the writer's turn, its reads then see what it wrote, a bad
+    statement fails with SQLAlchemy's error and the unit goes on; afterwards the connection
+    serves an `AsyncConnection` (which requires a hand-off a statement) as before."""
+    sessions = async_sessionmaker(engine)
+
+    def insert(session: Session, body: str) -> None:
+        connection = session.connection()
+        statement = text("INSERT INTO notes (body) VALUES (:b)")
+        run_inline(connection, lambda: connection.execute(statement, {"b": body}))
+
+    async with sessions() as session, session.begin():
+        assert await read_rows(session, text("SELECT body FROM notes")) == []
+        await session.run_sync(insert, "inline")
+        with pytest.raises(OperationalError):
+            await read_rows(session, text("SELECT no_such_column FROM notes"))
+        rows = await read_rows(session, text("SELECT body, thread_of() FROM notes"))
+    assert [tuple(row) for row in rows] == [("inline", threading.get_ident())]
+    async with engine.connect() as conn:
+        bodies = (await conn.execute(text("SELECT body FROM notes"))).scalars().all()
+    assert bodies == ["inline"], "the unit of work was not committed"
 
 
 async def test_units_of_work_at_once_share_a_commit_and_each_has_its_own_error(
