@@ -6,16 +6,18 @@ from collections.abc import Iterable
 from functools import cache
 from typing import Any
 
-from sqlalchemy import Integer, Select, bindparam, func, select, update
+from sqlalchemy import ColumnElement, Integer, Select, and_, bindparam, func, select, update
 from sqlalchemy.ext.asyncio import AsyncSession
 
+from server.accounts.models import Role, User
 from server.core.database import read_rows
-from server.core.pagination import count_of, paged, read_page
+from server.core.pagination import count_of, paged
 from server.link.models import LinkMessage, MessageStatus
 from server.link.runlink import RunLink
 from server.link.topics import Direction
 from server.missions.models import LINK_COLUMNS, Mission
 from server.runs.models import IS_ACTIVE, Run
+from server.runs.repository import ACTOR_ID, access_columns
 
 # built once, bound at each call: what the link keeps of runs (`RunLink.of`), a row a run
 _RUN_LINKS = (
@@ -99,31 +101,96 @@ async def line_totals(session: AsyncSession, run_id: int) -> dict[Direction, tup
     return {Direction(direction): (int(last), int(queued)) for direction, last, queued in rows}
 
 
-# the statements of `list_messages`, built once for each filter and bound at each call
+# what the messages list shows of a message, in this order (see `service.public`)
+SHOWN_COLUMNS = (
+    LinkMessage.id,
+    LinkMessage.run_id,
+    LinkMessage.direction,
+    LinkMessage.seq,
+    LinkMessage.op,
+    LinkMessage.topic,
+    LinkMessage.priority,
+    LinkMessage.client_id,
+    LinkMessage.user_id,
+    LinkMessage.size_bytes,
+    LinkMessage.status,
+    LinkMessage.bypass,
+    LinkMessage.sent_at,
+    LinkMessage.departed_at,
+    LinkMessage.due_at,
+    LinkMessage.delivered_at,
+    LinkMessage.note,
+)
+_ACCESS_WIDTH = len(access_columns(Role.student))
+_RUN_ID = bindparam("run_id", type_=Integer)
+_DIRECTION = bindparam("direction", type_=LinkMessage.__table__.c.direction.type)
+
+
+def _of_line(by_direction: bool) -> ColumnElement[bool]:
+    """The run's messages (on the line bound as `direction`, if `by_direction`)."""
+    of_run = LinkMessage.run_id == _RUN_ID
+    return and_(of_run, LinkMessage.direction == _DIRECTION) if by_direction else of_run
+
+
+# the statements of `message_page`, built once for each filter and kind of asker and bound
+# at each call: the page, with who may see the run beside each of its messages (or alone,
+# with nulls, for a run with none), in one statement (a run page polls it); the run's access
+# alone, for a page past the end; the count
 @cache
-def _messages(by_direction: bool) -> tuple[Select[*tuple[Any, ...]], Select[int]]:
-    query = select(*LinkMessage.__table__.columns).where(
-        LinkMessage.run_id == bindparam("run_id", type_=Integer)
+def _messages(
+    by_direction: bool, asker_role: Role
+) -> tuple[Select[*tuple[Any, ...]], Select[*tuple[Any, ...]], Select[int]]:
+    access = (
+        select(*access_columns(asker_role))
+        .select_from(Run)
+        .join(Mission, Mission.id == Run.mission_id)
+        .where(Run.id == _RUN_ID)
     )
-    if by_direction:
-        direction_type = LinkMessage.__table__.c.direction.type
-        query = query.where(LinkMessage.direction == bindparam("direction", type_=direction_type))
-    return paged(query.order_by(LinkMessage.sent_at, LinkMessage.id)), count_of(query)
+    page = paged(
+        access.add_columns(*SHOWN_COLUMNS)
+        .outerjoin(LinkMessage, _of_line(by_direction))
+        .order_by(LinkMessage.sent_at, LinkMessage.id)
+    )
+    return page, access, count_of(select(LinkMessage.id).where(_of_line(by_direction)))
 
 
-async def list_messages(
+def _asker_kind(asker: User) -> Role:
+    """The role the statements of an asker differ by: observers see more through links."""
+    return Role.observer if asker.role is Role.observer else Role.student
+
+
+async def message_page(
     session: AsyncSession,
     run_id: int,
+    asker: User,
     *,
     direction: Direction | None,
     offset: int,
     limit: int,
-) -> tuple[list[Any], int]:
-    """A page of the run's messages in sending order, as plain rows with the attributes of
-    `LinkMessage` (a run page polls this: no ORM objects), and how many there are."""
-    page, count = _messages(direction is not None)
-    params = {"run_id": run_id, "direction": direction}
-    return await read_page(session, page, count, params, offset=offset, limit=limit)
+) -> tuple[tuple[int, int, bool], list[Any]] | None:
+    """A page of the run's messages in sending order, as plain tuples of `SHOWN_COLUMNS`
+    (a run page polls this: no ORM objects), with what `runs.service.access_of` needs to
+    know whether `asker` may see them: (driver id, school id, observed). One statement (a
+    second for a page past the end); None: no such run."""
+    page, access, _ = _messages(direction is not None, _asker_kind(asker))
+    params = {"run_id": run_id, "direction": direction, ACTOR_ID.key: asker.id}
+    rows = await read_rows(session, page, {**params, "offset": offset, "limit": limit})
+    if not rows:  # past the end of the page (or no such run)
+        rows = await read_rows(session, access, params)
+        if not rows:
+            return None
+    first = rows[0]
+    facts = (first.driver_id, first.run_school_id, bool(first.observed))
+    if len(first) == _ACCESS_WIDTH or first[_ACCESS_WIDTH] is None:  # no message here
+        return facts, []
+    return facts, [row[_ACCESS_WIDTH:] for row in rows]
+
+
+async def count_messages(session: AsyncSession, run_id: int, direction: Direction | None) -> int:
+    """How many messages the run has (on the line `direction`, if given)."""
+    *_, count = _messages(direction is not None, Role.student)
+    rows = await read_rows(session, count, {"run_id": run_id, "direction": direction})
+    return int(rows[0][0])
 
 
 async def active_run_ids(session: AsyncSession) -> list[int]:

@@ -13,6 +13,7 @@ from rover_agent.script import ScriptError, parse_script
 from server.accounts.models import Role, User
 from server.core.database import utcnow
 from server.core.errors import Unprocessable
+from server.core.pagination import implied_total
 from server.link import repository
 from server.link.errors import NotDriving, RunHasNoRover, RunNotActive, TeachersOnly
 from server.link.hub import Hub
@@ -22,8 +23,9 @@ from server.link.runlink import RunLink
 from server.link.scheduler import Item, to_datetime
 from server.link.schemas import QueuedMessage, ScriptSubmit
 from server.link.topics import Direction, Priority
+from server.runs.errors import RunNotFound
 from server.runs.models import RunStatus
-from server.runs.service import RunAccess, get_run_for, get_run_row_for, run_access_for
+from server.runs.service import RunAccess, access_of, get_run_for, get_run_row_for
 
 log = logging.getLogger(__name__)
 SCRIPT_TOPIC = "/marsyard/script"
@@ -129,30 +131,49 @@ async def send_script(
 
 
 def public(row: Any) -> dict[str, Any]:
-    """A stored message (a row with the columns of `link_messages`) as the API shows it:
-    the fields of `schemas.LinkMessagePublic`, in order, of their types (serialized as they are)."""
-    status = row.status
+    """A stored message (a tuple of `repository.SHOWN_COLUMNS`) as the API shows it: the
+    fields of `schemas.LinkMessagePublic`, in order, of their types (serialized as they are).
+    Unpacked once, not read by name: a page polled every few seconds converts many."""
+    (
+        id_,
+        run_id,
+        direction,
+        seq,
+        op,
+        topic,
+        priority,
+        client_id,
+        user_id,
+        size_bytes,
+        status,
+        bypass,
+        sent_at,
+        departed_at,
+        due_at,
+        delivered_at,
+        note,
+    ) = row
     return {
-        "id": row.id,
-        "message_id": f"r{row.run_id}{row.direction.value[0]}{row.seq}",
-        "run_id": row.run_id,
-        "direction": row.direction,
-        "seq": row.seq,
-        "op": row.op,
-        "topic": row.topic,
-        "priority": row.priority,
-        "client_id": row.client_id,
-        "user_id": row.user_id,
-        "size_bytes": row.size_bytes,
+        "id": id_,
+        "message_id": f"r{run_id}{direction.value[0]}{seq}",
+        "run_id": run_id,
+        "direction": direction,
+        "seq": seq,
+        "op": op,
+        "topic": topic,
+        "priority": priority,
+        "client_id": client_id,
+        "user_id": user_id,
+        "size_bytes": size_bytes,
         "status": status,
         "late": status is MessageStatus.late,
         "expired": status is MessageStatus.expired,
-        "bypass": row.bypass,
-        "sent_at": row.sent_at,
-        "departed_at": row.departed_at,
-        "due_at": row.due_at,
-        "delivered_at": row.delivered_at,
-        "note": row.note,
+        "bypass": bypass,
+        "sent_at": sent_at,
+        "departed_at": departed_at,
+        "due_at": due_at,
+        "delivered_at": delivered_at,
+        "note": note,
     }
 
 
@@ -166,11 +187,18 @@ async def list_messages(
     limit: int,
 ) -> tuple[list[dict[str, Any]], int]:
     """A page of the run's messages as the API shows them (`public`), if `user` may see
-    the run."""
-    await run_access_for(session, user, run_id)
-    rows, total = await repository.list_messages(
-        session, run_id, direction=direction, offset=offset, limit=limit
+    the run (NotFound as `get_run_for`): the page and its access check in one statement;
+    the rows of a run the user may not see are read, and dropped unseen."""
+    found = await repository.message_page(
+        session, run_id, user, direction=direction, offset=offset, limit=limit
     )
+    if found is None:
+        raise RunNotFound()
+    (driver_id, school_id, observed), rows = found
+    access_of(user, driver_id, school_id, observed)
+    total = implied_total(offset, limit, len(rows))
+    if total is None:  # a full page, or one past the end
+        total = await repository.count_messages(session, run_id, direction)
     return [public(row) for row in rows], total
 
 

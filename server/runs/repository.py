@@ -85,18 +85,44 @@ async def run_detail_row(session: AsyncSession, run_id: int) -> Row[*tuple[Any, 
     return rows[0] if rows else None
 
 
-# built once: who a run is of (what `service.run_access_for` rests on)
-_RUN_OWNERS = (
-    select(Run.user_id, Run.mission_id, Mission.school_id)
-    .join(Mission, Mission.id == Run.mission_id)
-    .where(Run.id == bindparam("run_id", type_=Integer))
-)
+# who asks, in the statements of `list_runs` and of a run's access (`access_columns`)
+ACTOR_ID = bindparam("actor_id", type_=Integer)
+SCHOOL_ID = bindparam("school_id", type_=Integer)
 
 
-async def run_owners(session: AsyncSession, run_id: int) -> Row[*tuple[Any, ...]] | None:
-    """The run's `user_id`, `mission_id` and its mission's `school_id` (None: no such run)."""
-    rows = await read_rows(session, _RUN_OWNERS, {"run_id": run_id})
-    return rows[0] if rows else None
+def observed(asker_role: Role) -> ColumnElement[bool]:
+    """Whether the mission of the run (`Run`) is one `ACTOR_ID` observes: linked to an
+    observer class of theirs, or to any class of theirs for an observer (what
+    `service.access_of` calls observing)."""
+    linked = linked_mission_ids(ACTOR_ID, observer_only=asker_role is not Role.observer)
+    return Run.mission_id.in_(linked)
+
+
+def access_columns(asker_role: Role) -> tuple[ColumnElement[Any], ...]:
+    """What `service.access_of` rests on, as the columns (`driver_id`, `run_school_id`,
+    `observed`) of a statement on `Run` joined to its `Mission`, the asker being `ACTOR_ID`
+    of role `asker_role`: a read can carry its own access check."""
+    return (
+        Run.user_id.label("driver_id"),
+        Mission.school_id.label("run_school_id"),
+        observed(asker_role).label("observed"),
+    )
+
+
+# built once for each kind of asker, bound at each call (see `observes_mission`)
+@cache
+def _observes_mission(observer_only: bool) -> Select[tuple[bool]]:
+    linked = linked_mission_ids(ACTOR_ID, observer_only=observer_only)
+    return select(
+        exists(linked.where(MissionClass.mission_id == bindparam("mission_id", type_=Integer)))
+    )
+
+
+async def observes_mission(session: AsyncSession, actor: User, mission_id: int) -> bool:
+    """Whether `actor` observes the mission (as `observed`), in one Core statement."""
+    statement = _observes_mission(actor.role is not Role.observer)
+    rows = await read_rows(session, statement, {ACTOR_ID.key: actor.id, "mission_id": mission_id})
+    return bool(rows[0][0])
 
 
 async def run_row(session: AsyncSession, run_id: int) -> Row[*tuple[Any, ...]] | None:
@@ -219,11 +245,6 @@ async def active_runs_of_mission(session: AsyncSession, mission_id: int) -> int:
         select(func.count(Run.id)).where(Run.mission_id == mission_id, Run.status == IS_ACTIVE)
     )
     return int(count or 0)
-
-
-# who asks, in the statements of `list_runs`
-ACTOR_ID = bindparam("actor_id", type_=Integer)
-SCHOOL_ID = bindparam("school_id", type_=Integer)
 
 
 def visible_runs(role: Role) -> ColumnElement[bool]:

@@ -24,7 +24,6 @@ from server.core.errors import Forbidden
 from server.missions import service as missions
 from server.missions.errors import MissionNotFound
 from server.missions.models import Mission, MissionKind
-from server.missions.repository import member_links
 from server.missions.service import MissionAccess
 from server.rovers.errors import RoverBusy
 from server.runs import repository
@@ -47,23 +46,26 @@ def _teaches_school(actor: User, school_id: int) -> bool:
     return actor.role is Role.admin or (actor.role is Role.teacher and actor.school_id == school_id)
 
 
-async def _observes(session: AsyncSession, actor: User, mission_id: int) -> bool:
-    links = await member_links(session, mission_id, actor.id)
-    return any(link.observer or actor.role is Role.observer for link in links)
+def access_of(user: User, driver_id: int, school_id: int, observed: bool) -> RunAccess:
+    """What `user` may do with a run of `driver_id` on a mission of `school_id` that they
+    observe or not (`repository.observed`); NotFound if the run is outside their scope."""
+    if driver_id == user.id:
+        return RunAccess.driver
+    if _teaches_school(user, school_id):
+        return RunAccess.teacher
+    if observed:
+        return RunAccess.observer
+    raise RunNotFound()
 
 
 async def _access(
     session: AsyncSession, user: User, driver_id: int, mission_id: int, school_id: int
 ) -> RunAccess:
-    """What `user` may do with a run of `driver_id` on the mission; NotFound if the run is
-    outside their scope."""
-    if driver_id == user.id:
-        return RunAccess.driver
-    if _teaches_school(user, school_id):
-        return RunAccess.teacher
-    if await _observes(session, user, mission_id):
-        return RunAccess.observer
-    raise RunNotFound()
+    """As `access_of`, whether `user` observes the mission read only if it matters."""
+    if driver_id == user.id or _teaches_school(user, school_id):
+        return access_of(user, driver_id, school_id, observed=False)
+    observed = await repository.observes_mission(session, user, mission_id)
+    return access_of(user, driver_id, school_id, observed)
 
 
 async def get_run_for(session: AsyncSession, user: User, run_id: int) -> tuple[Run, RunAccess]:
@@ -88,15 +90,6 @@ async def get_run_row_for(
     if row is None:
         raise RunNotFound()
     return row, await _access(session, user, row.user_id, row.mission_id, row.school_id)
-
-
-async def run_access_for(session: AsyncSession, user: User, run_id: int) -> RunAccess:
-    """What `user` may do with the run (as `get_run_for`), for a request that needs no
-    more of it: one small Core statement, no ORM objects. NotFound as `get_run_for`."""
-    row = await repository.run_owners(session, run_id)
-    if row is None:
-        raise RunNotFound()
-    return await _access(session, user, row.user_id, row.mission_id, row.school_id)
 
 
 async def run_detail_for(session: AsyncSession, user: User, run_id: int) -> dict[str, Any]:
