@@ -15,6 +15,7 @@ from typing import Any, Literal
 import orjson
 from sqlalchemy import DateTime, Executable, MetaData, Row, event, make_url
 from sqlalchemy.engine import Dialect
+from sqlalchemy.engine.processors import str_to_datetime
 from sqlalchemy.ext.asyncio import (
     AsyncEngine,
     AsyncSession,
@@ -86,7 +87,26 @@ class UTCDateTime(TypeDecorator[dt.datetime]):
                 return value.replace(tzinfo=utc)
             return value.astimezone(utc)
 
-        return process
+        if parse is not str_to_datetime:
+            return process
+        from_iso = dt.datetime.fromisoformat
+
+        def process_sqlite_text(value: Any) -> dt.datetime | None:
+            # the text SQLite keeps (naive, as written: "YYYY-MM-DD HH:MM:SS.ffffff", no room
+            # for an offset) read as UTC in one parse: `replace(tzinfo=...)` costs five times
+            # the parse, on every datetime read. Any other value the general way.
+            if (
+                type(value) is str
+                and len(value) == 26
+                and value[10] == " "
+                and value[13] == value[16] == ":"
+                and value[19] == "."
+                and value[20:].isdigit()
+            ):
+                return from_iso(value + "+00:00")
+            return process(value)
+
+        return process_sqlite_text
 
 
 def utcnow() -> dt.datetime:
