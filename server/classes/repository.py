@@ -127,7 +127,8 @@ _ASKER_IS_MEMBER = (
 _MEMBERS_PAGE = paged(
     _members_query()
     .add_columns(_CLASS_SCHOOL.label("class_school_id"), _ASKER_IS_MEMBER.label("asker_is_member"))
-    .order_by(User.id)
+    # the users' ids, in the order of the membership index (no sort of its own)
+    .order_by(ClassMember.user_id)
 )
 _MEMBERS_COUNT = count_of(_members_query())
 

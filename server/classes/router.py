@@ -98,8 +98,8 @@ async def add_member(
 async def list_members(
     class_id: IdPath, session: SessionDep, user: CurrentUser, page: PageDep
 ) -> Response:
-    rows, total = await service.list_members(session, user, class_id, page.offset, page.limit)
-    return page_json(_MEMBER_PAGE, as_dicts(rows, MemberPublic), total, page)
+    items, total = await service.list_members(session, user, class_id, page.offset, page.limit)
+    return page_json(_MEMBER_PAGE, items, total, page)
 
 
 @router.delete("/{class_id}/members/{user_id}", status_code=status.HTTP_204_NO_CONTENT)

@@ -124,12 +124,24 @@ async def remove_member(session: AsyncSession, actor: User, class_id: int, user_
 
 async def list_members(
     session: AsyncSession, actor: User, class_id: int, offset: int, limit: int
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
-    # who may see the class (as `get_visible_class`), read with the page: a busy list. The
-    # rows of a class the actor may not see are read, and dropped unseen.
+) -> tuple[list[dict[str, Any]], int]:
+    """A page of the class's members as the API shows them (the fields of `MemberPublic`,
+    in order), if `actor` may see the class (NotFound as `get_visible_class`)."""
+    # who may see the class, read with the page: a busy list. The rows of a class the actor
+    # may not see are read, and dropped unseen.
     rows, total, found = await repository.list_members(
         session, class_id, actor.id, offset=offset, limit=limit
     )
     if found is None or not (_manages_school_class(actor, found[0]) or found[1]):
         raise ClassNotFound()
-    return rows, total
+    # unpacked once, not read by name (each name is a lookup on the row)
+    return [
+        {
+            "user_id": user_id,
+            "username": username,
+            "display_name": display_name,
+            "role": role,
+            "added_at": added_at,
+        }
+        for user_id, username, display_name, role, added_at, _, _ in rows
+    ], total
