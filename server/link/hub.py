@@ -49,7 +49,7 @@ from server.link.runlink import LinkParameters, PendingCall, RunLink, item_from_
 from server.link.scheduler import Item, Scheduler, message_id_of
 from server.link.senders import Senders
 from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
-from server.link.writer import GroupWriter
+from server.link.writer import MARKS_WAIT_S, GroupWriter
 from server.link.yard_cameras import YardCameraRoutes
 from server.runs.models import Run, RunStatus
 
@@ -124,7 +124,10 @@ class Hub:
         self.settings = settings
         self.bus: Bus = bus or bus_from_url(settings.bus_url)
         self._unlisten: Callable[[], None] | None = None
-        self.writer = GroupWriter(db.engine, settings.link_group_commit_rows)
+        # status changes ride in the next write's commit (writer.py: no fsync of their own)
+        self.writer = GroupWriter(
+            db.engine, settings.link_group_commit_rows, marks_wait_s=MARKS_WAIT_S
+        )
         self.scheduler = Scheduler(
             self.writer, self._deliver, self._notify, late_after_s=settings.link_late_after_s
         )

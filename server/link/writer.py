@@ -8,6 +8,16 @@ run's line (a rover's events, a person's ten sockets) fills at most that share o
 another run's command waits for one such group at most, not for the flood's backlog. A line
 whose writes are the only ones waiting takes a larger share (`per_line_alone`): fewer
 commits, each a fsync that another line's write arriving meanwhile would wait for.
+
+Status changes (`mark`: delivered, late, expired) may wait (`marks_wait_s`): nobody awaits
+them, so they start no commit of their own but go in the next group another write starts,
+or after `marks_wait_s` at the latest. A student driving at 40 commands a second made two
+commits a round trip (the command, then its "delivered"), and each was a fsync the next
+command, or another run's, could find in progress and wait for; their marks now ride in the
+next command's commit. What this gives up: a command delivered less than `marks_wait_s`
+before a kill -9 is still `queued` in the table and is delivered again after the restart,
+under the same id (the rover executes an id at most once), as one delivered a fsync before
+the kill always was.
 """
 
 from __future__ import annotations
@@ -157,6 +167,10 @@ PER_LINE = 32
 # seven: each commit is a fsync, and a write of another line that comes meanwhile waits for
 # the one in progress (one fsync, whatever its rows) before its own
 PER_LINE_ALONE = 2 * ROWS_A_STATEMENT
+# how long a status change may wait for another write's commit (see the module docstring):
+# far above a driving student's 25 ms between commands, well under what a person watching a
+# message's status would notice
+MARKS_WAIT_S = 0.2
 
 
 @dataclass
@@ -165,13 +179,18 @@ class _Write:
     marks: list[dict[str, Any]] = field(default_factory=list)
     future: asyncio.Future[None] | None = None
     line: Hashable = None  # (run_id, direction); what commits in order with it
+    waits: bool = False  # starts no commit (a status change, see `marks_wait_s`)
 
 
 class GroupWriter:
     """`insert(row)` and `mark(...)` return futures resolved after the commit that holds them."""
 
     def __init__(
-        self, engine: AsyncEngine, max_batch: int = 1000, per_line: int = PER_LINE
+        self,
+        engine: AsyncEngine,
+        max_batch: int = 1000,
+        per_line: int = PER_LINE,
+        marks_wait_s: float = 0.0,
     ) -> None:
         self.engine = engine
         self._sqlite = engine.dialect.name == "sqlite"
@@ -182,6 +201,13 @@ class GroupWriter:
         self._lines: dict[Hashable, deque[_Write]] = {}
         self._wake = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
+        self.marks_wait_s = marks_wait_s
+        # writes queued that start a commit, and those that wait for one (and whether the
+        # oldest of them has waited `marks_wait_s`)
+        self._starting = 0
+        self._waiting = 0
+        self._waited = False
+        self._wait_timer: asyncio.TimerHandle | None = None
         self.batches = 0
         self.rows = 0
 
@@ -219,16 +245,44 @@ class GroupWriter:
             "b_delivered_at": delivered_at,
             "b_note": note,
         }
-        return self._submit(_Write(marks=[change], line=(run_id, direction)))
+        waits = self.marks_wait_s > 0
+        return self._submit(_Write(marks=[change], line=(run_id, direction), waits=waits))
 
     def _submit(self, write: _Write) -> asyncio.Future[None]:
-        write.future = asyncio.get_running_loop().create_future()
+        loop = asyncio.get_running_loop()
+        write.future = loop.create_future()
         queue = self._lines.get(write.line)
         if queue is None:
             queue = self._lines[write.line] = deque()
         queue.append(write)
-        self._wake.set()
+        if not write.waits:
+            self._starting += 1
+            self._wake.set()
+            return write.future
+        self._waiting += 1
+        if self._wait_timer is None and not self._waited:
+            self._wait_timer = loop.call_later(self.marks_wait_s, self._waited_out)
         return write.future
+
+    def _waited_out(self) -> None:
+        self._wait_timer = None
+        self._waited = True
+        self._wake.set()
+
+    def _took(self, write: _Write) -> None:
+        if not write.waits:
+            self._starting -= 1
+            return
+        self._waiting -= 1
+        if self._waiting == 0:  # every waiting write is in a group: none waits any more
+            self._waited = False
+            if self._wait_timer is not None:
+                self._wait_timer.cancel()
+                self._wait_timer = None
+
+    def _due(self) -> bool:
+        """Whether a group should be committed now."""
+        return self._starting > 0 or (self._waited and self._waiting > 0)
 
     def _next_group(self) -> list[_Write]:
         """Up to `per_line` writes of each line, the lines in turn, up to `max_batch` (a line
@@ -241,14 +295,16 @@ class GroupWriter:
                 break
             queue = self._lines.pop(line)
             for _ in range(min(share, self.max_batch - len(batch), len(queue))):
-                batch.append(queue.popleft())
+                write = queue.popleft()
+                self._took(write)
+                batch.append(write)
             if queue:
                 self._lines[line] = queue  # to the back
         return batch
 
     async def _run(self) -> None:
         while True:
-            if not self._lines:
+            if not self._lines or not self._due():
                 self._wake.clear()
                 await self._wake.wait()
                 continue

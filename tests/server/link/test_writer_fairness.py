@@ -138,3 +138,51 @@ async def test_a_group_s_rows_are_written_on_the_event_loop(
         await writer.stop()
         await db.dispose()
     assert threads == {"INSERT": {threading.get_ident()}, "UPDATE": {threading.get_ident()}}
+
+
+async def test_a_status_change_rides_in_the_next_write_s_commit(
+    tmp_path: Path, migrated_template: Path
+) -> None:
+    """A delivered command's status change starts no commit (a fsync) of its own: it goes in
+    the group of the next command stored, and, with none, within `marks_wait_s`."""
+    settings = fresh_settings(tmp_path, migrated_template)
+    world = await build_world(settings)
+    db = Database(settings.resolved_database_url)
+    writer = GroupWriter(db.engine, marks_wait_s=600.0)  # never waited out in this test
+    now = time.time()
+
+    def command(seq: int) -> dict[str, object]:
+        return Item(
+            run_id=world.run_id,
+            direction=Direction.up,
+            seq=seq,
+            topic="/cmd_vel",
+            op="publish",
+            priority=Priority.command,
+            channel="rover:1:/cmd_vel",
+            payload="{}",
+            sent=now,
+            due=now,
+        ).row(MessageStatus.queued)
+
+    try:
+        writer.start()
+        await writer.insert(command(1))
+        assert writer.batches == 1
+        delivered = writer.mark(world.run_id, "up", 1, "delivered", dt.datetime.now(dt.UTC))
+        await writer.insert(command(2))  # its group holds the first one's status change
+        assert delivered.done() and delivered.exception() is None
+        assert writer.batches == 2
+        # the last one's waits for the next write, or for the writer's stop
+        last = writer.mark(world.run_id, "up", 2, "delivered", dt.datetime.now(dt.UTC))
+        await writer.stop()
+        assert last.done() and last.exception() is None
+        waiting = GroupWriter(db.engine, marks_wait_s=0.05)
+        waiting.start()
+        alone = waiting.mark(world.run_id, "up", 1, "late", dt.datetime.now(dt.UTC))
+        await asyncio.wait_for(alone, 60)  # no other write: it goes once it has waited
+        await waiting.stop()
+        assert waiting.batches == 1
+    finally:
+        await writer.stop()
+        await db.dispose()
