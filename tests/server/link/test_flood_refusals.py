@@ -19,6 +19,7 @@ from server.link.connection import LinkConnection
 from server.link.errors import LinkLimit
 from server.link.hub import Hub
 from server.link.quotas import Quotas
+from server.link.senders import GONE_SWEPT_PAST, Senders
 
 FRAME = '{"op": "publish", "topic": "/cmd_vel", "msg": {}}'
 MALFORMED = '{"op": "publish", "topic": '  # answered "malformed JSON" if it is ever parsed
@@ -220,17 +221,63 @@ async def test_a_sender_s_connections_spend_one_budget_of_refusals(hub: Hub) -> 
         conn.close()
 
 
-async def test_a_sender_s_shared_allowance_goes_with_its_last_connection(hub: Hub) -> None:
-    conn = Recording(hub, "user:1")
-    conn.file_under_flood_keys()
-    conn.limit_frames(per_s=1e-6, burst=2)
-    for _ in range(2):
-        await conn.handle(FRAME)
-    conn.close()
-    assert hub.senders.keys() == 0
-    again = Recording(hub, "user:1")
+async def test_a_sender_s_allowance_outlives_its_last_connection(hub: Hub) -> None:
+    """One socket at a time, each within its own burst: the sender's allowance (two sockets'
+    worth) is spent by the first two, and the third's frame is refused unparsed (a rover's
+    one socket that reconnected got a new burst parsed every time)."""
+    dispatched = []
+    for _ in range(3):
+        conn = Recording(hub, "rover:1")
+        conn.file_under_flood_keys()
+        conn.limit_frames(per_s=1e-6, burst=2)
+        for _ in range(2):
+            await conn.handle(FRAME)
+        dispatched.append(conn.dispatched)
+        conn.close()
+        assert hub.senders.keys() == 0  # no connection of it left filed
+    assert dispatched == [2, 2, 0]
+
+
+async def test_reconnecting_spends_the_same_budget_of_refusals(hub: Hub) -> None:
+    """A single socket refused just short of a flood, which then connects again, is closed
+    for flooding on its next refusal: its refusals did not start again from nothing."""
+    first = Recording(hub, "rover:1")
+    first.file_under_flood_keys()
+    first.limit_frames(per_s=1e-6, burst=2)
+    for _ in range(2 + 4):  # its burst accepted, then two bursts refused: not yet a flood
+        await first.handle(FRAME)
+    assert first.kicked is None
+    first.close()
+    again = Recording(hub, "rover:1")
     again.file_under_flood_keys()
     again.limit_frames(per_s=1e-6, burst=2)
-    await again.handle(FRAME)
-    assert again.dispatched == 1  # the registry keeps nothing of a sender who has gone
+    for _ in range(2 + 1):  # the rest of the sender's allowance (two sockets'), then one
+        await again.handle(FRAME)
+    assert again.dispatched == 2
+    assert again.kicked == (1008, "flooding: far past the frame rate limit")
     again.close()
+
+
+def test_a_gone_sender_s_allowance_is_forgotten_once_refilled() -> None:
+    """What senders that have gone leave behind is bounded: an allowance is dropped once it
+    would be full again, and one asked for again after that is a full one."""
+    now = [0.0]
+    senders: Senders[object] = Senders(clock=lambda: now[0])
+
+    def come_and_go(key: str) -> None:
+        shared = senders.frames_of(key, per_s=10.0, burst=2.0)
+        assert shared.frames.allow(now[0])
+        conn = object()
+        senders.add(conn, [key])
+        senders.discard(conn, [key])
+
+    for n in range(200):
+        come_and_go(f"rover:{n}")
+    assert senders.allowances() == 200  # none refilled yet: each still counts
+    now[0] += 10.0  # all refilled (a burst of 4 at 20 a second, refusals untouched)
+    for n in range(200, 300):
+        come_and_go(f"rover:{n}")
+    assert senders.keys() == 0
+    assert senders.allowances() <= 100 + GONE_SWEPT_PAST
+    fresh = senders.frames_of("rover:0", per_s=10.0, burst=2.0)
+    assert fresh.frames.allow(now[0], 4.0)  # a whole allowance again
