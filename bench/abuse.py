@@ -10,7 +10,12 @@ another for `--seconds` each (10 s), an attacker with run B and rover B of their
 1. a stalled camera viewer: rover B sends 4 MB/s of pictures to a viewer that reads none;
 2. a body flood: three parallel 300 MB bodies to `POST /api/auth/login`, again and again;
 3. a ten-socket command flood: ten sockets of one student sending /cmd_vel flat out;
-4. a rover event flood: rover B publishing /marsyard/events flat out.
+4. a rover event flood: rover B publishing /marsyard/events flat out;
+5. a reconnecting rover flood: rover B's one socket sending 1000 events flat out (past its
+   burst of frames, short of the refusals that make a flood), closing and connecting again,
+   over and over: until s23 each new connection got a new burst of frames parsed and counted
+   its refusals from nothing, so it was never closed for flooding (its sender's allowance
+   now outlives the connection: `server/link/senders.py`).
 
 For each: the legitimate p50 / p99 beside the quiet ones, the server's memory growth (peak
 RSS over the start) and the database's growth (its pages as SQLite counts them, with what the
@@ -68,6 +73,14 @@ on a disk shared with others is most of the p99. A flood's refused frames cost a
 microseconds each (bench/flood_cpu.py). On a 2-core machine the attacker runs on the same
 cores as the server and the student: the floods barely raise the server's CPU (`cpu s`),
 and what is left of their effect on the p99 is the cores and the disk they share.
+
+s23: each round trip held two commits, the command's and, once delivered, its status
+change's, and the next command (or another run's) could find the second's fsync in
+progress; status changes now ride in the next write's commit (server/link/writer.py), one
+commit a round trip (in process, 400 round trips: 800 commits before, 401 after). py-spy
+on the server during the ten-socket flood (200 Hz, 25 s): the event loop idle in most of
+its samples, the writer's thread in a commit 5% of them; the floods still barely raise the
+server's CPU, and the p99s swing with the machine's load as much as with the attack.
 
 Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--json]`.
 """
@@ -234,6 +247,26 @@ async def event_flood(base: str, side: dict[str, Any], sent: Any) -> None:
                 await asyncio.sleep(0)
 
 
+async def reconnecting_event_flood(base: str, side: dict[str, Any], sent: Any) -> None:
+    event = {"op": "publish", "topic": "/marsyard/events", "msg": {"kind": "log", "text": "x"}}
+    frame = orjson.dumps(event).decode()
+    while True:  # a new connection every RECONNECT_AFTER frames, whatever happens
+        with contextlib.suppress(websockets.WebSocketException, OSError):
+            rover = await connect(f"{base}/ws/rover?token={side['rover_token']}")
+            try:
+                for _ in range(RECONNECT_AFTER):
+                    await rover.send(frame)
+                    sent.value += 1
+                    await asyncio.sleep(0)
+            finally:
+                await rover.close()
+
+
+# frames a reconnecting rover sends on each connection: past the rover's burst of frames
+# (`link_rover_frame_burst`, 800), short of the two bursts of refusals that are a flood
+RECONNECT_AFTER = 1000
+
+
 def run_attack(
     name: str, base: str, port: int, side: dict[str, Any], sent: Any, ready: Any, go: Any, nice: int
 ) -> None:
@@ -250,6 +283,7 @@ def run_attack(
         "body flood": lambda: body_flood(port, sent),
         "ten-socket command flood": lambda: command_flood(base, side, sent),
         "rover event flood": lambda: event_flood(base, side, sent),
+        "reconnecting rover flood": lambda: reconnecting_event_flood(base, side, sent),
     }
     with contextlib.suppress(KeyboardInterrupt):
         asyncio.run(attacks[name]())
@@ -350,7 +384,13 @@ async def measure(
     }
 
 
-ATTACKS = ["stalled camera viewer", "body flood", "ten-socket command flood", "rover event flood"]
+ATTACKS = [
+    "stalled camera viewer",
+    "body flood",
+    "ten-socket command flood",
+    "rover event flood",
+    "reconnecting rover flood",
+]
 
 
 async def main(
@@ -441,7 +481,7 @@ if __name__ == "__main__":
         "--attack",
         action="append",
         choices=ATTACKS,
-        help="run only this attack (repeatable; default: all four)",
+        help="run only this attack (repeatable; default: all five)",
     )
     args = parser.parse_args()
     figures = asyncio.run(main(args.seconds, args.attack or ATTACKS, args.interval, args.nice))
