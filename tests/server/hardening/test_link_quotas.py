@@ -217,6 +217,31 @@ async def test_a_flood_that_lets_a_frame_through_now_and_then_is_still_closed(
         await Peer.connect(world.rover_url())
 
 
+async def test_a_rover_that_reconnects_before_it_is_judged_flooding_is_still_closed(
+    world_factory: Any,
+) -> None:
+    # each connection sends its burst and a few past it, short of the two bursts of refusals
+    # that are a flood, then connects again: a new connection used to get a new burst and
+    # count its refusals from nothing, so this went on for ever
+    world: World = await world_factory(
+        settings_overrides={"link_rover_frames_per_s": 0.001, "link_rover_frame_burst": 10.0}
+    )
+    frame = {"op": "subscribe", "topic": "/nowhere"}
+    for _ in range(2):  # the rover's allowance (two connections' bursts) spent, 10 refused
+        rover = await Peer.connect(world.rover_url())
+        for _ in range(10 + 5):
+            await rover.send(frame)
+        await rover.close()
+    rover = await Peer.connect(world.rover_url())
+    with pytest.raises(websockets.ConnectionClosed) as closed:
+        for _ in range(10 + 5):  # each refused: the eleventh passes two bursts of refusals
+            await rover.send(frame)
+        await rover.recv(within=30)
+    assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
+    with pytest.raises(websockets.InvalidStatus):  # and kept out, like any flooder
+        await Peer.connect(world.rover_url())
+
+
 async def test_a_rover_over_its_frame_limit_for_a_moment_is_slowed_not_closed(
     world_factory: Any,
 ) -> None:
