@@ -78,8 +78,9 @@ s23: each round trip held two commits, the command's and, once delivered, its st
 change's, and the next command (or another run's) could find the second's fsync in
 progress; status changes now ride in the next write's commit (server/link/writer.py), one
 commit a round trip (in process, 400 round trips: 800 commits before, 401 after). py-spy
-on the server during the ten-socket flood (200 Hz, 25 s): the event loop idle in most of
-its samples, the writer's thread in a commit 5% of them; the floods still barely raise the
+on the server over a quiet phase and the ten-socket flood (200 Hz, 25 s, on a machine
+loaded 8 to 13 on its 2 cores): the event loop idle in 57% of its samples after the
+server's start, the writer's thread in a commit in 5%; the floods still barely raise the
 server's CPU, and the p99s swing with the machine's load as much as with the attack.
 
 Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--json]`.
