@@ -227,11 +227,15 @@ async def test_a_rover_that_reconnects_before_it_is_judged_flooding_is_still_clo
         settings_overrides={"link_rover_frames_per_s": 0.001, "link_rover_frame_burst": 10.0}
     )
     frame = {"op": "subscribe", "topic": "/nowhere"}
+    senders = runtime_of(world.extra["server"].app).hub.senders
     for _ in range(2):  # the rover's allowance (two connections' bursts) spent, 10 refused
         rover = await Peer.connect(world.rover_url())
         for _ in range(10 + 5):
             await rover.send(frame)
         await rover.close()
+        # the server has handled all its frames once it lets the connection go (a newer
+        # connection of the rover would replace it, and drop what it had not read yet)
+        await eventually(lambda: senders.keys() == 0, what="the rover's connection is gone")
     rover = await Peer.connect(world.rover_url())
     with pytest.raises(websockets.ConnectionClosed) as closed:
         for _ in range(10 + 5):  # each refused: the eleventh passes two bursts of refusals

@@ -73,7 +73,13 @@ async def test_events_and_latest_telemetry_wait_for_a_later_viewer(world: World)
     second = await viewer.recv()
     assert first["topic"] == "/marsyard/events" and first["msg"] == {"kind": "step_done"}
     assert second["topic"] == "/odom" and second["msg"] == {"n": 2}  # the latest only
-    rows = await _messages(world)
+
+    async def marked() -> list[dict[str, Any]] | None:
+        # a status change rides in the next commit, or goes within writer.MARKS_WAIT_S
+        rows = await _messages(world)
+        return rows if all(r["status"] != "queued" for r in rows) else None
+
+    rows = await eventually(marked, what="the delivery is written")
     assert [(r["direction"], r["topic"], r["status"]) for r in rows] == [
         ("down", "/marsyard/events", "delivered")
     ]
