@@ -29,8 +29,9 @@ Motion, per odometry reading of `distance` [m] and `turn` [rad] (`odometry.integ
 midpoint heading; the dissertation's eq. 5.19 has sin and cos swapped as it measures azimuth
 from north, and r / 2d where r / (2 d) is meant), the turn corrected by turn_per_metre times
 the distance, with the shared `OdometryNoise` as the
-process noise: Q = G diag(var distance, var turn) G^T grows with the distance and the angle,
-not with the number of readings.
+process noise: Q = G diag(var distance, var turn) G^T grows with the distance and the angle
+(the distance's share in proportion to the speed, as the ground's slip does), not with the
+number of readings.
 
 Measurements:
 - one landmark at map position m seen at rover-frame point z (the detector's answer through
@@ -180,8 +181,10 @@ def predict(
     noise: OdometryNoise,
     drift: np.ndarray | None = None,
     landmark_bias: tuple[float, float] | None = None,
+    dt: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """EKF prediction: (s, cov) after the rover moved `distance` [m] turning by `turn` [rad].
+    """EKF prediction: (s, cov) after the rover moved `distance` [m] turning by `turn` [rad]
+    in `dt` [s] (the process noise's speed, see `OdometryNoise`).
 
     `turn` is what the encoders say; the state's turn per metre is added to it.
     `drift` (len(s),) is the variance per metre of the random walk of each state (zero for the
@@ -206,7 +209,7 @@ def predict(
         f[STATE:, STATE:] *= keep
         new[STATE:] *= keep
         refill = std * std * (1.0 - keep * keep)
-    new_cov = f @ cov @ f.T + g @ noise.covariance(distance, turn) @ g.T
+    new_cov = f @ cov @ f.T + g @ noise.covariance(distance, turn, dt) @ g.T
     if drift is not None:
         new_cov[np.diag_indices(len(drift))] += drift * abs(distance)
     if refill:
@@ -315,8 +318,9 @@ class PoseFilter:
     def p(self, pose_cov: np.ndarray) -> None:
         self.cov[:3, :3] = pose_cov
 
-    def predict(self, distance: float, turn: float) -> None:
-        """Advance by one odometry reading: `distance` [m] forward, `turn` [rad] (encoders')."""
+    def predict(self, distance: float, turn: float, dt: float | None = None) -> None:
+        """Advance by one odometry step: `distance` [m] forward, `turn` [rad] (encoders'), in
+        `dt` [s] (None: at the noise's reference speed)."""
         p = self.params
         self.state, self.cov = predict(
             self.state,
@@ -326,6 +330,7 @@ class PoseFilter:
             self.noise,
             self.drift,
             (p.landmark_bias_std_px, p.landmark_bias_length),
+            dt,
         )
 
     def true_turn(self, distance: float, turn: float) -> float:

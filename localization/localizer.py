@@ -147,7 +147,7 @@ class Localizer:
         distance, turn = body_motion(left, right, self.config.filter.geometry)
         # the memory moves with the turn the filter believes, its wheels' drift included
         self.memory.propagate(distance, self.filter.true_turn(distance, turn), dt)
-        self.filter.predict(distance, turn)
+        self.filter.predict(distance, turn, dt)
         self.odometer = [self.odometer[0] + abs(distance), self.odometer[1] + abs(turn)]
         self.turn_rate = abs(turn) / dt if dt > 0 else 0.0
 

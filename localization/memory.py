@@ -71,7 +71,7 @@ class LandmarkMemory:
 
     def propagate(self, distance: float, turn: float, dt: float) -> None:
         """Move every entry by the rover's motion (distance [m], turn [rad]) over dt [s]."""
-        q = self.noise.covariance(distance, turn)
+        q = self.noise.covariance(distance, turn, dt)
         moved = []
         for entry in self.entries:
             obs = entry.observation

@@ -11,7 +11,10 @@ increments over dt. With wheel radius r and half track d (centre to wheel):
 
 `OdometryNoise` is the one model of how wrong that motion is, shared by the landmark memory
 and the Kalman filter: errors grow as random walks in the distance driven and the angle
-turned, so the variance after a path does not depend on how often the encoders report.
+turned, so the variance after a path does not depend on how often the encoders report. The
+wheels slip on the ground for a while at a time, not per metre: a slip held for a time tau
+errs by the distance driven in it, so its variance per metre grows with the speed (v tau), and
+the per-metre figures are stated at the speed they were measured at.
 """
 
 from __future__ import annotations
@@ -54,30 +57,41 @@ class WheelOdometry:
 class OdometryNoise:
     """Odometry errors as random walks per distance driven and angle turned.
 
-    The variances of one step of `distance` [m] and `turn` [rad] are
-    distance_noise^2 |distance| and turn_noise^2 |turn| + turn_noise_per_metre^2 |distance|
-    (wheel-radius errors make real drift grow faster than a sum of independent steps; these
-    cover a few metres of it).
+    The variances of one step of `distance` [m] and `turn` [rad] over `dt` [s] are
+    distance_noise^2 |distance| (v / reference_speed) and turn_noise^2 |turn| +
+    turn_noise_per_metre^2 |distance| (v / reference_speed), v = |distance| / dt the step's
+    speed: the ground's slip is held for a time, so a slower drive slips over fewer metres
+    of each hold and its variance per metre is smaller in proportion (without dt, the step
+    is taken at the reference speed). Summed over a path this is the integral of v^2 dt,
+    whatever the encoders' rate.
     """
 
-    # a calibration drive against the true pose (docs/localization.md) shows 0.0045 to 0.0055
-    # m / sqrt(m) along the track: the larger. It was twice that while the wheels' steady
-    # drift and each ball's own edge bias were noise; both are states of the filter now, and
-    # slack on top of a measured random walk only makes the filter claim less than it knows
-    distance_noise: float = 0.0055  # [m / sqrt(m)]
+    # a calibration drive against the true pose (docs/localization.md) shows 0.0055 m / sqrt(m)
+    # along the track and a random heading walk of 0.047 to 0.05 rad / sqrt(m) at the main
+    # yard's 0.6 m/s, and 0.0045 and 0.040 at the mini yard's 0.4 m/s: variance per metre in
+    # proportion to the speed, whichever the yard (the same drive at the other speed, round 7).
+    # It was twice that while the wheels' steady drift and each ball's own edge bias were
+    # noise; both are states of the filter now
+    distance_noise: float = 0.0055  # [m / sqrt(m)] at reference_speed
     turn_noise: float = 0.01  # [rad / sqrt(rad)]
-    turn_noise_per_metre: float = 0.05  # [rad / sqrt(m)]
+    turn_noise_per_metre: float = 0.05  # [rad / sqrt(m)] at reference_speed
+    reference_speed: float = 0.6  # [m/s] the speed the per-metre figures were measured at
 
     def __post_init__(self) -> None:
         if min(self.distance_noise, self.turn_noise, self.turn_noise_per_metre) < 0:
             raise ValueError("odometry noise must not be negative")
+        if self.reference_speed <= 0:
+            raise ValueError("reference_speed must be positive")
 
-    def covariance(self, distance: float, turn: float) -> np.ndarray:
-        """(2, 2) covariance of one step's (distance, turn)."""
+    def covariance(self, distance: float, turn: float, dt: float | None = None) -> np.ndarray:
+        """(2, 2) covariance of one step's (distance, turn) over `dt` [s]."""
+        per_metre = abs(distance)
+        if dt is not None and dt > 0:
+            per_metre *= abs(distance) / dt / self.reference_speed
         return np.diag(
             [
-                self.distance_noise**2 * abs(distance),
-                self.turn_noise**2 * abs(turn) + self.turn_noise_per_metre**2 * abs(distance),
+                self.distance_noise**2 * per_metre,
+                self.turn_noise**2 * abs(turn) + self.turn_noise_per_metre**2 * per_metre,
             ]
         )
 

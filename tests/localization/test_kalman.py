@@ -102,15 +102,33 @@ def test_range_errors_scale_the_distance_from_the_camera():
     assert h == pytest.approx([0.05 + 3.0 * 1.03, 0.0])
 
 
+def _driven(noise: OdometryNoise, steps: int, seconds: float) -> np.ndarray:
+    """The pose covariance after 2 m and 0.5 rad in `steps` equal steps over `seconds`."""
+    s, cov = np.zeros(STATE), np.diag([1e-6] * STATE)
+    for _ in range(steps):
+        s, cov = predict(s, cov, 2.0 / steps, 0.5 / steps, noise, dt=seconds / steps)
+    return cov[:3, :3]
+
+
 def test_process_noise_depends_on_the_path_not_on_the_encoder_rate():
     noise = OdometryNoise()
-    covs = []
-    for steps in (10, 50):
-        s, cov = np.zeros(STATE), np.diag([1e-6] * STATE)
-        for _ in range(steps):
-            s, cov = predict(s, cov, 2.0 / steps, 0.5 / steps, noise)
-        covs.append(cov[:3, :3])
-    assert np.allclose(covs[0], covs[1], rtol=0.03, atol=1e-7)
+    assert np.allclose(_driven(noise, 10, 5.0), _driven(noise, 50, 5.0), rtol=0.03, atol=1e-7)
+
+
+def test_the_ground_slips_over_fewer_metres_when_driven_slower():
+    # the slip is held for a time: at the reference speed the figures per metre hold, at two
+    # thirds of it the along-track variance per metre is two thirds (the calibration drive's
+    # 0.0045 against 0.0055 m / sqrt(m), docs/localization.md)
+    noise = OdometryNoise()
+    fast = predict(np.zeros(STATE), np.zeros((STATE, STATE)), 0.06, 0.0, noise, dt=0.1)[1]
+    slow = predict(np.zeros(STATE), np.zeros((STATE, STATE)), 0.04, 0.0, noise, dt=0.1)[1]
+    assert fast[0, 0] == pytest.approx(noise.distance_noise**2 * 0.06)
+    assert slow[0, 0] / 0.04 == pytest.approx(fast[0, 0] / 0.06 * 2.0 / 3.0)
+    # a turn on the spot is noise per angle, whatever the speed
+    spin = noise.covariance(0.0, 0.3, dt=0.1)
+    assert spin[1, 1] == pytest.approx(noise.turn_noise**2 * 0.3)
+    with pytest.raises(ValueError, match="reference_speed"):
+        OdometryNoise(reference_speed=0.0)
 
 
 def test_update_wraps_the_heading_innovation():
