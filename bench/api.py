@@ -327,8 +327,10 @@ class _Tally:
         self.warm_until = warm_until
         self.latencies: list[float] = []
         self.ok = self.errors = 0
+        self.all = 0  # the warm-up's too: the server's CPU is measured over the whole drive
 
     def note(self, start: float, status: int) -> None:
+        self.all += 1
         if start < self.warm_until:
             return
         self.latencies.append(time.perf_counter() - start)
@@ -395,6 +397,7 @@ async def _load(args: argparse.Namespace) -> dict[str, Any]:
     return {
         "ok": tally.ok,
         "errors": tally.errors,
+        "all": tally.all,
         "seconds": time.perf_counter() - tally.warm_until,
         "latencies_ms": [round(x * 1000, 4) for x in tally.latencies],
     }
@@ -419,9 +422,11 @@ def drive(
     path: str | None = None,
     connections: int = 50,
     writers: list[tuple[int, str]] | None = None,
+    server_pid: int | None = None,
 ) -> dict[str, Any]:
     """The asyncio load generator in a subprocess: reads of `path` on `connections`
-    connections with `token`, or the write mix, a connection for each of `writers`."""
+    connections with `token`, or the write mix, a connection for each of `writers`. With
+    `server_pid`, also the server's CPU (all its threads: the commits' too) per request."""
     import numpy as np
 
     command = [
@@ -439,7 +444,9 @@ def drive(
     command += ["--writers=" + ",".join(f"{m}:{t}" for m, t in writers)] if writers else []
     with tempfile.TemporaryDirectory(prefix="marsyard-loadgen-") as tmp:
         out = Path(tmp) / "figures.json"
+        cpu_before = _cpu_s(server_pid)
         subprocess.run([*command, f"--out={out}"], check=True, timeout=seconds + 120)
+        cpu = _cpu_s(server_pid) - cpu_before
         raw = json.loads(out.read_text())
     latencies = np.asarray(raw["latencies_ms"])
     count = raw["ok"] + raw["errors"]
@@ -450,7 +457,20 @@ def drive(
         "p99_ms": round(p99, 2),
         "requests": count,
         "errors": raw["errors"],
+        **(
+            {"server_cpu_us_per_request": round(cpu / raw["all"] * 1e6, 1)}
+            if server_pid is not None and raw["all"]
+            else {}
+        ),
     }
+
+
+def _cpu_s(pid: int | None) -> float:
+    """The CPU seconds (user and system, all threads) process `pid` has used (0: no pid)."""
+    if pid is None:
+        return 0.0
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 # --- the cost of one request, in process ------------------------------------------------
@@ -609,7 +629,9 @@ async def _asgi_write_costs(data_dir: Path, writers: list[tuple[int, str]], cycl
             for _ in range(2):
                 await cycle(mission_id, token)
 
+        start = time.process_time()
         await asyncio.gather(*(connection(m, t) for m, t in writers))
+        cpu_at_once = time.process_time() - start
         commits_at_once = (writer.commits if writer is not None else 0) - commits0
         ops_at_once = len(answers) - ops_alone
     bad = sorted({status for status, _ in answers} - {200, 201, 202})
@@ -622,6 +644,7 @@ async def _asgi_write_costs(data_dir: Path, writers: list[tuple[int, str]], cycl
         "commits_per_write": round(commits / ops, 2),
         "writes_at_once": len(writers),
         "commits_per_write_at_once": round(commits_at_once / ops_at_once, 3),
+        "cpu_us_per_write_at_once": round(cpu_at_once / ops_at_once * 1e6, 1),
         "cpu_us_by_kind": {
             "run start": round(cpu_by_kind["start"] / cycles * 1e6, 1),
             "script upload": round(cpu_by_kind["script"] / cycles / SCRIPTS_PER_RUN * 1e6, 1),
@@ -733,7 +756,13 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
                 )
                 figures["reads"][name] = read
             healthz = load(HEALTHZ)
-            writes = drive(server.port, world.token, args.seconds, writers=world.writers)
+            writes = drive(
+                server.port,
+                world.token,
+                args.seconds,
+                writers=world.writers,
+                server_pid=server.process.pid,
+            )
             writes["healthz_per_s"] = healthz["requests_per_s"]
             writes["share"] = _share(writes, healthz)
             writes["meets_target"] = (
@@ -786,6 +815,11 @@ def report(figures: dict[str, Any]) -> None:
         f"  p50 {writes['p50_ms']:6.2f} ms  p99 {writes['p99_ms']:6.2f} ms"
         f"  errors {writes['errors']}"
     )
+    if "server_cpu_us_per_request" in writes:
+        print(
+            f"        the server's CPU meanwhile: {writes['server_cpu_us_per_request']:.0f} us"
+            " a write (all its threads, over the drive and its warm-up)"
+        )
     costs, statements = figures["in_process_cpu_us"], figures["statements_per_request"]
     print("  in process, CPU per request (no sockets), beside /healthz's, and SQL statements:")
     for name, cost in costs.items():
@@ -800,7 +834,8 @@ def report(figures: dict[str, Any]) -> None:
         f"  in process, the write mix one at a time: CPU {w['cpu_us_per_write']:.0f} us a write"
         f" ({kinds}), {w['statements_per_write']:.1f} SQL statements and"
         f" {w['commits_per_write']:.2f} commits a write; {w['writes_at_once']} connections at"
-        f" once: {w['commits_per_write_at_once']:.3f} commits a write (group commit)"
+        f" once: {w['commits_per_write_at_once']:.3f} commits a write (group commit),"
+        f" CPU {w['cpu_us_per_write_at_once']:.0f} us a write"
     )
     disk = figures["disk"]
     print(
