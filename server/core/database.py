@@ -241,7 +241,11 @@ class Database:
         # a unit of work that only read has nothing to commit: it ends as the session
         # closes (the pool rolls its connection back), which costs a read a third less
         if wrote(session):
-            await session.commit()
+            driver = self._driver_connection(session)
+            if driver is None:
+                await session.commit()
+            else:  # its writes are the driver's: committed there (see `_driver_connection`)
+                await driver.commit()
         collected = take(session.sync_session)
         self.changes.record(collected.tables)
         if collected.tables or collected.rows:
@@ -249,6 +253,23 @@ class Database:
                 listener(collected)
         for callback in session.info.pop(AFTER_COMMIT, ()):
             callback()
+
+    def _driver_connection(self, session: AsyncSession) -> Any:
+        """The inline SQLite driver's connection (`sqlite_driver.Connection`) under
+        `session`, when the session has nothing of its own left to flush: its commit is
+        that connection's (the unit's savepoint released into the writer's group, then the
+        group's COMMIT waited for). The ORM's commit of such a session does only that, below
+        its own bookkeeping (a fifth of a small write's CPU); the session then closes as a
+        read's does, its transaction ending with a rollback that has nothing left to undo.
+        None: another driver, or objects to flush (the ORM commits)."""
+        sync = session.sync_session
+        if not self.closes_at_once or sync.new or sync.dirty or sync.deleted:
+            return None
+        transaction = sync.get_transaction()
+        if transaction is None or transaction.nested or not transaction.is_active:
+            return None
+        connection = sync.connection()  # (the one it holds: no statement, no wait)
+        return connection.connection.dbapi_connection._connection  # type: ignore[union-attr]
 
     @asynccontextmanager
     async def transaction(self) -> AsyncIterator[AsyncSession]:

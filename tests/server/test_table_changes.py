@@ -11,6 +11,7 @@ from server.classes.models import SchoolClass
 from server.core.changes import begin_mark
 from server.core.database import Database
 from server.core.errors import NotFound
+from server.core.sqlite_driver import writer_of
 from server.runtime import runtime_of
 
 
@@ -77,11 +78,19 @@ async def test_a_read_ends_without_a_commit_and_every_write_is_committed(db: Dat
     def on_commit(connection: object) -> None:
         commits.append(connection)
 
+    # on the inline SQLite driver a unit of work that wrote below the ORM commits on the
+    # driver's connection (no engine event): its units released into the group commits
+    writer = writer_of(db.engine)
+    units_before = writer.units if writer is not None else 0
+
+    def committed() -> int:
+        return writer.units - units_before if writer is not None else len(commits)
+
     event.listen(db.engine.sync_engine, "commit", on_commit)
     try:
         async with db.transaction() as session:
             await session.execute(select(School))
-        assert commits == []
+        assert committed() == 0
         writes = [
             update(School).where(School.id == 1).values(name="By statement"),
             text("UPDATE schools SET name = 'By plain SQL' WHERE id = 1"),
@@ -98,6 +107,6 @@ async def test_a_read_ends_without_a_commit_and_every_write_is_committed(db: Dat
             school.name = "By flush"
         async with db.transaction() as session:
             assert await session.scalar(select(School.name).where(School.id == 1)) == "By flush"
-        assert len(commits) == 3
+        assert committed() == 3
     finally:
         event.remove(db.engine.sync_engine, "commit", on_commit)
