@@ -30,7 +30,7 @@ from sqlalchemy import Table, insert
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import Session
 
-from server.core.change_events import ChangeWaiter
+from server.core.change_events import Change, ChangeWaiter, channel_of
 from server.core.changes import note_write
 from server.core.database import Database, after_commit
 from server.core.errors import AppError
@@ -51,6 +51,7 @@ from server.link.senders import Senders
 from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
 from server.link.writer import GroupWriter
 from server.link.yard_cameras import YardCameraRoutes
+from server.missions.models import MissionKind
 from server.runs.models import Run, RunStatus
 
 log = logging.getLogger(__name__)
@@ -116,6 +117,8 @@ class _RunState:
     expired: int = 0
     state_timer: asyncio.TimerHandle | None = None
     window_timer: asyncio.TimerHandle | None = None
+    # its mission is a team simulation (None: not known here; told by `run_started`)
+    teamsim: bool | None = None
 
 
 class Hub:
@@ -145,6 +148,11 @@ class Hub:
         self._held_back: dict[str, int] = {}  # banned connection attempts waiting, per key
         self._lock = asyncio.Lock()
         self._changes: ChangeWaiter | None = None
+        # runs whose latest change a unit of work of this process told the hub as it
+        # committed (`run_started`, `run_ended`): the change event that follows need not
+        # read them again, unless another change of them came after (`_on_run_change`)
+        self._told: set[int] = set()
+        self._unfollow_told: Callable[[], None] | None = None
         self._refresher: asyncio.Task[None] | None = None
         self._owner: asyncio.Task[None] | None = None  # claims runs (many processes)
         # many processes: each run's lines live in the one process holding its lease; the
@@ -179,6 +187,7 @@ class Hub:
         self.writer.start()
         # subscribed before the lines are resumed: no change from now on goes unseen
         self._changes = ChangeWaiter(self.bus, FOLLOWED_TABLES)
+        self._unfollow_told = self.bus.subscribe(channel_of("runs"), self._on_run_change)
         self._refresher = asyncio.create_task(self._follow_changes(), name="link-refresh")
         if self.leases.shared:
             self._owner = asyncio.create_task(self._own_forever(), name="link-ownership")
@@ -210,7 +219,24 @@ class Hub:
             except Exception:  # the database is busy: try again on the next change or period
                 log.exception("link refresh failed")
 
+    def _on_run_change(self, frame: str, _thin: bool) -> None:
+        """A change event of runs: a run told before it (`_told`) changed again since, and is
+        read again. (The event of the very commit that told the hub comes just before the
+        telling, in the same call: the commit's listeners run, then its callbacks; over a bus
+        across processes it comes back later, and the run is read again, as before.)"""
+        if not self._told:
+            return
+        try:
+            ids = Change.parse(frame).ids
+        except ValueError:
+            ids = None
+        if ids is None:
+            self._told.clear()
+        else:
+            self._told -= ids
+
     async def _refresh_all(self) -> None:
+        self._told.clear()
         self.yard_cameras.forget_all()
         await self._recheck_rovers(set(self.rovers))
         await self._reread_all(
@@ -264,6 +290,10 @@ class Hub:
             await self._refresh_all()
             return
         self.yard_cameras.forget_all()  # cheap to read again, and rarely asked
+        # a run this process started or ended, told as it committed, changed no more since
+        told = runs & self._told
+        self._told -= told
+        runs = runs - told
         known_rovers = set(self.rovers) | set(self.rover_runs)
         if runs and known_rovers:  # (no rover known here: none to read)
             # the rovers of the changed runs (a new run, an ended one), and those that drove
@@ -528,6 +558,9 @@ class Hub:
     async def stop(self) -> None:
         if self._changes is not None:
             self._changes.close()
+        if self._unfollow_told is not None:
+            self._unfollow_told()
+            self._unfollow_told = None
         for task in (self._refresher, self._owner):
             if task is not None:
                 task.cancel()
@@ -683,7 +716,14 @@ class Hub:
         link = RunLink.of(
             run_id, run.mission_id, run.rover_id, run.user_id, run.status, run.started_at, mission
         )
-        self.runs[run_id] = _RunState(link, link.mission_id, time.monotonic())
+        now = time.monotonic()
+        kind = getattr(mission, "kind", None)
+        teamsim = None if kind is None else kind is MissionKind.teamsim
+        self.runs[run_id] = _RunState(link, link.mission_id, now, teamsim=teamsim)
+        rover_id = run.rover_id
+        if rover_id is not None and (rover_id in self.rovers or rover_id in self.rover_runs):
+            self._rover_drives(rover_id, run_id, now)  # as the change event would read it
+        self._told.add(run_id)
         if self.leases.owns(run_id):
             for direction in (Direction.up, Direction.down):
                 if not self.scheduler.has_line(run_id, direction):
@@ -704,6 +744,13 @@ class Hub:
         rover_id = state.link.rover_id
         if rover_id is not None and self.rover_runs.get(rover_id, (None, 0.0))[0] == run_id:
             self.rover_runs[rover_id] = (None, time.monotonic())
+        self._told.add(run_id)
+
+    def plain_run(self, run_id: int) -> bool:
+        """Whether the run is known here to be on a mission that is not a team simulation
+        (started by this process: `run_started` was told its mission's kind)."""
+        state = self.runs.get(run_id)
+        return state is not None and state.teamsim is False
 
     def mission_of(self, run_id: int) -> int | None:
         state = self.runs.get(run_id)

@@ -80,11 +80,22 @@ class TeamsimHost:
             await changes.wait(self.fallback_s)
             if self._stopping:
                 return
-            changes.take()  # which rows does not matter: one look-up finds every active run
+            if self._none_of_ours(changes.take()):
+                continue
             try:
                 await self.reconcile()
             except Exception:  # the database is busy or gone: try again on the next tick
                 log.exception("looking up the active teamsim runs failed")
+
+    def _none_of_ours(self, changed: dict[str, set[int] | None]) -> bool:
+        """Whether `changed` cannot touch a team simulation: only runs changed, none of them
+        one of ours, each started by this process on a mission of another kind (the hub
+        knows: `Hub.plain_run`). Anything else (a mission, a run started elsewhere, unknown
+        rows, a wake without a change) is looked up: one look-up finds every active run."""
+        runs = changed.get("runs")
+        if not runs or set(changed) != {"runs"}:
+            return False
+        return all(run_id not in self.runs and self.hub.plain_run(run_id) for run_id in runs)
 
     async def reconcile(self) -> None:
         """Start a worker for each new active teamsim run whose lines this process owns; stop

@@ -13,7 +13,7 @@ from typing import Any
 import httpx
 
 from server.link.hub import Hub
-from server.runs.models import RunStatus
+from server.runs.models import Run, RunStatus
 from server.runtime import runtime_of
 from tests.server.link.conftest import Peer, World
 
@@ -178,3 +178,34 @@ async def test_an_observers_socket_closes_at_once_when_the_mission_drops_their_c
     finally:
         await observer.close()
         await driver.close()
+
+
+async def test_a_run_started_here_and_changed_again_by_another_unit_of_work_is_read_again(
+    world_factory: Callable[..., Any],
+) -> None:
+    """The hub takes a run it was told of as its unit of work committed (`run_started`)
+    without reading it again on that commit's event; a later change of the run (here
+    another unit of work of the server's, not the runs API) is still read."""
+    world: World = await world_factory({"changes_fallback_s": NEVER_S})
+    hub = hub_of(world)
+    rover, viewer = await connected(world)
+    try:
+        async with httpx.AsyncClient(base_url=world.http, timeout=15) as http:
+            ended = await http.post(f"/api/runs/{world.run_id}/end", headers=world.student.headers)
+            assert ended.status_code == 200, ended.text
+            started = await http.post(
+                f"/api/missions/{world.mission_id}/runs", headers=world.student.headers
+            )
+            assert started.status_code == 201, started.text
+        new_run = started.json()["id"]
+        assert drives(hub, world.rover_id) == new_run  # told as it committed
+        db = runtime_of(world.extra["server"].app).db
+        async with db.transaction() as session:
+            run = await session.get(Run, new_run)
+            assert run is not None
+            run.status = RunStatus.stopped
+        await until(lambda: drives(hub, world.rover_id) is None, "the rover drives nothing")
+        await until(lambda: status_of(hub, new_run) is RunStatus.stopped, "the run's link stopped")
+    finally:
+        await viewer.close()
+        await rover.close()
