@@ -208,6 +208,30 @@ def _end_active_run(session: Session, params: dict[str, Any]) -> bool:
     return ended
 
 
+# the driver's end of their own active run, the run as it is then, with its rover's name
+_END_OWN_RUN = _END_RUN.where(RUNS.c.user_id == bindparam("b_user_id", type_=Integer)).returning(
+    *(RUNS.c[name] for name in ("id", "mission_id", "rover_id", "user_id", "started_at")),
+    select(Rover.name).where(Rover.id == RUNS.c.rover_id).scalar_subquery().label("rover_name"),
+)
+
+
+async def end_own_active_run(
+    session: AsyncSession, run_id: int, user_id: int, status: RunStatus, ended_at: dt.datetime
+) -> Row[*tuple[Any, ...]] | None:
+    """The run, if still active and driven by `user_id`, takes `status` and `ended_at`: its
+    `id`, `mission_id`, `rover_id`, `user_id`, `started_at` and `rover_name`, by one
+    statement. None: no such run of theirs, or it was not active (nothing changed)."""
+    params = {"b_id": run_id, "b_user_id": user_id, "b_status": status, "b_ended_at": ended_at}
+    return await session.run_sync(_end_own_active_run, params)
+
+
+def _end_own_active_run(session: Session, params: dict[str, Any]) -> Row[*tuple[Any, ...]] | None:
+    row = session.connection().execute(_END_OWN_RUN, params).first()
+    if row is not None:
+        note_write(session, RUNS, [params["b_id"]], keys=("status", "ended_at"))
+    return row
+
+
 async def active_run_on_rover(session: AsyncSession, rover_id: int) -> Run | None:
     return await session.scalar(
         select(Run).where(Run.rover_id == rover_id, Run.status == IS_ACTIVE)

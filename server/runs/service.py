@@ -8,6 +8,7 @@ so two racing starts cannot both win.
 
 from __future__ import annotations
 
+import datetime as dt
 import enum
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -213,30 +214,53 @@ async def end_run(
     shows it. `ended(run_id)` is called once that has committed (the link's hub of this
     process: it need not read the run again when the change event comes).
 
-    The run is read as one plain row and ended by one UPDATE that only an active run takes
-    (`repository.end_active_run`: a second end racing this one answers 409), noted for the
-    change feed as the ORM's flush of it would be."""
+    The driver's own active run is ended by one UPDATE that returns it
+    (`repository.end_own_active_run`); any other (a teacher's end, or an end that changes
+    nothing and answers why) reads the run as one plain row and ends it by one UPDATE that
+    only an active run takes (`repository.end_active_run`: a second end racing this one
+    answers 409). Either is noted for the change feed as the ORM's flush would be."""
+    ended_at = utcnow()
+    own = await repository.end_own_active_run(session, run_id, actor.id, RunStatus.ended, ended_at)
+    if own is not None:
+        return _ended(session, own, actor.display_name or actor.username, ended_at, ended)
     row, access = await get_run_row_for(session, actor, run_id)
     if access is RunAccess.observer:
         raise Forbidden("Observers may not end a run")
     if row.status is not RunStatus.active:
         raise RunNotActive(f"The run is already {row.status.value}")
-    ended_at = utcnow()
     if not await repository.end_active_run(session, row.id, RunStatus.ended, ended_at):
         raise RunNotActive("The run has already ended")
+    return _ended(session, row, row.driver_name, ended_at, ended)
+
+
+def _ended(
+    session: AsyncSession,
+    row: Any,
+    driver_name: str | None,
+    ended_at: dt.datetime,
+    ended: Callable[[int], None] | None,
+) -> RunPublic:
+    """The run of `row` (its `id`, `mission_id`, `rover_id`, `user_id`, `started_at` and
+    `rover_name`) just ended at `ended_at`, as the API shows it; the session's copy of it, if
+    it holds one, sees it ended; `ended(run_id)` is called once that has committed."""
     held = session.sync_session.identity_map.get(identity_key(Run, row.id))
     if isinstance(held, Run):  # the session holds the run: it sees it ended, as stored
         set_committed_value(held, "status", RunStatus.ended)
         set_committed_value(held, "ended_at", ended_at)
     if ended is not None:
-        after_commit(session, lambda: ended(row.id))
+        run_id = row.id
+        after_commit(session, lambda: ended(run_id))
     return RunPublic.model_validate(
         {
-            **{name: getattr(row, name) for name in _RUN_COLUMNS},
+            "id": row.id,
+            "mission_id": row.mission_id,
+            "rover_id": row.rover_id,
+            "user_id": row.user_id,
             "status": RunStatus.ended,
+            "started_at": row.started_at,
             "ended_at": ended_at,
             "ws_path": f"/ws/runs/{row.id}",
-            "driver_name": row.driver_name,
+            "driver_name": driver_name,
             "rover_name": row.rover_name,
         }
     )

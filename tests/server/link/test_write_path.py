@@ -144,8 +144,14 @@ async def test_a_run_started_through_the_api_is_held_with_empty_lines_before_the
         assert first.json()["seq"] == 1
         assert reads_of(seen, "link_messages") == [], seen  # its lines were held already
 
-        again = await http.post(f"/api/runs/{run_id}/end", headers=world.student.headers)
+        with statements(world) as seen:
+            again = await http.post(f"/api/runs/{run_id}/end", headers=world.student.headers)
         assert again.status_code == 200, again.text
+        assert again.json()["status"] == RunStatus.ended.value
+        assert again.json()["rover_name"] == started.json()["rover_name"]
+        # the driver's end: one UPDATE that returns the run, no read of it first
+        assert len([s for s in seen if s.startswith("UPDATE runs ")]) == 1, seen
+        assert not [s for s in seen if "AS driver_name" in s], seen  # (the run's row, read)
         assert status_of(hub, run_id) is RunStatus.ended
         twice = await http.post(f"/api/runs/{run_id}/end", headers=world.student.headers)
         assert twice.status_code == 409, twice.text
