@@ -10,12 +10,16 @@ from sqlalchemy import (
     Integer,
     Select,
     String,
+    Text,
     bindparam,
+    case,
     cast,
     func,
+    null,
     or_,
     select,
     true,
+    type_coerce,
 )
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import Session, selectinload
@@ -70,60 +74,61 @@ LIST_TABLES = frozenset(
 )
 
 
-def _class_ids(observer: bool) -> Any:
-    """The ids of the mission's class links (observer ones or not) as one text, "3,7"
-    (None: none): the page brings them along, not a second statement."""
+def _class_links() -> Any:
+    """The ids of the mission's class links as one text, an observer link's id negated
+    ("3,-7"; None: none): the page brings them along, one subquery for both lists."""
+    signed = case((MissionClass.observer, -MissionClass.class_id), else_=MissionClass.class_id)
     return (
-        select(func.aggregate_strings(cast(MissionClass.class_id, String), ","))
-        .where(MissionClass.mission_id == Mission.id, MissionClass.observer.is_(observer))
+        select(func.aggregate_strings(cast(signed, String), ","))
+        .where(MissionClass.mission_id == Mission.id)
         .scalar_subquery()
     )
 
 
 # list_missions' statements are built once per role and bound at each call: building them
-# cost more than running them. The page's columns come in `MissionPublic`'s order.
+# cost more than running them. The page's columns come in `MissionPublic`'s order; the JSON
+# columns as their stored text (see `list_missions`).
 @cache
 def _page_of_missions(role: Role) -> Select[Any]:
     table = Mission.__table__
-    return (
-        select(
-            *(table.c[name] for name in _BEFORE_ROVER_NAME),
-            # one name for everyone: students and observers may list no rovers
-            Rover.name.label("rover_name"),
-            *(table.c[name] for name in _BEFORE_CLASS_IDS),
-            _class_ids(observer=False).label("class_ids"),
-            _class_ids(observer=True).label("observer_class_ids"),
-            *(table.c[name] for name in _LAST),
-        )
-        .outerjoin(Rover, Rover.id == table.c.rover_id)
+    # the page's ids first, then its rows: SQLite sorts ids, not whole rows
+    page_ids = (
+        select(table.c.id)
         .where(visible_missions(role))
         .order_by(table.c.id)
         .offset(bindparam("offset", type_=Integer))
         .limit(bindparam("limit", type_=Integer))
     )
+    return (
+        select(
+            *(table.c[name] for name in _BEFORE_KIND),
+            type_coerce(table.c.kind, String).label("kind"),
+            *(table.c[name] for name in _BEFORE_ROVER_NAME),
+            # one name for everyone: students and observers may list no rovers
+            Rover.name.label("rover_name"),
+            *(table.c[name] for name in _BEFORE_WINDOWS),
+            cast(table.c.windows, Text).label("windows"),
+            # both lists from one text, written over it and the NULL beside it
+            _class_links().label("class_ids"),
+            null().label("observer_class_ids"),
+            *(table.c[name] for name in _BEFORE_PARAMS),
+            cast(table.c.params, Text).label("params"),
+            cast(table.c.objectives, Text).label("objectives"),
+            *(table.c[name] for name in _LAST),
+        )
+        .outerjoin(Rover, Rover.id == table.c.rover_id)
+        .where(table.c.id.in_(page_ids.scalar_subquery()))
+        .order_by(table.c.id)
+    )
 
 
-_BEFORE_ROVER_NAME = (
-    "id",
-    "school_id",
-    "created_by_id",
-    "title",
-    "description",
-    "kind",
-    "yard_id",
-    "rover_id",
-)
-_BEFORE_CLASS_IDS = ("uplink_delay_s", "downlink_delay_s", "windows")
-_LAST = (
-    "uplink_bandwidth_bps",
-    "downlink_bandwidth_bps",
-    "message_ttl_s",
-    "params",
-    "objectives",
-    "template",
-    "created_at",
-    "updated_at",
-)
+_BEFORE_KIND = ("id", "school_id", "created_by_id", "title", "description")
+_BEFORE_ROVER_NAME = ("yard_id", "rover_id")
+_BEFORE_WINDOWS = ("uplink_delay_s", "downlink_delay_s")
+_BEFORE_PARAMS = ("uplink_bandwidth_bps", "downlink_bandwidth_bps", "message_ttl_s")
+_LAST = ("template", "created_at", "updated_at")
+# the columns `list_missions` gives as stored JSON text
+JSON_TEXT_COLUMNS = ("windows", "params", "objectives")
 
 
 @cache
@@ -136,7 +141,9 @@ async def list_missions(
 ) -> tuple[list[dict[str, Any]], int]:
     """One page of the missions `actor` sees, as plain rows with the fields of
     `MissionPublic` in its order (the columns of `missions` plus `rover_name`, `class_ids`
-    and `observer_class_ids`), and how many there are in all.
+    and `observer_class_ids`), and how many there are in all. `kind` is its text and the
+    JSON columns (`JSON_TEXT_COLUMNS`) are their stored text: the caller converts each
+    distinct value once, not each row's.
 
     The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects: one
     statement (the page, with its class links), a second (a count) only for a full page. (A
@@ -146,9 +153,14 @@ async def list_missions(
     return await session.run_sync(_list_missions, actor.role, who, offset, limit)
 
 
-def _ids(text: str | None) -> list[int]:
-    """Class ids as `_class_ids` writes them, in ascending order."""
-    return [] if text is None else sorted(int(part) for part in text.split(","))
+def _links(text: str | None) -> tuple[list[int], list[int]]:
+    """(class ids, observer class ids) as `_class_links` writes them, each ascending."""
+    if text is None:
+        return [], []
+    ids = sorted(map(int, text.split(",")))
+    if ids[0] > 0:  # no observer classes, as most missions
+        return ids, []
+    return [i for i in ids if i > 0], [-i for i in reversed(ids) if i < 0]
 
 
 def _list_missions(
@@ -161,8 +173,7 @@ def _list_missions(
     # not Row._asdict(), which builds a mapping view of each row first
     rows = [dict(zip(columns, row, strict=True)) for row in page.all()]
     for row in rows:
-        row["class_ids"] = _ids(row["class_ids"])
-        row["observer_class_ids"] = _ids(row["observer_class_ids"])
+        row["class_ids"], row["observer_class_ids"] = _links(row["class_ids"])
     total = implied_total(offset, limit, len(rows))
     if total is None:
         total = int(connection.execute(_count_of_missions(role), who).scalar() or 0)

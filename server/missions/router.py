@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Response, status
 
-from server.classes.schemas import IdPath, page_json, page_serializer
+from server.classes.schemas import IdPath, plain_page_json
 from server.core.pagination import PageDep
 from server.deps import CurrentUser, SessionDep
 from server.missions import service
@@ -13,8 +13,6 @@ from server.missions.schemas import MissionCreate, MissionList, MissionPublic, M
 from server.rovers import repository as rovers_repository
 
 router = APIRouter(prefix="/api/missions", tags=["missions"])
-# the JSON of `MissionList`, of rows already of their fields' types
-_MISSION_PAGE = page_serializer(MissionPublic)
 
 
 async def _public(session: SessionDep, mission: Mission) -> MissionPublic:
@@ -41,7 +39,7 @@ async def list_missions(session: SessionDep, user: CurrentUser, page: PageDep) -
     rows, total = await service.list_visible_missions(session, user, page.offset, page.limit)
     # the rows are dicts of the schema's fields: one serialization of the whole page (the
     # busiest read of the API: the missions and runs views load it, a whole class at once)
-    return page_json(_MISSION_PAGE, rows, total, page)
+    return plain_page_json(rows, total, page)
 
 
 @router.get("/{mission_id}", response_model=MissionPublic)

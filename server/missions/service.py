@@ -14,6 +14,8 @@ from __future__ import annotations
 import enum
 from typing import Any, Protocol
 
+import orjson
+from pydantic import TypeAdapter
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import Role, User
@@ -114,15 +116,43 @@ MISSION_LIST_TABLES = repository.LIST_TABLES
 async def list_visible_missions(
     session: AsyncSession, actor: User, offset: int, limit: int
 ) -> tuple[list[dict[str, Any]], int]:
-    """Dicts with the fields of MissionPublic in its order, of their types (see
-    repository.list_missions), each with its rover's name: one name for everyone, and
-    students and observers may list no rovers. Stored windows are checked and shown as the
-    schema has them (both lines; seconds as floats)."""
+    """Dicts with the fields of MissionPublic in its order (see repository.list_missions),
+    each with its rover's name: one name for everyone, and students and observers may list
+    no rovers. For `plain_page_json`: the JSON fields are `orjson.Fragment`s of the JSON the
+    schema writes of them, stored windows checked and shown as the schema has them (both
+    lines; seconds as floats)."""
     rows, total = await repository.list_missions(session, actor, offset=offset, limit=limit)
+    return _with_public_json(rows), total
+
+
+def _with_public_json(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """`rows` with their JSON fields' stored text replaced by what MissionPublic writes."""
+    # a page's missions share a few stored values (a class's missions, one template's):
+    # each distinct text is read and written once a page, not once a row
+    written: dict[tuple[str, str], orjson.Fragment | None] = {}
     for row in rows:
-        if row["windows"] is not None:
-            row["windows"] = Windows.model_validate(row["windows"])
-    return rows, total
+        for field in repository.JSON_TEXT_COLUMNS:
+            text = row[field]
+            if text is None:
+                continue
+            key = (field, text)
+            if key not in written:
+                written[key] = _public_json(field, text)
+            row[field] = written[key]
+    return rows
+
+
+# stored windows as the schema has them (JSON null, as SQLAlchemy stores None: always open)
+_STORED_WINDOWS: TypeAdapter[Windows | None] = TypeAdapter(Windows | None)
+
+
+def _public_json(field: str, text: str) -> orjson.Fragment | None:
+    """The JSON `MissionPublic` writes of a stored JSON column's `text` (None: null)."""
+    if field == "windows":
+        windows = _STORED_WINDOWS.validate_json(text)
+        return None if windows is None else orjson.Fragment(windows.model_dump_json())
+    # a dict or a list of any JSON: pydantic writes what orjson does (see plain_page_json)
+    return orjson.Fragment(orjson.dumps(orjson.loads(text)))
 
 
 def _field_error(field: str, message: str) -> Unprocessable:

@@ -6,15 +6,13 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Body, Query, Response, status
 
-from server.classes.schemas import ID_MAX, IdPath, as_dicts, page_json, page_serializer
+from server.classes.schemas import ID_MAX, IdPath, as_dicts, plain_page_json
 from server.core.pagination import PageDep
 from server.deps import CurrentAdmin, CurrentUser, SessionDep
 from server.yards import service
 from server.yards.schemas import YardList, YardPublic
 
 router = APIRouter(prefix="/api/yards", tags=["yards"])
-# the JSON of `YardList`, of rows already of their fields' types
-_YARD_PAGE = page_serializer(YardPublic)
 
 YARD_EXAMPLE = {
     "name": "hall",
@@ -32,8 +30,10 @@ YARD_EXAMPLE = {
 async def list_yards(session: SessionDep, user: CurrentUser, page: PageDep) -> Response:
     """The shared yards and the caller's school's own, each with its map."""
     rows, total = await service.list_visible_yards(session, user, page.offset, page.limit)
+    # plain values of typed columns (the map a dict of JSON values, as stored): written by
+    # orjson as the schema writes them, a map of many points a fifth as dear as by pydantic
     items = as_dicts(rows, YardPublic, renamed={"map": "document"})
-    return page_json(_YARD_PAGE, items, total, page)
+    return plain_page_json(items, total, page)
 
 
 @router.get("/{yard_id}", response_model=YardPublic)
