@@ -46,6 +46,7 @@ node-packages:
 # the whole marked pass is `pytest --backend=postgres-redis` (README, "Many processes").
 BACKEND_TESTS := tests/server/accounts/test_users.py tests/server/accounts/test_sessions.py \
   tests/server/domains/test_smoke_runs.py tests/server/domains/test_read_answers.py \
+  tests/server/domains/test_messages_page.py \
   tests/server/link/test_mission_edits.py \
   tests/server/link/test_flow.py::test_command_crosses_the_uplink_after_its_delay
 
