@@ -7,7 +7,7 @@ import asyncio
 import getpass
 import sys
 from collections.abc import Sequence
-from typing import IO
+from typing import IO, Any
 
 from server.core.settings import Settings
 
@@ -72,23 +72,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
             raise SystemExit(f"marsyard: --workers {args.workers}: {problem}")
     _lock = _single_server(settings, args.port)
     _migrate(settings)
-    if args.workers > 1:  # each worker builds its app from the same environment
-        uvicorn.run(
-            "server.app:create_app",
-            factory=True,
-            workers=args.workers,
-            host=args.host,
-            port=args.port,
-            loop=UVICORN_LOOP,
-            ws_per_message_deflate=False,
-            log_level="info",
-            access_log=args.access_log,
-        )
-        return 0
-    app = create_app(settings)
     # uvloop, accepting every waiting connection at once (see server.core.serving)
-    uvicorn.run(
-        app,
+    serving: dict[str, Any] = dict(
         host=args.host,
         port=args.port,
         loop=UVICORN_LOOP,
@@ -96,6 +81,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
         log_level="info",
         access_log=args.access_log,
     )
+    if args.workers > 1:  # each worker builds its app from the same environment
+        uvicorn.run("server.app:create_app", factory=True, workers=args.workers, **serving)
+    else:
+        uvicorn.run(create_app(settings), **serving)
     return 0
 
 
