@@ -23,6 +23,22 @@ from tests.server.link.conftest import build_world, fresh_settings
 FLOOD = 500
 
 
+def _queued_command(run_id: int, seq: int, now: float) -> dict[str, object]:
+    """A /cmd_vel on `run_id`'s uplink, due `now`, as the writer's row while queued."""
+    return Item(
+        run_id=run_id,
+        direction=Direction.up,
+        seq=seq,
+        topic="/cmd_vel",
+        op="publish",
+        priority=Priority.command,
+        channel="rover:1:/cmd_vel",
+        payload="{}",
+        sent=now,
+        due=now,
+    ).row(MessageStatus.queued)
+
+
 async def test_another_line_s_write_is_in_the_first_group_behind_a_flood(
     tmp_path: Path, migrated_template: Path
 ) -> None:
@@ -107,18 +123,7 @@ async def test_a_group_s_rows_are_written_on_the_event_loop(
     groups.connection.set_trace_callback(traced)
     now = time.time()
     rows = [
-        Item(
-            run_id=world.run_id,
-            direction=Direction.up,
-            seq=seq,
-            topic="/cmd_vel",
-            op="publish",
-            priority=Priority.command,
-            channel="rover:1:/cmd_vel",
-            payload="{}",
-            sent=now,
-            due=now,
-        ).row(MessageStatus.queued)
+        _queued_command(world.run_id, seq, now)
         for seq in range(1, 151)  # more than one statement's worth
     ]
     try:
@@ -152,18 +157,7 @@ async def test_a_status_change_rides_in_the_next_write_s_commit(
     now = time.time()
 
     def command(seq: int) -> dict[str, object]:
-        return Item(
-            run_id=world.run_id,
-            direction=Direction.up,
-            seq=seq,
-            topic="/cmd_vel",
-            op="publish",
-            priority=Priority.command,
-            channel="rover:1:/cmd_vel",
-            payload="{}",
-            sent=now,
-            due=now,
-        ).row(MessageStatus.queued)
+        return _queued_command(world.run_id, seq, now)
 
     try:
         writer.start()
