@@ -6,7 +6,7 @@ from collections.abc import Collection
 from functools import cache
 from typing import Any
 
-from sqlalchemy import ColumnElement, Integer, Row, Select, bindparam, or_, select
+from sqlalchemy import ColumnElement, Integer, Row, Select, bindparam, func, or_, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import School, User
@@ -72,80 +72,60 @@ async def is_member(session: AsyncSession, class_id: int, user_id: int) -> bool:
     return await get_membership(session, class_id, user_id) is not None
 
 
-# a class's school and whether a user is one of its members, in one statement
-_SCHOOL_AND_MEMBERSHIP = select(
-    SchoolClass.school_id,
-    select(ClassMember.user_id)
-    .where(
-        ClassMember.class_id == SchoolClass.id,
-        ClassMember.user_id == bindparam("user_id", type_=Integer),
-    )
-    .exists(),
-).where(SchoolClass.id == bindparam("class_id", type_=Integer))
-
-
-async def school_and_membership(
-    session: AsyncSession, class_id: int, user_id: int
-) -> tuple[int, bool] | None:
-    """The class's school and whether `user_id` is a member (None: no such class)."""
-    rows = await read_rows(
-        session, _SCHOOL_AND_MEMBERSHIP, {"class_id": class_id, "user_id": user_id}
-    )
-    return (rows[0][0], bool(rows[0][1])) if rows else None
-
-
-def _members_query() -> Select[*tuple[Any, ...]]:
-    return (
-        select(
-            ClassMember.user_id,
-            User.username,
-            User.display_name,
-            User.role,
-            ClassMember.added_at,
-        )
-        .join(User, User.id == ClassMember.user_id)
-        .where(ClassMember.class_id == bindparam("class_id", type_=Integer))
-    )
-
-
-# built once, bound at each call. Each row of the page carries who may see the class (its
-# school and whether the asker is a member, subqueries SQLite runs once): a page that is
-# not empty needs no statement of its own for that.
-_CLASS_SCHOOL = (
-    select(SchoolClass.school_id)
-    .where(SchoolClass.id == bindparam("class_id", type_=Integer))
-    .scalar_subquery()
+# built once, bound at each call: a page of a class's members with all the page needs
+# beside its rows, in one statement. Each row carries how many members the class has and
+# who may see the class (its school and whether the asker is a member): subqueries of
+# constants, run once a statement (a window count would sort the whole class again).
+_CLASS_ID = bindparam("class_id", type_=Integer)
+_ASKER_ID = bindparam("user_id", type_=Integer)
+# (every membership has its user: the foreign key cascades a user's deletion)
+_MEMBER_COUNT = (
+    select(func.count()).select_from(ClassMember).where(ClassMember.class_id == _CLASS_ID)
 )
+_CLASS_SCHOOL = select(SchoolClass.school_id).where(SchoolClass.id == _CLASS_ID)
 _ASKER_IS_MEMBER = (
     select(ClassMember.user_id)
-    .where(
-        ClassMember.class_id == bindparam("class_id", type_=Integer),
-        ClassMember.user_id == bindparam("user_id", type_=Integer),
-    )
+    .where(ClassMember.class_id == _CLASS_ID, ClassMember.user_id == _ASKER_ID)
     .exists()
 )
 _MEMBERS_PAGE = paged(
-    _members_query()
-    .add_columns(_CLASS_SCHOOL.label("class_school_id"), _ASKER_IS_MEMBER.label("asker_is_member"))
+    select(
+        ClassMember.user_id,
+        User.username,
+        User.display_name,
+        User.role,
+        ClassMember.added_at,
+        _MEMBER_COUNT.scalar_subquery().label("total"),
+        _CLASS_SCHOOL.scalar_subquery().label("class_school_id"),
+        _ASKER_IS_MEMBER.label("asker_is_member"),
+    )
+    .join(User, User.id == ClassMember.user_id)
+    .where(ClassMember.class_id == _CLASS_ID)
     # the users' ids, in the order of the membership index (no sort of its own)
     .order_by(ClassMember.user_id)
 )
-_MEMBERS_COUNT = count_of(_members_query())
+# the same of a class whose page is empty (no members, or an offset past the end)
+_CLASS_FACTS = select(
+    _MEMBER_COUNT.scalar_subquery(), SchoolClass.school_id, _ASKER_IS_MEMBER
+).where(SchoolClass.id == _CLASS_ID)
 
 
 async def list_members(
     session: AsyncSession, class_id: int, asker_id: int, *, offset: int, limit: int
 ) -> tuple[list[Row[*tuple[Any, ...]]], int, tuple[int, bool] | None]:
     """A page of the class's members as rows of (user_id, username, display_name, role,
-    added_at, ...), how many there are, and what `school_and_membership(class_id,
-    asker_id)` answers (read with the page; by a second statement if the page is empty)."""
-    params = {"class_id": class_id, "user_id": asker_id}
-    rows, total = await read_page(
-        session, _MEMBERS_PAGE, _MEMBERS_COUNT, params, offset=offset, limit=limit
-    )
+    added_at, ...), how many there are, and the class's school and whether `asker_id` is
+    a member (None: no such class): one statement, two for an empty page."""
+    params = {"class_id": class_id, "user_id": asker_id, "offset": offset, "limit": limit}
+    rows = await read_rows(session, _MEMBERS_PAGE, params)
     if rows:
-        return rows, total, (rows[0].class_school_id, bool(rows[0].asker_is_member))
-    return rows, total, await school_and_membership(session, class_id, asker_id)
+        first = rows[0]
+        return rows, first.total, (first.class_school_id, bool(first.asker_is_member))
+    facts = await read_rows(session, _CLASS_FACTS, params)
+    if not facts:
+        return rows, 0, None
+    total, school_id, asker_is_member = facts[0]
+    return rows, total, (school_id, bool(asker_is_member))
 
 
 async def list_observable_classes(

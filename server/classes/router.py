@@ -22,14 +22,14 @@ from server.classes.schemas import (
     as_dicts,
     page_json,
     page_serializer,
+    plain_page_json,
 )
 from server.core.pagination import PageDep
 from server.deps import CurrentTeacher, CurrentUser, SessionDep
 
 router = APIRouter(prefix="/api/classes", tags=["classes"])
-# the JSON of `ClassList` and `MemberList`, of rows already of their fields' types
+# the JSON of `ClassList`, of rows already of their fields' types
 _CLASS_PAGE = page_serializer(ClassPublic)
-_MEMBER_PAGE = page_serializer(MemberPublic)
 
 
 def _member(member: ClassMember, user: User) -> MemberPublic:
@@ -99,7 +99,9 @@ async def list_members(
     class_id: IdPath, session: SessionDep, user: CurrentUser, page: PageDep
 ) -> Response:
     items, total = await service.list_members(session, user, class_id, page.offset, page.limit)
-    return page_json(_MEMBER_PAGE, items, total, page)
+    # plain values of typed columns (ints, strings, a Role, a UTC datetime): written by
+    # orjson as the schema writes them
+    return plain_page_json(items, total, page)
 
 
 @router.delete("/{class_id}/members/{user_id}", status_code=status.HTTP_204_NO_CONTENT)

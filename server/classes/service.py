@@ -143,5 +143,5 @@ async def list_members(
             "role": role,
             "added_at": added_at,
         }
-        for user_id, username, display_name, role, added_at, _, _ in rows
+        for user_id, username, display_name, role, added_at, *_ in rows
     ], total

@@ -77,6 +77,38 @@ async def test_members_are_added_once_and_listed(client: httpx.AsyncClient, worl
     assert [c["id"] for c in owner_classes.json()["items"]] == [world.ids["A"]]
 
 
+async def test_each_page_of_members_has_the_class_length_and_only_its_viewers(
+    client: httpx.AsyncClient, world: World
+) -> None:
+    """A page of members, full, partial, empty or past the end, gives how many the class
+    has; and the page answers only who may see the class, rows or none (404 otherwise)."""
+    teacher = world.headers("teacher")
+    path = f"/api/classes/{world.ids['A']}/members"
+    added = await client.post(path, json={"user_id": world.ids["owner"]}, headers=teacher)
+    assert added.status_code == 201, added.text
+    members = [world.ids["student"], world.ids["owner"]]
+    for offset, limit in ((0, 50), (0, 1), (1, 1), (1, 5), (2, 5), (9, 5)):
+        params = {"offset": offset, "limit": limit}
+        for role in ("admin", "teacher", "student", "owner"):
+            page = await client.get(path, params=params, headers=world.headers(role))
+            assert page.status_code == 200, (role, params, page.text)
+            assert page.json()["total"] == 2, (role, params)
+            listed = [member["user_id"] for member in page.json()["items"]]
+            assert listed == sorted(members)[offset : offset + limit], (role, params)
+        for role in ("student2", "teacher2", "observer", "student3"):
+            page = await client.get(path, params=params, headers=world.headers(role))
+            assert page.status_code == 404, (role, params, page.text)
+    created = await client.post("/api/classes", json={"name": "Nobody yet"}, headers=teacher)
+    empty = f"/api/classes/{created.json()['id']}/members"
+    for role, status in (("admin", 200), ("teacher", 200), ("student", 404), ("teacher2", 404)):
+        page = await client.get(empty, headers=world.headers(role))
+        assert page.status_code == status, (role, page.text)
+        if status == 200:
+            assert page.json() == {"items": [], "total": 0, "offset": 0, "limit": 50}
+    unknown = await client.get("/api/classes/99999/members", headers=world.headers("admin"))
+    assert unknown.status_code == 404
+
+
 async def test_a_member_must_be_of_the_class_school(
     app: FastAPI, client: httpx.AsyncClient, world: World
 ) -> None:
