@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import Integer, Row, bindparam, or_, select
+from sqlalchemy import Integer, Row, Text, bindparam, cast, or_, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.core.pagination import count_of, paged, read_page
@@ -24,8 +24,16 @@ async def yards_by_name(session: AsyncSession, names: list[str]) -> dict[str, Ya
     return {yard.name: yard for yard in rows}
 
 
-# the statements of `list_yards` (every yard; the shared ones and a school's), built once
-_ALL_YARDS = select(*Yard.__table__.columns)
+# the statements of `list_yards` (every yard; the shared ones and a school's), built once.
+# A document is read as its stored text, which is compact JSON as orjson writes it: every
+# write goes through the engine's JSON serializer (orjson, `server.core.database`), and
+# migration `yardjson` rewrote the rows stored before that
+_ALL_YARDS = select(
+    *(
+        cast(column, Text).label(column.name) if column.name == "document" else column
+        for column in Yard.__table__.columns
+    )
+)
 _SCHOOL_YARDS = _ALL_YARDS.where(
     or_(Yard.school_id.is_(None), Yard.school_id == bindparam("school_id", type_=Integer))
 )
@@ -39,7 +47,7 @@ async def list_yards(
     session: AsyncSession, *, school_id: int | None, everything: bool, offset: int, limit: int
 ) -> tuple[list[Row[*tuple[Any, ...]]], int]:
     """Shared yards and those of `school_id`; every yard when `everything`: rows with the
-    columns of `yards`."""
+    columns of `yards`, the document as its stored text (JSON as orjson writes it)."""
     page, count = _YARDS[everything]
     params = {"school_id": school_id}
     return await read_page(session, page, count, params, offset=offset, limit=limit)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
+import orjson
 from fastapi import APIRouter, Body, Query, Response, status
 
 from server.classes.schemas import ID_MAX, IdPath, as_dicts, plain_page_json
@@ -30,9 +31,12 @@ YARD_EXAMPLE = {
 async def list_yards(session: SessionDep, user: CurrentUser, page: PageDep) -> Response:
     """The shared yards and the caller's school's own, each with its map."""
     rows, total = await service.list_visible_yards(session, user, page.offset, page.limit)
-    # plain values of typed columns (the map a dict of JSON values, as stored): written by
-    # orjson as the schema writes them, a map of many points a fifth as dear as by pydantic
+    # plain values of typed columns, written by orjson as the schema writes them; the map as
+    # its document's stored text, compact JSON as orjson (and so the schema) writes it: no
+    # parse and no second writing of a map of many points, the dearest part of the list
     items = as_dicts(rows, YardPublic, renamed={"map": "document"})
+    for item in items:
+        item["map"] = orjson.Fragment(item["map"])
     return plain_page_json(items, total, page)
 
 

@@ -41,7 +41,8 @@ async def get_visible_yard(session: AsyncSession, actor: User, yard_id: int) -> 
 async def list_visible_yards(
     session: AsyncSession, actor: User, offset: int, limit: int
 ) -> tuple[list[Row[*tuple[Any, ...]]], int]:
-    """A page of the yards `actor` sees, as rows with the columns of `yards`."""
+    """A page of the yards `actor` sees, as rows with the columns of `yards` (the document
+    as its stored JSON text, see `repository.list_yards`)."""
     return await repository.list_yards(
         session,
         school_id=actor.school_id,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import sqlite3
 from pathlib import Path
 
@@ -54,3 +55,23 @@ async def test_migrating_from_inside_a_running_event_loop(tmp_path: Path) -> Non
     path = tmp_path / "inloop.db"
     upgrade_to_head(f"sqlite+aiosqlite:///{path}")
     assert "users" in _tables(path)
+
+
+def test_yard_documents_stored_before_orjson_are_rewritten_compact(tmp_path: Path) -> None:
+    """The yards list answers a map with its document's stored text: a document stored by
+    Python's `json` (spaces after `:` and `,`) is rewritten as orjson writes it, the same
+    content."""
+    path = tmp_path / "yards.db"
+    url = f"sqlite+aiosqlite:///{path}"
+    command.upgrade(alembic_config(url), "0004")
+    document = {"name": "old", "kind": "virtual", "size": [6.0, 8.5], "landmarks": []}
+    with sqlite3.connect(path) as db:
+        db.execute(
+            "INSERT INTO yards (name, kind, title, document, created_at)"
+            " VALUES ('old', 'virtual', 'Old', ?, '2026-12-01 10:00:00.000000')",
+            (json.dumps(document),),
+        )
+    upgrade_to_head(url)
+    with sqlite3.connect(path) as db:
+        (stored,) = db.execute("SELECT document FROM yards WHERE name = 'old'").fetchone()
+    assert stored == '{"name":"old","kind":"virtual","size":[6.0,8.5],"landmarks":[]}'

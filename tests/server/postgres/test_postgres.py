@@ -153,3 +153,35 @@ async def test_a_database_whose_school_sequence_lagged_creates_schools_after_upg
         async with engine.begin() as connection:
             await connection.execute(sa.text("DELETE FROM schools WHERE name = 'Second'"))
         await engine.dispose()
+
+
+async def test_a_yard_document_stored_before_orjson_is_rewritten_compact(
+    postgres_url: str,
+) -> None:
+    """The yards list answers a map with its document's stored text: `yardjson` rewrites
+    one that Python's `json` stored (with spaces) as orjson writes it, in PostgreSQL's json."""
+    import sqlalchemy as sa
+    from sqlalchemy.ext.asyncio import create_async_engine
+
+    upgrade_to_head(postgres_url)
+    command.downgrade(alembic_config(postgres_url), "0004")
+    engine = create_async_engine(postgres_url)
+    try:
+        async with engine.begin() as connection:
+            await connection.execute(
+                sa.text(
+                    "INSERT INTO yards (name, kind, title, document, created_at)"
+                    " VALUES ('pg-old', 'virtual', 'Old', CAST(:document AS JSON), now())"
+                ),
+                {"document": '{"name": "pg-old", "size": [6.0, 8.5], "landmarks": []}'},
+            )
+        upgrade_to_head(postgres_url)
+        async with engine.begin() as connection:
+            stored = await connection.scalar(
+                sa.text("SELECT CAST(document AS TEXT) FROM yards WHERE name = 'pg-old'")
+            )
+        assert stored == '{"name":"pg-old","size":[6.0,8.5],"landmarks":[]}'
+    finally:
+        async with engine.begin() as connection:
+            await connection.execute(sa.text("DELETE FROM yards WHERE name = 'pg-old'"))
+        await engine.dispose()
