@@ -29,10 +29,13 @@ class LinkMessage(Base):
     __table_args__ = (
         UniqueConstraint("run_id", "direction", "seq", name="uq_link_messages_run_id"),
         Index("ix_link_messages_status_due_at", "status", "due_at"),
+        # a run's messages in sending order (the messages list reads its pages in this
+        # order, never sorting the run's rows); it serves lookups by run alone too
+        Index("ix_link_messages_run_id_sent_at", "run_id", "sent_at", "id"),
     )
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"), index=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("runs.id", ondelete="CASCADE"))
     direction: Mapped[Direction] = mapped_column(Enum(Direction, native_enum=False, length=8))
     # 1, 2, 3, ... per run and direction: the order of the line
     seq: Mapped[int] = mapped_column(Integer)

@@ -8,10 +8,11 @@ from typing import Any
 
 from sqlalchemy import ColumnElement, Integer, Select, and_, bindparam, func, select, update
 from sqlalchemy.ext.asyncio import AsyncSession
+from sqlalchemy.orm import aliased
 
 from server.accounts.models import Role, User
 from server.core.database import read_rows
-from server.core.pagination import count_of, paged
+from server.core.pagination import paged
 from server.link.models import LinkMessage, MessageStatus
 from server.link.runlink import RunLink
 from server.link.topics import Direction
@@ -121,37 +122,49 @@ SHOWN_COLUMNS = (
     LinkMessage.delivered_at,
     LinkMessage.note,
 )
-_ACCESS_WIDTH = len(access_columns(Role.student))
 _RUN_ID = bindparam("run_id", type_=Integer)
 _DIRECTION = bindparam("direction", type_=LinkMessage.__table__.c.direction.type)
+_COUNTED = aliased(LinkMessage, name="counted")
 
 
-def _of_line(by_direction: bool) -> ColumnElement[bool]:
-    """The run's messages (on the line bound as `direction`, if `by_direction`)."""
-    of_run = LinkMessage.run_id == _RUN_ID
-    return and_(of_run, LinkMessage.direction == _DIRECTION) if by_direction else of_run
+def _of_line(messages: Any, by_direction: bool) -> ColumnElement[bool]:
+    """The run's messages, of `messages` (the table or an alias of it), on the line bound
+    as `direction` if `by_direction`."""
+    of_run = messages.run_id == _RUN_ID
+    return and_(of_run, messages.direction == _DIRECTION) if by_direction else of_run
 
 
 # the statements of `message_page`, built once for each filter and kind of asker and bound
-# at each call: the page, with who may see the run beside each of its messages (or alone,
-# with nulls, for a run with none), in one statement (a run page polls it); the run's access
-# alone, for a page past the end; the count
+# at each call. Each row: who may see the run and how many messages it has (a subquery
+# SQL runs once), then a message of the page (nulls, for a run with none); in the order
+# of the index on (run_id, sent_at, id), so a page is read, never sorted: a run page polls
+# its newest page, which for a long run is full and far from the start. The second
+# statement is the first's leading columns alone, for a page past the end.
 @cache
-def _messages(
+def message_statements(
     by_direction: bool, asker_role: Role
-) -> tuple[Select[*tuple[Any, ...]], Select[*tuple[Any, ...]], Select[int]]:
+) -> tuple[Select[*tuple[Any, ...]], Select[*tuple[Any, ...]]]:
+    total = (
+        select(func.count())
+        .select_from(_COUNTED)
+        .where(_of_line(_COUNTED, by_direction))
+        .scalar_subquery()
+    )
     access = (
-        select(*access_columns(asker_role))
+        select(*access_columns(asker_role), total.label("total"))
         .select_from(Run)
         .join(Mission, Mission.id == Run.mission_id)
         .where(Run.id == _RUN_ID)
     )
     page = paged(
         access.add_columns(*SHOWN_COLUMNS)
-        .outerjoin(LinkMessage, _of_line(by_direction))
+        .outerjoin(LinkMessage, _of_line(LinkMessage, by_direction))
         .order_by(LinkMessage.sent_at, LinkMessage.id)
     )
-    return page, access, count_of(select(LinkMessage.id).where(_of_line(by_direction)))
+    return page, access
+
+
+_LEADING = len(access_columns(Role.student)) + 1  # (and the total)
 
 
 def _asker_kind(asker: User) -> Role:
@@ -167,12 +180,13 @@ async def message_page(
     direction: Direction | None,
     offset: int,
     limit: int,
-) -> tuple[tuple[int, int, bool], list[Any]] | None:
+) -> tuple[tuple[int, int, bool], int, list[Any]] | None:
     """A page of the run's messages in sending order, as plain tuples of `SHOWN_COLUMNS`
     (a run page polls this: no ORM objects), with what `runs.service.access_of` needs to
-    know whether `asker` may see them: (driver id, school id, observed). One statement (a
-    second for a page past the end); None: no such run."""
-    page, access, _ = _messages(direction is not None, _asker_kind(asker))
+    know whether `asker` may see them, (driver id, school id, observed), and how many
+    messages the run has (on the line `direction`, if given). One statement (a second for
+    a page past the end); None: no such run."""
+    page, access = message_statements(direction is not None, _asker_kind(asker))
     params = {"run_id": run_id, "direction": direction, ACTOR_ID.key: asker.id}
     rows = await read_rows(session, page, {**params, "offset": offset, "limit": limit})
     if not rows:  # past the end of the page (or no such run)
@@ -181,16 +195,9 @@ async def message_page(
             return None
     first = rows[0]
     facts = (first.driver_id, first.run_school_id, bool(first.observed))
-    if len(first) == _ACCESS_WIDTH or first[_ACCESS_WIDTH] is None:  # no message here
-        return facts, []
-    return facts, [row[_ACCESS_WIDTH:] for row in rows]
-
-
-async def count_messages(session: AsyncSession, run_id: int, direction: Direction | None) -> int:
-    """How many messages the run has (on the line `direction`, if given)."""
-    *_, count = _messages(direction is not None, Role.student)
-    rows = await read_rows(session, count, {"run_id": run_id, "direction": direction})
-    return int(rows[0][0])
+    if len(first) == _LEADING or first[_LEADING] is None:  # no message here
+        return facts, first.total, []
+    return facts, first.total, [row[_LEADING:] for row in rows]
 
 
 async def active_run_ids(session: AsyncSession) -> list[int]:

@@ -7,7 +7,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request, Response, WebSocket, status
 
-from server.classes.schemas import page_json, page_serializer
+from server.classes.schemas import plain_page_json
 from server.core.pagination import PageDep
 from server.core.params import EntityId
 from server.core.security import token_digest
@@ -17,7 +17,6 @@ from server.link.hub import Hub
 from server.link.rover import RoverConnection
 from server.link.schemas import (
     LinkMessageList,
-    LinkMessagePublic,
     QueuedMessage,
     ScriptSubmit,
     StopRequest,
@@ -40,8 +39,6 @@ from server.rovers.service import authenticate_rover
 from server.runtime import Runtime, runtime_of
 
 router = APIRouter(tags=["link"])
-# the JSON of `LinkMessageList`, of rows already of their fields' types
-_MESSAGE_PAGE = page_serializer(LinkMessagePublic)
 
 
 async def get_hub(request: Request) -> Hub:
@@ -261,7 +258,9 @@ async def list_messages(
     items, total = await service.list_messages(
         session, user, run_id, direction=direction, offset=page.offset, limit=page.limit
     )
-    return page_json(_MESSAGE_PAGE, items, total, page)
+    # a run page polls it: written by orjson, as `LinkMessageList` writes it (its rows hold
+    # ints, strings, string enums, booleans and UTC datetimes, straight from typed columns)
+    return plain_page_json(items, total, page)
 
 
 @router.post(

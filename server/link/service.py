@@ -13,7 +13,6 @@ from rover_agent.script import ScriptError, parse_script
 from server.accounts.models import Role, User
 from server.core.database import utcnow
 from server.core.errors import Unprocessable
-from server.core.pagination import implied_total
 from server.link import repository
 from server.link.errors import NotDriving, RunHasNoRover, RunNotActive, TeachersOnly
 from server.link.hub import Hub
@@ -186,19 +185,17 @@ async def list_messages(
     offset: int,
     limit: int,
 ) -> tuple[list[dict[str, Any]], int]:
-    """A page of the run's messages as the API shows them (`public`), if `user` may see
-    the run (NotFound as `get_run_for`): the page and its access check in one statement;
-    the rows of a run the user may not see are read, and dropped unseen."""
+    """A page of the run's messages as the API shows them (`public`) and how many the run
+    has, if `user` may see the run (NotFound as `get_run_for`): the page, the count and the
+    access check in one statement; the rows of a run the user may not see are read, and
+    dropped unseen."""
     found = await repository.message_page(
         session, run_id, user, direction=direction, offset=offset, limit=limit
     )
     if found is None:
         raise RunNotFound()
-    (driver_id, school_id, observed), rows = found
+    (driver_id, school_id, observed), total, rows = found
     access_of(user, driver_id, school_id, observed)
-    total = implied_total(offset, limit, len(rows))
-    if total is None:  # a full page, or one past the end
-        total = await repository.count_messages(session, run_id, direction)
     return [public(row) for row in rows], total
 
 

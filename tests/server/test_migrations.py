@@ -54,3 +54,34 @@ async def test_migrating_from_inside_a_running_event_loop(tmp_path: Path) -> Non
     path = tmp_path / "inloop.db"
     upgrade_to_head(f"sqlite+aiosqlite:///{path}")
     assert "users" in _tables(path)
+
+
+def test_a_runs_messages_are_paged_from_their_index_in_sending_order(tmp_path: Path) -> None:
+    """s24messages: before it, each page of a run's messages sorted all of the run's rows
+    (a run page polls its newest page); after it, the page is read in the index's order."""
+    from sqlalchemy.dialects import sqlite
+
+    from server.accounts.models import Role
+    from server.link.repository import message_statements
+
+    path = tmp_path / "order.db"
+    url = f"sqlite+aiosqlite:///{path}"
+    upgrade_to_head(url)
+    command.downgrade(alembic_config(url), "0004")
+
+    def plan() -> str:
+        pages = [message_statements(by_line, Role.student)[0] for by_line in (False, True)]
+        pages += [message_statements(False, Role.observer)[0]]
+        with sqlite3.connect(path) as db:
+            steps = []
+            for page in pages:
+                sql = str(page.compile(dialect=sqlite.dialect()))
+                args = [1] * sql.count("?")
+                steps += [row[-1] for row in db.execute(f"EXPLAIN QUERY PLAN {sql}", args)]
+        return "\n".join(steps)
+
+    assert "TEMP B-TREE FOR ORDER BY" in plan()
+    upgrade_to_head(url)
+    after = plan()
+    assert "TEMP B-TREE" not in after, after
+    assert "ix_link_messages_run_id_sent_at" in after, after

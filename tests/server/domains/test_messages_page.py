@@ -1,13 +1,16 @@
-"""A run's messages list reads its page and who may see the run in one statement: its
-edges (a run without messages, a page past the end, one line) answer as any list does,
-and to everyone who sees the run alike."""
+"""A run's messages list reads its page, how many messages the run has and who may see the
+run in one statement (a page past the end in two): its edges (a run without messages, a
+full page, a page past the end, one line) answer as any list does, and to everyone who
+sees the run alike."""
 
 from __future__ import annotations
 
 import httpx
 import pytest
+from fastapi import FastAPI
 
 from tests.server.domains.conftest import World
+from tests.server.domains.test_read_statements import statements
 
 pytestmark = pytest.mark.backends
 
@@ -27,7 +30,7 @@ async def _page(
 
 
 async def test_messages_pages_at_their_edges_for_everyone_who_sees_the_run(
-    client: httpx.AsyncClient, world: World
+    app: FastAPI, client: httpx.AsyncClient, world: World
 ) -> None:
     for role in SEEING:  # a run without messages: an empty list, at and past its end
         assert (await _page(client, world, role))["items"] == []
@@ -54,6 +57,14 @@ async def test_messages_pages_at_their_edges_for_everyone_who_sees_the_run(
         assert up["items"] == whole["items"]  # scripts go up
         down = await _page(client, world, role, direction="down", offset=1)
         assert down["items"] == [] and down["total"] == 0, down
+
+    # the credential's statement, then the page with its count and its access check (a
+    # full page too: a run page polls its newest page, full once the run is long), and
+    # for a page past the end, the count and the access check alone
+    for params, expected in (({}, 2), ({"limit": 1}, 2), ({"offset": SCRIPTS + 2}, 3)):
+        with statements(app) as seen:
+            await _page(client, world, "observer", **params)
+        assert len(seen) == expected, (params, seen)
 
 
 async def test_the_messages_of_a_run_out_of_sight_or_of_none_are_not_found(
