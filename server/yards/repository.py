@@ -27,7 +27,7 @@ async def yards_by_name(session: AsyncSession, names: list[str]) -> dict[str, Ya
 # the statements of `list_yards` (every yard; the shared ones and a school's), built once.
 # A document is read as its stored text, which is compact JSON as orjson writes it: every
 # write goes through the engine's JSON serializer (orjson, `server.core.database`), and
-# migration `yardjson` rewrote the rows stored before that
+# migration 0005 rewrote the rows stored before that
 _ALL_YARDS = select(
     *(
         cast(column, Text).label(column.name) if column.name == "document" else column

@@ -158,7 +158,7 @@ async def test_a_database_whose_school_sequence_lagged_creates_schools_after_upg
 async def test_a_yard_document_stored_before_orjson_is_rewritten_compact(
     postgres_url: str,
 ) -> None:
-    """The yards list answers a map with its document's stored text: `yardjson` rewrites
+    """The yards list answers a map with its document's stored text: migration 0005 rewrites
     one that Python's `json` stored (with spaces) as orjson writes it, in PostgreSQL's json."""
     import sqlalchemy as sa
     from sqlalchemy.ext.asyncio import create_async_engine

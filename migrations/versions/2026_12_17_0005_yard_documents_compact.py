@@ -6,7 +6,7 @@ Every write since the engine's JSON serializer became orjson stores that; a row 
 before (Python's `json`, a space after each `:` and `,`) is rewritten here. The content is
 unchanged, so nothing is undone.
 
-Revision ID: yardjson
+Revision ID: 0005
 Revises: 0004
 Create Date: 2026-12-17 23:50:00
 """
@@ -17,7 +17,7 @@ import orjson
 import sqlalchemy as sa
 from alembic import op
 
-revision: str = "yardjson"
+revision: str = "0005"
 down_revision: str | None = "0004"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
