@@ -10,6 +10,7 @@ from fastapi import APIRouter, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.routing import APIRoute
+from fastapi.telemetry import TelemetryConfig
 
 from server.accounts.revoking import watch_credentials
 from server.accounts.router import router as accounts_router
@@ -22,6 +23,7 @@ from server.core.files import private_data_dir
 from server.core.guards import BodyLimitMiddleware, SecurityHeadersMiddleware
 from server.core.metrics import Metrics, MetricsMiddleware
 from server.core.redact import install_log_redaction
+from server.core.routing import index_routes
 from server.core.settings import Settings
 from server.deps import UnitOfWorkRoute
 from server.exposed import install_exposed
@@ -54,6 +56,17 @@ API_ROUTERS = [
     rovers_router,
     objectives_router,
 ]
+
+
+# the app's metrics are its own (Prometheus, `server.core.metrics`). FastAPI's OpenTelemetry
+# hooks, left on, ask on every request whether a provider is configured: three lookups in
+# `os.environ` and three provider calls a request, for a tracer nobody configures
+NO_TELEMETRY: TelemetryConfig = {
+    "tracing": False,
+    "metrics": False,
+    "logs": False,
+    "operation_spans": False,
+}
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -119,9 +132,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         docs_url="/api/docs" if settings.exposure("api_docs") == "public" else None,
         redoc_url=None,
         lifespan=lifespan,
+        telemetry=NO_TELEMETRY,
     )
     app.state.runtime = runtime
     app.router.route_class = UnitOfWorkRoute  # (the routes of `app.get` and the like)
+    index_routes(app.router)  # a request tries only the routes its path may match
     metrics = runtime.metrics
     install_error_handlers(app)
     _install_validation_handler(app)
