@@ -10,7 +10,7 @@ from typing import Any
 
 from sqlalchemy import Integer, Row, Select, bindparam, delete, func, inspect, select
 from sqlalchemy.ext.asyncio import AsyncSession
-from sqlalchemy.orm import make_transient_to_detached
+from sqlalchemy.orm.attributes import instance_state
 
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, School, User
 from server.core.database import read_rows
@@ -81,6 +81,7 @@ async def list_schools(
 _USERS = User.__table__
 _USER_COLUMNS = tuple(column.key for column in _USERS.columns)
 _USER_MANAGER = inspect(User).class_manager
+_USER_MAPPER = inspect(User)
 _BROWSER_SESSION_COLUMNS = (
     BrowserSession.id,
     BrowserSession.csrf_token,
@@ -124,10 +125,14 @@ def _user_of(values: Sequence[Any]) -> User:
     """A detached `User` of the columns of `users` in table order: loaded as a query would
     load it (no pending changes; `session.get` in the same session reads it afresh)."""
     # (not User(**values): its instrumented constructor records each value as a change,
-    # which make_transient_to_detached then forgets; three times dearer than this)
+    # which make_transient_to_detached then forgets; three times dearer than this. Nor
+    # make_transient_to_detached itself: a fresh state has nothing to commit, and what it
+    # adds, marking the relationships not loaded as expired, a loaded object does without;
+    # the identity key, the one thing that makes it detached, is set here. A tenth of a
+    # read's time, on every authenticated request)
     user: User = _USER_MANAGER.new_instance()
     user.__dict__.update(zip(_USER_COLUMNS, values, strict=True))
-    make_transient_to_detached(user)
+    instance_state(user).key = _USER_MAPPER.identity_key_from_primary_key((user.__dict__["id"],))
     return user
 
 
