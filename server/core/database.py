@@ -11,6 +11,7 @@ import datetime as dt
 import sys
 import threading
 from collections.abc import Callable
+from functools import partial
 from typing import Any, Literal, TypeVar, cast
 
 import greenlet
@@ -24,8 +25,10 @@ from sqlalchemy.ext.asyncio import (
     async_sessionmaker,
     create_async_engine,
 )
+from sqlalchemy.ext.asyncio.result import _ensure_sync_result
 from sqlalchemy.orm import DeclarativeBase, Session
 from sqlalchemy.types import TypeDecorator
+from sqlalchemy.util import immutabledict
 
 from server.core import sqlite_driver as sqlite_driver_module
 from server.core.changes import (
@@ -179,6 +182,75 @@ async def run_sync(call: Callable[..., T], *args: Any) -> T:
     return cast(T, value)
 
 
+# what `AsyncSession.execute` asks of every statement: its rows read before it returns
+_PREBUFFERED = immutabledict({"prebuffer_rows": True})
+
+
+class KeptGreenletSession(AsyncSession):
+    """An `AsyncSession` whose statements (`execute`, and `scalars` and `scalar` through it,
+    `get`, `flush`) each run on a greenlet kept for the next (`run_sync`), where
+    `AsyncSession` makes a new one a statement (SQLAlchemy's `greenlet_spawn`): making
+    one costs more than the rest of a small read's hand-off. So does `run_sync`. What
+    each does is `AsyncSession`'s own, on the session's own synchronous `Session`."""
+
+    async def execute(
+        self,
+        statement: Executable,
+        params: Any = None,
+        *,
+        execution_options: Any = immutabledict(),
+        bind_arguments: Any = None,
+        **kw: Any,
+    ) -> Any:
+        options = (
+            immutabledict(execution_options).union(_PREBUFFERED)
+            if execution_options
+            else _PREBUFFERED
+        )
+        run = partial(
+            self.sync_session.execute,
+            statement,
+            params=params,
+            execution_options=options,
+            bind_arguments=bind_arguments,
+            **kw,
+        )
+        return await _ensure_sync_result(await run_sync(run), self.execute)
+
+    async def scalar(
+        self,
+        statement: Executable,
+        params: Any = None,
+        *,
+        execution_options: Any = immutabledict(),
+        bind_arguments: Any = None,
+        **kw: Any,
+    ) -> Any:
+        options = (
+            immutabledict(execution_options).union(_PREBUFFERED)
+            if execution_options
+            else _PREBUFFERED
+        )
+        run = partial(
+            self.sync_session.scalar,
+            statement,
+            params=params,
+            execution_options=options,
+            bind_arguments=bind_arguments,
+            **kw,
+        )
+        return await run_sync(run)
+
+    async def get(self, entity: Any, ident: Any, **kw: Any) -> Any:
+        return await run_sync(partial(self.sync_session.get, entity, ident, **kw))
+
+    async def flush(self, objects: Any = None) -> None:
+        await run_sync(partial(self.sync_session.flush, objects=objects))
+
+    async def run_sync(self, fn: Callable[..., T], *arg: Any, **kw: Any) -> T:
+        return await run_sync(partial(fn, self.sync_session, *arg, **kw))
+
+
 async def read_rows(
     session: AsyncSession, statement: Executable, params: dict[str, Any] | None = None
 ) -> list[Row[*tuple[Any, ...]]]:
@@ -323,6 +395,7 @@ class Database:
         self.changes = TableChanges()
         self.sessionmaker = async_sessionmaker(
             self.engine,
+            class_=KeptGreenletSession,
             expire_on_commit=False,
             sync_session_class=ChangeTrackingSession,
             info={CHANGES_KEY: self.changes},
