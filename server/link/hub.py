@@ -32,7 +32,7 @@ from sqlalchemy.orm import Session
 
 from server.core.change_events import Change, ChangeWaiter, channel_of
 from server.core.changes import note_write
-from server.core.database import Database, after_commit
+from server.core.database import Database, after_commit, run_sync
 from server.core.errors import AppError
 from server.core.settings import Settings
 from server.link import repository
@@ -52,7 +52,7 @@ from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
 from server.link.writer import MARKS_WAIT_S, GroupWriter
 from server.link.yard_cameras import YardCameraRoutes
 from server.missions.models import MissionKind
-from server.runs.models import Run, RunStatus
+from server.runs.models import RunStatus, StartedRun
 
 log = logging.getLogger(__name__)
 
@@ -135,6 +135,9 @@ class Hub:
             self.writer, self._deliver, self._notify, late_after_s=settings.link_late_after_s
         )
         self.runs: dict[int, _RunState] = {}
+        # of those, the runs whose link is active, kept as each link is set (`_set_link`): what
+        # the recorders follow, found without a walk through every run ever held here
+        self.active: dict[int, _RunState] = {}
         self.rovers: dict[int, Any] = {}  # rover id -> its connection
         self.rover_runs: dict[int, tuple[int | None, float]] = {}  # rover -> (run, checked at)
         self.calls: dict[str, PendingCall] = {}
@@ -242,9 +245,7 @@ class Hub:
         self._told.clear()
         self.yard_cameras.forget_all()
         await self._recheck_rovers(set(self.rovers))
-        await self._reread_all(
-            [run_id for run_id, state in self.runs.items() if state.link.status is RunStatus.active]
-        )
+        await self._reread_all(list(self.active))
 
     async def _reread(self, run_id: int) -> None:
         try:
@@ -272,7 +273,7 @@ class Hub:
         self.end_run(run_id)
         state = self.runs.get(run_id)
         if state is not None:
-            state.link = replace(state.link, status=RunStatus.ended)
+            self._set_link(run_id, state, replace(state.link, status=RunStatus.ended))
 
     async def _recheck_rovers(self, rover_ids: set[int]) -> None:
         """`active_run_of_rover(rover_id, max_age_s=0)` of each of `rover_ids`, read in one
@@ -309,12 +310,13 @@ class Hub:
                 driving = await repository.active_runs_of_rovers(session, rovers)
             for rover_id in rovers:
                 self._rover_drives(rover_id, driving.get(rover_id), now)
+        # among the active runs only: every run this process ever carried is held, and a scan
+        # of them all on each start and end grew with every run the server had carried
         await self._reread_all(
             [
                 run_id
-                for run_id, state in self.runs.items()
-                if state.link.status is RunStatus.active
-                and (run_id in runs or state.mission_id in missions)
+                for run_id, state in self.active.items()
+                if run_id in runs or state.mission_id in missions
             ]
         )
 
@@ -622,12 +624,14 @@ class Hub:
             ended = link.status is not RunStatus.active
             if state is None:
                 state = self.runs[run_id] = _RunState(link, link.mission_id, now)
+                self._set_link(run_id, state, link)
                 if ended:  # it ended while nobody here held it
                     await repository.expire_ended_runs(session, run_id)
             else:
                 if ended and state.link.status is RunStatus.active:
                     self.end_run(run_id)
-                state.link, state.loaded_at = link, now
+                self._set_link(run_id, state, link)
+                state.loaded_at = now
             self._respec(link)
             directions = [
                 direction
@@ -683,7 +687,8 @@ class Hub:
                 return await self._read_run_locked(run_id, link)
         if link.status is not RunStatus.active and state.link.status is RunStatus.active:
             self.end_run(run_id)
-        state.link, state.loaded_at = link, time.monotonic()
+        self._set_link(run_id, state, link)
+        state.loaded_at = time.monotonic()
         self._respec(link)
         return link
 
@@ -699,6 +704,14 @@ class Hub:
             log.info("run %s: its lines' parameters changed", link.run_id)
             self.touch(link.run_id)
 
+    def _set_link(self, run_id: int, state: _RunState, link: RunLink) -> None:
+        """The held run's link is now `link` (its state's only writer: `active` follows)."""
+        state.link = link
+        if link.status is RunStatus.active:
+            self.active[run_id] = state
+        else:
+            self.active.pop(run_id, None)
+
     def end_run(self, run_id: int) -> None:
         """The run ended: what is still on its uplink expires now (each sender is told), and
         its service calls stop waiting. Its downlink goes on: what the rover sent before the
@@ -707,7 +720,7 @@ class Hub:
         for call_id in [cid for cid, call in self.calls.items() if call.run_id == run_id]:
             self._forget_call(call_id)
 
-    def run_started(self, run: Run, mission: LinkParameters) -> None:
+    def run_started(self, run: StartedRun, mission: LinkParameters) -> None:
         """A unit of work of this process has just started `run` on a mission of these
         link parameters (committed): its link is held at once, with empty lines where this
         process owns them (a run just made has carried nothing: its first message need not
@@ -722,7 +735,8 @@ class Hub:
         now = time.monotonic()
         kind = getattr(mission, "kind", None)
         teamsim = None if kind is None else kind is MissionKind.teamsim
-        self.runs[run_id] = _RunState(link, link.mission_id, now, teamsim=teamsim)
+        state = self.runs[run_id] = _RunState(link, link.mission_id, now, teamsim=teamsim)
+        self._set_link(run_id, state, link)
         rover_id = run.rover_id
         if rover_id is not None and (rover_id in self.rovers or rover_id in self.rover_runs):
             self._rover_drives(rover_id, run_id, now)  # as the change event would read it
@@ -742,7 +756,7 @@ class Hub:
         state = self.runs.get(run_id)
         if state is None:
             return
-        state.link = replace(state.link, status=status)
+        self._set_link(run_id, state, replace(state.link, status=status))
         self.end_run(run_id)
         rover_id = state.link.rover_id
         if rover_id is not None and self.rover_runs.get(rover_id, (None, 0.0))[0] == run_id:
@@ -898,9 +912,10 @@ class Hub:
         """Write the item in `session`'s transaction; schedule it after that commits. (One
         INSERT on the session's connection, noted by its change collector as an ORM
         statement would be (`note_write`): an ORM object and its flush, or an ORM-enabled
-        statement, cost more than the row.)"""
+        statement, cost more than the row; on a kept greenlet, `database.run_sync`, since
+        making one a call cost more than the statement.)"""
         status = MessageStatus.expired if item.due is None else MessageStatus.queued
-        await session.run_sync(_insert_message, item.row(status))
+        await run_sync(_insert_message, session.sync_session, item.row(status))
 
         def committed() -> None:
             self.scheduler.adopt(item)

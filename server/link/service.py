@@ -9,7 +9,7 @@ from typing import Any
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from rover_agent.msgs import EmergencyStop, Time
-from rover_agent.script import ScriptError, parse_script
+from rover_agent.script import ScriptError, ScriptLimits, parse_script
 from server.accounts.models import Role, User
 from server.core.database import utcnow
 from server.core.errors import Unprocessable
@@ -29,6 +29,8 @@ from server.runs.service import RunAccess, access_of, get_run_for, get_run_row_f
 
 log = logging.getLogger(__name__)
 SCRIPT_TOPIC = "/marsyard/script"
+# the script language's default limits, checked once (a script's parse would check them again)
+SCRIPT_LIMITS = ScriptLimits()
 
 
 class ScriptRefused(Unprocessable):
@@ -65,7 +67,7 @@ async def queue_script(
     of work (before its response). Raises ScriptRefused with line and column of each problem.
     """
     try:
-        program = parse_script(text)
+        program = parse_script(text, SCRIPT_LIMITS)
     except ScriptError as exc:
         raise ScriptRefused([issue.to_dict() for issue in exc.issues]) from exc
     if link.rover_id is None:
@@ -97,7 +99,7 @@ async def queue_script(
 async def _link_for_driver(session: AsyncSession, hub: Hub, user: User, run_id: int) -> RunLink:
     """The run's link, for its driver or a teacher: read once, as one plain row, in the
     request's unit of work (the hub takes it as read, see `Hub.link_of`)."""
-    run, access = await get_run_row_for(session, user, run_id)
+    run, access = await get_run_row_for(session, user, run_id, names=False)
     if access is RunAccess.observer:
         raise NotDriving()
     if run.status is not RunStatus.active:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 import enum
+from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy import Enum, ForeignKey, Index, literal_column, text
@@ -62,3 +63,18 @@ class Run(Base):
     @property
     def ws_path(self) -> str:
         return f"/ws/runs/{self.id}"
+
+
+@dataclass(frozen=True, slots=True)
+class StartedRun:
+    """A run as its start has just written it, with the `Run` columns the answer and the
+    link's hub read: a plain record, since an ORM `Run` that no session holds cost a start
+    more to make than its INSERT."""
+
+    id: int
+    mission_id: int
+    rover_id: int | None
+    user_id: int
+    started_at: dt.datetime
+    status: RunStatus = RunStatus.active
+    ended_at: dt.datetime | None = None

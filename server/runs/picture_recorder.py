@@ -31,7 +31,7 @@ from sqlalchemy import select
 
 from server.core.database import Database
 from server.link.hub import Hub
-from server.runs.models import Run, RunStatus
+from server.runs.models import Run
 from server.runs.pictures import CAPTURE_PREFIX, PictureRefused, PictureStore
 from server.runs.record import stamp_seconds
 
@@ -152,11 +152,12 @@ class PictureRecorder:
 
     def sync(self) -> None:
         """Listen to the camera topics of the active runs' rovers; stop for the others."""
-        active = {}
-        for run_id, state in list(self.hub.runs.items()):
-            link = state.link
-            if link.status is RunStatus.active and link.rover_id is not None:
-                active[run_id] = link
+        # (the hub's active runs, not every run it ever held: this runs four times a second)
+        active = {
+            run_id: state.link
+            for run_id, state in self.hub.active.items()
+            if state.link.rover_id is not None
+        }
         for run_id in set(self.listening) - set(active):
             for unsubscribe in self.listening.pop(run_id).topics.values():
                 unsubscribe()

@@ -32,7 +32,7 @@ from sqlalchemy.orm import Session, joinedload
 from server.accounts.models import Role, User
 from server.classes.repository import member_class_ids
 from server.core.changes import note_write
-from server.core.database import read_rows
+from server.core.database import read_rows, run_sync
 from server.core.pagination import count_of, paged, read_page
 from server.link.models import LinkMessage
 from server.missions.models import LINK_COLUMNS, Mission, MissionClass
@@ -73,6 +73,12 @@ def _one_run(*columns: Any) -> Select[*tuple[Any, ...]]:
 
 # built once, bound at each call: with its mission's link parameters (what `RunLink.of` takes)
 _RUN_ROW = _one_run(*LINK_COLUMNS)
+# the same without the names (no join of the driver and the rover): what a script upload needs
+_RUN_LINK_ROW = (
+    select(*Run.__table__.columns, Mission.school_id, *LINK_COLUMNS)
+    .join(Mission, Mission.id == Run.mission_id)
+    .where(Run.id == bindparam("run_id", type_=Integer))
+)
 # what `GET /api/runs/{id}` shows (the fields of `RunDetail`) and who-sees-it rests on
 _RUN_DETAIL = _one_run(Mission.yard_id)
 
@@ -125,11 +131,13 @@ async def observes_mission(session: AsyncSession, actor: User, mission_id: int) 
     return bool(rows[0][0])
 
 
-async def run_row(session: AsyncSession, run_id: int) -> Row[*tuple[Any, ...]] | None:
-    """The run's columns, its mission's `school_id` and link parameters, its driver's
-    display name (else username) as `driver_name` and its rover's `rover_name`, as one plain
-    row (None: no such run)."""
-    rows = await read_rows(session, _RUN_ROW, {"run_id": run_id})
+async def run_row(
+    session: AsyncSession, run_id: int, names: bool = True
+) -> Row[*tuple[Any, ...]] | None:
+    """The run's columns, its mission's `school_id` and link parameters, and with `names`
+    its driver's display name (else username) as `driver_name` and its rover's `rover_name`,
+    as one plain row (None: no such run)."""
+    rows = await read_rows(session, _RUN_ROW if names else _RUN_LINK_ROW, {"run_id": run_id})
     return rows[0] if rows else None
 
 
@@ -179,7 +187,9 @@ async def start_facts(
 
 RUNS: Table = Run.__table__  # type: ignore[assignment]
 # a run's row written by one statement on the unit of work's connection, noted for the change
-# feed as the ORM's flush of it would be (`note_write`): the flush cost three times as much
+# feed as the ORM's flush of it would be (`note_write`): the flush cost three times as much.
+# Each runs on a kept greenlet (`database.run_sync`): a new one a call, as
+# `AsyncSession.run_sync` makes, cost more than the statement's own work
 _INSERT_RUN = insert(RUNS).returning(RUNS.c.id)
 _END_RUN = (
     update(RUNS)
@@ -205,7 +215,7 @@ async def insert_run(
         "started_at": started_at,
         "ended_at": None,
     }
-    return await session.run_sync(_insert_run, params)
+    return await run_sync(_insert_run, session.sync_session, params)
 
 
 def _insert_run(session: Session, params: dict[str, Any]) -> int:
@@ -219,7 +229,7 @@ async def end_active_run(
 ) -> bool:
     """The run, if still active, takes `status` and `ended_at`; False: it was not active."""
     params = {"b_id": run_id, "b_status": status, "b_ended_at": ended_at}
-    return await session.run_sync(_end_active_run, params)
+    return await run_sync(_end_active_run, session.sync_session, params)
 
 
 def _end_active_run(session: Session, params: dict[str, Any]) -> bool:
@@ -243,7 +253,7 @@ async def end_own_active_run(
     `id`, `mission_id`, `rover_id`, `user_id`, `started_at` and `rover_name`, by one
     statement. None: no such run of theirs, or it was not active (nothing changed)."""
     params = {"b_id": run_id, "b_user_id": user_id, "b_status": status, "b_ended_at": ended_at}
-    return await session.run_sync(_end_own_active_run, params)
+    return await run_sync(_end_own_active_run, session.sync_session, params)
 
 
 def _end_own_active_run(session: Session, params: dict[str, Any]) -> Row[*tuple[Any, ...]] | None:

@@ -29,7 +29,7 @@ from server.missions.service import MissionAccess
 from server.rovers.errors import RoverBusy
 from server.runs import repository
 from server.runs.errors import MissionHasNoRover, RunNotActive, RunNotFound
-from server.runs.models import Run, RunStatus
+from server.runs.models import Run, RunStatus, StartedRun
 from server.runs.schemas import RunPublic
 
 
@@ -82,12 +82,13 @@ async def get_run_for(session: AsyncSession, user: User, run_id: int) -> tuple[R
 
 
 async def get_run_row_for(
-    session: AsyncSession, user: User, run_id: int
+    session: AsyncSession, user: User, run_id: int, names: bool = True
 ) -> tuple[Row[*tuple[Any, ...]], RunAccess]:
     """As `get_run_for`, the run as one plain row: its columns, its mission's `school_id`
-    and link parameters (see `repository.run_row`). For a request that only needs those
-    (a script upload): one Core statement, no ORM objects."""
-    row = await repository.run_row(session, run_id)
+    and link parameters, with `names` its driver's and rover's (see `repository.run_row`).
+    For a request that only needs those (a script upload, without the names): one Core
+    statement, no ORM objects."""
+    row = await repository.run_row(session, run_id, names)
     if row is None:
         raise RunNotFound()
     return row, await _access(session, user, row.user_id, row.mission_id, row.school_id)
@@ -138,7 +139,9 @@ async def list_visible_runs(
     return [_public_of_row(row) for row in rows], total
 
 
-async def start_run(session: AsyncSession, actor: User, mission_id: int, take_over: bool) -> Run:
+async def start_run(
+    session: AsyncSession, actor: User, mission_id: int, take_over: bool
+) -> StartedRun:
     return (await start(session, actor, mission_id, take_over))[0]
 
 
@@ -147,8 +150,8 @@ async def start(
     actor: User,
     mission_id: int,
     take_over: bool,
-    started: Callable[[Run, Row[*tuple[Any, ...]]], None] | None = None,
-) -> tuple[Run, str | None]:
+    started: Callable[[StartedRun, Row[*tuple[Any, ...]]], None] | None = None,
+) -> tuple[StartedRun, str | None]:
     """Start a run of `actor` on the mission: the run (as written, not held by `session`)
     and its rover's name. What it rests on (the mission, the actor's access to it, the run
     driving its rover) is read in one statement; the access is the missions domain's rule
@@ -190,8 +193,9 @@ async def start(
         run_id = await repository.insert_run(session, **columns)
     except IntegrityError as exc:  # another start won the race for this rover
         raise RoverBusy() from exc
-    # the run as written, not held by the session (attaching it cost more than the INSERT)
-    run = Run(id=run_id, status=RunStatus.active, ended_at=None, **columns)
+    # the run as written, not held by the session (attaching it cost more than the INSERT),
+    # nor an ORM object at all (making one cost more than the INSERT too)
+    run = StartedRun(id=run_id, **columns)
     if started is not None:
         after_commit(session, lambda: started(run, facts))
     return run, facts.rover_name
@@ -277,7 +281,7 @@ async def public_runs(session: AsyncSession, runs: Sequence[Any]) -> list[dict[s
 _RUN_COLUMNS = ("id", "mission_id", "rover_id", "user_id", "status", "started_at", "ended_at")
 
 
-def public_started(run: Run, driver: User, rover_name: str | None) -> RunPublic:
+def public_started(run: StartedRun, driver: User, rover_name: str | None) -> RunPublic:
     """`public_run` of a run `driver` has just started, the names known: no statement."""
     return RunPublic.model_validate(
         {

@@ -3,7 +3,9 @@ hub takes the link the request read, and a run's lines that never carried a mess
 resumed with one statement), a run started through the API is held by the hub with its empty
 lines before the answer (its first script reads no lines), and a run ended through the API is
 ended in the hub before the answer (its uplink expires at once, not when the change event
-comes). Start and end write their row below the ORM: their change events still name it."""
+comes). Start and end write their row below the ORM: their change events still name it.
+The hub's index of its active runs (what the pose and picture recorders follow, and where a
+change event's runs are looked up) follows both at once."""
 
 from __future__ import annotations
 
@@ -92,6 +94,7 @@ async def test_a_run_ended_through_the_api_is_ended_in_the_hub_before_the_answer
         assert ended.json()["status"] == RunStatus.ended.value
         # taken from the request itself: no waiting for the change event
         assert status_of(hub, world.run_id) is RunStatus.ended
+        assert world.run_id not in hub.active  # what the recorders follow
         assert not hub.scheduler.lines[(world.run_id, Direction.up)].in_flight
 
         async def expired() -> bool:
@@ -130,6 +133,7 @@ async def test_a_run_started_through_the_api_is_held_with_empty_lines_before_the
         assert not [s for s in seen if "runs.status = ?" in s or "status != ?" in s], seen
         # held from the request itself, its lines too: no waiting for the change event
         assert status_of(hub, run_id) is RunStatus.active
+        assert run_id in hub.active and world.run_id not in hub.active  # (the first ended)
         assert hub.scheduler.has_line(run_id, Direction.up)
         assert hub.scheduler.has_line(run_id, Direction.down)
         await eventually(
@@ -153,6 +157,7 @@ async def test_a_run_started_through_the_api_is_held_with_empty_lines_before_the
         assert len([s for s in seen if s.startswith("UPDATE runs ")]) == 1, seen
         assert not [s for s in seen if "AS driver_name" in s], seen  # (the run's row, read)
         assert status_of(hub, run_id) is RunStatus.ended
+        assert run_id not in hub.active
         twice = await http.post(f"/api/runs/{run_id}/end", headers=world.student.headers)
         assert twice.status_code == 409, twice.text
 
