@@ -9,7 +9,8 @@ link changes (coalesced to at most `LINK_STATE_MIN_S` apart). Deliveries go thro
 The caches are kept until a change event on the bus (a run, its mission, a rover or a yard
 changed through the server: see `server.core.change_events`) reads again what it touches;
 with no event for `changes_fallback_s`, all of it is read again, for a change made behind
-the server's back.
+the server's back. An ended run is dropped once nothing of it is in flight and no viewer is
+attached (`_prune`), and read again from the table if it is asked for later.
 """
 
 from __future__ import annotations
@@ -86,6 +87,12 @@ CALL_ANSWERS = "call-answers"
 SEEN_DOWN_EVENTS = 1000
 # where an item stands on its line: what the owner of the lines tells another process
 TIMING = ("seq", "sent", "due", "departed", "expires", "busy_until")
+# an ended run is dropped from memory once nothing of it is in flight and no viewer is
+# attached (read again from the table if it is asked for later), looked for this often, and
+# never within this long of its last read (a request reads it, then uses it: a viewer's
+# socket is counted, a stop is stored, after the read)
+PRUNE_EVERY_S = 1.0
+LINGER_S = 2.0
 
 
 # a message's row, written in a request's unit of work (`Hub.store_in`)
@@ -138,6 +145,8 @@ class Hub:
         # of those, the runs whose link is active, kept as each link is set (`_set_link`): what
         # the recorders follow, found without a walk through every run ever held here
         self.active: dict[int, _RunState] = {}
+        # ... and the others (ended): each is dropped once nothing needs it (`_prune`)
+        self._ended: set[int] = set()
         self.rovers: dict[int, Any] = {}  # rover id -> its connection
         self.rover_runs: dict[int, tuple[int | None, float]] = {}  # rover -> (run, checked at)
         self.calls: dict[str, PendingCall] = {}
@@ -161,6 +170,7 @@ class Hub:
         self._unfollow_told: Callable[[], None] | None = None
         self._refresher: asyncio.Task[None] | None = None
         self._owner: asyncio.Task[None] | None = None  # claims runs (many processes)
+        self._pruner: asyncio.Task[None] | None = None  # drops ended runs nothing needs
         # many processes: each run's lines live in the one process holding its lease; the
         # others forward what goes onto them (`send`) and hear the owner's reply
         self.leases = leases_for(
@@ -195,6 +205,7 @@ class Hub:
         self._changes = ChangeWaiter(self.bus, FOLLOWED_TABLES)
         self._unfollow_told = self.bus.subscribe(channel_of("runs"), self._on_run_change)
         self._refresher = asyncio.create_task(self._follow_changes(), name="link-refresh")
+        self._pruner = asyncio.create_task(self._prune_forever(), name="link-prune")
         if self.leases.shared:
             self._owner = asyncio.create_task(self._own_forever(), name="link-ownership")
         async with self.db.transaction() as session:
@@ -566,7 +577,7 @@ class Hub:
         if self._unfollow_told is not None:
             self._unfollow_told()
             self._unfollow_told = None
-        for task in (self._refresher, self._owner):
+        for task in (self._refresher, self._owner, self._pruner):
             if task is not None:
                 task.cancel()
                 with contextlib.suppress(asyncio.CancelledError):
@@ -705,12 +716,65 @@ class Hub:
             self.touch(link.run_id)
 
     def _set_link(self, run_id: int, state: _RunState, link: RunLink) -> None:
-        """The held run's link is now `link` (its state's only writer: `active` follows)."""
+        """The held run's link is now `link` (its state's only writer: `active` and
+        `_ended` follow)."""
         state.link = link
         if link.status is RunStatus.active:
             self.active[run_id] = state
+            self._ended.discard(run_id)
         else:
             self.active.pop(run_id, None)
+            self._ended.add(run_id)
+
+    # --- dropping ended runs --------------------------------------------------------------
+
+    async def _prune_forever(self) -> None:
+        """Every `PRUNE_EVERY_S`, drop the ended runs nothing needs any more (`_prune`): a
+        server carries runs without end, and holding each for ever grew without bound. One
+        failed pass is logged; the next one tries again."""
+        while True:
+            await asyncio.sleep(PRUNE_EVERY_S)
+            try:
+                # (a read of a run holds the lock across its awaits, with the run's state)
+                async with self._lock:
+                    self._prune()
+            except Exception:
+                log.exception("link prune failed")
+
+    def _prune(self) -> None:
+        now = time.monotonic()
+        for run_id in [run_id for run_id in self._ended if self._needless(run_id, now)]:
+            self._drop(run_id)
+
+    def _needless(self, run_id: int, now: float) -> bool:
+        """Whether nothing needs the ended run held here: not read lately nor being read, no
+        viewer socket on it, nothing on its lines (still to be delivered: what the rover
+        sent before the end, an event waiting for a viewer, a stop), no call waiting, and
+        no lease of its lines still to give back (`_claim_runs` does, when they are empty)."""
+        state = self.runs.get(run_id)
+        return (
+            state is not None
+            and now - state.loaded_at >= LINGER_S
+            and run_id not in self._reading
+            and not self.quotas.run_sockets.get(run_id)
+            and not self.calls_per_run.get(run_id)
+            and run_id not in self._owned_subscriptions
+            and self.scheduler.idle(run_id)
+        )
+
+    def _drop(self, run_id: int) -> None:
+        """Forget the ended run: asked for again (a viewer opens its page later), it is read
+        again from the table, its lines with it (`ensure_run`)."""
+        state = self.runs.pop(run_id)
+        self._ended.discard(run_id)
+        self.active.pop(run_id, None)
+        for timer in (state.state_timer, state.window_timer):
+            if timer is not None:
+                timer.cancel()
+        for direction in (Direction.up, Direction.down):
+            self.scheduler.drop_line(run_id, direction)
+        self._down_events.pop(run_id, None)
+        self._told.discard(run_id)
 
     def end_run(self, run_id: int) -> None:
         """The run ended: what is still on its uplink expires now (each sender is told), and

@@ -461,6 +461,15 @@ class Scheduler:
             if item.run_id == run_id and item.direction is direction:
                 del self.sending[key]
 
+    def idle(self, run_id: int) -> bool:
+        """Whether nothing of the run is on its lines here: none due, none waiting for its
+        receiver, none being handed on (or no lines at all)."""
+        for direction in (Direction.up, Direction.down):
+            line = self.lines.get((run_id, direction))
+            if line is not None and (line.pending or line.in_flight or line.held):
+                return False
+        return True
+
     def in_flight(self, run_id: int) -> list[Item]:
         items: list[Item] = []
         for direction in (Direction.up, Direction.down):

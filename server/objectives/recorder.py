@@ -89,9 +89,10 @@ class PoseRecorder:
 
     async def sync(self) -> None:
         """Listen to the active runs the hub carries; stop listening to the others."""
+        # (the hub's index of its active runs: not a walk through every run it holds)
         active = {
             run_id
-            for run_id, state in list(self.hub.runs.items())
+            for run_id, state in list(self.hub.active.items())
             if state.link.status is RunStatus.active and state.link.rover_id is not None
         }
         for run_id in set(self.tracks) - active:

@@ -40,7 +40,7 @@ class _State:
 @dataclass
 class _Hub:
     bus: InProcessBus = field(default_factory=InProcessBus)
-    runs: dict[int, _State] = field(default_factory=dict)
+    active: dict[int, _State] = field(default_factory=dict)
 
 
 @pytest.fixture
@@ -95,7 +95,7 @@ async def stored(db: Database) -> int:
 
 async def test_samples_are_thinned_bounded_and_stop_with_the_run(db: Database) -> None:
     hub = _Hub()
-    hub.runs[1] = _State(_Link(RunStatus.active))
+    hub.active[1] = _State(_Link(RunStatus.active))
     recorder = PoseRecorder(db, hub, RecorderConfig(min_interval_s=10.0, max_per_run=3))  # type: ignore[arg-type]
     await recorder.sync()
     for n in range(50):  # 50 frames at once: one sample kept (one per 10 s)
@@ -108,7 +108,7 @@ async def test_samples_are_thinned_bounded_and_stop_with_the_run(db: Database) -
         hub.bus.publish("live:1:/odom", odom(2.0 + n), True)
     await recorder.flush()
     assert await stored(db) == 3 and recorder.tracks[1].full
-    hub.runs[1] = _State(_Link(RunStatus.ended))
+    del hub.active[1]  # ended: the hub's index no longer has it
     await recorder.sync()
     assert 1 not in recorder.tracks and hub.bus.receivers("live:1:/odom") == 0
     await recorder.stop()
