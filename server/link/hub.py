@@ -9,7 +9,8 @@ link changes (coalesced to at most `LINK_STATE_MIN_S` apart). Deliveries go thro
 The caches are kept until a change event on the bus (a run, its mission, a rover or a yard
 changed through the server: see `server.core.change_events`) reads again what it touches;
 with no event for `changes_fallback_s`, all of it is read again, for a change made behind
-the server's back.
+the server's back. An ended run is dropped once nothing of it is in flight and no viewer is
+attached (`_prune`), and read again from the table if it is asked for later.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from sqlalchemy.orm import Session
 
 from server.core.change_events import Change, ChangeWaiter, channel_of
 from server.core.changes import note_write
-from server.core.database import Database, after_commit
+from server.core.database import Database, after_commit, run_sync
 from server.core.errors import AppError
 from server.core.settings import Settings
 from server.link import repository
@@ -52,7 +53,7 @@ from server.link.topics import ESTOP_TOPIC, LINK_TOPIC, Direction, Priority
 from server.link.writer import MARKS_WAIT_S, GroupWriter
 from server.link.yard_cameras import YardCameraRoutes
 from server.missions.models import MissionKind
-from server.runs.models import Run, RunStatus
+from server.runs.models import RunStatus, StartedRun
 
 log = logging.getLogger(__name__)
 
@@ -86,6 +87,12 @@ CALL_ANSWERS = "call-answers"
 SEEN_DOWN_EVENTS = 1000
 # where an item stands on its line: what the owner of the lines tells another process
 TIMING = ("seq", "sent", "due", "departed", "expires", "busy_until")
+# an ended run is dropped from memory once nothing of it is in flight and no viewer is
+# attached (read again from the table if it is asked for later), looked for this often, and
+# never within this long of its last read (a request reads it, then uses it: a viewer's
+# socket is counted, a stop is stored, after the read)
+PRUNE_EVERY_S = 1.0
+LINGER_S = 2.0
 
 
 # a message's row, written in a request's unit of work (`Hub.store_in`)
@@ -135,6 +142,11 @@ class Hub:
             self.writer, self._deliver, self._notify, late_after_s=settings.link_late_after_s
         )
         self.runs: dict[int, _RunState] = {}
+        # of those, the runs whose link is active, kept as each link is set (`_set_link`): what
+        # the recorders follow, found without a walk through every run ever held here
+        self.active: dict[int, _RunState] = {}
+        # ... and the others (ended): each is dropped once nothing needs it (`_prune`)
+        self._ended: set[int] = set()
         self.rovers: dict[int, Any] = {}  # rover id -> its connection
         self.rover_runs: dict[int, tuple[int | None, float]] = {}  # rover -> (run, checked at)
         self.calls: dict[str, PendingCall] = {}
@@ -158,6 +170,7 @@ class Hub:
         self._unfollow_told: Callable[[], None] | None = None
         self._refresher: asyncio.Task[None] | None = None
         self._owner: asyncio.Task[None] | None = None  # claims runs (many processes)
+        self._pruner: asyncio.Task[None] | None = None  # drops ended runs nothing needs
         # many processes: each run's lines live in the one process holding its lease; the
         # others forward what goes onto them (`send`) and hear the owner's reply
         self.leases = leases_for(
@@ -192,6 +205,7 @@ class Hub:
         self._changes = ChangeWaiter(self.bus, FOLLOWED_TABLES)
         self._unfollow_told = self.bus.subscribe(channel_of("runs"), self._on_run_change)
         self._refresher = asyncio.create_task(self._follow_changes(), name="link-refresh")
+        self._pruner = asyncio.create_task(self._prune_forever(), name="link-prune")
         if self.leases.shared:
             self._owner = asyncio.create_task(self._own_forever(), name="link-ownership")
         async with self.db.transaction() as session:
@@ -242,9 +256,7 @@ class Hub:
         self._told.clear()
         self.yard_cameras.forget_all()
         await self._recheck_rovers(set(self.rovers))
-        await self._reread_all(
-            [run_id for run_id, state in self.runs.items() if state.link.status is RunStatus.active]
-        )
+        await self._reread_all(list(self.active))
 
     async def _reread(self, run_id: int) -> None:
         try:
@@ -272,7 +284,7 @@ class Hub:
         self.end_run(run_id)
         state = self.runs.get(run_id)
         if state is not None:
-            state.link = replace(state.link, status=RunStatus.ended)
+            self._set_link(run_id, state, replace(state.link, status=RunStatus.ended))
 
     async def _recheck_rovers(self, rover_ids: set[int]) -> None:
         """`active_run_of_rover(rover_id, max_age_s=0)` of each of `rover_ids`, read in one
@@ -309,12 +321,13 @@ class Hub:
                 driving = await repository.active_runs_of_rovers(session, rovers)
             for rover_id in rovers:
                 self._rover_drives(rover_id, driving.get(rover_id), now)
+        # among the active runs only: every run this process ever carried is held, and a scan
+        # of them all on each start and end grew with every run the server had carried
         await self._reread_all(
             [
                 run_id
-                for run_id, state in self.runs.items()
-                if state.link.status is RunStatus.active
-                and (run_id in runs or state.mission_id in missions)
+                for run_id, state in self.active.items()
+                if run_id in runs or state.mission_id in missions
             ]
         )
 
@@ -564,7 +577,7 @@ class Hub:
         if self._unfollow_told is not None:
             self._unfollow_told()
             self._unfollow_told = None
-        for task in (self._refresher, self._owner):
+        for task in (self._refresher, self._owner, self._pruner):
             if task is not None:
                 task.cancel()
                 with contextlib.suppress(asyncio.CancelledError):
@@ -622,12 +635,14 @@ class Hub:
             ended = link.status is not RunStatus.active
             if state is None:
                 state = self.runs[run_id] = _RunState(link, link.mission_id, now)
+                self._set_link(run_id, state, link)
                 if ended:  # it ended while nobody here held it
                     await repository.expire_ended_runs(session, run_id)
             else:
                 if ended and state.link.status is RunStatus.active:
                     self.end_run(run_id)
-                state.link, state.loaded_at = link, now
+                self._set_link(run_id, state, link)
+                state.loaded_at = now
             self._respec(link)
             directions = [
                 direction
@@ -683,7 +698,8 @@ class Hub:
                 return await self._read_run_locked(run_id, link)
         if link.status is not RunStatus.active and state.link.status is RunStatus.active:
             self.end_run(run_id)
-        state.link, state.loaded_at = link, time.monotonic()
+        self._set_link(run_id, state, link)
+        state.loaded_at = time.monotonic()
         self._respec(link)
         return link
 
@@ -699,6 +715,67 @@ class Hub:
             log.info("run %s: its lines' parameters changed", link.run_id)
             self.touch(link.run_id)
 
+    def _set_link(self, run_id: int, state: _RunState, link: RunLink) -> None:
+        """The held run's link is now `link` (its state's only writer: `active` and
+        `_ended` follow)."""
+        state.link = link
+        if link.status is RunStatus.active:
+            self.active[run_id] = state
+            self._ended.discard(run_id)
+        else:
+            self.active.pop(run_id, None)
+            self._ended.add(run_id)
+
+    # --- dropping ended runs --------------------------------------------------------------
+
+    async def _prune_forever(self) -> None:
+        """Every `PRUNE_EVERY_S`, drop the ended runs nothing needs any more (`_prune`): a
+        server carries runs without end, and holding each for ever grew without bound. One
+        failed pass is logged; the next one tries again."""
+        while True:
+            await asyncio.sleep(PRUNE_EVERY_S)
+            try:
+                # (a read of a run holds the lock across its awaits, with the run's state)
+                async with self._lock:
+                    self._prune()
+            except Exception:
+                log.exception("link prune failed")
+
+    def _prune(self) -> None:
+        now = time.monotonic()
+        for run_id in [run_id for run_id in self._ended if self._needless(run_id, now)]:
+            self._drop(run_id)
+
+    def _needless(self, run_id: int, now: float) -> bool:
+        """Whether nothing needs the ended run held here: not read lately nor being read, no
+        viewer socket on it, nothing on its lines (still to be delivered: what the rover
+        sent before the end, an event waiting for a viewer, a stop), no call waiting, and
+        no lease of its lines still to give back (`_claim_runs` does, when they are empty)."""
+        state = self.runs.get(run_id)
+        return (
+            state is not None
+            and now - state.loaded_at >= LINGER_S
+            and run_id not in self._reading
+            and not self.quotas.run_sockets.get(run_id)
+            and not self.calls_per_run.get(run_id)
+            and run_id not in self._owned_subscriptions
+            and self.scheduler.idle(run_id)
+        )
+
+    def _drop(self, run_id: int) -> None:
+        """Forget the ended run: asked for again (a viewer opens its page later), it is read
+        again from the table, its lines with it (`ensure_run`)."""
+        state = self.runs.pop(run_id)
+        self._ended.discard(run_id)
+        self.active.pop(run_id, None)
+        for timer in (state.state_timer, state.window_timer):
+            if timer is not None:
+                timer.cancel()
+        for direction in (Direction.up, Direction.down):
+            self.scheduler.drop_line(run_id, direction)
+        self._down_events.pop(run_id, None)
+        self._told.discard(run_id)
+
     def end_run(self, run_id: int) -> None:
         """The run ended: what is still on its uplink expires now (each sender is told), and
         its service calls stop waiting. Its downlink goes on: what the rover sent before the
@@ -707,7 +784,7 @@ class Hub:
         for call_id in [cid for cid, call in self.calls.items() if call.run_id == run_id]:
             self._forget_call(call_id)
 
-    def run_started(self, run: Run, mission: LinkParameters) -> None:
+    def run_started(self, run: StartedRun, mission: LinkParameters) -> None:
         """A unit of work of this process has just started `run` on a mission of these
         link parameters (committed): its link is held at once, with empty lines where this
         process owns them (a run just made has carried nothing: its first message need not
@@ -722,7 +799,8 @@ class Hub:
         now = time.monotonic()
         kind = getattr(mission, "kind", None)
         teamsim = None if kind is None else kind is MissionKind.teamsim
-        self.runs[run_id] = _RunState(link, link.mission_id, now, teamsim=teamsim)
+        state = self.runs[run_id] = _RunState(link, link.mission_id, now, teamsim=teamsim)
+        self._set_link(run_id, state, link)
         rover_id = run.rover_id
         if rover_id is not None and (rover_id in self.rovers or rover_id in self.rover_runs):
             self._rover_drives(rover_id, run_id, now)  # as the change event would read it
@@ -742,7 +820,7 @@ class Hub:
         state = self.runs.get(run_id)
         if state is None:
             return
-        state.link = replace(state.link, status=status)
+        self._set_link(run_id, state, replace(state.link, status=status))
         self.end_run(run_id)
         rover_id = state.link.rover_id
         if rover_id is not None and self.rover_runs.get(rover_id, (None, 0.0))[0] == run_id:
@@ -898,9 +976,10 @@ class Hub:
         """Write the item in `session`'s transaction; schedule it after that commits. (One
         INSERT on the session's connection, noted by its change collector as an ORM
         statement would be (`note_write`): an ORM object and its flush, or an ORM-enabled
-        statement, cost more than the row.)"""
+        statement, cost more than the row; on a kept greenlet, `database.run_sync`, since
+        making one a call cost more than the statement.)"""
         status = MessageStatus.expired if item.due is None else MessageStatus.queued
-        await session.run_sync(_insert_message, item.row(status))
+        await run_sync(_insert_message, session.sync_session, item.row(status))
 
         def committed() -> None:
             self.scheduler.adopt(item)
