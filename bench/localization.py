@@ -19,8 +19,8 @@ Prints each figure of issue 3 beside its target:
   figure's seed-to-seed spread (the standard deviation over the seeds at 10 Hz), the scale of
   how much the figure moves between drives, is printed for comparison, not used to pass.
   `--quick` runs each yard's `lap` with seed 1 only; `--jobs N` runs N simulations at once (2
-  by default), `--seeds` and `--yards` choose a part of the table, `--accuracy-only` skips the
-  timings.
+  by default), `--seeds`, `--yards` and `--detectors` choose a part of the table,
+  `--accuracy-only` skips the timings.
 
 Times are the CPU time of this (single) thread, with OpenCV and BLAS held to one thread: on a
 machine shared with others, wall-clock time mostly measures the neighbours. The per-stage
@@ -188,7 +188,11 @@ def _one_run(job: tuple[str, str, str, int, int]) -> dict[str, Any]:
 
 
 def accuracy(
-    quick: bool, jobs: int, seeds: tuple[int, ...], yards: tuple[str, ...] = ("mini", "main")
+    quick: bool,
+    jobs: int,
+    seeds: tuple[int, ...],
+    yards: tuple[str, ...] = ("mini", "main"),
+    detectors: tuple[str, ...] = ("spheres", "apriltag"),
 ) -> list[dict[str, Any]]:
     """Every (yard, path, detector, seed) at 10 and 50 Hz, with the 50 Hz drift beside.
 
@@ -201,7 +205,7 @@ def accuracy(
         for path in paths:
             points = np.asarray(yard.paths[path], dtype=float)
             length[yard_name, path] = float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
-        for detector in ("spheres", "apriltag"):
+        for detector in detectors:
             for path in paths:
                 for seed in (1,) if quick else seeds:
                     work += [(yard_name, path, detector, seed, hz) for hz in (10, 50)]
@@ -325,6 +329,9 @@ def main() -> int:
     )
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--yards", nargs="+", default=["mini", "main"], help="shipped yards")
+    parser.add_argument(
+        "--detectors", nargs="+", choices=("spheres", "apriltag"), default=["spheres", "apriltag"]
+    )
     parser.add_argument("--accuracy-only", action="store_true", help="skip the timings")
     args = parser.parse_args()
     cv2.setNumThreads(1)
@@ -337,7 +344,9 @@ def main() -> int:
             circle_search=two_stage_against_full(yard, record),
             matching_5x3_ms=matching_time(),
         )
-    figures["accuracy"] = accuracy(args.quick, args.jobs, tuple(args.seeds), tuple(args.yards))
+    figures["accuracy"] = accuracy(
+        args.quick, args.jobs, tuple(args.seeds), tuple(args.yards), tuple(args.detectors)
+    )
     rows = figures["accuracy"]
     both = rows + [r["at_50_hz"] for r in rows]
     worst = {
