@@ -95,6 +95,12 @@ class FilterParams:
     # does: a Gauss-Markov process over the distance driven.
     landmark_bias_std_px: float = 0.25  # [px]
     landmark_bias_length: float = 5.0  # [m] driven
+    # the same for a tag's corners: where the corner refinement puts them depends on the
+    # tag's own pattern beside each corner (its id), its light and the blur, the same in every
+    # sighting of it from about the same place; measured per tag against the truth
+    # (`tag_calibration`, docs/localization.md round 8). The localizer uses this for the
+    # landmarks' own biases when its detector is the tags' (0: tags have none)
+    tag_bias_std_px: float = 0.1  # [px]
     # where the map puts a landmark, as noise of each sighting of it [m]: the shipped yards'
     # files are the map the renderer draws, so this is only a landmark's placement (a ball on
     # its stand, a tag on its post, about 5 mm); a real survey's error repeats in every

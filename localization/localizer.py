@@ -116,11 +116,16 @@ class Localizer:
         self._lens_step = 1e-3
         self._bent_camera = replace(config.camera, k1=config.camera.k1 + self._lens_step)
         self.memory = LandmarkMemory(config.memory, config.odometry)
-        # each ball's own size bias is a state of the filter (see FilterParams): measured on
-        # the balls; the tags' corners were not measured per tag, and they have none
-        own = mapped if config.detector == "spheres" else ()
+        # each landmark's own size bias is a state of the filter (see FilterParams), a ball's
+        # edge or a tag's corners as the detector puts them under that landmark's light
+        filter_params = config.filter
+        if config.detector == "apriltag":
+            filter_params = replace(
+                filter_params, landmark_bias_std_px=filter_params.tag_bias_std_px
+            )
+        own = mapped if filter_params.landmark_bias_std_px > 0 else ()
         self._bias_index = {lm.id: STATE + i for i, lm in enumerate(own)}
-        self.filter = PoseFilter(config.filter, config.odometry, len(own))
+        self.filter = PoseFilter(filter_params, config.odometry, len(own))
         self.turn_rate = 0.0  # of the latest odometry step [rad/s]
         self.pending = [0.0, 0.0, 0.0]  # readings not yet propagated: dt [s], left, right [rad]
         self.odometer = [0.0, 0.0]  # distance driven [m] and angle turned [rad], both unsigned

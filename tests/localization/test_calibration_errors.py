@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from localization.detection import Observation
-from localization.kalman import LENS, landmark_model
+from localization.kalman import LENS, STATE, landmark_model
 from localization.localizer import Localizer, LocalizerConfig
 from localization.matching import Match
 
@@ -89,6 +89,29 @@ def test_a_fit_knows_how_each_balls_own_size_bias_moves_it(mini):
     assert np.linalg.norm(cov[:3, index]) > 1e-4
     sigma = math.sqrt(cov[index, index])
     assert sigma < localizer.config.filter.landmark_bias_std_px  # the fit told it something
+
+
+def test_each_tag_has_its_own_corner_bias_and_a_fit_knows_which(mini):
+    # a tag's corners sit where its own pattern and light put them: with the tag detector,
+    # every tag has a size bias of its own at the tags' prior, and a fit through a tag whose
+    # corners read 0.1 px inside is tied to that tag's bias, as a ball's fit is to the ball's
+    config = LocalizerConfig(detector="apriltag")
+    localizer = Localizer.for_yard(mini, config)
+    assert sorted(localizer._bias_index) == sorted(t.id for t in mini.tags())
+    prior = np.diag(localizer.filter.cov)[STATE:]
+    assert prior == pytest.approx([config.filter.tag_bias_std_px**2] * len(mini.tags()))
+    pose, names = _rover_in_view(localizer)
+    truth = np.zeros(localizer.filter.size)
+    truth[:3] = pose
+    exact = _fit(localizer, truth, names)
+    index = localizer._bias_index[names[0]]
+    truth[index] = 0.1  # [px]
+    biased = _fit(localizer, truth, names)
+    _, own = localizer._fit_jacobian(biased)
+    moved = biased.pose - exact.pose
+    assert moved == pytest.approx(0.1 * own[index], abs=0.01 * np.linalg.norm(own[index]))
+    assert localizer._correct(biased, [])
+    assert np.linalg.norm(localizer.filter.cov[:3, index]) > 1e-5
 
 
 def test_a_first_fix_leaves_the_heading_as_uncertain_as_the_mount(mini):

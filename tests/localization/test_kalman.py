@@ -397,3 +397,53 @@ def test_a_saved_filter_without_landmark_biases_loads_with_them_at_their_prior()
     assert np.diag(loaded.cov)[STATE:] == pytest.approx([params.landmark_bias_std_px**2] * 3)
     with pytest.raises(ValueError, match="filter state"):
         PoseFilter.from_dict({**older.to_dict(), "state": [0.0] * 5}, landmarks=3)
+
+
+def _approach(own_bias_std: float) -> tuple[np.ndarray, np.ndarray]:
+    """Drive straight at one tag from 9.5 m to 3 m, fusing it every 5 % of its range (the
+    re-fusing rule), its corners put 0.15 px inside their edges in every sighting of it and
+    no other error (its half side 138 / range px, as on the main yard: the range reads 1 %
+    short at 9 m, 0.5 % at 3 m). The filter already knows what every sighting shares (the
+    range scale, the shared size bias: learned from other tags before). With `own_bias_std`
+    0 the tag has no bias state of its own. The along-track error and standard deviation
+    after each sighting [m]."""
+    params = FilterParams(
+        range_scale_std=0.0005,
+        size_bias_std_px=0.02,
+        size_bias_walk_px=0.0,
+        landmark_bias_std_px=own_bias_std,
+    )
+    landmarks = 1 if own_bias_std > 0 else 0
+    pose_filter = PoseFilter(params, OdometryNoise(), landmarks)
+    pose_filter.x, pose_filter.p = np.zeros(3), np.diag([0.05**2, 0.05**2, 1e-5])
+    truth = np.zeros(STATE + 1)
+    truth[STATE] = -0.15  # the tag's own size bias [px]
+    tag = np.array([9.55, 0.0])
+    errors, stds = [], []
+    while (gap := float(tag[0] - truth[0])) > 3.0:
+        size = 138.0 / gap
+        seen, _ = landmark_model(truth, tag, CAMERA_XY, size, STATE)
+        sigma = np.diag([(gap * 0.25 / size) ** 2, (gap * 0.0009) ** 2])  # the detector's
+        own = STATE if landmarks else None
+        pose_filter.correct_landmark(seen, sigma, tag, CAMERA_XY, size, own)
+        errors.append(pose_filter.x[0] - truth[0])
+        stds.append(math.sqrt(pose_filter.p[0, 0]))
+        step = 0.05 * gap
+        truth[:3] = integrate_pose(truth[:3], step, 0.0)
+        pose_filter.predict(step, 0.0, step / 0.6)
+    return np.array(errors), np.array(stds)
+
+
+def test_a_tags_own_corner_bias_repeats_in_every_sighting_of_it():
+    # the corners of one tag sit where its own pattern beside them, its light and the blur
+    # put them, the same in every sighting from about the same place: taken as fresh noise
+    # each time, every sighting makes the filter surer of the shortened range, and it ends
+    # claiming the position along the track far better than it is; with the tag's own bias
+    # in the state (its prior 0.1 px, the spread measured from tag to tag) its sightings
+    # cannot make it surer than that bias allows
+    errors, stds = _approach(0.0)
+    assert np.max(np.abs(errors)) > 0.03  # 3 to 4 cm ahead, as on main traverse
+    assert np.max(np.abs(errors) / stds) > 1.5
+    errors, stds = _approach(0.1)
+    assert np.max(np.abs(errors)) < 0.03  # part of the short range is put on the tag
+    assert np.all(np.abs(errors) / stds < 1.1)  # a 1.5-sigma bias: about one sigma off
