@@ -25,6 +25,7 @@ from server.link.schemas import (
 from server.link.sockets import (
     POLICY_VIOLATION,
     TRY_AGAIN_LATER,
+    FloodBanned,
     bearer,
     frame_sender,
     may_see_undelayed,
@@ -98,7 +99,15 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
         await reject(websocket, "flooding: connect again later")
         return
     try:
-        user, access = await resolve_viewer(db, settings, credential, run_id)
+        user, access = await resolve_viewer(
+            db, settings, credential, run_id, banned_for=hub.banned_for
+        )
+    except FloodBanned as banned:  # (a fresh token of a person kept out for flooding)
+        await hub.hold_back(banned.key)
+        await websocket.accept()
+        wait = max(hub.banned_for(banned.key), 1.0)
+        await websocket.close(POLICY_VIOLATION, f"flooding: connect again in {wait:.0f} s")
+        return
     except Exception:
         await reject(websocket, "not found or not allowed")
         return

@@ -92,15 +92,37 @@ def origin_allowed(origin: str, host: str | None, settings: Settings) -> bool:
     )
 
 
+class FloodBanned(Exception):
+    """The person behind a credential is kept out for flooding (`key`, `wait_s` more)."""
+
+    def __init__(self, key: str, wait_s: float) -> None:
+        super().__init__(f"{key} is kept out for {wait_s:.1f} s")
+        self.key, self.wait_s = key, wait_s
+
+
 async def resolve_viewer(
-    db: Database, settings: Settings, credential: Credential, run_id: int
+    db: Database,
+    settings: Settings,
+    credential: Credential,
+    run_id: int,
+    banned_for: Callable[[str], float] | None = None,
 ) -> tuple[User, RunAccess]:
-    """Who this is and what they may do with the run (raises AppError otherwise)."""
+    """Who this is and what they may do with the run (raises AppError otherwise).
+
+    With `banned_for` (the hub's), a person kept out for flooding is refused (FloodBanned)
+    as soon as the credential's one query names them, before the run is read: a flooder
+    reconnecting with fresh tokens (each unknown to the credential's own ban) costs that
+    query, not the run's access queries and the run's set-up."""
     async with db.transaction() as session:
         if credential.kind == "token":
             user, _ = await accounts.resolve_api_token(session, credential.raw)
         else:
             user, _ = await accounts.resolve_browser_session(session, settings, credential.raw)
+        if banned_for is not None:
+            key = f"user:{user.id}"
+            wait = banned_for(key)
+            if wait > 0:
+                raise FloodBanned(key, wait)
         _, access = await get_run_for(session, user, run_id)
     return user, access
 
