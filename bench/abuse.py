@@ -264,7 +264,9 @@ async def reconnecting_event_flood(base: str, side: dict[str, Any], sent: Any) -
 
 
 # frames a reconnecting rover sends on each connection: past the rover's burst of frames
-# (`link_rover_frame_burst`, 800), short of the two bursts of refusals that are a flood
+# (`link_rover_frame_burst`, 800), short of the refusals that are a flood on one connection
+# (two bursts until s24; now one, and its connections share one connection's allowance, so
+# its second connection is closed for flooding)
 RECONNECT_AFTER = 1000
 
 

@@ -30,6 +30,7 @@ import tempfile
 import time
 from collections.abc import Awaitable, Callable
 from pathlib import Path
+from typing import Any
 
 import orjson
 
@@ -154,6 +155,18 @@ async def main(frames: int) -> dict[str, float]:
             conn.close()
             hub.banned.clear()
 
+            # a rover's event flood until it is closed, on one socket and reconnecting every
+            # RECONNECT_AFTER frames (as bench/abuse.py sends them)
+            for name, per_connection in (
+                ("rover_flood", 10**6),
+                ("reconnecting_rover_flood", RECONNECT_AFTER),
+            ):
+                figures = await _rover_flood(hub, link.rover_id or 0, per_connection)
+                results.update({f"{name}_{key}": value for key, value in figures.items()})
+                hub.banned.clear()
+                hub.senders = type(hub.senders)()
+                hub.quotas = Quotas(hub.settings, hub.quotas.clock)
+
             # a rover's events past its event limit: parsed, refused
             rover = RoverConnection(hub, _nothing, rover_id=link.rover_id or 0)
             rover.open()
@@ -165,6 +178,57 @@ async def main(frames: int) -> dict[str, float]:
             )
             rover.close()
     return results
+
+
+# frames a reconnecting rover sends on each connection (bench/abuse.py's RECONNECT_AFTER)
+RECONNECT_AFTER = 1000
+
+
+async def _rover_flood(hub: Any, rover_id: int, per_connection: int) -> dict[str, float]:
+    """A rover flooding events until it is closed for flooding: a new connection (filed
+    under its flood keys, as the socket's pump files it) every `per_connection` frames.
+    Frames handled, parsed, events stored, connections, and the CPU of it all (the stored
+    events' commits included)."""
+    from server.link.rover import RoverConnection
+
+    parsed = 0
+    real_handle = RoverConnection._handle
+
+    async def counted(self: Any, text: str | bytes) -> None:
+        nonlocal parsed
+        parsed += 1
+        await real_handle(self, text)
+
+    RoverConnection._handle = counted  # type: ignore[method-assign]
+    rows_before = hub.writer.rows
+    handled = connections = 0
+    start = time.process_time()
+    try:
+        while handled < 10**6:
+            conn = RoverConnection(hub, _nothing, rover_id=rover_id)
+            conn.flood_keys.append("credential:flood-cpu")
+            conn.open()
+            conn.file_under_flood_keys()
+            connections += 1
+            for _ in range(per_connection):
+                await conn.handle(EVENT)
+                handled += 1
+                if conn.kicked is not None and conn.kicked[0] == 1008:
+                    break
+            conn.close()
+            if conn.kicked is not None and conn.kicked[0] == 1008:
+                break
+        await hub.writer.stop()
+        hub.writer.start()
+    finally:
+        RoverConnection._handle = real_handle  # type: ignore[method-assign]
+    return {
+        "frames_until_closed": handled,
+        "frames_parsed": parsed,
+        "rows_stored": hub.writer.rows - rows_before,
+        "connections": connections,
+        "cpu_ms": (time.process_time() - start) * 1e3,
+    }
 
 
 if __name__ == "__main__":
@@ -186,3 +250,12 @@ if __name__ == "__main__":
             f" {figures['ten_socket_flood_frames_parsed']:.0f} of them parsed,"
             f" {figures['ten_socket_flood_cpu_ms']:.0f} ms of CPU"
         )
+        for name in ("rover_flood", "reconnecting_rover_flood"):
+            print(
+                f"a {name.replace('_', ' ')} until it is closed:"
+                f" {figures[f'{name}_frames_until_closed']:.0f} frames handled,"
+                f" {figures[f'{name}_frames_parsed']:.0f} of them parsed,"
+                f" {figures[f'{name}_rows_stored']:.0f} rows stored,"
+                f" {figures[f'{name}_connections']:.0f} connections,"
+                f" {figures[f'{name}_cpu_ms']:.0f} ms of CPU"
+            )

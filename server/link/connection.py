@@ -21,7 +21,7 @@ from server.link import protocol as p
 from server.link.hub import Hub
 from server.link.outbox import Outbox
 from server.link.protocol import StatusLevel as Level
-from server.link.senders import SenderFrames
+from server.link.senders import REFUSAL_BURSTS, SENDER_FRAME_SHARE, SenderFrames
 
 _ids = itertools.count(1)
 # connection ids are unique across processes: a reply or status addressed to one crosses the
@@ -62,9 +62,9 @@ class LinkConnection:
         self._filed_under: tuple[str, ...] = ()
         # refused frames a client may send before it counts as flooding (see limit_frames)
         self._refusals: p.RateLimiter | None = None
-        # the frame limits given, and (once filed under its keys) what the sender's
-        # connections share: its frames and its refusals
-        self._frame_limits: tuple[float, float] | None = None
+        # the frame limits given (and the sender's share of them), and (once filed under
+        # its keys) what the sender's connections share: its frames and its refusals
+        self._frame_limits: tuple[float, float, float] | None = None
         self._sender: SenderFrames | None = None
         # the client was told its frames are being dropped (once, until one is accepted)
         self._told_dropping = False
@@ -72,7 +72,7 @@ class LinkConnection:
 
     def file_under_flood_keys(self) -> None:
         """From now on a flood of any of `flood_keys` closes this connection too (ten sockets
-        of one person each had two bursts to spend before)."""
+        of one person each had a budget of refusals to spend before)."""
         self.hub.senders.discard(self, self._filed_under)
         self._filed_under = tuple(self.flood_keys)
         self.hub.senders.add(self, self._filed_under)
@@ -103,25 +103,28 @@ class LinkConnection:
     def error(self, message: str, frame_id: p.Id = None) -> None:
         self.status(Level.error, message, frame_id)
 
-    def limit_frames(self, per_s: float, burst: float) -> None:
+    def limit_frames(
+        self, per_s: float, burst: float, sender_share: float = SENDER_FRAME_SHARE
+    ) -> None:
         """At most `per_s` frames a second (`burst` at once), counted before anything is
         parsed: one client's flood costs the others little. Past the limit, refusals are
-        counted in a bucket of their own (two bursts, refilled at `per_s`): a client that
-        keeps sending at more than about twice the limit empties it and is flooding, not
-        bursting. The connection is then closed (1008), and the same client may not connect
-        again for `link_flood_ban_s`. (Counting refusals in a row instead misses a flood that
-        lets a frame through now and then, which every flood faster than the limit does.)
+        counted in a bucket of their own (a burst, `senders.REFUSAL_BURSTS`, refilled at
+        `per_s`): a client that keeps sending at more than about twice the limit empties it
+        and is flooding, not bursting. The connection is then closed (1008), and the same
+        client may not connect again for `link_flood_ban_s`. (Counting refusals in a row
+        instead misses a flood that lets a frame through now and then, which every flood
+        faster than the limit does.)
 
         Once filed under its flood keys, a frame also takes from its sender's allowance
-        (`senders.SenderFrames`: twice one connection's), and refusals are counted in the
-        sender's one budget: ten sockets of a person are closed after two bursts of refusals
-        in all, not two each, and together have two connections' frames parsed, not ten
-        (measured in bench/abuse.py: the ten-socket flood was read and parsed for a second
-        and more of a loaded machine's time, while the student's round trips waited for a
-        core)."""
+        (`senders.SenderFrames`: `sender_share` times one connection's, twice unless said),
+        and refusals are counted in the sender's one budget: ten sockets of a person are
+        closed after one budget of refusals in all, not one each, and together have two
+        connections' frames parsed, not ten (measured in bench/abuse.py: the ten-socket
+        flood was read and parsed for a second and more of a loaded machine's time, while
+        the student's round trips waited for a core)."""
         self._frames = p.RateLimiter(per_s, burst)
-        self._refusals = p.RateLimiter(per_s, 2 * burst)
-        self._frame_limits = (per_s, burst)
+        self._refusals = p.RateLimiter(per_s, REFUSAL_BURSTS * burst)
+        self._frame_limits = (per_s, burst, sender_share)
         self._share_frames()
 
     async def handle(self, text: str | bytes) -> None:

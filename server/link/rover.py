@@ -11,6 +11,7 @@ from server.link.connection import LinkConnection, ack
 from server.link.hub import Hub
 from server.link.protocol import StatusLevel as Level
 from server.link.runlink import RunLink
+from server.link.senders import ONE_CONNECTION
 from server.link.topics import (
     ESTOP_TOPIC,
     Direction,
@@ -43,7 +44,12 @@ class RoverConnection(LinkConnection):
         self.advertised: dict[str, str] = {}
         self.services: dict[str, str] = {}
         settings = hub.settings
-        self.limit_frames(settings.link_rover_frames_per_s, settings.link_rover_frame_burst)
+        # one connection's share: a rover holds one connection at a time (see `open`)
+        self.limit_frames(
+            settings.link_rover_frames_per_s,
+            settings.link_rover_frame_burst,
+            sender_share=ONE_CONNECTION,
+        )
         self.flood_keys.append(f"rover:{rover_id}")
         # the emergency stop reaches the rover whatever it subscribed to
         self.subscribe_channel("\0estop", f"rover:{rover_id}:estop")

@@ -26,8 +26,17 @@ from server.link.protocol import RateLimiter
 C = TypeVar("C")
 
 # a sender's connections together may send this many times what one may: several tabs of a
-# person (or a rover reconnecting) are within it, ten sockets flooding are not
+# person are within it, ten sockets flooding are not. A rover holds one connection at a time
+# (a newer one replaces the older), so its share is one connection's (`ONE_CONNECTION`): a
+# rover that floods, closes and connects again had twice its burst parsed before
 SENDER_FRAME_SHARE = 2.0
+ONE_CONNECTION = 1.0
+# refusals a sender may have before it is flooding, in bursts of its frames: a client whose
+# frames past its burst are dropped has lost them already, and each dropped frame still
+# costs the server its read from the socket (about 20 us in uvicorn's websocket protocol
+# and starlette, measured in bench/abuse.py's floods, against 1.5 us of our own check): with
+# two bursts a flood was read for twice as long before it was closed
+REFUSAL_BURSTS = 1.0
 # allowances of senders gone, not yet refilled, held before the refilled ones are swept away
 GONE_SWEPT_PAST = 64
 
@@ -35,16 +44,19 @@ GONE_SWEPT_PAST = 64
 @dataclass
 class SenderFrames:
     """What all of one sender's connections may send (`frames`) and have refused before it
-    is flooding (`refusals`: two of one connection's bursts, as one connection had alone)."""
+    is flooding (`refusals`: `REFUSAL_BURSTS` of one connection's bursts, as one connection
+    has alone)."""
 
     frames: RateLimiter
     refusals: RateLimiter
 
     @classmethod
-    def for_connection_limits(cls, per_s: float, burst: float) -> SenderFrames:
+    def for_connection_limits(
+        cls, per_s: float, burst: float, share: float = SENDER_FRAME_SHARE
+    ) -> SenderFrames:
         return cls(
-            frames=RateLimiter(SENDER_FRAME_SHARE * per_s, SENDER_FRAME_SHARE * burst),
-            refusals=RateLimiter(per_s, 2 * burst),
+            frames=RateLimiter(share * per_s, share * burst),
+            refusals=RateLimiter(per_s, REFUSAL_BURSTS * burst),
         )
 
     def full_at(self) -> float:
@@ -110,13 +122,16 @@ class Senders(Generic[C]):
             found |= self._by_key.get(key, set())
         return found
 
-    def frames_of(self, key: str, per_s: float, burst: float) -> SenderFrames:
+    def frames_of(
+        self, key: str, per_s: float, burst: float, share: float = SENDER_FRAME_SHARE
+    ) -> SenderFrames:
         """The allowance shared by the connections filed under `key` (made on first asking,
-        from one connection's limits; kept after the key's last connection until refilled)."""
+        from one connection's limits times `share`; kept after the key's last connection
+        until refilled)."""
         self._gone.pop(key, None)
         shared = self._frames.get(key)
         if shared is None:
-            shared = self._frames[key] = SenderFrames.for_connection_limits(per_s, burst)
+            shared = self._frames[key] = SenderFrames.for_connection_limits(per_s, burst, share)
         return shared
 
     def keys(self) -> int:

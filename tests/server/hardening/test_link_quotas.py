@@ -200,7 +200,7 @@ async def test_a_flood_that_lets_a_frame_through_now_and_then_is_still_closed(
     world_factory: Any,
 ) -> None:
     # at up to 20 frames a second against a limit of 2 (a burst of 20), one frame in ten is
-    # allowed: refusals in a row never pass two bursts, yet the client sends ten times its
+    # allowed: refusals in a row never pass a burst, yet the client sends ten times its
     # limit
     world: World = await world_factory(
         settings_overrides={"link_rover_frames_per_s": 2.0, "link_rover_frame_burst": 20.0}
@@ -220,17 +220,20 @@ async def test_a_flood_that_lets_a_frame_through_now_and_then_is_still_closed(
 async def test_a_rover_that_reconnects_before_it_is_judged_flooding_is_still_closed(
     world_factory: Any,
 ) -> None:
-    # each connection sends its burst and a few past it, short of the two bursts of refusals
-    # that are a flood, then connects again: a new connection used to get a new burst and
-    # count its refusals from nothing, so this went on for ever
+    # each connection sends past its burst, short of the burst of refusals that is a flood,
+    # then connects again: a new connection used to get a new burst and count its refusals
+    # from nothing, so this went on for ever. A rover holds one connection at a time: its
+    # connections together have one connection's burst, not two
     world: World = await world_factory(
         settings_overrides={"link_rover_frames_per_s": 0.001, "link_rover_frame_burst": 10.0}
     )
     frame = {"op": "subscribe", "topic": "/nowhere"}
     senders = runtime_of(world.extra["server"].app).hub.senders
-    for _ in range(2):  # the rover's allowance (two connections' bursts) spent, 10 refused
+    # the rover's burst accepted and 5 refused; then, on a new connection, 4 refused: it got
+    # no new burst (9 refusals in all, short of the 10 that are a flood)
+    for sent in (10 + 5, 4):
         rover = await Peer.connect(world.rover_url())
-        for _ in range(10 + 5):
+        for _ in range(sent):
             await rover.send(frame)
         await rover.close()
         # the server has handled all its frames once it lets the connection go (a newer
@@ -238,7 +241,7 @@ async def test_a_rover_that_reconnects_before_it_is_judged_flooding_is_still_clo
         await eventually(lambda: senders.keys() == 0, what="the rover's connection is gone")
     rover = await Peer.connect(world.rover_url())
     with pytest.raises(websockets.ConnectionClosed) as closed:
-        for _ in range(10 + 5):  # each refused: the eleventh passes two bursts of refusals
+        for _ in range(10):  # each refused: the second passes the burst of refusals
             await rover.send(frame)
         await rover.recv(within=30)
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1008
@@ -252,13 +255,13 @@ async def test_a_rover_over_its_frame_limit_for_a_moment_is_slowed_not_closed(
     world: World = await world_factory(
         uplink_delay_s=0.0,
         downlink_delay_s=0.0,
-        settings_overrides={"link_rover_frames_per_s": 10.0, "link_rover_frame_burst": 5.0},
+        settings_overrides={"link_rover_frames_per_s": 10.0, "link_rover_frame_burst": 10.0},
     )
     rover = await Peer.connect(world.rover_url())
     await rover.send({"op": "set_level", "level": "error"})
     await rover.send({"op": "subscribe", "topic": "/cmd_vel"})
     status = {"op": "publish", "topic": "/marsyard/status", "msg": {"state": "ok"}}
-    for _ in range(10):  # at once: about 7 past the burst, fewer than the 10 a flood takes
+    for _ in range(14):  # at once: about 6 past the burst, fewer than the 10 a flood takes
         await rover.send(status)
     # some were dropped, and said so; the rover is still connected and gets its commands
     notice = await rover.recv_until(lambda f: f.get("op") == "status")

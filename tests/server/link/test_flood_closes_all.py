@@ -1,5 +1,5 @@
 """A flood closes every connection of its sender, not only the socket that flooded: one
-person's ten sockets do not each spend two bursts of frames before they are closed."""
+person's ten sockets do not each spend a budget of refusals before they are closed."""
 
 from __future__ import annotations
 

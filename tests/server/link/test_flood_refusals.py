@@ -60,16 +60,16 @@ async def hub(tmp_path: Path) -> AsyncIterator[Hub]:
 
 async def test_frames_past_a_socket_s_limit_are_refused_unparsed(hub: Hub) -> None:
     conn = Recording(hub, "user:1")
-    conn.limit_frames(per_s=1e-6, burst=4)  # four frames, then refusals: two bursts' worth
+    conn.limit_frames(per_s=1e-6, burst=4)  # four frames, then refusals: a burst's worth
     await conn.handle('{"op": "set_level", "level": "error"}')
     for _ in range(3):
         await conn.handle(FRAME)
-    for _ in range(8):  # refused: not one of them is parsed (none is malformed JSON to us)
+    for _ in range(4):  # refused: not one of them is parsed (none is malformed JSON to us)
         await conn.handle(MALFORMED)
     statuses = await conn.statuses()
     assert conn.dispatched == 3
     assert statuses == ["rate limit: too many frames, these are dropped"]  # said once
-    assert conn.kicked is None  # two bursts of refusals, not more: not yet a flood
+    assert conn.kicked is None  # a burst of refusals, not more: not yet a flood
     conn.close()
 
 
@@ -77,9 +77,10 @@ async def test_the_notice_of_dropped_frames_comes_again_after_a_frame_is_accepte
     hub: Hub,
 ) -> None:
     conn = Recording(hub, "user:1")
-    conn.limit_frames(per_s=1e-6, burst=2)
+    conn.limit_frames(per_s=1e-6, burst=4)  # (refusals: a burst, so three are no flood)
     await conn.handle('{"op": "set_level", "level": "error"}')
-    await conn.handle(FRAME)
+    for _ in range(3):
+        await conn.handle(FRAME)
     await conn.handle(FRAME)  # refused: noticed
     await conn.handle(FRAME)  # refused: already told
     assert conn._frames is not None
@@ -87,7 +88,7 @@ async def test_the_notice_of_dropped_frames_comes_again_after_a_frame_is_accepte
     await conn.handle(FRAME)
     await conn.handle(FRAME)  # refused again: told again
     assert await conn.statuses() == ["rate limit: too many frames, these are dropped"] * 2
-    assert conn.dispatched == 2
+    assert conn.dispatched == 4
     conn.close()
 
 
@@ -95,7 +96,7 @@ async def test_a_connection_closed_for_flooding_drops_what_it_still_sends(hub: H
     conn = Recording(hub, "user:1")
     conn.file_under_flood_keys()
     conn.limit_frames(per_s=1e-6, burst=2)
-    for _ in range(2 + 4):  # two accepted, then two bursts of refusals
+    for _ in range(2 + 2):  # two accepted, then a burst of refusals
         await conn.handle(FRAME)
     assert conn.kicked is None
     await conn.handle(FRAME)
@@ -152,11 +153,11 @@ def test_a_refusal_asked_in_advance_takes_nothing(tmp_path: Path) -> None:
 
 async def test_a_buffered_flood_is_closed_within_a_few_turns_of_the_loop(hub: Hub) -> None:
     """Frames dropped unread give the loop a turn only every so often: a flood already
-    buffered is closed after its two bursts of refusals however busy the loop (one turn a
+    buffered is closed after its burst of refusals however busy the loop (one turn a
     frame let a loaded server handle a flood slower than the flood threshold, for ever),
     and the loop still gets turns while it is being refused."""
     conn = Recording(hub, "user:1")
-    conn.limit_frames(per_s=1e-6, burst=20)  # 20 handled, then 40 refused, then a flood
+    conn.limit_frames(per_s=1e-6, burst=20)  # 20 handled, then 20 refused, then a flood
     turns = 0
     done = False
 
@@ -168,13 +169,13 @@ async def test_a_buffered_flood_is_closed_within_a_few_turns_of_the_loop(hub: Hu
 
     async def flood() -> None:
         nonlocal done
-        for _ in range(20 + 40 + 1 + 500):
+        for _ in range(20 + 20 + 1 + 500):
             await conn.handle(FRAME)
         done = True
 
     await asyncio.gather(ticker(), flood())
     assert conn.kicked is not None and conn.dispatched == 20
-    dropped = 40 + 1 + 500
+    dropped = 20 + 1 + 500
     assert turns < 20 + dropped // 4, "each dropped frame took a turn of the loop"
     assert turns >= 20 + dropped // 64, "dropped frames never let the loop run"
     conn.close()
@@ -202,15 +203,15 @@ async def test_a_sender_s_connections_share_one_allowance_of_frames(hub: Hub) ->
 
 
 async def test_a_sender_s_connections_spend_one_budget_of_refusals(hub: Hub) -> None:
-    """Refusals on two sockets of one person add up: once they pass two bursts in all, the
+    """Refusals on two sockets of one person add up: once they pass a burst in all, the
     next refused frame, on any of them, is a flood that closes them all (each socket's
-    refusals alone are within its two bursts)."""
+    refusals alone are within its burst)."""
     first, second, third = (Recording(hub, "user:1") for _ in range(3))
     for conn in (first, second, third):
         conn.file_under_flood_keys()
         conn.limit_frames(per_s=1e-6, burst=4)
     for conn in (first, second):
-        for _ in range(4 + 4):  # its burst accepted, then one burst refused
+        for _ in range(4 + 2):  # its burst accepted, then half a burst refused
             await conn.handle(FRAME)
     assert all(conn.kicked is None for conn in (first, second, third))
     await third.handle(FRAME)
@@ -244,7 +245,7 @@ async def test_reconnecting_spends_the_same_budget_of_refusals(hub: Hub) -> None
     first = Recording(hub, "rover:1")
     first.file_under_flood_keys()
     first.limit_frames(per_s=1e-6, burst=2)
-    for _ in range(2 + 4):  # its burst accepted, then two bursts refused: not yet a flood
+    for _ in range(2 + 2):  # its burst accepted, then a burst refused: not yet a flood
         await first.handle(FRAME)
     assert first.kicked is None
     first.close()
