@@ -83,6 +83,34 @@ loaded 8 to 13 on its 2 cores): the event loop idle in 57% of its samples after 
 server's start, the writer's thread in a commit in 5%; the floods still barely raise the
 server's CPU, and the p99s swing with the machine's load as much as with the attack.
 
+s24: the student's slow round trips in the rover floods all started in the flood's first
+half second, and the server's CPU for one flood episode, from the rover's first frame until
+it is closed (measured over real sockets), was 80-130 ms on one socket and 140-180 ms
+reconnecting, of which our own handling of the frames is 35-50 ms (bench/flood_cpu.py): the
+rest is reading them. Every frame the flooder gets onto its socket is read and parsed by
+uvicorn's websocket protocol and handed through starlette even when our check drops it
+unparsed, and after the close frame too (uvicorn reads until the client's close reply, which
+comes behind every frame it had buffered). So a flood is now judged after one burst of
+refused frames, not two, and a rover's reconnections share one connection's allowance, not
+two: closed after 1663 frames handled (was 2412), reconnecting after 1671 in 2 connections
+(was 3249 in 4); the reconnecting episode costs the server 80-90 ms (was 140-180). Under a
+load of 11 to 12 on the 2 cores, three runs each of main and of this, interleaved: the
+rover event flood's p99 was 0.9 / 0.9 / 1.2 x quiet (main 1.5 / 1.7 / 4.9), the
+reconnecting one's 1.1 / 1.6 / 0.8 x (main 2.4 / 2.7 / 4.5).
+
+The body flood: each refused body costs the server about 460 us of CPU (450-470 in four
+runs, at niceness 0 and 19 alike), what any request on a fresh connection costs (GET /healthz
+on a new connection, one request each: 575-675 us); the app's own share of a 413 is 13 us
+(in process: the middleware stack refuses on Content-Length before any body is read, and
+uvicorn closes the connection as the 413 completes). What is left is the connections
+themselves, at the rate the attacker opens them: its process spends 850-1000 us of CPU on
+each (2.7 to 5.2 s of the 10 s window here), on the same 2 cores. At `--nice 19` the
+attacker's requests rose from 2670-4107 to 6897-8157 (the server answered sooner) and the
+server's CPU with them (2.4-2.9 s to 4.3-5.0 s); its p99 was 1.8-2.0 x quiet at niceness 0,
+1.3-2.5 x at 19, and in the three full runs 1.7 / 3.1 / 2.1 x (main 1.5 / 3.2 / 3.8): it
+swings with the machine's load, and what the server could still save on a refused body is
+the 13 us of the app's.
+
 Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--json]`.
 """
 
