@@ -26,7 +26,7 @@ from typing import Any
 
 from server.link.delayline import DelayLine, DueQueue, LineSpec, Slot
 from server.link.models import MessageStatus
-from server.link.topics import Direction, Priority
+from server.link.topics import Direction, Priority, run_again_if_repeated
 from server.link.writer import GroupWriter
 
 log = logging.getLogger(__name__)
@@ -367,7 +367,16 @@ class Scheduler:
             line.in_flight.pop(item.seq, None)
         if item.durable:
             self.writer.mark(
-                item.run_id, item.direction.value, item.seq, status.value, to_datetime(now), note
+                item.run_id,
+                item.direction.value,
+                item.seq,
+                status.value,
+                to_datetime(now),
+                note,
+                # a script or a call, sent again after a restart, would run twice
+                may_wait=not (
+                    item.direction is Direction.up and run_again_if_repeated(item.topic, item.op)
+                ),
             )
         self.notify(item, status)
 

@@ -73,6 +73,18 @@ ESTOP_TYPE = "marsyard_msgs/EmergencyStop"
 SEND_SCRIPT_SERVICE = "/marsyard/send_script"
 
 
+# up messages that a client runs again if it gets them twice (a script, a service call),
+# where a velocity setpoint got twice sets the same velocity again: a stock rosbridge client
+# does not de-dupe ids, so their delivery is committed at once rather than riding in the next
+# command's commit (server/link/writer.py, `marks_wait_s`), which a kill -9 could lose and
+# send them again after the restart
+RUN_AGAIN_IF_REPEATED = frozenset({"/marsyard/script"})
+
+
+def run_again_if_repeated(topic: str, op: str) -> bool:
+    return op == "call_service" or topic in RUN_AGAIN_IF_REPEATED
+
+
 # what a simulated rover knows that a real one cannot: for the run's teachers only
 TEACHER_ONLY_TOPICS = frozenset({"/sim/ground_truth"})
 

@@ -17,7 +17,12 @@ command, or another run's, could find in progress and wait for; their marks now 
 next command's commit. What this gives up: a command delivered less than `marks_wait_s`
 before a kill -9 is still `queued` in the table and is delivered again after the restart,
 under the same id (the rover executes an id at most once), as one delivered a fsync before
-the kill always was.
+the kill always was. A stock rosbridge client does not de-dupe ids, so what it would run
+twice (a script, a service call: `topics.run_again_if_repeated`) is marked at once, in a
+commit of its own (`mark(..., may_wait=False)`); what still rides is the velocity
+setpoints (one got twice sets the same velocity again, for the rover's command timeout) and
+the rover's events (a viewer shows an event again). Scripts and calls are a few a minute:
+the round trip's one commit is the /cmd_vel stream's.
 """
 
 from __future__ import annotations
@@ -236,7 +241,10 @@ class GroupWriter:
         status: str,
         delivered_at: Any,
         note: str = "",
+        may_wait: bool = True,
     ) -> asyncio.Future[None]:
+        """A status change; unless `may_wait` is false, it starts no commit of its own but
+        rides in the next (see the module docstring)."""
         change = {
             "b_run_id": run_id,
             "b_direction": direction,
@@ -245,7 +253,7 @@ class GroupWriter:
             "b_delivered_at": delivered_at,
             "b_note": note,
         }
-        waits = self.marks_wait_s > 0
+        waits = may_wait and self.marks_wait_s > 0
         return self._submit(_Write(marks=[change], line=(run_id, direction), waits=waits))
 
     def _submit(self, write: _Write) -> asyncio.Future[None]:
