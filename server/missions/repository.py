@@ -7,6 +7,7 @@ from typing import Any
 
 from sqlalchemy import (
     ColumnElement,
+    CompoundSelect,
     Integer,
     Select,
     String,
@@ -15,11 +16,11 @@ from sqlalchemy import (
     case,
     cast,
     func,
+    literal_column,
     null,
-    or_,
     select,
-    true,
     type_coerce,
+    union,
 )
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import Session, selectinload
@@ -57,18 +58,27 @@ ACTOR_ID = bindparam("actor_id", type_=Integer)
 SCHOOL_ID = bindparam("school_id", type_=Integer)
 
 
-def visible_missions(role: Role) -> ColumnElement[bool]:
-    """The condition on `Mission` of the missions an actor of `role` sees, the actor being
-    `ACTOR_ID` of `SCHOOL_ID` (see `service.mission_access`)."""
-    linked = Mission.id.in_(linked_mission_ids(ACTOR_ID, observer_only=False))
+def visible_mission_ids(role: Role) -> Select[int] | CompoundSelect:
+    """The ids of the missions an actor of `role` sees, the actor being `ACTOR_ID` of
+    `SCHOOL_ID` (see `service.mission_access`), as one column `id`: the missions of the
+    actor's classes beside their own (a teacher: their school's), as a UNION of two index
+    searches. (As `own OR id IN (linked)` SQLite merged the two indexes and sorted what
+    they found: five times the cost, on every list.)"""
     if role is Role.admin:
-        return true()
+        return select(Mission.id)
+    linked = (
+        select(MissionClass.mission_id.label("id"))
+        .join(ClassMember, ClassMember.class_id == MissionClass.class_id)
+        .where(ClassMember.user_id == ACTOR_ID)
+    )
     if role is Role.teacher:
-        return or_(Mission.school_id == SCHOOL_ID, linked)
-    return or_(Mission.created_by_id == ACTOR_ID, linked)
+        own = select(Mission.id).where(Mission.school_id == SCHOOL_ID)
+    else:
+        own = select(Mission.id).where(Mission.created_by_id == ACTOR_ID)
+    return union(linked, own)
 
 
-# the tables list_missions reads (visible_missions included)
+# the tables list_missions reads (visible_mission_ids included)
 LIST_TABLES = frozenset(
     {Mission.__tablename__, MissionClass.__tablename__, ClassMember.__tablename__}
 )
@@ -93,9 +103,8 @@ def _page_of_missions(role: Role) -> Select[Any]:
     table = Mission.__table__
     # the page's ids first, then its rows: SQLite sorts ids, not whole rows
     page_ids = (
-        select(table.c.id)
-        .where(visible_missions(role))
-        .order_by(table.c.id)
+        visible_mission_ids(role)
+        .order_by(literal_column("id"))
         .offset(bindparam("offset", type_=Integer))
         .limit(bindparam("limit", type_=Integer))
     )
@@ -133,7 +142,7 @@ JSON_TEXT_COLUMNS = ("windows", "params", "objectives")
 
 @cache
 def _count_of_missions(role: Role) -> Select[int]:
-    return select(func.count(Mission.id)).where(visible_missions(role))
+    return select(func.count()).select_from(visible_mission_ids(role).subquery())
 
 
 async def list_missions(
