@@ -96,18 +96,20 @@ class UTCDateTime(TypeDecorator[dt.datetime]):
         from_iso = dt.datetime.fromisoformat
 
         def process_sqlite_text(value: Any) -> dt.datetime | None:
-            # the text SQLite keeps (naive, as written: "YYYY-MM-DD HH:MM:SS.ffffff", no room
-            # for an offset) read as UTC in one parse: `replace(tzinfo=...)` costs five times
-            # the parse, on every datetime read. Any other value the general way.
-            if (
-                type(value) is str
-                and len(value) == 26
-                and value[10] == " "
-                and value[13] == value[16] == ":"
-                and value[19] == "."
-                and value[20:].isdigit()
-            ):
-                return from_iso(value + "+00:00")
+            # the text SQLite keeps (naive, as SQLAlchemy writes it: "YYYY-MM-DD
+            # HH:MM:SS.ffffff") read as UTC in one parse: `replace(tzinfo=...)` costs five
+            # times the parse, on every datetime read. A text with an offset of its own does
+            # not parse with a second one, and a date alone parses naive (the "+" taken for
+            # where its time starts): both go the general way, as does any other value. (No
+            # check of the text's shape first: it cost three times the parse.)
+            if type(value) is str:
+                try:
+                    parsed = from_iso(value + "+00:00")
+                except ValueError:
+                    pass
+                else:
+                    if parsed.tzinfo is not None:
+                        return parsed
             return process(value)
 
         return process_sqlite_text

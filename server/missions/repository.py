@@ -28,7 +28,8 @@ from sqlalchemy.orm import Session, selectinload
 from server.accounts.models import Role, User
 from server.classes.models import ClassMember
 from server.classes.repository import member_class_ids
-from server.core.pagination import implied_total
+from server.core.database import run_sync
+from server.core.sqlite_driver import run_inline
 from server.missions.models import Mission, MissionClass
 from server.rovers.models import Rover
 
@@ -88,8 +89,11 @@ def _class_links() -> Any:
     """The ids of the mission's class links as one text, an observer link's id negated
     ("3,-7"; None: none): the page brings them along, one subquery for both lists."""
     signed = case((MissionClass.observer, -MissionClass.class_id), else_=MissionClass.class_id)
+    # the separator written into the SQL: given as a str, SQLAlchemy renders it into the
+    # statement's text again at every execution (a "literal_execute" parameter)
+    separator: Any = literal_column("','")
     return (
-        select(func.aggregate_strings(cast(signed, String), ","))
+        select(func.aggregate_strings(cast(signed, String), separator))
         .where(MissionClass.mission_id == Mission.id)
         .scalar_subquery()
     )
@@ -124,6 +128,12 @@ def _page_of_missions(role: Role) -> Select[Any]:
             cast(table.c.params, Text).label("params"),
             cast(table.c.objectives, Text).label("objectives"),
             *(table.c[name] for name in _LAST),
+            # how many the actor sees in all, on every row (SQLite counts once a statement):
+            # no second statement for a full page. Not a field of the page's rows
+            select(func.count())
+            .select_from(visible_mission_ids(role).subquery())
+            .scalar_subquery()
+            .label("total"),
         )
         .outerjoin(Rover, Rover.id == table.c.rover_id)
         .where(table.c.id.in_(page_ids.scalar_subquery()))
@@ -150,43 +160,62 @@ async def list_missions(
 ) -> tuple[list[dict[str, Any]], int]:
     """One page of the missions `actor` sees, as plain rows with the fields of
     `MissionPublic` in its order (the columns of `missions` plus `rover_name`, `class_ids`
-    and `observer_class_ids`), and how many there are in all. `kind` is its text and the
-    JSON columns (`JSON_TEXT_COLUMNS`) are their stored text: the caller converts each
-    distinct value once, not each row's.
+    and `observer_class_ids`), and how many there are in all. `kind` is its text, the class
+    links are tuples shared by the rows that have the same (read only), and the JSON columns
+    (`JSON_TEXT_COLUMNS`) are their stored text: the caller converts each distinct value
+    once, not each row's.
 
-    The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects: one
-    statement (the page, with its class links), a second (a count) only for a full page. (A
-    window count in the page's query made SQLite sort every row it kept: it cost more than
-    the page.)"""
+    The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects, in one
+    statement: the page, its class links and the count beside it; a second (the count
+    alone) only for a page past the end. (A window count in the page's query made SQLite
+    sort every row it kept: it cost more than the page.)"""
     who = {ACTOR_ID.key: actor.id, SCHOOL_ID.key: actor.school_id}
-    return await session.run_sync(_list_missions, actor.role, who, offset, limit)
+    return await run_sync(_list_missions, session.sync_session, actor.role, who, offset, limit)
 
 
-def _links(text: str | None) -> tuple[list[int], list[int]]:
+Links = tuple[tuple[int, ...], tuple[int, ...]]
+
+
+def _links(text: str | None) -> Links:
     """(class ids, observer class ids) as `_class_links` writes them, each ascending."""
     if text is None:
-        return [], []
+        return (), ()
     ids = sorted(map(int, text.split(",")))
     if ids[0] > 0:  # no observer classes, as most missions
-        return ids, []
-    return [i for i in ids if i > 0], [-i for i in reversed(ids) if i < 0]
+        return tuple(ids), ()
+    return tuple(i for i in ids if i > 0), tuple(-i for i in reversed(ids) if i < 0)
 
 
 def _list_missions(
     session: Session, role: Role, who: dict[str, Any], offset: int, limit: int
 ) -> tuple[list[dict[str, Any]], int]:
-    # on the session's connection below the ORM, in one call into it (see `read_rows`)
+    # on the session's connection below the ORM, in one call into it (see `read_rows`), and
+    # no hand-off to the loop a statement on the inline SQLite driver
     connection = session.connection()
-    page = connection.execute(_page_of_missions(role), {**who, "offset": offset, "limit": limit})
-    columns = list(page.keys())
-    # not Row._asdict(), which builds a mapping view of each row first
-    rows = [dict(zip(columns, row, strict=True)) for row in page.all()]
-    for row in rows:
-        row["class_ids"], row["observer_class_ids"] = _links(row["class_ids"])
-    total = implied_total(offset, limit, len(rows))
-    if total is None:
-        total = int(connection.execute(_count_of_missions(role), who).scalar() or 0)
-    return rows, total
+
+    def read() -> tuple[list[dict[str, Any]], int]:
+        page = connection.execute(
+            _page_of_missions(role), {**who, "offset": offset, "limit": limit}
+        )
+        fields = list(page.keys())[:-1]  # (the last column is the count)
+        found = page.all()
+        # not Row._asdict(), which builds a mapping view of each row first; zip() stops
+        # at the end of `fields`, before the count
+        rows = [dict(zip(fields, row, strict=False)) for row in found]
+        # a page's missions share a few sets of classes (a class's missions): each read once
+        links: dict[str | None, Links] = {}
+        for row in rows:
+            text = row["class_ids"]
+            both = links.get(text)
+            if both is None:
+                both = links[text] = _links(text)
+            row["class_ids"], row["observer_class_ids"] = both
+        if found:
+            return rows, int(found[0][-1])
+        # past the end (or nothing to see): the count alone
+        return rows, int(connection.execute(_count_of_missions(role), who).scalar() or 0)
+
+    return run_inline(connection, read)
 
 
 async def member_links(session: AsyncSession, mission_id: int, user_id: int) -> list[MissionClass]:

@@ -260,3 +260,36 @@ async def test_every_viewer_reads_a_missions_rover_by_its_name(
         assert mission["rover_name"] == "R", role
         one = await client.get(f"/api/missions/{world.ids['M']}", headers=world.headers(role))
         assert one.json()["rover_name"] == "R", role
+
+
+@pytest.mark.backends  # (the visibility's UNION and the count beside the page, on both)
+async def test_each_roles_pages_add_up_to_its_whole_list(
+    client: httpx.AsyncClient, world: World
+) -> None:
+    """A page of one mission at a time, for each role, walks its whole list in id order, each
+    mission once (one the owner made for a class they are in is both theirs and their
+    class's), every page telling the whole list's length."""
+    ids = world.ids
+    joined = await client.post(
+        f"/api/classes/{ids['A']}/members",
+        json={"user_id": world.user("owner").id},
+        headers=world.headers("teacher"),
+    )
+    assert joined.status_code in (200, 201), joined.text
+    body = mission_body(ids["mini"], ids["RO"], [ids["A"]], title="Ours")
+    made = await client.post("/api/missions", json=body, headers=world.headers("owner"))
+    assert made.status_code == 201, made.text
+    for role in ("admin", "teacher", "student", "owner", "observer", "teacher2"):
+        whole = (await client.get("/api/missions", headers=world.headers(role))).json()
+        listed = [m["id"] for m in whole["items"]]
+        assert listed == sorted(set(listed)) and whole["total"] == len(listed) > 0, role
+        walked = []
+        for offset in range(len(listed) + 1):
+            page = await client.get(
+                f"/api/missions?limit=1&offset={offset}", headers=world.headers(role)
+            )
+            assert page.json()["total"] == len(listed), (role, offset)
+            walked += [m["id"] for m in page.json()["items"]]
+        assert walked == listed, role
+    mine = (await client.get("/api/missions", headers=world.headers("owner"))).json()["items"]
+    assert {ids["MO"], made.json()["id"], ids["M"], ids["M_idle"]} == {m["id"] for m in mine}
