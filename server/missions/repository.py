@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from functools import cache
+from itertools import repeat
 from typing import Any
 
 from sqlalchemy import (
@@ -199,9 +200,9 @@ def _list_missions(
         )
         fields = list(page.keys())[:-1]  # (the last column is the count)
         found = page.all()
-        # not Row._asdict(), which builds a mapping view of each row first; zip() stops
-        # at the end of `fields`, before the count
-        rows = [dict(zip(fields, row, strict=False)) for row in found]
+        # not Row._asdict(), which builds a mapping view of each row first, nor a
+        # comprehension (a fifth dearer); zip() stops at the end of `fields`, before the count
+        rows = list(map(dict, map(zip, repeat(fields), found)))
         # a page's missions share a few sets of classes (a class's missions): each read once
         links: dict[str | None, Links] = {}
         for row in rows:

@@ -12,6 +12,7 @@ Anyone else gets 404.
 from __future__ import annotations
 
 import enum
+from functools import lru_cache
 from typing import Any, Protocol
 
 import orjson
@@ -127,18 +128,11 @@ async def list_visible_missions(
 
 def _with_public_json(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """`rows` with their JSON fields' stored text replaced by what MissionPublic writes."""
-    # a page's missions share a few stored values (a class's missions, one template's):
-    # each distinct text is read and written once a page, not once a row
-    written: dict[tuple[str, str], orjson.Fragment | None] = {}
     for row in rows:
         for field in repository.JSON_TEXT_COLUMNS:
             text = row[field]
-            if text is None:
-                continue
-            key = (field, text)
-            if key not in written:
-                written[key] = _public_json(field, text)
-            row[field] = written[key]
+            if text is not None:
+                row[field] = _public_json(field, text)
     return rows
 
 
@@ -146,6 +140,10 @@ def _with_public_json(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 _STORED_WINDOWS: TypeAdapter[Windows | None] = TypeAdapter(Windows | None)
 
 
+# missions share a few stored values (a class's missions, one template's), and every list
+# reads them again: each distinct text is read and written once, not once a row. Bounded;
+# the key is the stored text itself, so an edited mission's new text is a new key
+@lru_cache(maxsize=1024)
 def _public_json(field: str, text: str) -> orjson.Fragment | None:
     """The JSON `MissionPublic` writes of a stored JSON column's `text` (None: null)."""
     if field == "windows":
