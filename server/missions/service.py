@@ -141,9 +141,10 @@ _STORED_WINDOWS: TypeAdapter[Windows | None] = TypeAdapter(Windows | None)
 
 
 # missions share a few stored values (a class's missions, one template's), and every list
-# reads them again: each distinct text is read and written once, not once a row. Bounded;
-# the key is the stored text itself, so an edited mission's new text is a new key
-@lru_cache(maxsize=1024)
+# reads them again: each distinct text is read and written once, not once a row. The key is
+# the stored text itself, so an edited mission's new text is a new key. Bounded in entries
+# (a few KB each as missions are made; tens of KB at most, the schemas' limits)
+@lru_cache(maxsize=256)
 def _public_json(field: str, text: str) -> orjson.Fragment | None:
     """The JSON `MissionPublic` writes of a stored JSON column's `text` (None: null)."""
     if field == "windows":
