@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 from functools import cache
+from itertools import repeat
 from typing import Any
 
 from sqlalchemy import (
     ColumnElement,
+    CompoundSelect,
     Integer,
     Select,
     String,
@@ -15,11 +17,11 @@ from sqlalchemy import (
     case,
     cast,
     func,
+    literal_column,
     null,
-    or_,
     select,
-    true,
     type_coerce,
+    union,
 )
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import Session, selectinload
@@ -27,7 +29,8 @@ from sqlalchemy.orm import Session, selectinload
 from server.accounts.models import Role, User
 from server.classes.models import ClassMember
 from server.classes.repository import member_class_ids
-from server.core.pagination import implied_total
+from server.core.database import run_sync
+from server.core.sqlite_driver import run_inline
 from server.missions.models import Mission, MissionClass
 from server.rovers.models import Rover
 
@@ -57,18 +60,27 @@ ACTOR_ID = bindparam("actor_id", type_=Integer)
 SCHOOL_ID = bindparam("school_id", type_=Integer)
 
 
-def visible_missions(role: Role) -> ColumnElement[bool]:
-    """The condition on `Mission` of the missions an actor of `role` sees, the actor being
-    `ACTOR_ID` of `SCHOOL_ID` (see `service.mission_access`)."""
-    linked = Mission.id.in_(linked_mission_ids(ACTOR_ID, observer_only=False))
+def visible_mission_ids(role: Role) -> Select[int] | CompoundSelect:
+    """The ids of the missions an actor of `role` sees, the actor being `ACTOR_ID` of
+    `SCHOOL_ID` (see `service.mission_access`), as one column `id`: the missions of the
+    actor's classes beside their own (a teacher: their school's), as a UNION of two index
+    searches. (As `own OR id IN (linked)` SQLite merged the two indexes and sorted what
+    they found: five times the cost, on every list.)"""
     if role is Role.admin:
-        return true()
+        return select(Mission.id)
+    linked = (
+        select(MissionClass.mission_id.label("id"))
+        .join(ClassMember, ClassMember.class_id == MissionClass.class_id)
+        .where(ClassMember.user_id == ACTOR_ID)
+    )
     if role is Role.teacher:
-        return or_(Mission.school_id == SCHOOL_ID, linked)
-    return or_(Mission.created_by_id == ACTOR_ID, linked)
+        own = select(Mission.id).where(Mission.school_id == SCHOOL_ID)
+    else:
+        own = select(Mission.id).where(Mission.created_by_id == ACTOR_ID)
+    return union(linked, own)
 
 
-# the tables list_missions reads (visible_missions included)
+# the tables list_missions reads (visible_mission_ids included)
 LIST_TABLES = frozenset(
     {Mission.__tablename__, MissionClass.__tablename__, ClassMember.__tablename__}
 )
@@ -78,8 +90,11 @@ def _class_links() -> Any:
     """The ids of the mission's class links as one text, an observer link's id negated
     ("3,-7"; None: none): the page brings them along, one subquery for both lists."""
     signed = case((MissionClass.observer, -MissionClass.class_id), else_=MissionClass.class_id)
+    # the separator written into the SQL: given as a str, SQLAlchemy renders it into the
+    # statement's text again at every execution (a "literal_execute" parameter)
+    separator: Any = literal_column("','")
     return (
-        select(func.aggregate_strings(cast(signed, String), ","))
+        select(func.aggregate_strings(cast(signed, String), separator))
         .where(MissionClass.mission_id == Mission.id)
         .scalar_subquery()
     )
@@ -93,9 +108,8 @@ def _page_of_missions(role: Role) -> Select[Any]:
     table = Mission.__table__
     # the page's ids first, then its rows: SQLite sorts ids, not whole rows
     page_ids = (
-        select(table.c.id)
-        .where(visible_missions(role))
-        .order_by(table.c.id)
+        visible_mission_ids(role)
+        .order_by(literal_column("id"))
         .offset(bindparam("offset", type_=Integer))
         .limit(bindparam("limit", type_=Integer))
     )
@@ -115,6 +129,12 @@ def _page_of_missions(role: Role) -> Select[Any]:
             cast(table.c.params, Text).label("params"),
             cast(table.c.objectives, Text).label("objectives"),
             *(table.c[name] for name in _LAST),
+            # how many the actor sees in all, on every row (SQLite counts once a statement):
+            # no second statement for a full page. Not a field of the page's rows
+            select(func.count())
+            .select_from(visible_mission_ids(role).subquery())
+            .scalar_subquery()
+            .label("total"),
         )
         .outerjoin(Rover, Rover.id == table.c.rover_id)
         .where(table.c.id.in_(page_ids.scalar_subquery()))
@@ -133,7 +153,7 @@ JSON_TEXT_COLUMNS = ("windows", "params", "objectives")
 
 @cache
 def _count_of_missions(role: Role) -> Select[int]:
-    return select(func.count(Mission.id)).where(visible_missions(role))
+    return select(func.count()).select_from(visible_mission_ids(role).subquery())
 
 
 async def list_missions(
@@ -141,43 +161,62 @@ async def list_missions(
 ) -> tuple[list[dict[str, Any]], int]:
     """One page of the missions `actor` sees, as plain rows with the fields of
     `MissionPublic` in its order (the columns of `missions` plus `rover_name`, `class_ids`
-    and `observer_class_ids`), and how many there are in all. `kind` is its text and the
-    JSON columns (`JSON_TEXT_COLUMNS`) are their stored text: the caller converts each
-    distinct value once, not each row's.
+    and `observer_class_ids`), and how many there are in all. `kind` is its text, the class
+    links are tuples shared by the rows that have the same (read only), and the JSON columns
+    (`JSON_TEXT_COLUMNS`) are their stored text: the caller converts each distinct value
+    once, not each row's.
 
-    The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects: one
-    statement (the page, with its class links), a second (a count) only for a full page. (A
-    window count in the page's query made SQLite sort every row it kept: it cost more than
-    the page.)"""
+    The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects, in one
+    statement: the page, its class links and the count beside it; a second (the count
+    alone) only for a page past the end. (A window count in the page's query made SQLite
+    sort every row it kept: it cost more than the page.)"""
     who = {ACTOR_ID.key: actor.id, SCHOOL_ID.key: actor.school_id}
-    return await session.run_sync(_list_missions, actor.role, who, offset, limit)
+    return await run_sync(_list_missions, session.sync_session, actor.role, who, offset, limit)
 
 
-def _links(text: str | None) -> tuple[list[int], list[int]]:
+Links = tuple[tuple[int, ...], tuple[int, ...]]
+
+
+def _links(text: str | None) -> Links:
     """(class ids, observer class ids) as `_class_links` writes them, each ascending."""
     if text is None:
-        return [], []
+        return (), ()
     ids = sorted(map(int, text.split(",")))
     if ids[0] > 0:  # no observer classes, as most missions
-        return ids, []
-    return [i for i in ids if i > 0], [-i for i in reversed(ids) if i < 0]
+        return tuple(ids), ()
+    return tuple(i for i in ids if i > 0), tuple(-i for i in reversed(ids) if i < 0)
 
 
 def _list_missions(
     session: Session, role: Role, who: dict[str, Any], offset: int, limit: int
 ) -> tuple[list[dict[str, Any]], int]:
-    # on the session's connection below the ORM, in one call into it (see `read_rows`)
+    # on the session's connection below the ORM, in one call into it (see `read_rows`), and
+    # no hand-off to the loop a statement on the inline SQLite driver
     connection = session.connection()
-    page = connection.execute(_page_of_missions(role), {**who, "offset": offset, "limit": limit})
-    columns = list(page.keys())
-    # not Row._asdict(), which builds a mapping view of each row first
-    rows = [dict(zip(columns, row, strict=True)) for row in page.all()]
-    for row in rows:
-        row["class_ids"], row["observer_class_ids"] = _links(row["class_ids"])
-    total = implied_total(offset, limit, len(rows))
-    if total is None:
-        total = int(connection.execute(_count_of_missions(role), who).scalar() or 0)
-    return rows, total
+
+    def read() -> tuple[list[dict[str, Any]], int]:
+        page = connection.execute(
+            _page_of_missions(role), {**who, "offset": offset, "limit": limit}
+        )
+        fields = list(page.keys())[:-1]  # (the last column is the count)
+        found = page.all()
+        # not Row._asdict(), which builds a mapping view of each row first, nor a
+        # comprehension (a fifth dearer); zip() stops at the end of `fields`, before the count
+        rows = list(map(dict, map(zip, repeat(fields), found)))
+        # a page's missions share a few sets of classes (a class's missions): each read once
+        links: dict[str | None, Links] = {}
+        for row in rows:
+            text = row["class_ids"]
+            both = links.get(text)
+            if both is None:
+                both = links[text] = _links(text)
+            row["class_ids"], row["observer_class_ids"] = both
+        if found:
+            return rows, int(found[0][-1])
+        # past the end (or nothing to see): the count alone
+        return rows, int(connection.execute(_count_of_missions(role), who).scalar() or 0)
+
+    return run_inline(connection, read)
 
 
 async def member_links(session: AsyncSession, mission_id: int, user_id: int) -> list[MissionClass]:
