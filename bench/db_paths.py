@@ -1,8 +1,9 @@
 """Benchmark of the database path a read takes, three ways, side by side, in one process.
 
 One unit of work is what an authenticated read of the mission list asks of the database: the
-bearer token joined to its user, one page of missions (with its window count), their class
-links; then the commit. The same statements (the repositories' own) run three ways:
+bearer token joined to its user, then one page of missions (its class links and the count
+ride in the page's statement); then the commit. The same statements (the repositories' own)
+run three ways:
 
 - `aiosqlite`: SQLAlchemy's async engine on aiosqlite, which hands every call (a cursor, an
   execute, a fetch, a close) to the connection's thread and wakes the loop with the result;
@@ -42,34 +43,38 @@ if str(ROOT) not in sys.path:
 WAYS = ("aiosqlite", "thread_per_unit", "inline")
 
 
-def _statements() -> tuple[Any, Any, Any]:
+def _statements() -> tuple[Any, Any]:
     from server.accounts.models import Role
     from server.accounts.repository import _API_TOKEN_WITH_USER
-    from server.missions.repository import _CLASS_LINKS, _page_of_missions
+    from server.missions.repository import _page_of_missions
 
-    return _API_TOKEN_WITH_USER, _page_of_missions(Role.student), _CLASS_LINKS
+    return _API_TOKEN_WITH_USER, _page_of_missions(Role.student)
 
 
-def _params(user: Any) -> dict[str, Any]:
-    return {"actor_id": user.id, "school_id": user.school_id, "offset": 0, "limit": 50}
+def _params(token_row: Any) -> dict[str, Any]:
+    """The page's parameters for the token's user (its columns follow the token's)."""
+    from server.accounts.models import User
+    from server.accounts.repository import _API_TOKEN_COLUMNS
+
+    names, values = User.__table__.columns.keys(), token_row[len(_API_TOKEN_COLUMNS) :]
+    user = dict(zip(names, values, strict=True))
+    return {"actor_id": user["id"], "school_id": user["school_id"], "offset": 0, "limit": 50}
 
 
 async def _async_read(sessionmaker: Any, digest: str) -> int:
-    token_query, page_query, links_query = _statements()
+    token_query, page_query = _statements()
     async with sessionmaker() as session:
-        _token, user = (await session.execute(token_query, {"token_hash": digest})).one()
-        rows = (await session.execute(page_query, _params(user))).all()
-        await session.execute(links_query, {"mission_ids": [row.id for row in rows]})
+        token_row = (await session.execute(token_query, {"token_hash": digest})).one()
+        rows = (await session.execute(page_query, _params(token_row))).all()
         await session.commit()
     return len(rows)
 
 
 def _sync_read(sessionmaker: Any, digest: str) -> int:
-    token_query, page_query, links_query = _statements()
+    token_query, page_query = _statements()
     with sessionmaker() as session:
-        _token, user = session.execute(token_query, {"token_hash": digest}).one()
-        rows = session.execute(page_query, _params(user)).all()
-        session.execute(links_query, {"mission_ids": [row.id for row in rows]})
+        token_row = session.execute(token_query, {"token_hash": digest}).one()
+        rows = session.execute(page_query, _params(token_row)).all()
         session.commit()
     return len(rows)
 
@@ -164,7 +169,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
 
 def report(figures: dict[str, Any]) -> None:
     print(
-        f"one unit of work of the mission list (token + page + links + commit), "
+        f"one unit of work of the mission list (token + page + commit), "
         f"{figures['concurrency']} in flight, {figures['units']} units; a write: one insert"
     )
     for way in WAYS:
