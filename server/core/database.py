@@ -188,6 +188,12 @@ async def run_sync(call: Callable[..., T], *args: Any) -> T:
 _PREBUFFERED = immutabledict({"prebuffer_rows": True})
 
 
+def _prebuffered(execution_options: Any) -> Any:
+    if not execution_options:
+        return _PREBUFFERED
+    return immutabledict(execution_options).union(_PREBUFFERED)
+
+
 class KeptGreenletSession(AsyncSession):
     """An `AsyncSession` whose statements (`execute`, and `scalars` and `scalar` through it,
     `get`, `flush`) each run on a greenlet kept for the next (`run_sync`), where
@@ -204,11 +210,7 @@ class KeptGreenletSession(AsyncSession):
         bind_arguments: Any = None,
         **kw: Any,
     ) -> Any:
-        options = (
-            immutabledict(execution_options).union(_PREBUFFERED)
-            if execution_options
-            else _PREBUFFERED
-        )
+        options = _prebuffered(execution_options)
         run = partial(
             self.sync_session.execute,
             statement,
@@ -228,11 +230,7 @@ class KeptGreenletSession(AsyncSession):
         bind_arguments: Any = None,
         **kw: Any,
     ) -> Any:
-        options = (
-            immutabledict(execution_options).union(_PREBUFFERED)
-            if execution_options
-            else _PREBUFFERED
-        )
+        options = _prebuffered(execution_options)
         run = partial(
             self.sync_session.scalar,
             statement,
