@@ -32,7 +32,7 @@ from rover_agent.backends import BackendContext, BackendError, DriveBackend, mak
 from rover_agent.cameras import Camera, CameraContext, CameraError, make_camera
 from rover_agent.config import ConfigError, RoverConfig, read_config
 from rover_agent.daemon import Daemon
-from rover_agent.link import LinkClient, LinkCore, rover_url
+from rover_agent.link import LinkClient, LinkCore, Pacing, rover_url
 from rover_agent.state import StateStore
 
 log = logging.getLogger("marsyard-rover")
@@ -125,7 +125,10 @@ def build(args: argparse.Namespace) -> Daemon:
     def client(
         on_inbound: Callable[..., Any], topics: list[str], on_acked: Callable[[], None]
     ) -> LinkClient:
-        return LinkClient(url, token, on_inbound, core=LinkCore(topics), on_acked=on_acked)
+        return LinkClient(
+            url, token, on_inbound, core=LinkCore(topics), on_acked=on_acked,
+            pacing=Pacing(**config.link.model_dump()),
+        )  # fmt: skip
 
     log.info(
         "rover %s on %s, yard %s, backend %s, camera %s, localizer %s",

@@ -5,7 +5,9 @@
                 "jpeg_quality": 70, "capture_quality": 95,
                 "mount": {"x": 0.05, "z": 0.2, "pitch_deg": 0}},
      "localizer": {"enabled": true, "detector": "spheres"},
-     "max_speed_mps": 0.5, "deadman_s": 0.5, "odom_hz": 10, "seed": 1}
+     "max_speed_mps": 0.5, "deadman_s": 0.5, "odom_hz": 10, "seed": 1,
+     "link": {"frames_per_s": 200, "frame_burst": 100, "events_per_s": 40, "event_burst": 100,
+              "events_in_flight": 50}}
 
 Every field is optional; unknown fields are refused (a misspelt one would otherwise be
 ignored in silence). A fixed yard camera is `"backend": "none"` with `"fixed_camera": NAME`,
@@ -85,6 +87,19 @@ class SerialSettings(_Strict):
     handshake_timeout_s: PositiveFloat = 5.0
 
 
+class LinkSettings(_Strict):
+    """The link's pace (rover_agent.link.Pacing): frames a second and at once, of them
+    events, and events sent and not yet acknowledged. Kept below the server's limits, or it
+    drops frames and bans a rover that keeps sending past them (and stores refused events
+    out of their order); the defaults are inside its defaults."""
+
+    frames_per_s: float = Field(default=200.0, ge=1, le=10_000)
+    frame_burst: float = Field(default=100.0, ge=1, le=10_000)
+    events_per_s: float = Field(default=40.0, ge=0.1, le=10_000)
+    event_burst: float = Field(default=100.0, ge=1, le=10_000)
+    events_in_flight: int = Field(default=50, ge=1, le=10_000)
+
+
 class RoverConfig(_Strict):
     yard: str = Field(default="mini", min_length=1)
     start: tuple[float, float, float] | None = None  # x [m], y [m], heading [deg]; None: yard's
@@ -93,6 +108,7 @@ class RoverConfig(_Strict):
     camera: CameraSettings = CameraSettings()
     localizer: LocalizerSettings = LocalizerSettings()
     serial: SerialSettings = SerialSettings()
+    link: LinkSettings = LinkSettings()
     max_speed_mps: PositiveFloat = 0.5
     default_speed_mps: PositiveFloat = 0.2
     turn_rate_dps: PositiveFloat = 45.0

@@ -8,7 +8,18 @@ kept until the server acknowledges them (sent again after a reconnect with the s
 the server recognises, so each arrives once); telemetry bounded, oldest dropped first; camera
 frames newest-wins per topic, so they are the first thing thinned when the link is slow.
 `LinkClient` is the thin `websockets` shell: it reconnects with exponential backoff, sends the
-outbox in order and hands every inbound command to a callback.
+outbox in order, paced (`Pacing`), and hands every inbound command to a callback.
+
+Pacing: a server judges a sender whose frames past its burst keep being refused a flood, and
+bans it. A rover back from an outage may hold thousands of events, so the link never sends
+as fast as the socket takes them: every frame takes a token of a bucket kept below a server's
+defaults (and across reconnects, as the server keeps its own), every event one of a second
+bucket below the server's stored-event limit (a refused one would be stored after those sent
+behind it), and at most `events_in_flight` events wait for their acknowledgement, so that
+their pace follows the server's answers. A quiet rover never empties the buckets: its frames
+go at once. When the server still says it dropped frames, or refuses an event for its rate,
+that bucket halves (its numbers were tighter than ours) and what it dropped or refused is
+sent again, in order.
 """
 
 from __future__ import annotations
@@ -17,6 +28,7 @@ import asyncio
 import contextlib
 import json
 import logging
+import time
 from collections import OrderedDict, deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -35,6 +47,10 @@ REFUSED_CODES = frozenset({1008, 4001, 4003})
 # every event's frame id starts so, which tells its acknowledgement from other statuses
 EVENT_ID_PREFIX = "ev-"
 RATE_LIMITED_RETRY_S = 1.0
+# the server's notice that it dropped frames past its frame rate limit, unread (no id)
+FRAMES_DROPPED = "rate limit: too many frames"
+# halved on every such notice, the bucket keeps at least this share of its configured pace
+SLOWEST_SHARE = 1 / 8
 
 Kind = Literal["event", "telemetry", "frame"]
 
@@ -128,11 +144,55 @@ class LinkCore:
             return Problem(f"bad message on {topic}: {error}")
 
 
+@dataclass(frozen=True)
+class Pacing:
+    """How fast the link sends: `frames_per_s` (bursts of `frame_burst`), well inside a Mars
+    Yard server's defaults (400 a second, a burst of 800); of them events `events_per_s`
+    (bursts of `event_burst`), inside the server's 50 stored a second, a burst of 200; and at
+    most `events_in_flight` events sent and not yet acknowledged."""
+
+    frames_per_s: float = 200.0
+    frame_burst: float = 100.0
+    events_per_s: float = 40.0
+    event_burst: float = 100.0
+    events_in_flight: int = 50
+
+
+class Bucket:
+    """A token bucket (of frames, or events); `slow_down()` halves it (not below
+    `SLOWEST_SHARE` of what it was made with)."""
+
+    def __init__(self, per_s: float, burst: float, now: float) -> None:
+        self.full_per_s, self.full_burst = per_s, burst
+        self.per_s, self.burst = per_s, burst
+        self.tokens, self.updated_at = burst, now
+
+    def _refill(self, now: float) -> None:
+        self.tokens = min(self.burst, self.tokens + (now - self.updated_at) * self.per_s)
+        self.updated_at = now
+
+    def wait_s(self, now: float) -> float:
+        """How long until a frame may go (0: now)."""
+        self._refill(now)
+        return 0.0 if self.tokens >= 1 else (1 - self.tokens) / self.per_s
+
+    def take(self, now: float) -> None:
+        self._refill(now)
+        self.tokens -= 1
+
+    def slow_down(self, now: float) -> None:
+        self._refill(now)
+        self.per_s = max(self.full_per_s * SLOWEST_SHARE, self.per_s / 2)
+        self.burst = max(1.0, self.full_burst * SLOWEST_SHARE, self.burst / 2)
+        self.tokens = min(self.tokens, 0.0)  # the server's bucket is empty: so is ours
+
+
 @dataclass
 class _Entry:
     kind: Kind
     frame: str
     key: str  # an event's id, a frame's topic, "" for telemetry
+    seq: int = 0  # events: the order they were made in, kept when one is sent again
 
 
 class Outbox:
@@ -141,9 +201,10 @@ class Outbox:
     def __init__(self, max_telemetry: int = 100) -> None:
         self.max_telemetry = max_telemetry
         self.queue: deque[_Entry] = deque()
-        self.unacked: OrderedDict[str, str] = OrderedDict()  # event id -> frame, sent
+        self.unacked: OrderedDict[str, _Entry] = OrderedDict()  # event id -> it, sent
         self.dropped = 0
         self._telemetry = 0
+        self._seq = 0
 
     def __len__(self) -> int:
         return len(self.queue)
@@ -160,7 +221,8 @@ class Outbox:
                     del self.queue[index]
                     self.dropped += 1
                     break
-        self.queue.append(_Entry(kind, frame, key))
+        self._seq += 1
+        self.queue.append(_Entry(kind, frame, key, self._seq))
         if kind != "telemetry":
             return
         self._telemetry += 1
@@ -170,38 +232,73 @@ class Outbox:
             self._telemetry -= 1
             self.dropped += 1
 
-    def peek(self) -> str:
-        return self.queue[0].frame
-
-    def pop(self) -> None:
-        """The head was sent: events wait for their acknowledgement, the rest is done."""
-        entry = self.queue.popleft()
+    def take(self, events: bool = True) -> _Entry | None:
+        """The next entry to send, taken off the queue: its head, or while no event may go
+        (`events` false: the window of unacknowledged ones is full) the first that is not
+        one. A taken event waits in `unacked` for its acknowledgement."""
+        if not self.queue:
+            return None
+        if events or self.queue[0].kind != "event":
+            entry = self.queue.popleft()
+        else:
+            index = next((i for i, e in enumerate(self.queue) if e.kind != "event"), None)
+            if index is None:
+                return None
+            entry = self.queue[index]
+            del self.queue[index]
         if entry.kind == "telemetry":
             self._telemetry -= 1
         elif entry.kind == "event":
-            self.unacked[entry.key] = entry.frame
+            self.unacked[entry.key] = entry
+        return entry
+
+    def untake(self, entry: _Entry) -> None:
+        """A taken telemetry message or frame that could not be sent goes back in front."""
+        if entry.kind != "event":
+            self.queue.appendleft(entry)
+            self._telemetry += entry.kind == "telemetry"
 
     def ack(self, key: str) -> bool:
         return self.unacked.pop(key, None) is not None
 
-    def retry(self, key: str) -> bool:
-        """An event the server refused for now (a rate limit) goes back to the queue's front."""
-        frame = self.unacked.pop(key, None)
-        if frame is None:
-            return False
-        self.queue.appendleft(_Entry("event", frame, key))
-        return True
+    def unanswered_before(self, key: str) -> list[str]:
+        """The events sent before `key` and still unacknowledged (those the server dropped
+        unread, as its answers come in the order it read them)."""
+        if key not in self.unacked:
+            return []
+        before = []
+        for other in self.unacked:
+            if other == key:
+                break
+            before.append(other)
+        return before
+
+    def retry(self, *keys: str) -> int:
+        """Events the server refused for now (a rate limit) or dropped go back to the queue,
+        in the order they were made, ahead of those never sent; how many did."""
+        back = 0
+        for key in keys:
+            entry = self.unacked.pop(key, None)
+            if entry is None:
+                continue
+            index = next(
+                (i for i, e in enumerate(self.queue) if e.kind == "event" and e.seq > entry.seq),
+                len(self.queue),
+            )
+            self.queue.insert(index, entry)
+            back += 1
+        return back
 
     def resend_unacked(self) -> None:
         """After a reconnect: what was sent but never acknowledged goes first, in order."""
-        for key, frame in reversed(self.unacked.items()):
-            self.queue.appendleft(_Entry("event", frame, key))
+        for entry in reversed(self.unacked.values()):
+            self.queue.appendleft(entry)
         self.unacked.clear()
 
     def pending_events(self) -> list[tuple[str, str]]:
         """(id, frame) of every event not acknowledged, oldest first, to keep on disk."""
-        queued = [(e.key, e.frame) for e in self.queue if e.kind == "event"]
-        return [*self.unacked.items(), *queued]
+        events = [*self.unacked.values(), *(e for e in self.queue if e.kind == "event")]
+        return [(e.key, e.frame) for e in events]
 
 
 @dataclass(frozen=True)
@@ -242,11 +339,18 @@ class LinkClient:
         outbox: Outbox | None = None,
         core: LinkCore | None = None,
         on_acked: Callable[[], None] | None = None,
+        pacing: Pacing = Pacing(),
     ) -> None:
         self.url, self.token, self.on_inbound, self.backoff = url, token, on_inbound, backoff
         self.core = core or LinkCore()
         self.outbox = outbox or Outbox()
         self.on_acked = on_acked
+        self.pacing = pacing
+        # one bucket for every connection: the server keeps a rover's across reconnects too
+        now = time.monotonic()
+        self.frames = Bucket(pacing.frames_per_s, pacing.frame_burst, now)
+        self.events = Bucket(pacing.events_per_s, pacing.event_burst, now)
+        self._events_held_until = 0.0  # refused for now (a rate limit): none sent till then
         self.connected = asyncio.Event()
         self.state = "connecting"
         self.last_error = ""
@@ -301,6 +405,7 @@ class LinkClient:
 
     async def _session(self, socket: websockets.ClientConnection) -> None:
         for frame in self.core.hello():
+            await self._paced()
             await socket.send(frame)
         self._socket = socket
         self.outbox.resend_unacked()
@@ -310,17 +415,49 @@ class LinkClient:
         reader = asyncio.create_task(self._read(socket), name="link-read")
         try:
             while not self._stop.is_set() and not reader.done():
-                while self.outbox and not reader.done():
-                    await socket.send(self.outbox.peek())
-                    self.outbox.pop()
                 self._wake.clear()
+                wait_s = await self._send_some(socket, reader)
                 waker = asyncio.create_task(self._wake.wait())
-                await asyncio.wait({waker, reader}, return_when=asyncio.FIRST_COMPLETED)
+                await asyncio.wait(
+                    {waker, reader}, timeout=wait_s, return_when=asyncio.FIRST_COMPLETED
+                )
                 waker.cancel()
             if reader.done():
                 reader.result()  # re-raise the reader's connection error
         finally:
             reader.cancel()
+
+    async def _paced(self) -> None:
+        """Wait for the bucket's next token, and take it."""
+        wait_s = self.frames.wait_s(time.monotonic())
+        if wait_s > 0:  # (nothing else takes from it while the hello is sent)
+            await asyncio.sleep(wait_s)
+        self.frames.take(time.monotonic())
+
+    async def _send_some(
+        self, socket: websockets.ClientConnection, reader: asyncio.Task[None]
+    ) -> float | None:
+        """Send what may go now; how long until more may (None: until something changes,
+        a message queued or an event acknowledged)."""
+        while self.outbox and not reader.done():
+            now = time.monotonic()
+            wait_s = self.frames.wait_s(now)
+            if wait_s > 0:
+                return wait_s
+            held_s = max(self._events_held_until - now, self.events.wait_s(now))
+            events = held_s <= 0 and len(self.outbox.unacked) < self.pacing.events_in_flight
+            entry = self.outbox.take(events)
+            if entry is None:  # only events wait, and none may go
+                return held_s if held_s > 0 else None
+            self.frames.take(now)
+            if entry.kind == "event":
+                self.events.take(now)
+            try:
+                await socket.send(entry.frame)
+            except BaseException:
+                self.outbox.untake(entry)  # (a taken event is sent again after a reconnect)
+                raise
+        return None
 
     async def _read(self, socket: websockets.ClientConnection) -> None:
         async for text in socket:
@@ -328,20 +465,36 @@ class LinkClient:
             if isinstance(item, Inbound):
                 self.on_inbound(item)
             elif isinstance(item, Acked) and "rate limit" in item.refusal:
-                # not refused for what it is but for when: sent again, in order, in a while
-                loop = asyncio.get_running_loop()
-                loop.call_later(RATE_LIMITED_RETRY_S, self._retry, item.frame_id)
+                # not refused for what it is but for when: sent again, in order, in a while,
+                # and no other event before then (they would be refused too)
+                now = time.monotonic()
+                if self._events_held_until <= now:  # once for the events sent together
+                    self.events.slow_down(now)
+                    log.warning(
+                        "%s; sending at most %.0f events a second", item.refusal, self.events.per_s
+                    )
+                self._events_held_until = now + RATE_LIMITED_RETRY_S
+                self.outbox.retry(item.frame_id)
+                self._wake.set()
             elif isinstance(item, Acked):
                 if item.refusal:
                     log.warning("event %s refused by the server: %s", item.frame_id, item.refusal)
+                else:  # answers come in the order the server read the frames
+                    dropped = self.outbox.unanswered_before(item.frame_id)
+                    if dropped:
+                        log.warning("%d event(s) dropped by the server: sent again", len(dropped))
+                        self.outbox.retry(*dropped)
                 if self.outbox.ack(item.frame_id) and self.on_acked is not None:
                     self.on_acked()
+                self._wake.set()  # the window has room again
+            elif isinstance(item, Problem) and FRAMES_DROPPED in item.text:
+                # its limits are tighter than ours: slow down before it judges this a flood
+                self.frames.slow_down(time.monotonic())
+                log.warning(
+                    "%s; sending at most %.0f frames a second", item.text, self.frames.per_s
+                )
             elif isinstance(item, Problem):
                 log.warning("%s", item.text)
-
-    def _retry(self, frame_id: str) -> None:
-        if self.outbox.retry(frame_id):
-            self._wake.set()
 
     async def flush(self, timeout_s: float) -> bool:
         """Wait until the outbox is sent and every event acknowledged, or `timeout_s`."""

@@ -95,16 +95,21 @@ def test_core_takes_acknowledgements_of_events_and_refusals() -> None:
     assert core.receive('{"op": "status", "level": "info", "msg": "hello"}') is None
 
 
+def drain(box: Outbox) -> list[str]:
+    """Every frame the outbox holds, taken as the link sends them."""
+    sent = []
+    while (entry := box.take()) is not None:
+        sent.append(entry.frame)
+    return sent
+
+
 def test_outbox_drops_oldest_telemetry_first_and_never_events() -> None:
     box = Outbox(max_telemetry=3)
     box.put("event", "event-0", "e0")
     for i in range(6):
         box.put("telemetry", f"odom-{i}")
     box.put("event", "event-1", "e1")
-    sent = []
-    while box:
-        sent.append(box.peek())
-        box.pop()
+    sent = drain(box)
     assert sent == ["event-0", "odom-3", "odom-4", "odom-5", "event-1"]
     assert box.dropped == 3
 
@@ -115,10 +120,7 @@ def test_outbox_keeps_only_the_newest_frame_of_each_camera() -> None:
         box.put("frame", f"front-{i}", "/camera/front/image/compressed")
         box.put("frame", f"rear-{i}", "/camera/rear/image/compressed")
     box.put("event", "event-0", "e0")
-    sent = []
-    while box:
-        sent.append(box.peek())
-        box.pop()
+    sent = drain(box)
     assert sent == ["front-4", "rear-4", "event-0"]
     assert box.dropped == 8
 
@@ -128,16 +130,12 @@ def test_outbox_resends_unacknowledged_events_first_and_in_order() -> None:
     for i in range(3):
         box.put("event", f"event-{i}", f"e{i}")
     box.put("telemetry", "odom")
-    while box:
-        box.pop()  # all sent; the link drops before any acknowledgement but e1's
+    drain(box)  # all sent; the link drops before any acknowledgement but e1's
     assert box.ack("e1") and not box.ack("e1")
     box.put("event", "event-3", "e3")
     assert box.pending_events() == [("e0", "event-0"), ("e2", "event-2"), ("e3", "event-3")]
     box.resend_unacked()
-    sent = []
-    while box:
-        sent.append(box.peek())
-        box.pop()
+    sent = drain(box)
     assert sent == ["event-0", "event-2", "event-3"]
     assert box.events_waiting == 3  # none acknowledged yet
 
@@ -449,6 +447,12 @@ def test_config_errors_name_the_file_and_the_field(tmp_path: Path) -> None:
         read_config(path)
     path.write_text(json.dumps({"camera": {"fps": 0}}))
     with pytest.raises(ConfigError, match=r"field 'camera.fps': Input should be greater than 0"):
+        read_config(path)
+    path.write_text(json.dumps({"link": {"frames_per_s": 0}}))
+    with pytest.raises(ConfigError, match=r"field 'link.frames_per_s': .*greater than or equal"):
+        read_config(path)
+    path.write_text(json.dumps({"link": {"events_in_flight": 2.5}}))
+    with pytest.raises(ConfigError, match=r"field 'link.events_in_flight': .*integer"):
         read_config(path)
     path.write_text("{not json")
     with pytest.raises(ConfigError, match="not valid JSON"):
