@@ -204,6 +204,7 @@ class Outbox:
         self.unacked: OrderedDict[str, _Entry] = OrderedDict()  # event id -> it, sent
         self.dropped = 0
         self._telemetry = 0
+        self._events = 0  # in the queue (a backlog may hold thousands: never counted by a scan)
         self._seq = 0
 
     def __len__(self) -> int:
@@ -212,7 +213,7 @@ class Outbox:
     @property
     def events_waiting(self) -> int:
         """Events not yet acknowledged by the server, sent or not."""
-        return len(self.unacked) + sum(e.kind == "event" for e in self.queue)
+        return len(self.unacked) + self._events
 
     def put(self, kind: Kind, frame: str, key: str = "") -> None:
         if kind == "frame":
@@ -223,6 +224,8 @@ class Outbox:
                     break
         self._seq += 1
         self.queue.append(_Entry(kind, frame, key, self._seq))
+        if kind == "event":
+            self._events += 1
         if kind != "telemetry":
             return
         self._telemetry += 1
@@ -240,15 +243,16 @@ class Outbox:
             return None
         if events or self.queue[0].kind != "event":
             entry = self.queue.popleft()
+        elif len(self.queue) == self._events:  # only events wait
+            return None
         else:
-            index = next((i for i, e in enumerate(self.queue) if e.kind != "event"), None)
-            if index is None:
-                return None
+            index = next(i for i, e in enumerate(self.queue) if e.kind != "event")
             entry = self.queue[index]
             del self.queue[index]
         if entry.kind == "telemetry":
             self._telemetry -= 1
         elif entry.kind == "event":
+            self._events -= 1
             self.unacked[entry.key] = entry
         return entry
 
@@ -286,6 +290,7 @@ class Outbox:
                 len(self.queue),
             )
             self.queue.insert(index, entry)
+            self._events += 1
             back += 1
         return back
 
@@ -293,6 +298,7 @@ class Outbox:
         """After a reconnect: what was sent but never acknowledged goes first, in order."""
         for entry in reversed(self.unacked.values()):
             self.queue.appendleft(entry)
+        self._events += len(self.unacked)
         self.unacked.clear()
 
     def pending_events(self) -> list[tuple[str, str]]:

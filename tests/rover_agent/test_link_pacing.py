@@ -127,6 +127,7 @@ def test_a_full_window_of_events_lets_telemetry_pass_and_retries_keep_the_order(
     assert box.take(events=False) is None
     assert box.unanswered_before("e1") == ["e0"]
     assert box.retry("e1", "e0") == 2  # refused for now: back in the order they were made
+    assert box.events_waiting == 4 and len(box) == 4
     sent = []
     while (entry := box.take()) is not None:
         sent.append(entry.frame)
