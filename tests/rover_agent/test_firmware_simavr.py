@@ -51,13 +51,29 @@ async def drive_for(backend: SerialBackend, v: float, omega: float, seconds: flo
     return readings
 
 
+async def drive_until(
+    rover: tuple[EmulatedRover, SerialBackend], v: float, omega: float, motors, within_s: float
+) -> bool:
+    """Commands every 0.1 s, as `drive_for`, until the chip's `motors` are what is asked:
+    waiting without commands, a loaded machine's slow emulator could stay silent past the
+    watchdog's 0.5 s and stop the motors again before the next drive."""
+    emulated, backend = rover
+    deadline = time.monotonic() + within_s
+    while not motors(emulated.motors):
+        if time.monotonic() > deadline:
+            return False
+        await backend.drive(v, omega, 0.1)
+        await asyncio.sleep(0.1)
+    return True
+
+
 async def test_handshake_then_motors_follow_commands_and_encoders_count(rover):
     emulated, backend = rover
     assert backend.link.protocol.firmware == "1.0"
     await drive_for(backend, 0.3, 0.0, 0.5)
     wheel = 0.3 / SETTINGS.wheel_radius_m
     pwm = pwm_for(wheel, SETTINGS.max_wheel_rad_s)
-    assert await emulated.wait_motors(lambda m: m == (pwm, pwm), 30.0), emulated.motors
+    assert await drive_until(rover, 0.3, 0.0, lambda m: m == (pwm, pwm), 30.0), emulated.motors
     # the harness turns a wheel at PWM/255 of 12 rad/s; the encoders tell the backend. Measured
     # once the chip has the speed (a loaded machine's slow emulator takes the first commands
     # late, so the first readings of a fixed count may still be spinning up)
