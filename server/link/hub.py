@@ -775,6 +775,7 @@ class Hub:
             self.scheduler.drop_line(run_id, direction)
         self._down_events.pop(run_id, None)
         self._told.discard(run_id)
+        self.quotas.forget_run(run_id)
 
     def end_run(self, run_id: int) -> None:
         """The run ended: what is still on its uplink expires now (each sender is told), and

@@ -132,6 +132,12 @@ class Quotas:
             return f"at most {s.link_rover_event_bytes_per_s:g} bytes of events a second"
         return None
 
+    def forget_run(self, run_id: int) -> None:
+        """The ended run is dropped from this process (`Hub._drop`): its command rate goes
+        too, or a server would keep one for every run that ever took a command. (An ended
+        run takes no commands; if it is read again, a new one starts full.)"""
+        self._run_rate.pop(run_id, None)
+
     def charge_telemetry(self, run_id: int, size: int) -> Charge | None:
         """Telemetry on its way down a delayed line is held in memory: past the run's budget
         a frame is thinned (None), as a slow viewer's are; newer ones follow."""

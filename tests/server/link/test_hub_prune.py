@@ -30,6 +30,7 @@ def held(hub: Hub) -> dict[str, set[int]]:
         "runs": set(hub.runs),
         "lines": {run_id for run_id, _direction in list(hub.scheduler.lines)},
         "events": set(hub._down_events),
+        "command rates": set(hub.quotas._run_rate),
     }
 
 
@@ -83,7 +84,10 @@ async def test_ended_runs_are_dropped_once_nothing_is_in_flight_and_read_again_l
         def only_expected() -> bool:
             now = held(hub)
             return (
-                now["runs"] == expected and now["lines"] <= expected and now["events"] <= expected
+                now["runs"] == expected
+                and now["lines"] <= expected
+                and now["events"] <= expected
+                and now["command rates"] <= expected
             )
 
         await eventually(
