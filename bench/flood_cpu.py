@@ -28,7 +28,7 @@ import json
 import sys
 import tempfile
 import time
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +51,27 @@ async def _nothing(_frame: str | bytes) -> None:
     return None
 
 
+class _Parsed:
+    frames = 0
+
+
+@contextlib.contextmanager
+def parses_counted(connection_class: Any) -> Iterator[_Parsed]:
+    """Inside it, each frame a `connection_class` parses (its `_handle`) is counted."""
+    real_handle = connection_class._handle
+    parsed = _Parsed()
+
+    async def counted(self: Any, text: str | bytes) -> None:
+        parsed.frames += 1
+        await real_handle(self, text)
+
+    connection_class._handle = counted
+    try:
+        yield parsed
+    finally:
+        connection_class._handle = real_handle
+
+
 async def _cpu_per_frame(handle: Callable[[str], Awaitable[None]], frame: str, n: int) -> float:
     """Microseconds of this process's CPU per frame handled."""
     start = time.process_time()
@@ -61,7 +82,6 @@ async def _cpu_per_frame(handle: Callable[[str], Awaitable[None]], frame: str, n
 
 async def main(frames: int) -> dict[str, float]:
     from server.app import create_app
-    from server.link.connection import LinkConnection
     from server.link.quotas import Quotas
     from server.link.rover import RoverConnection
     from server.link.viewer import ViewerConnection
@@ -88,27 +108,18 @@ async def main(frames: int) -> dict[str, float]:
             sockets = [viewer() for _ in range(int(hub.settings.link_user_sockets))]
             for conn in sockets:
                 conn.file_under_flood_keys()
-            parsed = 0
-            real_handle = ViewerConnection._handle
-
-            async def counted(self: LinkConnection, text: str | bytes) -> None:
-                nonlocal parsed
-                parsed += 1
-                await real_handle(self, text)
-
-            ViewerConnection._handle = counted  # type: ignore[method-assign]
             handled = 0
             start = time.process_time()
-            while any(conn.kicked is None for conn in sockets) and handled < 10**6:
-                for conn in sockets:
-                    await conn.handle(COMMAND)
-                    handled += 1
-            await hub.writer.stop()
-            hub.writer.start()
+            with parses_counted(ViewerConnection) as parsed:
+                while any(conn.kicked is None for conn in sockets) and handled < 10**6:
+                    for conn in sockets:
+                        await conn.handle(COMMAND)
+                        handled += 1
+                await hub.writer.stop()
+                hub.writer.start()
             results["ten_socket_flood_frames_until_closed"] = handled
-            results["ten_socket_flood_frames_parsed"] = parsed
+            results["ten_socket_flood_frames_parsed"] = parsed.frames
             results["ten_socket_flood_cpu_ms"] = (time.process_time() - start) * 1e3
-            ViewerConnection._handle = real_handle  # type: ignore[method-assign]
             for conn in sockets:
                 conn.close()
             hub.banned.clear()
@@ -191,19 +202,10 @@ async def _rover_flood(hub: Any, rover_id: int, per_connection: int) -> dict[str
     events' commits included)."""
     from server.link.rover import RoverConnection
 
-    parsed = 0
-    real_handle = RoverConnection._handle
-
-    async def counted(self: Any, text: str | bytes) -> None:
-        nonlocal parsed
-        parsed += 1
-        await real_handle(self, text)
-
-    RoverConnection._handle = counted  # type: ignore[method-assign]
     rows_before = hub.writer.rows
     handled = connections = 0
     start = time.process_time()
-    try:
+    with parses_counted(RoverConnection) as parsed:
         while handled < 10**6:
             conn = RoverConnection(hub, _nothing, rover_id=rover_id)
             conn.flood_keys.append("credential:flood-cpu")
@@ -220,11 +222,9 @@ async def _rover_flood(hub: Any, rover_id: int, per_connection: int) -> dict[str
                 break
         await hub.writer.stop()
         hub.writer.start()
-    finally:
-        RoverConnection._handle = real_handle  # type: ignore[method-assign]
     return {
         "frames_until_closed": handled,
-        "frames_parsed": parsed,
+        "frames_parsed": parsed.frames,
         "rows_stored": hub.writer.rows - rows_before,
         "connections": connections,
         "cpu_ms": (time.process_time() - start) * 1e3,
