@@ -188,12 +188,6 @@ async def run_sync(call: Callable[..., T], *args: Any) -> T:
 _PREBUFFERED = immutabledict({"prebuffer_rows": True})
 
 
-def _prebuffered(execution_options: Any) -> Any:
-    if not execution_options:
-        return _PREBUFFERED
-    return immutabledict(execution_options).union(_PREBUFFERED)
-
-
 class KeptGreenletSession(AsyncSession):
     """An `AsyncSession` whose statements (`execute`, and `scalars` and `scalar` through it,
     `get`, `flush`) each run on a greenlet kept for the next (`run_sync`), where
@@ -210,14 +204,8 @@ class KeptGreenletSession(AsyncSession):
         bind_arguments: Any = None,
         **kw: Any,
     ) -> Any:
-        options = _prebuffered(execution_options)
-        run = partial(
-            self.sync_session.execute,
-            statement,
-            params=params,
-            execution_options=options,
-            bind_arguments=bind_arguments,
-            **kw,
+        run = self._statement(
+            self.sync_session.execute, statement, params, execution_options, bind_arguments, kw
         )
         return await _ensure_sync_result(await run_sync(run), self.execute)
 
@@ -230,16 +218,34 @@ class KeptGreenletSession(AsyncSession):
         bind_arguments: Any = None,
         **kw: Any,
     ) -> Any:
-        options = _prebuffered(execution_options)
-        run = partial(
-            self.sync_session.scalar,
+        run = self._statement(
+            self.sync_session.scalar, statement, params, execution_options, bind_arguments, kw
+        )
+        return await run_sync(run)
+
+    @staticmethod
+    def _statement(
+        method: Callable[..., T],
+        statement: Executable,
+        params: Any,
+        execution_options: Any,
+        bind_arguments: Any,
+        kw: dict[str, Any],
+    ) -> Callable[[], T]:
+        """The synchronous session's `method` on `statement`, its rows read before it
+        returns (as `AsyncSession` asks of every statement)."""
+        if execution_options:
+            execution_options = immutabledict(execution_options).union(_PREBUFFERED)
+        else:
+            execution_options = _PREBUFFERED
+        return partial(
+            method,
             statement,
             params=params,
-            execution_options=options,
+            execution_options=execution_options,
             bind_arguments=bind_arguments,
             **kw,
         )
-        return await run_sync(run)
 
     async def get(self, entity: Any, ident: Any, **kw: Any) -> Any:
         return await run_sync(partial(self.sync_session.get, entity, ident, **kw))
