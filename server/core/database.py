@@ -264,7 +264,7 @@ async def read_rows(
     on `session`'s connection below the ORM: in its transaction, so it sees what the unit of
     work wrote, without the ORM's per-statement work or objects (several times dearer than a
     small query itself)."""
-    return await run_sync(_read_rows, session.sync_session, statement, params or {})
+    return await session.run_sync(_read_rows, statement, params or {})
 
 
 def _read_rows(

@@ -11,7 +11,6 @@ from sqlalchemy import Integer, Row, Select, bindparam, func, select
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import Session
 
-from server.core.database import run_sync
 from server.core.sqlite_driver import run_inline
 
 T = TypeVar("T")
@@ -107,7 +106,7 @@ async def read_page(
     for a full page (as `fetch_page`). Run on the session's connection below the ORM, both
     statements in one call into it: a statement built once skips building and hashing it,
     and rows skip the ORM's objects, which cost more than the query on a short list."""
-    return await run_sync(_read_page, session.sync_session, page, count, params, offset, limit)
+    return await session.run_sync(_read_page, page, count, params, offset, limit)
 
 
 def _read_page(

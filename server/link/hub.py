@@ -33,7 +33,7 @@ from sqlalchemy.orm import Session
 
 from server.core.change_events import Change, ChangeWaiter, channel_of
 from server.core.changes import note_write
-from server.core.database import Database, after_commit, run_sync
+from server.core.database import Database, after_commit
 from server.core.errors import AppError
 from server.core.settings import Settings
 from server.link import repository
@@ -977,10 +977,10 @@ class Hub:
         """Write the item in `session`'s transaction; schedule it after that commits. (One
         INSERT on the session's connection, noted by its change collector as an ORM
         statement would be (`note_write`): an ORM object and its flush, or an ORM-enabled
-        statement, cost more than the row; on a kept greenlet, `database.run_sync`, since
-        making one a call cost more than the statement.)"""
+        statement, cost more than the row; on the session's kept greenlet, since making one a
+        call cost more than the statement.)"""
         status = MessageStatus.expired if item.due is None else MessageStatus.queued
-        await run_sync(_insert_message, session.sync_session, item.row(status))
+        await session.run_sync(_insert_message, item.row(status))
 
         def committed() -> None:
             self.scheduler.adopt(item)

@@ -29,7 +29,6 @@ from sqlalchemy.orm import Session, selectinload
 from server.accounts.models import Role, User
 from server.classes.models import ClassMember
 from server.classes.repository import member_class_ids
-from server.core.database import run_sync
 from server.core.sqlite_driver import run_inline
 from server.missions.models import Mission, MissionClass
 from server.rovers.models import Rover
@@ -171,7 +170,7 @@ async def list_missions(
     alone) only for a page past the end. (A window count in the page's query made SQLite
     sort every row it kept: it cost more than the page.)"""
     who = {ACTOR_ID.key: actor.id, SCHOOL_ID.key: actor.school_id}
-    return await run_sync(_list_missions, session.sync_session, actor.role, who, offset, limit)
+    return await session.run_sync(_list_missions, actor.role, who, offset, limit)
 
 
 Links = tuple[tuple[int, ...], tuple[int, ...]]

@@ -32,7 +32,7 @@ from sqlalchemy.orm import Session, joinedload
 from server.accounts.models import Role, User
 from server.classes.repository import member_class_ids
 from server.core.changes import note_write
-from server.core.database import read_rows, run_sync
+from server.core.database import read_rows
 from server.core.pagination import count_of, paged, read_page
 from server.link.models import LinkMessage
 from server.missions.models import LINK_COLUMNS, Mission, MissionClass
@@ -188,8 +188,8 @@ async def start_facts(
 RUNS: Table = Run.__table__  # type: ignore[assignment]
 # a run's row written by one statement on the unit of work's connection, noted for the change
 # feed as the ORM's flush of it would be (`note_write`): the flush cost three times as much.
-# Each runs on a kept greenlet (`database.run_sync`): a new one a call, as
-# `AsyncSession.run_sync` makes, cost more than the statement's own work
+# Each runs on a kept greenlet (the session's `run_sync`, `database.KeptGreenletSession`):
+# a new one a call, as `AsyncSession.run_sync` makes, cost more than the statement's own work
 _INSERT_RUN = insert(RUNS).returning(RUNS.c.id)
 _END_RUN = (
     update(RUNS)
@@ -215,7 +215,7 @@ async def insert_run(
         "started_at": started_at,
         "ended_at": None,
     }
-    return await run_sync(_insert_run, session.sync_session, params)
+    return await session.run_sync(_insert_run, params)
 
 
 def _insert_run(session: Session, params: dict[str, Any]) -> int:
@@ -229,7 +229,7 @@ async def end_active_run(
 ) -> bool:
     """The run, if still active, takes `status` and `ended_at`; False: it was not active."""
     params = {"b_id": run_id, "b_status": status, "b_ended_at": ended_at}
-    return await run_sync(_end_active_run, session.sync_session, params)
+    return await session.run_sync(_end_active_run, params)
 
 
 def _end_active_run(session: Session, params: dict[str, Any]) -> bool:
@@ -253,7 +253,7 @@ async def end_own_active_run(
     `id`, `mission_id`, `rover_id`, `user_id`, `started_at` and `rover_name`, by one
     statement. None: no such run of theirs, or it was not active (nothing changed)."""
     params = {"b_id": run_id, "b_user_id": user_id, "b_status": status, "b_ended_at": ended_at}
-    return await run_sync(_end_own_active_run, session.sync_session, params)
+    return await session.run_sync(_end_own_active_run, params)
 
 
 def _end_own_active_run(session: Session, params: dict[str, Any]) -> Row[*tuple[Any, ...]] | None:
