@@ -23,6 +23,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, PositiveFloat, ValidationError
 
 from localization.camera import CameraModel
+from rover_agent.link import Pacing
 
 
 class ConfigError(ValueError):
@@ -93,11 +94,11 @@ class LinkSettings(_Strict):
     drops frames and bans a rover that keeps sending past them (and stores refused events
     out of their order); the defaults are inside its defaults."""
 
-    frames_per_s: float = Field(default=200.0, ge=1, le=10_000)
-    frame_burst: float = Field(default=100.0, ge=1, le=10_000)
-    events_per_s: float = Field(default=40.0, ge=0.1, le=10_000)
-    event_burst: float = Field(default=100.0, ge=1, le=10_000)
-    events_in_flight: int = Field(default=50, ge=1, le=10_000)
+    frames_per_s: float = Field(default=Pacing.frames_per_s, ge=1, le=10_000)
+    frame_burst: float = Field(default=Pacing.frame_burst, ge=1, le=10_000)
+    events_per_s: float = Field(default=Pacing.events_per_s, ge=0.1, le=10_000)
+    event_burst: float = Field(default=Pacing.event_burst, ge=1, le=10_000)
+    events_in_flight: int = Field(default=Pacing.events_in_flight, ge=1, le=10_000)
 
 
 class RoverConfig(_Strict):
