@@ -145,8 +145,6 @@ class Hub:
         # of those, the runs whose link is active, kept as each link is set (`_set_link`): what
         # the recorders follow, found without a walk through every run ever held here
         self.active: dict[int, _RunState] = {}
-        # ... and the others (ended): each is dropped once nothing needs it (`_prune`)
-        self._ended: set[int] = set()
         self.rovers: dict[int, Any] = {}  # rover id -> its connection
         self.rover_runs: dict[int, tuple[int | None, float]] = {}  # rover -> (run, checked at)
         self.calls: dict[str, PendingCall] = {}
@@ -716,15 +714,13 @@ class Hub:
             self.touch(link.run_id)
 
     def _set_link(self, run_id: int, state: _RunState, link: RunLink) -> None:
-        """The held run's link is now `link` (its state's only writer: `active` and
-        `_ended` follow)."""
+        """The held run's link is now `link` (its state's only writer: `active` follows;
+        the other runs held are ended, each dropped once nothing needs it, `_prune`)."""
         state.link = link
         if link.status is RunStatus.active:
             self.active[run_id] = state
-            self._ended.discard(run_id)
         else:
             self.active.pop(run_id, None)
-            self._ended.add(run_id)
 
     # --- dropping ended runs --------------------------------------------------------------
 
@@ -743,8 +739,9 @@ class Hub:
 
     def _prune(self) -> None:
         now = time.monotonic()
-        for run_id in [run_id for run_id in self._ended if self._needless(run_id, now)]:
-            self._drop(run_id)
+        for run_id, state in list(self.runs.items()):
+            if state.link.status is not RunStatus.active and self._needless(run_id, now):
+                self._drop(run_id)
 
     def _needless(self, run_id: int, now: float) -> bool:
         """Whether nothing needs the ended run held here: not read lately nor being read, no
@@ -766,7 +763,6 @@ class Hub:
         """Forget the ended run: asked for again (a viewer opens its page later), it is read
         again from the table, its lines with it (`ensure_run`)."""
         state = self.runs.pop(run_id)
-        self._ended.discard(run_id)
         self.active.pop(run_id, None)
         for timer in (state.state_timer, state.window_timer):
             if timer is not None:
