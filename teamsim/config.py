@@ -145,7 +145,7 @@ class Exploration:
     w_heading: float
     max_frontier_len_m: float
     speck_cells: int
-    replan_interval_s: float
+    replan_interval_s: float  # the least time a goal is held; held on while still a frontier
     stall_timeout_s: float
     blacklist_radius_m: float
     skip_others: bool = True  # leave a frontier to an agent that reaches it more cheaply

@@ -173,7 +173,12 @@ SOURCES: dict[str, tuple[str, str]] = {
         "section 2.4.5 notes frontiers too close to record; "
         "specks under 4 cells are not worth a trip",
     ),
-    "exploration.replan_interval_s": (INVENTED, "re-choose a goal every 2 s"),
+    "exploration.replan_interval_s": (
+        INVENTED,
+        "a goal is kept while it is still a frontier cell; once it is not, the next is chosen "
+        "2 s after it at the earliest (re-choosing every 2 s whatever the goal's state "
+        "livelocks a lone rover under table 2.4's turn weight: docs, round 25)",
+    ),
     "exploration.stall_timeout_s": (INVENTED, "give a goal up after 40 s without progress"),
     "exploration.blacklist_radius_m": (INVENTED, "cells near a given-up goal given up too"),
     "exploration.grid_first_when_fastest": (

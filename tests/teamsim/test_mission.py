@@ -156,6 +156,32 @@ def test_the_base_recalls_the_rovers_once_it_knows_the_imaging_is_complete(
         assert min(e["t"] for e in recalls) >= r["metrics"]["imaging_complete_s"] - 1.0, case
 
 
+def test_a_rover_keeps_its_goal_while_the_goal_is_still_a_frontier(small: dict) -> None:
+    """What ``exploration.replan_interval_s`` means (docs, "Round 25"): a goal is given up
+    only once it is no longer a frontier cell (or is given up as stalled, unreachable or
+    too close); the interval only delays the re-choice after that. Re-choosing every 2 s
+    whatever the goal's state livelocks a lone rover under table 2.4's turn weight."""
+    from teamsim.behaviour import _is_frontier
+
+    sim = Simulation(load_config("1", overrides=small), seed=1)
+    w = sim.world
+    rover = w.by_name["ugv1"]
+    held, since, longest, changes = None, 0.0, 0.0, 0
+    while sim.time_s < 80.0:
+        sim.step()
+        goal = rover.memo.get("goal")
+        if goal == held:
+            longest = max(longest, sim.time_s - since)
+            continue
+        if held is not None and rover.active is not None and rover.active.kind == "image":
+            changes += 1
+            # the goal it left is no frontier now, or one it gave up
+            assert not _is_frontier(w, rover, True, list(rover.nav.blacklist), held), sim.time_s
+        held, since = goal, sim.time_s
+    assert changes >= 3
+    assert longest > 3 * w.config.exploration.replan_interval_s
+
+
 def test_a_reused_distance_field_is_the_asking_agents_own(small: dict) -> None:
     """A field from a cell on another agent's map (which may not know the cell's
     surroundings) must not be reused for this agent's map."""
