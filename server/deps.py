@@ -21,6 +21,7 @@ from starlette.requests import HTTPConnection
 
 from server.accounts import service as accounts
 from server.accounts.models import BrowserSession, Role, User
+from server.core.dependency_plan import compile_plan, plan_handler
 from server.core.errors import Forbidden, Unauthorized
 from server.core.security import PasswordHasher
 from server.core.settings import Settings
@@ -43,10 +44,17 @@ class UnitOfWorkRoute(APIRoute):
 
     (What a `yield` dependency of scope "function" does, without FastAPI's wrapping of one:
     two context managers, an exit stack's entry and a cancel scope a request, dearer than
-    the unit of work itself on a small read.)"""
+    the unit of work itself on a small read.)
+
+    Its dependencies are solved by a plan compiled once, as the route is built, in the order
+    and with the answers of FastAPI's solver, which it calls where the plan cannot do
+    (`server.core.dependency_plan`)."""
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handler = super().get_route_handler()
+        plan = compile_plan(self.dependant)
+        if plan is not None:
+            handler = plan_handler(handler, plan)
 
         async def handle(request: Request) -> Response:
             scope = request.scope
