@@ -5,8 +5,8 @@ FastAPI's `solve_dependencies` recurses through a route's dependency graph on ev
 and, at each node, works out again what never changes: the node's cache key (its security
 scopes and scope, found by walking its sub-graph), whether its function is a generator or a
 coroutine, which of its parameter lists are empty, and for each parameter its names, whether
-it is a sequence, whether it is a model of parameters. On a small read that was a sixth of
-the request's time in process. `compile_plan` does that work once, when the route is built,
+it is a sequence, whether it is a model of parameters: 12-19% of the time in process of
+each of `bench/api.py`'s reads. `compile_plan` does that work once, when the route is built,
 and a request runs the dependencies in the order FastAPI's recursion calls them, with the
 same per-request cache (keyed as FastAPI keys it: a dependency asked for twice runs once,
 unless `use_cache=False`), errors collected in the same order, each parameter read from the
