@@ -52,8 +52,10 @@ class LinkConnection:
         self._own = hub.bus.subscribe(self.channel, self._put)
         # statuses the hub reports later (expiry): filtered by this client's level
         self._own_status = hub.bus.subscribe(f"status:{self.conn_id}", self._put_status)
-        # set when the server ends the connection: (websocket close code, reason)
+        # set when the server ends the connection: (websocket close code, reason); and who
+        # is told at once (the socket's pump, which closes it: see `kick`)
         self.kicked: tuple[int, str] | None = None
+        self.on_kick: Callable[[int, str], None] | None = None
         self._frames: p.RateLimiter | None = None
         # who is kept out for a while after a flood: the person or rover, and the credential
         # (checked before the database is asked who it is); a flood closes every connection
@@ -84,9 +86,13 @@ class LinkConnection:
             self._sender = self.hub.senders.frames_of(self._filed_under[0], *self._frame_limits)
 
     def kick(self, code: int, reason: str) -> None:
-        """End the connection from the server side (the shell closes the socket)."""
+        """End the connection from the server side (the shell closes the socket, told at
+        once through `on_kick`, not once its send task has noticed the closed outbox: a
+        flooder's frames are read until the close goes out)."""
         self.kicked = (code, reason)
         self.outbox.close()
+        if self.on_kick is not None:
+            self.on_kick(code, reason)
 
     def _put(self, frame: str, thin: bool) -> None:
         self.outbox.put(frame)

@@ -166,6 +166,8 @@ async def pump(
         if not closing.done():
             closing.set_result((code, reason))
 
+    conn.on_kick = close_with
+
     async def check() -> None:
         try:
             async with _recheck_limit():
@@ -212,6 +214,12 @@ async def pump(
             except Exception:  # a bug must not end a healthy connection
                 log.exception("link frame handling failed")
                 conn.error("internal error handling this message")
+            if conn.kicked is not None:
+                # closed by the server (a flood: its own or another connection's of the same
+                # sender): read no more. Until s25 a flooder's frames were read until its
+                # send task had noticed the kick, a few turns of a loaded loop later: 480 to
+                # 680 frames of a ten-socket flood, about as many as before it was judged
+                return
 
     async def send() -> None:
         await conn.outbox.run()
