@@ -111,21 +111,21 @@ async def run_socket(websocket: WebSocket, run_id: int, undelayed: bool = False)
     if undelayed and not may_see_undelayed(user, access):
         await reject(websocket, "only teachers may watch undelayed")
         return
-    link = await hub.ensure_run(run_id, refresh=True)
-    await websocket.accept()
+    # the person's sockets are counted before the run is read: one past the limit (the
+    # ninth and tenth of a ten-socket flood) costs no read of the run
     wait = hub.banned_for(f"user:{user.id}")
     refused = (
         f"flooding: connect again in {wait:.0f} s"
         if wait > 0
         else hub.quotas.open_socket(user.id, run_id)
     )
-    if wait > 0 and refused is not None:
-        await websocket.close(POLICY_VIOLATION, refused)
-        return
     if refused is not None:
-        await websocket.close(TRY_AGAIN_LATER, refused)
+        await websocket.accept()
+        await websocket.close(POLICY_VIOLATION if wait > 0 else TRY_AGAIN_LATER, refused)
         return
     try:
+        link = await hub.ensure_run(run_id, refresh=True)
+        await websocket.accept()
         conn = ViewerConnection(
             hub,
             frame_sender(websocket),

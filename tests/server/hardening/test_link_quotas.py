@@ -13,6 +13,7 @@ import websockets
 from sqlalchemy import update
 
 from server.core.database import Database
+from server.link.hub import Hub
 from server.runs.models import Run, RunStatus
 from server.runtime import runtime_of
 from tests.server.link.conftest import Peer, ThreadServer, World, link_app, stored_messages
@@ -85,20 +86,32 @@ async def test_bytes_in_flight_are_bounded_per_person(world_factory: Any) -> Non
     await student.close()
 
 
-async def test_sockets_per_person_are_bounded(world_factory: Any) -> None:
+async def test_sockets_per_person_are_bounded(
+    world_factory: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
     world: World = await world_factory(settings_overrides={"link_user_sockets": 2})
     open_tabs = [await Peer.connect(world.run_url(world.student)) for _ in range(2)]
+    runs_read: list[int] = []
+    ensure_run = Hub.ensure_run
+
+    async def counted(hub: Hub, run_id: int, refresh: bool = False) -> Any:
+        runs_read.append(run_id)
+        return await ensure_run(hub, run_id, refresh)
+
+    monkeypatch.setattr(Hub, "ensure_run", counted)
     third = await Peer.connect(world.run_url(world.student))
     with pytest.raises(websockets.ConnectionClosed) as closed:
         await third.recv()
     assert closed.value.rcvd is not None and closed.value.rcvd.code == 1013
     assert "at most 2" in closed.value.rcvd.reason
+    assert runs_read == [], "a socket past the person's limit had the run read"
+    monkeypatch.undo()
     await open_tabs[0].close()
 
     async def a_place_is_free() -> Peer | None:  # once the server has seen the tab go
         tab = await Peer.connect(world.run_url(world.student))
-        await tab.send({"op": "subscribe", "topic": "/marsyard/link"})
-        try:
+        try:  # (refused at once: the close may come before the subscribe is sent)
+            await tab.send({"op": "subscribe", "topic": "/marsyard/link"})
             assert (await tab.recv())["topic"] == "/marsyard/link"
         except websockets.ConnectionClosed as refused:
             assert refused.rcvd is not None and refused.rcvd.code == 1013
