@@ -111,6 +111,29 @@ server's CPU with them (2.4-2.9 s to 4.3-5.0 s); its p99 was 1.8-2.0 x quiet at 
 swings with the machine's load, and what the server could still save on a refused body is
 the 13 us of the app's.
 
+s25, the ten-socket flood stage by stage (probes in the server on one clock with the
+clients': each frame handled, each group commit, each delivery, the event loop's lateness
+every 2 ms, the process's and the loop thread's CPU every 50 ms), on a machine loaded 16 to
+24 on its 2 cores (quiet p99 33-177 ms, not 6.5): the slow round trips all fall in the
+attack's first second. First the handshakes: ten sockets, 5-6 ms of server CPU each, the
+run read again for every one (43-193 ms each, in turn), the loop late by up to 190 ms while
+the server used 10-20% of a core. Then the burst: the attacker's 200 accepted commands in
+four or five commits of 4 to 102 rows (45-180 ms each, against 20-37 ms for the student's
+row alone a second later), the student's row riding in one of them or waiting for it, the
+loop late by 10-65 ms again and again while the server used 14-46% of a core. The server's
+CPU over the whole phase was 0-0.4 s above quiet, the attacker's client 0.12-0.26 s: on
+these cores the round trip waited for a core, and for the commit in progress, not behind
+the attacker's frames in the loop or its rows in the writer's queue (each group took the
+student's one row with at most 32 of the attacker's). What the server cut: a connection
+closed for flooding went on reading its frames until its send task had noticed the closed
+outbox, a few turns of a loaded loop later: 301-714 of the 915-1780 frames handled came
+after the judgment (six runs), and the last socket closed 5-150 ms after it. The pump now
+hears the kick at once and reads nothing more: 7-8 frames after it (616-931 handled, six
+runs), the last socket closed 1-3 ms after it. And a socket past the person's limit (the
+ninth and tenth) is refused before the run is read. The round trip's p99 over quiet, twelve
+runs of each interleaved on that machine: main 1.70 x at the median (0.49 to 6.16, within
+2x in 8 of 12), this 1.63 x (0.87 to 3.63, 9 of 12): no difference the load lets one see.
+
 Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--json]`.
 """
 
