@@ -41,6 +41,7 @@ from server.core.changes import (
     wrote,
 )
 from server.core.errors import AppError
+from server.core.rows import execute_rows
 
 T = TypeVar("T")
 
@@ -260,20 +261,18 @@ class KeptGreenletSession(AsyncSession):
 async def read_rows(
     session: AsyncSession, statement: Executable, params: dict[str, Any] | None = None
 ) -> list[Row[*tuple[Any, ...]]]:
-    """The rows of a read-only Core `statement` (best built once, with bind parameters), run
-    on `session`'s connection below the ORM: in its transaction, so it sees what the unit of
-    work wrote, without the ORM's per-statement work or objects (several times dearer than a
-    small query itself)."""
+    """The rows of a read-only Core `statement` (built once, with bind parameters: it is kept
+    by identity, `server.core.rows`), run on `session`'s connection below the ORM: in its
+    transaction, so it sees what the unit of work wrote, without the ORM's per-statement
+    work or objects (several times dearer than a small query itself), and on SQLite below
+    SQLAlchemy's own per-execution work too."""
     return await session.run_sync(_read_rows, statement, params or {})
 
 
 def _read_rows(
     session: Session, statement: Executable, params: dict[str, Any]
 ) -> list[Row[*tuple[Any, ...]]]:
-    connection = session.connection()
-    return sqlite_driver_module.run_inline(
-        connection, lambda: list(connection.execute(statement, params).all())
-    )
+    return execute_rows(session.connection(), statement, params)
 
 
 SQLITE_BUSY_TIMEOUT_MS = 5000

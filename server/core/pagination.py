@@ -11,7 +11,7 @@ from sqlalchemy import Integer, Row, Select, bindparam, func, select
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import Session
 
-from server.core.sqlite_driver import run_inline
+from server.core.rows import execute_rows
 
 T = TypeVar("T")
 
@@ -118,16 +118,11 @@ def _read_page(
     limit: int,
 ) -> tuple[list[Row[*tuple[Any, ...]]], int]:
     connection = session.connection()
-
-    def both() -> tuple[list[Row[*tuple[Any, ...]]], int]:
-        rows = connection.execute(page, {**params, "offset": offset, "limit": limit}).all()
-        total = implied_total(offset, limit, len(rows))
-        if total is None:
-            total = int(connection.execute(count, params).scalar() or 0)
-        return list(rows), total
-
-    # (no hand-off to the loop a statement, on the inline SQLite driver)
-    return run_inline(connection, both)
+    rows = execute_rows(connection, page, {**params, "offset": offset, "limit": limit})
+    total = implied_total(offset, limit, len(rows))
+    if total is None:
+        total = int(execute_rows(connection, count, params)[0][0] or 0)
+    return rows, total
 
 
 def page_response(

@@ -63,7 +63,9 @@ WAL_SIZE_LIMIT = 4 * 1024 * 1024
 _READS = ("SELECT", "PRAGMA", "EXPLAIN")
 
 
-def _reads_only(operation: str) -> bool:
+def reads_only(operation: str) -> bool:
+    """Whether `operation` only reads (it runs on the reading connection, or on its unit of
+    work's writer once that wrote)."""
     return operation.lstrip()[:7].upper().startswith(_READS)
 
 
@@ -352,11 +354,20 @@ class Connection:
 
     def needs_no_turn(self, operation: str) -> bool:
         """Whether `operation` runs at once, without waiting for the writer's turn."""
-        return self._unit is not None or _reads_only(operation)
+        return self._unit is not None or reads_only(operation)
 
     def _failed(self, error: BaseException) -> None:
         if self._unit is not None:
             self._groups.check_group(error)
+
+    def read_now(self, operation: str, parameters: Sequence[Any]) -> list[Any]:
+        """The rows of `operation`, a read (`reads_only`), run at once where this
+        connection's statements run (`server.core.rows`: below SQLAlchemy's execution)."""
+        try:
+            return self._target().execute(operation, parameters).fetchall()
+        except Exception as exc:
+            self._failed(exc)
+            raise
 
     def cursor(self) -> Cursor:
         return Cursor(self)
@@ -448,7 +459,7 @@ class Cursor:
 
     async def execute(self, operation: str, parameters: Sequence[Any] = ()) -> Cursor:
         connection = self._connection
-        if not _reads_only(operation):
+        if not reads_only(operation):
             await connection._enter_unit()
         self.execute_now(operation, parameters)
         return self
@@ -614,6 +625,18 @@ def run_inline(connection: Any, call: Callable[[], T]) -> T:
         return call()
     finally:
         inner.inline = False
+
+
+def inline_connection_of(connection: Any) -> Connection | None:
+    """This driver's connection under SQLAlchemy's (sync) `connection`, or None (another
+    driver, or no DB-API connection: closed or invalidated)."""
+    proxied = connection._dbapi_connection
+    if proxied is None:
+        return None
+    dbapi_connection = proxied.dbapi_connection
+    if type(dbapi_connection) is not _NowConnection:
+        return None
+    return dbapi_connection._connection
 
 
 def register_writer(engine: Any, groups: WriteGroups) -> None:
