@@ -11,7 +11,7 @@ import pytest
 from fastapi import FastAPI
 from sqlalchemy import select, update
 
-from server.accounts.models import BrowserSession, User
+from server.accounts.models import ApiToken, BrowserSession, User
 from server.accounts.service import LAST_SEEN_RESOLUTION
 from server.core.database import Database
 from server.deps import SESSION_COOKIE
@@ -55,6 +55,20 @@ async def test_a_user_deactivated_by_another_database_is_refused_by_the_next_req
     # (a deactivation bumps auth_version too; is_active alone must be enough to refuse)
     await _change_user_elsewhere(app, student.id, is_active=False)
     assert (await client.get(path, headers=headers)).status_code == 401
+
+
+@pytest.mark.parametrize("change", ["expired", "revoked"])
+async def test_a_token_expired_or_revoked_since_the_last_request_is_refused(
+    app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor, change: str
+) -> None:
+    student = await make_actor("student")
+    assert (await client.get("/api/me", headers=student.headers)).status_code == 200
+    now = dt.datetime.now(dt.UTC)
+    values = {"expires_at": now - dt.timedelta(seconds=1)} if change == "expired" else {}
+    values |= {"revoked_at": now} if change == "revoked" else {}
+    async with runtime_of(app).db.transaction() as session:
+        await session.execute(update(ApiToken).values(**values))
+    assert (await client.get("/api/me", headers=student.headers)).status_code == 401
 
 
 async def test_a_change_made_elsewhere_is_seen_by_the_next_request(
