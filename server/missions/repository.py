@@ -29,7 +29,7 @@ from sqlalchemy.orm import Session, selectinload
 from server.accounts.models import Role, User
 from server.classes.models import ClassMember
 from server.classes.repository import member_class_ids
-from server.core.sqlite_driver import run_inline
+from server.core.rows import execute_rows
 from server.missions.models import Mission, MissionClass
 from server.rovers.models import Rover
 
@@ -189,33 +189,27 @@ def _links(text: str | None) -> Links:
 def _list_missions(
     session: Session, role: Role, who: dict[str, Any], offset: int, limit: int
 ) -> tuple[list[dict[str, Any]], int]:
-    # on the session's connection below the ORM, in one call into it (see `read_rows`), and
-    # no hand-off to the loop a statement on the inline SQLite driver
+    # on the session's connection below the ORM and SQLAlchemy's execution of a statement
+    # (see `read_rows`)
     connection = session.connection()
-
-    def read() -> tuple[list[dict[str, Any]], int]:
-        page = connection.execute(
-            _page_of_missions(role), {**who, "offset": offset, "limit": limit}
-        )
-        fields = list(page.keys())[:-1]  # (the last column is the count)
-        found = page.all()
-        # not Row._asdict(), which builds a mapping view of each row first, nor a
-        # comprehension (a fifth dearer); zip() stops at the end of `fields`, before the count
-        rows = list(map(dict, map(zip, repeat(fields), found)))
-        # a page's missions share a few sets of classes (a class's missions): each read once
-        links: dict[str | None, Links] = {}
-        for row in rows:
-            text = row["class_ids"]
-            both = links.get(text)
-            if both is None:
-                both = links[text] = _links(text)
-            row["class_ids"], row["observer_class_ids"] = both
-        if found:
-            return rows, int(found[0][-1])
-        # past the end (or nothing to see): the count alone
-        return rows, int(connection.execute(_count_of_missions(role), who).scalar() or 0)
-
-    return run_inline(connection, read)
+    found = execute_rows(
+        connection, _page_of_missions(role), {**who, "offset": offset, "limit": limit}
+    )
+    if not found:  # past the end (or nothing to see): the count alone
+        return [], int(execute_rows(connection, _count_of_missions(role), who)[0][0] or 0)
+    fields = found[0]._fields[:-1]  # (the last column is the count)
+    # not Row._asdict(), which builds a mapping view of each row first, nor a comprehension
+    # (a fifth dearer); zip() stops at the end of `fields`, before the count
+    rows = list(map(dict, map(zip, repeat(fields), found)))
+    # a page's missions share a few sets of classes (a class's missions): each read once
+    links: dict[str | None, Links] = {}
+    for row in rows:
+        text = row["class_ids"]
+        both = links.get(text)
+        if both is None:
+            both = links[text] = _links(text)
+        row["class_ids"], row["observer_class_ids"] = both
+    return rows, int(found[0][-1])
 
 
 async def member_links(session: AsyncSession, mission_id: int, user_id: int) -> list[MissionClass]:
