@@ -3,6 +3,12 @@
 Each decoded tag whose id is on the map gives one observation with a certain identity. Its
 centre comes from the tag's pose (IPPE for squares) in the camera frame; the range's standard
 deviation grows with distance over the tag's apparent side.
+
+The pixel errors of a sighting are those of its four corners, each off by `corner_sigma_px`
+along each image axis, independently. The range goes as the square's apparent size: fitted to
+four corners at a half diagonal d = side / sqrt(2) from the centre, the size's relative error
+is sigma / (2 d) = sigma / (sqrt(2) side) (the mean side of the four edges gives the same). The
+centre is the mean of the four corners, off by sigma / 2 along each axis.
 """
 
 from __future__ import annotations
@@ -29,7 +35,8 @@ class TagDetectorParams:
     min_perimeter_rate: float = 0.02
     corner_refinement: bool = True
     # a real picture's corners, lit unevenly: the tags' apparent size scatters by 0.3 px on
-    # the realistic render (docs/localization.md), which four corners of 0.45 px give
+    # the realistic render (docs/localization.md), which four corners of 0.45 px give (a
+    # side's error is sigma / sqrt(2) of four corners' sigma)
     corner_sigma_px: float = 0.5
     # ArUco's corners sit about this far inside the black square's true edge, along each axis
     corner_offset_px: float = 0.25
@@ -82,15 +89,18 @@ class AprilTagDetector:
         offset = centre_rover - cam.position
         distance = float(np.linalg.norm(offset))
         side_px = float(np.mean(np.linalg.norm(quad - np.roll(quad, 1, axis=0), axis=1)))
-        # no floor in metres (the tag's placement is the filter's landmark_sigma)
-        sigma_distance = distance * self.params.corner_sigma_px / max(side_px, 1.0)
+        # four corners' errors: the size is off by sigma / sqrt(2) of its side, the centre by
+        # sigma / 2 (see the module docstring); no floor in metres (the tag's placement is the
+        # filter's landmark_sigma)
+        sigma = self.params.corner_sigma_px
+        sigma_distance = distance * sigma / (math.sqrt(2.0) * max(side_px, 1.0))
         centre_px = quad.mean(axis=0)
         return observation_from_ray(
             cam,
             offset / distance,
             distance,
             sigma_distance,
-            self.params.corner_sigma_px / cam.focal_px / math.sqrt(2.0),
+            sigma / 2.0 / cam.focal_px,
             ((tag.id, 1.0),),
             "apriltag",
             (float(centre_px[0]), float(centre_px[1])),

@@ -80,3 +80,34 @@ def test_nothing_in_view_gives_no_observation(mini):
     assert (
         AprilTagDetector(CameraModel(), mini.tags(), TagDetectorParams()).detect(blank, None) == []
     )
+
+
+def test_a_tags_claimed_range_and_bearing_errors_are_those_of_its_four_corners(mini):
+    # each corner off by corner_sigma_px along each axis, independently: the range the
+    # detector gives scatters as it says (sigma / sqrt(2) of the side, not sigma), and so
+    # does the bearing (sigma / 2 of the centre)
+    camera = CameraModel(bearing_error_px=0.0)
+    params = TagDetectorParams()
+    detector = AprilTagDetector(camera, mini.tags(), params)
+    tag = mini.tags()[0]
+    # the tag 2.5 m ahead, facing the camera: its corners as the camera shows them
+    half = tag.size / 2.0
+    depth = 2.5
+    square = np.array(
+        [[-half, half, depth], [half, half, depth], [half, -half, depth], [-half, -half, depth]]
+    )
+    pixels = square[:, :2] / depth * camera.focal_px + [camera.matrix[0, 2], camera.matrix[1, 2]]
+    rng = np.random.default_rng(3)
+    ranges, bearings, claimed = [], [], []
+    for _ in range(300):
+        noisy = pixels + rng.normal(0.0, params.corner_sigma_px, pixels.shape)
+        obs = detector._observe(noisy, tag)
+        offset = obs.position - [camera.x, camera.y]
+        ranges.append(float(np.linalg.norm(offset)))
+        bearings.append(math.atan2(offset[1], offset[0]))
+        claimed.append(obs.covariance)
+    cov = np.mean(claimed, axis=0)
+    range_std, bearing_std = np.std(ranges), np.std(bearings) * np.mean(ranges)
+    # the claim along (x) and across (y) the line of sight, against the scatter
+    assert math.sqrt(cov[0, 0]) == pytest.approx(range_std, rel=0.2)
+    assert math.sqrt(cov[1, 1]) == pytest.approx(bearing_std, rel=0.2)

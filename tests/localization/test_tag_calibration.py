@@ -27,7 +27,8 @@ def test_a_tags_own_size_error_is_told_apart_from_the_shared_one():
 def test_the_detectors_tag_ranges_err_by_a_fraction_of_a_pixel_of_size(mini):
     # the start of a realistic drive: every tag the detector reports, its range against the
     # true camera's, with the true focal length taken out, is off by what a fraction of a
-    # pixel on its half side gives (the detector claims 0.25 px: four of its corners' 0.5)
+    # pixel on its half side gives (a quarter pixel; the detector claims 0.18 px: four of
+    # its corners' 0.5)
     rows = sightings(mini, "lap", 1, frames=25)
     assert len(rows) >= 10
     size_error = rows[:, 3] * rows[:, 4]
