@@ -23,10 +23,9 @@ import httpx
 import pytest
 from sqlalchemy.engine import make_url
 
-from server.core.migrate import upgrade_to_head
 from server.link.hub import Hub
 from server.runtime import runtime_of
-from tests.backends import running_redis
+from tests.backends import PostgresDatabases, migrated_postgres, running_redis
 from tests.server.conftest import make_settings
 from tests.server.link.conftest import ThreadServer, World, build_world, link_app
 from tests.server.live import free_port
@@ -36,7 +35,7 @@ __all__ = ["running_redis"]
 
 @pytest.fixture
 def fresh_postgres(postgres_url: str) -> Iterator[str]:
-    """A database of its own on the session's PostgreSQL, dropped after the test."""
+    """A database of its own on the session's PostgreSQL, empty, dropped after the test."""
     import psycopg
 
     name = f"t_{uuid.uuid4().hex[:12]}"
@@ -49,6 +48,19 @@ def fresh_postgres(postgres_url: str) -> Iterator[str]:
     finally:
         with psycopg.connect(dsn, autocommit=True) as conn:
             conn.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+
+
+@pytest.fixture
+def migrated_postgres_db(postgres_databases: PostgresDatabases) -> Iterator[str]:
+    """A database of its own at the migrations' head, dropped after the test: a clone of the
+    session's migrated template (`CREATE DATABASE ... TEMPLATE`), so the migrations run once
+    per test process, not once per test."""
+    name = f"t_{uuid.uuid4().hex[:12]}"
+    url = postgres_databases.copy(migrated_postgres(postgres_databases), name)
+    try:
+        yield url
+    finally:
+        postgres_databases.drop(name)
 
 
 async def wait_for(
@@ -130,7 +142,7 @@ def stop(process: Process) -> None:
 
 @pytest.fixture
 async def cluster_factory(
-    fresh_postgres: str, redis_url: str, tmp_path: Path
+    migrated_postgres_db: str, redis_url: str, tmp_path: Path
 ) -> AsyncIterator[Callable[..., Awaitable[Cluster]]]:
     """`await cluster_factory(env={...}, **mission_fields)`: three `marsyard serve` on one
     PostgreSQL database and one Redis, a world (school, run, rover) in it."""
@@ -139,13 +151,12 @@ async def cluster_factory(
     async def make(env: dict[str, str] | None = None, **mission: Any) -> Cluster:
         data_dir = tmp_path / "data"
         data_dir.mkdir()
-        await asyncio.to_thread(upgrade_to_head, fresh_postgres)
-        settings = make_settings(data_dir, database_url=fresh_postgres)
+        settings = make_settings(data_dir, database_url=migrated_postgres_db)
         world = await build_world(settings, **mission)
         environment = {k: v for k, v in os.environ.items() if not k.startswith("MARSYARD_")}
         environment.update(
             MARSYARD_DATA_DIR=str(data_dir),
-            MARSYARD_DATABASE_URL=fresh_postgres,
+            MARSYARD_DATABASE_URL=migrated_postgres_db,
             MARSYARD_BUS_URL=redis_url,
             MARSYARD_ARGON2_MEMORY_KIB="64",
             MARSYARD_ARGON2_TIME_COST="1",
@@ -175,21 +186,23 @@ async def cluster(cluster_factory: Callable[..., Awaitable[Cluster]]) -> Cluster
 
 
 @pytest.fixture
-def process_settings(fresh_postgres: str, redis_url: str, tmp_path: Path) -> Callable[[str], Any]:
+def process_settings(
+    migrated_postgres_db: str, redis_url: str, tmp_path: Path
+) -> Callable[[str], Any]:
     """`process_settings(name)` -> settings of one in-thread server process on the shared
-    PostgreSQL database and Redis bus, with a data folder of its own."""
+    (migrated) PostgreSQL database and Redis bus, with a data folder of its own."""
 
     def settings(name: str) -> Any:
         data_dir = tmp_path / name
         data_dir.mkdir()
-        return make_settings(data_dir, database_url=fresh_postgres, bus_url=redis_url)
+        return make_settings(data_dir, database_url=migrated_postgres_db, bus_url=redis_url)
 
     return settings
 
 
 @pytest.fixture
 def two_processes(
-    fresh_postgres: str, process_settings: Callable[[str], Any]
+    process_settings: Callable[[str], Any],
 ) -> Callable[..., contextlib.AbstractAsyncContextManager[tuple[World, list[int], list[Hub]]]]:
     """`async with two_processes(**delays) as (world, ports, hubs)`: the link world (its
     mission's delays as given) served by two in-thread server processes on the shared
@@ -197,7 +210,6 @@ def two_processes(
 
     @contextlib.asynccontextmanager
     async def serve(**delays: float) -> AsyncIterator[tuple[World, list[int], list[Hub]]]:
-        await asyncio.to_thread(upgrade_to_head, fresh_postgres)
         world = await build_world(process_settings("world"), **delays)
         servers = [ThreadServer(link_app(process_settings(name))) for name in ("first", "second")]
         ports: list[int] = []

@@ -64,14 +64,14 @@ def delivered_rows(database_url: str, run_id: int) -> int:
 
 @pytest.mark.slow
 async def test_kill_9_of_the_owner_loses_no_command_and_repeats_none(
-    cluster_factory: Callable[..., Awaitable[Cluster]], fresh_postgres: str
+    cluster_factory: Callable[..., Awaitable[Cluster]], migrated_postgres_db: str
 ) -> None:
     cluster = await cluster_factory(env=FAST, uplink_delay_s=UPLINK_S)
     world = cluster.world
     found: list[int] = []
 
     def owned() -> bool:
-        pid = owner_pid(fresh_postgres, world.run_id)
+        pid = owner_pid(migrated_postgres_db, world.run_id)
         if pid is not None:
             found[:] = [pid]
         return pid is not None
@@ -124,14 +124,14 @@ async def test_kill_9_of_the_owner_loses_no_command_and_repeats_none(
         # done: every row is marked delivered, so nothing of them is sent again (a second
         # copy of any would have come in among the first 500 and broken their order)
         await wait_for(
-            lambda: delivered_rows(fresh_postgres, world.run_id) == COMMANDS,
+            lambda: delivered_rows(migrated_postgres_db, world.run_id) == COMMANDS,
             60,
             "every command marked delivered",
         )
         xs = [message["msg"]["linear"]["x"] for message in got]
         assert xs == list(range(COMMANDS))  # every one, once, in order
         assert len({message["id"] for message in got}) == COMMANDS
-        new_owner = owner_pid(fresh_postgres, world.run_id)
+        new_owner = owner_pid(migrated_postgres_db, world.run_id)
         assert new_owner in {p.popen.pid for p in survivors}
     finally:
         receiving.cancel()

@@ -13,7 +13,6 @@ import httpx
 import pytest
 from fastapi import FastAPI
 
-from server.core.migrate import upgrade_to_head
 from server.runtime import runtime_of
 from tests.server.live import live_server
 from tests.server.teamsim_host.conftest import (
@@ -33,10 +32,8 @@ def _runs_it(app: FastAPI, run_id: int) -> bool:
 
 @pytest.mark.slow
 async def test_a_team_simulation_runs_where_its_lines_are_and_moves_with_them(
-    fresh_postgres: str, process_settings: Callable[[str], Any]
+    process_settings: Callable[[str], Any],
 ) -> None:
-    await asyncio.to_thread(upgrade_to_head, fresh_postgres)
-
     settings = process_settings
 
     people = await make_people(settings("people"))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable, Iterator
@@ -15,7 +16,6 @@ from sqlalchemy import select, update
 
 from localization.yard import load_yard
 from server.core.database import Database
-from server.core.migrate import upgrade_to_head
 from server.core.security import new_token, token_digest
 from server.core.settings import Settings
 from server.rovers.models import Rover
@@ -106,11 +106,12 @@ def rover_daemon(tmp_path: Path) -> Iterator[Callable[..., RoverProcess]]:
 
 
 @pytest.fixture
-def settings(tmp_path: Path) -> Settings:
-    """A migrated data folder of its own, for a link served by `served`."""
+def settings(tmp_path: Path, request: pytest.FixtureRequest) -> Settings:
+    """A migrated data folder of its own (a copy of the session's migrated database), for a
+    link served by `served`."""
     data_dir = tmp_path / "data"
     data_dir.mkdir()
-    upgrade_to_head(f"sqlite+aiosqlite:///{data_dir / 'marsyard.db'}")
+    shutil.copy(request.getfixturevalue("migrated_template"), data_dir / "marsyard.db")
     return make_settings(data_dir, link_recheck_s=0.5)
 
 
