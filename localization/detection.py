@@ -28,6 +28,9 @@ class Observation:
     kind: str = "sphere"
     pixel: tuple[float, float] = (0.0, 0.0)
     radius_px: float = 0.0
+    # how far the picture was smeared sideways while it was taken [px], as the localizer
+    # estimates it from its turn rate (0 from a detector alone)
+    smear_px: float = 0.0
 
     @property
     def position(self) -> np.ndarray:
@@ -51,6 +54,7 @@ class Observation:
             "kind": self.kind,
             "pixel": list(self.pixel),
             "radius_px": self.radius_px,
+            "smear_px": self.smear_px,
         }
 
     @classmethod
@@ -64,6 +68,7 @@ class Observation:
             kind=str(data["kind"]),
             pixel=(float(data["pixel"][0]), float(data["pixel"][1])),
             radius_px=float(data["radius_px"]),
+            smear_px=float(data.get("smear_px", 0.0)),
         )
 
 

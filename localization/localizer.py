@@ -9,7 +9,8 @@ detection, memory update, map matching and the Kalman correction and returns an 
 
 Each sighting is fused once, in the frame it was seen. The remembered (odometry-propagated)
 sightings only help to tell which landmark a new one is: while the filter is lost, a map fit of
-at least `min_landmarks_unprimed` of them starts it; once it knows its pose, every new sighting
+at least `min_landmarks_unprimed` of them starts it (of balls seen with the picture sharp if
+there are enough, see `_map_fit`); once it knows its pose, every new sighting
 whose identity the map fit (or, alone, the gate) settles is one range-bearing update, so a
 single landmark in view corrects the pose.
 All tuning is one JSON document (`LocalizerConfig`, see `load_config`); the whole state saves
@@ -31,8 +32,8 @@ from .camera import CameraModel
 from .detection import Detector, Observation
 from .jsonconf import ConfigError, dataclass_from_dict, dataclass_to_dict, read_json_file
 from .kalman import LENS, STATE, FilterParams, PoseFilter
-from .matching import Match, Matcher, MatcherParams, rigid_fit
-from .memory import LandmarkMemory, MemoryParams
+from .matching import Match, Matcher, MatcherParams, pose_covariance, rigid_fit
+from .memory import Entry, LandmarkMemory, MemoryParams
 from .odometry import OdometryNoise, WheelOdometry, body_motion
 from .spheres import SphereDetector, SphereDetectorParams
 from .yard import Landmark, SphereLandmark, TagLandmark, Yard, yard_from_dict
@@ -162,18 +163,14 @@ class Localizer:
             self._propagate()  # a frame between steps: the motion up to it
         t0 = time.perf_counter()
         hint = self.filter.x if self.filter.validation() == "localized" else None
-        observations = self.detector.detect(image, hint)
+        smear = self._smear_px()
+        observations = [replace(o, smear_px=smear) for o in self.detector.detect(image, hint)]
         t1 = time.perf_counter()
         self.memory.add(observations)
         t2 = time.perf_counter()
         match = None
         if observations:
-            entries = self.memory.best(self.config.matcher.max_observations)
-            match = self.matcher.match(
-                [e.observation for e in entries],
-                (self.filter.x, self.filter.p),
-                [e.fresh for e in entries],
-            )
+            match = self._map_fit()
         t3 = time.perf_counter()
         fresh = [e.observation for e in self.memory.entries if e.fresh]
         accepted = self._correct(match, fresh)
@@ -193,6 +190,42 @@ class Localizer:
     def _primed(self) -> bool:
         return self.filter.position_std() <= self.config.matcher.prior_std
 
+    def _smeared(self, obs: Observation) -> bool:
+        """Was this sighting taken while the picture smeared by more than a first fix takes?
+
+        Turning fast, a ball's outline reads small in every sighting (0.3 to 1.3 px, the same
+        sign on every drive measured: docs/localization.md, round 9). As a landmark update such
+        a sighting is one of many and claimed poor (`_noise`), but three of them are a whole
+        first fix, which the filter then holds for tens of frames. The tags' corners under a
+        smear were not measured, so their sightings are never held back.
+        """
+        return obs.kind == "sphere" and obs.smear_px > self.config.matcher.first_fix_smear_px
+
+    def _fit(self, entries: list[Entry]) -> Match | None:
+        return self.matcher.match(
+            [e.observation for e in entries],
+            (self.filter.x, self.filter.p),
+            [e.fresh for e in entries],
+        )
+
+    def _map_fit(self) -> Match | None:
+        """This frame's map fit. One that would start the filter takes the sightings seen with
+        the picture sharp when there are enough of them for a start; where there are not (a
+        rover spinning on the spot to look around must start somewhere), it takes all, and
+        `_correct` claims the smeared ones as poor as a landmark update of them is."""
+        count = self.config.matcher.max_observations
+        if self._primed():
+            return self._fit(self.memory.best(count))
+        sharp = self._fit(
+            [e for e in self.memory.entries if not self._smeared(e.observation)][:count]
+        )
+        if (
+            sharp is not None
+            and len(sharp.identities) >= self.config.matcher.min_landmarks_unprimed
+        ):
+            return sharp
+        return self._fit(self.memory.best(count))
+
     def _correct(self, match: Match | None, fresh: list[Observation]) -> bool:
         """Fuse this frame's sightings (see the module docstring); True if any was."""
         range_jac, own = (None, None) if match is None else self._fit_jacobian(match)
@@ -201,7 +234,17 @@ class Localizer:
                 return False
             # a two-landmark fit may be a same-coloured twin pair: it never restarts the filter
             strong = len(match.identities) >= self.config.matcher.min_landmarks_unprimed
-            return self.filter.correct(match.pose, match.cov, strong, range_jac, own)
+            cov = match.cov
+            if any(self._smeared(o) for o in match.observations):
+                # a start from a smear: its sightings as uncertain as a landmark update of them
+                # is claimed (the smear's term of `_noise`), not as a sharp fit of them is
+                cov = pose_covariance(
+                    match.pose,
+                    np.array([o.position for o in match.observations]),
+                    np.array([self._noise(o) for o in match.observations]),
+                    self.config.matcher.map_sigma,
+                )
+            return self.filter.correct(match.pose, cov, strong, range_jac, own)
         identities: dict[int, str] = {}
         if match is not None:
             nis = self.filter.pose_nis(match.pose, match.cov, range_jac, own)
@@ -305,7 +348,7 @@ class Localizer:
         """
         cam, p = self.config.camera, self.config.filter
         cov = obs.covariance + p.landmark_sigma**2 * np.eye(2)
-        smear = cam.focal_px * self.turn_rate * cam.exposure_s
+        smear = obs.smear_px
         if smear > 0 and obs.radius_px > 0:
             offset = obs.position - self._camera_xy
             distance = float(np.linalg.norm(offset))
@@ -315,6 +358,12 @@ class Localizer:
             var_across = (distance * p.blur_bearing_px_per_px * smear / cam.focal_px) ** 2
             cov = cov + var_range * np.outer(along, along) + var_across * np.outer(across, across)
         return cov
+
+    def _smear_px(self) -> float:
+        """How far the picture smears sideways while turning at the odometry's rate [px], over
+        the exposure the localizer assumes (`CameraModel.exposure_s`)."""
+        cam = self.config.camera
+        return cam.focal_px * self.turn_rate * cam.exposure_s
 
     def _lens(self, obs: Observation) -> tuple[float, float]:
         """How a sighting's range (relative) and bearing [rad] move per unit of the lens's k1
