@@ -28,9 +28,9 @@ class MatcherParams:
     max_landmarks: int = 5
     min_landmarks: int = 2
     min_landmarks_unprimed: int = 3  # without a prior pose known to `prior_std` [m]
-    # a fit that starts the filter takes no sighting seen while the picture smeared by more
-    # than this [px] (the localizer's estimate, `Observation.smear_px`): turning fast, the
-    # balls' outlines read 0.3 to 1.3 px small, the same sign in every sighting
+    # a fit that starts the filter takes the balls seen while the picture smeared by at most
+    # this [px] (the localizer's estimate, `Observation.smear_px`) when three of them make
+    # one: turning fast, the balls' outlines read 0.3 to 1.3 px small in every sighting
     first_fix_smear_px: float = 4.0
     prior_std: float = 1.0
     prior_gate_chi2: float = 16.27  # 3 dof, 99.9 %: a fit must agree with the prior pose
