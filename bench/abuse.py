@@ -111,7 +111,7 @@ server's CPU with them (2.4-2.9 s to 4.3-5.0 s); its p99 was 1.8-2.0 x quiet at 
 swings with the machine's load, and what the server could still save on a refused body is
 the 13 us of the app's.
 
-s25, the ten-socket flood stage by stage (probes in the server on one clock with the
+The ten-socket flood, stage by stage (probes in the server on one clock with the
 clients': each frame handled, each group commit, each delivery, the event loop's lateness
 every 2 ms, the process's and the loop thread's CPU every 50 ms), on a machine loaded 16 to
 24 on its 2 cores (quiet p99 33-177 ms, not 6.5): the slow round trips all fall in the

@@ -216,9 +216,9 @@ async def pump(
                 conn.error("internal error handling this message")
             if conn.kicked is not None:
                 # closed by the server (a flood: its own or another connection's of the same
-                # sender): read no more. Until s25 a flooder's frames were read until its
-                # send task had noticed the kick, a few turns of a loaded loop later: 480 to
-                # 680 frames of a ten-socket flood, about as many as before it was judged
+                # sender): read no more. Left to the send task to notice the kick, a flooder's
+                # frames were read for a few more turns of a loaded loop: 480 to 680 frames
+                # of a ten-socket flood, about as many as before it was judged
                 return
 
     async def send() -> None:
