@@ -194,7 +194,7 @@ class Localizer:
         """Was this sighting taken while the picture smeared by more than a first fix takes?
 
         Turning fast, a ball's outline reads small in every sighting (0.3 to 1.3 px, the same
-        sign on every drive measured: docs/localization.md, round 9). As a landmark update such
+        sign on every drive measured: docs/localization.md, round 10). As a landmark update such
         a sighting is one of many and claimed poor (`_noise`), but three of them are a whole
         first fix, which the filter then holds for tens of frames. The tags' corners under a
         smear were not measured, so their sightings are never held back.

@@ -30,7 +30,7 @@ def _started(mini, *turn_rates: float) -> tuple[Localizer, list]:
 
 def test_a_first_fix_from_a_smear_claims_what_the_smear_may_do(mini):
     # turning fast, every ball's outline reads small (0.3 to 1.3 px on the realistic render,
-    # docs/localization.md round 9): a start from such sightings is as uncertain as a
+    # docs/localization.md round 10): a start from such sightings is as uncertain as a
     # landmark update of each is claimed, not as a sharp fit of them
     config = LocalizerConfig()
     _, (sharp,) = _started(mini, 0.0)
