@@ -31,6 +31,7 @@ from server.classes.models import ClassMember, SchoolClass
 from server.core.database import Database
 from server.core.security import new_token, token_digest
 from server.core.settings import Settings
+from server.link.hub import Hub
 from server.missions.models import Mission, MissionClass, MissionKind
 from server.rovers.models import Rover
 from server.runs.models import Run
@@ -203,6 +204,22 @@ class ThreadServer:
     def stop(self) -> None:
         self.server.should_exit = True
         self.thread.join(timeout=15)
+
+
+@pytest.fixture
+async def make_hub(tmp_path: Path) -> AsyncIterator[Callable[..., Hub]]:
+    """`make_hub(**settings)`: a link hub on a database of its own, with no app, world or
+    socket (for what connections do inside the hub); its database closed after the test."""
+    databases: list[Database] = []
+
+    def make(**overrides: Any) -> Hub:
+        settings = Settings(environment="test", data_dir=tmp_path, **overrides)
+        databases.append(Database(settings.resolved_database_url))
+        return Hub(databases[-1], settings)
+
+    yield make
+    for db in databases:
+        await db.dispose()
 
 
 def fresh_settings(tmp_path: Path, template: Path, **overrides: Any) -> Settings:

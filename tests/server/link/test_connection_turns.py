@@ -5,10 +5,8 @@ frames of everyone else until it has all been handled."""
 from __future__ import annotations
 
 import asyncio
-from pathlib import Path
+from collections.abc import Callable
 
-from server.core.database import Database
-from server.core.settings import Settings
 from server.link import protocol as p
 from server.link.connection import LinkConnection
 from server.link.hub import Hub
@@ -17,11 +15,9 @@ FRAME = '{"op": "publish", "topic": "/cmd_vel", "msg": {}}'
 
 
 async def test_a_burst_on_one_socket_lets_another_sockets_frame_in_between(
-    tmp_path: Path,
+    make_hub: Callable[..., Hub],
 ) -> None:
-    settings = Settings(environment="test", data_dir=tmp_path)
-    db = Database(settings.resolved_database_url)
-    hub = Hub(db, settings)
+    hub = make_hub()
     handled: list[str] = []
 
     async def send(_frame: str | bytes) -> None:
@@ -46,6 +42,5 @@ async def test_a_burst_on_one_socket_lets_another_sockets_frame_in_between(
     finally:
         flood.close()
         student.close()
-        await db.dispose()
     assert handled.count("flood") == 50
     assert handled.index("student") <= 2, "the student's frame waited for the whole burst"

@@ -5,14 +5,13 @@ connections is a look-up of its keys in the hub's registry (which closed connect
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import orjson
 import pytest
 
-from server.core.database import Database
 from server.core.settings import Settings
 from server.link import protocol as p
 from server.link.connection import LinkConnection
@@ -49,13 +48,8 @@ class Recording(LinkConnection):
 
 
 @pytest.fixture
-async def hub(tmp_path: Path) -> AsyncIterator[Hub]:
-    settings = Settings(environment="test", data_dir=tmp_path, link_flood_ban_s=60.0)
-    db = Database(settings.resolved_database_url)
-    try:
-        yield Hub(db, settings)
-    finally:
-        await db.dispose()
+def hub(make_hub: Callable[..., Hub]) -> Hub:
+    return make_hub(link_flood_ban_s=60.0)
 
 
 async def test_frames_past_a_socket_s_limit_are_refused_unparsed(hub: Hub) -> None:

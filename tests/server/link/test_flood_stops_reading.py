@@ -5,13 +5,11 @@ one read is parsed by the websocket protocol), and its sender's other connection
 from __future__ import annotations
 
 import asyncio
-from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 from starlette.websockets import WebSocketState
 
-from server.core.database import Database
-from server.core.settings import Settings
 from server.link import protocol as p
 from server.link.connection import LinkConnection
 from server.link.hub import Hub
@@ -50,11 +48,9 @@ class IdleSocket(FloodingSocket):
 
 
 async def test_a_flooding_sender_s_sockets_are_closed_with_nothing_more_read(
-    tmp_path: Path,
+    make_hub: Callable[..., Hub],
 ) -> None:
-    settings = Settings(environment="test", data_dir=tmp_path)
-    db = Database(settings.resolved_database_url)
-    hub = Hub(db, settings)
+    hub = make_hub()
 
     async def send(_frame: str | bytes) -> None:
         return None
@@ -73,14 +69,11 @@ async def test_a_flooding_sender_s_sockets_are_closed_with_nothing_more_read(
 
     flooder, other = Viewer(), Viewer()
     flooding, idle = FloodingSocket(flooder), IdleSocket(other)
-    try:
-        pumps = [
-            pump(socket, conn, still_allowed=still_allowed, recheck_s=60.0)  # type: ignore[arg-type]
-            for socket, conn in ((flooding, flooder), (idle, other))
-        ]
-        await asyncio.wait_for(asyncio.gather(*pumps), 10)
-    finally:
-        await db.dispose()
+    pumps = [
+        pump(socket, conn, still_allowed=still_allowed, recheck_s=60.0)  # type: ignore[arg-type]
+        for socket, conn in ((flooding, flooder), (idle, other))
+    ]
+    await asyncio.wait_for(asyncio.gather(*pumps), 10)
     assert flooder.kicked is not None and flooding.closed_with == flooder.kicked
     assert flooding.closed_with[0] == 1008
     assert flooding.read_after_kick == 0, "frames were read after the flood was judged"
