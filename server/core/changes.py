@@ -151,11 +151,20 @@ class ChangeTrackingSession(Session):
     """The sessions of a `Database`: they collect what they change (see the module)."""
 
 
-@event.listens_for(ChangeTrackingSession, "after_begin")
-def _on_begin(session: Session, _transaction: Any, _connection: Any) -> None:
+def note_begin(session: Session) -> None:
+    """`session`'s database transaction began: its mark is taken (once a transaction: the
+    ORM's own transaction may begin later, on the connection of one that began below it,
+    as a `Database`'s unit of work does, and its mark is the earlier one)."""
     changes: TableChanges | None = session.info.get(CHANGES_KEY)
     if changes is not None:
-        _collected(session).mark = changes.mark()
+        collected = _collected(session)
+        if collected.mark is None:
+            collected.mark = changes.mark()
+
+
+@event.listens_for(ChangeTrackingSession, "after_begin")
+def _on_begin(session: Session, _transaction: Any, _connection: Any) -> None:
+    note_begin(session)
 
 
 @event.listens_for(ChangeTrackingSession, "after_flush")

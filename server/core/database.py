@@ -16,7 +16,7 @@ from typing import Any, Literal, TypeVar, cast
 
 import greenlet
 import orjson
-from sqlalchemy import DateTime, Executable, MetaData, Row, event, make_url
+from sqlalchemy import Connection, DateTime, Executable, MetaData, Row, event, make_url
 from sqlalchemy.engine import Dialect
 from sqlalchemy.engine.processors import str_to_datetime
 from sqlalchemy.ext.asyncio import (
@@ -37,6 +37,7 @@ from server.core.changes import (
     ChangeTrackingSession,
     Collected,
     TableChanges,
+    note_begin,
     take,
     wrote,
 )
@@ -258,6 +259,70 @@ class KeptGreenletSession(AsyncSession):
         return await run_sync(partial(fn, self.sync_session, *arg, **kw))
 
 
+class UnitSession(ChangeTrackingSession):
+    """The synchronous session of a `Database`'s unit of work, whose one connection is
+    checked out as its first statement needs it, and whose database transaction begins
+    then, on that connection, whether or not the statement is the ORM's. The ORM's own
+    transaction (a `SessionTransaction`, dearer than a small read's query) begins only when
+    the ORM is used (`get`, `execute`, `flush`...), on that connection and in that database
+    transaction (SQLAlchemy's Session bound to a Connection, `join_transaction_mode=
+    "control_fully"`: its commit and its rollback are the connection's); a statement below
+    the ORM (`read_rows`, `connection()` while the ORM's transaction has not begun) runs on
+    the connection without it. So a request's reads and writes, ORM or not, are one
+    transaction on one connection, and a unit that never touches the database checks out
+    nothing. The unit ends with `end_unit` (`Database._end`)."""
+
+    def __init__(self, *args: Any, **kw: Any) -> None:
+        super().__init__(*args, **kw)
+        self.unit_connection: Connection | None = None  # (checked out, or None)
+
+    def _unit_connection(self) -> Connection:
+        connection = self.unit_connection
+        if connection is None:
+            engine = self.bind
+            assert engine is not None, "a unit of work's session is bound to its engine"
+            connection = self.unit_connection = engine.connect()  # type: ignore[union-attr]
+        if connection._transaction is None:  # (first, or after a commit in the unit)
+            connection.begin()
+            note_begin(self)
+        return connection
+
+    def get_bind(self, mapper: Any = None, **kw: Any) -> Connection:
+        """Whatever the ORM runs, on the unit's one connection."""
+        return self._unit_connection()
+
+    def connection(self, bind_arguments: Any = None, execution_options: Any = None) -> Connection:
+        if self._transaction is None and not bind_arguments and not execution_options:
+            return self._unit_connection()  # (no ORM transaction begun for it)
+        return super().connection(bind_arguments, execution_options)
+
+    def commit_unit(self) -> None:
+        """The ORM's commit (its flush, and on the unit's connection its transaction's
+        commit), then the connection's own if the ORM's transaction never held it."""
+        self.commit()
+        connection = self.unit_connection
+        if connection is not None and connection._transaction is not None:
+            connection.commit()
+
+    def rollback_unit(self) -> None:
+        if self._transaction is not None:
+            self.rollback()
+        connection = self.unit_connection
+        if connection is not None and connection._transaction is not None:
+            connection.rollback()
+
+    def end_unit(self) -> None:
+        """Close the session (what it holds expunged, the ORM's transaction ended) and give
+        its connection back to the pool, its transaction, if any, rolled back."""
+        try:
+            if self._transaction is not None or self.identity_map or self._new:
+                self.close()
+        finally:
+            connection, self.unit_connection = self.unit_connection, None
+            if connection is not None:
+                connection.close()
+
+
 async def read_rows(
     session: AsyncSession, statement: Executable, params: dict[str, Any] | None = None
 ) -> list[Row[*tuple[Any, ...]]]:
@@ -363,10 +428,19 @@ def after_commit(session: AsyncSession, callback: Callable[[], None]) -> None:
     session.info.setdefault(AFTER_COMMIT, []).append(callback)
 
 
+def _unit_session(session: AsyncSession) -> UnitSession:
+    return cast(UnitSession, session.sync_session)
+
+
 async def _rollback(session: AsyncSession) -> None:
     session.info.pop(AFTER_COMMIT, None)
-    take(session.sync_session)
-    await session.rollback()
+    sync = _unit_session(session)
+    take(sync)
+    connection = sync.unit_connection
+    if sync._transaction is not None or (
+        connection is not None and connection._transaction is not None
+    ):
+        await run_sync(sync.rollback_unit)
 
 
 class UnitOfWork:
@@ -402,7 +476,8 @@ class Database:
             self.engine,
             class_=KeptGreenletSession,
             expire_on_commit=False,
-            sync_session_class=ChangeTrackingSession,
+            sync_session_class=UnitSession,
+            join_transaction_mode="control_fully",  # (the unit's connection: `UnitSession`)
             info={CHANGES_KEY: self.changes},
         )
         self._change_listeners: list[ChangeListener] = []
@@ -432,7 +507,7 @@ class Database:
         if wrote(session):
             driver = self._driver_connection(session)
             if driver is None:
-                await session.commit()
+                await run_sync(_unit_session(session).commit_unit)
             else:  # its writes are the driver's: committed there (see `_driver_connection`)
                 await driver.commit()
         collected = take(session.sync_session)
@@ -451,14 +526,16 @@ class Database:
         its own bookkeeping (a fifth of a small write's CPU); the session then closes as a
         read's does, its transaction ending with a rollback that has nothing left to undo.
         None: another driver, or objects to flush (the ORM commits)."""
-        sync = session.sync_session
+        sync = _unit_session(session)
         if not self.closes_at_once or sync.new or sync.dirty or sync.deleted:
             return None
-        transaction = sync.get_transaction()
-        if transaction is None or transaction.nested or not transaction.is_active:
+        connection = sync.unit_connection
+        if connection is None or connection._transaction is None:
             return None
-        connection = sync.connection()  # (the one it holds: no statement, no wait)
-        return connection.connection.dbapi_connection._connection  # type: ignore[union-attr]
+        transaction = sync.get_transaction()  # (the ORM's, if it began)
+        if transaction is not None and (transaction.nested or not transaction.is_active):
+            return None
+        return sqlite_driver_module.inline_connection_of(connection)
 
     def transaction(self) -> UnitOfWork:
         """A unit of work: commit on success, roll back on any error (`UnitOfWork`)."""
@@ -492,10 +569,13 @@ class Database:
         runs in a task of its own that a cancellation cannot interrupt (as
         `AsyncSession.__aexit__` does, a task a unit of work: on a read, dearer than its
         query)."""
+        sync = _unit_session(session)
         if self.closes_at_once:
-            session.sync_session.close()
-        else:
-            await sqlite_driver_module.finish(asyncio.ensure_future(session.close()))
+            sync.end_unit()
+        elif sync.unit_connection is not None or sync._transaction is not None:
+            await sqlite_driver_module.finish(asyncio.ensure_future(run_sync(sync.end_unit)))
+        else:  # (nothing checked out: nothing that waits)
+            sync.end_unit()
 
     async def dispose(self) -> None:
         await dispose_engine(self.engine)

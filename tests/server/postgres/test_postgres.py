@@ -124,6 +124,47 @@ async def test_the_mission_list_pages_on_postgres(pg_app: FastAPI, tmp_path: Pat
         assert set(missions) <= set(listed) and total >= 4
 
 
+async def test_a_unit_of_work_reads_and_writes_on_one_connection_on_postgres(
+    migrated_postgres: str, tmp_path: Path
+) -> None:
+    """A read below the ORM, then the ORM's write: one connection, one transaction, committed
+    whole or rolled back whole (`UnitSession`, on a driver that waits)."""
+    import sqlalchemy as sa
+
+    from server.accounts.models import School
+    from server.core.database import Database, read_rows
+
+    prefix = f"pg-unit-{tmp_path.name[-6:]}"
+    named = sa.select(School.name).where(School.name.startswith(prefix)).order_by(School.name)
+    db = Database(migrated_postgres)
+    pool = db.engine.sync_engine.pool
+
+    async def names() -> list[str]:
+        async with db.transaction() as session:
+            return [row.name for row in await read_rows(session, named)]
+
+    try:
+        async with db.transaction() as session:
+            assert await read_rows(session, named) == []
+            assert session.sync_session.get_transaction() is None
+            session.add(School(name=f"{prefix}-a"))
+            await session.flush()
+            assert [row.name for row in await read_rows(session, named)] == [f"{prefix}-a"]
+            assert pool.checkedout() == 1  # type: ignore[attr-defined]
+        with pytest.raises(RuntimeError):
+            async with db.transaction() as session:
+                await read_rows(session, named)
+                session.add(School(name=f"{prefix}-b"))
+                await session.flush()
+                raise RuntimeError("rolled back")
+        assert await names() == [f"{prefix}-a"]
+        assert pool.checkedout() == 0  # type: ignore[attr-defined]
+    finally:
+        async with db.transaction() as session:
+            await session.execute(sa.delete(School).where(School.name.startswith(prefix)))
+        await db.dispose()
+
+
 async def test_a_database_whose_school_sequence_lagged_creates_schools_after_upgrade(
     postgres_url: str,
 ) -> None:
