@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 from sqlalchemy import Connection, insert, select
+from sqlalchemy.exc import IntegrityError, PendingRollbackError
 from sqlalchemy.orm import Session
 
 from server.accounts.models import School
@@ -118,3 +119,19 @@ async def test_the_mark_is_the_reads_and_the_orms_flush_is_told(db: Database) ->
         "schools",
         "schools",
     ]
+
+
+async def test_after_a_failed_flush_a_read_below_the_orm_fails_as_the_orm_does(
+    db: Database,
+) -> None:
+    """Not a read in a fresh transaction that no longer holds the unit's writes."""
+    async with db.transaction() as session:
+        await read_rows(session, SCHOOL_NAMES)  # (kept: the next read is one SQLite does at once)
+        session.add_all([School(name="West"), School(name="West")])  # (names are unique)
+        with pytest.raises(IntegrityError):
+            await session.flush()
+        with pytest.raises(PendingRollbackError):
+            await read_rows(session, SCHOOL_NAMES)
+        with pytest.raises(PendingRollbackError):
+            await session.run_sync(Session.connection)
+    assert await names(db) == []
