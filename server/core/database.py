@@ -42,7 +42,7 @@ from server.core.changes import (
     wrote,
 )
 from server.core.errors import AppError
-from server.core.rows import execute_rows
+from server.core.rows import execute_rows, rows_now
 
 T = TypeVar("T")
 
@@ -330,8 +330,18 @@ async def read_rows(
     by identity, `server.core.rows`), run on `session`'s connection below the ORM: in its
     transaction, so it sees what the unit of work wrote, without the ORM's per-statement
     work or objects (several times dearer than a small query itself), and on SQLite below
-    SQLAlchemy's own per-execution work too."""
-    return await session.run_sync(_read_rows, statement, params or {})
+    SQLAlchemy's own per-execution work too. (Once the unit's connection is checked out, a
+    statement SQLite reads at once, `rows_now`, is read right here, without the greenlet
+    `run_sync` runs it on: nothing in it waits.)"""
+    params = params or {}
+    sync = session.sync_session
+    if type(sync) is UnitSession and sync.unit_connection is not None:
+        orm = sync._transaction
+        if orm is None or orm.is_active:  # (after a failed flush: the ORM's error, below)
+            rows = rows_now(sync.unit_connection, statement, params)
+            if rows is not None:
+                return rows
+    return await session.run_sync(_read_rows, statement, params)
 
 
 def _read_rows(

@@ -157,23 +157,45 @@ def execute_rows(
     """The rows of the read-only Core `statement` with `params`, on `connection` (in its
     transaction): as `connection.execute(statement, params).all()` gives them (see the
     module). Only from inside `AsyncSession.run_sync` or the like, as `run_inline`."""
-    driver = sqlite_driver.inline_connection_of(connection)
-    if driver is None or connection._transaction is None or _listened(connection):
+    rows = rows_now(connection, statement, params)
+    if rows is not None:
+        return rows
+    if (
+        sqlite_driver.inline_connection_of(connection) is None
+        or connection._transaction is None
+        or _listened(connection)
+    ):
         return _ordinary(connection, statement, params)
     kept = _kept_of(connection.dialect)
     entry = kept.get(id(statement))
     if entry is None or entry.statement is not statement:
         return _first(kept, connection, statement, params)
-    if entry.make_rows is None:
-        return _ordinary(connection, statement, params)
+    # listened to, or a statement that goes SQLAlchemy's way, or one that failed below it
+    # (run again SQLAlchemy's way, for its error as it raises it: wrapped, the connection
+    # invalidated if it should be; a read run twice changes nothing)
+    return _ordinary(connection, statement, params)
+
+
+def rows_now(
+    connection: Connection, statement: Executable, params: Mapping[str, Any]
+) -> list[Row[Any]] | None:
+    """`execute_rows`'s rows where they are read below SQLAlchemy's execution (a statement
+    kept, on the inline SQLite driver, nothing listening): read at once, from anywhere on
+    the event loop's thread, a greenlet or not (nothing in it waits). None where
+    `execute_rows` goes SQLAlchemy's way, or the read failed: that is `execute_rows`'s to
+    do, inside `run_sync`."""
+    driver = sqlite_driver.inline_connection_of(connection)
+    if driver is None or connection._transaction is None or _listened(connection):
+        return None
+    entry = _kept_of(connection.dialect).get(id(statement))
+    if entry is None or entry.statement is not statement or entry.make_rows is None:
+        return None
     assert isinstance(entry, _Prepared)
     sql, parameters = entry.sql_and_parameters(params)
     try:
         found = driver.read_now(sql, parameters)
     except sqlite3.Error:
-        # SQLAlchemy's way again, for its error as it raises it (wrapped, the connection
-        # invalidated if it should be); a read run twice changes nothing
-        return _ordinary(connection, statement, params)
+        return None
     return entry.make_rows(found)
 
 
