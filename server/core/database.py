@@ -296,10 +296,15 @@ class UnitSession(ChangeTrackingSession):
             return self._unit_connection()  # (no ORM transaction begun for it)
         return super().connection(bind_arguments, execution_options)
 
+    def _orm_in_use(self) -> bool:
+        """Whether the ORM's transaction began, or it holds objects (to flush, or expunge)."""
+        return self._transaction is not None or bool(self.identity_map or self._new)
+
     def commit_unit(self) -> None:
         """The ORM's commit (its flush, and on the unit's connection its transaction's
         commit), then the connection's own if the ORM's transaction never held it."""
-        self.commit()
+        if self._orm_in_use():
+            self.commit()
         connection = self.unit_connection
         if connection is not None and connection._transaction is not None:
             connection.commit()
@@ -315,7 +320,7 @@ class UnitSession(ChangeTrackingSession):
         """Close the session (what it holds expunged, the ORM's transaction ended) and give
         its connection back to the pool, its transaction, if any, rolled back."""
         try:
-            if self._transaction is not None or self.identity_map or self._new:
+            if self._orm_in_use():
                 self.close()
         finally:
             connection, self.unit_connection = self.unit_connection, None
