@@ -170,9 +170,9 @@ def execute_rows(
     entry = kept.get(id(statement))
     if entry is None or entry.statement is not statement:
         return _first(kept, connection, statement, params)
-    # listened to, or a statement that goes SQLAlchemy's way, or one that failed below it
-    # (run again SQLAlchemy's way, for its error as it raises it: wrapped, the connection
-    # invalidated if it should be; a read run twice changes nothing)
+    # a statement that goes SQLAlchemy's way, or a read that failed below it: run again
+    # SQLAlchemy's way, for its error as it raises it (wrapped, the connection invalidated
+    # if it should be; a read run twice changes nothing)
     return _ordinary(connection, statement, params)
 
 
