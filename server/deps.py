@@ -23,6 +23,7 @@ from server.accounts import service as accounts
 from server.accounts.models import BrowserSession, Role, User
 from server.core.dependency_plan import compile_plan, plan_handler
 from server.core.errors import Forbidden, Unauthorized
+from server.core.route_handler import Handler, direct_app, direct_handler
 from server.core.security import PasswordHasher
 from server.core.settings import Settings
 from server.runtime import Runtime, runtime_of
@@ -48,30 +49,44 @@ class UnitOfWorkRoute(APIRoute):
 
     Its dependencies are solved by a plan compiled once, as the route is built, in the order
     and with the answers of FastAPI's solver, which it calls where the plan cannot do
-    (`server.core.dependency_plan`)."""
+    (`server.core.dependency_plan`); its request, by one handler where the route allows
+    (`server.core.route_handler`), else by FastAPI's."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # a request of the shape the app's routes have skips FastAPI's per-request wrapping
+        # (`server.core.route_handler`); FastAPI's route app stays for the rest
+        direct = direct_handler(self)
+        if direct is not None:
+            self.app = direct_app(self, _ending_unit_of_work(direct), self.app)
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handler = super().get_route_handler()
         plan = compile_plan(self.dependant)
         if plan is not None:
             handler = plan_handler(handler, plan)
+        return _ending_unit_of_work(handler)
 
-        async def handle(request: Request) -> Response:
-            scope = request.scope
-            scope[_UNIT_KEY] = None
-            try:
-                response = await handler(request)
-            except BaseException as exc:
-                unit: _Unit | None = scope.pop(_UNIT_KEY, None)
-                if unit is not None:  # rolls back (or commits, `keeps_changes`), re-raises
-                    await unit[0].__aexit__(type(exc), exc, exc.__traceback__)
-                raise
-            unit = scope.pop(_UNIT_KEY, None)
-            if unit is not None:
-                await unit[0].__aexit__(None, None, None)
-            return response
 
-        return handle
+def _ending_unit_of_work(handler: Handler) -> Handler:
+    """`handler`, then the end of its request's unit of work (see `UnitOfWorkRoute`)."""
+
+    async def handle(request: Request) -> Response:
+        scope = request.scope
+        scope[_UNIT_KEY] = None
+        try:
+            response = await handler(request)
+        except BaseException as exc:
+            unit: _Unit | None = scope.pop(_UNIT_KEY, None)
+            if unit is not None:  # rolls back (or commits, `keeps_changes`), re-raises
+                await unit[0].__aexit__(type(exc), exc, exc.__traceback__)
+            raise
+        unit = scope.pop(_UNIT_KEY, None)
+        if unit is not None:
+            await unit[0].__aexit__(None, None, None)
+        return response
+
+    return handle
 
 
 async def get_db_session(request: Request) -> AsyncSession:

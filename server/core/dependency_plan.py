@@ -96,7 +96,12 @@ class Node:
     leaf: bool  # no sub-dependencies, no body: its values read from the request alone
 
     async def solve(
-        self, request: Request, body: Any, embed_body_fields: bool, cache: Cache, response: Response
+        self,
+        request: Request,
+        body: Any,
+        embed_body_fields: bool,
+        cache: Cache,
+        response: Response | None,  # (None: no node takes one, `Plan.takes_response`)
     ) -> tuple[Values, Errors]:
         """What FastAPI's `solve_dependencies` returns for this node (its values, errors)."""
         values: Values = {}
@@ -135,7 +140,7 @@ class Node:
         self._add_connections(values, request, response)
         return values, errors
 
-    def read(self, request: Request, response: Response) -> tuple[Values, Errors]:
+    def read(self, request: Request, response: Response | None) -> tuple[Values, Errors]:
         """`solve` of a leaf, without a coroutine."""
         values: Values = {}
         errors: Errors = []
@@ -149,7 +154,7 @@ class Node:
             values.update(param_values)
             errors += param_errors
 
-    def _add_connections(self, values: Values, request: Request, response: Response) -> None:
+    def _add_connections(self, values: Values, request: Request, response: Response | None) -> None:
         for name in self.request_names:
             values[name] = request
         if self.response_name:
@@ -299,6 +304,7 @@ class Plan:
 
     dependant: Dependant
     root: Node
+    takes_response: bool  # a dependency or the endpoint has a `Response` parameter
 
     async def solve(self, **kwargs: Any) -> Any:
         request = kwargs["request"]
@@ -327,9 +333,14 @@ def compile_plan(dependant: Dependant) -> Plan | None:
     if not PLANNABLE or _uses_scopes(dependant=dependant):
         return None
     try:
-        return Plan(dependant, _compile_node(dependant))
+        root = _compile_node(dependant)
     except Unplannable:
         return None
+    return Plan(dependant, root, _takes_response(root))
+
+
+def _takes_response(node: Node) -> bool:
+    return node.response_name is not None or any(_takes_response(s.node) for s in node.steps)
 
 
 def plan_handler(handler: Handler, plan: Plan) -> Handler:
