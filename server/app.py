@@ -5,12 +5,18 @@ from __future__ import annotations
 import gc
 from collections.abc import AsyncIterator
 from contextlib import AsyncExitStack, asynccontextmanager
+from typing import Any
 
 from fastapi import APIRouter, FastAPI, Request
+from fastapi._body_limit import AppBodyLimitMiddleware
 from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.asyncexitstack import AsyncExitStackMiddleware
 from fastapi.responses import JSONResponse
 from fastapi.routing import APIRoute
 from fastapi.telemetry import TelemetryConfig
+from fastapi.telemetry._asgi import ExceptionTelemetryMiddleware
+from starlette.routing import BaseRoute, Mount, Route, Router, WebSocketRoute
+from starlette.types import ASGIApp
 
 from server.accounts.revoking import watch_credentials
 from server.accounts.router import router as accounts_router
@@ -69,6 +75,49 @@ NO_TELEMETRY: TelemetryConfig = {
 }
 
 
+class MarsYardApp(FastAPI):
+    """FastAPI, less the layers of its middleware that have nothing to do on this app's
+    requests (each a coroutine a request): OpenTelemetry's exception hook (telemetry is off,
+    `NO_TELEMETRY`), the app-wide body limit (none: `BodyLimitMiddleware` is the app's), and
+    the exit stack FastAPI's handler closes a form's files on, which every route of the app
+    opens itself where FastAPI's handler answers (`UnitOfWorkRoute`)."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(telemetry=NO_TELEMETRY, **kwargs)
+
+    def build_middleware_stack(self) -> ASGIApp:
+        stack = super().build_middleware_stack()
+        layer: Any = stack  # (each layer holds the next as its `app`)
+        while (inner := getattr(layer, "app", None)) is not None and inner is not self.router:
+            if self._idle(inner):
+                layer.app = inner.app  # (its own app in its place)
+            else:
+                layer = inner
+        return stack
+
+    def _idle(self, layer: object) -> bool:
+        if isinstance(layer, ExceptionTelemetryMiddleware):
+            return True
+        if isinstance(layer, AppBodyLimitMiddleware):  # (it answers for routes' own limits)
+            return self.max_body_size is None and not any(
+                getattr(route, "max_body_size", None) for route in self.routes
+            )
+        if isinstance(layer, AsyncExitStackMiddleware):
+            return all(_opens_its_file_stack(route) for route in self.routes)
+        return False
+
+
+def _opens_its_file_stack(route: BaseRoute) -> bool:
+    """Whether a request to `route` has no need of FastAPI's file stack middleware: where
+    FastAPI's handler answers under it, the route opened the stack itself."""
+    if isinstance(route, APIRoute):
+        return isinstance(route, UnitOfWorkRoute)
+    if isinstance(route, Mount):  # (a sub-app has its own middleware; a router does not)
+        return not isinstance(route.app, Router)
+    # a websocket, a plain Starlette endpoint; not an included router's routes
+    return isinstance(route, Route | WebSocketRoute)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
     install_log_redaction()
@@ -123,7 +172,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             stack.callback(setattr, runtime, "running", False)
             yield
 
-    app = FastAPI(
+    app = MarsYardApp(
         title="Mars Yard",
         version="0.1.0",
         description="Remote rover missions for schools: accounts, yards, rovers, missions, runs.",
@@ -132,7 +181,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         docs_url="/api/docs" if settings.exposure("api_docs") == "public" else None,
         redoc_url=None,
         lifespan=lifespan,
-        telemetry=NO_TELEMETRY,
     )
     app.state.runtime = runtime
     app.router.route_class = UnitOfWorkRoute  # (the routes of `app.get` and the like)

@@ -23,7 +23,7 @@ from server.accounts import service as accounts
 from server.accounts.models import BrowserSession, Role, User
 from server.core.dependency_plan import compile_plan, plan_handler
 from server.core.errors import Forbidden, Unauthorized
-from server.core.route_handler import Handler, direct_app, direct_handler
+from server.core.route_handler import Handler, direct_app, direct_handler, with_file_stack
 from server.core.security import PasswordHasher
 from server.core.settings import Settings
 from server.runtime import Runtime, runtime_of
@@ -55,10 +55,14 @@ class UnitOfWorkRoute(APIRoute):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         # a request of the shape the app's routes have skips FastAPI's per-request wrapping
-        # (`server.core.route_handler`); FastAPI's route app stays for the rest
+        # (`server.core.route_handler`); FastAPI's route app, given the file stack its
+        # handler needs (the app leaves FastAPI's middleware for it out), answers the rest
+        fastapi_app = with_file_stack(self.app)
         direct = direct_handler(self)
-        if direct is not None:
-            self.app = direct_app(self, _ending_unit_of_work(direct), self.app)
+        if direct is None:
+            self.app = fastapi_app
+        else:
+            self.app = direct_app(self, _ending_unit_of_work(direct), fastapi_app)
 
     def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
         handler = super().get_route_handler()

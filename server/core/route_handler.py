@@ -27,6 +27,7 @@ import email.message
 import inspect
 import json
 from collections.abc import Callable, Coroutine
+from contextlib import AsyncExitStack
 from typing import Any
 
 from fastapi import params
@@ -54,6 +55,7 @@ else:
 
 Handler = Callable[[Request], Coroutine[Any, Any, Response]]
 TELEMETRY_KEY = "fastapi.telemetry"  # (in the scope of a request FastAPI's telemetry traces)
+FILE_STACK_KEY = "fastapi_middleware_astack"  # (what FastAPI's handler closes files on)
 
 
 def direct_handler(route: APIRoute) -> Handler | None:
@@ -199,6 +201,22 @@ async def _json_body(request: Request, strict_content_type: bool, endpoint_conte
         if MAX_BODY_SIZE_SCOPE_KEY in request.scope and (limit := get_body_limit_error(exc)):
             raise limit from exc
         raise HTTPException(status_code=400, detail="There was an error parsing the body") from exc
+
+
+def with_file_stack(fastapi_app: ASGIApp) -> ASGIApp:
+    """FastAPI's route app, given the exit stack its handler closes a form's files on.
+    FastAPI opens that stack for every request, in a middleware (`AsyncExitStackMiddleware`);
+    an app whose routes all open their own leaves that middleware out (`server.app`)."""
+
+    async def app(scope: Scope, receive: Receive, send: Send) -> None:
+        if FILE_STACK_KEY in scope:  # (the app's middleware opened it)
+            await fastapi_app(scope, receive, send)
+            return
+        async with AsyncExitStack() as stack:
+            scope[FILE_STACK_KEY] = stack
+            await fastapi_app(scope, receive, send)
+
+    return app
 
 
 def direct_app(route: APIRoute, handler: Handler, fastapi_app: ASGIApp) -> ASGIApp:

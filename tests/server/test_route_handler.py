@@ -11,10 +11,13 @@ from typing import Annotated, Any
 import httpx
 import pytest
 from fastapi import (
+    APIRouter,
+    BackgroundTasks,
     Depends,
     FastAPI,
     HTTPException,
     Response,
+    UploadFile,
 )
 from fastapi.exceptions import ResponseValidationError
 from fastapi.params import Form
@@ -23,7 +26,7 @@ from fastapi.routing import APIRoute
 from pydantic import BaseModel
 
 import server.core.route_handler as route_handler
-from server.app import create_app
+from server.app import MarsYardApp, create_app
 from server.core.route_handler import direct_handler
 from server.core.settings import Settings
 from server.deps import UnitOfWorkRoute
@@ -235,3 +238,72 @@ async def test_a_request_while_overridden_goes_fastapis_way() -> None:
         assert (await http.get("/value")).json() == {"got": "yielded"}
         app.dependency_overrides.clear()
         assert (await http.get("/value")).json() == {"got": "plain"}
+
+
+def _layers(app: FastAPI) -> list[str]:
+    layer: Any = app.build_middleware_stack()
+    names = []
+    while layer is not app.router:
+        names.append(type(layer).__name__)
+        layer = layer.app
+    return names
+
+
+def test_the_apps_middleware_leaves_out_the_layers_it_does_not_use(settings: Settings) -> None:
+    assert _layers(create_app(settings)) == [
+        "ServerErrorMiddleware",
+        "SecurityHeadersMiddleware",
+        "BodyLimitMiddleware",
+        "MetricsMiddleware",
+        "ExceptionMiddleware",
+    ]
+
+
+async def test_fastapis_handler_still_has_its_exit_stacks() -> None:
+    """Where FastAPI's handler answers (a `yield` dependency, `BackgroundTasks`, a form's
+    file, a route of another class), with the app's middleware or without it."""
+    app = MarsYardApp()
+    app.router.route_class = UnitOfWorkRoute
+    ran: list[str] = []
+    uploads: list[UploadFile] = []
+
+    @app.get("/yields")
+    async def yields(value: Annotated[str, Depends(_yields_a_value)]) -> dict:
+        return {"value": value}
+
+    @app.get("/later")
+    async def later(tasks: BackgroundTasks) -> dict:
+        tasks.add_task(ran.append, "later")
+        return {}
+
+    @app.post("/upload")
+    async def upload(file: UploadFile) -> dict:
+        uploads.append(file)
+        return {"size": len(await file.read())}
+
+    assert "AsyncExitStackMiddleware" not in _layers(app)
+    async with client_for(app) as http:
+        assert (await http.get("/yields")).json() == {"value": "yielded"}
+        assert (await http.get("/later")).status_code == 200
+        answer = await http.post("/upload", files={"file": ("a.txt", b"abc")})
+        assert answer.json() == {"size": 3}
+    assert ran == ["later"]
+    assert uploads[0].file.closed  # (closed on the route's stack, after the answer)
+
+    async def plain() -> dict:
+        return {"plain": True}
+
+    app.router.routes.append(APIRoute("/plain", plain))  # (FastAPI's own route class)
+    assert "AsyncExitStackMiddleware" in _layers(app)
+    del app.router.routes[-1]
+    included = APIRouter(route_class=UnitOfWorkRoute)
+    included.get("/included")(later)  # (an included router's routes: FastAPI's handler)
+    app.include_router(included)
+    assert "AsyncExitStackMiddleware" in _layers(app)
+    app.router.routes.append(APIRoute("/plain", plain))
+    app.middleware_stack = None
+    async with client_for(app) as http:
+        assert (await http.get("/plain")).json() == {"plain": True}
+        assert (await http.get("/included")).json() == {}
+        assert (await http.get("/yields")).json() == {"value": "yielded"}
+    assert ran == ["later", "later"]
