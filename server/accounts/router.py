@@ -6,7 +6,6 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Request, Response, status
 from fastapi.security import OAuth2PasswordRequestForm
-from pydantic import TypeAdapter
 
 from server.accounts import bulk, service
 from server.accounts.models import Role
@@ -26,7 +25,7 @@ from server.accounts.schemas import (
     UserWithPassword,
 )
 from server.core.metrics import Metrics
-from server.core.pagination import PageDep, page_response
+from server.core.pagination import PageDep, PlainPage
 from server.core.params import EntityId
 from server.deps import (
     SESSION_COOKIE,
@@ -40,7 +39,7 @@ from server.deps import (
 from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api", tags=["accounts"])
-_USER_LIST = TypeAdapter(UserList)
+_USER_PAGE = PlainPage(UserPublic)
 
 
 async def _metrics(request: Request) -> Metrics:
@@ -159,7 +158,7 @@ async def create_users_in_bulk(
 @router.get("/users", response_model=UserList)
 async def list_users(session: SessionDep, user: CurrentUser, page: PageDep) -> Response:
     rows, total = await service.list_visible_users(session, user, page.offset, page.limit)
-    return page_response(_USER_LIST, rows, total, page)
+    return _USER_PAGE.response(_USER_PAGE.items(rows), total, page)
 
 
 @router.get("/users/{user_id}", response_model=UserPublic)

@@ -19,17 +19,14 @@ from server.classes.schemas import (
     MemberPublic,
     ObservableClass,
     ObservableClassList,
-    as_dicts,
-    page_json,
-    page_serializer,
-    plain_page_json,
 )
-from server.core.pagination import PageDep
+from server.core.pagination import PageDep, PlainPage
 from server.deps import CurrentTeacher, CurrentUser, SessionDep
 
 router = APIRouter(prefix="/api/classes", tags=["classes"])
 # the JSON of `ClassList`, of rows already of their fields' types
-_CLASS_PAGE = page_serializer(ClassPublic)
+_CLASS_PAGE = PlainPage(ClassPublic)
+_MEMBER_PAGE = PlainPage(MemberPublic)
 
 
 def _member(member: ClassMember, user: User) -> MemberPublic:
@@ -52,7 +49,7 @@ async def create_class(body: ClassCreate, session: SessionDep, user: CurrentTeac
 async def list_classes(session: SessionDep, user: CurrentUser, page: PageDep) -> Response:
     """Teachers: their school's classes; students and observers: the classes they are in."""
     rows, total = await service.list_visible_classes(session, user, page.offset, page.limit)
-    return page_json(_CLASS_PAGE, as_dicts(rows, ClassPublic), total, page)
+    return _CLASS_PAGE.response(_CLASS_PAGE.items(rows), total, page)
 
 
 @router.get("/observable", response_model=ObservableClassList)
@@ -99,9 +96,7 @@ async def list_members(
     class_id: IdPath, session: SessionDep, user: CurrentUser, page: PageDep
 ) -> Response:
     items, total = await service.list_members(session, user, class_id, page.offset, page.limit)
-    # plain values of typed columns (ints, strings, a Role, a UTC datetime): written by
-    # orjson as the schema writes them
-    return plain_page_json(items, total, page)
+    return _MEMBER_PAGE.response(items, total, page)
 
 
 @router.delete("/{class_id}/members/{user_id}", status_code=status.HTTP_204_NO_CONTENT)

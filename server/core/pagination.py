@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import datetime as dt
+import enum
+import types
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Annotated, Any, Generic, TypeVar
+from itertools import repeat
+from typing import Annotated, Any, Generic, TypeVar, Union, get_args, get_origin
 
+import orjson
 from fastapi import Depends, Query, Response
-from pydantic import BaseModel, TypeAdapter
+from pydantic import BaseModel
 from sqlalchemy import Integer, Row, Select, bindparam, func, select
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import Session
@@ -125,13 +131,77 @@ def _read_page(
     return rows, total
 
 
-def page_response(
-    adapter: TypeAdapter[Any], items: list[Any], total: int, page: PageParams
-) -> Response:
-    """The JSON of a page whose `items` are rows (or objects) with the fields of the page's
-    item schema: one validation of the whole page against `adapter` (a `Page[...]`, which the
-    route names as its `response_model`), one serialization, instead of a model built per
-    item and the page validated again by FastAPI."""
+# --- pages written by orjson -------------------------------------------------------------
+
+# the values orjson writes as pydantic writes them (with OPT_UTC_Z: `...Z`, no microseconds
+# when there are none, shortest round-trip floats, the same string escapes)
+_PLAIN_TYPES = (int, float, str, bool, type(None), dt.datetime)
+
+
+def _is_plain(annotation: Any) -> bool:
+    """Whether a field of this type, given its value as a read holds it, is written by orjson
+    byte for byte as pydantic writes it: plain JSON values, enums (their values), UTC
+    datetimes, and lists, dicts and models, which a read gives as plain JSON or as an
+    `orjson.Fragment` of the JSON the schema itself writes (a model instance orjson
+    refuses: an error, never a different answer)."""
+    origin = get_origin(annotation)
+    if origin is Annotated:
+        return _is_plain(get_args(annotation)[0])
+    if origin in (Union, types.UnionType):
+        return all(_is_plain(arg) for arg in get_args(annotation))
+    if origin in (list, tuple, dict) or annotation is Any:
+        return True
+    if isinstance(annotation, type):
+        if issubclass(annotation, enum.Enum):
+            return all(isinstance(member.value, str | int) for member in annotation)
+        return annotation in _PLAIN_TYPES or issubclass(annotation, BaseModel)
+    return False
+
+
+class PlainPage:
+    """Pages of `model`'s items (`Page[model]`'s JSON) written by orjson from rows of plain
+    values: for the lists, whose rows come from typed columns and so already hold each
+    field's type, no validation pass and no pydantic serializer, a fifth of the cost on a
+    page of rows (tests/server/domains/test_read_answers.py holds each list to its schema's
+    JSON). Made once per schema; a field of a type orjson might write otherwise (`_is_plain`)
+    is refused here, at import."""
+
+    __slots__ = ("fields",)
+
+    def __init__(self, model: type[BaseModel]) -> None:
+        odd = [name for name, f in model.model_fields.items() if not _is_plain(f.annotation)]
+        if odd:
+            raise TypeError(f"{model.__name__}: orjson may not write {odd} as pydantic does")
+        if any(f.alias or f.serialization_alias for f in model.model_fields.values()):
+            raise TypeError(f"{model.__name__}: a field written under another name")
+        decorators = model.__pydantic_decorators__
+        if decorators.field_serializers or decorators.model_serializers:
+            raise TypeError(f"{model.__name__}: written by a serializer of its own")
+        self.fields: tuple[str, ...] = tuple(model.model_fields)
+
+    def items(self, rows: Sequence[Row[*tuple[Any, ...]]]) -> list[dict[str, Any]]:
+        """Dicts of the fields, in the schema's order, of `rows` whose leading columns are the
+        schema's fields in its order, by name (columns past them are left out; fields past
+        the columns the caller adds, in order). A statement whose columns are not in that
+        order is an error, not a page of misnamed values."""
+        if not rows:
+            return []
+        fields = self.fields
+        columns = rows[0]._fields
+        shared = min(len(columns), len(fields))
+        if columns[:shared] != fields[:shared]:
+            raise ValueError(f"columns {columns[:shared]} are not the fields {fields[:shared]}")
+        # one dict a row, from the row as it is: not a comprehension (a fifth dearer), nor a
+        # mapping view of each row; zip() stops at the shorter of the row and the fields
+        return list(map(dict, map(zip, repeat(fields), rows)))
+
+    def response(self, items: list[dict[str, Any]], total: int, page: PageParams) -> Response:
+        """The page of `items` (dicts of the schema's fields, in its order) as JSON."""
+        return plain_page_json(items, total, page)
+
+
+def plain_page_json(items: list[dict[str, Any]], total: int, page: PageParams) -> Response:
+    """A page of `items` as JSON, written by orjson: dicts of a schema's fields in its order
+    holding only values `_is_plain` allows (see `PlainPage`, which checks the schema)."""
     listed = {"items": items, "total": total, "offset": page.offset, "limit": page.limit}
-    body = adapter.dump_json(adapter.validate_python(listed, from_attributes=True))
-    return Response(body, media_type="application/json")
+    return Response(orjson.dumps(listed, option=orjson.OPT_UTC_Z), media_type="application/json")

@@ -7,8 +7,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Query, Request, Response, WebSocket, status
 
-from server.classes.schemas import plain_page_json
-from server.core.pagination import PageDep
+from server.core.pagination import PageDep, PlainPage
 from server.core.params import EntityId
 from server.core.security import token_digest
 from server.deps import CurrentUser, SessionDep
@@ -17,6 +16,7 @@ from server.link.hub import Hub
 from server.link.rover import RoverConnection
 from server.link.schemas import (
     LinkMessageList,
+    LinkMessagePublic,
     QueuedMessage,
     ScriptSubmit,
     StopRequest,
@@ -40,6 +40,7 @@ from server.rovers.service import authenticate_rover
 from server.runtime import Runtime, runtime_of
 
 router = APIRouter(tags=["link"])
+_MESSAGE_PAGE = PlainPage(LinkMessagePublic)
 
 
 async def get_hub(request: Request) -> Hub:
@@ -267,9 +268,9 @@ async def list_messages(
     items, total = await service.list_messages(
         session, user, run_id, direction=direction, offset=page.offset, limit=page.limit
     )
-    # a run page polls it: written by orjson, as `LinkMessageList` writes it (its rows hold
-    # ints, strings, string enums, booleans and UTC datetimes, straight from typed columns)
-    return plain_page_json(items, total, page)
+    # a run page polls it: its rows hold ints, strings, string enums, booleans and UTC
+    # datetimes, straight from typed columns
+    return _MESSAGE_PAGE.response(items, total, page)
 
 
 @router.post(

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Response, status
 
-from server.classes.schemas import IdPath, plain_page_json
-from server.core.pagination import PageDep
+from server.classes.schemas import IdPath
+from server.core.pagination import PageDep, PlainPage
 from server.deps import CurrentUser, SessionDep
 from server.missions import service
 from server.missions.models import Mission
@@ -13,6 +13,7 @@ from server.missions.schemas import MissionCreate, MissionList, MissionPublic, M
 from server.rovers import repository as rovers_repository
 
 router = APIRouter(prefix="/api/missions", tags=["missions"])
+_MISSION_PAGE = PlainPage(MissionPublic)
 
 
 async def _public(session: SessionDep, mission: Mission) -> MissionPublic:
@@ -39,7 +40,7 @@ async def list_missions(session: SessionDep, user: CurrentUser, page: PageDep) -
     rows, total = await service.list_visible_missions(session, user, page.offset, page.limit)
     # the rows are dicts of the schema's fields: one serialization of the whole page (the
     # busiest read of the API: the missions and runs views load it, a whole class at once)
-    return plain_page_json(rows, total, page)
+    return _MISSION_PAGE.response(rows, total, page)
 
 
 @router.get("/{mission_id}", response_model=MissionPublic)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from fastapi import APIRouter, Request, Response, status
 
-from server.classes.schemas import IdPath, as_dicts, page_json, page_serializer
-from server.core.pagination import PageDep
+from server.classes.schemas import IdPath
+from server.core.pagination import PageDep, PlainPage
 from server.deps import CurrentUser, SessionDep
 from server.rovers import service
 from server.rovers.models import Rover
@@ -14,7 +14,7 @@ from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api/rovers", tags=["rovers"])
 # the JSON of `RoverList`, of rows already of their fields' types
-_ROVER_PAGE = page_serializer(RoverPublic)
+_ROVER_PAGE = PlainPage(RoverPublic)
 
 
 def _public(request: Request, rover: Rover) -> RoverPublic:
@@ -44,10 +44,10 @@ async def list_rovers(
     """Teachers: their school's rovers; students: the rovers they own."""
     rows, total = await service.list_visible_rovers(session, user, page.offset, page.limit)
     online = runtime_of(request).hub.rovers
-    items = as_dicts(rows, RoverPublic)
+    items = _ROVER_PAGE.items(rows)
     for item in items:
         item["online"] = item["id"] in online  # (the schema's last field)
-    return page_json(_ROVER_PAGE, items, total, page)
+    return _ROVER_PAGE.response(items, total, page)
 
 
 @router.get("/{rover_id}", response_model=RoverPublic)

@@ -7,15 +7,8 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Depends, Path, Query, Request, Response, status
 
-from server.classes.schemas import (
-    ID_MAX,
-    IdPath,
-    json_response,
-    page_json,
-    page_serializer,
-    row_serializer,
-)
-from server.core.pagination import PageDep
+from server.classes.schemas import ID_MAX, IdPath, json_response, row_serializer
+from server.core.pagination import PageDep, PlainPage
 from server.deps import CurrentUser, RuntimeDep, SessionDep
 from server.runs import export, results, service
 from server.runs.models import RunStatus
@@ -32,7 +25,7 @@ from server.runtime import runtime_of
 
 router = APIRouter(prefix="/api", tags=["runs"])
 # the JSON of `RunList` and `RunDetail`, of rows already of their fields' types
-_RUN_PAGE = page_serializer(RunPublic)
+_RUN_PAGE = PlainPage(RunPublic)
 _RUN_DETAIL = row_serializer(RunDetail)
 
 
@@ -75,7 +68,7 @@ async def list_runs(
     items, total = await service.list_visible_runs(
         session, user, mission_id=mission_id, status=status, offset=page.offset, limit=page.limit
     )
-    return page_json(_RUN_PAGE, items, total, page)
+    return _RUN_PAGE.response(items, total, page)
 
 
 @router.get("/runs/{run_id}", response_model=RunDetail)

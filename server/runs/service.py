@@ -136,7 +136,25 @@ async def list_visible_runs(
     rows, total = await repository.list_runs(
         session, actor, mission_id=mission_id, status=status, offset=offset, limit=limit
     )
-    return [_public_of_row(row) for row in rows], total
+    return list(map(_public_of_page_row, rows)), total
+
+
+def _public_of_page_row(row: Any) -> dict[str, Any]:
+    """`_public_of_row` of a row of `repository.list_runs` (its columns in `RunPublic`'s
+    order, less `ws_path`), unpacked once: each name read of a row is a lookup."""
+    id_, mission_id, rover_id, user_id, status, started_at, ended_at, driver, rover = row
+    return {
+        "id": id_,
+        "mission_id": mission_id,
+        "rover_id": rover_id,
+        "user_id": user_id,
+        "status": status,
+        "started_at": started_at,
+        "ended_at": ended_at,
+        "ws_path": f"/ws/runs/{id_}",
+        "driver_name": driver,
+        "rover_name": rover,
+    }
 
 
 async def start_run(

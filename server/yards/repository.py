@@ -27,10 +27,10 @@ async def yards_by_name(session: AsyncSession, names: list[str]) -> dict[str, Ya
 # the statements of `list_yards` (every yard; the shared ones and a school's), built once.
 # A document is read as its stored text, which is compact JSON as orjson writes it: every
 # write goes through the engine's JSON serializer (orjson, `server.core.database`), and
-# migration 0005 rewrote the rows stored before that
+# migration 0005 rewrote the rows stored before that. It is named `map`, as the list shows it
 _ALL_YARDS = select(
     *(
-        cast(column, Text).label(column.name) if column.name == "document" else column
+        cast(column, Text).label("map") if column.name == "document" else column
         for column in Yard.__table__.columns
     )
 )
@@ -47,7 +47,8 @@ async def list_yards(
     session: AsyncSession, *, school_id: int | None, everything: bool, offset: int, limit: int
 ) -> tuple[list[Row[*tuple[Any, ...]]], int]:
     """Shared yards and those of `school_id`; every yard when `everything`: rows with the
-    columns of `yards`, the document as its stored text (JSON as orjson writes it)."""
+    columns of `yards`, the document as its stored text (JSON as orjson writes it) named
+    `map`."""
     page, count = _YARDS[everything]
     params = {"school_id": school_id}
     return await read_page(session, page, count, params, offset=offset, limit=limit)

@@ -7,13 +7,14 @@ from typing import Annotated, Any
 import orjson
 from fastapi import APIRouter, Body, Query, Response, status
 
-from server.classes.schemas import ID_MAX, IdPath, as_dicts, plain_page_json
-from server.core.pagination import PageDep
+from server.classes.schemas import ID_MAX, IdPath
+from server.core.pagination import PageDep, PlainPage
 from server.deps import CurrentAdmin, CurrentUser, SessionDep
 from server.yards import service
 from server.yards.schemas import YardList, YardPublic
 
 router = APIRouter(prefix="/api/yards", tags=["yards"])
+_YARD_PAGE = PlainPage(YardPublic)
 
 YARD_EXAMPLE = {
     "name": "hall",
@@ -34,10 +35,10 @@ async def list_yards(session: SessionDep, user: CurrentUser, page: PageDep) -> R
     # plain values of typed columns, written by orjson as the schema writes them; the map as
     # its document's stored text, compact JSON as orjson (and so the schema) writes it: no
     # parse and no second writing of a map of many points, the dearest part of the list
-    items = as_dicts(rows, YardPublic, renamed={"map": "document"})
+    items = _YARD_PAGE.items(rows)
     for item in items:
         item["map"] = orjson.Fragment(item["map"])
-    return plain_page_json(items, total, page)
+    return _YARD_PAGE.response(items, total, page)
 
 
 @router.get("/{yard_id}", response_model=YardPublic)

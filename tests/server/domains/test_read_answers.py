@@ -14,6 +14,7 @@ from fastapi import FastAPI
 from fastapi.routing import APIRoute
 from pydantic import TypeAdapter
 
+from server.accounts.schemas import UserList
 from server.classes.schemas import ClassList, MemberList
 from server.link.schemas import LinkMessageList
 from server.missions.schemas import MissionList
@@ -37,6 +38,7 @@ READS: list[tuple[str, Any]] = [
     ("/api/runs", RunList),
     ("/api/runs/{X}", RunDetail),
     ("/api/runs/{X}/messages", LinkMessageList),
+    ("/api/users", UserList),
 ]
 
 
