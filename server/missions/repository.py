@@ -146,8 +146,6 @@ _BEFORE_ROVER_NAME = ("yard_id", "rover_id")
 _BEFORE_WINDOWS = ("uplink_delay_s", "downlink_delay_s")
 _BEFORE_PARAMS = ("uplink_bandwidth_bps", "downlink_bandwidth_bps", "message_ttl_s")
 _LAST = ("template", "created_at", "updated_at")
-# the columns `list_missions` gives as stored JSON text
-JSON_TEXT_COLUMNS = ("windows", "params", "objectives")
 
 
 @cache
@@ -162,8 +160,7 @@ async def list_missions(
     `MissionPublic` in its order (the columns of `missions` plus `rover_name`, `class_ids`
     and `observer_class_ids`), and how many there are in all. `kind` is its text, the class
     links are tuples shared by the rows that have the same (read only), and the JSON columns
-    (`JSON_TEXT_COLUMNS`) are their stored text: the caller converts each distinct value
-    once, not each row's.
+    (`windows`, `params`, `objectives`) are their stored text.
 
     The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects, in one
     statement: the page, its class links and the count beside it; a second (the count

@@ -119,7 +119,7 @@ async def list_visible_missions(
 ) -> tuple[list[dict[str, Any]], int]:
     """Dicts with the fields of MissionPublic in its order (see repository.list_missions),
     each with its rover's name: one name for everyone, and students and observers may list
-    no rovers. For `plain_page_json`: the JSON fields are `orjson.Fragment`s of the JSON the
+    no rovers. For `PlainPage`: the JSON fields are `orjson.Fragment`s of the JSON the
     schema writes of them, stored windows checked and shown as the schema has them (both
     lines; seconds as floats)."""
     rows, total = await repository.list_missions(session, actor, offset=offset, limit=limit)
@@ -129,10 +129,14 @@ async def list_visible_missions(
 def _with_public_json(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """`rows` with their JSON fields' stored text replaced by what MissionPublic writes."""
     for row in rows:
-        for field in repository.JSON_TEXT_COLUMNS:
-            text = row[field]
-            if text is not None:
-                row[field] = _public_json(field, text)
+        # params and objectives: any JSON, which pydantic writes as orjson does, and their
+        # stored text is JSON as orjson writes it (the engine's serializer, and migration
+        # 0007 for the rows stored before): the text itself, no parse and no second writing
+        row["params"] = orjson.Fragment(row["params"])
+        row["objectives"] = orjson.Fragment(row["objectives"])
+        windows = row["windows"]
+        if windows is not None:
+            row["windows"] = _public_windows(windows)
     return rows
 
 
@@ -140,18 +144,16 @@ def _with_public_json(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 _STORED_WINDOWS: TypeAdapter[Windows | None] = TypeAdapter(Windows | None)
 
 
-# missions share a few stored values (a class's missions, one template's), and every list
-# reads them again: each distinct text is read and written once, not once a row. The key is
-# the stored text itself, so an edited mission's new text is a new key. Bounded in entries
-# (a few KB each as missions are made; tens of KB at most, the schemas' limits)
+# missions share a few windows (a class's missions, one template's), and every list reads
+# them again: each distinct text is read and written once, not once a row. The key is the
+# stored text itself, so an edited mission's new text is a new key. Bounded in entries
+# (a hundred bytes or so each)
 @lru_cache(maxsize=256)
-def _public_json(field: str, text: str) -> orjson.Fragment | None:
-    """The JSON `MissionPublic` writes of a stored JSON column's `text` (None: null)."""
-    if field == "windows":
-        windows = _STORED_WINDOWS.validate_json(text)
-        return None if windows is None else orjson.Fragment(windows.model_dump_json())
-    # a dict or a list of any JSON: pydantic writes what orjson does (see plain_page_json)
-    return orjson.Fragment(orjson.dumps(orjson.loads(text)))
+def _public_windows(text: str) -> orjson.Fragment | None:
+    """The JSON `MissionPublic` writes of stored windows' `text` (None: null): both lines,
+    seconds as floats, whatever shape they were stored in."""
+    windows = _STORED_WINDOWS.validate_json(text)
+    return None if windows is None else orjson.Fragment(windows.model_dump_json())
 
 
 def _field_error(field: str, message: str) -> Unprocessable:

@@ -77,6 +77,28 @@ def test_yard_documents_stored_before_orjson_are_rewritten_compact(tmp_path: Pat
     assert stored == '{"name":"old","kind":"virtual","size":[6.0,8.5],"landmarks":[]}'
 
 
+def test_mission_json_stored_before_orjson_is_rewritten_compact(tmp_path: Path) -> None:
+    """The missions list answers params and objectives with their stored text: text stored
+    by Python's `json` is rewritten as orjson writes it, the same content."""
+    path = tmp_path / "missions.db"
+    url = f"sqlite+aiosqlite:///{path}"
+    command.upgrade(alembic_config(url), "0006")
+    params = {"case": "maze", "seed": 7, "gain": 0.5}
+    objectives = [{"kind": "reach", "at": [1.0, 2.0]}]
+    with sqlite3.connect(path) as db:
+        db.execute(
+            "INSERT INTO missions (id, school_id, title, description, kind, yard_id,"
+            " uplink_delay_s, downlink_delay_s, params, objectives, created_at, updated_at)"
+            " VALUES (1, 1, 'Old', '', 'script', 1, 0.0, 0.0, ?, ?,"
+            " '2026-12-01 10:00:00.000000', '2026-12-01 10:00:00.000000')",
+            (json.dumps(params), json.dumps(objectives)),
+        )
+    upgrade_to_head(url)
+    with sqlite3.connect(path) as db:
+        stored = db.execute("SELECT params, objectives FROM missions WHERE id = 1").fetchone()
+    assert stored == ('{"case":"maze","seed":7,"gain":0.5}', '[{"kind":"reach","at":[1.0,2.0]}]')
+
+
 def test_a_runs_messages_are_paged_from_their_index_in_sending_order(tmp_path: Path) -> None:
     """Migration 0006: before it, each page of a run's messages sorted all of the run's rows
     (a run page polls its newest page); after it, the page is read in the index's order."""
