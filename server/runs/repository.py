@@ -282,7 +282,12 @@ def visible_runs(role: Role) -> ColumnElement[bool]:
     those of missions they observe."""
     if role is Role.admin:
         return true()
-    observed = Mission.id.in_(linked_mission_ids(ACTOR_ID, observer_only=role is not Role.observer))
+    # both terms on `runs`' own indexed columns: SQLite then reads a student's runs by index
+    # (their own by `user_id`, the observed by `mission_id`), not by a scan of every run of
+    # every school (the mission's id as `Mission.id`, on the joined table, kept it from that)
+    observed = Run.mission_id.in_(
+        linked_mission_ids(ACTOR_ID, observer_only=role is not Role.observer)
+    )
     own = Run.user_id == ACTOR_ID
     if role is Role.teacher:
         return or_(own, Mission.school_id == SCHOOL_ID, observed)

@@ -166,3 +166,33 @@ async def test_bad_start_bodies(
     )
     assert reply.status_code == 422
     assert await fingerprint(app) == before
+
+
+@pytest.mark.parametrize("role", ["student", "observer"])
+def test_a_students_runs_are_read_by_index_not_by_a_scan_of_every_run(role: str) -> None:
+    """A student's (or an observer's) runs list polls: it reads their own runs and those of
+    the missions they observe by the indexes on `user_id` and `mission_id`, never a scan of
+    every run of every school (which the page and its count each did)."""
+    import sqlite3
+
+    from sqlalchemy import create_engine
+    from sqlalchemy.dialects import sqlite
+
+    from server.accounts.models import Role
+    from server.models import Base
+    from server.runs.models import RunStatus
+    from server.runs.repository import _runs
+
+    engine = create_engine("sqlite://")
+    with engine.connect() as connection:
+        Base.metadata.create_all(connection)
+        db: sqlite3.Connection = connection.connection.dbapi_connection  # type: ignore[assignment]
+        for by_mission, status in ((False, None), (True, RunStatus.active)):
+            for statement in _runs(Role(role), by_mission, status):
+                sql = str(statement.compile(dialect=sqlite.dialect()))
+                args = [1] * sql.count("?")
+                plan = [row[-1] for row in db.execute(f"EXPLAIN QUERY PLAN {sql}", args)]
+                assert not any(step.startswith("SCAN runs") for step in plan), plan
+                if not by_mission:
+                    assert any("ix_runs_user_id" in step for step in plan), plan
+    engine.dispose()
