@@ -14,7 +14,7 @@ from sqlalchemy.orm.attributes import instance_state
 
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, School, User
 from server.core.database import read_rows
-from server.core.pagination import count_of, fetch_page, paged, read_page
+from server.core.pagination import count_of, enum_as_text, fetch_page, paged, read_page
 
 
 async def get_user(session: AsyncSession, user_id: int) -> User | None:
@@ -30,7 +30,7 @@ USER_LIST_COLUMNS = (
     User.id,
     User.username,
     User.display_name,
-    User.role,
+    enum_as_text(User.role),
     User.school_id,
     User.is_active,
     User.may_own_rovers,

@@ -12,7 +12,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from server.accounts.models import School, User
 from server.classes.models import ClassMember, SchoolClass
 from server.core.database import read_rows
-from server.core.pagination import count_of, fetch_page, paged, read_page
+from server.core.pagination import count_of, enum_as_text, fetch_page, paged, read_page
 
 
 async def get_class(session: AsyncSession, class_id: int) -> SchoolClass | None:
@@ -93,7 +93,7 @@ _MEMBERS_PAGE = paged(
         ClassMember.user_id,
         User.username,
         User.display_name,
-        User.role,
+        enum_as_text(User.role),
         ClassMember.added_at,
         _MEMBER_COUNT.scalar_subquery().label("total"),
         _CLASS_SCHOOL.scalar_subquery().label("class_school_id"),

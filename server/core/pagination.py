@@ -13,7 +13,7 @@ from typing import Annotated, Any, Generic, TypeVar, Union, get_args, get_origin
 import orjson
 from fastapi import Depends, Query, Response
 from pydantic import BaseModel
-from sqlalchemy import Integer, Row, Select, bindparam, func, select
+from sqlalchemy import Enum, Integer, Row, Select, String, bindparam, func, select, type_coerce
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import Session
 
@@ -129,6 +129,21 @@ def _read_page(
     if total is None:
         total = int(execute_rows(connection, count, params)[0][0] or 0)
     return rows, total
+
+
+def enum_as_text(column: Any) -> Any:
+    """`column` (a column or a model's attribute) read as its stored text if it is an enum
+    column that stores its members' values (ours do: their names are their values): a page
+    writes a member as its value, so the text is what it writes, and no member is looked up
+    for each row's value (half a microsecond each). Any other column as it is."""
+    kind = column.type
+    if (
+        isinstance(kind, Enum)
+        and kind.enum_class is not None
+        and list(kind.enums) == [member.value for member in kind.enum_class]
+    ):
+        return type_coerce(column, String).label(column.key)
+    return column
 
 
 # --- pages written by orjson -------------------------------------------------------------

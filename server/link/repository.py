@@ -12,7 +12,7 @@ from sqlalchemy.orm import aliased
 
 from server.accounts.models import Role, User
 from server.core.database import read_rows
-from server.core.pagination import paged
+from server.core.pagination import enum_as_text, paged
 from server.link.models import LinkMessage, MessageStatus
 from server.link.runlink import RunLink
 from server.link.topics import Direction
@@ -106,15 +106,15 @@ async def line_totals(session: AsyncSession, run_id: int) -> dict[Direction, tup
 SHOWN_COLUMNS = (
     LinkMessage.id,
     LinkMessage.run_id,
-    LinkMessage.direction,
+    enum_as_text(LinkMessage.direction),
     LinkMessage.seq,
     LinkMessage.op,
     LinkMessage.topic,
-    LinkMessage.priority,
+    enum_as_text(LinkMessage.priority),
     LinkMessage.client_id,
     LinkMessage.user_id,
     LinkMessage.size_bytes,
-    LinkMessage.status,
+    enum_as_text(LinkMessage.status),
     LinkMessage.bypass,
     LinkMessage.sent_at,
     LinkMessage.departed_at,

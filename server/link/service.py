@@ -133,7 +133,8 @@ async def send_script(
 
 def public(row: Any) -> dict[str, Any]:
     """A stored message (a tuple of `repository.SHOWN_COLUMNS`) as the API shows it: the
-    fields of `schemas.LinkMessagePublic`, in order, of their types (serialized as they are).
+    fields of `schemas.LinkMessagePublic`, in order, as they are written (the enums as their
+    stored text, their values: the two compare equal, so either is taken).
     Unpacked once, not read by name: a page polled every few seconds converts many."""
     (
         id_,
@@ -156,7 +157,7 @@ def public(row: Any) -> dict[str, Any]:
     ) = row
     return {
         "id": id_,
-        "message_id": f"r{run_id}{direction.value[0]}{seq}",
+        "message_id": f"r{run_id}{direction[0]}{seq}",
         "run_id": run_id,
         "direction": direction,
         "seq": seq,
@@ -167,8 +168,8 @@ def public(row: Any) -> dict[str, Any]:
         "user_id": user_id,
         "size_bytes": size_bytes,
         "status": status,
-        "late": status is MessageStatus.late,
-        "expired": status is MessageStatus.expired,
+        "late": status == MessageStatus.late,
+        "expired": status == MessageStatus.expired,
         "bypass": bypass,
         "sent_at": sent_at,
         "departed_at": departed_at,

@@ -140,3 +140,25 @@ class WithSerializer(BaseModel):
 def test_a_schema_orjson_could_write_otherwise_is_refused(model: type[BaseModel]) -> None:
     with pytest.raises(TypeError, match=model.__name__):
         PlainPage(model)
+
+
+class Shade(enum.Enum):
+    LIGHT = "light"  # stored by name: the text is not the value a page writes
+
+
+def test_an_enum_column_storing_its_values_is_read_as_that_text() -> None:
+    from sqlalchemy import Column, Enum, Integer, MetaData, String, Table
+
+    from server.core.pagination import enum_as_text
+
+    table = Table(
+        "paints",
+        MetaData(),
+        Column("id", Integer, primary_key=True),
+        Column("colour", Enum(Colour, native_enum=False)),
+        Column("shade", Enum(Shade, native_enum=False)),
+    )
+    as_text = enum_as_text(table.c.colour)
+    assert as_text.key == "colour" and isinstance(as_text.type, String)
+    assert enum_as_text(table.c.shade) is table.c.shade
+    assert enum_as_text(table.c.id) is table.c.id
