@@ -33,7 +33,7 @@ from server.accounts.models import Role, User
 from server.classes.repository import member_class_ids
 from server.core.changes import note_write
 from server.core.database import read_rows
-from server.core.pagination import count_of, paged, read_page
+from server.core.pagination import count_of, enum_as_text, paged, read_page
 from server.link.models import LinkMessage
 from server.missions.models import LINK_COLUMNS, Mission, MissionClass
 from server.missions.repository import linked_mission_ids
@@ -282,7 +282,12 @@ def visible_runs(role: Role) -> ColumnElement[bool]:
     those of missions they observe."""
     if role is Role.admin:
         return true()
-    observed = Mission.id.in_(linked_mission_ids(ACTOR_ID, observer_only=role is not Role.observer))
+    # both terms on `runs`' own indexed columns: SQLite then reads a student's runs by index
+    # (their own by `user_id`, the observed by `mission_id`), not by a scan of every run of
+    # every school (the mission's id as `Mission.id`, on the joined table, kept it from that)
+    observed = Run.mission_id.in_(
+        linked_mission_ids(ACTOR_ID, observer_only=role is not Role.observer)
+    )
     own = Run.user_id == ACTOR_ID
     if role is Role.teacher:
         return or_(own, Mission.school_id == SCHOOL_ID, observed)
@@ -295,7 +300,7 @@ def _runs(
     role: Role, by_mission: bool, status: RunStatus | None
 ) -> tuple[Select[*tuple[Any, ...]], Select[int]]:
     query = (
-        select(*Run.__table__.columns)
+        select(*map(enum_as_text, Run.__table__.columns))
         .join(Mission, Mission.id == Run.mission_id)
         .where(visible_runs(role))
     )
