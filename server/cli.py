@@ -62,6 +62,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     from server.app import create_app
     from server.core.serving import UVICORN_LOOP
+    from server.core.ws_protocol import SlicedWebSocketProtocol
 
     settings = _settings()
     if args.workers < 1:
@@ -72,11 +73,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
             raise SystemExit(f"marsyard: --workers {args.workers}: {problem}")
     _lock = _single_server(settings, args.port)
     _migrate(settings)
-    # uvloop, accepting every waiting connection at once (see server.core.serving)
+    # uvloop, accepting every waiting connection at once (see server.core.serving); each
+    # websocket's reads parsed a slice a turn of the loop (see server.core.ws_protocol)
     serving: dict[str, Any] = dict(
         host=args.host,
         port=args.port,
         loop=UVICORN_LOOP,
+        ws=SlicedWebSocketProtocol,
         ws_per_message_deflate=False,
         log_level="info",
         access_log=args.access_log,

@@ -1,7 +1,8 @@
 """Link fixtures: a world (school, users, rover, mission, run) and a real server on port 0.
 
 The world is written to the test's own database before the server starts; the server is
-uvicorn in a thread (per-message deflate off), stopped in teardown.
+uvicorn in a thread (per-message deflate off, websocket reads parsed a slice a turn as `marsyard
+serve` parses them), stopped in teardown.
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from server.classes.models import ClassMember, SchoolClass
 from server.core.database import Database
 from server.core.security import new_token, token_digest
 from server.core.settings import Settings
+from server.core.ws_protocol import SlicedWebSocketProtocol
 from server.link.hub import Hub
 from server.missions.models import Mission, MissionClass, MissionKind
 from server.rovers.models import Rover
@@ -187,7 +189,12 @@ class ThreadServer:
     def __init__(self, app: FastAPI) -> None:
         self.app = app
         config = uvicorn.Config(
-            app, host="127.0.0.1", port=0, ws_per_message_deflate=False, log_level="warning"
+            app,
+            host="127.0.0.1",
+            port=0,
+            ws=SlicedWebSocketProtocol,  # as `marsyard serve` runs
+            ws_per_message_deflate=False,
+            log_level="warning",
         )
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, daemon=True)
