@@ -145,6 +145,15 @@ class LinkConnection:
                 await asyncio.sleep(0)
             return
         self._dropped_in_a_row = 0
+        sender = self._sender
+        if sender is not None:
+            # one frame of a sender's a turn of the loop, over all its connections: ten
+            # sockets of one person get the turns one socket gets, not ten times as many (a
+            # ten-socket flood's accepted burst, 193 us a command, was handled ten a turn
+            # while every stage of another student's round trip waited for the turn's end)
+            await sender.turn()
+            if self.kicked is not None:
+                return
         try:
             await self._handle(text)
         finally:

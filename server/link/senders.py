@@ -16,9 +16,11 @@ bounded by the senders that connected in the last few seconds).
 
 from __future__ import annotations
 
+import asyncio
 import time
+from collections import deque
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Generic, TypeVar
 
 from server.link.protocol import RateLimiter
@@ -49,6 +51,10 @@ class SenderFrames:
 
     frames: RateLimiter
     refusals: RateLimiter
+    # this turn of the event loop is taken by one of the sender's frames (cleared at the
+    # next, which goes to the first of its connections waiting for one)
+    turn_taken: bool = False
+    _waiting: deque[asyncio.Future[None]] = field(default_factory=deque)
 
     @classmethod
     def for_connection_limits(
@@ -58,6 +64,30 @@ class SenderFrames:
             frames=RateLimiter(share * per_s, share * burst),
             refusals=RateLimiter(per_s, REFUSAL_BURSTS * burst),
         )
+
+    async def turn(self) -> None:
+        """Wait until one of the sender's frames may be handled: one a turn of the loop over
+        all its connections, in the order they asked (`LinkConnection.handle`). A sender
+        with one connection never waits: its frames come a turn apart anyway."""
+        if not self.turn_taken and not self._waiting:
+            self._take_turn()
+            return
+        waiter = asyncio.get_running_loop().create_future()
+        self._waiting.append(waiter)
+        await waiter  # the turn was taken for it
+
+    def _take_turn(self) -> None:
+        self.turn_taken = True
+        asyncio.get_running_loop().call_soon(self._next_turn)
+
+    def _next_turn(self) -> None:
+        self.turn_taken = False
+        while self._waiting:
+            waiter = self._waiting.popleft()
+            if not waiter.done():  # (a connection closed while it waited)
+                waiter.set_result(None)
+                self._take_turn()
+                return
 
     def full_at(self) -> float:
         """When both buckets will be full again (as a sender that never sent has them)."""

@@ -44,3 +44,41 @@ async def test_a_burst_on_one_socket_lets_another_sockets_frame_in_between(
         student.close()
     assert handled.count("flood") == 50
     assert handled.index("student") <= 2, "the student's frame waited for the whole burst"
+
+
+async def test_ten_sockets_of_one_person_get_the_turns_of_one(
+    make_hub: Callable[..., Hub],
+) -> None:
+    hub = make_hub()
+    handled: list[str] = []
+
+    async def send(_frame: str | bytes) -> None:
+        return None
+
+    class Recording(LinkConnection):
+        def __init__(self, name: str, person: int) -> None:
+            super().__init__(hub, send, 64 * 1024)
+            self.name = name
+            self.limit_frames(10_000, 10_000)  # no frame refused: only the turns count
+            self.flood_keys.append(f"user:{person}")
+            self.file_under_flood_keys()
+
+        async def dispatch(self, op: p.Op) -> None:
+            handled.append(self.name)
+
+    flooders = [Recording("flood", person=1) for _ in range(10)]
+    student = Recording("student", person=2)
+
+    async def burst(conn: LinkConnection, frames: int) -> None:  # all buffered at once
+        for _ in range(frames):
+            await conn.handle(FRAME)
+
+    try:
+        await asyncio.gather(*(burst(conn, 20) for conn in flooders), burst(student, 20))
+    finally:
+        for conn in [*flooders, student]:
+            conn.close()
+    assert handled.count("flood") == 200
+    before_the_students_last = handled[: len(handled) - handled[::-1].index("student")]
+    # one of the person's frames a turn or two, as the student's one: not ten a turn
+    assert before_the_students_last.count("flood") <= 2 * 20 + 2
