@@ -17,6 +17,10 @@ another for `--seconds` each (10 s), an attacker with run B and rover B of their
    its refusals from nothing, so it was never closed for flooding (its sender's allowance
    now outlives the connection: `server/link/senders.py`).
 
+With `--control`, one more window last: the attacker's process started as for an attack,
+attacking nothing. Its p99 over the quiet one is what the machine's load alone did meanwhile
+(the quiet window is a minute earlier): a miss of the target there is the machine's.
+
 For each: the legitimate p50 / p99 beside the quiet ones, the server's memory growth (peak
 RSS over the start) and the database's growth (its pages as SQLite counts them, with what the
 WAL holds; beside it the files' growth, which the WAL's size at the two moments sways by a
@@ -134,7 +138,32 @@ ninth and tenth) is refused before the run is read. The round trip's p99 over qu
 runs of each interleaved on that machine: main 1.70 x at the median (0.49 to 6.16, within
 2x in 8 of 12), this 1.63 x (0.87 to 3.63, 9 of 12): no difference the load lets one see.
 
-Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--json]`.
+s26, the server's reads timed (each websocket `data_received`, and the event loop's
+lateness every 2 ms, in the server; machine loaded 8 to 21 on its 2 cores): uvicorn's
+websocket protocol parsed each read whole in one callback, and uvloop reads up to 250 KB at
+once (3000 of the event flood's 81-byte frames: 11-17 ms of websockets' parser on a quiet
+core, in process); after the server's close it read on, for the client's close reply, all
+that the client had sent before it saw the close. In the rover event flood on main (five
+runs) the longest single read took 105 / 116 / 12 / 349 / 60 ms of the loop, and 289 / 565
+/ 0 / 0 / 37 ms went on the 1.3 MB / 3.5 MB / - / - / 145 KB read after the flood had been
+closed: how far the attacker got ahead of the server decides it, hence the runs that miss.
+Reads are now parsed 16 KB a turn, at the pace the app takes the frames (the socket not read
+meanwhile: a client sending faster fills its own TCP window), and at most 64 KB after the
+close (`server/core/ws_protocol.py`): in four runs the flood's longest callback took 21 / 9 /
+27 / 45 ms (a 16 KB slice, the process preempted on a loaded core), 9 / 0 / 0 / 50 ms went
+on reads after the close. The server's CPU over quiet in the two rover floods, four runs
+each interleaved: main 0.24 / 0.21 s, this 0.12 / 0.12 s (medians). And a person's
+connections now take turns (one of their frames handled a turn of the loop over all of
+them, `SenderFrames.turn`): the ten-socket flood's accepted burst was handled ten commands
+a turn. The round trip's p99 over quiet at those loads says little: the quiet p99 itself
+was 29 to 357 ms, and the control (`--control`: the attacker's process started, attacking
+nothing), three runs each of main and of this, was 5.5 / 3.5 / 4.2 x and 8.5 / 0.6 / 0.9 x
+quiet, with the server's loop late by 21-291 ms at worst: the round trip waits outside the
+server (a core for the clients, the COMMIT's fsync on a shared disk). The body flood is the
+machine's too: its attacker spends 3.4-4.3 CPU s of the 10 s window, about twice what the
+server spends on it (1.9-2.3 s over quiet), on the same 2 cores.
+
+Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--control] [--json]`.
 """
 
 from __future__ import annotations
@@ -314,6 +343,12 @@ async def reconnecting_event_flood(base: str, side: dict[str, Any], sent: Any) -
                 await rover.close()
 
 
+async def idle_attacker() -> None:
+    """The control (`--control`): the attacker's process started as for an attack, attacking
+    nothing. What the student's p99 does in its window is the machine's load alone."""
+    await asyncio.Event().wait()
+
+
 # frames a reconnecting rover sends on each connection: past the rover's burst of frames
 # (`link_rover_frame_burst`, 800), short of the refusals that are a flood on one connection
 # (two bursts until s24; now one, and its connections share one connection's allowance, so
@@ -338,6 +373,7 @@ def run_attack(
         "ten-socket command flood": lambda: command_flood(base, side, sent),
         "rover event flood": lambda: event_flood(base, side, sent),
         "reconnecting rover flood": lambda: reconnecting_event_flood(base, side, sent),
+        CONTROL: idle_attacker,
     }
     with contextlib.suppress(KeyboardInterrupt):
         asyncio.run(attacks[name]())
@@ -445,6 +481,7 @@ ATTACKS = [
     "rover event flood",
     "reconnecting rover flood",
 ]
+CONTROL = "idle attacker (control)"
 
 
 async def main(
@@ -530,6 +567,12 @@ if __name__ == "__main__":
         help="the attacker's process's niceness (default 0: it competes for the cores as the"
         " server does)",
     )
+    parser.add_argument(
+        "--control",
+        action="store_true",
+        help=f"one more window last, '{CONTROL}': the attacker's process waiting, attacking"
+        " nothing (what the machine's load alone does to the p99 meanwhile)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--attack",
@@ -538,7 +581,8 @@ if __name__ == "__main__":
         help="run only this attack (repeatable; default: all five)",
     )
     args = parser.parse_args()
-    figures = asyncio.run(main(args.seconds, args.attack or ATTACKS, args.interval, args.nice))
+    names = (args.attack or ATTACKS) + ([CONTROL] if args.control else [])
+    figures = asyncio.run(main(args.seconds, names, args.interval, args.nice))
     if args.json:
         print(json.dumps(figures))
     else:
