@@ -112,6 +112,13 @@ class FilterParams:
     # pixel of smear: these are twice that
     blur_size_px_per_px: float = 0.15
     blur_bearing_px_per_px: float = 0.08
+    # a tag's size under the same smear, measured on the tags alone (docs/localization.md,
+    # round 11): a sideways smear spreads the square's upright edges evenly about where they
+    # were and runs along its level ones, so its corners barely move; its apparent half side
+    # moves by 0.03 to 0.06 px per pixel of the localizer's estimated smear (rms, bias
+    # included) up to 14 px, and by 0.1 px per px at 20 px on tags seen close. This is twice
+    # the former, as for the balls, which is the latter
+    tag_blur_size_px_per_px: float = 0.1
     gate_chi2: float = 16.27  # a pose fit: 3 dof, 99.9 %
     landmark_gate_chi2: float = 13.82  # one landmark: 2 dof, 99.9 %
     # a landmark is fused again only once the view has changed this much since its last

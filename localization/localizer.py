@@ -341,10 +341,12 @@ class Localizer:
     def _noise(self, obs: Observation) -> np.ndarray:
         """A sighting's covariance with the map's and the motion blur's errors beside it.
 
-        A smear of s pixels while turning moves the apparent size of a blob or a tag by about
-        `blur_size_px_per_px` s pixels and its centre by `blur_bearing_px_per_px` s, so the
-        range may be off by range c s / r and the bearing by c' s pixels (c, c' measured with
-        the detectors on blurred renders, see FilterParams).
+        A smear of s pixels while turning moves the apparent size of a blob by about
+        `blur_size_px_per_px` s pixels (a tag's by `tag_blur_size_px_per_px` s: the smear
+        runs along two of its edges and spreads the other two evenly) and its centre by
+        `blur_bearing_px_per_px` s, so the range may be off by range c s / r and the bearing
+        by c' s pixels (c, c' measured with the detectors on blurred renders, see
+        FilterParams).
         """
         cam, p = self.config.camera, self.config.filter
         cov = obs.covariance + p.landmark_sigma**2 * np.eye(2)
@@ -354,7 +356,10 @@ class Localizer:
             distance = float(np.linalg.norm(offset))
             along = offset / max(distance, 1e-9)
             across = np.array([-along[1], along[0]])
-            var_range = (distance * p.blur_size_px_per_px * smear / obs.radius_px) ** 2
+            size_per_px = (
+                p.tag_blur_size_px_per_px if obs.kind == "apriltag" else p.blur_size_px_per_px
+            )
+            var_range = (distance * size_per_px * smear / obs.radius_px) ** 2
             var_across = (distance * p.blur_bearing_px_per_px * smear / cam.focal_px) ** 2
             cov = cov + var_range * np.outer(along, along) + var_across * np.outer(across, across)
         return cov
