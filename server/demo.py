@@ -29,6 +29,7 @@ from server.accounts import service as accounts
 from server.accounts.models import Role
 from server.accounts.schemas import UserCreate
 from server.core.settings import Settings
+from server.core.ws_protocol import SlicedWebSocketProtocol
 from server.objectives.templates import TEMPLATES
 from server.runtime import runtime_of
 
@@ -332,8 +333,14 @@ async def run_demo(settings: Settings, *, host: str, port: int) -> int:
     from server.app import create_app
 
     app = create_app(settings)
+    # each websocket's reads parsed a slice a turn of the loop, as `marsyard serve` does
     config = uvicorn.Config(
-        app, host=host, port=port, ws_per_message_deflate=False, log_level="warning"
+        app,
+        host=host,
+        port=port,
+        ws=SlicedWebSocketProtocol,
+        ws_per_message_deflate=False,
+        log_level="warning",
     )
     server = _DemoServer(config)
     serving = asyncio.create_task(server.serve())
