@@ -26,6 +26,7 @@ from server.accounts.models import Role, User
 from server.accounts.schemas import UserCreate
 from server.accounts.service import create_user, issue_api_token
 from server.app import create_app
+from server.core.database import Base, Database
 from server.core.migrate import upgrade_to_head
 from server.core.settings import Settings
 from server.runtime import runtime_of
@@ -37,6 +38,17 @@ def migrated_template(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("template") / "marsyard.db"
     upgrade_to_head(f"sqlite+aiosqlite:///{path}")
     return path
+
+
+@pytest.fixture
+async def units_db(tmp_path: Path) -> AsyncIterator[Database]:
+    """A `Database` with no app on a fresh SQLite file holding the models' tables: for the
+    tests of its units of work themselves."""
+    database = Database(f"sqlite+aiosqlite:///{tmp_path / 'units.sqlite'}")
+    async with database.engine.begin() as connection:
+        await connection.run_sync(Base.metadata.create_all)
+    yield database
+    await database.dispose()
 
 
 def make_settings(data_dir: Path, **overrides: object) -> Settings:

@@ -5,29 +5,17 @@ back whole."""
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
-from pathlib import Path
-
 import pytest
 from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from server.accounts.models import School
-from server.core.database import Base, Database, KeptGreenletSession
+from server.core.database import Database, KeptGreenletSession
 
 
-@pytest.fixture
-async def db(tmp_path: Path) -> AsyncIterator[Database]:
-    database = Database(f"sqlite+aiosqlite:///{tmp_path / 'units.sqlite'}")
-    async with database.engine.begin() as connection:
-        await connection.run_sync(Base.metadata.create_all)
-    yield database
-    await database.dispose()
-
-
-async def test_each_statement_answers_as_the_orm_does(db: Database) -> None:
-    async with db.transaction() as session:
+async def test_each_statement_answers_as_the_orm_does(units_db: Database) -> None:
+    async with units_db.transaction() as session:
         assert isinstance(session, KeptGreenletSession)
         session.add_all([School(name="North"), School(name="South")])
         await session.flush()
@@ -48,7 +36,7 @@ async def test_each_statement_answers_as_the_orm_does(db: Database) -> None:
             return school.name
 
         assert await session.run_sync(renamed, rows[1][0]) == "East"
-    async with db.transaction() as session:  # committed, all of it
+    async with units_db.transaction() as session:  # committed, all of it
         assert list(await session.scalars(select(School.name).order_by(School.name))) == [
             "East",
             "North",
@@ -56,16 +44,16 @@ async def test_each_statement_answers_as_the_orm_does(db: Database) -> None:
 
 
 async def test_a_failing_flush_raises_and_its_unit_of_work_rolls_back_whole(
-    db: Database,
+    units_db: Database,
 ) -> None:
     with pytest.raises(IntegrityError):
-        async with db.transaction() as session:
+        async with units_db.transaction() as session:
             session.add(School(name="West"))
             await session.flush()
             session.add(School(name="West"))  # (names are unique)
             await session.flush()
-    async with db.transaction() as session:
+    async with units_db.transaction() as session:
         assert await session.scalar(select(func.count()).select_from(School)) == 0
         session.add(School(name="West"))  # the next unit of work runs as well
-    async with db.transaction() as session:
+    async with units_db.transaction() as session:
         assert await session.scalar(select(School.name)) == "West"

@@ -4,9 +4,6 @@ below the ORM (`read_rows`) that begin no ORM transaction of their own."""
 
 from __future__ import annotations
 
-from collections.abc import AsyncIterator
-from pathlib import Path
-
 import pytest
 from sqlalchemy import Connection, insert, select
 from sqlalchemy.exc import IntegrityError, PendingRollbackError
@@ -14,107 +11,98 @@ from sqlalchemy.orm import Session
 
 from server.accounts.models import School
 from server.core.changes import Collected, begin_mark, note_write
-from server.core.database import Base, Database, read_rows
+from server.core.database import Database, read_rows
 from server.core.errors import NotFound
 
 SCHOOL_NAMES = select(School.name).order_by(School.name)
 
 
-@pytest.fixture
-async def db(tmp_path: Path) -> AsyncIterator[Database]:
-    database = Database(f"sqlite+aiosqlite:///{tmp_path / 'units.sqlite'}")
-    async with database.engine.begin() as connection:
-        await connection.run_sync(Base.metadata.create_all)
-    yield database
-    await database.dispose()
+def checked_out(units_db: Database) -> int:
+    return units_db.engine.sync_engine.pool.checkedout()  # type: ignore[attr-defined,no-any-return]
 
 
-def checked_out(db: Database) -> int:
-    return db.engine.sync_engine.pool.checkedout()  # type: ignore[attr-defined,no-any-return]
-
-
-async def names(db: Database) -> list[str]:
-    async with db.transaction() as session:
+async def names(units_db: Database) -> list[str]:
+    async with units_db.transaction() as session:
         return [row.name for row in await read_rows(session, SCHOOL_NAMES)]
 
 
-async def test_a_unit_that_touches_nothing_checks_out_nothing(db: Database) -> None:
-    async with db.transaction() as session:
+async def test_a_unit_that_touches_nothing_checks_out_nothing(units_db: Database) -> None:
+    async with units_db.transaction() as session:
         session.sync_session.info["asked"] = True
-    assert checked_out(db) == 0
+    assert checked_out(units_db) == 0
     with pytest.raises(NotFound):
-        async with db.transaction():
+        async with units_db.transaction():
             raise NotFound("nothing read")
-    assert checked_out(db) == 0
+    assert checked_out(units_db) == 0
 
 
-async def test_a_read_below_the_orm_begins_no_orm_transaction(db: Database) -> None:
-    async with db.transaction() as session:
+async def test_a_read_below_the_orm_begins_no_orm_transaction(units_db: Database) -> None:
+    async with units_db.transaction() as session:
         assert await read_rows(session, SCHOOL_NAMES) == []
-        assert checked_out(db) == 1
+        assert checked_out(units_db) == 1
         assert session.sync_session.get_transaction() is None  # (the ORM's: never begun)
         assert begin_mark(session.sync_session) is not None  # (the database's: begun)
-    assert checked_out(db) == 0
+    assert checked_out(units_db) == 0
 
 
 async def test_a_read_then_an_orm_write_are_one_transaction_on_one_connection(
-    db: Database,
+    units_db: Database,
 ) -> None:
-    async with db.transaction() as session:
+    async with units_db.transaction() as session:
         await read_rows(session, SCHOOL_NAMES)
         read_on: Connection = await session.run_sync(Session.connection)
         session.add(School(name="North"))
         await session.flush()
-        assert checked_out(db) == 1
+        assert checked_out(units_db) == 1
         assert session.sync_session.get_transaction() is not None
         assert await session.run_sync(Session.connection) is read_on
         assert [row.name for row in await read_rows(session, SCHOOL_NAMES)] == ["North"]
-        assert await names(db) == []  # (another unit: not committed yet)
-    assert await names(db) == ["North"]
-    assert checked_out(db) == 0
+        assert await names(units_db) == []  # (another unit: not committed yet)
+    assert await names(units_db) == ["North"]
+    assert checked_out(units_db) == 0
 
 
-async def test_an_error_rolls_back_the_orms_writes_and_those_below_it(db: Database) -> None:
+async def test_an_error_rolls_back_the_orms_writes_and_those_below_it(units_db: Database) -> None:
     def insert_below(sync: Session) -> None:
         sync.connection().execute(insert(School).values(name="Below"))
         note_write(sync, School.__table__)  # type: ignore[arg-type]
 
     with pytest.raises(NotFound):
-        async with db.transaction() as session:
+        async with units_db.transaction() as session:
             await read_rows(session, SCHOOL_NAMES)
             await session.run_sync(insert_below)
             session.add(School(name="Orm"))
             await session.flush()
             raise NotFound("gone")
-    assert await names(db) == []
-    assert checked_out(db) == 0
+    assert await names(units_db) == []
+    assert checked_out(units_db) == 0
 
 
-async def test_a_write_below_the_orm_alone_is_committed(db: Database) -> None:
+async def test_a_write_below_the_orm_alone_is_committed(units_db: Database) -> None:
     def insert_below(sync: Session) -> None:
         sync.connection().execute(insert(School).values(name="Below"))
         note_write(sync, School.__table__)  # type: ignore[arg-type]
 
-    async with db.transaction() as session:
+    async with units_db.transaction() as session:
         await session.run_sync(insert_below)
         assert session.sync_session.get_transaction() is None
-    assert await names(db) == ["Below"]
+    assert await names(units_db) == ["Below"]
 
 
-async def test_the_mark_is_the_reads_and_the_orms_flush_is_told(db: Database) -> None:
+async def test_the_mark_is_the_reads_and_the_orms_flush_is_told(units_db: Database) -> None:
     """The ORM's transaction, begun after a read, keeps the mark the read's began with (what
     the read saw may predate a commit in between), and what its flush wrote is told."""
     told: list[Collected] = []
-    db.on_change(told.append)
-    async with db.transaction() as session:
+    units_db.on_change(told.append)
+    async with units_db.transaction() as session:
         await read_rows(session, SCHOOL_NAMES)
         began = begin_mark(session.sync_session)
-        async with db.transaction() as other:
+        async with units_db.transaction() as other:
             other.add(School(name="Meanwhile"))
         session.add(School(name="Later"))
         await session.flush()
         assert begin_mark(session.sync_session) == began
-        assert db.changes.changed_since({"schools"}, began or 0)
+        assert units_db.changes.changed_since({"schools"}, began or 0)
     assert [row.new and row.table for collected in told for row in collected.rows] == [
         "schools",
         "schools",
@@ -122,10 +110,10 @@ async def test_the_mark_is_the_reads_and_the_orms_flush_is_told(db: Database) ->
 
 
 async def test_after_a_failed_flush_a_read_below_the_orm_fails_as_the_orm_does(
-    db: Database,
+    units_db: Database,
 ) -> None:
     """Not a read in a fresh transaction that no longer holds the unit's writes."""
-    async with db.transaction() as session:
+    async with units_db.transaction() as session:
         await read_rows(session, SCHOOL_NAMES)  # (kept: the next read is one SQLite does at once)
         session.add_all([School(name="West"), School(name="West")])  # (names are unique)
         with pytest.raises(IntegrityError):
@@ -134,4 +122,4 @@ async def test_after_a_failed_flush_a_read_below_the_orm_fails_as_the_orm_does(
             await read_rows(session, SCHOOL_NAMES)
         with pytest.raises(PendingRollbackError):
             await session.run_sync(Session.connection)
-    assert await names(db) == []
+    assert await names(units_db) == []

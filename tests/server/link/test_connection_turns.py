@@ -14,24 +14,28 @@ from server.link.hub import Hub
 FRAME = '{"op": "publish", "topic": "/cmd_vel", "msg": {}}'
 
 
+class Recording(LinkConnection):
+    """A connection that only notes, by name, which connection each frame it took was on."""
+
+    def __init__(self, hub: Hub, handled: list[str], name: str) -> None:
+        super().__init__(hub, self._discard, 64 * 1024)
+        self.handled = handled
+        self.name = name
+
+    @staticmethod
+    async def _discard(_frame: str | bytes) -> None:
+        return None
+
+    async def dispatch(self, op: p.Op) -> None:
+        self.handled.append(self.name)
+
+
 async def test_a_burst_on_one_socket_lets_another_sockets_frame_in_between(
     make_hub: Callable[..., Hub],
 ) -> None:
     hub = make_hub()
     handled: list[str] = []
-
-    async def send(_frame: str | bytes) -> None:
-        return None
-
-    class Recording(LinkConnection):
-        def __init__(self, name: str) -> None:
-            super().__init__(hub, send, 64 * 1024)
-            self.name = name
-
-        async def dispatch(self, op: p.Op) -> None:
-            handled.append(self.name)
-
-    flood, student = Recording("flood"), Recording("student")
+    flood, student = Recording(hub, handled, "flood"), Recording(hub, handled, "student")
 
     async def burst() -> None:  # frames that were all buffered at once
         for _ in range(50):
@@ -52,22 +56,15 @@ async def test_ten_sockets_of_one_person_get_the_turns_of_one(
     hub = make_hub()
     handled: list[str] = []
 
-    async def send(_frame: str | bytes) -> None:
-        return None
+    def person_s(name: str, person: int) -> Recording:
+        connection = Recording(hub, handled, name)
+        connection.limit_frames(10_000, 10_000)  # no frame refused: only the turns count
+        connection.flood_keys.append(f"user:{person}")
+        connection.file_under_flood_keys()
+        return connection
 
-    class Recording(LinkConnection):
-        def __init__(self, name: str, person: int) -> None:
-            super().__init__(hub, send, 64 * 1024)
-            self.name = name
-            self.limit_frames(10_000, 10_000)  # no frame refused: only the turns count
-            self.flood_keys.append(f"user:{person}")
-            self.file_under_flood_keys()
-
-        async def dispatch(self, op: p.Op) -> None:
-            handled.append(self.name)
-
-    flooders = [Recording("flood", person=1) for _ in range(10)]
-    student = Recording("student", person=2)
+    flooders = [person_s("flood", person=1) for _ in range(10)]
+    student = person_s("student", person=2)
 
     async def burst(conn: LinkConnection, frames: int) -> None:  # all buffered at once
         for _ in range(frames):
