@@ -15,9 +15,8 @@ from fastapi import Depends, Query, Response
 from pydantic import BaseModel
 from sqlalchemy import Enum, Integer, Row, Select, String, bindparam, func, select, type_coerce
 from sqlalchemy.ext.asyncio import AsyncSession
-from sqlalchemy.orm import Session
 
-from server.core.rows import execute_rows
+from server.core.database import read_rows
 
 T = TypeVar("T")
 
@@ -109,25 +108,13 @@ async def read_page(
 ) -> tuple[list[Row[*tuple[Any, ...]]], int]:
     """A page of plain rows (no ORM objects) of the statement `page` (built once with
     `paged`, the rest of its parameters in `params`) and the list's length, `count` run only
-    for a full page (as `fetch_page`). Run on the session's connection below the ORM, both
-    statements in one call into it: a statement built once skips building and hashing it,
-    and rows skip the ORM's objects, which cost more than the query on a short list."""
-    return await session.run_sync(_read_page, page, count, params, offset, limit)
-
-
-def _read_page(
-    session: Session,
-    page: Select[*tuple[Any, ...]],
-    count: Select[int],
-    params: dict[str, Any],
-    offset: int,
-    limit: int,
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
-    connection = session.connection()
-    rows = execute_rows(connection, page, {**params, "offset": offset, "limit": limit})
+    for a full page (as `fetch_page`). Each statement read below the ORM (`read_rows`): a
+    statement built once skips building and hashing it, and rows skip the ORM's objects,
+    which cost more than the query on a short list."""
+    rows = await read_rows(session, page, {**params, "offset": offset, "limit": limit})
     total = implied_total(offset, limit, len(rows))
     if total is None:
-        total = int(execute_rows(connection, count, params)[0][0] or 0)
+        total = int((await read_rows(session, count, params))[0][0] or 0)
     return rows, total
 
 
@@ -211,12 +198,9 @@ class PlainPage:
         return list(map(dict, map(zip, repeat(fields), rows)))
 
     def response(self, items: list[dict[str, Any]], total: int, page: PageParams) -> Response:
-        """The page of `items` (dicts of the schema's fields, in its order) as JSON."""
-        return plain_page_json(items, total, page)
-
-
-def plain_page_json(items: list[dict[str, Any]], total: int, page: PageParams) -> Response:
-    """A page of `items` as JSON, written by orjson: dicts of a schema's fields in its order
-    holding only values `_is_plain` allows (see `PlainPage`, which checks the schema)."""
-    listed = {"items": items, "total": total, "offset": page.offset, "limit": page.limit}
-    return Response(orjson.dumps(listed, option=orjson.OPT_UTC_Z), media_type="application/json")
+        """The page of `items` (dicts of the schema's fields, in its order, holding only
+        values `_is_plain` allows) as JSON."""
+        listed = {"items": items, "total": total, "offset": page.offset, "limit": page.limit}
+        return Response(
+            orjson.dumps(listed, option=orjson.OPT_UTC_Z), media_type="application/json"
+        )
