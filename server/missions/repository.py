@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from functools import cache
-from itertools import repeat
 from typing import Any
 
 from sqlalchemy import (
@@ -24,13 +23,15 @@ from sqlalchemy import (
     union,
 )
 from sqlalchemy.ext.asyncio import AsyncSession
-from sqlalchemy.orm import Session, selectinload
+from sqlalchemy.orm import selectinload
 
 from server.accounts.models import Role, User
 from server.classes.models import ClassMember
 from server.classes.repository import member_class_ids
-from server.core.rows import execute_rows
+from server.core.database import read_rows
+from server.core.pagination import PlainPage
 from server.missions.models import Mission, MissionClass
+from server.missions.schemas import MissionPublic
 from server.rovers.models import Rover
 
 
@@ -167,10 +168,26 @@ async def list_missions(
     alone) only for a page past the end. (A window count in the page's query made SQLite
     sort every row it kept: it cost more than the page.)"""
     who = {ACTOR_ID.key: actor.id, SCHOOL_ID.key: actor.school_id}
-    return await session.run_sync(_list_missions, actor.role, who, offset, limit)
+    # below the ORM and SQLAlchemy's execution of a statement (see `read_rows`)
+    bound = {**who, "offset": offset, "limit": limit}
+    found = await read_rows(session, _page_of_missions(actor.role), bound)
+    if not found:  # past the end (or nothing to see): the count alone
+        return [], int((await read_rows(session, _count_of_missions(actor.role), who))[0][0] or 0)
+    rows = _MISSION_ROWS.items(found)  # (the last column, the count, is past the fields)
+    # a page's missions share a few sets of classes (a class's missions): each read once
+    links: dict[str | None, Links] = {}
+    for row in rows:
+        text = row["class_ids"]
+        both = links.get(text)
+        if both is None:
+            both = links[text] = _links(text)
+        row["class_ids"], row["observer_class_ids"] = both
+    return rows, int(found[0][-1])
 
 
 Links = tuple[tuple[int, ...], tuple[int, ...]]
+# the page's rows as dicts of `MissionPublic`'s fields, which its columns are in order
+_MISSION_ROWS = PlainPage(MissionPublic)
 
 
 def _links(text: str | None) -> Links:
@@ -181,32 +198,6 @@ def _links(text: str | None) -> Links:
     if ids[0] > 0:  # no observer classes, as most missions
         return tuple(ids), ()
     return tuple(i for i in ids if i > 0), tuple(-i for i in reversed(ids) if i < 0)
-
-
-def _list_missions(
-    session: Session, role: Role, who: dict[str, Any], offset: int, limit: int
-) -> tuple[list[dict[str, Any]], int]:
-    # on the session's connection below the ORM and SQLAlchemy's execution of a statement
-    # (see `read_rows`)
-    connection = session.connection()
-    found = execute_rows(
-        connection, _page_of_missions(role), {**who, "offset": offset, "limit": limit}
-    )
-    if not found:  # past the end (or nothing to see): the count alone
-        return [], int(execute_rows(connection, _count_of_missions(role), who)[0][0] or 0)
-    fields = found[0]._fields[:-1]  # (the last column is the count)
-    # not Row._asdict(), which builds a mapping view of each row first, nor a comprehension
-    # (a fifth dearer); zip() stops at the end of `fields`, before the count
-    rows = list(map(dict, map(zip, repeat(fields), found)))
-    # a page's missions share a few sets of classes (a class's missions): each read once
-    links: dict[str | None, Links] = {}
-    for row in rows:
-        text = row["class_ids"]
-        both = links.get(text)
-        if both is None:
-            both = links[text] = _links(text)
-        row["class_ids"], row["observer_class_ids"] = both
-    return rows, int(found[0][-1])
 
 
 async def member_links(session: AsyncSession, mission_id: int, user_id: int) -> list[MissionClass]:
