@@ -10,7 +10,8 @@ shared cache's copy).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import orjson
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
@@ -77,6 +78,30 @@ class BodyLimitMiddleware:
         await self.app(scope, limited_receive, guarded_send)
 
 
+NOSNIFF = (b"x-content-type-options", b"nosniff")
+NO_STORE = (b"cache-control", b"no-store")
+
+
+def _safety_headers(headers: Sequence[tuple[bytes, bytes]], api: bool) -> list[Any] | None:
+    """An answer's `headers` and what they lack of `NOSNIFF` and, for an API answer (`api`),
+    `NO_STORE`; None when they lack neither."""
+    nosniff = no_store = False
+    for name, _ in headers:
+        name = name.lower()
+        if name == b"x-content-type-options":
+            nosniff = True
+        elif name == b"cache-control":
+            no_store = True
+    if nosniff and (no_store or not api):
+        return None
+    added = [*headers]  # (a new list: the answer's own may be kept by its `Response`)
+    if not nosniff:
+        added.append(NOSNIFF)
+    if api and not no_store:
+        added.append(NO_STORE)
+    return added
+
+
 class SecurityHeadersMiddleware:
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
@@ -89,13 +114,14 @@ class SecurityHeadersMiddleware:
 
         async def send_with_headers(message: Message) -> None:
             if message["type"] == "http.response.start":
-                headers = list(message.get("headers", ()))
-                names = {name.lower() for name, _ in headers}
-                if b"x-content-type-options" not in names:
-                    headers.append((b"x-content-type-options", b"nosniff"))
-                if api and b"cache-control" not in names:
-                    headers.append((b"cache-control", b"no-store"))
-                message = {**message, "headers": headers}
+                # the message itself changed, not copied (each is made for one `send`, as
+                # Starlette's own middleware takes it)
+                headers = message.get("headers", ())
+                if not isinstance(headers, list | tuple):  # (any iterable, in ASGI)
+                    headers = message["headers"] = list(headers)
+                added = _safety_headers(headers, api)
+                if added is not None:
+                    message["headers"] = added
             await send(message)
 
         await self.app(scope, receive, send_with_headers)
