@@ -13,7 +13,8 @@ as FastAPI's handler does, step for step: the body read and refused with the sam
 the dependencies solved by the plan, the endpoint called, its answer validated and
 serialized by the route's response field (a model's, or `jsonable_encoder`), the status
 code and headers of a `Response` parameter applied, a 422 raised with the same errors.
-`direct_app` runs it inside Starlette's per-route exception handling, as FastAPI does.
+`direct_app` hands what it raises to Starlette's per-route exception handling, as FastAPI
+does (set up for the request that raised, not for every request).
 
 A request FastAPI must see is handed to FastAPI's own route app: one while the app overrides
 dependencies (an override may `yield`), or that FastAPI's telemetry traces; so is every
@@ -230,11 +231,22 @@ def direct_app(route: APIRoute, handler: Handler, fastapi_app: ASGIApp) -> ASGIA
             await fastapi_app(scope, receive, send)
             return
         request = Request(scope, receive, send)
-
-        async def respond(scope: Scope, receive: Receive, send: Send) -> None:
+        try:
             response = await handler(request)
-            await response(scope, receive, send)
+        except Exception as exc:
+            # answered by Starlette's per-route handling, as it answers what a route raises
+            # (by the app's handlers, given this request); wrapped only when there is one
+            await wrap_app_handling_exceptions(_raising(exc), request)(scope, receive, send)
+            return
+        # (what sending it raises, Starlette's handling in the app's middleware answers as
+        # the route's would: the same handlers, and the answer had started)
+        await response(scope, receive, send)
 
-        await wrap_app_handling_exceptions(respond, request)(scope, receive, send)
+    return app
+
+
+def _raising(exc: Exception) -> ASGIApp:
+    async def app(scope: Scope, receive: Receive, send: Send) -> None:
+        raise exc
 
     return app
