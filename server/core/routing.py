@@ -55,6 +55,17 @@ PARAMETER = re.compile(r"\{([a-zA-Z_][a-zA-Z0-9_]*)\}")
 # the routes whose `matches` is Starlette's own (a subclass may change it): their shape holds
 HTTP_ROUTES = (Route, APIRoute)
 WEBSOCKET_ROUTES = (WebSocketRoute, APIWebSocketRoute)
+# the `handle`s that, for a route that matched fully, call its `app` and do nothing else
+# (Route's checks the method, which a full match takes; APIRoute's looks for a context
+# FastAPI's router sets only for an included router's routes, which this router never tries)
+PLAIN_HANDLES = {
+    Route.handle,
+    APIRoute.handle,
+    WebSocketRoute.handle,
+    APIWebSocketRoute.handle,
+    Mount.handle,
+}
+TELEMETRY_KEY = "fastapi.telemetry"  # (in the scope of a request FastAPI's telemetry traces)
 MATCHES = {
     Route.matches,
     APIRoute.matches,
@@ -215,29 +226,36 @@ class IndexedRouter(APIRouter):
         await self._select(scope, receive, send, *selected)
 
     async def _select(
-        self, scope: Scope, receive: Receive, send: Send, route: BaseRoute, child: Scope
+        self, scope: Scope, receive: Receive, send: Send, route: BaseRoute, child: Scope, full: bool
     ) -> None:
-        """What FastAPI's router does with the route it selected."""
-        _apply_router_form_limits(scope, self.form_limits)
+        """What FastAPI's router does with the route it selected (less what has nothing to
+        do: form limits where the router sets none, telemetry where it does not trace)."""
+        if self.form_limits:
+            _apply_router_form_limits(scope, self.form_limits)
         if "router" not in scope:
             scope["router"] = self
         _update_scope(scope, child)
-        path: Any = getattr(route, "path_format", None)
-        _route_selected(scope=scope, path=path, mount=isinstance(route, Mount))
-        await route.handle(scope, receive, send)
+        if TELEMETRY_KEY in scope:
+            path: Any = getattr(route, "path_format", None)
+            _route_selected(scope=scope, path=path, mount=isinstance(route, Mount))
+        if full and type(route).handle in PLAIN_HANDLES:
+            plain: Any = route  # (each of those routes has its `app`)
+            await plain.app(scope, receive, send)  # (what its `handle` does, fully matched)
+        else:
+            await route.handle(scope, receive, send)
 
 
-def _select_route(candidates: Candidates, scope: Scope) -> tuple[BaseRoute, Scope] | None:
+def _select_route(candidates: Candidates, scope: Scope) -> tuple[BaseRoute, Scope, bool] | None:
     """What the full scan selects of `candidates`: the first full match, else the first
-    partial one."""
+    partial one; and whether it matched fully."""
     for route in candidates.full:
         match, child_scope = route.matches(scope)
         if match is Match.FULL:
-            return route, child_scope
+            return route, child_scope, True
     for route in candidates.all:
         match, child_scope = route.matches(scope)
         if match is Match.PARTIAL:
-            return route, child_scope
+            return route, child_scope, False
     return None
 
 

@@ -52,7 +52,8 @@ def _scanned(routes: list[BaseRoute], scope: dict[str, Any]) -> tuple[BaseRoute,
 def _indexed(router: IndexedRouter, scope: dict[str, Any]) -> tuple[BaseRoute, Any] | None:
     """What the index picks (None: it leaves the request to FastAPI's own router)."""
     candidates = router.candidates_of(scope)
-    return None if candidates is None else routing._select_route(candidates, scope)
+    selected = None if candidates is None else routing._select_route(candidates, scope)
+    return None if selected is None else selected[:2]
 
 
 def _assert_picks_as_the_scan(router: IndexedRouter, scope: dict[str, Any]) -> bool:
