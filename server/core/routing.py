@@ -2,19 +2,20 @@
 its path, in the table's order, instead of every route in turn.
 
 FastAPI's router tries each route's pattern until one matches: a request to `/api/users`
-tried some thirty patterns first (a tenth of a small read's time), one to a class's members
-six. `IndexedRouter` knows each route's shape (`shape_of`): its path's segments, each a
-literal (`api`, `members`) or any one segment (a `{class_id}`), and for a mount, that more
-segments follow. A request's path, its segments each kept where some route names it and
-made a wildcard where none does, is the key of the routes that may match it (`Candidates`),
-worked out the first time that key is seen and kept. Of those it tries first the ones that
-take its method: the first of them to match is what the full scan selects (a route that
-does not take the method matches at best partly, and loses to any full match); only when
-none does are all of them tried for the first partial match (a route whose path matches,
-not its method: a 405). No route left out could match, so what it selects is what the full
-scan selects. A route of a shape it does not know (another kind of route, a parameter of a
-convertor that may span segments, `{name}.txt`) is a candidate of every path, tried where
-the table has it.
+tried some thirty patterns first (a tenth of a small read's time); even among the routes
+under its path's first two segments, one to a class's members tried six. `IndexedRouter`
+knows each route's shape (`shape_of`): its path's segments, each a literal (`api`,
+`members`) or any one segment (a `{class_id}`), and for a mount, that more segments follow.
+A request's path, its segments each kept where some route names it and made a wildcard where
+none does, is the key of the routes that may match it (`Candidates`), worked out the first
+time that key is seen and kept. Of those it tries first the ones that take its method: the
+first of them to match is what the full scan selects (a route that does not take the method
+matches at best partly, and loses to any full match); only when none does are all of them
+tried for the first partial match (a route whose path matches, not its method: a 405). No
+route left out could match, so what it selects is what the full scan selects. A route of a
+shape it does not know (another kind of route, a parameter of a convertor that may span
+segments, `{name}.txt`) is a candidate of every path, tried where the table has it. The
+route it selects is handed the request as FastAPI's router hands it.
 
 What it finds no route for (a 404, a slash to redirect), and a path with a line break in it
 (a pattern's `$` matches before one), goes through FastAPI's own router, untouched; so does a
