@@ -23,7 +23,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import cache
-from typing import Any, Generic, TypeVar
+from typing import Any, Generic, Protocol, TypeVar
 
 from sqlalchemy import MetaData, Table, event, inspect
 from sqlalchemy.ext.asyncio import AsyncSession
@@ -134,7 +134,15 @@ def _dependents(metadata: MetaData, _tables: int) -> dict[str, frozenset[str]]:
     return closed
 
 
-def _collected(session: Session) -> Collected:
+class HasInfo(Protocol):
+    """What a transaction's changes are collected in: a session's `info`, or that of a
+    unit of work that has made no ORM session (`server.core.database.Unit`)."""
+
+    @property
+    def info(self) -> dict[Any, Any]: ...
+
+
+def _collected(session: HasInfo) -> Collected:
     collected: Collected | None = session.info.get(COLLECTED_KEY)
     if collected is None:
         collected = session.info[COLLECTED_KEY] = Collected()
@@ -151,7 +159,7 @@ class ChangeTrackingSession(Session):
     """The sessions of a `Database`: they collect what they change (see the module)."""
 
 
-def note_begin(session: Session) -> None:
+def note_begin(session: HasInfo) -> None:
     """`session`'s database transaction began: its mark is taken (once a transaction: the
     ORM's own transaction may begin later, on the connection of one that began below it,
     as a `Database`'s unit of work does, and its mark is the earlier one)."""
@@ -222,23 +230,22 @@ def note_write(
         collected.rows.append(ChangedRow(None, changed, new=new, table=table.name, identity=(key,)))
 
 
-def take(session: Session) -> Collected:
+def take(session: HasInfo) -> Collected:
     """What `session`'s transaction changed, forgotten by it (after its commit or rollback)."""
     collected: Collected | None = session.info.pop(COLLECTED_KEY, None)
     return collected if collected is not None else Collected()
 
 
-def wrote(session: Session | AsyncSession) -> bool:
+def wrote(session: Session | AsyncSession | HasInfo) -> bool:
     """Whether `session`'s transaction has written or has something to write: objects to
-    flush, a flush, or a statement other than a SELECT through the session. (Its commit is
-    then needed; one that only read may end by closing.)"""
+    flush (a session's), a flush, or a statement other than a SELECT. (Its commit is then
+    needed; one that only read may end by closing.)"""
     collected: Collected | None = session.info.get(COLLECTED_KEY)
-    return bool(
-        (collected is not None and (collected.wrote or collected.rows or collected.tables))
-        or session.new
-        or session.dirty
-        or session.deleted
-    )
+    if collected is not None and (collected.wrote or collected.rows or collected.tables):
+        return True
+    if isinstance(session, Session | AsyncSession):
+        return bool(session.new or session.dirty or session.deleted)
+    return False
 
 
 def changed_in(session: Session) -> set[str]:

@@ -16,17 +16,18 @@ from typing import Any, Literal, TypeVar, cast
 
 import greenlet
 import orjson
-from sqlalchemy import Connection, DateTime, Executable, MetaData, Row, event, make_url
+from sqlalchemy import Connection, DateTime, Engine, Executable, MetaData, Row, event, make_url
 from sqlalchemy.engine import Dialect
 from sqlalchemy.engine.processors import str_to_datetime
+from sqlalchemy.exc import MissingGreenlet
 from sqlalchemy.ext.asyncio import (
     AsyncEngine,
     AsyncSession,
-    async_sessionmaker,
     create_async_engine,
 )
 from sqlalchemy.ext.asyncio.result import _ensure_sync_result
 from sqlalchemy.orm import DeclarativeBase, Session
+from sqlalchemy.pool import QueuePool
 from sqlalchemy.types import TypeDecorator
 from sqlalchemy.util import immutabledict
 
@@ -190,12 +191,123 @@ async def run_sync(call: Callable[..., T], *args: Any) -> T:
 _PREBUFFERED = immutabledict({"prebuffer_rows": True})
 
 
+class Unit:
+    """What a unit of work holds whether or not it uses the ORM: its one connection, checked
+    out by its first statement, and its database transaction, begun there; and its `info`
+    (what it collects, `server.core.changes`, and its after-commit callbacks), which its ORM
+    session shares once made (`KeptGreenletSession`)."""
+
+    __slots__ = ("connection", "engine", "info", "inline")
+
+    def __init__(self, engine: Engine, info: dict[Any, Any], *, inline: bool) -> None:
+        self.engine = engine
+        self.info = info
+        self.inline = inline  # (the inline SQLite driver: a checkout of an idle one never waits)
+        self.connection: Connection | None = None  # (checked out, or None)
+
+    def begun(self) -> Connection:
+        """The unit's connection, checked out and in its transaction, each if need be.
+        Inside `run_sync`: a checkout may wait (a connection made, a ping)."""
+        connection = self.connection
+        if connection is None:
+            connection = self.connection = self.engine.connect()
+        if connection._transaction is None:  # (first, or after a commit in the unit)
+            connection.begin()
+            note_begin(self)
+        return connection
+
+    def begun_now(self) -> Connection | None:
+        """`begun()` where it cannot wait, from anywhere on the event loop's thread: the
+        unit's connection once checked out, or on the inline SQLite driver one idle in the
+        pool (making a connection waits). None: `begun()`, inside `run_sync`, is needed."""
+        connection = self.connection
+        if connection is None:
+            pool = self.engine.pool
+            if not (self.inline and isinstance(pool, QueuePool) and pool.checkedin()):
+                return None
+            try:
+                connection = self.connection = self.engine.connect()
+            except MissingGreenlet:  # (the one it took must reconnect first: it waits)
+                return None
+        if connection._transaction is None:
+            connection.begin()  # (SQLite's own begins with the first statement)
+            note_begin(self)
+        return connection
+
+    def commit(self, orm: UnitSession | None) -> None:
+        """The ORM's commit if it was used (its flush, and on the unit's connection its
+        transaction's commit), then the connection's own if the ORM's never held it."""
+        if orm is not None and orm.orm_in_use():
+            orm.commit()
+        connection = self.connection
+        if connection is not None and connection._transaction is not None:
+            connection.commit()
+
+    def rollback(self, orm: UnitSession | None) -> None:
+        if orm is not None and orm._transaction is not None:
+            orm.rollback()
+        connection = self.connection
+        if connection is not None and connection._transaction is not None:
+            connection.rollback()
+
+    def end(self, orm: UnitSession | None) -> None:
+        """Close the ORM session if used (what it holds expunged, its transaction ended) and
+        give the connection back to the pool, its transaction, if any, rolled back."""
+        try:
+            if orm is not None and orm.orm_in_use():
+                orm.close()
+        finally:
+            connection, self.connection = self.connection, None
+            if connection is not None:
+                connection.close()
+
+
+class _MadeOnFirstUse:
+    """`KeptGreenletSession.sync_session` (and `_proxied`, AsyncSession's name for it): the
+    unit's ORM session, made as first asked for, then an attribute of the session's own."""
+
+    def __get__(self, session: KeptGreenletSession | None, _owner: Any) -> Any:
+        if session is None:
+            return self
+        return session._make_orm_session()
+
+
 class KeptGreenletSession(AsyncSession):
-    """An `AsyncSession` whose statements (`execute`, and `scalars` and `scalar` through it,
-    `get`, `flush`) each run on a greenlet kept for the next (`run_sync`), where
-    `AsyncSession` makes a new one a statement (SQLAlchemy's `greenlet_spawn`): making
-    one costs more than the rest of a small read's hand-off. So does `run_sync`. What
-    each does is `AsyncSession`'s own, on the session's own synchronous `Session`."""
+    """The `AsyncSession` of a `Database`'s unit of work (`Unit`).
+
+    Its synchronous `Session` (a `UnitSession`) is made only when first asked for: by the
+    ORM (`get`, `execute`, `add`, `flush`...), `run_sync`, or `sync_session` itself. A unit
+    whose statements all go below the ORM (`read_rows`) never makes one, nor the
+    AsyncSession's own machinery (together dearer than a small read's query); its `info` is
+    the unit's, shared by the ORM session once made.
+
+    Its statements (`execute`, and `scalars` and `scalar` through it, `get`, `flush`) each
+    run on a greenlet kept for the next (`run_sync`), where `AsyncSession` makes a new one a
+    statement (SQLAlchemy's `greenlet_spawn`): making one costs more than the rest of a
+    small read's hand-off. So does `run_sync`. What each does is `AsyncSession`'s own, on the
+    session's own synchronous `Session`."""
+
+    sync_session = _MadeOnFirstUse()
+    _proxied = _MadeOnFirstUse()
+
+    def __init__(self, bind: AsyncEngine, unit: Unit) -> None:
+        # (not AsyncSession's own: it makes the synchronous session at once)
+        self._async_bind = bind
+        self._async_binds = {}
+        self.unit = unit
+
+    def _make_orm_session(self) -> UnitSession:
+        orm = UnitSession(self.unit)
+        self.__dict__["sync_session"] = self.__dict__["_proxied"] = self._assign_proxied(orm)
+        return orm
+
+    def orm_session(self) -> UnitSession | None:
+        """The unit's ORM session if it was made (None: nothing but statements below it)."""
+        return cast("UnitSession | None", self.__dict__.get("sync_session"))
+
+    @property
+    def info(self) -> dict[Any, Any]:
+        return self.unit.info
 
     async def execute(
         self,
@@ -260,72 +372,34 @@ class KeptGreenletSession(AsyncSession):
 
 
 class UnitSession(ChangeTrackingSession):
-    """The synchronous session of a `Database`'s unit of work, whose one connection is
-    checked out as its first statement needs it, and whose database transaction begins
-    then, on that connection, whether or not the statement is the ORM's. The ORM's own
-    transaction (a `SessionTransaction`, dearer than a small read's query) begins only when
-    the ORM is used (`get`, `execute`, `flush`...), on that connection and in that database
-    transaction (SQLAlchemy's Session bound to a Connection, `join_transaction_mode=
-    "control_fully"`: its commit and its rollback are the connection's); a statement below
-    the ORM (`read_rows`, `connection()` while the ORM's transaction has not begun) runs on
-    the connection without it. So a request's reads and writes, ORM or not, are one
-    transaction on one connection, and a unit that never touches the database checks out
-    nothing. The unit ends with `end_unit` (`Database._end`)."""
+    """The ORM session of a `Database`'s unit of work (`Unit`), made when the ORM is first
+    used (`KeptGreenletSession`), on the unit's one connection and in its database
+    transaction. The ORM's own transaction (a `SessionTransaction`, dearer than a small
+    read's query) begins only when the ORM is used (`get`, `execute`, `flush`...), on that
+    connection and in that database transaction (SQLAlchemy's Session bound to a Connection,
+    `join_transaction_mode="control_fully"`: its commit and its rollback are the
+    connection's); a statement below the ORM (`read_rows`, `connection()` while the ORM's
+    transaction has not begun) runs on the connection without it. So a request's reads and
+    writes, ORM or not, are one transaction on one connection. The unit ends with
+    `Unit.end` (`Database._end`)."""
 
-    def __init__(self, *args: Any, **kw: Any) -> None:
-        super().__init__(*args, **kw)
-        self.unit_connection: Connection | None = None  # (checked out, or None)
-
-    def _unit_connection(self) -> Connection:
-        connection = self.unit_connection
-        if connection is None:
-            engine = self.bind
-            assert engine is not None, "a unit of work's session is bound to its engine"
-            connection = self.unit_connection = engine.connect()  # type: ignore[union-attr]
-        if connection._transaction is None:  # (first, or after a commit in the unit)
-            connection.begin()
-            note_begin(self)
-        return connection
+    def __init__(self, unit: Unit) -> None:
+        super().__init__(unit.engine, expire_on_commit=False, join_transaction_mode="control_fully")
+        self.__dict__["info"] = unit.info  # (the unit's: `Session.info` is made on first use)
+        self.unit = unit
 
     def get_bind(self, mapper: Any = None, **kw: Any) -> Connection:
         """Whatever the ORM runs, on the unit's one connection."""
-        return self._unit_connection()
+        return self.unit.begun()
 
     def connection(self, bind_arguments: Any = None, execution_options: Any = None) -> Connection:
         if self._transaction is None and not bind_arguments and not execution_options:
-            return self._unit_connection()  # (no ORM transaction begun for it)
+            return self.unit.begun()  # (no ORM transaction begun for it)
         return super().connection(bind_arguments, execution_options)
 
-    def _orm_in_use(self) -> bool:
+    def orm_in_use(self) -> bool:
         """Whether the ORM's transaction began, or it holds objects (to flush, or expunge)."""
         return self._transaction is not None or bool(self.identity_map or self._new)
-
-    def commit_unit(self) -> None:
-        """The ORM's commit (its flush, and on the unit's connection its transaction's
-        commit), then the connection's own if the ORM's transaction never held it."""
-        if self._orm_in_use():
-            self.commit()
-        connection = self.unit_connection
-        if connection is not None and connection._transaction is not None:
-            connection.commit()
-
-    def rollback_unit(self) -> None:
-        if self._transaction is not None:
-            self.rollback()
-        connection = self.unit_connection
-        if connection is not None and connection._transaction is not None:
-            connection.rollback()
-
-    def end_unit(self) -> None:
-        """Close the session (what it holds expunged, the ORM's transaction ended) and give
-        its connection back to the pool, its transaction, if any, rolled back."""
-        try:
-            if self._orm_in_use():
-                self.close()
-        finally:
-            connection, self.unit_connection = self.unit_connection, None
-            if connection is not None:
-                connection.close()
 
 
 async def read_rows(
@@ -335,17 +409,23 @@ async def read_rows(
     by identity, `server.core.rows`), run on `session`'s connection below the ORM: in its
     transaction, so it sees what the unit of work wrote, without the ORM's per-statement
     work or objects (several times dearer than a small query itself), and on SQLite below
-    SQLAlchemy's own per-execution work too. (Once the unit's connection is checked out, a
-    statement SQLite reads at once, `rows_now`, is read right here, without the greenlet
-    `run_sync` runs it on: nothing in it waits.)"""
+    SQLAlchemy's own per-execution work too. A statement SQLite reads at once (`rows_now`),
+    on a connection checked out already or idle in the pool, is read right here, without
+    the greenlet `run_sync` runs it on: nothing in it waits. Neither makes the unit's ORM
+    session."""
     params = params or {}
-    sync = session.sync_session
-    if type(sync) is UnitSession and sync.unit_connection is not None:
-        orm = sync._transaction
-        if orm is None or orm.is_active:  # (after a failed flush: the ORM's error, below)
-            rows = rows_now(sync.unit_connection, statement, params)
+    if type(session) is not KeptGreenletSession:
+        return await session.run_sync(_read_rows, statement, params)
+    orm = session.orm_session()
+    transaction = None if orm is None else orm._transaction
+    if transaction is None or transaction.is_active:  # (after a failed flush: the ORM's error)
+        connection = session.unit.begun_now()
+        if connection is not None:
+            rows = rows_now(connection, statement, params)
             if rows is not None:
                 return rows
+    if orm is None:  # (no ORM session to make for it)
+        return await run_sync(_read_rows_of_unit, session.unit, statement, params)
     return await session.run_sync(_read_rows, statement, params)
 
 
@@ -353,6 +433,12 @@ def _read_rows(
     session: Session, statement: Executable, params: dict[str, Any]
 ) -> list[Row[*tuple[Any, ...]]]:
     return execute_rows(session.connection(), statement, params)
+
+
+def _read_rows_of_unit(
+    unit: Unit, statement: Executable, params: dict[str, Any]
+) -> list[Row[*tuple[Any, ...]]]:
+    return execute_rows(unit.begun(), statement, params)
 
 
 SQLITE_BUSY_TIMEOUT_MS = 5000
@@ -443,19 +529,23 @@ def after_commit(session: AsyncSession, callback: Callable[[], None]) -> None:
     session.info.setdefault(AFTER_COMMIT, []).append(callback)
 
 
-def _unit_session(session: AsyncSession) -> UnitSession:
-    return cast(UnitSession, session.sync_session)
+def _unit_of(session: AsyncSession) -> Unit:
+    return cast(KeptGreenletSession, session).unit
+
+
+def _orm_of(session: AsyncSession) -> UnitSession | None:
+    return cast(KeptGreenletSession, session).orm_session()
 
 
 async def _rollback(session: AsyncSession) -> None:
-    session.info.pop(AFTER_COMMIT, None)
-    sync = _unit_session(session)
-    take(sync)
-    connection = sync.unit_connection
-    if sync._transaction is not None or (
+    unit, orm = _unit_of(session), _orm_of(session)
+    unit.info.pop(AFTER_COMMIT, None)
+    take(unit)
+    connection = unit.connection
+    if (orm is not None and orm._transaction is not None) or (
         connection is not None and connection._transaction is not None
     ):
-        await run_sync(sync.rollback_unit)
+        await run_sync(unit.rollback, orm)
 
 
 class UnitOfWork:
@@ -471,7 +561,9 @@ class UnitOfWork:
         self._session: AsyncSession | None = None
 
     async def __aenter__(self) -> AsyncSession:
-        session = self._session = self._db.sessionmaker()
+        db = self._db
+        unit = Unit(db.engine.sync_engine, {CHANGES_KEY: db.changes}, inline=db.closes_at_once)
+        session = self._session = KeptGreenletSession(db.engine, unit)
         return session
 
     async def __aexit__(self, _type: Any, error: BaseException | None, _tb: Any) -> None:
@@ -481,20 +573,12 @@ class UnitOfWork:
 
 
 class Database:
-    """The engine and session factory of one app; built in the app's lifespan."""
+    """The engine and the units of work of one app; built in the app's lifespan."""
 
     def __init__(self, url: str, *, sqlite_synchronous: str = "FULL") -> None:
         self.url = url
         self.engine = make_engine(url, sqlite_synchronous=sqlite_synchronous)
         self.changes = TableChanges()
-        self.sessionmaker = async_sessionmaker(
-            self.engine,
-            class_=KeptGreenletSession,
-            expire_on_commit=False,
-            sync_session_class=UnitSession,
-            join_transaction_mode="control_fully",  # (the unit's connection: `UnitSession`)
-            info={CHANGES_KEY: self.changes},
-        )
         self._change_listeners: list[ChangeListener] = []
         self.closes_at_once = sqlite_driver_module.writer_of(self.engine) is not None
 
@@ -517,37 +601,39 @@ class Database:
         self.on_change(rows_of)
 
     async def _commit(self, session: AsyncSession) -> None:
-        # a unit of work that only read has nothing to commit: it ends as the session
-        # closes (the pool rolls its connection back), which costs a read a third less
-        if wrote(session):
-            driver = self._driver_connection(session)
+        # a unit of work that only read has nothing to commit: it ends as it closes (its
+        # connection rolled back as it goes back to the pool), which costs a read a third less
+        unit, orm = _unit_of(session), _orm_of(session)
+        if wrote(unit) if orm is None else wrote(orm):
+            driver = self._driver_connection(unit, orm)
             if driver is None:
-                await run_sync(_unit_session(session).commit_unit)
+                await run_sync(unit.commit, orm)
             else:  # its writes are the driver's: committed there (see `_driver_connection`)
                 await driver.commit()
-        collected = take(session.sync_session)
+        collected = take(unit)
         self.changes.record(collected.tables)
         if collected.tables or collected.rows:
             for listener in list(self._change_listeners):
                 listener(collected)
-        for callback in session.info.pop(AFTER_COMMIT, ()):
+        for callback in unit.info.pop(AFTER_COMMIT, ()):
             callback()
 
-    def _driver_connection(self, session: AsyncSession) -> Any:
-        """The inline SQLite driver's connection (`sqlite_driver.Connection`) under
-        `session`, when the session has nothing of its own left to flush: its commit is
-        that connection's (the unit's savepoint released into the writer's group, then the
-        group's COMMIT waited for). The ORM's commit of such a session does only that, below
-        its own bookkeeping (a fifth of a small write's CPU); the session then closes as a
-        read's does, its transaction ending with a rollback that has nothing left to undo.
-        None: another driver, or objects to flush (the ORM commits)."""
-        sync = _unit_session(session)
-        if not self.closes_at_once or sync.new or sync.dirty or sync.deleted:
+    def _driver_connection(self, unit: Unit, orm: UnitSession | None) -> Any:
+        """The inline SQLite driver's connection (`sqlite_driver.Connection`) under the
+        unit's, when its ORM session, if any, has nothing of its own left to flush: its
+        commit is that connection's (the unit's savepoint released into the writer's group,
+        then the group's COMMIT waited for). The ORM's commit of such a session does only
+        that, below its own bookkeeping (a fifth of a small write's CPU); the session then
+        closes as a read's does, its transaction ending with a rollback that has nothing left
+        to undo. None: another driver, or objects to flush (the ORM commits)."""
+        if not self.closes_at_once:
             return None
-        connection = sync.unit_connection
+        if orm is not None and (orm.new or orm.dirty or orm.deleted):
+            return None
+        connection = unit.connection
         if connection is None or connection._transaction is None:
             return None
-        transaction = sync.get_transaction()  # (the ORM's, if it began)
+        transaction = None if orm is None else orm.get_transaction()  # (the ORM's, if begun)
         if transaction is not None and (transaction.nested or not transaction.is_active):
             return None
         return sqlite_driver_module.inline_connection_of(connection)
@@ -578,19 +664,19 @@ class Database:
             await _rollback(session)
 
     async def _close(self, session: AsyncSession) -> None:
-        """Close `session`, its connection back to the pool. On the inline SQLite driver a
-        close never waits, so it runs right here, without the greenlet `AsyncSession.close`
-        starts (dearer than the rest of a read's close); on another driver it may wait, and
-        runs in a task of its own that a cancellation cannot interrupt (as
-        `AsyncSession.__aexit__` does, a task a unit of work: on a read, dearer than its
-        query)."""
-        sync = _unit_session(session)
+        """End `session`'s unit: its ORM session, if made, closed, and its connection back
+        to the pool. On the inline SQLite driver a close never waits, so it runs right here,
+        without the greenlet `AsyncSession.close` starts (dearer than the rest of a read's
+        close); on another driver it may wait, and runs in a task of its own that a
+        cancellation cannot interrupt (as `AsyncSession.__aexit__` does, a task a unit of
+        work: on a read, dearer than its query)."""
+        unit, orm = _unit_of(session), _orm_of(session)
         if self.closes_at_once:
-            sync.end_unit()
-        elif sync.unit_connection is not None or sync._transaction is not None:
-            await sqlite_driver_module.finish(asyncio.ensure_future(run_sync(sync.end_unit)))
+            unit.end(orm)
+        elif unit.connection is not None or (orm is not None and orm._transaction is not None):
+            await sqlite_driver_module.finish(asyncio.ensure_future(run_sync(unit.end, orm)))
         else:  # (nothing checked out: nothing that waits)
-            sync.end_unit()
+            unit.end(orm)
 
     async def dispose(self) -> None:
         await dispose_engine(self.engine)
