@@ -207,18 +207,19 @@ def _on_execute(state: ORMExecuteState) -> None:
 
 
 def note_write(
-    session: Session,
+    session: HasInfo,
     table: Table,
     ids: Iterable[Any] | None = None,
     *,
     new: bool = False,
     keys: Iterable[str] = (),
 ) -> None:
-    """A statement run below the ORM (on `session`'s connection, which the hooks above do
-    not see) wrote `table`: noted as they would have noted it. `ids`: the primary keys of
-    the rows written (a key of one column), each `new` or changed in `keys`; None: rows
-    unknown, as an ORM `insert`/`update`/`delete` statement. (A write's own statement costs
-    a third of the ORM's flush of the same row, or of its ORM-enabled statement.)"""
+    """A statement run below the ORM (on the connection of `session`, or of a unit of work
+    that made none, which the hooks above do not see) wrote `table`: noted as they would
+    have noted it. `ids`: the primary keys of the rows written (a key of one column), each
+    `new` or changed in `keys`; None: rows unknown, as an ORM `insert`/`update`/`delete`
+    statement. (A write's own statement costs a third of the ORM's flush of the same row,
+    or of its ORM-enabled statement.)"""
     collected = _collected(session)
     collected.wrote = True
     _note(collected, table.metadata, [table.name])

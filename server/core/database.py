@@ -27,7 +27,7 @@ from sqlalchemy.ext.asyncio import (
 )
 from sqlalchemy.ext.asyncio.result import _ensure_sync_result
 from sqlalchemy.orm import DeclarativeBase, Session
-from sqlalchemy.pool import QueuePool
+from sqlalchemy.pool import PoolProxiedConnection, QueuePool
 from sqlalchemy.types import TypeDecorator
 from sqlalchemy.util import immutabledict
 
@@ -43,7 +43,7 @@ from server.core.changes import (
     wrote,
 )
 from server.core.errors import AppError
-from server.core.rows import execute_rows, rows_now
+from server.core.rows import execute_rows, pooled_rows_now, rows_now
 
 T = TypeVar("T")
 
@@ -195,44 +195,62 @@ class Unit:
     """What a unit of work holds whether or not it uses the ORM: its one connection, checked
     out by its first statement, and its database transaction, begun there; and its `info`
     (what it collects, `server.core.changes`, and its after-commit callbacks), which its ORM
-    session shares once made (`KeptGreenletSession`)."""
+    session shares once made (`KeptGreenletSession`).
 
-    __slots__ = ("connection", "engine", "info", "inline")
+    On the inline SQLite driver a unit whose statements are all read at once (`rows_now`)
+    holds the pool's DB-API connection alone (`pooled`), without the SQLAlchemy
+    `Connection` and transaction around it (their making, begin, rollback and close cost
+    more than a small read's query); anything else (the ORM, a statement SQLAlchemy's way,
+    its error) gets a `Connection` on that same DB-API connection, in which the unit goes
+    on. Either goes back to the pool as the unit ends, reset as the pool resets it."""
+
+    __slots__ = ("connection", "engine", "info", "inline", "pooled")
 
     def __init__(self, engine: Engine, info: dict[Any, Any], *, inline: bool) -> None:
         self.engine = engine
         self.info = info
         self.inline = inline  # (the inline SQLite driver: a checkout of an idle one never waits)
         self.connection: Connection | None = None  # (checked out, or None)
+        self.pooled: PoolProxiedConnection | None = None  # (checked out, no `Connection` yet)
 
     def begun(self) -> Connection:
         """The unit's connection, checked out and in its transaction, each if need be.
         Inside `run_sync`: a checkout may wait (a connection made, a ping)."""
         connection = self.connection
         if connection is None:
-            connection = self.connection = self.engine.connect()
+            pooled, self.pooled = self.pooled, None
+            connection = self.connection = (
+                self.engine.connect() if pooled is None else Connection(self.engine, pooled)
+            )
         if connection._transaction is None:  # (first, or after a commit in the unit)
             connection.begin()
             note_begin(self)
         return connection
 
-    def begun_now(self) -> Connection | None:
-        """`begun()` where it cannot wait, from anywhere on the event loop's thread: the
-        unit's connection once checked out, or on the inline SQLite driver one idle in the
-        pool (making a connection waits). None: `begun()`, inside `run_sync`, is needed."""
+    def rows_now(self, statement: Executable, params: dict[str, Any]) -> list[Row[Any]] | None:
+        """`statement`'s rows read at once (`server.core.rows.rows_now`), from anywhere on the
+        event loop's thread, on the unit's connection or, on the inline SQLite driver, on one
+        idle in the pool (making one waits); None: `execute_rows`, inside `run_sync` (always,
+        on another driver)."""
+        if not self.inline:
+            return None
         connection = self.connection
-        if connection is None:
+        if connection is not None:
+            if connection._transaction is None:
+                connection.begin()  # (after a commit in the unit: as `begun()`)
+                note_begin(self)
+            return rows_now(connection, statement, params)
+        pooled = self.pooled
+        if pooled is None:
             pool = self.engine.pool
-            if not (self.inline and isinstance(pool, QueuePool) and pool.checkedin()):
+            if not (isinstance(pool, QueuePool) and pool.checkedin()):
                 return None
             try:
-                connection = self.connection = self.engine.connect()
-            except MissingGreenlet:  # (the one it took must reconnect first: it waits)
+                pooled = self.pooled = self.engine.raw_connection()
+            except MissingGreenlet:  # (the one it took must reconnect first: that waits)
                 return None
-        if connection._transaction is None:
-            connection.begin()  # (SQLite's own begins with the first statement)
-            note_begin(self)
-        return connection
+            note_begin(self)  # (SQLite's own transaction begins with the first statement)
+        return pooled_rows_now(self.engine, pooled, statement, params)
 
     def commit(self, orm: UnitSession | None) -> None:
         """The ORM's commit if it was used (its flush, and on the unit's connection its
@@ -258,8 +276,11 @@ class Unit:
                 orm.close()
         finally:
             connection, self.connection = self.connection, None
+            pooled, self.pooled = self.pooled, None
             if connection is not None:
                 connection.close()
+            elif pooled is not None:
+                pooled.close()  # (reset as it goes back: rolled back)
 
 
 class _MadeOnFirstUse:
@@ -419,11 +440,9 @@ async def read_rows(
     orm = session.orm_session()
     transaction = None if orm is None else orm._transaction
     if transaction is None or transaction.is_active:  # (after a failed flush: the ORM's error)
-        connection = session.unit.begun_now()
-        if connection is not None:
-            rows = rows_now(connection, statement, params)
-            if rows is not None:
-                return rows
+        rows = session.unit.rows_now(statement, params)
+        if rows is not None:
+            return rows
     if orm is None:  # (no ORM session to make for it)
         return await run_sync(_read_rows_of_unit, session.unit, statement, params)
     return await session.run_sync(_read_rows, statement, params)

@@ -25,8 +25,9 @@ import weakref
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from sqlalchemy import Connection, Executable, Row
+from sqlalchemy import Connection, Engine, Executable, Row
 from sqlalchemy.engine import Dialect
+from sqlalchemy.pool import PoolProxiedConnection
 from sqlalchemy.sql.compiler import SQLCompiler
 from sqlalchemy.sql.elements import ClauseElement
 
@@ -142,7 +143,10 @@ def _listened(connection: Connection) -> bool:
         return True
     if not (connection._has_events or connection.engine._has_events):
         return False
-    dispatch = connection.dispatch
+    return _listens(connection.dispatch)
+
+
+def _listens(dispatch: Any) -> bool:
     return bool(
         dispatch.before_execute
         or dispatch.after_execute
@@ -187,7 +191,31 @@ def rows_now(
     driver = sqlite_driver.inline_connection_of(connection)
     if driver is None or connection._transaction is None or _listened(connection):
         return None
-    entry = _kept_of(connection.dialect).get(id(statement))
+    return _kept_rows(driver, connection.dialect, statement, params)
+
+
+def pooled_rows_now(
+    engine: Engine, pooled: PoolProxiedConnection, statement: Executable, params: Mapping[str, Any]
+) -> list[Row[Any]] | None:
+    """`rows_now` on `engine`'s pooled DB-API connection `pooled`, which no `Connection`
+    holds (a unit of work's, while none was needed: `server.core.database.Unit`): read at
+    once, as `rows_now` reads it, where it would be on such a `Connection`; None otherwise
+    (then a `Connection` on `pooled`, and `execute_rows`)."""
+    driver = sqlite_driver.inline_connection_of_pooled(pooled)
+    if driver is None:
+        return None
+    if engine._should_log_info() or (engine._has_events and _listens(engine.dispatch)):
+        return None
+    return _kept_rows(driver, engine.dialect, statement, params)
+
+
+def _kept_rows(
+    driver: sqlite_driver.Connection,
+    dialect: Dialect,
+    statement: Executable,
+    params: Mapping[str, Any],
+) -> list[Row[Any]] | None:
+    entry = _kept_of(dialect).get(id(statement))
     if entry is None or entry.statement is not statement or entry.make_rows is None:
         return None
     assert isinstance(entry, _Prepared)

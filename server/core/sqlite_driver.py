@@ -633,7 +633,13 @@ def inline_connection_of(connection: Any) -> Connection | None:
     proxied = connection._dbapi_connection
     if proxied is None:
         return None
-    dbapi_connection = proxied.dbapi_connection
+    return inline_connection_of_pooled(proxied)
+
+
+def inline_connection_of_pooled(pooled: Any) -> Connection | None:
+    """This driver's connection under the pool's DB-API connection `pooled` (a
+    `PoolProxiedConnection`), or None (another driver, or invalidated)."""
+    dbapi_connection = pooled.dbapi_connection
     if type(dbapi_connection) is not _NowConnection:
         return None
     return dbapi_connection._connection

@@ -1,17 +1,18 @@
-"""A `Database`'s unit of work (`UnitSession`): one connection, checked out by its first
-statement; one database transaction on it, which the ORM's joins when the ORM is used; reads
-below the ORM (`read_rows`) that begin no ORM transaction of their own."""
+"""A `Database`'s unit of work (`Unit`): one connection, checked out by its first statement;
+one database transaction on it, which the ORM's joins when the ORM is used; an ORM session
+(`UnitSession`) made only then; reads below the ORM (`read_rows`) that make none and begin no
+ORM transaction of their own."""
 
 from __future__ import annotations
 
 import pytest
-from sqlalchemy import Connection, insert, select
-from sqlalchemy.exc import IntegrityError, PendingRollbackError
+from sqlalchemy import Connection, insert, literal_column, select, text
+from sqlalchemy.exc import IntegrityError, OperationalError, PendingRollbackError
 from sqlalchemy.orm import Session
 
 from server.accounts.models import School
 from server.core.changes import Collected, begin_mark, note_write
-from server.core.database import Database, read_rows
+from server.core.database import Database, KeptGreenletSession, after_commit, read_rows, run_sync
 from server.core.errors import NotFound
 
 SCHOOL_NAMES = select(School.name).order_by(School.name)
@@ -40,8 +41,9 @@ async def test_a_read_below_the_orm_begins_no_orm_transaction(units_db: Database
     async with units_db.transaction() as session:
         assert await read_rows(session, SCHOOL_NAMES) == []
         assert checked_out(units_db) == 1
-        assert session.sync_session.get_transaction() is None  # (the ORM's: never begun)
-        assert begin_mark(session.sync_session) is not None  # (the database's: begun)
+        assert isinstance(session, KeptGreenletSession)
+        assert session.orm_session() is None  # (the ORM's: never made, never begun)
+        assert begin_mark(session.unit) is not None  # (the database's: begun)
     assert checked_out(units_db) == 0
 
 
@@ -122,4 +124,88 @@ async def test_after_a_failed_flush_a_read_below_the_orm_fails_as_the_orm_does(
             await read_rows(session, SCHOOL_NAMES)
         with pytest.raises(PendingRollbackError):
             await session.run_sync(Session.connection)
+    assert await names(units_db) == []
+
+
+async def test_a_unit_that_only_reads_below_the_orm_makes_no_orm_session(
+    units_db: Database,
+) -> None:
+    """Its reads (SQLAlchemy's way the first time, at once the next), its after-commit
+    callbacks and its `info`: all the unit's own, with no `Session` made for them; a unit
+    whose first read is one read at once holds the pool's connection alone."""
+    called: list[str] = []
+    for _ in range(2):
+        async with units_db.transaction() as session:
+            assert isinstance(session, KeptGreenletSession)
+            assert await read_rows(session, SCHOOL_NAMES) == []
+            assert await read_rows(session, SCHOOL_NAMES) == []
+            after_commit(session, lambda: called.append("committed"))
+            session.info["asked"] = True
+            assert session.orm_session() is None
+            assert begin_mark(session.unit) is not None
+            assert checked_out(units_db) == 1
+        assert checked_out(units_db) == 0
+    assert session.unit.pooled is None and session.unit.connection is None
+    assert called == ["committed", "committed"]
+
+
+async def test_an_orm_session_made_late_joins_the_units_connection_info_and_mark(
+    units_db: Database,
+) -> None:
+    called: list[str] = []
+    await names(units_db)  # (the statement kept: read at once, on the pool's connection)
+    async with units_db.transaction() as session:
+        assert isinstance(session, KeptGreenletSession)
+        await read_rows(session, SCHOOL_NAMES)
+        pooled = session.unit.pooled
+        assert pooled is not None and session.unit.connection is None
+        began = begin_mark(session.unit)
+        after_commit(session, lambda: called.append("committed"))
+        session.add(School(name="North"))  # (the ORM session, made here)
+        orm = session.orm_session()
+        assert orm is not None and orm.info is session.info
+        await session.flush()
+        read_on: Connection = await session.run_sync(Session.connection)
+        assert read_on.connection is pooled and session.unit.pooled is None
+        assert begin_mark(orm) == began
+        assert [row.name for row in await read_rows(session, SCHOOL_NAMES)] == ["North"]
+        assert checked_out(units_db) == 1
+    assert called == ["committed"]
+    assert await names(units_db) == ["North"]
+    assert checked_out(units_db) == 0
+
+
+async def test_an_error_in_a_unit_without_an_orm_session_rolls_it_back(
+    units_db: Database,
+) -> None:
+    """A write below the ORM on the unit's connection (no `Session`), seen by its next read,
+    then an error: rolled back, forgotten, and nothing told."""
+    told: list[Collected] = []
+    units_db.on_change(told.append)
+    await names(units_db)
+    with pytest.raises(NotFound):
+        async with units_db.transaction() as session:
+            assert isinstance(session, KeptGreenletSession)
+            await read_rows(session, SCHOOL_NAMES)
+            unit = session.unit
+            await run_sync(lambda: unit.begun().execute(insert(School).values(name="Below")))
+            note_write(unit, School.__table__)  # type: ignore[arg-type]
+            assert [row.name for row in await read_rows(session, SCHOOL_NAMES)] == ["Below"]
+            assert session.orm_session() is None
+            raise NotFound("gone")
+    assert await names(units_db) == []
+    assert told == []
+    assert checked_out(units_db) == 0
+
+
+async def test_a_failed_read_below_the_orm_raises_sqlalchemys_error_and_ends_the_unit(
+    units_db: Database,
+) -> None:
+    missing = select(literal_column("name")).select_from(text("no_such_table"))
+    await names(units_db)
+    with pytest.raises(OperationalError):
+        async with units_db.transaction() as session:
+            await read_rows(session, SCHOOL_NAMES)
+            await read_rows(session, missing)
+    assert checked_out(units_db) == 0
     assert await names(units_db) == []
