@@ -131,10 +131,12 @@ async def test_a_unit_that_only_reads_below_the_orm_makes_no_orm_session(
     units_db: Database,
 ) -> None:
     """Its reads (SQLAlchemy's way the first time, at once the next), its after-commit
-    callbacks and its `info`: all the unit's own, with no `Session` made for them; a unit
-    whose first read is one read at once holds the pool's connection alone."""
+    callbacks and its `info`: all the unit's own, with no `Session` made for them. A unit
+    whose first read is one read at once holds the pool's connection alone, and gives it
+    back to the pool for the next unit as it ends."""
     called: list[str] = []
-    for _ in range(2):
+    held: list[object] = []
+    for _ in range(3):
         async with units_db.transaction() as session:
             assert isinstance(session, KeptGreenletSession)
             assert await read_rows(session, SCHOOL_NAMES) == []
@@ -144,9 +146,14 @@ async def test_a_unit_that_only_reads_below_the_orm_makes_no_orm_session(
             assert session.orm_session() is None
             assert begin_mark(session.unit) is not None
             assert checked_out(units_db) == 1
+            unit = session.unit
+            pooled = unit.pooled if unit.connection is None else unit.connection.connection
+            assert pooled is not None
+            held.append(pooled.dbapi_connection)
         assert checked_out(units_db) == 0
     assert session.unit.pooled is None and session.unit.connection is None
-    assert called == ["committed", "committed"]
+    assert called == ["committed"] * 3
+    assert held[0] is held[1] is held[2]  # (one connection, back in the pool each time)
 
 
 async def test_an_orm_session_made_late_joins_the_units_connection_info_and_mark(
