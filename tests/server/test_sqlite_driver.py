@@ -5,6 +5,8 @@ process never stalls the reads of everyone else; and it behaves as a database sh
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import os
 import sqlite3
 import threading
 from collections.abc import AsyncIterator
@@ -238,4 +240,81 @@ async def test_a_unit_of_work_waiting_on_its_own_second_one_fails_instead_of_han
     finally:
         await first.close()
         await second.close()
+        writer.close_now()
+
+
+async def _write_rows(connect: Any, rows: range) -> None:
+    conn = await connect()
+    try:
+        for x in rows:
+            await conn.execute("INSERT INTO t VALUES (?)", (x,))
+            await conn.commit()
+    finally:
+        await conn.close()
+
+
+def _wal_file_of(path: Path) -> os.stat_result:
+    return Path(f"{path}-wal").stat()
+
+
+async def test_the_wal_is_written_out_in_advance_when_every_commit_syncs_it(
+    tmp_path: Path,
+) -> None:
+    """A COMMIT that appends past the WAL file's end changes its size and allocates blocks,
+    so its fsync waits for the file system's journal, shared with every process on the disk;
+    with the WAL's blocks written in advance, a COMMIT overwrites them (at NORMAL, where a
+    COMMIT syncs nothing, nothing is written in advance)."""
+    from server.core import sqlite_driver
+
+    for synchronous, in_advance in (("FULL", True), ("NORMAL", False)):
+        path = tmp_path / f"{synchronous}.db"
+        connect, writer = sqlite_driver.connector(
+            str(path), busy_timeout_s=1.0, synchronous=synchronous
+        )
+        conn = await connect()
+        try:
+            await conn.execute("CREATE TABLE t (x INTEGER)")
+            await conn.commit()
+            wal = _wal_file_of(path)
+            written = wal.st_size >= sqlite_driver.WAL_SIZE_LIMIT
+            assert written == in_advance, (synchronous, wal.st_size)
+            if in_advance:  # blocks on the disk, not a hole
+                assert wal.st_blocks * 512 >= sqlite_driver.WAL_SIZE_LIMIT
+        finally:
+            await conn.close()
+            writer.close_now()
+
+
+async def test_what_was_committed_over_a_wal_written_in_advance_survives_a_crash(
+    tmp_path: Path,
+) -> None:
+    """The zeros past the WAL's frames are not frames: a copy of the files taken while the
+    server runs (as a crash leaves them) has every committed row, before the WAL started
+    again from its beginning and after."""
+    import shutil
+
+    from server.core import sqlite_driver
+
+    path = tmp_path / "crash.db"
+    connect, writer = sqlite_driver.connector(str(path), busy_timeout_s=1.0, synchronous="FULL")
+
+    def rows_of_a_copy(name: str) -> list[int]:
+        copy = tmp_path / name
+        shutil.copy(path, copy)
+        shutil.copy(f"{path}-wal", f"{copy}-wal")  # (no -shm: rebuilt from the WAL)
+        with contextlib.closing(sqlite3.connect(copy)) as db:
+            return [x for (x,) in db.execute("SELECT x FROM t ORDER BY x")]
+
+    try:
+        first = await connect()
+        await first.execute("CREATE TABLE t (x INTEGER)")
+        await first.commit()
+        await first.close()
+        await _write_rows(connect, range(20))
+        assert rows_of_a_copy("first.db") == list(range(20))
+        with contextlib.closing(sqlite3.connect(path)) as other:  # all copied: next, a restart
+            assert other.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()[0] == 0
+        await _write_rows(connect, range(20, 25))
+        assert rows_of_a_copy("restarted.db") == list(range(25))
+    finally:
         writer.close_now()
