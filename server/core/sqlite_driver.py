@@ -58,6 +58,9 @@ log = logging.getLogger(__name__)
 # WAL file is cut back to once it has been copied
 CHECKPOINT_EVERY = 50
 WAL_SIZE_LIMIT = 4 * 1024 * 1024
+# a checkpoint that a write began during, or that could not copy everything, runs again at
+# the next commit, up to this many times in a row (`WriteGroups._checkpoint_now_and_then`)
+CHECKPOINT_AGAIN = 3
 # synchronous levels at which every COMMIT syncs the WAL (NORMAL syncs it at checkpoints only)
 _SYNCS_EACH_COMMIT = ("FULL", "EXTRA", "2", "3")
 
@@ -138,13 +141,17 @@ class WriteGroups:
         timeout_s: float,
         *,
         shared: bool,
-        checkpoint: Callable[[], None] | None = None,
+        checkpoint: Callable[[], bool] | None = None,
     ) -> None:
         self._connect = connect
         self._checkpoint_with = checkpoint
         self._checkpoint_thread: ThreadPoolExecutor | None = None
-        self._checkpointing: Future[None] | None = None
+        self._checkpointing: Future[bool] | None = None
         self._since_checkpoint = 0
+        # a write began while the checkpoint ran, and how many times it was run again at once
+        self._began_while_checkpointing = False
+        self._checkpoint_again = False
+        self._checkpointed_again = 0
         self._timeout_s = timeout_s
         self.shared = shared  # in memory: the one connection reads and writes
         self._conn: sqlite3.Connection | None = None
@@ -198,6 +205,8 @@ class WriteGroups:
         return name
 
     async def _begin(self, conn: sqlite3.Connection) -> None:
+        if self._checkpointing is not None:
+            self._began_while_checkpointing = True
         try:  # on the loop, not waiting: another process rarely holds the lock
             conn.execute("PRAGMA busy_timeout=0")
             conn.execute("BEGIN IMMEDIATE")
@@ -289,19 +298,35 @@ class WriteGroups:
         connection of its own. (SQLite's own checkpoint runs inside the COMMIT that passes
         1000 pages, with an fsync of the database file: every unit of work in that group,
         and every one queued behind it, waited for it.) PASSIVE: it never waits for, nor
-        holds up, a reader or the writer; what it could not copy is copied next time."""
+        holds up, a reader or the writer; what it could not copy is copied next time.
+
+        The WAL starts again from its beginning at the first write that begins once all of
+        it has been copied. A write that began while the checkpoint ran, or a checkpoint
+        that could not copy everything, left it to grow by another cycle's frames, each
+        COMMIT appending past the file's end (see `preallocate_wal`): in bench/abuse.py's
+        runs, 2 to 10 cycles of about 50 a run, more on a more loaded machine. So then it
+        runs again at the next commit (it has a few frames to copy), up to
+        `CHECKPOINT_AGAIN` times."""
         if self._checkpoint_with is None:
             return
         self._since_checkpoint += 1
-        if self._since_checkpoint < CHECKPOINT_EVERY or self._checkpointing is not None:
+        if self._checkpointing is not None:
             return
+        again = self._checkpoint_again and self._checkpointed_again < CHECKPOINT_AGAIN
+        if not again and self._since_checkpoint < CHECKPOINT_EVERY:
+            return
+        self._checkpointed_again = self._checkpointed_again + 1 if again else 0
         self._since_checkpoint = 0
+        self._checkpoint_again = self._began_while_checkpointing = False
         if self._checkpoint_thread is None:
             self._checkpoint_thread = ThreadPoolExecutor(1, thread_name_prefix="sqlite-wal")
         self._checkpointing = self._checkpoint_thread.submit(self._checkpoint_with)
         self._checkpointing.add_done_callback(self._checkpointed)
 
-    def _checkpointed(self, done: Future[None]) -> None:
+    def _checkpointed(self, done: Future[bool]) -> None:
+        """(On the checkpoint's thread.)"""
+        copied_all = not done.cancelled() and done.exception() is None and done.result()
+        self._checkpoint_again = self._began_while_checkpointing or not copied_all
         self._checkpointing = None
         if not done.cancelled() and done.exception() is not None:
             log.warning("WAL checkpoint failed: %s", done.exception())
@@ -649,11 +674,11 @@ def preallocate_wal(conn: sqlite3.Connection, size: int) -> None:
 
     A COMMIT that appends past the file's end also changes the file's size and allocates
     blocks, so its sync waits for a commit of the file system's journal, which every process
-    writing on that disk shares. In bench/abuse.py on a shared machine, such COMMITs waited
-    for their sync 50 ms at their p99 (86 at most), those that overwrote in the same seconds
-    6 ms (29). And the WAL goes past its longest yet whenever a checkpoint has not copied all
-    of it when the next write begins (a commit came in meanwhile, on a loaded machine often):
-    the WAL then starts again from its beginning a cycle later, one cycle's frames longer.
+    writing on that disk shares. Probed in bench/abuse.py on a shared machine (twelve runs),
+    42 of the 48 COMMITs whose sync blocked for over 60 ms (up to 222) had appended; those
+    appending waited in their sync 50 ms at their p99, those overwriting in the same seconds
+    6 ms. And the WAL goes past its longest yet whenever a checkpoint has not copied all of
+    it when the next write begins (see `WriteGroups._checkpoint_now_and_then`).
 
     Zeros past the WAL's frames are what SQLite finds after any restart of its WAL (there,
     frames of an older generation): recovery stops at the first frame that is not of the
@@ -715,11 +740,13 @@ def connector(
             preallocate_wal(conn, WAL_SIZE_LIMIT)
         return conn
 
-    def checkpoint() -> None:
+    def checkpoint() -> bool:
+        """Whether it copied all the WAL held."""
         with contextlib.closing(open_connection()) as conn:
             conn.execute(f"PRAGMA busy_timeout={int(busy_timeout_s * 1000)}")
             conn.execute(f"PRAGMA synchronous={synchronous}")
-            conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchall()
+            _blocked, frames, copied = conn.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchone()
+            return bool(frames == copied)
 
     shared: list[sqlite3.Connection] = []
     groups = WriteGroups(

@@ -318,3 +318,64 @@ async def test_what_was_committed_over_a_wal_written_in_advance_survives_a_crash
         assert rows_of_a_copy("restarted.db") == list(range(25))
     finally:
         writer.close_now()
+
+
+async def test_a_checkpoint_a_write_began_during_runs_again_at_the_next_commit(
+    tmp_path: Path,
+) -> None:
+    """The WAL starts again from its beginning at the first write that begins once all of it
+    was copied; a write that began while the checkpoint ran left it to grow by another
+    cycle's frames. Such a checkpoint (or one that could not copy everything) runs again at
+    the next commit, up to `CHECKPOINT_AGAIN` times, instead of `CHECKPOINT_EVERY` later."""
+    from server.core import sqlite_driver
+
+    connect, writer = sqlite_driver.connector(
+        str(tmp_path / "again.db"), busy_timeout_s=1.0, synchronous="NORMAL"
+    )
+    running, finish = threading.Event(), threading.Event()
+    runs: list[float] = []
+    copied_all = [True]
+
+    def checkpoint() -> bool:  # held until the test lets it finish
+        runs.append(0)
+        running.set()
+        assert finish.wait(10)
+        return copied_all[0]
+
+    writer._checkpoint_with = checkpoint
+    conn = await connect()
+
+    async def commit() -> None:
+        await conn.execute("INSERT INTO t VALUES (1)")
+        await conn.commit()
+
+    async def checkpoint_done() -> None:
+        running_now = writer._checkpointing
+        if running_now is not None:  # (its own callback runs first: it is done with it)
+            await asyncio.wrap_future(running_now)
+
+    try:
+        await conn.execute("CREATE TABLE t (x INTEGER)")
+        await conn.commit()
+        for _ in range(sqlite_driver.CHECKPOINT_EVERY - 1):
+            await commit()
+        assert await asyncio.to_thread(running.wait, 10) and len(runs) == 1
+        await commit()  # began while the checkpoint ran
+        finish.set()
+        await checkpoint_done()
+        await commit()
+        await checkpoint_done()
+        assert len(runs) == 2  # again at once
+        await commit()
+        await checkpoint_done()
+        assert len(runs) == 2  # undisturbed, all copied: not again
+
+        copied_all[0] = False  # could not copy everything, every time
+        for _ in range(sqlite_driver.CHECKPOINT_EVERY + sqlite_driver.CHECKPOINT_AGAIN + 2):
+            await commit()
+            await checkpoint_done()
+        assert len(runs) == 3 + sqlite_driver.CHECKPOINT_AGAIN  # then it waits its turn
+    finally:
+        finish.set()
+        await conn.close()
+        writer.close_now()
