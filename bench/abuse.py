@@ -163,6 +163,45 @@ server (a core for the clients, the COMMIT's fsync on a shared disk). The body f
 machine's too: its attacker spends 3.4-4.3 CPU s of the 10 s window, about twice what the
 server spends on it (1.9-2.3 s over quiet), on the same 2 cores.
 
+s27, the stalls of 100-300 ms with the server's loop not late, probed on one clock
+(perf_counter) in three places: in the server, each COMMIT on the writer's thread with the
+thread's CPU and run-queue wait over it (/proc/self/task/*/schedstat) and the WAL file's size
+before and after, each checkpoint, each link group commit, `gc.callbacks`, the loop's
+lateness every 2 ms, each student frame read and sent; in this process, `gc.callbacks`, its
+loop's lateness, the rover's receipt and reply; and the attacker's frames sent, sampled.
+Thirty-three runs, machine loaded 2 to 23 on its 2 cores. What it is not: the garbage collector
+(no gen-2 collection inside any window in the server, whose start-up heap is frozen, nor in
+this process; a few gen-0/1 of 5-57 ms in the server, preempted), nor the checkpoints
+(every 50 commits, 1.3 s at 40 a second, 2-70 ms on their thread: a COMMIT overlapping one
+was 0.6 ms slower at its median, and the slow round trips did not follow them), nor this
+process (its loop was late by 10-20 ms at times; the rover's and the student's stages were
+the longest of a slow round trip in a few of them). The slow round trips' longest stage was
+the server's store of the /cmd_vel nearly always: in loaded seconds, the writer's thread
+waiting for a core (run queue up to 175 ms) and the hand-offs to and from it; the stalls with
+the loop not late were COMMITs blocked in their fdatasync, neither running nor runnable, for
+60-300 ms. Of the 50 over 60 ms in the thirteen runs of main that recorded the WAL's size,
+44 had appended past the WAL file's end: such a COMMIT changes the file's size and allocates
+blocks, and its sync waits for a commit of the file system's journal, shared with every
+process on the disk. Appending COMMITs waited in their sync 50 ms at their p99, those that
+overwrote in the same seconds 6 ms. They come a checkpoint cycle at a time (50 commits,
+1.3-1.5 s: hence, likely, s26's "about every 1.45 s", though no run here showed them one
+cycle after another): when a checkpoint has not copied the whole WAL as the next write
+begins (a commit came in meanwhile), the WAL is not started again from its beginning but
+grows by a cycle, 2 to 10 cycles a run, more on a more loaded machine. The
+WAL file is now written out to its size limit (4 MB of zeros) when the writer opens
+(`sqlite_driver.preallocate_wal`), so those COMMITs overwrite; and a checkpoint that a write
+began during, or that could not copy everything, runs again at the next commit (up to three
+times), so the WAL starts again from its beginning a cycle sooner and seldom outgrows those
+4 MB. Ten probed runs of each interleaved, main's behaviour and this (five of them with the
+first change alone): COMMITs appending 114-503 a run (median 170) and 0-97 (median 12);
+COMMITs blocked in their sync for over 20 ms 3-38 a run (median 10) and 2-12 (median 4), over
+60 ms 46 in all (40 appending) and 14 (2). The round trip's p99 over quiet (stalled viewer,
+body flood, ten-socket, event flood, reconnecting; medians of the ten) was 1.0 / 2.2 / 1.3 /
+1.7 / 1.6 x and 1.4 / 2.2 / 2.2 / 1.3 / 1.0 x, within 2x in 31 of 50 windows each, a run's
+from 0.2 to 7.2 x, with the quiet p99 itself 12 to 290 ms: cores and a disk taken by others'
+work (loads of 5 to 23 meanwhile), which no change here removes. The probes are not kept
+here (they patch the server's internals); what they timed is listed above.
+
 Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--control] [--json]`.
 """
 
