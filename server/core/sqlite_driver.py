@@ -703,7 +703,7 @@ def preallocate_wal(conn: sqlite3.Connection, size: int) -> None:
                 while end < size:
                     end += wal.write(chunk[: size - end])
                 wal.flush()
-                os.fdatasync(wal.fileno())
+                getattr(os, "fdatasync", os.fsync)(wal.fileno())  # (macOS has no fdatasync)
     except OSError as exc:  # (a full disk): SQLite extends the file itself, as before
         log.warning("the WAL could not be written out in advance: %s", exc)
     finally:
