@@ -199,7 +199,9 @@ COMMITs blocked in their sync for over 20 ms 3-38 a run (median 10) and 2-12 (me
 body flood, ten-socket, event flood, reconnecting; medians of the ten) was 1.0 / 2.2 / 1.3 /
 1.7 / 1.6 x and 1.4 / 2.2 / 2.2 / 1.3 / 1.0 x, within 2x in 31 of 50 windows each, a run's
 from 0.2 to 7.2 x, with the quiet p99 itself 12 to 290 ms: cores and a disk taken by others'
-work (loads of 5 to 23 meanwhile), which no change here removes. The probes are not kept
+work (loads of 5 to 23 meanwhile), which no change here removes. Two more pairs at a load
+of 1 to 2 (quiet p99 9-10 ms): COMMITs appending 82-85 a run and none; the p99 over quiet
+1.0 / 2.6 / 1.8 / 0.9 / 1.1 x and 1.1 / 2.0 / 1.6 / 2.0 / 2.2 x. The probes are not kept
 here (they patch the server's internals); what they timed is listed above.
 
 Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--control] [--json]`.
