@@ -12,7 +12,14 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from server.accounts.models import School, User
 from server.classes.models import ClassMember, SchoolClass
 from server.core.database import read_rows
-from server.core.pagination import count_of, enum_as_text, fetch_page, paged, read_page
+from server.core.pagination import (
+    count_of,
+    enum_as_text,
+    fetch_page,
+    page_datetime,
+    paged,
+    read_page,
+)
 
 
 async def get_class(session: AsyncSession, class_id: int) -> SchoolClass | None:
@@ -94,7 +101,7 @@ _MEMBERS_PAGE = paged(
         User.username,
         User.display_name,
         enum_as_text(User.role),
-        ClassMember.added_at,
+        page_datetime(ClassMember.added_at),
         _MEMBER_COUNT.scalar_subquery().label("total"),
         _CLASS_SCHOOL.scalar_subquery().label("class_school_id"),
         _ASKER_IS_MEMBER.label("asker_is_member"),

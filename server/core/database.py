@@ -64,6 +64,7 @@ class UTCDateTime(TypeDecorator[dt.datetime]):
 
     impl = DateTime(timezone=True)
     cache_ok = True
+    naive_for_pages = False  # (`PageDateTime`)
 
     def process_bind_param(self, value: dt.datetime | None, dialect: Dialect) -> Any:
         if value is None:
@@ -117,7 +118,36 @@ class UTCDateTime(TypeDecorator[dt.datetime]):
                         return parsed
             return process(value)
 
-        return process_sqlite_text
+        if not self.naive_for_pages:
+            return process_sqlite_text
+
+        def naive_for_page(value: Any) -> dt.datetime | None:
+            # a text without an offset (as SQLAlchemy writes them) read as the naive datetime
+            # it is, which a page writes as UTC (`PlainPage`: orjson's OPT_NAIVE_UTC): one
+            # parse, no offset made, and none for orjson to ask of the datetime it writes
+            # (together twice this). A text with an offset, or any other value, as
+            # `process_sqlite_text` reads it (an aware datetime in UTC, or None)
+            if type(value) is str:
+                try:
+                    parsed = from_iso(value)
+                except ValueError:
+                    pass
+                else:
+                    if parsed.tzinfo is None:
+                        return parsed
+            return process_sqlite_text(value)
+
+        return naive_for_page
+
+
+class PageDateTime(UTCDateTime):
+    """A `UTCDateTime` column read for a page of JSON (`pagination.page_datetime`): on
+    SQLite, the stored text without an offset comes as a naive datetime, in UTC, which
+    `PlainPage` writes as UTC; anything else as `UTCDateTime` reads it. For pages alone: a
+    naive datetime elsewhere is a mistake (`UTCDateTime` refuses one)."""
+
+    cache_ok = True
+    naive_for_pages = True
 
 
 def utcnow() -> dt.datetime:

@@ -16,7 +16,7 @@ from pydantic import BaseModel
 from sqlalchemy import Enum, Integer, Row, Select, String, bindparam, func, select, type_coerce
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from server.core.database import read_rows
+from server.core.database import PageDateTime, UTCDateTime, read_rows
 
 T = TypeVar("T")
 
@@ -133,11 +133,29 @@ def enum_as_text(column: Any) -> Any:
     return column
 
 
+def page_datetime(column: Any) -> Any:
+    """`column` (a column or a model's attribute) read as a page writes it if it is a
+    `UTCDateTime` column: as `PageDateTime` (on SQLite, naive datetimes in UTC, which
+    `PlainPage` writes as UTC, for a third of the cost of each), under its own name. Any other
+    column as it is. For the columns of a page alone: a naive datetime is UTC only there."""
+    if isinstance(column.type, UTCDateTime) and not isinstance(column.type, PageDateTime):
+        return type_coerce(column, PageDateTime()).label(column.key)
+    return column
+
+
+def page_column(column: Any) -> Any:
+    """`column` as a page writes it: an enum as its text (`enum_as_text`), a datetime as
+    `page_datetime` reads it, any other as it is."""
+    return page_datetime(enum_as_text(column))
+
+
 # --- pages written by orjson -------------------------------------------------------------
 
 # the values orjson writes as pydantic writes them (with OPT_UTC_Z: `...Z`, no microseconds
-# when there are none, shortest round-trip floats, the same string escapes)
+# when there are none, shortest round-trip floats, the same string escapes), datetimes UTC:
+# aware, or naive as `page_datetime` reads them (OPT_NAIVE_UTC: written as in UTC)
 _PLAIN_TYPES = (int, float, str, bool, type(None), dt.datetime)
+_PAGE_JSON = orjson.OPT_UTC_Z | orjson.OPT_NAIVE_UTC
 
 
 def _is_plain(annotation: Any) -> bool:
@@ -199,8 +217,6 @@ class PlainPage:
 
     def response(self, items: list[dict[str, Any]], total: int, page: PageParams) -> Response:
         """The page of `items` (dicts of the schema's fields, in its order, holding only
-        values `_is_plain` allows) as JSON."""
+        values `_is_plain` allows; datetimes aware, or naive in UTC) as JSON."""
         listed = {"items": items, "total": total, "offset": page.offset, "limit": page.limit}
-        return Response(
-            orjson.dumps(listed, option=orjson.OPT_UTC_Z), media_type="application/json"
-        )
+        return Response(orjson.dumps(listed, option=_PAGE_JSON), media_type="application/json")

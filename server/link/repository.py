@@ -12,7 +12,7 @@ from sqlalchemy.orm import aliased
 
 from server.accounts.models import Role, User
 from server.core.database import read_rows
-from server.core.pagination import enum_as_text, paged
+from server.core.pagination import enum_as_text, page_datetime, paged
 from server.link.models import LinkMessage, MessageStatus
 from server.link.runlink import RunLink
 from server.link.topics import Direction
@@ -116,10 +116,10 @@ SHOWN_COLUMNS = (
     LinkMessage.size_bytes,
     enum_as_text(LinkMessage.status),
     LinkMessage.bypass,
-    LinkMessage.sent_at,
-    LinkMessage.departed_at,
-    LinkMessage.due_at,
-    LinkMessage.delivered_at,
+    page_datetime(LinkMessage.sent_at),
+    page_datetime(LinkMessage.departed_at),
+    page_datetime(LinkMessage.due_at),
+    page_datetime(LinkMessage.delivered_at),
     LinkMessage.note,
 )
 _RUN_ID = bindparam("run_id", type_=Integer)

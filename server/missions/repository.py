@@ -29,7 +29,7 @@ from server.accounts.models import Role, User
 from server.classes.models import ClassMember
 from server.classes.repository import member_class_ids
 from server.core.database import read_rows
-from server.core.pagination import PlainPage
+from server.core.pagination import PlainPage, page_datetime
 from server.missions.models import Mission, MissionClass
 from server.missions.schemas import MissionPublic
 from server.rovers.models import Rover
@@ -128,7 +128,7 @@ def _page_of_missions(role: Role) -> Select[Any]:
             *(table.c[name] for name in _BEFORE_PARAMS),
             cast(table.c.params, Text).label("params"),
             cast(table.c.objectives, Text).label("objectives"),
-            *(table.c[name] for name in _LAST),
+            *(page_datetime(table.c[name]) for name in _LAST),
             # how many the actor sees in all, on every row (SQLite counts once a statement):
             # no second statement for a full page. Not a field of the page's rows
             select(func.count())

@@ -33,7 +33,7 @@ from server.accounts.models import Role, User
 from server.classes.repository import member_class_ids
 from server.core.changes import note_write
 from server.core.database import read_rows
-from server.core.pagination import count_of, enum_as_text, paged, read_page
+from server.core.pagination import count_of, page_column, paged, read_page
 from server.link.models import LinkMessage
 from server.missions.models import LINK_COLUMNS, Mission, MissionClass
 from server.missions.repository import linked_mission_ids
@@ -300,7 +300,7 @@ def _runs(
     role: Role, by_mission: bool, status: RunStatus | None
 ) -> tuple[Select[*tuple[Any, ...]], Select[int]]:
     query = (
-        select(*map(enum_as_text, Run.__table__.columns))
+        select(*map(page_column, Run.__table__.columns))
         .join(Mission, Mission.id == Run.mission_id)
         .where(visible_runs(role))
     )

@@ -162,3 +162,95 @@ def test_an_enum_column_storing_its_values_is_read_as_that_text() -> None:
     assert as_text.key == "colour" and isinstance(as_text.type, String)
     assert enum_as_text(table.c.shade) is table.c.shade
     assert enum_as_text(table.c.id) is table.c.id
+
+
+# --- datetimes read for a page (`page_datetime`) -----------------------------------------
+
+
+class Stamped(BaseModel):
+    id: int
+    at: dt.datetime | None
+
+
+# what SQLAlchemy writes, and what other writers may have left (an offset, a "T", no
+# microseconds, a date alone), and NULL
+STORED_STAMPS = [
+    "2026-12-18 05:24:37.267404",
+    "2026-12-18 05:24:37.228100",  # (trailing zeros: written, all six digits)
+    "2026-01-01 00:00:00.000000",  # (no microseconds: none written)
+    "2026-01-01 00:00:00.000001",
+    "2026-07-01 12:30:05",
+    "2026-07-01T12:30",
+    "2026-07-01 14:30:05+02:00",
+    "2026-07-01 12:30:05.5Z",
+    "2026-07-01 07:30:05-05",
+    "2026-07-01",
+    None,
+]
+
+
+def _stamps_table() -> Any:
+    from sqlalchemy import Column, Integer, MetaData, Table
+
+    from server.core.database import UTCDateTime
+
+    return Table(
+        "stamps",
+        MetaData(),
+        Column("id", Integer, primary_key=True),
+        Column("at", UTCDateTime),
+    )
+
+
+def test_datetimes_read_for_a_page_are_written_as_pydantic_writes_them() -> None:
+    from sqlalchemy import create_engine, insert, select
+
+    from server.core.database import UTCDateTime
+    from server.core.pagination import page_datetime
+
+    stamps = _stamps_table()
+    engine = create_engine("sqlite://")
+    stamps.metadata.create_all(engine)
+    written = dt.datetime(2026, 3, 4, 5, 6, 7, 890000, tzinfo=dt.timezone(dt.timedelta(hours=-3)))
+    with engine.begin() as connection:
+        connection.execute(
+            insert(stamps),
+            [{"id": i, "at": None} for i in range(len(STORED_STAMPS))]
+            + [{"id": 99, "at": written}],
+        )
+        for i, stored in enumerate(STORED_STAMPS):  # (as text, behind SQLAlchemy's back)
+            connection.exec_driver_sql("UPDATE stamps SET at = ? WHERE id = ?", (stored, i))
+        for_page = page_datetime(stamps.c.at)
+        rows = connection.execute(select(stamps.c.id, for_page).order_by(stamps.c.id)).all()
+        as_read = connection.execute(select(stamps.c.id, stamps.c.at).order_by(stamps.c.id)).all()
+    assert isinstance(for_page.type, UTCDateTime) and for_page.key == "at"
+    assert page_datetime(for_page) is for_page and page_datetime(stamps.c.id) is stamps.c.id
+    assert isinstance(rows[0].at, dt.datetime) and rows[0].at.tzinfo is None  # (naive, UTC)
+    page = PageParams(offset=0, limit=50)
+    writer = PlainPage(Stamped)
+    body = writer.response(writer.items(rows), 9, page).body
+    adapter = TypeAdapter(Page[Stamped])
+    listed = {"items": [dict(row._mapping) for row in as_read], "total": 9, "offset": 0}
+    assert body == adapter.dump_json(adapter.validate_python({**listed, "limit": 50}))
+    for expected in (
+        b'"at":"2026-12-18T05:24:37.228100Z"',
+        b'"at":"2026-01-01T00:00:00Z"',
+        b'"at":"2026-07-01T12:30:05Z"',  # (the offset's instant, in UTC)
+        b'"at":"2026-03-04T08:06:07.890000Z"',
+        b'"at":null',
+    ):
+        assert expected in body
+
+
+def test_a_stored_text_that_is_no_datetime_is_an_error_for_a_page_too() -> None:
+    from sqlalchemy import create_engine, select
+
+    from server.core.pagination import page_datetime
+
+    stamps = _stamps_table()
+    engine = create_engine("sqlite://")
+    stamps.metadata.create_all(engine)
+    with engine.begin() as connection:
+        connection.exec_driver_sql("INSERT INTO stamps (id, at) VALUES (1, 'next tuesday')")
+        with pytest.raises(ValueError, match="next tuesday"):
+            connection.execute(select(page_datetime(stamps.c.at))).all()
