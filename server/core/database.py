@@ -116,6 +116,8 @@ class UTCDateTime(TypeDecorator[dt.datetime]):
                 else:
                     if parsed.tzinfo is not None:
                         return parsed
+            elif value is None:  # (a NULL, as often as not: an end not yet come)
+                return None
             return process(value)
 
         if not self.naive_for_pages:
@@ -135,6 +137,8 @@ class UTCDateTime(TypeDecorator[dt.datetime]):
                 else:
                     if parsed.tzinfo is None:
                         return parsed
+            elif value is None:
+                return None
             return process_sqlite_text(value)
 
         return naive_for_page
