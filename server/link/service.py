@@ -131,6 +131,10 @@ async def send_script(
     )
 
 
+# (as plain text: a member of an enum class is looked up on it, three times a compare)
+_LATE, _EXPIRED = MessageStatus.late.value, MessageStatus.expired.value
+
+
 def public(row: Any) -> dict[str, Any]:
     """A stored message (a tuple of `repository.SHOWN_COLUMNS`) as the API shows it: the
     fields of `schemas.LinkMessagePublic`, in order, as they are written (the enums as their
@@ -168,8 +172,8 @@ def public(row: Any) -> dict[str, Any]:
         "user_id": user_id,
         "size_bytes": size_bytes,
         "status": status,
-        "late": status == MessageStatus.late,
-        "expired": status == MessageStatus.expired,
+        "late": status == _LATE,
+        "expired": status == _EXPIRED,
         "bypass": bypass,
         "sent_at": sent_at,
         "departed_at": departed_at,
