@@ -5,6 +5,7 @@ from __future__ import annotations
 from functools import cache
 from typing import Any
 
+import orjson
 from sqlalchemy import (
     ColumnElement,
     CompoundSelect,
@@ -24,6 +25,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import selectinload
+from sqlalchemy.types import TypeDecorator
 
 from server.accounts.models import Role, User
 from server.classes.models import ClassMember
@@ -100,6 +102,22 @@ def _class_links() -> Any:
     )
 
 
+class _StoredJSONText(TypeDecorator[orjson.Fragment]):
+    """A JSON column that is never NULL (`params`, `objectives`), read as an
+    `orjson.Fragment` of its stored text: JSON as orjson writes it (the engine's serializer,
+    and migration 0007 for the rows stored before), so what MissionPublic writes of it, with
+    no parse and no second writing, and made as each row is read (no pass over the page)."""
+
+    impl = Text
+    cache_ok = True
+
+    def result_processor(self, dialect: Any, coltype: Any) -> Any:
+        return orjson.Fragment  # (a NULL would be an error here, never a wrong answer)
+
+
+_STORED_JSON = _StoredJSONText()
+
+
 # list_missions' statements are built once per role and bound at each call: building them
 # cost more than running them. The page's columns come in `MissionPublic`'s order; the JSON
 # columns as their stored text (see `list_missions`).
@@ -126,8 +144,8 @@ def _page_of_missions(role: Role) -> Select[Any]:
             _class_links().label("class_ids"),
             null().label("observer_class_ids"),
             *(table.c[name] for name in _BEFORE_PARAMS),
-            cast(table.c.params, Text).label("params"),
-            cast(table.c.objectives, Text).label("objectives"),
+            type_coerce(cast(table.c.params, Text), _STORED_JSON).label("params"),
+            type_coerce(cast(table.c.objectives, Text), _STORED_JSON).label("objectives"),
             *(page_datetime(table.c[name]) for name in _LAST),
             # how many the actor sees in all, on every row (SQLite counts once a statement):
             # no second statement for a full page. Not a field of the page's rows
@@ -160,8 +178,8 @@ async def list_missions(
     """One page of the missions `actor` sees, as plain rows with the fields of
     `MissionPublic` in its order (the columns of `missions` plus `rover_name`, `class_ids`
     and `observer_class_ids`), and how many there are in all. `kind` is its text, the class
-    links are tuples shared by the rows that have the same (read only), and the JSON columns
-    (`windows`, `params`, `objectives`) are their stored text.
+    links are tuples shared by the rows that have the same (read only), `windows` is its
+    stored text, and `params` and `objectives` are `orjson.Fragment`s of theirs.
 
     The busiest list of the API (see bench/api.py), so it reads rows, not ORM objects, in one
     statement: the page, its class links and the count beside it; a second (the count

@@ -127,13 +127,9 @@ async def list_visible_missions(
 
 
 def _with_public_json(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """`rows` with their JSON fields' stored text replaced by what MissionPublic writes."""
+    """`rows` with their stored windows replaced by what MissionPublic writes (params and
+    objectives come as what it writes, `repository.list_missions`)."""
     for row in rows:
-        # params and objectives: any JSON, which pydantic writes as orjson does, and their
-        # stored text is JSON as orjson writes it (the engine's serializer, and migration
-        # 0007 for the rows stored before): the text itself, no parse and no second writing
-        row["params"] = orjson.Fragment(row["params"])
-        row["objectives"] = orjson.Fragment(row["objectives"])
         windows = row["windows"]
         if windows is not None:
             row["windows"] = _public_windows(windows)
