@@ -136,7 +136,7 @@ def enum_as_text(column: Any) -> Any:
 def page_datetime(column: Any) -> Any:
     """`column` (a column or a model's attribute) read as a page writes it if it is a
     `UTCDateTime` column: as `PageDateTime` (on SQLite, naive datetimes in UTC, which
-    `PlainPage` writes as UTC, for a third of the cost of each), under its own name. Any other
+    `PlainPage` writes as UTC, for half the cost of each), under its own name. Any other
     column as it is. For the columns of a page alone: a naive datetime is UTC only there."""
     if isinstance(column.type, UTCDateTime) and not isinstance(column.type, PageDateTime):
         return type_coerce(column, PageDateTime()).label(column.key)

@@ -149,7 +149,7 @@ class Shade(enum.Enum):
 def test_an_enum_column_storing_its_values_is_read_as_that_text() -> None:
     from sqlalchemy import Column, Enum, Integer, MetaData, String, Table
 
-    from server.core.pagination import enum_as_text
+    from server.core.pagination import enum_as_text, page_column
 
     table = Table(
         "paints",
@@ -162,6 +162,8 @@ def test_an_enum_column_storing_its_values_is_read_as_that_text() -> None:
     assert as_text.key == "colour" and isinstance(as_text.type, String)
     assert enum_as_text(table.c.shade) is table.c.shade
     assert enum_as_text(table.c.id) is table.c.id
+    assert isinstance(page_column(table.c.colour).type, String)
+    assert page_column(table.c.id) is table.c.id
 
 
 # --- datetimes read for a page (`page_datetime`) -----------------------------------------
