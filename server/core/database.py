@@ -256,10 +256,15 @@ class Unit:
             connection = self.connection = (
                 self.engine.connect() if pooled is None else Connection(self.engine, pooled)
             )
-        if connection._transaction is None:  # (first, or after a commit in the unit)
+        self._in_transaction(connection)
+        return connection
+
+    def _in_transaction(self, connection: Connection) -> None:
+        """`connection`'s transaction begun, and the unit's mark taken, if none is in
+        progress (first, or after a commit in the unit)."""
+        if connection._transaction is None:
             connection.begin()
             note_begin(self)
-        return connection
 
     def rows_now(self, statement: Executable, params: dict[str, Any]) -> list[Row[Any]] | None:
         """`statement`'s rows read at once (`server.core.rows.rows_now`), from anywhere on the
@@ -270,9 +275,7 @@ class Unit:
             return None
         connection = self.connection
         if connection is not None:
-            if connection._transaction is None:
-                connection.begin()  # (after a commit in the unit: as `begun()`)
-                note_begin(self)
+            self._in_transaction(connection)
             return rows_now(connection, statement, params)
         pooled = self.pooled
         if pooled is None:
@@ -294,6 +297,13 @@ class Unit:
         connection = self.connection
         if connection is not None and connection._transaction is not None:
             connection.commit()
+
+    def to_roll_back(self, orm: UnitSession | None) -> bool:
+        """Whether `rollback` has a transaction to end: the ORM's, or the connection's."""
+        connection = self.connection
+        return (orm is not None and orm._transaction is not None) or (
+            connection is not None and connection._transaction is not None
+        )
 
     def rollback(self, orm: UnitSession | None) -> None:
         if orm is not None and orm._transaction is not None:
@@ -594,10 +604,7 @@ async def _rollback(session: AsyncSession) -> None:
     unit, orm = _unit_of(session), _orm_of(session)
     unit.info.pop(AFTER_COMMIT, None)
     take(unit)
-    connection = unit.connection
-    if (orm is not None and orm._transaction is not None) or (
-        connection is not None and connection._transaction is not None
-    ):
+    if unit.to_roll_back(orm):
         await run_sync(unit.rollback, orm)
 
 
