@@ -6,7 +6,7 @@ import datetime as dt
 import enum
 from typing import Any
 
-from sqlalchemy import JSON, Boolean, Enum, Float, ForeignKey, String, Text
+from sqlalchemy import JSON, Boolean, Enum, Float, ForeignKey, Index, String, Text
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from server.core.database import Base, UTCDateTime, utcnow
@@ -79,11 +79,17 @@ class MissionClass(Base):
     """A class assigned to a mission: its members drive, or only watch when `observer`."""
 
     __tablename__ = "mission_classes"
+    __table_args__ = (
+        # a class's missions, observer links apart, read from the index alone: who sees a
+        # run or a mission asks for the missions of the asker's classes (observer ones, for
+        # most askers), on every list of runs, messages and missions
+        Index("ix_mission_classes_class_id_observer", "class_id", "observer", "mission_id"),
+    )
 
     mission_id: Mapped[int] = mapped_column(
         ForeignKey("missions.id", ondelete="CASCADE"), primary_key=True
     )
     class_id: Mapped[int] = mapped_column(
-        ForeignKey("classes.id", ondelete="CASCADE"), primary_key=True, index=True
+        ForeignKey("classes.id", ondelete="CASCADE"), primary_key=True
     )
     observer: Mapped[bool] = mapped_column(Boolean, default=False)

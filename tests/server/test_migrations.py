@@ -128,3 +128,39 @@ def test_a_runs_messages_are_paged_from_their_index_in_sending_order(tmp_path: P
     after = plan()
     assert "TEMP B-TREE" not in after, after
     assert "ix_link_messages_run_id_sent_at" in after, after
+
+
+def test_the_missions_a_class_observes_are_read_from_an_index_alone(tmp_path: Path) -> None:
+    """Migration 0008: before it, who sees a run (the runs list, a run's messages) read every
+    mission link of the asker's classes from the table to test `observer`; after it, the
+    observer links of a class, and all its links for an observer, come from the index."""
+    from sqlalchemy.dialects import sqlite
+
+    from server.accounts.models import Role
+    from server.link.repository import message_statements
+    from server.runs.repository import _runs
+
+    path = tmp_path / "observed.db"
+    url = f"sqlite+aiosqlite:///{path}"
+    upgrade_to_head(url)
+    command.downgrade(alembic_config(url), "0007")
+
+    def plan() -> list[str]:
+        pages = [_runs(role, False, None)[0] for role in (Role.student, Role.observer)]
+        pages += [message_statements(False, role)[0] for role in (Role.student, Role.observer)]
+        with sqlite3.connect(path) as db:
+            steps = []
+            for page in pages:
+                sql = str(page.compile(dialect=sqlite.dialect()))
+                args = [1] * sql.count("?")
+                steps += [row[-1] for row in db.execute(f"EXPLAIN QUERY PLAN {sql}", args)]
+        return [step for step in steps if "mission_classes" in step]
+
+    before = plan()
+    assert before and all("COVERING" not in step for step in before), before
+    upgrade_to_head(url)
+    after = plan()
+    assert len(after) == len(before), after
+    by_class = "COVERING INDEX ix_mission_classes_class_id_observer (class_id=?"
+    assert all(by_class in step for step in after), after
+    assert any("observer=?" in step for step in after), after
