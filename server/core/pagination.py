@@ -5,9 +5,8 @@ from __future__ import annotations
 import datetime as dt
 import enum
 import types
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from itertools import repeat
 from typing import Annotated, Any, Generic, TypeVar, Union, get_args, get_origin
 
 import orjson
@@ -178,6 +177,17 @@ def _is_plain(annotation: Any) -> bool:
     return False
 
 
+def _dicts_maker(fields: tuple[str, ...]) -> Callable[[Sequence[Any]], list[dict[str, Any]]]:
+    """A function of rows to a list of one dict a row, of `fields` from the row's leading
+    values by position: a comprehension of one dict display written out for these fields,
+    as `collections.namedtuple` writes its methods out (half the cost of `dict(zip(fields,
+    row))` a row, the row's values read by index, no pairs made). The names go in as
+    string literals (`repr`), so any field name is only ever a key."""
+    entries = ", ".join(f"{name!r}: row[{index}]" for index, name in enumerate(fields))
+    source = f"lambda rows: [{{{entries}}} for row in rows]"
+    return eval(source, {"__builtins__": {}})
+
+
 class PlainPage:
     """Pages of `model`'s items (`Page[model]`'s JSON) written by orjson from rows of plain
     values: for the lists, whose rows come from typed columns and so already hold each
@@ -186,7 +196,7 @@ class PlainPage:
     JSON). Made once per schema; a field of a type orjson might write otherwise (`_is_plain`)
     is refused here, at import."""
 
-    __slots__ = ("fields",)
+    __slots__ = ("_dicts_of", "fields")
 
     def __init__(self, model: type[BaseModel]) -> None:
         odd = [name for name, f in model.model_fields.items() if not _is_plain(f.annotation)]
@@ -198,12 +208,15 @@ class PlainPage:
         if decorators.field_serializers or decorators.model_serializers:
             raise TypeError(f"{model.__name__}: written by a serializer of its own")
         self.fields: tuple[str, ...] = tuple(model.model_fields)
+        # `items`' function of rows, for each number of leading columns a statement shares
+        self._dicts_of: dict[int, Callable[[Sequence[Any]], list[dict[str, Any]]]] = {}
 
     def items(self, rows: Sequence[Row[*tuple[Any, ...]]]) -> list[dict[str, Any]]:
         """Dicts of the fields, in the schema's order, of `rows` whose leading columns are the
         schema's fields in its order, by name (columns past them are left out; fields past
-        the columns the caller adds, in order). A statement whose columns are not in that
-        order is an error, not a page of misnamed values."""
+        the columns the caller adds, in order): the rows of one statement, each as wide as
+        the first. A statement whose columns are not in that order is an error, not a page
+        of misnamed values."""
         if not rows:
             return []
         fields = self.fields
@@ -211,9 +224,10 @@ class PlainPage:
         shared = min(len(columns), len(fields))
         if columns[:shared] != fields[:shared]:
             raise ValueError(f"columns {columns[:shared]} are not the fields {fields[:shared]}")
-        # one dict a row, from the row as it is: not a comprehension (a fifth dearer), nor a
-        # mapping view of each row; zip() stops at the shorter of the row and the fields
-        return list(map(dict, map(zip, repeat(fields), rows)))
+        dicts_of = self._dicts_of.get(shared)
+        if dicts_of is None:
+            dicts_of = self._dicts_of[shared] = _dicts_maker(fields[:shared])
+        return dicts_of(rows)
 
     def response(self, items: list[dict[str, Any]], total: int, page: PageParams) -> Response:
         """The page of `items` (dicts of the schema's fields, in its order, holding only

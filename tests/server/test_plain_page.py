@@ -105,6 +105,29 @@ def test_columns_past_the_fields_are_left_out_and_missing_fields_added_by_the_ca
     assert PlainPage(Item).items([]) == []
 
 
+def test_one_page_writer_serves_statements_of_any_width() -> None:
+    """Each number of leading columns a statement shares with the fields has its own
+    function of rows (`items`): one writer given a wider, a narrower and a wide row again."""
+    writer = PlainPage(Item)
+    Wider = namedtuple("Wider", [*Columns._fields, "total"])
+    Narrower = namedtuple("Narrower", Columns._fields[:2])
+    assert writer.items([Wider(*ROWS[0], 90), Wider(*ROWS[1], 90)]) == [
+        dict(zip(Item.model_fields, row, strict=True)) for row in ROWS
+    ]
+    assert writer.items([Narrower(1, "a"), Narrower(2, "b")]) == [
+        {"id": 1, "name": "a"},
+        {"id": 2, "name": "b"},
+    ]
+    assert writer.items(ROWS) == [dict(zip(Item.model_fields, row, strict=True)) for row in ROWS]
+
+
+def test_a_field_name_is_only_ever_a_key_of_the_rows_dicts() -> None:
+    from server.core.pagination import _dicts_maker
+
+    odd = ("a'b", 'c"}] or [{"d', "row[0]", "__import__('os')")
+    assert _dicts_maker(odd)([(1, 2, 3, 4, 5)]) == [dict(zip(odd, (1, 2, 3, 4), strict=True))]
+
+
 def test_columns_not_in_the_schemas_order_are_an_error() -> None:
     Swapped = namedtuple("Swapped", ["name", "id"])
     with pytest.raises(ValueError, match="are not the fields"):
