@@ -134,7 +134,8 @@ async def list_members(
     )
     if found is None or not (_manages_school_class(actor, found[0]) or found[1]):
         raise ClassNotFound()
-    # unpacked once, not read by name (each name is a lookup on the row)
+    # unpacked once, not read by name (each name is a lookup on the row), the row's three
+    # facts of the class into names of their own (`*_` would make a list of them a row)
     return [
         {
             "user_id": user_id,
@@ -143,5 +144,5 @@ async def list_members(
             "role": role,
             "added_at": added_at,
         }
-        for user_id, username, display_name, role, added_at, *_ in rows
+        for user_id, username, display_name, role, added_at, _total, _school, _asker in rows
     ], total
