@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import Integer, Row, Text, bindparam, cast, or_, select
+from sqlalchemy import Integer, Row, Text, bindparam, cast, select, union_all
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.core.pagination import count_of, paged, read_page
@@ -34,12 +34,19 @@ _ALL_YARDS = select(
         for column in Yard.__table__.columns
     )
 )
-_SCHOOL_YARDS = _ALL_YARDS.where(
-    or_(Yard.school_id.is_(None), Yard.school_id == bindparam("school_id", type_=Integer))
-)
+# a school's view: the shared yards, then the school's own, each in the order of the index
+# on `school_id` (by id within a school), merged by id: no sort of their rows (the two as
+# one condition, `IS NULL OR = ?`, collected both sets and sorted them)
+_SCHOOL_YARDS = union_all(
+    _ALL_YARDS.where(Yard.school_id.is_(None)),
+    _ALL_YARDS.where(Yard.school_id == bindparam("school_id", type_=Integer)),
+).subquery("visible")
 _YARDS = {
-    everything: (paged(query.order_by(Yard.id)), count_of(query))
-    for everything, query in ((True, _ALL_YARDS), (False, _SCHOOL_YARDS))
+    True: (paged(_ALL_YARDS.order_by(Yard.id)), count_of(_ALL_YARDS)),
+    False: (
+        paged(select(*_SCHOOL_YARDS.c).order_by(_SCHOOL_YARDS.c.id)),
+        count_of(select(*_SCHOOL_YARDS.c)),
+    ),
 }
 
 

@@ -93,3 +93,41 @@ async def test_a_school_yard_needs_a_school(client: httpx.AsyncClient, world: Wo
     assert own.status_code == 201
     seen = await client.get("/api/yards", headers=world.headers("teacher"))
     assert "orphan" not in {y["name"] for y in seen.json()["items"]}
+
+
+async def test_a_school_sees_the_shared_yards_and_its_own_in_order_of_id_page_by_page(
+    client: httpx.AsyncClient, world: World
+) -> None:
+    """The list of a school's view merges the shared yards and its own by id (two index
+    reads, `repository._SCHOOL_YARDS`): shared, own and another school's added in turn."""
+    school_id = (await client.get("/api/me", headers=world.headers("student"))).json()["school_id"]
+    other_school = 2 if school_id != 2 else 1
+    for name, school in [
+        ("own-a", school_id),
+        ("shared-b", None),
+        ("other-c", other_school),
+        ("own-d", school_id),
+        ("shared-e", None),
+    ]:
+        document = load_yard("mini").to_dict() | {"name": name}
+        query = "" if school is None else f"?school_id={school}"
+        added = await client.post(
+            f"/api/yards{query}", json=document, headers=world.headers("admin")
+        )
+        assert added.status_code == 201, added.text
+    everything = await client.get("/api/yards?limit=500", headers=world.headers("admin"))
+    expected = [
+        yard for yard in everything.json()["items"] if yard["school_id"] in (None, school_id)
+    ]
+    assert [y["id"] for y in expected] == sorted(y["id"] for y in expected)
+    assert {"own-a", "shared-b", "own-d", "shared-e"} <= {y["name"] for y in expected}
+    seen = await client.get("/api/yards?limit=500", headers=world.headers("student"))
+    assert seen.json() == {"items": expected, "total": len(expected), "offset": 0, "limit": 500}
+    pages = []
+    for offset in range(0, len(expected) + 2, 2):  # full pages: counted, the last one past
+        page = await client.get(
+            f"/api/yards?offset={offset}&limit=2", headers=world.headers("student")
+        )
+        assert page.json()["total"] == len(expected)
+        pages += page.json()["items"]
+    assert pages == expected
