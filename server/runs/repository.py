@@ -85,8 +85,8 @@ _RUN_DETAIL = _one_run(Mission.yard_id)
 
 async def run_detail_row(session: AsyncSession, run_id: int) -> Row[*tuple[Any, ...]] | None:
     """The run's columns, its mission's `school_id` and `yard_id`, its driver's display
-    name (else username) as `driver_name` and its rover's `rover_name`, as one plain row
-    (None: no such run)."""
+    name (else username) as `driver_name` and its rover's `rover_name`, in this order, as
+    one plain row (None: no such run)."""
     rows = await read_rows(session, _RUN_DETAIL, {"run_id": run_id})
     return rows[0] if rows else None
 

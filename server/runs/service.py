@@ -101,24 +101,34 @@ async def run_detail_for(session: AsyncSession, user: User, run_id: int) -> dict
     row = await repository.run_detail_row(session, run_id)
     if row is None:
         raise RunNotFound()
-    await _access(session, user, row.user_id, row.mission_id, row.school_id)
-    return {**_public_of_row(row), "yard_id": row.yard_id}
-
-
-def _public_of_row(row: Any) -> dict[str, Any]:
-    """The fields of `RunPublic`, in order, of a row with the run's columns and its
-    `driver_name` and `rover_name`."""
+    # unpacked once, not read by name: each name is a lookup on the row (the fourteen cost
+    # ten times the unpacking)
+    (
+        id_,
+        mission_id,
+        rover_id,
+        user_id,
+        status,
+        started_at,
+        ended_at,
+        school_id,
+        yard_id,
+        driver_name,
+        rover_name,
+    ) = row
+    await _access(session, user, user_id, mission_id, school_id)
     return {
-        "id": row.id,
-        "mission_id": row.mission_id,
-        "rover_id": row.rover_id,
-        "user_id": row.user_id,
-        "status": row.status,
-        "started_at": row.started_at,
-        "ended_at": row.ended_at,
-        "ws_path": f"/ws/runs/{row.id}",
-        "driver_name": row.driver_name,
-        "rover_name": row.rover_name,
+        "id": id_,
+        "mission_id": mission_id,
+        "rover_id": rover_id,
+        "user_id": user_id,
+        "status": status,
+        "started_at": started_at,
+        "ended_at": ended_at,
+        "ws_path": f"/ws/runs/{id_}",
+        "driver_name": driver_name,
+        "rover_name": rover_name,
+        "yard_id": yard_id,
     }
 
 
@@ -140,8 +150,9 @@ async def list_visible_runs(
 
 
 def _public_of_page_row(row: Any) -> dict[str, Any]:
-    """`_public_of_row` of a row of `repository.list_runs` (its columns in `RunPublic`'s
-    order, less `ws_path`), unpacked once: each name read of a row is a lookup."""
+    """The fields of `RunPublic`, in order, of a row of `repository.list_runs` (its columns
+    in `RunPublic`'s order, less `ws_path`), unpacked once: each name read of a row is a
+    lookup."""
     id_, mission_id, rover_id, user_id, status, started_at, ended_at, driver, rover = row
     return {
         "id": id_,
