@@ -188,8 +188,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     metrics = runtime.metrics
     install_error_handlers(app)
     _install_validation_handler(app)
-    app.add_middleware(MetricsMiddleware, metrics=metrics)
+    # each added wraps those added before it: the safety headers, around the metrics, around
+    # the body limit. So a body refused with 413 is counted (a 413 sent from under the
+    # metrics), and the metrics count the status the client got, not the answer the limit
+    # dropped (a chunked body's route answers too, once cut off, but that answer is not sent)
     app.add_middleware(BodyLimitMiddleware, limit=settings.max_body_bytes)
+    app.add_middleware(MetricsMiddleware, metrics=metrics)
     app.add_middleware(SecurityHeadersMiddleware)
     _add_routes(app, API_ROUTERS)
 

@@ -2,7 +2,8 @@
 
 `BodyLimitMiddleware` refuses a request body past its limit with 413 before reading it (from
 `Content-Length`), or the moment a chunked body passes it; the limit is `max_body_bytes`
-unless `larger` names a bigger one for a path. `SecurityHeadersMiddleware` marks every answer
+unless `larger` names a bigger one for a path; it sits inside the metrics (`server.app`), which
+count its 413 as they count any answer. `SecurityHeadersMiddleware` marks every answer
 `X-Content-Type-Options: nosniff`, and every API answer `Cache-Control: no-store` unless its
 route said otherwise (login and token answers hold credentials; no API answer is worth a
 shared cache's copy).

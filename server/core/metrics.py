@@ -209,6 +209,7 @@ class MetricsMiddleware:
         try:
             await self.app(scope, receive, send_wrapper)
         finally:
+            # (no route: none matched, or the answer came before routing, as a body limit's)
             route = getattr(scope.get("route"), "path", None) or "unmatched"
             counts = self._counts_of(scope["method"], route, status_code)
             counts.count(clock() - start)

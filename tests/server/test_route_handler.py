@@ -253,8 +253,8 @@ def test_the_apps_middleware_leaves_out_the_layers_it_does_not_use(settings: Set
     assert _layers(create_app(settings)) == [
         "ServerErrorMiddleware",
         "SecurityHeadersMiddleware",
+        "MetricsMiddleware",  # (outside the body limit: its 413s are counted)
         "BodyLimitMiddleware",
-        "MetricsMiddleware",
         "ExceptionMiddleware",
     ]
 

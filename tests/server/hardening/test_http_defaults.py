@@ -61,6 +61,27 @@ def test_a_chunked_body_is_cut_off_at_the_limit(app: FastAPI) -> None:
     assert "larger than" in reply.json()["detail"]
 
 
+async def test_a_refused_body_is_counted_with_its_413(client: httpx.AsyncClient) -> None:
+    """Refused before routing (its Content-Length: no route matched yet) or once a chunked
+    body passed the limit (its route's own answer to the cut-off body is never sent): each
+    counted as the 413 the client got."""
+
+    async def chunked() -> AsyncIterator[bytes]:
+        for _ in range(5):
+            yield b"a" * 65536
+
+    json_body = {"content-type": "application/json"}
+    declared = await client.post("/api/auth/login", content=b"a" * 300_000, headers=json_body)
+    cut_off = await client.post("/api/auth/login", content=chunked(), headers=json_body)
+    assert declared.status_code == cut_off.status_code == 413
+    counted = (await client.get("/metrics")).text
+    for route in ("unmatched", "/api/auth/login"):
+        labels = f'method="POST",route="{route}"'
+        assert f'marsyard_http_requests_total{{{labels},status="413"}} 1.0' in counted
+        assert f"marsyard_http_request_duration_seconds_count{{{labels}}} 1.0" in counted
+    assert 'status="400"' not in counted  # (what the route made of the cut-off body)
+
+
 async def test_small_bodies_still_work(client: httpx.AsyncClient, make_actor: MakeActor) -> None:
     student = await make_actor("student")
     reply = await client.post(
