@@ -101,10 +101,28 @@ def _sqlite_insert(rows: int) -> str:
     return f"INSERT INTO link_messages ({', '.join(COLUMNS)}) VALUES {', '.join([_ROW] * rows)}"
 
 
-SQLITE_MARK = (
-    "UPDATE link_messages SET status = ?, delivered_at = ?, note = ? "
-    "WHERE run_id = ? AND direction = ? AND seq = ?"
-)
+# a group's status changes in statements of many rows each, as its inserts: each row's new
+# status, time and note beside its key, in a VALUES list the UPDATE joins on the unique key
+# (run_id, direction, seq). One statement a change cost a statement's overhead on the loop
+# per change: a run that ended with 500 commands queued made 500 UPDATEs
+_MARK_ROW = "(?, ?, ?, ?, ?, ?)"  # (as `_sqlite_mark_params`)
+
+
+@functools.lru_cache(maxsize=ROWS_A_STATEMENT)
+def _sqlite_marks(rows: int) -> str:
+    return (
+        "UPDATE link_messages SET status = m.column1, delivered_at = m.column2, "
+        f"note = m.column3 FROM (VALUES {', '.join([_MARK_ROW] * rows)}) AS m "
+        "WHERE link_messages.run_id = m.column4 AND link_messages.direction = m.column5 "
+        "AND link_messages.seq = m.column6"
+    )
+
+
+def _last_change_of_each_row(marks: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Of several changes of one row, the last (what changing them in turn would leave): an
+    UPDATE ... FROM sets a row once, from whichever of its matches it takes."""
+    last = {(c["b_run_id"], c["b_direction"], c["b_seq"]): c for c in marks}
+    return list(last.values()) if len(last) < len(marks) else marks
 
 
 def _sqlite_time(value: dt.datetime) -> str:
@@ -343,11 +361,14 @@ class GroupWriter:
                     for row in chunk:
                         _sqlite_insert_params(row, params)
                     await conn.exec_driver_sql(_sqlite_insert(len(chunk)), tuple(params))
-                # one statement a change, in order (a later change of a row wins)
-                for n, change in enumerate(marks, 1):
-                    await conn.exec_driver_sql(SQLITE_MARK, _sqlite_mark_params(change))
-                    if n % ROWS_A_STATEMENT == 0:
+                # many rows a statement (a later change of a row wins)
+                changes = _last_change_of_each_row(marks)
+                for start in range(0, len(changes), ROWS_A_STATEMENT):
+                    if start:
                         await asyncio.sleep(0)
+                    chunk = changes[start : start + ROWS_A_STATEMENT]
+                    params = [value for change in chunk for value in _sqlite_mark_params(change)]
+                    await conn.exec_driver_sql(_sqlite_marks(len(chunk)), tuple(params))
             else:
                 if inserts:
                     await conn.execute(insert(TABLE), inserts)
