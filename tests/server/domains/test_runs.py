@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import asyncio
+from types import SimpleNamespace
 
 import httpx
 import pytest
 from fastapi import FastAPI
 
+from server.core.database import KeptGreenletSession, utcnow
 from server.core.errors import NotFound
-from server.runs.service import RunAccess, get_run_for
+from server.runs.models import Run, RunStatus
+from server.runs.service import RunAccess, _ended, end_run, get_run_for
 from server.runtime import runtime_of
 from tests.server.domains.conftest import World, fingerprint, mission_body
 
@@ -113,6 +116,36 @@ async def test_ending_frees_the_rover(client: httpx.AsyncClient, world: World) -
         f"/api/missions/{world.ids['M']}/runs", headers=world.headers("student")
     )
     assert start.status_code == 201
+
+
+@pytest.mark.parametrize("role", ["student", "teacher"])  # (the driver's own end; another's)
+async def test_a_session_that_holds_the_run_sees_it_ended(
+    app: FastAPI, world: World, role: str
+) -> None:
+    async with runtime_of(app).db.transaction() as session:
+        held = await session.get(Run, world.ids["X"])
+        assert held is not None and held.status is RunStatus.active
+        ended = await end_run(session, world.user(role), world.ids["X"])
+        assert held.status is RunStatus.ended and held.ended_at == ended.ended_at
+
+
+async def test_an_end_makes_no_orm_session_to_find_the_run_in(app: FastAPI, world: World) -> None:
+    """A unit of work makes its ORM session on the ORM's first use: one that has made none
+    holds no run, and is not given a session to look in."""
+    ended_at = utcnow()
+    row = SimpleNamespace(
+        id=world.ids["X"],
+        mission_id=world.ids["M"],
+        rover_id=world.ids["R"],
+        user_id=world.ids["student"],
+        started_at=ended_at,
+        rover_name="R",
+    )
+    async with runtime_of(app).db.transaction() as session:
+        assert isinstance(session, KeptGreenletSession)
+        ended = _ended(session, row, "student", ended_at, None)
+        assert ended.status is RunStatus.ended and ended.id == world.ids["X"]
+        assert session.orm_session() is None
 
 
 async def test_access_of_each_role(app: FastAPI, world: World) -> None:
