@@ -324,7 +324,11 @@ class Unit:
             if connection is not None:
                 connection.close()
             elif pooled is not None:
-                pooled.close()  # (reset as it goes back: rolled back)
+                # (nothing to reset if it never wrote: kept checked out for the next unit,
+                # `sqlite_driver.Pool`; else reset as it goes back: rolled back)
+                pool = self.engine.pool
+                if not (type(pool) is sqlite_driver_module.Pool and pool.keep(pooled)):
+                    pooled.close()
 
 
 class _MadeOnFirstUse:
@@ -554,6 +558,8 @@ def make_engine(
         # file handle (and, used for a write, a thread), so many are kept and more allowed
         kwargs["pool_size"] = SQLITE_POOL_SIZE
         kwargs["max_overflow"] = SQLITE_POOL_MAX - SQLITE_POOL_SIZE
+        if sqlite_driver == "inline":  # (its idle connections handed out for less)
+            kwargs["poolclass"] = sqlite_driver_module.Pool
     writer = None
     if is_sqlite and sqlite_driver == "inline":
         kwargs["async_creator"], writer = sqlite_driver_module.connector(

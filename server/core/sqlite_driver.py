@@ -48,6 +48,7 @@ from sqlalchemy.dialects.sqlite.aiosqlite import (
     AsyncAdapt_aiosqlite_cursor,
     AsyncAdapt_aiosqlite_dbapi,
 )
+from sqlalchemy.pool import AsyncAdaptedQueuePool, PoolProxiedConnection
 from sqlalchemy.util import EMPTY_DICT
 from sqlalchemy.util.concurrency import await_
 
@@ -626,6 +627,92 @@ def dbapi() -> Any:
     import aiosqlite
 
     return _NowDBAPI(aiosqlite, sqlite3)
+
+
+# idle connections a pool keeps checked out for the next checkout (`Pool`): a read-only unit
+# of work awaits nothing between its first statement and its end, so few overlap
+KEPT_CHECKED_OUT = 4
+
+
+class Pool(AsyncAdaptedQueuePool):
+    """The pool of an engine on this driver (a file database): SQLAlchemy's queue pool, with
+    a few of its idle connections kept checked out, for the next checkout.
+
+    A checkout and its return cost more than a small read's query (a `_ConnectionFairy`
+    made with its finalizer, the queue's get and put, the reset on return); a read-only unit
+    of work pays both for a connection it gives back as it took it. One given back with no
+    unit of work of this driver's in it (`Connection.in_transaction` false: it never wrote)
+    has nothing to reset (the driver's rollback ends that unit and nothing else:
+    `_NowConnection.rollback`), so `keep` keeps it checked out as it is, and `connect` hands
+    it out before anything in the queue (a `Connection` made on it goes back to the queue as
+    any other does).
+
+    The pool's own rules hold: a kept connection counts against its size and overflow (it
+    is checked out), and is idle as the pool reports it (`checkedin`, `checkedout`,
+    `status`); `dispose`, and an invalidation of the pool's connections (a disconnect), give
+    every kept one back to the queue first, where SQLAlchemy closes or replaces it as it
+    would. A pool with checkout, checkin or reset listeners, pre-ping or recycling keeps
+    none: each checkout there is SQLAlchemy's."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._kept: list[PoolProxiedConnection] = []
+
+    def connect(self) -> PoolProxiedConnection:
+        kept = self._kept
+        if kept:
+            return kept.pop()
+        return super().connect()
+
+    def keep(self, pooled: PoolProxiedConnection) -> bool:
+        """Keep `pooled`, checked out of this pool and held by no `Connection`, for the next
+        checkout, if nothing in it needs a reset. False: the caller closes it (it goes back
+        to the queue, reset)."""
+        fairy: Any = pooled  # (a `_ConnectionFairy`)
+        if (
+            len(self._kept) >= KEPT_CHECKED_OUT
+            or fairy._pool is not self  # (a pool that `dispose` replaced, or another's)
+            or fairy._counter != 1
+            or fairy._connection_record is None  # (detached)
+            or self._pre_ping
+            or self._recycle > -1
+            or self.dispatch.checkout
+            or self.dispatch.checkin
+            or self.dispatch.reset
+        ):
+            return False
+        connection = pooled.dbapi_connection  # (None once invalidated)
+        if type(connection) is not _NowConnection:
+            return False
+        inner = connection._connection
+        if inner._closed or inner.in_transaction:
+            return False
+        self._kept.append(pooled)
+        return True
+
+    def _give_back_kept(self) -> None:
+        kept, self._kept = self._kept, []
+        for pooled in kept:
+            pooled.close()
+
+    def dispose(self) -> None:
+        self._give_back_kept()
+        super().dispose()
+
+    def _invalidate(
+        self,
+        connection: PoolProxiedConnection,
+        exception: BaseException | None = None,
+        _checkin: bool = True,
+    ) -> None:
+        super()._invalidate(connection, exception, _checkin)
+        self._give_back_kept()  # (each replaced at its next checkout from the queue)
+
+    def checkedin(self) -> int:
+        return super().checkedin() + len(self._kept)
+
+    def checkedout(self) -> int:
+        return super().checkedout() - len(self._kept)
 
 
 _WRITERS: weakref.WeakKeyDictionary[Any, WriteGroups] = weakref.WeakKeyDictionary()

@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import pytest
 from sqlalchemy import Connection, insert, literal_column, select, text
-from sqlalchemy.exc import IntegrityError, OperationalError, PendingRollbackError
+from sqlalchemy.exc import DBAPIError, IntegrityError, OperationalError, PendingRollbackError
 from sqlalchemy.orm import Session
+from sqlalchemy.pool import PoolProxiedConnection
 
 from server.accounts.models import School
+from server.core import sqlite_driver
 from server.core.changes import Collected, begin_mark, note_write
 from server.core.database import Database, KeptGreenletSession, after_commit, read_rows, run_sync
 from server.core.errors import NotFound
@@ -216,3 +218,116 @@ async def test_a_failed_read_below_the_orm_raises_sqlalchemys_error_and_ends_the
             await read_rows(session, missing)
     assert checked_out(units_db) == 0
     assert await names(units_db) == []
+
+
+# a read-only unit's connection, kept checked out by the pool for the next (`sqlite_driver.Pool`)
+
+
+def pool_of(units_db: Database) -> sqlite_driver.Pool:
+    pool = units_db.engine.sync_engine.pool
+    assert isinstance(pool, sqlite_driver.Pool)
+    return pool
+
+
+def driver_of(pooled: PoolProxiedConnection) -> sqlite_driver.Connection:
+    driver = sqlite_driver.inline_connection_of_pooled(pooled)
+    assert driver is not None
+    return driver
+
+
+async def pooled_of_a_read(units_db: Database) -> PoolProxiedConnection:
+    """The pool's connection a unit that only read (at once) held."""
+    async with units_db.transaction() as session:
+        await read_rows(session, SCHOOL_NAMES)
+        pooled = session.unit.pooled
+        assert pooled is not None and session.unit.connection is None
+    return pooled
+
+
+async def reads_at_once(units_db: Database, count: int) -> None:
+    """`count` read-only units open at once, twice: the first time most make a connection
+    (none is idle), the second time each reads at once, on one idle in the pool."""
+    for _ in range(2):
+        units = [units_db.transaction() for _ in range(count)]
+        for unit in units:
+            await read_rows(await unit.__aenter__(), SCHOOL_NAMES)
+        assert checked_out(units_db) == count
+        for unit in units:
+            await unit.__aexit__(None, None, None)
+        assert checked_out(units_db) == 0
+
+
+async def test_a_read_only_units_connection_is_handed_to_the_next_as_it_was(
+    units_db: Database,
+) -> None:
+    """Given back with nothing in it to reset, it stays checked out (no new checkout, no
+    reset), idle as the pool counts it, and the next unit reads on it."""
+    await names(units_db)  # (the statement kept: read at once, on the pool's connection)
+    first = await pooled_of_a_read(units_db)
+    its_driver = driver_of(first)
+    assert not its_driver.in_transaction
+    assert checked_out(units_db) == 0 and pool_of(units_db).checkedin() == 1
+    assert await pooled_of_a_read(units_db) is first
+    async with units_db.transaction() as session:
+        session.add(School(name="North"))  # (a Connection on it: back to the queue after)
+        await session.flush()
+        assert session.unit.connection is not None
+        assert session.unit.connection.connection is first
+    after_a_write = await pooled_of_a_read(units_db)
+    assert after_a_write is not first  # (checked out of the queue again)
+    assert driver_of(after_a_write) is its_driver  # (the pool's one connection)
+    assert not its_driver.in_transaction
+    assert await names(units_db) == ["North"]
+
+
+async def test_the_pool_keeps_no_connection_a_write_is_in(units_db: Database) -> None:
+    pool = pool_of(units_db)
+    pooled = await run_sync(pool.connect)
+    driver = driver_of(pooled)
+    await driver.execute("INSERT INTO schools (name, created_at) VALUES ('Half', '2026-01-01')")
+    assert driver.in_transaction
+    assert not pool.keep(pooled)
+    pooled.close()  # (reset as it goes back: rolled back)
+    assert not driver.in_transaction
+    assert await names(units_db) == []
+
+
+async def test_no_more_than_a_few_are_kept_and_the_pool_counts_them_idle(
+    units_db: Database,
+) -> None:
+    await names(units_db)
+    await reads_at_once(units_db, sqlite_driver.KEPT_CHECKED_OUT + 2)
+    pool = pool_of(units_db)
+    assert pool.checkedin() == sqlite_driver.KEPT_CHECKED_OUT + 2
+    assert len(pool._kept) == sqlite_driver.KEPT_CHECKED_OUT
+    assert f"Connections in pool: {sqlite_driver.KEPT_CHECKED_OUT + 2} " in pool.status()
+
+
+async def test_a_disconnect_gives_the_kept_connections_back_to_be_replaced(
+    units_db: Database,
+) -> None:
+    """A connection found closed under a statement invalidates the pool's connections: the
+    kept ones go back to the queue, where each is replaced as it is next checked out."""
+    await names(units_db)
+    await reads_at_once(units_db, 2)
+    kept = list(pool_of(units_db)._kept)
+    assert len(kept) == 2
+    async with units_db.engine.connect() as connection:  # (takes one of them)
+        raw = await connection.get_raw_connection()
+        (other,) = [pooled for pooled in kept if pooled is not raw]
+        old = driver_of(other)
+        driver_of(raw)._conn.close()
+        with pytest.raises(DBAPIError) as failed:
+            await connection.execute(text("SELECT 1"))
+        assert failed.value.connection_invalidated
+    assert pool_of(units_db)._kept == []
+    for _ in range(2):  # (each connection replaced as it is checked out)
+        assert await names(units_db) == []
+    assert old._connection is None
+
+
+async def test_dispose_closes_the_kept_connections(units_db: Database) -> None:
+    await names(units_db)
+    driver = driver_of(await pooled_of_a_read(units_db))
+    await units_db.dispose()
+    assert driver._connection is None
