@@ -139,10 +139,14 @@ class Principal:
 
 def bearer_token(connection: HTTPConnection) -> str | None:
     """The token of an `Authorization: Bearer ...` header (requests and websockets)."""
-    header = connection.headers.get("authorization", "")
-    scheme, _, value = header.partition(" ")
-    if scheme.lower() == "bearer" and value.strip():
-        return value.strip()
+    # the first such header, as `connection.headers.get` finds it, from the scope's own list
+    # (its names lowercase, as ASGI has them): without the `Headers` made for it, a request
+    for name, raw in connection.scope["headers"]:
+        if name == b"authorization":
+            scheme, _, value = raw.decode("latin-1").partition(" ")
+            if scheme.lower() == "bearer" and value.strip():
+                return value.strip()
+            return None
     return None
 
 
