@@ -61,8 +61,13 @@ class Runtime:
 
 def runtime_of(owner: Starlette | HTTPConnection) -> Runtime:
     """The runtime of an app, or of the app a request or websocket came to."""
-    app = owner.app if isinstance(owner, HTTPConnection) else owner
-    runtime = app.state.runtime
+    app = owner.scope["app"] if isinstance(owner, HTTPConnection) else owner
+    state = app.state
+    # read from the state's own dict: `state.runtime` first fails as an ordinary attribute
+    # and then goes to `State.__getattr__`, twice the rest of this on every request
+    # (Starlette's attribute, read as Starlette reads it; as any attribute if it goes away)
+    values = getattr(state, "_state", None)
+    runtime = values.get("runtime") if type(values) is dict else getattr(state, "runtime", None)
     if not isinstance(runtime, Runtime):
         raise TypeError("this app was not built by server.app.create_app")
     return runtime
