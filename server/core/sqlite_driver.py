@@ -652,7 +652,9 @@ class Pool(AsyncAdaptedQueuePool):
     `status`); `dispose`, and an invalidation of the pool's connections (a disconnect), give
     every kept one back to the queue first, where SQLAlchemy closes or replaces it as it
     would. A pool with checkout, checkin or reset listeners, pre-ping or recycling keeps
-    none: each checkout there is SQLAlchemy's."""
+    none: each checkout there is SQLAlchemy's. (An engine is disposed before it is dropped,
+    `dispose_engine`: the kept connections of one dropped without are closed by SQLAlchemy's
+    clean-up of a connection never given back, which warns.)"""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -661,7 +663,9 @@ class Pool(AsyncAdaptedQueuePool):
     def connect(self) -> PoolProxiedConnection:
         kept = self._kept
         if kept:
-            return kept.pop()
+            if not self.dispatch.checkout:
+                return kept.pop()
+            self._give_back_kept()  # (a listener since: each checkout is SQLAlchemy's)
         return super().connect()
 
     def keep(self, pooled: PoolProxiedConnection) -> bool:

@@ -6,7 +6,7 @@ ORM transaction of their own."""
 from __future__ import annotations
 
 import pytest
-from sqlalchemy import Connection, insert, literal_column, select, text
+from sqlalchemy import Connection, event, insert, literal_column, select, text
 from sqlalchemy.exc import DBAPIError, IntegrityError, OperationalError, PendingRollbackError
 from sqlalchemy.orm import Session
 from sqlalchemy.pool import PoolProxiedConnection
@@ -331,3 +331,17 @@ async def test_dispose_closes_the_kept_connections(units_db: Database) -> None:
     driver = driver_of(await pooled_of_a_read(units_db))
     await units_db.dispose()
     assert driver._connection is None
+
+
+async def test_a_checkout_listener_added_later_is_called_at_every_checkout(
+    units_db: Database,
+) -> None:
+    await names(units_db)
+    kept = await pooled_of_a_read(units_db)
+    checkouts: list[object] = []
+    event.listen(units_db.engine.sync_engine.pool, "checkout", lambda *_: checkouts.append(1))
+    again = await pooled_of_a_read(units_db)
+    assert again is not kept and checkouts == [1]
+    assert pool_of(units_db)._kept == []  # (none kept while it listens)
+    await pooled_of_a_read(units_db)
+    assert checkouts == [1, 1]
