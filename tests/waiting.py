@@ -17,6 +17,11 @@ T = TypeVar("T")
 
 # far longer than anything in the suite takes on an idle machine
 DEADLINE_S = 30.0
+# a websocket's opening handshake (websockets' own default is 10 s): the first one a fresh
+# server answers does its cold work (about 0.2 s of CPU), which took 12 s of a test worker
+# given 1.5% of a core (a loaded shared machine, the suite at nice 10); pass it as
+# `open_timeout` to every `websockets.connect` of the suite
+HANDSHAKE_S = DEADLINE_S
 
 
 async def eventually(

@@ -10,6 +10,7 @@ import pytest
 import websockets
 
 from tests.cluster.conftest import Cluster
+from tests.waiting import HANDSHAKE_S
 
 
 @pytest.mark.slow
@@ -21,7 +22,7 @@ async def test_a_logout_on_process_2_closes_the_socket_on_process_3(cluster: Clu
         # process 3 has read (and may have cached) the credential
         assert (await http.get(f"{third.http}/api/me", headers=headers)).status_code == 200
         url = third.ws(f"/ws/runs/{world.run_id}?token={world.student.token}")
-        async with websockets.connect(url, compression=None) as socket:
+        async with websockets.connect(url, compression=None, open_timeout=HANDSHAKE_S) as socket:
             await socket.send('{"op": "subscribe", "topic": "/odom"}')
             logout = await http.post(f"{second.http}/api/auth/logout", headers=headers)
             assert logout.status_code == 204, logout.text

@@ -18,6 +18,7 @@ from sqlalchemy.engine import make_url
 
 from server.link.lease import LEASE_NAMESPACE
 from tests.cluster.conftest import Cluster, Process, wait_for
+from tests.waiting import HANDSHAKE_S
 
 COMMANDS = 500
 UPLINK_S = 30.0  # long enough that all 500 are accepted before the first is due
@@ -86,6 +87,7 @@ async def test_kill_9_of_the_owner_loses_no_command_and_repeats_none(
         survivors[0].ws("/ws/rover"),
         additional_headers={"Authorization": f"Bearer {world.rover_token}"},
         compression=None,
+        open_timeout=HANDSHAKE_S,
     )
     got: list[dict[str, Any]] = []
 
@@ -99,7 +101,9 @@ async def test_kill_9_of_the_owner_loses_no_command_and_repeats_none(
     try:
         await rover.send(orjson.dumps({"op": "subscribe", "topic": "/cmd_vel"}).decode())
         student = await websockets.connect(
-            owner.ws(f"/ws/runs/{world.run_id}?token={world.student.token}"), compression=None
+            owner.ws(f"/ws/runs/{world.run_id}?token={world.student.token}"),
+            compression=None,
+            open_timeout=HANDSHAKE_S,
         )
         await student.send('{"op": "set_level", "level": "info"}')
         for n in range(COMMANDS):

@@ -18,6 +18,7 @@ import pytest
 import websockets
 
 from tests.server.test_cli import _env
+from tests.waiting import HANDSHAKE_S
 
 ROVERS = ("mini-1", "main-1", "mini-cam", "main-cam")
 WATCHED = (
@@ -58,7 +59,9 @@ def _start_demo(data_dir: Path) -> tuple[subprocess.Popen[str], str, dict[str, s
 
 async def _topics_seen(url: str, topics: tuple[str, ...], within: float) -> set[str]:
     seen: set[str] = set()
-    async with websockets.connect(url, compression=None, max_size=2**22) as socket:
+    async with websockets.connect(
+        url, compression=None, max_size=2**22, open_timeout=HANDSHAKE_S
+    ) as socket:
         for topic in topics:
             await socket.send(json.dumps({"op": "subscribe", "topic": topic}))
         deadline = time.monotonic() + within

@@ -39,7 +39,7 @@ from server.rovers.models import Rover
 from server.runs.models import Run
 from server.yards.models import Yard
 from tests.server.conftest import make_settings, own_database
-from tests.waiting import eventually
+from tests.waiting import HANDSHAKE_S, eventually
 
 
 @dataclass
@@ -279,6 +279,7 @@ class Peer:
 
     @classmethod
     async def connect(cls, url: str, **kwargs: Any) -> Peer:
+        kwargs.setdefault("open_timeout", HANDSHAKE_S)
         socket = await websockets.connect(url, compression=None, **kwargs)
         return cls(socket)
 

@@ -11,6 +11,7 @@ import websockets
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
 from tests.server.link.conftest import Peer, World
+from tests.waiting import HANDSHAKE_S
 
 # runs on PostgreSQL and the Redis bus too: `pytest --backend=postgres-redis`
 pytestmark = pytest.mark.backends
@@ -30,7 +31,12 @@ async def _login_cookie(world: World) -> str:
 
 async def _refused(url: str, **kwargs: object) -> int:
     with pytest.raises(InvalidStatus) as refused:
-        await websockets.connect(url, compression=None, **kwargs)  # type: ignore[arg-type]
+        await websockets.connect(
+            url,
+            compression=None,
+            open_timeout=HANDSHAKE_S,
+            **kwargs,  # type: ignore[arg-type]
+        )
     return refused.value.response.status_code
 
 

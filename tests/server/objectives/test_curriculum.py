@@ -39,6 +39,7 @@ from tests.server.objectives.curriculum import (
 )
 from tests.server.objectives.scripted import yard_document
 from tests.server.teamsim_host.conftest import make_people, team_app
+from tests.waiting import HANDSHAKE_S
 
 
 @dataclass(frozen=True)
@@ -160,7 +161,9 @@ async def team_attempt(
     assert run.status_code == 201, run.text
     run_id: int = run.json()["id"]
     socket_url = url.replace("http://", "ws://") + f"/ws/runs/{run_id}?token={student.token}"
-    async with websockets.connect(socket_url, compression=None, max_size=None) as socket:
+    async with websockets.connect(
+        socket_url, compression=None, max_size=None, open_timeout=HANDSHAKE_S
+    ) as socket:
         await socket.send(json.dumps({"op": "subscribe", "topic": "/marsyard/events"}))
         frame = {"op": "publish", "id": "c1", "topic": "/teamsim/command", "msg": command}
         await socket.send(json.dumps(frame))

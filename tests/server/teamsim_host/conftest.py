@@ -29,6 +29,7 @@ from server.runtime import runtime_of
 from server.teamsim_host.config import HostConfig
 from server.teamsim_host.host import TeamsimHost
 from tests.server.live import live_server
+from tests.waiting import HANDSHAKE_S
 
 DELAY_S = 1.0
 # case 1 (a base and one ground rover) at 40x real time, a snapshot every 10 simulated s
@@ -175,7 +176,9 @@ class Peer:
 
     @classmethod
     async def connect(cls, url: str) -> Peer:
-        return cls(await websockets.connect(url, compression=None, max_size=None))
+        return cls(
+            await websockets.connect(url, compression=None, max_size=None, open_timeout=HANDSHAKE_S)
+        )
 
     async def send(self, frame: dict[str, Any]) -> None:
         await self.socket.send(orjson.dumps(frame).decode())
