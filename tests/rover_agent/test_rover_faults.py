@@ -24,7 +24,7 @@ from rover_agent.state import StateStore
 from tests.rover_agent.conftest import RoverProcess
 from tests.rover_agent.test_daemon import script_inbound
 from tests.rover_agent.test_rover_commands import Watcher, kinds, send_script
-from tests.server.link.conftest import World
+from tests.server.link.conftest import World, until_advertised
 
 MINI = load_yard("mini")
 
@@ -85,7 +85,7 @@ async def test_a_cut_link_mid_script_loses_no_event_and_repeats_none(
     rover = rover_daemon(via_cable, "link-rover", {"yard": "mini"}, "--backend", "sim")
     student = await Watcher.open(world.run_url(world.student), ["/marsyard/events"])
     try:
-        await asyncio.sleep(2.0)  # the rover is connected
+        await until_advertised(world, "/marsyard/events")  # the rover is connected
         sent = await send_script(world, "forward 0.4\nturn 90\nforward 0.4\nturn -90")
         script_id = sent["message_id"]
         await student.until(

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import asyncio
 import time
 from typing import Any
 
@@ -52,8 +51,11 @@ async def test_telemetry_reaches_every_viewer_after_the_downlink_delay(world: Wo
     ]
     for viewer in viewers:
         await viewer.send({"op": "subscribe", "id": "o", "topic": "/odom"})
+        # a socket's frames are handled in order: once a later call is answered, the
+        # subscription is in place (a fixed pause was too short on a loaded machine)
+        await viewer.send({"op": "call_service", "id": "ready", "service": "/rosapi/topics"})
+        await viewer.recv_until(lambda f: f.get("id") == "ready")
     rover = await Peer.connect(world.rover_url())
-    await asyncio.sleep(0.3)  # the rover's run is looked up on its first publish
     sent = time.time()
     await rover.send({"op": "publish", "topic": "/odom", "msg": {"seq": 1}})
     for viewer in viewers:
