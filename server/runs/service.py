@@ -118,19 +118,11 @@ async def run_detail_for(session: AsyncSession, user: User, run_id: int) -> dict
         rover_name,
     ) = row
     await _access(session, user, user_id, mission_id, school_id)
-    return {
-        "id": id_,
-        "mission_id": mission_id,
-        "rover_id": rover_id,
-        "user_id": user_id,
-        "status": status,
-        "started_at": started_at,
-        "ended_at": ended_at,
-        "ws_path": f"/ws/runs/{id_}",
-        "driver_name": driver_name,
-        "rover_name": rover_name,
-        "yard_id": yard_id,
-    }
+    detail = _public(
+        id_, mission_id, rover_id, user_id, status, started_at, ended_at, driver_name, rover_name
+    )
+    detail["yard_id"] = yard_id
+    return detail
 
 
 async def list_visible_runs(
@@ -154,7 +146,21 @@ def _public_of_page_row(row: Any) -> dict[str, Any]:
     """The fields of `RunPublic`, in order, of a row of `repository.list_runs` (its columns
     in `RunPublic`'s order, less `ws_path`), unpacked once: each name read of a row is a
     lookup."""
-    id_, mission_id, rover_id, user_id, status, started_at, ended_at, driver, rover = row
+    return _public(*row)
+
+
+def _public(
+    id_: int,
+    mission_id: int,
+    rover_id: int,
+    user_id: int,
+    status: RunStatus,
+    started_at: Any,
+    ended_at: Any,
+    driver_name: str | None,
+    rover_name: str | None,
+) -> dict[str, Any]:
+    """The fields of `RunPublic`, in order, each run's websocket path made of its id."""
     return {
         "id": id_,
         "mission_id": mission_id,
@@ -164,8 +170,8 @@ def _public_of_page_row(row: Any) -> dict[str, Any]:
         "started_at": started_at,
         "ended_at": ended_at,
         "ws_path": f"/ws/runs/{id_}",
-        "driver_name": driver,
-        "rover_name": rover,
+        "driver_name": driver_name,
+        "rover_name": rover_name,
     }
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sqlite3
 from pathlib import Path
+from typing import Any
 
 from alembic import command
 from alembic.script import ScriptDirectory
@@ -99,11 +100,23 @@ def test_mission_json_stored_before_orjson_is_rewritten_compact(tmp_path: Path) 
     assert stored == ('{"case":"maze","seed":7,"gain":0.5}', '[{"kind":"reach","at":[1.0,2.0]}]')
 
 
+def _plan_steps(path: Path, statements: list[Any]) -> list[str]:
+    """The steps of SQLite's query plan of each statement on the database at `path`, in turn
+    (each bound with 1s)."""
+    from sqlalchemy.dialects import sqlite
+
+    with sqlite3.connect(path) as db:
+        steps = []
+        for statement in statements:
+            sql = str(statement.compile(dialect=sqlite.dialect()))
+            args = [1] * sql.count("?")
+            steps += [row[-1] for row in db.execute(f"EXPLAIN QUERY PLAN {sql}", args)]
+    return steps
+
+
 def test_a_runs_messages_are_paged_from_their_index_in_sending_order(tmp_path: Path) -> None:
     """Migration 0006: before it, each page of a run's messages sorted all of the run's rows
     (a run page polls its newest page); after it, the page is read in the index's order."""
-    from sqlalchemy.dialects import sqlite
-
     from server.accounts.models import Role
     from server.link.repository import message_statements
 
@@ -115,13 +128,7 @@ def test_a_runs_messages_are_paged_from_their_index_in_sending_order(tmp_path: P
     def plan() -> str:
         pages = [message_statements(by_line, Role.student)[0] for by_line in (False, True)]
         pages += [message_statements(False, Role.observer)[0]]
-        with sqlite3.connect(path) as db:
-            steps = []
-            for page in pages:
-                sql = str(page.compile(dialect=sqlite.dialect()))
-                args = [1] * sql.count("?")
-                steps += [row[-1] for row in db.execute(f"EXPLAIN QUERY PLAN {sql}", args)]
-        return "\n".join(steps)
+        return "\n".join(_plan_steps(path, pages))
 
     assert "TEMP B-TREE FOR ORDER BY" in plan()
     upgrade_to_head(url)
@@ -134,8 +141,6 @@ def test_the_missions_a_class_observes_are_read_from_an_index_alone(tmp_path: Pa
     """Migration 0008: before it, who sees a run (the runs list, a run's messages) read every
     mission link of the asker's classes from the table to test `observer`; after it, the
     observer links of a class, and all its links for an observer, come from the index."""
-    from sqlalchemy.dialects import sqlite
-
     from server.accounts.models import Role
     from server.link.repository import message_statements
     from server.runs.repository import _runs
@@ -148,13 +153,7 @@ def test_the_missions_a_class_observes_are_read_from_an_index_alone(tmp_path: Pa
     def plan() -> list[str]:
         pages = [_runs(role, False, None)[0] for role in (Role.student, Role.observer)]
         pages += [message_statements(False, role)[0] for role in (Role.student, Role.observer)]
-        with sqlite3.connect(path) as db:
-            steps = []
-            for page in pages:
-                sql = str(page.compile(dialect=sqlite.dialect()))
-                args = [1] * sql.count("?")
-                steps += [row[-1] for row in db.execute(f"EXPLAIN QUERY PLAN {sql}", args)]
-        return [step for step in steps if "mission_classes" in step]
+        return [step for step in _plan_steps(path, pages) if "mission_classes" in step]
 
     before = plan()
     assert before and all("COVERING" not in step for step in before), before
