@@ -27,6 +27,7 @@ from sqlalchemy.ext.asyncio import (
 )
 from sqlalchemy.ext.asyncio.result import _ensure_sync_result
 from sqlalchemy.orm import DeclarativeBase, Session
+from sqlalchemy.orm.util import identity_key
 from sqlalchemy.pool import PoolProxiedConnection, QueuePool
 from sqlalchemy.types import TypeDecorator
 from sqlalchemy.util import immutabledict
@@ -596,6 +597,16 @@ def after_commit(session: AsyncSession, callback: Callable[[], None]) -> None:
     """Runs `callback` right after `session`'s unit of work commits (in `Database.transaction`,
     so before a request's response is sent); never if it rolls back."""
     session.info.setdefault(AFTER_COMMIT, []).append(callback)
+
+
+def held_by(session: AsyncSession, model: type[Any], ident: Any) -> object | None:
+    """The object of `model` and primary key `ident` that `session` holds, if any, asked of
+    its ORM session only if that was made (a unit of work makes it on the ORM's first use:
+    asking `sync_session` would make one to find it empty)."""
+    orm: Session | None = (
+        session.orm_session() if type(session) is KeptGreenletSession else session.sync_session
+    )
+    return None if orm is None else orm.identity_map.get(identity_key(model, ident))
 
 
 def _unit_of(session: AsyncSession) -> Unit:

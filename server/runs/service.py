@@ -16,12 +16,10 @@ from typing import Any
 from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
-from sqlalchemy.orm import Session
 from sqlalchemy.orm.attributes import set_committed_value
-from sqlalchemy.orm.util import identity_key
 
 from server.accounts.models import Role, User
-from server.core.database import KeptGreenletSession, after_commit, utcnow
+from server.core.database import after_commit, held_by, utcnow
 from server.core.errors import Forbidden
 from server.missions import service as missions
 from server.missions.errors import MissionNotFound
@@ -276,7 +274,7 @@ def _ended(
     """The run of `row` (its `id`, `mission_id`, `rover_id`, `user_id`, `started_at` and
     `rover_name`) just ended at `ended_at`, as the API shows it; the session's copy of it, if
     it holds one, sees it ended; `ended(run_id)` is called once that has committed."""
-    held = _held(session, Run, row.id)
+    held = held_by(session, Run, row.id)
     if isinstance(held, Run):  # the session holds the run: it sees it ended, as stored
         set_committed_value(held, "status", RunStatus.ended)
         set_committed_value(held, "ended_at", ended_at)
@@ -297,16 +295,6 @@ def _ended(
             "rover_name": row.rover_name,
         }
     )
-
-
-def _held(session: AsyncSession, model: type[Any], ident: int) -> object | None:
-    """The object of `model` and `ident` that `session` holds, if any, asked of its ORM
-    session only if that was made (a unit of work makes it on the ORM's first use: asking
-    `sync_session` would make one to find it empty)."""
-    orm: Session | None = (
-        session.orm_session() if isinstance(session, KeptGreenletSession) else session.sync_session
-    )
-    return None if orm is None else orm.identity_map.get(identity_key(model, ident))
 
 
 async def public_runs(session: AsyncSession, runs: Sequence[Any]) -> list[dict[str, Any]]:
