@@ -43,17 +43,70 @@ from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, TypeVar
 
+import sqlalchemy
 from sqlalchemy.dialects.sqlite.aiosqlite import (
     AsyncAdapt_aiosqlite_connection,
     AsyncAdapt_aiosqlite_cursor,
     AsyncAdapt_aiosqlite_dbapi,
 )
 from sqlalchemy.pool import AsyncAdaptedQueuePool, PoolProxiedConnection
-from sqlalchemy.util import EMPTY_DICT
-from sqlalchemy.util.concurrency import await_
+from sqlalchemy.pool.base import _ConnectionFairy
+from sqlalchemy.util import EMPTY_DICT, concurrency
 
 T = TypeVar("T")
 log = logging.getLogger(__name__)
+
+# What this driver builds on that SQLAlchemy keeps to itself: its adaptation of aiosqlite
+# (the cursor's slots and error handling, which `_NowCursor` fills and calls), and its pool's
+# invalidation and checked-out connections' slots (`Pool`), as they are from 2.1.10 on
+# (2.1.0-2.1.9 lack the cursor's error handling, 2.0 `await_`): hence pyproject.toml's
+# `sqlalchemy>=2.1.10,<2.2`. Checked as the module loads, so that a release that renamed
+# one fails at start, naming it, not at some later statement or silently.
+BUILT_ON: tuple[tuple[Any, str], ...] = (
+    (concurrency, "await_"),
+    *(
+        (AsyncAdapt_aiosqlite_cursor, name)
+        for name in (
+            "_handle_execute_exception",
+            "_adapt_connection",
+            "_connection",
+            "_cursor",
+            "_soft_closed_memoized",
+            "_rows",
+        )
+    ),
+    (AsyncAdapt_aiosqlite_connection, "_handle_exception"),
+    (AsyncAdaptedQueuePool, "_invalidate"),
+    *((_ConnectionFairy, name) for name in ("_pool", "_counter", "_connection_record")),
+)
+
+
+def missing_internals(built_on: Iterable[tuple[Any, str]] = BUILT_ON) -> list[str]:
+    """The names in `built_on` that the installed SQLAlchemy lacks ("Class.attribute")."""
+    return [f"{owner.__name__}.{name}" for owner, name in built_on if not hasattr(owner, name)]
+
+
+# what `Pool.keep` reads of the pool itself (set by SQLAlchemy's `Pool.__init__`)
+POOL_BUILT_ON = ("_pre_ping", "_recycle")
+
+
+class UnsupportedSQLAlchemy(ImportError):
+    """The installed SQLAlchemy lacks what this driver builds on."""
+
+
+def check_sqlalchemy(missing: list[str]) -> None:
+    """Raise `UnsupportedSQLAlchemy`, naming what is `missing` and what to install, unless
+    nothing is."""
+    if missing:
+        raise UnsupportedSQLAlchemy(
+            f"server.core.sqlite_driver builds on SQLAlchemy internals that the installed "
+            f"SQLAlchemy {sqlalchemy.__version__} lacks ({', '.join(missing)}): install the "
+            f"version pyproject.toml asks for (sqlalchemy>=2.1.10,<2.2)"
+        )
+
+
+check_sqlalchemy(missing_internals())
+await_ = concurrency.await_
 # group commits between two WAL checkpoints (a group of the link's writer holds up to a
 # thousand rows: SQLite's own default, every 1000 pages, comes about as often), and what the
 # WAL file is cut back to once it has been copied
@@ -658,6 +711,7 @@ class Pool(AsyncAdaptedQueuePool):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        check_sqlalchemy([f"Pool.{name}" for name in POOL_BUILT_ON if not hasattr(self, name)])
         self._kept: list[PoolProxiedConnection] = []
 
     def connect(self) -> PoolProxiedConnection:

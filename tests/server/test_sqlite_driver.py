@@ -14,11 +14,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import sqlalchemy
 from sqlalchemy import event, text
 from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.ext.asyncio import AsyncEngine, async_sessionmaker
 from sqlalchemy.orm import Session
 
+from server.core import sqlite_driver
 from server.core.database import dispose_engine, make_engine, read_rows
 from server.core.sqlite_driver import run_inline, writer_of
 
@@ -379,3 +381,32 @@ async def test_a_checkpoint_a_write_began_during_runs_again_at_the_next_commit(
         finish.set()
         await conn.close()
         writer.close_now()
+
+
+def test_the_installed_sqlalchemy_has_what_the_driver_builds_on() -> None:
+    """pyproject.toml's range of SQLAlchemy holds: a release in it that renamed one of the
+    internals the driver fills or calls shows here by name."""
+    assert sqlite_driver.missing_internals() == []
+
+
+def test_an_sqlalchemy_without_an_internal_is_refused_naming_it_and_what_to_install() -> None:
+    from sqlalchemy.dialects.sqlite.aiosqlite import AsyncAdapt_aiosqlite_cursor
+
+    missing = sqlite_driver.missing_internals(
+        [(AsyncAdapt_aiosqlite_cursor, "_rows"), (AsyncAdapt_aiosqlite_cursor, "_renamed")]
+    )
+    assert missing == ["AsyncAdapt_aiosqlite_cursor._renamed"]
+    with pytest.raises(sqlite_driver.UnsupportedSQLAlchemy) as refused:
+        sqlite_driver.check_sqlalchemy(missing)
+    message = str(refused.value)
+    assert "AsyncAdapt_aiosqlite_cursor._renamed" in message
+    assert sqlalchemy.__version__ in message
+    assert "sqlalchemy>=2.1.10,<2.2" in message
+
+
+def test_a_pool_whose_own_settings_are_not_where_the_driver_reads_them_is_refused(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setattr(sqlite_driver, "POOL_BUILT_ON", ("_pre_ping", "_no_such_setting"))
+    with pytest.raises(sqlite_driver.UnsupportedSQLAlchemy, match=r"Pool\._no_such_setting"):
+        sqlite_driver.Pool(lambda: sqlite3.connect(":memory:"))
