@@ -47,7 +47,13 @@ sways less still, is bench/flood_cpu.py's figure.
 What the attacks cost, where the legitimate round trip waits under each, and what was changed
 because of it, round by round: docs/abuse.md.
 
-Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--control] [--json]`.
+With `--rounds N` the quiet window and the attacks run N times in turn, and each figure is
+the median of its N; an attack's p99 is judged over the quiet p99 of its own round (the
+machine's load drifts from one minute to the next), by the median of those N ratios, which
+are printed too. One 10 s window's p99 is about its four slowest round trips: on a shared
+machine a single round swings from 0.2 to 7x (docs/abuse.md, s27).
+
+Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--rounds 1] [--control] [--json]`.
 """
 
 from __future__ import annotations
@@ -60,6 +66,7 @@ import multiprocessing
 import os
 import socket
 import sqlite3
+import statistics
 import sys
 import tempfile
 import time
@@ -368,13 +375,31 @@ ATTACKS = [
 CONTROL = "idle attacker (control)"
 
 
+def summary(rounds: list[dict[str, dict[str, Any]]]) -> dict[str, dict[str, Any]]:
+    """Each window's figures over `rounds` (each a quiet window and the attacks after it):
+    the median of each, and each attack's p99 over its own round's quiet p99 (the quiet
+    window closest in time: the machine's load drifts), as the median (`p99_over_quiet`,
+    what the target is judged on) and round by round."""
+    merged: dict[str, dict[str, Any]] = {}
+    for name in rounds[0]:
+        windows = [taken[name] for taken in rounds]
+        merged[name] = {key: statistics.median(w[key] for w in windows) for key in windows[0]}
+        ratios = [
+            taken[name]["rtt_p99_ms"] / max(taken["quiet"]["rtt_p99_ms"], 1e-9) for taken in rounds
+        ]
+        merged[name]["p99_over_quiet"] = statistics.median(ratios)
+        merged[name]["p99_over_quiet_rounds"] = ratios
+    return merged
+
+
 async def main(
-    seconds: float, names: list[str], interval_s: float, nice: int = 0
+    seconds: float, names: list[str], interval_s: float, nice: int = 0, rounds: int = 1
 ) -> dict[str, Any]:
     results: dict[str, Any] = {
         "seconds": seconds,
         "interval_ms": interval_s * 1e3,
         "attacker_nice": nice,
+        "rounds": rounds,
     }
     with tempfile.TemporaryDirectory(prefix="marsyard-abuse-") as tmp:
         data_dir = Path(tmp) / "data"
@@ -388,10 +413,14 @@ async def main(
             await legit.start()
             attacker = world["attacker"]
             run_b = attacker["run"]
-            results["quiet"] = await measure(hub, legit, data_dir, None, seconds, run_b)
-            for name in names:
-                attack = (name, base, port, attacker)
-                results[name] = await measure(hub, legit, data_dir, attack, seconds, run_b, nice)
+            taken: list[dict[str, dict[str, Any]]] = []
+            for _ in range(rounds):
+                one = {"quiet": await measure(hub, legit, data_dir, None, seconds, run_b)}
+                for name in names:
+                    attack = (name, base, port, attacker)
+                    one[name] = await measure(hub, legit, data_dir, attack, seconds, run_b, nice)
+                taken.append(one)
+            results |= summary(taken)
             results["legit_lost"] = legit.lost
             await legit.stop()
         finally:
@@ -401,34 +430,39 @@ async def main(
 
 def report(results: dict[str, Any]) -> None:
     quiet = results["quiet"]
+    rounds = results["rounds"]
     print(
         f"legitimate student: a round trip every {results['interval_ms']:.0f} ms, each attack"
         f" {results['seconds']:.0f} s"
+        + (f"; {rounds} rounds, each figure their median" if rounds > 1 else "")
     )
     print(
         f"quiet: round trip p50 {quiet['rtt_p50_ms']:.1f} ms, p99 {quiet['rtt_p99_ms']:.1f} ms "
-        f"({quiet['round_trips']} round trips), server CPU {quiet['server_cpu_s']:.1f} s"
+        f"({quiet['round_trips']:.0f} round trips), server CPU {quiet['server_cpu_s']:.1f} s"
     )
     print(
-        f"    {'attack':<26} {'trips':>5} {'p50 ms':>8} {'p99 ms':>8}  {'p99 target':<12} "
-        f"{'cpu s':>5} {'attacker cpu s':>14} {'memory MB':>10} {'target':<7} "
+        f"    {'attack':<26} {'trips':>5} {'p50 ms':>8} {'p99 ms':>8} {'p99/quiet':>9} "
+        f"{'target':<6} {'cpu s':>5} {'attacker cpu s':>14} {'memory MB':>10} {'target':<7} "
         f"{'db MB':>7} {'target':<7} {'files MB':>8} "
         f"{'rows':>6} {'payload MB':>10} {'sent':>7}"
     )
     for name, r in results.items():
-        if name in ("quiet", "legit_lost", "seconds", "interval_ms", "attacker_nice"):
+        if name == "quiet" or not isinstance(r, dict):
             continue
-        mark = "ok " if r["rtt_p99_ms"] <= 2 * quiet["rtt_p99_ms"] else "SHORT"
+        mark = "ok " if r["p99_over_quiet"] <= 2 else "SHORT"
         mark = mark if r["memory_growth_mb"] < 50 and r["db_growth_mb"] < 10 else "SHORT"
         print(
-            f"{mark} {name:<26} {r['round_trips']:5d} {r['rtt_p50_ms']:8.1f}"
-            f" {r['rtt_p99_ms']:8.1f}  "
-            f"<= {2 * quiet['rtt_p99_ms']:<9.1f} {r['server_cpu_s']:5.1f} "
-            f"{r['attacker_cpu_s']:14.1f} "
+            f"{mark} {name:<26} {r['round_trips']:5.0f} {r['rtt_p50_ms']:8.1f}"
+            f" {r['rtt_p99_ms']:8.1f} {r['p99_over_quiet']:9.2f} {'<= 2':<6} "
+            f"{r['server_cpu_s']:5.1f} {r['attacker_cpu_s']:14.1f} "
             f"{r['memory_growth_mb']:10.1f} {'< 50':<7} "
             f"{r['db_growth_mb']:7.2f} {'< 10':<7} {r['db_files_growth_mb']:8.2f} "
-            f"{r['attacker_rows']:6d} {r['attacker_payload_mb']:10.2f} {r['attacker_frames']:7d}"
+            f"{r['attacker_rows']:6.0f} {r['attacker_payload_mb']:10.2f} "
+            f"{r['attacker_frames']:7.0f}"
         )
+        if rounds > 1:
+            each = " ".join(f"{ratio:.2f}" for ratio in r["p99_over_quiet_rounds"])
+            print(f"    {'':<26} p99/quiet round by round: {each}")
     print(f"legitimate round trips lost (2 s without an answer): {results['legit_lost']}")
     print(
         "harness: the attacker's process is started before each window and attacks at full"
@@ -457,6 +491,13 @@ if __name__ == "__main__":
         help=f"one more window last, '{CONTROL}': the attacker's process waiting, attacking"
         " nothing (what the machine's load alone does to the p99 meanwhile)",
     )
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="run the quiet window and the attacks this many times in turn and report each"
+        " figure's median (a single 10 s window's p99 on a shared machine is one sample)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--attack",
@@ -466,7 +507,7 @@ if __name__ == "__main__":
     )
     args = parser.parse_args()
     names = (args.attack or ATTACKS) + ([CONTROL] if args.control else [])
-    figures = asyncio.run(main(args.seconds, names, args.interval, args.nice))
+    figures = asyncio.run(main(args.seconds, names, args.interval, args.nice, args.rounds))
     if args.json:
         print(json.dumps(figures))
     else:
