@@ -44,167 +44,16 @@ its sockets; most of a flood's never reach the server's handler before its socke
 What each kind of refused or accepted frame costs the server's CPU, which a shared machine
 sways less still, is bench/flood_cpu.py's figure.
 
-Where the round trip waits (s22: each legitimate round trip timed stage by stage, in the
-server and in the clients, on one clock; every process's CPU sampled from /proc): in quiet, the
-writer's wait for the commit in progress and its own commit (COMMIT's fsync on its thread,
-p50 3-5 ms, and the hand-offs to and from that thread) are most of it. In the floods the
-student's slow round trips all fall between the attacker's first frame and the moment its
-connections are closed for flooding, 0.6 to 1.5 s. In that window the server's event loop
-was late by 20 to 160 ms again and again while its own CPU was 14 to 34% of a core: it was
-not busy but waiting for a core. The machine's two cores were fully used (by others' tests
-and benchmarks, 80% and more of them), and the attack's extra work (its frames read, parsed
-and refused, its burst of commands stored) and the attacker's own client (16 to 18% of a
-core in that window) had to queue for them, as did every stage of the student's round trip
-(the writer's hand-offs to its thread took 35 ms at the median, 190 ms at most, against 1 ms
-in quiet; the COMMIT itself was no slower). The student's commands did not wait behind the
-attacker's rows in the writer's queue (a group held the student's row alone at the median,
-with at most 32 of the attacker's beside it); what they waited for was the core. So what the
-server can do is have less to do in that window: since s22 a person's (or rover's)
-connections share one frame allowance and one refusal budget
-(`LinkConnection.limit_frames`), and the ten sockets are closed after 824 frames handled,
-417 of them parsed, 64 ms of CPU (bench/flood_cpu.py, in process), where it was 5952, 2494
-and 129 ms; the window from its first frame to its close took 0.5 to 0.7 s in four runs,
-where it took 0.6 to 2.2 s (median 1.1) in seven. The rover's event flood is one socket: its
-window (0.5 to 1.8 s) is as it was. The earlier findings, with py-spy during the floods:
-each /cmd_vel is stored before it goes, so a round trip holds one group commit (its fsync)
-and, at 25 ms, often the one before it; the rest is the event loop's turn to read the frame
-and to fire the delivery. Parsing and planning a command take 0.2 ms. During the ten-socket
-flood the server's event loop was idle 80% of the samples and the writer's thread in its
-COMMIT a third of them, as in quiet: what the attacker may store (its burst of 200 commands,
-then 50 a second, the per-person limit) keeps the writer busy, so the student's command
-waits for the commit in progress and then its own, two fsyncs instead of one; a fsync's tail
-on a disk shared with others is most of the p99. A flood's refused frames cost a few
-microseconds each (bench/flood_cpu.py). On a 2-core machine the attacker runs on the same
-cores as the server and the student: the floods barely raise the server's CPU (`cpu s`),
-and what is left of their effect on the p99 is the cores and the disk they share.
+What the attacks cost, where the legitimate round trip waits under each, and what was changed
+because of it, round by round: docs/abuse.md.
 
-s23: each round trip held two commits, the command's and, once delivered, its status
-change's, and the next command (or another run's) could find the second's fsync in
-progress; status changes now ride in the next write's commit (server/link/writer.py), one
-commit a round trip (in process, 400 round trips: 800 commits before, 401 after). py-spy
-on the server over a quiet phase and the ten-socket flood (200 Hz, 25 s, on a machine
-loaded 8 to 13 on its 2 cores): the event loop idle in 57% of its samples after the
-server's start, the writer's thread in a commit in 5%; the floods still barely raise the
-server's CPU, and the p99s swing with the machine's load as much as with the attack.
+With `--rounds N` the quiet window and the attacks run N times in turn, and each figure is
+the median of its N; an attack's p99 is judged over the quiet p99 of its own round (the
+machine's load drifts from one minute to the next), by the median of those N ratios, which
+are printed too. One 10 s window's p99 is about its four slowest round trips: on a shared
+machine a single round swings from 0.2 to 7x (docs/abuse.md, s27).
 
-s24: the student's slow round trips in the rover floods all started in the flood's first
-half second, and the server's CPU for one flood episode, from the rover's first frame until
-it is closed (measured over real sockets), was 80-130 ms on one socket and 140-180 ms
-reconnecting, of which our own handling of the frames is 35-50 ms (bench/flood_cpu.py): the
-rest is reading them. Every frame the flooder gets onto its socket is read and parsed by
-uvicorn's websocket protocol and handed through starlette even when our check drops it
-unparsed, and after the close frame too (uvicorn reads until the client's close reply, which
-comes behind every frame it had buffered). So a flood is now judged after one burst of
-refused frames, not two, and a rover's reconnections share one connection's allowance, not
-two: closed after 1663 frames handled (was 2412), reconnecting after 1671 in 2 connections
-(was 3249 in 4); the reconnecting episode costs the server 80-90 ms (was 140-180). Under a
-load of 11 to 12 on the 2 cores, three runs each of main and of this, interleaved: the
-rover event flood's p99 was 0.9 / 0.9 / 1.2 x quiet (main 1.5 / 1.7 / 4.9), the
-reconnecting one's 1.1 / 1.6 / 0.8 x (main 2.4 / 2.7 / 4.5).
-
-The body flood: each refused body costs the server about 460 us of CPU (450-470 in four
-runs, at niceness 0 and 19 alike), what any request on a fresh connection costs (GET /healthz
-on a new connection, one request each: 575-675 us); the app's own share of a 413 is 13 us
-(in process: the middleware stack refuses on Content-Length before any body is read, and
-uvicorn closes the connection as the 413 completes). What is left is the connections
-themselves, at the rate the attacker opens them: its process spends 850-1000 us of CPU on
-each (2.7 to 5.2 s of the 10 s window here), on the same 2 cores. At `--nice 19` the
-attacker's requests rose from 2670-4107 to 6897-8157 (the server answered sooner) and the
-server's CPU with them (2.4-2.9 s to 4.3-5.0 s); its p99 was 1.8-2.0 x quiet at niceness 0,
-1.3-2.5 x at 19, and in the three full runs 1.7 / 3.1 / 2.1 x (main 1.5 / 3.2 / 3.8): it
-swings with the machine's load, and what the server could still save on a refused body is
-the 13 us of the app's.
-
-The ten-socket flood, stage by stage (probes in the server on one clock with the
-clients': each frame handled, each group commit, each delivery, the event loop's lateness
-every 2 ms, the process's and the loop thread's CPU every 50 ms), on a machine loaded 16 to
-24 on its 2 cores (quiet p99 33-177 ms, not 6.5): the slow round trips all fall in the
-attack's first second. First the handshakes: ten sockets, 5-6 ms of server CPU each, the
-run read again for every one (43-193 ms each, in turn), the loop late by up to 190 ms while
-the server used 10-20% of a core. Then the burst: the attacker's 200 accepted commands in
-four or five commits of 4 to 102 rows (45-180 ms each, against 20-37 ms for the student's
-row alone a second later), the student's row riding in one of them or waiting for it, the
-loop late by 10-65 ms again and again while the server used 14-46% of a core. The server's
-CPU over the whole phase was 0-0.4 s above quiet, the attacker's client 0.12-0.26 s: on
-these cores the round trip waited for a core, and for the commit in progress, not behind
-the attacker's frames in the loop or its rows in the writer's queue (each group took the
-student's one row with at most 32 of the attacker's). What the server cut: a connection
-closed for flooding went on reading its frames until its send task had noticed the closed
-outbox, a few turns of a loaded loop later: 301-714 of the 915-1780 frames handled came
-after the judgment (six runs), and the last socket closed 5-150 ms after it. The pump now
-hears the kick at once and reads nothing more: 7-8 frames after it (616-931 handled, six
-runs), the last socket closed 1-3 ms after it. And a socket past the person's limit (the
-ninth and tenth) is refused before the run is read. The round trip's p99 over quiet, twelve
-runs of each interleaved on that machine: main 1.70 x at the median (0.49 to 6.16, within
-2x in 8 of 12), this 1.63 x (0.87 to 3.63, 9 of 12): no difference the load lets one see.
-
-s26, the server's reads timed (each websocket `data_received`, and the event loop's
-lateness every 2 ms, in the server; machine loaded 8 to 21 on its 2 cores): uvicorn's
-websocket protocol parsed each read whole in one callback, and uvloop reads up to 250 KB at
-once (3000 of the event flood's 81-byte frames: 11-17 ms of websockets' parser on a quiet
-core, in process); after the server's close it read on, for the client's close reply, all
-that the client had sent before it saw the close. In the rover event flood on main (five
-runs) the longest single read took 105 / 116 / 12 / 349 / 60 ms of the loop, and 289 / 565
-/ 0 / 0 / 37 ms went on the 1.3 MB / 3.5 MB / - / - / 145 KB read after the flood had been
-closed: how far the attacker got ahead of the server decides it, hence the runs that miss.
-Reads are now parsed 16 KB a turn, at the pace the app takes the frames (the socket not read
-meanwhile: a client sending faster fills its own TCP window), and at most 64 KB after the
-close (`server/core/ws_protocol.py`): in four runs the flood's longest callback took 21 / 9 /
-27 / 45 ms (a 16 KB slice, the process preempted on a loaded core), 9 / 0 / 0 / 50 ms went
-on reads after the close. The server's CPU over quiet in the two rover floods, four runs
-each interleaved: main 0.24 / 0.21 s, this 0.12 / 0.12 s (medians). And a person's
-connections now take turns (one of their frames handled a turn of the loop over all of
-them, `SenderFrames.turn`): the ten-socket flood's accepted burst was handled ten commands
-a turn. The round trip's p99 over quiet at those loads says little: the quiet p99 itself
-was 29 to 357 ms, and the control (`--control`: the attacker's process started, attacking
-nothing), three runs each of main and of this, was 5.5 / 3.5 / 4.2 x and 8.5 / 0.6 / 0.9 x
-quiet, with the server's loop late by 21-291 ms at worst: the round trip waits outside the
-server (a core for the clients, the COMMIT's fsync on a shared disk). The body flood is the
-machine's too: its attacker spends 3.4-4.3 CPU s of the 10 s window, about twice what the
-server spends on it (1.9-2.3 s over quiet), on the same 2 cores.
-
-s27, the stalls of 100-300 ms with the server's loop not late, probed on one clock
-(perf_counter) in three places: in the server, each COMMIT on the writer's thread with the
-thread's CPU and run-queue wait over it (/proc/self/task/*/schedstat) and the WAL file's size
-before and after, each checkpoint, each link group commit, `gc.callbacks`, the loop's
-lateness every 2 ms, each student frame read and sent; in this process, `gc.callbacks`, its
-loop's lateness, the rover's receipt and reply; and the attacker's frames sent, sampled.
-Thirty-three runs, machine loaded 2 to 23 on its 2 cores. What it is not: the garbage collector
-(no gen-2 collection inside any window in the server, whose start-up heap is frozen, nor in
-this process; a few gen-0/1 of 5-57 ms in the server, preempted), nor the checkpoints
-(every 50 commits, 1.3 s at 40 a second, 2-70 ms on their thread: a COMMIT overlapping one
-was 0.6 ms slower at its median, and the slow round trips did not follow them), nor this
-process (its loop was late by 10-20 ms at times; the rover's and the student's stages were
-the longest of a slow round trip in a few of them). The slow round trips' longest stage was
-the server's store of the /cmd_vel nearly always: in loaded seconds, the writer's thread
-waiting for a core (run queue up to 175 ms) and the hand-offs to and from it; the stalls with
-the loop not late were COMMITs blocked in their fdatasync, neither running nor runnable, for
-60-300 ms. Of the 50 over 60 ms in the thirteen runs of main that recorded the WAL's size,
-44 had appended past the WAL file's end: such a COMMIT changes the file's size and allocates
-blocks, and its sync waits for a commit of the file system's journal, shared with every
-process on the disk. Appending COMMITs waited in their sync 50 ms at their p99, those that
-overwrote in the same seconds 6 ms. They come a checkpoint cycle at a time (50 commits,
-1.3-1.5 s: hence, likely, s26's "about every 1.45 s", though no run here showed them one
-cycle after another): when a checkpoint has not copied the whole WAL as the next write
-begins (a commit came in meanwhile), the WAL is not started again from its beginning but
-grows by a cycle, 2 to 10 cycles a run, more on a more loaded machine. The
-WAL file is now written out to its size limit (4 MB of zeros) when the writer opens
-(`sqlite_driver.preallocate_wal`), so those COMMITs overwrite; and a checkpoint that a write
-began during, or that could not copy everything, runs again at the next commit (up to three
-times), so the WAL starts again from its beginning a cycle sooner and seldom outgrows those
-4 MB. Ten probed runs of each interleaved, main's behaviour and this (five of them with the
-first change alone): COMMITs appending 114-503 a run (median 170) and 0-97 (median 12);
-COMMITs blocked in their sync for over 20 ms 3-38 a run (median 10) and 2-12 (median 4), over
-60 ms 46 in all (40 appending) and 14 (2). The round trip's p99 over quiet (stalled viewer,
-body flood, ten-socket, event flood, reconnecting; medians of the ten) was 1.0 / 2.2 / 1.3 /
-1.7 / 1.6 x and 1.4 / 2.2 / 2.2 / 1.3 / 1.0 x, within 2x in 31 of 50 windows each, a run's
-from 0.2 to 7.2 x, with the quiet p99 itself 12 to 290 ms: cores and a disk taken by others'
-work (loads of 5 to 23 meanwhile), which no change here removes. Two more pairs at a load
-of 1 to 2 (quiet p99 9-10 ms): COMMITs appending 82-85 a run and none; the p99 over quiet
-1.0 / 2.6 / 1.8 / 0.9 / 1.1 x and 1.1 / 2.0 / 1.6 / 2.0 / 2.2 x. The probes are not kept
-here (they patch the server's internals); what they timed is listed above.
-
-Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--control] [--json]`.
+Run: `.venv/bin/python bench/abuse.py [--seconds 10] [--rounds 1] [--control] [--json]`.
 """
 
 from __future__ import annotations
@@ -217,6 +66,7 @@ import multiprocessing
 import os
 import socket
 import sqlite3
+import statistics
 import sys
 import tempfile
 import time
@@ -525,13 +375,31 @@ ATTACKS = [
 CONTROL = "idle attacker (control)"
 
 
+def summary(rounds: list[dict[str, dict[str, Any]]]) -> dict[str, dict[str, Any]]:
+    """Each window's figures over `rounds` (each a quiet window and the attacks after it):
+    the median of each, and each attack's p99 over its own round's quiet p99 (the quiet
+    window closest in time: the machine's load drifts), as the median (`p99_over_quiet`,
+    what the target is judged on) and round by round."""
+    merged: dict[str, dict[str, Any]] = {}
+    for name in rounds[0]:
+        windows = [taken[name] for taken in rounds]
+        merged[name] = {key: statistics.median(w[key] for w in windows) for key in windows[0]}
+        ratios = [
+            taken[name]["rtt_p99_ms"] / max(taken["quiet"]["rtt_p99_ms"], 1e-9) for taken in rounds
+        ]
+        merged[name]["p99_over_quiet"] = statistics.median(ratios)
+        merged[name]["p99_over_quiet_rounds"] = ratios
+    return merged
+
+
 async def main(
-    seconds: float, names: list[str], interval_s: float, nice: int = 0
+    seconds: float, names: list[str], interval_s: float, nice: int = 0, rounds: int = 1
 ) -> dict[str, Any]:
     results: dict[str, Any] = {
         "seconds": seconds,
         "interval_ms": interval_s * 1e3,
         "attacker_nice": nice,
+        "rounds": rounds,
     }
     with tempfile.TemporaryDirectory(prefix="marsyard-abuse-") as tmp:
         data_dir = Path(tmp) / "data"
@@ -545,10 +413,14 @@ async def main(
             await legit.start()
             attacker = world["attacker"]
             run_b = attacker["run"]
-            results["quiet"] = await measure(hub, legit, data_dir, None, seconds, run_b)
-            for name in names:
-                attack = (name, base, port, attacker)
-                results[name] = await measure(hub, legit, data_dir, attack, seconds, run_b, nice)
+            taken: list[dict[str, dict[str, Any]]] = []
+            for _ in range(rounds):
+                one = {"quiet": await measure(hub, legit, data_dir, None, seconds, run_b)}
+                for name in names:
+                    attack = (name, base, port, attacker)
+                    one[name] = await measure(hub, legit, data_dir, attack, seconds, run_b, nice)
+                taken.append(one)
+            results |= summary(taken)
             results["legit_lost"] = legit.lost
             await legit.stop()
         finally:
@@ -558,34 +430,39 @@ async def main(
 
 def report(results: dict[str, Any]) -> None:
     quiet = results["quiet"]
+    rounds = results["rounds"]
     print(
         f"legitimate student: a round trip every {results['interval_ms']:.0f} ms, each attack"
         f" {results['seconds']:.0f} s"
+        + (f"; {rounds} rounds, each figure their median" if rounds > 1 else "")
     )
     print(
         f"quiet: round trip p50 {quiet['rtt_p50_ms']:.1f} ms, p99 {quiet['rtt_p99_ms']:.1f} ms "
-        f"({quiet['round_trips']} round trips), server CPU {quiet['server_cpu_s']:.1f} s"
+        f"({quiet['round_trips']:.0f} round trips), server CPU {quiet['server_cpu_s']:.1f} s"
     )
     print(
-        f"    {'attack':<26} {'trips':>5} {'p50 ms':>8} {'p99 ms':>8}  {'p99 target':<12} "
-        f"{'cpu s':>5} {'attacker cpu s':>14} {'memory MB':>10} {'target':<7} "
+        f"    {'attack':<26} {'trips':>5} {'p50 ms':>8} {'p99 ms':>8} {'p99/quiet':>9} "
+        f"{'target':<6} {'cpu s':>5} {'attacker cpu s':>14} {'memory MB':>10} {'target':<7} "
         f"{'db MB':>7} {'target':<7} {'files MB':>8} "
         f"{'rows':>6} {'payload MB':>10} {'sent':>7}"
     )
     for name, r in results.items():
-        if name in ("quiet", "legit_lost", "seconds", "interval_ms", "attacker_nice"):
+        if name == "quiet" or not isinstance(r, dict):
             continue
-        mark = "ok " if r["rtt_p99_ms"] <= 2 * quiet["rtt_p99_ms"] else "SHORT"
+        mark = "ok " if r["p99_over_quiet"] <= 2 else "SHORT"
         mark = mark if r["memory_growth_mb"] < 50 and r["db_growth_mb"] < 10 else "SHORT"
         print(
-            f"{mark} {name:<26} {r['round_trips']:5d} {r['rtt_p50_ms']:8.1f}"
-            f" {r['rtt_p99_ms']:8.1f}  "
-            f"<= {2 * quiet['rtt_p99_ms']:<9.1f} {r['server_cpu_s']:5.1f} "
-            f"{r['attacker_cpu_s']:14.1f} "
+            f"{mark} {name:<26} {r['round_trips']:5.0f} {r['rtt_p50_ms']:8.1f}"
+            f" {r['rtt_p99_ms']:8.1f} {r['p99_over_quiet']:9.2f} {'<= 2':<6} "
+            f"{r['server_cpu_s']:5.1f} {r['attacker_cpu_s']:14.1f} "
             f"{r['memory_growth_mb']:10.1f} {'< 50':<7} "
             f"{r['db_growth_mb']:7.2f} {'< 10':<7} {r['db_files_growth_mb']:8.2f} "
-            f"{r['attacker_rows']:6d} {r['attacker_payload_mb']:10.2f} {r['attacker_frames']:7d}"
+            f"{r['attacker_rows']:6.0f} {r['attacker_payload_mb']:10.2f} "
+            f"{r['attacker_frames']:7.0f}"
         )
+        if rounds > 1:
+            each = " ".join(f"{ratio:.2f}" for ratio in r["p99_over_quiet_rounds"])
+            print(f"    {'':<26} p99/quiet round by round: {each}")
     print(f"legitimate round trips lost (2 s without an answer): {results['legit_lost']}")
     print(
         "harness: the attacker's process is started before each window and attacks at full"
@@ -614,6 +491,13 @@ if __name__ == "__main__":
         help=f"one more window last, '{CONTROL}': the attacker's process waiting, attacking"
         " nothing (what the machine's load alone does to the p99 meanwhile)",
     )
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="run the quiet window and the attacks this many times in turn and report each"
+        " figure's median (a single 10 s window's p99 on a shared machine is one sample)",
+    )
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
         "--attack",
@@ -623,7 +507,7 @@ if __name__ == "__main__":
     )
     args = parser.parse_args()
     names = (args.attack or ATTACKS) + ([CONTROL] if args.control else [])
-    figures = asyncio.run(main(args.seconds, names, args.interval, args.nice))
+    figures = asyncio.run(main(args.seconds, names, args.interval, args.nice, args.rounds))
     if args.json:
         print(json.dumps(figures))
     else:
