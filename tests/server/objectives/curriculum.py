@@ -30,6 +30,12 @@ DEADLINE_S = 120.0
 ROVER_SEED = int(os.environ.get("MARSYARD_TEST_ROVER_SEED", "1"))
 
 
+# how often a wait asks the server again: an attempt waits a few times (the recorder's first
+# poses, each script's end, the verdicts), each time half a period on average, and a template's
+# test makes two attempts; 0.2 s keeps that under a second a test at ~5 cheap reads a second
+POLL_S = 0.2
+
+
 async def until(
     probe: Callable[[], Awaitable[Any]], ok: Callable[[Any], bool], within_s: float = DEADLINE_S
 ) -> Any:
@@ -40,7 +46,7 @@ async def until(
         answer = await probe()
         if ok(answer) or time.monotonic() > deadline:
             return answer
-        await asyncio.sleep(0.5)
+        await asyncio.sleep(POLL_S)
 
 
 @dataclass
@@ -142,8 +148,9 @@ class Classroom:
         student = self.world.student
         run = await self.call("POST", f"/api/missions/{mission_id}/runs", student)
         run_id = run["id"]
-        # the daemon is connected and the recorder keeps the run's poses
-        body = await until(lambda: self.objectives(run_id), lambda b: b["pose_source"] is not None)
+        # the daemon is connected and the recorder keeps the run's true poses (the first write
+        # may hold an /odom sample and not yet the truth published beside it)
+        body = await until(lambda: self.objectives(run_id), lambda b: b["pose_source"] == "truth")
         assert body["pose_source"] == "truth", body
         for text in scripts:
             await self.send_and_wait(run_id, text)

@@ -26,7 +26,9 @@ from sqlalchemy import update
 from server.app import create_app
 from server.core.database import Database
 from server.core.settings import Settings
+from server.objectives.recorder import RecorderConfig
 from server.objectives.templates import BY_SLUG, TEMPLATES
+from server.runtime import runtime_of
 from server.yards.models import Yard
 from tests.server.link.conftest import ThreadServer, World, build_world, fresh_settings
 from tests.server.live import live_server
@@ -106,7 +108,12 @@ async def serve_world(tmp_path: Path, template: Path) -> tuple[World, ThreadServ
             await session.execute(update(Yard).values(document=yard_document("mini")))
     finally:
         await db.dispose()
-    server = ThreadServer(create_app(settings))
+    app = create_app(settings)
+    # the recorder writes what it kept every 0.1 s instead of 0.5 s: each attempt's waits for
+    # its first stored poses and for its last (after the run's end) are shorter; what it keeps
+    # (a sample per 0.2 s per source), and so every verdict, is as with the default
+    runtime_of(app).recorder_config = RecorderConfig(flush_s=0.1)
+    server = ThreadServer(app)
     world.port = await asyncio.to_thread(server.start)
     return world, server
 

@@ -129,7 +129,7 @@ async def test_a_script_too_many_and_a_slow_run_fail_on_the_real_daemon(
         try:
             run_id = world.run_id
             body = await until(
-                lambda: room.objectives(run_id), lambda b: b["pose_source"] is not None
+                lambda: room.objectives(run_id), lambda b: b["pose_source"] == "truth"
             )
             assert body["pose_source"] == "truth", (body, daemon.tail())
             await room.send_and_wait(run_id, "speed 0.5\ngoto 2.0 4.0\nface 0")
