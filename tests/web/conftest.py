@@ -22,6 +22,7 @@ from tests.web.support import CHROMIUM, CHROMIUM_ARGS, TIMEOUT_MS, Person, save_
 __all__ = ["Person"]  # imported from here by the test modules
 
 TEACHER = ("ms-rivera", "teacher-pass-1")
+ADMIN = ("ada-admin", "admin-pass-12")
 
 
 @pytest.fixture(scope="session")
@@ -72,6 +73,32 @@ def teacher(server: LiveServer) -> Person:
 @pytest.fixture(scope="session")
 def teacher_api(server: LiveServer) -> httpx.Client:
     return server.api(*TEACHER)
+
+
+@pytest.fixture(scope="session")
+def admin(server: LiveServer) -> Person:
+    """The administrator, made from the command line (the API makes no admin) once per
+    worker: a `marsyard` process is seconds of CPU, so the modules that need one share it."""
+    server.cli(
+        "user", "create", "--username", ADMIN[0], "--role", "admin",
+        "--display-name", "Ada Admin", stdin=f"{ADMIN[1]}\n",
+    )  # fmt: skip
+    me = server.api(*ADMIN).get("/api/me").json()
+    return Person(ADMIN[0], ADMIN[1], me["id"])
+
+
+@pytest.fixture(scope="session")
+def admin_api(server: LiveServer, admin: Person) -> httpx.Client:
+    return server.api(admin.username, admin.password)
+
+
+@pytest.fixture(scope="module")
+def admin_state(
+    browser: Browser, server: LiveServer, admin: Person, tmp_path_factory: pytest.TempPathFactory
+) -> Path:
+    """The administrator logged in once per module; contexts start from this saved state."""
+    path = tmp_path_factory.mktemp("state") / "admin.json"
+    return save_login_state(browser, server.url, admin.username, admin.password, path)
 
 
 @pytest.fixture(scope="session")

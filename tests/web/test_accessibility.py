@@ -18,8 +18,6 @@ from tests.web.support import BROWSER_TESTS, save_login_state
 
 pytestmark = [*BROWSER_TESTS, needs_axe]
 
-ADMIN = ("ada-admin", "admin-pass-12")
-
 
 @pytest.fixture(scope="module")
 def world(
@@ -55,18 +53,6 @@ def world(
     )
     assert run.status_code == 201, run.text
     return {"class": klass["id"], "mission": mission.json()["id"], "run": run.json()["id"]}
-
-
-@pytest.fixture(scope="module")
-def admin_state(
-    browser: Browser, server: LiveServer, tmp_path_factory: pytest.TempPathFactory
-) -> Path:
-    server.cli(
-        "user", "create", "--username", ADMIN[0], "--role", "admin",
-        "--display-name", "Ada Admin", stdin=f"{ADMIN[1]}\n",
-    )  # fmt: skip
-    path = tmp_path_factory.mktemp("admin") / "admin.json"
-    return save_login_state(browser, server.url, *ADMIN, path)
 
 
 @pytest.fixture(scope="module")

@@ -6,32 +6,19 @@ from collections.abc import Callable
 from pathlib import Path
 
 import httpx
-import pytest
-from playwright.sync_api import Browser, Page, expect
+from playwright.sync_api import Page, expect
 
 from tests.web.axe import keep_shot
 from tests.web.live import LiveServer
-from tests.web.support import BROWSER_TESTS, save_login_state
+from tests.web.support import BROWSER_TESTS
 
 pytestmark = BROWSER_TESTS
-
-ADMIN = ("grace-admin", "admin-pass-34")
-
-
-@pytest.fixture(scope="module")
-def admin_state(
-    browser: Browser, server: LiveServer, tmp_path_factory: pytest.TempPathFactory
-) -> Path:
-    server.cli(
-        "user", "create", "--username", ADMIN[0], "--role", "admin",
-        "--display-name", "Grace Admin", stdin=f"{ADMIN[1]}\n",
-    )  # fmt: skip
-    return save_login_state(browser, server.url, *ADMIN, tmp_path_factory.mktemp("a") / "a.json")
 
 
 def test_an_admin_adds_a_school_and_its_teacher_and_sees_every_rover(
     open_page: Callable[..., Page],
     admin_state: Path,
+    admin_api: httpx.Client,
     teacher_api: httpx.Client,
     server: LiveServer,
     unique: Callable[[str], str],
@@ -72,9 +59,7 @@ def test_an_admin_adds_a_school_and_its_teacher_and_sees_every_rover(
 
     # the new teacher logs in and belongs to the new school
     new_teacher = server.api(teacher, "teacher-pass-9").get("/api/me").json()
-    stored = next(
-        s for s in server.api(*ADMIN).get("/api/schools").json()["items"] if s["name"] == school
-    )
+    stored = next(s for s in admin_api.get("/api/schools").json()["items"] if s["name"] == school)
     assert new_teacher["school_id"] == stored["id"] and new_teacher["role"] == "teacher"
 
 

@@ -20,7 +20,6 @@ from tests.web.support import BROWSER_TESTS, save_login_state
 
 pytestmark = BROWSER_TESTS
 
-ADMIN = ("names-admin", "names-admin-pass")
 # a thing named by its number: "rover 3", "user 12", "yard 1", "class 4", "school 2"
 BY_NUMBER = re.compile(r"\b(rover|user|yard|class|school|driver|student|person) #?\d+\b", re.I)
 
@@ -45,6 +44,7 @@ def things(
     teacher_api: httpx.Client,
     make_student: Callable[..., Person],
     unique: Callable[[str], str],
+    admin: Person,
     tmp_path_factory: pytest.TempPathFactory,
 ) -> Things:
     yards = teacher_api.get("/api/yards").json()["items"]
@@ -78,10 +78,6 @@ def things(
     assert student_api.post(f"/api/runs/{ended['id']}/end").status_code == 200
     active = student_api.post(f"/api/missions/{missions[1]['id']}/runs", json={}).json()
     assert "id" in active, active
-    server.cli(
-        "user", "create", "--username", ADMIN[0], "--role", "admin",
-        "--display-name", "Nora Admin", stdin=f"{ADMIN[1]}\n",
-    )  # fmt: skip
     folder = tmp_path_factory.mktemp("names")
     states = {
         role: save_login_state(browser, server.url, username, password, folder / f"{role}.json")
@@ -89,7 +85,7 @@ def things(
             ("student", student.username, student.password),
             ("observer", observer.username, observer.password),
             ("teacher", "ms-rivera", "teacher-pass-1"),
-            ("admin", *ADMIN),
+            ("admin", admin.username, admin.password),
         )
     }
     return Things(

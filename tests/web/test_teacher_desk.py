@@ -208,12 +208,10 @@ def test_observer_classes_of_other_schools_are_found_and_kept_by_name(
     open_page: Callable[..., Page],
     teacher_state: Path,
     teacher_api: httpx.Client,
+    admin_api: httpx.Client,
     server: LiveServer,
     unique: Callable[[str], str],
 ) -> None:
-    admin = (unique("admin"), "admin-pass-observers")
-    server.cli("user", "create", "--username", admin[0], "--role", "admin", stdin=f"{admin[1]}\n")
-    admin_api = server.api(*admin)
     school = admin_api.post("/api/schools", json={"name": unique("Hill School")}).json()
     other = (unique("hill-teacher"), "hill-teacher-pass-1")
     made = admin_api.post(

@@ -19,25 +19,20 @@ from tests.web.support import BROWSER_TESTS, save_login_state
 
 pytestmark = BROWSER_TESTS
 
-ADMIN = ("walk-admin", "walk-admin-pass")
-
 
 @pytest.fixture(scope="module")
 def new_teacher_state(
     browser: Browser,
     server: LiveServer,
+    admin_api: httpx.Client,
     unique: Callable[[str], str],
     tmp_path_factory: pytest.TempPathFactory,
 ) -> Path:
     """The first teacher of a school just added: no class, no mission, no run yet."""
-    server.cli(
-        "user", "create", "--username", ADMIN[0], "--role", "admin", stdin=f"{ADMIN[1]}\n"
-    )  # fmt: skip
-    admin: httpx.Client = server.api(*ADMIN)
-    school = admin.post("/api/schools", json={"name": unique("Fresh School")})
+    school = admin_api.post("/api/schools", json={"name": unique("Fresh School")})
     assert school.status_code == 201, school.text
     username = unique("new-teacher")
-    teacher = admin.post(
+    teacher = admin_api.post(
         "/api/users",
         json={
             "username": username,
