@@ -164,7 +164,7 @@ async def test_a_failing_camera_is_reported_and_the_rover_drives_on(
         world.run_url(world.student), ["/marsyard/events", "/marsyard/status"]
     )
     try:
-        await asyncio.sleep(1.0)
+        await until_advertised(world, "/marsyard/events")  # the rover is connected
         sent = await send_script(world, "forward 0.3")
         await student.until(
             lambda: ("script_done", -1) in kinds(student.events(), sent["message_id"]),

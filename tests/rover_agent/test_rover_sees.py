@@ -25,6 +25,7 @@ import pytest
 import roslibpy
 
 from tests.rover_agent.conftest import RoverProcess, add_fixed_camera
+from tests.rover_agent.link_daemon import stamped
 from tests.server.link.conftest import Peer, World
 
 DELAY_S = 2.0
@@ -141,7 +142,19 @@ async def test_student_drives_by_the_camera_and_the_estimate_follows_the_truth(
             300,
             "the lap to end",
         )
-        await asyncio.sleep(DELAY_S + 0.5)  # the last poses and the truth on their way down
+        # the poses and the truth of the lap's end are on their way down behind the event (the
+        # rover sent them no later): wait until both have come, stamped at its end or after
+        done = next(e for e in student.events if e["kind"] in ("script_done", "script_failed"))
+        lap_end = stamped(done)
+        await wait_for(
+            lambda: (
+                bool(student.poses and truth)
+                and stamp(student.poses[-1]) >= lap_end
+                and stamp(truth[-1]) >= lap_end
+            ),
+            60,
+            "the poses and the truth of the lap's end",
+        )
         reader.cancel()
         kinds = [e["kind"] for e in student.events]
         assert "script_done" in kinds, [
