@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import datetime as dt
 from collections.abc import Sequence
-from dataclasses import dataclass
 from functools import cache
-from typing import Any
+from typing import Any, NamedTuple
 
 from sqlalchemy import Integer, Row, Select, bindparam, delete, func, inspect, select
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm.attributes import instance_state
 
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, School, User
-from server.core.database import read_rows
+from server.core.database import read_values
 from server.core.pagination import count_of, enum_as_text, fetch_page, paged, read_page
 
 
@@ -108,9 +107,10 @@ _API_TOKEN_WITH_USER = (
 )
 
 
-@dataclass(frozen=True, slots=True)
-class CredentialRow:
-    """A credential as a request's lookup reads it: what decides whether it still holds."""
+class CredentialRow(NamedTuple):
+    """A credential as a request's lookup reads it: what decides whether it still holds.
+    (Immutable as a tuple: a frozen dataclass sets each field through `object.__setattr__`,
+    three times the cost, on every authenticated request.)"""
 
     id: int
     auth_version: int
@@ -140,7 +140,7 @@ async def get_browser_session_with_user(
     session: AsyncSession, token_hash: str
 ) -> tuple[CredentialRow, User] | None:
     """The session and its user in one round trip, in `session`'s transaction."""
-    rows = await read_rows(session, _BROWSER_SESSION_WITH_USER, {"token_hash": token_hash})
+    rows = await read_values(session, _BROWSER_SESSION_WITH_USER, {"token_hash": token_hash})
     if not rows:
         return None
     row = rows[0]
@@ -156,7 +156,7 @@ async def get_api_token_with_user(
     session: AsyncSession, token_hash: str
 ) -> tuple[CredentialRow, User] | None:
     """The token and its user in one round trip, in `session`'s transaction."""
-    rows = await read_rows(session, _API_TOKEN_WITH_USER, {"token_hash": token_hash})
+    rows = await read_values(session, _API_TOKEN_WITH_USER, {"token_hash": token_hash})
     if not rows:
         return None
     row = rows[0]

@@ -11,7 +11,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import School, User
 from server.classes.models import ClassMember, SchoolClass
-from server.core.database import read_rows
+from server.core.database import read_values
 from server.core.pagination import (
     count_of,
     enum_as_text,
@@ -119,16 +119,16 @@ _CLASS_FACTS = select(
 
 async def list_members(
     session: AsyncSession, class_id: int, asker_id: int, *, offset: int, limit: int
-) -> tuple[list[Row[*tuple[Any, ...]]], int, tuple[int, bool] | None]:
-    """A page of the class's members as rows of (user_id, username, display_name, role,
+) -> tuple[list[tuple[Any, ...]], int, tuple[int, bool] | None]:
+    """A page of the class's members as tuples of (user_id, username, display_name, role,
     added_at, ...), how many there are, and the class's school and whether `asker_id` is
     a member (None: no such class): one statement, two for an empty page."""
     params = {"class_id": class_id, "user_id": asker_id, "offset": offset, "limit": limit}
-    rows = await read_rows(session, _MEMBERS_PAGE, params)
+    rows = await read_values(session, _MEMBERS_PAGE, params)
     if rows:
-        first = rows[0]
-        return rows, first.total, (first.class_school_id, bool(first.asker_is_member))
-    facts = await read_rows(session, _CLASS_FACTS, params)
+        total, class_school_id, asker_is_member = rows[0][-3:]  # (the facts: the last three)
+        return rows, total, (class_school_id, bool(asker_is_member))
+    facts = await read_values(session, _CLASS_FACTS, params)
     if not facts:
         return rows, 0, None
     total, school_id, asker_is_member = facts[0]

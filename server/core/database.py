@@ -267,7 +267,9 @@ class Unit:
             connection.begin()
             note_begin(self)
 
-    def rows_now(self, statement: Executable, params: dict[str, Any]) -> list[Row[Any]] | None:
+    def rows_now(
+        self, statement: Executable, params: dict[str, Any], *, plain: bool = False
+    ) -> list[Any] | None:
         """`statement`'s rows read at once (`server.core.rows.rows_now`), from anywhere on the
         event loop's thread, on the unit's connection or, on the inline SQLite driver, on one
         idle in the pool (making one waits); None: `execute_rows`, inside `run_sync` (always,
@@ -277,18 +279,24 @@ class Unit:
         connection = self.connection
         if connection is not None:
             self._in_transaction(connection)
-            return rows_now(connection, statement, params)
+            return rows_now(connection, statement, params, plain=plain)
         pooled = self.pooled
         if pooled is None:
             pool = self.engine.pool
-            if not (isinstance(pool, QueuePool) and pool.checkedin()):
-                return None
-            try:
-                pooled = self.pooled = self.engine.raw_connection()
-            except MissingGreenlet:  # (the one it took must reconnect first: that waits)
-                return None
+            # (one the driver's pool keeps checked out, as its checkout would hand it out,
+            # without asking the queue first whether one is idle)
+            if type(pool) is sqlite_driver_module.Pool:
+                pooled = pool.take_kept()
+            if pooled is None:
+                if not (isinstance(pool, QueuePool) and pool.checkedin()):
+                    return None
+                try:
+                    pooled = self.engine.raw_connection()
+                except MissingGreenlet:  # (the one it took must reconnect first: that waits)
+                    return None
+            self.pooled = pooled
             note_begin(self)  # (SQLite's own transaction begins with the first statement)
-        return pooled_rows_now(self.engine, pooled, statement, params)
+        return pooled_rows_now(self.engine, pooled, statement, params, plain=plain)
 
     def commit(self, orm: UnitSession | None) -> None:
         """The ORM's commit if it was used (its flush, and on the unit's connection its
@@ -484,29 +492,55 @@ async def read_rows(
     the greenlet `run_sync` runs it on: nothing in it waits. Neither makes the unit's ORM
     session."""
     params = params or {}
+    rows = _read_now(session, statement, params, False)
+    return rows if rows is not None else await _read_later(session, statement, params, False)
+
+
+async def read_values(
+    session: AsyncSession, statement: Executable, params: dict[str, Any] | None = None
+) -> list[tuple[Any, ...]]:
+    """`read_rows`'s rows as plain tuples of the same values, in the statement's column
+    order: for a caller that reads them by position (a page's rows unpacked into its
+    items), without a `Row` made for each (a third of a row's cost where they are read
+    below SQLAlchemy's execution)."""
+    params = params or {}
+    rows = _read_now(session, statement, params, True)
+    return rows if rows is not None else await _read_later(session, statement, params, True)
+
+
+def _read_now(
+    session: AsyncSession, statement: Executable, params: dict[str, Any], plain: bool
+) -> list[Any] | None:
+    """The rows read right here (`Unit.rows_now`), or None: `_read_later`'s to read."""
     if type(session) is not KeptGreenletSession:
-        return await session.run_sync(_read_rows, statement, params)
+        return None
     orm = session.orm_session()
     transaction = None if orm is None else orm._transaction
     if transaction is None or transaction.is_active:  # (after a failed flush: the ORM's error)
-        rows = session.unit.rows_now(statement, params)
-        if rows is not None:
-            return rows
-    if orm is None:  # (no ORM session to make for it)
-        return await run_sync(_read_rows_of_unit, session.unit, statement, params)
-    return await session.run_sync(_read_rows, statement, params)
+        return session.unit.rows_now(statement, params, plain=plain)
+    return None
+
+
+async def _read_later(
+    session: AsyncSession, statement: Executable, params: dict[str, Any], plain: bool
+) -> list[Any]:
+    """The rows read inside `run_sync` (SQLAlchemy's way, or a checkout that may wait)."""
+    if type(session) is KeptGreenletSession and session.orm_session() is None:
+        # (no ORM session to make for it)
+        return await run_sync(_read_rows_of_unit, session.unit, statement, params, plain)
+    return await session.run_sync(_read_rows, statement, params, plain)
 
 
 def _read_rows(
-    session: Session, statement: Executable, params: dict[str, Any]
-) -> list[Row[*tuple[Any, ...]]]:
-    return execute_rows(session.connection(), statement, params)
+    session: Session, statement: Executable, params: dict[str, Any], plain: bool
+) -> list[Any]:
+    return execute_rows(session.connection(), statement, params, plain=plain)
 
 
 def _read_rows_of_unit(
-    unit: Unit, statement: Executable, params: dict[str, Any]
-) -> list[Row[*tuple[Any, ...]]]:
-    return execute_rows(unit.begun(), statement, params)
+    unit: Unit, statement: Executable, params: dict[str, Any], plain: bool
+) -> list[Any]:
+    return execute_rows(unit.begun(), statement, params, plain=plain)
 
 
 SQLITE_BUSY_TIMEOUT_MS = 5000

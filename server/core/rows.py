@@ -16,16 +16,20 @@ SQLAlchemy's way for good. So does every statement on another driver (PostgreSQL
 every execution with statement listeners or echo on (what they see is SQLAlchemy's), and
 every execution that fails (run again SQLAlchemy's way, so its error is SQLAlchemy's,
 wrapped, and its `handle_error` listeners called).
+
+Rows come as SQLAlchemy's `Row`s, or (`plain`) as tuples of the same values: SQLAlchemy's
+own "interim" rows of the same result (its processors applied, no `Row` made), for a caller
+that unpacks them by position (a page of 50 rows: 7 µs less, and as much again unpacking
+tuples rather than rows).
 """
 
 from __future__ import annotations
 
 import sqlite3
-import weakref
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
-from sqlalchemy import Connection, Engine, Executable, Row
+from sqlalchemy import Connection, Engine, Executable
 from sqlalchemy.engine import Dialect
 from sqlalchemy.pool import PoolProxiedConnection
 from sqlalchemy.sql.compiler import SQLCompiler
@@ -42,7 +46,7 @@ MAX_PREPARED = 512
 class _Prepared:
     """What one statement is on one dialect, once (see the module)."""
 
-    __slots__ = ("binds", "compiled", "expanded", "make_rows", "sql", "statement")
+    __slots__ = ("binds", "compiled", "expanded", "make_rows", "make_values", "sql", "statement")
 
     def __init__(self, statement: Executable, compiled: SQLCompiler) -> None:
         self.statement = statement  # (held: the cache is keyed by its id)
@@ -58,6 +62,8 @@ class _Prepared:
         )
         self.binds: tuple[_Bind, ...] = () if self.expanded else _binds_of(compiled)
         self.make_rows: Callable[[Sequence[Any]], Any] | None = None  # (a list of `Row`)
+        # (SQLAlchemy's "interim" rows: tuples, each value as its `Row` would hold it)
+        self.make_values: Callable[[Sequence[Any]], Any] | None = None
 
     def sql_and_parameters(self, params: Mapping[str, Any]) -> tuple[str, tuple[Any, ...]]:
         """The SQL and the positional parameters SQLAlchemy sends the driver for `params`."""
@@ -120,19 +126,23 @@ class _Ordinary:
 
     __slots__ = ("statement",)
     make_rows = None
+    make_values = None
 
     def __init__(self, statement: Executable) -> None:
         self.statement = statement
 
 
 _Kept = dict[int, _Prepared | _Ordinary]
-_KEPT: weakref.WeakKeyDictionary[Dialect, _Kept] = weakref.WeakKeyDictionary()
+# a dialect's statements, kept on the dialect itself (gone with it): read on every statement,
+# an attribute is a fifth of a `WeakKeyDictionary` lookup (which makes a weak reference each)
+_KEPT_ATTRIBUTE = "_marsyard_kept_statements"
 
 
 def _kept_of(dialect: Dialect) -> _Kept:
-    kept = _KEPT.get(dialect)
+    kept: _Kept | None = getattr(dialect, _KEPT_ATTRIBUTE, None)
     if kept is None:
-        kept = _KEPT[dialect] = {}
+        kept = {}
+        setattr(dialect, _KEPT_ATTRIBUTE, kept)
     return kept
 
 
@@ -156,12 +166,18 @@ def _listens(dispatch: Any) -> bool:
 
 
 def execute_rows(
-    connection: Connection, statement: Executable, params: Mapping[str, Any]
-) -> list[Row[Any]]:
+    connection: Connection,
+    statement: Executable,
+    params: Mapping[str, Any],
+    *,
+    plain: bool = False,
+) -> list[Any]:
     """The rows of the read-only Core `statement` with `params`, on `connection` (in its
     transaction): as `connection.execute(statement, params).all()` gives them (see the
-    module). Only from inside `AsyncSession.run_sync` or the like, as `run_inline`."""
-    rows = rows_now(connection, statement, params)
+    module); `plain`, as tuples of the same values (no `Row` made where they are read below
+    SQLAlchemy's execution: a third of the cost of each row). Only from inside
+    `AsyncSession.run_sync` or the like, as `run_inline`."""
+    rows = rows_now(connection, statement, params, plain=plain)
     if rows is not None:
         return rows
     if (
@@ -169,20 +185,24 @@ def execute_rows(
         or connection._transaction is None
         or _listened(connection)
     ):
-        return _ordinary(connection, statement, params)
+        return _ordinary(connection, statement, params, plain)
     kept = _kept_of(connection.dialect)
     entry = kept.get(id(statement))
     if entry is None or entry.statement is not statement:
-        return _first(kept, connection, statement, params)
+        return _first(kept, connection, statement, params, plain)
     # a statement that goes SQLAlchemy's way, or a read that failed below it: run again
     # SQLAlchemy's way, for its error as it raises it (wrapped, the connection invalidated
     # if it should be; a read run twice changes nothing)
-    return _ordinary(connection, statement, params)
+    return _ordinary(connection, statement, params, plain)
 
 
 def rows_now(
-    connection: Connection, statement: Executable, params: Mapping[str, Any]
-) -> list[Row[Any]] | None:
+    connection: Connection,
+    statement: Executable,
+    params: Mapping[str, Any],
+    *,
+    plain: bool = False,
+) -> list[Any] | None:
     """`execute_rows`'s rows where they are read below SQLAlchemy's execution (a statement
     kept, on the inline SQLite driver, nothing listening): read at once, from anywhere on
     the event loop's thread, a greenlet or not (nothing in it waits). None where
@@ -191,12 +211,17 @@ def rows_now(
     driver = sqlite_driver.inline_connection_of(connection)
     if driver is None or connection._transaction is None or _listened(connection):
         return None
-    return _kept_rows(driver, connection.dialect, statement, params)
+    return _kept_rows(driver, connection.dialect, statement, params, plain)
 
 
 def pooled_rows_now(
-    engine: Engine, pooled: PoolProxiedConnection, statement: Executable, params: Mapping[str, Any]
-) -> list[Row[Any]] | None:
+    engine: Engine,
+    pooled: PoolProxiedConnection,
+    statement: Executable,
+    params: Mapping[str, Any],
+    *,
+    plain: bool = False,
+) -> list[Any] | None:
     """`rows_now` on `engine`'s pooled DB-API connection `pooled`, which no `Connection`
     holds (a unit of work's, while none was needed: `server.core.database.Unit`): read at
     once, as `rows_now` reads it, where it would be on such a `Connection`; None otherwise
@@ -206,7 +231,7 @@ def pooled_rows_now(
         return None
     if engine._should_log_info() or (engine._has_events and _listens(engine.dispatch)):
         return None
-    return _kept_rows(driver, engine.dialect, statement, params)
+    return _kept_rows(driver, engine.dialect, statement, params, plain)
 
 
 def _kept_rows(
@@ -214,9 +239,13 @@ def _kept_rows(
     dialect: Dialect,
     statement: Executable,
     params: Mapping[str, Any],
-) -> list[Row[Any]] | None:
+    plain: bool,
+) -> list[Any] | None:
     entry = _kept_of(dialect).get(id(statement))
-    if entry is None or entry.statement is not statement or entry.make_rows is None:
+    if entry is None or entry.statement is not statement:
+        return None
+    make = entry.make_values if plain else entry.make_rows
+    if make is None:
         return None
     assert isinstance(entry, _Prepared)
     sql, parameters = entry.sql_and_parameters(params)
@@ -224,20 +253,25 @@ def _kept_rows(
         found = driver.read_now(sql, parameters)
     except sqlite3.Error:
         return None
-    return entry.make_rows(found)
+    return make(found)
 
 
 def _ordinary(
-    connection: Connection, statement: Executable, params: Mapping[str, Any]
-) -> list[Row[Any]]:
-    return sqlite_driver.run_inline(
+    connection: Connection, statement: Executable, params: Mapping[str, Any], plain: bool
+) -> list[Any]:
+    rows = sqlite_driver.run_inline(
         connection, lambda: list(connection.execute(statement, params).all())
     )
+    return [tuple(row) for row in rows] if plain else rows
 
 
 def _first(
-    kept: _Kept, connection: Connection, statement: Executable, params: Mapping[str, Any]
-) -> list[Row[Any]]:
+    kept: _Kept,
+    connection: Connection,
+    statement: Executable,
+    params: Mapping[str, Any],
+    plain: bool,
+) -> list[Any]:
     """`statement`'s first execution on this dialect, SQLAlchemy's way: kept for the next
     ones if it reads rows on the reading connection and sent the driver what
     `_Prepared.sql_and_parameters` would."""
@@ -272,6 +306,9 @@ def _first(
     if prepared is None:
         kept[id(statement)] = _Ordinary(statement)
     else:
-        prepared.make_rows = result._row_getter[1]
+        prepared.make_rows, make_values = result._row_getter[1:3]
+        # (Rows, not tuples, where SQLAlchemy logs each row: then read its way)
+        if result._row_logging_fn is None:
+            prepared.make_values = make_values
         kept[id(statement)] = prepared
-    return rows
+    return [tuple(row) for row in rows] if plain else rows

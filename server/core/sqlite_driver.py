@@ -661,12 +661,18 @@ class Pool(AsyncAdaptedQueuePool):
         self._kept: list[PoolProxiedConnection] = []
 
     def connect(self) -> PoolProxiedConnection:
+        kept = self.take_kept()
+        return super().connect() if kept is None else kept
+
+    def take_kept(self) -> PoolProxiedConnection | None:
+        """A kept connection, checked out, as `connect` hands it out first; None: none is
+        kept (then `connect` goes to the queue)."""
         kept = self._kept
         if kept:
             if not self.dispatch.checkout:
                 return kept.pop()
             self._give_back_kept()  # (a listener since: each checkout is SQLAlchemy's)
-        return super().connect()
+        return None
 
     def keep(self, pooled: PoolProxiedConnection) -> bool:
         """Keep `pooled`, checked out of this pool and held by no `Connection`, for the next

@@ -11,7 +11,7 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import aliased
 
 from server.accounts.models import Role, User
-from server.core.database import read_rows
+from server.core.database import read_rows, read_values
 from server.core.pagination import enum_as_text, page_datetime, paged
 from server.link.models import LinkMessage, MessageStatus
 from server.link.runlink import RunLink
@@ -188,16 +188,17 @@ async def message_page(
     a page past the end); None: no such run."""
     page, access = message_statements(direction is not None, _asker_kind(asker))
     params = {"run_id": run_id, "direction": direction, ACTOR_ID.key: asker.id}
-    rows = await read_rows(session, page, {**params, "offset": offset, "limit": limit})
+    rows = await read_values(session, page, {**params, "offset": offset, "limit": limit})
     if not rows:  # past the end of the page (or no such run)
-        rows = await read_rows(session, access, params)
+        rows = await read_values(session, access, params)
         if not rows:
             return None
     first = rows[0]
-    facts = (first.driver_id, first.run_school_id, bool(first.observed))
+    driver_id, run_school_id, observed, total = first[:_LEADING]
+    facts = (driver_id, run_school_id, bool(observed))
     if len(first) == _LEADING or first[_LEADING] is None:  # no message here
-        return facts, first.total, []
-    return facts, first.total, [row[_LEADING:] for row in rows]
+        return facts, total, []
+    return facts, total, [row[_LEADING:] for row in rows]
 
 
 async def active_run_ids(session: AsyncSession) -> list[int]:

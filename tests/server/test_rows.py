@@ -36,7 +36,14 @@ from sqlalchemy.exc import OperationalError
 from sqlalchemy.ext.asyncio import AsyncEngine
 
 from server.core import sqlite_driver
-from server.core.database import Database, UTCDateTime, dispose_engine, make_engine, read_rows
+from server.core.database import (
+    Database,
+    UTCDateTime,
+    dispose_engine,
+    make_engine,
+    read_rows,
+    read_values,
+)
 from server.core.rows import execute_rows
 
 
@@ -197,6 +204,59 @@ async def test_rows_are_sqlalchemys_own_value_for_value_and_type_for_type(
         assert ours == theirs
     assert len(reads_below) == 2 * len(param_sets) - 1, "the statement never ran below"
     assert any(rows for rows, _ in pairs), "nothing was compared"
+
+
+@pytest.mark.parametrize("name", list(STATEMENTS))
+async def test_plain_rows_are_tuples_of_sqlalchemys_own_values(
+    engine: AsyncEngine, reads_below: list[str], name: str
+) -> None:
+    """`plain`: tuples (no `Row`), each value and its type as SQLAlchemy's row holds it,
+    whether read below its execution or its way (the first execution)."""
+    statement, param_sets = STATEMENTS[name]
+
+    def both(connection: Connection) -> list[tuple[Any, Any]]:
+        pairs = []
+        for params in param_sets * 2:
+            ours = execute_rows(connection, statement, params, plain=True)
+            assert all(type(row) is tuple for row in ours)
+            theirs = connection.execute(statement, params).all()
+            pairs.append((_values(ours), _values([tuple(row) for row in theirs])))
+        return pairs
+
+    async with engine.begin() as conn:
+        pairs = await conn.run_sync(both)
+    for ours, theirs in pairs:
+        assert ours == theirs
+    assert len(reads_below) == 2 * len(param_sets) - 1, "the statement never ran below"
+    assert any(rows for rows, _ in pairs), "nothing was compared"
+
+
+def _values(rows: list[tuple[Any, ...]]) -> list[list[tuple[type, Any]]]:
+    return [
+        [(type(v), (v, v.utcoffset()) if isinstance(v, dt.datetime) else v) for v in row]
+        for row in rows
+    ]
+
+
+async def test_read_values_are_read_rows_as_tuples_in_a_unit_of_work(
+    tmp_path: Path, reads_below: list[str]
+) -> None:
+    db = Database(f"sqlite+aiosqlite:///{tmp_path / 'values.db'}")
+    statement = select(THINGS).order_by(THINGS.c.id)
+    try:
+        async with db.engine.begin() as conn:
+            await conn.run_sync(METADATA.create_all)
+            await conn.execute(insert(THINGS), ROWS)
+        for _ in range(2):  # (SQLAlchemy's way first, then below it)
+            async with db.transaction() as session:
+                values = await read_values(session, statement)
+                rows = await read_rows(session, statement)
+            assert all(type(row) is tuple for row in values)
+            assert _values(values) == _values([tuple(row) for row in rows])
+            assert len(values) == len(ROWS)
+    finally:
+        await db.dispose()
+    assert len(reads_below) == 3
 
 
 async def test_the_columns_convert_as_the_models_say(engine: AsyncEngine) -> None:
