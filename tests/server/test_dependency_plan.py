@@ -259,3 +259,25 @@ def test_plans_need_fastapis_helpers(monkeypatch: pytest.MonkeyPatch) -> None:
     assert plan_handler(another_fastapis_handler, plan) is another_fastapis_handler
     monkeypatch.setattr(dependency_plan, "PLANNABLE", False)
     assert compile_plan(route.dependant) is None
+
+
+@pytest.mark.parametrize(
+    "query",
+    [
+        *QUERIES,
+        b"a=1&a=2&b=&c",
+        b"name=J%C3%BCrgen+M&x=%zz&&=v&k=%2B",
+        "caf\xe9=\xe9t\xe9".encode("latin-1"),
+    ],
+)
+def test_query_params_are_starlettes_own(query: bytes) -> None:
+    """The plan's query parameters are those Starlette makes (pairs, names' last values,
+    what `getlist` and `get` answer), and the request's own from then on."""
+    request = Request({"type": "http", "query_string": query, "headers": []})
+    ours = dependency_plan._query_params(request)
+    theirs = Request({"type": "http", "query_string": query, "headers": []}).query_params
+    assert ours.multi_items() == theirs.multi_items()
+    assert dict(ours) == dict(theirs)
+    assert all(ours.getlist(key) == theirs.getlist(key) for key in theirs)
+    assert str(ours) == str(theirs)
+    assert request.query_params is ours
