@@ -119,11 +119,12 @@ async def _seed(data_dir: Path, missions: int, classmates: int, writers: int) ->
             await classes.add_member(
                 session, teacher, school_class.id, MemberAdd(user_id=student.id)
             )
-        yard = (await yards.list_visible_yards(session, teacher, 0, 1))[0][0]
+        listed, _ = await yards.list_visible_yards(session, teacher, 0, 1)
+        yard_id = dict(zip(listed.columns, listed[0], strict=True))["id"]
 
         async def new_rover(name: str) -> int:
             rover, _ = await rovers.register_rover(
-                session, teacher, RoverCreate(name=name, yard_id=yard.id)
+                session, teacher, RoverCreate(name=name, yard_id=yard_id)
             )
             return int(rover.id)
 
@@ -132,7 +133,7 @@ async def _seed(data_dir: Path, missions: int, classmates: int, writers: int) ->
                 {
                     "title": title,
                     "description": "Drive to the landmark and take a picture",
-                    "yard_id": yard.id,
+                    "yard_id": yard_id,
                     "rover_id": rover_id,
                     "kind": kind,
                     "uplink_delay_s": float(i % 10),

@@ -7,13 +7,20 @@ from collections.abc import Sequence
 from functools import cache
 from typing import Any, NamedTuple
 
-from sqlalchemy import Integer, Row, Select, bindparam, delete, func, inspect, select
+from sqlalchemy import Integer, Select, bindparam, delete, func, inspect, select
 from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm.attributes import instance_state
 
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, School, User
 from server.core.database import read_values
-from server.core.pagination import count_of, enum_as_text, fetch_page, paged, read_page
+from server.core.pagination import (
+    PageRows,
+    count_of,
+    enum_as_text,
+    fetch_page,
+    paged,
+    read_page,
+)
 
 
 async def get_user(session: AsyncSession, user_id: int) -> User | None:
@@ -50,7 +57,7 @@ def _users(by_school: bool, by_id: bool) -> tuple[Select[*tuple[Any, ...]], Sele
 
 async def list_users(
     session: AsyncSession, *, school_id: int | None, only_id: int | None, offset: int, limit: int
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+) -> tuple[PageRows, int]:
     """A page of users as rows of `USER_LIST_COLUMNS`: of `school_id`, or only `only_id`."""
     page, count = _users(school_id is not None, only_id is not None)
     params = {"school_id": school_id, "only_id": only_id}

@@ -6,7 +6,6 @@ import datetime as dt
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -24,6 +23,7 @@ from server.accounts.models import ApiToken, BrowserSession, LoginFailure, Role,
 from server.accounts.repository import CredentialRow
 from server.accounts.schemas import SchoolCreate, UserCreate, UserUpdate
 from server.core.errors import Forbidden
+from server.core.pagination import PageRows
 from server.core.security import PasswordHasher, new_token, same_secret, token_digest
 from server.core.settings import Settings
 
@@ -315,7 +315,7 @@ async def get_visible_user(session: AsyncSession, actor: User, user_id: int) -> 
 
 async def list_visible_users(
     session: AsyncSession, actor: User, offset: int, limit: int
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+) -> tuple[PageRows, int]:
     """A page of the users `actor` sees, as rows (`repository.USER_LIST_COLUMNS`)."""
     if actor.role is Role.admin:
         return await repository.list_users(

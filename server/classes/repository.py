@@ -6,13 +6,14 @@ from collections.abc import Collection
 from functools import cache
 from typing import Any
 
-from sqlalchemy import ColumnElement, Integer, Row, Select, bindparam, func, or_, select
+from sqlalchemy import ColumnElement, Integer, Select, bindparam, func, or_, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import School, User
 from server.classes.models import ClassMember, SchoolClass
 from server.core.database import read_values
 from server.core.pagination import (
+    PageRows,
     count_of,
     enum_as_text,
     fetch_page,
@@ -63,7 +64,7 @@ async def list_classes(
     member_id: int | None,
     offset: int,
     limit: int,
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+) -> tuple[PageRows, int]:
     """A page of classes as rows (the columns of `classes`), those of `school_id` and those
     `member_id` is a member of, if given."""
     page, count = _classes(school_id is not None, member_id is not None)

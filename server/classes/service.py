@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -21,6 +20,7 @@ from server.classes.errors import AlreadyMember, ClassNameTaken, ClassNotFound, 
 from server.classes.models import ClassMember, SchoolClass
 from server.classes.schemas import ClassCreate, MemberAdd
 from server.core.errors import Forbidden, Unprocessable
+from server.core.pagination import PageRows
 
 
 def can_manage_class(actor: User, school_class: SchoolClass) -> bool:
@@ -70,7 +70,7 @@ async def get_managed_class(session: AsyncSession, actor: User, class_id: int) -
 
 async def list_visible_classes(
     session: AsyncSession, actor: User, offset: int, limit: int
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+) -> tuple[PageRows, int]:
     """A page of the classes `actor` sees, as rows with the columns of `classes`."""
     if actor.role is Role.admin:
         return await repository.list_classes(

@@ -7,6 +7,7 @@ import enum
 import types
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Annotated, Any, Generic, TypeVar, Union, get_args, get_origin
 
 import orjson
@@ -15,7 +16,7 @@ from pydantic import BaseModel
 from sqlalchemy import Enum, Integer, Row, Select, String, bindparam, func, select, type_coerce
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from server.core.database import PageDateTime, UTCDateTime, read_rows
+from server.core.database import PageDateTime, UTCDateTime, read_values
 
 T = TypeVar("T")
 
@@ -96,6 +97,23 @@ def count_of(query: Select[*tuple[Any, ...]]) -> Select[int]:
     return select(func.count()).select_from(query.order_by(None).subquery())
 
 
+class PageRows(list[tuple[Any, ...]]):
+    """A page's rows as plain tuples (`read_values`), with the names of their columns: what
+    `PlainPage.items` checks against its schema's fields (a `Row`'s `_fields` are made
+    anew each time they are asked for)."""
+
+    __slots__ = ("columns",)
+
+    def __init__(self, rows: list[tuple[Any, ...]], columns: tuple[str, ...]) -> None:
+        super().__init__(rows)
+        self.columns = columns
+
+
+@lru_cache(maxsize=256)  # (statements built once: a few dozen)
+def _columns_of(statement: Select[*tuple[Any, ...]]) -> tuple[str, ...]:
+    return tuple(statement.selected_columns.keys())
+
+
 async def read_page(
     session: AsyncSession,
     page: Select[*tuple[Any, ...]],
@@ -104,17 +122,18 @@ async def read_page(
     *,
     offset: int,
     limit: int,
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
-    """A page of plain rows (no ORM objects) of the statement `page` (built once with
-    `paged`, the rest of its parameters in `params`) and the list's length, `count` run only
-    for a full page (as `fetch_page`). Each statement read below the ORM (`read_rows`): a
-    statement built once skips building and hashing it, and rows skip the ORM's objects,
-    which cost more than the query on a short list."""
-    rows = await read_rows(session, page, {**params, "offset": offset, "limit": limit})
+) -> tuple[PageRows, int]:
+    """A page of plain rows (tuples, `PageRows`; no ORM objects) of the statement `page`
+    (built once with `paged`, the rest of its parameters in `params`) and the list's length,
+    `count` run only for a full page (as `fetch_page`). Each statement read below the ORM
+    (`read_values`): a statement built once skips building and hashing it, and rows skip
+    the ORM's objects, which cost more than the query on a short list, and SQLAlchemy's
+    `Row`s (a third of a row's conversion, and dearer to read by position than a tuple)."""
+    rows = await read_values(session, page, {**params, "offset": offset, "limit": limit})
     total = implied_total(offset, limit, len(rows))
     if total is None:
-        total = int((await read_rows(session, count, params))[0][0] or 0)
-    return rows, total
+        total = int((await read_values(session, count, params))[0][0] or 0)
+    return PageRows(rows, _columns_of(page)), total
 
 
 def enum_as_text(column: Any) -> Any:
@@ -211,16 +230,16 @@ class PlainPage:
         # `items`' function of rows, for each number of leading columns a statement shares
         self._dicts_of: dict[int, Callable[[Sequence[Any]], list[dict[str, Any]]]] = {}
 
-    def items(self, rows: Sequence[Row[*tuple[Any, ...]]]) -> list[dict[str, Any]]:
-        """Dicts of the fields, in the schema's order, of `rows` whose leading columns are the
-        schema's fields in its order, by name (columns past them are left out; fields past
-        the columns the caller adds, in order): the rows of one statement, each as wide as
-        the first. A statement whose columns are not in that order is an error, not a page
-        of misnamed values."""
+    def items(self, rows: Sequence[Row[*tuple[Any, ...]]] | PageRows) -> list[dict[str, Any]]:
+        """Dicts of the fields, in the schema's order, of `rows` (`Row`s, or a `PageRows` of
+        tuples) whose leading columns are the schema's fields in its order, by name (columns
+        past them are left out; fields past the columns the caller adds, in order): the rows
+        of one statement, each as wide as the first. A statement whose columns are not in
+        that order is an error, not a page of misnamed values."""
         if not rows:
             return []
         fields = self.fields
-        columns = rows[0]._fields
+        columns = rows.columns if isinstance(rows, PageRows) else rows[0]._fields
         shared = min(len(columns), len(fields))
         if columns[:shared] != fields[:shared]:
             raise ValueError(f"columns {columns[:shared]} are not the fields {fields[:shared]}")

@@ -5,10 +5,10 @@ from __future__ import annotations
 from functools import cache
 from typing import Any
 
-from sqlalchemy import Integer, Row, Select, bindparam, select
+from sqlalchemy import Integer, Select, bindparam, select
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from server.core.pagination import count_of, paged, read_page
+from server.core.pagination import PageRows, count_of, paged, read_page
 from server.rovers.models import Rover
 
 # what a list of rovers shows (never the token's hash)
@@ -63,7 +63,7 @@ async def list_rovers(
     owner_id: int | None,
     offset: int,
     limit: int,
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+) -> tuple[PageRows, int]:
     """A page of rovers as rows of `ROVER_LIST_COLUMNS`: of `school_id`, of `owner_id`."""
     page, count = _rovers(school_id is not None, owner_id is not None)
     params = {"school_id": school_id, "owner_id": owner_id}

@@ -7,9 +7,6 @@ and stored as its SHA-256; it opens nothing but `/ws/rover`.
 
 from __future__ import annotations
 
-from typing import Any
-
-from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -18,6 +15,7 @@ from server.accounts.errors import SchoolNotFound
 from server.accounts.models import Role, User
 from server.core.database import utcnow
 from server.core.errors import Forbidden, Unprocessable
+from server.core.pagination import PageRows
 from server.core.security import new_token, token_digest
 from server.rovers import repository
 from server.rovers.errors import BadRoverToken, RoverBusy, RoverNameTaken, RoverNotFound
@@ -119,7 +117,7 @@ async def get_managed_rover(session: AsyncSession, actor: User, rover_id: int) -
 
 async def list_visible_rovers(
     session: AsyncSession, actor: User, offset: int, limit: int
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+) -> tuple[PageRows, int]:
     """A page of the rovers `actor` sees, as rows (`repository.ROVER_LIST_COLUMNS`)."""
     if actor.role is Role.admin:
         return await repository.list_rovers(

@@ -33,7 +33,7 @@ from server.accounts.models import Role, User
 from server.classes.repository import member_class_ids
 from server.core.changes import note_write
 from server.core.database import read_rows
-from server.core.pagination import count_of, page_column, paged, read_page
+from server.core.pagination import PageRows, count_of, page_column, paged, read_page
 from server.link.models import LinkMessage
 from server.missions.models import LINK_COLUMNS, Mission, MissionClass
 from server.missions.repository import linked_mission_ids
@@ -331,7 +331,7 @@ async def list_runs(
     status: RunStatus | None,
     offset: int,
     limit: int,
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+) -> tuple[PageRows, int]:
     """A page of the runs `actor` sees, newest first, as rows with the columns of `runs`,
     `driver_name` (the display name, else the username) and `rover_name`."""
     page, count = _runs(actor.role, mission_id is not None, status)

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any
-
-from sqlalchemy import Integer, Row, Text, bindparam, cast, select, union_all
+from sqlalchemy import Integer, Text, bindparam, cast, select, union_all
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from server.core.pagination import count_of, paged, read_page
+from server.core.pagination import PageRows, count_of, paged, read_page
 from server.yards.models import Yard
 
 
@@ -52,7 +50,7 @@ _YARDS = {
 
 async def list_yards(
     session: AsyncSession, *, school_id: int | None, everything: bool, offset: int, limit: int
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+) -> tuple[PageRows, int]:
     """Shared yards and those of `school_id`; every yard when `everything`: rows with the
     columns of `yards`, the document as its stored text (JSON as orjson writes it) named
     `map`."""

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from sqlalchemy import Row
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -19,6 +18,7 @@ from server.accounts.errors import SchoolNotFound
 from server.accounts.models import Role, User
 from server.core.database import Database
 from server.core.errors import Unprocessable
+from server.core.pagination import PageRows
 from server.yards import repository
 from server.yards.errors import YardNameTaken, YardNotFound
 from server.yards.models import Yard
@@ -40,7 +40,7 @@ async def get_visible_yard(session: AsyncSession, actor: User, yard_id: int) -> 
 
 async def list_visible_yards(
     session: AsyncSession, actor: User, offset: int, limit: int
-) -> tuple[list[Row[*tuple[Any, ...]]], int]:
+) -> tuple[PageRows, int]:
     """A page of the yards `actor` sees, as rows with the columns of `yards` (the document
     as its stored JSON text, see `repository.list_yards`)."""
     return await repository.list_yards(

@@ -14,7 +14,7 @@ import orjson
 import pytest
 from pydantic import BaseModel, Field, TypeAdapter, field_serializer
 
-from server.core.pagination import Page, PageParams, PlainPage
+from server.core.pagination import Page, PageParams, PageRows, PlainPage
 
 
 class Colour(enum.StrEnum):
@@ -132,6 +132,19 @@ def test_columns_not_in_the_schemas_order_are_an_error() -> None:
     Swapped = namedtuple("Swapped", ["name", "id"])
     with pytest.raises(ValueError, match="are not the fields"):
         PlainPage(Item).items([Swapped("a", 1)])
+    with pytest.raises(ValueError, match="are not the fields"):
+        PlainPage(Item).items(PageRows([("a", 1)], ("name", "id")))
+
+
+def test_a_page_of_plain_tuples_is_the_page_of_its_rows() -> None:
+    """`read_page`'s rows: tuples, their columns named once for all of them."""
+    writer = PlainPage(Item)
+    plain = PageRows([(*row, 90) for row in ROWS], (*Columns._fields, "total"))
+    assert writer.items(plain) == writer.items(ROWS)
+    page = PageParams(offset=0, limit=2)
+    assert writer.response(writer.items(plain), 9, page).body == _pydantic_json(
+        Item, writer.items(ROWS), page
+    )
 
 
 class WithDuration(BaseModel):

@@ -115,8 +115,9 @@ async def build_world(app: FastAPI) -> World:
     ids.update(school1=1, school2=other_school.id)
     u = world.user
     async with db.transaction() as session:
+        listed, _ = await yards.list_visible_yards(session, u("admin"), 0, 9)
         shipped = {
-            y.name: y.id for y in (await yards.list_visible_yards(session, u("admin"), 0, 9))[0]
+            y["name"]: y["id"] for y in (dict(zip(listed.columns, r, strict=True)) for r in listed)
         }
         ids.update(mini=shipped["mini"], main=shipped["main"])
         hall = load_yard("mini").to_dict() | {"name": "hall-1", "title": "Hall of school 1"}
