@@ -12,7 +12,6 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm.attributes import instance_state
 
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, School, User
-from server.core.database import read_values
 from server.core.pagination import (
     PageRows,
     count_of,
@@ -21,6 +20,7 @@ from server.core.pagination import (
     paged,
     read_page,
 )
+from server.core.unit_of_work import read_values
 
 
 async def get_user(session: AsyncSession, user_id: int) -> User | None:

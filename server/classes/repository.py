@@ -11,7 +11,6 @@ from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import School, User
 from server.classes.models import ClassMember, SchoolClass
-from server.core.database import read_values
 from server.core.pagination import (
     PageRows,
     count_of,
@@ -21,6 +20,7 @@ from server.core.pagination import (
     paged,
     read_page,
 )
+from server.core.unit_of_work import read_values
 
 
 async def get_class(session: AsyncSession, class_id: int) -> SchoolClass | None:

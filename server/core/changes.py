@@ -136,7 +136,7 @@ def _dependents(metadata: MetaData, _tables: int) -> dict[str, frozenset[str]]:
 
 class HasInfo(Protocol):
     """What a transaction's changes are collected in: a session's `info`, or that of a
-    unit of work that has made no ORM session (`server.core.database.Unit`)."""
+    unit of work that has made no ORM session (`server.core.unit_of_work.Unit`)."""
 
     @property
     def info(self) -> dict[Any, Any]: ...

@@ -16,7 +16,8 @@ from pydantic import BaseModel
 from sqlalchemy import Enum, Integer, Row, Select, String, bindparam, func, select, type_coerce
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from server.core.database import PageDateTime, UTCDateTime, read_values
+from server.core.database import PageDateTime, UTCDateTime
+from server.core.unit_of_work import read_values
 
 T = TypeVar("T")
 

@@ -223,7 +223,7 @@ def pooled_rows_now(
     plain: bool = False,
 ) -> list[Any] | None:
     """`rows_now` on `engine`'s pooled DB-API connection `pooled`, which no `Connection`
-    holds (a unit of work's, while none was needed: `server.core.database.Unit`): read at
+    holds (a unit of work's, while none was needed: `server.core.unit_of_work.Unit`): read at
     once, as `rows_now` reads it, where it would be on such a `Connection`; None otherwise
     (then a `Connection` on `pooled`, and `execute_rows`)."""
     driver = sqlite_driver.inline_connection_of_pooled(pooled)

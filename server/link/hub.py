@@ -33,9 +33,10 @@ from sqlalchemy.orm import Session
 
 from server.core.change_events import Change, ChangeWaiter, channel_of
 from server.core.changes import note_write
-from server.core.database import Database, after_commit
+from server.core.database import Database
 from server.core.errors import AppError
 from server.core.settings import Settings
+from server.core.unit_of_work import after_commit
 from server.link import repository
 from server.link.bus import Bus, InProcessBus, bus_from_url
 from server.link.delayline import DelayLine

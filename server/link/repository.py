@@ -11,8 +11,8 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm import aliased
 
 from server.accounts.models import Role, User
-from server.core.database import read_rows, read_values
 from server.core.pagination import enum_as_text, page_datetime, paged
+from server.core.unit_of_work import read_rows, read_values
 from server.link.models import LinkMessage, MessageStatus
 from server.link.runlink import RunLink
 from server.link.topics import Direction

@@ -30,8 +30,8 @@ from sqlalchemy.types import TypeDecorator
 from server.accounts.models import Role, User
 from server.classes.models import ClassMember
 from server.classes.repository import member_class_ids
-from server.core.database import read_rows
 from server.core.pagination import PlainPage, page_datetime
+from server.core.unit_of_work import read_rows
 from server.missions.models import Mission, MissionClass
 from server.missions.schemas import MissionPublic
 from server.rovers.models import Rover

@@ -21,7 +21,8 @@ from typing import Any
 import orjson
 from sqlalchemy import bindparam, func, insert, select
 
-from server.core.database import Database, read_rows
+from server.core.database import Database
+from server.core.unit_of_work import read_rows
 from server.link.hub import Hub
 from server.objectives.models import RunPose
 from server.objectives.poses import POSE_TOPICS, pose_of

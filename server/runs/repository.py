@@ -32,8 +32,8 @@ from sqlalchemy.orm import Session, joinedload
 from server.accounts.models import Role, User
 from server.classes.repository import member_class_ids
 from server.core.changes import note_write
-from server.core.database import read_rows
 from server.core.pagination import PageRows, count_of, page_column, paged, read_page
+from server.core.unit_of_work import read_rows
 from server.link.models import LinkMessage
 from server.missions.models import LINK_COLUMNS, Mission, MissionClass
 from server.missions.repository import linked_mission_ids

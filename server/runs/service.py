@@ -19,8 +19,9 @@ from sqlalchemy.ext.asyncio import AsyncSession
 from sqlalchemy.orm.attributes import set_committed_value
 
 from server.accounts.models import Role, User
-from server.core.database import after_commit, held_by, utcnow
+from server.core.database import utcnow
 from server.core.errors import Forbidden
+from server.core.unit_of_work import after_commit, held_by
 from server.missions import service as missions
 from server.missions.errors import MissionNotFound
 from server.missions.models import Mission, MissionKind

@@ -7,7 +7,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.ext.asyncio import AsyncSession
 
-from server.core.database import read_rows
+from server.core.unit_of_work import read_rows
 from server.missions.models import Mission, MissionKind
 from server.runs.models import IS_ACTIVE, Run
 

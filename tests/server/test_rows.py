@@ -36,15 +36,9 @@ from sqlalchemy.exc import OperationalError
 from sqlalchemy.ext.asyncio import AsyncEngine
 
 from server.core import sqlite_driver
-from server.core.database import (
-    Database,
-    UTCDateTime,
-    dispose_engine,
-    make_engine,
-    read_rows,
-    read_values,
-)
+from server.core.database import Database, UTCDateTime, dispose_engine, make_engine
 from server.core.rows import execute_rows
+from server.core.unit_of_work import read_rows, read_values
 
 
 class Colour(enum.Enum):

@@ -10,7 +10,7 @@ import contextvars
 import pytest
 from sqlalchemy.util import await_
 
-from server.core.database import run_sync
+from server.core.unit_of_work import run_sync
 
 _WHO = contextvars.ContextVar[str]("who")
 

@@ -11,7 +11,8 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from server.accounts.models import School
-from server.core.database import Database, KeptGreenletSession
+from server.core.database import Database
+from server.core.unit_of_work import KeptGreenletSession
 
 
 async def test_each_statement_answers_as_the_orm_does(units_db: Database) -> None:

@@ -21,8 +21,9 @@ from sqlalchemy.ext.asyncio import AsyncEngine, async_sessionmaker
 from sqlalchemy.orm import Session
 
 from server.core import sqlite_driver
-from server.core.database import dispose_engine, make_engine, read_rows
+from server.core.database import dispose_engine, make_engine
 from server.core.sqlite_driver import run_inline, writer_of
+from server.core.unit_of_work import read_rows
 
 
 @pytest.fixture

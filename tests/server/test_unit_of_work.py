@@ -14,8 +14,9 @@ from sqlalchemy.pool import PoolProxiedConnection
 from server.accounts.models import School
 from server.core import sqlite_driver
 from server.core.changes import Collected, begin_mark, note_write
-from server.core.database import Database, KeptGreenletSession, after_commit, read_rows, run_sync
+from server.core.database import Database
 from server.core.errors import NotFound
+from server.core.unit_of_work import KeptGreenletSession, after_commit, read_rows, run_sync
 
 SCHOOL_NAMES = select(School.name).order_by(School.name)
 

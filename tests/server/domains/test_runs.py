@@ -9,8 +9,9 @@ import httpx
 import pytest
 from fastapi import FastAPI
 
-from server.core.database import KeptGreenletSession, utcnow
+from server.core.database import utcnow
 from server.core.errors import NotFound
+from server.core.unit_of_work import KeptGreenletSession
 from server.runs.models import Run, RunStatus
 from server.runs.service import RunAccess, _ended, end_run, get_run_for
 from server.runtime import runtime_of

@@ -132,7 +132,8 @@ async def test_a_unit_of_work_reads_and_writes_on_one_connection_on_postgres(
     import sqlalchemy as sa
 
     from server.accounts.models import School
-    from server.core.database import Database, read_rows
+    from server.core.database import Database
+    from server.core.unit_of_work import read_rows
 
     prefix = f"pg-unit-{tmp_path.name[-6:]}"
     named = sa.select(School.name).where(School.name.startswith(prefix)).order_by(School.name)
