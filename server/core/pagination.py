@@ -115,6 +115,14 @@ def _columns_of(statement: Select[*tuple[Any, ...]]) -> tuple[str, ...]:
     return tuple(statement.selected_columns.keys())
 
 
+async def read_page_rows(
+    session: AsyncSession, statement: Select[*tuple[Any, ...]], params: dict[str, Any]
+) -> PageRows:
+    """The rows of `statement` (built once) with `params`, read below the ORM as plain
+    tuples (`read_values`), with the statement's column names: what `PlainPage.items` takes."""
+    return PageRows(await read_values(session, statement, params), _columns_of(statement))
+
+
 async def read_page(
     session: AsyncSession,
     page: Select[*tuple[Any, ...]],
@@ -130,11 +138,11 @@ async def read_page(
     (`read_values`): a statement built once skips building and hashing it, and rows skip
     the ORM's objects, which cost more than the query on a short list, and SQLAlchemy's
     `Row`s (a third of a row's conversion, and dearer to read by position than a tuple)."""
-    rows = await read_values(session, page, {**params, "offset": offset, "limit": limit})
+    rows = await read_page_rows(session, page, {**params, "offset": offset, "limit": limit})
     total = implied_total(offset, limit, len(rows))
     if total is None:
         total = int((await read_values(session, count, params))[0][0] or 0)
-    return PageRows(rows, _columns_of(page)), total
+    return rows, total
 
 
 def enum_as_text(column: Any) -> Any:

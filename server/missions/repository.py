@@ -30,8 +30,8 @@ from sqlalchemy.types import TypeDecorator
 from server.accounts.models import Role, User
 from server.classes.models import ClassMember
 from server.classes.repository import member_class_ids
-from server.core.pagination import PlainPage, page_datetime
-from server.core.unit_of_work import read_rows
+from server.core.pagination import PlainPage, page_datetime, read_page_rows
+from server.core.unit_of_work import read_values
 from server.missions.models import Mission, MissionClass
 from server.missions.schemas import MissionPublic
 from server.rovers.models import Rover
@@ -186,11 +186,11 @@ async def list_missions(
     alone) only for a page past the end. (A window count in the page's query made SQLite
     sort every row it kept: it cost more than the page.)"""
     who = {ACTOR_ID.key: actor.id, SCHOOL_ID.key: actor.school_id}
-    # below the ORM and SQLAlchemy's execution of a statement (see `read_rows`)
+    # below the ORM and SQLAlchemy's execution of a statement (see `read_values`)
     bound = {**who, "offset": offset, "limit": limit}
-    found = await read_rows(session, _page_of_missions(actor.role), bound)
+    found = await read_page_rows(session, _page_of_missions(actor.role), bound)
     if not found:  # past the end (or nothing to see): the count alone
-        return [], int((await read_rows(session, _count_of_missions(actor.role), who))[0][0] or 0)
+        return [], int((await read_values(session, _count_of_missions(actor.role), who))[0][0] or 0)
     rows = _MISSION_ROWS.items(found)  # (the last column, the count, is past the fields)
     # a page's missions share a few sets of classes (a class's missions): each read once
     links: dict[str | None, Links] = {}
