@@ -5,6 +5,7 @@ Each domain adds its `models` module here.
 
 from server.accounts import models as accounts_models
 from server.classes import models as classes_models
+from server.core import change_counters as change_counters_models
 from server.core.database import Base
 from server.link import models as link_models
 from server.missions import models as missions_models
@@ -16,6 +17,7 @@ from server.yards import models as yards_models
 __all__ = [
     "Base",
     "accounts_models",
+    "change_counters_models",
     "classes_models",
     "link_models",
     "missions_models",

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Sequence
 from functools import cache
 from typing import Any, NamedTuple
 
@@ -83,7 +82,7 @@ async def list_schools(
 
 # a credential and its user, looked up by every authenticated request (in its own session):
 # Core statements built once, bound to the digest at each call, whose rows skip the ORM's
-# loading (which cost more than the query); the user becomes a detached `User` (`_user_of`)
+# loading (which cost more than the query); the user becomes a detached `User` (`detached_user`)
 _USERS = User.__table__
 _USER_COLUMNS = tuple(column.key for column in _USERS.columns)
 _USER_MANAGER = inspect(User).class_manager
@@ -128,9 +127,13 @@ class CredentialRow(NamedTuple):
     csrf_token: str = ""
 
 
-def _user_of(values: Sequence[Any]) -> User:
-    """A detached `User` of the columns of `users` in table order: loaded as a query would
-    load it (no pending changes; `session.get` in the same session reads it afresh)."""
+# a user as a credential's lookup reads it: the columns of `users` in table order
+UserValues = tuple[Any, ...]
+
+
+def detached_user(values: UserValues) -> User:
+    """A detached `User` of `values`: loaded as a query would load it (no pending changes;
+    `session.get` in the same session reads it afresh)."""
     # (not User(**values): its instrumented constructor records each value as a change,
     # which make_transient_to_detached then forgets; three times dearer than this. Nor
     # make_transient_to_detached itself: a fresh state has nothing to commit, and what it
@@ -145,7 +148,7 @@ def _user_of(values: Sequence[Any]) -> User:
 
 async def get_browser_session_with_user(
     session: AsyncSession, token_hash: str
-) -> tuple[CredentialRow, User] | None:
+) -> tuple[CredentialRow, UserValues] | None:
     """The session and its user in one round trip, in `session`'s transaction."""
     rows = await read_values(session, _BROWSER_SESSION_WITH_USER, {"token_hash": token_hash})
     if not rows:
@@ -156,12 +159,12 @@ async def get_browser_session_with_user(
     credential = CredentialRow(
         id_, version, revoked, created_at=created, last_seen_at=seen, csrf_token=csrf
     )
-    return credential, _user_of(row[n:])
+    return credential, row[n:]
 
 
 async def get_api_token_with_user(
     session: AsyncSession, token_hash: str
-) -> tuple[CredentialRow, User] | None:
+) -> tuple[CredentialRow, UserValues] | None:
     """The token and its user in one round trip, in `session`'s transaction."""
     rows = await read_values(session, _API_TOKEN_WITH_USER, {"token_hash": token_hash})
     if not rows:
@@ -169,7 +172,7 @@ async def get_api_token_with_user(
     row = rows[0]
     n = len(_API_TOKEN_COLUMNS)
     id_, version, expires, revoked = row[:n]
-    return CredentialRow(id_, version, revoked, expires_at=expires), _user_of(row[n:])
+    return CredentialRow(id_, version, revoked, expires_at=expires), row[n:]
 
 
 async def get_browser_session(session: AsyncSession, session_id: int) -> BrowserSession | None:

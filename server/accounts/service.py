@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import datetime as dt
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
@@ -22,10 +22,13 @@ from server.accounts.errors import (
 from server.accounts.models import ApiToken, BrowserSession, LoginFailure, Role, School, User
 from server.accounts.repository import CredentialRow
 from server.accounts.schemas import SchoolCreate, UserCreate, UserUpdate
+from server.core.change_counters import CREDENTIALS, Counters
 from server.core.errors import Forbidden
 from server.core.pagination import PageRows
+from server.core.read_cache import ReadCache
 from server.core.security import PasswordHasher, new_token, same_secret, token_digest
 from server.core.settings import Settings
+from server.core.unit_of_work import after_commit
 
 # a teacher manages these roles in their own school; only admins make teachers and admins
 TEACHER_MANAGED_ROLES = frozenset({Role.student, Role.observer})
@@ -166,16 +169,25 @@ def _still_the_users(credential: CredentialRow, user: User) -> bool:
 
 
 async def resolve_browser_session(
-    session: AsyncSession, settings: Settings, raw: str
+    session: AsyncSession, settings: Settings, raw: str, cache: ReadCache | None = None
 ) -> tuple[User, Credential]:
-    """The user behind a session cookie, read in `session` (one query; the user is detached,
-    see `repository.get_browser_session_with_user`); its last-seen time is written at most
-    every `LAST_SEEN_RESOLUTION`, and one past its limits is marked revoked."""
+    """The user behind a session cookie, read in `session` (one query, or the `cache`'s
+    counter when it holds the session; the user is detached, see
+    `repository.get_browser_session_with_user`); its last-seen time is written at most every
+    `LAST_SEEN_RESOLUTION`, and one past its limits is marked revoked."""
     now = _now()
-    found = await repository.get_browser_session_with_user(session, token_digest(raw))
+    key = ("session", token_digest(raw))
+    counters = None if cache is None else await cache.counters(session)
+    kept: Kept | None = None if cache is None else cache.get(CREDENTIALS, key, counters)
+    if kept is not None:
+        row, user = kept.credential, repository.detached_user(kept.user)
+        if _session_answers(settings, row, user, now):
+            return user, Credential(BrowserSession, row.id, row.csrf_token)
+    found = await repository.get_browser_session_with_user(session, key[1])
     if found is None or found[0].revoked_at is not None:
         raise SessionExpired()
-    row, user = found
+    row, values = found
+    user = repository.detached_user(values)
     if _outlived(settings, row, now):
         await _mark_browser_session(session, row.id, revoked_at=now)
         raise SessionExpired()
@@ -184,7 +196,46 @@ async def resolve_browser_session(
     assert row.last_seen_at is not None
     if now - row.last_seen_at > LAST_SEEN_RESOLUTION:
         await _mark_browser_session(session, row.id, last_seen_at=now)
+        row = row._replace(last_seen_at=now)
+        if cache is not None:  # as it is once this unit of work has written it
+            seen = Kept(row, values)
+            after_commit(session, lambda: _keep(cache, key, counters, seen, replace=True))
+    elif cache is not None:
+        _keep(cache, key, counters, Kept(row, values))
     return user, Credential(BrowserSession, row.id, row.csrf_token)
+
+
+def _session_answers(settings: Settings, row: CredentialRow, user: User, now: dt.datetime) -> bool:
+    """A kept session holds and needs nothing written (its last-seen time is recent)."""
+    assert row.last_seen_at is not None
+    return (
+        row.revoked_at is None
+        and not _outlived(settings, row, now)
+        and _still_the_users(row, user)
+        and now - row.last_seen_at <= LAST_SEEN_RESOLUTION
+    )
+
+
+class Kept(NamedTuple):
+    """A credential found valid, as `ReadCache` keeps it: its row and its user's columns."""
+
+    credential: CredentialRow
+    user: repository.UserValues
+
+
+def _keep(
+    cache: ReadCache,
+    key: tuple[str, str],
+    counters: Counters | None,
+    kept: Kept,
+    *,
+    replace: bool = False,
+) -> None:
+    user_id = kept.user[_USER_ID]
+    cache.keep(CREDENTIALS, key, counters, kept, owner=user_id, replace=replace)
+
+
+_USER_ID = 0  # the place of `users.id` in UserValues (table order)
 
 
 async def _mark_browser_session(session: AsyncSession, session_id: int, **values: Any) -> None:
@@ -220,13 +271,29 @@ def _api_token_holds(token: CredentialRow, user: User, now: dt.datetime) -> bool
     return token.revoked_at is None and token.expires_at > now and _still_the_users(token, user)
 
 
-async def resolve_api_token(session: AsyncSession, raw: str) -> tuple[User, Credential]:
-    """The user behind a bearer token, read in `session` (one query; the user is detached,
-    see `repository.get_api_token_with_user`)."""
-    found = await repository.get_api_token_with_user(session, token_digest(raw))
-    if found is None or not _api_token_holds(found[0], found[1], _now()):
+async def resolve_api_token(
+    session: AsyncSession, raw: str, cache: ReadCache | None = None
+) -> tuple[User, Credential]:
+    """The user behind a bearer token, read in `session` (one query, or the `cache`'s
+    counter when it holds the token; the user is detached, see
+    `repository.get_api_token_with_user`)."""
+    now = _now()
+    key = ("token", token_digest(raw))
+    counters = None if cache is None else await cache.counters(session)
+    kept: Kept | None = None if cache is None else cache.get(CREDENTIALS, key, counters)
+    if kept is not None:
+        user = repository.detached_user(kept.user)
+        if _api_token_holds(kept.credential, user, now):
+            return user, Credential(ApiToken, kept.credential.id)
+    found = await repository.get_api_token_with_user(session, key[1])
+    if found is None:
         raise SessionExpired("Token expired or revoked")
-    row, user = found
+    row, values = found
+    user = repository.detached_user(values)
+    if not _api_token_holds(row, user, now):
+        raise SessionExpired("Token expired or revoked")
+    if cache is not None:
+        _keep(cache, key, counters, Kept(row, values))
     return user, Credential(ApiToken, row.id)
 
 

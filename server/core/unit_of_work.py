@@ -34,6 +34,7 @@ from server.core.changes import (
     ChangeTrackingSession,
     note_begin,
     take,
+    wrote,
 )
 from server.core.rows import execute_rows, pooled_rows_now, rows_now
 
@@ -443,6 +444,15 @@ def held_by(session: AsyncSession, model: type[Any], ident: Any) -> object | Non
         session.orm_session() if type(session) is KeptGreenletSession else session.sync_session
     )
     return None if orm is None else orm.identity_map.get(identity_key(model, ident))
+
+
+def has_written(session: AsyncSession) -> bool:
+    """Whether `session`'s unit of work has written, or has objects to flush (asked of its
+    ORM session only if that was made)."""
+    if type(session) is not KeptGreenletSession:
+        return wrote(session)
+    orm = session.orm_session()
+    return wrote(session.unit) if orm is None else wrote(orm)
 
 
 def unit_of(session: AsyncSession) -> Unit:

@@ -14,9 +14,10 @@ from sqlalchemy import event
 from server.runtime import runtime_of
 from tests.server.domains.conftest import World, mission_body
 
-# the credential and its user, the page, and one more: what the page hangs on (its class,
-# its run) or what its rows name (missions' class links, runs' drivers and rovers); a count
-# comes on top only for a full page (these are not full)
+# the change counters (the credential and its user are then cached: the first request
+# below reads them), the page, and one more: what the page hangs on (its class, its run) or
+# what its rows name (missions' class links, runs' drivers and rovers); a count comes on top
+# only for a full page (these are not full)
 MAX_STATEMENTS = 3
 
 
@@ -91,6 +92,8 @@ async def test_every_read_answers_in_a_bounded_number_of_statements(
         f"/api/runs/{ids['X']}",
         f"/api/runs/{ids['X']}/messages",
     ]
+    # the teacher's credential read once, and cached (what it costs: test_credential_cache)
+    assert (await client.get("/api/me", headers=world.headers("teacher"))).status_code == 200
     before = {path: await count_statements(app, client, world, path) for path in paths}
     await grow(client, world, 6)
     after = {path: await count_statements(app, client, world, path) for path in paths}
