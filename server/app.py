@@ -28,7 +28,6 @@ from server.core.errors import ERROR_RESPONSES, install_error_handlers
 from server.core.files import private_data_dir
 from server.core.guards import BodyLimitMiddleware, SecurityHeadersMiddleware
 from server.core.metrics import Metrics, MetricsMiddleware
-from server.core.read_cache import ReadCache
 from server.core.redact import install_log_redaction
 from server.core.routing import index_routes
 from server.core.settings import Settings
@@ -133,7 +132,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 settings.resolved_database_url, sqlite_synchronous=settings.sqlite_synchronous
             )
             stack.push_async_callback(db.dispose)
-            runtime.cache = ReadCache()
             # a commit that changed a user or a credential tells `revocations`
             watch_credentials(db, runtime.revocations)
             await sync_shipped_yards(db)

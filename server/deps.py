@@ -165,15 +165,12 @@ async def resolve_principal(request: Request, session: AsyncSession) -> Principa
 async def _read_principal(request: Request, session: AsyncSession) -> Principal:
     token = bearer_token(request)
     if token is not None:
-        cache = runtime_of(request).cache
-        return Principal(*await accounts.resolve_api_token(session, token, cache))
+        return Principal(*await accounts.resolve_api_token(session, token))
     cookie = request.cookies.get(SESSION_COOKIE)
     if not cookie:
         raise Unauthorized()
-    runtime = runtime_of(request)
-    user, browser_session = await accounts.resolve_browser_session(
-        session, runtime.settings, cookie, runtime.cache
-    )
+    settings = runtime_of(request).settings
+    user, browser_session = await accounts.resolve_browser_session(session, settings, cookie)
     if request.method not in SAFE_METHODS:
         accounts.check_csrf(browser_session, request.headers.get(CSRF_HEADER))
     return Principal(user, browser_session)

@@ -4,9 +4,9 @@
 password hasher, revocations, the tuning of the team-sim host, the pose recorder and the
 picture store: a test may replace those before the app starts). The app's lifespan
 (`server.app`) sets the rest, in this order, and closes them in the reverse one: the
-database and the cache of its rows, the bus, the change feed on it and the
-followers of single rows (open sockets), the link's hub, the team-sim host, the pose and
-picture recorders. Reading one of those before the app has started raises AttributeError.
+database, the bus, the change feed on it and the followers of single rows (open sockets),
+the link's hub, the team-sim host, the pose and picture recorders. Reading one of those
+before the app has started raises AttributeError.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from server.teamsim_host.config import HostConfig
 if TYPE_CHECKING:
     from server.core.change_events import ChangeFeed, RowFollowers
     from server.core.database import Database
-    from server.core.read_cache import ReadCache
     from server.link.bus import Bus
     from server.link.hub import Hub
     from server.objectives.recorder import PoseRecorder
@@ -49,7 +48,6 @@ class Runtime:
 
     # while the app runs (set by its lifespan)
     db: Database = field(init=False)
-    cache: ReadCache = field(init=False)  # rows of `db`, made with it
     bus: Bus = field(init=False)
     change_feed: ChangeFeed = field(init=False)
     row_followers: RowFollowers = field(init=False)  # open sockets follow their rows here

@@ -25,7 +25,7 @@ from server.accounts.schemas import SchoolCreate, UserCreate, UserUpdate
 from server.core.change_counters import CREDENTIALS, Counters
 from server.core.errors import Forbidden
 from server.core.pagination import PageRows
-from server.core.read_cache import ReadCache
+from server.core.read_cache import ReadCache, cache_of
 from server.core.security import PasswordHasher, new_token, same_secret, token_digest
 from server.core.settings import Settings
 from server.core.unit_of_work import after_commit
@@ -169,14 +169,15 @@ def _still_the_users(credential: CredentialRow, user: User) -> bool:
 
 
 async def resolve_browser_session(
-    session: AsyncSession, settings: Settings, raw: str, cache: ReadCache | None = None
+    session: AsyncSession, settings: Settings, raw: str
 ) -> tuple[User, Credential]:
-    """The user behind a session cookie, read in `session` (one query, or the `cache`'s
-    counter when it holds the session; the user is detached, see
+    """The user behind a session cookie, read in `session` (one query, or the change counters
+    when the database's cache holds the session; the user is detached, see
     `repository.get_browser_session_with_user`); its last-seen time is written at most every
     `LAST_SEEN_RESOLUTION`, and one past its limits is marked revoked."""
     now = _now()
     key = ("session", token_digest(raw))
+    cache = cache_of(session)
     counters = None if cache is None else await cache.counters(session)
     kept: Kept | None = None if cache is None else cache.get(CREDENTIALS, key, counters)
     if kept is not None:
@@ -271,14 +272,13 @@ def _api_token_holds(token: CredentialRow, user: User, now: dt.datetime) -> bool
     return token.revoked_at is None and token.expires_at > now and _still_the_users(token, user)
 
 
-async def resolve_api_token(
-    session: AsyncSession, raw: str, cache: ReadCache | None = None
-) -> tuple[User, Credential]:
-    """The user behind a bearer token, read in `session` (one query, or the `cache`'s
-    counter when it holds the token; the user is detached, see
+async def resolve_api_token(session: AsyncSession, raw: str) -> tuple[User, Credential]:
+    """The user behind a bearer token, read in `session` (one query, or the change counters
+    when the database's cache holds the token; the user is detached, see
     `repository.get_api_token_with_user`)."""
     now = _now()
     key = ("token", token_digest(raw))
+    cache = cache_of(session)
     counters = None if cache is None else await cache.counters(session)
     kept: Kept | None = None if cache is None else cache.get(CREDENTIALS, key, counters)
     if kept is not None:

@@ -246,6 +246,10 @@ class Database:
         self.url = url
         self.engine = make_engine(url, sqlite_synchronous=sqlite_synchronous)
         self.changes = TableChanges()
+        # (its module reads the change counters, a model: imported once the base is made)
+        from server.core.read_cache import ReadCache
+
+        self.cache = ReadCache()  # rows of this database, kept while they are current
         self._change_listeners: list[ChangeListener] = []
         self.closes_at_once = sqlite_driver_module.writer_of(self.engine) is not None
 

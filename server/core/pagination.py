@@ -257,8 +257,15 @@ class PlainPage:
             dicts_of = self._dicts_of[shared] = _dicts_maker(fields[:shared])
         return dicts_of(rows)
 
-    def response(self, items: list[dict[str, Any]], total: int, page: PageParams) -> Response:
+    def item_json(self, item: dict[str, Any]) -> orjson.Fragment:
+        """One of `items`' dicts as `response` writes it, for a page made of such JSON."""
+        return orjson.Fragment(orjson.dumps(item, option=_PAGE_JSON))
+
+    def response(
+        self, items: Sequence[dict[str, Any] | orjson.Fragment], total: int, page: PageParams
+    ) -> Response:
         """The page of `items` (dicts of the schema's fields, in its order, holding only
-        values `_is_plain` allows; datetimes aware, or naive in UTC) as JSON."""
+        values `_is_plain` allows; datetimes aware, or naive in UTC; or their `item_json`)
+        as JSON."""
         listed = {"items": items, "total": total, "offset": page.offset, "limit": page.limit}
         return Response(orjson.dumps(listed, option=_PAGE_JSON), media_type="application/json")

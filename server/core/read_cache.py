@@ -3,7 +3,8 @@ are current: the credentials found valid, the missions as lists show them.
 
 Each kind of row rests on one change counter (`server.core.change_counters`), which the
 database's own triggers tick whoever writes the rows: a router, the command line, another
-server process. A reader takes the unit of work's `counters` (read once a unit, before
+server process. It belongs to the database (`Database.cache`: every caller's unit of work
+reaches it, `cache_of`). A reader takes the unit of work's `counters` (read once a unit, before
 anything else of it, so a change committed before the unit began is always seen), asks
 `get`, and on a miss reads the rows and `keep`s them. Once a counter has moved, everything
 kept of its kind is dropped: nothing is answered from rows older than the last change.
@@ -25,6 +26,12 @@ from typing import Any
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.core.change_counters import Counters, read_counters
+from server.core.unit_of_work import READ_CACHE_KEY
+
+
+def cache_of(session: AsyncSession) -> ReadCache | None:
+    """The cache of `session`'s database (None: a session not made by a `Database`)."""
+    return session.info.get(READ_CACHE_KEY)
 
 
 @dataclass(slots=True)

@@ -43,6 +43,8 @@ if TYPE_CHECKING:
 
 T = TypeVar("T")
 
+READ_CACHE_KEY = "marsyard.read_cache"  # a unit's info: its database's `ReadCache`
+
 
 class _Worker(greenlet.greenlet):
     """A greenlet that runs one synchronous call after another, each as SQLAlchemy's
@@ -485,7 +487,8 @@ class UnitOfWork:
 
     async def __aenter__(self) -> AsyncSession:
         db = self._db
-        unit = Unit(db.engine.sync_engine, {CHANGES_KEY: db.changes}, inline=db.closes_at_once)
+        info = {CHANGES_KEY: db.changes, READ_CACHE_KEY: db.cache}
+        unit = Unit(db.engine.sync_engine, info, inline=db.closes_at_once)
         session = self._session = KeptGreenletSession(db.engine, unit)
         return session
 

@@ -82,12 +82,6 @@ def visible_mission_ids(role: Role) -> Select[int] | CompoundSelect:
     return union(linked, own)
 
 
-# the tables list_missions reads (visible_mission_ids included)
-LIST_TABLES = frozenset(
-    {Mission.__tablename__, MissionClass.__tablename__, ClassMember.__tablename__}
-)
-
-
 def _class_links() -> Any:
     """The ids of the mission's class links as one text, an observer link's id negated
     ("3,-7"; None: none): the page brings them along, one subquery for both lists."""
@@ -170,6 +164,34 @@ _LAST = ("template", "created_at", "updated_at")
 @cache
 def _count_of_missions(role: Role) -> Select[int]:
     return select(func.count()).select_from(visible_mission_ids(role).subquery())
+
+
+@cache
+def _ids_of_missions(role: Role) -> Select[Any]:
+    """The ids of `_page_of_missions`' page, in its order, each with the count beside it."""
+    page_ids = (
+        visible_mission_ids(role)
+        .order_by(literal_column("id"))
+        .offset(bindparam("offset", type_=Integer))
+        .limit(bindparam("limit", type_=Integer))
+        .subquery()
+    )
+    total = select(func.count()).select_from(visible_mission_ids(role).subquery())
+    return select(page_ids.c.id, total.scalar_subquery().label("total")).order_by(page_ids.c.id)
+
+
+async def visible_mission_ids_page(
+    session: AsyncSession, actor: User, *, offset: int, limit: int
+) -> tuple[list[int], int]:
+    """The ids of `list_missions`' page (the same missions in the same order), and how
+    many there are in all: for a caller that has the rows themselves already."""
+    who = {ACTOR_ID.key: actor.id, SCHOOL_ID.key: actor.school_id}
+    found = await read_values(
+        session, _ids_of_missions(actor.role), {**who, "offset": offset, "limit": limit}
+    )
+    if not found:
+        return [], int((await read_values(session, _count_of_missions(actor.role), who))[0][0] or 0)
+    return [row[0] for row in found], int(found[0][1])
 
 
 async def list_missions(

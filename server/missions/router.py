@@ -37,10 +37,12 @@ async def create_mission(
 async def list_missions(session: SessionDep, user: CurrentUser, page: PageDep) -> Response:
     """Teachers: their school's; students: their classes' and their own; observers: the
     missions their classes observe."""
-    rows, total = await service.list_visible_missions(session, user, page.offset, page.limit)
-    # the rows are dicts of the schema's fields: one serialization of the whole page (the
-    # busiest read of the API: the missions and runs views load it, a whole class at once)
-    return _MISSION_PAGE.response(rows, total, page)
+    # each mission's JSON, kept between requests (the busiest read of the API: the missions
+    # and runs views load it, a whole class at once)
+    items, total = await service.list_visible_missions_json(
+        session, user, page.offset, page.limit, _MISSION_PAGE
+    )
+    return _MISSION_PAGE.response(items, total, page)
 
 
 @router.get("/{mission_id}", response_model=MissionPublic)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import enum
 from functools import lru_cache
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import orjson
 from pydantic import TypeAdapter
@@ -21,7 +21,10 @@ from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.accounts.models import Role, User
 from server.classes import repository as classes_repository
+from server.core.change_counters import MISSIONS
 from server.core.errors import Forbidden, Unprocessable
+from server.core.pagination import PlainPage
+from server.core.read_cache import cache_of
 from server.missions import repository
 from server.missions.errors import MissionBusy, MissionNotFound
 from server.missions.models import Mission, MissionClass, MissionKind
@@ -110,10 +113,6 @@ async def get_managed_mission(session: AsyncSession, actor: User, mission_id: in
     return mission
 
 
-# what list_visible_missions reads, for caches of its answers
-MISSION_LIST_TABLES = repository.LIST_TABLES
-
-
 async def list_visible_missions(
     session: AsyncSession, actor: User, offset: int, limit: int
 ) -> tuple[list[dict[str, Any]], int]:
@@ -124,6 +123,33 @@ async def list_visible_missions(
     lines; seconds as floats)."""
     rows, total = await repository.list_missions(session, actor, offset=offset, limit=limit)
     return _with_public_json(rows), total
+
+
+async def list_visible_missions_json(
+    session: AsyncSession, actor: User, offset: int, limit: int, page: PlainPage
+) -> tuple[list[orjson.Fragment], int]:
+    """`list_visible_missions`' rows as `page` writes each (`PlainPage.item_json`), and the
+    total. A mission shows the same to everyone who sees it, so its JSON is kept in the
+    database's cache (`server.core.read_cache`, while the `missions` counter holds) and a
+    page is its ids, read as every time, and the JSON kept of them; a page with a mission
+    not kept is read whole, as `list_visible_missions` reads it, and kept."""
+    cache = cache_of(session)
+    counters = None if cache is None else await cache.counters(session)
+    if cache is not None and counters is not None:
+        ids, total = await repository.visible_mission_ids_page(
+            session, actor, offset=offset, limit=limit
+        )
+        kept: list[orjson.Fragment | None] = [
+            cache.get(MISSIONS, mission_id, counters) for mission_id in ids
+        ]
+        if None not in kept:
+            return cast(list[orjson.Fragment], kept), total
+    rows, total = await list_visible_missions(session, actor, offset, limit)
+    written = [page.item_json(row) for row in rows]
+    if cache is not None:
+        for row, json in zip(rows, written, strict=True):
+            cache.keep(MISSIONS, row["id"], counters, json)
+    return written, total
 
 
 def _with_public_json(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
