@@ -19,7 +19,7 @@ further ones are read each time, as without a cache).
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Hashable
+from collections.abc import Hashable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -80,6 +80,19 @@ class ReadCache:
         found = kind.entries.get(key)
         return None if found is None else found[0]
 
+    def get_all(
+        self, name: str, keys: Iterable[Hashable], counters: Counters | None
+    ) -> list[Any] | None:
+        """The values kept of every one of `keys`, in their order; None if one is not kept."""
+        kind = self._current(name, counters)
+        if kind is None:
+            return None
+        entries = kind.entries
+        try:
+            return [entries[key][0] for key in keys]
+        except KeyError:
+            return None
+
     def keep(
         self,
         name: str,
@@ -106,6 +119,11 @@ class ReadCache:
         kind.entries[key] = (value, owner)
         if owner is not None:
             kind.owners[owner] += 1
+
+    def clear(self) -> None:
+        """Forget everything kept (it is read again as needed)."""
+        for kind in self._kinds.values():
+            kind.clear()
 
     def size_of(self, name: str) -> int:
         kind = self._kinds.get(name)

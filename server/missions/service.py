@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import enum
 from functools import lru_cache
-from typing import Any, Protocol, cast
+from typing import Any, Protocol
 
 import orjson
 from pydantic import TypeAdapter
@@ -139,11 +139,9 @@ async def list_visible_missions_json(
         ids, total = await repository.visible_mission_ids_page(
             session, actor, offset=offset, limit=limit
         )
-        kept: list[orjson.Fragment | None] = [
-            cache.get(MISSIONS, mission_id, counters) for mission_id in ids
-        ]
-        if None not in kept:
-            return cast(list[orjson.Fragment], kept), total
+        kept: list[orjson.Fragment] | None = cache.get_all(MISSIONS, ids, counters)
+        if kept is not None:
+            return kept, total
     rows, total = await list_visible_missions(session, actor, offset, limit)
     written = [page.item_json(row) for row in rows]
     if cache is not None:

@@ -5,14 +5,19 @@ lookup writes (a session's last-seen time, an outlived session revoked) is store
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
 
 import httpx
 import pytest
 from fastapi import FastAPI
-from sqlalchemy import select, update
+from sqlalchemy import event, select, update
 
+from server.accounts import service as accounts_service
 from server.accounts.models import ApiToken, BrowserSession, User
 from server.accounts.service import LAST_SEEN_RESOLUTION
+from server.core.change_counters import CREDENTIALS
 from server.core.database import Database
 from server.deps import SESSION_COOKIE
 from server.runtime import runtime_of
@@ -129,4 +134,83 @@ async def test_an_outlived_cookie_is_refused_and_stored_revoked(
     assert (await client.get("/api/me")).status_code == 401
     assert (await _stored_session(app)).revoked_at is not None
     client.cookies.set(SESSION_COOKIE, str(cookie))
+    assert (await client.get("/api/me")).status_code == 401
+
+
+@contextmanager
+def statements_run(app: FastAPI) -> Iterator[list[str]]:
+    """The SQL statements run through `app`'s engine meanwhile."""
+    seen: list[str] = []
+
+    def note(*args: Any) -> None:
+        seen.append(args[2])  # (conn, cursor, statement, parameters, context, executemany)
+
+    engine = runtime_of(app).db.engine.sync_engine
+    event.listen(engine, "before_cursor_execute", note)
+    try:
+        yield seen
+    finally:
+        event.remove(engine, "before_cursor_execute", note)
+
+
+def _reads_credential(seen: list[str]) -> bool:
+    return any("FROM api_tokens" in sql or "FROM browser_sessions" in sql for sql in seen)
+
+
+@pytest.mark.parametrize("by", ["token", "cookie"])
+async def test_a_credential_is_read_once_until_the_database_says_it_changed(
+    app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor, by: str
+) -> None:
+    """The second request answers from the database's cache (its change counters read, not
+    the credential); a change by another writer is read on the next request, and kept."""
+    student = await make_actor("student")
+    headers = student.headers if by == "token" else {}
+    if by == "cookie":
+        await _log_in(client, student)
+    assert (await client.get("/api/me", headers=headers)).status_code == 200
+    with statements_run(app) as seen:
+        assert (await client.get("/api/me", headers=headers)).status_code == 200
+    assert seen and not _reads_credential(seen), seen
+    assert runtime_of(app).db.cache.size_of(CREDENTIALS) == 1
+    await _change_user_elsewhere(app, student.id, display_name="Ada")
+    with statements_run(app) as seen:
+        assert (await client.get("/api/me", headers=headers)).json()["display_name"] == "Ada"
+    assert _reads_credential(seen), seen
+    with statements_run(app) as seen:
+        assert (await client.get("/api/me", headers=headers)).json()["display_name"] == "Ada"
+    assert not _reads_credential(seen), seen
+
+
+async def test_a_kept_session_still_writes_its_last_seen_time_and_keeps_the_new_one(
+    app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A kept session whose last-seen time is stale is read and written again (a
+    last-seen time ticks no counter: it is kept as written), then answered from the cache."""
+    student = await make_actor("student")
+    await _log_in(client, student)
+    assert (await client.get("/api/me")).status_code == 200  # kept
+    later = dt.datetime.now(dt.UTC) + LAST_SEEN_RESOLUTION + dt.timedelta(seconds=5)
+    monkeypatch.setattr(accounts_service, "_now", lambda: later)
+    with statements_run(app) as seen:
+        assert (await client.get("/api/me")).status_code == 200
+    assert _reads_credential(seen), seen
+    assert (await _stored_session(app)).last_seen_at == later
+    with statements_run(app) as seen:
+        assert (await client.get("/api/me")).status_code == 200
+    assert not _reads_credential(seen) and not any("UPDATE" in sql for sql in seen), seen
+
+
+async def test_a_session_revoked_by_another_writer_is_refused_by_the_next_request(
+    app: FastAPI, client: httpx.AsyncClient, make_actor: MakeActor
+) -> None:
+    student = await make_actor("student")
+    await _log_in(client, student)
+    assert (await client.get("/api/me")).status_code == 200
+    assert (await client.get("/api/me")).status_code == 200  # from the cache
+    other = Database(runtime_of(app).settings.resolved_database_url)
+    try:
+        async with other.transaction() as session:
+            await session.execute(update(BrowserSession).values(revoked_at=dt.datetime.now(dt.UTC)))
+    finally:
+        await other.dispose()
     assert (await client.get("/api/me")).status_code == 401

@@ -1,18 +1,28 @@
-"""The mission list is read afresh by every request (no answer is cached): every change shows
-in the very next read, whether made through the API, by the database itself (a foreign key)
-or behind the server's back (another process)."""
+"""The mission list: each mission's JSON is kept in the database's read cache, and every
+change shows in the very next read, whether made through the API, by the database itself (a
+foreign key) or behind the server's back (another process): the database's own triggers tick
+the counter the cache rests on."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import httpx
+import pytest
 from fastapi import FastAPI
+from sqlalchemy import insert, update
 
+from server.core.change_counters import MISSIONS
+from server.core.database import Database
+from server.missions.models import Mission, MissionClass
+from server.rovers.models import Rover
+from server.runtime import runtime_of
 from tests.server.conftest import (
     write_elsewhere,
 )
 from tests.server.domains.conftest import World, mission_body
+from tests.server.domains.test_read_statements import statements
 
 
 async def listed(client: httpx.AsyncClient, world: World, role: str) -> dict[int, dict[str, Any]]:
@@ -110,3 +120,87 @@ async def test_each_caller_gets_their_own_answer(
         assert set(await listed(client, world, "observer")) == {ids["M"]}
     paged = await client.get("/api/missions?limit=1", headers=world.headers("teacher"))
     assert len(paged.json()["items"]) == 1
+
+
+def _reads_mission_rows(seen: list[str]) -> bool:
+    return any("missions.title" in sql for sql in seen)
+
+
+async def test_a_kept_page_is_the_page_read_afresh_byte_for_byte(
+    app: FastAPI, client: httpx.AsyncClient, world: World
+) -> None:
+    """Read with nothing kept, a page reads the missions' rows; read again, it reads who sees
+    which (their ids) and answers the JSON kept: the same bytes, for every role and page."""
+    cache = runtime_of(app).db.cache
+    for role in ("admin", "teacher", "student", "owner", "observer", "teacher2"):
+        for query in ("", "?limit=2", "?offset=1&limit=2", "?offset=50"):
+            path = f"/api/missions{query}"
+            cache.clear()
+            with statements(app) as fresh_seen:
+                fresh = await client.get(path, headers=world.headers(role))
+            with statements(app) as kept_seen:
+                kept = await client.get(path, headers=world.headers(role))
+            assert fresh.status_code == kept.status_code == 200, (role, query, fresh.text)
+            assert kept.content == fresh.content, (role, query)
+            if fresh.json()["items"]:
+                assert _reads_mission_rows(fresh_seen), (role, query, fresh_seen)
+            assert not _reads_mission_rows(kept_seen), (role, query, kept_seen)
+    everything = await client.get("/api/missions", headers=world.headers("admin"))
+    assert cache.size_of(MISSIONS) == len(everything.json()["items"]) == 5
+
+
+async def test_a_rover_renamed_or_a_class_linked_elsewhere_shows_in_the_next_read(
+    app: FastAPI, client: httpx.AsyncClient, world: World
+) -> None:
+    """What a listed mission shows of other rows (its rover's name, its class links) is
+    as current as the mission itself."""
+    ids = world.ids
+    before = await listed_twice(app, client, world, "student2")
+    assert before[ids["M2"]]["rover_name"] == "R2"
+    write_elsewhere(app, "UPDATE rovers SET name = 'Renamed rover' WHERE id = ?", ids["R2"])
+    assert (await listed(client, world, "student2"))[ids["M2"]]["rover_name"] == "Renamed rover"
+    assert ids["M_idle"] not in await listed_twice(app, client, world, "student2")
+    write_elsewhere(
+        app,
+        "INSERT INTO mission_classes (mission_id, class_id, observer) VALUES (?, ?, 0)",
+        ids["M_idle"],
+        ids["B"],
+    )
+    linked = await listed(client, world, "student2")
+    assert linked[ids["M_idle"]]["class_ids"] == sorted([ids["A"], ids["B"]])
+    assert (await listed(client, world, "student"))[ids["M_idle"]]["class_ids"] == sorted(
+        [ids["A"], ids["B"]]
+    )
+
+
+@pytest.mark.backends  # (the triggers of both dialects)
+async def test_writes_by_another_database_show_in_the_next_read(
+    app: FastAPI, client: httpx.AsyncClient, world: World
+) -> None:
+    """Another server's `Database` on the same database (its change collector is its own):
+    a mission retitled, a rover renamed, a class linked, each seen by the next list."""
+    ids = world.ids
+    kept = await listed_twice(app, client, world, "student2")
+    assert kept[ids["M2"]]["title"] != "Elsewhere" and ids["M_idle"] not in kept
+    other = Database(runtime_of(app).settings.resolved_database_url)
+    try:
+        writes: list[tuple[Any, Callable[[dict[int, dict[str, Any]]], bool]]] = [
+            (
+                update(Mission).where(Mission.id == ids["M2"]).values(title="Elsewhere"),
+                lambda seen: seen[ids["M2"]]["title"] == "Elsewhere",
+            ),
+            (
+                update(Rover).where(Rover.id == ids["R2"]).values(name="Moved"),
+                lambda seen: seen[ids["M2"]]["rover_name"] == "Moved",
+            ),
+            (
+                insert(MissionClass).values(mission_id=ids["M_idle"], class_id=ids["B"]),
+                lambda seen: ids["B"] in seen[ids["M_idle"]]["class_ids"],
+            ),
+        ]
+        for write, shows in writes:
+            async with other.transaction() as session:
+                await session.execute(write)
+            assert shows(await listed_twice(app, client, world, "student2")), write
+    finally:
+        await other.dispose()
