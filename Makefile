@@ -45,6 +45,8 @@ node-packages:
 # A few of the tests marked `backends` again on PostgreSQL and the Redis bus (tests/backends.py):
 # the whole marked pass is `pytest --backend=postgres-redis` (README, "Many processes").
 BACKEND_TESTS := tests/server/accounts/test_users.py tests/server/accounts/test_sessions.py \
+  tests/server/accounts/test_credential_path.py \
+  tests/server/domains/test_mission_list_reads.py::test_writes_by_another_database_show_in_the_next_read \
   tests/server/domains/test_smoke_runs.py tests/server/domains/test_read_answers.py \
   tests/server/domains/test_messages_page.py \
   tests/server/link/test_mission_edits.py \
