@@ -34,6 +34,7 @@ from server.core.changes import (
     ChangeTrackingSession,
     note_begin,
     take,
+    wrote,
 )
 from server.core.rows import execute_rows, pooled_rows_now, rows_now
 
@@ -41,6 +42,8 @@ if TYPE_CHECKING:
     from server.core.database import Database
 
 T = TypeVar("T")
+
+READ_CACHE_KEY = "marsyard.read_cache"  # a unit's info: its database's `ReadCache`
 
 
 class _Worker(greenlet.greenlet):
@@ -445,6 +448,15 @@ def held_by(session: AsyncSession, model: type[Any], ident: Any) -> object | Non
     return None if orm is None else orm.identity_map.get(identity_key(model, ident))
 
 
+def has_written(session: AsyncSession) -> bool:
+    """Whether `session`'s unit of work has written, or has objects to flush (asked of its
+    ORM session only if that was made)."""
+    if type(session) is not KeptGreenletSession:
+        return wrote(session)
+    orm = session.orm_session()
+    return wrote(session.unit) if orm is None else wrote(orm)
+
+
 def unit_of(session: AsyncSession) -> Unit:
     return cast(KeptGreenletSession, session).unit
 
@@ -475,7 +487,8 @@ class UnitOfWork:
 
     async def __aenter__(self) -> AsyncSession:
         db = self._db
-        unit = Unit(db.engine.sync_engine, {CHANGES_KEY: db.changes}, inline=db.closes_at_once)
+        info = {CHANGES_KEY: db.changes, READ_CACHE_KEY: db.cache}
+        unit = Unit(db.engine.sync_engine, info, inline=db.closes_at_once)
         session = self._session = KeptGreenletSession(db.engine, unit)
         return session
 
