@@ -18,7 +18,7 @@ from server.link.runlink import RunLink
 from server.link.topics import Direction
 from server.missions.models import LINK_COLUMNS, Mission
 from server.runs.models import IS_ACTIVE, Run
-from server.runs.repository import ACTOR_ID, access_columns
+from server.runs.repository import ACTOR_ID, SCHOOL_ID, visible_runs
 
 # built once, bound at each call: what the link keeps of runs (`RunLink.of`), a row a run
 _RUN_LINKS = (
@@ -134,12 +134,14 @@ def _of_line(messages: Any, by_direction: bool) -> ColumnElement[bool]:
     return and_(of_run, messages.direction == _DIRECTION) if by_direction else of_run
 
 
-# the statements of `message_page`, built once for each filter and kind of asker and bound
-# at each call. Each row: who may see the run and how many messages it has (a subquery
-# SQL runs once), then a message of the page (nulls, for a run with none); in the order
-# of the index on (run_id, sent_at, id), so a page is read, never sorted: a run page polls
-# its newest page, which for a long run is full and far from the start. The second
-# statement is the first's leading columns alone, for a page past the end.
+# the statements of `message_page`, built once for each filter and role of asker and bound
+# at each call. Each row: how many messages the run has (a subquery SQL runs once), then a
+# message of the page (nulls, for a run with none), of a run the asker sees (the runs list's
+# condition, `runs.repository.visible_runs`: no row for a run out of sight, as for none, so
+# the asker's access is no column of every row); in the order of the index on (run_id,
+# sent_at, id), so a page is read, never sorted: a run page polls its newest page, which
+# for a long run is full and far from the start. The second statement is the first's
+# count alone, for a page past the end.
 @cache
 def message_statements(
     by_direction: bool, asker_role: Role
@@ -150,26 +152,18 @@ def message_statements(
         .where(_of_line(_COUNTED, by_direction))
         .scalar_subquery()
     )
-    access = (
-        select(*access_columns(asker_role), total.label("total"))
+    seen = (
+        select(total.label("total"))
         .select_from(Run)
         .join(Mission, Mission.id == Run.mission_id)
-        .where(Run.id == _RUN_ID)
+        .where(Run.id == _RUN_ID, visible_runs(asker_role))
     )
     page = paged(
-        access.add_columns(*SHOWN_COLUMNS)
+        seen.add_columns(*SHOWN_COLUMNS)
         .outerjoin(LinkMessage, _of_line(LinkMessage, by_direction))
         .order_by(LinkMessage.sent_at, LinkMessage.id)
     )
-    return page, access
-
-
-_LEADING = len(access_columns(Role.student)) + 1  # (and the total)
-
-
-def _asker_kind(asker: User) -> Role:
-    """The role the statements of an asker differ by: observers see more through links."""
-    return Role.observer if asker.role is Role.observer else Role.student
+    return page, seen
 
 
 async def message_page(
@@ -180,25 +174,28 @@ async def message_page(
     direction: Direction | None,
     offset: int,
     limit: int,
-) -> tuple[tuple[int, int, bool], int, list[Any]] | None:
-    """A page of the run's messages in sending order, as plain tuples of `SHOWN_COLUMNS`
-    (a run page polls this: no ORM objects), with what `runs.service.access_of` needs to
-    know whether `asker` may see them, (driver id, school id, observed), and how many
-    messages the run has (on the line `direction`, if given). One statement (a second for
-    a page past the end); None: no such run."""
-    page, access = message_statements(direction is not None, _asker_kind(asker))
-    params = {"run_id": run_id, "direction": direction, ACTOR_ID.key: asker.id}
+) -> tuple[int, list[Any]] | None:
+    """How many messages the run has (on the line `direction`, if given) and a page of them
+    in sending order, as plain tuples of `SHOWN_COLUMNS` (a run page polls this: no ORM
+    objects). One statement (a second for a page past the end); None: no such run, or one
+    `asker` does not see (`runs.service.access_of` as SQL: `visible_runs`)."""
+    page, seen = message_statements(direction is not None, asker.role)
+    params = {
+        "run_id": run_id,
+        "direction": direction,
+        ACTOR_ID.key: asker.id,
+        SCHOOL_ID.key: asker.school_id,
+    }
     rows = await read_values(session, page, {**params, "offset": offset, "limit": limit})
-    if not rows:  # past the end of the page (or no such run)
-        rows = await read_values(session, access, params)
+    if not rows:  # past the end of the page (or no such run in sight)
+        rows = await read_values(session, seen, params)
         if not rows:
             return None
     first = rows[0]
-    driver_id, run_school_id, observed, total = first[:_LEADING]
-    facts = (driver_id, run_school_id, bool(observed))
-    if len(first) == _LEADING or first[_LEADING] is None:  # no message here
-        return facts, total, []
-    return facts, total, [row[_LEADING:] for row in rows]
+    total = first[0]
+    if len(first) == 1 or first[1] is None:  # no message here
+        return total, []
+    return total, [row[1:] for row in rows]
 
 
 async def active_run_ids(session: AsyncSession) -> list[int]:

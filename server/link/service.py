@@ -24,7 +24,7 @@ from server.link.schemas import QueuedMessage, ScriptSubmit
 from server.link.topics import Direction, Priority
 from server.runs.errors import RunNotFound
 from server.runs.models import RunStatus
-from server.runs.service import RunAccess, access_of, get_run_for, get_run_row_for
+from server.runs.service import RunAccess, get_run_for, get_run_row_for
 
 log = logging.getLogger(__name__)
 SCRIPT_TOPIC = "/marsyard/script"
@@ -194,15 +194,13 @@ async def list_messages(
 ) -> tuple[list[dict[str, Any]], int]:
     """A page of the run's messages as the API shows them (`public`) and how many the run
     has, if `user` may see the run (NotFound as `get_run_for`): the page, the count and the
-    access check in one statement; the rows of a run the user may not see are read, and
-    dropped unseen."""
+    access check in one statement."""
     found = await repository.message_page(
         session, run_id, user, direction=direction, offset=offset, limit=limit
     )
     if found is None:
         raise RunNotFound()
-    (driver_id, school_id, observed), total, rows = found
-    access_of(user, driver_id, school_id, observed)
+    total, rows = found
     return [public(row) for row in rows], total
 
 

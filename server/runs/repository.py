@@ -91,7 +91,7 @@ async def run_detail_row(session: AsyncSession, run_id: int) -> Row[*tuple[Any, 
     return rows[0] if rows else None
 
 
-# who asks, in the statements of `list_runs` and of a run's access (`access_columns`)
+# who asks, in the statements of who sees which run (`visible_runs`)
 ACTOR_ID = bindparam("actor_id", type_=Integer)
 SCHOOL_ID = bindparam("school_id", type_=Integer)
 
@@ -102,17 +102,6 @@ def observed(asker_role: Role) -> ColumnElement[bool]:
     `service.access_of` calls observing)."""
     linked = linked_mission_ids(ACTOR_ID, observer_only=asker_role is not Role.observer)
     return Run.mission_id.in_(linked)
-
-
-def access_columns(asker_role: Role) -> tuple[ColumnElement[Any], ...]:
-    """What `service.access_of` rests on, as the columns (`driver_id`, `run_school_id`,
-    `observed`) of a statement on `Run` joined to its `Mission`, the asker being `ACTOR_ID`
-    of role `asker_role`: a read can carry its own access check."""
-    return (
-        Run.user_id.label("driver_id"),
-        Mission.school_id.label("run_school_id"),
-        observed(asker_role).label("observed"),
-    )
 
 
 # built once for each kind of asker, bound at each call (see `observes_mission`)
@@ -285,13 +274,10 @@ def visible_runs(role: Role) -> ColumnElement[bool]:
     # both terms on `runs`' own indexed columns: SQLite then reads a student's runs by index
     # (their own by `user_id`, the observed by `mission_id`), not by a scan of every run of
     # every school (the mission's id as `Mission.id`, on the joined table, kept it from that)
-    observed = Run.mission_id.in_(
-        linked_mission_ids(ACTOR_ID, observer_only=role is not Role.observer)
-    )
     own = Run.user_id == ACTOR_ID
     if role is Role.teacher:
-        return or_(own, Mission.school_id == SCHOOL_ID, observed)
-    return or_(own, observed)
+        return or_(own, Mission.school_id == SCHOOL_ID, observed(role))
+    return or_(own, observed(role))
 
 
 # the statements of `list_runs`, built once for each role and filter and bound at each call

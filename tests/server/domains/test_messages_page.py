@@ -80,3 +80,20 @@ async def test_the_messages_of_a_run_out_of_sight_or_of_none_are_not_found(
             assert reply.status_code == 404, (role, params, reply.text)
     reply = await client.get("/api/runs/999999/messages", headers=world.headers("admin"))
     assert reply.status_code == 404, reply.text
+
+
+async def test_the_messages_list_sees_the_runs_a_run_page_sees(
+    client: httpx.AsyncClient, world: World
+) -> None:
+    """The list asks SQL who sees the run (the runs list's condition), the run itself asks
+    `runs.service.access_of`: to each person, of each run, both answer alike."""
+    seen = 0
+    for role in world.actors:
+        for run in ("X", "Y", "Z"):
+            path = f"/api/runs/{world.ids[run]}"
+            detail = await client.get(path, headers=world.headers(role))
+            listed = await client.get(f"{path}/messages", headers=world.headers(role))
+            assert detail.status_code in (200, 404), (role, run, detail.text)
+            assert listed.status_code == detail.status_code, (role, run, listed.text)
+            seen += detail.status_code == 200
+    assert 0 < seen < 3 * len(world.actors)  # (some see a run, some do not)
