@@ -102,10 +102,10 @@ async def line_totals(session: AsyncSession, run_id: int) -> dict[Direction, tup
     return {Direction(direction): (int(last), int(queued)) for direction, last, queued in rows}
 
 
-# what the messages list shows of a message, in this order (see `service.public`)
+# what the messages list shows of a message, in this order (see `service.public_items`; the
+# run's id is the one asked for, not a column of every row)
 SHOWN_COLUMNS = (
     LinkMessage.id,
-    LinkMessage.run_id,
     enum_as_text(LinkMessage.direction),
     LinkMessage.seq,
     LinkMessage.op,
@@ -176,9 +176,10 @@ async def message_page(
     limit: int,
 ) -> tuple[int, list[Any]] | None:
     """How many messages the run has (on the line `direction`, if given) and a page of them
-    in sending order, as plain tuples of `SHOWN_COLUMNS` (a run page polls this: no ORM
-    objects). One statement (a second for a page past the end); None: no such run, or one
-    `asker` does not see (`runs.service.access_of` as SQL: `visible_runs`)."""
+    in sending order, as plain tuples of that count, then `SHOWN_COLUMNS` (a run page polls
+    this: no ORM objects, and no tuple made again without the count). One statement (a
+    second for a page past the end); None: no such run, or one `asker` does not see
+    (`runs.service.access_of` as SQL: `visible_runs`)."""
     page, seen = message_statements(direction is not None, asker.role)
     params = {
         "run_id": run_id,
@@ -192,10 +193,9 @@ async def message_page(
         if not rows:
             return None
     first = rows[0]
-    total = first[0]
     if len(first) == 1 or first[1] is None:  # no message here
-        return total, []
-    return total, [row[1:] for row in rows]
+        return first[0], []
+    return first[0], rows
 
 
 async def active_run_ids(session: AsyncSession) -> list[int]:

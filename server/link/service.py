@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 from sqlalchemy.ext.asyncio import AsyncSession
@@ -135,52 +136,57 @@ async def send_script(
 _LATE, _EXPIRED = MessageStatus.late.value, MessageStatus.expired.value
 
 
-def public(row: Any) -> dict[str, Any]:
-    """A stored message (a tuple of `repository.SHOWN_COLUMNS`) as the API shows it: the
-    fields of `schemas.LinkMessagePublic`, in order, as they are written (the enums as their
-    stored text, their values: the two compare equal, so either is taken).
-    Unpacked once, not read by name: a page polled every few seconds converts many."""
-    (
-        id_,
-        run_id,
-        direction,
-        seq,
-        op,
-        topic,
-        priority,
-        client_id,
-        user_id,
-        size_bytes,
-        status,
-        bypass,
-        sent_at,
-        departed_at,
-        due_at,
-        delivered_at,
-        note,
-    ) = row
-    return {
-        "id": id_,
-        "message_id": f"r{run_id}{direction[0]}{seq}",
-        "run_id": run_id,
-        "direction": direction,
-        "seq": seq,
-        "op": op,
-        "topic": topic,
-        "priority": priority,
-        "client_id": client_id,
-        "user_id": user_id,
-        "size_bytes": size_bytes,
-        "status": status,
-        "late": status == _LATE,
-        "expired": status == _EXPIRED,
-        "bypass": bypass,
-        "sent_at": sent_at,
-        "departed_at": departed_at,
-        "due_at": due_at,
-        "delivered_at": delivered_at,
-        "note": note,
-    }
+def public_items(run_id: int, rows: Iterable[Sequence[Any]]) -> list[dict[str, Any]]:
+    """The stored messages of run `run_id` (`repository.message_page`'s rows: the run's
+    count, then `repository.SHOWN_COLUMNS`) as the API shows them: the fields of
+    `schemas.LinkMessagePublic`, in order, as they are written (the enums as their stored
+    text, their values: the two compare equal, so either is taken).
+    Each row unpacked once, in the comprehension itself (no call a row), not read by name,
+    and the run's id from the request, not a column of every row: a page polled every few
+    seconds converts many."""
+    return [
+        {
+            "id": id_,
+            "message_id": f"r{run_id}{direction[0]}{seq}",
+            "run_id": run_id,
+            "direction": direction,
+            "seq": seq,
+            "op": op,
+            "topic": topic,
+            "priority": priority,
+            "client_id": client_id,
+            "user_id": user_id,
+            "size_bytes": size_bytes,
+            "status": status,
+            "late": status == _LATE,
+            "expired": status == _EXPIRED,
+            "bypass": bypass,
+            "sent_at": sent_at,
+            "departed_at": departed_at,
+            "due_at": due_at,
+            "delivered_at": delivered_at,
+            "note": note,
+        }
+        for (
+            _total,
+            id_,
+            direction,
+            seq,
+            op,
+            topic,
+            priority,
+            client_id,
+            user_id,
+            size_bytes,
+            status,
+            bypass,
+            sent_at,
+            departed_at,
+            due_at,
+            delivered_at,
+            note,
+        ) in rows
+    ]
 
 
 async def list_messages(
@@ -201,7 +207,7 @@ async def list_messages(
     if found is None:
         raise RunNotFound()
     total, rows = found
-    return [public(row) for row in rows], total
+    return public_items(run_id, rows), total
 
 
 async def emergency_stop(

@@ -5,10 +5,17 @@ sees the run alike."""
 
 from __future__ import annotations
 
+import datetime as dt
+
 import httpx
 import pytest
 from fastapi import FastAPI
 
+from server.link.models import LinkMessage, MessageStatus
+from server.link.scheduler import message_id_of
+from server.link.schemas import LinkMessageList, LinkMessagePublic
+from server.link.topics import Direction, Priority
+from server.runtime import runtime_of
 from tests.server.domains.conftest import World
 from tests.server.domains.test_read_statements import statements
 
@@ -97,3 +104,107 @@ async def test_the_messages_list_sees_the_runs_a_run_page_sees(
             assert listed.status_code == detail.status_code, (role, run, listed.text)
             seen += detail.status_code == 200
     assert 0 < seen < 3 * len(world.actors)  # (some see a run, some do not)
+
+
+def _stored(run_id: int, user_id: int) -> list[LinkMessage]:
+    """A message of each kind, in sending order: a command that expired unsent (no times but
+    its sending, whole seconds), an event down under its sender's id delivered late, and the
+    emergency stop (bypass) delivered."""
+    at = dt.datetime(2026, 5, 1, 12, 0, 0, tzinfo=dt.UTC)
+    common = {"run_id": run_id, "op": "publish", "payload": "{}", "size_bytes": 2}
+    return [
+        LinkMessage(
+            **common,
+            direction=Direction.up,
+            seq=7,
+            topic="/marsyard/script",
+            priority=Priority.command,
+            user_id=user_id,
+            status=MessageStatus.expired,
+            bypass=False,
+            sent_at=at,
+            note="the run ended before it arrived",
+        ),
+        LinkMessage(
+            **common,
+            direction=Direction.down,
+            seq=12,
+            topic="/marsyard/events",
+            priority=Priority.event,
+            client_id='ev-"1"',
+            status=MessageStatus.late,
+            bypass=False,
+            sent_at=at + dt.timedelta(seconds=1, microseconds=500),
+            departed_at=at + dt.timedelta(seconds=2),
+            due_at=at + dt.timedelta(seconds=3, microseconds=250_000),
+            delivered_at=at + dt.timedelta(seconds=40),
+            note="",
+        ),
+        LinkMessage(
+            **common,
+            direction=Direction.up,
+            seq=8,
+            topic="/marsyard/estop",
+            priority=Priority.command,
+            user_id=user_id,
+            status=MessageStatus.delivered,
+            bypass=True,
+            sent_at=at + dt.timedelta(seconds=5),
+            departed_at=at + dt.timedelta(seconds=5),
+            due_at=at + dt.timedelta(seconds=5),
+            delivered_at=at + dt.timedelta(seconds=5, microseconds=1),
+            note="",
+        ),
+    ]
+
+
+async def test_each_message_is_listed_as_the_schema_writes_its_stored_row(
+    app: FastAPI, client: httpx.AsyncClient, world: World
+) -> None:
+    """The list writes its items from plain columns (the run's id the one asked for, not a
+    column): to the byte, the page is what `LinkMessageList` writes of the stored messages,
+    each field as the message has it, on both lines."""
+    run_id = world.ids["X"]
+    async with runtime_of(app).db.transaction() as session:
+        messages = _stored(run_id, world.ids["student"])
+        session.add_all(messages)
+        await session.flush()
+        expected = LinkMessageList(
+            items=[
+                LinkMessagePublic(
+                    id=m.id,
+                    message_id=message_id_of(run_id, m.direction, m.seq),
+                    run_id=m.run_id,
+                    direction=m.direction,
+                    seq=m.seq,
+                    op=m.op,
+                    topic=m.topic,
+                    priority=m.priority,
+                    client_id=m.client_id,
+                    user_id=m.user_id,
+                    size_bytes=m.size_bytes,
+                    status=m.status,
+                    late=m.status is MessageStatus.late,
+                    expired=m.status is MessageStatus.expired,
+                    bypass=m.bypass,
+                    sent_at=m.sent_at,
+                    departed_at=m.departed_at,
+                    due_at=m.due_at,
+                    delivered_at=m.delivered_at,
+                    note=m.note,
+                )
+                for m in messages
+            ],
+            total=len(messages),
+            offset=0,
+            limit=50,
+        )
+    reply = await client.get(f"/api/runs/{run_id}/messages", headers=world.headers("observer"))
+    assert reply.status_code == 200, reply.text
+    assert reply.content == expected.model_dump_json().encode()
+    down = await client.get(
+        f"/api/runs/{run_id}/messages",
+        params={"direction": "down"},
+        headers=world.headers("teacher"),
+    )
+    assert [item["message_id"] for item in down.json()["items"]] == [f"r{run_id}d12"]
