@@ -177,9 +177,7 @@ async def resolve_browser_session(
     `LAST_SEEN_RESOLUTION`, and one past its limits is marked revoked."""
     now = _now()
     key = ("session", token_digest(raw))
-    cache = cache_of(session)
-    counters = None if cache is None else await cache.counters(session)
-    kept: Kept | None = None if cache is None else cache.get(CREDENTIALS, key, counters)
+    cache, counters, kept = await _kept(session, key)
     if kept is not None:
         row, user = kept.credential, repository.detached_user(kept.user)
         if _session_answers(settings, row, user, now):
@@ -222,6 +220,17 @@ class Kept(NamedTuple):
 
     credential: CredentialRow
     user: repository.UserValues
+
+
+async def _kept(
+    session: AsyncSession, key: tuple[str, str]
+) -> tuple[ReadCache | None, Counters | None, Kept | None]:
+    """The database's cache, the unit's counters and what is kept of `key`, if anything."""
+    cache = cache_of(session)
+    if cache is None:
+        return None, None, None
+    counters = await cache.counters(session)
+    return cache, counters, cache.get(CREDENTIALS, key, counters)
 
 
 def _keep(
@@ -278,9 +287,7 @@ async def resolve_api_token(session: AsyncSession, raw: str) -> tuple[User, Cred
     `repository.get_api_token_with_user`)."""
     now = _now()
     key = ("token", token_digest(raw))
-    cache = cache_of(session)
-    counters = None if cache is None else await cache.counters(session)
-    kept: Kept | None = None if cache is None else cache.get(CREDENTIALS, key, counters)
+    cache, counters, kept = await _kept(session, key)
     if kept is not None:
         user = repository.detached_user(kept.user)
         if _api_token_holds(kept.credential, user, now):

@@ -175,6 +175,22 @@ def make_actor(app: FastAPI) -> MakeActor:
 
 
 @contextmanager
+def statements_run(app: FastAPI) -> Iterator[list[str]]:
+    """The SQL statements `app` runs through its engine inside the block."""
+    seen: list[str] = []
+
+    def note(_conn: object, _cursor: object, statement: str, *_args: object) -> None:
+        seen.append(statement)
+
+    engine = runtime_of(app).db.engine.sync_engine
+    event.listen(engine, "before_cursor_execute", note)
+    try:
+        yield seen
+    finally:
+        event.remove(engine, "before_cursor_execute", note)
+
+
+@contextmanager
 def selects_run(app: FastAPI, from_table: str) -> Iterator[list[str]]:
     """The SELECT statements reading `from_table` that `app` runs inside the block."""
     statements: list[str] = []

@@ -5,14 +5,11 @@ lookup writes (a session's last-seen time, an outlived session revoked) is store
 from __future__ import annotations
 
 import datetime as dt
-from collections.abc import Iterator
-from contextlib import contextmanager
-from typing import Any
 
 import httpx
 import pytest
 from fastapi import FastAPI
-from sqlalchemy import event, select, update
+from sqlalchemy import select, update
 
 from server.accounts import service as accounts_service
 from server.accounts.models import ApiToken, BrowserSession, User
@@ -21,7 +18,7 @@ from server.core.change_counters import CREDENTIALS
 from server.core.database import Database
 from server.deps import SESSION_COOKIE
 from server.runtime import runtime_of
-from tests.server.conftest import Actor, MakeActor
+from tests.server.conftest import Actor, MakeActor, statements_run
 
 pytestmark = pytest.mark.backends
 
@@ -135,22 +132,6 @@ async def test_an_outlived_cookie_is_refused_and_stored_revoked(
     assert (await _stored_session(app)).revoked_at is not None
     client.cookies.set(SESSION_COOKIE, str(cookie))
     assert (await client.get("/api/me")).status_code == 401
-
-
-@contextmanager
-def statements_run(app: FastAPI) -> Iterator[list[str]]:
-    """The SQL statements run through `app`'s engine meanwhile."""
-    seen: list[str] = []
-
-    def note(*args: Any) -> None:
-        seen.append(args[2])  # (conn, cursor, statement, parameters, context, executemany)
-
-    engine = runtime_of(app).db.engine.sync_engine
-    event.listen(engine, "before_cursor_execute", note)
-    try:
-        yield seen
-    finally:
-        event.remove(engine, "before_cursor_execute", note)
 
 
 def _reads_credential(seen: list[str]) -> bool:

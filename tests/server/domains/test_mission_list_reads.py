@@ -18,11 +18,8 @@ from server.core.database import Database
 from server.missions.models import Mission, MissionClass
 from server.rovers.models import Rover
 from server.runtime import runtime_of
-from tests.server.conftest import (
-    write_elsewhere,
-)
+from tests.server.conftest import statements_run, write_elsewhere
 from tests.server.domains.conftest import World, mission_body
-from tests.server.domains.test_read_statements import statements
 
 
 async def listed(client: httpx.AsyncClient, world: World, role: str) -> dict[int, dict[str, Any]]:
@@ -136,9 +133,9 @@ async def test_a_kept_page_is_the_page_read_afresh_byte_for_byte(
         for query in ("", "?limit=2", "?offset=1&limit=2", "?offset=50"):
             path = f"/api/missions{query}"
             cache.clear()
-            with statements(app) as fresh_seen:
+            with statements_run(app) as fresh_seen:
                 fresh = await client.get(path, headers=world.headers(role))
-            with statements(app) as kept_seen:
+            with statements_run(app) as kept_seen:
                 kept = await client.get(path, headers=world.headers(role))
             assert fresh.status_code == kept.status_code == 200, (role, query, fresh.text)
             assert kept.content == fresh.content, (role, query)

@@ -3,15 +3,10 @@ number of rows it lists: no read loads its rows' relations one row at a time (an
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
-from typing import Any
-
 import httpx
 from fastapi import FastAPI
-from sqlalchemy import event
 
-from server.runtime import runtime_of
+from tests.server.conftest import statements_run
 from tests.server.domains.conftest import World, mission_body
 
 # the change counters (the credential and its user are then cached: the first request
@@ -21,27 +16,11 @@ from tests.server.domains.conftest import World, mission_body
 MAX_STATEMENTS = 3
 
 
-@contextmanager
-def statements(app: FastAPI) -> Iterator[list[str]]:
-    """The SQL statements run through `app`'s engine meanwhile."""
-    seen: list[str] = []
-
-    def note(*args: Any) -> None:
-        seen.append(args[2])  # (conn, cursor, statement, parameters, context, executemany)
-
-    engine = runtime_of(app).db.engine.sync_engine
-    event.listen(engine, "before_cursor_execute", note)
-    try:
-        yield seen
-    finally:
-        event.remove(engine, "before_cursor_execute", note)
-
-
 async def count_statements(
     app: FastAPI, client: httpx.AsyncClient, world: World, path: str
 ) -> tuple[int, int]:
     """(statements, items listed) of the teacher's GET `path`."""
-    with statements(app) as seen:
+    with statements_run(app) as seen:
         reply = await client.get(path, headers=world.headers("teacher"))
     assert reply.status_code == 200, reply.text
     body = reply.json()
