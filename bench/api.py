@@ -532,19 +532,19 @@ async def _asgi_costs(data_dir: Path, token: str, paths: dict[str, str], request
         sync_engine = runtime_of(app).db.engine.sync_engine
         for name, path in {"healthz": HEALTHZ, **paths}.items():
             statuses.clear()
-            seen.clear()
-            # statements counted on one request, apart: a listener attached while timing would
-            # switch on SQLAlchemy's event dispatch for every statement and be timed with them
-            event.listen(sync_engine, "before_cursor_execute", note)
-            await app(_asgi_scope(path, token), receive, send)
-            event.remove(sync_engine, "before_cursor_execute", note)
-            statements[name] = len(seen)
             rounds = []
-            for _ in range(4):  # the first round warms up
+            for _ in range(4):  # the first round warms up (and fills the read cache)
                 start = time.process_time()
                 for _ in range(requests):
                     await app(_asgi_scope(path, token), receive, send)
                 rounds.append((time.process_time() - start) / requests * 1e6)
+            # statements counted on one request as those timed ran, apart: a listener attached
+            # while timing would switch on SQLAlchemy's event dispatch for every statement
+            seen.clear()
+            event.listen(sync_engine, "before_cursor_execute", note)
+            await app(_asgi_scope(path, token), receive, send)
+            event.remove(sync_engine, "before_cursor_execute", note)
+            statements[name] = len(seen)
             if set(statuses) != {200}:
                 raise SystemExit(f"bench/api.py: {path} answered {sorted(set(statuses))}")
             costs[name] = round(sorted(rounds[1:])[1], 1)
