@@ -47,6 +47,7 @@ node-packages:
 BACKEND_TESTS := tests/server/accounts/test_users.py tests/server/accounts/test_sessions.py \
   tests/server/accounts/test_credential_path.py \
   tests/server/domains/test_mission_list_reads.py::test_writes_by_another_database_show_in_the_next_read \
+  tests/server/domains/test_member_list_reads.py::test_writes_by_another_database_show_in_the_next_read \
   tests/server/domains/test_smoke_runs.py tests/server/domains/test_read_answers.py \
   tests/server/domains/test_messages_page.py \
   tests/server/link/test_mission_edits.py \

@@ -9,11 +9,14 @@ sees all of those, so triggers do the counting, one counter a kind of row:
   session's fields other than its last-seen time (written every 30 s of use; it decides
   nothing a cached credential answers);
 - `missions`: every update or deletion of a mission, every change to a mission's class
-  links, and a rover's new name (a listed mission shows it).
+  links, and a rover's new name (a listed mission shows it);
+- `members`: every update or deletion of a class membership, and a user's new name, display
+  name or role, or their deletion (a class's member list shows them).
 
-An insertion of a user, a token, a session or a mission needs no tick: a new row is in no
-one's cache. The database's own foreign-key actions (a user's deletion nulling the missions
-it made) fire the triggers of the rows they change, on SQLite and PostgreSQL alike.
+An insertion of a user, a token, a session, a mission or a membership needs no tick: a new
+row is in no one's cache. The database's own foreign-key actions (a user's deletion nulling
+the missions it made) fire the triggers of the rows they change, on SQLite and PostgreSQL
+alike.
 
 Revision ID: 0009
 Revises: 0008
@@ -30,7 +33,7 @@ down_revision: str | None = "0008"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
-COUNTERS = ("credentials", "missions")
+COUNTERS = ("credentials", "missions", "members")
 # (counter, table, its events that tick: an update of every column, or of those listed)
 WATCHED = (
     ("credentials", "users", ("UPDATE", "DELETE")),
@@ -46,6 +49,8 @@ WATCHED = (
     ("missions", "missions", ("UPDATE", "DELETE")),
     ("missions", "mission_classes", ("INSERT", "UPDATE", "DELETE")),
     ("missions", "rovers", ("UPDATE OF name",)),
+    ("members", "class_members", ("UPDATE", "DELETE")),
+    ("members", "users", ("UPDATE OF username, display_name, role", "DELETE")),
 )
 
 

@@ -124,8 +124,42 @@ async def list_members(
     """A page of the class's members as tuples of (user_id, username, display_name, role,
     added_at, ...), how many there are, and the class's school and whether `asker_id` is
     a member (None: no such class): one statement, two for an empty page."""
+    return await _page_and_facts(session, _MEMBERS_PAGE, class_id, asker_id, offset, limit)
+
+
+# `_MEMBERS_PAGE` with the members' ids alone (for a caller that has their rows already)
+_MEMBER_IDS_PAGE = paged(
+    select(
+        ClassMember.user_id,
+        _MEMBER_COUNT.scalar_subquery().label("total"),
+        _CLASS_SCHOOL.scalar_subquery().label("class_school_id"),
+        _ASKER_IS_MEMBER.label("asker_is_member"),
+    )
+    .where(ClassMember.class_id == _CLASS_ID)
+    .order_by(ClassMember.user_id)
+)
+
+
+async def member_ids(
+    session: AsyncSession, class_id: int, asker_id: int, *, offset: int, limit: int
+) -> tuple[list[int], int, tuple[int, bool] | None]:
+    """`list_members` with the members' user ids alone, in its order."""
+    rows, total, facts = await _page_and_facts(
+        session, _MEMBER_IDS_PAGE, class_id, asker_id, offset, limit
+    )
+    return [row[0] for row in rows], total, facts
+
+
+async def _page_and_facts(
+    session: AsyncSession,
+    page: Any,
+    class_id: int,
+    asker_id: int,
+    offset: int,
+    limit: int,
+) -> tuple[list[tuple[Any, ...]], int, tuple[int, bool] | None]:
     params = {"class_id": class_id, "user_id": asker_id, "offset": offset, "limit": limit}
-    rows = await read_values(session, _MEMBERS_PAGE, params)
+    rows = await read_values(session, page, params)
     if rows:
         total, class_school_id, asker_is_member = rows[0][-3:]  # (the facts: the last three)
         return rows, total, (class_school_id, bool(asker_is_member))

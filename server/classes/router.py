@@ -95,7 +95,9 @@ async def add_member(
 async def list_members(
     class_id: IdPath, session: SessionDep, user: CurrentUser, page: PageDep
 ) -> Response:
-    items, total = await service.list_members(session, user, class_id, page.offset, page.limit)
+    items, total = await service.list_members_json(
+        session, user, class_id, page.offset, page.limit, _MEMBER_PAGE
+    )
     return _MEMBER_PAGE.response(items, total, page)
 
 

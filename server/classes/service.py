@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import orjson
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.ext.asyncio import AsyncSession
 
@@ -19,8 +20,10 @@ from server.classes import repository
 from server.classes.errors import AlreadyMember, ClassNameTaken, ClassNotFound, NotAMember
 from server.classes.models import ClassMember, SchoolClass
 from server.classes.schemas import ClassCreate, MemberAdd
+from server.core.change_counters import MEMBERS
 from server.core.errors import Forbidden, Unprocessable
-from server.core.pagination import PageRows
+from server.core.pagination import PageRows, PlainPage
+from server.core.read_cache import cache_of
 
 
 def can_manage_class(actor: User, school_class: SchoolClass) -> bool:
@@ -132,8 +135,7 @@ async def list_members(
     rows, total, found = await repository.list_members(
         session, class_id, actor.id, offset=offset, limit=limit
     )
-    if found is None or not (_manages_school_class(actor, found[0]) or found[1]):
-        raise ClassNotFound()
+    _check_sees_class(actor, found)
     # unpacked once, not read by name (each name is a lookup on the row), the row's three
     # facts of the class into names of their own (`*_` would make a list of them a row)
     return [
@@ -146,3 +148,35 @@ async def list_members(
         }
         for user_id, username, display_name, role, added_at, _total, _school, _asker in rows
     ], total
+
+
+async def list_members_json(
+    session: AsyncSession, actor: User, class_id: int, offset: int, limit: int, page: PlainPage
+) -> tuple[list[orjson.Fragment], int]:
+    """`list_members`' items as `page` writes each (`PlainPage.item_json`), and the total.
+    A member shows the same to everyone who sees the class, so their JSON is kept in the
+    database's cache (`server.core.read_cache`, while the `members` counter holds): a page
+    is who may see the class and its members' ids, read as every time, and the JSON kept
+    of them; a page with a member not kept is read whole, as `list_members` reads it."""
+    cache = cache_of(session)
+    counters = None if cache is None else await cache.counters(session)
+    if cache is not None and counters is not None:
+        ids, total, found = await repository.member_ids(
+            session, class_id, actor.id, offset=offset, limit=limit
+        )
+        _check_sees_class(actor, found)
+        kept = cache.get_all(MEMBERS, [(class_id, user_id) for user_id in ids], counters)
+        if kept is not None:
+            return kept, total
+    items, total = await list_members(session, actor, class_id, offset, limit)
+    written = [page.item_json(item) for item in items]
+    if cache is not None:
+        for item, json in zip(items, written, strict=True):
+            cache.keep(MEMBERS, (class_id, item["user_id"]), counters, json)
+    return written, total
+
+
+def _check_sees_class(actor: User, found: tuple[int, bool] | None) -> None:
+    """`found`: the class's school and whether `actor` is a member (None: no such class)."""
+    if found is None or not (_manages_school_class(actor, found[0]) or found[1]):
+        raise ClassNotFound()

@@ -21,6 +21,7 @@ from server.core.unit_of_work import has_written, read_values
 
 CREDENTIALS = "credentials"  # users, bearer tokens, browser sessions (see migration 0009)
 MISSIONS = "missions"  # missions, their class links, their rovers' names
+MEMBERS = "members"  # class memberships, and the members' names and roles
 
 Counters = dict[str, int]
 _READ_KEY = "marsyard.change_counters"  # a unit of work's info: its reading of the counters

@@ -18,7 +18,8 @@ NOW = "2026-12-19 10:00:00.000000"
 LATER = "2026-12-20 10:00:00.000000"
 # (the write, its parameters' names in the world, the counters it ticks)
 WRITES = [
-    ("UPDATE users SET display_name = 'Ada' WHERE id = :student", {"credentials"}),
+    ("UPDATE users SET display_name = 'Ada' WHERE id = :student", {"credentials", "members"}),
+    ("UPDATE users SET role = 'observer' WHERE id = :student", {"credentials", "members"}),
     ("UPDATE users SET is_active = 0 WHERE id = :student", {"credentials"}),
     ("UPDATE api_tokens SET revoked_at = :now WHERE user_id = :student", {"credentials"}),
     ("DELETE FROM api_tokens WHERE user_id = :student", {"credentials"}),
@@ -43,8 +44,11 @@ WRITES = [
     ("UPDATE rovers SET last_seen_at = :now WHERE id = :R2", set()),
     # the foreign keys' own actions: the owner's mission loses its maker (SET NULL), the
     # class's links go with it (CASCADE)
-    ("DELETE FROM users WHERE id = :owner", {"credentials", "missions"}),
-    ("DELETE FROM classes WHERE id = :B", {"missions"}),
+    ("DELETE FROM users WHERE id = :owner", {"credentials", "missions", "members"}),
+    ("DELETE FROM classes WHERE id = :B", {"missions", "members"}),
+    ("DELETE FROM class_members WHERE user_id = :student2", {"members"}),
+    ("UPDATE class_members SET added_at = :now WHERE user_id = :student2", {"members"}),
+    ("INSERT INTO class_members (class_id, user_id, added_at) VALUES (:B, :student, :now)", set()),
 ]
 
 
@@ -74,7 +78,7 @@ def test_a_write_ticks_the_counters_of_what_it_changes_and_no_other(
     with closing(sqlite3.connect(world_file)) as connection:
         connection.execute("PRAGMA foreign_keys = ON")
         before = _counters(connection)
-        assert set(before) == {"credentials", "missions"}
+        assert set(before) == {"credentials", "missions", "members"}
         with connection:
             changed = connection.execute(sql, params).rowcount
         assert changed > 0, sql  # (the write did change rows of the world)

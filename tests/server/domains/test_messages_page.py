@@ -9,8 +9,8 @@ import httpx
 import pytest
 from fastapi import FastAPI
 
+from tests.server.conftest import statements_run
 from tests.server.domains.conftest import World
-from tests.server.domains.test_read_statements import statements
 
 pytestmark = pytest.mark.backends
 
@@ -62,7 +62,7 @@ async def test_messages_pages_at_their_edges_for_everyone_who_sees_the_run(
     # full page too: a run page polls its newest page, full once the run is long), and
     # for a page past the end, the count and the access check alone
     for params, expected in (({}, 2), ({"limit": 1}, 2), ({"offset": SCRIPTS + 2}, 3)):
-        with statements(app) as seen:
+        with statements_run(app) as seen:
             await _page(client, world, "observer", **params)
         assert len(seen) == expected, (params, seen)
 
