@@ -1,5 +1,6 @@
 """The server's one cache of rows read from its database, kept while the database says they
-are current: the credentials found valid, the missions as lists show them.
+are current: the credentials found valid, and the missions and class members as their lists
+show them.
 
 Each kind of row rests on one change counter (`server.core.change_counters`), which the
 database's own triggers tick whoever writes the rows: a router, the command line, another
