@@ -6,6 +6,7 @@ the classes they are members of. Members are users of the class's school.
 
 from __future__ import annotations
 
+from collections.abc import Hashable, Sequence
 from typing import Any
 
 import orjson
@@ -23,7 +24,7 @@ from server.classes.schemas import ClassCreate, MemberAdd
 from server.core.change_counters import MEMBERS
 from server.core.errors import Forbidden, Unprocessable
 from server.core.pagination import PageRows, PlainPage
-from server.core.read_cache import cache_of
+from server.core.read_cache import page_of_kept_json
 
 
 def can_manage_class(actor: User, school_class: SchoolClass) -> bool:
@@ -157,23 +158,22 @@ async def list_members_json(
     A member shows the same to everyone who sees the class, so their JSON is kept in the
     database's cache (`server.core.read_cache`, while the `members` counter holds): a page
     is who may see the class and its members' ids, read as every time, and the JSON kept
-    of them; a page with a member not kept is read whole, as `list_members` reads it."""
-    cache = cache_of(session)
-    counters = None if cache is None else await cache.counters(session)
-    if cache is not None and counters is not None:
+    of them."""
+
+    async def read_ids() -> tuple[Sequence[Hashable], int]:
         ids, total, found = await repository.member_ids(
             session, class_id, actor.id, offset=offset, limit=limit
         )
         _check_sees_class(actor, found)
-        kept = cache.get_all(MEMBERS, [(class_id, user_id) for user_id in ids], counters)
-        if kept is not None:
-            return kept, total
-    items, total = await list_members(session, actor, class_id, offset, limit)
-    written = [page.item_json(item) for item in items]
-    if cache is not None:
-        for item, json in zip(items, written, strict=True):
-            cache.keep(MEMBERS, (class_id, item["user_id"]), counters, json)
-    return written, total
+        return [(class_id, user_id) for user_id in ids], total
+
+    async def read_items() -> tuple[list[dict[str, Any]], int]:
+        return await list_members(session, actor, class_id, offset, limit)
+
+    def key_of(item: dict[str, Any]) -> Hashable:
+        return (class_id, item["user_id"])
+
+    return await page_of_kept_json(session, MEMBERS, read_ids, read_items, key_of, page.item_json)
 
 
 def _check_sees_class(actor: User, found: tuple[int, bool] | None) -> None:

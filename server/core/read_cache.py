@@ -20,10 +20,11 @@ further ones are read each time, as without a cache).
 from __future__ import annotations
 
 from collections import Counter
-from collections.abc import Hashable, Iterable
+from collections.abc import Awaitable, Callable, Hashable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import orjson
 from sqlalchemy.ext.asyncio import AsyncSession
 
 from server.core.change_counters import Counters, read_counters
@@ -33,6 +34,34 @@ from server.core.unit_of_work import READ_CACHE_KEY
 def cache_of(session: AsyncSession) -> ReadCache | None:
     """The cache of `session`'s database (None: a session not made by a `Database`)."""
     return session.info.get(READ_CACHE_KEY)
+
+
+async def page_of_kept_json(
+    session: AsyncSession,
+    name: str,
+    read_keys: Callable[[], Awaitable[tuple[Sequence[Hashable], int]]],
+    read_items: Callable[[], Awaitable[tuple[list[dict[str, Any]], int]]],
+    key_of: Callable[[dict[str, Any]], Hashable],
+    write: Callable[[dict[str, Any]], orjson.Fragment],
+) -> tuple[list[orjson.Fragment], int]:
+    """A page of a list whose items show the same to everyone who sees them, as JSON (each
+    item `write`n), and the list's total: `read_keys` (the page's keys and the total, read
+    on every request: who sees what is the database's answer each time), then the JSON kept
+    of each key under `name`. A page with one key not kept is read whole (`read_items`,
+    each item's key `key_of`) and kept."""
+    cache = cache_of(session)
+    counters = None if cache is None else await cache.counters(session)
+    if cache is not None and counters is not None:
+        keys, total = await read_keys()
+        kept: list[orjson.Fragment] | None = cache.get_all(name, keys, counters)
+        if kept is not None:
+            return kept, total
+    items, total = await read_items()
+    written = [write(item) for item in items]
+    if cache is not None:
+        for item, json in zip(items, written, strict=True):
+            cache.keep(name, key_of(item), counters, json)
+    return written, total
 
 
 @dataclass(slots=True)

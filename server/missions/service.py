@@ -12,7 +12,9 @@ Anyone else gets 404.
 from __future__ import annotations
 
 import enum
+from collections.abc import Hashable, Sequence
 from functools import lru_cache
+from operator import itemgetter
 from typing import Any, Protocol
 
 import orjson
@@ -24,7 +26,7 @@ from server.classes import repository as classes_repository
 from server.core.change_counters import MISSIONS
 from server.core.errors import Forbidden, Unprocessable
 from server.core.pagination import PlainPage
-from server.core.read_cache import cache_of
+from server.core.read_cache import page_of_kept_json
 from server.missions import repository
 from server.missions.errors import MissionBusy, MissionNotFound
 from server.missions.models import Mission, MissionClass, MissionKind
@@ -130,24 +132,18 @@ async def list_visible_missions_json(
 ) -> tuple[list[orjson.Fragment], int]:
     """`list_visible_missions`' rows as `page` writes each (`PlainPage.item_json`), and the
     total. A mission shows the same to everyone who sees it, so its JSON is kept in the
-    database's cache (`server.core.read_cache`, while the `missions` counter holds) and a
-    page is its ids, read as every time, and the JSON kept of them; a page with a mission
-    not kept is read whole, as `list_visible_missions` reads it, and kept."""
-    cache = cache_of(session)
-    counters = None if cache is None else await cache.counters(session)
-    if cache is not None and counters is not None:
-        ids, total = await repository.visible_mission_ids_page(
-            session, actor, offset=offset, limit=limit
-        )
-        kept: list[orjson.Fragment] | None = cache.get_all(MISSIONS, ids, counters)
-        if kept is not None:
-            return kept, total
-    rows, total = await list_visible_missions(session, actor, offset, limit)
-    written = [page.item_json(row) for row in rows]
-    if cache is not None:
-        for row, json in zip(rows, written, strict=True):
-            cache.keep(MISSIONS, row["id"], counters, json)
-    return written, total
+    database's cache (`server.core.read_cache`, while the `missions` counter holds): a page
+    is its ids, read as every time, and the JSON kept of them."""
+
+    async def read_ids() -> tuple[Sequence[Hashable], int]:
+        return await repository.visible_mission_ids_page(session, actor, offset=offset, limit=limit)
+
+    async def read_rows() -> tuple[list[dict[str, Any]], int]:
+        return await list_visible_missions(session, actor, offset, limit)
+
+    return await page_of_kept_json(
+        session, MISSIONS, read_ids, read_rows, itemgetter("id"), page.item_json
+    )
 
 
 def _with_public_json(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
