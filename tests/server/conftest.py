@@ -190,23 +190,6 @@ def statements_run(app: FastAPI) -> Iterator[list[str]]:
         event.remove(engine, "before_cursor_execute", note)
 
 
-@contextmanager
-def selects_run(app: FastAPI, from_table: str) -> Iterator[list[str]]:
-    """The SELECT statements reading `from_table` that `app` runs inside the block."""
-    statements: list[str] = []
-
-    def note(_conn: object, _cursor: object, statement: str, *_args: object) -> None:
-        if statement.lstrip().upper().startswith("SELECT") and f"FROM {from_table}" in statement:
-            statements.append(statement)
-
-    engine = runtime_of(app).db.engine.sync_engine
-    event.listen(engine, "before_cursor_execute", note)
-    try:
-        yield statements
-    finally:
-        event.remove(engine, "before_cursor_execute", note)
-
-
 def write_elsewhere(app: FastAPI, sql: str, *params: object) -> None:
     """Writes `app`'s database file as another process would, behind the app's back."""
     with sqlite3.connect(runtime_of(app).settings.data_dir / "marsyard.db") as other_process:
