@@ -96,21 +96,30 @@ _ASKER_IS_MEMBER = (
     .where(ClassMember.class_id == _CLASS_ID, ClassMember.user_id == _ASKER_ID)
     .exists()
 )
-_MEMBERS_PAGE = paged(
-    select(
-        ClassMember.user_id,
-        User.username,
-        User.display_name,
-        enum_as_text(User.role),
-        page_datetime(ClassMember.added_at),
+
+
+def _members_page(*shown: Any, users: bool) -> Select[Any]:
+    """A page of the class's members: `shown` of each (columns of `class_members`, and of
+    `users` if `users`), then the facts of the class (the last three columns)."""
+    query = select(
+        *shown,
         _MEMBER_COUNT.scalar_subquery().label("total"),
         _CLASS_SCHOOL.scalar_subquery().label("class_school_id"),
         _ASKER_IS_MEMBER.label("asker_is_member"),
     )
-    .join(User, User.id == ClassMember.user_id)
-    .where(ClassMember.class_id == _CLASS_ID)
+    if users:
+        query = query.join(User, User.id == ClassMember.user_id)
     # the users' ids, in the order of the membership index (no sort of its own)
-    .order_by(ClassMember.user_id)
+    return paged(query.where(ClassMember.class_id == _CLASS_ID).order_by(ClassMember.user_id))
+
+
+_MEMBERS_PAGE = _members_page(
+    ClassMember.user_id,
+    User.username,
+    User.display_name,
+    enum_as_text(User.role),
+    page_datetime(ClassMember.added_at),
+    users=True,
 )
 # the same of a class whose page is empty (no members, or an offset past the end)
 _CLASS_FACTS = select(
@@ -128,16 +137,7 @@ async def list_members(
 
 
 # `_MEMBERS_PAGE` with the members' ids alone (for a caller that has their rows already)
-_MEMBER_IDS_PAGE = paged(
-    select(
-        ClassMember.user_id,
-        _MEMBER_COUNT.scalar_subquery().label("total"),
-        _CLASS_SCHOOL.scalar_subquery().label("class_school_id"),
-        _ASKER_IS_MEMBER.label("asker_is_member"),
-    )
-    .where(ClassMember.class_id == _CLASS_ID)
-    .order_by(ClassMember.user_id)
-)
+_MEMBER_IDS_PAGE = _members_page(ClassMember.user_id, users=False)
 
 
 async def member_ids(

@@ -30,7 +30,6 @@ from server.core.changes import (
     Collected,
     TableChanges,
     take,
-    wrote,
 )
 from server.core.errors import AppError
 from server.core.unit_of_work import (
@@ -38,6 +37,7 @@ from server.core.unit_of_work import (
     Unit,
     UnitOfWork,
     UnitSession,
+    has_written,
     orm_of,
     rollback_unit,
     run_sync,
@@ -275,7 +275,7 @@ class Database:
         # a unit of work that only read has nothing to commit: it ends as it closes (its
         # connection rolled back as it goes back to the pool), which costs a read a third less
         unit, orm = unit_of(session), orm_of(session)
-        if wrote(unit) if orm is None else wrote(orm):
+        if has_written(session):
             driver = self._driver_connection(unit, orm)
             if driver is None:
                 await run_sync(unit.commit, orm)

@@ -118,13 +118,6 @@ _STORED_JSON = _StoredJSONText()
 @cache
 def _page_of_missions(role: Role) -> Select[Any]:
     table = Mission.__table__
-    # the page's ids first, then its rows: SQLite sorts ids, not whole rows
-    page_ids = (
-        visible_mission_ids(role)
-        .order_by(literal_column("id"))
-        .offset(bindparam("offset", type_=Integer))
-        .limit(bindparam("limit", type_=Integer))
-    )
     return (
         select(
             *(table.c[name] for name in _BEFORE_KIND),
@@ -143,13 +136,11 @@ def _page_of_missions(role: Role) -> Select[Any]:
             *(page_datetime(table.c[name]) for name in _LAST),
             # how many the actor sees in all, on every row (SQLite counts once a statement):
             # no second statement for a full page. Not a field of the page's rows
-            select(func.count())
-            .select_from(visible_mission_ids(role).subquery())
-            .scalar_subquery()
-            .label("total"),
+            _count_of_missions(role).scalar_subquery().label("total"),
         )
         .outerjoin(Rover, Rover.id == table.c.rover_id)
-        .where(table.c.id.in_(page_ids.scalar_subquery()))
+        # the page's ids first, then its rows: SQLite sorts ids, not whole rows
+        .where(table.c.id.in_(_page_ids_of_missions(role).scalar_subquery()))
         .order_by(table.c.id)
     )
 
@@ -167,17 +158,27 @@ def _count_of_missions(role: Role) -> Select[int]:
 
 
 @cache
-def _ids_of_missions(role: Role) -> Select[Any]:
-    """The ids of `_page_of_missions`' page, in its order, each with the count beside it."""
-    page_ids = (
+def _page_ids_of_missions(role: Role) -> Select[int] | CompoundSelect:
+    """The ids of the page of missions an actor of `role` sees, in order."""
+    return (
         visible_mission_ids(role)
         .order_by(literal_column("id"))
         .offset(bindparam("offset", type_=Integer))
         .limit(bindparam("limit", type_=Integer))
-        .subquery()
     )
-    total = select(func.count()).select_from(visible_mission_ids(role).subquery())
-    return select(page_ids.c.id, total.scalar_subquery().label("total")).order_by(page_ids.c.id)
+
+
+@cache
+def _ids_of_missions(role: Role) -> Select[Any]:
+    """The ids of `_page_of_missions`' page, in its order, each with the count beside it."""
+    page_ids = _page_ids_of_missions(role).subquery()
+    total = _count_of_missions(role).scalar_subquery().label("total")
+    return select(page_ids.c.id, total).order_by(page_ids.c.id)
+
+
+async def _count(session: AsyncSession, role: Role, who: dict[str, Any]) -> int:
+    """How many missions the actor `who` of `role` sees (for a page past the end)."""
+    return int((await read_values(session, _count_of_missions(role), who))[0][0] or 0)
 
 
 async def visible_mission_ids_page(
@@ -190,7 +191,7 @@ async def visible_mission_ids_page(
         session, _ids_of_missions(actor.role), {**who, "offset": offset, "limit": limit}
     )
     if not found:
-        return [], int((await read_values(session, _count_of_missions(actor.role), who))[0][0] or 0)
+        return [], await _count(session, actor.role, who)
     return [row[0] for row in found], int(found[0][1])
 
 
@@ -212,7 +213,7 @@ async def list_missions(
     bound = {**who, "offset": offset, "limit": limit}
     found = await read_page_rows(session, _page_of_missions(actor.role), bound)
     if not found:  # past the end (or nothing to see): the count alone
-        return [], int((await read_values(session, _count_of_missions(actor.role), who))[0][0] or 0)
+        return [], await _count(session, actor.role, who)
     rows = _MISSION_ROWS.items(found)  # (the last column, the count, is past the fields)
     # a page's missions share a few sets of classes (a class's missions): each read once
     links: dict[str | None, Links] = {}
